@@ -1,0 +1,1 @@
+"""sheetsteer: paper-sheet control by steerable nips (hybrid automata)."""
