@@ -1,0 +1,54 @@
+"""Controller gains of the four modes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+from sheetsteer.model.params import check_positive
+
+
+@dataclass(frozen=True)
+class GainParams:
+    """Gains of the control laws (paper §3).
+
+    The linearizing modes q1 and q2 impose e'' + k e' + q e = 0 on x, y, phi
+    and e' + q e = 0 on delta.  Defaults give a critically damped pair at
+    10 rad/s (k = 2 w_n, q = w_n^2): ten times faster than the 1.6 s reference
+    so the tracking error stays small, and slow enough that the wheel and
+    steering rates they ask for stay moderate.
+
+    Parameters
+    ----------
+    k_x, k_y, k_phi : float
+        Velocity-error gains [1/s] for x, y, phi.
+    q_x, q_y, q_phi : float
+        Position-error gains [1/s^2] for x, y, phi.
+    q_delta : float
+        Constraint-error gain [1/s]; 50/s removes a violation of eq. (20)
+        within 0.1 s.
+    kanayama_kx : float
+        Kanayama's K_x [1/s] in q3 and q4 (eq. 46): the final approach to the
+        target decays as exp(-K_x t); 4/s brings a 10 mm error to 10 um in
+        under 2 s.
+    wheel_servo : float
+        Bandwidth [1/s] of the wheel-speed servo that turns the Kanayama
+        velocity commands into wheel accelerations in q3 and q4.  2000/s
+        spins the wheels up to the q1 threshold in well under 1 ms (paper §5).
+    steer_servo : float
+        Bandwidth [1/s] that holds the steering at zero in q3 and q4.
+    """
+
+    k_x: float = 20.0
+    q_x: float = 100.0
+    k_y: float = 20.0
+    q_y: float = 100.0
+    k_phi: float = 20.0
+    q_phi: float = 100.0
+    q_delta: float = 50.0
+    kanayama_kx: float = 4.0
+    wheel_servo: float = 2000.0
+    steer_servo: float = 50.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            check_positive(f.name, getattr(self, f.name))

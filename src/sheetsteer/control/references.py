@@ -1,0 +1,191 @@
+"""Reference trajectories (paper §4), with the lateral correction scheduled
+from the longitudinal reference.
+
+Longitudinal: x oscillates about the target, x_ref(t) = x_T + A sin(w t + psi0),
+so that the sheet keeps moving while y and phi are corrected (the paper's
+sinusoid).  A and psi0 are chosen so that x_ref(0) = x0 and the sheet starts
+moving towards the target with at least half the peak speed.
+
+Lateral and skew: the paper sets their references to zero, so that a PD loop
+asks for lateral velocity whatever the longitudinal speed; near a reversal
+that demands a wheel velocity vector with a lateral component and a vanishing
+longitudinal one, and the linearizing law then swings the steering towards
+90 degrees and beyond (the 180-degree branch).  Here y_ref and phi_ref are
+functions of the *distance travelled* by the longitudinal reference,
+S(t) = int_0^t |x_ref_dot| dt:
+
+    y_ref = y_T + (y0 - y_T) sigma(S / S_f),   phi_ref likewise,
+
+with sigma a quintic smooth step from 1 to 0.  The reference lateral velocity
+is then proportional to |x_ref_dot|, so the reference steering angle is
+bounded by design, tan(steer_ref) <= (15/8)|y0 - y_T|/S_f, and the reference
+wheel speeds pass through zero together with the longitudinal ones.  S_f is
+chosen so that this bound is ``max_ref_steer_deg`` (and the differential wheel
+speed for the skew a set fraction of the mean).  After S_f both references
+hold the target.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sheetsteer.model.params import check_finite, check_positive
+
+_SIGMA_SLOPE = 15.0 / 8.0  # max |d sigma / ds| of the quintic smooth step
+
+
+@dataclass(frozen=True)
+class ReferenceParams:
+    """Shape of the reference trajectory.
+
+    Parameters
+    ----------
+    amplitude_mm : float
+        Least amplitude A of the longitudinal sinusoid [mm]; raised when the
+        initial error needs more (A >= |x0 - x_T| / sin(max_start_phase)).
+        10 mm: the paper's Fig. 6 oscillation is of this order, and it leaves
+        the sheet within a printer's registration zone.
+    period_s : float
+        Period of the sinusoid [s].  1.6 s: peak speed 39 mm/s at 10 mm,
+        slow enough for 10 mm/s wheel-speed thresholds to span short q2 visits.
+    max_start_phase_deg : float
+        Largest |psi0| [deg]; 60 deg keeps the starting reference speed at
+        least half the peak, so q3 hands over to q1 within a millisecond.
+    max_ref_steer_deg : float
+        Steering angle [deg] the lateral reference may ask for at its steepest.
+        15 deg, half of the 30 deg mechanical budget, leaving the other half
+        to the feedback.
+    max_skew_speed_ratio : float
+        Largest ratio of the differential wheel speed that the skew reference
+        asks for to the mean wheel speed [-]; 0.3 keeps both wheels turning
+        the same way.
+    min_travel_mm : float
+        Least longitudinal travel S_f [mm] over which any correction is
+        spread, so that a tiny error is not corrected at full steering; 10 mm.
+    """
+
+    amplitude_mm: float = 10.0
+    period_s: float = 1.6
+    max_start_phase_deg: float = 60.0
+    max_ref_steer_deg: float = 15.0
+    max_skew_speed_ratio: float = 0.3
+    min_travel_mm: float = 10.0
+
+    def __post_init__(self) -> None:
+        check_positive("amplitude_mm", self.amplitude_mm)
+        check_positive("period_s", self.period_s)
+        check_positive("max_start_phase_deg", self.max_start_phase_deg)
+        if self.max_start_phase_deg >= 90.0:
+            raise ValueError(f"max_start_phase_deg must be < 90, got {self.max_start_phase_deg!r}")
+        check_positive("max_ref_steer_deg", self.max_ref_steer_deg)
+        if self.max_ref_steer_deg >= 60.0:
+            raise ValueError(f"max_ref_steer_deg must be < 60, got {self.max_ref_steer_deg!r}")
+        check_positive("max_skew_speed_ratio", self.max_skew_speed_ratio)
+        if self.max_skew_speed_ratio >= 1.0:
+            raise ValueError(
+                f"max_skew_speed_ratio must be < 1, got {self.max_skew_speed_ratio!r}")
+        check_positive("min_travel_mm", self.min_travel_mm)
+
+
+def _abs_cos_integral(u: float) -> float:
+    """Antiderivative of |cos u| that is 0 at u = 0 (continuous, increasing)."""
+    k = math.floor((u + math.pi / 2.0) / math.pi)
+    return 2.0 * k + (-1.0) ** k * math.sin(u)
+
+
+def _smooth_step_down(s: float) -> tuple[float, float, float]:
+    """sigma(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5) on [0, 1]; its 1st and 2nd derivatives."""
+    if s <= 0.0:
+        return 1.0, 0.0, 0.0
+    if s >= 1.0:
+        return 0.0, 0.0, 0.0
+    s2 = s * s
+    val = 1.0 - s2 * s * (10.0 - 15.0 * s + 6.0 * s2)
+    d1 = -30.0 * s2 * (1.0 - s) * (1.0 - s)
+    d2 = -60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
+    return val, d1, d2
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference trajectory of one maneuver; evaluate with :meth:`at`.
+
+    Build it with :meth:`build`.  All lengths mm, angles rad, time s.
+    """
+
+    x_target: float
+    y_target: float
+    phi_target: float
+    dy: float  # y0 - y_T [mm]
+    dphi: float  # phi0 - phi_T [rad]
+    amplitude: float  # A [mm]
+    omega: float  # w [rad/s]
+    phase: float  # psi0 [rad]
+    travel: float  # S_f [mm]; 0 when there is nothing to correct
+    t_lateral_done: float  # first t with S(t) >= S_f [s]
+
+    @classmethod
+    def build(cls, x0: float, y0: float, phi0: float, target: tuple[float, float, float],
+              params: ReferenceParams, b_mm: float) -> Reference:
+        """Reference for a maneuver from (x0, y0, phi0) [mm, mm, rad] to ``target``."""
+        for name, v in (("x0", x0), ("y0", y0), ("phi0", phi0)):
+            check_finite(name, v)
+        xt, yt, pt = target
+        dx, dy, dphi = x0 - xt, y0 - yt, phi0 - pt
+        psi_max = math.radians(params.max_start_phase_deg)
+        amp = max(params.amplitude_mm, abs(dx) / math.sin(psi_max))
+        psi0 = math.asin(max(-1.0, min(1.0, dx / amp)))
+        if dx > 0.0:  # start moving towards the target
+            psi0 = math.pi - psi0
+        omega = 2.0 * math.pi / params.period_s
+        tan_ref = math.tan(math.radians(params.max_ref_steer_deg))
+        travel = max(_SIGMA_SLOPE * abs(dy) / tan_ref,
+                     _SIGMA_SLOPE * 2.0 * b_mm * abs(dphi) / params.max_skew_speed_ratio)
+        if travel > 0.0:
+            travel = max(travel, params.min_travel_mm)
+        ref = cls(xt, yt, pt, dy, dphi, amp, omega, psi0, travel, 0.0)
+        return cls(xt, yt, pt, dy, dphi, amp, omega, psi0, travel, ref._time_at_travel(travel))
+
+    # -- progress along the longitudinal reference ---------------------------------
+    def travel_at(self, t: float) -> float:
+        """S(t) = int_0^t |x_ref_dot| [mm]."""
+        u = self.omega * t + self.phase
+        return self.amplitude * (_abs_cos_integral(u) - _abs_cos_integral(self.phase))
+
+    def _time_at_travel(self, s_target: float) -> float:
+        if s_target <= 0.0:
+            return 0.0
+        # S is continuous and non-decreasing: bisection
+        lo, hi = 0.0, 2.0 * math.pi / self.omega
+        while self.travel_at(hi) < s_target:
+            lo, hi = hi, 2.0 * hi
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if self.travel_at(mid) < s_target:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo < 1e-12:
+                break
+        return hi
+
+    # -- evaluation ----------------------------------------------------------------
+    def at(self, t: float) -> tuple[float, float, float, float, float, float, float, float, float]:
+        """(x, x', x'', y, y', y'', phi, phi', phi'') of the reference at time t."""
+        u = self.omega * t + self.phase
+        a, w = self.amplitude, self.omega
+        c, s = math.cos(u), math.sin(u)
+        xr = self.x_target + a * s
+        xr_d = a * w * c
+        xr_dd = -a * w * w * s
+        if self.travel <= 0.0:
+            return xr, xr_d, xr_dd, self.y_target, 0.0, 0.0, self.phi_target, 0.0, 0.0
+        sd = abs(xr_d)  # S'
+        sdd = math.copysign(1.0, c) * xr_dd  # S''
+        sig, sig1, sig2 = _smooth_step_down(self.travel_at(t) / self.travel)
+        p1 = sig1 * sd / self.travel
+        p2 = sig2 * (sd / self.travel) ** 2 + sig1 * sdd / self.travel
+        return (xr, xr_d, xr_dd,
+                self.y_target + self.dy * sig, self.dy * p1, self.dy * p2,
+                self.phi_target + self.dphi * sig, self.dphi * p1, self.dphi * p2)

@@ -1,0 +1,83 @@
+"""Numeric model: array views of the generated functions, and the plant flow.
+
+Every expression comes from :mod:`sheetsteer.model._generated`, printed from
+the symbolic derivation in :mod:`sheetsteer.model.symbolic`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sheetsteer.model import _generated as gen
+from sheetsteer.model.params import MechanismParams
+from sheetsteer.model.state import N_STATE, S
+
+
+def _args(xs: np.ndarray, mech: MechanismParams) -> tuple[float, ...]:
+    return (float(xs[S.X]), float(xs[S.Y]), float(xs[S.PHI]), float(xs[S.THETA1_DOT]),
+            float(xs[S.THETA2_DOT]), float(xs[S.PHI1]), float(xs[S.PHI2]), mech.r_mm, mech.b_mm)
+
+
+def _matrix(name: str, xs: np.ndarray, mech: MechanismParams) -> np.ndarray:
+    return np.array(getattr(gen, name)(*_args(xs, mech))).reshape(gen.SHAPES[name])
+
+
+def sheet_twist(xs: np.ndarray, mech: MechanismParams) -> np.ndarray:
+    """(x_dot [mm/s], y_dot [mm/s], phi_dot [rad/s]) of eqs. (17)-(19)."""
+    return np.array(gen.sheet_twist(*_args(xs, mech)))
+
+
+def constraint_error(xs: np.ndarray, mech: MechanismParams) -> float:
+    """delta [mm/s] of eq. (23)."""
+    return gen.constraint_error(*_args(xs, mech))[0]
+
+
+def pfaffian_matrix(xs: np.ndarray, mech: MechanismParams) -> np.ndarray:
+    """A(p), 4 x 7, of eq. (12) (corrected)."""
+    return _matrix("pfaffian_matrix", xs, mech)
+
+
+def kinematic_basis(xs: np.ndarray, mech: MechanismParams) -> np.ndarray:
+    """G(p), 7 x 3, a basis of the null space of A(p)."""
+    return _matrix("kinematic_basis", xs, mech)
+
+
+def decoupling_q1(xs: np.ndarray, mech: MechanismParams) -> tuple[np.ndarray, np.ndarray]:
+    """(C1, E1) of eq. (35): (x'', y'', phi'', delta') = C1 + E1 u."""
+    return _matrix("drift_q1", xs, mech)[:, 0], _matrix("decoupling_q1", xs, mech)
+
+
+def decoupling_q2(xs: np.ndarray, mech: MechanismParams) -> tuple[np.ndarray, np.ndarray]:
+    """(C2, E2) of eq. (40): (x'', delta') = C2 + E2 (theta1_ddot, theta2_ddot)."""
+    return _matrix("drift_q2", xs, mech)[:, 0], _matrix("decoupling_q2", xs, mech)
+
+
+def q2_conditioning(xs: np.ndarray, mech: MechanismParams) -> float:
+    """sin(phi1+phi2) - (y/b) sin(phi1-phi2): det E2 = -(r^2/2) times this."""
+    y, p1, p2 = xs[S.Y], xs[S.PHI1], xs[S.PHI2]
+    return float(np.sin(p1 + p2) - (y / mech.b_mm) * np.sin(p1 - p2))
+
+
+def plant_flow(t: float, xs: np.ndarray, u: np.ndarray, mech: MechanismParams) -> np.ndarray:
+    """Rigid-contact plant x_dot = f(x) + B(x) u (eqs. 29-33).
+
+    Parameters
+    ----------
+    t : float
+        Time [s] (unused: the plant is time invariant).
+    xs : ndarray, shape (9,)
+        Plant state, see :class:`sheetsteer.model.state.S`.
+    u : ndarray, shape (4,)
+        (theta1_ddot [rad/s^2], theta2_ddot [rad/s^2], phi1_dot [rad/s], phi2_dot [rad/s]).
+    mech : MechanismParams
+    """
+    dx = np.empty(N_STATE)
+    tw = gen.sheet_twist(*_args(xs, mech))
+    dx[S.X], dx[S.Y], dx[S.PHI] = tw
+    dx[S.THETA1] = xs[S.THETA1_DOT]
+    dx[S.THETA2] = xs[S.THETA2_DOT]
+    dx[S.THETA1_DOT] = u[0]
+    dx[S.THETA2_DOT] = u[1]
+    dx[S.PHI1] = u[2]
+    dx[S.PHI2] = u[3]
+    return dx

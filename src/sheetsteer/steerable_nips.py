@@ -1,0 +1,244 @@
+"""The steerable-nips hybrid automaton (paper §4), corrected.
+
+This is the only module where the paper's §4 lives: it assembles the model
+(:mod:`sheetsteer.model`), the control laws (:mod:`sheetsteer.control`) and the
+generic machinery (:mod:`sheetsteer.hybrid`) into H = (Q, X, Init, f, D, E, G, R).
+
+Q : q1 (feedback linearization), q2 (singular wheel speed, steering held),
+    q3 (start / zero-steering low speed, Kanayama), q4 (final approach, Kanayama).
+X : the 9-state plant vector of :mod:`sheetsteer.model.state`.
+Init : q3 with the sheet at rest, steering zero.
+E, G, R (priority: lower number wins when two fire at once):
+
+=========  ==========================================================  =========  =====
+edge       guard (enabled where >= 0; all continuous)                  reset      prio
+=========  ==========================================================  =========  =====
+q3 -> q4   aligned: |y-y_T|, |phi-phi_T|, |phi_i| within tolerance     identity   0
+           and the lateral reference complete
+q3 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   1
+q1 -> q4   aligned (as above)                                          steer = 0  0
+q1 -> q2   min_i |theta_i_dot| <= theta_dot_low and E2 well            identity   1
+           conditioned
+q1 -> q3   min_i |theta_i_dot| <= theta_dot_low and E2 ill             steer = 0  2
+           conditioned (steering near zero at a reversal)
+q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   0
+=========  ==========================================================  =========  =====
+
+Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
+dwell, so the mode cannot chatter.  q4 is final.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from sheetsteer.control.feedback_linearization import normal_mode_law
+from sheetsteer.control.gains import GainParams
+from sheetsteer.control.kanayama import zero_steer_law
+from sheetsteer.control.references import Reference, ReferenceParams
+from sheetsteer.control.singular_speed import singular_speed_law
+from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
+from sheetsteer.model import numeric
+from sheetsteer.model.params import MechanismParams, check_finite, check_positive
+from sheetsteer.model.state import STATE_LABELS, S
+
+
+class SheetMode(Enum):
+    """The four discrete control modes (paper §3)."""
+
+    Q1 = "q1"  #: normal: feedback linearization on (x, y, phi, delta)
+    Q2 = "q2"  #: singular wheel speed: (x, delta) with the steering held
+    Q3 = "q3"  #: start from rest / low speed with zero steering (Kanayama)
+    Q4 = "q4"  #: final approach with zero steering (Kanayama, hold)
+
+
+@dataclass(frozen=True)
+class SwitchingParams:
+    """Thresholds of the guards.
+
+    Parameters
+    ----------
+    wheel_speed_low_rad_s : float
+        q1 -> q2 when the slower wheel falls to this [rad/s] (theta_dot_min of
+        the paper, as a magnitude).  0.5 rad/s = 5 mm/s of surface speed at
+        r = 10 mm: E1 is still well conditioned (det E1 ~ theta1_dot theta2_dot).
+    wheel_speed_high_rad_s : float
+        q2 -> q1 and q3 -> q1 when both wheels exceed this [rad/s]; twice the
+        low threshold, so the hysteresis band spans the whole reversal.
+    min_dwell_s : float
+        Least time [s] in a mode before a wheel-speed edge may fire; 1 ms.
+    aligned_y_mm, aligned_phi_deg : float
+        Lateral [mm] and skew [deg] errors under which q1 hands over to q4.
+        A fifth of the final spec (0.01 mm, 0.01 deg): y and phi are frozen
+        in q4, so they must be met, with margin, at the switch.
+    aligned_steer_deg : float
+        Largest steering angle [deg] at the q1 -> q4 switch; the reset sets
+        the steering to zero, so this bounds the jump (spec: 0.05 deg).
+    q2_min_conditioning : float
+        Least |sin(phi1+phi2) - (y/b) sin(phi1-phi2)| for q2; below it the
+        reversal is done in q3 with zero steering instead.  0.005 ~ steering
+        of 0.15 deg.
+    """
+
+    wheel_speed_low_rad_s: float = 0.5
+    wheel_speed_high_rad_s: float = 1.0
+    min_dwell_s: float = 1e-3
+    aligned_y_mm: float = 0.002
+    aligned_phi_deg: float = 0.002
+    aligned_steer_deg: float = 0.02
+    q2_min_conditioning: float = 0.005
+
+    def __post_init__(self) -> None:
+        check_positive("wheel_speed_low_rad_s", self.wheel_speed_low_rad_s)
+        check_positive("wheel_speed_high_rad_s", self.wheel_speed_high_rad_s)
+        if self.wheel_speed_high_rad_s <= self.wheel_speed_low_rad_s:
+            raise ValueError(
+                "wheel_speed_high_rad_s must be > wheel_speed_low_rad_s (hysteresis), got "
+                f"{self.wheel_speed_high_rad_s!r} <= {self.wheel_speed_low_rad_s!r}")
+        if not (math.isfinite(self.min_dwell_s) and self.min_dwell_s >= 0):
+            raise ValueError(f"min_dwell_s must be finite and >= 0, got {self.min_dwell_s!r}")
+        check_positive("aligned_y_mm", self.aligned_y_mm)
+        check_positive("aligned_phi_deg", self.aligned_phi_deg)
+        check_positive("aligned_steer_deg", self.aligned_steer_deg)
+        check_positive("q2_min_conditioning", self.q2_min_conditioning)
+
+
+@dataclass(frozen=True)
+class SheetSystem:
+    """Everything the flows, guards and resets need: the ``params`` of the automaton."""
+
+    mech: MechanismParams
+    gains: GainParams
+    switching: SwitchingParams
+    reference: Reference
+
+    @property
+    def hold(self) -> tuple:
+        """The q4 reference: the target at rest."""
+        r = self.reference
+        return (r.x_target, 0.0, 0.0, r.y_target, 0.0, 0.0, r.phi_target, 0.0, 0.0)
+
+
+def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[float, float, float],
+                 mech: MechanismParams, gains: GainParams, switching: SwitchingParams,
+                 reference: ReferenceParams) -> SheetSystem:
+    """Assemble the parameters and the maneuver's reference."""
+    for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
+        check_finite(name, v)
+    ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
+    return SheetSystem(mech, gains, switching, ref)
+
+
+# --- flows: one closed loop per mode, no branching on the mode --------------------
+def flow_q1(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
+    """Closed loop of q1."""
+    u = normal_mode_law(t, xs, sys.reference.at(t), sys.gains, sys.mech)
+    return numeric.plant_flow(t, xs, u, sys.mech)
+
+
+def flow_q2(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
+    """Closed loop of q2."""
+    u = singular_speed_law(t, xs, sys.reference.at(t), sys.gains, sys.mech)
+    return numeric.plant_flow(t, xs, u, sys.mech)
+
+
+def flow_q3(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
+    """Closed loop of q3: Kanayama on the reference ramp/sinusoid, speed tracking."""
+    u = zero_steer_law(t, xs, sys.reference.at(t), sys.gains, sys.mech)
+    return numeric.plant_flow(t, xs, u, sys.mech)
+
+
+def flow_q4(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
+    """Closed loop of q4: Kanayama holding the target."""
+    u = zero_steer_law(t, xs, sys.hold, sys.gains, sys.mech)
+    return numeric.plant_flow(t, xs, u, sys.mech)
+
+
+# --- guards (continuous, enabled where >= 0) and resets -----------------------------
+def _slowest_wheel(xs: np.ndarray) -> float:
+    return min(abs(xs[S.THETA1_DOT]), abs(xs[S.THETA2_DOT]))
+
+
+def guard_wheels_slow(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    """theta_dot_low - min_i |theta_i_dot| [rad/s]."""
+    return sys.switching.wheel_speed_low_rad_s - _slowest_wheel(xs)
+
+
+def guard_wheels_fast(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    """min_i |theta_i_dot| - theta_dot_high [rad/s]."""
+    return _slowest_wheel(xs) - sys.switching.wheel_speed_high_rad_s
+
+
+def guard_slow_q2_ok(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (scaled to rad/s)."""
+    cond = abs(numeric.q2_conditioning(xs, sys.mech)) - sys.switching.q2_min_conditioning
+    return min(guard_wheels_slow(t, xs, sys), cond * 100.0)
+
+
+def guard_slow_q2_singular(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    """Wheels slow and E2 ill conditioned (steering near zero)."""
+    cond = sys.switching.q2_min_conditioning - abs(numeric.q2_conditioning(xs, sys.mech))
+    return min(guard_wheels_slow(t, xs, sys), cond * 100.0)
+
+
+def alignment_error(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
+
+    Includes 1 + (t_lateral_done - t)/1 s so that the hand-over waits for the
+    lateral reference to finish.
+    """
+    sw, ref = sys.switching, sys.reference
+    return max(abs(xs[S.Y] - ref.y_target) / sw.aligned_y_mm,
+               math.degrees(abs(xs[S.PHI] - ref.phi_target)) / sw.aligned_phi_deg,
+               math.degrees(abs(xs[S.PHI1])) / sw.aligned_steer_deg,
+               math.degrees(abs(xs[S.PHI2])) / sw.aligned_steer_deg,
+               1.0 + (ref.t_lateral_done - t))
+
+
+def guard_aligned(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    """1 - alignment_error: the sheet is aligned laterally and in skew."""
+    return 1.0 - alignment_error(t, xs, sys)
+
+
+def reset_zero_steering(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
+    """R: steering angles set to zero (the paper's R((q1, q4), x)); the rest kept."""
+    out = np.array(xs, dtype=float)
+    out[S.PHI1] = 0.0
+    out[S.PHI2] = 0.0
+    return out
+
+
+def _domain_q1(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+    # D(q1) with a margin below the q1 -> q2 guard, as a safety net
+    return _slowest_wheel(xs) - 0.5 * sys.switching.wheel_speed_low_rad_s
+
+
+def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
+    """The steerable-nips hybrid automaton H (paper §4, corrected; see module doc)."""
+    dwell = switching.min_dwell_s
+    q1, q2, q3, q4 = SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4
+    modes = (
+        Mode(q1, flow_q1, domain=_domain_q1,
+             description="feedback linearization on (x, y, phi, delta), eq. (36)"),
+        Mode(q2, flow_q2, description="(x, delta) with the steering held, eq. (41)"),
+        Mode(q3, flow_q3, description="Kanayama with zero steering, speed tracking, eq. (46)"),
+        Mode(q4, flow_q4, description="Kanayama with zero steering holding the target, eq. (46)"),
+    )
+    edges = (
+        Edge(q3, q4, guard_aligned, priority=0, name="q3->q4 aligned"),
+        Edge(q3, q1, guard_wheels_fast, priority=1, name="q3->q1 wheels up to speed"),
+        Edge(q1, q4, guard_aligned, reset=reset_zero_steering, priority=0,
+             name="q1->q4 aligned"),
+        Edge(q1, q2, guard_slow_q2_ok, priority=1, min_dwell_s=dwell,
+             name="q1->q2 wheel speed low"),
+        Edge(q1, q3, guard_slow_q2_singular, reset=reset_zero_steering, priority=2,
+             min_dwell_s=dwell, name="q1->q3 wheel speed low, steering ~0"),
+        Edge(q2, q1, guard_wheels_fast, priority=0, min_dwell_s=dwell,
+             name="q2->q1 wheel speed high"),
+    )
+    return HybridAutomaton(modes=modes, edges=edges, state_labels=STATE_LABELS,
+                           name="steerable nips (paper §4, corrected)")
