@@ -1,0 +1,170 @@
+"""Command line: ``sheetsteer simulate``.  Thin: parse, call the library, format."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from sheetsteer.scenario import ConfigError, load_config, paper_scenario
+
+EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED = 0, 2, 3
+
+
+def _finite(name: str):
+    def parse(text: str) -> float:
+        try:
+            v = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+        return v
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        sys.stderr.write(f"sheetsteer: error: {message}\n")
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="sheetsteer", description="Paper-sheet control by steerable nips "
+                "with a four-mode hybrid automaton.")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("simulate", help="simulate one maneuver (default: the paper's §5)")
+    s.add_argument("--x0", type=_finite("--x0"), metavar="MM", help="initial x error [mm]")
+    s.add_argument("--y0", type=_finite("--y0"), metavar="MM", help="initial y error [mm]")
+    s.add_argument("--phi0", type=_finite("--phi0"), metavar="DEG", help="initial skew [deg]")
+    s.add_argument("--t-end", type=_finite("--t-end"), metavar="S", help="simulated time [s]")
+    s.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
+    s.add_argument("--out", default="sheetsteer-out", metavar="DIR",
+                   help="output folder (default ./sheetsteer-out)")
+    s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
+    return p
+
+
+def _scenario_from_args(args: argparse.Namespace):
+    overrides: dict[str, Any] = {}
+    if args.config:
+        overrides.update(load_config(args.config))
+    for flag, key in (("x0", "x0_mm"), ("y0", "y0_mm"), ("phi0", "phi0_deg"),
+                      ("t_end", "t_end_s")):
+        v = getattr(args, flag)
+        if v is not None:
+            overrides[key] = v
+    return paper_scenario(**overrides)
+
+
+class _Progress:
+    """A one-line progress bar on stderr (only when it is a terminal)."""
+
+    def __init__(self, t_end: float, enabled: bool) -> None:
+        self.t_end, self.enabled, self.last = t_end, enabled and sys.stderr.isatty(), -1
+
+    def __call__(self, t: float) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * t / self.t_end)
+        if pct != self.last:
+            self.last = pct
+            bar = "#" * (pct // 4)
+            sys.stderr.write(f"\rsimulating [{bar:<25}] {pct:3d}%  t = {t:6.3f} s")
+            sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The short table printed after a run."""
+    f = s["final"]
+    tc = s["t_converged_s"]
+    seq = " ".join(m["mode"] for m in s["modes"])
+    if len(seq) > 60:
+        seq = seq[:57] + "..."
+    rows = [
+        ("converged", f"{'yes' if s['converged'] else 'NO'}"
+                      + (f" at t = {tc:.3f} s" if tc is not None else "")),
+        ("final x, y", f"{f['x_mm']:+.2e} mm, {f['y_mm']:+.2e} mm"),
+        ("final phi", f"{f['phi_deg']:+.2e} deg"),
+        ("final wheel speeds", f"{f['theta1_dot_rad_s']:+.1e}, {f['theta2_dot_rad_s']:+.1e} rad/s"),
+        ("final steering", f"{f['phi1_deg']:+.1e}, {f['phi2_deg']:+.1e} deg"),
+        ("switches", f"{s['switch_count']}   ({seq})"),
+        ("max |steering|", f"{s['max_abs_steering_deg']:.2f} deg"),
+        ("max |delta|", f"{s['max_abs_delta_mm_s']:.2e} mm/s"),
+        ("steering jump q1->q4", f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
+        ("termination", s["termination"]),
+    ]
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from sheetsteer.plots import figures, save_figure
+    from sheetsteer.simulate import simulate
+
+    sc = _scenario_from_args(args)  # every input is validated before anything is written
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} exists and is not a folder")
+    prog = _Progress(sc.t_end_s, not args.quiet)
+    res = simulate(sc, progress=prog)
+    prog.done()
+    summary = res.summary()
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    _write_atomic(out / "trajectory.csv", res.to_csv())
+    if not args.no_figures:
+        for name, fig in figures(res).items():
+            save_figure(fig, out / name)
+    print(f"sheetsteer simulate: x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, "
+          f"phi0 = {sc.phi0_deg:g} deg -> target "
+          f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
+    print(format_summary(summary))
+    print(f"  wrote {out}/summary.json, trajectory.csv"
+          + ("" if args.no_figures else ", fig5-fig8 PNGs"))
+    if not res.success:
+        sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def cmd_describe(args: argparse.Namespace) -> int:
+    from sheetsteer.scenario import Scenario
+    from sheetsteer.steerable_nips import build_automaton
+
+    print(build_automaton(Scenario().switching).describe())
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return cmd_simulate(args)
+        return cmd_describe(args)
+    except ConfigError as exc:
+        sys.stderr.write(f"sheetsteer: error: {exc}\n")
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        sys.stderr.write("sheetsteer: interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""Figures mirroring the paper's Figs. 5-8; they read results only."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from sheetsteer.model.state import S  # noqa: E402
+from sheetsteer.result import SheetResult  # noqa: E402
+
+MODE_COLOURS = {"q1": "#dbe9f6", "q2": "#fde0c5", "q3": "#d9f0d3", "q4": "#e8e0f0"}
+#: sheet outline drawn in Fig. 5, relative to the reference point [mm] (A4, portrait, centred)
+SHEET_SIZE_MM = (297.0, 210.0)
+
+FIGURE_FILES = ("fig5_path.png", "fig6_position.png", "fig7_steering.png",
+                "fig8_wheel_speeds.png")
+
+
+def shade_modes(ax, res: SheetResult) -> None:
+    """Shade the background of a time plot by the active mode, with a legend entry each."""
+    seen = set()
+    for m, a, b in res.mode_intervals():
+        label = m if m not in seen else None
+        seen.add(m)
+        ax.axvspan(a, max(b, a + 1e-4), color=MODE_COLOURS.get(m, "#eeeeee"), lw=0,
+                   label=label, zorder=0)
+
+
+def _outline(x: float, y: float, phi: float, size=SHEET_SIZE_MM) -> np.ndarray:
+    L, W = size
+    corners = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2],
+                        [-L / 2, -W / 2]])
+    c, s = math.cos(phi), math.sin(phi)
+    rot = np.array([[c, -s], [s, c]])
+    return corners @ rot.T + np.array([x, y])
+
+
+def plot_path(res: SheetResult, ax=None):
+    """Fig. 5: the reference point's path in the plane, sheet outlines at a few instants."""
+    if ax is None:
+        _, ax = plt.subplots(1, 2, figsize=(11, 4.8), gridspec_kw={"width_ratios": [1.3, 1]})
+    ax_sheet, ax_path = ax
+    x, y, phi = res.x[:, S.X], res.x[:, S.Y], res.x[:, S.PHI]
+    b = res.scenario.mechanism.b_mm
+    tc = res.t_converged()
+    t_show = min(res.t[-1], tc if tc is not None else res.t[-1])
+    idx = np.unique(np.searchsorted(res.t, np.linspace(0.0, t_show, 5)).clip(0, len(res.t) - 1))
+    for n, k in enumerate(idx):
+        o = _outline(x[k], y[k], phi[k])
+        ax_sheet.plot(o[:, 0], o[:, 1], lw=1, alpha=0.35 + 0.65 * n / max(len(idx) - 1, 1),
+                      label=f"t = {res.t[k]:.2f} s")
+    ax_sheet.plot([0, 0], [b, -b], "ko", ms=6, label="nips (0, ±b)")
+    ax_sheet.set_aspect("equal")
+    ax_sheet.set_xlabel("x [mm]")
+    ax_sheet.set_ylabel("y [mm]")
+    ax_sheet.set_title("Sheet outline (A4) at five instants")
+    ax_sheet.legend(fontsize=7, loc="upper right")
+    for m in ("q1", "q2", "q3", "q4"):
+        sel = res.mode == m
+        if sel.any():
+            ax_path.plot(np.where(sel, x, np.nan), np.where(sel, y, np.nan), lw=1.5,
+                         label=m, color=plt.cm.tab10(int(m[1]) - 1))
+    ax_path.plot(x[0], y[0], "k^", label="start")
+    ax_path.plot(res.scenario.x_target_mm, res.scenario.y_target_mm, "r*", ms=10, label="target")
+    ax_path.set_xlabel("x [mm]")
+    ax_path.set_ylabel("y [mm]")
+    ax_path.set_title("Path of the reference point, by mode")
+    ax_path.legend(fontsize=8)
+    ax_path.grid(alpha=0.3)
+    return ax_sheet.figure
+
+
+def plot_position(res: SheetResult):
+    """Fig. 6: x, y, phi against time with the active mode shaded."""
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    series = ((res.x[:, S.X], "x [mm]"), (res.x[:, S.Y], "y [mm]"),
+              (np.degrees(res.x[:, S.PHI]), "φ [deg]"))
+    for ax, (v, lab) in zip(axes, series, strict=True):
+        shade_modes(ax, res)
+        ax.plot(res.t, v, "k", lw=1.2)
+        ax.set_ylabel(lab)
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=4, title="mode")
+    axes[0].set_title("Sheet position against time")
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    return fig
+
+
+def _two_signals(res: SheetResult, a, b, labels, ylabel, title):
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    shade_modes(ax, res)
+    ax.plot(res.t, a, lw=1.2, label=labels[0])
+    ax.plot(res.t, b, "--", lw=1.2, label=labels[1])
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, ncol=3)
+    fig.tight_layout()
+    return fig
+
+
+def plot_steering(res: SheetResult):
+    """Fig. 7: steering angles phi1, phi2 against time."""
+    return _two_signals(res, np.degrees(res.x[:, S.PHI1]), np.degrees(res.x[:, S.PHI2]),
+                        ("φ1 (nip 1)", "φ2 (nip 2)"), "steering angle [deg]",
+                        "Steering angles of the nips")
+
+
+def plot_wheel_speeds(res: SheetResult):
+    """Fig. 8: wheel speeds theta1_dot, theta2_dot against time."""
+    return _two_signals(res, res.x[:, S.THETA1_DOT], res.x[:, S.THETA2_DOT],
+                        ("θ̇1 (nip 1)", "θ̇2 (nip 2)"), "wheel speed [rad/s]",
+                        "Angular velocities of the wheels")
+
+
+def figures(res: SheetResult) -> dict[str, object]:
+    """The four figures by file name (not yet saved)."""
+    return {
+        "fig5_path.png": plot_path(res),
+        "fig6_position.png": plot_position(res),
+        "fig7_steering.png": plot_steering(res),
+        "fig8_wheel_speeds.png": plot_wheel_speeds(res),
+    }
+
+
+def save_figure(fig, path: Path) -> None:
+    """Save a figure atomically (temporary file, then rename) and close it."""
+    tmp = path.with_name(path.name + ".tmp")
+    fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    tmp.replace(path)

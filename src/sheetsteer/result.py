@@ -1,0 +1,237 @@
+"""The result of one maneuver: raw arrays, derived signals, metrics, files."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+
+from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
+from sheetsteer.model import _generated as gen
+from sheetsteer.model.state import S
+from sheetsteer.scenario import Scenario
+
+#: trajectory.csv columns (the contract's first ten, then extras)
+TRAJECTORY_COLUMNS = (
+    "t_s", "mode", "x_mm", "y_mm", "phi_deg", "theta1_dot_rad_s", "theta2_dot_rad_s",
+    "phi1_deg", "phi2_deg", "delta_mm_s", "j", "x_dot_mm_s", "y_dot_mm_s", "phi_dot_deg_s",
+    "residual_norm_mm_s",
+)
+
+
+@dataclass(frozen=True)
+class SteeringJump:
+    """A reset that moved the steering (q1 -> q4, q1 -> q3)."""
+
+    t_s: float
+    edge: str
+    dphi1_deg: float
+    dphi2_deg: float
+
+    @property
+    def max_abs_deg(self) -> float:
+        """Largest |steering change| of the two nips [deg]."""
+        return max(abs(self.dphi1_deg), abs(self.dphi2_deg))
+
+
+@dataclass
+class SheetResult:
+    """One simulated maneuver.
+
+    Attributes
+    ----------
+    t, j, mode, x
+        Hybrid time domain and plant state (see :class:`sheetsteer.model.state.S`);
+        ``mode`` holds the names "q1".."q4".
+    scenario : Scenario
+        Every parameter used.
+    hybrid : HybridSolution
+        The raw solution, with its jumps.
+    termination, message
+        Why the run stopped.
+    wall_time_s : float
+        Wall-clock time of the simulation.
+    """
+
+    scenario: Scenario
+    hybrid: HybridSolution
+    wall_time_s: float = 0.0
+    error: str = ""  # set when a control law failed (e.g. a singular matrix)
+
+    # --- raw arrays ------------------------------------------------------------
+    @property
+    def t(self) -> np.ndarray:
+        return self.hybrid.t
+
+    @property
+    def j(self) -> np.ndarray:
+        return self.hybrid.j
+
+    @cached_property
+    def mode(self) -> np.ndarray:
+        return np.array([mode_name(m) for m in self.hybrid.mode])
+
+    @property
+    def x(self) -> np.ndarray:
+        return self.hybrid.x
+
+    @property
+    def termination(self) -> TerminationCause:
+        return self.hybrid.termination
+
+    @property
+    def message(self) -> str:
+        return self.error or self.hybrid.message
+
+    @property
+    def success(self) -> bool:
+        """True when the run reached t_end without a numerical or switching failure."""
+        return self.hybrid.success and not self.error
+
+    # --- derived signals ----------------------------------------------------------
+    @cached_property
+    def derived(self) -> dict[str, np.ndarray]:
+        """Sheet velocities, delta and the constraint residual A(p) p_dot, per sample."""
+        m = self.scenario.mechanism
+        n = len(self.t)
+        tw = np.empty((n, 3))
+        delta = np.empty(n)
+        resid = np.empty((n, 4))
+        for k in range(n):
+            xs = self.x[k]
+            args = (xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                    xs[S.PHI1], xs[S.PHI2], m.r_mm, m.b_mm)
+            tw[k] = gen.sheet_twist(*args)
+            delta[k] = gen.constraint_error(*args)[0]
+            A = np.array(gen.pfaffian_matrix(*args)).reshape(4, 7)
+            p_dot = np.array([*tw[k], xs[S.THETA1_DOT], xs[S.THETA2_DOT], 0.0, 0.0])
+            resid[k] = A @ p_dot  # the steering-rate columns of A are zero
+        return {"x_dot": tw[:, 0], "y_dot": tw[:, 1], "phi_dot": tw[:, 2], "delta": delta,
+                "residual": resid}
+
+    def signal(self, name: str) -> np.ndarray:
+        """A state column (by label) or a derived signal (x_dot, y_dot, phi_dot, delta)."""
+        if name in self.derived:
+            return self.derived[name]
+        return self.hybrid.state(name)
+
+    def mode_intervals(self) -> list[tuple[str, float, float]]:
+        """(mode, t_start, t_end) in order, consecutive equal modes merged."""
+        out: list[tuple[str, float, float]] = []
+        for key, a, b in self.hybrid.mode_intervals():
+            name = mode_name(key)
+            if out and out[-1][0] == name:
+                out[-1] = (name, out[-1][1], b)
+            else:
+                out.append((name, a, b))
+        return out
+
+    @cached_property
+    def steering_jumps(self) -> list[SteeringJump]:
+        """Every reset that changed a steering angle."""
+        out = []
+        for jp in self.hybrid.jumps:
+            d1 = math.degrees(jp.x_plus[S.PHI1] - jp.x_minus[S.PHI1])
+            d2 = math.degrees(jp.x_plus[S.PHI2] - jp.x_minus[S.PHI2])
+            if d1 != 0.0 or d2 != 0.0:
+                out.append(SteeringJump(jp.t, jp.edge, d1, d2))
+        return out
+
+    # --- metrics ---------------------------------------------------------------------
+    def within_spec(self) -> np.ndarray:
+        """Per sample: every final limit of ``scenario.spec`` holds."""
+        sc, sp = self.scenario, self.scenario.spec
+        x = self.x
+        steer = np.degrees(np.abs(x[:, [S.PHI1, S.PHI2]])).max(axis=1)
+        return ((np.abs(x[:, S.X] - sc.x_target_mm) <= sp.final_pos_tol_mm)
+                & (np.abs(x[:, S.Y] - sc.y_target_mm) <= sp.final_pos_tol_mm)
+                & (np.degrees(np.abs(x[:, S.PHI] - math.radians(sc.phi_target_deg)))
+                   <= sp.final_phi_tol_deg)
+                & (np.abs(x[:, [S.THETA1_DOT, S.THETA2_DOT]]).max(axis=1)
+                   <= sp.final_speed_tol_rad_s)
+                & (steer <= sp.final_steer_tol_deg))
+
+    def t_converged(self) -> float | None:
+        """First sampled time after which every final limit holds to the end, or None."""
+        ok = self.within_spec()
+        if not self.success or len(ok) == 0 or not ok[-1]:
+            return None
+        bad = np.flatnonzero(~ok)
+        return float(self.t[0] if len(bad) == 0 else self.t[bad[-1] + 1])
+
+    def summary(self) -> dict[str, Any]:
+        """The metrics written to summary.json (see README, "Outputs")."""
+        x_end = self.x[-1]
+        tc = self.t_converged()
+        modes = [{"mode": m, "t_start": a, "t_end": b} for m, a, b in self.mode_intervals()]
+        jumps_q1q4 = [sj.max_abs_deg for sj in self.steering_jumps if sj.edge.startswith("q1->q4")]
+        time_in = {f"q{k}": 0.0 for k in range(1, 5)}
+        for m, a, b in self.mode_intervals():
+            time_in[m] += b - a
+        return {
+            "converged": tc is not None,
+            "t_converged_s": tc,
+            "final": {
+                "x_mm": float(x_end[S.X]),
+                "y_mm": float(x_end[S.Y]),
+                "phi_deg": math.degrees(x_end[S.PHI]),
+                "theta1_dot_rad_s": float(x_end[S.THETA1_DOT]),
+                "theta2_dot_rad_s": float(x_end[S.THETA2_DOT]),
+                "phi1_deg": math.degrees(x_end[S.PHI1]),
+                "phi2_deg": math.degrees(x_end[S.PHI2]),
+            },
+            "modes": modes,
+            "switch_count": len(self.hybrid.jumps),
+            "time_in_mode_s": time_in,
+            "max_abs_steering_deg": float(np.degrees(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max())),
+            "max_abs_delta_mm_s": float(np.abs(self.derived["delta"]).max()),
+            "max_abs_residual_mm_s": float(np.abs(self.derived["residual"]).max()),
+            "steering_jump_q1_q4_deg": max(jumps_q1q4) if jumps_q1q4 else 0.0,
+            "steering_jumps": [
+                {"t_s": sj.t_s, "edge": sj.edge, "dphi1_deg": sj.dphi1_deg,
+                 "dphi2_deg": sj.dphi2_deg} for sj in self.steering_jumps],
+            "termination": self.termination.value if not self.error else "control_failure",
+            "message": self.message,
+            "wall_time_s": self.wall_time_s,
+            "params": self.scenario.flat(),
+        }
+
+    # --- tables -----------------------------------------------------------------------
+    def table(self) -> dict[str, np.ndarray]:
+        """The trajectory as columns named as in trajectory.csv."""
+        x, d = self.x, self.derived
+        return {
+            "t_s": self.t, "mode": self.mode,
+            "x_mm": x[:, S.X], "y_mm": x[:, S.Y], "phi_deg": np.degrees(x[:, S.PHI]),
+            "theta1_dot_rad_s": x[:, S.THETA1_DOT], "theta2_dot_rad_s": x[:, S.THETA2_DOT],
+            "phi1_deg": np.degrees(x[:, S.PHI1]), "phi2_deg": np.degrees(x[:, S.PHI2]),
+            "delta_mm_s": d["delta"], "j": self.j,
+            "x_dot_mm_s": d["x_dot"], "y_dot_mm_s": d["y_dot"],
+            "phi_dot_deg_s": np.degrees(d["phi_dot"]),
+            "residual_norm_mm_s": np.linalg.norm(d["residual"], axis=1),
+        }
+
+    def to_csv(self) -> str:
+        """trajectory.csv as text."""
+        cols = self.table()
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(TRAJECTORY_COLUMNS)
+        for k in range(len(self.t)):
+            row = []
+            for c in TRAJECTORY_COLUMNS:
+                v = cols[c][k]
+                row.append(v if isinstance(v, str) else (int(v) if c == "j" else f"{v:.12g}"))
+            w.writerow(row)
+        return buf.getvalue()
+
+    def __repr__(self) -> str:
+        tc = self.t_converged()
+        return (f"SheetResult({len(self.t)} samples, {len(self.hybrid.jumps)} switches, "
+                f"converged={'no' if tc is None else f'at {tc:.3f} s'}, "
+                f"termination={self.termination.value!r})")

@@ -1,0 +1,231 @@
+"""A maneuver: initial pose, target, every parameter, and how to set them.
+
+All parameters live in small frozen dataclasses (mechanism, reference, gains,
+switching, solver, spec), validated once at construction.  Users see one flat
+namespace of unit-suffixed names: :func:`paper_scenario` takes any of them as
+keywords, and a TOML config file sets any of them at its top level or inside
+a table named after its group.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from dataclasses import asdict, dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any
+
+from sheetsteer.control.gains import GainParams
+from sheetsteer.control.references import ReferenceParams
+from sheetsteer.model.params import MechanismParams, check_finite, check_positive
+from sheetsteer.steerable_nips import SwitchingParams
+
+
+class ConfigError(ValueError):
+    """A bad parameter, key or configuration file; the message names it."""
+
+
+@dataclass(frozen=True)
+class SolverParams:
+    """Numerical settings of the hybrid simulation.
+
+    Parameters
+    ----------
+    rtol, atol : float
+        Integrator tolerances (DOP853) [-], [mm or rad].  1e-9 and 1e-10 keep
+        the position error far below the 1 um cross-check.
+    max_step_s : float
+        Largest integrator step [s]; 5 ms so that no guard excursion shorter
+        than a few steps can hide inside one step.
+    sample_dt_s : float
+        Output sampling [s]; 1 ms (the trajectory contract), plus every switch.
+    max_jumps : int
+        Total number of mode switches allowed before the run stops.
+    """
+
+    rtol: float = 1e-9
+    atol: float = 1e-10
+    max_step_s: float = 5e-3
+    sample_dt_s: float = 1e-3
+    max_jumps: int = 200
+
+    def __post_init__(self) -> None:
+        check_positive("rtol", self.rtol)
+        check_positive("atol", self.atol)
+        check_positive("max_step_s", self.max_step_s)
+        check_positive("sample_dt_s", self.sample_dt_s)
+        if not isinstance(self.max_jumps, int) or self.max_jumps < 1:
+            raise ConfigError(f"max_jumps must be an integer >= 1, got {self.max_jumps!r}")
+
+
+@dataclass(frozen=True)
+class SpecParams:
+    """The final limits a maneuver must meet to count as converged.
+
+    Parameters
+    ----------
+    final_pos_tol_mm : float
+        |x - x_T| and |y - y_T| [mm]; 0.01 mm (the core issue's spec).
+    final_phi_tol_deg : float
+        |phi - phi_T| [deg]; 0.01 deg.
+    final_speed_tol_rad_s : float
+        |theta_i_dot| [rad/s] (at rest); 0.01 rad/s.
+    final_steer_tol_deg : float
+        |phi_i| [deg]; 0.01 deg.
+    """
+
+    final_pos_tol_mm: float = 0.01
+    final_phi_tol_deg: float = 0.01
+    final_speed_tol_rad_s: float = 0.01
+    final_steer_tol_deg: float = 0.01
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            check_positive(f.name, getattr(self, f.name))
+
+
+_GROUPS = {
+    "mechanism": MechanismParams,
+    "reference": ReferenceParams,
+    "gains": GainParams,
+    "switching": SwitchingParams,
+    "solver": SolverParams,
+    "spec": SpecParams,
+}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One maneuver from rest at (x0, y0, phi0) to rest at the target.
+
+    Parameters
+    ----------
+    x0_mm, y0_mm, phi0_deg : float
+        Initial pose [mm, mm, deg].  The paper's §5: (-10, 10, 4).
+    x_target_mm, y_target_mm, phi_target_deg : float
+        Target pose [mm, mm, deg]; the paper's is the origin.
+    t_end_s : float
+        Simulated time [s]; 10 s, the paper scenario's time budget.
+    mechanism, reference, gains, switching, solver, spec
+        Parameter groups; see their classes.
+    """
+
+    x0_mm: float = -10.0
+    y0_mm: float = 10.0
+    phi0_deg: float = 4.0
+    x_target_mm: float = 0.0
+    y_target_mm: float = 0.0
+    phi_target_deg: float = 0.0
+    t_end_s: float = 10.0
+    mechanism: MechanismParams = field(default_factory=MechanismParams)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    gains: GainParams = field(default_factory=GainParams)
+    switching: SwitchingParams = field(default_factory=SwitchingParams)
+    solver: SolverParams = field(default_factory=SolverParams)
+    spec: SpecParams = field(default_factory=SpecParams)
+
+    def __post_init__(self) -> None:
+        for name in ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm",
+                     "phi_target_deg"):
+            check_finite(name, getattr(self, name))
+        for name in ("phi0_deg", "phi_target_deg"):
+            if abs(getattr(self, name)) >= 45.0:
+                raise ConfigError(f"{name} must be within (-45, 45) deg, got {getattr(self, name)!r}")
+        check_positive("t_end_s", self.t_end_s)
+
+    def flat(self) -> dict[str, Any]:
+        """Every parameter in one flat dict of unit-suffixed names."""
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in _GROUPS:
+                out.update(asdict(v))
+            else:
+                out[f.name] = v
+        return out
+
+    def with_params(self, **overrides: Any) -> Scenario:
+        """A copy with any flat parameters replaced (``dataclasses.replace`` per group)."""
+        top, grouped = _split(overrides)
+        groups = {g: replace(getattr(self, g), **kw) for g, kw in grouped.items()}
+        return replace(self, **top, **groups)
+
+
+def flat_keys() -> dict[str, str]:
+    """Map of every flat parameter name to its group ('' for top-level)."""
+    keys = {f.name: "" for f in fields(Scenario) if f.name not in _GROUPS}
+    for g, cls in _GROUPS.items():
+        for f in fields(cls):
+            keys[f.name] = g
+    return keys
+
+
+def _unknown(key: str) -> ConfigError:
+    close = difflib.get_close_matches(key, list(flat_keys()), n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    return ConfigError(f"unknown parameter {key!r}{hint}")
+
+
+def _split(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    keys = flat_keys()
+    top: dict[str, Any] = {}
+    grouped: dict[str, dict[str, Any]] = {}
+    for k, v in overrides.items():
+        if k not in keys:
+            raise _unknown(k)
+        g = keys[k]
+        if g:
+            grouped.setdefault(g, {})[k] = v
+        else:
+            top[k] = v
+    return top, grouped
+
+
+def paper_scenario(**overrides: Any) -> Scenario:
+    """The paper's §5 maneuver, with any parameter overridden by keyword.
+
+    Examples
+    --------
+    >>> sc = paper_scenario(x0_mm=-10, y0_mm=10, phi0_deg=4, r_mm=12.0)
+    >>> sc.mechanism.r_mm
+    12.0
+    """
+    try:
+        return Scenario().with_params(**overrides)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(str(exc)) from None
+
+
+def load_config(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file of parameters into a flat dict (validated keys).
+
+    Keys may sit at the top level or inside a table named after their group
+    (``[mechanism]``, ``[reference]``, ``[gains]``, ``[switching]``,
+    ``[solver]``, ``[spec]``, ``[scenario]``).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"config file not found: {p}")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
+    keys = flat_keys()
+    flat: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            if k not in _GROUPS and k != "scenario":
+                raise ConfigError(f"unknown config table [{k}] in {p}; "
+                                  f"valid tables: {sorted([*_GROUPS, 'scenario'])}")
+            for kk, vv in v.items():
+                want = "" if k == "scenario" else k
+                if kk not in keys or keys[kk] != want:
+                    raise ConfigError(f"unknown config key {kk!r} in table [{k}] of {p}")
+                flat[kk] = vv
+        else:
+            if k not in keys:
+                raise _unknown(k)
+            flat[k] = v
+    return flat

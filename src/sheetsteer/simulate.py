@@ -1,0 +1,64 @@
+"""The one entry point: simulate a maneuver on the steerable-nips automaton."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from sheetsteer.hybrid import simulate_hybrid
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.result import SheetResult
+from sheetsteer.scenario import Scenario
+from sheetsteer.steerable_nips import SheetMode, SheetSystem, build_automaton, build_system
+
+
+def initial_state(sc: Scenario) -> np.ndarray:
+    """Init of H: the sheet at rest at (x0, y0, phi0), wheels still, steering zero."""
+    x0 = np.zeros(N_STATE)
+    x0[S.X] = sc.x0_mm
+    x0[S.Y] = sc.y0_mm
+    x0[S.PHI] = math.radians(sc.phi0_deg)
+    return x0
+
+
+def system_of(sc: Scenario) -> SheetSystem:
+    """The automaton's params object for a scenario (mechanism, gains, reference...)."""
+    target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
+    return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
+                        sc.mechanism, sc.gains, sc.switching, sc.reference)
+
+
+def simulate(sc: Scenario, *, progress: Callable[[float], None] | None = None) -> SheetResult:
+    """Simulate one maneuver from rest at (x0, y0, phi0) to rest at the target.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The maneuver and every parameter, e.g. ``paper_scenario()``.
+    progress : callable, optional
+        Called with the simulated time [s] after each integrator step.
+
+    Returns
+    -------
+    SheetResult
+        Arrays, derived signals, ``summary()``, ``to_csv()``.
+
+    Examples
+    --------
+    >>> from sheetsteer import paper_scenario, simulate
+    >>> res = simulate(paper_scenario(t_end_s=0.5))
+    >>> res.mode[0]
+    'q3'
+    """
+    system = system_of(sc)
+    automaton = build_automaton(sc.switching)
+    so = sc.solver
+    t0 = time.perf_counter()
+    sol = simulate_hybrid(
+        automaton, initial_state(sc), SheetMode.Q3, (0.0, sc.t_end_s), system,
+        max_jumps=so.max_jumps, rtol=so.rtol, atol=so.atol, max_step=so.max_step_s,
+        sample_dt=so.sample_dt_s, progress=progress)
+    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=time.perf_counter() - t0)
