@@ -137,3 +137,38 @@ def save_figure(fig, path: Path) -> None:
     fig.savefig(tmp, dpi=110, format="png")
     plt.close(fig)
     tmp.replace(path)
+
+
+def plot_schematic(b_mm: float = 50.0, phi1_deg: float = 14.0, phi2_deg: float = 9.0,
+                   pose=(-10.0, 10.0, 4.0)):
+    """The mechanism: a sheet over two steerable nips at (0, +b) and (0, -b)."""
+    fig, ax = plt.subplots(figsize=(7, 5))
+    x, y, phi = pose
+    o = _outline(x, y, math.radians(phi), size=(220.0, 160.0))
+    ax.fill(o[:, 0], o[:, 1], color="#f4f1e8", ec="k", lw=1.2, label="sheet")
+    ax.plot(x, y, "k+", ms=10)
+    ax.annotate("(x, y), skew φ", (x, y), xytext=(x - 95, y + 40), fontsize=9,
+                arrowprops=dict(arrowstyle="->", lw=0.8))
+    for k, (py, steer) in enumerate(((b_mm, phi1_deg), (-b_mm, phi2_deg)), start=1):
+        c, s = math.cos(math.radians(steer)), math.sin(math.radians(steer))
+        w = np.array([[-14, -4], [14, -4], [14, 4], [-14, 4], [-14, -4]])
+        rot = np.array([[c, -s], [s, c]])
+        pts = w @ rot.T + np.array([0.0, py])
+        ax.fill(pts[:, 0], pts[:, 1], color="#555555")
+        ax.annotate("", xy=(35 * c, py + 35 * s), xytext=(0, py),
+                    arrowprops=dict(arrowstyle="->", lw=1.8, color="C3"))
+        ax.text(38 * c + 2, py + 38 * s, f"r θ̇{k} along φ{k}", color="C3", fontsize=9)
+        ax.text(-60, py - 14, f"nip {k} (0, {'+' if py > 0 else '−'}b)", fontsize=9)
+    ax.annotate("", xy=(60, -100), xytext=(0, -100), arrowprops=dict(arrowstyle="->"))
+    ax.annotate("", xy=(0, -40 - 100 + 100), xytext=(0, -100),
+                arrowprops=dict(arrowstyle="->"))
+    ax.text(62, -103, "x (process)", fontsize=9)
+    ax.text(3, -38, "y", fontsize=9)
+    ax.set_aspect("equal")
+    ax.set_xlim(-140, 140)
+    ax.set_ylim(-115, 110)
+    ax.set_xlabel("x [mm]")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("Steerable nips: two driven, steered rollers move the sheet in x, y, φ")
+    fig.tight_layout()
+    return fig

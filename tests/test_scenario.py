@@ -1,0 +1,57 @@
+"""Parameters: one flat namespace, validation with the parameter's name, README coverage."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from sheetsteer import ConfigError, load_config, paper_scenario
+from sheetsteer.scenario import flat_keys
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def test_paper_scenario_defaults_and_overrides():
+    sc = paper_scenario()
+    assert (sc.x0_mm, sc.y0_mm, sc.phi0_deg) == (-10.0, 10.0, 4.0)
+    sc2 = paper_scenario(x0_mm=3.0, r_mm=12.0, k_y=30.0)
+    assert sc2.x0_mm == 3.0 and sc2.mechanism.r_mm == 12.0 and sc2.gains.k_y == 30.0
+    assert sc.mechanism.r_mm == 10.0  # frozen: the original is untouched
+    flat = sc2.flat()
+    assert set(flat) == set(flat_keys())
+    assert sc2.with_params(b_mm=40.0).mechanism.b_mm == 40.0
+
+
+@pytest.mark.parametrize("kw,name", [
+    (dict(r_mm=0.0), "r_mm"), (dict(b_mm=-1.0), "b_mm"),
+    (dict(x0_mm=float("nan")), "x0_mm"), (dict(y0_mm=float("inf")), "y0_mm"),
+    (dict(phi0_deg=float("-inf")), "phi0_deg"), (dict(bogus=1), "bogus"),
+    (dict(wheel_speed_high_rad_s=0.1), "wheel_speed_high_rad_s"),
+    (dict(t_end_s=0.0), "t_end_s"), (dict(max_jumps=0), "max_jumps"),
+    (dict(k_x=-1.0), "k_x"), (dict(period_s=float("nan")), "period_s"),
+])
+def test_bad_parameters_name_themselves(kw, name):
+    with pytest.raises(ConfigError, match=name):
+        paper_scenario(**kw)
+
+
+def test_load_config_errors(tmp_path):
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "b.toml"
+    bad.write_text("r_mm = = 3\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
+    bad.write_text("[gains]\nr_mm = 3.0\n")  # a key in the wrong table
+    with pytest.raises(ConfigError, match="r_mm"):
+        load_config(bad)
+    bad.write_text("[nonsense]\na = 1\n")
+    with pytest.raises(ConfigError, match="nonsense"):
+        load_config(bad)
+
+
+def test_readme_documents_every_parameter():
+    text = README.read_text()
+    missing = [k for k in flat_keys() if f"`{k}`" not in text]
+    assert not missing, f"README parameter table lacks {missing}"
