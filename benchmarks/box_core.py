@@ -32,10 +32,11 @@ def main() -> None:
     for k, (x0, y0, p0) in enumerate(cases):
         res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0))
         s = res.summary()
-        rows.append((s["converged"], s["t_converged_s"] or np.inf, s["max_abs_steering_deg"],
+        tc = s["t_converged_s"]
+        rows.append((s["converged"], np.inf if tc is None else tc, s["max_abs_steering_deg"],
                      s["switch_count"], res.wall_time_s))
         print(f"{k:3d} x0={x0:+7.2f} y0={y0:+7.2f} phi0={p0:+6.2f}  conv={s['converged']!s:5} "
-              f"t_conv={s['t_converged_s'] or float('nan'):6.3f} s  steer={rows[-1][2]:5.2f} deg "
+              f"t_conv={rows[-1][1]:6.3f} s  steer={rows[-1][2]:5.2f} deg "
               f"switches={rows[-1][3]:2d}  wall={rows[-1][4]:.2f} s", flush=True)
     a = np.array(rows, dtype=float)
     print(f"\n{len(cases)} maneuvers on {platform.processor() or platform.machine()}, "

@@ -68,8 +68,8 @@ def _paper_E1_wheel1():
     return sp.Matrix([
         [r / 2 * c1 * (1 + y / b), r / 2 * c2 * (1 - y / b), -r / 2 * t1 * s1 * (1 + y / b),
          -r / 2 * t2 * s2 * (1 - y / b)],
-        [r * s1 - x * r / (2 * b) * c1, x * r / (2 * b) * c2, r * t1 * c1 + x * r / (2 * b) * t1 * s1,
-         -x * r / (2 * b) * t2 * s2],
+        [r * s1 - x * r / (2 * b) * c1, x * r / (2 * b) * c2,
+         r * t1 * c1 + x * r / (2 * b) * t1 * s1, -x * r / (2 * b) * t2 * s2],
         [-r / (2 * b) * c1, r / (2 * b) * c2, r / (2 * b) * s1 * t1, -r / (2 * b) * s2 * t2],
         [r * s1, -r * s2, r * c1 * t1, -r * c2 * t2]])
 
@@ -184,8 +184,8 @@ def test_E12_q1_to_q4_guard_uses_abs_y_and_skew():
 
 
 def _system():
-    from sheetsteer.simulate import system_of
     from sheetsteer.scenario import paper_scenario
+    from sheetsteer.simulate import system_of
 
     return system_of(paper_scenario())
 

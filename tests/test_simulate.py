@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
-from conftest import check_core_limits, reversal_times
 from scipy.integrate import solve_ivp
 
+from conftest import check_core_limits, reversal_times
 from sheetsteer import paper_scenario, simulate
 from sheetsteer.hybrid import mode_name, verify_hybrid_domain
 from sheetsteer.model.state import S
@@ -112,6 +112,9 @@ def test_cross_check_against_independent_solve_ivp(paper_result):
         mode = aut.mode(q)
         edges = aut.edges_from(q)
 
+        def rhs(t, x, mode=mode):
+            return mode.flow(t, x, system)
+
         def make_event(e):
             def ev(t, x):
                 return e.guard(t, x, system)
@@ -122,10 +125,10 @@ def test_cross_check_against_independent_solve_ivp(paper_result):
         # start just after the segment start so that no guard sits at zero there;
         # dwell-gated edges cannot fire before t0 + dwell anyway
         t_ev0 = t0 + max([e.min_dwell_s for e in edges] + [0.0])
-        sol0 = solve_ivp(lambda t, x: mode.flow(t, x, system), (t0, t_ev0), x0,
+        sol0 = solve_ivp(rhs, (t0, t_ev0), x0,
                          method="DOP853", rtol=1e-12, atol=1e-12) if t_ev0 > t0 else None
         xa = sol0.y[:, -1] if sol0 is not None else x0
-        sol = solve_ivp(lambda t, x: mode.flow(t, x, system), (t_ev0, t1 + 0.05), xa,
+        sol = solve_ivp(rhs, (t_ev0, t1 + 0.05), xa,
                         method="DOP853", rtol=1e-12, atol=1e-12, max_step=1e-3,
                         events=[make_event(e) for e in edges])
         t_hits = [(te[0], e.name) for te, e in zip(sol.t_events, edges, strict=True) if len(te)]
@@ -133,7 +136,7 @@ def test_cross_check_against_independent_solve_ivp(paper_result):
         assert name == jumps[k].edge
         assert abs(t_hit - t1) <= 1e-6, (k, mode_name(q), t_hit, t1)
         # positions at the simulator's switch time
-        sol_end = solve_ivp(lambda t, x: mode.flow(t, x, system), (t_ev0, t1), xa,
+        sol_end = solve_ivp(rhs, (t_ev0, t1), xa,
                             method="DOP853", rtol=1e-12, atol=1e-12, max_step=1e-3)
         x_ref = sol_end.y[:, -1]
         x_sim = jumps[k].x_minus

@@ -130,7 +130,8 @@ class Scenario:
             check_finite(name, getattr(self, name))
         for name in ("phi0_deg", "phi_target_deg"):
             if abs(getattr(self, name)) >= 45.0:
-                raise ConfigError(f"{name} must be within (-45, 45) deg, got {getattr(self, name)!r}")
+                raise ConfigError(
+                    f"{name} must be within (-45, 45) deg, got {getattr(self, name)!r}")
         check_positive("t_end_s", self.t_end_s)
 
     def flat(self) -> dict[str, Any]:

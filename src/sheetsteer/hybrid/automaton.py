@@ -223,8 +223,7 @@ class HybridAutomaton:
             if m.key == key:
                 return m
         raise KeyError(
-            f"unknown mode {mode_name(key)!r}; valid modes are "
-            f"{[m.name for m in self.modes]}"
+            f"unknown mode {mode_name(key)!r}; valid modes are {[m.name for m in self.modes]}"
         )
 
     def edges_from(self, key: Hashable) -> tuple[Edge, ...]:

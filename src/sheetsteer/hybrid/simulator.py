@@ -45,6 +45,8 @@ from .solution import HybridSolution, Jump
 
 __all__ = ["simulate_hybrid"]
 
+_STALL_STEPS = 5_000  # stall: < _STALL_FRACTION of the span in that many steps
+_STALL_FRACTION = 2.5e-6
 _METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 
 
@@ -167,15 +169,24 @@ class _Run:
                 TerminationCause.NAN_STATE,
                 f"reset of edge {edge.label!r} at t = {t!r} returned an invalid state {x_plus}",
             )
-        self.jumps.append(Jump(t, j + 1, edge.label, edge.source, edge.target,
-                               np.array(x_minus, copy=True), x_plus.copy()))
+        self.jumps.append(
+            Jump(
+                t,
+                j + 1,
+                edge.label,
+                edge.source,
+                edge.target,
+                np.array(x_minus, copy=True),
+                x_plus.copy(),
+            )
+        )
         self.row(t, j + 1, edge.target, x_plus)
         self.check_zeno(t)
         return x_plus
 
     def check_zeno(self, t: float) -> None:
         window, limit = self.o["zeno_window_s"], self.o["zeno_max_jumps"]
-        recent = [jp for jp in self.jumps[-(limit + 1):] if jp.t >= t - window]
+        recent = [jp for jp in self.jumps[-(limit + 1) :] if jp.t >= t - window]
         if len(recent) > limit:
             label, _ = Counter(jp.edge for jp in recent).most_common(1)[0]
             edge = next(e for e in self.H.edges if e.label == label)
@@ -228,7 +239,8 @@ class _Run:
                 TerminationCause.NAN_STATE,
                 f"non-finite or ill-shaped flow in mode {mode_name(q)!r} at t = {t0!r}: {dy0}",
             )
-        # monitored functions: (edge or None for the domain, h(t, x), start offset)
+        # monitored functions (edge, or None for the negated domain; h(t, x)); a monitor
+        # already in (0, guard_tol] at the start is located at h = guard_tol instead of 0
         monitors: list[tuple[Edge | None, Callable]] = []
         edges = self.H.edges_from(q)
         if self.H.priority is Priority.JUMP_FIRST:
@@ -240,21 +252,46 @@ class _Run:
 
         kwargs = dict(rtol=o["rtol"], atol=o["atol"], max_step=o["max_step"])
         if o["first_step"] is not None:
-            kwargs["first_step"] = o["first_step"]
+            kwargs["first_step"] = min(o["first_step"], t_end - t0)
         solver = o["solver_cls"](fun, t0, x0, t_end, **kwargs)
         n_sub = o["guard_subsamples"]
+        n_steps, t_check = 0, t0
         while True:
             msg = solver.step()
+            n_steps += 1
+            if n_steps % _STALL_STEPS == 0:  # would need > ~2e9 steps: give up
+                if solver.t - t_check < _STALL_FRACTION * o["span"]:
+                    raise _Stop(
+                        TerminationCause.SOLVER_FAILURE,
+                        f"solver stalled in mode {mode_name(q)!r} at t = {float(solver.t)!r}: "
+                        f"{_STALL_STEPS} steps advanced only {solver.t - t_check:.3g} s "
+                        f"(chattering or stiff flow?)",
+                    )
+                t_check = solver.t
             if solver.status == "failed":
                 if bad:
-                    raise _Stop(TerminationCause.NAN_STATE,
-                                f"non-finite flow in mode {mode_name(q)!r} at t = {bad[-1]!r}")
-                raise _Stop(TerminationCause.SOLVER_FAILURE,
-                            f"solver failed in mode {mode_name(q)!r} at t = {solver.t!r}: {msg}")
+                    raise _Stop(
+                        TerminationCause.NAN_STATE,
+                        f"non-finite flow in mode {mode_name(q)!r} at t = {float(bad[-1])!r}",
+                    )
+                raise _Stop(
+                    TerminationCause.SOLVER_FAILURE,
+                    f"solver failed in mode {mode_name(q)!r} at t = {float(solver.t)!r}: {msg}",
+                )
+            bad.clear()  # non-finite trial stages of an accepted step do not count
             ta, tb = solver.t_old, solver.t
             if not np.all(np.isfinite(solver.y)):
-                raise _Stop(TerminationCause.NAN_STATE,
-                            f"non-finite state in mode {mode_name(q)!r} at t = {tb!r}")
+                raise _Stop(
+                    TerminationCause.NAN_STATE,
+                    f"non-finite state in mode {mode_name(q)!r} at t = {float(tb)!r}",
+                )
+            if not monitors and o["sample_dt"] is None:
+                self.row(tb, j, q, solver.y)
+                if o["progress"] is not None:
+                    o["progress"](tb)
+                if solver.status == "finished":
+                    return None
+                continue
             dense = solver.dense_output()
             hits = _scan_step(monitors, offsets, dense, ta, tb, n_sub, o["event_xtol"])
             if hits:
@@ -264,23 +301,28 @@ class _Run:
                 edge_hits = [(th, monitors[i][0]) for th, i in close if monitors[i][0] is not None]
                 if edge_hits:
                     e = self.best([e for _, e in edge_hits])
-                    t_ev = next(th for th, ee in edge_hits if ee is e)
+                    t_ev = float(next(th for th, ee in edge_hits if ee is e))
                     x_ev = dense(t_ev)
                 else:  # left the domain: best edge enabled within tolerance, if any
-                    t_ev = t_first
+                    t_ev = float(t_first)
                     x_ev = dense(t_ev)
-                    enabled = [ee for ee in edges
-                               if _effective_guard(ee, t_entry, params)(t_ev, x_ev) >= -tol]
+                    enabled = [
+                        ee
+                        for ee in edges
+                        if _effective_guard(ee, t_entry, params)(t_ev, x_ev) >= -tol
+                    ]
                     e = self.best(enabled) if enabled else None
                 self.samples(dense, ta, t_ev, j, q)
                 self.row(t_ev, j, q, x_ev)
                 if o["progress"] is not None:
                     o["progress"](t_ev)
                 if e is None:
-                    raise _Stop(TerminationCause.LEFT_DOMAIN,
-                                f"state left the domain of mode {mode_name(q)!r} at t = {t_ev!r} "
-                                f"with no enabled edge")
-                return e, float(t_ev), x_ev
+                    raise _Stop(
+                        TerminationCause.LEFT_DOMAIN,
+                        f"state left the domain of mode {mode_name(q)!r} at t = {t_ev!r} "
+                        f"with no enabled edge",
+                    )
+                return e, t_ev, x_ev
             finished = solver.status == "finished"
             if o["sample_dt"] is None or finished:
                 self.samples(dense, ta, tb, j, q)
@@ -378,10 +420,21 @@ def simulate_hybrid(
     if guard_subsamples < 0 or max_jumps < 0 or zeno_max_jumps < 1:
         raise ValueError("guard_subsamples and max_jumps must be >= 0, zeno_max_jumps >= 1")
     opts = dict(
-        max_jumps=max_jumps, zeno_max_jumps=zeno_max_jumps, zeno_window_s=zeno_window_s,
-        solver_cls=_solver_class(method), rtol=rtol, atol=atol, max_step=max_step,
-        first_step=first_step, sample_dt=sample_dt, guard_subsamples=int(guard_subsamples),
-        event_xtol=event_xtol, guard_tol=guard_tol, progress=progress, t_end=tf,
+        max_jumps=max_jumps,
+        zeno_max_jumps=zeno_max_jumps,
+        zeno_window_s=zeno_window_s,
+        solver_cls=_solver_class(method),
+        rtol=rtol,
+        atol=atol,
+        max_step=max_step,
+        first_step=first_step,
+        sample_dt=sample_dt,
+        guard_subsamples=int(guard_subsamples),
+        event_xtol=event_xtol,
+        guard_tol=guard_tol,
+        progress=progress,
+        t_end=tf,
+        span=max(tf - t0, np.finfo(float).tiny),
     )
     run = _Run(automaton, {} if params is None else params, opts)
     q, t, j, t_entry = mode0, t0, 0, t0
