@@ -101,3 +101,17 @@ def test_describe_lists_modes_and_edges(capsys):
     text = capsys.readouterr().out
     for name in ("q1", "q2", "q3", "q4", "q1->q4", "q3->q1", "q1->q2", "q2->q1"):
         assert name in text
+
+
+def test_run_stopped_early_exits_3_and_still_writes(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("max_jumps = 2\n")
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--config",
+                           str(cfg), "--out", str(out), "--quiet", "--no-figures"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 3
+    assert "max" in proc.stderr.lower() and "Traceback" not in proc.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["termination"] == "max-jumps" and s["converged"] is False
+    assert s["switch_count"] == 2

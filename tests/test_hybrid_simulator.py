@@ -484,3 +484,20 @@ def test_describe_and_accessors():
     assert (q, t0, t1) == (Heater.OFF, one.t[0], one.t[-1])
     win = sol.select_time(0.0, sol.jumps[0].t)
     assert win.t[-1] == sol.jumps[0].t and len(win.jumps) == 1
+
+
+def test_flow_arithmetic_error_stops_with_flow_error():
+    from sheetsteer.hybrid import Edge, HybridAutomaton, Mode, TerminationCause, simulate_hybrid
+
+    def flow(t, x, p):
+        if t > 0.5:
+            raise ZeroDivisionError("singular matrix in the control law")
+        return [1.0]
+
+    aut = HybridAutomaton(modes=(Mode("a", flow),),
+                          edges=(Edge("a", "a", guard=lambda t, x, p: x[0] - 10.0),),
+                          state_labels=("x",))
+    sol = simulate_hybrid(aut, [0.0], "a", (0.0, 2.0), max_step=0.1)
+    assert sol.termination is TerminationCause.FLOW_ERROR
+    assert "singular matrix" in sol.message and "'a'" in sol.message
+    assert sol.t[-1] <= 0.5 + 1e-12

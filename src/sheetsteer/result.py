@@ -61,7 +61,6 @@ class SheetResult:
     scenario: Scenario
     hybrid: HybridSolution
     wall_time_s: float = 0.0
-    error: str = ""  # set when a control law failed (e.g. a singular matrix)
 
     # --- raw arrays ------------------------------------------------------------
     @property
@@ -86,12 +85,12 @@ class SheetResult:
 
     @property
     def message(self) -> str:
-        return self.error or self.hybrid.message
+        return self.hybrid.message
 
     @property
     def success(self) -> bool:
         """True when the run reached t_end without a numerical or switching failure."""
-        return self.hybrid.success and not self.error
+        return self.hybrid.success
 
     # --- derived signals ----------------------------------------------------------
     @cached_property
@@ -195,7 +194,7 @@ class SheetResult:
             "steering_jumps": [
                 {"t_s": sj.t_s, "edge": sj.edge, "dphi1_deg": sj.dphi1_deg,
                  "dphi2_deg": sj.dphi2_deg} for sj in self.steering_jumps],
-            "termination": self.termination.value if not self.error else "control_failure",
+            "termination": self.termination.value,
             "message": self.message,
             "wall_time_s": self.wall_time_s,
             "params": self.scenario.flat(),

@@ -52,6 +52,8 @@ class TerminationCause(enum.Enum):
     NAN_STATE = "nan-state"
     LEFT_DOMAIN = "left-domain"
     SOLVER_FAILURE = "solver-failure"
+    FLOW_ERROR = "flow-error"
+    """A flow raised an arithmetic error (e.g. a control law met a singular matrix)."""
 
 
 def mode_name(key: Hashable) -> str:

@@ -228,7 +228,12 @@ class _Run:
         bad: list[float] = []
 
         def fun(t, y):
-            dy = np.asarray(mode.flow(t, y, params), dtype=float).reshape(-1)
+            try:
+                dy = np.asarray(mode.flow(t, y, params), dtype=float).reshape(-1)
+            except (ArithmeticError, np.linalg.LinAlgError) as exc:
+                raise _Stop(TerminationCause.FLOW_ERROR,
+                            f"flow of mode {mode_name(q)!r} failed at t = {float(t)!r}: {exc}"
+                            ) from None
             if not np.all(np.isfinite(dy)):
                 bad.append(t)
             return dy
