@@ -169,11 +169,13 @@ def test_E11_guards_use_wheel_speed_magnitudes_and_corrected_edges():
 
 
 def test_E12_q1_to_q4_guard_uses_abs_y_and_skew():
+    from sheetsteer.scenario import paper_scenario
+    from sheetsteer.simulate import system_of
     from sheetsteer.steerable_nips import guard_aligned
 
     sysm = _system()
     xs = np.zeros(9)
-    t = sysm.reference.t_lateral_done + 2.0
+    t = system_of(paper_scenario()).reference.t_lateral_done + 2.0
     xs[1] = -5.0  # y far below zero: the printed "y <= y_min" would fire here
     assert guard_aligned(t, xs, sysm) < 0
     xs[1] = 0.0
@@ -187,7 +189,7 @@ def _system():
     from sheetsteer.scenario import paper_scenario
     from sheetsteer.simulate import system_of
 
-    return system_of(paper_scenario())
+    return system_of(paper_scenario()).packed
 
 
 @pytest.mark.parametrize("name", ["x_dot", "y_dot", "phi_dot", "delta"])

@@ -103,7 +103,7 @@ def test_cross_check_against_independent_solve_ivp(paper_result):
     Positions within 1 um (1e-3 mm) and switch times within 1e-6 s.
     """
     res = paper_result
-    system = system_of(res.scenario)
+    system = system_of(res.scenario).packed
     aut = build_automaton(res.scenario.switching)
     jumps = res.hybrid.jumps
     starts = [(0.0, res.x[0], SheetMode.Q3)] + [(jp.t, jp.x_plus, jp.target) for jp in jumps]

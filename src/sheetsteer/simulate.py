@@ -58,7 +58,7 @@ def simulate(sc: Scenario, *, progress: Callable[[float], None] | None = None) -
     so = sc.solver
     t0 = time.perf_counter()
     sol = simulate_hybrid(
-        automaton, initial_state(sc), SheetMode.Q3, (0.0, sc.t_end_s), system,
+        automaton, initial_state(sc), SheetMode.Q3, (0.0, sc.t_end_s), system.packed,
         max_jumps=so.max_jumps, rtol=so.rtol, atol=so.atol, max_step=so.max_step_s,
         sample_dt=so.sample_dt_s, progress=progress)
     return SheetResult(scenario=sc, hybrid=sol, wall_time_s=time.perf_counter() - t0)

@@ -32,17 +32,19 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import Enum, IntEnum
+from functools import cached_property
 
 import numpy as np
 
-from sheetsteer.control.feedback_linearization import normal_mode_law
+from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.gains import GainParams
-from sheetsteer.control.kanayama import zero_steer_law
-from sheetsteer.control.references import Reference, ReferenceParams
-from sheetsteer.control.singular_speed import singular_speed_law
+from sheetsteer.control.kanayama import zero_steer_kernel
+from sheetsteer.control.references import Reference, ReferenceParams, reference_at
+from sheetsteer.control.singular_speed import q2_conditioning_kernel, singular_speed_kernel
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
-from sheetsteer.model import numeric
+from sheetsteer.jit import jitable
+from sheetsteer.model.numeric import plant_flow_kernel
 from sheetsteer.model.params import MechanismParams, check_finite, check_positive
 from sheetsteer.model.state import STATE_LABELS, S
 
@@ -107,20 +109,58 @@ class SwitchingParams:
         check_positive("q2_min_conditioning", self.q2_min_conditioning)
 
 
+class P(IntEnum):
+    """Named indices into the packed parameter vector the flows and guards read.
+
+    One float64 array (``SheetSystem.packed``) carries every number the flows,
+    guards and resets need, so that the same kernels run in Python and compiled.
+    """
+
+    R = 0
+    B = 1
+    K_X = 2
+    Q_X = 3
+    K_Y = 4
+    Q_Y = 5
+    K_PHI = 6
+    Q_PHI = 7
+    Q_DELTA = 8
+    KANAYAMA_KX = 9
+    WHEEL_SERVO = 10
+    STEER_SERVO = 11
+    SPEED_LOW = 12
+    SPEED_HIGH = 13
+    ALIGNED_Y = 14
+    ALIGNED_PHI_DEG = 15
+    ALIGNED_STEER_DEG = 16
+    Q2_MIN_COND = 17
+    T_LATERAL_DONE = 18
+    REF = 19  #: the 9 arguments of reference_at, P.REF .. P.REF + 8
+
+
+N_PACKED = int(P.REF) + 9
+
+
 @dataclass(frozen=True)
 class SheetSystem:
-    """Everything the flows, guards and resets need: the ``params`` of the automaton."""
+    """The parameter objects of one maneuver, and their packed vector."""
 
     mech: MechanismParams
     gains: GainParams
     switching: SwitchingParams
     reference: Reference
 
-    @property
-    def hold(self) -> tuple:
-        """The q4 reference: the target at rest."""
-        r = self.reference
-        return (r.x_target, 0.0, 0.0, r.y_target, 0.0, 0.0, r.phi_target, 0.0, 0.0)
+    @cached_property
+    def packed(self) -> np.ndarray:
+        """The ``params`` of the automaton: every number, in :class:`P` order."""
+        m, g, sw, ref = self.mech, self.gains, self.switching, self.reference
+        out = np.empty(N_PACKED)
+        out[:P.REF] = (m.r_mm, m.b_mm, g.k_x, g.q_x, g.k_y, g.q_y, g.k_phi, g.q_phi, g.q_delta,
+                       g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
+                       sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
+                       sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done)
+        out[P.REF:] = ref.packed()
+        return out
 
 
 def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[float, float, float],
@@ -133,88 +173,129 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
     return SheetSystem(mech, gains, switching, ref)
 
 
-# --- flows: one closed loop per mode, no branching on the mode --------------------
-def flow_q1(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
-    """Closed loop of q1."""
-    u = normal_mode_law(t, xs, sys.reference.at(t), sys.gains, sys.mech)
-    return numeric.plant_flow(t, xs, u, sys.mech)
+# --- flows: one closed loop per mode, no branching on the mode ----------------------
+# Every function below is plain float math on (t, xs, p) with p = SheetSystem.packed:
+# the reference engine calls them as Python, the fast engine compiles the same source.
+@jitable
+def reference_of(t, p):
+    """The reference trajectory at t, from the packed parameters."""
+    k = P.REF
+    return reference_at(t, p[k], p[k + 1], p[k + 2], p[k + 3], p[k + 4], p[k + 5], p[k + 6],
+                        p[k + 7], p[k + 8])
 
 
-def flow_q2(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
-    """Closed loop of q2."""
-    u = singular_speed_law(t, xs, sys.reference.at(t), sys.gains, sys.mech)
-    return numeric.plant_flow(t, xs, u, sys.mech)
+@jitable
+def hold_of(p):
+    """The q4 reference: the target at rest."""
+    k = P.REF
+    return (p[k], 0.0, 0.0, p[k + 1], 0.0, 0.0, p[k + 2], 0.0, 0.0)
 
 
-def flow_q3(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
-    """Closed loop of q3: Kanayama on the reference ramp/sinusoid, speed tracking."""
-    u = zero_steer_law(t, xs, sys.reference.at(t), sys.gains, sys.mech)
-    return numeric.plant_flow(t, xs, u, sys.mech)
+@jitable
+def flow_q1(t, xs, p):
+    """Closed loop of q1: eq. (36) on the rigid plant."""
+    u = normal_mode_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y],
+                           p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
+    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
 
 
-def flow_q4(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
-    """Closed loop of q4: Kanayama holding the target."""
-    u = zero_steer_law(t, xs, sys.hold, sys.gains, sys.mech)
-    return numeric.plant_flow(t, xs, u, sys.mech)
+@jitable
+def flow_q2(t, xs, p):
+    """Closed loop of q2: eq. (41), steering held."""
+    u = singular_speed_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.Q_DELTA],
+                              p[P.R], p[P.B])
+    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
+
+
+@jitable
+def flow_q3(t, xs, p):
+    """Closed loop of q3: Kanayama on the reference, speed tracking, zero steering."""
+    u = zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
+                          p[P.STEER_SERVO], p[P.R], p[P.B])
+    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
+
+
+@jitable
+def flow_q4(t, xs, p):
+    """Closed loop of q4: Kanayama holding the target, zero steering."""
+    u = zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
+                          p[P.STEER_SERVO], p[P.R], p[P.B])
+    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
 
 
 # --- guards (continuous, enabled where >= 0) and resets -----------------------------
-def _slowest_wheel(xs: np.ndarray) -> float:
+@jitable
+def slowest_wheel(xs):
+    """min_i |theta_i_dot| [rad/s]."""
     return min(abs(xs[S.THETA1_DOT]), abs(xs[S.THETA2_DOT]))
 
 
-def guard_wheels_slow(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+@jitable
+def guard_wheels_slow(t, xs, p):
     """theta_dot_low - min_i |theta_i_dot| [rad/s]."""
-    return sys.switching.wheel_speed_low_rad_s - _slowest_wheel(xs)
+    return p[P.SPEED_LOW] - slowest_wheel(xs)
 
 
-def guard_wheels_fast(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+@jitable
+def guard_wheels_fast(t, xs, p):
     """min_i |theta_i_dot| - theta_dot_high [rad/s]."""
-    return _slowest_wheel(xs) - sys.switching.wheel_speed_high_rad_s
+    return slowest_wheel(xs) - p[P.SPEED_HIGH]
 
 
-def guard_slow_q2_ok(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
-    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (scaled to rad/s)."""
-    cond = abs(numeric.q2_conditioning(xs, sys.mech)) - sys.switching.q2_min_conditioning
-    return min(guard_wheels_slow(t, xs, sys), cond * 100.0)
+@jitable
+def guard_slow_q2_ok(t, xs, p):
+    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (cond scaled to rad/s)."""
+    cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
+    return min(guard_wheels_slow(t, xs, p), (cond - p[P.Q2_MIN_COND]) * 100.0)
 
 
-def guard_slow_q2_singular(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+@jitable
+def guard_slow_q2_singular(t, xs, p):
     """Wheels slow and E2 ill conditioned (steering near zero)."""
-    cond = sys.switching.q2_min_conditioning - abs(numeric.q2_conditioning(xs, sys.mech))
-    return min(guard_wheels_slow(t, xs, sys), cond * 100.0)
+    cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
+    return min(guard_wheels_slow(t, xs, p), (p[P.Q2_MIN_COND] - cond) * 100.0)
 
 
-def alignment_error(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+@jitable
+def alignment_error(t, xs, p):
     """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
 
     Includes 1 + (t_lateral_done - t)/1 s so that the hand-over waits for the
     lateral reference to finish.
     """
-    sw, ref = sys.switching, sys.reference
-    return max(abs(xs[S.Y] - ref.y_target) / sw.aligned_y_mm,
-               math.degrees(abs(xs[S.PHI] - ref.phi_target)) / sw.aligned_phi_deg,
-               math.degrees(abs(xs[S.PHI1])) / sw.aligned_steer_deg,
-               math.degrees(abs(xs[S.PHI2])) / sw.aligned_steer_deg,
-               1.0 + (ref.t_lateral_done - t))
+    k = P.REF
+    return max(abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
+               math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG],
+               math.degrees(abs(xs[S.PHI1])) / p[P.ALIGNED_STEER_DEG],
+               math.degrees(abs(xs[S.PHI2])) / p[P.ALIGNED_STEER_DEG],
+               1.0 + (p[P.T_LATERAL_DONE] - t))
 
 
-def guard_aligned(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
+@jitable
+def guard_aligned(t, xs, p):
     """1 - alignment_error: the sheet is aligned laterally and in skew."""
-    return 1.0 - alignment_error(t, xs, sys)
+    return 1.0 - alignment_error(t, xs, p)
 
 
-def reset_zero_steering(t: float, xs: np.ndarray, sys: SheetSystem) -> np.ndarray:
+@jitable
+def reset_zero_steering(t, xs, p):
     """R: steering angles set to zero (the paper's R((q1, q4), x)); the rest kept."""
-    out = np.array(xs, dtype=float)
+    out = xs.copy()
     out[S.PHI1] = 0.0
     out[S.PHI2] = 0.0
     return out
 
 
-def _domain_q1(t: float, xs: np.ndarray, sys: SheetSystem) -> float:
-    # D(q1) with a margin below the q1 -> q2 guard, as a safety net
-    return _slowest_wheel(xs) - 0.5 * sys.switching.wheel_speed_low_rad_s
+@jitable
+def domain_q1(t, xs, p):
+    """D(q1) with a margin below the q1 -> q2 guard, as a safety net."""
+    return slowest_wheel(xs) - 0.5 * p[P.SPEED_LOW]
+
+
+#: registries shared with the fast engine, which dispatches on these indices
+FLOWS = (flow_q1, flow_q2, flow_q3, flow_q4)
+GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular)
+RESETS = (None, reset_zero_steering)
 
 
 def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
@@ -222,7 +303,7 @@ def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
     dwell = switching.min_dwell_s
     q1, q2, q3, q4 = SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4
     modes = (
-        Mode(q1, flow_q1, domain=_domain_q1,
+        Mode(q1, flow_q1, domain=domain_q1,
              description="feedback linearization on (x, y, phi, delta), eq. (36)"),
         Mode(q2, flow_q2, description="(x, delta) with the steering held, eq. (41)"),
         Mode(q3, flow_q3, description="Kanayama with zero steering, speed tracking, eq. (46)"),

@@ -1,4 +1,8 @@
-"""Mode q1: feedback linearization on (x, y, phi, delta) (paper §3.1, eqs. 34-37)."""
+"""Mode q1: feedback linearization on (x, y, phi, delta) (paper §3.1, eqs. 34-37).
+
+:func:`normal_mode_kernel` is plain float math on arrays (``@jitable``): the
+reference engine calls it as Python, the fast engine compiles the same source.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,8 @@ import numpy as np
 
 from sheetsteer.control.errors import ControlSingularityError
 from sheetsteer.control.gains import GainParams
-from sheetsteer.model import numeric
+from sheetsteer.jit import jitable
+from sheetsteer.model import _generated as gen
 from sheetsteer.model.params import MechanismParams
 from sheetsteer.model.state import S
 
@@ -14,38 +19,25 @@ from sheetsteer.model.state import S
 SINGULAR_SPEED_PRODUCT = 1e-12
 
 
-def outer_loop_q1(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
-                  mech: MechanismParams) -> np.ndarray:
-    """Desired (x'', y'', phi'', delta') v1 of eq. (37).
+@jitable
+def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r, b):
+    """u1 = E1^-1 (v1 - C1) (eq. 36) with the outer loop of eq. (37).
 
-    v_i = y_di'' + k_i (y_di' - y_i') + q_i (y_di - y_i) for x, y, phi and
+    v_i = y_di'' + k_i (y_di' - y_i') + q_i (y_di - y_i) for x, y, phi;
     v_4 = -q_delta delta (delta_ref = 0).
-    """
-    xr, xr_d, xr_dd, yr, yr_d, yr_dd, pr, pr_d, pr_dd = ref
-    xd, yd, pd = numeric.sheet_twist(xs, mech)
-    delta = numeric.constraint_error(xs, mech)
-    return np.array([
-        xr_dd + gains.k_x * (xr_d - xd) + gains.q_x * (xr - xs[S.X]),
-        yr_dd + gains.k_y * (yr_d - yd) + gains.q_y * (yr - xs[S.Y]),
-        pr_dd + gains.k_phi * (pr_d - pd) + gains.q_phi * (pr - xs[S.PHI]),
-        -gains.q_delta * delta,
-    ])
-
-
-def normal_mode_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
-                    mech: MechanismParams) -> np.ndarray:
-    """u1 = E1^-1 (v1 - C1) (eq. 36).
 
     Parameters
     ----------
     t : float
         Time [s].
     xs : ndarray (9,)
-        Plant state.
-    ref : tuple
-        ``Reference.at(t)``.
-    gains, mech
-        Gains and mechanism.
+        Plant state (:class:`sheetsteer.model.state.S` order).
+    ref : tuple of 9 floats
+        (x, x', x'', y, y', y'', phi, phi', phi'') of the reference.
+    k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta : float
+        Gains [1/s], [1/s^2], ..., [1/s].
+    r, b : float
+        Wheel radius and half nip spacing [mm].
 
     Returns
     -------
@@ -57,10 +49,25 @@ def normal_mode_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
     ControlSingularityError
         If a wheel speed is zero: det E1 = r^4 theta1_dot theta2_dot / (2 b).
     """
-    if abs(xs[S.THETA1_DOT] * xs[S.THETA2_DOT]) < SINGULAR_SPEED_PRODUCT:
-        raise ControlSingularityError(
-            f"q1 decoupling matrix E1 is singular at t={t:.6g} s: "
-            f"theta1_dot={xs[S.THETA1_DOT]:.3g}, theta2_dot={xs[S.THETA2_DOT]:.3g} rad/s")
-    C1, E1 = numeric.decoupling_q1(xs, mech)
-    v = outer_loop_q1(t, xs, ref, gains, mech)
-    return np.linalg.solve(E1, v - C1)
+    x, y, phi = xs[S.X], xs[S.Y], xs[S.PHI]
+    th1d, th2d, p1, p2 = xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1], xs[S.PHI2]
+    if abs(th1d * th2d) < SINGULAR_SPEED_PRODUCT:
+        raise ControlSingularityError("q1 decoupling matrix E1 is singular: a wheel speed is 0")
+    xd, yd, pd = gen.sheet_twist(x, y, phi, th1d, th2d, p1, p2, r, b)
+    delta = gen.constraint_error(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
+    c1 = gen.drift_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
+    e1 = np.array(gen.decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)).reshape((4, 4))
+    rhs = np.empty(4)
+    rhs[0] = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
+    rhs[1] = ref[5] + k_y * (ref[4] - yd) + q_y * (ref[3] - y) - c1[1]
+    rhs[2] = ref[8] + k_phi * (ref[7] - pd) + q_phi * (ref[6] - phi) - c1[2]
+    rhs[3] = -q_delta * delta - c1[3]
+    return np.linalg.solve(e1, rhs)
+
+
+def normal_mode_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
+                    mech: MechanismParams) -> np.ndarray:
+    """:func:`normal_mode_kernel` with the gains and geometry as parameter objects."""
+    g = gains
+    return normal_mode_kernel(t, np.asarray(xs, dtype=float), ref, g.k_x, g.q_x, g.k_y, g.q_y,
+                              g.k_phi, g.q_phi, g.q_delta, mech.r_mm, mech.b_mm)

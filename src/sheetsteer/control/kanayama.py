@@ -15,11 +15,13 @@ import math
 import numpy as np
 
 from sheetsteer.control.gains import GainParams
+from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.params import MechanismParams
 from sheetsteer.model.state import S
 
 
+@jitable
 def kanayama_law(pose: tuple[float, float, float], pose_ref: tuple[float, float, float],
                  v_ref: float, omega_ref: float, k_x: float, k_y: float,
                  k_phi: float) -> tuple[float, float]:
@@ -62,8 +64,8 @@ def nip_pair_pose(sheet_pose: tuple[float, float, float], mech: MechanismParams
     return gen.nip_pair_pose(x, y, phi, 0.0, 0.0, 0.0, 0.0, mech.r_mm, mech.b_mm)
 
 
-def zero_steer_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
-                   mech: MechanismParams) -> np.ndarray:
+@jitable
+def zero_steer_kernel(t, xs, ref, kanayama_kx, wheel_servo, steer_servo, r, b):
     """Wheel accelerations and steering rates for q3 (start) and q4 (final approach).
 
     The reference posture of the nip pair is that of the sheet reference
@@ -74,16 +76,21 @@ def zero_steer_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
     (v_r = 0 makes them vanish anyway).  q3 follows the paper's ramp: at the
     start x_r(0) = x0, so the law commands the reference speed.
     """
-    xr, xr_d = ref[0], ref[1]
-    pose = nip_pair_pose((xs[S.X], xs[S.Y], xs[S.PHI]), mech)
-    pose_ref = nip_pair_pose((xr, ref[3], ref[6]), mech)
+    pose = gen.nip_pair_pose(xs[S.X], xs[S.Y], xs[S.PHI], 0.0, 0.0, 0.0, 0.0, r, b)
+    pose_ref = gen.nip_pair_pose(ref[0], ref[3], ref[6], 0.0, 0.0, 0.0, 0.0, r, b)
     # the nip pair moves on the sheet opposite to the sheet's own motion
-    v_ref = -xr_d
-    v, omega = kanayama_law(pose, pose_ref, v_ref, 0.0, gains.kanayama_kx, 0.0, 0.0)
-    th1_cmd, th2_cmd = gen.wheels_from_unicycle(v, omega, mech.r_mm, mech.b_mm)
-    return np.array([
-        gains.wheel_servo * (th1_cmd - xs[S.THETA1_DOT]),
-        gains.wheel_servo * (th2_cmd - xs[S.THETA2_DOT]),
-        -gains.steer_servo * xs[S.PHI1],
-        -gains.steer_servo * xs[S.PHI2],
-    ])
+    v, omega = kanayama_law(pose, pose_ref, -ref[1], 0.0, kanayama_kx, 0.0, 0.0)
+    th1_cmd, th2_cmd = gen.wheels_from_unicycle(v, omega, r, b)
+    u = np.empty(4)
+    u[0] = wheel_servo * (th1_cmd - xs[S.THETA1_DOT])
+    u[1] = wheel_servo * (th2_cmd - xs[S.THETA2_DOT])
+    u[2] = -steer_servo * xs[S.PHI1]
+    u[3] = -steer_servo * xs[S.PHI2]
+    return u
+
+
+def zero_steer_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
+                   mech: MechanismParams) -> np.ndarray:
+    """:func:`zero_steer_kernel` with the gains and geometry as parameter objects."""
+    return zero_steer_kernel(t, np.asarray(xs, dtype=float), ref, gains.kanayama_kx,
+                             gains.wheel_servo, gains.steer_servo, mech.r_mm, mech.b_mm)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sheetsteer.jit import jitable
 from sheetsteer.model.params import check_finite, check_positive
 
 _SIGMA_SLOPE = 15.0 / 8.0  # max |d sigma / ds| of the quintic smooth step
@@ -88,12 +89,14 @@ class ReferenceParams:
         check_positive("min_travel_mm", self.min_travel_mm)
 
 
+@jitable
 def _abs_cos_integral(u: float) -> float:
     """Antiderivative of |cos u| that is 0 at u = 0 (continuous, increasing)."""
     k = math.floor((u + math.pi / 2.0) / math.pi)
     return 2.0 * k + (-1.0) ** k * math.sin(u)
 
 
+@jitable
 def _smooth_step_down(s: float) -> tuple[float, float, float]:
     """sigma(s) = 1 - (10 s^3 - 15 s^4 + 6 s^5) on [0, 1]; its 1st and 2nd derivatives."""
     if s <= 0.0:
@@ -105,6 +108,33 @@ def _smooth_step_down(s: float) -> tuple[float, float, float]:
     d1 = -30.0 * s2 * (1.0 - s) * (1.0 - s)
     d2 = -60.0 * s * (1.0 - s) * (1.0 - 2.0 * s)
     return val, d1, d2
+
+
+@jitable
+def travel_at(t: float, amplitude: float, omega: float, phase: float) -> float:
+    """S(t) = int_0^t |x_ref_dot| [mm] for x_ref = x_T + A sin(w t + psi0)."""
+    return amplitude * (_abs_cos_integral(omega * t + phase) - _abs_cos_integral(phase))
+
+
+@jitable
+def reference_at(t: float, x_target: float, y_target: float, phi_target: float, dy: float,
+                 dphi: float, amplitude: float, omega: float, phase: float, travel: float):
+    """(x, x', x'', y, y', y'', phi, phi', phi'') of the reference at time t (plain floats)."""
+    u = omega * t + phase
+    c, s = math.cos(u), math.sin(u)
+    xr = x_target + amplitude * s
+    xr_d = amplitude * omega * c
+    xr_dd = -amplitude * omega * omega * s
+    if travel <= 0.0:
+        return xr, xr_d, xr_dd, y_target, 0.0, 0.0, phi_target, 0.0, 0.0
+    sd = abs(xr_d)  # S'
+    sdd = math.copysign(1.0, c) * xr_dd  # S''
+    sig, sig1, sig2 = _smooth_step_down(travel_at(t, amplitude, omega, phase) / travel)
+    p1 = sig1 * sd / travel
+    p2 = sig2 * (sd / travel) ** 2 + sig1 * sdd / travel
+    return (xr, xr_d, xr_dd,
+            y_target + dy * sig, dy * p1, dy * p2,
+            phi_target + dphi * sig, dphi * p1, dphi * p2)
 
 
 @dataclass(frozen=True)
@@ -150,8 +180,7 @@ class Reference:
     # -- progress along the longitudinal reference ---------------------------------
     def travel_at(self, t: float) -> float:
         """S(t) = int_0^t |x_ref_dot| [mm]."""
-        u = self.omega * t + self.phase
-        return self.amplitude * (_abs_cos_integral(u) - _abs_cos_integral(self.phase))
+        return travel_at(t, self.amplitude, self.omega, self.phase)
 
     def _time_at_travel(self, s_target: float) -> float:
         if s_target <= 0.0:
@@ -171,21 +200,11 @@ class Reference:
         return hi
 
     # -- evaluation ----------------------------------------------------------------
+    def packed(self) -> tuple[float, ...]:
+        """The arguments of :func:`reference_at` after t."""
+        return (self.x_target, self.y_target, self.phi_target, self.dy, self.dphi,
+                self.amplitude, self.omega, self.phase, self.travel)
+
     def at(self, t: float) -> tuple[float, float, float, float, float, float, float, float, float]:
         """(x, x', x'', y, y', y'', phi, phi', phi'') of the reference at time t."""
-        u = self.omega * t + self.phase
-        a, w = self.amplitude, self.omega
-        c, s = math.cos(u), math.sin(u)
-        xr = self.x_target + a * s
-        xr_d = a * w * c
-        xr_dd = -a * w * w * s
-        if self.travel <= 0.0:
-            return xr, xr_d, xr_dd, self.y_target, 0.0, 0.0, self.phi_target, 0.0, 0.0
-        sd = abs(xr_d)  # S'
-        sdd = math.copysign(1.0, c) * xr_dd  # S''
-        sig, sig1, sig2 = _smooth_step_down(self.travel_at(t) / self.travel)
-        p1 = sig1 * sd / self.travel
-        p2 = sig2 * (sd / self.travel) ** 2 + sig1 * sdd / self.travel
-        return (xr, xr_d, xr_dd,
-                self.y_target + self.dy * sig, self.dy * p1, self.dy * p2,
-                self.phi_target + self.dphi * sig, self.dphi * p1, self.dphi * p2)
+        return reference_at(t, *self.packed())

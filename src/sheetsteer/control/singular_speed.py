@@ -6,7 +6,8 @@ import numpy as np
 
 from sheetsteer.control.errors import ControlSingularityError
 from sheetsteer.control.gains import GainParams
-from sheetsteer.model import numeric
+from sheetsteer.jit import jitable
+from sheetsteer.model import _generated as gen
 from sheetsteer.model.params import MechanismParams
 from sheetsteer.model.state import S
 
@@ -14,8 +15,14 @@ from sheetsteer.model.state import S
 SINGULAR_CONDITIONING = 1e-9
 
 
-def singular_speed_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
-                       mech: MechanismParams) -> np.ndarray:
+@jitable
+def q2_conditioning_kernel(y, p1, p2, b):
+    """sin(phi1+phi2) - (y/b) sin(phi1-phi2); det E2 = -(r^2/2) times this."""
+    return np.sin(p1 + p2) - (y / b) * np.sin(p1 - p2)
+
+
+@jitable
+def singular_speed_kernel(t, xs, ref, k_x, q_x, q_delta, r, b):
     """u2 = E2^-1 (v2 - C2) (eq. 41), steering rates zero.
 
     v2 = (x_r'' + k_x (x_r' - x') + q_x (x_r - x), -q_delta delta).
@@ -25,16 +32,26 @@ def singular_speed_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
     ControlSingularityError
         If det E2 = -(r^2/2)(sin(phi1+phi2) - (y/b) sin(phi1-phi2)) is zero.
     """
-    cond = numeric.q2_conditioning(xs, mech)
-    if abs(cond) < SINGULAR_CONDITIONING:
-        raise ControlSingularityError(
-            f"q2 decoupling matrix E2 is singular at t={t:.6g} s: "
-            f"sin(phi1+phi2) - (y/b) sin(phi1-phi2) = {cond:.3g}")
-    xr, xr_d, xr_dd = ref[0], ref[1], ref[2]
-    xd = numeric.sheet_twist(xs, mech)[0]
-    delta = numeric.constraint_error(xs, mech)
-    v = np.array([xr_dd + gains.k_x * (xr_d - xd) + gains.q_x * (xr - xs[S.X]),
-                  -gains.q_delta * delta])
-    C2, E2 = numeric.decoupling_q2(xs, mech)
-    acc = np.linalg.solve(E2, v - C2)
-    return np.array([acc[0], acc[1], 0.0, 0.0])
+    x, y, phi = xs[S.X], xs[S.Y], xs[S.PHI]
+    th1d, th2d, p1, p2 = xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1], xs[S.PHI2]
+    if abs(q2_conditioning_kernel(y, p1, p2, b)) < SINGULAR_CONDITIONING:
+        raise ControlSingularityError("q2 decoupling matrix E2 is singular: steering near zero")
+    xd = gen.sheet_twist(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
+    delta = gen.constraint_error(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
+    c2 = gen.drift_q2(x, y, phi, th1d, th2d, p1, p2, r, b)
+    e2 = np.array(gen.decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)).reshape((2, 2))
+    rhs = np.empty(2)
+    rhs[0] = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c2[0]
+    rhs[1] = -q_delta * delta - c2[1]
+    acc = np.linalg.solve(e2, rhs)
+    u = np.zeros(4)
+    u[0] = acc[0]
+    u[1] = acc[1]
+    return u
+
+
+def singular_speed_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
+                       mech: MechanismParams) -> np.ndarray:
+    """:func:`singular_speed_kernel` with the gains and geometry as parameter objects."""
+    return singular_speed_kernel(t, np.asarray(xs, dtype=float), ref, gains.k_x, gains.q_x,
+                                 gains.q_delta, mech.r_mm, mech.b_mm)

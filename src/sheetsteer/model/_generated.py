@@ -10,9 +10,12 @@ shape given in SHAPES.
 
 import math
 
+from sheetsteer.jit import jitable
+
 SHAPES = {"nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2)}
 
 
+@jitable
 def nip_pair_pose(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """3 x 1, row-major."""
     t0 = math.cos(phi)
@@ -20,12 +23,14 @@ def nip_pair_pose(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return (-t0*x - t1*y, -t0*y + t1*x, -phi,)
 
 
+@jitable
 def nip_pair_unicycle(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """2 x 1, row-major."""
     t0 = (1/2)*r
     return (-t0*(theta1_dot + theta2_dot), t0*(theta1_dot - theta2_dot)/b,)
 
 
+@jitable
 def wheels_from_unicycle(v, omega, r, b):
     """2 x 1, row-major."""
     t0 = (1.0/r)
@@ -33,6 +38,7 @@ def wheels_from_unicycle(v, omega, r, b):
     return (t0*(t1 - v), -t0*(t1 + v),)
 
 
+@jitable
 def sheet_twist(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """3 x 1, row-major."""
     t0 = theta1_dot*math.cos(phi1)
@@ -41,11 +47,13 @@ def sheet_twist(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return (t2*(b*t0 + b*t1 + t0*y - t1*y), t2*(b*theta1_dot*math.sin(phi1) + b*theta2_dot*math.sin(phi2) - t0*x + t1*x), -t2*(t0 - t1),)
 
 
+@jitable
 def constraint_error(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """1 x 1, row-major."""
     return (r*(theta1_dot*math.sin(phi1) - theta2_dot*math.sin(phi2)),)
 
 
+@jitable
 def pfaffian_matrix(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """4 x 7, row-major."""
     t0 = math.sin(phi1)
@@ -56,6 +64,7 @@ def pfaffian_matrix(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return (-t0, t1, b*t0 - t0*y - t1*x, 0.0, 0.0, 0.0, 0.0, -t2, t3, -b*t2 - t2*y - t3*x, 0.0, 0.0, 0.0, 0.0, t1, t0, -b*t1 - t0*x + t1*y, t4, 0.0, 0.0, 0.0, t3, t2, b*t3 - t2*x + t3*y, 0.0, t4, 0.0, 0.0,)
 
 
+@jitable
 def kinematic_basis(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """7 x 3, row-major."""
     t0 = math.sin(phi1 - phi2)
@@ -65,6 +74,7 @@ def kinematic_basis(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return (-b*math.sin(phi1 + phi2) + t0*y, 0.0, 0.0, -t0*x - t1*t2, 0.0, 0.0, -t0, 0.0, 0.0, -t2*t3, 0.0, 0.0, -2*b*t1*t3, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0,)
 
 
+@jitable
 def drift_q1(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """4 x 1, row-major."""
     t0 = theta2_dot*math.cos(phi2)
@@ -73,6 +83,7 @@ def drift_q1(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return (t2*(b*theta1_dot*math.sin(phi1) + b*theta2_dot*math.sin(phi2) + t0*x - t1*x), -t2*(b*t0 + b*t1 - t0*y + t1*y), 0.0, 0.0,)
 
 
+@jitable
 def decoupling_q1(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """4 x 4, row-major."""
     t0 = b + y
@@ -94,6 +105,7 @@ def decoupling_q1(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return (t0*t4, t5*t8, -t0*t11, -t14*t5, t15*(b*t9 - t1*x), t15*(b*t12 + t6*x), t15*theta1_dot*(b*t1 + t9*x), t15*theta2_dot*(b*t6 - t12*x), -t4, t8, t11, -t14, t10, -t13, t2*theta1_dot, -t7*theta2_dot,)
 
 
+@jitable
 def drift_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """2 x 1, row-major."""
     t0 = theta1_dot*math.cos(phi1)
@@ -101,6 +113,7 @@ def drift_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     return ((1/4)*(r*r)*(t0 - t1)*(b*theta1_dot*math.sin(phi1) + b*theta2_dot*math.sin(phi2) - t0*x + t1*x)/(b*b), 0.0,)
 
 
+@jitable
 def decoupling_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """2 x 2, row-major."""
     t0 = (1/2)*r/b

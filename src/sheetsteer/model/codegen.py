@@ -33,6 +33,8 @@ shape given in SHAPES.
 
 import math
 
+from sheetsteer.jit import jitable
+
 '''
 
 
@@ -52,7 +54,8 @@ def _function_source(name: str, mat: sp.Matrix) -> str:
     flat = list(mat)
     subs, reduced = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations="basic")
     args = ", ".join(str(a) for a in s.SPECIAL_ARGS.get(name, s.ARGS))
-    lines = [f"def {name}({args}):", f'    """{mat.shape[0]} x {mat.shape[1]}, row-major."""']
+    lines = ["@jitable", f"def {name}({args}):",
+             f'    """{mat.shape[0]} x {mat.shape[1]}, row-major."""']
     for sym, expr in subs:
         lines.append(f"    {sym} = {printer.doprint(expr)}")
     items = ", ".join(repr(float(e)) if e.is_Number else printer.doprint(e) for e in reduced)

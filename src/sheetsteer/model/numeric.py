@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.params import MechanismParams
 from sheetsteer.model.state import N_STATE, S
@@ -58,6 +59,24 @@ def q2_conditioning(xs: np.ndarray, mech: MechanismParams) -> float:
     return float(np.sin(p1 + p2) - (y / mech.b_mm) * np.sin(p1 - p2))
 
 
+@jitable
+def plant_flow_kernel(xs, u, r, b):
+    """x_dot = f(x) + B(x) u of the rigid-contact plant (plain floats; see plant_flow)."""
+    dx = np.empty(N_STATE)
+    tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                         xs[S.PHI1], xs[S.PHI2], r, b)
+    dx[S.X] = tw[0]
+    dx[S.Y] = tw[1]
+    dx[S.PHI] = tw[2]
+    dx[S.THETA1] = xs[S.THETA1_DOT]
+    dx[S.THETA2] = xs[S.THETA2_DOT]
+    dx[S.THETA1_DOT] = u[0]
+    dx[S.THETA2_DOT] = u[1]
+    dx[S.PHI1] = u[2]
+    dx[S.PHI2] = u[3]
+    return dx
+
+
 def plant_flow(t: float, xs: np.ndarray, u: np.ndarray, mech: MechanismParams) -> np.ndarray:
     """Rigid-contact plant x_dot = f(x) + B(x) u (eqs. 29-33).
 
@@ -71,13 +90,5 @@ def plant_flow(t: float, xs: np.ndarray, u: np.ndarray, mech: MechanismParams) -
         (theta1_ddot [rad/s^2], theta2_ddot [rad/s^2], phi1_dot [rad/s], phi2_dot [rad/s]).
     mech : MechanismParams
     """
-    dx = np.empty(N_STATE)
-    tw = gen.sheet_twist(*_args(xs, mech))
-    dx[S.X], dx[S.Y], dx[S.PHI] = tw
-    dx[S.THETA1] = xs[S.THETA1_DOT]
-    dx[S.THETA2] = xs[S.THETA2_DOT]
-    dx[S.THETA1_DOT] = u[0]
-    dx[S.THETA2_DOT] = u[1]
-    dx[S.PHI1] = u[2]
-    dx[S.PHI2] = u[3]
-    return dx
+    return plant_flow_kernel(np.asarray(xs, dtype=float), np.asarray(u, dtype=float),
+                             mech.r_mm, mech.b_mm)
