@@ -45,9 +45,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
     s.add_argument("--out", default="sheetsteer-out", metavar="DIR",
                    help="output folder (default ./sheetsteer-out)")
+    s.add_argument("--engine", choices=("fast", "reference"), default="fast",
+                   help="fast: numba-compiled loop (default); reference: the Python simulator")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
+    sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
     return p
 
 
@@ -123,7 +126,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} exists and is not a folder")
     prog = _Progress(sc.t_end_s, not args.quiet)
-    res = simulate(sc, progress=prog)
+    res = simulate(sc, engine=args.engine, progress=prog)
     prog.done()
     summary = res.summary()
     out.mkdir(parents=True, exist_ok=True)
@@ -136,6 +139,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"phi0 = {sc.phi0_deg:g} deg -> target "
           f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
     print(format_summary(summary))
+    print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s")
     print(f"  wrote {out}/summary.json, trajectory.csv"
           + ("" if args.no_figures else ", fig5-fig8 PNGs"))
     if not res.success:
@@ -152,12 +156,23 @@ def cmd_describe(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_warmup(args: argparse.Namespace) -> int:
+    from sheetsteer import fast
+
+    seconds = fast.warmup()
+    where = os.environ.get("NUMBA_CACHE_DIR") or "numba's default (__pycache__ or user cache)"
+    state = f"cached in {where}" if fast.CACHE_ENABLED else "in memory only (no writable cache)"
+    print(f"fast engine ready in {seconds:.2f} s (compile or cache load), {state}")
+    return EXIT_OK
+
+
+COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup}
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        if args.command == "simulate":
-            return cmd_simulate(args)
-        return cmd_describe(args)
+        return COMMANDS[args.command](args)
     except ConfigError as exc:
         sys.stderr.write(f"sheetsteer: error: {exc}\n")
         return EXIT_BAD_INPUT

@@ -61,6 +61,7 @@ class SheetResult:
     scenario: Scenario
     hybrid: HybridSolution
     wall_time_s: float = 0.0
+    engine: str = "reference"
 
     # --- raw arrays ------------------------------------------------------------
     @property
@@ -197,6 +198,7 @@ class SheetResult:
             "termination": self.termination.value,
             "message": self.message,
             "wall_time_s": self.wall_time_s,
+            "engine": self.engine,
             "params": self.scenario.flat(),
         }
 

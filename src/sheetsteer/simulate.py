@@ -11,7 +11,7 @@ import numpy as np
 from sheetsteer.hybrid import simulate_hybrid
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.result import SheetResult
-from sheetsteer.scenario import Scenario
+from sheetsteer.scenario import ConfigError, Scenario
 from sheetsteer.steerable_nips import SheetMode, SheetSystem, build_automaton, build_system
 
 
@@ -31,15 +31,24 @@ def system_of(sc: Scenario) -> SheetSystem:
                         sc.mechanism, sc.gains, sc.switching, sc.reference)
 
 
-def simulate(sc: Scenario, *, progress: Callable[[float], None] | None = None) -> SheetResult:
+ENGINES = ("fast", "reference")
+
+
+def simulate(sc: Scenario, *, engine: str = "fast",
+             progress: Callable[[float], None] | None = None) -> SheetResult:
     """Simulate one maneuver from rest at (x0, y0, phi0) to rest at the target.
 
     Parameters
     ----------
     sc : Scenario
         The maneuver and every parameter, e.g. ``paper_scenario()``.
+    engine : {"fast", "reference"}
+        "fast" (default) runs the numba-compiled loop (:mod:`sheetsteer.fast`);
+        "reference" runs the generic Python hybrid simulator.  Both run the
+        same flow, guard and reset kernels with the same event semantics.
     progress : callable, optional
-        Called with the simulated time [s] after each integrator step.
+        Called with the simulated time [s] after each integrator step
+        (reference engine; the fast engine reports once, at the end).
 
     Returns
     -------
@@ -53,7 +62,21 @@ def simulate(sc: Scenario, *, progress: Callable[[float], None] | None = None) -
     >>> res.mode[0]
     'q3'
     """
+    if engine not in ENGINES:
+        raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
     system = system_of(sc)
+    if engine == "fast":
+        from sheetsteer.fast import run_fast
+
+        try:
+            sol, _, wall = run_fast(sc, system, record=True)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            # a control law failed inside the compiled loop: the reference engine stops at
+            # the same place and keeps the trajectory up to it, with the mode and time
+            return simulate(sc, engine="reference", progress=progress)
+        if progress is not None:
+            progress(sc.t_end_s)
+        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast")
     automaton = build_automaton(sc.switching)
     so = sc.solver
     t0 = time.perf_counter()
@@ -61,4 +84,5 @@ def simulate(sc: Scenario, *, progress: Callable[[float], None] | None = None) -
         automaton, initial_state(sc), SheetMode.Q3, (0.0, sc.t_end_s), system.packed,
         max_jumps=so.max_jumps, rtol=so.rtol, atol=so.atol, max_step=so.max_step_s,
         sample_dt=so.sample_dt_s, progress=progress)
-    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=time.perf_counter() - t0)
+    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=time.perf_counter() - t0,
+                       engine="reference")

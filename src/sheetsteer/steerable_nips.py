@@ -135,7 +135,8 @@ class P(IntEnum):
     ALIGNED_STEER_DEG = 16
     Q2_MIN_COND = 17
     T_LATERAL_DONE = 18
-    REF = 19  #: the 9 arguments of reference_at, P.REF .. P.REF + 8
+    APPROACH_SERVO = 19
+    REF = 20  #: the 9 arguments of reference_at, P.REF .. P.REF + 8
 
 
 N_PACKED = int(P.REF) + 9
@@ -158,7 +159,8 @@ class SheetSystem:
         out[:P.REF] = (m.r_mm, m.b_mm, g.k_x, g.q_x, g.k_y, g.q_y, g.k_phi, g.q_phi, g.q_delta,
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
-                       sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done)
+                       sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done,
+                       g.approach_servo)
         out[P.REF:] = ref.packed()
         return out
 
@@ -218,7 +220,7 @@ def flow_q3(t, xs, p):
 @jitable
 def flow_q4(t, xs, p):
     """Closed loop of q4: Kanayama holding the target, zero steering."""
-    u = zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
+    u = zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
                           p[P.STEER_SERVO], p[P.R], p[P.B])
     return plant_flow_kernel(xs, u, p[P.R], p[P.B])
 
@@ -307,7 +309,8 @@ def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
              description="feedback linearization on (x, y, phi, delta), eq. (36)"),
         Mode(q2, flow_q2, description="(x, delta) with the steering held, eq. (41)"),
         Mode(q3, flow_q3, description="Kanayama with zero steering, speed tracking, eq. (46)"),
-        Mode(q4, flow_q4, description="Kanayama with zero steering holding the target, eq. (46)"),
+        Mode(q4, flow_q4, max_step=math.inf,  # final: no edge, no domain, nothing to watch
+             description="Kanayama with zero steering holding the target, eq. (46)"),
     )
     edges = (
         Edge(q3, q4, guard_aligned, priority=0, name="q3->q4 aligned"),

@@ -36,6 +36,11 @@ class GainParams:
         spins the wheels up to the q1 threshold in well under 1 ms (paper §5).
     steer_servo : float
         Bandwidth [1/s] that holds the steering at zero in q3 and q4.
+    approach_servo : float
+        Bandwidth [1/s] of the wheel-speed servo in q4.  The final approach
+        needs no millisecond spin-up: 100/s keeps both closed-loop poles real
+        (about -4.2/s and -96/s with K_x = 4/s, so no overshoot) and the flow
+        non-stiff.
     """
 
     k_x: float = 20.0
@@ -48,6 +53,7 @@ class GainParams:
     kanayama_kx: float = 4.0
     wheel_servo: float = 2000.0
     steer_servo: float = 50.0
+    approach_servo: float = 100.0
 
     def __post_init__(self) -> None:
         for f in fields(self):

@@ -97,12 +97,18 @@ class Mode:
         whole state space.  Must be continuous in ``(t, x)``.
     description : str
         Free text used by :meth:`HybridAutomaton.describe`.
+    max_step : float or None
+        Largest integrator step in this mode [time units], overriding the
+        simulator's ``max_step``; ``None`` uses the simulator's.  A final mode
+        with no outgoing edge and no domain has nothing to watch, so its steps
+        may be bounded by accuracy alone (``numpy.inf``).
     """
 
     key: Hashable
     flow: Callable
     domain: Callable | None = None
     description: str = ""
+    max_step: float | None = None
 
     @property
     def name(self) -> str:

@@ -255,7 +255,8 @@ class _Run:
             monitors.append((None, lambda t, x: -float(dom(t, x, params))))
         offsets = [tol if 0.0 < h(t0, x0) <= tol else 0.0 for _, h in monitors]
 
-        kwargs = dict(rtol=o["rtol"], atol=o["atol"], max_step=o["max_step"])
+        step_cap = o["max_step"] if mode.max_step is None else mode.max_step
+        kwargs = dict(rtol=o["rtol"], atol=o["atol"], max_step=step_cap)
         if o["first_step"] is not None:
             kwargs["first_step"] = min(o["first_step"], t_end - t0)
         solver = o["solver_cls"](fun, t0, x0, t_end, **kwargs)

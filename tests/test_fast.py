@@ -1,0 +1,113 @@
+"""The fast (numba) engine against the reference engine, caching, and the CLI flag."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sheetsteer import paper_scenario, simulate
+from sheetsteer.model.state import S
+
+
+def assert_engines_agree(sc):
+    """Final positions within 1 um, skew within 1e-4 deg, switch times within 1e-4 s,
+    the same mode sequence (the fast-engine issue's tolerances)."""
+    ref = simulate(sc, engine="reference")
+    fast = simulate(sc, engine="fast")
+    assert fast.engine == "fast" and ref.engine == "reference"
+    assert [m for m, _, _ in fast.mode_intervals()] == [m for m, _, _ in ref.mode_intervals()]
+    assert [j.edge for j in fast.hybrid.jumps] == [j.edge for j in ref.hybrid.jumps]
+    for a, b in zip(fast.hybrid.jumps, ref.hybrid.jumps, strict=True):
+        assert abs(a.t - b.t) <= 1e-4
+    xf, xr = fast.x[-1], ref.x[-1]
+    assert abs(xf[S.X] - xr[S.X]) <= 1e-3 and abs(xf[S.Y] - xr[S.Y]) <= 1e-3
+    assert abs(math.degrees(xf[S.PHI] - xr[S.PHI])) <= 1e-4
+    sf, sr = fast.summary(), ref.summary()
+    assert sf["converged"] == sr["converged"]
+    assert abs(sf["max_abs_steering_deg"] - sr["max_abs_steering_deg"]) <= 1e-3
+    return fast, ref
+
+
+def test_paper_scenario_engines_agree():
+    fast, _ = assert_engines_agree(paper_scenario())
+    assert fast.summary()["converged"]
+
+
+def _sample(n, seed):
+    rng = np.random.default_rng(seed)
+    return [tuple(v) for v in np.column_stack([rng.uniform(-20, 20, n), rng.uniform(-10, 10, n),
+                                               rng.uniform(-5, 5, n)])]
+
+
+@pytest.mark.parametrize("x0,y0,phi0", _sample(6, 7) + [(20.0, -10.0, 5.0), (0.0, 0.0, 0.0)])
+def test_box_sample_engines_agree(x0, y0, phi0):
+    assert_engines_agree(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, t_end_s=15.0))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("x0,y0,phi0", _sample(24, 99))
+def test_box_sample_engines_agree_more(x0, y0, phi0):
+    assert_engines_agree(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, t_end_s=15.0))
+
+
+def test_fast_engine_stops_like_reference_on_max_jumps():
+    sc = paper_scenario(max_jumps=3)
+    fast = simulate(sc, engine="fast")
+    ref = simulate(sc, engine="reference")
+    assert fast.termination is ref.termination
+    assert len(fast.hybrid.jumps) == len(ref.hybrid.jumps) == 3
+
+
+def test_unknown_engine_is_rejected():
+    from sheetsteer import ConfigError
+
+    with pytest.raises(ConfigError, match="engine"):
+        simulate(paper_scenario(), engine="turbo")
+
+
+def _run(code, env):
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, **env}, timeout=600)
+
+
+WARM = ("from sheetsteer import fast; s = fast.warmup(); "
+        "print('CACHE', fast.CACHE_ENABLED)")
+
+
+def test_import_does_not_compile():
+    proc = _run("import sheetsteer, sheetsteer.fast as f; print(f._KERNEL is None)", {})
+    assert proc.returncode == 0 and proc.stdout.strip() == "True", proc.stderr
+
+
+def test_cache_honours_numba_cache_dir(tmp_path):
+    cache = tmp_path / "numba-cache"
+    proc = _run(WARM, {"NUMBA_CACHE_DIR": str(cache)})
+    assert proc.returncode == 0, proc.stderr
+    assert "CACHE True" in proc.stdout
+    assert any(p.suffix in (".nbi", ".nbc") for p in cache.rglob("*"))
+
+
+def test_unwritable_cache_falls_back_to_memory(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    # a cache folder below a regular file cannot be created, even by root
+    proc = _run(WARM, {"NUMBA_CACHE_DIR": str(blocker / "cache")})
+    assert proc.returncode == 0, proc.stderr
+    assert "CACHE False" in proc.stdout
+
+
+def test_cli_engine_flag_and_warmup(tmp_path):
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--engine",
+                           "reference", "--t-end", "0.3", "--out", str(out), "--quiet",
+                           "--no-figures"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "engine reference" in proc.stdout
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "warmup"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and "fast engine ready" in proc.stdout
