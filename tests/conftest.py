@@ -33,7 +33,8 @@ def check_core_limits(res, t_limit_s: float) -> None:
     assert s["max_abs_steering_deg"] <= 30.0
     modes = [m["mode"] for m in s["modes"]]
     assert modes[0] == "q3" and modes[-1] == "q4"
-    assert s["steering_jump_q1_q4_deg"] <= 0.05
+    jump = s["steering_jump_q1_q4_deg"]
+    assert jump is None or jump <= 0.05
     r = res.scenario.mechanism.r_mm
     speeds = res.x[:, [S.THETA1_DOT, S.THETA2_DOT]]
     delta_bound = 1e-3 * r * np.abs(speeds).max()

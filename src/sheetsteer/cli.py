@@ -20,16 +20,16 @@ def _finite(name: str):
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
         if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"{name} must be finite, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
         return v
     return parse
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        sys.stderr.write(f"sheetsteer: error: {message}\n")
+        sys.stderr.write(f"sheetsteer: error: {message} (see: {self.prog} --help)\n")
         sys.exit(EXIT_BAD_INPUT)
 
 
@@ -37,7 +37,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="sheetsteer", description="Paper-sheet control by steerable nips "
                 "with a four-mode hybrid automaton.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    s = sub.add_parser("simulate", help="simulate one maneuver (default: the paper's §5)")
+    s = sub.add_parser(
+        "simulate", help="simulate one maneuver (default: the paper's §5)",
+        description="Simulate one maneuver from rest at (x0, y0, phi0) to rest at the target "
+        "and write summary.json, trajectory.csv and the figures fig5-fig8 to --out. "
+        "Every parameter can be set in a TOML --config file (see README, Parameters).")
     s.add_argument("--x0", type=_finite("--x0"), metavar="MM", help="initial x error [mm]")
     s.add_argument("--y0", type=_finite("--y0"), metavar="MM", help="initial y error [mm]")
     s.add_argument("--phi0", type=_finite("--phi0"), metavar="DEG", help="initial skew [deg]")
@@ -110,31 +114,53 @@ def format_summary(s: dict[str, Any]) -> str:
         ("switches", f"{s['switch_count']}   ({seq})"),
         ("max |steering|", f"{s['max_abs_steering_deg']:.2f} deg"),
         ("max |delta|", f"{s['max_abs_delta_mm_s']:.2e} mm/s"),
-        ("steering jump q1->q4", f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
+        ("steering jump q1->q4", "n/a (no q1->q4 switch)"
+         if s["steering_jump_q1_q4_deg"] is None else f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
         ("termination", s["termination"]),
     ]
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
 
 
+def check_out_dir(text: str) -> Path:
+    """Validate --out before any work: it must be (or be creatable as) a writable folder."""
+    if not text.strip():
+        raise ConfigError("--out must name a folder, got an empty string")
+    out = Path(text)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} exists and is not a folder")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError(f"--out {out}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: {parent} is not writable")
+    return out
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from sheetsteer.plots import figures, save_figure
+    from sheetsteer.plots import FIGURE_FILES, figures, save_figure
     from sheetsteer.simulate import simulate
 
     sc = _scenario_from_args(args)  # every input is validated before anything is written
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} exists and is not a folder")
+    out = check_out_dir(args.out)
     prog = _Progress(sc.t_end_s, not args.quiet)
     res = simulate(sc, engine=args.engine, progress=prog)
     prog.done()
     summary = res.summary()
-    out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-    _write_atomic(out / "trajectory.csv", res.to_csv())
-    if not args.no_figures:
-        for name, fig in figures(res).items():
-            save_figure(fig, out / name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        _write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        _write_atomic(out / "trajectory.csv", res.to_csv())
+        if args.no_figures:  # figures of an earlier run would no longer match
+            for name in FIGURE_FILES:
+                (out / name).unlink(missing_ok=True)
+        else:
+            for name, fig in figures(res).items():
+                save_figure(fig, out / name)
+    except OSError as exc:
+        raise ConfigError(f"cannot write to --out {out}: {exc.strerror or exc}") from None
     print(f"sheetsteer simulate: x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, "
           f"phi0 = {sc.phi0_deg:g} deg -> target "
           f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
@@ -145,6 +171,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not res.success:
         sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
         return EXIT_RUN_FAILED
+    if not summary["converged"]:
+        print(f"  not within the final limits by t = {sc.t_end_s:g} s: a larger error may "
+              "need a longer --t-end")
     return EXIT_OK
 
 
@@ -152,7 +181,8 @@ def cmd_describe(args: argparse.Namespace) -> int:
     from sheetsteer.scenario import Scenario
     from sheetsteer.steerable_nips import build_automaton
 
-    print(build_automaton(Scenario().switching).describe())
+    print(build_automaton(Scenario().switching).describe(
+        init="q3 with the sheet at rest at (x0, y0, phi0), wheels still, steering zero"))
     return EXIT_OK
 
 

@@ -15,8 +15,6 @@ from sheetsteer.model.state import S  # noqa: E402
 from sheetsteer.result import SheetResult  # noqa: E402
 
 MODE_COLOURS = {"q1": "#dbe9f6", "q2": "#fde0c5", "q3": "#d9f0d3", "q4": "#e8e0f0"}
-#: sheet outline drawn in Fig. 5, relative to the reference point [mm] (A4, portrait, centred)
-SHEET_SIZE_MM = (297.0, 210.0)
 
 FIGURE_FILES = ("fig5_path.png", "fig6_position.png", "fig7_steering.png",
                 "fig8_wheel_speeds.png")
@@ -26,13 +24,23 @@ def shade_modes(ax, res: SheetResult) -> None:
     """Shade the background of a time plot by the active mode, with a legend entry each."""
     seen = set()
     for m, a, b in res.mode_intervals():
-        label = m if m not in seen else None
+        label = (m if m != "q3" or b - a > 0.01 else "q3 (brief)") if m not in seen else None
         seen.add(m)
         ax.axvspan(a, max(b, a + 1e-4), color=MODE_COLOURS.get(m, "#eeeeee"), lw=0,
                    label=label, zorder=0)
 
 
-def _outline(x: float, y: float, phi: float, size=SHEET_SIZE_MM) -> np.ndarray:
+def scenario_title(res: SheetResult) -> str:
+    """One line naming the maneuver (and an early stop), for figure titles."""
+    sc = res.scenario
+    text = (f"x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, φ0 = {sc.phi0_deg:g}° → "
+            f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g}°)")
+    if not res.success:
+        text += f"   [STOPPED EARLY: {res.termination.value}]"
+    return text
+
+
+def _outline(x: float, y: float, phi: float, size=(297.0, 210.0)) -> np.ndarray:
     L, W = size
     corners = np.array([[-L / 2, -W / 2], [L / 2, -W / 2], [L / 2, W / 2], [-L / 2, W / 2],
                         [-L / 2, -W / 2]])
@@ -51,16 +59,19 @@ def plot_path(res: SheetResult, ax=None):
     tc = res.t_converged()
     t_show = min(res.t[-1], tc if tc is not None else res.t[-1])
     idx = np.unique(np.searchsorted(res.t, np.linspace(0.0, t_show, 5)).clip(0, len(res.t) - 1))
+    size = (res.scenario.sheet_length_mm, res.scenario.sheet_width_mm)
     for n, k in enumerate(idx):
-        o = _outline(x[k], y[k], phi[k])
+        o = _outline(x[k], y[k], phi[k], size)
         ax_sheet.plot(o[:, 0], o[:, 1], lw=1, alpha=0.35 + 0.65 * n / max(len(idx) - 1, 1),
                       label=f"t = {res.t[k]:.2f} s")
-    ax_sheet.plot([0, 0], [b, -b], "ko", ms=6, label="nips (0, ±b)")
+    ax_sheet.plot([0], [b], "ko", ms=6, label="nip 1 at (0, +b)")
+    ax_sheet.plot([0], [-b], "ks", ms=6, label="nip 2 at (0, −b)")
     ax_sheet.set_aspect("equal")
     ax_sheet.set_xlabel("x [mm]")
     ax_sheet.set_ylabel("y [mm]")
-    ax_sheet.set_title("Sheet outline (A4) at five instants")
-    ax_sheet.legend(fontsize=7, loc="upper right")
+    ax_sheet.set_title(f"Sheet ({size[0]:g} × {size[1]:g} mm) at five instants\n"
+                       "(errors of mm on a sheet of dm: outlines nearly coincide)", fontsize=9)
+    ax_sheet.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=3)
     for m in ("q1", "q2", "q3", "q4"):
         sel = res.mode == m
         if sel.any():
@@ -73,7 +84,10 @@ def plot_path(res: SheetResult, ax=None):
     ax_path.set_title("Path of the reference point, by mode")
     ax_path.legend(fontsize=8)
     ax_path.grid(alpha=0.3)
-    return ax_sheet.figure
+    fig = ax_sheet.figure
+    fig.suptitle(scenario_title(res), fontsize=10)
+    fig.tight_layout()
+    return fig
 
 
 def plot_position(res: SheetResult):
@@ -87,7 +101,7 @@ def plot_position(res: SheetResult):
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=4, title="mode")
-    axes[0].set_title("Sheet position against time")
+    axes[0].set_title(f"Sheet position against time\n{scenario_title(res)}", fontsize=10)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
@@ -100,7 +114,7 @@ def _two_signals(res: SheetResult, a, b, labels, ylabel, title):
     ax.plot(res.t, b, "--", lw=1.2, label=labels[1])
     ax.set_xlabel("t [s]")
     ax.set_ylabel(ylabel)
-    ax.set_title(title)
+    ax.set_title(f"{title}\n{scenario_title(res)}", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, ncol=3)
     fig.tight_layout()
@@ -134,7 +148,7 @@ def figures(res: SheetResult) -> dict[str, object]:
 def save_figure(fig, path: Path) -> None:
     """Save a figure atomically (temporary file, then rename) and close it."""
     tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, dpi=110, format="png")
+    fig.savefig(tmp, dpi=110, format="png", bbox_inches="tight")
     plt.close(fig)
     tmp.replace(path)
 

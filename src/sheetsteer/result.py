@@ -191,7 +191,7 @@ class SheetResult:
             "max_abs_steering_deg": float(np.degrees(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max())),
             "max_abs_delta_mm_s": float(np.abs(self.derived["delta"]).max()),
             "max_abs_residual_mm_s": float(np.abs(self.derived["residual"]).max()),
-            "steering_jump_q1_q4_deg": max(jumps_q1q4) if jumps_q1q4 else 0.0,
+            "steering_jump_q1_q4_deg": max(jumps_q1q4) if jumps_q1q4 else None,
             "steering_jumps": [
                 {"t_s": sj.t_s, "edge": sj.edge, "dphi1_deg": sj.dphi1_deg,
                  "dphi2_deg": sj.dphi2_deg} for sj in self.steering_jumps],

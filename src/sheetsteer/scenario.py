@@ -10,6 +10,7 @@ a table named after its group.
 from __future__ import annotations
 
 import difflib
+import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -23,6 +24,10 @@ from sheetsteer.steerable_nips import SwitchingParams
 
 class ConfigError(ValueError):
     """A bad parameter, key or configuration file; the message names it."""
+
+
+#: least distance [mm] between a nip and the sheet's edge
+NIP_MARGIN_MM = 10.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +111,12 @@ class Scenario:
         Target pose [mm, mm, deg]; the paper's is the origin.
     t_end_s : float
         Simulated time [s]; 10 s, the paper scenario's time budget.
+    sheet_length_mm, sheet_width_mm : float
+        The sheet [mm], centred on its reference point; A4 (297 x 210) by
+        default.  Both nips must stay under the sheet, at least
+        ``NIP_MARGIN_MM`` inside its edges, over the whole maneuver (initial
+        pose, target and the longitudinal oscillation); a pose that breaks
+        this is rejected with the parameter's name.
     mechanism, reference, gains, switching, solver, spec
         Parameter groups; see their classes.
     """
@@ -117,6 +128,8 @@ class Scenario:
     y_target_mm: float = 0.0
     phi_target_deg: float = 0.0
     t_end_s: float = 10.0
+    sheet_length_mm: float = 297.0
+    sheet_width_mm: float = 210.0
     mechanism: MechanismParams = field(default_factory=MechanismParams)
     reference: ReferenceParams = field(default_factory=ReferenceParams)
     gains: GainParams = field(default_factory=GainParams)
@@ -133,6 +146,41 @@ class Scenario:
                 raise ConfigError(
                     f"{name} must be within (-45, 45) deg, got {getattr(self, name)!r}")
         check_positive("t_end_s", self.t_end_s)
+        check_positive("sheet_length_mm", self.sheet_length_mm)
+        check_positive("sheet_width_mm", self.sheet_width_mm)
+        self._check_nips_under_sheet()
+
+    def _check_nips_under_sheet(self) -> None:
+        """Reject poses that would put a nip off the sheet (see the class docstring)."""
+        half_l = self.sheet_length_mm / 2 - NIP_MARGIN_MM
+        half_w = self.sheet_width_mm / 2 - NIP_MARGIN_MM
+        b = self.mechanism.b_mm
+        if b > half_w:
+            raise ConfigError(f"b_mm = {b:g} puts the nips within {NIP_MARGIN_MM:g} mm of the "
+                              f"edges of a {self.sheet_width_mm:g} mm wide sheet "
+                              f"(b_mm must be <= {half_w:g})")
+        poses = (("x0_mm/y0_mm/phi0_deg", self.x0_mm, self.y0_mm, self.phi0_deg),
+                 ("x_target_mm/y_target_mm/phi_target_deg", self.x_target_mm, self.y_target_mm,
+                  self.phi_target_deg))
+        for names, x, y, phi_deg in poses:
+            c, s = math.cos(math.radians(phi_deg)), math.sin(math.radians(phi_deg))
+            for py in (b, -b):
+                # the nip at world (0, py) in the sheet's frame
+                u = c * (0.0 - x) + s * (py - y)
+                v = -s * (0.0 - x) + c * (py - y)
+                if abs(u) > half_l or abs(v) > half_w:
+                    raise ConfigError(
+                        f"{names} = ({x:g}, {y:g}, {phi_deg:g}) puts nip (0, {py:+g}) off the "
+                        f"{self.sheet_length_mm:g} x {self.sheet_width_mm:g} mm sheet "
+                        f"(closer than {NIP_MARGIN_MM:g} mm to its edge)")
+        amp = max(self.reference.amplitude_mm, abs(self.x0_mm - self.x_target_mm)
+                  / math.sin(math.radians(self.reference.max_start_phase_deg)))
+        reach = abs(self.x_target_mm) + amp
+        if reach > half_l:
+            raise ConfigError(
+                f"the longitudinal oscillation reaches |x| = {reach:g} mm, so the nips would "
+                f"leave the {self.sheet_length_mm:g} mm sheet: reduce amplitude_mm or "
+                f"|x0_mm - x_target_mm| (|x| must stay <= {half_l:g} mm)")
 
     def flat(self) -> dict[str, Any]:
         """Every parameter in one flat dict of unit-suffixed names."""
@@ -146,10 +194,21 @@ class Scenario:
         return out
 
     def with_params(self, **overrides: Any) -> Scenario:
-        """A copy with any flat parameters replaced (``dataclasses.replace`` per group)."""
+        """A copy with any flat parameters replaced (``dataclasses.replace`` per group).
+
+        Raises
+        ------
+        ConfigError
+            For an unknown name or a bad value; the message names the parameter.
+        """
         top, grouped = _split(overrides)
-        groups = {g: replace(getattr(self, g), **kw) for g, kw in grouped.items()}
-        return replace(self, **top, **groups)
+        try:
+            groups = {g: replace(getattr(self, g), **kw) for g, kw in grouped.items()}
+            return replace(self, **top, **groups)
+        except ConfigError:
+            raise
+        except (ValueError, TypeError) as exc:
+            raise ConfigError(str(exc)) from None
 
 
 def flat_keys() -> dict[str, str]:
@@ -191,12 +250,7 @@ def paper_scenario(**overrides: Any) -> Scenario:
     >>> sc.mechanism.r_mm
     12.0
     """
-    try:
-        return Scenario().with_params(**overrides)
-    except ConfigError:
-        raise
-    except (ValueError, TypeError) as exc:
-        raise ConfigError(str(exc)) from None
+    return Scenario().with_params(**overrides)
 
 
 def load_config(path: str | Path) -> dict[str, Any]:
@@ -207,6 +261,8 @@ def load_config(path: str | Path) -> dict[str, Any]:
     ``[solver]``, ``[spec]``, ``[scenario]``).
     """
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"config file {p} is a folder, not a TOML file")
     if not p.is_file():
         raise ConfigError(f"config file not found: {p}")
     try:
@@ -222,8 +278,12 @@ def load_config(path: str | Path) -> dict[str, Any]:
                                   f"valid tables: {sorted([*_GROUPS, 'scenario'])}")
             for kk, vv in v.items():
                 want = "" if k == "scenario" else k
-                if kk not in keys or keys[kk] != want:
+                if kk not in keys:
                     raise ConfigError(f"unknown config key {kk!r} in table [{k}] of {p}")
+                if keys[kk] != want:
+                    right = keys[kk] or "scenario"
+                    raise ConfigError(f"config key {kk!r} belongs in table [{right}] (or at the "
+                                      f"top level), not in [{k}] of {p}")
                 flat[kk] = vv
         else:
             if k not in keys:

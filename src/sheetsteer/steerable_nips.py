@@ -320,7 +320,7 @@ def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
         Edge(q1, q2, guard_slow_q2_ok, priority=1, min_dwell_s=dwell,
              name="q1->q2 wheel speed low"),
         Edge(q1, q3, guard_slow_q2_singular, reset=reset_zero_steering, priority=2,
-             min_dwell_s=dwell, name="q1->q3 wheel speed low, steering ~0"),
+             min_dwell_s=dwell, name="q1->q3 wheel speed low, E2 ill conditioned"),
         Edge(q2, q1, guard_wheels_fast, priority=0, min_dwell_s=dwell,
              name="q2->q1 wheel speed high"),
     )

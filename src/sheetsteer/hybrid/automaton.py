@@ -74,6 +74,13 @@ def mode_name(key: Hashable) -> str:
     return str(key)
 
 
+def callable_summary(fun: Callable | None) -> str:
+    """A callable's name and the first line of its docstring, for listings."""
+    name = callable_name(fun)
+    doc = (getattr(fun, "__doc__", None) or "").strip().splitlines()
+    return f"{name}: {doc[0].rstrip('.')}" if doc and fun is not None else name
+
+
 def callable_name(fun: Callable | None) -> str:
     """Readable name of a guard/reset/flow function (``__name__`` or ``repr``)."""
     if fun is None:
@@ -239,21 +246,27 @@ class HybridAutomaton:
         self.mode(key)
         return tuple(e for e in self.edges if e.source == key)
 
-    def describe(self) -> str:
-        """Readable text listing the modes, the edges, their guards, priorities and dwell."""
+    def describe(self, init: str = "") -> str:
+        """Readable text listing the modes, the edges, their guards, priorities and dwell.
+
+        ``init`` describes Init, the initial set, when the caller knows it.
+        """
         lines = [f"Hybrid automaton {self.name!r}" if self.name else "Hybrid automaton"]
         lines.append(f"  priority: {self.priority.value}")
         lines.append(f"  X = ({', '.join(self.state_labels)})")
+        if init:
+            lines.append(f"  Init: {init}")
         lines.append(f"  Q ({len(self.modes)} modes):")
         for m in self.modes:
-            dom = callable_name(m.domain) if m.domain is not None else "whole space"
+            dom = callable_summary(m.domain) if m.domain is not None else "whole space"
             desc = f" -- {m.description}" if m.description else ""
             lines.append(f"    {m.name}: flow {callable_name(m.flow)}, domain {dom}{desc}")
         lines.append(f"  E ({len(self.edges)} edges):")
         for e in self.edges:
             lines.append(
                 f"    {e.label}: {mode_name(e.source)} -> {mode_name(e.target)}, "
-                f"guard {callable_name(e.guard)} >= 0, reset {callable_name(e.reset)}, "
-                f"priority {e.priority}, min dwell {e.min_dwell_s:g} s"
+                f"priority {e.priority}, min dwell {e.min_dwell_s:g} s\n"
+                f"        guard  {callable_summary(e.guard)}  (fires at >= 0)\n"
+                f"        reset  {callable_summary(e.reset)}"
             )
         return "\n".join(lines)

@@ -45,8 +45,8 @@ from .solution import HybridSolution, Jump
 
 __all__ = ["simulate_hybrid"]
 
-_STALL_STEPS = 5_000  # stall: < _STALL_FRACTION of the span in that many steps
-_STALL_FRACTION = 2.5e-6
+_STALL_STEPS = 5_000  # stall: a mean step below _STALL_REL_STEP * max(1, |t|) over these
+_STALL_REL_STEP = 1e-10
 _METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 
 
@@ -266,7 +266,8 @@ class _Run:
             msg = solver.step()
             n_steps += 1
             if n_steps % _STALL_STEPS == 0:  # would need > ~2e9 steps: give up
-                if solver.t - t_check < _STALL_FRACTION * o["span"]:
+                if (solver.t - t_check
+                        < _STALL_STEPS * _STALL_REL_STEP * max(1.0, abs(solver.t))):
                     raise _Stop(
                         TerminationCause.SOLVER_FAILURE,
                         f"solver stalled in mode {mode_name(q)!r} at t = {float(solver.t)!r}: "
