@@ -1,0 +1,449 @@
+"""The compiled hybrid loop of the fast engine (see :mod:`sheetsteer.fast`).
+
+Importing this module creates numba dispatchers but compiles nothing; the
+first call compiles, or loads numba's on-disk cache.  The cache is dropped
+when any source it was built from changes (numba itself only watches this
+file): see :func:`_drop_stale_cache`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from pathlib import Path
+
+import numba
+import numpy as np
+
+from sheetsteer.model import _generated as gen
+from sheetsteer.model.state import S
+from sheetsteer.steerable_nips import (
+    domain_q1,
+    flow_q1,
+    flow_q2,
+    flow_q3,
+    flow_q4,
+    guard_aligned,
+    guard_slow_q2_ok,
+    guard_slow_q2_singular,
+    guard_wheels_fast,
+    reset_zero_steering,
+)
+
+_PKG = Path(__file__).resolve().parent
+N_METRICS = 12  # the names are fast.METRIC_NAMES
+#: the sources the compiled code is built from
+SOURCES = ("_fast_kernel.py", "steerable_nips.py", "model/_generated.py", "model/numeric.py",
+           "control/feedback_linearization.py", "control/singular_speed.py",
+           "control/kanayama.py", "control/references.py")
+
+
+def _source_hash() -> str:
+    h = hashlib.sha256(numba.__version__.encode())
+    for rel in SOURCES:
+        h.update((_PKG / rel).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dirs() -> list[Path]:
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    return [Path(env)] if env else [_PKG / "__pycache__"]
+
+
+def _drop_stale_cache() -> None:
+    """Delete this module's cache files when a source changed since they were written."""
+    stamp_name = "sheetsteer-fast-kernel.stamp"
+    digest = _source_hash()
+    for d in _cache_dirs():
+        try:
+            stamp = d / stamp_name
+            if stamp.exists() and stamp.read_text() == digest:
+                continue
+            for f in d.rglob("_fast_kernel.*.nb[ic]"):
+                f.unlink(missing_ok=True)
+            d.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(digest)
+        except OSError:
+            pass  # read-only: numba falls back (see _jit)
+
+
+def _cache_writable() -> bool:
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if not env:
+        return True  # numba picks __pycache__ or its user-wide folder itself
+    try:
+        os.makedirs(env, exist_ok=True)
+        probe = os.path.join(env, f".write-probe-{os.getpid()}")
+        with open(probe, "w") as fh:
+            fh.write("")
+        os.remove(probe)
+        return True
+    except OSError:
+        return False
+
+
+_drop_stale_cache()
+CACHE_ENABLED = _cache_writable()
+
+
+def _jit(fn):
+    """numba.njit with the on-disk cache where it can be written, in memory otherwise."""
+    global CACHE_ENABLED
+    if CACHE_ENABLED:
+        try:
+            return numba.njit(cache=True, nogil=True)(fn)
+        except (RuntimeError, OSError):  # no writable cache locator (read-only install)
+            CACHE_ENABLED = False
+    return numba.njit(cache=False, nogil=True)(fn)
+
+
+njit = _jit
+
+
+@njit
+def rhs(mode, t, x, p):
+    if mode == 0:
+        return flow_q1(t, x, p)
+    elif mode == 1:
+        return flow_q2(t, x, p)
+    elif mode == 2:
+        return flow_q3(t, x, p)
+    return flow_q4(t, x, p)
+
+@njit
+def guard(gid, t, x, p):
+    if gid == 0:
+        return guard_aligned(t, x, p)
+    elif gid == 1:
+        return guard_wheels_fast(t, x, p)
+    elif gid == 2:
+        return guard_slow_q2_ok(t, x, p)
+    return guard_slow_q2_singular(t, x, p)
+
+@njit
+def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry):
+    g = guard(e_gid[k], t, x, p)
+    if e_dwell[k] > 0.0:
+        g = min(g, t - (t_entry + e_dwell[k]))
+    return g
+
+@njit
+def reset(rid, t, x, p):
+    if rid == 0:
+        return x.copy()
+    return reset_zero_steering(t, x, p)
+
+@njit
+def domain(mode, t, x, p):
+    if mode == 0:
+        return domain_q1(t, x, p)
+    return np.inf
+
+@njit
+def dense_into(out, y_old, Q, h, theta):
+    # y(t_old + theta h) = y_old + h Q [theta, theta^2, theta^3, theta^4]
+    for i in range(y_old.shape[0]):
+        acc = 0.0
+        pw = theta
+        for k in range(4):
+            acc += Q[i, k] * pw
+            pw *= theta
+        out[i] = y_old[i] + h * acc
+    return out
+
+@njit
+def dense(y_old, Q, h, theta):
+    return dense_into(np.empty(y_old.shape[0]), y_old, Q, h, theta)
+
+@njit
+def rms(v):
+    s = 0.0
+    for i in range(v.shape[0]):
+        s += v[i] * v[i]
+    return math.sqrt(s / v.shape[0])
+
+@njit
+def within_spec(x, spec):
+    # spec = (x_T, y_T, phi_T, pos_tol, phi_tol_rad, speed_tol, steer_tol_rad)
+    return (abs(x[S.X] - spec[0]) <= spec[3] and abs(x[S.Y] - spec[1]) <= spec[3]
+            and abs(x[S.PHI] - spec[2]) * (180.0 / math.pi) <= spec[4]
+            and max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])) <= spec[5]
+            and max(abs(x[S.PHI1]), abs(x[S.PHI2])) * (180.0 / math.pi) <= spec[6])
+
+@njit
+def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
+    # state = [n_rows, t_conv, pending_bad, max_steer, max_delta]
+    n = int(state[0])
+    if record:
+        if n < o_t.shape[0]:
+            o_t[n] = t
+            o_j[n] = j
+            o_m[n] = mode
+            o_x[n, :] = x
+    state[0] = n + 1
+    if within_spec(x, spec):
+        if state[2] > 0.5:
+            state[1] = t
+            state[2] = 0.0
+    else:
+        state[2] = 1.0
+    st = max(abs(x[S.PHI1]), abs(x[S.PHI2]))
+    if st > state[3]:
+        state[3] = st
+    d = abs(gen.constraint_error(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT],
+                                 x[S.THETA2_DOT], x[S.PHI1], x[S.PHI2], p[0], p[1])[0])
+    if d > state[4]:
+        state[4] = d
+
+@njit
+def best_edge(cands, n_c, e_prio):
+    best = -1
+    for c in range(n_c):
+        k = cands[c]
+        if best < 0 or e_prio[k] < e_prio[best]:
+            best = k
+    return best
+
+@njit
+def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
+        rtol, atol, max_steps, sample_dt, max_jumps, zeno_max, zeno_window, n_sub, xtol,
+        gtol, A, B, C, E, Pd, spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp):
+    n = x0.shape[0]
+    n_edges = e_src.shape[0]
+    x = x0.copy()
+    t = t0
+    mode = mode0
+    j = 0
+    t_entry = t0
+    status = 0
+    n_steps = 0
+    n_rhs = 0
+    time_in = np.zeros(4)
+    state = np.zeros(5)
+    state[1] = t0
+    cands = np.empty(n_edges, np.int64)
+    K = np.empty((7, n))
+    Q = np.empty((n, 4))
+    g_prev = np.empty(n_edges + 1)
+    g_next = np.empty(n_edges + 1)
+    offs = np.zeros(n_edges + 1)
+    ytmp = np.empty(n)
+    xs_buf = np.empty(n)
+    y_new = np.empty(n)
+    observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+    while True:
+        # ---- start of a segment: edges enabled right now fire (jump-first)
+        n_c = 0
+        for k in range(n_edges):
+            if e_src[k] == mode and guard_eff(k, t, x, p, e_gid, e_dwell, t_entry) > gtol:
+                cands[n_c] = k
+                n_c += 1
+        fire = best_edge(cands, n_c, e_prio)
+        t_ev = t
+        if fire < 0:
+            # ---- flow this mode until an event or the end
+            for k in range(n_edges):
+                offs[k] = 0.0
+                if e_src[k] == mode:
+                    h0 = guard_eff(k, t, x, p, e_gid, e_dwell, t_entry)
+                    if 0.0 < h0 <= gtol:
+                        offs[k] = gtol
+            max_step = max_steps[mode]
+            f = rhs(mode, t, x, p)
+            n_rhs += 1
+            # initial step (Hairer/scipy's rule)
+            scale = atol + np.abs(x) * rtol
+            d0 = rms(x / scale)
+            d1 = rms(f / scale)
+            h_abs = 1e-6 if (d0 < 1e-5 or d1 < 1e-5) else 0.01 * d0 / d1
+            h_abs = min(h_abs, max_step, t_end - t)
+            if h_abs <= 0.0:
+                h_abs = 1e-12
+            y1 = x + h_abs * f
+            f1 = rhs(mode, t + h_abs, y1, p)
+            n_rhs += 1
+            d2 = rms((f1 - f) / scale) / h_abs
+            if d1 <= 1e-15 and d2 <= 1e-15:
+                h1 = max(1e-6, h_abs * 1e-3)
+            else:
+                h1 = (0.01 / max(d1, d2)) ** (1.0 / 5.0)
+            h_abs = min(100.0 * h_abs, h1, max_step)
+            event_found = False
+            seg_done = False
+            while not seg_done:
+                # -- one accepted DOPRI5 step
+                rejected = False
+                while True:
+                    min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
+                    if h_abs < min_step:
+                        status = 5
+                        break
+                    t_new = min(t + h_abs, t_end)
+                    h = t_new - t
+                    K[0, :] = f
+                    for s in range(1, 6):
+                        for i in range(n):
+                            acc = 0.0
+                            for r in range(s):
+                                acc += A[s, r] * K[r, i]
+                            ytmp[i] = x[i] + h * acc
+                        K[s, :] = rhs(mode, t + C[s] * h, ytmp, p)
+                    for i in range(n):
+                        acc = 0.0
+                        for r in range(6):
+                            acc += B[r] * K[r, i]
+                        y_new[i] = x[i] + h * acc
+                    f_new = rhs(mode, t_new, y_new, p)
+                    n_rhs += 6
+                    K[6, :] = f_new
+                    en = 0.0
+                    for i in range(n):
+                        acc = 0.0
+                        for r in range(7):
+                            acc += E[r] * K[r, i]
+                        sc_i = atol + max(abs(x[i]), abs(y_new[i])) * rtol
+                        en += (h * acc / sc_i) ** 2
+                    en = math.sqrt(en / n)
+                    if en < 1.0:
+                        if en == 0.0:
+                            factor = 10.0
+                        else:
+                            factor = min(10.0, 0.9 * en ** (-0.2))
+                        if rejected:
+                            factor = min(1.0, factor)
+                        h_next = min(h * factor, max_step)
+                        break
+                    h_abs = h * max(0.2, 0.9 * en ** (-0.2))
+                    rejected = True
+                if status != 0:
+                    break
+                n_steps += 1
+                if not np.all(np.isfinite(y_new)):
+                    status = 3
+                    break
+                for i in range(n):
+                    for k in range(4):
+                        acc_q = 0.0
+                        for r in range(7):
+                            acc_q += K[r, i] * Pd[r, k]
+                        Q[i, k] = acc_q
+                # -- guard scan: ta, interior points, tb
+                ta, tb = t, t_new
+                hit_t = np.inf
+                n_c = 0
+                dom_hit = False
+                for k in range(n_edges + 1):
+                    g_prev[k] = -np.inf
+                for q in range(n_sub + 2):
+                    th = q / (n_sub + 1.0)
+                    tq = ta + th * h
+                    xq = x if q == 0 else (y_new if q == n_sub + 1 else dense(x, Q, h, th))
+                    for k in range(n_edges):
+                        if e_src[k] == mode:
+                            g_next[k] = guard_eff(k, tq, xq, p, e_gid, e_dwell,
+                                                  t_entry) - offs[k]
+                    g_next[n_edges] = -domain(mode, tq, xq, p)
+                    if q > 0:
+                        t_lo = ta + (q - 1) / (n_sub + 1.0) * h
+                        for k in range(n_edges + 1):
+                            is_edge = k < n_edges
+                            if is_edge and e_src[k] != mode:
+                                continue
+                            if g_prev[k] <= 0.0 < g_next[k]:
+                                lo, hi = t_lo, tq
+                                while hi - lo > xtol:
+                                    mid = 0.5 * (lo + hi)
+                                    xm = dense(x, Q, h, (mid - ta) / h)
+                                    if is_edge:
+                                        gm = guard_eff(k, mid, xm, p, e_gid, e_dwell,
+                                                       t_entry) - offs[k]
+                                    else:
+                                        gm = -domain(mode, mid, xm, p)
+                                    if gm > 0.0:
+                                        hi = mid
+                                    else:
+                                        lo = mid
+                                if hi < hit_t - 10.0 * xtol:
+                                    hit_t = hi
+                                    n_c = 0
+                                    dom_hit = False
+                                if hi <= hit_t + 10.0 * xtol:
+                                    if is_edge:
+                                        cands[n_c] = k
+                                        n_c += 1
+                                    else:
+                                        dom_hit = True
+                    for k in range(n_edges + 1):
+                        g_prev[k] = g_next[k]
+                    if hit_t < np.inf:
+                        break
+                # -- samples on the grid inside (ta, min(tb, hit)), then the end row
+                t_stop = min(tb, hit_t)
+                kk = math.floor(ta / sample_dt) + 1
+                while kk * sample_dt < t_stop:
+                    ts = kk * sample_dt
+                    if ts > ta:
+                        observe(ts, j, mode, dense_into(xs_buf, x, Q, h, (ts - ta) / h), p,
+                                spec, state, record, o_t, o_j, o_m, o_x)
+                    kk += 1
+                if hit_t < np.inf:
+                    x_ev = dense(x, Q, h, (hit_t - ta) / h)
+                    fire = best_edge(cands, n_c, e_prio)
+                    if fire < 0 and dom_hit:
+                        for k in range(n_edges):
+                            if e_src[k] == mode and guard_eff(
+                                    k, hit_t, x_ev, p, e_gid, e_dwell, t_entry) >= -gtol:
+                                cands[n_c] = k
+                                n_c += 1
+                        fire = best_edge(cands, n_c, e_prio)
+                        if fire < 0:
+                            status = 4
+                    time_in[mode] += hit_t - t_entry
+                    t, x = hit_t, x_ev
+                    observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+                    t_ev = t
+                    event_found = True
+                    seg_done = True
+                else:
+                    t, f = tb, f_new
+                    x = y_new.copy()  # y_new is a work buffer
+                    h_abs = h_next
+                    if t >= t_end:
+                        time_in[mode] += t - t_entry
+                        observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+                        seg_done = True
+            if status != 0 or not event_found:
+                break
+        # ---- jump on edge `fire` at t_ev
+        if j >= max_jumps:
+            status = 1
+            break
+        jt[j] = t_ev
+        je[j] = fire
+        jxm[j, :] = x
+        x = reset(e_rid[fire], t_ev, x, p)
+        jxp[j, :] = x
+        if not np.all(np.isfinite(x)):
+            status = 3
+            break
+        j += 1
+        mode = e_dst[fire]
+        t_entry = t_ev
+        observe(t_ev, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+        # Zeno: more than zeno_max jumps within zeno_window
+        if j > zeno_max and t_ev - jt[j - 1 - zeno_max] <= zeno_window:
+            status = 2
+            break
+    metrics = np.empty(N_METRICS)
+    metrics[0] = state[1] if state[2] < 0.5 else -1.0
+    metrics[1] = state[3]
+    metrics[2] = state[4]
+    metrics[3:7] = time_in
+    metrics[7] = state[0]
+    metrics[8] = j
+    metrics[9] = status
+    metrics[10] = n_steps
+    metrics[11] = n_rhs
+    return x, mode, t, metrics
+

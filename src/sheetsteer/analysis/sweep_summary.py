@@ -1,0 +1,102 @@
+"""Read a sweep table: a summary dict, a text table, the capture map and error histograms."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+
+def _col(table, name: str) -> np.ndarray:
+    return np.asarray(table.column(name).to_numpy(zero_copy_only=False))
+
+
+def summarize(table) -> dict:
+    """Yield and distributions of a sweep's metrics table (a pyarrow.Table)."""
+    n = table.num_rows
+    status = _col(table, "status")
+    conv = _col(table, "converged").astype(bool)
+    tc = _col(table, "t_converged_s").astype(float)
+    steer = _col(table, "max_abs_steering_deg").astype(float)
+    sw = _col(table, "switch_count").astype(float)
+
+    def pct(v, q):
+        v = v[np.isfinite(v)]
+        return float(np.percentile(v, q)) if len(v) else math.nan
+
+    counts = {s: int((status == s).sum()) for s in sorted(set(status.tolist()))}
+    return {
+        "n_runs": n,
+        "status_counts": counts,
+        "converged": int(conv.sum()),
+        "yield": float(conv.mean()) if n else math.nan,
+        "t_converged_s": {"p50": pct(tc, 50), "p95": pct(tc, 95), "max": pct(tc, 100)},
+        "max_abs_steering_deg": {"p50": pct(steer, 50), "max": pct(steer, 100)},
+        "switch_count": {"p50": pct(sw, 50), "max": pct(sw, 100)},
+    }
+
+
+def format_summary(s: dict) -> str:
+    """A short text table of :func:`summarize`'s dict."""
+    tc, st, sw = s["t_converged_s"], s["max_abs_steering_deg"], s["switch_count"]
+    rows = [
+        ("runs", f"{s['n_runs']}  (" + ", ".join(f"{k}: {v}" for k, v in
+                                                  s["status_counts"].items()) + ")"),
+        ("converged (yield)", f"{s['converged']}  ({100 * s['yield']:.2f} %)"),
+        ("t_converged p50 / p95 / max", f"{tc['p50']:.3f} / {tc['p95']:.3f} / {tc['max']:.3f} s"),
+        ("max |steering| p50 / max", f"{st['p50']:.2f} / {st['max']:.2f} deg"),
+        ("switches p50 / max", f"{sw['p50']:.0f} / {sw['max']:.0f}"),
+    ]
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+
+
+def plot_capture_map(table, path: Path) -> None:
+    """Converged or not over y0 x phi0, coloured by convergence time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = table.column_names
+    xname = "y0_mm" if "y0_mm" in names else names[1]
+    yname = "phi0_deg" if "phi0_deg" in names else names[2 if len(names) > 2 else 1]
+    x, y = _col(table, xname).astype(float), _col(table, yname).astype(float)
+    conv = _col(table, "converged").astype(bool)
+    tc = _col(table, "t_converged_s").astype(float)
+    fig, ax = plt.subplots(figsize=(7, 5))
+    sc = ax.scatter(x[conv], y[conv], c=tc[conv], s=10, cmap="viridis", label="converged")
+    if (~conv).any():
+        ax.scatter(x[~conv], y[~conv], marker="x", c="red", s=25, label="not converged")
+    fig.colorbar(sc, ax=ax, label="t_converged [s]")
+    ax.set_xlabel(f"{xname} [{'mm' if xname.endswith('_mm') else xname.rsplit('_', 1)[-1]}]")
+    ax.set_ylabel(f"{yname} [{'deg' if yname.endswith('_deg') else yname.rsplit('_', 1)[-1]}]")
+    ax.set_title(f"Capture map: {int(conv.sum())}/{len(conv)} converged")
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(alpha=0.3)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
+def plot_final_errors(table, path: Path) -> None:
+    """Histograms of the final x, y, phi errors (log10 of their magnitudes)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6))
+    for ax, (name, unit) in zip(axes, (("final_x_mm", "mm"), ("final_y_mm", "mm"),
+                                       ("final_phi_deg", "deg")), strict=True):
+        v = np.abs(_col(table, name).astype(float))
+        v = v[np.isfinite(v)]
+        ax.hist(np.log10(np.maximum(v, 1e-16)), bins=40, color="C0")
+        ax.axvline(-2, color="r", ls="--", lw=1, label="spec 0.01")
+        ax.set_xlabel(f"log10 |{name}| [{unit}]")
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=8)
+    fig.suptitle("Final errors of the sweep")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)

@@ -1,0 +1,468 @@
+"""Monte Carlo sweeps: N maneuvers, in chunks, on all cores or on a Dask cluster.
+
+* Cases come from ranges (uniform or Latin hypercube) over the initial errors
+  and any parameter, or from a CSV of cases.  Run ``i``'s random draws come
+  from ``SeedSequence(seed).spawn``'s i-th child, so a table is bit-identical
+  for the same seed whatever the worker count or chunk size.
+* Each chunk of runs is one task (:func:`run_chunk`, importable, picklable). It
+  writes its rows to ``<out>.parts/chunk-NNNNNN.parquet`` atomically (a
+  temporary file, then a rename); ``resume=True`` skips chunks already on disk.
+* Only metrics are kept: a 100,000-run sweep never holds a trajectory.
+* One failing run never aborts the sweep: its row has a ``status`` and a
+  ``message``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sheetsteer.scenario import ConfigError, flat_keys, paper_scenario
+
+#: default box of initial errors (the core issue's): name -> (lo, hi)
+DEFAULT_RANGES = {"x0_mm": (-20.0, 20.0), "y0_mm": (-10.0, 10.0), "phi0_deg": (-5.0, 5.0)}
+#: default runs per task: ~50 x 7 ms = 0.35 s of work, inside the 0.1-1 s a task should take
+DEFAULT_CHUNK_SIZE = 50
+#: default simulated time per run [s]: the core issue's box limit
+DEFAULT_T_END_S = 15.0
+SAMPLINGS = ("uniform", "lhs")
+
+METRIC_COLUMNS = (
+    "status", "message", "converged", "t_converged_s", "final_x_mm", "final_y_mm",
+    "final_phi_deg", "final_theta1_dot_rad_s", "final_theta2_dot_rad_s", "final_phi1_deg",
+    "final_phi2_deg", "max_abs_steering_deg", "max_abs_delta_mm_s", "switch_count",
+    "time_q1_s", "time_q2_s", "time_q3_s", "time_q4_s",
+)
+
+
+# --- cases ------------------------------------------------------------------------------
+def parse_range(name: str, text: str) -> tuple[float, float]:
+    """'LO:HI' -> (lo, hi), with an error naming ``name``."""
+    try:
+        lo_s, hi_s = text.split(":")
+        lo, hi = float(lo_s), float(hi_s)
+    except ValueError:
+        raise ConfigError(f"{name} must be LO:HI, got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or hi < lo:
+        raise ConfigError(f"{name} must be finite with LO <= HI, got {text!r}")
+    return lo, hi
+
+
+def make_cases(n: int, seed: int, ranges: dict[str, tuple[float, float]],
+               sampling: str = "uniform") -> dict[str, np.ndarray]:
+    """Columns run_id and one per ranged parameter, n rows.
+
+    ``uniform``: run i draws its values, in the order of ``ranges``, from
+    ``default_rng(SeedSequence(seed).spawn(n)[i])`` (computed directly as the
+    child with spawn key (i,), so it does not depend on n).  ``lhs``: a Latin
+    hypercube over all n runs from the root seed.
+    """
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ConfigError(f"n must be an integer >= 1, got {n!r}")
+    if sampling not in SAMPLINGS:
+        raise ConfigError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
+    keys = flat_keys()
+    for name in ranges:
+        if name not in keys:
+            raise ConfigError(f"unknown parameter {name!r} in the sweep ranges")
+    names = list(ranges)
+    lo = np.array([ranges[k][0] for k in names], float)
+    hi = np.array([ranges[k][1] for k in names], float)
+    root = np.random.SeedSequence(seed)
+    if sampling == "uniform":
+        u = np.empty((n, len(names)))
+        for i in range(n):
+            child = np.random.SeedSequence(root.entropy, spawn_key=(i,))
+            u[i] = np.random.default_rng(child).random(len(names))
+    else:
+        from scipy.stats import qmc
+
+        u = qmc.LatinHypercube(d=max(len(names), 1), seed=np.random.default_rng(root)).random(n)
+        u = u[:, :len(names)]
+    cases = {"run_id": np.arange(n, dtype=np.int64)}
+    for k, name in enumerate(names):
+        cases[name] = lo[k] + (hi[k] - lo[k]) * u[:, k]
+    return cases
+
+
+def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Cases from a CSV: one column per parameter (flat names), optional run_id."""
+    import pyarrow.csv as pacsv
+
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError(f"cases file not found: {p}")
+    try:
+        table = pacsv.read_csv(p)
+    except Exception as exc:  # pyarrow raises ArrowInvalid and friends
+        raise ConfigError(f"cases file {p} is not a valid CSV: {exc}") from None
+    keys = flat_keys()
+    cols = {}
+    for name in table.column_names:
+        if name != "run_id" and name not in keys:
+            raise ConfigError(f"unknown parameter column {name!r} in cases file {p}")
+        try:
+            cols[name] = np.asarray(table.column(name).to_numpy(zero_copy_only=False), float)
+        except (ValueError, TypeError):
+            raise ConfigError(f"column {name!r} of {p} is not numeric") from None
+    n = table.num_rows
+    if n == 0:
+        raise ConfigError(f"cases file {p} has no rows")
+    rid = cols.pop("run_id", np.arange(n, dtype=float))
+    if len(np.unique(rid)) != n or not np.all(rid == np.floor(rid)):
+        raise ConfigError(f"run_id in {p} must be unique integers")
+    return {"run_id": rid.astype(np.int64), **cols}
+
+
+# --- one run ----------------------------------------------------------------------------
+def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int) -> dict:
+    """Simulate one case on the fast engine and return its metrics row (never raises)."""
+    from sheetsteer import fast
+    from sheetsteer.hybrid import TerminationCause
+    from sheetsteer.model.state import S
+    from sheetsteer.simulate import system_of
+
+    row: dict[str, Any] = dict.fromkeys(METRIC_COLUMNS)
+    try:
+        sc = paper_scenario(**{**base, **overrides})
+    except ConfigError as exc:
+        row.update(status="invalid", message=str(exc), converged=False, switch_count=0)
+        return row
+    try:
+        _, m, _ = fast.run_fast(sc, system_of(sc), record=False)
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        row.update(status="flow-error", message=str(exc), converged=False, switch_count=0)
+        return row
+    x = m["x_end"]
+    ok = m["termination"] is TerminationCause.END_OF_TIME
+    tc = m["t_converged"]
+    row.update(
+        status="ok" if ok else m["termination"].value,
+        message="" if ok else f"stopped at t = {m['t_end']:.6g} s in {m['mode_end'].value}",
+        converged=bool(ok and tc >= 0.0),
+        t_converged_s=float(tc) if ok and tc >= 0.0 else math.nan,
+        final_x_mm=float(x[S.X]), final_y_mm=float(x[S.Y]),
+        final_phi_deg=math.degrees(x[S.PHI]),
+        final_theta1_dot_rad_s=float(x[S.THETA1_DOT]),
+        final_theta2_dot_rad_s=float(x[S.THETA2_DOT]),
+        final_phi1_deg=math.degrees(x[S.PHI1]), final_phi2_deg=math.degrees(x[S.PHI2]),
+        max_abs_steering_deg=math.degrees(m["max_abs_steer_rad"]),
+        max_abs_delta_mm_s=float(m["max_abs_delta"]),
+        switch_count=int(m["n_jumps"]),
+        time_q1_s=m["time_q1"], time_q2_s=m["time_q2"], time_q3_s=m["time_q3"],
+        time_q4_s=m["time_q4"],
+    )
+    return row
+
+
+# --- chunks -----------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ChunkTask:
+    """One task: a slice of the case table and where its rows go."""
+
+    chunk_id: int
+    cases: dict  # column -> ndarray, this chunk's rows only
+    base: dict  # flat parameter overrides shared by every run
+    parts_dir: str
+    seed: int
+
+
+@dataclass(frozen=True)
+class ChunkReport:
+    """What a finished task returns (small: the rows are on disk)."""
+
+    chunk_id: int
+    n_runs: int
+    seconds: float
+    path: str
+
+
+def chunk_path(parts_dir: str | Path, chunk_id: int) -> Path:
+    return Path(parts_dir) / f"chunk-{chunk_id:06d}.parquet"
+
+
+def run_chunk(task: ChunkTask) -> ChunkReport:
+    """Run a chunk and write its rows atomically; the Dask task function."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    t0 = time.perf_counter()
+    names = [k for k in task.cases if k != "run_id"]
+    rows = []
+    for i, rid in enumerate(task.cases["run_id"]):
+        overrides = {k: float(task.cases[k][i]) for k in names}
+        row = {"run_id": int(rid), **overrides}
+        row.update(run_case(task.base, overrides, task.seed))
+        rows.append(row)
+    table = pa.Table.from_pylist(rows, schema=_schema(names))
+    path = chunk_path(task.parts_dir, task.chunk_id)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+    return ChunkReport(task.chunk_id, len(rows), time.perf_counter() - t0, str(path))
+
+
+def _schema(param_names: list[str]):
+    import pyarrow as pa
+
+    fields = [pa.field("run_id", pa.int64())]
+    fields += [pa.field(k, pa.float64()) for k in param_names]
+    types = {"status": pa.string(), "message": pa.string(), "converged": pa.bool_(),
+             "switch_count": pa.int64()}
+    fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
+    return pa.schema(fields)
+
+
+def _worker_warmup() -> float:
+    from sheetsteer import fast
+
+    return fast.warmup()
+
+
+# --- the sweep ----------------------------------------------------------------------------
+@dataclass
+class SweepResult:
+    """A finished sweep: the table and how it ran.
+
+    ``wall_s`` counts the runs only: from the first task submitted to the last
+    chunk written.  ``compile_s`` (numba compile or cache load in this process)
+    and ``startup_s`` (cluster start, each worker loading the cache) are apart.
+    """
+
+    table: Any  # pyarrow.Table
+    path: Path
+    n_runs: int
+    wall_s: float
+    compile_s: float
+    workers: int
+    chunks_run: int
+    chunks_skipped: int
+    summary: dict = field(default_factory=dict)
+    startup_s: float = 0.0  # cluster start and worker warm-up, not counted in wall_s
+
+    @property
+    def runs_per_s(self) -> float:
+        """Throughput of the runs done in this call (compile excluded)."""
+        done = self.n_runs * self.chunks_run / max(self.chunks_run + self.chunks_skipped, 1)
+        return done / self.wall_s if self.wall_s > 0 else math.inf
+
+
+def _manifest(cases: dict, base: dict, chunk_size: int) -> dict:
+    h = hashlib.sha256()
+    for k in sorted(cases):
+        h.update(k.encode())
+        h.update(np.ascontiguousarray(cases[k]).tobytes())
+    from sheetsteer import __version__
+
+    return {"cases_sha256": h.hexdigest(), "base": base, "chunk_size": chunk_size,
+            "n_runs": int(len(cases["run_id"])), "version": __version__}
+
+
+def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
+          sampling: str = "uniform", cases_csv: str | Path | None = None,
+          base: dict | None = None, out: str | Path = "sweep.parquet", fmt: str = "parquet",
+          workers: int | None = None, chunk_size: int = DEFAULT_CHUNK_SIZE,
+          scheduler: str | None = None, resume: bool = False,
+          progress: Callable[[int, int, float], None] | None = None) -> SweepResult:
+    """Run N maneuvers and write their metrics table.
+
+    Parameters
+    ----------
+    n : int
+        Number of runs (ignored with ``cases_csv``).
+    seed : int
+        Root seed of the :class:`numpy.random.SeedSequence`.
+    ranges : dict name -> (lo, hi)
+        Parameters to vary (flat names, their units); default the core box
+        ``x0_mm`` +-20, ``y0_mm`` +-10, ``phi0_deg`` +-5.
+    sampling : {"uniform", "lhs"}
+    cases_csv : path, optional
+        Take the cases from this CSV instead of ranges.
+    base : dict, optional
+        Flat parameter overrides for every run (default ``t_end_s`` = 15 s).
+    out : path
+        The table (Parquet, or CSV with ``fmt="csv"``); chunks go to ``<out>.parts/``.
+    workers : int, optional
+        Local worker processes (default: all cores); 0 runs in this process.
+    chunk_size : int
+        Runs per task (default 50, about 0.35 s of work).
+    scheduler : str, optional
+        Address of a running ``dask.distributed`` scheduler; overrides ``workers``.
+    resume : bool
+        Keep chunks already written by an interrupted sweep of the same cases.
+    progress : callable(done_runs, total_runs, elapsed_s), optional
+    """
+    if fmt not in ("parquet", "csv"):
+        raise ConfigError(f"fmt must be 'parquet' or 'csv', got {fmt!r}")
+    if not isinstance(chunk_size, int) or chunk_size < 1:
+        raise ConfigError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
+    if workers is not None and (not isinstance(workers, int) or workers < 0):
+        raise ConfigError(f"workers must be an integer >= 0, got {workers!r}")
+    base = {"t_end_s": DEFAULT_T_END_S, **(base or {})}
+    paper_scenario(**{k: v for k, v in base.items()})  # validate the shared part now
+    if cases_csv is not None:
+        cases = read_cases_csv(cases_csv)
+    else:
+        if n is None:
+            raise ConfigError("n is required unless cases_csv is given")
+        cases = make_cases(n, seed, dict(DEFAULT_RANGES if ranges is None else ranges),
+                           sampling)
+    for name in cases:
+        if name != "run_id" and name in base:
+            raise ConfigError(f"parameter {name!r} is both swept and fixed in base")
+    out = Path(out)
+    if out.exists() and out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give a file name")
+    parts = out.with_name(out.name + ".parts")
+    manifest = _manifest(cases, base, chunk_size)
+    man_path = parts / "manifest.json"
+    if parts.exists() and resume:
+        old = json.loads(man_path.read_text()) if man_path.exists() else None
+        if old != manifest:
+            raise ConfigError(f"--resume: {parts} holds chunks of a different sweep "
+                              "(cases, parameters or chunk size differ); remove it to start over")
+    elif parts.exists():
+        shutil.rmtree(parts)
+    parts.mkdir(parents=True, exist_ok=True)
+    man_path.write_text(json.dumps(manifest, indent=1))
+
+    n_runs = len(cases["run_id"])
+    n_chunks = math.ceil(n_runs / chunk_size)
+    tasks, skipped = [], 0
+    for c in range(n_chunks):
+        sl = slice(c * chunk_size, min((c + 1) * chunk_size, n_runs))
+        if resume and _chunk_ok(chunk_path(parts, c), sl.stop - sl.start):
+            skipped += 1
+            continue
+        tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed))
+
+    t_c = time.perf_counter()
+    _worker_warmup()  # fills numba's disk cache before any worker starts
+    compile_s = time.perf_counter() - t_c
+    done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
+    n_workers, wall, startup_s = 0, 0.0, 0.0
+    if tasks:
+        if workers == 0 and scheduler is None:
+            t0 = time.perf_counter()
+            for task in tasks:
+                rep = run_chunk(task)
+                done_runs += rep.n_runs
+                if progress:
+                    progress(done_runs, n_runs, time.perf_counter() - t0)
+            wall = time.perf_counter() - t0
+        else:
+            n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
+                                                      done_runs, progress)
+    table = _assemble(parts, n_chunks, n_runs)
+    _write_table(table, out, fmt)
+    shutil.rmtree(parts, ignore_errors=True)
+    from sheetsteer.analysis.sweep_summary import summarize
+
+    return SweepResult(table, out, n_runs, wall, compile_s, n_workers, len(tasks), skipped,
+                       summarize(table), startup_s)
+
+
+def _chunk_ok(path: Path, n_rows: int) -> bool:
+    if not path.exists():
+        return False
+    try:
+        import pyarrow.parquet as pq
+
+        return pq.read_metadata(path).num_rows == n_rows
+    except Exception:
+        return False  # a torn or foreign file is recomputed
+
+
+def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress):
+    """Run the tasks on a LocalCluster or an existing scheduler.
+
+    Returns (n_workers, seconds of work, seconds of start-up).
+    """
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    t_start = time.perf_counter()
+    cluster = None
+    if scheduler is None:
+        n_w = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n_w, threads_per_worker=1, processes=True,
+                               dashboard_address=None, host="127.0.0.1")
+        client = Client(cluster)
+    else:
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+    try:
+        client.run(_worker_warmup)  # each worker loads the cache before its first chunk
+        n_w = len(client.scheduler_info()["workers"])
+        t0 = time.perf_counter()
+        futures = client.map(run_chunk, tasks, key=[f"sheetsteer-chunk-{t.chunk_id}-{id(t)}"
+                                                    for t in tasks], pure=False)
+        for fut in as_completed(futures):
+            rep = fut.result()
+            done_runs += rep.n_runs
+            if progress:
+                progress(done_runs, n_runs, time.perf_counter() - t0)
+        return n_w, time.perf_counter() - t0, t0 - t_start
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _assemble(parts: Path, n_chunks: int, n_runs: int):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(chunk_path(parts, c)) for c in range(n_chunks)]
+    table = pa.concat_tables(tables)
+    if table.num_rows != n_runs:  # pragma: no cover - guarded by _chunk_ok
+        raise RuntimeError(f"assembled {table.num_rows} rows, expected {n_runs}")
+    return table
+
+
+def _write_table(table, out: Path, fmt: str) -> None:
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    if fmt == "parquet":
+        pq.write_table(table, tmp)
+    else:
+        pacsv.write_csv(table, tmp)
+    os.replace(tmp, out)
+
+
+def text_progress(stream=sys.stderr) -> Callable[[int, int, float], None]:
+    """A progress bar with runs/s and ETA (a line per 10% when not a terminal)."""
+    tty = stream.isatty()
+    state = {"last": -1}
+
+    def show(done: int, total: int, elapsed: float) -> None:
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = (total - done) / rate if rate > 0 else math.inf
+        pct = int(100 * done / total)
+        if tty:
+            bar = "#" * (pct // 4)
+            stream.write(f"\rsweep [{bar:<25}] {done}/{total} runs  {rate:6.1f} runs/s  "
+                         f"ETA {eta:5.1f} s")
+            if done == total:
+                stream.write("\n")
+        elif pct // 10 != state["last"] // 10 or done == total:
+            stream.write(f"sweep: {done}/{total} runs ({pct}%), {rate:.1f} runs/s\n")
+        state["last"] = pct
+        stream.flush()
+
+    return show
