@@ -50,7 +50,14 @@ def check_core_limits(res, t_limit_s: float) -> None:
 
 @pytest.fixture(scope="session")
 def paper_result():
-    return simulate(paper_scenario())
+    """The paper scenario on the reference engine (the generic hybrid simulator)."""
+    return simulate(paper_scenario(), engine="reference")
+
+
+@pytest.fixture(scope="session")
+def paper_result_fast():
+    """The paper scenario on the fast (numba) engine."""
+    return simulate(paper_scenario(), engine="fast")
 
 
 def reversal_times(res) -> np.ndarray:

@@ -17,12 +17,15 @@ from sheetsteer.simulate import system_of
 from sheetsteer.steerable_nips import SheetMode, build_automaton
 
 
-def test_paper_scenario_meets_core_limits(paper_result):
+def test_paper_scenario_meets_core_limits(paper_result, paper_result_fast):
     check_core_limits(paper_result, t_limit_s=10.0)
+    check_core_limits(paper_result_fast, t_limit_s=10.0)
 
 
-def test_paper_scenario_mode_story(paper_result):
-    s = paper_result.summary()
+@pytest.mark.parametrize("engine", ["reference", "fast"])
+def test_paper_scenario_mode_story(engine, paper_result, paper_result_fast):
+    res = paper_result if engine == "reference" else paper_result_fast
+    s = res.summary()
     modes = s["modes"]
     # q3 first, for less than 1 ms as in the paper's §5
     assert modes[0]["mode"] == "q3"
@@ -36,7 +39,7 @@ def test_paper_scenario_mode_story(paper_result):
     assert share["q1"] > share["q2"] and share["q1"] > share["q3"]
     assert modes[-1]["mode"] == "q4"
     # q2 is visited at every longitudinal reversal before q4
-    revs = reversal_times(paper_result)
+    revs = reversal_times(res)
     assert len(revs) >= 2
     q2 = [(m["t_start"], m["t_end"]) for m in modes if m["mode"] == "q2"]
     for tr in revs:
@@ -78,9 +81,11 @@ CORNERS = list(itertools.product((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0)))
 X0_ZERO = [(0.0, 10.0, 5.0), (0.0, -10.0, -5.0), (0.0, 5.0, -3.0), (0.0, 0.0, 0.0)]
 
 
+@pytest.mark.parametrize("engine", ["reference", "fast"])
 @pytest.mark.parametrize("x0,y0,phi0", CORNERS + X0_ZERO)
-def test_box_corners_and_x0_zero(x0, y0, phi0):
-    res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, t_end_s=15.0))
+def test_box_corners_and_x0_zero(x0, y0, phi0, engine):
+    res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, t_end_s=15.0),
+                   engine=engine)
     check_core_limits(res, t_limit_s=15.0)
 
 
@@ -93,7 +98,10 @@ def _box_sample(n=50, seed=2026):
 @pytest.mark.slow
 @pytest.mark.parametrize("x0,y0,phi0", _box_sample())
 def test_box_random_sample(x0, y0, phi0):
-    res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, t_end_s=15.0))
+    # the reference engine, the one the core issue specifies (the fast engine's agreement
+    # with it is tested in test_fast.py)
+    res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, t_end_s=15.0),
+                   engine="reference")
     check_core_limits(res, t_limit_s=15.0)
 
 

@@ -53,6 +53,34 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    w = sub.add_parser(
+        "sweep", help="run N maneuvers (Monte Carlo) and write a metrics table",
+        description="Run N maneuvers with initial errors (and any parameter) drawn from "
+        "ranges, or taken from a CSV of cases, on all local cores or a Dask cluster. Writes a "
+        "per-run metrics table (Parquet or CSV), a capture map and error histograms.")
+    w.add_argument("--n", type=int, metavar="N", help="number of runs")
+    w.add_argument("--seed", type=int, default=0, metavar="S", help="root seed (default 0)")
+    w.add_argument("--out", default="sweep.parquet", metavar="FILE",
+                   help="metrics table (default sweep.parquet)")
+    w.add_argument("--format", choices=("parquet", "csv"), default=None,
+                   help="table format (default: from the file name, else parquet)")
+    for flag, name, unit in (("--x0", "x0_mm", "mm"), ("--y0", "y0_mm", "mm"),
+                             ("--phi0", "phi0_deg", "deg")):
+        w.add_argument(flag, metavar="LO:HI", help=f"range of {name} [{unit}]")
+    w.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI",
+                   help="also vary any parameter, e.g. --vary r_mm=9.8:10.2 (repeatable)")
+    w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
+    w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
+    w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
+    w.add_argument("--workers", type=int, metavar="K",
+                   help="local worker processes (default: all cores; 0: in this process)")
+    w.add_argument("--chunk-size", type=int, default=None, metavar="C",
+                   help="runs per task (default 50, about 0.35 s of work)")
+    w.add_argument("--scheduler", metavar="ADDR", help="address of a running Dask scheduler")
+    w.add_argument("--resume", action="store_true",
+                   help="keep the chunks an interrupted sweep already wrote")
+    w.add_argument("--no-plots", action="store_true", help="skip the capture map and histograms")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
     sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
     sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
     return p
@@ -196,7 +224,60 @@ def cmd_warmup(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup}
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from sheetsteer.analysis.sweep_summary import (
+        format_summary as format_sweep,
+    )
+    from sheetsteer.analysis.sweep_summary import (
+        plot_capture_map,
+        plot_final_errors,
+    )
+    from sheetsteer.sweep import (
+        DEFAULT_CHUNK_SIZE,
+        DEFAULT_RANGES,
+        parse_range,
+        sweep,
+        text_progress,
+    )
+
+    ranges = dict(DEFAULT_RANGES)
+    for flag, name in (("x0", "x0_mm"), ("y0", "y0_mm"), ("phi0", "phi0_deg")):
+        text = getattr(args, flag)
+        if text is not None:
+            ranges[name] = parse_range(f"--{flag}", text)
+    for item in args.vary:
+        if "=" not in item:
+            raise ConfigError(f"--vary must be NAME=LO:HI, got {item!r}")
+        name, text = item.split("=", 1)
+        ranges[name.strip()] = parse_range(f"--vary {name.strip()}", text)
+    if args.cases is None and args.n is None:
+        raise ConfigError("--n is required (or give --cases FILE.csv)")
+    base = load_config(args.config) if args.config else {}
+    out = Path(args.out)
+    fmt = args.format or ("csv" if out.suffix.lower() == ".csv" else "parquet")
+    res = sweep(args.n, seed=args.seed, ranges=ranges, sampling=args.sampling,
+                cases_csv=args.cases, base=base, out=out, fmt=fmt, workers=args.workers,
+                chunk_size=DEFAULT_CHUNK_SIZE if args.chunk_size is None else args.chunk_size,
+                scheduler=args.scheduler,
+                resume=args.resume, progress=None if args.quiet else text_progress())
+    print(f"sheetsteer sweep: {res.n_runs} runs, seed {args.seed}, "
+          f"{res.workers or 'in-process'} worker(s), table {res.path}")
+    print(format_sweep(res.summary))
+    if not args.no_plots:
+        stem = out.with_suffix("")
+        plot_capture_map(res.table, Path(f"{stem}_capture.png"))
+        plot_final_errors(res.table, Path(f"{stem}_final_errors.png"))
+        print(f"  plots: {stem}_capture.png, {stem}_final_errors.png")
+    if res.chunks_skipped:
+        print(f"  resumed: {res.chunks_skipped} chunk(s) kept, {res.chunks_run} run now")
+    print(f"  compile/cache load {res.compile_s:.2f} s, cluster start-up {res.startup_s:.2f} s "
+          "(both excluded below)")
+    print(f"{res.runs_per_s:.1f} runs/s")
+    return EXIT_OK
+
+
+COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup,
+            "sweep": cmd_sweep}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,198 @@
+"""Sweeps: seeded cases, bit-identical tables, resume after a kill, Dask with a lost worker."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import cloudpickle
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from sheetsteer.sweep import (
+    ChunkTask,
+    make_cases,
+    read_cases_csv,
+    run_chunk,
+    sweep,
+)
+
+BASE = {"t_end_s": 8.0}  # the box converges by 4.8 s; 8 s keeps the tests quick
+
+
+def test_uniform_cases_depend_only_on_seed_and_run_index():
+    a = make_cases(10, 42, {"x0_mm": (-20, 20), "y0_mm": (-10, 10)})
+    b = make_cases(4, 42, {"x0_mm": (-20, 20), "y0_mm": (-10, 10)})
+    assert np.array_equal(a["x0_mm"][:4], b["x0_mm"]) and np.array_equal(a["y0_mm"][:4],
+                                                                          b["y0_mm"])
+    c = make_cases(10, 43, {"x0_mm": (-20, 20), "y0_mm": (-10, 10)})
+    assert not np.array_equal(a["x0_mm"], c["x0_mm"])
+    assert a["x0_mm"].min() >= -20 and a["x0_mm"].max() <= 20
+
+
+def test_latin_hypercube_is_stratified():
+    n = 16
+    cases = make_cases(n, 1, {"y0_mm": (0.0, 16.0), "phi0_deg": (0.0, 16.0)}, sampling="lhs")
+    for k in ("y0_mm", "phi0_deg"):
+        bins = np.floor(cases[k]).astype(int)
+        assert sorted(bins.tolist()) == list(range(n))  # one sample per stratum
+
+
+def test_bad_sweep_inputs_name_themselves(tmp_path):
+    from sheetsteer import ConfigError
+
+    with pytest.raises(ConfigError, match="n must be"):
+        make_cases(0, 1, {"x0_mm": (0, 1)})
+    with pytest.raises(ConfigError, match="bogus"):
+        make_cases(3, 1, {"bogus": (0, 1)})
+    with pytest.raises(ConfigError, match="sampling"):
+        make_cases(3, 1, {"x0_mm": (0, 1)}, sampling="sobol")
+    with pytest.raises(ConfigError, match="chunk_size"):
+        sweep(3, out=tmp_path / "a.parquet", chunk_size=0, workers=0)
+    assert not list(tmp_path.iterdir())  # nothing written
+
+
+def test_tasks_survive_a_cloudpickle_round_trip(tmp_path):
+    fn = cloudpickle.loads(cloudpickle.dumps(run_chunk))
+    assert fn is run_chunk  # importable: pickled by reference
+    cases = make_cases(2, 5, {"x0_mm": (-5, 5)})
+    task = ChunkTask(0, cases, dict(BASE), str(tmp_path), 5)
+    back = cloudpickle.loads(cloudpickle.dumps(task))
+    rep = fn(back)
+    assert rep.n_runs == 2 and pq.read_table(rep.path).num_rows == 2
+
+
+def test_one_bad_case_does_not_abort_the_sweep(tmp_path):
+    csv = tmp_path / "cases.csv"
+    csv.write_text("x0_mm,y0_mm\n-10,5\n500,0\n3,-2\n")
+    res = sweep(cases_csv=csv, base=BASE, out=tmp_path / "t.parquet", workers=0)
+    status = res.table.column("status").to_pylist()
+    assert status == ["ok", "invalid", "ok"]
+    msg = res.table.column("message").to_pylist()[1]
+    assert "x0_mm" in msg and "off the" in msg
+
+
+def test_cases_csv_errors(tmp_path):
+    from sheetsteer import ConfigError
+
+    bad = tmp_path / "b.csv"
+    bad.write_text("x0_mm,nonsense\n1,2\n")
+    with pytest.raises(ConfigError, match="nonsense"):
+        read_cases_csv(bad)
+    with pytest.raises(ConfigError, match="not found"):
+        read_cases_csv(tmp_path / "missing.csv")
+
+
+@pytest.fixture(scope="module")
+def reference_table(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "ref.parquet"
+    return sweep(60, seed=11, base=BASE, out=out, workers=0, chunk_size=60).table
+
+
+def test_table_is_bit_identical_across_chunk_sizes(reference_table, tmp_path):
+    t = sweep(60, seed=11, base=BASE, out=tmp_path / "c7.parquet", workers=0,
+              chunk_size=7).table
+    assert t.equals(reference_table)
+    assert t.num_rows == 60 and t.column("run_id").to_pylist() == list(range(60))
+    assert set(t.column_names) >= {
+        "run_id", "x0_mm", "y0_mm", "phi0_deg", "status", "converged", "t_converged_s",
+        "final_x_mm", "final_y_mm", "final_phi_deg", "max_abs_steering_deg",
+        "max_abs_delta_mm_s", "switch_count"}
+    assert all(t.column("converged").to_pylist())
+
+
+def test_table_is_bit_identical_with_two_local_workers(reference_table, tmp_path):
+    res = sweep(60, seed=11, base=BASE, out=tmp_path / "w2.parquet", workers=2, chunk_size=9)
+    assert res.workers == 2
+    assert res.table.equals(reference_table)
+
+
+def test_resume_after_a_kill_skips_written_chunks(reference_table, tmp_path):
+    out = tmp_path / "k.parquet"
+    parts = tmp_path / "k.parquet.parts"
+    cmd = [sys.executable, "-m", "sheetsteer.cli", "sweep", "--n", "60", "--seed", "11",
+           "--out", str(out), "--workers", "0", "--chunk-size", "6", "--quiet", "--no-plots",
+           "--config", str(_base_toml(tmp_path))]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(parts.glob("chunk-*.parquet"))) < 3:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    written = len(list(parts.glob("chunk-*.parquet")))
+    assert 3 <= written < 10, written
+    assert not out.exists()
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert f"resumed: {written} chunk(s) kept" in done.stdout or "resumed:" in done.stdout
+    assert done.stdout.strip().splitlines()[-1].endswith("runs/s")
+    t = pq.read_table(out)
+    assert t.num_rows == 60 and len(set(t.column("run_id").to_pylist())) == 60
+    assert t.equals(reference_table)
+
+
+def _base_toml(tmp_path):
+    p = tmp_path / "base.toml"
+    p.write_text("t_end_s = 8.0\n")
+    return p
+
+
+def test_resume_refuses_a_different_sweep(tmp_path):
+    from sheetsteer import ConfigError
+
+    out = tmp_path / "r.parquet"
+    parts = tmp_path / "r.parquet.parts"
+    parts.mkdir()
+    (parts / "manifest.json").write_text('{"other": 1}')
+    with pytest.raises(ConfigError, match="different sweep"):
+        sweep(5, seed=1, base=BASE, out=out, workers=0, resume=True)
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_survives_a_killed_worker(reference_table, tmp_path):
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None, host="127.0.0.1") as cluster:
+        out = tmp_path / "d.parquet"
+        parts = tmp_path / "d.parquet.parts"
+        result = {}
+
+        def go():
+            result["res"] = sweep(60, seed=11, base=BASE, out=out,
+                                  scheduler=cluster.scheduler_address, chunk_size=3)
+
+        th = threading.Thread(target=go)
+        th.start()
+        deadline = time.time() + 120
+        while time.time() < deadline and len(list(parts.glob("chunk-*.parquet"))) < 2:
+            time.sleep(0.05)
+        with Client(cluster.scheduler_address) as client:
+            pids = client.run(os.getpid)
+            victim = sorted(pids.values())[0]
+            os.kill(victim, signal.SIGKILL)  # the nanny restarts it; its tasks are redone
+        th.join(timeout=300)
+        assert not th.is_alive()
+        res = result["res"]
+        assert res.table.num_rows == 60
+        assert res.table.equals(reference_table)
+
+
+def test_cli_sweep_bad_input_is_one_line(tmp_path):
+    for argv, needle in ((["--n", "0"], "n must be"), (["--n", "5", "--x0", "a:b"], "--x0"),
+                         (["--n", "5", "--vary", "bogus=1:2"], "bogus"),
+                         (["--n", "5", "--chunk-size", "0"], "chunk_size"),
+                         (["--n", "5", "--y0", "3:1"], "--y0")):
+        out = tmp_path / "never.parquet"
+        proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "sweep", *argv,
+                               "--out", str(out), "--workers", "0", "--quiet"],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2, (argv, proc.stderr)
+        err = proc.stderr.strip()
+        assert needle in err and "Traceback" not in err and len(err.splitlines()) == 1
+        assert not out.exists() and not (tmp_path / "never.parquet.parts").exists()
