@@ -64,7 +64,23 @@ def main() -> None:
     p = system_of(sc).packed
     n_eval = 2000
     t_py = best_of(lambda: [flow_q1(0.3, xs, p) for _ in range(n_eval)], 3) / n_eval
-    print(f"(c) one q1 closed-loop evaluation from Python: {t_py * 1e6:.1f} us")
+    import numba
+
+    from sheetsteer.control.feedback_linearization import normal_mode_kernel
+    from sheetsteer.steerable_nips import P, reference_of
+
+    @numba.njit(cache=False)
+    def q1_law(t, xs, p):  # the q1 control law alone, compiled from the same kernels
+        return normal_mode_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.K_Y],
+                                  p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], p[P.R],
+                                  p[P.B])
+
+    q1_law(0.3, xs, p)
+    t_jit = best_of(lambda: [q1_law(0.3, xs, p) for _ in range(n_eval)], 3) / n_eval
+    t_law_py = best_of(lambda: [q1_law.py_func(0.3, xs, p) for _ in range(n_eval)], 3) / n_eval
+    print(f"(c) one q1 control-law evaluation called from Python: compiled {t_jit * 1e6:.2f} us,"
+          f" interpreted {t_law_py * 1e6:.1f} us (whole closed-loop flow, interpreted: "
+          f"{t_py * 1e6:.1f} us)")
 
     # (b) sweep throughput, 1 and 2 workers, same cases
     with tempfile.TemporaryDirectory() as d:

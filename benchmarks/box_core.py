@@ -1,6 +1,6 @@
 """The core issue's box of initial errors: convergence time, steering, switches, wall time.
 
-Run: python benchmarks/box_core.py [--n 50] [--seed 2026]
+Run: python benchmarks/box_core.py [--n 50] [--seed 2026] [--engine reference|fast]
 Prints one row per maneuver and a summary; the same sample as tests/test_simulate.py.
 """
 
@@ -20,6 +20,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=50)
     ap.add_argument("--seed", type=int, default=2026)
+    ap.add_argument("--engine", choices=("fast", "reference"), default="reference")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     cases = list(itertools.product((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0)))
@@ -30,7 +31,8 @@ def main() -> None:
     rows = []
     t0 = time.perf_counter()
     for k, (x0, y0, p0) in enumerate(cases):
-        res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0))
+        res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0),
+                       engine=args.engine)
         s = res.summary()
         tc = s["t_converged_s"]
         rows.append((s["converged"], np.inf if tc is None else tc, s["max_abs_steering_deg"],
@@ -39,7 +41,8 @@ def main() -> None:
               f"t_conv={rows[-1][1]:6.3f} s  steer={rows[-1][2]:5.2f} deg "
               f"switches={rows[-1][3]:2d}  wall={rows[-1][4]:.2f} s", flush=True)
     a = np.array(rows, dtype=float)
-    print(f"\n{len(cases)} maneuvers on {platform.processor() or platform.machine()}, "
+    machine = platform.processor() or platform.machine()
+    print(f"\n{len(cases)} maneuvers ({args.engine} engine) on {machine}, "
           f"python {platform.python_version()}: converged {int(a[:, 0].sum())}/{len(cases)}; "
           f"t_converged max {a[:, 1].max():.3f} s, median {np.median(a[:, 1]):.3f} s; "
           f"max |steering| {a[:, 2].max():.2f} deg; switches max {int(a[:, 3].max())}; "
