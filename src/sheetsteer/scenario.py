@@ -18,7 +18,12 @@ from typing import Any
 
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import ReferenceParams
-from sheetsteer.model.params import MechanismParams, check_finite, check_positive
+from sheetsteer.model.params import (
+    MechanismParams,
+    check_fields_positive,
+    check_finite,
+    check_positive,
+)
 from sheetsteer.steerable_nips import SwitchingParams
 
 
@@ -85,8 +90,7 @@ class SpecParams:
     final_steer_tol_deg: float = 0.01
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            check_positive(f.name, getattr(self, f.name))
+        check_fields_positive(self)
 
 
 _GROUPS = {

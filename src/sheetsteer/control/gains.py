@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from sheetsteer.model.params import check_positive
+from sheetsteer.model.params import check_fields_positive
 
 
 @dataclass(frozen=True)
@@ -56,5 +56,4 @@ class GainParams:
     approach_servo: float = 100.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            check_positive(f.name, getattr(self, f.name))
+        check_fields_positive(self)

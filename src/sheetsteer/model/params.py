@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 
 def check_positive(name: str, value: float) -> None:
@@ -18,6 +18,12 @@ def check_finite(name: str, value: float) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a finite number."""
     if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
+
+
+def check_fields_positive(obj) -> None:
+    """check_positive on every field of a dataclass instance."""
+    for f in fields(obj):
+        check_positive(f.name, getattr(obj, f.name))
 
 
 @dataclass(frozen=True)
