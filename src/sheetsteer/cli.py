@@ -49,6 +49,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
     s.add_argument("--out", default="sheetsteer-out", metavar="DIR",
                    help="output folder (default ./sheetsteer-out)")
+    s.add_argument("--rate", type=_finite("--rate"), nargs="?", const=2000.0, metavar="HZ",
+                   help="sampled-data control at HZ (default 2000 when given without a value)")
+    s.add_argument("--noise", action="store_true",
+                   help="the documented default sensor noise (sampled-data only)")
+    s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
     s.add_argument("--engine", choices=("fast", "reference"), default="fast",
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -91,10 +96,19 @@ def _scenario_from_args(args: argparse.Namespace):
     if args.config:
         overrides.update(load_config(args.config))
     for flag, key in (("x0", "x0_mm"), ("y0", "y0_mm"), ("phi0", "phi0_deg"),
-                      ("t_end", "t_end_s")):
-        v = getattr(args, flag)
+                      ("t_end", "t_end_s"), ("rate", "control_rate_hz")):
+        v = getattr(args, flag, None)
         if v is not None:
             overrides[key] = v
+    if getattr(args, "noise", False):
+        overrides["sensor_noise"] = True
+    if getattr(args, "target", None):
+        parts = args.target.split(",")
+        try:
+            xt, yt, pt = (float(v) for v in parts)
+        except ValueError:
+            raise ConfigError(f"--target must be X_MM,Y_MM,PHI_DEG, got {args.target!r}") from None
+        overrides.update(x_target_mm=xt, y_target_mm=yt, phi_target_deg=pt)
     return paper_scenario(**overrides)
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any
 
@@ -62,6 +62,7 @@ class SheetResult:
     hybrid: HybridSolution
     wall_time_s: float = 0.0
     engine: str = "reference"
+    extras: dict = field(default_factory=dict)  # engine-specific metrics (e.g. saturated_s)
 
     # --- raw arrays ------------------------------------------------------------
     @property
@@ -199,6 +200,7 @@ class SheetResult:
             "message": self.message,
             "wall_time_s": self.wall_time_s,
             "engine": self.engine,
+            **self.extras,
             "params": self.scenario.flat(),
         }
 

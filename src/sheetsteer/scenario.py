@@ -18,6 +18,7 @@ from typing import Any
 
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import ReferenceParams
+from sheetsteer.hardware import ActuatorParams, SampledParams, SensorParams
 from sheetsteer.model.params import (
     MechanismParams,
     check_fields_positive,
@@ -100,6 +101,9 @@ _GROUPS = {
     "switching": SwitchingParams,
     "solver": SolverParams,
     "spec": SpecParams,
+    "sampled": SampledParams,
+    "actuators": ActuatorParams,
+    "sensors": SensorParams,
 }
 
 
@@ -121,8 +125,9 @@ class Scenario:
         ``NIP_MARGIN_MM`` inside its edges, over the whole maneuver (initial
         pose, target and the longitudinal oscillation); a pose that breaks
         this is rejected with the parameter's name.
-    mechanism, reference, gains, switching, solver, spec
-        Parameter groups; see their classes.
+    mechanism, reference, gains, switching, solver, spec, sampled, actuators, sensors
+        Parameter groups; see their classes.  ``sampled``, ``actuators`` and
+        ``sensors`` act only when ``control_rate_hz`` > 0 (sampled-data control).
     """
 
     x0_mm: float = -10.0
@@ -140,6 +145,9 @@ class Scenario:
     switching: SwitchingParams = field(default_factory=SwitchingParams)
     solver: SolverParams = field(default_factory=SolverParams)
     spec: SpecParams = field(default_factory=SpecParams)
+    sampled: SampledParams = field(default_factory=SampledParams)
+    actuators: ActuatorParams = field(default_factory=ActuatorParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
 
     def __post_init__(self) -> None:
         for name in ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm",
@@ -153,6 +161,11 @@ class Scenario:
         check_positive("sheet_length_mm", self.sheet_length_mm)
         check_positive("sheet_width_mm", self.sheet_width_mm)
         self._check_nips_under_sheet()
+        rate = self.sampled.control_rate_hz
+        if rate > 0 and self.gains.wheel_servo / rate >= 2.0:
+            raise ConfigError(
+                f"control_rate_hz = {rate:g} is too slow for wheel_servo = "
+                f"{self.gains.wheel_servo:g}/s (the sampled servo needs wheel_servo/rate < 2)")
 
     def _check_nips_under_sheet(self) -> None:
         """Reject poses that would put a nip off the sheet (see the class docstring)."""
@@ -262,7 +275,8 @@ def load_config(path: str | Path) -> dict[str, Any]:
 
     Keys may sit at the top level or inside a table named after their group
     (``[mechanism]``, ``[reference]``, ``[gains]``, ``[switching]``,
-    ``[solver]``, ``[spec]``, ``[scenario]``).
+    ``[solver]``, ``[spec]``, ``[sampled]``, ``[actuators]``, ``[sensors]``,
+    ``[scenario]``).
     """
     p = Path(path)
     if p.is_dir():

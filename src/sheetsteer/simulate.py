@@ -46,6 +46,8 @@ def simulate(sc: Scenario, *, engine: str = "fast",
         "fast" (default) runs the numba-compiled loop (:mod:`sheetsteer.fast`);
         "reference" runs the generic Python hybrid simulator.  Both run the
         same flow, guard and reset kernels with the same event semantics.
+        With ``control_rate_hz`` > 0 the sampled-data loop
+        (:mod:`sheetsteer.sampled`) runs instead, whatever ``engine`` says.
     progress : callable, optional
         Called with the simulated time [s] after each integrator step
         (reference engine; the fast engine reports once, at the end).
@@ -64,6 +66,10 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     """
     if engine not in ENGINES:
         raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if sc.sampled.control_rate_hz > 0:
+        from sheetsteer.sampled import simulate_sampled
+
+        return simulate_sampled(sc, progress=progress)  # engine "sampled"
     system = system_of(sc)
     if engine == "fast":
         from sheetsteer.fast import run_fast

@@ -194,35 +194,55 @@ def hold_of(p):
 
 
 @jitable
+def law_q1(t, xs, p):
+    """Control law of q1: u = E1^-1 (v1 - C1), eq. (36)."""
+    return normal_mode_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.K_Y],
+                              p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
+
+
+@jitable
+def law_q2(t, xs, p):
+    """Control law of q2: eq. (41), steering held."""
+    return singular_speed_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.Q_DELTA],
+                                 p[P.R], p[P.B])
+
+
+@jitable
+def law_q3(t, xs, p):
+    """Control law of q3: Kanayama on the reference, speed tracking, zero steering."""
+    return zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
+                             p[P.STEER_SERVO], p[P.R], p[P.B])
+
+
+@jitable
+def law_q4(t, xs, p):
+    """Control law of q4: Kanayama holding the target, zero steering."""
+    return zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
+                             p[P.STEER_SERVO], p[P.R], p[P.B])
+
+
+@jitable
 def flow_q1(t, xs, p):
-    """Closed loop of q1: eq. (36) on the rigid plant."""
-    u = normal_mode_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y],
-                           p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
-    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
+    """Closed loop of q1 on the rigid plant."""
+    return plant_flow_kernel(xs, law_q1(t, xs, p), p[P.R], p[P.B])
 
 
 @jitable
 def flow_q2(t, xs, p):
-    """Closed loop of q2: eq. (41), steering held."""
-    u = singular_speed_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.Q_DELTA],
-                              p[P.R], p[P.B])
-    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
+    """Closed loop of q2 on the rigid plant."""
+    return plant_flow_kernel(xs, law_q2(t, xs, p), p[P.R], p[P.B])
 
 
 @jitable
 def flow_q3(t, xs, p):
-    """Closed loop of q3: Kanayama on the reference, speed tracking, zero steering."""
-    u = zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
-                          p[P.STEER_SERVO], p[P.R], p[P.B])
-    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
+    """Closed loop of q3 on the rigid plant."""
+    return plant_flow_kernel(xs, law_q3(t, xs, p), p[P.R], p[P.B])
 
 
 @jitable
 def flow_q4(t, xs, p):
-    """Closed loop of q4: Kanayama holding the target, zero steering."""
-    u = zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
-                          p[P.STEER_SERVO], p[P.R], p[P.B])
-    return plant_flow_kernel(xs, u, p[P.R], p[P.B])
+    """Closed loop of q4 on the rigid plant."""
+    return plant_flow_kernel(xs, law_q4(t, xs, p), p[P.R], p[P.B])
 
 
 # --- guards (continuous, enabled where >= 0) and resets -----------------------------
@@ -296,6 +316,8 @@ def domain_q1(t, xs, p):
 
 #: registries shared with the fast engine, which dispatches on these indices
 FLOWS = (flow_q1, flow_q2, flow_q3, flow_q4)
+#: the control law of each mode, for the sampled-data controller
+LAWS = {SheetMode.Q1: law_q1, SheetMode.Q2: law_q2, SheetMode.Q3: law_q3, SheetMode.Q4: law_q4}
 GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular)
 RESETS = (None, reset_zero_steering)
 
