@@ -51,6 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="output folder (default ./sheetsteer-out)")
     s.add_argument("--rate", type=_finite("--rate"), nargs="?", const=2000.0, metavar="HZ",
                    help="sampled-data control at HZ (default 2000 when given without a value)")
+    s.add_argument("--plant", choices=("rigid", "compliant"), default=None,
+                   help="contact model (compliant: creep law, sampled-data only)")
     s.add_argument("--noise", action="store_true",
                    help="the documented default sensor noise (sampled-data only)")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
@@ -102,6 +104,8 @@ def _scenario_from_args(args: argparse.Namespace):
             overrides[key] = v
     if getattr(args, "noise", False):
         overrides["sensor_noise"] = True
+    if getattr(args, "plant", None):
+        overrides["plant"] = args.plant
     if getattr(args, "target", None):
         parts = args.target.split(",")
         try:

@@ -33,11 +33,12 @@ class SampledParams:
         (2000/s, so k T = 1) a stable, deadbeat discrete loop; 2 kHz is also
         a common servo-board rate.  Must be >= 200 Hz and > wheel_servo/2.
     plant_substeps : int
-        RK4 steps of the continuous plant per control period; 2.
+        RK4 steps of the continuous plant per control period; 1 (at 2 kHz the
+        fastest plant rate under a held command is ~100/s, h w ~ 0.05).
     """
 
     control_rate_hz: float = 0.0
-    plant_substeps: int = 2
+    plant_substeps: int = 1
 
     def __post_init__(self) -> None:
         _check_nonneg("control_rate_hz", self.control_rate_hz)

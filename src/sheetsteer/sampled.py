@@ -25,6 +25,7 @@ import numpy as np
 
 from sheetsteer.control.controller import Controller, ZenoError
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause
+from sheetsteer.model.compliance import CompliantContact
 from sheetsteer.model.numeric import plant_flow_kernel
 from sheetsteer.model.state import N_STATE, STATE_LABELS, S
 from sheetsteer.result import SheetResult
@@ -84,8 +85,9 @@ class Sensors:
 class Actuators:
     """Limits and lags of :class:`sheetsteer.hardware.ActuatorParams`, inside the plant flow."""
 
-    def __init__(self, params, r: float, b: float) -> None:
+    def __init__(self, params, r: float, b: float, contact=None) -> None:
         self.p, self.r, self.b = params, r, b
+        self.contact = contact  # CompliantContact, or None for the rigid plant
         self.steer_max = math.radians(params.steer_limit_deg)
         self.steer_rate = math.radians(params.steer_rate_limit_deg_s)
 
@@ -107,7 +109,7 @@ class Actuators:
             out[2 + k] = abs(u_cmd[iu]) > p.wheel_accel_limit_rad_s2 or at_max
         return out
 
-    def flow(self, z: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
+    def flow(self, t: float, z: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
         """d/dt of (plant state, actual input) under the held command."""
         x, ua = z[:N_STATE], z[N_STATE:]
         want = self.clamp_command(u_cmd)
@@ -126,6 +128,8 @@ class Actuators:
         for k, ix in ((2, S.PHI1), (3, S.PHI2)):
             if abs(x[ix]) >= self.steer_max and u[k] * x[ix] > 0:
                 u[k] = 0.0
+        if self.contact is not None:
+            return np.concatenate([self.contact.flow(t, x, u), dua])
         return np.concatenate([plant_flow_kernel(x, u, self.r, self.b), dua])
 
     def stops(self, z: np.ndarray) -> None:
@@ -137,12 +141,14 @@ class Actuators:
             z[ix] = min(max(z[ix], -v), v)
 
 
-def _rk4(act: Actuators, z: np.ndarray, u: np.ndarray, h: float, n: int) -> np.ndarray:
-    for _ in range(n):
-        k1 = act.flow(z, u)
-        k2 = act.flow(z + 0.5 * h * k1, u)
-        k3 = act.flow(z + 0.5 * h * k2, u)
-        k4 = act.flow(z + h * k3, u)
+def _rk4(act: Actuators, t: float, z: np.ndarray, u: np.ndarray, h: float,
+         n: int) -> np.ndarray:
+    for i in range(n):
+        ti = t + i * h
+        k1 = act.flow(ti, z, u)
+        k2 = act.flow(ti + 0.5 * h, z + 0.5 * h * k1, u)
+        k3 = act.flow(ti + 0.5 * h, z + 0.5 * h * k2, u)
+        k4 = act.flow(ti + h, z + h * k3, u)
         z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         act.stops(z)
     return z
@@ -156,7 +162,12 @@ def simulate_sampled(sc, progress=None) -> SheetResult:
     T = 1.0 / rate
     ctl = Controller.for_scenario(sc)
     sensors = Sensors(sc.sensors, T)
-    act = Actuators(sc.actuators, sc.mechanism.r_mm, sc.mechanism.b_mm)
+    contact = None
+    if sc.contact.plant == "compliant":
+        contact = CompliantContact(sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm)
+    act = Actuators(sc.actuators, sc.mechanism.r_mm, sc.mechanism.b_mm, contact)
+    slip_mm = np.zeros(2)
+    max_slip_speed = 0.0
     z = np.concatenate([initial_state(sc), np.zeros(4)])
     n_ticks = int(math.ceil(sc.t_end_s * rate - 1e-9))
     ts, js, modes, xs, jumps = [], [], [], [], []
@@ -187,7 +198,12 @@ def simulate_sampled(sc, progress=None) -> SheetResult:
             break
         h = min(T, sc.t_end_s - t)
         sat += act.saturated(u, x) * h
-        z = _rk4(act, z, u, h / sc.sampled.plant_substeps, sc.sampled.plant_substeps)
+        if contact is not None:  # slip at the contacts, sampled each period
+            _, slip = contact.solve(t, x)
+            speeds = np.array([np.hypot(slip[0], slip[1]), np.hypot(slip[2], slip[3])])
+            slip_mm += speeds * h
+            max_slip_speed = max(max_slip_speed, float(speeds.max()))
+        z = _rk4(act, t, z, u, h / sc.sampled.plant_substeps, sc.sampled.plant_substeps)
         if not np.all(np.isfinite(z)):
             cause, message = TerminationCause.NAN_STATE, f"non-finite state at t = {t + h:.6g} s"
             break
@@ -205,6 +221,11 @@ def simulate_sampled(sc, progress=None) -> SheetResult:
         "saturated_s": {name: float(v) for name, v in zip(ACTUATORS, sat, strict=True)},
         "singular_samples": ctl.singular_samples,
         "sensor_noise": sc.sensors.sensor_noise,
+        "plant": sc.contact.plant,
     }
+    if contact is not None:
+        extras["max_slip_mm"] = float(slip_mm.max())  # slip distance of the worse nip
+        extras["slip_mm"] = {"nip1": float(slip_mm[0]), "nip2": float(slip_mm[1])}
+        extras["max_slip_speed_mm_s"] = max_slip_speed
     return SheetResult(scenario=sc, hybrid=sol, wall_time_s=time.perf_counter() - t0,
                        engine="sampled", extras=extras)

@@ -19,6 +19,7 @@ from typing import Any
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import ReferenceParams
 from sheetsteer.hardware import ActuatorParams, SampledParams, SensorParams
+from sheetsteer.model.compliance import ContactParams
 from sheetsteer.model.params import (
     MechanismParams,
     check_fields_positive,
@@ -104,6 +105,7 @@ _GROUPS = {
     "sampled": SampledParams,
     "actuators": ActuatorParams,
     "sensors": SensorParams,
+    "contact": ContactParams,
 }
 
 
@@ -148,6 +150,7 @@ class Scenario:
     sampled: SampledParams = field(default_factory=SampledParams)
     actuators: ActuatorParams = field(default_factory=ActuatorParams)
     sensors: SensorParams = field(default_factory=SensorParams)
+    contact: ContactParams = field(default_factory=ContactParams)
 
     def __post_init__(self) -> None:
         for name in ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm",
@@ -162,6 +165,9 @@ class Scenario:
         check_positive("sheet_width_mm", self.sheet_width_mm)
         self._check_nips_under_sheet()
         rate = self.sampled.control_rate_hz
+        if self.contact.plant == "compliant" and rate <= 0:
+            raise ConfigError("plant = 'compliant' runs in the sampled-data loop: set "
+                              "control_rate_hz > 0 (e.g. --rate)")
         if rate > 0 and self.gains.wheel_servo / rate >= 2.0:
             raise ConfigError(
                 f"control_rate_hz = {rate:g} is too slow for wheel_servo = "
@@ -276,7 +282,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
     Keys may sit at the top level or inside a table named after their group
     (``[mechanism]``, ``[reference]``, ``[gains]``, ``[switching]``,
     ``[solver]``, ``[spec]``, ``[sampled]``, ``[actuators]``, ``[sensors]``,
-    ``[scenario]``).
+    ``[contact]``, ``[scenario]``).
     """
     p = Path(path)
     if p.is_dir():

@@ -12,7 +12,22 @@ import math
 
 from sheetsteer.jit import jitable
 
-SHAPES = {"nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2)}
+SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2)}
+
+
+@jitable
+def contact_jacobian(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
+    """4 x 3, row-major."""
+    t0 = -x
+    return (1.0, 0.0, -b + y, 0.0, 1.0, t0, 1.0, 0.0, b + y, 0.0, 1.0, t0,)
+
+
+@jitable
+def wheel_surface_velocity(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
+    """4 x 1, row-major."""
+    t0 = r*theta1_dot
+    t1 = r*theta2_dot
+    return (t0*math.cos(phi1), t0*math.sin(phi1), t1*math.cos(phi2), t1*math.sin(phi2),)
 
 
 @jitable

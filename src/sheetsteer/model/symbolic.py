@@ -290,6 +290,25 @@ def wheels_from_unicycle() -> sp.Matrix:
     return sp.Matrix([sp.simplify(sol[theta1_dot]), sp.simplify(sol[theta2_dot])])
 
 
+@cache
+def contact_jacobian() -> sp.Matrix:
+    """J (4 x 3): (v_A, v_B) = J (x_dot, y_dot, phi_dot), the sheet's velocity at the nips.
+
+    Its transpose maps the contact forces (F_A, F_B) to the generalized force
+    (F_x, F_y, torque about the reference point) on the sheet.
+    """
+    v = sp.Matrix.vstack(contact_velocity(0), contact_velocity(1))
+    return v.jacobian(sp.Matrix([x_dot, y_dot, phi_dot]))
+
+
+@cache
+def wheel_surface_velocity() -> sp.Matrix:
+    """(w_A, w_B): the wheels' surface velocities r theta_k_dot i_k in the world (4 x 1)."""
+    i1, _ = _wheel_axes(phi1)
+    i2, _ = _wheel_axes(phi2)
+    return sp.Matrix.vstack(r * theta1_dot * i1, r * theta2_dot * i2)
+
+
 #: functions whose arguments are not :data:`ARGS`
 SPECIAL_ARGS = {"wheels_from_unicycle": UNICYCLE_ARGS}
 
@@ -299,6 +318,8 @@ def generated_expressions() -> dict[str, sp.Matrix]:
     C1, E1 = output_derivatives_q1()
     C2, E2 = output_derivatives_q2()
     return {
+        "contact_jacobian": contact_jacobian(),
+        "wheel_surface_velocity": wheel_surface_velocity(),
         "nip_pair_pose": nip_pair_pose(),
         "nip_pair_unicycle": nip_pair_unicycle(),
         "wheels_from_unicycle": wheels_from_unicycle(),
