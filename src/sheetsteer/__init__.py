@@ -6,8 +6,15 @@
 True
 """
 
-from sheetsteer.scenario import ConfigError, Scenario, load_config, paper_scenario
+from sheetsteer.scenario import (
+    ConfigError,
+    Scenario,
+    load_config,
+    on_the_fly_scenario,
+    paper_scenario,
+)
 from sheetsteer.simulate import simulate
 
-__all__ = ["ConfigError", "Scenario", "load_config", "paper_scenario", "simulate"]
+__all__ = ["ConfigError", "Scenario", "load_config", "on_the_fly_scenario", "paper_scenario",
+           "simulate"]
 __version__ = "0.1.0"

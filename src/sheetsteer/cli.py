@@ -56,6 +56,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--noise", action="store_true",
                    help="the documented default sensor noise (sampled-data only)")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
+    s.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
+                   help="on-the-fly registration: the sheet arrives at this speed (e.g. 500); "
+                   "--y0/--phi0 are its errors, --timing-error its lead on the schedule")
+    s.add_argument("--timing-error", type=_finite("--timing-error"), metavar="MM",
+                   help="on the fly: initial timing error [mm] (default 0)")
     s.add_argument("--engine", choices=("fast", "reference"), default="fast",
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -113,6 +118,16 @@ def _scenario_from_args(args: argparse.Namespace):
         except ValueError:
             raise ConfigError(f"--target must be X_MM,Y_MM,PHI_DEG, got {args.target!r}") from None
         overrides.update(x_target_mm=xt, y_target_mm=yt, phi_target_deg=pt)
+    speed = getattr(args, "process_speed", None)
+    if speed is not None:
+        from sheetsteer.scenario import on_the_fly_scenario
+
+        if speed <= 0:
+            raise ConfigError(f"--process-speed must be > 0, got {speed:g}")
+        return on_the_fly_scenario(speed, timing_error_mm=args.timing_error or 0.0,
+                                   **overrides)
+    if getattr(args, "timing_error", None) is not None:
+        raise ConfigError("--timing-error needs --process-speed (on-the-fly registration)")
     return paper_scenario(**overrides)
 
 
@@ -160,6 +175,8 @@ def format_summary(s: dict[str, Any]) -> str:
         ("switches", f"{s['switch_count']}   ({seq})"),
         ("max |steering|", f"{s['max_abs_steering_deg']:.2f} deg"),
         ("max |delta|", f"{s['max_abs_delta_mm_s']:.2e} mm/s"),
+        *((("correction distance", f"{s['correction_distance_mm']} mm"),
+           ("timing error", f"{s['timing_error_mm']:+.2e} mm")) if "timing_error_mm" in s else ()),
         ("steering jump q1->q4", "n/a (no q1->q4 switch)"
          if s["steering_jump_q1_q4_deg"] is None else f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
         ("termination", s["termination"]),

@@ -144,11 +144,45 @@ class SheetResult:
         return out
 
     # --- metrics ---------------------------------------------------------------------
+    @property
+    def on_the_fly(self) -> bool:
+        """True for on-the-fly registration (the sheet keeps its process speed)."""
+        return self.scenario.reference.process_speed_mm_s > 0
+
+    def schedule_error(self) -> np.ndarray:
+        """On the fly: x - (x_T + v t) per sample [mm]."""
+        sc = self.scenario
+        return self.x[:, S.X] - (sc.x_target_mm + sc.reference.process_speed_mm_s * self.t)
+
+    def registered(self) -> np.ndarray:
+        """Per sample: lateral and skew errors within the spec's position and skew limits."""
+        sc, sp = self.scenario, self.scenario.spec
+        x = self.x
+        return ((np.abs(x[:, S.Y] - sc.y_target_mm) <= sp.final_pos_tol_mm)
+                & (np.degrees(np.abs(x[:, S.PHI] - math.radians(sc.phi_target_deg)))
+                   <= sp.final_phi_tol_deg))
+
+    def correction_distance_mm(self) -> float | None:
+        """On the fly: travel until lateral and skew are within spec and stay there."""
+        ok = self.registered()
+        if not ok[-1]:
+            return None
+        bad = np.flatnonzero(~ok)
+        t = self.t[0] if len(bad) == 0 else self.t[bad[-1] + 1]
+        return float(self.scenario.reference.process_speed_mm_s * t)
+
     def within_spec(self) -> np.ndarray:
-        """Per sample: every final limit of ``scenario.spec`` holds."""
+        """Per sample: every final limit of ``scenario.spec`` holds.
+
+        On the fly the sheet keeps moving: the limits are then on y, phi, the
+        steering and the timing error x - (x_T + v t), not on the wheel speeds.
+        """
         sc, sp = self.scenario, self.scenario.spec
         x = self.x
         steer = np.degrees(np.abs(x[:, [S.PHI1, S.PHI2]])).max(axis=1)
+        if self.on_the_fly:
+            return (self.registered() & (np.abs(self.schedule_error()) <= sp.final_pos_tol_mm)
+                    & (steer <= sp.final_steer_tol_deg))
         return ((np.abs(x[:, S.X] - sc.x_target_mm) <= sp.final_pos_tol_mm)
                 & (np.abs(x[:, S.Y] - sc.y_target_mm) <= sp.final_pos_tol_mm)
                 & (np.degrees(np.abs(x[:, S.PHI] - math.radians(sc.phi_target_deg)))
@@ -201,6 +235,10 @@ class SheetResult:
             "wall_time_s": self.wall_time_s,
             "engine": self.engine,
             **self.extras,
+            **({"correction_distance_mm": self.correction_distance_mm(),
+                "timing_error_mm": float(self.schedule_error()[-1]),
+                "process_speed_mm_s": self.scenario.reference.process_speed_mm_s}
+               if self.on_the_fly else {}),
             "params": self.scenario.flat(),
         }
 

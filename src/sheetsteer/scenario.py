@@ -196,6 +196,19 @@ class Scenario:
                         f"{names} = ({x:g}, {y:g}, {phi_deg:g}) puts nip (0, {py:+g}) off the "
                         f"{self.sheet_length_mm:g} x {self.sheet_width_mm:g} mm sheet "
                         f"(closer than {NIP_MARGIN_MM:g} mm to its edge)")
+        v = self.reference.process_speed_mm_s
+        if v > 0:  # on the fly: the sheet travels through; it must stay under the nips
+            x_end = self.x_target_mm + v * self.t_end_s
+            if abs(x_end) > half_l:
+                raise ConfigError(
+                    f"on the fly at process_speed_mm_s = {v:g}, the sheet reaches x = "
+                    f"{x_end:g} mm by t_end_s = {self.t_end_s:g} s and leaves the nips "
+                    f"(|x| must stay <= {half_l:g} mm): shorten t_end_s")
+            if v / self.mechanism.r_mm > self.actuators.wheel_speed_limit_rad_s:
+                raise ConfigError(
+                    f"process_speed_mm_s = {v:g} needs {v / self.mechanism.r_mm:g} rad/s, above "
+                    f"wheel_speed_limit_rad_s = {self.actuators.wheel_speed_limit_rad_s:g}")
+            return
         amp = max(self.reference.amplitude_mm, abs(self.x0_mm - self.x_target_mm)
                   / math.sin(math.radians(self.reference.max_start_phase_deg)))
         reach = abs(self.x_target_mm) + amp
@@ -274,6 +287,36 @@ def paper_scenario(**overrides: Any) -> Scenario:
     12.0
     """
     return Scenario().with_params(**overrides)
+
+
+#: on the fly: where the sheet's reference point starts on its schedule [mm] (the sheet's
+#: leading part over the nips, so that it can travel ON_THE_FLY_TRAVEL_MM under them)
+ON_THE_FLY_START_MM = -130.0
+ON_THE_FLY_TRAVEL_MM = 260.0
+
+
+def on_the_fly_scenario(process_speed_mm_s: float = 500.0, timing_error_mm: float = 0.0,
+                        **overrides: Any) -> Scenario:
+    """On-the-fly registration: the sheet arrives at process speed, errors to remove.
+
+    The schedule is x(t) = v t + x_T with x_T = -130 mm (the sheet's front
+    part over the nips at t = 0); the sheet starts at x_T + timing_error_mm
+    with ``y0_mm``, ``phi0_deg`` as given, and the run lasts until 260 mm of
+    travel (an A4 sheet under one nip pair).  Any parameter may be overridden.
+
+    Examples
+    --------
+    >>> sc = on_the_fly_scenario(500.0, timing_error_mm=0.5, y0_mm=5.0, phi0_deg=2.0)
+    >>> sc.reference.process_speed_mm_s, sc.x0_mm
+    (500.0, -129.5)
+    """
+    base = {"x_target_mm": ON_THE_FLY_START_MM,
+            "x0_mm": ON_THE_FLY_START_MM + timing_error_mm,
+            "y0_mm": 5.0, "phi0_deg": 2.0, "y_target_mm": 0.0, "phi_target_deg": 0.0,
+            "t_end_s": ON_THE_FLY_TRAVEL_MM / process_speed_mm_s if process_speed_mm_s > 0
+            else 1.0,
+            "process_speed_mm_s": process_speed_mm_s}
+    return Scenario().with_params(**{**base, **overrides})
 
 
 def load_config(path: str | Path) -> dict[str, Any]:

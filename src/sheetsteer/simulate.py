@@ -16,11 +16,18 @@ from sheetsteer.steerable_nips import SheetMode, SheetSystem, build_automaton, b
 
 
 def initial_state(sc: Scenario) -> np.ndarray:
-    """Init of H: the sheet at rest at (x0, y0, phi0), wheels still, steering zero."""
+    """Init of H: the sheet at rest at (x0, y0, phi0), wheels still, steering zero.
+
+    On the fly (``process_speed_mm_s`` > 0) the sheet arrives at the process
+    speed instead: both wheels turn at v / r.
+    """
     x0 = np.zeros(N_STATE)
     x0[S.X] = sc.x0_mm
     x0[S.Y] = sc.y0_mm
     x0[S.PHI] = math.radians(sc.phi0_deg)
+    v = sc.reference.process_speed_mm_s
+    if v > 0:
+        x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = v / sc.mechanism.r_mm
     return x0
 
 

@@ -136,10 +136,10 @@ class P(IntEnum):
     Q2_MIN_COND = 17
     T_LATERAL_DONE = 18
     APPROACH_SERVO = 19
-    REF = 20  #: the 9 arguments of reference_at, P.REF .. P.REF + 8
+    REF = 20  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
 
 
-N_PACKED = int(P.REF) + 9
+N_PACKED = int(P.REF) + 11
 
 
 @dataclass(frozen=True)
@@ -183,7 +183,7 @@ def reference_of(t, p):
     """The reference trajectory at t, from the packed parameters."""
     k = P.REF
     return reference_at(t, p[k], p[k + 1], p[k + 2], p[k + 3], p[k + 4], p[k + 5], p[k + 6],
-                        p[k + 7], p[k + 8])
+                        p[k + 7], p[k + 8], p[k + 9], p[k + 10])
 
 
 @jitable

@@ -64,6 +64,14 @@ class ReferenceParams:
     min_travel_mm : float
         Least longitudinal travel S_f [mm] over which any correction is
         spread, so that a tiny error is not corrected at full steering; 10 mm.
+    process_speed_mm_s : float
+        0 (default): the paper's maneuver from rest to rest.  > 0: on-the-fly
+        registration: the sheet arrives at this speed [mm/s] and keeps it,
+        x_ref = x_T + v t (its timing schedule) while the lateral, skew and
+        timing errors are removed over the travel S_f; no reversal, no stop.
+    max_timing_speed_ratio : float
+        On the fly: largest change of the sheet's speed, as a fraction of the
+        process speed, that the timing correction may ask for; 0.2.
     """
 
     amplitude_mm: float = 10.0
@@ -72,6 +80,8 @@ class ReferenceParams:
     max_ref_steer_deg: float = 15.0
     max_skew_speed_ratio: float = 0.3
     min_travel_mm: float = 10.0
+    process_speed_mm_s: float = 0.0
+    max_timing_speed_ratio: float = 0.2
 
     def __post_init__(self) -> None:
         check_positive("amplitude_mm", self.amplitude_mm)
@@ -87,6 +97,13 @@ class ReferenceParams:
             raise ValueError(
                 f"max_skew_speed_ratio must be < 1, got {self.max_skew_speed_ratio!r}")
         check_positive("min_travel_mm", self.min_travel_mm)
+        check_finite("process_speed_mm_s", self.process_speed_mm_s)
+        if self.process_speed_mm_s < 0:
+            raise ValueError(f"process_speed_mm_s must be >= 0, got {self.process_speed_mm_s!r}")
+        check_positive("max_timing_speed_ratio", self.max_timing_speed_ratio)
+        if self.max_timing_speed_ratio >= 1.0:
+            raise ValueError("max_timing_speed_ratio must be < 1, got "
+                             f"{self.max_timing_speed_ratio!r}")
 
 
 @jitable
@@ -118,8 +135,22 @@ def travel_at(t: float, amplitude: float, omega: float, phase: float) -> float:
 
 @jitable
 def reference_at(t: float, x_target: float, y_target: float, phi_target: float, dy: float,
-                 dphi: float, amplitude: float, omega: float, phase: float, travel: float):
-    """(x, x', x'', y, y', y'', phi, phi', phi'') of the reference at time t (plain floats)."""
+                 dphi: float, amplitude: float, omega: float, phase: float, travel: float,
+                 speed: float, dx: float):
+    """(x, x', x'', y, y', y'', phi, phi', phi'') of the reference at time t (plain floats).
+
+    ``speed`` > 0 selects on-the-fly registration: x_ref = x_T + v t + dx sigma,
+    the travel S = v t, and ``dx`` is the timing error removed over S_f.
+    """
+    if speed > 0.0:
+        if travel <= 0.0:
+            return (x_target + speed * t, speed, 0.0, y_target, 0.0, 0.0, phi_target, 0.0,
+                    0.0)
+        sg, sg1, sg2 = _smooth_step_down(speed * t / travel)
+        k1 = speed / travel
+        return (x_target + speed * t + dx * sg, speed + dx * sg1 * k1, dx * sg2 * k1 * k1,
+                y_target + dy * sg, dy * sg1 * k1, dy * sg2 * k1 * k1,
+                phi_target + dphi * sg, dphi * sg1 * k1, dphi * sg2 * k1 * k1)
     u = omega * t + phase
     c, s = math.cos(u), math.sin(u)
     xr = x_target + amplitude * s
@@ -153,7 +184,9 @@ class Reference:
     omega: float  # w [rad/s]
     phase: float  # psi0 [rad]
     travel: float  # S_f [mm]; 0 when there is nothing to correct
-    t_lateral_done: float  # first t with S(t) >= S_f [s]
+    t_lateral_done: float  # first t with S(t) >= S_f [s]; inf on the fly (never stops)
+    speed: float = 0.0  # process speed [mm/s]; 0 = rest to rest
+    dx: float = 0.0  # timing error removed on the fly [mm]
 
     @classmethod
     def build(cls, x0: float, y0: float, phi0: float, target: tuple[float, float, float],
@@ -163,15 +196,26 @@ class Reference:
             check_finite(name, v)
         xt, yt, pt = target
         dx, dy, dphi = x0 - xt, y0 - yt, phi0 - pt
+        tan_ref = math.tan(math.radians(params.max_ref_steer_deg))
+        lateral = max(_SIGMA_SLOPE * abs(dy) / tan_ref,
+                      _SIGMA_SLOPE * 2.0 * b_mm * abs(dphi) / params.max_skew_speed_ratio)
+        v = params.process_speed_mm_s
+        if v > 0.0:  # on the fly: the schedule is x_T + v t
+            # the nips sit |x| away from the reference point, so turning the sheet moves it
+            # across them by |x| dphi as well: both must fit the steering budget
+            lever = max(abs(x0), abs(xt))
+            lateral = max(lateral, _SIGMA_SLOPE * (abs(dy) + lever * abs(dphi)) / tan_ref)
+            travel = max(lateral, _SIGMA_SLOPE * abs(dx) / params.max_timing_speed_ratio)
+            if travel > 0.0:
+                travel = max(travel, params.min_travel_mm)
+            return cls(xt, yt, pt, dy, dphi, 0.0, 1.0, 0.0, travel, math.inf, v, dx)
         psi_max = math.radians(params.max_start_phase_deg)
         amp = max(params.amplitude_mm, abs(dx) / math.sin(psi_max))
         psi0 = math.asin(max(-1.0, min(1.0, dx / amp)))
         if dx > 0.0:  # start moving towards the target
             psi0 = math.pi - psi0
         omega = 2.0 * math.pi / params.period_s
-        tan_ref = math.tan(math.radians(params.max_ref_steer_deg))
-        travel = max(_SIGMA_SLOPE * abs(dy) / tan_ref,
-                     _SIGMA_SLOPE * 2.0 * b_mm * abs(dphi) / params.max_skew_speed_ratio)
+        travel = lateral
         if travel > 0.0:
             travel = max(travel, params.min_travel_mm)
         ref = cls(xt, yt, pt, dy, dphi, amp, omega, psi0, travel, 0.0)
@@ -179,7 +223,9 @@ class Reference:
 
     # -- progress along the longitudinal reference ---------------------------------
     def travel_at(self, t: float) -> float:
-        """S(t) = int_0^t |x_ref_dot| [mm]."""
+        """S(t) = int_0^t |x_ref_dot| [mm] (v t on the fly)."""
+        if self.speed > 0.0:
+            return self.speed * t
         return travel_at(t, self.amplitude, self.omega, self.phase)
 
     def _time_at_travel(self, s_target: float) -> float:
@@ -203,7 +249,7 @@ class Reference:
     def packed(self) -> tuple[float, ...]:
         """The arguments of :func:`reference_at` after t."""
         return (self.x_target, self.y_target, self.phi_target, self.dy, self.dphi,
-                self.amplitude, self.omega, self.phase, self.travel)
+                self.amplitude, self.omega, self.phase, self.travel, self.speed, self.dx)
 
     def at(self, t: float) -> tuple[float, float, float, float, float, float, float, float, float]:
         """(x, x', x'', y, y', y'', phi, phi', phi'') of the reference at time t."""
