@@ -93,6 +93,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep the chunks an interrupted sweep already wrote")
     w.add_argument("--no-plots", action="store_true", help="skip the capture map and histograms")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    rb = sub.add_parser(
+        "robustness", help="yield against noise, slip stiffness, limits and rate",
+        description="For each factor level, sweep the same seeded box of initial errors on "
+        "the realistic loop (2 kHz, noise, compliant nips) and report the yield.")
+    rb.add_argument("--n", type=int, default=10, metavar="N", help="runs per level (10)")
+    rb.add_argument("--seed", type=int, default=0, metavar="S")
+    rb.add_argument("--factor", action="append", default=[], metavar="NAME=V1,V2,...",
+                    help="a factor and its levels (repeatable; default: noise, lateral "
+                    "creep, steering rate limit, control rate)")
+    rb.add_argument("--config", metavar="FILE.toml", help="changes to the realistic base")
+    rb.add_argument("--out", default="robustness", metavar="DIR")
+    rb.add_argument("--workers", type=int, metavar="K")
+    rb.add_argument("--quiet", action="store_true")
     sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
     sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
     return p
@@ -311,8 +324,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from sheetsteer.robustness import format_table, parse_factor, robustness_study
+    from sheetsteer.sweep import text_progress
+
+    factors = dict(parse_factor(f) for f in args.factor) or None
+    base = load_config(args.config) if args.config else {}
+    if args.n < 1:
+        raise ConfigError(f"--n must be >= 1, got {args.n}")
+    res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
+                           workers=args.workers, progress=None if args.quiet else text_progress())
+    print(f"sheetsteer robustness: {args.n} runs per level, seed {args.seed}")
+    print(format_table(res["rows"]))
+    print(f"  wrote {args.out}/yield.json, yield.csv, yield.png and one table per level")
+    return EXIT_OK
+
+
 COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup,
-            "sweep": cmd_sweep}
+            "sweep": cmd_sweep, "robustness": cmd_robustness}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -139,6 +139,8 @@ def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int
     except ConfigError as exc:
         row.update(status="invalid", message=str(exc), converged=False, switch_count=0)
         return row
+    if sc.sampled.control_rate_hz > 0:  # sampled-data runs go through the sampled loop
+        return _row_from_result(row, sc)
     try:
         _, m, _ = fast.run_fast(sc, system_of(sc), record=False)
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
@@ -163,6 +165,32 @@ def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int
         time_q1_s=m["time_q1"], time_q2_s=m["time_q2"], time_q3_s=m["time_q3"],
         time_q4_s=m["time_q4"],
     )
+    return row
+
+
+def _row_from_result(row: dict, sc) -> dict:
+    """Metrics row of a full simulation (used for sampled-data runs)."""
+    from sheetsteer.simulate import simulate
+
+    try:
+        res = simulate(sc)
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        row.update(status="flow-error", message=str(exc), converged=False, switch_count=0)
+        return row
+    s = res.summary()
+    f = s["final"]
+    ok = res.success
+    tin = s["time_in_mode_s"]
+    row.update(
+        status="ok" if ok else s["termination"], message="" if ok else s["message"],
+        converged=bool(s["converged"]),
+        t_converged_s=math.nan if s["t_converged_s"] is None else s["t_converged_s"],
+        final_x_mm=f["x_mm"], final_y_mm=f["y_mm"], final_phi_deg=f["phi_deg"],
+        final_theta1_dot_rad_s=f["theta1_dot_rad_s"], final_theta2_dot_rad_s=f["theta2_dot_rad_s"],
+        final_phi1_deg=f["phi1_deg"], final_phi2_deg=f["phi2_deg"],
+        max_abs_steering_deg=s["max_abs_steering_deg"], max_abs_delta_mm_s=s["max_abs_delta_mm_s"],
+        switch_count=s["switch_count"], time_q1_s=tin["q1"], time_q2_s=tin["q2"],
+        time_q3_s=tin["q3"], time_q4_s=tin["q4"])
     return row
 
 
