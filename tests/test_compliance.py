@@ -94,8 +94,10 @@ def test_one_wheel_slipping_for_10ms_recovers():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("x0,y0,phi0", list(itertools.product((-20.0, 20.0), (-10.0, 10.0),
-                                                              (-5.0, 5.0))))
-def test_box_corners_on_the_compliant_plant(x0, y0, phi0):
+                                                              (-5.0, 5.0)))
+                         + [(0.0, 10.0, 5.0), (0.0, -5.0, 3.0), (7.3, -2.1, 4.4),
+                            (-13.0, 6.5, -1.2)])
+def test_box_on_the_compliant_plant(x0, y0, phi0):
     check_realistic_limits(simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0,
                                                    plant="compliant", **REALISTIC)))
 

@@ -34,9 +34,15 @@ def check_realistic_limits(res):
     assert s["max_abs_steering_deg"] <= sc.actuators.steer_limit_deg + 1e-9
     modes = [m["mode"] for m in s["modes"]]
     assert modes[0] == "q3" and modes[-1] == "q4" and "q1" in modes
+    # every reversal before q4 happens in q2 -- or in q3 when the steering is already
+    # near zero, where E2 is singular (the corrected automaton's q1 -> q3 edge, errata E13)
     q2 = [(m["t_start"], m["t_end"]) for m in s["modes"] if m["mode"] == "q2"]
     for tr in reversal_times(res):
-        assert any(a - 1e-3 <= tr <= b + 1e-3 for a, b in q2), f"reversal at {tr:.4f} s"
+        k = int(np.searchsorted(res.t, tr))
+        in_q3_straight = (res.mode[k] == "q3"
+                          and np.degrees(np.abs(res.x[k, [S.PHI1, S.PHI2]])).max() <= 0.2)
+        assert in_q3_straight or any(a - 1e-3 <= tr <= b + 1e-3 for a, b in q2), (
+            f"reversal at {tr:.4f} s in {res.mode[k]}")
     assert set(s["saturated_s"]) == {"steer1", "steer2", "wheel1", "wheel2"}
     assert s["switch_count"] <= 40
     verify_hybrid_domain(res.hybrid)
@@ -55,10 +61,17 @@ def test_paper_scenario_at_2khz_with_noise_and_limits(realistic_paper):
     assert np.diff(realistic_paper.t).max() <= 0.5e-3 + 1e-12
 
 
+def _box(n, seed):
+    rng = np.random.default_rng(seed)
+    return [tuple(v) for v in np.column_stack([rng.uniform(-20, 20, n), rng.uniform(-10, 10, n),
+                                               rng.uniform(-5, 5, n)])]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("x0,y0,phi0", list(itertools.product((-20.0, 20.0), (-10.0, 10.0),
-                                                              (-5.0, 5.0))))
-def test_box_corners_at_2khz(x0, y0, phi0):
+                                                              (-5.0, 5.0)))
+                         + [(0.0, 10.0, 5.0), (0.0, -5.0, 3.0)] + _box(6, 44))
+def test_box_at_2khz(x0, y0, phi0):
     check_realistic_limits(simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0,
                                                    **REALISTIC)))
 
@@ -70,6 +83,13 @@ def test_noise_is_seeded_and_reproducible():
     c = simulate(paper_scenario(sensor_seed=1, **kw))
     assert np.array_equal(a.x, b.x)
     assert not np.array_equal(a.x, c.x)
+
+
+def test_continuous_runs_report_time_beyond_the_limits(paper_result):
+    s = paper_result.summary()
+    # the ideal q1 re-steers at ~1200 deg/s after a reversal, past the 600 deg/s limit
+    assert s["saturated_s"]["steer1"] > 0.0 and s["saturated_s"]["wheel1"] >= 0.0
+    assert set(s["saturated_s"]) == {"steer1", "steer2", "wheel1", "wheel2"}
 
 
 def test_saturation_is_applied_reported_and_handled():
@@ -115,6 +135,7 @@ def test_controller_is_usable_on_its_own():
     (dict(sigma_pos_um=-1.0), "sigma_pos_um"),
     (dict(delay_samples=-1), "delay_samples"),
     (dict(sensor_noise="yes"), "sensor_noise"),
+    (dict(phi_target_deg=35.0), "phi_target_deg"),
 ])
 def test_bad_realism_parameters_name_themselves(kw, name):
     with pytest.raises(ConfigError, match=name):

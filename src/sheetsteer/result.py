@@ -199,6 +199,34 @@ class SheetResult:
         bad = np.flatnonzero(~ok)
         return float(self.t[0] if len(bad) == 0 else self.t[bad[-1] + 1])
 
+    def limit_excess_s(self) -> dict[str, float]:
+        """Continuous runs: time each actuator's ideal command exceeded its limits [s].
+
+        The continuous engines apply no actuator limits (the paper's ideal
+        actuators); this reports, per actuator, the sampled time during which
+        the steering angle or rate, or the wheel speed or acceleration, lay
+        beyond ``scenario.actuators``.  The sampled-data loop applies the
+        limits and reports the time saturated instead.
+        """
+        a = self.scenario.actuators
+        t, x = self.t, self.x
+        dt = np.diff(t)
+        keep = dt > 1e-12
+        out = {}
+        for name, ix, lim_v, lim_r in (
+                ("steer1", S.PHI1, math.radians(a.steer_limit_deg),
+                 math.radians(a.steer_rate_limit_deg_s)),
+                ("steer2", S.PHI2, math.radians(a.steer_limit_deg),
+                 math.radians(a.steer_rate_limit_deg_s)),
+                ("wheel1", S.THETA1_DOT, a.wheel_speed_limit_rad_s, a.wheel_accel_limit_rad_s2),
+                ("wheel2", S.THETA2_DOT, a.wheel_speed_limit_rad_s, a.wheel_accel_limit_rad_s2)):
+            v = x[:, ix]
+            rate = np.zeros_like(dt)
+            rate[keep] = np.diff(v)[keep] / dt[keep]
+            over = (np.abs(v[1:]) > lim_v) | (np.abs(rate) > lim_r)
+            out[name] = float(dt[over & keep].sum())
+        return out
+
     def summary(self) -> dict[str, Any]:
         """The metrics written to summary.json (see README, "Outputs")."""
         x_end = self.x[-1]
@@ -234,6 +262,7 @@ class SheetResult:
             "message": self.message,
             "wall_time_s": self.wall_time_s,
             "engine": self.engine,
+            "saturated_s": self.limit_excess_s(),  # replaced by the applied one when sampled
             **self.extras,
             **({"correction_distance_mm": self.correction_distance_mm(),
                 "timing_error_mm": float(self.schedule_error()[-1]),

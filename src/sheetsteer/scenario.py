@@ -164,6 +164,11 @@ class Scenario:
         check_positive("sheet_length_mm", self.sheet_length_mm)
         check_positive("sheet_width_mm", self.sheet_width_mm)
         self._check_nips_under_sheet()
+        if abs(self.phi_target_deg) > self.actuators.steer_limit_deg:
+            raise ConfigError(
+                f"phi_target_deg = {self.phi_target_deg:g} lies beyond the steering limit "
+                f"steer_limit_deg = {self.actuators.steer_limit_deg:g}: the nips cannot turn "
+                "the sheet that far")
         rate = self.sampled.control_rate_hz
         if self.contact.plant == "compliant" and rate <= 0:
             raise ConfigError("plant = 'compliant' runs in the sampled-data loop: set "
