@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.files import write_text_atomic
 from sheetsteer.scenario import ConfigError, load_config, paper_scenario
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED = 0, 2, 3
@@ -165,10 +166,6 @@ class _Progress:
             sys.stderr.write("\n")
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def format_summary(s: dict[str, Any]) -> str:
@@ -227,8 +224,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary = res.summary()
     try:
         out.mkdir(parents=True, exist_ok=True)
-        _write_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-        _write_atomic(out / "trajectory.csv", res.to_csv())
+        write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+        write_text_atomic(out / "trajectory.csv", res.to_csv())
         if args.no_figures:  # figures of an earlier run would no longer match
             for name in FIGURE_FILES:
                 (out / name).unlink(missing_ok=True)
@@ -241,7 +238,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"phi0 = {sc.phi0_deg:g} deg -> target "
           f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
     print(format_summary(summary))
-    print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s")
+    note = (" (includes the one-off compile or cache load of the fast engine; "
+            "`sheetsteer warmup` does it ahead)" if summary.get("wall_time_includes_compile")
+            else "")
+    print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s{note}")
     print(f"  wrote {out}/summary.json, trajectory.csv"
           + ("" if args.no_figures else ", fig5-fig8 PNGs"))
     if not res.success:

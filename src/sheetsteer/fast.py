@@ -108,6 +108,7 @@ def run_fast(sc, system, record: bool = True):
     from sheetsteer.simulate import initial_state
 
     run = kernel()
+    first_call = not run.signatures  # this call compiles the kernel or loads numba's cache
     so, sp = sc.solver, sc.spec
     e = edge_table(sc.switching)
     n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16 if record else 1
@@ -148,7 +149,7 @@ def run_fast(sc, system, record: bool = True):
                              message=_message(status, t_end, MODES[mode_end], jumps))
     metrics = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
     metrics.update(x_end=x_end, mode_end=MODES[mode_end], t_end=t_end, jumps=jumps,
-                   termination=status)
+                   termination=status, includes_compile=first_call)
     return sol, metrics, wall
 
 

@@ -5,14 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sheetsteer.model.params import check_finite, check_positive
-
-
-def _check_nonneg(name: str, value: float) -> None:
-    check_finite(name, value)
-    if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-
+from sheetsteer.model.params import check_nonnegative as _check_nonneg
+from sheetsteer.model.params import check_positive
 
 #: slowest control rate accepted [Hz]: below it a sample period exceeds a tenth of the
 #: fastest closed-loop time constant the default gains ask for (q1's 10 rad/s pair is fine,

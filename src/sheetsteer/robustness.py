@@ -10,10 +10,10 @@ by default: the realistic-plant limits).
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.files import write_text_atomic
 from sheetsteer.scenario import ConfigError, flat_keys, paper_scenario
 
 #: the realistic base every level changes one factor of
@@ -71,19 +71,15 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                          "t_converged_p95_s": s["t_converged_s"]["p95"],
                          "max_abs_steering_deg": s["max_abs_steering_deg"]["max"]})
     result = {"base": base, "n_per_level": n, "seed": seed, "rows": rows}
-    _write_atomic(out / "yield.json", json.dumps(result, indent=1))
+    write_text_atomic(out / "yield.json", json.dumps(result, indent=1))
     lines = ["factor,level,n_runs,converged,yield,t_converged_p95_s,max_abs_steering_deg"]
     lines += [f"{r['factor']},{r['level']:g},{r['n_runs']},{r['converged']},{r['yield']:.4f},"
               f"{r['t_converged_p95_s']:.3f},{r['max_abs_steering_deg']:.2f}" for r in rows]
-    _write_atomic(out / "yield.csv", "\n".join(lines) + "\n")
+    write_text_atomic(out / "yield.csv", "\n".join(lines) + "\n")
     plot_yield(rows, out / "yield.png")
     return result
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def format_table(rows: list[dict]) -> str:

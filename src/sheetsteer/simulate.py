@@ -82,14 +82,16 @@ def simulate(sc: Scenario, *, engine: str = "fast",
         from sheetsteer.fast import run_fast
 
         try:
-            sol, _, wall = run_fast(sc, system, record=True)
+            sol, metrics, wall = run_fast(sc, system, record=True)
         except (ArithmeticError, np.linalg.LinAlgError):
             # a control law failed inside the compiled loop: the reference engine stops at
             # the same place and keeps the trajectory up to it, with the mode and time
             return simulate(sc, engine="reference", progress=progress)
         if progress is not None:
             progress(sc.t_end_s)
-        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast")
+        extras = {"wall_time_includes_compile": True} if metrics["includes_compile"] else {}
+        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast",
+                           extras=extras)
     automaton = build_automaton(sc.switching)
     so = sc.solver
     t0 = time.perf_counter()

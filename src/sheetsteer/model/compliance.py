@@ -31,7 +31,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.params import check_positive
+from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
 
 PLANTS = ("rigid", "compliant")
@@ -87,16 +87,11 @@ class ContactParams:
         check_positive("creep_lat_n_per_mm_s", self.creep_lat_n_per_mm_s)
         check_positive("friction_limit_n", self.friction_limit_n)
         for name in ("drag_n", "drag_rot_nmm_s"):
-            v = getattr(self, name)
-            if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+            check_nonnegative(name, getattr(self, name))
         if self.slip_fault_wheel not in (0, 1, 2):
             raise ValueError(f"slip_fault_wheel must be 0, 1 or 2, got {self.slip_fault_wheel!r}")
         for name in ("slip_fault_at_s", "slip_fault_for_s"):
-            v = getattr(self, name)
-            bad = not isinstance(v, (int, float)) or isinstance(v, bool)
-            if bad or not np.isfinite(v) or v < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+            check_nonnegative(name, getattr(self, name))
 
 
 @jitable
