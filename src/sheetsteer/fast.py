@@ -26,13 +26,13 @@ from __future__ import annotations
 
 import math
 import time
+from functools import cache
 
 import numpy as np
 
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause
 from sheetsteer.model.state import N_STATE, STATE_LABELS
 from sheetsteer.steerable_nips import (
-    FLOWS,
     GUARDS,
     RESETS,
     SheetMode,
@@ -54,6 +54,7 @@ class FastEngineUnavailable(RuntimeError):
 _KERNEL = None  # the compiled run function, built on first use
 
 
+@cache
 def _tableau():
     from scipy.integrate._ivp.rk import RK45
 
@@ -63,9 +64,8 @@ def _tableau():
             np.ascontiguousarray(RK45.E, float), np.ascontiguousarray(RK45.P, float))
 
 
-def edge_table(switching) -> tuple[np.ndarray, ...]:
+def edge_table(aut) -> tuple[np.ndarray, ...]:
     """The automaton's edges as arrays (source, target, guard, reset, priority, dwell)."""
-    aut = build_automaton(switching)
     src, dst, gid, rid, prio, dwell = [], [], [], [], [], []
     for e in aut.edges:
         src.append(MODES.index(e.source))
@@ -110,7 +110,8 @@ def run_fast(sc, system, record: bool = True):
     run = kernel()
     first_call = not run.signatures  # this call compiles the kernel or loads numba's cache
     so, sp = sc.solver, sc.spec
-    e = edge_table(sc.switching)
+    aut = build_automaton(sc.switching)
+    e = edge_table(aut)
     n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16 if record else 1
     o_t = np.empty(n_rows)
     o_j = np.empty(n_rows, np.int64)
@@ -123,7 +124,6 @@ def run_fast(sc, system, record: bool = True):
                      sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_speed_tol_rad_s,
                      sp.final_steer_tol_deg])
     A, B, C, E, Pd = _tableau()
-    aut = build_automaton(sc.switching)
     max_steps = np.array([so.max_step_s if aut.mode(q).max_step is None else aut.mode(q).max_step
                           for q in MODES])
     t0 = time.perf_counter()
@@ -171,4 +171,4 @@ def warmup() -> float:
     return time.perf_counter() - t0
 
 
-__all__ = ["FastEngineUnavailable", "kernel", "run_fast", "warmup", "edge_table", "FLOWS"]
+__all__ = ["FastEngineUnavailable", "kernel", "run_fast", "warmup", "edge_table"]
