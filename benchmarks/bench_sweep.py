@@ -37,14 +37,15 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=2000)
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     args = ap.parse_args()
-    from sheetsteer import fast, paper_scenario, simulate
-    from sheetsteer.simulate import system_of
-    from sheetsteer.steerable_nips import flow_q1
-    from sheetsteer.sweep import sweep
+    from sheetsteer import paper_scenario, simulate
+    from sheetsteer.engines import fast
+    from sheetsteer.nips.automaton import flow_q1
+    from sheetsteer.problem import system_of
+    from sheetsteer.studies.sweep import sweep
 
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, python "
           f"{platform.python_version()}, numpy {np.__version__}")
-    cold = subprocess.run([sys.executable, "-c", "from sheetsteer import fast; "
+    cold = subprocess.run([sys.executable, "-c", "from sheetsteer.engines import fast; "
                            "print(fast.warmup())"], capture_output=True, text=True,
                           env={**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp()})
     print(f"compile, cold (fresh cache): {float(cold.stdout.strip()):.2f} s")
@@ -67,7 +68,7 @@ def main() -> None:
     import numba
 
     from sheetsteer.control.feedback_linearization import normal_mode_kernel
-    from sheetsteer.steerable_nips import P, reference_of
+    from sheetsteer.nips.automaton import P, reference_of
 
     @numba.njit(cache=False)
     def q1_law(t, xs, p):  # the q1 control law alone, compiled from the same kernels

@@ -47,7 +47,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100_000)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
-    from sheetsteer.sweep import sweep, text_progress
+    from sheetsteer.studies.sweep import sweep, text_progress
 
     peak = {"mb": 0.0}
     stop = threading.Event()

@@ -14,7 +14,7 @@ import sympy as sp
 from numpy.testing import assert_allclose
 
 from sheetsteer.model import symbolic as s
-from sheetsteer.steerable_nips import SheetMode, SwitchingParams, build_automaton
+from sheetsteer.nips.automaton import SheetMode, SwitchingParams, build_automaton
 
 x, y, phi, r, b = s.x, s.y, s.phi, s.r, s.b
 c1, c2, s1, s2 = sp.cos(s.phi1), sp.cos(s.phi2), sp.sin(s.phi1), sp.sin(s.phi2)
@@ -154,7 +154,7 @@ def test_E10_eq22_singular_at_sin_phi2_zero_but_spans_same_space():
 
 
 def test_E11_guards_use_wheel_speed_magnitudes_and_corrected_edges():
-    from sheetsteer.steerable_nips import guard_wheels_fast, guard_wheels_slow
+    from sheetsteer.nips.automaton import guard_wheels_fast, guard_wheels_slow
 
     aut = build_automaton(SwitchingParams())
     pairs = {(e.source, e.target) for e in aut.edges}
@@ -169,9 +169,9 @@ def test_E11_guards_use_wheel_speed_magnitudes_and_corrected_edges():
 
 
 def test_E12_q1_to_q4_guard_uses_abs_y_and_skew():
+    from sheetsteer.nips.automaton import guard_aligned
+    from sheetsteer.problem import system_of
     from sheetsteer.scenario import paper_scenario
-    from sheetsteer.simulate import system_of
-    from sheetsteer.steerable_nips import guard_aligned
 
     sysm = _system()
     xs = np.zeros(9)
@@ -186,8 +186,8 @@ def test_E12_q1_to_q4_guard_uses_abs_y_and_skew():
 
 
 def _system():
+    from sheetsteer.problem import system_of
     from sheetsteer.scenario import paper_scenario
-    from sheetsteer.simulate import system_of
 
     return system_of(paper_scenario()).packed
 

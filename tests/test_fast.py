@@ -75,12 +75,12 @@ def _run(code, env):
                           env={**os.environ, **env}, timeout=600)
 
 
-WARM = ("from sheetsteer import fast; s = fast.warmup(); "
+WARM = ("from sheetsteer.engines import fast; s = fast.warmup(); "
         "print('CACHE', fast.CACHE_ENABLED)")
 
 
 def test_import_does_not_compile():
-    proc = _run("import sheetsteer, sheetsteer.fast as f; print(f._KERNEL is None)", {})
+    proc = _run("import sheetsteer, sheetsteer.engines.fast as f; print(f._KERNEL is None)", {})
     assert proc.returncode == 0 and proc.stdout.strip() == "True", proc.stderr
 
 

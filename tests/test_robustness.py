@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from sheetsteer import ConfigError
-from sheetsteer.robustness import parse_factor, robustness_study
+from sheetsteer.studies.robustness import parse_factor, robustness_study
 
 
 def test_small_study_writes_yield_table_and_plot(tmp_path):

@@ -12,9 +12,9 @@ import pytest
 
 from conftest import reversal_times
 from sheetsteer import ConfigError, paper_scenario, simulate
-from sheetsteer.control.controller import Controller
 from sheetsteer.hybrid import verify_hybrid_domain
 from sheetsteer.model.state import S
+from sheetsteer.problem import Problem
 
 REALISTIC = dict(control_rate_hz=2000.0, sensor_noise=True, t_end_s=15.0)
 
@@ -113,9 +113,9 @@ def test_sensor_freeze_for_20ms_recovers(freeze_at):
 
 
 def test_controller_is_usable_on_its_own():
-    sc = paper_scenario()
-    ctl = Controller.for_scenario(sc)
-    y = ctl.initial_measurement.copy()
+    pb = Problem.from_scenario(paper_scenario())
+    ctl = pb.controller()
+    y = pb.x0.copy()
     u = ctl.step(0.0, y)
     assert ctl.mode.value == "q3" and u.shape == (4,) and u[0] > 0 and u[1] > 0
     y[S.THETA1_DOT] = y[S.THETA2_DOT] = 2.0  # above wheel_speed_high_rad_s

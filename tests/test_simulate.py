@@ -13,8 +13,8 @@ from conftest import check_core_limits, reversal_times
 from sheetsteer import paper_scenario, simulate
 from sheetsteer.hybrid import mode_name, verify_hybrid_domain
 from sheetsteer.model.state import S
-from sheetsteer.simulate import system_of
-from sheetsteer.steerable_nips import SheetMode, build_automaton
+from sheetsteer.nips.automaton import SheetMode, build_automaton
+from sheetsteer.problem import system_of
 
 
 def test_paper_scenario_meets_core_limits(paper_result, paper_result_fast):

@@ -14,7 +14,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from sheetsteer.sweep import (
+from sheetsteer.studies.sweep import (
     ChunkTask,
     make_cases,
     read_cases_csv,

@@ -254,8 +254,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_describe(args: argparse.Namespace) -> int:
+    from sheetsteer.nips.automaton import build_automaton
     from sheetsteer.scenario import Scenario
-    from sheetsteer.steerable_nips import build_automaton
 
     print(build_automaton(Scenario().switching).describe(
         init="q3 with the sheet at rest at (x0, y0, phi0), wheels still, steering zero"))
@@ -263,7 +263,7 @@ def cmd_describe(args: argparse.Namespace) -> int:
 
 
 def cmd_warmup(args: argparse.Namespace) -> int:
-    from sheetsteer import fast
+    from sheetsteer.engines import fast
 
     seconds = fast.warmup()
     where = os.environ.get("NUMBA_CACHE_DIR") or "numba's default (__pycache__ or user cache)"
@@ -273,19 +273,19 @@ def cmd_warmup(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from sheetsteer.analysis.sweep_summary import (
-        format_summary as format_sweep,
-    )
-    from sheetsteer.analysis.sweep_summary import (
-        plot_capture_map,
-        plot_final_errors,
-    )
-    from sheetsteer.sweep import (
+    from sheetsteer.studies.sweep import (
         DEFAULT_CHUNK_SIZE,
         DEFAULT_RANGES,
         parse_range,
         sweep,
         text_progress,
+    )
+    from sheetsteer.studies.sweep_summary import (
+        format_summary as format_sweep,
+    )
+    from sheetsteer.studies.sweep_summary import (
+        plot_capture_map,
+        plot_final_errors,
     )
 
     ranges = dict(DEFAULT_RANGES)
@@ -325,8 +325,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from sheetsteer.robustness import format_table, parse_factor, robustness_study
-    from sheetsteer.sweep import text_progress
+    from sheetsteer.studies.robustness import format_table, parse_factor, robustness_study
+    from sheetsteer.studies.sweep import text_progress
 
     factors = dict(parse_factor(f) for f in args.factor) or None
     base = load_config(args.config) if args.config else {}

@@ -11,6 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sheetsteer.files import atomic_path  # noqa: E402
 from sheetsteer.model.state import S  # noqa: E402
 from sheetsteer.result import SheetResult  # noqa: E402
 
@@ -147,10 +148,11 @@ def figures(res: SheetResult) -> dict[str, object]:
 
 def save_figure(fig, path: Path) -> None:
     """Save a figure atomically (temporary file, then rename) and close it."""
-    tmp = path.with_name(path.name + ".tmp")
-    fig.savefig(tmp, dpi=110, format="png", bbox_inches="tight")
-    plt.close(fig)
-    tmp.replace(path)
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png", bbox_inches="tight")
+    finally:
+        plt.close(fig)
 
 
 def plot_schematic(b_mm: float = 50.0, phi1_deg: float = 14.0, phi2_deg: float = 9.0,

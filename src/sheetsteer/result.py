@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from typing import Any
 
@@ -14,6 +14,8 @@ import numpy as np
 from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
+from sheetsteer.nips import spec as spec_rule
+from sheetsteer.problem import spec_of
 from sheetsteer.scenario import Scenario
 
 #: trajectory.csv columns (the contract's first ten, then extras)
@@ -22,6 +24,77 @@ TRAJECTORY_COLUMNS = (
     "phi1_deg", "phi2_deg", "delta_mm_s", "j", "x_dot_mm_s", "y_dot_mm_s", "phi_dot_deg_s",
     "residual_norm_mm_s",
 )
+
+
+@dataclass(frozen=True)
+class RunMetrics:
+    """The figures of one run that a sweep keeps: the one record a sweep row comes from.
+
+    Built from a full result (:meth:`SheetResult.metrics`) or from the compiled
+    engine's metrics without a trajectory (:meth:`from_fast`), or for a run
+    that could not start (:meth:`failed`).  ``status`` is ``"ok"`` for a run
+    that reached its end time, else the termination cause (or ``"invalid"``).
+    """
+
+    engine: str
+    status: str
+    message: str
+    converged: bool
+    t_converged_s: float = math.nan
+    final_x_mm: float = math.nan
+    final_y_mm: float = math.nan
+    final_phi_deg: float = math.nan
+    final_theta1_dot_rad_s: float = math.nan
+    final_theta2_dot_rad_s: float = math.nan
+    final_phi1_deg: float = math.nan
+    final_phi2_deg: float = math.nan
+    max_abs_steering_deg: float = math.nan
+    max_abs_delta_mm_s: float = math.nan
+    switch_count: int = 0
+    time_q1_s: float = math.nan
+    time_q2_s: float = math.nan
+    time_q3_s: float = math.nan
+    time_q4_s: float = math.nan
+
+    @classmethod
+    def failed(cls, engine: str, status: str, message: str) -> RunMetrics:
+        """A run that produced no trajectory (bad parameters, an engine error)."""
+        return cls(engine=engine, status=status, message=message, converged=False)
+
+    @classmethod
+    def _of(cls, engine: str, ok: bool, termination: str, message: str, t_conv: float | None,
+            x_end: np.ndarray, max_steer_deg: float, max_delta: float, switches: int,
+            time_in: dict[str, float]) -> RunMetrics:
+        return cls(
+            engine=engine, status="ok" if ok else termination, message="" if ok else message,
+            converged=bool(ok and t_conv is not None),
+            t_converged_s=math.nan if not ok or t_conv is None else float(t_conv),
+            final_x_mm=float(x_end[S.X]), final_y_mm=float(x_end[S.Y]),
+            final_phi_deg=math.degrees(x_end[S.PHI]),
+            final_theta1_dot_rad_s=float(x_end[S.THETA1_DOT]),
+            final_theta2_dot_rad_s=float(x_end[S.THETA2_DOT]),
+            final_phi1_deg=math.degrees(x_end[S.PHI1]), final_phi2_deg=math.degrees(x_end[S.PHI2]),
+            max_abs_steering_deg=float(max_steer_deg), max_abs_delta_mm_s=float(max_delta),
+            switch_count=int(switches), time_q1_s=time_in["q1"], time_q2_s=time_in["q2"],
+            time_q3_s=time_in["q3"], time_q4_s=time_in["q4"])
+
+    @classmethod
+    def from_fast(cls, m: dict) -> RunMetrics:
+        """From the metrics dict of :func:`sheetsteer.engines.fast.run_fast` (no trajectory)."""
+        ok = m["termination"] is TerminationCause.END_OF_TIME
+        tc = m["t_converged"]
+        return cls._of("fast", ok, m["termination"].value, m["message"],
+                       tc if tc >= 0.0 else None, m["x_end"],
+                       math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
+                       m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)})
+
+    def row(self) -> dict[str, Any]:
+        """The sweep row: METRIC_COLUMNS -> value."""
+        return {k: getattr(self, k) for k in METRIC_COLUMNS}
+
+
+#: the columns of a sweep's metrics table, in order: the fields of RunMetrics
+METRIC_COLUMNS = tuple(f.name for f in fields(RunMetrics))
 
 
 @dataclass(frozen=True)
@@ -149,18 +222,21 @@ class SheetResult:
         """True for on-the-fly registration (the sheet keeps its process speed)."""
         return self.scenario.reference.process_speed_mm_s > 0
 
+    @cached_property
+    def spec_vector(self) -> np.ndarray:
+        """The packed spec of :mod:`sheetsteer.nips.spec` for this scenario."""
+        return spec_of(self.scenario)
+
     def schedule_error(self) -> np.ndarray:
         """On the fly: x - (x_T + v t) per sample [mm]."""
-        sc = self.scenario
-        return self.x[:, S.X] - (sc.x_target_mm + sc.reference.process_speed_mm_s * self.t)
+        sv = self.spec_vector
+        return np.array([spec_rule.schedule_error(t, x, sv) for t, x in zip(self.t, self.x,
+                                                                              strict=True)])
 
     def registered(self) -> np.ndarray:
         """Per sample: lateral and skew errors within the spec's position and skew limits."""
-        sc, sp = self.scenario, self.scenario.spec
-        x = self.x
-        return ((np.abs(x[:, S.Y] - sc.y_target_mm) <= sp.final_pos_tol_mm)
-                & (np.degrees(np.abs(x[:, S.PHI] - math.radians(sc.phi_target_deg)))
-                   <= sp.final_phi_tol_deg))
+        sv = self.spec_vector
+        return np.array([spec_rule.registered(x, sv) for x in self.x], dtype=bool)
 
     def correction_distance_mm(self) -> float | None:
         """On the fly: travel until lateral and skew are within spec and stay there."""
@@ -174,22 +250,13 @@ class SheetResult:
     def within_spec(self) -> np.ndarray:
         """Per sample: every final limit of ``scenario.spec`` holds.
 
-        On the fly the sheet keeps moving: the limits are then on y, phi, the
+        The rule is :func:`sheetsteer.nips.spec.within_spec`, the one the
+        compiled engine applies: on the fly the limits are on y, phi, the
         steering and the timing error x - (x_T + v t), not on the wheel speeds.
         """
-        sc, sp = self.scenario, self.scenario.spec
-        x = self.x
-        steer = np.degrees(np.abs(x[:, [S.PHI1, S.PHI2]])).max(axis=1)
-        if self.on_the_fly:
-            return (self.registered() & (np.abs(self.schedule_error()) <= sp.final_pos_tol_mm)
-                    & (steer <= sp.final_steer_tol_deg))
-        return ((np.abs(x[:, S.X] - sc.x_target_mm) <= sp.final_pos_tol_mm)
-                & (np.abs(x[:, S.Y] - sc.y_target_mm) <= sp.final_pos_tol_mm)
-                & (np.degrees(np.abs(x[:, S.PHI] - math.radians(sc.phi_target_deg)))
-                   <= sp.final_phi_tol_deg)
-                & (np.abs(x[:, [S.THETA1_DOT, S.THETA2_DOT]]).max(axis=1)
-                   <= sp.final_speed_tol_rad_s)
-                & (steer <= sp.final_steer_tol_deg))
+        sv = self.spec_vector
+        return np.array([spec_rule.within_spec(t, x, sv)
+                         for t, x in zip(self.t, self.x, strict=True)], dtype=bool)
 
     def t_converged(self) -> float | None:
         """First sampled time after which every final limit holds to the end, or None."""
@@ -270,6 +337,17 @@ class SheetResult:
                if self.on_the_fly else {}),
             "params": self.scenario.flat(),
         }
+
+    def metrics(self) -> RunMetrics:
+        """The figures a sweep row keeps (the same record the compiled engine's runs give)."""
+        time_in = {f"q{k}": 0.0 for k in range(1, 5)}
+        for m, a, b in self.mode_intervals():
+            time_in[m] += b - a
+        return RunMetrics._of(
+            self.engine, self.success, self.termination.value, self.message,
+            self.t_converged(), self.x[-1],
+            float(np.degrees(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max())),
+            float(np.abs(self.derived["delta"]).max()), len(self.hybrid.jumps), time_in)
 
     # --- tables -----------------------------------------------------------------------
     def table(self) -> dict[str, np.ndarray]:

@@ -18,15 +18,15 @@ from typing import Any
 
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import ReferenceParams
-from sheetsteer.hardware import ActuatorParams, SampledParams, SensorParams
 from sheetsteer.model.compliance import ContactParams
+from sheetsteer.model.hardware import ActuatorParams, SampledParams, SensorParams
 from sheetsteer.model.params import (
     MechanismParams,
     check_fields_positive,
     check_finite,
     check_positive,
 )
-from sheetsteer.steerable_nips import SwitchingParams
+from sheetsteer.nips.automaton import SwitchingParams
 
 
 class ConfigError(ValueError):

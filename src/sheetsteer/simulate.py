@@ -1,44 +1,24 @@
-"""The one entry point: simulate a maneuver on the steerable-nips automaton."""
+"""The facade: choose the engine for a scenario, run it, wrap the result.
+
+Nothing here knows how an engine works: the scenario becomes a
+:class:`~sheetsteer.problem.Problem` once, and the chosen engine runs it.
+"""
 
 from __future__ import annotations
 
-import math
-import time
 from collections.abc import Callable
 
-import numpy as np
-
-from sheetsteer.hybrid import simulate_hybrid
-from sheetsteer.model.state import N_STATE, S
-from sheetsteer.result import SheetResult
+from sheetsteer.problem import Problem
+from sheetsteer.result import RunMetrics, SheetResult
 from sheetsteer.scenario import ConfigError, Scenario
-from sheetsteer.steerable_nips import SheetMode, SheetSystem, build_automaton, build_system
 
-
-def initial_state(sc: Scenario) -> np.ndarray:
-    """Init of H: the sheet at rest at (x0, y0, phi0), wheels still, steering zero.
-
-    On the fly (``process_speed_mm_s`` > 0) the sheet arrives at the process
-    speed instead: both wheels turn at v / r.
-    """
-    x0 = np.zeros(N_STATE)
-    x0[S.X] = sc.x0_mm
-    x0[S.Y] = sc.y0_mm
-    x0[S.PHI] = math.radians(sc.phi0_deg)
-    v = sc.reference.process_speed_mm_s
-    if v > 0:
-        x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = v / sc.mechanism.r_mm
-    return x0
-
-
-def system_of(sc: Scenario) -> SheetSystem:
-    """The automaton's params object for a scenario (mechanism, gains, reference...)."""
-    target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
-    return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
-                        sc.mechanism, sc.gains, sc.switching, sc.reference)
-
-
+#: the engines a caller may ask for (sampled-data scenarios run on the sampled loop)
 ENGINES = ("fast", "reference")
+
+
+def _check_engine(engine: str) -> None:
+    if engine not in ENGINES:
+        raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
 
 
 def simulate(sc: Scenario, *, engine: str = "fast",
@@ -50,14 +30,15 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     sc : Scenario
         The maneuver and every parameter, e.g. ``paper_scenario()``.
     engine : {"fast", "reference"}
-        "fast" (default) runs the numba-compiled loop (:mod:`sheetsteer.fast`);
+        "fast" (default) runs the numba-compiled loop (:mod:`sheetsteer.engines.fast`);
         "reference" runs the generic Python hybrid simulator.  Both run the
         same flow, guard and reset kernels with the same event semantics.
         With ``control_rate_hz`` > 0 the sampled-data loop
-        (:mod:`sheetsteer.sampled`) runs instead, whatever ``engine`` says.
+        (:mod:`sheetsteer.engines.sampled`) runs instead, whatever ``engine`` says.
+        The engine that ran is ``result.engine`` and the summary's ``engine``.
     progress : callable, optional
-        Called with the simulated time [s] after each integrator step
-        (reference engine; the fast engine reports once, at the end).
+        Called with the simulated time [s] as the run goes on (the fast engine
+        reports once, at the end).
 
     Returns
     -------
@@ -68,36 +49,45 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     --------
     >>> from sheetsteer import paper_scenario, simulate
     >>> res = simulate(paper_scenario(t_end_s=0.5))
-    >>> res.mode[0]
-    'q3'
+    >>> res.mode[0], res.engine
+    ('q3', 'fast')
     """
-    if engine not in ENGINES:
-        raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
+    _check_engine(engine)
+    pb = Problem.from_scenario(sc)
     if sc.sampled.control_rate_hz > 0:
-        from sheetsteer.sampled import simulate_sampled
+        from sheetsteer.engines.sampled import simulate_sampled
 
-        return simulate_sampled(sc, progress=progress)  # engine "sampled"
-    system = system_of(sc)
+        sol, extras, wall = simulate_sampled(pb, progress=progress)
+        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="sampled",
+                           extras=extras)
     if engine == "fast":
-        from sheetsteer.fast import run_fast
+        from sheetsteer.engines.fast import run_fast
 
-        try:
-            sol, metrics, wall = run_fast(sc, system, record=True)
-        except (ArithmeticError, np.linalg.LinAlgError):
-            # a control law failed inside the compiled loop: the reference engine stops at
-            # the same place and keeps the trajectory up to it, with the mode and time
-            return simulate(sc, engine="reference", progress=progress)
+        sol, metrics, wall = run_fast(pb, record=True)
         if progress is not None:
-            progress(sc.t_end_s)
+            progress(float(sol.t[-1]))
         extras = {"wall_time_includes_compile": True} if metrics["includes_compile"] else {}
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast",
                            extras=extras)
-    automaton = build_automaton(sc.switching)
-    so = sc.solver
-    t0 = time.perf_counter()
-    sol = simulate_hybrid(
-        automaton, initial_state(sc), SheetMode.Q3, (0.0, sc.t_end_s), system.packed,
-        max_jumps=so.max_jumps, rtol=so.rtol, atol=so.atol, max_step=so.max_step_s,
-        sample_dt=so.sample_dt_s, progress=progress)
-    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=time.perf_counter() - t0,
-                       engine="reference")
+    from sheetsteer.engines.reference import run_reference
+
+    sol, wall = run_reference(pb, progress=progress)
+    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="reference")
+
+
+def run_metrics(sc: Scenario, *, engine: str = "fast") -> RunMetrics:
+    """Simulate one maneuver and keep only its metrics (a sweep's run).
+
+    On the fast engine no trajectory is recorded.  Never raises for a run
+    that fails numerically: the record's ``status`` says what happened.
+    """
+    _check_engine(engine)
+    if sc.sampled.control_rate_hz > 0 or engine == "reference":
+        return simulate(sc, engine=engine).metrics()
+    from sheetsteer.engines.fast import run_fast
+
+    _, m, _ = run_fast(Problem.from_scenario(sc), record=False)
+    return RunMetrics.from_fast(m)
+
+
+__all__ = ["ENGINES", "run_metrics", "simulate"]

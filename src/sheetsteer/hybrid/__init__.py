@@ -12,10 +12,17 @@ from .automaton import (
     callable_name,
     mode_name,
 )
+from .options import DEFAULT_EVENTS, EventOptions
+from .sampled import Controller, ControllerJump, ZenoError
 from .simulator import simulate_hybrid
 from .solution import HybridSolution, Jump, verify_hybrid_domain
 
 __all__ = [
+    "DEFAULT_EVENTS",
+    "Controller",
+    "ControllerJump",
+    "EventOptions",
+    "ZenoError",
     "Edge",
     "HybridAutomaton",
     "HybridSolution",

@@ -41,6 +41,7 @@ import scipy.integrate
 from scipy.optimize import brentq
 
 from .automaton import Edge, HybridAutomaton, Priority, TerminationCause, callable_name, mode_name
+from .options import DEFAULT_EVENTS, EventOptions
 from .solution import HybridSolution, Jump
 
 __all__ = ["simulate_hybrid"]
@@ -350,17 +351,13 @@ def simulate_hybrid(
     params: Any = None,
     *,
     max_jumps: int = 1000,
-    zeno_max_jumps: int = 20,
-    zeno_window_s: float = 1e-6,
+    events: EventOptions = DEFAULT_EVENTS,
     method: str | type = "DOP853",
     rtol: float = 1e-9,
     atol: float = 1e-12,
     max_step: float = np.inf,
     first_step: float | None = None,
     sample_dt: float | None = None,
-    guard_subsamples: int = 8,
-    event_xtol: float = 1e-13,
-    guard_tol: float = 1e-12,
     progress: Callable[[float], None] | None = None,
 ) -> HybridSolution:
     """Simulate a hybrid automaton with located events.
@@ -379,9 +376,10 @@ def simulate_hybrid(
         (``None`` becomes ``{}``).
     max_jumps : int
         Total number of jumps allowed; one more stops the run with ``MAX_JUMPS``.
-    zeno_max_jumps, zeno_window_s : int, float
-        More than ``zeno_max_jumps`` jumps within ``zeno_window_s`` of ordinary time
-        stops the run with ``ZENO``.
+    events : EventOptions
+        How guards are watched and located (subsamples per step, root tolerance,
+        the start-of-segment tolerance band, the Zeno window); the compiled
+        engine reads the same object.
     method : str or OdeSolver subclass
         ``"DOP853"`` (default), ``"RK45"``, ``"RK23"``, ``"Radau"``, ``"BDF"``, ``"LSODA"``.
     rtol, atol, max_step, first_step : float
@@ -390,13 +388,6 @@ def simulate_hybrid(
         If given, rows are taken at multiples of ``sample_dt`` inside each segment
         (from the dense output) plus each segment's start and end; otherwise at
         every solver step end.
-    guard_subsamples : int
-        Interior points per step at which monitored functions are evaluated.
-    event_xtol : float
-        Absolute time tolerance of the root finder; crossings within
-        ``10 * event_xtol`` of the earliest are simultaneous (priority decides).
-    guard_tol : float
-        Guards within ``[-guard_tol, guard_tol]`` at a segment start do not fire.
     progress : callable, optional
         ``progress(t)`` is called after each solver step.
 
@@ -424,21 +415,21 @@ def simulate_hybrid(
         raise ValueError(f"t_span must be finite with tf >= t0, got {t_span!r}")
     if sample_dt is not None and not sample_dt > 0:
         raise ValueError(f"sample_dt must be > 0, got {sample_dt!r}")
-    if guard_subsamples < 0 or max_jumps < 0 or zeno_max_jumps < 1:
-        raise ValueError("guard_subsamples and max_jumps must be >= 0, zeno_max_jumps >= 1")
+    if max_jumps < 0:
+        raise ValueError(f"max_jumps must be >= 0, got {max_jumps!r}")
     opts = dict(
         max_jumps=max_jumps,
-        zeno_max_jumps=zeno_max_jumps,
-        zeno_window_s=zeno_window_s,
+        zeno_max_jumps=events.zeno_max_jumps,
+        zeno_window_s=events.zeno_window_s,
         solver_cls=_solver_class(method),
         rtol=rtol,
         atol=atol,
         max_step=max_step,
         first_step=first_step,
         sample_dt=sample_dt,
-        guard_subsamples=int(guard_subsamples),
-        event_xtol=event_xtol,
-        guard_tol=guard_tol,
+        guard_subsamples=events.guard_subsamples,
+        event_xtol=events.event_xtol_s,
+        guard_tol=events.guard_tol,
         progress=progress,
         t_end=tf,
         span=max(tf - t0, np.finfo(float).tiny),

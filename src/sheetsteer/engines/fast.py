@@ -1,7 +1,7 @@
 """The fast engine: the steerable-nips automaton compiled with numba.
 
 It runs the same kernels as the reference engine (the flows, guards and resets
-of :mod:`sheetsteer.steerable_nips`, built on the generated model), compiled
+of :mod:`sheetsteer.nips.automaton`, built on the generated model), compiled
 from the same source, inside a compiled hybrid loop with the reference
 simulator's event semantics:
 
@@ -9,14 +9,16 @@ simulator's event semantics:
   error control and 4th-order dense output;
 * every outgoing guard checked at the segment start (fires if > guard_tol) and
   at ``guard_subsamples`` interior points of each step; a crossing (<= 0 to
-  > 0) is located by bisection on the dense output to ``event_xtol``;
+  > 0) is located by bisection on the dense output to ``event_xtol_s``;
 * minimum dwell as min(g, t - t_entry - dwell); simultaneous crossings
   (within 10 xtol) resolved by the edge priority, then edge order;
-* D(q1) monitored (LEFT_DOMAIN), Zeno window, total-jump limit, NaN check.
+* D(q1) monitored (LEFT_DOMAIN), Zeno window, total-jump limit, NaN check;
+* a control law that fails (a singular decoupling matrix) ends the run with
+  ``FLOW_ERROR`` and keeps the trajectory up to it, as the reference does.
 
-The edge table comes from :func:`sheetsteer.steerable_nips.build_automaton`
-(the registries ``FLOWS``, ``GUARDS``, ``RESETS`` give the indices), so the
-two engines share one definition of H.
+The event constants come from the problem's :class:`~sheetsteer.hybrid.EventOptions`
+and the edge table from :mod:`sheetsteer.nips.compiled`, so the two engines
+share one definition of H and of its event rules.
 
 Nothing compiles at import: the first call compiles (or loads numba's cache;
 ``NUMBA_CACHE_DIR`` is honoured) and :func:`warmup` does it on purpose.
@@ -24,7 +26,6 @@ Nothing compiles at import: the first call compiles (or loads numba's cache;
 
 from __future__ import annotations
 
-import math
 import time
 from functools import cache
 
@@ -32,17 +33,13 @@ import numpy as np
 
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause
 from sheetsteer.model.state import N_STATE, STATE_LABELS
-from sheetsteer.steerable_nips import (
-    GUARDS,
-    RESETS,
-    SheetMode,
-    build_automaton,
-)
+from sheetsteer.nips.compiled import MODES, mode_index
+from sheetsteer.problem import Problem
 
-MODES = (SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4)  # index = FLOWS index
+#: the kernel's status codes, in order
 STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationCause.ZENO,
           TerminationCause.NAN_STATE, TerminationCause.LEFT_DOMAIN,
-          TerminationCause.SOLVER_FAILURE)
+          TerminationCause.SOLVER_FAILURE, TerminationCause.FLOW_ERROR)
 METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
                 "time_q3", "time_q4", "n_rows", "n_jumps", "status", "n_steps", "n_rhs")
 
@@ -64,21 +61,6 @@ def _tableau():
             np.ascontiguousarray(RK45.E, float), np.ascontiguousarray(RK45.P, float))
 
 
-def edge_table(aut) -> tuple[np.ndarray, ...]:
-    """The automaton's edges as arrays (source, target, guard, reset, priority, dwell)."""
-    src, dst, gid, rid, prio, dwell = [], [], [], [], [], []
-    for e in aut.edges:
-        src.append(MODES.index(e.source))
-        dst.append(MODES.index(e.target))
-        gid.append(GUARDS.index(e.guard))
-        rid.append(RESETS.index(e.reset))
-        prio.append(e.priority)
-        dwell.append(e.min_dwell_s)
-    i = np.array
-    return (i(src, np.int64), i(dst, np.int64), i(gid, np.int64), i(rid, np.int64),
-            i(prio, np.int64), i(dwell, float))
-
-
 #: whether the compiled kernel uses numba's on-disk cache (known once it is loaded)
 CACHE_ENABLED: bool | None = None
 
@@ -93,25 +75,23 @@ def kernel():
     global _KERNEL, CACHE_ENABLED
     if _KERNEL is None:
         try:
-            from sheetsteer import _fast_kernel
+            from sheetsteer.engines import _fast_kernel
         except ImportError as exc:  # pragma: no cover
             raise FastEngineUnavailable("the fast engine needs numba: pip install numba") from exc
         _KERNEL, CACHE_ENABLED = _fast_kernel.run, _fast_kernel.CACHE_ENABLED
     return _KERNEL
 
 
-def run_fast(sc, system, record: bool = True):
+def run_fast(pb: Problem, record: bool = True):
     """Run one maneuver on the compiled kernel.
 
-    Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``.
+    Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``; with
+    ``record=False`` only the metrics are kept (a sweep's run).
     """
-    from sheetsteer.simulate import initial_state
-
     run = kernel()
     first_call = not run.signatures  # this call compiles the kernel or loads numba's cache
-    so, sp = sc.solver, sc.spec
-    aut = build_automaton(sc.switching)
-    e = edge_table(aut)
+    sc, so, ev = pb.scenario, pb.scenario.solver, pb.events
+    e = pb.edges
     n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16 if record else 1
     o_t = np.empty(n_rows)
     o_j = np.empty(n_rows, np.int64)
@@ -120,24 +100,18 @@ def run_fast(sc, system, record: bool = True):
     nj = so.max_jumps + 1
     jt, je = np.empty(nj), np.empty(nj, np.int64)
     jxm, jxp = np.empty((nj, N_STATE)), np.empty((nj, N_STATE))
-    spec = np.array([sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg),
-                     sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_speed_tol_rad_s,
-                     sp.final_steer_tol_deg])
     A, B, C, E, Pd = _tableau()
-    max_steps = np.array([so.max_step_s if aut.mode(q).max_step is None else aut.mode(q).max_step
-                          for q in MODES])
     t0 = time.perf_counter()
     x_end, mode_end, t_end, m = run(
-        initial_state(sc), MODES.index(SheetMode.Q3), 0.0, sc.t_end_s, system.packed, *e,
-        so.rtol, so.atol, max_steps, so.sample_dt_s, so.max_jumps, 20, 1e-6, 8, 1e-13,
-        1e-12, A, B, C, E, Pd, spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp)
+        pb.x0, mode_index(pb.mode0), 0.0, sc.t_end_s, pb.params, *e.arrays(),
+        so.rtol, so.atol, pb.max_steps, so.sample_dt_s, so.max_jumps, ev.zeno_max_jumps,
+        ev.zeno_window_s, ev.guard_subsamples, ev.event_xtol_s, ev.guard_tol,
+        A, B, C, E, Pd, pb.spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp)
     wall = time.perf_counter() - t0
     status = STATUS[int(m[9])]
     n_j = int(m[8])
-    names = [ed.name for ed in aut.edges]
-    e_src, e_dst = e[0], e[1]
-    jumps = [Jump(float(jt[k]), k + 1, names[je[k]], MODES[e_src[je[k]]], MODES[e_dst[je[k]]],
-                  jxm[k].copy(), jxp[k].copy()) for k in range(n_j)]
+    jumps = [Jump(float(jt[k]), k + 1, e.names[je[k]], MODES[e.source[je[k]]],
+                  MODES[e.target[je[k]]], jxm[k].copy(), jxp[k].copy()) for k in range(n_j)]
     sol = None
     if record:
         n = min(int(m[7]), n_rows)
@@ -149,13 +123,17 @@ def run_fast(sc, system, record: bool = True):
                              message=_message(status, t_end, MODES[mode_end], jumps))
     metrics = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
     metrics.update(x_end=x_end, mode_end=MODES[mode_end], t_end=t_end, jumps=jumps,
-                   termination=status, includes_compile=first_call)
+                   termination=status, includes_compile=first_call,
+                   message=_message(status, t_end, MODES[mode_end], jumps))
     return sol, metrics, wall
 
 
 def _message(status, t, mode, jumps) -> str:
     if status is TerminationCause.END_OF_TIME:
         return "reached the end of t_span"
+    if status is TerminationCause.FLOW_ERROR:
+        return (f"a control law failed (singular decoupling matrix) in mode {mode.value!r} "
+                f"at t = {t!r}")
     last = jumps[-1].edge if jumps else "none"
     return f"{status.value} in mode {mode.value!r} at t = {t!r} (last edge {last!r})"
 
@@ -163,12 +141,10 @@ def _message(status, t, mode, jumps) -> str:
 def warmup() -> float:
     """Compile (or load from cache) the fast engine; returns the seconds it took."""
     from sheetsteer.scenario import paper_scenario
-    from sheetsteer.simulate import system_of
 
     t0 = time.perf_counter()
-    sc = paper_scenario(t_end_s=0.01)
-    run_fast(sc, system_of(sc), record=True)
+    run_fast(Problem.from_scenario(paper_scenario(t_end_s=0.01)), record=True)
     return time.perf_counter() - t0
 
 
-__all__ = ["FastEngineUnavailable", "kernel", "run_fast", "warmup", "edge_table"]
+__all__ = ["FastEngineUnavailable", "kernel", "run_fast", "warmup"]

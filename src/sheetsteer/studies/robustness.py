@@ -51,7 +51,7 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                      out_dir: str | Path = "robustness", workers: int | None = None,
                      progress=None) -> dict:
     """Run the study; writes ``yield.json``, ``yield.csv``, ``yield.png`` and per-level tables."""
-    from sheetsteer.sweep import sweep
+    from sheetsteer.studies.sweep import sweep
 
     factors = dict(DEFAULT_FACTORS if factors is None else factors)
     base = {**REALISTIC_BASE, **(base or {})}
@@ -108,5 +108,6 @@ def plot_yield(rows: list[dict], path: Path) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle("Robustness: fraction of maneuvers within spec")
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    from sheetsteer.plots import save_figure
+
+    save_figure(fig, Path(path))

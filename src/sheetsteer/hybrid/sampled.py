@@ -1,13 +1,14 @@
-"""A sampled-data controller: the automaton's discrete state and the four mode laws.
+"""A sampled-data hybrid controller: an automaton's discrete state and its mode laws.
 
-:class:`Controller` is what a real-time loop on a test rig calls every sample:
+Generic, like the rest of :mod:`sheetsteer.hybrid`: it knows no sheets.
+:class:`Controller` is what a real-time loop calls every sample:
 ``u = ctl.step(t, measurement)``.  It holds the discrete state (the mode, when
-it was entered, the jumps so far), evaluates the guards of the automaton
-(:func:`sheetsteer.steerable_nips.build_automaton`) on the sample, takes the
-enabled edge of highest priority, and returns the command of the new mode's
-law (:data:`sheetsteer.steerable_nips.LAWS`) -- the same kernels the
-continuous engines integrate.  The sampled-data simulator
-(:mod:`sheetsteer.sampled`) runs this very object.
+it was entered, the jumps so far), evaluates the guards of a
+:class:`~sheetsteer.hybrid.HybridAutomaton` on the sample, takes the enabled
+edge of highest priority, and returns the command of the new mode's law.  The
+steerable-nips problem (:mod:`sheetsteer.problem`) builds one from the same
+automaton and kernels that the continuous engines integrate, and the sampled
+engine (:mod:`sheetsteer.engines.sampled`) runs this very object.
 
 Guards are evaluated on samples: an edge fires at the first sample where its
 guard is >= 0 and its minimum dwell has passed, which is why the wheel-speed
@@ -22,9 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sheetsteer.control.errors import ControlSingularityError
-from sheetsteer.hybrid import mode_name
-from sheetsteer.model.state import N_STATE
+from .automaton import mode_name
 
 #: most edges taken within one sample before the controller reports Zeno behaviour
 MAX_CHAIN = 4
@@ -45,50 +44,45 @@ class ControllerJump:
 
 
 class Controller:
-    """The steerable-nips hybrid controller, for a sampled-data loop.
+    """A hybrid controller for a sampled-data loop.
 
     Parameters
     ----------
-    system : SheetSystem
-        Parameters and reference (``sheetsteer.simulate.system_of(scenario)``).
     automaton : HybridAutomaton
-        ``build_automaton(scenario.switching)``.
+        Its edges (guards, dwell, priority) decide the mode on each sample.
     laws : dict
-        Mode -> ``law(t, x, p) -> u`` (``steerable_nips.LAWS``).
+        Mode -> ``law(t, y, params) -> u``.
+    params : any
+        Passed to the guards and laws (e.g. a packed parameter vector).
     mode0 : mode key
-        Initial mode (q3, the start from rest).
+        Initial mode.
+    n_inputs : int
+        Length of the command (the hold value before the first good command).
+
+    A law that raises :class:`ArithmeticError` (a singular decoupling matrix,
+    say) or returns a non-finite command holds the last command for that
+    sample; ``singular_samples`` counts such samples.
 
     Examples
     --------
     >>> from sheetsteer import paper_scenario
-    >>> from sheetsteer.control.controller import Controller
-    >>> ctl = Controller.for_scenario(paper_scenario())
-    >>> u = ctl.step(0.0, ctl.initial_measurement)
+    >>> from sheetsteer.problem import Problem
+    >>> pb = Problem.from_scenario(paper_scenario())
+    >>> ctl = pb.controller()
+    >>> u = ctl.step(0.0, pb.x0)
     >>> ctl.mode.value, u.shape
     ('q3', (4,))
     """
 
-    def __init__(self, system, automaton, laws, mode0) -> None:
-        self.system = system
-        self.p = system.packed
+    def __init__(self, automaton, laws, params, mode0, n_inputs: int) -> None:
+        self.p = params
         self.automaton = automaton
         self.laws = laws
         self.mode = mode0
         self.t_entry = 0.0
         self.jumps: list[ControllerJump] = []
         self.singular_samples = 0  # samples where a law met a singular matrix
-        self.initial_measurement = np.zeros(N_STATE)
-        self._last_u = np.zeros(4)
-
-    @classmethod
-    def for_scenario(cls, sc) -> Controller:
-        """The controller of a :class:`~sheetsteer.scenario.Scenario`."""
-        from sheetsteer.simulate import initial_state, system_of
-        from sheetsteer.steerable_nips import LAWS, SheetMode, build_automaton
-
-        ctl = cls(system_of(sc), build_automaton(sc.switching), LAWS, SheetMode.Q3)
-        ctl.initial_measurement = initial_state(sc)
-        return ctl
+        self._last_u = np.zeros(n_inputs)
 
     def step(self, t: float, measurement: np.ndarray) -> np.ndarray:
         """One sample: update the mode from the guards, return the command.
@@ -97,13 +91,14 @@ class Controller:
         ----------
         t : float
             Sample time [s].
-        measurement : ndarray (9,)
-            The measured plant state (:class:`sheetsteer.model.state.S` order).
+        measurement : ndarray
+            What the guards and laws read (for the sheet: the measured plant
+            state in :class:`sheetsteer.model.state.S` order).
 
         Returns
         -------
-        ndarray (4,)
-            (theta1_ddot, theta2_ddot, phi1_dot, phi2_dot) to hold until the next sample.
+        ndarray (n_inputs,)
+            The command to hold until the next sample.
 
         Raises
         ------
@@ -122,7 +117,7 @@ class Controller:
                             f"one sample, last {self.jumps[-1].edge!r}")
         try:
             u = np.asarray(self.laws[self.mode](t, y, self.p), dtype=float)
-        except ControlSingularityError:
+        except ArithmeticError:
             # a measured wheel speed or steering at the singular point: hold the last
             # command for this sample (the guards leave the mode on the next samples)
             self.singular_samples += 1

@@ -28,6 +28,8 @@ from typing import Any
 
 import numpy as np
 
+from sheetsteer.files import atomic_path, write_text_atomic
+from sheetsteer.result import METRIC_COLUMNS
 from sheetsteer.scenario import ConfigError, flat_keys, paper_scenario
 
 #: default box of initial errors (the core issue's): name -> (lo, hi)
@@ -37,14 +39,6 @@ DEFAULT_CHUNK_SIZE = 50
 #: default simulated time per run [s]: the core issue's box limit
 DEFAULT_T_END_S = 15.0
 SAMPLINGS = ("uniform", "lhs")
-
-METRIC_COLUMNS = (
-    "status", "message", "converged", "t_converged_s", "final_x_mm", "final_y_mm",
-    "final_phi_deg", "final_theta1_dot_rad_s", "final_theta2_dot_rad_s", "final_phi1_deg",
-    "final_phi2_deg", "max_abs_steering_deg", "max_abs_delta_mm_s", "switch_count",
-    "time_q1_s", "time_q2_s", "time_q3_s", "time_q4_s",
-)
-
 
 # --- cases ------------------------------------------------------------------------------
 def parse_range(name: str, text: str) -> tuple[float, float]:
@@ -127,71 +121,19 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
 
 # --- one run ----------------------------------------------------------------------------
 def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int) -> dict:
-    """Simulate one case on the fast engine and return its metrics row (never raises)."""
-    from sheetsteer import fast
-    from sheetsteer.hybrid import TerminationCause
-    from sheetsteer.model.state import S
-    from sheetsteer.simulate import system_of
+    """Simulate one case and return its metrics row (never raises for a bad case).
 
-    row: dict[str, Any] = dict.fromkeys(METRIC_COLUMNS)
+    Continuous cases run on the fast engine without a trajectory, sampled-data
+    cases on the sampled loop; the row's ``engine`` says which ran.
+    """
+    from sheetsteer.result import RunMetrics
+    from sheetsteer.simulate import run_metrics
+
     try:
         sc = paper_scenario(**{**base, **overrides})
     except ConfigError as exc:
-        row.update(status="invalid", message=str(exc), converged=False, switch_count=0)
-        return row
-    if sc.sampled.control_rate_hz > 0:  # sampled-data runs go through the sampled loop
-        return _row_from_result(row, sc)
-    try:
-        _, m, _ = fast.run_fast(sc, system_of(sc), record=False)
-    except (ArithmeticError, np.linalg.LinAlgError) as exc:
-        row.update(status="flow-error", message=str(exc), converged=False, switch_count=0)
-        return row
-    x = m["x_end"]
-    ok = m["termination"] is TerminationCause.END_OF_TIME
-    tc = m["t_converged"]
-    row.update(
-        status="ok" if ok else m["termination"].value,
-        message="" if ok else f"stopped at t = {m['t_end']:.6g} s in {m['mode_end'].value}",
-        converged=bool(ok and tc >= 0.0),
-        t_converged_s=float(tc) if ok and tc >= 0.0 else math.nan,
-        final_x_mm=float(x[S.X]), final_y_mm=float(x[S.Y]),
-        final_phi_deg=math.degrees(x[S.PHI]),
-        final_theta1_dot_rad_s=float(x[S.THETA1_DOT]),
-        final_theta2_dot_rad_s=float(x[S.THETA2_DOT]),
-        final_phi1_deg=math.degrees(x[S.PHI1]), final_phi2_deg=math.degrees(x[S.PHI2]),
-        max_abs_steering_deg=math.degrees(m["max_abs_steer_rad"]),
-        max_abs_delta_mm_s=float(m["max_abs_delta"]),
-        switch_count=int(m["n_jumps"]),
-        time_q1_s=m["time_q1"], time_q2_s=m["time_q2"], time_q3_s=m["time_q3"],
-        time_q4_s=m["time_q4"],
-    )
-    return row
-
-
-def _row_from_result(row: dict, sc) -> dict:
-    """Metrics row of a full simulation (used for sampled-data runs)."""
-    from sheetsteer.simulate import simulate
-
-    try:
-        res = simulate(sc)
-    except (ArithmeticError, np.linalg.LinAlgError) as exc:
-        row.update(status="flow-error", message=str(exc), converged=False, switch_count=0)
-        return row
-    s = res.summary()
-    f = s["final"]
-    ok = res.success
-    tin = s["time_in_mode_s"]
-    row.update(
-        status="ok" if ok else s["termination"], message="" if ok else s["message"],
-        converged=bool(s["converged"]),
-        t_converged_s=math.nan if s["t_converged_s"] is None else s["t_converged_s"],
-        final_x_mm=f["x_mm"], final_y_mm=f["y_mm"], final_phi_deg=f["phi_deg"],
-        final_theta1_dot_rad_s=f["theta1_dot_rad_s"], final_theta2_dot_rad_s=f["theta2_dot_rad_s"],
-        final_phi1_deg=f["phi1_deg"], final_phi2_deg=f["phi2_deg"],
-        max_abs_steering_deg=s["max_abs_steering_deg"], max_abs_delta_mm_s=s["max_abs_delta_mm_s"],
-        switch_count=s["switch_count"], time_q1_s=tin["q1"], time_q2_s=tin["q2"],
-        time_q3_s=tin["q3"], time_q4_s=tin["q4"])
-    return row
+        return RunMetrics.failed("none", "invalid", str(exc)).row()
+    return run_metrics(sc).row()
 
 
 # --- chunks -----------------------------------------------------------------------------
@@ -235,9 +177,8 @@ def run_chunk(task: ChunkTask) -> ChunkReport:
         rows.append(row)
     table = pa.Table.from_pylist(rows, schema=_schema(names))
     path = chunk_path(task.parts_dir, task.chunk_id)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
     return ChunkReport(task.chunk_id, len(rows), time.perf_counter() - t0, str(path))
 
 
@@ -246,14 +187,14 @@ def _schema(param_names: list[str]):
 
     fields = [pa.field("run_id", pa.int64())]
     fields += [pa.field(k, pa.float64()) for k in param_names]
-    types = {"status": pa.string(), "message": pa.string(), "converged": pa.bool_(),
-             "switch_count": pa.int64()}
+    types = {"engine": pa.string(), "status": pa.string(), "message": pa.string(),
+             "converged": pa.bool_(), "switch_count": pa.int64()}
     fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
     return pa.schema(fields)
 
 
 def _worker_warmup() -> float:
-    from sheetsteer import fast
+    from sheetsteer.engines import fast
 
     return fast.warmup()
 
@@ -291,10 +232,10 @@ def _manifest(cases: dict, base: dict, chunk_size: int) -> dict:
     for k in sorted(cases):
         h.update(k.encode())
         h.update(np.ascontiguousarray(cases[k]).tobytes())
-    from sheetsteer import __version__
+    from importlib.metadata import version
 
     return {"cases_sha256": h.hexdigest(), "base": base, "chunk_size": chunk_size,
-            "n_runs": int(len(cases["run_id"])), "version": __version__}
+            "n_runs": int(len(cases["run_id"])), "version": version("sheetsteer")}
 
 
 def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
@@ -363,7 +304,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     elif parts.exists():
         shutil.rmtree(parts)
     parts.mkdir(parents=True, exist_ok=True)
-    man_path.write_text(json.dumps(manifest, indent=1))
+    write_text_atomic(man_path, json.dumps(manifest, indent=1))
 
     n_runs = len(cases["run_id"])
     n_chunks = math.ceil(n_runs / chunk_size)
@@ -395,7 +336,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     table = _assemble(parts, n_chunks, n_runs)
     _write_table(table, out, fmt)
     shutil.rmtree(parts, ignore_errors=True)
-    from sheetsteer.analysis.sweep_summary import summarize
+    from sheetsteer.studies.sweep_summary import summarize
 
     return SweepResult(table, out, n_runs, wall, compile_s, n_workers, len(tasks), skipped,
                        summarize(table), startup_s)
@@ -465,12 +406,11 @@ def _write_table(table, out: Path, fmt: str) -> None:
     import pyarrow.parquet as pq
 
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
-    if fmt == "parquet":
-        pq.write_table(table, tmp)
-    else:
-        pacsv.write_csv(table, tmp)
-    os.replace(tmp, out)
+    with atomic_path(out) as tmp:
+        if fmt == "parquet":
+            pq.write_table(table, tmp)
+        else:
+            pacsv.write_csv(table, tmp)
 
 
 def text_progress(stream=sys.stderr) -> Callable[[int, int, float], None]:

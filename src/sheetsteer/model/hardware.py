@@ -1,12 +1,21 @@
-"""Parameters of the realistic loop: sampling, actuators, sensors (see sheetsteer.sampled)."""
+"""The realistic loop's hardware: sampling, actuators and sensors, their parameters and models.
+
+The parameter groups are part of every :class:`~sheetsteer.scenario.Scenario`;
+:class:`Sensors` and :class:`Actuators` are the models the sampled engine
+(:mod:`sheetsteer.engines.sampled`) runs.
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
+from sheetsteer.model.numeric import plant_flow_kernel
 from sheetsteer.model.params import check_nonnegative as _check_nonneg
 from sheetsteer.model.params import check_positive
+from sheetsteer.model.state import N_STATE, S
 
 #: slowest control rate accepted [Hz]: below it a sample period exceeds a tenth of the
 #: fastest closed-loop time constant the default gains ask for (q1's 10 rad/s pair is fine,
@@ -151,3 +160,114 @@ class SensorParams:
                 raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
         if self.encoder_counts_per_rev < 1:
             raise ValueError("encoder_counts_per_rev must be >= 1")
+
+
+ACTUATORS = ("steer1", "steer2", "wheel1", "wheel2")
+
+
+class Sensors:
+    """The measurement model of :class:`SensorParams`."""
+
+    def __init__(self, params, period_s: float) -> None:
+        self.p = params
+        self.rng = np.random.default_rng(np.random.SeedSequence(params.sensor_seed))
+        self.queue: list[np.ndarray] = []
+        self.frozen: np.ndarray | None = None
+        self.speed_q = 2.0 * math.pi / (params.encoder_counts_per_rev * params.speed_window_s)
+        self.angle_q = 2.0 * math.pi / params.encoder_counts_per_rev
+
+    @staticmethod
+    def _quantize(v: float, q: float) -> float:
+        return q * round(v / q) if q > 0 else v
+
+    def measure(self, t: float, x: np.ndarray) -> np.ndarray:
+        """The measurement at sample time t of the true state x."""
+        p = self.p
+        y = np.array(x, dtype=float)
+        if p.sensor_noise:
+            n = self.rng.standard_normal(7)
+            y[S.X] += 1e-3 * p.sigma_pos_um * n[0]
+            y[S.Y] += 1e-3 * p.sigma_pos_um * n[1]
+            y[S.PHI] += math.radians(1e-6 * p.sigma_phi_udeg) * n[2]
+            y[S.THETA1_DOT] += p.sigma_wheel_rad_s * n[3]
+            y[S.THETA2_DOT] += p.sigma_wheel_rad_s * n[4]
+            y[S.PHI1] += math.radians(1e-3 * p.sigma_steer_mdeg) * n[5]
+            y[S.PHI2] += math.radians(1e-3 * p.sigma_steer_mdeg) * n[6]
+        qpos, qst = 1e-3 * p.pos_resolution_um, math.radians(1e-3 * p.steer_resolution_mdeg)
+        for k in (S.X, S.Y):
+            y[k] = self._quantize(y[k], qpos)
+        for k in (S.THETA1, S.THETA2):
+            y[k] = self._quantize(y[k], self.angle_q)
+        for k in (S.THETA1_DOT, S.THETA2_DOT):
+            y[k] = self._quantize(y[k], self.speed_q)
+        for k in (S.PHI1, S.PHI2):
+            y[k] = self._quantize(y[k], qst)
+        self.queue.append(y)
+        out = self.queue[max(0, len(self.queue) - 1 - p.delay_samples)]
+        if len(self.queue) > p.delay_samples + 1:
+            self.queue.pop(0)
+        if p.freeze_for_s > 0 and p.freeze_at_s <= t < p.freeze_at_s + p.freeze_for_s:
+            if self.frozen is None:
+                self.frozen = out.copy()
+            return self.frozen.copy()
+        self.frozen = None
+        return out
+
+
+class Actuators:
+    """Limits and lags of :class:`ActuatorParams`, inside the plant flow."""
+
+    def __init__(self, params, r: float, b: float, contact=None) -> None:
+        self.p, self.r, self.b = params, r, b
+        self.contact = contact  # CompliantContact, or None for the rigid plant
+        self.steer_max = math.radians(params.steer_limit_deg)
+        self.steer_rate = math.radians(params.steer_rate_limit_deg_s)
+
+    def clamp_command(self, u: np.ndarray) -> np.ndarray:
+        """Acceleration and slew-rate limits on a command."""
+        a, sr = self.p.wheel_accel_limit_rad_s2, self.steer_rate
+        return np.array([min(max(u[0], -a), a), min(max(u[1], -a), a),
+                         min(max(u[2], -sr), sr), min(max(u[3], -sr), sr)])
+
+    def saturated(self, u_cmd: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """Per actuator (steer1, steer2, wheel1, wheel2): is a limit active for this command?"""
+        p, out = self.p, np.zeros(4, bool)
+        for k, (iu, ix) in enumerate(((2, S.PHI1), (3, S.PHI2))):
+            at_stop = abs(x[ix]) >= self.steer_max * (1 - 1e-9) and u_cmd[iu] * x[ix] > 0
+            out[k] = abs(u_cmd[iu]) > self.steer_rate or at_stop
+        for k, (iu, ix) in enumerate(((0, S.THETA1_DOT), (1, S.THETA2_DOT))):
+            at_max = (abs(x[ix]) >= p.wheel_speed_limit_rad_s * (1 - 1e-9)
+                      and u_cmd[iu] * x[ix] > 0)
+            out[2 + k] = abs(u_cmd[iu]) > p.wheel_accel_limit_rad_s2 or at_max
+        return out
+
+    def flow(self, t: float, z: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
+        """d/dt of (plant state, actual input) under the held command."""
+        x, ua = z[:N_STATE], z[N_STATE:]
+        want = self.clamp_command(u_cmd)
+        lags = (self.p.wheel_lag_s, self.p.wheel_lag_s, self.p.steer_lag_s, self.p.steer_lag_s)
+        dua = np.zeros(4)
+        u = np.empty(4)
+        for k in range(4):
+            if lags[k] > 0:
+                dua[k] = (want[k] - ua[k]) / lags[k]
+                u[k] = ua[k]
+            else:
+                u[k] = want[k]
+        for k, ix in ((0, S.THETA1_DOT), (1, S.THETA2_DOT)):
+            if abs(x[ix]) >= self.p.wheel_speed_limit_rad_s and u[k] * x[ix] > 0:
+                u[k] = 0.0
+        for k, ix in ((2, S.PHI1), (3, S.PHI2)):
+            if abs(x[ix]) >= self.steer_max and u[k] * x[ix] > 0:
+                u[k] = 0.0
+        if self.contact is not None:
+            return np.concatenate([self.contact.flow(t, x, u), dua])
+        return np.concatenate([plant_flow_kernel(x, u, self.r, self.b), dua])
+
+    def stops(self, z: np.ndarray) -> None:
+        """Hard stops: steering within its range, wheel speed within its limit."""
+        for ix in (S.PHI1, S.PHI2):
+            z[ix] = min(max(z[ix], -self.steer_max), self.steer_max)
+        v = self.p.wheel_speed_limit_rad_s
+        for ix in (S.THETA1_DOT, S.THETA2_DOT):
+            z[ix] = min(max(z[ix], -v), v)

@@ -1,4 +1,4 @@
-"""The compiled hybrid loop of the fast engine (see :mod:`sheetsteer.fast`).
+"""The compiled hybrid loop of the fast engine (see :mod:`sheetsteer.engines.fast`).
 
 Importing this module creates numba dispatchers but compiles nothing; the
 first call compiles, or loads numba's on-disk cache.  The cache is dropped
@@ -18,7 +18,7 @@ import numpy as np
 
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
-from sheetsteer.steerable_nips import (
+from sheetsteer.nips.automaton import (
     domain_q1,
     flow_q1,
     flow_q2,
@@ -30,11 +30,13 @@ from sheetsteer.steerable_nips import (
     guard_wheels_fast,
     reset_zero_steering,
 )
+from sheetsteer.nips.spec import within_spec
 
-_PKG = Path(__file__).resolve().parent
+_PKG = Path(__file__).resolve().parent.parent
 N_METRICS = 12  # the names are fast.METRIC_NAMES
-#: the sources the compiled code is built from
-SOURCES = ("_fast_kernel.py", "steerable_nips.py", "model/_generated.py", "model/numeric.py",
+#: the sources the compiled code is built from (relative to the package)
+SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
+           "model/_generated.py", "model/numeric.py", "model/state.py",
            "control/feedback_linearization.py", "control/singular_speed.py",
            "control/kanayama.py", "control/references.py")
 
@@ -48,7 +50,7 @@ def _source_hash() -> str:
 
 def _cache_dirs() -> list[Path]:
     env = os.environ.get("NUMBA_CACHE_DIR")
-    return [Path(env)] if env else [_PKG / "__pycache__"]
+    return [Path(env)] if env else [_PKG / "engines" / "__pycache__"]
 
 
 def _drop_stale_cache() -> None:
@@ -103,13 +105,18 @@ njit = _jit
 
 @njit
 def rhs(mode, t, x, p):
-    if mode == 0:
-        return flow_q1(t, x, p)
-    elif mode == 1:
-        return flow_q2(t, x, p)
-    elif mode == 2:
-        return flow_q3(t, x, p)
-    return flow_q4(t, x, p)
+    # a law that raises (a singular decoupling matrix) gives NaN: the step that
+    # evaluated it ends the run with FLOW_ERROR (status 6)
+    try:
+        if mode == 0:
+            return flow_q1(t, x, p)
+        elif mode == 1:
+            return flow_q2(t, x, p)
+        elif mode == 2:
+            return flow_q3(t, x, p)
+        return flow_q4(t, x, p)
+    except Exception:
+        return np.full(x.shape[0], np.nan)
 
 @njit
 def guard(gid, t, x, p):
@@ -164,14 +171,6 @@ def rms(v):
     return math.sqrt(s / v.shape[0])
 
 @njit
-def within_spec(x, spec):
-    # spec = (x_T, y_T, phi_T, pos_tol, phi_tol_rad, speed_tol, steer_tol_rad)
-    return (abs(x[S.X] - spec[0]) <= spec[3] and abs(x[S.Y] - spec[1]) <= spec[3]
-            and abs(x[S.PHI] - spec[2]) * (180.0 / math.pi) <= spec[4]
-            and max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])) <= spec[5]
-            and max(abs(x[S.PHI1]), abs(x[S.PHI2])) * (180.0 / math.pi) <= spec[6])
-
-@njit
 def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
     # state = [n_rows, t_conv, pending_bad, max_steer, max_delta]
     n = int(state[0])
@@ -182,7 +181,7 @@ def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
             o_m[n] = mode
             o_x[n, :] = x
     state[0] = n + 1
-    if within_spec(x, spec):
+    if within_spec(t, x, spec):
         if state[2] > 0.5:
             state[1] = t
             state[2] = 0.0
@@ -252,6 +251,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             max_step = max_steps[mode]
             f = rhs(mode, t, x, p)
             n_rhs += 1
+            if not np.all(np.isfinite(f)):
+                status = 6
+                break
             # initial step (Hairer/scipy's rule)
             scale = atol + np.abs(x) * rtol
             d0 = rms(x / scale)
@@ -305,6 +307,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                         sc_i = atol + max(abs(x[i]), abs(y_new[i])) * rtol
                         en += (h * acc / sc_i) ** 2
                     en = math.sqrt(en / n)
+                    if en != en:  # NaN: a law failed inside this step
+                        status = 6
+                        break
                     if en < 1.0:
                         if en == 0.0:
                             factor = 10.0

@@ -75,8 +75,9 @@ def plot_capture_map(table, path: Path) -> None:
     ax.set_title(f"Capture map: {int(conv.sum())}/{len(conv)} converged")
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    from sheetsteer.plots import save_figure
+
+    save_figure(fig, Path(path))
 
 
 def plot_final_errors(table, path: Path) -> None:
@@ -98,5 +99,6 @@ def plot_final_errors(table, path: Path) -> None:
         ax.legend(fontsize=8)
     fig.suptitle("Final errors of the sweep")
     fig.tight_layout()
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    from sheetsteer.plots import save_figure
+
+    save_figure(fig, Path(path))

@@ -1,0 +1,63 @@
+"""The tables the compiled engine reads, derived from :mod:`sheetsteer.nips.automaton`.
+
+The compiled loop dispatches on integers: mode ``k`` integrates ``FLOWS[k]``,
+guard ``g`` evaluates ``GUARDS[g]``, reset ``r`` applies ``RESETS[r]``.  These
+tables map the automaton object (its modes and edges, built once by
+:func:`sheetsteer.nips.automaton.build_automaton`) onto those indices, so the
+automaton is defined once and both engines read it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sheetsteer.hybrid import HybridAutomaton
+from sheetsteer.nips.automaton import FLOWS, GUARDS, RESETS, SheetMode
+
+#: mode of each FLOWS index
+MODES = (SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4)
+
+
+@dataclass(frozen=True)
+class EdgeTable:
+    """The automaton's edges as parallel arrays, in edge order."""
+
+    source: np.ndarray  # int64, MODES index
+    target: np.ndarray  # int64, MODES index
+    guard: np.ndarray  # int64, GUARDS index
+    reset: np.ndarray  # int64, RESETS index
+    priority: np.ndarray  # int64, lower wins
+    min_dwell_s: np.ndarray  # float64
+    names: tuple[str, ...]
+
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """(source, target, guard, reset, priority, min_dwell_s), the kernel's argument order."""
+        return (self.source, self.target, self.guard, self.reset, self.priority,
+                self.min_dwell_s)
+
+
+def edge_table(aut: HybridAutomaton) -> EdgeTable:
+    """The edges of ``aut`` as index arrays (a KeyError names a kernel the engine lacks)."""
+    rows = [(MODES.index(e.source), MODES.index(e.target), GUARDS.index(e.guard),
+             RESETS.index(e.reset), e.priority, e.min_dwell_s) for e in aut.edges]
+    cols = list(zip(*rows, strict=True))
+    ints = [np.array(c, np.int64) for c in cols[:5]]
+    if FLOWS != tuple(aut.mode(q).flow for q in MODES):
+        raise ValueError("the automaton's flows are not the compiled engine's FLOWS")
+    return EdgeTable(*ints, np.array(cols[5], float), tuple(e.name for e in aut.edges))
+
+
+def max_steps(aut: HybridAutomaton, default_s: float) -> np.ndarray:
+    """Largest integrator step per MODES index: the mode's own, else ``default_s``."""
+    return np.array([default_s if aut.mode(q).max_step is None else aut.mode(q).max_step
+                     for q in MODES], float)
+
+
+def mode_index(mode: SheetMode) -> int:
+    """The MODES index of a mode."""
+    return MODES.index(mode)
+
+
+__all__ = ["MODES", "EdgeTable", "edge_table", "max_steps", "mode_index"]

@@ -1,0 +1,63 @@
+"""The one "within spec" rule, for rest-to-rest and on-the-fly maneuvers.
+
+A maneuver is within spec at an instant when every final limit of
+:class:`sheetsteer.scenario.SpecParams` holds:
+
+* rest to rest: |x - x_T|, |y - y_T| <= pos_tol, |phi - phi_T| <= phi_tol,
+  both wheel speeds <= speed_tol, both steering angles <= steer_tol;
+* on the fly (process speed v > 0): the sheet keeps moving, so the limits are
+  on y, phi and the steering, and on the timing error x - (x_T + v t)
+  instead of x; the wheel speeds are free.
+
+The rule is written once, as plain-float kernels on a packed vector (see
+:func:`pack_spec`), so the compiled engine, the reference engine's result and
+the sampled loop all judge a run by the same code.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sheetsteer.jit import jitable
+from sheetsteer.model.state import S
+
+#: indices into the packed spec vector
+X_T, Y_T, PHI_T, POS_TOL, PHI_TOL_DEG, SPEED_TOL, STEER_TOL_DEG, SPEED = range(8)
+N_SPEC = 8
+
+
+def pack_spec(x_target_mm: float, y_target_mm: float, phi_target_rad: float,
+              pos_tol_mm: float, phi_tol_deg: float, speed_tol_rad_s: float,
+              steer_tol_deg: float, process_speed_mm_s: float = 0.0) -> np.ndarray:
+    """The spec vector the kernels read (targets, the four tolerances, process speed)."""
+    return np.array([x_target_mm, y_target_mm, phi_target_rad, pos_tol_mm, phi_tol_deg,
+                     speed_tol_rad_s, steer_tol_deg, process_speed_mm_s], dtype=float)
+
+
+@jitable
+def registered(x, spec):
+    """Lateral and skew errors within the position and skew limits."""
+    return (abs(x[S.Y] - spec[Y_T]) <= spec[POS_TOL]
+            and math.degrees(abs(x[S.PHI] - spec[PHI_T])) <= spec[PHI_TOL_DEG])
+
+
+@jitable
+def schedule_error(t, x, spec):
+    """x - (x_T + v t) [mm]: the timing error on the fly, the x error at rest (v = 0)."""
+    return x[S.X] - (spec[X_T] + spec[SPEED] * t)
+
+
+@jitable
+def within_spec(t, x, spec):
+    """Every final limit holds at (t, x) (see the module doc)."""
+    if not registered(x, spec):
+        return False
+    if abs(schedule_error(t, x, spec)) > spec[POS_TOL]:
+        return False
+    if math.degrees(max(abs(x[S.PHI1]), abs(x[S.PHI2]))) > spec[STEER_TOL_DEG]:
+        return False
+    if spec[SPEED] > 0.0:
+        return True
+    return max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])) <= spec[SPEED_TOL]

@@ -1,0 +1,113 @@
+"""What an engine needs to run one maneuver, built once from a :class:`Scenario`.
+
+:class:`Problem` is the adapter between the user's scenario and the engines:
+the automaton H, the packed parameter vector its kernels read, the initial
+state and mode, the spec vector and the event options.  Every engine takes a
+Problem and nothing else, so the automaton is built once per run and every
+engine sees the same one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from sheetsteer.hybrid import DEFAULT_EVENTS, Controller, EventOptions, HybridAutomaton
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.nips import compiled
+from sheetsteer.nips.automaton import LAWS, SheetMode, SheetSystem, build_automaton, build_system
+from sheetsteer.nips.spec import pack_spec
+from sheetsteer.scenario import Scenario
+
+
+def initial_state(sc: Scenario) -> np.ndarray:
+    """Init of H: the sheet at rest at (x0, y0, phi0), wheels still, steering zero.
+
+    On the fly (``process_speed_mm_s`` > 0) the sheet arrives at the process
+    speed instead: both wheels turn at v / r.
+    """
+    x0 = np.zeros(N_STATE)
+    x0[S.X] = sc.x0_mm
+    x0[S.Y] = sc.y0_mm
+    x0[S.PHI] = math.radians(sc.phi0_deg)
+    v = sc.reference.process_speed_mm_s
+    if v > 0:
+        x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = v / sc.mechanism.r_mm
+    return x0
+
+
+def system_of(sc: Scenario) -> SheetSystem:
+    """The automaton's parameter object for a scenario (mechanism, gains, reference...)."""
+    target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
+    return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
+                        sc.mechanism, sc.gains, sc.switching, sc.reference)
+
+
+def spec_of(sc: Scenario) -> np.ndarray:
+    """The packed spec vector of :mod:`sheetsteer.nips.spec` for a scenario."""
+    sp = sc.spec
+    return pack_spec(sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg),
+                     sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_speed_tol_rad_s,
+                     sp.final_steer_tol_deg, sc.reference.process_speed_mm_s)
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One maneuver, ready for an engine.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        Every parameter, as the user gave it.
+    system : SheetSystem
+        The parameter objects and their packed vector (``system.packed``).
+    automaton : HybridAutomaton
+        H, built once.
+    x0 : ndarray (9,)
+        Initial plant state.
+    mode0 : SheetMode
+        Initial mode (q3: the start from rest, or the spin-up on the fly).
+    spec : ndarray
+        The packed spec vector (:func:`sheetsteer.nips.spec.pack_spec`).
+    events : EventOptions
+        How every engine watches and locates guards.
+    """
+
+    scenario: Scenario
+    system: SheetSystem
+    automaton: HybridAutomaton
+    x0: np.ndarray
+    mode0: SheetMode
+    spec: np.ndarray
+    events: EventOptions = DEFAULT_EVENTS
+
+    @classmethod
+    def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS) -> Problem:
+        """Build the problem of a scenario (the only place a scenario becomes an automaton)."""
+        return cls(sc, system_of(sc), build_automaton(sc.switching), initial_state(sc),
+                   SheetMode.Q3, spec_of(sc), events)
+
+    @property
+    def params(self) -> np.ndarray:
+        """The packed parameter vector every flow, guard, reset and law reads."""
+        return self.system.packed
+
+    @cached_property
+    def edges(self) -> compiled.EdgeTable:
+        """The automaton's edges as the compiled engine's index arrays."""
+        return compiled.edge_table(self.automaton)
+
+    @cached_property
+    def max_steps(self) -> np.ndarray:
+        """Largest integrator step per mode (compiled engine order)."""
+        return compiled.max_steps(self.automaton, self.scenario.solver.max_step_s)
+
+    def controller(self) -> Controller:
+        """A fresh sampled-data controller on this automaton, in the initial mode."""
+        return Controller(self.automaton, LAWS, self.params, self.mode0, n_inputs=4)
+
+
+__all__ = ["Problem", "initial_state", "spec_of", "system_of"]

@@ -1,0 +1,143 @@
+"""The house has floors: no module imports a higher layer, and no import circle.
+
+The layers, from the ground up (see README, "Layout"):
+
+    ground (jit, files) -> hybrid | model -> control -> nips -> scenario
+    -> planning -> problem -> engines -> result -> simulate
+    -> plots | studies | export -> cli -> the package facade
+
+Every import counts, including those inside functions: a lazy import that
+reaches upward is still a circle waiting to happen.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PKG = Path(__file__).resolve().parents[1] / "src" / "sheetsteer"
+
+LAYERS = {
+    "sheetsteer.jit": 0, "sheetsteer.files": 0,
+    "sheetsteer.hybrid": 1, "sheetsteer.model": 1,
+    "sheetsteer.control": 2,
+    "sheetsteer.nips": 3,
+    "sheetsteer.scenario": 4,
+    "sheetsteer.planning": 5,
+    "sheetsteer.problem": 6,
+    "sheetsteer.engines": 7,
+    "sheetsteer.result": 8,
+    "sheetsteer.simulate": 9,
+    "sheetsteer.plots": 10, "sheetsteer.studies": 10, "sheetsteer.export": 10,
+    "sheetsteer.cli": 11,
+    "sheetsteer": 12,
+}
+#: pairs on one floor that must not see each other (generic machinery knows no physics)
+APART = {("sheetsteer.hybrid", "sheetsteer.model"), ("sheetsteer.model", "sheetsteer.hybrid")}
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(PKG.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def layer_of(mod: str) -> tuple[str, int]:
+    """The longest LAYERS key that is ``mod`` or a package above it."""
+    best = max((k for k in LAYERS if mod == k or mod.startswith(k + ".")), key=len)
+    return best, LAYERS[best]
+
+
+def imports(path: Path, me: str | None = None) -> list[tuple[str, bool]]:
+    """(imported sheetsteer module, at module level?) for every import in a file."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    me = me or module_name(path)
+    pkg = me if path.name == "__init__.py" else me.rsplit(".", 1)[0]
+    top = {id(n) for n in tree.body}
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = pkg.split(".")
+                base = base[:len(base) - node.level + 1]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            names = [mod]
+            # "from sheetsteer.engines import fast" imports the submodule
+            names += [f"{mod}.{a.name}" for a in node.names
+                      if (PKG.parent / Path(*f"{mod}.{a.name}".split("."))).with_suffix(".py")
+                      .exists()]
+        else:
+            continue
+        for n in names:
+            if n == "sheetsteer" or n.startswith("sheetsteer."):
+                out.append((n, id(node) in top))
+    return out
+
+
+SOURCES = sorted(p for p in PKG.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def test_every_module_has_a_layer():
+    for p in SOURCES:
+        layer_of(module_name(p))  # raises ValueError (empty max) for an unplaced module
+
+
+def upward(me: str, target: str) -> str | None:
+    """Why ``me`` may not import ``target``, or None when it may."""
+    my_key, mine = layer_of(me)
+    key, theirs = layer_of(target)
+    if theirs > mine:
+        return f"{me} (layer {my_key}) imports {target} (layer {key}, higher)"
+    if (my_key, key) in APART:
+        return f"{me} imports {target}: {my_key} must not see {key}"
+    return None
+
+
+@pytest.mark.parametrize("path", SOURCES, ids=lambda p: str(p.relative_to(PKG)))
+def test_no_module_imports_a_higher_layer(path):
+    me = module_name(path)
+    bad = [why for target, _ in imports(path) if (why := upward(me, target))]
+    assert not bad, "; ".join(bad)
+
+
+def test_no_import_circle():
+    graph = {module_name(p): {t for t, _ in imports(p)} for p in SOURCES}
+    known = set(graph)
+    state: dict[str, int] = {}
+
+    def visit(m: str, trail: list[str]) -> None:
+        state[m] = 1
+        for n in sorted(graph[m] & known):
+            if n == m or m.startswith(n + "."):  # a package's own __init__ is not a circle
+                continue
+            if state.get(n) == 1:
+                raise AssertionError("import circle: " + " -> ".join([*trail, m, n]))
+            if n not in state:
+                visit(n, [*trail, m])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [])
+
+
+def test_the_checker_sees_an_upward_import(tmp_path):
+    """The rule has teeth: a lazy import from the model up into the engines is caught."""
+    probe = tmp_path / "probe.py"
+    probe.write_text("import math\n\ndef f():\n    from sheetsteer.engines import fast\n"
+                     "    from ..hybrid import Edge\n")
+    found = imports(probe, me="sheetsteer.model.probe")
+    assert ("sheetsteer.engines.fast", False) in found
+    assert ("sheetsteer.hybrid", False) in found
+    assert "higher" in upward("sheetsteer.model.probe", "sheetsteer.engines.fast")
+    assert "must not see" in upward("sheetsteer.model.probe", "sheetsteer.hybrid")
+    assert upward("sheetsteer.engines.fast", "sheetsteer.model.numeric") is None
+    assert "higher" in upward("sheetsteer.studies.sweep", "sheetsteer")

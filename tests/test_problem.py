@@ -1,0 +1,119 @@
+"""One problem per run, one spec rule, one row builder, and the engine that ran said."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
+from sheetsteer.engines.fast import run_fast
+from sheetsteer.engines.reference import run_reference
+from sheetsteer.hybrid import TerminationCause
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.nips import spec as spec_rule
+from sheetsteer.nips.automaton import SheetMode
+from sheetsteer.problem import Problem, spec_of
+from sheetsteer.result import METRIC_COLUMNS, RunMetrics
+from sheetsteer.simulate import run_metrics
+from sheetsteer.studies.sweep import run_case
+
+
+def test_problem_builds_the_automaton_once(monkeypatch):
+    """simulate() builds H once, whatever engine runs (it used to be three times)."""
+    import sheetsteer.problem as problem
+
+    calls = []
+    real = problem.build_automaton
+    monkeypatch.setattr(problem, "build_automaton", lambda sw: calls.append(1) or real(sw))
+    for engine in ("fast", "reference"):
+        calls.clear()
+        simulate(paper_scenario(t_end_s=0.05), engine=engine)
+        assert len(calls) == 1, engine
+    calls.clear()
+    simulate(paper_scenario(t_end_s=0.01, control_rate_hz=2000.0))
+    assert len(calls) == 1
+
+
+@pytest.mark.parametrize("engine", ["fast", "reference"])
+def test_the_engine_that_ran_is_reported(engine):
+    res = simulate(paper_scenario(t_end_s=0.05), engine=engine)
+    assert res.engine == engine and res.summary()["engine"] == engine
+    sampled = simulate(paper_scenario(t_end_s=0.01, control_rate_hz=2000.0), engine=engine)
+    assert sampled.engine == "sampled" and sampled.summary()["engine"] == "sampled"
+
+
+def _q2_with_zero_steering(t_end=0.05):
+    """q2 entered with zero steering: E2 is singular, so q2's law fails at once."""
+    pb = Problem.from_scenario(paper_scenario(t_end_s=t_end))
+    x0 = pb.x0.copy()
+    x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = 0.7  # inside the hysteresis band: no edge fires
+    return dataclasses.replace(pb, x0=x0, mode0=SheetMode.Q2)
+
+
+def test_a_failing_law_ends_a_compiled_run_with_a_named_cause():
+    """No exception, no silent rerun elsewhere: FLOW_ERROR, as the reference engine says."""
+    pb = _q2_with_zero_steering()
+    sol, m, _ = run_fast(pb)
+    ref, _ = run_reference(pb)
+    assert sol.termination is TerminationCause.FLOW_ERROR
+    assert ref.termination is TerminationCause.FLOW_ERROR
+    assert "control law failed" in sol.message and "'q2'" in sol.message
+    assert sol.t[-1] == ref.t[-1] == 0.0
+    row = RunMetrics.from_fast(m).row()
+    assert row["engine"] == "fast" and row["status"] == "flow-error" and not row["converged"]
+
+
+def test_on_the_fly_convergence_is_judged_alike_by_every_engine_and_the_sweep():
+    """The compiled spec check had no on-the-fly branch: every such sweep row said False."""
+    sc = on_the_fly_scenario(500.0, timing_error_mm=0.5, y0_mm=5.0, phi0_deg=2.0)
+    fast, ref = simulate(sc), simulate(sc, engine="reference")
+    m = run_metrics(sc)
+    row = run_case({k: v for k, v in sc.flat().items()
+                    if k in ("x0_mm", "x_target_mm", "t_end_s", "process_speed_mm_s")},
+                   {"y0_mm": 5.0, "phi0_deg": 2.0}, 0)
+    assert fast.summary()["converged"] and ref.summary()["converged"]
+    assert m.converged and row["converged"] and row["engine"] == "fast"
+    assert m.t_converged_s == pytest.approx(fast.summary()["t_converged_s"], abs=1e-3)
+    assert m.t_converged_s == pytest.approx(ref.summary()["t_converged_s"], abs=1e-3)
+
+
+def test_the_spec_rule_by_hand():
+    """The rule itself, on states built to sit just inside or outside each limit."""
+    sc = paper_scenario(x_target_mm=1.0, y_target_mm=-2.0, phi_target_deg=0.5)
+    sv = spec_of(sc)
+    x = np.zeros(N_STATE)
+    x[S.X], x[S.Y], x[S.PHI] = 1.0, -2.0, math.radians(0.5)
+    assert spec_rule.within_spec(3.0, x, sv)
+    for ix, bad in ((S.X, 1.011), (S.Y, -2.011), (S.PHI, math.radians(0.511)),
+                    (S.THETA1_DOT, 0.011), (S.THETA2_DOT, -0.011),
+                    (S.PHI1, math.radians(0.011)), (S.PHI2, -math.radians(0.011))):
+        y = x.copy()
+        y[ix] = bad
+        assert not spec_rule.within_spec(3.0, y, sv), S(ix).name
+    # on the fly: x is judged against the schedule x_T + v t; the wheels may turn
+    fly = on_the_fly_scenario(500.0)
+    sv = spec_of(fly)
+    x = np.zeros(N_STATE)
+    x[S.X] = fly.x_target_mm + 500.0 * 0.2 + 0.009
+    x[S.THETA1_DOT] = x[S.THETA2_DOT] = 50.0
+    assert spec_rule.within_spec(0.2, x, sv)
+    assert spec_rule.schedule_error(0.2, x, sv) == pytest.approx(0.009)
+    assert not spec_rule.within_spec(0.2 + 0.011 / 500.0 + 0.009 / 500.0, x, sv)
+
+
+def test_one_record_for_every_row():
+    """A sampled run's row and a compiled run's row come from the same RunMetrics."""
+    assert METRIC_COLUMNS[0] == "engine" and len(set(METRIC_COLUMNS)) == len(METRIC_COLUMNS)
+    sc = paper_scenario(t_end_s=0.3)
+    full = simulate(sc).metrics()
+    fast = run_metrics(sc)
+    assert full.engine == fast.engine == "fast"
+    for k in ("final_x_mm", "final_y_mm", "final_phi_deg", "max_abs_steering_deg"):
+        assert getattr(full, k) == pytest.approx(getattr(fast, k), rel=1e-9, abs=1e-12), k
+    assert full.switch_count == fast.switch_count
+    bad = run_case({}, {"x0_mm": 1e4}, 0)
+    assert bad["status"] == "invalid" and bad["engine"] == "none" and "x0_mm" in bad["message"]
+    assert list(bad) == list(METRIC_COLUMNS)
