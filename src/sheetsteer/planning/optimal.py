@@ -254,9 +254,10 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
     stats = tr.solver.stats()
     w = np.asarray(sol["x"]).ravel()
     if stats["return_status"] not in _SOLVED:
+        budget = "t_end_s" if t_max_s is None else "t_max_s"
         raise PlanInfeasible(_failure_message(tr, sc, w, p, lbx, ubx, lbg, ubg,
                                               np.asarray(sol["lam_x"]).ravel(),
-                                              stats["return_status"], t_max))
+                                              stats["return_status"], t_max, budget))
     T = float(w[lay.t] * t_guess)
     return Plan(T_s=T, travel_mm=task.speed * T, process_speed_mm_s=task.speed,
                 objective=obj.value, tau=lay.tau.copy(),
@@ -278,7 +279,7 @@ def _constraint_bounds(tr: Transcription) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _failure_message(tr: Transcription, sc: Scenario, w, p, lbx, ubx, lbg, ubg, lam_x,
-                     status: str, t_max: float) -> str:
+                     status: str, t_max: float, budget: str) -> str:
     """Name the constraints that bind or fail at IPOPT's last iterate."""
     lay = tr.layout
     g = np.asarray(tr.constraints(w, p)).ravel()
@@ -286,7 +287,7 @@ def _failure_message(tr: Transcription, sc: Scenario, w, p, lbx, ubx, lbg, ubg, 
     worst = sorted(((float(viol[a:b].max()), name)
                     for name, (a, b) in lay.constraint_groups.items() if b > a), reverse=True)
     blocks = {
-        f"the time budget T <= {t_max:g} s (t_end_s)": [lay.t],
+        f"the time budget T <= {budget} = {t_max:g} s": [lay.t],
         "the wheel speed limit": lay.wheels[:2].ravel(),
         "the steering limit": lay.wheels[2:].ravel(),
         "the wheel acceleration limit": lay.inputs[:2].ravel(),
