@@ -71,7 +71,8 @@ def _profiles(task: Task, c: float, T: float, s: np.ndarray = _S):
     rho = dphi / (T * _B0) * bump
     lam1, lam2 = lam - task.b * rho, lam + task.b * rho
     shape = np.ones_like(s) if v == 0.0 else bump
-    # lateral: the rotation about the nips carries the reference point by -x dphi
+    # lateral: turning the sheet by dphi about the nips carries its reference point,
+    # |x| away from them, across by about x dphi; nu supplies the rest
     x_mid = 0.5 * (x0 + xt + v * T)
     dy = yt - y0 - x_mid * dphi
     lat = np.trapezoid(shape * lam1 * lam2, s) * T

@@ -179,8 +179,8 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
     skew_limit_deg : float or None
         Bound on |phi| along the maneuver [deg]; 4 deg (the issue's); None: no bound.
     n_intervals : int
-        Grid intervals N; 60 resolves T* of the paper case to 0.2 % of its
-        N = 400 value (see the tests).
+        Grid intervals N; 60 resolves T* of the paper case to 0.02 % of its
+        N = 400 value (0.100682 s against 0.100660 s; a slow test checks 0.2 %).
     fine_per_interval : int
         Samples per interval of the plan's fine grid (``Plan.t``, CSV).
     t_max_s : float, optional
