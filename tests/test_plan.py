@@ -25,9 +25,9 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
-from sheetsteer.hardware import ActuatorParams
 from sheetsteer.model import _generated as gen
 from sheetsteer.model import numeric
+from sheetsteer.model.hardware import ActuatorParams
 from sheetsteer.model.state import S
 from sheetsteer.planning import PLAN_COLUMNS, Plan, PlanInfeasible, plan
 from sheetsteer.planning.casadi_model import (

@@ -16,5 +16,14 @@ from sheetsteer.scenario import (
 from sheetsteer.simulate import simulate
 
 __all__ = ["ConfigError", "Scenario", "load_config", "on_the_fly_scenario", "paper_scenario",
-           "simulate"]
+           "plan", "simulate"]
+
+
+def __getattr__(name: str):
+    """``sheetsteer.plan`` loads the planner (and CasADi) only when first asked for."""
+    if name == "plan":
+        from sheetsteer.planning import plan
+
+        return plan
+    raise AttributeError(f"module 'sheetsteer' has no attribute {name!r}")
 __version__ = "0.1.0"
