@@ -6,14 +6,24 @@ import argparse
 import json
 import math
 import os
+import re
+import shutil
+import signal
 import sys
+import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sheetsteer.files import write_text_atomic
 from sheetsteer.scenario import ConfigError, load_config, paper_scenario
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED = 0, 2, 3
+EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
+
+
+class Interrupted(Exception):
+    """Ctrl-C: the one line to print (what was kept, what to do)."""
 
 
 def _finite(name: str):
@@ -28,7 +38,73 @@ def _finite(name: str):
     return parse
 
 
+def _check_int(flag: str, value: int | None, lo: int, hi: int | None = None,
+               why: str = "") -> None:
+    """A one-line ConfigError naming ``flag`` unless lo <= value (<= hi)."""
+    if value is None:
+        return
+    if value < lo:
+        raise ConfigError(f"{flag} must be an integer >= {lo}{why}, got {value}")
+    if hi is not None and value > hi:
+        raise ConfigError(f"{flag} must be <= {hi:g}{why}, got {value}")
+
+
+#: a value that starts with a minus: a negative number, range or tuple (-20:20, -8,3,-2.5,
+#: -1e3, -.5, -inf), never an option name
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|inf|nan)", re.IGNORECASE)
+
+
+def _value_options(parser: argparse.ArgumentParser) -> dict[str, Any]:
+    """Option strings of ``parser`` that take a value -> their nargs."""
+    return {o: a.nargs for a in parser._actions for o in a.option_strings if a.nargs != 0}
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            return dict(a.choices)
+    return {}
+
+
+def attach_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
+    """Rewrite ``--opt -VALUE`` to ``--opt=-VALUE`` for every option that takes a value.
+
+    argparse reads a token that starts with '-' as an option unless it is a plain
+    negative number, so ``--x0 -20:20`` or ``--target -8,3,-2.5`` would fail with
+    "expected one argument".  The options that take a value are read from the
+    parser itself (each subcommand's own, from its name on), abbreviations
+    included, so this holds for every option, present and future.
+    """
+    out: list[str] = []
+    opts, subs = _value_options(parser), _subcommands(parser)
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out += argv[i:]
+            break
+        if tok in subs:  # the subcommand: its options from here on
+            parser = subs[tok]
+            opts, subs = _value_options(parser), _subcommands(parser)
+        elif tok.startswith("-") and "=" not in tok and i + 1 < len(argv):
+            name = tok if tok in opts else None
+            if name is None and parser.allow_abbrev and tok.startswith("--"):
+                hits = [o for o in opts if o.startswith(tok)]
+                name = hits[0] if len(hits) == 1 else None
+            if name is not None and _NEGATIVE_VALUE.match(argv[i + 1]):
+                out.append(f"{tok}={argv[i + 1]}")
+                i += 2
+                continue
+        out.append(tok)
+        i += 1
+    return out
+
+
 class _Parser(argparse.ArgumentParser):
+    def parse_known_args(self, args=None, namespace=None):
+        args = sys.argv[1:] if args is None else list(args)
+        return super().parse_known_args(attach_negative_values(self, args), namespace)
+
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
         sys.stderr.write(f"sheetsteer: error: {message} (see: {self.prog} --help)\n")
         sys.exit(EXIT_BAD_INPUT)
@@ -77,9 +153,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="metrics table (default sweep.parquet)")
     w.add_argument("--format", choices=("parquet", "csv"), default=None,
                    help="table format (default: from the file name, else parquet)")
-    for flag, name, unit in (("--x0", "x0_mm", "mm"), ("--y0", "y0_mm", "mm"),
-                             ("--phi0", "phi0_deg", "deg")):
-        w.add_argument(flag, metavar="LO:HI", help=f"range of {name} [{unit}]")
+    for flag, name, unit, box in (("--x0", "x0_mm", "mm", "-20:20, not on the fly"),
+                                  ("--y0", "y0_mm", "mm", "-10:10, on the fly -5:5"),
+                                  ("--phi0", "phi0_deg", "deg", "-5:5, on the fly -2:2")):
+        w.add_argument(flag, metavar="LO:HI", help=f"range of {name} [{unit}] (default {box})")
+    w.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
+                   help="on-the-fly registration at this speed (e.g. 500), set up as "
+                   "`simulate --process-speed` does; the box is then --y0, --phi0, "
+                   "--timing-error")
+    w.add_argument("--timing-error", metavar="LO:HI",
+                   help="on the fly: range of the timing error [mm] (default -0.5:0.5)")
     w.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI",
                    help="also vary any parameter, e.g. --vary r_mm=9.8:10.2 (repeatable)")
     w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
@@ -138,6 +221,7 @@ def _scenario_from_args(args: argparse.Namespace):
 
         if speed <= 0:
             raise ConfigError(f"--process-speed must be > 0, got {speed:g}")
+        overrides.pop("process_speed_mm_s", None)  # the flag wins over the config
         return on_the_fly_scenario(speed, timing_error_mm=args.timing_error or 0.0,
                                    **overrides)
     if getattr(args, "timing_error", None) is not None:
@@ -145,39 +229,21 @@ def _scenario_from_args(args: argparse.Namespace):
     return paper_scenario(**overrides)
 
 
-class _Progress:
-    """A one-line progress bar on stderr (only when it is a terminal)."""
+def summary_table(s: dict[str, Any]):
+    """The short table printed after a run (a rich table)."""
+    from rich.text import Text
 
-    def __init__(self, t_end: float, enabled: bool) -> None:
-        self.t_end, self.enabled, self.last = t_end, enabled and sys.stderr.isatty(), -1
+    from sheetsteer.studies.console import key_value_table
 
-    def __call__(self, t: float) -> None:
-        if not self.enabled:
-            return
-        pct = int(100 * t / self.t_end)
-        if pct != self.last:
-            self.last = pct
-            bar = "#" * (pct // 4)
-            sys.stderr.write(f"\rsimulating [{bar:<25}] {pct:3d}%  t = {t:6.3f} s")
-            sys.stderr.flush()
-
-    def done(self) -> None:
-        if self.enabled:
-            sys.stderr.write("\n")
-
-
-
-
-def format_summary(s: dict[str, Any]) -> str:
-    """The short table printed after a run."""
     f = s["final"]
     tc = s["t_converged_s"]
     seq = " ".join(m["mode"] for m in s["modes"])
     if len(seq) > 60:
         seq = seq[:57] + "..."
+    converged = Text.assemble(("yes", "green") if s["converged"] else ("NO", "bold red"),
+                              f" at t = {tc:.3f} s" if tc is not None else "")
     rows = [
-        ("converged", f"{'yes' if s['converged'] else 'NO'}"
-                      + (f" at t = {tc:.3f} s" if tc is not None else "")),
+        ("converged", converged),
         ("final x, y", f"{f['x_mm']:+.2e} mm, {f['y_mm']:+.2e} mm"),
         ("final phi", f"{f['phi_deg']:+.2e} deg"),
         ("final wheel speeds", f"{f['theta1_dot_rad_s']:+.1e}, {f['theta2_dot_rad_s']:+.1e} rad/s"),
@@ -191,8 +257,72 @@ def format_summary(s: dict[str, Any]) -> str:
          if s["steering_jump_q1_q4_deg"] is None else f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
         ("termination", s["termination"]),
     ]
-    w = max(len(k) for k, _ in rows)
-    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+    return key_value_table(rows)
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """The short table printed after a run, as plain text."""
+    from sheetsteer.studies.console import render_plain
+
+    return render_plain(summary_table(s))
+
+
+@contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Hold a Ctrl-C until the block (a few renames) is done, then raise it."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda *_: caught.append(1))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if caught:
+        raise KeyboardInterrupt
+
+
+def _missing_dirs(folder: Path) -> list[Path]:
+    """The folders that creating ``folder`` would create, innermost first."""
+    out = []
+    while not folder.exists():
+        out.append(folder)
+        folder = folder.parent
+    return out
+
+
+def write_outputs(out: Path, files: dict[str, Any], remove: tuple[str, ...] = ()) -> None:
+    """Write a run's files to ``out`` all at once, or not at all.
+
+    ``files`` maps a name to a writer ``f(path)``.  Everything is written into
+    a staging folder inside ``out`` first and then renamed into place with
+    Ctrl-C held, so an interruption or an error leaves ``out`` as it was (and
+    removes any folder made for it).  ``remove`` names stale files to delete.
+    """
+    made = _missing_dirs(out)
+    committed = False
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        stage = Path(tempfile.mkdtemp(prefix=".sheetsteer-partial-", dir=out))
+        try:
+            for name, write in files.items():
+                write(stage / name)
+            with _sigint_held():
+                for name in files:
+                    os.replace(stage / name, out / name)
+                for name in remove:
+                    (out / name).unlink(missing_ok=True)
+                committed = True
+        finally:
+            shutil.rmtree(stage, ignore_errors=True)
+    finally:
+        if not committed:
+            for d in made:
+                try:
+                    d.rmdir()
+                except OSError:
+                    break
 
 
 def check_out_dir(text: str) -> Path:
@@ -215,29 +345,32 @@ def check_out_dir(text: str) -> Path:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from sheetsteer.plots import FIGURE_FILES, figures, save_figure
     from sheetsteer.simulate import simulate
+    from sheetsteer.studies.console import ProgressBar, print_table
 
     sc = _scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(args.out)
-    prog = _Progress(sc.t_end_s, not args.quiet)
-    res = simulate(sc, engine=args.engine, progress=prog)
-    prog.done()
-    summary = res.summary()
     try:
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "summary.json", json.dumps(summary, indent=2) + "\n")
-        write_text_atomic(out / "trajectory.csv", res.to_csv())
-        if args.no_figures:  # figures of an earlier run would no longer match
-            for name in FIGURE_FILES:
-                (out / name).unlink(missing_ok=True)
-        else:
-            for name, fig in figures(res).items():
-                save_figure(fig, out / name)
+        with ProgressBar("simulate", sc.t_end_s, "s", enabled=not args.quiet,
+                         number=".2f") as bar:
+            res = simulate(sc, engine=args.engine, progress=bar.update)
+    except KeyboardInterrupt:
+        raise Interrupted(f"nothing written to {out}; run it again to simulate") from None
+    summary = res.summary()
+    files = {"summary.json": lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"),
+             "trajectory.csv": lambda p: p.write_text(res.to_csv())}
+    if not args.no_figures:
+        for name, fig in figures(res).items():
+            files[name] = lambda p, fig=fig: save_figure(fig, p)
+    try:  # figures of an earlier run would no longer match: --no-figures removes them
+        write_outputs(out, files, remove=FIGURE_FILES if args.no_figures else ())
+    except KeyboardInterrupt:
+        raise Interrupted(f"{out} is left as it was; run it again to write it") from None
     except OSError as exc:
         raise ConfigError(f"cannot write to --out {out}: {exc.strerror or exc}") from None
     print(f"sheetsteer simulate: x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, "
           f"phi0 = {sc.phi0_deg:g} deg -> target "
           f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
-    print(format_summary(summary))
+    print_table(summary_table(summary))
     note = (" (includes the one-off compile or cache load of the fast engine; "
             "`sheetsteer warmup` does it ahead)" if summary.get("wall_time_includes_compile")
             else "")
@@ -272,49 +405,95 @@ def cmd_warmup(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def check_out_file(text: str) -> Path:
+    """Validate a table's --out before any work: a file name in a writable folder."""
+    if not text.strip():
+        raise ConfigError("--out must name a file, got an empty string")
+    out = Path(text)
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give a file name")
+    check_out_dir(str(out.parent))
+    return out
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from sheetsteer.scenario import TIMING_ERROR_KEY
+    from sheetsteer.studies.console import RunsProgress, print_table
     from sheetsteer.studies.sweep import (
         DEFAULT_CHUNK_SIZE,
         DEFAULT_RANGES,
+        MAX_RUNS,
+        ON_THE_FLY_RANGES,
+        is_on_the_fly,
         parse_range,
         sweep,
-        text_progress,
-    )
-    from sheetsteer.studies.sweep_summary import (
-        format_summary as format_sweep,
     )
     from sheetsteer.studies.sweep_summary import (
         plot_capture_map,
         plot_final_errors,
+        summary_table,
     )
 
-    ranges = dict(DEFAULT_RANGES)
-    for flag, name in (("x0", "x0_mm"), ("y0", "y0_mm"), ("phi0", "phi0_deg")):
-        text = getattr(args, flag)
-        if text is not None:
-            ranges[name] = parse_range(f"--{flag}", text)
+    _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
+    _check_int("--n", args.n, 1, MAX_RUNS, why=" (runs in one sweep)")
+    vary = {}
     for item in args.vary:
         if "=" not in item:
             raise ConfigError(f"--vary must be NAME=LO:HI, got {item!r}")
         name, text = item.split("=", 1)
-        ranges[name.strip()] = parse_range(f"--vary {name.strip()}", text)
+        vary[name.strip()] = parse_range(f"--vary {name.strip()}", text)
+    base = load_config(args.config) if args.config else {}
+    speed = args.process_speed
+    if speed is not None:
+        if speed <= 0:
+            raise ConfigError(f"--process-speed must be > 0 mm/s, got {speed:g}")
+        base["process_speed_mm_s"] = speed  # the flag wins over the config
+    if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
+        raise ConfigError("--vary process_speed_mm_s: an on-the-fly sweep needs LO > 0")
+    on_the_fly = is_on_the_fly(base) or "process_speed_mm_s" in vary
+    if args.timing_error is not None and not on_the_fly:
+        raise ConfigError("--timing-error needs --process-speed (on-the-fly registration)")
+    if on_the_fly and args.x0 is not None:
+        raise ConfigError("--x0 does not apply on the fly (x follows the schedule): vary the "
+                          "sheet's lead on it with --timing-error LO:HI")
+    ranges = dict(ON_THE_FLY_RANGES if on_the_fly else DEFAULT_RANGES)
+    for flag, name in (("x0", "x0_mm"), ("y0", "y0_mm"), ("phi0", "phi0_deg"),
+                       ("timing_error", TIMING_ERROR_KEY)):
+        text = getattr(args, flag)
+        if text is not None:
+            ranges[name] = parse_range(f"--{flag.replace('_', '-')}", text)
+    ranges.update(vary)
     if args.cases is None and args.n is None:
         raise ConfigError("--n is required (or give --cases FILE.csv)")
-    base = load_config(args.config) if args.config else {}
-    out = Path(args.out)
+    out = check_out_file(args.out)
     fmt = args.format or ("csv" if out.suffix.lower() == ".csv" else "parquet")
-    res = sweep(args.n, seed=args.seed, ranges=ranges, sampling=args.sampling,
-                cases_csv=args.cases, base=base, out=out, fmt=fmt, workers=args.workers,
-                chunk_size=DEFAULT_CHUNK_SIZE if args.chunk_size is None else args.chunk_size,
-                scheduler=args.scheduler,
-                resume=args.resume, progress=None if args.quiet else text_progress())
-    print(f"sheetsteer sweep: {res.n_runs} runs, seed {args.seed}, "
+    parts = out.with_name(out.name + ".parts")
+    progress = RunsProgress("sweep", enabled=not args.quiet)
+    try:
+        res = sweep(args.n, seed=args.seed, ranges=ranges, sampling=args.sampling,
+                    cases_csv=args.cases, base=base, out=out, fmt=fmt, workers=args.workers,
+                    chunk_size=DEFAULT_CHUNK_SIZE if args.chunk_size is None
+                    else args.chunk_size, scheduler=args.scheduler, resume=args.resume,
+                    progress=progress)
+    except KeyboardInterrupt:
+        progress.close()
+        kept = len(list(parts.glob("chunk-*.parquet"))) if parts.is_dir() else 0
+        if kept:
+            raise Interrupted(f"{kept} chunk(s) of runs are kept in {parts}; rerun with "
+                              "--resume to go on from there") from None
+        raise Interrupted(f"no run finished; {out} was not written") from None
+    mode = f", on the fly at {speed:g} mm/s" if speed is not None else ""
+    print(f"sheetsteer sweep: {res.n_runs} runs{mode}, seed {args.seed}, "
           f"{res.workers or 'in-process'} worker(s), table {res.path}")
-    print(format_sweep(res.summary))
+    print_table(summary_table(res.summary))
     if not args.no_plots:
         stem = out.with_suffix("")
-        plot_capture_map(res.table, Path(f"{stem}_capture.png"))
-        plot_final_errors(res.table, Path(f"{stem}_final_errors.png"))
+        try:
+            plot_capture_map(res.table, Path(f"{stem}_capture.png"))
+            plot_final_errors(res.table, Path(f"{stem}_final_errors.png"))
+        except KeyboardInterrupt:
+            raise Interrupted(f"the table {res.path} is complete; the plots were cut short "
+                              "(rerun with --resume to redo them)") from None
         print(f"  plots: {stem}_capture.png, {stem}_final_errors.png")
     if res.chunks_skipped:
         print(f"  resumed: {res.chunks_skipped} chunk(s) kept, {res.chunks_run} run now")
@@ -325,17 +504,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from sheetsteer.studies.robustness import format_table, parse_factor, robustness_study
-    from sheetsteer.studies.sweep import text_progress
+    from sheetsteer.studies.console import RunsProgress, print_table
+    from sheetsteer.studies.robustness import parse_factor, robustness_study, yield_table
+    from sheetsteer.studies.sweep import MAX_RUNS
 
     factors = dict(parse_factor(f) for f in args.factor) or None
     base = load_config(args.config) if args.config else {}
-    if args.n < 1:
-        raise ConfigError(f"--n must be >= 1, got {args.n}")
-    res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
-                           workers=args.workers, progress=None if args.quiet else text_progress())
+    _check_int("--n", args.n, 1, MAX_RUNS, why=" (runs per level)")
+    _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
+    progress = RunsProgress("level", enabled=not args.quiet)
+    try:
+        res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
+                               workers=args.workers, progress=progress)
+    except KeyboardInterrupt:
+        progress.close()
+        raise Interrupted(f"the levels finished so far have their tables in {args.out}; "
+                          "yield.json was not written") from None
     print(f"sheetsteer robustness: {args.n} runs per level, seed {args.seed}")
-    print(format_table(res["rows"]))
+    print_table(yield_table(res["rows"]))
     print(f"  wrote {args.out}/yield.json, yield.csv, yield.png and one table per level")
     return EXIT_OK
 
@@ -351,9 +537,12 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         sys.stderr.write(f"sheetsteer: error: {exc}\n")
         return EXIT_BAD_INPUT
+    except Interrupted as exc:
+        sys.stderr.write(f"sheetsteer: interrupted: {exc}\n")
+        return EXIT_INTERRUPTED
     except KeyboardInterrupt:
         sys.stderr.write("sheetsteer: interrupted\n")
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":  # pragma: no cover

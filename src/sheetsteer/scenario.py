@@ -13,11 +13,12 @@ import difflib
 import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
+from functools import cache
 from pathlib import Path
 from typing import Any
 
 from sheetsteer.control.gains import GainParams
-from sheetsteer.control.references import ReferenceParams
+from sheetsteer.control.references import Reference, ReferenceParams
 from sheetsteer.model.compliance import ContactParams
 from sheetsteer.model.hardware import ActuatorParams, SampledParams, SensorParams
 from sheetsteer.model.params import (
@@ -35,6 +36,12 @@ class ConfigError(ValueError):
 
 #: least distance [mm] between a nip and the sheet's edge
 NIP_MARGIN_MM = 10.0
+#: most trajectory rows one run may record.  A row costs about 0.7 kB by the time the
+#: summary, trajectory.csv and the figures are made (measured: 0.9 GB peak and 45 s for
+#: 1e6 rows), so this keeps one run's output within about 1 GB: 1000 s of simulated time
+#: at the 1 ms output step ``sample_dt_s``, or 500 s of sampled-data control at 2 kHz
+#: (which records every control period)
+MAX_OUTPUT_ROWS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -163,7 +170,8 @@ class Scenario:
         check_positive("t_end_s", self.t_end_s)
         check_positive("sheet_length_mm", self.sheet_length_mm)
         check_positive("sheet_width_mm", self.sheet_width_mm)
-        self._check_nips_under_sheet()
+        ref = self.reference_trajectory()
+        self._check_nips_under_sheet(ref)
         if abs(self.phi_target_deg) > self.actuators.steer_limit_deg:
             raise ConfigError(
                 f"phi_target_deg = {self.phi_target_deg:g} lies beyond the steering limit "
@@ -177,8 +185,77 @@ class Scenario:
             raise ConfigError(
                 f"control_rate_hz = {rate:g} is too slow for wheel_servo = "
                 f"{self.gains.wheel_servo:g}/s (the sampled servo needs wheel_servo/rate < 2)")
+        self._check_output_rows()
+        self._check_actuator_limits(ref)
 
-    def _check_nips_under_sheet(self) -> None:
+    def reference_trajectory(self) -> Reference:
+        """The maneuver's reference (the one the automaton follows)."""
+        target = (self.x_target_mm, self.y_target_mm, math.radians(self.phi_target_deg))
+        return Reference.build(self.x0_mm, self.y0_mm, math.radians(self.phi0_deg), target,
+                               self.reference, self.mechanism.b_mm)
+
+    def _check_output_rows(self) -> None:
+        """Refuse a run whose trajectory would not fit in memory (see MAX_OUTPUT_ROWS)."""
+        rate, t_end = self.sampled.control_rate_hz, self.t_end_s
+        if rate > 0:
+            rows = t_end * rate
+            if rows > MAX_OUTPUT_ROWS:
+                raise ConfigError(
+                    f"t_end_s = {t_end:g} s at control_rate_hz = {rate:g} would record "
+                    f"{rows:.3g} trajectory rows (one per control period), more than the "
+                    f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use control_rate_hz <= "
+                    f"{MAX_OUTPUT_ROWS / t_end:g} or t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
+            return
+        dt = self.solver.sample_dt_s
+        rows = t_end / dt
+        if rows > MAX_OUTPUT_ROWS:
+            raise ConfigError(
+                f"t_end_s = {t_end:g} s would record {rows:.3g} trajectory rows at "
+                f"sample_dt_s = {dt:g} s, more than the {MAX_OUTPUT_ROWS:.0e} a run may hold "
+                f"(about 1 GB): use t_end_s <= {MAX_OUTPUT_ROWS * dt:g} s or a larger "
+                "sample_dt_s")
+
+    def _check_actuator_limits(self, ref: Reference) -> None:
+        """Refuse a reference whose own peak speed or acceleration the wheels cannot give.
+
+        :meth:`Reference.peak_demand` is the sheet speed and acceleration along x
+        that the reference asks for; through the wheel radius these are the least
+        wheel speed and acceleration the maneuver needs (lateral and skew
+        corrections only add to them).
+        """
+        speed, accel = ref.peak_demand()
+        r = self.mechanism.r_mm
+        w_max = self.actuators.wheel_speed_limit_rad_s
+        a_max = self.actuators.wheel_accel_limit_rad_s2
+        over_speed, over_accel = speed / r > w_max, accel / r > a_max
+        if not (over_speed or over_accel):
+            return
+        v = self.reference.process_speed_mm_s
+        if over_speed:
+            need = (f"asks for a sheet speed of {speed:.3g} mm/s, {speed / r:.3g} rad/s at "
+                    f"r_mm = {r:g}, above wheel_speed_limit_rad_s = {w_max:g}")
+        else:
+            need = (f"asks for a sheet acceleration of {accel:.3g} mm/s^2, {accel / r:.3g} "
+                    f"rad/s^2 at r_mm = {r:g}, above wheel_accel_limit_rad_s2 = {a_max:g}")
+        if v > 0:
+            if over_speed:
+                timing = f" with a timing correction of {ref.dx:+g} mm" if ref.dx else ""
+                raise ConfigError(
+                    f"process_speed_mm_s = {v:g}{timing} {need}: use process_speed_mm_s <= "
+                    f"{v * r * w_max / speed:.4g}")
+            raise ConfigError(
+                f"process_speed_mm_s = {v:g} with a timing correction of {ref.dx:+g} mm over "
+                f"{ref.travel:g} mm of travel {need}: raise min_travel_mm to >= "
+                f"{ref.travel * math.sqrt(accel / (r * a_max)):.4g} or lower process_speed_mm_s")
+        p = self.reference
+        raised = (f", raised for |x0_mm - x_target_mm| = {abs(self.x0_mm - self.x_target_mm):g}"
+                  if ref.amplitude > p.amplitude_mm else "")
+        factor = speed / (r * w_max) if over_speed else math.sqrt(accel / (r * a_max))
+        raise ConfigError(
+            f"period_s = {p.period_s:g} with an amplitude of {ref.amplitude:g} mm (amplitude_mm = "
+            f"{p.amplitude_mm:g}{raised}) {need}: use period_s >= {p.period_s * factor:.4g}")
+
+    def _check_nips_under_sheet(self, ref: Reference) -> None:
         """Reject poses that would put a nip off the sheet (see the class docstring)."""
         half_l = self.sheet_length_mm / 2 - NIP_MARGIN_MM
         half_w = self.sheet_width_mm / 2 - NIP_MARGIN_MM
@@ -209,14 +286,8 @@ class Scenario:
                     f"on the fly at process_speed_mm_s = {v:g}, the sheet reaches x = "
                     f"{x_end:g} mm by t_end_s = {self.t_end_s:g} s and leaves the nips "
                     f"(|x| must stay <= {half_l:g} mm): shorten t_end_s")
-            if v / self.mechanism.r_mm > self.actuators.wheel_speed_limit_rad_s:
-                raise ConfigError(
-                    f"process_speed_mm_s = {v:g} needs {v / self.mechanism.r_mm:g} rad/s, above "
-                    f"wheel_speed_limit_rad_s = {self.actuators.wheel_speed_limit_rad_s:g}")
             return
-        amp = max(self.reference.amplitude_mm, abs(self.x0_mm - self.x_target_mm)
-                  / math.sin(math.radians(self.reference.max_start_phase_deg)))
-        reach = abs(self.x_target_mm) + amp
+        reach = abs(self.x_target_mm) + ref.amplitude
         if reach > half_l:
             raise ConfigError(
                 f"the longitudinal oscillation reaches |x| = {reach:g} mm, so the nips would "
@@ -282,6 +353,12 @@ def _split(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[st
     return top, grouped
 
 
+@cache
+def _default_scenario() -> Scenario:
+    """Scenario() built and validated once (it is immutable, so it can be shared)."""
+    return Scenario()
+
+
 def paper_scenario(**overrides: Any) -> Scenario:
     """The paper's §5 maneuver, with any parameter overridden by keyword.
 
@@ -291,7 +368,7 @@ def paper_scenario(**overrides: Any) -> Scenario:
     >>> sc.mechanism.r_mm
     12.0
     """
-    return Scenario().with_params(**overrides)
+    return _default_scenario().with_params(**overrides)
 
 
 #: on the fly: where the sheet's reference point starts on its schedule [mm] (the sheet's
@@ -321,7 +398,40 @@ def on_the_fly_scenario(process_speed_mm_s: float = 500.0, timing_error_mm: floa
             "t_end_s": ON_THE_FLY_TRAVEL_MM / process_speed_mm_s if process_speed_mm_s > 0
             else 1.0,
             "process_speed_mm_s": process_speed_mm_s}
-    return Scenario().with_params(**{**base, **overrides})
+    return _default_scenario().with_params(**{**base, **overrides})
+
+
+#: on the fly, the sheet's lead on its schedule at t = 0 [mm], x0_mm - x_target_mm: not a
+#: field of Scenario but the argument of :func:`on_the_fly_scenario` that a sweep may vary
+TIMING_ERROR_KEY = "timing_error_mm"
+
+
+def scenario_from_params(params: dict[str, Any]) -> Scenario:
+    """A scenario from flat parameters, as a sweep's row gives them.
+
+    With ``process_speed_mm_s`` > 0 it is :func:`on_the_fly_scenario` (its
+    target, start and ``t_end_s`` unless given), and ``timing_error_mm`` may
+    set the start instead of ``x0_mm``; otherwise :func:`paper_scenario`.
+    """
+    params = dict(params)
+    timing = params.pop(TIMING_ERROR_KEY, None)
+    if timing is not None:
+        try:
+            check_finite(TIMING_ERROR_KEY, timing)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+    speed = params.get("process_speed_mm_s", 0.0)
+    if isinstance(speed, (int, float)) and not isinstance(speed, bool) and speed > 0:
+        if timing is not None and "x0_mm" in params:
+            raise ConfigError(f"on the fly, give {TIMING_ERROR_KEY} or x0_mm, not both "
+                              f"(x0_mm = x_target_mm + {TIMING_ERROR_KEY})")
+        params.pop("process_speed_mm_s")
+        return on_the_fly_scenario(speed, timing_error_mm=0.0 if timing is None else timing,
+                                   **params)
+    if timing is not None:
+        raise ConfigError(f"{TIMING_ERROR_KEY} needs process_speed_mm_s > 0 "
+                          "(on-the-fly registration)")
+    return paper_scenario(**params)
 
 
 def load_config(path: str | Path) -> dict[str, Any]:

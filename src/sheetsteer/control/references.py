@@ -245,6 +245,31 @@ class Reference:
                 break
         return hi
 
+    # -- what the reference asks of the actuators ------------------------------------
+    def peak_demand(self) -> tuple[float, float]:
+        """Largest |x_ref'| [mm/s] and |x_ref''| [mm/s^2] of the longitudinal reference.
+
+        The values come from :meth:`at` (that is, :func:`reference_at`), evaluated at
+        the instants where this shape has its extremes: rest to rest, where
+        w t + psi0 is a multiple of pi (speed A w) and an odd multiple of pi/2
+        (acceleration A w^2), the first of each from t = 0 on; on the fly, the
+        start (speed v), the middle of the correction travel (the extreme of the
+        timing correction's speed change) and the two extremes of its
+        acceleration, at S / S_f = 1/2 -+ sqrt(3)/6.  Any wheel must at least
+        carry the sheet at these rates, so speed / r and acceleration / r are
+        lower bounds of the wheel speed and acceleration the maneuver needs.
+        """
+        if self.speed > 0.0:
+            fractions = (0.0,) if self.travel <= 0.0 else (
+                0.0, 0.5, 0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0)
+            times = [f * self.travel / self.speed for f in fractions]
+        else:
+            u_speed = math.pi * math.ceil(self.phase / math.pi)
+            u_accel = math.pi * math.ceil((self.phase - math.pi / 2.0) / math.pi) + math.pi / 2.0
+            times = [(u - self.phase) / self.omega for u in (u_speed, u_accel)]
+        values = [self.at(t) for t in times]
+        return max(abs(v[1]) for v in values), max(abs(v[2]) for v in values)
+
     # -- evaluation ----------------------------------------------------------------
     def packed(self) -> tuple[float, ...]:
         """The arguments of :func:`reference_at` after t."""

@@ -80,14 +80,22 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     return result
 
 
+def yield_table(rows: list[dict]):
+    """The yield table as a rich table."""
+    from sheetsteer.studies.console import columns_table
+
+    return columns_table(
+        [("factor", "left"), ("level", "right"), ("yield", "right"), ("t95 [s]", "right"),
+         ("steer [deg]", "right")],
+        [[r["factor"], f"{r['level']:g}", f"{100 * r['yield']:.1f}%",
+          f"{r['t_converged_p95_s']:.3f}", f"{r['max_abs_steering_deg']:.2f}"] for r in rows])
 
 
 def format_table(rows: list[dict]) -> str:
-    """The yield table as text."""
-    head = f"  {'factor':<26} {'level':>10} {'yield':>8} {'t95 [s]':>8} {'steer [deg]':>11}"
-    body = [f"  {r['factor']:<26} {r['level']:>10g} {100 * r['yield']:>7.1f}% "
-            f"{r['t_converged_p95_s']:>8.3f} {r['max_abs_steering_deg']:>11.2f}" for r in rows]
-    return "\n".join([head, *body])
+    """The yield table as plain text."""
+    from sheetsteer.studies.console import render_plain
+
+    return render_plain(yield_table(rows))
 
 
 def plot_yield(rows: list[dict], path: Path) -> None:

@@ -19,7 +19,6 @@ import json
 import math
 import os
 import shutil
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -30,10 +29,23 @@ import numpy as np
 
 from sheetsteer.files import atomic_path, write_text_atomic
 from sheetsteer.result import METRIC_COLUMNS
-from sheetsteer.scenario import ConfigError, flat_keys, paper_scenario
+from sheetsteer.scenario import (
+    TIMING_ERROR_KEY,
+    ConfigError,
+    flat_keys,
+    scenario_from_params,
+)
 
 #: default box of initial errors (the core issue's): name -> (lo, hi)
 DEFAULT_RANGES = {"x0_mm": (-20.0, 20.0), "y0_mm": (-10.0, 10.0), "phi0_deg": (-5.0, 5.0)}
+#: default box on the fly (process_speed_mm_s > 0): lateral, skew and timing errors, the
+#: box whose 8 corners the on-the-fly tests register at 500 mm/s (tests/test_on_the_fly.py)
+ON_THE_FLY_RANGES = {"y0_mm": (-5.0, 5.0), "phi0_deg": (-2.0, 2.0),
+                     TIMING_ERROR_KEY: (-0.5, 0.5)}
+#: most runs one sweep may hold: the driver keeps the whole metrics table in memory
+#: (about 0.2 kB a run in Arrow) to summarize and plot it; 1e6 runs is ~0.2 GB, and
+#: over an hour of work at the measured 255 runs/s on two cores
+MAX_RUNS = 1_000_000
 #: default runs per task: ~50 x 7 ms = 0.35 s of work, inside the 0.1-1 s a task should take
 DEFAULT_CHUNK_SIZE = 50
 #: default simulated time per run [s]: the core issue's box limit
@@ -64,9 +76,14 @@ def make_cases(n: int, seed: int, ranges: dict[str, tuple[float, float]],
     """
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ConfigError(f"n must be an integer >= 1, got {n!r}")
+    if n > MAX_RUNS:
+        raise ConfigError(f"n = {n} is more than the {MAX_RUNS:.0e} runs one sweep may hold "
+                          "(its table is kept in memory): split it into sweeps with other seeds")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ConfigError(f"seed must be an integer >= 0, got {seed!r}")
     if sampling not in SAMPLINGS:
         raise ConfigError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
-    keys = flat_keys()
+    keys = case_keys()
     for name in ranges:
         if name not in keys:
             raise ConfigError(f"unknown parameter {name!r} in the sweep ranges")
@@ -101,7 +118,7 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
         table = pacsv.read_csv(p)
     except Exception as exc:  # pyarrow raises ArrowInvalid and friends
         raise ConfigError(f"cases file {p} is not a valid CSV: {exc}") from None
-    keys = flat_keys()
+    keys = case_keys()
     cols = {}
     for name in table.column_names:
         if name != "run_id" and name not in keys:
@@ -113,10 +130,24 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
     n = table.num_rows
     if n == 0:
         raise ConfigError(f"cases file {p} has no rows")
+    if n > MAX_RUNS:
+        raise ConfigError(f"cases file {p} has {n} rows, more than the {MAX_RUNS:.0e} runs one "
+                          "sweep may hold: split it")
     rid = cols.pop("run_id", np.arange(n, dtype=float))
     if len(np.unique(rid)) != n or not np.all(rid == np.floor(rid)):
         raise ConfigError(f"run_id in {p} must be unique integers")
     return {"run_id": rid.astype(np.int64), **cols}
+
+
+def case_keys() -> set[str]:
+    """The names a case may set: every flat parameter, and the on-the-fly timing error."""
+    return {*flat_keys(), TIMING_ERROR_KEY}
+
+
+def is_on_the_fly(params: dict[str, Any]) -> bool:
+    """Whether flat parameters ask for on-the-fly registration (process speed > 0)."""
+    v = params.get("process_speed_mm_s", 0.0)
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v > 0
 
 
 # --- one run ----------------------------------------------------------------------------
@@ -124,13 +155,15 @@ def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int
     """Simulate one case and return its metrics row (never raises for a bad case).
 
     Continuous cases run on the fast engine without a trajectory, sampled-data
-    cases on the sampled loop; the row's ``engine`` says which ran.
+    cases on the sampled loop; the row's ``engine`` says which ran.  With
+    ``process_speed_mm_s`` > 0 the case is on the fly
+    (:func:`sheetsteer.scenario.scenario_from_params`).
     """
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
 
     try:
-        sc = paper_scenario(**{**base, **overrides})
+        sc = scenario_from_params({**base, **overrides})
     except ConfigError as exc:
         return RunMetrics.failed("none", "invalid", str(exc)).row()
     return run_metrics(sc).row()
@@ -254,16 +287,21 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
         Root seed of the :class:`numpy.random.SeedSequence`.
     ranges : dict name -> (lo, hi)
         Parameters to vary (flat names, their units); default the core box
-        ``x0_mm`` +-20, ``y0_mm`` +-10, ``phi0_deg`` +-5.
+        ``x0_mm`` +-20, ``y0_mm`` +-10, ``phi0_deg`` +-5, or on the fly
+        (``process_speed_mm_s`` > 0 in ``base``) ``y0_mm`` +-5, ``phi0_deg`` +-2
+        and ``timing_error_mm`` +-0.5.
     sampling : {"uniform", "lhs"}
     cases_csv : path, optional
         Take the cases from this CSV instead of ranges.
     base : dict, optional
-        Flat parameter overrides for every run (default ``t_end_s`` = 15 s).
+        Flat parameter overrides for every run.  ``t_end_s`` defaults to 15 s
+        rest to rest (unless swept); on the fly each run's ``t_end_s`` follows
+        from its process speed, as in :func:`sheetsteer.on_the_fly_scenario`.
     out : path
         The table (Parquet, or CSV with ``fmt="csv"``); chunks go to ``<out>.parts/``.
     workers : int, optional
-        Local worker processes (default: all cores); 0 runs in this process.
+        Local worker processes, at most the machine's cores (default: all
+        cores); 0 runs in this process.
     chunk_size : int
         Runs per task (default 50, about 0.35 s of work).
     scheduler : str, optional
@@ -278,18 +316,27 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
         raise ConfigError(f"chunk_size must be an integer >= 1, got {chunk_size!r}")
     if workers is not None and (not isinstance(workers, int) or workers < 0):
         raise ConfigError(f"workers must be an integer >= 0, got {workers!r}")
-    base = {"t_end_s": DEFAULT_T_END_S, **(base or {})}
-    paper_scenario(**{k: v for k, v in base.items()})  # validate the shared part now
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > cores and scheduler is None:
+        raise ConfigError(f"workers = {workers} is more than this machine's {cores} cores: each "
+                          f"run is CPU-bound, so use workers <= {cores} (or a Dask scheduler)")
+    base = dict(base or {})
     if cases_csv is not None:
         cases = read_cases_csv(cases_csv)
     else:
         if n is None:
             raise ConfigError("n is required unless cases_csv is given")
-        cases = make_cases(n, seed, dict(DEFAULT_RANGES if ranges is None else ranges),
-                           sampling)
+        if ranges is None:
+            ranges = ON_THE_FLY_RANGES if is_on_the_fly(base) else DEFAULT_RANGES
+        cases = make_cases(n, seed, dict(ranges), sampling)
     for name in cases:
         if name != "run_id" and name in base:
             raise ConfigError(f"parameter {name!r} is both swept and fixed in base")
+    # the default simulated time is only a default: not when swept, nor on the fly, where
+    # each run's t_end_s follows from its process speed
+    if not ({"t_end_s", "process_speed_mm_s"} & set(cases) or is_on_the_fly(base)):
+        base = {"t_end_s": DEFAULT_T_END_S, **base}
+    scenario_from_params(base)  # validate the shared part now
     out = Path(out)
     if out.exists() and out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a file name")
@@ -335,11 +382,18 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
                                                       done_runs, progress)
     table = _assemble(parts, n_chunks, n_runs)
     _write_table(table, out, fmt)
-    shutil.rmtree(parts, ignore_errors=True)
+    _remove_parts(parts)
     from sheetsteer.studies.sweep_summary import summarize
 
     return SweepResult(table, out, n_runs, wall, compile_s, n_workers, len(tasks), skipped,
                        summarize(table), startup_s)
+
+
+def _remove_parts(parts: Path) -> None:
+    """Remove the chunks, then the manifest: a removal cut short still resumes."""
+    for p in parts.glob("chunk-*.parquet"):
+        p.unlink(missing_ok=True)
+    shutil.rmtree(parts, ignore_errors=True)
 
 
 def _chunk_ok(path: Path, n_rows: int) -> bool:
@@ -413,24 +467,12 @@ def _write_table(table, out: Path, fmt: str) -> None:
             pacsv.write_csv(table, tmp)
 
 
-def text_progress(stream=sys.stderr) -> Callable[[int, int, float], None]:
-    """A progress bar with runs/s and ETA (a line per 10% when not a terminal)."""
-    tty = stream.isatty()
-    state = {"last": -1}
+def text_progress(stream=None) -> Callable[[int, int, float], None]:
+    """A progress bar with runs/s and ETA on a terminal, a line per ~10 % otherwise.
 
-    def show(done: int, total: int, elapsed: float) -> None:
-        rate = done / elapsed if elapsed > 0 else 0.0
-        eta = (total - done) / rate if rate > 0 else math.inf
-        pct = int(100 * done / total)
-        if tty:
-            bar = "#" * (pct // 4)
-            stream.write(f"\rsweep [{bar:<25}] {done}/{total} runs  {rate:6.1f} runs/s  "
-                         f"ETA {eta:5.1f} s")
-            if done == total:
-                stream.write("\n")
-        elif pct // 10 != state["last"] // 10 or done == total:
-            stream.write(f"sweep: {done}/{total} runs ({pct}%), {rate:.1f} runs/s\n")
-        state["last"] = pct
-        stream.flush()
+    See :class:`sheetsteer.studies.console.RunsProgress` (call ``close()`` on it
+    when a sweep is cut short).
+    """
+    from sheetsteer.studies.console import RunsProgress
 
-    return show
+    return RunsProgress("sweep", stream=stream)

@@ -37,19 +37,26 @@ def summarize(table) -> dict:
     }
 
 
-def format_summary(s: dict) -> str:
-    """A short text table of :func:`summarize`'s dict."""
+def summary_table(s: dict):
+    """:func:`summarize`'s dict as a rich table (name, value)."""
+    from sheetsteer.studies.console import key_value_table
+
     tc, st, sw = s["t_converged_s"], s["max_abs_steering_deg"], s["switch_count"]
-    rows = [
+    return key_value_table([
         ("runs", f"{s['n_runs']}  (" + ", ".join(f"{k}: {v}" for k, v in
                                                   s["status_counts"].items()) + ")"),
         ("converged (yield)", f"{s['converged']}  ({100 * s['yield']:.2f} %)"),
         ("t_converged p50 / p95 / max", f"{tc['p50']:.3f} / {tc['p95']:.3f} / {tc['max']:.3f} s"),
         ("max |steering| p50 / max", f"{st['p50']:.2f} / {st['max']:.2f} deg"),
         ("switches p50 / max", f"{sw['p50']:.0f} / {sw['max']:.0f}"),
-    ]
-    w = max(len(k) for k, _ in rows)
-    return "\n".join(f"  {k:<{w}}  {v}" for k, v in rows)
+    ])
+
+
+def format_summary(s: dict) -> str:
+    """A short plain-text table of :func:`summarize`'s dict."""
+    from sheetsteer.studies.console import render_plain
+
+    return render_plain(summary_table(s))
 
 
 def plot_capture_map(table, path: Path) -> None:
