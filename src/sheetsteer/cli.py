@@ -346,25 +346,31 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from sheetsteer.plots import FIGURE_FILES, figures, save_figure
     from sheetsteer.simulate import simulate
     from sheetsteer.studies.console import ProgressBar, print_table
+    from sheetsteer.studies.interrupt import CtrlC
 
     sc = _scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(args.out)
     try:
-        with ProgressBar("simulate", sc.t_end_s, "s", enabled=not args.quiet,
-                         number=".2f") as bar:
-            res = simulate(sc, engine=args.engine, progress=bar.update)
-    except KeyboardInterrupt:
-        raise Interrupted(f"nothing written to {out}; run it again to simulate") from None
-    summary = res.summary()
-    files = {"summary.json": lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"),
-             "trajectory.csv": lambda p: p.write_text(res.to_csv())}
-    if not args.no_figures:
-        for name, fig in figures(res).items():
-            files[name] = lambda p, fig=fig: save_figure(fig, p)
-    try:  # figures of an earlier run would no longer match: --no-figures removes them
+        # Ctrl-C stops the run between solver steps (or after a fast-engine run, which
+        # MAX_OUTPUT_ROWS keeps to about a second), never inside the compiled kernel
+        with CtrlC() as ctrl_c, ProgressBar("simulate", sc.t_end_s, "s",
+                                            enabled=not args.quiet, number=".2f") as bar:
+            def tick(t: float) -> None:
+                ctrl_c.check()
+                bar.update(t)
+
+            res = simulate(sc, engine=args.engine, progress=tick)
+            ctrl_c.check()
+        summary = res.summary()
+        files = {"summary.json": lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"),
+                 "trajectory.csv": lambda p: p.write_text(res.to_csv())}
+        if not args.no_figures:
+            for name, fig in figures(res).items():
+                files[name] = lambda p, fig=fig: save_figure(fig, p)
+        # figures of an earlier run would no longer match: --no-figures removes them
         write_outputs(out, files, remove=FIGURE_FILES if args.no_figures else ())
     except KeyboardInterrupt:
-        raise Interrupted(f"{out} is left as it was; run it again to write it") from None
+        raise Interrupted(f"{out} is left as it was; run it again to simulate") from None
     except OSError as exc:
         raise ConfigError(f"cannot write to --out {out}: {exc.strerror or exc}") from None
     print(f"sheetsteer simulate: x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, "

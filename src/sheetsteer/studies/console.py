@@ -119,7 +119,7 @@ class ProgressBar:
         self.enabled = enabled
         self.t0 = time.perf_counter()
         self.done = 0.0
-        self._last_step = -1
+        self._last_step = 0  # the first plain line at ~10 %
         self._rich: Progress | None = None
         self._task = None
         if enabled and is_terminal(self.stream):
@@ -147,10 +147,10 @@ class ProgressBar:
             eta = (self.total - self.done) / rate if 0 < rate < math.inf else 0.0
             line = (f"{self.label}: {self.done:{self.number}}/{self.total:{self.number}} "
                     f"{self.unit} ({100 * frac:.0f}%)")
-            if math.isfinite(rate):
+            if self.done > 0 and math.isfinite(rate):
                 line += f", {rate:.1f} {self.unit}/s"
-            if self.done < self.total:
-                line += f", ETA {eta:.0f} s"
+                if self.done < self.total:
+                    line += f", ETA {eta:.0f} s"
             self.stream.write(line + "\n")
             self.stream.flush()
 

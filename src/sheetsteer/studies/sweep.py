@@ -35,6 +35,7 @@ from sheetsteer.scenario import (
     flat_keys,
     scenario_from_params,
 )
+from sheetsteer.studies.interrupt import CtrlC
 
 #: default box of initial errors (the core issue's): name -> (lo, hi)
 DEFAULT_RANGES = {"x0_mm": (-20.0, 20.0), "y0_mm": (-10.0, 10.0), "phi0_deg": (-5.0, 5.0)}
@@ -195,8 +196,11 @@ def chunk_path(parts_dir: str | Path, chunk_id: int) -> Path:
     return Path(parts_dir) / f"chunk-{chunk_id:06d}.parquet"
 
 
-def run_chunk(task: ChunkTask) -> ChunkReport:
-    """Run a chunk and write its rows atomically; the Dask task function."""
+def run_chunk(task: ChunkTask, check: Callable[[], None] | None = None) -> ChunkReport:
+    """Run a chunk and write its rows atomically; the Dask task function.
+
+    ``check`` (optional) is called before each run, e.g. :meth:`CtrlC.check`.
+    """
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -204,6 +208,8 @@ def run_chunk(task: ChunkTask) -> ChunkReport:
     names = [k for k in task.cases if k != "run_id"]
     rows = []
     for i, rid in enumerate(task.cases["run_id"]):
+        if check is not None:
+            check()
         overrides = {k: float(task.cases[k][i]) for k in names}
         row = {"run_id": int(rid), **overrides}
         row.update(run_case(task.base, overrides, task.seed))
@@ -371,11 +377,12 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     if tasks:
         if workers == 0 and scheduler is None:
             t0 = time.perf_counter()
-            for task in tasks:
-                rep = run_chunk(task)
-                done_runs += rep.n_runs
-                if progress:
-                    progress(done_runs, n_runs, time.perf_counter() - t0)
+            with CtrlC() as ctrl_c:  # a Ctrl-C stops between runs; written chunks stay
+                for task in tasks:
+                    rep = run_chunk(task, check=ctrl_c.check)
+                    done_runs += rep.n_runs
+                    if progress:
+                        progress(done_runs, n_runs, time.perf_counter() - t0)
             wall = time.perf_counter() - t0
         else:
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
@@ -407,41 +414,76 @@ def _chunk_ok(path: Path, n_rows: int) -> bool:
         return False  # a torn or foreign file is recomputed
 
 
+def _quiet_logs() -> None:
+    """Silence distributed's logging (its shutdown chatter after a Ctrl-C)."""
+    import logging
+
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
 def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress):
     """Run the tasks on a LocalCluster or an existing scheduler.
 
-    Returns (n_workers, seconds of work, seconds of start-up).
+    Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
+    chunks still running are cancelled (those written stay, for ``resume``) and
+    the cluster is shut down quietly.  The workers of our own cluster ignore
+    Ctrl-C (:mod:`sheetsteer.studies.dask_worker`): the driver stops them.
     """
     from dask.distributed import Client, LocalCluster, as_completed
 
     t_start = time.perf_counter()
-    cluster = None
-    if scheduler is None:
-        n_w = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n_w, threads_per_worker=1, processes=True,
-                               dashboard_address=None, host="127.0.0.1")
-        client = Client(cluster)
-    else:
+    cluster = client = futures = None
+    with CtrlC() as ctrl_c:
         try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
-    try:
-        client.run(_worker_warmup)  # each worker loads the cache before its first chunk
-        n_w = len(client.scheduler_info()["workers"])
-        t0 = time.perf_counter()
-        futures = client.map(run_chunk, tasks, key=[f"sheetsteer-chunk-{t.chunk_id}-{id(t)}"
-                                                    for t in tasks], pure=False)
-        for fut in as_completed(futures):
-            rep = fut.result()
-            done_runs += rep.n_runs
-            if progress:
-                progress(done_runs, n_runs, time.perf_counter() - t0)
-        return n_w, time.perf_counter() - t0, t0 - t_start
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+            if scheduler is None:
+                n_w = workers or os.cpu_count() or 1
+                cluster = LocalCluster(n_workers=n_w, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, host="127.0.0.1",
+                                       preload=["sheetsteer.studies.dask_worker"])
+                client = Client(cluster)
+            else:
+                try:
+                    client = Client(scheduler, timeout="10s")
+                except OSError as exc:
+                    raise ConfigError(
+                        f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
+            ctrl_c.check()
+            client.run(_worker_warmup)  # each worker loads the cache before its first chunk
+            ctrl_c.check()
+            n_w = len(client.scheduler_info()["workers"])
+            t0 = time.perf_counter()
+            futures = client.map(run_chunk, tasks, pure=False,
+                                 key=[f"sheetsteer-chunk-{t.chunk_id}-{id(t)}" for t in tasks])
+            pending = as_completed(futures)
+            while not pending.is_empty():
+                ctrl_c.check()
+                batch = pending.next_batch(block=False)
+                if not batch:
+                    time.sleep(0.05)
+                    continue
+                for fut in batch:
+                    rep = fut.result()
+                    done_runs += rep.n_runs
+                    if progress:
+                        progress(done_runs, n_runs, time.perf_counter() - t0)
+            return n_w, time.perf_counter() - t0, t0 - t_start
+        except KeyboardInterrupt:
+            _quiet_logs()
+            if client is not None and cluster is not None:  # our own workers: quiet them
+                for kw in ({}, {"nanny": True}):
+                    try:
+                        client.run(_quiet_logs, **kw)
+                    except Exception:  # best effort on the way out
+                        pass
+            if client is not None and futures is not None:
+                client.cancel(futures)
+            raise
+        finally:
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
 
 
 def _assemble(parts: Path, n_chunks: int, n_runs: int):
