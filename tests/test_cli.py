@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import subprocess
 import sys
 
 import pytest
 
+from sheetsteer import paper_scenario
 from sheetsteer.cli import main
 
 CONTRACT_COLUMNS = ["t_s", "mode", "x_mm", "y_mm", "phi_deg", "theta1_dot_rad_s",
@@ -115,3 +117,131 @@ def test_run_stopped_early_exits_3_and_still_writes(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["termination"] == "max-jumps" and s["converged"] is False
     assert s["switch_count"] == 2
+
+
+# --- progress and tables -------------------------------------------------------------------
+class _Terminal:
+    """A stream that says it is a terminal (to see what a user's terminal gets)."""
+
+    def __init__(self):
+        import io
+
+        self.buf = io.StringIO()
+
+    def write(self, s):
+        return self.buf.write(s)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+    def getvalue(self):
+        return self.buf.getvalue()
+
+
+def test_piped_output_is_plain_text(tmp_path):
+    out = tmp_path / "p"
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--engine",
+                           "reference", "--t-end", "2", "--out", str(out), "--no-figures"],
+                          capture_output=True, text=True, env={**os.environ, "FORCE_COLOR": "1",
+                                                                "TERM": "xterm-256color"})
+    assert proc.returncode == 0, proc.stderr
+    for text in (proc.stdout, proc.stderr):
+        assert "\x1b" not in text  # no ANSI code, not even with FORCE_COLOR set
+        assert all(line == line.rstrip() for line in text.splitlines())
+    assert "\n  converged             NO\n" in proc.stdout  # 2 s is too short to converge
+    assert "\n  termination           end-of-time\n" in proc.stdout
+    progress = [ln for ln in proc.stderr.splitlines() if ln.startswith("simulate:")]
+    assert 9 <= len(progress) <= 11 and progress[-1].startswith("simulate: 2.00/2.00 s (100%)")
+    assert "s/s, ETA" in progress[0]
+
+
+def test_a_terminal_gets_a_rich_bar_with_rate_and_eta():
+    from sheetsteer.studies.console import ProgressBar
+
+    term = _Terminal()
+    with ProgressBar("sweep", 40, "runs", stream=term, number=".0f") as bar:
+        for k in range(1, 41):
+            bar.update(k)
+    text = term.getvalue()
+    assert "\x1b[" in text and "40/40 runs" in text and "runs/s" in text
+    assert "100%" in text and "0:00:00" in text  # the time left, at the end
+
+
+def test_plain_progress_is_a_line_per_tenth():
+    import io
+
+    from sheetsteer.studies.console import RunsProgress
+
+    buf = io.StringIO()
+    prog = RunsProgress("sweep", stream=buf)
+    for done in range(7, 701, 7):
+        prog(done, 700, done / 100.0)
+    lines = buf.getvalue().splitlines()
+    assert len(lines) == 10 and lines[-1] == "sweep: 700/700 runs (100%), 100.0 runs/s"
+    assert lines[0] == "sweep: 70/700 runs (10%), 100.0 runs/s, ETA 6 s"
+    prog(350, 350, 1.0)  # the next sweep (a robustness level) gets its own bar
+    assert buf.getvalue().splitlines()[-1].startswith("sweep: 350/350 runs (100%)")
+
+
+def test_tables_keep_their_text_and_style_only_a_terminal():
+    from sheetsteer.cli import format_summary, summary_table
+    from sheetsteer.simulate import simulate
+    from sheetsteer.studies.console import print_table
+    from sheetsteer.studies.robustness import format_table
+
+    s = simulate(paper_scenario(t_end_s=0.2)).summary()
+    plain = format_summary(s)
+    assert plain.splitlines()[0].split() == ["converged", "NO"]
+    assert "termination           end-of-time" in plain and "\x1b" not in plain
+    term = _Terminal()
+    print_table(summary_table(s), term)
+    assert "\x1b[" in term.getvalue() and "converged" in term.getvalue()
+    rows = [{"factor": "sigma_pos_um", "level": 5.0, "yield": 0.9, "t_converged_p95_s": 4.25,
+             "max_abs_steering_deg": 17.5}]
+    lines = format_table(rows).splitlines()
+    assert lines[0].split() == ["factor", "level", "yield", "t95", "[s]", "steer", "[deg]"]
+    assert lines[1].split() == ["sigma_pos_um", "5", "90.0%", "4.250", "17.50"]
+
+
+# --- Ctrl-C --------------------------------------------------------------------------------
+def test_ctrl_c_during_simulate_is_one_line_and_writes_nothing(tmp_path):
+    import signal
+
+    out = tmp_path / "never"
+    proc = subprocess.Popen([sys.executable, "-m", "sheetsteer.cli", "simulate", "--engine",
+                             "reference", "--t-end", "200", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stderr.readline()  # the first progress line: the run is under way
+    assert first.startswith("simulate:"), first
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("sheetsteer: interrupted"), err
+    assert not out.exists()
+
+
+def test_outputs_are_written_all_or_nothing(tmp_path):
+    """An interruption while the files are written leaves --out as it was."""
+    from sheetsteer.cli import write_outputs
+
+    out = tmp_path / "a" / "b"
+
+    def boom(p):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_outputs(out, {"summary.json": lambda p: p.write_text("{}"), "x.png": boom})
+    assert not (tmp_path / "a").exists()
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text("old")
+    with pytest.raises(KeyboardInterrupt):
+        write_outputs(out, {"summary.json": lambda p: p.write_text("new"), "x.png": boom})
+    assert [p.name for p in out.iterdir()] == ["summary.json"]
+    assert (out / "summary.json").read_text() == "old"
+    write_outputs(out, {"summary.json": lambda p: p.write_text("new")})
+    assert [p.name for p in out.iterdir()] == ["summary.json"]
+    assert (out / "summary.json").read_text() == "new"

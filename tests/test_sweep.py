@@ -196,3 +196,116 @@ def test_cli_sweep_bad_input_is_one_line(tmp_path):
         err = proc.stderr.strip()
         assert needle in err and "Traceback" not in err and len(err.splitlines()) == 1
         assert not out.exists() and not (tmp_path / "never.parquet.parts").exists()
+
+
+# --- on the fly from the command line ------------------------------------------------------
+def test_cli_on_the_fly_sweep_converges_where_simulate_does(tmp_path):
+    """`sweep --process-speed 500` sets up each run as `simulate --process-speed` does, over
+    the on-the-fly box (y0, phi0, timing error), and reports converged as simulate does."""
+    from sheetsteer import on_the_fly_scenario, simulate
+    from sheetsteer.cli import main
+    from sheetsteer.studies.sweep import ON_THE_FLY_RANGES
+
+    out = tmp_path / "otf.parquet"
+    assert main(["sweep", "--process-speed", "500", "--n", "6", "--seed", "3", "--workers", "0",
+                 "--out", str(out), "--no-plots", "--quiet"]) == 0
+    t = pq.read_table(out)
+    assert "x0_mm" not in t.column_names  # not the rest-to-rest box
+    assert set(ON_THE_FLY_RANGES) <= set(t.column_names)
+    for name, (lo, hi) in ON_THE_FLY_RANGES.items():
+        assert all(lo <= v <= hi for v in t.column(name).to_pylist())
+    assert t.column("engine").to_pylist() == ["fast"] * 6
+    for row in t.to_pylist():
+        sc = on_the_fly_scenario(500.0, timing_error_mm=row["timing_error_mm"],
+                                 y0_mm=row["y0_mm"], phi0_deg=row["phi0_deg"])
+        s = simulate(sc).summary()
+        assert s["converged"] is True  # the cases simulate converges on...
+        assert row["converged"] is True, row  # ...converge in the sweep too
+        assert row["t_converged_s"] == pytest.approx(s["t_converged_s"], abs=2e-3)
+
+
+def test_cli_on_the_fly_sweep_takes_ranges_with_a_minus(tmp_path):
+    from sheetsteer.cli import main
+
+    out = tmp_path / "otf2.parquet"
+    assert main(["sweep", "--process-speed", "500", "--n", "3", "--y0", "-5:-4",
+                 "--phi0", "-2:-1", "--timing-error", "-0.5:-0.4", "--workers", "0",
+                 "--out", str(out), "--no-plots", "--quiet"]) == 0
+    t = pq.read_table(out)
+    assert all(-0.5 <= v <= -0.4 for v in t.column("timing_error_mm").to_pylist())
+    assert all(t.column("converged").to_pylist())
+
+
+@pytest.mark.parametrize("extra", [[], ["--process-speed", "500"]])
+def test_vary_t_end_is_not_fixed_by_the_default(tmp_path, extra):
+    """The sweep's default t_end_s is a default: sweeping it is not 'fixed in base'."""
+    from sheetsteer.cli import main
+
+    out = tmp_path / "te.parquet"
+    lo, hi = (0.45, 0.5) if extra else (6.0, 7.0)
+    assert main(["sweep", "--n", "3", "--vary", f"t_end_s={lo}:{hi}", *extra,
+                 "--workers", "0", "--out", str(out), "--no-plots", "--quiet"]) == 0
+    t = pq.read_table(out)
+    assert all(lo <= v <= hi for v in t.column("t_end_s").to_pylist())
+    assert t.column("status").to_pylist() == ["ok"] * 3
+
+
+def test_a_t_end_the_user_fixed_is_still_both_swept_and_fixed(tmp_path):
+    from sheetsteer import ConfigError
+
+    with pytest.raises(ConfigError, match="both swept and fixed"):
+        sweep(3, ranges={"t_end_s": (5.0, 6.0)}, base={"t_end_s": 8.0},
+              out=tmp_path / "x.parquet", workers=0)
+
+
+def test_library_on_the_fly_sweep_uses_the_on_the_fly_box(tmp_path):
+    res = sweep(2, seed=1, base={"process_speed_mm_s": 500.0}, out=tmp_path / "l.parquet",
+                workers=0)
+    assert {"y0_mm", "phi0_deg", "timing_error_mm"} <= set(res.table.column_names)
+    assert all(res.table.column("converged").to_pylist())
+
+
+# --- Ctrl-C ----------------------------------------------------------------------------------
+def _interrupt_after_chunks(cmd, parts, n_chunks, new_session=False):
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=new_session)
+    deadline = time.time() + 180
+    while time.time() < deadline and len(list(parts.glob("chunk-*.parquet"))) < n_chunks:
+        time.sleep(0.05)
+    if new_session:  # as a terminal does: the whole foreground group, workers too
+        os.killpg(proc.pid, signal.SIGINT)
+    else:
+        proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return proc.returncode, out, err
+
+
+def test_ctrl_c_keeps_the_chunks_and_says_resume(reference_table, tmp_path):
+    out = tmp_path / "c.parquet"
+    parts = tmp_path / "c.parquet.parts"
+    cmd = [sys.executable, "-m", "sheetsteer.cli", "sweep", "--n", "60", "--seed", "11",
+           "--out", str(out), "--workers", "0", "--chunk-size", "3", "--quiet", "--no-plots",
+           "--config", str(_base_toml(tmp_path))]
+    rc, _, err = _interrupt_after_chunks(cmd, parts, 2)
+    assert rc == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "interrupted" in lines[0] and "--resume" in lines[0], err
+    assert not out.exists()
+    assert sorted(p.name for p in parts.iterdir() if not p.name.startswith("chunk-")) == [
+        "manifest.json"]  # no half-written chunk
+    done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert pq.read_table(out).equals(reference_table)
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_local_workers_is_one_line(tmp_path):
+    out = tmp_path / "d.parquet"
+    parts = tmp_path / "d.parquet.parts"
+    cmd = [sys.executable, "-m", "sheetsteer.cli", "sweep", "--n", "400", "--out", str(out),
+           "--workers", "2", "--chunk-size", "10", "--quiet", "--no-plots"]
+    rc, _, err = _interrupt_after_chunks(cmd, parts, 2, new_session=True)
+    assert rc == 130, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "--resume" in lines[0] and "Traceback" not in err, err
+    assert not out.exists()

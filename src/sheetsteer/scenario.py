@@ -230,6 +230,9 @@ class Scenario:
         over_speed, over_accel = speed / r > w_max, accel / r > a_max
         if not (over_speed or over_accel):
             return
+        # both demands scale with 1/period (speed) and 1/period^2 (acceleration), and on
+        # the fly with v and v^2: the remedy below meets both limits at once
+        factor = max(speed / (r * w_max), math.sqrt(accel / (r * a_max)))
         v = self.reference.process_speed_mm_s
         if over_speed:
             need = (f"asks for a sheet speed of {speed:.3g} mm/s, {speed / r:.3g} rad/s at "
@@ -242,7 +245,7 @@ class Scenario:
                 timing = f" with a timing correction of {ref.dx:+g} mm" if ref.dx else ""
                 raise ConfigError(
                     f"process_speed_mm_s = {v:g}{timing} {need}: use process_speed_mm_s <= "
-                    f"{v * r * w_max / speed:.4g}")
+                    f"{v / factor:.4g}")
             raise ConfigError(
                 f"process_speed_mm_s = {v:g} with a timing correction of {ref.dx:+g} mm over "
                 f"{ref.travel:g} mm of travel {need}: raise min_travel_mm to >= "
@@ -250,7 +253,6 @@ class Scenario:
         p = self.reference
         raised = (f", raised for |x0_mm - x_target_mm| = {abs(self.x0_mm - self.x_target_mm):g}"
                   if ref.amplitude > p.amplitude_mm else "")
-        factor = speed / (r * w_max) if over_speed else math.sqrt(accel / (r * a_max))
         raise ConfigError(
             f"period_s = {p.period_s:g} with an amplitude of {ref.amplitude:g} mm (amplitude_mm = "
             f"{p.amplitude_mm:g}{raised}) {need}: use period_s >= {p.period_s * factor:.4g}")

@@ -1,0 +1,291 @@
+"""What a user types: minus signs, bad and extreme values, settings the actuators rule out."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import subprocess
+import sys
+
+import pytest
+
+from sheetsteer import ConfigError, on_the_fly_scenario, paper_scenario
+from sheetsteer.cli import _subcommands, _value_options, attach_negative_values, build_parser, main
+from sheetsteer.scenario import MAX_OUTPUT_ROWS
+
+
+# --- minus signs ---------------------------------------------------------------------------
+@pytest.mark.parametrize("argv,attr,want", [
+    (["sweep", "--n", "100", "--x0", "-20:20", "--y0", "-10:10", "--phi0", "-5:5"],
+     "x0", "-20:20"),
+    (["sweep", "--n", "100", "--x0", "-20:20", "--y0", "-10:10", "--phi0", "-5:5"],
+     "phi0", "-5:5"),
+    (["sweep", "--x0=-20:20"], "x0", "-20:20"),
+    (["sweep", "--n", "3", "--vary", "y0_mm=-3:3", "--vary", "r_mm=-1:1"], "vary",
+     ["y0_mm=-3:3", "r_mm=-1:1"]),
+    (["sweep", "--process-speed", "500", "--timing-error", "-0.5:0.5"], "timing_error",
+     "-0.5:0.5"),
+    (["simulate", "--target", "-8,3,-2.5"], "target", "-8,3,-2.5"),
+    (["simulate", "--x0", "-10"], "x0", -10.0),
+    (["simulate", "--x0", "-1e1"], "x0", -10.0),  # not argparse's idea of a negative number
+    (["simulate", "--y0", "-.5"], "y0", -0.5),
+    (["simulate", "--rate", "-5"], "rate", -5.0),  # an optional value
+    (["simulate", "--proc", "-5"], "process_speed", -5.0),  # an abbreviation
+    (["robustness", "--factor", "x0_mm=-5,5", "--n", "2"], "factor", ["x0_mm=-5,5"]),
+])
+def test_values_may_start_with_a_minus(argv, attr, want):
+    assert getattr(build_parser().parse_args(argv), attr) == want
+
+
+def test_every_value_option_takes_a_negative_value():
+    """The rule comes from the parser: no option of any subcommand is left out."""
+    parser = build_parser()
+    for name, sub in _subcommands(parser).items():
+        opts = _value_options(sub)
+        assert opts or name in ("describe", "warmup"), name
+        for opt in opts:
+            assert attach_negative_values(parser, [name, opt, "-7:7"]) == [name, f"{opt}=-7:7"]
+    # not touched: options without a value, values without a minus, option-like tokens
+    keep = ["simulate", "--quiet", "-5", "--x0", "3", "--y0", "--phi0", "--", "--x0", "-1"]
+    assert attach_negative_values(parser, keep) == keep
+
+
+def test_negative_ranges_reach_the_sweep(tmp_path, capsys):
+    out = tmp_path / "neg.parquet"
+    assert main(["sweep", "--n", "4", "--x0", "-20:-19", "--y0", "-10:-9", "--phi0", "-5:-4",
+                 "--workers", "0", "--out", str(out), "--no-plots", "--quiet"]) == 0
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(out)
+    for col, (lo, hi) in (("x0_mm", (-20, -19)), ("y0_mm", (-10, -9)), ("phi0_deg", (-5, -4))):
+        v = t.column(col).to_pylist()
+        assert all(lo <= x <= hi for x in v), (col, v)
+
+
+def test_negative_target_reaches_the_run(tmp_path, capsys):
+    out = tmp_path / "t"
+    assert main(["simulate", "--target", "-8,3,-2.5", "--out", str(out), "--quiet",
+                 "--no-figures"]) == 0
+    import json
+
+    p = json.loads((out / "summary.json").read_text())["params"]
+    assert (p["x_target_mm"], p["y_target_mm"], p["phi_target_deg"]) == (-8.0, 3.0, -2.5)
+
+
+# --- bad and extreme values: one line, exit 2, nothing written -----------------------------
+def run_bad(argv, tmp_path, capsys):
+    """Run the CLI in-process; returns (exit code, stderr lines); checks nothing was written."""
+    before = set(tmp_path.iterdir())
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse's own errors
+        rc = exc.code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert set(tmp_path.iterdir()) == before, "something was written"
+    return rc, err
+
+
+SIMULATE_BAD = [
+    (["--t-end", "1e9"], "t_end_s"),
+    (["--t-end", "0"], "t_end_s"),
+    (["--t-end", "-1"], "t_end_s"),
+    (["--t-end", "nan"], "--t-end"),
+    (["--t-end", "2000"], "t_end_s"),  # just past the row budget at 1 ms
+    (["--x0", "1e308"], "x0_mm"),
+    (["--x0", "-1e308"], "x0_mm"),
+    (["--y0", "1e-320"], None),  # tiny but fine: must run (checked below)
+    (["--process-speed", "-500"], "--process-speed"),
+    (["--process-speed", "0"], "--process-speed"),
+    (["--process-speed", "1e9"], "process_speed_mm_s"),
+    (["--target", "1,2"], "--target"),
+    (["--target", "a,b,c"], "--target"),
+    (["--target", "nan,0,0"], "x_target_mm"),
+    (["--rate", "1e12"], "control_rate_hz"),
+    (["--rate=-5"], "control_rate_hz"),
+    (["--rate", "50"], "control_rate_hz"),
+    (["--timing-error", "0.5"], "--timing-error"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", [b for b in SIMULATE_BAD if b[1]])
+def test_simulate_refuses_bad_values_in_one_line(argv, needle, tmp_path, capsys):
+    out = tmp_path / "never"
+    rc, err = run_bad(["simulate", *argv, "--out", str(out), "--quiet", "--no-figures"],
+                      tmp_path, capsys)
+    assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
+
+
+SWEEP_BAD = [
+    (["--n", "5", "--seed", "-1"], "--seed"),
+    (["--n", "0"], "n must be"),
+    (["--n", "-5"], "--n"),
+    (["--n", str(10**12)], "--n"),
+    (["--n", "abc"], "--n"),
+    (["--n", "5", "--chunk-size", "0"], "chunk_size"),
+    (["--n", "5", "--chunk-size", "-3"], "chunk_size"),
+    (["--n", "5", "--workers", "-1"], "workers"),
+    (["--n", "5", "--workers", "100000"], "workers"),
+    (["--n", "5", "--process-speed", "-500"], "--process-speed"),
+    (["--n", "5", "--process-speed", "1500"], "process_speed_mm_s"),
+    (["--n", "5", "--timing-error", "-1:1"], "--timing-error"),
+    (["--n", "5", "--process-speed", "500", "--x0", "-1:1"], "--x0"),
+    (["--n", "5", "--x0", "-1:nan"], "--x0"),
+    (["--n", "5", "--config", "MISSING.toml"], "not found"),
+    (["--n", "5", "--vary", "t_end_s=1e9:2e9"], None),  # a range is checked per run
+    (["--n", "5", "--out", ""], "--out"),
+]
+
+
+@pytest.mark.parametrize("argv,needle", [b for b in SWEEP_BAD if b[1]])
+def test_sweep_refuses_bad_values_in_one_line(argv, needle, tmp_path, capsys):
+    argv = [str(tmp_path / a) if a == "MISSING.toml" else a for a in argv]
+    extra = ["--quiet", "--no-plots"] + ([] if "--workers" in argv else ["--workers", "0"])
+    if "--out" not in argv:
+        extra += ["--out", str(tmp_path / "never.parquet")]
+    rc, err = run_bad(["sweep", *argv, *extra], tmp_path, capsys)
+    assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
+
+
+def test_a_huge_t_end_range_gives_invalid_rows_not_a_crash(tmp_path, capsys):
+    out = tmp_path / "t.parquet"
+    assert main(["sweep", "--n", "3", "--vary", "t_end_s=1e9:2e9", "--workers", "0",
+                 "--out", str(out), "--no-plots", "--quiet"]) == 0
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(out)
+    assert t.column("status").to_pylist() == ["invalid"] * 3
+    assert all("t_end_s" in m for m in t.column("message").to_pylist())
+
+
+@pytest.mark.parametrize("argv,needle", [(["--n", "0"], "--n"), (["--seed", "-1"], "--seed"),
+                                         (["--n", str(10**9)], "--n")])
+def test_robustness_refuses_bad_values_in_one_line(argv, needle, tmp_path, capsys):
+    rc, err = run_bad(["robustness", *argv, "--out", str(tmp_path / "never"), "--quiet"],
+                      tmp_path, capsys)
+    assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
+
+
+def test_a_tiny_value_is_not_an_error(tmp_path, capsys):
+    assert main(["simulate", "--y0", "1e-320", "--t-end", "0.05", "--out", str(tmp_path / "o"),
+                 "--quiet", "--no-figures"]) == 0
+
+
+def test_the_row_budget_is_the_limit_of_t_end():
+    """t_end_s is refused exactly beyond MAX_OUTPUT_ROWS samples, and the message's bound
+    is one that passes."""
+    dt = paper_scenario().solver.sample_dt_s
+    paper_scenario(t_end_s=MAX_OUTPUT_ROWS * dt)
+    with pytest.raises(ConfigError, match="t_end_s") as exc:
+        paper_scenario(t_end_s=1e9)
+    bound = float(re.search(r"t_end_s <= ([0-9.e+]+) s", str(exc.value)).group(1))
+    paper_scenario(t_end_s=bound)
+    with pytest.raises(ConfigError, match="sample_dt_s"):
+        paper_scenario(sample_dt_s=1e-9)  # the same budget, through the output step
+    with pytest.raises(ConfigError, match="control_rate_hz"):
+        paper_scenario(control_rate_hz=2e5)  # one row per control period: 2e6 rows in 10 s
+    paper_scenario(control_rate_hz=1e5)
+
+
+def test_a_huge_t_end_is_refused_in_the_library_too():
+    """Not only the CLI: simulate() never gets to allocate the rows."""
+    from sheetsteer import simulate
+
+    with pytest.raises(ConfigError, match="t_end_s"):
+        simulate(paper_scenario(t_end_s=1e9))
+
+
+# --- settings the actuator limits rule out -------------------------------------------------
+def _suggested(message: str, name: str) -> float:
+    return float(re.search(rf"{name} (?:to )?[<>]= ([0-9.e+-]+)", message).group(1))
+
+
+REST_TO_REST_REFUSED = [
+    (dict(period_s=1e-6), ["period_s", "wheel_speed_limit_rad_s"], "period_s"),
+    (dict(period_s=0.08), ["period_s", "wheel_accel_limit_rad_s2"], "period_s"),
+    (dict(period_s=0.2, amplitude_mm=50.0), ["amplitude_mm", "wheel_speed_limit_rad_s"],
+     "period_s"),
+    (dict(x0_mm=-20.0, period_s=0.1), ["x0_mm", "wheel_speed_limit_rad_s"], "period_s"),
+    (dict(wheel_speed_limit_rad_s=3.0), ["wheel_speed_limit_rad_s"], "period_s"),
+    (dict(wheel_accel_limit_rad_s2=10.0), ["wheel_accel_limit_rad_s2"], "period_s"),
+    (dict(r_mm=0.3), ["r_mm", "wheel_speed_limit_rad_s"], "period_s"),
+]
+
+
+@pytest.mark.parametrize("kw,names,fix", REST_TO_REST_REFUSED)
+def test_a_reference_beyond_the_actuators_is_refused(kw, names, fix):
+    with pytest.raises(ConfigError) as exc:
+        paper_scenario(**kw)
+    msg = str(exc.value)
+    assert all(n in msg for n in names), msg
+    # the message says what to do, and doing it is accepted
+    paper_scenario(**{**kw, fix: _suggested(msg, fix) * 1.001})
+
+
+ON_THE_FLY_REFUSED = [
+    (1500.0, {}, ["process_speed_mm_s", "wheel_speed_limit_rad_s"], "process_speed_mm_s"),
+    (900.0, dict(timing_error_mm=-5.0, y0_mm=0.0, phi0_deg=0.0),
+     ["process_speed_mm_s", "timing correction", "wheel_speed_limit_rad_s"],
+     "process_speed_mm_s"),
+    (999.0, dict(timing_error_mm=1.06, y0_mm=0.0, phi0_deg=0.0),
+     ["min_travel_mm", "wheel_accel_limit_rad_s2"], "min_travel_mm"),
+]
+
+
+@pytest.mark.parametrize("v,kw,names,fix", ON_THE_FLY_REFUSED)
+def test_an_on_the_fly_reference_beyond_the_actuators_is_refused(v, kw, names, fix):
+    with pytest.raises(ConfigError) as exc:
+        on_the_fly_scenario(v, **kw)
+    msg = str(exc.value)
+    assert all(n in msg for n in names), msg
+    if fix == "process_speed_mm_s":
+        on_the_fly_scenario(_suggested(msg, fix) * 0.999, **kw)
+    else:
+        on_the_fly_scenario(v, **{**kw, fix: _suggested(msg, fix) * 1.001})
+
+
+def test_defaults_the_paper_and_the_sweep_boxes_are_accepted():
+    from sheetsteer.studies.robustness import REALISTIC_BASE
+
+    paper_scenario()
+    paper_scenario(**REALISTIC_BASE)
+    for x, y, p in itertools.product((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0)):
+        paper_scenario(x0_mm=x, y0_mm=y, phi0_deg=p, t_end_s=15.0)
+    for y, p, dt in itertools.product((-5.0, 5.0), (-2.0, 2.0), (-0.5, 0.5)):
+        on_the_fly_scenario(500.0, timing_error_mm=dt, y0_mm=y, phi0_deg=p)
+
+
+def _sampled_peaks(ref, t_end, n=200_001):
+    speed = accel = 0.0
+    for k in range(n):
+        v = ref.at(t_end * k / (n - 1))
+        speed, accel = max(speed, abs(v[1])), max(accel, abs(v[2]))
+    return speed, accel
+
+
+@pytest.mark.parametrize("sc", [
+    paper_scenario(), paper_scenario(x0_mm=20.0), paper_scenario(x0_mm=3.0, period_s=0.7),
+    paper_scenario(x0_mm=0.0), on_the_fly_scenario(500.0, timing_error_mm=0.5),
+    on_the_fly_scenario(700.0, timing_error_mm=-0.8, y0_mm=0.0, phi0_deg=0.0),
+], ids=["paper", "x0=+20", "x0=3,T=0.7", "x0=0", "fly+0.5", "fly-0.8"])
+def test_peak_demand_is_the_largest_value_the_reference_takes(sc):
+    """peak_demand evaluates the reference where its extremes are: a dense sampling of the
+    same reference over a period (or over the correction travel) finds no larger value."""
+    ref = sc.reference_trajectory()
+    speed, accel = ref.peak_demand()
+    t_end = ref.travel / ref.speed if ref.speed > 0 else 2 * math.pi / ref.omega
+    s_speed, s_accel = _sampled_peaks(ref, t_end)
+    assert s_speed <= speed * (1 + 1e-12) and s_speed >= speed * (1 - 1e-8)
+    assert s_accel <= accel * (1 + 1e-12) and s_accel >= accel * (1 - 1e-8)
+
+
+def test_cli_names_the_impossible_parameter(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[reference]\nperiod_s = 1e-6\n")
+    out = tmp_path / "never"
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--config",
+                           str(cfg), "--out", str(out), "--quiet"], capture_output=True,
+                          text=True)
+    err = proc.stderr.strip()
+    assert proc.returncode == 2 and "Traceback" not in err and len(err.splitlines()) == 1
+    assert "period_s" in err and "wheel_speed_limit_rad_s" in err and not out.exists()
