@@ -37,10 +37,30 @@ class GainParams:
     steer_servo : float
         Bandwidth [1/s] that holds the steering at zero in q3 and q4.
     approach_servo : float
-        Bandwidth [1/s] of the wheel-speed servo in q4.  The final approach
-        needs no millisecond spin-up: 100/s keeps both closed-loop poles real
-        (about -4.2/s and -96/s with K_x = 4/s, so no overshoot) and the flow
-        non-stiff.
+        Bandwidth a [1/s] of q4's wheel-speed servo on the nip pair's common
+        mode (its speed v).  The approach error then obeys
+        e'' + a e' + a K_x e = 0; a = 4 K_x = 16/s is the critically damped
+        choice, a double pole at -2 K_x = -8/s: an error falls from 10 mm to
+        10 um in about 1.2 s, and q4 can start from any speed towards the
+        target up to 8/s times the distance without overshoot and without a
+        wheel-speed jump (:mod:`sheetsteer.control.kanayama`).  The former
+        100/s (poles -4.2 and -96 /s) snapped the wheel speed to K_x x_e
+        within 10 ms at the hand-over.  Must be >= 4 K_x (real poles).
+    turn_servo : float
+        Bandwidth [1/s] of q4's servo on the differential mode (the nip
+        pair's turn rate omega).  100/s: four times the lateral loop's rate
+        mu |v| at the approach's top speed of about 40 mm/s, so the turn
+        follows its command within 0.4 mm of travel.
+    approach_ky : float
+        Lateral gain K_y [1/mm^2] of q4, on the sheet's actual speed
+        (:mod:`sheetsteer.control.kanayama`).  The lateral error left by q1
+        falls by about exp(-(K_y/k_turn) int v^2 dt); from rest at 10 mm that
+        integral is 200 mm^2/s, so 0.25/mm^2 gives exp(-5), and a correction
+        of 2 um turns the sheet by about K_y v |Y|/k_turn = 0.1 deg on the way.
+    approach_turn_rate : float
+        Skew rate k_turn [1/s] of q4: the heading error decays at this rate in
+        time, even at rest.  10/s: a quarter of ``turn_servo``'s bandwidth
+        (real poles, -11 and -89 /s).
     """
 
     k_x: float = 20.0
@@ -53,7 +73,14 @@ class GainParams:
     kanayama_kx: float = 4.0
     wheel_servo: float = 2000.0
     steer_servo: float = 50.0
-    approach_servo: float = 100.0
+    approach_servo: float = 16.0
+    turn_servo: float = 100.0
+    approach_ky: float = 0.25
+    approach_turn_rate: float = 10.0
 
     def __post_init__(self) -> None:
         check_fields_positive(self)
+        if self.approach_servo < 4.0 * self.kanayama_kx:
+            raise ValueError(
+                "approach_servo must be >= 4 kanayama_kx (real q4 poles), got "
+                f"{self.approach_servo!r} < 4 * {self.kanayama_kx!r}")

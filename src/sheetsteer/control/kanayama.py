@@ -6,6 +6,48 @@ as a differential-drive robot drives on the floor (a unicycle, derived in
 :func:`sheetsteer.model.symbolic.nip_pair_unicycle`).  Kanayama's law
 (eq. 46) is applied to that unicycle, where its stability proof holds, and its
 velocity commands are turned into wheel accelerations by a speed servo.
+
+q4, the final approach (:func:`approach_kernel`)
+-----------------------------------------------
+*Longitudinal.*  Kanayama's v = K_x x_e (the target is at rest: v_r = 0),
+turned into wheel accelerations by a speed servo of bandwidth a on the nip
+pair's common mode, v' = a (v_cmd - v).  With e = x_e (x_e' = -v) that is
+
+    e'' + a e' + a K_x e = 0,    poles  -lambda_s, -lambda_f,
+    lambda_s,f = a/2 -+ sqrt(a^2/4 - a K_x)     (:func:`approach_rates`).
+
+The former choice a = 100/s (poles -4.2 and -96 /s) made q4 a fast speed
+servo: any mismatch between the sheet's speed at the hand-over and
+K_x x_e was removed within ~10 ms, the wheel-speed jump of issue 7.  Here
+a = 4 K_x, a double pole at lambda = 2 K_x = 8/s: from (e0, e0') the error is
+e(t) = (e0 + (e0' + lambda e0) t) exp(-lambda t), with
+e''(0+) = -2 lambda e0' - lambda^2 e0.  It does not cross zero, and |e| does
+not grow, exactly when the sheet moves towards the target no faster than
+lambda |e0| (0 <= -e0' sgn e0 <= lambda |e0|; for distinct real poles the
+condition uses lambda_s).  The hand-over guard asks for that sector
+(:func:`handover_excess`), so q4 starts with a continuous wheel speed, an
+acceleration of at most lambda^2 |e0|, and no overshoot.
+
+*Lateral and skew.*  Kanayama's lateral terms are omega = v_r (K_y y_e +
+K_phi sin psi_e); with v_r = 0 they vanish and a plain hold leaves y and phi
+where q1 left them (the old 0.002 mm leftover).  q4 keeps them, with v_r
+replaced by the nip pair's actual speed v in the lateral term and by a
+constant in the skew term, and with the errors measured in the target's
+frame.  With (X~, Y~, th~) the nip pair's pose relative to the target pose,
+the unicycle obeys dX~/dt = v cos th~, dY~/dt = v sin th~, dth~/dt = omega,
+and q4 commands
+
+    omega_cmd = -K_y v Y~ - k_turn sin th~,
+
+followed by a turn servo (differential mode) of bandwidth ``turn_servo``.
+V = K_y Y~^2 / 2 + 1 - cos th~ then has dV/dt = -k_turn sin^2 th~ <= 0 for
+any speed profile v(t), either way.  The skew term works in time, not in
+distance, so th~ -> 0 even after the sheet has stopped (the nip pair turns on
+the spot, which leaves X~ and Y~ alone): no heading is left over when the
+travel runs out, which a distance-based skew gain (K_phi |v|) cannot promise.
+The lateral error falls by about exp(-(K_y / k_turn) int v^2 dt): for a
+critically damped approach from rest over e0, int v^2 dt = lambda e0^2 / 4.
+At the end X~ = Y~ = th~ = 0 is the target pose itself.
 """
 
 from __future__ import annotations
@@ -57,6 +99,72 @@ def kanayama_law(pose: tuple[float, float, float], pose_ref: tuple[float, float,
     return v, omega
 
 
+@jitable
+def approach_rates(k_x, servo):
+    """(lambda_s, lambda_f) [1/s]: the roots of s^2 + a s + a K_x negated (a = servo).
+
+    Real when a >= 4 K_x (GainParams enforces it); equal, 2 K_x, at a = 4 K_x.
+    """
+    disc = math.sqrt(max(0.25 * servo * servo - servo * k_x, 0.0))
+    return 0.5 * servo - disc, 0.5 * servo + disc
+
+
+@jitable
+def unicycle_speeds(xs, r, b):
+    """(v, omega) of the nip pair on the sheet from the wheel speeds (zero steering)."""
+    return gen.nip_pair_unicycle(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT],
+                                 xs[S.THETA2_DOT], 0.0, 0.0, r, b)
+
+
+@jitable
+def approach_errors(xs, target, r, b):
+    """(x_e, Y~, th~): Kanayama's along-heading error and the target-frame lateral and
+    heading offsets of the nip pair (module doc) [mm, mm, rad]."""
+    X, Y, psi = gen.nip_pair_pose(xs[S.X], xs[S.Y], xs[S.PHI], 0.0, 0.0, 0.0, 0.0, r, b)
+    Xt, Yt, psit = gen.nip_pair_pose(target[0], target[1], target[2], 0.0, 0.0, 0.0, 0.0,
+                                     r, b)
+    dX, dY = Xt - X, Yt - Y
+    x_e = math.cos(psi) * dX + math.sin(psi) * dY
+    y_t = math.sin(psit) * dX - math.cos(psit) * dY
+    return x_e, y_t, psi - psit
+
+
+@jitable
+def handover_excess(xs, target, k_x, servo, r, b):
+    """How far [mm/s] the sheet is outside q4's monotone-approach sector (module doc).
+
+    max(-sgn(x_e) v, |v| - lambda_s |x_e|): <= 0 when the nip pair moves towards
+    the target (x_e v >= 0) no faster than lambda_s |x_e|.  Continuous: near
+    x_e = 0 both terms tend to |v|.
+    """
+    x_e = approach_errors(xs, target, r, b)[0]
+    v = unicycle_speeds(xs, r, b)[0]
+    lam = approach_rates(k_x, servo)[0]
+    toward = v if x_e >= 0.0 else -v
+    return max(-toward, abs(v) - lam * abs(x_e))
+
+
+@jitable
+def approach_kernel(t, xs, target, k_x, k_y, k_turn, servo, turn_servo, steer_servo, r, b):
+    """Wheel accelerations and steering rates of q4 (module doc); target = (x, y, phi).
+
+    v' = servo (K_x x_e - v),  omega' = turn_servo (omega_cmd - omega), mapped to the
+    wheels by the (linear) unicycle-to-wheels map; the steering is driven to zero.
+    """
+    x_e, y_t, th_t = approach_errors(xs, target, r, b)
+    v, omega = unicycle_speeds(xs, r, b)
+    omega_cmd = -k_y * v * y_t - k_turn * math.sin(th_t)
+    v_dot = servo * (k_x * x_e - v)
+    omega_dot = turn_servo * (omega_cmd - omega)
+    th1_dd, th2_dd = gen.wheels_from_unicycle(v_dot, omega_dot, r, b)
+    u = np.empty(4)
+    u[0] = th1_dd
+    u[1] = th2_dd
+    u[2] = -steer_servo * xs[S.PHI1]
+    u[3] = -steer_servo * xs[S.PHI2]
+    return u
+
+
 def nip_pair_pose(sheet_pose: tuple[float, float, float], mech: MechanismParams
                   ) -> tuple[float, float, float]:
     """Pose of the nip pair on the sheet for a sheet pose (x, y, phi)."""
@@ -66,15 +174,14 @@ def nip_pair_pose(sheet_pose: tuple[float, float, float], mech: MechanismParams
 
 @jitable
 def zero_steer_kernel(t, xs, ref, kanayama_kx, wheel_servo, steer_servo, r, b):
-    """Wheel accelerations and steering rates for q3 (start) and q4 (final approach).
+    """Wheel accelerations and steering rates for q3 (start).
 
     The reference posture of the nip pair is that of the sheet reference
     (x_r, y_r, phi_r); its speed v_r follows x_r'.  Lateral and skew terms of
-    Kanayama's law are off (K_y = K_phi = 0): in q3 because the start must
-    track speed only (a skew correction there can spin one wheel backwards
-    before q1 takes over), and in q4 because the reference is at rest
-    (v_r = 0 makes them vanish anyway).  q3 follows the paper's ramp: at the
-    start x_r(0) = x0, so the law commands the reference speed.
+    Kanayama's law are off (K_y = K_phi = 0): the start must track speed only
+    (a skew correction there can spin one wheel backwards before q1 takes
+    over).  q3 follows the paper's ramp: at the start x_r(0) = x0, so the law
+    commands the reference speed.
     """
     pose = gen.nip_pair_pose(xs[S.X], xs[S.Y], xs[S.PHI], 0.0, 0.0, 0.0, 0.0, r, b)
     pose_ref = gen.nip_pair_pose(ref[0], ref[3], ref[6], 0.0, 0.0, 0.0, 0.0, r, b)

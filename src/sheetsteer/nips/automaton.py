@@ -39,7 +39,7 @@ import numpy as np
 
 from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.gains import GainParams
-from sheetsteer.control.kanayama import zero_steer_kernel
+from sheetsteer.control.kanayama import approach_kernel, handover_excess, zero_steer_kernel
 from sheetsteer.control.references import Reference, ReferenceParams, reference_at
 from sheetsteer.control.singular_speed import q2_conditioning_kernel, singular_speed_kernel
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
@@ -84,6 +84,15 @@ class SwitchingParams:
         Least |sin(phi1+phi2) - (y/b) sin(phi1-phi2)| for q2; below it the
         reversal is done in q3 with zero steering instead.  0.005 ~ steering
         of 0.15 deg.
+    handover_speed_tol_mm_s : float
+        Slack [mm/s] of the hand-over's speed condition: q4 starts only while
+        the sheet moves towards the target no faster than lambda |x - x_T|
+        (q4's approach rate, 8/s), so that it starts without overshoot or a
+        wheel-speed jump (:mod:`sheetsteer.control.kanayama`); this much
+        speed outside that sector is tolerated.  0.5 mm/s: above the speed
+        reading's quantization (0.19 mm/s at 2 kHz), so a sheet at rest on
+        the target is handed over; an overshoot it allows is at most
+        tol / (e lambda) = 0.023 mm, and only for a hand-over near the target.
     """
 
     wheel_speed_low_rad_s: float = 0.5
@@ -93,6 +102,7 @@ class SwitchingParams:
     aligned_phi_deg: float = 0.002
     aligned_steer_deg: float = 0.02
     q2_min_conditioning: float = 0.005
+    handover_speed_tol_mm_s: float = 0.5
 
     def __post_init__(self) -> None:
         check_positive("wheel_speed_low_rad_s", self.wheel_speed_low_rad_s)
@@ -107,6 +117,7 @@ class SwitchingParams:
         check_positive("aligned_phi_deg", self.aligned_phi_deg)
         check_positive("aligned_steer_deg", self.aligned_steer_deg)
         check_positive("q2_min_conditioning", self.q2_min_conditioning)
+        check_positive("handover_speed_tol_mm_s", self.handover_speed_tol_mm_s)
 
 
 class P(IntEnum):
@@ -136,7 +147,11 @@ class P(IntEnum):
     Q2_MIN_COND = 17
     T_LATERAL_DONE = 18
     APPROACH_SERVO = 19
-    REF = 20  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
+    APPROACH_KY = 20
+    APPROACH_TURN = 21
+    TURN_SERVO = 22
+    HANDOVER_SPEED_TOL = 23
+    REF = 24  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
 
 
 N_PACKED = int(P.REF) + 11
@@ -160,7 +175,8 @@ class SheetSystem:
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
                        sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done,
-                       g.approach_servo)
+                       g.approach_servo, g.approach_ky, g.approach_turn_rate, g.turn_servo,
+                       sw.handover_speed_tol_mm_s)
         out[P.REF:] = ref.packed()
         return out
 
@@ -187,10 +203,10 @@ def reference_of(t, p):
 
 
 @jitable
-def hold_of(p):
-    """The q4 reference: the target at rest."""
+def target_of(p):
+    """The target pose (x_T, y_T, phi_T) [mm, mm, rad]."""
     k = P.REF
-    return (p[k], 0.0, 0.0, p[k + 1], 0.0, 0.0, p[k + 2], 0.0, 0.0)
+    return (p[k], p[k + 1], p[k + 2])
 
 
 @jitable
@@ -216,9 +232,10 @@ def law_q3(t, xs, p):
 
 @jitable
 def law_q4(t, xs, p):
-    """Control law of q4: Kanayama holding the target, zero steering."""
-    return zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
-                             p[P.STEER_SERVO], p[P.R], p[P.B])
+    """Control law of q4: the approach to the target at rest, zero steering (module doc)."""
+    return approach_kernel(t, xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_KY],
+                           p[P.APPROACH_TURN], p[P.APPROACH_SERVO], p[P.TURN_SERVO],
+                           p[P.STEER_SERVO], p[P.R], p[P.B])
 
 
 @jitable
@@ -283,10 +300,14 @@ def alignment_error(t, xs, p):
     """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
 
     Includes 1 + (t_lateral_done - t)/1 s so that the hand-over waits for the
-    lateral reference to finish.
+    lateral reference to finish, and the sheet's speed outside q4's
+    monotone-approach sector over its slack, so that q4 starts smoothly.
     """
     k = P.REF
-    return max(abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
+    excess = handover_excess(xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
+                             p[P.R], p[P.B])
+    return max(excess / p[P.HANDOVER_SPEED_TOL],
+               abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
                math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG],
                math.degrees(abs(xs[S.PHI1])) / p[P.ALIGNED_STEER_DEG],
                math.degrees(abs(xs[S.PHI2])) / p[P.ALIGNED_STEER_DEG],
