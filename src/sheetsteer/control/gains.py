@@ -51,16 +51,15 @@ class GainParams:
         pair's turn rate omega).  100/s: four times the lateral loop's rate
         mu |v| at the approach's top speed of about 40 mm/s, so the turn
         follows its command within 0.4 mm of travel.
-    approach_ky : float
-        Lateral gain K_y [1/mm^2] of q4, on the sheet's actual speed
-        (:mod:`sheetsteer.control.kanayama`).  The lateral error left by q1
-        falls by about exp(-(K_y/k_turn) int v^2 dt); from rest at 10 mm that
-        integral is 200 mm^2/s, so 0.25/mm^2 gives exp(-5), and a correction
-        of 2 um turns the sheet by about K_y v |Y|/k_turn = 0.1 deg on the way.
+    approach_min_horizon_mm : float
+        Least distance to go d_min [mm] of q4's lateral gains K_y = 6/d^2,
+        K_phi = 4/d (:mod:`sheetsteer.control.kanayama`).  1 mm: below it
+        the gains stay at 6/mm^2 and 4/mm, so 1 um of position noise asks
+        for at most ~6e-3 rad/s of turn at the approach's 1 mm speed (8 mm/s).
     approach_turn_rate : float
         Skew rate k_turn [1/s] of q4: the heading error decays at this rate in
-        time, even at rest.  10/s: a quarter of ``turn_servo``'s bandwidth
-        (real poles, -11 and -89 /s).
+        time, even at rest (it adds to K_phi |v|).  10/s: a quarter of
+        ``turn_servo``'s bandwidth (real poles, -11 and -89 /s).
     """
 
     k_x: float = 20.0
@@ -75,7 +74,7 @@ class GainParams:
     steer_servo: float = 50.0
     approach_servo: float = 16.0
     turn_servo: float = 100.0
-    approach_ky: float = 0.25
+    approach_min_horizon_mm: float = 1.0
     approach_turn_rate: float = 10.0
 
     def __post_init__(self) -> None:

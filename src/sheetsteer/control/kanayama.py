@@ -31,23 +31,31 @@ acceleration of at most lambda^2 |e0|, and no overshoot.
 *Lateral and skew.*  Kanayama's lateral terms are omega = v_r (K_y y_e +
 K_phi sin psi_e); with v_r = 0 they vanish and a plain hold leaves y and phi
 where q1 left them (the old 0.002 mm leftover).  q4 keeps them, with v_r
-replaced by the nip pair's actual speed v in the lateral term and by a
-constant in the skew term, and with the errors measured in the target's
-frame.  With (X~, Y~, th~) the nip pair's pose relative to the target pose,
-the unicycle obeys dX~/dt = v cos th~, dY~/dt = v sin th~, dth~/dt = omega,
-and q4 commands
+replaced by the nip pair's actual speed v, the errors measured in the target's
+frame, the gains scheduled on the distance to go, and a skew term that also
+acts in time.  With (X~, Y~, th~) the nip pair's pose relative to the target
+pose, the unicycle obeys dX~/dt = v cos th~, dY~/dt = v sin th~,
+dth~/dt = omega, and q4 commands
 
-    omega_cmd = -K_y v Y~ - k_turn sin th~,
+    omega_cmd = -K_y v Y~ - (K_phi |v| + k_turn) sin th~,
+    K_y = 6 / d^2,  K_phi = 4 / d,  d = max(|x_e|, d_min),
 
 followed by a turn servo (differential mode) of bandwidth ``turn_servo``.
-V = K_y Y~^2 / 2 + 1 - cos th~ then has dV/dt = -k_turn sin^2 th~ <= 0 for
-any speed profile v(t), either way.  The skew term works in time, not in
-distance, so th~ -> 0 even after the sheet has stopped (the nip pair turns on
-the spot, which leaves X~ and Y~ alone): no heading is left over when the
-travel runs out, which a distance-based skew gain (K_phi |v|) cannot promise.
-The lateral error falls by about exp(-(K_y / k_turn) int v^2 dt): for a
-critically damped approach from rest over e0, int v^2 dt = lambda e0^2 / 4.
-At the end X~ = Y~ = th~ = 0 is the target pose itself.
+
+* Stability: V = K_y Y~^2 / 2 + 1 - cos th~ has, for frozen gains,
+  dV/dt = -(K_phi |v| + k_turn) sin^2 th~ <= 0 for any speed profile v(t).
+* Why 6/d^2 and 4/d: in the distance s still to go (ds = -|v| dt) the
+  linearized loop is s^2 Y~'' - 4 s Y~' + 6 Y~ = 0 (without k_turn), an Euler
+  equation with solutions s^2 and s^3: the cubic that reaches Y~ = 0 *and*
+  th~ = 0 exactly when the travel runs out.  Constant gains cannot promise
+  that: a 4 mm approach with K_y = 0.5/mm^2 left 0.01 deg of heading.
+* d_min caps the gains near the target, where the position noise (1 um)
+  would otherwise be turned into heading by 6/d^2.
+* k_turn: the skew term also works in time, so th~ -> 0 even after the sheet
+  has stopped (the nip pair turns on the spot, which leaves X~ and Y~ alone).
+
+At the end X~ = Y~ = th~ = 0 is the target pose itself, so x, y and phi all
+converge; what is left of Y~ is what the capped tail could not remove.
 """
 
 from __future__ import annotations
@@ -145,7 +153,15 @@ def handover_excess(xs, target, k_x, servo, r, b):
 
 
 @jitable
-def approach_kernel(t, xs, target, k_x, k_y, k_turn, servo, turn_servo, steer_servo, r, b):
+def approach_gains(x_e, min_horizon):
+    """(K_y [1/mm^2], K_phi [1/mm]) = (6/d^2, 4/d), d = max(|x_e|, min_horizon) [mm]."""
+    d = max(abs(x_e), min_horizon)
+    return 6.0 / (d * d), 4.0 / d
+
+
+@jitable
+def approach_kernel(t, xs, target, k_x, min_horizon, k_turn, servo, turn_servo, steer_servo, r,
+                    b):
     """Wheel accelerations and steering rates of q4 (module doc); target = (x, y, phi).
 
     v' = servo (K_x x_e - v),  omega' = turn_servo (omega_cmd - omega), mapped to the
@@ -153,7 +169,8 @@ def approach_kernel(t, xs, target, k_x, k_y, k_turn, servo, turn_servo, steer_se
     """
     x_e, y_t, th_t = approach_errors(xs, target, r, b)
     v, omega = unicycle_speeds(xs, r, b)
-    omega_cmd = -k_y * v * y_t - k_turn * math.sin(th_t)
+    k_y, k_phi = approach_gains(x_e, min_horizon)
+    omega_cmd = -k_y * v * y_t - (k_phi * abs(v) + k_turn) * math.sin(th_t)
     v_dot = servo * (k_x * x_e - v)
     omega_dot = turn_servo * (omega_cmd - omega)
     th1_dd, th2_dd = gen.wheels_from_unicycle(v_dot, omega_dot, r, b)

@@ -13,8 +13,9 @@ E, G, R (priority: lower number wins when two fire at once):
 =========  ==========================================================  =========  =====
 edge       guard (enabled where >= 0; all continuous)                  reset      prio
 =========  ==========================================================  =========  =====
-q3 -> q4   aligned: |y-y_T|, |phi-phi_T|, |phi_i| within tolerance     identity   0
-           and the lateral reference complete
+q3 -> q4   aligned: |y-y_T|, |phi-phi_T|, |phi_i| within tolerance,    identity   0
+           the lateral reference complete, and the sheet moving
+           towards the target no faster than lambda |x - x_T|
 q3 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   1
 q1 -> q4   aligned (as above)                                          steer = 0  0
 q1 -> q2   min_i |theta_i_dot| <= theta_dot_low and E2 well            identity   1
@@ -26,6 +27,24 @@ q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity 
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
 dwell, so the mode cannot chatter.  q4 is final.
+
+The hand-over to q4 (issue 7)
+-----------------------------
+q4's longitudinal loop is critically damped, e'' + 2 lambda e' + lambda^2 e = 0
+with lambda = 2 K_x = 8/s (:mod:`sheetsteer.control.kanayama`).  From
+(e0, e0') its error (e0 + (e0' + lambda e0) t) exp(-lambda t) neither crosses
+the target nor grows, and the wheel acceleration starts at no more than
+lambda^2 |e0| / r, exactly when the sheet moves towards the target no faster
+than lambda |e0|.  The aligned guard therefore also asks for that sector (with
+``handover_speed_tol_mm_s`` of slack).  Before, q4 could start with the sheet
+leaving the target at 45 mm/s; its 96/s speed servo then reversed the wheels
+within ~10 ms (5 rad/s) and x ran 0.3 mm further out.  On the paper's
+sinusoid the sector is open from each outer reversal over about 0.28 s of the
+inward stroke, so the hand-over now usually happens at a reversal (from q3 or
+q1, the steering already near zero), and q1 keeps reducing the lateral errors
+while it waits.  q4 also keeps Kanayama's lateral and skew terms, so it
+removes what is left of y and phi on the way in.  The steering-jump bound is
+unchanged: the q1 -> q4 reset still needs |phi_i| <= aligned_steer_deg.
 """
 
 from __future__ import annotations
@@ -147,7 +166,7 @@ class P(IntEnum):
     Q2_MIN_COND = 17
     T_LATERAL_DONE = 18
     APPROACH_SERVO = 19
-    APPROACH_KY = 20
+    APPROACH_HORIZON = 20
     APPROACH_TURN = 21
     TURN_SERVO = 22
     HANDOVER_SPEED_TOL = 23
@@ -175,7 +194,8 @@ class SheetSystem:
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
                        sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done,
-                       g.approach_servo, g.approach_ky, g.approach_turn_rate, g.turn_servo,
+                       g.approach_servo, g.approach_min_horizon_mm, g.approach_turn_rate,
+                       g.turn_servo,
                        sw.handover_speed_tol_mm_s)
         out[P.REF:] = ref.packed()
         return out
@@ -233,7 +253,7 @@ def law_q3(t, xs, p):
 @jitable
 def law_q4(t, xs, p):
     """Control law of q4: the approach to the target at rest, zero steering (module doc)."""
-    return approach_kernel(t, xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_KY],
+    return approach_kernel(t, xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_HORIZON],
                            p[P.APPROACH_TURN], p[P.APPROACH_SERVO], p[P.TURN_SERVO],
                            p[P.STEER_SERVO], p[P.R], p[P.B])
 
