@@ -343,9 +343,9 @@ def test_q4_linearized_at_the_target_has_the_designed_poles():
     * the turn, th'' + a_t th' + a_t k_turn th = 0: a_t = 50, k_turn = 8 -> -10, -40;
     * the steering servo, -30 twice;
     and three zero eigenvalues (y, which only travel can change, and the two wheel
-    angles).  Catches: a servo or gain
-    on the wrong mode, the lateral terms acting at rest, a wrong sign (an unstable
-    pole).  Tolerance 1e-4: central differences on an exactly linear-at-rest loop."""
+    angles).  Catches: a servo or gain on the wrong mode, a wrong sign of the skew term
+    (an unstable pole).  Tolerance 1e-4: central differences on a loop that is linear
+    at rest."""
     sc = paper_scenario(approach_servo=25.0, kanayama_kx=4.0, turn_servo=50.0,
                         approach_turn_rate=8.0, steer_servo=30.0, x_target_mm=-3.0,
                         y_target_mm=2.0)
