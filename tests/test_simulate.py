@@ -47,12 +47,20 @@ def test_paper_scenario_mode_story(engine, paper_result, paper_result_fast):
 
 
 def test_paper_scenario_reports_steering_jump(paper_result):
+    # Since issue 7 the hand-over waits for q4's speed sector, which in the paper scenario
+    # opens at the outer reversal: q4 is then entered from q3, whose steering is already
+    # zero, and there is no q1 -> q4 jump to report.  Either way the report must match.
     s = paper_result.summary()
     jumps = [j for j in s["steering_jumps"] if j["edge"].startswith("q1->q4")]
-    assert len(jumps) == 1
-    assert s["steering_jump_q1_q4_deg"] == max(abs(jumps[0]["dphi1_deg"]),
-                                                abs(jumps[0]["dphi2_deg"]))
-    assert 0.0 < s["steering_jump_q1_q4_deg"] <= 0.05
+    assert len(jumps) <= 1
+    if jumps:
+        assert s["steering_jump_q1_q4_deg"] == max(abs(jumps[0]["dphi1_deg"]),
+                                                    abs(jumps[0]["dphi2_deg"]))
+        assert 0.0 < s["steering_jump_q1_q4_deg"] <= 0.05
+    else:
+        assert s["steering_jump_q1_q4_deg"] is None
+        k4 = np.flatnonzero(paper_result.mode == "q4")[0]
+        assert np.abs(paper_result.x[k4, [S.PHI1, S.PHI2]]).max() == 0.0
 
 
 def test_paper_scenario_hybrid_time_domain(paper_result):

@@ -94,8 +94,9 @@ class SwitchingParams:
         Least time [s] in a mode before a wheel-speed edge may fire; 1 ms.
     aligned_y_mm, aligned_phi_deg : float
         Lateral [mm] and skew [deg] errors under which q1 hands over to q4.
-        A fifth of the final spec (0.01 mm, 0.01 deg): y and phi are frozen
-        in q4, so they must be met, with margin, at the switch.
+        A fifth of the final spec (0.01 mm, 0.01 deg).  q4 corrects y and
+        phi only through travel (its lateral terms), so most of the
+        correction must be done by q1; q4 removes most of what is left.
     aligned_steer_deg : float
         Largest steering angle [deg] at the q1 -> q4 switch; the reset sets
         the steering to zero, so this bounds the jump (spec: 0.05 deg).
@@ -315,13 +316,21 @@ def guard_slow_q2_singular(t, xs, p):
     return min(guard_wheels_slow(t, xs, p), (p[P.Q2_MIN_COND] - cond) * 100.0)
 
 
+#: how long [s] before the lateral reference completes the hand-over may start
+LATERAL_DONE_EARLY_S = 1e-3
+
+
 @jitable
 def alignment_error(t, xs, p):
     """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
 
     Includes 1 + (t_lateral_done - t)/1 s so that the hand-over waits for the
-    lateral reference to finish, and the sheet's speed outside q4's
-    monotone-approach sector over its slack, so that q4 starts smoothly.
+    lateral reference to finish (less 1 ms, so that a sheet at rest on the target
+    is handed over at t = 0 by the jump-first rule rather than in the few
+    microseconds before q3's spin-up leaves the speed sector; the reference's
+    quintic is flat there: it moves 1e-8 mm in its last millisecond), and the
+    sheet's speed outside q4's monotone-approach sector over its slack, so that
+    q4 starts smoothly.
     """
     k = P.REF
     excess = handover_excess(xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
@@ -331,7 +340,7 @@ def alignment_error(t, xs, p):
                math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG],
                math.degrees(abs(xs[S.PHI1])) / p[P.ALIGNED_STEER_DEG],
                math.degrees(abs(xs[S.PHI2])) / p[P.ALIGNED_STEER_DEG],
-               1.0 + (p[P.T_LATERAL_DONE] - t))
+               1.0 - LATERAL_DONE_EARLY_S + (p[P.T_LATERAL_DONE] - t))
 
 
 @jitable
