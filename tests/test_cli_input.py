@@ -105,6 +105,7 @@ SIMULATE_BAD = [
     (["--rate=-5"], "control_rate_hz"),
     (["--rate", "50"], "control_rate_hz"),
     (["--timing-error", "0.5"], "--timing-error"),
+    (["--noise"], "sensor_noise"),
 ]
 
 
@@ -289,3 +290,10 @@ def test_cli_names_the_impossible_parameter(tmp_path):
     err = proc.stderr.strip()
     assert proc.returncode == 2 and "Traceback" not in err and len(err.splitlines()) == 1
     assert "period_s" in err and "wheel_speed_limit_rad_s" in err and not out.exists()
+
+
+def test_noise_without_sampled_control_is_refused():
+    """Noise acts only in the sampled-data loop: asked for without it, it would be ignored."""
+    with pytest.raises(ConfigError, match="sensor_noise.*control_rate_hz"):
+        paper_scenario(sensor_noise=True)
+    paper_scenario(sensor_noise=True, control_rate_hz=2000.0)

@@ -309,3 +309,12 @@ def test_ctrl_c_on_local_workers_is_one_line(tmp_path):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "--resume" in lines[0] and "Traceback" not in err, err
     assert not out.exists()
+
+
+def test_a_failure_before_any_chunk_leaves_nothing(tmp_path):
+    from sheetsteer import ConfigError
+
+    out = tmp_path / "s.parquet"
+    with pytest.raises(ConfigError, match="scheduler"):
+        sweep(3, base=BASE, out=out, scheduler="tcp://127.0.0.1:9")
+    assert not list(tmp_path.iterdir())

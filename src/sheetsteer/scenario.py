@@ -181,6 +181,10 @@ class Scenario:
         if self.contact.plant == "compliant" and rate <= 0:
             raise ConfigError("plant = 'compliant' runs in the sampled-data loop: set "
                               "control_rate_hz > 0 (e.g. --rate)")
+        if self.sensors.sensor_noise and rate <= 0:
+            raise ConfigError("sensor_noise = true acts only in the sampled-data loop (the "
+                              "continuous engines measure exactly): set control_rate_hz > 0 "
+                              "(e.g. --rate)")
         if rate > 0 and self.gains.wheel_servo / rate >= 2.0:
             raise ConfigError(
                 f"control_rate_hz = {rate:g} is too slow for wheel_servo = "

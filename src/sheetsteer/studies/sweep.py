@@ -358,7 +358,18 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
         shutil.rmtree(parts)
     parts.mkdir(parents=True, exist_ok=True)
     write_text_atomic(man_path, json.dumps(manifest, indent=1))
+    try:
+        return _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler,
+                          resume, progress)
+    except BaseException:
+        if not any(parts.glob("chunk-*.parquet")):  # nothing to resume: leave nothing
+            _remove_parts(parts)
+        raise
 
+
+def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler, resume,
+               progress) -> SweepResult:
+    """The chunks of a prepared sweep: run those not on disk, then assemble the table."""
     n_runs = len(cases["run_id"])
     n_chunks = math.ceil(n_runs / chunk_size)
     tasks, skipped = [], 0
