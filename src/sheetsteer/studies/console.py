@@ -91,6 +91,11 @@ def print_table(table: Table, stream: TextIO | None = None) -> None:
         stream.flush()
 
 
+def _rate(speed: float) -> str:
+    """A rate to read at a glance: one decimal, or two significant digits below 1."""
+    return f"{speed:.1f}" if speed >= 1.0 else f"{speed:.2g}"
+
+
 class _RateColumn(ProgressColumn):
     """Work done per second, in the bar's unit."""
 
@@ -100,7 +105,7 @@ class _RateColumn(ProgressColumn):
 
     def render(self, task) -> Text:
         speed = task.finished_speed or task.speed
-        return Text("" if speed is None else f"{speed:.1f} {self.unit}/s", style="cyan")
+        return Text("" if speed is None else f"{_rate(speed)} {self.unit}/s", style="cyan")
 
 
 class ProgressBar:
@@ -148,7 +153,7 @@ class ProgressBar:
             line = (f"{self.label}: {self.done:{self.number}}/{self.total:{self.number}} "
                     f"{self.unit} ({100 * frac:.0f}%)")
             if self.done > 0 and math.isfinite(rate):
-                line += f", {rate:.1f} {self.unit}/s"
+                line += f", {_rate(rate)} {self.unit}/s"
                 if self.done < self.total:
                     line += f", ETA {eta:.0f} s"
             self.stream.write(line + "\n")
