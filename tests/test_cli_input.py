@@ -160,9 +160,10 @@ def test_a_huge_t_end_range_gives_invalid_rows_not_a_crash(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,needle", [(["--n", "0"], "--n"), (["--seed", "-1"], "--seed"),
+                                         (["--out", ""], "--out"),
                                          (["--n", str(10**9)], "--n")])
 def test_robustness_refuses_bad_values_in_one_line(argv, needle, tmp_path, capsys):
-    rc, err = run_bad(["robustness", *argv, "--out", str(tmp_path / "never"), "--quiet"],
+    rc, err = run_bad(["robustness", "--out", str(tmp_path / "never"), *argv, "--quiet"],
                       tmp_path, capsys)
     assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
 

@@ -519,6 +519,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     base = load_config(args.config) if args.config else {}
     _check_int("--n", args.n, 1, MAX_RUNS, why=" (runs per level)")
     _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
+    check_out_dir(args.out)
     progress = RunsProgress("level", enabled=not args.quiet)
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
