@@ -105,6 +105,7 @@ SIMULATE_BAD = [
     (["--rate=-5"], "control_rate_hz"),
     (["--rate", "50"], "control_rate_hz"),
     (["--timing-error", "0.5"], "--timing-error"),
+    (["--noise"], "sensor_noise"),
 ]
 
 
@@ -159,9 +160,10 @@ def test_a_huge_t_end_range_gives_invalid_rows_not_a_crash(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,needle", [(["--n", "0"], "--n"), (["--seed", "-1"], "--seed"),
+                                         (["--out", ""], "--out"),
                                          (["--n", str(10**9)], "--n")])
 def test_robustness_refuses_bad_values_in_one_line(argv, needle, tmp_path, capsys):
-    rc, err = run_bad(["robustness", *argv, "--out", str(tmp_path / "never"), "--quiet"],
+    rc, err = run_bad(["robustness", "--out", str(tmp_path / "never"), *argv, "--quiet"],
                       tmp_path, capsys)
     assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
 
@@ -289,3 +291,10 @@ def test_cli_names_the_impossible_parameter(tmp_path):
     err = proc.stderr.strip()
     assert proc.returncode == 2 and "Traceback" not in err and len(err.splitlines()) == 1
     assert "period_s" in err and "wheel_speed_limit_rad_s" in err and not out.exists()
+
+
+def test_noise_without_sampled_control_is_refused():
+    """Noise acts only in the sampled-data loop: asked for without it, it would be ignored."""
+    with pytest.raises(ConfigError, match="sensor_noise.*control_rate_hz"):
+        paper_scenario(sensor_noise=True)
+    paper_scenario(sensor_noise=True, control_rate_hz=2000.0)
