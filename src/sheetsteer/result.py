@@ -55,6 +55,17 @@ class RunMetrics:
     time_q2_s: float = math.nan
     time_q3_s: float = math.nan
     time_q4_s: float = math.nan
+    # sampled-data runs only (NaN or 0 for continuous runs): the limits the actuators
+    # applied, slip at the nips (compliant plant), held commands; on the fly, the
+    # correction distance and the final timing error
+    saturated_steer1_s: float = math.nan
+    saturated_steer2_s: float = math.nan
+    saturated_wheel1_s: float = math.nan
+    saturated_wheel2_s: float = math.nan
+    max_slip_mm: float = math.nan
+    singular_samples: int = 0
+    correction_distance_mm: float = math.nan
+    timing_error_mm: float = math.nan
 
     @classmethod
     def failed(cls, engine: str, status: str, message: str) -> RunMetrics:
@@ -64,7 +75,7 @@ class RunMetrics:
     @classmethod
     def _of(cls, engine: str, ok: bool, termination: str, message: str, t_conv: float | None,
             x_end: np.ndarray, max_steer_deg: float, max_delta: float, switches: int,
-            time_in: dict[str, float]) -> RunMetrics:
+            time_in: dict[str, float], **sampled: Any) -> RunMetrics:
         return cls(
             engine=engine, status="ok" if ok else termination, message="" if ok else message,
             converged=bool(ok and t_conv is not None),
@@ -76,7 +87,36 @@ class RunMetrics:
             final_phi1_deg=math.degrees(x_end[S.PHI1]), final_phi2_deg=math.degrees(x_end[S.PHI2]),
             max_abs_steering_deg=float(max_steer_deg), max_abs_delta_mm_s=float(max_delta),
             switch_count=int(switches), time_q1_s=time_in["q1"], time_q2_s=time_in["q2"],
-            time_q3_s=time_in["q3"], time_q4_s=time_in["q4"])
+            time_q3_s=time_in["q3"], time_q4_s=time_in["q4"], **sampled)
+
+    @staticmethod
+    def _sampled_figures(extras: dict, correction_distance_mm: float | None,
+                         timing_error_mm: float | None) -> dict[str, Any]:
+        sat = extras["saturated_s"]
+        out = {f"saturated_{k}_s": float(sat[k]) for k in ("steer1", "steer2", "wheel1",
+                                                            "wheel2")}
+        out["max_slip_mm"] = float(extras.get("max_slip_mm", math.nan))
+        out["singular_samples"] = int(extras["singular_samples"])
+        out["correction_distance_mm"] = (math.nan if correction_distance_mm is None
+                                         else float(correction_distance_mm))
+        out["timing_error_mm"] = math.nan if timing_error_mm is None else float(timing_error_mm)
+        return out
+
+    @classmethod
+    def from_sampled(cls, m: dict, sc: Scenario) -> RunMetrics:
+        """From the metrics of :func:`sheetsteer.engines.sampled.run_sampled_fast` (no rows)."""
+        ok = m["termination"] is TerminationCause.END_OF_TIME
+        tc = m["t_converged"]
+        v = sc.reference.process_speed_mm_s
+        dist = timing = None
+        if v > 0:
+            dist = v * m["t_registered"] if m["t_registered"] >= 0.0 else None
+            timing = spec_rule.schedule_error(m["t_last"], m["x_end"], spec_of(sc))
+        return cls._of(m["engine"], ok, m["termination"].value, m["message"],
+                       tc if tc >= 0.0 else None, m["x_end"],
+                       math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
+                       m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)},
+                       **cls._sampled_figures(m["extras"], dist, timing))
 
     @classmethod
     def from_fast(cls, m: dict) -> RunMetrics:
@@ -343,11 +383,17 @@ class SheetResult:
         time_in = {f"q{k}": 0.0 for k in range(1, 5)}
         for m, a, b in self.mode_intervals():
             time_in[m] += b - a
+        sampled = {}
+        if self.extras.get("loop") == "sampled":
+            sampled = RunMetrics._sampled_figures(
+                self.extras, self.correction_distance_mm() if self.on_the_fly else None,
+                float(self.schedule_error()[-1]) if self.on_the_fly else None)
         return RunMetrics._of(
             self.engine, self.success, self.termination.value, self.message,
             self.t_converged(), self.x[-1],
             float(np.degrees(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max())),
-            float(np.abs(self.derived["delta"]).max()), len(self.hybrid.jumps), time_in)
+            float(np.abs(self.derived["delta"]).max()), len(self.hybrid.jumps), time_in,
+            **sampled)
 
     # --- tables -----------------------------------------------------------------------
     def table(self) -> dict[str, np.ndarray]:

@@ -12,7 +12,8 @@ from sheetsteer.problem import Problem
 from sheetsteer.result import RunMetrics, SheetResult
 from sheetsteer.scenario import ConfigError, Scenario
 
-#: the engines a caller may ask for (sampled-data scenarios run on the sampled loop)
+#: the engines a caller may ask for: "fast" compiled, "reference" the Python oracle, for
+#: continuous and sampled-data scenarios alike
 ENGINES = ("fast", "reference")
 
 
@@ -34,8 +35,10 @@ def simulate(sc: Scenario, *, engine: str = "fast",
         "reference" runs the generic Python hybrid simulator.  Both run the
         same flow, guard and reset kernels with the same event semantics.
         With ``control_rate_hz`` > 0 the sampled-data loop
-        (:mod:`sheetsteer.engines.sampled`) runs instead, whatever ``engine`` says.
-        The engine that ran is ``result.engine`` and the summary's ``engine``.
+        (:mod:`sheetsteer.engines.sampled`) runs: compiled with "fast"
+        (engine name "sampled-fast"), the Python oracle with "reference"
+        ("sampled-reference").  Nothing falls back to another engine: the
+        engine that ran is ``result.engine`` and the summary's ``engine``.
     progress : callable, optional
         Called with the simulated time [s] as the run goes on (the fast engine
         reports once, at the end).
@@ -55,11 +58,20 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     _check_engine(engine)
     pb = Problem.from_scenario(sc)
     if sc.sampled.control_rate_hz > 0:
-        from sheetsteer.engines.sampled import simulate_sampled
+        from sheetsteer.engines import sampled
 
-        sol, extras, wall = simulate_sampled(pb, progress=progress)
-        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="sampled",
-                           extras=extras)
+        if engine == "fast":
+            sol, m, wall = sampled.run_sampled_fast(pb, record=True)
+            if progress is not None:
+                progress(float(sol.t[-1]))
+            extras = dict(m["extras"])
+            if m["includes_compile"]:
+                extras["wall_time_includes_compile"] = True
+            return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
+                               engine=sampled.FAST_NAME, extras=extras)
+        sol, extras, wall = sampled.simulate_sampled(pb, progress=progress)
+        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
+                           engine=sampled.REFERENCE_NAME, extras=extras)
     if engine == "fast":
         from sheetsteer.engines.fast import run_fast
 
@@ -82,8 +94,13 @@ def run_metrics(sc: Scenario, *, engine: str = "fast") -> RunMetrics:
     that fails numerically: the record's ``status`` says what happened.
     """
     _check_engine(engine)
-    if sc.sampled.control_rate_hz > 0 or engine == "reference":
+    if engine == "reference":
         return simulate(sc, engine=engine).metrics()
+    if sc.sampled.control_rate_hz > 0:
+        from sheetsteer.engines import sampled
+
+        _, m, _ = sampled.run_sampled_fast(Problem.from_scenario(sc), record=False)
+        return RunMetrics.from_sampled(m, sc)
     from sheetsteer.engines.fast import run_fast
 
     _, m, _ = run_fast(Problem.from_scenario(sc), record=False)

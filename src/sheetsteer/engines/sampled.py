@@ -7,13 +7,28 @@ Each control period T = 1/control_rate_hz:
    guards on that sample and returns a command (wheel accelerations, steering
    rates);
 3. the actuators hold it (zero-order hold) through their limits and optional
-   first-order lags while the rigid plant is integrated over the period (RK4,
-   ``plant_substeps`` steps).
+   first-order lags while the rigid or compliant plant is integrated over the
+   period (RK4, ``plant_substeps`` steps).
 
 Saturation is applied inside the plant integration (rate and acceleration
 clamps, and hard stops at the steering and wheel-speed limits) and reported as
 the time each actuator spent saturated.  The control laws are static, so there
 is no integrator to wind up; a saturated actuator only slows the tracking.
+
+Two implementations of that loop, on the same kernels (the hardware of
+:mod:`sheetsteer.model.hardware`, the plants, the force balance of
+:mod:`sheetsteer.model.compliance`, the guards and laws of the automaton):
+
+* :func:`simulate_sampled` -- the Python loop, the oracle (engine
+  ``"sampled-reference"``);
+* :func:`run_sampled_fast` -- the compiled loop of
+  :mod:`sheetsteer.engines._sampled_kernel` (engine ``"sampled-fast"``, the
+  default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`).
+
+A run ends early, with a named cause, on Zeno behaviour (more than MAX_CHAIN
+edges in one sample), too many jumps, a non-finite state, or a force balance
+that does not converge (``SOLVER_FAILURE``); a law that meets a singular
+matrix holds the last command and is counted in ``singular_samples``.
 """
 
 from __future__ import annotations
@@ -24,10 +39,23 @@ import time
 import numpy as np
 
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
-from sheetsteer.model.compliance import CompliantContact
-from sheetsteer.model.hardware import ACTUATORS, Actuators, Sensors
+from sheetsteer.hybrid.sampled import MAX_CHAIN
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact, pack_contact
+from sheetsteer.model.hardware import (
+    ACTUATORS,
+    Actuators,
+    Sensors,
+    noise_draws,
+    pack_actuators,
+    pack_sensors,
+)
 from sheetsteer.model.state import N_STATE, STATE_LABELS
+from sheetsteer.nips.compiled import MODES, mode_index
 from sheetsteer.problem import Problem
+
+#: engine names, as the summary and every sweep row give them
+REFERENCE_NAME = "sampled-reference"
+FAST_NAME = "sampled-fast"
 
 
 def _rk4(act: Actuators, t: float, z: np.ndarray, u: np.ndarray, h: float,
@@ -53,7 +81,8 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
     rate = sc.sampled.control_rate_hz
     T = 1.0 / rate
     ctl = pb.controller()
-    sensors = Sensors(sc.sensors, T)
+    n_ticks = n_samples(sc)
+    sensors = Sensors(sc.sensors, T, n_ticks + 1)
     contact = None
     if sc.contact.plant == "compliant":
         contact = CompliantContact(sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm)
@@ -61,7 +90,6 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
     slip_mm = np.zeros(2)
     max_slip_speed = 0.0
     z = np.concatenate([pb.x0, np.zeros(4)])
-    n_ticks = int(math.ceil(sc.t_end_s * rate - 1e-9))
     ts, js, modes, xs, jumps = [], [], [], [], []
     sat = np.zeros(4)
     cause, message = TerminationCause.END_OF_TIME, "reached the end of t_span"
@@ -89,13 +117,17 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
         if k == n_ticks:
             break
         h = min(T, sc.t_end_s - t)
-        sat += act.saturated(u, x) * h
+        act.saturated(u, x, h, sat)
         if contact is not None:  # slip at the contacts, sampled each period
             _, slip = contact.solve(t, x)
             speeds = np.array([np.hypot(slip[0], slip[1]), np.hypot(slip[2], slip[3])])
             slip_mm += speeds * h
             max_slip_speed = max(max_slip_speed, float(speeds.max()))
         z = _rk4(act, t, z, u, h / sc.sampled.plant_substeps, sc.sampled.plant_substeps)
+        if contact is not None and contact.failed:
+            cause, message = TerminationCause.SOLVER_FAILURE, _balance_message(
+                contact.worst_ratio, t)
+            break
         if not np.all(np.isfinite(z)):
             cause, message = TerminationCause.NAN_STATE, f"non-finite state at t = {t + h:.6g} s"
             break
@@ -108,15 +140,144 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
     sol = HybridSolution(t=np.array(ts), j=np.array(js, dtype=int), mode=mode_arr,
                          x=np.array(xs), state_labels=STATE_LABELS, jumps=jumps,
                          termination=cause, message=message)
+    extras = loop_extras(pb, sat, ctl.singular_samples, slip_mm, max_slip_speed)
+    return sol, extras, time.perf_counter() - t0
+
+
+def n_samples(sc) -> int:
+    """Control periods of a run (its samples are 0 .. n, the last at t_end)."""
+    return int(math.ceil(sc.t_end_s * sc.sampled.control_rate_hz - 1e-9))
+
+
+def _balance_message(ratio: float, t: float) -> str:
+    return (f"the force balance at the nips did not converge in the period from t = {t:.6g} s "
+            f"(net force {ratio:.3g} of its scale, limit {BALANCE_FAIL_RATIO:g})")
+
+
+def loop_extras(pb: Problem, sat, singular_samples: int, slip_mm, max_slip_speed: float
+                ) -> dict:
+    """The loop's own summary figures (rate, time saturated per actuator, slip)."""
+    sc = pb.scenario
     extras = {
-        "control_rate_hz": rate,
+        "loop": "sampled",
+        "control_rate_hz": sc.sampled.control_rate_hz,
         "saturated_s": {name: float(v) for name, v in zip(ACTUATORS, sat, strict=True)},
-        "singular_samples": ctl.singular_samples,
+        "singular_samples": int(singular_samples),
         "sensor_noise": sc.sensors.sensor_noise,
         "plant": sc.contact.plant,
     }
-    if contact is not None:
-        extras["max_slip_mm"] = float(slip_mm.max())  # slip distance of the worse nip
+    if sc.contact.plant == "compliant":
+        extras["max_slip_mm"] = float(max(slip_mm[0], slip_mm[1]))  # the worse nip
         extras["slip_mm"] = {"nip1": float(slip_mm[0]), "nip2": float(slip_mm[1])}
-        extras["max_slip_speed_mm_s"] = max_slip_speed
-    return sol, extras, time.perf_counter() - t0
+        extras["max_slip_speed_mm_s"] = float(max_slip_speed)
+    return extras
+
+
+# --- the compiled loop -----------------------------------------------------------------
+#: the kernel's status codes, in order (see _sampled_kernel.ST_*)
+STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationCause.ZENO,
+          TerminationCause.NAN_STATE, TerminationCause.SOLVER_FAILURE)
+METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
+                "time_q3", "time_q4", "n_rows", "n_jumps", "status", "singular_samples",
+                "sat_steer1", "sat_steer2", "sat_wheel1", "sat_wheel2", "slip_nip1",
+                "slip_nip2", "max_slip_speed", "t_registered", "balance_ratio", "t_fail",
+                "t_last", "zeno_edge")
+
+_KERNEL = None
+
+
+def kernel():
+    """The compiled loop, loaded on first use (compiles, or loads numba's cache)."""
+    global _KERNEL
+    if _KERNEL is None:
+        try:
+            from sheetsteer.engines import _sampled_kernel
+        except ImportError as exc:  # pragma: no cover
+            from sheetsteer.engines.fast import FastEngineUnavailable
+
+            raise FastEngineUnavailable("the compiled sampled loop needs numba: "
+                                        "pip install numba") from exc
+        _KERNEL = _sampled_kernel.run
+    return _KERNEL
+
+
+def run_sampled_fast(pb: Problem, record: bool = True):
+    """Run one sampled-data maneuver on the compiled loop.
+
+    Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``; with
+    ``record=False`` only the metrics are kept (a sweep's run).  The metrics
+    hold the loop's summary figures (``extras``, as :func:`simulate_sampled`
+    gives them) and the row metrics a sweep keeps.
+    """
+    run = kernel()
+    first_call = not run.signatures
+    sc = pb.scenario
+    rate = sc.sampled.control_rate_hz
+    n_ticks = n_samples(sc)
+    so = sc.solver
+    e = pb.edges
+    n_rows = n_ticks + so.max_jumps + MAX_CHAIN + 4 if record else 1
+    o_t = np.empty(n_rows)
+    o_j = np.empty(n_rows, np.int64)
+    o_m = np.empty(n_rows, np.int64)
+    o_x = np.empty((n_rows, N_STATE))
+    nj = so.max_jumps + MAX_CHAIN + 2
+    jt, je, jx = np.empty(nj), np.empty(nj, np.int64), np.empty((nj, N_STATE))
+    noise = noise_draws(sc.sensors, n_ticks + 1)
+    compliant = sc.contact.plant == "compliant"
+    t0 = time.perf_counter()
+    x_end, mode_end, m = run(
+        pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
+        sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
+        e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
+        pack_sensors(sc.sensors), noise, pack_contact(sc.contact), compliant, pb.spec, record,
+        o_t, o_j, o_m, o_x, jt, je, jx)
+    wall = time.perf_counter() - t0
+    met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
+    status = STATUS[int(met["status"])]
+    n_j = int(met["n_jumps"])
+    jumps = []
+    for k in range(n_j):
+        ed = int(je[k])
+        jumps.append(Jump(float(jt[k]), k + 1, e.names[ed], MODES[e.source[ed]],
+                          MODES[e.target[ed]], jx[k].copy(), jx[k].copy()))
+    message = _fast_message(status, met, e.names, so.max_jumps)
+    sol = None
+    if record:
+        n = min(int(met["n_rows"]), n_rows)
+        modes = np.empty(n, dtype=object)
+        for k in range(n):
+            modes[k] = MODES[o_m[k]]
+        sol = HybridSolution(t=o_t[:n].copy(), j=o_j[:n].copy(), mode=modes, x=o_x[:n].copy(),
+                             state_labels=STATE_LABELS, jumps=jumps, termination=status,
+                             message=message)
+    sat = [met["sat_steer1"], met["sat_steer2"], met["sat_wheel1"], met["sat_wheel2"]]
+    met.update(engine=FAST_NAME, x_end=x_end, mode_end=MODES[mode_end], jumps=jumps,
+               termination=status, message=message, includes_compile=first_call,
+               extras=loop_extras(pb, sat, int(met["singular_samples"]),
+                                  (met["slip_nip1"], met["slip_nip2"]), met["max_slip_speed"]))
+    return sol, met, wall
+
+
+def _fast_message(status, met, names, max_jumps) -> str:
+    """The reference loop's message for each way a run ends."""
+    if status is TerminationCause.END_OF_TIME:
+        return "reached the end of t_span"
+    if status is TerminationCause.MAX_JUMPS:
+        return f"more than {max_jumps} jumps"
+    if status is TerminationCause.ZENO:
+        return (f"Zeno behaviour at t = {met['t_last']:.6g} s: more than {MAX_CHAIN} edges in "
+                f"one sample, last {names[int(met['zeno_edge'])]!r}")
+    if status is TerminationCause.SOLVER_FAILURE:
+        return _balance_message(met["balance_ratio"], met["t_fail"])
+    return f"non-finite state at t = {met['t_fail']:.6g} s"
+
+
+def warmup() -> float:
+    """Compile (or load from cache) the compiled loop; returns the seconds it took."""
+    from sheetsteer.scenario import paper_scenario
+
+    t0 = time.perf_counter()
+    run_sampled_fast(Problem.from_scenario(paper_scenario(
+        t_end_s=0.002, control_rate_hz=2000.0, plant="compliant")), record=True)
+    return time.perf_counter() - t0

@@ -59,8 +59,8 @@ class Controller:
     n_inputs : int
         Length of the command (the hold value before the first good command).
 
-    A law that raises :class:`ArithmeticError` (a singular decoupling matrix,
-    say) or returns a non-finite command holds the last command for that
+    A law that raises :class:`ArithmeticError` or numpy's ``LinAlgError`` (a
+    singular decoupling matrix, say) or returns a non-finite command holds the last command for that
     sample; ``singular_samples`` counts such samples.
 
     Examples
@@ -117,7 +117,7 @@ class Controller:
                             f"one sample, last {self.jumps[-1].edge!r}")
         try:
             u = np.asarray(self.laws[self.mode](t, y, self.p), dtype=float)
-        except ArithmeticError:
+        except (ArithmeticError, np.linalg.LinAlgError):
             # a measured wheel speed or steering at the singular point: hold the last
             # command for this sample (the guards leave the mode on the next samples)
             self.singular_samples += 1

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import plant_flow_kernel
 from sheetsteer.model.params import check_nonnegative as _check_nonneg
 from sheetsteer.model.params import check_positive
@@ -164,53 +165,201 @@ class SensorParams:
 
 ACTUATORS = ("steer1", "steer2", "wheel1", "wheel2")
 
+# --- the hardware as plain-float kernels ------------------------------------------------
+# Both sampled loops call these: the Python one (engines/sampled.py, the oracle) runs them
+# as Python, the compiled one (engines/_sampled_kernel.py) compiles the same source.  The
+# parameters travel as packed vectors (pack_actuators, pack_sensors); per-run state (the
+# delay line, the frozen sample) lives in arrays the caller owns.
+
+#: indices into the packed actuator vector
+A_ACCEL, A_STEER_RATE, A_STEER_MAX, A_SPEED, A_WHEEL_LAG, A_STEER_LAG = range(6)
+N_ACT = 6
+#: indices into the packed sensor vector
+(P_NOISE, P_S_POS, P_S_PHI, P_S_WHEEL, P_S_STEER, P_Q_POS, P_Q_ANGLE, P_Q_SPEED, P_Q_STEER,
+ P_DELAY, P_FREEZE_AT, P_FREEZE_FOR) = range(12)
+N_SENS = 12
+#: noise draws per sample: x, y, phi, wheel speed 1, 2, steering 1, 2
+N_NOISE = 7
+
+
+def pack_actuators(params: ActuatorParams) -> np.ndarray:
+    """The actuator vector the kernels read (limits in rad, rad/s, rad/s^2; lags in s)."""
+    out = np.empty(N_ACT)
+    out[A_ACCEL] = params.wheel_accel_limit_rad_s2
+    out[A_STEER_RATE] = math.radians(params.steer_rate_limit_deg_s)
+    out[A_STEER_MAX] = math.radians(params.steer_limit_deg)
+    out[A_SPEED] = params.wheel_speed_limit_rad_s
+    out[A_WHEEL_LAG] = params.wheel_lag_s
+    out[A_STEER_LAG] = params.steer_lag_s
+    return out
+
+
+def pack_sensors(params: SensorParams) -> np.ndarray:
+    """The sensor vector the kernels read (noise scales and quanta in mm, rad, rad/s)."""
+    p = params
+    out = np.empty(N_SENS)
+    out[P_NOISE] = 1.0 if p.sensor_noise else 0.0
+    out[P_S_POS] = 1e-3 * p.sigma_pos_um
+    out[P_S_PHI] = math.radians(1e-6 * p.sigma_phi_udeg)
+    out[P_S_WHEEL] = p.sigma_wheel_rad_s
+    out[P_S_STEER] = math.radians(1e-3 * p.sigma_steer_mdeg)
+    out[P_Q_POS] = 1e-3 * p.pos_resolution_um
+    out[P_Q_ANGLE] = 2.0 * math.pi / p.encoder_counts_per_rev
+    out[P_Q_SPEED] = 2.0 * math.pi / (p.encoder_counts_per_rev * p.speed_window_s)
+    out[P_Q_STEER] = math.radians(1e-3 * p.steer_resolution_mdeg)
+    out[P_DELAY] = p.delay_samples
+    out[P_FREEZE_AT] = p.freeze_at_s
+    out[P_FREEZE_FOR] = p.freeze_for_s
+    return out
+
+
+def noise_draws(params: SensorParams, n_samples: int) -> np.ndarray:
+    """The standard-normal draws of a run, (n_samples, 7), from ``SeedSequence(sensor_seed)``.
+
+    Sample k reads row k (x, y, phi, the two wheel speeds, the two steering angles),
+    the order the measurement model has always drawn them in; drawing them all at once
+    gives the same numbers as drawing seven per sample.  Without noise: zeros, unread.
+    """
+    if not params.sensor_noise:
+        return np.zeros((n_samples, N_NOISE))
+    rng = np.random.default_rng(np.random.SeedSequence(params.sensor_seed))
+    return rng.standard_normal((n_samples, N_NOISE))
+
+
+@jitable
+def quantize(v, q):
+    """v rounded to the nearest multiple of q (half to even); q = 0: v unchanged."""
+    if q > 0:
+        return q * round(v / q)
+    return v
+
+
+@jitable
+def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
+    """The measurement of sample k (time t) of the true state x, written into ``out``.
+
+    Noise (``noise_k``: that sample's 7 draws), quantization (positions, encoder
+    angles and speeds, steering), a delay of ``delay_samples`` (``hist``: a
+    (delay + 1, 9) delay line) and the freeze fault (``frozen``: the held sample,
+    ``fstate[0]``: 1 while it is held).
+    """
+    d = int(sp[P_DELAY])
+    slot = k % (d + 1)
+    y = hist[slot]
+    for i in range(x.shape[0]):
+        y[i] = x[i]
+    if sp[P_NOISE] > 0.0:
+        y[S.X] += sp[P_S_POS] * noise_k[0]
+        y[S.Y] += sp[P_S_POS] * noise_k[1]
+        y[S.PHI] += sp[P_S_PHI] * noise_k[2]
+        y[S.THETA1_DOT] += sp[P_S_WHEEL] * noise_k[3]
+        y[S.THETA2_DOT] += sp[P_S_WHEEL] * noise_k[4]
+        y[S.PHI1] += sp[P_S_STEER] * noise_k[5]
+        y[S.PHI2] += sp[P_S_STEER] * noise_k[6]
+    y[S.X] = quantize(y[S.X], sp[P_Q_POS])
+    y[S.Y] = quantize(y[S.Y], sp[P_Q_POS])
+    y[S.THETA1] = quantize(y[S.THETA1], sp[P_Q_ANGLE])
+    y[S.THETA2] = quantize(y[S.THETA2], sp[P_Q_ANGLE])
+    y[S.THETA1_DOT] = quantize(y[S.THETA1_DOT], sp[P_Q_SPEED])
+    y[S.THETA2_DOT] = quantize(y[S.THETA2_DOT], sp[P_Q_SPEED])
+    y[S.PHI1] = quantize(y[S.PHI1], sp[P_Q_STEER])
+    y[S.PHI2] = quantize(y[S.PHI2], sp[P_Q_STEER])
+    src = hist[max(0, k - d) % (d + 1)]  # the sample of d periods ago (the first, early on)
+    fa, ff = sp[P_FREEZE_AT], sp[P_FREEZE_FOR]
+    if ff > 0.0 and fa <= t < fa + ff:
+        if fstate[0] == 0.0:
+            for i in range(src.shape[0]):
+                frozen[i] = src[i]
+            fstate[0] = 1.0
+        src = frozen
+    else:
+        fstate[0] = 0.0
+    for i in range(src.shape[0]):
+        out[i] = src[i]
+    return out
+
+
+@jitable
+def clamp_command(u, ap, out):
+    """Acceleration and slew-rate limits on a command, written into ``out``."""
+    a, sr = ap[A_ACCEL], ap[A_STEER_RATE]
+    out[0] = min(max(u[0], -a), a)
+    out[1] = min(max(u[1], -a), a)
+    out[2] = min(max(u[2], -sr), sr)
+    out[3] = min(max(u[3], -sr), sr)
+    return out
+
+
+@jitable
+def add_saturated(u_cmd, x, ap, h, sat):
+    """sat[k] += h for each actuator (steer1, steer2, wheel1, wheel2) a limit holds back."""
+    smax, srate = ap[A_STEER_MAX], ap[A_STEER_RATE]
+    for k in range(2):
+        iu, ix = 2 + k, S.PHI1 + k
+        at_stop = abs(x[ix]) >= smax * (1 - 1e-9) and u_cmd[iu] * x[ix] > 0
+        if abs(u_cmd[iu]) > srate or at_stop:
+            sat[k] += h
+    vmax, amax = ap[A_SPEED], ap[A_ACCEL]
+    for k in range(2):
+        iu, ix = k, S.THETA1_DOT + k
+        at_max = abs(x[ix]) >= vmax * (1 - 1e-9) and u_cmd[iu] * x[ix] > 0
+        if abs(u_cmd[iu]) > amax or at_max:
+            sat[2 + k] += h
+    return sat
+
+
+@jitable
+def actuator_rates(z, u_cmd, ap, u, dua):
+    """What the actuators deliver under a held command.
+
+    ``z`` = (plant state, actual input); writes the input the plant receives
+    (``u``: limited, lagged, zero against a stop) and the lag states' rates (``dua``).
+    """
+    clamp_command(u_cmd, ap, u)  # the wanted input
+    for k in range(4):
+        lag = ap[A_WHEEL_LAG] if k < 2 else ap[A_STEER_LAG]
+        if lag > 0:
+            dua[k] = (u[k] - z[N_STATE + k]) / lag
+            u[k] = z[N_STATE + k]
+        else:
+            dua[k] = 0.0
+    for k in range(2):
+        ix = S.THETA1_DOT + k
+        if abs(z[ix]) >= ap[A_SPEED] and u[k] * z[ix] > 0:
+            u[k] = 0.0
+    for k in range(2):
+        ix = S.PHI1 + k
+        if abs(z[ix]) >= ap[A_STEER_MAX] and u[2 + k] * z[ix] > 0:
+            u[2 + k] = 0.0
+
+
+@jitable
+def apply_stops(z, ap):
+    """Hard stops: steering within its range, wheel speed within its limit (in place)."""
+    smax, v = ap[A_STEER_MAX], ap[A_SPEED]
+    for ix in (S.PHI1, S.PHI2):
+        z[ix] = min(max(z[ix], -smax), smax)
+    for ix in (S.THETA1_DOT, S.THETA2_DOT):
+        z[ix] = min(max(z[ix], -v), v)
+
 
 class Sensors:
-    """The measurement model of :class:`SensorParams`."""
+    """The measurement model of :class:`SensorParams` (:func:`measure_kernel` per sample)."""
 
-    def __init__(self, params, period_s: float) -> None:
+    def __init__(self, params, period_s: float, n_samples: int) -> None:
         self.p = params
-        self.rng = np.random.default_rng(np.random.SeedSequence(params.sensor_seed))
-        self.queue: list[np.ndarray] = []
-        self.frozen: np.ndarray | None = None
-        self.speed_q = 2.0 * math.pi / (params.encoder_counts_per_rev * params.speed_window_s)
-        self.angle_q = 2.0 * math.pi / params.encoder_counts_per_rev
-
-    @staticmethod
-    def _quantize(v: float, q: float) -> float:
-        return q * round(v / q) if q > 0 else v
+        self.sp = pack_sensors(params)
+        self.noise = noise_draws(params, n_samples)
+        self.hist = np.zeros((params.delay_samples + 1, N_STATE))
+        self.frozen = np.zeros(N_STATE)
+        self.fstate = np.zeros(1)
+        self.k = 0
 
     def measure(self, t: float, x: np.ndarray) -> np.ndarray:
-        """The measurement at sample time t of the true state x."""
-        p = self.p
-        y = np.array(x, dtype=float)
-        if p.sensor_noise:
-            n = self.rng.standard_normal(7)
-            y[S.X] += 1e-3 * p.sigma_pos_um * n[0]
-            y[S.Y] += 1e-3 * p.sigma_pos_um * n[1]
-            y[S.PHI] += math.radians(1e-6 * p.sigma_phi_udeg) * n[2]
-            y[S.THETA1_DOT] += p.sigma_wheel_rad_s * n[3]
-            y[S.THETA2_DOT] += p.sigma_wheel_rad_s * n[4]
-            y[S.PHI1] += math.radians(1e-3 * p.sigma_steer_mdeg) * n[5]
-            y[S.PHI2] += math.radians(1e-3 * p.sigma_steer_mdeg) * n[6]
-        qpos, qst = 1e-3 * p.pos_resolution_um, math.radians(1e-3 * p.steer_resolution_mdeg)
-        for k in (S.X, S.Y):
-            y[k] = self._quantize(y[k], qpos)
-        for k in (S.THETA1, S.THETA2):
-            y[k] = self._quantize(y[k], self.angle_q)
-        for k in (S.THETA1_DOT, S.THETA2_DOT):
-            y[k] = self._quantize(y[k], self.speed_q)
-        for k in (S.PHI1, S.PHI2):
-            y[k] = self._quantize(y[k], qst)
-        self.queue.append(y)
-        out = self.queue[max(0, len(self.queue) - 1 - p.delay_samples)]
-        if len(self.queue) > p.delay_samples + 1:
-            self.queue.pop(0)
-        if p.freeze_for_s > 0 and p.freeze_at_s <= t < p.freeze_at_s + p.freeze_for_s:
-            if self.frozen is None:
-                self.frozen = out.copy()
-            return self.frozen.copy()
-        self.frozen = None
+        """The measurement at sample time t of the true state x (the next sample)."""
+        out = measure_kernel(self.k, t, x, self.noise[self.k], self.sp, self.hist, self.frozen,
+                             self.fstate, np.empty(N_STATE))
+        self.k += 1
         return out
 
 
@@ -219,55 +368,22 @@ class Actuators:
 
     def __init__(self, params, r: float, b: float, contact=None) -> None:
         self.p, self.r, self.b = params, r, b
+        self.ap = pack_actuators(params)
         self.contact = contact  # CompliantContact, or None for the rigid plant
-        self.steer_max = math.radians(params.steer_limit_deg)
-        self.steer_rate = math.radians(params.steer_rate_limit_deg_s)
 
-    def clamp_command(self, u: np.ndarray) -> np.ndarray:
-        """Acceleration and slew-rate limits on a command."""
-        a, sr = self.p.wheel_accel_limit_rad_s2, self.steer_rate
-        return np.array([min(max(u[0], -a), a), min(max(u[1], -a), a),
-                         min(max(u[2], -sr), sr), min(max(u[3], -sr), sr)])
-
-    def saturated(self, u_cmd: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """Per actuator (steer1, steer2, wheel1, wheel2): is a limit active for this command?"""
-        p, out = self.p, np.zeros(4, bool)
-        for k, (iu, ix) in enumerate(((2, S.PHI1), (3, S.PHI2))):
-            at_stop = abs(x[ix]) >= self.steer_max * (1 - 1e-9) and u_cmd[iu] * x[ix] > 0
-            out[k] = abs(u_cmd[iu]) > self.steer_rate or at_stop
-        for k, (iu, ix) in enumerate(((0, S.THETA1_DOT), (1, S.THETA2_DOT))):
-            at_max = (abs(x[ix]) >= p.wheel_speed_limit_rad_s * (1 - 1e-9)
-                      and u_cmd[iu] * x[ix] > 0)
-            out[2 + k] = abs(u_cmd[iu]) > p.wheel_accel_limit_rad_s2 or at_max
-        return out
+    def saturated(self, u_cmd: np.ndarray, x: np.ndarray, h: float, sat: np.ndarray) -> None:
+        """Add h to the time saturated of each actuator a limit holds back under u_cmd."""
+        add_saturated(u_cmd, x, self.ap, h, sat)
 
     def flow(self, t: float, z: np.ndarray, u_cmd: np.ndarray) -> np.ndarray:
         """d/dt of (plant state, actual input) under the held command."""
-        x, ua = z[:N_STATE], z[N_STATE:]
-        want = self.clamp_command(u_cmd)
-        lags = (self.p.wheel_lag_s, self.p.wheel_lag_s, self.p.steer_lag_s, self.p.steer_lag_s)
-        dua = np.zeros(4)
-        u = np.empty(4)
-        for k in range(4):
-            if lags[k] > 0:
-                dua[k] = (want[k] - ua[k]) / lags[k]
-                u[k] = ua[k]
-            else:
-                u[k] = want[k]
-        for k, ix in ((0, S.THETA1_DOT), (1, S.THETA2_DOT)):
-            if abs(x[ix]) >= self.p.wheel_speed_limit_rad_s and u[k] * x[ix] > 0:
-                u[k] = 0.0
-        for k, ix in ((2, S.PHI1), (3, S.PHI2)):
-            if abs(x[ix]) >= self.steer_max and u[k] * x[ix] > 0:
-                u[k] = 0.0
+        u, dua = np.empty(4), np.empty(4)
+        actuator_rates(z, u_cmd, self.ap, u, dua)
+        x = z[:N_STATE]
         if self.contact is not None:
             return np.concatenate([self.contact.flow(t, x, u), dua])
         return np.concatenate([plant_flow_kernel(x, u, self.r, self.b), dua])
 
     def stops(self, z: np.ndarray) -> None:
         """Hard stops: steering within its range, wheel speed within its limit."""
-        for ix in (S.PHI1, S.PHI2):
-            z[ix] = min(max(z[ix], -self.steer_max), self.steer_max)
-        v = self.p.wheel_speed_limit_rad_s
-        for ix in (S.THETA1_DOT, S.THETA2_DOT):
-            z[ix] = min(max(z[ix], -v), v)
+        apply_stops(z, self.ap)

@@ -188,7 +188,7 @@ def _schema(param_names: list[str]):
     fields = [pa.field("run_id", pa.int64())]
     fields += [pa.field(k, pa.float64()) for k in param_names]
     types = {"engine": pa.string(), "status": pa.string(), "message": pa.string(),
-             "converged": pa.bool_(), "switch_count": pa.int64()}
+             "converged": pa.bool_(), "switch_count": pa.int64(), "singular_samples": pa.int64()}
     fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
     return pa.schema(fields)
 

@@ -1,0 +1,319 @@
+"""The compiled sampled-data loop (see :mod:`sheetsteer.engines.sampled`).
+
+It is the Python loop of :func:`sheetsteer.engines.sampled.simulate_sampled`
+tick for tick, on the same kernels compiled from the same source: the
+sensors, actuators and their stops (:mod:`sheetsteer.model.hardware`), the
+rigid plant (:func:`~sheetsteer.model.numeric.plant_flow_kernel`), the
+compliant force balance (:func:`~sheetsteer.model.compliance.contact_step`),
+the guards and control laws of :mod:`sheetsteer.nips.automaton` and the spec
+rule of :mod:`sheetsteer.nips.spec`.  What is written here is only the loop:
+the controller's discrete state on samples (the :class:`~sheetsteer.hybrid.Controller`
+rules: dwell, priority, at most ``max_chain`` edges per sample, a failing law
+holds the last command), the zero-order hold, RK4 through the period, the
+rows and the running metrics.
+
+Importing this module creates numba dispatchers but compiles nothing; the
+cache is dropped when any source changes (:mod:`sheetsteer.engines._jitcache`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sheetsteer.engines import _jitcache
+from sheetsteer.model import _generated as gen
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, compliant_flow_into, contact_step
+from sheetsteer.model.hardware import (
+    P_DELAY,
+    actuator_rates,
+    add_saturated,
+    apply_stops,
+    measure_kernel,
+)
+from sheetsteer.model.numeric import plant_flow_kernel
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.nips.automaton import (
+    GUARDS,
+    LAWS,
+    guard_aligned,
+    guard_slow_q2_ok,
+    guard_slow_q2_singular,
+    guard_wheels_fast,
+    law_q1,
+    law_q2,
+    law_q3,
+    law_q4,
+)
+from sheetsteer.nips.compiled import MODES
+from sheetsteer.nips.spec import registered, within_spec
+
+#: the sources the compiled loop is built from (relative to the package)
+SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/spec.py",
+           "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
+           "model/compliance.py", "control/feedback_linearization.py",
+           "control/singular_speed.py", "control/kanayama.py", "control/references.py")
+
+# the integer dispatch below must follow the automaton's registries
+if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular):
+    raise ImportError("nips.automaton.GUARDS changed order: update _sampled_kernel.guard")
+if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4):
+    raise ImportError("nips.automaton.LAWS changed: update _sampled_kernel.law")
+
+#: kernel status codes (sampled.STATUS maps them to TerminationCause)
+ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
+#: the metrics vector (sampled.METRIC_NAMES)
+N_METRICS = 23
+
+_jitcache.drop_stale_cache("_sampled_kernel", SOURCES)
+njit = _jitcache.Jit()
+CACHE_ENABLED = njit.cache_enabled
+
+
+@njit
+def guard(gid, t, y, p):
+    if gid == 0:
+        return guard_aligned(t, y, p)
+    elif gid == 1:
+        return guard_wheels_fast(t, y, p)
+    elif gid == 2:
+        return guard_slow_q2_ok(t, y, p)
+    return guard_slow_q2_singular(t, y, p)
+
+
+@njit
+def law(mode, t, y, p, out):
+    """The mode's command into ``out``; False when the law raised (a singular matrix)."""
+    try:
+        if mode == 0:
+            v = law_q1(t, y, p)
+        elif mode == 1:
+            v = law_q2(t, y, p)
+        elif mode == 2:
+            v = law_q3(t, y, p)
+        else:
+            v = law_q4(t, y, p)
+        for i in range(4):
+            out[i] = v[i]
+        return True
+    except Exception:
+        return False
+
+
+@njit
+def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fail):
+    """d/dt of (plant state, actual input) under the held command, into ``out``."""
+    actuator_rates(z, u_cmd, ap, u_buf, dua)
+    x = z[:N_STATE]
+    if compliant:
+        ratio = contact_step(t, x, r, b, cp, warm, s_buf)
+        if not ratio <= fail[1] and not math.isnan(fail[1]):
+            fail[1] = ratio
+        compliant_flow_into(x, u_buf, warm, out)
+    else:
+        dx = plant_flow_kernel(x, u_buf, r, b)
+        for i in range(N_STATE):
+            out[i] = dx[i]
+    for k in range(4):
+        out[N_STATE + k] = dua[k]
+
+
+@njit
+def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
+    """One row: record it, and fold it into the running metrics ``obs``.
+
+    obs = [n_rows, t_conv, pending_bad, max_steer, max_delta, t_reg, pending_unreg,
+           interval_start_t, interval_j, interval_mode, last_t, time_q1..q4]
+    """
+    n = int(obs[0])
+    if record and n < o_t.shape[0]:
+        o_t[n] = t
+        o_j[n] = j
+        o_m[n] = mode
+        for i in range(N_STATE):
+            o_x[n, i] = x[i]
+    if n == 0:
+        obs[7], obs[8], obs[9] = t, j, mode
+    elif j != obs[8]:
+        obs[11 + int(obs[9])] += obs[10] - obs[7]
+        obs[7], obs[8], obs[9] = t, j, mode
+    obs[10] = t
+    obs[0] = n + 1
+    if within_spec(t, x, spec):
+        if obs[2] > 0.5 or n == 0:
+            obs[1] = t
+            obs[2] = 0.0
+    else:
+        obs[2] = 1.0
+    if registered(x, spec):
+        if obs[6] > 0.5 or n == 0:
+            obs[5] = t
+            obs[6] = 0.0
+    else:
+        obs[6] = 1.0
+    st = max(abs(x[S.PHI1]), abs(x[S.PHI2]))
+    if st > obs[3]:
+        obs[3] = st
+    d = abs(gen.constraint_error(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT], x[S.THETA2_DOT],
+                                 x[S.PHI1], x[S.PHI2], p[0], p[1])[0])
+    if d > obs[4]:
+        obs[4] = d
+
+
+@njit
+def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
+        max_chain, max_jumps, ap, sp, noise, cp, compliant, spec, record,
+        o_t, o_j, o_m, o_x, jt, je, jx):
+    n = N_STATE
+    n_edges = e_src.shape[0]
+    r, b = p[0], p[1]
+    z = np.zeros(n + 4)
+    z[:n] = x0
+    zs = np.empty(n + 4)
+    k1 = np.empty(n + 4)
+    k2 = np.empty(n + 4)
+    k3 = np.empty(n + 4)
+    k4 = np.empty(n + 4)
+    u_buf = np.empty(4)
+    dua = np.empty(4)
+    s_buf = np.empty(4)
+    warm = np.full(3, np.nan)
+    fail = np.zeros(2)  # [unused, worst balance ratio]
+    y = np.empty(n)
+    x = np.empty(n)  # the state at the sample (z moves on through the period)
+    hist = np.zeros((int(sp[P_DELAY]) + 1, n))
+    frozen = np.zeros(n)
+    fstate = np.zeros(1)
+    u = np.zeros(4)  # the held command (the last good one)
+    u_try = np.empty(4)
+    sat = np.zeros(4)
+    slip = np.zeros(2)
+    max_slip_speed = 0.0
+    singular = 0
+    chain = np.empty(max_chain + 1, np.int64)
+    obs = np.zeros(15)
+    status = ST_OK
+    mode = mode0
+    t_entry = 0.0
+    j = 0
+    n_j = 0
+    t = 0.0
+    t_fail = math.nan
+    zeno_edge = -1
+    for k in range(n_ticks + 1):
+        t = min(k * period, t_end)
+        for i in range(n):
+            x[i] = z[i]
+        measure_kernel(k, t, x, noise[k], sp, hist, frozen, fstate, y)
+        # -- the controller on the sample: edges in order, lowest priority number wins
+        n_c = 0
+        m = mode
+        for _it in range(max_chain + 1):
+            best = -1
+            for e in range(n_edges):
+                if e_src[e] != m or t - t_entry < e_dwell[e]:
+                    continue
+                if guard(e_gid[e], t, y, p) >= 0.0 and (best < 0 or e_prio[e] < e_prio[best]):
+                    best = e
+            if best < 0:
+                break
+            chain[n_c] = best
+            n_c += 1
+            m = e_dst[best]
+            t_entry = t
+        if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
+            observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x)
+            status = ST_ZENO
+            zeno_edge = chain[n_c - 1]
+            break
+        for c in range(n_c):
+            e = chain[c]
+            observe(t, j, e_src[e], x, p, spec, obs, record, o_t, o_j, o_m, o_x)
+            j += 1
+            jt[n_j] = t
+            je[n_j] = e
+            for i in range(n):
+                jx[n_j, i] = x[i]
+            n_j += 1
+        mode = m
+        if law(mode, t, y, p, u_try):
+            ok = True
+            for i in range(4):
+                if not math.isfinite(u_try[i]):
+                    ok = False
+            if ok:
+                for i in range(4):
+                    u[i] = u_try[i]
+            else:
+                singular += 1
+        else:
+            singular += 1  # a singular matrix: hold the last command for this sample
+        observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x)
+        if n_j > max_jumps:
+            status = ST_MAX_JUMPS
+            break
+        if k == n_ticks:
+            break
+        h = min(period, t_end - t)
+        add_saturated(u, x, ap, h, sat)
+        if compliant:  # slip at the contacts, sampled each period
+            ratio = contact_step(t, x, r, b, cp, warm, s_buf)
+            if not ratio <= fail[1] and not math.isnan(fail[1]):
+                fail[1] = ratio
+            sa = math.hypot(s_buf[0], s_buf[1])
+            sb = math.hypot(s_buf[2], s_buf[3])
+            slip[0] += sa * h
+            slip[1] += sb * h
+            max_slip_speed = max(max_slip_speed, max(sa, sb))
+        hs = h / n_sub
+        for i_sub in range(n_sub):
+            ti = t + i_sub * hs
+            stage(ti, z, u, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, k1, fail)
+            for i in range(n + 4):
+                zs[i] = z[i] + 0.5 * hs * k1[i]
+            stage(ti + 0.5 * hs, zs, u, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, k2,
+                  fail)
+            for i in range(n + 4):
+                zs[i] = z[i] + 0.5 * hs * k2[i]
+            stage(ti + 0.5 * hs, zs, u, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, k3,
+                  fail)
+            for i in range(n + 4):
+                zs[i] = z[i] + hs * k3[i]
+            stage(ti + hs, zs, u, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, k4, fail)
+            for i in range(n + 4):
+                z[i] = z[i] + (hs / 6.0) * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
+            apply_stops(z, ap)
+        if compliant and not fail[1] <= BALANCE_FAIL_RATIO:
+            status = ST_BALANCE
+            t_fail = t
+            break
+        finite = True
+        for i in range(n + 4):
+            if not math.isfinite(z[i]):
+                finite = False
+        if not finite:
+            status = ST_NAN
+            t_fail = t + h
+            break
+    # close the last hybrid-time interval
+    obs[11 + int(obs[9])] += obs[10] - obs[7]
+    met = np.empty(N_METRICS)
+    met[0] = obs[1] if obs[2] < 0.5 else -1.0  # t_converged (rows only; success checked later)
+    met[1] = obs[3]
+    met[2] = obs[4]
+    met[3:7] = obs[11:15]
+    met[7] = obs[0]
+    met[8] = n_j
+    met[9] = status
+    met[10] = singular
+    met[11:15] = sat
+    met[15:17] = slip
+    met[17] = max_slip_speed
+    met[18] = obs[5] if obs[6] < 0.5 else -1.0  # registered from then to the end
+    met[19] = fail[1]
+    met[20] = t_fail
+    met[21] = obs[10]  # time of the last row
+    met[22] = zeno_edge
+    return x, mode, met
+
