@@ -69,10 +69,12 @@ class Jit:
     def __init__(self) -> None:
         self.cache_enabled = cache_writable()
 
-    def __call__(self, fn):
+    def __call__(self, fn=None, **options):
+        if fn is None:  # @njit(inline="always") and friends
+            return lambda f: self(f, **options)
         if self.cache_enabled:
             try:
-                return numba.njit(cache=True, nogil=True)(fn)
+                return numba.njit(cache=True, nogil=True, **options)(fn)
             except (RuntimeError, OSError):  # no writable cache locator (read-only install)
                 self.cache_enabled = False
-        return numba.njit(cache=False, nogil=True)(fn)
+        return numba.njit(cache=False, nogil=True, **options)(fn)

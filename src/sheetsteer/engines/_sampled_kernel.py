@@ -3,7 +3,7 @@
 It is the Python loop of :func:`sheetsteer.engines.sampled.simulate_sampled`
 tick for tick, on the same kernels compiled from the same source: the
 sensors, actuators and their stops (:mod:`sheetsteer.model.hardware`), the
-rigid plant (:func:`~sheetsteer.model.numeric.plant_flow_kernel`), the
+rigid plant (eqs. 17-19, :func:`~sheetsteer.model.hardware.rigid_twist`), the
 compliant force balance (:func:`~sheetsteer.model.compliance.contact_step`),
 the guards and control laws of :mod:`sheetsteer.nips.automaton` and the spec
 rule of :mod:`sheetsteer.nips.spec`.  What is written here is only the loop:
@@ -24,15 +24,16 @@ import numpy as np
 
 from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, compliant_flow_into, contact_step
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, contact_step
 from sheetsteer.model.hardware import (
     P_DELAY,
     actuator_rates,
     add_saturated,
     apply_stops,
     measure_kernel,
+    plant_rates_into,
+    rigid_twist,
 )
-from sheetsteer.model.numeric import plant_flow_kernel
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips.automaton import (
     GUARDS,
@@ -105,16 +106,14 @@ def law(mode, t, y, p, out):
 def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fail):
     """d/dt of (plant state, actual input) under the held command, into ``out``."""
     actuator_rates(z, u_cmd, ap, u_buf, dua)
-    x = z[:N_STATE]
+    # z itself stands for the plant state: the kernels read its first N_STATE entries
     if compliant:
-        ratio = contact_step(t, x, r, b, cp, warm, s_buf)
+        ratio = contact_step(t, z, r, b, cp, warm, s_buf)
         if not ratio <= fail[1] and not math.isnan(fail[1]):
             fail[1] = ratio
-        compliant_flow_into(x, u_buf, warm, out)
+        plant_rates_into(z, u_buf, warm, out)
     else:
-        dx = plant_flow_kernel(x, u_buf, r, b)
-        for i in range(N_STATE):
-            out[i] = dx[i]
+        plant_rates_into(z, u_buf, rigid_twist(z, r, b), out)
     for k in range(4):
         out[N_STATE + k] = dua[k]
 
@@ -201,6 +200,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     t = 0.0
     t_fail = math.nan
     zeno_edge = -1
+    sa = sb = 0.0
     for k in range(n_ticks + 1):
         t = min(k * period, t_end)
         for i in range(n):
@@ -257,19 +257,13 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             break
         h = min(period, t_end - t)
         add_saturated(u, x, ap, h, sat)
-        if compliant:  # slip at the contacts, sampled each period
-            ratio = contact_step(t, x, r, b, cp, warm, s_buf)
-            if not ratio <= fail[1] and not math.isnan(fail[1]):
-                fail[1] = ratio
-            sa = math.hypot(s_buf[0], s_buf[1])
-            sb = math.hypot(s_buf[2], s_buf[3])
-            slip[0] += sa * h
-            slip[1] += sb * h
-            max_slip_speed = max(max_slip_speed, max(sa, sb))
         hs = h / n_sub
         for i_sub in range(n_sub):
             ti = t + i_sub * hs
             stage(ti, z, u, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, k1, fail)
+            if i_sub == 0:  # the force balance at the sample itself: its slip
+                sa = math.hypot(s_buf[0], s_buf[1])
+                sb = math.hypot(s_buf[2], s_buf[3])
             for i in range(n + 4):
                 zs[i] = z[i] + 0.5 * hs * k1[i]
             stage(ti + 0.5 * hs, zs, u, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, k2,
@@ -284,6 +278,10 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             for i in range(n + 4):
                 z[i] = z[i] + (hs / 6.0) * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i])
             apply_stops(z, ap)
+        if compliant:  # slip at the contacts, sampled each period
+            slip[0] += sa * h
+            slip[1] += sb * h
+            max_slip_speed = max(max_slip_speed, max(sa, sb))
         if compliant and not fail[1] <= BALANCE_FAIL_RATIO:
             status = ST_BALANCE
             t_fail = t

@@ -59,16 +59,20 @@ FAST_NAME = "sampled-fast"
 
 
 def _rk4(act: Actuators, t: float, z: np.ndarray, u: np.ndarray, h: float,
-         n: int) -> np.ndarray:
+         n: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """z after n RK4 steps of h, and the slip at the period's start (compliant plant)."""
+    slip = None
     for i in range(n):
         ti = t + i * h
         k1 = act.flow(ti, z, u)
+        if i == 0 and act.contact is not None:
+            slip = act.contact.slip  # the force balance at the sample itself
         k2 = act.flow(ti + 0.5 * h, z + 0.5 * h * k1, u)
         k3 = act.flow(ti + 0.5 * h, z + 0.5 * h * k2, u)
         k4 = act.flow(ti + h, z + h * k3, u)
         z = z + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         act.stops(z)
-    return z
+    return z, slip
 
 
 def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, float]:
@@ -118,12 +122,11 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
             break
         h = min(T, sc.t_end_s - t)
         act.saturated(u, x, h, sat)
+        z, slip = _rk4(act, t, z, u, h / sc.sampled.plant_substeps, sc.sampled.plant_substeps)
         if contact is not None:  # slip at the contacts, sampled each period
-            _, slip = contact.solve(t, x)
-            speeds = np.array([np.hypot(slip[0], slip[1]), np.hypot(slip[2], slip[3])])
+            speeds = np.array([math.hypot(slip[0], slip[1]), math.hypot(slip[2], slip[3])])
             slip_mm += speeds * h
             max_slip_speed = max(max_slip_speed, float(speeds.max()))
-        z = _rk4(act, t, z, u, h / sc.sampled.plant_substeps, sc.sampled.plant_substeps)
         if contact is not None and contact.failed:
             cause, message = TerminationCause.SOLVER_FAILURE, _balance_message(
                 contact.worst_ratio, t)

@@ -32,6 +32,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
+from sheetsteer.model.hardware import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
 
@@ -104,12 +105,12 @@ N_CONTACT = 8
 BALANCE_FAIL_RATIO = 1e-6
 
 
-def pack_contact(params: ContactParams) -> np.ndarray:
-    """The contact vector the kernels read (stiffnesses, limit, drag, the slip fault)."""
+def pack_contact(params: ContactParams) -> tuple[float, ...]:
+    """The contact tuple the kernels read (stiffnesses, limit, drag, the slip fault)."""
     p = params
-    return np.array([p.creep_long_n_per_mm_s, p.creep_lat_n_per_mm_s, p.friction_limit_n,
-                     p.drag_n, p.drag_rot_nmm_s, float(p.slip_fault_wheel), p.slip_fault_at_s,
-                     p.slip_fault_for_s])
+    return tuple(float(v) for v in (
+        p.creep_long_n_per_mm_s, p.creep_lat_n_per_mm_s, p.friction_limit_n, p.drag_n,
+        p.drag_rot_nmm_s, p.slip_fault_wheel, p.slip_fault_at_s, p.slip_fault_for_s))
 
 
 @jitable
@@ -175,9 +176,12 @@ def _potential_s(t0, t1, t2, J, w, C1, C2, a1, a2, drag, k_rot):
     g2 = J[2] * ga0 + J[5] * ga1 + J[8] * gb0 + J[11] * gb1
     ha = _jhj(J[0], J[1], J[2], J[3], J[4], J[5], ha00, ha01, ha11)
     hb = _jhj(J[6], J[7], J[8], J[9], J[10], J[11], hb00, hb01, hb11)
-    m = t0 * t0 + t1 * t1 + 1.0
+    v2 = t0 * t0 + t1 * t1
+    m = v2 + 1.0
     sm = math.sqrt(m)
-    pot = pa + pb + drag * sm + 0.5 * k_rot * t2 * t2
+    # drag (sqrt(m) - 1), without the constant: the line search compares potentials
+    # whose differences near the minimum are far below drag's own rounding
+    pot = pa + pb + drag * v2 / (sm + 1.0) + 0.5 * k_rot * t2 * t2
     g0 += drag * t0 / sm
     g1 += drag * t1 / sm
     g2 += k_rot * t2
@@ -263,12 +267,19 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
         decrement = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement^2: predicted fall
         if not decrement > 0.0:
             break
+        gnorm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
         lam = 1.0
         accepted = False
         for _k in range(30):
             trial = _potential_s(t0 + lam * d0, t1 + lam * d1, t2 + lam * d2, J, w, C1, C2,
                                  a1, a2, drag, k_rot)
             if trial[0] < pot - 1e-4 * lam * decrement:
+                accepted = True
+                break
+            if lam == 1.0 and (math.sqrt(trial[1] * trial[1] + trial[2] * trial[2]
+                                         + trial[3] * trial[3]) <= 0.5 * gnorm):
+                # the full step halves the net force: Newton's quadratic range, where the
+                # fall of the potential is below its rounding and Armijo cannot see it
                 accepted = True
                 break
             lam *= 0.5
@@ -290,21 +301,6 @@ def contact_step(t, xs, r, b, cp, tw, s):
     lim1, lim2 = friction_limits(t, cp)
     return compliant_solve(xs, r, b, cp[C_LONG], cp[C_LAT], lim1, lim2, cp[C_DRAG], cp[C_ROT],
                            tw, s)
-
-
-@jitable
-def compliant_flow_into(xs, u, tw, dx):
-    """x_dot of the compliant plant for the twist ``tw`` under inputs u, written into dx."""
-    dx[S.X] = tw[0]
-    dx[S.Y] = tw[1]
-    dx[S.PHI] = tw[2]
-    dx[S.THETA1] = xs[S.THETA1_DOT]
-    dx[S.THETA2] = xs[S.THETA2_DOT]
-    dx[S.THETA1_DOT] = u[0]
-    dx[S.THETA2_DOT] = u[1]
-    dx[S.PHI1] = u[2]
-    dx[S.PHI2] = u[3]
-    return dx
 
 
 @jitable
@@ -391,6 +387,7 @@ class CompliantContact:
         self.kernel = _compiled_kernel() if compiled else contact_step
         self.warm = np.full(3, np.nan)
         self.worst_ratio = 0.0
+        self.slip = np.full(4, np.nan)  # of the last solve
 
     def friction_limits(self, t: float) -> tuple[float, float]:
         """Friction limit of each nip at time t (with the slip fault, if any)."""
@@ -403,6 +400,7 @@ class CompliantContact:
                             s)
         if not ratio <= self.worst_ratio and not math.isnan(self.worst_ratio):
             self.worst_ratio = ratio  # NaN counts as the worst, and stays
+        self.slip = s
         return self.warm.copy(), s
 
     @property
@@ -413,4 +411,6 @@ class CompliantContact:
     def flow(self, t: float, xs: np.ndarray, u: np.ndarray) -> np.ndarray:
         """x_dot of the compliant plant under inputs u (as plant_flow_kernel)."""
         tw, _ = self.solve(t, xs)
-        return compliant_flow_into(xs, u, tw, np.empty(N_STATE))
+        dx = np.empty(N_STATE)
+        plant_rates_into(xs, u, tw, dx)
+        return dx

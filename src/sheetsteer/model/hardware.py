@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.numeric import plant_flow_kernel
+from sheetsteer.model import _generated as gen
 from sheetsteer.model.params import check_nonnegative as _check_nonneg
 from sheetsteer.model.params import check_positive
 from sheetsteer.model.state import N_STATE, S
@@ -182,22 +182,25 @@ N_SENS = 12
 N_NOISE = 7
 
 
-def pack_actuators(params: ActuatorParams) -> np.ndarray:
-    """The actuator vector the kernels read (limits in rad, rad/s, rad/s^2; lags in s)."""
-    out = np.empty(N_ACT)
+def pack_actuators(params: ActuatorParams) -> tuple[float, ...]:
+    """The actuator tuple the kernels read (limits in rad, rad/s, rad/s^2; lags in s).
+
+    A tuple, not an array: compiled code passes it by value, with no reference count.
+    """
+    out = [0.0] * N_ACT
     out[A_ACCEL] = params.wheel_accel_limit_rad_s2
     out[A_STEER_RATE] = math.radians(params.steer_rate_limit_deg_s)
     out[A_STEER_MAX] = math.radians(params.steer_limit_deg)
     out[A_SPEED] = params.wheel_speed_limit_rad_s
     out[A_WHEEL_LAG] = params.wheel_lag_s
     out[A_STEER_LAG] = params.steer_lag_s
-    return out
+    return tuple(float(v) for v in out)
 
 
-def pack_sensors(params: SensorParams) -> np.ndarray:
-    """The sensor vector the kernels read (noise scales and quanta in mm, rad, rad/s)."""
+def pack_sensors(params: SensorParams) -> tuple[float, ...]:
+    """The sensor tuple the kernels read (noise scales and quanta in mm, rad, rad/s)."""
     p = params
-    out = np.empty(N_SENS)
+    out = [0.0] * N_SENS
     out[P_NOISE] = 1.0 if p.sensor_noise else 0.0
     out[P_S_POS] = 1e-3 * p.sigma_pos_um
     out[P_S_PHI] = math.radians(1e-6 * p.sigma_phi_udeg)
@@ -210,7 +213,7 @@ def pack_sensors(params: SensorParams) -> np.ndarray:
     out[P_DELAY] = p.delay_samples
     out[P_FREEZE_AT] = p.freeze_at_s
     out[P_FREEZE_FOR] = p.freeze_for_s
-    return out
+    return tuple(float(v) for v in out)
 
 
 def noise_draws(params: SensorParams, n_samples: int) -> np.ndarray:
@@ -276,7 +279,6 @@ def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
         fstate[0] = 0.0
     for i in range(src.shape[0]):
         out[i] = src[i]
-    return out
 
 
 @jitable
@@ -287,7 +289,6 @@ def clamp_command(u, ap, out):
     out[1] = min(max(u[1], -a), a)
     out[2] = min(max(u[2], -sr), sr)
     out[3] = min(max(u[3], -sr), sr)
-    return out
 
 
 @jitable
@@ -305,7 +306,6 @@ def add_saturated(u_cmd, x, ap, h, sat):
         at_max = abs(x[ix]) >= vmax * (1 - 1e-9) and u_cmd[iu] * x[ix] > 0
         if abs(u_cmd[iu]) > amax or at_max:
             sat[2 + k] += h
-    return sat
 
 
 @jitable
@@ -334,6 +334,33 @@ def actuator_rates(z, u_cmd, ap, u, dua):
 
 
 @jitable
+def plant_rates_into(xs, u, tw, dx):
+    """x_dot of the plant for the sheet twist ``tw`` under inputs u, written into dx.
+
+    The twist is the plant's: eqs. (17)-(19) on the rigid plant
+    (:func:`rigid_twist`), the force balance on the compliant one; the rest is
+    the integrator chain of the wheels and the steering (as
+    :func:`sheetsteer.model.numeric.plant_flow_kernel`).
+    """
+    dx[S.X] = tw[0]
+    dx[S.Y] = tw[1]
+    dx[S.PHI] = tw[2]
+    dx[S.THETA1] = xs[S.THETA1_DOT]
+    dx[S.THETA2] = xs[S.THETA2_DOT]
+    dx[S.THETA1_DOT] = u[0]
+    dx[S.THETA2_DOT] = u[1]
+    dx[S.PHI1] = u[2]
+    dx[S.PHI2] = u[3]
+
+
+@jitable
+def rigid_twist(xs, r, b):
+    """(x_dot, y_dot, phi_dot) of the rigid plant, eqs. (17)-(19) (the generated model)."""
+    return gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                           xs[S.PHI1], xs[S.PHI2], r, b)
+
+
+@jitable
 def apply_stops(z, ap):
     """Hard stops: steering within its range, wheel speed within its limit (in place)."""
     smax, v = ap[A_STEER_MAX], ap[A_SPEED]
@@ -357,8 +384,9 @@ class Sensors:
 
     def measure(self, t: float, x: np.ndarray) -> np.ndarray:
         """The measurement at sample time t of the true state x (the next sample)."""
-        out = measure_kernel(self.k, t, x, self.noise[self.k], self.sp, self.hist, self.frozen,
-                             self.fstate, np.empty(N_STATE))
+        out = np.empty(N_STATE)
+        measure_kernel(self.k, t, x, self.noise[self.k], self.sp, self.hist, self.frozen,
+                       self.fstate, out)
         self.k += 1
         return out
 
@@ -380,9 +408,14 @@ class Actuators:
         u, dua = np.empty(4), np.empty(4)
         actuator_rates(z, u_cmd, self.ap, u, dua)
         x = z[:N_STATE]
+        out = np.empty(N_STATE + 4)
         if self.contact is not None:
-            return np.concatenate([self.contact.flow(t, x, u), dua])
-        return np.concatenate([plant_flow_kernel(x, u, self.r, self.b), dua])
+            tw, _ = self.contact.solve(t, x)
+        else:
+            tw = rigid_twist(x, self.r, self.b)
+        plant_rates_into(x, u, tw, out)
+        out[N_STATE:] = dua
+        return out
 
     def stops(self, z: np.ndarray) -> None:
         """Hard stops: steering within its range, wheel speed within its limit."""
