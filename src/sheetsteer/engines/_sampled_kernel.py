@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
@@ -70,6 +72,24 @@ N_METRICS = 23
 _jitcache.drop_stale_cache("_sampled_kernel", SOURCES)
 njit = _jitcache.Jit()
 CACHE_ENABLED = njit.cache_enabled
+
+
+@intrinsic
+def borrow(typingctx, arr):
+    """A view of ``arr`` without its reference count (NULL meminfo).
+
+    Every array passed to a call that LLVM does not inline costs an atomic
+    increment and decrement of its reference count; at five calls per control
+    period and a dozen arrays per call they were over half of the loop's time.
+    A borrowed view skips them.  Only for arrays that ``run`` itself keeps
+    alive for as long as the view is used.
+    """
+    def codegen(context, builder, signature, args):
+        view = context.make_array(signature.args[0])(context, builder, value=args[0])
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)
+        view.parent = cgutils.get_null_value(view.parent.type)
+        return view._getvalue()
+    return arr(arr), codegen
 
 
 @njit
@@ -167,31 +187,30 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
-    z = np.zeros(n + 4)
+    # every work array lives in one block, kept alive here; the loop passes borrowed views
+    work = np.zeros(10 * (n + 4) + 64 + (int(sp[P_DELAY]) + 1) * n)
+    wk = borrow(work)
+    m4 = n + 4
+    z, zs, k1 = wk[0:m4], wk[m4:2 * m4], wk[2 * m4:3 * m4]
+    k2, k3, k4 = wk[3 * m4:4 * m4], wk[4 * m4:5 * m4], wk[5 * m4:6 * m4]
+    o = 6 * m4
+    y, x, frozen = wk[o:o + n], wk[o + n:o + 2 * n], wk[o + 2 * n:o + 3 * n]
+    o = 10 * m4
+    u_buf, dua, s_buf = wk[o:o + 4], wk[o + 4:o + 8], wk[o + 8:o + 12]
+    u, u_try, sat = wk[o + 12:o + 16], wk[o + 16:o + 20], wk[o + 20:o + 24]
+    warm = wk[o + 24:o + 27]
+    fail = wk[o + 27:o + 29]  # [unused, worst balance ratio]
+    fstate = wk[o + 29:o + 30]
+    slip = wk[o + 30:o + 32]
+    obs = wk[o + 32:o + 47]
+    hist = wk[o + 64:].reshape((int(sp[P_DELAY]) + 1, n))
+    warm[:] = np.nan
     z[:n] = x0
-    zs = np.empty(n + 4)
-    k1 = np.empty(n + 4)
-    k2 = np.empty(n + 4)
-    k3 = np.empty(n + 4)
-    k4 = np.empty(n + 4)
-    u_buf = np.empty(4)
-    dua = np.empty(4)
-    s_buf = np.empty(4)
-    warm = np.full(3, np.nan)
-    fail = np.zeros(2)  # [unused, worst balance ratio]
-    y = np.empty(n)
-    x = np.empty(n)  # the state at the sample (z moves on through the period)
-    hist = np.zeros((int(sp[P_DELAY]) + 1, n))
-    frozen = np.zeros(n)
-    fstate = np.zeros(1)
-    u = np.zeros(4)  # the held command (the last good one)
-    u_try = np.empty(4)
-    sat = np.zeros(4)
-    slip = np.zeros(2)
+    p_b, spec_b, noise_b = borrow(p), borrow(spec), borrow(noise)
+    o_t, o_j, o_m, o_x = borrow(o_t), borrow(o_j), borrow(o_m), borrow(o_x)
     max_slip_speed = 0.0
     singular = 0
     chain = np.empty(max_chain + 1, np.int64)
-    obs = np.zeros(15)
     status = ST_OK
     mode = mode0
     t_entry = 0.0
@@ -205,7 +224,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         t = min(k * period, t_end)
         for i in range(n):
             x[i] = z[i]
-        measure_kernel(k, t, x, noise[k], sp, hist, frozen, fstate, y)
+        measure_kernel(k, t, x, noise_b[k], sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins
         n_c = 0
         m = mode
@@ -214,7 +233,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             for e in range(n_edges):
                 if e_src[e] != m or t - t_entry < e_dwell[e]:
                     continue
-                if guard(e_gid[e], t, y, p) >= 0.0 and (best < 0 or e_prio[e] < e_prio[best]):
+                if guard(e_gid[e], t, y, p_b) >= 0.0 and (best < 0 or e_prio[e] < e_prio[best]):
                     best = e
             if best < 0:
                 break
@@ -223,13 +242,13 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             m = e_dst[best]
             t_entry = t
         if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
-            observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x)
+            observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
             status = ST_ZENO
             zeno_edge = chain[n_c - 1]
             break
         for c in range(n_c):
             e = chain[c]
-            observe(t, j, e_src[e], x, p, spec, obs, record, o_t, o_j, o_m, o_x)
+            observe(t, j, e_src[e], x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
             j += 1
             jt[n_j] = t
             je[n_j] = e
@@ -237,7 +256,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
                 jx[n_j, i] = x[i]
             n_j += 1
         mode = m
-        if law(mode, t, y, p, u_try):
+        if law(mode, t, y, p_b, u_try):
             ok = True
             for i in range(4):
                 if not math.isfinite(u_try[i]):
@@ -249,7 +268,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
                 singular += 1
         else:
             singular += 1  # a singular matrix: hold the last command for this sample
-        observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x)
+        observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
         if n_j > max_jumps:
             status = ST_MAX_JUMPS
             break
@@ -313,5 +332,5 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     met[20] = t_fail
     met[21] = obs[10]  # time of the last row
     met[22] = zeno_edge
-    return x, mode, met
+    return x.copy(), mode, met
 
