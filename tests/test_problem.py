@@ -42,7 +42,8 @@ def test_the_engine_that_ran_is_reported(engine):
     res = simulate(paper_scenario(t_end_s=0.05), engine=engine)
     assert res.engine == engine and res.summary()["engine"] == engine
     sampled = simulate(paper_scenario(t_end_s=0.01, control_rate_hz=2000.0), engine=engine)
-    assert sampled.engine == "sampled" and sampled.summary()["engine"] == "sampled"
+    name = f"sampled-{engine}"
+    assert sampled.engine == name and sampled.summary()["engine"] == name
 
 
 def _q2_with_zero_steering(t_end=0.05):

@@ -56,7 +56,7 @@ def realistic_paper():
 
 def test_paper_scenario_at_2khz_with_noise_and_limits(realistic_paper):
     s = check_realistic_limits(realistic_paper)
-    assert s["engine"] == "sampled" and s["control_rate_hz"] == 2000.0
+    assert s["engine"] == "sampled-fast" and s["control_rate_hz"] == 2000.0
     # samples every control period
     assert np.diff(realistic_paper.t).max() <= 0.5e-3 + 1e-12
 

@@ -231,8 +231,8 @@ def noise_draws(params: SensorParams, n_samples: int) -> np.ndarray:
 
 @jitable
 def quantize(v, q):
-    """v rounded to the nearest multiple of q (half to even); q = 0: v unchanged."""
-    if q > 0:
+    """v rounded to the nearest multiple of q (half to even); q = 0 or v not finite: v."""
+    if q > 0 and math.isfinite(v):
         return q * round(v / q)
     return v
 

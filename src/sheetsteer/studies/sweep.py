@@ -124,7 +124,8 @@ def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int
     """Simulate one case and return its metrics row (never raises for a bad case).
 
     Continuous cases run on the fast engine without a trajectory, sampled-data
-    cases on the sampled loop; the row's ``engine`` says which ran.
+    cases on the compiled sampled loop ("sampled-fast"); the row's ``engine``
+    says which ran.
     """
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
@@ -193,10 +194,21 @@ def _schema(param_names: list[str]):
     return pa.schema(fields)
 
 
-def _worker_warmup() -> float:
+def _worker_warmup(sampled: bool = False) -> float:
+    """Load (or compile) the engine the runs need: the compiled sampled loop or the fast one."""
+    if sampled:
+        from sheetsteer.engines import sampled as sampled_loop
+
+        return sampled_loop.warmup()
     from sheetsteer.engines import fast
 
     return fast.warmup()
+
+
+def _is_sampled(base: dict, cases: dict) -> bool:
+    """Whether a sweep's runs are sampled-data runs (they run on the compiled sampled loop)."""
+    rate = cases.get("control_rate_hz", base.get("control_rate_hz", 0.0))
+    return bool(np.any(np.asarray(rate, float) > 0))
 
 
 # --- the sweep ----------------------------------------------------------------------------
@@ -317,7 +329,8 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
         tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed))
 
     t_c = time.perf_counter()
-    _worker_warmup()  # fills numba's disk cache before any worker starts
+    sampled = _is_sampled(base, cases)
+    _worker_warmup(sampled)  # fills numba's disk cache before any worker starts
     compile_s = time.perf_counter() - t_c
     done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
     n_workers, wall, startup_s = 0, 0.0, 0.0
@@ -332,7 +345,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
             wall = time.perf_counter() - t0
         else:
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
-                                                      done_runs, progress)
+                                                      done_runs, progress, sampled)
     table = _assemble(parts, n_chunks, n_runs)
     _write_table(table, out, fmt)
     shutil.rmtree(parts, ignore_errors=True)
@@ -353,7 +366,7 @@ def _chunk_ok(path: Path, n_rows: int) -> bool:
         return False  # a torn or foreign file is recomputed
 
 
-def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress):
+def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled=False):
     """Run the tasks on a LocalCluster or an existing scheduler.
 
     Returns (n_workers, seconds of work, seconds of start-up).
@@ -373,7 +386,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress):
         except OSError as exc:
             raise ConfigError(f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
     try:
-        client.run(_worker_warmup)  # each worker loads the cache before its first chunk
+        client.run(_worker_warmup, sampled)  # each worker loads the cache before its first chunk
         n_w = len(client.scheduler_info()["workers"])
         t0 = time.perf_counter()
         futures = client.map(run_chunk, tasks, key=[f"sheetsteer-chunk-{t.chunk_id}-{id(t)}"
