@@ -1,0 +1,152 @@
+"""Benchmarks of the realistic loop (issue 8, items 1, 2 and 5), side by side in one run.
+
+Run:  python benchmarks/bench_realistic.py [--n 2000] [--robustness-n 200] [--quick]
+
+Figures (ratios and end-to-end wall clocks; nothing here is a test assertion):
+
+(a) the realistic paper scenario (2 kHz, sensor noise, compliant nips, 10 s simulated):
+    the Python loop ("sampled-reference") against the compiled one ("sampled-fast"),
+    both warm, as a ratio (target >= 200x); the rigid plant alongside;
+(b) ``sheetsteer sweep --n N`` over the core box at 2 kHz with noise, rigid and
+    compliant (a TOML --config sets the rate, noise and plant), the whole command's
+    wall clock as runs/s (targets >= 100 and >= 30 runs/s);
+(c) ``sheetsteer robustness --n 200`` over its default factors, wall clock (target < 5 min);
+(d) the compiled loop's CPU time per control period, rigid and compliant, and the
+    numba cache load and cold compile of the compiled loop.
+
+Each command runs in a fresh process with the package's numba cache warm (a first
+call fills it), as a user would meet it after ``sheetsteer warmup``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import numba
+    import numpy as np
+
+    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+            f"python {platform.python_version()}, numpy {np.__version__}, "
+            f"numba {numba.__version__}")
+
+
+def best_of(fn, k):
+    out = []
+    for _ in range(k):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def cli(*args: str) -> float:
+    """Wall clock of one ``sheetsteer`` command in a fresh process [s]."""
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", *args],
+                          capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"sheetsteer {' '.join(args)} failed:\n{proc.stderr}")
+    return wall
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, default=2000, help="runs per sweep (2000)")
+    ap.add_argument("--robustness-n", type=int, default=200, help="runs per level (200)")
+    ap.add_argument("--quick", action="store_true", help="one repeat of (a), no cold compile")
+    args = ap.parse_args()
+
+    from sheetsteer import paper_scenario, simulate
+    from sheetsteer.engines import sampled
+    from sheetsteer.engines.sampled import run_sampled_fast
+    from sheetsteer.problem import Problem
+
+    print(f"machine: {machine()}")
+    t0 = time.perf_counter()
+    sampled.warmup()
+    print(f"compiled loop ready in {time.perf_counter() - t0:.2f} s in this process "
+          "(cache load, or compile on a cold cache)")
+    if not args.quick:
+        cold = subprocess.run([sys.executable, "-c", "from sheetsteer.engines import sampled; "
+                               "print(sampled.warmup())"], capture_output=True, text=True,
+                              env={**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp()})
+        print(f"cold compile of the compiled loop (empty cache): {float(cold.stdout):.1f} s")
+
+    # (a) the realistic paper scenario, Python against compiled
+    reps = 1 if args.quick else 3
+    print("\n(a) realistic paper scenario, 2 kHz, noise, 10 s simulated (warm, best of "
+          f"{reps} compiled / 1 Python):")
+    for plant in ("compliant", "rigid"):
+        sc = paper_scenario(control_rate_hz=2000.0, sensor_noise=True, plant=plant)
+        ref = simulate(sc, engine="reference")
+        fast_s = best_of(lambda sc=sc: simulate(sc, engine="fast"), max(reps, 3))
+        fast = simulate(sc, engine="fast")
+        same = (ref.x.shape == fast.x.shape and abs(ref.x - fast.x).max() <= 1e-6)
+        target = "  (target >= 200x)" if plant == "compliant" else ""
+        print(f"  {plant:9s}  Python {ref.wall_time_s:7.3f} s   compiled {fast.wall_time_s * 1e3:6.1f}"
+              f" ms (simulate() {fast_s * 1e3:6.1f} ms)   ratio {ref.wall_time_s / fast.wall_time_s:6.0f}x"
+              f"{target}   agree: {same}")
+
+    # (d) CPU time per control period
+    print("\n(d) compiled loop, CPU time per control period (15 s runs, 30,000 periods):")
+    for plant in ("rigid", "compliant"):
+        pb = Problem.from_scenario(paper_scenario(control_rate_hz=2000.0, sensor_noise=True,
+                                                  plant=plant, t_end_s=15.0))
+        run_sampled_fast(pb, record=False)
+        k = 5
+        c0 = time.process_time()
+        for _ in range(k):
+            run_sampled_fast(pb, record=False)
+        per_run = (time.process_time() - c0) / k
+        print(f"  {plant:9s}  {per_run * 1e3:6.1f} ms per run, {per_run / 30000 * 1e9:6.0f} ns "
+              f"per period  (one core: {1 / per_run:5.0f} runs/s)")
+
+    # (b) sweeps, end to end
+    print(f"\n(b) sheetsteer sweep --n {args.n}, core box, 2 kHz, noise, 15 s per run "
+          "(whole command, fresh process):")
+    with tempfile.TemporaryDirectory() as tmp:
+        for plant, target in (("rigid", 100), ("compliant", 30)):
+            cfg = Path(tmp) / f"{plant}.toml"
+            cfg.write_text(f'control_rate_hz = 2000.0\nsensor_noise = true\nplant = "{plant}"\n')
+            out = Path(tmp) / f"{plant}.parquet"
+            wall = cli("sweep", "--n", str(args.n), "--config", str(cfg), "--out", str(out),
+                       "--no-plots", "--quiet")
+            import pyarrow.parquet as pq
+
+            t = pq.read_table(out)
+            engines = sorted(set(t.column("engine").to_pylist()))
+            conv = sum(t.column("converged").to_pylist())
+            print(f"  {plant:9s}  {wall:6.1f} s  {args.n / wall:6.1f} runs/s  (target >= "
+                  f"{target})  engine {engines}, {conv}/{t.num_rows} converged")
+
+        # (c) the robustness study
+        print(f"\n(c) sheetsteer robustness --n {args.robustness_n}, default factors "
+              "(10 levels, compliant, 12 s per run):")
+        wall = cli("robustness", "--n", str(args.robustness_n), "--out",
+                   str(Path(tmp) / "rob"), "--quiet")
+        runs = 10 * args.robustness_n
+        print(f"  {wall:6.1f} s = {wall / 60:.2f} min for {runs} runs ({runs / wall:.1f} runs/s)"
+              "  (target < 5 min)")
+
+
+if __name__ == "__main__":
+    main()
