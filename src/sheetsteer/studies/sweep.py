@@ -156,8 +156,8 @@ def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int
     """Simulate one case and return its metrics row (never raises for a bad case).
 
     Continuous cases run on the fast engine without a trajectory, sampled-data
-    cases on the sampled loop; the row's ``engine`` says which ran.  With
-    ``process_speed_mm_s`` > 0 the case is on the fly
+    cases on the compiled sampled loop ("sampled-fast"); the row's ``engine``
+    says which ran.  With ``process_speed_mm_s`` > 0 the case is on the fly
     (:func:`sheetsteer.scenario.scenario_from_params`).
     """
     from sheetsteer.result import RunMetrics
@@ -227,15 +227,26 @@ def _schema(param_names: list[str]):
     fields = [pa.field("run_id", pa.int64())]
     fields += [pa.field(k, pa.float64()) for k in param_names]
     types = {"engine": pa.string(), "status": pa.string(), "message": pa.string(),
-             "converged": pa.bool_(), "switch_count": pa.int64()}
+             "converged": pa.bool_(), "switch_count": pa.int64(), "singular_samples": pa.int64()}
     fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
     return pa.schema(fields)
 
 
-def _worker_warmup() -> float:
+def _worker_warmup(sampled: bool = False) -> float:
+    """Load (or compile) the engine the runs need: the compiled sampled loop or the fast one."""
+    if sampled:
+        from sheetsteer.engines import sampled as sampled_loop
+
+        return sampled_loop.warmup()
     from sheetsteer.engines import fast
 
     return fast.warmup()
+
+
+def _is_sampled(base: dict, cases: dict) -> bool:
+    """Whether a sweep's runs are sampled-data runs (they run on the compiled sampled loop)."""
+    rate = cases.get("control_rate_hz", base.get("control_rate_hz", 0.0))
+    return bool(np.any(np.asarray(rate, float) > 0))
 
 
 # --- the sweep ----------------------------------------------------------------------------
@@ -381,7 +392,8 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
         tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed))
 
     t_c = time.perf_counter()
-    _worker_warmup()  # fills numba's disk cache before any worker starts
+    sampled = _is_sampled(base, cases)
+    _worker_warmup(sampled)  # fills numba's disk cache before any worker starts
     compile_s = time.perf_counter() - t_c
     done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
     n_workers, wall, startup_s = 0, 0.0, 0.0
@@ -397,7 +409,7 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
             wall = time.perf_counter() - t0
         else:
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
-                                                      done_runs, progress)
+                                                      done_runs, progress, sampled)
     table = _assemble(parts, n_chunks, n_runs)
     _write_table(table, out, fmt)
     _remove_parts(parts)
@@ -433,7 +445,7 @@ def _quiet_logs() -> None:
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
-def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress):
+def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled=False):
     """Run the tasks on a LocalCluster or an existing scheduler.
 
     Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
@@ -460,7 +472,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress):
                     raise ConfigError(
                         f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
             ctrl_c.check()
-            client.run(_worker_warmup)  # each worker loads the cache before its first chunk
+            client.run(_worker_warmup, sampled)  # each worker loads the cache before its first chunk
             ctrl_c.check()
             n_w = len(client.scheduler_info()["workers"])
             t0 = time.perf_counter()
