@@ -472,7 +472,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled
                     raise ConfigError(
                         f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
             ctrl_c.check()
-            client.run(_worker_warmup, sampled)  # each worker loads the cache before its first chunk
+            client.run(_worker_warmup, sampled)  # each worker loads its cache before any chunk
             ctrl_c.check()
             n_w = len(client.scheduler_info()["workers"])
             t0 = time.perf_counter()
