@@ -10,11 +10,14 @@ engine sees the same one.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
+from sheetsteer.control.gains import GainParams
 from sheetsteer.hybrid import DEFAULT_EVENTS, Controller, EventOptions, HybridAutomaton
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips import compiled
@@ -39,11 +42,44 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-def system_of(sc: Scenario) -> SheetSystem:
-    """The automaton's parameter object for a scenario (mechanism, gains, reference...)."""
+def plan_of(sc: Scenario):
+    """The time-optimal (on the fly, minimum-travel) plan of a scenario's maneuver.
+
+    The skew bound is ``plan_skew_limit_deg``, raised to the start's or the
+    target's skew when either lies beyond it.
+    """
+    from sheetsteer.planning import plan
+
+    skew = max(sc.reference.plan_skew_limit_deg, abs(sc.phi0_deg), abs(sc.phi_target_deg))
+    return plan(sc, skew_limit_deg=skew)
+
+
+TRACK_SCALE = 10.0
+STEER_GAIN = 200.0
+
+
+def tracking_gains(sc: Scenario, plan) -> GainParams:
+    g = sc.gains
+    s = TRACK_SCALE
+    return replace(g, k_x=g.k_x * s, k_y=g.k_y * s, k_phi=g.k_phi * s, q_x=g.q_x * s * s,
+                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
+
+
+def system_of(sc: Scenario, plan=None) -> SheetSystem:
+    """The automaton's parameter object for a scenario (mechanism, gains, reference...).
+
+    With a ``plan`` (the ``"optimal"`` reference) the plan's table is the
+    reference and the linearizing modes use :func:`tracking_gains`.
+    """
     target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
+    if plan is None:
+        return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
+                            sc.mechanism, sc.gains, sc.switching, sc.reference)
+    from sheetsteer.planning.tracking import reference_table
+
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
-                        sc.mechanism, sc.gains, sc.switching, sc.reference)
+                        sc.mechanism, tracking_gains(sc, plan), sc.switching, sc.reference,
+                        table=reference_table(plan), plan_steer_gain=STEER_GAIN)
 
 
 def spec_of(sc: Scenario) -> np.ndarray:
@@ -83,12 +119,27 @@ class Problem:
     mode0: SheetMode
     spec: np.ndarray
     events: EventOptions = DEFAULT_EVENTS
+    plan: Any = None
+    plan_wall_time_s: float = 0.0
 
     @classmethod
     def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS) -> Problem:
-        """Build the problem of a scenario (the only place a scenario becomes an automaton)."""
-        return cls(sc, system_of(sc), build_automaton(sc.switching), initial_state(sc),
-                   SheetMode.Q3, spec_of(sc), events)
+        """Build the problem of a scenario (the only place a scenario becomes an automaton).
+
+        With ``reference = "optimal"`` the maneuver is planned here, once
+        (:func:`plan_of`), and ``plan`` and ``plan_wall_time_s`` (planning and
+        tabulating) say so.
+        """
+        plan, wall = None, 0.0
+        if sc.reference.reference == "optimal":
+            t0 = time.perf_counter()
+            plan = plan_of(sc)
+            system = system_of(sc, plan)
+            wall = time.perf_counter() - t0
+        else:
+            system = system_of(sc)
+        return cls(sc, system, build_automaton(sc.switching), initial_state(sc),
+                   SheetMode.Q3, spec_of(sc), events, plan, wall)
 
     @property
     def params(self) -> np.ndarray:

@@ -34,6 +34,8 @@ from sheetsteer.jit import jitable
 from sheetsteer.model.params import check_finite, check_positive
 
 _SIGMA_SLOPE = 15.0 / 8.0  # max |d sigma / ds| of the quintic smooth step
+#: the reference kinds (``ReferenceParams.reference``)
+REFERENCES = ("paper", "optimal")
 
 
 @dataclass(frozen=True)
@@ -72,6 +74,17 @@ class ReferenceParams:
     max_timing_speed_ratio : float
         On the fly: largest change of the sheet's speed, as a fraction of the
         process speed, that the timing correction may ask for; 0.2.
+    reference : {"paper", "optimal"}
+        What the automaton tracks.  "paper" (default): the sinusoid and the
+        scheduled lateral correction above.  "optimal": the time-optimal (on
+        the fly, minimum-travel) plan of :func:`sheetsteer.plan` under the
+        scenario's actuator limits, planned once per run and tracked by every
+        mode (see :mod:`sheetsteer.planning.tracking`); the parameters above
+        then do not act, except ``process_speed_mm_s``.
+    plan_skew_limit_deg : float
+        "optimal": bound on the sheet's skew |phi| along the plan [deg]; 4 deg
+        (the issue's), raised to |phi0| or |phi_T| when the start or target
+        lies beyond it.
     """
 
     amplitude_mm: float = 10.0
@@ -82,8 +95,14 @@ class ReferenceParams:
     min_travel_mm: float = 10.0
     process_speed_mm_s: float = 0.0
     max_timing_speed_ratio: float = 0.2
+    reference: str = "paper"
+    plan_skew_limit_deg: float = 4.0
 
     def __post_init__(self) -> None:
+        if self.reference not in REFERENCES:
+            raise ValueError(f"reference must be one of {' or '.join(map(repr, REFERENCES))}, "
+                             f"got {self.reference!r}")
+        check_positive("plan_skew_limit_deg", self.plan_skew_limit_deg)
         check_positive("amplitude_mm", self.amplitude_mm)
         check_positive("period_s", self.period_s)
         check_positive("max_start_phase_deg", self.max_start_phase_deg)

@@ -50,6 +50,44 @@ def singular_speed_kernel(t, xs, ref, k_x, q_x, q_delta, r, b):
     return u
 
 
+@jitable
+def singular_speed_steered_kernel(t, xs, ref, w1, w2, k_x, q_x, q_delta, r, b):
+    """q2 with the steering moving at given rates (w1, w2) [rad/s] instead of held.
+
+    The outputs (x, delta) of eq. (38) under u = (a1, a2, w1, w2): their
+    derivatives are C1 + E1 u (eq. 35) in rows x and delta, and the block of
+    E1 on the wheel accelerations is E2, so
+    (a1, a2) = E2^-1 (v2 - C2 - E1[(x, delta), steering] (w1, w2)).
+    With w1 = w2 = 0 this is :func:`singular_speed_kernel`.
+
+    Raises
+    ------
+    ControlSingularityError
+        If det E2 is zero (as :func:`singular_speed_kernel`).
+    """
+    x, y, phi = xs[S.X], xs[S.Y], xs[S.PHI]
+    th1d, th2d, p1, p2 = xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1], xs[S.PHI2]
+    if abs(q2_conditioning_kernel(y, p1, p2, b)) < SINGULAR_CONDITIONING:
+        raise ControlSingularityError("q2 decoupling matrix E2 is singular: steering near zero")
+    xd = gen.sheet_twist(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
+    delta = gen.constraint_error(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
+    c1 = gen.drift_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
+    e1 = gen.decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)  # row-major 4 x 4
+    e2 = np.empty((2, 2))
+    e2[0, 0], e2[0, 1], e2[1, 0], e2[1, 1] = e1[0], e1[1], e1[12], e1[13]
+    rhs = np.empty(2)
+    rhs[0] = (ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
+              - e1[2] * w1 - e1[3] * w2)
+    rhs[1] = -q_delta * delta - c1[3] - e1[14] * w1 - e1[15] * w2
+    acc = np.linalg.solve(e2, rhs)
+    u = np.empty(4)
+    u[0] = acc[0]
+    u[1] = acc[1]
+    u[2] = w1
+    u[3] = w2
+    return u
+
+
 def singular_speed_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
                        mech: MechanismParams) -> np.ndarray:
     """:func:`singular_speed_kernel` with the gains and geometry as parameter objects."""

@@ -38,7 +38,7 @@ N_METRICS = 12  # the names are fast.METRIC_NAMES
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
            "control/feedback_linearization.py", "control/singular_speed.py",
-           "control/kanayama.py", "control/references.py")
+           "control/kanayama.py", "control/references.py", "control/plan_reference.py")
 
 
 def _source_hash() -> str:

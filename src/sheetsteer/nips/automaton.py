@@ -40,8 +40,17 @@ import numpy as np
 from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.kanayama import zero_steer_kernel
+from sheetsteer.control.plan_reference import (
+    T_STOP,
+    tabulated_reference_at,
+    tabulated_steering_at,
+)
 from sheetsteer.control.references import Reference, ReferenceParams, reference_at
-from sheetsteer.control.singular_speed import q2_conditioning_kernel, singular_speed_kernel
+from sheetsteer.control.singular_speed import (
+    q2_conditioning_kernel,
+    singular_speed_kernel,
+    singular_speed_steered_kernel,
+)
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import plant_flow_kernel
@@ -140,6 +149,14 @@ class P(IntEnum):
 
 
 N_PACKED = int(P.REF) + 11
+#: after the fixed block: the reference kind (0: the paper's sinusoid, reference_at;
+#: 1: a tabulated plan), the q2 steering gain of a plan, then the plan's table
+#: (:mod:`sheetsteer.control.plan_reference`; absent for the paper's reference)
+REF_KIND = N_PACKED
+PLAN_STEER_GAIN = N_PACKED + 1
+REF_TABLE = N_PACKED + 2
+#: the reference kinds, by name, as packed at REF_KIND
+REFERENCE_KINDS = {"paper": 0.0, "optimal": 1.0}
 
 
 @dataclass(frozen=True)
@@ -150,6 +167,31 @@ class SheetSystem:
     gains: GainParams
     switching: SwitchingParams
     reference: Reference
+    #: the plan's table (:func:`sheetsteer.planning.tracking.reference_table`) for the
+    #: ``"optimal"`` reference; None for the paper's sinusoid
+    table: np.ndarray | None = None
+    #: q2's steering servo onto the plan's steering [1/s] (``"optimal"`` only)
+    plan_steer_gain: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        """The reference kind: "paper" (the sinusoid) or "optimal" (a tabulated plan)."""
+        return "paper" if self.table is None else "optimal"
+
+    @property
+    def t_lateral_done(self) -> float:
+        """When the reference has reached the target pose [s]; the hand-over to q4 waits for it.
+
+        On a plan: its end T plus five time constants of q3's wheel servo.  The
+        plan stops both wheels at T at the acceleration limit; the slow wheels
+        hand q1 over to q3 (zero steering) about 0.1 ms before T, and q3's
+        servo (``wheel_servo``, 2000/s) brings the wheels from the q1 threshold
+        to rest (0.5 rad/s -> 0.003 rad/s in 2.5 ms, 2.5 um of travel); q4's
+        slower approach servo would otherwise carry them tens of um past.
+        """
+        if self.table is None or self.reference.speed > 0.0:
+            return self.reference.t_lateral_done
+        return float(self.table[2]) + 5.0 / self.gains.wheel_servo
 
     @cached_property
     def packed(self) -> np.ndarray:
@@ -159,20 +201,26 @@ class SheetSystem:
         out[:P.REF] = (m.r_mm, m.b_mm, g.k_x, g.q_x, g.k_y, g.q_y, g.k_phi, g.q_phi, g.q_delta,
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
-                       sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done,
+                       sw.aligned_steer_deg, sw.q2_min_conditioning, self.t_lateral_done,
                        g.approach_servo)
         out[P.REF:] = ref.packed()
-        return out
+        kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain])
+        return np.concatenate([out, kind, np.zeros(0) if self.table is None else self.table])
 
 
 def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[float, float, float],
                  mech: MechanismParams, gains: GainParams, switching: SwitchingParams,
-                 reference: ReferenceParams) -> SheetSystem:
-    """Assemble the parameters and the maneuver's reference."""
+                 reference: ReferenceParams, table: np.ndarray | None = None,
+                 plan_steer_gain: float = 0.0) -> SheetSystem:
+    """Assemble the parameters and the maneuver's reference.
+
+    ``table`` (a plan's, :mod:`sheetsteer.control.plan_reference`) makes the
+    plan the reference of every mode; without it the paper's sinusoid is.
+    """
     for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
         check_finite(name, v)
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
-    return SheetSystem(mech, gains, switching, ref)
+    return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain)
 
 
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
@@ -180,7 +228,9 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
 # the reference engine calls them as Python, the fast engine compiles the same source.
 @jitable
 def reference_of(t, p):
-    """The reference trajectory at t, from the packed parameters."""
+    """The reference trajectory at t, from the packed parameters: the plan or the sinusoid."""
+    if p[REF_KIND] > 0.5:
+        return tabulated_reference_at(t, p, REF_TABLE)
     k = P.REF
     return reference_at(t, p[k], p[k + 1], p[k + 2], p[k + 3], p[k + 4], p[k + 5], p[k + 6],
                         p[k + 7], p[k + 8], p[k + 9], p[k + 10])
@@ -202,7 +252,21 @@ def law_q1(t, xs, p):
 
 @jitable
 def law_q2(t, xs, p):
-    """Control law of q2: eq. (41), steering held."""
+    """Control law of q2: eq. (41), steering held; on a plan, steering onto the plan's.
+
+    A plan reverses one wheel at a time, and at that instant the *other*
+    nip's steering passes through zero (delta = 0 ties sin(phi1) theta1_dot
+    to sin(phi2) theta2_dot).  Held steering would then pin the reversing
+    wheel's speed to a fixed fraction of the other's, and q2 could not end;
+    so on a plan q2 drives the steering along the plan's (its rate plus a
+    servo on the angle) and solves (x, delta) for the wheel accelerations.
+    """
+    if p[REF_KIND] > 0.5:
+        s1, s1d, s2, s2d = tabulated_steering_at(t, p, REF_TABLE)
+        g = p[PLAN_STEER_GAIN]
+        return singular_speed_steered_kernel(
+            t, xs, reference_of(t, p), s1d + g * (s1 - xs[S.PHI1]),
+            s2d + g * (s2 - xs[S.PHI2]), p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
     return singular_speed_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.Q_DELTA],
                                  p[P.R], p[P.B])
 
@@ -265,17 +329,30 @@ def guard_wheels_fast(t, xs, p):
 
 
 @jitable
+def plan_stop_time(p):
+    """From when a slow wheel is the plan's final stop, not a reversal [s]; inf otherwise."""
+    if p[REF_KIND] > 0.5:
+        return p[REF_TABLE + T_STOP]
+    return math.inf
+
+
+@jitable
 def guard_slow_q2_ok(t, xs, p):
-    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (cond scaled to rad/s)."""
+    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (cond scaled to rad/s).
+
+    On a plan, also before its final stop (1 ms of time counts as 1 rad/s).
+    """
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
-    return min(guard_wheels_slow(t, xs, p), (cond - p[P.Q2_MIN_COND]) * 100.0)
+    return min(guard_wheels_slow(t, xs, p), (cond - p[P.Q2_MIN_COND]) * 100.0,
+               (plan_stop_time(p) - t) * 1000.0)
 
 
 @jitable
 def guard_slow_q2_singular(t, xs, p):
-    """Wheels slow and E2 ill conditioned (steering near zero)."""
+    """Wheels slow and E2 ill conditioned (steering near zero), or a plan's final stop."""
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
-    return min(guard_wheels_slow(t, xs, p), (p[P.Q2_MIN_COND] - cond) * 100.0)
+    return min(guard_wheels_slow(t, xs, p),
+               max((p[P.Q2_MIN_COND] - cond) * 100.0, (t - plan_stop_time(p)) * 1000.0))
 
 
 @jitable
