@@ -42,34 +42,71 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-def plan_of(sc: Scenario):
+def _planning_scenario(sc: Scenario, limit_fraction: float) -> Scenario:
+    """The scenario the planner sees: the actuator limits scaled by ``limit_fraction``."""
+    if limit_fraction == 1.0:
+        return sc
+    a = sc.actuators
+    return sc.with_params(
+        wheel_speed_limit_rad_s=a.wheel_speed_limit_rad_s * limit_fraction,
+        wheel_accel_limit_rad_s2=a.wheel_accel_limit_rad_s2 * limit_fraction,
+        steer_limit_deg=a.steer_limit_deg * limit_fraction,
+        steer_rate_limit_deg_s=a.steer_rate_limit_deg_s * limit_fraction)
+
+
+def _plan_key(sc: Scenario, limit_fraction: float) -> tuple:
+    """Everything a plan depends on (the cache key of :func:`plan_of`)."""
+    return (sc.x0_mm, sc.y0_mm, sc.phi0_deg, sc.x_target_mm, sc.y_target_mm,
+            sc.phi_target_deg, sc.t_end_s, sc.sheet_length_mm, sc.sheet_width_mm,
+            sc.mechanism, sc.actuators, sc.reference.process_speed_mm_s,
+            sc.reference.plan_skew_limit_deg, limit_fraction)
+
+
+_PLANS: dict[tuple, Any] = {}
+_PLANS_MAX = 256
+
+
+def plan_of(sc: Scenario, limit_fraction: float = 1.0):
     """The time-optimal (on the fly, minimum-travel) plan of a scenario's maneuver.
 
-    The skew bound is ``plan_skew_limit_deg``, raised to the start's or the
-    target's skew when either lies beyond it.
+    ``limit_fraction`` scales every actuator limit the planner sees (1: the
+    scenario's own, the true optimum).  The skew bound is
+    ``plan_skew_limit_deg``, raised to the start's or the target's skew when
+    either lies beyond it.  Plans are cached (the last 256 requests), so the
+    same maneuver is planned once per process.
+
+    Raises
+    ------
+    PlanInfeasible
+        When no maneuver meets the request (the message names the constraint).
     """
+    key = _plan_key(sc, limit_fraction)
+    hit = _PLANS.get(key)
+    if hit is not None:
+        return hit
     from sheetsteer.planning import plan
 
     skew = max(sc.reference.plan_skew_limit_deg, abs(sc.phi0_deg), abs(sc.phi_target_deg))
-    return plan(sc, skew_limit_deg=skew)
+    out = plan(_planning_scenario(sc, limit_fraction), skew_limit_deg=skew)
+    if len(_PLANS) >= _PLANS_MAX:
+        _PLANS.pop(next(iter(_PLANS)))
+    _PLANS[key] = out
+    return out
 
 
-TRACK_SCALE = 10.0
-STEER_GAIN = 200.0
-
-
-def tracking_gains(sc: Scenario, plan) -> GainParams:
-    g = sc.gains
-    s = TRACK_SCALE
+def tracking_gains(g: GainParams) -> GainParams:
+    """The gains on a plan: q1/q2's scaled to the plan's bandwidth (see GainParams)."""
+    s = g.plan_gain_scale
     return replace(g, k_x=g.k_x * s, k_y=g.k_y * s, k_phi=g.k_phi * s, q_x=g.q_x * s * s,
-                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
+                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s,
+                   steer_servo=max(g.steer_servo, g.plan_steer_servo))
 
 
 def system_of(sc: Scenario, plan=None) -> SheetSystem:
     """The automaton's parameter object for a scenario (mechanism, gains, reference...).
 
     With a ``plan`` (the ``"optimal"`` reference) the plan's table is the
-    reference and the linearizing modes use :func:`tracking_gains`.
+    reference and the modes use :func:`tracking_gains`.
     """
     target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
     if plan is None:
@@ -78,8 +115,8 @@ def system_of(sc: Scenario, plan=None) -> SheetSystem:
     from sheetsteer.planning.tracking import reference_table
 
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
-                        sc.mechanism, tracking_gains(sc, plan), sc.switching, sc.reference,
-                        table=reference_table(plan), plan_steer_gain=STEER_GAIN)
+                        sc.mechanism, tracking_gains(sc.gains), sc.switching, sc.reference,
+                        table=reference_table(plan), plan_steer_gain=sc.gains.plan_steer_servo)
 
 
 def spec_of(sc: Scenario) -> np.ndarray:
@@ -120,26 +157,31 @@ class Problem:
     spec: np.ndarray
     events: EventOptions = DEFAULT_EVENTS
     plan: Any = None
+    optimum: Any = None
     plan_wall_time_s: float = 0.0
 
     @classmethod
     def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS) -> Problem:
         """Build the problem of a scenario (the only place a scenario becomes an automaton).
 
-        With ``reference = "optimal"`` the maneuver is planned here, once
-        (:func:`plan_of`), and ``plan`` and ``plan_wall_time_s`` (planning and
-        tabulating) say so.
+        With ``reference = "optimal"`` the maneuver is planned here, once per
+        run: ``plan`` is the tracked plan (limits scaled by
+        ``plan_limit_fraction``), ``optimum`` the plan under the full limits
+        (the yardstick of ``optimality``; the same plan when the fraction is
+        1), and ``plan_wall_time_s`` the time both took with the tabulation.
         """
-        plan, wall = None, 0.0
+        plan = optimum = None
+        wall = 0.0
         if sc.reference.reference == "optimal":
             t0 = time.perf_counter()
-            plan = plan_of(sc)
+            plan = plan_of(sc, sc.reference.plan_limit_fraction)
+            optimum = plan_of(sc)
             system = system_of(sc, plan)
             wall = time.perf_counter() - t0
         else:
             system = system_of(sc)
         return cls(sc, system, build_automaton(sc.switching), initial_state(sc),
-                   SheetMode.Q3, spec_of(sc), events, plan, wall)
+                   SheetMode.Q3, spec_of(sc), events, plan, optimum, wall)
 
     @property
     def params(self) -> np.ndarray:
@@ -161,4 +203,4 @@ class Problem:
         return Controller(self.automaton, LAWS, self.params, self.mode0, n_inputs=4)
 
 
-__all__ = ["Problem", "initial_state", "spec_of", "system_of"]
+__all__ = ["Problem", "initial_state", "plan_of", "spec_of", "system_of", "tracking_gains"]

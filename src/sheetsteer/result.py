@@ -15,7 +15,7 @@ from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
 from sheetsteer.nips import spec as spec_rule
-from sheetsteer.problem import spec_of
+from sheetsteer.problem import plan_of, spec_of
 from sheetsteer.scenario import Scenario
 
 #: trajectory.csv columns (the contract's first ten, then extras)
@@ -136,6 +136,9 @@ class SheetResult:
     wall_time_s: float = 0.0
     engine: str = "reference"
     extras: dict = field(default_factory=dict)  # engine-specific metrics (e.g. saturated_s)
+    plan: Any = None  # the tracked plan (reference "optimal"), else None
+    optimum: Any = None  # the plan under the full limits (the yardstick of optimality)
+    plan_wall_time_s: float = 0.0  # planning and tabulating before the run [s]
 
     # --- raw arrays ------------------------------------------------------------
     @property
@@ -294,6 +297,50 @@ class SheetResult:
             out[name] = float(dt[over & keep].sum())
         return out
 
+    def optimum_plan(self):
+        """The time-optimal (on the fly, minimum-travel) plan under the full limits, or None.
+
+        A run on the paper's reference plans it here, once (and cached), for the
+        summary's ``t_optimal_s`` / ``travel_optimal_mm``; None when the planner
+        finds no maneuver (``optimum_message`` says why) or is not installed.
+        """
+        if self.optimum is None and "optimum_message" not in self.extras:
+            try:
+                self.optimum = plan_of(self.scenario)
+            except (ValueError, ImportError, RuntimeError) as exc:
+                self.extras["optimum_message"] = f"no optimum: {exc}"
+        return self.optimum
+
+    def optimality(self) -> dict[str, Any]:
+        """Distance to optimal: the achieved figure over the optimum's (issue 9, item 3).
+
+        Rest to rest: ``t_optimal_s`` (the optimum's duration T*) and
+        ``optimality`` = t_converged / T*.  On the fly: ``travel_optimal_mm``
+        (the optimum's travel v T*) and ``optimality`` = correction distance /
+        that travel.  ``optimality`` is None when the run did not converge
+        (register) or no optimum is known.
+        """
+        opt = self.optimum_plan()
+        out: dict[str, Any] = {"reference": self.scenario.reference.reference}
+        if self.on_the_fly:
+            best = None if opt is None else float(opt.travel_mm)
+            got = self.correction_distance_mm()
+            out["travel_optimal_mm"] = best
+        else:
+            best = None if opt is None else float(opt.T_s)
+            got = self.t_converged()
+            out["t_optimal_s"] = best
+        out["optimality"] = (None if best is None or got is None or best <= 0
+                             else float(got / best))
+        if self.plan is not None:
+            out["plan"] = {"T_s": self.plan.T_s, "travel_mm": self.plan.travel_mm,
+                           "limit_fraction": self.scenario.reference.plan_limit_fraction,
+                           "solve_time_s": self.plan.solve_time_s,
+                           "wall_time_s": self.plan_wall_time_s}
+        if opt is not None:
+            out["optimum_solve_time_s"] = opt.solve_time_s
+        return out
+
     def summary(self) -> dict[str, Any]:
         """The metrics written to summary.json (see README, "Outputs")."""
         x_end = self.x[-1]
@@ -330,6 +377,7 @@ class SheetResult:
             "wall_time_s": self.wall_time_s,
             "engine": self.engine,
             "saturated_s": self.limit_excess_s(),  # replaced by the applied one when sampled
+            **self.optimality(),
             **self.extras,
             **({"correction_distance_mm": self.correction_distance_mm(),
                 "timing_error_mm": float(self.schedule_error()[-1]),

@@ -214,6 +214,8 @@ class Scenario:
                     f"process_speed_mm_s = {v:g} needs {v / self.mechanism.r_mm:g} rad/s, above "
                     f"wheel_speed_limit_rad_s = {self.actuators.wheel_speed_limit_rad_s:g}")
             return
+        if self.reference.reference != "paper":
+            return  # a plan keeps the nips under the sheet by construction (its constraint)
         amp = max(self.reference.amplitude_mm, abs(self.x0_mm - self.x_target_mm)
                   / math.sin(math.radians(self.reference.max_start_phase_deg)))
         reach = abs(self.x_target_mm) + amp

@@ -59,7 +59,7 @@ def simulate(sc: Scenario, *, engine: str = "fast",
 
         sol, extras, wall = simulate_sampled(pb, progress=progress)
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="sampled",
-                           extras=extras)
+                           extras=extras, **_plans(pb))
     if engine == "fast":
         from sheetsteer.engines.fast import run_fast
 
@@ -68,11 +68,19 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             progress(float(sol.t[-1]))
         extras = {"wall_time_includes_compile": True} if metrics["includes_compile"] else {}
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast",
-                           extras=extras)
+                           extras=extras, **_plans(pb))
     from sheetsteer.engines.reference import run_reference
 
     sol, wall = run_reference(pb, progress=progress)
-    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="reference")
+    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="reference",
+                       **_plans(pb))
+
+
+def _plans(pb: Problem) -> dict:
+    """The problem's plans for the result (reference "optimal"; empty otherwise)."""
+    if pb.plan is None:
+        return {}
+    return {"plan": pb.plan, "optimum": pb.optimum, "plan_wall_time_s": pb.plan_wall_time_s}
 
 
 def run_metrics(sc: Scenario, *, engine: str = "fast") -> RunMetrics:

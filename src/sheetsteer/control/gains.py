@@ -41,6 +41,21 @@ class GainParams:
         needs no millisecond spin-up: 100/s keeps both closed-loop poles real
         (about -4.2/s and -96/s with K_x = 4/s, so no overshoot) and the flow
         non-stiff.
+    plan_gain_scale : float
+        On a plan (``reference = "optimal"``), q1's and q2's gains are scaled
+        to the plan's bandwidth: k x s, q x s^2, q_delta x s.  20: the pair at
+        w_n = 200 rad/s, so w_n T* = 20 for the paper case's 0.10 s plan.  The
+        sinusoid is 1.6 s long and forgives 10 rad/s; a plan is not: q3's
+        start and each 1 ms q2 visit leave errors that must decay before the
+        plan ends (e^-8 within 40 ms), since the hand-over to q4 waits for
+        2 um and 0.002 deg.  Above ~30 the 2 kHz loop amplifies the sensor
+        noise into the steering.
+    plan_steer_servo : float
+        On a plan: the servo [1/s] that steers q2 onto the plan's steering
+        (around its rate), and the least ``steer_servo`` of q3/q4 (which
+        return the steering to zero at the final stop; in the sampled loop,
+        where no reset can move it, 50/s would take 40 ms).  300/s: 0.15 per
+        sample at 2 kHz.
     """
 
     k_x: float = 20.0
@@ -54,6 +69,8 @@ class GainParams:
     wheel_servo: float = 2000.0
     steer_servo: float = 50.0
     approach_servo: float = 100.0
+    plan_gain_scale: float = 20.0
+    plan_steer_servo: float = 300.0
 
     def __post_init__(self) -> None:
         check_fields_positive(self)

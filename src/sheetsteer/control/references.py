@@ -85,6 +85,15 @@ class ReferenceParams:
         "optimal": bound on the sheet's skew |phi| along the plan [deg]; 4 deg
         (the issue's), raised to |phi0| or |phi_T| when the start or target
         lies beyond it.
+    plan_limit_fraction : float
+        "optimal": the tracked plan is planned under this fraction of every
+        actuator limit (wheel speed and acceleration, steering angle and
+        rate), so that the feedback on top of it has the rest: a plan at the
+        limits leaves none, and in the sampled loop every correction then
+        saturates and the sheet falls behind for good.  0.85: the plan is
+        about 8 % longer than the optimum (which ``optimality`` is measured
+        against, planned under the full limits).  1 tracks the optimum itself
+        (fine on the continuous engines, which apply no limits).
     """
 
     amplitude_mm: float = 10.0
@@ -97,12 +106,17 @@ class ReferenceParams:
     max_timing_speed_ratio: float = 0.2
     reference: str = "paper"
     plan_skew_limit_deg: float = 4.0
+    plan_limit_fraction: float = 0.85
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
             raise ValueError(f"reference must be one of {' or '.join(map(repr, REFERENCES))}, "
                              f"got {self.reference!r}")
         check_positive("plan_skew_limit_deg", self.plan_skew_limit_deg)
+        check_positive("plan_limit_fraction", self.plan_limit_fraction)
+        if self.plan_limit_fraction > 1.0:
+            raise ValueError(
+                f"plan_limit_fraction must be in (0, 1], got {self.plan_limit_fraction!r}")
         check_positive("amplitude_mm", self.amplitude_mm)
         check_positive("period_s", self.period_s)
         check_positive("max_start_phase_deg", self.max_start_phase_deg)
