@@ -98,8 +98,7 @@ def tracking_gains(g: GainParams) -> GainParams:
     """The gains on a plan: q1/q2's scaled to the plan's bandwidth (see GainParams)."""
     s = g.plan_gain_scale
     return replace(g, k_x=g.k_x * s, k_y=g.k_y * s, k_phi=g.k_phi * s, q_x=g.q_x * s * s,
-                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s,
-                   steer_servo=max(g.steer_servo, g.plan_steer_servo))
+                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
 
 
 def system_of(sc: Scenario, plan=None) -> SheetSystem:

@@ -51,11 +51,12 @@ class GainParams:
         2 um and 0.002 deg.  Above ~30 the 2 kHz loop amplifies the sensor
         noise into the steering.
     plan_steer_servo : float
-        On a plan: the servo [1/s] that steers q2 onto the plan's steering
-        (around its rate), and the least ``steer_servo`` of q3/q4 (which
-        return the steering to zero at the final stop; in the sampled loop,
-        where no reset can move it, 50/s would take 40 ms).  300/s: 0.15 per
-        sample at 2 kHz.
+        On a plan: the servo [1/s] that steers q2 and q3 onto the plan's
+        steering (around the plan's steering rate).  1000/s: q3 returns the
+        steering from the q1 -> q3 reset at the final stop to the plan's, and
+        then to zero, within a few ms; at 2 kHz that is k T = 0.5, which
+        passes 0.58 of the 5 mdeg steering noise (q4's slower ``steer_servo``
+        holds it afterwards).
     """
 
     k_x: float = 20.0
@@ -70,7 +71,7 @@ class GainParams:
     steer_servo: float = 50.0
     approach_servo: float = 100.0
     plan_gain_scale: float = 20.0
-    plan_steer_servo: float = 300.0
+    plan_steer_servo: float = 1000.0
 
     def __post_init__(self) -> None:
         check_fields_positive(self)

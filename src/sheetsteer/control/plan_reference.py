@@ -12,15 +12,16 @@ Layout (``p[base:]``)::
 on a uniform time grid t_k = k dt, k = 0 .. n_knots - 1 (t_end = (n - 1) dt).
 A row holds, for each output f in (x, y, phi): f, f', f''(t_k-), f''(t_k+),
 then phi1, phi1'(t_k+), phi2, phi2'(t_k+) (steering angles and their rates,
-the latter right-continuous).  The second derivatives carry both one-sided
+the latter right-continuous), then theta1_dot, theta1_ddot(t_k+), theta2_dot,
+theta2_ddot(t_k+) (wheel speeds and accelerations, likewise).  The second derivatives carry both one-sided
 limits because a plan's inputs are held over its intervals (zero-order hold),
 so x'' = C1 + E1 u jumps where u does; with the plan's nodes on the grid, each
 cell [t_k, t_k+1] is smooth and is interpolated by the quintic Hermite
 polynomial through (f, f', f''(t_k+)) and (f, f', f''(t_k+1-)): exact in
 value, slope and curvature at the knots, O(dt^6) between them, and its
 derivatives are the derivatives of the interpolated value (a consistent
-reference for a feedback-linearizing law).  The steering is linear in a cell
-(its rate is held), so its interpolation is exact.
+reference for a feedback-linearizing law).  The steering and the wheel speeds are
+linear in a cell (their rates are held), so their interpolation is exact.
 
 ``t_stop`` is halfway between the plan's last wheel reversal and its end
 (inf on the fly, where nothing stops): a wheel slowing down after it is the
@@ -33,18 +34,23 @@ Before 0 the first knot is held; after t_end the last one is held at rest
 
 from __future__ import annotations
 
+import numpy as np
+
 from sheetsteer.jit import jitable
+from sheetsteer.model.state import S
 
 #: header entries before the rows: n_knots, dt, t_end, speed, t_stop
 HEADER = 5
 #: header index of t_stop: from then on a slow wheel is the final stop, not a reversal
 T_STOP = 4
 #: numbers per knot
-N_COLS = 16
+N_COLS = 20
 #: column of f in a row, for the outputs x, y, phi (f, f', f''-, f''+ follow)
 COL_X, COL_Y, COL_PHI = 0, 4, 8
 #: steering columns: phi1, phi1_dot(+), phi2, phi2_dot(+)
 COL_STEER = 12
+#: wheel columns: theta1_dot, theta1_ddot(+), theta2_dot, theta2_ddot(+)
+COL_WHEEL = 16
 
 
 @jitable
@@ -137,9 +143,43 @@ def tabulated_reference_at(t, p, base):
 @jitable
 def tabulated_steering_at(t, p, base):
     """(phi1, phi1_dot, phi2, phi2_dot) of the tabulated plan at t (zero rates outside it)."""
+    return _linear_pair(t, p, base, COL_STEER)
+
+
+@jitable
+def tabulated_wheels_at(t, p, base):
+    """(theta1_dot, theta1_ddot, theta2_dot, theta2_ddot) of the plan at t (likewise)."""
+    return _linear_pair(t, p, base, COL_WHEEL)
+
+
+@jitable
+def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
+    """The plan's own inputs, with servos onto its wheel speeds and steering angles.
+
+    u = (theta_i_ddot_plan + k_w (theta_i_dot_plan - theta_i_dot),
+    phi_i_dot_plan + k_s (phi_i_plan - phi_i)): on the plan's trajectory this
+    is exactly the plan's input, so a sheet on the plan stays on it; off it,
+    the actuator states are pulled onto the plan's (the pose is not fed back).
+    It is q3's law on a plan: at the start and the final stop, where q1's E1
+    is singular (wheels at rest) and where the plan may be turning and
+    steering already, which q3's zero-steering Kanayama law cannot follow.
+    """
+    w1, a1, w2, a2 = tabulated_wheels_at(t, p, base)
+    s1, r1, s2, r2 = tabulated_steering_at(t, p, base)
+    u = np.empty(4)
+    u[0] = a1 + wheel_servo * (w1 - xs[S.THETA1_DOT])
+    u[1] = a2 + wheel_servo * (w2 - xs[S.THETA2_DOT])
+    u[2] = r1 + steer_servo * (s1 - xs[S.PHI1])
+    u[3] = r2 + steer_servo * (s2 - xs[S.PHI2])
+    return u
+
+
+@jitable
+def _linear_pair(t, p, base, col):
+    """Two linear-in-a-cell columns (value, held rate) at t: the pair at col, col + 2."""
     n = int(p[base])
     row, s, dt, extra = _cell(t, p, base)
-    c = row + COL_STEER
+    c = row + col
     if n < 2 or extra > 0.0 or s >= 1.0:
         last = c + (N_COLS if n >= 2 else 0)
         return p[last], 0.0, p[last + 2], 0.0

@@ -42,6 +42,7 @@ from sheetsteer.control.gains import GainParams
 from sheetsteer.control.kanayama import zero_steer_kernel
 from sheetsteer.control.plan_reference import (
     T_STOP,
+    plan_servo_law,
     tabulated_reference_at,
     tabulated_steering_at,
 )
@@ -273,7 +274,14 @@ def law_q2(t, xs, p):
 
 @jitable
 def law_q3(t, xs, p):
-    """Control law of q3: Kanayama on the reference, speed tracking, zero steering."""
+    """Control law of q3: Kanayama on the reference, speed tracking, zero steering.
+
+    On a plan: the plan's own inputs with servos onto its wheel speeds and
+    steering (:func:`~sheetsteer.control.plan_reference.plan_servo_law`); a
+    plan starts steering at once and may start by turning the sheet.
+    """
+    if p[REF_KIND] > 0.5:
+        return plan_servo_law(t, xs, p, REF_TABLE, p[P.WHEEL_SERVO], p[PLAN_STEER_GAIN])
     return zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
                              p[P.STEER_SERVO], p[P.R], p[P.B])
 

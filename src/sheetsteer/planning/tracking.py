@@ -87,6 +87,8 @@ def reference_table(plan: Plan, per_interval: int | None = None) -> np.ndarray:
             rows[i, col:col + 4] = (xs[ix], vel[j], acc_l[j], acc_r[j])
         rows[i, tab.COL_STEER:tab.COL_STEER + 4] = (xs[S.PHI1], u_right[2], xs[S.PHI2],
                                                     u_right[3])
+        rows[i, tab.COL_WHEEL:tab.COL_WHEEL + 4] = (xs[S.THETA1_DOT], u_right[0],
+                                                    xs[S.THETA2_DOT], u_right[1])
     dt = plan.h_s / m if n_int else 0.0
     head = np.array([n_knots, dt, ts[-1], plan.process_speed_mm_s,
                      stop_time(ts, states, plan.process_speed_mm_s)], dtype=float)
