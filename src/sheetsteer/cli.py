@@ -64,8 +64,28 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on the fly: initial timing error [mm] (default 0)")
     s.add_argument("--engine", choices=("fast", "reference"), default="fast",
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
+    s.add_argument("--reference", choices=("paper", "optimal"), default=None,
+                   help="what the automaton tracks: the paper's sinusoid (default) or the "
+                   "time-optimal plan under the actuator limits")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
+    pl = sub.add_parser(
+        "plan", help="plan the time-optimal maneuver and write it as CSV",
+        description="Plan the time-optimal (on the fly: minimum-travel) maneuver of a "
+        "scenario under its actuator limits (CasADi/IPOPT) and write the plan on its fine "
+        "grid as CSV. Scenario options as for simulate.")
+    for flag, metavar, text in (("--x0", "MM", "initial x error [mm]"),
+                                ("--y0", "MM", "initial y error [mm]"),
+                                ("--phi0", "DEG", "initial skew [deg]"),
+                                ("--t-end", "S", "longest maneuver accepted [s]"),
+                                ("--process-speed", "MM_S", "on the fly at this speed"),
+                                ("--timing-error", "MM", "on the fly: initial timing error")):
+        pl.add_argument(flag, type=_finite(flag), metavar=metavar, help=text)
+    pl.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
+    pl.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
+    pl.add_argument("--out", default="plan.csv", metavar="FILE.csv",
+                    help="the plan's CSV (default ./plan.csv)")
+    pl.add_argument("--quiet", action="store_true", help="print nothing but errors")
     w = sub.add_parser(
         "sweep", help="run N maneuvers (Monte Carlo) and write a metrics table",
         description="Run N maneuvers with initial errors (and any parameter) drawn from "
@@ -121,6 +141,8 @@ def _scenario_from_args(args: argparse.Namespace):
         v = getattr(args, flag, None)
         if v is not None:
             overrides[key] = v
+    if getattr(args, "reference", None):
+        overrides["reference"] = args.reference
     if getattr(args, "noise", False):
         overrides["sensor_noise"] = True
     if getattr(args, "plant", None):
@@ -340,8 +362,33 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_plan(args: argparse.Namespace) -> int:
+    from sheetsteer.problem import plan_of
+
+    sc = _scenario_from_args(args)
+    out = Path(args.out)
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give the CSV file's name")
+    p = plan_of(sc)  # PlanInfeasible is a ConfigError: one line, exit 2
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(out, p.to_csv())
+    except OSError as exc:
+        raise ConfigError(f"cannot write --out {out}: {exc.strerror or exc}") from None
+    if not args.quiet:
+        s = p.summary()
+        what = (f"travel {p.travel_mm:.3f} mm at {p.process_speed_mm_s:g} mm/s, "
+                if p.process_speed_mm_s > 0 else "")
+        print(f"sheetsteer plan: ({sc.x0_mm:g}, {sc.y0_mm:g}, {sc.phi0_deg:g} deg) -> "
+              f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g} deg): "
+              f"T = {p.T_s:.4f} s, {what}max |steering| {s['max_abs_steering_deg']:.2f} deg, "
+              f"solve {p.solve_time_s:.3f} s ({p.iterations} iterations)")
+        print(f"  wrote {out} ({len(p.t)} rows)")
+    return EXIT_OK
+
+
 COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup,
-            "sweep": cmd_sweep, "robustness": cmd_robustness}
+            "sweep": cmd_sweep, "robustness": cmd_robustness, "plan": cmd_plan}
 
 
 def main(argv: list[str] | None = None) -> int:

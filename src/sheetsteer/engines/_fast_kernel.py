@@ -25,6 +25,7 @@ from sheetsteer.nips.automaton import (
     flow_q3,
     flow_q4,
     guard_aligned,
+    guard_q2_ill_conditioned,
     guard_slow_q2_ok,
     guard_slow_q2_singular,
     guard_wheels_fast,
@@ -126,7 +127,9 @@ def guard(gid, t, x, p):
         return guard_wheels_fast(t, x, p)
     elif gid == 2:
         return guard_slow_q2_ok(t, x, p)
-    return guard_slow_q2_singular(t, x, p)
+    elif gid == 3:
+        return guard_slow_q2_singular(t, x, p)
+    return guard_q2_ill_conditioned(t, x, p)
 
 @njit
 def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry):

@@ -22,6 +22,8 @@ q1 -> q2   min_i |theta_i_dot| <= theta_dot_low and E2 well            identity 
 q1 -> q3   min_i |theta_i_dot| <= theta_dot_low and E2 ill             steer = 0  2
            conditioned (steering near zero at a reversal)
 q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   0
+q2 -> q3   E2 ill conditioned: |cond| <= q2_min_conditioning / 2       identity   1
+           (only on a plan, where q2 moves the steering)
 =========  ==========================================================  =========  =====
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
@@ -45,6 +47,7 @@ from sheetsteer.control.plan_reference import (
     plan_servo_law,
     tabulated_reference_at,
     tabulated_steering_at,
+    tabulated_wheels_at,
 )
 from sheetsteer.control.references import Reference, ReferenceParams, reference_at
 from sheetsteer.control.singular_speed import (
@@ -155,7 +158,8 @@ N_PACKED = int(P.REF) + 11
 #: (:mod:`sheetsteer.control.plan_reference`; absent for the paper's reference)
 REF_KIND = N_PACKED
 PLAN_STEER_GAIN = N_PACKED + 1
-REF_TABLE = N_PACKED + 2
+PLAN_DWELL = N_PACKED + 2  #: min_dwell_s, for the plan's look-ahead in guard_wheels_fast
+REF_TABLE = N_PACKED + 3
 #: the reference kinds, by name, as packed at REF_KIND
 REFERENCE_KINDS = {"paper": 0.0, "optimal": 1.0}
 
@@ -205,7 +209,8 @@ class SheetSystem:
                        sw.aligned_steer_deg, sw.q2_min_conditioning, self.t_lateral_done,
                        g.approach_servo)
         out[P.REF:] = ref.packed()
-        kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain])
+        kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain,
+                         self.switching.min_dwell_s])
         return np.concatenate([out, kind, np.zeros(0) if self.table is None else self.table])
 
 
@@ -332,8 +337,22 @@ def guard_wheels_slow(t, xs, p):
 
 @jitable
 def guard_wheels_fast(t, xs, p):
-    """min_i |theta_i_dot| - theta_dot_high [rad/s]."""
-    return slowest_wheel(xs) - p[P.SPEED_HIGH]
+    """min_i |theta_i_dot| - theta_dot_high [rad/s]; on a plan, also the plan's look-ahead.
+
+    A plan may reverse its two wheels a fraction of a millisecond apart, and
+    q1, once entered, cannot leave before its dwell.  So on a plan q1 is
+    entered only if the plan's wheels, one dwell ahead, still turn the way
+    the wheels turn now, above the threshold:
+    min_i sign(theta_i_dot) theta_i_dot_plan(t + dwell) - theta_dot_high
+    (continuous: where a plan wheel changes sign the term is -theta_dot_high).
+    """
+    g = slowest_wheel(xs) - p[P.SPEED_HIGH]
+    if p[REF_KIND] > 0.5:
+        w1, a1, w2, a2 = tabulated_wheels_at(t + p[PLAN_DWELL], p, REF_TABLE)
+        ahead = min(math.copysign(1.0, xs[S.THETA1_DOT]) * w1,
+                    math.copysign(1.0, xs[S.THETA2_DOT]) * w2) - p[P.SPEED_HIGH]
+        g = min(g, ahead)
+    return g
 
 
 @jitable
@@ -361,6 +380,19 @@ def guard_slow_q2_singular(t, xs, p):
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
     return min(guard_wheels_slow(t, xs, p),
                max((p[P.Q2_MIN_COND] - cond) * 100.0, (t - plan_stop_time(p)) * 1000.0))
+
+
+@jitable
+def guard_q2_ill_conditioned(t, xs, p):
+    """E2 has become ill conditioned in q2: |cond| fell to half q1 -> q2's threshold.
+
+    Held steering (the paper's q2) keeps the conditioning it entered with,
+    so this fires only on a plan, where q2 moves the steering along the
+    plan's and the plan's steering may pass E2's singular configuration
+    mid-reversal; q3 (on a plan, the plan's inputs with servos) takes over.
+    """
+    cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
+    return (0.5 * p[P.Q2_MIN_COND] - cond) * 100.0
 
 
 @jitable
@@ -403,7 +435,8 @@ def domain_q1(t, xs, p):
 FLOWS = (flow_q1, flow_q2, flow_q3, flow_q4)
 #: the control law of each mode, for the sampled-data controller
 LAWS = {SheetMode.Q1: law_q1, SheetMode.Q2: law_q2, SheetMode.Q3: law_q3, SheetMode.Q4: law_q4}
-GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular)
+GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
+          guard_q2_ill_conditioned)
 RESETS = (None, reset_zero_steering)
 
 
@@ -430,6 +463,8 @@ def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
              min_dwell_s=dwell, name="q1->q3 wheel speed low, E2 ill conditioned"),
         Edge(q2, q1, guard_wheels_fast, priority=0, min_dwell_s=dwell,
              name="q2->q1 wheel speed high"),
+        Edge(q2, q3, guard_q2_ill_conditioned, priority=1,
+             name="q2->q3 E2 ill conditioned (steering moved on a plan)"),
     )
     return HybridAutomaton(modes=modes, edges=edges, state_labels=STATE_LABELS,
                            name="steerable nips (paper §4, corrected)")
