@@ -10,18 +10,20 @@ Layout (``p[base:]``)::
     n_knots, dt, t_end, speed, t_stop, then n_knots rows of N_COLS numbers
 
 on a uniform time grid t_k = k dt, k = 0 .. n_knots - 1 (t_end = (n - 1) dt).
-A row holds, for each output f in (x, y, phi): f, f', f''(t_k-), f''(t_k+),
+A row holds, for each output f in (x, y, phi): f, f', f''(t_k-), f''(t_k+);
 then phi1, phi1'(t_k+), phi2, phi2'(t_k+) (steering angles and their rates,
-the latter right-continuous), then theta1_dot, theta1_ddot(t_k+), theta2_dot,
-theta2_ddot(t_k+) (wheel speeds and accelerations, likewise).  The second
-derivatives carry both one-sided limits because a plan's inputs are held over its intervals (zero-order hold),
-so x'' = C1 + E1 u jumps where u does; with the plan's nodes on the grid, each
-cell [t_k, t_k+1] is smooth and is interpolated by the quintic Hermite
-polynomial through (f, f', f''(t_k+)) and (f, f', f''(t_k+1-)): exact in
-value, slope and curvature at the knots, O(dt^6) between them, and its
-derivatives are the derivatives of the interpolated value (a consistent
-reference for a feedback-linearizing law).  The steering and the wheel speeds are
-linear in a cell (their rates are held), so their interpolation is exact.
+the latter right-continuous); then theta1_dot, theta1_ddot(t_k+),
+theta2_dot, theta2_ddot(t_k+) (wheel speeds and accelerations, likewise).
+
+The second derivatives carry both one-sided limits because a plan's inputs
+are held over its intervals (zero-order hold), so x'' = C1 + E1 u jumps where
+u does.  The plan's nodes lie on the grid, so each cell [t_k, t_k+1] is
+smooth; it is interpolated by the quintic Hermite polynomial through
+(f, f', f''(t_k+)) and (f, f', f''(t_k+1-)): exact in value, slope and
+curvature at the knots, O(dt^6) between them, and its derivatives are the
+derivatives of the interpolated value (a consistent reference for a
+feedback-linearizing law).  The steering and the wheel speeds are linear in a
+cell (their rates are held), so their interpolation is exact.
 
 ``t_stop`` is halfway between the plan's last wheel reversal and its end
 (inf on the fly, where nothing stops): a wheel slowing down after it is the
