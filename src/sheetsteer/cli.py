@@ -200,6 +200,10 @@ def format_summary(s: dict[str, Any]) -> str:
     rows = [
         ("converged", f"{'yes' if s['converged'] else 'NO'}"
                       + (f" at t = {tc:.3f} s" if tc is not None else "")),
+        *((("optimality", f"{s['optimality']:.2f} x optimal ({s['reference']} reference; "
+            + (f"T* = {s['t_optimal_s']:.4f} s)" if s.get("t_optimal_s") is not None
+               else f"minimum travel {s['travel_optimal_mm']:.1f} mm)")),)
+          if s.get("optimality") is not None else ()),
         ("final x, y", f"{f['x_mm']:+.2e} mm, {f['y_mm']:+.2e} mm"),
         ("final phi", f"{f['phi_deg']:+.2e} deg"),
         ("final wheel speeds", f"{f['theta1_dot_rad_s']:+.1e}, {f['theta2_dot_rad_s']:+.1e} rad/s"),
