@@ -45,11 +45,13 @@ class GainParams:
         On a plan (``reference = "optimal"``), q1's and q2's gains are scaled
         to the plan's bandwidth: k x s, q x s^2, q_delta x s.  20: the pair at
         w_n = 200 rad/s, so w_n T* = 20 for the paper case's 0.10 s plan.  The
-        sinusoid is 1.6 s long and forgives 10 rad/s; a plan is not: q3's
-        start and each 1 ms q2 visit leave errors that must decay before the
-        plan ends (e^-8 within 40 ms), since the hand-over to q4 waits for
-        2 um and 0.002 deg.  Above ~30 the 2 kHz loop amplifies the sensor
-        noise into the steering.
+        sinusoid is 1.6 s long and forgives 10 rad/s; a plan is not: the
+        hand-over to q4 waits for 2 um and 0.002 deg, and q3/q4 correct
+        neither y nor phi, so what the sampled start, the noise and the
+        saturation leave must decay before the plan ends.  Measured on the
+        paper case (seed 0): continuous, any scale from 10 to 40 converges at
+        1.142 T* (the start is exact on the plan); on the 2 kHz noisy loop 10
+        misses the spec, 20 converges at 1.22 T*, 30 at 1.15, 40 at 1.14.
     plan_steer_servo : float
         On a plan: the servo [1/s] that steers q2 and q3 onto the plan's
         steering (around the plan's steering rate).  1000/s: q3 returns the

@@ -90,8 +90,9 @@ class ReferenceParams:
         actuator limit (wheel speed and acceleration, steering angle and
         rate), so that the feedback on top of it has the rest: a plan at the
         limits leaves none, and in the sampled loop every correction then
-        saturates and the sheet falls behind for good.  0.85: the plan is
-        about 8 % longer than the optimum (which ``optimality`` is measured
+        saturates and the sheet falls behind for good (the paper case on the
+        2 kHz loop at 1: never converges).  0.85: the paper case's plan is
+        12 % longer than the optimum (which ``optimality`` is measured
         against, planned under the full limits).  1 tracks the optimum itself
         (fine on the continuous engines, which apply no limits).
     """

@@ -1,4 +1,4 @@
-"""A plan as the hybrid controller's reference: its table for the control kernels.
+"""A plan as the hybrid controller's reference (issue 9, item 2), and how H tracks it.
 
 :func:`reference_table` turns a :class:`~sheetsteer.planning.result.Plan` into
 the numbers :mod:`sheetsteer.control.plan_reference` evaluates inside the
@@ -12,7 +12,72 @@ accelerations C1 + E1 u (eq. 35) under the inputs held on either side, so the
 reference, its first and its second derivatives are those of one trajectory
 the rigid plant can follow with the plan's own inputs.  A feedback-linearizing
 law that starts on it stays on it, with zero feedback (the designed fact the
-tests check).
+tests check: from rest, through q3, q1 and q2, within 1e-9 mm until the first
+reversal and 1e-5 mm over the plan).
+
+How the automaton meets a plan
+------------------------------
+The paper's automaton was built for a 1.6 s sinusoid.  A time-optimal plan is
+short and sharp: the paper case lasts T* = 0.1007 s, the actuators sit at
+their limits, each wheel reverses once at the acceleration limit, the two
+reversals 3.5 ms apart, and the steering swings at its rate limit.  What
+changes (each in :mod:`sheetsteer.nips.automaton`, under ``REF_KIND``):
+
+* **The dwell, not the hysteresis band, sets q2.**  At 3400 rad/s^2 (the
+  tracked plan's 0.85 of the limit) a wheel crosses the 0.5 rad/s band in
+  0.3 ms and is past 1 rad/s 0.3 ms after its zero, so q2 -> q1 waits for
+  the 1 ms dwell: each q2 visit lasts exactly 1 ms and ends with the wheel at
+  about 3 rad/s.  (On the sinusoid the wheels spend about 0.09 s in the band.)
+  y and phi are not controlled for that millisecond; the plan's feedforward
+  keeps them on it, and q1's gains remove what is left (below).
+* **q2 cannot hold the steering.**  A plan reverses one wheel at a time, and
+  delta = r (sin(phi1) theta1_dot - sin(phi2) theta2_dot) = 0 then forces
+  the *other* nip's steering through zero at that instant.  With the steering
+  held, delta = 0 pins theta_rev / theta_other = sin(phi_other) / sin(phi_rev),
+  about 0.03 at the switch: the reversing wheel can then only follow the other
+  one down, and q2 would not end.  So on a plan q2 moves the steering along
+  the plan's (its rate, plus ``plan_steer_servo`` on the angle) and solves
+  (x, delta) for the wheel accelerations through E2, which is E1's block on
+  them (:func:`~sheetsteer.control.singular_speed.singular_speed_steered_kernel`).
+* **The moving steering can make E2 singular** mid-reversal (when the plan's
+  steering sum passes through zero): a new edge q2 -> q3 fires when the
+  conditioning has halved from q1 -> q2's threshold.  It cannot fire on the
+  paper's reference, where q2 holds the steering.
+* **Reversals closer than a dwell.**  Some plans reverse both wheels within a
+  millisecond.  q1, once entered, cannot leave before its dwell, and its
+  domain (both wheels above 0.25 rad/s) would be left with no edge enabled.
+  On a plan, q3 -> q1 and q2 -> q1 also ask that the plan's wheels one dwell
+  ahead turn the way the wheels turn now.
+* **The start.**  A plan steers from t = 0 at the rate limit and may start by
+  turning the sheet (wheels in opposite directions), which the paper's q3
+  (zero steering, Kanayama on the longitudinal reference) cannot follow.  On
+  a plan, q3 applies the plan's own inputs with servos onto its wheel speeds
+  (``wheel_servo``) and steering (``plan_steer_servo``): exact on the plan.
+* **The final stop.**  Both wheels reach zero together at T with the steering
+  reaching zero.  After ``t_stop`` (halfway from the last reversal to T) a
+  slow wheel is the stop, not a reversal: q1 -> q3 (the steering reset to 0,
+  0.07 deg), q3 stops the wheels along the plan, and the hand-over to q4
+  waits until T + 5 / wheel_servo (2.5 ms), so that q4's slow approach servo
+  does not carry residual wheel speed 20-40 um past the target.
+* **Gains scale with the plan.**  q1/q2's 10 rad/s pair is fine on a 1.6 s
+  sinusoid; on a 0.1 s plan the start and the 1 ms q2 visits leave errors of
+  tens of um that would still be there at T, and q3/q4 can correct neither y
+  nor phi.  ``plan_gain_scale`` = 20 puts the pair at 200 rad/s (w_n T* = 20).
+* **Limits.**  The continuous engines apply none.  The sampled loop does,
+  and a plan at the limits leaves the feedback nothing: every correction
+  saturates and the sheet falls behind for good: tracking the optimum itself,
+  the paper case's 2 kHz noisy loop spends 0.33 s saturated (summed over the
+  four actuators) and never converges.  The tracked plan is planned under
+  ``plan_limit_fraction`` = 0.85 of every limit (T = 0.1129 s against
+  T* = 0.1007 s; optimality is still measured against the full-limit
+  optimum): 12-14 ms saturated, converged at 1.16-1.22 T* over 5 seeds.
+  (0.9 gives 1.11 T* there with 26-29 ms saturated; 0.85 keeps more margin
+  for the rest of the box.)
+* **Sampling.**  At 2 kHz a wheel at 3400 rad/s^2 changes by 1.7 rad/s per
+  sample, more than the 0.5 rad/s band, so a sample often never sees the
+  wheel in the band: q1 then takes the reversal itself (E1 is well
+  conditioned at the >= 0.5 rad/s it does see), and the paper case's sampled
+  run visits q2 once instead of twice.
 """
 
 from __future__ import annotations
