@@ -52,7 +52,7 @@ def box(cases, reference: str, t_end: float, **kw) -> dict:
             plan_s.append(s["plan"]["wall_time_s"])
     r = np.array(ratios)
     return {"n": len(cases), "converged": conv, "median": float(np.median(r)),
-            "p95": float(np.percentile(r, 95)), "max": float(r.max()),
+            "p95": float(np.percentile(r, 95, method="higher")), "max": float(r.max()),
             "plan_wall_s": float(np.median(plan_s)) if plan_s else float("nan")}
 
 

@@ -22,8 +22,8 @@ q1 -> q2   min_i |theta_i_dot| <= theta_dot_low and E2 well            identity 
 q1 -> q3   min_i |theta_i_dot| <= theta_dot_low and E2 ill             steer = 0  2
            conditioned (steering near zero at a reversal)
 q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   0
-q2 -> q3   E2 ill conditioned: |cond| <= q2_min_conditioning / 2       identity   1
-           (only on a plan, where q2 moves the steering)
+q2 -> q3   on a plan only (q2 moves the steering there): E2 ill        identity   1
+           conditioned, |cond| <= q2_min_conditioning / 2
 =========  ==========================================================  =========  =====
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
@@ -386,11 +386,14 @@ def guard_slow_q2_singular(t, xs, p):
 def guard_q2_ill_conditioned(t, xs, p):
     """E2 has become ill conditioned in q2: |cond| fell to half q1 -> q2's threshold.
 
-    Held steering (the paper's q2) keeps the conditioning it entered with,
-    so this fires only on a plan, where q2 moves the steering along the
-    plan's and the plan's steering may pass E2's singular configuration
-    mid-reversal; q3 (on a plan, the plan's inputs with servos) takes over.
+    Held steering (the paper's q2) keeps the conditioning it entered with, so
+    the edge is disabled there (-1) and the paper's automaton is unchanged.
+    On a plan q2 moves the steering along the plan's, which may pass E2's
+    singular configuration mid-reversal; q3 (on a plan, the plan's inputs
+    with servos) takes over.
     """
+    if p[REF_KIND] < 0.5:
+        return -1.0
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
     return (0.5 * p[P.Q2_MIN_COND] - cond) * 100.0
 
