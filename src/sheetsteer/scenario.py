@@ -293,6 +293,8 @@ class Scenario:
                     f"{x_end:g} mm by t_end_s = {self.t_end_s:g} s and leaves the nips "
                     f"(|x| must stay <= {half_l:g} mm): shorten t_end_s")
             return
+        if self.reference.reference != "paper":
+            return  # a plan keeps the nips under the sheet by construction (its constraint)
         reach = abs(self.x_target_mm) + ref.amplitude
         if reach > half_l:
             raise ConfigError(

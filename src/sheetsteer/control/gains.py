@@ -60,6 +60,24 @@ class GainParams:
         Skew rate k_turn [1/s] of q4: the heading error decays at this rate in
         time, even at rest (it adds to K_phi |v|).  10/s: a quarter of
         ``turn_servo``'s bandwidth (real poles, -11 and -89 /s).
+    plan_gain_scale : float
+        On a plan (``reference = "optimal"``), q1's and q2's gains are scaled
+        to the plan's bandwidth: k x s, q x s^2, q_delta x s.  20: the pair at
+        w_n = 200 rad/s, so w_n T* = 20 for the paper case's 0.10 s plan.  The
+        sinusoid is 1.6 s long and forgives 10 rad/s; a plan is not: the
+        hand-over to q4 waits for 2 um and 0.002 deg, and q3/q4 correct
+        neither y nor phi, so what the sampled start, the noise and the
+        saturation leave must decay before the plan ends.  Measured on the
+        paper case (seed 0): continuous, any scale from 10 to 40 converges at
+        1.142 T* (the start is exact on the plan); on the 2 kHz noisy loop 10
+        misses the spec, 20 converges at 1.22 T*, 30 at 1.15, 40 at 1.14.
+    plan_steer_servo : float
+        On a plan: the servo [1/s] that steers q2 and q3 onto the plan's
+        steering (around the plan's steering rate).  1000/s: q3 returns the
+        steering from the q1 -> q3 reset at the final stop to the plan's, and
+        then to zero, within a few ms; at 2 kHz that is k T = 0.5, which
+        passes 0.58 of the 5 mdeg steering noise (q4's slower ``steer_servo``
+        holds it afterwards).
     """
 
     k_x: float = 20.0
@@ -76,6 +94,8 @@ class GainParams:
     turn_servo: float = 100.0
     approach_min_horizon_mm: float = 1.0
     approach_turn_rate: float = 10.0
+    plan_gain_scale: float = 20.0
+    plan_steer_servo: float = 1000.0
 
     def __post_init__(self) -> None:
         check_fields_positive(self)

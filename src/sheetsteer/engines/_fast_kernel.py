@@ -25,6 +25,7 @@ from sheetsteer.nips.automaton import (
     flow_q3,
     flow_q4,
     guard_aligned,
+    guard_q2_ill_conditioned,
     guard_slow_q2_ok,
     guard_slow_q2_singular,
     guard_wheels_fast,
@@ -38,7 +39,7 @@ N_METRICS = 12  # the names are fast.METRIC_NAMES
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
            "control/feedback_linearization.py", "control/singular_speed.py",
-           "control/kanayama.py", "control/references.py")
+           "control/kanayama.py", "control/references.py", "control/plan_reference.py")
 
 
 def _source_hash() -> str:
@@ -126,7 +127,9 @@ def guard(gid, t, x, p):
         return guard_wheels_fast(t, x, p)
     elif gid == 2:
         return guard_slow_q2_ok(t, x, p)
-    return guard_slow_q2_singular(t, x, p)
+    elif gid == 3:
+        return guard_slow_q2_singular(t, x, p)
+    return guard_q2_ill_conditioned(t, x, p)
 
 @njit
 def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry):

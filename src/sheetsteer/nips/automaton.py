@@ -23,6 +23,8 @@ q1 -> q2   min_i |theta_i_dot| <= theta_dot_low and E2 well            identity 
 q1 -> q3   min_i |theta_i_dot| <= theta_dot_low and E2 ill             steer = 0  2
            conditioned (steering near zero at a reversal)
 q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   0
+q2 -> q3   on a plan only (q2 moves the steering there): E2 ill        identity   1
+           conditioned, |cond| <= q2_min_conditioning / 2
 =========  ==========================================================  =========  =====
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
@@ -59,8 +61,19 @@ import numpy as np
 from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.kanayama import approach_kernel, handover_excess, zero_steer_kernel
+from sheetsteer.control.plan_reference import (
+    T_STOP,
+    plan_servo_law,
+    tabulated_reference_at,
+    tabulated_steering_at,
+    tabulated_wheels_at,
+)
 from sheetsteer.control.references import Reference, ReferenceParams, reference_at
-from sheetsteer.control.singular_speed import q2_conditioning_kernel, singular_speed_kernel
+from sheetsteer.control.singular_speed import (
+    q2_conditioning_kernel,
+    singular_speed_kernel,
+    singular_speed_steered_kernel,
+)
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import plant_flow_kernel
@@ -175,6 +188,15 @@ class P(IntEnum):
 
 
 N_PACKED = int(P.REF) + 11
+#: after the fixed block: the reference kind (0: the paper's sinusoid, reference_at;
+#: 1: a tabulated plan), the q2 steering gain of a plan, then the plan's table
+#: (:mod:`sheetsteer.control.plan_reference`; absent for the paper's reference)
+REF_KIND = N_PACKED
+PLAN_STEER_GAIN = N_PACKED + 1
+PLAN_DWELL = N_PACKED + 2  #: min_dwell_s, for the plan's look-ahead in guard_wheels_fast
+REF_TABLE = N_PACKED + 3
+#: the reference kinds, by name, as packed at REF_KIND
+REFERENCE_KINDS = {"paper": 0.0, "optimal": 1.0}
 
 
 @dataclass(frozen=True)
@@ -185,6 +207,31 @@ class SheetSystem:
     gains: GainParams
     switching: SwitchingParams
     reference: Reference
+    #: the plan's table (:func:`sheetsteer.planning.tracking.reference_table`) for the
+    #: ``"optimal"`` reference; None for the paper's sinusoid
+    table: np.ndarray | None = None
+    #: q2's steering servo onto the plan's steering [1/s] (``"optimal"`` only)
+    plan_steer_gain: float = 0.0
+
+    @property
+    def kind(self) -> str:
+        """The reference kind: "paper" (the sinusoid) or "optimal" (a tabulated plan)."""
+        return "paper" if self.table is None else "optimal"
+
+    @property
+    def t_lateral_done(self) -> float:
+        """When the reference has reached the target pose [s]; the hand-over to q4 waits for it.
+
+        On a plan: its end T plus five time constants of q3's wheel servo.  The
+        plan stops both wheels at T at the acceleration limit; the slow wheels
+        hand q1 over to q3 (zero steering) about 0.1 ms before T, and q3's
+        servo (``wheel_servo``, 2000/s) brings the wheels from the q1 threshold
+        to rest (0.5 rad/s -> 0.003 rad/s in 2.5 ms, 2.5 um of travel); q4's
+        slower approach servo would otherwise carry them tens of um past.
+        """
+        if self.table is None or self.reference.speed > 0.0:
+            return self.reference.t_lateral_done
+        return float(self.table[2]) + 5.0 / self.gains.wheel_servo
 
     @cached_property
     def packed(self) -> np.ndarray:
@@ -194,22 +241,29 @@ class SheetSystem:
         out[:P.REF] = (m.r_mm, m.b_mm, g.k_x, g.q_x, g.k_y, g.q_y, g.k_phi, g.q_phi, g.q_delta,
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
-                       sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done,
+                       sw.aligned_steer_deg, sw.q2_min_conditioning, self.t_lateral_done,
                        g.approach_servo, g.approach_min_horizon_mm, g.approach_turn_rate,
                        g.turn_servo,
                        sw.handover_speed_tol_mm_s)
         out[P.REF:] = ref.packed()
-        return out
+        kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain,
+                         self.switching.min_dwell_s])
+        return np.concatenate([out, kind, np.zeros(0) if self.table is None else self.table])
 
 
 def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[float, float, float],
                  mech: MechanismParams, gains: GainParams, switching: SwitchingParams,
-                 reference: ReferenceParams) -> SheetSystem:
-    """Assemble the parameters and the maneuver's reference."""
+                 reference: ReferenceParams, table: np.ndarray | None = None,
+                 plan_steer_gain: float = 0.0) -> SheetSystem:
+    """Assemble the parameters and the maneuver's reference.
+
+    ``table`` (a plan's, :mod:`sheetsteer.control.plan_reference`) makes the
+    plan the reference of every mode; without it the paper's sinusoid is.
+    """
     for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
         check_finite(name, v)
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
-    return SheetSystem(mech, gains, switching, ref)
+    return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain)
 
 
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
@@ -217,7 +271,9 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
 # the reference engine calls them as Python, the fast engine compiles the same source.
 @jitable
 def reference_of(t, p):
-    """The reference trajectory at t, from the packed parameters."""
+    """The reference trajectory at t, from the packed parameters: the plan or the sinusoid."""
+    if p[REF_KIND] > 0.5:
+        return tabulated_reference_at(t, p, REF_TABLE)
     k = P.REF
     return reference_at(t, p[k], p[k + 1], p[k + 2], p[k + 3], p[k + 4], p[k + 5], p[k + 6],
                         p[k + 7], p[k + 8], p[k + 9], p[k + 10])
@@ -239,14 +295,35 @@ def law_q1(t, xs, p):
 
 @jitable
 def law_q2(t, xs, p):
-    """Control law of q2: eq. (41), steering held."""
+    """Control law of q2: eq. (41), steering held; on a plan, steering onto the plan's.
+
+    A plan reverses one wheel at a time, and at that instant the *other*
+    nip's steering passes through zero (delta = 0 ties sin(phi1) theta1_dot
+    to sin(phi2) theta2_dot).  Held steering would then pin the reversing
+    wheel's speed to a fixed fraction of the other's, and q2 could not end;
+    so on a plan q2 drives the steering along the plan's (its rate plus a
+    servo on the angle) and solves (x, delta) for the wheel accelerations.
+    """
+    if p[REF_KIND] > 0.5:
+        s1, s1d, s2, s2d = tabulated_steering_at(t, p, REF_TABLE)
+        g = p[PLAN_STEER_GAIN]
+        return singular_speed_steered_kernel(
+            t, xs, reference_of(t, p), s1d + g * (s1 - xs[S.PHI1]),
+            s2d + g * (s2 - xs[S.PHI2]), p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
     return singular_speed_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.Q_DELTA],
                                  p[P.R], p[P.B])
 
 
 @jitable
 def law_q3(t, xs, p):
-    """Control law of q3: Kanayama on the reference, speed tracking, zero steering."""
+    """Control law of q3: Kanayama on the reference, speed tracking, zero steering.
+
+    On a plan: the plan's own inputs with servos onto its wheel speeds and
+    steering (:func:`~sheetsteer.control.plan_reference.plan_servo_law`); a
+    plan starts steering at once and may start by turning the sheet.
+    """
+    if p[REF_KIND] > 0.5:
+        return plan_servo_law(t, xs, p, REF_TABLE, p[P.WHEEL_SERVO], p[PLAN_STEER_GAIN])
     return zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
                              p[P.STEER_SERVO], p[P.R], p[P.B])
 
@@ -298,22 +375,65 @@ def guard_wheels_slow(t, xs, p):
 
 @jitable
 def guard_wheels_fast(t, xs, p):
-    """min_i |theta_i_dot| - theta_dot_high [rad/s]."""
-    return slowest_wheel(xs) - p[P.SPEED_HIGH]
+    """min_i |theta_i_dot| - theta_dot_high [rad/s]; on a plan, also the plan's look-ahead.
+
+    A plan may reverse its two wheels a fraction of a millisecond apart, and
+    q1, once entered, cannot leave before its dwell.  So on a plan q1 is
+    entered only if the plan's wheels, one dwell ahead, still turn the way
+    the wheels turn now, above the threshold:
+    min_i sign(theta_i_dot) theta_i_dot_plan(t + dwell) - theta_dot_high
+    (continuous: where a plan wheel changes sign the term is -theta_dot_high).
+    """
+    g = slowest_wheel(xs) - p[P.SPEED_HIGH]
+    if p[REF_KIND] > 0.5:
+        w1, a1, w2, a2 = tabulated_wheels_at(t + p[PLAN_DWELL], p, REF_TABLE)
+        ahead = min(math.copysign(1.0, xs[S.THETA1_DOT]) * w1,
+                    math.copysign(1.0, xs[S.THETA2_DOT]) * w2) - p[P.SPEED_HIGH]
+        g = min(g, ahead)
+    return g
+
+
+@jitable
+def plan_stop_time(p):
+    """From when a slow wheel is the plan's final stop, not a reversal [s]; inf otherwise."""
+    if p[REF_KIND] > 0.5:
+        return p[REF_TABLE + T_STOP]
+    return math.inf
 
 
 @jitable
 def guard_slow_q2_ok(t, xs, p):
-    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (cond scaled to rad/s)."""
+    """Wheels slow and E2 invertible: min(slow, |cond| - eps) (cond scaled to rad/s).
+
+    On a plan, also before its final stop (1 ms of time counts as 1 rad/s).
+    """
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
-    return min(guard_wheels_slow(t, xs, p), (cond - p[P.Q2_MIN_COND]) * 100.0)
+    return min(guard_wheels_slow(t, xs, p), (cond - p[P.Q2_MIN_COND]) * 100.0,
+               (plan_stop_time(p) - t) * 1000.0)
 
 
 @jitable
 def guard_slow_q2_singular(t, xs, p):
-    """Wheels slow and E2 ill conditioned (steering near zero)."""
+    """Wheels slow and E2 ill conditioned (steering near zero), or a plan's final stop."""
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
-    return min(guard_wheels_slow(t, xs, p), (p[P.Q2_MIN_COND] - cond) * 100.0)
+    return min(guard_wheels_slow(t, xs, p),
+               max((p[P.Q2_MIN_COND] - cond) * 100.0, (t - plan_stop_time(p)) * 1000.0))
+
+
+@jitable
+def guard_q2_ill_conditioned(t, xs, p):
+    """E2 has become ill conditioned in q2: |cond| fell to half q1 -> q2's threshold.
+
+    Held steering (the paper's q2) keeps the conditioning it entered with, so
+    the edge is disabled there (-1) and the paper's automaton is unchanged.
+    On a plan q2 moves the steering along the plan's, which may pass E2's
+    singular configuration mid-reversal; q3 (on a plan, the plan's inputs
+    with servos) takes over.
+    """
+    if p[REF_KIND] < 0.5:
+        return -1.0
+    cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
+    return (0.5 * p[P.Q2_MIN_COND] - cond) * 100.0
 
 
 #: how long [s] before the lateral reference completes the hand-over may start
@@ -368,7 +488,8 @@ def domain_q1(t, xs, p):
 FLOWS = (flow_q1, flow_q2, flow_q3, flow_q4)
 #: the control law of each mode, for the sampled-data controller
 LAWS = {SheetMode.Q1: law_q1, SheetMode.Q2: law_q2, SheetMode.Q3: law_q3, SheetMode.Q4: law_q4}
-GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular)
+GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
+          guard_q2_ill_conditioned)
 RESETS = (None, reset_zero_steering)
 
 
@@ -395,6 +516,8 @@ def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
              min_dwell_s=dwell, name="q1->q3 wheel speed low, E2 ill conditioned"),
         Edge(q2, q1, guard_wheels_fast, priority=0, min_dwell_s=dwell,
              name="q2->q1 wheel speed high"),
+        Edge(q2, q3, guard_q2_ill_conditioned, priority=1,
+             name="q2->q3 E2 ill conditioned (steering moved on a plan)"),
     )
     return HybridAutomaton(modes=modes, edges=edges, state_labels=STATE_LABELS,
                            name="steerable nips (paper §4, corrected)")
