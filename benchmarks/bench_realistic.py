@@ -102,9 +102,10 @@ def main() -> None:
         fast = simulate(sc, engine="fast")
         same = (ref.x.shape == fast.x.shape and abs(ref.x - fast.x).max() <= 1e-6)
         target = "  (target >= 200x)" if plant == "compliant" else ""
-        print(f"  {plant:9s}  Python {ref.wall_time_s:7.3f} s   compiled {fast.wall_time_s * 1e3:6.1f}"
-              f" ms (simulate() {fast_s * 1e3:6.1f} ms)   ratio {ref.wall_time_s / fast.wall_time_s:6.0f}x"
-              f"{target}   agree: {same}")
+        ratio = ref.wall_time_s / fast.wall_time_s
+        print(f"  {plant:9s}  Python {ref.wall_time_s:7.3f} s   compiled "
+              f"{fast.wall_time_s * 1e3:6.1f} ms (simulate() {fast_s * 1e3:6.1f} ms)   "
+              f"ratio {ratio:6.0f}x{target}   agree: {same}")
 
     # (d) CPU time per control period
     print("\n(d) compiled loop, CPU time per control period (15 s runs, 30,000 periods):")

@@ -135,6 +135,12 @@ def test_sweep_row_is_the_recorded_runs_metrics():
     """record=False (a sweep's run) keeps the same figures as the recorded run's rows."""
     for sc in (paper_scenario(plant="compliant", t_end_s=4.0, **REALISTIC),
                on_the_fly_scenario(500.0, timing_error_mm=0.5, **REALISTIC)):
+        _, m, _ = sampled.run_sampled_fast(Problem.from_scenario(sc), record=False)
+        s = simulate(sc).summary()
+        if sc.reference.process_speed_mm_s > 0:
+            assert m["timing_error_mm"] == pytest.approx(s["timing_error_mm"], abs=1e-12)
+            assert m["correction_distance_mm"] == pytest.approx(s["correction_distance_mm"],
+                                                                abs=1e-9)
         row = run_metrics(sc)
         full = simulate(sc).metrics()
         ref = simulate(sc, engine="reference").metrics()

@@ -55,17 +55,15 @@ class RunMetrics:
     time_q2_s: float = math.nan
     time_q3_s: float = math.nan
     time_q4_s: float = math.nan
-    # sampled-data runs only (NaN or 0 for continuous runs): the limits the actuators
-    # applied, slip at the nips (compliant plant), held commands; on the fly, the
-    # correction distance and the final timing error
-    saturated_steer1_s: float = math.nan
-    saturated_steer2_s: float = math.nan
-    saturated_wheel1_s: float = math.nan
-    saturated_wheel2_s: float = math.nan
-    max_slip_mm: float = math.nan
+    # the realistic loop's own figures: time each actuator's applied limits held it back,
+    # slip distance of the worse nip, samples that held the last command.  0 where the
+    # run has none: continuous runs apply no limits, the rigid plant does not slip.
+    saturated_steer1_s: float = 0.0
+    saturated_steer2_s: float = 0.0
+    saturated_wheel1_s: float = 0.0
+    saturated_wheel2_s: float = 0.0
+    max_slip_mm: float = 0.0
     singular_samples: int = 0
-    correction_distance_mm: float = math.nan
-    timing_error_mm: float = math.nan
 
     @classmethod
     def failed(cls, engine: str, status: str, message: str) -> RunMetrics:
@@ -90,33 +88,24 @@ class RunMetrics:
             time_q3_s=time_in["q3"], time_q4_s=time_in["q4"], **sampled)
 
     @staticmethod
-    def _sampled_figures(extras: dict, correction_distance_mm: float | None,
-                         timing_error_mm: float | None) -> dict[str, Any]:
+    def _sampled_figures(extras: dict) -> dict[str, Any]:
         sat = extras["saturated_s"]
         out = {f"saturated_{k}_s": float(sat[k]) for k in ("steer1", "steer2", "wheel1",
                                                             "wheel2")}
-        out["max_slip_mm"] = float(extras.get("max_slip_mm", math.nan))
+        out["max_slip_mm"] = float(extras.get("max_slip_mm", 0.0))
         out["singular_samples"] = int(extras["singular_samples"])
-        out["correction_distance_mm"] = (math.nan if correction_distance_mm is None
-                                         else float(correction_distance_mm))
-        out["timing_error_mm"] = math.nan if timing_error_mm is None else float(timing_error_mm)
         return out
 
     @classmethod
-    def from_sampled(cls, m: dict, sc: Scenario) -> RunMetrics:
+    def from_sampled(cls, m: dict) -> RunMetrics:
         """From the metrics of :func:`sheetsteer.engines.sampled.run_sampled_fast` (no rows)."""
         ok = m["termination"] is TerminationCause.END_OF_TIME
         tc = m["t_converged"]
-        v = sc.reference.process_speed_mm_s
-        dist = timing = None
-        if v > 0:
-            dist = v * m["t_registered"] if m["t_registered"] >= 0.0 else None
-            timing = spec_rule.schedule_error(m["t_last"], m["x_end"], spec_of(sc))
         return cls._of(m["engine"], ok, m["termination"].value, m["message"],
                        tc if tc >= 0.0 else None, m["x_end"],
                        math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
                        m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)},
-                       **cls._sampled_figures(m["extras"], dist, timing))
+                       **cls._sampled_figures(m["extras"]))
 
     @classmethod
     def from_fast(cls, m: dict) -> RunMetrics:
@@ -385,9 +374,7 @@ class SheetResult:
             time_in[m] += b - a
         sampled = {}
         if self.extras.get("loop") == "sampled":
-            sampled = RunMetrics._sampled_figures(
-                self.extras, self.correction_distance_mm() if self.on_the_fly else None,
-                float(self.schedule_error()[-1]) if self.on_the_fly else None)
+            sampled = RunMetrics._sampled_figures(self.extras)
         return RunMetrics._of(
             self.engine, self.success, self.termination.value, self.message,
             self.t_converged(), self.x[-1],

@@ -100,7 +100,7 @@ def run_metrics(sc: Scenario, *, engine: str = "fast") -> RunMetrics:
         from sheetsteer.engines import sampled
 
         _, m, _ = sampled.run_sampled_fast(Problem.from_scenario(sc), record=False)
-        return RunMetrics.from_sampled(m, sc)
+        return RunMetrics.from_sampled(m)
     from sheetsteer.engines.fast import run_fast
 
     _, m, _ = run_fast(Problem.from_scenario(sc), record=False)

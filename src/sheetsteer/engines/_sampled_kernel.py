@@ -181,15 +181,24 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
 
 
 @njit
+def work_size(delay_samples):
+    """Length of the work block ``run`` needs."""
+    return 10 * (N_STATE + 4) + 64 + (delay_samples + 1) * N_STATE
+
+
+@njit
 def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
         max_chain, max_jumps, ap, sp, noise, cp, compliant, spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx):
+        o_t, o_j, o_m, o_x, jt, je, jx, work):
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
-    # every work array lives in one block, kept alive here; the loop passes borrowed views
-    work = np.zeros(10 * (n + 4) + 64 + (int(sp[P_DELAY]) + 1) * n)
+    # every work array lives in ``work``, which the caller owns (so it outlives every
+    # borrowed view: a block allocated here would be freed after its last named use)
+    if work.shape[0] < work_size(int(sp[P_DELAY])):
+        raise ValueError("work block too small")
     wk = borrow(work)
+    wk[:] = 0.0
     m4 = n + 4
     z, zs, k1 = wk[0:m4], wk[m4:2 * m4], wk[2 * m4:3 * m4]
     k2, k3, k4 = wk[3 * m4:4 * m4], wk[4 * m4:5 * m4], wk[5 * m4:6 * m4]

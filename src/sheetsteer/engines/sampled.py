@@ -51,6 +51,7 @@ from sheetsteer.model.hardware import (
 )
 from sheetsteer.model.state import N_STATE, STATE_LABELS
 from sheetsteer.nips.compiled import MODES, mode_index
+from sheetsteer.nips.spec import schedule_error
 from sheetsteer.problem import Problem
 
 #: engine names, as the summary and every sweep row give them
@@ -228,13 +229,16 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     jt, je, jx = np.empty(nj), np.empty(nj, np.int64), np.empty((nj, N_STATE))
     noise = noise_draws(sc.sensors, n_ticks + 1)
     compliant = sc.contact.plant == "compliant"
+    from sheetsteer.engines._sampled_kernel import work_size
+
+    work = np.zeros(work_size(sc.sensors.delay_samples))  # held here: the kernel borrows it
     t0 = time.perf_counter()
     x_end, mode_end, m = run(
         pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
         sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
         e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
         pack_sensors(sc.sensors), noise, pack_contact(sc.contact), compliant, pb.spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx)
+        o_t, o_j, o_m, o_x, jt, je, jx, work)
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
     status = STATUS[int(met["status"])]
@@ -255,6 +259,11 @@ def run_sampled_fast(pb: Problem, record: bool = True):
                              state_labels=STATE_LABELS, jumps=jumps, termination=status,
                              message=message)
     sat = [met["sat_steer1"], met["sat_steer2"], met["sat_wheel1"], met["sat_wheel2"]]
+    v = sc.reference.process_speed_mm_s
+    if v > 0:  # on the fly: the figures the summary gives, from the kernel's running metrics
+        met["correction_distance_mm"] = (v * met["t_registered"] if met["t_registered"] >= 0
+                                         else None)
+        met["timing_error_mm"] = float(schedule_error(met["t_last"], x_end, pb.spec))
     met.update(engine=FAST_NAME, x_end=x_end, mode_end=MODES[mode_end], jumps=jumps,
                termination=status, message=message, includes_compile=first_call,
                extras=loop_extras(pb, sat, int(met["singular_samples"]),
