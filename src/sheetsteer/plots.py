@@ -50,6 +50,11 @@ def _outline(x: float, y: float, phi: float, size=(297.0, 210.0)) -> np.ndarray:
     return corners @ rot.T + np.array([x, y])
 
 
+def _plan(res: SheetResult) -> dict[str, np.ndarray] | None:
+    """The tracked plan's table (reference "optimal"), shown beside the run; else None."""
+    return None if res.plan is None else res.plan.table()
+
+
 def plot_path(res: SheetResult, ax=None):
     """Fig. 5: the reference point's path in the plane, sheet outlines at a few instants."""
     if ax is None:
@@ -78,6 +83,9 @@ def plot_path(res: SheetResult, ax=None):
         if sel.any():
             ax_path.plot(np.where(sel, x, np.nan), np.where(sel, y, np.nan), lw=1.5,
                          label=m, color=plt.cm.tab10(int(m[1]) - 1))
+    plan = _plan(res)
+    if plan is not None:
+        ax_path.plot(plan["x_mm"], plan["y_mm"], "k:", lw=1.2, label="plan")
     ax_path.plot(x[0], y[0], "k^", label="start")
     ax_path.plot(res.scenario.x_target_mm, res.scenario.y_target_mm, "r*", ms=10, label="target")
     ax_path.set_xlabel("x [mm]")
@@ -94,11 +102,14 @@ def plot_path(res: SheetResult, ax=None):
 def plot_position(res: SheetResult):
     """Fig. 6: x, y, phi against time with the active mode shaded."""
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    series = ((res.x[:, S.X], "x [mm]"), (res.x[:, S.Y], "y [mm]"),
-              (np.degrees(res.x[:, S.PHI]), "φ [deg]"))
-    for ax, (v, lab) in zip(axes, series, strict=True):
+    series = ((res.x[:, S.X], "x [mm]", "x_mm"), (res.x[:, S.Y], "y [mm]", "y_mm"),
+              (np.degrees(res.x[:, S.PHI]), "φ [deg]", "phi_deg"))
+    plan = _plan(res)
+    for ax, (v, lab, col) in zip(axes, series, strict=True):
         shade_modes(ax, res)
-        ax.plot(res.t, v, "k", lw=1.2)
+        ax.plot(res.t, v, "k", lw=1.2, label="run" if plan is not None else None)
+        if plan is not None:
+            ax.plot(plan["t_s"], plan[col], "r:", lw=1.4, label="plan")
         ax.set_ylabel(lab)
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=8, ncol=4, title="mode")
@@ -108,11 +119,15 @@ def plot_position(res: SheetResult):
     return fig
 
 
-def _two_signals(res: SheetResult, a, b, labels, ylabel, title):
+def _two_signals(res: SheetResult, a, b, labels, ylabel, title, plan_cols=None):
     fig, ax = plt.subplots(figsize=(8, 3.8))
     shade_modes(ax, res)
     ax.plot(res.t, a, lw=1.2, label=labels[0])
     ax.plot(res.t, b, "--", lw=1.2, label=labels[1])
+    plan = _plan(res)
+    if plan is not None and plan_cols is not None:
+        for col, lab in zip(plan_cols, labels, strict=True):
+            ax.plot(plan["t_s"], plan[col], ":", lw=1.4, label=f"{lab}, plan")
     ax.set_xlabel("t [s]")
     ax.set_ylabel(ylabel)
     ax.set_title(f"{title}\n{scenario_title(res)}", fontsize=10)
@@ -126,14 +141,15 @@ def plot_steering(res: SheetResult):
     """Fig. 7: steering angles phi1, phi2 against time."""
     return _two_signals(res, np.degrees(res.x[:, S.PHI1]), np.degrees(res.x[:, S.PHI2]),
                         ("φ1 (nip 1)", "φ2 (nip 2)"), "steering angle [deg]",
-                        "Steering angles of the nips")
+                        "Steering angles of the nips", ("phi1_deg", "phi2_deg"))
 
 
 def plot_wheel_speeds(res: SheetResult):
     """Fig. 8: wheel speeds theta1_dot, theta2_dot against time."""
     return _two_signals(res, res.x[:, S.THETA1_DOT], res.x[:, S.THETA2_DOT],
                         ("θ̇1 (nip 1)", "θ̇2 (nip 2)"), "wheel speed [rad/s]",
-                        "Angular velocities of the wheels")
+                        "Angular velocities of the wheels",
+                        ("theta1_dot_rad_s", "theta2_dot_rad_s"))
 
 
 def figures(res: SheetResult) -> dict[str, object]:
