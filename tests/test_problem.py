@@ -118,3 +118,15 @@ def test_one_record_for_every_row():
     bad = run_case({}, {"x0_mm": 1e4}, 0)
     assert bad["status"] == "invalid" and bad["engine"] == "none" and "x0_mm" in bad["message"]
     assert list(bad) == list(METRIC_COLUMNS)
+
+
+def test_the_compiled_sampled_loop_tracks_a_plan_as_the_python_loop_does():
+    """reference = optimal on the 2 kHz noisy loop: the compiled loop has the plan's guards."""
+    sc = paper_scenario(reference="optimal", control_rate_hz=2000.0, sensor_noise=True,
+                        t_end_s=0.4)
+    fast, ref = simulate(sc), simulate(sc, engine="reference")
+    assert (fast.engine, ref.engine) == ("sampled-fast", "sampled-reference")
+    assert [j.edge for j in fast.hybrid.jumps] == [j.edge for j in ref.hybrid.jumps]
+    assert abs(fast.x[-1] - ref.x[-1]).max() <= 1e-6
+    s = fast.summary()
+    assert s["converged"] and s["t_converged_s"] <= 2.0 * s["t_optimal_s"]  # issue 9 target

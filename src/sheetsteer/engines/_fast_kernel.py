@@ -3,19 +3,16 @@
 Importing this module creates numba dispatchers but compiles nothing; the
 first call compiles, or loads numba's on-disk cache.  The cache is dropped
 when any source it was built from changes (numba itself only watches this
-file): see :func:`_drop_stale_cache`.
+file): see :mod:`sheetsteer.engines._jitcache`.
 """
 
 from __future__ import annotations
 
-import hashlib
 import math
-import os
-from pathlib import Path
 
-import numba
 import numpy as np
 
+from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
 from sheetsteer.nips.automaton import (
@@ -33,7 +30,6 @@ from sheetsteer.nips.automaton import (
 )
 from sheetsteer.nips.spec import within_spec
 
-_PKG = Path(__file__).resolve().parent.parent
 N_METRICS = 12  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
@@ -42,66 +38,8 @@ SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
            "control/kanayama.py", "control/references.py", "control/plan_reference.py")
 
 
-def _source_hash() -> str:
-    h = hashlib.sha256(numba.__version__.encode())
-    for rel in SOURCES:
-        h.update((_PKG / rel).read_bytes())
-    return h.hexdigest()[:16]
-
-
-def _cache_dirs() -> list[Path]:
-    env = os.environ.get("NUMBA_CACHE_DIR")
-    return [Path(env)] if env else [_PKG / "engines" / "__pycache__"]
-
-
-def _drop_stale_cache() -> None:
-    """Delete this module's cache files when a source changed since they were written."""
-    stamp_name = "sheetsteer-fast-kernel.stamp"
-    digest = _source_hash()
-    for d in _cache_dirs():
-        try:
-            stamp = d / stamp_name
-            if stamp.exists() and stamp.read_text() == digest:
-                continue
-            for f in d.rglob("_fast_kernel.*.nb[ic]"):
-                f.unlink(missing_ok=True)
-            d.mkdir(parents=True, exist_ok=True)
-            stamp.write_text(digest)
-        except OSError:
-            pass  # read-only: numba falls back (see _jit)
-
-
-def _cache_writable() -> bool:
-    env = os.environ.get("NUMBA_CACHE_DIR")
-    if not env:
-        return True  # numba picks __pycache__ or its user-wide folder itself
-    try:
-        os.makedirs(env, exist_ok=True)
-        probe = os.path.join(env, f".write-probe-{os.getpid()}")
-        with open(probe, "w") as fh:
-            fh.write("")
-        os.remove(probe)
-        return True
-    except OSError:
-        return False
-
-
-_drop_stale_cache()
-CACHE_ENABLED = _cache_writable()
-
-
-def _jit(fn):
-    """numba.njit with the on-disk cache where it can be written, in memory otherwise."""
-    global CACHE_ENABLED
-    if CACHE_ENABLED:
-        try:
-            return numba.njit(cache=True, nogil=True)(fn)
-        except (RuntimeError, OSError):  # no writable cache locator (read-only install)
-            CACHE_ENABLED = False
-    return numba.njit(cache=False, nogil=True)(fn)
-
-
-njit = _jit
+_jitcache.drop_stale_cache("_fast_kernel", SOURCES)
+njit = _jitcache.Jit()
 
 
 @njit
@@ -455,3 +393,6 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     metrics[11] = n_rhs
     return x, mode, t, metrics
 
+
+#: whether the kernels above use numba's on-disk cache (False: compiled in memory)
+CACHE_ENABLED = njit.cache_enabled

@@ -41,6 +41,7 @@ from sheetsteer.nips.automaton import (
     GUARDS,
     LAWS,
     guard_aligned,
+    guard_q2_ill_conditioned,
     guard_slow_q2_ok,
     guard_slow_q2_singular,
     guard_wheels_fast,
@@ -56,10 +57,12 @@ from sheetsteer.nips.spec import registered, within_spec
 SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
            "model/compliance.py", "control/feedback_linearization.py",
-           "control/singular_speed.py", "control/kanayama.py", "control/references.py")
+           "control/singular_speed.py", "control/kanayama.py", "control/references.py",
+           "control/plan_reference.py")
 
 # the integer dispatch below must follow the automaton's registries
-if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular):
+if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
+              guard_q2_ill_conditioned):
     raise ImportError("nips.automaton.GUARDS changed order: update _sampled_kernel.guard")
 if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4):
     raise ImportError("nips.automaton.LAWS changed: update _sampled_kernel.law")
@@ -100,7 +103,9 @@ def guard(gid, t, y, p):
         return guard_wheels_fast(t, y, p)
     elif gid == 2:
         return guard_slow_q2_ok(t, y, p)
-    return guard_slow_q2_singular(t, y, p)
+    elif gid == 3:
+        return guard_slow_q2_singular(t, y, p)
+    return guard_q2_ill_conditioned(t, y, p)
 
 
 @njit
