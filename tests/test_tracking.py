@@ -149,7 +149,9 @@ def test_paper_case_continuous_within_1p5_t_star(engine):
     assert s["t_optimal_s"] == pytest.approx(0.1007, abs=5e-4)
     assert s["converged"] and s["t_converged_s"] <= 1.5 * s["t_optimal_s"]
     assert s["optimality"] == pytest.approx(s["t_converged_s"] / s["t_optimal_s"])
-    assert s["optimality"] < 1.2  # measured 1.142
+    # measured 1.212 since the smooth q4 hand-over of issue 7 (critically damped at 8/s);
+    # 1.142 with the former 100/s approach servo
+    assert s["optimality"] < 1.25
     assert [m["mode"] for m in s["modes"]] == ["q3", "q1", "q2", "q1", "q2", "q1", "q3", "q4"]
     f = s["final"]
     assert abs(f["x_mm"]) < 1e-3 and abs(f["y_mm"]) < 1e-3 and abs(f["phi_deg"]) < 1e-3
@@ -162,7 +164,7 @@ def test_paper_case_sampled_noisy_within_2_t_star(seed):
                         **OPTIMAL)
     res = simulate(sc)
     s = res.summary()
-    assert res.engine == "sampled" and res.success
+    assert res.engine == "sampled-fast" and res.success
     assert s["converged"] and s["t_converged_s"] <= 2.0 * s["t_optimal_s"], s["t_converged_s"]
     assert s["singular_samples"] == 0
     assert s["max_abs_steering_deg"] <= 30.0
@@ -200,7 +202,9 @@ def test_on_the_fly_registers_within_1p2_minimum_travel():
 def test_paper_reference_summary_reports_the_distance_to_optimal(paper_result):
     s = paper_result.summary()
     assert s["reference"] == "paper"
-    assert s["t_converged_s"] == pytest.approx(3.992, abs=0.01)  # as before
+    # the paper reference is untouched by planning: 4.240 s, as without issue 9
+    # (3.992 s before issue 7's smooth hand-over to q4)
+    assert s["t_converged_s"] == pytest.approx(4.240, abs=0.01)
     assert s["t_optimal_s"] == pytest.approx(0.1007, abs=5e-4)
     assert s["optimality"] == pytest.approx(s["t_converged_s"] / s["t_optimal_s"])
     assert "plan" not in s
