@@ -1,0 +1,189 @@
+"""Run mutation testing (mutmut) on a prepared copy of the tree; see docs/mutation.md.
+
+    python tools/mutation.py run [MUTANT_GLOB ...]   # copy + prepare, then mutmut run
+    python tools/mutation.py score                   # kill rate per package
+    python tools/mutation.py survivors [PACKAGE]     # surviving mutants, with their diffs
+
+Why a copy: mutmut does not mutate decorated functions, and the model, the
+control laws and the automaton's guards and flows are almost all ``@jitable``
+kernels (plus the ``@cache``-d symbolic derivation).  ``prepare`` copies
+``src/``, ``tests/`` and ``pyproject.toml`` into ``.mutation/`` and rewrites
+
+    @jitable                       def f(...):
+    def f(...):            ->          ...
+        ...                        f = jitable(f)
+
+(the same for ``@property`` and ``@cached_property``), which is the same
+program: a decorator is that assignment.  ``@cache`` becomes a cache keyed also
+by the mutant under test (and, while mutmut collects which tests cover which
+function, by the running test), so that a value cached under one mutant is
+never served to another and every test that uses a derivation is recorded as
+covering it.  numba cannot compile mutmut's trampolines, so the run sets
+``NUMBA_DISABLE_JIT=1`` (``tests/mutmut_support.py`` checks it) and uses one
+worker (``--max-children 1``).  mutmut's state lives in ``.mutation/mutants``
+and is reused by the next run: only changed functions are tested again.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+WORK = ROOT / ".mutation"
+SCOPE = ("hybrid", "model", "control", "nips")
+SKIP = {"_generated.py"}
+REWRITE = {"jitable", "property", "cached_property", "cache"}
+
+CACHE_HELPER = '''
+
+def _mutation_cache(fn):
+    """functools.cache, keyed also by the mutant (and, in mutmut's stats run, the test)."""
+    import functools as _ft
+    import os as _os
+
+    @_ft.cache
+    def keyed(_mutant, _test, *args):
+        return fn(*args)
+
+    @_ft.wraps(fn)
+    def cached(*args):
+        mutant = _os.environ.get("MUTANT_UNDER_TEST", "")
+        test = ""
+        if mutant == "stats":
+            test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
+        return keyed(mutant, test, *args)
+
+    return cached
+'''
+
+
+def rewrite(source: str) -> str:
+    """Decorators of REWRITE turned into assignments after the function (see module doc)."""
+    tree = ast.parse(source)
+    lines = source.splitlines(keepends=True)
+    edits = []  # (decorator line index, end line index, indent, name, wrapper)
+    for node in ast.walk(tree):
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        if len(node.decorator_list) != 1:
+            continue
+        dec = node.decorator_list[0]
+        if not (isinstance(dec, ast.Name) and dec.id in REWRITE):
+            continue
+        wrapper = "_mutation_cache" if dec.id == "cache" else dec.id
+        indent = re.match(r"\s*", lines[dec.lineno - 1]).group(0)
+        edits.append((dec.lineno - 1, node.end_lineno, indent, node.name, wrapper))
+    for dec_i, end_i, indent, name, wrapper in sorted(edits, reverse=True):
+        lines.insert(end_i, f"{indent}{name} = {wrapper}({name})\n")
+        del lines[dec_i]
+    out = "".join(lines)
+    if any(e[4] == "_mutation_cache" for e in edits):
+        # the helper goes after the imports, before the first function that uses it
+        first = min(e[0] for e in edits if e[4] == "_mutation_cache")
+        head = "".join(lines[:first]).rstrip("\n")
+        out = head + "\n" + CACHE_HELPER + "\n\n" + "".join(lines[first:])
+    compile(out, "<rewritten>", "exec")
+    return out
+
+
+def prepare() -> Path:
+    """Copy src/, tests/, docs/, pyproject.toml and README.md into WORK; rewrite decorators."""
+    WORK.mkdir(exist_ok=True)
+    for name in ("src", "tests"):
+        shutil.rmtree(WORK / name, ignore_errors=True)
+        shutil.copytree(ROOT / name, WORK / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]", "*.stamp"))
+    shutil.rmtree(WORK / "docs", ignore_errors=True)
+    shutil.copytree(ROOT / "docs", WORK / "docs")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, WORK / name)
+    n = 0
+    for pkg in SCOPE:
+        for path in sorted((WORK / "src" / "sheetsteer" / pkg).rglob("*.py")):
+            if path.name in SKIP:
+                continue
+            text = path.read_text(encoding="utf-8")
+            new = rewrite(text)
+            if new != text:
+                path.write_text(new, encoding="utf-8")
+                n += 1
+    print(f"prepared {WORK} ({n} files with decorators rewritten)")
+    return WORK
+
+
+def mutmut(*args: str, capture: bool = False) -> subprocess.CompletedProcess:
+    exe = shutil.which("mutmut") or str(Path(sys.executable).with_name("mutmut"))
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    return subprocess.run([exe, *args], cwd=WORK, env=env, text=True,
+                          capture_output=capture, check=False)
+
+
+def results() -> dict[str, str]:
+    """mutant name -> status, from ``mutmut results --all true``."""
+    proc = mutmut("results", "--all", "true", capture=True)
+    out = {}
+    for line in proc.stdout.splitlines():
+        m = re.match(r"\s*([\w.ǁ]+__mutmut_\d+): (.+)$", line)
+        if m:
+            out[m.group(1)] = m.group(2).strip()
+    return out
+
+
+def package_of(mutant: str) -> str:
+    parts = mutant.split(".")
+    return ".".join(parts[:2]) if parts[0] == "sheetsteer" else parts[0]
+
+
+def score() -> dict:
+    """Kill rate per package: killed (incl. timeouts) / all tested mutants."""
+    by_pkg: dict[str, Counter] = {}
+    for name, status in results().items():
+        by_pkg.setdefault(package_of(name), Counter())[status] += 1
+    table = {}
+    for pkg, c in sorted(by_pkg.items()):
+        killed = c["killed"] + c["timeout"]
+        total = sum(c.values())
+        table[pkg] = dict(c, total=total, score=round(100.0 * killed / total, 1) if total else None)
+        print(f"{pkg:24s} {killed:5d} / {total:5d} killed  {table[pkg]['score']}%  {dict(c)}")
+    allc = sum((Counter(v) for v in by_pkg.values()), Counter())
+    total = sum(allc.values())
+    if total:
+        print(f"{'all':24s} {allc['killed'] + allc['timeout']:5d} / {total:5d} killed  "
+              f"{100.0 * (allc['killed'] + allc['timeout']) / total:.1f}%")
+    return table
+
+
+def survivors(prefix: str = "") -> None:
+    for name, status in sorted(results().items()):
+        if status in ("survived", "no tests") and name.startswith(prefix):
+            print(f"## {name} ({status})")
+            print(mutmut("show", name, capture=True).stdout)
+
+
+def main(argv: list[str]) -> int:
+    cmd, rest = (argv[0], argv[1:]) if argv else ("run", [])
+    if cmd == "prepare":
+        prepare()
+    elif cmd == "run":
+        prepare()
+        return mutmut("run", "--max-children", "1", *rest).returncode
+    elif cmd == "score":
+        json.dump(score(), sys.stdout if "--json" in rest else open(os.devnull, "w"), indent=1)
+    elif cmd == "survivors":
+        survivors(rest[0] if rest else "")
+    else:
+        print(__doc__)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
