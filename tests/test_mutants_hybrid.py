@@ -1,0 +1,160 @@
+"""Tests of the generic hybrid machinery that mutation testing showed missing.
+
+Each pins a documented behaviour of :mod:`sheetsteer.hybrid` that no other test
+checked: the listing of :meth:`HybridAutomaton.describe`, the sub-solutions of
+:class:`HybridSolution`, and the validation of :class:`EventOptions`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sheetsteer.hybrid import (
+    Edge,
+    EventOptions,
+    HybridAutomaton,
+    HybridSolution,
+    Jump,
+    Mode,
+    TerminationCause,
+)
+from sheetsteer.hybrid.automaton import callable_summary
+
+
+def fall(t, x, p):
+    """Free fall.
+
+    The second line is not part of the summary.
+    """
+    return np.array([x[1], -9.81])
+
+
+def above(t, x, p):
+    """Height above the floor [m]."""
+    return x[0]
+
+
+def impact(t, x, p):
+    return min(-x[0], -x[1])
+
+
+def bounce(t, x, p):
+    """Reverse the velocity."""
+    return np.array([x[0], -0.5 * x[1]])
+
+
+def ball() -> HybridAutomaton:
+    return HybridAutomaton(
+        modes=(Mode("fly", fall, domain=above, description="in the air"), Mode("rest", fall)),
+        edges=(Edge("fly", "fly", impact, bounce, priority=2, min_dwell_s=0.25),
+               Edge("fly", "rest", impact, name="stop")),
+        state_labels=("h", "v"), name="ball")
+
+
+# ----------------------------------------------------------------------------- describe
+def test_describe_lists_every_part_of_the_automaton():
+    assert ball().describe(init="h = 1, v = 0") == "\n".join([
+        "Hybrid automaton 'ball'",
+        "  priority: jump-first",
+        "  X = (h, v)",
+        "  Init: h = 1, v = 0",
+        "  Q (2 modes):",
+        "    fly: flow fall, domain above: Height above the floor [m] -- in the air",
+        "    rest: flow fall, domain whole space",
+        "  E (2 edges):",
+        "    fly->fly: fly -> fly, priority 2, min dwell 0.25 s",
+        "        guard  impact  (fires at >= 0)",
+        "        reset  bounce: Reverse the velocity",
+        "    stop: fly -> rest, priority 0, min dwell 0 s",
+        "        guard  impact  (fires at >= 0)",
+        "        reset  identity",
+    ])
+
+
+def test_describe_without_name_or_init():
+    aut = HybridAutomaton(modes=(Mode("a", fall),), edges=(), state_labels=("x",))
+    assert aut.describe() == "\n".join([
+        "Hybrid automaton", "  priority: jump-first", "  X = (x)", "  Q (1 modes):",
+        "    a: flow fall, domain whole space", "  E (0 edges):"])
+
+
+def test_callable_summary_is_name_and_first_doc_line():
+    assert callable_summary(fall) == "fall: Free fall"  # first line, final period dropped
+    assert callable_summary(impact) == "impact"  # no docstring
+    assert callable_summary(None) == "identity"
+
+    def dotted():
+        """.A line that starts with a period."""
+
+    assert callable_summary(dotted).endswith(": .A line that starts with a period")
+
+
+def test_mode_name_is_the_key_display_name():
+    assert Mode("fly", fall).name == "fly"
+    assert Mode(3, fall).name == "3"
+
+
+# ----------------------------------------------------------------------------- sub-solutions
+def two_jump_solution() -> HybridSolution:
+    """Rows (t, j): (0,0) (1,0) | (1,1) (2,1) | (2,2) (3,2); jumps at t = 1 and 2."""
+    t = np.array([0.0, 1.0, 1.0, 2.0, 2.0, 3.0])
+    j = np.array([0, 0, 1, 1, 2, 2])
+    mode = np.empty(6, dtype=object)
+    mode[:] = ["A", "A", "B", "B", "A", "A"]
+    x = np.arange(12.0).reshape(6, 2)
+    jumps = [Jump(1.0, 1, "A->B", "A", "B", x[1], x[2]),
+             Jump(2.0, 2, "B->A", "B", "A", x[3], x[4])]
+    return HybridSolution(t, j, mode, x, ("h", "v"), jumps, TerminationCause.ZENO, "why")
+
+
+def test_select_jump_keeps_the_interval_and_its_two_jumps():
+    sol = two_jump_solution()
+    one = sol.select_jump(1)
+    np.testing.assert_array_equal(one.t, [1.0, 2.0])
+    np.testing.assert_array_equal(one.x, [[4.0, 5.0], [6.0, 7.0]])
+    assert list(one.mode) == ["B", "B"]
+    assert [jp.edge for jp in one.jumps] == ["A->B", "B->A"]  # entering and leaving
+    assert one.state_labels == ("h", "v")
+    assert one.termination is TerminationCause.ZENO and one.message == "why"
+    first = sol.select_jump(0)
+    assert [jp.edge for jp in first.jumps] == ["A->B"]  # only the jump leaving it
+    last = sol.select_jump(2)
+    assert [jp.edge for jp in last.jumps] == ["B->A"]
+    np.testing.assert_array_equal(last.state("v"), [9.0, 11.0])
+
+
+def test_select_time_is_a_closed_window():
+    sol = two_jump_solution()
+    win = sol.select_time(1.0, 2.0)
+    np.testing.assert_array_equal(win.t, [1.0, 1.0, 2.0, 2.0])
+    np.testing.assert_array_equal(win.j, [0, 1, 1, 2])
+    assert [jp.t for jp in win.jumps] == [1.0, 2.0]
+    assert win.termination is TerminationCause.ZENO and win.message == "why"
+    assert [jp.t for jp in sol.select_time(1.5, 2.5).jumps] == [2.0]
+
+
+# ----------------------------------------------------------------------------- EventOptions
+@pytest.mark.parametrize("kw", [dict(guard_subsamples=0), dict(zeno_max_jumps=1),
+                                dict(event_xtol_s=0.0), dict(guard_tol=0.0),
+                                dict(zeno_window_s=0.0)])
+def test_event_options_accept_their_boundaries(kw):
+    opts = EventOptions(**kw)
+    (name, value), = kw.items()
+    assert getattr(opts, name) == value
+
+
+@pytest.mark.parametrize(("kw", "name"), [
+    (dict(guard_subsamples=-1), "guard_subsamples"),
+    (dict(guard_subsamples=2.0), "guard_subsamples"),
+    (dict(zeno_max_jumps=0), "zeno_max_jumps"),
+    (dict(zeno_max_jumps=3.0), "zeno_max_jumps"),
+    (dict(event_xtol_s=-1e-15), "event_xtol_s"),
+    (dict(guard_tol=math.inf), "guard_tol"),
+    (dict(zeno_window_s=math.nan), "zeno_window_s"),
+])
+def test_event_options_reject_bad_values_by_name(kw, name):
+    with pytest.raises(ValueError, match=name):
+        EventOptions(**kw)
