@@ -15,12 +15,13 @@ kernels (plus the ``@cache``-d symbolic derivation).  ``prepare`` copies
 
 (the same for ``@property`` and ``@cached_property``), which is the same
 program: a decorator is that assignment.  ``@cache`` becomes a cache keyed also
-by the mutant under test (and, while mutmut collects which tests cover which
-function, by the running test), so that a value cached under one mutant is
-never served to another and every test that uses a derivation is recorded as
-covering it.  numba cannot compile mutmut's trampolines, so the run sets
-``NUMBA_DISABLE_JIT=1`` (``tests/mutmut_support.py`` checks it) and uses one
-worker (``--max-children 1``).  mutmut's state lives in ``.mutation/mutants``
+by the mutant under test when that mutant is in the derivation's own module
+(and, while mutmut collects which tests cover which function, by the running
+test), so that a value cached under one mutant is never served to another and
+every test that uses a derivation is recorded as covering it.  numba cannot
+compile mutmut's trampolines, so the run sets ``NUMBA_DISABLE_JIT=1``
+(``tests/mutmut_support.py`` checks it) and uses one worker
+(``--max-children 1``).  mutmut's state lives in ``.mutation/mutants``
 and is reused by the next run: only changed functions are tested again.
 """
 
@@ -56,8 +57,10 @@ def _mutation_cache(fn):
     @_ft.wraps(fn)
     def cached(*args):
         mutant = _os.environ.get("MUTANT_UNDER_TEST", "")
+        if not mutant.startswith(__name__ + "."):
+            mutant = ""  # a derivation only depends on mutants of its own module
         test = ""
-        if mutant == "stats":
+        if _os.environ.get("MUTANT_UNDER_TEST") == "stats":
             test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
         return keyed(mutant, test, *args)
 
