@@ -158,3 +158,115 @@ def test_event_options_accept_their_boundaries(kw):
 def test_event_options_reject_bad_values_by_name(kw, name):
     with pytest.raises(ValueError, match=name):
         EventOptions(**kw)
+
+
+# ----------------------------------------------------------------------------- Controller
+def chain_automaton(n_modes: int, dwell: float = 0.0, guard_value: float = 1.0):
+    """Modes M0 -> M1 -> ... with always-enabled (or never-enabled) guards."""
+    keys = [f"M{k}" for k in range(n_modes)]
+
+    def g(t, y, p):
+        return guard_value
+
+    modes = tuple(Mode(k, fall) for k in keys)
+    edges = tuple(Edge(a, b, g, min_dwell_s=dwell) for a, b in zip(keys, keys[1:], strict=False))
+    return HybridAutomaton(modes=modes, edges=edges, state_labels=("y",))
+
+
+def const_law(value):
+    def law(t, y, p):
+        return np.array([value, 2.0 * value])
+
+    return law
+
+
+def test_controller_takes_a_chain_of_edges_within_one_sample():
+    from sheetsteer.hybrid import Controller
+
+    aut = chain_automaton(4)  # 3 edges <= MAX_CHAIN
+    laws = {f"M{k}": const_law(float(k)) for k in range(4)}
+    ctl = Controller(aut, laws, None, "M0", n_inputs=2)
+    u = ctl.step(0.25, np.zeros(1))
+    assert ctl.mode == "M3" and ctl.t_entry == 0.25
+    np.testing.assert_array_equal(u, [3.0, 6.0])  # the law of the mode reached
+    assert [(j.t, j.edge, j.source, j.target) for j in ctl.jumps] == [
+        (0.25, "M0->M1", "M0", "M1"), (0.25, "M1->M2", "M1", "M2"), (0.25, "M2->M3", "M2", "M3")]
+    assert repr(ctl) == "Controller(mode=M3, t_entry=0.25, 3 jumps)"
+
+
+def test_controller_reports_zeno_beyond_max_chain():
+    from sheetsteer.hybrid import Controller, ZenoError
+    from sheetsteer.hybrid.sampled import MAX_CHAIN
+
+    n = MAX_CHAIN + 1  # MAX_CHAIN edges are fine, one more is not
+    aut = chain_automaton(n + 1)
+    laws = {f"M{k}": const_law(1.0) for k in range(n + 1)}
+    ok = Controller(chain_automaton(MAX_CHAIN + 1), laws, None, "M0", n_inputs=2)
+    ok.step(0.0, np.zeros(1))
+    assert ok.mode == f"M{MAX_CHAIN}"
+    ctl = Controller(aut, laws, None, "M0", n_inputs=2)
+    with pytest.raises(ZenoError, match=rf"more than {MAX_CHAIN} edges.*'M{MAX_CHAIN}->M{n}'"):
+        ctl.step(0.5, np.zeros(1))
+
+
+def test_controller_dwell_and_disabled_guards():
+    from sheetsteer.hybrid import Controller
+
+    laws = {f"M{k}": const_law(1.0) for k in range(2)}
+    ctl = Controller(chain_automaton(2, dwell=0.1), laws, None, "M0", n_inputs=2)
+    for t in (0.0, 0.05, 0.0999):
+        ctl.step(t, np.zeros(1))
+        assert ctl.mode == "M0"
+    ctl.step(0.1, np.zeros(1))  # t - t_entry == min_dwell_s: allowed
+    assert ctl.mode == "M1" and ctl.jumps[0].t == 0.1
+    off = Controller(chain_automaton(2, guard_value=-1e-12), laws, None, "M0", n_inputs=2)
+    off.step(1.0, np.zeros(1))
+    assert off.mode == "M0" and off.jumps == []
+    on = Controller(chain_automaton(2, guard_value=0.0), laws, None, "M0", n_inputs=2)
+    on.step(1.0, np.zeros(1))  # a guard is enabled where it is >= 0
+    assert on.mode == "M1"
+
+
+def test_controller_priority_then_declaration_order():
+    from sheetsteer.hybrid import Controller
+
+    def on(t, y, p):
+        return 1.0
+
+    modes = tuple(Mode(k, fall) for k in ("A", "B", "C", "D"))
+    laws = {k: const_law(0.0) for k in "ABCD"}
+
+    def first_target(prios):
+        edges = tuple(Edge("A", tgt, on, priority=pr) for tgt, pr in zip("BCD", prios,
+                                                                       strict=True))
+        ctl = Controller(HybridAutomaton(modes, edges, ("y",)), laws, None, "A", n_inputs=2)
+        ctl.step(0.0, np.zeros(1))
+        return ctl.jumps[0].target
+
+    assert first_target((2, 1, 3)) == "C"
+    assert first_target((0, 0, 0)) == "B"
+    assert first_target((5, 1, 1)) == "C"
+
+
+def test_controller_holds_the_last_command_when_a_law_fails():
+    from sheetsteer.hybrid import Controller
+
+    state = {"mode": "ok"}
+
+    def law(t, y, p):
+        if state["mode"] == "raise":
+            raise ZeroDivisionError("singular")
+        if state["mode"] == "nan":
+            return np.array([np.nan, 1.0])
+        return np.array([t, -t])
+
+    aut = HybridAutomaton(modes=(Mode("A", fall),), edges=(), state_labels=("y",))
+    ctl = Controller(aut, {"A": law}, None, "A", n_inputs=2)
+    state["mode"] = "raise"
+    np.testing.assert_array_equal(ctl.step(0.0, np.zeros(1)), [0.0, 0.0])  # initial hold
+    state["mode"] = "ok"
+    np.testing.assert_array_equal(ctl.step(1.0, np.zeros(1)), [1.0, -1.0])
+    for bad in ("raise", "nan"):
+        state["mode"] = bad
+        np.testing.assert_array_equal(ctl.step(2.0, np.zeros(1)), [1.0, -1.0])
+    assert ctl.singular_samples == 3
