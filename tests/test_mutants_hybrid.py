@@ -91,6 +91,11 @@ def test_callable_summary_is_name_and_first_doc_line():
 
     assert callable_summary(dotted).endswith(": .A line that starts with a period")
 
+    def ends_in_x():
+        """Project onto X."""
+
+    assert callable_summary(ends_in_x).endswith(": Project onto X")  # only '.' is dropped
+
 
 def test_mode_name_is_the_key_display_name():
     assert Mode("fly", fall).name == "fly"
