@@ -13,8 +13,9 @@ E, G, R (priority: lower number wins when two fire at once):
 =========  ==========================================================  =========  =====
 edge       guard (enabled where >= 0; all continuous)                  reset      prio
 =========  ==========================================================  =========  =====
-q3 -> q4   aligned: |y-y_T|, |phi-phi_T|, |phi_i| within tolerance     identity   0
-           and the lateral reference complete
+q3 -> q4   aligned: |y-y_T|, |phi-phi_T|, |phi_i| within tolerance,    identity   0
+           the lateral reference complete, and the sheet moving
+           towards the target no faster than lambda |x - x_T|
 q3 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   1
 q1 -> q4   aligned (as above)                                          steer = 0  0
 q1 -> q2   min_i |theta_i_dot| <= theta_dot_low and E2 well            identity   1
@@ -26,6 +27,24 @@ q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity 
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
 dwell, so the mode cannot chatter.  q4 is final.
+
+The hand-over to q4 (issue 7)
+-----------------------------
+q4's longitudinal loop is critically damped, e'' + 2 lambda e' + lambda^2 e = 0
+with lambda = 2 K_x = 8/s (:mod:`sheetsteer.control.kanayama`).  From
+(e0, e0') its error (e0 + (e0' + lambda e0) t) exp(-lambda t) neither crosses
+the target nor grows, and the wheel acceleration starts at no more than
+lambda^2 |e0| / r, exactly when the sheet moves towards the target no faster
+than lambda |e0|.  The aligned guard therefore also asks for that sector (with
+``handover_speed_tol_mm_s`` of slack).  Before, q4 could start with the sheet
+leaving the target at 45 mm/s; its 96/s speed servo then reversed the wheels
+within ~10 ms (5 rad/s) and x ran 0.3 mm further out.  On the paper's
+sinusoid the sector is open from each outer reversal over about 0.28 s of the
+inward stroke, so the hand-over now usually happens at a reversal (from q3 or
+q1, the steering already near zero), and q1 keeps reducing the lateral errors
+while it waits.  q4 also keeps Kanayama's lateral and skew terms, so it
+removes what is left of y and phi on the way in.  The steering-jump bound is
+unchanged: the q1 -> q4 reset still needs |phi_i| <= aligned_steer_deg.
 """
 
 from __future__ import annotations
@@ -39,7 +58,7 @@ import numpy as np
 
 from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.gains import GainParams
-from sheetsteer.control.kanayama import zero_steer_kernel
+from sheetsteer.control.kanayama import approach_kernel, handover_excess, zero_steer_kernel
 from sheetsteer.control.references import Reference, ReferenceParams, reference_at
 from sheetsteer.control.singular_speed import q2_conditioning_kernel, singular_speed_kernel
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
@@ -75,8 +94,9 @@ class SwitchingParams:
         Least time [s] in a mode before a wheel-speed edge may fire; 1 ms.
     aligned_y_mm, aligned_phi_deg : float
         Lateral [mm] and skew [deg] errors under which q1 hands over to q4.
-        A fifth of the final spec (0.01 mm, 0.01 deg): y and phi are frozen
-        in q4, so they must be met, with margin, at the switch.
+        A fifth of the final spec (0.01 mm, 0.01 deg).  q4 corrects y and
+        phi only through travel (its lateral terms), so most of the
+        correction must be done by q1; q4 removes most of what is left.
     aligned_steer_deg : float
         Largest steering angle [deg] at the q1 -> q4 switch; the reset sets
         the steering to zero, so this bounds the jump (spec: 0.05 deg).
@@ -84,6 +104,15 @@ class SwitchingParams:
         Least |sin(phi1+phi2) - (y/b) sin(phi1-phi2)| for q2; below it the
         reversal is done in q3 with zero steering instead.  0.005 ~ steering
         of 0.15 deg.
+    handover_speed_tol_mm_s : float
+        Slack [mm/s] of the hand-over's speed condition: q4 starts only while
+        the sheet moves towards the target no faster than lambda |x - x_T|
+        (q4's approach rate, 8/s), so that it starts without overshoot or a
+        wheel-speed jump (:mod:`sheetsteer.control.kanayama`); this much
+        speed outside that sector is tolerated.  0.5 mm/s: above the speed
+        reading's quantization (0.19 mm/s at 2 kHz), so a sheet at rest on
+        the target is handed over; an overshoot it allows is at most
+        tol / (e lambda) = 0.023 mm, and only for a hand-over near the target.
     """
 
     wheel_speed_low_rad_s: float = 0.5
@@ -93,6 +122,7 @@ class SwitchingParams:
     aligned_phi_deg: float = 0.002
     aligned_steer_deg: float = 0.02
     q2_min_conditioning: float = 0.005
+    handover_speed_tol_mm_s: float = 0.5
 
     def __post_init__(self) -> None:
         check_positive("wheel_speed_low_rad_s", self.wheel_speed_low_rad_s)
@@ -107,6 +137,7 @@ class SwitchingParams:
         check_positive("aligned_phi_deg", self.aligned_phi_deg)
         check_positive("aligned_steer_deg", self.aligned_steer_deg)
         check_positive("q2_min_conditioning", self.q2_min_conditioning)
+        check_positive("handover_speed_tol_mm_s", self.handover_speed_tol_mm_s)
 
 
 class P(IntEnum):
@@ -136,7 +167,11 @@ class P(IntEnum):
     Q2_MIN_COND = 17
     T_LATERAL_DONE = 18
     APPROACH_SERVO = 19
-    REF = 20  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
+    APPROACH_HORIZON = 20
+    APPROACH_TURN = 21
+    TURN_SERVO = 22
+    HANDOVER_SPEED_TOL = 23
+    REF = 24  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
 
 
 N_PACKED = int(P.REF) + 11
@@ -160,7 +195,9 @@ class SheetSystem:
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
                        sw.aligned_steer_deg, sw.q2_min_conditioning, ref.t_lateral_done,
-                       g.approach_servo)
+                       g.approach_servo, g.approach_min_horizon_mm, g.approach_turn_rate,
+                       g.turn_servo,
+                       sw.handover_speed_tol_mm_s)
         out[P.REF:] = ref.packed()
         return out
 
@@ -187,10 +224,10 @@ def reference_of(t, p):
 
 
 @jitable
-def hold_of(p):
-    """The q4 reference: the target at rest."""
+def target_of(p):
+    """The target pose (x_T, y_T, phi_T) [mm, mm, rad]."""
     k = P.REF
-    return (p[k], 0.0, 0.0, p[k + 1], 0.0, 0.0, p[k + 2], 0.0, 0.0)
+    return (p[k], p[k + 1], p[k + 2])
 
 
 @jitable
@@ -216,9 +253,10 @@ def law_q3(t, xs, p):
 
 @jitable
 def law_q4(t, xs, p):
-    """Control law of q4: Kanayama holding the target, zero steering."""
-    return zero_steer_kernel(t, xs, hold_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
-                             p[P.STEER_SERVO], p[P.R], p[P.B])
+    """Control law of q4: the approach to the target at rest, zero steering (module doc)."""
+    return approach_kernel(t, xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_HORIZON],
+                           p[P.APPROACH_TURN], p[P.APPROACH_SERVO], p[P.TURN_SERVO],
+                           p[P.STEER_SERVO], p[P.R], p[P.B])
 
 
 @jitable
@@ -278,19 +316,31 @@ def guard_slow_q2_singular(t, xs, p):
     return min(guard_wheels_slow(t, xs, p), (p[P.Q2_MIN_COND] - cond) * 100.0)
 
 
+#: how long [s] before the lateral reference completes the hand-over may start
+LATERAL_DONE_EARLY_S = 1e-3
+
+
 @jitable
 def alignment_error(t, xs, p):
     """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
 
     Includes 1 + (t_lateral_done - t)/1 s so that the hand-over waits for the
-    lateral reference to finish.
+    lateral reference to finish (less 1 ms, so that a sheet at rest on the target
+    is handed over at t = 0 by the jump-first rule rather than in the few
+    microseconds before q3's spin-up leaves the speed sector; the reference's
+    quintic is flat there: it moves 1e-8 mm in its last millisecond), and the
+    sheet's speed outside q4's monotone-approach sector over its slack, so that
+    q4 starts smoothly.
     """
     k = P.REF
-    return max(abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
+    excess = handover_excess(xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
+                             p[P.R], p[P.B])
+    return max(excess / p[P.HANDOVER_SPEED_TOL],
+               abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
                math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG],
                math.degrees(abs(xs[S.PHI1])) / p[P.ALIGNED_STEER_DEG],
                math.degrees(abs(xs[S.PHI2])) / p[P.ALIGNED_STEER_DEG],
-               1.0 + (p[P.T_LATERAL_DONE] - t))
+               1.0 - LATERAL_DONE_EARLY_S + (p[P.T_LATERAL_DONE] - t))
 
 
 @jitable
