@@ -140,8 +140,8 @@ def test_a_dwell_longer_than_the_guard_stays_on_suppresses_the_edge(engine, t_gu
 # over to q3; the q3 law first brings the wheels back up.  The band (0.5, 1.0) keeps q3
 # until they reach HIGH; a band collapsed to (0.5, 0.500001) lets q3 -> q1 fire at once,
 # q1 slows them again, and the modes chatter: without dwell the continuous engines stop
-# with ZENO at that instant.
-REVERSAL = dict(x0_mm=-20.0, y0_mm=2.0, phi0_deg=5.0, t_end_s=1.5)
+# with ZENO at that instant.  The runs end at 1 s, before the hand-over to q4.
+REVERSAL = dict(x0_mm=-20.0, y0_mm=2.0, phi0_deg=5.0, t_end_s=1.0)
 COLLAPSED = dict(wheel_speed_low_rad_s=0.5, wheel_speed_high_rad_s=0.500001)
 
 
@@ -149,7 +149,7 @@ COLLAPSED = dict(wheel_speed_low_rad_s=0.5, wheel_speed_high_rad_s=0.500001)
 def test_hysteresis_band_keeps_one_visit_per_reversal(engine):
     jumps, term = run(problem(engine, **REVERSAL), engine)
     assert term is TerminationCause.END_OF_TIME
-    assert edges(jumps) == ["q3>q1", "q1>q3", "q3>q1", "q1>q4"]
+    assert edges(jumps) == ["q3>q1", "q1>q3", "q3>q1"]
     visit = jumps[2].t - jumps[1].t
     assert visit > 0.03, visit  # the wheels go from LOW through the bounce up to HIGH
     if engine in CONTINUOUS:  # located exactly on the band's edges
@@ -161,9 +161,8 @@ def test_hysteresis_band_keeps_one_visit_per_reversal(engine):
 def test_collapsed_hysteresis_band_chatters(engine):
     jumps, term = run(problem(engine, **REVERSAL, **COLLAPSED), engine)
     assert term is TerminationCause.END_OF_TIME
-    seq = edges(jumps)
     # the reversal now takes two q3 visits: an immediate q3 -> q1 and a second q1 -> q3
-    assert seq == ["q3>q1", "q1>q3", "q3>q1", "q1>q3", "q3>q1", "q1>q4"]
+    assert edges(jumps) == ["q3>q1", "q1>q3", "q3>q1", "q1>q3", "q3>q1"]
     first_visit = jumps[2].t - jumps[1].t
     assert first_visit <= 1e-3 + 1e-12, first_visit  # no longer the 30+ ms of the band
     # the second q1 -> q3 is held back by the dwell (continuous) or the sampling
@@ -183,12 +182,15 @@ def test_collapsed_band_without_dwell_is_zeno(engine):
 
 
 # ------------------------------------------------------------------------------ priority
-# Rest to rest with no lateral or skew error: the lateral reference is complete at t = 0, so
-# guard_aligned = t is 0 at the start and grows; with both wheels at exactly HIGH and the
-# q3 law accelerating them, guard_wheels_fast is 0 at the start and grows too.  Both q3
-# edges therefore cross at t = 0+, together, and only the priority tells which fires.
-# The sampled loop fires a guard >= 0 on a sample: at t = 0 with the wheels above HIGH
-# both q3 guards are >= 0 (aligned is exactly 0) on the first sample.
+# Rest to rest with no lateral or skew error: the lateral reference is complete at t = 0
+# (travel 0), and the hand-over may start LATERAL_DONE_EARLY_S before it, so guard_aligned
+# is positive from t = 0 as long as the sheet moves towards the target inside q4's approach
+# sector (at 15 mm/s from x = -10 mm: within lambda |x - x_T| = 80 mm/s).  With both
+# wheels at 1.5 rad/s, above HIGH, guard_wheels_fast is positive too: both q3 edges are
+# enabled at the start, in every engine, and only the priority tells which fires.
+PRIORITY_WHEELS = 1.5
+
+
 def swap_q3_priorities(aut):
     out = []
     for e in aut.edges:
@@ -199,22 +201,21 @@ def swap_q3_priorities(aut):
 
 
 def priority_case(engine: str, automaton=None) -> Problem:
-    wheels = HIGH if engine in CONTINUOUS else 1.5
-    return problem(engine, mode0=Q3, wheels=wheels, steer_deg=0.0, y0_mm=0.0, phi0_deg=0.0,
-                   t_end_s=0.05, automaton=automaton)
+    return problem(engine, mode0=Q3, wheels=PRIORITY_WHEELS, steer_deg=0.0, y0_mm=0.0,
+                   phi0_deg=0.0, t_end_s=0.05, automaton=automaton)
 
 
 def test_priority_case_has_both_guards_enabled_together():
     from sheetsteer.nips.automaton import guard_aligned, guard_wheels_fast
 
     pb = priority_case("reference")
+    tol = pb.events.guard_tol
     assert pb.system.reference.t_lateral_done == 0.0
-    assert guard_aligned(0.0, pb.x0, pb.params) == 0.0
-    assert guard_wheels_fast(0.0, pb.x0, pb.params) == 0.0
-    assert guard_aligned(1e-6, pb.x0, pb.params) > 0.0
-    pb = priority_case("sampled")
-    assert guard_aligned(0.0, pb.x0, pb.params) >= 0.0
-    assert guard_wheels_fast(0.0, pb.x0, pb.params) > 0.0
+    assert guard_aligned(0.0, pb.x0, pb.params) > tol
+    assert guard_wheels_fast(0.0, pb.x0, pb.params) == pytest.approx(PRIORITY_WHEELS - HIGH)
+    assert [e.priority for e in pb.automaton.edges_from(Q3)] == [0, 1]
+    swapped = swap_q3_priorities(pb.automaton)
+    assert [(e.target, e.priority) for e in swapped.edges_from(Q3)] == [(Q4, 1), (Q1, 0)]
 
 
 @pytest.mark.parametrize("engine", ENGINES)

@@ -1,8 +1,13 @@
 """Run mutation testing (mutmut) on a prepared copy of the tree; see docs/mutation.md.
 
     python tools/mutation.py run [MUTANT_GLOB ...]   # copy + prepare, then mutmut run
-    python tools/mutation.py score                   # kill rate per package
-    python tools/mutation.py survivors [PACKAGE]     # surviving mutants, with their diffs
+    python tools/mutation.py sample N PKG [PKG ...]  # run a seeded random sample of N per package
+    python tools/mutation.py score [--sample]        # kill rate per package (of the sample)
+    python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
+
+A full run is ~4400 mutants at a few seconds each (hours on two shared
+cores); ``sample`` runs a uniform random sample per package instead, and
+``score --sample`` reports its kill rate with a 95 % (Wilson) interval.
 
 Why a copy: mutmut does not mutate decorated functions, and the model, the
 control laws and the automaton's guards and flows are almost all ``@jitable``
@@ -164,6 +169,58 @@ def score() -> dict:
     return table
 
 
+SAMPLE_SEED = 20261213
+
+
+def sample_file(pkg: str) -> Path:
+    return WORK / f"sample-{pkg}.txt"
+
+
+def sample(n: int, packages: list[str]) -> list[str]:
+    """A seeded uniform sample of n mutants of each package, saved next to mutmut's state."""
+    import random
+
+    names = sorted(results())
+    chosen = []
+    for pkg in packages:
+        pool = [m for m in names if package_of(m) == pkg]
+        pick = sorted(random.Random(f"{SAMPLE_SEED}-{pkg}").sample(pool, min(n, len(pool))))
+        sample_file(pkg).write_text("\n".join(pick) + "\n")
+        chosen += pick
+    return chosen
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k/n."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * ((p * (1 - p) / n + z * z / (4 * n * n)) ** 0.5) / d
+    return (c - h, c + h)
+
+
+def sample_score() -> dict:
+    res = results()
+    table = {}
+    for f in sorted(WORK.glob("sample-*.txt")):
+        pkg = f.stem.removeprefix("sample-")
+        names = f.read_text().split()
+        c = Counter(res.get(m, "not checked") for m in names)
+        killed = c["killed"] + c["timeout"]
+        tested = sum(v for k, v in c.items() if k != "not checked")
+        lo, hi = wilson(killed, tested)
+        total = sum(1 for m in res if package_of(m) == pkg)
+        table[pkg] = dict(c, sampled=len(names), of=total, killed=killed,
+                          score=round(100.0 * killed / tested, 1) if tested else None,
+                          ci95=(round(100 * lo, 1), round(100 * hi, 1)))
+        print(f"{pkg:24s} {killed:4d} / {tested:4d} of a sample of {len(names)} "
+              f"(of {total} mutants): {table[pkg]['score']}% "
+              f"[{100 * lo:.1f}, {100 * hi:.1f}]  {dict(c)}")
+    return table
+
+
 def survivors(prefix: str = "") -> None:
     for name, status in sorted(results().items()):
         if status in ("survived", "no tests") and name.startswith(prefix):
@@ -178,8 +235,14 @@ def main(argv: list[str]) -> int:
     elif cmd == "run":
         prepare()
         return mutmut("run", "--max-children", "1", *rest).returncode
+    elif cmd == "sample":
+        names = sample(int(rest[0]), rest[1:])
+        prepare()
+        return mutmut("run", "--max-children", "1", *names).returncode
     elif cmd == "score":
-        json.dump(score(), sys.stdout if "--json" in rest else open(os.devnull, "w"), indent=1)
+        table = sample_score() if "--sample" in rest else score()
+        if "--json" in rest:
+            json.dump(table, sys.stdout, indent=1)
     elif cmd == "survivors":
         survivors(rest[0] if rest else "")
     else:
