@@ -170,6 +170,7 @@ def score() -> dict:
 
 
 SAMPLE_SEED = 20261213
+FIRST = "sheetsteer.hybrid.options.xǁEventOptionsǁ__post_init____mutmut_1"
 
 
 def sample_file(pkg: str) -> Path:
@@ -236,8 +237,11 @@ def main(argv: list[str]) -> int:
         prepare()
         return mutmut("run", "--max-children", "1", *rest).returncode
     elif cmd == "sample":
-        names = sample(int(rest[0]), rest[1:])
         prepare()
+        # mutmut makes the mutants (and collects which tests cover what) in a run; one
+        # cheap mutant first, so that the sample is drawn from the current mutants
+        mutmut("run", "--max-children", "1", FIRST)
+        names = sample(int(rest[0]), rest[1:])
         return mutmut("run", "--max-children", "1", *names).returncode
     elif cmd == "score":
         table = sample_score() if "--sample" in rest else score()
