@@ -14,6 +14,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
+from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative as _check_nonneg
 from sheetsteer.model.params import check_positive
 from sheetsteer.model.state import N_STATE, S
@@ -331,26 +332,6 @@ def actuator_rates(z, u_cmd, ap, u, dua):
         ix = S.PHI1 + k
         if abs(z[ix]) >= ap[A_STEER_MAX] and u[2 + k] * z[ix] > 0:
             u[2 + k] = 0.0
-
-
-@jitable
-def plant_rates_into(xs, u, tw, dx):
-    """x_dot of the plant for the sheet twist ``tw`` under inputs u, written into dx.
-
-    The twist is the plant's: eqs. (17)-(19) on the rigid plant
-    (:func:`rigid_twist`), the force balance on the compliant one; the rest is
-    the integrator chain of the wheels and the steering (as
-    :func:`sheetsteer.model.numeric.plant_flow_kernel`).
-    """
-    dx[S.X] = tw[0]
-    dx[S.Y] = tw[1]
-    dx[S.PHI] = tw[2]
-    dx[S.THETA1] = xs[S.THETA1_DOT]
-    dx[S.THETA2] = xs[S.THETA2_DOT]
-    dx[S.THETA1_DOT] = u[0]
-    dx[S.THETA2_DOT] = u[1]
-    dx[S.PHI1] = u[2]
-    dx[S.PHI2] = u[3]
 
 
 @jitable

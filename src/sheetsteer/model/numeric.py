@@ -60,11 +60,14 @@ def q2_conditioning(xs: np.ndarray, mech: MechanismParams) -> float:
 
 
 @jitable
-def plant_flow_kernel(xs, u, r, b):
-    """x_dot = f(x) + B(x) u of the rigid-contact plant (plain floats; see plant_flow)."""
-    dx = np.empty(N_STATE)
-    tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
-                         xs[S.PHI1], xs[S.PHI2], r, b)
+def plant_rates_into(xs, u, tw, dx):
+    """x_dot of the plant for the sheet twist ``tw`` under inputs u, written into dx.
+
+    The twist is the plant's: eqs. (17)-(19) on the rigid plant
+    (:func:`rigid_twist`), the force balance on the compliant one; the rest is
+    the integrator chain of the wheels and the steering (as
+    :func:`plant_flow_kernel`).
+    """
     dx[S.X] = tw[0]
     dx[S.Y] = tw[1]
     dx[S.PHI] = tw[2]
@@ -74,6 +77,15 @@ def plant_flow_kernel(xs, u, r, b):
     dx[S.THETA2_DOT] = u[1]
     dx[S.PHI1] = u[2]
     dx[S.PHI2] = u[3]
+
+
+@jitable
+def plant_flow_kernel(xs, u, r, b):
+    """x_dot = f(x) + B(x) u of the rigid-contact plant (plain floats; see plant_flow)."""
+    dx = np.empty(N_STATE)
+    tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                         xs[S.PHI1], xs[S.PHI2], r, b)
+    plant_rates_into(xs, u, tw, dx)
     return dx
 
 
