@@ -275,3 +275,72 @@ def test_controller_holds_the_last_command_when_a_law_fails():
         state["mode"] = bad
         np.testing.assert_array_equal(ctl.step(2.0, np.zeros(1)), [1.0, -1.0])
     assert ctl.singular_samples == 3
+
+
+# ----------------------------------------------------------------------------- simulator edges
+def test_start_on_the_domain_boundary_is_inside():
+    """D(q) is d >= 0: a start with d = 0 flows (d < -guard_tol would leave at once)."""
+    from sheetsteer.hybrid import simulate_hybrid
+
+    aut = HybridAutomaton(modes=(Mode("A", lambda t, x, p: -np.ones(1),
+                                      domain=lambda t, x, p: 1.0 - x[0]),),
+                          edges=(), state_labels=("x",))
+    sol = simulate_hybrid(aut, [1.0], "A", (0.0, 0.5))
+    assert sol.success, sol.message
+    assert sol.state("x")[-1] == pytest.approx(0.5)
+
+
+def test_leaving_the_domain_takes_an_edge_enabled_at_that_time():
+    """Flow-first: at the domain exit (t = 1) the edge whose guard holds then fires."""
+    from sheetsteer.hybrid import Priority, simulate_hybrid
+
+    def late(t, x, p):
+        return t - 0.5  # enabled from t = 0.5, a guard on time
+
+    def never(t, x, p):
+        return t - 5.0
+
+    aut = HybridAutomaton(
+        modes=(Mode("A", lambda t, x, p: np.ones(1), domain=lambda t, x, p: 1.0 - x[0]),
+               Mode("B", lambda t, x, p: np.zeros(1)), Mode("C", lambda t, x, p: np.zeros(1))),
+        edges=(Edge("A", "C", never), Edge("A", "B", late, min_dwell_s=0.25)),
+        state_labels=("x",), priority=Priority.FLOW_FIRST)
+    sol = simulate_hybrid(aut, [0.0], "A", (0.0, 2.0))
+    assert sol.success, sol.message
+    assert [(jp.t, jp.target) for jp in sol.jumps] == [(pytest.approx(1.0, abs=1e-12), "B")]
+
+
+def test_solver_failure_names_the_mode():
+    from sheetsteer.hybrid import simulate_hybrid
+
+    aut = HybridAutomaton((Mode("blowup", lambda t, x, p: x**2),), (), ("x",))
+    sol = simulate_hybrid(aut, [1.0], "blowup", (0.0, 2.0))  # x = 1 / (1 - t)
+    assert sol.termination is TerminationCause.SOLVER_FAILURE
+    assert sol.message.startswith("solver failed in mode 'blowup' at t = 1.0")
+
+
+@pytest.mark.parametrize(("kw", "what"), [
+    (dict(t_span=(1.0, 0.0)), "t_span must be finite with tf >= t0"),
+    (dict(t_span=(0.0, math.inf)), "t_span must be finite"),
+    (dict(sample_dt=0.0), "sample_dt must be > 0"),
+    (dict(max_jumps=-1), "max_jumps must be >= 0"),
+    (dict(method="Euler"), "unknown method 'Euler'"),
+])
+def test_simulate_hybrid_rejects_bad_arguments_by_name(kw, what):
+    from sheetsteer.hybrid import simulate_hybrid
+
+    aut = HybridAutomaton((Mode("A", lambda t, x, p: np.zeros(1)),), (), ("x",))
+    args = dict(t_span=(0.0, 1.0))
+    args.update(kw)
+    t_span = args.pop("t_span")
+    with pytest.raises(ValueError, match=what):
+        simulate_hybrid(aut, [0.0], "A", t_span, **args)
+
+
+def test_verify_hybrid_domain_reports_inconsistent_lengths():
+    from sheetsteer.hybrid import verify_hybrid_domain
+
+    sol = two_jump_solution()
+    bad = HybridSolution(sol.t, sol.j[:-1], sol.mode, sol.x, sol.state_labels)
+    with pytest.raises(AssertionError, match="inconsistent lengths: t 6, j 5, mode 6, x 6"):
+        verify_hybrid_domain(bad)

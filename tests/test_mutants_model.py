@@ -41,3 +41,45 @@ def test_paper_basis_eq22_is_a_null_space_basis_as_printed(point):
     G = _at(Gp, sym)
     np.testing.assert_allclose(A @ G, 0.0, atol=1e-12)
     assert np.linalg.matrix_rank(G) == 3
+
+
+# ----------------------------------------------------------------------------- hardware
+def test_encoder_quantizes_wheel_angles_to_one_count():
+    """A 8-count encoder reads wheel angles in steps of 2 pi / 8."""
+    from sheetsteer.model.hardware import SensorParams, Sensors
+    from sheetsteer.model.state import N_STATE, S
+
+    sensors = Sensors(SensorParams(encoder_counts_per_rev=8), 5e-4)
+    x = np.zeros(N_STATE)
+    x[S.THETA1], x[S.THETA2] = 1.0, 0.3
+    y = sensors.measure(0.0, x)
+    assert y[S.THETA1] == pytest.approx(np.pi / 4, abs=1e-15)  # 1.0 rad -> one count
+    assert y[S.THETA2] == 0.0  # 0.3 rad is under half a count
+
+
+def test_steering_below_its_stop_is_not_saturated():
+    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.state import N_STATE, S
+
+    act = Actuators(ActuatorParams(steer_limit_deg=30.0), 10.0, 50.0)
+    x = np.zeros(N_STATE)
+    x[S.PHI1], x[S.PHI2] = np.radians(10.0), np.radians(-29.0)
+    x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
+    u = np.array([0.0, 0.0, np.radians(100.0), np.radians(-100.0)])  # outward, within rate
+    np.testing.assert_array_equal(act.saturated(u, x), [False, False, False, False])
+    x[S.PHI2] = np.radians(-30.0)  # at the stop, pushed further out
+    np.testing.assert_array_equal(act.saturated(u, x), [False, True, False, False])
+
+
+def test_a_wheel_at_its_speed_limit_is_not_accelerated_further():
+    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.state import N_STATE, S
+
+    act = Actuators(ActuatorParams(wheel_speed_limit_rad_s=100.0), 10.0, 50.0)
+    x = np.zeros(N_STATE)
+    x[S.THETA1_DOT], x[S.THETA2_DOT] = 100.0, 50.0
+    dz = act.flow(0.0, np.concatenate([x, np.zeros(4)]), np.array([10.0, 10.0, 0.0, 0.0]))
+    assert dz[S.THETA1_DOT] == 0.0  # at the limit and pushed outward: held
+    assert dz[S.THETA2_DOT] == 10.0  # below it: the command acts
+    dz = act.flow(0.0, np.concatenate([x, np.zeros(4)]), np.array([-10.0, 10.0, 0.0, 0.0]))
+    assert dz[S.THETA1_DOT] == -10.0  # braking from the limit is allowed
