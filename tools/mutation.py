@@ -2,6 +2,7 @@
 
     python tools/mutation.py run [MUTANT_GLOB ...]   # copy + prepare, then mutmut run
     python tools/mutation.py sample N PKG [PKG ...]  # run a seeded random sample of N per package
+    python tools/mutation.py resume                  # the sample's unchecked and surviving ones
     python tools/mutation.py score [--sample]        # kill rate per package (of the sample)
     python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
 
@@ -242,6 +243,13 @@ def main(argv: list[str]) -> int:
         # cheap mutant first, so that the sample is drawn from the current mutants
         mutmut("run", "--max-children", "1", FIRST)
         names = sample(int(rest[0]), rest[1:])
+        return mutmut("run", "--max-children", "1", *names).returncode
+    elif cmd == "resume":  # after new tests, or an interrupted sample
+        res = results()
+        names = [m for f in sorted(WORK.glob("sample-*.txt")) for m in f.read_text().split()
+                 if res.get(m) not in ("killed", "timeout")]
+        prepare()
+        print(f"{len(names)} mutants of the sample to (re)run")
         return mutmut("run", "--max-children", "1", *names).returncode
     elif cmd == "score":
         table = sample_score() if "--sample" in rest else score()
