@@ -83,3 +83,18 @@ def test_a_wheel_at_its_speed_limit_is_not_accelerated_further():
     assert dz[S.THETA2_DOT] == 10.0  # below it: the command acts
     dz = act.flow(0.0, np.concatenate([x, np.zeros(4)]), np.array([-10.0, 10.0, 0.0, 0.0]))
     assert dz[S.THETA1_DOT] == -10.0  # braking from the limit is allowed
+
+
+def test_steering_at_its_stop_is_not_turned_further():
+    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.state import N_STATE, S
+
+    act = Actuators(ActuatorParams(steer_limit_deg=30.0), 10.0, 50.0)
+    x = np.zeros(N_STATE)
+    x[S.PHI1], x[S.PHI2] = np.radians(30.0), np.radians(-30.0)
+    x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
+    out = np.radians([100.0, -100.0])  # both pushed further out
+    dz = act.flow(0.0, np.concatenate([x, np.zeros(4)]), np.array([0.0, 0.0, *out]))
+    np.testing.assert_array_equal(dz[[S.PHI1, S.PHI2]], [0.0, 0.0])
+    dz = act.flow(0.0, np.concatenate([x, np.zeros(4)]), np.array([0.0, 0.0, *-out]))
+    np.testing.assert_allclose(dz[[S.PHI1, S.PHI2]], -out)  # back inwards: allowed
