@@ -49,7 +49,7 @@ def test_encoder_quantizes_wheel_angles_to_one_count():
     from sheetsteer.model.hardware import SensorParams, Sensors
     from sheetsteer.model.state import N_STATE, S
 
-    sensors = Sensors(SensorParams(encoder_counts_per_rev=8), 5e-4)
+    sensors = Sensors(SensorParams(encoder_counts_per_rev=8), 5e-4, 4)
     x = np.zeros(N_STATE)
     x[S.THETA1], x[S.THETA2] = 1.0, 0.3
     y = sensors.measure(0.0, x)
@@ -66,9 +66,12 @@ def test_steering_below_its_stop_is_not_saturated():
     x[S.PHI1], x[S.PHI2] = np.radians(10.0), np.radians(-29.0)
     x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
     u = np.array([0.0, 0.0, np.radians(100.0), np.radians(-100.0)])  # outward, within rate
-    np.testing.assert_array_equal(act.saturated(u, x), [False, False, False, False])
+    sat = np.zeros(4)
+    act.saturated(u, x, 1.0, sat)
+    np.testing.assert_array_equal(sat, [0.0, 0.0, 0.0, 0.0])
     x[S.PHI2] = np.radians(-30.0)  # at the stop, pushed further out
-    np.testing.assert_array_equal(act.saturated(u, x), [False, True, False, False])
+    act.saturated(u, x, 1.0, sat)
+    np.testing.assert_array_equal(sat, [0.0, 1.0, 0.0, 0.0])
 
 
 def test_a_wheel_at_its_speed_limit_is_not_accelerated_further():
