@@ -211,6 +211,28 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
+    ex = sub.add_parser("export", help="the controller for a rig: C99 sources (export c DIR)")
+    kinds = ex.add_subparsers(dest="export_kind", required=True, parser_class=_Parser)
+    ec = kinds.add_parser(
+        "c", help="write the sampled controller as a self-contained C99 library, with replay.c",
+        description="Write the sampled controller of a scenario (the automaton, the four laws, "
+        "the references, the parameters with this scenario's values as defaults) as C99 "
+        "sources into DIR, with replay.c, a program that replays a samples.csv. Build: "
+        "cc -std=c99 -O2 DIR/*.c -lm -o replay")
+    ec.add_argument("dir", metavar="DIR", help="folder to write the sources to")
+    for flag, metavar, text in (("--x0", "MM", "initial x error [mm]"),
+                                ("--y0", "MM", "initial y error [mm]"),
+                                ("--phi0", "DEG", "initial skew [deg]"),
+                                ("--t-end", "S", "simulated time [s] (the plan's horizon)"),
+                                ("--process-speed", "MM_S", "on-the-fly registration at this "
+                                 "process speed [mm/s]"),
+                                ("--timing-error", "MM", "on the fly: initial timing error [mm]")):
+        ec.add_argument(flag, type=_finite(flag), metavar=metavar, help=text)
+    ec.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
+    ec.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
+    ec.add_argument("--reference", choices=("paper", "optimal"), default=None,
+                    help="what the controller tracks (default paper)")
+    ec.add_argument("--quiet", action="store_true", help="print nothing but errors")
     sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
     sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
     return p
@@ -352,20 +374,20 @@ def write_outputs(out: Path, files: dict[str, Any], remove: tuple[str, ...] = ()
                     break
 
 
-def check_out_dir(text: str) -> Path:
+def check_out_dir(text: str, what: str = "--out") -> Path:
     """Validate --out before any work: it must be (or be creatable as) a writable folder."""
     if not text.strip():
-        raise ConfigError("--out must name a folder, got an empty string")
+        raise ConfigError(f"{what} must name a folder, got an empty string")
     out = Path(text)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} exists and is not a folder")
+        raise ConfigError(f"{what} {out} exists and is not a folder")
     parent = out
     while not parent.exists():
         parent = parent.parent
     if not parent.is_dir():
-        raise ConfigError(f"--out {out}: {parent} is a file, not a folder")
+        raise ConfigError(f"{what} {out}: {parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: {parent} is not writable")
+        raise ConfigError(f"{what} {out}: {parent} is not writable")
     return out
 
 
@@ -391,11 +413,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         summary = res.summary()
         files = {"summary.json": lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"),
                  "trajectory.csv": lambda p: p.write_text(res.to_csv())}
+        if res.samples is not None:
+            files["samples.csv"] = lambda p: p.write_text(res.samples_csv())
         if not args.no_figures:
             for name, fig in figures(res).items():
                 files[name] = lambda p, fig=fig: save_figure(fig, p)
         # figures of an earlier run would no longer match: --no-figures removes them
-        write_outputs(out, files, remove=FIGURE_FILES if args.no_figures else ())
+        # files of an earlier run would no longer match: a continuous run removes samples.csv
+        stale = (FIGURE_FILES if args.no_figures else ()) + (
+            ("samples.csv",) if res.samples is None else ())
+        write_outputs(out, files, remove=tuple(stale))
     except KeyboardInterrupt:
         raise Interrupted(f"{out} is left as it was; run it again to simulate") from None
     except OSError as exc:
@@ -409,6 +436,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             else "")
     print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s{note}")
     print(f"  wrote {out}/summary.json, trajectory.csv"
+          + ("" if res.samples is None else ", samples.csv")
           + ("" if args.no_figures else ", fig5-fig8 PNGs"))
     if not res.success:
         sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
@@ -416,6 +444,26 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not summary["converged"]:
         print(f"  not within the final limits by t = {sc.t_end_s:g} s: a larger error may "
               "need a longer --t-end")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from sheetsteer.export import c as export_c
+    from sheetsteer.problem import Problem
+
+    sc = _scenario_from_args(args)  # every input is validated before anything is written
+    out = check_out_dir(args.dir, "DIR")
+    texts = export_c.sources(Problem.from_scenario(sc))
+    try:
+        write_outputs(out, {name: (lambda p, t=text: p.write_text(t))
+                            for name, text in texts.items()})
+    except KeyboardInterrupt:
+        raise Interrupted(f"{out} is left as it was; run it again to export") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    if not args.quiet:
+        print(f"sheetsteer export c: wrote {', '.join(texts)} to {out}")
+        print(f"  build the replay program: cc -std=c99 -O2 {out}/*.c -lm -o replay")
     return EXIT_OK
 
 
@@ -588,7 +636,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup,
-            "sweep": cmd_sweep, "robustness": cmd_robustness, "plan": cmd_plan}
+            "sweep": cmd_sweep, "robustness": cmd_robustness, "plan": cmd_plan,
+            "export": cmd_export}
 
 
 def main(argv: list[str] | None = None) -> int:

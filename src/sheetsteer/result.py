@@ -25,6 +25,18 @@ TRAJECTORY_COLUMNS = (
     "residual_norm_mm_s",
 )
 
+#: samples.csv columns: one row per control period of a sampled run, the sample time,
+#: the mode the controller chose, what it measured (after noise, quantization, delay and
+#: faults) and the command it issued
+SAMPLE_COLUMNS = (
+    "t_s", "mode", "meas_x_mm", "meas_y_mm", "meas_phi_deg", "meas_theta1_dot_rad_s",
+    "meas_theta2_dot_rad_s", "meas_phi1_deg", "meas_phi2_deg", "cmd_theta1_ddot_rad_s2",
+    "cmd_theta2_ddot_rad_s2", "cmd_phi1_dot_deg_s", "cmd_phi2_dot_deg_s",
+)
+#: factor from the internal unit (mm, rad, s) to each samples.csv column after ``mode``
+SAMPLE_SCALES = (1.0, 1.0, math.degrees(1.0), 1.0, 1.0, math.degrees(1.0), math.degrees(1.0),
+                 1.0, 1.0, math.degrees(1.0), math.degrees(1.0))
+
 
 @dataclass(frozen=True)
 class RunMetrics:
@@ -168,6 +180,9 @@ class SheetResult:
     plan: Any = None  # the tracked plan (reference "optimal"), else None
     optimum: Any = None  # the plan under the full limits (the yardstick of optimality)
     plan_wall_time_s: float = 0.0  # planning and tabulating before the run [s]
+    #: a sampled run's control periods (sheetsteer.engines.sampled: t, mode index, the
+    #: seven measured values, the four commands; internal units), else None
+    samples: np.ndarray | None = None
 
     # --- raw arrays ------------------------------------------------------------
     @property
@@ -457,6 +472,25 @@ class SheetResult:
                 v = cols[c][k]
                 row.append(v if isinstance(v, str) else (int(v) if c == "j" else f"{v:.12g}"))
             w.writerow(row)
+        return buf.getvalue()
+
+    def samples_csv(self) -> str:
+        """samples.csv as text (a sampled run; :data:`SAMPLE_COLUMNS`).
+
+        Every number is written with 17 significant digits, so that a replay
+        reads back exactly what the controller saw.
+        """
+        if self.samples is None:
+            raise ValueError("samples.csv needs a sampled run (control_rate_hz > 0)")
+        from sheetsteer.nips.compiled import MODES
+
+        buf = io.StringIO()
+        buf.write(",".join(SAMPLE_COLUMNS) + "\n")
+        scales = np.array(SAMPLE_SCALES)
+        for row in self.samples:
+            vals = row[2:] * scales
+            buf.write(f"{float(row[0])!r},{MODES[int(row[1])].value},"
+                      + ",".join(repr(float(v)) for v in vals) + "\n")
         return buf.getvalue()
 
     def __repr__(self) -> str:

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
+
 from sheetsteer.problem import Problem
 from sheetsteer.result import RunMetrics, SheetResult
 from sheetsteer.scenario import ConfigError, Scenario
@@ -68,10 +70,13 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             if m["includes_compile"]:
                 extras["wall_time_includes_compile"] = True
             return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                               engine=sampled.FAST_NAME, extras=extras, **_plans(pb))
-        sol, extras, wall = sampled.simulate_sampled(pb, progress=progress)
+                               engine=sampled.FAST_NAME, extras=extras, samples=m["samples"],
+                               **_plans(pb))
+        rows: list = []
+        sol, extras, wall = sampled.simulate_sampled(pb, progress=progress, samples=rows)
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                           engine=sampled.REFERENCE_NAME, extras=extras, **_plans(pb))
+                           engine=sampled.REFERENCE_NAME, extras=extras,
+                           samples=np.array(rows).reshape(-1, sampled.N_SAMPLE), **_plans(pb))
     if engine == "fast":
         from sheetsteer.engines.fast import run_fast
 

@@ -186,6 +186,22 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
 
 
 @njit
+def record_sample(o_s, k, t, mode, y, u):
+    """Row k of the samples: t, mode, the measured values, the command (sampled.MEASURED)."""
+    o_s[k, 0] = t
+    o_s[k, 1] = mode
+    o_s[k, 2] = y[S.X]
+    o_s[k, 3] = y[S.Y]
+    o_s[k, 4] = y[S.PHI]
+    o_s[k, 5] = y[S.THETA1_DOT]
+    o_s[k, 6] = y[S.THETA2_DOT]
+    o_s[k, 7] = y[S.PHI1]
+    o_s[k, 8] = y[S.PHI2]
+    for i in range(4):
+        o_s[k, 9 + i] = u[i]
+
+
+@njit
 def work_size(delay_samples):
     """Length of the work block ``run`` needs."""
     return 10 * (N_STATE + 4) + 64 + (delay_samples + 1) * N_STATE
@@ -194,7 +210,7 @@ def work_size(delay_samples):
 @njit
 def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
         max_chain, max_jumps, ap, sp, noise, cp, compliant, spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work):
+        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s):
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
@@ -282,6 +298,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
                 singular += 1
         else:
             singular += 1  # a singular matrix: hold the last command for this sample
+        if record:
+            record_sample(o_s, k, t, mode, y, u)
         observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
         if n_j > max_jumps:
             status = ST_MAX_JUMPS

@@ -25,6 +25,12 @@ Two implementations of that loop, on the same kernels (the hardware of
   :mod:`sheetsteer.engines._sampled_kernel` (engine ``"sampled-fast"``, the
   default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`).
 
+Both loops also record what the controller saw and did, one row per control
+period (``samples``: t, the mode's index in :data:`~sheetsteer.nips.compiled.MODES`,
+the seven measured values of :data:`MEASURED` in the internal units, and the
+four commands): the recorded run a deployed controller can be checked against
+(``samples.csv``, :mod:`sheetsteer.export`).
+
 A run ends early, with a named cause, on Zeno behaviour (more than MAX_CHAIN
 edges in one sample), too many jumps, a non-finite state, or a force balance
 that does not converge (``SOLVER_FAILURE``); a law that meets a singular
@@ -49,10 +55,15 @@ from sheetsteer.model.hardware import (
     pack_actuators,
     pack_sensors,
 )
-from sheetsteer.model.state import N_STATE, STATE_LABELS
+from sheetsteer.model.state import N_STATE, STATE_LABELS, S
 from sheetsteer.nips.compiled import MODES, mode_index
 from sheetsteer.nips.spec import schedule_error
 from sheetsteer.problem import Problem
+
+#: the state entries the controller measures, in the order of a samples row
+MEASURED = (S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
+#: columns of a samples row: t, mode index, the measured values, the four commands
+N_SAMPLE = 2 + len(MEASURED) + 4
 
 #: engine names, as the summary and every sweep row give them
 REFERENCE_NAME = "sampled-reference"
@@ -76,11 +87,13 @@ def _rk4(act: Actuators, t: float, z: np.ndarray, u: np.ndarray, h: float,
     return z, slip
 
 
-def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, float]:
+def simulate_sampled(pb: Problem, progress=None, samples: list | None = None
+                     ) -> tuple[HybridSolution, dict, float]:
     """Simulate a problem with sampled-data control (``control_rate_hz`` > 0).
 
     Returns ``(solution, extras, wall_time_s)``; ``extras`` holds the loop's
-    own summary figures (rate, time saturated per actuator, slip).
+    own summary figures (rate, time saturated per actuator, slip).  A
+    ``samples`` list receives one row per control period (see the module doc).
     """
     sc = pb.scenario
     rate = sc.sampled.control_rate_hz
@@ -106,11 +119,14 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
         n_before = len(ctl.jumps)
         mode_before = ctl.mode
         try:
-            u = ctl.step(t, sensors.measure(t, x))
+            y = sensors.measure(t, x)
+            u = ctl.step(t, y)
         except ZenoError as exc:
             cause, message = TerminationCause.ZENO, str(exc)
             ts.append(t), js.append(j), modes.append(mode_before), xs.append(x.copy())
             break
+        if samples is not None:
+            samples.append(np.concatenate(([t, mode_index(ctl.mode)], y[list(MEASURED)], u)))
         for cj in ctl.jumps[n_before:]:
             ts.append(t), js.append(j), modes.append(cj.source), xs.append(x.copy())
             j += 1
@@ -211,7 +227,8 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``; with
     ``record=False`` only the metrics are kept (a sweep's run).  The metrics
     hold the loop's summary figures (``extras``, as :func:`simulate_sampled`
-    gives them) and the row metrics a sweep keeps.
+    gives them) and the row metrics a sweep keeps; with ``record``, also
+    ``samples``, one row per control period (see the module doc).
     """
     run = kernel()
     first_call = not run.signatures
@@ -227,6 +244,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     o_x = np.empty((n_rows, N_STATE))
     nj = so.max_jumps + MAX_CHAIN + 2
     jt, je, jx = np.empty(nj), np.empty(nj, np.int64), np.empty((nj, N_STATE))
+    o_s = np.full((n_ticks + 1 if record else 1, N_SAMPLE), np.nan)
     noise = noise_draws(sc.sensors, n_ticks + 1)
     compliant = sc.contact.plant == "compliant"
     from sheetsteer.engines._sampled_kernel import work_size
@@ -238,9 +256,11 @@ def run_sampled_fast(pb: Problem, record: bool = True):
         sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
         e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
         pack_sensors(sc.sensors), noise, pack_contact(sc.contact), compliant, pb.spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work)
+        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s)
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
+    if record:
+        met["samples"] = o_s[~np.isnan(o_s[:, 0])]
     status = STATUS[int(met["status"])]
     n_j = int(met["n_jumps"])
     jumps = []

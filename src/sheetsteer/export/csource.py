@@ -1,0 +1,174 @@
+"""C99 sources of the steerable-nips model, reusable by every C export.
+
+* :func:`model_source` prints every function of
+  :func:`sheetsteer.model.symbolic.generated_expressions` with SymPy's C
+  printer (the same expressions and the same common-subexpression
+  elimination :mod:`sheetsteer.model.codegen` prints as Python), as
+  ``ss_gen_<name>(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b)``
+  returning a struct ``ss_vN`` (row-major).
+* The rigid plant's rates and the actuators' limits, translated from their
+  kernels (:mod:`sheetsteer.model.hardware`, :mod:`sheetsteer.model.numeric`)
+  by :mod:`sheetsteer.export.ctranslate`: ``ss_plant_rigid_rates`` (the
+  9-state x_dot under an input, eqs. 17-19 and the integrator chain),
+  ``ss_actuator_rates`` (the input the plant receives under a held command:
+  acceleration and slew limits, lags, stops), ``ss_apply_stops`` (steering
+  range and wheel-speed limit, in place) and ``ss_add_saturated``.  The
+  packed actuator vector is :func:`sheetsteer.model.hardware.pack_actuators`'s.
+
+Everything here is plain C99 on doubles: no allocation, no global state,
+nothing beyond ``<math.h>``.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+
+from sheetsteer.export.ctranslate import ARR, Translator, vec
+from sheetsteer.model import _generated as gen
+from sheetsteer.model import hardware, numeric
+from sheetsteer.model import symbolic as s
+from sheetsteer.model.hardware import N_ACT
+from sheetsteer.model.state import N_STATE
+
+MODEL_H = "sheetsteer_model.h"
+MODEL_C = "sheetsteer_model.c"
+
+
+class _Printer(C99CodePrinter):
+    """SymPy's C99 printer, with small integer powers as products (as the Python module)."""
+
+    def _print_Pow(self, expr):
+        base, exp = expr.as_base_exp()
+        if exp.is_Integer and 1 < int(exp) <= 4:
+            b = self.parenthesize(base, 100)
+            return "(" + "*".join([b] * int(exp)) + ")"
+        return super()._print_Pow(expr)
+
+
+def _c_number(e: sp.Expr) -> str:
+    text = repr(float(e))
+    return text if ("." in text or "e" in text or "inf" in text) else text + ".0"
+
+
+def model_function(name: str, expr: sp.Matrix) -> str:
+    """C source of one generated model function (SymPy's C printer, after CSE)."""
+    printer = _Printer()
+    flat = list(expr)
+    subs, reduced = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations="basic")
+    args = s.SPECIAL_ARGS.get(name, s.ARGS)
+    n = len(flat)
+    lines = [f"ss_v{n} ss_gen_{name}({', '.join(f'double {a}' for a in args)})", "{"]
+    lines += [f"    (void){a};" for a in args]
+    for sym, e in subs:
+        lines.append(f"    const double {sym} = {printer.doprint(e)};")
+    lines.append(f"    ss_v{n} out;")
+    for k, e in enumerate(reduced):
+        value = _c_number(e) if e.is_Number else printer.doprint(e)
+        lines.append(f"    out.v[{k}] = {value};")
+    lines += ["    return out;", "}"]
+    return "\n".join(lines) + "\n"
+
+
+def model_prototype(name: str, expr: sp.Matrix) -> str:
+    args = s.SPECIAL_ARGS.get(name, s.ARGS)
+    r, c = expr.shape
+    return (f"/* {r} x {c}, row-major */\n"
+            f"ss_v{r * c} ss_gen_{name}({', '.join(f'double {a}' for a in args)});")
+
+
+def vector_types(sizes: set[int]) -> str:
+    """The ss_vN structs and their helpers (make, zero, NaN) for each size."""
+    out = []
+    for n in sorted(sizes):
+        params = ", ".join(f"double a{i}" for i in range(n))
+        sets = " ".join(f"r.v[{i}] = a{i};" for i in range(n))
+        out.append(f"typedef struct {{ double v[{n}]; }} ss_v{n};\n"
+                   f"static inline ss_v{n} ss_v{n}_make({params})\n"
+                   f"{{ ss_v{n} r; {sets} return r; }}\n"
+                   f"static inline ss_v{n} ss_v{n}_zero(void)\n"
+                   f"{{ ss_v{n} r; int i; for (i = 0; i < {n}; ++i) r.v[i] = 0.0; return r; }}\n"
+                   f"static inline ss_v{n} ss_nan_v{n}(void)\n"
+                   f"{{ ss_v{n} r; int i; for (i = 0; i < {n}; ++i) r.v[i] = NAN; return r; }}\n")
+    return "\n".join(out)
+
+
+#: the plant kernels exported for a C plant (name in C, kernel, argument types)
+PLANT_KERNELS = (
+    ("ss_plant_rigid_twist", hardware.rigid_twist, None),
+    ("ss_plant_rates_into", numeric.plant_rates_into, None),
+    ("ss_actuator_rates", hardware.actuator_rates, None),
+    ("ss_apply_stops", hardware.apply_stops, None),
+    ("ss_add_saturated", hardware.add_saturated, None),
+)
+
+
+def _plant_translator() -> Translator:
+    from sheetsteer.export.ctranslate import D
+
+    tr = Translator(prefix="ss_")
+    tr.function(hardware.rigid_twist, [ARR, D, D])
+    tr.function(numeric.plant_rates_into, [ARR, ARR, vec(3), ARR])
+    tr.function(hardware.actuator_rates, [ARR, ARR, ARR, ARR, ARR])
+    tr.function(hardware.apply_stops, [ARR, ARR])
+    tr.function(hardware.add_saturated, [ARR, ARR, ARR, D, ARR])
+    for f in tr.functions:
+        f.private = False
+    return tr
+
+
+def model_sizes() -> set[int]:
+    """The vector sizes the model functions return."""
+    return {int(r * c) for r, c in gen.SHAPES.values()}
+
+
+def model_header(extra_sizes: set[int] = frozenset()) -> str:
+    """sheetsteer_model.h: the vector types, the model functions, the plant kernels."""
+    exprs = s.generated_expressions()
+    tr = _plant_translator()
+    sizes = model_sizes() | tr.vector_sizes | set(extra_sizes) | {3}
+    protos = "\n".join(model_prototype(k, v) for k, v in exprs.items())
+    plant = "\n".join(f.prototype() + ";" for f in tr.functions)
+    return f"""/* Steerable-nips model, GENERATED by sheetsteer.export.csource: do not edit.
+ *
+ * The functions ss_gen_* are printed by SymPy's C printer from
+ * sheetsteer/model/symbolic.py; each takes (x, y, phi, theta1_dot, theta2_dot,
+ * phi1, phi2, r, b) [mm, mm, rad, rad/s, rad/s, rad, rad, mm, mm]
+ * (wheels_from_unicycle: (v [mm/s], omega [rad/s], r, b)).  The plant kernels
+ * are translated from sheetsteer/model/hardware.py and numeric.py.
+ * State order (N_STATE = {N_STATE}): x, y, phi, theta1, theta2, theta1_dot,
+ * theta2_dot, phi1, phi2.  Packed actuator parameters ({N_ACT} numbers, see
+ * sheetsteer.model.hardware.pack_actuators).
+ */
+#ifndef SHEETSTEER_MODEL_H
+#define SHEETSTEER_MODEL_H
+
+#include <math.h>
+
+#define SS_N_STATE {N_STATE}
+#define SS_N_ACT {N_ACT}
+
+{vector_types(sizes)}
+{protos}
+
+{plant}
+
+#endif
+"""
+
+
+def model_source() -> str:
+    """sheetsteer_model.c: the generated model functions and the plant kernels."""
+    exprs = s.generated_expressions()
+    funcs = "\n".join(model_function(k, v) for k, v in exprs.items())
+    tr = _plant_translator()
+    plant = "\n".join(f.source() for f in tr.functions)
+    return (f"/* GENERATED by sheetsteer.export.csource: do not edit. */\n"
+            f'#include "{MODEL_H}"\n\n'
+            "static double ss_min(double a, double b) { return b < a ? b : a; }\n"
+            "static double ss_max(double a, double b) { return b > a ? b : a; }\n\n"
+            f"{funcs}\n{plant}")
+
+
+__all__ = ["MODEL_C", "MODEL_H", "model_function", "model_header", "model_sizes",
+           "model_source", "vector_types"]

@@ -1,0 +1,599 @@
+"""Translate the plain-float ``@jitable`` kernels to C99, from their own source.
+
+The control laws, references, guards and plant kernels are written once, as
+plain-float Python that numba compiles unchanged (:mod:`sheetsteer.jit`).  This
+module reads that very source (``inspect.getsource`` + :mod:`ast`) and prints
+it as C, so the C controller is not a second, hand-typed copy of any law:
+change a kernel and the next export follows it (``tests/test_export_c.py``
+rebuilds and replays it).  The generated model functions it calls
+(``gen.*``) are printed from the SymPy model by SymPy's C printer
+(:mod:`sheetsteer.export.csource`).
+
+The subset is the one the kernels use: float arithmetic, comparisons, ``if``,
+``for`` over ``range`` or a tuple of constants, tuples of floats (C structs
+``ss_vN`` returned by value), small arrays (``np.empty``/``np.zeros``, a
+reshaped model matrix), ``np.linalg.solve`` (a C template with partial
+pivoting), ``min``/``max``/``abs``/``int``/``math.*``, module constants and
+IntEnum members (folded to literals).  ``raise`` returns a NaN result: the
+sampled controller treats a non-finite command as a singular law and holds
+the last command, exactly as :class:`sheetsteer.hybrid.Controller` does for
+an exception.  Anything else is refused with a message naming the kernel and
+the line, so an unsupported construct cannot be translated wrongly.
+
+Types: every number is a C ``double`` (loop counters ``long``); a parameter
+named ``p`` is the packed parameter vector (``const ss_packed *``, read with
+``ss_p``); other array parameters are ``double *``.
+"""
+
+from __future__ import annotations
+
+import ast
+import builtins
+import inspect
+import math
+import textwrap
+from dataclasses import dataclass, field
+from enum import IntEnum
+from types import FunctionType
+
+import numpy as np
+
+from sheetsteer.model import _generated as gen
+
+#: C names a Python local must not take
+_RESERVED = {
+    "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
+    "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
+    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
+    "union", "unsigned", "void", "volatile", "while", "sin", "cos", "tan", "sqrt", "fabs",
+    "floor", "pow", "exp", "log", "fmin", "fmax", "copysign", "trunc", "isfinite", "y0", "y1",
+    "j0", "j1", "jn", "yn", "NAN", "INFINITY", "atan2", "asin", "acos", "atan", "round",
+}
+#: math functions with a C99 <math.h> twin of the same meaning
+_MATH = {"sin": "sin", "cos": "cos", "tan": "tan", "sqrt": "sqrt", "floor": "floor",
+         "ceil": "ceil", "exp": "exp", "log": "log", "atan2": "atan2", "asin": "asin",
+         "acos": "acos", "atan": "atan", "copysign": "copysign", "isfinite": "isfinite",
+         "fabs": "fabs", "hypot": "hypot"}
+_PI = repr(math.pi)
+
+D = "d"  # double
+L = "l"  # long (loop counters, folded integer constants)
+B = "b"  # truth value (int in C)
+ARR = "arr"  # double * (a state or work array)
+PK = "p"  # the packed parameters
+VOID = "void"  # no result (a kernel that writes into its array arguments)
+
+
+def vec(n: int) -> tuple:
+    """The type of an n-vector (struct ss_vN)."""
+    return ("v", n)
+
+
+def mat(r: int, c: int) -> tuple:
+    """The type of an r x c matrix (struct ss_v{r*c}, row-major)."""
+    return ("m", r, c)
+
+
+def size(t) -> int:
+    return t[1] if t[0] == "v" else t[1] * t[2]
+
+
+def ctype(t) -> str:
+    if t == VOID:
+        return "void"
+    if t == D:
+        return "double"
+    if t in (L, B):
+        return "long" if t == L else "int"
+    if t == ARR:
+        return "double *"
+    if t == PK:
+        return "const ss_packed *"
+    return f"ss_v{size(t)}"
+
+
+class TranslationError(ValueError):
+    """A kernel uses a construct the translator does not support."""
+
+
+@dataclass
+class CFunction:
+    """One translated kernel."""
+
+    py: FunctionType
+    name: str
+    params: list[tuple[str, object]]
+    ret: object = None
+    lines: list[str] = field(default_factory=list)
+
+    #: False: an exported function (no ``static``), declared in a header
+    private: bool = True
+
+    def prototype(self) -> str:
+        args = ", ".join(f"{ctype(t)}{'' if ctype(t).endswith('*') else ' '}{n}"
+                         for n, t in self.params)
+        return f"{'static ' if self.private else ''}{ctype(self.ret)} {self.name}({args or 'void'})"
+
+    def source(self) -> str:
+        return self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
+
+
+def _fold(node: ast.AST, glb: dict):
+    """The value of a constant expression over module constants (None if not constant)."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+            and not isinstance(node.value, bool):
+        return node.value
+    if isinstance(node, ast.Name):
+        v = glb.get(node.id)
+        return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    if isinstance(node, ast.Attribute):
+        base = _fold_obj(node.value, glb)
+        if base is None:
+            return None
+        v = getattr(base, node.attr, None)
+        if isinstance(v, IntEnum):
+            return int(v)
+        return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+    if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult)):
+        a, b = _fold(node.left, glb), _fold(node.right, glb)
+        if a is None or b is None:
+            return None
+        return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}[type(node.op)]
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        a = _fold(node.operand, glb)
+        return None if a is None else -a
+    return None
+
+
+def _fold_obj(node: ast.AST, glb: dict):
+    if isinstance(node, ast.Name):
+        return glb.get(node.id)
+    if isinstance(node, ast.Attribute):
+        base = _fold_obj(node.value, glb)
+        return None if base is None else getattr(base, node.attr, None)
+    return None
+
+
+def _literal(v) -> str:
+    if isinstance(v, int):
+        return f"{v}.0"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "(-INFINITY)"
+    if math.isnan(v):
+        return "NAN"
+    text = repr(float(v))
+    return text if ("." in text or "e" in text) else text + ".0"
+
+
+class Translator:
+    """Translates kernels on demand, callees first; ``functions`` in emission order."""
+
+    def __init__(self, prefix: str = "ss_k_") -> None:
+        self.prefix = prefix
+        self.functions: list[CFunction] = []
+        self._done: dict[int, CFunction] = {}
+        self.model_calls: set[str] = set()
+        self.vector_sizes: set[int] = set()
+
+    # -- functions -------------------------------------------------------------------
+    def function(self, fn: FunctionType, arg_types: list) -> CFunction:
+        """The translation of ``fn`` for these argument types (translated once)."""
+        key = id(fn)
+        if key in self._done:
+            f = self._done[key]
+            if [t for _, t in f.params] != list(arg_types):
+                raise TranslationError(f"{fn.__name__} is called with argument types "
+                                       f"{arg_types}, earlier {[t for _, t in f.params]}")
+            return f
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
+        fdef = tree.body[0]
+        if not isinstance(fdef, ast.FunctionDef):
+            raise TranslationError(f"{fn.__name__}: not a plain function")
+        names = [a.arg for a in fdef.args.args]
+        if len(names) != len(arg_types):
+            raise TranslationError(f"{fn.__name__}: {len(arg_types)} arguments for {names}")
+        params = [(self._cname(n), t) for n, t in zip(names, arg_types, strict=True)]
+        cf = CFunction(fn, self.prefix + fn.__name__.lstrip("_"), params)
+        self._done[key] = cf  # no recursion in the kernels; set early for the check above
+        body = _Body(self, fn, cf, dict(zip(names, arg_types, strict=True)))
+        body.block(fdef.body, 1)
+        if cf.ret is None:
+            cf.ret = VOID
+        nan = {D: "NAN", VOID: ""}.get(cf.ret) or f"ss_nan_v{size(cf.ret)}()"
+        if cf.ret not in (D, VOID) and not isinstance(cf.ret, tuple):
+            raise TranslationError(f"{fn.__name__}: unsupported return type {cf.ret}")
+        if isinstance(cf.ret, tuple):
+            self.vector_sizes.add(size(cf.ret))
+        decls = [f"    {ctype(t)} {self._cname(n)} = {_zero(t)};" for n, t in body.locals.items()]
+        uses = ([f"    (void){n};" for n, _ in params]
+                + [f"    (void){self._cname(n)};" for n in body.locals])
+        ret = f"return {nan};".replace("return ;", "return;")
+        cf.lines = decls + uses + [ln.replace("@RAISE@", ret) for ln in body.out]
+        self.functions.append(cf)
+        return cf
+
+    @staticmethod
+    def _cname(name: str) -> str:
+        return name + "_" if name in _RESERVED else name
+
+
+def _zero(t) -> str:
+    if t in (D,):
+        return "0.0"
+    if t in (L, B):
+        return "0"
+    return "{{0.0}}"
+
+
+class _Body:
+    """The statements of one function."""
+
+    def __init__(self, tr: Translator, fn: FunctionType, cf: CFunction, types: dict) -> None:
+        self.tr, self.fn, self.cf = tr, fn, cf
+        self.glb = fn.__globals__
+        self.args = dict(types)
+        self.locals: dict[str, object] = {}
+        self.out: list[str] = []
+        self.tmp = 0
+
+    def fail(self, node: ast.AST, what: str) -> TranslationError:
+        line = self.fn.__code__.co_firstlineno + getattr(node, "lineno", 1) - 1
+        return TranslationError(f"{self.fn.__module__}.{self.fn.__name__} (line {line}): {what}")
+
+    def type_of(self, name: str):
+        if name in self.args:
+            return self.args[name]
+        return self.locals.get(name)
+
+    def new_tmp(self, t) -> str:
+        self.tmp += 1
+        name = f"tmp_{self.tmp}"
+        self.locals[name] = t
+        return name
+
+    def bind(self, node: ast.AST, name: str, t) -> str:
+        c = Translator._cname(name)
+        old = self.type_of(name)
+        if old is None:
+            self.locals[name] = t
+        elif old != t and not ({old, t} <= {D, L}):
+            raise self.fail(node, f"{name} changes type ({old} -> {t})")
+        return c
+
+    # -- statements ------------------------------------------------------------------
+    def block(self, stmts: list, depth: int) -> None:
+        for s in stmts:
+            self.stmt(s, depth)
+
+    def emit(self, depth: int, text: str) -> None:
+        self.out.append("    " * depth + text)
+
+    def stmt(self, s: ast.stmt, depth: int) -> None:
+        if isinstance(s, ast.Expr) and isinstance(s.value, ast.Constant):
+            return  # docstring
+        if isinstance(s, ast.Pass):
+            return
+        if isinstance(s, ast.Expr) and isinstance(s.value, ast.Call):
+            code, _ = self.expr(s.value)
+            self.emit(depth, f"{code};")
+            return
+        if isinstance(s, ast.Return):
+            if s.value is None:
+                raise self.fail(s, "bare return")
+            code, t = self.expr(s.value)
+            if t == B:
+                t, code = D, f"(double)({code})"
+            if t == L:
+                t, code = D, f"(double)({code})"
+            if self.cf.ret is None:
+                self.cf.ret = t
+            elif self.cf.ret != t:
+                raise self.fail(s, f"returns {t}, earlier {self.cf.ret}")
+            self.emit(depth, f"return {code};")
+            return
+        if isinstance(s, ast.Raise):
+            self.emit(depth, "@RAISE@")
+            return
+        if isinstance(s, ast.If):
+            cond, _ = self.expr(s.test)
+            self.emit(depth, f"if ({cond}) {{")
+            self.block(s.body, depth + 1)
+            if s.orelse:
+                self.emit(depth, "} else {")
+                self.block(s.orelse, depth + 1)
+            self.emit(depth, "}")
+            return
+        if isinstance(s, ast.For):
+            self.loop(s, depth)
+            return
+        if isinstance(s, ast.AugAssign):
+            op = self.binop(s.op, s)
+            target, tt = self.lvalue(s.target)
+            code, _ = self.expr(s.value)
+            self.emit(depth, f"{target} = ({target} {op} ({code}));")
+            return
+        if isinstance(s, ast.Assign):
+            if len(s.targets) != 1:
+                raise self.fail(s, "chained assignment")
+            self.assign(s.targets[0], s.value, depth, s)
+            return
+        raise self.fail(s, f"unsupported statement {type(s).__name__}")
+
+    def loop(self, s: ast.For, depth: int) -> None:
+        if not isinstance(s.target, ast.Name) or s.orelse:
+            raise self.fail(s, "for loops take one name and no else")
+        it = s.iter
+        if isinstance(it, ast.Call) and isinstance(it.func, ast.Name) and it.func.id == "range":
+            bounds = [self.expr(a)[0] for a in it.args]
+            lo, hi = ("0", bounds[0]) if len(bounds) == 1 else (bounds[0], bounds[1])
+            if len(bounds) > 2:
+                raise self.fail(s, "range with a step")
+            var = self.bind(s, s.target.id, L)
+            self.emit(depth, f"for ({var} = (long)({lo}); {var} < (long)({hi}); ++{var}) {{")
+            self.block(s.body, depth + 1)
+            self.emit(depth, "}")
+            return
+        if isinstance(it, ast.Tuple):
+            values = [_fold(e, self.glb) for e in it.elts]
+            if any(v is None or not isinstance(v, int) for v in values):
+                raise self.fail(s, "for over a tuple of integer constants only")
+            var = self.bind(s, s.target.id, L)
+            arr = self.new_tmp(vec(len(values)))
+            self.tr.vector_sizes.add(len(values))
+            idx = self.new_tmp(L)
+            for k, v in enumerate(values):
+                self.emit(depth, f"{arr}.v[{k}] = {v}.0;")
+            self.emit(depth, f"for ({idx} = 0; {idx} < {len(values)}; ++{idx}) {{")
+            self.emit(depth + 1, f"{var} = (long){arr}.v[{idx}];")
+            self.block(s.body, depth + 1)
+            self.emit(depth, "}")
+            return
+        raise self.fail(s, "for over range(...) or a constant tuple only")
+
+    def assign(self, target: ast.expr, value: ast.expr, depth: int, node: ast.stmt) -> None:
+        if isinstance(target, ast.Name):
+            code, t = self.expr(value)
+            if t == ARR:
+                raise self.fail(node, "aliasing an array")
+            var = self.bind(node, target.id, t)
+            self.emit(depth, f"{var} = {code};")
+            return
+        if isinstance(target, ast.Subscript):
+            lv, _ = self.lvalue(target)
+            code, _ = self.expr(value)
+            self.emit(depth, f"{lv} = {code};")
+            return
+        if isinstance(target, ast.Tuple):
+            n = len(target.elts)
+            if isinstance(value, ast.Tuple):
+                if len(value.elts) != n:
+                    raise self.fail(node, "tuple assignment of unequal lengths")
+                parts = [self.expr(v) for v in value.elts]
+                temps = []
+                for code, t in parts:  # Python evaluates the whole right side first
+                    tmp = self.new_tmp(t)
+                    self.emit(depth, f"{tmp} = {code};")
+                    temps.append((tmp, t))
+                for tgt, (tmp, t) in zip(target.elts, temps, strict=True):
+                    self._store(tgt, tmp, t, depth, node)
+                return
+            code, t = self.expr(value)
+            if not (isinstance(t, tuple) and size(t) == n):
+                raise self.fail(node, f"unpacking {n} names from {t}")
+            tmp = self.new_tmp(t)
+            self.emit(depth, f"{tmp} = {code};")
+            for k, tgt in enumerate(target.elts):
+                self._store(tgt, f"{tmp}.v[{k}]", D, depth, node)
+            return
+        raise self.fail(node, f"unsupported assignment target {type(target).__name__}")
+
+    def _store(self, tgt, code, t, depth, node) -> None:
+        if isinstance(tgt, ast.Name):
+            var = self.bind(node, tgt.id, t)
+            self.emit(depth, f"{var} = {code};")
+        elif isinstance(tgt, ast.Subscript):
+            lv, _ = self.lvalue(tgt)
+            self.emit(depth, f"{lv} = {code};")
+        else:
+            raise self.fail(node, "nested tuple targets")
+
+    def lvalue(self, target: ast.expr) -> tuple[str, object]:
+        if isinstance(target, ast.Name):
+            t = self.type_of(target.id)
+            if t is None:
+                raise self.fail(target, f"{target.id} used before assignment")
+            return Translator._cname(target.id), t
+        if isinstance(target, ast.Subscript):
+            return self.subscript(target, store=True)
+        raise self.fail(target, "unsupported assignment target")
+
+    # -- expressions -----------------------------------------------------------------
+    def index(self, node: ast.expr) -> str:
+        local = isinstance(node, ast.Name) and self.type_of(node.id) is not None
+        v = None if local else _fold(node, self.glb)
+        if isinstance(v, int):
+            return str(v)
+        if v is not None:
+            raise self.fail(node, f"non-integer constant index {v!r}")
+        code, _ = self.expr(node)
+        return f"(long)({code})"
+
+    def subscript(self, node: ast.Subscript, store: bool = False) -> tuple[str, object]:
+        base, t = self.expr(node.value)
+        sl = node.slice
+        if isinstance(sl, ast.Slice):
+            raise self.fail(node, "slices")
+        if t == PK:
+            if store:
+                raise self.fail(node, "writing the packed parameters")
+            return f"ss_p({base}, {self.index(sl)})", D
+        if t == ARR:
+            return f"{base}[{self.index(sl)}]", D
+        if isinstance(t, tuple) and t[0] == "m" and isinstance(sl, ast.Tuple):
+            i, j = (self.index(e) for e in sl.elts)
+            return f"{base}.v[({i}) * {t[2]} + ({j})]", D
+        if isinstance(t, tuple):
+            return f"{base}.v[{self.index(sl)}]", D
+        raise self.fail(node, f"indexing a {t}")
+
+    def binop(self, op: ast.operator, node) -> str:
+        ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
+        if type(op) not in ops:
+            raise self.fail(node, f"operator {type(op).__name__}")
+        return ops[type(op)]
+
+    def expr(self, node: ast.expr) -> tuple[str, object]:
+        local = isinstance(node, ast.Name) and self.type_of(node.id) is not None
+        v = None if local else _fold(node, self.glb)
+        if v is not None:
+            return _literal(v), D
+        if isinstance(node, ast.Constant):
+            if isinstance(node.value, bool):
+                return ("1" if node.value else "0"), B
+            raise self.fail(node, f"constant {node.value!r}")
+        if isinstance(node, ast.Name):
+            t = self.type_of(node.id)
+            if t is None:
+                raise self.fail(node, f"unknown name {node.id}")
+            return Translator._cname(node.id), t
+        if isinstance(node, ast.Attribute):
+            obj = _fold_obj(node, self.glb)
+            if obj is math.pi:
+                return _PI, D
+            if obj == math.inf:
+                return "INFINITY", D
+            raise self.fail(node, f"attribute {ast.unparse(node)}")
+        if isinstance(node, ast.Subscript):
+            return self.subscript(node)
+        if isinstance(node, ast.BinOp):
+            if isinstance(node.op, ast.Pow):
+                a, _ = self.expr(node.left)
+                b, _ = self.expr(node.right)
+                return f"pow({a}, {b})", D
+            a, ta = self.expr(node.left)
+            b, tb = self.expr(node.right)
+            if ta not in (D, L) or tb not in (D, L):
+                raise self.fail(node, "arithmetic on arrays")
+            op = self.binop(node.op, node)
+            if op == "/":
+                return f"((double)({a}) / ({b}))", D
+            return f"({a} {op} {b})", (L if ta == tb == L else D)
+        if isinstance(node, ast.UnaryOp):
+            a, t = self.expr(node.operand)
+            if isinstance(node.op, ast.USub):
+                return f"(-{a})", t
+            if isinstance(node.op, ast.Not):
+                return f"(!{a})", B
+            raise self.fail(node, "unary operator")
+        if isinstance(node, ast.Compare):
+            if len(node.ops) != 1:
+                raise self.fail(node, "chained comparison")
+            a, _ = self.expr(node.left)
+            b, _ = self.expr(node.comparators[0])
+            ops = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==",
+                   ast.NotEq: "!="}
+            return f"({a} {ops[type(node.ops[0])]} {b})", B
+        if isinstance(node, ast.BoolOp):
+            op = " && " if isinstance(node.op, ast.And) else " || "
+            return "(" + op.join(self.expr(v)[0] for v in node.values) + ")", B
+        if isinstance(node, ast.IfExp):
+            c, _ = self.expr(node.test)
+            a, ta = self.expr(node.body)
+            b, tb = self.expr(node.orelse)
+            if ta != tb and not {ta, tb} <= {D, L}:
+                raise self.fail(node, "conditional of two types")
+            return f"({c} ? {a} : {b})", ta
+        if isinstance(node, ast.Tuple):
+            parts = [self.expr(e) for e in node.elts]
+            if any(t not in (D, L, B) for _, t in parts):
+                raise self.fail(node, "tuples of arrays")
+            n = len(parts)
+            self.tr.vector_sizes.add(n)
+            return f"ss_v{n}_make({', '.join(c for c, _ in parts)})", vec(n)
+        if isinstance(node, ast.Call):
+            return self.call(node)
+        raise self.fail(node, f"unsupported expression {type(node).__name__}")
+
+    def call(self, node: ast.Call) -> tuple[str, object]:
+        if node.keywords:
+            raise self.fail(node, "keyword arguments")
+        f = node.func
+        # x.copy(), np.array(gen.f(...)).reshape((r, c))
+        if isinstance(f, ast.Attribute) and f.attr == "reshape":
+            inner = f.value
+            if not (isinstance(inner, ast.Call) and _fold_obj(inner.func, self.glb) is np.array):
+                raise self.fail(node, "reshape of np.array(...) only")
+            code, t = self.expr(inner.args[0])
+            shape = [_fold(e, self.glb) for e in node.args[0].elts]
+            if not isinstance(t, tuple) or size(t) != shape[0] * shape[1]:
+                raise self.fail(node, "reshape to another size")
+            return code, mat(shape[0], shape[1])
+        obj = _fold_obj(f, self.glb)
+        args = node.args
+        if obj is None and isinstance(f, ast.Name) and f.id in ("min", "max", "abs", "int",
+                                                                "float"):
+            obj = getattr(builtins, f.id)
+        if obj in (min, max):
+            codes = [self.expr(a)[0] for a in args]
+            if len(codes) < 2:
+                raise self.fail(node, f"{obj.__name__} of one argument")
+            fn = "ss_min" if obj is min else "ss_max"
+            acc = codes[0]
+            for c in codes[1:]:
+                acc = f"{fn}({acc}, {c})"
+            return acc, D
+        if obj is abs or obj is np.abs:
+            return f"fabs({self.expr(args[0])[0]})", D
+        if obj is int:
+            return f"trunc({self.expr(args[0])[0]})", D
+        if obj is float:
+            return f"(double)({self.expr(args[0])[0]})", D
+        if obj is math.degrees:
+            return f"(({self.expr(args[0])[0]}) * (180.0 / {_PI}))", D
+        if obj is math.radians:
+            return f"(({self.expr(args[0])[0]}) * ({_PI} / 180.0))", D
+        if obj in (np.empty, np.zeros):
+            shape = args[0]
+            if isinstance(shape, ast.Tuple):
+                r, c = (_fold(e, self.glb) for e in shape.elts)
+                self.tr.vector_sizes.add(r * c)
+                return f"ss_v{r * c}_zero()", mat(r, c)
+            n = _fold(shape, self.glb)
+            if not isinstance(n, int):
+                raise self.fail(node, "array of a non-constant size")
+            self.tr.vector_sizes.add(n)
+            return f"ss_v{n}_zero()", vec(n)
+        if obj is np.linalg.solve:
+            a, ta = self.expr(args[0])
+            b, tb = self.expr(args[1])
+            if not (isinstance(ta, tuple) and ta[0] == "m" and ta[1] == ta[2]
+                    and isinstance(tb, tuple) and size(tb) == ta[1]):
+                raise self.fail(node, "solve of a square matrix and a vector")
+            n = ta[1]
+            self.tr.vector_sizes.update((n, n * n))
+            return f"ss_solve{n}({a}, {b})", vec(n)
+        if isinstance(obj, (FunctionType,)) or callable(obj):
+            name = getattr(obj, "__name__", "")
+            mod = getattr(obj, "__module__", "")
+            if mod == "math" or obj in (np.sin, np.cos, np.sqrt):
+                if name not in _MATH:
+                    raise self.fail(node, f"math.{name}")
+                return f"{_MATH[name]}({', '.join(self.expr(a)[0] for a in args)})", D
+            if mod == gen.__name__:
+                rows, cols = gen.SHAPES[name]
+                self.tr.model_calls.add(name)
+                self.tr.vector_sizes.add(rows * cols)
+                codes = [self.expr(a)[0] for a in args]
+                return f"ss_gen_{name}({', '.join(codes)})", vec(rows * cols)
+            if isinstance(obj, FunctionType) and mod.startswith("sheetsteer."):
+                parts = [self.expr(a) for a in args]
+                types = [D if t in (L, B) else t for _, t in parts]
+                cf = self.tr.function(obj, types)
+                return f"{cf.name}({', '.join(c for c, _ in parts)})", cf.ret
+        if isinstance(f, ast.Attribute) and f.attr == "copy":
+            raise self.fail(node, "array copies")
+        raise self.fail(node, f"call of {ast.unparse(f)}")
+
+
+__all__ = ["ARR", "CFunction", "D", "PK", "TranslationError", "Translator", "ctype", "mat",
+           "size", "vec"]
