@@ -13,8 +13,11 @@ The subset is the one the kernels use: float arithmetic, comparisons, ``if``,
 ``for`` over ``range`` or a tuple of constants, tuples of floats (C structs
 ``ss_vN`` returned by value), small arrays (``np.empty``/``np.zeros``, a
 reshaped model matrix), ``np.linalg.solve`` (a C template with partial
-pivoting), ``min``/``max``/``abs``/``int``/``math.*``, module constants and
-IntEnum members (folded to literals).  ``raise`` returns a NaN result: the
+pivoting), ``min``/``max``/``abs``/``int``/``round``/``math.*``, ``%`` (Python's
+floored modulo, ``ss_pymod``), chained comparisons, module constants and
+IntEnum members (folded to literals), and arrays of a known length
+(:func:`arr`: ``a.shape[0]`` folds to it, a local may name one, e.g. a row
+of a :func:`rows` array: ``y = hist[k]``).  ``raise`` returns a NaN result: the
 sampled controller treats a non-finite command as a singular law and holds
 the last command, exactly as :class:`sheetsteer.hybrid.Controller` does for
 an exception.  Anything else is refused with a message naming the kernel and
@@ -47,7 +50,7 @@ _RESERVED = {
     "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
     "union", "unsigned", "void", "volatile", "while", "sin", "cos", "tan", "sqrt", "fabs",
     "floor", "pow", "exp", "log", "fmin", "fmax", "copysign", "trunc", "isfinite", "y0", "y1",
-    "j0", "j1", "jn", "yn", "NAN", "INFINITY", "atan2", "asin", "acos", "atan", "round",
+    "j0", "j1", "jn", "yn", "NAN", "INFINITY", "rint", "fmod", "atan2", "asin", "acos", "atan", "round",
 }
 #: math functions with a C99 <math.h> twin of the same meaning
 _MATH = {"sin": "sin", "cos": "cos", "tan": "tan", "sqrt": "sqrt", "floor": "floor",
@@ -60,6 +63,12 @@ D = "d"  # double
 L = "l"  # long (loop counters, folded integer constants)
 B = "b"  # truth value (int in C)
 ARR = "arr"  # double * (a state or work array)
+#: C helpers a translation may call, by name (emit them with :func:`helper_source`)
+HELPERS = {
+    "ss_pymod": "static double ss_pymod(double a, double b)\n"
+                "{\n    double r = fmod(a, b);\n"
+                "    return (r != 0.0 && ((r < 0.0) != (b < 0.0))) ? r + b : r;\n}\n",
+}
 PK = "p"  # the packed parameters
 VOID = "void"  # no result (a kernel that writes into its array arguments)
 
@@ -67,6 +76,34 @@ VOID = "void"  # no result (a kernel that writes into its array arguments)
 def vec(n: int) -> tuple:
     """The type of an n-vector (struct ss_vN)."""
     return ("v", n)
+
+
+def arr(n: int) -> str:
+    """The type of a double array of n entries (``double *``; ``a.shape[0]`` is n)."""
+    return f"arr{n}"
+
+
+def rows(n: int) -> str:
+    """The type of a 2-D array of rows of n doubles, row-major (``double *``); a[k] is arr(n)."""
+    return f"rows{n}"
+
+
+def _known_len(t) -> int | None:
+    """n of arr(n) (None for anything else)."""
+    if isinstance(t, str) and t.startswith("arr") and t[3:].isdigit():
+        return int(t[3:])
+    return None
+
+
+def _row_len(t) -> int | None:
+    if isinstance(t, str) and t.startswith("rows") and t[4:].isdigit():
+        return int(t[4:])
+    return None
+
+
+def helper_source(names) -> str:
+    """The C text of the named helpers (:data:`HELPERS`)."""
+    return "".join(HELPERS[n] for n in sorted(names))
 
 
 def mat(r: int, c: int) -> tuple:
@@ -85,7 +122,7 @@ def ctype(t) -> str:
         return "double"
     if t in (L, B):
         return "long" if t == L else "int"
-    if t == ARR:
+    if t == ARR or _known_len(t) is not None or _row_len(t) is not None:
         return "double *"
     if t == PK:
         return "const ss_packed *"
@@ -174,6 +211,8 @@ class Translator:
         self._done: dict[int, CFunction] = {}
         self.model_calls: set[str] = set()
         self.vector_sizes: set[int] = set()
+        #: names of :data:`HELPERS` the translations call
+        self.helpers: set[str] = set()
 
     # -- functions -------------------------------------------------------------------
     def function(self, fn: FunctionType, arg_types: list) -> CFunction:
@@ -220,6 +259,8 @@ class Translator:
 def _zero(t) -> str:
     if t in (D,):
         return "0.0"
+    if _known_len(t) is not None:
+        return "0"
     if t in (L, B):
         return "0"
     return "{{0.0}}"
@@ -353,8 +394,8 @@ class _Body:
     def assign(self, target: ast.expr, value: ast.expr, depth: int, node: ast.stmt) -> None:
         if isinstance(target, ast.Name):
             code, t = self.expr(value)
-            if t == ARR:
-                raise self.fail(node, "aliasing an array")
+            if t == ARR or _row_len(t) is not None:
+                raise self.fail(node, "aliasing an array of unknown length")
             var = self.bind(node, target.id, t)
             self.emit(depth, f"{var} = {code};")
             return
@@ -419,15 +460,24 @@ class _Body:
         return f"(long)({code})"
 
     def subscript(self, node: ast.Subscript, store: bool = False) -> tuple[str, object]:
-        base, t = self.expr(node.value)
         sl = node.slice
+        if isinstance(node.value, ast.Attribute) and node.value.attr == "shape" and not store:
+            n = _known_len(self.expr(node.value.value)[1])
+            if n is None or _fold(sl, self.glb) != 0:
+                raise self.fail(node, "shape[0] of an array of unknown length")
+            return str(n), L
+        base, t = self.expr(node.value)
         if isinstance(sl, ast.Slice):
             raise self.fail(node, "slices")
+        if _row_len(t) is not None:
+            if store:
+                raise self.fail(node, "assigning a row")
+            return f"({base} + ({self.index(sl)}) * {_row_len(t)})", arr(_row_len(t))
         if t == PK:
             if store:
                 raise self.fail(node, "writing the packed parameters")
             return f"ss_p({base}, {self.index(sl)})", D
-        if t == ARR:
+        if t == ARR or _known_len(t) is not None:
             return f"{base}[{self.index(sl)}]", D
         if isinstance(t, tuple) and t[0] == "m" and isinstance(sl, ast.Tuple):
             i, j = (self.index(e) for e in sl.elts)
@@ -437,7 +487,7 @@ class _Body:
         raise self.fail(node, f"indexing a {t}")
 
     def binop(self, op: ast.operator, node) -> str:
-        ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
+        ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Mod: "%"}
         if type(op) not in ops:
             raise self.fail(node, f"operator {type(op).__name__}")
         return ops[type(op)]
@@ -475,6 +525,9 @@ class _Body:
             if ta not in (D, L) or tb not in (D, L):
                 raise self.fail(node, "arithmetic on arrays")
             op = self.binop(node.op, node)
+            if op == "%":  # Python's floored modulo, on doubles
+                self.tr.helpers.add("ss_pymod")
+                return f"ss_pymod({a}, {b})", D
             if op == "/":
                 return f"((double)({a}) / ({b}))", D
             return f"({a} {op} {b})", (L if ta == tb == L else D)
@@ -485,14 +538,13 @@ class _Body:
             if isinstance(node.op, ast.Not):
                 return f"(!{a})", B
             raise self.fail(node, "unary operator")
-        if isinstance(node, ast.Compare):
-            if len(node.ops) != 1:
-                raise self.fail(node, "chained comparison")
-            a, _ = self.expr(node.left)
-            b, _ = self.expr(node.comparators[0])
+        if isinstance(node, ast.Compare):  # a < b < c: (a < b && b < c), b side-effect free
             ops = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==",
                    ast.NotEq: "!="}
-            return f"({a} {ops[type(node.ops[0])]} {b})", B
+            terms = [self.expr(node.left)[0]] + [self.expr(c)[0] for c in node.comparators]
+            parts = [f"({terms[k]} {ops[type(o)]} {terms[k + 1]})"
+                     for k, o in enumerate(node.ops)]
+            return (parts[0] if len(parts) == 1 else "(" + " && ".join(parts) + ")"), B
         if isinstance(node, ast.BoolOp):
             op = " && " if isinstance(node.op, ast.And) else " || "
             return "(" + op.join(self.expr(v)[0] for v in node.values) + ")", B
@@ -531,7 +583,7 @@ class _Body:
         obj = _fold_obj(f, self.glb)
         args = node.args
         if obj is None and isinstance(f, ast.Name) and f.id in ("min", "max", "abs", "int",
-                                                                "float"):
+                                                                "float", "round"):
             obj = getattr(builtins, f.id)
         if obj in (min, max):
             codes = [self.expr(a)[0] for a in args]
@@ -546,6 +598,10 @@ class _Body:
             return f"fabs({self.expr(args[0])[0]})", D
         if obj is int:
             return f"trunc({self.expr(args[0])[0]})", D
+        if obj is round:  # one argument: half to even, as rint in the default rounding mode
+            if len(args) != 1:
+                raise self.fail(node, "round with ndigits")
+            return f"rint({self.expr(args[0])[0]})", D
         if obj is float:
             return f"(double)({self.expr(args[0])[0]})", D
         if obj is math.degrees:
@@ -595,5 +651,5 @@ class _Body:
         raise self.fail(node, f"call of {ast.unparse(f)}")
 
 
-__all__ = ["ARR", "CFunction", "D", "PK", "TranslationError", "Translator", "ctype", "mat",
-           "size", "vec"]
+__all__ = ["ARR", "CFunction", "D", "HELPERS", "PK", "TranslationError", "Translator", "arr",
+           "ctype", "helper_source", "mat", "rows", "size", "vec"]
