@@ -220,6 +220,29 @@ def build_parser() -> argparse.ArgumentParser:
         "sources into DIR, with replay.c, a program that replays a samples.csv. Build: "
         "cc -std=c99 -O2 DIR/*.c -lm -o replay")
     ec.add_argument("dir", metavar="DIR", help="folder to write the sources to")
+    _export_scenario_options(ec)
+    ec.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    ef = kinds.add_parser(
+        "fmu", help="write an FMI 3.0 co-simulation FMU of the controller, the plant or the loop",
+        description="Build an FMI 3.0 co-simulation FMU (C sources and a binary for this "
+        "platform, built with the system compiler) of the sampled controller (measurements in, "
+        "commands and mode out), the rigid plant with its actuators and sensors (commands in, "
+        "measurements out) or the closed loop of `simulate --rate`. Needs FMPy's FMI headers "
+        "(pip install 'sheetsteer[fmu]').")
+    ef.add_argument("--kind", required=True, choices=("controller", "plant", "closed-loop"),
+                    help="what the FMU holds")
+    ef.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU to write")
+    _export_scenario_options(ef)
+    ef.add_argument("--rate", type=_finite("--rate"), metavar="HZ",
+                    help="control rate [Hz] (default: the config's control_rate_hz, else 2000)")
+    ef.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
+    sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
+    return p
+
+
+def _export_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """The scenario options of ``simulate`` an export takes, so that its references match."""
     for flag, metavar, text in (("--x0", "MM", "initial x error [mm]"),
                                 ("--y0", "MM", "initial y error [mm]"),
                                 ("--phi0", "DEG", "initial skew [deg]"),
@@ -227,15 +250,12 @@ def build_parser() -> argparse.ArgumentParser:
                                 ("--process-speed", "MM_S", "on-the-fly registration at this "
                                  "process speed [mm/s]"),
                                 ("--timing-error", "MM", "on the fly: initial timing error [mm]")):
-        ec.add_argument(flag, type=_finite(flag), metavar=metavar, help=text)
-    ec.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
-    ec.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
-    ec.add_argument("--reference", choices=("paper", "optimal"), default=None,
-                    help="what the controller tracks (default paper)")
-    ec.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
-    sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
-    return p
+        parser.add_argument(flag, type=_finite(flag), metavar=metavar, help=text)
+    parser.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG",
+                        help="target pose (default 0,0,0)")
+    parser.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
+    parser.add_argument("--reference", choices=("paper", "optimal"), default=None,
+                        help="what the controller tracks (default paper)")
 
 
 def _scenario_from_args(args: argparse.Namespace):
@@ -451,6 +471,8 @@ def cmd_export(args: argparse.Namespace) -> int:
     from sheetsteer.export import c as export_c
     from sheetsteer.problem import Problem
 
+    if args.export_kind == "fmu":
+        return cmd_export_fmu(args)
     sc = _scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(args.dir, "DIR")
     texts = export_c.sources(Problem.from_scenario(sc))
@@ -464,6 +486,38 @@ def cmd_export(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"sheetsteer export c: wrote {', '.join(texts)} to {out}")
         print(f"  build the replay program: cc -std=c99 -O2 {out}/*.c -lm -o replay")
+    return EXIT_OK
+
+
+def cmd_export_fmu(args: argparse.Namespace) -> int:
+    from sheetsteer.export import fmu
+    from sheetsteer.problem import Problem
+
+    if args.rate is not None and args.rate <= 0:
+        raise ConfigError(f"--rate must be > 0, got {args.rate:g}")
+    if args.rate is None and "control_rate_hz" not in (load_config(args.config)
+                                                        if args.config else {}):
+        args.rate = 2000.0  # the FMUs are sampled: simulate --rate's default
+    sc = _scenario_from_args(args)  # every input is validated before anything is written
+    out = Path(args.out)
+    if out.suffix.lower() != ".fmu":
+        raise ConfigError(f"--out must name a .fmu file, got {args.out!r}")
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder")
+    if not out.parent.is_dir():
+        raise ConfigError(f"--out {out}: the folder {out.parent} does not exist")
+    try:
+        pb = Problem.from_scenario(sc)
+        fmu.write_fmu(pb, args.kind, out)
+    except fmu.FmuError as exc:
+        raise ConfigError(str(exc)) from None
+    except KeyboardInterrupt:
+        raise Interrupted(f"{out} is left as it was; run it again to export") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot write --out {out}: {exc.strerror or exc}") from None
+    if not args.quiet:
+        print(f"sheetsteer export fmu: wrote {out} (FMI 3.0 co-simulation, {args.kind}, "
+              f"{fmu.platform_tuple()}, {sc.sampled.control_rate_hz:g} Hz)")
     return EXIT_OK
 
 

@@ -50,7 +50,8 @@ _RESERVED = {
     "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
     "union", "unsigned", "void", "volatile", "while", "sin", "cos", "tan", "sqrt", "fabs",
     "floor", "pow", "exp", "log", "fmin", "fmax", "copysign", "trunc", "isfinite", "y0", "y1",
-    "j0", "j1", "jn", "yn", "NAN", "INFINITY", "rint", "fmod", "atan2", "asin", "acos", "atan", "round",
+    "j0", "j1", "jn", "yn", "NAN", "INFINITY", "rint", "fmod",
+    "atan2", "asin", "acos", "atan", "round",
 }
 #: math functions with a C99 <math.h> twin of the same meaning
 _MATH = {"sin": "sin", "cos": "cos", "tan": "tan", "sqrt": "sqrt", "floor": "floor",

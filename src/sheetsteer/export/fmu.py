@@ -57,7 +57,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from sheetsteer.export import c as export_c
-from sheetsteer.export import cloop, csource
+from sheetsteer.export import cloop
 from sheetsteer.model import hardware
 from sheetsteer.model.state import S
 from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES
@@ -299,11 +299,13 @@ def model_description(kind: str, pb, vars_: list[Var], token: str) -> str:
                            "actuators, sensors"}[kind]
     from sheetsteer import __version__
 
+    scen = (f"scenario x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, phi0 = {sc.phi0_deg:g} deg, "
+            f"{sc.sampled.control_rate_hz:g} Hz")
     return f"""<?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription
   fmiVersion="3.0"
   modelName="{mid}"
-  description="{escape(what)}; scenario x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, phi0 = {sc.phi0_deg:g} deg"
+  description="{escape(what)}; {escape(scen)}"
   generationTool="sheetsteer {escape(__version__)} (sheetsteer export fmu)"
   instantiationToken="{token}"
   variableNamingConvention="flat">
@@ -463,7 +465,7 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
     init_angle = ", ".join(str(int(i)) for _, i, f, _, _ in INITIAL_STATE if f != 1.0)
     fields = ["    sheetsteer_params par;"]
     if kind == "controller":
-        fields += ["    sheetsteer_controller ctl0, ctl; /* before and after this point's sample */",
+        fields += ["    sheetsteer_controller ctl0, ctl; /* before, after this point's sample */",
                    "    int evaluated, mode, status;", "    double u[SHEETSTEER_N_CMD];"]
     if has_plant:
         fields += ["    double ap[SS_N_ACT], sp[SS_N_SENS], x0p[SS_N_STATE], rate_hz;",
@@ -498,14 +500,16 @@ static fmi3Int32 ctl_mode(Inst *I) { ctl_u(I); return I->mode; }
 static fmi3Int32 ctl_status(Inst *I) { ctl_u(I); return I->status; }
 """
     elif kind == "closed-loop":
-        ctl_helpers = """static const double *plant_z(Inst *I) { if (I->phase == PH_INIT) build(I); return I->loop.plant.z; }
-static const double *plant_y(Inst *I) { if (I->phase == PH_INIT) build(I); return I->loop.y; }
-static fmi3Int32 ctl_mode(Inst *I) { if (I->phase == PH_INIT) build(I); return I->loop.mode; }
-static fmi3Int32 ctl_status(Inst *I) { if (I->phase == PH_INIT) build(I); return I->loop.status; }
+        ctl_helpers = """#define FRESH(I) do { if ((I)->phase == PH_INIT) build(I); } while (0)
+static const double *plant_z(Inst *I) { FRESH(I); return I->loop.plant.z; }
+static const double *plant_y(Inst *I) { FRESH(I); return I->loop.y; }
+static fmi3Int32 ctl_mode(Inst *I) { FRESH(I); return I->loop.mode; }
+static fmi3Int32 ctl_status(Inst *I) { FRESH(I); return I->loop.status; }
 """
     else:
-        ctl_helpers = """static const double *plant_z(Inst *I) { if (I->phase == PH_INIT) build(I); return I->plant.z; }
-static const double *plant_y(Inst *I) { if (I->phase == PH_INIT) build(I); return I->y; }
+        ctl_helpers = """#define FRESH(I) do { if ((I)->phase == PH_INIT) build(I); } while (0)
+static const double *plant_z(Inst *I) { FRESH(I); return I->plant.z; }
+static const double *plant_y(Inst *I) { FRESH(I); return I->y; }
 """
     includes = '#include "sheetsteer_controller.h"'
     if has_plant:
@@ -561,7 +565,10 @@ static void set_defaults(Inst *I)
     memset(I->in, 0, sizeof I->in);
 }}
 
-static int can_set_parameter(Inst *I) {{ return I->phase == PH_INSTANTIATED || I->phase == PH_INIT; }}
+static int can_set_parameter(Inst *I)
+{{
+    return I->phase == PH_INSTANTIATED || I->phase == PH_INIT;
+}}
 static int can_set_input(Inst *I) {{ return I->phase == PH_INIT || I->phase == PH_STEP; }}
 
 /* the model from the parameters, at I->time (0 on success) */
