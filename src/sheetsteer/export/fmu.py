@@ -297,8 +297,12 @@ def model_description(kind: str, pb, vars_: list[Var], token: str) -> str:
                      "(commands in, measurements out)",
             "closed-loop": "the steerable-nips sampled loop: controller, rigid plant, "
                            "actuators, sensors"}[kind]
-    from sheetsteer import __version__
+    from importlib.metadata import PackageNotFoundError, version
 
+    try:
+        __version__ = version("sheetsteer")
+    except PackageNotFoundError:  # pragma: no cover - a source tree without metadata
+        __version__ = "unknown"
     scen = (f"scenario x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, phi0 = {sc.phi0_deg:g} deg, "
             f"{sc.sampled.control_rate_hz:g} Hz")
     return f"""<?xml version="1.0" encoding="UTF-8"?>
