@@ -151,11 +151,31 @@ def test_closed_loop_matches_simulate_rate(fmus, reference):
     ref_seq = [MODES.index(reference.hybrid.mode[0]) + 1] + [
         MODES.index(j.target) + 1 for j in reference.hybrid.jumps]
     assert _mode_sequence(r["mode"]) == ref_seq
+    assert np.array_equal(r["mode"], reference.samples[:, 1] + 1)  # at every sample
     assert ref_seq[-1] == 4 and len(ref_seq) > 4  # the paper run: q3 q1 q2 ... q4
     # the same at a communication step the sample clock does not divide: the loop keeps its
     # own clock, the importer only reads it more rarely
     r2 = simulate_fmu(str(fmus["closed-loop"]), output_interval=0.0173, output=["x_mm", "y_mm"])
     assert abs(r2["x_mm"][-1] - x[S.X]) <= 1e-6 and abs(r2["y_mm"][-1] - x[S.Y]) <= 1e-6
+
+
+def test_closed_loop_on_the_fly_matches_simulate_rate(tmp_path):
+    """On the fly (a 500 mm/s sheet, its lateral reference never done: t_lateral_done_s = inf
+    as a parameter): the same final pose and mode sequence as `simulate --rate`."""
+    from sheetsteer.scenario import on_the_fly_scenario
+
+    sc = on_the_fly_scenario(500.0, y0_mm=3.0, phi0_deg=1.0, control_rate_hz=RATE)
+    path = fmu.write_fmu(Problem.from_scenario(sc), "closed-loop", tmp_path / "otf.fmu")
+    assert validate_fmu(str(path)) == []
+    res = simulate(sc)
+    r = simulate_fmu(str(path), output_interval=T, output=["x_mm", "y_mm", "phi_deg", "mode"])
+    x = res.hybrid.x[-1]
+    assert r["time"][-1] == pytest.approx(sc.t_end_s)
+    assert abs(r["x_mm"][-1] - x[S.X]) <= 1e-6 and abs(r["y_mm"][-1] - x[S.Y]) <= 1e-6
+    assert abs(math.radians(r["phi_deg"][-1]) - x[S.PHI]) * 100.0 <= 1e-6
+    # the mode at every sample (the FMU's mode at t = 0 is the one the first sample chose)
+    assert np.array_equal(r["mode"], res.samples[:, 1] + 1)
+    assert _mode_sequence(r["mode"])[-1] == MODES.index(res.hybrid.mode[-1]) + 1
 
 
 def test_controller_fmu_issues_the_recorded_commands(fmus, reference):

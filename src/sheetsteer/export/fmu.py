@@ -184,6 +184,14 @@ def _num(v) -> str:
     return export_c._num(float(v))
 
 
+def _xml_double(v: float) -> str:
+    """A float as xs:double (INF, -INF, NaN; repr otherwise)."""
+    v = float(v)
+    if math.isinf(v):
+        return "INF" if v > 0 else "-INF"
+    return "NaN" if math.isnan(v) else repr(v)
+
+
 def variables(kind: str, pb) -> list[Var]:
     """The variables of one FMU kind, in value-reference order (from 1; 0 is time)."""
     sc = pb.scenario
@@ -285,7 +293,8 @@ def model_description(kind: str, pb, vars_: list[Var], token: str) -> str:
         if v.unit:
             a.append(f'unit="{escape(v.unit)}"')
         if v.start is not None:
-            a.append(f'start="{v.start!r}"' if v.type == "Float64" else f'start="{int(v.start)}"')
+            a.append(f'start="{_xml_double(v.start)}"' if v.type == "Float64"
+                     else f'start="{int(v.start)}"')
         rows.append(f'    <{v.type} {" ".join(a)}/>')
     outs = [vr for vr, v in enumerate(vars_, start=1) if v.causality == "output"]
     structure = "\n".join([f'    <Output valueReference="{vr}"/>' for vr in outs]
@@ -398,6 +407,8 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
     has_ctl = kind in ("controller", "closed-loop")
     has_plant = kind in ("plant", "closed-loop")
     checks = [f'if (!isfinite({v.get})) return bad(I, "{v.name} is not finite");'
+              if math.isfinite(v.start) else  # e.g. t_lateral_done_s = inf: never done
+              f'if (isnan({v.get})) return bad(I, "{v.name} is not a number");'
               for v in vars_ if v.type == "Float64" and v.causality == "parameter"]
     if has_plant:
         checks += [f'if (!(I->ap[{i}] {"> 0.0" if "lag" not in n else ">= 0.0"})) '
