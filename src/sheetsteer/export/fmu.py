@@ -63,6 +63,8 @@ from sheetsteer.model.state import S
 from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES
 
 KINDS = ("controller", "plant", "closed-loop")
+#: how the binary is built (the sources also compile with -Wextra -Werror -pedantic)
+BUILD_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
 FMU_C = "fmu.c"
 DEG = math.degrees(1.0)
 
@@ -475,9 +477,19 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
         finite = f"""{{ int i; for (i = 0; i < SS_N_Z; ++i) if (!isfinite({z}[i])) {{
         log_msg(I, fmi3Error, "non-finite plant state"); I->phase = PH_ERROR; return fmi3Error;
     }} }}"""
-    meas_scale = ", ".join(_num(_SCALE[c]) for c in MEAS_COLS)
-    cmd_scale = ", ".join(_num(_SCALE[c]) for c in CMD_COLS)
-    init_angle = ", ".join(str(int(i)) for _, i, f, _, _ in INITIAL_STATE if f != 1.0)
+    tables = ""
+    if kind == "controller":
+        tables += ("static const double MEAS_SCALE[SHEETSTEER_N_MEAS] = {"
+                   + ", ".join(_num(_SCALE[c]) for c in MEAS_COLS) + "};\n")
+    if kind == "plant":
+        tables += ("static const double CMD_SCALE[SHEETSTEER_N_CMD] = {"
+                   + ", ".join(_num(_SCALE[c]) for c in CMD_COLS) + "};\n")
+    if has_plant:
+        tables += ("static const int INIT_ANGLE[3] = {"
+                   + ", ".join(str(int(i)) for _, i, f, _, _ in INITIAL_STATE if f != 1.0)
+                   + "}; /* initial-state entries given in deg */\n")
+    can_set_input = ("static int can_set_input(Inst *I) { return I->phase == PH_INIT || "
+                     "I->phase == PH_STEP; }" if n_in else "")
     fields = ["    sheetsteer_params par;"]
     if kind == "controller":
         fields += ["    sheetsteer_controller ctl0, ctl; /* before, after this point's sample */",
@@ -547,10 +559,7 @@ static const double *plant_y(Inst *I) { FRESH(I); return I->y; }
 #define M_PI_ {math.pi!r}
 enum {{ PH_INSTANTIATED, PH_INIT, PH_STEP, PH_TERMINATED, PH_ERROR }};
 
-static const double MEAS_SCALE[SHEETSTEER_N_MEAS] = {{{meas_scale}}};
-static const double CMD_SCALE[SHEETSTEER_N_CMD] = {{{cmd_scale}}};
-static const int INIT_ANGLE[3] = {{{init_angle}}}; /* initial-state entries given in deg */
-
+{tables}
 typedef struct {{
     fmi3String name;
     fmi3InstanceEnvironment env;
@@ -584,7 +593,7 @@ static int can_set_parameter(Inst *I)
 {{
     return I->phase == PH_INSTANTIATED || I->phase == PH_INIT;
 }}
-static int can_set_input(Inst *I) {{ return I->phase == PH_INIT || I->phase == PH_STEP; }}
+{can_set_input}
 
 /* the model from the parameters, at I->time (0 on success) */
 static int build(Inst *I)
@@ -873,7 +882,7 @@ def compile_binary(src_dir: Path, kind: str, out: Path) -> None:
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         raise FmuError("no C compiler (cc or gcc) on PATH: the FMU needs one to build its binary")
-    cmd = [cc, "-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall",
+    cmd = [cc, *BUILD_FLAGS,
            f"-I{headers_dir()}", f"-I{src_dir}", *sorted(str(p) for p in src_dir.glob("*.c")),
            "-lm", "-o", str(out)]
     r = subprocess.run(cmd, capture_output=True, text=True)
