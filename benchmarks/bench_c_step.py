@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import shutil
 import subprocess
 import sys
@@ -79,16 +78,10 @@ int main(int argc, char **argv)
 
 
 def machine() -> str:
-    cpu = platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    from bench_realistic import machine as host
+
     cc = subprocess.run(["cc", "--version"], capture_output=True, text=True).stdout.split("\n")[0]
-    return f"{cpu}, {os.cpu_count()} cores, {cc}, load average {os.getloadavg()[0]:.2f}"
+    return f"{host()}, {cc}, load average {os.getloadavg()[0]:.2f}"
 
 
 def python_step_us(pb, samples: np.ndarray) -> float:

@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sheetsteer import paper_scenario
+from sheetsteer import on_the_fly_scenario, paper_scenario
 from sheetsteer.cli import main
+from sheetsteer.engines.sampled import n_samples
 from sheetsteer.export import c as export_c
 from sheetsteer.export.ctranslate import D, TranslationError, Translator
 from sheetsteer.nips.automaton import N_PACKED
@@ -92,19 +93,24 @@ CASES = {
     "optimal-compliant-faults": dict(sensor_noise=True, reference="optimal", t_end_s=0.5,
                                      plant="compliant", delay_samples=1, freeze_at_s=0.05,
                                      freeze_for_s=0.004),
+    "on-the-fly-noise": dict(fly=500.0, timing_error_mm=0.3, y0_mm=2.0, phi0_deg=1.0,
+                             sensor_noise=True),
 }
 
 
 @needs_cc
 @pytest.mark.parametrize("case", CASES)
 def test_c_controller_agrees_with_the_compiled_loop(case, tmp_path):
-    kw = dict(control_rate_hz=2000.0, t_end_s=5.0)
+    kw = dict(control_rate_hz=2000.0)
     kw.update(CASES[case])
-    sc = paper_scenario(**kw)
+    if "fly" in kw:
+        sc = on_the_fly_scenario(kw.pop("fly"), **kw)
+    else:
+        sc = paper_scenario(**{"t_end_s": 5.0, **kw})
     res = simulate(sc)
-    assert res.samples is not None and len(res.samples) == round(sc.t_end_s * 2000) + 1
-    modes = {m for m in res.mode}
-    assert {"q1", "q3"} <= modes  # the recording visits the automaton's modes
+    assert res.samples is not None and len(res.samples) == n_samples(sc) + 1
+    if "fly" not in CASES[case]:
+        assert {"q1", "q3"} <= set(res.mode)  # the recording visits the automaton's modes
     rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path))
     _assert_agree(rec, rep)
 

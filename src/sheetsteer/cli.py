@@ -212,7 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
     ex = sub.add_parser("export", help="the controller for a rig: C99 sources (export c DIR)")
-    kinds = ex.add_subparsers(dest="export_kind", required=True, parser_class=_Parser)
+    kinds = ex.add_subparsers(dest="export_kind", required=True, parser_class=_Parser,
+                              metavar="KIND")
     ec = kinds.add_parser(
         "c", help="write the sampled controller as a self-contained C99 library, with replay.c",
         description="Write the sampled controller of a scenario (the automaton, the four laws, "

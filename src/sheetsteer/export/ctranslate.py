@@ -34,6 +34,7 @@ import math
 import textwrap
 from dataclasses import dataclass, field
 from enum import IntEnum
+from pathlib import Path
 from types import FunctionType
 
 import numpy as np
@@ -115,7 +116,14 @@ class CFunction:
         return f"{'static ' if self.private else ''}{ctype(self.ret)} {self.name}({args or 'void'})"
 
     def source(self) -> str:
-        return self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
+        """The C definition, headed by where its Python source is."""
+        where = f"/* {self.py.__module__}.{self.py.__name__}"
+        try:
+            where += f" ({Path(inspect.getsourcefile(self.py)).name}:" \
+                     f"{self.py.__code__.co_firstlineno}) */\n"
+        except TypeError:  # pragma: no cover - a kernel without a source file
+            where += " */\n"
+        return where + self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
 
 
 def _fold(node: ast.AST, glb: dict):
@@ -397,12 +405,16 @@ class _Body:
         else:
             raise self.fail(node, "nested tuple targets")
 
+    def name(self, node: ast.Name) -> tuple[str, object]:
+        """A variable's C name and type."""
+        t = self.type_of(node.id)
+        if t is None:
+            raise self.fail(node, f"{node.id} used before assignment")
+        return Translator._cname(node.id), t
+
     def lvalue(self, target: ast.expr) -> tuple[str, object]:
         if isinstance(target, ast.Name):
-            t = self.type_of(target.id)
-            if t is None:
-                raise self.fail(target, f"{target.id} used before assignment")
-            return Translator._cname(target.id), t
+            return self.name(target)
         if isinstance(target, ast.Subscript):
             return self.subscript(target, store=True)
         raise self.fail(target, "unsupported assignment target")
@@ -452,10 +464,7 @@ class _Body:
                 return ("1" if node.value else "0"), B
             raise self.fail(node, f"constant {node.value!r}")
         if isinstance(node, ast.Name):
-            t = self.type_of(node.id)
-            if t is None:
-                raise self.fail(node, f"unknown name {node.id}")
-            return Translator._cname(node.id), t
+            return self.name(node)
         if isinstance(node, ast.Attribute):
             obj = _fold_obj(node, self.glb)
             if obj is math.pi:
