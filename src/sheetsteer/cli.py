@@ -211,7 +211,17 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
-    sub.add_parser("describe", help="print the hybrid automaton (modes, edges, guards)")
+    d = sub.add_parser(
+        "describe", help="print the hybrid automaton (modes, edges, guards, priorities)",
+        description="Print the hybrid automaton: its modes, edges, guards, resets, "
+        "priorities and dwell, as text or as Graphviz DOT (render it with "
+        "`dot -Tsvg`).")
+    d.add_argument("--format", choices=("text", "dot"), default="text",
+                   help="text (default) or dot (Graphviz)")
+    d.add_argument("--out", metavar="FILE", help="write to FILE (atomically) instead of "
+                   "standard output")
+    d.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter "
+                   "(the dwell shown is min_dwell_s)")
     sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
     return p
 
@@ -421,10 +431,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_describe(args: argparse.Namespace) -> int:
     from sheetsteer.nips.automaton import build_automaton
-    from sheetsteer.scenario import Scenario
+    from sheetsteer.problem import MODE0
 
-    print(build_automaton(Scenario().switching).describe(
-        init="q3 with the sheet at rest at (x0, y0, phi0), wheels still, steering zero"))
+    sc = _scenario_from_args(args)
+    out = Path(args.out) if args.out else None
+    if out is not None and out.is_dir():
+        raise ConfigError(f"--out {out} is a folder; give the file's name")
+    aut = build_automaton(sc.switching)
+    if args.format == "dot":
+        text = aut.to_dot(init=MODE0)
+    else:
+        text = aut.describe(init=f"{MODE0.value} with the sheet at rest at (x0, y0, phi0), "
+                            "wheels still, steering zero") + "\n"
+    if out is None:
+        sys.stdout.write(text)
+        return EXIT_OK
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        from sheetsteer.files import write_text_atomic
+
+        write_text_atomic(out, text)
+    except OSError as exc:
+        raise ConfigError(f"cannot write --out {out}: {exc.strerror or exc}") from None
     return EXIT_OK
 
 

@@ -25,6 +25,9 @@ from sheetsteer.nips.automaton import LAWS, SheetMode, SheetSystem, build_automa
 from sheetsteer.nips.spec import pack_spec
 from sheetsteer.scenario import Scenario
 
+#: the initial mode of H: q3, the start from rest (or the spin-up on the fly)
+MODE0 = SheetMode.Q3
+
 
 def initial_state(sc: Scenario) -> np.ndarray:
     """Init of H: the sheet at rest at (x0, y0, phi0), wheels still, steering zero.
@@ -180,7 +183,7 @@ class Problem:
         else:
             system = system_of(sc)
         return cls(sc, system, build_automaton(sc.switching), initial_state(sc),
-                   SheetMode.Q3, spec_of(sc), events, plan, optimum, wall)
+                   MODE0, spec_of(sc), events, plan, optimum, wall)
 
     @property
     def params(self) -> np.ndarray:
@@ -202,4 +205,4 @@ class Problem:
         return Controller(self.automaton, LAWS, self.params, self.mode0, n_inputs=4)
 
 
-__all__ = ["Problem", "initial_state", "plan_of", "spec_of", "system_of", "tracking_gains"]
+__all__ = ["MODE0", "Problem", "initial_state", "plan_of", "spec_of", "system_of", "tracking_gains"]

@@ -24,6 +24,14 @@ TRAJECTORY_COLUMNS = (
     "phi1_deg", "phi2_deg", "delta_mm_s", "j", "x_dot_mm_s", "y_dot_mm_s", "phi_dot_deg_s",
     "residual_norm_mm_s",
 )
+#: trajectory.csv's plant-state columns: name -> (index into the state, factor from the
+#: library's units to the file's: mm stays mm, rad becomes deg).  The wheel angles
+#: theta1, theta2 are not written (no flow, guard or law reads them).
+STATE_COLUMNS: dict[str, tuple[S, float]] = {
+    "x_mm": (S.X, 1.0), "y_mm": (S.Y, 1.0), "phi_deg": (S.PHI, math.degrees(1.0)),
+    "theta1_dot_rad_s": (S.THETA1_DOT, 1.0), "theta2_dot_rad_s": (S.THETA2_DOT, 1.0),
+    "phi1_deg": (S.PHI1, math.degrees(1.0)), "phi2_deg": (S.PHI2, math.degrees(1.0)),
+}
 
 
 @dataclass(frozen=True)
@@ -436,9 +444,7 @@ class SheetResult:
         x, d = self.x, self.derived
         return {
             "t_s": self.t, "mode": self.mode,
-            "x_mm": x[:, S.X], "y_mm": x[:, S.Y], "phi_deg": np.degrees(x[:, S.PHI]),
-            "theta1_dot_rad_s": x[:, S.THETA1_DOT], "theta2_dot_rad_s": x[:, S.THETA2_DOT],
-            "phi1_deg": np.degrees(x[:, S.PHI1]), "phi2_deg": np.degrees(x[:, S.PHI2]),
+            **{name: x[:, k] * f for name, (k, f) in STATE_COLUMNS.items()},
             "delta_mm_s": d["delta"], "j": self.j,
             "x_dot_mm_s": d["x_dot"], "y_dot_mm_s": d["y_dot"],
             "phi_dot_deg_s": np.degrees(d["phi_dot"]),

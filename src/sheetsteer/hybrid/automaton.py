@@ -270,3 +270,66 @@ class HybridAutomaton:
                 f"        reset  {callable_summary(e.reset)}"
             )
         return "\n".join(lines)
+
+    def to_dot(self, init: Hashable | None = None) -> str:
+        """Graphviz DOT of the automaton, generated from its modes and edges.
+
+        One node per mode (its name, description, flow and domain; a mode with
+        no outgoing edge, a final one, is drawn with a double border), one
+        directed edge per transition, labelled with its name, priority, guard,
+        reset and dwell, and an arrow from a point into ``init``, the initial
+        mode, when given.  Each node's and edge's tooltip (shown on hover in
+        SVG) is the first docstring line of its functions.  Render it with
+        ``dot -Tsvg``.
+
+        Examples
+        --------
+        >>> aut = HybridAutomaton(modes=(Mode("a", lambda t, x, p: x),), edges=(),
+        ...                       state_labels=("x",))
+        >>> print(aut.to_dot(init="a").splitlines()[0])
+        digraph "automaton" {
+        """
+        if init is not None:
+            self.mode(init)  # KeyError naming the valid modes
+        names = [m.name for m in self.modes] + ["_start"]
+        unique = len(set(names)) == len(names)  # else numbered ids (keys unique, names not)
+        ids = {m.key: _dot_str(m.name if unique else f"m{i}") for i, m in enumerate(self.modes)}
+        lines = [f"digraph {_dot_str(self.name or 'automaton')} {{",
+                 '  graph [fontname="Helvetica", fontsize=12];',
+                 '  node [shape=box, style=rounded, fontname="Helvetica", fontsize=11];',
+                 '  edge [fontname="Helvetica", fontsize=9];',
+                 f"  label={_dot_str(f'{self.name}; {self.priority.value}'.lstrip('; '))};",
+                 "  labelloc=t;"]
+        for m in self.modes:
+            final = not any(e.source == m.key for e in self.edges)
+            text = [m.name] + ([m.description] if m.description else [])
+            text.append(f"flow {callable_name(m.flow)}")
+            text.append(f"domain {callable_name(m.domain)}" if m.domain else "domain: all of X")
+            tip = [callable_summary(m.flow)] + ([callable_summary(m.domain)] if m.domain else [])
+            lines.append(f"  {ids[m.key]} [label={_dot_lines(text)}, "
+                         f"tooltip={_dot_str('; '.join(tip))}"
+                         f"{', peripheries=2' if final else ''}];")
+        if init is not None:
+            lines.append('  _start [shape=point, width=0.12, label=""];')
+            lines.append(f"  _start -> {ids[init]};")
+        for e in self.edges:
+            text = [e.label, f"priority {e.priority}", f"guard {callable_name(e.guard)} >= 0",
+                    f"reset {callable_name(e.reset)}"]
+            if e.min_dwell_s > 0:
+                text.append(f"dwell {e.min_dwell_s:g} s")
+            tip = f"guard {callable_summary(e.guard)}; reset {callable_summary(e.reset)}"
+            lines.append(f"  {ids[e.source]} -> {ids[e.target]} [label={_dot_lines(text)}, "
+                         f"tooltip={_dot_str(tip)}];")
+        lines.append("}")
+        return "\n".join(lines) + "\n"
+
+
+def _dot_str(text: str) -> str:
+    """A DOT double-quoted string: backslashes and quotes escaped, newlines as spaces."""
+    text = " ".join(str(text).split("\n"))
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _dot_lines(lines: list[str]) -> str:
+    """A DOT label of left-justified lines (each ended by DOT's ``\\l``)."""
+    return '"' + "".join(_dot_str(s)[1:-1] + "\\l" for s in lines) + '"'
