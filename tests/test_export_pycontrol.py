@@ -1,7 +1,7 @@
 """One mode's closed loop as a python-control system (issue 10, item 5).
 
-Plumbing: the system's right-hand side is the automaton's own flow, and its q1
-response equals the fast engine's over the first q1 segment.  Independent
+Plumbing: the system's right-hand side is the automaton's own flow, and each
+mode's response equals the fast engine's over one of that mode's segments.  Independent
 facts: the trajectory.csv header names its states; the plant's inputs are
 integrators (the B matrix); and q4's poles about the target at rest are the
 roots of the characteristic polynomials its gains were designed for, solved
@@ -85,22 +85,27 @@ def test_rhs_is_the_automatons_flow_of_that_mode(mode):
         assert_allclose(from_plant_state(flow(t, xs, pb.params)), want, rtol=0, atol=0)
 
 
-def test_q1_response_matches_the_fast_engine_over_its_segment(paper_result_fast):
-    """From the state at which the paper run enters q1, over the whole q1 segment.
+@pytest.mark.parametrize("mode", ["q1", "q2", "q3", "q4"])
+def test_response_matches_the_fast_engine_over_the_modes_segment(paper_result_fast, mode):
+    """From the state at which the paper run enters the mode, over that whole segment.
 
-    The fast engine integrates at rtol 1e-9, atol 1e-10 (Dormand-Prince), here
-    solve_ivp at rtol 1e-10; the closed loop is stable, so both stay within
-    1e-6 of each other in every state's unit (mm, deg, rad/s) over 0.64 s.
-    Measured: 4e-10 mm, 4e-11 deg, 6e-10 rad/s, 1.3e-7 deg of steering.
+    The mode's first segment of at least 10 samples: q1 0.64 s from 0.3 ms on,
+    q2 the first reversal (0.09 s), q3 the stop before q4 (0.026 s), q4 the
+    final 6.9 s.  The fast engine integrates at rtol 1e-9, atol 1e-10
+    (Dormand-Prince), here solve_ivp at rtol 1e-10; the closed loops are
+    stable, so the two stay within 1e-6 of each other in every state's unit
+    (mm, deg, rad/s).  Measured: q1 1.3e-7 deg of steering (4e-10 mm,
+    6e-10 rad/s), q2 3.5e-10, q3 3e-10, q4 2.4e-8.
     """
     tab = paper_result_fast.table()
-    j_q1 = tab["j"][np.flatnonzero(tab["mode"] == "q1")[0]]
-    rows = np.flatnonzero(tab["j"] == j_q1)
+    rows = next(r for j in np.unique(tab["j"][tab["mode"] == mode])
+                if len(r := np.flatnonzero(tab["j"] == j)) >= 10)
     T = tab["t_s"][rows]
-    assert T[-1] - T[0] > 0.5 and len(rows) > 500  # the 0.64 s segment, every 1 ms
+    if mode == "q1":
+        assert T[-1] - T[0] > 0.6 and len(rows) > 600  # the first stroke, every 1 ms
     Z = np.array([tab[c][rows] for c in STATES])
     resp = control.input_output_response(
-        control_system(paper_result_fast.scenario, "q1"), T, 0.0, Z[:, 0],
+        control_system(paper_result_fast.scenario, mode), T, 0.0, Z[:, 0],
         solve_ivp_method="RK45", solve_ivp_kwargs={"rtol": 1e-10, "atol": 1e-12})
     assert_allclose(resp.time, T)
     assert_allclose(resp.states, Z, rtol=0, atol=1e-6)
