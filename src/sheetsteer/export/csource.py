@@ -8,11 +8,12 @@
   returning a struct ``ss_vN`` (row-major).
 * The rigid plant's rates and the actuators' limits, translated from their
   kernels (:mod:`sheetsteer.model.hardware`, :mod:`sheetsteer.model.numeric`)
-  by :mod:`sheetsteer.export.ctranslate`: ``ss_plant_rigid_rates`` (the
-  9-state x_dot under an input, eqs. 17-19 and the integrator chain),
-  ``ss_actuator_rates`` (the input the plant receives under a held command:
-  acceleration and slew limits, lags, stops), ``ss_apply_stops`` (steering
-  range and wheel-speed limit, in place) and ``ss_add_saturated``.  The
+  by :mod:`sheetsteer.export.ctranslate`: ``ss_rigid_twist`` (the sheet's
+  twist, eqs. 17-19), ``ss_plant_rates_into`` (the 9-state x_dot under an
+  input), ``ss_actuator_rates`` (the input the plant receives under a held
+  command: ``ss_clamp_command``'s acceleration and slew limits, lags, stops),
+  ``ss_apply_stops`` (steering range and wheel-speed limit, in place) and
+  ``ss_add_saturated``.  The
   packed actuator vector is :func:`sheetsteer.model.hardware.pack_actuators`'s.
 
 Everything here is plain C99 on doubles: no allocation, no global state,
@@ -91,16 +92,6 @@ def vector_types(sizes: set[int]) -> str:
                    f"static inline ss_v{n} ss_nan_v{n}(void)\n"
                    f"{{ ss_v{n} r; int i; for (i = 0; i < {n}; ++i) r.v[i] = NAN; return r; }}\n")
     return "\n".join(out)
-
-
-#: the plant kernels exported for a C plant (name in C, kernel, argument types)
-PLANT_KERNELS = (
-    ("ss_plant_rigid_twist", hardware.rigid_twist, None),
-    ("ss_plant_rates_into", numeric.plant_rates_into, None),
-    ("ss_actuator_rates", hardware.actuator_rates, None),
-    ("ss_apply_stops", hardware.apply_stops, None),
-    ("ss_add_saturated", hardware.add_saturated, None),
-)
 
 
 def _plant_translator() -> Translator:
