@@ -235,6 +235,9 @@ def test_replay_rejects_broken_input_in_one_line(tmp_path):
 
 
 def test_parameters_name_every_packed_entry():
+    meas = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
+    assert [c[5:].startswith(n + "_") for c, n in zip(meas, export_c.MEASURED_NAMES,
+                                                       strict=True)] == [True] * 7
     export_c.check_parameters()
     assert export_c.N_FIXED == N_PACKED + 3
     names = [n for n, *_ in export_c.PARAMETERS]

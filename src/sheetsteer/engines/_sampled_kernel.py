@@ -36,7 +36,7 @@ from sheetsteer.model.hardware import (
     plant_rates_into,
     rigid_twist,
 )
-from sheetsteer.model.state import N_STATE, S
+from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.automaton import (
     GUARDS,
     LAWS,
@@ -187,18 +187,13 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
 
 @njit
 def record_sample(o_s, k, t, mode, y, u):
-    """Row k of the samples: t, mode, the measured values, the command (sampled.MEASURED)."""
+    """Row k of the samples: t, mode, the measured values (MEASURED), the command."""
     o_s[k, 0] = t
     o_s[k, 1] = mode
-    o_s[k, 2] = y[S.X]
-    o_s[k, 3] = y[S.Y]
-    o_s[k, 4] = y[S.PHI]
-    o_s[k, 5] = y[S.THETA1_DOT]
-    o_s[k, 6] = y[S.THETA2_DOT]
-    o_s[k, 7] = y[S.PHI1]
-    o_s[k, 8] = y[S.PHI2]
+    for i in range(len(MEASURED)):
+        o_s[k, 2 + i] = y[MEASURED[i]]
     for i in range(4):
-        o_s[k, 9 + i] = u[i]
+        o_s[k, 2 + len(MEASURED) + i] = u[i]
 
 
 @njit

@@ -55,13 +55,11 @@ from sheetsteer.model.hardware import (
     pack_actuators,
     pack_sensors,
 )
-from sheetsteer.model.state import N_STATE, STATE_LABELS, S
+from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips.compiled import MODES, mode_index
 from sheetsteer.nips.spec import schedule_error
 from sheetsteer.problem import Problem
 
-#: the state entries the controller measures, in the order of a samples row
-MEASURED = (S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
 #: columns of a samples row: t, mode index, the measured values, the four commands
 N_SAMPLE = 2 + len(MEASURED) + 4
 

@@ -27,6 +27,9 @@ class S(IntEnum):
 STATE_LABELS: tuple[str, ...] = tuple(m.name.lower() for m in S)
 STATE_UNITS: tuple[str, ...] = ("mm", "mm", "rad", "rad", "rad", "rad/s", "rad/s", "rad", "rad")
 N_STATE = len(S)
+#: the entries a sampled controller measures (the wheel angles are not read by any law)
+MEASURED: tuple[int, ...] = tuple(int(i) for i in (S.X, S.Y, S.PHI, S.THETA1_DOT,
+                                                   S.THETA2_DOT, S.PHI1, S.PHI2))
 
 #: inputs u = (theta1_ddot [rad/s^2], theta2_ddot [rad/s^2], phi1_dot [rad/s], phi2_dot [rad/s])
 INPUT_LABELS: tuple[str, ...] = ("theta1_ddot", "theta2_ddot", "phi1_dot", "phi2_dot")
