@@ -244,6 +244,50 @@ def test_parameters_name_every_packed_entry():
     assert len(set(names)) == len(names)
 
 
+SHADOWED = 3.0  # a module constant that a kernel's own variable shadows
+
+
+def _kernel_sample(t, xs, p):
+    """Constructs the kernels use: shadowing, tuple swaps, loops, min/max, conditionals."""
+    SHADOWED = t * 2.0  # noqa: N806 - the point of the test
+    a, b = xs[0], xs[1]
+    a, b = b, a  # Python evaluates the right side first
+    acc = 0.0
+    for k in range(3):
+        acc += k * a
+    for ix in (1, 0):
+        acc -= xs[ix]
+    v = (min(a, b, SHADOWED), max(a, -b), abs(b) if a > b else -abs(b), int(-2.7),
+         math.degrees(acc) + SHADOWED, (-1.0) ** 3.0 * a / 4)
+    return v
+
+
+@needs_cc
+def test_translated_c_evaluates_as_the_python(tmp_path):
+    from sheetsteer.export import csource
+    from sheetsteer.export.ctranslate import ARR, PK
+
+    tr = Translator()
+    f = tr.function(_kernel_sample, [D, ARR, PK])
+    (tmp_path / "k.c").write_text(
+        "#include <stdio.h>\n#include <math.h>\n"
+        + csource.vector_types(tr.vector_sizes)
+        + "typedef struct { double fixed[1]; const double *table; long table_len; } ss_packed;\n"
+        "static double ss_min(double a, double b) { return b < a ? b : a; }\n"
+        "static double ss_max(double a, double b) { return b > a ? b : a; }\n"
+        + f.source()
+        + "int main(void) { double xs[2] = {1.5, -4.0}; ss_packed p = {{0.0}, 0, 0}; int i;\n"
+        f"  ss_v6 v = {f.name}(0.75, xs, &p);\n"
+        '  for (i = 0; i < 6; ++i) printf("%.17g\\n", v.v[i]);\n  return 0;\n}\n')
+    exe = tmp_path / "k"
+    proc = subprocess.run([CC, *STRICT, str(tmp_path / "k.c"), "-lm", "-o", str(exe)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    got = [float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True,
+                                            check=True).stdout.split()]
+    assert got == list(_kernel_sample(0.75, [1.5, -4.0], None))
+
+
 def test_translator_refuses_what_it_cannot_translate():
     def loops_forever(t, xs, p):
         while t > 0.0:

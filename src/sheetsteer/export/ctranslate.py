@@ -126,12 +126,17 @@ class CFunction:
         return where + self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
 
 
-def _fold(node: ast.AST, glb: dict):
-    """The value of a constant expression over module constants (None if not constant)."""
+def _fold(node: ast.AST, glb: dict, local=frozenset()):
+    """The value of a constant expression over module constants (None if not constant).
+
+    ``local`` names the function's variables, which shadow module constants.
+    """
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
             and not isinstance(node.value, bool):
         return node.value
     if isinstance(node, ast.Name):
+        if node.id in local:
+            return None
         v = glb.get(node.id)
         return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
     if isinstance(node, ast.Attribute):
@@ -143,12 +148,12 @@ def _fold(node: ast.AST, glb: dict):
             return int(v)
         return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
     if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult)):
-        a, b = _fold(node.left, glb), _fold(node.right, glb)
+        a, b = _fold(node.left, glb, local), _fold(node.right, glb, local)
         if a is None or b is None:
             return None
         return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}[type(node.op)]
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-        a = _fold(node.operand, glb)
+        a = _fold(node.operand, glb, local)
         return None if a is None else -a
     return None
 
@@ -240,6 +245,9 @@ class _Body:
         self.tr, self.fn, self.cf = tr, fn, cf
         self.glb = fn.__globals__
         self.args = dict(types)
+        code = fn.__code__
+        #: every name the function binds (arguments and locals) shadows a module constant
+        self.bound = frozenset(code.co_varnames)
         self.locals: dict[str, object] = {}
         self.out: list[str] = []
         self.tmp = 0
@@ -342,7 +350,7 @@ class _Body:
             self.emit(depth, "}")
             return
         if isinstance(it, ast.Tuple):
-            values = [_fold(e, self.glb) for e in it.elts]
+            values = [_fold(e, self.glb, self.bound) for e in it.elts]
             if any(v is None or not isinstance(v, int) for v in values):
                 raise self.fail(s, "for over a tuple of integer constants only")
             var = self.bind(s, s.target.id, L)
@@ -421,8 +429,7 @@ class _Body:
 
     # -- expressions -----------------------------------------------------------------
     def index(self, node: ast.expr) -> str:
-        local = isinstance(node, ast.Name) and self.type_of(node.id) is not None
-        v = None if local else _fold(node, self.glb)
+        v = _fold(node, self.glb, self.bound)
         if isinstance(v, int):
             return str(v)
         if v is not None:
@@ -455,8 +462,7 @@ class _Body:
         return ops[type(op)]
 
     def expr(self, node: ast.expr) -> tuple[str, object]:
-        local = isinstance(node, ast.Name) and self.type_of(node.id) is not None
-        v = None if local else _fold(node, self.glb)
+        v = _fold(node, self.glb, self.bound)
         if v is not None:
             return _literal(v), D
         if isinstance(node, ast.Constant):
@@ -533,7 +539,7 @@ class _Body:
             if not (isinstance(inner, ast.Call) and _fold_obj(inner.func, self.glb) is np.array):
                 raise self.fail(node, "reshape of np.array(...) only")
             code, t = self.expr(inner.args[0])
-            shape = [_fold(e, self.glb) for e in node.args[0].elts]
+            shape = [_fold(e, self.glb, self.bound) for e in node.args[0].elts]
             if not isinstance(t, tuple) or size(t) != shape[0] * shape[1]:
                 raise self.fail(node, "reshape to another size")
             return code, mat(shape[0], shape[1])
@@ -564,10 +570,10 @@ class _Body:
         if obj in (np.empty, np.zeros):
             shape = args[0]
             if isinstance(shape, ast.Tuple):
-                r, c = (_fold(e, self.glb) for e in shape.elts)
+                r, c = (_fold(e, self.glb, self.bound) for e in shape.elts)
                 self.tr.vector_sizes.add(r * c)
                 return f"ss_v{r * c}_zero()", mat(r, c)
-            n = _fold(shape, self.glb)
+            n = _fold(shape, self.glb, self.bound)
             if not isinstance(n, int):
                 raise self.fail(node, "array of a non-constant size")
             self.tr.vector_sizes.add(n)
