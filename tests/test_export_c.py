@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sheetsteer import paper_scenario
+from sheetsteer import on_the_fly_scenario, paper_scenario
 from sheetsteer.cli import main
+from sheetsteer.engines.sampled import n_samples
 from sheetsteer.export import c as export_c
 from sheetsteer.export.ctranslate import D, TranslationError, Translator
 from sheetsteer.nips.automaton import N_PACKED
@@ -92,19 +93,24 @@ CASES = {
     "optimal-compliant-faults": dict(sensor_noise=True, reference="optimal", t_end_s=0.5,
                                      plant="compliant", delay_samples=1, freeze_at_s=0.05,
                                      freeze_for_s=0.004),
+    "on-the-fly-noise": dict(fly=500.0, timing_error_mm=0.3, y0_mm=2.0, phi0_deg=1.0,
+                             sensor_noise=True),
 }
 
 
 @needs_cc
 @pytest.mark.parametrize("case", CASES)
 def test_c_controller_agrees_with_the_compiled_loop(case, tmp_path):
-    kw = dict(control_rate_hz=2000.0, t_end_s=5.0)
+    kw = dict(control_rate_hz=2000.0)
     kw.update(CASES[case])
-    sc = paper_scenario(**kw)
+    if "fly" in kw:
+        sc = on_the_fly_scenario(kw.pop("fly"), **kw)
+    else:
+        sc = paper_scenario(**{"t_end_s": 5.0, **kw})
     res = simulate(sc)
-    assert res.samples is not None and len(res.samples) == round(sc.t_end_s * 2000) + 1
-    modes = {m for m in res.mode}
-    assert {"q1", "q3"} <= modes  # the recording visits the automaton's modes
+    assert res.samples is not None and len(res.samples) == n_samples(sc) + 1
+    if "fly" not in CASES[case]:
+        assert {"q1", "q3"} <= set(res.mode)  # the recording visits the automaton's modes
     rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path))
     _assert_agree(rec, rep)
 
@@ -229,10 +235,57 @@ def test_replay_rejects_broken_input_in_one_line(tmp_path):
 
 
 def test_parameters_name_every_packed_entry():
+    meas = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
+    assert [c[5:].startswith(n + "_") for c, n in zip(meas, export_c.MEASURED_NAMES,
+                                                       strict=True)] == [True] * 7
     export_c.check_parameters()
     assert export_c.N_FIXED == N_PACKED + 3
     names = [n for n, *_ in export_c.PARAMETERS]
     assert len(set(names)) == len(names)
+
+
+SHADOWED = 3.0  # a module constant that a kernel's own variable shadows
+
+
+def _kernel_sample(t, xs, p):
+    """Constructs the kernels use: shadowing, tuple swaps, loops, min/max, conditionals."""
+    SHADOWED = t * 2.0  # noqa: N806 - the point of the test
+    a, b = xs[0], xs[1]
+    a, b = b, a  # Python evaluates the right side first
+    acc = 0.0
+    for k in range(3):
+        acc += k * a
+    for ix in (1, 0):
+        acc -= xs[ix]
+    v = (min(a, b, SHADOWED), max(a, -b), abs(b) if a > b else -abs(b), int(-2.7),
+         math.degrees(acc) + SHADOWED, (-1.0) ** 3.0 * a / 4)
+    return v
+
+
+@needs_cc
+def test_translated_c_evaluates_as_the_python(tmp_path):
+    from sheetsteer.export import csource
+    from sheetsteer.export.ctranslate import ARR, PK
+
+    tr = Translator()
+    f = tr.function(_kernel_sample, [D, ARR, PK])
+    (tmp_path / "k.c").write_text(
+        "#include <stdio.h>\n#include <math.h>\n"
+        + csource.vector_types(tr.vector_sizes)
+        + "typedef struct { double fixed[1]; const double *table; long table_len; } ss_packed;\n"
+        "static double ss_min(double a, double b) { return b < a ? b : a; }\n"
+        "static double ss_max(double a, double b) { return b > a ? b : a; }\n"
+        + f.source()
+        + "int main(void) { double xs[2] = {1.5, -4.0}; ss_packed p = {{0.0}, 0, 0}; int i;\n"
+        f"  ss_v6 v = {f.name}(0.75, xs, &p);\n"
+        '  for (i = 0; i < 6; ++i) printf("%.17g\\n", v.v[i]);\n  return 0;\n}\n')
+    exe = tmp_path / "k"
+    proc = subprocess.run([CC, *STRICT, str(tmp_path / "k.c"), "-lm", "-o", str(exe)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    got = [float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True,
+                                            check=True).stdout.split()]
+    assert got == list(_kernel_sample(0.75, [1.5, -4.0], None))
 
 
 def test_translator_refuses_what_it_cannot_translate():

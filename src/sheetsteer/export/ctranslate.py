@@ -37,6 +37,7 @@ import math
 import textwrap
 from dataclasses import dataclass, field
 from enum import IntEnum
+from pathlib import Path
 from types import FunctionType
 
 import numpy as np
@@ -153,15 +154,27 @@ class CFunction:
         return f"{'static ' if self.private else ''}{ctype(self.ret)} {self.name}({args or 'void'})"
 
     def source(self) -> str:
-        return self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
+        """The C definition, headed by where its Python source is."""
+        where = f"/* {self.py.__module__}.{self.py.__name__}"
+        try:
+            where += f" ({Path(inspect.getsourcefile(self.py)).name}:" \
+                     f"{self.py.__code__.co_firstlineno}) */\n"
+        except TypeError:  # pragma: no cover - a kernel without a source file
+            where += " */\n"
+        return where + self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
 
 
-def _fold(node: ast.AST, glb: dict):
-    """The value of a constant expression over module constants (None if not constant)."""
+def _fold(node: ast.AST, glb: dict, local=frozenset()):
+    """The value of a constant expression over module constants (None if not constant).
+
+    ``local`` names the function's variables, which shadow module constants.
+    """
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
             and not isinstance(node.value, bool):
         return node.value
     if isinstance(node, ast.Name):
+        if node.id in local:
+            return None
         v = glb.get(node.id)
         return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
     if isinstance(node, ast.Attribute):
@@ -173,12 +186,12 @@ def _fold(node: ast.AST, glb: dict):
             return int(v)
         return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
     if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult)):
-        a, b = _fold(node.left, glb), _fold(node.right, glb)
+        a, b = _fold(node.left, glb, local), _fold(node.right, glb, local)
         if a is None or b is None:
             return None
         return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}[type(node.op)]
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-        a = _fold(node.operand, glb)
+        a = _fold(node.operand, glb, local)
         return None if a is None else -a
     return None
 
@@ -274,6 +287,9 @@ class _Body:
         self.tr, self.fn, self.cf = tr, fn, cf
         self.glb = fn.__globals__
         self.args = dict(types)
+        code = fn.__code__
+        #: every name the function binds (arguments and locals) shadows a module constant
+        self.bound = frozenset(code.co_varnames)
         self.locals: dict[str, object] = {}
         self.out: list[str] = []
         self.tmp = 0
@@ -376,7 +392,7 @@ class _Body:
             self.emit(depth, "}")
             return
         if isinstance(it, ast.Tuple):
-            values = [_fold(e, self.glb) for e in it.elts]
+            values = [_fold(e, self.glb, self.bound) for e in it.elts]
             if any(v is None or not isinstance(v, int) for v in values):
                 raise self.fail(s, "for over a tuple of integer constants only")
             var = self.bind(s, s.target.id, L)
@@ -439,20 +455,23 @@ class _Body:
         else:
             raise self.fail(node, "nested tuple targets")
 
+    def name(self, node: ast.Name) -> tuple[str, object]:
+        """A variable's C name and type."""
+        t = self.type_of(node.id)
+        if t is None:
+            raise self.fail(node, f"{node.id} used before assignment")
+        return Translator._cname(node.id), t
+
     def lvalue(self, target: ast.expr) -> tuple[str, object]:
         if isinstance(target, ast.Name):
-            t = self.type_of(target.id)
-            if t is None:
-                raise self.fail(target, f"{target.id} used before assignment")
-            return Translator._cname(target.id), t
+            return self.name(target)
         if isinstance(target, ast.Subscript):
             return self.subscript(target, store=True)
         raise self.fail(target, "unsupported assignment target")
 
     # -- expressions -----------------------------------------------------------------
     def index(self, node: ast.expr) -> str:
-        local = isinstance(node, ast.Name) and self.type_of(node.id) is not None
-        v = None if local else _fold(node, self.glb)
+        v = _fold(node, self.glb, self.bound)
         if isinstance(v, int):
             return str(v)
         if v is not None:
@@ -494,8 +513,7 @@ class _Body:
         return ops[type(op)]
 
     def expr(self, node: ast.expr) -> tuple[str, object]:
-        local = isinstance(node, ast.Name) and self.type_of(node.id) is not None
-        v = None if local else _fold(node, self.glb)
+        v = _fold(node, self.glb, self.bound)
         if v is not None:
             return _literal(v), D
         if isinstance(node, ast.Constant):
@@ -503,10 +521,7 @@ class _Body:
                 return ("1" if node.value else "0"), B
             raise self.fail(node, f"constant {node.value!r}")
         if isinstance(node, ast.Name):
-            t = self.type_of(node.id)
-            if t is None:
-                raise self.fail(node, f"unknown name {node.id}")
-            return Translator._cname(node.id), t
+            return self.name(node)
         if isinstance(node, ast.Attribute):
             obj = _fold_obj(node, self.glb)
             if obj is math.pi:
@@ -577,7 +592,7 @@ class _Body:
             if not (isinstance(inner, ast.Call) and _fold_obj(inner.func, self.glb) is np.array):
                 raise self.fail(node, "reshape of np.array(...) only")
             code, t = self.expr(inner.args[0])
-            shape = [_fold(e, self.glb) for e in node.args[0].elts]
+            shape = [_fold(e, self.glb, self.bound) for e in node.args[0].elts]
             if not isinstance(t, tuple) or size(t) != shape[0] * shape[1]:
                 raise self.fail(node, "reshape to another size")
             return code, mat(shape[0], shape[1])
@@ -612,10 +627,10 @@ class _Body:
         if obj in (np.empty, np.zeros):
             shape = args[0]
             if isinstance(shape, ast.Tuple):
-                r, c = (_fold(e, self.glb) for e in shape.elts)
+                r, c = (_fold(e, self.glb, self.bound) for e in shape.elts)
                 self.tr.vector_sizes.add(r * c)
                 return f"ss_v{r * c}_zero()", mat(r, c)
-            n = _fold(shape, self.glb)
+            n = _fold(shape, self.glb, self.bound)
             if not isinstance(n, int):
                 raise self.fail(node, "array of a non-constant size")
             self.tr.vector_sizes.add(n)
