@@ -309,6 +309,35 @@ def test_plant_fmu_hand_calculations(fmus):
     p.close()
 
 
+def test_plant_fmu_sensor_noise(fmus):
+    """sensor_noise = 1 adds zero-mean Gaussian noise of the configured sigmas (quantization
+    off): the sample mean and standard deviation over 4000 samples, to 5 standard errors;
+    a seed repeats its draws, another seed gives others."""
+    sens = _scenario().sensors
+    n = 4000
+
+    def run(seed):
+        p = Slave(fmus["plant"], f"noise{seed}")
+        p.start(sensor_noise=1, sensor_seed=seed, pos_quantum_mm=0.0, steer_quantum_rad=0.0,
+                wheel_speed_quantum_rad_s=0.0)
+        rows = []
+        for k in range(n):
+            rows.append(np.array(p.f("meas_x_mm", "x_mm", "meas_phi1_deg", "phi1_deg",
+                                     "meas_theta1_dot_rad_s", "theta1_dot_rad_s")))
+            p.fmu.doStep(k * T, T)
+        p.close()
+        rows = np.array(rows)
+        return rows[:, 0::2] - rows[:, 1::2]  # noise on x [mm], phi1 [deg], wheel 1 [rad/s]
+
+    e = run(7)
+    for col, sigma in ((0, 1e-3 * sens.sigma_pos_um), (1, 1e-3 * sens.sigma_steer_mdeg),
+                       (2, sens.sigma_wheel_rad_s)):
+        assert abs(e[:, col].mean()) <= 5 * sigma / math.sqrt(n), col
+        assert abs(e[:, col].std() / sigma - 1) <= 5 / math.sqrt(2 * n), col
+    assert abs(np.corrcoef(e[:, 0], e[:, 2])[0, 1]) < 5 / math.sqrt(n)  # independent draws
+    assert np.array_equal(run(7), e) and not np.array_equal(run(8)[:, 0], e[:, 0])
+
+
 def test_bad_parameter_is_refused_with_a_message(fmus):
     log: list[str] = []
     inst = Slave(fmus["closed-loop"], "bad", log)
@@ -348,8 +377,7 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
         err = capsys.readouterr().err
         assert text in err and len(err.strip().splitlines()) == 1, err
     cfg = tmp_path / "c.toml"
-    for line, text in (('plant = "compliant"', "rigid plant"),
-                       ("sensor_noise = true", "sensor_noise"), ("r_mm = -1.0", "r_mm")):
+    for line, text in (('plant = "compliant"', "rigid plant"), ("r_mm = -1.0", "r_mm")):
         cfg.write_text(line + "\n")
         assert main(["export", "fmu", "--kind", "closed-loop", "--out", str(out),
                      "--config", str(cfg)]) == 2

@@ -5,8 +5,11 @@
 :mod:`sheetsteer.export.c` (the controller):
 
 * the measurement model, translated from
-  :func:`sheetsteer.model.hardware.measure_kernel` (quantization, delay,
-  freeze; its noise is off: the draws are NumPy's, which C does not repeat);
+  :func:`sheetsteer.model.hardware.measure_kernel` (noise, quantization,
+  delay, freeze).  Its standard-normal draws come from a seeded C generator
+  (xoshiro256** seeded by splitmix64, Marsaglia's polar method), not from
+  NumPy's ``SeedSequence`` stream: the noise has the same law as in
+  ``simulate --noise``, not the same numbers;
 * ``ss_plant_advance``: RK4 under a held command through the actuators, the
   stage of :func:`sheetsteer.engines._sampled_kernel.stage` on the rigid
   plant (``ss_actuator_rates``, ``ss_rigid_twist``, ``ss_plant_rates_into``)
@@ -67,7 +70,10 @@ typedef struct {{
     double hist[(SS_MAX_DELAY + 1) * SS_N_STATE]; /* the delay line */
     double frozen[SS_N_STATE];
     double fstate[1];
-    double noise0[SS_N_NOISE];
+    double noise0[SS_N_NOISE]; /* this sample's standard-normal draws */
+    unsigned long long rng[4]; /* xoshiro256** state */
+    double spare;         /* the polar method's second draw */
+    int has_spare;
     long k;               /* samples taken */
 }} ss_plant;
 
@@ -86,9 +92,10 @@ typedef struct {{
     long singular_samples;
 }} ss_loop;
 
-/* 0, or -1 for a delay beyond SS_MAX_DELAY or a non-positive r, b */
+/* 0, or -1 for a delay beyond SS_MAX_DELAY or a non-positive r, b; the noise (when
+ * sp[P_NOISE] > 0) is seeded by seed */
 int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_N_ACT],
-                  const double sp[SS_N_SENS], double r, double b);
+                  const double sp[SS_N_SENS], double r, double b, unsigned long seed);
 /* the measurement at time t of the present state (the next sample) */
 void ss_plant_measure(ss_plant *pl, double t, double y[SS_N_STATE]);
 /* n RK4 steps of h / n under the held command u */
@@ -96,7 +103,7 @@ void ss_plant_advance(ss_plant *pl, const double u[SHEETSTEER_N_CMD], double h, 
 /* 0, or a negative code (bad parameters); takes the sample at t = 0 */
 int ss_loop_init(ss_loop *lp, const sheetsteer_params *par, const double x0[SS_N_STATE],
                  const double ap[SS_N_ACT], const double sp[SS_N_SENS], double period,
-                 long n_sub);
+                 long n_sub, unsigned long seed);
 /* advance to time t (samples at each k T on the way); returns the worst step status */
 int ss_loop_advance(ss_loop *lp, double t);
 
@@ -114,8 +121,66 @@ static double ss_max(double a, double b) {{ return b > a ? b : a; }}
 {helper_source(tr.helpers)}
 /* --- the measurement model, translated from sheetsteer.model.hardware --- */
 {kernels}
+/* --- the noise: xoshiro256** (Blackman and Vigna), seeded by splitmix64 --- */
+#define SS_U64 0xFFFFFFFFFFFFFFFFULL
+static unsigned long long ss_rotl(unsigned long long x, int k)
+{{
+    return ((x << k) | (x >> (64 - k))) & SS_U64;
+}}
+
+static unsigned long long ss_next(unsigned long long *s)
+{{
+    const unsigned long long result = (ss_rotl((s[1] * 5ULL) & SS_U64, 7) * 9ULL) & SS_U64;
+    const unsigned long long t = (s[1] << 17) & SS_U64;
+    s[2] ^= s[0]; s[3] ^= s[1]; s[1] ^= s[2]; s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = ss_rotl(s[3], 45);
+    return result;
+}}
+
+static void ss_seed(ss_plant *pl, unsigned long seed)
+{{
+    unsigned long long z = (unsigned long long)seed;
+    int i;
+    for (i = 0; i < 4; ++i) {{
+        unsigned long long v;
+        z = (z + 0x9E3779B97F4A7C15ULL) & SS_U64;
+        v = z;
+        v = ((v ^ (v >> 30)) * 0xBF58476D1CE4E5B9ULL) & SS_U64;
+        v = ((v ^ (v >> 27)) * 0x94D049BB133111EBULL) & SS_U64;
+        pl->rng[i] = v ^ (v >> 31);
+    }}
+    pl->has_spare = 0;
+    pl->spare = 0.0;
+}}
+
+/* uniform in (-1, 1), 53 bits */
+static double ss_uniform(ss_plant *pl)
+{{
+    return 2.0 * ((double)(ss_next(pl->rng) >> 11) * (1.0 / 9007199254740992.0)) - 1.0;
+}}
+
+/* a standard-normal draw (Marsaglia's polar method) */
+static double ss_gauss(ss_plant *pl)
+{{
+    double u, v, q, f;
+    if (pl->has_spare) {{
+        pl->has_spare = 0;
+        return pl->spare;
+    }}
+    do {{
+        u = ss_uniform(pl);
+        v = ss_uniform(pl);
+        q = u * u + v * v;
+    }} while (q >= 1.0 || q == 0.0);
+    f = sqrt(-2.0 * log(q) / q);
+    pl->spare = v * f;
+    pl->has_spare = 1;
+    return u * f;
+}}
+
 int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_N_ACT],
-                  const double sp[SS_N_SENS], double r, double b)
+                  const double sp[SS_N_SENS], double r, double b, unsigned long seed)
 {{
     int i;
     if (!(sp[{hardware.P_DELAY}] >= 0.0 && sp[{hardware.P_DELAY}] <= SS_MAX_DELAY) ||
@@ -125,7 +190,6 @@ int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_
     for (i = 0; i < SS_N_Z; ++i) pl->z[i] = i < SS_N_STATE ? x0[i] : 0.0;
     for (i = 0; i < SS_N_ACT; ++i) pl->ap[i] = ap[i];
     for (i = 0; i < SS_N_SENS; ++i) pl->sp[i] = sp[i];
-    pl->sp[{hardware.P_NOISE}] = 0.0;
     pl->r = r;
     pl->b = b;
     for (i = 0; i < (SS_MAX_DELAY + 1) * SS_N_STATE; ++i) pl->hist[i] = 0.0;
@@ -133,11 +197,16 @@ int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_
     for (i = 0; i < SS_N_NOISE; ++i) pl->noise0[i] = 0.0;
     pl->fstate[0] = 0.0;
     pl->k = 0;
+    ss_seed(pl, seed);
     return 0;
 }}
 
 void ss_plant_measure(ss_plant *pl, double t, double y[SS_N_STATE])
 {{
+    int i;
+    if (pl->sp[{hardware.P_NOISE}] > 0.0) {{
+        for (i = 0; i < SS_N_NOISE; ++i) pl->noise0[i] = ss_gauss(pl);
+    }}
     ss_measure_kernel((double)pl->k, t, pl->z, pl->noise0, pl->sp, pl->hist, pl->frozen,
                       pl->fstate, y);
     ++pl->k;
@@ -195,11 +264,11 @@ static int ss_loop_sample(ss_loop *lp)
 
 int ss_loop_init(ss_loop *lp, const sheetsteer_params *par, const double x0[SS_N_STATE],
                  const double ap[SS_N_ACT], const double sp[SS_N_SENS], double period,
-                 long n_sub)
+                 long n_sub, unsigned long seed)
 {{
     if (!(period > 0.0) || n_sub < 1) return -2;
     if (sheetsteer_init(&lp->ctl, par) != SHEETSTEER_OK) return SHEETSTEER_BAD_PARAMS;
-    if (ss_plant_init(&lp->plant, x0, ap, sp, par->r_mm, par->b_mm) != 0) return -3;
+    if (ss_plant_init(&lp->plant, x0, ap, sp, par->r_mm, par->b_mm, seed) != 0) return -3;
     lp->period = period;
     lp->n_sub = n_sub;
     lp->tick = 0;

@@ -32,8 +32,9 @@ run (0 .. t_end at the control period).  Changing ``x0_mm`` and friends moves
 the start only: the reference (``ref_*``) stays the exported one, so export
 with ``--x0 --y0 --phi0`` to track a matched reference.
 
-Sensor noise is not offered: its draws are NumPy's (``SeedSequence``), which
-the C does not repeat; a scenario with ``sensor_noise`` is refused.
+Sensor noise (``sensor_noise``, off unless the scenario has it) draws from a
+seeded C generator, not NumPy's ``SeedSequence`` stream: the same law as
+``simulate --noise``, other numbers.
 
 FMI 3.0 rather than 2.0: FMPy (0.3.32) imports, validates and simulates FMI
 3.0 co-simulation FMUs fully, as do Dymola (2023x on), Simulink (R2023b on)
@@ -163,8 +164,14 @@ ACTUATOR_PARAMS = (
     ("wheel_lag_s", hardware.A_WHEEL_LAG, "s", "wheel-acceleration first-order lag (0: none)"),
     ("steer_lag_s", hardware.A_STEER_LAG, "s", "steering-rate first-order lag (0: none)"),
 )
-#: the packed sensor entries as parameters (noise is off): name, index, unit, description
+#: the packed sensor entries as parameters: name, index, unit, description
 SENSOR_PARAMS = (
+    ("sigma_pos_mm", hardware.P_S_POS, "mm", "noise on x and y (standard deviation)"),
+    ("sigma_phi_rad", hardware.P_S_PHI, "rad", "noise on the skew (standard deviation)"),
+    ("sigma_wheel_rad_s", hardware.P_S_WHEEL, "rad/s",
+     "noise on each wheel-speed estimate (standard deviation)"),
+    ("sigma_steer_rad", hardware.P_S_STEER, "rad",
+     "noise on each steering angle (standard deviation)"),
     ("pos_quantum_mm", hardware.P_Q_POS, "mm", "quantization of x and y (0: none)"),
     ("encoder_quantum_rad", hardware.P_Q_ANGLE, "rad", "wheel-encoder angle quantum"),
     ("wheel_speed_quantum_rad_s", hardware.P_Q_SPEED, "rad/s",
@@ -217,6 +224,14 @@ def variables(kind: str, pb) -> list[Var]:
         for name, i, unit, text in SENSOR_PARAMS:
             out.append(Var(name, "Float64", "parameter", f"I->sp[{i}]", f"I->sp[{i}] = v;",
                            unit, text, sp[i]))
+        out.append(Var("sensor_noise", "Int32", "parameter",
+                       f"(fmi3Int32)(I->sp[{hardware.P_NOISE}] > 0.0)",
+                       f"I->sp[{hardware.P_NOISE}] = v ? 1.0 : 0.0;", None,
+                       "1: add the Gaussian sensor noise (seeded by sensor_seed), 0: none",
+                       int(sc.sensors.sensor_noise)))
+        out.append(Var("sensor_seed", "Int32", "parameter", "(fmi3Int32)I->seed",
+                       "I->seed = v;", None, "seed of the sensor noise (>= 0)",
+                       int(sc.sensors.sensor_seed) % 2**31))
         d = hardware.P_DELAY
         out.append(Var("delay_samples", "Int32", "parameter", f"(fmi3Int32)I->sp[{d}]",
                        f"I->sp[{d}] = (double)v;", None,
@@ -422,7 +437,8 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
                    f'{cloop.MAX_DELAY}) return bad(I, "delay_samples must be 0..'
                    f'{cloop.MAX_DELAY}");',
                    'if (!(I->rate_hz > 0.0)) return bad(I, "control_rate_hz must be > 0");',
-                   'if (I->n_sub < 1) return bad(I, "plant_substeps must be >= 1");']
+                   'if (I->n_sub < 1) return bad(I, "plant_substeps must be >= 1");',
+                   'if (I->seed < 0) return bad(I, "sensor_seed must be >= 0");']
     check_c = "\n    ".join(checks)
     if kind == "controller":
         build = """if (sheetsteer_init(&I->ctl0, &I->par) != SHEETSTEER_OK) {
@@ -435,7 +451,8 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
         double x0[SS_N_STATE]; int i;
         for (i = 0; i < SS_N_STATE; ++i) x0[i] = I->x0p[i];
         for (i = 0; i < 3; ++i) x0[INIT_ANGLE[i]] = I->x0p[INIT_ANGLE[i]] * (M_PI_ / 180.0);
-        if (ss_plant_init(&I->plant, x0, I->ap, I->sp, I->par.r_mm, I->par.b_mm) != 0) {
+        if (ss_plant_init(&I->plant, x0, I->ap, I->sp, I->par.r_mm, I->par.b_mm,
+                          (unsigned long)I->seed) != 0) {
             return bad(I, "the plant parameters are invalid");
         }
         ss_plant_measure(&I->plant, I->time, I->y);
@@ -445,7 +462,8 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
         double x0[SS_N_STATE]; int i, st;
         for (i = 0; i < SS_N_STATE; ++i) x0[i] = I->x0p[i];
         for (i = 0; i < 3; ++i) x0[INIT_ANGLE[i]] = I->x0p[INIT_ANGLE[i]] * (M_PI_ / 180.0);
-        st = ss_loop_init(&I->loop, &I->par, x0, I->ap, I->sp, 1.0 / I->rate_hz, I->n_sub);
+        st = ss_loop_init(&I->loop, &I->par, x0, I->ap, I->sp, 1.0 / I->rate_hz, I->n_sub,
+                          (unsigned long)I->seed);
         if (st != 0) return bad(I, "the parameters are invalid (ss_loop_init)");
     }"""
     if kind == "controller":
@@ -496,7 +514,7 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
                    "    int evaluated, mode, status;", "    double u[SHEETSTEER_N_CMD];"]
     if has_plant:
         fields += ["    double ap[SS_N_ACT], sp[SS_N_SENS], x0p[SS_N_STATE], rate_hz;",
-                   "    long n_sub;"]
+                   "    long n_sub, seed;"]
     if kind == "plant":
         fields += ["    ss_plant plant;", "    double y[SS_N_STATE];"]
     if kind == "closed-loop":
@@ -868,8 +886,6 @@ def check_scenario(sc, kind: str) -> None:
         if sc.contact.plant != "rigid":
             raise FmuError("the plant and closed-loop FMUs hold the rigid plant: "
                            "plant = 'compliant' is not offered")
-        if sc.sensors.sensor_noise:
-            raise FmuError("sensor_noise is not offered in the FMUs (its draws are NumPy's)")
         if sc.sensors.delay_samples > cloop.MAX_DELAY:
             raise FmuError(f"delay_samples must be <= {cloop.MAX_DELAY} in an FMU, got "
                            f"{sc.sensors.delay_samples}")
