@@ -531,7 +531,6 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
     if kind == "controller":
         ctl_helpers = """static const double *ctl_u(Inst *I)
 {
-    if (I->phase == PH_INIT) build(I);
     if (!I->evaluated) {
         double meas[SHEETSTEER_N_MEAS]; int k;
         for (k = 0; k < SHEETSTEER_N_MEAS; ++k) meas[k] = I->in[k] / MEAS_SCALE[k];
@@ -545,17 +544,17 @@ static fmi3Int32 ctl_mode(Inst *I) { ctl_u(I); return I->mode; }
 static fmi3Int32 ctl_status(Inst *I) { ctl_u(I); return I->status; }
 """
     elif kind == "closed-loop":
-        ctl_helpers = """#define FRESH(I) do { if ((I)->phase == PH_INIT) build(I); } while (0)
-static const double *plant_z(Inst *I) { FRESH(I); return I->loop.plant.z; }
-static const double *plant_y(Inst *I) { FRESH(I); return I->loop.y; }
-static fmi3Int32 ctl_mode(Inst *I) { FRESH(I); return I->loop.mode; }
-static fmi3Int32 ctl_status(Inst *I) { FRESH(I); return I->loop.status; }
+        ctl_helpers = """static const double *plant_z(Inst *I) { return I->loop.plant.z; }
+static const double *plant_y(Inst *I) { return I->loop.y; }
+static fmi3Int32 ctl_mode(Inst *I) { return I->loop.mode; }
+static fmi3Int32 ctl_status(Inst *I) { return I->loop.status; }
 """
     else:
-        ctl_helpers = """#define FRESH(I) do { if ((I)->phase == PH_INIT) build(I); } while (0)
-static const double *plant_z(Inst *I) { FRESH(I); return I->plant.z; }
-static const double *plant_y(Inst *I) { FRESH(I); return I->y; }
+        ctl_helpers = """static const double *plant_z(Inst *I) { return I->plant.z; }
+static const double *plant_y(Inst *I) { return I->y; }
 """
+    outputs_c = "\n".join(f"    case {vr}:" for vr, v in enumerate(vars_, start=1)
+                          if v.causality == "output")
     includes = '#include "sheetsteer_controller.h"'
     if has_plant:
         includes += f'\n#include "{cloop.LOOP_H}"'
@@ -622,6 +621,26 @@ static int build(Inst *I)
 }}
 
 {ctl_helpers}
+/* 1 for an output: before the step mode, reading one builds the model from the parameters */
+static int is_output(fmi3ValueReference vr)
+{{
+    switch (vr) {{
+{outputs_c}
+        return 1;
+    }}
+    return 0;
+}}
+
+static int fresh(Inst *I, const fmi3ValueReference vr[], size_t nvr)
+{{
+    size_t i;
+    if (I->phase != PH_INSTANTIATED && I->phase != PH_INIT) return 0;
+    for (i = 0; i < nvr; ++i) {{
+        if (is_output(vr[i])) return build(I);
+    }}
+    return 0;
+}}
+
 static int get_f64(Inst *I, fmi3ValueReference vr, fmi3Float64 *v)
 {{
     switch (vr) {{
@@ -783,7 +802,7 @@ FMI3_Export fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueRefe
     Inst *I = (Inst *)instance;
     size_t i;
     if (nvr != nValues) return fmi3Error;
-    if (I->phase == PH_ERROR) return fmi3Error;
+    if (I->phase == PH_ERROR || fresh(I, vr, nvr) != 0) return fmi3Error;
     for (i = 0; i < nvr; ++i) {{
         if (!get_f64(I, vr[i], &values[i])) return unknown_vr(I, vr[i], "fmi3GetFloat64");
     }}
@@ -813,7 +832,7 @@ FMI3_Export fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueRefere
     Inst *I = (Inst *)instance;
     size_t i;
     if (nvr != nValues) return fmi3Error;
-    if (I->phase == PH_ERROR) return fmi3Error;
+    if (I->phase == PH_ERROR || fresh(I, vr, nvr) != 0) return fmi3Error;
     for (i = 0; i < nvr; ++i) {{
         if (!get_i32(I, vr[i], &values[i])) return unknown_vr(I, vr[i], "fmi3GetInt32");
     }}
