@@ -191,6 +191,21 @@ def test_closed_loop_on_the_fly_matches_simulate_rate(tmp_path):
     assert _mode_sequence(r["mode"])[-1] == MODES.index(res.hybrid.mode[-1]) + 1
 
 
+@pytest.mark.slow
+def test_closed_loop_optimal_reference_matches_simulate_rate(tmp_path):
+    """The tracked time-optimal plan (its table in the FMU's C): the same final pose and the
+    same mode at every sample as `simulate --rate --reference optimal`."""
+    pytest.importorskip("casadi")
+    sc = _scenario(reference="optimal")
+    path = fmu.write_fmu(Problem.from_scenario(sc), "closed-loop", tmp_path / "opt.fmu")
+    res = simulate(sc)
+    r = simulate_fmu(str(path), output_interval=T, output=["x_mm", "y_mm", "phi_deg", "mode"])
+    x = res.hybrid.x[-1]
+    assert abs(r["x_mm"][-1] - x[S.X]) <= 1e-6 and abs(r["y_mm"][-1] - x[S.Y]) <= 1e-6
+    assert abs(math.radians(r["phi_deg"][-1]) - x[S.PHI]) * 100.0 <= 1e-6
+    assert np.array_equal(r["mode"], res.samples[:, 1] + 1)
+
+
 def test_controller_fmu_issues_the_recorded_commands(fmus, reference):
     """Driven by the compiled loop's recorded measurements, the controller FMU issues its
     commands (1e-9 relative or 1e-12 absolute) and modes; inputs set twice at one point
