@@ -33,6 +33,8 @@ from sheetsteer.scenario import MAX_OUTPUT_ROWS
     (["simulate", "--rate", "-5"], "rate", -5.0),  # an optional value
     (["simulate", "--proc", "-5"], "process_speed", -5.0),  # an abbreviation
     (["robustness", "--factor", "x0_mm=-5,5", "--n", "2"], "factor", ["x0_mm=-5,5"]),
+    (["export", "c", "ctl", "--x0", "-10"], "x0", -10.0),
+    (["export", "c", "ctl", "--target", "-8,3,-2.5"], "target", "-8,3,-2.5"),
 ])
 def test_values_may_start_with_a_minus(argv, attr, want):
     assert getattr(build_parser().parse_args(argv), attr) == want
@@ -41,11 +43,18 @@ def test_values_may_start_with_a_minus(argv, attr, want):
 def test_every_value_option_takes_a_negative_value():
     """The rule comes from the parser: no option of any subcommand is left out."""
     parser = build_parser()
-    for name, sub in _subcommands(parser).items():
+
+    def walk(p, path=()):  # every subcommand, nested ones (export c) included
+        for name, sub in _subcommands(p).items():
+            yield (*path, name), sub
+            yield from walk(sub, (*path, name))
+
+    for path, sub in walk(parser):
         opts = _value_options(sub)
-        assert opts or name in ("describe", "warmup"), name
+        assert opts or path[-1] in ("describe", "warmup") or _subcommands(sub), path
         for opt in opts:
-            assert attach_negative_values(parser, [name, opt, "-7:7"]) == [name, f"{opt}=-7:7"]
+            assert attach_negative_values(parser, [*path, opt, "-7:7"]) == [*path,
+                                                                           f"{opt}=-7:7"]
     # not touched: options without a value, values without a minus, option-like tokens
     keep = ["simulate", "--quiet", "-5", "--x0", "3", "--y0", "--phi0", "--", "--x0", "-1"]
     assert attach_negative_values(parser, keep) == keep
