@@ -4,6 +4,11 @@
 (:mod:`sheetsteer.export.c`; the model's C functions, reusable by other C
 exports, are :mod:`sheetsteer.export.csource`).
 
+``sheetsteer export fmu --kind controller|plant|closed-loop --out FILE.fmu``
+builds an FMI 3.0 co-simulation FMU on that C (:mod:`sheetsteer.export.fmu`;
+the sampled plant and closed loop in C are :mod:`sheetsteer.export.cloop`;
+the FMI headers come from the optional extra ``pip install 'sheetsteer[fmu]'``).
+
 ``sheetsteer.export.control_system(sc, mode)`` is one mode's closed loop as a
 python-control ``NonlinearIOSystem`` (:mod:`sheetsteer.export.pycontrol`; needs
 the optional extra ``pip install 'sheetsteer[control]'``).  It is loaded on
