@@ -170,6 +170,11 @@ def test_closed_loop_matches_simulate_rate(fmus, reference):
     # own clock, the importer only reads it more rarely
     r2 = simulate_fmu(str(fmus["closed-loop"]), output_interval=0.0173, output=["x_mm", "y_mm"])
     assert abs(r2["x_mm"][-1] - x[S.X]) <= 1e-6 and abs(r2["y_mm"][-1] - x[S.Y]) <= 1e-6
+    # the maneuver starts at the importer's start time
+    r3 = simulate_fmu(str(fmus["closed-loop"]), start_time=5.0, stop_time=15.0,
+                      output_interval=T, output=["x_mm", "y_mm", "mode"])
+    assert abs(r3["x_mm"][-1] - x[S.X]) <= 1e-6 and abs(r3["y_mm"][-1] - x[S.Y]) <= 1e-6
+    assert np.array_equal(r3["mode"], r["mode"])
 
 
 def test_closed_loop_on_the_fly_matches_simulate_rate(tmp_path):

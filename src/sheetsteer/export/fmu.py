@@ -23,6 +23,9 @@ Three kinds, each a zip with ``modelDescription.xml``, the C sources
   initial wheel speeds and steering) place the sheet; outputs the true state,
   the measurements, the commands and ``mode``.
 
+Time inside every kind is counted from the start time the importer gives
+(``fmi3EnterInitializationMode``): the maneuver starts there.
+
 Every controller parameter (:data:`sheetsteer.export.c.PARAMETERS`) is a
 parameter of the FMUs that hold the controller, with its unit and
 description; the plant's are the packed actuator and sensor values (limits
@@ -455,7 +458,7 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
                           (unsigned long)I->seed) != 0) {
             return bad(I, "the plant parameters are invalid");
         }
-        ss_plant_measure(&I->plant, I->time, I->y);
+        ss_plant_measure(&I->plant, I->time - I->t0, I->y);
     }"""
     else:
         build = """{
@@ -478,7 +481,7 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
         for (k = 0; k < SHEETSTEER_N_CMD; ++k) u[k] = I->in[k] / CMD_SCALE[k];
         if (n < 1) n = 1;
         ss_plant_advance(&I->plant, u, h, n);
-        ss_plant_measure(&I->plant, t + h, I->y);
+        ss_plant_measure(&I->plant, t + h - I->t0, I->y);
     }"""
     else:
         step = """{
@@ -535,7 +538,7 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
         double meas[SHEETSTEER_N_MEAS]; int k;
         for (k = 0; k < SHEETSTEER_N_MEAS; ++k) meas[k] = I->in[k] / MEAS_SCALE[k];
         I->ctl = I->ctl0;
-        I->status = sheetsteer_step(&I->ctl, I->time, meas, I->u, &I->mode);
+        I->status = sheetsteer_step(&I->ctl, I->time - I->t0, meas, I->u, &I->mode);
         I->evaluated = 1;
     }
     return I->u;
