@@ -2,19 +2,27 @@
 
 Run::
 
-    OMP_NUM_THREADS=1 python benchmarks/bench_plan.py [--repeat 5] [--intervals 60]
+    OMP_NUM_THREADS=1 python benchmarks/bench_plan.py [--repeat 5] [--intervals 60] [--box N]
 
 For each case it prints the optimum (T* or the on-the-fly travel), the median
 and spread of the planning time over ``--repeat`` plans (the NLP is built once
 per grid size and cached; its build time is printed apart), the IPOPT
 iterations, and the re-simulation error of the plan's final pose (scipy DOP853,
 rtol = atol = 1e-12, the plan's held inputs).
+
+``--box N`` also times what a run on reference = "optimal" plans before it
+starts, over the core box (benchmarks/bench_optimal.py's sample with N random
+poses): the optimum (cold, from the guess), the tracked plan at
+plan_limit_fraction (warm, from the optimum) and its table, per pose, median
+and worst, with the machine's load average.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -25,6 +33,9 @@ from sheetsteer.model.state import S
 from sheetsteer.planning import plan
 from sheetsteer.planning.transcription import transcription
 from sheetsteer.scenario import on_the_fly_scenario, paper_scenario
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_optimal import box_cases  # noqa: E402
 
 CASES = {
     "paper, nominal limits": (paper_scenario, {}),
@@ -50,6 +61,8 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--intervals", type=int, default=60)
+    ap.add_argument("--box", type=int, default=None, metavar="N",
+                    help="also time a run's planning over the core box (N random poses)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     transcription(args.intervals)
@@ -68,6 +81,40 @@ def main(argv: list[str] | None = None) -> None:
         err = resimulation_error_mm(p, sc.mechanism)
         print(f"{name:34s} {optimum:>14s} {statistics.median(times):9.3f} {min(times):7.3f} "
               f"{max(times):7.3f} {p.iterations:5d} {err:9.1e}")
+
+
+    if args.box is not None:
+        box(args.box)
+
+
+def box(n: int) -> None:
+    """Planning before a run on reference = "optimal", per pose of the core box."""
+    from sheetsteer import problem
+    from sheetsteer.planning.tracking import reference_table
+
+    rows = []
+    for x0, y0, p0 in box_cases(n):
+        sc = paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, reference="optimal")
+        problem._PLANS.clear()
+        c0, t0 = time.process_time(), time.perf_counter()
+        opt = problem.plan_of(sc)
+        t1 = time.perf_counter()
+        tracked = problem.plan_of(sc, sc.reference.plan_limit_fraction)
+        t2 = time.perf_counter()
+        reference_table(tracked)
+        t3, c3 = time.perf_counter(), time.process_time()
+        rows.append((t3 - t0, t1 - t0, t2 - t1, t3 - t2, c3 - c0, opt.iterations,
+                     tracked.iterations))
+    a = np.array(rows)
+    load = os.getloadavg()
+    print(f"\nplanning per run, core box ({len(rows)} poses; load average {load[0]:.1f}, "
+          f"{load[1]:.1f}, {load[2]:.1f} on {os.cpu_count()} cores)")
+    for k, name in enumerate(("total (wall)", "optimum (cold)", "tracked (warm)", "table",
+                              "total (CPU)")):
+        print(f"  {name:15s} median {np.median(a[:, k]):6.3f} s   worst {a[:, k].max():6.3f} s")
+    print(f"  IPOPT iterations: optimum median {np.median(a[:, 5]):.0f}, worst "
+          f"{a[:, 5].max():.0f}; tracked median {np.median(a[:, 6]):.0f}, worst "
+          f"{a[:, 6].max():.0f}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ Tolerances, and why:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -145,6 +146,47 @@ def test_on_the_fly_travel(fly_plan):
     # the objective "time" is the same problem on the fly
     assert plan(on_the_fly_scenario(500.0), objective="time").T_s == pytest.approx(
         fly_plan.T_s, rel=1e-6)
+
+
+# --- warm starts -------------------------------------------------------------------------
+TRACKED_LIMITS = {"wheel_speed_limit_rad_s": 85.0, "wheel_accel_limit_rad_s2": 3400.0,
+                  "steer_limit_deg": 25.5, "steer_rate_limit_deg_s": 510.0}  # 0.85 x nominal
+
+
+def test_a_plan_run_slower_is_a_plan_of_slower_limits(paper_plan):
+    """The warm start's premise: rest to rest the kinematics are driftless, so the plan
+    run c times slower (speeds / c, wheel accelerations / c^2, steering rates / c) is
+    again slip free and reaches the same pose; c is the least stretch within the limits."""
+    from sheetsteer.planning.optimal import _rescaled, _task
+
+    sc = paper_scenario(**TRACKED_LIMITS)
+    T, pose, inner, wheels, inputs = _rescaled(paper_plan, _task(sc))
+    ratios = (np.abs(wheels[:2]).max() / 85.0, np.abs(inputs[:2]).max() / 3400.0,
+              np.abs(inputs[2:]).max() / math.radians(510.0))
+    assert max(ratios) == pytest.approx(1.0, rel=1e-12)  # one limit just met
+    assert T / paper_plan.T_s >= 1 / 0.85 ** 0.5 - 1e-12  # at least the acceleration's stretch
+    assert_allclose(wheels[2:], paper_plan.wheel_nodes[2:], rtol=0, atol=0)  # steering kept
+    slow = dataclasses.replace(paper_plan, T_s=T, pose_nodes=pose, pose_inner=inner,
+                               wheel_nodes=wheels, inputs=inputs)
+    end = resimulate(slow, sc.mechanism)
+    assert_allclose(end[[S.X, S.Y, S.PHI]], [0.0, 0.0, 0.0], rtol=0, atol=1e-6)
+    assert_allclose(end[[S.THETA1_DOT, S.THETA2_DOT]], [0.0, 0.0], rtol=0, atol=1e-9)
+
+
+def test_warm_start_from_the_solution_stays_there(paper_plan):
+    again = plan(paper_scenario(), warm=paper_plan)
+    assert again.info["warm_start"] and not paper_plan.info["warm_start"]
+    assert again.T_s == pytest.approx(paper_plan.T_s, rel=1e-6)
+
+
+def test_warm_started_tracked_plan_matches_its_cold_solve(paper_plan):
+    """plan_of's tracked plan (started from the optimum) against the same problem solved
+    from the initial guess: the same optimum, in fewer iterations."""
+    cold = plan(paper_scenario(**TRACKED_LIMITS))
+    warm = plan(paper_scenario(**TRACKED_LIMITS), warm=paper_plan)
+    assert warm.T_s == pytest.approx(cold.T_s, rel=1e-6)
+    assert warm.iterations < cold.iterations
+    assert warm.T_s > paper_plan.T_s  # tighter limits cannot be faster
 
 
 @pytest.mark.slow

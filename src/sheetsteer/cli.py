@@ -189,6 +189,12 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
     w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
     w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
+    w.add_argument("--reference", choices=("paper", "optimal"), default=None,
+                   help="what the automaton tracks (default: the config's, else paper); "
+                   "optimal plans each run's maneuver and gives each row its optimality")
+    w.add_argument("--optimality", action="store_true",
+                   help="also plan the optimum of each paper-reference run, for the rows' "
+                   "t_optimal_s / optimality (about 0.1-0.3 s a run)")
     w.add_argument("--workers", type=int, metavar="K",
                    help="local worker processes (default: all cores; 0: in this process)")
     w.add_argument("--chunk-size", type=int, default=None, metavar="C",
@@ -481,6 +487,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if speed <= 0:
             raise ConfigError(f"--process-speed must be > 0 mm/s, got {speed:g}")
         base["process_speed_mm_s"] = speed  # the flag wins over the config
+    if args.reference is not None:
+        base["reference"] = args.reference  # the flag wins over the config
     if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
         raise ConfigError("--vary process_speed_mm_s: an on-the-fly sweep needs LO > 0")
     on_the_fly = is_on_the_fly(base) or "process_speed_mm_s" in vary
@@ -507,7 +515,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                     cases_csv=args.cases, base=base, out=out, fmt=fmt, workers=args.workers,
                     chunk_size=DEFAULT_CHUNK_SIZE if args.chunk_size is None
                     else args.chunk_size, scheduler=args.scheduler, resume=args.resume,
-                    progress=progress)
+                    progress=progress, optimality=True if args.optimality else None)
     except KeyboardInterrupt:
         progress.close()
         kept = len(list(parts.glob("chunk-*.parquet"))) if parts.is_dir() else 0

@@ -72,8 +72,12 @@ def plan_of(sc: Scenario, limit_fraction: float = 1.0):
     ``limit_fraction`` scales every actuator limit the planner sees (1: the
     scenario's own, the true optimum).  The skew bound is
     ``plan_skew_limit_deg``, raised to the start's or the target's skew when
-    either lies beyond it.  Plans are cached (the last 256 requests), so the
-    same maneuver is planned once per process.
+    either lies beyond it.  A plan under scaled limits starts from the
+    optimum's solution, rescaled in time to fit them
+    (:func:`sheetsteer.planning.optimal.plan`'s ``warm``), so the optimum is
+    planned first and the pair costs one cold and one warm solve.  Plans are
+    cached (the last 256 requests), so the same maneuver is planned once per
+    process.
 
     Raises
     ------
@@ -87,7 +91,10 @@ def plan_of(sc: Scenario, limit_fraction: float = 1.0):
     from sheetsteer.planning import plan
 
     skew = max(sc.reference.plan_skew_limit_deg, abs(sc.phi0_deg), abs(sc.phi_target_deg))
-    out = plan(_planning_scenario(sc, limit_fraction), skew_limit_deg=skew)
+    # under scaled limits: started from the optimum, slowed down to fit (one cold solve per
+    # maneuver; the warm one takes about half the iterations)
+    warm = None if limit_fraction == 1.0 else plan_of(sc)
+    out = plan(_planning_scenario(sc, limit_fraction), skew_limit_deg=skew, warm=warm)
     if len(_PLANS) >= _PLANS_MAX:
         _PLANS.pop(next(iter(_PLANS)))
     _PLANS[key] = out

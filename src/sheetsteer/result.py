@@ -5,7 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from functools import cached_property
 from typing import Any
 
@@ -64,6 +64,13 @@ class RunMetrics:
     saturated_wheel2_s: float = 0.0
     max_slip_mm: float = 0.0
     singular_samples: int = 0
+    # distance to optimal (issue 9): the time-optimal plan's T* under the full limits (rest
+    # to rest) or its travel (on the fly), and the achieved figure over it; None (a null
+    # in the table, so that tables still compare equal) where the sweep did not plan (see
+    # :meth:`with_optimality`) or the run did not converge
+    t_optimal_s: float | None = None
+    travel_optimal_mm: float | None = None
+    optimality: float | None = None
 
     @classmethod
     def failed(cls, engine: str, status: str, message: str) -> RunMetrics:
@@ -117,9 +124,33 @@ class RunMetrics:
                        math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
                        m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)})
 
+    def with_optimality(self, optimum, process_speed_mm_s: float) -> RunMetrics:
+        """This record with the distance to ``optimum`` (a Plan under the full limits).
+
+        Rest to rest: ``t_optimal_s`` = T* and ``optimality`` = t_converged / T*,
+        as in the summary.  On the fly: ``travel_optimal_mm`` only; the
+        summary's ratio uses the correction distance (lateral and skew within
+        spec), which a run without a trajectory does not record, so
+        ``optimality`` stays None there.
+        """
+        if optimum is None:
+            return self
+        if process_speed_mm_s > 0:
+            return replace(self, travel_optimal_mm=float(optimum.travel_mm))
+        best = float(optimum.T_s)
+        got = None if not self.converged else self.t_converged_s
+        return replace(self, t_optimal_s=best, optimality=optimality_ratio(got, best))
+
     def row(self) -> dict[str, Any]:
         """The sweep row: METRIC_COLUMNS -> value."""
         return {k: getattr(self, k) for k in METRIC_COLUMNS}
+
+
+def optimality_ratio(achieved: float | None, best: float | None) -> float | None:
+    """achieved / best: the distance to optimal (None if either is unknown or best <= 0)."""
+    if achieved is None or best is None or not best > 0:
+        return None
+    return float(achieved / best)
 
 
 #: the columns of a sweep's metrics table, in order: the fields of RunMetrics
@@ -359,8 +390,7 @@ class SheetResult:
             best = None if opt is None else float(opt.T_s)
             got = self.t_converged()
             out["t_optimal_s"] = best
-        out["optimality"] = (None if best is None or got is None or best <= 0
-                             else float(got / best))
+        out["optimality"] = optimality_ratio(got, best)
         if self.plan is not None:
             out["plan"] = {"T_s": self.plan.T_s, "travel_mm": self.plan.travel_mm,
                            "limit_fraction": self.scenario.reference.plan_limit_fraction,

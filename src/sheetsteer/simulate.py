@@ -95,24 +95,56 @@ def _plans(pb: Problem) -> dict:
     return {"plan": pb.plan, "optimum": pb.optimum, "plan_wall_time_s": pb.plan_wall_time_s}
 
 
-def run_metrics(sc: Scenario, *, engine: str = "fast") -> RunMetrics:
+def run_metrics(sc: Scenario, *, engine: str = "fast",
+                optimality: bool | None = None) -> RunMetrics:
     """Simulate one maneuver and keep only its metrics (a sweep's run).
 
     On the fast engine no trajectory is recorded.  Never raises for a run
     that fails numerically: the record's ``status`` says what happened.
+
+    ``optimality`` (default: on for ``reference = "optimal"``, which plans
+    anyway) adds the distance to optimal (:meth:`RunMetrics.with_optimality`):
+    on the paper's reference that plans the optimum for each run (about
+    0.1-0.3 s), so it is off by default there.
+
+    Raises
+    ------
+    PlanInfeasible
+        With ``reference = "optimal"`` when no maneuver meets the request.
     """
     _check_engine(engine)
+    if optimality is None:
+        optimality = sc.reference.reference == "optimal"
     if engine == "reference":
-        return simulate(sc, engine=engine).metrics()
-    if sc.sampled.control_rate_hz > 0:
-        from sheetsteer.engines import sampled
+        res = simulate(sc, engine=engine)
+        m = res.metrics()
+        optimum = res.optimum_plan() if optimality else None
+    else:
+        pb = Problem.from_scenario(sc)
+        if sc.sampled.control_rate_hz > 0:
+            from sheetsteer.engines import sampled
 
-        _, m, _ = sampled.run_sampled_fast(Problem.from_scenario(sc), record=False)
-        return RunMetrics.from_sampled(m)
-    from sheetsteer.engines.fast import run_fast
+            _, raw, _ = sampled.run_sampled_fast(pb, record=False)
+            m = RunMetrics.from_sampled(raw)
+        else:
+            from sheetsteer.engines.fast import run_fast
 
-    _, m, _ = run_fast(Problem.from_scenario(sc), record=False)
-    return RunMetrics.from_fast(m)
+            _, raw, _ = run_fast(pb, record=False)
+            m = RunMetrics.from_fast(raw)
+        optimum = _optimum(pb) if optimality else None
+    return m.with_optimality(optimum, sc.reference.process_speed_mm_s)
+
+
+def _optimum(pb: Problem):
+    """The problem's optimum (planned here on the paper's reference), None if none exists."""
+    if pb.optimum is not None:
+        return pb.optimum
+    from sheetsteer.problem import plan_of
+
+    try:
+        return plan_of(pb.scenario)
+    except (ValueError, ImportError, RuntimeError):  # as SheetResult.optimum_plan
+        return None
 
 
 __all__ = ["ENGINES", "run_metrics", "simulate"]

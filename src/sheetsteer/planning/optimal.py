@@ -44,8 +44,11 @@ Initial guess and solver
 :mod:`sheetsteer.planning.guess` builds a slip-free maneuver from smooth
 profiles, searched for the shortest one within the limits, and integrates the
 pose under its held inputs; IPOPT (exact Hessian, MUMPS, adaptive barrier)
-starts there and converges in 20-40 iterations.  The NLP is built once per grid
-size (every number is a parameter or a bound) and cached.
+starts there (monotone barrier from mu = 1e-4, tolerances 1e-8 on the scaled
+optimality and 1e-9 on the scaled constraints) and converges in 20-90
+iterations.  A second solve of the same maneuver under other limits starts
+from the first one's solution, rescaled in time (``warm``).  The NLP is built
+once per grid size (every number is a parameter or a bound) and cached.
 """
 
 from __future__ import annotations
@@ -165,7 +168,7 @@ def _trivial_plan(sc: Scenario, task: guess_mod.Task, obj: Objective, fine: int)
 def plan(sc: Scenario, *, objective: Objective | str | None = None,
          skew_limit_deg: float | None = 4.0, n_intervals: int = 60,
          fine_per_interval: int = 10, t_max_s: float | None = None,
-         max_iter: int = 500) -> Plan:
+         max_iter: int = 500, warm: Plan | None = None) -> Plan:
     """The time-optimal (or minimum-travel) maneuver of scenario ``sc``.
 
     Parameters
@@ -187,6 +190,13 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
         Longest maneuver accepted [s]; default the scenario's ``t_end_s``.
     max_iter : int
         IPOPT iteration limit.
+    warm : Plan, optional
+        A solved plan of the same maneuver (start, target, grid) under other
+        limits: the solve starts from it, rescaled in time to fit this
+        scenario's limits (rest to rest; see :func:`_rescaled`), with IPOPT's
+        warm-start settings, instead of from :mod:`~sheetsteer.planning.guess`.
+        Over the core box the tracked plan (0.85 of the limits) started from
+        the optimum needs a median 20 iterations against 36 from the guess.
 
     Returns
     -------
@@ -216,7 +226,11 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
 
     t1 = time.perf_counter()
     lay = tr.layout
-    t_guess, pose, inner, wheels, inputs = guess_mod.initial_guess(task, n_intervals, lay.tau)
+    if warm is not None and warm.n_intervals == n_intervals and warm.T_s > 0:
+        t_guess, pose, inner, wheels, inputs = _rescaled(warm, task)
+    else:
+        warm = None
+        t_guess, pose, inner, wheels, inputs = guess_mod.initial_guess(task, n_intervals, lay.tau)
     t_guess = min(t_guess, t_max)
     p = _scales(task, t_guess)
     p[P.HALF_LENGTH] = sc.sheet_length_mm / 2 - NIP_MARGIN_MM
@@ -249,9 +263,10 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
     x_init[lay.inputs] = np.clip(inputs / input_scale, -1.0, 1.0)
     x_init = np.clip(x_init, lbx, ubx)
 
-    sol = tr.solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solver = tr.solver if warm is None else tr.warm_solver
+    sol = solver(x0=x_init, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     solve_s = time.perf_counter() - t1
-    stats = tr.solver.stats()
+    stats = solver.stats()
     w = np.asarray(sol["x"]).ravel()
     if stats["return_status"] not in _SOLVED:
         budget = "t_end_s" if t_max_s is None else "t_max_s"
@@ -267,7 +282,30 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
                 r_mm=task.r, b_mm=task.b, solve_time_s=solve_s, build_time_s=build_s,
                 iterations=int(stats["iter_count"]), status=stats["return_status"],
                 fine_per_interval=fine_per_interval,
-                info={"skew_limit_deg": skew_limit_deg, "t_guess_s": t_guess})
+                info={"skew_limit_deg": skew_limit_deg, "t_guess_s": t_guess,
+                      "warm_start": warm is not None})
+
+
+def _rescaled(warm: Plan, task: guess_mod.Task):
+    """A solved plan as the starting point of another solve of the same maneuver.
+
+    Rest to rest the kinematics are driftless, so a plan run c times slower is
+    again slip free and reaches the same poses: wheel speeds / c, wheel
+    accelerations / c^2, steering rates / c, steering angles and poses unchanged.
+    c is the least stretch (or the most compression) that keeps the warm plan's
+    wheel speeds, accelerations and steering rates within ``task``'s limits, so
+    the starting point is feasible there unless its steering angles are not
+    (they are clipped to the bounds).  On the fly (fixed end speeds) c = 1.
+    """
+    c = 1.0
+    if task.speed == 0.0:
+        c = max(np.abs(warm.wheel_nodes[:2]).max() / task.wheel_speed_limit,
+                math.sqrt(np.abs(warm.inputs[:2]).max() / task.wheel_accel_limit),
+                np.abs(warm.inputs[2:]).max() / task.steer_rate_limit)
+    scale_w = np.array([1 / c, 1 / c, 1.0, 1.0])[:, None]
+    scale_u = np.array([1 / c ** 2, 1 / c ** 2, 1 / c, 1 / c])[:, None]
+    return (c * warm.T_s, warm.pose_nodes.copy(), warm.pose_inner.copy(),
+            warm.wheel_nodes * scale_w, warm.inputs * scale_u)
 
 
 def _constraint_bounds(tr: Transcription) -> tuple[np.ndarray, np.ndarray]:

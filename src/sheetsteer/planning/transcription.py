@@ -120,6 +120,22 @@ class Transcription:
     layout: Layout
     solver: ca.Function
     constraints: ca.Function  # g(w, p): to evaluate violations after a solve
+    warm_solver: ca.Function  # the same NLP, started from a solution (WARM_START_OPTIONS)
+
+
+#: IPOPT's convergence settings.  Measured over the core box (62 poses, N = 60), against
+#: the former adaptive barrier at tol = constr_viol_tol = 1e-10: 28 % fewer iterations
+#: in all (worst case 70 against 151), every T* equal to within 8e-7 or lower (6 poses
+#: reach a better local optimum, by up to 2.8 %).  A scaled constraint violation of 1e-9
+#: is below 2e-8 mm of pose (pos_scale <= 22 mm), far inside the 1e-6 mm to which the
+#: re-simulated plan must match, and the tracked table is re-simulated anyway
+#: (:mod:`sheetsteer.planning.tracking`); tol = 1e-8 moves T* by < 1e-6 relative.
+SOLVER_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4,
+                  "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-9}
+#: IPOPT settings of a solve started from another plan's solution (no multipliers: the
+#: other plan's did not cut the iterations)
+WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+                      "ipopt.warm_start_mult_bound_push": 1e-6}
 
 
 @cache
@@ -199,7 +215,7 @@ def transcription(n_intervals: int, degree: int = 3) -> Transcription:
                  lay.wheels, lay.inputs, bounds)
     nlp = {"x": w, "p": p, "f": objective, "g": g}
     opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-            "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-10, "ipopt.max_iter": 1000,
-            "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps"}
+            "ipopt.max_iter": 1000, "ipopt.linear_solver": "mumps", **SOLVER_OPTIONS}
     solver = ca.nlpsol("sheetsteer_plan", "ipopt", nlp, opts)
-    return Transcription(lay, solver, ca.Function("g", [w, p], [g]))
+    warm = ca.nlpsol("sheetsteer_plan_warm", "ipopt", nlp, {**opts, **WARM_START_OPTIONS})
+    return Transcription(lay, solver, ca.Function("g", [w, p], [g]), warm)

@@ -152,14 +152,19 @@ def is_on_the_fly(params: dict[str, Any]) -> bool:
 
 
 # --- one run ----------------------------------------------------------------------------
-def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int) -> dict:
+def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int,
+             optimality: bool | None = None) -> dict:
     """Simulate one case and return its metrics row (never raises for a bad case).
 
     Continuous cases run on the fast engine without a trajectory, sampled-data
     cases on the compiled sampled loop ("sampled-fast"); the row's ``engine``
     says which ran.  With ``process_speed_mm_s`` > 0 the case is on the fly
-    (:func:`sheetsteer.scenario.scenario_from_params`).
+    (:func:`sheetsteer.scenario.scenario_from_params`).  ``optimality``: see
+    :func:`sheetsteer.simulate.run_metrics` (default: on for the optimal
+    reference); a maneuver the planner finds infeasible gets status
+    ``"infeasible"`` and the planner's message.
     """
+    from sheetsteer.planning.optimal import PlanInfeasible
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
 
@@ -167,7 +172,10 @@ def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int
         sc = scenario_from_params({**base, **overrides})
     except ConfigError as exc:
         return RunMetrics.failed("none", "invalid", str(exc)).row()
-    return run_metrics(sc).row()
+    try:
+        return run_metrics(sc, optimality=optimality).row()
+    except PlanInfeasible as exc:
+        return RunMetrics.failed("none", "infeasible", str(exc)).row()
 
 
 # --- chunks -----------------------------------------------------------------------------
@@ -180,6 +188,7 @@ class ChunkTask:
     base: dict  # flat parameter overrides shared by every run
     parts_dir: str
     seed: int
+    optimality: bool | None = None  # the distance to optimal in each row (run_metrics)
 
 
 @dataclass(frozen=True)
@@ -212,7 +221,7 @@ def run_chunk(task: ChunkTask, check: Callable[[], None] | None = None) -> Chunk
             check()
         overrides = {k: float(task.cases[k][i]) for k in names}
         row = {"run_id": int(rid), **overrides}
-        row.update(run_case(task.base, overrides, task.seed))
+        row.update(run_case(task.base, overrides, task.seed, task.optimality))
         rows.append(row)
     table = pa.Table.from_pylist(rows, schema=_schema(names))
     path = chunk_path(task.parts_dir, task.chunk_id)
@@ -232,8 +241,16 @@ def _schema(param_names: list[str]):
     return pa.schema(fields)
 
 
-def _worker_warmup(sampled: bool = False) -> float:
-    """Load (or compile) the engine the runs need: the compiled sampled loop or the fast one."""
+def _worker_warmup(sampled: bool = False, plans: bool = False) -> float:
+    """Load (or compile) the engine the runs need: the compiled sampled loop or the fast one.
+
+    ``plans``: the runs plan (the optimal reference, or ``optimality``), so also build
+    the planner's NLP (about 1 s, once per process) before the first chunk.
+    """
+    if plans:
+        from sheetsteer.planning.transcription import transcription
+
+        transcription(60)
     if sampled:
         from sheetsteer.engines import sampled as sampled_loop
 
@@ -241,6 +258,11 @@ def _worker_warmup(sampled: bool = False) -> float:
     from sheetsteer.engines import fast
 
     return fast.warmup()
+
+
+def _plans(base: dict, optimality: bool | None) -> bool:
+    """Whether a sweep's runs plan: the optimal reference, or the distance to optimal asked."""
+    return bool(optimality) or (optimality is None and base.get("reference") == "optimal")
 
 
 def _is_sampled(base: dict, cases: dict) -> bool:
@@ -293,7 +315,8 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
           base: dict | None = None, out: str | Path = "sweep.parquet", fmt: str = "parquet",
           workers: int | None = None, chunk_size: int = DEFAULT_CHUNK_SIZE,
           scheduler: str | None = None, resume: bool = False,
-          progress: Callable[[int, int, float], None] | None = None) -> SweepResult:
+          progress: Callable[[int, int, float], None] | None = None,
+          optimality: bool | None = None) -> SweepResult:
     """Run N maneuvers and write their metrics table.
 
     Parameters
@@ -326,6 +349,12 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     resume : bool
         Keep chunks already written by an interrupted sweep of the same cases.
     progress : callable(done_runs, total_runs, elapsed_s), optional
+    optimality : bool, optional
+        Give each row the distance to optimal (``t_optimal_s`` or
+        ``travel_optimal_mm``, and ``optimality``).  Default: on when ``base``
+        sets ``reference = "optimal"`` (each run plans its maneuver anyway);
+        on the paper's reference it plans the optimum of each run (about
+        0.1-0.3 s each), so it is off unless asked.
     """
     if fmt not in ("parquet", "csv"):
         raise ConfigError(f"fmt must be 'parquet' or 'csv', got {fmt!r}")
@@ -358,7 +387,10 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     if out.exists() and out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a file name")
     parts = out.with_name(out.name + ".parts")
+    if optimality is not None and not isinstance(optimality, bool):
+        raise ConfigError(f"optimality must be True, False or None, got {optimality!r}")
     manifest = _manifest(cases, base, chunk_size)
+    manifest["optimality"] = optimality
     man_path = parts / "manifest.json"
     if parts.exists() and resume:
         old = json.loads(man_path.read_text()) if man_path.exists() else None
@@ -371,7 +403,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     write_text_atomic(man_path, json.dumps(manifest, indent=1))
     try:
         return _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler,
-                          resume, progress)
+                          resume, progress, optimality)
     except BaseException:
         if not any(parts.glob("chunk-*.parquet")):  # nothing to resume: leave nothing
             _remove_parts(parts)
@@ -379,7 +411,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
 
 
 def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler, resume,
-               progress) -> SweepResult:
+               progress, optimality=None) -> SweepResult:
     """The chunks of a prepared sweep: run those not on disk, then assemble the table."""
     n_runs = len(cases["run_id"])
     n_chunks = math.ceil(n_runs / chunk_size)
@@ -389,11 +421,13 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
         if resume and _chunk_ok(chunk_path(parts, c), sl.stop - sl.start):
             skipped += 1
             continue
-        tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed))
+        tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed,
+                               optimality))
 
     t_c = time.perf_counter()
     sampled = _is_sampled(base, cases)
-    _worker_warmup(sampled)  # fills numba's disk cache before any worker starts
+    plans = _plans(base, optimality)
+    _worker_warmup(sampled, plans)  # fills numba's disk cache before any worker starts
     compile_s = time.perf_counter() - t_c
     done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
     n_workers, wall, startup_s = 0, 0.0, 0.0
@@ -409,7 +443,7 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
             wall = time.perf_counter() - t0
         else:
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
-                                                      done_runs, progress, sampled)
+                                                      done_runs, progress, sampled, plans)
     table = _assemble(parts, n_chunks, n_runs)
     _write_table(table, out, fmt)
     _remove_parts(parts)
@@ -445,7 +479,8 @@ def _quiet_logs() -> None:
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
-def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled=False):
+def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled=False,
+                 plans=False):
     """Run the tasks on a LocalCluster or an existing scheduler.
 
     Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
@@ -472,7 +507,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled
                     raise ConfigError(
                         f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
             ctrl_c.check()
-            client.run(_worker_warmup, sampled)  # each worker loads its cache before any chunk
+            client.run(_worker_warmup, sampled, plans)  # each worker warms up before any chunk
             ctrl_c.check()
             n_w = len(client.scheduler_info()["workers"])
             t0 = time.perf_counter()

@@ -26,7 +26,7 @@ def summarize(table) -> dict:
         return float(np.percentile(v, q)) if len(v) else math.nan
 
     counts = {s: int((status == s).sum()) for s in sorted(set(status.tolist()))}
-    return {
+    out = {
         "n_runs": n,
         "status_counts": counts,
         "converged": int(conv.sum()),
@@ -35,6 +35,33 @@ def summarize(table) -> dict:
         "max_abs_steering_deg": {"p50": pct(steer, 50), "max": pct(steer, 100)},
         "switch_count": {"p50": pct(sw, 50), "max": pct(sw, 100)},
     }
+    ratios = optimality_ratios(table)
+    if ratios is not None:
+        out["optimality"] = ratios
+    return out
+
+
+def optimality_ratios(table) -> dict | None:
+    """The distance to optimal over the runs whose optimum is known, or None if none is.
+
+    A run that did not converge counts as infinitely far (as in
+    benchmarks/bench_optimal.py), so the median and p95 are over every run
+    with a yardstick: p50 and p95 (the nearest observed rank at or above,
+    ``method="higher"``), the max, and ``n`` (runs with a yardstick).
+    """
+    names = table.column_names
+    if "t_optimal_s" not in names:
+        return None
+    best = _col(table, "t_optimal_s").astype(float)
+    known = np.isfinite(best) & (best > 0)
+    if not known.any():
+        return None
+    ratio = _col(table, "optimality").astype(float)[known]
+    conv = _col(table, "converged").astype(bool)[known]
+    r = np.where(conv & np.isfinite(ratio), ratio, np.inf)
+    return {"n": int(known.sum()), "p50": float(np.percentile(r, 50, method="higher")),
+            "p95": float(np.percentile(r, 95, method="higher")), "max": float(r.max()),
+            "t_optimal_s_p50": float(np.median(best[known]))}
 
 
 def summary_table(s: dict):
@@ -49,6 +76,9 @@ def summary_table(s: dict):
         ("t_converged p50 / p95 / max", f"{tc['p50']:.3f} / {tc['p95']:.3f} / {tc['max']:.3f} s"),
         ("max |steering| p50 / max", f"{st['p50']:.2f} / {st['max']:.2f} deg"),
         ("switches p50 / max", f"{sw['p50']:.0f} / {sw['max']:.0f}"),
+        *([("optimality p50 / p95 / max", "{p50:.3f} / {p95:.3f} / {max:.3f} x T*  ({n} runs "
+            "planned; a miss counts as inf)".format(**s["optimality"]))]
+          if "optimality" in s else []),
     ])
 
 
