@@ -9,7 +9,15 @@ Run: python benchmarks/bench_optimal.py [--box N] [--seeds K] [--sampled-box]
   with x0 = 0 and N seeded random ones, the sample of benchmarks/box_core.py):
   yield and the optimality ratio's median and p95 (targets: all converge,
   median <= 1.5, p95 <= 2), continuous; with --sampled-box also on the 2 kHz
-  noisy loop, against the paper's sinusoid there (the study of item 4);
+  noisy loop, against the paper's sinusoid there (the study of item 4), run
+  as two sweeps over the same cases (the CSV it writes), the command-line
+  equivalent of::
+
+      sheetsteer sweep --cases box.csv --config loop.toml --reference optimal
+      sheetsteer sweep --cases box.csv --config loop.toml --reference paper --optimality
+
+  with loop.toml = control_rate_hz = 2000, sensor_noise = true, t_end_s = 1 (optimal)
+  or 15 (paper);
 * on the fly at 500 mm/s with 5 mm / 2 deg: correction distance (0.05 mm,
   0.05 deg) over the minimum travel (target <= 1.2), both references;
 * planning time per maneuver.
@@ -19,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import os
 import platform
 import time
 
@@ -56,11 +65,42 @@ def box(cases, reference: str, t_end: float, **kw) -> dict:
             "plan_wall_s": float(np.median(plan_s)) if plan_s else float("nan")}
 
 
+def sampled_box_study(cases, workers: int) -> None:
+    """Item 4: the box on the 2 kHz noisy loop with limits, both references, as sweeps."""
+    import tempfile
+    from pathlib import Path
+
+    from sheetsteer.studies.sweep import sweep
+
+    loop = {"control_rate_hz": 2000.0, "sensor_noise": True}
+    with tempfile.TemporaryDirectory() as tmp:
+        csv = Path(tmp) / "box.csv"
+        lines = [f"{float(x)!r},{float(y)!r},{float(p)!r}\n" for x, y, p in cases]
+        csv.write_text("x0_mm,y0_mm,phi0_deg\n" + "".join(lines))
+        for ref, t_end in (("optimal", 1.0), ("paper", 15.0)):
+            t0 = time.perf_counter()
+            res = sweep(cases_csv=csv, base={**loop, "reference": ref, "t_end_s": t_end},
+                        out=Path(tmp) / f"{ref}.parquet", workers=workers, optimality=True)
+            s, o = res.summary, res.summary["optimality"]
+            rows = res.table.to_pylist()
+            misses = [(r["x0_mm"], r["y0_mm"], r["phi0_deg"]) for r in rows
+                      if not r["converged"]]
+            print(f"core box, {s['n_runs']} cases, 2 kHz noisy loop, {ref:7s}: converged "
+                  f"{s['converged']}/{s['n_runs']} within {t_end:g} s, optimality median "
+                  f"{o['p50']:.3f}, p95 {o['p95']:.3f}, max {o['max']:.3f} (a miss counts as "
+                  f"inf); {time.perf_counter() - t0:.0f} s")
+            if misses:
+                print("  missed: " + ", ".join(f"({x:+.1f}, {y:+.1f}, {p:+.1f})"
+                                               for x, y, p in misses))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--box", type=int, default=50, help="random box cases (default 50)")
     ap.add_argument("--seeds", type=int, default=5, help="sensor seeds, sampled paper case")
     ap.add_argument("--sampled-box", action="store_true", help="also the box on the 2 kHz loop")
+    ap.add_argument("--workers", type=int, default=0,
+                    help="sweep workers for --sampled-box (default 0: in this process)")
     args = ap.parse_args()
     t0 = time.perf_counter()
     print(f"{platform.processor() or platform.machine()}, python {platform.python_version()}")
@@ -89,12 +129,7 @@ def main() -> None:
           f"p95 {b['p95']:.3f} (<= 2), max {b['max']:.3f}; planning + tabulating "
           f"{b['plan_wall_s']:.2f} s per case (median)")
     if args.sampled_box:
-        kw = {"control_rate_hz": 2000.0, "sensor_noise": True}
-        for ref, t_end in (("optimal", 1.0), ("paper", 15.0)):
-            b = box(cases, ref, t_end, **kw)
-            print(f"core box, {b['n']} cases, 2 kHz noisy loop, {ref:7s}: converged "
-                  f"{b['converged']}/{b['n']}, optimality median {b['median']:.3f}, "
-                  f"p95 {b['p95']:.3f}")
+        sampled_box_study(cases, args.workers)
 
     print("\non the fly, 500 mm/s, 5 mm / 2 deg (registered: 0.05 mm, 0.05 deg)")
     for ref in ("optimal", "paper"):
@@ -104,7 +139,9 @@ def main() -> None:
         print(f"  {ref:7s}: correction {s['correction_distance_mm']:.1f} mm, minimum "
               f"{s['travel_optimal_mm']:.1f} mm, optimality {s['optimality']:.3f} "
               "(target <= 1.2)")
-    print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+    load = os.getloadavg()
+    print(f"\ntotal {time.perf_counter() - t0:.0f} s; load average {load[0]:.1f}, "
+          f"{load[1]:.1f}, {load[2]:.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

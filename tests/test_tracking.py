@@ -170,6 +170,43 @@ def test_paper_case_sampled_noisy_within_2_t_star(seed):
     assert s["max_abs_steering_deg"] <= 30.0
 
 
+def test_fallback_hands_a_missed_end_to_q4_after_the_plan(paper_problem):
+    """The guard of the fallback (automaton.alignment_error): a sheet at rest on x, y with
+    a skew of 0.03 deg (3 x the spec, 15 x the hand-over tolerance) is not aligned until
+    PLAN_FALLBACK_S after the plan's end, and aligned from then on; the guard is
+    continuous in t.  The paper's reference never hands it over."""
+    from sheetsteer.nips.automaton import P, PLAN_FALLBACK_S, guard_aligned
+
+    p = paper_problem.params
+    t_fb = p[P.T_LATERAL_DONE] + PLAN_FALLBACK_S
+    xs = np.zeros(9)
+    xs[S.PHI] = math.radians(0.03)
+    assert guard_aligned(t_fb - 1e-4, xs, p) < 0 < guard_aligned(t_fb + 1e-4, xs, p)
+    assert guard_aligned(t_fb, xs, p) == pytest.approx(0.0, abs=1e-12)
+    assert guard_aligned(t_fb - 1e-7, xs, p) == pytest.approx(-1e-7, rel=1e-6)  # slope 1/s
+    xs[S.PHI1] = math.radians(0.05)  # the steering must still be straight (q4 holds it)
+    assert guard_aligned(t_fb + 0.1, xs, p) < 0
+    paper = Problem.from_scenario(paper_scenario(t_end_s=0.3)).params
+    xs[S.PHI1] = 0.0
+    assert all(guard_aligned(t, xs, paper) < 0 for t in (0.1, 1.0, 10.0))
+
+
+def test_fallback_recovers_a_missed_end_on_the_noisy_loop():
+    """(20, -10, 5 deg) on the 2 kHz noisy loop ended in q3 at rest with a skew of 0.015 deg
+    (above the 0.01 deg spec) before the fallback; q4 now turns it on the spot."""
+    from sheetsteer.nips.automaton import PLAN_FALLBACK_S
+
+    sc = paper_scenario(x0_mm=20.0, y0_mm=-10.0, phi0_deg=5.0, t_end_s=0.4,
+                        control_rate_hz=2000, sensor_noise=True, **OPTIMAL)
+    res = simulate(sc)
+    s = res.summary()
+    assert res.engine == "sampled-fast" and s["converged"], s["final"]
+    q4 = [a for m, a, _ in res.mode_intervals() if m == "q4"]
+    t_fb = s["plan"]["T_s"] + 5.0 / sc.gains.wheel_servo + PLAN_FALLBACK_S
+    assert len(q4) == 1 and q4[0] >= t_fb - 1e-9  # the fallback, not the aligned hand-over
+    assert abs(s["final"]["phi_deg"]) < 0.01 and s["optimality"] < 2.0
+
+
 CORNERS = [(x, y, p) for x in (-20.0, 20.0) for y in (-10.0, 10.0) for p in (-5.0, 5.0)]
 
 

@@ -438,6 +438,9 @@ def guard_q2_ill_conditioned(t, xs, p):
 
 #: how long [s] before the lateral reference completes the hand-over may start
 LATERAL_DONE_EARLY_S = 1e-3
+#: on a plan: how long [s] after the plan's end (t_lateral_done) a sheet that is not
+#: aligned is handed to q4 anyway, the fallback for a missed end (see alignment_error)
+PLAN_FALLBACK_S = 5e-3
 
 
 @jitable
@@ -451,13 +454,29 @@ def alignment_error(t, xs, p):
     quintic is flat there: it moves 1e-8 mm in its last millisecond), and the
     sheet's speed outside q4's monotone-approach sector over its slack, so that
     q4 starts smoothly.
+
+    The fallback for a missed end (on a plan, rest to rest).  A plan ends at rest, and
+    after it q3 holds the plan's end with zero steering: it can turn the sheet
+    no more, so a sheet that reaches the end with a lateral or skew error
+    above the hand-over tolerance would stay in q3 for good (on the 2 kHz
+    noisy loop, skews of 0.01-0.05 deg after the plan's final pivot).  From
+    ``PLAN_FALLBACK_S`` after the plan's end the lateral and skew terms are
+    capped at 1 - (t - t_lateral_done - PLAN_FALLBACK_S) / 1 s (continuous in
+    t, below 1 from then on), so that q4 takes over as soon as the sheet is
+    in its speed sector with the steering straight: q4 turns the nip pair on
+    the spot (``approach_turn_rate``) and servos x.  It cannot move y at rest;
+    a lateral error left at the plan's end stays.  Re-planning from the
+    measured state is not possible inside the compiled loops, which see the
+    plan only as a table.
     """
     k = P.REF
     excess = handover_excess(xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_SERVO],
                              p[P.R], p[P.B])
-    return max(excess / p[P.HANDOVER_SPEED_TOL],
-               abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
-               math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG],
+    lateral = max(abs(xs[S.Y] - p[k + 1]) / p[P.ALIGNED_Y],
+                  math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG])
+    if plan_stop_time(p) < math.inf:  # a plan, rest to rest
+        lateral = min(lateral, 1.0 + (p[P.T_LATERAL_DONE] + PLAN_FALLBACK_S - t))
+    return max(excess / p[P.HANDOVER_SPEED_TOL], lateral,
                math.degrees(abs(xs[S.PHI1])) / p[P.ALIGNED_STEER_DEG],
                math.degrees(abs(xs[S.PHI2])) / p[P.ALIGNED_STEER_DEG],
                1.0 - LATERAL_DONE_EARLY_S + (p[P.T_LATERAL_DONE] - t))
