@@ -28,7 +28,9 @@ q2 -> q3   on a plan only (q2 moves the steering there): E2 ill        identity 
 =========  ==========================================================  =========  =====
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
-dwell, so the mode cannot chatter.  q4 is final.
+dwell, so the mode cannot chatter.  q4 is final.  On a plan (rest to rest),
+from ``PLAN_FALLBACK_S`` after its end "aligned" no longer asks for the
+lateral and skew tolerances: the fallback for a missed end (alignment_error).
 
 The hand-over to q4 (issue 7)
 -----------------------------

@@ -132,10 +132,14 @@ class Transcription:
 #: (:mod:`sheetsteer.planning.tracking`); tol = 1e-8 moves T* by < 1e-6 relative.
 SOLVER_OPTIONS = {"ipopt.mu_strategy": "monotone", "ipopt.mu_init": 1e-4,
                   "ipopt.tol": 1e-8, "ipopt.constr_viol_tol": 1e-9}
-#: IPOPT settings of a solve started from another plan's solution (no multipliers: the
-#: other plan's did not cut the iterations)
+#: IPOPT settings of a solve started from another plan's solution: the tracked plan,
+#: which must be feasible (constr_viol_tol stays 1e-9) but need not be optimal to 1e-8:
+#: at tol = 1e-6 its T is within 3.1e-5 (relative, longer) of the 1e-8 solve over the core
+#: box, in 23 % fewer iterations (median 16, worst 51).  No multipliers: the other plan's
+#: did not cut the iterations.
 WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-                      "ipopt.warm_start_mult_bound_push": 1e-6}
+                      "ipopt.warm_start_mult_bound_push": 1e-6, "ipopt.tol": 1e-6,
+                      "ipopt.acceptable_tol": 1e-5}
 
 
 @cache
