@@ -59,6 +59,11 @@ changes (each in :mod:`sheetsteer.nips.automaton`, under ``REF_KIND``):
   0.07 deg), q3 stops the wheels along the plan, and the hand-over to q4
   waits until T + 5 / wheel_servo (2.5 ms), so that q4's slow approach servo
   does not carry residual wheel speed 20-40 um past the target.
+* **A missed end.**  After T nothing in q3 can turn the sheet; from
+  ``PLAN_FALLBACK_S`` after the wait above, the hand-over to q4 no longer
+  asks for the lateral and skew tolerances, and q4 turns the sheet on the
+  spot (:func:`sheetsteer.nips.automaton.alignment_error`).  A lateral error
+  left at T stays: q4 moves y only through travel.
 * **Gains scale with the plan.**  q1/q2's 10 rad/s pair is fine on a 1.6 s
   sinusoid; on a 0.1 s plan the start and the 1 ms q2 visits leave errors of
   tens of um that would still be there at T, and q3/q4 can correct neither y
