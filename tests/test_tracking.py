@@ -175,7 +175,7 @@ def test_fallback_hands_a_missed_end_to_q4_after_the_plan(paper_problem):
     a skew of 0.03 deg (3 x the spec, 15 x the hand-over tolerance) is not aligned until
     PLAN_FALLBACK_S after the plan's end, and aligned from then on; the guard is
     continuous in t.  The paper's reference never hands it over."""
-    from sheetsteer.nips.automaton import P, PLAN_FALLBACK_S, guard_aligned
+    from sheetsteer.nips.automaton import PLAN_FALLBACK_S, P, guard_aligned
 
     p = paper_problem.params
     t_fb = p[P.T_LATERAL_DONE] + PLAN_FALLBACK_S
