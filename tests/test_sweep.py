@@ -318,3 +318,43 @@ def test_a_failure_before_any_chunk_leaves_nothing(tmp_path):
     with pytest.raises(ConfigError, match="scheduler"):
         sweep(3, base=BASE, out=out, scheduler="tcp://127.0.0.1:9")
     assert not list(tmp_path.iterdir())
+
+
+# --- sensor seeds of sampled-data sweeps ------------------------------------------------------
+NOISY = {"control_rate_hz": 2000.0, "sensor_noise": True, "t_end_s": 0.3}
+
+
+def test_each_sampled_run_meets_its_own_noise_whatever_the_chunking(tmp_path):
+    """The bug: every run used the base sensor seed, so equal cases gave equal rows."""
+    from sheetsteer.scenario import scenario_from_params
+    from sheetsteer.simulate import run_metrics
+    from sheetsteer.studies.sweep import run_sensor_seed
+
+    csv = tmp_path / "same.csv"
+    csv.write_text("x0_mm,y0_mm\n" + "5,-3\n" * 4)
+    a = sweep(cases_csv=csv, seed=7, base=NOISY, out=tmp_path / "a.parquet", workers=0,
+              chunk_size=4).table
+    b = sweep(cases_csv=csv, seed=7, base=NOISY, out=tmp_path / "b.parquet", workers=0,
+              chunk_size=1).table
+    assert repr(a.to_pylist()) == repr(b.to_pylist())  # chunking changes nothing (NaN = NaN)
+    seeds = a.column("sensor_seed").to_pylist()
+    assert seeds == [run_sensor_seed(7, i) for i in range(4)] and len(set(seeds)) == 4
+    assert all(0 <= s < 2**63 for s in seeds)
+    # four runs of one case with their own noise end at four different poses (the noise on
+    # x is 1 um per sample; the same draws would give the same float, bit for bit)
+    assert len(set(a.column("final_y_mm").to_pylist())) == 4
+    # and each row is the run simulate gives with its seed
+    row = a.slice(2, 1).to_pylist()[0]
+    m = run_metrics(scenario_from_params({**NOISY, "x0_mm": 5.0, "y0_mm": -3.0,
+                                          "sensor_seed": seeds[2]}))
+    assert m.final_y_mm == row["final_y_mm"] and m.final_phi_deg == row["final_phi_deg"]
+    # another sweep seed, or a base sensor seed, moves every run's noise
+    c = sweep(cases_csv=csv, seed=8, base=NOISY, out=tmp_path / "c.parquet", workers=0).table
+    d = sweep(cases_csv=csv, seed=7, base={**NOISY, "sensor_seed": 1},
+              out=tmp_path / "d.parquet", workers=0).table
+    for t in (c, d):
+        assert not set(t.column("sensor_seed").to_pylist()) & set(seeds)
+
+
+def test_a_continuous_sweep_has_no_sensor_seed_column(reference_table):
+    assert "sensor_seed" not in reference_table.column_names

@@ -2,8 +2,9 @@
 
 * Cases come from ranges (uniform or Latin hypercube) over the initial errors
   and any parameter, or from a CSV of cases.  Run ``i``'s random draws come
-  from ``SeedSequence(seed).spawn``'s i-th child, so a table is bit-identical
-  for the same seed whatever the worker count or chunk size.
+  from ``SeedSequence(seed).spawn``'s i-th child, and so does its sensor seed
+  (:func:`run_sensor_seed`, a column of sampled-data tables), so a table is
+  bit-identical for the same seed whatever the worker count or chunk size.
 * Each chunk of runs is one task (:func:`run_chunk`, importable, picklable). It
   writes its rows to ``<out>.parts/chunk-NNNNNN.parquet`` atomically (a
   temporary file, then a rename); ``resume=True`` skips chunks already on disk.
@@ -152,19 +153,38 @@ def is_on_the_fly(params: dict[str, Any]) -> bool:
 
 
 # --- one run ----------------------------------------------------------------------------
-def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int) -> dict:
+def run_sensor_seed(seed: int, run_id: int, base_sensor_seed: int = 0) -> int:
+    """The sensor seed of run ``run_id`` of a sweep with root seed ``seed``.
+
+    ``SeedSequence((seed, base_sensor_seed), spawn_key=(run_id,))`` drawn down to a
+    63-bit integer: every run meets its own noise, the same whatever the worker
+    count or chunking, and a ``sensor_seed`` in the sweep's base parameters
+    still changes it.  The pool differs from the one the cases are drawn from
+    (:func:`make_cases`), so a run's noise is independent of its initial errors.
+    Passing the returned seed to ``simulate`` (``sensor_seed``) repeats the run.
+    """
+    ss = np.random.SeedSequence([int(seed), int(base_sensor_seed)], spawn_key=(int(run_id),))
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def run_case(base: dict[str, Any], overrides: dict[str, float],
+             sensor_seed: int | None = None) -> dict:
     """Simulate one case and return its metrics row (never raises for a bad case).
 
     Continuous cases run on the fast engine without a trajectory, sampled-data
     cases on the compiled sampled loop ("sampled-fast"); the row's ``engine``
     says which ran.  With ``process_speed_mm_s`` > 0 the case is on the fly
-    (:func:`sheetsteer.scenario.scenario_from_params`).
+    (:func:`sheetsteer.scenario.scenario_from_params`).  ``sensor_seed``, if
+    given, overrides the base's (a sweep passes :func:`run_sensor_seed`).
     """
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
 
+    params = {**base, **overrides}
+    if sensor_seed is not None:
+        params["sensor_seed"] = sensor_seed
     try:
-        sc = scenario_from_params({**base, **overrides})
+        sc = scenario_from_params(params)
     except ConfigError as exc:
         return RunMetrics.failed("none", "invalid", str(exc)).row()
     return run_metrics(sc).row()
@@ -180,6 +200,7 @@ class ChunkTask:
     base: dict  # flat parameter overrides shared by every run
     parts_dir: str
     seed: int
+    sensor_seeds: bool = False  # sampled-data runs: each its own sensor seed (a column)
 
 
 @dataclass(frozen=True)
@@ -206,26 +227,36 @@ def run_chunk(task: ChunkTask, check: Callable[[], None] | None = None) -> Chunk
 
     t0 = time.perf_counter()
     names = [k for k in task.cases if k != "run_id"]
+    swept_seed = "sensor_seed" in names
     rows = []
     for i, rid in enumerate(task.cases["run_id"]):
         if check is not None:
             check()
         overrides = {k: float(task.cases[k][i]) for k in names}
         row = {"run_id": int(rid), **overrides}
-        row.update(run_case(task.base, overrides, task.seed))
+        seed = None
+        if swept_seed:  # a seed column of a cases file: taken as given, an integer
+            v = overrides["sensor_seed"]
+            seed = int(v) if v == math.floor(v) else v
+        elif task.sensor_seeds:
+            seed = run_sensor_seed(task.seed, int(rid), task.base.get("sensor_seed", 0))
+            row["sensor_seed"] = seed
+        row.update(run_case(task.base, overrides, seed))
         rows.append(row)
-    table = pa.Table.from_pylist(rows, schema=_schema(names))
+    extra = ["sensor_seed"] if task.sensor_seeds and not swept_seed else []
+    table = pa.Table.from_pylist(rows, schema=_schema(names, extra))
     path = chunk_path(task.parts_dir, task.chunk_id)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
     return ChunkReport(task.chunk_id, len(rows), time.perf_counter() - t0, str(path))
 
 
-def _schema(param_names: list[str]):
+def _schema(param_names: list[str], int_names: list[str] = ()):
     import pyarrow as pa
 
     fields = [pa.field("run_id", pa.int64())]
     fields += [pa.field(k, pa.float64()) for k in param_names]
+    fields += [pa.field(k, pa.int64()) for k in int_names]
     types = {"engine": pa.string(), "status": pa.string(), "message": pa.string(),
              "converged": pa.bool_(), "switch_count": pa.int64(), "singular_samples": pa.int64()}
     fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
@@ -384,15 +415,16 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
     n_runs = len(cases["run_id"])
     n_chunks = math.ceil(n_runs / chunk_size)
     tasks, skipped = [], 0
+    sampled = _is_sampled(base, cases)
     for c in range(n_chunks):
         sl = slice(c * chunk_size, min((c + 1) * chunk_size, n_runs))
         if resume and _chunk_ok(chunk_path(parts, c), sl.stop - sl.start):
             skipped += 1
             continue
-        tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed))
+        tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed,
+                               sensor_seeds=sampled))
 
     t_c = time.perf_counter()
-    sampled = _is_sampled(base, cases)
     _worker_warmup(sampled)  # fills numba's disk cache before any worker starts
     compile_s = time.perf_counter() - t_c
     done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
