@@ -1,4 +1,4 @@
-"""Monte Carlo sweeps: N maneuvers, in chunks, on all cores or on a Dask cluster.
+"""Monte Carlo sweeps: N maneuvers, in chunks, on forked local workers or a Dask cluster.
 
 * Cases come from ranges (uniform or Latin hypercube) over the initial errors
   and any parameter, or from a CSV of cases.  Run ``i``'s random draws come
@@ -349,7 +349,9 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
         The table (Parquet, or CSV with ``fmt="csv"``); chunks go to ``<out>.parts/``.
     workers : int, optional
         Local worker processes, at most the machine's cores (default: all
-        cores); 0 runs in this process.
+        cores, at most one per chunk); 0 or 1 runs in this process.  On Linux
+        the workers are forked from this process (they start at once, with the
+        compiled engines loaded); elsewhere they form a Dask LocalCluster.
     chunk_size : int
         Runs per task (default 50, about 0.35 s of work).
     scheduler : str, optional
@@ -429,16 +431,20 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
     compile_s = time.perf_counter() - t_c
     done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
     n_workers, wall, startup_s = 0, 0.0, 0.0
+    n_local = min(workers if workers is not None else os.cpu_count() or 1, len(tasks))
     if tasks:
-        if workers == 0 and scheduler is None:
+        if scheduler is None and n_local <= 1:  # one task or one worker: no pool to start
             t0 = time.perf_counter()
-            with CtrlC() as ctrl_c:  # a Ctrl-C stops between runs; written chunks stay
+            with CtrlC() as ctrl_c, _gc_frozen():  # a Ctrl-C stops between runs
                 for task in tasks:
                     rep = run_chunk(task, check=ctrl_c.check)
                     done_runs += rep.n_runs
                     if progress:
                         progress(done_runs, n_runs, time.perf_counter() - t0)
             wall = time.perf_counter() - t0
+        elif scheduler is None and _fork_available():
+            n_workers, wall, startup_s = _run_on_fork_pool(tasks, n_local, n_runs, done_runs,
+                                                           progress)
         else:
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
                                                       done_runs, progress, sampled)
@@ -467,6 +473,87 @@ def _chunk_ok(path: Path, n_rows: int) -> bool:
         return pq.read_metadata(path).num_rows == n_rows
     except Exception:
         return False  # a torn or foreign file is recomputed
+
+
+class _gc_frozen:
+    """Python's cyclic GC off the objects alive on entry (numba's, the package's).
+
+    A full collection walks every tracked object; with numba loaded that is
+    ~1e5 of them, and the allocations of a run's Python side trigger one every
+    few runs (about 4 % of a sampled sweep's time).  Frozen objects are left
+    out of every collection until the block ends.
+    """
+
+    def __enter__(self):
+        import gc
+
+        gc.freeze()
+        return self
+
+    def __exit__(self, *exc):
+        import gc
+
+        gc.unfreeze()
+
+
+def _fork_available() -> bool:
+    """Whether local workers can be forked from this process (Linux).
+
+    Forked workers inherit the compiled loop this process has loaded: they
+    start in milliseconds, where a Dask LocalCluster's spawned workers each
+    import the package and load numba's cache again (seconds).
+    """
+    import multiprocessing as mp
+    import sys
+
+    return sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
+
+
+def _fork_worker_init() -> None:
+    """A forked worker: Ctrl-C is the driver's; the inherited objects out of the GC."""
+    import gc
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    gc.freeze()
+
+
+def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress):
+    """Run the tasks on ``n_workers`` processes forked from this one.
+
+    Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
+    chunks not started are cancelled, those running finish writing (atomically)
+    and the workers exit; the chunks written stay, for ``resume``.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    t_start = time.perf_counter()
+    pool = None
+    with CtrlC() as ctrl_c:
+        try:
+            pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"),
+                                       initializer=_fork_worker_init)
+            pending = {pool.submit(run_chunk, tasks[0])}  # forks the workers
+            t0 = time.perf_counter()
+            pending |= {pool.submit(run_chunk, t) for t in tasks[1:]}
+            while pending:
+                ctrl_c.check()
+                done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    rep = fut.result()
+                    done_runs += rep.n_runs
+                    if progress:
+                        progress(done_runs, n_runs, time.perf_counter() - t0)
+            return n_workers, time.perf_counter() - t0, t0 - t_start
+        except BrokenProcessPool:
+            raise RuntimeError("a sweep worker process died (killed, or out of memory); the "
+                               "chunks written so far are kept: run again with --resume"
+                               ) from None
+        finally:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _quiet_logs() -> None:
