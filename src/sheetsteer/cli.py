@@ -190,7 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
     w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
     w.add_argument("--workers", type=int, metavar="K",
-                   help="local worker processes (default: all cores; 0: in this process)")
+                   help="local worker processes, forked from this one on Linux (default: all "
+                   "cores; 0 or 1: in this process)")
     w.add_argument("--chunk-size", type=int, default=None, metavar="C",
                    help="runs per task (default 50, about 0.35 s of work)")
     w.add_argument("--scheduler", metavar="ADDR", help="address of a running Dask scheduler")
@@ -530,7 +531,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"  plots: {stem}_capture.png, {stem}_final_errors.png")
     if res.chunks_skipped:
         print(f"  resumed: {res.chunks_skipped} chunk(s) kept, {res.chunks_run} run now")
-    print(f"  compile/cache load {res.compile_s:.2f} s, cluster start-up {res.startup_s:.2f} s "
+    print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up {res.startup_s:.2f} s "
           "(both excluded below)")
     print(f"{res.runs_per_s:.1f} runs/s")
     return EXIT_OK

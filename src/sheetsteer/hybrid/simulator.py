@@ -37,8 +37,6 @@ from collections.abc import Callable, Hashable
 from typing import Any
 
 import numpy as np
-import scipy.integrate
-from scipy.optimize import brentq
 
 from .automaton import Edge, HybridAutomaton, Priority, TerminationCause, callable_name, mode_name
 from .options import DEFAULT_EVENTS, EventOptions
@@ -61,6 +59,8 @@ class _Stop(Exception):
 
 
 def _solver_class(method: str | type) -> type:
+    import scipy.integrate  # here, not at import: a sampled sweep never loads it (~0.5-1 s)
+
     if isinstance(method, type) and issubclass(method, scipy.integrate.OdeSolver):
         return method
     if method not in _METHODS:
@@ -101,6 +101,8 @@ def _scan_step(monitors, offsets, dense, ta, tb, n_sub, xtol) -> list[tuple[floa
 
 def _locate(h: Callable[[float], float], a: float, b: float, xtol: float) -> float:
     """Root of ``h`` in ``(a, b]`` with ``h(a) <= 0 < h(b)``, returned on the ``h >= 0`` side."""
+    from scipy.optimize import brentq
+
     fa = h(a)
     r = a if fa == 0.0 else brentq(h, a, b, xtol=xtol, rtol=4 * np.finfo(float).eps)
     t, k = r, 0

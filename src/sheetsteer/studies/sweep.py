@@ -287,7 +287,8 @@ class SweepResult:
 
     ``wall_s`` counts the runs only: from the first task submitted to the last
     chunk written.  ``compile_s`` (numba compile or cache load in this process)
-    and ``startup_s`` (cluster start, each worker loading the cache) are apart.
+    and ``startup_s`` (forking the workers, or a Dask cluster's start and each worker
+    loading the cache) are apart.
     """
 
     table: Any  # pyarrow.Table
@@ -299,7 +300,7 @@ class SweepResult:
     chunks_run: int
     chunks_skipped: int
     summary: dict = field(default_factory=dict)
-    startup_s: float = 0.0  # cluster start and worker warm-up, not counted in wall_s
+    startup_s: float = 0.0  # worker start (and warm-up on Dask), not counted in wall_s
 
     @property
     def runs_per_s(self) -> float:
