@@ -127,7 +127,7 @@ def law(mode, t, y, p, out):
         return False
 
 
-@njit
+@njit(inline="always")
 def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fail):
     """d/dt of (plant state, actual input) under the held command, into ``out``."""
     actuator_rates(z, u_cmd, ap, u_buf, dua)
@@ -143,7 +143,7 @@ def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fa
         out[N_STATE + k] = dua[k]
 
 
-@njit
+@njit(inline="always")
 def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
     """One row: record it, and fold it into the running metrics ``obs``.
 
