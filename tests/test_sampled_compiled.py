@@ -163,6 +163,17 @@ def test_noise_is_drawn_as_seven_per_sample_from_the_seed():
     rng = np.random.default_rng(np.random.SeedSequence(7))
     by_sample = np.array([rng.standard_normal(7) for _ in range(50)])
     assert np.array_equal(noise_draws(p, 50), by_sample)
+    # the compiled loop draws its own, sample by sample, with numba's Generator: NumPy's
+    # ziggurat, so the very same numbers (over a whole 15 s run's worth of samples)
+    from sheetsteer.engines._sampled_kernel import draw_noise
+    from sheetsteer.model.hardware import N_NOISE, noise_generator
+
+    n = 30_001
+    rng, row, kernel = noise_generator(p), np.empty(N_NOISE), np.empty((n, N_NOISE))
+    for k in range(n):
+        draw_noise(rng, row)
+        kernel[k] = row
+    assert np.array_equal(kernel, noise_draws(p, n))
     a = simulate(paper_scenario(t_end_s=0.3, sensor_seed=3, **REALISTIC))
     b = simulate(paper_scenario(t_end_s=0.3, sensor_seed=3, **REALISTIC))
     c = simulate(paper_scenario(t_end_s=0.3, sensor_seed=4, **REALISTIC))

@@ -28,7 +28,9 @@ from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, contact_step
 from sheetsteer.model.hardware import (
+    N_NOISE,
     P_DELAY,
+    P_NOISE,
     actuator_rates,
     add_saturated,
     apply_stops,
@@ -95,7 +97,7 @@ def borrow(typingctx, arr):
     return arr(arr), codegen
 
 
-@njit
+@njit(inline="always")
 def guard(gid, t, y, p):
     if gid == 0:
         return guard_aligned(t, y, p)
@@ -186,6 +188,13 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
 
 
 @njit
+def draw_noise(rng, out):
+    """One sample's N_NOISE standard normals from ``rng`` into ``out`` (noise_draws' row)."""
+    for i in range(N_NOISE):
+        out[i] = rng.standard_normal()
+
+
+@njit
 def work_size(delay_samples):
     """Length of the work block ``run`` needs."""
     return 10 * (N_STATE + 4) + 64 + (delay_samples + 1) * N_STATE
@@ -193,7 +202,7 @@ def work_size(delay_samples):
 
 @njit
 def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
-        max_chain, max_jumps, ap, sp, noise, cp, compliant, spec, record,
+        max_chain, max_jumps, ap, sp, rng, cp, compliant, spec, record,
         o_t, o_j, o_m, o_x, jt, je, jx, work):
     n = N_STATE
     n_edges = e_src.shape[0]
@@ -217,10 +226,12 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]
     obs = wk[o + 32:o + 47]
+    nz = wk[o + 47:o + 47 + N_NOISE]  # this sample's noise draws
     hist = wk[o + 64:].reshape((int(sp[P_DELAY]) + 1, n))
     warm[:] = np.nan
     z[:n] = x0
-    p_b, spec_b, noise_b = borrow(p), borrow(spec), borrow(noise)
+    p_b, spec_b = borrow(p), borrow(spec)
+    noisy = sp[P_NOISE] > 0.0
     o_t, o_j, o_m, o_x = borrow(o_t), borrow(o_j), borrow(o_m), borrow(o_x)
     max_slip_speed = 0.0
     singular = 0
@@ -238,7 +249,9 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         t = min(k * period, t_end)
         for i in range(n):
             x[i] = z[i]
-        measure_kernel(k, t, x, noise_b[k], sp, hist, frozen, fstate, y)
+        if noisy:  # drawn here, in noise_draws' order: no (n_ticks, 7) block per run
+            draw_noise(rng, nz)
+        measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins
         n_c = 0
         m = mode

@@ -23,7 +23,8 @@ Two implementations of that loop, on the same kernels (the hardware of
   ``"sampled-reference"``);
 * :func:`run_sampled_fast` -- the compiled loop of
   :mod:`sheetsteer.engines._sampled_kernel` (engine ``"sampled-fast"``, the
-  default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`).
+  default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`,
+  drawn sample by sample inside the kernel).
 
 A run ends early, with a named cause, on Zeno behaviour (more than MAX_CHAIN
 edges in one sample), too many jumps, a non-finite state, or a force balance
@@ -45,7 +46,7 @@ from sheetsteer.model.hardware import (
     ACTUATORS,
     Actuators,
     Sensors,
-    noise_draws,
+    noise_generator,
     pack_actuators,
     pack_sensors,
 )
@@ -227,7 +228,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     o_x = np.empty((n_rows, N_STATE))
     nj = so.max_jumps + MAX_CHAIN + 2
     jt, je, jx = np.empty(nj), np.empty(nj, np.int64), np.empty((nj, N_STATE))
-    noise = noise_draws(sc.sensors, n_ticks + 1)
+    rng = noise_generator(sc.sensors)  # the kernel draws noise_draws' numbers itself
     compliant = sc.contact.plant == "compliant"
     from sheetsteer.engines._sampled_kernel import work_size
 
@@ -237,7 +238,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
         pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
         sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
         e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
-        pack_sensors(sc.sensors), noise, pack_contact(sc.contact), compliant, pb.spec, record,
+        pack_sensors(sc.sensors), rng, pack_contact(sc.contact), compliant, pb.spec, record,
         o_t, o_j, o_m, o_x, jt, je, jx, work)
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))

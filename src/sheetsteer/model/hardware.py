@@ -217,17 +217,23 @@ def pack_sensors(params: SensorParams) -> tuple[float, ...]:
     return tuple(float(v) for v in out)
 
 
+def noise_generator(params: SensorParams) -> np.random.Generator:
+    """The generator of a run's noise: ``default_rng(SeedSequence(sensor_seed))``."""
+    return np.random.default_rng(np.random.SeedSequence(params.sensor_seed))
+
+
 def noise_draws(params: SensorParams, n_samples: int) -> np.ndarray:
-    """The standard-normal draws of a run, (n_samples, 7), from ``SeedSequence(sensor_seed)``.
+    """The standard-normal draws of a run, (n_samples, 7), from :func:`noise_generator`.
 
     Sample k reads row k (x, y, phi, the two wheel speeds, the two steering angles),
     the order the measurement model has always drawn them in; drawing them all at once
-    gives the same numbers as drawing seven per sample.  Without noise: zeros, unread.
+    gives the same numbers as drawing seven per sample, which is what the compiled
+    loop does (numba's ``Generator.standard_normal`` is NumPy's algorithm; a test
+    holds the two bit for bit).  Without noise: zeros, unread.
     """
     if not params.sensor_noise:
         return np.zeros((n_samples, N_NOISE))
-    rng = np.random.default_rng(np.random.SeedSequence(params.sensor_seed))
-    return rng.standard_normal((n_samples, N_NOISE))
+    return noise_generator(params).standard_normal((n_samples, N_NOISE))
 
 
 @jitable
