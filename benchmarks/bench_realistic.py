@@ -12,7 +12,14 @@ Figures (ratios and end-to-end wall clocks; nothing here is a test assertion):
     wall clock as runs/s (targets >= 100 and >= 30 runs/s);
 (c) ``sheetsteer robustness --n 200`` over its default factors, wall clock (target < 5 min);
 (d) the compiled loop's CPU time per control period, rigid and compliant, and the
-    numba cache load and cold compile of the compiled loop.
+    numba cache load and cold compile of the compiled loop;
+(e) the fixed costs a sweep pays before its first run (issue 8, item 4): importing the
+    CLI, loading numba's cache, starting the workers (forked, as a local sweep does
+    now, against a Dask LocalCluster, as it did before), and the plots.
+
+The machine's load average is printed at the start and the end: on a shared machine
+every wall clock here is pessimistic.  ``benchmarks/profile_sampled.py`` gives the
+profile behind (d).
 
 Each command runs in a fresh process with the package's numba cache warm (a first
 call fills it), as a user would meet it after ``sheetsteer warmup``.
@@ -56,15 +63,48 @@ def best_of(fn, k):
     return min(out)
 
 
-def cli(*args: str) -> float:
-    """Wall clock of one ``sheetsteer`` command in a fresh process [s]."""
+def cli(*args: str, out: list | None = None) -> float:
+    """Wall clock of one ``sheetsteer`` command in a fresh process [s] (stdout into ``out``)."""
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", *args],
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
         raise RuntimeError(f"sheetsteer {' '.join(args)} failed:\n{proc.stderr}")
+    if out is not None:
+        out.append(proc.stdout)
     return wall
+
+
+def fresh(code: str) -> float:
+    """A float printed by ``code`` run in a fresh interpreter."""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr)
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
+def load() -> str:
+    return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+START_UP = {
+    "import sheetsteer.cli": "import time; t=time.perf_counter(); import sheetsteer.cli; "
+                             "print(time.perf_counter()-t)",
+    "load the compiled loop (numba cache)": "from sheetsteer.engines import sampled; "
+                                            "print(sampled.warmup())",
+    "fork 2 workers (a local sweep now)":
+        "import time; from sheetsteer.engines import sampled; sampled.warmup(); "
+        "import multiprocessing as mp; from concurrent.futures import ProcessPoolExecutor; "
+        "t=time.perf_counter(); ex=ProcessPoolExecutor(2, mp_context=mp.get_context('fork')); "
+        "list(ex.map(abs, [1, 2])); print(time.perf_counter()-t); ex.shutdown()",
+    "Dask LocalCluster, 2 workers, each loading the cache (before)":
+        "import time; t=time.perf_counter(); from dask.distributed import Client, LocalCluster; "
+        "from sheetsteer.studies.sweep import _worker_warmup; "
+        "c=LocalCluster(n_workers=2, threads_per_worker=1, processes=True, "
+        "dashboard_address=None, host='127.0.0.1'); cl=Client(c); cl.run(_worker_warmup, True); "
+        "print(time.perf_counter()-t); cl.close(); c.close()",
+}
 
 
 def main() -> None:
@@ -81,6 +121,7 @@ def main() -> None:
     from sheetsteer.problem import Problem
 
     print(f"machine: {machine()}")
+    print(f"at the start: {load()}")
     t0 = time.perf_counter()
     sampled.warmup()
     print(f"compiled loop ready in {time.perf_counter() - t0:.2f} s in this process "
@@ -129,8 +170,9 @@ def main() -> None:
             cfg = Path(tmp) / f"{plant}.toml"
             cfg.write_text(f'control_rate_hz = 2000.0\nsensor_noise = true\nplant = "{plant}"\n')
             out = Path(tmp) / f"{plant}.parquet"
+            text: list[str] = []
             wall = cli("sweep", "--n", str(args.n), "--config", str(cfg), "--out", str(out),
-                       "--no-plots", "--quiet")
+                       "--no-plots", "--quiet", out=text)
             import pyarrow.parquet as pq
 
             t = pq.read_table(out)
@@ -138,6 +180,9 @@ def main() -> None:
             conv = sum(t.column("converged").to_pylist())
             print(f"  {plant:9s}  {wall:6.1f} s  {args.n / wall:6.1f} runs/s  (target >= "
                   f"{target})  engine {engines}, {conv}/{t.num_rows} converged")
+            for line in text[0].splitlines():  # the command's own split of its wall clock
+                if "start-up" in line or line.endswith("runs/s"):
+                    print(f"             {line.strip()}")
 
         # (c) the robustness study
         print(f"\n(c) sheetsteer robustness --n {args.robustness_n}, default factors "
@@ -147,6 +192,19 @@ def main() -> None:
         runs = 10 * args.robustness_n
         print(f"  {wall:6.1f} s = {wall / 60:.2f} min for {runs} runs ({runs / wall:.1f} runs/s)"
               "  (target < 5 min)")
+
+        # (e) fixed costs before the first run
+        print("\n(e) fixed costs of a sweep before its first run (fresh processes, best of 2):")
+        for name, code in START_UP.items():
+            print(f"  {name:62s} {min(fresh(code) for _ in range(2)):5.2f} s")
+        cfg = Path(tmp) / "rigid.toml"
+        small = ["sweep", "--n", "50", "--config", str(cfg), "--quiet"]
+        w_plots = cli(*small, "--out", str(Path(tmp) / "p.parquet"))
+        w_none = cli(*small, "--out", str(Path(tmp) / "q.parquet"), "--no-plots")
+        print(f"  {'the plots (capture map, histograms), 50 runs':62s} {w_plots - w_none:5.2f} s")
+        print(f"  {'sheetsteer sweep --n 50 (rigid, 2 kHz, noise), whole command':62s} "
+              f"{w_none:5.2f} s")
+    print(f"\nat the end: {load()}")
 
 
 if __name__ == "__main__":

@@ -324,7 +324,7 @@ def test_a_failure_before_any_chunk_leaves_nothing(tmp_path):
 NOISY = {"control_rate_hz": 2000.0, "sensor_noise": True, "t_end_s": 0.3}
 
 
-def test_each_sampled_run_meets_its_own_noise_whatever_the_chunking(tmp_path):
+def test_each_sampled_run_meets_its_own_noise_whatever_the_chunking_and_workers(tmp_path):
     """The bug: every run used the base sensor seed, so equal cases gave equal rows."""
     from sheetsteer.scenario import scenario_from_params
     from sheetsteer.simulate import run_metrics
@@ -336,7 +336,11 @@ def test_each_sampled_run_meets_its_own_noise_whatever_the_chunking(tmp_path):
               chunk_size=4).table
     b = sweep(cases_csv=csv, seed=7, base=NOISY, out=tmp_path / "b.parquet", workers=0,
               chunk_size=1).table
-    assert repr(a.to_pylist()) == repr(b.to_pylist())  # chunking changes nothing (NaN = NaN)
+    w2 = sweep(cases_csv=csv, seed=7, base=NOISY, out=tmp_path / "w.parquet", workers=2,
+               chunk_size=1)
+    assert w2.workers == 2  # forked local workers
+    for t in (b, w2.table):  # chunking and workers change nothing (repr: NaN == NaN)
+        assert repr(t.to_pylist()) == repr(a.to_pylist())
     seeds = a.column("sensor_seed").to_pylist()
     assert seeds == [run_sensor_seed(7, i) for i in range(4)] and len(set(seeds)) == 4
     assert all(0 <= s < 2**63 for s in seeds)

@@ -26,7 +26,7 @@ from numba.extending import intrinsic
 
 from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, contact_step
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, contact_step
 from sheetsteer.model.hardware import (
     N_NOISE,
     P_DELAY,
@@ -221,7 +221,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     o = 10 * m4
     u_buf, dua, s_buf = wk[o:o + 4], wk[o + 4:o + 8], wk[o + 8:o + 12]
     u, u_try, sat = wk[o + 12:o + 16], wk[o + 16:o + 20], wk[o + 20:o + 24]
-    warm = wk[o + 24:o + 27]
+    warm = wk[o + 54:o + 54 + N_WARM]  # the force balance's warm-start memory
     fail = wk[o + 27:o + 29]  # [unused, worst balance ratio]
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]

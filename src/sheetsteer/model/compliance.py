@@ -295,12 +295,37 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
     return ratio
 
 
+#: length of the warm-start memory of :func:`contact_step`
+N_WARM = 8
+
+
 @jitable
-def contact_step(t, xs, r, b, cp, tw, s):
-    """:func:`compliant_solve` at time t with the packed contact ``cp`` (slip fault included)."""
+def contact_step(t, xs, r, b, cp, warm, s):
+    """:func:`compliant_solve` at time t with the packed contact ``cp`` (slip fault included).
+
+    ``warm`` (N_WARM,) is the solve's memory across calls, NaN to begin with:
+    ``[tw_a (3), t_a, tw_b (3), t_b]``, the last solution (at t_a) and the last
+    one at an earlier time.  A solve at the same time as the last (RK4's two
+    midpoint stages, the stage that ends a period and the one that starts the
+    next) starts from it; a solve later in time starts from the straight line
+    through the two, ``tw_a + (t - t_a) (tw_a - tw_b) / (t_a - t_b)``: a start
+    O(h^2) from the balance instead of O(h), which saves a Newton iteration on
+    about half the stages.  The balance is solved to the same tolerance
+    either way.  The twist is left in ``warm[:3]``.
+    """
+    ta, tb = warm[3], warm[7]
+    if t > ta:  # time moved on: the last solution becomes the earlier one
+        a0, a1, a2 = warm[0], warm[1], warm[2]
+        if ta > tb:  # two solutions at distinct times (False while one is NaN)
+            f = (t - ta) / (ta - tb)
+            warm[0] = a0 + f * (a0 - warm[4])
+            warm[1] = a1 + f * (a1 - warm[5])
+            warm[2] = a2 + f * (a2 - warm[6])
+        warm[4], warm[5], warm[6], warm[7] = a0, a1, a2, ta
+    warm[3] = t
     lim1, lim2 = friction_limits(t, cp)
     return compliant_solve(xs, r, b, cp[C_LONG], cp[C_LAT], lim1, lim2, cp[C_DRAG], cp[C_ROT],
-                           tw, s)
+                           warm, s)
 
 
 @jitable
@@ -377,15 +402,16 @@ def _compiled_kernel():
 class CompliantContact:
     """Force balance of the massless sheet on two creeping nips.
 
-    Every solve warm-starts from the previous one; ``worst_ratio`` keeps the
-    largest force-balance residual met (see :data:`BALANCE_FAIL_RATIO`).
+    Every solve warm-starts from the previous ones (:func:`contact_step`);
+    ``worst_ratio`` keeps the largest force-balance residual met (see
+    :data:`BALANCE_FAIL_RATIO`).
     """
 
     def __init__(self, params: ContactParams, r: float, b: float, compiled: bool = True) -> None:
         self.p, self.r, self.b = params, r, b
         self.cp = pack_contact(params)
         self.kernel = _compiled_kernel() if compiled else contact_step
-        self.warm = np.full(3, np.nan)
+        self.warm = np.full(N_WARM, np.nan)  # contact_step's memory
         self.worst_ratio = 0.0
         self.slip = np.full(4, np.nan)  # of the last solve
 
@@ -401,7 +427,7 @@ class CompliantContact:
         if not ratio <= self.worst_ratio and not math.isnan(self.worst_ratio):
             self.worst_ratio = ratio  # NaN counts as the worst, and stays
         self.slip = s
-        return self.warm.copy(), s
+        return self.warm[:3].copy(), s
 
     @property
     def failed(self) -> bool:

@@ -255,37 +255,38 @@ def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
     """
     d = int(sp[P_DELAY])
     slot = k % (d + 1)
-    y = hist[slot]
+    # hist indexed in place (no row views: each costs the compiled loop reference counts)
     for i in range(x.shape[0]):
-        y[i] = x[i]
+        hist[slot, i] = x[i]
     if sp[P_NOISE] > 0.0:
-        y[S.X] += sp[P_S_POS] * noise_k[0]
-        y[S.Y] += sp[P_S_POS] * noise_k[1]
-        y[S.PHI] += sp[P_S_PHI] * noise_k[2]
-        y[S.THETA1_DOT] += sp[P_S_WHEEL] * noise_k[3]
-        y[S.THETA2_DOT] += sp[P_S_WHEEL] * noise_k[4]
-        y[S.PHI1] += sp[P_S_STEER] * noise_k[5]
-        y[S.PHI2] += sp[P_S_STEER] * noise_k[6]
-    y[S.X] = quantize(y[S.X], sp[P_Q_POS])
-    y[S.Y] = quantize(y[S.Y], sp[P_Q_POS])
-    y[S.THETA1] = quantize(y[S.THETA1], sp[P_Q_ANGLE])
-    y[S.THETA2] = quantize(y[S.THETA2], sp[P_Q_ANGLE])
-    y[S.THETA1_DOT] = quantize(y[S.THETA1_DOT], sp[P_Q_SPEED])
-    y[S.THETA2_DOT] = quantize(y[S.THETA2_DOT], sp[P_Q_SPEED])
-    y[S.PHI1] = quantize(y[S.PHI1], sp[P_Q_STEER])
-    y[S.PHI2] = quantize(y[S.PHI2], sp[P_Q_STEER])
-    src = hist[max(0, k - d) % (d + 1)]  # the sample of d periods ago (the first, early on)
+        hist[slot, S.X] += sp[P_S_POS] * noise_k[0]
+        hist[slot, S.Y] += sp[P_S_POS] * noise_k[1]
+        hist[slot, S.PHI] += sp[P_S_PHI] * noise_k[2]
+        hist[slot, S.THETA1_DOT] += sp[P_S_WHEEL] * noise_k[3]
+        hist[slot, S.THETA2_DOT] += sp[P_S_WHEEL] * noise_k[4]
+        hist[slot, S.PHI1] += sp[P_S_STEER] * noise_k[5]
+        hist[slot, S.PHI2] += sp[P_S_STEER] * noise_k[6]
+    hist[slot, S.X] = quantize(hist[slot, S.X], sp[P_Q_POS])
+    hist[slot, S.Y] = quantize(hist[slot, S.Y], sp[P_Q_POS])
+    hist[slot, S.THETA1] = quantize(hist[slot, S.THETA1], sp[P_Q_ANGLE])
+    hist[slot, S.THETA2] = quantize(hist[slot, S.THETA2], sp[P_Q_ANGLE])
+    hist[slot, S.THETA1_DOT] = quantize(hist[slot, S.THETA1_DOT], sp[P_Q_SPEED])
+    hist[slot, S.THETA2_DOT] = quantize(hist[slot, S.THETA2_DOT], sp[P_Q_SPEED])
+    hist[slot, S.PHI1] = quantize(hist[slot, S.PHI1], sp[P_Q_STEER])
+    hist[slot, S.PHI2] = quantize(hist[slot, S.PHI2], sp[P_Q_STEER])
+    src = max(0, k - d) % (d + 1)  # the sample of d periods ago (the first, early on)
     fa, ff = sp[P_FREEZE_AT], sp[P_FREEZE_FOR]
     if ff > 0.0 and fa <= t < fa + ff:
         if fstate[0] == 0.0:
-            for i in range(src.shape[0]):
-                frozen[i] = src[i]
+            for i in range(frozen.shape[0]):
+                frozen[i] = hist[src, i]
             fstate[0] = 1.0
-        src = frozen
+        for i in range(frozen.shape[0]):
+            out[i] = frozen[i]
     else:
         fstate[0] = 0.0
-    for i in range(src.shape[0]):
-        out[i] = src[i]
+        for i in range(hist.shape[1]):
+            out[i] = hist[src, i]
 
 
 @jitable
