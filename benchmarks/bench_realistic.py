@@ -91,6 +91,9 @@ def load() -> str:
 START_UP = {
     "import sheetsteer.cli": "import time; t=time.perf_counter(); import sheetsteer.cli; "
                              "print(time.perf_counter()-t)",
+    "  of which scipy.integrate/optimize, no longer imported (before)":
+        "import sheetsteer.cli, time; t=time.perf_counter(); import scipy.integrate, "
+        "scipy.optimize; print(time.perf_counter()-t)",
     "load the compiled loop (numba cache)": "from sheetsteer.engines import sampled; "
                                             "print(sampled.warmup())",
     "fork 2 workers (a local sweep now)":
