@@ -542,11 +542,7 @@ def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress):
             while pending:
                 ctrl_c.check()
                 done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
-                for fut in done:
-                    rep = fut.result()
-                    done_runs += rep.n_runs
-                    if progress:
-                        progress(done_runs, n_runs, time.perf_counter() - t0)
+                done_runs = _tally((f.result() for f in done), done_runs, n_runs, progress, t0)
             return n_workers, time.perf_counter() - t0, t0 - t_start
         except BrokenProcessPool:
             raise RuntimeError("a sweep worker process died (killed, or out of memory); the "
@@ -555,6 +551,15 @@ def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress):
         finally:
             if pool is not None:
                 pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _tally(reports, done_runs: int, n_runs: int, progress, t0: float) -> int:
+    """Count finished chunks' runs, report progress; returns the runs done."""
+    for rep in reports:
+        done_runs += rep.n_runs
+        if progress:
+            progress(done_runs, n_runs, time.perf_counter() - t0)
+    return done_runs
 
 
 def _quiet_logs() -> None:
@@ -605,11 +610,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled
                 if not batch:
                     time.sleep(0.05)
                     continue
-                for fut in batch:
-                    rep = fut.result()
-                    done_runs += rep.n_runs
-                    if progress:
-                        progress(done_runs, n_runs, time.perf_counter() - t0)
+                done_runs = _tally((f.result() for f in batch), done_runs, n_runs, progress, t0)
             return n_w, time.perf_counter() - t0, t0 - t_start
         except KeyboardInterrupt:
             _quiet_logs()
