@@ -6,7 +6,8 @@ Figures (ratios and end-to-end wall clocks; nothing here is a test assertion):
 
 (a) the realistic paper scenario (2 kHz, sensor noise, compliant nips, 10 s simulated):
     the Python loop ("sampled-reference") against the compiled one ("sampled-fast"),
-    both warm, as a ratio (target >= 200x); the rigid plant alongside;
+    both warm, as a ratio of wall clocks (target >= 200x) and of CPU times (which a
+    loaded machine moves far less); the rigid plant alongside;
 (b) ``sheetsteer sweep --n N`` over the core box at 2 kHz with noise, rigid and
     compliant (a TOML --config sets the rate, noise and plant), the whole command's
     wall clock as runs/s (targets >= 100 and >= 30 runs/s);
@@ -63,17 +64,40 @@ def best_of(fn, k):
     return min(out)
 
 
+def cpu_best_of(fn, k):
+    """Least CPU time of this process over k calls [s] (the load moves it far less)."""
+    out = []
+    for _ in range(k):
+        c0 = time.process_time()
+        fn()
+        out.append(time.process_time() - c0)
+    return min(out)
+
+
 def cli(*args: str, out: list | None = None) -> float:
-    """Wall clock of one ``sheetsteer`` command in a fresh process [s] (stdout into ``out``)."""
+    """Wall clock of one ``sheetsteer`` command in a fresh process [s].
+
+    ``out`` (a list) receives its stdout and the CPU seconds it and its workers used.
+    """
+    import resource
+
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", *args],
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"sheetsteer {' '.join(args)} failed:\n{proc.stderr}")
     if out is not None:
-        out.append(proc.stdout)
+        out += [proc.stdout, ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime]
     return wall
+
+
+def cpu_line(n: int, wall: float, cpu: float) -> str:
+    """The CPU a command used, and what two idle cores would make of it (an estimate)."""
+    return (f"CPU {cpu:.1f} s ({cpu / n * 1e3:.1f} ms a run, all in); on 2 idle cores "
+            f"~{n / (cpu / 2):.0f} runs/s (CPU / 2, an estimate)")
 
 
 def fresh(code: str) -> float:
@@ -141,15 +165,20 @@ def main() -> None:
           f"{reps} compiled / 1 Python):")
     for plant in ("compliant", "rigid"):
         sc = paper_scenario(control_rate_hz=2000.0, sensor_noise=True, plant=plant)
+        c0 = time.process_time()
         ref = simulate(sc, engine="reference")
+        ref_cpu = time.process_time() - c0
         fast_s = best_of(lambda sc=sc: simulate(sc, engine="fast"), max(reps, 3))
         fast = simulate(sc, engine="fast")
+        fast_cpu = cpu_best_of(lambda sc=sc: simulate(sc, engine="fast"), max(reps, 3))
         same = (ref.x.shape == fast.x.shape and abs(ref.x - fast.x).max() <= 1e-6)
         target = "  (target >= 200x)" if plant == "compliant" else ""
         ratio = ref.wall_time_s / fast.wall_time_s
-        print(f"  {plant:9s}  Python {ref.wall_time_s:7.3f} s   compiled "
+        print(f"  {plant:9s}  wall: Python {ref.wall_time_s:7.3f} s   compiled "
               f"{fast.wall_time_s * 1e3:6.1f} ms (simulate() {fast_s * 1e3:6.1f} ms)   "
               f"ratio {ratio:6.0f}x{target}   agree: {same}")
+        print(f"  {'':9s}  CPU:  Python {ref_cpu:7.3f} s   simulate() {fast_cpu * 1e3:6.1f} ms"
+              f"                    ratio {ref_cpu / fast_cpu:6.0f}x")
 
     # (d) CPU time per control period
     print("\n(d) compiled loop, CPU time per control period (15 s runs, 30,000 periods):")
@@ -186,15 +215,18 @@ def main() -> None:
             for line in text[0].splitlines():  # the command's own split of its wall clock
                 if "start-up" in line or line.endswith("runs/s"):
                     print(f"             {line.strip()}")
+            print(f"             {cpu_line(args.n, wall, text[1])}")
 
         # (c) the robustness study
         print(f"\n(c) sheetsteer robustness --n {args.robustness_n}, default factors "
               "(10 levels, compliant, 12 s per run):")
+        text = []
         wall = cli("robustness", "--n", str(args.robustness_n), "--out",
-                   str(Path(tmp) / "rob"), "--quiet")
+                   str(Path(tmp) / "rob"), "--quiet", out=text)
         runs = 10 * args.robustness_n
         print(f"  {wall:6.1f} s = {wall / 60:.2f} min for {runs} runs ({runs / wall:.1f} runs/s)"
               "  (target < 5 min)")
+        print(f"  {cpu_line(runs, wall, text[1])}")
 
         # (e) fixed costs before the first run
         print("\n(e) fixed costs of a sweep before its first run (fresh processes, best of 2):")
