@@ -253,9 +253,10 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     sol = None
     if record:
         n = min(int(met["n_rows"]), n_rows)
-        modes = np.empty(n, dtype=object)
-        for k in range(n):
-            modes[k] = MODES[o_m[k]]
+        table = np.empty(len(MODES), dtype=object)
+        for i, mode in enumerate(MODES):  # one by one: a str enum must stay an enum
+            table[i] = mode
+        modes = table[o_m[:n]]  # one gather, not a Python loop over 20,000 rows
         sol = HybridSolution(t=o_t[:n].copy(), j=o_j[:n].copy(), mode=modes, x=o_x[:n].copy(),
                              state_labels=STATE_LABELS, jumps=jumps, termination=status,
                              message=message)
