@@ -6,13 +6,21 @@ Figures (ratios and end-to-end wall clocks; nothing here is a test assertion):
 
 (a) the realistic paper scenario (2 kHz, sensor noise, compliant nips, 10 s simulated):
     the Python loop ("sampled-reference") against the compiled one ("sampled-fast"),
-    both warm, as a ratio (target >= 200x); the rigid plant alongside;
+    both warm, as a ratio of wall clocks (target >= 200x) and of CPU times (which a
+    loaded machine moves far less); the rigid plant alongside;
 (b) ``sheetsteer sweep --n N`` over the core box at 2 kHz with noise, rigid and
     compliant (a TOML --config sets the rate, noise and plant), the whole command's
     wall clock as runs/s (targets >= 100 and >= 30 runs/s);
 (c) ``sheetsteer robustness --n 200`` over its default factors, wall clock (target < 5 min);
 (d) the compiled loop's CPU time per control period, rigid and compliant, and the
-    numba cache load and cold compile of the compiled loop.
+    numba cache load and cold compile of the compiled loop;
+(e) the fixed costs a sweep pays before its first run (issue 8, item 4): importing the
+    CLI, loading numba's cache, starting the workers (forked, as a local sweep does
+    now, against a Dask LocalCluster, as it did before), and the plots.
+
+The machine's load average is printed at the start and the end: on a shared machine
+every wall clock here is pessimistic.  ``benchmarks/profile_sampled.py`` gives the
+profile behind (d).
 
 Each command runs in a fresh process with the package's numba cache warm (a first
 call fills it), as a user would meet it after ``sheetsteer warmup``.
@@ -56,15 +64,74 @@ def best_of(fn, k):
     return min(out)
 
 
-def cli(*args: str) -> float:
-    """Wall clock of one ``sheetsteer`` command in a fresh process [s]."""
+def cpu_best_of(fn, k):
+    """Least CPU time of this process over k calls [s] (the load moves it far less)."""
+    out = []
+    for _ in range(k):
+        c0 = time.process_time()
+        fn()
+        out.append(time.process_time() - c0)
+    return min(out)
+
+
+def cli(*args: str, out: list | None = None) -> float:
+    """Wall clock of one ``sheetsteer`` command in a fresh process [s].
+
+    ``out`` (a list) receives its stdout and the CPU seconds it and its workers used.
+    """
+    import resource
+
+    ru0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", *args],
                           capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    ru1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise RuntimeError(f"sheetsteer {' '.join(args)} failed:\n{proc.stderr}")
+    if out is not None:
+        out += [proc.stdout, ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime]
     return wall
+
+
+def cpu_line(n: int, wall: float, cpu: float) -> str:
+    """The CPU a command used, and what two idle cores would make of it (an estimate)."""
+    return (f"CPU {cpu:.1f} s ({cpu / n * 1e3:.1f} ms a run, all in); on 2 idle cores "
+            f"~{n / (cpu / 2):.0f} runs/s (CPU / 2, an estimate)")
+
+
+def fresh(code: str) -> float:
+    """A float printed by ``code`` run in a fresh interpreter."""
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr)
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
+def load() -> str:
+    return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+START_UP = {
+    "import sheetsteer.cli": "import time; t=time.perf_counter(); import sheetsteer.cli; "
+                             "print(time.perf_counter()-t)",
+    "  of which scipy.integrate/optimize, no longer imported (before)":
+        "import sheetsteer.cli, time; t=time.perf_counter(); import scipy.integrate, "
+        "scipy.optimize; print(time.perf_counter()-t)",
+    "load the compiled loop (numba cache)": "from sheetsteer.engines import sampled; "
+                                            "print(sampled.warmup())",
+    "fork 2 workers (a local sweep now)":
+        "import time; from sheetsteer.engines import sampled; sampled.warmup(); "
+        "import multiprocessing as mp; from concurrent.futures import ProcessPoolExecutor; "
+        "t=time.perf_counter(); ex=ProcessPoolExecutor(2, mp_context=mp.get_context('fork')); "
+        "list(ex.map(abs, [1, 2])); print(time.perf_counter()-t); ex.shutdown()",
+    "Dask LocalCluster, 2 workers, each loading the cache (before)":
+        "import time; t=time.perf_counter(); from dask.distributed import Client, LocalCluster; "
+        "from sheetsteer.studies.sweep import _worker_warmup; "
+        "c=LocalCluster(n_workers=2, threads_per_worker=1, processes=True, "
+        "dashboard_address=None, host='127.0.0.1'); cl=Client(c); cl.run(_worker_warmup, True); "
+        "print(time.perf_counter()-t); cl.close(); c.close()",
+}
 
 
 def main() -> None:
@@ -81,6 +148,7 @@ def main() -> None:
     from sheetsteer.problem import Problem
 
     print(f"machine: {machine()}")
+    print(f"at the start: {load()}")
     t0 = time.perf_counter()
     sampled.warmup()
     print(f"compiled loop ready in {time.perf_counter() - t0:.2f} s in this process "
@@ -97,15 +165,20 @@ def main() -> None:
           f"{reps} compiled / 1 Python):")
     for plant in ("compliant", "rigid"):
         sc = paper_scenario(control_rate_hz=2000.0, sensor_noise=True, plant=plant)
+        c0 = time.process_time()
         ref = simulate(sc, engine="reference")
+        ref_cpu = time.process_time() - c0
         fast_s = best_of(lambda sc=sc: simulate(sc, engine="fast"), max(reps, 3))
         fast = simulate(sc, engine="fast")
+        fast_cpu = cpu_best_of(lambda sc=sc: simulate(sc, engine="fast"), max(reps, 3))
         same = (ref.x.shape == fast.x.shape and abs(ref.x - fast.x).max() <= 1e-6)
         target = "  (target >= 200x)" if plant == "compliant" else ""
         ratio = ref.wall_time_s / fast.wall_time_s
-        print(f"  {plant:9s}  Python {ref.wall_time_s:7.3f} s   compiled "
+        print(f"  {plant:9s}  wall: Python {ref.wall_time_s:7.3f} s   compiled "
               f"{fast.wall_time_s * 1e3:6.1f} ms (simulate() {fast_s * 1e3:6.1f} ms)   "
               f"ratio {ratio:6.0f}x{target}   agree: {same}")
+        print(f"  {'':9s}  CPU:  Python {ref_cpu:7.3f} s   simulate() {fast_cpu * 1e3:6.1f} ms"
+              f"                    ratio {ref_cpu / fast_cpu:6.0f}x")
 
     # (d) CPU time per control period
     print("\n(d) compiled loop, CPU time per control period (15 s runs, 30,000 periods):")
@@ -129,8 +202,9 @@ def main() -> None:
             cfg = Path(tmp) / f"{plant}.toml"
             cfg.write_text(f'control_rate_hz = 2000.0\nsensor_noise = true\nplant = "{plant}"\n')
             out = Path(tmp) / f"{plant}.parquet"
+            text: list[str] = []
             wall = cli("sweep", "--n", str(args.n), "--config", str(cfg), "--out", str(out),
-                       "--no-plots", "--quiet")
+                       "--no-plots", "--quiet", out=text)
             import pyarrow.parquet as pq
 
             t = pq.read_table(out)
@@ -138,15 +212,34 @@ def main() -> None:
             conv = sum(t.column("converged").to_pylist())
             print(f"  {plant:9s}  {wall:6.1f} s  {args.n / wall:6.1f} runs/s  (target >= "
                   f"{target})  engine {engines}, {conv}/{t.num_rows} converged")
+            for line in text[0].splitlines():  # the command's own split of its wall clock
+                if "start-up" in line or line.endswith("runs/s"):
+                    print(f"             {line.strip()}")
+            print(f"             {cpu_line(args.n, wall, text[1])}")
 
         # (c) the robustness study
         print(f"\n(c) sheetsteer robustness --n {args.robustness_n}, default factors "
               "(10 levels, compliant, 12 s per run):")
+        text = []
         wall = cli("robustness", "--n", str(args.robustness_n), "--out",
-                   str(Path(tmp) / "rob"), "--quiet")
+                   str(Path(tmp) / "rob"), "--quiet", out=text)
         runs = 10 * args.robustness_n
         print(f"  {wall:6.1f} s = {wall / 60:.2f} min for {runs} runs ({runs / wall:.1f} runs/s)"
               "  (target < 5 min)")
+        print(f"  {cpu_line(runs, wall, text[1])}")
+
+        # (e) fixed costs before the first run
+        print("\n(e) fixed costs of a sweep before its first run (fresh processes, best of 2):")
+        for name, code in START_UP.items():
+            print(f"  {name:62s} {min(fresh(code) for _ in range(2)):5.2f} s")
+        cfg = Path(tmp) / "rigid.toml"
+        small = ["sweep", "--n", "50", "--config", str(cfg), "--quiet"]
+        w_plots = cli(*small, "--out", str(Path(tmp) / "p.parquet"))
+        w_none = cli(*small, "--out", str(Path(tmp) / "q.parquet"), "--no-plots")
+        print(f"  {'the plots (capture map, histograms), 50 runs':62s} {w_plots - w_none:5.2f} s")
+        print(f"  {'sheetsteer sweep --n 50 (rigid, 2 kHz, noise), whole command':62s} "
+              f"{w_none:5.2f} s")
+    print(f"\nat the end: {load()}")
 
 
 if __name__ == "__main__":

@@ -196,7 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also plan the optimum of each paper-reference run, for the rows' "
                    "t_optimal_s / optimality (about 0.1-0.3 s a run)")
     w.add_argument("--workers", type=int, metavar="K",
-                   help="local worker processes (default: all cores; 0: in this process)")
+                   help="local worker processes, forked from this one on Linux (default: all "
+                   "cores; 0 or 1: in this process)")
     w.add_argument("--chunk-size", type=int, default=None, metavar="C",
                    help="runs per task (default 50, about 0.35 s of work)")
     w.add_argument("--scheduler", metavar="ADDR", help="address of a running Dask scheduler")
@@ -670,7 +671,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"  plots: {stem}_capture.png, {stem}_final_errors.png")
     if res.chunks_skipped:
         print(f"  resumed: {res.chunks_skipped} chunk(s) kept, {res.chunks_run} run now")
-    print(f"  compile/cache load {res.compile_s:.2f} s, cluster start-up {res.startup_s:.2f} s "
+    print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up {res.startup_s:.2f} s "
           "(both excluded below)")
     print(f"{res.runs_per_s:.1f} runs/s")
     return EXIT_OK

@@ -23,7 +23,8 @@ Two implementations of that loop, on the same kernels (the hardware of
   ``"sampled-reference"``);
 * :func:`run_sampled_fast` -- the compiled loop of
   :mod:`sheetsteer.engines._sampled_kernel` (engine ``"sampled-fast"``, the
-  default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`).
+  default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`,
+  drawn sample by sample inside the kernel).
 
 Both loops also record what the controller saw and did, one row per control
 period (``samples``: t, the mode's index in :data:`~sheetsteer.nips.compiled.MODES`,
@@ -51,7 +52,7 @@ from sheetsteer.model.hardware import (
     ACTUATORS,
     Actuators,
     Sensors,
-    noise_draws,
+    noise_generator,
     pack_actuators,
     pack_sensors,
 )
@@ -243,7 +244,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     nj = so.max_jumps + MAX_CHAIN + 2
     jt, je, jx = np.empty(nj), np.empty(nj, np.int64), np.empty((nj, N_STATE))
     o_s = np.full((n_ticks + 1 if record else 1, N_SAMPLE), np.nan)
-    noise = noise_draws(sc.sensors, n_ticks + 1)
+    rng = noise_generator(sc.sensors)  # the kernel draws noise_draws' numbers itself
     compliant = sc.contact.plant == "compliant"
     from sheetsteer.engines._sampled_kernel import work_size
 
@@ -253,7 +254,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
         pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
         sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
         e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
-        pack_sensors(sc.sensors), noise, pack_contact(sc.contact), compliant, pb.spec, record,
+        pack_sensors(sc.sensors), rng, pack_contact(sc.contact), compliant, pb.spec, record,
         o_t, o_j, o_m, o_x, jt, je, jx, work, o_s)
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
@@ -270,9 +271,10 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     sol = None
     if record:
         n = min(int(met["n_rows"]), n_rows)
-        modes = np.empty(n, dtype=object)
-        for k in range(n):
-            modes[k] = MODES[o_m[k]]
+        table = np.empty(len(MODES), dtype=object)
+        for i, mode in enumerate(MODES):  # one by one: a str enum must stay an enum
+            table[i] = mode
+        modes = table[o_m[:n]]  # one gather, not a Python loop over 20,000 rows
         sol = HybridSolution(t=o_t[:n].copy(), j=o_j[:n].copy(), mode=modes, x=o_x[:n].copy(),
                              state_labels=STATE_LABELS, jumps=jumps, termination=status,
                              message=message)

@@ -482,13 +482,19 @@ class _Body:
     def subscript(self, node: ast.Subscript, store: bool = False) -> tuple[str, object]:
         sl = node.slice
         if isinstance(node.value, ast.Attribute) and node.value.attr == "shape" and not store:
-            n = _known_len(self.expr(node.value.value)[1])
+            t_arr = self.expr(node.value.value)[1]
+            if _row_len(t_arr) is not None and _fold(sl, self.glb) == 1:
+                return str(_row_len(t_arr)), L  # a block's row length
+            n = _known_len(t_arr)
             if n is None or _fold(sl, self.glb) != 0:
                 raise self.fail(node, "shape[0] of an array of unknown length")
             return str(n), L
         base, t = self.expr(node.value)
         if isinstance(sl, ast.Slice):
             raise self.fail(node, "slices")
+        if _row_len(t) is not None and isinstance(sl, ast.Tuple) and len(sl.elts) == 2:
+            i, j = (self.index(e) for e in sl.elts)  # one element of a row-major block
+            return f"{base}[({i}) * {_row_len(t)} + ({j})]", D
         if _row_len(t) is not None:
             if store:
                 raise self.fail(node, "assigning a row")

@@ -1,9 +1,10 @@
-"""Monte Carlo sweeps: N maneuvers, in chunks, on all cores or on a Dask cluster.
+"""Monte Carlo sweeps: N maneuvers, in chunks, on forked local workers or a Dask cluster.
 
 * Cases come from ranges (uniform or Latin hypercube) over the initial errors
   and any parameter, or from a CSV of cases.  Run ``i``'s random draws come
-  from ``SeedSequence(seed).spawn``'s i-th child, so a table is bit-identical
-  for the same seed whatever the worker count or chunk size.
+  from ``SeedSequence(seed).spawn``'s i-th child, and so does its sensor seed
+  (:func:`run_sensor_seed`, a column of sampled-data tables), so a table is
+  bit-identical for the same seed whatever the worker count or chunk size.
 * Each chunk of runs is one task (:func:`run_chunk`, importable, picklable). It
   writes its rows to ``<out>.parts/chunk-NNNNNN.parquet`` atomically (a
   temporary file, then a rename); ``resume=True`` skips chunks already on disk.
@@ -152,24 +153,42 @@ def is_on_the_fly(params: dict[str, Any]) -> bool:
 
 
 # --- one run ----------------------------------------------------------------------------
-def run_case(base: dict[str, Any], overrides: dict[str, float], record_seed: int,
-             optimality: bool | None = None) -> dict:
+def run_sensor_seed(seed: int, run_id: int, base_sensor_seed: int = 0) -> int:
+    """The sensor seed of run ``run_id`` of a sweep with root seed ``seed``.
+
+    ``SeedSequence((seed, base_sensor_seed), spawn_key=(run_id,))`` drawn down to a
+    63-bit integer: every run meets its own noise, the same whatever the worker
+    count or chunking, and a ``sensor_seed`` in the sweep's base parameters
+    still changes it.  The pool differs from the one the cases are drawn from
+    (:func:`make_cases`), so a run's noise is independent of its initial errors.
+    Passing the returned seed to ``simulate`` (``sensor_seed``) repeats the run.
+    """
+    ss = np.random.SeedSequence([int(seed), int(base_sensor_seed)], spawn_key=(int(run_id),))
+    return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
+
+
+def run_case(base: dict[str, Any], overrides: dict[str, float],
+             sensor_seed: int | None = None, optimality: bool | None = None) -> dict:
     """Simulate one case and return its metrics row (never raises for a bad case).
 
     Continuous cases run on the fast engine without a trajectory, sampled-data
     cases on the compiled sampled loop ("sampled-fast"); the row's ``engine``
     says which ran.  With ``process_speed_mm_s`` > 0 the case is on the fly
-    (:func:`sheetsteer.scenario.scenario_from_params`).  ``optimality``: see
-    :func:`sheetsteer.simulate.run_metrics` (default: on for the optimal
-    reference); a maneuver the planner finds infeasible gets status
+    (:func:`sheetsteer.scenario.scenario_from_params`).  ``sensor_seed``, if
+    given, overrides the base's (a sweep passes :func:`run_sensor_seed`).
+    ``optimality``: see :func:`sheetsteer.simulate.run_metrics` (default: on for
+    the optimal reference); a maneuver the planner finds infeasible gets status
     ``"infeasible"`` and the planner's message.
     """
     from sheetsteer.planning.optimal import PlanInfeasible
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
 
+    params = {**base, **overrides}
+    if sensor_seed is not None:
+        params["sensor_seed"] = sensor_seed
     try:
-        sc = scenario_from_params({**base, **overrides})
+        sc = scenario_from_params(params)
     except ConfigError as exc:
         return RunMetrics.failed("none", "invalid", str(exc)).row()
     try:
@@ -189,6 +208,7 @@ class ChunkTask:
     parts_dir: str
     seed: int
     optimality: bool | None = None  # the distance to optimal in each row (run_metrics)
+    sensor_seeds: bool = False  # sampled-data runs: each its own sensor seed (a column)
 
 
 @dataclass(frozen=True)
@@ -215,26 +235,36 @@ def run_chunk(task: ChunkTask, check: Callable[[], None] | None = None) -> Chunk
 
     t0 = time.perf_counter()
     names = [k for k in task.cases if k != "run_id"]
+    swept_seed = "sensor_seed" in names
     rows = []
     for i, rid in enumerate(task.cases["run_id"]):
         if check is not None:
             check()
         overrides = {k: float(task.cases[k][i]) for k in names}
         row = {"run_id": int(rid), **overrides}
-        row.update(run_case(task.base, overrides, task.seed, task.optimality))
+        seed = None
+        if swept_seed:  # a seed column of a cases file: taken as given, an integer
+            v = overrides["sensor_seed"]
+            seed = int(v) if v == math.floor(v) else v
+        elif task.sensor_seeds:
+            seed = run_sensor_seed(task.seed, int(rid), task.base.get("sensor_seed", 0))
+            row["sensor_seed"] = seed
+        row.update(run_case(task.base, overrides, seed, task.optimality))
         rows.append(row)
-    table = pa.Table.from_pylist(rows, schema=_schema(names))
+    extra = ["sensor_seed"] if task.sensor_seeds and not swept_seed else []
+    table = pa.Table.from_pylist(rows, schema=_schema(names, extra))
     path = chunk_path(task.parts_dir, task.chunk_id)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp)
     return ChunkReport(task.chunk_id, len(rows), time.perf_counter() - t0, str(path))
 
 
-def _schema(param_names: list[str]):
+def _schema(param_names: list[str], int_names: list[str] = ()):
     import pyarrow as pa
 
     fields = [pa.field("run_id", pa.int64())]
     fields += [pa.field(k, pa.float64()) for k in param_names]
+    fields += [pa.field(k, pa.int64()) for k in int_names]
     types = {"engine": pa.string(), "status": pa.string(), "message": pa.string(),
              "converged": pa.bool_(), "switch_count": pa.int64(), "singular_samples": pa.int64()}
     fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
@@ -278,7 +308,8 @@ class SweepResult:
 
     ``wall_s`` counts the runs only: from the first task submitted to the last
     chunk written.  ``compile_s`` (numba compile or cache load in this process)
-    and ``startup_s`` (cluster start, each worker loading the cache) are apart.
+    and ``startup_s`` (forking the workers, or a Dask cluster's start and each worker
+    loading the cache) are apart.
     """
 
     table: Any  # pyarrow.Table
@@ -290,7 +321,7 @@ class SweepResult:
     chunks_run: int
     chunks_skipped: int
     summary: dict = field(default_factory=dict)
-    startup_s: float = 0.0  # cluster start and worker warm-up, not counted in wall_s
+    startup_s: float = 0.0  # worker start (and warm-up on Dask), not counted in wall_s
 
     @property
     def runs_per_s(self) -> float:
@@ -341,7 +372,9 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
         The table (Parquet, or CSV with ``fmt="csv"``); chunks go to ``<out>.parts/``.
     workers : int, optional
         Local worker processes, at most the machine's cores (default: all
-        cores); 0 runs in this process.
+        cores, at most one per chunk); 0 or 1 runs in this process.  On Linux
+        the workers are forked from this process (they start at once, with the
+        compiled engines loaded); elsewhere they form a Dask LocalCluster.
     chunk_size : int
         Runs per task (default 50, about 0.35 s of work).
     scheduler : str, optional
@@ -416,31 +449,35 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
     n_runs = len(cases["run_id"])
     n_chunks = math.ceil(n_runs / chunk_size)
     tasks, skipped = [], 0
+    sampled = _is_sampled(base, cases)
     for c in range(n_chunks):
         sl = slice(c * chunk_size, min((c + 1) * chunk_size, n_runs))
         if resume and _chunk_ok(chunk_path(parts, c), sl.stop - sl.start):
             skipped += 1
             continue
         tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed,
-                               optimality))
+                               optimality, sensor_seeds=sampled))
 
     t_c = time.perf_counter()
-    sampled = _is_sampled(base, cases)
     plans = _plans(base, optimality)
     _worker_warmup(sampled, plans)  # fills numba's disk cache before any worker starts
     compile_s = time.perf_counter() - t_c
     done_runs = n_runs - sum(len(t.cases["run_id"]) for t in tasks)  # from skipped chunks
     n_workers, wall, startup_s = 0, 0.0, 0.0
+    n_local = min(workers if workers is not None else os.cpu_count() or 1, len(tasks))
     if tasks:
-        if workers == 0 and scheduler is None:
+        if scheduler is None and n_local <= 1:  # one task or one worker: no pool to start
             t0 = time.perf_counter()
-            with CtrlC() as ctrl_c:  # a Ctrl-C stops between runs; written chunks stay
+            with CtrlC() as ctrl_c, _gc_frozen():  # a Ctrl-C stops between runs
                 for task in tasks:
                     rep = run_chunk(task, check=ctrl_c.check)
                     done_runs += rep.n_runs
                     if progress:
                         progress(done_runs, n_runs, time.perf_counter() - t0)
             wall = time.perf_counter() - t0
+        elif scheduler is None and _fork_available():
+            n_workers, wall, startup_s = _run_on_fork_pool(tasks, n_local, n_runs, done_runs,
+                                                           progress)
         else:
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
                                                       done_runs, progress, sampled, plans)
@@ -469,6 +506,92 @@ def _chunk_ok(path: Path, n_rows: int) -> bool:
         return pq.read_metadata(path).num_rows == n_rows
     except Exception:
         return False  # a torn or foreign file is recomputed
+
+
+class _gc_frozen:
+    """Python's cyclic GC off the objects alive on entry (numba's, the package's).
+
+    A full collection walks every tracked object; with numba loaded that is
+    ~1e5 of them, and the allocations of a run's Python side trigger one every
+    few runs (about 4 % of a sampled sweep's time).  Frozen objects are left
+    out of every collection until the block ends.
+    """
+
+    def __enter__(self):
+        import gc
+
+        gc.freeze()
+        return self
+
+    def __exit__(self, *exc):
+        import gc
+
+        gc.unfreeze()
+
+
+def _fork_available() -> bool:
+    """Whether local workers can be forked from this process (Linux).
+
+    Forked workers inherit the compiled loop this process has loaded: they
+    start in milliseconds, where a Dask LocalCluster's spawned workers each
+    import the package and load numba's cache again (seconds).
+    """
+    import multiprocessing as mp
+    import sys
+
+    return sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
+
+
+def _fork_worker_init() -> None:
+    """A forked worker: Ctrl-C is the driver's; the inherited objects out of the GC."""
+    import gc
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    gc.freeze()
+
+
+def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress):
+    """Run the tasks on ``n_workers`` processes forked from this one.
+
+    Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
+    chunks not started are cancelled, those running finish writing (atomically)
+    and the workers exit; the chunks written stay, for ``resume``.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    t_start = time.perf_counter()
+    pool = None
+    with CtrlC() as ctrl_c:
+        try:
+            pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"),
+                                       initializer=_fork_worker_init)
+            pending = {pool.submit(run_chunk, tasks[0])}  # forks the workers
+            t0 = time.perf_counter()
+            pending |= {pool.submit(run_chunk, t) for t in tasks[1:]}
+            while pending:
+                ctrl_c.check()
+                done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
+                done_runs = _tally((f.result() for f in done), done_runs, n_runs, progress, t0)
+            return n_workers, time.perf_counter() - t0, t0 - t_start
+        except BrokenProcessPool:
+            raise RuntimeError("a sweep worker process died (killed, or out of memory); the "
+                               "chunks written so far are kept: run again with --resume"
+                               ) from None
+        finally:
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _tally(reports, done_runs: int, n_runs: int, progress, t0: float) -> int:
+    """Count finished chunks' runs, report progress; returns the runs done."""
+    for rep in reports:
+        done_runs += rep.n_runs
+        if progress:
+            progress(done_runs, n_runs, time.perf_counter() - t0)
+    return done_runs
 
 
 def _quiet_logs() -> None:
@@ -520,11 +643,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled
                 if not batch:
                     time.sleep(0.05)
                     continue
-                for fut in batch:
-                    rep = fut.result()
-                    done_runs += rep.n_runs
-                    if progress:
-                        progress(done_runs, n_runs, time.perf_counter() - t0)
+                done_runs = _tally((f.result() for f in batch), done_runs, n_runs, progress, t0)
             return n_w, time.perf_counter() - t0, t0 - t_start
         except KeyboardInterrupt:
             _quiet_logs()
