@@ -176,6 +176,7 @@ class SheetResult:
     plan: Any = None  # the tracked plan (reference "optimal"), else None
     optimum: Any = None  # the plan under the full limits (the yardstick of optimality)
     plan_wall_time_s: float = 0.0  # planning and tabulating before the run [s]
+    estimates: dict | None = None  # sensing "edges": the observer's records (t, estimate, sigma)
 
     # --- raw arrays ------------------------------------------------------------
     @property

@@ -20,7 +20,9 @@ from typing import Any
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
 from sheetsteer.model.compliance import ContactParams
+from sheetsteer.model.edge_sensors import LayoutError, SensingParams, check_layout, pack_sensing
 from sheetsteer.model.hardware import ActuatorParams, SampledParams, SensorParams
+from sheetsteer.model.observer import ObserverParams
 from sheetsteer.model.params import (
     MechanismParams,
     check_fields_positive,
@@ -113,6 +115,8 @@ _GROUPS = {
     "actuators": ActuatorParams,
     "sensors": SensorParams,
     "contact": ContactParams,
+    "sensing": SensingParams,
+    "observer": ObserverParams,
 }
 
 
@@ -158,6 +162,8 @@ class Scenario:
     actuators: ActuatorParams = field(default_factory=ActuatorParams)
     sensors: SensorParams = field(default_factory=SensorParams)
     contact: ContactParams = field(default_factory=ContactParams)
+    sensing: SensingParams = field(default_factory=SensingParams)
+    observer: ObserverParams = field(default_factory=ObserverParams)
 
     def __post_init__(self) -> None:
         for name in ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm",
@@ -191,6 +197,21 @@ class Scenario:
                 f"{self.gains.wheel_servo:g}/s (the sampled servo needs wheel_servo/rate < 2)")
         self._check_output_rows()
         self._check_actuator_limits(ref)
+        self._check_sensing()
+
+    def _check_sensing(self) -> None:
+        """``sensing = "edges"``: sampled loop only, and the layout must see the start."""
+        if self.sensing.sensing != "edges":
+            return
+        if self.sampled.control_rate_hz <= 0:
+            raise ConfigError("sensing = 'edges' runs in the sampled-data loop: set "
+                              "control_rate_hz > 0 (e.g. --rate)")
+        ep = pack_sensing(self.sensing, self.sheet_length_mm, self.sheet_width_mm,
+                          self.x_target_mm, False)
+        try:
+            check_layout(ep, self.x0_mm, self.y0_mm, math.radians(self.phi0_deg))
+        except LayoutError as exc:
+            raise ConfigError(str(exc)) from None
 
     def reference_trajectory(self) -> Reference:
         """The maneuver's reference (the one the automaton follows)."""
@@ -448,7 +469,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
     Keys may sit at the top level or inside a table named after their group
     (``[mechanism]``, ``[reference]``, ``[gains]``, ``[switching]``,
     ``[solver]``, ``[spec]``, ``[sampled]``, ``[actuators]``, ``[sensors]``,
-    ``[contact]``, ``[scenario]``).
+    ``[contact]``, ``[sensing]``, ``[observer]``, ``[scenario]``).
     """
     p = Path(path)
     if p.is_dir():

@@ -70,8 +70,10 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
                                engine=sampled.FAST_NAME, extras=extras, **_plans(pb))
         sol, extras, wall = sampled.simulate_sampled(pb, progress=progress)
+        estimates = extras.pop("estimates", None)
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                           engine=sampled.REFERENCE_NAME, extras=extras, **_plans(pb))
+                           engine=sampled.REFERENCE_NAME, extras=extras, estimates=estimates,
+                           **_plans(pb))
     if engine == "fast":
         from sheetsteer.engines.fast import run_fast
 

@@ -92,6 +92,12 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
     if sc.contact.plant == "compliant":
         contact = CompliantContact(sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm)
     act = Actuators(sc.actuators, sc.mechanism.r_mm, sc.mechanism.b_mm, contact)
+    observer = None  # sensing = "edges": the controller reads the filter's estimate
+    if sc.sensing.sensing == "edges":
+        from sheetsteer.engines.sensing import EdgeObserver
+
+        observer = EdgeObserver(pb, T, n_ticks + 1, sensors.noise)
+    u = np.zeros(4)
     slip_mm = np.zeros(2)
     max_slip_speed = 0.0
     z = np.concatenate([pb.x0, np.zeros(4)])
@@ -106,7 +112,8 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
         n_before = len(ctl.jumps)
         mode_before = ctl.mode
         try:
-            u = ctl.step(t, sensors.measure(t, x))
+            y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
+            u = ctl.step(t, y)
         except ZenoError as exc:
             cause, message = TerminationCause.ZENO, str(exc)
             ts.append(t), js.append(j), modes.append(mode_before), xs.append(x.copy())
@@ -145,6 +152,8 @@ def simulate_sampled(pb: Problem, progress=None) -> tuple[HybridSolution, dict, 
                          x=np.array(xs), state_labels=STATE_LABELS, jumps=jumps,
                          termination=cause, message=message)
     extras = loop_extras(pb, sat, ctl.singular_samples, slip_mm, max_slip_speed)
+    if observer is not None:
+        extras.update(observer.summary(T), estimates=observer.records())
     return sol, extras, time.perf_counter() - t0
 
 
@@ -213,9 +222,14 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     hold the loop's summary figures (``extras``, as :func:`simulate_sampled`
     gives them) and the row metrics a sweep keeps.
     """
+    sc = pb.scenario
+    if sc.sensing.sensing != "ideal":
+        from sheetsteer.scenario import ConfigError
+
+        raise ConfigError(f"sensing = {sc.sensing.sensing!r} runs on the Python sampled loop "
+                          "only so far: use engine='reference' (--engine reference)")
     run = kernel()
     first_call = not run.signatures
-    sc = pb.scenario
     rate = sc.sampled.control_rate_hz
     n_ticks = n_samples(sc)
     so = sc.solver

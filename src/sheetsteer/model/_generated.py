@@ -4,7 +4,8 @@ Do not edit: change sheetsteer/model/symbolic.py and run
 ``python -m sheetsteer.model.codegen``.  Each function takes
 (x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b) as floats
 [mm, mm, rad, rad/s, rad/s, rad, rad, mm, mm] (wheels_from_unicycle takes
-(v [mm/s], omega [rad/s], r, b)) and returns a flat tuple, row-major, of the
+(v [mm/s], omega [rad/s], r, b); the edge crossings take (x, y, phi, s_line, h_half)
+[mm, mm, rad, mm, mm]) and returns a flat tuple, row-major, of the
 shape given in SHAPES.
 """
 
@@ -12,7 +13,7 @@ import math
 
 from sheetsteer.jit import jitable
 
-SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2)}
+SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3)}
 
 
 @jitable
@@ -133,3 +134,51 @@ def decoupling_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """2 x 2, row-major."""
     t0 = (1/2)*r/b
     return (t0*(b + y)*math.cos(phi1), t0*(b - y)*math.cos(phi2), r*math.sin(phi1), -r*math.sin(phi2),)
+
+
+@jitable
+def twist_jacobian(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
+    """3 x 7, row-major."""
+    t0 = math.cos(phi1)
+    t1 = math.cos(phi2)
+    t2 = (1/2)*r/b
+    t3 = t2*(t0*theta1_dot - t1*theta2_dot)
+    t4 = b + y
+    t5 = t0*t2
+    t6 = b - y
+    t7 = t1*t2
+    t8 = math.sin(phi1)
+    t9 = t2*theta1_dot
+    t10 = t8*t9
+    t11 = math.sin(phi2)
+    t12 = t2*theta2_dot
+    t13 = t11*t12
+    return (0.0, t3, 0.0, t4*t5, t6*t7, -t10*t4, -t13*t6, -t3, 0.0, 0.0, t2*(b*t8 - t0*x), t2*(b*t11 + t1*x), t9*(b*t0 + t8*x), t12*(b*t1 - t11*x), 0.0, 0.0, 0.0, -t5, t7, t10, -t13,)
+
+
+@jitable
+def side_edge_crossing(x, y, phi, s_line, h_half):
+    """2 x 1, row-major."""
+    t0 = math.tan(phi)
+    t1 = (1.0/(math.cos(phi)))
+    return (-h_half*t1 + s_line*t0 - t0*x + y, -t1*(h_half*math.sin(phi) - s_line + x),)
+
+
+@jitable
+def lead_edge_crossing(x, y, phi, s_line, h_half):
+    """2 x 1, row-major."""
+    t0 = math.tan(phi)
+    t1 = (1.0/(math.cos(phi)))
+    return (h_half*t1 - s_line*t0 + t0*y + x, -t1*(h_half*math.sin(phi) - s_line + y),)
+
+
+@jitable
+def side_edge_jacobian(x, y, phi, s_line, h_half):
+    """1 x 3, row-major."""
+    return (-math.tan(phi), 1.0, -(h_half*math.sin(phi) - s_line + x)/((math.cos(phi))*(math.cos(phi))),)
+
+
+@jitable
+def lead_edge_jacobian(x, y, phi, s_line, h_half):
+    """1 x 3, row-major."""
+    return (1.0, math.tan(phi), (h_half*math.sin(phi) - s_line + y)/((math.cos(phi))*(math.cos(phi))),)

@@ -27,7 +27,8 @@ Do not edit: change sheetsteer/model/symbolic.py and run
 ``python -m sheetsteer.model.codegen``.  Each function takes
 (x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b) as floats
 [mm, mm, rad, rad/s, rad/s, rad, rad, mm, mm] (wheels_from_unicycle takes
-(v [mm/s], omega [rad/s], r, b)) and returns a flat tuple, row-major, of the
+(v [mm/s], omega [rad/s], r, b); the edge crossings take (x, y, phi, s_line, h_half)
+[mm, mm, rad, mm, mm]) and returns a flat tuple, row-major, of the
 shape given in SHAPES.
 """
 

@@ -309,8 +309,77 @@ def wheel_surface_velocity() -> sp.Matrix:
     return sp.Matrix.vstack(r * theta1_dot * i1, r * theta2_dot * i2)
 
 
+
+# --- edge sensors: where the sheet's edges cross a sensor's line ---------------------------
+#: a sensor line's position (x_s for a line along y, y_s for one along x) and the sheet's
+#: half-dimension h (W/2 for the side edge, L/2 for the lead edge) [mm]
+s_line, h_half = sp.symbols("s_line h_half", real=True)
+EDGE_ARGS = (x, y, phi, s_line, h_half)
+
+
+def sheet_point(u, v) -> sp.Matrix:
+    """World position of the sheet point at (u, v) in the sheet's own frame.
+
+    The sheet is a rectangle centred on its reference point (x, y): u along its
+    length (the process direction at phi = 0), v across it.
+    """
+    return sp.Matrix([x + sp.cos(phi) * u - sp.sin(phi) * v,
+                      y + sp.sin(phi) * u + sp.cos(phi) * v])
+
+
+@cache
+def side_edge_crossing() -> sp.Matrix:
+    """(Y, u): the lower side edge v = -h crossing the world line x = s_line.
+
+    Y [mm] is the world y of the crossing (what a side-edge line sensor across
+    that edge reads), u [mm] its place along the edge in the sheet's frame (the
+    crossing lies on the sheet while |u| <= L/2).
+    """
+    u = sp.Symbol("u", real=True)
+    pt = sheet_point(u, -h_half)
+    u_sol = sp.solve(sp.Eq(pt[0], s_line), u)[0]
+    return sp.Matrix([sp.simplify(pt[1].subs(u, u_sol)), sp.simplify(u_sol)])
+
+
+@cache
+def lead_edge_crossing() -> sp.Matrix:
+    """(X, v): the lead edge u = +h crossing the world line y = s_line.
+
+    X [mm] is the world x of the crossing (what a lead-edge line sensor along x
+    reads), v [mm] its place along the edge (on the sheet while |v| <= W/2).
+    """
+    v = sp.Symbol("v", real=True)
+    pt = sheet_point(h_half, v)
+    v_sol = sp.solve(sp.Eq(pt[1], s_line), v)[0]
+    return sp.Matrix([sp.simplify(pt[0].subs(v, v_sol)), sp.simplify(v_sol)])
+
+
+@cache
+def side_edge_jacobian() -> sp.Matrix:
+    """d Y / d(x, y, phi) of :func:`side_edge_crossing` (1 x 3), the observer's H row."""
+    return sp.simplify(sp.Matrix([side_edge_crossing()[0]]).jacobian(sp.Matrix([x, y, phi])))
+
+
+@cache
+def lead_edge_jacobian() -> sp.Matrix:
+    """d X / d(x, y, phi) of :func:`lead_edge_crossing` (1 x 3), the observer's H row."""
+    return sp.simplify(sp.Matrix([lead_edge_crossing()[0]]).jacobian(sp.Matrix([x, y, phi])))
+
+
+@cache
+def twist_jacobian() -> sp.Matrix:
+    """d(x_dot, y_dot, phi_dot) / d(x, y, phi, theta1_dot, theta2_dot, phi1, phi2) (3 x 7).
+
+    The Jacobian of the rigid kinematics (17)-(19); the observer's prediction
+    linearizes the plant with it.
+    """
+    wrt = sp.Matrix([x, y, phi, theta1_dot, theta2_dot, phi1, phi2])
+    return sp.simplify(sheet_twist().jacobian(wrt))
+
 #: functions whose arguments are not :data:`ARGS`
-SPECIAL_ARGS = {"wheels_from_unicycle": UNICYCLE_ARGS}
+SPECIAL_ARGS = {"wheels_from_unicycle": UNICYCLE_ARGS, "side_edge_crossing": EDGE_ARGS,
+                "lead_edge_crossing": EDGE_ARGS, "side_edge_jacobian": EDGE_ARGS,
+                "lead_edge_jacobian": EDGE_ARGS}
 
 
 def generated_expressions() -> dict[str, sp.Matrix]:
@@ -331,4 +400,9 @@ def generated_expressions() -> dict[str, sp.Matrix]:
         "decoupling_q1": E1,
         "drift_q2": C2,
         "decoupling_q2": E2,
+        "twist_jacobian": twist_jacobian(),
+        "side_edge_crossing": side_edge_crossing(),
+        "lead_edge_crossing": lead_edge_crossing(),
+        "side_edge_jacobian": side_edge_jacobian(),
+        "lead_edge_jacobian": lead_edge_jacobian(),
     }

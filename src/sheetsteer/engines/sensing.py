@@ -1,0 +1,150 @@
+"""``sensing = "edges"`` in the sampled loop: the edge sensors, the encoders and the filter.
+
+:class:`EdgeObserver` is what the Python sampled loop
+(:func:`sheetsteer.engines.sampled.simulate_sampled`) calls in place of the
+ideal measurement: once per control sample it takes the true plant state (to
+make the readings from), the command held over the last period, and returns the
+filter's estimate of the whole state, which the controller reads.  Everything
+it runs is a ``@jitable`` kernel of :mod:`sheetsteer.model.edge_sensors` and
+:mod:`sheetsteer.model.observer`; this class only holds the arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sheetsteer.model.edge_sensors import (
+    N_EDGE,
+    SENSOR_NAMES,
+    edge_noise_draws,
+    edge_readings,
+    pack_sensing,
+)
+from sheetsteer.model.hardware import pack_actuators
+from sheetsteer.model.observer import (
+    ekf_correct,
+    ekf_first_correct,
+    O_GATE,
+    ekf_predict,
+    encoder_readings,
+    initial_estimate,
+    pack_observer,
+)
+from sheetsteer.model.state import N_STATE, S
+
+
+def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
+    """What the machine knows before the first reading: the target pose (the schedule's
+    start on the fly), the initial wheel speeds (at rest, or at process speed), steering 0."""
+    xn = np.zeros(N_STATE)
+    xn[S.X], xn[S.Y] = sc.x_target_mm, sc.y_target_mm
+    xn[S.PHI] = math.radians(sc.phi_target_deg)
+    xn[S.THETA1_DOT], xn[S.THETA2_DOT] = x0[S.THETA1_DOT], x0[S.THETA2_DOT]
+    return xn
+
+
+class EdgeObserver:
+    """Edge sensors, encoders and the extended Kalman filter of one run.
+
+    Parameters
+    ----------
+    pb : Problem
+    period_s : float
+        The control period.
+    n_samples : int
+        Samples of the run (0 .. n_samples - 1).
+    state_noise : ndarray (n_samples, 7)
+        The run's standard normals (:func:`~sheetsteer.model.hardware.noise_draws`);
+        the steering encoders read columns 5 and 6, as the ideal measurement does.
+    """
+
+    def __init__(self, pb, period_s: float, n_samples: int, state_noise: np.ndarray) -> None:
+        sc = pb.scenario
+        noise = sc.sensors.sensor_noise
+        self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
+                               sc.x_target_mm, noise)
+        self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
+                                sc.mechanism.b_mm, noise)
+        self.ap = pack_actuators(sc.actuators)
+        self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
+                                           period_s, noise)
+        self.state_noise = state_noise
+        self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer)
+        self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
+        self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
+        self.enc = np.zeros(4)
+        self.ev, self.evalid = np.zeros(N_EDGE), np.zeros(N_EDGE)
+        self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
+        self.held = np.full(N_EDGE, np.nan)
+        self.stats = np.zeros(3)
+        self.x_prev = np.zeros(N_STATE)
+        self.t_prev = 0.0
+        self.k = 0
+        self.est = np.full((n_samples, N_STATE), np.nan)  # the estimate of each sample
+        self.sigma = np.full((n_samples, 3), np.nan)  # 1-sigma of x, y [mm], phi [rad]
+        self.truth = np.full((n_samples, 3), np.nan)
+        self.seen = np.zeros((n_samples, N_EDGE), dtype=bool)
+        self.t = np.full(n_samples, np.nan)
+
+    def step(self, t: float, x: np.ndarray, u_held: np.ndarray) -> np.ndarray:
+        """The estimate at sample time t of the true state x (``u_held``: the last command)."""
+        k = self.k
+        if k > 0:
+            ekf_predict(self.xh, self.p, u_held, t - self.t_prev, self.ap, self.op, self.w)
+        x_prev = x if k == 0 else self.x_prev
+        edge_readings(k, self.t_prev, t, x_prev, x, self.edge_noise[k], self.ep, self.held,
+                      self.ev, self.evalid, self.etau, self.enscan)
+        encoder_readings(x, self.state_noise[k], self.op, self.enc)
+        if k == 0:
+            ekf_first_correct(self.xh, self.p, self.enc, self.ev, self.evalid, self.etau,
+                              self.enscan, self.ep, self.op, self.prior_x, self.prior_p,
+                              self.ph, self.hrow, self.stats)
+        else:
+            ekf_correct(self.xh, self.p, self.enc, self.ev, self.evalid, self.etau,
+                        self.enscan, self.ep, self.op, self.op[O_GATE], self.ph, self.hrow,
+                        self.stats)
+        if k < self.est.shape[0]:
+            self.est[k] = self.xh
+            self.sigma[k] = np.sqrt(np.maximum(np.diag(self.p)[:3], 0.0))
+            self.truth[k] = x[:3]
+            self.seen[k] = self.evalid > 0
+            self.t[k] = t
+        self.x_prev[:] = x
+        self.t_prev = t
+        self.k += 1
+        return self.xh.copy()
+
+    def records(self) -> dict:
+        """The run's estimates: t, estimate (n, 9), 1-sigma of x, y, phi, truth, seen."""
+        n = self.k
+        return {"t": self.t[:n], "estimate": self.est[:n], "sigma": self.sigma[:n],
+                "truth": self.truth[:n], "seen": self.seen[:n], "sensors": SENSOR_NAMES}
+
+    def summary(self, period_s: float) -> dict:
+        """The summary's estimation figures (the issue's contract keys)."""
+        return estimation_summary(self.records(), period_s, self.stats)
+
+
+def estimation_summary(rec: dict, period_s: float, stats) -> dict:
+    """RMS and maximum estimation errors of x, y [mm] and phi [deg] over the run, and
+    ``blind_s``: the time with no sheet reading at all (samples without any x period)."""
+    err = rec["estimate"][:, :3] - rec["truth"]
+    ex, ey, ep = err[:, 0], err[:, 1], np.degrees(err[:, 2])
+    blind = ~rec["seen"].any(axis=1)
+    used, rejected, nis = float(stats[0]), float(stats[1]), float(stats[2])
+    return {
+        "sensing": "edges",
+        "estimation_rms_x_mm": float(np.sqrt(np.mean(ex ** 2))),
+        "estimation_rms_y_mm": float(np.sqrt(np.mean(ey ** 2))),
+        "estimation_max_y_mm": float(np.abs(ey).max()),
+        "estimation_rms_phi_deg": float(np.sqrt(np.mean(ep ** 2))),
+        "estimation_max_x_mm": float(np.abs(ex).max()),
+        "estimation_max_phi_deg": float(np.abs(ep).max()),
+        "blind_s": float(blind.sum() * period_s),
+        "edge_readings_used": int(used),
+        "edge_readings_rejected": int(rejected),
+        "edge_mean_nis": nis / used if used > 1 else None,
+    }

@@ -1,0 +1,360 @@
+"""Edge sensors of a real paper path: line sensors that read where the sheet's edges cross them.
+
+The sheet is the rectangle of :mod:`sheetsteer.scenario` (length L along its own
+u axis, width W along v), centred on its reference point (x, y) and turned by
+phi (the frame of :mod:`sheetsteer.model.state`).  Three line sensors (contact
+image sensors or LED/photodiode arrays) watch two of its edges:
+
+* two **side-edge sensors**, lines along y at x = ``side_sensor_x1_mm`` and
+  ``side_sensor_x2_mm`` (-100 and +100 mm), across the sheet's lower side edge
+  v = -W/2 (nominally y = -105 mm for A4).  Each reads the world y of that
+  edge's crossing of its line;
+* one **lead-edge sensor**, a line along x at y = ``lead_sensor_y_mm``, near
+  the nominal lead edge u = +L/2, reading the world x of its crossing.
+
+The crossings are derived in :func:`sheetsteer.model.symbolic.side_edge_crossing`
+and :func:`~sheetsteer.model.symbolic.lead_edge_crossing` (and printed into
+:mod:`sheetsteer.model._generated`):
+
+    Y = y + tan(phi) (x_s - x) - (W/2) / cos(phi)      (side edge at the line x = x_s)
+    X = x + (L/2) / cos(phi) - tan(phi) (y_s - y)      (lead edge at the line y = y_s)
+
+**Reading rules.**  A sensor reads only while the crossing lies on the sheet
+(the edge reaches its line) and inside its field of view.  Otherwise it gives
+**no reading**: the value is NaN *and* its valid flag is 0.  A reading of 0.0
+with the flag 1 is a real edge at 0 mm; code must test the flag, never the value.
+Each sensor scans at its line rate; the reading of a control sample is the
+mean of the scans taken since the previous sample (each with its noise, then
+quantized to the pixel pitch), with its age ``tau`` (sample time minus the
+mean scan time) and the number of scans it averages.
+
+**Faults** (one sensor, over a window): ``blocked`` (no reading), ``stuck``
+(repeats its last reading), ``biased`` (adds ``edge_fault_bias_um``); and the
+**blackout** of every sheet sensor, ``sheet_sensor_blackout_at_s`` for
+``sheet_sensor_blackout_for_s``.
+
+The kernels are plain-float ``@jitable`` functions: the Python sampled loop runs
+them as Python, a compiled loop can compile the same source.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sheetsteer.jit import jitable
+from sheetsteer.model import _generated as gen
+from sheetsteer.model.params import check_finite, check_nonnegative, check_positive
+
+SENSINGS = ("ideal", "edges")
+FAULTS = ("none", "blocked", "stuck", "biased")
+#: the sensors, in their fixed order (the index of ``edge_fault_sensor`` is this + 1)
+SENSOR_NAMES = ("side1", "side2", "lead")
+N_EDGE = 3
+SIDE, LEAD = 0, 1  # sensor kinds
+
+
+@dataclass(frozen=True)
+class SensingParams:
+    """What the controller sees: the full state (``ideal``) or edge sensors and an observer.
+
+    Parameters
+    ----------
+    sensing : {"ideal", "edges"}
+        ``ideal`` (default, today's loop): the controller reads the whole state
+        through :class:`~sheetsteer.model.hardware.SensorParams`' noise and
+        quantization.  ``edges``: it reads the estimates of the observer
+        (:mod:`sheetsteer.model.observer`) fed by the edge sensors below and the
+        wheel and steering encoders.  Sampled-data loop only.
+    side_sensor_x1_mm, side_sensor_x2_mm : float
+        World x of the two side-edge sensor lines [mm]; -100 and +100: a 200 mm
+        baseline for the skew (1 um of reading difference is 0.3 mdeg), and
+        inside an A4 sheet's 297 mm length, so both see the edge at rest.
+    side_sensor_y_mm : float
+        Centre of their field of view [mm]; -105, the nominal lower side edge of
+        an A4 sheet (210 mm wide) centred on the nips.
+    side_fov_mm : float
+        Field of view of each side-edge sensor [mm]; 40, a short CIS module
+        (+-20 mm of lateral error and skew lever arm).
+    lead_sensor_offset_mm : float
+        Centre of the lead-edge sensor's field of view [mm], downstream of the
+        nominal lead edge at the start (x_target + L/2); 0.  Relative, so that
+        the lead edge is in view at the start both at rest and on the fly.
+    lead_sensor_y_mm : float
+        World y of the lead-edge sensor line [mm]; 0, the centre line, where the
+        skew moves the crossing least (dX/dphi = 0 at phi = 0, y = y_s).
+    lead_fov_mm : float
+        Its field of view [mm]; 60: the core box's +-20 mm of x error plus the
+        rest-to-rest stroke (raised to 20/sin 60 deg = 23 mm) and the skew's
+        share stay in view.
+    edge_pixel_um : float
+        Pixel pitch of every line sensor [um]; 10 (a 2540 dpi CIS).  A reading
+        is the centre of the pixel the edge falls on.
+    edge_noise_um : float
+        Gaussian noise of one scan's edge position before quantization [um]; 5,
+        half a pixel (illumination, paper fibres and dust).  It dithers the
+        pixel quantization, so averaged scans resolve below the pitch.  Drawn
+        only with ``sensor_noise``.
+    edge_line_rate_hz : float
+        Scans per second of each sensor [Hz]; 5000, a common CIS line rate.
+    edge_fault_sensor : int
+        The faulty sensor: 0 none, 1 side1, 2 side2, 3 lead.
+    edge_fault : {"none", "blocked", "stuck", "biased"}
+        What it does from ``edge_fault_at_s`` for ``edge_fault_for_s``.
+    edge_fault_at_s, edge_fault_for_s : float
+        The fault window [s].
+    edge_fault_bias_um : float
+        The bias of a ``biased`` sensor [um]; 50.
+    sheet_sensor_blackout_at_s, sheet_sensor_blackout_for_s : float
+        Every sheet (edge) sensor gives no reading from the first for the second
+        [s]; 0 s long by default (no blackout).
+    """
+
+    sensing: str = "ideal"
+    side_sensor_x1_mm: float = -100.0
+    side_sensor_x2_mm: float = 100.0
+    side_sensor_y_mm: float = -105.0
+    side_fov_mm: float = 40.0
+    lead_sensor_offset_mm: float = 0.0
+    lead_sensor_y_mm: float = 0.0
+    lead_fov_mm: float = 60.0
+    edge_pixel_um: float = 10.0
+    edge_noise_um: float = 5.0
+    edge_line_rate_hz: float = 5000.0
+    edge_fault_sensor: int = 0
+    edge_fault: str = "none"
+    edge_fault_at_s: float = 0.0
+    edge_fault_for_s: float = 0.0
+    edge_fault_bias_um: float = 50.0
+    sheet_sensor_blackout_at_s: float = 0.0
+    sheet_sensor_blackout_for_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.sensing not in SENSINGS:
+            raise ValueError(f"sensing must be one of {SENSINGS}, got {self.sensing!r}")
+        if self.edge_fault not in FAULTS:
+            raise ValueError(f"edge_fault must be one of {FAULTS}, got {self.edge_fault!r}")
+        for name in ("side_sensor_x1_mm", "side_sensor_x2_mm", "side_sensor_y_mm",
+                     "lead_sensor_offset_mm", "lead_sensor_y_mm", "edge_fault_bias_um"):
+            check_finite(name, getattr(self, name))
+        for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz"):
+            check_positive(name, getattr(self, name))
+        for name in ("edge_noise_um", "edge_fault_at_s", "edge_fault_for_s",
+                     "sheet_sensor_blackout_at_s", "sheet_sensor_blackout_for_s"):
+            check_nonnegative(name, getattr(self, name))
+        v = self.edge_fault_sensor
+        if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= N_EDGE:
+            raise ValueError(f"edge_fault_sensor must be an integer 0..{N_EDGE} (0 none, "
+                             f"1 side1, 2 side2, 3 lead), got {v!r}")
+        if self.side_sensor_x1_mm == self.side_sensor_x2_mm:
+            raise ValueError("side_sensor_x2_mm must differ from side_sensor_x1_mm (two lines "
+                             f"at x = {self.side_sensor_x1_mm:g} mm see no skew)")
+        if 1e-3 * self.edge_pixel_um > min(self.side_fov_mm, self.lead_fov_mm):
+            raise ValueError(f"edge_pixel_um = {self.edge_pixel_um:g} is wider than a field "
+                             "of view")
+
+
+# --- the packed layout the kernels read ------------------------------------------------
+#: per sensor: kind, line coordinate, centre of view, half its view, the edge's
+#: half-dimension (h_half of the crossing), the half-dimension along the edge
+E_KIND, E_LINE, E_CENTRE, E_HALF_FOV, E_HALF, E_ALONG = range(6)
+E_PER = 6
+(G_PITCH, G_SIGMA, G_RATE, G_FAULT_SENSOR, G_FAULT_KIND, G_FAULT_AT, G_FAULT_FOR, G_BIAS,
+ G_BLACK_AT, G_BLACK_FOR) = range(N_EDGE * E_PER, N_EDGE * E_PER + 10)
+N_EP = N_EDGE * E_PER + 10
+
+
+def lead_sensor_x_mm(p: SensingParams, sheet_length_mm: float, x_target_mm: float) -> float:
+    """World x of the centre of the lead-edge sensor's view [mm]."""
+    return x_target_mm + sheet_length_mm / 2 + p.lead_sensor_offset_mm
+
+
+def pack_sensing(p: SensingParams, sheet_length_mm: float, sheet_width_mm: float,
+                 x_target_mm: float, noise: bool) -> tuple[float, ...]:
+    """The tuple the edge kernels read (mm, s; ``noise`` False: no scan noise)."""
+    out = [0.0] * N_EP
+    half_l, half_w = sheet_length_mm / 2, sheet_width_mm / 2
+    rows = ((SIDE, p.side_sensor_x1_mm, p.side_sensor_y_mm, p.side_fov_mm, half_w, half_l),
+            (SIDE, p.side_sensor_x2_mm, p.side_sensor_y_mm, p.side_fov_mm, half_w, half_l),
+            (LEAD, p.lead_sensor_y_mm, lead_sensor_x_mm(p, sheet_length_mm, x_target_mm),
+             p.lead_fov_mm, half_l, half_w))
+    for i, (kind, line, centre, fov, half, along) in enumerate(rows):
+        o = i * E_PER
+        out[o + E_KIND], out[o + E_LINE], out[o + E_CENTRE] = kind, line, centre
+        out[o + E_HALF_FOV], out[o + E_HALF], out[o + E_ALONG] = fov / 2, half, along
+    out[G_PITCH] = 1e-3 * p.edge_pixel_um
+    out[G_SIGMA] = 1e-3 * p.edge_noise_um if noise else 0.0
+    out[G_RATE] = p.edge_line_rate_hz
+    out[G_FAULT_SENSOR] = p.edge_fault_sensor - 1  # -1: none
+    out[G_FAULT_KIND] = FAULTS.index(p.edge_fault)
+    out[G_FAULT_AT], out[G_FAULT_FOR] = p.edge_fault_at_s, p.edge_fault_for_s
+    out[G_BIAS] = 1e-3 * p.edge_fault_bias_um
+    out[G_BLACK_AT] = p.sheet_sensor_blackout_at_s
+    out[G_BLACK_FOR] = p.sheet_sensor_blackout_for_s
+    return tuple(float(v) for v in out)
+
+
+def max_scans(p: SensingParams, period_s: float) -> int:
+    """Most scans one sensor can take in one control period (the noise draws per sample)."""
+    return int(math.floor(p.edge_line_rate_hz * period_s + 1e-9)) + 1
+
+
+def edge_noise_draws(p: SensingParams, seed: int, n_samples: int, period_s: float,
+                     noise: bool) -> np.ndarray:
+    """Standard normals of the scans, (n_samples, N_EDGE, max_scans), seeded apart from
+    the state noise (``SeedSequence((seed, 11))``); zeros without noise."""
+    shape = (n_samples, N_EDGE, max_scans(p, period_s))
+    if not noise:
+        return np.zeros(shape)
+    rng = np.random.default_rng(np.random.SeedSequence((seed, 11)))
+    return rng.standard_normal(shape)
+
+
+# --- the kernels --------------------------------------------------------------------------
+@jitable
+def edge_crossing(ep, i, x, y, phi):
+    """(value, along) of sensor i's edge crossing at pose (x, y, phi) (the derived geometry)."""
+    o = i * E_PER
+    if ep[o + E_KIND] == SIDE:
+        c = gen.side_edge_crossing(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+    else:
+        c = gen.lead_edge_crossing(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+    return c[0], c[1]
+
+
+@jitable
+def edge_jacobian(ep, i, x, y, phi):
+    """d(value)/d(x, y, phi) of sensor i at the pose (the derived Jacobian)."""
+    o = i * E_PER
+    if ep[o + E_KIND] == SIDE:
+        return gen.side_edge_jacobian(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+    return gen.lead_edge_jacobian(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+
+
+@jitable
+def edge_visible(ep, i, x, y, phi):
+    """Sensor i sees the edge at this pose: the crossing is on the sheet and in its view."""
+    o = i * E_PER
+    value, along = edge_crossing(ep, i, x, y, phi)
+    return (abs(along) <= ep[o + E_ALONG]
+            and abs(value - ep[o + E_CENTRE]) <= ep[o + E_HALF_FOV])
+
+
+@jitable
+def pixel_reading(ep, i, v):
+    """The centre of the pixel an edge at v falls on (pixels from the start of the view)."""
+    o = i * E_PER
+    q = ep[G_PITCH]
+    lo = ep[o + E_CENTRE] - ep[o + E_HALF_FOV]
+    return lo + q * (math.floor((v - lo) / q) + 0.5)
+
+
+@jitable
+def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, tau, nscan):
+    """The edge readings of control sample k at time t, into val/valid/tau/nscan.
+
+    The scans of each sensor since the previous sample (``t_prev``; none before
+    t = 0) see the pose interpolated linearly between ``x_prev`` and ``x_now``
+    (plant states at t_prev and t); each scan adds its noise (``noise_k[i, m]``)
+    and is quantized to the pixel pitch; the reading is their mean.  No scan in
+    view: ``val[i]`` = NaN, ``valid[i]`` = 0.  ``held[i]`` keeps the last
+    reading for the stuck fault.
+    """
+    rate = ep[G_RATE]
+    m_hi = math.floor(t * rate + 1e-9)
+    m_lo = m_hi if k == 0 else math.floor(t_prev * rate + 1e-9) + 1
+    span = t - t_prev
+    black = ep[G_BLACK_FOR] > 0.0 and ep[G_BLACK_AT] <= t < ep[G_BLACK_AT] + ep[G_BLACK_FOR]
+    fault_on = (ep[G_FAULT_FOR] > 0.0 and ep[G_FAULT_AT] <= t < ep[G_FAULT_AT] + ep[G_FAULT_FOR])
+    for i in range(N_EDGE):
+        total, t_sum, n = 0.0, 0.0, 0
+        for m in range(int(m_lo), int(m_hi) + 1):
+            if n >= noise_k.shape[1]:
+                break
+            ts = m / rate
+            a = 1.0 if k == 0 or span <= 0.0 else (ts - t_prev) / span
+            xi = x_prev[0] + a * (x_now[0] - x_prev[0])
+            yi = x_prev[1] + a * (x_now[1] - x_prev[1])
+            pi = x_prev[2] + a * (x_now[2] - x_prev[2])
+            if not edge_visible(ep, i, xi, yi, pi):
+                continue
+            v, _ = edge_crossing(ep, i, xi, yi, pi)
+            total += pixel_reading(ep, i, v + ep[G_SIGMA] * noise_k[i, n])
+            t_sum += ts
+            n += 1
+        if n > 0:
+            val[i] = total / n
+            tau[i] = t - t_sum / n
+            valid[i] = 1.0
+            nscan[i] = n
+        else:
+            val[i] = math.nan
+            tau[i] = 0.0
+            valid[i] = 0.0
+            nscan[i] = 0
+        if fault_on and int(ep[G_FAULT_SENSOR]) == i:
+            kind = int(ep[G_FAULT_KIND])
+            if kind == 1:  # blocked
+                val[i], valid[i], nscan[i] = math.nan, 0.0, 0
+            elif kind == 2:  # stuck: its last reading before the fault, again and again
+                if math.isnan(held[i]):
+                    val[i], valid[i], nscan[i] = math.nan, 0.0, 0
+                else:
+                    val[i], valid[i], tau[i], nscan[i] = held[i], 1.0, 0.0, 1
+            elif kind == 3 and valid[i] > 0.0:  # biased
+                val[i] += ep[G_BIAS]
+        elif valid[i] > 0.0:
+            held[i] = val[i]
+        if black:
+            val[i], valid[i], nscan[i] = math.nan, 0.0, 0
+
+
+# --- the layout check ---------------------------------------------------------------------
+class LayoutError(ValueError):
+    """A sensor layout that cannot observe the sheet's pose at the start."""
+
+
+def check_layout(ep, x0_mm: float, y0_mm: float, phi0_rad: float,
+                 travel_mm: float = 1.0) -> None:
+    """Refuse a layout whose readings at the start cannot determine (x, y, phi).
+
+    The sensors that see an edge at the initial pose are stacked, with their
+    derived Jacobians at that pose and at the pose moved ``travel_mm`` along x
+    (the first millimetre of the maneuver: the odometry knows how far the sheet
+    went, and under one side sensor the reading's drift with x is the skew).
+    The pose is observable when the stack has rank 3.
+    """
+    rows, seen = [], []
+    for i in range(N_EDGE):
+        if edge_visible(ep, i, x0_mm, y0_mm, phi0_rad):
+            seen.append(SENSOR_NAMES[i])
+            for dx in (0.0, travel_mm):
+                rows.append(edge_jacobian(ep, i, x0_mm + dx, y0_mm, phi0_rad))
+    if rows:
+        jac = np.array(rows) * np.array([1.0, 1.0, 1e-3])  # phi in mrad: comparable columns
+        sv = np.linalg.svd(jac, compute_uv=False)
+        rank = int(np.sum(sv > 1e-6 * sv[0]))
+    else:
+        rank = 0
+    if rank >= 3:
+        return
+    out = []
+    for i in range(N_EDGE):
+        if SENSOR_NAMES[i] in seen:
+            continue
+        v, along = edge_crossing(ep, i, x0_mm, y0_mm, phi0_rad)
+        o = i * E_PER
+        where = ("off the sheet" if abs(along) > ep[o + E_ALONG] else
+                 f"crossing at {v:.2f} mm, view {ep[o + E_CENTRE] - ep[o + E_HALF_FOV]:.2f}.."
+                 f"{ep[o + E_CENTRE] + ep[o + E_HALF_FOV]:.2f} mm")
+        out.append(f"{SENSOR_NAMES[i]} ({where})")
+    need = ("the lead edge (x) and at least one side edge (y, phi) must be in view"
+            if "lead" not in seen or not any(n.startswith("side") for n in seen)
+            else "the edges in view do not fix (x, y, phi)")
+    raise LayoutError(
+        f"sensing = 'edges' cannot observe the pose at the start (x0_mm, y0_mm, phi0_deg) = "
+        f"({x0_mm:g}, {y0_mm:g}, {math.degrees(phi0_rad):g}): {need}; in view: "
+        f"{', '.join(seen) or 'none'}; out of view: {', '.join(out)} (move the sensors: "
+        "side_sensor_y_mm, lead_sensor_offset_mm, or widen side_fov_mm, lead_fov_mm)")

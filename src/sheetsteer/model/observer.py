@@ -1,0 +1,364 @@
+"""An extended Kalman filter of the sheet and the wheels, fed by edge sensors and encoders.
+
+The filter estimates the whole plant state of :mod:`sheetsteer.model.state`
+(x, y, phi, both wheel angles, both wheel speeds, both steering angles), so
+that its estimate is exactly what the controller reads under ``sensing = "ideal"``.
+Once per control period T:
+
+1. **Prediction** by odometry: the held command (clamped to the actuator limits
+   the controller knows) drives the wheel speeds and steering; the pose follows
+   the nonholonomic kinematics eqs. (17)-(19) (the generated
+   :func:`~sheetsteer.model._generated.sheet_twist`), integrated by RK4 over T.
+   The covariance goes through F = I + T A(x), with A the Jacobian of the plant
+   flow; its pose rows are the generated
+   :func:`~sheetsteer.model._generated.twist_jacobian`, derived symbolically in
+   :func:`sheetsteer.model.symbolic.twist_jacobian`.  The process noise Q is white
+   noise on the wheel accelerations, the steering rates and the pose rates (the
+   slip and the lags the model leaves out), times T.
+2. **Updates**, one scalar reading at a time (no matrix inverse): the wheel
+   encoder counts (the angle, to the centre of its count; variance q^2/12), the
+   steering encoders, and every edge reading that came (its valid flag set),
+   with the derived Jacobians of the edge crossings
+   (:mod:`sheetsteer.model.edge_sensors`).  An edge reading is ``tau`` old (its
+   scans' mean age): the filter predicts it as h(x) - tau H x_dot.  A reading
+   whose innovation lies beyond ``obs_gate_sigma`` standard deviations is
+   rejected (a biased or stuck sensor).
+3. While no edge reading comes, the pose is dead-reckoned and its covariance
+   grows with Q: the filter never pretends to see.
+
+The speed comes from the counts themselves rather than a count difference over
+a window: a windowed speed lags by half its window (2.5 ms for 5 ms), which
+destabilises the 2000/s q3 servo; the filter's speed has no such lag because it
+also knows the commanded acceleration.
+
+The kernels are plain-float ``@jitable`` functions on arrays the caller owns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sheetsteer.jit import jitable
+from sheetsteer.model import _generated as gen
+from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian
+from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
+from sheetsteer.model.params import check_nonnegative, check_positive
+from sheetsteer.model.state import N_STATE, S
+
+
+@dataclass(frozen=True)
+class ObserverParams:
+    """Tuning of the extended Kalman filter (``sensing = "edges"``).
+
+    Parameters
+    ----------
+    obs_accel_sigma_rad_s2 : float
+        White-noise density of the wheel acceleration the filter does not know
+        [rad/s^2 per sqrt(Hz)]; 20: the rigid loop's actuators deliver the clamped
+        command exactly, so only lags and the stops are left.
+    obs_steer_rate_sigma_deg_s : float
+        The same for the steering rate [deg/s per sqrt(Hz)]; 2.
+    obs_pose_sigma_mm_s : float
+        White-noise density of the sheet's velocity off the rigid kinematics
+        [mm/s per sqrt(Hz)] (slip, creep); 0.3: about what the compliant nips
+        creep under the paper path's drag.
+    obs_phi_sigma_deg_s : float
+        The same for the skew rate [deg/s per sqrt(Hz)]; 0.05 (0.3 mm/s of
+        creep difference across the 100 mm nip pair, in degrees per second).
+    obs_p0_pos_mm, obs_p0_phi_deg : float
+        Initial 1-sigma uncertainty of (x, y) [mm] and phi [deg] about the
+        nominal pose (the target); 20 and 5, the core box.
+    obs_p0_speed_rad_s : float
+        Initial 1-sigma of the wheel speeds [rad/s]; 0.1 (the machine knows
+        whether the sheet arrives at rest or at process speed).
+    obs_gate_sigma : float
+        Innovation gate [standard deviations]: an edge reading further than this
+        from its prediction is rejected; 6 (a false rejection every 5e8 readings
+        of a consistent filter).  0 disables the gate.
+    obs_first_iterations : int
+        Iterations of the first update (an iterated EKF at t = 0, where the
+        initial error is largest and the edge model most nonlinear); 5.
+    """
+
+    obs_accel_sigma_rad_s2: float = 20.0
+    obs_steer_rate_sigma_deg_s: float = 2.0
+    obs_pose_sigma_mm_s: float = 0.3
+    obs_phi_sigma_deg_s: float = 0.05
+    obs_p0_pos_mm: float = 20.0
+    obs_p0_phi_deg: float = 5.0
+    obs_p0_speed_rad_s: float = 0.1
+    obs_gate_sigma: float = 6.0
+    obs_first_iterations: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
+                     "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma"):
+            check_nonnegative(name, getattr(self, name))
+        for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s"):
+            check_positive(name, getattr(self, name))
+        v = self.obs_first_iterations
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"obs_first_iterations must be an integer >= 1, got {v!r}")
+
+
+#: indices into the packed observer tuple
+(O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
+ O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B) = range(14)
+N_OP = 14
+
+
+def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
+                  noise: bool) -> tuple[float, ...]:
+    """The tuple the filter kernels read (mm, rad, s).
+
+    ``sensors`` (:class:`~sheetsteer.model.hardware.SensorParams`) gives the
+    encoders' resolution and the steering noise, ``sensing``
+    (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors'.
+    """
+    out = [0.0] * N_OP
+    out[O_Q_POS] = op.obs_pose_sigma_mm_s ** 2
+    out[O_Q_PHI] = math.radians(op.obs_phi_sigma_deg_s) ** 2
+    out[O_Q_ACC] = op.obs_accel_sigma_rad_s2 ** 2
+    out[O_Q_STEER] = math.radians(op.obs_steer_rate_sigma_deg_s) ** 2
+    q_theta = 2.0 * math.pi / sensors.encoder_counts_per_rev
+    out[O_Q_THETA] = q_theta
+    out[O_R_THETA] = q_theta ** 2 / 12.0
+    q_steer = math.radians(1e-3 * sensors.steer_resolution_mdeg)
+    s_steer = math.radians(1e-3 * sensors.sigma_steer_mdeg) if noise else 0.0
+    out[O_Q_STEER_ENC] = q_steer
+    out[O_S_STEER] = s_steer
+    out[O_R_STEER] = s_steer ** 2 + q_steer ** 2 / 12.0
+    pitch = 1e-3 * sensing.edge_pixel_um
+    s_edge = 1e-3 * sensing.edge_noise_um if noise else 0.0
+    out[O_R_EDGE_SCAN] = s_edge ** 2 + pitch ** 2 / 12.0
+    out[O_GATE] = op.obs_gate_sigma
+    out[O_ITER] = op.obs_first_iterations
+    out[O_R], out[O_B] = r_mm, b_mm
+    return tuple(float(v) for v in out)
+
+
+def initial_estimate(x_nominal: np.ndarray, op: ObserverParams) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's start: the nominal state and its covariance P0 (9 x 9, diagonal).
+
+    ``x_nominal`` is what the machine knows before the first reading: the target
+    pose with the nominal wheel speeds (at rest, or at process speed on the fly)
+    and the steering at zero.  The wheel angles start at the encoders' zero.
+    """
+    xh = np.array(x_nominal, dtype=float)
+    p = np.zeros((N_STATE, N_STATE))
+    p[S.X, S.X] = p[S.Y, S.Y] = op.obs_p0_pos_mm ** 2
+    p[S.PHI, S.PHI] = math.radians(op.obs_p0_phi_deg) ** 2
+    p[S.THETA1, S.THETA1] = p[S.THETA2, S.THETA2] = 1e-12
+    p[S.THETA1_DOT, S.THETA1_DOT] = p[S.THETA2_DOT, S.THETA2_DOT] = op.obs_p0_speed_rad_s ** 2
+    p[S.PHI1, S.PHI1] = p[S.PHI2, S.PHI2] = math.radians(0.5) ** 2
+    return xh, p
+
+
+# --- the kernels --------------------------------------------------------------------------
+@jitable
+def flow_into(xs, u, r, b, dx):
+    """The rigid plant's flow f(x) + B u (plain floats) into dx (the generated twist)."""
+    tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                         xs[S.PHI1], xs[S.PHI2], r, b)
+    dx[S.X] = tw[0]
+    dx[S.Y] = tw[1]
+    dx[S.PHI] = tw[2]
+    dx[S.THETA1] = xs[S.THETA1_DOT]
+    dx[S.THETA2] = xs[S.THETA2_DOT]
+    dx[S.THETA1_DOT] = u[0]
+    dx[S.THETA2_DOT] = u[1]
+    dx[S.PHI1] = u[2]
+    dx[S.PHI2] = u[3]
+
+
+@jitable
+def flow_jacobian_into(xs, r, b, a):
+    """A = d(f + B u)/dx (9 x 9) into ``a``: the generated twist Jacobian, the wheel chain."""
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            a[i, j] = 0.0
+    jt = gen.twist_jacobian(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                            xs[S.PHI1], xs[S.PHI2], r, b)
+    cols = (S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
+    for i in range(3):
+        for c in range(7):
+            a[i, cols[c]] = jt[7 * i + c]
+    a[S.THETA1, S.THETA1_DOT] = 1.0
+    a[S.THETA2, S.THETA2_DOT] = 1.0
+
+
+@jitable
+def ekf_predict(xh, p, u_cmd, h, ap, op, w):
+    """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
+
+    ``w`` is a (6 + 2*9, 9) work block.  The mean: RK4 of the rigid plant with the
+    command clamped as the actuators clamp it, then the hard stops; the covariance:
+    F P F^T + Q with F = I + h A(xh).
+    """
+    r, b = op[O_R], op[O_B]
+    u = w[0, :4]
+    clamp_command(u_cmd, ap, u)
+    k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
+    a = w[6:6 + N_STATE]
+    fp = w[6 + N_STATE:6 + 2 * N_STATE]
+    flow_jacobian_into(xh, r, b, a)  # A at the start of the period
+    flow_into(xh, u, r, b, k1)
+    for i in range(N_STATE):
+        xs[i] = xh[i] + 0.5 * h * k1[i]
+    flow_into(xs, u, r, b, k2)
+    for i in range(N_STATE):
+        xs[i] = xh[i] + 0.5 * h * k2[i]
+    flow_into(xs, u, r, b, k3)
+    for i in range(N_STATE):
+        xs[i] = xh[i] + h * k3[i]
+    flow_into(xs, u, r, b, k4)
+    for i in range(N_STATE):
+        xh[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    apply_stops(xh, ap)
+    # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            s = p[i, j]
+            for m in range(N_STATE):
+                s += h * a[i, m] * p[m, j]
+            fp[i, j] = s
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            s = fp[i, j]
+            for m in range(N_STATE):
+                s += h * fp[i, m] * a[j, m]
+            p[i, j] = s
+    p[S.X, S.X] += op[O_Q_POS] * h
+    p[S.Y, S.Y] += op[O_Q_POS] * h
+    p[S.PHI, S.PHI] += op[O_Q_PHI] * h
+    p[S.THETA1_DOT, S.THETA1_DOT] += op[O_Q_ACC] * h
+    p[S.THETA2_DOT, S.THETA2_DOT] += op[O_Q_ACC] * h
+    p[S.PHI1, S.PHI1] += op[O_Q_STEER] * h
+    p[S.PHI2, S.PHI2] += op[O_Q_STEER] * h
+
+
+@jitable
+def scalar_update(xh, p, hrow, innov, rvar, gate, ph):
+    """One scalar reading: innovation ``innov``, H row ``hrow`` (9), variance ``rvar``.
+
+    Returns the innovation's normalized square (NIS), or -1 when the gate rejects
+    it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.
+    """
+    for i in range(N_STATE):
+        s = 0.0
+        for j in range(N_STATE):
+            s += p[i, j] * hrow[j]
+        ph[i] = s  # P H^T
+    s_var = rvar
+    for i in range(N_STATE):
+        s_var += hrow[i] * ph[i]
+    nis = innov * innov / s_var
+    if gate > 0.0 and nis > gate * gate:
+        return -1.0
+    for i in range(N_STATE):
+        xh[i] += ph[i] / s_var * innov
+    for i in range(N_STATE):
+        for j in range(N_STATE):
+            p[i, j] -= ph[i] * ph[j] / s_var
+    for i in range(N_STATE):  # keep P symmetric against rounding
+        for j in range(i + 1, N_STATE):
+            m = 0.5 * (p[i, j] + p[j, i])
+            p[i, j] = m
+            p[j, i] = m
+    return nis
+
+
+@jitable
+def encoder_readings(x, noise_k, op, out):
+    """What the encoders give at the true state x: the wheel angles at the centre of
+    their count, and the steering angles (noise ``noise_k[5:7]``, then quantized)."""
+    q = op[O_Q_THETA]
+    out[0] = q * (math.floor(x[S.THETA1] / q) + 0.5)
+    out[1] = q * (math.floor(x[S.THETA2] / q) + 0.5)
+    out[2] = quantize(x[S.PHI1] + op[O_S_STEER] * noise_k[5], op[O_Q_STEER_ENC])
+    out[3] = quantize(x[S.PHI2] + op[O_S_STEER] * noise_k[6], op[O_Q_STEER_ENC])
+
+
+@jitable
+def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats):
+    """All of one sample's readings, in order: encoders (4), then the edge readings
+    that came.  ``stats`` += [edge readings used, rejected, sum of their NIS]."""
+    for i in range(N_STATE):
+        hrow[i] = 0.0
+    idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
+    for m in range(4):
+        ix = idx[m]
+        hrow[ix] = 1.0
+        rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
+        scalar_update(xh, p, hrow, enc[m] - xh[ix], rv, 0.0, ph)
+        hrow[ix] = 0.0
+    r, b = op[O_R], op[O_B]
+    tw = gen.sheet_twist(xh[S.X], xh[S.Y], xh[S.PHI], xh[S.THETA1_DOT], xh[S.THETA2_DOT],
+                         xh[S.PHI1], xh[S.PHI2], r, b)
+    for i in range(N_EDGE):
+        if evalid[i] <= 0.0:
+            continue
+        jac = edge_jacobian(ep, i, xh[S.X], xh[S.Y], xh[S.PHI])
+        pred, _ = edge_crossing(ep, i, xh[S.X], xh[S.Y], xh[S.PHI])
+        pred -= etau[i] * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+        hrow[S.X], hrow[S.Y], hrow[S.PHI] = jac[0], jac[1], jac[2]
+        nis = scalar_update(xh, p, hrow, ev[i] - pred, op[O_R_EDGE_SCAN] / enscan[i], gate, ph)
+        if nis < 0.0:
+            stats[1] += 1.0
+        else:
+            stats[0] += 1.0
+            stats[2] += nis
+    hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
+
+
+@jitable
+def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p, ph,
+                      hrow, stats):
+    """The first sample's correction as an iterated EKF: re-linearize the edge model
+    at each iterate, always from the prior (``prior_x``, ``prior_p``), O_ITER times."""
+    n_it = int(op[O_ITER])
+    for i in range(N_STATE):
+        prior_x[i] = xh[i]
+        for j in range(N_STATE):
+            prior_p[i, j] = p[i, j]
+    lin = np.empty(N_STATE)
+    for i in range(N_STATE):
+        lin[i] = xh[i]
+    for it in range(n_it):
+        for i in range(N_STATE):
+            xh[i] = prior_x[i]
+            for j in range(N_STATE):
+                p[i, j] = prior_p[i, j]
+        _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow)
+        for i in range(N_STATE):
+            lin[i] = xh[i]
+    for i in range(N_EDGE):
+        if evalid[i] > 0.0:
+            stats[0] += 1.0
+
+
+@jitable
+def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow):
+    """One pass of the iterated update linearized at ``lin``: z - h(lin) - H (x - lin)."""
+    for i in range(N_STATE):
+        hrow[i] = 0.0
+    idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
+    for m in range(4):
+        ix = idx[m]
+        hrow[ix] = 1.0
+        rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
+        scalar_update(xh, p, hrow, enc[m] - xh[ix], rv, 0.0, ph)
+        hrow[ix] = 0.0
+    for i in range(N_EDGE):
+        if evalid[i] <= 0.0:
+            continue
+        jac = edge_jacobian(ep, i, lin[S.X], lin[S.Y], lin[S.PHI])
+        pred, _ = edge_crossing(ep, i, lin[S.X], lin[S.Y], lin[S.PHI])
+        hrow[S.X], hrow[S.Y], hrow[S.PHI] = jac[0], jac[1], jac[2]
+        innov = ev[i] - pred - (jac[0] * (xh[S.X] - lin[S.X]) + jac[1] * (xh[S.Y] - lin[S.Y])
+                                + jac[2] * (xh[S.PHI] - lin[S.PHI]))
+        scalar_update(xh, p, hrow, innov, op[O_R_EDGE_SCAN] / enscan[i], 0.0, ph)
+    hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
