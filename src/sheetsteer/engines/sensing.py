@@ -15,24 +15,34 @@ import math
 
 import numpy as np
 
+from sheetsteer.jit import HAVE_NUMBA
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     SENSOR_NAMES,
     edge_noise_draws,
-    edge_readings,
     pack_sensing,
 )
 from sheetsteer.model.hardware import pack_actuators
-from sheetsteer.model.observer import (
-    ekf_correct,
-    ekf_first_correct,
-    O_GATE,
-    ekf_predict,
-    encoder_readings,
-    initial_estimate,
-    pack_observer,
-)
+from sheetsteer.model.observer import initial_estimate, observer_tick, pack_observer
 from sheetsteer.model.state import N_STATE, S
+
+
+#: the sources the compiled observer is built from (relative to the package)
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
+           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
+_TICK = None
+
+
+def compiled_tick():
+    """:func:`~sheetsteer.model.observer.observer_tick` compiled (numba's cache, dropped
+    when a source changes)."""
+    global _TICK
+    if _TICK is None:
+        from sheetsteer.engines import _jitcache
+
+        _jitcache.drop_stale_cache("sensing", SOURCES)
+        _TICK = _jitcache.Jit()(observer_tick)
+    return _TICK
 
 
 def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
@@ -58,10 +68,15 @@ class EdgeObserver:
     state_noise : ndarray (n_samples, 7)
         The run's standard normals (:func:`~sheetsteer.model.hardware.noise_draws`);
         the steering encoders read columns 5 and 6, as the ideal measurement does.
+    compiled : bool
+        Run :func:`~sheetsteer.model.observer.observer_tick` compiled by numba
+        (default; the same source), or as plain Python (about 100x slower).
     """
 
-    def __init__(self, pb, period_s: float, n_samples: int, state_noise: np.ndarray) -> None:
+    def __init__(self, pb, period_s: float, n_samples: int, state_noise: np.ndarray,
+                 compiled: bool = True) -> None:
         sc = pb.scenario
+        self._tick = compiled_tick() if compiled and HAVE_NUMBA else observer_tick
         noise = sc.sensors.sensor_noise
         self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
                                sc.x_target_mm, noise)
@@ -84,7 +99,7 @@ class EdgeObserver:
         self.t_prev = 0.0
         self.k = 0
         self.est = np.full((n_samples, N_STATE), np.nan)  # the estimate of each sample
-        self.sigma = np.full((n_samples, 3), np.nan)  # 1-sigma of x, y [mm], phi [rad]
+        self.cov = np.full((n_samples, 3, 3), np.nan)  # covariance of (x, y [mm], phi [rad])
         self.truth = np.full((n_samples, 3), np.nan)
         self.seen = np.zeros((n_samples, N_EDGE), dtype=bool)
         self.t = np.full(n_samples, np.nan)
@@ -92,23 +107,14 @@ class EdgeObserver:
     def step(self, t: float, x: np.ndarray, u_held: np.ndarray) -> np.ndarray:
         """The estimate at sample time t of the true state x (``u_held``: the last command)."""
         k = self.k
-        if k > 0:
-            ekf_predict(self.xh, self.p, u_held, t - self.t_prev, self.ap, self.op, self.w)
         x_prev = x if k == 0 else self.x_prev
-        edge_readings(k, self.t_prev, t, x_prev, x, self.edge_noise[k], self.ep, self.held,
-                      self.ev, self.evalid, self.etau, self.enscan)
-        encoder_readings(x, self.state_noise[k], self.op, self.enc)
-        if k == 0:
-            ekf_first_correct(self.xh, self.p, self.enc, self.ev, self.evalid, self.etau,
-                              self.enscan, self.ep, self.op, self.prior_x, self.prior_p,
-                              self.ph, self.hrow, self.stats)
-        else:
-            ekf_correct(self.xh, self.p, self.enc, self.ev, self.evalid, self.etau,
-                        self.enscan, self.ep, self.op, self.op[O_GATE], self.ph, self.hrow,
-                        self.stats)
+        self._tick(k, self.t_prev, t, x_prev, x, np.asarray(u_held, dtype=float),
+                   self.edge_noise[k], self.state_noise[k], self.ep, self.op, self.ap, self.xh,
+                   self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats)
         if k < self.est.shape[0]:
             self.est[k] = self.xh
-            self.sigma[k] = np.sqrt(np.maximum(np.diag(self.p)[:3], 0.0))
+            self.cov[k] = self.p[:3, :3]
             self.truth[k] = x[:3]
             self.seen[k] = self.evalid > 0
             self.t[k] = t
@@ -118,9 +124,11 @@ class EdgeObserver:
         return self.xh.copy()
 
     def records(self) -> dict:
-        """The run's estimates: t, estimate (n, 9), 1-sigma of x, y, phi, truth, seen."""
+        """The run's records: t, estimate (n, 9), covariance of (x, y, phi) (n, 3, 3), its
+        1-sigma (n, 3), the true (x, y, phi), and which sensors read (n, 3)."""
         n = self.k
-        return {"t": self.t[:n], "estimate": self.est[:n], "sigma": self.sigma[:n],
+        sig = np.sqrt(np.maximum(np.diagonal(self.cov[:n], axis1=1, axis2=2), 0.0))
+        return {"t": self.t[:n], "estimate": self.est[:n], "cov": self.cov[:n], "sigma": sig,
                 "truth": self.truth[:n], "seen": self.seen[:n], "sensors": SENSOR_NAMES}
 
     def summary(self, period_s: float) -> dict:

@@ -43,7 +43,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian
+from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian, edge_readings
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
@@ -362,3 +362,22 @@ def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow):
                                 + jac[2] * (xh[S.PHI] - lin[S.PHI]))
         scalar_update(xh, p, hrow, innov, op[O_R_EDGE_SCAN] / enscan[i], 0.0, ph)
     hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
+
+
+@jitable
+def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, ep, op, ap,
+                  xh, p, w, prior_x, prior_p, ph, hrow, enc, ev, evalid, etau, enscan, held,
+                  stats):
+    """One control sample of ``sensing = "edges"``: predict over (t_prev, t] under the held
+    command (not at k = 0), make the sample's readings from the true states at t_prev and
+    t (:func:`~sheetsteer.model.edge_sensors.edge_readings`, :func:`encoder_readings`) and
+    correct with them (the iterated update at k = 0).  The estimate is left in ``xh``."""
+    if k > 0:
+        ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
+    edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, held, ev, evalid, etau, enscan)
+    encoder_readings(x, state_noise_k, op, enc)
+    if k == 0:
+        ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p, ph,
+                          hrow, stats)
+    else:
+        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
