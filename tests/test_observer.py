@@ -1,0 +1,184 @@
+"""The extended Kalman filter against independent facts: the Riccati equation of its linear
+encoder channel, the information form of a static pose, the pose from three readings,
+NEES consistency on seeded runs, and the covariance growing while every sheet sensor is
+blind."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from sheetsteer import paper_scenario, simulate
+from sheetsteer.model.edge_sensors import N_EDGE, SensingParams, edge_crossing, edge_jacobian
+from sheetsteer.model.edge_sensors import pack_sensing
+from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
+from sheetsteer.model.observer import (
+    O_R_EDGE_SCAN,
+    O_R_THETA,
+    ObserverParams,
+    ekf_correct,
+    ekf_first_correct,
+    ekf_predict,
+    initial_estimate,
+    observer_tick,
+    pack_observer,
+)
+from sheetsteer.model.state import N_STATE, S
+
+T = 5e-4
+EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+
+
+class Filter:
+    """The filter kernels on their own arrays (no sensors: the test gives the readings)."""
+
+    def __init__(self, x0, **obs):
+        self.op = pack_observer(ObserverParams(**obs), SensorParams(), SensingParams(), 10.0,
+                                50.0, noise=False)
+        self.ep = pack_sensing(SensingParams(), 297.0, 210.0, 0.0, False)
+        self.ap = pack_actuators(ActuatorParams())
+        self.xh, self.p = initial_estimate(np.asarray(x0, float), ObserverParams(**obs))
+        self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
+        self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
+        self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.stats = np.zeros(3)
+
+    def predict(self):
+        ekf_predict(self.xh, self.p, np.zeros(4), T, self.ap, self.op, self.w)
+
+    def correct(self, truth, edges=True, first=False):
+        enc = np.array([truth[S.THETA1], truth[S.THETA2], truth[S.PHI1], truth[S.PHI2]])
+        ev = np.array([edge_crossing(self.ep, i, *truth[:3])[0] for i in range(N_EDGE)])
+        valid = np.full(N_EDGE, 1.0 if edges else 0.0)
+        tau, nscan = np.zeros(N_EDGE), np.full(N_EDGE, 2.0)
+        if first:
+            ekf_first_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op,
+                              self.prior_x, self.prior_p, self.ph, self.hrow, self.stats)
+        else:
+            ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
+                        self.ph, self.hrow, self.stats)
+
+
+def test_encoder_channel_reaches_the_riccati_solution():
+    """Wheel angle and speed under counts alone form the linear double integrator
+    (F = [[1, T], [0, 1]] exactly, as A^2 = 0); its covariance must converge to the
+    solution of the discrete algebraic Riccati equation, computed here by SciPy."""
+    f = Filter(np.zeros(N_STATE), obs_accel_sigma_rad_s2=50.0)
+    for _ in range(4000):
+        f.predict()
+        f.correct(np.zeros(N_STATE), edges=False)
+    F = np.array([[1.0, T], [0.0, 1.0]])
+    Q = np.diag([0.0, 50.0 ** 2 * T])
+    H = np.array([[1.0, 0.0]])
+    R = np.array([[f.op[O_R_THETA]]])
+    prior = solve_discrete_are(F.T, H.T, Q, R)
+    post = prior - prior @ H.T @ np.linalg.inv(H @ prior @ H.T + R) @ H @ prior
+    idx = [S.THETA1, S.THETA1_DOT]
+    np.testing.assert_allclose(f.p[np.ix_(idx, idx)], post, rtol=1e-6)
+
+
+def test_static_pose_covariance_is_the_information_sum():
+    """A sheet at rest without process noise: after n samples of the three edge readings
+    the pose covariance is (P0^-1 + n sum H^T H / R)^-1, the information form."""
+    truth = np.zeros(N_STATE)
+    f = Filter(truth, obs_pose_sigma_mm_s=0.0, obs_phi_sigma_deg_s=0.0,
+               obs_accel_sigma_rad_s2=0.0, obs_p0_speed_rad_s=1e-9)
+    n = 50
+    f.correct(truth)
+    for _ in range(n - 1):
+        f.predict()
+        f.correct(truth)
+    info = np.linalg.inv(np.diag([20.0 ** 2, 20.0 ** 2, math.radians(5.0) ** 2]))
+    r = f.op[O_R_EDGE_SCAN] / 2.0
+    for i in range(N_EDGE):
+        h = np.array(edge_jacobian(f.ep, i, 0.0, 0.0, 0.0))
+        info += n * np.outer(h, h) / r
+    np.testing.assert_allclose(f.p[:3, :3], np.linalg.inv(info), rtol=1e-6, atol=1e-15)
+
+
+def test_first_update_recovers_the_pose_from_three_readings():
+    """Three exact readings fix (x, y, phi): the iterated first update must land on the
+    pose from the nominal start 5 mm, 3 mm and 2 deg off."""
+    truth = np.zeros(N_STATE)
+    truth[:3] = (-5.0, 3.0, math.radians(2.0))
+    f = Filter(np.zeros(N_STATE))
+    f.correct(truth, first=True)
+    np.testing.assert_allclose(f.xh[:2], truth[:2], atol=1e-5)
+    assert abs(f.xh[S.PHI] - truth[S.PHI]) < 1e-7
+
+
+def test_tick_compiled_equals_tick_in_python():
+    """Plumbing: the numba-compiled tick is the Python one (the facts are tested above)."""
+    from sheetsteer.engines.sensing import compiled_tick
+
+    rng = np.random.default_rng(0)
+    x = np.zeros(N_STATE)
+    x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
+    fa, fb = Filter(np.zeros(N_STATE)), Filter(np.zeros(N_STATE))
+    arrs = [[np.zeros(4), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
+            for _ in range(2)]
+    tick = compiled_tick()
+    x_prev = x.copy()
+    for k in range(40):
+        t = k * T
+        x_new = x.copy()
+        x_new[S.X] += 20.0 * t
+        x_new[S.THETA1] = x_new[S.THETA2] = 2.0 * t
+        u = rng.standard_normal(4)
+        en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
+        for fn, f, a in ((observer_tick, fa, arrs[0]), (tick, fb, arrs[1])):
+            fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.xh, f.p, f.w,
+               f.prior_x, f.prior_p, f.ph, f.hrow, *a, f.stats)
+        x_prev = x_new
+    np.testing.assert_allclose(fa.xh, fb.xh, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fa.p, fb.p, rtol=1e-10, atol=1e-18)
+
+
+@pytest.fixture(scope="module")
+def blackout_runs():
+    return [simulate(paper_scenario(t_end_s=1.0, sensor_seed=seed,
+                                    sheet_sensor_blackout_at_s=0.3,
+                                    sheet_sensor_blackout_for_s=0.05, **EDGES),
+                     engine="reference") for seed in (0, 1, 2)]
+
+
+def test_nees_is_consistent_on_seeded_runs(blackout_runs):
+    """The pose's normalized estimation error squared, e^T P^-1 e, over three seeded runs:
+    a consistent filter has mean 3 (three degrees of freedom); an overconfident one lies
+    above it.  Required: mean within [1, 3.5] (the quantization makes the filter a little
+    cautious; measured 2.3) and at most 0.5 % of samples above the 99.9 % point, 16.27."""
+    nees = []
+    for res in blackout_runs:
+        r = res.estimates
+        e = r["estimate"][:, :3] - r["truth"]
+        nees.append(np.einsum("ki,kij,kj->k", e, np.linalg.inv(r["cov"]), e))
+    nees = np.concatenate(nees)
+    assert 1.0 <= nees.mean() <= 3.5, nees.mean()
+    assert np.mean(nees > 16.27) <= 0.005
+
+
+def test_covariance_grows_honestly_while_blind(blackout_runs):
+    for res in blackout_runs:
+        r = res.estimates
+        t, sig = r["t"], r["sigma"]
+        blind = (t >= 0.3) & (t < 0.35)
+        assert not r["seen"][blind].any() and r["seen"][~blind].any(axis=1).all()
+        assert res.summary()["blind_s"] == pytest.approx(0.05, abs=T)
+        for c in range(3):  # x, y and phi: strictly growing through the blackout
+            assert np.all(np.diff(sig[blind, c]) > 0)
+        # y's growth is the pose noise's random walk: sqrt(sigma^2 + q t) at its end
+        q = 0.3 ** 2
+        assert sig[blind, 1][-1] == pytest.approx(math.sqrt(q * 0.05), rel=0.1)
+        err = r["estimate"][:, :3] - r["truth"]
+        assert np.all(np.abs(err[blind]) <= 4 * sig[blind])
+        after = np.searchsorted(t, 0.36)
+        assert sig[after, 1] < 0.1 * sig[blind, 1][-1]  # readings back: the band closes
+
+
+def test_blackout_mid_q1_is_survived(blackout_runs):
+    s = blackout_runs[0].summary()
+    assert s["termination"] == "end-of-time"
+    assert np.all(np.isfinite(blackout_runs[0].x))
