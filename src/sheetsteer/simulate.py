@@ -65,10 +65,12 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             if progress is not None:
                 progress(float(sol.t[-1]))
             extras = dict(m["extras"])
+            estimates = extras.pop("estimates", None)
             if m["includes_compile"]:
                 extras["wall_time_includes_compile"] = True
             return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                               engine=sampled.FAST_NAME, extras=extras, **_plans(pb))
+                               engine=sampled.FAST_NAME, extras=extras, estimates=estimates,
+                               **_plans(pb))
         sol, extras, wall = sampled.simulate_sampled(pb, progress=progress)
         estimates = extras.pop("estimates", None)
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,

@@ -36,6 +36,7 @@ from sheetsteer.model.hardware import (
     plant_rates_into,
     rigid_twist,
 )
+from sheetsteer.model.observer import observer_tick
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips.automaton import (
     GUARDS,
@@ -58,7 +59,7 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py")
+           "control/plan_reference.py", "model/observer.py", "model/edge_sensors.py")
 
 # the integer dispatch below must follow the automaton's registries
 if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
@@ -194,7 +195,10 @@ def work_size(delay_samples):
 @njit
 def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
         max_chain, max_jumps, ap, sp, noise, cp, compliant, spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work):
+        o_t, o_j, o_m, o_x, jt, je, jx, work, edges, ob):
+    """The loop.  ``edges``: the controller reads the observer's estimate
+    (:func:`~sheetsteer.model.observer.observer_tick` on the arrays of the tuple ``ob``,
+    an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records)."""
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
@@ -238,7 +242,23 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         t = min(k * period, t_end)
         for i in range(n):
             x[i] = z[i]
-        measure_kernel(k, t, x, noise_b[k], sp, hist, frozen, fstate, y)
+        if edges:
+            observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], noise_b[k], ob[3], ob[4], ap,
+                          ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
+                          ob[14], ob[15], ob[16], ob[17], ob[18])
+            for i in range(n):
+                y[i] = ob[5][i]
+                ob[19][k, i] = ob[5][i]
+                ob[1][i] = x[i]
+            for i in range(3):
+                ob[22][k, i] = x[i]
+                ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
+                for i2 in range(3):
+                    ob[20][k, i, i2] = ob[6][i, i2]
+            ob[21][k] = t
+            ob[0][0] = t
+        else:
+            measure_kernel(k, t, x, noise_b[k], sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins
         n_c = 0
         m = mode

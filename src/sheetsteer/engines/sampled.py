@@ -223,11 +223,6 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     gives them) and the row metrics a sweep keeps.
     """
     sc = pb.scenario
-    if sc.sensing.sensing != "ideal":
-        from sheetsteer.scenario import ConfigError
-
-        raise ConfigError(f"sensing = {sc.sensing.sensing!r} runs on the Python sampled loop "
-                          "only so far: use engine='reference' (--engine reference)")
     run = kernel()
     first_call = not run.signatures
     rate = sc.sampled.control_rate_hz
@@ -246,13 +241,19 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     from sheetsteer.engines._sampled_kernel import work_size
 
     work = np.zeros(work_size(sc.sensors.delay_samples))  # held here: the kernel borrows it
+    from sheetsteer.engines.sensing import EdgeObserver, idle_kernel_arrays
+
+    observer = None
+    if sc.sensing.sensing == "edges":
+        observer = EdgeObserver(pb, 1.0 / rate, n_ticks + 1, noise)
+    ob = observer.kernel_arrays() if observer is not None else idle_kernel_arrays()
     t0 = time.perf_counter()
     x_end, mode_end, m = run(
         pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
         sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
         e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
         pack_sensors(sc.sensors), noise, pack_contact(sc.contact), compliant, pb.spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work)
+        o_t, o_j, o_m, o_x, jt, je, jx, work, observer is not None, ob)
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
     status = STATUS[int(met["status"])]
@@ -282,6 +283,9 @@ def run_sampled_fast(pb: Problem, record: bool = True):
                termination=status, message=message, includes_compile=first_call,
                extras=loop_extras(pb, sat, int(met["singular_samples"]),
                                   (met["slip_nip1"], met["slip_nip2"]), met["max_slip_speed"]))
+    if observer is not None:
+        observer.ran()
+        met["extras"].update(observer.summary(1.0 / rate), estimates=observer.records())
     return sol, met, wall
 
 

@@ -18,12 +18,13 @@ import numpy as np
 from sheetsteer.jit import HAVE_NUMBA
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
+    N_EP,
     SENSOR_NAMES,
     edge_noise_draws,
     pack_sensing,
 )
 from sheetsteer.model.hardware import pack_actuators
-from sheetsteer.model.observer import initial_estimate, observer_tick, pack_observer
+from sheetsteer.model.observer import N_OP, initial_estimate, observer_tick, pack_observer
 from sheetsteer.model.state import N_STATE, S
 
 
@@ -43,6 +44,17 @@ def compiled_tick():
         _jitcache.drop_stale_cache("sensing", SOURCES)
         _TICK = _jitcache.Jit()(observer_tick)
     return _TICK
+
+
+def idle_kernel_arrays() -> tuple:
+    """An ``ob`` tuple of the compiled loop's types for ``sensing = "ideal"`` (never read)."""
+    v, m = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+    e = np.zeros(N_EDGE)
+    return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
+            m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
+            np.zeros(4), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(3),
+            np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, 3)),
+            np.zeros((1, N_EDGE)))
 
 
 def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
@@ -97,11 +109,12 @@ class EdgeObserver:
         self.stats = np.zeros(3)
         self.x_prev = np.zeros(N_STATE)
         self.t_prev = 0.0
+        self.t_prev_arr = np.zeros(1)
         self.k = 0
         self.est = np.full((n_samples, N_STATE), np.nan)  # the estimate of each sample
         self.cov = np.full((n_samples, 3, 3), np.nan)  # covariance of (x, y [mm], phi [rad])
         self.truth = np.full((n_samples, 3), np.nan)
-        self.seen = np.zeros((n_samples, N_EDGE), dtype=bool)
+        self.seen = np.zeros((n_samples, N_EDGE))  # 1.0 where the sensor gave a reading
         self.t = np.full(n_samples, np.nan)
 
     def step(self, t: float, x: np.ndarray, u_held: np.ndarray) -> np.ndarray:
@@ -129,7 +142,19 @@ class EdgeObserver:
         n = self.k
         sig = np.sqrt(np.maximum(np.diagonal(self.cov[:n], axis1=1, axis2=2), 0.0))
         return {"t": self.t[:n], "estimate": self.est[:n], "cov": self.cov[:n], "sigma": sig,
-                "truth": self.truth[:n], "seen": self.seen[:n], "sensors": SENSOR_NAMES}
+                "truth": self.truth[:n], "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
+
+    def kernel_arrays(self) -> tuple:
+        """Everything the compiled loop's tick needs, in the order
+        :func:`sheetsteer.engines._sampled_kernel.run` reads its ``ob`` tuple."""
+        return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
+                self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,
+                self.cov, self.t, self.truth, self.seen)
+
+    def ran(self) -> None:
+        """The compiled loop ran on these arrays: count the samples it recorded."""
+        self.k = int(np.count_nonzero(~np.isnan(self.t)))
 
     def summary(self, period_s: float) -> dict:
         """The summary's estimation figures (the issue's contract keys)."""
