@@ -170,12 +170,13 @@ def test_covariance_grows_honestly_while_blind(blackout_runs):
         for c in range(3):  # x, y and phi: strictly growing through the blackout
             assert np.all(np.diff(sig[blind, c]) > 0)
         # y's growth is the pose noise's random walk: sqrt(sigma^2 + q t) at its end
-        q = 0.3 ** 2
-        assert sig[blind, 1][-1] == pytest.approx(math.sqrt(q * 0.05), rel=0.1)
+        q = ObserverParams().obs_pose_sigma_mm_s ** 2
+        s0 = sig[np.argmax(blind) - 1, 1]
+        assert sig[blind, 1][-1] == pytest.approx(math.sqrt(s0 ** 2 + q * 0.05), rel=0.1)
         err = r["estimate"][:, :3] - r["truth"]
         assert np.all(np.abs(err[blind]) <= 4 * sig[blind])
         after = np.searchsorted(t, 0.36)
-        assert sig[after, 1] < 0.1 * sig[blind, 1][-1]  # readings back: the band closes
+        assert sig[after, 1] <= 1.5 * s0 < sig[blind, 1][-1] / 3  # readings back: it closes
 
 
 def test_blackout_mid_q1_is_survived(blackout_runs):

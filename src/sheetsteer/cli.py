@@ -133,6 +133,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="contact model (compliant: creep law, sampled-data only)")
     s.add_argument("--noise", action="store_true",
                    help="the documented default sensor noise (sampled-data only)")
+    s.add_argument("--sensing", choices=("ideal", "edges"), default=None,
+                   help="what the controller reads: the noisy state (ideal, default) or the "
+                   "estimates of an observer fed by edge sensors and encoders (edges; "
+                   "sampled-data only)")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
     s.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
                    help="on-the-fly registration: the sheet arrives at this speed (e.g. 500); "
@@ -241,6 +245,8 @@ def _scenario_from_args(args: argparse.Namespace):
         overrides["sensor_noise"] = True
     if getattr(args, "plant", None):
         overrides["plant"] = args.plant
+    if getattr(args, "sensing", None):
+        overrides["sensing"] = args.sensing
     if getattr(args, "target", None):
         parts = args.target.split(",")
         try:
@@ -292,6 +298,11 @@ def summary_table(s: dict[str, Any]):
            ("timing error", f"{s['timing_error_mm']:+.2e} mm")) if "timing_error_mm" in s else ()),
         ("steering jump q1->q4", "n/a (no q1->q4 switch)"
          if s["steering_jump_q1_q4_deg"] is None else f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
+        *((("estimation rms x, y", f"{1e3 * s['estimation_rms_x_mm']:.2f} um, "
+            f"{1e3 * s['estimation_rms_y_mm']:.2f} um (max y {1e3 * s['estimation_max_y_mm']:.2f} um)"),
+           ("estimation rms phi", f"{s['estimation_rms_phi_deg']:.2e} deg"),
+           ("blind", f"{s['blind_s']:.4f} s without any sheet reading"))
+          if "estimation_rms_y_mm" in s else ()),
         ("termination", s["termination"]),
     ]
     return key_value_table(rows)

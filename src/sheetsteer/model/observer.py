@@ -63,11 +63,14 @@ class ObserverParams:
         The same for the steering rate [deg/s per sqrt(Hz)]; 2.
     obs_pose_sigma_mm_s : float
         White-noise density of the sheet's velocity off the rigid kinematics
-        [mm/s per sqrt(Hz)] (slip, creep); 0.3: about what the compliant nips
-        creep under the paper path's drag.
+        [mm/s per sqrt(Hz)] (slip, creep); 0.03.  It sets how fast the filter
+        forgets: under one side sensor the skew shows only as the reading drifts
+        with x, and a y that may wander by sigma sqrt(t) hides that drift, so a
+        smaller value observes the skew sooner (0.3 left the on-the-fly runs
+        unregistered); the compliant plant's creep is mostly a steady bias the
+        edge readings remove.
     obs_phi_sigma_deg_s : float
-        The same for the skew rate [deg/s per sqrt(Hz)]; 0.05 (0.3 mm/s of
-        creep difference across the 100 mm nip pair, in degrees per second).
+        The same for the skew rate [deg/s per sqrt(Hz)]; 0.005.
     obs_p0_pos_mm, obs_p0_phi_deg : float
         Initial 1-sigma uncertainty of (x, y) [mm] and phi [deg] about the
         nominal pose (the target); 20 and 5, the core box.
@@ -85,8 +88,8 @@ class ObserverParams:
 
     obs_accel_sigma_rad_s2: float = 20.0
     obs_steer_rate_sigma_deg_s: float = 2.0
-    obs_pose_sigma_mm_s: float = 0.3
-    obs_phi_sigma_deg_s: float = 0.05
+    obs_pose_sigma_mm_s: float = 0.03
+    obs_phi_sigma_deg_s: float = 0.005
     obs_p0_pos_mm: float = 20.0
     obs_p0_phi_deg: float = 5.0
     obs_p0_speed_rad_s: float = 0.1

@@ -1,0 +1,136 @@
+"""The targets of issue 11 (sensing as on a real paper path), measured in one run.
+
+Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
+
+All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
+wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
+2 kHz, the default noise, on the compiled sampled loop.  Figures, not assertions:
+
+(1) estimation error on the paper scenario and the core box (8 corners of |x0| <= 20 mm,
+    |y0| <= 10 mm, |phi0| <= 5 deg, and 4 seeded inner points): RMS and max of y,
+    RMS of phi (targets <= 5 um, <= 20 um, <= 0.005 deg);
+(2) every box case ends within 0.05 mm and 0.05 deg of the target within 15 s, on the
+    rigid and the compliant plant (q3 stable: no nan-state, no zeno);
+(3) a 50 ms blackout of every sheet sensor in mid-q1 (t = 0.3 s) on the paper scenario,
+    rigid and compliant: survived, and the run still converges;
+(4) on the fly at 500 mm/s with 5 mm / 2 deg of error (8 corners with +-0.5 mm of timing
+    error): registration to 0.05 mm / 0.05 deg within 300 mm of travel.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
+
+EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+SPEC = dict(final_pos_tol_mm=0.05, final_phi_tol_deg=0.05, final_steer_tol_deg=0.05)
+
+
+def box_points(quick: bool):
+    corners = list(itertools.product((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0)))
+    if quick:
+        return corners[:2]
+    rng = np.random.default_rng(44)
+    inner = [tuple(v) for v in np.column_stack([rng.uniform(-20, 20, 4),
+                                                rng.uniform(-10, 10, 4),
+                                                rng.uniform(-5, 5, 4)])]
+    return corners + inner
+
+
+def final_ok(res) -> tuple[bool, float, float]:
+    f = res.summary()["final"]
+    sc = res.scenario
+    ey = max(abs(f["x_mm"] - sc.x_target_mm), abs(f["y_mm"] - sc.y_target_mm))
+    ep = abs(f["phi_deg"] - sc.phi_target_deg)
+    return res.success and ey <= 0.05 and ep <= 0.05, ey, ep
+
+
+def row(name, res):
+    s = res.summary()
+    ok, ey, ep = final_ok(res)
+    return {"case": name, "plant": s["plant"], "termination": s["termination"],
+            "ends_within_0.05": bool(ok), "final_pos_err_mm": ey, "final_phi_err_deg": ep,
+            "t_converged_s": s["t_converged_s"],
+            "est_rms_x_um": 1e3 * s["estimation_rms_x_mm"],
+            "est_rms_y_um": 1e3 * s["estimation_rms_y_mm"],
+            "est_max_y_um": 1e3 * s["estimation_max_y_mm"],
+            "est_rms_phi_deg": s["estimation_rms_phi_deg"],
+            "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
+            "correction_distance_mm": s.get("correction_distance_mm"),
+            "wall_s": res.wall_time_s}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="two box corners only")
+    ap.add_argument("--json", help="write the rows as JSON here")
+    args = ap.parse_args()
+    rows = []
+    t0 = time.perf_counter()
+    simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache
+    print(f"warm-up (compile or cache load): {time.perf_counter() - t0:.1f} s")
+    for plant in ("rigid", "compliant"):
+        rows.append(row("paper", simulate(paper_scenario(t_end_s=15.0, plant=plant, **SPEC,
+                                                         **EDGES))))
+        for x0, y0, p0 in box_points(args.quick):
+            rows.append(row(f"box ({x0:+.1f}, {y0:+.1f}, {p0:+.2f})", simulate(paper_scenario(
+                x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0, plant=plant, **SPEC,
+                **EDGES))))
+        rows.append(row("blackout 50 ms at 0.3 s", simulate(paper_scenario(
+            t_end_s=15.0, plant=plant, sheet_sensor_blackout_at_s=0.3,
+            sheet_sensor_blackout_for_s=0.05, **SPEC, **EDGES))))
+        fly = [(5.0, 2.0, 0.5)] if args.quick else list(itertools.product(
+            (-5.0, 5.0), (-2.0, 2.0), (-0.5, 0.5)))
+        for y0, p0, te in fly:
+            rows.append(row(f"fly 500 ({y0:+g}, {p0:+g}, {te:+g})", simulate(
+                on_the_fly_scenario(500.0, timing_error_mm=te, y0_mm=y0, phi0_deg=p0,
+                                    plant=plant, **SPEC, **EDGES))))
+    hdr = ("case", "plant", "ok", "pos err um", "phi err mdeg", "rms y um", "max y um",
+           "rms phi mdeg", "rms x um", "blind s", "corr mm")
+    print(" | ".join(hdr))
+    for r in rows:
+        cd = r["correction_distance_mm"]
+        print(" | ".join([r["case"], r["plant"], "yes" if r["ends_within_0.05"] else
+                          f"NO ({r['termination']})",
+                          f"{1e3 * r['final_pos_err_mm']:.2f}",
+                          f"{1e3 * r['final_phi_err_deg']:.2f}", f"{r['est_rms_y_um']:.2f}",
+                          f"{r['est_max_y_um']:.2f}", f"{1e3 * r['est_rms_phi_deg']:.3f}",
+                          f"{r['est_rms_x_um']:.2f}", f"{r['blind_s']:.3f}",
+                          "-" if cd is None else f"{cd:.1f}"]))
+    est = [r for r in rows if r["case"] == "paper" or r["case"].startswith("box")]
+    print("\ntargets (defaults, 2 kHz, with noise):")
+    for plant in ("rigid", "compliant"):
+        e = [r for r in est if r["plant"] == plant]
+        print(f"  [{plant}] (1) estimation, paper + box: rms y <= {max(r['est_rms_y_um'] for r in e):.2f} um"
+              f" (target 5), max y <= {max(r['est_max_y_um'] for r in e):.2f} um (target 20), "
+              f"rms phi <= {max(r['est_rms_phi_deg'] for r in e):.4f} deg (target 0.005)")
+        b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
+        print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
+              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}")
+        bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
+        print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
+              + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "
+                          f"blind {r['blind_s']:.3f} s" for r in bo))
+        fl = [r for r in rows if r["plant"] == plant and r["case"].startswith("fly")]
+        cds = [r["correction_distance_mm"] for r in fl]
+        worst = "never" if any(c is None for c in cds) else f"{max(cds):.1f} mm"
+        print(f"  [{plant}] (4) on the fly 500 mm/s: registered in {worst} of travel "
+              f"(target 300), {sum(c is not None and c <= 300 for c in cds)}/{len(cds)}")
+    print(f"\nload average {os.getloadavg()[0]:.1f}; total {time.perf_counter() - t0:.0f} s")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(rows, fh, indent=1, default=lambda v: None if v is None or (
+                isinstance(v, float) and math.isnan(v)) else v)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
