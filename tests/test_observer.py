@@ -16,6 +16,7 @@ from sheetsteer.model.edge_sensors import N_EDGE, SensingParams, edge_crossing, 
 from sheetsteer.model.edge_sensors import pack_sensing
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.observer import (
+    N_STATS,
     O_R_EDGE_SCAN,
     O_R_THETA,
     ObserverParams,
@@ -44,7 +45,7 @@ class Filter:
         self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
         self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-        self.stats = np.zeros(3)
+        self.stats = np.zeros(N_STATS)
 
     def predict(self):
         ekf_predict(self.xh, self.p, np.zeros(4), T, self.ap, self.op, self.w)

@@ -24,7 +24,13 @@ from sheetsteer.model.edge_sensors import (
     pack_sensing,
 )
 from sheetsteer.model.hardware import pack_actuators
-from sheetsteer.model.observer import N_OP, initial_estimate, observer_tick, pack_observer
+from sheetsteer.model.observer import (
+    N_OP,
+    N_STATS,
+    initial_estimate,
+    observer_tick,
+    pack_observer,
+)
 from sheetsteer.model.state import N_STATE, S
 
 
@@ -52,7 +58,7 @@ def idle_kernel_arrays() -> tuple:
     e = np.zeros(N_EDGE)
     return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
             m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
-            np.zeros(4), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(3),
+            np.zeros(4), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
             np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, 3)),
             np.zeros((1, N_EDGE)))
 
@@ -106,7 +112,7 @@ class EdgeObserver:
         self.ev, self.evalid = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.held = np.full(N_EDGE, np.nan)
-        self.stats = np.zeros(3)
+        self.stats = np.zeros(N_STATS)
         self.x_prev = np.zeros(N_STATE)
         self.t_prev = 0.0
         self.t_prev_arr = np.zeros(1)
@@ -180,4 +186,5 @@ def estimation_summary(rec: dict, period_s: float, stats) -> dict:
         "edge_readings_used": int(used),
         "edge_readings_rejected": int(rejected),
         "edge_mean_nis": nis / used if used > 1 else None,
+        "observer_reacquisitions": int(stats[3]),
     }

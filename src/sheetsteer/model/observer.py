@@ -84,6 +84,11 @@ class ObserverParams:
     obs_first_iterations : int
         Iterations of the first update (an iterated EKF at t = 0, where the
         initial error is largest and the edge model most nonlinear); 5.
+    obs_reacquire_samples : int
+        Readings in a row of one sensor that the gate rejects before the
+        filter starts over: the pose covariance back to P0 and an iterated update
+        on the sample's readings; 10 (5 ms at 2 kHz).  A filter that has locked
+        onto a wrong pose rejects every true reading and never recovers without it.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -95,6 +100,7 @@ class ObserverParams:
     obs_p0_speed_rad_s: float = 0.1
     obs_gate_sigma: float = 6.0
     obs_first_iterations: int = 5
+    obs_reacquire_samples: int = 10
 
     def __post_init__(self) -> None:
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
@@ -102,15 +108,19 @@ class ObserverParams:
             check_nonnegative(name, getattr(self, name))
         for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s"):
             check_positive(name, getattr(self, name))
-        v = self.obs_first_iterations
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise ValueError(f"obs_first_iterations must be an integer >= 1, got {v!r}")
+        for name in ("obs_first_iterations", "obs_reacquire_samples"):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
 
 
 #: indices into the packed observer tuple
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
- O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B) = range(14)
-N_OP = 14
+ O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ) = range(17)
+N_OP = 17
+#: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
+#: re-acquisitions, and per sensor the readings in a row the gate rejected
+N_STATS = 4 + N_EDGE
 
 
 def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
@@ -140,6 +150,9 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_GATE] = op.obs_gate_sigma
     out[O_ITER] = op.obs_first_iterations
     out[O_R], out[O_B] = r_mm, b_mm
+    out[O_P0_POS] = op.obs_p0_pos_mm ** 2
+    out[O_P0_PHI] = math.radians(op.obs_p0_phi_deg) ** 2
+    out[O_REACQ] = op.obs_reacquire_samples
     return tuple(float(v) for v in out)
 
 
@@ -288,7 +301,7 @@ def encoder_readings(x, noise_k, op, out):
 @jitable
 def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats):
     """All of one sample's readings, in order: encoders (4), then the edge readings
-    that came.  ``stats`` += [edge readings used, rejected, sum of their NIS]."""
+    that came.  ``stats``: see :data:`N_STATS`."""
     for i in range(N_STATE):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
@@ -311,17 +324,20 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
         nis = scalar_update(xh, p, hrow, ev[i] - pred, op[O_R_EDGE_SCAN] / enscan[i], gate, ph)
         if nis < 0.0:
             stats[1] += 1.0
+            stats[4 + i] += 1.0
         else:
             stats[0] += 1.0
             stats[2] += nis
+            stats[4 + i] = 0.0
     hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
 
 
 @jitable
 def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p, ph,
-                      hrow, stats):
+                      hrow, stats, with_encoders=True):
     """The first sample's correction as an iterated EKF: re-linearize the edge model
-    at each iterate, always from the prior (``prior_x``, ``prior_p``), O_ITER times."""
+    at each iterate, always from the prior (``prior_x``, ``prior_p``), O_ITER times
+    (``with_encoders`` False: the edge readings only, when re-acquiring)."""
     n_it = int(op[O_ITER])
     for i in range(N_STATE):
         prior_x[i] = xh[i]
@@ -335,7 +351,8 @@ def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, pri
             xh[i] = prior_x[i]
             for j in range(N_STATE):
                 p[i, j] = prior_p[i, j]
-        _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow)
+        _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
+                       with_encoders)
         for i in range(N_STATE):
             lin[i] = xh[i]
     for i in range(N_EDGE):
@@ -344,12 +361,13 @@ def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, pri
 
 
 @jitable
-def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow):
+def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
+                   with_encoders):
     """One pass of the iterated update linearized at ``lin``: z - h(lin) - H (x - lin)."""
     for i in range(N_STATE):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
-    for m in range(4):
+    for m in range(4 if with_encoders else 0):
         ix = idx[m]
         hrow[ix] = 1.0
         rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
@@ -384,3 +402,25 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
                           hrow, stats)
     else:
         ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
+        worst = 0.0
+        for i in range(N_EDGE):
+            worst = max(worst, stats[4 + i])
+        if worst >= op[O_REACQ]:  # locked onto a wrong pose: start the pose over
+            reset_pose_covariance(p, op)
+            ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p,
+                              ph, hrow, stats, False)
+            for i in range(N_EDGE):
+                stats[4 + i] = 0.0
+            stats[3] += 1.0
+
+
+@jitable
+def reset_pose_covariance(p, op):
+    """The pose block of P back to P0, uncorrelated with the rest (re-acquisition)."""
+    for i in range(3):
+        for j in range(N_STATE):
+            p[i, j] = 0.0
+            p[j, i] = 0.0
+    p[S.X, S.X] = op[O_P0_POS]
+    p[S.Y, S.Y] = op[O_P0_POS]
+    p[S.PHI, S.PHI] = op[O_P0_PHI]
