@@ -68,11 +68,31 @@ def row(name, res):
             "wall_s": res.wall_time_s}
 
 
+def figures(folder: str) -> int:
+    """docs/images/sensing_layout.png and sensing_estimation.png."""
+    from pathlib import Path
+
+    from sheetsteer.plots import plot_estimation, plot_sensor_layout, save_figure
+
+    out = Path(folder)
+    sc = paper_scenario(**EDGES)
+    save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
+    res = simulate(paper_scenario(t_end_s=1.0, sheet_sensor_blackout_at_s=0.3,
+                                  sheet_sensor_blackout_for_s=0.05, **EDGES))
+    save_figure(plot_estimation(res), out / "sensing_estimation.png")
+    print(f"wrote {out / 'sensing_layout.png'}, {out / 'sensing_estimation.png'}")
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two box corners only")
     ap.add_argument("--json", help="write the rows as JSON here")
+    ap.add_argument("--figures", metavar="DIR", help="only draw the sensor layout and the "
+                    "paper scenario's estimation figure into DIR, and exit")
     args = ap.parse_args()
+    if args.figures:
+        return figures(args.figures)
     rows = []
     t0 = time.perf_counter()
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache

@@ -204,3 +204,97 @@ def plot_schematic(b_mm: float = 50.0, phi1_deg: float = 14.0, phi2_deg: float =
     ax.set_title("Steerable nips: two driven, steered rollers move the sheet in x, y, φ")
     fig.tight_layout()
     return fig
+
+
+def plot_sensor_layout(sc, ax=None):
+    """The edge sensors of ``sensing = "edges"`` over the sheet at its start and target.
+
+    Each line sensor is drawn along its field of view, with the crossing it reads at
+    the start (a dot where the edge is in view, a cross where it is not).
+    """
+    from sheetsteer.model.edge_sensors import (
+        E_CENTRE,
+        E_HALF_FOV,
+        E_KIND,
+        E_LINE,
+        E_PER,
+        N_EDGE,
+        SENSOR_NAMES,
+        SIDE,
+        edge_crossing,
+        edge_visible,
+        pack_sensing,
+    )
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8.0, 6.4))
+    else:
+        fig = ax.figure
+    size = (sc.sheet_length_mm, sc.sheet_width_mm)
+    phi0 = math.radians(sc.phi0_deg)
+    start = _outline(sc.x0_mm, sc.y0_mm, phi0, size)
+    target = _outline(sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg), size)
+    ax.fill(start[:, 0], start[:, 1], color="#f3efe2", zorder=1)
+    ax.plot(start[:, 0], start[:, 1], color="#8a7a4a", lw=1.2, zorder=2,
+            label=f"sheet at the start ({sc.x0_mm:g}, {sc.y0_mm:g}, {sc.phi0_deg:g}°)")
+    ax.plot(target[:, 0], target[:, 1], color="0.5", lw=0.8, ls="--", zorder=2,
+            label="sheet at the target")
+    b = sc.mechanism.b_mm
+    ax.plot([0, 0], [b, -b], "o", color="k", ms=7, zorder=4, label="nips (0, ±b)")
+    ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm, sc.x_target_mm, False)
+    for i in range(N_EDGE):
+        o = i * E_PER
+        line, centre, half = ep[o + E_LINE], ep[o + E_CENTRE], ep[o + E_HALF_FOV]
+        side = ep[o + E_KIND] == SIDE
+        xs, ys = ([line, line], [centre - half, centre + half]) if side else (
+            [centre - half, centre + half], [line, line])
+        ax.plot(xs, ys, color="#c0392b", lw=5, solid_capstyle="butt", zorder=3,
+                label="line sensors (field of view)" if i == 0 else None)
+        v, _ = edge_crossing(ep, i, sc.x0_mm, sc.y0_mm, phi0)
+        seen = edge_visible(ep, i, sc.x0_mm, sc.y0_mm, phi0)
+        px, py = (line, v) if side else (v, line)
+        if seen:
+            ax.plot(px, py, "o", color="#1f4e9c", ms=6, zorder=5)
+        ax.annotate(SENSOR_NAMES[i] + ("" if seen else " (edge out of view)"),
+                    (xs[1], ys[1]), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.plot([], [], "o", color="#1f4e9c", label="edge crossing read at the start")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [mm] (process direction)")
+    ax.set_ylabel("y [mm]")
+    ax.set_title("Edge sensors: two side-edge lines at x = ±100 mm, one lead-edge line")
+    ax.legend(loc="upper left", fontsize=7, framealpha=0.9)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def plot_estimation(res: SheetResult):
+    """Estimates of x, y, phi against the truth (errors with the +-2 sigma band), and
+    when each edge sensor gave a reading."""
+    rec = res.estimates
+    if rec is None:
+        raise ValueError("plot_estimation needs a run with sensing = 'edges'")
+    t = rec["t"]
+    err = rec["estimate"][:, :3] - rec["truth"]
+    sig = rec["sigma"]
+    scale = (1e3, 1e3, 1e3 * 180 / math.pi)
+    names = ("x [µm]", "y [µm]", "φ [mdeg]")
+    fig, axes = plt.subplots(4, 1, figsize=(8.0, 8.0), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 3, 3, 1.4]})
+    for c in range(3):
+        ax = axes[c]
+        ax.fill_between(t, -2 * sig[:, c] * scale[c], 2 * sig[:, c] * scale[c],
+                        color="#cfe0f3", lw=0, label="±2σ")
+        ax.plot(t, err[:, c] * scale[c], color="#1f4e9c", lw=0.6, label="estimate − truth")
+        lim = 4 * np.nanpercentile(2 * sig[:, c] * scale[c], 90)
+        ax.set_ylim(-lim, lim)
+        ax.set_ylabel(names[c])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=7)
+    for i, name in enumerate(rec["sensors"]):
+        axes[3].fill_between(t, i + 0.1, i + 0.9, where=rec["seen"][:, i], color="#c0392b",
+                             lw=0, step="post")
+    axes[3].set_yticks([0.5, 1.5, 2.5], list(rec["sensors"]))
+    axes[3].set_ylim(0, 3)
+    axes[3].set_xlabel("t [s]")
+    axes[0].set_title("Observer: estimation error with ±2σ, and when each sensor read an edge")
+    return fig
