@@ -129,9 +129,11 @@ def main() -> int:
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
         e = [r for r in est if r["plant"] == plant]
-        print(f"  [{plant}] (1) estimation, paper + box: rms y <= {max(r['est_rms_y_um'] for r in e):.2f} um"
-              f" (target 5), max y <= {max(r['est_max_y_um'] for r in e):.2f} um (target 20), "
-              f"rms phi <= {max(r['est_rms_phi_deg'] for r in e):.4f} deg (target 0.005)")
+        worst = (max(r["est_rms_y_um"] for r in e), max(r["est_max_y_um"] for r in e),
+                 max(r["est_rms_phi_deg"] for r in e))
+        print(f"  [{plant}] (1) estimation, paper + box: rms y <= {worst[0]:.2f} um (target 5), "
+              f"max y <= {worst[1]:.2f} um (target 20), rms phi <= {worst[2]:.4f} deg "
+              "(target 0.005)")
         b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
         print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
               f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}")

@@ -172,7 +172,12 @@ def test_generated_functions_agree_with_symbolic(name):
     f_sym = sp.lambdify(args, list(expr), modules="math")
     f_gen = getattr(gen, name)
     for xs in random_states(50):
-        vals = args_of(xs) if args is s.ARGS else (xs[S.X], xs[S.PHI1], MECH.r_mm, MECH.b_mm)
+        if args is s.ARGS:
+            vals = args_of(xs)
+        elif args is s.EDGE_ARGS:  # a sensor line somewhere within +-100 mm, A4's half width
+            vals = (xs[S.X], xs[S.Y], xs[S.PHI], 300.0 * xs[S.PHI1], 105.0)
+        else:
+            vals = (xs[S.X], xs[S.PHI1], MECH.r_mm, MECH.b_mm)
         want = np.array(f_sym(*vals), dtype=float).reshape(-1)
         got = np.array(f_gen(*vals), dtype=float)
         assert_allclose(got, want, rtol=1e-12, atol=1e-12)

@@ -12,8 +12,13 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.model.edge_sensors import N_EDGE, SensingParams, edge_crossing, edge_jacobian
-from sheetsteer.model.edge_sensors import pack_sensing
+from sheetsteer.model.edge_sensors import (
+    N_EDGE,
+    SensingParams,
+    edge_crossing,
+    edge_jacobian,
+    pack_sensing,
+)
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.observer import (
     N_STATS,

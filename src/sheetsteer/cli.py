@@ -299,7 +299,8 @@ def summary_table(s: dict[str, Any]):
         ("steering jump q1->q4", "n/a (no q1->q4 switch)"
          if s["steering_jump_q1_q4_deg"] is None else f"{s['steering_jump_q1_q4_deg']:.4f} deg"),
         *((("estimation rms x, y", f"{1e3 * s['estimation_rms_x_mm']:.2f} um, "
-            f"{1e3 * s['estimation_rms_y_mm']:.2f} um (max y {1e3 * s['estimation_max_y_mm']:.2f} um)"),
+            f"{1e3 * s['estimation_rms_y_mm']:.2f} um "
+            f"(max y {1e3 * s['estimation_max_y_mm']:.2f} um)"),
            ("estimation rms phi", f"{s['estimation_rms_phi_deg']:.2e} deg"),
            ("blind", f"{s['blind_s']:.4f} s without any sheet reading"))
           if "estimation_rms_y_mm" in s else ()),

@@ -290,7 +290,7 @@ def plot_estimation(res: SheetResult):
         ax.set_ylabel(names[c])
         ax.grid(alpha=0.3)
     axes[0].legend(loc="upper right", fontsize=7)
-    for i, name in enumerate(rec["sensors"]):
+    for i in range(len(rec["sensors"])):
         axes[3].fill_between(t, i + 0.1, i + 0.9, where=rec["seen"][:, i], color="#c0392b",
                              lw=0, step="post")
     axes[3].set_yticks([0.5, 1.5, 2.5], list(rec["sensors"]))

@@ -33,7 +33,6 @@ from sheetsteer.model.observer import (
 )
 from sheetsteer.model.state import N_STATE, S
 
-
 #: the sources the compiled observer is built from (relative to the package)
 SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
            "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")

@@ -346,7 +346,7 @@ def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, pri
     lin = np.empty(N_STATE)
     for i in range(N_STATE):
         lin[i] = xh[i]
-    for it in range(n_it):
+    for _it in range(n_it):
         for i in range(N_STATE):
             xh[i] = prior_x[i]
             for j in range(N_STATE):
