@@ -46,9 +46,12 @@ def box_points(quick: bool):
 
 
 def final_ok(res) -> tuple[bool, float, float]:
-    f = res.summary()["final"]
+    """Within 0.05 mm / 0.05 deg at the end (on the fly: y, phi and the timing error)."""
+    s = res.summary()
+    f = s["final"]
     sc = res.scenario
-    ey = max(abs(f["x_mm"] - sc.x_target_mm), abs(f["y_mm"] - sc.y_target_mm))
+    ex = (abs(s["timing_error_mm"]) if "timing_error_mm" in s else abs(f["x_mm"] - sc.x_target_mm))
+    ey = max(ex, abs(f["y_mm"] - sc.y_target_mm))
     ep = abs(f["phi_deg"] - sc.phi_target_deg)
     return res.success and ey <= 0.05 and ep <= 0.05, ey, ep
 

@@ -406,7 +406,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         for i in range(N_EDGE):
             worst = max(worst, stats[4 + i])
         if worst >= op[O_REACQ]:  # locked onto a wrong pose: start the pose over
-            reset_pose_covariance(p, op)
+            reset_pose_covariance(p, op, evalid[N_EDGE - 1] > 0.0)
             ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p,
                               ph, hrow, stats, False)
             for i in range(N_EDGE):
@@ -415,12 +415,17 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
 
 
 @jitable
-def reset_pose_covariance(p, op):
-    """The pose block of P back to P0, uncorrelated with the rest (re-acquisition)."""
-    for i in range(3):
+def reset_pose_covariance(p, op, with_x):
+    """The pose block of P back to P0, uncorrelated with the rest (re-acquisition).
+
+    x only when the lead edge is read (``with_x``): the side edges do not observe it, and
+    a reset x would then wander off with the side readings.
+    """
+    for i in range(3 if with_x else 1, 3):
         for j in range(N_STATE):
             p[i, j] = 0.0
             p[j, i] = 0.0
-    p[S.X, S.X] = op[O_P0_POS]
+    if with_x:
+        p[S.X, S.X] = op[O_P0_POS]
     p[S.Y, S.Y] = op[O_P0_POS]
     p[S.PHI, S.PHI] = op[O_P0_PHI]
