@@ -3,7 +3,8 @@
 The scenario's contract (``sheetsteer.scenario``): every parameter is checked once at
 construction and a bad value raises ``ConfigError`` naming the parameter.  Every
 parameter is a finite quantity, so NaN and +-inf are bad for all of them; only the
-six pose values are signed, so -1 is bad for every other parameter.
+six pose values, the edge sensors' world coordinates and a sensor's bias are signed, so
+-1 is bad for every other parameter.
 """
 
 from __future__ import annotations
@@ -17,7 +18,10 @@ import pytest
 from sheetsteer import ConfigError, paper_scenario
 from sheetsteer.scenario import flat_keys
 
-SIGNED = {"x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm", "phi_target_deg"}
+SIGNED = {"x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm", "phi_target_deg",
+          # where the edge sensors sit (world coordinates) and which way a sensor is biased
+          "side_sensor_x1_mm", "side_sensor_x2_mm", "side_sensor_y_mm", "lead_sensor_offset_mm",
+          "lead_sensor_y_mm", "edge_fault_bias_um"}
 
 
 @pytest.mark.parametrize("name", sorted(flat_keys()))
@@ -35,7 +39,7 @@ def test_every_unsigned_parameter_rejects_minus_one_by_name(name):
 
 @pytest.mark.parametrize("name", sorted(SIGNED))
 def test_pose_values_may_be_negative(name):
-    assert getattr(paper_scenario(**{name: -1.0}), name) == -1.0
+    assert paper_scenario(**{name: -1.0}).flat()[name] == -1.0
 
 
 def test_min_dwell_may_be_zero_but_not_infinite():
