@@ -193,6 +193,12 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
     w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
     w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
+    w.add_argument("--reference", choices=("paper", "optimal"), default=None,
+                   help="what the automaton tracks (default: the config's, else paper); "
+                   "optimal plans each run's maneuver and gives each row its optimality")
+    w.add_argument("--optimality", action="store_true",
+                   help="also plan the optimum of each paper-reference run, for the rows' "
+                   "t_optimal_s / optimality (about 0.1-0.3 s a run)")
     w.add_argument("--workers", type=int, metavar="K",
                    help="local worker processes (default: all cores; 0: in this process)")
     w.add_argument("--chunk-size", type=int, default=None, metavar="C",
@@ -215,6 +221,33 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
+    ex = sub.add_parser("export", help="the controller for a rig: C99 sources (export c DIR), "
+                        "FMUs (export fmu)")
+    kinds = ex.add_subparsers(dest="export_kind", required=True, parser_class=_Parser,
+                              metavar="KIND")
+    ec = kinds.add_parser(
+        "c", help="write the sampled controller as a self-contained C99 library, with replay.c",
+        description="Write the sampled controller of a scenario (the automaton, the four laws, "
+        "the references, the parameters with this scenario's values as defaults) as C99 "
+        "sources into DIR, with replay.c, a program that replays a samples.csv. Build: "
+        "cc -std=c99 -O2 DIR/*.c -lm -o replay")
+    ec.add_argument("dir", metavar="DIR", help="folder to write the sources to")
+    _export_scenario_options(ec)
+    ec.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    ef = kinds.add_parser(
+        "fmu", help="write an FMI 3.0 co-simulation FMU of the controller, the plant or the loop",
+        description="Build an FMI 3.0 co-simulation FMU (C sources and a binary for this "
+        "platform, built with the system compiler) of the sampled controller (measurements in, "
+        "commands and mode out), the rigid plant with its actuators and sensors (commands in, "
+        "measurements out) or the closed loop of `simulate --rate`. Needs FMPy's FMI headers "
+        "(pip install 'sheetsteer[fmu]').")
+    ef.add_argument("--kind", required=True, choices=("controller", "plant", "closed-loop"),
+                    help="what the FMU holds")
+    ef.add_argument("--out", required=True, metavar="FILE.fmu", help="the FMU to write")
+    _export_scenario_options(ef)
+    ef.add_argument("--rate", type=_finite("--rate"), metavar="HZ",
+                    help="control rate [Hz] (default: the config's control_rate_hz, else 2000)")
+    ef.add_argument("--quiet", action="store_true", help="print nothing but errors")
     d = sub.add_parser(
         "describe", help="print the hybrid automaton (modes, edges, guards, priorities)",
         description="Print the hybrid automaton: its modes, edges, guards, resets, "
@@ -228,6 +261,23 @@ def build_parser() -> argparse.ArgumentParser:
                    "(the dwell shown is min_dwell_s)")
     sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
     return p
+
+
+def _export_scenario_options(parser: argparse.ArgumentParser) -> None:
+    """The scenario options of ``simulate`` an export takes, so that its references match."""
+    for flag, metavar, text in (("--x0", "MM", "initial x error [mm]"),
+                                ("--y0", "MM", "initial y error [mm]"),
+                                ("--phi0", "DEG", "initial skew [deg]"),
+                                ("--t-end", "S", "simulated time [s] (the plan's horizon)"),
+                                ("--process-speed", "MM_S", "on-the-fly registration at this "
+                                 "process speed [mm/s]"),
+                                ("--timing-error", "MM", "on the fly: initial timing error [mm]")):
+        parser.add_argument(flag, type=_finite(flag), metavar=metavar, help=text)
+    parser.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG",
+                        help="target pose (default 0,0,0)")
+    parser.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
+    parser.add_argument("--reference", choices=("paper", "optimal"), default=None,
+                        help="what the controller tracks (default paper)")
 
 
 def _scenario_from_args(args: argparse.Namespace):
@@ -374,20 +424,20 @@ def write_outputs(out: Path, files: dict[str, Any], remove: tuple[str, ...] = ()
                     break
 
 
-def check_out_dir(text: str) -> Path:
+def check_out_dir(text: str, what: str = "--out") -> Path:
     """Validate --out before any work: it must be (or be creatable as) a writable folder."""
     if not text.strip():
-        raise ConfigError("--out must name a folder, got an empty string")
+        raise ConfigError(f"{what} must name a folder, got an empty string")
     out = Path(text)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} exists and is not a folder")
+        raise ConfigError(f"{what} {out} exists and is not a folder")
     parent = out
     while not parent.exists():
         parent = parent.parent
     if not parent.is_dir():
-        raise ConfigError(f"--out {out}: {parent} is a file, not a folder")
+        raise ConfigError(f"{what} {out}: {parent} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: {parent} is not writable")
+        raise ConfigError(f"{what} {out}: {parent} is not writable")
     return out
 
 
@@ -413,11 +463,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         summary = res.summary()
         files = {"summary.json": lambda p: p.write_text(json.dumps(summary, indent=2) + "\n"),
                  "trajectory.csv": lambda p: p.write_text(res.to_csv())}
+        if res.samples is not None:
+            files["samples.csv"] = lambda p: p.write_text(res.samples_csv())
         if not args.no_figures:
             for name, fig in figures(res).items():
                 files[name] = lambda p, fig=fig: save_figure(fig, p)
         # figures of an earlier run would no longer match: --no-figures removes them
-        write_outputs(out, files, remove=FIGURE_FILES if args.no_figures else ())
+        # files of an earlier run would no longer match: a continuous run removes samples.csv
+        stale = (FIGURE_FILES if args.no_figures else ()) + (
+            ("samples.csv",) if res.samples is None else ())
+        write_outputs(out, files, remove=tuple(stale))
     except KeyboardInterrupt:
         raise Interrupted(f"{out} is left as it was; run it again to simulate") from None
     except OSError as exc:
@@ -431,6 +486,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             else "")
     print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s{note}")
     print(f"  wrote {out}/summary.json, trajectory.csv"
+          + ("" if res.samples is None else ", samples.csv")
           + ("" if args.no_figures else ", fig5-fig8 PNGs"))
     if not res.success:
         sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
@@ -438,6 +494,60 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if not summary["converged"]:
         print(f"  not within the final limits by t = {sc.t_end_s:g} s: a larger error may "
               "need a longer --t-end")
+    return EXIT_OK
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from sheetsteer.export import c as export_c
+    from sheetsteer.problem import Problem
+
+    if args.export_kind == "fmu":
+        return cmd_export_fmu(args)
+    sc = _scenario_from_args(args)  # every input is validated before anything is written
+    out = check_out_dir(args.dir, "DIR")
+    texts = export_c.sources(Problem.from_scenario(sc))
+    try:
+        write_outputs(out, {name: (lambda p, t=text: p.write_text(t))
+                            for name, text in texts.items()})
+    except KeyboardInterrupt:
+        raise Interrupted(f"{out} is left as it was; run it again to export") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot write to {out}: {exc.strerror or exc}") from None
+    if not args.quiet:
+        print(f"sheetsteer export c: wrote {', '.join(texts)} to {out}")
+        print(f"  build the replay program: cc -std=c99 -O2 {out}/*.c -lm -o replay")
+    return EXIT_OK
+
+
+def cmd_export_fmu(args: argparse.Namespace) -> int:
+    from sheetsteer.export import fmu
+    from sheetsteer.problem import Problem
+
+    if args.rate is not None and args.rate <= 0:
+        raise ConfigError(f"--rate must be > 0, got {args.rate:g}")
+    if args.rate is None and "control_rate_hz" not in (load_config(args.config)
+                                                        if args.config else {}):
+        args.rate = 2000.0  # the FMUs are sampled: simulate --rate's default
+    sc = _scenario_from_args(args)  # every input is validated before anything is written
+    out = Path(args.out)
+    if out.suffix.lower() != ".fmu":
+        raise ConfigError(f"--out must name a .fmu file, got {args.out!r}")
+    if out.is_dir():
+        raise ConfigError(f"--out {out} is a folder")
+    if not out.parent.is_dir():
+        raise ConfigError(f"--out {out}: the folder {out.parent} does not exist")
+    try:
+        pb = Problem.from_scenario(sc)
+        fmu.write_fmu(pb, args.kind, out)
+    except fmu.FmuError as exc:
+        raise ConfigError(str(exc)) from None
+    except KeyboardInterrupt:
+        raise Interrupted(f"{out} is left as it was; run it again to export") from None
+    except OSError as exc:
+        raise ConfigError(f"cannot write --out {out}: {exc.strerror or exc}") from None
+    if not args.quiet:
+        print(f"sheetsteer export fmu: wrote {out} (FMI 3.0 co-simulation, {args.kind}, "
+              f"{fmu.platform_tuple()}, {sc.sampled.control_rate_hz:g} Hz)")
     return EXIT_OK
 
 
@@ -521,6 +631,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if speed <= 0:
             raise ConfigError(f"--process-speed must be > 0 mm/s, got {speed:g}")
         base["process_speed_mm_s"] = speed  # the flag wins over the config
+    if args.reference is not None:
+        base["reference"] = args.reference  # the flag wins over the config
     if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
         raise ConfigError("--vary process_speed_mm_s: an on-the-fly sweep needs LO > 0")
     on_the_fly = is_on_the_fly(base) or "process_speed_mm_s" in vary
@@ -547,7 +659,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                     cases_csv=args.cases, base=base, out=out, fmt=fmt, workers=args.workers,
                     chunk_size=DEFAULT_CHUNK_SIZE if args.chunk_size is None
                     else args.chunk_size, scheduler=args.scheduler, resume=args.resume,
-                    progress=progress)
+                    progress=progress, optimality=True if args.optimality else None)
     except KeyboardInterrupt:
         progress.close()
         kept = len(list(parts.glob("chunk-*.parquet"))) if parts.is_dir() else 0
@@ -628,7 +740,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup,
-            "sweep": cmd_sweep, "robustness": cmd_robustness, "plan": cmd_plan}
+            "sweep": cmd_sweep, "robustness": cmd_robustness, "plan": cmd_plan,
+            "export": cmd_export}
 
 
 def main(argv: list[str] | None = None) -> int:

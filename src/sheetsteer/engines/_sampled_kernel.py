@@ -37,7 +37,7 @@ from sheetsteer.model.hardware import (
     rigid_twist,
 )
 from sheetsteer.model.observer import observer_tick
-from sheetsteer.model.state import N_STATE, S
+from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.automaton import (
     GUARDS,
     LAWS,
@@ -187,6 +187,17 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
 
 
 @njit
+def record_sample(o_s, k, t, mode, y, u):
+    """Row k of the samples: t, mode, the measured values (MEASURED), the command."""
+    o_s[k, 0] = t
+    o_s[k, 1] = mode
+    for i in range(len(MEASURED)):
+        o_s[k, 2 + i] = y[MEASURED[i]]
+    for i in range(4):
+        o_s[k, 2 + len(MEASURED) + i] = u[i]
+
+
+@njit
 def work_size(delay_samples):
     """Length of the work block ``run`` needs."""
     return 10 * (N_STATE + 4) + 64 + (delay_samples + 1) * N_STATE
@@ -195,7 +206,7 @@ def work_size(delay_samples):
 @njit
 def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
         max_chain, max_jumps, ap, sp, noise, cp, compliant, spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work, edges, ob):
+        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, edges, ob):
     """The loop.  ``edges``: the controller reads the observer's estimate
     (:func:`~sheetsteer.model.observer.observer_tick` on the arrays of the tuple ``ob``,
     an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records)."""
@@ -302,6 +313,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
                 singular += 1
         else:
             singular += 1  # a singular matrix: hold the last command for this sample
+        if record:
+            record_sample(o_s, k, t, mode, y, u)
         observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
         if n_j > max_jumps:
             status = ST_MAX_JUMPS
