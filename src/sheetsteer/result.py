@@ -222,6 +222,7 @@ class SheetResult:
     #: a sampled run's control periods (sheetsteer.engines.sampled: t, mode index, the
     #: seven measured values, the four commands; internal units), else None
     samples: np.ndarray | None = None
+    estimates: dict | None = None  # sensing "edges": the observer's records (t, estimate, sigma)
 
     # --- raw arrays ------------------------------------------------------------
     @property

@@ -67,15 +67,17 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             if progress is not None:
                 progress(float(sol.t[-1]))
             extras = dict(m["extras"])
+            estimates = extras.pop("estimates", None)
             if m["includes_compile"]:
                 extras["wall_time_includes_compile"] = True
             return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
                                engine=sampled.FAST_NAME, extras=extras, samples=m["samples"],
-                               **_plans(pb))
+                               estimates=estimates, **_plans(pb))
         rows: list = []
         sol, extras, wall = sampled.simulate_sampled(pb, progress=progress, samples=rows)
+        estimates = extras.pop("estimates", None)
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                           engine=sampled.REFERENCE_NAME, extras=extras,
+                           engine=sampled.REFERENCE_NAME, extras=extras, estimates=estimates,
                            samples=np.array(rows).reshape(-1, sampled.N_SAMPLE), **_plans(pb))
     if engine == "fast":
         from sheetsteer.engines.fast import run_fast

@@ -52,6 +52,7 @@ from sheetsteer.model.hardware import (
     ACTUATORS,
     Actuators,
     Sensors,
+    noise_draws,
     noise_generator,
     pack_actuators,
     pack_sensors,
@@ -104,6 +105,12 @@ def simulate_sampled(pb: Problem, progress=None, samples: list | None = None
     if sc.contact.plant == "compliant":
         contact = CompliantContact(sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm)
     act = Actuators(sc.actuators, sc.mechanism.r_mm, sc.mechanism.b_mm, contact)
+    observer = None  # sensing = "edges": the controller reads the filter's estimate
+    if sc.sensing.sensing == "edges":
+        from sheetsteer.engines.sensing import EdgeObserver
+
+        observer = EdgeObserver(pb, T, n_ticks + 1, sensors.noise)
+    u = np.zeros(4)
     slip_mm = np.zeros(2)
     max_slip_speed = 0.0
     z = np.concatenate([pb.x0, np.zeros(4)])
@@ -118,7 +125,7 @@ def simulate_sampled(pb: Problem, progress=None, samples: list | None = None
         n_before = len(ctl.jumps)
         mode_before = ctl.mode
         try:
-            y = sensors.measure(t, x)
+            y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
             u = ctl.step(t, y)
         except ZenoError as exc:
             cause, message = TerminationCause.ZENO, str(exc)
@@ -160,6 +167,8 @@ def simulate_sampled(pb: Problem, progress=None, samples: list | None = None
                          x=np.array(xs), state_labels=STATE_LABELS, jumps=jumps,
                          termination=cause, message=message)
     extras = loop_extras(pb, sat, ctl.singular_samples, slip_mm, max_slip_speed)
+    if observer is not None:
+        extras.update(observer.summary(T), estimates=observer.records())
     return sol, extras, time.perf_counter() - t0
 
 
@@ -229,9 +238,9 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     gives them) and the row metrics a sweep keeps; with ``record``, also
     ``samples``, one row per control period (see the module doc).
     """
+    sc = pb.scenario
     run = kernel()
     first_call = not run.signatures
-    sc = pb.scenario
     rate = sc.sampled.control_rate_hz
     n_ticks = n_samples(sc)
     so = sc.solver
@@ -249,13 +258,22 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     from sheetsteer.engines._sampled_kernel import work_size
 
     work = np.zeros(work_size(sc.sensors.delay_samples))  # held here: the kernel borrows it
+    from sheetsteer.engines.sensing import EdgeObserver, idle_kernel_arrays
+
+    observer = None
+    if sc.sensing.sensing == "edges":
+        # the kernel draws the state noise itself (``rng``); the observer object keeps
+        # the same draws for its Python-side step
+        observer = EdgeObserver(pb, 1.0 / rate, n_ticks + 1,
+                                noise_draws(sc.sensors, n_ticks + 1))
+    ob = observer.kernel_arrays() if observer is not None else idle_kernel_arrays()
     t0 = time.perf_counter()
     x_end, mode_end, m = run(
         pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
         sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
         e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
         pack_sensors(sc.sensors), rng, pack_contact(sc.contact), compliant, pb.spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s)
+        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, observer is not None, ob)
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
     if record:
@@ -288,6 +306,9 @@ def run_sampled_fast(pb: Problem, record: bool = True):
                termination=status, message=message, includes_compile=first_call,
                extras=loop_extras(pb, sat, int(met["singular_samples"]),
                                   (met["slip_nip1"], met["slip_nip2"]), met["max_slip_speed"]))
+    if observer is not None:
+        observer.ran()
+        met["extras"].update(observer.summary(1.0 / rate), estimates=observer.records())
     return sol, met, wall
 
 

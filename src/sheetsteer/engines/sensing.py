@@ -1,0 +1,189 @@
+"""``sensing = "edges"`` in the sampled loop: the edge sensors, the encoders and the filter.
+
+:class:`EdgeObserver` is what the Python sampled loop
+(:func:`sheetsteer.engines.sampled.simulate_sampled`) calls in place of the
+ideal measurement: once per control sample it takes the true plant state (to
+make the readings from), the command held over the last period, and returns the
+filter's estimate of the whole state, which the controller reads.  Everything
+it runs is a ``@jitable`` kernel of :mod:`sheetsteer.model.edge_sensors` and
+:mod:`sheetsteer.model.observer`; this class only holds the arrays.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sheetsteer.jit import HAVE_NUMBA
+from sheetsteer.model.edge_sensors import (
+    N_EDGE,
+    N_EP,
+    SENSOR_NAMES,
+    edge_noise_draws,
+    pack_sensing,
+)
+from sheetsteer.model.hardware import pack_actuators
+from sheetsteer.model.observer import (
+    N_OP,
+    N_STATS,
+    initial_estimate,
+    observer_tick,
+    pack_observer,
+)
+from sheetsteer.model.state import N_STATE, S
+
+#: the sources the compiled observer is built from (relative to the package)
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
+           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
+_TICK = None
+
+
+def compiled_tick():
+    """:func:`~sheetsteer.model.observer.observer_tick` compiled (numba's cache, dropped
+    when a source changes)."""
+    global _TICK
+    if _TICK is None:
+        from sheetsteer.engines import _jitcache
+
+        _jitcache.drop_stale_cache("sensing", SOURCES)
+        _TICK = _jitcache.Jit()(observer_tick)
+    return _TICK
+
+
+def idle_kernel_arrays() -> tuple:
+    """An ``ob`` tuple of the compiled loop's types for ``sensing = "ideal"`` (never read)."""
+    v, m = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+    e = np.zeros(N_EDGE)
+    return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
+            m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
+            np.zeros(4), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
+            np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, 3)),
+            np.zeros((1, N_EDGE)))
+
+
+def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
+    """What the machine knows before the first reading: the target pose (the schedule's
+    start on the fly), the initial wheel speeds (at rest, or at process speed), steering 0."""
+    xn = np.zeros(N_STATE)
+    xn[S.X], xn[S.Y] = sc.x_target_mm, sc.y_target_mm
+    xn[S.PHI] = math.radians(sc.phi_target_deg)
+    xn[S.THETA1_DOT], xn[S.THETA2_DOT] = x0[S.THETA1_DOT], x0[S.THETA2_DOT]
+    return xn
+
+
+class EdgeObserver:
+    """Edge sensors, encoders and the extended Kalman filter of one run.
+
+    Parameters
+    ----------
+    pb : Problem
+    period_s : float
+        The control period.
+    n_samples : int
+        Samples of the run (0 .. n_samples - 1).
+    state_noise : ndarray (n_samples, 7)
+        The run's standard normals (:func:`~sheetsteer.model.hardware.noise_draws`);
+        the steering encoders read columns 5 and 6, as the ideal measurement does.
+    compiled : bool
+        Run :func:`~sheetsteer.model.observer.observer_tick` compiled by numba
+        (default; the same source), or as plain Python (about 100x slower).
+    """
+
+    def __init__(self, pb, period_s: float, n_samples: int, state_noise: np.ndarray,
+                 compiled: bool = True) -> None:
+        sc = pb.scenario
+        self._tick = compiled_tick() if compiled and HAVE_NUMBA else observer_tick
+        noise = sc.sensors.sensor_noise
+        self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
+                               sc.x_target_mm, noise)
+        self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
+                                sc.mechanism.b_mm, noise)
+        self.ap = pack_actuators(sc.actuators)
+        self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
+                                           period_s, noise)
+        self.state_noise = state_noise
+        self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer)
+        self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
+        self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
+        self.enc = np.zeros(4)
+        self.ev, self.evalid = np.zeros(N_EDGE), np.zeros(N_EDGE)
+        self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
+        self.held = np.full(N_EDGE, np.nan)
+        self.stats = np.zeros(N_STATS)
+        self.x_prev = np.zeros(N_STATE)
+        self.t_prev = 0.0
+        self.t_prev_arr = np.zeros(1)
+        self.k = 0
+        self.est = np.full((n_samples, N_STATE), np.nan)  # the estimate of each sample
+        self.cov = np.full((n_samples, 3, 3), np.nan)  # covariance of (x, y [mm], phi [rad])
+        self.truth = np.full((n_samples, 3), np.nan)
+        self.seen = np.zeros((n_samples, N_EDGE))  # 1.0 where the sensor gave a reading
+        self.t = np.full(n_samples, np.nan)
+
+    def step(self, t: float, x: np.ndarray, u_held: np.ndarray) -> np.ndarray:
+        """The estimate at sample time t of the true state x (``u_held``: the last command)."""
+        k = self.k
+        x_prev = x if k == 0 else self.x_prev
+        self._tick(k, self.t_prev, t, x_prev, x, np.asarray(u_held, dtype=float),
+                   self.edge_noise[k], self.state_noise[k], self.ep, self.op, self.ap, self.xh,
+                   self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats)
+        if k < self.est.shape[0]:
+            self.est[k] = self.xh
+            self.cov[k] = self.p[:3, :3]
+            self.truth[k] = x[:3]
+            self.seen[k] = self.evalid > 0
+            self.t[k] = t
+        self.x_prev[:] = x
+        self.t_prev = t
+        self.k += 1
+        return self.xh.copy()
+
+    def records(self) -> dict:
+        """The run's records: t, estimate (n, 9), covariance of (x, y, phi) (n, 3, 3), its
+        1-sigma (n, 3), the true (x, y, phi), and which sensors read (n, 3)."""
+        n = self.k
+        sig = np.sqrt(np.maximum(np.diagonal(self.cov[:n], axis1=1, axis2=2), 0.0))
+        return {"t": self.t[:n], "estimate": self.est[:n], "cov": self.cov[:n], "sigma": sig,
+                "truth": self.truth[:n], "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
+
+    def kernel_arrays(self) -> tuple:
+        """Everything the compiled loop's tick needs, in the order
+        :func:`sheetsteer.engines._sampled_kernel.run` reads its ``ob`` tuple."""
+        return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
+                self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,
+                self.cov, self.t, self.truth, self.seen)
+
+    def ran(self) -> None:
+        """The compiled loop ran on these arrays: count the samples it recorded."""
+        self.k = int(np.count_nonzero(~np.isnan(self.t)))
+
+    def summary(self, period_s: float) -> dict:
+        """The summary's estimation figures (the issue's contract keys)."""
+        return estimation_summary(self.records(), period_s, self.stats)
+
+
+def estimation_summary(rec: dict, period_s: float, stats) -> dict:
+    """RMS and maximum estimation errors of x, y [mm] and phi [deg] over the run, and
+    ``blind_s``: the time with no sheet reading at all (samples without any x period)."""
+    err = rec["estimate"][:, :3] - rec["truth"]
+    ex, ey, ep = err[:, 0], err[:, 1], np.degrees(err[:, 2])
+    blind = ~rec["seen"].any(axis=1)
+    used, rejected, nis = float(stats[0]), float(stats[1]), float(stats[2])
+    return {
+        "sensing": "edges",
+        "estimation_rms_x_mm": float(np.sqrt(np.mean(ex ** 2))),
+        "estimation_rms_y_mm": float(np.sqrt(np.mean(ey ** 2))),
+        "estimation_max_y_mm": float(np.abs(ey).max()),
+        "estimation_rms_phi_deg": float(np.sqrt(np.mean(ep ** 2))),
+        "estimation_max_x_mm": float(np.abs(ex).max()),
+        "estimation_max_phi_deg": float(np.abs(ep).max()),
+        "blind_s": float(blind.sum() * period_s),
+        "edge_readings_used": int(used),
+        "edge_readings_rejected": int(rejected),
+        "edge_mean_nis": nis / used if used > 1 else None,
+        "observer_reacquisitions": int(stats[3]),
+    }
