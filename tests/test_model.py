@@ -211,3 +211,14 @@ def test_mechanism_rejects_bad_geometry(kw):
     name = next(iter(kw))
     with pytest.raises(ValueError, match=name):
         MechanismParams(**kw)
+
+
+@pytest.mark.parametrize("q", [1, 2])
+def test_generated_decoupling_inverses_invert(q):
+    """E^-1 E = I at random states (the laws use the closed-form inverse, no solve)."""
+    dec, inv, n = {1: (gen.decoupling_q1, gen.inverse_decoupling_q1, 4),
+                   2: (gen.decoupling_q2, gen.inverse_decoupling_q2, 2)}[q]
+    for xs in random_states(50):
+        E = np.array(dec(*args_of(xs))).reshape(n, n)
+        Einv = np.array(inv(*args_of(xs))).reshape(n, n)
+        assert_allclose(Einv @ E, np.eye(n), atol=1e-9 * np.linalg.cond(E))

@@ -56,13 +56,18 @@ def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r,
     xd, yd, pd = gen.sheet_twist(x, y, phi, th1d, th2d, p1, p2, r, b)
     delta = gen.constraint_error(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
     c1 = gen.drift_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
-    e1 = np.array(gen.decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)).reshape((4, 4))
-    rhs = np.empty(4)
-    rhs[0] = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
-    rhs[1] = ref[5] + k_y * (ref[4] - yd) + q_y * (ref[3] - y) - c1[1]
-    rhs[2] = ref[8] + k_phi * (ref[7] - pd) + q_phi * (ref[6] - phi) - c1[2]
-    rhs[3] = -q_delta * delta - c1[3]
-    return np.linalg.solve(e1, rhs)
+    w0 = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
+    w1 = ref[5] + k_y * (ref[4] - yd) + q_y * (ref[3] - y) - c1[1]
+    w2 = ref[8] + k_phi * (ref[7] - pd) + q_phi * (ref[6] - phi) - c1[2]
+    w3 = -q_delta * delta - c1[3]
+    # E1^-1 in closed form (generated from the derivation): no linear solve, no allocation
+    e = gen.inverse_decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
+    u = np.empty(4)
+    u[0] = e[0] * w0 + e[1] * w1 + e[2] * w2 + e[3] * w3
+    u[1] = e[4] * w0 + e[5] * w1 + e[6] * w2 + e[7] * w3
+    u[2] = e[8] * w0 + e[9] * w1 + e[10] * w2 + e[11] * w3
+    u[3] = e[12] * w0 + e[13] * w1 + e[14] * w2 + e[15] * w3
+    return u
 
 
 def normal_mode_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,

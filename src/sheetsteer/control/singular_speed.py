@@ -39,11 +39,10 @@ def singular_speed_kernel(t, xs, ref, k_x, q_x, q_delta, r, b):
     xd = gen.sheet_twist(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
     delta = gen.constraint_error(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
     c2 = gen.drift_q2(x, y, phi, th1d, th2d, p1, p2, r, b)
-    e2 = np.array(gen.decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)).reshape((2, 2))
-    rhs = np.empty(2)
-    rhs[0] = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c2[0]
-    rhs[1] = -q_delta * delta - c2[1]
-    acc = np.linalg.solve(e2, rhs)
+    w0 = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c2[0]
+    w1 = -q_delta * delta - c2[1]
+    e = gen.inverse_decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)  # E2^-1, generated
+    acc = (e[0] * w0 + e[1] * w1, e[2] * w0 + e[3] * w1)
     u = np.zeros(4)
     u[0] = acc[0]
     u[1] = acc[1]
@@ -73,13 +72,12 @@ def singular_speed_steered_kernel(t, xs, ref, w1, w2, k_x, q_x, q_delta, r, b):
     delta = gen.constraint_error(x, y, phi, th1d, th2d, p1, p2, r, b)[0]
     c1 = gen.drift_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
     e1 = gen.decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)  # row-major 4 x 4
-    e2 = np.empty((2, 2))
-    e2[0, 0], e2[0, 1], e2[1, 0], e2[1, 1] = e1[0], e1[1], e1[12], e1[13]
-    rhs = np.empty(2)
-    rhs[0] = (ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
-              - e1[2] * w1 - e1[3] * w2)
-    rhs[1] = -q_delta * delta - c1[3] - e1[14] * w1 - e1[15] * w2
-    acc = np.linalg.solve(e2, rhs)
+    v0 = (ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
+          - e1[2] * w1 - e1[3] * w2)
+    v1 = -q_delta * delta - c1[3] - e1[14] * w1 - e1[15] * w2
+    # E2 is E1's block on the wheel accelerations; its inverse is generated
+    e = gen.inverse_decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)
+    acc = (e[0] * v0 + e[1] * v1, e[2] * v0 + e[3] * v1)
     u = np.empty(4)
     u[0] = acc[0]
     u[1] = acc[1]

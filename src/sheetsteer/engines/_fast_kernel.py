@@ -30,7 +30,7 @@ from sheetsteer.nips.automaton import (
 )
 from sheetsteer.nips.spec import within_spec
 
-N_METRICS = 12  # the names are fast.METRIC_NAMES
+N_METRICS = 17  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
@@ -160,6 +160,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     n_steps = 0
     n_rhs = 0
     time_in = np.zeros(4)
+    steps_in = np.zeros(4)
+    n_guard = 0
+    n_rej = 0
     state = np.zeros(5)
     state[1] = t0
     cands = np.empty(n_edges, np.int64)
@@ -262,9 +265,11 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                         break
                     h_abs = h * max(0.2, 0.9 * en ** (-0.2))
                     rejected = True
+                    n_rej += 1
                 if status != 0:
                     break
                 n_steps += 1
+                steps_in[mode] += 1.0
                 if not np.all(np.isfinite(y_new)):
                     status = 3
                     break
@@ -391,6 +396,8 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     metrics[9] = status
     metrics[10] = n_steps
     metrics[11] = n_rhs
+    metrics[12:16] = steps_in
+    metrics[16] = n_rej
     return x, mode, t, metrics
 
 

@@ -41,7 +41,8 @@ STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationC
           TerminationCause.NAN_STATE, TerminationCause.LEFT_DOMAIN,
           TerminationCause.SOLVER_FAILURE, TerminationCause.FLOW_ERROR)
 METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
-                "time_q3", "time_q4", "n_rows", "n_jumps", "status", "n_steps", "n_rhs")
+                "time_q3", "time_q4", "n_rows", "n_jumps", "status", "n_steps", "n_rhs",
+                "n_steps_q1", "n_steps_q2", "n_steps_q3", "n_steps_q4", "n_rejected")
 
 
 class FastEngineUnavailable(RuntimeError):

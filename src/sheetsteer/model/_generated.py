@@ -12,7 +12,7 @@ import math
 
 from sheetsteer.jit import jitable
 
-SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2)}
+SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2)}
 
 
 @jitable
@@ -133,3 +133,30 @@ def decoupling_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     """2 x 2, row-major."""
     t0 = (1/2)*r/b
     return (t0*(b + y)*math.cos(phi1), t0*(b - y)*math.cos(phi2), r*math.sin(phi1), -r*math.sin(phi2),)
+
+
+@jitable
+def inverse_decoupling_q1(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
+    """4 x 4, row-major."""
+    t0 = math.cos(phi1)
+    t1 = (1.0/r)
+    t2 = t0*t1
+    t3 = math.sin(phi1)
+    t4 = t1*t3
+    t5 = math.cos(phi2)
+    t6 = t1*t5
+    t7 = math.sin(phi2)
+    t8 = t1*t7
+    t9 = (1.0/theta1_dot)
+    t10 = t2*t9
+    t11 = (1.0/theta2_dot)
+    t12 = t11*t6
+    return (t2, t4, -t1*(b*t0 - t0*y + t3*x), (1/2)*t4, t6, t8, t1*(b*t5 + t5*y - t7*x), -1/2*t8, -t4*t9, t10, -t1*t9*(-b*t3 + t0*x + t3*y), (1/2)*t10, -t11*t8, t12, -t1*t11*(b*t7 + t5*x + t7*y), -1/2*t12,)
+
+
+@jitable
+def inverse_decoupling_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
+    """2 x 2, row-major."""
+    t0 = 1/(r*(b*math.sin(phi1 + phi2) - y*math.sin(phi1 - phi2)))
+    t1 = 2*b*t0
+    return (t1*math.sin(phi2), t0*(b - y)*math.cos(phi2), t1*math.sin(phi1), -t0*(b + y)*math.cos(phi1),)

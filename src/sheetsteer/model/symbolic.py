@@ -229,6 +229,24 @@ def output_derivatives_q2() -> tuple[sp.Matrix, sp.Matrix]:
     return C2, E2
 
 
+def _inverse(mat: sp.Matrix) -> sp.Matrix:
+    """mat^-1 as adjugate / det, each entry simplified (the trigonometric identities)."""
+    det = sp.trigsimp(sp.factor(mat.det()))
+    return (mat.adjugate() / det).applyfunc(lambda e: sp.trigsimp(sp.cancel(sp.expand(e))))
+
+
+@cache
+def decoupling_inverses() -> tuple[sp.Matrix, sp.Matrix]:
+    """E1^-1 and E2^-1 in closed form: the laws u = E^-1 (v - C) without a linear solve.
+
+    E1^-1 has 1/theta_i_dot in its last two rows (det E1 = r^4 theta1_dot
+    theta2_dot / (2 b)); E2^-1 has 1/(sin(phi1+phi2) - (y/b) sin(phi1-phi2)).
+    """
+    _, E1 = output_derivatives_q1()
+    _, E2 = output_derivatives_q2()
+    return _inverse(E1), _inverse(E2)
+
+
 @cache
 def decoupling_determinants() -> tuple[sp.Expr, sp.Expr]:
     """det E1 and det E2, factored."""
@@ -317,6 +335,7 @@ def generated_expressions() -> dict[str, sp.Matrix]:
     """The expressions printed into the numeric module, by function name."""
     C1, E1 = output_derivatives_q1()
     C2, E2 = output_derivatives_q2()
+    E1_inv, E2_inv = decoupling_inverses()
     return {
         "contact_jacobian": contact_jacobian(),
         "wheel_surface_velocity": wheel_surface_velocity(),
@@ -331,4 +350,6 @@ def generated_expressions() -> dict[str, sp.Matrix]:
         "decoupling_q1": E1,
         "drift_q2": C2,
         "decoupling_q2": E2,
+        "inverse_decoupling_q1": E1_inv,
+        "inverse_decoupling_q2": E2_inv,
     }
