@@ -15,7 +15,9 @@ import numpy as np
 from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
+from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.nips.automaton import (
+    FLOWS,
     domain_q1,
     flow_q1,
     flow_q2,
@@ -26,11 +28,15 @@ from sheetsteer.nips.automaton import (
     guard_slow_q2_ok,
     guard_slow_q2_singular,
     guard_wheels_fast,
+    law_q1,
+    law_q2,
+    law_q3,
+    law_q4,
     reset_zero_steering,
 )
-from sheetsteer.nips.spec import within_spec
+from sheetsteer.nips.spec import SPEED, spec_margin, within_spec
 
-N_METRICS = 17  # the names are fast.METRIC_NAMES
+N_METRICS = 19  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
@@ -42,20 +48,41 @@ _jitcache.drop_stale_cache("_fast_kernel", SOURCES)
 njit = _jitcache.Jit()
 
 
+if FLOWS != (flow_q1, flow_q2, flow_q3, flow_q4):
+    raise ImportError("nips.automaton.FLOWS changed: update _fast_kernel.rhs_into")
+
+
 @njit
-def rhs(mode, t, x, p):
-    # a law that raises (a singular decoupling matrix) gives NaN: the step that
-    # evaluated it ends the run with FLOW_ERROR (status 6)
+def rhs_into(mode, t, x, p, out):
+    """out = FLOWS[mode](t, x, p) (law, then the rigid plant) without allocating it.
+
+    A law that raises (a singular decoupling matrix) gives NaN: the step that
+    evaluated it ends the run with FLOW_ERROR (status 6).
+    """
+    # flow_qk is plant_flow_kernel(x, law_qk(t, x, p), r, b); this is the same, into out
     try:
         if mode == 0:
-            return flow_q1(t, x, p)
+            u = law_q1(t, x, p)
         elif mode == 1:
-            return flow_q2(t, x, p)
+            u = law_q2(t, x, p)
         elif mode == 2:
-            return flow_q3(t, x, p)
-        return flow_q4(t, x, p)
+            u = law_q3(t, x, p)
+        else:
+            u = law_q4(t, x, p)
     except Exception:
-        return np.full(x.shape[0], np.nan)
+        out[:] = np.nan
+        return out
+    tw = gen.sheet_twist(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT], x[S.THETA2_DOT],
+                         x[S.PHI1], x[S.PHI2], p[0], p[1])
+    plant_rates_into(x, u, tw, out)
+    return out
+
+
+@njit
+def rhs(mode, t, x, p):
+    """FLOWS[mode](t, x, p) as a new array (see rhs_into)."""
+    return rhs_into(mode, t, x, p, np.empty(x.shape[0]))
+
 
 @njit
 def guard(gid, t, x, p):
@@ -146,9 +173,121 @@ def best_edge(cands, n_c, e_prio):
     return best
 
 @njit
+def expm(A):
+    """exp(A) by scaling and squaring with a Taylor series (to rounding; small n only)."""
+    n = A.shape[0]
+    norm = 0.0
+    for j in range(n):
+        c = 0.0
+        for i in range(n):
+            c += abs(A[i, j])
+        norm = max(norm, c)
+    sq = 0
+    while norm > 0.25:
+        norm *= 0.5
+        sq += 1
+    As = A * (0.5 ** sq)
+    out = np.eye(n)
+    term = np.eye(n)
+    for k in range(1, 30):
+        term = (term @ As) / k
+        out += term
+        if np.max(np.abs(term)) <= 1e-20 * np.max(np.abs(out)):
+            break
+    for _ in range(sq):
+        out = out @ out
+    return out
+
+
+@njit
+def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
+    """Whether the rest of the run is the exact solution of the linearization at (t, x).
+
+    Fills M = [[J, f0], [0, 0]] (J by central differences), so that
+    z(tau) = exp(M tau) e_n gives x(t + tau) - x of the affine model
+    x' = f0 + J (x - x(t)).  The model is accepted when, at the model's
+    states at tau = T/2^k (k = 12 .. 0, T = t_end - t), the true right-hand side
+    differs from the model's by r with T |r_i| G <= atol + rtol |x_i| in every
+    component (G: the largest |exp(J tau)| met): the whole rest of the run then
+    commits less error than one step's tolerance.  Returns (ok, exp(M T)).
+    """
+    n = x.shape[0]
+    xp = x.copy()
+    fp = np.empty(n)
+    fm = np.empty(n)
+    for j in range(n):
+        hj = 1e-6 * max(1.0, abs(x[j]))
+        xp[j] = x[j] + hj
+        rhs_into(mode, t, xp, p, fp)
+        xp[j] = x[j] - hj
+        rhs_into(mode, t, xp, p, fm)
+        xp[j] = x[j]
+        for i in range(n):
+            M[i, j] = (fp[i] - fm[i]) / (2.0 * hj)
+    for i in range(n):
+        M[i, n] = f0[i]
+        M[n, i] = 0.0
+    M[n, n] = 0.0
+    if not np.all(np.isfinite(M)):
+        return False, M, 0.0
+    T = t_end - t
+    n_pts = 12
+    E = expm(M * (T * 0.5 ** n_pts))
+    growth = 1.0
+    ok = True
+    for k in range(n_pts + 1):
+        tau = T * 0.5 ** (n_pts - k)
+        for i in range(n):
+            g = 0.0
+            for jj in range(n):
+                g += abs(E[i, jj])
+            growth = max(growth, g)
+        for i in range(n):
+            xp[i] = x[i] + E[i, n]
+        rhs_into(mode, t + tau, xp, p, fp)
+        for i in range(n):
+            model = f0[i]
+            for jj in range(n):
+                model += M[i, jj] * E[jj, n]
+            if not abs(fp[i] - model) * T * growth <= atol + rtol * abs(x[i]):
+                ok = False
+        if not ok:
+            break
+        if k < n_pts:
+            E = E @ E
+    return ok, E, growth
+
+
+#: values below this [state units] in the exact tail are set to zero (no subnormal arithmetic)
+TINY = 1e-250
+
+
+@njit
+def tail_settled(ts, xs, bound, p, spec, state):
+    """Whether no later sample can change the run's metrics, every state component
+    moving by at most ``bound`` from ``xs`` until the end (see :func:`run`)."""
+    if spec[SPEED] > 0.0:
+        return False  # on the fly the timing error moves with t
+    good = within_spec(ts, xs, spec)
+    m = spec_margin(ts, xs, spec)
+    if (good and not m > bound) or (not good and not m < -bound):
+        return False
+    a1 = min(abs(xs[S.PHI1]) + bound, 0.5 * math.pi)
+    a2 = min(abs(xs[S.PHI2]) + bound, 0.5 * math.pi)
+    if max(a1, a2) > state[3]:
+        return False
+    # delta = r (theta1_dot sin phi1 - theta2_dot sin phi2): the largest |delta| in the box
+    # is at the corner with the two terms of equal sign and both magnitudes largest
+    d = gen.constraint_error(0.0, 0.0, 0.0, abs(xs[S.THETA1_DOT]) + bound,
+                             -(abs(xs[S.THETA2_DOT]) + bound), a1, a2, p[0], p[1])[0]
+    return abs(d) <= state[4]
+
+
+@njit
 def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
         rtol, atol, max_steps, sample_dt, max_jumps, zeno_max, zeno_window, n_sub, xtol,
-        gtol, A, B, C, E, Pd, spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp):
+        gtol, A, B, C, E, Pd, spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp,
+        exact_tail):
     n = x0.shape[0]
     n_edges = e_src.shape[0]
     x = x0.copy()
@@ -161,8 +300,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     n_rhs = 0
     time_in = np.zeros(4)
     steps_in = np.zeros(4)
-    n_guard = 0
     n_rej = 0
+    n_exact = 0
+    t_exact = -1.0
     state = np.zeros(5)
     state[1] = t0
     cands = np.empty(n_edges, np.int64)
@@ -173,15 +313,26 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     offs = np.zeros(n_edges + 1)
     ytmp = np.empty(n)
     xs_buf = np.empty(n)
+    xq_buf = np.empty(n)
     y_new = np.empty(n)
+    f = np.empty(n)
+    f1 = np.empty(n)
+    M = np.zeros((n + 1, n + 1))
+    zc = np.empty(n + 1)
+    zn = np.empty(n + 1)
     observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
     while True:
         # ---- start of a segment: edges enabled right now fire (jump-first)
         n_c = 0
+        n_out = 0
         for k in range(n_edges):
-            if e_src[k] == mode and guard_eff(k, t, x, p, e_gid, e_dwell, t_entry) > gtol:
-                cands[n_c] = k
-                n_c += 1
+            if e_src[k] == mode:
+                n_out += 1
+                if guard_eff(k, t, x, p, e_gid, e_dwell, t_entry) > gtol:
+                    cands[n_c] = k
+                    n_c += 1
+        # a mode with no edge out and no domain: nothing to watch but the samples
+        watch = n_out > 0 or mode == 0
         fire = best_edge(cands, n_c, e_prio)
         t_ev = t
         if fire < 0:
@@ -193,7 +344,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     if 0.0 < h0 <= gtol:
                         offs[k] = gtol
             max_step = max_steps[mode]
-            f = rhs(mode, t, x, p)
+            rhs_into(mode, t, x, p, f)
             n_rhs += 1
             if not np.all(np.isfinite(f)):
                 status = 6
@@ -207,7 +358,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             if h_abs <= 0.0:
                 h_abs = 1e-12
             y1 = x + h_abs * f
-            f1 = rhs(mode, t + h_abs, y1, p)
+            rhs_into(mode, t + h_abs, y1, p, f1)
             n_rhs += 1
             d2 = rms((f1 - f) / scale) / h_abs
             if d1 <= 1e-15 and d2 <= 1e-15:
@@ -217,7 +368,72 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             h_abs = min(100.0 * h_abs, h1, max_step)
             event_found = False
             seg_done = False
+            # the exact tail is tried when the scaled rate has fallen tenfold since the last try
+            tail_next = np.inf
             while not seg_done:
+                if exact_tail and not watch and t < t_end:
+                    fs = 0.0
+                    for i in range(n):
+                        fs = max(fs, abs(f[i]) / (atol + rtol * abs(x[i])))
+                    if fs <= tail_next:
+                        tail_next = 0.1 * fs
+                        ok, ET, growth = tail_is_linear(mode, t, x, f, t_end, p, rtol, atol,
+                                                        M)
+                        n_rhs += 2 * n + 13
+                        if ok:
+                            # ---- the rest of the run: x(t + tau) = x + exp(M tau) e_n
+                            n_exact += 1
+                            t_exact = t
+                            kk = math.floor(t / sample_dt) + 1
+                            ts = kk * sample_dt
+                            while ts <= t:
+                                kk += 1
+                                ts = kk * sample_dt
+                            if ts < t_end:
+                                E1 = expm(M * (ts - t))
+                                Es = expm(M * sample_dt)
+                                for i in range(n + 1):
+                                    zc[i] = E1[i, n]
+                                n_obs = 0
+                                while ts < t_end:
+                                    for i in range(n):
+                                        xs_buf[i] = x[i] + zc[i]
+                                    observe(ts, j, mode, xs_buf, p, spec, state, record,
+                                            o_t, o_j, o_m, o_x)
+                                    n_obs += 1
+                                    for i in range(n + 1):
+                                        acc = 0.0
+                                        for r in range(n + 1):
+                                            acc += Es[i, r] * zc[r]
+                                        zn[i] = acc if abs(acc) > TINY else 0.0
+                                    kk += 1
+                                    ts = kk * sample_dt
+                                    if not record and n_obs % 16 == 0:
+                                        # every component moves by at most
+                                        # (t_end - ts) G |x'| from here (2x margin)
+                                        wmax = 0.0
+                                        for i in range(n):
+                                            acc = 0.0
+                                            for r in range(n + 1):
+                                                acc += M[i, r] * zc[r]
+                                            wmax = max(wmax, abs(acc))
+                                        if tail_settled(ts - sample_dt, xs_buf,
+                                                        2.0 * (t_end - ts + sample_dt) * growth
+                                                        * wmax,
+                                                        p, spec, state):
+                                            while ts < t_end:  # the rows still count
+                                                state[0] += 1.0
+                                                kk += 1
+                                                ts = kk * sample_dt
+                                    zc[:] = zn
+                            for i in range(n):
+                                y_new[i] = x[i] + ET[i, n]
+                            x = y_new.copy()
+                            time_in[mode] += t_end - t_entry
+                            t = t_end
+                            observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m,
+                                    o_x)
+                            break
                 # -- one accepted DOPRI5 step
                 rejected = False
                 while True:
@@ -234,15 +450,14 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                             for r in range(s):
                                 acc += A[s, r] * K[r, i]
                             ytmp[i] = x[i] + h * acc
-                        K[s, :] = rhs(mode, t + C[s] * h, ytmp, p)
+                        rhs_into(mode, t + C[s] * h, ytmp, p, K[s])
                     for i in range(n):
                         acc = 0.0
                         for r in range(6):
                             acc += B[r] * K[r, i]
                         y_new[i] = x[i] + h * acc
-                    f_new = rhs(mode, t_new, y_new, p)
+                    rhs_into(mode, t_new, y_new, p, K[6])
                     n_rhs += 6
-                    K[6, :] = f_new
                     en = 0.0
                     for i in range(n):
                         acc = 0.0
@@ -286,10 +501,15 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                 dom_hit = False
                 for k in range(n_edges + 1):
                     g_prev[k] = -np.inf
-                for q in range(n_sub + 2):
+                for q in range(n_sub + 2 if watch else 0):
                     th = q / (n_sub + 1.0)
                     tq = ta + th * h
-                    xq = x if q == 0 else (y_new if q == n_sub + 1 else dense(x, Q, h, th))
+                    if q == 0:
+                        xq = x
+                    elif q == n_sub + 1:
+                        xq = y_new
+                    else:
+                        xq = dense_into(xq_buf, x, Q, h, th)
                     for k in range(n_edges):
                         if e_src[k] == mode:
                             g_next[k] = guard_eff(k, tq, xq, p, e_gid, e_dwell,
@@ -305,7 +525,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                 lo, hi = t_lo, tq
                                 while hi - lo > xtol:
                                     mid = 0.5 * (lo + hi)
-                                    xm = dense(x, Q, h, (mid - ta) / h)
+                                    xm = dense_into(xs_buf, x, Q, h, (mid - ta) / h)
                                     if is_edge:
                                         gm = guard_eff(k, mid, xm, p, e_gid, e_dwell,
                                                        t_entry) - offs[k]
@@ -357,8 +577,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     event_found = True
                     seg_done = True
                 else:
-                    t, f = tb, f_new
-                    x = y_new.copy()  # y_new is a work buffer
+                    t = tb
+                    f[:] = K[6]
+                    x[:] = y_new
                     h_abs = h_next
                     if t >= t_end:
                         time_in[mode] += t - t_entry
@@ -398,6 +619,8 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     metrics[11] = n_rhs
     metrics[12:16] = steps_in
     metrics[16] = n_rej
+    metrics[17] = n_exact
+    metrics[18] = t_exact
     return x, mode, t, metrics
 
 

@@ -42,7 +42,8 @@ STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationC
           TerminationCause.SOLVER_FAILURE, TerminationCause.FLOW_ERROR)
 METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
                 "time_q3", "time_q4", "n_rows", "n_jumps", "status", "n_steps", "n_rhs",
-                "n_steps_q1", "n_steps_q2", "n_steps_q3", "n_steps_q4", "n_rejected")
+                "n_steps_q1", "n_steps_q2", "n_steps_q3", "n_steps_q4", "n_rejected",
+                "n_exact_tail", "t_exact_tail")
 
 
 class FastEngineUnavailable(RuntimeError):
@@ -83,7 +84,7 @@ def kernel():
     return _KERNEL
 
 
-def run_fast(pb: Problem, record: bool = True):
+def run_fast(pb: Problem, record: bool = True, exact_tail: bool = True):
     """Run one maneuver on the compiled kernel.
 
     Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``; with
@@ -107,7 +108,8 @@ def run_fast(pb: Problem, record: bool = True):
         pb.x0, mode_index(pb.mode0), 0.0, sc.t_end_s, pb.params, *e.arrays(),
         so.rtol, so.atol, pb.max_steps, so.sample_dt_s, so.max_jumps, ev.zeno_max_jumps,
         ev.zeno_window_s, ev.guard_subsamples, ev.event_xtol_s, ev.guard_tol,
-        A, B, C, E, Pd, pb.spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp)
+        A, B, C, E, Pd, pb.spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp,
+        exact_tail)
     wall = time.perf_counter() - t0
     status = STATUS[int(m[9])]
     n_j = int(m[8])

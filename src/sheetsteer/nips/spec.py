@@ -61,3 +61,24 @@ def within_spec(t, x, spec):
     if spec[SPEED] > 0.0:
         return True
     return max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])) <= spec[SPEED_TOL]
+
+
+@jitable
+def spec_margin(t, x, spec):
+    """min over the final limits of (limit - |error|), in the state's own units.
+
+    Positions [mm], angles [rad], wheel speeds [rad/s]; each error moves by at
+    most as much as the state components it is made of (1 for positions, wheel
+    speeds and steering; the skew limit is in degrees, converted here).  So if
+    every state component moves by at most B from (t, x), :func:`within_spec`
+    keeps its value wherever |spec_margin| > B (at rest: the timing error on
+    the fly also moves with t).
+    """
+    m = min(spec[POS_TOL] - abs(x[S.Y] - spec[Y_T]),
+            math.radians(spec[PHI_TOL_DEG]) - abs(x[S.PHI] - spec[PHI_T]),
+            spec[POS_TOL] - abs(schedule_error(t, x, spec)),
+            math.radians(spec[STEER_TOL_DEG]) - max(abs(x[S.PHI1]), abs(x[S.PHI2])))
+    if spec[SPEED] > 0.0:
+        return m
+    return min(m, spec[SPEED_TOL] - max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])))
+
