@@ -81,7 +81,7 @@ def _loop_plant(x, u, r, b, n):
 def _loop_guard(gid, t, x, p, n):
     acc = 0.0
     for k in range(n):
-        acc += fk.guard(gid, t + 1e-9 * k, x, p)
+        acc += fk.guard(gid, t + 1e-9 * k, x, p, 1e-12)
     return acc
 
 
@@ -166,7 +166,7 @@ def main() -> None:
     for k in range(4):
         s = f"{steps[k]:6.0f} steps" if have_modes else ""
         print(f"  q{k + 1}: {times[k]:7.3f} s {s}")
-    for key in ("n_guard_evals", "n_dense", "n_rejected", "n_exact"):
+    for key in ("n_guard_evals", "n_dense", "n_rejected", "n_tail_tries", "t_exact_tail", "n_tail_rows"):
         if key in names:
             print(f"  {key}: {m[key]:.0f}")
 

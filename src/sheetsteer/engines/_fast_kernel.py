@@ -28,6 +28,8 @@ from sheetsteer.nips.automaton import (
     guard_slow_q2_ok,
     guard_slow_q2_singular,
     guard_wheels_fast,
+    guard_wheels_slow,
+    lateral_wait,
     law_q1,
     law_q2,
     law_q3,
@@ -36,7 +38,7 @@ from sheetsteer.nips.automaton import (
 )
 from sheetsteer.nips.spec import SPEED, spec_margin, within_spec
 
-N_METRICS = 19  # the names are fast.METRIC_NAMES
+N_METRICS = 20  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
@@ -85,20 +87,35 @@ def rhs(mode, t, x, p):
 
 
 @njit
-def guard(gid, t, x, p):
+def guard(gid, t, x, p, gtol):
+    """GUARDS[gid](t, x, p) where it may be > -gtol; elsewhere a value in [guard, -gtol).
+
+    Where a cheap upper bound of the guard is below -gtol the guard is too, and
+    the engine only compares guards with 0 and +-gtol: so the bound stands in
+    (guard_aligned <= 1 - lateral_wait, the slow-wheel guards <= guard_wheels_slow).
+    """
     if gid == 0:
+        ub = 1.0 - lateral_wait(t, p)
+        if ub < -gtol:
+            return ub
         return guard_aligned(t, x, p)
     elif gid == 1:
         return guard_wheels_fast(t, x, p)
     elif gid == 2:
+        ub = guard_wheels_slow(t, x, p)
+        if ub < -gtol:
+            return ub
         return guard_slow_q2_ok(t, x, p)
     elif gid == 3:
+        ub = guard_wheels_slow(t, x, p)
+        if ub < -gtol:
+            return ub
         return guard_slow_q2_singular(t, x, p)
     return guard_q2_ill_conditioned(t, x, p)
 
 @njit
-def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry):
-    g = guard(e_gid[k], t, x, p)
+def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol):
+    g = guard(e_gid[k], t, x, p, gtol)
     if e_dwell[k] > 0.0:
         g = min(g, t - (t_entry + e_dwell[k]))
     return g
@@ -209,7 +226,8 @@ def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
     states at tau = T/2^k (k = 12 .. 0, T = t_end - t), the true right-hand side
     differs from the model's by r with T |r_i| G <= atol + rtol |x_i| in every
     component (G: the largest |exp(J tau)| met): the whole rest of the run then
-    commits less error than one step's tolerance.  Returns (ok, exp(M T)).
+    commits less error than one step's tolerance.  Returns (ok, exp(M T), G,
+    the largest of those ratios met).
     """
     n = x.shape[0]
     xp = x.copy()
@@ -229,12 +247,13 @@ def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
         M[n, i] = 0.0
     M[n, n] = 0.0
     if not np.all(np.isfinite(M)):
-        return False, M, 0.0
+        return False, M, 0.0, np.inf
     T = t_end - t
     n_pts = 12
     E = expm(M * (T * 0.5 ** n_pts))
     growth = 1.0
     ok = True
+    worst = 0.0  # the largest T |r_i| G / (atol + rtol |x_i|) met
     for k in range(n_pts + 1):
         tau = T * 0.5 ** (n_pts - k)
         for i in range(n):
@@ -249,13 +268,15 @@ def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
             model = f0[i]
             for jj in range(n):
                 model += M[i, jj] * E[jj, n]
-            if not abs(fp[i] - model) * T * growth <= atol + rtol * abs(x[i]):
+            ratio = abs(fp[i] - model) * T * growth / (atol + rtol * abs(x[i]))
+            if not ratio <= 1.0:
                 ok = False
+            worst = max(worst, ratio)
         if not ok:
             break
         if k < n_pts:
             E = E @ E
-    return ok, E, growth
+    return ok, E, growth, worst
 
 
 #: values below this [state units] in the exact tail are set to zero (no subnormal arithmetic)
@@ -302,6 +323,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     steps_in = np.zeros(4)
     n_rej = 0
     n_exact = 0
+    n_tail_rows = 0
     t_exact = -1.0
     state = np.zeros(5)
     state[1] = t0
@@ -328,7 +350,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
         for k in range(n_edges):
             if e_src[k] == mode:
                 n_out += 1
-                if guard_eff(k, t, x, p, e_gid, e_dwell, t_entry) > gtol:
+                if guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol) > gtol:
                     cands[n_c] = k
                     n_c += 1
         # a mode with no edge out and no domain: nothing to watch but the samples
@@ -340,7 +362,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             for k in range(n_edges):
                 offs[k] = 0.0
                 if e_src[k] == mode:
-                    h0 = guard_eff(k, t, x, p, e_gid, e_dwell, t_entry)
+                    h0 = guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol)
                     if 0.0 < h0 <= gtol:
                         offs[k] = gtol
             max_step = max_steps[mode]
@@ -368,7 +390,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             h_abs = min(100.0 * h_abs, h1, max_step)
             event_found = False
             seg_done = False
-            # the exact tail is tried when the scaled rate has fallen tenfold since the last try
+            # the exact tail is tried at the start, then when the scaled rate has fallen
             tail_next = np.inf
             while not seg_done:
                 if exact_tail and not watch and t < t_end:
@@ -376,13 +398,15 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     for i in range(n):
                         fs = max(fs, abs(f[i]) / (atol + rtol * abs(x[i])))
                     if fs <= tail_next:
-                        tail_next = 0.1 * fs
-                        ok, ET, growth = tail_is_linear(mode, t, x, f, t_end, p, rtol, atol,
-                                                        M)
+                        ok, ET, growth, worst = tail_is_linear(mode, t, x, f, t_end, p, rtol,
+                                                               atol, M)
+                        # the model's error is quadratic in the motion left, which scales
+                        # with the rate: try again when the rate has fallen by 2 sqrt(worst)
+                        tail_next = fs / max(2.0, 2.0 * math.sqrt(worst))
                         n_rhs += 2 * n + 13
+                        n_exact += 1
                         if ok:
                             # ---- the rest of the run: x(t + tau) = x + exp(M tau) e_n
-                            n_exact += 1
                             t_exact = t
                             kk = math.floor(t / sample_dt) + 1
                             ts = kk * sample_dt
@@ -401,6 +425,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                     observe(ts, j, mode, xs_buf, p, spec, state, record,
                                             o_t, o_j, o_m, o_x)
                                     n_obs += 1
+                                    n_tail_rows += 1
                                     for i in range(n + 1):
                                         acc = 0.0
                                         for r in range(n + 1):
@@ -513,7 +538,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     for k in range(n_edges):
                         if e_src[k] == mode:
                             g_next[k] = guard_eff(k, tq, xq, p, e_gid, e_dwell,
-                                                  t_entry) - offs[k]
+                                                  t_entry, gtol) - offs[k]
                     g_next[n_edges] = -domain(mode, tq, xq, p)
                     if q > 0:
                         t_lo = ta + (q - 1) / (n_sub + 1.0) * h
@@ -528,7 +553,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                     xm = dense_into(xs_buf, x, Q, h, (mid - ta) / h)
                                     if is_edge:
                                         gm = guard_eff(k, mid, xm, p, e_gid, e_dwell,
-                                                       t_entry) - offs[k]
+                                                       t_entry, gtol) - offs[k]
                                     else:
                                         gm = -domain(mode, mid, xm, p)
                                     if gm > 0.0:
@@ -564,7 +589,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     if fire < 0 and dom_hit:
                         for k in range(n_edges):
                             if e_src[k] == mode and guard_eff(
-                                    k, hit_t, x_ev, p, e_gid, e_dwell, t_entry) >= -gtol:
+                                    k, hit_t, x_ev, p, e_gid, e_dwell, t_entry, gtol) >= -gtol:
                                 cands[n_c] = k
                                 n_c += 1
                         fire = best_edge(cands, n_c, e_prio)
@@ -621,6 +646,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     metrics[16] = n_rej
     metrics[17] = n_exact
     metrics[18] = t_exact
+    metrics[19] = n_tail_rows
     return x, mode, t, metrics
 
 

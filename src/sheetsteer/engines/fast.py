@@ -43,7 +43,7 @@ STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationC
 METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
                 "time_q3", "time_q4", "n_rows", "n_jumps", "status", "n_steps", "n_rhs",
                 "n_steps_q1", "n_steps_q2", "n_steps_q3", "n_steps_q4", "n_rejected",
-                "n_exact_tail", "t_exact_tail")
+                "n_tail_tries", "t_exact_tail", "n_tail_rows")
 
 
 class FastEngineUnavailable(RuntimeError):

@@ -441,6 +441,15 @@ LATERAL_DONE_EARLY_S = 1e-3
 
 
 @jitable
+def lateral_wait(t, p):
+    """alignment_error's time term, 1 - LATERAL_DONE_EARLY_S + (t_lateral_done - t).
+
+    1 - lateral_wait(t, p) bounds guard_aligned from above for every state.
+    """
+    return 1.0 - LATERAL_DONE_EARLY_S + (p[P.T_LATERAL_DONE] - t)
+
+
+@jitable
 def alignment_error(t, xs, p):
     """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
 
@@ -460,7 +469,7 @@ def alignment_error(t, xs, p):
                math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.ALIGNED_PHI_DEG],
                math.degrees(abs(xs[S.PHI1])) / p[P.ALIGNED_STEER_DEG],
                math.degrees(abs(xs[S.PHI2])) / p[P.ALIGNED_STEER_DEG],
-               1.0 - LATERAL_DONE_EARLY_S + (p[P.T_LATERAL_DONE] - t))
+               lateral_wait(t, p))
 
 
 @jitable
