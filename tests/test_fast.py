@@ -111,3 +111,44 @@ def test_cli_engine_flag_and_warmup(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "warmup"],
                           capture_output=True, text=True)
     assert proc.returncode == 0 and "fast engine ready" in proc.stdout
+
+
+def test_exact_tail_of_q4_matches_the_integrated_run():
+    """q4's final hold by the exact solution of its linearization (issue 8, item 3).
+
+    The rows it writes and the final state agree with the same run integrated by
+    DOPRI5 to the end (plumbing), and with the reference engine's own integration
+    (scipy's RK45 simulator) at the same sample times; the metrics are unchanged.
+    """
+    from sheetsteer.engines.fast import run_fast
+    from sheetsteer.problem import Problem
+
+    sc = paper_scenario()
+    pb = Problem.from_scenario(sc)
+    sol1, m1, _ = run_fast(pb, record=True, exact_tail=True)
+    sol0, m0, _ = run_fast(pb, record=True, exact_tail=False)
+    t_tail = m1["t_exact_tail"]
+    assert 3.0 < t_tail < 10.0 and m1["n_steps"] < m0["n_steps"] - 100
+    assert m0["t_exact_tail"] == -1.0
+    np.testing.assert_array_equal(sol1.t, sol0.t)
+    tail = sol1.t > t_tail
+    assert tail.sum() > 9000  # the rows of the last 9 s come from the exact tail
+    for k, tol in ((S.X, 1e-7), (S.Y, 1e-7), (S.PHI, 1e-9), (S.THETA1_DOT, 1e-7),
+                   (S.THETA2_DOT, 1e-7), (S.PHI1, 1e-12), (S.PHI2, 1e-12)):
+        assert np.abs(sol1.x[tail, k] - sol0.x[tail, k]).max() <= tol, k
+    ref = simulate(sc, engine="reference")
+    common, i1, i2 = np.intersect1d(np.round(sol1.t[tail], 9), np.round(ref.t, 9),
+                                    return_indices=True)
+    assert len(common) > 9000
+    xf, xr = sol1.x[tail][i1], ref.x[i2]
+    assert np.abs(xf[:, S.X] - xr[:, S.X]).max() <= 1e-6
+    assert np.abs(xf[:, S.Y] - xr[:, S.Y]).max() <= 1e-6
+    assert np.degrees(np.abs(xf[:, S.PHI] - xr[:, S.PHI])).max() <= 1e-6
+    for key in ("t_converged", "max_abs_steer_rad", "max_abs_delta", "n_rows", "n_jumps"):
+        assert m1[key] == pytest.approx(m0[key], rel=1e-9, abs=1e-12), key
+    # the sweep's path (no rows) stops looking at samples once none can change a metric
+    _, m2, _ = run_fast(pb, record=False)
+    assert 0 < m2["n_tail_rows"] < 2000
+    for key in ("t_converged", "max_abs_steer_rad", "max_abs_delta", "n_rows"):
+        assert m2[key] == pytest.approx(m0[key], rel=1e-9, abs=1e-12), key
+    np.testing.assert_allclose(m2["x_end"], m0["x_end"], rtol=0, atol=1e-7)

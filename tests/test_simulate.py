@@ -113,12 +113,13 @@ def test_box_random_sample(x0, y0, phi0):
     check_core_limits(res, t_limit_s=15.0)
 
 
-def test_cross_check_against_independent_solve_ivp(paper_result):
+@pytest.mark.parametrize("engine", ["reference", "fast"])
+def test_cross_check_against_independent_solve_ivp(engine, paper_result, paper_result_fast):
     """Each segment re-integrated by solve_ivp at tight tolerance, with its own events.
 
     Positions within 1 um (1e-3 mm) and switch times within 1e-6 s.
     """
-    res = paper_result
+    res = paper_result if engine == "reference" else paper_result_fast
     system = system_of(res.scenario).packed
     aut = build_automaton(res.scenario.switching)
     jumps = res.hybrid.jumps

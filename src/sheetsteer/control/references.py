@@ -144,7 +144,8 @@ class ReferenceParams:
 def _abs_cos_integral(u: float) -> float:
     """Antiderivative of |cos u| that is 0 at u = 0 (continuous, increasing)."""
     k = math.floor((u + math.pi / 2.0) / math.pi)
-    return 2.0 * k + (-1.0) ** k * math.sin(u)
+    sign = 1.0 - 2.0 * (k % 2.0)  # (-1)^k, exactly, without a power
+    return 2.0 * k + sign * math.sin(u)
 
 
 @jitable

@@ -16,6 +16,23 @@ simulator's event semantics:
 * a control law that fails (a singular decoupling matrix) ends the run with
   ``FLOW_ERROR`` and keeps the trajectory up to it, as the reference does.
 
+Two things the reference engine does not do, neither of which moves a guard:
+
+* a mode with no edge out and no domain (q4, the final hold) has no guard
+  scan, and once its motion is small enough the rest of the run is the exact
+  solution of the mode's linearization (the *exact tail*): with
+  M = [[J, f0], [0, 0]] (J by central differences at (t, x)),
+  x(t + tau) = x + (exp(M tau) e_n)[:n].  It is accepted only where the true
+  right-hand side at the model's states (tau = T/2^k, T the time left) differs
+  from the model's by r with T |r_i| G <= atol + rtol |x_i| (G the largest
+  |exp(J tau)|): the whole tail commits less error than one step may.  Rows
+  on the sample grid come from exp(M dt) applied sample by sample; without
+  rows (a sweep's run) the samples stop being looked at once no later sample
+  can change a metric (every state component moves by at most
+  2 (t_end - t) G |x'| from there: :func:`sheetsteer.nips.spec.spec_margin`);
+* a guard is replaced by a cheap upper bound where that bound is below
+  -guard_tol (the engine only compares guards with 0 and +-guard_tol).
+
 The event constants come from the problem's :class:`~sheetsteer.hybrid.EventOptions`
 and the edge table from :mod:`sheetsteer.nips.compiled`, so the two engines
 share one definition of H and of its event rules.
@@ -89,6 +106,8 @@ def run_fast(pb: Problem, record: bool = True, exact_tail: bool = True):
 
     Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``; with
     ``record=False`` only the metrics are kept (a sweep's run).
+    ``exact_tail=False`` integrates a final mode step by step to the end
+    (module doc).
     """
     run = kernel()
     first_call = not run.signatures  # this call compiles the kernel or loads numba's cache
