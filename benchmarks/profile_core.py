@@ -101,7 +101,7 @@ def _loop_dense(x, Q, h, n):
     acc = 0.0
     buf = np.empty(x.shape[0])
     for k in range(n):
-        acc += fk.dense(x, Q, h, 0.5 + 1e-9 * k)[0]
+        acc += fk.dense_into(buf, x, Q, h, 0.5 + 1e-9 * k)[0]
     return acc
 
 
@@ -124,11 +124,12 @@ def per_call(fn, args, repeat):
 
 
 def median_time(fn, repeat):
+    """Median CPU time of this thread (the machine is shared: wall time is not the work)."""
     ts = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         fn()
-        ts.append(time.perf_counter() - t0)
+        ts.append(time.thread_time() - t0)
     return float(np.median(ts))
 
 
@@ -153,8 +154,8 @@ def main() -> None:
     build = median_time(lambda: Problem.from_scenario(sc), args.repeat)
     print(f"case: {over or 'paper scenario'}, t_end {args.t_end} s; status "
           f"{m['termination'].value}, t_converged {m['t_converged']:.3f} s")
-    print(f"kernel (run_fast, record=False) median {kern * 1e3:.3f} ms; run_metrics (scenario "
-          f"-> row) {whole * 1e3:.3f} ms; Problem.from_scenario {build * 1e3:.3f} ms")
+    print(f"CPU time, medians: kernel (run_fast, record=False) {kern * 1e3:.3f} ms; run_metrics "
+          f"(scenario -> row) {whole * 1e3:.3f} ms; Problem.from_scenario {build * 1e3:.3f} ms")
 
     # -- counts
     names = fast.METRIC_NAMES
@@ -166,9 +167,9 @@ def main() -> None:
     for k in range(4):
         s = f"{steps[k]:6.0f} steps" if have_modes else ""
         print(f"  q{k + 1}: {times[k]:7.3f} s {s}")
-    for key in ("n_guard_evals", "n_dense", "n_rejected", "n_tail_tries", "t_exact_tail", "n_tail_rows"):
+    for key in ("n_rejected", "n_tail_tries", "t_exact_tail", "n_tail_rows"):
         if key in names:
-            print(f"  {key}: {m[key]:.0f}")
+            print(f"  {key}: {m[key]:.3f}")
 
     # -- building blocks, at a state from the middle of each mode's first visit
     res = simulate(sc, engine="fast")
@@ -202,23 +203,29 @@ def main() -> None:
     Q = np.full((x.shape[0], 4), 1e-3)
     c_den = per_call(_loop_dense, (x, Q, 1e-3), args.repeat) - base
     print(f"  reference_of {c_ref * 1e9:.0f} ns; one sample row (observe) {c_obs * 1e9:.0f} ns;"
-          f" one dense output {c_den * 1e9:.0f} ns")
+          f" one dense output (into a buffer) {c_den * 1e9:.0f} ns")
 
     # -- estimate
     if have_modes:
         n_sub = pb.events.guard_subsamples
         est_rhs = sum(steps[k] * 6.3 * cost[q][0] for k, q in enumerate(("q1", "q2", "q3", "q4"))
                       if q in cost)
+        watched = [k for k, q in enumerate(("q1", "q2", "q3", "q4"))
+                   if q in cost and (k == 0 or cost[q][1] > 0)]
         est_scan = sum(steps[k] * (n_sub + 2) * cost[q][1]
-                       for k, q in enumerate(("q1", "q2", "q3", "q4")) if q in cost)
-        est_dense = sum(steps[k] * n_sub for k in range(4)) * c_den
-        est_obs = m["n_rows"] * (c_obs + c_den)
+                       for k, q in enumerate(("q1", "q2", "q3", "q4")) if k in watched)
+        est_dense = sum(steps[k] * n_sub for k in watched) * c_den
+        rows = m["n_rows"]
+        if m.get("t_exact_tail", -1.0) >= 0.0:  # rows evaluated: before the tail, in the tail
+            rows = min(rows, m["t_exact_tail"] / sc.solver.sample_dt_s + m["n_jumps"]
+                       + m["n_tail_rows"])
+        est_obs = rows * (c_obs + c_den)
         tot = est_rhs + est_scan + est_dense + est_obs
         print("estimated breakdown of the kernel time (count x cost):")
         for name, v in (("right-hand sides (~6.3 per step)", est_rhs),
                         ("guard scan (guards at n_sub + 2 points per step)", est_scan),
                         ("dense output at the scan points", est_dense),
-                        ("sample rows (dense + observe)", est_obs),
+                        (f"sample rows evaluated ({rows:.0f}: dense + observe)", est_obs),
                         ("rest (stepper, bisection, bookkeeping)", kern - tot)):
             print(f"  {name:52s} {v * 1e3:7.3f} ms  {100 * v / kern:5.1f} %")
     print(f"Python around the kernel (run_metrics - kernel): {(whole - kern) * 1e3:.3f} ms")

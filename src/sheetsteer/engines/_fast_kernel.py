@@ -14,8 +14,8 @@ import numpy as np
 
 from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.state import S
 from sheetsteer.model.numeric import plant_rates_into
+from sheetsteer.model.state import S
 from sheetsteer.nips.automaton import (
     FLOWS,
     domain_q1,
