@@ -123,7 +123,7 @@ def test_exact_tail_of_q4_matches_the_integrated_run():
     from sheetsteer.engines.fast import run_fast
     from sheetsteer.problem import Problem
 
-    sc = paper_scenario()
+    sc = paper_scenario(t_end_s=15.0)  # a box run's length
     pb = Problem.from_scenario(sc)
     sol1, m1, _ = run_fast(pb, record=True, exact_tail=True)
     sol0, m0, _ = run_fast(pb, record=True, exact_tail=False)
