@@ -43,7 +43,7 @@ import math
 from pathlib import Path
 
 from sheetsteer.export import csource
-from sheetsteer.export.ctranslate import ARR, PK, D, Translator
+from sheetsteer.export.ctranslate import ARR, PK, D, Translator, helper_source
 from sheetsteer.hybrid.sampled import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips.automaton import GUARDS, LAWS, N_PACKED, PLAN_DWELL, REF_TABLE, P
@@ -264,6 +264,7 @@ static double ss_p(const ss_packed *p, long i)
 }}
 
 {_solvers(tr)}
+{helper_source(tr.helpers)}
 {table_c}
 /* the automaton's edges (sheetsteer.nips.compiled.edge_table of the automaton object) */
 {edge_c}
