@@ -22,9 +22,33 @@ def pytest_configure(config):
 
     if not numba.config.DISABLE_JIT:  # numba was imported before this plugin
         raise pytest.UsageError("mutation runs need NUMBA_DISABLE_JIT=1 in the environment")
-    from sheetsteer.engines import _fast_kernel
+    from sheetsteer.engines import _fast_kernel, _sampled_kernel
 
-    # fast.run_fast asks the numba dispatcher whether this call compiles; a plain
-    # function has no signatures: treat every call as the first
-    if not hasattr(_fast_kernel.run, "signatures"):
-        _fast_kernel.run.signatures = []
+    # fast.run_fast and sampled.run_sampled_fast ask the numba dispatcher whether this
+    # call compiles; a plain function has no signatures: treat every call as the first
+    for loop in (_fast_kernel.run, _sampled_kernel.run):
+        if not hasattr(loop, "signatures"):
+            loop.signatures = []
+    # the compiled sampled loop's ``borrow`` is a numba intrinsic (an array view without
+    # reference counting), which has no pure-Python body: as Python it is the array itself
+    if not callable(getattr(_sampled_kernel.borrow, "py_func", None)):
+        _sampled_kernel.borrow = lambda arr: arr
+
+
+# Test files left out of mutation runs here rather than by ``--ignore`` in pyproject.toml
+# (which would change mutmut's test-selection fingerprint and void every cached verdict,
+# none of which these files took part in):
+# * the time-optimal plan's tracking and its plots (the planner is out of scope, as
+#   tests/test_plan.py is; with numba off they take minutes);
+# * the compiled sampled loop against the Python one: both run the same (mutated)
+#   kernels, so a kernel's mutant moves both sides alike.
+LEFT_OUT = ("test_tracking.py", "test_plots_plan.py", "test_sampled_compiled.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    keep, drop = [], []
+    for item in items:
+        (drop if item.path.name in LEFT_OUT else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep

@@ -101,3 +101,46 @@ def test_steering_at_its_stop_is_not_turned_further():
     np.testing.assert_array_equal(dz[[S.PHI1, S.PHI2]], [0.0, 0.0])
     dz = act.flow(0.0, np.concatenate([x, np.zeros(4)]), np.array([0.0, 0.0, *-out]))
     np.testing.assert_allclose(dz[[S.PHI1, S.PHI2]], -out)  # back inwards: allowed
+
+
+def test_actuated_plant_on_compliant_nips_follows_the_creep_balance():
+    """Actuators.flow on the compliant contact: the sheet moves at the balanced speed.
+
+    Straight steering, wheel speeds 2 and 1 rad/s, r = 10 mm, nips 2b = 100 mm apart.
+    Without drag nothing needs to creep: the sheet moves as a differential drive,
+    x' = r (w1 + w2) / 2 = 15 mm/s, the rigid plant's turn rate (eqs. 17-19).  With
+    drag F = 0.2 N v / sqrt(v^2 + 1) (ContactParams), shared by two nips of creep
+    stiffness c = 1 N/(mm/s) along the roll and friction limit 2 N, each nip carries
+    F / 2 = c s / sqrt(1 + c s^2 / 4) (the saturated creep law, module doc of
+    model/compliance.py) at its slip s, and the sheet moves at v = 15 - s (a hand
+    calculation; the balance is solved to 1e-10 of its 23 N force scale).
+    """
+    from scipy.optimize import brentq
+
+    from sheetsteer.model.compliance import CompliantContact, ContactParams
+    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.state import N_STATE, S
+
+    x = np.zeros(N_STATE)
+    x[S.THETA1_DOT], x[S.THETA2_DOT] = 2.0, 1.0
+    z = np.concatenate([x, np.zeros(4)])
+    rigid = Actuators(ActuatorParams(), 10.0, 50.0).flow(0.0, z, np.zeros(4))
+    assert rigid[S.X] == pytest.approx(15.0, rel=1e-12)
+    free = CompliantContact(ContactParams(plant="compliant", drag_n=0.0, drag_rot_nmm_s=0.0),
+                            10.0, 50.0)
+    dz = Actuators(ActuatorParams(), 10.0, 50.0, contact=free).flow(0.0, z, np.zeros(4))
+    np.testing.assert_allclose(dz[:3], [15.0, 0.0, rigid[S.PHI]], rtol=1e-12, atol=1e-12)
+    assert np.abs(free.slip).max() < 1e-12  # the flow asked the contact for this state
+    dragged = CompliantContact(ContactParams(plant="compliant", drag_rot_nmm_s=0.0), 10.0,
+                               50.0)
+    dz = Actuators(ActuatorParams(), 10.0, 50.0, contact=dragged).flow(0.0, z, np.zeros(4))
+
+    def net(s):
+        v = 15.0 - s
+        return s / np.sqrt(1.0 + s * s / 4.0) - 0.1 * v / np.sqrt(v * v + 1.0)
+
+    s = brentq(net, 0.0, 1.0, xtol=1e-15)
+    assert 0.0998 < s < 0.1  # nearly F / 2 = 0.1 mm/s: the sheet is fast, the creep linear
+    assert dz[S.X] == pytest.approx(15.0 - s, rel=1e-9)
+    assert dz[S.Y] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_array_equal(dz[[S.THETA1, S.THETA2]], [2.0, 1.0])
