@@ -344,3 +344,52 @@ def test_verify_hybrid_domain_reports_inconsistent_lengths():
     bad = HybridSolution(sol.t, sol.j[:-1], sol.mode, sol.x, sol.state_labels)
     with pytest.raises(AssertionError, match="inconsistent lengths: t 6, j 5, mode 6, x 6"):
         verify_hybrid_domain(bad)
+
+
+class _FixedStep:
+    """An OdeSolver that takes steps of exactly h (t = n h, no accumulated rounding)."""
+
+    @staticmethod
+    def of(h):
+        from scipy.integrate import DenseOutput, OdeSolver
+
+        class Hold(DenseOutput):
+            def __init__(self, t_old, t, y):
+                super().__init__(t_old, t)
+                self.y = y
+
+            def _call_impl(self, t):
+                t = np.asarray(t)
+                return np.repeat(self.y[:, None], t.size, axis=1) if t.ndim else self.y.copy()
+
+        class Fixed(OdeSolver):
+            def __init__(self, fun, t0, y0, t_bound, **_):
+                super().__init__(fun, t0, y0, t_bound, vectorized=False)
+                self.k = 0  # (self.n is the system size)
+
+            def _step_impl(self):
+                self.k += 1
+                self.t = min(self.k * h, self.t_bound)
+                return True, None
+
+            def _dense_output_impl(self):
+                return Hold(self.t_old, self.t, self.y)
+
+        return Fixed
+
+
+@pytest.mark.parametrize("h, stalls", [(1e-10, False), (0.999e-10, True)])
+def test_stall_is_a_mean_step_below_1e_10_over_5000_steps(h, stalls):
+    """The documented stall rule (simulator._STALL_*): a run whose 5000 steps advance
+    t (|t| < 1) by less than 5000 x 1e-10 s stops as stalled; exactly that much is not
+    a stall.  The flow is x' = 0 and t_end is the 5000th step's time."""
+    from sheetsteer.hybrid import simulate_hybrid
+
+    aut = HybridAutomaton((Mode("A", lambda t, x, p: np.zeros(1)),), (), ("x",))
+    sol = simulate_hybrid(aut, [1.0], "A", (0.0, 5000 * h), method=_FixedStep.of(h))
+    if stalls:
+        assert sol.termination is TerminationCause.SOLVER_FAILURE
+        assert "stalled in mode 'A'" in sol.message and "5000 steps" in sol.message
+    else:
+        assert sol.termination is TerminationCause.END_OF_TIME, sol.message
+        assert sol.t[-1] == 5000 * h
