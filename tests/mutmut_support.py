@@ -35,20 +35,25 @@ def pytest_configure(config):
         _sampled_kernel.borrow = lambda arr: arr
 
 
-# Test files left out of mutation runs here rather than by ``--ignore`` in pyproject.toml
+# Tests left out of mutation runs here rather than by ``--ignore`` in pyproject.toml
 # (which would change mutmut's test-selection fingerprint and void every cached verdict,
-# none of which these files took part in):
-# * the time-optimal plan's tracking and its plots (the planner is out of scope, as
-#   tests/test_plan.py is; with numba off they take minutes);
+# none of which these tests took part in):
 # * the compiled sampled loop against the Python one: both run the same (mutated)
-#   kernels, so a kernel's mutant moves both sides alike.
-LEFT_OUT = ("test_tracking.py", "test_plots_plan.py", "test_sampled_compiled.py")
+#   kernels, so a kernel's mutant moves both sides alike (5-30 s each with numba off);
+# * the plots of a plan (plots are out of scope);
+# * the tracked plan on a box sample (47 s with numba off; the paper case and the
+#   other tracking tests stay).
+LEFT_OUT = ("test_sampled_compiled.py", "test_plots_plan.py",
+            "test_tracking.py::test_core_box_sample_continuous")
 
 
 def pytest_collection_modifyitems(config, items):
     keep, drop = [], []
     for item in items:
-        (drop if item.path.name in LEFT_OUT else keep).append(item)
+        name = f"{item.path.name}::{item.name}"
+        left_out = any(name == t or name.startswith(t + "::") or name.startswith(t + "[")
+                       for t in LEFT_OUT)
+        (drop if left_out else keep).append(item)
     if drop:
         config.hook.pytest_deselected(items=drop)
         items[:] = keep

@@ -203,23 +203,58 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (c - h, c + h)
 
 
+EQUIVALENT_DOC = ROOT / "docs" / "mutation.md"
+
+
+def equivalent() -> set[str]:
+    """Mutants documented as equivalent: the names in backticks in the section
+    "## Equivalent mutants" of docs/mutation.md (one line each, with the reason)."""
+    text = EQUIVALENT_DOC.read_text(encoding="utf-8")
+    m = re.search(r"^## Equivalent mutants\n(.*?)(?=^## |\Z)", text, re.S | re.M)
+    return set(re.findall(r"`(sheetsteer\.[^`]+__mutmut_\d+)`", m.group(1))) if m else set()
+
+
 def sample_score() -> dict:
-    res = results()
-    table = {}
+    """Kill rate of the sample per package and overall.
+
+    ``raw``: killed / tested, where an equivalent mutant never counts as killed (one that
+    timed out, on a loaded machine, is counted as a survivor); ``excl_equiv``: killed /
+    (tested - equivalent).  "no tests" counts as not killed; "not checked" (not run yet,
+    or no longer a mutant of today's code) is left out.
+    """
+    res, equiv = results(), equivalent()
+    table, tot = {}, Counter()
     for f in sorted(WORK.glob("sample-*.txt")):
         pkg = f.stem.removeprefix("sample-")
         names = f.read_text().split()
         c = Counter(res.get(m, "not checked") for m in names)
-        killed = c["killed"] + c["timeout"]
-        tested = sum(v for k, v in c.items() if k != "not checked")
+        tested_names = [m for m in names if res.get(m, "not checked") != "not checked"]
+        eq = [m for m in tested_names if m in equiv]
+        killed = sum(1 for m in tested_names
+                     if res[m] in ("killed", "timeout") and m not in equiv)
+        tested = len(tested_names)
+        row = dict(c, sampled=len(names), of=sum(1 for m in res if package_of(m) == pkg),
+                   tested=tested, killed=killed, equivalent=len(eq),
+                   equivalent_timed_out=sum(1 for m in eq if res[m] == "timeout"))
         lo, hi = wilson(killed, tested)
-        total = sum(1 for m in res if package_of(m) == pkg)
-        table[pkg] = dict(c, sampled=len(names), of=total, killed=killed,
-                          score=round(100.0 * killed / tested, 1) if tested else None,
-                          ci95=(round(100 * lo, 1), round(100 * hi, 1)))
-        print(f"{pkg:24s} {killed:4d} / {tested:4d} of a sample of {len(names)} "
-              f"(of {total} mutants): {table[pkg]['score']}% "
-              f"[{100 * lo:.1f}, {100 * hi:.1f}]  {dict(c)}")
+        row["raw"] = round(100.0 * killed / tested, 1) if tested else None
+        row["ci95"] = (round(100 * lo, 1), round(100 * hi, 1))
+        row["excl_equiv"] = (round(100.0 * killed / (tested - len(eq)), 1)
+                             if tested > len(eq) else None)
+        table[pkg] = row
+        tot.update(tested=tested, killed=killed, equivalent=len(eq), sampled=len(names))
+        print(f"{pkg:20s} {killed:3d} / {tested:3d} killed (sample {len(names)} of "
+              f"{row['of']}): raw {row['raw']}% [{100 * lo:.1f}, {100 * hi:.1f}], "
+              f"{len(eq)} equivalent, excl. them {row['excl_equiv']}%  {dict(c)}")
+    if tot["tested"]:
+        k, n, e = tot["killed"], tot["tested"], tot["equivalent"]
+        lo, hi = wilson(k, n)
+        table["all"] = dict(tot, raw=round(100.0 * k / n, 1),
+                            ci95=(round(100 * lo, 1), round(100 * hi, 1)),
+                            excl_equiv=round(100.0 * k / (n - e), 1) if n > e else None)
+        print(f"{'all':20s} {k:3d} / {n:3d} killed (sample {tot['sampled']}): raw "
+              f"{100.0 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}], {e} equivalent, "
+              f"excl. them {table['all']['excl_equiv']}%")
     return table
 
 
