@@ -3,6 +3,7 @@
     python tools/mutation.py run [MUTANT_GLOB ...]   # copy + prepare, then mutmut run
     python tools/mutation.py sample N PKG [PKG ...]  # run a seeded random sample of N per package
     python tools/mutation.py resume                  # the sample's unchecked and surviving ones
+                                                     # (but the documented equivalents)
     python tools/mutation.py score [--sample]        # kill rate per package (of the sample)
     python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
 
@@ -280,9 +281,11 @@ def main(argv: list[str]) -> int:
         names = sample(int(rest[0]), rest[1:])
         return mutmut("run", "--max-children", "1", *names).returncode
     elif cmd == "resume":  # after new tests, or an interrupted sample
-        res = results()
+        res, equiv = results(), equivalent()
+        # documented equivalents are not run again (a survivor's run takes all its tests)
         names = [m for f in sorted(WORK.glob("sample-*.txt")) for m in f.read_text().split()
-                 if res.get(m) not in ("killed", "timeout")]
+                 if res.get(m) not in ("killed", "timeout") and m not in equiv
+                 and m in res]  # m not in res: no longer a mutant of today's code
         prepare()
         print(f"{len(names)} mutants of the sample to (re)run")
         return mutmut("run", "--max-children", "1", *names).returncode
