@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -30,3 +32,69 @@ def test_q3_law_tracks_speed_only_whatever_the_lateral_and_skew_errors(k):
     assert u[0] == pytest.approx(u[1], rel=1e-12, abs=1e-9)
     assert abs(u[0]) > 1.0  # the speed error is acted on
     np.testing.assert_allclose(u[2:], -50.0 * xs[[S.PHI1, S.PHI2]], rtol=1e-15)
+
+
+# ------------------------------------------------------------------ references (paper §3)
+def _fd(f, t, h=1e-5):
+    """Central differences of a vector function of t (error O(h^2))."""
+    return (np.array(f(t + h)) - np.array(f(t - h))) / (2.0 * h)
+
+
+def test_smooth_step_values_and_extremes_by_hand():
+    """sigma = 1 - (10 s^3 - 15 s^4 + 6 s^5): sigma(0) = 1, sigma(1/2) = 1/2, sigma(1) = 0;
+    sigma' = -30 s^2 (1 - s)^2, -15/8 at s = 1/2; sigma'' = -60 s (1 - s)(1 - 2 s), whose
+    extremes at s = 1/2 -+ sqrt(3)/6 are -+ 10 sqrt(3) / 3 (s (1 - s) = 1/6 there)."""
+    from sheetsteer.control.references import _smooth_step_down
+
+    assert _smooth_step_down(0.0) == (1.0, 0.0, 0.0)
+    assert _smooth_step_down(1.0) == (0.0, 0.0, 0.0)
+    assert _smooth_step_down(-0.5) == (1.0, 0.0, 0.0) and _smooth_step_down(2.0) == (0, 0, 0)
+    val, d1, d2 = _smooth_step_down(0.5)
+    assert (val, d1, d2) == pytest.approx((0.5, -15.0 / 8.0, 0.0), abs=1e-15)
+    s = 0.5 - math.sqrt(3.0) / 6.0
+    assert _smooth_step_down(s)[2] == pytest.approx(-10.0 * math.sqrt(3.0) / 3.0, rel=1e-13)
+    assert _smooth_step_down(1.0 - s)[2] == pytest.approx(10.0 * math.sqrt(3.0) / 3.0,
+                                                          rel=1e-13)
+
+
+def test_rest_to_rest_reference_without_lateral_error_is_the_sinusoid():
+    """y0 = y_T, phi0 = phi_T: nothing to correct (travel 0); x_ref = x_T + A sin(w t + psi0)
+    with A = 10 mm (|dx| / sin 60 deg = 5.8 mm is less), w = 2 pi / 1.6 s, sin psi0 =
+    dx / A and psi0 in the second quadrant (start towards the target)."""
+    from sheetsteer.control.references import Reference, ReferenceParams
+
+    ref = Reference.build(-5.0, 2.0, 0.01, (-10.0, 2.0, 0.01), ReferenceParams(), 50.0)
+    assert ref.travel == 0.0 and ref.amplitude == 10.0
+    w, psi0 = 2.0 * math.pi / 1.6, math.pi - math.asin(0.5)
+    for t in (0.0, 0.3, 1.1):
+        u = w * t + psi0
+        expected = (-10.0 + 10.0 * math.sin(u), 10.0 * w * math.cos(u),
+                    -10.0 * w * w * math.sin(u), 2.0, 0.0, 0.0, 0.01, 0.0, 0.0)
+        assert ref.at(t) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+    assert ref.at(0.0)[1] < 0.0  # towards the target at x = -10
+
+
+@pytest.mark.parametrize("speed", [0.0, 40.0])
+def test_reference_starts_at_the_sheet_and_its_rates_are_its_derivatives(speed):
+    """From (x0, y0, phi0) = (-5, 3, 0.02) to (-10, 1, -0.01), rest to rest and on the fly
+    (40 mm/s): the reference starts at the sheet's pose, and each rate is the derivative
+    of its value (central differences, h = 1e-5 s: 1e-6 relative)."""
+    from sheetsteer.control.references import Reference, ReferenceParams
+
+    params = ReferenceParams(process_speed_mm_s=speed)
+    ref = Reference.build(-5.0, 3.0, 0.02, (-10.0, 1.0, -0.01), params, 50.0)
+    assert ref.travel > 0.0
+    r0 = ref.at(0.0)
+    if speed == 0.0:
+        assert (r0[0], r0[3], r0[6]) == pytest.approx((-5.0, 3.0, 0.02), abs=1e-12)
+    else:  # x_ref = x_T + v t + dx sigma: at t = 0 the sheet's x (timing error dx = 5)
+        assert (r0[0], r0[1], r0[3], r0[6]) == pytest.approx((-5.0, 40.0, 3.0, 0.02),
+                                                             abs=1e-12)
+    t_done = ref.travel / speed if speed else ref.t_lateral_done
+    for t in np.linspace(0.05, 0.95, 7) * t_done:
+        r = np.array(ref.at(t))
+        d = _fd(ref.at, t)
+        for value, rate in ((0, 1), (1, 2), (3, 4), (4, 5), (6, 7), (7, 8)):
+            assert r[rate] == pytest.approx(d[value], rel=1e-6, abs=1e-6 * (1 + abs(r[rate])))
+    end = ref.at(1.5 * t_done)  # the lateral and skew corrections are done
+    assert end[3:] == pytest.approx((1.0, 0.0, 0.0, -0.01, 0.0, 0.0), abs=1e-12)
