@@ -229,7 +229,9 @@ def sample_score() -> dict:
         pkg = f.stem.removeprefix("sample-")
         names = f.read_text().split()
         c = Counter(res.get(m, "not checked") for m in names)
-        tested_names = [m for m in names if res.get(m, "not checked") != "not checked"]
+        # a documented equivalent counts as tested (and not killed) even when not run
+        tested_names = [m for m in names if res.get(m, "not checked") != "not checked"
+                        or (m in equiv and m in res)]
         eq = [m for m in tested_names if m in equiv]
         killed = sum(1 for m in tested_names
                      if res[m] in ("killed", "timeout") and m not in equiv)
