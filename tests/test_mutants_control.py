@@ -98,3 +98,42 @@ def test_reference_starts_at_the_sheet_and_its_rates_are_its_derivatives(speed):
             assert r[rate] == pytest.approx(d[value], rel=1e-6, abs=1e-6 * (1 + abs(r[rate])))
     end = ref.at(1.5 * t_done)  # the lateral and skew corrections are done
     assert end[3:] == pytest.approx((1.0, 0.0, 0.0, -0.01, 0.0, 0.0), abs=1e-12)
+
+
+@pytest.mark.parametrize("k_x, servo, expected", [
+    (4.0, 16.0, (8.0, 8.0)),  # a = 4 K_x: the double pole 2 K_x (the default gains)
+    (4.0, 25.0, (5.0, 20.0)),  # s^2 + 25 s + 100 = (s + 5)(s + 20)
+    (4.0, 12.0, (6.0, 6.0)),  # complex pair (GainParams refuses it): the real part a/2
+])
+def test_q4_approach_rates_are_the_roots_by_hand(k_x, servo, expected):
+    """approach_rates: the roots of s^2 + a s + a K_x, negated (kanayama module doc)."""
+    from sheetsteer.control.kanayama import approach_rates
+
+    assert approach_rates(k_x, servo) == pytest.approx(expected, rel=1e-14)
+
+
+def test_handover_excess_by_hand():
+    """q4's sector (handover_excess): max(-sgn(x_e) v, |v| - lambda_s |x_e|) [mm/s].
+
+    Sheet at rest at the target's pose (phi = 0), 2 mm behind it: x_e = 2 mm seen from
+    the nip pair, lambda_s = 8/s (K_x = 4/s, a = 16/s): nothing moves, so the excess is
+    max(0, 0 - 16) = 0; moving the nip pair towards the target at 10 mm/s (both wheels,
+    r = 10 mm, v = r theta_dot) is within lambda_s |x_e| = 16 mm/s: max(-10, 10 - 16) = -6;
+    at 20 mm/s it is outside by 4; away from the target at 5 mm/s, by 5.
+    """
+    from sheetsteer.control.kanayama import approach_errors, handover_excess, unicycle_speeds
+
+    target = (-10.0, 0.0, 0.0)
+    xs = np.zeros(N_STATE)
+    xs[S.X] = -12.0
+    x_e = approach_errors(xs, target, 10.0, 50.0)[0]
+    assert abs(x_e) == pytest.approx(2.0, rel=1e-14)
+    assert handover_excess(xs, target, 4.0, 16.0, 10.0, 50.0) == pytest.approx(0.0, abs=1e-12)
+    for speed, excess in ((10.0, -6.0), (20.0, 4.0), (-5.0, 5.0)):
+        # the wheel speed that moves the nip pair at `speed` towards the target
+        xs[S.THETA1_DOT] = xs[S.THETA2_DOT] = 1.0
+        per_rad = unicycle_speeds(xs, 10.0, 50.0)[0]
+        assert abs(per_rad) == pytest.approx(10.0, rel=1e-14)  # v = r theta_dot
+        xs[S.THETA1_DOT] = xs[S.THETA2_DOT] = speed * math.copysign(1.0, x_e) / per_rad
+        assert handover_excess(xs, target, 4.0, 16.0, 10.0, 50.0) == pytest.approx(
+            excess, rel=1e-12)
