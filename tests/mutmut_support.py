@@ -22,9 +22,38 @@ def pytest_configure(config):
 
     if not numba.config.DISABLE_JIT:  # numba was imported before this plugin
         raise pytest.UsageError("mutation runs need NUMBA_DISABLE_JIT=1 in the environment")
-    from sheetsteer.engines import _fast_kernel
+    from sheetsteer.engines import _fast_kernel, _sampled_kernel
 
-    # fast.run_fast asks the numba dispatcher whether this call compiles; a plain
-    # function has no signatures: treat every call as the first
-    if not hasattr(_fast_kernel.run, "signatures"):
-        _fast_kernel.run.signatures = []
+    # fast.run_fast and sampled.run_sampled_fast ask the numba dispatcher whether this
+    # call compiles; a plain function has no signatures: treat every call as the first
+    for loop in (_fast_kernel.run, _sampled_kernel.run):
+        if not hasattr(loop, "signatures"):
+            loop.signatures = []
+    # the compiled sampled loop's ``borrow`` is a numba intrinsic (an array view without
+    # reference counting), which has no pure-Python body: as Python it is the array itself
+    if not callable(getattr(_sampled_kernel.borrow, "py_func", None)):
+        _sampled_kernel.borrow = lambda arr: arr
+
+
+# Tests left out of mutation runs here rather than by ``--ignore`` in pyproject.toml
+# (which would change mutmut's test-selection fingerprint and void every cached verdict,
+# none of which these tests took part in):
+# * the compiled sampled loop against the Python one: both run the same (mutated)
+#   kernels, so a kernel's mutant moves both sides alike (5-30 s each with numba off);
+# * the plots of a plan (plots are out of scope);
+# * the tracked plan on a box sample (47 s with numba off; the paper case and the
+#   other tracking tests stay).
+LEFT_OUT = ("test_sampled_compiled.py", "test_plots_plan.py",
+            "test_tracking.py::test_core_box_sample_continuous")
+
+
+def pytest_collection_modifyitems(config, items):
+    keep, drop = [], []
+    for item in items:
+        name = f"{item.path.name}::{item.name}"
+        left_out = any(name == t or name.startswith(t + "::") or name.startswith(t + "[")
+                       for t in LEFT_OUT)
+        (drop if left_out else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
