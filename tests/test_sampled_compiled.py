@@ -265,3 +265,30 @@ def test_a_singular_law_holds_the_command_in_both_loops():
     fast, m = _both(pb)
     ref_ex = sampled.simulate_sampled(pb)[1]
     assert fast.success and m["extras"]["singular_samples"] == ref_ex["singular_samples"] > 0
+
+
+def test_compiled_loop_runs_as_python_with_numba_disabled():
+    """NUMBA_DISABLE_JIT=1 (debugging, mutation runs): the loop runs uncompiled, same answer."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import json\n"
+        "from sheetsteer.scenario import scenario_from_params\n"
+        "from sheetsteer.simulate import simulate\n"
+        "r = simulate(scenario_from_params({'control_rate_hz': 2000, 't_end_s': 0.02}))\n"
+        "s = r.summary()\n"
+        "print(json.dumps([s['engine'], s['final']['x_mm'], s['final']['phi_deg']]))\n"
+    )
+    out = {}
+    for flag in ("1", "0"):
+        env = {**os.environ, "NUMBA_DISABLE_JIT": flag}
+        p = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                           timeout=600)
+        assert p.returncode == 0, p.stderr[-2000:]
+        out[flag] = json.loads(p.stdout.strip().splitlines()[-1])
+    assert out["1"][0] == out["0"][0] == "sampled-fast"
+    assert out["1"][1] == pytest.approx(out["0"][1], abs=1e-9)  # mm
+    assert out["1"][2] == pytest.approx(out["0"][2], abs=1e-9)  # deg

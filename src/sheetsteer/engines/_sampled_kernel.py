@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 from numba.core import cgutils
+from numba.core import config as numba_config
 from numba.extending import intrinsic
 
 from sheetsteer.engines import _jitcache
@@ -96,6 +97,11 @@ def borrow(typingctx, arr):
         view.parent = cgutils.get_null_value(view.parent.type)
         return view._getvalue()
     return arr(arr), codegen
+
+
+if numba_config.DISABLE_JIT:  # NUMBA_DISABLE_JIT=1 (debugging): the loop runs as Python
+    def borrow(arr):  # noqa: F811 - an intrinsic cannot run uncompiled; the array itself
+        return arr
 
 
 @njit(inline="always")

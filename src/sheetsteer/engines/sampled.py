@@ -240,7 +240,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     """
     sc = pb.scenario
     run = kernel()
-    first_call = not run.signatures
+    first_call = not getattr(run, "signatures", True)  # plain Python under NUMBA_DISABLE_JIT
     rate = sc.sampled.control_rate_hz
     n_ticks = n_samples(sc)
     so = sc.solver
