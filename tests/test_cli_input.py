@@ -307,3 +307,26 @@ def test_noise_without_sampled_control_is_refused():
     with pytest.raises(ConfigError, match="sensor_noise.*control_rate_hz"):
         paper_scenario(sensor_noise=True)
     paper_scenario(sensor_noise=True, control_rate_hz=2000.0)
+
+
+def test_sweep_takes_the_sampled_loop_flags_of_simulate(tmp_path, capsys):
+    """`sweep --rate --noise --plant compliant`, as `simulate` takes them: sampled runs on the
+    compiled loop, the compliant plant creeps (slip > 0; the rigid plant has none), and
+    each run meets its own sensor noise (its own seed column)."""
+    import pyarrow.parquet as pq
+
+    tables = {}
+    for plant in ("rigid", "compliant"):
+        out = tmp_path / f"{plant}.parquet"
+        assert main(["sweep", "--n", "3", "--rate", "--noise", f"--plant={plant}",
+                     "--vary", "t_end_s=0.2:0.2", "--workers", "0", "--out", str(out),
+                     "--no-plots", "--quiet"]) == 0
+        tables[plant] = pq.read_table(out).to_pydict()
+    for t in tables.values():
+        assert set(t["engine"]) == {"sampled-fast"}
+        assert len(set(t["sensor_seed"])) == 3
+    assert all(s > 1e-6 for s in tables["compliant"]["max_slip_mm"])  # mm of creep
+    assert all(s == 0.0 for s in tables["rigid"]["max_slip_mm"])
+    assert main(["sweep", "--n", "3", "--rate=-5", "--out", str(tmp_path / "x.parquet")]) == 2
+    assert "--rate must be > 0" in capsys.readouterr().err
+    assert not (tmp_path / "x.parquet").exists()

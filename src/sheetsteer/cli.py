@@ -193,6 +193,17 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
     w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
     w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
+    w.add_argument("--rate", type=_finite("--rate"), nargs="?", const=2000.0, metavar="HZ",
+                   help="every run sampled-data at HZ, on the compiled loop (default 2000 "
+                   "when given without a value), as `simulate --rate`")
+    w.add_argument("--plant", choices=("rigid", "compliant"), default=None,
+                   help="contact model (compliant: creep law, sampled-data only)")
+    w.add_argument("--noise", action="store_true",
+                   help="the documented default sensor noise, each run its own seed "
+                   "(sampled-data only)")
+    w.add_argument("--sensing", choices=("ideal", "edges"), default=None,
+                   help="what the controller reads (edges: the observer on edge sensors and "
+                   "encoders; sampled-data only)")
     w.add_argument("--reference", choices=("paper", "optimal"), default=None,
                    help="what the automaton tracks (default: the config's, else paper); "
                    "optimal plans each run's maneuver and gives each row its optimality")
@@ -634,6 +645,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         base["process_speed_mm_s"] = speed  # the flag wins over the config
     if args.reference is not None:
         base["reference"] = args.reference  # the flag wins over the config
+    if args.rate is not None:
+        if args.rate <= 0:
+            raise ConfigError(f"--rate must be > 0 Hz, got {args.rate:g}")
+        base["control_rate_hz"] = args.rate
+    for flag, key, value in (("plant", "plant", args.plant), ("sensing", "sensing", args.sensing),
+                             ("noise", "sensor_noise", True if args.noise else None)):
+        if value is not None:
+            base[key] = value
     if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
         raise ConfigError("--vary process_speed_mm_s: an on-the-fly sweep needs LO > 0")
     on_the_fly = is_on_the_fly(base) or "process_speed_mm_s" in vary
