@@ -649,8 +649,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if args.rate <= 0:
             raise ConfigError(f"--rate must be > 0 Hz, got {args.rate:g}")
         base["control_rate_hz"] = args.rate
-    for flag, key, value in (("plant", "plant", args.plant), ("sensing", "sensing", args.sensing),
-                             ("noise", "sensor_noise", True if args.noise else None)):
+    for key, value in (("plant", args.plant), ("sensing", args.sensing),
+                       ("sensor_noise", True if args.noise else None)):
         if value is not None:
             base[key] = value
     if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
