@@ -45,6 +45,7 @@ from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian, edge_readings
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
+from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
 
@@ -179,15 +180,7 @@ def flow_into(xs, u, r, b, dx):
     """The rigid plant's flow f(x) + B u (plain floats) into dx (the generated twist)."""
     tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                          xs[S.PHI1], xs[S.PHI2], r, b)
-    dx[S.X] = tw[0]
-    dx[S.Y] = tw[1]
-    dx[S.PHI] = tw[2]
-    dx[S.THETA1] = xs[S.THETA1_DOT]
-    dx[S.THETA2] = xs[S.THETA2_DOT]
-    dx[S.THETA1_DOT] = u[0]
-    dx[S.THETA2_DOT] = u[1]
-    dx[S.PHI1] = u[2]
-    dx[S.PHI2] = u[3]
+    plant_rates_into(xs, u, tw, dx)
 
 
 @jitable
