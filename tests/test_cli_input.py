@@ -159,13 +159,22 @@ def test_sweep_refuses_bad_values_in_one_line(argv, needle, tmp_path, capsys):
 
 def test_a_huge_t_end_range_gives_invalid_rows_not_a_crash(tmp_path, capsys):
     out = tmp_path / "t.parquet"
+    # the table is complete (every row says why); the exit code says no run was valid
     assert main(["sweep", "--n", "3", "--vary", "t_end_s=1e9:2e9", "--workers", "0",
-                 "--out", str(out), "--no-plots", "--quiet"]) == 0
+                 "--out", str(out), "--no-plots", "--quiet"]) == 2
     import pyarrow.parquet as pq
 
     t = pq.read_table(out)
     assert t.column("status").to_pylist() == ["invalid"] * 3
     assert all("t_end_s" in m for m in t.column("message").to_pylist())
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "every run was invalid" in err[0] and "t_end_s" in err[0]
+
+
+def test_plan_with_a_time_budget_below_the_shortest_horizon_is_one_line(capsys):
+    assert main(["plan", "--t-end", "1e-7", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "t_end_s = 1e-07 s" in err[0]
 
 
 @pytest.mark.parametrize("argv,needle", [(["--n", "0"], "--n"), (["--seed", "-1"], "--seed"),

@@ -705,6 +705,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up {res.startup_s:.2f} s "
           "(both excluded below)")
     print(f"{res.runs_per_s:.1f} runs/s")
+    status = res.table.column("status").to_pylist()
+    if status and all(st in ("invalid", "infeasible") for st in status):
+        first = res.table.column("message").to_pylist()[0]
+        print(f"sheetsteer sweep: error: every run was {status[0]}; the first: {first}",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
     return EXIT_OK
 
 

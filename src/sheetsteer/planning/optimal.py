@@ -64,6 +64,9 @@ from sheetsteer.planning.result import Plan
 from sheetsteer.planning.transcription import N_PARAMS, P, Transcription, transcription
 from sheetsteer.scenario import NIP_MARGIN_MM, ConfigError, Scenario
 
+#: the shortest horizon [s] a plan may have (the NLP's lower bound on T)
+T_FLOOR_S = 1e-6
+
 
 class PlanInfeasible(ConfigError):
     """No maneuver meets the request; the message names the limiting constraint."""
@@ -218,6 +221,11 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
     errors = np.subtract(task.end, task.start)
     if np.all(np.abs(errors) < 1e-12):
         return _trivial_plan(sc, task, obj, fine_per_interval)
+    if not t_max > T_FLOOR_S:  # the horizon's lower bound would pass its upper one
+        budget = "t_end_s" if t_max_s is None else "t_max_s"
+        raise PlanInfeasible(f"no maneuver found: the time budget {budget} = {t_max:g} s is "
+                             f"below the planner's shortest horizon ({T_FLOOR_S:g} s); "
+                             "raise it (the plans here take about 0.05-0.3 s)")
 
     t0 = time.perf_counter()
     cached = transcription.cache_info().currsize
@@ -240,7 +248,7 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
     input_scale = np.array([task.wheel_accel_limit] * 2 + [task.steer_rate_limit] * 2)[:, None]
 
     lbx, ubx = np.full(lay.n_x, -np.inf), np.full(lay.n_x, np.inf)
-    lbx[lay.t], ubx[lay.t] = 1e-6 / t_guess, t_max / t_guess
+    lbx[lay.t], ubx[lay.t] = T_FLOOR_S / t_guess, t_max / t_guess
     skew = math.radians(skew_limit_deg) / p[P.PHI_SCALE] if skew_limit_deg else np.inf
     for block in (lay.pose[2], lay.pose_inner[2]):
         lbx[block], ubx[block] = -skew, skew

@@ -432,8 +432,12 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
                               "(cases, parameters or chunk size differ); remove it to start over")
     elif parts.exists():
         shutil.rmtree(parts)
-    parts.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(man_path, json.dumps(manifest, indent=1))
+    try:
+        parts.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(man_path, json.dumps(manifest, indent=1))
+    except OSError as exc:  # e.g. a folder that takes no new entries (/proc, read-only)
+        raise ConfigError(f"--out: cannot write the sweep's chunks beside {out} "
+                          f"({exc.strerror or exc})") from None
     try:
         return _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler,
                           resume, progress, optimality)
