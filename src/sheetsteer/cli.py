@@ -544,8 +544,7 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix.lower() != ".fmu":
         raise ConfigError(f"--out must name a .fmu file, got {args.out!r}")
-    if out.is_dir():
-        raise ConfigError(f"--out {out} is a folder")
+    out = check_out_file(args.out)  # a file name, its folder not a file
     if not out.parent.is_dir():
         raise ConfigError(f"--out {out}: the folder {out.parent} does not exist")
     try:
