@@ -63,8 +63,8 @@ from xml.sax.saxutils import escape
 from sheetsteer.export import c as export_c
 from sheetsteer.export import cloop
 from sheetsteer.model import hardware
-from sheetsteer.model.state import S
-from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES
+from sheetsteer.model.state import MEASURED, S
+from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES, STATE_COLUMNS
 
 KINDS = ("controller", "plant", "closed-loop")
 #: how the binary is built (the sources also compile with -Wextra -Werror -pedantic)
@@ -152,12 +152,6 @@ def _column_unit(col: str) -> str:
 _SCALE = dict(zip(SAMPLE_COLUMNS[2:], SAMPLE_SCALES, strict=True))
 MEAS_COLS = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
 CMD_COLS = [c for c in SAMPLE_COLUMNS if c.startswith("cmd_")]
-#: the measured state entries, in the order of the meas_ columns
-MEAS_STATE = (S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
-#: the true-state outputs (trajectory.csv names), state index, factor from internal units
-STATE_OUT = (("x_mm", S.X, 1.0), ("y_mm", S.Y, 1.0), ("phi_deg", S.PHI, DEG),
-             ("theta1_dot_rad_s", S.THETA1_DOT, 1.0), ("theta2_dot_rad_s", S.THETA2_DOT, 1.0),
-             ("phi1_deg", S.PHI1, DEG), ("phi2_deg", S.PHI2, DEG))
 #: the packed actuator entries as parameters: name, index, unit, description
 ACTUATOR_PARAMS = (
     ("wheel_accel_limit_rad_s2", hardware.A_ACCEL, "rad/s2", "wheel acceleration limit"),
@@ -253,7 +247,7 @@ def variables(kind: str, pb) -> list[Var]:
         for k, col in enumerate(MEAS_COLS):
             out.append(Var(col, "Float64", "input", f"I->in[{k}]",
                            f"I->in[{k}] = v; I->evaluated = 0;", _column_unit(col),
-                           "measured " + col[5:], float(pb.x0[int(MEAS_STATE[k])])
+                           "measured " + col[5:], float(pb.x0[int(MEASURED[k])])
                            * _SCALE[col], "continuous"))
         for k, col in enumerate(CMD_COLS):
             out.append(Var(col, "Float64", "output", f"ctl_u(I)[{k}] * {_num(_SCALE[col])}",
@@ -264,13 +258,13 @@ def variables(kind: str, pb) -> list[Var]:
             out.append(Var(col, "Float64", "input", f"I->in[{k}]", f"I->in[{k}] = v;",
                            _column_unit(col), "command " + col[4:], 0.0, "continuous"))
     if has_plant:
-        for name, i, f in STATE_OUT:
+        for name, (i, f) in STATE_COLUMNS.items():
             out.append(Var(name, "Float64", "output", f"plant_z(I)[{int(i)}] * {_num(f)}",
                            unit=_column_unit(name), description="true " + name,
                            variability="continuous"))
         for k, col in enumerate(MEAS_COLS):
             out.append(Var(col, "Float64", "output",
-                           f"plant_y(I)[{int(MEAS_STATE[k])}] * {_num(_SCALE[col])}",
+                           f"plant_y(I)[{int(MEASURED[k])}] * {_num(_SCALE[col])}",
                            unit=_column_unit(col), description="measured " + col[5:],
                            variability="discrete"))
     if kind == "closed-loop":
