@@ -30,12 +30,9 @@ from sheetsteer.nips.automaton import (
     guard_wheels_fast,
     guard_wheels_slow,
     lateral_wait,
-    law_q1,
-    law_q2,
-    law_q3,
-    law_q4,
     reset_zero_steering,
 )
+from sheetsteer.nips.compiled import law_of_index
 from sheetsteer.nips.spec import SPEED, spec_margin, within_spec
 
 N_METRICS = 20  # the names are fast.METRIC_NAMES
@@ -63,14 +60,7 @@ def rhs_into(mode, t, x, p, out):
     """
     # flow_qk is plant_flow_kernel(x, law_qk(t, x, p), r, b); this is the same, into out
     try:
-        if mode == 0:
-            u = law_q1(t, x, p)
-        elif mode == 1:
-            u = law_q2(t, x, p)
-        elif mode == 2:
-            u = law_q3(t, x, p)
-        else:
-            u = law_q4(t, x, p)
+        u = law_of_index(mode, t, x, p)
     except Exception:
         out[:] = np.nan
         return out

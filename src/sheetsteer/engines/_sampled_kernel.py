@@ -43,18 +43,13 @@ from sheetsteer.model.observer import observer_tick
 from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.automaton import (
     GUARDS,
-    LAWS,
     guard_aligned,
     guard_q2_ill_conditioned,
     guard_slow_q2_ok,
     guard_slow_q2_singular,
     guard_wheels_fast,
-    law_q1,
-    law_q2,
-    law_q3,
-    law_q4,
 )
-from sheetsteer.nips.compiled import MODES
+from sheetsteer.nips.compiled import law_of_index
 from sheetsteer.nips.spec import registered, within_spec
 
 #: the sources the compiled loop is built from (relative to the package)
@@ -68,8 +63,6 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/spec.py",
 if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
               guard_q2_ill_conditioned):
     raise ImportError("nips.automaton.GUARDS changed order: update _sampled_kernel.guard")
-if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4):
-    raise ImportError("nips.automaton.LAWS changed: update _sampled_kernel.law")
 
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)
 ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
@@ -121,14 +114,7 @@ def guard(gid, t, y, p):
 def law(mode, t, y, p, out):
     """The mode's command into ``out``; False when the law raised (a singular matrix)."""
     try:
-        if mode == 0:
-            v = law_q1(t, y, p)
-        elif mode == 1:
-            v = law_q2(t, y, p)
-        elif mode == 2:
-            v = law_q3(t, y, p)
-        else:
-            v = law_q4(t, y, p)
+        v = law_of_index(mode, t, y, p)
         for i in range(4):
             out[i] = v[i]
         return True

@@ -14,10 +14,41 @@ from dataclasses import dataclass
 import numpy as np
 
 from sheetsteer.hybrid import HybridAutomaton
-from sheetsteer.nips.automaton import FLOWS, GUARDS, RESETS, SheetMode
+from sheetsteer.jit import jitable
+from sheetsteer.nips.automaton import (
+    FLOWS,
+    GUARDS,
+    LAWS,
+    RESETS,
+    SheetMode,
+    law_q1,
+    law_q2,
+    law_q3,
+    law_q4,
+)
 
 #: mode of each FLOWS index
 MODES = (SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4)
+
+
+@jitable
+def law_of_index(k, t, xs, p):
+    """``LAWS[MODES[k]](t, xs, p)``: the mode's law by its index (both compiled loops).
+
+    Raises what the law raises (a singular decoupling matrix); each loop decides
+    what a raising law means for it.
+    """
+    if k == 0:
+        return law_q1(t, xs, p)
+    elif k == 1:
+        return law_q2(t, xs, p)
+    elif k == 2:
+        return law_q3(t, xs, p)
+    return law_q4(t, xs, p)
+
+
+if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4):
+    raise ImportError("nips.automaton.LAWS changed: update nips.compiled.law_of_index")
 
 
 @dataclass(frozen=True)
