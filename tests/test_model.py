@@ -176,8 +176,11 @@ def test_generated_functions_agree_with_symbolic(name):
             vals = args_of(xs)
         elif args is s.EDGE_ARGS:  # a sensor line somewhere within +-100 mm, A4's half width
             vals = (xs[S.X], xs[S.Y], xs[S.PHI], 300.0 * xs[S.PHI1], 105.0)
-        else:
+        elif args is s.UNICYCLE_ARGS:
             vals = (xs[S.X], xs[S.PHI1], MECH.r_mm, MECH.b_mm)
+        else:  # the force balance's: the state's own, and forces or stiffnesses of +-3
+            known = dict(zip(s.ARGS, args_of(xs), strict=True))
+            vals = tuple(known[a] if a in known else RNG.uniform(-3.0, 3.0) for a in args)
         want = np.array(f_sym(*vals), dtype=float).reshape(-1)
         got = np.array(f_gen(*vals), dtype=float)
         assert_allclose(got, want, rtol=1e-12, atol=1e-12)

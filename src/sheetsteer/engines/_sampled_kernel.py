@@ -201,7 +201,7 @@ def draw_noise(rng, out):
 @njit
 def work_size(delay_samples):
     """Length of the work block ``run`` needs."""
-    return 10 * (N_STATE + 4) + 64 + (delay_samples + 1) * N_STATE
+    return 10 * (N_STATE + 4) + 64 + N_WARM + (delay_samples + 1) * N_STATE
 
 
 @njit
@@ -228,13 +228,13 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     o = 10 * m4
     u_buf, dua, s_buf = wk[o:o + 4], wk[o + 4:o + 8], wk[o + 8:o + 12]
     u, u_try, sat = wk[o + 12:o + 16], wk[o + 16:o + 20], wk[o + 20:o + 24]
-    warm = wk[o + 54:o + 54 + N_WARM]  # the force balance's warm-start memory
     fail = wk[o + 27:o + 29]  # [unused, worst balance ratio]
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]
     obs = wk[o + 32:o + 47]
     nz = wk[o + 47:o + 47 + N_NOISE]  # this sample's noise draws
-    hist = wk[o + 64:].reshape((int(sp[P_DELAY]) + 1, n))
+    warm = wk[o + 64:o + 64 + N_WARM]  # the force balance's warm-start memory
+    hist = wk[o + 64 + N_WARM:].reshape((int(sp[P_DELAY]) + 1, n))
     warm[:] = np.nan
     z[:n] = x0
     p_b, spec_b = borrow(p), borrow(spec)

@@ -13,7 +13,7 @@ import math
 
 from sheetsteer.jit import jitable
 
-SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2)}
+SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2), "nip_velocities": (4, 1), "contact_wrench": (3, 1), "contact_stiffness": (6, 1)}
 
 
 @jitable
@@ -209,3 +209,28 @@ def inverse_decoupling_q2(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b):
     t0 = 1/(r*(b*math.sin(phi1 + phi2) - y*math.sin(phi1 - phi2)))
     t1 = 2*b*t0
     return (t1*math.sin(phi2), t0*(b - y)*math.cos(phi2), t1*math.sin(phi1), -t0*(b + y)*math.cos(phi1),)
+
+
+@jitable
+def nip_velocities(x, y, x_dot, y_dot, phi_dot, b):
+    """4 x 1, row-major."""
+    t0 = -phi_dot*x + y_dot
+    return (-phi_dot*(b - y) + x_dot, t0, phi_dot*(b + y) + x_dot, t0,)
+
+
+@jitable
+def contact_wrench(x, y, f_a1, f_a2, f_b1, f_b2, b):
+    """3 x 1, row-major."""
+    return (f_a1 + f_b1, f_a2 + f_b2, -f_a1*(b - y) - f_a2*x + f_b1*(b + y) - f_b2*x,)
+
+
+@jitable
+def contact_stiffness(x, y, k_a11, k_a12, k_a22, k_b11, k_b12, k_b22, b):
+    """6 x 1, row-major."""
+    t0 = k_b12*x
+    t1 = b + y
+    t2 = b - y
+    t3 = k_a11*t2 + k_a12*x
+    t4 = k_b22*x
+    t5 = k_a12*t2 + k_a22*x
+    return (k_a11 + k_b11, k_a12 + k_b12, k_b11*t1 - t0 - t3, k_a22 + k_b22, k_b12*t1 - t4 - t5, t1*(k_b11*t1 - t0) + t2*t3 + t5*x - x*(k_b12*t1 - t4),)

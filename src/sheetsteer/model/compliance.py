@@ -127,7 +127,9 @@ def friction_limits(t, cp):
     return lim1, lim2
 
 
-# --- the force balance, scalar (allocation free: it runs five times per control period) ---
+# --- the force balance, scalar (allocation free: it runs four times per control period) ---
+# The products with the contact Jacobian are the generated nip_velocities, contact_wrench and
+# contact_stiffness (J's zeros and ones written out); the creep law and the drag are here.
 @jitable
 def _stiffness_s(phi_k, c_long, c_lat):
     """C_k = R diag(c_long, c_lat) R^T as (c00, c01, c11)."""
@@ -137,88 +139,147 @@ def _stiffness_s(phi_k, c_long, c_lat):
 
 
 @jitable
-def _creep_s(s0, s1, C, a):
-    """One contact's creep potential, force (-gradient) and Hessian at slip (s0, s1)."""
-    cs0 = C[0] * s0 + C[1] * s1
-    cs1 = C[1] * s0 + C[2] * s1
-    q = s0 * cs0 + s1 * cs1
-    root = math.sqrt(1.0 + q / a)
-    phi = q / (root + 1.0)  # = a (root - 1), without the cancellation for large a
-    k = 1.0 / (a * root * root * root)
-    return (phi, cs0 / root, cs1 / root, C[0] / root - cs0 * cs0 * k,
-            C[1] / root - cs0 * cs1 * k, C[2] / root - cs1 * cs1 * k)
+def _net_force(x, y, b, t0, t1, t2, w, C1, C2, ia1, ia2, drag, k_rot):
+    """The gradient of the potential P at the twist (t0, t1, t2): minus the net force and torque.
 
-
-@jitable
-def _jhj(a0, a1, a2, b0, b1, b2, h00, h01, h11):
-    """The upper triangle of [a; b]^T H [a; b] for the 2 x 3 rows a, b of J."""
-    m0 = (h00 * a0 + h01 * b0, h00 * a1 + h01 * b1, h00 * a2 + h01 * b2)
-    m1 = (h01 * a0 + h11 * b0, h01 * a1 + h11 * b1, h01 * a2 + h11 * b2)
-    return (a0 * m0[0] + b0 * m1[0], a0 * m0[1] + b0 * m1[1], a0 * m0[2] + b0 * m1[2],
-            a1 * m0[1] + b1 * m1[1], a1 * m0[2] + b1 * m1[2], a2 * m0[2] + b2 * m1[2])
-
-
-@jitable
-def _potential_s(t0, t1, t2, J, w, C1, C2, a1, a2, drag, k_rot):
-    """P(tw), its gradient (minus the net force and torque), Hessian (upper) and the slip.
-
-    Returns (P, g0, g1, g2, h00, h01, h02, h11, h12, h22, s0, s1, s2, s3); J is the
-    contact Jacobian as a row-major 12-tuple, w the wheels' surface velocities.
+    Returns (g0, g1, g2, s0, s1, s2, s3, cA0, cA1, qA, rootA, 1/rootA, cB0, cB1, qB,
+    rootB, 1/rootB, sqrt(1 + |v|^2), its inverse): the slip s = J tw - w at the nips
+    and the terms :func:`_potential` and :func:`_hessian` reuse (c = C s, q = s^T C s,
+    root = sqrt(1 + q/a) per contact; ``ia`` is 1/a = c_long / F_max^2).
     """
-    s0 = J[0] * t0 + J[1] * t1 + J[2] * t2 - w[0]
-    s1 = J[3] * t0 + J[4] * t1 + J[5] * t2 - w[1]
-    s2 = J[6] * t0 + J[7] * t1 + J[8] * t2 - w[2]
-    s3 = J[9] * t0 + J[10] * t1 + J[11] * t2 - w[3]
-    pa, ga0, ga1, ha00, ha01, ha11 = _creep_s(s0, s1, C1, a1)
-    pb, gb0, gb1, hb00, hb01, hb11 = _creep_s(s2, s3, C2, a2)
-    g0 = J[0] * ga0 + J[3] * ga1 + J[6] * gb0 + J[9] * gb1
-    g1 = J[1] * ga0 + J[4] * ga1 + J[7] * gb0 + J[10] * gb1
-    g2 = J[2] * ga0 + J[5] * ga1 + J[8] * gb0 + J[11] * gb1
-    ha = _jhj(J[0], J[1], J[2], J[3], J[4], J[5], ha00, ha01, ha11)
-    hb = _jhj(J[6], J[7], J[8], J[9], J[10], J[11], hb00, hb01, hb11)
-    v2 = t0 * t0 + t1 * t1
-    m = v2 + 1.0
-    sm = math.sqrt(m)
-    # drag (sqrt(m) - 1), without the constant: the line search compares potentials
-    # whose differences near the minimum are far below drag's own rounding
-    pot = pa + pb + drag * v2 / (sm + 1.0) + 0.5 * k_rot * t2 * t2
-    g0 += drag * t0 / sm
-    g1 += drag * t1 / sm
-    g2 += k_rot * t2
-    m15 = m * sm
-    h00 = ha[0] + hb[0] + drag * (1.0 / sm - t0 * t0 / m15)
-    h01 = ha[1] + hb[1] - drag * t0 * t1 / m15
-    h02 = ha[2] + hb[2]
-    h11 = ha[3] + hb[3] + drag * (1.0 / sm - t1 * t1 / m15)
-    h12 = ha[4] + hb[4]
-    h22 = ha[5] + hb[5] + k_rot
-    return pot, g0, g1, g2, h00, h01, h02, h11, h12, h22, s0, s1, s2, s3
+    v = gen.nip_velocities(x, y, t0, t1, t2, b)
+    s0, s1, s2, s3 = v[0] - w[0], v[1] - w[1], v[2] - w[2], v[3] - w[3]
+    ca0 = C1[0] * s0 + C1[1] * s1
+    ca1 = C1[1] * s0 + C1[2] * s1
+    qa = s0 * ca0 + s1 * ca1
+    ra = math.sqrt(1.0 + qa * ia1)
+    ira = 1.0 / ra
+    cb0 = C2[0] * s2 + C2[1] * s3
+    cb1 = C2[1] * s2 + C2[2] * s3
+    qb = s2 * cb0 + s3 * cb1
+    rb = math.sqrt(1.0 + qb * ia2)
+    irb = 1.0 / rb
+    sm = math.sqrt(t0 * t0 + t1 * t1 + 1.0)
+    ism = 1.0 / sm
+    f = gen.contact_wrench(x, y, ca0 * ira, ca1 * ira, cb0 * irb, cb1 * irb, b)
+    return (f[0] + drag * t0 * ism, f[1] + drag * t1 * ism, f[2] + k_rot * t2,
+            s0, s1, s2, s3, ca0, ca1, qa, ra, ira, cb0, cb1, qb, rb, irb, sm, ism)
+
+
+@jitable
+def _potential(t0, t1, t2, G, drag, k_rot):
+    """P at the twist of ``G`` (:func:`_net_force`'s tuple there).
+
+    Per contact a (root - 1) = q / (root + 1), without the cancellation for large a;
+    the drag's drag (sqrt(1 + |v|^2) - 1) likewise: the line search compares
+    potentials whose differences near the minimum are far below their rounding.
+    """
+    return (G[9] / (G[10] + 1.0) + G[14] / (G[15] + 1.0)
+            + drag * (t0 * t0 + t1 * t1) / (G[17] + 1.0) + 0.5 * k_rot * t2 * t2)
+
+
+@jitable
+def _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot):
+    """The Hessian of P (upper triangle) at the twist of ``G``.
+
+    Per contact d(C s / root)/ds = C / root - (C s)(C s)^T / (a root^3), mapped to the
+    twist by the generated contact_stiffness; the drag's drag (I/m - v v^T/m^3).
+    """
+    ira, irb = G[11], G[16]
+    ka = ia1 * ira * ira * ira
+    kb = ia2 * irb * irb * irb
+    ca0, ca1, cb0, cb1 = G[7], G[8], G[12], G[13]
+    h = gen.contact_stiffness(x, y, C1[0] * ira - ca0 * ca0 * ka, C1[1] * ira - ca0 * ca1 * ka,
+                              C1[2] * ira - ca1 * ca1 * ka, C2[0] * irb - cb0 * cb0 * kb,
+                              C2[1] * irb - cb0 * cb1 * kb, C2[2] * irb - cb1 * cb1 * kb, b)
+    ism = G[18]
+    ism3 = ism * ism * ism
+    return (h[0] + drag * (ism - t0 * t0 * ism3), h[1] - drag * t0 * t1 * ism3, h[2],
+            h[3] + drag * (ism - t1 * t1 * ism3), h[4], h[5] + k_rot)
 
 
 @jitable
 def _spd_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
-    """x = A^-1 b for a symmetric positive definite 3 x 3 A (Cholesky); NaNs if it is not."""
+    """x = A^-1 b for a symmetric positive definite 3 x 3 A (LDL^T); NaNs if it is not."""
     if not a00 > 0.0:
         return math.nan, math.nan, math.nan
-    l00 = math.sqrt(a00)
-    l10 = a01 / l00
-    l20 = a02 / l00
-    d1 = a11 - l10 * l10
+    i0 = 1.0 / a00
+    l10 = a01 * i0
+    l20 = a02 * i0
+    d1 = a11 - l10 * a01
     if not d1 > 0.0:
         return math.nan, math.nan, math.nan
-    l11 = math.sqrt(d1)
-    l21 = (a12 - l20 * l10) / l11
-    d2 = a22 - l20 * l20 - l21 * l21
+    i1 = 1.0 / d1
+    e12 = a12 - l20 * a01
+    l21 = e12 * i1
+    d2 = a22 - l20 * a02 - l21 * e12
     if not d2 > 0.0:
         return math.nan, math.nan, math.nan
-    l22 = math.sqrt(d2)
-    y0 = b0 / l00
-    y1 = (b1 - l10 * y0) / l11
-    y2 = (b2 - l20 * y0 - l21 * y1) / l22
-    x2 = y2 / l22
-    x1 = (y1 - l21 * x2) / l11
-    x0 = (y0 - l10 * x1 - l20 * x2) / l00
+    y1 = b1 - l10 * b0
+    x2 = (b2 - l20 * b0 - l21 * y1) / d2
+    x1 = y1 * i1 - l21 * x2
+    x0 = b0 * i0 - l10 * x1 - l20 * x2
     return x0, x1, x2
+
+
+@jitable
+def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
+    """:func:`compliant_solve` for the wheels' surface velocities w and stiffnesses C1, C2."""
+    ia1, ia2 = c_long / (lim1 * lim1), c_long / (lim2 * lim2)
+    if math.isfinite(tw[0]) and math.isfinite(tw[1]) and math.isfinite(tw[2]):
+        t0, t1, t2 = tw[0], tw[1], tw[2]
+    else:  # linear creep, no drag: (J^T W J + k_rot e3 e3^T) tw = J^T W w
+        h = gen.contact_stiffness(x, y, C1[0], C1[1], C1[2], C2[0], C2[1], C2[2], b)
+        f = gen.contact_wrench(x, y, C1[0] * w[0] + C1[1] * w[1], C1[1] * w[0] + C1[2] * w[1],
+                               C2[0] * w[2] + C2[1] * w[3], C2[1] * w[2] + C2[2] * w[3], b)
+        t0, t1, t2 = _spd_solve3(h[0], h[1], h[2], h[3], h[4], h[5] + k_rot, f[0], f[1], f[2])
+    # force scale [N]: creep at the wheels' speeds, and the loads
+    wmax = max(max(abs(w[0]), abs(w[1])), max(abs(w[2]), abs(w[3])))
+    f_scale = c_long * (wmax + 1.0) + max(lim1, lim2) + drag
+    tol2 = (1e-10 * f_scale) * (1e-10 * f_scale)
+    G = _net_force(x, y, b, t0, t1, t2, w, C1, C2, ia1, ia2, drag, k_rot)
+    gn2 = G[0] * G[0] + G[1] * G[1] + G[2] * G[2]
+    for _ in range(50):
+        if gn2 <= tol2:
+            break
+        H = _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot)
+        g0, g1, g2 = G[0], G[1], G[2]
+        d0, d1, d2 = _spd_solve3(H[0], H[1], H[2], H[3], H[4], H[5], -g0, -g1, -g2)
+        decrement = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement^2: predicted fall
+        if not decrement > 0.0:
+            break
+        pot = math.nan  # P here, evaluated only if the line search needs it
+        lam = 1.0
+        accepted = False
+        trial = G
+        tn2 = gn2
+        for _k in range(30):
+            trial = _net_force(x, y, b, t0 + lam * d0, t1 + lam * d1, t2 + lam * d2, w, C1, C2,
+                               ia1, ia2, drag, k_rot)
+            tn2 = trial[0] * trial[0] + trial[1] * trial[1] + trial[2] * trial[2]
+            if lam == 1.0 and tn2 <= 0.25 * gn2:
+                # the full step halves the net force: Newton's quadratic range, where the
+                # fall of the potential is below its rounding and Armijo cannot see it
+                accepted = True
+                break
+            if math.isnan(pot):
+                pot = _potential(t0, t1, t2, G, drag, k_rot)
+            if (_potential(t0 + lam * d0, t1 + lam * d1, t2 + lam * d2, trial, drag, k_rot)
+                    < pot - 1e-4 * lam * decrement):
+                accepted = True
+                break
+            lam *= 0.5
+        if not accepted:
+            break  # no descent left at this precision
+        t0, t1, t2 = t0 + lam * d0, t1 + lam * d1, t2 + lam * d2
+        G = trial
+        gn2 = tn2
+    tw[0], tw[1], tw[2] = t0, t1, t2
+    s[0], s[1], s[2], s[3] = G[3], G[4], G[5], G[6]
+    ratio = math.sqrt(gn2) / f_scale
+    if not math.isfinite(ratio) or not math.isfinite(t0 + t1 + t2):
+        return math.nan
+    return ratio
 
 
 @jitable
@@ -233,99 +294,53 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
     returns |net force and torque| / force scale (<= 1e-10 when converged; NaN
     when the balance could not be evaluated).
     """
-    args = (xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1],
-            xs[S.PHI2], r, b)
-    J = gen.contact_jacobian(*args)
-    w = gen.wheel_surface_velocity(*args)
-    C1 = _stiffness_s(xs[S.PHI1], c_long, c_lat)
-    C2 = _stiffness_s(xs[S.PHI2], c_long, c_lat)
-    a1, a2 = lim1 * lim1 / c_long, lim2 * lim2 / c_long
-    if math.isfinite(tw[0]) and math.isfinite(tw[1]) and math.isfinite(tw[2]):
-        t0, t1, t2 = tw[0], tw[1], tw[2]
-    else:  # linear creep, no drag: (J^T W J + k_rot e3 e3^T) tw = J^T W w
-        ha = _jhj(J[0], J[1], J[2], J[3], J[4], J[5], C1[0], C1[1], C1[2])
-        hb = _jhj(J[6], J[7], J[8], J[9], J[10], J[11], C2[0], C2[1], C2[2])
-        wa0 = C1[0] * w[0] + C1[1] * w[1]
-        wa1 = C1[1] * w[0] + C1[2] * w[1]
-        wb0 = C2[0] * w[2] + C2[1] * w[3]
-        wb1 = C2[1] * w[2] + C2[2] * w[3]
-        t0, t1, t2 = _spd_solve3(
-            ha[0] + hb[0], ha[1] + hb[1], ha[2] + hb[2], ha[3] + hb[3], ha[4] + hb[4],
-            ha[5] + hb[5] + k_rot,
-            J[0] * wa0 + J[3] * wa1 + J[6] * wb0 + J[9] * wb1,
-            J[1] * wa0 + J[4] * wa1 + J[7] * wb0 + J[10] * wb1,
-            J[2] * wa0 + J[5] * wa1 + J[8] * wb0 + J[11] * wb1)
-    bal = _potential_s(t0, t1, t2, J, w, C1, C2, a1, a2, drag, k_rot)
-    # force scale [N]: creep at the wheels' speeds, and the loads
-    wmax = max(max(abs(w[0]), abs(w[1])), max(abs(w[2]), abs(w[3])))
-    f_scale = c_long * (wmax + 1.0) + max(lim1, lim2) + drag
-    for _ in range(50):
-        pot, g0, g1, g2 = bal[0], bal[1], bal[2], bal[3]
-        if math.sqrt(g0 * g0 + g1 * g1 + g2 * g2) <= 1e-10 * f_scale:
-            break
-        d0, d1, d2 = _spd_solve3(bal[4], bal[5], bal[6], bal[7], bal[8], bal[9], -g0, -g1, -g2)
-        decrement = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement^2: predicted fall
-        if not decrement > 0.0:
-            break
-        gnorm = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
-        lam = 1.0
-        accepted = False
-        for _k in range(30):
-            trial = _potential_s(t0 + lam * d0, t1 + lam * d1, t2 + lam * d2, J, w, C1, C2,
-                                 a1, a2, drag, k_rot)
-            if trial[0] < pot - 1e-4 * lam * decrement:
-                accepted = True
-                break
-            if lam == 1.0 and (math.sqrt(trial[1] * trial[1] + trial[2] * trial[2]
-                                         + trial[3] * trial[3]) <= 0.5 * gnorm):
-                # the full step halves the net force: Newton's quadratic range, where the
-                # fall of the potential is below its rounding and Armijo cannot see it
-                accepted = True
-                break
-            lam *= 0.5
-        if not accepted:
-            break  # no descent left at this precision
-        t0, t1, t2 = t0 + lam * d0, t1 + lam * d1, t2 + lam * d2
-        bal = trial
-    tw[0], tw[1], tw[2] = t0, t1, t2
-    s[0], s[1], s[2], s[3] = bal[10], bal[11], bal[12], bal[13]
-    ratio = math.sqrt(bal[1] * bal[1] + bal[2] * bal[2] + bal[3] * bal[3]) / f_scale
-    if not math.isfinite(ratio) or not math.isfinite(t0 + t1 + t2):
-        return math.nan
-    return ratio
+    w = gen.wheel_surface_velocity(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT],
+                                   xs[S.THETA2_DOT], xs[S.PHI1], xs[S.PHI2], r, b)
+    return _solve_balance(xs[S.X], xs[S.Y], b, w, _stiffness_s(xs[S.PHI1], c_long, c_lat),
+                          _stiffness_s(xs[S.PHI2], c_long, c_lat), c_long, lim1, lim2, drag,
+                          k_rot, tw, s)
 
 
 #: length of the warm-start memory of :func:`contact_step`
-N_WARM = 8
+N_WARM = 11
 
 
 @jitable
 def contact_step(t, xs, r, b, cp, warm, s):
     """:func:`compliant_solve` at time t with the packed contact ``cp`` (slip fault included).
 
-    ``warm`` (N_WARM,) is the solve's memory across calls, NaN to begin with:
-    ``[tw_a (3), t_a, tw_b (3), t_b]``, the last solution (at t_a) and the last
-    one at an earlier time.  A solve at the same time as the last (RK4's two
-    midpoint stages, the stage that ends a period and the one that starts the
-    next) starts from it; a solve later in time starts from the straight line
-    through the two, ``tw_a + (t - t_a) (tw_a - tw_b) / (t_a - t_b)``: a start
-    O(h^2) from the balance instead of O(h), which saves a Newton iteration on
-    about half the stages.  The balance is solved to the same tolerance
-    either way.  The twist is left in ``warm[:3]``.
+    The solve starts from a prediction of its solution: the rigid plant's twist
+    at ``xs`` (eqs. 17-19) plus the creep's share e = tw - rigid twist,
+    predicted from the last solves.  e is what the slip adds, small and smooth
+    where the twist itself changes fast (the wheels and steering move between
+    RK4's stages; the rigid twist follows them exactly).  A solve at the same
+    time as the last (RK4's two midpoint stages, the stage that ends a period and
+    the one that starts the next) takes the last e; a solve later in time the
+    straight line through the last two, ``e_a + (t - t_a) (e_a - e_b) / (t_a -
+    t_b)``.  The balance is solved to the same tolerance either way.
+
+    ``warm`` (N_WARM,) is that memory across calls, NaN to begin with:
+    ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``; the twist is left in ``warm[:3]``.
     """
+    x, y, p1, p2 = xs[S.X], xs[S.Y], xs[S.PHI1], xs[S.PHI2]
+    args = (x, y, xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT], p1, p2, r, b)
+    rig = gen.sheet_twist(*args)
+    w = gen.wheel_surface_velocity(*args)
     ta, tb = warm[3], warm[7]
-    if t > ta:  # time moved on: the last solution becomes the earlier one
-        a0, a1, a2 = warm[0], warm[1], warm[2]
+    e0, e1, e2 = warm[8], warm[9], warm[10]
+    if t > ta:  # time moved on: the last e becomes the earlier one
         if ta > tb:  # two solutions at distinct times (False while one is NaN)
             f = (t - ta) / (ta - tb)
-            warm[0] = a0 + f * (a0 - warm[4])
-            warm[1] = a1 + f * (a1 - warm[5])
-            warm[2] = a2 + f * (a2 - warm[6])
-        warm[4], warm[5], warm[6], warm[7] = a0, a1, a2, ta
-    warm[3] = t
+            e0, e1, e2 = e0 + f * (e0 - warm[4]), e1 + f * (e1 - warm[5]), e2 + f * (e2 - warm[6])
+        warm[4], warm[5], warm[6], warm[7] = warm[8], warm[9], warm[10], ta
+    warm[0], warm[1], warm[2], warm[3] = rig[0] + e0, rig[1] + e1, rig[2] + e2, t
     lim1, lim2 = friction_limits(t, cp)
-    return compliant_solve(xs, r, b, cp[C_LONG], cp[C_LAT], lim1, lim2, cp[C_DRAG], cp[C_ROT],
-                           warm, s)
+    c_long, c_lat = cp[C_LONG], cp[C_LAT]
+    ratio = _solve_balance(x, y, b, w, _stiffness_s(p1, c_long, c_lat),
+                           _stiffness_s(p2, c_long, c_lat), c_long, lim1, lim2, cp[C_DRAG],
+                           cp[C_ROT], warm, s)
+    warm[8], warm[9], warm[10] = warm[0] - rig[0], warm[1] - rig[1], warm[2] - rig[2]
+    return ratio
 
 
 @jitable

@@ -328,6 +328,48 @@ def wheel_surface_velocity() -> sp.Matrix:
 
 
 
+# --- the compliant contact's force balance (model/compliance.py) ---------------------------
+#: creep forces on the sheet at nip A (f_a1, f_a2) and nip B (f_b1, f_b2), world frame [N]
+f_a1, f_a2, f_b1, f_b2 = sp.symbols("f_a1 f_a2 f_b1 f_b2", real=True)
+#: symmetric 2 x 2 contact stiffnesses d(force)/d(slip) at nip A and B [N/(mm/s)]
+k_a11, k_a12, k_a22 = sp.symbols("k_a11 k_a12 k_a22", real=True)
+k_b11, k_b12, k_b22 = sp.symbols("k_b11 k_b12 k_b22", real=True)
+NIP_VELOCITY_ARGS = (x, y, x_dot, y_dot, phi_dot, b)
+CONTACT_WRENCH_ARGS = (x, y, f_a1, f_a2, f_b1, f_b2, b)
+CONTACT_STIFFNESS_ARGS = (x, y, k_a11, k_a12, k_a22, k_b11, k_b12, k_b22, b)
+
+
+@cache
+def nip_velocities() -> sp.Matrix:
+    """(v_A, v_B) = J (x_dot, y_dot, phi_dot) (4 x 1): the sheet's velocity under the nips.
+
+    The force balance's slip is this minus :func:`wheel_surface_velocity`; written out
+    from :func:`contact_jacobian`, so the compiled solver multiplies only by its
+    nonzero entries.
+    """
+    return contact_jacobian() * sp.Matrix([x_dot, y_dot, phi_dot])
+
+
+@cache
+def contact_wrench() -> sp.Matrix:
+    """J^T (F_A, F_B) (3 x 1): the force and torque on the sheet from the contact forces."""
+    return contact_jacobian().T * sp.Matrix([f_a1, f_a2, f_b1, f_b2])
+
+
+@cache
+def contact_stiffness() -> sp.Matrix:
+    """J_A^T K_A J_A + J_B^T K_B J_B, upper triangle row-major (6 x 1).
+
+    The stiffness of the sheet's twist for contact stiffnesses K_A, K_B: the
+    Hessian of the creep potential in (x_dot, y_dot, phi_dot).
+    """
+    J = contact_jacobian()
+    ka = sp.Matrix([[k_a11, k_a12], [k_a12, k_a22]])
+    kb = sp.Matrix([[k_b11, k_b12], [k_b12, k_b22]])
+    K = J[:2, :].T * ka * J[:2, :] + J[2:, :].T * kb * J[2:, :]
+    return sp.Matrix([K[i, j] for i in range(3) for j in range(i, 3)])
+
+
 # --- edge sensors: where the sheet's edges cross a sensor's line ---------------------------
 #: a sensor line's position (x_s for a line along y, y_s for one along x) and the sheet's
 #: half-dimension h (W/2 for the side edge, L/2 for the lead edge) [mm]
@@ -397,7 +439,8 @@ def twist_jacobian() -> sp.Matrix:
 #: functions whose arguments are not :data:`ARGS`
 SPECIAL_ARGS = {"wheels_from_unicycle": UNICYCLE_ARGS, "side_edge_crossing": EDGE_ARGS,
                 "lead_edge_crossing": EDGE_ARGS, "side_edge_jacobian": EDGE_ARGS,
-                "lead_edge_jacobian": EDGE_ARGS}
+                "lead_edge_jacobian": EDGE_ARGS, "nip_velocities": NIP_VELOCITY_ARGS,
+                "contact_wrench": CONTACT_WRENCH_ARGS, "contact_stiffness": CONTACT_STIFFNESS_ARGS}
 
 
 def generated_expressions() -> dict[str, sp.Matrix]:
@@ -426,4 +469,7 @@ def generated_expressions() -> dict[str, sp.Matrix]:
         "lead_edge_jacobian": lead_edge_jacobian(),
         "inverse_decoupling_q1": E1_inv,
         "inverse_decoupling_q2": E2_inv,
+        "nip_velocities": nip_velocities(),
+        "contact_wrench": contact_wrench(),
+        "contact_stiffness": contact_stiffness(),
     }
