@@ -303,6 +303,10 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
 
 #: length of the warm-start memory of :func:`contact_step`
 N_WARM = 11
+#: times closer than this (relative to 1 s + |t|) are the same time for :func:`contact_step`:
+#: a period's last stage at t + h and the next period's first at (k + 1) T differ by a
+#: rounding, and a line through two solutions one rounding apart extrapolates by 1e12
+SAME_TIME_S = 1e-12
 
 
 @jitable
@@ -315,7 +319,8 @@ def contact_step(t, xs, r, b, cp, warm, s):
     where the twist itself changes fast (the wheels and steering move between
     RK4's stages; the rigid twist follows them exactly).  A solve at the same
     time as the last (RK4's two midpoint stages, the stage that ends a period and
-    the one that starts the next) takes the last e; a solve later in time the
+    the one that starts the next, whose times may differ by a rounding:
+    :data:`SAME_TIME_S`) takes the last e; a solve later in time the
     straight line through the last two, ``e_a + (t - t_a) (e_a - e_b) / (t_a -
     t_b)``.  The balance is solved to the same tolerance either way.
 
@@ -328,7 +333,7 @@ def contact_step(t, xs, r, b, cp, warm, s):
     w = gen.wheel_surface_velocity(*args)
     ta, tb = warm[3], warm[7]
     e0, e1, e2 = warm[8], warm[9], warm[10]
-    if t > ta:  # time moved on: the last e becomes the earlier one
+    if t - ta > SAME_TIME_S * (1.0 + abs(t)):  # time moved on: the last e becomes the earlier one
         if ta > tb:  # two solutions at distinct times (False while one is NaN)
             f = (t - ta) / (ta - tb)
             e0, e1, e2 = e0 + f * (e0 - warm[4]), e1 + f * (e1 - warm[5]), e2 + f * (e2 - warm[6])
