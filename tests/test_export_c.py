@@ -63,7 +63,8 @@ def _replay(res, folder: Path) -> tuple[list[list[str]], list[list[str]]]:
 
 
 def _assert_agree(rec, rep) -> None:
-    assert rep[0] == rec[0] == list(SAMPLE_COLUMNS)
+    n = len(SAMPLE_COLUMNS)  # sensing "edges" adds the estimate columns after these
+    assert rep[0] == rec[0] and rec[0][:n] == list(SAMPLE_COLUMNS)
     assert len(rep) == len(rec)
     rec_modes = [r[1] for r in rec[1:]]
     rep_modes = [r[1] for r in rep[1:]]
@@ -71,9 +72,9 @@ def _assert_agree(rec, rep) -> None:
     first_bad = next((k for k, (a, b) in pairs if a != b), None)
     assert first_bad is None, f"mode differs at sample {first_bad}: {rec[first_bad + 1][:2]}"
     for a, b in zip(rec[1:], rep[1:], strict=True):
-        assert a[:9] == b[:9]  # t and the measurements copied as they are
-    ca = np.array([[float(v) for v in r[9:]] for r in rec[1:]])
-    cb = np.array([[float(v) for v in r[9:]] for r in rep[1:]])
+        assert a[:9] == b[:9] and a[n:] == b[n:]  # t, measurements, estimates copied
+    ca = np.array([[float(v) for v in r[9:n]] for r in rec[1:]])
+    cb = np.array([[float(v) for v in r[9:n]] for r in rep[1:]])
     err = np.abs(ca - cb)
     ok = (err <= 1e-9 * np.abs(ca)) | (err <= 1e-12)  # the tolerance
     assert ok.all(), f"{(~ok).sum()} commands differ, first at sample {np.argwhere(~ok)[0]}"
@@ -95,6 +96,11 @@ CASES = {
                                      freeze_for_s=0.004),
     "on-the-fly-noise": dict(fly=500.0, timing_error_mm=0.3, y0_mm=2.0, phi0_deg=1.0,
                              sensor_noise=True),
+    # the controller on the observer's estimates: samples.csv carries them after the
+    # command columns, and replay copies them through
+    "paper-edges-blackout": dict(sensor_noise=True, sensing="edges", t_end_s=2.0,
+                                 sheet_sensor_blackout_at_s=0.3,
+                                 sheet_sensor_blackout_for_s=0.05),
 }
 
 

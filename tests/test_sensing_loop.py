@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
+from sheetsteer.model.edge_sensors import SENSOR_NAMES
 from sheetsteer.model.state import S
+from sheetsteer.result import ESTIMATE_COLUMNS, SAMPLE_COLUMNS
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 SPEC = dict(final_pos_tol_mm=0.05, final_phi_tol_deg=0.05, final_steer_tol_deg=0.05)
@@ -101,3 +103,68 @@ def test_cli_sensing_edges(tmp_path):
                          timeout=600)
     assert bad.returncode == 2 and "control_rate_hz" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "b").exists()
+
+
+# --- the estimates in samples.csv ------------------------------------------------------------
+def _read_samples(text: str) -> tuple[list[str], np.ndarray]:
+    lines = text.splitlines()
+    head = lines[0].split(",")
+    rows = [ln.split(",") for ln in lines[1:]]
+    vals = np.array([[float(v) for i, v in enumerate(r) if i != 1] for r in rows])
+    return head, vals
+
+
+@pytest.fixture(scope="module")
+def blackout_runs():
+    """0.5 s of the paper scenario with a 50 ms blackout of every sheet sensor at 0.3 s, on
+    both sampled loops."""
+    sc = paper_scenario(t_end_s=0.5, sheet_sensor_blackout_at_s=0.3,
+                        sheet_sensor_blackout_for_s=0.05, **EDGES)
+    return simulate(sc), simulate(sc, engine="reference")
+
+
+def test_samples_csv_carries_the_estimates_and_covariances(blackout_runs):
+    """Under edges samples.csv adds the pose estimate, its 1-sigma, the correlations and the
+    sensors that read, from both loops with the same columns; the covariance rebuilt from
+    the file equals ``res.estimates``; the rows without any reading are the 50 ms blackout,
+    and sigma_y grows through it (dead reckoning) and falls at the first reading."""
+    fast, ref = blackout_runs
+    head, v = _read_samples(fast.samples_csv())
+    head_r, v_r = _read_samples(ref.samples_csv())
+    assert head == head_r == [*SAMPLE_COLUMNS, *ESTIMATE_COLUMNS]
+    assert v.shape == v_r.shape == (len(fast.samples), len(head) - 1)
+    np.testing.assert_allclose(v, v_r, rtol=1e-9, atol=1e-12)  # the loops agree (plumbing)
+    col = {c: v[:, i - 1 if i > 1 else i] for i, c in enumerate(head) if c != "mode"}
+    # the controller read the estimate: the meas_ pose columns are the est_ ones
+    for q in ("x_mm", "y_mm", "phi_deg"):
+        assert np.array_equal(col[f"est_{q}"], col[f"meas_{q}"])
+    # the covariance rebuilt from sigma and rho (mm, deg in the file; mm, rad recorded)
+    r = fast.estimates
+    n = len(v)
+    sig = np.column_stack([col["sigma_x_mm"], col["sigma_y_mm"], np.radians(col["sigma_phi_deg"])])
+    cov = np.empty((n, 3, 3))
+    for i in range(3):
+        cov[:, i, i] = sig[:, i] ** 2
+    for (i, j), name in (((0, 1), "rho_xy"), ((0, 2), "rho_xphi"), ((1, 2), "rho_yphi")):
+        cov[:, i, j] = cov[:, j, i] = col[name] * sig[:, i] * sig[:, j]
+    np.testing.assert_allclose(cov, r["cov"][:n], rtol=1e-12, atol=1e-30)
+    np.testing.assert_allclose(col["est_phi_deg"], np.degrees(r["estimate"][:n, S.PHI]),
+                               rtol=1e-15)
+    assert np.all(np.abs(np.column_stack([col["rho_xy"], col["rho_xphi"], col["rho_yphi"]]))
+                  <= 1.0)
+    # which sensors read: 0/1 flags; none during the blackout (100 samples at 2 kHz)
+    flags = np.column_stack([col[f"read_{s}"] for s in SENSOR_NAMES])
+    assert set(np.unique(flags)) <= {0.0, 1.0}
+    blind = np.flatnonzero(~flags.any(axis=1))
+    t = col["t_s"]
+    assert len(blind) == 100 and t[blind[0]] == pytest.approx(0.3, abs=1e-9)
+    assert np.all(np.diff(blind) == 1)
+    assert len(blind) / 2000.0 == pytest.approx(fast.summary()["blind_s"], abs=1e-12)
+    sy = col["sigma_y_mm"]
+    assert np.all(np.diff(sy[blind]) > 0)  # dead reckoning: the band opens
+    assert sy[blind[-1] + 1] < 0.5 * sy[blind[-1]]  # and closes at the first reading
+
+
+def test_samples_csv_under_ideal_has_no_estimate_columns():
+    res = simulate(paper_scenario(control_rate_hz=2000.0, sensor_noise=True, t_end_s=0.05))
+    assert res.samples_csv().splitlines()[0].split(",") == list(SAMPLE_COLUMNS)

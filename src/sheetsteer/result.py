@@ -13,6 +13,7 @@ import numpy as np
 
 from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
+from sheetsteer.model.edge_sensors import SENSOR_NAMES
 from sheetsteer.model.state import S
 from sheetsteer.nips import spec as spec_rule
 from sheetsteer.problem import plan_of, spec_of
@@ -44,6 +45,34 @@ SAMPLE_COLUMNS = (
 #: factor from the internal unit (mm, rad, s) to each samples.csv column after ``mode``
 SAMPLE_SCALES = (1.0, 1.0, math.degrees(1.0), 1.0, 1.0, math.degrees(1.0), math.degrees(1.0),
                  1.0, 1.0, math.degrees(1.0), math.degrees(1.0))
+#: samples.csv's further columns under ``sensing = "edges"`` (absent under ``ideal``, where
+#: nothing is estimated): the observer's pose estimate at the sample (what the controller
+#: read: equal to the meas_ pose columns), its 1-sigma, the correlation coefficients of the
+#: pose covariance (so that cov_ij = rho_ij sigma_i sigma_j, in the columns' units), and for
+#: each edge sensor whether it gave a reading on that sample (1) or none (0)
+ESTIMATE_COLUMNS = (
+    "est_x_mm", "est_y_mm", "est_phi_deg", "sigma_x_mm", "sigma_y_mm", "sigma_phi_deg",
+    "rho_xy", "rho_xphi", "rho_yphi", *(f"read_{name}" for name in SENSOR_NAMES),
+)
+
+
+def estimate_columns(estimates: dict, n: int) -> np.ndarray:
+    """The :data:`ESTIMATE_COLUMNS` of the first ``n`` samples (n, 12), in the file's units.
+
+    ``estimates`` is a sampled run's ``SheetResult.estimates`` (the observer's records: t,
+    estimate, the pose covariance in mm and rad, which sensors read).
+    """
+    pose = np.asarray(estimates["estimate"])[:n, :3]
+    cov = np.asarray(estimates["cov"])[:n]
+    if len(pose) < n:
+        raise ValueError(f"the observer recorded {len(pose)} samples, the loop {n}")
+    sig = np.sqrt(np.maximum(np.diagonal(cov, axis1=1, axis2=2), 0.0))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rho = [cov[:, i, j] / (sig[:, i] * sig[:, j]) for i, j in ((0, 1), (0, 2), (1, 2))]
+    deg = math.degrees(1.0)
+    return np.column_stack([pose[:, 0], pose[:, 1], pose[:, 2] * deg, sig[:, 0], sig[:, 1],
+                            sig[:, 2] * deg, *rho,
+                            np.asarray(estimates["seen"])[:n].astype(float)])
 
 
 @dataclass(frozen=True)
@@ -91,6 +120,15 @@ class RunMetrics:
     t_optimal_s: float | None = None
     travel_optimal_mm: float | None = None
     optimality: float | None = None
+    # sensing "edges" (issue 11): the observer's estimation errors over the run and the time
+    # with no sheet reading, as in the summary (:data:`ESTIMATION_KEYS`); None (a null) under
+    # "ideal", where nothing is estimated
+    estimation_rms_x_mm: float | None = None
+    estimation_rms_y_mm: float | None = None
+    estimation_max_y_mm: float | None = None
+    estimation_rms_phi_deg: float | None = None
+    estimation_max_phi_deg: float | None = None
+    blind_s: float | None = None
 
     @classmethod
     def failed(cls, engine: str, status: str, message: str) -> RunMetrics:
@@ -121,6 +159,8 @@ class RunMetrics:
                                                             "wheel2")}
         out["max_slip_mm"] = float(extras.get("max_slip_mm", 0.0))
         out["singular_samples"] = int(extras["singular_samples"])
+        if extras.get("sensing") == "edges":
+            out.update({k: float(extras[k]) for k in ESTIMATION_KEYS})
         return out
 
     @classmethod
@@ -175,6 +215,9 @@ def optimality_ratio(achieved: float | None, best: float | None) -> float | None
 
 #: the columns of a sweep's metrics table, in order: the fields of RunMetrics
 METRIC_COLUMNS = tuple(f.name for f in fields(RunMetrics))
+#: the summary's estimation figures a sweep row keeps (sensing "edges")
+ESTIMATION_KEYS = ("estimation_rms_x_mm", "estimation_rms_y_mm", "estimation_max_y_mm",
+                   "estimation_rms_phi_deg", "estimation_max_phi_deg", "blind_s")
 
 
 @dataclass(frozen=True)
@@ -512,22 +555,36 @@ class SheetResult:
         return buf.getvalue()
 
     def samples_csv(self) -> str:
-        """samples.csv as text (a sampled run; :data:`SAMPLE_COLUMNS`).
+        """samples.csv as text (a sampled run; :data:`SAMPLE_COLUMNS`, then under
+        ``sensing = "edges"`` the :data:`ESTIMATE_COLUMNS`).
 
         Every number is written with 17 significant digits, so that a replay
-        reads back exactly what the controller saw.
+        reads back exactly what the controller saw.  The ``read_*`` flags are 0 or 1.
         """
         if self.samples is None:
             raise ValueError("samples.csv needs a sampled run (control_rate_hz > 0)")
         from sheetsteer.nips.compiled import MODES
 
+        head = list(SAMPLE_COLUMNS)
+        est = None
+        if self.estimates is not None:
+            est = estimate_columns(self.estimates, len(self.samples))
+            t_est = np.asarray(self.estimates["t"])[:len(self.samples)]
+            if not np.array_equal(t_est, self.samples[:, 0]):
+                raise ValueError("the observer's sample times differ from the loop's")
+            head += ESTIMATE_COLUMNS
+        n_flags = len(SENSOR_NAMES)
         buf = io.StringIO()
-        buf.write(",".join(SAMPLE_COLUMNS) + "\n")
+        buf.write(",".join(head) + "\n")
         scales = np.array(SAMPLE_SCALES)
-        for row in self.samples:
+        for k, row in enumerate(self.samples):
             vals = row[2:] * scales
-            buf.write(f"{float(row[0])!r},{MODES[int(row[1])].value},"
-                      + ",".join(repr(float(v)) for v in vals) + "\n")
+            line = (f"{float(row[0])!r},{MODES[int(row[1])].value},"
+                    + ",".join(repr(float(v)) for v in vals))
+            if est is not None:
+                line += ("," + ",".join(repr(float(v)) for v in est[k, :-n_flags]) + ","
+                         + ",".join(str(int(v)) for v in est[k, -n_flags:]))
+            buf.write(line + "\n")
         return buf.getvalue()
 
     def __repr__(self) -> str:

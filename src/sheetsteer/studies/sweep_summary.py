@@ -38,6 +38,26 @@ def summarize(table) -> dict:
     ratios = optimality_ratios(table)
     if ratios is not None:
         out["optimality"] = ratios
+    est = estimation_figures(table)
+    if est is not None:
+        out["estimation"] = est
+    return out
+
+
+def estimation_figures(table) -> dict | None:
+    """Sensing "edges": the runs' estimation errors (p50, p95, max over the runs that
+    report them), or None when no run does (sensing "ideal")."""
+    if "estimation_rms_y_mm" not in table.column_names:
+        return None
+    out = {}
+    for name in ("estimation_rms_y_mm", "estimation_max_y_mm", "estimation_rms_phi_deg",
+                 "blind_s"):
+        v = _col(table, name).astype(float)
+        v = v[np.isfinite(v)]
+        if not len(v):
+            return None
+        out[name] = {"p50": float(np.percentile(v, 50)), "p95": float(np.percentile(v, 95)),
+                     "max": float(v.max())}
     return out
 
 
@@ -79,6 +99,15 @@ def summary_table(s: dict):
         *([("optimality p50 / p95 / max", "{p50:.3f} / {p95:.3f} / {max:.3f} x T*  ({n} runs "
             "planned; a miss counts as inf)".format(**s["optimality"]))]
           if "optimality" in s else []),
+        *([(f"{label} p50 / p95 / max",
+            " / ".join(f"{f * s['estimation'][k][q]:.{d}f}" for q in ("p50", "p95", "max"))
+            + f" {unit}")
+           for label, k, f, d, unit in (
+               ("estimation RMS y", "estimation_rms_y_mm", 1e3, 2, "um"),
+               ("estimation max y", "estimation_max_y_mm", 1e3, 2, "um"),
+               ("estimation RMS phi", "estimation_rms_phi_deg", 1e3, 3, "mdeg"),
+               ("blind time", "blind_s", 1e3, 1, "ms"))]
+          if "estimation" in s else []),
     ])
 
 
