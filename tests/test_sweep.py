@@ -362,3 +362,41 @@ def test_each_sampled_run_meets_its_own_noise_whatever_the_chunking_and_workers(
 
 def test_a_continuous_sweep_has_no_sensor_seed_column(reference_table):
     assert "sensor_seed" not in reference_table.column_names
+
+
+# --- sensing "edges" --------------------------------------------------------------------------
+EDGES = {**NOISY, "sensing": "edges", "t_end_s": 0.5}
+
+
+def test_sweep_on_estimates_rows_carry_the_estimation_keys(tmp_path):
+    """``sweep --sensing edges``: each row has the summary's estimation figures, equal to the
+    run simulate gives with the row's sensor seed; the table does not depend on the worker
+    count or the chunking; the summary reports them; an ideal sweep leaves them null."""
+    from sheetsteer.cli import main
+    from sheetsteer.result import ESTIMATION_KEYS
+    from sheetsteer.scenario import scenario_from_params
+    from sheetsteer.simulate import simulate
+
+    a = sweep(4, seed=5, base=EDGES, out=tmp_path / "a.parquet", workers=0)
+    w2 = sweep(4, seed=5, base=EDGES, out=tmp_path / "w.parquet", workers=2, chunk_size=1)
+    assert w2.workers == 2
+    assert repr(w2.table.to_pylist()) == repr(a.table.to_pylist())
+    rows = a.table.to_pylist()
+    assert all(r["status"] == "ok" and r["engine"] == "sampled-fast" for r in rows)
+    r = rows[1]
+    params = {k: r[k] for k in ("x0_mm", "y0_mm", "phi0_deg")}
+    s = simulate(scenario_from_params({**EDGES, **params,
+                                       "sensor_seed": r["sensor_seed"]})).summary()
+    for k in ESTIMATION_KEYS:
+        assert r[k] == s[k]
+    assert 0.0 < r["estimation_rms_y_mm"] <= r["estimation_max_y_mm"]
+    est = a.summary["estimation"]["estimation_rms_y_mm"]
+    assert est["max"] == max(x["estimation_rms_y_mm"] for x in rows)
+    ideal = sweep(2, seed=5, base=NOISY, out=tmp_path / "i.parquet", workers=0)
+    assert all(x[k] is None for x in ideal.table.to_pylist() for k in ESTIMATION_KEYS)
+    assert "estimation" not in ideal.summary
+    assert main(["sweep", "--n", "2", "--rate", "--noise", "--sensing", "edges", "--vary",
+                 "t_end_s=0.2:0.2", "--out", str(tmp_path / "c.parquet"), "--workers", "0",
+                 "--quiet", "--no-plots"]) == 0
+    t = pq.read_table(tmp_path / "c.parquet")
+    assert all(x["estimation_rms_y_mm"] > 0 for x in t.to_pylist())
