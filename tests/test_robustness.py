@@ -6,10 +6,16 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from sheetsteer import ConfigError
-from sheetsteer.studies.robustness import parse_factor, robustness_study
+from sheetsteer.studies.robustness import (
+    ESTIMATION_COLUMNS,
+    SENSING_FACTORS,
+    parse_factor,
+    robustness_study,
+)
 
 
 def test_small_study_writes_yield_table_and_plot(tmp_path):
@@ -39,3 +45,70 @@ def test_bad_factor_is_named_before_any_run(tmp_path):
                            "r_mm=abc", "--out", str(tmp_path / "y")], capture_output=True,
                           text=True)
     assert proc.returncode == 2 and "r_mm" in proc.stderr and "Traceback" not in proc.stderr
+
+
+# --- sensing "edges" (issue 11) -----------------------------------------------------------
+RIGID_EDGES = {"plant": "rigid", "t_end_s": 4.0}
+
+
+def test_coarser_pixel_pitch_never_improves_the_estimation_of_y(tmp_path):
+    """The designed case: the same four box runs (the same noise seeds at every level) at
+    10, 42.3 and 84.7 um of pixel pitch.  Per run, the RMS estimation error of y never
+    falls as the pitch grows; at 84.7 um, far above the 5 um scan noise that dithers the
+    quantizer, the error is the quantizer's: at most half a pixel (|e| <= q/2 for every
+    reading, and y averages the two side sensors), and above the dithered 10 um level's."""
+    import pyarrow.parquet as pq
+
+    levels = [10.0, 42.3, 84.7]
+    res = robustness_study({"edge_pixel_um": levels}, n=4, seed=2, base=RIGID_EDGES,
+                           out_dir=tmp_path, workers=0, sensing="edges")
+    assert res["base"]["sensing"] == "edges"
+    rms = np.array([[r["estimation_rms_y_mm"] for r in
+                     pq.read_table(tmp_path / f"edge_pixel_um={v:g}.parquet").to_pylist()]
+                    for v in levels])
+    assert rms.shape == (3, 4) and np.all(np.isfinite(rms))
+    assert np.all(np.diff(rms, axis=0) >= 0.0), rms
+    q = 84.7e-3
+    assert np.all(rms[2] <= q / 2) and np.all(rms[2] > 5 * rms[0])
+    rows = res["rows"]
+    assert [r["level"] for r in rows] == levels
+    for r, col in zip(rows, rms, strict=True):  # the row's p95 is over the level's runs
+        assert r["estimation_rms_y_mm_p95"] == pytest.approx(np.percentile(col, 95),
+                                                             rel=1e-12)
+        assert r["runs_failed"] == 0 and r["n_runs"] == 4
+    csv = (tmp_path / "yield.csv").read_text().splitlines()
+    assert csv[0].endswith(",".join(ESTIMATION_COLUMNS)) and len(csv) == 4
+
+
+def test_sensing_study_rows_do_not_depend_on_the_workers(tmp_path):
+    """Each run's own seed: the rows are the same in this process and on two forked
+    workers with one run per task; the encoder counts are an integer parameter."""
+    kw = dict(n=2, seed=4, base={"plant": "rigid", "t_end_s": 1.0}, sensing="edges")
+    f = {"encoder_counts_per_rev": [4096, 65536.0]}
+    a = robustness_study(f, out_dir=tmp_path / "a", workers=0, **kw)
+    b = robustness_study(f, out_dir=tmp_path / "b", workers=2, chunk_size=1, **kw)
+    assert a["rows"] == b["rows"]
+    assert [r["level"] for r in a["rows"]] == [4096, 65536]
+    assert all(isinstance(r["level"], int) for r in a["rows"])
+    with pytest.raises(ConfigError, match="encoder_counts_per_rev"):
+        robustness_study({"encoder_counts_per_rev": [1024.5]}, out_dir=tmp_path / "c",
+                         workers=0, **kw)
+
+
+def test_sensing_defaults_and_command_line(tmp_path):
+    assert set(SENSING_FACTORS) == {"edge_pixel_um", "edge_noise_um", "edge_line_rate_hz",
+                                    "encoder_counts_per_rev"}
+    assert all(len(v) >= 3 for v in SENSING_FACTORS.values())
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('plant = "rigid"\nt_end_s = 0.5\n')
+    out = tmp_path / "o"
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "robustness", "--sensing",
+                           "edges", "--n", "1", "--factor", "edge_noise_um=5,50", "--config",
+                           str(cfg), "--out", str(out), "--quiet", "--workers", "0"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert "edge-sensor estimates" in proc.stdout and "est y RMS p95" in proc.stdout
+    saved = json.loads((out / "yield.json").read_text())
+    assert saved["base"]["sensing"] == "edges"
+    assert [r["level"] for r in saved["rows"]] == [5.0, 50.0]
+    assert all(r["estimation_rms_y_mm_p95"] > 0 for r in saved["rows"])

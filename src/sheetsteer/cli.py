@@ -230,6 +230,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a factor and its levels (repeatable; default: noise, lateral "
                     "creep, steering rate limit, control rate)")
     rb.add_argument("--config", metavar="FILE.toml", help="changes to the realistic base")
+    rb.add_argument("--sensing", choices=("ideal", "edges"), default=None,
+                    help="what the controller reads (edges: the observer on edge sensors and "
+                    "encoders; its default factors are then pixel pitch, edge noise, line "
+                    "rate and encoder counts, and each row adds the estimation errors)")
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
@@ -726,12 +730,13 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     progress = RunsProgress("level", enabled=not args.quiet)
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
-                               workers=args.workers, progress=progress)
+                               workers=args.workers, progress=progress, sensing=args.sensing)
     except KeyboardInterrupt:
         progress.close()
         raise Interrupted(f"the levels finished so far have their tables in {args.out}; "
                           "yield.json was not written") from None
-    print(f"sheetsteer robustness: {args.n} runs per level, seed {args.seed}")
+    on = " on edge-sensor estimates" if res["base"].get("sensing") == "edges" else ""
+    print(f"sheetsteer robustness: {args.n} runs per level{on}, seed {args.seed}")
     print_table(yield_table(res["rows"]))
     print(f"  wrote {args.out}/yield.json, yield.csv, yield.png and one table per level")
     return EXIT_OK

@@ -5,11 +5,21 @@ initial errors runs on the realistic loop (sampled data, sensor noise,
 compliant nips by default), with that one factor changed from the base.  The
 yield is the fraction of runs that end within spec (0.05 mm, 0.05 deg at rest
 by default: the realistic-plant limits).
+
+With ``sensing = "edges"`` the controller runs on the observer's estimates
+(edge sensors and encoders, issue 11), and the default factors are the sensing
+hardware's (:data:`SENSING_FACTORS`): pixel pitch, edge noise, line rate and
+wheel-encoder resolution; each level's row also gives the estimation errors.
+Every run of a level draws its noise from its own seed (the sweep's
+per-run sensor seeds), the same seed at every level of every factor, so the
+rows do not depend on the worker count and the levels are compared on the
+same noise.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +37,29 @@ DEFAULT_FACTORS = {
     "steer_rate_limit_deg_s": [150.0, 600.0],
     "control_rate_hz": [1200.0, 2000.0],
 }
+#: the default factors under ``sensing = "edges"``: the sensing hardware a paper-path
+#: engineer chooses, each from the default (first the better or equal) to a cheaper part
+SENSING_FACTORS = {
+    # pixel pitch of the line sensors [um]: 10 (the default, a 2540 dpi CIS), then the
+    # 1200, 600 and 300 dpi contact image sensors of office scanners (21.2, 42.3, 84.7 um):
+    # the pitch is the price of the part, and 300 dpi is the cheapest that is sold
+    "edge_pixel_um": [10.0, 21.2, 42.3, 84.7],
+    # one scan's edge noise [um]: clean optics on a clean cut edge (2), the default (5),
+    # dust on the glass or a fibrous, deckled edge (20), a curled or fluttering edge
+    # lifting out of focus (50, half the position spec)
+    "edge_noise_um": [2.0, 5.0, 20.0, 50.0],
+    # line rate [Hz]: a fast CIS (10 kHz), the default 5 kHz, the 2 kHz control rate itself
+    # (one scan a sample, nothing to average), and 1 kHz, below it (every other sample
+    # has no reading: a slow, cheap sensor or one scanning at full resolution)
+    "edge_line_rate_hz": [10000.0, 5000.0, 2000.0, 1000.0],
+    # wheel-encoder counts per revolution: 65536 (the default, 16-bit absolute), 16384 and
+    # 4096 (14- and 12-bit magnetic encoders), 1024 (a 256-line incremental encoder read in
+    # quadrature, the cheap motor-mounted kind); the filter reads the counts
+    "encoder_counts_per_rev": [65536, 16384, 4096, 1024],
+}
+#: the summary's estimation figures a sensing-edges row adds (p95 and max over its runs)
+ESTIMATION_COLUMNS = ("estimation_rms_y_mm_p95", "estimation_max_y_mm_max",
+                      "estimation_rms_phi_deg_p95", "blind_s_max")
 
 
 def parse_factor(text: str) -> tuple[str, list[float]]:
@@ -46,15 +79,37 @@ def parse_factor(text: str) -> tuple[str, list[float]]:
     return name, levels
 
 
+def level_value(name: str, v: float) -> float | int:
+    """A factor's level as its parameter takes it: an integer parameter (the encoder
+    counts) gets an int for an integral level; anything else stays as given (and a
+    non-integral level of an integer parameter is refused by the scenario, naming it)."""
+    default = paper_scenario().flat().get(name)
+    if (isinstance(default, int) and not isinstance(default, bool)
+            and float(v) == math.floor(float(v)) and math.isfinite(float(v))):
+        return int(v)
+    return v
+
+
 def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 10,
                      seed: int = 0, base: dict[str, Any] | None = None,
                      out_dir: str | Path = "robustness", workers: int | None = None,
-                     progress=None) -> dict:
-    """Run the study; writes ``yield.json``, ``yield.csv``, ``yield.png`` and per-level tables."""
-    from sheetsteer.studies.sweep import sweep
+                     progress=None, sensing: str | None = None,
+                     chunk_size: int | None = None) -> dict:
+    """Run the study; writes ``yield.json``, ``yield.csv``, ``yield.png`` and per-level tables.
 
-    factors = dict(DEFAULT_FACTORS if factors is None else factors)
+    ``sensing`` (``"ideal"`` or ``"edges"``, default: the base's) sets what the controller
+    reads; under ``"edges"`` the default factors are :data:`SENSING_FACTORS` and each row
+    adds :data:`ESTIMATION_COLUMNS`.  ``chunk_size``: runs per task of each level's sweep.
+    """
+    from sheetsteer.studies.sweep import DEFAULT_CHUNK_SIZE, sweep
+
     base = {**REALISTIC_BASE, **(base or {})}
+    if sensing is not None:
+        base["sensing"] = sensing
+    edges = base.get("sensing") == "edges"
+    if factors is None:
+        factors = SENSING_FACTORS if edges else DEFAULT_FACTORS
+    factors = {name: [level_value(name, v) for v in levels] for name, levels in factors.items()}
     for name, levels in factors.items():  # validate every level before any run
         for v in levels:
             paper_scenario(**{**base, name: v})
@@ -64,31 +119,66 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     for name, levels in factors.items():
         for v in levels:
             res = sweep(n, seed=seed, base={**base, name: v},
-                        out=out / f"{name}={v:g}.parquet", workers=workers, progress=progress)
+                        out=out / f"{name}={v:g}.parquet", workers=workers, progress=progress,
+                        chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size)
             s = res.summary
-            rows.append({"factor": name, "level": v, "n_runs": s["n_runs"],
-                         "converged": s["converged"], "yield": s["yield"],
-                         "t_converged_p95_s": s["t_converged_s"]["p95"],
-                         "max_abs_steering_deg": s["max_abs_steering_deg"]["max"]})
+            row = {"factor": name, "level": v, "n_runs": s["n_runs"],
+                   "runs_failed": s["n_runs"] - s["status_counts"].get("ok", 0),
+                   "converged": s["converged"], "yield": s["yield"],
+                   "t_converged_p95_s": s["t_converged_s"]["p95"],
+                   "max_abs_steering_deg": s["max_abs_steering_deg"]["max"]}
+            if edges:
+                e = s.get("estimation")
+                for col in ESTIMATION_COLUMNS:
+                    key, q = col.rsplit("_", 1)
+                    row[col] = None if e is None else e[key][q]
+            rows.append(row)
     result = {"base": base, "n_per_level": n, "seed": seed, "rows": rows}
     write_text_atomic(out / "yield.json", json.dumps(result, indent=1))
-    lines = ["factor,level,n_runs,converged,yield,t_converged_p95_s,max_abs_steering_deg"]
-    lines += [f"{r['factor']},{r['level']:g},{r['n_runs']},{r['converged']},{r['yield']:.4f},"
-              f"{r['t_converged_p95_s']:.3f},{r['max_abs_steering_deg']:.2f}" for r in rows]
+    cols = ["factor", "level", "n_runs", "runs_failed", "converged", "yield", "t_converged_p95_s",
+            "max_abs_steering_deg", *(ESTIMATION_COLUMNS if edges else ())]
+    lines = [",".join(cols)]
+    lines += [",".join(_csv_cell(c, r[c]) for c in cols) for r in rows]
     write_text_atomic(out / "yield.csv", "\n".join(lines) + "\n")
     plot_yield(rows, out / "yield.png")
     return result
 
 
+def _csv_cell(col: str, v) -> str:
+    if v is None:
+        return ""
+    if col in ("factor", "n_runs", "runs_failed", "converged"):
+        return str(v)
+    if col == "level":
+        return f"{v:g}"
+    return {"yield": f"{v:.4f}", "t_converged_p95_s": f"{v:.3f}",
+            "max_abs_steering_deg": f"{v:.2f}"}.get(col, f"{v:.6g}")
+
+
 def yield_table(rows: list[dict]):
-    """The yield table as a rich table."""
+    """The yield table as a rich table (with the estimation errors under sensing edges)."""
     from sheetsteer.studies.console import columns_table
 
-    return columns_table(
-        [("factor", "left"), ("level", "right"), ("yield", "right"), ("t95 [s]", "right"),
-         ("steer [deg]", "right")],
-        [[r["factor"], f"{r['level']:g}", f"{100 * r['yield']:.1f}%",
-          f"{r['t_converged_p95_s']:.3f}", f"{r['max_abs_steering_deg']:.2f}"] for r in rows])
+    edges = bool(rows) and "estimation_rms_y_mm_p95" in rows[0]
+
+    def um(v, f=1e3, d=2):
+        return "-" if v is None else f"{f * v:.{d}f}"
+
+    head = [("factor", "left"), ("level", "right"), ("yield", "right"), ("failed", "right"),
+            ("t95 [s]", "right"), ("steer [deg]", "right")]
+    if edges:
+        head += [("est y RMS p95 [um]", "right"), ("est y max [um]", "right"),
+                 ("est phi RMS p95 [mdeg]", "right")]
+    body = []
+    for r in rows:
+        line = [r["factor"], f"{r['level']:g}", f"{100 * r['yield']:.1f}%",
+                str(r["runs_failed"]), f"{r['t_converged_p95_s']:.3f}",
+                f"{r['max_abs_steering_deg']:.2f}"]
+        if edges:
+            line += [um(r["estimation_rms_y_mm_p95"]), um(r["estimation_max_y_mm_max"]),
+                     um(r["estimation_rms_phi_deg_p95"], d=3)]
+        body.append(line)
+    return columns_table(head, body)
 
 
 def format_table(rows: list[dict]) -> str:
@@ -106,15 +196,33 @@ def plot_yield(rows: list[dict], path: Path) -> None:
     import matplotlib.pyplot as plt
 
     names = list(dict.fromkeys(r["factor"] for r in rows))
-    fig, axes = plt.subplots(1, len(names), figsize=(3.6 * len(names), 3.4), squeeze=False)
-    for ax, name in zip(axes[0], names, strict=True):
-        sel = [r for r in rows if r["factor"] == name]
-        ax.plot([r["level"] for r in sel], [100 * r["yield"] for r in sel], "o-")
-        ax.set_xlabel(name)
+    edges = bool(rows) and "estimation_rms_y_mm_p95" in rows[0]
+    n_rows = 2 if edges else 1
+    fig, axes = plt.subplots(n_rows, len(names), figsize=(3.6 * len(names), 3.4 * n_rows),
+                             squeeze=False)
+    for k, name in enumerate(names):
+        sel = sorted((r for r in rows if r["factor"] == name), key=lambda r: r["level"])
+        lv = [r["level"] for r in sel]
+        ax = axes[0, k]
+        ax.plot(lv, [100 * r["yield"] for r in sel], "o-")
         ax.set_ylabel("yield [%]")
         ax.set_ylim(-5, 105)
-        ax.grid(alpha=0.3)
-    fig.suptitle("Robustness: fraction of maneuvers within spec")
+        if edges:  # the estimation error behind the yield, over the level's runs
+            ax = axes[1, k]
+            for col, label in (("estimation_rms_y_mm_p95", "y RMS p95"),
+                               ("estimation_max_y_mm_max", "y max")):
+                ax.plot(lv, [float("nan") if r[col] is None else 1e3 * r[col] for r in sel],
+                        "o-", label=label)
+            ax.set_yscale("log")
+            ax.set_ylabel("estimation error [um]")
+            ax.legend(fontsize=8)
+        for ax in axes[:, k]:
+            if min(lv) > 0 and max(lv) >= 8 * min(lv):  # levels over decades: a log axis
+                ax.set_xscale("log")
+            ax.set_xlabel(name)
+            ax.grid(alpha=0.3)
+    fig.suptitle("Robustness: fraction of maneuvers within spec"
+                 + (" (controller on the edge-sensor estimates)" if edges else ""))
     fig.tight_layout()
     from sheetsteer.plots import save_figure
 
