@@ -228,7 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--seed", type=int, default=0, metavar="S")
     rb.add_argument("--factor", action="append", default=[], metavar="NAME=V1,V2,...",
                     help="a factor and its levels (repeatable; default: noise, lateral "
-                    "creep, steering rate limit, control rate)")
+                    "creep, steering rate limit, control rate; under --sensing edges: pixel "
+                    "pitch, edge noise, line rate, encoder counts)")
     rb.add_argument("--config", metavar="FILE.toml", help="changes to the realistic base")
     rb.add_argument("--sensing", choices=("ideal", "edges"), default=None,
                     help="what the controller reads (edges: the observer on edge sensors and "
