@@ -194,6 +194,7 @@ def plot_yield(rows: list[dict], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import NullFormatter
 
     names = list(dict.fromkeys(r["factor"] for r in rows))
     edges = bool(rows) and "estimation_rms_y_mm_p95" in rows[0]
@@ -204,8 +205,12 @@ def plot_yield(rows: list[dict], path: Path) -> None:
         sel = sorted((r for r in rows if r["factor"] == name), key=lambda r: r["level"])
         lv = [r["level"] for r in sel]
         ax = axes[0, k]
-        ax.plot(lv, [100 * r["yield"] for r in sel], "o-")
-        ax.set_ylabel("yield [%]")
+        ax.plot(lv, [100 * r["yield"] for r in sel], "o-", label="within spec")
+        if any(r.get("runs_failed") for r in sel):  # runs that ended early (a named cause)
+            ax.plot(lv, [100 * r["runs_failed"] / max(r["n_runs"], 1) for r in sel], "x--",
+                    color="C3", label="ended early")
+            ax.legend(fontsize=8)
+        ax.set_ylabel("runs [%]")
         ax.set_ylim(-5, 105)
         if edges:  # the estimation error behind the yield, over the level's runs
             ax = axes[1, k]
@@ -219,6 +224,8 @@ def plot_yield(rows: list[dict], path: Path) -> None:
         for ax in axes[:, k]:
             if min(lv) > 0 and max(lv) >= 8 * min(lv):  # levels over decades: a log axis
                 ax.set_xscale("log")
+                ax.set_xticks(lv, [f"{v:g}" for v in lv])
+                ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel(name)
             ax.grid(alpha=0.3)
     fig.suptitle("Robustness: fraction of maneuvers within spec"
