@@ -90,6 +90,11 @@ def level_value(name: str, v: float) -> float | int:
     return v
 
 
+def level_text(v: float | int) -> str:
+    """A level as written in file names and tables: an int in full, a float as ``%g``."""
+    return str(v) if isinstance(v, int) else f"{v:g}"
+
+
 def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 10,
                      seed: int = 0, base: dict[str, Any] | None = None,
                      out_dir: str | Path = "robustness", workers: int | None = None,
@@ -119,7 +124,8 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     for name, levels in factors.items():
         for v in levels:
             res = sweep(n, seed=seed, base={**base, name: v},
-                        out=out / f"{name}={v:g}.parquet", workers=workers, progress=progress,
+                        out=out / f"{name}={level_text(v)}.parquet", workers=workers,
+                        progress=progress,
                         chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size)
             s = res.summary
             row = {"factor": name, "level": v, "n_runs": s["n_runs"],
@@ -150,7 +156,7 @@ def _csv_cell(col: str, v) -> str:
     if col in ("factor", "n_runs", "runs_failed", "converged"):
         return str(v)
     if col == "level":
-        return f"{v:g}"
+        return level_text(v)
     return {"yield": f"{v:.4f}", "t_converged_p95_s": f"{v:.3f}",
             "max_abs_steering_deg": f"{v:.2f}"}.get(col, f"{v:.6g}")
 
@@ -171,7 +177,7 @@ def yield_table(rows: list[dict]):
                  ("est phi RMS p95 [mdeg]", "right")]
     body = []
     for r in rows:
-        line = [r["factor"], f"{r['level']:g}", f"{100 * r['yield']:.1f}%",
+        line = [r["factor"], level_text(r["level"]), f"{100 * r['yield']:.1f}%",
                 str(r["runs_failed"]), f"{r['t_converged_p95_s']:.3f}",
                 f"{r['max_abs_steering_deg']:.2f}"]
         if edges:
@@ -224,7 +230,7 @@ def plot_yield(rows: list[dict], path: Path) -> None:
         for ax in axes[:, k]:
             if min(lv) > 0 and max(lv) >= 8 * min(lv):  # levels over decades: a log axis
                 ax.set_xscale("log")
-                ax.set_xticks(lv, [f"{v:g}" for v in lv])
+                ax.set_xticks(lv, [level_text(v) for v in lv])
                 ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel(name)
             ax.grid(alpha=0.3)
