@@ -98,6 +98,8 @@ def test_cli_sensing_edges(tmp_path):
     for k in KEYS:
         assert isinstance(s[k], float)
     assert "estimation rms x, y" in run.stdout
+    head = (out / "samples.csv").read_text().splitlines()[0].split(",")
+    assert head == [*SAMPLE_COLUMNS, *ESTIMATE_COLUMNS]
     bad = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--sensing", "edges",
                           "--out", str(tmp_path / "b")], capture_output=True, text=True,
                          timeout=600)
@@ -163,6 +165,10 @@ def test_samples_csv_carries_the_estimates_and_covariances(blackout_runs):
     sy = col["sigma_y_mm"]
     assert np.all(np.diff(sy[blind]) > 0)  # dead reckoning: the band opens
     assert sy[blind[-1] + 1] < 0.5 * sy[blind[-1]]  # and closes at the first reading
+    # a sweep row of either loop keeps the summary's estimation figures
+    for res in (fast, ref):
+        m, s = res.metrics(), res.summary()
+        assert m.estimation_rms_y_mm == s["estimation_rms_y_mm"] and m.blind_s == s["blind_s"]
 
 
 def test_samples_csv_under_ideal_has_no_estimate_columns():
