@@ -400,3 +400,20 @@ def test_sweep_on_estimates_rows_carry_the_estimation_keys(tmp_path):
                  "--quiet", "--no-plots"]) == 0
     t = pq.read_table(tmp_path / "c.parquet")
     assert all(x["estimation_rms_y_mm"] > 0 for x in t.to_pylist())
+
+
+def test_a_cases_table_sets_an_integer_parameter(tmp_path):
+    """A case table holds floats: an integral value of an integer parameter (the encoder
+    counts) is passed as an int, a fractional one is refused naming the parameter."""
+    from sheetsteer.studies.sweep import as_parameter
+
+    assert as_parameter("encoder_counts_per_rev", 4096.0) == 4096
+    assert isinstance(as_parameter("encoder_counts_per_rev", 4096.0), int)
+    assert as_parameter("edge_pixel_um", 10.0) == 10.0
+    assert isinstance(as_parameter("edge_pixel_um", 10.0), float)
+    csv = tmp_path / "enc.csv"
+    csv.write_text("encoder_counts_per_rev\n4096\n1024.5\n")
+    rows = sweep(cases_csv=csv, base={**NOISY, "t_end_s": 0.05}, out=tmp_path / "e.parquet",
+                 workers=0).table.to_pylist()
+    assert rows[0]["status"] == "ok"
+    assert rows[1]["status"] == "invalid" and "encoder_counts_per_rev" in rows[1]["message"]

@@ -19,7 +19,6 @@ same noise.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -79,17 +78,6 @@ def parse_factor(text: str) -> tuple[str, list[float]]:
     return name, levels
 
 
-def level_value(name: str, v: float) -> float | int:
-    """A factor's level as its parameter takes it: an integer parameter (the encoder
-    counts) gets an int for an integral level; anything else stays as given (and a
-    non-integral level of an integer parameter is refused by the scenario, naming it)."""
-    default = paper_scenario().flat().get(name)
-    if (isinstance(default, int) and not isinstance(default, bool)
-            and float(v) == math.floor(float(v)) and math.isfinite(float(v))):
-        return int(v)
-    return v
-
-
 def level_text(v: float | int) -> str:
     """A level as written in file names and tables: an int in full, a float as ``%g``."""
     return str(v) if isinstance(v, int) else f"{v:g}"
@@ -106,7 +94,7 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     reads; under ``"edges"`` the default factors are :data:`SENSING_FACTORS` and each row
     adds :data:`ESTIMATION_COLUMNS`.  ``chunk_size``: runs per task of each level's sweep.
     """
-    from sheetsteer.studies.sweep import DEFAULT_CHUNK_SIZE, sweep
+    from sheetsteer.studies.sweep import DEFAULT_CHUNK_SIZE, as_parameter, sweep
 
     base = {**REALISTIC_BASE, **(base or {})}
     if sensing is not None:
@@ -114,7 +102,8 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     edges = base.get("sensing") == "edges"
     if factors is None:
         factors = SENSING_FACTORS if edges else DEFAULT_FACTORS
-    factors = {name: [level_value(name, v) for v in levels] for name, levels in factors.items()}
+    factors = {name: [as_parameter(name, v) for v in levels]
+               for name, levels in factors.items()}
     for name, levels in factors.items():  # validate every level before any run
         for v in levels:
             paper_scenario(**{**base, name: v})

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -167,6 +168,25 @@ def run_sensor_seed(seed: int, run_id: int, base_sensor_seed: int = 0) -> int:
     return int(ss.generate_state(1, np.uint64)[0] >> np.uint64(1))
 
 
+@functools.cache
+def _integer_parameters() -> frozenset[str]:
+    """The flat parameters that take an integer (the encoder counts, the delay, ...)."""
+    from sheetsteer.scenario import paper_scenario
+
+    return frozenset(k for k, v in paper_scenario().flat().items()
+                     if isinstance(v, int) and not isinstance(v, bool))
+
+
+def as_parameter(name: str, v: Any) -> Any:
+    """A swept value as its parameter takes it: a case table holds floats, so an integral
+    float of an integer parameter (``encoder_counts_per_rev``, ``delay_samples``) becomes
+    an int; a non-integral one stays, for the scenario to refuse with the parameter's name."""
+    if (name in _integer_parameters() and isinstance(v, float) and math.isfinite(v)
+            and v == math.floor(v)):
+        return int(v)
+    return v
+
+
 def run_case(base: dict[str, Any], overrides: dict[str, float],
              sensor_seed: int | None = None, optimality: bool | None = None) -> dict:
     """Simulate one case and return its metrics row (never raises for a bad case).
@@ -184,7 +204,7 @@ def run_case(base: dict[str, Any], overrides: dict[str, float],
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
 
-    params = {**base, **overrides}
+    params = {**base, **{k: as_parameter(k, v) for k, v in overrides.items()}}
     if sensor_seed is not None:
         params["sensor_seed"] = sensor_seed
     try:
