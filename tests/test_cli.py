@@ -199,11 +199,12 @@ def test_tables_keep_their_text_and_style_only_a_terminal():
     term = _Terminal()
     print_table(summary_table(s), term)
     assert "\x1b[" in term.getvalue() and "converged" in term.getvalue()
-    rows = [{"factor": "sigma_pos_um", "level": 5.0, "yield": 0.9, "t_converged_p95_s": 4.25,
-             "max_abs_steering_deg": 17.5}]
+    rows = [{"factor": "sigma_pos_um", "level": 5.0, "yield": 0.9, "runs_failed": 1,
+             "t_converged_p95_s": 4.25, "max_abs_steering_deg": 17.5}]
     lines = format_table(rows).splitlines()
-    assert lines[0].split() == ["factor", "level", "yield", "t95", "[s]", "steer", "[deg]"]
-    assert lines[1].split() == ["sigma_pos_um", "5", "90.0%", "4.250", "17.50"]
+    assert lines[0].split() == ["factor", "level", "yield", "failed", "t95", "[s]", "steer",
+                                "[deg]"]
+    assert lines[1].split() == ["sigma_pos_um", "5", "90.0%", "1", "4.250", "17.50"]
 
 
 # --- Ctrl-C --------------------------------------------------------------------------------
