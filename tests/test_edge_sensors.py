@@ -217,7 +217,8 @@ def test_scenario_refuses_a_blind_layout_and_edges_without_rate():
     (dict(side_sensor_x2_mm=-100.0), "side_sensor_x2_mm"),
     (dict(sheet_sensor_blackout_for_s=-0.01), "sheet_sensor_blackout_for_s"),
     (dict(obs_gate_sigma=-1.0), "obs_gate_sigma"),
-    (dict(obs_first_iterations=0), "obs_first_iterations"),
+    (dict(obs_acquire_iterations=0), "obs_acquire_iterations"),
+    (dict(obs_acquire_handover_mm=0.0), "obs_acquire_handover_mm"),
 ])
 def test_bad_sensing_parameters_name_themselves(kw, name):
     with pytest.raises(ConfigError, match=name) as err:

@@ -19,14 +19,16 @@ from sheetsteer.model.edge_sensors import (
     edge_jacobian,
     pack_sensing,
 )
+from sheetsteer.model import acquisition
+from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.observer import (
     N_STATS,
     O_R_EDGE_SCAN,
     O_R_THETA,
     ObserverParams,
+    acquire_tick,
     ekf_correct,
-    ekf_first_correct,
     ekf_predict,
     initial_estimate,
     observer_tick,
@@ -49,7 +51,8 @@ class Filter:
         self.xh, self.p = initial_estimate(np.asarray(x0, float), ObserverParams(**obs))
         self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
-        self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.acq, self.abuf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
         self.stats = np.zeros(N_STATS)
 
     def predict(self):
@@ -61,8 +64,11 @@ class Filter:
         valid = np.full(N_EDGE, 1.0 if edges else 0.0)
         tau, nscan = np.zeros(N_EDGE), np.full(N_EDGE, 2.0)
         if first:
-            ekf_first_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op,
-                              self.prior_x, self.prior_p, self.ph, self.hrow, self.stats)
+            acquisition.start(self.acq, self.p[0, 0], self.p[1, 1], self.p[2, 2])
+            ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
+                        self.ph, self.hrow, self.stats, False)
+            acquire_tick(self.xh, self.p, ev, valid, tau, nscan, self.ep, self.op, self.acq,
+                         self.abuf, self.wv, self.wm, self.stats)
         else:
             ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
                         self.ph, self.hrow, self.stats)
@@ -106,8 +112,8 @@ def test_static_pose_covariance_is_the_information_sum():
 
 
 def test_first_update_recovers_the_pose_from_three_readings():
-    """Three exact readings fix (x, y, phi): the iterated first update must land on the
-    pose from the nominal start 5 mm, 3 mm and 2 deg off."""
+    """Three exact readings fix (x, y, phi): the acquisition's batch solve at the first
+    sample must land on the pose from the nominal start 5 mm, 3 mm and 2 deg off."""
     truth = np.zeros(N_STATE)
     truth[:3] = (-5.0, 3.0, math.radians(2.0))
     f = Filter(np.zeros(N_STATE))
@@ -137,7 +143,7 @@ def test_tick_compiled_equals_tick_in_python():
         en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
         for fn, f, a in ((observer_tick, fa, arrs[0]), (tick, fb, arrs[1])):
             fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.xh, f.p, f.w,
-               f.prior_x, f.prior_p, f.ph, f.hrow, *a, f.stats)
+               f.wv, f.wm, f.ph, f.hrow, *a, f.stats, f.acq, f.abuf)
         x_prev = x_new
     np.testing.assert_allclose(fa.xh, fb.xh, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fa.p, fb.p, rtol=1e-10, atol=1e-18)

@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from sheetsteer.jit import HAVE_NUMBA
+from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     N_EP,
@@ -34,7 +35,8 @@ from sheetsteer.model.observer import (
 from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/acquisition.py",
+           "model/edge_sensors.py",
            "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
 _TICK = None
 
@@ -59,7 +61,7 @@ def idle_kernel_arrays() -> tuple:
             m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
             np.zeros(4), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
             np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, 3)),
-            np.zeros((1, N_EDGE)))
+            np.zeros((1, N_EDGE)), np.zeros(N_ACQ), np.zeros((1, N_BUF_COLS)))
 
 
 def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
@@ -105,13 +107,15 @@ class EdgeObserver:
         self.state_noise = state_noise
         self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer)
         self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
-        self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
         self.enc = np.zeros(4)
         self.ev, self.evalid = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.held = np.full(N_EDGE, np.nan)
         self.stats = np.zeros(N_STATS)
+        self.acq = np.zeros(N_ACQ)  # the acquisition (model.acquisition)
+        self.abuf = np.zeros((ACQ_CAPACITY, N_BUF_COLS))
         self.x_prev = np.zeros(N_STATE)
         self.t_prev = 0.0
         self.t_prev_arr = np.zeros(1)
@@ -128,8 +132,9 @@ class EdgeObserver:
         x_prev = x if k == 0 else self.x_prev
         self._tick(k, self.t_prev, t, x_prev, x, np.asarray(u_held, dtype=float),
                    self.edge_noise[k], self.state_noise[k], self.ep, self.op, self.ap, self.xh,
-                   self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
-                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats)
+                   self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
+                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats,
+                   self.acq, self.abuf)
         if k < self.est.shape[0]:
             self.est[k] = self.xh
             self.cov[k] = self.p[:3, :3]
@@ -153,9 +158,9 @@ class EdgeObserver:
         """Everything the compiled loop's tick needs, in the order
         :func:`sheetsteer.engines._sampled_kernel.run` reads its ``ob`` tuple."""
         return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
-                self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
                 self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,
-                self.cov, self.t, self.truth, self.seen)
+                self.cov, self.t, self.truth, self.seen, self.acq, self.abuf)
 
     def ran(self) -> None:
         """The compiled loop ran on these arrays: count the samples it recorded."""

@@ -43,7 +43,15 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian, edge_readings
+from sheetsteer.model import acquisition
+from sheetsteer.model.acquisition import A_DPHI, A_DX, A_DY, A_ON
+from sheetsteer.model.edge_sensors import (
+    E_ALONG,
+    N_EDGE,
+    edge_crossing,
+    edge_jacobian,
+    edge_readings,
+)
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
 from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
@@ -82,13 +90,30 @@ class ObserverParams:
         Innovation gate [standard deviations]: an edge reading further than this
         from its prediction is rejected; 6 (a false rejection every 5e8 readings
         of a consistent filter).  0 disables the gate.
-    obs_first_iterations : int
-        Iterations of the first update (an iterated EKF at t = 0, where the
-        initial error is largest and the edge model most nonlinear); 5.
+    obs_acquire_iterations : int
+        Gauss-Newton iterations per sample of the acquisition's batch solve
+        (:mod:`sheetsteer.model.acquisition`), warm-started from the last
+        sample's solution; 4 (from 20 mm and 5 deg off, three readings converge
+        to 1e-9 mm in 4; later samples move the solution by micrometres).
+    obs_acquire_handover_mm, obs_acquire_handover_deg : float
+        The acquisition hands the pose to the filter once the batch's 1-sigma of
+        x and y is at most the first [mm] and that of phi at most the second
+        [deg]: the information matrix then fixes all three (the largest diagonal
+        entry of N^-1 bounds its largest eigenvalue within a factor 3); 0.01 and
+        0.01.  At 3 sigma of phi (5.2e-4 rad) the edge model's curvature
+        (W/2 phi^2 / 2) is 0.014 um, 1/300 of one reading's 4 um noise, so the
+        filter's linearization is exact from there on; three sensors in view meet
+        it at the first sample (about 3 um and 0.0017 deg).
+    obs_acquire_bin_mm : float
+        Readings of one sensor taken within this much odometry travel of each
+        other are merged into one entry of the batch [mm]; 0.25 (over a 10 mm
+        acquisition the skew information lost is (0.25/10)^2, 0.06 %; at rest
+        the buffer does not grow).
     obs_reacquire_samples : int
         Readings in a row of one sensor that the gate rejects before the
-        filter starts over: the pose covariance back to P0 and an iterated update
-        on the sample's readings; 10 (5 ms at 2 kHz).  A filter that has locked
+        filter starts over: a new acquisition from the current estimate with the
+        pose prior P0 (x's own variance while the lead edge is unseen); 10 (5 ms
+        at 2 kHz).  A filter that has locked
         onto a wrong pose rejects every true reading and never recovers without it.
     """
 
@@ -100,16 +125,21 @@ class ObserverParams:
     obs_p0_phi_deg: float = 5.0
     obs_p0_speed_rad_s: float = 0.1
     obs_gate_sigma: float = 6.0
-    obs_first_iterations: int = 5
+    obs_acquire_iterations: int = 4
     obs_reacquire_samples: int = 10
+    obs_acquire_handover_mm: float = 0.01
+    obs_acquire_handover_deg: float = 0.01
+    obs_acquire_bin_mm: float = 0.25
 
     def __post_init__(self) -> None:
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
                      "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma"):
             check_nonnegative(name, getattr(self, name))
-        for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s"):
+        for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
+                     "obs_acquire_handover_mm", "obs_acquire_handover_deg",
+                     "obs_acquire_bin_mm"):
             check_positive(name, getattr(self, name))
-        for name in ("obs_first_iterations", "obs_reacquire_samples"):
+        for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
@@ -117,8 +147,9 @@ class ObserverParams:
 
 #: indices into the packed observer tuple
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
- O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ) = range(17)
-N_OP = 17
+ O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
+ O_HAND_POS, O_HAND_PHI, O_BIN) = range(20)
+N_OP = 20
 #: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
 #: re-acquisitions, and per sensor the readings in a row the gate rejected
 N_STATS = 4 + N_EDGE
@@ -149,11 +180,14 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     s_edge = 1e-3 * sensing.edge_noise_um if noise else 0.0
     out[O_R_EDGE_SCAN] = s_edge ** 2 + pitch ** 2 / 12.0
     out[O_GATE] = op.obs_gate_sigma
-    out[O_ITER] = op.obs_first_iterations
+    out[O_ITER] = op.obs_acquire_iterations
     out[O_R], out[O_B] = r_mm, b_mm
     out[O_P0_POS] = op.obs_p0_pos_mm ** 2
     out[O_P0_PHI] = math.radians(op.obs_p0_phi_deg) ** 2
     out[O_REACQ] = op.obs_reacquire_samples
+    out[O_HAND_POS] = op.obs_acquire_handover_mm
+    out[O_HAND_PHI] = math.radians(op.obs_acquire_handover_deg)
+    out[O_BIN] = op.obs_acquire_bin_mm
     return tuple(float(v) for v in out)
 
 
@@ -292,9 +326,11 @@ def encoder_readings(x, noise_k, op, out):
 
 
 @jitable
-def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats):
+def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats,
+                edges=True):
     """All of one sample's readings, in order: encoders (4), then the edge readings
-    that came.  ``stats``: see :data:`N_STATS`."""
+    that came (``edges`` False: the encoders only, while acquiring).  ``stats``: see
+    :data:`N_STATS`."""
     for i in range(N_STATE):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
@@ -304,6 +340,8 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
         rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
         scalar_update(xh, p, hrow, enc[m] - xh[ix], rv, 0.0, ph)
         hrow[ix] = 0.0
+    if not edges:
+        return
     r, b = op[O_R], op[O_B]
     tw = gen.sheet_twist(xh[S.X], xh[S.Y], xh[S.PHI], xh[S.THETA1_DOT], xh[S.THETA2_DOT],
                          xh[S.PHI1], xh[S.PHI2], r, b)
@@ -325,100 +363,83 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
 
 
-@jitable
-def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p, ph,
-                      hrow, stats, with_encoders=True):
-    """The first sample's correction as an iterated EKF: re-linearize the edge model
-    at each iterate, always from the prior (``prior_x``, ``prior_p``), O_ITER times
-    (``with_encoders`` False: the edge readings only, when re-acquiring)."""
-    n_it = int(op[O_ITER])
-    for i in range(N_STATE):
-        prior_x[i] = xh[i]
-        for j in range(N_STATE):
-            prior_p[i, j] = p[i, j]
-    lin = np.empty(N_STATE)
-    for i in range(N_STATE):
-        lin[i] = xh[i]
-    for _it in range(n_it):
-        for i in range(N_STATE):
-            xh[i] = prior_x[i]
-            for j in range(N_STATE):
-                p[i, j] = prior_p[i, j]
-        _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
-                       with_encoders)
-        for i in range(N_STATE):
-            lin[i] = xh[i]
-    for i in range(N_EDGE):
-        if evalid[i] > 0.0:
-            stats[0] += 1.0
 
 
 @jitable
-def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
-                   with_encoders):
-    """One pass of the iterated update linearized at ``lin``: z - h(lin) - H (x - lin)."""
-    for i in range(N_STATE):
-        hrow[i] = 0.0
-    idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
-    for m in range(4 if with_encoders else 0):
-        ix = idx[m]
-        hrow[ix] = 1.0
-        rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
-        scalar_update(xh, p, hrow, enc[m] - xh[ix], rv, 0.0, ph)
-        hrow[ix] = 0.0
+def acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats):
+    """One sample of the acquisition (:mod:`sheetsteer.model.acquisition`).
+
+    The odometry pose is the (predicted) estimate with the current D taken out,
+    o = xh * D^-1; each edge reading that came joins the batch at o moved back by its
+    age; the batch is re-solved and the estimate's pose and its covariance become the
+    batch's (uncorrelated with the wheel states, which the encoders keep).  Once the
+    batch's sigmas are within the hand-over bounds the filter takes over.  ``wv`` (9)
+    and ``wm`` (9 x 9) are work space.
+    """
+    r, b = op[O_R], op[O_B]
+    ix, iy, iphi = acquisition.inverse(acq[A_DX], acq[A_DY], acq[A_DPHI])
+    ox, oy, ophi = acquisition.compose(xh[S.X], xh[S.Y], xh[S.PHI], ix, iy, iphi)
+    tw = gen.sheet_twist(ox, oy, ophi, xh[S.THETA1_DOT], xh[S.THETA2_DOT], xh[S.PHI1],
+                         xh[S.PHI2], r, b)
+    along = ep[E_ALONG]  # the side sensors' half-length along their edge: L/2
     for i in range(N_EDGE):
         if evalid[i] <= 0.0:
             continue
-        jac = edge_jacobian(ep, i, lin[S.X], lin[S.Y], lin[S.PHI])
-        pred, _ = edge_crossing(ep, i, lin[S.X], lin[S.Y], lin[S.PHI])
-        hrow[S.X], hrow[S.Y], hrow[S.PHI] = jac[0], jac[1], jac[2]
-        innov = ev[i] - pred - (jac[0] * (xh[S.X] - lin[S.X]) + jac[1] * (xh[S.Y] - lin[S.Y])
-                                + jac[2] * (xh[S.PHI] - lin[S.PHI]))
-        scalar_update(xh, p, hrow, innov, op[O_R_EDGE_SCAN] / enscan[i], 0.0, ph)
-    hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
+        tau = etau[i]
+        acquisition.push(acq, abuf, i, ev[i], enscan[i] / op[O_R_EDGE_SCAN], ox - tau * tw[0],
+                         oy - tau * tw[1], ophi - tau * tw[2], op[O_BIN], along)
+        stats[0] += 1.0
+    nmat, cov = wm[0:3, 0:3], wm[3:6, 3:6]
+    g, step, pose = wv[0:3], wv[3:6], wv[6:9]
+    acquisition.solve(acq, abuf, ep, int(op[O_ITER]), nmat, g, step)
+    acquisition.pose_and_covariance(acq, ox, oy, ophi, pose, cov)
+    xh[S.X], xh[S.Y], xh[S.PHI] = pose[0], pose[1], pose[2]
+    for i in range(3):
+        for j in range(N_STATE):
+            p[i, j] = 0.0
+            p[j, i] = 0.0
+    for i in range(3):
+        for j in range(3):
+            p[i, j] = cov[i, j]
+    hand = op[O_HAND_POS] ** 2
+    if cov[0, 0] <= hand and cov[1, 1] <= hand and cov[2, 2] <= op[O_HAND_PHI] ** 2:
+        acq[A_ON] = 0.0
+        for i in range(N_EDGE):
+            stats[4 + i] = 0.0
 
 
 @jitable
 def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, ep, op, ap,
-                  xh, p, w, prior_x, prior_p, ph, hrow, enc, ev, evalid, etau, enscan, held,
-                  stats):
+                  xh, p, w, wv, wm, ph, hrow, enc, ev, evalid, etau, enscan, held, stats,
+                  acq, abuf):
     """One control sample of ``sensing = "edges"``: predict over (t_prev, t] under the held
     command (not at k = 0), make the sample's readings from the true states at t_prev and
     t (:func:`~sheetsteer.model.edge_sensors.edge_readings`, :func:`encoder_readings`) and
-    correct with them (the iterated update at k = 0).  The estimate is left in ``xh``."""
+    correct with them: by the acquisition (:func:`acquire_tick`, from k = 0 until the pose
+    is observable), then by the filter.  The estimate is left in ``xh``.  ``acq``
+    (:data:`~sheetsteer.model.acquisition.N_ACQ`) and ``abuf``
+    (:data:`~sheetsteer.model.acquisition.ACQ_CAPACITY` x
+    :data:`~sheetsteer.model.acquisition.N_BUF_COLS`) hold the acquisition."""
     if k > 0:
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
     edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, held, ev, evalid, etau, enscan)
     encoder_readings(x, state_noise_k, op, enc)
     if k == 0:
-        ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p, ph,
-                          hrow, stats)
-    else:
-        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
-        worst = 0.0
+        acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
+    if acq[A_ON] > 0.0:
+        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False)
+        acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        return
+    ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
+    worst = 0.0
+    for i in range(N_EDGE):
+        worst = max(worst, stats[4 + i])
+    if worst >= op[O_REACQ]:  # locked onto a wrong pose: acquire it again from here
+        # x keeps its own variance while the lead edge is unseen: the side edges do not
+        # observe it, and a wide x would wander off with the side readings
+        px = op[O_P0_POS] if evalid[N_EDGE - 1] > 0.0 else p[S.X, S.X]
+        acquisition.start(acq, px, op[O_P0_POS], op[O_P0_PHI])
+        acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
         for i in range(N_EDGE):
-            worst = max(worst, stats[4 + i])
-        if worst >= op[O_REACQ]:  # locked onto a wrong pose: start the pose over
-            reset_pose_covariance(p, op, evalid[N_EDGE - 1] > 0.0)
-            ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, prior_p,
-                              ph, hrow, stats, False)
-            for i in range(N_EDGE):
-                stats[4 + i] = 0.0
-            stats[3] += 1.0
-
-
-@jitable
-def reset_pose_covariance(p, op, with_x):
-    """The pose block of P back to P0, uncorrelated with the rest (re-acquisition).
-
-    x only when the lead edge is read (``with_x``): the side edges do not observe it, and
-    a reset x would then wander off with the side readings.
-    """
-    for i in range(3 if with_x else 1, 3):
-        for j in range(N_STATE):
-            p[i, j] = 0.0
-            p[j, i] = 0.0
-    if with_x:
-        p[S.X, S.X] = op[O_P0_POS]
-    p[S.Y, S.Y] = op[O_P0_POS]
-    p[S.PHI, S.PHI] = op[O_P0_PHI]
+            stats[4 + i] = 0.0
+        stats[3] += 1.0

@@ -1,0 +1,223 @@
+"""Acquisition of the sheet's pose: a batch Gauss-Newton solve over the first readings.
+
+At some starts one side edge lies outside its sensor's view: one side reading and
+the lead reading give two equations for (x, y, phi), and the pose becomes observable
+only as the sheet moves (under one side sensor, the drift of its reading with x is
+the skew).  An extended Kalman filter linearized millimetres and degrees off then
+becomes confident before the pose is observable and locks onto a wrong one.  The
+acquisition instead re-solves the pose from *every* reading so far, each time.
+
+**The odometry frame.**  The sheet's motion over a period is fixed by the wheels
+alone: the contact equations v_sheet(P_k) = r theta_k_dot i_k
+(:func:`sheetsteer.model.symbolic.sheet_twist`) hold at the nips' world points P_k,
+so their least-squares twist is one world velocity field whatever the pose.  A
+period's motion is therefore a world rigid motion T, the same for the true sheet
+and for a dead-reckoned ("odometry") pose o:  true(t) = T true(t'),
+o(t) = T o(t').  Hence D = o^-1 true is constant, and every reading taken at the
+odometry pose o_j is a reading of the pose o_j * D (SE(2) product: D is the true
+sheet frame seen from the odometry's sheet frame).  The batch solves for the three
+numbers of D:
+
+    min_D  D^T P_D^-1 D + sum_j w_j (z_j - h_ij(o_j * D))^2
+
+(P_D the prior, w_j = 1/R_j), by Gauss-Newton re-linearized at every iterate, with
+the derived edge crossings and Jacobians (:mod:`sheetsteer.model.edge_sensors`).
+Its covariance is the inverse of the normal matrix N = P_D^-1 + sum_j w_j J_j J_j^T.
+On the compliant plant the creep breaks the constancy of D a little (tens of um per
+hundred mm of travel); acquisition lasts millimetres.
+
+**The window.**  Readings of one sensor whose odometry poses lie within
+``bin_mm`` of each other are merged (weighted mean of value and pose, weights
+summed): the side crossing is linear in x at fixed phi and nearly so in the rest,
+so the merged entry predicts the mean reading to second order in the bin, and at
+rest the buffer does not grow.  A full buffer merges into each sensor's last entry.
+
+The kernels are plain-float ``@jitable`` functions on arrays the caller owns, run
+as Python by the reference loop and compiled by the fast one.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sheetsteer.jit import jitable
+from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian
+
+#: one entry of the buffer: sensor, merged value [mm], weight [1/mm^2], odometry pose
+B_SENSOR, B_Z, B_W, B_OX, B_OY, B_OPHI = range(6)
+N_BUF_COLS = 6
+#: entries the buffer holds (readings of one sensor within a bin are one entry)
+ACQ_CAPACITY = 1024
+#: the acquisition's state vector: acquiring (1/0), entries, D (3), the prior
+#: variances of D (3), the last entry of each sensor (-1: none), N^-1 (3 x 3, row-major)
+(A_ON, A_N, A_DX, A_DY, A_DPHI, A_PX, A_PY, A_PPHI) = range(8)
+A_LAST = 8
+A_COV = A_LAST + N_EDGE
+N_ACQ = A_COV + 9
+
+
+@jitable
+def compose(ax, ay, aphi, bx, by, bphi):
+    """The SE(2) product a * b of poses (x, y, phi): b expressed in a's frame, in the world."""
+    c, s = math.cos(aphi), math.sin(aphi)
+    return ax + c * bx - s * by, ay + s * bx + c * by, aphi + bphi
+
+
+@jitable
+def inverse(ax, ay, aphi):
+    """The SE(2) inverse a^-1 (a * a^-1 = identity)."""
+    c, s = math.cos(aphi), math.sin(aphi)
+    return -(c * ax + s * ay), -(-s * ax + c * ay), -aphi
+
+
+@jitable
+def start(acq, px, py, pphi):
+    """Start (or restart) an acquisition: empty buffer, D = 0, prior variances of D."""
+    for i in range(N_ACQ):
+        acq[i] = 0.0
+    acq[A_ON] = 1.0
+    acq[A_PX], acq[A_PY], acq[A_PPHI] = px, py, pphi
+    for i in range(N_EDGE):
+        acq[A_LAST + i] = -1.0
+    acq[A_COV], acq[A_COV + 4], acq[A_COV + 8] = px, py, pphi
+
+
+@jitable
+def push(acq, buf, i, z, w, ox, oy, ophi, bin_mm, along_mm):
+    """Add a reading of sensor i (value z, weight w = 1/R) taken at odometry pose o.
+
+    Merged into the sensor's last entry when the poses lie within ``bin_mm``
+    (|dx| + |dy| + ``along_mm`` |dphi|: ``along_mm`` the lever arm that turns a
+    skew into a displacement), or when the buffer is full.
+    """
+    last = int(acq[A_LAST + i])
+    n = int(acq[A_N])
+    if last >= 0:
+        d = (abs(ox - buf[last, B_OX]) + abs(oy - buf[last, B_OY])
+             + along_mm * abs(ophi - buf[last, B_OPHI]))
+        if d <= bin_mm or n >= buf.shape[0]:
+            w0 = buf[last, B_W]
+            wt = w0 + w
+            a = w / wt
+            buf[last, B_Z] += a * (z - buf[last, B_Z])
+            buf[last, B_OX] += a * (ox - buf[last, B_OX])
+            buf[last, B_OY] += a * (oy - buf[last, B_OY])
+            buf[last, B_OPHI] += a * (ophi - buf[last, B_OPHI])
+            buf[last, B_W] = wt
+            return
+    if n >= buf.shape[0]:
+        return  # full, and this sensor has no entry yet: nothing to merge into
+    buf[n, B_SENSOR] = i
+    buf[n, B_Z] = z
+    buf[n, B_W] = w
+    buf[n, B_OX], buf[n, B_OY], buf[n, B_OPHI] = ox, oy, ophi
+    acq[A_LAST + i] = n
+    acq[A_N] = n + 1
+
+
+@jitable
+def solve3(a, g, out):
+    """out = a^-1 g for a symmetric positive definite 3 x 3 ``a`` (Cholesky); False if not
+    positive definite."""
+    l00 = a[0, 0]
+    if not l00 > 0.0:
+        return False
+    l00 = math.sqrt(l00)
+    l10 = a[1, 0] / l00
+    l20 = a[2, 0] / l00
+    d1 = a[1, 1] - l10 * l10
+    if not d1 > 0.0:
+        return False
+    l11 = math.sqrt(d1)
+    l21 = (a[2, 1] - l20 * l10) / l11
+    d2 = a[2, 2] - l20 * l20 - l21 * l21
+    if not d2 > 0.0:
+        return False
+    l22 = math.sqrt(d2)
+    y0 = g[0] / l00
+    y1 = (g[1] - l10 * y0) / l11
+    y2 = (g[2] - l20 * y0 - l21 * y1) / l22
+    out[2] = y2 / l22
+    out[1] = (y1 - l21 * out[2]) / l11
+    out[0] = (y0 - l10 * out[1] - l20 * out[2]) / l00
+    return True
+
+
+@jitable
+def normal_equations(acq, buf, ep, nmat, g):
+    """The normal matrix N and the gradient g of the batch at the current D."""
+    dx, dy, dphi = acq[A_DX], acq[A_DY], acq[A_DPHI]
+    for r in range(3):
+        for c in range(3):
+            nmat[r, c] = 0.0
+    nmat[0, 0] = 1.0 / acq[A_PX]
+    nmat[1, 1] = 1.0 / acq[A_PY]
+    nmat[2, 2] = 1.0 / acq[A_PPHI]
+    g[0] = -dx / acq[A_PX]
+    g[1] = -dy / acq[A_PY]
+    g[2] = -dphi / acq[A_PPHI]
+    for e in range(int(acq[A_N])):
+        i = int(buf[e, B_SENSOR])
+        ophi = buf[e, B_OPHI]
+        px, py, pphi = compose(buf[e, B_OX], buf[e, B_OY], ophi, dx, dy, dphi)
+        h, _ = edge_crossing(ep, i, px, py, pphi)
+        jh = edge_jacobian(ep, i, px, py, pphi)
+        c, s = math.cos(ophi), math.sin(ophi)
+        # d(o * D)/dD = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+        j0 = jh[0] * c + jh[1] * s
+        j1 = -jh[0] * s + jh[1] * c
+        j2 = jh[2]
+        w = buf[e, B_W]
+        res = buf[e, B_Z] - h
+        g[0] += w * j0 * res
+        g[1] += w * j1 * res
+        g[2] += w * j2 * res
+        nmat[0, 0] += w * j0 * j0
+        nmat[0, 1] += w * j0 * j1
+        nmat[0, 2] += w * j0 * j2
+        nmat[1, 1] += w * j1 * j1
+        nmat[1, 2] += w * j1 * j2
+        nmat[2, 2] += w * j2 * j2
+    nmat[1, 0], nmat[2, 0], nmat[2, 1] = nmat[0, 1], nmat[0, 2], nmat[1, 2]
+
+
+@jitable
+def solve(acq, buf, ep, iterations, nmat, g, step):
+    """Gauss-Newton on D from its current value, ``iterations`` times at most (stops when a
+    step is below 1e-9 mm and 1e-12 rad); then N^-1 at the solution into acq[A_COV:].
+    ``nmat`` (3 x 3), ``g``, ``step`` (3) are work space.  False if N is not positive
+    definite (never with a positive prior)."""
+    for _it in range(iterations):
+        normal_equations(acq, buf, ep, nmat, g)
+        if not solve3(nmat, g, step):
+            return False
+        acq[A_DX] += step[0]
+        acq[A_DY] += step[1]
+        acq[A_DPHI] += step[2]
+        if abs(step[0]) + abs(step[1]) < 1e-9 and abs(step[2]) < 1e-12:
+            break
+    normal_equations(acq, buf, ep, nmat, g)
+    for c in range(3):
+        for r in range(3):
+            g[r] = 1.0 if r == c else 0.0
+        if not solve3(nmat, g, step):
+            return False
+        for r in range(3):
+            acq[A_COV + 3 * r + c] = step[r]
+    return True
+
+
+@jitable
+def pose_and_covariance(acq, ox, oy, ophi, pose, cov):
+    """The pose o * D and its covariance G N^-1 G^T (G = d(o * D)/dD) into ``pose`` (3) and
+    ``cov`` (3 x 3)."""
+    pose[0], pose[1], pose[2] = compose(ox, oy, ophi, acq[A_DX], acq[A_DY], acq[A_DPHI])
+    c, s = math.cos(ophi), math.sin(ophi)
+    gm = ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+    for r in range(3):
+        for q in range(3):
+            v = 0.0
+            for a in range(3):
+                for b in range(3):
+                    v += gm[r][a] * acq[A_COV + 3 * a + b] * gm[q][b]
+            cov[r, q] = v
