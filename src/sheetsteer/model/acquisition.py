@@ -41,7 +41,17 @@ from __future__ import annotations
 import math
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian
+from sheetsteer.model.edge_sensors import (
+    E_ALONG,
+    E_CENTRE,
+    E_HALF_FOV,
+    E_KIND,
+    E_PER,
+    N_EDGE,
+    SIDE,
+    edge_crossing,
+    edge_jacobian,
+)
 
 #: one entry of the buffer: sensor, merged value [mm], weight [1/mm^2], odometry pose
 B_SENSOR, B_Z, B_W, B_OX, B_OY, B_OPHI = range(6)
@@ -49,11 +59,19 @@ N_BUF_COLS = 6
 #: entries the buffer holds (readings of one sensor within a bin are one entry)
 ACQ_CAPACITY = 1024
 #: the acquisition's state vector: acquiring (1/0), entries, D (3), the prior
-#: variances of D (3), the last entry of each sensor (-1: none), N^-1 (3 x 3, row-major)
-(A_ON, A_N, A_DX, A_DY, A_DPHI, A_PX, A_PY, A_PPHI) = range(8)
-A_LAST = 8
-A_COV = A_LAST + N_EDGE
+#: variances of D (3), the sample's odometry pose (3), the last entry of each sensor
+#: (-1: none), each sensor's bound (NaN: none), its weight, what each sensor without a
+#: reading sees (1 all sheet, -1 all background, 0 unknown), N^-1 (3 x 3, row-major)
+(A_ON, A_N, A_DX, A_DY, A_DPHI, A_PX, A_PY, A_PPHI, A_OX, A_OY, A_OPHI) = range(11)
+A_LAST = 11
+A_BOUND = A_LAST + N_EDGE
+A_BOUND_W = A_BOUND + N_EDGE
+A_VIEW = A_BOUND_W + N_EDGE
+A_COV = A_VIEW + N_EDGE
 N_ACQ = A_COV + 9
+#: a bound applies only where the sensor's line crosses the sheet this far inside its
+#: end [mm] (near the end, "no reading" may mean "off the sheet")
+BOUND_MARGIN_MM = 2.0
 
 
 @jitable
@@ -72,13 +90,16 @@ def inverse(ax, ay, aphi):
 
 @jitable
 def start(acq, px, py, pphi):
-    """Start (or restart) an acquisition: empty buffer, D = 0, prior variances of D."""
+    """Start (or restart) an acquisition: empty buffer, D = 0, prior variances of D (the
+    sample's view states are kept)."""
     for i in range(N_ACQ):
-        acq[i] = 0.0
+        if not A_VIEW <= i < A_VIEW + N_EDGE:
+            acq[i] = 0.0
     acq[A_ON] = 1.0
     acq[A_PX], acq[A_PY], acq[A_PPHI] = px, py, pphi
     for i in range(N_EDGE):
         acq[A_LAST + i] = -1.0
+        acq[A_BOUND + i] = math.nan
     acq[A_COV], acq[A_COV + 4], acq[A_COV + 8] = px, py, pphi
 
 
@@ -116,6 +137,32 @@ def push(acq, buf, i, z, w, ox, oy, ophi, bin_mm, along_mm):
 
 
 @jitable
+def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
+    """Negative information of this sample, at its odometry pose o: a sensor that gives
+    no reading but sees its view all sheet or all background (``acq[A_VIEW + i]``,
+    :func:`~sheetsteer.model.edge_sensors.edge_view`) has the edge beyond one end of
+    its view.  A side edge with the view all sheet lies below the view, all background
+    above it (or the line is off the sheet); the lead edge the other way round.  Where
+    the line crosses the sheet at the current solution (``BOUND_MARGIN_MM`` inside its
+    end), the crossing is bounded to that end (weight ``w``); :func:`solve` applies the
+    bound where its solution violates it."""
+    acq[A_OX], acq[A_OY], acq[A_OPHI] = ox, oy, ophi
+    px, py, pphi = compose(ox, oy, ophi, acq[A_DX], acq[A_DY], acq[A_DPHI])
+    for i in range(N_EDGE):
+        acq[A_BOUND + i] = math.nan
+        view = acq[A_VIEW + i]
+        if evalid[i] > 0.0 or view == 0.0:
+            continue
+        o = i * E_PER
+        h, along = edge_crossing(ep, i, px, py, pphi)
+        if abs(along) > ep[o + E_ALONG] - BOUND_MARGIN_MM:
+            continue
+        below = (view > 0.0) == (ep[o + E_KIND] == SIDE)
+        acq[A_BOUND + i] = ep[o + E_CENTRE] + (-1.0 if below else 1.0) * ep[o + E_HALF_FOV]
+        acq[A_BOUND_W + i] = w
+
+
+@jitable
 def solve3(a, g, out):
     """out = a^-1 g for a symmetric positive definite 3 x 3 ``a`` (Cholesky); False if not
     positive definite."""
@@ -144,8 +191,33 @@ def solve3(a, g, out):
 
 
 @jitable
-def normal_equations(acq, buf, ep, nmat, g):
-    """The normal matrix N and the gradient g of the batch at the current D."""
+def _add_row(acq, ep, i, ox, oy, ophi, z, w, nmat, g):
+    """One reading z (weight w) of sensor i at odometry pose o into N and g."""
+    dx, dy, dphi = acq[A_DX], acq[A_DY], acq[A_DPHI]
+    px, py, pphi = compose(ox, oy, ophi, dx, dy, dphi)
+    h, _ = edge_crossing(ep, i, px, py, pphi)
+    res = z - h
+    jh = edge_jacobian(ep, i, px, py, pphi)
+    c, s = math.cos(ophi), math.sin(ophi)
+    # d(o * D)/dD = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    j0 = jh[0] * c + jh[1] * s
+    j1 = -jh[0] * s + jh[1] * c
+    j2 = jh[2]
+    g[0] += w * j0 * res
+    g[1] += w * j1 * res
+    g[2] += w * j2 * res
+    nmat[0, 0] += w * j0 * j0
+    nmat[0, 1] += w * j0 * j1
+    nmat[0, 2] += w * j0 * j2
+    nmat[1, 1] += w * j1 * j1
+    nmat[1, 2] += w * j1 * j2
+    nmat[2, 2] += w * j2 * j2
+
+
+@jitable
+def normal_equations(acq, buf, ep, nmat, g, with_bounds=True):
+    """The normal matrix N and the gradient g of the batch at the current D (with the
+    sample's bounds, or without: the information of the readings alone)."""
     dx, dy, dphi = acq[A_DX], acq[A_DY], acq[A_DPHI]
     for r in range(3):
         for c in range(3):
@@ -157,38 +229,23 @@ def normal_equations(acq, buf, ep, nmat, g):
     g[1] = -dy / acq[A_PY]
     g[2] = -dphi / acq[A_PPHI]
     for e in range(int(acq[A_N])):
-        i = int(buf[e, B_SENSOR])
-        ophi = buf[e, B_OPHI]
-        px, py, pphi = compose(buf[e, B_OX], buf[e, B_OY], ophi, dx, dy, dphi)
-        h, _ = edge_crossing(ep, i, px, py, pphi)
-        jh = edge_jacobian(ep, i, px, py, pphi)
-        c, s = math.cos(ophi), math.sin(ophi)
-        # d(o * D)/dD = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
-        j0 = jh[0] * c + jh[1] * s
-        j1 = -jh[0] * s + jh[1] * c
-        j2 = jh[2]
-        w = buf[e, B_W]
-        res = buf[e, B_Z] - h
-        g[0] += w * j0 * res
-        g[1] += w * j1 * res
-        g[2] += w * j2 * res
-        nmat[0, 0] += w * j0 * j0
-        nmat[0, 1] += w * j0 * j1
-        nmat[0, 2] += w * j0 * j2
-        nmat[1, 1] += w * j1 * j1
-        nmat[1, 2] += w * j1 * j2
-        nmat[2, 2] += w * j2 * j2
+        _add_row(acq, ep, int(buf[e, B_SENSOR]), buf[e, B_OX], buf[e, B_OY], buf[e, B_OPHI],
+                 buf[e, B_Z], buf[e, B_W], nmat, g)
+    if with_bounds:  # the active bounds, as readings at the bound
+        for i in range(N_EDGE):
+            zb = acq[A_BOUND + i]
+            if not math.isnan(zb):
+                _add_row(acq, ep, i, acq[A_OX], acq[A_OY], acq[A_OPHI], zb,
+                         acq[A_BOUND_W + i], nmat, g)
     nmat[1, 0], nmat[2, 0], nmat[2, 1] = nmat[0, 1], nmat[0, 2], nmat[1, 2]
 
 
 @jitable
-def solve(acq, buf, ep, iterations, nmat, g, step):
-    """Gauss-Newton on D from its current value, ``iterations`` times at most (stops when a
-    step is below 1e-9 mm and 1e-12 rad); then N^-1 at the solution into acq[A_COV:].
-    ``nmat`` (3 x 3), ``g``, ``step`` (3) are work space.  False if N is not positive
-    definite (never with a positive prior)."""
+def _gauss_newton(acq, buf, ep, iterations, nmat, g, step, with_bounds):
+    """Gauss-Newton on D from its current value, ``iterations`` times at most (stops when
+    a step is below 1e-9 mm and 1e-12 rad).  False if N is not positive definite."""
     for _it in range(iterations):
-        normal_equations(acq, buf, ep, nmat, g)
+        normal_equations(acq, buf, ep, nmat, g, with_bounds)
         if not solve3(nmat, g, step):
             return False
         acq[A_DX] += step[0]
@@ -196,7 +253,37 @@ def solve(acq, buf, ep, iterations, nmat, g, step):
         acq[A_DPHI] += step[2]
         if abs(step[0]) + abs(step[1]) < 1e-9 and abs(step[2]) < 1e-12:
             break
-    normal_equations(acq, buf, ep, nmat, g)
+    return True
+
+
+@jitable
+def solve(acq, buf, ep, iterations, nmat, g, step):
+    """The batch solution D, then N^-1 of the readings at it into acq[A_COV:] (without
+    the bounds, which are no measurement).
+
+    First without the bounds; a bound that solution violates (its crossing inside the
+    view) becomes active, an equality at the end of the view, and D is solved again
+    with the active ones (an active set fixed within the sample: a hinge re-decided at
+    every iterate would flip).  ``nmat`` (3 x 3), ``g``, ``step`` (3) are work space.
+    False if N is not positive definite (never with a positive prior)."""
+    if not _gauss_newton(acq, buf, ep, iterations, nmat, g, step, False):
+        return False
+    px, py, pphi = compose(acq[A_OX], acq[A_OY], acq[A_OPHI], acq[A_DX], acq[A_DY],
+                           acq[A_DPHI])
+    active = False
+    for i in range(N_EDGE):
+        zb = acq[A_BOUND + i]
+        if math.isnan(zb):
+            continue
+        o = i * E_PER
+        h, _ = edge_crossing(ep, i, px, py, pphi)
+        if abs(h - ep[o + E_CENTRE]) < ep[o + E_HALF_FOV]:
+            active = True
+        else:
+            acq[A_BOUND + i] = math.nan
+    if active and not _gauss_newton(acq, buf, ep, iterations, nmat, g, step, True):
+        return False
+    normal_equations(acq, buf, ep, nmat, g, False)
     for c in range(3):
         for r in range(3):
             g[r] = 1.0 if r == c else 0.0

@@ -28,6 +28,9 @@ mean of the scans taken since the previous sample (each with its noise, then
 quantized to the pixel pitch), with its age ``tau`` (sample time minus the
 mean scan time) and the number of scans it averages.
 
+A sensor with no edge in view still tells whether its view is all sheet or all
+background (:func:`edge_view`): the acquisition bounds the pose with it.
+
 **Faults** (one sensor, over a window): ``blocked`` (no reading), ``stuck``
 (repeats its last reading), ``biased`` (adds ``edge_fault_bias_um``); and the
 **blackout** of every sheet sensor, ``sheet_sensor_blackout_at_s`` for
@@ -252,6 +255,39 @@ def pixel_reading(ep, i, v):
 
 
 @jitable
+def blackout_on(ep, t):
+    """Every sheet sensor is blacked out at time t."""
+    return ep[G_BLACK_FOR] > 0.0 and ep[G_BLACK_AT] <= t < ep[G_BLACK_AT] + ep[G_BLACK_FOR]
+
+
+@jitable
+def fault_on(ep, t):
+    """The faulty sensor's fault window contains t."""
+    return ep[G_FAULT_FOR] > 0.0 and ep[G_FAULT_AT] <= t < ep[G_FAULT_AT] + ep[G_FAULT_FOR]
+
+
+@jitable
+def edge_view(ep, i, t, x, y, phi):
+    """What sensor i sees at time t when no edge lies in its view: 1 the view is all
+    sheet, -1 all background, 0 unknown (blacked out, or its fault window).
+
+    A line sensor without an edge still tells covered from clear (all pixels dark or
+    all bright).  The sheet lies above its lower side edge (y > Y) and behind its lead
+    edge (x < X); a line the sheet does not reach is clear.
+    """
+    if blackout_on(ep, t) or (fault_on(ep, t) and int(ep[G_FAULT_SENSOR]) == i):
+        return 0.0
+    o = i * E_PER
+    value, along = edge_crossing(ep, i, x, y, phi)
+    if abs(along) > ep[o + E_ALONG]:
+        return -1.0
+    below = value < ep[o + E_CENTRE]  # the edge lies below the view's centre
+    if ep[o + E_KIND] == SIDE:
+        return 1.0 if below else -1.0
+    return -1.0 if below else 1.0
+
+
+@jitable
 def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, tau, nscan):
     """The edge readings of control sample k at time t, into val/valid/tau/nscan.
 
@@ -266,8 +302,8 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
     m_hi = math.floor(t * rate + 1e-9)
     m_lo = m_hi if k == 0 else math.floor(t_prev * rate + 1e-9) + 1
     span = t - t_prev
-    black = ep[G_BLACK_FOR] > 0.0 and ep[G_BLACK_AT] <= t < ep[G_BLACK_AT] + ep[G_BLACK_FOR]
-    fault_on = (ep[G_FAULT_FOR] > 0.0 and ep[G_FAULT_AT] <= t < ep[G_FAULT_AT] + ep[G_FAULT_FOR])
+    black = blackout_on(ep, t)
+    faulty = fault_on(ep, t)
     for i in range(N_EDGE):
         total, t_sum, n = 0.0, 0.0, 0
         for m in range(int(m_lo), int(m_hi) + 1):
@@ -294,7 +330,7 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
             tau[i] = 0.0
             valid[i] = 0.0
             nscan[i] = 0
-        if fault_on and int(ep[G_FAULT_SENSOR]) == i:
+        if faulty and int(ep[G_FAULT_SENSOR]) == i:
             kind = int(ep[G_FAULT_KIND])
             if kind == 1:  # blocked
                 val[i], valid[i], nscan[i] = math.nan, 0.0, 0

@@ -44,13 +44,14 @@ import numpy as np
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model import acquisition
-from sheetsteer.model.acquisition import A_DPHI, A_DX, A_DY, A_ON
+from sheetsteer.model.acquisition import A_DPHI, A_DX, A_DY, A_ON, A_VIEW
 from sheetsteer.model.edge_sensors import (
     E_ALONG,
     N_EDGE,
     edge_crossing,
     edge_jacobian,
     edge_readings,
+    edge_view,
 )
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
 from sheetsteer.model.numeric import plant_rates_into
@@ -389,6 +390,7 @@ def acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, sta
         acquisition.push(acq, abuf, i, ev[i], enscan[i] / op[O_R_EDGE_SCAN], ox - tau * tw[0],
                          oy - tau * tw[1], ophi - tau * tw[2], op[O_BIN], along)
         stats[0] += 1.0
+    acquisition.set_bounds(acq, ep, evalid, ox, oy, ophi, 2.0 / op[O_R_EDGE_SCAN])
     nmat, cov = wm[0:3, 0:3], wm[3:6, 3:6]
     g, step, pose = wv[0:3], wv[3:6], wv[6:9]
     acquisition.solve(acq, abuf, ep, int(op[O_ITER]), nmat, g, step)
@@ -423,6 +425,9 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     if k > 0:
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
     edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, held, ev, evalid, etau, enscan)
+    for i in range(N_EDGE):  # covered or clear, where no edge is read
+        acq[A_VIEW + i] = 0.0 if evalid[i] > 0.0 else edge_view(ep, i, t, x[S.X], x[S.Y],
+                                                                 x[S.PHI])
     encoder_readings(x, state_noise_k, op, enc)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
