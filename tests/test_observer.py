@@ -12,6 +12,8 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from sheetsteer import paper_scenario, simulate
+from sheetsteer.model import acquisition
+from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     SensingParams,
@@ -19,8 +21,6 @@ from sheetsteer.model.edge_sensors import (
     edge_jacobian,
     pack_sensing,
 )
-from sheetsteer.model import acquisition
-from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.observer import (
     N_STATS,

@@ -26,6 +26,15 @@ Once per control period T:
 3. While no edge reading comes, the pose is dead-reckoned and its covariance
    grows with Q: the filter never pretends to see.
 
+**Acquisition.**  From the first sample until the readings fix the pose, the
+edge readings do not go through the linearized update: the pose and its
+covariance come from a batch Gauss-Newton solve over every reading so far in the
+odometry frame, re-linearized each time, with a sensor that sees no edge bounding
+its crossing to one end of its view (:mod:`sheetsteer.model.acquisition`).  The
+filter takes over when the batch's sigmas are within ``obs_acquire_handover_mm``
+and ``obs_acquire_handover_deg`` (with three sensors in view: at the first
+sample).  Ten rejected readings of one sensor in a row start an acquisition again.
+
 The speed comes from the counts themselves rather than a count difference over
 a window: a windowed speed lags by half its window (2.5 ms for 5 ms), which
 destabilises the 2000/s q3 servo; the filter's speed has no such lag because it
