@@ -8,7 +8,8 @@ wheel and steering encoders, the extended Kalman filter of sheetsteer.model.obse
 
 (1) estimation error on the paper scenario and the core box (8 corners of |x0| <= 20 mm,
     |y0| <= 10 mm, |phi0| <= 5 deg, and 4 seeded inner points): RMS and max of y,
-    RMS of phi (targets <= 5 um, <= 20 um, <= 0.005 deg);
+    RMS of phi (targets <= 5 um, <= 20 um, <= 0.005 deg); also from the first sample
+    whose sigmas are within the acquisition's hand-over bounds (the pose fixed);
 (2) every box case ends within 0.05 mm and 0.05 deg of the target within 15 s, on the
     rigid and the compliant plant (q3 stable: no nan-state, no zeno);
 (3) a 50 ms blackout of every sheet sensor in mid-q1 (t = 0.3 s) on the paper scenario,
@@ -56,9 +57,25 @@ def final_ok(res) -> tuple[bool, float, float]:
     return res.success and ey <= 0.05 and ep <= 0.05, ey, ep
 
 
+def after_fix(res):
+    """From the first sample whose recorded sigmas are within the acquisition's hand-over
+    bounds (the pose fixed by the readings): its time [s], RMS and max y error [um]."""
+    op = res.scenario.observer
+    r = res.estimates
+    sig = r["sigma"]
+    fixed = ((sig[:, 0] <= op.obs_acquire_handover_mm) & (sig[:, 1] <= op.obs_acquire_handover_mm)
+             & (sig[:, 2] <= math.radians(op.obs_acquire_handover_deg)))
+    if not fixed.any():
+        return None, None, None
+    k = int(np.argmax(fixed))
+    ey = r["estimate"][k:, 1] - r["truth"][k:, 1]
+    return float(r["t"][k]), 1e3 * float(np.sqrt(np.mean(ey ** 2))), 1e3 * float(np.abs(ey).max())
+
+
 def row(name, res):
     s = res.summary()
     ok, ey, ep = final_ok(res)
+    t_fix, rms_fix, max_fix = after_fix(res)
     return {"case": name, "plant": s["plant"], "termination": s["termination"],
             "ends_within_0.05": bool(ok), "final_pos_err_mm": ey, "final_phi_err_deg": ep,
             "t_converged_s": s["t_converged_s"],
@@ -68,6 +85,7 @@ def row(name, res):
             "est_rms_phi_deg": s["estimation_rms_phi_deg"],
             "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
             "correction_distance_mm": s.get("correction_distance_mm"),
+            "t_fixed_s": t_fix, "rms_y_after_fix_um": rms_fix, "max_y_after_fix_um": max_fix,
             "wall_s": res.wall_time_s}
 
 
@@ -117,7 +135,8 @@ def main() -> int:
                 on_the_fly_scenario(500.0, timing_error_mm=te, y0_mm=y0, phi0_deg=p0,
                                     plant=plant, **SPEC, **EDGES))))
     hdr = ("case", "plant", "ok", "pos err um", "phi err mdeg", "rms y um", "max y um",
-           "rms phi mdeg", "rms x um", "blind s", "corr mm")
+           "rms phi mdeg", "rms x um", "blind s", "corr mm", "fixed at s",
+           "rms/max y after um")
     print(" | ".join(hdr))
     for r in rows:
         cd = r["correction_distance_mm"]
@@ -127,7 +146,10 @@ def main() -> int:
                           f"{1e3 * r['final_phi_err_deg']:.2f}", f"{r['est_rms_y_um']:.2f}",
                           f"{r['est_max_y_um']:.2f}", f"{1e3 * r['est_rms_phi_deg']:.3f}",
                           f"{r['est_rms_x_um']:.2f}", f"{r['blind_s']:.3f}",
-                          "-" if cd is None else f"{cd:.1f}"]))
+                          "-" if cd is None else f"{cd:.1f}",
+                          "-" if r["t_fixed_s"] is None else f"{r['t_fixed_s']:.4f}",
+                          "-" if r["t_fixed_s"] is None else
+                          f"{r['rms_y_after_fix_um']:.2f}/{r['max_y_after_fix_um']:.2f}"]))
     est = [r for r in rows if r["case"] == "paper" or r["case"].startswith("box")]
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
@@ -137,6 +159,11 @@ def main() -> int:
         print(f"  [{plant}] (1) estimation, paper + box: rms y <= {worst[0]:.2f} um (target 5), "
               f"max y <= {worst[1]:.2f} um (target 20), rms phi <= {worst[2]:.4f} deg "
               "(target 0.005)")
+        fx = [r for r in e if r["t_fixed_s"] is not None]
+        print(f"  [{plant}]     from the pose fixed (acquisition's hand-over bounds, at "
+              f"<= {max(r['t_fixed_s'] for r in fx):.4f} s; {len(fx)}/{len(e)} fixed): "
+              f"rms y <= {max(r['rms_y_after_fix_um'] for r in fx):.2f} um, "
+              f"max y <= {max(r['max_y_after_fix_um'] for r in fx):.2f} um")
         b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
         print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
               f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}")

@@ -49,7 +49,7 @@ def batch(readings, views=None, w=1e12, iterations=20):
     acq, buf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
     acq_mod.start(acq, *P0)
     for i, z, o in readings:
-        acq_mod.push(acq, buf, i, z, w, *o, 0.0, 148.5)
+        acq_mod.push(acq, buf, i, z, w, *o, 0.0, 0.0, 148.5)
     if views is not None:
         o, v = views
         acq[A_VIEW:A_VIEW + N_EDGE] = v
@@ -157,13 +157,13 @@ def test_edge_view_covered_clear_and_unknown():
 def test_readings_within_a_bin_merge_into_their_weighted_mean():
     acq, buf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
     acq_mod.start(acq, *P0)
-    acq_mod.push(acq, buf, 1, 1.0, 1.0, 0.0, 0.0, 0.0, 0.25, 148.5)
-    acq_mod.push(acq, buf, 1, 4.0, 3.0, 0.2, 0.0, 0.0, 0.25, 148.5)  # 0.2 mm: merged
+    acq_mod.push(acq, buf, 1, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.25, 148.5)
+    acq_mod.push(acq, buf, 1, 4.0, 3.0, 0.2, 0.0, 0.0, 0.0, 0.25, 148.5)  # 0.2 mm: merged
     assert acq[A_N] == 1
     assert buf[0, B_Z] == pytest.approx(3.25) and buf[0, B_W] == 4.0
     assert buf[0, B_OX] == pytest.approx(0.15)
-    acq_mod.push(acq, buf, 1, 2.0, 1.0, 0.5, 0.0, 0.0, 0.25, 148.5)  # 0.35 mm on: new
-    acq_mod.push(acq, buf, 2, 2.0, 1.0, 0.5, 0.0, 0.0, 0.25, 148.5)  # another sensor: new
+    acq_mod.push(acq, buf, 1, 2.0, 1.0, 0.5, 0.0, 0.0, 0.0, 0.25, 148.5)  # 0.35 mm on: new
+    acq_mod.push(acq, buf, 2, 2.0, 1.0, 0.5, 0.0, 0.0, 0.0, 0.25, 148.5)  # another sensor: new
     assert acq[A_N] == 3
 
 
@@ -180,7 +180,7 @@ def test_box_corner_with_a_side_edge_out_of_view(x0, y0, p0):
     """The start cannot fix the pose (one side sensor sees nothing).  While the recorded
     sigmas exceed the hand-over bounds (0.01 mm, 0.01 deg) the acquisition stays
     consistent axis by axis (every error within 4 sigma); it hands over within 0.15 s
-    (measured 0.03-0.11 s); from then on the issue's estimation targets hold (y <= 5 um
+    (measured 0.032-0.135 s); from then on the issue's estimation targets hold (y <= 5 um
     RMS, <= 20 um max, phi <= 0.005 deg RMS) with a consistent NEES (at most 0.5 % of
     samples beyond the 99.9 % point of chi2(3)), and the run ends within 0.05 mm /
     0.05 deg.  Over the whole run the targets are missed: see the README."""

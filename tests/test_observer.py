@@ -67,7 +67,7 @@ class Filter:
             acquisition.start(self.acq, self.p[0, 0], self.p[1, 1], self.p[2, 2])
             ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
                         self.ph, self.hrow, self.stats, False)
-            acquire_tick(self.xh, self.p, ev, valid, tau, nscan, self.ep, self.op, self.acq,
+            acquire_tick(0.0, self.xh, self.p, ev, valid, tau, nscan, self.ep, self.op, self.acq,
                          self.abuf, self.wv, self.wm, self.stats)
         else:
             ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
@@ -123,11 +123,13 @@ def test_first_update_recovers_the_pose_from_three_readings():
 
 
 def test_tick_compiled_equals_tick_in_python():
-    """Plumbing: the numba-compiled tick is the Python one (the facts are tested above)."""
+    """Plumbing: the numba-compiled tick is the Python one (the facts are tested above and
+    in test_acquisition.py), through an acquisition: side1 sees no edge at the start."""
     from sheetsteer.engines.sensing import compiled_tick
 
     rng = np.random.default_rng(0)
     x = np.zeros(N_STATE)
+    x[:3] = (20.0, 10.0, math.radians(-5.0))
     x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
     fa, fb = Filter(np.zeros(N_STATE)), Filter(np.zeros(N_STATE))
     arrs = [[np.zeros(4), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
@@ -145,6 +147,8 @@ def test_tick_compiled_equals_tick_in_python():
             fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.xh, f.p, f.w,
                f.wv, f.wm, f.ph, f.hrow, *a, f.stats, f.acq, f.abuf)
         x_prev = x_new
+    assert fa.acq[0] == 1.0 and fa.acq[1] > 0  # still acquiring, with readings
+    np.testing.assert_allclose(fa.acq, fb.acq, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fa.xh, fb.xh, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fa.p, fb.p, rtol=1e-10, atol=1e-18)
 

@@ -53,17 +53,21 @@ from sheetsteer.model.edge_sensors import (
     edge_jacobian,
 )
 
-#: one entry of the buffer: sensor, merged value [mm], weight [1/mm^2], odometry pose
-B_SENSOR, B_Z, B_W, B_OX, B_OY, B_OPHI = range(6)
-N_BUF_COLS = 6
+#: one entry of the buffer: sensor, merged value [mm], weight [1/mm^2], odometry pose,
+#: mean time [s]
+B_SENSOR, B_Z, B_W, B_OX, B_OY, B_OPHI, B_T = range(7)
+N_BUF_COLS = 7
 #: entries the buffer holds (readings of one sensor within a bin are one entry)
 ACQ_CAPACITY = 1024
 #: the acquisition's state vector: acquiring (1/0), entries, D (3), the prior
 #: variances of D (3), the sample's odometry pose (3), the last entry of each sensor
 #: (-1: none), each sensor's bound (NaN: none), its weight, what each sensor without a
 #: reading sees (1 all sheet, -1 all background, 0 unknown), N^-1 (3 x 3, row-major)
-(A_ON, A_N, A_DX, A_DY, A_DPHI, A_PX, A_PY, A_PPHI, A_OX, A_OY, A_OPHI) = range(11)
-A_LAST = 11
+#: (the head also holds the sample's time [s] and the pose's random-walk densities of
+#: the filter, q_pos [mm^2/s] and q_phi [rad^2/s])
+(A_ON, A_N, A_DX, A_DY, A_DPHI, A_PX, A_PY, A_PPHI, A_OX, A_OY, A_OPHI, A_T, A_QPOS,
+ A_QPHI) = range(14)
+A_LAST = 14
 A_BOUND = A_LAST + N_EDGE
 A_BOUND_W = A_BOUND + N_EDGE
 A_VIEW = A_BOUND_W + N_EDGE
@@ -104,8 +108,8 @@ def start(acq, px, py, pphi):
 
 
 @jitable
-def push(acq, buf, i, z, w, ox, oy, ophi, bin_mm, along_mm):
-    """Add a reading of sensor i (value z, weight w = 1/R) taken at odometry pose o.
+def push(acq, buf, i, z, w, ox, oy, ophi, t, bin_mm, along_mm):
+    """Add a reading of sensor i (value z, weight w = 1/R) taken at odometry pose o, time t.
 
     Merged into the sensor's last entry when the poses lie within ``bin_mm``
     (|dx| + |dy| + ``along_mm`` |dphi|: ``along_mm`` the lever arm that turns a
@@ -124,6 +128,7 @@ def push(acq, buf, i, z, w, ox, oy, ophi, bin_mm, along_mm):
             buf[last, B_OX] += a * (ox - buf[last, B_OX])
             buf[last, B_OY] += a * (oy - buf[last, B_OY])
             buf[last, B_OPHI] += a * (ophi - buf[last, B_OPHI])
+            buf[last, B_T] += a * (t - buf[last, B_T])
             buf[last, B_W] = wt
             return
     if n >= buf.shape[0]:
@@ -132,6 +137,7 @@ def push(acq, buf, i, z, w, ox, oy, ophi, bin_mm, along_mm):
     buf[n, B_Z] = z
     buf[n, B_W] = w
     buf[n, B_OX], buf[n, B_OY], buf[n, B_OPHI] = ox, oy, ophi
+    buf[n, B_T] = t
     acq[A_LAST + i] = n
     acq[A_N] = n + 1
 
@@ -191,8 +197,11 @@ def solve3(a, g, out):
 
 
 @jitable
-def _add_row(acq, ep, i, ox, oy, ophi, z, w, nmat, g):
-    """One reading z (weight w) of sensor i at odometry pose o into N and g."""
+def _add_row(acq, ep, i, ox, oy, ophi, z, w, age, nmat, g):
+    """One reading z (weight w) of sensor i at odometry pose o, ``age`` [s] old, into N
+    and g.  Its variance 1/w grows by the filter's random walk of the pose over its age,
+    (J_x^2 + J_y^2) q_pos age + J_phi^2 q_phi age: D drifts as the filter's model says
+    the pose does (creep, slip), so old readings weigh less."""
     dx, dy, dphi = acq[A_DX], acq[A_DY], acq[A_DPHI]
     px, py, pphi = compose(ox, oy, ophi, dx, dy, dphi)
     h, _ = edge_crossing(ep, i, px, py, pphi)
@@ -203,6 +212,8 @@ def _add_row(acq, ep, i, ox, oy, ophi, z, w, nmat, g):
     j0 = jh[0] * c + jh[1] * s
     j1 = -jh[0] * s + jh[1] * c
     j2 = jh[2]
+    if age > 0.0:
+        w = 1.0 / (1.0 / w + ((j0 * j0 + j1 * j1) * acq[A_QPOS] + j2 * j2 * acq[A_QPHI]) * age)
     g[0] += w * j0 * res
     g[1] += w * j1 * res
     g[2] += w * j2 * res
@@ -230,13 +241,13 @@ def normal_equations(acq, buf, ep, nmat, g, with_bounds=True):
     g[2] = -dphi / acq[A_PPHI]
     for e in range(int(acq[A_N])):
         _add_row(acq, ep, int(buf[e, B_SENSOR]), buf[e, B_OX], buf[e, B_OY], buf[e, B_OPHI],
-                 buf[e, B_Z], buf[e, B_W], nmat, g)
+                 buf[e, B_Z], buf[e, B_W], acq[A_T] - buf[e, B_T], nmat, g)
     if with_bounds:  # the active bounds, as readings at the bound
         for i in range(N_EDGE):
             zb = acq[A_BOUND + i]
             if not math.isnan(zb):
                 _add_row(acq, ep, i, acq[A_OX], acq[A_OY], acq[A_OPHI], zb,
-                         acq[A_BOUND_W + i], nmat, g)
+                         acq[A_BOUND_W + i], 0.0, nmat, g)
     nmat[1, 0], nmat[2, 0], nmat[2, 1] = nmat[0, 1], nmat[0, 2], nmat[1, 2]
 
 

@@ -53,7 +53,16 @@ import numpy as np
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model import acquisition
-from sheetsteer.model.acquisition import A_DPHI, A_DX, A_DY, A_ON, A_VIEW
+from sheetsteer.model.acquisition import (
+    A_DPHI,
+    A_DX,
+    A_DY,
+    A_ON,
+    A_QPHI,
+    A_QPOS,
+    A_T,
+    A_VIEW,
+)
 from sheetsteer.model.edge_sensors import (
     E_ALONG,
     N_EDGE,
@@ -376,13 +385,15 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
 
 
 @jitable
-def acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats):
+def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats):
     """One sample of the acquisition (:mod:`sheetsteer.model.acquisition`).
 
     The odometry pose is the (predicted) estimate with the current D taken out,
     o = xh * D^-1; each edge reading that came joins the batch at o moved back by its
-    age; the batch is re-solved and the estimate's pose and its covariance become the
-    batch's (uncorrelated with the wheel states, which the encoders keep).  Once the
+    age; the batch (its readings de-weighted by the pose's random walk,
+    ``obs_pose_sigma_mm_s`` and ``obs_phi_sigma_deg_s``, over their age) is re-solved
+    and the estimate's pose and its covariance become the batch's (uncorrelated with
+    the wheel states, which the encoders keep).  Once the
     batch's sigmas are within the hand-over bounds the filter takes over.  ``wv`` (9)
     and ``wm`` (9 x 9) are work space.
     """
@@ -392,12 +403,13 @@ def acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, sta
     tw = gen.sheet_twist(ox, oy, ophi, xh[S.THETA1_DOT], xh[S.THETA2_DOT], xh[S.PHI1],
                          xh[S.PHI2], r, b)
     along = ep[E_ALONG]  # the side sensors' half-length along their edge: L/2
+    acq[A_T], acq[A_QPOS], acq[A_QPHI] = t, op[O_Q_POS], op[O_Q_PHI]
     for i in range(N_EDGE):
         if evalid[i] <= 0.0:
             continue
         tau = etau[i]
         acquisition.push(acq, abuf, i, ev[i], enscan[i] / op[O_R_EDGE_SCAN], ox - tau * tw[0],
-                         oy - tau * tw[1], ophi - tau * tw[2], op[O_BIN], along)
+                         oy - tau * tw[1], ophi - tau * tw[2], t - tau, op[O_BIN], along)
         stats[0] += 1.0
     acquisition.set_bounds(acq, ep, evalid, ox, oy, ophi, 2.0 / op[O_R_EDGE_SCAN])
     nmat, cov = wm[0:3, 0:3], wm[3:6, 3:6]
@@ -442,7 +454,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
     if acq[A_ON] > 0.0:
         ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False)
-        acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
         return
     ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
     worst = 0.0
@@ -453,7 +465,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         # observe it, and a wide x would wander off with the side readings
         px = op[O_P0_POS] if evalid[N_EDGE - 1] > 0.0 else p[S.X, S.X]
         acquisition.start(acq, px, op[O_P0_POS], op[O_P0_PHI])
-        acquire_tick(xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
         for i in range(N_EDGE):
             stats[4 + i] = 0.0
         stats[3] += 1.0
