@@ -112,8 +112,9 @@ class ObserverParams:
     obs_acquire_iterations : int
         Gauss-Newton iterations per sample of the acquisition's batch solve
         (:mod:`sheetsteer.model.acquisition`), warm-started from the last
-        sample's solution; 4 (from 20 mm and 5 deg off, three readings converge
-        to 1e-9 mm in 4; later samples move the solution by micrometres).
+        sample's solution; 4 (from 20 mm, 10 mm and 5 deg off, three readings
+        reach the solution in 3, the last step below 1e-8 mm; later samples
+        move it by micrometres).
     obs_acquire_handover_mm, obs_acquire_handover_deg : float
         The acquisition hands the pose to the filter once the batch's 1-sigma of
         x and y is at most the first [mm] and that of phi at most the second
