@@ -113,7 +113,7 @@ class ObserverParams:
         Gauss-Newton iterations per sample of the acquisition's batch solve
         (:mod:`sheetsteer.model.acquisition`), warm-started from the last
         sample's solution; 4 (from 20 mm, 10 mm and 5 deg off, three readings
-        reach the solution in 3, the last step below 1e-8 mm; later samples
+        reach the solution in 3 (a 4th step moves it by 1e-11 mm); later samples
         move it by micrometres).
     obs_acquire_handover_mm, obs_acquire_handover_deg : float
         The acquisition hands the pose to the filter once the batch's 1-sigma of
