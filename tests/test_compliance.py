@@ -114,3 +114,16 @@ def test_box_on_the_compliant_plant(x0, y0, phi0):
 def test_bad_contact_parameters_name_themselves(kw, name):
     with pytest.raises(ConfigError, match=name):
         paper_scenario(**kw)
+
+
+def test_compliant_run_with_edge_sensing_passes_the_instant_that_stopped_it():
+    """A period's last RK stage (t0 + h) and the next period's first (k T) are one instant
+    a few ULP apart.  The force balance's warm start once extrapolated across that gap (by
+    ~2e12 times the twist's change) and, from so far out on the saturated potential,
+    Newton could not always come back: this box run stopped at 0.656 s, in q3, with
+    "the force balance at the nips did not converge" (24 % of the compliant runs of
+    ``robustness --sensing edges``)."""
+    res = simulate(paper_scenario(x0_mm=18.76735793, y0_mm=-3.24076102, phi0_deg=-0.88599219,
+                                  control_rate_hz=2000.0, sensing="edges", sensor_noise=True,
+                                  plant="compliant", t_end_s=0.75))
+    assert res.summary()["termination"] == "end-of-time", res.summary()["message"]

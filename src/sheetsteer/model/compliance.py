@@ -297,6 +297,10 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
 
 #: length of the warm-start memory of :func:`contact_step`
 N_WARM = 8
+#: two solve times closer than this (relative, plus the same absolute) are one instant
+SAME_TIME_REL = 1e-12
+#: the warm start's extrapolation reaches at most this many previous gaps ahead
+MAX_EXTRAPOLATION = 2.0
 
 
 @jitable
@@ -314,15 +318,22 @@ def contact_step(t, xs, r, b, cp, warm, s):
     either way.  The twist is left in ``warm[:3]``.
     """
     ta, tb = warm[3], warm[7]
-    if t > ta:  # time moved on: the last solution becomes the earlier one
+    # The stage that ends a period and the one that starts the next are the same instant,
+    # computed two ways (t0 + h and k T): they may differ by a few ULP.  Such times count
+    # as one; extrapolating across that gap multiplied the step by ~2e12 (a start far
+    # out on the flat, saturated part of the potential that Newton could not always
+    # leave: the "force balance did not converge" stops of the sensing studies).
+    if t - ta > SAME_TIME_REL * (1.0 + abs(t)):  # time moved on (False while ta is NaN)
         a0, a1, a2 = warm[0], warm[1], warm[2]
         if ta > tb:  # two solutions at distinct times (False while one is NaN)
-            f = (t - ta) / (ta - tb)
+            f = min((t - ta) / (ta - tb), MAX_EXTRAPOLATION)
             warm[0] = a0 + f * (a0 - warm[4])
             warm[1] = a1 + f * (a1 - warm[5])
             warm[2] = a2 + f * (a2 - warm[6])
         warm[4], warm[5], warm[6], warm[7] = a0, a1, a2, ta
-    warm[3] = t
+        warm[3] = t
+    elif not ta == ta:  # the first solve
+        warm[3] = t
     lim1, lim2 = friction_limits(t, cp)
     return compliant_solve(xs, r, b, cp[C_LONG], cp[C_LAT], lim1, lim2, cp[C_DRAG], cp[C_ROT],
                            warm, s)
