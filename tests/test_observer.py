@@ -19,6 +19,7 @@ from sheetsteer.model.edge_sensors import (
     edge_jacobian,
     pack_sensing,
 )
+from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.observer import (
     N_STATS,
@@ -124,7 +125,7 @@ def test_tick_compiled_equals_tick_in_python():
     x = np.zeros(N_STATE)
     x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
     fa, fb = Filter(np.zeros(N_STATE)), Filter(np.zeros(N_STATE))
-    arrs = [[np.zeros(4), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
+    arrs = [[np.zeros(N_ENC), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
             for _ in range(2)]
     tick = compiled_tick()
     x_prev = x.copy()
@@ -137,7 +138,7 @@ def test_tick_compiled_equals_tick_in_python():
         en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
         for fn, f, a in ((observer_tick, fa, arrs[0]), (tick, fb, arrs[1])):
             fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.xh, f.p, f.w,
-               f.prior_x, f.prior_p, f.ph, f.hrow, *a, f.stats)
+               f.prior_x, f.prior_p, f.ph, f.hrow, *a, f.stats, np.zeros((1, N_HIST_COLS)))
         x_prev = x_new
     np.testing.assert_allclose(fa.xh, fb.xh, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fa.p, fb.p, rtol=1e-10, atol=1e-18)

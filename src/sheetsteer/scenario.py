@@ -206,6 +206,9 @@ class Scenario:
         if self.sampled.control_rate_hz <= 0:
             raise ConfigError("sensing = 'edges' runs in the sampled-data loop: set "
                               "control_rate_hz > 0 (e.g. --rate)")
+        if self.observer.obs_raw_speed and self.sensing.encoder_speed == "counts":
+            raise ConfigError("obs_raw_speed needs a speed reading: set encoder_speed to "
+                              "'window' or 'edge_timing'")
         ep = pack_sensing(self.sensing, self.sheet_length_mm, self.sheet_width_mm,
                           self.x_target_mm, False)
         try:

@@ -39,7 +39,7 @@ from sheetsteer.model.hardware import (
     plant_rates_into,
     rigid_twist,
 )
-from sheetsteer.model.observer import observer_tick
+from sheetsteer.model.observer import controller_view, observer_tick
 from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.automaton import (
     GUARDS,
@@ -57,7 +57,8 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py", "model/observer.py", "model/edge_sensors.py")
+           "control/plan_reference.py", "model/observer.py", "model/edge_sensors.py",
+           "model/encoders.py")
 
 # the integer dispatch below must follow the automaton's registries
 if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
@@ -261,9 +262,9 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         if edges:
             observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
                           ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
-                          ob[14], ob[15], ob[16], ob[17], ob[18])
+                          ob[14], ob[15], ob[16], ob[17], ob[18], ob[24])
+            controller_view(ob[5], ob[12], ob[4], y)
             for i in range(n):
-                y[i] = ob[5][i]
                 ob[19][k, i] = ob[5][i]
                 ob[1][i] = x[i]
             for i in range(3):

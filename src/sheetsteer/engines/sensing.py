@@ -23,10 +23,12 @@ from sheetsteer.model.edge_sensors import (
     edge_noise_draws,
     pack_sensing,
 )
+from sheetsteer.model.encoders import N_ENC, N_HIST_COLS, history_rows
 from sheetsteer.model.hardware import pack_actuators
 from sheetsteer.model.observer import (
     N_OP,
     N_STATS,
+    controller_view,
     initial_estimate,
     observer_tick,
     pack_observer,
@@ -35,7 +37,8 @@ from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
 SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
-           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
+           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
+           "model/encoders.py")
 _TICK = None
 
 
@@ -57,9 +60,9 @@ def idle_kernel_arrays() -> tuple:
     e = np.zeros(N_EDGE)
     return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
             m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
-            np.zeros(4), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
+            np.zeros(N_ENC), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
             np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, 3)),
-            np.zeros((1, N_EDGE)))
+            np.zeros((1, N_EDGE)), np.zeros((1, N_HIST_COLS)))
 
 
 def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
@@ -98,7 +101,7 @@ class EdgeObserver:
         self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
                                sc.x_target_mm, noise)
         self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
-                                sc.mechanism.b_mm, noise)
+                                sc.mechanism.b_mm, noise, period_s)
         self.ap = pack_actuators(sc.actuators)
         self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
                                            period_s, noise)
@@ -107,7 +110,9 @@ class EdgeObserver:
         self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
         self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
-        self.enc = np.zeros(4)
+        self.enc = np.zeros(N_ENC)  # the encoders' readings and memory
+        self.ehist = np.zeros((history_rows(sc.sensors.speed_window_s, period_s), N_HIST_COLS))
+        self.y = np.zeros(N_STATE)  # what the controller reads
         self.ev, self.evalid = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.held = np.full(N_EDGE, np.nan)
@@ -129,7 +134,9 @@ class EdgeObserver:
         self._tick(k, self.t_prev, t, x_prev, x, np.asarray(u_held, dtype=float),
                    self.edge_noise[k], self.state_noise[k], self.ep, self.op, self.ap, self.xh,
                    self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
-                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats)
+                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats,
+                   self.ehist)
+        controller_view(self.xh, self.enc, self.op, self.y)
         if k < self.est.shape[0]:
             self.est[k] = self.xh
             self.cov[k] = self.p[:3, :3]
@@ -139,7 +146,7 @@ class EdgeObserver:
         self.x_prev[:] = x
         self.t_prev = t
         self.k += 1
-        return self.xh.copy()
+        return self.y.copy()
 
     def records(self) -> dict:
         """The run's records: t, estimate (n, 9), covariance of (x, y, phi) (n, 3, 3), its
@@ -155,7 +162,7 @@ class EdgeObserver:
         return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
                 self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
                 self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,
-                self.cov, self.t, self.truth, self.seen)
+                self.cov, self.t, self.truth, self.seen, self.ehist)
 
     def ran(self) -> None:
         """The compiled loop ran on these arrays: count the samples it recorded."""

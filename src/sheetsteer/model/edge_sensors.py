@@ -46,6 +46,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
+from sheetsteer.model.encoders import ENCODER_SPEEDS
 from sheetsteer.model.params import check_finite, check_nonnegative, check_positive
 
 SENSINGS = ("ideal", "edges")
@@ -110,6 +111,17 @@ class SensingParams:
     sheet_sensor_blackout_at_s, sheet_sensor_blackout_for_s : float
         Every sheet (edge) sensor gives no reading from the first for the second
         [s]; 0 s long by default (no blackout).
+    encoder_speed : {"counts", "window", "edge_timing"}
+        What the wheel encoders' interface hands the filter
+        (:mod:`sheetsteer.model.encoders`): the counts (default; the filter makes
+        the speed), a count difference over ``speed_window_s`` (the mean speed
+        over the window, half a window late), or the time between the last two
+        count edges (the mean speed between them, with its age; no reading
+        without a new edge).  The speed modes give no counts.
+    encoder_timer_mhz : float
+        Clock of the capture timer that latches the count edges for
+        ``edge_timing`` [MHz]; 100, a microcontroller's timer (at 20 rad/s and
+        65536 counts/rev an edge period is 4.8 us: 480 ticks).
     """
 
     sensing: str = "ideal"
@@ -130,16 +142,22 @@ class SensingParams:
     edge_fault_bias_um: float = 50.0
     sheet_sensor_blackout_at_s: float = 0.0
     sheet_sensor_blackout_for_s: float = 0.0
+    encoder_speed: str = "counts"
+    encoder_timer_mhz: float = 100.0
 
     def __post_init__(self) -> None:
         if self.sensing not in SENSINGS:
             raise ValueError(f"sensing must be one of {SENSINGS}, got {self.sensing!r}")
+        if self.encoder_speed not in ENCODER_SPEEDS:
+            raise ValueError(f"encoder_speed must be one of {ENCODER_SPEEDS}, got "
+                             f"{self.encoder_speed!r}")
         if self.edge_fault not in FAULTS:
             raise ValueError(f"edge_fault must be one of {FAULTS}, got {self.edge_fault!r}")
         for name in ("side_sensor_x1_mm", "side_sensor_x2_mm", "side_sensor_y_mm",
                      "lead_sensor_offset_mm", "lead_sensor_y_mm", "edge_fault_bias_um"):
             check_finite(name, getattr(self, name))
-        for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz"):
+        for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz",
+                     "encoder_timer_mhz"):
             check_positive(name, getattr(self, name))
         for name in ("edge_noise_um", "edge_fault_at_s", "edge_fault_for_s",
                      "sheet_sensor_blackout_at_s", "sheet_sensor_blackout_for_s"):

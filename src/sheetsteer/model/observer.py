@@ -26,10 +26,14 @@ Once per control period T:
 3. While no edge reading comes, the pose is dead-reckoned and its covariance
    grows with Q: the filter never pretends to see.
 
-The speed comes from the counts themselves rather than a count difference over
-a window: a windowed speed lags by half its window (2.5 ms for 5 ms), which
-destabilises the 2000/s q3 servo; the filter's speed has no such lag because it
-also knows the commanded acceleration.
+The wheel encoders hand the filter their counts (``encoder_speed = "counts"``,
+the default), or a speed instead: counted over a window, or timed between count
+edges (:mod:`sheetsteer.model.encoders`).  A speed reading is the mean speed
+over an interval that ends at or before the sample, so it lags (half its window
+for a windowed speed: 2.5 ms for 5 ms, which, fed straight to the controller,
+destabilises the 2000/s q3 servo).  The filter predicts each reading at its age
+from the accelerations it predicted period by period, so its own speed has no
+such lag.
 
 The kernels are plain-float ``@jitable`` functions on arrays the caller owns.
 """
@@ -44,6 +48,24 @@ import numpy as np
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian, edge_readings
+from sheetsteer.model.encoders import (
+    COUNTS,
+    ENCODER_SPEEDS,
+    W_BASE,
+    W_HELD,
+    W_PER,
+    W_RQ,
+    W_STOP,
+    W_T1,
+    W_T2,
+    W_VALID,
+    W_Z,
+    record_acceleration,
+    speed_prediction,
+    speed_readings,
+    speed_variance,
+    window_samples,
+)
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
 from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
@@ -90,6 +112,11 @@ class ObserverParams:
         filter starts over: the pose covariance back to P0 and an iterated update
         on the sample's readings; 10 (5 ms at 2 kHz).  A filter that has locked
         onto a wrong pose rejects every true reading and never recovers without it.
+    obs_raw_speed : bool
+        The controller reads the encoders' last speed reading itself in place of
+        the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
+        only); False.  An experiment, to show what the filter buys: the filter
+        runs on as before, only the controller's view changes.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -102,8 +129,11 @@ class ObserverParams:
     obs_gate_sigma: float = 6.0
     obs_first_iterations: int = 5
     obs_reacquire_samples: int = 10
+    obs_raw_speed: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.obs_raw_speed, bool):
+            raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
                      "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma"):
             check_nonnegative(name, getattr(self, name))
@@ -117,22 +147,37 @@ class ObserverParams:
 
 #: indices into the packed observer tuple
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
- O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ) = range(17)
-N_OP = 17
+ O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
+ O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW) = range(22)
+N_OP = 22
 #: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
 #: re-acquisitions, and per sensor the readings in a row the gate rejected
 N_STATS = 4 + N_EDGE
 
 
 def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
-                  noise: bool) -> tuple[float, ...]:
+                  noise: bool, period_s: float | None = None) -> tuple[float, ...]:
     """The tuple the filter kernels read (mm, rad, s).
 
     ``sensors`` (:class:`~sheetsteer.model.hardware.SensorParams`) gives the
-    encoders' resolution and the steering noise, ``sensing``
-    (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors'.
+    encoders' resolution, their speed window and the steering noise, ``sensing``
+    (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors' and
+    the encoders' speed mode; ``period_s``, the control period, is needed by the
+    speed modes (the window in periods).
     """
+    mode = ENCODER_SPEEDS.index(sensing.encoder_speed)
+    if mode != COUNTS and period_s is None:
+        raise ValueError(f"encoder_speed = {sensing.encoder_speed!r} needs the control period")
+    if op.obs_raw_speed and mode == COUNTS:
+        raise ValueError("obs_raw_speed needs a speed reading: set encoder_speed to 'window' "
+                         "or 'edge_timing'")
     out = [0.0] * N_OP
+    out[O_ENC_MODE] = mode
+    if period_s is not None:
+        out[O_WIN_N] = window_samples(sensors.speed_window_s, period_s)
+        out[O_PERIOD] = period_s
+    out[O_TIMER_HZ] = 1e6 * sensing.encoder_timer_mhz
+    out[O_RAW] = 1.0 if op.obs_raw_speed else 0.0
     out[O_Q_POS] = op.obs_pose_sigma_mm_s ** 2
     out[O_Q_PHI] = math.radians(op.obs_phi_sigma_deg_s) ** 2
     out[O_Q_ACC] = op.obs_accel_sigma_rad_s2 ** 2
@@ -299,6 +344,8 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
     for m in range(4):
+        if m < 2 and op[O_ENC_MODE] != COUNTS:
+            continue  # the interface hands a speed, not the counts
         ix = idx[m]
         hrow[ix] = 1.0
         rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
@@ -361,6 +408,8 @@ def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
     for m in range(4 if with_encoders else 0):
+        if m < 2 and op[O_ENC_MODE] != COUNTS:
+            continue  # the interface hands a speed, not the counts
         ix = idx[m]
         hrow[ix] = 1.0
         rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
@@ -381,13 +430,24 @@ def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
 @jitable
 def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, ep, op, ap,
                   xh, p, w, prior_x, prior_p, ph, hrow, enc, ev, evalid, etau, enscan, held,
-                  stats):
+                  stats, ehist):
     """One control sample of ``sensing = "edges"``: predict over (t_prev, t] under the held
     command (not at k = 0), make the sample's readings from the true states at t_prev and
-    t (:func:`~sheetsteer.model.edge_sensors.edge_readings`, :func:`encoder_readings`) and
-    correct with them (the iterated update at k = 0).  The estimate is left in ``xh``."""
+    t (:func:`~sheetsteer.model.edge_sensors.edge_readings`, :func:`encoder_readings`,
+    :func:`~sheetsteer.model.encoders.speed_readings`) and correct with them (the iterated
+    update at k = 0).  The estimate is left in ``xh``; ``enc`` (N_ENC) and ``ehist`` are the
+    encoders' readings and memory (:mod:`sheetsteer.model.encoders`)."""
+    a1 = a2 = 0.0
     if k > 0:
+        v1, v2 = xh[S.THETA1_DOT], xh[S.THETA2_DOT]
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
+        a1 = (xh[S.THETA1_DOT] - v1) / (t - t_prev)  # the acceleration the filter believes
+        a2 = (xh[S.THETA2_DOT] - v2) / (t - t_prev)
+    mode = int(op[O_ENC_MODE])
+    if mode != COUNTS:
+        record_acceleration(ehist, k, a1, a2)
+        speed_readings(k, t_prev, t, x_prev, x, mode, int(op[O_WIN_N]), op[O_PERIOD],
+                       op[O_TIMER_HZ], op[O_Q_THETA], enc, ehist)
     edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, held, ev, evalid, etau, enscan)
     encoder_readings(x, state_noise_k, op, enc)
     if k == 0:
@@ -405,6 +465,43 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
             for i in range(N_EDGE):
                 stats[4 + i] = 0.0
             stats[3] += 1.0
+    if mode != COUNTS:
+        speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow)
+
+
+@jitable
+def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
+    """The wheel-speed readings that came (and the edge timing's standstill bound), each
+    predicted over the interval it averages
+    (:func:`~sheetsteer.model.encoders.speed_prediction`); at k = 0 a wheel without a
+    reading holds the filter's speed for the controller's raw view."""
+    for i in range(N_STATE):
+        hrow[i] = 0.0
+    for wh in range(2):
+        o = W_BASE + wh * W_PER
+        ix = S.THETA1_DOT + wh
+        if enc[o + W_VALID] > 0.0 or enc[o + W_STOP] > 0.0:
+            t1, t2 = enc[o + W_T1], enc[o + W_T2]
+            pred = speed_prediction(xh, ehist, k, wh, t, t1, t2)
+            z = enc[o + W_Z] if enc[o + W_VALID] > 0.0 else 0.0  # standstill: within +-q/W
+            if math.isfinite(pred):
+                hrow[ix] = 1.0
+                scalar_update(xh, p, hrow, z - pred,
+                              speed_variance(enc[o + W_RQ], op[O_Q_ACC], t, t1, t2), 0.0, ph)
+                hrow[ix] = 0.0
+        elif k == 0:
+            enc[o + W_HELD] = xh[ix]
+
+
+@jitable
+def controller_view(xh, enc, op, y):
+    """What the controller reads: the estimate, with the encoders' last speed readings in
+    place of the filter's wheel speeds under ``obs_raw_speed``."""
+    for i in range(N_STATE):
+        y[i] = xh[i]
+    if op[O_RAW] > 0.0:
+        y[S.THETA1_DOT] = enc[W_BASE + W_HELD]
+        y[S.THETA2_DOT] = enc[W_BASE + W_PER + W_HELD]
 
 
 @jitable

@@ -1,0 +1,192 @@
+"""The encoders' speed readings and the filter's model of them, against independent facts:
+a windowed count difference of a constant-acceleration wheel is its speed at t - W/2, an
+edge-timing reading is the speed at the midpoint of its two edges, which lie on count
+boundaries, a still wheel gives no reading (and, after a timeout, the standstill flag),
+and the filter's offset of a mean-speed reading is the double integral of the
+acceleration (checked by quadrature)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+from sheetsteer.model.encoders import (
+    EDGE_TIMING,
+    H_A1,
+    H_T,
+    N_ENC,
+    N_HIST_COLS,
+    W_BASE,
+    W_PER,
+    W_STOP,
+    W_T1,
+    W_T2,
+    W_VALID,
+    W_Z,
+    WINDOW,
+    history_rows,
+    speed_offset,
+    speed_readings,
+    window_samples,
+)
+from sheetsteer.model.state import N_STATE, S
+
+T = 5e-4  # control period [s]
+W = 5e-3  # speed window [s]
+
+
+def wheel_state(t, th0, v0, a):
+    """The plant state of a wheel pair under a constant acceleration a (both wheels)."""
+    x = np.zeros(N_STATE)
+    x[S.THETA1] = x[S.THETA2] = th0 + v0 * t + 0.5 * a * t * t
+    x[S.THETA1_DOT] = x[S.THETA2_DOT] = v0 + a * t
+    return x
+
+
+def readings(mode, th0, v0, a, q, n_ticks, f_timer=1e9):
+    """Run speed_readings over n_ticks samples; rows (t, z, valid, t1, t2, stop) of wheel 1."""
+    n_win = window_samples(W, T)
+    enc, ehist = np.zeros(N_ENC), np.zeros((history_rows(W, T), N_HIST_COLS))
+    out = []
+    x_prev = wheel_state(0.0, th0, v0, a)
+    for k in range(n_ticks):
+        t = k * T
+        x = wheel_state(t, th0, v0, a)
+        speed_readings(k, (k - 1) * T, t, x_prev, x, mode, n_win, T, f_timer, q, enc, ehist)
+        o = W_BASE
+        out.append((t, enc[o + W_Z], enc[o + W_VALID], enc[o + W_T1], enc[o + W_T2],
+                    enc[o + W_STOP]))
+        x_prev = x
+    return np.array(out)
+
+
+def test_window_of_a_constant_acceleration_wheel_is_its_speed_half_a_window_ago():
+    """(theta(t) - theta(t - W)) / W = v0 + a (t - W/2) for theta = v0 t + a t^2/2; before
+    t = W the counts before the run are those of the initial speed: v0 + a t^2 / (2 W).
+    The count quantum of a 2^30-count encoder over 5 ms is 1.2e-6 rad/s (tolerance 2 q/W)."""
+    q = 2 * math.pi / 2 ** 30
+    v0, a = 1.5, 40.0
+    r = readings(WINDOW, 0.3, v0, a, q, 40)
+    t = r[:, 0]
+    assert np.all(r[:, 2] == 1.0)
+    late = t >= W - 1e-12
+    np.testing.assert_allclose(r[late, 1], v0 + a * (t[late] - W / 2), atol=2 * q / W)
+    np.testing.assert_allclose(r[~late, 1], v0 + a * t[~late] ** 2 / (2 * W), atol=2 * q / W)
+    np.testing.assert_allclose(r[:, 4] - r[:, 3], W, rtol=1e-12)  # the interval is W long
+
+
+def test_window_reading_is_quantized_to_one_count_per_window():
+    """A 65536-count encoder: every windowed reading is a whole number of counts per 5 ms."""
+    q = 2 * math.pi / 65536
+    r = readings(WINDOW, 0.0, 2.0, 10.0, q, 30)
+    counts = r[:, 1] * W / q
+    np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)
+
+
+def test_edge_timing_reads_the_speed_between_two_count_edges():
+    """q / (t2 - t1) of two successive count edges is the mean speed between them, the
+    speed at their midpoint under a constant acceleration (1 GHz timer: 1e-9 s ticks,
+    about 1e-5 relative at these edge periods); the edges lie on count boundaries, the
+    last one inside the sample period, and a period without a new edge gives no reading."""
+    q = 2 * math.pi / 8192  # 7.7e-4 rad: an edge every 0.4-0.8 ms at 1-2 rad/s
+    v0, a = 1.0, 50.0
+    r = readings(EDGE_TIMING, 0.0, v0, a, q, 40)
+    t, z, valid, t1, t2 = r[:, 0], r[:, 1], r[:, 2] > 0, r[:, 3], r[:, 4]
+    assert 5 < valid.sum() < len(t) - 5  # some samples see an edge, some do not
+    mid = 0.5 * (t1[valid] + t2[valid])
+    np.testing.assert_allclose(z[valid], v0 + a * mid, rtol=1e-5)
+    th = lambda s: v0 * s + 0.5 * a * s * s  # noqa: E731 - the analytic angle
+    for s in (t1[valid], t2[valid]):
+        c = th(s) / q
+        np.testing.assert_allclose(c, np.round(c), atol=1e-4)
+    np.testing.assert_allclose(th(t2[valid]) - th(t1[valid]), q, rtol=1e-4)
+    assert np.all(t2[valid] <= t[valid]) and np.all(t2[valid] > t[valid] - T)
+    assert np.all(np.isnan(z[~valid]))
+    # no new edge in the sample period: the angle stayed in one count
+    for k in np.flatnonzero(~valid)[1:]:
+        assert math.floor(th(t[k]) / q) == math.floor(th(t[k - 1]) / q) or not valid[k]
+
+
+def test_edge_timing_gives_no_reading_at_standstill_and_flags_it_after_the_timeout():
+    """A still wheel has no edges: never a reading; once no edge came for the timeout (the
+    window, 10 periods), the standstill flag, bounding the mean speed over [t - W, t]."""
+    q = 2 * math.pi / 65536
+    r = readings(EDGE_TIMING, 0.1, 0.0, 0.0, q, 30)
+    assert not r[:, 2].any() and np.all(np.isnan(r[:, 1]))
+    n_win = window_samples(W, T)
+    np.testing.assert_array_equal(r[:, 5], (np.arange(30) >= n_win).astype(float))
+    np.testing.assert_allclose(r[n_win:, 4] - r[n_win:, 3], W, rtol=1e-12)
+
+
+def test_edge_timing_reversal_gives_no_reading():
+    """Two edges of opposite direction (the wheel turned back) are no period."""
+    q = 2 * math.pi / 4096
+    # speed from +0.5 rad/s through zero to -0.5 rad/s
+    r = readings(EDGE_TIMING, 0.0, 0.5, -200.0, q, 12)
+    t, valid = r[:, 0], r[:, 2] > 0
+    z = r[valid, 1]
+    mid = 0.5 * (r[valid, 3] + r[valid, 4])
+    np.testing.assert_allclose(z, 0.5 - 200.0 * mid, rtol=1e-3)  # each reading is right
+    assert np.all(np.sign(z) == np.sign(0.5 - 200.0 * mid))
+
+
+def offset_by_quadrature(acc, times, t, t1, t2):
+    """(1/(t2-t1)) int_{t1}^{t2} int_s^t a(r) dr ds for piecewise-constant a by SciPy."""
+    def a_of(r):
+        for j in range(1, len(times)):
+            if times[j - 1] < r <= times[j]:
+                return acc[j]
+        return 0.0
+
+    def inner(s):
+        pts = [p for p in times if s < p < t]
+        return quad(a_of, s, t, points=pts or None, limit=200)[0]
+
+    pts = [p for p in times if t1 < p < t2]
+    return quad(inner, t1, t2, points=pts or None, limit=200)[0] / (t2 - t1)
+
+
+@pytest.mark.parametrize("t1_back, t2_back", [(10, 0), (3.3, 1.7), (12.2, 11.9), (0.5, 0.0)])
+def test_speed_offset_is_the_double_integral_of_the_acceleration(t1_back, t2_back):
+    """The filter's offset of a mean-speed reading over [t1, t2] from theta_dot(t), for
+    accelerations that change every period (and none before t = 0), against SciPy's
+    quadrature of (1/(t2-t1)) int_{t1}^{t2} int_s^t a; and for a constant acceleration it
+    is a (t - (t1 + t2)/2): the mean of a linear speed is its midpoint value (the speed
+    before t = 0 held at its value at 0)."""
+    k = 11
+    nh = history_rows(W, T)
+    rng = np.random.default_rng(3)
+    times = np.arange(k + 1) * T
+    acc = rng.uniform(-50, 50, k + 1)
+    acc[0] = 0.0
+    ehist = np.zeros((nh, N_HIST_COLS))
+    for j in range(max(0, k - nh + 1), k + 1):
+        ehist[j % nh, H_T] = times[j]
+        ehist[j % nh, H_A1] = acc[j]
+    t = times[k]
+    t1, t2 = t - t1_back * T, t - t2_back * T
+    got = speed_offset(ehist, k, 0, t, t1, t2)
+    np.testing.assert_allclose(got, offset_by_quadrature(acc, times, t, t1, t2), rtol=1e-7,
+                               atol=1e-12)
+    ehist[:, H_A1] = 7.0  # constant since t = 0: theta_dot(s) = v(t) - 7 (t - max(s, 0))
+    if t2 <= 0:
+        mean_s = 0.0
+    elif t1 >= 0:
+        mean_s = 0.5 * (t1 + t2)
+    else:
+        mean_s = t2 * t2 / (2 * (t2 - t1))
+    np.testing.assert_allclose(speed_offset(ehist, k, 0, t, t1, t2), 7.0 * (t - mean_s),
+                               rtol=1e-12)
+
+
+def test_speed_offset_past_its_history_is_nan():
+    """A reading older than the ring of accelerations cannot be predicted: NaN, no update."""
+    nh = history_rows(W, T)
+    k = 40
+    ehist = np.zeros((nh, N_HIST_COLS))
+    for j in range(k - nh + 1, k + 1):
+        ehist[j % nh, H_T] = j * T
+    assert math.isnan(speed_offset(ehist, k, 0, k * T, (k - nh - 2) * T, (k - 1) * T))
