@@ -1,6 +1,7 @@
 """The targets of issue 11 (sensing as on a real paper path), measured in one run.
 
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
+          [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
 wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
@@ -15,6 +16,12 @@ wheel and steering encoders, the extended Kalman filter of sheetsteer.model.obse
     rigid and compliant: survived, and the run still converges;
 (4) on the fly at 500 mm/s with 5 mm / 2 deg of error (8 corners with +-0.5 mm of timing
     error): registration to 0.05 mm / 0.05 deg within 300 mm of travel.
+
+``--encoder-speed window`` (or ``edge_timing``) makes the wheel encoders hand the filter a
+speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` sets the
+filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
+to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
+q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
 """
 
 from __future__ import annotations
@@ -56,9 +63,26 @@ def final_ok(res) -> tuple[bool, float, float]:
     return res.success and ey <= 0.05 and ep <= 0.05, ey, ep
 
 
+def speed_figures(res) -> tuple[float, float]:
+    """Peak |wheel speed| in q3 [rad/s], and the RMS error of the wheel speeds the
+    controller read (the samples' measured values) against the truth [rad/s]."""
+    from sheetsteer.model.state import MEASURED, S
+
+    q3 = np.array([str(getattr(m, "value", m)) == "q3" for m in res.mode])
+    peak = float(np.abs(res.x[q3][:, [S.THETA1_DOT, S.THETA2_DOT]]).max()) if q3.any() else 0.0
+    smp = res.samples
+    if smp is None or len(smp) == 0:
+        return peak, float("nan")
+    x = res.x[np.searchsorted(res.t, smp[:, 0], side="right") - 1]
+    cols = [2 + list(MEASURED).index(S.THETA1_DOT), 2 + list(MEASURED).index(S.THETA2_DOT)]
+    err = smp[:, cols] - x[:, [S.THETA1_DOT, S.THETA2_DOT]]
+    return peak, float(np.sqrt(np.mean(err ** 2)))
+
+
 def row(name, res):
     s = res.summary()
     ok, ey, ep = final_ok(res)
+    peak, speed_err = speed_figures(res)
     return {"case": name, "plant": s["plant"], "termination": s["termination"],
             "ends_within_0.05": bool(ok), "final_pos_err_mm": ey, "final_phi_err_deg": ep,
             "t_converged_s": s["t_converged_s"],
@@ -68,6 +92,7 @@ def row(name, res):
             "est_rms_phi_deg": s["estimation_rms_phi_deg"],
             "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
             "correction_distance_mm": s.get("correction_distance_mm"),
+            "q3_peak_speed_rad_s": peak, "read_speed_rms_err_rad_s": speed_err,
             "wall_s": res.wall_time_s}
 
 
@@ -93,9 +118,23 @@ def main() -> int:
     ap.add_argument("--json", help="write the rows as JSON here")
     ap.add_argument("--figures", metavar="DIR", help="only draw the sensor layout and the "
                     "paper scenario's estimation figure into DIR, and exit")
+    ap.add_argument("--encoder-speed", default="counts",
+                    choices=("counts", "window", "edge_timing"),
+                    help="what the wheel encoders hand the filter (default counts)")
+    ap.add_argument("--accel-sigma", type=float, default=None,
+                    help="the filter's obs_accel_sigma_rad_s2 (default: the parameter's)")
+    ap.add_argument("--raw-speed", action="store_true",
+                    help="the controller reads the speed reading itself (obs_raw_speed)")
     args = ap.parse_args()
     if args.figures:
         return figures(args.figures)
+    EDGES["encoder_speed"] = args.encoder_speed
+    if args.accel_sigma is not None:
+        EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
+    if args.raw_speed:
+        EDGES["obs_raw_speed"] = True
+    print(f"encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
+          f"{EDGES.get('obs_accel_sigma_rad_s2', 'default')}, obs_raw_speed = {args.raw_speed}")
     rows = []
     t0 = time.perf_counter()
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache
@@ -117,7 +156,8 @@ def main() -> int:
                 on_the_fly_scenario(500.0, timing_error_mm=te, y0_mm=y0, phi0_deg=p0,
                                     plant=plant, **SPEC, **EDGES))))
     hdr = ("case", "plant", "ok", "pos err um", "phi err mdeg", "rms y um", "max y um",
-           "rms phi mdeg", "rms x um", "blind s", "corr mm")
+           "rms phi mdeg", "rms x um", "blind s", "corr mm", "q3 peak rad/s",
+           "read speed err rad/s")
     print(" | ".join(hdr))
     for r in rows:
         cd = r["correction_distance_mm"]
@@ -127,7 +167,9 @@ def main() -> int:
                           f"{1e3 * r['final_phi_err_deg']:.2f}", f"{r['est_rms_y_um']:.2f}",
                           f"{r['est_max_y_um']:.2f}", f"{1e3 * r['est_rms_phi_deg']:.3f}",
                           f"{r['est_rms_x_um']:.2f}", f"{r['blind_s']:.3f}",
-                          "-" if cd is None else f"{cd:.1f}"]))
+                          "-" if cd is None else f"{cd:.1f}",
+                          f"{r['q3_peak_speed_rad_s']:.3f}",
+                          f"{r['read_speed_rms_err_rad_s']:.4f}"]))
     est = [r for r in rows if r["case"] == "paper" or r["case"].startswith("box")]
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
@@ -139,7 +181,10 @@ def main() -> int:
               "(target 0.005)")
         b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
         print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
-              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}")
+              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}; q3 peak wheel speed "
+              f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
+              f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
+              "rad/s RMS off the truth")
         bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
         print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
               + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "

@@ -190,3 +190,79 @@ def test_speed_offset_past_its_history_is_nan():
     for j in range(k - nh + 1, k + 1):
         ehist[j % nh, H_T] = j * T
     assert math.isnan(speed_offset(ehist, k, 0, k * T, (k - nh - 2) * T, (k - 1) * T))
+
+
+# --- the controller on a filter fed by speed readings, in both sampled loops -------------
+from sheetsteer import paper_scenario, simulate  # noqa: E402
+
+EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+SPEC = dict(final_pos_tol_mm=0.05, final_phi_tol_deg=0.05, final_steer_tol_deg=0.05)
+#: the filter's acceleration noise for speed readings (see README "Sensing")
+SPEED_FILTER = dict(obs_accel_sigma_rad_s2=1.0)
+
+
+def truth_at_samples(res):
+    """The true state at each control sample (the row of the last jump at that time)."""
+    return res.x[np.searchsorted(res.t, res.estimates["t"], side="right") - 1]
+
+
+@pytest.mark.parametrize("mode", ["window", "edge_timing"])
+def test_python_and_compiled_loops_agree_with_speed_encoders(mode):
+    """Plumbing (the facts are above): the same estimates and final state, 0.3 s."""
+    sc = paper_scenario(t_end_s=0.3, encoder_speed=mode, **SPEED_FILTER, **EDGES)
+    a, b = simulate(sc), simulate(sc, engine="reference")
+    assert a.engine == "sampled-fast" and b.engine == "sampled-reference"
+    np.testing.assert_allclose(a.estimates["estimate"], b.estimates["estimate"], atol=1e-9)
+    np.testing.assert_allclose(a.x[-1], b.x[-1], atol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def window_runs():
+    kw = dict(t_end_s=0.7, encoder_speed="window", **SPEED_FILTER, **EDGES)
+    return simulate(paper_scenario(**kw)), simulate(paper_scenario(obs_raw_speed=True, **kw))
+
+
+def test_filter_speed_has_not_the_lag_of_the_windowed_reading(window_runs):
+    """On the paper scenario's q1 (0.01-0.6 s, wheels accelerating): the windowed reading
+    of the true counts, (c(t) - c(t - 5 ms)) q / 5 ms, lags the true speed by about
+    a W/2 (0.030 rad/s RMS here); the filter fed by those very readings is within
+    0.0043 rad/s RMS of the true speed.  Bound: a fifth of the reading's lag error."""
+    res, _ = window_runs
+    t = res.estimates["t"]
+    x = truth_at_samples(res)
+    q, n = 2 * np.pi / 65536, window_samples(W, T)
+    c = q * np.floor(x[:, S.THETA1] / q)
+    e_read = (c[n:] - c[:-n]) / (n * T) - x[n:, S.THETA1_DOT]
+    e_filt = res.estimates["estimate"][:, S.THETA1_DOT] - x[:, S.THETA1_DOT]
+    m = (t > 0.01) & (t < 0.6)
+    rms_read = np.sqrt(np.mean(e_read[m[n:]] ** 2))
+    rms_filt = np.sqrt(np.mean(e_filt[m] ** 2))
+    assert rms_read > 0.02  # the lag is real (q1 accelerates the wheels)
+    assert rms_filt < 0.2 * rms_read
+
+
+def test_windowed_speed_straight_to_the_q3_servo_overshoots(window_runs):
+    """The q3 wheel servo (2000/s) on a speed 2.5 ms late (half the 5 ms window):
+    k L = 5 > pi/2, beyond the delay margin of a first-order loop.  Fed the reading
+    itself, the wheels overshoot the 2 rad/s they are commanded to over 3-fold before q1
+    takes over; on the filter's speed they reach it without overshoot (1 %)."""
+    res, raw = window_runs
+    peaks = []
+    for r in (res, raw):
+        q3 = np.array([str(getattr(m, "value", m)) == "q3" for m in r.mode])
+        peaks.append(np.abs(r.x[q3][:, [S.THETA1_DOT, S.THETA2_DOT]]).max())
+    assert peaks[0] <= 2.0 * 1.01
+    assert peaks[1] > 3.0 * 2.0
+
+
+@pytest.mark.parametrize("plant", ["rigid", "compliant"])
+@pytest.mark.parametrize("mode", ["window", "edge_timing"])
+def test_box_corner_ends_within_spec_on_speed_encoders(plant, mode):
+    """Issue 11's target on one core-box corner (-20, 10, -5 deg), 15 s: ends within
+    0.05 mm and 0.05 deg, on a filter that reads only speeds from the wheel encoders."""
+    res = simulate(paper_scenario(t_end_s=15.0, x0_mm=-20.0, y0_mm=10.0, phi0_deg=-5.0,
+                                  plant=plant, encoder_speed=mode, **SPEED_FILTER, **SPEC,
+                                  **EDGES))
+    f = res.summary()["final"]
+    assert res.success
+    assert abs(f["x_mm"]) <= 0.05 and abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05
