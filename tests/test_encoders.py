@@ -266,3 +266,52 @@ def test_box_corner_ends_within_spec_on_speed_encoders(plant, mode):
     f = res.summary()["final"]
     assert res.success
     assert abs(f["x_mm"]) <= 0.05 and abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05
+
+
+# --- slip as a filter state on the compliant plant ---------------------------------------
+@pytest.fixture(scope="module")
+def straight_compliant():
+    """A pure translation (x0 = -20 mm, y0 = phi0 = 0) on the compliant plant, 1 s."""
+    return simulate(paper_scenario(t_end_s=1.0, plant="compliant", x0_mm=-20.0, y0_mm=0.0,
+                                   phi0_deg=0.0, **EDGES))
+
+
+def test_slip_estimate_converges_to_the_steady_creep_under_drag(straight_compliant):
+    """The sheet driven straight along x against the paper path's drag D (saturated: the
+    sheet moves at 6-56 mm/s >> 1 mm/s): each nip creeps by -D / (2 c_long) = -0.1 mm/s
+    along x, 0 across (the balance 2 c_long s + D = 0 in the linear creep range).  The
+    plant's slip is that within 0.005 mm/s over 0.1-0.5 s, and the filter's estimate,
+    from edge readings and odometry alone, within 0.01 mm/s (mean over the window)."""
+    res = straight_compliant
+    sc = res.scenario
+    creep = -sc.contact.drag_n / (2 * sc.contact.creep_long_n_per_mm_s)
+    r = res.estimates
+    m = (r["t"] > 0.1) & (r["t"] < 0.5)
+    for key, tol in (("slip_truth", 0.005), ("slip_estimate", 0.01)):
+        mean = r[key][m].mean(axis=0)  # (s_A along x, across, s_B along x, across)
+        np.testing.assert_allclose(mean[[0, 2]], creep, atol=tol)
+        np.testing.assert_allclose(mean[[1, 3]], 0.0, atol=tol)
+
+
+def test_slip_summary_keys(straight_compliant):
+    """max_slip_estimate_error_mm_s is the largest |s_hat - s| at either nip, recomputed
+    here; the rigid plant has no slip states and no such key."""
+    s = straight_compliant.summary()
+    r = straight_compliant.estimates
+    e = r["slip_estimate"] - r["slip_truth"]
+    worst = max(np.hypot(e[:, 0], e[:, 1]).max(), np.hypot(e[:, 2], e[:, 3]).max())
+    assert s["max_slip_estimate_error_mm_s"] == pytest.approx(worst, rel=1e-12)
+    assert 0.0 < s["rms_slip_estimate_error_mm_s"] < s["max_slip_estimate_error_mm_s"]
+    assert r["creep"].shape == (len(r["t"]), 3) and r["estimate"].shape[1] == N_STATE
+    rigid = simulate(paper_scenario(t_end_s=0.05, **EDGES))
+    assert "max_slip_estimate_error_mm_s" not in rigid.summary()
+    assert "creep" not in rigid.estimates
+
+
+def test_python_and_compiled_loops_agree_on_the_slip_estimate():
+    """Plumbing: the compliant plant's filter (with its creep states) in both loops."""
+    sc = paper_scenario(t_end_s=0.2, plant="compliant", **EDGES)
+    a, b = simulate(sc), simulate(sc, engine="reference")
+    np.testing.assert_allclose(a.estimates["creep"], b.estimates["creep"], atol=1e-9)
+    np.testing.assert_allclose(a.estimates["slip_estimate"], b.estimates["slip_estimate"],
+                               atol=1e-9)

@@ -137,6 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the controller reads: the noisy state (ideal, default) or the "
                    "estimates of an observer fed by edge sensors and encoders (edges; "
                    "sampled-data only)")
+    s.add_argument("--encoder-speed", choices=("counts", "window", "edge_timing"),
+                   default=None, help="with --sensing edges: what the wheel encoders hand the "
+                   "filter: their counts (default), a speed counted over speed_window_s, or "
+                   "timed between count edges")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
     s.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
                    help="on-the-fly registration: the sheet arrives at this speed (e.g. 500); "
@@ -309,6 +313,8 @@ def _scenario_from_args(args: argparse.Namespace):
         overrides["plant"] = args.plant
     if getattr(args, "sensing", None):
         overrides["sensing"] = args.sensing
+    if getattr(args, "encoder_speed", None):
+        overrides["encoder_speed"] = args.encoder_speed
     if getattr(args, "target", None):
         parts = args.target.split(",")
         try:
@@ -366,6 +372,9 @@ def summary_table(s: dict[str, Any]):
            ("estimation rms phi", f"{s['estimation_rms_phi_deg']:.2e} deg"),
            ("blind", f"{s['blind_s']:.4f} s without any sheet reading"))
           if "estimation_rms_y_mm" in s else ()),
+        *((("slip estimate error", f"{s['rms_slip_estimate_error_mm_s']:.3f} mm/s rms, "
+            f"{s['max_slip_estimate_error_mm_s']:.3f} mm/s max"),)
+          if "max_slip_estimate_error_mm_s" in s else ()),
         ("termination", s["termination"]),
     ]
     return key_value_table(rows)

@@ -264,11 +264,12 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
                           ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
                           ob[14], ob[15], ob[16], ob[17], ob[18], ob[24])
             controller_view(ob[5], ob[12], ob[4], y)
-            for i in range(n):
+            for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
                 ob[19][k, i] = ob[5][i]
+            for i in range(n):
                 ob[1][i] = x[i]
-            for i in range(3):
                 ob[22][k, i] = x[i]
+            for i in range(3):
                 ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
                 for i2 in range(3):
                     ob[20][k, i, i2] = ob[6][i, i2]

@@ -29,9 +29,11 @@ from sheetsteer.model.observer import (
     N_OP,
     N_STATS,
     controller_view,
+    filter_size,
     initial_estimate,
     observer_tick,
     pack_observer,
+    slip_estimate,
 )
 from sheetsteer.model.state import N_STATE, S
 
@@ -40,6 +42,45 @@ SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
            "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
            "model/encoders.py")
 _TICK = None
+_SLIPS = None
+
+
+def slip_series(est, r, b, out):
+    """The filter's slip estimates (s_A, s_B) of every recorded estimate row into ``out``."""
+    for k in range(est.shape[0]):
+        s = slip_estimate(est[k], r, b)
+        for i in range(4):
+            out[k, i] = s[i]
+
+
+def compiled_slips():
+    """:func:`slip_series` compiled (numba's cache), or plain Python without numba."""
+    global _SLIPS
+    if _SLIPS is None:
+        if HAVE_NUMBA:
+            from sheetsteer.engines import _jitcache
+
+            _jitcache.drop_stale_cache("sensing", SOURCES)
+            _SLIPS = _jitcache.Jit()(slip_series)
+        else:  # pragma: no cover
+            _SLIPS = slip_series
+    return _SLIPS
+
+
+def true_slips(truth_state, t, contact, r, b) -> np.ndarray:
+    """The plant's slip velocities (s_A, s_B) [mm/s] at each recorded sample: the compliant
+    plant's force balance (:func:`~sheetsteer.model.compliance.contact_step`, compiled)
+    solved at the true state, as the plant solves it at the sample."""
+    from sheetsteer.model.compliance import _compiled_kernel, pack_contact
+
+    kern, cp = _compiled_kernel(), pack_contact(contact)
+    warm = np.full(8, np.nan)
+    out = np.full((truth_state.shape[0], 4), np.nan)
+    s = np.empty(4)
+    for k in range(truth_state.shape[0]):
+        kern(float(t[k]), truth_state[k], r, b, cp, warm, s)
+        out[k] = s
+    return out
 
 
 def compiled_tick():
@@ -57,11 +98,11 @@ def compiled_tick():
 def idle_kernel_arrays() -> tuple:
     """An ``ob`` tuple of the compiled loop's types for ``sensing = "ideal"`` (never read)."""
     v, m = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-    e = np.zeros(N_EDGE)
+    e = np.zeros(N_EDGE)  # the shapes do not matter, only the types
     return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
             m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
             np.zeros(N_ENC), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
-            np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, 3)),
+            np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, N_STATE)),
             np.zeros((1, N_EDGE)), np.zeros((1, N_HIST_COLS)))
 
 
@@ -106,10 +147,14 @@ class EdgeObserver:
         self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
                                            period_s, noise)
         self.state_noise = state_noise
-        self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer)
-        self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
-        self.prior_x, self.prior_p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-        self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
+        self.compliant = sc.contact.plant == "compliant"
+        self.contact, self.r, self.b = sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm
+        nf = filter_size(self.compliant)  # with the creep twist on the compliant plant
+        self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
+                                           self.compliant, sc.mechanism.b_mm)
+        self.w = np.zeros((6 + 2 * nf, nf))
+        self.prior_x, self.prior_p = np.zeros(nf), np.zeros((nf, nf))
+        self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
         self.enc = np.zeros(N_ENC)  # the encoders' readings and memory
         self.ehist = np.zeros((history_rows(sc.sensors.speed_window_s, period_s), N_HIST_COLS))
         self.y = np.zeros(N_STATE)  # what the controller reads
@@ -121,9 +166,9 @@ class EdgeObserver:
         self.t_prev = 0.0
         self.t_prev_arr = np.zeros(1)
         self.k = 0
-        self.est = np.full((n_samples, N_STATE), np.nan)  # the estimate of each sample
+        self.est = np.full((n_samples, nf), np.nan)  # the filter's state at each sample
         self.cov = np.full((n_samples, 3, 3), np.nan)  # covariance of (x, y [mm], phi [rad])
-        self.truth = np.full((n_samples, 3), np.nan)
+        self.truth = np.full((n_samples, N_STATE), np.nan)  # the plant state
         self.seen = np.zeros((n_samples, N_EDGE))  # 1.0 where the sensor gave a reading
         self.t = np.full(n_samples, np.nan)
 
@@ -140,7 +185,7 @@ class EdgeObserver:
         if k < self.est.shape[0]:
             self.est[k] = self.xh
             self.cov[k] = self.p[:3, :3]
-            self.truth[k] = x[:3]
+            self.truth[k] = x[:N_STATE]
             self.seen[k] = self.evalid > 0
             self.t[k] = t
         self.x_prev[:] = x
@@ -150,11 +195,21 @@ class EdgeObserver:
 
     def records(self) -> dict:
         """The run's records: t, estimate (n, 9), covariance of (x, y, phi) (n, 3, 3), its
-        1-sigma (n, 3), the true (x, y, phi), and which sensors read (n, 3)."""
+        1-sigma (n, 3), the true (x, y, phi), the true plant state (n, 9), and which sensors
+        read (n, 3); on the compliant plant also the creep twist the filter holds (n, 3)
+        and the slip velocities (s_A, s_B) [mm/s], estimated and true (n, 4)."""
         n = self.k
         sig = np.sqrt(np.maximum(np.diagonal(self.cov[:n], axis1=1, axis2=2), 0.0))
-        return {"t": self.t[:n], "estimate": self.est[:n], "cov": self.cov[:n], "sigma": sig,
-                "truth": self.truth[:n], "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
+        out = {"t": self.t[:n], "estimate": self.est[:n, :N_STATE], "cov": self.cov[:n],
+               "sigma": sig, "truth": self.truth[:n, :3], "truth_state": self.truth[:n],
+               "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
+        if self.compliant:
+            est_slip = np.empty((n, 4))
+            compiled_slips()(self.est[:n], self.r, self.b, est_slip)
+            out.update(creep=self.est[:n, N_STATE:], slip_estimate=est_slip,
+                       slip_truth=true_slips(self.truth[:n], self.t[:n], self.contact,
+                                             self.r, self.b))
+        return out
 
     def kernel_arrays(self) -> tuple:
         """Everything the compiled loop's tick needs, in the order
@@ -174,8 +229,9 @@ class EdgeObserver:
 
 
 def estimation_summary(rec: dict, period_s: float, stats) -> dict:
-    """RMS and maximum estimation errors of x, y [mm] and phi [deg] over the run, and
-    ``blind_s``: the time with no sheet reading at all (samples without any x period)."""
+    """RMS and maximum estimation errors of x, y [mm] and phi [deg] over the run,
+    ``blind_s``: the time with no sheet reading at all (samples without any x period),
+    and on the compliant plant the slip estimate's error (:func:`slip_summary`)."""
     err = rec["estimate"][:, :3] - rec["truth"]
     ex, ey, ep = err[:, 0], err[:, 1], np.degrees(err[:, 2])
     blind = ~rec["seen"].any(axis=1)
@@ -193,4 +249,19 @@ def estimation_summary(rec: dict, period_s: float, stats) -> dict:
         "edge_readings_rejected": int(rejected),
         "edge_mean_nis": nis / used if used > 1 else None,
         "observer_reacquisitions": int(stats[3]),
+        **slip_summary(rec),
     }
+
+
+def slip_summary(rec: dict) -> dict:
+    """Compliant plant: the maximum and RMS over the run of |s_k - s_k_hat| [mm/s], the
+    slip velocity estimate's error at either nip (the truth: the plant's force balance)."""
+    if "slip_truth" not in rec:
+        return {}
+    err = rec["slip_estimate"] - rec["slip_truth"]
+    per_nip = np.hypot(err[:, [0, 2]], err[:, [1, 3]])
+    return {"max_slip_estimate_error_mm_s": float(per_nip.max()),
+            "rms_slip_estimate_error_mm_s": float(np.sqrt(np.mean(per_nip ** 2))),
+            "max_slip_speed_estimate_mm_s": float(np.hypot(rec["slip_estimate"][:, [0, 2]],
+                                                           rec["slip_estimate"][:, [1, 3]]
+                                                           ).max())}

@@ -112,6 +112,16 @@ class ObserverParams:
         filter starts over: the pose covariance back to P0 and an iterated update
         on the sample's readings; 10 (5 ms at 2 kHz).  A filter that has locked
         onto a wrong pose rejects every true reading and never recovers without it.
+    obs_creep_sigma_mm_s2 : float
+        Compliant plant only: white-noise density of the rate of the sheet's creep
+        twist, the filter's slip states [mm/s^2 per sqrt(Hz)] (its skew part: this
+        over the nip spacing b); 0.2.  The creep is steady while the sheet moves
+        (drag / (2 c_long) = 0.1 mm/s by default, along the motion) and changes
+        as it starts, turns and stops.  On the paper scenario (compliant, 15 s)
+        0.05, 0.1, 0.2 and 0.5 gave 0.058, 0.053, 0.049 and 0.053 mm/s RMS of slip
+        estimate error: 0.2; 2 let the estimate wander (0.12 mm/s RMS).
+    obs_p0_creep_mm_s : float
+        Initial 1-sigma of the creep twist [mm/s] (compliant plant); 0.3.
     obs_raw_speed : bool
         The controller reads the encoders' last speed reading itself in place of
         the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
@@ -129,15 +139,19 @@ class ObserverParams:
     obs_gate_sigma: float = 6.0
     obs_first_iterations: int = 5
     obs_reacquire_samples: int = 10
+    obs_creep_sigma_mm_s2: float = 0.2
+    obs_p0_creep_mm_s: float = 0.3
     obs_raw_speed: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.obs_raw_speed, bool):
             raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
-                     "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma"):
+                     "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma",
+                     "obs_creep_sigma_mm_s2"):
             check_nonnegative(name, getattr(self, name))
-        for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s"):
+        for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
+                     "obs_p0_creep_mm_s"):
             check_positive(name, getattr(self, name))
         for name in ("obs_first_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
@@ -148,8 +162,17 @@ class ObserverParams:
 #: indices into the packed observer tuple
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
- O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW) = range(22)
-N_OP = 22
+ O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP, O_Q_CREEP_PHI) = range(24)
+N_OP = 24
+#: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
+#: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
+C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
+N_CREEP = 3
+
+
+def filter_size(compliant: bool) -> int:
+    """The filter's state length: the plant state, and the creep twist when compliant."""
+    return N_STATE + (N_CREEP if compliant else 0)
 #: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
 #: re-acquisitions, and per sensor the readings in a row the gate rejected
 N_STATS = 4 + N_EDGE
@@ -178,6 +201,8 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
         out[O_PERIOD] = period_s
     out[O_TIMER_HZ] = 1e6 * sensing.encoder_timer_mhz
     out[O_RAW] = 1.0 if op.obs_raw_speed else 0.0
+    out[O_Q_CREEP] = op.obs_creep_sigma_mm_s2 ** 2
+    out[O_Q_CREEP_PHI] = (op.obs_creep_sigma_mm_s2 / b_mm) ** 2
     out[O_Q_POS] = op.obs_pose_sigma_mm_s ** 2
     out[O_Q_PHI] = math.radians(op.obs_phi_sigma_deg_s) ** 2
     out[O_Q_ACC] = op.obs_accel_sigma_rad_s2 ** 2
@@ -202,15 +227,23 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     return tuple(float(v) for v in out)
 
 
-def initial_estimate(x_nominal: np.ndarray, op: ObserverParams) -> tuple[np.ndarray, np.ndarray]:
-    """The filter's start: the nominal state and its covariance P0 (9 x 9, diagonal).
+def initial_estimate(x_nominal: np.ndarray, op: ObserverParams, compliant: bool = False,
+                     b_mm: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's start: the nominal state and its covariance P0 (diagonal).
 
     ``x_nominal`` is what the machine knows before the first reading: the target
     pose with the nominal wheel speeds (at rest, or at process speed on the fly)
-    and the steering at zero.  The wheel angles start at the encoders' zero.
+    and the steering at zero.  The wheel angles start at the encoders' zero.  On the
+    compliant plant the filter also holds the creep twist, zero to begin with, with
+    the 1-sigma ``obs_p0_creep_mm_s`` (its skew part over the nip spacing ``b_mm``).
     """
-    xh = np.array(x_nominal, dtype=float)
-    p = np.zeros((N_STATE, N_STATE))
+    n = filter_size(compliant)
+    xh = np.zeros(n)
+    xh[:N_STATE] = x_nominal
+    p = np.zeros((n, n))
+    if compliant:
+        p[C_X, C_X] = p[C_Y, C_Y] = op.obs_p0_creep_mm_s ** 2
+        p[C_PHI, C_PHI] = (op.obs_p0_creep_mm_s / b_mm) ** 2
     p[S.X, S.X] = p[S.Y, S.Y] = op.obs_p0_pos_mm ** 2
     p[S.PHI, S.PHI] = math.radians(op.obs_p0_phi_deg) ** 2
     p[S.THETA1, S.THETA1] = p[S.THETA2, S.THETA2] = 1e-12
@@ -221,19 +254,52 @@ def initial_estimate(x_nominal: np.ndarray, op: ObserverParams) -> tuple[np.ndar
 
 # --- the kernels --------------------------------------------------------------------------
 @jitable
-def flow_into(xs, u, r, b, dx):
-    """The rigid plant's flow f(x) + B u (plain floats) into dx (the generated twist)."""
+def filter_twist(xs, r, b):
+    """The sheet twist the filter believes: the generated rigid twist (eqs. 17-19), plus the
+    creep twist where the filter holds it (the compliant plant)."""
     tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                          xs[S.PHI1], xs[S.PHI2], r, b)
-    plant_rates_into(xs, u, tw, dx)
+    if xs.shape[0] > N_STATE:
+        return (tw[0] + xs[C_X], tw[1] + xs[C_Y], tw[2] + xs[C_PHI])
+    return (tw[0], tw[1], tw[2])
+
+
+@jitable
+def flow_into(xs, u, r, b, dx):
+    """The filter's flow f(x) + B u (plain floats) into dx: the rigid plant's (the generated
+    twist), the pose moved on by the creep twist, which itself stays (a random walk)."""
+    plant_rates_into(xs, u, filter_twist(xs, r, b), dx)
+    for i in range(N_STATE, xs.shape[0]):
+        dx[i] = 0.0
+
+
+@jitable
+def slip_estimate(xs, r, b):
+    """The slip velocities (s_A, s_B) [mm/s] the filter's state implies: s_k = J_k tw - w_k
+    with the plant's contact Jacobian and wheel surface velocities (the generated
+    ``contact_jacobian``, ``wheel_surface_velocity``: the compliant plant's definition,
+    :mod:`sheetsteer.model.compliance`) and the filter's twist (rigid + creep)."""
+    args = (xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1],
+            xs[S.PHI2], r, b)
+    J = gen.contact_jacobian(*args)
+    w = gen.wheel_surface_velocity(*args)
+    tw = filter_twist(xs, r, b)
+    out = np.empty(4)
+    for i in range(4):
+        out[i] = J[3 * i] * tw[0] + J[3 * i + 1] * tw[1] + J[3 * i + 2] * tw[2] - w[i]
+    return out
 
 
 @jitable
 def flow_jacobian_into(xs, r, b, a):
-    """A = d(f + B u)/dx (9 x 9) into ``a``: the generated twist Jacobian, the wheel chain."""
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    """A = d(f + B u)/dx into ``a``: the generated twist Jacobian, the wheel chain, and the
+    creep twist's identity into the pose rows (compliant plant)."""
+    nf = xs.shape[0]
+    for i in range(nf):
+        for j in range(nf):
             a[i, j] = 0.0
+    for i in range(N_STATE, nf):
+        a[i - N_STATE, i] = 1.0
     jt = gen.twist_jacobian(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                             xs[S.PHI1], xs[S.PHI2], r, b)
     cols = (S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
@@ -248,41 +314,43 @@ def flow_jacobian_into(xs, r, b, a):
 def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
 
-    ``w`` is a (6 + 2*9, 9) work block.  The mean: RK4 of the rigid plant with the
-    command clamped as the actuators clamp it, then the hard stops; the covariance:
-    F P F^T + Q with F = I + h A(xh).
+    ``w`` is a (6 + 2 n, n) work block (n the filter's size).  The mean: RK4 of the
+    rigid plant (with the creep twist, where held) under the command clamped as the
+    actuators clamp it, then the hard stops; the covariance: F P F^T + Q with
+    F = I + h A(xh).
     """
+    nf = xh.shape[0]
     r, b = op[O_R], op[O_B]
     u = w[0, :4]
     clamp_command(u_cmd, ap, u)
     k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
-    a = w[6:6 + N_STATE]
-    fp = w[6 + N_STATE:6 + 2 * N_STATE]
+    a = w[6:6 + nf]
+    fp = w[6 + nf:6 + 2 * nf]
     flow_jacobian_into(xh, r, b, a)  # A at the start of the period
     flow_into(xh, u, r, b, k1)
-    for i in range(N_STATE):
+    for i in range(nf):
         xs[i] = xh[i] + 0.5 * h * k1[i]
     flow_into(xs, u, r, b, k2)
-    for i in range(N_STATE):
+    for i in range(nf):
         xs[i] = xh[i] + 0.5 * h * k2[i]
     flow_into(xs, u, r, b, k3)
-    for i in range(N_STATE):
+    for i in range(nf):
         xs[i] = xh[i] + h * k3[i]
     flow_into(xs, u, r, b, k4)
-    for i in range(N_STATE):
+    for i in range(nf):
         xh[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     apply_stops(xh, ap)
     # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    for i in range(nf):
+        for j in range(nf):
             s = p[i, j]
-            for m in range(N_STATE):
+            for m in range(nf):
                 s += h * a[i, m] * p[m, j]
             fp[i, j] = s
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    for i in range(nf):
+        for j in range(nf):
             s = fp[i, j]
-            for m in range(N_STATE):
+            for m in range(nf):
                 s += h * fp[i, m] * a[j, m]
             p[i, j] = s
     p[S.X, S.X] += op[O_Q_POS] * h
@@ -292,6 +360,10 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     p[S.THETA2_DOT, S.THETA2_DOT] += op[O_Q_ACC] * h
     p[S.PHI1, S.PHI1] += op[O_Q_STEER] * h
     p[S.PHI2, S.PHI2] += op[O_Q_STEER] * h
+    if nf > N_STATE:
+        p[C_X, C_X] += op[O_Q_CREEP] * h
+        p[C_Y, C_Y] += op[O_Q_CREEP] * h
+        p[C_PHI, C_PHI] += op[O_Q_CREEP_PHI] * h
 
 
 @jitable
@@ -301,24 +373,24 @@ def scalar_update(xh, p, hrow, innov, rvar, gate, ph):
     Returns the innovation's normalized square (NIS), or -1 when the gate rejects
     it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.
     """
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         s = 0.0
-        for j in range(N_STATE):
+        for j in range(xh.shape[0]):
             s += p[i, j] * hrow[j]
         ph[i] = s  # P H^T
     s_var = rvar
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         s_var += hrow[i] * ph[i]
     nis = innov * innov / s_var
     if gate > 0.0 and nis > gate * gate:
         return -1.0
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         xh[i] += ph[i] / s_var * innov
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    for i in range(xh.shape[0]):
+        for j in range(xh.shape[0]):
             p[i, j] -= ph[i] * ph[j] / s_var
-    for i in range(N_STATE):  # keep P symmetric against rounding
-        for j in range(i + 1, N_STATE):
+    for i in range(xh.shape[0]):  # keep P symmetric against rounding
+        for j in range(i + 1, xh.shape[0]):
             m = 0.5 * (p[i, j] + p[j, i])
             p[i, j] = m
             p[j, i] = m
@@ -340,7 +412,7 @@ def encoder_readings(x, noise_k, op, out):
 def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats):
     """All of one sample's readings, in order: encoders (4), then the edge readings
     that came.  ``stats``: see :data:`N_STATS`."""
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
     for m in range(4):
@@ -352,8 +424,7 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
         scalar_update(xh, p, hrow, enc[m] - xh[ix], rv, 0.0, ph)
         hrow[ix] = 0.0
     r, b = op[O_R], op[O_B]
-    tw = gen.sheet_twist(xh[S.X], xh[S.Y], xh[S.PHI], xh[S.THETA1_DOT], xh[S.THETA2_DOT],
-                         xh[S.PHI1], xh[S.PHI2], r, b)
+    tw = filter_twist(xh, r, b)
     for i in range(N_EDGE):
         if evalid[i] <= 0.0:
             continue
@@ -379,21 +450,21 @@ def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, pri
     at each iterate, always from the prior (``prior_x``, ``prior_p``), O_ITER times
     (``with_encoders`` False: the edge readings only, when re-acquiring)."""
     n_it = int(op[O_ITER])
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         prior_x[i] = xh[i]
-        for j in range(N_STATE):
+        for j in range(xh.shape[0]):
             prior_p[i, j] = p[i, j]
-    lin = np.empty(N_STATE)
-    for i in range(N_STATE):
+    lin = np.empty(xh.shape[0])
+    for i in range(xh.shape[0]):
         lin[i] = xh[i]
     for _it in range(n_it):
-        for i in range(N_STATE):
+        for i in range(xh.shape[0]):
             xh[i] = prior_x[i]
-            for j in range(N_STATE):
+            for j in range(xh.shape[0]):
                 p[i, j] = prior_p[i, j]
         _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
                        with_encoders)
-        for i in range(N_STATE):
+        for i in range(xh.shape[0]):
             lin[i] = xh[i]
     for i in range(N_EDGE):
         if evalid[i] > 0.0:
@@ -404,7 +475,7 @@ def ekf_first_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, prior_x, pri
 def _iterated_pass(xh, p, enc, ev, evalid, etau, enscan, ep, op, lin, ph, hrow,
                    with_encoders):
     """One pass of the iterated update linearized at ``lin``: z - h(lin) - H (x - lin)."""
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
     for m in range(4 if with_encoders else 0):
@@ -475,7 +546,7 @@ def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
     predicted over the interval it averages
     (:func:`~sheetsteer.model.encoders.speed_prediction`); at k = 0 a wheel without a
     reading holds the filter's speed for the controller's raw view."""
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         hrow[i] = 0.0
     for wh in range(2):
         o = W_BASE + wh * W_PER
@@ -497,7 +568,7 @@ def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
 def controller_view(xh, enc, op, y):
     """What the controller reads: the estimate, with the encoders' last speed readings in
     place of the filter's wheel speeds under ``obs_raw_speed``."""
-    for i in range(N_STATE):
+    for i in range(N_STATE):  # the plant state (not the creep twist)
         y[i] = xh[i]
     if op[O_RAW] > 0.0:
         y[S.THETA1_DOT] = enc[W_BASE + W_HELD]
@@ -512,7 +583,7 @@ def reset_pose_covariance(p, op, with_x):
     a reset x would then wander off with the side readings.
     """
     for i in range(3 if with_x else 1, 3):
-        for j in range(N_STATE):
+        for j in range(p.shape[0]):
             p[i, j] = 0.0
             p[j, i] = 0.0
     if with_x:
