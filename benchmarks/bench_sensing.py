@@ -93,6 +93,8 @@ def row(name, res):
             "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
             "correction_distance_mm": s.get("correction_distance_mm"),
             "q3_peak_speed_rad_s": peak, "read_speed_rms_err_rad_s": speed_err,
+            "max_slip_est_err_mm_s": s.get("max_slip_estimate_error_mm_s"),
+            "rms_slip_est_err_mm_s": s.get("rms_slip_estimate_error_mm_s"),
             "wall_s": res.wall_time_s}
 
 
@@ -157,7 +159,7 @@ def main() -> int:
                                     plant=plant, **SPEC, **EDGES))))
     hdr = ("case", "plant", "ok", "pos err um", "phi err mdeg", "rms y um", "max y um",
            "rms phi mdeg", "rms x um", "blind s", "corr mm", "q3 peak rad/s",
-           "read speed err rad/s")
+           "read speed err rad/s", "slip est err rms/max mm/s")
     print(" | ".join(hdr))
     for r in rows:
         cd = r["correction_distance_mm"]
@@ -169,7 +171,9 @@ def main() -> int:
                           f"{r['est_rms_x_um']:.2f}", f"{r['blind_s']:.3f}",
                           "-" if cd is None else f"{cd:.1f}",
                           f"{r['q3_peak_speed_rad_s']:.3f}",
-                          f"{r['read_speed_rms_err_rad_s']:.4f}"]))
+                          f"{r['read_speed_rms_err_rad_s']:.4f}",
+                          "-" if r["max_slip_est_err_mm_s"] is None else
+                          f"{r['rms_slip_est_err_mm_s']:.3f}/{r['max_slip_est_err_mm_s']:.3f}"]))
     est = [r for r in rows if r["case"] == "paper" or r["case"].startswith("box")]
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
@@ -185,6 +189,14 @@ def main() -> int:
               f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
               f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
               "rad/s RMS off the truth")
+        if plant == "compliant":
+            sl = [r for r in rows if r["plant"] == plant and r["max_slip_est_err_mm_s"]
+                  is not None and (r["case"] == "paper" or r["case"].startswith("box"))
+                  and r["termination"] == "end-of-time"]
+            if sl:
+                print(f"  [{plant}] slip estimate error, paper + box runs that ran to the end: "
+                      f"RMS <= {max(r['rms_slip_est_err_mm_s'] for r in sl):.3f} mm/s, max <= "
+                      f"{max(r['max_slip_est_err_mm_s'] for r in sl):.3f} mm/s")
         bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
         print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
               + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "
