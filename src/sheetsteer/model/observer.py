@@ -81,7 +81,11 @@ class ObserverParams:
     obs_accel_sigma_rad_s2 : float
         White-noise density of the wheel acceleration the filter does not know
         [rad/s^2 per sqrt(Hz)]; 20: the rigid loop's actuators deliver the clamped
-        command exactly, so only lags and the stops are left.
+        command exactly, so only lags and the stops are left.  With speed readings
+        (``encoder_speed`` window or edge_timing) use 1: a reading W/2 late tells
+        theta_dot(t) only to within sqrt(q_a W / 3) (0.8 rad/s at 20), so the filter
+        must trust the command (at 20 the paper scenario's wheel speeds stay 0.14 rad/s
+        RMS off, at 1 0.006 rad/s); 20 was set for the counts.
     obs_steer_rate_sigma_deg_s : float
         The same for the steering rate [deg/s per sqrt(Hz)]; 2.
     obs_pose_sigma_mm_s : float
