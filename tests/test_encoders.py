@@ -315,3 +315,15 @@ def test_python_and_compiled_loops_agree_on_the_slip_estimate():
     np.testing.assert_allclose(a.estimates["creep"], b.estimates["creep"], atol=1e-9)
     np.testing.assert_allclose(a.estimates["slip_estimate"], b.estimates["slip_estimate"],
                                atol=1e-9)
+
+
+@pytest.mark.parametrize("window_s, rate", [(1e-4, 2000.0), (5.2e-3, 2000.0), (5e-3, 1500.0)])
+def test_a_window_that_is_not_whole_periods_is_refused(window_s, rate):
+    """The counts are latched at the samples: a window of 0.2, 10.4 or 7.5 periods is
+    refused with one line naming speed_window_s (5 ms at 2 kHz or 3 kHz is fine)."""
+    from sheetsteer.scenario import ConfigError
+
+    with pytest.raises(ConfigError, match="speed_window_s"):
+        paper_scenario(control_rate_hz=rate, sensing="edges", encoder_speed="window",
+                       speed_window_s=window_s)
+    paper_scenario(control_rate_hz=3000.0, sensing="edges", encoder_speed="window")

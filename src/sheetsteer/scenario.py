@@ -209,6 +209,14 @@ class Scenario:
         if self.observer.obs_raw_speed and self.sensing.encoder_speed == "counts":
             raise ConfigError("obs_raw_speed needs a speed reading: set encoder_speed to "
                               "'window' or 'edge_timing'")
+        if self.sensing.encoder_speed != "counts":
+            periods = self.sensors.speed_window_s * self.sampled.control_rate_hz
+            if periods < 1 - 1e-9 or abs(periods - round(periods)) > 1e-6 * periods:
+                raise ConfigError(
+                    f"speed_window_s = {self.sensors.speed_window_s:g} s must be a whole number "
+                    f"of control periods (1/{self.sampled.control_rate_hz:g} Hz) for "
+                    f"encoder_speed = {self.sensing.encoder_speed!r}: the counts are latched "
+                    "at the samples")
         ep = pack_sensing(self.sensing, self.sheet_length_mm, self.sheet_width_mm,
                           self.x_target_mm, False)
         try:

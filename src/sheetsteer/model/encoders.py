@@ -7,8 +7,8 @@ What the encoder interface hands the controller (``encoder_speed``, under
   count); the filter makes the speed.  No speed reading.
 * ``"window"``: a count difference over a window, z = (c(t) - c(t - W)) q / W,
   with q = 2 pi / counts_per_rev and c the count.  The window is a whole number
-  of control periods, n = max(1, round(speed_window_s / T)) (the counts are
-  latched at the samples).  It is the *mean* speed over [t - W, t]: under a
+  of control periods, n = speed_window_s / T (the counts are latched at the
+  samples; the scenario refuses another window).  It is the *mean* speed over [t - W, t]: under a
   constant acceleration, the speed at t - W/2, half a window late.
 * ``"edge_timing"``: q / (the time between the last two count edges), the mean
   speed between those edges (the speed at their midpoint under a constant
