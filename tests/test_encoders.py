@@ -20,7 +20,6 @@ from sheetsteer.model.encoders import (
     N_ENC,
     N_HIST_COLS,
     W_BASE,
-    W_PER,
     W_STOP,
     W_T1,
     W_T2,
@@ -122,15 +121,20 @@ def test_edge_timing_gives_no_reading_at_standstill_and_flags_it_after_the_timeo
 
 
 def test_edge_timing_reversal_gives_no_reading():
-    """Two edges of opposite direction (the wheel turned back) are no period."""
-    q = 2 * math.pi / 4096
-    # speed from +0.5 rad/s through zero to -0.5 rad/s
-    r = readings(EDGE_TIMING, 0.0, 0.5, -200.0, q, 12)
-    t, valid = r[:, 0], r[:, 2] > 0
-    z = r[valid, 1]
+    """Two edges of opposite direction (the wheel turned back) are no period: the sample
+    of the first edge after the turn has a new count but no reading; every reading on
+    either side is the speed at the midpoint of its two edges."""
+    q = 2 * math.pi / 4096  # 1.5e-3 rad
+    v0, a = 2.0, -400.0  # turns at 5 ms, 3.3 counts out, and back
+    r = readings(EDGE_TIMING, 0.0, v0, a, q, 30)
+    t, z, valid = r[:, 0], r[:, 1], r[:, 2] > 0
     mid = 0.5 * (r[valid, 3] + r[valid, 4])
-    np.testing.assert_allclose(z, 0.5 - 200.0 * mid, rtol=1e-3)  # each reading is right
-    assert np.all(np.sign(z) == np.sign(0.5 - 200.0 * mid))
+    np.testing.assert_allclose(z[valid], v0 + a * mid, rtol=1e-4, atol=1e-6)
+    assert (z[valid] > 0).any() and (z[valid] < 0).any()
+    c = np.floor((v0 * t + 0.5 * a * t * t) / q)
+    new_edge = np.r_[False, c[1:] != c[:-1]]
+    turned = new_edge & ~valid & (t > 5e-3)
+    assert turned.any() and t[turned].min() < 7e-3  # the first edge back: no period
 
 
 def offset_by_quadrature(acc, times, t, t1, t2):

@@ -95,17 +95,20 @@ def _hermite(t0, t1, y0, y1, d0, d1, s):
 
 
 @jitable
-def _crossing(t0, t1, y0, y1, d0, d1, level, lo, hi):
-    """The time in [lo, hi] where the interpolant crosses ``level`` (bisection)."""
-    f_lo = _hermite(t0, t1, y0, y1, d0, d1, lo) - level
+def _crossing(t0, t1, y0, y1, d0, d1, level, up, lo, hi):
+    """The first time in (lo, hi] where the interpolant crosses the count boundary
+    ``level`` (bisection): where the angle reaches it going up (``up``), or falls below it
+    going down, as the count changes (floor(angle / q)).  ``lo`` is before the edge,
+    ``hi`` after it."""
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        f_mid = _hermite(t0, t1, y0, y1, d0, d1, mid) - level
-        if (f_mid > 0.0) == (f_lo > 0.0):
-            lo, f_lo = mid, f_mid
-        else:
+        y = _hermite(t0, t1, y0, y1, d0, d1, mid)
+        crossed = y >= level if up else y < level
+        if crossed:
             hi = mid
-    return 0.5 * (lo + hi)
+        else:
+            lo = mid
+    return hi
 
 
 @jitable
@@ -165,12 +168,13 @@ def speed_readings(k, t_prev, t, x_prev, x, op_mode, n_win, period, f_timer, q, 
             up = c_now > c_prev
             lvl1 = c_now if up else c_now + 1.0  # the boundary of the last edge
             y0, y1, d0, d1 = x_prev[ith], x[ith], x_prev[ithd], x[ithd]
-            te1 = _crossing(t_prev, t, y0, y1, d0, d1, q * lvl1, t_prev, t)
+            te1 = _crossing(t_prev, t, y0, y1, d0, d1, q * lvl1, up, t_prev, t)
             lvl0 = lvl1 - 1.0 if up else lvl1 + 1.0
             have0 = False
             te0 = 0.0
             if (up and lvl0 > c_prev) or (not up and lvl0 <= c_prev):
-                te0 = _crossing(t_prev, t, y0, y1, d0, d1, q * lvl0, t_prev, te1)  # in this period too
+                # in this period too
+                te0 = _crossing(t_prev, t, y0, y1, d0, d1, q * lvl0, up, t_prev, te1)
                 have0 = True
             elif enc[o + W_HAS] > 0.0 and enc[o + W_LEVEL] == lvl0:
                 te0 = enc[o + W_TE]  # the last edge of an earlier period, same way
