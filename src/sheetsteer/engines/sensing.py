@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from sheetsteer.jit import HAVE_NUMBA
+from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     N_EP,
@@ -38,9 +39,9 @@ from sheetsteer.model.observer import (
 from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "model/observer.py", "model/edge_sensors.py",
-           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
-           "model/encoders.py")
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/acquisition.py",
+           "model/edge_sensors.py", "model/encoders.py",
+           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
 _TICK = None
 _SLIPS = None
 
@@ -103,7 +104,8 @@ def idle_kernel_arrays() -> tuple:
             m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
             np.zeros(N_ENC), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
             np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, N_STATE)),
-            np.zeros((1, N_EDGE)), np.zeros((1, N_HIST_COLS)))
+            np.zeros((1, N_EDGE)), np.zeros(N_ACQ), np.zeros((1, N_BUF_COLS)),
+            np.zeros((1, N_HIST_COLS)))
 
 
 def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
@@ -153,7 +155,7 @@ class EdgeObserver:
         self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
                                            self.compliant, sc.mechanism.b_mm)
         self.w = np.zeros((6 + 2 * nf, nf))
-        self.prior_x, self.prior_p = np.zeros(nf), np.zeros((nf, nf))
+        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
         self.enc = np.zeros(N_ENC)  # the encoders' readings and memory
         self.ehist = np.zeros((history_rows(sc.sensors.speed_window_s, period_s), N_HIST_COLS))
@@ -162,6 +164,8 @@ class EdgeObserver:
         self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
         self.held = np.full(N_EDGE, np.nan)
         self.stats = np.zeros(N_STATS)
+        self.acq = np.zeros(N_ACQ)  # the acquisition (model.acquisition)
+        self.abuf = np.zeros((ACQ_CAPACITY, N_BUF_COLS))
         self.x_prev = np.zeros(N_STATE)
         self.t_prev = 0.0
         self.t_prev_arr = np.zeros(1)
@@ -178,9 +182,9 @@ class EdgeObserver:
         x_prev = x if k == 0 else self.x_prev
         self._tick(k, self.t_prev, t, x_prev, x, np.asarray(u_held, dtype=float),
                    self.edge_noise[k], self.state_noise[k], self.ep, self.op, self.ap, self.xh,
-                   self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                   self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
                    self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats,
-                   self.ehist)
+                   self.acq, self.abuf, self.ehist)
         controller_view(self.xh, self.enc, self.op, self.y)
         if k < self.est.shape[0]:
             self.est[k] = self.xh
@@ -215,9 +219,9 @@ class EdgeObserver:
         """Everything the compiled loop's tick needs, in the order
         :func:`sheetsteer.engines._sampled_kernel.run` reads its ``ob`` tuple."""
         return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
-                self.p, self.w, self.prior_x, self.prior_p, self.ph, self.hrow, self.enc,
+                self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
                 self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,
-                self.cov, self.t, self.truth, self.seen, self.ehist)
+                self.cov, self.t, self.truth, self.seen, self.acq, self.abuf, self.ehist)
 
     def ran(self) -> None:
         """The compiled loop ran on these arrays: count the samples it recorded."""
