@@ -1,6 +1,7 @@
 """The targets of issue 11 (sensing as on a real paper path), measured in one run.
 
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
+          [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
 wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
@@ -16,6 +17,12 @@ wheel and steering encoders, the extended Kalman filter of sheetsteer.model.obse
     rigid and compliant: survived, and the run still converges;
 (4) on the fly at 500 mm/s with 5 mm / 2 deg of error (8 corners with +-0.5 mm of timing
     error): registration to 0.05 mm / 0.05 deg within 300 mm of travel.
+
+``--encoder-speed window`` (or ``edge_timing``) makes the wheel encoders hand the filter a
+speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` sets the
+filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
+to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
+q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
 """
 
 from __future__ import annotations
@@ -57,6 +64,20 @@ def final_ok(res) -> tuple[bool, float, float]:
     return res.success and ey <= 0.05 and ep <= 0.05, ey, ep
 
 
+def speed_figures(res) -> tuple[float, float]:
+    """Peak |wheel speed| in q3 [rad/s], and the RMS error of the wheel speeds the
+    controller read (the samples' measured values) against the truth [rad/s]."""
+    from sheetsteer.model.state import MEASURED, S
+
+    q3 = np.array([str(getattr(m, "value", m)) == "q3" for m in res.mode])
+    peak = float(np.abs(res.x[q3][:, [S.THETA1_DOT, S.THETA2_DOT]]).max()) if q3.any() else 0.0
+    smp = res.samples
+    if smp is None or len(smp) == 0:
+        return peak, float("nan")
+    x = res.x[np.searchsorted(res.t, smp[:, 0], side="right") - 1]
+    cols = [2 + list(MEASURED).index(S.THETA1_DOT), 2 + list(MEASURED).index(S.THETA2_DOT)]
+    err = smp[:, cols] - x[:, [S.THETA1_DOT, S.THETA2_DOT]]
+    return peak, float(np.sqrt(np.mean(err ** 2)))
 def after_fix(res):
     """From the first sample whose recorded sigmas are within the acquisition's hand-over
     bounds (the pose fixed by the readings): its time [s], RMS and max y error [um]."""
@@ -75,6 +96,7 @@ def after_fix(res):
 def row(name, res):
     s = res.summary()
     ok, ey, ep = final_ok(res)
+    peak, speed_err = speed_figures(res)
     t_fix, rms_fix, max_fix = after_fix(res)
     return {"case": name, "plant": s["plant"], "termination": s["termination"],
             "ends_within_0.05": bool(ok), "final_pos_err_mm": ey, "final_phi_err_deg": ep,
@@ -86,6 +108,9 @@ def row(name, res):
             "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
             "correction_distance_mm": s.get("correction_distance_mm"),
             "t_fixed_s": t_fix, "rms_y_after_fix_um": rms_fix, "max_y_after_fix_um": max_fix,
+            "q3_peak_speed_rad_s": peak, "read_speed_rms_err_rad_s": speed_err,
+            "max_slip_est_err_mm_s": s.get("max_slip_estimate_error_mm_s"),
+            "rms_slip_est_err_mm_s": s.get("rms_slip_estimate_error_mm_s"),
             "wall_s": res.wall_time_s}
 
 
@@ -111,9 +136,23 @@ def main() -> int:
     ap.add_argument("--json", help="write the rows as JSON here")
     ap.add_argument("--figures", metavar="DIR", help="only draw the sensor layout and the "
                     "paper scenario's estimation figure into DIR, and exit")
+    ap.add_argument("--encoder-speed", default="counts",
+                    choices=("counts", "window", "edge_timing"),
+                    help="what the wheel encoders hand the filter (default counts)")
+    ap.add_argument("--accel-sigma", type=float, default=None,
+                    help="the filter's obs_accel_sigma_rad_s2 (default: the parameter's)")
+    ap.add_argument("--raw-speed", action="store_true",
+                    help="the controller reads the speed reading itself (obs_raw_speed)")
     args = ap.parse_args()
     if args.figures:
         return figures(args.figures)
+    EDGES["encoder_speed"] = args.encoder_speed
+    if args.accel_sigma is not None:
+        EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
+    if args.raw_speed:
+        EDGES["obs_raw_speed"] = True
+    print(f"encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
+          f"{EDGES.get('obs_accel_sigma_rad_s2', 'default')}, obs_raw_speed = {args.raw_speed}")
     rows = []
     t0 = time.perf_counter()
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache
@@ -136,7 +175,8 @@ def main() -> int:
                                     plant=plant, **SPEC, **EDGES))))
     hdr = ("case", "plant", "ok", "pos err um", "phi err mdeg", "rms y um", "max y um",
            "rms phi mdeg", "rms x um", "blind s", "corr mm", "fixed at s",
-           "rms/max y after um")
+           "rms/max y after um", "q3 peak rad/s", "read speed err rad/s",
+           "slip est err rms/max mm/s")
     print(" | ".join(hdr))
     for r in rows:
         cd = r["correction_distance_mm"]
@@ -149,7 +189,11 @@ def main() -> int:
                           "-" if cd is None else f"{cd:.1f}",
                           "-" if r["t_fixed_s"] is None else f"{r['t_fixed_s']:.4f}",
                           "-" if r["t_fixed_s"] is None else
-                          f"{r['rms_y_after_fix_um']:.2f}/{r['max_y_after_fix_um']:.2f}"]))
+                          f"{r['rms_y_after_fix_um']:.2f}/{r['max_y_after_fix_um']:.2f}",
+                          f"{r['q3_peak_speed_rad_s']:.3f}",
+                          f"{r['read_speed_rms_err_rad_s']:.4f}",
+                          "-" if r["max_slip_est_err_mm_s"] is None else
+                          f"{r['rms_slip_est_err_mm_s']:.3f}/{r['max_slip_est_err_mm_s']:.3f}"]))
     est = [r for r in rows if r["case"] == "paper" or r["case"].startswith("box")]
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
@@ -166,7 +210,18 @@ def main() -> int:
               f"max y <= {max(r['max_y_after_fix_um'] for r in fx):.2f} um")
         b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
         print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
-              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}")
+              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}; q3 peak wheel speed "
+              f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
+              f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
+              "rad/s RMS off the truth")
+        if plant == "compliant":
+            sl = [r for r in rows if r["plant"] == plant and r["max_slip_est_err_mm_s"]
+                  is not None and (r["case"] == "paper" or r["case"].startswith("box"))
+                  and r["termination"] == "end-of-time"]
+            if sl:
+                print(f"  [{plant}] slip estimate error, paper + box runs that ran to the end: "
+                      f"RMS <= {max(r['rms_slip_est_err_mm_s'] for r in sl):.3f} mm/s, max <= "
+                      f"{max(r['max_slip_est_err_mm_s'] for r in sl):.3f} mm/s")
         bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
         print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
               + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "

@@ -21,6 +21,7 @@ from sheetsteer.model.edge_sensors import (
     edge_jacobian,
     pack_sensing,
 )
+from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.observer import (
     N_STATS,
@@ -132,7 +133,7 @@ def test_tick_compiled_equals_tick_in_python():
     x[:3] = (20.0, 10.0, math.radians(-5.0))
     x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
     fa, fb = Filter(np.zeros(N_STATE)), Filter(np.zeros(N_STATE))
-    arrs = [[np.zeros(4), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
+    arrs = [[np.zeros(N_ENC), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
             for _ in range(2)]
     tick = compiled_tick()
     x_prev = x.copy()
@@ -145,7 +146,8 @@ def test_tick_compiled_equals_tick_in_python():
         en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
         for fn, f, a in ((observer_tick, fa, arrs[0]), (tick, fb, arrs[1])):
             fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.xh, f.p, f.w,
-               f.wv, f.wm, f.ph, f.hrow, *a, f.stats, f.acq, f.abuf)
+               f.wv, f.wm, f.ph, f.hrow, *a, f.stats, f.acq, f.abuf,
+               np.zeros((1, N_HIST_COLS)))
         x_prev = x_new
     assert fa.acq[0] == 1.0 and fa.acq[1] > 0  # still acquiring, with readings
     np.testing.assert_allclose(fa.acq, fb.acq, rtol=1e-12, atol=1e-12)

@@ -35,10 +35,14 @@ filter takes over when the batch's sigmas are within ``obs_acquire_handover_mm``
 and ``obs_acquire_handover_deg`` (with three sensors in view: at the first
 sample).  Ten rejected readings of one sensor in a row start an acquisition again.
 
-The speed comes from the counts themselves rather than a count difference over
-a window: a windowed speed lags by half its window (2.5 ms for 5 ms), which
-destabilises the 2000/s q3 servo; the filter's speed has no such lag because it
-also knows the commanded acceleration.
+The wheel encoders hand the filter their counts (``encoder_speed = "counts"``,
+the default), or a speed instead: counted over a window, or timed between count
+edges (:mod:`sheetsteer.model.encoders`).  A speed reading is the mean speed
+over an interval that ends at or before the sample, so it lags (half its window
+for a windowed speed: 2.5 ms for 5 ms, which, fed straight to the controller,
+destabilises the 2000/s q3 servo).  The filter predicts each reading at its age
+from the accelerations it predicted period by period, so its own speed has no
+such lag.
 
 The kernels are plain-float ``@jitable`` functions on arrays the caller owns.
 """
@@ -71,6 +75,24 @@ from sheetsteer.model.edge_sensors import (
     edge_readings,
     edge_view,
 )
+from sheetsteer.model.encoders import (
+    COUNTS,
+    ENCODER_SPEEDS,
+    W_BASE,
+    W_HELD,
+    W_PER,
+    W_RQ,
+    W_STOP,
+    W_T1,
+    W_T2,
+    W_VALID,
+    W_Z,
+    record_acceleration,
+    speed_prediction,
+    speed_readings,
+    speed_variance,
+    window_samples,
+)
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
 from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
@@ -86,7 +108,11 @@ class ObserverParams:
     obs_accel_sigma_rad_s2 : float
         White-noise density of the wheel acceleration the filter does not know
         [rad/s^2 per sqrt(Hz)]; 20: the rigid loop's actuators deliver the clamped
-        command exactly, so only lags and the stops are left.
+        command exactly, so only lags and the stops are left.  With speed readings
+        (``encoder_speed`` window or edge_timing) use 1: a reading W/2 late tells
+        theta_dot(t) only to within sqrt(q_a W / 3) (0.8 rad/s at 20), so the filter
+        must trust the command (at 20 the paper scenario's wheel speeds stay 0.14 rad/s
+        RMS off, at 1 0.006 rad/s); 20 was set for the counts.
     obs_steer_rate_sigma_deg_s : float
         The same for the steering rate [deg/s per sqrt(Hz)]; 2.
     obs_pose_sigma_mm_s : float
@@ -135,6 +161,21 @@ class ObserverParams:
         pose prior P0 (x's own variance while the lead edge is unseen); 10 (5 ms
         at 2 kHz).  A filter that has locked
         onto a wrong pose rejects every true reading and never recovers without it.
+    obs_creep_sigma_mm_s2 : float
+        Compliant plant only: white-noise density of the rate of the sheet's creep
+        twist, the filter's slip states [mm/s^2 per sqrt(Hz)] (its skew part: this
+        over the nip spacing b); 0.2.  The creep is steady while the sheet moves
+        (drag / (2 c_long) = 0.1 mm/s by default, along the motion) and changes
+        as it starts, turns and stops.  On the paper scenario (compliant, 15 s)
+        0.05, 0.1, 0.2 and 0.5 gave 0.058, 0.053, 0.049 and 0.053 mm/s RMS of slip
+        estimate error: 0.2; 2 let the estimate wander (0.12 mm/s RMS).
+    obs_p0_creep_mm_s : float
+        Initial 1-sigma of the creep twist [mm/s] (compliant plant); 0.3.
+    obs_raw_speed : bool
+        The controller reads the encoders' last speed reading itself in place of
+        the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
+        only); False.  An experiment, to show what the filter buys: the filter
+        runs on as before, only the controller's view changes.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -147,15 +188,22 @@ class ObserverParams:
     obs_gate_sigma: float = 6.0
     obs_acquire_iterations: int = 4
     obs_reacquire_samples: int = 10
+    obs_creep_sigma_mm_s2: float = 0.2
+    obs_p0_creep_mm_s: float = 0.3
+    obs_raw_speed: bool = False
     obs_acquire_handover_mm: float = 0.01
     obs_acquire_handover_deg: float = 0.01
     obs_acquire_bin_mm: float = 0.25
 
     def __post_init__(self) -> None:
+        if not isinstance(self.obs_raw_speed, bool):
+            raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
-                     "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma"):
+                     "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma",
+                     "obs_creep_sigma_mm_s2"):
             check_nonnegative(name, getattr(self, name))
         for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
+                     "obs_p0_creep_mm_s",
                      "obs_acquire_handover_mm", "obs_acquire_handover_deg",
                      "obs_acquire_bin_mm"):
             check_positive(name, getattr(self, name))
@@ -168,22 +216,50 @@ class ObserverParams:
 #: indices into the packed observer tuple
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
- O_HAND_POS, O_HAND_PHI, O_BIN) = range(20)
-N_OP = 20
+ O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
+ O_Q_CREEP_PHI) = range(27)
+N_OP = 27
+#: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
+#: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
+C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
+N_CREEP = 3
+
+
+def filter_size(compliant: bool) -> int:
+    """The filter's state length: the plant state, and the creep twist when compliant."""
+    return N_STATE + (N_CREEP if compliant else 0)
+
+
 #: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
 #: re-acquisitions, and per sensor the readings in a row the gate rejected
 N_STATS = 4 + N_EDGE
 
 
 def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
-                  noise: bool) -> tuple[float, ...]:
+                  noise: bool, period_s: float | None = None) -> tuple[float, ...]:
     """The tuple the filter kernels read (mm, rad, s).
 
     ``sensors`` (:class:`~sheetsteer.model.hardware.SensorParams`) gives the
-    encoders' resolution and the steering noise, ``sensing``
-    (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors'.
+    encoders' resolution, their speed window and the steering noise, ``sensing``
+    (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors' and
+    the encoders' speed mode; ``period_s``, the control period, is needed by the
+    speed modes (the window in periods).
     """
+    mode = ENCODER_SPEEDS.index(sensing.encoder_speed)
+    if mode != COUNTS and period_s is None:
+        raise ValueError(f"encoder_speed = {sensing.encoder_speed!r} needs the control period")
+    if op.obs_raw_speed and mode == COUNTS:
+        raise ValueError("obs_raw_speed needs a speed reading: set encoder_speed to 'window' "
+                         "or 'edge_timing'")
     out = [0.0] * N_OP
+    out[O_ENC_MODE] = mode
+    if period_s is not None:
+        out[O_WIN_N] = window_samples(sensors.speed_window_s, period_s)
+        out[O_PERIOD] = period_s
+    out[O_TIMER_HZ] = 1e6 * sensing.encoder_timer_mhz
+    out[O_RAW] = 1.0 if op.obs_raw_speed else 0.0
+    out[O_Q_CREEP] = op.obs_creep_sigma_mm_s2 ** 2
+    out[O_Q_CREEP_PHI] = (op.obs_creep_sigma_mm_s2 / b_mm) ** 2
     out[O_Q_POS] = op.obs_pose_sigma_mm_s ** 2
     out[O_Q_PHI] = math.radians(op.obs_phi_sigma_deg_s) ** 2
     out[O_Q_ACC] = op.obs_accel_sigma_rad_s2 ** 2
@@ -211,15 +287,23 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     return tuple(float(v) for v in out)
 
 
-def initial_estimate(x_nominal: np.ndarray, op: ObserverParams) -> tuple[np.ndarray, np.ndarray]:
-    """The filter's start: the nominal state and its covariance P0 (9 x 9, diagonal).
+def initial_estimate(x_nominal: np.ndarray, op: ObserverParams, compliant: bool = False,
+                     b_mm: float = 50.0) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's start: the nominal state and its covariance P0 (diagonal).
 
     ``x_nominal`` is what the machine knows before the first reading: the target
     pose with the nominal wheel speeds (at rest, or at process speed on the fly)
-    and the steering at zero.  The wheel angles start at the encoders' zero.
+    and the steering at zero.  The wheel angles start at the encoders' zero.  On the
+    compliant plant the filter also holds the creep twist, zero to begin with, with
+    the 1-sigma ``obs_p0_creep_mm_s`` (its skew part over the nip spacing ``b_mm``).
     """
-    xh = np.array(x_nominal, dtype=float)
-    p = np.zeros((N_STATE, N_STATE))
+    n = filter_size(compliant)
+    xh = np.zeros(n)
+    xh[:N_STATE] = x_nominal
+    p = np.zeros((n, n))
+    if compliant:
+        p[C_X, C_X] = p[C_Y, C_Y] = op.obs_p0_creep_mm_s ** 2
+        p[C_PHI, C_PHI] = (op.obs_p0_creep_mm_s / b_mm) ** 2
     p[S.X, S.X] = p[S.Y, S.Y] = op.obs_p0_pos_mm ** 2
     p[S.PHI, S.PHI] = math.radians(op.obs_p0_phi_deg) ** 2
     p[S.THETA1, S.THETA1] = p[S.THETA2, S.THETA2] = 1e-12
@@ -230,19 +314,52 @@ def initial_estimate(x_nominal: np.ndarray, op: ObserverParams) -> tuple[np.ndar
 
 # --- the kernels --------------------------------------------------------------------------
 @jitable
-def flow_into(xs, u, r, b, dx):
-    """The rigid plant's flow f(x) + B u (plain floats) into dx (the generated twist)."""
+def filter_twist(xs, r, b):
+    """The sheet twist the filter believes: the generated rigid twist (eqs. 17-19), plus the
+    creep twist where the filter holds it (the compliant plant)."""
     tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                          xs[S.PHI1], xs[S.PHI2], r, b)
-    plant_rates_into(xs, u, tw, dx)
+    if xs.shape[0] > N_STATE:
+        return (tw[0] + xs[C_X], tw[1] + xs[C_Y], tw[2] + xs[C_PHI])
+    return (tw[0], tw[1], tw[2])
+
+
+@jitable
+def flow_into(xs, u, r, b, dx):
+    """The filter's flow f(x) + B u (plain floats) into dx: the rigid plant's (the generated
+    twist), the pose moved on by the creep twist, which itself stays (a random walk)."""
+    plant_rates_into(xs, u, filter_twist(xs, r, b), dx)
+    for i in range(N_STATE, xs.shape[0]):
+        dx[i] = 0.0
+
+
+@jitable
+def slip_estimate(xs, r, b):
+    """The slip velocities (s_A, s_B) [mm/s] the filter's state implies: s_k = J_k tw - w_k
+    with the plant's contact Jacobian and wheel surface velocities (the generated
+    ``contact_jacobian``, ``wheel_surface_velocity``: the compliant plant's definition,
+    :mod:`sheetsteer.model.compliance`) and the filter's twist (rigid + creep)."""
+    args = (xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1],
+            xs[S.PHI2], r, b)
+    J = gen.contact_jacobian(*args)
+    w = gen.wheel_surface_velocity(*args)
+    tw = filter_twist(xs, r, b)
+    out = np.empty(4)
+    for i in range(4):
+        out[i] = J[3 * i] * tw[0] + J[3 * i + 1] * tw[1] + J[3 * i + 2] * tw[2] - w[i]
+    return out
 
 
 @jitable
 def flow_jacobian_into(xs, r, b, a):
-    """A = d(f + B u)/dx (9 x 9) into ``a``: the generated twist Jacobian, the wheel chain."""
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    """A = d(f + B u)/dx into ``a``: the generated twist Jacobian, the wheel chain, and the
+    creep twist's identity into the pose rows (compliant plant)."""
+    nf = xs.shape[0]
+    for i in range(nf):
+        for j in range(nf):
             a[i, j] = 0.0
+    for i in range(N_STATE, nf):
+        a[i - N_STATE, i] = 1.0
     jt = gen.twist_jacobian(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                             xs[S.PHI1], xs[S.PHI2], r, b)
     cols = (S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
@@ -257,41 +374,43 @@ def flow_jacobian_into(xs, r, b, a):
 def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
 
-    ``w`` is a (6 + 2*9, 9) work block.  The mean: RK4 of the rigid plant with the
-    command clamped as the actuators clamp it, then the hard stops; the covariance:
-    F P F^T + Q with F = I + h A(xh).
+    ``w`` is a (6 + 2 n, n) work block (n the filter's size).  The mean: RK4 of the
+    rigid plant (with the creep twist, where held) under the command clamped as the
+    actuators clamp it, then the hard stops; the covariance: F P F^T + Q with
+    F = I + h A(xh).
     """
+    nf = xh.shape[0]
     r, b = op[O_R], op[O_B]
     u = w[0, :4]
     clamp_command(u_cmd, ap, u)
     k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
-    a = w[6:6 + N_STATE]
-    fp = w[6 + N_STATE:6 + 2 * N_STATE]
+    a = w[6:6 + nf]
+    fp = w[6 + nf:6 + 2 * nf]
     flow_jacobian_into(xh, r, b, a)  # A at the start of the period
     flow_into(xh, u, r, b, k1)
-    for i in range(N_STATE):
+    for i in range(nf):
         xs[i] = xh[i] + 0.5 * h * k1[i]
     flow_into(xs, u, r, b, k2)
-    for i in range(N_STATE):
+    for i in range(nf):
         xs[i] = xh[i] + 0.5 * h * k2[i]
     flow_into(xs, u, r, b, k3)
-    for i in range(N_STATE):
+    for i in range(nf):
         xs[i] = xh[i] + h * k3[i]
     flow_into(xs, u, r, b, k4)
-    for i in range(N_STATE):
+    for i in range(nf):
         xh[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     apply_stops(xh, ap)
     # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    for i in range(nf):
+        for j in range(nf):
             s = p[i, j]
-            for m in range(N_STATE):
+            for m in range(nf):
                 s += h * a[i, m] * p[m, j]
             fp[i, j] = s
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    for i in range(nf):
+        for j in range(nf):
             s = fp[i, j]
-            for m in range(N_STATE):
+            for m in range(nf):
                 s += h * fp[i, m] * a[j, m]
             p[i, j] = s
     p[S.X, S.X] += op[O_Q_POS] * h
@@ -301,6 +420,10 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     p[S.THETA2_DOT, S.THETA2_DOT] += op[O_Q_ACC] * h
     p[S.PHI1, S.PHI1] += op[O_Q_STEER] * h
     p[S.PHI2, S.PHI2] += op[O_Q_STEER] * h
+    if nf > N_STATE:
+        p[C_X, C_X] += op[O_Q_CREEP] * h
+        p[C_Y, C_Y] += op[O_Q_CREEP] * h
+        p[C_PHI, C_PHI] += op[O_Q_CREEP_PHI] * h
 
 
 @jitable
@@ -310,24 +433,24 @@ def scalar_update(xh, p, hrow, innov, rvar, gate, ph):
     Returns the innovation's normalized square (NIS), or -1 when the gate rejects
     it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.
     """
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         s = 0.0
-        for j in range(N_STATE):
+        for j in range(xh.shape[0]):
             s += p[i, j] * hrow[j]
         ph[i] = s  # P H^T
     s_var = rvar
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         s_var += hrow[i] * ph[i]
     nis = innov * innov / s_var
     if gate > 0.0 and nis > gate * gate:
         return -1.0
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         xh[i] += ph[i] / s_var * innov
-    for i in range(N_STATE):
-        for j in range(N_STATE):
+    for i in range(xh.shape[0]):
+        for j in range(xh.shape[0]):
             p[i, j] -= ph[i] * ph[j] / s_var
-    for i in range(N_STATE):  # keep P symmetric against rounding
-        for j in range(i + 1, N_STATE):
+    for i in range(xh.shape[0]):  # keep P symmetric against rounding
+        for j in range(i + 1, xh.shape[0]):
             m = 0.5 * (p[i, j] + p[j, i])
             p[i, j] = m
             p[j, i] = m
@@ -351,10 +474,12 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     """All of one sample's readings, in order: encoders (4), then the edge readings
     that came (``edges`` False: the encoders only, while acquiring).  ``stats``: see
     :data:`N_STATS`."""
-    for i in range(N_STATE):
+    for i in range(xh.shape[0]):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
     for m in range(4):
+        if m < 2 and op[O_ENC_MODE] != COUNTS:
+            continue  # the interface hands a speed, not the counts
         ix = idx[m]
         hrow[ix] = 1.0
         rv = op[O_R_THETA] if m < 2 else op[O_R_STEER]
@@ -363,8 +488,7 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     if not edges:
         return
     r, b = op[O_R], op[O_B]
-    tw = gen.sheet_twist(xh[S.X], xh[S.Y], xh[S.PHI], xh[S.THETA1_DOT], xh[S.THETA2_DOT],
-                         xh[S.PHI1], xh[S.PHI2], r, b)
+    tw = filter_twist(xh, r, b)
     for i in range(N_EDGE):
         if evalid[i] <= 0.0:
             continue
@@ -419,7 +543,7 @@ def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, 
     acquisition.pose_and_covariance(acq, ox, oy, ophi, pose, cov)
     xh[S.X], xh[S.Y], xh[S.PHI] = pose[0], pose[1], pose[2]
     for i in range(3):
-        for j in range(N_STATE):
+        for j in range(p.shape[0]):  # the wheels' and the creep's
             p[i, j] = 0.0
             p[j, i] = 0.0
     for i in range(3):
@@ -435,7 +559,7 @@ def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, 
 @jitable
 def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, ep, op, ap,
                   xh, p, w, wv, wm, ph, hrow, enc, ev, evalid, etau, enscan, held, stats,
-                  acq, abuf):
+                  acq, abuf, ehist):
     """One control sample of ``sensing = "edges"``: predict over (t_prev, t] under the held
     command (not at k = 0), make the sample's readings from the true states at t_prev and
     t (:func:`~sheetsteer.model.edge_sensors.edge_readings`, :func:`encoder_readings`) and
@@ -443,14 +567,28 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     is observable), then by the filter.  The estimate is left in ``xh``.  ``acq``
     (:data:`~sheetsteer.model.acquisition.N_ACQ`) and ``abuf``
     (:data:`~sheetsteer.model.acquisition.ACQ_CAPACITY` x
-    :data:`~sheetsteer.model.acquisition.N_BUF_COLS`) hold the acquisition."""
+    :data:`~sheetsteer.model.acquisition.N_BUF_COLS`) hold the acquisition; ``enc``
+    (:data:`~sheetsteer.model.encoders.N_ENC`) and ``ehist`` the encoders' readings and
+    memory (:mod:`sheetsteer.model.encoders`): their speed readings are predicted at their
+    age (:func:`speed_updates`)."""
+    a1 = a2 = 0.0
     if k > 0:
+        v1, v2 = xh[S.THETA1_DOT], xh[S.THETA2_DOT]
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
+        a1 = (xh[S.THETA1_DOT] - v1) / (t - t_prev)  # the acceleration the filter believes
+        a2 = (xh[S.THETA2_DOT] - v2) / (t - t_prev)
+    mode = int(op[O_ENC_MODE])
+    if mode != COUNTS:
+        record_acceleration(ehist, k, a1, a2)
+        speed_readings(k, t_prev, t, x_prev, x, mode, int(op[O_WIN_N]), op[O_PERIOD],
+                       op[O_TIMER_HZ], op[O_Q_THETA], enc, ehist)
     edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, held, ev, evalid, etau, enscan)
     for i in range(N_EDGE):  # covered or clear, where no edge is read
         acq[A_VIEW + i] = 0.0 if evalid[i] > 0.0 else edge_view(ep, i, t, x[S.X], x[S.Y],
                                                                  x[S.PHI])
     encoder_readings(x, state_noise_k, op, enc)
+    if mode != COUNTS:  # linear in the state: their place among the updates is immaterial
+        speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
     if acq[A_ON] > 0.0:
@@ -470,3 +608,38 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         for i in range(N_EDGE):
             stats[4 + i] = 0.0
         stats[3] += 1.0
+
+
+@jitable
+def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
+    """The wheel-speed readings that came (and the edge timing's standstill bound), each
+    predicted over the interval it averages
+    (:func:`~sheetsteer.model.encoders.speed_prediction`); at k = 0 a wheel without a
+    reading holds the filter's speed for the controller's raw view."""
+    for i in range(xh.shape[0]):
+        hrow[i] = 0.0
+    for wh in range(2):
+        o = W_BASE + wh * W_PER
+        ix = S.THETA1_DOT + wh
+        if enc[o + W_VALID] > 0.0 or enc[o + W_STOP] > 0.0:
+            t1, t2 = enc[o + W_T1], enc[o + W_T2]
+            pred = speed_prediction(xh, ehist, k, wh, t, t1, t2)
+            z = enc[o + W_Z] if enc[o + W_VALID] > 0.0 else 0.0  # standstill: within +-q/W
+            if math.isfinite(pred):
+                hrow[ix] = 1.0
+                scalar_update(xh, p, hrow, z - pred,
+                              speed_variance(enc[o + W_RQ], op[O_Q_ACC], t, t1, t2), 0.0, ph)
+                hrow[ix] = 0.0
+        elif k == 0:
+            enc[o + W_HELD] = xh[ix]
+
+
+@jitable
+def controller_view(xh, enc, op, y):
+    """What the controller reads: the estimate, with the encoders' last speed readings in
+    place of the filter's wheel speeds under ``obs_raw_speed``."""
+    for i in range(N_STATE):  # the plant state (not the creep twist)
+        y[i] = xh[i]
+    if op[O_RAW] > 0.0:
+        y[S.THETA1_DOT] = enc[W_BASE + W_HELD]
+        y[S.THETA2_DOT] = enc[W_BASE + W_PER + W_HELD]
