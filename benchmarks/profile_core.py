@@ -101,7 +101,8 @@ def _loop_dense(x, Q, h, n):
     acc = 0.0
     buf = np.empty(x.shape[0])
     for k in range(n):
-        acc += fk.dense_into(buf, x, Q, h, 0.5 + 1e-9 * k)[0]
+        fk.dense_into(buf, x, Q, h, 0.5 + 1e-9 * k)
+        acc += buf[0]
     return acc
 
 

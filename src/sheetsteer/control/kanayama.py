@@ -117,14 +117,14 @@ def approach_rates(k_x, servo):
     return 0.5 * servo - disc, 0.5 * servo + disc
 
 
-@jitable
+@jitable(refcount=False)
 def unicycle_speeds(xs, r, b):
     """(v, omega) of the nip pair on the sheet from the wheel speeds (zero steering)."""
     return gen.nip_pair_unicycle(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT],
                                  xs[S.THETA2_DOT], 0.0, 0.0, r, b)
 
 
-@jitable
+@jitable(refcount=False)
 def approach_errors(xs, target, r, b):
     """(x_e, Y~, th~): Kanayama's along-heading error and the target-frame lateral and
     heading offsets of the nip pair (module doc) [mm, mm, rad]."""
@@ -137,7 +137,7 @@ def approach_errors(xs, target, r, b):
     return x_e, y_t, psi - psit
 
 
-@jitable
+@jitable(refcount=False)
 def handover_excess(xs, target, k_x, servo, r, b):
     """How far [mm/s] the sheet is outside q4's monotone-approach sector (module doc).
 

@@ -94,7 +94,7 @@ def _hermite5(s, h, f0, d0, a0, f1, d1, a1):
     return val, der, acc
 
 
-@jitable
+@jitable(refcount=False)
 def _cell(t, p, base):
     """(row offset of the cell's left knot, local s in [0, 1], dt, extra time past t_end)."""
     n = int(p[base])
@@ -110,7 +110,7 @@ def _cell(t, p, base):
     return base + HEADER + k * N_COLS, (t - k * dt) / dt, dt, 0.0
 
 
-@jitable
+@jitable(refcount=False)
 def _output(p, row, s, dt, col):
     """Value, slope, curvature of output ``col`` in the cell starting at ``row``."""
     a = row + col
@@ -119,7 +119,7 @@ def _output(p, row, s, dt, col):
     return _hermite5(s, dt, p[a], p[a + 1], p[a + 3], p[b], p[b + 1], p[b + 2])
 
 
-@jitable
+@jitable(refcount=False)
 def tabulated_reference_at(t, p, base):
     """(x, x', x'', y, y', y'', phi, phi', phi'') of the tabulated reference at t."""
     n = int(p[base])
@@ -142,13 +142,13 @@ def tabulated_reference_at(t, p, base):
     return x, xd, xdd, y, yd, ydd, f, fd, fdd
 
 
-@jitable
+@jitable(refcount=False)
 def tabulated_steering_at(t, p, base):
     """(phi1, phi1_dot, phi2, phi2_dot) of the tabulated plan at t (zero rates outside it)."""
     return _linear_pair(t, p, base, COL_STEER)
 
 
-@jitable
+@jitable(refcount=False)
 def tabulated_wheels_at(t, p, base):
     """(theta1_dot, theta1_ddot, theta2_dot, theta2_ddot) of the plan at t (likewise)."""
     return _linear_pair(t, p, base, COL_WHEEL)
@@ -176,7 +176,7 @@ def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
     return u
 
 
-@jitable
+@jitable(refcount=False)
 def _linear_pair(t, p, base, col):
     """Two linear-in-a-cell columns (value, held rate) at t: the pair at col, col + 2."""
     n = int(p[base])

@@ -76,7 +76,7 @@ def rhs(mode, t, x, p):
     return rhs_into(mode, t, x, p, np.empty(x.shape[0]))
 
 
-@njit
+@njit(_nrt=False)
 def guard(gid, t, x, p, gtol):
     """GUARDS[gid](t, x, p) where it may be > -gtol; elsewhere a value in [guard, -gtol).
 
@@ -103,7 +103,7 @@ def guard(gid, t, x, p, gtol):
         return guard_slow_q2_singular(t, x, p)
     return guard_q2_ill_conditioned(t, x, p)
 
-@njit
+@njit(_nrt=False)
 def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol):
     g = guard(e_gid[k], t, x, p, gtol)
     if e_dwell[k] > 0.0:
@@ -116,15 +116,15 @@ def reset(rid, t, x, p):
         return x.copy()
     return reset_zero_steering(t, x, p)
 
-@njit
+@njit(_nrt=False)
 def domain(mode, t, x, p):
     if mode == 0:
         return domain_q1(t, x, p)
     return np.inf
 
-@njit
+@njit(_nrt=False)
 def dense_into(out, y_old, Q, h, theta):
-    # y(t_old + theta h) = y_old + h Q [theta, theta^2, theta^3, theta^4]
+    """out = y(t_old + theta h) = y_old + h Q [theta, theta^2, theta^3, theta^4]."""
     for i in range(y_old.shape[0]):
         acc = 0.0
         pw = theta
@@ -132,20 +132,21 @@ def dense_into(out, y_old, Q, h, theta):
             acc += Q[i, k] * pw
             pw *= theta
         out[i] = y_old[i] + h * acc
-    return out
 
 @njit
 def dense(y_old, Q, h, theta):
-    return dense_into(np.empty(y_old.shape[0]), y_old, Q, h, theta)
+    out = np.empty(y_old.shape[0])
+    dense_into(out, y_old, Q, h, theta)
+    return out
 
-@njit
+@njit(_nrt=False)
 def rms(v):
     s = 0.0
     for i in range(v.shape[0]):
         s += v[i] * v[i]
     return math.sqrt(s / v.shape[0])
 
-@njit
+@njit(_nrt=False)
 def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
     # state = [n_rows, t_conv, pending_bad, max_steer, max_delta]
     n = int(state[0])
@@ -154,7 +155,8 @@ def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
             o_t[n] = t
             o_j[n] = j
             o_m[n] = mode
-            o_x[n, :] = x
+            for i in range(x.shape[0]):
+                o_x[n, i] = x[i]
     state[0] = n + 1
     if within_spec(t, x, spec):
         if state[2] > 0.5:
@@ -170,7 +172,7 @@ def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
     if d > state[4]:
         state[4] = d
 
-@njit
+@njit(_nrt=False)
 def best_edge(cands, n_c, e_prio):
     best = -1
     for c in range(n_c):
@@ -520,16 +522,16 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     th = q / (n_sub + 1.0)
                     tq = ta + th * h
                     if q == 0:
-                        xq = x
+                        xq_buf[:] = x
                     elif q == n_sub + 1:
-                        xq = y_new
+                        xq_buf[:] = y_new
                     else:
-                        xq = dense_into(xq_buf, x, Q, h, th)
+                        dense_into(xq_buf, x, Q, h, th)
                     for k in range(n_edges):
                         if e_src[k] == mode:
-                            g_next[k] = guard_eff(k, tq, xq, p, e_gid, e_dwell,
+                            g_next[k] = guard_eff(k, tq, xq_buf, p, e_gid, e_dwell,
                                                   t_entry, gtol) - offs[k]
-                    g_next[n_edges] = -domain(mode, tq, xq, p)
+                    g_next[n_edges] = -domain(mode, tq, xq_buf, p)
                     if q > 0:
                         t_lo = ta + (q - 1) / (n_sub + 1.0) * h
                         for k in range(n_edges + 1):
@@ -540,12 +542,12 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                 lo, hi = t_lo, tq
                                 while hi - lo > xtol:
                                     mid = 0.5 * (lo + hi)
-                                    xm = dense_into(xs_buf, x, Q, h, (mid - ta) / h)
+                                    dense_into(xs_buf, x, Q, h, (mid - ta) / h)
                                     if is_edge:
-                                        gm = guard_eff(k, mid, xm, p, e_gid, e_dwell,
+                                        gm = guard_eff(k, mid, xs_buf, p, e_gid, e_dwell,
                                                        t_entry, gtol) - offs[k]
                                     else:
-                                        gm = -domain(mode, mid, xm, p)
+                                        gm = -domain(mode, mid, xs_buf, p)
                                     if gm > 0.0:
                                         hi = mid
                                     else:
@@ -570,8 +572,8 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                 while kk * sample_dt < t_stop:
                     ts = kk * sample_dt
                     if ts > ta:
-                        observe(ts, j, mode, dense_into(xs_buf, x, Q, h, (ts - ta) / h), p,
-                                spec, state, record, o_t, o_j, o_m, o_x)
+                        dense_into(xs_buf, x, Q, h, (ts - ta) / h)
+                        observe(ts, j, mode, xs_buf, p, spec, state, record, o_t, o_j, o_m, o_x)
                     kk += 1
                 if hit_t < np.inf:
                     x_ev = dense(x, Q, h, (hit_t - ta) / h)

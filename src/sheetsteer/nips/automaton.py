@@ -271,7 +271,7 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
 # Every function below is plain float math on (t, xs, p) with p = SheetSystem.packed:
 # the reference engine calls them as Python, the fast engine compiles the same source.
-@jitable
+@jitable(refcount=False)
 def reference_of(t, p):
     """The reference trajectory at t, from the packed parameters: the plan or the sinusoid."""
     if p[REF_KIND] > 0.5:
@@ -281,7 +281,7 @@ def reference_of(t, p):
                         p[k + 7], p[k + 8], p[k + 9], p[k + 10])
 
 
-@jitable
+@jitable(refcount=False)
 def target_of(p):
     """The target pose (x_T, y_T, phi_T) [mm, mm, rad]."""
     k = P.REF
@@ -363,19 +363,19 @@ def flow_q4(t, xs, p):
 
 
 # --- guards (continuous, enabled where >= 0) and resets -----------------------------
-@jitable
+@jitable(refcount=False)
 def slowest_wheel(xs):
     """min_i |theta_i_dot| [rad/s]."""
     return min(abs(xs[S.THETA1_DOT]), abs(xs[S.THETA2_DOT]))
 
 
-@jitable
+@jitable(refcount=False)
 def guard_wheels_slow(t, xs, p):
     """theta_dot_low - min_i |theta_i_dot| [rad/s]."""
     return p[P.SPEED_LOW] - slowest_wheel(xs)
 
 
-@jitable
+@jitable(refcount=False)
 def guard_wheels_fast(t, xs, p):
     """min_i |theta_i_dot| - theta_dot_high [rad/s]; on a plan, also the plan's look-ahead.
 
@@ -395,7 +395,7 @@ def guard_wheels_fast(t, xs, p):
     return g
 
 
-@jitable
+@jitable(refcount=False)
 def plan_stop_time(p):
     """From when a slow wheel is the plan's final stop, not a reversal [s]; inf otherwise."""
     if p[REF_KIND] > 0.5:
@@ -403,7 +403,7 @@ def plan_stop_time(p):
     return math.inf
 
 
-@jitable
+@jitable(refcount=False)
 def guard_slow_q2_ok(t, xs, p):
     """Wheels slow and E2 invertible: min(slow, |cond| - eps) (cond scaled to rad/s).
 
@@ -414,7 +414,7 @@ def guard_slow_q2_ok(t, xs, p):
                (plan_stop_time(p) - t) * 1000.0)
 
 
-@jitable
+@jitable(refcount=False)
 def guard_slow_q2_singular(t, xs, p):
     """Wheels slow and E2 ill conditioned (steering near zero), or a plan's final stop."""
     cond = abs(q2_conditioning_kernel(xs[S.Y], xs[S.PHI1], xs[S.PHI2], p[P.B]))
@@ -422,7 +422,7 @@ def guard_slow_q2_singular(t, xs, p):
                max((p[P.Q2_MIN_COND] - cond) * 100.0, (t - plan_stop_time(p)) * 1000.0))
 
 
-@jitable
+@jitable(refcount=False)
 def guard_q2_ill_conditioned(t, xs, p):
     """E2 has become ill conditioned in q2: |cond| fell to half q1 -> q2's threshold.
 
@@ -445,7 +445,7 @@ LATERAL_DONE_EARLY_S = 1e-3
 PLAN_FALLBACK_S = 5e-3
 
 
-@jitable
+@jitable(refcount=False)
 def lateral_wait(t, p):
     """alignment_error's time term, 1 - LATERAL_DONE_EARLY_S + (t_lateral_done - t).
 
@@ -454,7 +454,7 @@ def lateral_wait(t, p):
     return 1.0 - LATERAL_DONE_EARLY_S + (p[P.T_LATERAL_DONE] - t)
 
 
-@jitable
+@jitable(refcount=False)
 def alignment_error(t, xs, p):
     """Largest of the normalized lateral, skew and steering errors [-]; <= 1 is aligned.
 
@@ -493,7 +493,7 @@ def alignment_error(t, xs, p):
                lateral_wait(t, p))
 
 
-@jitable
+@jitable(refcount=False)
 def guard_aligned(t, xs, p):
     """1 - alignment_error: the sheet is aligned laterally and in skew."""
     return 1.0 - alignment_error(t, xs, p)
@@ -508,7 +508,7 @@ def reset_zero_steering(t, xs, p):
     return out
 
 
-@jitable
+@jitable(refcount=False)
 def domain_q1(t, xs, p):
     """D(q1) with a margin below the q1 -> q2 guard, as a safety net."""
     return slowest_wheel(xs) - 0.5 * p[P.SPEED_LOW]

@@ -36,20 +36,20 @@ def pack_spec(x_target_mm: float, y_target_mm: float, phi_target_rad: float,
                      speed_tol_rad_s, steer_tol_deg, process_speed_mm_s], dtype=float)
 
 
-@jitable
+@jitable(refcount=False)
 def registered(x, spec):
     """Lateral and skew errors within the position and skew limits."""
     return (abs(x[S.Y] - spec[Y_T]) <= spec[POS_TOL]
             and math.degrees(abs(x[S.PHI] - spec[PHI_T])) <= spec[PHI_TOL_DEG])
 
 
-@jitable
+@jitable(refcount=False)
 def schedule_error(t, x, spec):
     """x - (x_T + v t) [mm]: the timing error on the fly, the x error at rest (v = 0)."""
     return x[S.X] - (spec[X_T] + spec[SPEED] * t)
 
 
-@jitable
+@jitable(refcount=False)
 def within_spec(t, x, spec):
     """Every final limit holds at (t, x) (see the module doc)."""
     if not registered(x, spec):
@@ -63,7 +63,7 @@ def within_spec(t, x, spec):
     return max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])) <= spec[SPEED_TOL]
 
 
-@jitable
+@jitable(refcount=False)
 def spec_margin(t, x, spec):
     """min over the final limits of (limit - |error|), in the state's own units.
 

@@ -20,6 +20,7 @@ import json
 import math
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -180,7 +181,6 @@ def run_case(base: dict[str, Any], overrides: dict[str, float],
     the optimal reference); a maneuver the planner finds infeasible gets status
     ``"infeasible"`` and the planner's message.
     """
-    from sheetsteer.planning.optimal import PlanInfeasible
     from sheetsteer.result import RunMetrics
     from sheetsteer.simulate import run_metrics
 
@@ -193,8 +193,21 @@ def run_case(base: dict[str, Any], overrides: dict[str, float],
         return RunMetrics.failed("none", "invalid", str(exc)).row()
     try:
         return run_metrics(sc, optimality=optimality).row()
-    except PlanInfeasible as exc:
+    except ConfigError as exc:
+        if not _is_plan_infeasible(exc):
+            raise
         return RunMetrics.failed("none", "infeasible", str(exc)).row()
+
+
+def _is_plan_infeasible(exc: BaseException) -> bool:
+    """Whether ``exc`` is the planner's PlanInfeasible.
+
+    Only a run that planned can raise it, and planning imports the planner; a
+    sweep of the paper's reference never imports it (CasADi and SymPy: about
+    1 s in each worker).
+    """
+    optimal = sys.modules.get("sheetsteer.planning.optimal")
+    return optimal is not None and isinstance(exc, optimal.PlanInfeasible)
 
 
 # --- chunks -----------------------------------------------------------------------------
