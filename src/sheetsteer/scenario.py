@@ -353,12 +353,18 @@ class Scenario:
 
 
 def flat_keys() -> dict[str, str]:
-    """Map of every flat parameter name to its group ('' for top-level)."""
+    """Map of every flat parameter name to its group ('' for top-level); a fresh copy."""
+    return dict(_flat_keys())
+
+
+@cache
+def _flat_keys() -> tuple[tuple[str, str], ...]:
+    # the dataclass fields never change: read them once (a sweep asks for every run)
     keys = {f.name: "" for f in fields(Scenario) if f.name not in _GROUPS}
     for g, cls in _GROUPS.items():
         for f in fields(cls):
             keys[f.name] = g
-    return keys
+    return tuple(keys.items())
 
 
 def _unknown(key: str) -> ConfigError:

@@ -19,7 +19,7 @@ from sheetsteer.model.state import S
 SINGULAR_SPEED_PRODUCT = 1e-12
 
 
-@jitable
+@jitable(refcount=False)
 def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r, b):
     """u1 = E1^-1 (v1 - C1) (eq. 36) with the outer loop of eq. (37).
 
@@ -41,8 +41,9 @@ def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r,
 
     Returns
     -------
-    ndarray (4,)
-        (theta1_ddot, theta2_ddot, phi1_dot, phi2_dot).
+    tuple of 4 floats
+        (theta1_ddot, theta2_ddot, phi1_dot, phi2_dot); a tuple, so that the
+        compiled law allocates nothing.
 
     Raises
     ------
@@ -62,17 +63,15 @@ def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r,
     w3 = -q_delta * delta - c1[3]
     # E1^-1 in closed form (generated from the derivation): no linear solve, no allocation
     e = gen.inverse_decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
-    u = np.empty(4)
-    u[0] = e[0] * w0 + e[1] * w1 + e[2] * w2 + e[3] * w3
-    u[1] = e[4] * w0 + e[5] * w1 + e[6] * w2 + e[7] * w3
-    u[2] = e[8] * w0 + e[9] * w1 + e[10] * w2 + e[11] * w3
-    u[3] = e[12] * w0 + e[13] * w1 + e[14] * w2 + e[15] * w3
-    return u
+    return (e[0] * w0 + e[1] * w1 + e[2] * w2 + e[3] * w3,
+            e[4] * w0 + e[5] * w1 + e[6] * w2 + e[7] * w3,
+            e[8] * w0 + e[9] * w1 + e[10] * w2 + e[11] * w3,
+            e[12] * w0 + e[13] * w1 + e[14] * w2 + e[15] * w3)
 
 
 def normal_mode_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
                     mech: MechanismParams) -> np.ndarray:
     """:func:`normal_mode_kernel` with the gains and geometry as parameter objects."""
     g = gains
-    return normal_mode_kernel(t, np.asarray(xs, dtype=float), ref, g.k_x, g.q_x, g.k_y, g.q_y,
-                              g.k_phi, g.q_phi, g.q_delta, mech.r_mm, mech.b_mm)
+    return np.array(normal_mode_kernel(t, np.asarray(xs, dtype=float), ref, g.k_x, g.q_x, g.k_y,
+                                       g.q_y, g.k_phi, g.q_phi, g.q_delta, mech.r_mm, mech.b_mm))

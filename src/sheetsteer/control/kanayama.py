@@ -159,7 +159,7 @@ def approach_gains(x_e, min_horizon):
     return 6.0 / (d * d), 4.0 / d
 
 
-@jitable
+@jitable(refcount=False)
 def approach_kernel(t, xs, target, k_x, min_horizon, k_turn, servo, turn_servo, steer_servo, r,
                     b):
     """Wheel accelerations and steering rates of q4 (module doc); target = (x, y, phi).
@@ -174,12 +174,7 @@ def approach_kernel(t, xs, target, k_x, min_horizon, k_turn, servo, turn_servo, 
     v_dot = servo * (k_x * x_e - v)
     omega_dot = turn_servo * (omega_cmd - omega)
     th1_dd, th2_dd = gen.wheels_from_unicycle(v_dot, omega_dot, r, b)
-    u = np.empty(4)
-    u[0] = th1_dd
-    u[1] = th2_dd
-    u[2] = -steer_servo * xs[S.PHI1]
-    u[3] = -steer_servo * xs[S.PHI2]
-    return u
+    return (th1_dd, th2_dd, -steer_servo * xs[S.PHI1], -steer_servo * xs[S.PHI2])
 
 
 def nip_pair_pose(sheet_pose: tuple[float, float, float], mech: MechanismParams
@@ -189,7 +184,7 @@ def nip_pair_pose(sheet_pose: tuple[float, float, float], mech: MechanismParams
     return gen.nip_pair_pose(x, y, phi, 0.0, 0.0, 0.0, 0.0, mech.r_mm, mech.b_mm)
 
 
-@jitable
+@jitable(refcount=False)
 def zero_steer_kernel(t, xs, ref, kanayama_kx, wheel_servo, steer_servo, r, b):
     """Wheel accelerations and steering rates for q3 (start).
 
@@ -205,16 +200,12 @@ def zero_steer_kernel(t, xs, ref, kanayama_kx, wheel_servo, steer_servo, r, b):
     # the nip pair moves on the sheet opposite to the sheet's own motion
     v, omega = kanayama_law(pose, pose_ref, -ref[1], 0.0, kanayama_kx, 0.0, 0.0)
     th1_cmd, th2_cmd = gen.wheels_from_unicycle(v, omega, r, b)
-    u = np.empty(4)
-    u[0] = wheel_servo * (th1_cmd - xs[S.THETA1_DOT])
-    u[1] = wheel_servo * (th2_cmd - xs[S.THETA2_DOT])
-    u[2] = -steer_servo * xs[S.PHI1]
-    u[3] = -steer_servo * xs[S.PHI2]
-    return u
+    return (wheel_servo * (th1_cmd - xs[S.THETA1_DOT]), wheel_servo * (th2_cmd - xs[S.THETA2_DOT]),
+            -steer_servo * xs[S.PHI1], -steer_servo * xs[S.PHI2])
 
 
 def zero_steer_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
                    mech: MechanismParams) -> np.ndarray:
     """:func:`zero_steer_kernel` with the gains and geometry as parameter objects."""
-    return zero_steer_kernel(t, np.asarray(xs, dtype=float), ref, gains.kanayama_kx,
-                             gains.wheel_servo, gains.steer_servo, mech.r_mm, mech.b_mm)
+    return np.array(zero_steer_kernel(t, np.asarray(xs, dtype=float), ref, gains.kanayama_kx,
+                                      gains.wheel_servo, gains.steer_servo, mech.r_mm, mech.b_mm))

@@ -154,7 +154,7 @@ def tabulated_wheels_at(t, p, base):
     return _linear_pair(t, p, base, COL_WHEEL)
 
 
-@jitable
+@jitable(refcount=False)
 def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
     """The plan's own inputs, with servos onto its wheel speeds and steering angles.
 
@@ -168,12 +168,8 @@ def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
     """
     w1, a1, w2, a2 = tabulated_wheels_at(t, p, base)
     s1, r1, s2, r2 = tabulated_steering_at(t, p, base)
-    u = np.empty(4)
-    u[0] = a1 + wheel_servo * (w1 - xs[S.THETA1_DOT])
-    u[1] = a2 + wheel_servo * (w2 - xs[S.THETA2_DOT])
-    u[2] = r1 + steer_servo * (s1 - xs[S.PHI1])
-    u[3] = r2 + steer_servo * (s2 - xs[S.PHI2])
-    return u
+    return (a1 + wheel_servo * (w1 - xs[S.THETA1_DOT]), a2 + wheel_servo * (w2 - xs[S.THETA2_DOT]),
+            r1 + steer_servo * (s1 - xs[S.PHI1]), r2 + steer_servo * (s2 - xs[S.PHI2]))
 
 
 @jitable(refcount=False)

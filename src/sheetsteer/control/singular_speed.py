@@ -15,13 +15,13 @@ from sheetsteer.model.state import S
 SINGULAR_CONDITIONING = 1e-9
 
 
-@jitable
+@jitable(refcount=False)
 def q2_conditioning_kernel(y, p1, p2, b):
     """sin(phi1+phi2) - (y/b) sin(phi1-phi2); det E2 = -(r^2/2) times this."""
     return np.sin(p1 + p2) - (y / b) * np.sin(p1 - p2)
 
 
-@jitable
+@jitable(refcount=False)
 def singular_speed_kernel(t, xs, ref, k_x, q_x, q_delta, r, b):
     """u2 = E2^-1 (v2 - C2) (eq. 41), steering rates zero.
 
@@ -43,13 +43,10 @@ def singular_speed_kernel(t, xs, ref, k_x, q_x, q_delta, r, b):
     w1 = -q_delta * delta - c2[1]
     e = gen.inverse_decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)  # E2^-1, generated
     acc = (e[0] * w0 + e[1] * w1, e[2] * w0 + e[3] * w1)
-    u = np.zeros(4)
-    u[0] = acc[0]
-    u[1] = acc[1]
-    return u
+    return (acc[0], acc[1], 0.0, 0.0)
 
 
-@jitable
+@jitable(refcount=False)
 def singular_speed_steered_kernel(t, xs, ref, w1, w2, k_x, q_x, q_delta, r, b):
     """q2 with the steering moving at given rates (w1, w2) [rad/s] instead of held.
 
@@ -78,16 +75,11 @@ def singular_speed_steered_kernel(t, xs, ref, w1, w2, k_x, q_x, q_delta, r, b):
     # E2 is E1's block on the wheel accelerations; its inverse is generated
     e = gen.inverse_decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)
     acc = (e[0] * v0 + e[1] * v1, e[2] * v0 + e[3] * v1)
-    u = np.empty(4)
-    u[0] = acc[0]
-    u[1] = acc[1]
-    u[2] = w1
-    u[3] = w2
-    return u
+    return (acc[0], acc[1], float(w1), float(w2))
 
 
 def singular_speed_law(t: float, xs: np.ndarray, ref: tuple, gains: GainParams,
                        mech: MechanismParams) -> np.ndarray:
     """:func:`singular_speed_kernel` with the gains and geometry as parameter objects."""
-    return singular_speed_kernel(t, np.asarray(xs, dtype=float), ref, gains.k_x, gains.q_x,
-                                 gains.q_delta, mech.r_mm, mech.b_mm)
+    return np.array(singular_speed_kernel(t, np.asarray(xs, dtype=float), ref, gains.k_x,
+                                          gains.q_x, gains.q_delta, mech.r_mm, mech.b_mm))

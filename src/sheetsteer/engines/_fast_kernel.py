@@ -51,9 +51,9 @@ if FLOWS != (flow_q1, flow_q2, flow_q3, flow_q4):
     raise ImportError("nips.automaton.FLOWS changed: update _fast_kernel.rhs_into")
 
 
-@njit
+@njit(_nrt=False)
 def rhs_into(mode, t, x, p, out):
-    """out = FLOWS[mode](t, x, p) (law, then the rigid plant) without allocating it.
+    """out = FLOWS[mode](t, x, p) (law, then the rigid plant), allocating nothing.
 
     A law that raises (a singular decoupling matrix) gives NaN: the step that
     evaluated it ends the run with FLOW_ERROR (status 6).
@@ -62,18 +62,29 @@ def rhs_into(mode, t, x, p, out):
     try:
         u = law_of_index(mode, t, x, p)
     except Exception:
-        out[:] = np.nan
-        return out
+        for i in range(out.shape[0]):
+            out[i] = np.nan
+        return
     tw = gen.sheet_twist(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT], x[S.THETA2_DOT],
                          x[S.PHI1], x[S.PHI2], p[0], p[1])
     plant_rates_into(x, u, tw, out)
-    return out
 
 
 @njit
 def rhs(mode, t, x, p):
     """FLOWS[mode](t, x, p) as a new array (see rhs_into)."""
-    return rhs_into(mode, t, x, p, np.empty(x.shape[0]))
+    out = np.empty(x.shape[0])
+    rhs_into(mode, t, x, p, out)
+    return out
+
+
+@njit(_nrt=False)
+def all_finite(v):
+    """Whether every entry of v is finite (np.all(np.isfinite(v)) without a temporary)."""
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return False
+    return True
 
 
 @njit(_nrt=False)
@@ -326,6 +337,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     g_next = np.empty(n_edges + 1)
     offs = np.zeros(n_edges + 1)
     ytmp = np.empty(n)
+    kst = np.empty(n)
     xs_buf = np.empty(n)
     xq_buf = np.empty(n)
     y_new = np.empty(n)
@@ -360,7 +372,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             max_step = max_steps[mode]
             rhs_into(mode, t, x, p, f)
             n_rhs += 1
-            if not np.all(np.isfinite(f)):
+            if not all_finite(f):
                 status = 6
                 break
             # initial step (Hairer/scipy's rule)
@@ -460,20 +472,25 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                         break
                     t_new = min(t + h_abs, t_end)
                     h = t_new - t
-                    K[0, :] = f
+                    for i in range(n):
+                        K[0, i] = f[i]
                     for s in range(1, 6):
                         for i in range(n):
                             acc = 0.0
                             for r in range(s):
                                 acc += A[s, r] * K[r, i]
                             ytmp[i] = x[i] + h * acc
-                        rhs_into(mode, t + C[s] * h, ytmp, p, K[s])
+                        rhs_into(mode, t + C[s] * h, ytmp, p, kst)
+                        for i in range(n):
+                            K[s, i] = kst[i]
                     for i in range(n):
                         acc = 0.0
                         for r in range(6):
                             acc += B[r] * K[r, i]
                         y_new[i] = x[i] + h * acc
-                    rhs_into(mode, t_new, y_new, p, K[6])
+                    rhs_into(mode, t_new, y_new, p, kst)
+                    for i in range(n):
+                        K[6, i] = kst[i]
                     n_rhs += 6
                     en = 0.0
                     for i in range(n):
@@ -502,7 +519,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     break
                 n_steps += 1
                 steps_in[mode] += 1.0
-                if not np.all(np.isfinite(y_new)):
+                if not all_finite(y_new):
                     status = 3
                     break
                 for i in range(n):
@@ -595,8 +612,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     seg_done = True
                 else:
                     t = tb
-                    f[:] = K[6]
-                    x[:] = y_new
+                    for i in range(n):
+                        f[i] = K[6, i]
+                        x[i] = y_new[i]
                     h_abs = h_next
                     if t >= t_end:
                         time_in[mode] += t - t_entry

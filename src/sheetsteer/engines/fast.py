@@ -110,7 +110,7 @@ def run_fast(pb: Problem, record: bool = True, exact_tail: bool = True):
     (module doc).
     """
     run = kernel()
-    first_call = not run.signatures  # this call compiles the kernel or loads numba's cache
+    first_call = not run.overloads  # this call compiles the kernel or loads numba's cache
     sc, so, ev = pb.scenario, pb.scenario.solver, pb.events
     e = pb.edges
     n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16 if record else 1

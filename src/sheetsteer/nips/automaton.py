@@ -288,14 +288,14 @@ def target_of(p):
     return (p[k], p[k + 1], p[k + 2])
 
 
-@jitable
+@jitable(refcount=False)
 def law_q1(t, xs, p):
     """Control law of q1: u = E1^-1 (v1 - C1), eq. (36)."""
     return normal_mode_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.K_Y],
                               p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
 
 
-@jitable
+@jitable(refcount=False)
 def law_q2(t, xs, p):
     """Control law of q2: eq. (41), steering held; on a plan, steering onto the plan's.
 
@@ -316,7 +316,7 @@ def law_q2(t, xs, p):
                                  p[P.R], p[P.B])
 
 
-@jitable
+@jitable(refcount=False)
 def law_q3(t, xs, p):
     """Control law of q3: Kanayama on the reference, speed tracking, zero steering.
 
@@ -330,7 +330,7 @@ def law_q3(t, xs, p):
                              p[P.STEER_SERVO], p[P.R], p[P.B])
 
 
-@jitable
+@jitable(refcount=False)
 def law_q4(t, xs, p):
     """Control law of q4: the approach to the target at rest, zero steering (module doc)."""
     return approach_kernel(t, xs, target_of(p), p[P.KANAYAMA_KX], p[P.APPROACH_HORIZON],

@@ -31,7 +31,7 @@ from sheetsteer.nips.automaton import (
 MODES = (SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4)
 
 
-@jitable
+@jitable(refcount=False)
 def law_of_index(k, t, xs, p):
     """``LAWS[MODES[k]](t, xs, p)``: the mode's law by its index (both compiled loops).
 
