@@ -36,8 +36,6 @@ Before 0 the first knot is held; after t_end the last one is held at rest
 
 from __future__ import annotations
 
-import numpy as np
-
 from sheetsteer.jit import jitable
 from sheetsteer.model.state import S
 

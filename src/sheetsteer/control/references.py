@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 from sheetsteer.jit import jitable
 from sheetsteer.model.params import check_finite, check_positive
@@ -203,6 +204,30 @@ def reference_at(t: float, x_target: float, y_target: float, phi_target: float, 
             phi_target + dphi * sig, dphi * p1, dphi * p2)
 
 
+def _time_at_travel(travel, s_target: float, t_start: float) -> float:
+    """The first t with travel(t) >= s_target > 0 (travel continuous, non-decreasing)."""
+    lo, hi = 0.0, t_start
+    while travel(hi) < s_target:
+        lo, hi = hi, 2.0 * hi
+    for _ in range(200):  # bisection
+        mid = 0.5 * (lo + hi)
+        if travel(mid) < s_target:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo < 1e-12:
+            break
+    return hi
+
+
+@lru_cache(maxsize=64)
+def _rest_time_at_travel(amplitude: float, omega: float, phase: float, s_target: float) -> float:
+    """:func:`_time_at_travel` of the rest-to-rest reference, remembered: a scenario and
+    its problem build the same reference, and each bisection costs ~80 evaluations."""
+    return _time_at_travel(lambda t: travel_at(t, amplitude, omega, phase), s_target,
+                           2.0 * math.pi / omega)
+
+
 @dataclass(frozen=True)
 class Reference:
     """The reference trajectory of one maneuver; evaluate with :meth:`at`.
@@ -266,19 +291,9 @@ class Reference:
     def _time_at_travel(self, s_target: float) -> float:
         if s_target <= 0.0:
             return 0.0
-        # S is continuous and non-decreasing: bisection
-        lo, hi = 0.0, 2.0 * math.pi / self.omega
-        while self.travel_at(hi) < s_target:
-            lo, hi = hi, 2.0 * hi
-        for _ in range(200):
-            mid = 0.5 * (lo + hi)
-            if self.travel_at(mid) < s_target:
-                lo = mid
-            else:
-                hi = mid
-            if hi - lo < 1e-12:
-                break
-        return hi
+        if self.speed > 0.0:
+            return _time_at_travel(self.travel_at, s_target, 2.0 * math.pi / self.omega)
+        return _rest_time_at_travel(self.amplitude, self.omega, self.phase, s_target)
 
     # -- what the reference asks of the actuators ------------------------------------
     def peak_demand(self) -> tuple[float, float]:
