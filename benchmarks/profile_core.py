@@ -40,8 +40,10 @@ N_CALL = 2000
 @numba.njit(cache=False)
 def _loop_rhs(mode, t, x, p, n):
     acc = 0.0
+    out = np.empty(x.shape[0])
     for k in range(n):
-        acc += fk.rhs(mode, t + 1e-9 * k, x, p)[0]
+        fk.rhs_into(mode, t + 1e-9 * k, x, p, out)
+        acc += out[0]
     return acc
 
 
