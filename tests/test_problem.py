@@ -105,6 +105,51 @@ def test_the_spec_rule_by_hand():
     assert not spec_rule.within_spec(0.2 + 0.011 / 500.0 + 0.009 / 500.0, x, sv)
 
 
+def test_the_spec_rule_over_a_box():
+    """within_spec_box: +1 / -1 only where every point of the box is in / out of spec.
+
+    By hand: a box around the target inside the limits (+1), one wholly past the
+    x limit (-1), one straddling it (0); then against the pointwise rule on the
+    corners and random points of random boxes (a decided box never meets a point
+    of the other verdict).  On the fly it decides nothing.
+    """
+    sc = paper_scenario(x_target_mm=1.0, y_target_mm=-2.0, phi_target_deg=0.5)
+    sv = spec_of(sc)
+    c = np.zeros(N_STATE)
+    c[S.X], c[S.Y], c[S.PHI] = 1.0, -2.0, math.radians(0.5)
+    w = np.empty(N_STATE), np.empty(N_STATE)
+
+    def box(lo, hi):
+        return spec_rule.within_spec_box(3.0, lo, hi, sv, *w)
+
+    assert box(c - 0.004 * np.pi / 180, c + 0.004 * np.pi / 180) == 1  # 0.004 deg, um
+    lo, hi = c.copy(), c.copy()
+    lo[S.X], hi[S.X] = 1.02, 1.5  # x error 0.02 .. 0.5 mm > 0.01 mm
+    assert box(lo, hi) == -1
+    lo[S.X] = 0.995  # now the box holds in-spec points too
+    assert box(lo, hi) == 0
+    rng = np.random.default_rng(5)
+    scale = np.ones(N_STATE)  # each component over about its limit (0.01 mm, deg, rad/s)
+    scale[[S.X, S.Y, S.THETA1_DOT, S.THETA2_DOT]] = 0.01
+    scale[[S.PHI, S.PHI1, S.PHI2]] = math.radians(0.01)
+    verdicts = set()
+    for _ in range(400):
+        a = c + scale * rng.uniform(-1.3, 1.0, N_STATE)
+        b = a + scale * rng.uniform(0.0, 0.3, N_STATE)
+        v = box(a, b)
+        verdicts.add(v)
+        pts = [a + (b - a) * rng.uniform(0, 1, N_STATE) for _ in range(30)]
+        pts += [np.where(rng.uniform(0, 1, N_STATE) < 0.5, a, b) for _ in range(30)]
+        inside = {spec_rule.within_spec(3.0, q, sv) for q in pts}
+        if v == 1:
+            assert inside == {True}
+        elif v == -1:
+            assert inside == {False}
+    assert verdicts == {-1, 0, 1}
+    fly = spec_of(on_the_fly_scenario(500.0))
+    assert spec_rule.within_spec_box(0.2, c, c, fly, *w) == 0
+
+
 def test_one_record_for_every_row():
     """A sampled run's row and a compiled run's row come from the same RunMetrics."""
     assert METRIC_COLUMNS[0] == "engine" and len(set(METRIC_COLUMNS)) == len(METRIC_COLUMNS)

@@ -33,7 +33,7 @@ from sheetsteer.nips.automaton import (
     reset_zero_steering,
 )
 from sheetsteer.nips.compiled import law_of_index
-from sheetsteer.nips.spec import SPEED, spec_margin, within_spec
+from sheetsteer.nips.spec import SPEED, spec_margin, within_spec, within_spec_box
 
 N_METRICS = 20  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
@@ -182,6 +182,87 @@ def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
                                  x[S.THETA2_DOT], x[S.PHI1], x[S.PHI2], p[0], p[1])[0])
     if d > state[4]:
         state[4] = d
+
+@njit(_nrt=False)
+def dense_box(lo, hi, y_old, Q, h):
+    """[lo, hi] holding every dense output of the step, y(t_old + theta h), theta in [0, 1].
+
+    theta, theta^2 .. theta^4 each lie in [0, 1], so each component lies within
+    y_old + h [sum of its negative Q terms, sum of its positive ones]; widened by
+    1e-12 of its magnitude for the rounding of the evaluated outputs.
+    """
+    for i in range(y_old.shape[0]):
+        neg = 0.0
+        pos = 0.0
+        for k in range(4):
+            v = h * Q[i, k]
+            if v < 0.0:
+                neg += v
+            else:
+                pos += v
+        pad = 1e-12 * (abs(y_old[i]) + pos - neg) + 1e-300
+        lo[i] = y_old[i] + neg - pad
+        hi[i] = y_old[i] + pos + pad
+
+
+@njit(_nrt=False)
+def observe_box(ts0, n_s, x, Q, h, ta, sample_dt, k0, p, spec, state, lo, hi, best, worst):
+    """The n_s rows at ts0 = k0 dt, (k0 + 1) dt... of a step, without rows to record.
+
+    Where the step's box (:func:`dense_box`) decides the spec for all of them
+    and keeps the steering below its largest so far, only the constraint error
+    is evaluated per row (from the dense output of the four components it
+    reads, the same numbers :func:`dense_into` gives); returns False when the
+    rows need :func:`observe` one by one.  The metrics are those of observe.
+    """
+    dense_box(lo, hi, x, Q, h)
+    st = max(max(abs(lo[S.PHI1]), abs(hi[S.PHI1])), max(abs(lo[S.PHI2]), abs(hi[S.PHI2])))
+    if st > state[3]:
+        return False
+    inside = within_spec_box(ts0, lo, hi, spec, best, worst)
+    if inside == 0:
+        return False
+    state[0] += n_s
+    if inside > 0:
+        if state[2] > 0.5:
+            state[1] = ts0
+            state[2] = 0.0
+    else:
+        state[2] = 1.0
+    for q in range(n_s):
+        theta = ((k0 + q) * sample_dt - ta) / h
+        w1 = 0.0
+        w2 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for m in range(4):
+            if m == 0:
+                i = S.THETA1_DOT
+            elif m == 1:
+                i = S.THETA2_DOT
+            elif m == 2:
+                i = S.PHI1
+            else:
+                i = S.PHI2
+            acc = 0.0
+            pw = theta
+            for k in range(4):
+                acc += Q[i, k] * pw
+                pw *= theta
+            v = x[i] + h * acc
+            if m == 0:
+                w1 = v
+            elif m == 1:
+                w2 = v
+            elif m == 2:
+                s1 = v
+            else:
+                s2 = v
+        d = abs(gen.constraint_error(0.0, 0.0, 0.0, w1, w2, s1, s2, p[0], p[1])[0])
+        if d > state[4]:
+            state[4] = d
+    return True
+
 
 @njit(_nrt=False)
 def best_edge(cands, n_c, e_prio):
@@ -338,6 +419,10 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     offs = np.zeros(n_edges + 1)
     ytmp = np.empty(n)
     kst = np.empty(n)
+    box_lo = np.empty(n)
+    box_hi = np.empty(n)
+    box_b = np.empty(n)
+    box_w = np.empty(n)
     xs_buf = np.empty(n)
     xq_buf = np.empty(n)
     y_new = np.empty(n)
@@ -586,6 +671,17 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                 # -- samples on the grid inside (ta, min(tb, hit)), then the end row
                 t_stop = min(tb, hit_t)
                 kk = math.floor(ta / sample_dt) + 1
+                if not record:
+                    # a sweep's run: the step's rows at once where its box decides them
+                    while kk * sample_dt < t_stop and not kk * sample_dt > ta:
+                        kk += 1
+                    n_s = 0
+                    while (kk + n_s) * sample_dt < t_stop:
+                        n_s += 1
+                    if n_s > 0 and observe_box(kk * sample_dt, n_s, x, Q, h, ta, sample_dt,
+                                               kk, p, spec, state, box_lo, box_hi, box_b,
+                                               box_w):
+                        kk += n_s
                 while kk * sample_dt < t_stop:
                     ts = kk * sample_dt
                     if ts > ta:

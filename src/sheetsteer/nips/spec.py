@@ -82,3 +82,34 @@ def spec_margin(t, x, spec):
         return m
     return min(m, spec[SPEED_TOL] - max(abs(x[S.THETA1_DOT]), abs(x[S.THETA2_DOT])))
 
+
+@jitable(refcount=False)
+def within_spec_box(t, lo, hi, spec, best, worst):
+    """+1 if every state in the box [lo, hi] is within spec at t, -1 if none is, 0 if unknown.
+
+    Each final limit bounds the distance of its own state components from
+    their targets (y, phi, x or the timing error, the steering angles, the
+    wheel speeds: targets y_T, phi_T, x_T and 0), and holds less as that
+    distance grows.  So the box is wholly within spec exactly when its worst
+    corner is (each component at its end farther from the target), and wholly
+    outside when even its best point (each component nearest its target)
+    fails one limit.  ``best`` and ``worst`` are work arrays of the state's
+    length.  On the fly the timing target moves with t: 0.
+    """
+    if spec[SPEED] > 0.0:
+        return 0
+    for i in range(lo.shape[0]):
+        c = 0.0
+        if i == S.X:
+            c = spec[X_T]
+        elif i == S.Y:
+            c = spec[Y_T]
+        elif i == S.PHI:
+            c = spec[PHI_T]
+        worst[i] = lo[i] if c - lo[i] > hi[i] - c else hi[i]
+        best[i] = min(max(c, lo[i]), hi[i])
+    if within_spec(t, worst, spec):
+        return 1
+    if not within_spec(t, best, spec):
+        return -1
+    return 0
