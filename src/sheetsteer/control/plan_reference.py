@@ -36,8 +36,6 @@ Before 0 the first knot is held; after t_end the last one is held at rest
 
 from __future__ import annotations
 
-import numpy as np
-
 from sheetsteer.jit import jitable
 from sheetsteer.model.state import S
 
@@ -94,7 +92,7 @@ def _hermite5(s, h, f0, d0, a0, f1, d1, a1):
     return val, der, acc
 
 
-@jitable
+@jitable(refcount=False)
 def _cell(t, p, base):
     """(row offset of the cell's left knot, local s in [0, 1], dt, extra time past t_end)."""
     n = int(p[base])
@@ -110,7 +108,7 @@ def _cell(t, p, base):
     return base + HEADER + k * N_COLS, (t - k * dt) / dt, dt, 0.0
 
 
-@jitable
+@jitable(refcount=False)
 def _output(p, row, s, dt, col):
     """Value, slope, curvature of output ``col`` in the cell starting at ``row``."""
     a = row + col
@@ -119,7 +117,7 @@ def _output(p, row, s, dt, col):
     return _hermite5(s, dt, p[a], p[a + 1], p[a + 3], p[b], p[b + 1], p[b + 2])
 
 
-@jitable
+@jitable(refcount=False)
 def tabulated_reference_at(t, p, base):
     """(x, x', x'', y, y', y'', phi, phi', phi'') of the tabulated reference at t."""
     n = int(p[base])
@@ -142,19 +140,19 @@ def tabulated_reference_at(t, p, base):
     return x, xd, xdd, y, yd, ydd, f, fd, fdd
 
 
-@jitable
+@jitable(refcount=False)
 def tabulated_steering_at(t, p, base):
     """(phi1, phi1_dot, phi2, phi2_dot) of the tabulated plan at t (zero rates outside it)."""
     return _linear_pair(t, p, base, COL_STEER)
 
 
-@jitable
+@jitable(refcount=False)
 def tabulated_wheels_at(t, p, base):
     """(theta1_dot, theta1_ddot, theta2_dot, theta2_ddot) of the plan at t (likewise)."""
     return _linear_pair(t, p, base, COL_WHEEL)
 
 
-@jitable
+@jitable(refcount=False)
 def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
     """The plan's own inputs, with servos onto its wheel speeds and steering angles.
 
@@ -168,15 +166,11 @@ def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
     """
     w1, a1, w2, a2 = tabulated_wheels_at(t, p, base)
     s1, r1, s2, r2 = tabulated_steering_at(t, p, base)
-    u = np.empty(4)
-    u[0] = a1 + wheel_servo * (w1 - xs[S.THETA1_DOT])
-    u[1] = a2 + wheel_servo * (w2 - xs[S.THETA2_DOT])
-    u[2] = r1 + steer_servo * (s1 - xs[S.PHI1])
-    u[3] = r2 + steer_servo * (s2 - xs[S.PHI2])
-    return u
+    return (a1 + wheel_servo * (w1 - xs[S.THETA1_DOT]), a2 + wheel_servo * (w2 - xs[S.THETA2_DOT]),
+            r1 + steer_servo * (s1 - xs[S.PHI1]), r2 + steer_servo * (s2 - xs[S.PHI2]))
 
 
-@jitable
+@jitable(refcount=False)
 def _linear_pair(t, p, base, col):
     """Two linear-in-a-cell columns (value, held rate) at t: the pair at col, col + 2."""
     n = int(p[base])

@@ -33,7 +33,7 @@ from sheetsteer.nips.automaton import (
     reset_zero_steering,
 )
 from sheetsteer.nips.compiled import law_of_index
-from sheetsteer.nips.spec import SPEED, spec_margin, within_spec
+from sheetsteer.nips.spec import SPEED, spec_margin, within_spec, within_spec_box
 
 N_METRICS = 20  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
@@ -51,9 +51,9 @@ if FLOWS != (flow_q1, flow_q2, flow_q3, flow_q4):
     raise ImportError("nips.automaton.FLOWS changed: update _fast_kernel.rhs_into")
 
 
-@njit
+@njit(_nrt=False)
 def rhs_into(mode, t, x, p, out):
-    """out = FLOWS[mode](t, x, p) (law, then the rigid plant) without allocating it.
+    """out = FLOWS[mode](t, x, p) (law, then the rigid plant), allocating nothing.
 
     A law that raises (a singular decoupling matrix) gives NaN: the step that
     evaluated it ends the run with FLOW_ERROR (status 6).
@@ -62,21 +62,32 @@ def rhs_into(mode, t, x, p, out):
     try:
         u = law_of_index(mode, t, x, p)
     except Exception:
-        out[:] = np.nan
-        return out
+        for i in range(out.shape[0]):
+            out[i] = np.nan
+        return
     tw = gen.sheet_twist(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT], x[S.THETA2_DOT],
                          x[S.PHI1], x[S.PHI2], p[0], p[1])
     plant_rates_into(x, u, tw, out)
-    return out
 
 
 @njit
 def rhs(mode, t, x, p):
     """FLOWS[mode](t, x, p) as a new array (see rhs_into)."""
-    return rhs_into(mode, t, x, p, np.empty(x.shape[0]))
+    out = np.empty(x.shape[0])
+    rhs_into(mode, t, x, p, out)
+    return out
 
 
-@njit
+@njit(_nrt=False)
+def all_finite(v):
+    """Whether every entry of v is finite (np.all(np.isfinite(v)) without a temporary)."""
+    for i in range(v.shape[0]):
+        if not math.isfinite(v[i]):
+            return False
+    return True
+
+
+@njit(_nrt=False)
 def guard(gid, t, x, p, gtol):
     """GUARDS[gid](t, x, p) where it may be > -gtol; elsewhere a value in [guard, -gtol).
 
@@ -103,7 +114,7 @@ def guard(gid, t, x, p, gtol):
         return guard_slow_q2_singular(t, x, p)
     return guard_q2_ill_conditioned(t, x, p)
 
-@njit
+@njit(_nrt=False)
 def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol):
     g = guard(e_gid[k], t, x, p, gtol)
     if e_dwell[k] > 0.0:
@@ -116,15 +127,15 @@ def reset(rid, t, x, p):
         return x.copy()
     return reset_zero_steering(t, x, p)
 
-@njit
+@njit(_nrt=False)
 def domain(mode, t, x, p):
     if mode == 0:
         return domain_q1(t, x, p)
     return np.inf
 
-@njit
+@njit(_nrt=False)
 def dense_into(out, y_old, Q, h, theta):
-    # y(t_old + theta h) = y_old + h Q [theta, theta^2, theta^3, theta^4]
+    """out = y(t_old + theta h) = y_old + h Q [theta, theta^2, theta^3, theta^4]."""
     for i in range(y_old.shape[0]):
         acc = 0.0
         pw = theta
@@ -132,20 +143,21 @@ def dense_into(out, y_old, Q, h, theta):
             acc += Q[i, k] * pw
             pw *= theta
         out[i] = y_old[i] + h * acc
-    return out
 
 @njit
 def dense(y_old, Q, h, theta):
-    return dense_into(np.empty(y_old.shape[0]), y_old, Q, h, theta)
+    out = np.empty(y_old.shape[0])
+    dense_into(out, y_old, Q, h, theta)
+    return out
 
-@njit
+@njit(_nrt=False)
 def rms(v):
     s = 0.0
     for i in range(v.shape[0]):
         s += v[i] * v[i]
     return math.sqrt(s / v.shape[0])
 
-@njit
+@njit(_nrt=False)
 def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
     # state = [n_rows, t_conv, pending_bad, max_steer, max_delta]
     n = int(state[0])
@@ -154,7 +166,8 @@ def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
             o_t[n] = t
             o_j[n] = j
             o_m[n] = mode
-            o_x[n, :] = x
+            for i in range(x.shape[0]):
+                o_x[n, i] = x[i]
     state[0] = n + 1
     if within_spec(t, x, spec):
         if state[2] > 0.5:
@@ -170,7 +183,88 @@ def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
     if d > state[4]:
         state[4] = d
 
-@njit
+@njit(_nrt=False)
+def dense_box(lo, hi, y_old, Q, h):
+    """[lo, hi] holding every dense output of the step, y(t_old + theta h), theta in [0, 1].
+
+    theta, theta^2 .. theta^4 each lie in [0, 1], so each component lies within
+    y_old + h [sum of its negative Q terms, sum of its positive ones]; widened by
+    1e-12 of its magnitude for the rounding of the evaluated outputs.
+    """
+    for i in range(y_old.shape[0]):
+        neg = 0.0
+        pos = 0.0
+        for k in range(4):
+            v = h * Q[i, k]
+            if v < 0.0:
+                neg += v
+            else:
+                pos += v
+        pad = 1e-12 * (abs(y_old[i]) + pos - neg) + 1e-300
+        lo[i] = y_old[i] + neg - pad
+        hi[i] = y_old[i] + pos + pad
+
+
+@njit(_nrt=False)
+def observe_box(ts0, n_s, x, Q, h, ta, sample_dt, k0, p, spec, state, lo, hi, best, worst):
+    """The n_s rows at ts0 = k0 dt, (k0 + 1) dt... of a step, without rows to record.
+
+    Where the step's box (:func:`dense_box`) decides the spec for all of them
+    and keeps the steering below its largest so far, only the constraint error
+    is evaluated per row (from the dense output of the four components it
+    reads, the same numbers :func:`dense_into` gives); returns False when the
+    rows need :func:`observe` one by one.  The metrics are those of observe.
+    """
+    dense_box(lo, hi, x, Q, h)
+    st = max(max(abs(lo[S.PHI1]), abs(hi[S.PHI1])), max(abs(lo[S.PHI2]), abs(hi[S.PHI2])))
+    if st > state[3]:
+        return False
+    inside = within_spec_box(ts0, lo, hi, spec, best, worst)
+    if inside == 0:
+        return False
+    state[0] += n_s
+    if inside > 0:
+        if state[2] > 0.5:
+            state[1] = ts0
+            state[2] = 0.0
+    else:
+        state[2] = 1.0
+    for q in range(n_s):
+        theta = ((k0 + q) * sample_dt - ta) / h
+        w1 = 0.0
+        w2 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for m in range(4):
+            if m == 0:
+                i = S.THETA1_DOT
+            elif m == 1:
+                i = S.THETA2_DOT
+            elif m == 2:
+                i = S.PHI1
+            else:
+                i = S.PHI2
+            acc = 0.0
+            pw = theta
+            for k in range(4):
+                acc += Q[i, k] * pw
+                pw *= theta
+            v = x[i] + h * acc
+            if m == 0:
+                w1 = v
+            elif m == 1:
+                w2 = v
+            elif m == 2:
+                s1 = v
+            else:
+                s2 = v
+        d = abs(gen.constraint_error(0.0, 0.0, 0.0, w1, w2, s1, s2, p[0], p[1])[0])
+        if d > state[4]:
+            state[4] = d
+    return True
+
+
+@njit(_nrt=False)
 def best_edge(cands, n_c, e_prio):
     best = -1
     for c in range(n_c):
@@ -324,6 +418,11 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     g_next = np.empty(n_edges + 1)
     offs = np.zeros(n_edges + 1)
     ytmp = np.empty(n)
+    kst = np.empty(n)
+    box_lo = np.empty(n)
+    box_hi = np.empty(n)
+    box_b = np.empty(n)
+    box_w = np.empty(n)
     xs_buf = np.empty(n)
     xq_buf = np.empty(n)
     y_new = np.empty(n)
@@ -358,7 +457,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             max_step = max_steps[mode]
             rhs_into(mode, t, x, p, f)
             n_rhs += 1
-            if not np.all(np.isfinite(f)):
+            if not all_finite(f):
                 status = 6
                 break
             # initial step (Hairer/scipy's rule)
@@ -458,20 +557,25 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                         break
                     t_new = min(t + h_abs, t_end)
                     h = t_new - t
-                    K[0, :] = f
+                    for i in range(n):
+                        K[0, i] = f[i]
                     for s in range(1, 6):
                         for i in range(n):
                             acc = 0.0
                             for r in range(s):
                                 acc += A[s, r] * K[r, i]
                             ytmp[i] = x[i] + h * acc
-                        rhs_into(mode, t + C[s] * h, ytmp, p, K[s])
+                        rhs_into(mode, t + C[s] * h, ytmp, p, kst)
+                        for i in range(n):
+                            K[s, i] = kst[i]
                     for i in range(n):
                         acc = 0.0
                         for r in range(6):
                             acc += B[r] * K[r, i]
                         y_new[i] = x[i] + h * acc
-                    rhs_into(mode, t_new, y_new, p, K[6])
+                    rhs_into(mode, t_new, y_new, p, kst)
+                    for i in range(n):
+                        K[6, i] = kst[i]
                     n_rhs += 6
                     en = 0.0
                     for i in range(n):
@@ -500,7 +604,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     break
                 n_steps += 1
                 steps_in[mode] += 1.0
-                if not np.all(np.isfinite(y_new)):
+                if not all_finite(y_new):
                     status = 3
                     break
                 for i in range(n):
@@ -520,16 +624,16 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     th = q / (n_sub + 1.0)
                     tq = ta + th * h
                     if q == 0:
-                        xq = x
+                        xq_buf[:] = x
                     elif q == n_sub + 1:
-                        xq = y_new
+                        xq_buf[:] = y_new
                     else:
-                        xq = dense_into(xq_buf, x, Q, h, th)
+                        dense_into(xq_buf, x, Q, h, th)
                     for k in range(n_edges):
                         if e_src[k] == mode:
-                            g_next[k] = guard_eff(k, tq, xq, p, e_gid, e_dwell,
+                            g_next[k] = guard_eff(k, tq, xq_buf, p, e_gid, e_dwell,
                                                   t_entry, gtol) - offs[k]
-                    g_next[n_edges] = -domain(mode, tq, xq, p)
+                    g_next[n_edges] = -domain(mode, tq, xq_buf, p)
                     if q > 0:
                         t_lo = ta + (q - 1) / (n_sub + 1.0) * h
                         for k in range(n_edges + 1):
@@ -540,12 +644,12 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                 lo, hi = t_lo, tq
                                 while hi - lo > xtol:
                                     mid = 0.5 * (lo + hi)
-                                    xm = dense_into(xs_buf, x, Q, h, (mid - ta) / h)
+                                    dense_into(xs_buf, x, Q, h, (mid - ta) / h)
                                     if is_edge:
-                                        gm = guard_eff(k, mid, xm, p, e_gid, e_dwell,
+                                        gm = guard_eff(k, mid, xs_buf, p, e_gid, e_dwell,
                                                        t_entry, gtol) - offs[k]
                                     else:
-                                        gm = -domain(mode, mid, xm, p)
+                                        gm = -domain(mode, mid, xs_buf, p)
                                     if gm > 0.0:
                                         hi = mid
                                     else:
@@ -567,11 +671,22 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                 # -- samples on the grid inside (ta, min(tb, hit)), then the end row
                 t_stop = min(tb, hit_t)
                 kk = math.floor(ta / sample_dt) + 1
+                if not record:
+                    # a sweep's run: the step's rows at once where its box decides them
+                    while kk * sample_dt < t_stop and not kk * sample_dt > ta:
+                        kk += 1
+                    n_s = 0
+                    while (kk + n_s) * sample_dt < t_stop:
+                        n_s += 1
+                    if n_s > 0 and observe_box(kk * sample_dt, n_s, x, Q, h, ta, sample_dt,
+                                               kk, p, spec, state, box_lo, box_hi, box_b,
+                                               box_w):
+                        kk += n_s
                 while kk * sample_dt < t_stop:
                     ts = kk * sample_dt
                     if ts > ta:
-                        observe(ts, j, mode, dense_into(xs_buf, x, Q, h, (ts - ta) / h), p,
-                                spec, state, record, o_t, o_j, o_m, o_x)
+                        dense_into(xs_buf, x, Q, h, (ts - ta) / h)
+                        observe(ts, j, mode, xs_buf, p, spec, state, record, o_t, o_j, o_m, o_x)
                     kk += 1
                 if hit_t < np.inf:
                     x_ev = dense(x, Q, h, (hit_t - ta) / h)
@@ -593,8 +708,9 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     seg_done = True
                 else:
                     t = tb
-                    f[:] = K[6]
-                    x[:] = y_new
+                    for i in range(n):
+                        f[i] = K[6, i]
+                        x[i] = y_new[i]
                     h_abs = h_next
                     if t >= t_end:
                         time_in[mode] += t - t_entry
