@@ -377,12 +377,19 @@ def test_q4_approach_from_rest_follows_the_critically_damped_solution():
 
 # --- E16: the error equations are in the errors ---------------------------------------
 def output_accelerations(flow, xs, p, h=1e-6):
-    """(x'', y'', phi'', delta') along the closed loop, by central differences of the
-    plant's twist and of delta (eq. 23 by hand) along x' = flow."""
+    """(x'', y'', phi'', delta') along the closed loop, by fourth-order central differences
+    of the plant's twist and of delta (eq. 23 by hand) along x' = flow.
+
+    Fourth order, not second: at a state where the flow is ~1000 (wheel accelerations in
+    rad/s^2), a second-order difference's truncation error h^2 |f|^3 reached 1.5e-5 of
+    the scale at h = 1e-6 (one draw in 2,400; it grew as h^2, 1.5e-3 at 1e-5)."""
     f = flow(0.0, xs, p)
-    tw_p, tw_m = numeric.sheet_twist(xs + h * f, MECH), numeric.sheet_twist(xs - h * f, MECH)
-    dd = (delta_by_hand(xs + h * f) - delta_by_hand(xs - h * f)) / (2 * h)
-    return (tw_p - tw_m) / (2 * h), dd
+
+    def d(g):
+        return (8.0 * (g(xs + h * f) - g(xs - h * f))
+                - (g(xs + 2.0 * h * f) - g(xs - 2.0 * h * f))) / (12.0 * h)
+
+    return d(lambda x: numeric.sheet_twist(x, MECH)), d(delta_by_hand)
 
 
 def random_ref():
