@@ -137,6 +137,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the controller reads: the noisy state (ideal, default) or the "
                    "estimates of an observer fed by edge sensors and encoders (edges; "
                    "sampled-data only)")
+    s.add_argument("--encoder-speed", choices=("counts", "window", "edge_timing"),
+                   default=None, help="with --sensing edges: what the wheel encoders hand the "
+                   "filter: their counts (default), a speed counted over speed_window_s, or "
+                   "timed between count edges")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
     s.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
                    help="on-the-fly registration: the sheet arrives at this speed (e.g. 500); "
@@ -228,8 +232,13 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--seed", type=int, default=0, metavar="S")
     rb.add_argument("--factor", action="append", default=[], metavar="NAME=V1,V2,...",
                     help="a factor and its levels (repeatable; default: noise, lateral "
-                    "creep, steering rate limit, control rate)")
+                    "creep, steering rate limit, control rate; under --sensing edges: pixel "
+                    "pitch, edge noise, line rate, encoder counts)")
     rb.add_argument("--config", metavar="FILE.toml", help="changes to the realistic base")
+    rb.add_argument("--sensing", choices=("ideal", "edges"), default=None,
+                    help="what the controller reads (edges: the observer on edge sensors and "
+                    "encoders; its default factors are then pixel pitch, edge noise, line "
+                    "rate and encoder counts, and each row adds the estimation errors)")
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
@@ -309,6 +318,8 @@ def _scenario_from_args(args: argparse.Namespace):
         overrides["plant"] = args.plant
     if getattr(args, "sensing", None):
         overrides["sensing"] = args.sensing
+    if getattr(args, "encoder_speed", None):
+        overrides["encoder_speed"] = args.encoder_speed
     if getattr(args, "target", None):
         parts = args.target.split(",")
         try:
@@ -366,6 +377,9 @@ def summary_table(s: dict[str, Any]):
            ("estimation rms phi", f"{s['estimation_rms_phi_deg']:.2e} deg"),
            ("blind", f"{s['blind_s']:.4f} s without any sheet reading"))
           if "estimation_rms_y_mm" in s else ()),
+        *((("slip estimate error", f"{s['rms_slip_estimate_error_mm_s']:.3f} mm/s rms, "
+            f"{s['max_slip_estimate_error_mm_s']:.3f} mm/s max"),)
+          if "max_slip_estimate_error_mm_s" in s else ()),
         ("termination", s["termination"]),
     ]
     return key_value_table(rows)
@@ -726,12 +740,13 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     progress = RunsProgress("level", enabled=not args.quiet)
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
-                               workers=args.workers, progress=progress)
+                               workers=args.workers, progress=progress, sensing=args.sensing)
     except KeyboardInterrupt:
         progress.close()
         raise Interrupted(f"the levels finished so far have their tables in {args.out}; "
                           "yield.json was not written") from None
-    print(f"sheetsteer robustness: {args.n} runs per level, seed {args.seed}")
+    on = " on edge-sensor estimates" if res["base"].get("sensing") == "edges" else ""
+    print(f"sheetsteer robustness: {args.n} runs per level{on}, seed {args.seed}")
     print_table(yield_table(res["rows"]))
     print(f"  wrote {args.out}/yield.json, yield.csv, yield.png and one table per level")
     return EXIT_OK

@@ -303,10 +303,10 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
 
 #: length of the warm-start memory of :func:`contact_step`
 N_WARM = 11
-#: times closer than this (relative to 1 s + |t|) are the same time for :func:`contact_step`:
-#: a period's last stage at t + h and the next period's first at (k + 1) T differ by a
-#: rounding, and a line through two solutions one rounding apart extrapolates by 1e12
-SAME_TIME_S = 1e-12
+#: two solve times closer than this (relative, plus the same absolute) are one instant
+SAME_TIME_REL = 1e-12
+#: the warm start's extrapolation reaches at most this many previous gaps ahead
+MAX_EXTRAPOLATION = 2.0
 
 
 @jitable
@@ -320,9 +320,9 @@ def contact_step(t, xs, r, b, cp, warm, s):
     RK4's stages; the rigid twist follows them exactly).  A solve at the same
     time as the last (RK4's two midpoint stages, the stage that ends a period and
     the one that starts the next, whose times may differ by a rounding:
-    :data:`SAME_TIME_S`) takes the last e; a solve later in time the
-    straight line through the last two, ``e_a + (t - t_a) (e_a - e_b) / (t_a -
-    t_b)``.  The balance is solved to the same tolerance either way.
+    :data:`SAME_TIME_REL`) takes the last e; a solve later in time the
+    straight line through the last two, ``e_a + f (e_a - e_b)``, f = (t - t_a) / (t_a -
+    t_b) at most :data:`MAX_EXTRAPOLATION`.  The balance is solved to the same tolerance either way.
 
     ``warm`` (N_WARM,) is that memory across calls, NaN to begin with:
     ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``; the twist is left in ``warm[:3]``.
@@ -333,12 +333,18 @@ def contact_step(t, xs, r, b, cp, warm, s):
     w = gen.wheel_surface_velocity(*args)
     ta, tb = warm[3], warm[7]
     e0, e1, e2 = warm[8], warm[9], warm[10]
-    if t - ta > SAME_TIME_S * (1.0 + abs(t)):  # time moved on: the last e becomes the earlier one
+    # The stage that ends a period and the one that starts the next are the same instant,
+    # computed two ways (t0 + h and k T): they may differ by a few ULP.  Such times count
+    # as one; extrapolating across that gap multiplied the step by ~2e12.
+    if t - ta > SAME_TIME_REL * (1.0 + abs(t)):  # time moved on (False while ta is NaN)
         if ta > tb:  # two solutions at distinct times (False while one is NaN)
-            f = (t - ta) / (ta - tb)
+            f = min((t - ta) / (ta - tb), MAX_EXTRAPOLATION)
             e0, e1, e2 = e0 + f * (e0 - warm[4]), e1 + f * (e1 - warm[5]), e2 + f * (e2 - warm[6])
         warm[4], warm[5], warm[6], warm[7] = warm[8], warm[9], warm[10], ta
-    warm[0], warm[1], warm[2], warm[3] = rig[0] + e0, rig[1] + e1, rig[2] + e2, t
+        warm[3] = t
+    elif not ta == ta:  # the first solve
+        warm[3] = t
+    warm[0], warm[1], warm[2] = rig[0] + e0, rig[1] + e1, rig[2] + e2
     lim1, lim2 = friction_limits(t, cp)
     c_long, c_lat = cp[C_LONG], cp[C_LAT]
     ratio = _solve_balance(x, y, b, w, _stiffness_s(p1, c_long, c_lat),

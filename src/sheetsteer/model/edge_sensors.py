@@ -28,6 +28,9 @@ mean of the scans taken since the previous sample (each with its noise, then
 quantized to the pixel pitch), with its age ``tau`` (sample time minus the
 mean scan time) and the number of scans it averages.
 
+A sensor with no edge in view still tells whether its view is all sheet or all
+background (:func:`edge_view`): the acquisition bounds the pose with it.
+
 **Faults** (one sensor, over a window): ``blocked`` (no reading), ``stuck``
 (repeats its last reading), ``biased`` (adds ``edge_fault_bias_um``); and the
 **blackout** of every sheet sensor, ``sheet_sensor_blackout_at_s`` for
@@ -46,6 +49,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
+from sheetsteer.model.encoders import ENCODER_SPEEDS
 from sheetsteer.model.params import check_finite, check_nonnegative, check_positive
 
 SENSINGS = ("ideal", "edges")
@@ -110,6 +114,17 @@ class SensingParams:
     sheet_sensor_blackout_at_s, sheet_sensor_blackout_for_s : float
         Every sheet (edge) sensor gives no reading from the first for the second
         [s]; 0 s long by default (no blackout).
+    encoder_speed : {"counts", "window", "edge_timing"}
+        What the wheel encoders' interface hands the filter
+        (:mod:`sheetsteer.model.encoders`): the counts (default; the filter makes
+        the speed), a count difference over ``speed_window_s`` (the mean speed
+        over the window, half a window late), or the time between the last two
+        count edges (the mean speed between them, with its age; no reading
+        without a new edge).  The speed modes give no counts.
+    encoder_timer_mhz : float
+        Clock of the capture timer that latches the count edges for
+        ``edge_timing`` [MHz]; 100, a microcontroller's timer (at 20 rad/s and
+        65536 counts/rev an edge period is 4.8 us: 480 ticks).
     """
 
     sensing: str = "ideal"
@@ -130,16 +145,22 @@ class SensingParams:
     edge_fault_bias_um: float = 50.0
     sheet_sensor_blackout_at_s: float = 0.0
     sheet_sensor_blackout_for_s: float = 0.0
+    encoder_speed: str = "counts"
+    encoder_timer_mhz: float = 100.0
 
     def __post_init__(self) -> None:
         if self.sensing not in SENSINGS:
             raise ValueError(f"sensing must be one of {SENSINGS}, got {self.sensing!r}")
+        if self.encoder_speed not in ENCODER_SPEEDS:
+            raise ValueError(f"encoder_speed must be one of {ENCODER_SPEEDS}, got "
+                             f"{self.encoder_speed!r}")
         if self.edge_fault not in FAULTS:
             raise ValueError(f"edge_fault must be one of {FAULTS}, got {self.edge_fault!r}")
         for name in ("side_sensor_x1_mm", "side_sensor_x2_mm", "side_sensor_y_mm",
                      "lead_sensor_offset_mm", "lead_sensor_y_mm", "edge_fault_bias_um"):
             check_finite(name, getattr(self, name))
-        for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz"):
+        for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz",
+                     "encoder_timer_mhz"):
             check_positive(name, getattr(self, name))
         for name in ("edge_noise_um", "edge_fault_at_s", "edge_fault_for_s",
                      "sheet_sensor_blackout_at_s", "sheet_sensor_blackout_for_s"):
@@ -252,6 +273,39 @@ def pixel_reading(ep, i, v):
 
 
 @jitable
+def blackout_on(ep, t):
+    """Every sheet sensor is blacked out at time t."""
+    return ep[G_BLACK_FOR] > 0.0 and ep[G_BLACK_AT] <= t < ep[G_BLACK_AT] + ep[G_BLACK_FOR]
+
+
+@jitable
+def fault_on(ep, t):
+    """The faulty sensor's fault window contains t."""
+    return ep[G_FAULT_FOR] > 0.0 and ep[G_FAULT_AT] <= t < ep[G_FAULT_AT] + ep[G_FAULT_FOR]
+
+
+@jitable
+def edge_view(ep, i, t, x, y, phi):
+    """What sensor i sees at time t when no edge lies in its view: 1 the view is all
+    sheet, -1 all background, 0 unknown (blacked out, or its fault window).
+
+    A line sensor without an edge still tells covered from clear (all pixels dark or
+    all bright).  The sheet lies above its lower side edge (y > Y) and behind its lead
+    edge (x < X); a line the sheet does not reach is clear.
+    """
+    if blackout_on(ep, t) or (fault_on(ep, t) and int(ep[G_FAULT_SENSOR]) == i):
+        return 0.0
+    o = i * E_PER
+    value, along = edge_crossing(ep, i, x, y, phi)
+    if abs(along) > ep[o + E_ALONG]:
+        return -1.0
+    below = value < ep[o + E_CENTRE]  # the edge lies below the view's centre
+    if ep[o + E_KIND] == SIDE:
+        return 1.0 if below else -1.0
+    return -1.0 if below else 1.0
+
+
+@jitable
 def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, tau, nscan):
     """The edge readings of control sample k at time t, into val/valid/tau/nscan.
 
@@ -266,8 +320,8 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
     m_hi = math.floor(t * rate + 1e-9)
     m_lo = m_hi if k == 0 else math.floor(t_prev * rate + 1e-9) + 1
     span = t - t_prev
-    black = ep[G_BLACK_FOR] > 0.0 and ep[G_BLACK_AT] <= t < ep[G_BLACK_AT] + ep[G_BLACK_FOR]
-    fault_on = (ep[G_FAULT_FOR] > 0.0 and ep[G_FAULT_AT] <= t < ep[G_FAULT_AT] + ep[G_FAULT_FOR])
+    black = blackout_on(ep, t)
+    faulty = fault_on(ep, t)
     for i in range(N_EDGE):
         total, t_sum, n = 0.0, 0.0, 0
         for m in range(int(m_lo), int(m_hi) + 1):
@@ -294,7 +348,7 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
             tau[i] = 0.0
             valid[i] = 0.0
             nscan[i] = 0
-        if fault_on and int(ep[G_FAULT_SENSOR]) == i:
+        if faulty and int(ep[G_FAULT_SENSOR]) == i:
             kind = int(ep[G_FAULT_KIND])
             if kind == 1:  # blocked
                 val[i], valid[i], nscan[i] = math.nan, 0.0, 0
