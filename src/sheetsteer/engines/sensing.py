@@ -72,10 +72,10 @@ def true_slips(truth_state, t, contact, r, b) -> np.ndarray:
     """The plant's slip velocities (s_A, s_B) [mm/s] at each recorded sample: the compliant
     plant's force balance (:func:`~sheetsteer.model.compliance.contact_step`, compiled)
     solved at the true state, as the plant solves it at the sample."""
-    from sheetsteer.model.compliance import _compiled_kernel, pack_contact
+    from sheetsteer.model.compliance import N_WARM, _compiled_kernel, pack_contact
 
     kern, cp = _compiled_kernel(), pack_contact(contact)
-    warm = np.full(8, np.nan)
+    warm = np.full(N_WARM, np.nan)  # the compiled kernel does not check its length
     out = np.full((truth_state.shape[0], 4), np.nan)
     s = np.empty(4)
     for k in range(truth_state.shape[0]):
