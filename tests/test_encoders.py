@@ -197,7 +197,7 @@ def test_speed_offset_past_its_history_is_nan():
 
 
 # --- the controller on a filter fed by speed readings, in both sampled loops -------------
-from sheetsteer import paper_scenario, simulate  # noqa: E402
+from sheetsteer import ConfigError, paper_scenario, simulate  # noqa: E402
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 SPEC = dict(final_pos_tol_mm=0.05, final_phi_tol_deg=0.05, final_steer_tol_deg=0.05)
@@ -331,3 +331,15 @@ def test_a_window_that_is_not_whole_periods_is_refused(window_s, rate):
         paper_scenario(control_rate_hz=rate, sensing="edges", encoder_speed="window",
                        speed_window_s=window_s)
     paper_scenario(control_rate_hz=3000.0, sensing="edges", encoder_speed="window")
+
+
+@pytest.mark.parametrize("kw, name", [(dict(encoder_speed="window"), "encoder_speed"),
+                                      (dict(encoder_speed="edge_timing", control_rate_hz=2000.0),
+                                       "encoder_speed"),
+                                      (dict(obs_raw_speed=True, control_rate_hz=2000.0),
+                                       "obs_raw_speed")])
+def test_encoder_speed_without_the_observer_is_refused(kw, name):
+    """Under sensing = 'ideal' nothing reads the encoders' speed: a run that silently
+    ignored --encoder-speed would look like one that used it."""
+    with pytest.raises(ConfigError, match=name):
+        paper_scenario(**kw)

@@ -202,6 +202,11 @@ class Scenario:
     def _check_sensing(self) -> None:
         """``sensing = "edges"``: sampled loop only, and the layout must see the start."""
         if self.sensing.sensing != "edges":
+            if self.sensing.encoder_speed != "counts" or self.observer.obs_raw_speed:
+                name = ("encoder_speed = " + repr(self.sensing.encoder_speed)
+                        if self.sensing.encoder_speed != "counts" else "obs_raw_speed")
+                raise ConfigError(f"{name} is what the wheel encoders hand the observer: it "
+                                  "needs sensing = 'edges' (--sensing edges, with --rate)")
             return
         if self.sampled.control_rate_hz <= 0:
             raise ConfigError("sensing = 'edges' runs in the sampled-data loop: set "
