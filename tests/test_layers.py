@@ -141,3 +141,37 @@ def test_the_checker_sees_an_upward_import(tmp_path):
     assert "must not see" in upward("sheetsteer.model.probe", "sheetsteer.hybrid")
     assert upward("sheetsteer.engines.fast", "sheetsteer.model.numeric") is None
     assert "higher" in upward("sheetsteer.studies.sweep", "sheetsteer")
+
+
+def _compiled_sources(mod_path: str) -> set[str]:
+    """The package files a compiled kernel is built from: the kernel file and, transitively,
+    every module it imports at module level that defines ``@jitable`` functions or is the
+    generated model (numba inlines them; its own cache watches only the kernel file)."""
+    todo, seen = [PKG / mod_path], set()
+    while todo:
+        p = todo.pop()
+        rel = str(p.relative_to(PKG))
+        if rel in seen:
+            continue
+        seen.add(rel)
+        for name, top in imports(p):
+            q = (PKG.parent / Path(*name.split("."))).with_suffix(".py")
+            if q == PKG / "jit.py":  # the decorator itself, no compiled code
+                continue
+            if top and q.exists() and ("@jitable" in q.read_text() or q.name == "_generated.py"
+                                       or q.name == "state.py"):
+                todo.append(q)
+    return seen
+
+
+@pytest.mark.parametrize("module, kernel", [
+    ("sheetsteer.engines._fast_kernel", "engines/_fast_kernel.py"),
+    ("sheetsteer.engines._sampled_kernel", "engines/_sampled_kernel.py")])
+def test_a_compiled_kernels_cache_watches_every_source_it_is_built_from(module, kernel):
+    """``SOURCES`` decides when numba's cache is dropped: a module of ``@jitable`` code that
+    the kernel reaches and that is missing from it leaves a stale cache after an edit
+    (``nips/compiled.py`` was missing from both lists)."""
+    import importlib
+
+    sources = set(importlib.import_module(module).SOURCES)
+    assert _compiled_sources(kernel) <= sources, sorted(_compiled_sources(kernel) - sources)

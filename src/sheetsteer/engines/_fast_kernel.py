@@ -37,7 +37,7 @@ from sheetsteer.nips.spec import SPEED, spec_margin, within_spec, within_spec_bo
 
 N_METRICS = 20  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
-SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/spec.py",
+SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/compiled.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
            "control/feedback_linearization.py", "control/singular_speed.py",
            "control/kanayama.py", "control/references.py", "control/plan_reference.py")

@@ -53,7 +53,8 @@ from sheetsteer.nips.compiled import law_of_index
 from sheetsteer.nips.spec import registered, within_spec
 
 #: the sources the compiled loop is built from (relative to the package)
-SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/spec.py",
+SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py",
+           "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
