@@ -23,16 +23,11 @@ from sheetsteer.nips.automaton import (
     flow_q2,
     flow_q3,
     flow_q4,
-    guard_aligned,
-    guard_q2_ill_conditioned,
-    guard_slow_q2_ok,
-    guard_slow_q2_singular,
-    guard_wheels_fast,
     guard_wheels_slow,
     lateral_wait,
     reset_zero_steering,
 )
-from sheetsteer.nips.compiled import law_of_index
+from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import SPEED, spec_margin, within_spec, within_spec_box
 
 N_METRICS = 20  # the names are fast.METRIC_NAMES
@@ -99,20 +94,11 @@ def guard(gid, t, x, p, gtol):
         ub = 1.0 - lateral_wait(t, p)
         if ub < -gtol:
             return ub
-        return guard_aligned(t, x, p)
-    elif gid == 1:
-        return guard_wheels_fast(t, x, p)
-    elif gid == 2:
+    elif gid == 2 or gid == 3:
         ub = guard_wheels_slow(t, x, p)
         if ub < -gtol:
             return ub
-        return guard_slow_q2_ok(t, x, p)
-    elif gid == 3:
-        ub = guard_wheels_slow(t, x, p)
-        if ub < -gtol:
-            return ub
-        return guard_slow_q2_singular(t, x, p)
-    return guard_q2_ill_conditioned(t, x, p)
+    return guard_of_index(gid, t, x, p)
 
 @njit(_nrt=False)
 def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol):

@@ -41,15 +41,7 @@ from sheetsteer.model.hardware import (
 )
 from sheetsteer.model.observer import controller_view, observer_tick
 from sheetsteer.model.state import MEASURED, N_STATE, S
-from sheetsteer.nips.automaton import (
-    GUARDS,
-    guard_aligned,
-    guard_q2_ill_conditioned,
-    guard_slow_q2_ok,
-    guard_slow_q2_singular,
-    guard_wheels_fast,
-)
-from sheetsteer.nips.compiled import law_of_index
+from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import registered, within_spec
 
 #: the sources the compiled loop is built from (relative to the package)
@@ -60,11 +52,6 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
            "control/plan_reference.py", "model/observer.py", "model/edge_sensors.py",
            "model/acquisition.py", "model/encoders.py")
-
-# the integer dispatch below must follow the automaton's registries
-if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
-              guard_q2_ill_conditioned):
-    raise ImportError("nips.automaton.GUARDS changed order: update _sampled_kernel.guard")
 
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)
 ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
@@ -97,19 +84,6 @@ def borrow(typingctx, arr):
 if numba_config.DISABLE_JIT:  # NUMBA_DISABLE_JIT=1 (debugging): the loop runs as Python
     def borrow(arr):  # noqa: F811 - an intrinsic cannot run uncompiled; the array itself
         return arr
-
-
-@njit(inline="always")
-def guard(gid, t, y, p):
-    if gid == 0:
-        return guard_aligned(t, y, p)
-    elif gid == 1:
-        return guard_wheels_fast(t, y, p)
-    elif gid == 2:
-        return guard_slow_q2_ok(t, y, p)
-    elif gid == 3:
-        return guard_slow_q2_singular(t, y, p)
-    return guard_q2_ill_conditioned(t, y, p)
 
 
 @njit
@@ -286,7 +260,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             for e in range(n_edges):
                 if e_src[e] != m or t - t_entry < e_dwell[e]:
                     continue
-                if guard(e_gid[e], t, y, p_b) >= 0.0 and (best < 0 or e_prio[e] < e_prio[best]):
+                if (guard_of_index(e_gid[e], t, y, p_b) >= 0.0
+                        and (best < 0 or e_prio[e] < e_prio[best])):
                     best = e
             if best < 0:
                 break

@@ -21,6 +21,11 @@ from sheetsteer.nips.automaton import (
     LAWS,
     RESETS,
     SheetMode,
+    guard_aligned,
+    guard_q2_ill_conditioned,
+    guard_slow_q2_ok,
+    guard_slow_q2_singular,
+    guard_wheels_fast,
     law_q1,
     law_q2,
     law_q3,
@@ -49,6 +54,25 @@ def law_of_index(k, t, xs, p):
 
 if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4):
     raise ImportError("nips.automaton.LAWS changed: update nips.compiled.law_of_index")
+
+
+@jitable(refcount=False)
+def guard_of_index(g, t, xs, p):
+    """``GUARDS[g](t, xs, p)``: a guard by its index (both compiled loops)."""
+    if g == 0:
+        return guard_aligned(t, xs, p)
+    elif g == 1:
+        return guard_wheels_fast(t, xs, p)
+    elif g == 2:
+        return guard_slow_q2_ok(t, xs, p)
+    elif g == 3:
+        return guard_slow_q2_singular(t, xs, p)
+    return guard_q2_ill_conditioned(t, xs, p)
+
+
+if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
+              guard_q2_ill_conditioned):
+    raise ImportError("nips.automaton.GUARDS changed: update nips.compiled.guard_of_index")
 
 
 @dataclass(frozen=True)
