@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import machine as host
 
 HARNESS = r"""
 #define _POSIX_C_SOURCE 199309L
@@ -78,8 +79,6 @@ int main(int argc, char **argv)
 
 
 def machine() -> str:
-    from bench_realistic import machine as host
-
     cc = subprocess.run(["cc", "--version"], capture_output=True, text=True).stdout.split("\n")[0]
     return f"{host()}, {cc}, load average {os.getloadavg()[0]:.2f}"
 

@@ -23,14 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-
-def best(fn, repeat: int) -> float:
-    out = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
+from timing import best_of
 
 
 def main() -> None:
@@ -51,12 +44,12 @@ def main() -> None:
         fmu.write_fmu(Problem.from_scenario(sc), "closed-loop", path)
         t_build = time.perf_counter() - t0
         out = ["x_mm", "y_mm", "phi_deg", "mode"]
-        t10 = best(lambda: simulate_fmu(str(path), output_interval=0.01, output=out),
+        t10 = best_of(lambda: simulate_fmu(str(path), output_interval=0.01, output=out),
                    args.repeat)
-        t05 = best(lambda: simulate_fmu(str(path), output_interval=0.0005, output=out),
+        t05 = best_of(lambda: simulate_fmu(str(path), output_interval=0.0005, output=out),
                    args.repeat)
     simulate(sc)  # compile or load the compiled loop first
-    tpy = best(lambda: simulate(sc), args.repeat)
+    tpy = best_of(lambda: simulate(sc), args.repeat)
     load = os.getloadavg()[0]
     n = round(sc.t_end_s * sc.sampled.control_rate_hz)
     print(f"closed-loop FMU, paper scenario, {n} control periods (load average {load:.1f})")

@@ -30,48 +30,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import numba
-    import numpy as np
-
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-            f"python {platform.python_version()}, numpy {np.__version__}, "
-            f"numba {numba.__version__}")
-
-
-def best_of(fn, k):
-    out = []
-    for _ in range(k):
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
-
-
-def cpu_best_of(fn, k):
-    """Least CPU time of this process over k calls [s] (the load moves it far less)."""
-    out = []
-    for _ in range(k):
-        c0 = time.process_time()
-        fn()
-        out.append(time.process_time() - c0)
-    return min(out)
+from timing import best_of, cpu_best_of, load, machine
 
 
 def cli(*args: str, out: list | None = None) -> float:
@@ -106,10 +71,6 @@ def fresh(code: str) -> float:
     if proc.returncode != 0:
         raise RuntimeError(proc.stderr)
     return float(proc.stdout.strip().splitlines()[-1])
-
-
-def load() -> str:
-    return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 START_UP = {

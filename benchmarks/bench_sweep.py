@@ -33,16 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-
-def best_of(fn, k):
-    times = []
-    for _ in range(k):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
-
+from timing import best_of
 
 #: the child of --core: one tree's figures (d), printed as JSON
 CORE_CHILD = r"""
