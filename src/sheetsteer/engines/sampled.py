@@ -168,7 +168,7 @@ def simulate_sampled(pb: Problem, progress=None, samples: list | None = None
                          termination=cause, message=message)
     extras = loop_extras(pb, sat, ctl.singular_samples, slip_mm, max_slip_speed)
     if observer is not None:
-        extras.update(observer.summary(T), estimates=observer.records())
+        extras.update(observer.report(T))
     return sol, extras, time.perf_counter() - t0
 
 
@@ -308,7 +308,7 @@ def run_sampled_fast(pb: Problem, record: bool = True):
                                   (met["slip_nip1"], met["slip_nip2"]), met["max_slip_speed"]))
     if observer is not None:
         observer.ran()
-        met["extras"].update(observer.summary(1.0 / rate), estimates=observer.records())
+        met["extras"].update(observer.report(1.0 / rate))
     return sol, met, wall
 
 

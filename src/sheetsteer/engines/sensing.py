@@ -227,9 +227,12 @@ class EdgeObserver:
         """The compiled loop ran on these arrays: count the samples it recorded."""
         self.k = int(np.count_nonzero(~np.isnan(self.t)))
 
-    def summary(self, period_s: float) -> dict:
-        """The summary's estimation figures (the issue's contract keys)."""
-        return estimation_summary(self.records(), period_s, self.stats)
+    def report(self, period_s: float) -> dict:
+        """The summary's estimation figures (the issue's contract keys) and, under
+        ``estimates``, the records they come from (built once: on the compliant plant they
+        re-solve the force balance at every sample)."""
+        rec = self.records()
+        return {**estimation_summary(rec, period_s, self.stats), "estimates": rec}
 
 
 def estimation_summary(rec: dict, period_s: float, stats) -> dict:
