@@ -230,3 +230,21 @@ def test_generated_decoupling_inverses_invert(q):
         E = np.array(dec(*args_of(xs))).reshape(n, n)
         Einv = np.array(inv(*args_of(xs))).reshape(n, n)
         assert_allclose(Einv @ E, np.eye(n), atol=1e-9 * np.linalg.cond(E))
+
+
+def test_spd_solve3_is_numpys_solve_and_refuses_an_indefinite_matrix():
+    """numeric.spd_solve3 (the force balance's Newton steps and the acquisition's
+    Gauss-Newton steps) against numpy.linalg.solve on random SPD matrices, condition
+    numbers up to ~1e6; NaNs for a matrix that is not positive definite."""
+    from sheetsteer.model.numeric import spd_solve3
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        a = q @ np.diag(10.0 ** rng.uniform(-3, 3, 3)) @ q.T
+        b = rng.normal(size=3)
+        x = spd_solve3(a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2], *b)
+        np.testing.assert_allclose(a @ np.array(x), b, rtol=0, atol=1e-8 * np.abs(b).max()
+                                   * np.linalg.cond(a))
+    assert all(math.isnan(v) for v in spd_solve3(1.0, 2.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0))
+    assert all(math.isnan(v) for v in spd_solve3(1.0, 0.0, 0.0, 1.0, 0.0, -1.0, 1.0, 1.0, 1.0))

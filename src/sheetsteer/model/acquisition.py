@@ -52,6 +52,7 @@ from sheetsteer.model.edge_sensors import (
     edge_crossing,
     edge_jacobian,
 )
+from sheetsteer.model.numeric import spd_solve3
 
 #: one entry of the buffer: sensor, merged value [mm], weight [1/mm^2], odometry pose,
 #: mean time [s]
@@ -170,29 +171,13 @@ def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
 
 @jitable
 def solve3(a, g, out):
-    """out = a^-1 g for a symmetric positive definite 3 x 3 ``a`` (Cholesky); False if not
-    positive definite."""
-    l00 = a[0, 0]
-    if not l00 > 0.0:
+    """out = a^-1 g for a symmetric positive definite 3 x 3 ``a``
+    (:func:`~sheetsteer.model.numeric.spd_solve3`); False if not positive definite."""
+    x0, x1, x2 = spd_solve3(a[0, 0], a[1, 0], a[2, 0], a[1, 1], a[2, 1], a[2, 2], g[0], g[1],
+                            g[2])
+    if not x0 == x0:
         return False
-    l00 = math.sqrt(l00)
-    l10 = a[1, 0] / l00
-    l20 = a[2, 0] / l00
-    d1 = a[1, 1] - l10 * l10
-    if not d1 > 0.0:
-        return False
-    l11 = math.sqrt(d1)
-    l21 = (a[2, 1] - l20 * l10) / l11
-    d2 = a[2, 2] - l20 * l20 - l21 * l21
-    if not d2 > 0.0:
-        return False
-    l22 = math.sqrt(d2)
-    y0 = g[0] / l00
-    y1 = (g[1] - l10 * y0) / l11
-    y2 = (g[2] - l20 * y0 - l21 * y1) / l22
-    out[2] = y2 / l22
-    out[1] = (y1 - l21 * out[2]) / l11
-    out[0] = (y0 - l10 * out[1] - l20 * out[2]) / l00
+    out[0], out[1], out[2] = x0, x1, x2
     return True
 
 

@@ -33,6 +33,7 @@ import numpy as np
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.hardware import plant_rates_into
+from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
 
@@ -199,30 +200,6 @@ def _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot):
 
 
 @jitable
-def _spd_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
-    """x = A^-1 b for a symmetric positive definite 3 x 3 A (LDL^T); NaNs if it is not."""
-    if not a00 > 0.0:
-        return math.nan, math.nan, math.nan
-    i0 = 1.0 / a00
-    l10 = a01 * i0
-    l20 = a02 * i0
-    d1 = a11 - l10 * a01
-    if not d1 > 0.0:
-        return math.nan, math.nan, math.nan
-    i1 = 1.0 / d1
-    e12 = a12 - l20 * a01
-    l21 = e12 * i1
-    d2 = a22 - l20 * a02 - l21 * e12
-    if not d2 > 0.0:
-        return math.nan, math.nan, math.nan
-    y1 = b1 - l10 * b0
-    x2 = (b2 - l20 * b0 - l21 * y1) / d2
-    x1 = y1 * i1 - l21 * x2
-    x0 = b0 * i0 - l10 * x1 - l20 * x2
-    return x0, x1, x2
-
-
-@jitable
 def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
     """:func:`compliant_solve` for the wheels' surface velocities w and stiffnesses C1, C2."""
     ia1, ia2 = c_long / (lim1 * lim1), c_long / (lim2 * lim2)
@@ -232,7 +209,7 @@ def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
         h = gen.contact_stiffness(x, y, C1[0], C1[1], C1[2], C2[0], C2[1], C2[2], b)
         f = gen.contact_wrench(x, y, C1[0] * w[0] + C1[1] * w[1], C1[1] * w[0] + C1[2] * w[1],
                                C2[0] * w[2] + C2[1] * w[3], C2[1] * w[2] + C2[2] * w[3], b)
-        t0, t1, t2 = _spd_solve3(h[0], h[1], h[2], h[3], h[4], h[5] + k_rot, f[0], f[1], f[2])
+        t0, t1, t2 = spd_solve3(h[0], h[1], h[2], h[3], h[4], h[5] + k_rot, f[0], f[1], f[2])
     # force scale [N]: creep at the wheels' speeds, and the loads
     wmax = max(max(abs(w[0]), abs(w[1])), max(abs(w[2]), abs(w[3])))
     f_scale = c_long * (wmax + 1.0) + max(lim1, lim2) + drag
@@ -244,7 +221,7 @@ def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
             break
         H = _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot)
         g0, g1, g2 = G[0], G[1], G[2]
-        d0, d1, d2 = _spd_solve3(H[0], H[1], H[2], H[3], H[4], H[5], -g0, -g1, -g2)
+        d0, d1, d2 = spd_solve3(H[0], H[1], H[2], H[3], H[4], H[5], -g0, -g1, -g2)
         decrement = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement^2: predicted fall
         if not decrement > 0.0:
             break

@@ -6,6 +6,8 @@ the symbolic derivation in :mod:`sheetsteer.model.symbolic`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from sheetsteer.jit import jitable
@@ -104,3 +106,29 @@ def plant_flow(t: float, xs: np.ndarray, u: np.ndarray, mech: MechanismParams) -
     """
     return plant_flow_kernel(np.asarray(xs, dtype=float), np.asarray(u, dtype=float),
                              mech.r_mm, mech.b_mm)
+
+
+@jitable
+def spd_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
+    """x = A^-1 b for a symmetric positive definite 3 x 3 A (upper triangle a00..a22; LDL^T,
+    3 divisions): the Newton steps of the force balance and the acquisition's Gauss-Newton
+    steps.  NaNs if A is not positive definite."""
+    if not a00 > 0.0:
+        return math.nan, math.nan, math.nan
+    i0 = 1.0 / a00
+    l10 = a01 * i0
+    l20 = a02 * i0
+    d1 = a11 - l10 * a01
+    if not d1 > 0.0:
+        return math.nan, math.nan, math.nan
+    i1 = 1.0 / d1
+    e12 = a12 - l20 * a01
+    l21 = e12 * i1
+    d2 = a22 - l20 * a02 - l21 * e12
+    if not d2 > 0.0:
+        return math.nan, math.nan, math.nan
+    y1 = b1 - l10 * b0
+    x2 = (b2 - l20 * b0 - l21 * y1) / d2
+    x1 = y1 * i1 - l21 * x2
+    x0 = b0 * i0 - l10 * x1 - l20 * x2
+    return x0, x1, x2
