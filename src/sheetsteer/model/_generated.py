@@ -13,7 +13,7 @@ import math
 
 from sheetsteer.jit import jitable
 
-SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2), "nip_velocities": (4, 1), "contact_wrench": (3, 1), "contact_stiffness": (6, 1)}
+SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2), "nip_velocities": (4, 1), "contact_wrench": (3, 1), "contact_stiffness": (6, 1), "sheet_twist_trig": (3, 1), "wheel_surface_velocity_trig": (4, 1)}
 
 
 @jitable
@@ -234,3 +234,20 @@ def contact_stiffness(x, y, k_a11, k_a12, k_a22, k_b11, k_b12, k_b22, b):
     t4 = k_b22*x
     t5 = k_a12*t2 + k_a22*x
     return (k_a11 + k_b11, k_a12 + k_b12, k_b11*t1 - t0 - t3, k_a22 + k_b22, k_b12*t1 - t4 - t5, t1*(k_b11*t1 - t0) + t2*t3 + t5*x - x*(k_b12*t1 - t4),)
+
+
+@jitable
+def sheet_twist_trig(x, y, theta1_dot, theta2_dot, cos_phi1, sin_phi1, cos_phi2, sin_phi2, r, b):
+    """3 x 1, row-major."""
+    t0 = cos_phi1*theta1_dot
+    t1 = cos_phi2*theta2_dot
+    t2 = (1/2)*r/b
+    return (t2*(b*t0 + b*t1 + t0*y - t1*y), t2*(b*sin_phi1*theta1_dot + b*sin_phi2*theta2_dot - t0*x + t1*x), -t2*(t0 - t1),)
+
+
+@jitable
+def wheel_surface_velocity_trig(x, y, theta1_dot, theta2_dot, cos_phi1, sin_phi1, cos_phi2, sin_phi2, r, b):
+    """4 x 1, row-major."""
+    t0 = r*theta1_dot
+    t1 = r*theta2_dot
+    return (cos_phi1*t0, sin_phi1*t0, cos_phi2*t1, sin_phi2*t1,)

@@ -114,7 +114,7 @@ def pack_contact(params: ContactParams) -> tuple[float, ...]:
         p.drag_rot_nmm_s, p.slip_fault_wheel, p.slip_fault_at_s, p.slip_fault_for_s))
 
 
-@jitable
+@jitable(refcount=False)
 def friction_limits(t, cp):
     """Friction limit of each nip at time t [N], with the slip fault (limit x 1e-3), if any."""
     lim1 = cp[C_LIM]
@@ -132,9 +132,8 @@ def friction_limits(t, cp):
 # The products with the contact Jacobian are the generated nip_velocities, contact_wrench and
 # contact_stiffness (J's zeros and ones written out); the creep law and the drag are here.
 @jitable
-def _stiffness_s(phi_k, c_long, c_lat):
-    """C_k = R diag(c_long, c_lat) R^T as (c00, c01, c11)."""
-    c, s = math.cos(phi_k), math.sin(phi_k)
+def _stiffness_s(c, s, c_long, c_lat):
+    """C_k = R diag(c_long, c_lat) R^T as (c00, c01, c11); c, s: cos and sin of the steering."""
     return (c_long * c * c + c_lat * s * s, (c_long - c_lat) * c * s,
             c_long * s * s + c_lat * c * c)
 
@@ -199,7 +198,7 @@ def _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot):
             h[3] + drag * (ism - t1 * t1 * ism3), h[4], h[5] + k_rot)
 
 
-@jitable
+@jitable(refcount=False)
 def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
     """:func:`compliant_solve` for the wheels' surface velocities w and stiffnesses C1, C2."""
     ia1, ia2 = c_long / (lim1 * lim1), c_long / (lim2 * lim2)
@@ -259,7 +258,7 @@ def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
     return ratio
 
 
-@jitable
+@jitable(refcount=False)
 def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
     """Solve the force balance of the massless sheet on two creeping nips (see module doc).
 
@@ -273,20 +272,25 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
     """
     w = gen.wheel_surface_velocity(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT],
                                    xs[S.THETA2_DOT], xs[S.PHI1], xs[S.PHI2], r, b)
-    return _solve_balance(xs[S.X], xs[S.Y], b, w, _stiffness_s(xs[S.PHI1], c_long, c_lat),
-                          _stiffness_s(xs[S.PHI2], c_long, c_lat), c_long, lim1, lim2, drag,
-                          k_rot, tw, s)
+    p1, p2 = xs[S.PHI1], xs[S.PHI2]
+    return _solve_balance(xs[S.X], xs[S.Y], b, w,
+                          _stiffness_s(math.cos(p1), math.sin(p1), c_long, c_lat),
+                          _stiffness_s(math.cos(p2), math.sin(p2), c_long, c_lat), c_long, lim1,
+                          lim2, drag, k_rot, tw, s)
 
 
+#: where :func:`contact_step` keeps each steering angle it last met, with its cosine, sine
+#: and contact stiffness (c00, c01, c11): W_STEER + 6 (k - 1) for wheel k
+W_STEER = 11
 #: length of the warm-start memory of :func:`contact_step`
-N_WARM = 11
+N_WARM = W_STEER + 12
 #: two solve times closer than this (relative, plus the same absolute) are one instant
 SAME_TIME_REL = 1e-12
 #: the warm start's extrapolation reaches at most this many previous gaps ahead
 MAX_EXTRAPOLATION = 2.0
 
 
-@jitable
+@jitable(refcount=False)
 def contact_step(t, xs, r, b, cp, warm, s):
     """:func:`compliant_solve` at time t with the packed contact ``cp`` (slip fault included).
 
@@ -302,12 +306,27 @@ def contact_step(t, xs, r, b, cp, warm, s):
     t_b) at most :data:`MAX_EXTRAPOLATION`.  The balance is solved to the same tolerance either way.
 
     ``warm`` (N_WARM,) is that memory across calls, NaN to begin with:
-    ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``; the twist is left in ``warm[:3]``.
+    ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``, then per wheel the steering angle of the
+    last solve, its cosine, sine and contact stiffness (:data:`W_STEER`): RK4's two
+    midpoint stages share their steering angles, and so, mostly, do the stage that ends
+    a period and the one that starts the next (bit for bit: the same angle, the same
+    values); the twist is left in ``warm[:3]``.
     """
-    x, y, p1, p2 = xs[S.X], xs[S.Y], xs[S.PHI1], xs[S.PHI2]
-    args = (x, y, xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT], p1, p2, r, b)
-    rig = gen.sheet_twist(*args)
-    w = gen.wheel_surface_velocity(*args)
+    x, y = xs[S.X], xs[S.Y]
+    c_long, c_lat = cp[C_LONG], cp[C_LAT]
+    for k in range(2):
+        o = W_STEER + 6 * k
+        a = xs[S.PHI1 + k]
+        if a != warm[o]:  # a new angle (always while the memory holds NaN)
+            c, sn = math.cos(a), math.sin(a)
+            c00, c01, c11 = _stiffness_s(c, sn, c_long, c_lat)
+            warm[o], warm[o + 1], warm[o + 2] = a, c, sn
+            warm[o + 3], warm[o + 4], warm[o + 5] = c00, c01, c11
+    o1, o2 = W_STEER, W_STEER + 6
+    args = (x, y, xs[S.THETA1_DOT], xs[S.THETA2_DOT], warm[o1 + 1], warm[o1 + 2],
+            warm[o2 + 1], warm[o2 + 2], r, b)
+    rig = gen.sheet_twist_trig(*args)
+    w = gen.wheel_surface_velocity_trig(*args)
     ta, tb = warm[3], warm[7]
     e0, e1, e2 = warm[8], warm[9], warm[10]
     # The stage that ends a period and the one that starts the next are the same instant,
@@ -323,10 +342,9 @@ def contact_step(t, xs, r, b, cp, warm, s):
         warm[3] = t
     warm[0], warm[1], warm[2] = rig[0] + e0, rig[1] + e1, rig[2] + e2
     lim1, lim2 = friction_limits(t, cp)
-    c_long, c_lat = cp[C_LONG], cp[C_LAT]
-    ratio = _solve_balance(x, y, b, w, _stiffness_s(p1, c_long, c_lat),
-                           _stiffness_s(p2, c_long, c_lat), c_long, lim1, lim2, cp[C_DRAG],
-                           cp[C_ROT], warm, s)
+    ratio = _solve_balance(x, y, b, w, (warm[o1 + 3], warm[o1 + 4], warm[o1 + 5]),
+                           (warm[o2 + 3], warm[o2 + 4], warm[o2 + 5]), c_long, lim1, lim2,
+                           cp[C_DRAG], cp[C_ROT], warm, s)
     warm[8], warm[9], warm[10] = warm[0] - rig[0], warm[1] - rig[1], warm[2] - rig[2]
     return ratio
 

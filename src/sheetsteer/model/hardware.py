@@ -254,7 +254,10 @@ def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
     ``fstate[0]``: 1 while it is held).
     """
     d = int(sp[P_DELAY])
-    slot = k % (d + 1)
+    # slot: this sample's row of the delay line, src: the sample of d periods ago (the
+    # first, early on); without a delay both are row 0 (no integer division: ~40 cycles)
+    slot = k % (d + 1) if d > 0 else 0
+    src = max(0, k - d) % (d + 1) if d > 0 else 0
     # hist indexed in place (no row views: each costs the compiled loop reference counts)
     for i in range(x.shape[0]):
         hist[slot, i] = x[i]
@@ -274,7 +277,6 @@ def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
     hist[slot, S.THETA2_DOT] = quantize(hist[slot, S.THETA2_DOT], sp[P_Q_SPEED])
     hist[slot, S.PHI1] = quantize(hist[slot, S.PHI1], sp[P_Q_STEER])
     hist[slot, S.PHI2] = quantize(hist[slot, S.PHI2], sp[P_Q_STEER])
-    src = max(0, k - d) % (d + 1)  # the sample of d periods ago (the first, early on)
     fa, ff = sp[P_FREEZE_AT], sp[P_FREEZE_FOR]
     if ff > 0.0 and fa <= t < fa + ff:
         if fstate[0] == 0.0:

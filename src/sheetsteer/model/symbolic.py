@@ -328,6 +328,26 @@ def wheel_surface_velocity() -> sp.Matrix:
 
 
 
+#: the steering angles' cosines and sines, as arguments of the ``*_trig`` functions
+cos_phi1, sin_phi1, cos_phi2, sin_phi2 = sp.symbols("cos_phi1 sin_phi1 cos_phi2 sin_phi2",
+                                                    real=True)
+TRIG_ARGS = (x, y, theta1_dot, theta2_dot, cos_phi1, sin_phi1, cos_phi2, sin_phi2, r, b)
+
+
+def with_steering_trig(mat: sp.Matrix) -> sp.Matrix:
+    """``mat`` with cos/sin of the steering angles as the symbols of :data:`TRIG_ARGS`.
+
+    The compiled force balance solves at RK4's four stages, two of which mostly share
+    their steering angles (the midpoints, and the stage that ends a period with the
+    one that starts the next): it computes each angle's sine and cosine once.
+    """
+    out = mat.subs({sp.cos(phi1): cos_phi1, sp.sin(phi1): sin_phi1,
+                    sp.cos(phi2): cos_phi2, sp.sin(phi2): sin_phi2})
+    if not out.free_symbols <= set(TRIG_ARGS):
+        raise ValueError(f"not a function of {TRIG_ARGS}: {out.free_symbols - set(TRIG_ARGS)}")
+    return out
+
+
 # --- the compliant contact's force balance (model/compliance.py) ---------------------------
 #: creep forces on the sheet at nip A (f_a1, f_a2) and nip B (f_b1, f_b2), world frame [N]
 f_a1, f_a2, f_b1, f_b2 = sp.symbols("f_a1 f_a2 f_b1 f_b2", real=True)
@@ -440,7 +460,8 @@ def twist_jacobian() -> sp.Matrix:
 SPECIAL_ARGS = {"wheels_from_unicycle": UNICYCLE_ARGS, "side_edge_crossing": EDGE_ARGS,
                 "lead_edge_crossing": EDGE_ARGS, "side_edge_jacobian": EDGE_ARGS,
                 "lead_edge_jacobian": EDGE_ARGS, "nip_velocities": NIP_VELOCITY_ARGS,
-                "contact_wrench": CONTACT_WRENCH_ARGS, "contact_stiffness": CONTACT_STIFFNESS_ARGS}
+                "contact_wrench": CONTACT_WRENCH_ARGS, "contact_stiffness": CONTACT_STIFFNESS_ARGS,
+                "sheet_twist_trig": TRIG_ARGS, "wheel_surface_velocity_trig": TRIG_ARGS}
 
 
 def generated_expressions() -> dict[str, sp.Matrix]:
@@ -472,4 +493,6 @@ def generated_expressions() -> dict[str, sp.Matrix]:
         "nip_velocities": nip_velocities(),
         "contact_wrench": contact_wrench(),
         "contact_stiffness": contact_stiffness(),
+        "sheet_twist_trig": with_steering_trig(sheet_twist()),
+        "wheel_surface_velocity_trig": with_steering_trig(wheel_surface_velocity()),
     }
