@@ -13,6 +13,11 @@ references do.  numba otherwise takes and drops a reference on every array
 argument of a call it cannot prune, and each of those is an atomic
 instruction (14 ns on the development machine, more than most guards cost).
 numba refuses to compile such a function if it allocates.
+
+``@jitable(inline=True)`` has numba inline the function into each compiled caller
+(``inline="always"``), for a function too large for LLVM to inline by itself whose
+call, with its many arguments, costs more than its body saves by being shared: the
+force balance's solve, four times per control period.
 """
 
 from __future__ import annotations
@@ -26,15 +31,18 @@ except ImportError:  # pragma: no cover
     _register_jitable = None
 
 
-def jitable(fn=None, *, refcount: bool = True):
+def jitable(fn=None, *, refcount: bool = True, inline: bool = False):
     """Register ``fn`` for compiled callers (module doc); ``@jitable`` or ``@jitable(...)``."""
     if fn is None:
-        return lambda f: jitable(f, refcount=refcount)
+        return lambda f: jitable(f, refcount=refcount, inline=inline)
     if not HAVE_NUMBA:  # pragma: no cover
         return fn
-    if refcount:
-        return _register_jitable(fn)
-    return _register_jitable(_nrt=False)(fn)
+    options = {}
+    if not refcount:
+        options["_nrt"] = False
+    if inline:
+        options["inline"] = "always"
+    return _register_jitable(**options)(fn) if options else _register_jitable(fn)
 
 
 __all__ = ["HAVE_NUMBA", "jitable"]

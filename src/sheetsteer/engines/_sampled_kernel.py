@@ -27,7 +27,7 @@ from numba.extending import intrinsic
 
 from sheetsteer.engines import _jitcache
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, contact_step
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.hardware import (
     N_NOISE,
     P_DELAY,
@@ -37,7 +37,7 @@ from sheetsteer.model.hardware import (
     apply_stops,
     measure_kernel,
     plant_rates_into,
-    rigid_twist,
+    rigid_twist_memo,
 )
 from sheetsteer.model.observer import controller_view, observer_tick
 from sheetsteer.model.state import MEASURED, N_STATE, S
@@ -109,7 +109,8 @@ def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fa
             fail[1] = ratio
         plant_rates_into(z, u_buf, warm, out)
     else:
-        plant_rates_into(z, u_buf, rigid_twist(z, r, b), out)
+        # the rigid plant keeps only the steering trig memory of the warm block
+        plant_rates_into(z, u_buf, rigid_twist_memo(z, r, b, warm[W_STEER:]), out)
     for k in range(4):
         out[N_STATE + k] = dua[k]
 
@@ -156,7 +157,7 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
         obs[4] = d
 
 
-@njit
+@njit(inline="always")
 def record_sample(o_s, k, t, mode, y, u):
     """Row k of the samples: t, mode, the measured values (MEASURED), the command."""
     o_s[k, 0] = t
@@ -215,7 +216,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     z[:n] = x0
     p_b, spec_b = borrow(p), borrow(spec)
     noisy = sp[P_NOISE] > 0.0
-    o_t, o_j, o_m, o_x = borrow(o_t), borrow(o_j), borrow(o_m), borrow(o_x)
+    o_t, o_j, o_m, o_x, o_s = borrow(o_t), borrow(o_j), borrow(o_m), borrow(o_x), borrow(o_s)
     max_slip_speed = 0.0
     singular = 0
     chain = np.empty(max_chain + 1, np.int64)

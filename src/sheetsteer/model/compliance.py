@@ -32,7 +32,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.hardware import plant_rates_into
+from sheetsteer.model.hardware import N_TRIG, plant_rates_into, steering_trig, twist_of_trig
 from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
@@ -198,7 +198,7 @@ def _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot):
             h[3] + drag * (ism - t1 * t1 * ism3), h[4], h[5] + k_rot)
 
 
-@jitable(refcount=False)
+@jitable(refcount=False, inline=True)
 def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
     """:func:`compliant_solve` for the wheels' surface velocities w and stiffnesses C1, C2."""
     ia1, ia2 = c_long / (lim1 * lim1), c_long / (lim2 * lim2)
@@ -279,11 +279,12 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
                           lim2, drag, k_rot, tw, s)
 
 
-#: where :func:`contact_step` keeps each steering angle it last met, with its cosine, sine
-#: and contact stiffness (c00, c01, c11): W_STEER + 6 (k - 1) for wheel k
+#: where :func:`contact_step` keeps its :func:`~sheetsteer.model.hardware.steering_trig` memory
 W_STEER = 11
+#: where it keeps the contact stiffnesses (c00, c01, c11) of nip 1, then nip 2, at those angles
+W_STIFF = W_STEER + N_TRIG
 #: length of the warm-start memory of :func:`contact_step`
-N_WARM = W_STEER + 12
+N_WARM = W_STIFF + 6
 #: two solve times closer than this (relative, plus the same absolute) are one instant
 SAME_TIME_REL = 1e-12
 #: the warm start's extrapolation reaches at most this many previous gaps ahead
@@ -306,27 +307,21 @@ def contact_step(t, xs, r, b, cp, warm, s):
     t_b) at most :data:`MAX_EXTRAPOLATION`.  The balance is solved to the same tolerance either way.
 
     ``warm`` (N_WARM,) is that memory across calls, NaN to begin with:
-    ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``, then per wheel the steering angle of the
-    last solve, its cosine, sine and contact stiffness (:data:`W_STEER`): RK4's two
-    midpoint stages share their steering angles, and so, mostly, do the stage that ends
-    a period and the one that starts the next (bit for bit: the same angle, the same
-    values); the twist is left in ``warm[:3]``.
+    ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``, then the steering angles' sines and
+    cosines (:func:`~sheetsteer.model.hardware.steering_trig`, from :data:`W_STEER`)
+    and the contact stiffnesses there (:data:`W_STIFF`); the twist is left in ``warm[:3]``.
     """
     x, y = xs[S.X], xs[S.Y]
+    new_angle = xs[S.PHI1] != warm[W_STEER] or xs[S.PHI2] != warm[W_STEER + 3]
+    c1, s1, c2, s2 = steering_trig(xs, warm[W_STEER:])
     c_long, c_lat = cp[C_LONG], cp[C_LAT]
-    for k in range(2):
-        o = W_STEER + 6 * k
-        a = xs[S.PHI1 + k]
-        if a != warm[o]:  # a new angle (always while the memory holds NaN)
-            c, sn = math.cos(a), math.sin(a)
-            c00, c01, c11 = _stiffness_s(c, sn, c_long, c_lat)
-            warm[o], warm[o + 1], warm[o + 2] = a, c, sn
-            warm[o + 3], warm[o + 4], warm[o + 5] = c00, c01, c11
-    o1, o2 = W_STEER, W_STEER + 6
-    args = (x, y, xs[S.THETA1_DOT], xs[S.THETA2_DOT], warm[o1 + 1], warm[o1 + 2],
-            warm[o2 + 1], warm[o2 + 2], r, b)
-    rig = gen.sheet_twist_trig(*args)
-    w = gen.wheel_surface_velocity_trig(*args)
+    if new_angle:
+        warm[W_STIFF], warm[W_STIFF + 1], warm[W_STIFF + 2] = _stiffness_s(c1, s1, c_long, c_lat)
+        warm[W_STIFF + 3], warm[W_STIFF + 4], warm[W_STIFF + 5] = _stiffness_s(c2, s2, c_long,
+                                                                               c_lat)
+    rig = twist_of_trig(xs, c1, s1, c2, s2, r, b)
+    w = gen.wheel_surface_velocity_trig(x, y, xs[S.THETA1_DOT], xs[S.THETA2_DOT], c1, s1, c2,
+                                        s2, r, b)
     ta, tb = warm[3], warm[7]
     e0, e1, e2 = warm[8], warm[9], warm[10]
     # The stage that ends a period and the one that starts the next are the same instant,
@@ -342,8 +337,9 @@ def contact_step(t, xs, r, b, cp, warm, s):
         warm[3] = t
     warm[0], warm[1], warm[2] = rig[0] + e0, rig[1] + e1, rig[2] + e2
     lim1, lim2 = friction_limits(t, cp)
-    ratio = _solve_balance(x, y, b, w, (warm[o1 + 3], warm[o1 + 4], warm[o1 + 5]),
-                           (warm[o2 + 3], warm[o2 + 4], warm[o2 + 5]), c_long, lim1, lim2,
+    o = W_STIFF
+    ratio = _solve_balance(x, y, b, w, (warm[o], warm[o + 1], warm[o + 2]),
+                           (warm[o + 3], warm[o + 4], warm[o + 5]), c_long, lim1, lim2,
                            cp[C_DRAG], cp[C_ROT], warm, s)
     warm[8], warm[9], warm[10] = warm[0] - rig[0], warm[1] - rig[1], warm[2] - rig[2]
     return ratio

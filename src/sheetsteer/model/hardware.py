@@ -244,7 +244,7 @@ def quantize(v, q):
     return v
 
 
-@jitable
+@jitable(refcount=False)
 def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
     """The measurement of sample k (time t) of the true state x, written into ``out``.
 
@@ -291,7 +291,7 @@ def measure_kernel(k, t, x, noise_k, sp, hist, frozen, fstate, out):
             out[i] = hist[src, i]
 
 
-@jitable
+@jitable(refcount=False)
 def clamp_command(u, ap, out):
     """Acceleration and slew-rate limits on a command, written into ``out``."""
     a, sr = ap[A_ACCEL], ap[A_STEER_RATE]
@@ -301,7 +301,7 @@ def clamp_command(u, ap, out):
     out[3] = min(max(u[3], -sr), sr)
 
 
-@jitable
+@jitable(refcount=False)
 def add_saturated(u_cmd, x, ap, h, sat):
     """sat[k] += h for each actuator (steer1, steer2, wheel1, wheel2) a limit holds back."""
     smax, srate = ap[A_STEER_MAX], ap[A_STEER_RATE]
@@ -318,7 +318,7 @@ def add_saturated(u_cmd, x, ap, h, sat):
             sat[2 + k] += h
 
 
-@jitable
+@jitable(refcount=False)
 def actuator_rates(z, u_cmd, ap, u, dua):
     """What the actuators deliver under a held command.
 
@@ -343,14 +343,51 @@ def actuator_rates(z, u_cmd, ap, u, dua):
             u[2 + k] = 0.0
 
 
-@jitable
+#: length of a :func:`steering_trig` memory
+N_TRIG = 6
+
+
+@jitable(refcount=False)
+def steering_trig(xs, memo):
+    """(cos phi1, sin phi1, cos phi2, sin phi2) of the state ``xs``, through ``memo``.
+
+    ``memo`` (N_TRIG,; NaN to begin with) keeps per wheel the last angle met with its
+    cosine and sine, computed again only for a new angle.  RK4's two midpoint stages
+    have the same steering angles, and so, mostly, do the stage that ends a control
+    period and the one that starts the next: half the sines and cosines of a period.
+    Bit for bit the values of math.cos and math.sin at the angle.
+    """
+    for k in range(2):
+        o = 3 * k
+        a = xs[S.PHI1 + k]
+        if a != memo[o]:  # a new angle (always while the memory holds NaN)
+            memo[o], memo[o + 1], memo[o + 2] = a, math.cos(a), math.sin(a)
+    return memo[1], memo[2], memo[4], memo[5]
+
+
+@jitable(refcount=False)
+def twist_of_trig(xs, c1, s1, c2, s2, r, b):
+    """(x_dot, y_dot, phi_dot) of the rigid plant, eqs. (17)-(19) (the generated model), for
+    the steering angles' cosines and sines c1, s1, c2, s2."""
+    return gen.sheet_twist_trig(xs[S.X], xs[S.Y], xs[S.THETA1_DOT], xs[S.THETA2_DOT], c1, s1,
+                                c2, s2, r, b)
+
+
+@jitable(refcount=False)
 def rigid_twist(xs, r, b):
     """(x_dot, y_dot, phi_dot) of the rigid plant, eqs. (17)-(19) (the generated model)."""
-    return gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
-                           xs[S.PHI1], xs[S.PHI2], r, b)
+    p1, p2 = xs[S.PHI1], xs[S.PHI2]
+    return twist_of_trig(xs, math.cos(p1), math.sin(p1), math.cos(p2), math.sin(p2), r, b)
 
 
-@jitable
+@jitable(refcount=False)
+def rigid_twist_memo(xs, r, b, memo):
+    """:func:`rigid_twist` with the sines and cosines through a :func:`steering_trig` memory."""
+    c1, s1, c2, s2 = steering_trig(xs, memo)
+    return twist_of_trig(xs, c1, s1, c2, s2, r, b)
+
+
+@jitable(refcount=False)
 def apply_stops(z, ap):
     """Hard stops: steering within its range, wheel speed within its limit (in place)."""
     smax, v = ap[A_STEER_MAX], ap[A_SPEED]

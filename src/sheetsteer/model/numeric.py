@@ -61,7 +61,7 @@ def q2_conditioning(xs: np.ndarray, mech: MechanismParams) -> float:
     return float(np.sin(p1 + p2) - (y / mech.b_mm) * np.sin(p1 - p2))
 
 
-@jitable
+@jitable(refcount=False)
 def plant_rates_into(xs, u, tw, dx):
     """x_dot of the plant for the sheet twist ``tw`` under inputs u, written into dx.
 
