@@ -232,11 +232,15 @@ def test_generated_decoupling_inverses_invert(q):
         assert_allclose(Einv @ E, np.eye(n), atol=1e-9 * np.linalg.cond(E))
 
 
-def test_spd_solve3_is_numpys_solve_and_refuses_an_indefinite_matrix():
+@pytest.mark.parametrize("solver", ["spd_solve3", "spd_solve3_adjugate"])
+def test_spd_solve3_is_numpys_solve_and_refuses_an_indefinite_matrix(solver):
     """numeric.spd_solve3 (the force balance's Newton steps and the acquisition's
     Gauss-Newton steps) against numpy.linalg.solve on random SPD matrices, condition
-    numbers up to ~1e6; NaNs for a matrix that is not positive definite."""
-    from sheetsteer.model.numeric import spd_solve3
+    numbers up to ~1e6; NaNs for a matrix that is not positive definite.  The same for
+    spd_solve3_adjugate (the Newton steps' shorter chain)."""
+    from sheetsteer.model import numeric
+
+    spd_solve3 = getattr(numeric, solver)
 
     rng = np.random.default_rng(11)
     for _ in range(200):
@@ -248,3 +252,4 @@ def test_spd_solve3_is_numpys_solve_and_refuses_an_indefinite_matrix():
                                    * np.linalg.cond(a))
     assert all(math.isnan(v) for v in spd_solve3(1.0, 2.0, 0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0))
     assert all(math.isnan(v) for v in spd_solve3(1.0, 0.0, 0.0, 1.0, 0.0, -1.0, 1.0, 1.0, 1.0))
+    assert all(math.isnan(v) for v in spd_solve3(-1.0, 0.0, 0.0, -1.0, 0.0, 1.0, 1.0, 1.0, 1.0))

@@ -38,6 +38,7 @@ from sheetsteer.model.hardware import (
     measure_kernel,
     plant_rates_into,
     rigid_twist_memo,
+    steering_trig,
 )
 from sheetsteer.model.observer import controller_view, observer_tick
 from sheetsteer.model.state import MEASURED, N_STATE, S
@@ -109,15 +110,16 @@ def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fa
             fail[1] = ratio
         plant_rates_into(z, u_buf, warm, out)
     else:
-        # the rigid plant keeps only the steering trig memory of the warm block
+        # the rigid plant uses only the steering trig memory of the warm block
         plant_rates_into(z, u_buf, rigid_twist_memo(z, r, b, warm[W_STEER:]), out)
     for k in range(4):
         out[N_STATE + k] = dua[k]
 
 
 @njit(inline="always")
-def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
-    """One row: record it, and fold it into the running metrics ``obs``.
+def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x, trig):
+    """One row: record it, and fold it into the running metrics ``obs``
+    (``trig``: the stages' :func:`~sheetsteer.model.hardware.steering_trig` memory).
 
     obs = [n_rows, t_conv, pending_bad, max_steer, max_delta, t_reg, pending_unreg,
            interval_start_t, interval_j, interval_mode, last_t, time_q1..q4]
@@ -151,8 +153,9 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x):
     st = max(abs(x[S.PHI1]), abs(x[S.PHI2]))
     if st > obs[3]:
         obs[3] = st
-    d = abs(gen.constraint_error(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT], x[S.THETA2_DOT],
-                                 x[S.PHI1], x[S.PHI2], p[0], p[1])[0])
+    c1, s1, c2, s2 = steering_trig(x, trig)  # the period's first stage meets these angles
+    d = abs(gen.constraint_error_trig(x[S.X], x[S.Y], x[S.THETA1_DOT], x[S.THETA2_DOT], c1, s1,
+                                      c2, s2, p[0], p[1])[0])
     if d > obs[4]:
         obs[4] = d
 
@@ -211,6 +214,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     obs = wk[o + 32:o + 47]
     nz = wk[o + 47:o + 47 + N_NOISE]  # this sample's noise draws
     warm = wk[o + 64:o + 64 + N_WARM]  # the force balance's warm-start memory
+    trig = warm[W_STEER:]  # its steering sin/cos memory (the rigid plant's too)
     hist = wk[o + 64 + N_WARM:].reshape((int(sp[P_DELAY]) + 1, n))
     warm[:] = np.nan
     z[:n] = x0
@@ -271,13 +275,14 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             m = e_dst[best]
             t_entry = t
         if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
-            observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
+            observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x, trig)
             status = ST_ZENO
             zeno_edge = chain[n_c - 1]
             break
         for c in range(n_c):
             e = chain[c]
-            observe(t, j, e_src[e], x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
+            observe(t, j, e_src[e], x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x,
+                    trig)
             j += 1
             jt[n_j] = t
             je[n_j] = e
@@ -299,7 +304,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             singular += 1  # a singular matrix: hold the last command for this sample
         if record:
             record_sample(o_s, k, t, mode, y, u)
-        observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x)
+        observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x, trig)
         if n_j > max_jumps:
             status = ST_MAX_JUMPS
             break

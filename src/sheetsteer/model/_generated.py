@@ -13,7 +13,7 @@ import math
 
 from sheetsteer.jit import jitable
 
-SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2), "nip_velocities": (4, 1), "contact_wrench": (3, 1), "contact_stiffness": (6, 1), "sheet_twist_trig": (3, 1), "wheel_surface_velocity_trig": (4, 1)}
+SHAPES = {"contact_jacobian": (4, 3), "wheel_surface_velocity": (4, 1), "nip_pair_pose": (3, 1), "nip_pair_unicycle": (2, 1), "wheels_from_unicycle": (2, 1), "sheet_twist": (3, 1), "constraint_error": (1, 1), "pfaffian_matrix": (4, 7), "kinematic_basis": (7, 3), "drift_q1": (4, 1), "decoupling_q1": (4, 4), "drift_q2": (2, 1), "decoupling_q2": (2, 2), "twist_jacobian": (3, 7), "side_edge_crossing": (2, 1), "lead_edge_crossing": (2, 1), "side_edge_jacobian": (1, 3), "lead_edge_jacobian": (1, 3), "inverse_decoupling_q1": (4, 4), "inverse_decoupling_q2": (2, 2), "nip_velocities": (4, 1), "contact_wrench": (3, 1), "contact_stiffness": (6, 1), "sheet_twist_trig": (3, 1), "wheel_surface_velocity_trig": (4, 1), "constraint_error_trig": (1, 1)}
 
 
 @jitable
@@ -251,3 +251,9 @@ def wheel_surface_velocity_trig(x, y, theta1_dot, theta2_dot, cos_phi1, sin_phi1
     t0 = r*theta1_dot
     t1 = r*theta2_dot
     return (cos_phi1*t0, sin_phi1*t0, cos_phi2*t1, sin_phi2*t1,)
+
+
+@jitable
+def constraint_error_trig(x, y, theta1_dot, theta2_dot, cos_phi1, sin_phi1, cos_phi2, sin_phi2, r, b):
+    """1 x 1, row-major."""
+    return (r*(sin_phi1*theta1_dot - sin_phi2*theta2_dot),)

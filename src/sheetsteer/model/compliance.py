@@ -32,8 +32,8 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.hardware import N_TRIG, plant_rates_into, steering_trig, twist_of_trig
-from sheetsteer.model.numeric import spd_solve3
+from sheetsteer.model.hardware import N_TRIG, plant_rates_into, steering_trig
+from sheetsteer.model.numeric import spd_solve3, spd_solve3_adjugate
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
 
@@ -220,7 +220,7 @@ def _solve_balance(x, y, b, w, C1, C2, c_long, lim1, lim2, drag, k_rot, tw, s):
             break
         H = _hessian(x, y, b, t0, t1, G, C1, C2, ia1, ia2, drag, k_rot)
         g0, g1, g2 = G[0], G[1], G[2]
-        d0, d1, d2 = spd_solve3(H[0], H[1], H[2], H[3], H[4], H[5], -g0, -g1, -g2)
+        d0, d1, d2 = spd_solve3_adjugate(H[0], H[1], H[2], H[3], H[4], H[5], -g0, -g1, -g2)
         decrement = -(g0 * d0 + g1 * d1 + g2 * d2)  # Newton decrement^2: predicted fall
         if not decrement > 0.0:
             break
@@ -281,10 +281,11 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
 
 #: where :func:`contact_step` keeps its :func:`~sheetsteer.model.hardware.steering_trig` memory
 W_STEER = 11
-#: where it keeps the contact stiffnesses (c00, c01, c11) of nip 1, then nip 2, at those angles
+#: where it keeps per nip the steering angle of its last contact stiffness, and that
+#: stiffness (c00, c01, c11): W_STIFF + 4 (k - 1) for nip k
 W_STIFF = W_STEER + N_TRIG
 #: length of the warm-start memory of :func:`contact_step`
-N_WARM = W_STIFF + 6
+N_WARM = W_STIFF + 8
 #: two solve times closer than this (relative, plus the same absolute) are one instant
 SAME_TIME_REL = 1e-12
 #: the warm start's extrapolation reaches at most this many previous gaps ahead
@@ -312,16 +313,18 @@ def contact_step(t, xs, r, b, cp, warm, s):
     and the contact stiffnesses there (:data:`W_STIFF`); the twist is left in ``warm[:3]``.
     """
     x, y = xs[S.X], xs[S.Y]
-    new_angle = xs[S.PHI1] != warm[W_STEER] or xs[S.PHI2] != warm[W_STEER + 3]
     c1, s1, c2, s2 = steering_trig(xs, warm[W_STEER:])
     c_long, c_lat = cp[C_LONG], cp[C_LAT]
-    if new_angle:
-        warm[W_STIFF], warm[W_STIFF + 1], warm[W_STIFF + 2] = _stiffness_s(c1, s1, c_long, c_lat)
-        warm[W_STIFF + 3], warm[W_STIFF + 4], warm[W_STIFF + 5] = _stiffness_s(c2, s2, c_long,
-                                                                               c_lat)
-    rig = twist_of_trig(xs, c1, s1, c2, s2, r, b)
-    w = gen.wheel_surface_velocity_trig(x, y, xs[S.THETA1_DOT], xs[S.THETA2_DOT], c1, s1, c2,
-                                        s2, r, b)
+    for k in range(2):
+        o = W_STIFF + 4 * k
+        a = xs[S.PHI1 + k]
+        if a != warm[o]:  # a new angle (always while the memory holds NaN)
+            c, sn = (c1, s1) if k == 0 else (c2, s2)
+            c00, c01, c11 = _stiffness_s(c, sn, c_long, c_lat)
+            warm[o], warm[o + 1], warm[o + 2], warm[o + 3] = a, c00, c01, c11
+    args = (x, y, xs[S.THETA1_DOT], xs[S.THETA2_DOT], c1, s1, c2, s2, r, b)
+    rig = gen.sheet_twist_trig(*args)  # the rigid plant's (eqs. 17-19)
+    w = gen.wheel_surface_velocity_trig(*args)
     ta, tb = warm[3], warm[7]
     e0, e1, e2 = warm[8], warm[9], warm[10]
     # The stage that ends a period and the one that starts the next are the same instant,
@@ -338,8 +341,8 @@ def contact_step(t, xs, r, b, cp, warm, s):
     warm[0], warm[1], warm[2] = rig[0] + e0, rig[1] + e1, rig[2] + e2
     lim1, lim2 = friction_limits(t, cp)
     o = W_STIFF
-    ratio = _solve_balance(x, y, b, w, (warm[o], warm[o + 1], warm[o + 2]),
-                           (warm[o + 3], warm[o + 4], warm[o + 5]), c_long, lim1, lim2,
+    ratio = _solve_balance(x, y, b, w, (warm[o + 1], warm[o + 2], warm[o + 3]),
+                           (warm[o + 5], warm[o + 6], warm[o + 7]), c_long, lim1, lim2,
                            cp[C_DRAG], cp[C_ROT], warm, s)
     warm[8], warm[9], warm[10] = warm[0] - rig[0], warm[1] - rig[1], warm[2] - rig[2]
     return ratio

@@ -366,25 +366,19 @@ def steering_trig(xs, memo):
 
 
 @jitable(refcount=False)
-def twist_of_trig(xs, c1, s1, c2, s2, r, b):
-    """(x_dot, y_dot, phi_dot) of the rigid plant, eqs. (17)-(19) (the generated model), for
-    the steering angles' cosines and sines c1, s1, c2, s2."""
-    return gen.sheet_twist_trig(xs[S.X], xs[S.Y], xs[S.THETA1_DOT], xs[S.THETA2_DOT], c1, s1,
-                                c2, s2, r, b)
-
-
-@jitable(refcount=False)
 def rigid_twist(xs, r, b):
     """(x_dot, y_dot, phi_dot) of the rigid plant, eqs. (17)-(19) (the generated model)."""
     p1, p2 = xs[S.PHI1], xs[S.PHI2]
-    return twist_of_trig(xs, math.cos(p1), math.sin(p1), math.cos(p2), math.sin(p2), r, b)
+    return gen.sheet_twist_trig(xs[S.X], xs[S.Y], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                                math.cos(p1), math.sin(p1), math.cos(p2), math.sin(p2), r, b)
 
 
 @jitable(refcount=False)
 def rigid_twist_memo(xs, r, b, memo):
     """:func:`rigid_twist` with the sines and cosines through a :func:`steering_trig` memory."""
     c1, s1, c2, s2 = steering_trig(xs, memo)
-    return twist_of_trig(xs, c1, s1, c2, s2, r, b)
+    return gen.sheet_twist_trig(xs[S.X], xs[S.Y], xs[S.THETA1_DOT], xs[S.THETA2_DOT], c1, s1,
+                                c2, s2, r, b)
 
 
 @jitable(refcount=False)

@@ -132,3 +132,28 @@ def spd_solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
     x1 = y1 * i1 - l21 * x2
     x0 = b0 * i0 - l10 * x1 - l20 * x2
     return x0, x1, x2
+
+
+@jitable
+def spd_solve3_adjugate(a00, a01, a02, a11, a12, a22, b0, b1, b2):
+    """:func:`spd_solve3` by the adjugate: one division, against LDL^T's three in a row.
+
+    The force balance's Newton steps, four solves per control period each on the
+    sampled loop's chain of dependent operations (a stage's twist is the next stage's
+    input), take this shorter chain.  Cramer's rule loses more to rounding on an
+    ill-conditioned matrix, which a Newton step tolerates (the balance is judged by its
+    net force, evaluated afresh); the acquisition's Gauss-Newton keeps :func:`spd_solve3`.
+    NaNs if A is not positive definite (a leading minor <= 0).
+    """
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    if not (a00 > 0.0 and c22 > 0.0 and det > 0.0):
+        return math.nan, math.nan, math.nan
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    idet = 1.0 / det
+    return ((c00 * b0 + c01 * b1 + c02 * b2) * idet, (c01 * b0 + c11 * b1 + c12 * b2) * idet,
+            (c02 * b0 + c12 * b1 + c22 * b2) * idet)

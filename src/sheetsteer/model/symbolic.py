@@ -337,9 +337,11 @@ TRIG_ARGS = (x, y, theta1_dot, theta2_dot, cos_phi1, sin_phi1, cos_phi2, sin_phi
 def with_steering_trig(mat: sp.Matrix) -> sp.Matrix:
     """``mat`` with cos/sin of the steering angles as the symbols of :data:`TRIG_ARGS`.
 
-    The compiled force balance solves at RK4's four stages, two of which mostly share
-    their steering angles (the midpoints, and the stage that ends a period with the
-    one that starts the next): it computes each angle's sine and cosine once.
+    The compiled sampled loop evaluates the plant at RK4's four stages, two of which
+    mostly share their steering angles (the midpoints, and the stage that ends a period
+    with the one that starts the next), and the constraint error at each sample: it
+    computes each angle's sine and cosine once
+    (:func:`sheetsteer.model.hardware.steering_trig`).
     """
     out = mat.subs({sp.cos(phi1): cos_phi1, sp.sin(phi1): sin_phi1,
                     sp.cos(phi2): cos_phi2, sp.sin(phi2): sin_phi2})
@@ -461,7 +463,8 @@ SPECIAL_ARGS = {"wheels_from_unicycle": UNICYCLE_ARGS, "side_edge_crossing": EDG
                 "lead_edge_crossing": EDGE_ARGS, "side_edge_jacobian": EDGE_ARGS,
                 "lead_edge_jacobian": EDGE_ARGS, "nip_velocities": NIP_VELOCITY_ARGS,
                 "contact_wrench": CONTACT_WRENCH_ARGS, "contact_stiffness": CONTACT_STIFFNESS_ARGS,
-                "sheet_twist_trig": TRIG_ARGS, "wheel_surface_velocity_trig": TRIG_ARGS}
+                "sheet_twist_trig": TRIG_ARGS, "wheel_surface_velocity_trig": TRIG_ARGS,
+                "constraint_error_trig": TRIG_ARGS}
 
 
 def generated_expressions() -> dict[str, sp.Matrix]:
@@ -495,4 +498,5 @@ def generated_expressions() -> dict[str, sp.Matrix]:
         "contact_stiffness": contact_stiffness(),
         "sheet_twist_trig": with_steering_trig(sheet_twist()),
         "wheel_surface_velocity_trig": with_steering_trig(wheel_surface_velocity()),
+        "constraint_error_trig": with_steering_trig(sp.Matrix([constraint_error()])),
     }
