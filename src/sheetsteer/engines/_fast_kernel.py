@@ -3,7 +3,7 @@
 Importing this module creates numba dispatchers but compiles nothing; the
 first call compiles, or loads numba's on-disk cache.  The cache is dropped
 when any source it was built from changes (numba itself only watches this
-file): see :mod:`sheetsteer.engines._jitcache`.
+file): see :mod:`sheetsteer.jit`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from sheetsteer.engines import _jitcache
+from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.state import S
@@ -38,8 +38,8 @@ SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/compiled.py", "
            "control/kanayama.py", "control/references.py", "control/plan_reference.py")
 
 
-_jitcache.drop_stale_cache("_fast_kernel", SOURCES)
-njit = _jitcache.Jit()
+drop_stale_cache("_fast_kernel", SOURCES)
+njit = Jit()
 
 
 if FLOWS != (flow_q1, flow_q2, flow_q3, flow_q4):

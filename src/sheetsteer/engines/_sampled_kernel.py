@@ -13,7 +13,7 @@ holds the last command), the zero-order hold, RK4 through the period, the
 rows and the running metrics.
 
 Importing this module creates numba dispatchers but compiles nothing; the
-cache is dropped when any source changes (:mod:`sheetsteer.engines._jitcache`).
+cache is dropped when any source changes (:mod:`sheetsteer.jit`).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
-from sheetsteer.engines import _jitcache
+from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.hardware import (
@@ -59,8 +59,8 @@ ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
 #: the metrics vector (sampled.METRIC_NAMES)
 N_METRICS = 23
 
-_jitcache.drop_stale_cache("_sampled_kernel", SOURCES)
-njit = _jitcache.Jit()
+drop_stale_cache("_sampled_kernel", SOURCES)
+njit = Jit()
 CACHE_ENABLED = njit.cache_enabled
 
 

@@ -59,10 +59,10 @@ def compiled_slips():
     global _SLIPS
     if _SLIPS is None:
         if HAVE_NUMBA:
-            from sheetsteer.engines import _jitcache
+            from sheetsteer.jit import Jit, drop_stale_cache
 
-            _jitcache.drop_stale_cache("sensing", SOURCES)
-            _SLIPS = _jitcache.Jit()(slip_series)
+            drop_stale_cache("sensing", SOURCES)
+            _SLIPS = Jit()(slip_series)
         else:  # pragma: no cover
             _SLIPS = slip_series
     return _SLIPS
@@ -89,10 +89,10 @@ def compiled_tick():
     when a source changes)."""
     global _TICK
     if _TICK is None:
-        from sheetsteer.engines import _jitcache
+        from sheetsteer.jit import Jit, drop_stale_cache
 
-        _jitcache.drop_stale_cache("sensing", SOURCES)
-        _TICK = _jitcache.Jit()(observer_tick)
+        drop_stale_cache("sensing", SOURCES)
+        _TICK = Jit()(observer_tick)
     return _TICK
 
 

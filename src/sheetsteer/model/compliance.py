@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sheetsteer.jit import jitable
+from sheetsteer.jit import HAVE_NUMBA, Jit, drop_stale_cache, jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.hardware import N_TRIG, plant_rates_into, steering_trig
 from sheetsteer.model.numeric import spd_solve3, spd_solve3_adjugate
@@ -403,18 +403,21 @@ def _balance(tw, J, w, C1, C2, a1, a2, drag, k_rot):
     return pot, grad, hess, s
 
 
+#: the sources the compiled :func:`contact_step` is built from (relative to the package)
+SOURCES = ("model/compliance.py", "model/hardware.py", "model/numeric.py",
+           "model/_generated.py", "model/state.py")
 _COMPILED = None
 
 
 def _compiled_kernel():
-    """:func:`contact_step` compiled with numba (lazily, cached), or Python without numba."""
+    """:func:`contact_step` compiled with numba (lazily; numba's cache, dropped when one of
+    :data:`SOURCES` changes: :func:`sheetsteer.jit.drop_stale_cache`), or Python without numba."""
     global _COMPILED
     if _COMPILED is None:
-        try:
-            import numba
-
-            _COMPILED = numba.njit(cache=True)(contact_step)
-        except ImportError:  # pragma: no cover
+        if HAVE_NUMBA:
+            drop_stale_cache("compliance", SOURCES, folder="model")
+            _COMPILED = Jit()(contact_step)
+        else:  # pragma: no cover
             _COMPILED = contact_step
     return _COMPILED
 
