@@ -32,11 +32,16 @@ def _c_array(name: str, a: np.ndarray) -> str:
             + ", ".join(repr(float(v)) for v in a.ravel()) + "};\n")
 
 
+#: columns of a point: the longest argument list of a generated function
+N_COLS = max(len(s.SPECIAL_ARGS.get(name, s.ARGS)) for name in s.generated_expressions())
+
+
 def _points(rng) -> np.ndarray:
-    """Random (x, y, phi, th1', th2', phi1, phi2, r, b) over and beyond the working range."""
-    lo = np.array([-30, -20, -0.5, -100, -100, -0.6, -0.6, 5, 20])
-    hi = np.array([30, 20, 0.5, 100, 100, 0.6, 0.6, 20, 80])
-    return lo + (hi - lo) * rng.random((N_POINTS, 9))
+    """Random (x, y, phi, th1', th2', phi1, phi2, r, b) over and beyond the working range,
+    then random columns up to N_COLS (the ``*_trig`` functions take ten arguments)."""
+    lo = np.array([-30, -20, -0.5, -100, -100, -0.6, -0.6, 5, 20] + [20] * (N_COLS - 9))
+    hi = np.array([30, 20, 0.5, 100, 100, 0.6, 0.6, 20, 80] + [80] * (N_COLS - 9))
+    return lo + (hi - lo) * rng.random((N_POINTS, N_COLS))
 
 
 def _harness(args: np.ndarray, z: np.ndarray, u_cmd: np.ndarray, ap: np.ndarray) -> str:
@@ -45,7 +50,7 @@ def _harness(args: np.ndarray, z: np.ndarray, u_cmd: np.ndarray, ap: np.ndarray)
     for name in names:
         n_args = len(s.SPECIAL_ARGS.get(name, s.ARGS))
         rows, cols = gen.SHAPES[name]
-        a = ", ".join(f"A[9 * k + {i}]" for i in range(n_args))
+        a = ", ".join(f"A[{N_COLS} * k + {i}]" for i in range(n_args))
         calls.append(f"    {{ ss_v{rows * cols} v = ss_gen_{name}({a}); int i;\n"
                      f'      printf("{name}"); for (i = 0; i < {rows * cols}; ++i) '
                      f'printf(" %.17g", v.v[i]); printf("\\n"); }}')
