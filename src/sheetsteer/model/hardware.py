@@ -318,7 +318,7 @@ def add_saturated(u_cmd, x, ap, h, sat):
             sat[2 + k] += h
 
 
-@jitable(refcount=False)
+@jitable(refcount=False, inline=True)
 def actuator_rates(z, u_cmd, ap, u, dua):
     """What the actuators deliver under a held command.
 
@@ -326,10 +326,10 @@ def actuator_rates(z, u_cmd, ap, u, dua):
     (``u``: limited, lagged, zero against a stop) and the lag states' rates (``dua``).
     """
     clamp_command(u_cmd, ap, u)  # the wanted input
+    lags = (ap[A_WHEEL_LAG], ap[A_WHEEL_LAG], ap[A_STEER_LAG], ap[A_STEER_LAG])
     for k in range(4):
-        lag = ap[A_WHEEL_LAG] if k < 2 else ap[A_STEER_LAG]
-        if lag > 0:
-            dua[k] = (u[k] - z[N_STATE + k]) / lag
+        if lags[k] > 0:
+            dua[k] = (u[k] - z[N_STATE + k]) / lags[k]
             u[k] = z[N_STATE + k]
         else:
             dua[k] = 0.0
