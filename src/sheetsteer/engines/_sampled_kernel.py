@@ -50,7 +50,8 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py", "model/observer.py", "model/edge_sensors.py",
+           "control/plan_reference.py", "model/observer.py", "model/luenberger.py",
+           "model/edge_sensors.py",
            "model/acquisition.py", "model/encoders.py")
 
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)

@@ -39,7 +39,8 @@ from sheetsteer.model.observer import (
 from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "model/observer.py", "model/acquisition.py",
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/luenberger.py",
+           "model/acquisition.py",
            "model/edge_sensors.py", "model/encoders.py",
            "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
 _TICK = None
@@ -119,7 +120,8 @@ def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
 
 
 class EdgeObserver:
-    """Edge sensors, encoders and the extended Kalman filter of one run.
+    """Edge sensors, encoders and the observer (``observer``: the extended Kalman filter or
+    the extended Luenberger observer) of one run.
 
     Parameters
     ----------
@@ -150,6 +152,7 @@ class EdgeObserver:
                                            period_s, noise)
         self.state_noise = state_noise
         self.compliant = sc.contact.plant == "compliant"
+        self.observer_kind = sc.observer.observer
         self.contact, self.r, self.b = sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm
         nf = filter_size(self.compliant)  # with the creep twist on the compliant plant
         self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
@@ -232,7 +235,8 @@ class EdgeObserver:
         ``estimates``, the records they come from (built once: on the compliant plant they
         re-solve the force balance at every sample)."""
         rec = self.records()
-        return {**estimation_summary(rec, period_s, self.stats), "estimates": rec}
+        return {**estimation_summary(rec, period_s, self.stats),
+                "observer": self.observer_kind, "estimates": rec}
 
 
 def estimation_summary(rec: dict, period_s: float, stats) -> dict:

@@ -56,7 +56,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model import acquisition
+from sheetsteer.model import acquisition, luenberger
 from sheetsteer.model.acquisition import (
     A_DPHI,
     A_DX,
@@ -94,6 +94,7 @@ from sheetsteer.model.encoders import (
     window_samples,
 )
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
+from sheetsteer.model.luenberger import LUENBERGER, OBSERVER_KINDS
 from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
@@ -101,10 +102,16 @@ from sheetsteer.model.state import N_STATE, S
 
 @dataclass(frozen=True)
 class ObserverParams:
-    """Tuning of the extended Kalman filter (``sensing = "edges"``).
+    """The observer of ``sensing = "edges"`` and its tuning.
 
     Parameters
     ----------
+    observer : {"ekf", "luenberger"}
+        The observer's kind: the extended Kalman filter (default; this module), or
+        the extended Luenberger observer (:mod:`sheetsteer.model.luenberger`: the
+        same prediction, corrections with gains placed by ``luen_*``).  The other
+        ``obs_*`` parameters serve both: the noise model (the Luenberger observer's
+        sigma), the acquisition, the gate.
     obs_accel_sigma_rad_s2 : float
         White-noise density of the wheel acceleration the filter does not know
         [rad/s^2 per sqrt(Hz)]; 20: the rigid loop's actuators deliver the clamped
@@ -176,6 +183,20 @@ class ObserverParams:
         the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
         only); False.  An experiment, to show what the filter buys: the filter
         runs on as before, only the controller's view changes.
+    luen_pose_rad_s : float
+        ``observer = "luenberger"``: the rate [1/s] at which an edge-observed
+        coordinate of the pose error decays (its eigenvalue exp(-w D) per reading
+        covering D s of scans); 200: 5 ms, and one scan's 5.8 um of noise (5 um and
+        the 10 um pitch) leaves sqrt(w / (2 line rate)) of it, 0.8 um, in y.
+    luen_skew_length_mm : float
+        The length that weighs a skew against a position in the edge gains [mm]
+        (W = diag(1, 1, 1/l^2)); 100, half the side sensors' baseline.
+    luen_wheel_rad_s : float
+        The wheel observer's double eigenvalue [1/s] (counts; speed readings: the
+        speed's single one); 1000: half the control rate, faster than the 2000/s
+        wheel servo's error settles (exp(-1000 t): 0.5 ms to 1/e).
+    luen_steer_rad_s : float
+        The steering encoders' eigenvalue [1/s]; 500.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -194,8 +215,15 @@ class ObserverParams:
     obs_acquire_handover_mm: float = 0.01
     obs_acquire_handover_deg: float = 0.01
     obs_acquire_bin_mm: float = 0.25
+    observer: str = "ekf"
+    luen_pose_rad_s: float = 200.0
+    luen_skew_length_mm: float = 100.0
+    luen_wheel_rad_s: float = 1000.0
+    luen_steer_rad_s: float = 500.0
 
     def __post_init__(self) -> None:
+        if self.observer not in OBSERVER_KINDS:
+            raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {self.observer!r}")
         if not isinstance(self.obs_raw_speed, bool):
             raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
@@ -205,7 +233,8 @@ class ObserverParams:
         for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
                      "obs_p0_creep_mm_s",
                      "obs_acquire_handover_mm", "obs_acquire_handover_deg",
-                     "obs_acquire_bin_mm"):
+                     "obs_acquire_bin_mm", "luen_pose_rad_s", "luen_skew_length_mm",
+                     "luen_wheel_rad_s", "luen_steer_rad_s"):
             check_positive(name, getattr(self, name))
         for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
@@ -217,8 +246,8 @@ class ObserverParams:
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
  O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
- O_Q_CREEP_PHI) = range(27)
-N_OP = 27
+ O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW) = range(32)
+N_OP = 32
 #: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
 #: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
@@ -248,6 +277,9 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     mode = ENCODER_SPEEDS.index(sensing.encoder_speed)
     if mode != COUNTS and period_s is None:
         raise ValueError(f"encoder_speed = {sensing.encoder_speed!r} needs the control period")
+    kind = OBSERVER_KINDS.index(op.observer)
+    if kind == LUENBERGER and period_s is None:
+        raise ValueError("observer = 'luenberger' needs the control period")
     if op.obs_raw_speed and mode == COUNTS:
         raise ValueError("obs_raw_speed needs a speed reading: set encoder_speed to 'window' "
                          "or 'edge_timing'")
@@ -284,6 +316,9 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_HAND_POS] = op.obs_acquire_handover_mm
     out[O_HAND_PHI] = math.radians(op.obs_acquire_handover_deg)
     out[O_BIN] = op.obs_acquire_bin_mm
+    out[O_KIND] = kind
+    out[O_L_POSE], out[O_L_SKEW] = op.luen_pose_rad_s, op.luen_skew_length_mm
+    out[O_L_WHEEL], out[O_L_STEER] = op.luen_wheel_rad_s, op.luen_steer_rad_s
     return tuple(float(v) for v in out)
 
 
@@ -507,6 +542,23 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
 
 
+@jitable
+def correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats, edges, w,
+            dt):
+    """The sample's corrections by the observer's kind (``O_KIND``): :func:`ekf_correct`,
+    or the extended Luenberger observer's designed gains
+    (:func:`~sheetsteer.model.luenberger.encoder_correct`, then
+    :func:`~sheetsteer.model.luenberger.edge_correct`; ``w``, the prediction's work block,
+    serves as work space, ``dt`` [s] is the period the encoders were read over)."""
+    if op[O_KIND] != LUENBERGER:
+        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats, edges)
+        return
+    luenberger.encoder_correct(xh, p, enc, op[O_ENC_MODE] == COUNTS, dt, op[O_L_WHEEL],
+                               op[O_L_STEER], op[O_R_THETA], op[O_R_STEER], hrow, w[0], ph)
+    if edges:
+        luenberger.edge_correct(xh, p, ev, evalid, etau, enscan, ep,
+                                filter_twist(xh, op[O_R], op[O_B]), op[O_R_EDGE_SCAN], gate,
+                                op[O_L_POSE], op[O_L_SKEW], stats, w)
 
 
 @jitable
@@ -572,6 +624,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     memory (:mod:`sheetsteer.model.encoders`): their speed readings are predicted at their
     age (:func:`speed_updates`)."""
     a1 = a2 = 0.0
+    dt = t - t_prev if k > 0 and t > t_prev else op[O_PERIOD]
     if k > 0:
         v1, v2 = xh[S.THETA1_DOT], xh[S.THETA2_DOT]
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
@@ -588,14 +641,15 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
                                                                  x[S.PHI])
     encoder_readings(x, state_noise_k, op, enc)
     if mode != COUNTS:  # linear in the state: their place among the updates is immaterial
-        speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow)
+        speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, w[0], dt)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
     if acq[A_ON] > 0.0:
-        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False)
+        correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False, w, dt)
         acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
         return
-    ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
+    correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats, True, w,
+            dt)
     worst = 0.0
     for i in range(N_EDGE):
         worst = max(worst, stats[4 + i])
@@ -611,11 +665,14 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
 
 
 @jitable
-def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
+def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, lvec, dt):
     """The wheel-speed readings that came (and the edge timing's standstill bound), each
     predicted over the interval it averages
     (:func:`~sheetsteer.model.encoders.speed_prediction`); at k = 0 a wheel without a
-    reading holds the filter's speed for the controller's raw view."""
+    reading holds the filter's speed for the controller's raw view.  The extended
+    Luenberger observer corrects with the gain
+    :func:`~sheetsteer.model.luenberger.first_order_gain` of ``luen_wheel_rad_s`` over
+    ``dt`` [s] (``lvec``: work space)."""
     for i in range(xh.shape[0]):
         hrow[i] = 0.0
     for wh in range(2):
@@ -627,8 +684,14 @@ def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
             z = enc[o + W_Z] if enc[o + W_VALID] > 0.0 else 0.0  # standstill: within +-q/W
             if math.isfinite(pred):
                 hrow[ix] = 1.0
-                scalar_update(xh, p, hrow, z - pred,
-                              speed_variance(enc[o + W_RQ], op[O_Q_ACC], t, t1, t2), 0.0, ph)
+                rv = speed_variance(enc[o + W_RQ], op[O_Q_ACC], t, t1, t2)
+                if op[O_KIND] == LUENBERGER:
+                    for i in range(xh.shape[0]):
+                        lvec[i] = 0.0
+                    lvec[ix] = luenberger.first_order_gain(op[O_L_WHEEL], dt)
+                    luenberger.gain_update(xh, p, hrow, lvec, z - pred, rv, ph)
+                else:
+                    scalar_update(xh, p, hrow, z - pred, rv, 0.0, ph)
                 hrow[ix] = 0.0
         elif k == 0:
             enc[o + W_HELD] = xh[ix]
