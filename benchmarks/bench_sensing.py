@@ -2,6 +2,7 @@
 
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
           [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
+          [--observer ekf|luenberger]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
 wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
@@ -21,7 +22,8 @@ wheel and steering encoders, the extended Kalman filter of sheetsteer.model.obse
 ``--encoder-speed window`` (or ``edge_timing``) makes the wheel encoders hand the filter a
 speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` sets the
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
-to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
+to the controller (``obs_raw_speed``), and ``--observer luenberger`` runs the extended
+Luenberger observer (sheetsteer.model.luenberger) in place of the filter.  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
 """
 
@@ -125,8 +127,10 @@ def figures(folder: str) -> int:
     save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
     res = simulate(paper_scenario(t_end_s=1.0, sheet_sensor_blackout_at_s=0.3,
                                   sheet_sensor_blackout_for_s=0.05, **EDGES))
-    save_figure(plot_estimation(res), out / "sensing_estimation.png")
-    print(f"wrote {out / 'sensing_layout.png'}, {out / 'sensing_estimation.png'}")
+    name = ("sensing_estimation.png" if EDGES.get("observer", "ekf") == "ekf"
+            else f"sensing_estimation_{EDGES['observer']}.png")
+    save_figure(plot_estimation(res), out / name)
+    print(f"wrote {out / 'sensing_layout.png'}, {out / name}")
     return 0
 
 
@@ -143,7 +147,10 @@ def main() -> int:
                     help="the filter's obs_accel_sigma_rad_s2 (default: the parameter's)")
     ap.add_argument("--raw-speed", action="store_true",
                     help="the controller reads the speed reading itself (obs_raw_speed)")
+    ap.add_argument("--observer", default="ekf", choices=("ekf", "luenberger"),
+                    help="the observer's kind (default ekf, the extended Kalman filter)")
     args = ap.parse_args()
+    EDGES["observer"] = args.observer
     if args.figures:
         return figures(args.figures)
     EDGES["encoder_speed"] = args.encoder_speed
@@ -151,7 +158,7 @@ def main() -> int:
         EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
     if args.raw_speed:
         EDGES["obs_raw_speed"] = True
-    print(f"encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
+    print(f"observer = {args.observer}, encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
           f"{EDGES.get('obs_accel_sigma_rad_s2', 'default')}, obs_raw_speed = {args.raw_speed}")
     rows = []
     t0 = time.perf_counter()

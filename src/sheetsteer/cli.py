@@ -17,6 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.model.luenberger import OBSERVER_KINDS
 from sheetsteer.scenario import ConfigError, load_config, paper_scenario
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
@@ -137,6 +138,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="what the controller reads: the noisy state (ideal, default) or the "
                    "estimates of an observer fed by edge sensors and encoders (edges; "
                    "sampled-data only)")
+    s.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
+                   help="with --sensing edges: the observer's kind, the extended Kalman filter "
+                   "(ekf, default) or the extended Luenberger observer (luenberger)")
     s.add_argument("--encoder-speed", choices=("counts", "window", "edge_timing"),
                    default=None, help="with --sensing edges: what the wheel encoders hand the "
                    "filter: their counts (default), a speed counted over speed_window_s, or "
@@ -208,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--sensing", choices=("ideal", "edges"), default=None,
                    help="what the controller reads (edges: the observer on edge sensors and "
                    "encoders; sampled-data only)")
+    w.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
+                   help="with --sensing edges: the observer's kind (ekf, default, or "
+                   "luenberger)")
     w.add_argument("--reference", choices=("paper", "optimal"), default=None,
                    help="what the automaton tracks (default: the config's, else paper); "
                    "optimal plans each run's maneuver and gives each row its optimality")
@@ -239,6 +246,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="what the controller reads (edges: the observer on edge sensors and "
                     "encoders; its default factors are then pixel pitch, edge noise, line "
                     "rate and encoder counts, and each row adds the estimation errors)")
+    rb.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
+                    help="with --sensing edges: the observer's kind (ekf, default, or "
+                    "luenberger)")
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K")
     rb.add_argument("--quiet", action="store_true")
@@ -320,6 +330,8 @@ def _scenario_from_args(args: argparse.Namespace):
         overrides["sensing"] = args.sensing
     if getattr(args, "encoder_speed", None):
         overrides["encoder_speed"] = args.encoder_speed
+    if getattr(args, "observer", None):
+        overrides["observer"] = args.observer
     if getattr(args, "target", None):
         parts = args.target.split(",")
         try:
@@ -663,6 +675,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise ConfigError(f"--rate must be > 0 Hz, got {args.rate:g}")
         base["control_rate_hz"] = args.rate
     for key, value in (("plant", args.plant), ("sensing", args.sensing),
+                       ("observer", args.observer),
                        ("sensor_noise", True if args.noise else None)):
         if value is not None:
             base[key] = value
@@ -734,6 +747,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
     factors = dict(parse_factor(f) for f in args.factor) or None
     base = load_config(args.config) if args.config else {}
+    if args.observer is not None:
+        base["observer"] = args.observer  # the flag wins over the config
     _check_int("--n", args.n, 1, MAX_RUNS, why=" (runs per level)")
     _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
     check_out_dir(args.out)

@@ -202,6 +202,9 @@ class Scenario:
     def _check_sensing(self) -> None:
         """``sensing = "edges"``: sampled loop only, and the layout must see the start."""
         if self.sensing.sensing != "edges":
+            if self.observer.observer != "ekf":
+                raise ConfigError(f"observer = {self.observer.observer!r} is the observer of "
+                                  "sensing = 'edges' (--sensing edges, with --rate)")
             if self.sensing.encoder_speed != "counts" or self.observer.obs_raw_speed:
                 name = ("encoder_speed = " + repr(self.sensing.encoder_speed)
                         if self.sensing.encoder_speed != "counts" else "obs_raw_speed")

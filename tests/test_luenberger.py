@@ -1,0 +1,242 @@
+"""The extended Luenberger observer (``observer = "luenberger"``) against independent facts:
+the placed eigenvalues of its wheel and creep channels (python-control's Ackermann formula),
+the edge-observed pose error decaying at the designed rate while the unobserved part stays,
+its Joseph-form sigma against the spread of seeded errors; the two sampled loops agreeing
+on it (plumbing); and bad values refused with the parameter's name."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from sheetsteer import paper_scenario, simulate
+from sheetsteer.model.edge_sensors import (
+    N_EDGE,
+    SensingParams,
+    edge_crossing,
+    edge_jacobian,
+    pack_sensing,
+)
+from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
+from sheetsteer.model.luenberger import double_pole_gains, edge_correct, first_order_gain
+from sheetsteer.model.observer import (
+    N_STATS,
+    ObserverParams,
+    ekf_predict,
+    filter_size,
+    initial_estimate,
+    pack_observer,
+)
+from sheetsteer.model.state import N_STATE, S
+
+RATE = 5000.0  # the default line rate [Hz]
+EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True, observer="luenberger")
+
+
+@pytest.mark.parametrize("omega, dt", [(1000.0, 5e-4), (200.0, 4e-4), (5e3, 1e-4), (10.0, 2e-3)])
+def test_double_pole_gains_place_both_eigenvalues(omega, dt):
+    """(I - l c) A of the double integrator has both eigenvalues at exp(-omega dt): its
+    characteristic polynomial is (z - p)^2 (numpy.poly, to 1e-12), and the gain is the one
+    Ackermann's formula gives for the pair (A, c A) (python-control, to 1e-9 relative)."""
+    ct = pytest.importorskip("control")
+    a = np.array([[1.0, dt], [0.0, 1.0]])
+    c = np.array([[1.0, 0.0]])
+    l1, l2 = double_pole_gains(omega, dt)
+    lv = np.array([[l1], [l2]])
+    pz = math.exp(-omega * dt)
+    np.testing.assert_allclose(np.poly((np.eye(2) - lv @ c) @ a), [1.0, -2 * pz, pz * pz],
+                               atol=1e-12)
+    # e+ = (A - L (c A)) e: the observer problem of (A, cA), by duality acker(A^T, (cA)^T)
+    l_ack = np.asarray(ct.acker(a.T, (c @ a).T, [pz, pz])).reshape(2, 1)
+    np.testing.assert_allclose(lv, l_ack, rtol=1e-9)
+    assert first_order_gain(omega, dt) == pytest.approx(1.0 - pz, rel=1e-15)
+
+
+class Observer:
+    """The observer's edge correction and the shared prediction on their own arrays, at rest
+    (zero wheel speeds: the twist is zero, so the pose error sees only the corrections)."""
+
+    def __init__(self, compliant=False, **obs):
+        self.opar = ObserverParams(observer="luenberger", **obs)
+        self.op = pack_observer(self.opar, SensorParams(), SensingParams(), 10.0, 50.0,
+                                noise=False, period_s=5e-4)
+        self.ep = pack_sensing(SensingParams(), 297.0, 210.0, 0.0, False)
+        self.ap = pack_actuators(ActuatorParams())
+        self.xh, self.p = initial_estimate(np.zeros(N_STATE), self.opar, compliant, 50.0)
+        nf = filter_size(compliant)
+        self.w = np.zeros((6 + 2 * nf, nf))
+        self.stats = np.zeros(N_STATS)
+        self.p[:3, :3] = np.diag([1e-4, 1e-4, 1e-8])  # a fixed pose: nothing gated
+        self.r_scan = 1e-6  # [mm^2]
+
+    def step(self, truth, valid, nscan, dt):
+        ekf_predict(self.xh, self.p, np.zeros(4), dt, self.ap, self.op, self.w)
+        ev = np.array([edge_crossing(self.ep, i, *truth)[0] for i in range(N_EDGE)])
+        edge_correct(self.xh, self.p, ev, np.asarray(valid, float), np.zeros(N_EDGE),
+                     np.asarray(nscan, float), self.ep, (0.0, 0.0, 0.0), self.r_scan, 0.0,
+                     self.opar.luen_pose_rad_s, self.opar.luen_skew_length_mm, self.stats,
+                     self.w)
+
+
+def _jacobian(ep, sensors, pose):
+    return np.array([edge_jacobian(ep, i, *pose) for i in sensors])
+
+
+def test_edge_observed_pose_error_decays_at_the_designed_rate():
+    """Three sensors in view, exact readings at 5 kHz in a 2 kHz loop (2 or 3 scans a
+    sample): every sensor's coordinate H_i e of the pose error decays as exp(-w t), t the
+    time its scans covered, to 1e-3 of the start (the edge model's curvature over a 40 um,
+    0.006 deg error) -- the eigenvalue exp(-w D) per reading, whatever its scans."""
+    ob = Observer()
+    omega = ob.opar.luen_pose_rad_s
+    truth = np.array([0.0, 0.0, 0.0])
+    e0 = np.array([0.03, -0.04, 1e-4])
+    ob.xh[:3] = truth + e0
+    h = _jacobian(ob.ep, range(3), truth)
+    s0 = h @ e0
+    covered = 0.0
+    rng = np.random.default_rng(3)
+    for k in range(40):
+        n = float(rng.choice([2.0, 3.0]))
+        ob.step(truth, [1.0, 1.0, 1.0], [n, n, n], 5e-4)
+        covered += n / RATE
+        s = h @ (ob.xh[:3] - truth)
+        np.testing.assert_allclose(s, s0 * math.exp(-omega * covered), atol=1e-3 * 0.04,
+                                   err_msg=f"sample {k}")
+    assert covered > 3.0 / omega  # three time constants: the decay is seen, not assumed
+
+
+def test_one_side_sensor_corrects_only_what_it_observes():
+    """Under side sensor 1 alone the coordinate h e decays at the designed rate and the
+    rest of the error, (I - G h) e with G = W h^T / (h W h^T), stays what it was (the
+    observer dead-reckons what no sensor sees); to 1e-6 mm, the size of the edge model's
+    second-order term e_x e_phi here."""
+    ob = Observer()
+    omega, ell = ob.opar.luen_pose_rad_s, ob.opar.luen_skew_length_mm
+    truth = np.zeros(3)
+    e0 = np.array([0.01, 0.02, -1e-4])
+    ob.xh[:3] = e0
+    h = _jacobian(ob.ep, [0], truth)[0]
+    wm = np.diag([1.0, 1.0, 1.0 / ell ** 2])
+    g = wm @ h / (h @ wm @ h)
+    rest0 = e0 - g * (h @ e0)
+    for k in range(1, 11):
+        ob.step(truth, [1.0, 0.0, 0.0], [2.0, 0.0, 0.0], 5e-4)
+        e = ob.xh[:3]
+        assert h @ e == pytest.approx((h @ e0) * math.exp(-omega * k * 2 / RATE), abs=1e-6)
+        np.testing.assert_allclose(e - g * (h @ e), rest0, atol=1e-6)
+
+
+def test_creep_channel_places_both_eigenvalues_per_coordinate():
+    """Compliant plant: the pose and the creep twist along each observed coordinate form
+    the double integrator; with the sample as long as the scans (2 scans, 0.4 ms) the pair
+    (H e, H c) follows M^k of M = (I - l c) A with both eigenvalues at exp(-w D), to 1e-3
+    of the start."""
+    ob = Observer(compliant=True)
+    omega = ob.opar.luen_pose_rad_s
+    dt = 2.0 / RATE
+    truth = np.zeros(3)
+    e0, c0 = np.array([0.02, -0.03, 5e-5]), np.array([0.05, -0.02, 1e-4])  # mm, mm/s, rad/s
+    ob.xh[:3], ob.xh[N_STATE:] = e0, c0
+    h = _jacobian(ob.ep, range(3), truth)
+    l1, l2 = double_pole_gains(omega, dt)
+    m = (np.eye(2) - np.array([[l1], [l2]]) @ np.array([[1.0, 0.0]])) @ np.array(
+        [[1.0, dt], [0.0, 1.0]])
+    z = np.vstack([h @ e0, h @ c0])  # (2, 3): per coordinate
+    for k in range(30):
+        ob.step(truth, [1.0, 1.0, 1.0], [2.0, 2.0, 2.0], dt)
+        z = m @ z
+        np.testing.assert_allclose(h @ ob.xh[:3], z[0], atol=1e-3 * 0.03, err_msg=f"{k}")
+        np.testing.assert_allclose(h @ ob.xh[N_STATE:], z[1], atol=1e-3 * 0.05, err_msg=f"{k}")
+
+
+@pytest.fixture(scope="module")
+def blackout_runs():
+    """0.5 s of the paper scenario with a 50 ms blackout of every sheet sensor at 0.3 s,
+    on the Luenberger observer, in both sampled loops."""
+    sc = paper_scenario(t_end_s=0.5, sheet_sensor_blackout_at_s=0.3,
+                        sheet_sensor_blackout_for_s=0.05, **EDGES)
+    return simulate(sc), simulate(sc, engine="reference")
+
+
+def test_python_and_compiled_loops_agree_on_the_luenberger_observer(blackout_runs):
+    """Plumbing (the facts are above): the same modes, switches, final pose (1e-6 mm and
+    1e-6 deg) and estimates (1e-9 mm)."""
+    a, b = blackout_runs
+    assert a.engine == "sampled-fast" and b.engine == "sampled-reference"
+    assert a.summary()["observer"] == b.summary()["observer"] == "luenberger"
+    assert [m["mode"] for m in a.summary()["modes"]] == [m["mode"] for m in b.summary()["modes"]]
+    np.testing.assert_allclose([j.t for j in a.hybrid.jumps], [j.t for j in b.hybrid.jumps],
+                               atol=5e-4)
+    np.testing.assert_allclose(a.x[-1][:2], b.x[-1][:2], atol=1e-6)
+    assert math.degrees(abs(a.x[-1][S.PHI] - b.x[-1][S.PHI])) <= 1e-6
+    np.testing.assert_allclose(a.estimates["estimate"], b.estimates["estimate"], atol=1e-9)
+
+
+def test_luenberger_sigma_grows_while_blind_and_bounds_its_error(blackout_runs):
+    """Its sigma is the Joseph-form covariance of the designed gains: while every sheet
+    sensor is blind it grows at every sample; seeing, the y and phi errors stay within
+    4 sigma at 99.9 % of the samples after the pose is fixed (a consistent sigma) and
+    the run's error meets the issue's estimation targets on this span."""
+    r = blackout_runs[0].estimates
+    t, sig = r["t"], r["sigma"]
+    blind = (t > 0.3 + 1e-9) & (t < 0.35 - 1e-9)
+    assert not r["seen"][blind].any()
+    assert np.all(np.diff(sig[blind, 1]) > 0) and np.all(np.diff(sig[blind, 2]) > 0)
+    err = r["estimate"][:, :3] - r["truth"]
+    fixed = t >= 0.01
+    for i in (1, 2):
+        assert np.mean(np.abs(err[fixed, i]) <= 4 * sig[fixed, i]) >= 0.999
+    assert np.all(np.isfinite(sig))
+    s = blackout_runs[0].summary()
+    assert s["estimation_rms_y_mm"] <= 0.005 and s["estimation_max_y_mm"] <= 0.020
+    assert s["estimation_rms_phi_deg"] <= 0.005
+
+
+@pytest.mark.parametrize("key, value", [("observer", "kalman"), ("observer", 1),
+                                        ("luen_pose_rad_s", -1.0), ("luen_pose_rad_s", 0.0),
+                                        ("luen_wheel_rad_s", float("nan")),
+                                        ("luen_steer_rad_s", float("inf")),
+                                        ("luen_skew_length_mm", 0.0)])
+def test_bad_observer_values_are_refused_by_name(key, value):
+    from sheetsteer.scenario import ConfigError
+
+    with pytest.raises((ConfigError, ValueError), match=key):
+        paper_scenario(**{**EDGES, key: value})
+
+
+def test_luenberger_needs_the_edge_sensing():
+    from sheetsteer.scenario import ConfigError
+
+    with pytest.raises(ConfigError, match="observer"):
+        paper_scenario(control_rate_hz=2000.0, observer="luenberger")
+
+
+def test_cli_observer_flag(tmp_path):
+    """--observer luenberger runs and the summary says so; a bad kind or a bad config value
+    is one line naming it, exit 2, no traceback, nothing written."""
+    out = tmp_path / "o"
+    run = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--rate", "--noise",
+                          "--sensing", "edges", "--observer", "luenberger", "--t-end", "0.05",
+                          "--no-figures", "--quiet", "--out", str(out)],
+                         capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["observer"] == "luenberger" and s["params"]["observer"] == "luenberger"
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[observer]\nluen_pose_rad_s = -5.0\n")
+    for extra in (["--observer", "kalman"], ["--config", str(cfg), "--observer", "luenberger"]):
+        bad = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--rate",
+                              "--sensing", "edges", *extra, "--out", str(tmp_path / "b")],
+                             capture_output=True, text=True, timeout=600)
+        assert bad.returncode == 2, bad.stderr
+        err = bad.stderr.strip().splitlines()
+        assert len(err) == 1 and "Traceback" not in bad.stderr
+        assert ("--observer" in err[0]) if extra[0] == "--observer" else (
+            "luen_pose_rad_s" in err[0])
+        assert not (tmp_path / "b").exists()
