@@ -22,9 +22,11 @@ wheel and steering encoders, the extended Kalman filter of sheetsteer.model.obse
 ``--encoder-speed window`` (or ``edge_timing``) makes the wheel encoders hand the filter a
 speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` sets the
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
-to the controller (``obs_raw_speed``), and ``--observer luenberger`` runs the extended
-Luenberger observer (sheetsteer.model.luenberger) in place of the filter.  The rows then also give the peak wheel speed in
+to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
+``--observer luenberger`` runs the extended Luenberger observer
+(sheetsteer.model.luenberger) in place of the filter (``--figures``: its estimation
+figure is sensing_estimation_luenberger.png).
 """
 
 from __future__ import annotations
@@ -158,8 +160,9 @@ def main() -> int:
         EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
     if args.raw_speed:
         EDGES["obs_raw_speed"] = True
-    print(f"observer = {args.observer}, encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
-          f"{EDGES.get('obs_accel_sigma_rad_s2', 'default')}, obs_raw_speed = {args.raw_speed}")
+    print(f"observer = {args.observer}, encoder_speed = {args.encoder_speed}, "
+          f"obs_accel_sigma_rad_s2 = {EDGES.get('obs_accel_sigma_rad_s2', 'default')}, "
+          f"obs_raw_speed = {args.raw_speed}")
     rows = []
     t0 = time.perf_counter()
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache

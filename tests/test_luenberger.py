@@ -179,10 +179,14 @@ def test_python_and_compiled_loops_agree_on_the_luenberger_observer(blackout_run
 
 
 def test_luenberger_sigma_grows_while_blind_and_bounds_its_error(blackout_runs):
-    """Its sigma is the Joseph-form covariance of the designed gains: while every sheet
-    sensor is blind it grows at every sample; seeing, the y and phi errors stay within
-    4 sigma at 99.9 % of the samples after the pose is fixed (a consistent sigma) and
-    the run's error meets the issue's estimation targets on this span."""
+    """Its sigma is the Joseph-form covariance of the designed gains under the filter's
+    noise model: while every sheet sensor is blind it grows at every sample; seeing, the
+    x, y and phi errors stay within 4 sigma at 99.9 % of the samples after the pose is
+    fixed.  The sigma bounds the error, conservatively (the model's white wheel
+    accelerations, which the rigid actuators do not have, and which the observer's edges
+    do not correct as the filter's do): the test asks only that it stays useful, y's
+    median below the 5 um target.  The run's error meets the issue's estimation targets
+    on this span."""
     r = blackout_runs[0].estimates
     t, sig = r["t"], r["sigma"]
     blind = (t > 0.3 + 1e-9) & (t < 0.35 - 1e-9)
@@ -190,8 +194,9 @@ def test_luenberger_sigma_grows_while_blind_and_bounds_its_error(blackout_runs):
     assert np.all(np.diff(sig[blind, 1]) > 0) and np.all(np.diff(sig[blind, 2]) > 0)
     err = r["estimate"][:, :3] - r["truth"]
     fixed = t >= 0.01
-    for i in (1, 2):
+    for i in (0, 1, 2):
         assert np.mean(np.abs(err[fixed, i]) <= 4 * sig[fixed, i]) >= 0.999
+    assert np.median(sig[fixed, 1]) <= 0.005
     assert np.all(np.isfinite(sig))
     s = blackout_runs[0].summary()
     assert s["estimation_rms_y_mm"] <= 0.005 and s["estimation_max_y_mm"] <= 0.020
