@@ -126,13 +126,14 @@ def figures(folder: str) -> int:
 
     out = Path(folder)
     sc = paper_scenario(**EDGES)
-    save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
+    ekf = EDGES.get("observer", "ekf") == "ekf"
+    if ekf:  # the layout does not depend on the observer
+        save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
     res = simulate(paper_scenario(t_end_s=1.0, sheet_sensor_blackout_at_s=0.3,
                                   sheet_sensor_blackout_for_s=0.05, **EDGES))
-    name = ("sensing_estimation.png" if EDGES.get("observer", "ekf") == "ekf"
-            else f"sensing_estimation_{EDGES['observer']}.png")
+    name = "sensing_estimation.png" if ekf else f"sensing_estimation_{EDGES['observer']}.png"
     save_figure(plot_estimation(res), out / name)
-    print(f"wrote {out / 'sensing_layout.png'}, {out / name}")
+    print(f"wrote {out / 'sensing_layout.png' if ekf else ''} {out / name}")
     return 0
 
 

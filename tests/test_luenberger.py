@@ -23,7 +23,12 @@ from sheetsteer.model.edge_sensors import (
     pack_sensing,
 )
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
-from sheetsteer.model.luenberger import double_pole_gains, edge_correct, first_order_gain
+from sheetsteer.model.luenberger import (
+    double_pole_gains,
+    edge_correct,
+    first_order_gain,
+    pole_pair_gains,
+)
 from sheetsteer.model.observer import (
     N_STATS,
     ObserverParams,
@@ -38,23 +43,28 @@ RATE = 5000.0  # the default line rate [Hz]
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True, observer="luenberger")
 
 
-@pytest.mark.parametrize("omega, dt", [(1000.0, 5e-4), (200.0, 4e-4), (5e3, 1e-4), (10.0, 2e-3)])
-def test_double_pole_gains_place_both_eigenvalues(omega, dt):
-    """(I - l c) A of the double integrator has both eigenvalues at exp(-omega dt): its
-    characteristic polynomial is (z - p)^2 (numpy.poly, to 1e-12), and the gain is the one
-    Ackermann's formula gives for the pair (A, c A) (python-control, to 1e-9 relative)."""
+@pytest.mark.parametrize("omega1, omega2, dt", [(1000.0, 1000.0, 5e-4), (200.0, 200.0, 4e-4),
+                                                (5e3, 5e3, 1e-4), (10.0, 10.0, 2e-3),
+                                                (200.0, 10.0, 4e-4), (200.0, 20.0, 6e-4)])
+def test_pole_pair_gains_place_the_eigenvalues(omega1, omega2, dt):
+    """(I - l c) A of the double integrator has its eigenvalues at exp(-omega_i dt): its
+    characteristic polynomial is (z - p1)(z - p2) (numpy.poly, to 1e-12), and the gain is
+    the one Ackermann's formula gives for the pair (A, c A) (python-control, to 1e-9
+    relative)."""
     ct = pytest.importorskip("control")
     a = np.array([[1.0, dt], [0.0, 1.0]])
     c = np.array([[1.0, 0.0]])
-    l1, l2 = double_pole_gains(omega, dt)
+    l1, l2 = pole_pair_gains(omega1, omega2, dt)
     lv = np.array([[l1], [l2]])
-    pz = math.exp(-omega * dt)
-    np.testing.assert_allclose(np.poly((np.eye(2) - lv @ c) @ a), [1.0, -2 * pz, pz * pz],
+    p1, p2 = math.exp(-omega1 * dt), math.exp(-omega2 * dt)
+    np.testing.assert_allclose(np.poly((np.eye(2) - lv @ c) @ a), [1.0, -(p1 + p2), p1 * p2],
                                atol=1e-12)
     # e+ = (A - L (c A)) e: the observer problem of (A, cA), by duality acker(A^T, (cA)^T)
-    l_ack = np.asarray(ct.acker(a.T, (c @ a).T, [pz, pz])).reshape(2, 1)
+    l_ack = np.asarray(ct.acker(a.T, (c @ a).T, [p1, p2])).reshape(2, 1)
     np.testing.assert_allclose(lv, l_ack, rtol=1e-9)
-    assert first_order_gain(omega, dt) == pytest.approx(1.0 - pz, rel=1e-15)
+    if omega1 == omega2:
+        assert double_pole_gains(omega1, dt) == (l1, l2)
+        assert first_order_gain(omega1, dt) == pytest.approx(1.0 - p1, rel=1e-15)
 
 
 class Observer:
@@ -79,8 +89,8 @@ class Observer:
         ev = np.array([edge_crossing(self.ep, i, *truth)[0] for i in range(N_EDGE)])
         edge_correct(self.xh, self.p, ev, np.asarray(valid, float), np.zeros(N_EDGE),
                      np.asarray(nscan, float), self.ep, (0.0, 0.0, 0.0), self.r_scan, 0.0,
-                     self.opar.luen_pose_rad_s, self.opar.luen_skew_length_mm, self.stats,
-                     self.w)
+                     self.opar.luen_pose_rad_s, self.opar.luen_creep_rad_s,
+                     self.opar.luen_skew_length_mm, self.stats, self.w)
 
 
 def _jacobian(ep, sensors, pose):
@@ -135,16 +145,16 @@ def test_one_side_sensor_corrects_only_what_it_observes():
 def test_creep_channel_places_both_eigenvalues_per_coordinate():
     """Compliant plant: the pose and the creep twist along each observed coordinate form
     the double integrator; with the sample as long as the scans (2 scans, 0.4 ms) the pair
-    (H e, H c) follows M^k of M = (I - l c) A with both eigenvalues at exp(-w D), to 1e-3
-    of the start."""
+    (H e, H c) follows M^k of M = (I - l c) A with its eigenvalues at exp(-w D) and
+    exp(-w_c D), to 1e-3 of the start."""
     ob = Observer(compliant=True)
-    omega = ob.opar.luen_pose_rad_s
+    omega, omega_c = ob.opar.luen_pose_rad_s, ob.opar.luen_creep_rad_s
     dt = 2.0 / RATE
     truth = np.zeros(3)
     e0, c0 = np.array([0.02, -0.03, 5e-5]), np.array([0.05, -0.02, 1e-4])  # mm, mm/s, rad/s
     ob.xh[:3], ob.xh[N_STATE:] = e0, c0
     h = _jacobian(ob.ep, range(3), truth)
-    l1, l2 = double_pole_gains(omega, dt)
+    l1, l2 = pole_pair_gains(omega, omega_c, dt)
     m = (np.eye(2) - np.array([[l1], [l2]]) @ np.array([[1.0, 0.0]])) @ np.array(
         [[1.0, dt], [0.0, 1.0]])
     z = np.vstack([h @ e0, h @ c0])  # (2, 3): per coordinate

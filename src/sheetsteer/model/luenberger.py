@@ -17,9 +17,9 @@ h(x) - tau H x_dot), and gains L *designed* by pole placement, never propagated:
 
 * *Wheel counts.*  Per wheel the error of (theta, theta_dot) is a double integrator
   (the command is known): e+ = (I - l c) A e with A = [[1, T], [0, 1]], c = [1, 0].
-  Its characteristic polynomial is z^2 - (2 - l1 - l2 T) z + (1 - l1); both
-  eigenvalues at p = exp(-w T) give l1 = 1 - p^2, l2 = (1 - p)^2 / T
-  (:func:`double_pole_gains`), w = ``luen_wheel_rad_s``.
+  Its characteristic polynomial is z^2 - (2 - l1 - l2 T) z + (1 - l1); eigenvalues
+  p1, p2 give l1 = 1 - p1 p2, l2 = (1 - p1)(1 - p2) / T (:func:`pole_pair_gains`); the
+  wheels have both at exp(-w T), w = ``luen_wheel_rad_s``.
 * *Steering encoders, speed readings.*  A scalar random walk: l = 1 - exp(-w T)
   (:func:`first_order_gain`), w = ``luen_steer_rad_s`` and ``luen_wheel_rad_s``.
 * *Edge readings.*  The m readings of a sample that pass the gate, stacked, have the
@@ -35,7 +35,10 @@ h(x) - tau H x_dot), and gains L *designed* by pole placement, never propagated:
   observed directions' W-orthogonal complement.  On the compliant plant the creep twist
   c (the filter's slip states, pose_dot = twist + c) is corrected along the same G: per
   observed coordinate (s, H c) is the double integrator above, so c gets
-  G diag(b) nu with a_i = 1 - p_i^2, b_i = (1 - p_i)^2 / D_i (both eigenvalues at p_i).
+  G diag(b) nu with a_i = 1 - p_i q_i, b_i = (1 - p_i)(1 - q_i) / D_i: eigenvalues p_i
+  and q_i = exp(-w_c D_i), w_c = ``luen_creep_rad_s``, slower (10/s against 200/s), as
+  the creep's estimate differentiates the readings' noise (at w_c = w it was 0.15 mm/s
+  RMS off on the paper scenario, at 10/s 0.028 mm/s).
 
 The gains depend on the estimate only through H, the derived Jacobian at x-: that is
 the *extended* observer (its linearization moves along the estimate, its poles stay
@@ -76,11 +79,19 @@ def first_order_gain(omega, dt):
 
 
 @jitable
+def pole_pair_gains(omega1, omega2, dt):
+    """(l1, l2) placing the eigenvalues of (I - l c) A, A = [[1, dt], [0, 1]], c = [1, 0],
+    at p1 = exp(-omega1 dt) and p2 = exp(-omega2 dt): the characteristic polynomial
+    z^2 - (2 - l1 - l2 dt) z + (1 - l1) is (z - p1)(z - p2) for l1 = 1 - p1 p2,
+    l2 = (1 - p1)(1 - p2) / dt (module doc)."""
+    p1, p2 = math.exp(-omega1 * dt), math.exp(-omega2 * dt)
+    return 1.0 - p1 * p2, (1.0 - p1) * (1.0 - p2) / dt
+
+
+@jitable
 def double_pole_gains(omega, dt):
-    """(l1, l2) placing both eigenvalues of (I - l c) A, A = [[1, dt], [0, 1]], c = [1, 0],
-    at p = exp(-omega dt): l1 = 1 - p^2, l2 = (1 - p)^2 / dt (module doc)."""
-    pz = math.exp(-omega * dt)
-    return 1.0 - pz * pz, (1.0 - pz) * (1.0 - pz) / dt
+    """:func:`pole_pair_gains` with both eigenvalues at exp(-omega dt)."""
+    return pole_pair_gains(omega, omega, dt)
 
 
 @jitable
@@ -134,14 +145,16 @@ def encoder_correct(xh, p, enc, counts, dt, w_wheel, w_steer, r_theta, r_steer, 
 
 
 @jitable
-def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, ell, stats, w):
+def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, omega_c, ell,
+                 stats, w):
     """The sample's edge readings, jointly, with the designed gains of the module doc.
 
     Each valid reading is gated first on its innovation's variance h P h^T + r (``gate`` > 0;
     :data:`~sheetsteer.model.observer.N_STATS` counters as the filter's); the ones that pass
     correct the pose (and the creep twist, where held) together.  ``tw`` is the twist the
     estimate moves with (the age correction), ``r_scan`` one scan's variance [mm^2], ``w``
-    a (6 + 2 n, n) work block.
+    a (6 + 2 n, n) work block; ``omega`` and ``omega_c`` [1/s] the pose's and the creep's
+    rates, ``ell`` [mm] the skew's length in W.
     """
     nf = xh.shape[0]
     hm = w[1:4, 0:3]  # H, one row per sensor (zero where unused)
@@ -176,8 +189,9 @@ def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, e
         dt = enscan[i] / ep[G_RATE]  # the time the reading's scans cover
         pz = math.exp(-omega * dt)
         nu[i], rr[i] = innov, rv
-        if nf > N_STATE:  # with the creep twist: both eigenvalues at pz
-            aa[i], bb[i] = 1.0 - pz * pz, (1.0 - pz) * (1.0 - pz) / dt
+        if nf > N_STATE:  # with the creep twist: eigenvalues at pz and qz
+            qz = math.exp(-omega_c * dt)
+            aa[i], bb[i] = 1.0 - pz * qz, (1.0 - pz) * (1.0 - qz) / dt
         else:
             aa[i] = 1.0 - pz
         used += 1

@@ -197,6 +197,12 @@ class ObserverParams:
         wheel servo's error settles (exp(-1000 t): 0.5 ms to 1/e).
     luen_steer_rad_s : float
         The steering encoders' eigenvalue [1/s]; 500.
+    luen_creep_rad_s : float
+        Compliant plant: the creep twist's eigenvalue along each edge-observed
+        coordinate [1/s] (the pose's is ``luen_pose_rad_s``); 10.  The creep's estimate
+        differentiates the readings' noise: on the paper scenario (compliant, 15 s) 200,
+        50, 20, 10 and 5 gave 0.151, 0.050, 0.028, 0.028 and 0.035 mm/s RMS of slip
+        estimate error, and 0.92, 0.71, 0.65, 0.61 and 0.60 um RMS of y error.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -220,6 +226,7 @@ class ObserverParams:
     luen_skew_length_mm: float = 100.0
     luen_wheel_rad_s: float = 1000.0
     luen_steer_rad_s: float = 500.0
+    luen_creep_rad_s: float = 10.0
 
     def __post_init__(self) -> None:
         if self.observer not in OBSERVER_KINDS:
@@ -234,7 +241,7 @@ class ObserverParams:
                      "obs_p0_creep_mm_s",
                      "obs_acquire_handover_mm", "obs_acquire_handover_deg",
                      "obs_acquire_bin_mm", "luen_pose_rad_s", "luen_skew_length_mm",
-                     "luen_wheel_rad_s", "luen_steer_rad_s"):
+                     "luen_wheel_rad_s", "luen_steer_rad_s", "luen_creep_rad_s"):
             check_positive(name, getattr(self, name))
         for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
@@ -246,8 +253,8 @@ class ObserverParams:
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
  O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
- O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW) = range(32)
-N_OP = 32
+ O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW, O_L_CREEP) = range(33)
+N_OP = 33
 #: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
 #: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
@@ -319,6 +326,7 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_KIND] = kind
     out[O_L_POSE], out[O_L_SKEW] = op.luen_pose_rad_s, op.luen_skew_length_mm
     out[O_L_WHEEL], out[O_L_STEER] = op.luen_wheel_rad_s, op.luen_steer_rad_s
+    out[O_L_CREEP] = op.luen_creep_rad_s
     return tuple(float(v) for v in out)
 
 
@@ -558,7 +566,7 @@ def correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats,
     if edges:
         luenberger.edge_correct(xh, p, ev, evalid, etau, enscan, ep,
                                 filter_twist(xh, op[O_R], op[O_B]), op[O_R_EDGE_SCAN], gate,
-                                op[O_L_POSE], op[O_L_SKEW], stats, w)
+                                op[O_L_POSE], op[O_L_CREEP], op[O_L_SKEW], stats, w)
 
 
 @jitable
