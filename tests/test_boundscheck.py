@@ -7,7 +7,7 @@ corruption" at exit).  ``NUMBA_BOUNDSCHECK=1`` turns every such access into an
 IndexError.  This test compiles every engine afresh with it (an empty cache
 folder, so no unchecked machine code is reused) in a child process and runs
 the core engine, the compiled sampled loop on both plants with ideal and edge
-sensing, on the fly, and the Python sampled loop (which calls the same compiled
+sensing (both observer kinds), on the fly, and the Python sampled loop (which calls the same compiled
 kernels); each must finish, and bounds checks may change the result by
 rounding only (they change what LLVM vectorizes: 2e-13 seen on the Python loop,
 0 on the compiled ones).
@@ -32,6 +32,10 @@ for plant in ("rigid", "compliant"):
         sc = paper_scenario(control_rate_hz=2000.0, sensor_noise=True, plant=plant,
                             sensing=sensing)
         out[f"{plant}-{sensing}"] = simulate(sc, engine="fast").x[-1].tolist()
+for plant, speed in (("rigid", "window"), ("compliant", "counts")):  # the second observer
+    sc = paper_scenario(control_rate_hz=2000.0, sensor_noise=True, plant=plant,
+                        sensing="edges", observer="luenberger", encoder_speed=speed)
+    out[f"{plant}-luenberger-{speed}"] = simulate(sc, engine="fast").x[-1].tolist()
 sc = on_the_fly_scenario(control_rate_hz=2000.0, sensor_noise=True, plant="compliant",
                          sensing="edges")
 out["on-the-fly"] = simulate(sc, engine="fast").x[-1].tolist()

@@ -255,3 +255,20 @@ def test_cli_observer_flag(tmp_path):
         assert ("--observer" in err[0]) if extra[0] == "--observer" else (
             "luen_pose_rad_s" in err[0])
         assert not (tmp_path / "b").exists()
+
+
+def test_readings_that_fix_no_independent_coordinates_leave_the_estimate():
+    """The singular point: two side sensors on one line give equal H rows, so H W H^T is
+    singular; the correction is skipped (the estimate stays, finite) rather than divided
+    by zero."""
+    from sheetsteer.model.edge_sensors import E_LINE, E_PER
+
+    ob = Observer()
+    ep = list(ob.ep)
+    ep[E_PER + E_LINE] = ep[E_LINE]  # sensor 2 on sensor 1's line
+    ob.ep = tuple(ep)
+    ob.xh[:3] = (0.01, 0.02, 1e-4)
+    before = ob.xh.copy()
+    ob.step(np.zeros(3), [1.0, 1.0, 0.0], [2.0, 2.0, 0.0], 5e-4)
+    assert np.all(np.isfinite(ob.xh)) and np.all(np.isfinite(ob.p))
+    np.testing.assert_array_equal(ob.xh[:3], before[:3])

@@ -216,6 +216,8 @@ def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, o
             continue
         e0, e1, e2 = (1.0 if j == 0 else 0.0), (1.0 if j == 1 else 0.0), (1.0 if j == 2 else 0.0)
         c0, c1, c2 = spd_solve3(s_m[0], s_m[1], s_m[2], s_m[3], s_m[4], s_m[5], e0, e1, e2)
+        if not math.isfinite(c0 + c1 + c2):
+            return  # readings that do not fix independent coordinates: no correction
         g0 = hm[0, 0] * c0 + hm[1, 0] * c1 + hm[2, 0] * c2  # W H^T S^-1 e_j
         g1 = hm[0, 1] * c0 + hm[1, 1] * c1 + hm[2, 1] * c2
         g2 = wphi * (hm[0, 2] * c0 + hm[1, 2] * c1 + hm[2, 2] * c2)
