@@ -7,8 +7,8 @@ corruption" at exit).  ``NUMBA_BOUNDSCHECK=1`` turns every such access into an
 IndexError.  This test compiles every engine afresh with it (an empty cache
 folder, so no unchecked machine code is reused) in a child process and runs
 the core engine, the compiled sampled loop on both plants with ideal and edge
-sensing (both observer kinds), on the fly, and the Python sampled loop (which calls the same compiled
-kernels); each must finish, and bounds checks may change the result by
+sensing (both observer kinds), on the fly, and the Python sampled loop (which calls
+the same compiled kernels); each must finish, and bounds checks may change the result by
 rounding only (they change what LLVM vectorizes: 2e-13 seen on the Python loop,
 0 on the compiled ones).
 """
