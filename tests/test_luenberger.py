@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
+from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     SensingParams,
@@ -29,12 +30,14 @@ from sheetsteer.model.luenberger import (
     first_order_gain,
     pole_pair_gains,
 )
+from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.model.observer import (
     N_STATS,
     ObserverParams,
     ekf_predict,
     filter_size,
     initial_estimate,
+    observer_tick,
     pack_observer,
 )
 from sheetsteer.model.state import N_STATE, S
@@ -81,6 +84,9 @@ class Observer:
         nf = filter_size(compliant)
         self.w = np.zeros((6 + 2 * nf, nf))
         self.stats = np.zeros(N_STATS)
+        self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
+        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+        self.acq, self.abuf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
         self.p[:3, :3] = np.diag([1e-4, 1e-4, 1e-8])  # a fixed pose: nothing gated
         self.r_scan = 1e-6  # [mm^2]
 
@@ -272,3 +278,41 @@ def test_readings_that_fix_no_independent_coordinates_leave_the_estimate():
     ob.step(np.zeros(3), [1.0, 1.0, 0.0], [2.0, 2.0, 0.0], 5e-4)
     assert np.all(np.isfinite(ob.xh)) and np.all(np.isfinite(ob.p))
     np.testing.assert_array_equal(ob.xh[:3], before[:3])
+
+
+@pytest.mark.parametrize("compliant", [False, True])
+def test_tick_compiled_equals_tick_in_python(compliant):
+    """Plumbing: the numba-compiled tick is the plain-Python one on the Luenberger observer
+    (the facts are above), moving at 2 rad/s with all three sensors in view, so that its
+    encoder and edge corrections run from the first sample."""
+    from sheetsteer.engines.sensing import compiled_tick
+
+    rng = np.random.default_rng(1)
+    x = np.zeros(N_STATE)
+    x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
+    obs = [Observer(compliant) for _ in range(2)]
+    for ob in obs:
+        ob.xh[S.THETA1_DOT] = ob.xh[S.THETA2_DOT] = 2.0
+        ob.p[:3, :3] = np.diag([400.0, 400.0, math.radians(5.0) ** 2])
+    arrs = [[np.zeros(N_ENC), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
+            for _ in range(2)]
+    tick = compiled_tick()
+    x_prev = x.copy()
+    t_s = 5e-4
+    for k in range(40):
+        t = k * t_s
+        x_new = x.copy()
+        x_new[S.X] += 20.0 * t
+        x_new[S.THETA1] = x_new[S.THETA2] = 2.0 * t
+        u = 0.1 * rng.standard_normal(4)
+        en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
+        for fn, ob, a in ((observer_tick, obs[0], arrs[0]), (tick, obs[1], arrs[1])):
+            fn(k, (k - 1) * t_s, t, x_prev, x_new, u, en, sn, ob.ep, ob.op, ob.ap, ob.xh, ob.p,
+               ob.w, ob.wv, ob.wm, ob.ph, ob.hrow, *a, ob.stats, ob.acq, ob.abuf,
+               np.zeros((1, N_HIST_COLS)))
+        x_prev = x_new
+    fa, fb = obs
+    assert fa.acq[0] == 0.0 and fa.stats[0] > 40  # handed over: the observer corrected
+    np.testing.assert_allclose(fa.xh, fb.xh, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(fa.p, fb.p, rtol=1e-10, atol=1e-18)
+    assert abs(fa.xh[S.Y]) < 0.01  # and it estimated (the truth's y is 0)
