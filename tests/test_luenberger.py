@@ -23,6 +23,7 @@ from sheetsteer.model.edge_sensors import (
     edge_jacobian,
     pack_sensing,
 )
+from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
 from sheetsteer.model.luenberger import (
     double_pole_gains,
@@ -30,7 +31,6 @@ from sheetsteer.model.luenberger import (
     first_order_gain,
     pole_pair_gains,
 )
-from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.model.observer import (
     N_STATS,
     ObserverParams,
