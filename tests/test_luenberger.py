@@ -316,3 +316,39 @@ def test_tick_compiled_equals_tick_in_python(compliant):
     np.testing.assert_allclose(fa.xh, fb.xh, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(fa.p, fb.p, rtol=1e-10, atol=1e-18)
     assert abs(fa.xh[S.Y]) < 0.01  # and it estimated (the truth's y is 0)
+
+
+def test_noise_left_in_the_pose_is_the_designed_first_order_filters():
+    """An independent fact of the gains' noise: at rest under three sensors, reading i's
+    coordinate s_i = H_i e of the error is the first-order filter s+ = (1 - a) s + a v, so
+    its steady variance is a / (2 - a) r_i (r_i = r_scan / n); the pose's covariance is
+    H^-1 diag(.) H^-T.  Measured over 200000 seeded samples (compiled), within 8 % (about 5
+    standard errors of a variance over ~7700 independent stretches); the Joseph-form P the
+    observer carries reaches the same matrix (1 %)."""
+    numba = pytest.importorskip("numba")
+
+    @numba.njit
+    def run(xh, p, ep, noise, r_scan, omega, omega_c, ell, stats, w, out):
+        ev, valid = np.zeros(3), np.ones(3)
+        tau, nscan = np.zeros(3), np.full(3, 2.0)
+        for k in range(noise.shape[0]):
+            for i in range(3):
+                ev[i] = edge_crossing(ep, i, 0.0, 0.0, 0.0)[0] + noise[k, i]
+            edge_correct(xh, p, ev, valid, tau, nscan, ep, (0.0, 0.0, 0.0), r_scan, 0.0,
+                         omega, omega_c, ell, stats, w)
+            for j in range(3):
+                out[k, j] = xh[j]
+
+    ob = Observer()
+    r_scan, n = 33.3e-6, 2.0  # one scan's 5.8 um [mm^2], two scans a reading
+    noise = np.random.default_rng(7).standard_normal((200_000, 3)) * math.sqrt(r_scan / n)
+    out = np.empty_like(noise)
+    ob.p[:] = 0.0
+    run(ob.xh, ob.p, ob.ep, noise, r_scan, ob.opar.luen_pose_rad_s, ob.opar.luen_creep_rad_s,
+        ob.opar.luen_skew_length_mm, ob.stats, ob.w, out)
+    a = 1.0 - math.exp(-ob.opar.luen_pose_rad_s * n / RATE)
+    h_inv = np.linalg.inv(_jacobian(ob.ep, range(3), np.zeros(3)))
+    want = h_inv @ np.diag(np.full(3, a / (2.0 - a) * r_scan / n)) @ h_inv.T
+    got = np.cov(out[1000:].T)
+    np.testing.assert_allclose(np.diag(got), np.diag(want), rtol=0.08)
+    np.testing.assert_allclose(ob.p[:3, :3], want, rtol=0.01, atol=1e-3 * np.abs(want).max())

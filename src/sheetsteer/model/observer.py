@@ -187,7 +187,9 @@ class ObserverParams:
         ``observer = "luenberger"``: the rate [1/s] at which an edge-observed
         coordinate of the pose error decays (its eigenvalue exp(-w D) per reading
         covering D s of scans); 200: 5 ms, and one scan's 5.8 um of noise (5 um and
-        the 10 um pitch) leaves sqrt(w / (2 line rate)) of it, 0.8 um, in y.
+        the 10 um pitch) leaves sqrt(w / (2 line rate)) of it, 0.82 um, in each
+        reading's coordinate, and 0.58 um in y, the two side sensors' mean (measured
+        on the paper scenario: 0.59 um RMS).
     luen_skew_length_mm : float
         The length that weighs a skew against a position in the edge gains [mm]
         (W = diag(1, 1, 1/l^2)); 100, half the side sensors' baseline.
