@@ -52,7 +52,7 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
            "control/plan_reference.py", "model/observer.py", "model/luenberger.py",
            "model/edge_sensors.py",
-           "model/acquisition.py", "model/encoders.py")
+           "model/acquisition.py", "model/encoders.py", "model/edge_faults.py")
 
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)
 ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4

@@ -17,6 +17,7 @@ import numpy as np
 
 from sheetsteer.jit import HAVE_NUMBA
 from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
+from sheetsteer.model.edge_faults import FM_BASE, isolation_summary
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     N_EP,
@@ -40,7 +41,7 @@ from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
 SOURCES = ("engines/sensing.py", "model/observer.py", "model/luenberger.py",
-           "model/acquisition.py",
+           "model/acquisition.py", "model/edge_faults.py",
            "model/edge_sensors.py", "model/encoders.py",
            "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
 _TICK = None
@@ -260,6 +261,7 @@ def estimation_summary(rec: dict, period_s: float, stats) -> dict:
         "edge_readings_rejected": int(rejected),
         "edge_mean_nis": nis / used if used > 1 else None,
         "observer_reacquisitions": int(stats[3]),
+        **isolation_summary(np.asarray(stats)[FM_BASE:], SENSOR_NAMES),
         **slip_summary(rec),
     }
 

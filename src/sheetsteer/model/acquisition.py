@@ -144,6 +144,27 @@ def push(acq, buf, i, z, w, ox, oy, ophi, t, bin_mm, along_mm):
 
 
 @jitable
+def drop_sensor(acq, buf, i):
+    """Remove every entry of sensor i from the buffer (a sensor found faulty), keeping the
+    others in order."""
+    n = int(acq[A_N])
+    m = 0
+    for e in range(n):
+        if int(buf[e, B_SENSOR]) == i:
+            continue
+        if m != e:
+            for c in range(N_BUF_COLS):
+                buf[m, c] = buf[e, c]
+        m += 1
+    acq[A_N] = m
+    for j in range(N_EDGE):
+        acq[A_LAST + j] = -1.0
+    for e in range(m):
+        acq[A_LAST + int(buf[e, B_SENSOR])] = e
+    acq[A_BOUND + i] = math.nan
+
+
+@jitable
 def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
     """Negative information of this sample, at its odometry pose o: a sensor that gives
     no reading but sees its view all sheet or all background (``acq[A_VIEW + i]``,

@@ -56,7 +56,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model import acquisition, luenberger
+from sheetsteer.model import acquisition, edge_faults, luenberger
 from sheetsteer.model.acquisition import (
     A_DPHI,
     A_DX,
@@ -67,6 +67,7 @@ from sheetsteer.model.acquisition import (
     A_T,
     A_VIEW,
 )
+from sheetsteer.model.edge_faults import FM_BASE, M_USE, N_FM, chi2_1_quantile
 from sheetsteer.model.edge_sensors import (
     E_ALONG,
     N_EDGE,
@@ -205,6 +206,27 @@ class ObserverParams:
         differentiates the readings' noise: on the paper scenario (compliant, 15 s) 200,
         50, 20, 10 and 5 gave 0.151, 0.050, 0.028, 0.028 and 0.035 mm/s RMS of slip
         estimate error, and 0.92, 0.71, 0.65, 0.61 and 0.60 um RMS of y error.
+    obs_fault_isolation : bool
+        Test every edge sensor against the odometry over time and isolate one that
+        fails (:mod:`sheetsteer.model.edge_faults`: a stuck or biased sensor, which
+        three sensors for three coordinates cannot reveal at one sample); True.
+    obs_fault_alarm : float
+        False-alarm probability of one differential test (chi-square, one degree of
+        freedom) [1]; 1e-9: its threshold is 37.3 (6.1 sigma), and at 2000 tests per
+        second of 3 sensors at most one false isolation per 1.7e5 s of running.
+    obs_fault_suspect : float
+        The same, for the sensor whose readings the gate has rejected
+        ``obs_reacquire_samples`` times in a row (tested in place of starting a
+        re-acquisition) [1]; 1e-3 (3.3 sigma): the gate's rejections are evidence
+        already, the test only tells the sensor's fault from the filter's.
+    obs_fault_window_s : float
+        The longest time over which a sensor's reading is compared with the odometry
+        [s]; 0.05: the odometry's drift sqrt(q_pos dt), 6.7 um at the default
+        ``obs_pose_sigma_mm_s``, stays about one reading's noise, and a stuck sensor
+        is found once its edge has moved by about 50 um (6.1 sigma) within it.
+    obs_fault_rejoin_s : float
+        An isolated sensor takes part again after its readings have passed the
+        differential test and the gate for this long in a row [s]; 0.2.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -229,12 +251,22 @@ class ObserverParams:
     luen_wheel_rad_s: float = 1000.0
     luen_steer_rad_s: float = 500.0
     luen_creep_rad_s: float = 10.0
+    obs_fault_isolation: bool = True
+    obs_fault_alarm: float = 1e-9
+    obs_fault_suspect: float = 1e-3
+    obs_fault_window_s: float = 0.05
+    obs_fault_rejoin_s: float = 0.2
 
     def __post_init__(self) -> None:
         if self.observer not in OBSERVER_KINDS:
             raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {self.observer!r}")
-        if not isinstance(self.obs_raw_speed, bool):
-            raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
+        for name in ("obs_raw_speed", "obs_fault_isolation"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        for name in ("obs_fault_alarm", "obs_fault_suspect"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and 0.0 < v < 1.0):
+                raise ValueError(f"{name} must be a probability in (0, 1), got {v!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
                      "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma",
                      "obs_creep_sigma_mm_s2"):
@@ -243,7 +275,8 @@ class ObserverParams:
                      "obs_p0_creep_mm_s",
                      "obs_acquire_handover_mm", "obs_acquire_handover_deg",
                      "obs_acquire_bin_mm", "luen_pose_rad_s", "luen_skew_length_mm",
-                     "luen_wheel_rad_s", "luen_steer_rad_s", "luen_creep_rad_s"):
+                     "luen_wheel_rad_s", "luen_steer_rad_s", "luen_creep_rad_s",
+                     "obs_fault_window_s", "obs_fault_rejoin_s"):
             check_positive(name, getattr(self, name))
         for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
@@ -255,8 +288,9 @@ class ObserverParams:
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
  O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
- O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW, O_L_CREEP) = range(33)
-N_OP = 33
+ O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW, O_L_CREEP, O_F_ON,
+ O_F_ALARM, O_F_SUSPECT, O_F_WINDOW, O_F_REJOIN) = range(38)
+N_OP = 38
 #: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
 #: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
@@ -269,8 +303,9 @@ def filter_size(compliant: bool) -> int:
 
 
 #: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
-#: re-acquisitions, and per sensor the readings in a row the gate rejected
-N_STATS = 4 + N_EDGE
+#: re-acquisitions, and per sensor the readings in a row the gate rejected; then the
+#: sensor fault monitor's block (:mod:`sheetsteer.model.edge_faults`, from ``FM_BASE``)
+N_STATS = FM_BASE + N_FM
 
 
 def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
@@ -329,6 +364,10 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_L_POSE], out[O_L_SKEW] = op.luen_pose_rad_s, op.luen_skew_length_mm
     out[O_L_WHEEL], out[O_L_STEER] = op.luen_wheel_rad_s, op.luen_steer_rad_s
     out[O_L_CREEP] = op.luen_creep_rad_s
+    out[O_F_ON] = 1.0 if op.obs_fault_isolation else 0.0
+    out[O_F_ALARM] = chi2_1_quantile(op.obs_fault_alarm)
+    out[O_F_SUSPECT] = chi2_1_quantile(op.obs_fault_suspect)
+    out[O_F_WINDOW], out[O_F_REJOIN] = op.obs_fault_window_s, op.obs_fault_rejoin_s
     return tuple(float(v) for v in out)
 
 
@@ -634,10 +673,15 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     memory (:mod:`sheetsteer.model.encoders`): their speed readings are predicted at their
     age (:func:`speed_updates`)."""
     a1 = a2 = 0.0
+    fm = stats[FM_BASE:]  # the sensor fault monitor (model.edge_faults)
+    use = fm[M_USE:M_USE + N_EDGE]  # the readings the observer takes
+    faults = op[O_F_ON] > 0.0
     dt = t - t_prev if k > 0 and t > t_prev else op[O_PERIOD]
     if k > 0:
         v1, v2 = xh[S.THETA1_DOT], xh[S.THETA2_DOT]
+        edge_faults.before_prediction(fm, xh)
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
+        edge_faults.after_prediction(fm, xh)
         a1 = (xh[S.THETA1_DOT] - v1) / (t - t_prev)  # the acceleration the filter believes
         a2 = (xh[S.THETA2_DOT] - v2) / (t - t_prev)
     mode = int(op[O_ENC_MODE])
@@ -646,29 +690,48 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         speed_readings(k, t_prev, t, x_prev, x, mode, int(op[O_WIN_N]), op[O_PERIOD],
                        op[O_TIMER_HZ], op[O_Q_THETA], enc, ehist)
     edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, held, ev, evalid, etau, enscan)
-    for i in range(N_EDGE):  # covered or clear, where no edge is read
-        acq[A_VIEW + i] = 0.0 if evalid[i] > 0.0 else edge_view(ep, i, t, x[S.X], x[S.Y],
-                                                                 x[S.PHI])
+    compliant = xh.shape[0] > N_STATE
+    new = edge_faults.monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p,
+                              filter_twist(xh, op[O_R], op[O_B]), op[O_R_EDGE_SCAN],
+                              op[O_GATE], op[O_Q_POS], op[O_Q_PHI],
+                              op[O_Q_CREEP] if compliant else 0.0,
+                              op[O_Q_CREEP_PHI] if compliant else 0.0, op[O_F_ALARM],
+                              op[O_F_WINDOW], op[O_F_REJOIN], faults)
+    for i in range(N_EDGE):  # covered or clear, where no edge is read (an isolated sensor:
+        # unknown)
+        acq[A_VIEW + i] = (0.0 if evalid[i] > 0.0 or edge_faults.isolated(fm, i)
+                           else edge_view(ep, i, t, x[S.X], x[S.Y], x[S.PHI]))
     encoder_readings(x, state_noise_k, op, enc)
     if mode != COUNTS:  # linear in the state: their place among the updates is immaterial
         speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, w[0], dt)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
     if acq[A_ON] > 0.0:
-        correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False, w, dt)
-        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        for i in range(N_EDGE):  # a sensor isolated now leaves the batch
+            if new & (1 << i):
+                acquisition.drop_sensor(acq, abuf, i)
+        correct(xh, p, enc, ev, use, etau, enscan, ep, op, 0.0, ph, hrow, stats, False, w, dt)
+        acquire_tick(t, xh, p, ev, use, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        if acq[A_ON] <= 0.0 and fm[edge_faults.M_SYNC] <= 0.0:
+            edge_faults.synchronize(fm, xh)  # the first hand-over: the odometry starts
         return
-    correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats, True, w,
+    correct(xh, p, enc, ev, use, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats, True, w,
             dt)
     worst = 0.0
+    iw = 0
     for i in range(N_EDGE):
-        worst = max(worst, stats[4 + i])
-    if worst >= op[O_REACQ]:  # locked onto a wrong pose: acquire it again from here
+        if stats[4 + i] > worst:
+            worst, iw = stats[4 + i], i
+    if worst >= op[O_REACQ]:
+        if edge_faults.suspected(fm, iw, t, op[O_F_SUSPECT], faults):
+            stats[4 + iw] = 0.0  # the sensor is at fault, not the filter: it is isolated
+            return
+        # locked onto a wrong pose: acquire it again from here
         # x keeps its own variance while the lead edge is unseen: the side edges do not
         # observe it, and a wide x would wander off with the side readings
-        px = op[O_P0_POS] if evalid[N_EDGE - 1] > 0.0 else p[S.X, S.X]
+        px = op[O_P0_POS] if use[N_EDGE - 1] > 0.0 else p[S.X, S.X]
         acquisition.start(acq, px, op[O_P0_POS], op[O_P0_PHI])
-        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        acquire_tick(t, xh, p, ev, use, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
         for i in range(N_EDGE):
             stats[4 + i] = 0.0
         stats[3] += 1.0

@@ -1,0 +1,240 @@
+"""Fault isolation of the edge sensors: each sensor checked against the odometry over time.
+
+Three edge sensors give three readings for the pose's three coordinates, so a sample's
+readings are always consistent with *some* pose: a stuck or biased sensor has no
+instantaneous redundancy, and the observer follows it.  The odometry gives redundancy
+over time: what each sensor's edge did since a while ago is known from the wheels
+alone, and a stuck sensor reads a constant while the odometry says its edge moved.
+
+**The differential test.**  The monitor keeps its own odometry pose o: synchronized
+with the estimate when the observer first holds the pose (the acquisition's hand-over),
+then moved only by the prediction's motion each period (the world rigid motion
+T = x-(k) x+(k-1)^-1 of SE(2), which the wheels fix whatever the pose: module doc of
+:mod:`sheetsteer.model.acquisition`), never by an edge reading.  Per sensor it holds an
+anchor: a reading z_a (variance R_a) and its crossing h_a = h_i(o) predicted at o then.
+Each later reading z (variance R) gives
+
+    d = (z - z_a) - (h_i(o) - h_i(o_a)),
+    var d = R + R_a + (J_x^2 + J_y^2) q_pos dt + J_phi^2 q_phi dt   (+ the creep's
+            (J_x^2 + J_y^2) q_c dt^3/3 + J_phi^2 q_cphi dt^3/3 on the compliant plant),
+
+with J the derived Jacobian of the crossing and q the observer's own random-walk
+densities of the pose (the slip and creep the odometry leaves out) over the dt since
+the anchor: under a healthy sensor and an odometry as good as the observer's model
+says, d^2 / var d is chi-square with one degree of freedom.  It does not involve the
+estimate (only through J, at o) nor the other sensors, so the sensor that fails it
+is the faulty one.  The anchor moves to the newest reading once it is ``window`` old
+(the odometry's drift grows with dt, a stuck sensor's d with the travel), and
+after a failed test.
+
+**Isolation.**  d^2 / var d above the chi-square quantile of the false-alarm
+probability ``alarm`` per test isolates the sensor: the observer takes no more
+readings from it (neither the filter nor an acquisition, whose batch drops it), so
+the pose direction only it observed is dead-reckoned and its covariance grows with
+the prediction's Q.  With 3 sensors at 2000 tests per second, alarm = 1e-9 gives at
+most one false alarm per 1.7e5 s of running (union bound).  A stricter test comes on
+the observer's own suspicion: when its gate has rejected ``obs_reacquire_samples``
+readings of one sensor in a row (until now a re-acquisition, which trusted the stuck
+reading again), the sensor's last d is tested at ``suspect`` (1e-3); failing, it is
+isolated in place of the re-acquisition; passing (the sensor agrees with the
+odometry: the filter is what is wrong), the re-acquisition starts as before.
+
+**Rejoining.**  An isolated sensor is still tested; once its readings have passed the
+differential test *and* the observer's gate (its innovation against the dead-reckoned
+estimate, whose covariance has grown honestly) for ``rejoin`` seconds in a row, it
+takes part again.  A stuck sensor at rest passes the differential test but not the
+gate once the sheet has moved away from where it stuck.
+
+The kernels are plain-float ``@jitable`` functions on the array the caller owns (the
+observer's ``stats`` from :data:`FM_BASE` on: :data:`N_FM` floats).
+"""
+
+from __future__ import annotations
+
+from statistics import NormalDist
+
+from sheetsteer.jit import jitable
+from sheetsteer.model.acquisition import compose, inverse
+from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian
+
+#: per sensor: isolated (1/0), time isolated [s], isolations, time of the first [s],
+#: anchor reading [mm], its variance [mm^2], its time [s], its predicted crossing at o [mm],
+#: anchor held (1/0), the last test's d^2 / var d
+(F_ISO, F_ISO_T, F_ISO_N, F_FIRST, F_AZ, F_AR, F_AT, F_AH, F_OK, F_NIS) = range(10)
+F_PER = 10
+#: the use flags of the sample's readings (valid and not isolated), the odometry pose o,
+#: the estimate's pose before the prediction, o synchronized (1/0)
+M_USE = N_EDGE * F_PER
+M_O = M_USE + N_EDGE
+M_PREV = M_O + 3
+M_SYNC = M_PREV + 3
+N_FM = M_SYNC + 1
+#: where the monitor's block starts in the observer's stats (its 4 counters and the
+#: per-sensor rejection runs come first)
+FM_BASE = 4 + N_EDGE
+
+
+def chi2_1_quantile(alpha: float) -> float:
+    """The threshold that a chi-square variable of one degree of freedom exceeds with
+    probability ``alpha``: the square of the normal's two-sided quantile."""
+    return NormalDist().inv_cdf(1.0 - 0.5 * alpha) ** 2
+
+
+@jitable
+def before_prediction(fm, xh):
+    """Keep the estimate's pose before the period's prediction."""
+    fm[M_PREV], fm[M_PREV + 1], fm[M_PREV + 2] = xh[0], xh[1], xh[2]
+
+
+@jitable
+def after_prediction(fm, xh):
+    """Move o by the prediction's world motion T = x- x+^-1 (once synchronized)."""
+    if fm[M_SYNC] <= 0.0:
+        return
+    ix, iy, iphi = inverse(fm[M_PREV], fm[M_PREV + 1], fm[M_PREV + 2])
+    tx, ty, tphi = compose(xh[0], xh[1], xh[2], ix, iy, iphi)
+    fm[M_O], fm[M_O + 1], fm[M_O + 2] = compose(tx, ty, tphi, fm[M_O], fm[M_O + 1],
+                                                fm[M_O + 2])
+
+
+@jitable
+def synchronize(fm, xh):
+    """Start the odometry at the estimate (the observer holds the pose): anchors dropped."""
+    fm[M_O], fm[M_O + 1], fm[M_O + 2] = xh[0], xh[1], xh[2]
+    fm[M_SYNC] = 1.0
+    for i in range(N_EDGE):
+        fm[i * F_PER + F_OK] = 0.0
+
+
+@jitable
+def isolate(fm, i, t):
+    """Sensor i is isolated from t on."""
+    o = i * F_PER
+    if fm[o + F_ISO] > 0.0:
+        return
+    if fm[o + F_ISO_N] == 0.0:
+        fm[o + F_FIRST] = t
+    fm[o + F_ISO] = 1.0
+    fm[o + F_ISO_N] += 1.0
+
+
+@jitable
+def differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi):
+    """(d, var d, dh) of reading z (variance rv) of sensor i at time t against its anchor
+    (module doc; dh = h_i(o) - h_a, the edge's travel by the odometry); var d = -1 without
+    an anchor."""
+    o = i * F_PER
+    if fm[o + F_OK] <= 0.0:
+        return 0.0, -1.0, 0.0
+    ox, oy, ophi = fm[M_O], fm[M_O + 1], fm[M_O + 2]
+    h, _ = edge_crossing(ep, i, ox, oy, ophi)
+    jac = edge_jacobian(ep, i, ox, oy, ophi)
+    dt = t - fm[o + F_AT]
+    jp = jac[0] * jac[0] + jac[1] * jac[1]
+    jf = jac[2] * jac[2]
+    var = (rv + fm[o + F_AR] + (jp * q_pos + jf * q_phi) * dt
+           + (jp * q_c + jf * q_cphi) * dt * dt * dt / 3.0)
+    dh = h - fm[o + F_AH]
+    return (z - fm[o + F_AZ]) - dh, var, dh
+
+
+@jitable
+def anchor(fm, ep, i, z, rv, t):
+    """Sensor i's anchor becomes reading z (variance rv) at time t, at the current o."""
+    o = i * F_PER
+    h, _ = edge_crossing(ep, i, fm[M_O], fm[M_O + 1], fm[M_O + 2])
+    fm[o + F_AZ], fm[o + F_AR], fm[o + F_AT], fm[o + F_AH] = z, rv, t, h
+    fm[o + F_OK] = 1.0
+
+
+@jitable
+def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_pos, q_phi,
+            q_c, q_cphi, alarm, window, rejoin, enabled):
+    """One sample: test every reading that came against its anchor, isolate a sensor that
+    fails, let an isolated one back after ``rejoin`` [s] of consistent readings, and set
+    the use flags ``fm[M_USE:]`` (a valid reading of a sensor not isolated).  ``tw`` is the
+    twist the estimate moves with (a reading's age), ``xh``, ``p`` the estimate before
+    this sample's edge corrections.  Disabled (``enabled`` False) or before the odometry
+    is synchronized, the flags are the valid flags.  Returns the sensors isolated at this
+    sample (bit i: sensor i)."""
+    new = 0
+    for i in range(N_EDGE):
+        o = i * F_PER
+        if fm[o + F_ISO] > 0.0:
+            fm[o + F_ISO_T] += dt
+        use = 1.0 if evalid[i] > 0.0 else 0.0
+        if not enabled or fm[M_SYNC] <= 0.0:
+            fm[M_USE + i] = use
+            continue
+        if use <= 0.0:
+            if fm[o + F_OK] > 0.0 and fm[o + F_ISO] <= 0.0 and t - fm[o + F_AT] > window:
+                fm[o + F_OK] = 0.0  # too long without a reading: start afresh
+            fm[M_USE + i] = 0.0
+            continue
+        z, rv = ev[i], r_scan / enscan[i]
+        d, var, dh = differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi)
+        nis = d * d / var if var > 0.0 else -1.0
+        fm[o + F_NIS] = nis
+        failed = nis > alarm
+        if fm[o + F_ISO] <= 0.0:
+            if failed:
+                isolate(fm, i, t)
+                new |= 1 << i
+            if fm[o + F_OK] <= 0.0 or failed or t - fm[o + F_AT] >= window:
+                anchor(fm, ep, i, z, rv, t)
+        elif fm[o + F_OK] <= 0.0 or failed:
+            anchor(fm, ep, i, z, rv, t)  # isolated: the evidence runs from the anchor on
+        elif t - fm[o + F_AT] >= rejoin and nis >= 0.0:
+            # consistent since the anchor, over an edge travel that a stuck sensor would
+            # have failed by twice the threshold, and within the gate of the estimate
+            ok = dh * dh >= 4.0 * alarm * var
+            if ok and gate > 0.0:
+                jac = edge_jacobian(ep, i, xh[0], xh[1], xh[2])
+                pred, _ = edge_crossing(ep, i, xh[0], xh[1], xh[2])
+                pred -= etau[i] * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+                s_var = rv
+                for a in range(3):
+                    for c in range(3):
+                        s_var += jac[a] * p[a, c] * jac[c]
+                ok = (z - pred) ** 2 <= gate * gate * s_var
+            if ok:
+                fm[o + F_ISO] = 0.0
+                anchor(fm, ep, i, z, rv, t)
+        fm[M_USE + i] = 0.0 if fm[o + F_ISO] > 0.0 else 1.0
+    return new
+
+
+@jitable
+def isolated(fm, i):
+    """Sensor i is isolated."""
+    return fm[i * F_PER + F_ISO] > 0.0
+
+
+@jitable
+def suspected(fm, i, t, threshold, enabled):
+    """The observer's gate rejected sensor i's readings many times in a row: is its last
+    differential test beyond ``threshold`` (then isolate it, True)?"""
+    if not enabled or fm[M_SYNC] <= 0.0:
+        return False
+    o = i * F_PER
+    if fm[o + F_NIS] > threshold:
+        isolate(fm, i, t)
+        fm[M_USE + i] = 0.0
+        return True
+    return False
+
+
+def isolation_summary(fm, names) -> dict:
+    """The summary's isolation figures: the sensors isolated at some time, and per sensor
+    the time isolated [s], the isolations and the time of the first [s]."""
+    out_names, t_iso, n_iso, first = [], {}, {}, {}
+    for i, name in enumerate(names):
+        o = i * F_PER
+        n = int(fm[o + F_ISO_N])
+        if n > 0:
+            out_names.append(name)
+            t_iso[name] = float(fm[o + F_ISO_T])
+            n_iso[name] = n
+            first[name] = float(fm[o + F_FIRST])
+    return {"edge_sensors_isolated": out_names, "edge_isolated_s": t_iso,
+            "edge_isolations": n_iso, "edge_first_isolated_at_s": first}
