@@ -15,12 +15,16 @@ anchor: a reading z_a (variance R_a) and its crossing h_a = h_i(o) predicted at 
 Each later reading z (variance R) gives
 
     d = (z - z_a) - (h_i(o) - h_i(o_a)),
-    var d = R + R_a + (J_x^2 + J_y^2) q_pos dt + J_phi^2 q_phi dt   (+ the creep's
-            (J_x^2 + J_y^2) q_c dt^3/3 + J_phi^2 q_cphi dt^3/3 on the compliant plant),
+    var d = R + R_a + (J_x^2 + J_y^2) q_pos dt + J_phi^2 q_phi dt,
 
 with J the derived Jacobian of the crossing and q the observer's own random-walk
-densities of the pose (the slip and creep the odometry leaves out) over the dt since
-the anchor: under a healthy sensor and an odometry as good as the observer's model
+densities of the pose (the slip the odometry leaves out) over the dt since the anchor.
+On the compliant plant o moves by the rigid kinematics alone (the filter's creep twist
+is a state the edge readings set: a stuck sensor drags it, on the paper scenario to
+1 mm/s in half a second, and o would follow), and the creep is the odometry's error:
+its prior 1-sigma c0 (``obs_p0_creep_mm_s``, 0.3 mm/s, three times the steady creep)
+as a velocity held over dt, var d += (J_x^2 + J_y^2) c0^2 dt^2 + J_phi^2 (c0/b)^2 dt^2.
+Under a healthy sensor and an odometry as good as the observer's model
 says, d^2 / var d is chi-square with one degree of freedom.  It does not involve the
 estimate (only through J, at o) nor the other sensors, so the sensor that fails it
 is the faulty one.  The anchor moves to the newest reading once it is ``window`` old
@@ -87,12 +91,14 @@ def before_prediction(fm, xh):
 
 
 @jitable
-def after_prediction(fm, xh):
-    """Move o by the prediction's world motion T = x- x+^-1 (once synchronized)."""
+def after_prediction(fm, xh, cx, cy, cphi):
+    """Move o by the prediction's world motion T = x- x+^-1 (once synchronized), without
+    the creep's share (cx, cy, cphi): the displacement the filter's creep twist added over
+    the period (a state the edge readings set, which a stuck sensor drags along)."""
     if fm[M_SYNC] <= 0.0:
         return
     ix, iy, iphi = inverse(fm[M_PREV], fm[M_PREV + 1], fm[M_PREV + 2])
-    tx, ty, tphi = compose(xh[0], xh[1], xh[2], ix, iy, iphi)
+    tx, ty, tphi = compose(xh[0] - cx, xh[1] - cy, xh[2] - cphi, ix, iy, iphi)
     fm[M_O], fm[M_O + 1], fm[M_O + 2] = compose(tx, ty, tphi, fm[M_O], fm[M_O + 1],
                                                 fm[M_O + 2])
 
@@ -132,8 +138,7 @@ def differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi):
     dt = t - fm[o + F_AT]
     jp = jac[0] * jac[0] + jac[1] * jac[1]
     jf = jac[2] * jac[2]
-    var = (rv + fm[o + F_AR] + (jp * q_pos + jf * q_phi) * dt
-           + (jp * q_c + jf * q_cphi) * dt * dt * dt / 3.0)
+    var = rv + fm[o + F_AR] + (jp * q_pos + jf * q_phi) * dt + (jp * q_c + jf * q_cphi) * dt * dt
     dh = h - fm[o + F_AH]
     return (z - fm[o + F_AZ]) - dh, var, dh
 
@@ -150,6 +155,7 @@ def anchor(fm, ep, i, z, rv, t):
 @jitable
 def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_pos, q_phi,
             q_c, q_cphi, alarm, window, rejoin, enabled):
+    # q_c, q_cphi: the creep's variance as a velocity (c0^2, (c0/b)^2; 0 on the rigid plant)
     """One sample: test every reading that came against its anchor, isolate a sensor that
     fails, let an isolated one back after ``rejoin`` [s] of consistent readings, and set
     the use flags ``fm[M_USE:]`` (a valid reading of a sensor not isolated).  ``tw`` is the

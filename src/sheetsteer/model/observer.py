@@ -289,8 +289,8 @@ class ObserverParams:
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
  O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
  O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW, O_L_CREEP, O_F_ON,
- O_F_ALARM, O_F_SUSPECT, O_F_WINDOW, O_F_REJOIN) = range(38)
-N_OP = 38
+ O_F_ALARM, O_F_SUSPECT, O_F_WINDOW, O_F_REJOIN, O_F_CREEP) = range(39)
+N_OP = 39
 #: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
 #: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
@@ -368,6 +368,7 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_F_ALARM] = chi2_1_quantile(op.obs_fault_alarm)
     out[O_F_SUSPECT] = chi2_1_quantile(op.obs_fault_suspect)
     out[O_F_WINDOW], out[O_F_REJOIN] = op.obs_fault_window_s, op.obs_fault_rejoin_s
+    out[O_F_CREEP] = op.obs_p0_creep_mm_s ** 2
     return tuple(float(v) for v in out)
 
 
@@ -681,7 +682,11 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         v1, v2 = xh[S.THETA1_DOT], xh[S.THETA2_DOT]
         edge_faults.before_prediction(fm, xh)
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
-        edge_faults.after_prediction(fm, xh)
+        h = t - t_prev
+        if xh.shape[0] > N_STATE:  # o moves without the creep twist's share
+            edge_faults.after_prediction(fm, xh, h * xh[C_X], h * xh[C_Y], h * xh[C_PHI])
+        else:
+            edge_faults.after_prediction(fm, xh, 0.0, 0.0, 0.0)
         a1 = (xh[S.THETA1_DOT] - v1) / (t - t_prev)  # the acceleration the filter believes
         a2 = (xh[S.THETA2_DOT] - v2) / (t - t_prev)
     mode = int(op[O_ENC_MODE])
@@ -694,8 +699,9 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     new = edge_faults.monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p,
                               filter_twist(xh, op[O_R], op[O_B]), op[O_R_EDGE_SCAN],
                               op[O_GATE], op[O_Q_POS], op[O_Q_PHI],
-                              op[O_Q_CREEP] if compliant else 0.0,
-                              op[O_Q_CREEP_PHI] if compliant else 0.0, op[O_F_ALARM],
+                              op[O_F_CREEP] if compliant else 0.0,
+                              op[O_F_CREEP] / op[O_B] ** 2 if compliant else 0.0,
+                              op[O_F_ALARM],
                               op[O_F_WINDOW], op[O_F_REJOIN], faults)
     for i in range(N_EDGE):  # covered or clear, where no edge is read (an isolated sensor:
         # unknown)
