@@ -22,7 +22,7 @@ densities of the pose (the slip the odometry leaves out) over the dt since the a
 On the compliant plant o moves by the rigid kinematics alone (the filter's creep twist
 is a state the edge readings set: a stuck sensor drags it, on the paper scenario to
 1 mm/s in half a second, and o would follow), and the creep is the odometry's error:
-its prior 1-sigma c0 (``obs_p0_creep_mm_s``, 0.3 mm/s, three times the steady creep)
+its 1-sigma c0 (``obs_fault_creep_mm_s``, 0.1 mm/s, the default contact's steady creep)
 as a velocity held over dt, var d += (J_x^2 + J_y^2) c0^2 dt^2 + J_phi^2 (c0/b)^2 dt^2.
 Under a healthy sensor and an odometry as good as the observer's model
 says, d^2 / var d is chi-square with one degree of freedom.  It does not involve the
@@ -44,10 +44,11 @@ isolated in place of the re-acquisition; passing (the sensor agrees with the
 odometry: the filter is what is wrong), the re-acquisition starts as before.
 
 **Rejoining.**  An isolated sensor is still tested; once its readings have passed the
-differential test *and* the observer's gate (its innovation against the dead-reckoned
-estimate, whose covariance has grown honestly) for ``rejoin`` seconds in a row, it
-takes part again.  A stuck sensor at rest passes the differential test but not the
-gate once the sheet has moved away from where it stuck.
+differential test since an anchor at least ``rejoin`` seconds old, *and* either the
+odometry moved its edge so far that a stuck reading would have failed that test by
+twice its threshold or its reading changed (a stuck sensor repeats one value), *and*
+the observer's gate (its innovation against the dead-reckoned estimate, whose
+covariance has grown honestly), it takes part again.
 
 The kernels are plain-float ``@jitable`` functions on the array the caller owns (the
 observer's ``stats`` from :data:`FM_BASE` on: :data:`N_FM` floats).
@@ -72,7 +73,13 @@ M_USE = N_EDGE * F_PER
 M_O = M_USE + N_EDGE
 M_PREV = M_O + 3
 M_SYNC = M_PREV + 3
-N_FM = M_SYNC + 1
+#: the compliant plant's creep twist, kept every window (a ring of N_SNAP, the time of the
+#: last, the ring's next slot)
+N_SNAP = 4
+M_SNAP = M_SYNC + 1
+M_SNAP_T = M_SNAP + 3 * N_SNAP
+M_SNAP_I = M_SNAP_T + 1
+N_FM = M_SNAP_I + 1
 #: where the monitor's block starts in the observer's stats (its 4 counters and the
 #: per-sensor rejection runs come first)
 FM_BASE = 4 + N_EDGE
@@ -192,8 +199,9 @@ def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_
             anchor(fm, ep, i, z, rv, t)  # isolated: the evidence runs from the anchor on
         elif t - fm[o + F_AT] >= rejoin and nis >= 0.0:
             # consistent since the anchor, over an edge travel that a stuck sensor would
-            # have failed by twice the threshold, and within the gate of the estimate
-            ok = dh * dh >= 4.0 * alarm * var
+            # have failed by twice the threshold or with a reading that changed (a stuck
+            # one repeats itself), and within the gate of the estimate
+            ok = dh * dh >= 4.0 * alarm * var or z != fm[o + F_AZ]
             if ok and gate > 0.0:
                 jac = edge_jacobian(ep, i, xh[0], xh[1], xh[2])
                 pred, _ = edge_crossing(ep, i, xh[0], xh[1], xh[2])
@@ -228,6 +236,31 @@ def suspected(fm, i, t, threshold, enabled):
         fm[M_USE + i] = 0.0
         return True
     return False
+
+
+@jitable
+def keep_creep(fm, xh, c0, t, window):
+    """Every ``window`` [s], keep the creep twist (``xh[c0:c0 + 3]``) in the ring."""
+    if t - fm[M_SNAP_T] < window and fm[M_SNAP_T] > 0.0:
+        return
+    j = int(fm[M_SNAP_I])
+    if fm[M_SNAP_T] <= 0.0:  # the first: the whole ring
+        for m in range(N_SNAP):
+            for c in range(3):
+                fm[M_SNAP + 3 * m + c] = xh[c0 + c]
+    for c in range(3):
+        fm[M_SNAP + 3 * j + c] = xh[c0 + c]
+    fm[M_SNAP_T] = t
+    fm[M_SNAP_I] = (j + 1) % N_SNAP
+
+
+@jitable
+def restore_creep(fm, xh, c0):
+    """A sensor was found faulty: the creep twist goes back to the oldest kept, 3 to 4
+    windows old (the readings of the faulty sensor dragged it while the fault went unseen)."""
+    j = int(fm[M_SNAP_I])  # the next slot is the oldest
+    for c in range(3):
+        xh[c0 + c] = fm[M_SNAP + 3 * j + c]
 
 
 def isolation_summary(fm, names) -> dict:

@@ -227,6 +227,12 @@ class ObserverParams:
     obs_fault_rejoin_s : float
         An isolated sensor takes part again after its readings have passed the
         differential test and the gate for this long in a row [s]; 0.2.
+    obs_fault_creep_mm_s : float
+        Compliant plant: the 1-sigma of the creep velocity that the fault monitor's rigid
+        odometry leaves out [mm/s] (its skew part: this over the nip spacing b); 0.1, the
+        steady creep drag / (2 c_long) of the default contact (the filter's creep twist is
+        no help: a stuck sensor drags it).  It sets the compliant plant's detection limit:
+        an edge moving faster than about 6 sigma of it, 0.6 mm/s plus the skew's share.
     """
 
     obs_accel_sigma_rad_s2: float = 20.0
@@ -256,6 +262,7 @@ class ObserverParams:
     obs_fault_suspect: float = 1e-3
     obs_fault_window_s: float = 0.05
     obs_fault_rejoin_s: float = 0.2
+    obs_fault_creep_mm_s: float = 0.1
 
     def __post_init__(self) -> None:
         if self.observer not in OBSERVER_KINDS:
@@ -278,6 +285,7 @@ class ObserverParams:
                      "luen_wheel_rad_s", "luen_steer_rad_s", "luen_creep_rad_s",
                      "obs_fault_window_s", "obs_fault_rejoin_s"):
             check_positive(name, getattr(self, name))
+        check_nonnegative("obs_fault_creep_mm_s", self.obs_fault_creep_mm_s)
         for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
             if not isinstance(v, int) or isinstance(v, bool) or v < 1:
@@ -368,7 +376,7 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_F_ALARM] = chi2_1_quantile(op.obs_fault_alarm)
     out[O_F_SUSPECT] = chi2_1_quantile(op.obs_fault_suspect)
     out[O_F_WINDOW], out[O_F_REJOIN] = op.obs_fault_window_s, op.obs_fault_rejoin_s
-    out[O_F_CREEP] = op.obs_p0_creep_mm_s ** 2
+    out[O_F_CREEP] = op.obs_fault_creep_mm_s ** 2
     return tuple(float(v) for v in out)
 
 
@@ -712,6 +720,10 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, w[0], dt)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
+    if compliant:  # the creep twist a faulty sensor dragged goes back to where it was
+        if new:
+            edge_faults.restore_creep(fm, xh, N_STATE)
+        edge_faults.keep_creep(fm, xh, N_STATE, t, op[O_F_WINDOW])
     if acq[A_ON] > 0.0:
         for i in range(N_EDGE):  # a sensor isolated now leaves the batch
             if new & (1 << i):
@@ -731,6 +743,8 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     if worst >= op[O_REACQ]:
         if edge_faults.suspected(fm, iw, t, op[O_F_SUSPECT], faults):
             stats[4 + iw] = 0.0  # the sensor is at fault, not the filter: it is isolated
+            if compliant:
+                edge_faults.restore_creep(fm, xh, N_STATE)
             return
         # locked onto a wrong pose: acquire it again from here
         # x keeps its own variance while the lead edge is unseen: the side edges do not

@@ -1,0 +1,170 @@
+"""Fault isolation of the edge sensors (:mod:`sheetsteer.model.edge_faults`): the
+differential test against the odometry by hand, a stuck sensor isolated and the run
+ending within its bound, the isolated direction's error within the honestly grown sigma,
+a recovered sensor let back, no false alarm on healthy runs, and both loops agreeing."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sheetsteer import paper_scenario, simulate
+from sheetsteer.model import edge_faults as ef
+from sheetsteer.model.edge_sensors import pack_sensing
+from sheetsteer.model.observer import ObserverParams
+from sheetsteer.model.edge_sensors import SensingParams
+
+EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+
+
+def stuck(sensor, at=1.0, for_s=14.0, **kw):
+    return paper_scenario(edge_fault="stuck", edge_fault_sensor=sensor, edge_fault_at_s=at,
+                          edge_fault_for_s=for_s, **EDGES, **kw)
+
+
+def test_chi_square_threshold_is_the_normal_quantile_squared():
+    """P(chi2_1 > c) = alpha: 6.109^2 at 1e-9 (two-sided normal tail 1e-9), 3.29^2 at 1e-3."""
+    assert ef.chi2_1_quantile(1e-9) == pytest.approx(6.10941 ** 2, rel=1e-4)
+    assert ef.chi2_1_quantile(1e-3) == pytest.approx(3.29053 ** 2, rel=1e-4)
+    assert math.erfc(math.sqrt(ef.chi2_1_quantile(1e-6) / 2.0)) == pytest.approx(1e-6, rel=1e-6)
+
+
+def test_differential_of_a_stuck_side_sensor_by_hand():
+    """Side sensor 1 at x_s = -100 mm, sheet at phi = 0: its crossing is y - W/2.  The
+    odometry moves the sheet 0.2 mm in y over 30 ms, the reading stays: d = -0.2 mm, and
+    var d = R + R_a + q_pos dt (J = (0, 1, x_s - x) with phi's share q_phi (x_s - x)^2 dt)."""
+    ep = pack_sensing(SensingParams(sensing="edges"), 297.0, 210.0, 0.0, True)
+    fm = np.zeros(ef.N_FM)
+    xh = np.array([0.0, 0.0, 0.0])
+    ef.synchronize(fm, xh)
+    z0 = -105.0
+    ef.anchor(fm, ep, 0, z0, 1e-5, 1.0)
+    ef.before_prediction(fm, xh)
+    ef.after_prediction(fm, np.array([0.0, 0.2, 0.0]), 0.0, 0.0, 0.0)
+    q_pos, q_phi = 9e-4, math.radians(0.005) ** 2
+    d, var, dh = ef.differential(fm, ep, 0, z0, 2e-5, 1.03, q_pos, q_phi, 0.0, 0.0)
+    assert dh == pytest.approx(0.2, abs=1e-12)
+    assert d == pytest.approx(-0.2, abs=1e-12)
+    assert var == pytest.approx(3e-5 + q_pos * 0.03 + q_phi * 100.0 ** 2 * 0.03, rel=1e-9)
+    # 0.2 mm against sigma 9.8 um: 20 sigma, beyond the 6.1 sigma of the default alarm
+    assert d * d / var > ef.chi2_1_quantile(ObserverParams().obs_fault_alarm)
+
+
+@pytest.fixture(scope="module")
+def stuck_runs():
+    """A sensor stuck from t = 1 s to the end (10 s) on the paper scenario (2 kHz, noise)."""
+    out = {}
+    for sensor in (1, 3):
+        for plant in ("rigid", "compliant"):
+            for obs in ("ekf", "luenberger"):
+                out[sensor, plant, obs] = simulate(stuck(sensor, plant=plant, observer=obs))
+    return out
+
+
+@pytest.mark.parametrize("sensor", [1, 3])
+@pytest.mark.parametrize("plant", ["rigid", "compliant"])
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_a_stuck_sensor_is_isolated_and_the_run_ends_within_its_bound(stuck_runs, sensor,
+                                                                      plant, obs):
+    """Isolated within 0.15 s of the fault (the edge must move ~6 sigma of the differential
+    first; on the compliant plant the creep's allowance widens it), for the rest of the run,
+    no re-acquisition; the estimate ends within 0.2 mm / 0.1 deg of the truth (what the
+    stuck readings dragged in before the isolation; x within 1 mm with the lead isolated
+    on the compliant plant: dead-reckoned with the creep; metres without the isolation), and on the rigid plant the sheet
+    ends within 0.05 mm and 0.05 deg of the target."""
+    res = stuck_runs[sensor, plant, obs]
+    s = res.summary()
+    name = ("side1", "side2", "lead")[sensor - 1]
+    assert s["edge_sensors_isolated"] == [name]
+    assert 1.0 <= s["edge_first_isolated_at_s"][name] <= 1.15
+    assert s["edge_isolated_s"][name] >= 8.8
+    assert s["observer_reacquisitions"] == 0
+    r = res.estimates
+    err = r["estimate"][-1, :3] - r["truth"][-1]
+    # x with the lead isolated on the compliant plant: nothing sees it, and the creep it is
+    # dead-reckoned with (0.1 mm/s while the sheet moves) drifts: measured 0.08 / 0.44 mm
+    x_bound = 1.0 if (sensor, plant) == (3, "compliant") else 0.2
+    assert abs(err[0]) <= x_bound and abs(err[1]) <= 0.2 and abs(math.degrees(err[2])) <= 0.1
+    if plant == "rigid":
+        f = s["final"]
+        assert abs(f["x_mm"]) <= 0.05 and abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05
+
+
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_the_isolated_direction_is_dead_reckoned_within_its_grown_sigma(stuck_runs, obs):
+    """With the lead sensor isolated no sensor sees x: its sigma grows with the odometry's
+    random walk (independent fact: sqrt(P_x0 + q_pos t) at least), and the true error of x
+    stays within 3 sigma of it: the rigid odometry's drift (encoder counts, steering)."""
+    res = stuck_runs[3, "rigid", obs]
+    r = res.estimates
+    t = r["t"]
+    iso = t >= 1.2
+    q_pos = ObserverParams().obs_pose_sigma_mm_s ** 2
+    sig_x = r["sigma"][iso, 0]
+    assert sig_x[-1] >= math.sqrt(q_pos * (t[-1] - 1.2))  # grown, not held
+    assert np.all(np.diff(sig_x) >= -1e-9)  # never shrinks: no reading observes it
+    err_x = r["estimate"][iso, 0] - r["truth"][iso, 0]
+    assert np.all(np.abs(err_x) <= 3.0 * sig_x + 0.01)
+
+
+def test_a_stuck_sensor_that_recovers_is_let_back():
+    """The lead sensor stuck from 1 s for 1 s: isolated at once, back within 0.5 s of its
+    recovery, and the run ends registered (rigid, EKF)."""
+    res = simulate(stuck(3, for_s=1.0))
+    s = res.summary()
+    assert s["edge_isolations"]["lead"] == 1
+    assert 1.0 <= s["edge_isolated_s"]["lead"] <= 1.5
+    f = s["final"]
+    assert abs(f["x_mm"]) <= 0.05 and abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05
+
+
+@pytest.mark.parametrize("plant", ["rigid", "compliant"])
+def test_healthy_paper_scenario_isolates_nothing_and_is_unchanged(plant):
+    """No false alarm, and the estimates are those of the observer without the monitor
+    (bit for bit: it only reads while no sensor is isolated)."""
+    a = simulate(paper_scenario(plant=plant, **EDGES))
+    b = simulate(paper_scenario(plant=plant, obs_fault_isolation=False, **EDGES))
+    assert a.summary()["edge_sensors_isolated"] == []
+    np.testing.assert_array_equal(a.estimates["estimate"], b.estimates["estimate"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+@pytest.mark.parametrize("plant", ["rigid", "compliant"])
+def test_no_false_alarm_over_the_box(obs, plant):
+    """The 12 box cases of bench_sensing (8 corners, 4 seeded inner points): nothing
+    isolated (the alarm's rate, 1e-9 per test, allows one in 1.7e5 s)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_sensing import box_points
+
+    for x0, y0, p0 in box_points(False):
+        res = simulate(paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, plant=plant,
+                                      observer=obs, **EDGES))
+        assert res.summary()["edge_sensors_isolated"] == [], (x0, y0, p0)
+
+
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_python_and_compiled_loops_agree_on_a_stuck_sensor(obs):
+    """Plumbing: side sensor 1 stuck from 0.5 s, to 0.7 s: the same isolation, estimates
+    within 1e-9 mm."""
+    sc = stuck(1, at=0.5, for_s=5.0, t_end_s=0.7, observer=obs)
+    a, b = simulate(sc), simulate(sc, engine="reference")
+    sa, sb = a.summary(), b.summary()
+    assert sa["edge_sensors_isolated"] == sb["edge_sensors_isolated"] == ["side1"]
+    assert sa["edge_first_isolated_at_s"] == sb["edge_first_isolated_at_s"]
+    np.testing.assert_allclose(a.estimates["estimate"], b.estimates["estimate"], atol=1e-9)
+
+
+@pytest.mark.parametrize("key, value", [("obs_fault_alarm", 0.0), ("obs_fault_alarm", 1.5),
+                                        ("obs_fault_suspect", -1e-3),
+                                        ("obs_fault_window_s", 0.0),
+                                        ("obs_fault_rejoin_s", -1.0),
+                                        ("obs_fault_creep_mm_s", -0.1),
+                                        ("obs_fault_isolation", "yes")])
+def test_bad_fault_values_are_refused_by_name(key, value):
+    with pytest.raises(ValueError, match=key):
+        ObserverParams(**{key: value})
