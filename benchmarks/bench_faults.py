@@ -1,0 +1,74 @@
+"""A stuck edge sensor on the paper scenario, with and without the fault isolation.
+
+Run:  python benchmarks/bench_faults.py [--fault stuck|biased|blocked] [--json FILE]
+
+Each sensor in turn (side1, side2, lead) does ``--fault`` from t = 1 s to the end of the
+10 s run (``edge_fault_for_s`` 14), on the rigid and the compliant plant, with the
+extended Kalman filter and the extended Luenberger observer (2 kHz, default noise,
+compiled loop), once with ``obs_fault_isolation`` (the default,
+sheetsteer.model.edge_faults) and once without.  Per run: the sensors isolated and when
+first, the re-acquisitions, the final estimation error of x, y [mm] and phi [deg], and
+the final pose's offset from the target.  Figures, not assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+
+from sheetsteer import paper_scenario, simulate
+
+EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+
+
+def run(sensor: int, plant: str, obs: str, fault: str, isolation: bool) -> dict:
+    sc = paper_scenario(edge_fault=fault, edge_fault_sensor=sensor, edge_fault_at_s=1.0,
+                        edge_fault_for_s=14.0, plant=plant, observer=obs,
+                        obs_fault_isolation=isolation, **EDGES)
+    res = simulate(sc)
+    s = res.summary()
+    r = res.estimates
+    err = r["estimate"][-1, :3] - r["truth"][-1]
+    f = s["final"]
+    return {"sensor": sensor, "plant": plant, "observer": obs, "fault": fault,
+            "isolation": isolation, "isolated": s["edge_sensors_isolated"],
+            "first_isolated_s": s["edge_first_isolated_at_s"],
+            "reacquisitions": s["observer_reacquisitions"],
+            "est_err_x_mm": float(err[0]), "est_err_y_mm": float(err[1]),
+            "est_err_phi_deg": math.degrees(float(err[2])),
+            "final_dx_mm": f["x_mm"] - sc.x_target_mm, "final_dy_mm": f["y_mm"] - sc.y_target_mm,
+            "final_dphi_deg": f["phi_deg"] - sc.phi_target_deg,
+            "converged": s["converged"]}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fault", default="stuck", choices=("stuck", "biased", "blocked"))
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    rows = []
+    print("sensor plant     observer   isol  isolated (first at s)          reacq "
+          "est err x/y [mm], phi [deg]      final offset x/y [mm], phi [deg]  conv")
+    for isolation in (False, True):
+        for sensor in (1, 2, 3):
+            for plant in ("rigid", "compliant"):
+                for obs in ("ekf", "luenberger"):
+                    r = run(sensor, plant, obs, args.fault, isolation)
+                    rows.append(r)
+                    iso = ", ".join(f"{k} {v:.4f}" for k, v in r["first_isolated_s"].items())
+                    print(f"{sensor:6d} {plant:9s} {obs:10s} {'on' if isolation else 'off':4s}"
+                          f"  {iso or '-':30s} {r['reacquisitions']:5d} "
+                          f"{r['est_err_x_mm']:+9.4f} {r['est_err_y_mm']:+9.4f} "
+                          f"{r['est_err_phi_deg']:+8.4f}   {r['final_dx_mm']:+9.4f} "
+                          f"{r['final_dy_mm']:+9.4f} {r['final_dphi_deg']:+8.4f}  "
+                          f"{'yes' if r['converged'] else 'no'}", flush=True)
+    if args.json:
+        from sheetsteer.files import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(rows, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
