@@ -46,11 +46,12 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fault", default="stuck", choices=("stuck", "biased", "blocked"))
     ap.add_argument("--json", default=None)
+    ap.add_argument("--isolation", default="both", choices=("both", "on", "off"))
     args = ap.parse_args()
     rows = []
     print("sensor plant     observer   isol  isolated (first at s)          reacq "
           "est err x/y [mm], phi [deg]      final offset x/y [mm], phi [deg]  conv")
-    for isolation in (False, True):
+    for isolation in {"both": (False, True), "on": (True,), "off": (False,)}[args.isolation]:
         for sensor in (1, 2, 3):
             for plant in ("rigid", "compliant"):
                 for obs in ("ekf", "luenberger"):

@@ -35,7 +35,12 @@ after a failed test.
 probability ``alarm`` per test isolates the sensor: the observer takes no more
 readings from it (neither the filter nor an acquisition, whose batch drops it), so
 the pose direction only it observed is dead-reckoned and its covariance grows with
-the prediction's Q.  With 3 sensors at 2000 tests per second, alarm = 1e-9 gives at
+the prediction's Q.  Never a third: with two sensors isolated, a failing test of the last
+one says the odometry is off (a slip the creep allowance does not cover), and only moves
+its anchor (three coordinates on the odometry alone would be worse).  (Allowing only one,
+the single-fault assumption, did worse on the paper scenario with side 2 stuck on the
+compliant plant: a slip then drives re-acquisitions on two sensors, which cannot fix
+the pose at rest.)  With 3 sensors at 2000 tests per second, alarm = 1e-9 gives at
 most one false alarm per 1.7e5 s of running (union bound).  A stricter test comes on
 the observer's own suspicion: when its gate has rejected ``obs_reacquire_samples``
 readings of one sensor in a row (until now a re-acquisition, which trusted the stuck
@@ -171,6 +176,10 @@ def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_
     is synchronized, the flags are the valid flags.  Returns the sensors isolated at this
     sample (bit i: sensor i)."""
     new = 0
+    others = 0  # sensors isolated before this sample: never all three
+    for i in range(N_EDGE):
+        if fm[i * F_PER + F_ISO] > 0.0:
+            others += 1
     for i in range(N_EDGE):
         o = i * F_PER
         if fm[o + F_ISO] > 0.0:
@@ -190,7 +199,7 @@ def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_
         fm[o + F_NIS] = nis
         failed = nis > alarm
         if fm[o + F_ISO] <= 0.0:
-            if failed:
+            if failed and others + (1 if new else 0) < 2:
                 isolate(fm, i, t)
                 new |= 1 << i
             if fm[o + F_OK] <= 0.0 or failed or t - fm[o + F_AT] >= window:
@@ -227,8 +236,15 @@ def isolated(fm, i):
 @jitable
 def suspected(fm, i, t, threshold, enabled):
     """The observer's gate rejected sensor i's readings many times in a row: is its last
-    differential test beyond ``threshold`` (then isolate it, True)?"""
+    differential test beyond ``threshold`` (then isolate it, True; not while another
+    sensor is isolated)?"""
     if not enabled or fm[M_SYNC] <= 0.0:
+        return False
+    others = 0
+    for j in range(N_EDGE):
+        if fm[j * F_PER + F_ISO] > 0.0:
+            others += 1
+    if others >= 2:
         return False
     o = i * F_PER
     if fm[o + F_NIS] > threshold:
