@@ -27,6 +27,8 @@ from sheetsteer.model.observer import (
     N_STATS,
     O_R_EDGE_SCAN,
     O_R_THETA,
+    W_E,
+    W_E0,
     ObserverParams,
     acquire_tick,
     ekf_correct,
@@ -55,6 +57,7 @@ class Filter:
         self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.acq, self.abuf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
         self.stats = np.zeros(N_STATS)
+        self.e = self.w[W_E, W_E0:W_E0 + 3]  # the modelled creep (zero: rigid)
 
     def predict(self):
         ekf_predict(self.xh, self.p, np.zeros(4), T, self.ap, self.op, self.w)
@@ -67,12 +70,12 @@ class Filter:
         if first:
             acquisition.start(self.acq, self.p[0, 0], self.p[1, 1], self.p[2, 2])
             ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
-                        self.ph, self.hrow, self.stats, False)
+                        self.ph, self.hrow, self.stats, self.e, False)
             acquire_tick(0.0, self.xh, self.p, ev, valid, tau, nscan, self.ep, self.op, self.acq,
-                         self.abuf, self.wv, self.wm, self.stats)
+                         self.abuf, self.wv, self.wm, self.stats, self.e)
         else:
             ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
-                        self.ph, self.hrow, self.stats)
+                        self.ph, self.hrow, self.stats, self.e)
 
 
 def test_encoder_channel_reaches_the_riccati_solution():

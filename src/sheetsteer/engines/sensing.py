@@ -41,15 +41,16 @@ from sheetsteer.model.state import N_STATE, S
 #: the sources the compiled observer is built from (relative to the package)
 SOURCES = ("engines/sensing.py", "model/observer.py", "model/acquisition.py",
            "model/edge_sensors.py", "model/encoders.py",
-           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
+           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
+           "model/compliance.py")
 _TICK = None
 _SLIPS = None
 
 
-def slip_series(est, r, b, out):
+def slip_series(est, op, out):
     """The filter's slip estimates (s_A, s_B) of every recorded estimate row into ``out``."""
     for k in range(est.shape[0]):
-        s = slip_estimate(est[k], r, b)
+        s = slip_estimate(est[k], op)
         for i in range(4):
             out[k, i] = s[i]
 
@@ -143,13 +144,14 @@ class EdgeObserver:
         noise = sc.sensors.sensor_noise
         self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
                                sc.x_target_mm, noise)
+        self.compliant = sc.contact.plant == "compliant"
         self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
-                                sc.mechanism.b_mm, noise, period_s)
+                                sc.mechanism.b_mm, noise, period_s,
+                                sc.contact if self.compliant else None)
         self.ap = pack_actuators(sc.actuators)
         self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
                                            period_s, noise)
         self.state_noise = state_noise
-        self.compliant = sc.contact.plant == "compliant"
         self.contact, self.r, self.b = sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm
         nf = filter_size(self.compliant)  # with the creep twist on the compliant plant
         self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
@@ -209,7 +211,7 @@ class EdgeObserver:
                "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
         if self.compliant:
             est_slip = np.empty((n, 4))
-            compiled_slips()(self.est[:n], self.r, self.b, est_slip)
+            compiled_slips()(self.est[:n], self.op, est_slip)
             out.update(creep=self.est[:n, N_STATE:], slip_estimate=est_slip,
                        slip_truth=true_slips(self.truth[:n], self.t[:n], self.contact,
                                              self.r, self.b))

@@ -56,7 +56,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model import acquisition
+from sheetsteer.model import acquisition, compliance
 from sheetsteer.model.acquisition import (
     A_DPHI,
     A_DX,
@@ -162,15 +162,24 @@ class ObserverParams:
         at 2 kHz).  A filter that has locked
         onto a wrong pose rejects every true reading and never recovers without it.
     obs_creep_sigma_mm_s2 : float
-        Compliant plant only: white-noise density of the rate of the sheet's creep
-        twist, the filter's slip states [mm/s^2 per sqrt(Hz)] (its skew part: this
-        over the nip spacing b); 0.2.  The creep is steady while the sheet moves
-        (drag / (2 c_long) = 0.1 mm/s by default, along the motion) and changes
-        as it starts, turns and stops.  On the paper scenario (compliant, 15 s)
-        0.05, 0.1, 0.2 and 0.5 gave 0.058, 0.053, 0.049 and 0.053 mm/s RMS of slip
-        estimate error: 0.2; 2 let the estimate wander (0.12 mm/s RMS).
+        Compliant plant only: white-noise density of the rate of the filter's creep
+        states [mm/s^2 per sqrt(Hz)] (its skew part: this over the nip spacing b); 0.2.
+        The filter predicts the creep with the plant's contact model
+        (:func:`model_creep`: the drag's steady -D / (2 c_long) = -0.1 mm/s along the
+        motion, and the nips' lateral creep while they steer, up to 0.95 mm/s on the
+        fly); the states carry what that model leaves out (its parameters' error, a
+        nip losing grip).  On the paper scenario (compliant, 15 s) 0.05, 0.1, 0.2, 0.5
+        and 2 gave 0.044, 0.045, 0.046, 0.055 and 0.125 mm/s RMS of slip estimate
+        error: 0.2, within 4 % of the best, keeps the states able to follow a change
+        the model lacks.
     obs_p0_creep_mm_s : float
-        Initial 1-sigma of the creep twist [mm/s] (compliant plant); 0.3.
+        Initial 1-sigma of the creep states [mm/s] (compliant plant): the creep
+        model's error; 0.05, the steady creep's share of a drag known to +-50 %.
+        Along x it is observed only while the lead edge is in view (about 60 ms on
+        the fly at 500 mm/s), so the prior sets how far x is dead-reckoned off after:
+        on the fly (section (4) of benchmarks/bench_sensing.py) 0.3 left 9-33 um of x
+        error at the end, 0.05 1.4-6.2 um, and with the plant's drag 0.1 or 0.3 N
+        (the model's 0.2) 12-18 and 20-27 um.
     obs_raw_speed : bool
         The controller reads the encoders' last speed reading itself in place of
         the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
@@ -189,7 +198,7 @@ class ObserverParams:
     obs_acquire_iterations: int = 4
     obs_reacquire_samples: int = 10
     obs_creep_sigma_mm_s2: float = 0.2
-    obs_p0_creep_mm_s: float = 0.3
+    obs_p0_creep_mm_s: float = 0.05
     obs_raw_speed: bool = False
     obs_acquire_handover_mm: float = 0.01
     obs_acquire_handover_deg: float = 0.01
@@ -217,12 +226,17 @@ class ObserverParams:
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
  O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
- O_Q_CREEP_PHI) = range(27)
-N_OP = 27
+ O_Q_CREEP_PHI, O_C_LONG, O_C_LAT, O_C_LIM, O_DRAG, O_ROT) = range(32)
+N_OP = 32
 #: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
-#: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics
+#: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics and the
+#: modelled creep (:func:`model_creep`): what the contact model leaves out
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
 N_CREEP = 3
+#: the modelled creep twist e held over a period lives in the work block ``w`` of
+#: :func:`ekf_predict`: ``w[W_E, W_E0:W_E0 + 3]`` (row 0 holds the clamped command in its
+#: first four columns); it is also the next period's warm start
+W_E, W_E0 = 0, 4
 
 
 def filter_size(compliant: bool) -> int:
@@ -236,14 +250,18 @@ N_STATS = 4 + N_EDGE
 
 
 def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
-                  noise: bool, period_s: float | None = None) -> tuple[float, ...]:
+                  noise: bool, period_s: float | None = None,
+                  contact=None) -> tuple[float, ...]:
     """The tuple the filter kernels read (mm, rad, s).
 
     ``sensors`` (:class:`~sheetsteer.model.hardware.SensorParams`) gives the
     encoders' resolution, their speed window and the steering noise, ``sensing``
     (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors' and
     the encoders' speed mode; ``period_s``, the control period, is needed by the
-    speed modes (the window in periods).
+    speed modes (the window in periods).  ``contact``
+    (:class:`~sheetsteer.model.compliance.ContactParams`, compliant plant) gives the
+    filter's creep model (:func:`model_creep`): the nominal stiffnesses, friction limit
+    and drag, without the slip fault (a fault the filter does not know of).
     """
     mode = ENCODER_SPEEDS.index(sensing.encoder_speed)
     if mode != COUNTS and period_s is None:
@@ -284,6 +302,11 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_HAND_POS] = op.obs_acquire_handover_mm
     out[O_HAND_PHI] = math.radians(op.obs_acquire_handover_deg)
     out[O_BIN] = op.obs_acquire_bin_mm
+    if contact is not None:
+        cp = compliance.pack_contact(contact)
+        out[O_C_LONG], out[O_C_LAT] = cp[compliance.C_LONG], cp[compliance.C_LAT]
+        out[O_C_LIM], out[O_DRAG] = cp[compliance.C_LIM], cp[compliance.C_DRAG]
+        out[O_ROT] = cp[compliance.C_ROT]
     return tuple(float(v) for v in out)
 
 
@@ -314,36 +337,64 @@ def initial_estimate(x_nominal: np.ndarray, op: ObserverParams, compliant: bool 
 
 # --- the kernels --------------------------------------------------------------------------
 @jitable
-def filter_twist(xs, r, b):
-    """The sheet twist the filter believes: the generated rigid twist (eqs. 17-19), plus the
-    creep twist where the filter holds it (the compliant plant)."""
+def model_creep(xs, op, e, tw, s):
+    """The creep twist the filter's contact model gives at xs, into ``e`` (3): the
+    compliant plant's force balance (:func:`~sheetsteer.model.compliance.compliant_solve`,
+    the plant's own equations, with the nominal contact of ``op``) minus the rigid twist
+    (eqs. 17-19).  In steady motion it is the drag's creep, -D / (2 c_long) along the
+    motion; while the nips steer, the lateral creep of their mismatch.  ``e`` on entry is
+    the warm start (the last period's); a balance that does not converge leaves it.
+    ``tw`` (3) and ``s`` (4) are work space."""
+    r, b = op[O_R], op[O_B]
+    rig = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
+                          xs[S.PHI1], xs[S.PHI2], r, b)
+    for i in range(3):
+        tw[i] = rig[i] + e[i]
+    ratio = compliance.compliant_solve(xs, r, b, op[O_C_LONG], op[O_C_LAT], op[O_C_LIM],
+                                       op[O_C_LIM], op[O_DRAG], op[O_ROT], tw, s)
+    if ratio <= compliance.BALANCE_FAIL_RATIO:  # False for NaN
+        for i in range(3):
+            e[i] = tw[i] - rig[i]
+
+
+@jitable
+def filter_twist(xs, r, b, e):
+    """The sheet twist the filter believes: the generated rigid twist (eqs. 17-19), plus,
+    where the filter holds the creep (the compliant plant), the modelled creep ``e``
+    (:func:`model_creep`, held over the period) and the creep states."""
     tw = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                          xs[S.PHI1], xs[S.PHI2], r, b)
     if xs.shape[0] > N_STATE:
-        return (tw[0] + xs[C_X], tw[1] + xs[C_Y], tw[2] + xs[C_PHI])
+        return (tw[0] + e[0] + xs[C_X], tw[1] + e[1] + xs[C_Y], tw[2] + e[2] + xs[C_PHI])
     return (tw[0], tw[1], tw[2])
 
 
 @jitable
-def flow_into(xs, u, r, b, dx):
+def flow_into(xs, u, r, b, e, dx):
     """The filter's flow f(x) + B u (plain floats) into dx: the rigid plant's (the generated
-    twist), the pose moved on by the creep twist, which itself stays (a random walk)."""
-    plant_rates_into(xs, u, filter_twist(xs, r, b), dx)
+    twist), the pose moved on by the modelled creep ``e`` and the creep states, which
+    themselves stay (a random walk)."""
+    plant_rates_into(xs, u, filter_twist(xs, r, b, e), dx)
     for i in range(N_STATE, xs.shape[0]):
         dx[i] = 0.0
 
 
 @jitable
-def slip_estimate(xs, r, b):
+def slip_estimate(xs, op):
     """The slip velocities (s_A, s_B) [mm/s] the filter's state implies: s_k = J_k tw - w_k
     with the plant's contact Jacobian and wheel surface velocities (the generated
     ``contact_jacobian``, ``wheel_surface_velocity``: the compliant plant's definition,
-    :mod:`sheetsteer.model.compliance`) and the filter's twist (rigid + creep)."""
+    :mod:`sheetsteer.model.compliance`) and the filter's twist (rigid + modelled creep at
+    xs + creep states)."""
+    r, b = op[O_R], op[O_B]
     args = (xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1],
             xs[S.PHI2], r, b)
     J = gen.contact_jacobian(*args)
     w = gen.wheel_surface_velocity(*args)
-    tw = filter_twist(xs, r, b)
+    e = np.zeros(3)
+    if xs.shape[0] > N_STATE:
+        model_creep(xs, op, e, np.empty(3), np.empty(4))
+    tw = filter_twist(xs, r, b, e)
     out = np.empty(4)
     for i in range(4):
         out[i] = J[3 * i] * tw[0] + J[3 * i + 1] * tw[1] + J[3 * i + 2] * tw[2] - w[i]
@@ -374,29 +425,33 @@ def flow_jacobian_into(xs, r, b, a):
 def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
 
-    ``w`` is a (6 + 2 n, n) work block (n the filter's size).  The mean: RK4 of the
-    rigid plant (with the creep twist, where held) under the command clamped as the
-    actuators clamp it, then the hard stops; the covariance: F P F^T + Q with
-    F = I + h A(xh).
+    ``w`` is a (6 + 2 n, n) work block (n the filter's size; ``w[W_E, W_E0:W_E0 + 3]``
+    keeps the modelled creep across periods).  The mean: RK4 of the rigid plant (with,
+    where held, the modelled creep at the period's start, :func:`model_creep`, and the
+    creep states) under the command clamped as the actuators clamp it, then the hard
+    stops; the covariance: F P F^T + Q with F = I + h A(xh).
     """
     nf = xh.shape[0]
     r, b = op[O_R], op[O_B]
     u = w[0, :4]
     clamp_command(u_cmd, ap, u)
     k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
+    e = w[W_E, W_E0:W_E0 + 3]
+    if nf > N_STATE:  # the creep over the period (k1 is work space until RK4 fills it)
+        model_creep(xh, op, e, k1[0:3], k1[3:7])
     a = w[6:6 + nf]
     fp = w[6 + nf:6 + 2 * nf]
     flow_jacobian_into(xh, r, b, a)  # A at the start of the period
-    flow_into(xh, u, r, b, k1)
+    flow_into(xh, u, r, b, e, k1)
     for i in range(nf):
         xs[i] = xh[i] + 0.5 * h * k1[i]
-    flow_into(xs, u, r, b, k2)
+    flow_into(xs, u, r, b, e, k2)
     for i in range(nf):
         xs[i] = xh[i] + 0.5 * h * k2[i]
-    flow_into(xs, u, r, b, k3)
+    flow_into(xs, u, r, b, e, k3)
     for i in range(nf):
         xs[i] = xh[i] + h * k3[i]
-    flow_into(xs, u, r, b, k4)
+    flow_into(xs, u, r, b, e, k4)
     for i in range(nf):
         xh[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     apply_stops(xh, ap)
@@ -469,11 +524,11 @@ def encoder_readings(x, noise_k, op, out):
 
 
 @jitable
-def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats,
+def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats, e,
                 edges=True):
     """All of one sample's readings, in order: encoders (4), then the edge readings
     that came (``edges`` False: the encoders only, while acquiring).  ``stats``: see
-    :data:`N_STATS`."""
+    :data:`N_STATS`; ``e`` the modelled creep of the period (:func:`model_creep`)."""
     for i in range(xh.shape[0]):
         hrow[i] = 0.0
     idx = (S.THETA1, S.THETA2, S.PHI1, S.PHI2)
@@ -488,7 +543,7 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     if not edges:
         return
     r, b = op[O_R], op[O_B]
-    tw = filter_twist(xh, r, b)
+    tw = filter_twist(xh, r, b, e)
     for i in range(N_EDGE):
         if evalid[i] <= 0.0:
             continue
@@ -510,7 +565,7 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
 
 
 @jitable
-def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats):
+def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats, e):
     """One sample of the acquisition (:mod:`sheetsteer.model.acquisition`).
 
     The odometry pose is the (predicted) estimate with the current D taken out,
@@ -520,13 +575,16 @@ def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, 
     and the estimate's pose and its covariance become the batch's (uncorrelated with
     the wheel states, which the encoders keep).  Once the
     batch's sigmas are within the hand-over bounds the filter takes over.  ``wv`` (9)
-    and ``wm`` (9 x 9) are work space.
+    and ``wm`` (9 x 9) are work space.  The odometry is the filter's prediction, with
+    the modelled creep ``e`` and the creep states where held (the compliant plant).
     """
     r, b = op[O_R], op[O_B]
     ix, iy, iphi = acquisition.inverse(acq[A_DX], acq[A_DY], acq[A_DPHI])
     ox, oy, ophi = acquisition.compose(xh[S.X], xh[S.Y], xh[S.PHI], ix, iy, iphi)
     tw = gen.sheet_twist(ox, oy, ophi, xh[S.THETA1_DOT], xh[S.THETA2_DOT], xh[S.PHI1],
                          xh[S.PHI2], r, b)
+    if xh.shape[0] > N_STATE:
+        tw = (tw[0] + e[0] + xh[C_X], tw[1] + e[1] + xh[C_Y], tw[2] + e[2] + xh[C_PHI])
     along = ep[E_ALONG]  # the side sensors' half-length along their edge: L/2
     acq[A_T], acq[A_QPOS], acq[A_QPHI] = t, op[O_Q_POS], op[O_Q_PHI]
     for i in range(N_EDGE):
@@ -591,11 +649,13 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
+    e = w[W_E, W_E0:W_E0 + 3]  # the modelled creep of this period (zero when rigid)
     if acq[A_ON] > 0.0:
-        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False)
-        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, e,
+                    False)
+        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats, e)
         return
-    ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats)
+    ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats, e)
     worst = 0.0
     for i in range(N_EDGE):
         worst = max(worst, stats[4 + i])
@@ -604,7 +664,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         # observe it, and a wide x would wander off with the side readings
         px = op[O_P0_POS] if evalid[N_EDGE - 1] > 0.0 else p[S.X, S.X]
         acquisition.start(acq, px, op[O_P0_POS], op[O_P0_PHI])
-        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats)
+        acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats, e)
         for i in range(N_EDGE):
             stats[4 + i] = 0.0
         stats[3] += 1.0
