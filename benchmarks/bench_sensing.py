@@ -230,7 +230,10 @@ def main() -> int:
         cds = [r["correction_distance_mm"] for r in fl]
         worst = "never" if any(c is None for c in cds) else f"{max(cds):.1f} mm"
         print(f"  [{plant}] (4) on the fly 500 mm/s: registered in {worst} of travel "
-              f"(target 300), {sum(c is not None and c <= 300 for c in cds)}/{len(cds)}")
+              f"(target 300), {sum(c is not None and c <= 300 for c in cds)}/{len(cds)}; "
+              f"ends within 0.05 (y, phi, timing error): "
+              f"{sum(r['ends_within_0.05'] for r in fl)}/{len(fl)}, worst timing or y "
+              f"error {1e3 * max(r['final_pos_err_mm'] for r in fl):.1f} um")
     print(f"\nload average {os.getloadavg()[0]:.1f}; total {time.perf_counter() - t0:.0f} s")
     if args.json:
         with open(args.json, "w") as fh:

@@ -208,10 +208,16 @@ def test_box_corner_with_a_side_edge_out_of_view(x0, y0, p0):
 @pytest.mark.parametrize("plant", ["rigid", "compliant"])
 def test_on_the_fly_registers_within_300_mm(plant):
     """Issue 11's target: at 500 mm/s with 5 mm / 2 deg of error and +-0.5 mm of timing,
-    every corner registers to 0.05 mm / 0.05 deg within 300 mm of travel."""
+    every corner registers to 0.05 mm / 0.05 deg within 300 mm of travel, and ends with
+    y, phi and the timing error x - (x_T + v t) within 0.05 mm / 0.05 deg (on the
+    compliant plant x is dead-reckoned for the last 0.46 s, through the filter's creep
+    model: the timing error was 31-53 um without it, 21-25 um with it)."""
     for y0, p0, te in itertools.product((-5.0, 5.0), (-2.0, 2.0), (-0.5, 0.5)):
         res = simulate(on_the_fly_scenario(500.0, timing_error_mm=te, y0_mm=y0, phi0_deg=p0,
                                            plant=plant, **SPEC, **EDGES))
         s = res.summary()
         assert s["correction_distance_mm"] is not None, (y0, p0, te)
         assert s["correction_distance_mm"] <= 300.0, (y0, p0, te)
+        f = s["final"]
+        assert res.success and abs(s["timing_error_mm"]) <= 0.05, (y0, p0, te)
+        assert abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05, (y0, p0, te)

@@ -197,7 +197,7 @@ def test_speed_offset_past_its_history_is_nan():
 
 
 # --- the controller on a filter fed by speed readings, in both sampled loops -------------
-from sheetsteer import ConfigError, paper_scenario, simulate  # noqa: E402
+from sheetsteer import ConfigError, on_the_fly_scenario, paper_scenario, simulate  # noqa: E402
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 SPEC = dict(final_pos_tol_mm=0.05, final_phi_tol_deg=0.05, final_steer_tol_deg=0.05)
@@ -312,10 +312,16 @@ def test_slip_summary_keys(straight_compliant):
     assert "creep" not in rigid.estimates
 
 
-def test_python_and_compiled_loops_agree_on_the_slip_estimate():
-    """Plumbing: the compliant plant's filter (with its creep states) in both loops."""
-    sc = paper_scenario(t_end_s=0.2, plant="compliant", **EDGES)
+@pytest.mark.parametrize("fly", [False, True])
+def test_python_and_compiled_loops_agree_on_the_slip_estimate(fly):
+    """Plumbing: the compliant plant's filter (with its creep model and states) in both
+    loops, at rest and on the fly (0.1 s: the acquisition, the hand-over and the lead edge
+    leaving its view)."""
+    sc = (on_the_fly_scenario(500.0, timing_error_mm=0.5, t_end_s=0.1, plant="compliant",
+                              **EDGES) if fly else
+          paper_scenario(t_end_s=0.2, plant="compliant", **EDGES))
     a, b = simulate(sc), simulate(sc, engine="reference")
+    np.testing.assert_allclose(a.estimates["estimate"], b.estimates["estimate"], atol=1e-9)
     np.testing.assert_allclose(a.estimates["creep"], b.estimates["creep"], atol=1e-9)
     np.testing.assert_allclose(a.estimates["slip_estimate"], b.estimates["slip_estimate"],
                                atol=1e-9)

@@ -204,3 +204,75 @@ def test_blackout_mid_q1_is_survived(blackout_runs):
     s = blackout_runs[0].summary()
     assert s["termination"] == "end-of-time"
     assert np.all(np.isfinite(blackout_runs[0].x))
+
+
+# --- the creep model of the compliant plant's filter ---------------------------------------
+def _steady_creep_by_hand(w, contact):
+    """The slip s [mm/s] of both nips of a sheet rolled straight along x at wheel surface
+    speed w (> 0): by symmetry s is along x and equal at the nips, and the balance of the
+    two saturated creep forces against the drag (module doc of model.compliance) is
+
+        2 c s / sqrt(1 + (c s / F)^2) = -D v / sqrt(v^2 + 1),  v = w + s,
+
+    solved for c s in closed form at fixed v, by fixed point in v (contraction ~1e-6)."""
+    c, f_max, d = (contact.creep_long_n_per_mm_s, contact.friction_limit_n, contact.drag_n)
+    s = 0.0
+    for _ in range(20):
+        v = w + s
+        g = 0.5 * d * v / math.sqrt(v * v + 1.0)
+        s = -g / math.sqrt(1.0 - (g / f_max) ** 2) / c
+    return s
+
+
+def _compliant_filter(x0, contact):
+    op = pack_observer(ObserverParams(), SensorParams(), SensingParams(), 10.0, 50.0,
+                       noise=False, contact=contact)
+    xh, p = initial_estimate(np.asarray(x0, float), ObserverParams(), True, 50.0)
+    return op, xh, p, np.zeros((6 + 2 * xh.shape[0], xh.shape[0]))
+
+
+@pytest.mark.parametrize("drag_n", [0.2, 0.5])
+def test_model_creep_in_straight_rolling_is_the_hand_balance(drag_n):
+    """At 500 mm/s straight along x the filter's creep model is the hand balance above
+    (-0.100125 mm/s at the default 0.2 N drag: -D / (2 c_long) with the creep law's
+    saturation), along x only, to 1e-9 mm/s."""
+    from sheetsteer.model.compliance import ContactParams
+    from sheetsteer.model.observer import model_creep
+
+    contact = ContactParams(plant="compliant", drag_n=drag_n)
+    x0 = np.zeros(N_STATE)
+    x0[S.X] = -130.0
+    x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = 50.0  # r = 10 mm: 500 mm/s
+    op, *_ = _compliant_filter(x0, contact)
+    e = np.zeros(3)
+    model_creep(x0, op, e, np.empty(3), np.empty(4))
+    s = _steady_creep_by_hand(500.0, contact)
+    assert s == pytest.approx(-drag_n / 2.0, rel=0.03)
+    np.testing.assert_allclose(e, [s, 0.0, 0.0], atol=1e-9)
+
+
+def test_dead_reckoned_x_drifts_by_the_creep_speed_times_the_time():
+    """Blind (no edge reading, no encoder update) at 500 mm/s straight, the compliant
+    filter's x moves by (w + s) t over 0.46 s (the on-the-fly runs' time after the lead
+    edge leaves its view): 46 um behind the rigid odometry w t, within 1e-6 mm (RK4 is
+    exact at constant speed); the rigid plant's filter drifts by none of it."""
+    from sheetsteer.model.compliance import ContactParams
+
+    contact = ContactParams(plant="compliant")
+    x0 = np.zeros(N_STATE)
+    x0[S.X] = -130.0
+    x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = 50.0
+    op, xh, p, w = _compliant_filter(x0, contact)
+    ap = pack_actuators(ActuatorParams())
+    n = 920
+    for _ in range(n):
+        ekf_predict(xh, p, np.zeros(4), T, ap, op, w)
+    t = n * T
+    s = _steady_creep_by_hand(500.0, contact)
+    assert xh[S.X] - (-130.0 + 500.0 * t) == pytest.approx(s * t, abs=1e-6)
+    assert s * t == pytest.approx(-0.0461, abs=1e-4)
+    assert abs(xh[S.Y]) < 1e-9 and abs(xh[S.PHI]) < 1e-12
+    rigid = Filter(x0)
+    for _ in range(n):
+        rigid.predict()
+    assert rigid.xh[S.X] == pytest.approx(-130.0 + 500.0 * t, abs=1e-9)
