@@ -107,12 +107,19 @@ class ObserverParams:
     ----------
     obs_accel_sigma_rad_s2 : float
         White-noise density of the wheel acceleration the filter does not know
-        [rad/s^2 per sqrt(Hz)]; 20: the rigid loop's actuators deliver the clamped
-        command exactly, so only lags and the stops are left.  With speed readings
-        (``encoder_speed`` window or edge_timing) use 1: a reading W/2 late tells
-        theta_dot(t) only to within sqrt(q_a W / 3) (0.8 rad/s at 20), so the filter
-        must trust the command (at 20 the paper scenario's wheel speeds stay 0.14 rad/s
-        RMS off, at 1 0.006 rad/s); 20 was set for the counts.
+        [rad/s^2 per sqrt(Hz)]; 1.  The actuators deliver the clamped command (the
+        filter's prediction) up to their lags and the stops, so the filter may trust
+        it; a speed reading W/2 late tells theta_dot(t) only to within
+        sqrt(q_a W / 3) (0.8 rad/s at 20, 0.18 at 1), so it must.  Measured with
+        benchmarks/bench_sensing.py at 20, 5 and 1 (all four sections, rigid and
+        compliant, counts and 5 ms window; README "Sensing"): the pose estimates,
+        the box cases (12/12), the blackout and on the fly (8/8) are the same at all
+        three, and 1 is the best at the rest: the wheel speed the controller reads is
+        0.021-0.023 rad/s RMS off on the counts (20: 0.068-0.070) and 0.008 on the
+        window (20: 0.136), the compliant slip estimate 0.019 / 0.12 mm/s RMS / max
+        on the counts (20: 0.046 / 0.50); with a 1 or 5 ms actuator lag the filter
+        does not model, 1 still reads the speed best (5 ms, counts: 0.018 against
+        0.048 rad/s at 20).
     obs_steer_rate_sigma_deg_s : float
         The same for the steering rate [deg/s per sqrt(Hz)]; 2.
     obs_pose_sigma_mm_s : float
@@ -187,7 +194,7 @@ class ObserverParams:
         runs on as before, only the controller's view changes.
     """
 
-    obs_accel_sigma_rad_s2: float = 20.0
+    obs_accel_sigma_rad_s2: float = 1.0
     obs_steer_rate_sigma_deg_s: float = 2.0
     obs_pose_sigma_mm_s: float = 0.03
     obs_phi_sigma_deg_s: float = 0.005
