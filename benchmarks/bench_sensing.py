@@ -2,6 +2,7 @@
 
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
           [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
+          [--fly-only] [--set KEY=VALUE ...]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
 wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
@@ -23,6 +24,9 @@ speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` set
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
 to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
+``--set`` overrides any scenario parameter in every run (e.g. ``drag_n=0.3
+obs_drag_ratio=0.6667``: the plant's drag off the filter's model; ``lead_fov_mm=120``: a
+longer lead view), and ``--fly-only`` runs section (4) alone.
 """
 
 from __future__ import annotations
@@ -107,6 +111,8 @@ def row(name, res):
             "est_rms_phi_deg": s["estimation_rms_phi_deg"],
             "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
             "correction_distance_mm": s.get("correction_distance_mm"),
+            "final_x_est_err_um": 1e3 * float(res.estimates["estimate"][-1, 0]
+                                              - res.estimates["truth"][-1, 0]),
             "t_fixed_s": t_fix, "rms_y_after_fix_um": rms_fix, "max_y_after_fix_um": max_fix,
             "q3_peak_speed_rad_s": peak, "read_speed_rms_err_rad_s": speed_err,
             "max_slip_est_err_mm_s": s.get("max_slip_estimate_error_mm_s"),
@@ -143,9 +149,25 @@ def main() -> int:
                     help="the filter's obs_accel_sigma_rad_s2 (default: the parameter's)")
     ap.add_argument("--raw-speed", action="store_true",
                     help="the controller reads the speed reading itself (obs_raw_speed)")
+    ap.add_argument("--fly-only", action="store_true", help="section (4) only")
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="scenario parameters for every run (numbers)")
     args = ap.parse_args()
     if args.figures:
         return figures(args.figures)
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        try:
+            EDGES[key] = float(value) if sep else ap.error(f"--set {item!r}: KEY=VALUE")
+        except ValueError:
+            ap.error(f"--set {item!r}: the value must be a number")
+    if args.set:
+        from sheetsteer.scenario import ConfigError
+
+        try:  # refuse an unknown key or a bad value before any run
+            paper_scenario(**EDGES)
+        except (ConfigError, ValueError) as exc:
+            ap.error(f"--set: {exc}")
     EDGES["encoder_speed"] = args.encoder_speed
     if args.accel_sigma is not None:
         EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
@@ -158,15 +180,16 @@ def main() -> int:
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache
     print(f"warm-up (compile or cache load): {time.perf_counter() - t0:.1f} s")
     for plant in ("rigid", "compliant"):
-        rows.append(row("paper", simulate(paper_scenario(t_end_s=15.0, plant=plant, **SPEC,
-                                                         **EDGES))))
-        for x0, y0, p0 in box_points(args.quick):
-            rows.append(row(f"box ({x0:+.1f}, {y0:+.1f}, {p0:+.2f})", simulate(paper_scenario(
-                x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0, plant=plant, **SPEC,
-                **EDGES))))
-        rows.append(row("blackout 50 ms at 0.3 s", simulate(paper_scenario(
-            t_end_s=15.0, plant=plant, sheet_sensor_blackout_at_s=0.3,
-            sheet_sensor_blackout_for_s=0.05, **SPEC, **EDGES))))
+        if not args.fly_only:
+            rows.append(row("paper", simulate(paper_scenario(t_end_s=15.0, plant=plant,
+                                                             **SPEC, **EDGES))))
+            for x0, y0, p0 in box_points(args.quick):
+                rows.append(row(f"box ({x0:+.1f}, {y0:+.1f}, {p0:+.2f})", simulate(
+                    paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0,
+                                   plant=plant, **SPEC, **EDGES))))
+            rows.append(row("blackout 50 ms at 0.3 s", simulate(paper_scenario(
+                t_end_s=15.0, plant=plant, sheet_sensor_blackout_at_s=0.3,
+                sheet_sensor_blackout_for_s=0.05, **SPEC, **EDGES))))
         fly = [(5.0, 2.0, 0.5)] if args.quick else list(itertools.product(
             (-5.0, 5.0), (-2.0, 2.0), (-0.5, 0.5)))
         for y0, p0, te in fly:
@@ -198,41 +221,44 @@ def main() -> int:
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
         e = [r for r in est if r["plant"] == plant]
-        worst = (max(r["est_rms_y_um"] for r in e), max(r["est_max_y_um"] for r in e),
-                 max(r["est_rms_phi_deg"] for r in e))
-        print(f"  [{plant}] (1) estimation, paper + box: rms y <= {worst[0]:.2f} um (target 5), "
-              f"max y <= {worst[1]:.2f} um (target 20), rms phi <= {worst[2]:.4f} deg "
-              "(target 0.005)")
-        fx = [r for r in e if r["t_fixed_s"] is not None]
-        print(f"  [{plant}]     from the pose fixed (acquisition's hand-over bounds, at "
-              f"<= {max(r['t_fixed_s'] for r in fx):.4f} s; {len(fx)}/{len(e)} fixed): "
-              f"rms y <= {max(r['rms_y_after_fix_um'] for r in fx):.2f} um, "
-              f"max y <= {max(r['max_y_after_fix_um'] for r in fx):.2f} um")
-        b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
-        print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
-              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}; q3 peak wheel speed "
-              f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
-              f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
-              "rad/s RMS off the truth")
-        if plant == "compliant":
-            sl = [r for r in rows if r["plant"] == plant and r["max_slip_est_err_mm_s"]
-                  is not None and (r["case"] == "paper" or r["case"].startswith("box"))
-                  and r["termination"] == "end-of-time"]
-            if sl:
-                print(f"  [{plant}] slip estimate error, paper + box runs that ran to the end: "
-                      f"RMS <= {max(r['rms_slip_est_err_mm_s'] for r in sl):.3f} mm/s, max <= "
-                      f"{max(r['max_slip_est_err_mm_s'] for r in sl):.3f} mm/s")
-        bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
-        print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
-              + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "
-                          f"blind {r['blind_s']:.3f} s" for r in bo))
+        if e:  # sections (1)-(3) ran
+            worst = (max(r["est_rms_y_um"] for r in e), max(r["est_max_y_um"] for r in e),
+                     max(r["est_rms_phi_deg"] for r in e))
+            print(f"  [{plant}] (1) estimation, paper + box: rms y <= {worst[0]:.2f} um "
+                  f"(target 5), max y <= {worst[1]:.2f} um (target 20), rms phi <= "
+                  f"{worst[2]:.4f} deg (target 0.005)")
+            fx = [r for r in e if r["t_fixed_s"] is not None]
+            print(f"  [{plant}]     from the pose fixed (acquisition's hand-over bounds, at "
+                  f"<= {max(r['t_fixed_s'] for r in fx):.4f} s; {len(fx)}/{len(e)} fixed): "
+                  f"rms y <= {max(r['rms_y_after_fix_um'] for r in fx):.2f} um, "
+                  f"max y <= {max(r['max_y_after_fix_um'] for r in fx):.2f} um")
+            b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
+            print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
+                  f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}; q3 peak wheel speed "
+                  f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
+                  f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
+                  "rad/s RMS off the truth")
+            if plant == "compliant":
+                sl = [r for r in rows if r["plant"] == plant and r["max_slip_est_err_mm_s"]
+                      is not None and (r["case"] == "paper" or r["case"].startswith("box"))
+                      and r["termination"] == "end-of-time"]
+                if sl:
+                    print(f"  [{plant}] slip estimate error, paper + box runs that ran to the end: "
+                          f"RMS <= {max(r['rms_slip_est_err_mm_s'] for r in sl):.3f} mm/s, max <= "
+                          f"{max(r['max_slip_est_err_mm_s'] for r in sl):.3f} mm/s")
+            bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
+            print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
+                  + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "
+                              f"blind {r['blind_s']:.3f} s" for r in bo))
         fl = [r for r in rows if r["plant"] == plant and r["case"].startswith("fly")]
         cds = [r["correction_distance_mm"] for r in fl]
         worst = "never" if any(c is None for c in cds) else f"{max(cds):.1f} mm"
         print(f"  [{plant}] (4) on the fly 500 mm/s: registered in {worst} of travel "
               f"(target 300), {sum(c is not None and c <= 300 for c in cds)}/{len(cds)}; "
               f"ends within 0.05 (y, phi, timing error): "
-              f"{sum(r['ends_within_0.05'] for r in fl)}/{len(fl)}, worst timing or y "
+              f"{sum(r['ends_within_0.05'] for r in fl)}/{len(fl)}, x estimate at the end "
+              f"{min(r['final_x_est_err_um'] for r in fl):+.1f}.."
+              f"{max(r['final_x_est_err_um'] for r in fl):+.1f} um, worst timing or y "
               f"error {1e3 * max(r['final_pos_err_mm'] for r in fl):.1f} um")
     print(f"\nload average {os.getloadavg()[0]:.1f}; total {time.perf_counter() - t0:.0f} s")
     if args.json:

@@ -224,18 +224,21 @@ def _steady_creep_by_hand(w, contact):
     return s
 
 
-def _compliant_filter(x0, contact):
-    op = pack_observer(ObserverParams(), SensorParams(), SensingParams(), 10.0, 50.0,
+def _compliant_filter(x0, contact, **obs):
+    op = pack_observer(ObserverParams(**obs), SensorParams(), SensingParams(), 10.0, 50.0,
                        noise=False, contact=contact)
     xh, p = initial_estimate(np.asarray(x0, float), ObserverParams(), True, 50.0)
     return op, xh, p, np.zeros((6 + 2 * xh.shape[0], xh.shape[0]))
 
 
-@pytest.mark.parametrize("drag_n", [0.2, 0.5])
-def test_model_creep_in_straight_rolling_is_the_hand_balance(drag_n):
+@pytest.mark.parametrize("drag_n, ratio", [(0.2, 1.0), (0.5, 1.0), (0.3, 2.0 / 3.0)])
+def test_model_creep_in_straight_rolling_is_the_hand_balance(drag_n, ratio):
     """At 500 mm/s straight along x the filter's creep model is the hand balance above
     (-0.100125 mm/s at the default 0.2 N drag: -D / (2 c_long) with the creep law's
-    saturation), along x only, to 1e-9 mm/s."""
+    saturation), along x only, to 1e-9 mm/s; with ``obs_drag_ratio`` that of the drag
+    times the ratio (0.3 N x 2/3: the default's)."""
+    import dataclasses
+
     from sheetsteer.model.compliance import ContactParams
     from sheetsteer.model.observer import model_creep
 
@@ -243,11 +246,11 @@ def test_model_creep_in_straight_rolling_is_the_hand_balance(drag_n):
     x0 = np.zeros(N_STATE)
     x0[S.X] = -130.0
     x0[S.THETA1_DOT] = x0[S.THETA2_DOT] = 50.0  # r = 10 mm: 500 mm/s
-    op, *_ = _compliant_filter(x0, contact)
+    op, *_ = _compliant_filter(x0, contact, obs_drag_ratio=ratio)
     e = np.zeros(3)
     model_creep(x0, op, e, np.empty(3), np.empty(4))
-    s = _steady_creep_by_hand(500.0, contact)
-    assert s == pytest.approx(-drag_n / 2.0, rel=0.03)
+    s = _steady_creep_by_hand(500.0, dataclasses.replace(contact, drag_n=drag_n * ratio))
+    assert s == pytest.approx(-drag_n * ratio / 2.0, rel=0.03)
     np.testing.assert_allclose(e, [s, 0.0, 0.0], atol=1e-9)
 
 

@@ -184,9 +184,14 @@ class ObserverParams:
         model's error; 0.05, the steady creep's share of a drag known to +-50 %.
         Along x it is observed only while the lead edge is in view (about 60 ms on
         the fly at 500 mm/s), so the prior sets how far x is dead-reckoned off after:
-        on the fly (section (4) of benchmarks/bench_sensing.py) 0.3 left 9-33 um of x
-        error at the end, 0.05 1.4-6.2 um, and with the plant's drag 0.1 or 0.3 N
-        (the model's 0.2) 12-18 and 20-27 um.
+        on the fly (section (4) of benchmarks/bench_sensing.py) 0.3 left 10-31 um of x
+        error at the end, 0.05 1.5-5.7 um, and with the plant's drag 0.1 or 0.3 N
+        (the model's 0.2) 13-16 and 22-27 um.
+    obs_drag_ratio : float
+        The drag the filter's creep model assumes, as a multiple of the plant's
+        ``drag_n`` (compliant plant); 1: the model is the plant's.  An experiment on
+        the model's error: 2 or 2/3 give the model 0.2 N against a plant's 0.1 or 0.3 N
+        (README "Sensing").
     obs_raw_speed : bool
         The controller reads the encoders' last speed reading itself in place of
         the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
@@ -206,6 +211,7 @@ class ObserverParams:
     obs_reacquire_samples: int = 10
     obs_creep_sigma_mm_s2: float = 0.2
     obs_p0_creep_mm_s: float = 0.05
+    obs_drag_ratio: float = 1.0
     obs_raw_speed: bool = False
     obs_acquire_handover_mm: float = 0.01
     obs_acquire_handover_deg: float = 0.01
@@ -216,7 +222,7 @@ class ObserverParams:
             raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
                      "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma",
-                     "obs_creep_sigma_mm_s2"):
+                     "obs_creep_sigma_mm_s2", "obs_drag_ratio"):
             check_nonnegative(name, getattr(self, name))
         for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
                      "obs_p0_creep_mm_s",
@@ -312,7 +318,8 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     if contact is not None:
         cp = compliance.pack_contact(contact)
         out[O_C_LONG], out[O_C_LAT] = cp[compliance.C_LONG], cp[compliance.C_LAT]
-        out[O_C_LIM], out[O_DRAG] = cp[compliance.C_LIM], cp[compliance.C_DRAG]
+        out[O_C_LIM] = cp[compliance.C_LIM]
+        out[O_DRAG] = cp[compliance.C_DRAG] * op.obs_drag_ratio
         out[O_ROT] = cp[compliance.C_ROT]
     return tuple(float(v) for v in out)
 
