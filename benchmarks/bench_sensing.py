@@ -3,6 +3,7 @@
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
           [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
           [--fly-only] [--set KEY=VALUE ...]
+      python benchmarks/bench_sensing.py --speed [--baseline REF] [--rounds N]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
 wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
@@ -24,9 +25,12 @@ speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` set
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
 to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
-``--set`` overrides any scenario parameter in every run (e.g. ``drag_n=0.3
-obs_drag_ratio=0.6667``: the plant's drag off the filter's model; ``lead_fov_mm=120``: a
-longer lead view), and ``--fly-only`` runs section (4) alone.
+``--speed [--baseline REF]`` times instead the compiled loop under ``sensing = "edges"``
+(the paper scenario 15 s on either plant, one compliant on-the-fly run), best of 3 wall
+and CPU, each tree in its own process, alternately (``--rounds``), beside the git revision
+REF in a temporary worktree, as ratios.  ``--set`` overrides any scenario parameter in
+every run (e.g. ``drag_n=0.3 obs_drag_ratio=0.6667``: the plant's drag off the filter's
+model; ``lead_fov_mm=120``: a longer lead view), and ``--fly-only`` runs section (4) alone.
 """
 
 from __future__ import annotations
@@ -136,6 +140,68 @@ def figures(folder: str) -> int:
     return 0
 
 
+SPEED_CHILD = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from timing import best_of, cpu_best_of
+from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
+E = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+cases = {"paper, compliant, 15 s": paper_scenario(t_end_s=15.0, plant="compliant", **E),
+         "on the fly, compliant": on_the_fly_scenario(500.0, timing_error_mm=0.5,
+                                                      plant="compliant", **E),
+         "paper, rigid, 15 s": paper_scenario(t_end_s=15.0, **E)}
+for sc in cases.values():
+    simulate(sc)  # compile or load the cache
+print(json.dumps({k: [best_of(lambda: simulate(sc), 3), cpu_best_of(lambda: simulate(sc), 3)]
+                  for k, sc in cases.items()}))
+"""
+
+
+def speed(baseline: str | None, rounds: int) -> int:
+    """The ``--speed`` figures (module doc): this tree and the baseline, side by side."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from timing import load, machine
+
+    here = Path(__file__).resolve().parent
+    print(f"{machine()}; {load()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"this": here.parent / "src"}
+        if baseline:
+            wt = Path(tmp) / "baseline"
+            subprocess.run(["git", "-C", str(here.parent), "worktree", "add", "--detach",
+                            str(wt), baseline], check=True, capture_output=True)
+            trees["base"] = wt / "src"
+        try:
+            got = {k: [] for k in trees}
+            for _ in range(rounds):  # alternate, so both trees see the same load
+                for k, src in trees.items():
+                    out = subprocess.run([sys.executable, "-c", SPEED_CHILD, str(here)],
+                                         env={**os.environ, "PYTHONPATH": str(src)},
+                                         check=True, capture_output=True, text=True)
+                    got[k].append(json.loads(out.stdout.splitlines()[-1]))
+        finally:
+            if baseline:
+                subprocess.run(["git", "-C", str(here.parent), "worktree", "remove", "--force",
+                                str(wt)], capture_output=True)
+    best = {k: {c: [min(r[c][i] for r in v) for i in (0, 1)] for c in v[0]}
+            for k, v in got.items()}
+    for c in best["this"]:
+        line = f"{c}: this {1e3 * best['this'][c][0]:.0f} ms wall, " \
+               f"{1e3 * best['this'][c][1]:.0f} ms cpu"
+        if "base" in best:
+            b = best["base"][c]
+            line += (f"; {baseline} {1e3 * b[0]:.0f} ms wall, {1e3 * b[1]:.0f} ms cpu; "
+                     f"this/base {best['this'][c][0] / b[0]:.2f}x wall, "
+                     f"{best['this'][c][1] / b[1]:.2f}x cpu")
+        print(line)
+    print(load())
+    return 0
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="two box corners only")
@@ -150,11 +216,21 @@ def main() -> int:
     ap.add_argument("--raw-speed", action="store_true",
                     help="the controller reads the speed reading itself (obs_raw_speed)")
     ap.add_argument("--fly-only", action="store_true", help="section (4) only")
+    ap.add_argument("--speed", action="store_true", help="time the compiled loop under "
+                    "edges instead (module doc)")
+    ap.add_argument("--baseline", metavar="REF", help="with --speed: the git revision to "
+                    "time beside this tree")
+    ap.add_argument("--rounds", type=int, default=3, help="with --speed: alternations "
+                    "(default 3)")
     ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                     help="scenario parameters for every run (numbers)")
     args = ap.parse_args()
     if args.figures:
         return figures(args.figures)
+    if args.rounds < 1:
+        ap.error(f"--rounds must be >= 1, got {args.rounds}")
+    if args.speed:
+        return speed(args.baseline, args.rounds)
     for item in args.set:
         key, sep, value = item.partition("=")
         try:

@@ -23,8 +23,10 @@ numbers of D:
 (P_D the prior, w_j = 1/R_j), by Gauss-Newton re-linearized at every iterate, with
 the derived edge crossings and Jacobians (:mod:`sheetsteer.model.edge_sensors`).
 Its covariance is the inverse of the normal matrix N = P_D^-1 + sum_j w_j J_j J_j^T.
-On the compliant plant the creep breaks the constancy of D a little (tens of um per
-hundred mm of travel); acquisition lasts millimetres.
+On the compliant plant the odometry is the filter's prediction with its creep model
+(:func:`sheetsteer.model.observer.model_creep`), so only that model's error breaks the
+constancy of D (at a drag 50 % off, 0.05 mm/s: 0.1 um per mm of travel at 500 mm/s);
+acquisition lasts millimetres.
 
 **The window.**  Readings of one sensor whose odometry poses lie within
 ``bin_mm`` of each other are merged (weighted mean of value and pose, weights

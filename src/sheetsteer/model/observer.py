@@ -8,7 +8,9 @@ Once per control period T:
 1. **Prediction** by odometry: the held command (clamped to the actuator limits
    the controller knows) drives the wheel speeds and steering; the pose follows
    the nonholonomic kinematics eqs. (17)-(19) (the generated
-   :func:`~sheetsteer.model._generated.sheet_twist`), integrated by RK4 over T.
+   :func:`~sheetsteer.model._generated.sheet_twist`), integrated by RK4 over T; on the
+   compliant plant plus the creep of the plant's contact model (:func:`model_creep`)
+   and the filter's creep states.
    The covariance goes through F = I + T A(x), with A the Jacobian of the plant
    flow; its pose rows are the generated
    :func:`~sheetsteer.model._generated.twist_jacobian`, derived symbolically in
