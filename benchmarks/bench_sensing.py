@@ -2,7 +2,7 @@
 
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
           [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
-          [--fly-only] [--set KEY=VALUE ...]
+          [--fly-only] [--set KEY=VALUE ...] [--observer ekf|luenberger]
       python benchmarks/bench_sensing.py --speed [--baseline REF] [--rounds N]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
@@ -25,6 +25,9 @@ speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` set
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
 to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
+``--observer luenberger`` runs the extended Luenberger observer
+(sheetsteer.model.luenberger) in place of the filter (``--figures``: its estimation
+figure is sensing_estimation_luenberger.png).
 ``--speed [--baseline REF]`` times instead the compiled loop under ``sensing = "edges"``
 (the paper scenario 15 s on either plant, one compliant on-the-fly run), best of 3 wall
 and CPU, each tree in its own process, alternately (``--rounds``), beside the git revision
@@ -132,11 +135,14 @@ def figures(folder: str) -> int:
 
     out = Path(folder)
     sc = paper_scenario(**EDGES)
-    save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
+    ekf = EDGES.get("observer", "ekf") == "ekf"
+    if ekf:  # the layout does not depend on the observer
+        save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
     res = simulate(paper_scenario(t_end_s=1.0, sheet_sensor_blackout_at_s=0.3,
                                   sheet_sensor_blackout_for_s=0.05, **EDGES))
-    save_figure(plot_estimation(res), out / "sensing_estimation.png")
-    print(f"wrote {out / 'sensing_layout.png'}, {out / 'sensing_estimation.png'}")
+    name = "sensing_estimation.png" if ekf else f"sensing_estimation_{EDGES['observer']}.png"
+    save_figure(plot_estimation(res), out / name)
+    print(f"wrote {out / 'sensing_layout.png' if ekf else ''} {out / name}")
     return 0
 
 
@@ -215,6 +221,8 @@ def main() -> int:
                     help="the filter's obs_accel_sigma_rad_s2 (default: the parameter's)")
     ap.add_argument("--raw-speed", action="store_true",
                     help="the controller reads the speed reading itself (obs_raw_speed)")
+    ap.add_argument("--observer", default="ekf", choices=("ekf", "luenberger"),
+                    help="the observer's kind (default ekf, the extended Kalman filter)")
     ap.add_argument("--fly-only", action="store_true", help="section (4) only")
     ap.add_argument("--speed", action="store_true", help="time the compiled loop under "
                     "edges instead (module doc)")
@@ -225,6 +233,7 @@ def main() -> int:
     ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
                     help="scenario parameters for every run (numbers)")
     args = ap.parse_args()
+    EDGES["observer"] = args.observer
     if args.figures:
         return figures(args.figures)
     if args.rounds < 1:
@@ -249,8 +258,9 @@ def main() -> int:
         EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
     if args.raw_speed:
         EDGES["obs_raw_speed"] = True
-    print(f"encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
-          f"{EDGES.get('obs_accel_sigma_rad_s2', 'default')}, obs_raw_speed = {args.raw_speed}")
+    print(f"observer = {args.observer}, encoder_speed = {args.encoder_speed}, "
+          f"obs_accel_sigma_rad_s2 = {EDGES.get('obs_accel_sigma_rad_s2', 'default')}, "
+          f"obs_raw_speed = {args.raw_speed}")
     rows = []
     t0 = time.perf_counter()
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache

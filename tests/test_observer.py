@@ -27,15 +27,15 @@ from sheetsteer.model.observer import (
     N_STATS,
     O_R_EDGE_SCAN,
     O_R_THETA,
-    W_E,
-    W_E0,
     ObserverParams,
     acquire_tick,
     ekf_correct,
     ekf_predict,
+    held_creep,
     initial_estimate,
     observer_tick,
     pack_observer,
+    work_rows,
 )
 from sheetsteer.model.state import N_STATE, S
 
@@ -52,12 +52,12 @@ class Filter:
         self.ep = pack_sensing(SensingParams(), 297.0, 210.0, 0.0, False)
         self.ap = pack_actuators(ActuatorParams())
         self.xh, self.p = initial_estimate(np.asarray(x0, float), ObserverParams(**obs))
-        self.w = np.zeros((6 + 2 * N_STATE, N_STATE))
+        self.w = np.zeros((work_rows(N_STATE), N_STATE))
         self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
         self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.acq, self.abuf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
         self.stats = np.zeros(N_STATS)
-        self.e = self.w[W_E, W_E0:W_E0 + 3]  # the modelled creep (zero: rigid)
+        self.e = held_creep(self.w)  # the modelled creep (zero: rigid)
 
     def predict(self):
         ekf_predict(self.xh, self.p, np.zeros(4), T, self.ap, self.op, self.w)
@@ -228,7 +228,7 @@ def _compliant_filter(x0, contact, **obs):
     op = pack_observer(ObserverParams(**obs), SensorParams(), SensingParams(), 10.0, 50.0,
                        noise=False, contact=contact)
     xh, p = initial_estimate(np.asarray(x0, float), ObserverParams(), True, 50.0)
-    return op, xh, p, np.zeros((6 + 2 * xh.shape[0], xh.shape[0]))
+    return op, xh, p, np.zeros((work_rows(xh.shape[0]), xh.shape[0]))
 
 
 @pytest.mark.parametrize("drag_n, ratio", [(0.2, 1.0), (0.5, 1.0), (0.3, 2.0 / 3.0)])

@@ -35,11 +35,13 @@ from sheetsteer.model.observer import (
     observer_tick,
     pack_observer,
     slip_estimate,
+    work_rows,
 )
 from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "model/observer.py", "model/acquisition.py",
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/luenberger.py",
+           "model/acquisition.py",
            "model/edge_sensors.py", "model/encoders.py",
            "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
            "model/compliance.py")
@@ -102,7 +104,7 @@ def idle_kernel_arrays() -> tuple:
     v, m = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
     e = np.zeros(N_EDGE)  # the shapes do not matter, only the types
     return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
-            m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
+            m, np.zeros((work_rows(N_STATE), N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
             np.zeros(N_ENC), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
             np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, N_STATE)),
             np.zeros((1, N_EDGE)), np.zeros(N_ACQ), np.zeros((1, N_BUF_COLS)),
@@ -120,7 +122,8 @@ def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
 
 
 class EdgeObserver:
-    """Edge sensors, encoders and the extended Kalman filter of one run.
+    """Edge sensors, encoders and the observer (``observer``: the extended Kalman filter or
+    the extended Luenberger observer) of one run.
 
     Parameters
     ----------
@@ -152,11 +155,12 @@ class EdgeObserver:
         self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
                                            period_s, noise)
         self.state_noise = state_noise
+        self.observer_kind = sc.observer.observer
         self.contact, self.r, self.b = sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm
         nf = filter_size(self.compliant)  # with the creep twist on the compliant plant
         self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
                                            self.compliant, sc.mechanism.b_mm)
-        self.w = np.zeros((6 + 2 * nf, nf))
+        self.w = np.zeros((work_rows(nf), nf))
         self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
         self.enc = np.zeros(N_ENC)  # the encoders' readings and memory
@@ -234,7 +238,8 @@ class EdgeObserver:
         ``estimates``, the records they come from (built once: on the compliant plant they
         re-solve the force balance at every sample)."""
         rec = self.records()
-        return {**estimation_summary(rec, period_s, self.stats), "estimates": rec}
+        return {**estimation_summary(rec, period_s, self.stats),
+                "observer": self.observer_kind, "estimates": rec}
 
 
 def estimation_summary(rec: dict, period_s: float, stats) -> dict:

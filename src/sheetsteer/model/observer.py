@@ -58,7 +58,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model import acquisition, compliance
+from sheetsteer.model import acquisition, compliance, luenberger
 from sheetsteer.model.acquisition import (
     A_DPHI,
     A_DX,
@@ -96,6 +96,7 @@ from sheetsteer.model.encoders import (
     window_samples,
 )
 from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
+from sheetsteer.model.luenberger import LUENBERGER, OBSERVER_KINDS
 from sheetsteer.model.numeric import plant_rates_into
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
@@ -103,10 +104,16 @@ from sheetsteer.model.state import N_STATE, S
 
 @dataclass(frozen=True)
 class ObserverParams:
-    """Tuning of the extended Kalman filter (``sensing = "edges"``).
+    """The observer of ``sensing = "edges"`` and its tuning.
 
     Parameters
     ----------
+    observer : {"ekf", "luenberger"}
+        The observer's kind: the extended Kalman filter (default; this module), or
+        the extended Luenberger observer (:mod:`sheetsteer.model.luenberger`: the
+        same prediction, corrections with gains placed by ``luen_*``).  The other
+        ``obs_*`` parameters serve both: the noise model (the Luenberger observer's
+        sigma), the acquisition, the gate.
     obs_accel_sigma_rad_s2 : float
         White-noise density of the wheel acceleration the filter does not know
         [rad/s^2 per sqrt(Hz)]; 1.  The actuators deliver the clamped command (the
@@ -199,6 +206,28 @@ class ObserverParams:
         the filter's wheel speeds (``encoder_speed`` ``window`` or ``edge_timing``
         only); False.  An experiment, to show what the filter buys: the filter
         runs on as before, only the controller's view changes.
+    luen_pose_rad_s : float
+        ``observer = "luenberger"``: the rate [1/s] at which an edge-observed
+        coordinate of the pose error decays (its eigenvalue exp(-w D) per reading
+        covering D s of scans); 200: 5 ms, and one scan's 5.8 um of noise (5 um and
+        the 10 um pitch) leaves sqrt(w / (2 line rate)) of it, 0.82 um, in each
+        reading's coordinate, and 0.58 um in y, the two side sensors' mean (measured
+        on the paper scenario: 0.59 um RMS).
+    luen_skew_length_mm : float
+        The length that weighs a skew against a position in the edge gains [mm]
+        (W = diag(1, 1, 1/l^2)); 100, half the side sensors' baseline.
+    luen_wheel_rad_s : float
+        The wheel observer's double eigenvalue [1/s] (counts; speed readings: the
+        speed's single one); 1000: half the control rate, faster than the 2000/s
+        wheel servo's error settles (exp(-1000 t): 0.5 ms to 1/e).
+    luen_steer_rad_s : float
+        The steering encoders' eigenvalue [1/s]; 500.
+    luen_creep_rad_s : float
+        Compliant plant: the creep twist's eigenvalue along each edge-observed
+        coordinate [1/s] (the pose's is ``luen_pose_rad_s``); 10.  The creep's estimate
+        differentiates the readings' noise: on the paper scenario (compliant, 15 s) 200,
+        50, 20, 10 and 5 gave 0.151, 0.050, 0.028, 0.028 and 0.035 mm/s RMS of slip
+        estimate error, and 0.92, 0.71, 0.65, 0.61 and 0.60 um RMS of y error.
     """
 
     obs_accel_sigma_rad_s2: float = 1.0
@@ -218,8 +247,16 @@ class ObserverParams:
     obs_acquire_handover_mm: float = 0.01
     obs_acquire_handover_deg: float = 0.01
     obs_acquire_bin_mm: float = 0.25
+    observer: str = "ekf"
+    luen_pose_rad_s: float = 200.0
+    luen_skew_length_mm: float = 100.0
+    luen_wheel_rad_s: float = 1000.0
+    luen_steer_rad_s: float = 500.0
+    luen_creep_rad_s: float = 10.0
 
     def __post_init__(self) -> None:
+        if self.observer not in OBSERVER_KINDS:
+            raise ValueError(f"observer must be one of {OBSERVER_KINDS}, got {self.observer!r}")
         if not isinstance(self.obs_raw_speed, bool):
             raise ValueError(f"obs_raw_speed must be true or false, got {self.obs_raw_speed!r}")
         for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
@@ -229,7 +266,8 @@ class ObserverParams:
         for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
                      "obs_p0_creep_mm_s",
                      "obs_acquire_handover_mm", "obs_acquire_handover_deg",
-                     "obs_acquire_bin_mm"):
+                     "obs_acquire_bin_mm", "luen_pose_rad_s", "luen_skew_length_mm",
+                     "luen_wheel_rad_s", "luen_steer_rad_s", "luen_creep_rad_s"):
             check_positive(name, getattr(self, name))
         for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
             v = getattr(self, name)
@@ -241,17 +279,21 @@ class ObserverParams:
 (O_Q_POS, O_Q_PHI, O_Q_ACC, O_Q_STEER, O_R_THETA, O_Q_THETA, O_R_STEER, O_Q_STEER_ENC,
  O_S_STEER, O_R_EDGE_SCAN, O_GATE, O_ITER, O_R, O_B, O_P0_POS, O_P0_PHI, O_REACQ,
  O_HAND_POS, O_HAND_PHI, O_BIN, O_ENC_MODE, O_WIN_N, O_PERIOD, O_TIMER_HZ, O_RAW, O_Q_CREEP,
- O_Q_CREEP_PHI, O_C_LONG, O_C_LAT, O_C_LIM, O_DRAG, O_ROT) = range(32)
-N_OP = 32
+ O_Q_CREEP_PHI, O_KIND, O_L_POSE, O_L_WHEEL, O_L_STEER, O_L_SKEW, O_L_CREEP, O_C_LONG, O_C_LAT,
+ O_C_LIM, O_DRAG, O_ROT) = range(38)
+N_OP = 38
 #: the filter's extra states on the compliant plant: the creep twist (x_dot, y_dot
 #: [mm/s], phi_dot [rad/s]) the sheet moves with on top of the rigid kinematics and the
 #: modelled creep (:func:`model_creep`): what the contact model leaves out
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
 N_CREEP = 3
-#: the modelled creep twist e held over a period lives in the work block ``w`` of
-#: :func:`ekf_predict`: ``w[W_E, W_E0:W_E0 + 3]`` (row 0 holds the clamped command in its
-#: first four columns); it is also the next period's warm start
-W_E, W_E0 = 0, 4
+
+
+def work_rows(nf: int) -> int:
+    """Rows of the work block ``w`` of :func:`ekf_predict` for a filter of size nf: its
+    RK4 stages, A and F P (which the corrections reuse as work space), and a last row that
+    holds the modelled creep e of the period (:func:`held_creep`)."""
+    return 7 + 2 * nf
 
 
 def filter_size(compliant: bool) -> int:
@@ -281,6 +323,9 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     mode = ENCODER_SPEEDS.index(sensing.encoder_speed)
     if mode != COUNTS and period_s is None:
         raise ValueError(f"encoder_speed = {sensing.encoder_speed!r} needs the control period")
+    kind = OBSERVER_KINDS.index(op.observer)
+    if kind == LUENBERGER and period_s is None:
+        raise ValueError("observer = 'luenberger' needs the control period")
     if op.obs_raw_speed and mode == COUNTS:
         raise ValueError("obs_raw_speed needs a speed reading: set encoder_speed to 'window' "
                          "or 'edge_timing'")
@@ -317,6 +362,10 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     out[O_HAND_POS] = op.obs_acquire_handover_mm
     out[O_HAND_PHI] = math.radians(op.obs_acquire_handover_deg)
     out[O_BIN] = op.obs_acquire_bin_mm
+    out[O_KIND] = kind
+    out[O_L_POSE], out[O_L_SKEW] = op.luen_pose_rad_s, op.luen_skew_length_mm
+    out[O_L_WHEEL], out[O_L_STEER] = op.luen_wheel_rad_s, op.luen_steer_rad_s
+    out[O_L_CREEP] = op.luen_creep_rad_s
     if contact is not None:
         cp = compliance.pack_contact(contact)
         out[O_C_LONG], out[O_C_LAT] = cp[compliance.C_LONG], cp[compliance.C_LAT]
@@ -353,14 +402,26 @@ def initial_estimate(x_nominal: np.ndarray, op: ObserverParams, compliant: bool 
 
 # --- the kernels --------------------------------------------------------------------------
 @jitable
+def held_creep(w):
+    """The modelled creep twist e (3) of the period, in the last row of the work block
+    (:func:`work_rows`): set by :func:`ekf_predict`, read by the corrections, and the next
+    period's warm start."""
+    return w[w.shape[0] - 1, 0:3]
+
+
+@jitable
 def model_creep(xs, op, e, tw, s):
     """The creep twist the filter's contact model gives at xs, into ``e`` (3): the
     compliant plant's force balance (:func:`~sheetsteer.model.compliance.compliant_solve`,
     the plant's own equations, with the nominal contact of ``op``) minus the rigid twist
     (eqs. 17-19).  In steady motion it is the drag's creep, -D / (2 c_long) along the
     motion; while the nips steer, the lateral creep of their mismatch.  ``e`` on entry is
-    the warm start (the last period's); a balance that does not converge leaves it.
-    ``tw`` (3) and ``s`` (4) are work space."""
+    the warm start (the last period's); a balance that does not converge leaves it, and
+    without a contact model (``pack_observer`` without ``contact``) it stays as it is
+    (zero: the creep states then carry the whole creep).  ``tw`` (3) and ``s`` (4) are
+    work space."""
+    if not op[O_C_LONG] > 0.0:
+        return
     r, b = op[O_R], op[O_B]
     rig = gen.sheet_twist(xs[S.X], xs[S.Y], xs[S.PHI], xs[S.THETA1_DOT], xs[S.THETA2_DOT],
                           xs[S.PHI1], xs[S.PHI2], r, b)
@@ -441,18 +502,19 @@ def flow_jacobian_into(xs, r, b, a):
 def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
 
-    ``w`` is a (6 + 2 n, n) work block (n the filter's size; ``w[W_E, W_E0:W_E0 + 3]``
-    keeps the modelled creep across periods).  The mean: RK4 of the rigid plant (with,
-    where held, the modelled creep at the period's start, :func:`model_creep`, and the
-    creep states) under the command clamped as the actuators clamp it, then the hard
-    stops; the covariance: F P F^T + Q with F = I + h A(xh).
+    ``w`` is a (:func:`work_rows` (n), n) work block (n the filter's size; its last row
+    keeps the modelled creep across periods, :func:`held_creep`).  The mean: RK4 of the
+    rigid plant (with, where held, the modelled creep at the period's start,
+    :func:`model_creep`, and the creep states) under the command clamped as the
+    actuators clamp it, then the hard stops; the covariance: F P F^T + Q with
+    F = I + h A(xh).
     """
     nf = xh.shape[0]
     r, b = op[O_R], op[O_B]
     u = w[0, :4]
     clamp_command(u_cmd, ap, u)
     k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
-    e = w[W_E, W_E0:W_E0 + 3]
+    e = held_creep(w)
     if nf > N_STATE:  # the creep over the period (k1 is work space until RK4 fills it)
         model_creep(xh, op, e, k1[0:3], k1[3:7])
     a = w[6:6 + nf]
@@ -578,6 +640,26 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0
 
 
+@jitable
+def correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats, edges, w,
+            dt):
+    """The sample's corrections by the observer's kind (``O_KIND``): :func:`ekf_correct`,
+    or the extended Luenberger observer's designed gains
+    (:func:`~sheetsteer.model.luenberger.encoder_correct`, then
+    :func:`~sheetsteer.model.luenberger.edge_correct`; ``w``, the prediction's work block,
+    serves as work space but for its last row, the period's modelled creep,
+    :func:`held_creep`; ``dt`` [s] is the period the encoders were read over)."""
+    e = held_creep(w)
+    if op[O_KIND] != LUENBERGER:
+        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats, e,
+                    edges)
+        return
+    luenberger.encoder_correct(xh, p, enc, op[O_ENC_MODE] == COUNTS, dt, op[O_L_WHEEL],
+                               op[O_L_STEER], op[O_R_THETA], op[O_R_STEER], hrow, w[0], ph)
+    if edges:
+        luenberger.edge_correct(xh, p, ev, evalid, etau, enscan, ep,
+                                filter_twist(xh, op[O_R], op[O_B], e), op[O_R_EDGE_SCAN],
+                                gate, op[O_L_POSE], op[O_L_CREEP], op[O_L_SKEW], stats, w)
 
 
 @jitable
@@ -646,6 +728,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     memory (:mod:`sheetsteer.model.encoders`): their speed readings are predicted at their
     age (:func:`speed_updates`)."""
     a1 = a2 = 0.0
+    dt = t - t_prev if k > 0 and t > t_prev else op[O_PERIOD]
     if k > 0:
         v1, v2 = xh[S.THETA1_DOT], xh[S.THETA2_DOT]
         ekf_predict(xh, p, u_held, t - t_prev, ap, op, w)
@@ -662,16 +745,16 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
                                                                  x[S.PHI])
     encoder_readings(x, state_noise_k, op, enc)
     if mode != COUNTS:  # linear in the state: their place among the updates is immaterial
-        speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow)
+        speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, w[0], dt)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
-    e = w[W_E, W_E0:W_E0 + 3]  # the modelled creep of this period (zero when rigid)
+    e = held_creep(w)  # the modelled creep of this period (zero when rigid)
     if acq[A_ON] > 0.0:
-        ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, e,
-                    False)
+        correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, 0.0, ph, hrow, stats, False, w, dt)
         acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats, e)
         return
-    ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats, e)
+    correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, op[O_GATE], ph, hrow, stats, True, w,
+            dt)
     worst = 0.0
     for i in range(N_EDGE):
         worst = max(worst, stats[4 + i])
@@ -687,11 +770,14 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
 
 
 @jitable
-def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
+def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, lvec, dt):
     """The wheel-speed readings that came (and the edge timing's standstill bound), each
     predicted over the interval it averages
     (:func:`~sheetsteer.model.encoders.speed_prediction`); at k = 0 a wheel without a
-    reading holds the filter's speed for the controller's raw view."""
+    reading holds the filter's speed for the controller's raw view.  The extended
+    Luenberger observer corrects with the gain
+    :func:`~sheetsteer.model.luenberger.first_order_gain` of ``luen_wheel_rad_s`` over
+    ``dt`` [s] (``lvec``: work space)."""
     for i in range(xh.shape[0]):
         hrow[i] = 0.0
     for wh in range(2):
@@ -703,8 +789,14 @@ def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow):
             z = enc[o + W_Z] if enc[o + W_VALID] > 0.0 else 0.0  # standstill: within +-q/W
             if math.isfinite(pred):
                 hrow[ix] = 1.0
-                scalar_update(xh, p, hrow, z - pred,
-                              speed_variance(enc[o + W_RQ], op[O_Q_ACC], t, t1, t2), 0.0, ph)
+                rv = speed_variance(enc[o + W_RQ], op[O_Q_ACC], t, t1, t2)
+                if op[O_KIND] == LUENBERGER:
+                    for i in range(xh.shape[0]):
+                        lvec[i] = 0.0
+                    lvec[ix] = luenberger.first_order_gain(op[O_L_WHEEL], dt)
+                    luenberger.gain_update(xh, p, hrow, lvec, z - pred, rv, ph)
+                else:
+                    scalar_update(xh, p, hrow, z - pred, rv, 0.0, ph)
                 hrow[ix] = 0.0
         elif k == 0:
             enc[o + W_HELD] = xh[ix]
