@@ -36,6 +36,34 @@ def test_bad_parameters_name_themselves(kw, name):
         paper_scenario(**kw)
 
 
+# a count past its limit used to hang the run (plant_substeps = 1e8), allocate beyond memory
+# (max_jumps = 1e12, delay_samples = 1e19: a traceback) or, past 2**63 once packed for the
+# compiled loop, wrap to a negative count and skip the plant silently (plant_substeps = 1e19)
+RATE = dict(control_rate_hz=2000.0)
+EDGES = dict(control_rate_hz=2000.0, sensing="edges")
+
+
+@pytest.mark.parametrize("kw,name,hi", [
+    (dict(max_jumps=10**12), "max_jumps", 500_000),
+    (dict(RATE, plant_substeps=10**19), "plant_substeps", 1000),
+    (dict(RATE, plant_substeps=10**8), "plant_substeps", 1000),
+    (dict(RATE, delay_samples=10**19), "delay_samples", 10**6),
+    (dict(RATE, encoder_counts_per_rev=10**19), "encoder_counts_per_rev", 2**32),
+    (dict(EDGES, obs_acquire_iterations=10**19), "obs_acquire_iterations", 100),
+    (dict(EDGES, obs_reacquire_samples=10**19), "obs_reacquire_samples", 10**6),
+])
+def test_a_count_beyond_its_limit_is_refused_with_the_limit(kw, name, hi):
+    with pytest.raises(ConfigError, match=rf"^{name} must be .*{hi}") as exc:
+        paper_scenario(**kw)
+    assert "\n" not in str(exc.value)
+    paper_scenario(**{**kw, name: hi})  # the limit itself is accepted
+
+
+def test_a_boolean_is_not_a_count():
+    with pytest.raises(ConfigError, match="max_jumps"):
+        paper_scenario(max_jumps=True)
+
+
 def test_load_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="not found"):
         load_config(tmp_path / "missing.toml")

@@ -44,6 +44,23 @@ NIP_MARGIN_MM = 10.0
 #: at the 1 ms output step ``sample_dt_s``, or 500 s of sampled-data control at 2 kHz
 #: (which records every control period)
 MAX_OUTPUT_ROWS = 1_000_000
+#: most mode switches a run may allow (``max_jumps``): each records the rows on both of its
+#: sides, so more could never fit in the row budget; the engines size their arrays by it
+MAX_JUMPS = MAX_OUTPUT_ROWS // 2
+#: the integer parameters of the groups that set a loop count or an array size, and their
+#: largest accepted value with the reason: beyond it a run would hang, allocate more than
+#: the machine has, or (past 2**63, when packed for the compiled loops) wrap silently
+INTEGER_LIMITS = {
+    "plant_substeps": (1000, "RK4 steps per control period: the default 1 resolves the "
+                       "plant at 2 kHz already, 1000 cost a thousand times as much"),
+    "delay_samples": (MAX_OUTPUT_ROWS, "control periods of measurement delay: more than a "
+                      "run can last"),
+    "encoder_counts_per_rev": (2**32, "counts per wheel revolution: a 32-bit encoder"),
+    "obs_acquire_iterations": (100, "Gauss-Newton iterations per sample: it converges in a "
+                               "few (default 4), more is only cost"),
+    "obs_reacquire_samples": (MAX_OUTPUT_ROWS, "rejected readings in a row: more than a run "
+                              "can take"),
+}
 
 
 @dataclass(frozen=True)
@@ -75,8 +92,10 @@ class SolverParams:
         check_positive("atol", self.atol)
         check_positive("max_step_s", self.max_step_s)
         check_positive("sample_dt_s", self.sample_dt_s)
-        if not isinstance(self.max_jumps, int) or self.max_jumps < 1:
-            raise ConfigError(f"max_jumps must be an integer >= 1, got {self.max_jumps!r}")
+        if (not isinstance(self.max_jumps, int) or isinstance(self.max_jumps, bool)
+                or not 1 <= self.max_jumps <= MAX_JUMPS):
+            raise ConfigError(f"max_jumps must be an integer 1..{MAX_JUMPS} (each switch "
+                              f"records two trajectory rows), got {self.max_jumps!r}")
 
 
 @dataclass(frozen=True)
@@ -195,6 +214,7 @@ class Scenario:
             raise ConfigError(
                 f"control_rate_hz = {rate:g} is too slow for wheel_servo = "
                 f"{self.gains.wheel_servo:g}/s (the sampled servo needs wheel_servo/rate < 2)")
+        self._check_integer_limits()
         self._check_output_rows()
         self._check_actuator_limits(ref)
         self._check_sensing()
@@ -234,6 +254,14 @@ class Scenario:
         target = (self.x_target_mm, self.y_target_mm, math.radians(self.phi_target_deg))
         return Reference.build(self.x0_mm, self.y0_mm, math.radians(self.phi0_deg), target,
                                self.reference, self.mechanism.b_mm)
+
+    def _check_integer_limits(self) -> None:
+        """Refuse a count or size beyond :data:`INTEGER_LIMITS` (the groups check >= 0/1)."""
+        groups = dict(_flat_keys())
+        for name, (hi, why) in INTEGER_LIMITS.items():
+            v = getattr(getattr(self, groups[name]), name)
+            if v > hi:
+                raise ConfigError(f"{name} must be <= {hi} ({why}), got {v!r}")
 
     def _check_output_rows(self) -> None:
         """Refuse a run whose trajectory would not fit in memory (see MAX_OUTPUT_ROWS)."""
