@@ -417,3 +417,61 @@ def test_a_cases_table_sets_an_integer_parameter(tmp_path):
                  workers=0).table.to_pylist()
     assert rows[0]["status"] == "ok"
     assert rows[1]["status"] == "invalid" and "encoder_counts_per_rev" in rows[1]["message"]
+
+
+# --- resume: the seed, and a sweep that finished ----------------------------------------------
+def _stop_after_first_chunk(done, total, elapsed):
+    raise KeyboardInterrupt  # as a Ctrl-C between chunks would
+
+
+def test_resume_refuses_chunks_of_another_seed(tmp_path):
+    """A cases file's cases do not depend on the seed, but each sampled run's noise does:
+    chunks of seed 0 must not be finished with seed 1 (the manifest had no seed)."""
+    from sheetsteer import ConfigError
+
+    cases = tmp_path / "cases.csv"
+    cases.write_text("x0_mm,y0_mm,phi0_deg\n-5,2,1\n4,-3,-1\n1,1,0.5\n-2,0,2\n")
+    out = tmp_path / "s.parquet"
+    kw = dict(cases_csv=cases, base=NOISY, out=out, workers=0, chunk_size=2)
+    with pytest.raises(KeyboardInterrupt):
+        sweep(seed=0, progress=_stop_after_first_chunk, **kw)
+    assert len(list((tmp_path / "s.parquet.parts").glob("chunk-*.parquet"))) == 1
+    with pytest.raises(ConfigError, match="different sweep.*seed"):
+        sweep(seed=1, resume=True, **kw)
+    res = sweep(seed=0, resume=True, **kw)
+    assert (res.chunks_skipped, res.chunks_run) == (1, 1)
+    fresh = sweep(seed=0, **{**kw, "out": tmp_path / "fresh.parquet"}).table
+    # the runs stop before they converge (t_end 0.3 s): NaN != NaN, so compare as text
+    assert res.table.schema == fresh.schema
+    assert repr(res.table.to_pylist()) == repr(fresh.to_pylist())
+
+
+def test_resume_of_a_finished_sweep_runs_nothing(tmp_path):
+    """After a sweep that finished (its chunks removed, e.g. its plots cut short by Ctrl-C),
+    --resume takes its table as it is; another seed, or a CSV table, runs again."""
+    out = tmp_path / "f.parquet"
+    first = sweep(6, seed=3, base=BASE, out=out, workers=0, chunk_size=4)
+    assert not (tmp_path / "f.parquet.parts").exists()
+    calls = []
+    again = sweep(6, seed=3, base=BASE, out=out, workers=0, chunk_size=4, resume=True,
+                  progress=lambda *a: calls.append(a))
+    assert calls == [] and again.chunks_run == 0 and again.chunks_skipped == 2
+    assert again.table.equals(first.table) and again.summary == first.summary
+    other = sweep(6, seed=4, base=BASE, out=out, workers=0, chunk_size=4, resume=True)
+    assert other.chunks_run == 2 and not other.table.equals(first.table)
+    csv = tmp_path / "f.csv"
+    sweep(6, seed=3, base=BASE, out=csv, fmt="csv", workers=0, chunk_size=4)
+    assert sweep(6, seed=3, base=BASE, out=csv, fmt="csv", workers=0, chunk_size=4,
+                 resume=True).chunks_run == 2
+
+
+def test_cli_resume_of_a_finished_sweep_says_none_ran(tmp_path, capsys):
+    from sheetsteer.cli import main
+
+    argv = ["sweep", "--n", "4", "--seed", "2", "--out", str(tmp_path / "c.parquet"),
+            "--workers", "0", "--quiet", "--no-plots", "--config", str(_base_toml(tmp_path))]
+    assert main(argv) == 0
+    assert capsys.readouterr().out.strip().endswith("runs/s")
+    assert main(argv + ["--resume"]) == 0
+    out = capsys.readouterr().out
+    assert "every run was on disk already: none run now" in out and "inf" not in out

@@ -710,14 +710,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             plot_capture_map(res.table, Path(f"{stem}_capture.png"))
             plot_final_errors(res.table, Path(f"{stem}_final_errors.png"))
         except KeyboardInterrupt:
-            raise Interrupted(f"the table {res.path} is complete; the plots were cut short "
-                              "(rerun with --resume to redo them)") from None
+            again = ("rerun with --resume to make them without running the sweep again"
+                     if fmt == "parquet" else "rerun to make them (a CSV table cannot be "
+                     "resumed: its runs run again)")
+            raise Interrupted(f"the table {res.path} is complete; the plots were cut short: "
+                              f"{again}") from None
         print(f"  plots: {stem}_capture.png, {stem}_final_errors.png")
     if res.chunks_skipped:
         print(f"  resumed: {res.chunks_skipped} chunk(s) kept, {res.chunks_run} run now")
-    print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up {res.startup_s:.2f} s "
-          "(both excluded below)")
-    print(f"{res.runs_per_s:.1f} runs/s")
+    if res.chunks_run:
+        print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up "
+              f"{res.startup_s:.2f} s (both excluded below)")
+        print(f"{res.runs_per_s:.1f} runs/s")
+    else:
+        print("  every run was on disk already: none run now")
     status = res.table.column("status").to_pylist()
     if status and all(st in ("invalid", "infeasible") for st in status):
         first = res.table.column("message").to_pylist()[0]

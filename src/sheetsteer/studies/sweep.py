@@ -363,7 +363,12 @@ class SweepResult:
         return done / self.wall_s if self.wall_s > 0 else math.inf
 
 
-def _manifest(cases: dict, base: dict, chunk_size: int) -> dict:
+def _manifest(cases: dict, base: dict, chunk_size: int, seed: int = 0) -> dict:
+    """What makes two sweeps the same: their cases, parameters, chunking and seed.
+
+    The seed counts beyond the cases it drew: it also seeds each sampled run's
+    noise (:func:`run_sensor_seed`), and a cases file's cases do not depend on it.
+    """
     h = hashlib.sha256()
     for k in sorted(cases):
         h.update(k.encode())
@@ -371,7 +376,7 @@ def _manifest(cases: dict, base: dict, chunk_size: int) -> dict:
     from importlib.metadata import version
 
     return {"cases_sha256": h.hexdigest(), "base": base, "chunk_size": chunk_size,
-            "n_runs": int(len(cases["run_id"])), "version": version("sheetsteer")}
+            "seed": seed, "n_runs": int(len(cases["run_id"])), "version": version("sheetsteer")}
 
 
 def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
@@ -455,14 +460,23 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     parts = out.with_name(out.name + ".parts")
     if optimality is not None and not isinstance(optimality, bool):
         raise ConfigError(f"optimality must be True, False or None, got {optimality!r}")
-    manifest = _manifest(cases, base, chunk_size)
+    manifest = _manifest(cases, base, chunk_size, seed)
     manifest["optimality"] = optimality
     man_path = parts / "manifest.json"
+    if resume and not parts.exists() and fmt == "parquet":
+        done = _finished_table(out, manifest)
+        if done is not None:  # this very sweep ran to the end before: nothing to run
+            from sheetsteer.studies.sweep_summary import summarize
+
+            n_chunks = math.ceil(done.num_rows / chunk_size)
+            return SweepResult(done, out, done.num_rows, 0.0, 0.0, 0, 0, n_chunks,
+                               summarize(done))
     if parts.exists() and resume:
         old = json.loads(man_path.read_text()) if man_path.exists() else None
         if old != manifest:
             raise ConfigError(f"--resume: {parts} holds chunks of a different sweep "
-                              "(cases, parameters or chunk size differ); remove it to start over")
+                              "(cases, parameters, seed or chunk size differ); remove it to "
+                              "start over")
     elif parts.exists():
         shutil.rmtree(parts)
     try:
@@ -473,7 +487,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
                           f"({exc.strerror or exc})") from None
     try:
         return _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler,
-                          resume, progress, optimality)
+                          resume, progress, optimality, manifest)
     except BaseException:
         if not any(parts.glob("chunk-*.parquet")):  # nothing to resume: leave nothing
             _remove_parts(parts)
@@ -481,7 +495,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
 
 
 def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, scheduler, resume,
-               progress, optimality=None) -> SweepResult:
+               progress, optimality=None, manifest=None) -> SweepResult:
     """The chunks of a prepared sweep: run those not on disk, then assemble the table."""
     n_runs = len(cases["run_id"])
     n_chunks = math.ceil(n_runs / chunk_size)
@@ -519,7 +533,7 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
             n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
                                                       done_runs, progress, sampled, plans)
     table = _assemble(parts, n_chunks, n_runs)
-    _write_table(table, out, fmt)
+    _write_table(table, out, fmt, manifest)
     _remove_parts(parts)
     from sheetsteer.studies.sweep_summary import summarize
 
@@ -711,16 +725,47 @@ def _assemble(parts: Path, n_chunks: int, n_runs: int):
     return table
 
 
-def _write_table(table, out: Path, fmt: str) -> None:
+#: the key of a Parquet table's metadata that holds its sweep's manifest (for ``resume``)
+MANIFEST_KEY = b"sheetsteer.sweep.manifest"
+
+
+def _write_table(table, out: Path, fmt: str, manifest: dict | None = None) -> None:
+    """Write the table atomically; a Parquet one carries ``manifest`` in its metadata."""
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(out) as tmp:
         if fmt == "parquet":
+            if manifest is not None:
+                meta = {**(table.schema.metadata or {}), MANIFEST_KEY: json.dumps(manifest)}
+                table = table.replace_schema_metadata(meta)
             pq.write_table(table, tmp)
         else:
             pacsv.write_csv(table, tmp)
+
+
+def _finished_table(out: Path, manifest: dict):
+    """The Parquet table at ``out`` if this very sweep (same manifest) wrote it, else None.
+
+    So ``resume`` after a sweep that finished (its chunks removed) but whose plots were
+    cut short, or a robustness study's level that finished, runs nothing again.
+    """
+    if not out.is_file():
+        return None
+    try:
+        import pyarrow.parquet as pq
+
+        meta = pq.read_schema(out).metadata or {}
+        if json.loads(meta.get(MANIFEST_KEY, b"null")) != manifest:
+            return None
+        table = pq.read_table(out)
+    except Exception:
+        return None  # not a table of ours, or torn: run it again
+    if table.num_rows != manifest["n_runs"]:
+        return None
+    return table.replace_schema_metadata(
+        {k: v for k, v in (table.schema.metadata or {}).items() if k != MANIFEST_KEY} or None)
 
 
 def text_progress(stream=None) -> Callable[[int, int, float], None]:
