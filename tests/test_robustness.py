@@ -35,6 +35,48 @@ def test_small_study_writes_yield_table_and_plot(tmp_path):
     assert (tmp_path / "yield.csv").read_text().count("\n") == 4
 
 
+def test_an_interrupted_study_resumes_without_running_finished_levels(tmp_path):
+    """Ctrl-C in the second level, then --resume: the first level is not run again, the
+    second goes on from its chunks on disk, and the rows are those of a study never cut."""
+    factors = {"control_rate_hz": [1200.0, 2000.0]}
+    kw = dict(n=4, seed=3, base={"plant": "rigid", "t_end_s": 1.0}, workers=0, chunk_size=2)
+    labels, runs = [], []
+
+    def progress(done, total, elapsed):
+        runs.append((labels[-1], done))
+        if labels[-1].startswith("level 2/2") and done == 2:
+            raise KeyboardInterrupt  # a Ctrl-C between the second level's two chunks
+
+    with pytest.raises(KeyboardInterrupt):
+        robustness_study(factors, out_dir=tmp_path / "r", progress=progress,
+                         on_level=labels.append, **kw)
+    assert labels == ["level 1/2: control_rate_hz=1200", "level 2/2: control_rate_hz=2000"]
+    assert not (tmp_path / "r" / "yield.json").exists()
+    runs.clear()
+    res = robustness_study(factors, out_dir=tmp_path / "r", progress=progress, resume=True,
+                           on_level=labels.append, **kw)
+    # level 1 was complete: nothing run; level 2 ran its second chunk only
+    assert runs == [("level 2/2: control_rate_hz=2000", 4)]
+    fresh = robustness_study(factors, out_dir=tmp_path / "f", **kw)
+    assert res["rows"] == fresh["rows"]
+    assert (tmp_path / "r" / "yield.csv").read_text() == (tmp_path / "f" / "yield.csv").read_text()
+
+
+def test_cli_robustness_labels_its_levels_and_resumes(tmp_path, capsys):
+    from sheetsteer.cli import main
+
+    cfg = tmp_path / "base.toml"
+    cfg.write_text('plant = "rigid"\nt_end_s = 1.0\n')
+    argv = ["robustness", "--n", "2", "--factor", "control_rate_hz=1200,2000", "--config",
+            str(cfg), "--out", str(tmp_path / "r"), "--workers", "0"]
+    assert main(argv) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1].startswith("level 2/2: control_rate_hz=2000: 2/2 runs (100%)"), err
+    yield_csv = (tmp_path / "r" / "yield.csv").read_text()
+    assert main(argv + ["--resume", "--quiet"]) == 0  # every level on disk: nothing runs
+    assert (tmp_path / "r" / "yield.csv").read_text() == yield_csv
+
+
 def test_bad_factor_is_named_before_any_run(tmp_path):
     with pytest.raises(ConfigError, match="bogus"):
         parse_factor("bogus=1,2")

@@ -240,8 +240,12 @@ def build_parser() -> argparse.ArgumentParser:
                     "encoders; its default factors are then pixel pitch, edge noise, line "
                     "rate and encoder counts, and each row adds the estimation errors)")
     rb.add_argument("--out", default="robustness", metavar="DIR")
-    rb.add_argument("--workers", type=int, metavar="K")
-    rb.add_argument("--quiet", action="store_true")
+    rb.add_argument("--workers", type=int, metavar="K",
+                    help="local worker processes (default: all cores; 0 or 1: in this process)")
+    rb.add_argument("--resume", action="store_true",
+                    help="keep the levels (and the chunks of runs) an interrupted study of the "
+                    "same levels, runs and seed already wrote")
+    rb.add_argument("--quiet", action="store_true", help="no progress bar")
     ex = sub.add_parser("export", help="the controller for a rig: C99 sources (export c DIR), "
                         "FMUs (export fmu)")
     kinds = ex.add_subparsers(dest="export_kind", required=True, parser_class=_Parser,
@@ -744,13 +748,19 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
     check_out_dir(args.out)
     progress = RunsProgress("level", enabled=not args.quiet)
+
+    def on_level(text: str) -> None:
+        progress.label = text  # the next level's bar says which level it is
+
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
-                               workers=args.workers, progress=progress, sensing=args.sensing)
+                               workers=args.workers, progress=progress, sensing=args.sensing,
+                               resume=args.resume, on_level=on_level)
     except KeyboardInterrupt:
         progress.close()
-        raise Interrupted(f"the levels finished so far have their tables in {args.out}; "
-                          "yield.json was not written") from None
+        raise Interrupted(f"the levels finished so far have their tables in {args.out} and "
+                          "yield.json was not written: rerun with --resume to go on from "
+                          "there") from None
     on = " on edge-sensor estimates" if res["base"].get("sensing") == "edges" else ""
     print(f"sheetsteer robustness: {args.n} runs per level{on}, seed {args.seed}")
     print_table(yield_table(res["rows"]))

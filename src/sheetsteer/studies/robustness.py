@@ -87,12 +87,17 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                      seed: int = 0, base: dict[str, Any] | None = None,
                      out_dir: str | Path = "robustness", workers: int | None = None,
                      progress=None, sensing: str | None = None,
-                     chunk_size: int | None = None) -> dict:
+                     chunk_size: int | None = None, resume: bool = False,
+                     on_level=None) -> dict:
     """Run the study; writes ``yield.json``, ``yield.csv``, ``yield.png`` and per-level tables.
 
     ``sensing`` (``"ideal"`` or ``"edges"``, default: the base's) sets what the controller
     reads; under ``"edges"`` the default factors are :data:`SENSING_FACTORS` and each row
     adds :data:`ESTIMATION_COLUMNS`.  ``chunk_size``: runs per task of each level's sweep.
+    ``resume``: keep what an interrupted study of the same levels, runs and seed wrote (the
+    levels that finished, and the chunks of the one cut short; see ``sweep``'s).
+    ``on_level(text)``, if given, is told each level before it runs, e.g.
+    ``"level 2/10: sigma_pos_um=5"`` (a progress display's label).
     """
     from sheetsteer.studies.sweep import DEFAULT_CHUNK_SIZE, as_parameter, sweep
 
@@ -110,11 +115,14 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
+    n_levels = sum(len(levels) for levels in factors.values())
     for name, levels in factors.items():
         for v in levels:
+            if on_level is not None:
+                on_level(f"level {len(rows) + 1}/{n_levels}: {name}={level_text(v)}")
             res = sweep(n, seed=seed, base={**base, name: v},
                         out=out / f"{name}={level_text(v)}.parquet", workers=workers,
-                        progress=progress,
+                        progress=progress, resume=resume,
                         chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None else chunk_size)
             s = res.summary
             row = {"factor": name, "level": v, "n_runs": s["n_runs"],
