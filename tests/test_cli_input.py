@@ -107,6 +107,9 @@ SIMULATE_BAD = [
     (["--process-speed", "-500"], "--process-speed"),
     (["--process-speed", "0"], "--process-speed"),
     (["--process-speed", "1e9"], "process_speed_mm_s"),
+    # the tiny speed made t_end_s (260 mm of travel / v) long: the message names the speed
+    (["--process-speed", "1e-300"], "process_speed_mm_s = 1e-300 (use process_speed_mm_s >= 0.26"),
+    (["--process-speed", "0.3", "--rate"], "process_speed_mm_s >= 0.52"),
     (["--target", "1,2"], "--target"),
     (["--target", "a,b,c"], "--target"),
     (["--target", "nan,0,0"], "x_target_mm"),

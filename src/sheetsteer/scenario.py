@@ -265,24 +265,26 @@ class Scenario:
 
     def _check_output_rows(self) -> None:
         """Refuse a run whose trajectory would not fit in memory (see MAX_OUTPUT_ROWS)."""
-        rate, t_end = self.sampled.control_rate_hz, self.t_end_s
-        if rate > 0:
-            rows = t_end * rate
-            if rows > MAX_OUTPUT_ROWS:
-                raise ConfigError(
-                    f"t_end_s = {t_end:g} s at control_rate_hz = {rate:g} would record "
-                    f"{rows:.3g} trajectory rows (one per control period), more than the "
-                    f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use control_rate_hz <= "
-                    f"{MAX_OUTPUT_ROWS / t_end:g} or t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
+        rate, t_end, dt = self.sampled.control_rate_hz, self.t_end_s, self.solver.sample_dt_s
+        rows = t_end * rate if rate > 0 else t_end / dt
+        if rows <= MAX_OUTPUT_ROWS:
             return
-        dt = self.solver.sample_dt_s
-        rows = t_end / dt
-        if rows > MAX_OUTPUT_ROWS:
+        v = self.reference.process_speed_mm_s
+        # on the fly, t_end_s is the sheet's travel over the speed unless set: a tiny speed
+        # is what made it long, so the message names the speed first
+        slow = (f"on the fly at process_speed_mm_s = {v:g} (use process_speed_mm_s >= "
+                f"{v * rows / MAX_OUTPUT_ROWS:.3g} for the default travel), " if v > 0 else "")
+        if rate > 0:
             raise ConfigError(
-                f"t_end_s = {t_end:g} s would record {rows:.3g} trajectory rows at "
-                f"sample_dt_s = {dt:g} s, more than the {MAX_OUTPUT_ROWS:.0e} a run may hold "
-                f"(about 1 GB): use t_end_s <= {MAX_OUTPUT_ROWS * dt:g} s or a larger "
-                "sample_dt_s")
+                f"{slow}t_end_s = {t_end:g} s at control_rate_hz = {rate:g} would record "
+                f"{rows:.3g} trajectory rows (one per control period), more than the "
+                f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use control_rate_hz <= "
+                f"{MAX_OUTPUT_ROWS / t_end:g} or t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
+        raise ConfigError(
+            f"{slow}t_end_s = {t_end:g} s would record {rows:.3g} trajectory rows at "
+            f"sample_dt_s = {dt:g} s, more than the {MAX_OUTPUT_ROWS:.0e} a run may hold "
+            f"(about 1 GB): use t_end_s <= {MAX_OUTPUT_ROWS * dt:g} s or a larger "
+            "sample_dt_s")
 
     def _check_actuator_limits(self, ref: Reference) -> None:
         """Refuse a reference whose own peak speed or acceleration the wheels cannot give.
