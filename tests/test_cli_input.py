@@ -342,3 +342,23 @@ def test_sweep_takes_the_sampled_loop_flags_of_simulate(tmp_path, capsys):
     assert main(["sweep", "--n", "3", "--rate=-5", "--out", str(tmp_path / "x.parquet")]) == 2
     assert "--rate must be > 0" in capsys.readouterr().err
     assert not (tmp_path / "x.parquet").exists()
+
+
+def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, capsys):
+    """--encoder-speed window with the default filter tuning (20, set for the counts) ends
+    the paper run at t = 9.998 s instead of 4.27 s, and at 15 s not at all: 'a longer
+    --t-end' was the wrong advice; the README's is obs_accel_sigma_rad_s2 = 1."""
+    from sheetsteer.cli import not_converged_hint
+
+    edges = dict(control_rate_hz=2000.0, sensing="edges")
+    assert "--t-end" in not_converged_hint(paper_scenario())
+    assert "--t-end" in not_converged_hint(paper_scenario(**edges))  # counts: tuned
+    hint = not_converged_hint(paper_scenario(**edges, encoder_speed="window"))
+    assert "obs_accel_sigma_rad_s2 = 1" in hint and "it is 20" in hint
+    tuned = paper_scenario(**edges, encoder_speed="window", obs_accel_sigma_rad_s2=1.0)
+    assert "--t-end" in not_converged_hint(tuned)
+    assert main(["simulate", "--rate", "--sensing", "edges", "--encoder-speed", "edge_timing",
+                 "--t-end", "0.05", "--out", str(tmp_path / "o"), "--quiet",
+                 "--no-figures"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert "encoder_speed = 'edge_timing'" in out[-1] and "obs_accel_sigma_rad_s2" in out[-1]

@@ -140,7 +140,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--encoder-speed", choices=("counts", "window", "edge_timing"),
                    default=None, help="with --sensing edges: what the wheel encoders hand the "
                    "filter: their counts (default), a speed counted over speed_window_s, or "
-                   "timed between count edges")
+                   "timed between count edges; a speed wants obs_accel_sigma_rad_s2 = 1 in "
+                   "--config (the default 20 is set for the counts)")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
     s.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
                    help="on-the-fly registration: the sheet arrives at this speed (e.g. 500); "
@@ -522,9 +523,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
         return EXIT_RUN_FAILED
     if not summary["converged"]:
-        print(f"  not within the final limits by t = {sc.t_end_s:g} s: a larger error may "
-              "need a longer --t-end")
+        print(f"  not within the final limits by t = {sc.t_end_s:g} s: "
+              + not_converged_hint(sc))
     return EXIT_OK
+
+
+#: the filter's acceleration noise [rad/s^2/sqrt(Hz)] that speed readings want (README,
+#: "Sensing": a reading lagging by half its window tells the filter the speed only to
+#: sqrt(q_a W/3), 0.8 rad/s at the default 20, which is set for the counts)
+SPEED_READING_ACCEL_SIGMA = 1.0
+
+
+def not_converged_hint(sc) -> str:
+    """What to try when a run ends outside the final limits (one clause)."""
+    enc, q_a = sc.sensing.encoder_speed, sc.observer.obs_accel_sigma_rad_s2
+    if sc.sensing.sensing == "edges" and enc != "counts" and q_a > SPEED_READING_ACCEL_SIGMA:
+        return (f"with encoder_speed = {enc!r} the filter wants obs_accel_sigma_rad_s2 = "
+                f"{SPEED_READING_ACCEL_SIGMA:g} (a --config line; it is {q_a:g}, set for the "
+                "counts): see README, Sensing")
+    return "a larger error may need a longer --t-end"
 
 
 def cmd_export(args: argparse.Namespace) -> int:
