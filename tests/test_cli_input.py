@@ -362,3 +362,40 @@ def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, caps
                  "--no-figures"]) == 0
     out = capsys.readouterr().out.strip().splitlines()
     assert "encoder_speed = 'edge_timing'" in out[-1] and "obs_accel_sigma_rad_s2" in out[-1]
+
+
+# --- a stranger's pass: where the messages pointed the wrong way -----------------------------
+@pytest.mark.parametrize("argv,needle", [
+    # unrecognized arguments name the subcommand's --help, not the top level's
+    (["export", "c", "DIR", "--rate", "2000"],
+     "unrecognized arguments: --rate 2000 (see: sheetsteer export c --help)"),
+    (["simulate", "--bogus"], "unrecognized arguments: --bogus (see: sheetsteer simulate --help)"),
+    (["sweep", "--n", "2", "extra"], "(see: sheetsteer sweep --help)"),
+    # a file where a folder is needed: said so, not "File exists"
+    (["plan", "--out", "AFILE/x.csv"], "--out AFILE/x.csv: AFILE is a file, not a folder"),
+    (["describe", "--out", "AFILE/x.dot"], "--out AFILE/x.dot: AFILE is a file, not a folder"),
+    (["sweep", "--n", "2", "--out", "AFILE/x.parquet"], "AFILE is a file, not a folder"),
+    # an empty --out: not "--out . is a folder", and not silently standard output
+    (["plan", "--out", ""], "--out must name a file, got an empty string"),
+    (["describe", "--out", ""], "--out must name a file, got an empty string"),
+    # a config that is no regular file is not "not found"
+    (["simulate", "--config", "/dev/null"], "config file /dev/null is not a regular file"),
+])
+def test_messages_point_the_right_way(argv, needle, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "AFILE").write_text("a file\n")
+    rc, err = run_bad(argv, tmp_path, capsys)
+    assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[mechanism]\nr_m = 12\n", "c.toml (did you mean 'r_mm'?)"),
+    ("[gains]\nk_xx = 1\n", "(did you mean 'k_x'?)"),
+])
+def test_an_unknown_key_in_a_table_gets_a_suggestion_from_that_table(text, needle, tmp_path):
+    from sheetsteer import load_config
+
+    (tmp_path / "c.toml").write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_config(tmp_path / "c.toml")
+    assert needle in str(exc.value)

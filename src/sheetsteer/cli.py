@@ -67,6 +67,18 @@ def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.Argument
     return {}
 
 
+def _chosen_subcommand(parser: argparse.ArgumentParser,
+                       ns: argparse.Namespace) -> argparse.ArgumentParser:
+    """The innermost (sub)parser that ``ns`` went through (``sheetsteer export c``'s)."""
+    while True:
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction) and getattr(ns, a.dest, None) in a.choices:
+                parser = a.choices[getattr(ns, a.dest)]
+                break
+        else:
+            return parser
+
+
 def attach_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
     """Rewrite ``--opt -VALUE`` to ``--opt=-VALUE`` for every option that takes a value.
 
@@ -105,6 +117,12 @@ class _Parser(argparse.ArgumentParser):
     def parse_known_args(self, args=None, namespace=None):
         args = sys.argv[1:] if args is None else list(args)
         return super().parse_known_args(attach_negative_values(self, args), namespace)
+
+    def parse_args(self, args=None, namespace=None):
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:  # said by the subcommand that was given them, so it names its own --help
+            _chosen_subcommand(self, ns).error(f"unrecognized arguments: {' '.join(extras)}")
+        return ns
 
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
         sys.stderr.write(f"sheetsteer: error: {message} (see: {self.prog} --help)\n")
@@ -602,9 +620,7 @@ def cmd_describe(args: argparse.Namespace) -> int:
     from sheetsteer.problem import MODE0
 
     sc = _scenario_from_args(args)
-    out = Path(args.out) if args.out else None
-    if out is not None and out.is_dir():
-        raise ConfigError(f"--out {out} is a folder; give the file's name")
+    out = None if args.out is None else check_out_file(args.out)
     aut = build_automaton(sc.switching)
     if args.format == "dot":
         text = aut.to_dot(init=MODE0)
@@ -641,7 +657,9 @@ def check_out_file(text: str) -> Path:
     out = Path(text)
     if out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a file name")
-    check_out_dir(str(out.parent))
+    if out.parent.exists() and not out.parent.is_dir():
+        raise ConfigError(f"--out {out}: {out.parent} is a file, not a folder")
+    check_out_dir(str(out.parent), f"--out {out}: the folder")
     return out
 
 
@@ -789,9 +807,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from sheetsteer.problem import plan_of
 
     sc = _scenario_from_args(args)
-    out = Path(args.out)
-    if out.is_dir():
-        raise ConfigError(f"--out {out} is a folder; give the CSV file's name")
+    out = check_out_file(args.out)  # before the solve: a file name in a writable folder
     p = plan_of(sc)  # PlanInfeasible is a ConfigError: one line, exit 2
     try:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -526,6 +526,8 @@ def load_config(path: str | Path) -> dict[str, Any]:
     p = Path(path)
     if p.is_dir():
         raise ConfigError(f"config file {p} is a folder, not a TOML file")
+    if p.exists() and not p.is_file():  # /dev/null, a pipe: nothing to read the keys from
+        raise ConfigError(f"config file {p} is not a regular file")
     if not p.is_file():
         raise ConfigError(f"config file not found: {p}")
     try:
@@ -542,7 +544,10 @@ def load_config(path: str | Path) -> dict[str, Any]:
             for kk, vv in v.items():
                 want = "" if k == "scenario" else k
                 if kk not in keys:
-                    raise ConfigError(f"unknown config key {kk!r} in table [{k}] of {p}")
+                    close = difflib.get_close_matches(
+                        kk, [n for n, g in keys.items() if g == want], n=1)
+                    hint = f" (did you mean {close[0]!r}?)" if close else ""
+                    raise ConfigError(f"unknown config key {kk!r} in table [{k}] of {p}{hint}")
                 if keys[kk] != want:
                     right = keys[kk] or "scenario"
                     raise ConfigError(f"config key {kk!r} belongs in table [{right}] (or at the "
