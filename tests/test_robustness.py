@@ -77,6 +77,21 @@ def test_cli_robustness_labels_its_levels_and_resumes(tmp_path, capsys):
     assert (tmp_path / "r" / "yield.csv").read_text() == yield_csv
 
 
+@pytest.mark.parametrize("factor,base,needle", [
+    # a factor the box already sweeps: not "both swept and fixed in base" (no base was given)
+    ({"x0_mm": [1.0, 2.0]}, {}, "factor 'x0_mm': every level sweeps x0_mm, y0_mm, phi0_deg"),
+    ({"timing_error_mm": [0.1]}, {"process_speed_mm_s": 500.0}, "sweeps y0_mm, phi0_deg, "
+     "timing_error_mm"),
+    # a level far beyond a count's range shows as the number given, not int(1e300)'s digits
+    ({"max_jumps": [1e300]}, {}, "got 1e+300"),
+])
+def test_a_factor_the_study_cannot_take_is_named(factor, base, needle, tmp_path):
+    with pytest.raises(ConfigError) as exc:
+        robustness_study(factor, n=1, base=base, out_dir=tmp_path / "x", workers=0)
+    assert needle in str(exc.value) and len(str(exc.value)) < 300
+    assert not (tmp_path / "x").exists()
+
+
 def test_bad_factor_is_named_before_any_run(tmp_path):
     with pytest.raises(ConfigError, match="bogus"):
         parse_factor("bogus=1,2")

@@ -99,7 +99,14 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     ``on_level(text)``, if given, is told each level before it runs, e.g.
     ``"level 2/10: sigma_pos_um=5"`` (a progress display's label).
     """
-    from sheetsteer.studies.sweep import DEFAULT_CHUNK_SIZE, as_parameter, sweep
+    from sheetsteer.studies.sweep import (
+        DEFAULT_CHUNK_SIZE,
+        DEFAULT_RANGES,
+        ON_THE_FLY_RANGES,
+        as_parameter,
+        is_on_the_fly,
+        sweep,
+    )
 
     base = {**REALISTIC_BASE, **(base or {})}
     if sensing is not None:
@@ -109,6 +116,11 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
         factors = SENSING_FACTORS if edges else DEFAULT_FACTORS
     factors = {name: [as_parameter(name, v) for v in levels]
                for name, levels in factors.items()}
+    box = ON_THE_FLY_RANGES if is_on_the_fly(base) else DEFAULT_RANGES
+    for name in factors:
+        if name in box:  # sweep() would say "both swept and fixed in base"
+            raise ConfigError(f"factor {name!r}: every level sweeps {', '.join(box)} over "
+                              "the box of initial errors already; choose another factor")
     for name, levels in factors.items():  # validate every level before any run
         for v in levels:
             paper_scenario(**{**base, name: v})

@@ -181,8 +181,10 @@ def _integer_parameters() -> frozenset[str]:
 def as_parameter(name: str, v: Any) -> Any:
     """A swept value as its parameter takes it: a case table holds floats, so an integral
     float of an integer parameter (``encoder_counts_per_rev``, ``delay_samples``) becomes
-    an int; a non-integral one stays, for the scenario to refuse with the parameter's name."""
-    if (name in _integer_parameters() and isinstance(v, float) and math.isfinite(v)
+    an int; a non-integral one stays, for the scenario to refuse with the parameter's name,
+    and so does one beyond 2**63, which no count takes (its message then shows 1e+300, not
+    the 301 digits of int(1e300))."""
+    if (name in _integer_parameters() and isinstance(v, float) and abs(v) < 2.0**63
             and v == math.floor(v)):
         return int(v)
     return v
