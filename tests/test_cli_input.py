@@ -399,3 +399,38 @@ def test_an_unknown_key_in_a_table_gets_a_suggestion_from_that_table(text, needl
     with pytest.raises(ConfigError) as exc:
         load_config(tmp_path / "c.toml")
     assert needle in str(exc.value)
+
+
+def _leaf_parsers(parser, name="sheetsteer"):
+    from sheetsteer.cli import _subcommands
+
+    subs = _subcommands(parser)
+    if not subs:
+        yield name, parser
+    for k, sub in subs.items():
+        yield from _leaf_parsers(sub, f"{name} {k}")
+
+
+def test_the_readme_command_line_shows_every_command_and_option():
+    """The README's "Command line" block had drifted: simulate showed 9 of its 19 options
+    (no --rate, --plant, --noise, --target, --process-speed, --encoder-speed, ...), and
+    robustness and warmup were missing.  Every command is in the block; every option of a
+    command is in it too, except where the block sends the reader on ("..." or "see"),
+    and then it is in the README."""
+    import re
+    from pathlib import Path
+
+    from sheetsteer.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme.split("## Command line", 1)[1].split("```text", 1)[1].split("```", 1)[0]
+    # the block's synopses: each starts at a line "sheetsteer ..." and runs to the next one
+    synopses = re.split(r"\n(?=sheetsteer )", block.strip())
+    for name, parser in _leaf_parsers(build_parser()):
+        own = "\n".join(t for t in synopses if re.match(re.escape(name) + r"(?![\w-])", t))
+        assert own, f"{name} is not in the README's Command line block"
+        text = readme if ("..." in own or 'see "' in own) else own
+        for a in parser._actions:
+            for opt in a.option_strings:
+                if opt.startswith("--") and opt != "--help":
+                    assert re.search(re.escape(opt) + r"(?![\w-])", text), (name, opt)
