@@ -530,8 +530,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"phi0 = {sc.phi0_deg:g} deg -> target "
           f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
     print_table(summary_table(summary))
-    note = (" (includes the one-off compile or cache load of the fast engine; "
-            "`sheetsteer warmup` does it ahead)" if summary.get("wall_time_includes_compile")
+    note = (" (includes loading the compiled engine from numba's cache, or compiling it on "
+            "the first run after an install: `sheetsteer warmup` compiles it ahead)"
+            if summary.get("wall_time_includes_compile")
             else "")
     print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s{note}")
     print(f"  wrote {out}/summary.json, trajectory.csv"
