@@ -39,6 +39,7 @@ from sheetsteer.model.observer import (
     initial_estimate,
     observer_tick,
     pack_observer,
+    work_rows,
 )
 from sheetsteer.model.state import N_STATE, S
 
@@ -82,7 +83,7 @@ class Observer:
         self.ap = pack_actuators(ActuatorParams())
         self.xh, self.p = initial_estimate(np.zeros(N_STATE), self.opar, compliant, 50.0)
         nf = filter_size(compliant)
-        self.w = np.zeros((6 + 2 * nf, nf))
+        self.w = np.zeros((work_rows(nf), nf))
         self.stats = np.zeros(N_STATS)
         self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
         self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))

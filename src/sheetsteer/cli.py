@@ -68,6 +68,18 @@ def _subcommands(parser: argparse.ArgumentParser) -> dict[str, argparse.Argument
     return {}
 
 
+def _chosen_subcommand(parser: argparse.ArgumentParser,
+                       ns: argparse.Namespace) -> argparse.ArgumentParser:
+    """The innermost (sub)parser that ``ns`` went through (``sheetsteer export c``'s)."""
+    while True:
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction) and getattr(ns, a.dest, None) in a.choices:
+                parser = a.choices[getattr(ns, a.dest)]
+                break
+        else:
+            return parser
+
+
 def attach_negative_values(parser: argparse.ArgumentParser, argv: list[str]) -> list[str]:
     """Rewrite ``--opt -VALUE`` to ``--opt=-VALUE`` for every option that takes a value.
 
@@ -107,6 +119,12 @@ class _Parser(argparse.ArgumentParser):
         args = sys.argv[1:] if args is None else list(args)
         return super().parse_known_args(attach_negative_values(self, args), namespace)
 
+    def parse_args(self, args=None, namespace=None):
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:  # said by the subcommand that was given them, so it names its own --help
+            _chosen_subcommand(self, ns).error(f"unrecognized arguments: {' '.join(extras)}")
+        return ns
+
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
         sys.stderr.write(f"sheetsteer: error: {message} (see: {self.prog} --help)\n")
         sys.exit(EXIT_BAD_INPUT)
@@ -144,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--encoder-speed", choices=("counts", "window", "edge_timing"),
                    default=None, help="with --sensing edges: what the wheel encoders hand the "
                    "filter: their counts (default), a speed counted over speed_window_s, or "
-                   "timed between count edges")
+                   "timed between count edges (a speed wants the filter's default "
+                   "obs_accel_sigma_rad_s2 = 1)")
     s.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG", help="target pose (default 0,0,0)")
     s.add_argument("--process-speed", type=_finite("--process-speed"), metavar="MM_S",
                    help="on-the-fly registration: the sheet arrives at this speed (e.g. 500); "
@@ -250,8 +269,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --sensing edges: the observer's kind (ekf, default, or "
                     "luenberger)")
     rb.add_argument("--out", default="robustness", metavar="DIR")
-    rb.add_argument("--workers", type=int, metavar="K")
-    rb.add_argument("--quiet", action="store_true")
+    rb.add_argument("--workers", type=int, metavar="K",
+                    help="local worker processes (default: all cores; 0 or 1: in this process)")
+    rb.add_argument("--resume", action="store_true",
+                    help="keep the levels (and the chunks of runs) an interrupted study of the "
+                    "same levels, runs and seed already wrote")
+    rb.add_argument("--quiet", action="store_true", help="no progress bar")
     ex = sub.add_parser("export", help="the controller for a rig: C99 sources (export c DIR), "
                         "FMUs (export fmu)")
     kinds = ex.add_subparsers(dest="export_kind", required=True, parser_class=_Parser,
@@ -519,8 +542,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
           f"phi0 = {sc.phi0_deg:g} deg -> target "
           f"({sc.x_target_mm:g}, {sc.y_target_mm:g}, {sc.phi_target_deg:g})")
     print_table(summary_table(summary))
-    note = (" (includes the one-off compile or cache load of the fast engine; "
-            "`sheetsteer warmup` does it ahead)" if summary.get("wall_time_includes_compile")
+    note = (" (includes loading the compiled engine from numba's cache, or compiling it on "
+            "the first run after an install: `sheetsteer warmup` compiles it ahead)"
+            if summary.get("wall_time_includes_compile")
             else "")
     print(f"  engine {res.engine}, run time {res.wall_time_s:.3f} s{note}")
     print(f"  wrote {out}/summary.json, trajectory.csv"
@@ -530,9 +554,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
         return EXIT_RUN_FAILED
     if not summary["converged"]:
-        print(f"  not within the final limits by t = {sc.t_end_s:g} s: a larger error may "
-              "need a longer --t-end")
+        print(f"  not within the final limits by t = {sc.t_end_s:g} s: "
+              + not_converged_hint(sc))
     return EXIT_OK
+
+
+#: the filter's acceleration noise [rad/s^2/sqrt(Hz)] that speed readings want, its default
+#: (README, "Sensing": a reading lagging by half its window tells the filter the speed only
+#: to sqrt(q_a W/3), 0.8 rad/s at 20)
+SPEED_READING_ACCEL_SIGMA = 1.0
+
+
+def not_converged_hint(sc) -> str:
+    """What to try when a run ends outside the final limits (one clause)."""
+    enc, q_a = sc.sensing.encoder_speed, sc.observer.obs_accel_sigma_rad_s2
+    if sc.sensing.sensing == "edges" and enc != "counts" and q_a > SPEED_READING_ACCEL_SIGMA:
+        return (f"with encoder_speed = {enc!r} the filter wants obs_accel_sigma_rad_s2 = "
+                f"{SPEED_READING_ACCEL_SIGMA:g}, its default (it is {q_a:g} in this run's "
+                "config): see README, Sensing")
+    return "a larger error may need a longer --t-end"
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -593,9 +633,7 @@ def cmd_describe(args: argparse.Namespace) -> int:
     from sheetsteer.problem import MODE0
 
     sc = _scenario_from_args(args)
-    out = Path(args.out) if args.out else None
-    if out is not None and out.is_dir():
-        raise ConfigError(f"--out {out} is a folder; give the file's name")
+    out = None if args.out is None else check_out_file(args.out)
     aut = build_automaton(sc.switching)
     if args.format == "dot":
         text = aut.to_dot(init=MODE0)
@@ -632,7 +670,9 @@ def check_out_file(text: str) -> Path:
     out = Path(text)
     if out.is_dir():
         raise ConfigError(f"--out {out} is a folder; give a file name")
-    check_out_dir(str(out.parent))
+    if out.parent.exists() and not out.parent.is_dir():
+        raise ConfigError(f"--out {out}: {out.parent} is a file, not a folder")
+    check_out_dir(str(out.parent), f"--out {out}: the folder")
     return out
 
 
@@ -723,14 +763,20 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             plot_capture_map(res.table, Path(f"{stem}_capture.png"))
             plot_final_errors(res.table, Path(f"{stem}_final_errors.png"))
         except KeyboardInterrupt:
-            raise Interrupted(f"the table {res.path} is complete; the plots were cut short "
-                              "(rerun with --resume to redo them)") from None
+            again = ("rerun with --resume to make them without running the sweep again"
+                     if fmt == "parquet" else "rerun to make them (a CSV table cannot be "
+                     "resumed: its runs run again)")
+            raise Interrupted(f"the table {res.path} is complete; the plots were cut short: "
+                              f"{again}") from None
         print(f"  plots: {stem}_capture.png, {stem}_final_errors.png")
     if res.chunks_skipped:
         print(f"  resumed: {res.chunks_skipped} chunk(s) kept, {res.chunks_run} run now")
-    print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up {res.startup_s:.2f} s "
-          "(both excluded below)")
-    print(f"{res.runs_per_s:.1f} runs/s")
+    if res.chunks_run:
+        print(f"  compile/cache load {res.compile_s:.2f} s, worker start-up "
+              f"{res.startup_s:.2f} s (both excluded below)")
+        print(f"{res.runs_per_s:.1f} runs/s")
+    else:
+        print("  every run was on disk already: none run now")
     status = res.table.column("status").to_pylist()
     if status and all(st in ("invalid", "infeasible") for st in status):
         first = res.table.column("message").to_pylist()[0]
@@ -753,13 +799,19 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
     check_out_dir(args.out)
     progress = RunsProgress("level", enabled=not args.quiet)
+
+    def on_level(text: str) -> None:
+        progress.label = text  # the next level's bar says which level it is
+
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
-                               workers=args.workers, progress=progress, sensing=args.sensing)
+                               workers=args.workers, progress=progress, sensing=args.sensing,
+                               resume=args.resume, on_level=on_level)
     except KeyboardInterrupt:
         progress.close()
-        raise Interrupted(f"the levels finished so far have their tables in {args.out}; "
-                          "yield.json was not written") from None
+        raise Interrupted(f"the levels finished so far have their tables in {args.out} and "
+                          "yield.json was not written: rerun with --resume to go on from "
+                          "there") from None
     on = " on edge-sensor estimates" if res["base"].get("sensing") == "edges" else ""
     print(f"sheetsteer robustness: {args.n} runs per level{on}, seed {args.seed}")
     print_table(yield_table(res["rows"]))
@@ -771,9 +823,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     from sheetsteer.problem import plan_of
 
     sc = _scenario_from_args(args)
-    out = Path(args.out)
-    if out.is_dir():
-        raise ConfigError(f"--out {out} is a folder; give the CSV file's name")
+    out = check_out_file(args.out)  # before the solve: a file name in a writable folder
     p = plan_of(sc)  # PlanInfeasible is a ConfigError: one line, exit 2
     try:
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -19,11 +19,12 @@ Each later reading z (variance R) gives
 
 with J the derived Jacobian of the crossing and q the observer's own random-walk
 densities of the pose (the slip the odometry leaves out) over the dt since the anchor.
-On the compliant plant o moves by the rigid kinematics alone (the filter's creep twist
-is a state the edge readings set: a stuck sensor drags it, on the paper scenario to
-1 mm/s in half a second, and o would follow), and the creep is the odometry's error:
-its 1-sigma c0 (``obs_fault_creep_mm_s``, 0.1 mm/s, the default contact's steady creep)
-as a velocity held over dt, var d += (J_x^2 + J_y^2) c0^2 dt^2 + J_phi^2 (c0/b)^2 dt^2.
+On the compliant plant o moves by the rigid kinematics and the filter's modelled creep
+(its contact model at the encoders' wheel speeds and steering), not by its creep states
+(set by the edge readings: a stuck sensor drags them, on the paper scenario to 1 mm/s in
+half a second, and o would follow); what the model leaves out is the odometry's error:
+a 1-sigma c0 (``obs_fault_creep_mm_s``, 0.1 mm/s, the default contact's whole steady
+creep) as a velocity held over dt, var d += (J_x^2 + J_y^2) c0^2 dt^2 + J_phi^2 (c0/b)^2 dt^2.
 Under a healthy sensor and an odometry as good as the observer's model
 says, d^2 / var d is chi-square with one degree of freedom.  It does not involve the
 estimate (only through J, at o) nor the other sensors, so the sensor that fails it
@@ -225,6 +226,15 @@ def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_
                 anchor(fm, ep, i, z, rv, t)
         fm[M_USE + i] = 0.0 if fm[o + F_ISO] > 0.0 else 1.0
     return new
+
+
+@jitable
+def any_isolated(fm):
+    """Some sensor is isolated."""
+    for i in range(N_EDGE):
+        if fm[i * F_PER + F_ISO] > 0.0:
+            return True
+    return False
 
 
 @jitable
