@@ -14,9 +14,8 @@ import pytest
 
 from sheetsteer import paper_scenario, simulate
 from sheetsteer.model import edge_faults as ef
-from sheetsteer.model.edge_sensors import pack_sensing
+from sheetsteer.model.edge_sensors import SensingParams, pack_sensing
 from sheetsteer.model.observer import ObserverParams
-from sheetsteer.model.edge_sensors import SensingParams
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 
