@@ -2,6 +2,8 @@
 
 Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
           [--encoder-speed counts|window|edge_timing] [--accel-sigma A] [--raw-speed]
+          [--fly-only] [--set KEY=VALUE ...] [--observer ekf|luenberger]
+      python benchmarks/bench_sensing.py --speed [--baseline REF] [--rounds N]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
 wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
@@ -23,6 +25,15 @@ speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` set
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
 to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
+``--observer luenberger`` runs the extended Luenberger observer
+(sheetsteer.model.luenberger) in place of the filter (``--figures``: its estimation
+figure is sensing_estimation_luenberger.png).
+``--speed [--baseline REF]`` times instead the compiled loop under ``sensing = "edges"``
+(the paper scenario 15 s on either plant, one compliant on-the-fly run), best of 3 wall
+and CPU, each tree in its own process, alternately (``--rounds``), beside the git revision
+REF in a temporary worktree, as ratios.  ``--set`` overrides any scenario parameter in
+every run (e.g. ``drag_n=0.3 obs_drag_ratio=0.6667``: the plant's drag off the filter's
+model; ``lead_fov_mm=120``: a longer lead view), and ``--fly-only`` runs section (4) alone.
 """
 
 from __future__ import annotations
@@ -107,6 +118,8 @@ def row(name, res):
             "est_rms_phi_deg": s["estimation_rms_phi_deg"],
             "blind_s": s["blind_s"], "rejected": s["edge_readings_rejected"],
             "correction_distance_mm": s.get("correction_distance_mm"),
+            "final_x_est_err_um": 1e3 * float(res.estimates["estimate"][-1, 0]
+                                              - res.estimates["truth"][-1, 0]),
             "t_fixed_s": t_fix, "rms_y_after_fix_um": rms_fix, "max_y_after_fix_um": max_fix,
             "q3_peak_speed_rad_s": peak, "read_speed_rms_err_rad_s": speed_err,
             "max_slip_est_err_mm_s": s.get("max_slip_estimate_error_mm_s"),
@@ -122,11 +135,76 @@ def figures(folder: str) -> int:
 
     out = Path(folder)
     sc = paper_scenario(**EDGES)
-    save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
+    ekf = EDGES.get("observer", "ekf") == "ekf"
+    if ekf:  # the layout does not depend on the observer
+        save_figure(plot_sensor_layout(sc), out / "sensing_layout.png")
     res = simulate(paper_scenario(t_end_s=1.0, sheet_sensor_blackout_at_s=0.3,
                                   sheet_sensor_blackout_for_s=0.05, **EDGES))
-    save_figure(plot_estimation(res), out / "sensing_estimation.png")
-    print(f"wrote {out / 'sensing_layout.png'}, {out / 'sensing_estimation.png'}")
+    name = "sensing_estimation.png" if ekf else f"sensing_estimation_{EDGES['observer']}.png"
+    save_figure(plot_estimation(res), out / name)
+    print(f"wrote {out / 'sensing_layout.png' if ekf else ''} {out / name}")
+    return 0
+
+
+SPEED_CHILD = r"""
+import json, sys
+sys.path.insert(0, sys.argv[1])
+from timing import best_of, cpu_best_of
+from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
+E = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
+cases = {"paper, compliant, 15 s": paper_scenario(t_end_s=15.0, plant="compliant", **E),
+         "on the fly, compliant": on_the_fly_scenario(500.0, timing_error_mm=0.5,
+                                                      plant="compliant", **E),
+         "paper, rigid, 15 s": paper_scenario(t_end_s=15.0, **E)}
+for sc in cases.values():
+    simulate(sc)  # compile or load the cache
+print(json.dumps({k: [best_of(lambda: simulate(sc), 3), cpu_best_of(lambda: simulate(sc), 3)]
+                  for k, sc in cases.items()}))
+"""
+
+
+def speed(baseline: str | None, rounds: int) -> int:
+    """The ``--speed`` figures (module doc): this tree and the baseline, side by side."""
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    from timing import load, machine
+
+    here = Path(__file__).resolve().parent
+    print(f"{machine()}; {load()}")
+    with tempfile.TemporaryDirectory() as tmp:
+        trees = {"this": here.parent / "src"}
+        if baseline:
+            wt = Path(tmp) / "baseline"
+            subprocess.run(["git", "-C", str(here.parent), "worktree", "add", "--detach",
+                            str(wt), baseline], check=True, capture_output=True)
+            trees["base"] = wt / "src"
+        try:
+            got = {k: [] for k in trees}
+            for _ in range(rounds):  # alternate, so both trees see the same load
+                for k, src in trees.items():
+                    out = subprocess.run([sys.executable, "-c", SPEED_CHILD, str(here)],
+                                         env={**os.environ, "PYTHONPATH": str(src)},
+                                         check=True, capture_output=True, text=True)
+                    got[k].append(json.loads(out.stdout.splitlines()[-1]))
+        finally:
+            if baseline:
+                subprocess.run(["git", "-C", str(here.parent), "worktree", "remove", "--force",
+                                str(wt)], capture_output=True)
+    best = {k: {c: [min(r[c][i] for r in v) for i in (0, 1)] for c in v[0]}
+            for k, v in got.items()}
+    for c in best["this"]:
+        line = f"{c}: this {1e3 * best['this'][c][0]:.0f} ms wall, " \
+               f"{1e3 * best['this'][c][1]:.0f} ms cpu"
+        if "base" in best:
+            b = best["base"][c]
+            line += (f"; {baseline} {1e3 * b[0]:.0f} ms wall, {1e3 * b[1]:.0f} ms cpu; "
+                     f"this/base {best['this'][c][0] / b[0]:.2f}x wall, "
+                     f"{best['this'][c][1] / b[1]:.2f}x cpu")
+        print(line)
+    print(load())
     return 0
 
 
@@ -143,30 +221,61 @@ def main() -> int:
                     help="the filter's obs_accel_sigma_rad_s2 (default: the parameter's)")
     ap.add_argument("--raw-speed", action="store_true",
                     help="the controller reads the speed reading itself (obs_raw_speed)")
+    ap.add_argument("--observer", default="ekf", choices=("ekf", "luenberger"),
+                    help="the observer's kind (default ekf, the extended Kalman filter)")
+    ap.add_argument("--fly-only", action="store_true", help="section (4) only")
+    ap.add_argument("--speed", action="store_true", help="time the compiled loop under "
+                    "edges instead (module doc)")
+    ap.add_argument("--baseline", metavar="REF", help="with --speed: the git revision to "
+                    "time beside this tree")
+    ap.add_argument("--rounds", type=int, default=3, help="with --speed: alternations "
+                    "(default 3)")
+    ap.add_argument("--set", nargs="+", default=[], metavar="KEY=VALUE",
+                    help="scenario parameters for every run (numbers)")
     args = ap.parse_args()
+    EDGES["observer"] = args.observer
     if args.figures:
         return figures(args.figures)
+    if args.rounds < 1:
+        ap.error(f"--rounds must be >= 1, got {args.rounds}")
+    if args.speed:
+        return speed(args.baseline, args.rounds)
+    for item in args.set:
+        key, sep, value = item.partition("=")
+        try:
+            EDGES[key] = float(value) if sep else ap.error(f"--set {item!r}: KEY=VALUE")
+        except ValueError:
+            ap.error(f"--set {item!r}: the value must be a number")
+    if args.set:
+        from sheetsteer.scenario import ConfigError
+
+        try:  # refuse an unknown key or a bad value before any run
+            paper_scenario(**EDGES)
+        except (ConfigError, ValueError) as exc:
+            ap.error(f"--set: {exc}")
     EDGES["encoder_speed"] = args.encoder_speed
     if args.accel_sigma is not None:
         EDGES["obs_accel_sigma_rad_s2"] = args.accel_sigma
     if args.raw_speed:
         EDGES["obs_raw_speed"] = True
-    print(f"encoder_speed = {args.encoder_speed}, obs_accel_sigma_rad_s2 = "
-          f"{EDGES.get('obs_accel_sigma_rad_s2', 'default')}, obs_raw_speed = {args.raw_speed}")
+    print(f"observer = {args.observer}, encoder_speed = {args.encoder_speed}, "
+          f"obs_accel_sigma_rad_s2 = {EDGES.get('obs_accel_sigma_rad_s2', 'default')}, "
+          f"obs_raw_speed = {args.raw_speed}")
     rows = []
     t0 = time.perf_counter()
     simulate(paper_scenario(t_end_s=0.01, **EDGES))  # compile or load the cache
     print(f"warm-up (compile or cache load): {time.perf_counter() - t0:.1f} s")
     for plant in ("rigid", "compliant"):
-        rows.append(row("paper", simulate(paper_scenario(t_end_s=15.0, plant=plant, **SPEC,
-                                                         **EDGES))))
-        for x0, y0, p0 in box_points(args.quick):
-            rows.append(row(f"box ({x0:+.1f}, {y0:+.1f}, {p0:+.2f})", simulate(paper_scenario(
-                x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0, plant=plant, **SPEC,
-                **EDGES))))
-        rows.append(row("blackout 50 ms at 0.3 s", simulate(paper_scenario(
-            t_end_s=15.0, plant=plant, sheet_sensor_blackout_at_s=0.3,
-            sheet_sensor_blackout_for_s=0.05, **SPEC, **EDGES))))
+        if not args.fly_only:
+            rows.append(row("paper", simulate(paper_scenario(t_end_s=15.0, plant=plant,
+                                                             **SPEC, **EDGES))))
+            for x0, y0, p0 in box_points(args.quick):
+                rows.append(row(f"box ({x0:+.1f}, {y0:+.1f}, {p0:+.2f})", simulate(
+                    paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, t_end_s=15.0,
+                                   plant=plant, **SPEC, **EDGES))))
+            rows.append(row("blackout 50 ms at 0.3 s", simulate(paper_scenario(
+                t_end_s=15.0, plant=plant, sheet_sensor_blackout_at_s=0.3,
+                sheet_sensor_blackout_for_s=0.05, **SPEC, **EDGES))))
         fly = [(5.0, 2.0, 0.5)] if args.quick else list(itertools.product(
             (-5.0, 5.0), (-2.0, 2.0), (-0.5, 0.5)))
         for y0, p0, te in fly:
@@ -198,39 +307,45 @@ def main() -> int:
     print("\ntargets (defaults, 2 kHz, with noise):")
     for plant in ("rigid", "compliant"):
         e = [r for r in est if r["plant"] == plant]
-        worst = (max(r["est_rms_y_um"] for r in e), max(r["est_max_y_um"] for r in e),
-                 max(r["est_rms_phi_deg"] for r in e))
-        print(f"  [{plant}] (1) estimation, paper + box: rms y <= {worst[0]:.2f} um (target 5), "
-              f"max y <= {worst[1]:.2f} um (target 20), rms phi <= {worst[2]:.4f} deg "
-              "(target 0.005)")
-        fx = [r for r in e if r["t_fixed_s"] is not None]
-        print(f"  [{plant}]     from the pose fixed (acquisition's hand-over bounds, at "
-              f"<= {max(r['t_fixed_s'] for r in fx):.4f} s; {len(fx)}/{len(e)} fixed): "
-              f"rms y <= {max(r['rms_y_after_fix_um'] for r in fx):.2f} um, "
-              f"max y <= {max(r['max_y_after_fix_um'] for r in fx):.2f} um")
-        b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
-        print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
-              f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}; q3 peak wheel speed "
-              f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
-              f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
-              "rad/s RMS off the truth")
-        if plant == "compliant":
-            sl = [r for r in rows if r["plant"] == plant and r["max_slip_est_err_mm_s"]
-                  is not None and (r["case"] == "paper" or r["case"].startswith("box"))
-                  and r["termination"] == "end-of-time"]
-            if sl:
-                print(f"  [{plant}] slip estimate error, paper + box runs that ran to the end: "
-                      f"RMS <= {max(r['rms_slip_est_err_mm_s'] for r in sl):.3f} mm/s, max <= "
-                      f"{max(r['max_slip_est_err_mm_s'] for r in sl):.3f} mm/s")
-        bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
-        print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
-              + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "
-                          f"blind {r['blind_s']:.3f} s" for r in bo))
+        if e:  # sections (1)-(3) ran
+            worst = (max(r["est_rms_y_um"] for r in e), max(r["est_max_y_um"] for r in e),
+                     max(r["est_rms_phi_deg"] for r in e))
+            print(f"  [{plant}] (1) estimation, paper + box: rms y <= {worst[0]:.2f} um "
+                  f"(target 5), max y <= {worst[1]:.2f} um (target 20), rms phi <= "
+                  f"{worst[2]:.4f} deg (target 0.005)")
+            fx = [r for r in e if r["t_fixed_s"] is not None]
+            print(f"  [{plant}]     from the pose fixed (acquisition's hand-over bounds, at "
+                  f"<= {max(r['t_fixed_s'] for r in fx):.4f} s; {len(fx)}/{len(e)} fixed): "
+                  f"rms y <= {max(r['rms_y_after_fix_um'] for r in fx):.2f} um, "
+                  f"max y <= {max(r['max_y_after_fix_um'] for r in fx):.2f} um")
+            b = [r for r in rows if r["plant"] == plant and r["case"].startswith("box")]
+            print(f"  [{plant}] (2) box cases within 0.05 mm / 0.05 deg at 15 s: "
+                  f"{sum(r['ends_within_0.05'] for r in b)}/{len(b)}; q3 peak wheel speed "
+                  f"<= {max(r['q3_peak_speed_rad_s'] for r in b):.3f} rad/s; the speed the "
+                  f"controller read: <= {max(r['read_speed_rms_err_rad_s'] for r in b):.4f} "
+                  "rad/s RMS off the truth")
+            if plant == "compliant":
+                sl = [r for r in rows if r["plant"] == plant and r["max_slip_est_err_mm_s"]
+                      is not None and (r["case"] == "paper" or r["case"].startswith("box"))
+                      and r["termination"] == "end-of-time"]
+                if sl:
+                    print(f"  [{plant}] slip estimate error, paper + box runs that ran to the end: "
+                          f"RMS <= {max(r['rms_slip_est_err_mm_s'] for r in sl):.3f} mm/s, max <= "
+                          f"{max(r['max_slip_est_err_mm_s'] for r in sl):.3f} mm/s")
+            bo = [r for r in rows if r["plant"] == plant and r["case"].startswith("blackout")]
+            print(f"  [{plant}] (3) 50 ms blackout mid-q1: "
+                  + ", ".join(f"{r['termination']}, within 0.05: {r['ends_within_0.05']}, "
+                              f"blind {r['blind_s']:.3f} s" for r in bo))
         fl = [r for r in rows if r["plant"] == plant and r["case"].startswith("fly")]
         cds = [r["correction_distance_mm"] for r in fl]
         worst = "never" if any(c is None for c in cds) else f"{max(cds):.1f} mm"
         print(f"  [{plant}] (4) on the fly 500 mm/s: registered in {worst} of travel "
-              f"(target 300), {sum(c is not None and c <= 300 for c in cds)}/{len(cds)}")
+              f"(target 300), {sum(c is not None and c <= 300 for c in cds)}/{len(cds)}; "
+              f"ends within 0.05 (y, phi, timing error): "
+              f"{sum(r['ends_within_0.05'] for r in fl)}/{len(fl)}, x estimate at the end "
+              f"{min(r['final_x_est_err_um'] for r in fl):+.1f}.."
+              f"{max(r['final_x_est_err_um'] for r in fl):+.1f} um, worst timing or y "
+              f"error {1e3 * max(r['final_pos_err_mm'] for r in fl):.1f} um")
     print(f"\nload average {os.getloadavg()[0]:.1f}; total {time.perf_counter() - t0:.0f} s")
     if args.json:
         with open(args.json, "w") as fh:

@@ -107,6 +107,9 @@ SIMULATE_BAD = [
     (["--process-speed", "-500"], "--process-speed"),
     (["--process-speed", "0"], "--process-speed"),
     (["--process-speed", "1e9"], "process_speed_mm_s"),
+    # the tiny speed made t_end_s (260 mm of travel / v) long: the message names the speed
+    (["--process-speed", "1e-300"], "process_speed_mm_s = 1e-300 (use process_speed_mm_s >= 0.26"),
+    (["--process-speed", "0.3", "--rate"], "process_speed_mm_s >= 0.52"),
     (["--target", "1,2"], "--target"),
     (["--target", "a,b,c"], "--target"),
     (["--target", "nan,0,0"], "x_target_mm"),
@@ -339,3 +342,98 @@ def test_sweep_takes_the_sampled_loop_flags_of_simulate(tmp_path, capsys):
     assert main(["sweep", "--n", "3", "--rate=-5", "--out", str(tmp_path / "x.parquet")]) == 2
     assert "--rate must be > 0" in capsys.readouterr().err
     assert not (tmp_path / "x.parquet").exists()
+
+
+def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, capsys):
+    """--encoder-speed window with obs_accel_sigma_rad_s2 = 20 (the default until it was
+    measured worse than 1) ends the paper run at t = 9.998 s instead of 4.27 s, and at 15 s
+    not at all: 'a longer --t-end' was the wrong advice; the README's is the default, 1."""
+    from sheetsteer.cli import not_converged_hint
+
+    edges = dict(control_rate_hz=2000.0, sensing="edges")
+    assert "--t-end" in not_converged_hint(paper_scenario())
+    assert "--t-end" in not_converged_hint(paper_scenario(**edges))  # counts: tuned
+    hint = not_converged_hint(paper_scenario(**edges, encoder_speed="window",
+                                             obs_accel_sigma_rad_s2=20.0))
+    assert "obs_accel_sigma_rad_s2 = 1" in hint and "it is 20" in hint
+    tuned = paper_scenario(**edges, encoder_speed="window")  # the default, 1
+    assert "--t-end" in not_converged_hint(tuned)
+    cfg = tmp_path / "q20.toml"
+    cfg.write_text("[observer]\nobs_accel_sigma_rad_s2 = 20.0\n")
+    assert main(["simulate", "--rate", "--sensing", "edges", "--encoder-speed", "edge_timing",
+                 "--t-end", "0.05", "--out", str(tmp_path / "o"), "--quiet",
+                 "--no-figures", "--config", str(cfg)]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert "encoder_speed = 'edge_timing'" in out[-1] and "obs_accel_sigma_rad_s2" in out[-1]
+
+
+# --- a stranger's pass: where the messages pointed the wrong way -----------------------------
+@pytest.mark.parametrize("argv,needle", [
+    # unrecognized arguments name the subcommand's --help, not the top level's
+    (["export", "c", "DIR", "--rate", "2000"],
+     "unrecognized arguments: --rate 2000 (see: sheetsteer export c --help)"),
+    (["simulate", "--bogus"], "unrecognized arguments: --bogus (see: sheetsteer simulate --help)"),
+    (["sweep", "--n", "2", "extra"], "(see: sheetsteer sweep --help)"),
+    # a file where a folder is needed: said so, not "File exists"
+    (["plan", "--out", "AFILE/x.csv"], "--out AFILE/x.csv: AFILE is a file, not a folder"),
+    (["describe", "--out", "AFILE/x.dot"], "--out AFILE/x.dot: AFILE is a file, not a folder"),
+    (["sweep", "--n", "2", "--out", "AFILE/x.parquet"], "AFILE is a file, not a folder"),
+    # an empty --out: not "--out . is a folder", and not silently standard output
+    (["plan", "--out", ""], "--out must name a file, got an empty string"),
+    (["describe", "--out", ""], "--out must name a file, got an empty string"),
+    # a config that is no regular file is not "not found"
+    (["simulate", "--config", "/dev/null"], "config file /dev/null is not a regular file"),
+])
+def test_messages_point_the_right_way(argv, needle, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "AFILE").write_text("a file\n")
+    rc, err = run_bad(argv, tmp_path, capsys)
+    assert rc == 2 and len(err) == 1 and needle in err[0], (rc, err)
+
+
+@pytest.mark.parametrize("text,needle", [
+    ("[mechanism]\nr_m = 12\n", "c.toml (did you mean 'r_mm'?)"),
+    ("[gains]\nk_xx = 1\n", "(did you mean 'k_x'?)"),
+])
+def test_an_unknown_key_in_a_table_gets_a_suggestion_from_that_table(text, needle, tmp_path):
+    from sheetsteer import load_config
+
+    (tmp_path / "c.toml").write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_config(tmp_path / "c.toml")
+    assert needle in str(exc.value)
+
+
+def _leaf_parsers(parser, name="sheetsteer"):
+    from sheetsteer.cli import _subcommands
+
+    subs = _subcommands(parser)
+    if not subs:
+        yield name, parser
+    for k, sub in subs.items():
+        yield from _leaf_parsers(sub, f"{name} {k}")
+
+
+def test_the_readme_command_line_shows_every_command_and_option():
+    """The README's "Command line" block had drifted: simulate showed 9 of its 19 options
+    (no --rate, --plant, --noise, --target, --process-speed, --encoder-speed, ...), and
+    robustness and warmup were missing.  Every command is in the block; every option of a
+    command is in it too, except where the block sends the reader on ("..." or "see"),
+    and then it is in the README."""
+    import re
+    from pathlib import Path
+
+    from sheetsteer.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme.split("## Command line", 1)[1].split("```text", 1)[1].split("```", 1)[0]
+    # the block's synopses: each starts at a line "sheetsteer ..." and runs to the next one
+    synopses = re.split(r"\n(?=sheetsteer )", block.strip())
+    for name, parser in _leaf_parsers(build_parser()):
+        own = "\n".join(t for t in synopses if re.match(re.escape(name) + r"(?![\w-])", t))
+        assert own, f"{name} is not in the README's Command line block"
+        text = readme if ("..." in own or 'see "' in own) else own
+        for a in parser._actions:
+            for opt in a.option_strings:
+                if opt.startswith("--") and opt != "--help":
+                    assert re.search(re.escape(opt) + r"(?![\w-])", text), (name, opt)

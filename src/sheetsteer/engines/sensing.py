@@ -17,6 +17,7 @@ import numpy as np
 
 from sheetsteer.jit import HAVE_NUMBA
 from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
+from sheetsteer.model.edge_faults import FM_BASE, isolation_summary
 from sheetsteer.model.edge_sensors import (
     N_EDGE,
     N_EP,
@@ -35,21 +36,24 @@ from sheetsteer.model.observer import (
     observer_tick,
     pack_observer,
     slip_estimate,
+    work_rows,
 )
 from sheetsteer.model.state import N_STATE, S
 
 #: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "model/observer.py", "model/acquisition.py",
+SOURCES = ("engines/sensing.py", "model/observer.py", "model/luenberger.py",
+           "model/acquisition.py", "model/edge_faults.py",
            "model/edge_sensors.py", "model/encoders.py",
-           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py")
+           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
+           "model/compliance.py")
 _TICK = None
 _SLIPS = None
 
 
-def slip_series(est, r, b, out):
+def slip_series(est, op, out):
     """The filter's slip estimates (s_A, s_B) of every recorded estimate row into ``out``."""
     for k in range(est.shape[0]):
-        s = slip_estimate(est[k], r, b)
+        s = slip_estimate(est[k], op)
         for i in range(4):
             out[k, i] = s[i]
 
@@ -101,7 +105,7 @@ def idle_kernel_arrays() -> tuple:
     v, m = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
     e = np.zeros(N_EDGE)  # the shapes do not matter, only the types
     return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
-            m, np.zeros((6 + 2 * N_STATE, N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
+            m, np.zeros((work_rows(N_STATE), N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
             np.zeros(N_ENC), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
             np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, N_STATE)),
             np.zeros((1, N_EDGE)), np.zeros(N_ACQ), np.zeros((1, N_BUF_COLS)),
@@ -119,7 +123,8 @@ def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
 
 
 class EdgeObserver:
-    """Edge sensors, encoders and the extended Kalman filter of one run.
+    """Edge sensors, encoders and the observer (``observer``: the extended Kalman filter or
+    the extended Luenberger observer) of one run.
 
     Parameters
     ----------
@@ -143,18 +148,20 @@ class EdgeObserver:
         noise = sc.sensors.sensor_noise
         self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
                                sc.x_target_mm, noise)
+        self.compliant = sc.contact.plant == "compliant"
         self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
-                                sc.mechanism.b_mm, noise, period_s)
+                                sc.mechanism.b_mm, noise, period_s,
+                                sc.contact if self.compliant else None)
         self.ap = pack_actuators(sc.actuators)
         self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
                                            period_s, noise)
         self.state_noise = state_noise
-        self.compliant = sc.contact.plant == "compliant"
+        self.observer_kind = sc.observer.observer
         self.contact, self.r, self.b = sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm
         nf = filter_size(self.compliant)  # with the creep twist on the compliant plant
         self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
                                            self.compliant, sc.mechanism.b_mm)
-        self.w = np.zeros((6 + 2 * nf, nf))
+        self.w = np.zeros((work_rows(nf), nf))
         self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
         self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
         self.enc = np.zeros(N_ENC)  # the encoders' readings and memory
@@ -209,7 +216,7 @@ class EdgeObserver:
                "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
         if self.compliant:
             est_slip = np.empty((n, 4))
-            compiled_slips()(self.est[:n], self.r, self.b, est_slip)
+            compiled_slips()(self.est[:n], self.op, est_slip)
             out.update(creep=self.est[:n, N_STATE:], slip_estimate=est_slip,
                        slip_truth=true_slips(self.truth[:n], self.t[:n], self.contact,
                                              self.r, self.b))
@@ -232,7 +239,8 @@ class EdgeObserver:
         ``estimates``, the records they come from (built once: on the compliant plant they
         re-solve the force balance at every sample)."""
         rec = self.records()
-        return {**estimation_summary(rec, period_s, self.stats), "estimates": rec}
+        return {**estimation_summary(rec, period_s, self.stats),
+                "observer": self.observer_kind, "estimates": rec}
 
 
 def estimation_summary(rec: dict, period_s: float, stats) -> dict:
@@ -256,6 +264,7 @@ def estimation_summary(rec: dict, period_s: float, stats) -> dict:
         "edge_readings_rejected": int(rejected),
         "edge_mean_nis": nis / used if used > 1 else None,
         "observer_reacquisitions": int(stats[3]),
+        **isolation_summary(np.asarray(stats)[FM_BASE:], SENSOR_NAMES),
         **slip_summary(rec),
     }
 

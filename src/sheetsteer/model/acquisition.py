@@ -23,8 +23,10 @@ numbers of D:
 (P_D the prior, w_j = 1/R_j), by Gauss-Newton re-linearized at every iterate, with
 the derived edge crossings and Jacobians (:mod:`sheetsteer.model.edge_sensors`).
 Its covariance is the inverse of the normal matrix N = P_D^-1 + sum_j w_j J_j J_j^T.
-On the compliant plant the creep breaks the constancy of D a little (tens of um per
-hundred mm of travel); acquisition lasts millimetres.
+On the compliant plant the odometry is the filter's prediction with its creep model
+(:func:`sheetsteer.model.observer.model_creep`), so only that model's error breaks the
+constancy of D (at a drag 50 % off, 0.05 mm/s: 0.1 um per mm of travel at 500 mm/s);
+acquisition lasts millimetres.
 
 **The window.**  Readings of one sensor whose odometry poses lie within
 ``bin_mm`` of each other are merged (weighted mean of value and pose, weights
@@ -141,6 +143,27 @@ def push(acq, buf, i, z, w, ox, oy, ophi, t, bin_mm, along_mm):
     buf[n, B_T] = t
     acq[A_LAST + i] = n
     acq[A_N] = n + 1
+
+
+@jitable
+def drop_sensor(acq, buf, i):
+    """Remove every entry of sensor i from the buffer (a sensor found faulty), keeping the
+    others in order."""
+    n = int(acq[A_N])
+    m = 0
+    for e in range(n):
+        if int(buf[e, B_SENSOR]) == i:
+            continue
+        if m != e:
+            for c in range(N_BUF_COLS):
+                buf[m, c] = buf[e, c]
+        m += 1
+    acq[A_N] = m
+    for j in range(N_EDGE):
+        acq[A_LAST + j] = -1.0
+    for e in range(m):
+        acq[A_LAST + int(buf[e, B_SENSOR])] = e
+    acq[A_BOUND + i] = math.nan
 
 
 @jitable
