@@ -176,3 +176,21 @@ def test_a_compiled_kernels_cache_watches_every_source_it_is_built_from(module, 
 
     sources = set(importlib.import_module(module).SOURCES)
     assert _compiled_sources(kernel) <= sources, sorted(_compiled_sources(kernel) - sources)
+
+
+def test_the_observers_stale_cache_is_dropped_where_numba_keeps_it(tmp_path, monkeypatch):
+    """numba names a cache after the file that defines the jitted function: observer_tick's
+    lives as ``observer.observer_tick-*.nbi`` (model/), so dropping ``sensing.*`` left it
+    stale when luenberger.py, edge_faults.py or acquisition.py changed."""
+    import sheetsteer.jit as jit
+    from sheetsteer.engines import sensing
+
+    stale = tmp_path / "model" / "observer.observer_tick-381.py311.nbi"
+    stale.parent.mkdir()
+    stale.write_text("stale")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(jit, "Jit", lambda: (lambda fn: fn))  # no compile: only the drop
+    monkeypatch.setattr(sensing, "_TICK", None)
+    assert sensing.compiled_tick() is sensing.observer_tick
+    assert not stale.exists()
+    assert (tmp_path / "sheetsteer-observer.stamp").exists()

@@ -95,7 +95,8 @@ def compiled_tick():
     if _TICK is None:
         from sheetsteer.jit import Jit, drop_stale_cache
 
-        drop_stale_cache("sensing", SOURCES)
+        # numba keeps observer_tick's cache beside its source, model/observer.py
+        drop_stale_cache("observer", SOURCES, folder="model")
         _TICK = Jit()(observer_tick)
     return _TICK
 
