@@ -277,7 +277,9 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     wall = time.perf_counter() - t0
     met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
     if record:
-        met["samples"] = o_s[~np.isnan(o_s[:, 0])]
+        written = ~np.isnan(o_s[:, 0])
+        n_s = int(np.count_nonzero(written))  # the rows are written in order: a view
+        met["samples"] = o_s[:n_s] if written[:n_s].all() else o_s[written]
     status = STATUS[int(met["status"])]
     n_j = int(met["n_jumps"])
     jumps = []
@@ -293,7 +295,8 @@ def run_sampled_fast(pb: Problem, record: bool = True):
         for i, mode in enumerate(MODES):  # one by one: a str enum must stay an enum
             table[i] = mode
         modes = table[o_m[:n]]  # one gather, not a Python loop over 20,000 rows
-        sol = HybridSolution(t=o_t[:n].copy(), j=o_j[:n].copy(), mode=modes, x=o_x[:n].copy(),
+        # views of this run's own buffers (no copy: 1.5 MB a 10 s run at 2 kHz)
+        sol = HybridSolution(t=o_t[:n], j=o_j[:n], mode=modes, x=o_x[:n],
                              state_labels=STATE_LABELS, jumps=jumps, termination=status,
                              message=message)
     sat = [met["sat_steer1"], met["sat_steer2"], met["sat_wheel1"], met["sat_wheel2"]]
