@@ -437,3 +437,75 @@ def test_the_readme_command_line_shows_every_command_and_option():
             for opt in a.option_strings:
                 if opt.startswith("--") and opt != "--help":
                     assert re.search(re.escape(opt) + r"(?![\w-])", text), (name, opt)
+
+
+# --- Ctrl-C while the package loads -----------------------------------------------------------
+class _InterruptImport:
+    """A finder that raises KeyboardInterrupt when asked for one module."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def find_spec(self, name, path=None, target=None):
+        if name == self.name:
+            raise KeyboardInterrupt
+        return None
+
+
+def _console_entry():
+    from importlib.metadata import entry_points
+
+    (ep,) = entry_points(group="console_scripts", name="sheetsteer")
+    return ep
+
+
+def test_ctrl_c_while_the_cli_loads_is_one_line_and_exit_130(monkeypatch, capsys):
+    """The console command's entry catches a Ctrl-C raised by the import of the package
+    (NumPy, numba: the first ~0.4 s of any command), as cli.main does later."""
+    from sheetsteer import cli
+
+    entry = _console_entry().load()  # what the installed `sheetsteer` script calls
+    assert "sheetsteer" not in _console_entry().module.split(".")  # loads no sheetsteer
+    monkeypatch.delitem(sys.modules, "sheetsteer.cli")
+    monkeypatch.setattr(sys, "meta_path", [_InterruptImport("sheetsteer.cli"), *sys.meta_path])
+    assert entry() == cli.EXIT_INTERRUPTED == 130
+    assert capsys.readouterr().err == "sheetsteer: interrupted\n"
+
+
+def test_a_real_sigint_during_the_import_is_one_line_and_exit_130():
+    """A real SIGINT, sent by the process to itself while ``sheetsteer.scenario`` is being
+    imported (timing-independent), through the console entry: exit 130, no traceback."""
+    code = (
+        "import os, signal, sys\n"
+        "class F:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'sheetsteer.scenario':\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "sys.meta_path.insert(0, F())\n"
+        "from importlib.metadata import entry_points\n"
+        "(ep,) = entry_points(group='console_scripts', name='sheetsteer')\n"
+        "sys.argv = ['sheetsteer', 'describe']\n"
+        "sys.exit(ep.load()())\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr == "sheetsteer: interrupted\n"
+    assert proc.stdout == ""
+
+
+def test_ctrl_c_during_a_library_import_stays_a_keyboardinterrupt():
+    """``import sheetsteer`` in a library user's program is not turned into an exit."""
+    code = (
+        "import os, signal, sys\n"
+        "class F:\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name == 'sheetsteer.scenario':\n"
+        "            os.kill(os.getpid(), signal.SIGINT)\n"
+        "sys.meta_path.insert(0, F())\n"
+        "try:\n"
+        "    import sheetsteer\n"
+        "except KeyboardInterrupt:\n"
+        "    print('caught')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0 and proc.stdout == "caught\n", proc.stderr

@@ -850,8 +850,8 @@ COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_wa
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
     except ConfigError as exc:
         sys.stderr.write(f"sheetsteer: error: {exc}\n")
