@@ -86,6 +86,25 @@ def test_cases_csv_errors(tmp_path):
         read_cases_csv(bad)
     with pytest.raises(ConfigError, match="not found"):
         read_cases_csv(tmp_path / "missing.csv")
+    # a misspelt column gets the parameter it was meant to be, as a config key does
+    for header, meant in (("x0_mm,y0_m", "y0_mm"), ("run_idd,x0_mm", "run_id"),
+                          ("x0_mm,timing_eror_mm", "timing_error_mm")):
+        bad.write_text(header + "\n1,2\n")
+        with pytest.raises(ConfigError) as info:
+            read_cases_csv(bad)
+        assert str(info.value).endswith(f"(did you mean {meant!r}?)"), info.value
+        assert "\n" not in str(info.value)
+    bad.write_text("x0_mm,zzzzzzzz\n1,2\n")  # nothing close: no guess
+    with pytest.raises(ConfigError) as info:
+        read_cases_csv(bad)
+    assert "did you mean" not in str(info.value)
+
+
+def test_an_unknown_sweep_range_gets_a_suggestion():
+    from sheetsteer import ConfigError
+
+    with pytest.raises(ConfigError, match=r"'phi0_dg'.*\(did you mean 'phi0_deg'\?\)$"):
+        make_cases(3, 1, {"phi0_dg": (0, 1)})
 
 
 @pytest.fixture(scope="module")

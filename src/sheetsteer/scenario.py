@@ -416,10 +416,14 @@ def _flat_keys() -> tuple[tuple[str, str], ...]:
     return tuple(keys.items())
 
 
+def did_you_mean(name: str, known) -> str:
+    """`` (did you mean 'x'?)`` for the name of ``known`` closest to ``name``, else ''."""
+    close = difflib.get_close_matches(name, list(known), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
 def _unknown(key: str) -> ConfigError:
-    close = difflib.get_close_matches(key, list(flat_keys()), n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    return ConfigError(f"unknown parameter {key!r}{hint}")
+    return ConfigError(f"unknown parameter {key!r}{did_you_mean(key, flat_keys())}")
 
 
 def _split(overrides: dict[str, Any]) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
@@ -547,9 +551,7 @@ def load_config(path: str | Path) -> dict[str, Any]:
             for kk, vv in v.items():
                 want = "" if k == "scenario" else k
                 if kk not in keys:
-                    close = difflib.get_close_matches(
-                        kk, [n for n, g in keys.items() if g == want], n=1)
-                    hint = f" (did you mean {close[0]!r}?)" if close else ""
+                    hint = did_you_mean(kk, [n for n, g in keys.items() if g == want])
                     raise ConfigError(f"unknown config key {kk!r} in table [{k}] of {p}{hint}")
                 if keys[kk] != want:
                     right = keys[kk] or "scenario"

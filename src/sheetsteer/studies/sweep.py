@@ -35,6 +35,7 @@ from sheetsteer.result import METRIC_COLUMNS
 from sheetsteer.scenario import (
     TIMING_ERROR_KEY,
     ConfigError,
+    did_you_mean,
     flat_keys,
     scenario_from_params,
 )
@@ -90,7 +91,8 @@ def make_cases(n: int, seed: int, ranges: dict[str, tuple[float, float]],
     keys = case_keys()
     for name in ranges:
         if name not in keys:
-            raise ConfigError(f"unknown parameter {name!r} in the sweep ranges")
+            raise ConfigError(f"unknown parameter {name!r} in the sweep ranges"
+                              f"{did_you_mean(name, keys)}")
     names = list(ranges)
     lo = np.array([ranges[k][0] for k in names], float)
     hi = np.array([ranges[k][1] for k in names], float)
@@ -126,7 +128,8 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
     cols = {}
     for name in table.column_names:
         if name != "run_id" and name not in keys:
-            raise ConfigError(f"unknown parameter column {name!r} in cases file {p}")
+            raise ConfigError(f"unknown parameter column {name!r} in cases file {p}"
+                              f"{did_you_mean(name, sorted({*keys, 'run_id'}))}")
         try:
             cols[name] = np.asarray(table.column(name).to_numpy(zero_copy_only=False), float)
         except (ValueError, TypeError):
