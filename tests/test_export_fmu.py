@@ -407,6 +407,28 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "loop.fmu"]
 
 
+def test_a_sensor_seed_beyond_int32_is_refused_not_wrapped(tmp_path, capsys):
+    """sensor_seed is an FMI Int32: 2**31 - 1 is carried whole, 2**31 is refused in one line
+    (it used to wrap to 0, the default seed's noise)."""
+    top = 2**31 - 1
+    pb = Problem.from_scenario(_scenario(sensor_seed=top))
+    (seed,) = [v for v in fmu.variables("plant", pb) if v.name == "sensor_seed"]
+    assert seed.start == top
+    fmu.check_scenario(_scenario(sensor_seed=top), "closed-loop")
+    for kind in ("plant", "closed-loop"):
+        with pytest.raises(fmu.FmuError, match=rf"sensor_seed must be in 0 \.\. {top}"):
+            fmu.check_scenario(_scenario(sensor_seed=top + 1), kind)
+    fmu.check_scenario(_scenario(sensor_seed=top + 1), "controller")  # holds no sensor
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[sensors]\nsensor_seed = {2**40}\n")
+    out = tmp_path / "p.fmu"
+    assert main(["export", "fmu", "--kind", "plant", "--out", str(out), "--config",
+                 str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "sensor_seed" in err and str(top) in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
 class _nullcontext:
     def __enter__(self):
         return self

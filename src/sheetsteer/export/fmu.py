@@ -228,7 +228,7 @@ def variables(kind: str, pb) -> list[Var]:
                        int(sc.sensors.sensor_noise)))
         out.append(Var("sensor_seed", "Int32", "parameter", "(fmi3Int32)I->seed",
                        "I->seed = v;", None, "seed of the sensor noise (>= 0)",
-                       int(sc.sensors.sensor_seed) % 2**31))
+                       int(sc.sensors.sensor_seed)))  # check_scenario: it fits
         d = hardware.P_DELAY
         out.append(Var("delay_samples", "Int32", "parameter", f"(fmi3Int32)I->sp[{d}]",
                        f"I->sp[{d}] = (double)v;", None,
@@ -882,6 +882,10 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
 
 
 # --- the FMU ---------------------------------------------------------------------------------
+#: the largest FMI Int32 (``sensor_seed`` is one)
+INT32_MAX = 2**31 - 1
+
+
 def sources(pb, kind: str, token: str | None = None) -> dict[str, str]:
     """The C sources of one FMU kind, by file name (fmu.c last)."""
     if kind not in KINDS:
@@ -905,6 +909,9 @@ def check_scenario(sc, kind: str) -> None:
         if sc.sensors.delay_samples > cloop.MAX_DELAY:
             raise FmuError(f"delay_samples must be <= {cloop.MAX_DELAY} in an FMU, got "
                            f"{sc.sensors.delay_samples}")
+        if sc.sensors.sensor_seed > INT32_MAX:
+            raise FmuError(f"sensor_seed must be in 0 .. {INT32_MAX} in an FMU (an FMI Int32 "
+                           f"parameter), got {sc.sensors.sensor_seed}")
     if not sc.sampled.control_rate_hz > 0:
         raise FmuError("the FMUs are sampled: control_rate_hz must be > 0 (--rate)")
 
