@@ -389,6 +389,11 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
         (["--kind", "plant", "--out", str(tmp_path / "no" / "x.fmu")], "does not exist"),
         (["--kind", "plant", "--out", str(out), "--rate", "-5"], "--rate must be > 0"),
         (["--kind", "plant", "--out", str(out), "--rate", "50"], "control_rate_hz"),
+        # the 1e6 control periods of one run over t_end_s = 10 s: 1e5 Hz, not trajectory rows
+        (["--kind", "plant", "--out", str(out), "--rate", "1e300"],
+         "--rate (control_rate_hz) must be in 200 .. 100000 Hz for t_end_s = 10 s, got 1e+300"),
+        (["--kind", "plant", "--out", str(out), "--rate", "3e5", "--t-end", "4"],
+         "must be in 200 .. 250000 Hz for t_end_s = 4 s, got 300000"),
         (["--kind", "nope", "--out", str(out)], "invalid choice"),
     ):
         with pytest.raises(SystemExit) if "nope" in argv else _nullcontext():
@@ -397,7 +402,8 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
         err = capsys.readouterr().err
         assert text in err and len(err.strip().splitlines()) == 1, err
     cfg = tmp_path / "c.toml"
-    for line, text in (('plant = "compliant"', "rigid plant"), ("r_mm = -1.0", "r_mm")):
+    for line, text in (('plant = "compliant"', "rigid plant"), ("r_mm = -1.0", "r_mm"),
+                       ("control_rate_hz = 1e9", "control_rate_hz) must be in 200 .. 100000")):
         cfg.write_text(line + "\n")
         assert main(["export", "fmu", "--kind", "closed-loop", "--out", str(out),
                      "--config", str(cfg)]) == 2

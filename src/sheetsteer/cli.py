@@ -17,8 +17,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.model.hardware import MIN_RATE_HZ
 from sheetsteer.model.luenberger import OBSERVER_KINDS
-from sheetsteer.scenario import ConfigError, load_config, paper_scenario
+from sheetsteer.scenario import MAX_OUTPUT_ROWS, ConfigError, load_config, paper_scenario
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 EXIT_BROKEN_PIPE = 141  # 128 + SIGPIPE, as a shell reports a tool stopped by a closed pipe
@@ -597,6 +598,24 @@ def cmd_export(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _refuse_fmu_rate(args: argparse.Namespace) -> None:
+    """When the rate alone broke the scenario (more control periods than a run holds), say
+    so as the FMU's --rate and its range, not as the trajectory rows an FMU never records."""
+    rate = args.rate if args.rate is not None else load_config(args.config)["control_rate_hz"]
+    try:  # the same inputs at simulate --rate's default
+        sc = _scenario_from_args(argparse.Namespace(**{**vars(args), "rate": 2000.0}))
+    except ConfigError:
+        return  # something else is wrong: its own message
+    if not isinstance(rate, (int, float)) or not rate * sc.t_end_s > MAX_OUTPUT_ROWS:
+        return
+    raise ConfigError(
+        f"--rate (control_rate_hz) must be in {MIN_RATE_HZ:g} .. "
+        f"{MAX_OUTPUT_ROWS / sc.t_end_s:g} Hz for "
+        f"t_end_s = {sc.t_end_s:g} s, got {rate:g}: the FMU steps once per control period "
+        f"and its default experiment runs 0 .. t_end_s, at most {MAX_OUTPUT_ROWS:.0e} steps "
+        "(as one run of simulate --rate)") from None
+
+
 def cmd_export_fmu(args: argparse.Namespace) -> int:
     from sheetsteer.export import fmu
     from sheetsteer.problem import Problem
@@ -606,7 +625,11 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     if args.rate is None and "control_rate_hz" not in (load_config(args.config)
                                                         if args.config else {}):
         args.rate = 2000.0  # the FMUs are sampled: simulate --rate's default
-    sc = _scenario_from_args(args)  # every input is validated before anything is written
+    try:
+        sc = _scenario_from_args(args)  # every input is validated before anything is written
+    except ConfigError:
+        _refuse_fmu_rate(args)
+        raise
     out = Path(args.out)
     if out.suffix.lower() != ".fmu":
         raise ConfigError(f"--out must name a .fmu file, got {args.out!r}")
