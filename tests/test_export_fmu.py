@@ -389,6 +389,11 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
         (["--kind", "plant", "--out", str(tmp_path / "no" / "x.fmu")], "does not exist"),
         (["--kind", "plant", "--out", str(out), "--rate", "-5"], "--rate must be > 0"),
         (["--kind", "plant", "--out", str(out), "--rate", "50"], "control_rate_hz"),
+        # the 1e6 control periods of one run over t_end_s = 10 s: 1e5 Hz, not trajectory rows
+        (["--kind", "plant", "--out", str(out), "--rate", "1e300"],
+         "--rate (control_rate_hz) must be in 200 .. 100000 Hz for t_end_s = 10 s, got 1e+300"),
+        (["--kind", "plant", "--out", str(out), "--rate", "3e5", "--t-end", "4"],
+         "must be in 200 .. 250000 Hz for t_end_s = 4 s, got 300000"),
         (["--kind", "nope", "--out", str(out)], "invalid choice"),
     ):
         with pytest.raises(SystemExit) if "nope" in argv else _nullcontext():
@@ -397,7 +402,8 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
         err = capsys.readouterr().err
         assert text in err and len(err.strip().splitlines()) == 1, err
     cfg = tmp_path / "c.toml"
-    for line, text in (('plant = "compliant"', "rigid plant"), ("r_mm = -1.0", "r_mm")):
+    for line, text in (('plant = "compliant"', "rigid plant"), ("r_mm = -1.0", "r_mm"),
+                       ("control_rate_hz = 1e9", "control_rate_hz) must be in 200 .. 100000")):
         cfg.write_text(line + "\n")
         assert main(["export", "fmu", "--kind", "closed-loop", "--out", str(out),
                      "--config", str(cfg)]) == 2
@@ -405,6 +411,28 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
         assert text in err and len(err.strip().splitlines()) == 1, err
     assert out.read_bytes() == before  # nothing half-written over the earlier FMU
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "loop.fmu"]
+
+
+def test_a_sensor_seed_beyond_int32_is_refused_not_wrapped(tmp_path, capsys):
+    """sensor_seed is an FMI Int32: 2**31 - 1 is carried whole, 2**31 is refused in one line
+    (it used to wrap to 0, the default seed's noise)."""
+    top = 2**31 - 1
+    pb = Problem.from_scenario(_scenario(sensor_seed=top))
+    (seed,) = [v for v in fmu.variables("plant", pb) if v.name == "sensor_seed"]
+    assert seed.start == top
+    fmu.check_scenario(_scenario(sensor_seed=top), "closed-loop")
+    for kind in ("plant", "closed-loop"):
+        with pytest.raises(fmu.FmuError, match=rf"sensor_seed must be in 0 \.\. {top}"):
+            fmu.check_scenario(_scenario(sensor_seed=top + 1), kind)
+    fmu.check_scenario(_scenario(sensor_seed=top + 1), "controller")  # holds no sensor
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[sensors]\nsensor_seed = {2**40}\n")
+    out = tmp_path / "p.fmu"
+    assert main(["export", "fmu", "--kind", "plant", "--out", str(out), "--config",
+                 str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert "sensor_seed" in err and str(top) in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
 
 
 class _nullcontext:
