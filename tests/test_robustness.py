@@ -93,8 +93,12 @@ def test_a_factor_the_study_cannot_take_is_named(factor, base, needle, tmp_path)
 
 
 def test_bad_factor_is_named_before_any_run(tmp_path):
-    with pytest.raises(ConfigError, match="bogus"):
+    with pytest.raises(ConfigError, match="bogus") as err:
         parse_factor("bogus=1,2")
+    assert "did you mean" not in str(err.value)  # nothing close to suggest
+    with pytest.raises(ConfigError, match=r"'sigma_pos_mm' in --factor \(did you mean "
+                                          r"'sigma_pos_um'\?\)"):
+        parse_factor("sigma_pos_mm=1,2")
     with pytest.raises(ConfigError, match="control_rate_hz"):
         robustness_study({"control_rate_hz": [100.0]}, n=1, out_dir=tmp_path / "x", workers=0)
     assert not (tmp_path / "x").exists()

@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from sheetsteer.files import write_text_atomic
-from sheetsteer.scenario import ConfigError, flat_keys, paper_scenario
+from sheetsteer.scenario import ConfigError, did_you_mean, flat_keys, paper_scenario
 
 #: the realistic base every level changes one factor of
 REALISTIC_BASE = {"control_rate_hz": 2000.0, "sensor_noise": True, "plant": "compliant",
@@ -68,7 +68,8 @@ def parse_factor(text: str) -> tuple[str, list[float]]:
     name, vals = text.split("=", 1)
     name = name.strip()
     if name not in flat_keys():
-        raise ConfigError(f"unknown parameter {name!r} in --factor")
+        raise ConfigError(f"unknown parameter {name!r} in --factor"
+                          f"{did_you_mean(name, flat_keys())}")
     try:
         levels = [float(v) for v in vals.split(",") if v.strip()]
     except ValueError:
