@@ -472,16 +472,23 @@ def test_ctrl_c_while_the_cli_loads_is_one_line_and_exit_130(monkeypatch, capsys
     assert capsys.readouterr().err == "sheetsteer: interrupted\n"
 
 
+#: a child's preamble: a real SIGINT, sent by the process to itself when the import of
+#: ``sheetsteer.scenario`` begins (timing-independent)
+SIGINT_DURING_IMPORT = (
+    "import os, signal, sys\n"
+    "class F:\n"
+    "    def find_spec(self, name, path=None, target=None):\n"
+    "        if name == 'sheetsteer.scenario':\n"
+    "            os.kill(os.getpid(), signal.SIGINT)\n"
+    "sys.meta_path.insert(0, F())\n"
+)
+
+
 def test_a_real_sigint_during_the_import_is_one_line_and_exit_130():
     """A real SIGINT, sent by the process to itself while ``sheetsteer.scenario`` is being
     imported (timing-independent), through the console entry: exit 130, no traceback."""
     code = (
-        "import os, signal, sys\n"
-        "class F:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name == 'sheetsteer.scenario':\n"
-        "            os.kill(os.getpid(), signal.SIGINT)\n"
-        "sys.meta_path.insert(0, F())\n"
+        SIGINT_DURING_IMPORT +
         "from importlib.metadata import entry_points\n"
         "(ep,) = entry_points(group='console_scripts', name='sheetsteer')\n"
         "sys.argv = ['sheetsteer', 'describe']\n"
@@ -496,12 +503,7 @@ def test_a_real_sigint_during_the_import_is_one_line_and_exit_130():
 def test_ctrl_c_during_a_library_import_stays_a_keyboardinterrupt():
     """``import sheetsteer`` in a library user's program is not turned into an exit."""
     code = (
-        "import os, signal, sys\n"
-        "class F:\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name == 'sheetsteer.scenario':\n"
-        "            os.kill(os.getpid(), signal.SIGINT)\n"
-        "sys.meta_path.insert(0, F())\n"
+        SIGINT_DURING_IMPORT +
         "try:\n"
         "    import sheetsteer\n"
         "except KeyboardInterrupt:\n"
