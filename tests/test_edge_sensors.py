@@ -21,6 +21,8 @@ from sheetsteer.model.edge_sensors import (
     edge_visible,
     max_scans,
     pack_sensing,
+    predicted_reading,
+    reading_variance,
 )
 
 L, W = 297.0, 210.0
@@ -224,3 +226,24 @@ def test_bad_sensing_parameters_name_themselves(kw, name):
     with pytest.raises(ConfigError, match=name) as err:
         paper_scenario(control_rate_hz=2000.0, **kw)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("i", range(N_EDGE))
+def test_a_readings_prediction_is_the_crossing_where_the_pose_was_at_its_age(i):
+    """predicted_reading: the crossing of the pose moved back along its twist by the age,
+    to first order: the gap to the exact crossing at (x, y, phi) - tau tw shrinks as tau^2
+    (a quarter when tau halves); and J P J^T + rv against numpy."""
+    ep, pose, tw = pack(), (1.5, -2.0, math.radians(1.2)), (400.0, 30.0, 0.4)
+
+    def gap(tau):
+        pred, _ = predicted_reading(ep, i, *pose, tw, tau)
+        back = [q - tau * v for q, v in zip(pose, tw, strict=True)]
+        return abs(pred - edge_crossing(ep, i, *back)[0])
+
+    assert gap(0.0) == 0.0
+    g1, g2 = gap(2e-3), gap(1e-3)
+    assert g1 > 0.0 and g2 / g1 == pytest.approx(0.25, rel=0.02)
+    _, jac = predicted_reading(ep, i, *pose, tw, 1e-3)
+    p = np.array([[4.0, 0.5, 0.01], [0.5, 2.0, -0.02], [0.01, -0.02, 3e-4]])
+    j = np.array(jac)
+    assert reading_variance(jac, p, 0.7) == pytest.approx(j @ p @ j + 0.7, rel=1e-14)

@@ -66,7 +66,13 @@ from statistics import NormalDist
 
 from sheetsteer.jit import jitable
 from sheetsteer.model.acquisition import compose, inverse
-from sheetsteer.model.edge_sensors import N_EDGE, edge_crossing, edge_jacobian
+from sheetsteer.model.edge_sensors import (
+    N_EDGE,
+    edge_crossing,
+    edge_jacobian,
+    predicted_reading,
+    reading_variance,
+)
 
 #: per sensor: isolated (1/0), time isolated [s], isolations, time of the first [s],
 #: anchor reading [mm], its variance [mm^2], its time [s], its predicted crossing at o [mm],
@@ -213,14 +219,8 @@ def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_
             # one repeats itself), and within the gate of the estimate
             ok = dh * dh >= 4.0 * alarm * var or z != fm[o + F_AZ]
             if ok and gate > 0.0:
-                jac = edge_jacobian(ep, i, xh[0], xh[1], xh[2])
-                pred, _ = edge_crossing(ep, i, xh[0], xh[1], xh[2])
-                pred -= etau[i] * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
-                s_var = rv
-                for a in range(3):
-                    for c in range(3):
-                        s_var += jac[a] * p[a, c] * jac[c]
-                ok = (z - pred) ** 2 <= gate * gate * s_var
+                pred, jac = predicted_reading(ep, i, xh[0], xh[1], xh[2], tw, etau[i])
+                ok = (z - pred) ** 2 <= gate * gate * reading_variance(jac, p, rv)
             if ok:
                 fm[o + F_ISO] = 0.0
                 anchor(fm, ep, i, z, rv, t)

@@ -255,6 +255,28 @@ def edge_jacobian(ep, i, x, y, phi):
 
 
 @jitable
+def predicted_reading(ep, i, x, y, phi, tw, tau):
+    """(reading, Jacobian) sensor i is predicted to give of the pose (x, y, phi) that moves
+    with the twist ``tw``, for a reading ``tau`` [s] old: the crossing at the pose less its
+    travel over the reading's age, to first order (every observer's edge prediction)."""
+    jac = edge_jacobian(ep, i, x, y, phi)
+    pred, _ = edge_crossing(ep, i, x, y, phi)
+    pred -= tau * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+    return pred, jac
+
+
+@jitable
+def reading_variance(jac, p, rv):
+    """J P J^T + rv: the variance of a reading of variance ``rv`` predicted from a pose of
+    covariance ``p`` (its 3 x 3 pose block) through the Jacobian ``jac``."""
+    s_var = rv
+    for a in range(3):
+        for c in range(3):
+            s_var += jac[a] * p[a, c] * jac[c]
+    return s_var
+
+
+@jitable
 def edge_visible(ep, i, x, y, phi):
     """Sensor i sees the edge at this pose: the crossing is on the sheet and in its view."""
     o = i * E_PER

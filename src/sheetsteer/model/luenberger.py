@@ -62,7 +62,7 @@ from __future__ import annotations
 import math
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.edge_sensors import G_RATE, N_EDGE, edge_crossing, edge_jacobian
+from sheetsteer.model.edge_sensors import G_RATE, N_EDGE, predicted_reading, reading_variance
 from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.model.state import N_STATE, S
 
@@ -168,15 +168,10 @@ def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, o
         hm[i, 0] = hm[i, 1] = hm[i, 2] = 0.0
         if evalid[i] <= 0.0:
             continue
-        jac = edge_jacobian(ep, i, xh[S.X], xh[S.Y], xh[S.PHI])
-        pred, _ = edge_crossing(ep, i, xh[S.X], xh[S.Y], xh[S.PHI])
-        pred -= etau[i] * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+        pred, jac = predicted_reading(ep, i, xh[S.X], xh[S.Y], xh[S.PHI], tw, etau[i])
         innov = ev[i] - pred
         rv = r_scan / enscan[i]
-        s_var = rv
-        for a in range(3):
-            for c in range(3):
-                s_var += jac[a] * p[a, c] * jac[c]
+        s_var = reading_variance(jac, p, rv)
         nis = innov * innov / s_var
         if gate > 0.0 and nis > gate * gate:
             stats[1] += 1.0

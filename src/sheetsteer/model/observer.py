@@ -73,10 +73,9 @@ from sheetsteer.model.edge_faults import FM_BASE, M_USE, N_FM, chi2_1_quantile
 from sheetsteer.model.edge_sensors import (
     E_ALONG,
     N_EDGE,
-    edge_crossing,
-    edge_jacobian,
     edge_readings,
     edge_view,
+    predicted_reading,
 )
 from sheetsteer.model.encoders import (
     COUNTS,
@@ -675,9 +674,7 @@ def ekf_correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, st
     for i in range(N_EDGE):
         if evalid[i] <= 0.0:
             continue
-        jac = edge_jacobian(ep, i, xh[S.X], xh[S.Y], xh[S.PHI])
-        pred, _ = edge_crossing(ep, i, xh[S.X], xh[S.Y], xh[S.PHI])
-        pred -= etau[i] * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+        pred, jac = predicted_reading(ep, i, xh[S.X], xh[S.Y], xh[S.PHI], tw, etau[i])
         hrow[S.X], hrow[S.Y], hrow[S.PHI] = jac[0], jac[1], jac[2]
         nis = scalar_update(xh, p, hrow, ev[i] - pred, op[O_R_EDGE_SCAN] / enscan[i], gate, ph)
         if nis < 0.0:
