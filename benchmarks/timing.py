@@ -12,24 +12,19 @@ import time
 from pathlib import Path
 
 
-def best_of(fn, k: int) -> float:
-    """Least wall clock of k calls of fn [s]."""
+def best_of(fn, k: int, clock=time.perf_counter) -> float:
+    """Least time of k calls of fn [s] on ``clock`` (the wall clock by default)."""
     out = []
     for _ in range(k):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        out.append(time.perf_counter() - t0)
+        out.append(clock() - t0)
     return min(out)
 
 
 def cpu_best_of(fn, k: int) -> float:
     """Least CPU time of this process over k calls [s] (the load moves it far less)."""
-    out = []
-    for _ in range(k):
-        c0 = time.process_time()
-        fn()
-        out.append(time.process_time() - c0)
-    return min(out)
+    return best_of(fn, k, clock=time.process_time)
 
 
 def machine() -> str:
