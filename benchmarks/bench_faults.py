@@ -6,7 +6,7 @@ Each sensor in turn (side1, side2, lead) does ``--fault`` from t = 1 s to the en
 10 s run (``edge_fault_for_s`` 14), on the rigid and the compliant plant, with the
 extended Kalman filter and the extended Luenberger observer (2 kHz, default noise,
 compiled loop), once with ``obs_fault_isolation`` (the default,
-sheetsteer.model.edge_faults) and once without.  Per run: the sensors isolated and when
+sheetsteer.estimation.edge_faults) and once without.  Per run: the sensors isolated and when
 first, the re-acquisitions, the final estimation error of x, y [mm] and phi [deg], and
 the final pose's offset from the target.  Figures, not assertions.
 """

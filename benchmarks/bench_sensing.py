@@ -6,7 +6,7 @@ Run:  python benchmarks/bench_sensing.py [--quick] [--json FILE]
       python benchmarks/bench_sensing.py --speed [--baseline REF] [--rounds N]
 
 All runs: ``sensing = "edges"`` (two side-edge line sensors, one lead-edge sensor, the
-wheel and steering encoders, the extended Kalman filter of sheetsteer.model.observer),
+wheel and steering encoders, the extended Kalman filter of sheetsteer.estimation.observer),
 2 kHz, the default noise, on the compiled sampled loop.  Figures, not assertions:
 
 (1) estimation error on the paper scenario and the core box (8 corners of |x0| <= 20 mm,
@@ -21,12 +21,12 @@ wheel and steering encoders, the extended Kalman filter of sheetsteer.model.obse
     error): registration to 0.05 mm / 0.05 deg within 300 mm of travel.
 
 ``--encoder-speed window`` (or ``edge_timing``) makes the wheel encoders hand the filter a
-speed instead of their counts (sheetsteer.model.encoders), ``--accel-sigma`` sets the
+speed instead of their counts (sheetsteer.sensing.encoders), ``--accel-sigma`` sets the
 filter's ``obs_accel_sigma_rad_s2``, and ``--raw-speed`` feeds the speed reading straight
 to the controller (``obs_raw_speed``).  The rows then also give the peak wheel speed in
 q3 (the 2000/s servo's overshoot) and the RMS error of the wheel speed the controller read.
 ``--observer luenberger`` runs the extended Luenberger observer
-(sheetsteer.model.luenberger) in place of the filter (``--figures``: its estimation
+(sheetsteer.estimation.luenberger) in place of the filter (``--figures``: its estimation
 figure is sensing_estimation_luenberger.png).
 ``--speed [--baseline REF]`` times instead the compiled loop under ``sensing = "edges"``
 (the paper scenario 15 s on either plant, one compliant on-the-fly run), best of 3 wall

@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 
 from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
-from sheetsteer.model import _generated as gen
-from sheetsteer.model import acquisition as acq_mod
-from sheetsteer.model.acquisition import (
+from sheetsteer.estimation import acquisition as acq_mod
+from sheetsteer.estimation.acquisition import (
     A_COV,
     A_DPHI,
     A_DX,
@@ -29,7 +28,8 @@ from sheetsteer.model.acquisition import (
     N_ACQ,
     N_BUF_COLS,
 )
-from sheetsteer.model.edge_sensors import (
+from sheetsteer.model import _generated as gen
+from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
     SensingParams,
     edge_crossing,

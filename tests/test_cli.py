@@ -159,7 +159,7 @@ def test_piped_output_is_plain_text(tmp_path):
 
 
 def test_a_terminal_gets_a_rich_bar_with_rate_and_eta():
-    from sheetsteer.studies.console import ProgressBar
+    from sheetsteer.ui.console import ProgressBar
 
     term = _Terminal()
     with ProgressBar("sweep", 40, "runs", stream=term, number=".0f") as bar:
@@ -173,7 +173,7 @@ def test_a_terminal_gets_a_rich_bar_with_rate_and_eta():
 def test_plain_progress_is_a_line_per_tenth():
     import io
 
-    from sheetsteer.studies.console import RunsProgress
+    from sheetsteer.ui.console import RunsProgress
 
     buf = io.StringIO()
     prog = RunsProgress("sweep", stream=buf)
@@ -189,8 +189,8 @@ def test_plain_progress_is_a_line_per_tenth():
 def test_tables_keep_their_text_and_style_only_a_terminal():
     from sheetsteer.cli import format_summary, summary_table
     from sheetsteer.simulate import simulate
-    from sheetsteer.studies.console import print_table
     from sheetsteer.studies.robustness import format_table
+    from sheetsteer.ui.console import print_table
 
     s = simulate(paper_scenario(t_end_s=0.2)).summary()
     plain = format_summary(s)

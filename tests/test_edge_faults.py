@@ -1,4 +1,4 @@
-"""Fault isolation of the edge sensors (:mod:`sheetsteer.model.edge_faults`): the
+"""Fault isolation of the edge sensors (:mod:`sheetsteer.estimation.edge_faults`): the
 differential test against the odometry by hand, a stuck sensor isolated and the run
 ending within its bound, the isolated direction's error within the honestly grown sigma,
 a recovered sensor let back, no false alarm on healthy runs, and both loops agreeing."""
@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.model import edge_faults as ef
-from sheetsteer.model.edge_sensors import SensingParams, pack_sensing
-from sheetsteer.model.observer import ObserverParams
+from sheetsteer.estimation import edge_faults as ef
+from sheetsteer.estimation.observer import ObserverParams
+from sheetsteer.sensing.edge_sensors import SensingParams, pack_sensing
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 

@@ -11,7 +11,7 @@ import pytest
 
 from sheetsteer import ConfigError, on_the_fly_scenario, paper_scenario
 from sheetsteer.model import symbolic
-from sheetsteer.model.edge_sensors import (
+from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
     LayoutError,
     SensingParams,

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from sheetsteer.model.encoders import (
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.encoders import (
     EDGE_TIMING,
     H_A1,
     H_T,
@@ -31,7 +32,6 @@ from sheetsteer.model.encoders import (
     speed_readings,
     window_samples,
 )
-from sheetsteer.model.state import N_STATE, S
 
 T = 5e-4  # control period [s]
 W = 5e-3  # speed window [s]

@@ -16,9 +16,9 @@ import pytest
 
 from sheetsteer.export import csource
 from sheetsteer.model import _generated as gen
-from sheetsteer.model import hardware, numeric
+from sheetsteer.model import actuators, numeric
 from sheetsteer.model import symbolic as s
-from sheetsteer.model.hardware import ActuatorParams, pack_actuators
+from sheetsteer.model.actuators import ActuatorParams, pack_actuators
 from sheetsteer.model.state import N_STATE, S
 
 CC = shutil.which("cc") or shutil.which("gcc")
@@ -133,11 +133,11 @@ def test_c_model_and_plant_equal_their_python_sources(tmp_path):
     for k in range(N_POINTS):
         zk = z[k].copy()
         u, dua, dx = np.zeros(4), np.zeros(4), np.zeros(N_STATE)
-        hardware.actuator_rates(zk, u_cmd[k], ap, u, dua)
-        numeric.plant_rates_into(zk, u, hardware.rigid_twist(zk, 10.0, 50.0), dx)
+        actuators.actuator_rates(zk, u_cmd[k], ap, u, dua)
+        numeric.plant_rates_into(zk, u, actuators.rigid_twist(zk, 10.0, 50.0), dx)
         sat = np.zeros(4)
-        hardware.add_saturated(u_cmd[k], zk, ap, 0.5e-3, sat)
-        hardware.apply_stops(zk, ap)
+        actuators.add_saturated(u_cmd[k], zk, ap, 0.5e-3, sat)
+        actuators.apply_stops(zk, ap)
         for name, want in (("u", u), ("dua", dua), ("dx", dx), ("sat", sat), ("stops", zk)):
             np.testing.assert_allclose(out[name][k], want, rtol=1e-14, atol=1e-12, err_msg=name)
 
@@ -148,7 +148,7 @@ def test_c_plant_meets_the_limits_and_the_kinematics(tmp_path):
     # a wheel at its speed limit, pushed further, gets no acceleration; the other wheel's
     # command is clamped to the acceleration limit
     assert out["u"][0][0] == 0.0
-    assert abs(out["u"][0][1]) <= ap[hardware.A_ACCEL]
+    assert abs(out["u"][0][1]) <= ap[actuators.A_ACCEL]
     # the steering at its stop, pushed further, does not move
     assert out["u"][1][2] == 0.0 and out["sat"][1][0] == 0.5e-3
     # the stops: every steering angle within +-30 deg, every wheel within +-100 rad/s

@@ -2,8 +2,8 @@
 
 The layers, from the ground up (see README, "Layout"):
 
-    ground (jit, files) -> hybrid | model -> control -> nips -> scenario
-    -> planning -> problem -> engines -> result -> simulate
+    ground (jit, files, ui) -> hybrid | model -> sensing -> estimation | control
+    -> nips -> scenario -> planning -> problem -> engines -> result -> simulate
     -> plots | studies | export -> cli -> the package facade
 
 Every import counts, including those inside functions: a lazy import that
@@ -20,22 +20,29 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "src" / "sheetsteer"
 
 LAYERS = {
-    "sheetsteer.jit": 0, "sheetsteer.files": 0,
+    "sheetsteer.jit": 0, "sheetsteer.files": 0, "sheetsteer.ui": 0,
     "sheetsteer.hybrid": 1, "sheetsteer.model": 1,
-    "sheetsteer.control": 2,
-    "sheetsteer.nips": 3,
-    "sheetsteer.scenario": 4,
-    "sheetsteer.planning": 5,
-    "sheetsteer.problem": 6,
-    "sheetsteer.engines": 7,
-    "sheetsteer.result": 8,
-    "sheetsteer.simulate": 9,
-    "sheetsteer.plots": 10, "sheetsteer.studies": 10, "sheetsteer.export": 10,
-    "sheetsteer.cli": 11,
-    "sheetsteer": 12,
+    "sheetsteer.sensing": 2,
+    "sheetsteer.estimation": 3, "sheetsteer.control": 3,
+    "sheetsteer.nips": 4,
+    "sheetsteer.scenario": 5,
+    "sheetsteer.planning": 6,
+    "sheetsteer.problem": 7,
+    "sheetsteer.engines": 8,
+    "sheetsteer.result": 9,
+    "sheetsteer.simulate": 10,
+    "sheetsteer.plots": 11, "sheetsteer.studies": 11, "sheetsteer.export": 11,
+    "sheetsteer.cli": 12,
+    "sheetsteer": 13,
 }
-#: pairs on one floor that must not see each other (generic machinery knows no physics)
-APART = {("sheetsteer.hybrid", "sheetsteer.model"), ("sheetsteer.model", "sheetsteer.hybrid")}
+#: pairs on one floor that must not see each other: generic machinery knows no physics,
+#: the estimators know no control law (and the laws no estimator), the terminal tools
+#: nothing of the rest
+APART = {("sheetsteer.hybrid", "sheetsteer.model"), ("sheetsteer.model", "sheetsteer.hybrid"),
+         ("sheetsteer.estimation", "sheetsteer.control"),
+         ("sheetsteer.control", "sheetsteer.estimation"),
+         ("sheetsteer.ui", "sheetsteer.jit"), ("sheetsteer.ui", "sheetsteer.files"),
+         ("sheetsteer.jit", "sheetsteer.ui"), ("sheetsteer.files", "sheetsteer.ui")}
 
 
 def module_name(path: Path) -> str:
@@ -180,12 +187,12 @@ def test_a_compiled_kernels_cache_watches_every_source_it_is_built_from(module, 
 
 def test_the_observers_stale_cache_is_dropped_where_numba_keeps_it(tmp_path, monkeypatch):
     """numba names a cache after the file that defines the jitted function: observer_tick's
-    lives as ``observer.observer_tick-*.nbi`` (model/), so dropping ``sensing.*`` left it
+    lives as ``observer.observer_tick-*.nbi`` (estimation/), so dropping ``sensing.*`` left it
     stale when luenberger.py, edge_faults.py or acquisition.py changed."""
     import sheetsteer.jit as jit
     from sheetsteer.engines import sensing
 
-    stale = tmp_path / "model" / "observer.observer_tick-381.py311.nbi"
+    stale = tmp_path / "estimation" / "observer.observer_tick-381.py311.nbi"
     stale.parent.mkdir()
     stale.write_text("stale")
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))

@@ -15,23 +15,14 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
-from sheetsteer.model.edge_sensors import (
-    N_EDGE,
-    SensingParams,
-    edge_crossing,
-    edge_jacobian,
-    pack_sensing,
-)
-from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
-from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
-from sheetsteer.model.luenberger import (
+from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
+from sheetsteer.estimation.luenberger import (
     double_pole_gains,
     edge_correct,
     first_order_gain,
     pole_pair_gains,
 )
-from sheetsteer.model.observer import (
+from sheetsteer.estimation.observer import (
     N_STATS,
     ObserverParams,
     ekf_predict,
@@ -41,7 +32,17 @@ from sheetsteer.model.observer import (
     pack_observer,
     work_rows,
 )
+from sheetsteer.model.actuators import ActuatorParams, pack_actuators
 from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.edge_sensors import (
+    N_EDGE,
+    SensingParams,
+    edge_crossing,
+    edge_jacobian,
+    pack_sensing,
+)
+from sheetsteer.sensing.encoders import N_ENC, N_HIST_COLS
+from sheetsteer.sensing.measurement import SensorParams
 
 RATE = 5000.0  # the default line rate [Hz]
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True, observer="luenberger")
@@ -268,7 +269,7 @@ def test_readings_that_fix_no_independent_coordinates_leave_the_estimate():
     """The singular point: two side sensors on one line give equal H rows, so H W H^T is
     singular; the correction is skipped (the estimate stays, finite) rather than divided
     by zero."""
-    from sheetsteer.model.edge_sensors import E_LINE, E_PER
+    from sheetsteer.sensing.edge_sensors import E_LINE, E_PER
 
     ob = Observer()
     ep = list(ob.ep)

@@ -46,8 +46,8 @@ def test_paper_basis_eq22_is_a_null_space_basis_as_printed(point):
 # ----------------------------------------------------------------------------- hardware
 def test_encoder_quantizes_wheel_angles_to_one_count():
     """A 8-count encoder reads wheel angles in steps of 2 pi / 8."""
-    from sheetsteer.model.hardware import SensorParams, Sensors
     from sheetsteer.model.state import N_STATE, S
+    from sheetsteer.sensing.measurement import SensorParams, Sensors
 
     sensors = Sensors(SensorParams(encoder_counts_per_rev=8), 5e-4, 4)
     x = np.zeros(N_STATE)
@@ -58,7 +58,7 @@ def test_encoder_quantizes_wheel_angles_to_one_count():
 
 
 def test_steering_below_its_stop_is_not_saturated():
-    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.actuators import ActuatorParams, Actuators
     from sheetsteer.model.state import N_STATE, S
 
     act = Actuators(ActuatorParams(steer_limit_deg=30.0), 10.0, 50.0)
@@ -75,7 +75,7 @@ def test_steering_below_its_stop_is_not_saturated():
 
 
 def test_a_wheel_at_its_speed_limit_is_not_accelerated_further():
-    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.actuators import ActuatorParams, Actuators
     from sheetsteer.model.state import N_STATE, S
 
     act = Actuators(ActuatorParams(wheel_speed_limit_rad_s=100.0), 10.0, 50.0)
@@ -89,7 +89,7 @@ def test_a_wheel_at_its_speed_limit_is_not_accelerated_further():
 
 
 def test_steering_at_its_stop_is_not_turned_further():
-    from sheetsteer.model.hardware import ActuatorParams, Actuators
+    from sheetsteer.model.actuators import ActuatorParams, Actuators
     from sheetsteer.model.state import N_STATE, S
 
     act = Actuators(ActuatorParams(steer_limit_deg=30.0), 10.0, 50.0)
@@ -117,8 +117,8 @@ def test_actuated_plant_on_compliant_nips_follows_the_creep_balance():
     """
     from scipy.optimize import brentq
 
+    from sheetsteer.model.actuators import ActuatorParams, Actuators
     from sheetsteer.model.compliance import CompliantContact, ContactParams
-    from sheetsteer.model.hardware import ActuatorParams, Actuators
     from sheetsteer.model.state import N_STATE, S
 
     x = np.zeros(N_STATE)

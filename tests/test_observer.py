@@ -12,18 +12,9 @@ import pytest
 from scipy.linalg import solve_discrete_are
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.model import acquisition
-from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
-from sheetsteer.model.edge_sensors import (
-    N_EDGE,
-    SensingParams,
-    edge_crossing,
-    edge_jacobian,
-    pack_sensing,
-)
-from sheetsteer.model.encoders import N_ENC, N_HIST_COLS
-from sheetsteer.model.hardware import ActuatorParams, SensorParams, pack_actuators
-from sheetsteer.model.observer import (
+from sheetsteer.estimation import acquisition
+from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
+from sheetsteer.estimation.observer import (
     N_STATS,
     O_R_EDGE_SCAN,
     O_R_THETA,
@@ -37,7 +28,17 @@ from sheetsteer.model.observer import (
     pack_observer,
     work_rows,
 )
+from sheetsteer.model.actuators import ActuatorParams, pack_actuators
 from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.edge_sensors import (
+    N_EDGE,
+    SensingParams,
+    edge_crossing,
+    edge_jacobian,
+    pack_sensing,
+)
+from sheetsteer.sensing.encoders import N_ENC, N_HIST_COLS
+from sheetsteer.sensing.measurement import SensorParams
 
 T = 5e-4
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
@@ -239,8 +240,8 @@ def test_model_creep_in_straight_rolling_is_the_hand_balance(drag_n, ratio):
     times the ratio (0.3 N x 2/3: the default's)."""
     import dataclasses
 
+    from sheetsteer.estimation.observer import model_creep
     from sheetsteer.model.compliance import ContactParams
-    from sheetsteer.model.observer import model_creep
 
     contact = ContactParams(plant="compliant", drag_n=drag_n)
     x0 = np.zeros(N_STATE)

@@ -28,7 +28,7 @@ from scipy.integrate import solve_ivp
 
 from sheetsteer.model import _generated as gen
 from sheetsteer.model import numeric
-from sheetsteer.model.hardware import ActuatorParams
+from sheetsteer.model.actuators import ActuatorParams
 from sheetsteer.model.state import S
 from sheetsteer.planning import PLAN_COLUMNS, Plan, PlanInfeasible, plan
 from sheetsteer.planning.casadi_model import (

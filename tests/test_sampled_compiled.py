@@ -19,11 +19,11 @@ import pytest
 from sheetsteer import paper_scenario, simulate
 from sheetsteer.engines import sampled
 from sheetsteer.hybrid import TerminationCause
-from sheetsteer.model.hardware import noise_draws
 from sheetsteer.model.state import S
 from sheetsteer.nips.automaton import P
 from sheetsteer.problem import Problem
 from sheetsteer.scenario import on_the_fly_scenario
+from sheetsteer.sensing.measurement import noise_draws
 from sheetsteer.simulate import run_metrics
 from test_sampled import check_realistic_limits
 
@@ -166,7 +166,7 @@ def test_noise_is_drawn_as_seven_per_sample_from_the_seed():
     # the compiled loop draws its own, sample by sample, with numba's Generator: NumPy's
     # ziggurat, so the very same numbers (over a whole 15 s run's worth of samples)
     from sheetsteer.engines._sampled_kernel import draw_noise
-    from sheetsteer.model.hardware import N_NOISE, noise_generator
+    from sheetsteer.sensing.measurement import N_NOISE, noise_generator
 
     n = 30_001
     rng, row, kernel = noise_generator(p), np.empty(N_NOISE), np.empty((n, N_NOISE))

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.model.edge_sensors import SENSOR_NAMES
 from sheetsteer.model.state import S
 from sheetsteer.result import ESTIMATE_COLUMNS, SAMPLE_COLUMNS
+from sheetsteer.sensing.edge_sensors import SENSOR_NAMES
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 SPEC = dict(final_pos_tol_mm=0.05, final_phi_tol_deg=0.05, final_steer_tol_deg=0.05)

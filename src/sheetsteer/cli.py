@@ -17,8 +17,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sheetsteer.model.hardware import MIN_RATE_HZ
-from sheetsteer.model.luenberger import OBSERVER_KINDS
+from sheetsteer.estimation.luenberger import OBSERVER_KINDS
+from sheetsteer.model.actuators import MIN_RATE_HZ
 from sheetsteer.scenario import MAX_OUTPUT_ROWS, ConfigError, load_config, paper_scenario
 
 EXIT_OK, EXIT_BAD_INPUT, EXIT_RUN_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
@@ -381,7 +381,7 @@ def summary_table(s: dict[str, Any]):
     """The short table printed after a run (a rich table)."""
     from rich.text import Text
 
-    from sheetsteer.studies.console import key_value_table
+    from sheetsteer.ui.console import key_value_table
 
     f = s["final"]
     tc = s["t_converged_s"]
@@ -423,7 +423,7 @@ def summary_table(s: dict[str, Any]):
 
 def format_summary(s: dict[str, Any]) -> str:
     """The short table printed after a run, as plain text."""
-    from sheetsteer.studies.console import render_plain
+    from sheetsteer.ui.console import render_plain
 
     return render_plain(summary_table(s))
 
@@ -506,8 +506,8 @@ def check_out_dir(text: str, what: str = "--out") -> Path:
 def cmd_simulate(args: argparse.Namespace) -> int:
     from sheetsteer.plots import FIGURE_FILES, figures, save_figure
     from sheetsteer.simulate import simulate
-    from sheetsteer.studies.console import ProgressBar, print_table
-    from sheetsteer.studies.interrupt import CtrlC
+    from sheetsteer.ui.console import ProgressBar, print_table
+    from sheetsteer.ui.interrupt import CtrlC
 
     sc = _scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(args.out)
@@ -701,7 +701,6 @@ def check_out_file(text: str) -> Path:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from sheetsteer.scenario import TIMING_ERROR_KEY
-    from sheetsteer.studies.console import RunsProgress, print_table
     from sheetsteer.studies.sweep import (
         DEFAULT_CHUNK_SIZE,
         DEFAULT_RANGES,
@@ -716,6 +715,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         plot_final_errors,
         summary_table,
     )
+    from sheetsteer.ui.console import RunsProgress, print_table
 
     _check_int("--seed", args.seed, 0, why=" (a SeedSequence entropy)")
     _check_int("--n", args.n, 1, MAX_RUNS, why=" (runs in one sweep)")
@@ -810,9 +810,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from sheetsteer.studies.console import RunsProgress, print_table
     from sheetsteer.studies.robustness import parse_factor, robustness_study, yield_table
     from sheetsteer.studies.sweep import MAX_RUNS
+    from sheetsteer.ui.console import RunsProgress, print_table
 
     factors = dict(parse_factor(f) for f in args.factor) or None
     base = load_config(args.config) if args.config else {}

@@ -212,7 +212,7 @@ def plot_sensor_layout(sc, ax=None):
     Each line sensor is drawn along its field of view, with the crossing it reads at
     the start (a dot where the edge is in view, a cross where it is not).
     """
-    from sheetsteer.model.edge_sensors import (
+    from sheetsteer.sensing.edge_sensors import (
         E_CENTRE,
         E_HALF_FOV,
         E_KIND,

@@ -13,11 +13,11 @@ import numpy as np
 
 from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.edge_sensors import SENSOR_NAMES
 from sheetsteer.model.state import S
 from sheetsteer.nips import spec as spec_rule
 from sheetsteer.problem import plan_of, spec_of
 from sheetsteer.scenario import Scenario
+from sheetsteer.sensing.edge_sensors import SENSOR_NAMES
 
 #: trajectory.csv columns (the contract's first ten, then extras)
 TRAJECTORY_COLUMNS = (

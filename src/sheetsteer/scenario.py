@@ -19,10 +19,9 @@ from typing import Any
 
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
+from sheetsteer.estimation.observer import ObserverParams
+from sheetsteer.model.actuators import ActuatorParams, SampledParams
 from sheetsteer.model.compliance import ContactParams
-from sheetsteer.model.edge_sensors import LayoutError, SensingParams, check_layout, pack_sensing
-from sheetsteer.model.hardware import ActuatorParams, SampledParams, SensorParams
-from sheetsteer.model.observer import ObserverParams
 from sheetsteer.model.params import (
     MechanismParams,
     check_fields_positive,
@@ -30,6 +29,8 @@ from sheetsteer.model.params import (
     check_positive,
 )
 from sheetsteer.nips.automaton import SwitchingParams
+from sheetsteer.sensing.edge_sensors import LayoutError, SensingParams, check_layout, pack_sensing
+from sheetsteer.sensing.measurement import SensorParams
 
 
 class ConfigError(ValueError):

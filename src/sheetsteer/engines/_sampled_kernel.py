@@ -2,8 +2,9 @@
 
 It is the Python loop of :func:`sheetsteer.engines.sampled.simulate_sampled`
 tick for tick, on the same kernels compiled from the same source: the
-sensors, actuators and their stops (:mod:`sheetsteer.model.hardware`), the
-rigid plant (eqs. 17-19, :func:`~sheetsteer.model.hardware.rigid_twist`), the
+sensors, actuators and their stops (:mod:`sheetsteer.sensing.measurement`,
+:mod:`sheetsteer.model.actuators`), the
+rigid plant (eqs. 17-19, :func:`~sheetsteer.model.actuators.rigid_twist`), the
 compliant force balance (:func:`~sheetsteer.model.compliance.contact_step`),
 the guards and control laws of :mod:`sheetsteer.nips.automaton` and the spec
 rule of :mod:`sheetsteer.nips.spec`.  What is written here is only the loop:
@@ -25,35 +26,33 @@ from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
+from sheetsteer.estimation.observer import controller_view, observer_tick
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
-from sheetsteer.model.hardware import (
-    N_NOISE,
-    P_DELAY,
-    P_NOISE,
+from sheetsteer.model.actuators import (
     actuator_rates,
     add_saturated,
     apply_stops,
-    measure_kernel,
     plant_rates_into,
     rigid_twist_memo,
     steering_trig,
 )
-from sheetsteer.model.observer import controller_view, observer_tick
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import registered, within_spec
+from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
 
 #: the sources the compiled loop is built from (relative to the package)
 SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py",
            "nips/spec.py",
-           "model/_generated.py", "model/numeric.py", "model/state.py", "model/hardware.py",
+           "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
+           "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py", "model/observer.py", "model/luenberger.py",
-           "model/edge_sensors.py",
-           "model/acquisition.py", "model/encoders.py", "model/edge_faults.py")
+           "control/plan_reference.py", "estimation/observer.py", "estimation/luenberger.py",
+           "sensing/edge_sensors.py",
+           "estimation/acquisition.py", "sensing/encoders.py", "estimation/edge_faults.py")
 
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)
 ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
@@ -120,7 +119,7 @@ def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fa
 @njit(inline="always")
 def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x, trig):
     """One row: record it, and fold it into the running metrics ``obs``
-    (``trig``: the stages' :func:`~sheetsteer.model.hardware.steering_trig` memory).
+    (``trig``: the stages' :func:`~sheetsteer.model.actuators.steering_trig` memory).
 
     obs = [n_rows, t_conv, pending_bad, max_steer, max_delta, t_reg, pending_unreg,
            interval_start_t, interval_j, interval_mode, last_t, time_q1..q4]
@@ -190,7 +189,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         max_chain, max_jumps, ap, sp, rng, cp, compliant, spec, record,
         o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, edges, ob):
     """The loop.  ``edges``: the controller reads the observer's estimate
-    (:func:`~sheetsteer.model.observer.observer_tick` on the arrays of the tuple ``ob``,
+    (:func:`~sheetsteer.estimation.observer.observer_tick` on the arrays of the tuple ``ob``,
     an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records)."""
     n = N_STATE
     n_edges = e_src.shape[0]

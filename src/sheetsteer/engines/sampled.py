@@ -16,14 +16,15 @@ the time each actuator spent saturated.  The control laws are static, so there
 is no integrator to wind up; a saturated actuator only slows the tracking.
 
 Two implementations of that loop, on the same kernels (the hardware of
-:mod:`sheetsteer.model.hardware`, the plants, the force balance of
+:mod:`sheetsteer.model.actuators` and :mod:`sheetsteer.sensing.measurement`, the plants,
+the force balance of
 :mod:`sheetsteer.model.compliance`, the guards and laws of the automaton):
 
 * :func:`simulate_sampled` -- the Python loop, the oracle (engine
   ``"sampled-reference"``);
 * :func:`run_sampled_fast` -- the compiled loop of
   :mod:`sheetsteer.engines._sampled_kernel` (engine ``"sampled-fast"``, the
-  default), with the same seeded noise draws (:func:`~sheetsteer.model.hardware.noise_draws`,
+  default), with the same seeded noise draws (:func:`~sheetsteer.sensing.measurement.noise_draws`,
   drawn sample by sample inside the kernel).
 
 Both loops also record what the controller saw and did, one row per control
@@ -47,20 +48,13 @@ import numpy as np
 
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.hybrid.sampled import MAX_CHAIN
+from sheetsteer.model.actuators import ACTUATORS, Actuators, pack_actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact, pack_contact
-from sheetsteer.model.hardware import (
-    ACTUATORS,
-    Actuators,
-    Sensors,
-    noise_draws,
-    noise_generator,
-    pack_actuators,
-    pack_sensors,
-)
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips.compiled import MODES, mode_index
 from sheetsteer.nips.spec import schedule_error
 from sheetsteer.problem import Problem
+from sheetsteer.sensing.measurement import Sensors, noise_draws, noise_generator, pack_sensors
 
 #: columns of a samples row: t, mode index, the measured values, the four commands
 N_SAMPLE = 2 + len(MEASURED) + 4

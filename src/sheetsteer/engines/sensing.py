@@ -5,8 +5,8 @@
 ideal measurement: once per control sample it takes the true plant state (to
 make the readings from), the command held over the last period, and returns the
 filter's estimate of the whole state, which the controller reads.  Everything
-it runs is a ``@jitable`` kernel of :mod:`sheetsteer.model.edge_sensors` and
-:mod:`sheetsteer.model.observer`; this class only holds the arrays.
+it runs is a ``@jitable`` kernel of :mod:`sheetsteer.sensing.edge_sensors` and
+:mod:`sheetsteer.estimation.observer`; this class only holds the arrays.
 """
 
 from __future__ import annotations
@@ -15,19 +15,9 @@ import math
 
 import numpy as np
 
-from sheetsteer.jit import HAVE_NUMBA
-from sheetsteer.model.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
-from sheetsteer.model.edge_faults import FM_BASE, isolation_summary
-from sheetsteer.model.edge_sensors import (
-    N_EDGE,
-    N_EP,
-    SENSOR_NAMES,
-    edge_noise_draws,
-    pack_sensing,
-)
-from sheetsteer.model.encoders import N_ENC, N_HIST_COLS, history_rows
-from sheetsteer.model.hardware import pack_actuators
-from sheetsteer.model.observer import (
+from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
+from sheetsteer.estimation.edge_faults import FM_BASE, isolation_summary
+from sheetsteer.estimation.observer import (
     N_OP,
     N_STATS,
     controller_view,
@@ -38,13 +28,24 @@ from sheetsteer.model.observer import (
     slip_estimate,
     work_rows,
 )
+from sheetsteer.jit import HAVE_NUMBA
+from sheetsteer.model.actuators import pack_actuators
 from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.edge_sensors import (
+    N_EDGE,
+    N_EP,
+    SENSOR_NAMES,
+    edge_noise_draws,
+    pack_sensing,
+)
+from sheetsteer.sensing.encoders import N_ENC, N_HIST_COLS, history_rows
 
 #: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "model/observer.py", "model/luenberger.py",
-           "model/acquisition.py", "model/edge_faults.py",
-           "model/edge_sensors.py", "model/encoders.py",
-           "model/_generated.py", "model/hardware.py", "model/state.py", "model/numeric.py",
+SOURCES = ("engines/sensing.py", "estimation/observer.py", "estimation/luenberger.py",
+           "estimation/acquisition.py", "estimation/edge_faults.py",
+           "sensing/edge_sensors.py", "sensing/encoders.py",
+           "model/_generated.py", "model/actuators.py", "sensing/measurement.py", "model/state.py",
+           "model/numeric.py",
            "model/compliance.py")
 _TICK = None
 _SLIPS = None
@@ -89,14 +90,14 @@ def true_slips(truth_state, t, contact, r, b) -> np.ndarray:
 
 
 def compiled_tick():
-    """:func:`~sheetsteer.model.observer.observer_tick` compiled (numba's cache, dropped
+    """:func:`~sheetsteer.estimation.observer.observer_tick` compiled (numba's cache, dropped
     when a source changes)."""
     global _TICK
     if _TICK is None:
         from sheetsteer.jit import Jit, drop_stale_cache
 
-        # numba keeps observer_tick's cache beside its source, model/observer.py
-        drop_stale_cache("observer", SOURCES, folder="model")
+        # numba keeps observer_tick's cache beside its source, estimation/observer.py
+        drop_stale_cache("observer", SOURCES, folder="estimation")
         _TICK = Jit()(observer_tick)
     return _TICK
 
@@ -135,10 +136,10 @@ class EdgeObserver:
     n_samples : int
         Samples of the run (0 .. n_samples - 1).
     state_noise : ndarray (n_samples, 7)
-        The run's standard normals (:func:`~sheetsteer.model.hardware.noise_draws`);
+        The run's standard normals (:func:`~sheetsteer.sensing.measurement.noise_draws`);
         the steering encoders read columns 5 and 6, as the ideal measurement does.
     compiled : bool
-        Run :func:`~sheetsteer.model.observer.observer_tick` compiled by numba
+        Run :func:`~sheetsteer.estimation.observer.observer_tick` compiled by numba
         (default; the same source), or as plain Python (about 100x slower).
     """
 

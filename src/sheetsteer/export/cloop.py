@@ -5,7 +5,7 @@
 :mod:`sheetsteer.export.c` (the controller):
 
 * the measurement model, translated from
-  :func:`sheetsteer.model.hardware.measure_kernel` (noise, quantization,
+  :func:`sheetsteer.model.measurement.measure_kernel` (noise, quantization,
   delay, freeze).  Its standard-normal draws come from a seeded C generator
   (xoshiro256** seeded by splitmix64, Marsaglia's polar method), not from
   NumPy's ``SeedSequence`` stream: the noise has the same law as in
@@ -29,9 +29,9 @@ from __future__ import annotations
 
 from sheetsteer.export import csource
 from sheetsteer.export.ctranslate import ARR, D, Translator, arr, helper_source, rows
-from sheetsteer.model import hardware
-from sheetsteer.model.hardware import N_NOISE, N_SENS
 from sheetsteer.model.state import N_STATE
+from sheetsteer.sensing import measurement
+from sheetsteer.sensing.measurement import N_NOISE, N_SENS
 
 LOOP_H = "sheetsteer_loop.h"
 LOOP_C = "sheetsteer_loop.c"
@@ -41,7 +41,7 @@ MAX_DELAY = 64
 
 def _sensor_translator() -> Translator:
     tr = Translator(prefix="ss_")
-    tr.function(hardware.measure_kernel, [D, D, arr(N_STATE), arr(N_NOISE), ARR, rows(N_STATE),
+    tr.function(measurement.measure_kernel, [D, D, arr(N_STATE), arr(N_NOISE), ARR, rows(N_STATE),
                                           arr(N_STATE), ARR, arr(N_STATE)])
     return tr
 
@@ -64,7 +64,7 @@ def loop_header() -> str:
 /* the plant with its actuators and sensors */
 typedef struct {{
     double z[SS_N_Z];     /* plant state, then the actual inputs (lag states) */
-    double ap[SS_N_ACT];  /* packed actuators (sheetsteer.model.hardware.pack_actuators) */
+    double ap[SS_N_ACT];  /* packed actuators (sheetsteer.model.actuators.pack_actuators) */
     double sp[SS_N_SENS]; /* packed sensors (pack_sensors; noise off) */
     double r, b;          /* wheel radius, half spacing [mm] */
     double hist[(SS_MAX_DELAY + 1) * SS_N_STATE]; /* the delay line */
@@ -119,7 +119,7 @@ def loop_source() -> str:
 
 static double ss_max(double a, double b) {{ return b > a ? b : a; }}
 {helper_source(tr.helpers)}
-/* --- the measurement model, translated from sheetsteer.model.hardware --- */
+/* --- the measurement model, translated from sheetsteer.sensing.measurement --- */
 {kernels}
 /* --- the noise: xoshiro256** (Blackman and Vigna), seeded by splitmix64 --- */
 #define SS_U64 0xFFFFFFFFFFFFFFFFULL
@@ -183,7 +183,7 @@ int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_
                   const double sp[SS_N_SENS], double r, double b, unsigned long seed)
 {{
     int i;
-    if (!(sp[{hardware.P_DELAY}] >= 0.0 && sp[{hardware.P_DELAY}] <= SS_MAX_DELAY) ||
+    if (!(sp[{measurement.P_DELAY}] >= 0.0 && sp[{measurement.P_DELAY}] <= SS_MAX_DELAY) ||
         !(r > 0.0) || !(b > 0.0)) {{
         return -1;
     }}
@@ -204,7 +204,7 @@ int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_
 void ss_plant_measure(ss_plant *pl, double t, double y[SS_N_STATE])
 {{
     int i;
-    if (pl->sp[{hardware.P_NOISE}] > 0.0) {{
+    if (pl->sp[{measurement.P_NOISE}] > 0.0) {{
         for (i = 0; i < SS_N_NOISE; ++i) pl->noise0[i] = ss_gauss(pl);
     }}
     ss_measure_kernel((double)pl->k, t, pl->z, pl->noise0, pl->sp, pl->hist, pl->frozen,

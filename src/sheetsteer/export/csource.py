@@ -7,14 +7,14 @@
   ``ss_gen_<name>(x, y, phi, theta1_dot, theta2_dot, phi1, phi2, r, b)``
   returning a struct ``ss_vN`` (row-major).
 * The rigid plant's rates and the actuators' limits, translated from their
-  kernels (:mod:`sheetsteer.model.hardware`, :mod:`sheetsteer.model.numeric`)
+  kernels (:mod:`sheetsteer.model.actuators`, :mod:`sheetsteer.model.numeric`)
   by :mod:`sheetsteer.export.ctranslate`: ``ss_rigid_twist`` (the sheet's
   twist, eqs. 17-19), ``ss_plant_rates_into`` (the 9-state x_dot under an
   input), ``ss_actuator_rates`` (the input the plant receives under a held
   command: ``ss_clamp_command``'s acceleration and slew limits, lags, stops),
   ``ss_apply_stops`` (steering range and wheel-speed limit, in place) and
   ``ss_add_saturated``.  The
-  packed actuator vector is :func:`sheetsteer.model.hardware.pack_actuators`'s.
+  packed actuator vector is :func:`sheetsteer.model.actuators.pack_actuators`'s.
 
 Everything here is plain C99 on doubles: no allocation, no global state,
 nothing beyond ``<math.h>``.
@@ -27,9 +27,9 @@ from sympy.printing.c import C99CodePrinter
 
 from sheetsteer.export.ctranslate import ARR, Translator, vec
 from sheetsteer.model import _generated as gen
-from sheetsteer.model import hardware, numeric
+from sheetsteer.model import actuators, numeric
 from sheetsteer.model import symbolic as s
-from sheetsteer.model.hardware import N_ACT
+from sheetsteer.model.actuators import N_ACT
 from sheetsteer.model.state import N_STATE
 
 MODEL_H = "sheetsteer_model.h"
@@ -98,11 +98,11 @@ def _plant_translator() -> Translator:
     from sheetsteer.export.ctranslate import D
 
     tr = Translator(prefix="ss_")
-    tr.function(hardware.rigid_twist, [ARR, D, D])
+    tr.function(actuators.rigid_twist, [ARR, D, D])
     tr.function(numeric.plant_rates_into, [ARR, ARR, vec(3), ARR])
-    tr.function(hardware.actuator_rates, [ARR, ARR, ARR, ARR, ARR])
-    tr.function(hardware.apply_stops, [ARR, ARR])
-    tr.function(hardware.add_saturated, [ARR, ARR, ARR, D, ARR])
+    tr.function(actuators.actuator_rates, [ARR, ARR, ARR, ARR, ARR])
+    tr.function(actuators.apply_stops, [ARR, ARR])
+    tr.function(actuators.add_saturated, [ARR, ARR, ARR, D, ARR])
     for f in tr.functions:
         f.private = False
     return tr
@@ -126,10 +126,10 @@ def model_header(extra_sizes: set[int] = frozenset()) -> str:
  * sheetsteer/model/symbolic.py; each takes (x, y, phi, theta1_dot, theta2_dot,
  * phi1, phi2, r, b) [mm, mm, rad, rad/s, rad/s, rad, rad, mm, mm]
  * (wheels_from_unicycle: (v [mm/s], omega [rad/s], r, b)).  The plant kernels
- * are translated from sheetsteer/model/hardware.py and numeric.py.
+ * are translated from sheetsteer/model/actuators.py and numeric.py.
  * State order (N_STATE = {N_STATE}): x, y, phi, theta1, theta2, theta1_dot,
  * theta2_dot, phi1, phi2.  Packed actuator parameters ({N_ACT} numbers, see
- * sheetsteer.model.hardware.pack_actuators).
+ * sheetsteer.model.actuators.pack_actuators).
  */
 #ifndef SHEETSTEER_MODEL_H
 #define SHEETSTEER_MODEL_H

@@ -62,9 +62,10 @@ from xml.sax.saxutils import escape
 
 from sheetsteer.export import c as export_c
 from sheetsteer.export import cloop
-from sheetsteer.model import hardware
+from sheetsteer.model import actuators
 from sheetsteer.model.state import MEASURED, S
 from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES, STATE_COLUMNS
+from sheetsteer.sensing import measurement
 
 KINDS = ("controller", "plant", "closed-loop")
 #: how the binary is built (the sources also compile with -Wextra -Werror -pedantic)
@@ -154,28 +155,28 @@ MEAS_COLS = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
 CMD_COLS = [c for c in SAMPLE_COLUMNS if c.startswith("cmd_")]
 #: the packed actuator entries as parameters: name, index, unit, description
 ACTUATOR_PARAMS = (
-    ("wheel_accel_limit_rad_s2", hardware.A_ACCEL, "rad/s2", "wheel acceleration limit"),
-    ("steer_rate_limit_rad_s", hardware.A_STEER_RATE, "rad/s", "steering slew-rate limit"),
-    ("steer_limit_rad", hardware.A_STEER_MAX, "rad", "mechanical steering range +-"),
-    ("wheel_speed_limit_rad_s", hardware.A_SPEED, "rad/s", "wheel speed limit"),
-    ("wheel_lag_s", hardware.A_WHEEL_LAG, "s", "wheel-acceleration first-order lag (0: none)"),
-    ("steer_lag_s", hardware.A_STEER_LAG, "s", "steering-rate first-order lag (0: none)"),
+    ("wheel_accel_limit_rad_s2", actuators.A_ACCEL, "rad/s2", "wheel acceleration limit"),
+    ("steer_rate_limit_rad_s", actuators.A_STEER_RATE, "rad/s", "steering slew-rate limit"),
+    ("steer_limit_rad", actuators.A_STEER_MAX, "rad", "mechanical steering range +-"),
+    ("wheel_speed_limit_rad_s", actuators.A_SPEED, "rad/s", "wheel speed limit"),
+    ("wheel_lag_s", actuators.A_WHEEL_LAG, "s", "wheel-acceleration first-order lag (0: none)"),
+    ("steer_lag_s", actuators.A_STEER_LAG, "s", "steering-rate first-order lag (0: none)"),
 )
 #: the packed sensor entries as parameters: name, index, unit, description
 SENSOR_PARAMS = (
-    ("sigma_pos_mm", hardware.P_S_POS, "mm", "noise on x and y (standard deviation)"),
-    ("sigma_phi_rad", hardware.P_S_PHI, "rad", "noise on the skew (standard deviation)"),
-    ("sigma_wheel_rad_s", hardware.P_S_WHEEL, "rad/s",
+    ("sigma_pos_mm", measurement.P_S_POS, "mm", "noise on x and y (standard deviation)"),
+    ("sigma_phi_rad", measurement.P_S_PHI, "rad", "noise on the skew (standard deviation)"),
+    ("sigma_wheel_rad_s", measurement.P_S_WHEEL, "rad/s",
      "noise on each wheel-speed estimate (standard deviation)"),
-    ("sigma_steer_rad", hardware.P_S_STEER, "rad",
+    ("sigma_steer_rad", measurement.P_S_STEER, "rad",
      "noise on each steering angle (standard deviation)"),
-    ("pos_quantum_mm", hardware.P_Q_POS, "mm", "quantization of x and y (0: none)"),
-    ("encoder_quantum_rad", hardware.P_Q_ANGLE, "rad", "wheel-encoder angle quantum"),
-    ("wheel_speed_quantum_rad_s", hardware.P_Q_SPEED, "rad/s",
+    ("pos_quantum_mm", measurement.P_Q_POS, "mm", "quantization of x and y (0: none)"),
+    ("encoder_quantum_rad", measurement.P_Q_ANGLE, "rad", "wheel-encoder angle quantum"),
+    ("wheel_speed_quantum_rad_s", measurement.P_Q_SPEED, "rad/s",
      "quantum of the wheel-speed estimate"),
-    ("steer_quantum_rad", hardware.P_Q_STEER, "rad", "quantization of the steering angles"),
-    ("freeze_at_s", hardware.P_FREEZE_AT, "s", "fault: every measurement frozen from here"),
-    ("freeze_for_s", hardware.P_FREEZE_FOR, "s", "fault: for this long (0: no fault)"),
+    ("steer_quantum_rad", measurement.P_Q_STEER, "rad", "quantization of the steering angles"),
+    ("freeze_at_s", measurement.P_FREEZE_AT, "s", "fault: every measurement frozen from here"),
+    ("freeze_for_s", measurement.P_FREEZE_FOR, "s", "fault: for this long (0: no fault)"),
 )
 #: the initial plant state as parameters: name, state index, factor to the parameter's unit
 INITIAL_STATE = (("x0_mm", S.X, 1.0, "mm", "initial x"), ("y0_mm", S.Y, 1.0, "mm", "initial y"),
@@ -214,7 +215,7 @@ def variables(kind: str, pb) -> list[Var]:
                        "I->par.max_jumps = v;", None, "most switches of a run",
                        int(sc.solver.max_jumps)))
     if has_plant:
-        ap, sp = hardware.pack_actuators(sc.actuators), hardware.pack_sensors(sc.sensors)
+        ap, sp = actuators.pack_actuators(sc.actuators), measurement.pack_sensors(sc.sensors)
         for name, i, unit, text in ACTUATOR_PARAMS:
             out.append(Var(name, "Float64", "parameter", f"I->ap[{i}]", f"I->ap[{i}] = v;",
                            unit, text, ap[i]))
@@ -222,14 +223,14 @@ def variables(kind: str, pb) -> list[Var]:
             out.append(Var(name, "Float64", "parameter", f"I->sp[{i}]", f"I->sp[{i}] = v;",
                            unit, text, sp[i]))
         out.append(Var("sensor_noise", "Int32", "parameter",
-                       f"(fmi3Int32)(I->sp[{hardware.P_NOISE}] > 0.0)",
-                       f"I->sp[{hardware.P_NOISE}] = v ? 1.0 : 0.0;", None,
+                       f"(fmi3Int32)(I->sp[{measurement.P_NOISE}] > 0.0)",
+                       f"I->sp[{measurement.P_NOISE}] = v ? 1.0 : 0.0;", None,
                        "1: add the Gaussian sensor noise (seeded by sensor_seed), 0: none",
                        int(sc.sensors.sensor_noise)))
         out.append(Var("sensor_seed", "Int32", "parameter", "(fmi3Int32)I->seed",
                        "I->seed = v;", None, "seed of the sensor noise (>= 0)",
                        int(sc.sensors.sensor_seed)))  # check_scenario: it fits
-        d = hardware.P_DELAY
+        d = measurement.P_DELAY
         out.append(Var("delay_samples", "Int32", "parameter", f"(fmi3Int32)I->sp[{d}]",
                        f"I->sp[{d}] = (double)v;", None,
                        f"measurement delay [samples, at most {cloop.MAX_DELAY}]",
@@ -430,7 +431,7 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
                    for n, i, _, _ in ACTUATOR_PARAMS]
         checks += [f'if (!(I->sp[{i}] >= 0.0)) return bad(I, "{n} must be >= 0");'
                    for n, i, _, _ in SENSOR_PARAMS]
-        checks += [f'if (I->sp[{hardware.P_DELAY}] < 0 || I->sp[{hardware.P_DELAY}] > '
+        checks += [f'if (I->sp[{measurement.P_DELAY}] < 0 || I->sp[{measurement.P_DELAY}] > '
                    f'{cloop.MAX_DELAY}) return bad(I, "delay_samples must be 0..'
                    f'{cloop.MAX_DELAY}");',
                    'if (!(I->rate_hz > 0.0)) return bad(I, "control_rate_hz must be > 0");',

@@ -32,8 +32,8 @@ import numpy as np
 
 from sheetsteer.jit import HAVE_NUMBA, Jit, drop_stale_cache, jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.hardware import N_TRIG, plant_rates_into, steering_trig
-from sheetsteer.model.numeric import spd_solve3, spd_solve3_adjugate
+from sheetsteer.model.actuators import N_TRIG, steering_trig
+from sheetsteer.model.numeric import plant_rates_into, spd_solve3, spd_solve3_adjugate
 from sheetsteer.model.params import check_nonnegative, check_positive
 from sheetsteer.model.state import N_STATE, S
 
@@ -279,7 +279,7 @@ def compliant_solve(xs, r, b, c_long, c_lat, lim1, lim2, drag, k_rot, tw, s):
                           lim2, drag, k_rot, tw, s)
 
 
-#: where :func:`contact_step` keeps its :func:`~sheetsteer.model.hardware.steering_trig` memory
+#: where :func:`contact_step` keeps its :func:`~sheetsteer.model.actuators.steering_trig` memory
 W_STEER = 11
 #: where it keeps per nip the steering angle of its last contact stiffness, and that
 #: stiffness (c00, c01, c11): W_STIFF + 4 (k - 1) for nip k
@@ -309,7 +309,7 @@ def contact_step(t, xs, r, b, cp, warm, s):
 
     ``warm`` (N_WARM,) is that memory across calls, NaN to begin with:
     ``[tw (3), t_a, e_b (3), t_b, e_a (3)]``, then the steering angles' sines and
-    cosines (:func:`~sheetsteer.model.hardware.steering_trig`, from :data:`W_STEER`)
+    cosines (:func:`~sheetsteer.model.actuators.steering_trig`, from :data:`W_STEER`)
     and the contact stiffnesses there (:data:`W_STIFF`); the twist is left in ``warm[:3]``.
     """
     x, y = xs[S.X], xs[S.Y]
@@ -404,7 +404,7 @@ def _balance(tw, J, w, C1, C2, a1, a2, drag, k_rot):
 
 
 #: the sources the compiled :func:`contact_step` is built from (relative to the package)
-SOURCES = ("model/compliance.py", "model/hardware.py", "model/numeric.py",
+SOURCES = ("model/compliance.py", "model/actuators.py", "model/numeric.py",
            "model/_generated.py", "model/state.py")
 _COMPILED = None
 

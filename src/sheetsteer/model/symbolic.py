@@ -341,7 +341,7 @@ def with_steering_trig(mat: sp.Matrix) -> sp.Matrix:
     mostly share their steering angles (the midpoints, and the stage that ends a period
     with the one that starts the next), and the constraint error at each sample: it
     computes each angle's sine and cosine once
-    (:func:`sheetsteer.model.hardware.steering_trig`).
+    (:func:`sheetsteer.model.actuators.steering_trig`).
     """
     out = mat.subs({sp.cos(phi1): cos_phi1, sp.sin(phi1): sin_phi1,
                     sp.cos(phi2): cos_phi2, sp.sin(phi2): sin_phi2})

@@ -173,7 +173,7 @@ def _csv_cell(col: str, v) -> str:
 
 def yield_table(rows: list[dict]):
     """The yield table as a rich table (with the estimation errors under sensing edges)."""
-    from sheetsteer.studies.console import columns_table
+    from sheetsteer.ui.console import columns_table
 
     edges = bool(rows) and "estimation_rms_y_mm_p95" in rows[0]
 
@@ -199,7 +199,7 @@ def yield_table(rows: list[dict]):
 
 def format_table(rows: list[dict]) -> str:
     """The yield table as plain text."""
-    from sheetsteer.studies.console import render_plain
+    from sheetsteer.ui.console import render_plain
 
     return render_plain(yield_table(rows))
 

@@ -39,7 +39,7 @@ from sheetsteer.scenario import (
     flat_keys,
     scenario_from_params,
 )
-from sheetsteer.studies.interrupt import CtrlC
+from sheetsteer.ui.interrupt import CtrlC
 
 #: default box of initial errors (the core issue's): name -> (lo, hi)
 DEFAULT_RANGES = {"x0_mm": (-20.0, 20.0), "y0_mm": (-10.0, 10.0), "phi0_deg": (-5.0, 5.0)}
@@ -776,9 +776,9 @@ def _finished_table(out: Path, manifest: dict):
 def text_progress(stream=None) -> Callable[[int, int, float], None]:
     """A progress bar with runs/s and ETA on a terminal, a line per ~10 % otherwise.
 
-    See :class:`sheetsteer.studies.console.RunsProgress` (call ``close()`` on it
+    See :class:`sheetsteer.ui.console.RunsProgress` (call ``close()`` on it
     when a sweep is cut short).
     """
-    from sheetsteer.studies.console import RunsProgress
+    from sheetsteer.ui.console import RunsProgress
 
     return RunsProgress("sweep", stream=stream)

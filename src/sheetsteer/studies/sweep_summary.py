@@ -86,7 +86,7 @@ def optimality_ratios(table) -> dict | None:
 
 def summary_table(s: dict):
     """:func:`summarize`'s dict as a rich table (name, value)."""
-    from sheetsteer.studies.console import key_value_table
+    from sheetsteer.ui.console import key_value_table
 
     tc, st, sw = s["t_converged_s"], s["max_abs_steering_deg"], s["switch_count"]
     return key_value_table([
@@ -113,7 +113,7 @@ def summary_table(s: dict):
 
 def format_summary(s: dict) -> str:
     """A short plain-text table of :func:`summarize`'s dict."""
-    from sheetsteer.studies.console import render_plain
+    from sheetsteer.ui.console import render_plain
 
     return render_plain(summary_table(s))
 

@@ -1,15 +1,15 @@
 """An extended Luenberger observer: the second observer kind of ``sensing = "edges"``.
 
-``observer = "luenberger"`` (:class:`~sheetsteer.model.observer.ObserverParams`) runs
+``observer = "luenberger"`` (:class:`~sheetsteer.estimation.observer.ObserverParams`) runs
 this in place of the extended Kalman filter's updates; everything else of the tick
-(:func:`~sheetsteer.model.observer.observer_tick`) is shared: the readings, the
+(:func:`~sheetsteer.estimation.observer.observer_tick`) is shared: the readings, the
 acquisition, the gate and the re-acquisition.  The group that wrote the paper observed
 this mechanism with an extended Luenberger observer (Ergueta et al., IFAC 2008); the
-design here is derived for the sensors of :mod:`sheetsteer.model.edge_sensors`.
+design here is derived for the sensors of :mod:`sheetsteer.sensing.edge_sensors`.
 
 **Prediction** is the filter's: odometry through the nonholonomic kinematics (the
 generated twist, eqs. (17)-(19)) under the held, clamped command, by RK4 over the
-period (:func:`~sheetsteer.model.observer.ekf_predict`, not a copy).
+period (:func:`~sheetsteer.estimation.observer.ekf_predict`, not a copy).
 
 **Corrections** are x+ = x- + L (z - h(x-)), with the same h and the same derived
 Jacobians H as the filter's (an edge reading predicted at its age tau as
@@ -52,7 +52,7 @@ under that model (not the least one, which the Kalman filter's is).  With every 
 sensor blind the pose dead-reckons and P grows with Q.
 
 **Acquisition** before the pose is fixed is shared: the batch solve of
-:mod:`sheetsteer.model.acquisition`, while only the encoders are corrected here.
+:mod:`sheetsteer.estimation.acquisition`, while only the encoders are corrected here.
 
 The kernels are plain-float ``@jitable`` functions on arrays the caller owns.
 """
@@ -62,9 +62,9 @@ from __future__ import annotations
 import math
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.edge_sensors import G_RATE, N_EDGE, predicted_reading, reading_variance
 from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.edge_sensors import G_RATE, N_EDGE, predicted_reading, reading_variance
 
 #: the observer kinds of ``sensing = "edges"`` (``observer``), in their packed codes' order
 OBSERVER_KINDS = ("ekf", "luenberger")
@@ -150,7 +150,7 @@ def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, o
     """The sample's edge readings, jointly, with the designed gains of the module doc.
 
     Each valid reading is gated first on its innovation's variance h P h^T + r (``gate`` > 0;
-    :data:`~sheetsteer.model.observer.N_STATS` counters as the filter's); the ones that pass
+    :data:`~sheetsteer.estimation.observer.N_STATS` counters as the filter's); the ones that pass
     correct the pose (and the creep twist, where held) together.  ``tw`` is the twist the
     estimate moves with (the age correction), ``r_scan`` one scan's variance [mm^2], ``w``
     a (6 + 2 n, n) work block; ``omega`` and ``omega_c`` [1/s] the pose's and the creep's

@@ -21,10 +21,10 @@ numbers of D:
     min_D  D^T P_D^-1 D + sum_j w_j (z_j - h_ij(o_j * D))^2
 
 (P_D the prior, w_j = 1/R_j), by Gauss-Newton re-linearized at every iterate, with
-the derived edge crossings and Jacobians (:mod:`sheetsteer.model.edge_sensors`).
+the derived edge crossings and Jacobians (:mod:`sheetsteer.sensing.edge_sensors`).
 Its covariance is the inverse of the normal matrix N = P_D^-1 + sum_j w_j J_j J_j^T.
 On the compliant plant the odometry is the filter's prediction with its creep model
-(:func:`sheetsteer.model.observer.model_creep`), so only that model's error breaks the
+(:func:`sheetsteer.estimation.observer.model_creep`), so only that model's error breaks the
 constancy of D (at a drag 50 % off, 0.05 mm/s: 0.1 um per mm of travel at 500 mm/s);
 acquisition lasts millimetres.
 
@@ -43,7 +43,8 @@ from __future__ import annotations
 import math
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.edge_sensors import (
+from sheetsteer.model.numeric import spd_solve3
+from sheetsteer.sensing.edge_sensors import (
     E_ALONG,
     E_CENTRE,
     E_HALF_FOV,
@@ -54,7 +55,6 @@ from sheetsteer.model.edge_sensors import (
     edge_crossing,
     edge_jacobian,
 )
-from sheetsteer.model.numeric import spd_solve3
 
 #: one entry of the buffer: sensor, merged value [mm], weight [1/mm^2], odometry pose,
 #: mean time [s]
@@ -170,7 +170,7 @@ def drop_sensor(acq, buf, i):
 def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
     """Negative information of this sample, at its odometry pose o: a sensor that gives
     no reading but sees its view all sheet or all background (``acq[A_VIEW + i]``,
-    :func:`~sheetsteer.model.edge_sensors.edge_view`) has the edge beyond one end of
+    :func:`~sheetsteer.sensing.edge_sensors.edge_view`) has the edge beyond one end of
     its view.  A side edge with the view all sheet lies below the view, all background
     above it (or the line is off the sheet); the lead edge the other way round.  Where
     the line crosses the sheet at the current solution (``BOUND_MARGIN_MM`` inside its

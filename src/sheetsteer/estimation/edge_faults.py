@@ -10,7 +10,7 @@ alone, and a stuck sensor reads a constant while the odometry says its edge move
 with the estimate when the observer first holds the pose (the acquisition's hand-over),
 then moved only by the prediction's motion each period (the world rigid motion
 T = x-(k) x+(k-1)^-1 of SE(2), which the wheels fix whatever the pose: module doc of
-:mod:`sheetsteer.model.acquisition`), never by an edge reading.  Per sensor it holds an
+:mod:`sheetsteer.estimation.acquisition`), never by an edge reading.  Per sensor it holds an
 anchor: a reading z_a (variance R_a) and its crossing h_a = h_i(o) predicted at o then.
 Each later reading z (variance R) gives
 
@@ -64,9 +64,9 @@ from __future__ import annotations
 
 from statistics import NormalDist
 
+from sheetsteer.estimation.acquisition import compose, inverse
 from sheetsteer.jit import jitable
-from sheetsteer.model.acquisition import compose, inverse
-from sheetsteer.model.edge_sensors import (
+from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
     edge_crossing,
     edge_jacobian,

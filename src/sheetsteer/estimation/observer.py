@@ -21,7 +21,7 @@ Once per control period T:
    encoder counts (the angle, to the centre of its count; variance q^2/12), the
    steering encoders, and every edge reading that came (its valid flag set),
    with the derived Jacobians of the edge crossings
-   (:mod:`sheetsteer.model.edge_sensors`).  An edge reading is ``tau`` old (its
+   (:mod:`sheetsteer.sensing.edge_sensors`).  An edge reading is ``tau`` old (its
    scans' mean age): the filter predicts it as h(x) - tau H x_dot.  A reading
    whose innovation lies beyond ``obs_gate_sigma`` standard deviations is
    rejected (a biased or stuck sensor).
@@ -32,14 +32,14 @@ Once per control period T:
 edge readings do not go through the linearized update: the pose and its
 covariance come from a batch Gauss-Newton solve over every reading so far in the
 odometry frame, re-linearized each time, with a sensor that sees no edge bounding
-its crossing to one end of its view (:mod:`sheetsteer.model.acquisition`).  The
+its crossing to one end of its view (:mod:`sheetsteer.estimation.acquisition`).  The
 filter takes over when the batch's sigmas are within ``obs_acquire_handover_mm``
 and ``obs_acquire_handover_deg`` (with three sensors in view: at the first
 sample).  Ten rejected readings of one sensor in a row start an acquisition again.
 
 The wheel encoders hand the filter their counts (``encoder_speed = "counts"``,
 the default), or a speed instead: counted over a window, or timed between count
-edges (:mod:`sheetsteer.model.encoders`).  A speed reading is the mean speed
+edges (:mod:`sheetsteer.sensing.encoders`).  A speed reading is the mean speed
 over an interval that ends at or before the sample, so it lags (half its window
 for a windowed speed: 2.5 ms for 5 ms, which, fed straight to the controller,
 destabilises the 2000/s q3 servo).  The filter predicts each reading at its age
@@ -56,10 +56,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sheetsteer.jit import jitable
-from sheetsteer.model import _generated as gen
-from sheetsteer.model import acquisition, compliance, edge_faults, luenberger
-from sheetsteer.model.acquisition import (
+from sheetsteer.estimation import acquisition, edge_faults, luenberger
+from sheetsteer.estimation.acquisition import (
     A_DPHI,
     A_DX,
     A_DY,
@@ -69,15 +67,23 @@ from sheetsteer.model.acquisition import (
     A_T,
     A_VIEW,
 )
-from sheetsteer.model.edge_faults import FM_BASE, M_USE, N_FM, chi2_1_quantile
-from sheetsteer.model.edge_sensors import (
+from sheetsteer.estimation.edge_faults import FM_BASE, M_USE, N_FM, chi2_1_quantile
+from sheetsteer.estimation.luenberger import LUENBERGER, OBSERVER_KINDS
+from sheetsteer.jit import jitable
+from sheetsteer.model import _generated as gen
+from sheetsteer.model import compliance
+from sheetsteer.model.actuators import apply_stops, clamp_command
+from sheetsteer.model.numeric import plant_rates_into
+from sheetsteer.model.params import check_nonnegative, check_positive
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.edge_sensors import (
     E_ALONG,
     N_EDGE,
     edge_readings,
     edge_view,
     predicted_reading,
 )
-from sheetsteer.model.encoders import (
+from sheetsteer.sensing.encoders import (
     COUNTS,
     ENCODER_SPEEDS,
     W_BASE,
@@ -95,11 +101,7 @@ from sheetsteer.model.encoders import (
     speed_variance,
     window_samples,
 )
-from sheetsteer.model.hardware import apply_stops, clamp_command, quantize
-from sheetsteer.model.luenberger import LUENBERGER, OBSERVER_KINDS
-from sheetsteer.model.numeric import plant_rates_into
-from sheetsteer.model.params import check_nonnegative, check_positive
-from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.measurement import quantize
 
 
 @dataclass(frozen=True)
@@ -110,7 +112,7 @@ class ObserverParams:
     ----------
     observer : {"ekf", "luenberger"}
         The observer's kind: the extended Kalman filter (default; this module), or
-        the extended Luenberger observer (:mod:`sheetsteer.model.luenberger`: the
+        the extended Luenberger observer (:mod:`sheetsteer.estimation.luenberger`: the
         same prediction, corrections with gains placed by ``luen_*``).  The other
         ``obs_*`` parameters serve both: the noise model (the Luenberger observer's
         sigma), the acquisition, the gate.
@@ -153,7 +155,7 @@ class ObserverParams:
         of a consistent filter).  0 disables the gate.
     obs_acquire_iterations : int
         Gauss-Newton iterations per sample of the acquisition's batch solve
-        (:mod:`sheetsteer.model.acquisition`), warm-started from the last
+        (:mod:`sheetsteer.estimation.acquisition`), warm-started from the last
         sample's solution; 4 (from 20 mm, 10 mm and 5 deg off, three readings
         reach the solution in 3 (a 4th step moves it by 1e-11 mm); later samples
         move it by micrometres).
@@ -230,7 +232,7 @@ class ObserverParams:
         estimate error, and 0.92, 0.71, 0.65, 0.61 and 0.60 um RMS of y error.
     obs_fault_isolation : bool
         Test every edge sensor against the odometry over time and isolate one that
-        fails (:mod:`sheetsteer.model.edge_faults`: a stuck or biased sensor, which
+        fails (:mod:`sheetsteer.estimation.edge_faults`: a stuck or biased sensor, which
         three sensors for three coordinates cannot reveal at one sample); True.
     obs_fault_alarm : float
         False-alarm probability of one differential test (chi-square, one degree of
@@ -346,7 +348,7 @@ def filter_size(compliant: bool) -> int:
 
 #: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
 #: re-acquisitions, and per sensor the readings in a row the gate rejected; then the
-#: sensor fault monitor's block (:mod:`sheetsteer.model.edge_faults`, from ``FM_BASE``)
+#: sensor fault monitor's block (:mod:`sheetsteer.estimation.edge_faults`, from ``FM_BASE``)
 N_STATS = FM_BASE + N_FM
 
 
@@ -355,9 +357,9 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
                   contact=None) -> tuple[float, ...]:
     """The tuple the filter kernels read (mm, rad, s).
 
-    ``sensors`` (:class:`~sheetsteer.model.hardware.SensorParams`) gives the
+    ``sensors`` (:class:`~sheetsteer.sensing.measurement.SensorParams`) gives the
     encoders' resolution, their speed window and the steering noise, ``sensing``
-    (:class:`~sheetsteer.model.edge_sensors.SensingParams`) the edge sensors' and
+    (:class:`~sheetsteer.sensing.edge_sensors.SensingParams`) the edge sensors' and
     the encoders' speed mode; ``period_s``, the control period, is needed by the
     speed modes (the window in periods).  ``contact``
     (:class:`~sheetsteer.model.compliance.ContactParams`, compliant plant) gives the
@@ -692,8 +694,8 @@ def correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats,
             dt):
     """The sample's corrections by the observer's kind (``O_KIND``): :func:`ekf_correct`,
     or the extended Luenberger observer's designed gains
-    (:func:`~sheetsteer.model.luenberger.encoder_correct`, then
-    :func:`~sheetsteer.model.luenberger.edge_correct`; ``w``, the prediction's work block,
+    (:func:`~sheetsteer.estimation.luenberger.encoder_correct`, then
+    :func:`~sheetsteer.estimation.luenberger.edge_correct`; ``w``, the prediction's work block,
     serves as work space but for its last row, the period's modelled creep,
     :func:`held_creep`; ``dt`` [s] is the period the encoders were read over)."""
     e = held_creep(w)
@@ -711,7 +713,7 @@ def correct(xh, p, enc, ev, evalid, etau, enscan, ep, op, gate, ph, hrow, stats,
 
 @jitable
 def acquire_tick(t, xh, p, ev, evalid, etau, enscan, ep, op, acq, abuf, wv, wm, stats, e):
-    """One sample of the acquisition (:mod:`sheetsteer.model.acquisition`).
+    """One sample of the acquisition (:mod:`sheetsteer.estimation.acquisition`).
 
     The odometry pose is the (predicted) estimate with the current D taken out,
     o = xh * D^-1; each edge reading that came joins the batch at o moved back by its
@@ -765,14 +767,14 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
                   acq, abuf, ehist):
     """One control sample of ``sensing = "edges"``: predict over (t_prev, t] under the held
     command (not at k = 0), make the sample's readings from the true states at t_prev and
-    t (:func:`~sheetsteer.model.edge_sensors.edge_readings`, :func:`encoder_readings`) and
+    t (:func:`~sheetsteer.sensing.edge_sensors.edge_readings`, :func:`encoder_readings`) and
     correct with them: by the acquisition (:func:`acquire_tick`, from k = 0 until the pose
     is observable), then by the filter.  The estimate is left in ``xh``.  ``acq``
-    (:data:`~sheetsteer.model.acquisition.N_ACQ`) and ``abuf``
-    (:data:`~sheetsteer.model.acquisition.ACQ_CAPACITY` x
-    :data:`~sheetsteer.model.acquisition.N_BUF_COLS`) hold the acquisition; ``enc``
-    (:data:`~sheetsteer.model.encoders.N_ENC`) and ``ehist`` the encoders' readings and
-    memory (:mod:`sheetsteer.model.encoders`): their speed readings are predicted at their
+    (:data:`~sheetsteer.estimation.acquisition.N_ACQ`) and ``abuf``
+    (:data:`~sheetsteer.estimation.acquisition.ACQ_CAPACITY` x
+    :data:`~sheetsteer.estimation.acquisition.N_BUF_COLS`) hold the acquisition; ``enc``
+    (:data:`~sheetsteer.sensing.encoders.N_ENC`) and ``ehist`` the encoders' readings and
+    memory (:mod:`sheetsteer.sensing.encoders`): their speed readings are predicted at their
     age (:func:`speed_updates`)."""
     a1 = a2 = 0.0
     fm = stats[FM_BASE:]  # the sensor fault monitor (model.edge_faults)
@@ -860,10 +862,10 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
 def speed_updates(xh, p, enc, ehist, k, t, op, ph, hrow, lvec, dt):
     """The wheel-speed readings that came (and the edge timing's standstill bound), each
     predicted over the interval it averages
-    (:func:`~sheetsteer.model.encoders.speed_prediction`); at k = 0 a wheel without a
+    (:func:`~sheetsteer.sensing.encoders.speed_prediction`); at k = 0 a wheel without a
     reading holds the filter's speed for the controller's raw view.  The extended
     Luenberger observer corrects with the gain
-    :func:`~sheetsteer.model.luenberger.first_order_gain` of ``luen_wheel_rad_s`` over
+    :func:`~sheetsteer.estimation.luenberger.first_order_gain` of ``luen_wheel_rad_s`` over
     ``dt`` [s] (``lvec``: work space)."""
     for i in range(xh.shape[0]):
         hrow[i] = 0.0

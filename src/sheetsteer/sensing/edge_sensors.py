@@ -49,8 +49,8 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.encoders import ENCODER_SPEEDS
 from sheetsteer.model.params import check_finite, check_nonnegative, check_positive
+from sheetsteer.sensing.encoders import ENCODER_SPEEDS
 
 SENSINGS = ("ideal", "edges")
 FAULTS = ("none", "blocked", "stuck", "biased")
@@ -68,9 +68,9 @@ class SensingParams:
     ----------
     sensing : {"ideal", "edges"}
         ``ideal`` (default, today's loop): the controller reads the whole state
-        through :class:`~sheetsteer.model.hardware.SensorParams`' noise and
+        through :class:`~sheetsteer.sensing.measurement.SensorParams`' noise and
         quantization.  ``edges``: it reads the estimates of the observer
-        (:mod:`sheetsteer.model.observer`) fed by the edge sensors below and the
+        (:mod:`sheetsteer.estimation.observer`) fed by the edge sensors below and the
         wheel and steering encoders.  Sampled-data loop only.
     side_sensor_x1_mm, side_sensor_x2_mm : float
         World x of the two side-edge sensor lines [mm]; -100 and +100: a 200 mm
@@ -116,7 +116,7 @@ class SensingParams:
         [s]; 0 s long by default (no blackout).
     encoder_speed : {"counts", "window", "edge_timing"}
         What the wheel encoders' interface hands the filter
-        (:mod:`sheetsteer.model.encoders`): the counts (default; the filter makes
+        (:mod:`sheetsteer.sensing.encoders`): the counts (default; the filter makes
         the speed), a count difference over ``speed_window_s`` (the mean speed
         over the window, half a window late), or the time between the last two
         count edges (the mean speed between them, with its age; no reading
