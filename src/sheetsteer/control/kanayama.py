@@ -8,7 +8,7 @@ as a differential-drive robot drives on the floor (a unicycle, derived in
 velocity commands are turned into wheel accelerations by a speed servo.
 
 q4, the final approach (:func:`approach_kernel`)
------------------------------------------------
+------------------------------------------------
 *Longitudinal.*  Kanayama's v = K_x x_e (the target is at rest: v_r = 0),
 turned into wheel accelerations by a speed servo of bandwidth a on the nip
 pair's common mode, v' = a (v_cmd - v).  With e = x_e (x_e' = -v) that is

@@ -6,8 +6,11 @@ generic machinery (:mod:`sheetsteer.hybrid`) into H = (Q, X, Init, f, D, E, G, R
 
 Q : q1 (feedback linearization), q2 (singular wheel speed, steering held),
     q3 (start / zero-steering low speed, Kanayama), q4 (final approach, Kanayama).
+
 X : the 9-state plant vector of :mod:`sheetsteer.model.state`.
+
 Init : q3 with the sheet at rest, steering zero.
+
 E, G, R (priority: lower number wins when two fire at once):
 
 =========  ==========================================================  =========  =====
