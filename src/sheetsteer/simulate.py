@@ -54,7 +54,7 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     --------
     >>> from sheetsteer import paper_scenario, simulate
     >>> res = simulate(paper_scenario(t_end_s=0.5))
-    >>> res.mode[0], res.engine
+    >>> str(res.mode[0]), res.engine
     ('q3', 'fast')
     """
     _check_engine(engine)
