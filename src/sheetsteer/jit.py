@@ -11,7 +11,8 @@ for a function that only *borrows* arrays (reads them, or writes them in
 place), allocates none and returns none, as guards, spec checks and
 references do.  numba otherwise takes and drops a reference on every array
 argument of a call it cannot prune, and each of those is an atomic
-instruction (14 ns on the development machine, more than most guards cost).
+instruction, dearer than most guards (the documentation's Benchmarks page,
+"Reference counting", has the measurement).
 numba refuses to compile such a function if it allocates.
 
 ``@jitable(inline=True)`` has numba inline the function into each compiled caller
