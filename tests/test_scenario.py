@@ -1,15 +1,11 @@
-"""Parameters: one flat namespace, validation with the parameter's name, README coverage."""
+"""Parameters: one flat namespace, validation with the parameter's name."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import pytest
 
 from sheetsteer import ConfigError, load_config, paper_scenario
 from sheetsteer.scenario import flat_keys
-
-README = Path(__file__).resolve().parents[1] / "README.md"
 
 
 def test_paper_scenario_defaults_and_overrides():
@@ -78,8 +74,6 @@ def test_load_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="nonsense"):
         load_config(bad)
 
-
-def test_readme_documents_every_parameter():
-    text = README.read_text()
-    missing = [k for k in flat_keys() if f"`{k}`" not in text]
-    assert not missing, f"README parameter table lacks {missing}"
+# The parameter table left the README for the generated parameter reference of the docs:
+# tests/test_docs.py checks that every parameter has its meaning in its group's docstring
+# and appears on the built page.
