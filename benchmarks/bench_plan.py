@@ -89,17 +89,17 @@ def main(argv: list[str] | None = None) -> None:
 
 def box(n: int) -> None:
     """Planning before a run on reference = "optimal", per pose of the core box."""
-    from sheetsteer import problem
+    from sheetsteer.planning import cache as plan_cache
     from sheetsteer.planning.tracking import reference_table
 
     rows = []
     for x0, y0, p0 in box_cases(n):
         sc = paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=p0, reference="optimal")
-        problem._PLANS.clear()
+        plan_cache._PLANS.clear()
         c0, t0 = time.process_time(), time.perf_counter()
-        opt = problem.plan_of(sc)
+        opt = plan_cache.plan_of(sc)
         t1 = time.perf_counter()
-        tracked = problem.plan_of(sc, sc.reference.plan_limit_fraction)
+        tracked = plan_cache.plan_of(sc, sc.reference.plan_limit_fraction)
         t2 = time.perf_counter()
         reference_table(tracked)
         t3, c3 = time.perf_counter(), time.process_time()

@@ -20,7 +20,7 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "src" / "sheetsteer"
 
 LAYERS = {
-    "sheetsteer.jit": 0, "sheetsteer.files": 0, "sheetsteer.ui": 0,
+    "sheetsteer.jit": 0, "sheetsteer.files": 0, "sheetsteer.deps": 0, "sheetsteer.ui": 0,
     "sheetsteer.hybrid": 1, "sheetsteer.model": 1,
     "sheetsteer.sensing": 2,
     "sheetsteer.estimation": 3, "sheetsteer.control": 3,

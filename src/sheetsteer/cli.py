@@ -17,6 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.deps import MissingDependency
 from sheetsteer.estimation.luenberger import OBSERVER_KINDS
 from sheetsteer.model.actuators import MIN_RATE_HZ
 from sheetsteer.scenario import MAX_OUTPUT_ROWS, ConfigError, load_config, paper_scenario
@@ -879,6 +880,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         sys.stderr.write(f"sheetsteer: error: {exc}\n")
         return EXIT_BAD_INPUT
+    except MissingDependency as exc:
+        sys.stderr.write(f"sheetsteer: error: {exc}\n")
+        return EXIT_RUN_FAILED
     except Interrupted as exc:
         sys.stderr.write(f"sheetsteer: interrupted: {exc}\n")
         return EXIT_INTERRUPTED

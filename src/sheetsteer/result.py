@@ -15,7 +15,8 @@ from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
 from sheetsteer.nips import spec as spec_rule
-from sheetsteer.problem import plan_of, spec_of
+from sheetsteer.planning.cache import plan_of
+from sheetsteer.problem import spec_of
 from sheetsteer.scenario import Scenario
 from sheetsteer.sensing.edge_sensors import SENSOR_NAMES
 
@@ -429,12 +430,17 @@ class SheetResult:
 
         A run on the paper's reference plans it here, once (and cached), for the
         summary's ``t_optimal_s`` / ``travel_optimal_mm``; None when the planner
-        finds no maneuver (``optimum_message`` says why) or is not installed.
+        finds no maneuver (``optimum_message`` says why).
+
+        Raises
+        ------
+        sheetsteer.deps.MissingDependency
+            When CasADi does not import (never taken as "no optimum").
         """
         if self.optimum is None and "optimum_message" not in self.extras:
             try:
                 self.optimum = plan_of(self.scenario)
-            except (ValueError, ImportError, RuntimeError) as exc:
+            except (ValueError, RuntimeError) as exc:
                 self.extras["optimum_message"] = f"no optimum: {exc}"
         return self.optimum
 

@@ -146,12 +146,12 @@ def _optimum(pb: Problem):
     """The problem's optimum (planned here on the paper's reference), None if none exists."""
     if pb.optimum is not None:
         return pb.optimum
-    from sheetsteer.problem import plan_of
+    from sheetsteer.planning.cache import plan_of
 
     try:
         return plan_of(pb.scenario)
-    except (ValueError, ImportError, RuntimeError):  # as SheetResult.optimum_plan
-        return None
+    except (ValueError, RuntimeError):  # no plan exists (as SheetResult.optimum_plan)
+        return None  # a CasADi that does not import raises MissingDependency instead
 
 
 __all__ = ["ENGINES", "run_metrics", "simulate"]
