@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 
 from sheetsteer.jit import jitable
 from sheetsteer.model.params import check_finite, check_positive
@@ -140,6 +139,19 @@ class ReferenceParams:
             raise ValueError("max_timing_speed_ratio must be < 1, got "
                              f"{self.max_timing_speed_ratio!r}")
 
+    def packed(self) -> tuple[float, ...]:
+        """What :func:`reference_fields` reads, in ``RP_*`` order (angles in rad)."""
+        out = [0.0] * N_REFERENCE_PARAMS
+        out[RP_AMPLITUDE] = self.amplitude_mm
+        out[RP_PERIOD] = self.period_s
+        out[RP_MAX_START_PHASE] = math.radians(self.max_start_phase_deg)
+        out[RP_MAX_REF_STEER] = math.radians(self.max_ref_steer_deg)
+        out[RP_MAX_SKEW_RATIO] = self.max_skew_speed_ratio
+        out[RP_MIN_TRAVEL] = self.min_travel_mm
+        out[RP_SPEED] = self.process_speed_mm_s
+        out[RP_MAX_TIMING_RATIO] = self.max_timing_speed_ratio
+        return tuple(float(v) for v in out)
+
 
 @jitable
 def _abs_cos_integral(u: float) -> float:
@@ -204,28 +216,75 @@ def reference_at(t: float, x_target: float, y_target: float, phi_target: float, 
             phi_target + dphi * sig, dphi * p1, dphi * p2)
 
 
-def _time_at_travel(travel, s_target: float, t_start: float) -> float:
-    """The first t with travel(t) >= s_target > 0 (travel continuous, non-decreasing)."""
-    lo, hi = 0.0, t_start
-    while travel(hi) < s_target:
-        lo, hi = hi, 2.0 * hi
-    for _ in range(200):  # bisection
-        mid = 0.5 * (lo + hi)
-        if travel(mid) < s_target:
-            lo = mid
-        else:
-            hi = mid
-        if hi - lo < 1e-12:
-            break
-    return hi
+@jitable
+def _abs_cos_integral_inverse(f: float) -> float:
+    """The u with :func:`_abs_cos_integral` (u) = f (its inverse; both increasing).
+
+    On the k-th half period, u = k pi + v with |v| <= pi/2, the antiderivative is
+    2k + sin v, so k = ceil((f - 1) / 2) and v = asin(f - 2k).
+    """
+    k = math.ceil(0.5 * (f - 1.0))
+    return k * math.pi + math.asin(max(-1.0, min(1.0, f - 2.0 * k)))
 
 
-@lru_cache(maxsize=64)
-def _rest_time_at_travel(amplitude: float, omega: float, phase: float, s_target: float) -> float:
-    """:func:`_time_at_travel` of the rest-to-rest reference, remembered: a scenario and
-    its problem build the same reference, and each bisection costs ~80 evaluations."""
-    return _time_at_travel(lambda t: travel_at(t, amplitude, omega, phase), s_target,
-                           2.0 * math.pi / omega)
+@jitable
+def rest_time_at_travel(amplitude: float, omega: float, phase: float, s_target: float) -> float:
+    """The first t >= 0 with S(t) >= s_target [s] on the rest-to-rest reference (0 for s <= 0).
+
+    Closed form, by :func:`_abs_cos_integral_inverse`; the few steps after it only take
+    the last rounding of the inverse back to the side where S(t) >= s_target holds.
+    """
+    if s_target <= 0.0:
+        return 0.0
+    f = _abs_cos_integral(phase) + s_target / amplitude
+    t = (_abs_cos_integral_inverse(f) - phase) / omega
+    for _ in range(8):  # no break: the C translation's subset has none
+        if travel_at(t, amplitude, omega, phase) < s_target:
+            t = t + 4.0e-16 * max(t, 1.0)
+    return t
+
+
+#: the fields of a :class:`ReferenceParams` the reference is built from, packed in this
+#: order by :meth:`ReferenceParams.packed` (angles in rad)
+(RP_AMPLITUDE, RP_PERIOD, RP_MAX_START_PHASE, RP_MAX_REF_STEER, RP_MAX_SKEW_RATIO,
+ RP_MIN_TRAVEL, RP_SPEED, RP_MAX_TIMING_RATIO) = range(8)
+N_REFERENCE_PARAMS = 8
+
+
+@jitable
+def reference_fields(x0: float, y0: float, phi0: float, x_target: float, y_target: float,
+                     phi_target: float, rp, b: float):
+    """The reference of a maneuver from its start (x0, y0, phi0) [mm, mm, rad]: the one rule.
+
+    ``rp`` is :meth:`ReferenceParams.packed`, ``b`` the nips' half spacing [mm].  Returns
+    (dy, dphi, amplitude, omega, phase, travel, t_lateral_done, speed, dx): the fields of
+    :class:`Reference` after the target.  Plain floats, so the C controller builds each
+    sheet's reference by this very code (translated), from that sheet's own start.
+    """
+    dx, dy, dphi = x0 - x_target, y0 - y_target, phi0 - phi_target
+    tan_ref = math.tan(rp[RP_MAX_REF_STEER])
+    lateral = max(_SIGMA_SLOPE * abs(dy) / tan_ref,
+                  _SIGMA_SLOPE * 2.0 * b * abs(dphi) / rp[RP_MAX_SKEW_RATIO])
+    v = rp[RP_SPEED]
+    if v > 0.0:  # on the fly: the schedule is x_T + v t
+        # the nips sit |x| away from the reference point, so turning the sheet moves it
+        # across them by |x| dphi as well: both must fit the steering budget
+        lever = max(abs(x0), abs(x_target))
+        lateral = max(lateral, _SIGMA_SLOPE * (abs(dy) + lever * abs(dphi)) / tan_ref)
+        travel = max(lateral, _SIGMA_SLOPE * abs(dx) / rp[RP_MAX_TIMING_RATIO])
+        if travel > 0.0:
+            travel = max(travel, rp[RP_MIN_TRAVEL])
+        return dy, dphi, 0.0, 1.0, 0.0, travel, math.inf, v, dx
+    amp = max(rp[RP_AMPLITUDE], abs(dx) / math.sin(rp[RP_MAX_START_PHASE]))
+    psi0 = math.asin(max(-1.0, min(1.0, dx / amp)))
+    if dx > 0.0:  # start moving towards the target
+        psi0 = math.pi - psi0
+    omega = 2.0 * math.pi / rp[RP_PERIOD]
+    travel = lateral
+    if travel > 0.0:
+        travel = max(travel, rp[RP_MIN_TRAVEL])
+    t_done = rest_time_at_travel(amp, omega, psi0, travel)
+    return dy, dphi, amp, omega, psi0, travel, t_done, 0.0, 0.0
 
 
 @dataclass(frozen=True)
@@ -251,35 +310,17 @@ class Reference:
     @classmethod
     def build(cls, x0: float, y0: float, phi0: float, target: tuple[float, float, float],
               params: ReferenceParams, b_mm: float) -> Reference:
-        """Reference for a maneuver from (x0, y0, phi0) [mm, mm, rad] to ``target``."""
+        """Reference for a maneuver from (x0, y0, phi0) [mm, mm, rad] to ``target``.
+
+        The computation is :func:`reference_fields`, the kernel the sampled loops and the
+        C controller run from each sheet's own start.
+        """
         for name, v in (("x0", x0), ("y0", y0), ("phi0", phi0)):
             check_finite(name, v)
         xt, yt, pt = target
-        dx, dy, dphi = x0 - xt, y0 - yt, phi0 - pt
-        tan_ref = math.tan(math.radians(params.max_ref_steer_deg))
-        lateral = max(_SIGMA_SLOPE * abs(dy) / tan_ref,
-                      _SIGMA_SLOPE * 2.0 * b_mm * abs(dphi) / params.max_skew_speed_ratio)
-        v = params.process_speed_mm_s
-        if v > 0.0:  # on the fly: the schedule is x_T + v t
-            # the nips sit |x| away from the reference point, so turning the sheet moves it
-            # across them by |x| dphi as well: both must fit the steering budget
-            lever = max(abs(x0), abs(xt))
-            lateral = max(lateral, _SIGMA_SLOPE * (abs(dy) + lever * abs(dphi)) / tan_ref)
-            travel = max(lateral, _SIGMA_SLOPE * abs(dx) / params.max_timing_speed_ratio)
-            if travel > 0.0:
-                travel = max(travel, params.min_travel_mm)
-            return cls(xt, yt, pt, dy, dphi, 0.0, 1.0, 0.0, travel, math.inf, v, dx)
-        psi_max = math.radians(params.max_start_phase_deg)
-        amp = max(params.amplitude_mm, abs(dx) / math.sin(psi_max))
-        psi0 = math.asin(max(-1.0, min(1.0, dx / amp)))
-        if dx > 0.0:  # start moving towards the target
-            psi0 = math.pi - psi0
-        omega = 2.0 * math.pi / params.period_s
-        travel = lateral
-        if travel > 0.0:
-            travel = max(travel, params.min_travel_mm)
-        ref = cls(xt, yt, pt, dy, dphi, amp, omega, psi0, travel, 0.0)
-        return cls(xt, yt, pt, dy, dphi, amp, omega, psi0, travel, ref._time_at_travel(travel))
+        dy, dphi, amp, omega, psi0, travel, t_done, v, dx = reference_fields(
+            x0, y0, phi0, xt, yt, pt, params.packed(), b_mm)
+        return cls(xt, yt, pt, dy, dphi, amp, omega, psi0, travel, t_done, v, dx)
 
     # -- progress along the longitudinal reference ---------------------------------
     def travel_at(self, t: float) -> float:
@@ -287,13 +328,6 @@ class Reference:
         if self.speed > 0.0:
             return self.speed * t
         return travel_at(t, self.amplitude, self.omega, self.phase)
-
-    def _time_at_travel(self, s_target: float) -> float:
-        if s_target <= 0.0:
-            return 0.0
-        if self.speed > 0.0:
-            return _time_at_travel(self.travel_at, s_target, 2.0 * math.pi / self.omega)
-        return _rest_time_at_travel(self.amplitude, self.omega, self.phase, s_target)
 
     # -- what the reference asks of the actuators ------------------------------------
     def peak_demand(self) -> tuple[float, float]:
