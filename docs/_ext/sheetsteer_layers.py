@@ -16,11 +16,10 @@ from typing import Any
 
 from docutils import nodes
 from docutils.statemachine import StringList
+from sheetsteer_docstrings import escape_docstring
 from sphinx.application import Sphinx
 from sphinx.util.docutils import SphinxDirective
 from sphinx.util.nodes import nested_parse_with_titles
-
-from sheetsteer_docstrings import escape_docstring
 
 ROOT = Path(__file__).resolve().parents[2]
 

@@ -20,12 +20,11 @@ from typing import Any
 from docutils import nodes
 from docutils.statemachine import StringList
 from numpydoc.docscrape import NumpyDocString
+from sheetsteer_docstrings import escape_docstring
 from sphinx.application import Sphinx
 from sphinx.util import logging
 from sphinx.util.docutils import SphinxDirective
 from sphinx.util.nodes import nested_parse_with_titles
-
-from sheetsteer_docstrings import escape_docstring
 
 logger = logging.getLogger(__name__)
 
@@ -78,7 +77,7 @@ def _default_text(value: Any) -> str:
         return "``true``" if value else "``false``"
     if isinstance(value, str):
         return f'``"{value}"``'
-    if hasattr(value, "value") and isinstance(getattr(value, "value"), str):  # a str Enum
+    if hasattr(value, "value") and isinstance(value.value, str):  # a str Enum
         return f'``"{value.value}"``'
     return f"``{value!r}``"
 
