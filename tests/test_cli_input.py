@@ -414,29 +414,38 @@ def _leaf_parsers(parser, name="sheetsteer"):
         yield from _leaf_parsers(sub, f"{name} {k}")
 
 
-def test_the_readme_command_line_shows_every_command_and_option():
-    """The README's "Command line" block had drifted: simulate showed 9 of its 19 options
-    (no --rate, --plant, --noise, --target, --process-speed, --encoder-speed, ...), and
-    robustness and warmup were missing.  Every command is in the block; every option of a
-    command is in it too, except where the block sends the reader on ("..." or "see"),
-    and then it is in the README."""
+def test_every_option_has_help_and_the_readme_tour_names_only_options_that_exist():
+    """The README is a front page now: its tour shows a few lines per command, and the full
+    reference is generated from the parser (docs/reference/cli).  So every option of every
+    command carries a help text for that page, and every line of the tour names a command
+    and only options that command has (a renamed option cannot linger in the README)."""
+    import argparse
     import re
     from pathlib import Path
 
     from sheetsteer.cli import build_parser
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = readme.split("## Command line", 1)[1].split("```text", 1)[1].split("```", 1)[0]
-    # the block's synopses: each starts at a line "sheetsteer ..." and runs to the next one
-    synopses = re.split(r"\n(?=sheetsteer )", block.strip())
-    for name, parser in _leaf_parsers(build_parser()):
-        own = "\n".join(t for t in synopses if re.match(re.escape(name) + r"(?![\w-])", t))
-        assert own, f"{name} is not in the README's Command line block"
-        text = readme if ("..." in own or 'see "' in own) else own
+    leaves = {n.removeprefix("sheetsteer "): p for n, p in _leaf_parsers(build_parser())}
+    for name, parser in leaves.items():
         for a in parser._actions:
-            for opt in a.option_strings:
-                if opt.startswith("--") and opt != "--help":
-                    assert re.search(re.escape(opt) + r"(?![\w-])", text), (name, opt)
+            if a.option_strings and a.option_strings != ["-h", "--help"]:
+                assert a.help and a.help is not argparse.SUPPRESS, (name, a.option_strings)
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    tour = readme.split("## A tour of the commands", 1)[1].split("```text", 1)[1]
+    tour = tour.split("```", 1)[0]
+    lines = [ln.split("#", 1)[0].strip() for ln in tour.strip().splitlines()]
+    named = set()
+    for ln in lines:
+        words = ln.split()
+        assert words[0] == "sheetsteer", ln
+        cmd = next((n for n in sorted(leaves, key=len, reverse=True)
+                    if " ".join(words[1:]).startswith(n)), None)
+        assert cmd is not None, f"no such command: {ln}"
+        named.add(cmd.split()[0])
+        have = {o for a in leaves[cmd]._actions for o in a.option_strings}
+        for opt in re.findall(r"(?<![\w-])--[a-z][\w-]*", ln):
+            assert opt in have, (cmd, opt)
+    assert named >= {n.split()[0] for n in leaves}, "a command missing from the README tour"
 
 
 # --- Ctrl-C while the package loads -----------------------------------------------------------

@@ -219,7 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on the fly: range of the timing error [mm] (default -0.5:0.5)")
     w.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI",
                    help="also vary any parameter, e.g. --vary r_mm=9.8:10.2 (repeatable)")
-    w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
+    w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform",
+                   help="how the ranges are sampled: independent uniform draws, or a Latin "
+                   "hypercube (lhs; each range cut in N strata, one draw per stratum)")
     w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
     w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
     w.add_argument("--rate", type=_finite("--rate"), nargs="?", const=2000.0, metavar="HZ",
@@ -257,7 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="For each factor level, sweep the same seeded box of initial errors on "
         "the realistic loop (2 kHz, noise, compliant nips) and report the yield.")
     rb.add_argument("--n", type=int, default=10, metavar="N", help="runs per level (10)")
-    rb.add_argument("--seed", type=int, default=0, metavar="S")
+    rb.add_argument("--seed", type=int, default=0, metavar="S",
+                    help="root seed of the box sample and the sensor noise, the same at "
+                    "every level (default 0)")
     rb.add_argument("--factor", action="append", default=[], metavar="NAME=V1,V2,...",
                     help="a factor and its levels (repeatable; default: noise, lateral "
                     "creep, steering rate limit, control rate; under --sensing edges: pixel "
@@ -270,7 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
                     help="with --sensing edges: the observer's kind (ekf, default, or "
                     "luenberger)")
-    rb.add_argument("--out", default="robustness", metavar="DIR")
+    rb.add_argument("--out", default="robustness", metavar="DIR",
+                    help="folder for yield.json, yield.csv and the yield figures (default robustness)")
     rb.add_argument("--workers", type=int, metavar="K",
                     help="local worker processes (default: all cores; 0 or 1: in this process)")
     rb.add_argument("--resume", action="store_true",
