@@ -65,12 +65,8 @@ D = "d"  # double
 L = "l"  # long (loop counters, folded integer constants)
 B = "b"  # truth value (int in C)
 ARR = "arr"  # double * (a state or work array)
-#: C helpers a translation may call, by name (emit them with :func:`helper_source`)
-HELPERS = {
-    "ss_pymod": "static double ss_pymod(double a, double b)\n"
-                "{\n    double r = fmod(a, b);\n"
-                "    return (r != 0.0 && ((r < 0.0) != (b < 0.0))) ? r + b : r;\n}\n",
-}
+#: C helpers a translation may call: name -> its template (emit them with :func:`helper_source`)
+HELPERS = {"ss_pymod": "ss_pymod.c"}
 PK = "p"  # the packed parameters
 VOID = "void"  # no result (a kernel that writes into its array arguments)
 
@@ -105,7 +101,9 @@ def _row_len(t) -> int | None:
 
 def helper_source(names) -> str:
     """The C text of the named helpers (:data:`HELPERS`)."""
-    return "".join(HELPERS[n] for n in sorted(names))
+    from sheetsteer.export import template
+
+    return "".join(template.load(HELPERS[n]) for n in sorted(names))
 
 
 def mat(r: int, c: int) -> tuple:
