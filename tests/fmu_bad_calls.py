@@ -2,7 +2,7 @@
 
 ``python tests/fmu_bad_calls.py DIR`` runs each case in its own process on the FMUs
 ``DIR/{controller,plant,closed-loop}.fmu`` (FMPy's FMI 3 API) and prints one line per
-case: ``refused``, ``ACCEPTED`` or ``CRASHED``, and the count refused.
+case: ``refused``, ``ACCEPTED``, ``CRASHED`` or ``HUNG``, and the count refused.
 ``tests/test_export_fmu_bad_calls.py`` imports :data:`CASES` and :func:`run`.
 """
 
@@ -73,13 +73,21 @@ def run(case: str, folder: Path) -> str:
     return "ACCEPTED"
 
 
+#: a case still running after this long is reported as hung (and stopped)
+TIMEOUT_S = 120.0
+
+
 def main(folder: str) -> int:
     refused = 0
     for case in CASES:
-        proc = subprocess.run([sys.executable, __file__, folder, case], capture_output=True,
-                              text=True)
-        out = proc.stdout.strip().splitlines()[-1] if proc.returncode == 0 and proc.stdout \
-            else f"CRASHED (exit {proc.returncode})"
+        try:
+            proc = subprocess.run([sys.executable, __file__, folder, case], capture_output=True,
+                                  text=True, timeout=TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            out = f"HUNG (> {TIMEOUT_S:g} s)"
+        else:
+            out = proc.stdout.strip().splitlines()[-1] if proc.returncode == 0 and proc.stdout \
+                else f"CRASHED (exit {proc.returncode})"
         refused += out == "refused"
         print(f"{out:20s} {case}")
     print(f"{refused} of {len(CASES)} refused")

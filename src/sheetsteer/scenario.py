@@ -28,6 +28,15 @@ from sheetsteer.model.params import (
     check_finite,
     check_positive,
 )
+from sheetsteer.model.ranges import (
+    MAX_OUTPUT_ROWS,
+    NIP_MARGIN_MM,
+    check_ranges,
+    nip_margin_mm,
+    output_rows_margin,
+    servo_rate_margin,
+    target_steer_margin_deg,
+)
 from sheetsteer.nips.automaton import SwitchingParams
 from sheetsteer.sensing.edge_sensors import LayoutError, SensingParams, check_layout, pack_sensing
 from sheetsteer.sensing.measurement import SensorParams
@@ -37,14 +46,11 @@ class ConfigError(ValueError):
     """A bad parameter, key or configuration file; the message names it."""
 
 
-#: least distance [mm] between a nip and the sheet's edge
-NIP_MARGIN_MM = 10.0
-#: most trajectory rows one run may record.  A row costs about 0.7 kB by the time the
-#: summary, trajectory.csv and the figures are made (measured: 0.9 GB peak and 45 s for
-#: 1e6 rows), so this keeps one run's output within about 1 GB: 1000 s of simulated time
-#: at the 1 ms output step ``sample_dt_s``, or 500 s of sampled-data control at 2 kHz
-#: (which records every control period)
-MAX_OUTPUT_ROWS = 1_000_000
+#: NIP_MARGIN_MM and MAX_OUTPUT_ROWS live in sheetsteer.model.ranges (the C exports check
+#: them too).  A trajectory row costs about 0.7 kB by the time the summary, trajectory.csv
+#: and the figures are made (measured: 0.9 GB peak and 45 s for 1e6 rows), so the row budget
+#: keeps one run's output within about 1 GB: 1000 s of simulated time at the 1 ms output
+#: step ``sample_dt_s``, or 500 s of sampled-data control at 2 kHz (one row per period)
 #: most mode switches a run may allow (``max_jumps``): each records the rows on both of its
 #: sides, so more could never fit in the row budget; the engines size their arrays by it
 MAX_JUMPS = MAX_OUTPUT_ROWS // 2
@@ -198,7 +204,7 @@ class Scenario:
         check_positive("sheet_width_mm", self.sheet_width_mm)
         ref = self.reference_trajectory()
         self._check_nips_under_sheet(ref)
-        if abs(self.phi_target_deg) > self.actuators.steer_limit_deg:
+        if target_steer_margin_deg(self.actuators.steer_limit_deg, self.phi_target_deg) < 0:
             raise ConfigError(
                 f"phi_target_deg = {self.phi_target_deg:g} lies beyond the steering limit "
                 f"steer_limit_deg = {self.actuators.steer_limit_deg:g}: the nips cannot turn "
@@ -211,7 +217,7 @@ class Scenario:
             raise ConfigError("sensor_noise = true acts only in the sampled-data loop (the "
                               "continuous engines measure exactly): set control_rate_hz > 0 "
                               "(e.g. --rate)")
-        if rate > 0 and self.gains.wheel_servo / rate >= 2.0:
+        if rate > 0 and servo_rate_margin(self.gains.wheel_servo, rate) <= 0:
             raise ConfigError(
                 f"control_rate_hz = {rate:g} is too slow for wheel_servo = "
                 f"{self.gains.wheel_servo:g}/s (the sampled servo needs wheel_servo/rate < 2)")
@@ -219,6 +225,12 @@ class Scenario:
         self._check_output_rows()
         self._check_actuator_limits(ref)
         self._check_sensing()
+        # the table the C exports check too (sheetsteer.model.ranges); the groups' own
+        # checks above come first and say more, so this refuses nothing they accept
+        try:
+            check_ranges(self.flat())
+        except ValueError as exc:  # pragma: no cover - a group's check missed its bound
+            raise ConfigError(str(exc)) from None
 
     def _check_sensing(self) -> None:
         """``sensing = "edges"``: sampled loop only, and the layout must see the start."""
@@ -271,7 +283,7 @@ class Scenario:
         """Refuse a run whose trajectory would not fit in memory (see MAX_OUTPUT_ROWS)."""
         rate, t_end, dt = self.sampled.control_rate_hz, self.t_end_s, self.solver.sample_dt_s
         rows = t_end * rate if rate > 0 else t_end / dt
-        if rows <= MAX_OUTPUT_ROWS:
+        if (output_rows_margin(rate, t_end) >= 0) if rate > 0 else rows <= MAX_OUTPUT_ROWS:
             return
         v = self.reference.process_speed_mm_s
         # on the fly, t_end_s is the sheet's travel over the speed unless set: a tiny speed
@@ -345,12 +357,9 @@ class Scenario:
                  ("x_target_mm/y_target_mm/phi_target_deg", self.x_target_mm, self.y_target_mm,
                   self.phi_target_deg))
         for names, x, y, phi_deg in poses:
-            c, s = math.cos(math.radians(phi_deg)), math.sin(math.radians(phi_deg))
             for py in (b, -b):
-                # the nip at world (0, py) in the sheet's frame
-                u = c * (0.0 - x) + s * (py - y)
-                v = -s * (0.0 - x) + c * (py - y)
-                if abs(u) > half_l or abs(v) > half_w:
+                if nip_margin_mm(x, y, phi_deg, py, self.sheet_length_mm,
+                                 self.sheet_width_mm) < 0:
                     raise ConfigError(
                         f"{names} = ({x:g}, {y:g}, {phi_deg:g}) puts nip (0, {py:+g}) off the "
                         f"{self.sheet_length_mm:g} x {self.sheet_width_mm:g} mm sheet "

@@ -40,10 +40,9 @@ plant, so, as in :class:`sheetsteer.hybrid.Controller`, they are not applied
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
-from sheetsteer.export import csource, template
+from sheetsteer.export import checks, csource, template
 from sheetsteer.export.ctranslate import ARR, PK, D, Translator, helper_source
 from sheetsteer.hybrid.sampled import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
@@ -128,12 +127,7 @@ def translate_controller() -> Translator:
     return tr
 
 
-def _num(v: float) -> str:
-    if math.isinf(v):
-        return "INFINITY" if v > 0 else "(-INFINITY)"
-    if math.isnan(v):
-        return "NAN"
-    return repr(float(v))
+_num = checks.cnum
 
 
 def _header(pb, n_table: int) -> str:
@@ -195,11 +189,33 @@ def _source(pb, tr: Translator) -> str:
                                for k, g in enumerate(GUARDS)),
         DEFAULTS="\n".join(f"    par->{n} = {_num(packed[int(i)])};" for n, i, _, _ in PARAMETERS),
         MAX_JUMPS=pb.scenario.solver.max_jumps, PLAN_TABLE_DEFAULT=table_default,
-        FINITE_CHECKS=" ||\n        ".join(f"!isfinite(par->{n})" for n, _, _, _ in PARAMETERS
-                                          if n not in ("t_lateral_done_s",)),
+        **_init_checks(pb.scenario),
         PACK="\n".join(f"    ctl->p.fixed[{int(i)}] = par->{n};" for n, i, _, _ in PARAMETERS),
         MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES),
         STATE_OF_MEAS=state_of_meas)
+
+
+#: the scenario values the library's rules read as constants (no field of sheetsteer_params)
+CONSTANTS = ("sheet_length_mm", "sheet_width_mm")
+
+
+def _init_checks(sc) -> dict[str, str]:
+    """sheetsteer_init's checks: every field in its range, then the rules between fields
+    (all from :mod:`sheetsteer.model.ranges`, through :mod:`sheetsteer.export.checks`)."""
+    lines, available = [], {}
+    fields = [(n, u) for n, _, u, _ in PARAMETERS] + [("max_jumps", "1")]
+    for n, u in fields:
+        lines.append(f"    if (!({checks.condition(f'par->{n}', checks.param_range(n))})) "
+                     f"return ss_refuse(ctl, \"{n}\", "
+                     f"{checks.c_string(checks.rule(checks.param_range(n), u))});")
+        src = checks.scenario_expr(n, f"par->{n}")
+        if src:
+            available[src[0]] = src[1]
+    kernels, rels = checks.relations(available, {k: getattr(sc, k) for k in CONSTANTS})
+    rel_lines = [f"    if (!({cond})) return ss_refuse(ctl, \"{name}\", {checks.c_string(why)});"
+                 for cond, name, why in rels]
+    return {"PARAM_CHECKS": "\n".join(lines), "RELATION_CHECKS": "\n".join(rel_lines),
+            "RELATION_KERNELS": kernels}
 
 
 def _solvers(tr: Translator) -> str:

@@ -35,6 +35,12 @@ run (0 .. t_end at the control period).  Changing ``x0_mm`` and friends moves
 the start only: the reference (``ref_*``) stays the exported one, so export
 with ``--x0 --y0 --phi0`` to track a matched reference.
 
+Bad calls are refused with ``fmi3Error`` and a logged line naming the
+variable (:mod:`sheetsteer.export.fmu_c`; docs/guide/deploy-bad-calls.md): the
+parameters' ranges and the rules between them are the scenario's
+(:mod:`sheetsteer.model.ranges`), checked when the model is built; a
+non-finite input, a call in the wrong state and a bad step are refused at once.
+
 Sensor noise (``sensor_noise``, off unless the scenario has it) draws from a
 seeded C generator, not NumPy's ``SeedSequence`` stream: the same law as
 ``simulate --noise``, other numbers.
@@ -61,7 +67,7 @@ from pathlib import Path
 from xml.sax.saxutils import escape
 
 from sheetsteer.export import c as export_c
-from sheetsteer.export import cloop, template
+from sheetsteer.export import cloop
 from sheetsteer.model import actuators
 from sheetsteer.model.state import MEASURED, S
 from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES, STATE_COLUMNS
@@ -373,69 +379,8 @@ def build_description(kind: str, files: list[str]) -> str:
 
 
 # --- fmu.c ---------------------------------------------------------------------------------
-#: the FMI 3.0 functions fmu.c implements; every other one is a stub returning fmi3Error
-IMPLEMENTED = {
-    "fmi3GetVersion", "fmi3SetDebugLogging", "fmi3InstantiateModelExchange",
-    "fmi3InstantiateCoSimulation", "fmi3InstantiateScheduledExecution", "fmi3FreeInstance",
-    "fmi3EnterInitializationMode", "fmi3ExitInitializationMode", "fmi3Terminate", "fmi3Reset",
-    "fmi3GetFloat64", "fmi3SetFloat64", "fmi3GetInt32", "fmi3SetInt32", "fmi3DoStep",
-    "fmi3EnterStepMode",
-}
-
-
-def _stubs(header: str) -> str:
-    """A stub, returning an error, of every function type of fmi3FunctionTypes.h not in
-    IMPLEMENTED (FMPy, as any importer, binds them all)."""
-    out = []
-    for ret, name, args in re.findall(r"typedef\s+([\w\s\*]+?)\s*(fmi3\w+)TYPE\s*\((.*?)\);",
-                                      header, re.S):
-        if name in IMPLEMENTED or "(*" in ret:
-            continue
-        args = " ".join(args.split())
-        names = [] if args == "void" else [
-            re.findall(r"(\w+)\s*(?:\[\s*\])?\s*$", a.strip())[0] for a in args.split(",")]
-        uses = " ".join(f"(void){n};" for n in names)
-        body = "return fmi3Error;" if ret.strip() == "fmi3Status" else "return 0;"
-        if names:
-            body = f'{uses}\n    if (instance) log_msg((Inst *)instance, fmi3Error, "{name} ' \
-                   f'is not supported");\n    {body}'
-        out.append(f"FMI3_Export {ret.strip()} {name}({args})\n{{\n    {body}\n}}\n")
-    return "\n".join(out)
-
-
-def _accessors(vars_: list[Var], typ: str, ctype: str) -> tuple[str, str]:
-    gets, sets = [], []
-    for vr, v in enumerate(vars_, start=1):
-        if v.type != typ:
-            continue
-        gets.append(f"    case {vr}: *v = ({ctype})({v.get}); return 1;")
-        if v.set:
-            when = "input" if v.causality == "input" else "parameter"
-            sets.append(f"    case {vr}: if (!can_set_{when}(I)) return -1; {v.set} return 1;")
-    return "\n".join(gets), "\n".join(sets)
-
-
-def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
-    """fmu.c: templates/fmu.c with the variables' accessors, defaults, checks and tables."""
-    g64, s64 = _accessors(vars_, "Float64", "fmi3Float64")
-    g32, s32 = _accessors(vars_, "Int32", "fmi3Int32")
-    has_plant = kind in ("plant", "closed-loop")
-    checks = [f'if (!isfinite({v.get})) return bad(I, "{v.name} is not finite");'
-              if math.isfinite(v.start) else  # e.g. t_lateral_done_s = inf: never done
-              f'if (isnan({v.get})) return bad(I, "{v.name} is not a number");'
-              for v in vars_ if v.type == "Float64" and v.causality == "parameter"]
-    if has_plant:
-        checks += [f'if (!(I->ap[{i}] {"> 0.0" if "lag" not in n else ">= 0.0"})) '
-                   f'return bad(I, "{n} must be {"> 0" if "lag" not in n else ">= 0"}");'
-                   for n, i, _, _ in ACTUATOR_PARAMS]
-        checks += [f'if (!(I->sp[{i}] >= 0.0)) return bad(I, "{n} must be >= 0");'
-                   for n, i, _, _ in SENSOR_PARAMS]
-        checks += [f'if (I->sp[{measurement.P_DELAY}] < 0 || I->sp[{measurement.P_DELAY}] > '
-                   f'{cloop.MAX_DELAY}) return bad(I, "delay_samples must be 0..'
-                   f'{cloop.MAX_DELAY}");',
-                   'if (!(I->rate_hz > 0.0)) return bad(I, "control_rate_hz must be > 0");',
-                   'if (I->n_sub < 1) return bad(I, "plant_substeps must be >= 1");',
-                   'if (I->seed < 0) return bad(I, "sensor_seed must be >= 0");']
+def _tables(kind: str) -> str:
+    """The unit and index tables fmu.c reads (C declarations)."""
     tables = ""
     if kind == "controller":
         tables += ("static const double MEAS_SCALE[SHEETSTEER_N_MEAS] = {"
@@ -443,23 +388,18 @@ def fmu_source(kind: str, vars_: list[Var], token: str, header: str) -> str:
     if kind == "plant":
         tables += ("static const double CMD_SCALE[SHEETSTEER_N_CMD] = {"
                    + ", ".join(_num(_SCALE[c]) for c in CMD_COLS) + "};\n")
-    if has_plant:
+    if kind != "controller":
         tables += ("static const int INIT_ANGLE[3] = {"
                    + ", ".join(str(int(i)) for _, i, f, _, _ in INITIAL_STATE if f != 1.0)
                    + "}; /* initial-state entries given in deg */\n")
-    defaults = []
-    for v in vars_:
-        if v.set and v.start is not None:
-            defaults.append("    { " + ("fmi3Float64" if v.type == "Float64" else "fmi3Int32")
-                            + f" v = {_num(v.start) if v.type == 'Float64' else int(v.start)};"
-                            + f" {v.set} }}")
-    return template.fill(
-        FMU_C, KIND=f"SS_FMU_{kind.replace('-', '_').upper()}",
-        N_IN=sum(v.causality == "input" for v in vars_), TOKEN=token, TABLES=tables,
-        DEFAULTS="\n".join(defaults), CHECKS="\n".join("    " + c for c in checks),
-        OUTPUT_CASES="\n".join(f"    case {vr}:" for vr, v in enumerate(vars_, start=1)
-                                if v.causality == "output"),
-        GET_FLOAT64=g64, SET_FLOAT64=s64, GET_INT32=g32, SET_INT32=s32, STUBS=_stubs(header))
+    return tables
+
+
+def fmu_source(kind: str, vars_: list[Var], token: str, header: str, sc) -> str:
+    """fmu.c of one kind (:func:`sheetsteer.export.fmu_c.fmu_source`)."""
+    from sheetsteer.export import fmu_c
+
+    return fmu_c.fmu_source(kind, vars_, token, header, _tables(kind), sc)
 
 
 # --- the FMU ---------------------------------------------------------------------------------
@@ -477,7 +417,7 @@ def sources(pb, kind: str, token: str | None = None) -> dict[str, str]:
     if kind != "controller":
         files.update(cloop.sources())
     header = (headers_dir() / "fmi3FunctionTypes.h").read_text()
-    files[FMU_C] = fmu_source(kind, variables(kind, pb), token, header)
+    files[FMU_C] = fmu_source(kind, variables(kind, pb), token, header, pb.scenario)
     return files
 
 

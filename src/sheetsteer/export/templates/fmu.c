@@ -61,11 +61,37 @@ static void log_msg(Inst *I, fmi3Status st, const char *msg)
     }
 }
 
+#if SS_HAS_PLANT
 static int bad(Inst *I, const char *msg)
 {
     log_msg(I, fmi3Error, msg);
     return -1;
 }
+#endif
+
+/* log "name rule, got v" and return -2 (a value out of its range) */
+static int out_of_range(Inst *I, const char *name, const char *rule, double v)
+{
+    char msg[256];
+    snprintf(msg, sizeof msg, "invalid parameter or input %s: %s, got %.17g", name, rule, v);
+    log_msg(I, fmi3Error, msg);
+    return -2;
+}
+
+/* the rules between parameters, translated from sheetsteer.model.ranges */
+static inline double ss_min(double a, double b) { return b < a ? b : a; }
+/* @@RELATION_KERNELS@@ */
+#if SS_FMU_KIND != SS_FMU_PLANT
+/* log sheetsteer_init's refusal, naming the field */
+static int refused(Inst *I, const sheetsteer_controller *ctl)
+{
+    char msg[256];
+    snprintf(msg, sizeof msg, "the controller parameters are invalid (sheetsteer_init): %s %s",
+             sheetsteer_bad_param(ctl), sheetsteer_bad_rule(ctl));
+    log_msg(I, fmi3Error, msg);
+    return -1;
+}
+#endif
 
 static void set_defaults(Inst *I)
 {
@@ -87,9 +113,7 @@ static int build(Inst *I)
 {
 /* @@CHECKS@@ */
 #if SS_FMU_KIND == SS_FMU_CONTROLLER
-    if (sheetsteer_init(&I->ctl0, &I->par) != SHEETSTEER_OK) {
-        return bad(I, "the controller parameters are invalid (sheetsteer_init)");
-    }
+    if (sheetsteer_init(&I->ctl0, &I->par) != SHEETSTEER_OK) return refused(I, &I->ctl0);
     I->ctl = I->ctl0;
     I->evaluated = 0;
 #else
@@ -104,10 +128,10 @@ static int build(Inst *I)
         }
         ss_plant_measure(&I->plant, I->time - I->t0, I->y);
 #else
-        if (ss_loop_init(&I->loop, &I->par, x0, I->ap, I->sp, 1.0 / I->rate_hz, I->n_sub,
-                         (unsigned long)I->seed) != 0) {
-            return bad(I, "the parameters are invalid (ss_loop_init)");
-        }
+        int st = ss_loop_init(&I->loop, &I->par, x0, I->ap, I->sp, 1.0 / I->rate_hz, I->n_sub,
+                              (unsigned long)I->seed);
+        if (st == SHEETSTEER_BAD_PARAMS) return refused(I, &I->loop.ctl);
+        if (st != 0) return bad(I, "the parameters are invalid (ss_loop_init)");
 #endif
     }
 #endif
@@ -169,7 +193,8 @@ static int get_f64(Inst *I, fmi3ValueReference vr, fmi3Float64 *v)
     return 0;
 }
 
-/* 1: stored; 0: no Float64 variable vr that can be set; -1: it cannot be set now */
+/* 1: stored; 0: no Float64 variable vr that can be set; -1: it cannot be set now;
+ * -2: the value is out of its range (logged) */
 static int set_f64(Inst *I, fmi3ValueReference vr, fmi3Float64 v)
 {
     switch (vr) {
@@ -203,6 +228,7 @@ FMI3_Export fmi3Status fmi3SetDebugLogging(fmi3Instance instance, fmi3Boolean lo
                                            size_t nCategories, const fmi3String categories[])
 {
     (void)nCategories; (void)categories;
+    if (!instance) return fmi3Error;
     ((Inst *)instance)->logging = loggingOn;
     return fmi3OK;
 }
@@ -250,6 +276,11 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName,
                                    "this FMU has no event mode");
         return NULL;
     }
+    if (!instantiationToken) {
+        if (logMessage) logMessage(instanceEnvironment, fmi3Error, "logStatusError",
+                                   "no instantiationToken");
+        return NULL;
+    }
     I = (Inst *)calloc(1, sizeof(Inst));
     if (!I) return NULL;
     I->name = instanceName;
@@ -263,13 +294,30 @@ FMI3_Export fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName,
 
 FMI3_Export void fmi3FreeInstance(fmi3Instance instance) { free(instance); }
 
+/* log a call made in a state that does not allow it */
+static fmi3Status wrong_state(Inst *I, const char *what)
+{
+    static const char *const names[] = {"instantiated", "initialization mode", "step mode",
+                                        "terminated", "error"};
+    char msg[160];
+    snprintf(msg, sizeof msg, "%s is not allowed in the %s state", what, names[I->phase]);
+    log_msg(I, fmi3Error, msg);
+    return fmi3Error;
+}
+
 FMI3_Export fmi3Status fmi3EnterInitializationMode(fmi3Instance instance,
     fmi3Boolean toleranceDefined, fmi3Float64 tolerance, fmi3Float64 startTime,
     fmi3Boolean stopTimeDefined, fmi3Float64 stopTime)
 {
     Inst *I = (Inst *)instance;
-    (void)toleranceDefined; (void)tolerance; (void)stopTimeDefined; (void)stopTime;
-    if (I->phase != PH_INSTANTIATED) return fmi3Error;
+    (void)toleranceDefined; (void)tolerance;
+    if (!I) return fmi3Error;
+    if (I->phase != PH_INSTANTIATED) return wrong_state(I, "fmi3EnterInitializationMode");
+    if (!isfinite(startTime) || (stopTimeDefined && !(stopTime >= startTime))) {
+        log_msg(I, fmi3Error, "fmi3EnterInitializationMode: startTime must be finite and "
+                "stopTime >= startTime");
+        return fmi3Error;
+    }
     I->time = I->t0 = startTime;
     I->phase = PH_INIT;
     return fmi3OK;
@@ -278,7 +326,8 @@ FMI3_Export fmi3Status fmi3EnterInitializationMode(fmi3Instance instance,
 FMI3_Export fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
     Inst *I = (Inst *)instance;
-    if (I->phase != PH_INIT) return fmi3Error;
+    if (!I) return fmi3Error;
+    if (I->phase != PH_INIT) return wrong_state(I, "fmi3ExitInitializationMode");
     if (build(I) != 0) {
         I->phase = PH_ERROR;
         return fmi3Error;
@@ -290,18 +339,25 @@ FMI3_Export fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 FMI3_Export fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
     Inst *I = (Inst *)instance;
-    return I->phase == PH_STEP ? fmi3OK : fmi3Error;
+    if (!I) return fmi3Error;
+    return I->phase == PH_STEP ? fmi3OK : wrong_state(I, "fmi3EnterStepMode");
 }
 
 FMI3_Export fmi3Status fmi3Terminate(fmi3Instance instance)
 {
-    ((Inst *)instance)->phase = PH_TERMINATED;
+    Inst *I = (Inst *)instance;
+    if (!I) return fmi3Error;
+    if (I->phase == PH_INSTANTIATED || I->phase == PH_TERMINATED) {
+        return wrong_state(I, "fmi3Terminate");
+    }
+    I->phase = PH_TERMINATED;
     return fmi3OK;
 }
 
 FMI3_Export fmi3Status fmi3Reset(fmi3Instance instance)
 {
     Inst *I = (Inst *)instance;
+    if (!I) return fmi3Error;
     I->phase = PH_INSTANTIATED;
     I->time = I->t0 = 0.0;
     set_defaults(I);
@@ -316,13 +372,27 @@ static fmi3Status unknown_vr(Inst *I, fmi3ValueReference vr, const char *what)
     return fmi3Error;
 }
 
+/* the arguments of a get or set: arrays present and of one length */
+static int bad_arrays(Inst *I, const fmi3ValueReference vr[], size_t nvr, const void *values,
+                      size_t nValues, const char *what)
+{
+    char msg[128];
+    if (nvr == nValues && (nvr == 0 || (vr && values))) return 0;
+    snprintf(msg, sizeof msg, "%s: nValues must equal nValueReferences and the arrays be given",
+             what);
+    log_msg(I, fmi3Error, msg);
+    return 1;
+}
+
 FMI3_Export fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[],
     size_t nvr, fmi3Float64 values[], size_t nValues)
 {
     Inst *I = (Inst *)instance;
     size_t i;
-    if (nvr != nValues) return fmi3Error;
-    if (I->phase == PH_ERROR || fresh(I, vr, nvr) != 0) return fmi3Error;
+    if (!I) return fmi3Error;
+    if (bad_arrays(I, vr, nvr, values, nValues, "fmi3GetFloat64")) return fmi3Error;
+    if (I->phase == PH_ERROR) return wrong_state(I, "fmi3GetFloat64");
+    if (fresh(I, vr, nvr) != 0) return fmi3Error;
     for (i = 0; i < nvr; ++i) {
         if (!get_f64(I, vr[i], &values[i])) return unknown_vr(I, vr[i], "fmi3GetFloat64");
     }
@@ -334,14 +404,13 @@ FMI3_Export fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueRefe
 {
     Inst *I = (Inst *)instance;
     size_t i;
-    if (nvr != nValues) return fmi3Error;
+    if (!I) return fmi3Error;
+    if (bad_arrays(I, vr, nvr, values, nValues, "fmi3SetFloat64")) return fmi3Error;
     for (i = 0; i < nvr; ++i) {
         int r = set_f64(I, vr[i], values[i]);
         if (r == 0) return unknown_vr(I, vr[i], "fmi3SetFloat64");
-        if (r < 0) {
-            log_msg(I, fmi3Error, "fmi3SetFloat64: this variable cannot be set now");
-            return fmi3Error;
-        }
+        if (r == -1) return wrong_state(I, "fmi3SetFloat64 of this variable");
+        if (r < 0) return fmi3Error;
     }
     return fmi3OK;
 }
@@ -351,8 +420,10 @@ FMI3_Export fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueRefere
 {
     Inst *I = (Inst *)instance;
     size_t i;
-    if (nvr != nValues) return fmi3Error;
-    if (I->phase == PH_ERROR || fresh(I, vr, nvr) != 0) return fmi3Error;
+    if (!I) return fmi3Error;
+    if (bad_arrays(I, vr, nvr, values, nValues, "fmi3GetInt32")) return fmi3Error;
+    if (I->phase == PH_ERROR) return wrong_state(I, "fmi3GetInt32");
+    if (fresh(I, vr, nvr) != 0) return fmi3Error;
     for (i = 0; i < nvr; ++i) {
         if (!get_i32(I, vr[i], &values[i])) return unknown_vr(I, vr[i], "fmi3GetInt32");
     }
@@ -364,14 +435,13 @@ FMI3_Export fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueRefere
 {
     Inst *I = (Inst *)instance;
     size_t i;
-    if (nvr != nValues) return fmi3Error;
+    if (!I) return fmi3Error;
+    if (bad_arrays(I, vr, nvr, values, nValues, "fmi3SetInt32")) return fmi3Error;
     for (i = 0; i < nvr; ++i) {
         int r = set_i32(I, vr[i], values[i]);
         if (r == 0) return unknown_vr(I, vr[i], "fmi3SetInt32");
-        if (r < 0) {
-            log_msg(I, fmi3Error, "fmi3SetInt32: this variable cannot be set now");
-            return fmi3Error;
-        }
+        if (r == -1) return wrong_state(I, "fmi3SetInt32 of this variable");
+        if (r < 0) return fmi3Error;
     }
     return fmi3OK;
 }
@@ -384,15 +454,21 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
     Inst *I = (Inst *)instance;
     const double t = currentCommunicationPoint, h = communicationStepSize;
     (void)noSetFMUStatePriorToCurrentPoint;
+    if (!I) return fmi3Error;
+    if (!eventHandlingNeeded || !terminateSimulation || !earlyReturn || !lastSuccessfulTime) {
+        log_msg(I, fmi3Error, "fmi3DoStep: the output arguments must be given");
+        return fmi3Error;
+    }
     *eventHandlingNeeded = fmi3False;
     *terminateSimulation = fmi3False;
     *earlyReturn = fmi3False;
-    *lastSuccessfulTime = t;
-    if (I->phase != PH_STEP) return fmi3Error;
-    if (!(h > 0.0) || fabs(t - I->time) > 1e-9 * (1.0 + fabs(t))) {
+    *lastSuccessfulTime = I->time;
+    if (I->phase != PH_STEP) return wrong_state(I, "fmi3DoStep");
+    if (!isfinite(t) || !isfinite(h) || !(h > 0.0) || fabs(t - I->time) > 1e-9 * (1.0 + fabs(t))) {
         log_msg(I, fmi3Error, "fmi3DoStep: the step must start at the current time and be > 0");
         return fmi3Error;
     }
+/* @@STEP_CHECK@@ */
 #if SS_FMU_KIND == SS_FMU_CONTROLLER
     ctl_u(I);  /* the sample at this point, if not yet taken */
     I->ctl0 = I->ctl;

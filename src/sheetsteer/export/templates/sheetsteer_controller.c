@@ -53,18 +53,38 @@ void sheetsteer_params_default(sheetsteer_params *par)
     par->plan_table_len = SHEETSTEER_PLAN_TABLE_LEN;
 }
 
+/* the rules between parameters, translated from sheetsteer.model.ranges */
+/* @@RELATION_KERNELS@@ */
+static int ss_refuse(sheetsteer_controller *ctl, const char *name, const char *rule)
+{
+    ctl->bad_param = name;
+    ctl->bad_rule = rule;
+    return SHEETSTEER_BAD_PARAMS;
+}
+
+const char *sheetsteer_bad_param(const sheetsteer_controller *ctl)
+{
+    return ctl && ctl->bad_param ? ctl->bad_param : "";
+}
+
+const char *sheetsteer_bad_rule(const sheetsteer_controller *ctl)
+{
+    return ctl && ctl->bad_rule ? ctl->bad_rule : "";
+}
+
 int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
 {
-    if (/* @@FINITE_CHECKS@@ */) {
-        return SHEETSTEER_BAD_PARAMS;
-    }
-    if (par->r_mm <= 0.0 || par->b_mm <= 0.0 || par->min_dwell_s < 0.0 ||
-        par->wheel_speed_high_rad_s <= par->wheel_speed_low_rad_s || par->max_jumps < 1) {
-        return SHEETSTEER_BAD_PARAMS;
-    }
+    if (!ctl) return SHEETSTEER_BAD_PARAMS;
+    ctl->bad_param = 0;
+    ctl->bad_rule = 0;
+    if (!par) return ss_refuse(ctl, "par", "must not be NULL");
+    /* each parameter in its range (sheetsteer.model.ranges.RANGES, in the field's unit) */
+/* @@PARAM_CHECKS@@ */
+    /* the rules between them */
+/* @@RELATION_CHECKS@@ */
     if (par->ref_kind > 0.5 && (par->plan_table == 0 || par->plan_table_len < 5 + 20 ||
         par->plan_table_len != 5 + 20 * (long)par->plan_table[0])) {
-        return SHEETSTEER_BAD_PARAMS;
+        return ss_refuse(ctl, "plan_table", "must hold a plan for ref_kind 1 (length 5 + 20 n)");
     }
 /* @@PACK@@ */
     ctl->p.table = par->plan_table;

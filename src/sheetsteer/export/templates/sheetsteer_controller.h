@@ -5,7 +5,13 @@
  *
  *   sheetsteer_params par;  sheetsteer_controller ctl;  double u[4];  int mode;
  *   sheetsteer_params_default(&par);         defaults: the exported scenario's values
- *   sheetsteer_init(&ctl, &par);             SHEETSTEER_OK, or SHEETSTEER_BAD_PARAMS
+ *   sheetsteer_init(&ctl, &par);             SHEETSTEER_OK, or SHEETSTEER_BAD_PARAMS:
+ *       a parameter out of the range the Python Scenario accepts (NaN, inf, a wheel
+ *       radius <= 0, a gain <= 0 ...) or a rule between them broken (wheel-speed
+ *       hysteresis, the target's nips off the sheet); then
+ *       sheetsteer_bad_param(&ctl) names the field ("r_mm") and sheetsteer_bad_rule(&ctl)
+ *       says what it must be ("must be > 0 [mm]"), static strings; ctl is not usable
+ *       until an init succeeds.  A NULL ctl or par is refused too.
  *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];
@@ -53,10 +59,15 @@ typedef struct {
     long singular_samples; /* samples where a law was singular */
     long max_jumps;
     double u[SHEETSTEER_N_CMD]; /* the last command */
+    const char *bad_param; /* the field the last sheetsteer_init refused (0: none) */
+    const char *bad_rule;  /* what it must be */
 } sheetsteer_controller;
 
 void sheetsteer_params_default(sheetsteer_params *par);
 int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par);
+/* after SHEETSTEER_BAD_PARAMS: the refused field's name and its rule ("" if none) */
+const char *sheetsteer_bad_param(const sheetsteer_controller *ctl);
+const char *sheetsteer_bad_rule(const sheetsteer_controller *ctl);
 void sheetsteer_reset(sheetsteer_controller *ctl);
 int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SHEETSTEER_N_MEAS],
                     double cmd[SHEETSTEER_N_CMD], int *mode);

@@ -1,0 +1,232 @@
+"""The accepted range of every numeric scenario parameter, and the rules between them.
+
+One source for two readers: :class:`sheetsteer.scenario.Scenario` checks a
+scenario against :data:`RANGES` (:func:`check_ranges`) and calls the kernels of
+:data:`RELATIONS` in its own checks, and the C exports (:mod:`sheetsteer.export`) print the
+same bounds and translate the same relation kernels into the checks of
+``sheetsteer_init`` and of the FMUs, so that a value the Python refuses is
+refused in C with the same name.  The parameter groups' own ``__post_init__``
+checks come first in Python; ``tests/test_export_fmu_bad_calls.py`` probes
+each bound of the table against them, so the two cannot drift.
+
+A relation is a ``@jitable`` kernel of plain floats returning a margin: the
+relation holds when the margin is > 0 (``strict``) or >= 0.  Its arguments are
+flat parameter names (those of :meth:`Scenario.flat`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sheetsteer.jit import jitable
+from sheetsteer.model.actuators import MIN_RATE_HZ
+
+INF = math.inf
+#: most trajectory rows one run may record (see :data:`sheetsteer.scenario.MAX_OUTPUT_ROWS`)
+MAX_OUTPUT_ROWS = 1_000_000
+#: least distance [mm] between a nip and the sheet's edge
+NIP_MARGIN_MM = 10.0
+
+
+@dataclass(frozen=True)
+class Range:
+    """``lo < v < hi`` (``lo <= v`` when ``lo_closed``; ``v <= hi`` when ``hi_closed``).
+
+    ``integer``: v must be a whole number.  ``off``: a value outside the range
+    that is accepted as "off" (``control_rate_hz = 0``: continuous control).
+    """
+
+    lo: float
+    hi: float
+    lo_closed: bool = False
+    hi_closed: bool = False
+    integer: bool = False
+    off: float | None = None
+
+    def holds(self, v: float) -> bool:
+        """v is in the range (or is the off value); False for NaN."""
+        if self.off is not None and v == self.off:
+            return True
+        if self.integer and not float(v).is_integer():
+            return False
+        above = v >= self.lo if self.lo_closed else v > self.lo
+        below = v <= self.hi if self.hi_closed else v < self.hi
+        return bool(above and below)
+
+    def text(self) -> str:
+        """The range as the messages write it: ``> 0``, ``in [0, 64]``, ``in (-45, 45)``."""
+        if self.hi == INF and self.lo == -INF:
+            return "finite"
+        kind = "an integer " if self.integer else ""
+        if self.hi == INF:
+            return f"{kind}{'>=' if self.lo_closed else '>'} {self.lo:g}"
+        return (f"{kind}in {'[' if self.lo_closed else '('}{self.lo:g}, {self.hi:g}"
+                f"{']' if self.hi_closed else ')'}")
+
+
+POSITIVE = Range(0.0, INF)
+NONNEGATIVE = Range(0.0, INF, lo_closed=True)
+FINITE = Range(-INF, INF)
+
+_GAINS = ("k_x", "q_x", "k_y", "q_y", "k_phi", "q_phi", "q_delta", "kanayama_kx", "wheel_servo",
+          "steer_servo", "approach_servo", "turn_servo", "approach_min_horizon_mm",
+          "approach_turn_rate", "plan_gain_scale", "plan_steer_servo")
+
+#: flat parameter name -> its range
+RANGES: dict[str, Range] = {
+    # the scenario
+    "x0_mm": FINITE, "y0_mm": FINITE, "x_target_mm": FINITE, "y_target_mm": FINITE,
+    "phi0_deg": Range(-45.0, 45.0), "phi_target_deg": Range(-45.0, 45.0),
+    "t_end_s": POSITIVE, "sheet_length_mm": POSITIVE, "sheet_width_mm": POSITIVE,
+    # mechanism
+    "r_mm": POSITIVE, "b_mm": POSITIVE,
+    # gains
+    **dict.fromkeys(_GAINS, POSITIVE),
+    # switching
+    "wheel_speed_low_rad_s": POSITIVE, "wheel_speed_high_rad_s": POSITIVE,
+    "min_dwell_s": NONNEGATIVE, "aligned_y_mm": POSITIVE, "aligned_phi_deg": POSITIVE,
+    "aligned_steer_deg": POSITIVE, "q2_min_conditioning": POSITIVE,
+    "handover_speed_tol_mm_s": POSITIVE,
+    # solver
+    "rtol": POSITIVE, "atol": POSITIVE, "max_step_s": POSITIVE, "sample_dt_s": POSITIVE,
+    "max_jumps": Range(1, MAX_OUTPUT_ROWS // 2, True, True, integer=True),
+    # reference
+    "process_speed_mm_s": NONNEGATIVE,
+    # sampled
+    "control_rate_hz": Range(MIN_RATE_HZ, INF, lo_closed=True, off=0.0),
+    "plant_substeps": Range(1, 1000, True, True, integer=True),
+    # actuators
+    "steer_limit_deg": Range(0.0, 90.0), "steer_rate_limit_deg_s": POSITIVE,
+    "wheel_speed_limit_rad_s": POSITIVE, "wheel_accel_limit_rad_s2": POSITIVE,
+    "wheel_lag_s": NONNEGATIVE, "steer_lag_s": NONNEGATIVE,
+    # sensors
+    **dict.fromkeys(("sigma_pos_um", "sigma_phi_udeg", "sigma_wheel_rad_s", "sigma_steer_mdeg",
+                     "pos_resolution_um", "steer_resolution_mdeg", "freeze_at_s",
+                     "freeze_for_s"), NONNEGATIVE),
+    "speed_window_s": POSITIVE,
+    "encoder_counts_per_rev": Range(1, 2**32, True, True, integer=True),
+    "delay_samples": Range(0, MAX_OUTPUT_ROWS, True, True, integer=True),
+    "sensor_seed": Range(0, INF, lo_closed=True, integer=True),
+}
+
+
+# --- the relations --------------------------------------------------------------------------
+@jitable
+def hysteresis_margin(wheel_speed_high_rad_s, wheel_speed_low_rad_s):
+    """> 0: q1 is re-entered above the speed at which it is left."""
+    return wheel_speed_high_rad_s - wheel_speed_low_rad_s
+
+
+@jitable
+def q4_poles_margin(approach_servo, kanayama_kx):
+    """>= 0: the q4 approach servo has real poles (approach_servo >= 4 kanayama_kx)."""
+    return approach_servo - 4.0 * kanayama_kx
+
+
+@jitable
+def servo_rate_margin(wheel_servo, control_rate_hz):
+    """> 0: the sampled wheel servo is stable (wheel_servo / rate < 2)."""
+    return 2.0 - wheel_servo / control_rate_hz
+
+
+@jitable
+def output_rows_margin(control_rate_hz, t_end_s):
+    """>= 0: one run's control periods fit in the row budget (MAX_OUTPUT_ROWS)."""
+    return MAX_OUTPUT_ROWS - t_end_s * control_rate_hz
+
+
+@jitable
+def nip_margin_mm(x_mm, y_mm, phi_deg, nip_y_mm, sheet_length_mm, sheet_width_mm):
+    """>= 0: the nip at world (0, nip_y_mm) lies under the sheet at pose (x, y, phi), at
+    least NIP_MARGIN_MM inside its edges: the least of the two slacks [mm]."""
+    phi = phi_deg * (math.pi / 180.0)
+    c, s = math.cos(phi), math.sin(phi)
+    u = c * (0.0 - x_mm) + s * (nip_y_mm - y_mm)
+    v = -s * (0.0 - x_mm) + c * (nip_y_mm - y_mm)
+    return min(sheet_length_mm / 2 - NIP_MARGIN_MM - abs(u),
+               sheet_width_mm / 2 - NIP_MARGIN_MM - abs(v))
+
+
+@jitable
+def nip1_start_margin_mm(x0_mm, y0_mm, phi0_deg, b_mm, sheet_length_mm, sheet_width_mm):
+    """nip_margin_mm of nip 1 (0, +b) at the start pose."""
+    return nip_margin_mm(x0_mm, y0_mm, phi0_deg, b_mm, sheet_length_mm, sheet_width_mm)
+
+
+@jitable
+def nip2_start_margin_mm(x0_mm, y0_mm, phi0_deg, b_mm, sheet_length_mm, sheet_width_mm):
+    """nip_margin_mm of nip 2 (0, -b) at the start pose."""
+    return nip_margin_mm(x0_mm, y0_mm, phi0_deg, -b_mm, sheet_length_mm, sheet_width_mm)
+
+
+@jitable
+def nip1_target_margin_mm(x_target_mm, y_target_mm, phi_target_deg, b_mm, sheet_length_mm,
+                          sheet_width_mm):
+    """nip_margin_mm of nip 1 (0, +b) at the target pose."""
+    return nip_margin_mm(x_target_mm, y_target_mm, phi_target_deg, b_mm, sheet_length_mm,
+                         sheet_width_mm)
+
+
+@jitable
+def nip2_target_margin_mm(x_target_mm, y_target_mm, phi_target_deg, b_mm, sheet_length_mm,
+                          sheet_width_mm):
+    """nip_margin_mm of nip 2 (0, -b) at the target pose."""
+    return nip_margin_mm(x_target_mm, y_target_mm, phi_target_deg, -b_mm, sheet_length_mm,
+                         sheet_width_mm)
+
+
+@jitable
+def target_steer_margin_deg(steer_limit_deg, phi_target_deg):
+    """>= 0: the nips can turn the sheet to the target skew (|phi_T| <= steer limit)."""
+    return steer_limit_deg - abs(phi_target_deg)
+
+
+@dataclass(frozen=True)
+class Relation:
+    """A rule between parameters: ``kernel(*args) > 0`` (strict) or ``>= 0``."""
+
+    kernel: object
+    strict: bool
+    why: str
+
+    @property
+    def args(self) -> tuple[str, ...]:
+        code = self.kernel.__code__
+        return code.co_varnames[:code.co_argcount]
+
+    def holds(self, values: dict) -> bool:
+        """The relation holds for these flat parameter values."""
+        m = self.kernel(*(float(values[a]) for a in self.args))
+        return bool(m > 0 if self.strict else m >= 0)
+
+
+RELATIONS = (
+    Relation(hysteresis_margin, True,
+             "wheel_speed_high_rad_s must be > wheel_speed_low_rad_s (hysteresis)"),
+    Relation(q4_poles_margin, False, "approach_servo must be >= 4 kanayama_kx (real q4 poles)"),
+    Relation(servo_rate_margin, True,
+             "control_rate_hz is too slow for wheel_servo (the sampled servo needs "
+             "wheel_servo/rate < 2)"),
+    Relation(output_rows_margin, False,
+             f"t_end_s * control_rate_hz must be <= {MAX_OUTPUT_ROWS:.0e} (trajectory rows)"),
+    Relation(nip1_start_margin_mm, False, "x0_mm/y0_mm/phi0_deg puts nip 1 off the sheet"),
+    Relation(nip2_start_margin_mm, False, "x0_mm/y0_mm/phi0_deg puts nip 2 off the sheet"),
+    Relation(nip1_target_margin_mm, False,
+             "x_target_mm/y_target_mm/phi_target_deg puts nip 1 off the sheet"),
+    Relation(nip2_target_margin_mm, False,
+             "x_target_mm/y_target_mm/phi_target_deg puts nip 2 off the sheet"),
+    Relation(target_steer_margin_deg, False,
+             "phi_target_deg lies beyond the steering limit steer_limit_deg"),
+)
+
+
+def check_ranges(values: dict) -> None:
+    """Raise ``ValueError`` naming the first parameter of ``values`` out of its range."""
+    for name, rng in RANGES.items():
+        if name in values and not rng.holds(values[name]):
+            raise ValueError(f"{name} must be {rng.text()}, got {values[name]!r}")
+
+
+__all__ = ["FINITE", "NONNEGATIVE", "POSITIVE", "RANGES", "RELATIONS", "Range", "Relation",
+           "check_ranges"]
