@@ -52,11 +52,18 @@ def _build(folder: Path, main_c: str | None = None, name: str = "replay") -> Pat
     return exe
 
 
-def _replay(res, folder: Path) -> tuple[list[list[str]], list[list[str]]]:
+def _start(sc) -> list[str]:
+    """replay's start pose arguments: the scenario's start (mm, mm, deg), from which the
+    simulation's reference is built (the C otherwise begins from the first measurement)."""
+    return [repr(float(v)) for v in (sc.x0_mm, sc.y0_mm, sc.phi0_deg)]
+
+
+def _replay(res, folder: Path, start: list[str] | None = None
+            ) -> tuple[list[list[str]], list[list[str]]]:
     (folder / "samples.csv").write_text(res.samples_csv())
     exe = _build(folder)
-    out = subprocess.run([str(exe), str(folder / "samples.csv")], capture_output=True,
-                         text=True, check=True).stdout
+    out = subprocess.run([str(exe), str(folder / "samples.csv"), *(start or [])],
+                         capture_output=True, text=True, check=True).stdout
     rec = list(csv.reader((folder / "samples.csv").read_text().splitlines()))
     rep = list(csv.reader(out.splitlines()))
     return rec, rep
@@ -117,7 +124,7 @@ def test_c_controller_agrees_with_the_compiled_loop(case, tmp_path):
     assert res.samples is not None and len(res.samples) == n_samples(sc) + 1
     if "fly" not in CASES[case]:
         assert {"q1", "q3"} <= set(res.mode)  # the recording visits the automaton's modes
-    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path))
+    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path), _start(sc))
     _assert_agree(rec, rep)
 
 
@@ -126,7 +133,7 @@ def test_c_controller_agrees_with_the_python_loop(tmp_path):
     sc = paper_scenario(control_rate_hz=2000.0, t_end_s=4.5, sensor_noise=True)
     res = simulate(sc, engine="reference")
     assert {"q1", "q2", "q3", "q4"} <= set(res.mode)
-    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path))
+    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path), _start(sc))
     _assert_agree(rec, rep)
 
 
@@ -152,10 +159,13 @@ static void show(const char *what, int st, int mode, const double *u)
 int main(void)
 {
     sheetsteer_params par; sheetsteer_controller ctl; double u[4]; int mode, st, i;
+    const double start[3] = {START};
     ss_v1 d; ss_v3 tw;
     sheetsteer_params_default(&par);
     if (sheetsteer_init(&ctl, &par) != SHEETSTEER_OK) return 1;
+    if (sheetsteer_begin_sheet(&ctl, 0.0, start) != SHEETSTEER_OK) return 1;
     for (i = 0; i < SS_N_FIXED; ++i) printf("p %.17g\n", ctl.p.fixed[i]);
+    sheetsteer_reset(&ctl);
     d = ss_gen_constraint_error(0.0, 0.0, 0.0, 2.0, 1.0, 0.5235987755982988,
                                 0.5235987755982988, 10.0, 40.0);
     tw = ss_gen_sheet_twist(3.0, 0.0, 0.0, 2.0, 1.0, 0.0, 0.0, 10.0, 40.0);
@@ -179,6 +189,7 @@ int main(void)
         st = sheetsteer_step(&ctl, 0.0020, band, u, &mode); show("band", st, mode, u);
         st = sheetsteer_step(&ctl, 0.0025, slow, u, &mode); show("slow", st, mode, u);
         st = sheetsteer_step(&ctl, 0.0030, bad, u, &mode); show("nan", st, mode, u);
+        printf("slots %d\n", sheetsteer_bad_slots(&ctl));
     }
     par.r_mm = -1.0;
     printf("bad %d\n", sheetsteer_init(&ctl, &par));
@@ -192,11 +203,13 @@ def test_c_meets_designed_facts(tmp_path):
     """Hand calculations and the automaton's rules, on the C alone."""
     sc = paper_scenario(x0_mm=0.0, y0_mm=0.0, phi0_deg=0.0, control_rate_hz=2000.0)
     pb = Problem.from_scenario(sc)
-    exe = _build(_export(pb, tmp_path), _HARNESS, "harness")
+    start = ", ".join(repr(float(pb.x0[i])) for i in range(3))
+    exe = _build(_export(pb, tmp_path), _HARNESS.replace("START", start), "harness")
     lines = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
     rows = [ln.split() for ln in lines.splitlines()]
     packed = [float(r[1]) for r in rows if r[0] == "p"]
-    assert packed == list(pb.params[:export_c.N_FIXED])  # the defaults, bit for bit
+    # the defaults and the sheet's reference built from its start, bit for bit
+    assert packed == list(pb.params[:export_c.N_FIXED])
     got = {r[0]: r[1:] for r in rows if r[0] != "p"}
     # delta = r (sin(phi1) th1' - sin(phi2) th2') = 10 (0.5 * 2 - 0.5 * 1) = 5 mm/s
     assert float(got["delta"][0]) == pytest.approx(5.0, rel=1e-15)
@@ -217,8 +230,10 @@ def test_c_meets_designed_facts(tmp_path):
     assert int(got["slow-dwell"][1]) == 1  # slow, but 0.5 ms < the 1 ms dwell: still q1
     assert int(got["band"][1]) == 1  # inside the hysteresis band: still q1
     assert int(got["slow"][1]) == 2  # slow after the dwell, E2 well conditioned: q2
+    # a NaN steering angle: treated as missing (coasted on the last command), reported
     st, mode, *u = got["nan"]
-    assert int(st) == 1 and [float(v) for v in u] == [float(v) for v in got["slow"][2:]]
+    assert int(st) == export_c.STATUS.index("BAD_MEASUREMENT") and int(mode) == 2
+    assert all(math.isfinite(float(v)) for v in u) and int(got["slots"][0]) == 1 << 5
     assert int(got["bad"][0]) == -1
 
 

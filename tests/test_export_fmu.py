@@ -31,6 +31,7 @@ from sheetsteer import paper_scenario  # noqa: E402
 from sheetsteer.cli import main  # noqa: E402
 from sheetsteer.export import c as export_c  # noqa: E402
 from sheetsteer.export import fmu  # noqa: E402
+from sheetsteer.export.board import board_defaults  # noqa: E402
 from sheetsteer.model.state import S  # noqa: E402
 from sheetsteer.nips.compiled import MODES  # noqa: E402
 from sheetsteer.problem import Problem  # noqa: E402
@@ -137,15 +138,21 @@ def test_fmu_sources_compile_warning_free(fmus, tmp_path):
 
 def test_every_controller_parameter_is_an_fmu_parameter(fmus):
     sc = _scenario()
-    packed = Problem.from_scenario(sc).params
+    pb = Problem.from_scenario(sc)
+    packed, rp = pb.params, sc.reference.packed()
     for kind in ("controller", "closed-loop"):
         md = read_model_description(str(fmus[kind]))
         by_name = {v.name: v for v in md.modelVariables}
-        for name, i, unit, text in export_c.PARAMETERS:
-            v = by_name[name]
-            assert v.causality == "parameter" and v.description == text
-            assert v.unit == (None if unit == "1" else unit.replace("^", ""))
-            assert float(v.start) == float(packed[int(i)])
+        for f in export_c.PARAMETERS:
+            v = by_name[f.name]
+            assert v.causality == "parameter" and v.description == f.text
+            assert v.unit == (None if f.unit == "1" else f.unit.replace("^", ""))
+            want = (packed[int(f.index)] if f.index is not None
+                    else rp[f.rp] if f.rp is not None else board_defaults(sc)[f.bp])
+            assert float(v.start) == float(want)
+        # no export-time reference: each sheet builds its own
+        assert not {n for n in by_name if n.startswith("ref_") and n != "ref_kind"}
+        assert "t_lateral_done_s" not in by_name
         assert int(by_name["max_jumps"].start) == sc.solver.max_jumps
         ex = md.defaultExperiment
         assert float(ex.stopTime) == sc.t_end_s and float(ex.stepSize) == T
@@ -178,8 +185,8 @@ def test_closed_loop_matches_simulate_rate(fmus, reference):
 
 
 def test_closed_loop_on_the_fly_matches_simulate_rate(tmp_path):
-    """On the fly (a 500 mm/s sheet, its lateral reference never done: t_lateral_done_s = inf
-    as a parameter): the same final pose and mode sequence as `simulate --rate`."""
+    """On the fly (a 500 mm/s sheet, its lateral reference never done: t_lateral_done = inf
+    from the sheet's start): the same final pose and mode sequence as `simulate --rate`."""
     from sheetsteer.scenario import on_the_fly_scenario
 
     sc = on_the_fly_scenario(500.0, y0_mm=3.0, phi0_deg=1.0, control_rate_hz=RATE)

@@ -146,7 +146,10 @@ def test_sheetsteer_init_refuses_each_field_and_names_it(tmp_path):
                                                              "x_target_mm"),
              ("phi_target_rad", "0.8", "phi_target_rad"), ("max_jumps", "0", "max_jumps"),
              ("ref_kind", "0.5", "ref_kind"), ("min_dwell_s", "-1e-9", "min_dwell_s"),
-             ("t_lateral_done_s", "INFINITY", "")]  # inf: the lateral reference never ends
+             # the reference's shape: max_start_phase_deg's (0, 90) deg in rad
+             ("max_start_phase_rad", "1.5707963267948966", "max_start_phase_rad"),
+             ("max_start_phase_rad", "1.5", ""),
+             ("meas_timeout_s", "0.0", "")]  # 0: the first bad sample stops
     cases += [(f, v) for f, v, _ in named]
     (tmp_path / "h.c").write_text(_init_harness(cases))
     srcs = [str(p) for p in tmp_path.glob("*.c") if p.name != "replay.c"]

@@ -40,10 +40,24 @@ plant, so, as in :class:`sheetsteer.hybrid.Controller`, they are not applied
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
+from typing import NamedTuple
 
-from sheetsteer.export import checks, csource, template
-from sheetsteer.export.ctranslate import ARR, PK, D, Translator, helper_source
+from sheetsteer.control.references import (
+    N_REFERENCE_PARAMS,
+    RP_AMPLITUDE,
+    RP_MAX_REF_STEER,
+    RP_MAX_SKEW_RATIO,
+    RP_MAX_START_PHASE,
+    RP_MAX_TIMING_RATIO,
+    RP_MIN_TRAVEL,
+    RP_PERIOD,
+    RP_SPEED,
+    Reference,
+)
+from sheetsteer.export import board, checks, csource, template
+from sheetsteer.export.ctranslate import ARR, PK, D, Translator, arr, helper_source
 from sheetsteer.hybrid.sampled import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips.automaton import GUARDS, LAWS, N_PACKED, PLAN_DWELL, REF_TABLE, P
@@ -57,59 +71,145 @@ SOLVE_C = "ss_solve.c"
 #: entries of the packed vector before the plan's table
 N_FIXED = REF_TABLE
 
-#: every controller parameter: (struct field, packed index, unit, description)
+class Param(NamedTuple):
+    """A field of ``sheetsteer_params``: where ``sheetsteer_init`` puts it.
+
+    ``index``: its entry of the packed parameter vector (None: none); ``rp``: of
+    :meth:`ReferenceParams.packed <sheetsteer.control.references.ReferenceParams.packed>`
+    (the reference's shape, read by each sheet's :func:`~sheetsteer.export.board.sheet_reference`);
+    ``bp``: of the board parameters (:mod:`sheetsteer.export.board`).
+    """
+
+    name: str
+    index: int | None
+    unit: str
+    text: str
+    rp: int | None = None
+    bp: int | None = None
+
+
+#: every controller parameter
 PARAMETERS = (
-    ("r_mm", P.R, "mm", "wheel radius"),
-    ("b_mm", P.B, "mm", "half the spacing of the two nips"),
-    ("k_x", P.K_X, "1/s", "q1/q2 velocity-error gain on x"),
-    ("q_x", P.Q_X, "1/s^2", "q1/q2 position-error gain on x"),
-    ("k_y", P.K_Y, "1/s", "q1 velocity-error gain on y"),
-    ("q_y", P.Q_Y, "1/s^2", "q1 position-error gain on y"),
-    ("k_phi", P.K_PHI, "1/s", "q1 velocity-error gain on phi"),
-    ("q_phi", P.Q_PHI, "1/s^2", "q1 position-error gain on phi"),
-    ("q_delta", P.Q_DELTA, "1/s", "q1/q2 constraint-error gain"),
-    ("kanayama_kx", P.KANAYAMA_KX, "1/s", "Kanayama's K_x in q3 and q4"),
-    ("wheel_servo", P.WHEEL_SERVO, "1/s", "q3 wheel-speed servo bandwidth"),
-    ("steer_servo", P.STEER_SERVO, "1/s", "q3/q4 servo holding the steering at zero"),
-    ("wheel_speed_low_rad_s", P.SPEED_LOW, "rad/s", "q1 -> q2/q3 below this wheel speed"),
-    ("wheel_speed_high_rad_s", P.SPEED_HIGH, "rad/s", "q2/q3 -> q1 above this wheel speed"),
-    ("aligned_y_mm", P.ALIGNED_Y, "mm", "lateral error of the hand-over to q4"),
-    ("aligned_phi_deg", P.ALIGNED_PHI_DEG, "deg", "skew error of the hand-over to q4"),
-    ("aligned_steer_deg", P.ALIGNED_STEER_DEG, "deg", "largest steering at the hand-over"),
-    ("q2_min_conditioning", P.Q2_MIN_COND, "1", "least E2 conditioning for q2"),
-    ("t_lateral_done_s", P.T_LATERAL_DONE, "s", "when the lateral reference is complete"),
-    ("approach_servo", P.APPROACH_SERVO, "1/s", "q4 common-mode wheel-speed servo"),
-    ("approach_min_horizon_mm", P.APPROACH_HORIZON, "mm", "q4 least distance of its gains"),
-    ("approach_turn_rate", P.APPROACH_TURN, "1/s", "q4 skew rate k_turn"),
-    ("turn_servo", P.TURN_SERVO, "1/s", "q4 differential-mode (turn) servo"),
-    ("handover_speed_tol_mm_s", P.HANDOVER_SPEED_TOL, "mm/s", "slack of the hand-over sector"),
-    ("x_target_mm", P.REF + 0, "mm", "target x"),
-    ("y_target_mm", P.REF + 1, "mm", "target y"),
-    ("phi_target_rad", P.REF + 2, "rad", "target skew"),
-    ("ref_dy_mm", P.REF + 3, "mm", "reference: y0 - y_target"),
-    ("ref_dphi_rad", P.REF + 4, "rad", "reference: phi0 - phi_target"),
-    ("ref_amplitude_mm", P.REF + 5, "mm", "reference: amplitude of the sinusoid"),
-    ("ref_omega_rad_s", P.REF + 6, "rad/s", "reference: angular frequency of the sinusoid"),
-    ("ref_phase_rad", P.REF + 7, "rad", "reference: start phase of the sinusoid"),
-    ("ref_travel_mm", P.REF + 8, "mm", "reference: travel of the lateral correction"),
-    ("process_speed_mm_s", P.REF + 9, "mm/s", "process speed (0: rest to rest)"),
-    ("ref_dx_mm", P.REF + 10, "mm", "reference: timing error removed on the fly"),
-    ("ref_kind", N_PACKED, "1", "reference kind: 0 the paper's sinusoid, 1 the plan's table"),
-    ("plan_steer_gain", N_PACKED + 1, "1/s", "q2/q3 servo onto the plan's steering"),
-    ("min_dwell_s", PLAN_DWELL, "s", "least time in a mode before a dwell edge fires"),
+    Param("r_mm", P.R, "mm", "wheel radius"),
+    Param("b_mm", P.B, "mm", "half the spacing of the two nips"),
+    Param("k_x", P.K_X, "1/s", "q1/q2 velocity-error gain on x"),
+    Param("q_x", P.Q_X, "1/s^2", "q1/q2 position-error gain on x"),
+    Param("k_y", P.K_Y, "1/s", "q1 velocity-error gain on y"),
+    Param("q_y", P.Q_Y, "1/s^2", "q1 position-error gain on y"),
+    Param("k_phi", P.K_PHI, "1/s", "q1 velocity-error gain on phi"),
+    Param("q_phi", P.Q_PHI, "1/s^2", "q1 position-error gain on phi"),
+    Param("q_delta", P.Q_DELTA, "1/s", "q1/q2 constraint-error gain"),
+    Param("kanayama_kx", P.KANAYAMA_KX, "1/s", "Kanayama's K_x in q3 and q4"),
+    Param("wheel_servo", P.WHEEL_SERVO, "1/s", "q3 wheel-speed servo bandwidth"),
+    Param("steer_servo", P.STEER_SERVO, "1/s", "q3/q4 servo holding the steering at zero"),
+    Param("wheel_speed_low_rad_s", P.SPEED_LOW, "rad/s", "q1 -> q2/q3 below this wheel speed"),
+    Param("wheel_speed_high_rad_s", P.SPEED_HIGH, "rad/s",
+          "q2/q3 -> q1 above this wheel speed"),
+    Param("aligned_y_mm", P.ALIGNED_Y, "mm", "lateral error of the hand-over to q4"),
+    Param("aligned_phi_deg", P.ALIGNED_PHI_DEG, "deg", "skew error of the hand-over to q4"),
+    Param("aligned_steer_deg", P.ALIGNED_STEER_DEG, "deg", "largest steering at the hand-over"),
+    Param("q2_min_conditioning", P.Q2_MIN_COND, "1", "least E2 conditioning for q2"),
+    Param("approach_servo", P.APPROACH_SERVO, "1/s", "q4 common-mode wheel-speed servo"),
+    Param("approach_min_horizon_mm", P.APPROACH_HORIZON, "mm", "q4 least distance of its gains"),
+    Param("approach_turn_rate", P.APPROACH_TURN, "1/s", "q4 skew rate k_turn"),
+    Param("turn_servo", P.TURN_SERVO, "1/s", "q4 differential-mode (turn) servo"),
+    Param("handover_speed_tol_mm_s", P.HANDOVER_SPEED_TOL, "mm/s",
+          "slack of the hand-over sector"),
+    Param("x_target_mm", P.REF + 0, "mm", "target x"),
+    Param("y_target_mm", P.REF + 1, "mm", "target y"),
+    Param("phi_target_rad", P.REF + 2, "rad", "target skew"),
+    Param("process_speed_mm_s", P.REF + 9, "mm/s", "process speed (0: rest to rest)",
+          rp=RP_SPEED),
+    # the reference's shape (ReferenceParams): each sheet's reference is built from it
+    Param("amplitude_mm", None, "mm", "least amplitude of the sinusoid (rest to rest)",
+          rp=RP_AMPLITUDE),
+    Param("period_s", None, "s", "period of the sinusoid (rest to rest)", rp=RP_PERIOD),
+    Param("max_start_phase_rad", None, "rad", "largest start phase of the sinusoid",
+          rp=RP_MAX_START_PHASE),
+    Param("max_ref_steer_rad", None, "rad", "steering the lateral reference asks at most",
+          rp=RP_MAX_REF_STEER),
+    Param("max_skew_speed_ratio", None, "1",
+          "largest differential / mean wheel speed of the skew reference",
+          rp=RP_MAX_SKEW_RATIO),
+    Param("min_travel_mm", None, "mm", "least travel over which a correction is spread",
+          rp=RP_MIN_TRAVEL),
+    Param("max_timing_speed_ratio", None, "1",
+          "on the fly: largest speed change of the timing correction / process speed",
+          rp=RP_MAX_TIMING_RATIO),
+    Param("ref_kind", N_PACKED, "1", "reference kind: 0 the paper's sinusoid, 1 the plan's table"),
+    Param("plan_steer_gain", N_PACKED + 1, "1/s", "q2/q3 servo onto the plan's steering"),
+    Param("min_dwell_s", PLAN_DWELL, "s", "least time in a mode before a dwell edge fires"),
+    # the board: bad measurements and the safe command (sheetsteer.export.board)
+    Param("meas_wheel_speed_max_rad_s", None, "rad/s",
+          "a measured |wheel speed| above this is bad", bp=board.BP_WHEEL_MAX),
+    Param("meas_steer_max_rad", None, "rad", "a measured |steering angle| above this is bad",
+          bp=board.BP_STEER_MAX),
+    Param("meas_timeout_s", None, "s",
+          "a measurement bad for longer than this: the safe command", bp=board.BP_TIMEOUT),
+    Param("safe_wheel_accel_rad_s2", None, "rad/s^2",
+          "largest wheel acceleration of the safe command", bp=board.BP_SAFE_ACCEL),
+    Param("safe_steer_rate_rad_s", None, "rad/s", "largest steering rate of the safe command",
+          bp=board.BP_SAFE_STEER_RATE),
 )
+#: the packed entries each sheet's start fills (sheet_reference's results, in order):
+#: the reference's coefficients after the target, and t_lateral_done
+SHEET_FIELDS = ("dy", "dphi", "amplitude", "omega", "phase", "travel", "t_lateral_done",
+                "speed", "dx")
+#: the board parameters that are the exported scenario's constants (no field)
+BOARD_CONSTANTS = {board.BP_SHEET_LENGTH: "sheet_length_mm", board.BP_SHEET_WIDTH: "sheet_width_mm"}
+
+
+def sheet_indices() -> tuple[int, ...]:
+    """The packed index of each of SHEET_FIELDS: read off Reference.packed's layout."""
+    names = [f.name for f in dataclasses.fields(Reference)]
+    probe = Reference(*(float(k) for k in range(len(names))))
+    packed = list(probe.packed())
+    out = []
+    for n in SHEET_FIELDS:
+        if n == "t_lateral_done":
+            out.append(int(P.T_LATERAL_DONE))
+        else:
+            out.append(int(P.REF) + packed.index(float(names.index(n))))
+    return tuple(out)
+
+
+def defaults(pb) -> dict[str, float]:
+    """The default of every field of ``sheetsteer_params``: the exported scenario's values."""
+    packed = pb.params
+    rp = pb.scenario.reference.packed()
+    bp = board.board_defaults(pb.scenario)
+    out = {}
+    for f in PARAMETERS:
+        if f.index is not None:
+            out[f.name] = float(packed[int(f.index)])
+        elif f.rp is not None:
+            out[f.name] = float(rp[f.rp])
+        else:
+            out[f.name] = float(bp[f.bp])
+    return out
+
 
 #: status codes of sheetsteer_step, in order
-STATUS = ("OK", "SINGULAR", "MAX_JUMPS", "ZENO")
+STATUS = ("OK", "SINGULAR", "MAX_JUMPS", "ZENO", "BAD_MEASUREMENT", "SAFE_STOP", "BAD_TIME")
 #: the measured values the step function takes, in order
 MEASURED_NAMES = tuple(STATE_LABELS[i] for i in MEASURED)
 
 
 def check_parameters() -> None:
-    """PARAMETERS names every entry of the packed vector before the table, once."""
-    idx = sorted(int(i) for _, i, _, _ in PARAMETERS)
+    """PARAMETERS and each sheet's fields name every entry of the packed vector before the
+    table once (process_speed_mm_s is both: its sheet field is the parameter's value), and
+    every entry of ReferenceParams.packed and of the board parameters."""
+    idx = sorted([int(f.index) for f in PARAMETERS if f.index is not None]
+                 + [i for i, n in zip(sheet_indices(), SHEET_FIELDS, strict=True)
+                    if n != "speed"])
     if idx != list(range(N_FIXED)):
         raise AssertionError(f"PARAMETERS covers {idx}, not 0..{N_FIXED - 1}")
+    rp = sorted(f.rp for f in PARAMETERS if f.rp is not None)
+    if rp != list(range(N_REFERENCE_PARAMS)):
+        raise AssertionError(f"PARAMETERS covers the reference's shape {rp}")
+    bp = sorted([f.bp for f in PARAMETERS if f.bp is not None] + list(BOARD_CONSTANTS))
+    if bp != list(range(board.N_BOARD)):
+        raise AssertionError(f"PARAMETERS covers the board parameters {bp}")
 
 
 def translate_controller() -> Translator:
@@ -119,6 +219,10 @@ def translate_controller() -> Translator:
         tr.function(LAWS[m], [D, ARR, PK])
     for g in GUARDS:
         tr.function(g, [D, ARR, PK])
+    n, nb, nr = board.N_MEAS, board.N_BOARD, N_REFERENCE_PARAMS
+    for fn, types in BOARD_KERNELS.items():
+        tr.function(fn, [{"d": D, "p": PK, "meas": arr(n), "u": arr(4), "bp": arr(nb),
+                          "rp": arr(nr)}[t] for t in types])
     unmeasured = [f"xs[{i}]" for i in range(N_STATE) if i not in MEASURED]
     for f in tr.functions:
         for ln in f.lines:
@@ -142,7 +246,8 @@ def _header(pb, n_table: int) -> str:
         CONTROLLER_H, SCENARIO=scenario, MAX_CHAIN=MAX_CHAIN, N_FIXED=N_FIXED,
         PLAN_TABLE_LEN=n_table,
         STATUS="\n".join(f"#define SHEETSTEER_{s} {k}" for k, s in enumerate(STATUS)),
-        FIELDS="\n".join(f"    double {n}; /* [{u}] {d} */" for n, _, u, d in PARAMETERS))
+        N_RP=N_REFERENCE_PARAMS, N_BOARD=board.N_BOARD, N_POSE=board.N_POSE,
+        FIELDS="\n".join(f"    double {f.name}; /* [{f.unit}] {f.text} */" for f in PARAMETERS))
 
 
 def _source(pb, tr: Translator) -> str:
@@ -174,7 +279,7 @@ def _source(pb, tr: Translator) -> str:
                f"/* {'; '.join(et.names)} */")
     law_fns = {f.py: f.name for f in tr.functions}
     state_of_meas = "\n".join(
-        f"    xs[{i}] = {f'meas[{MEASURED.index(i)}]' if i in MEASURED else '0.0'};"
+        f"    xs[{i}] = {f'ctl->held[{MEASURED.index(i)}]' if i in MEASURED else '0.0'};"
         f"{'' if i in MEASURED else ' /* not measured: read by no law or guard */'}"
         for i in range(N_STATE))
     return template.fill(
@@ -187,23 +292,55 @@ def _source(pb, tr: Translator) -> str:
                              for k, m in enumerate(MODES)),
         GUARD_CASES="\n".join(f"    case {k}: return {law_fns[g]}(t, xs, p);"
                                for k, g in enumerate(GUARDS)),
-        DEFAULTS="\n".join(f"    par->{n} = {_num(packed[int(i)])};" for n, i, _, _ in PARAMETERS),
+        DEFAULTS="\n".join(f"    par->{n} = {_num(v)};" for n, v in defaults(pb).items()),
         MAX_JUMPS=pb.scenario.solver.max_jumps, PLAN_TABLE_DEFAULT=table_default,
         **_init_checks(pb.scenario),
-        PACK="\n".join(f"    ctl->p.fixed[{int(i)}] = par->{n};" for n, i, _, _ in PARAMETERS),
+        PACK=_pack(pb.scenario), SHEET_FIELDS="\n".join(
+            f"    ctl->p.fixed[{i}] = f.v[{k}]; /* {n} */"
+            for k, (i, n) in enumerate(zip(sheet_indices(), SHEET_FIELDS, strict=True))),
+        SHEET_REFERENCE=law_fns[board.sheet_reference],
+        POSE_PLAUSIBLE=law_fns[board.pose_plausible],
+        SCREEN=law_fns[board.screen_measurement], SAFE_COMMAND=law_fns[board.safe_command],
+        SAFE_WHEEL_SPEED=law_fns[board.safe_wheel_speed],
+        BP_TIMEOUT=board.BP_TIMEOUT, BP_SHEET_LENGTH=board.BP_SHEET_LENGTH,
+        BP_SHEET_WIDTH=board.BP_SHEET_WIDTH, P_B=int(P.B), P_R=int(P.R),
+        P_SPEED=int(P.REF) + 9, P_WHEEL_SERVO=int(P.WHEEL_SERVO),
+        P_STEER_SERVO=int(P.STEER_SERVO),
         MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES),
         STATE_OF_MEAS=state_of_meas)
 
 
 #: the scenario values the library's rules read as constants (no field of sheetsteer_params)
 CONSTANTS = ("sheet_length_mm", "sheet_width_mm")
+#: the board kernels the controller calls, with their arguments' kinds
+BOARD_KERNELS = {
+    board.sheet_reference: ("d", "d", "d", "p", "rp"),
+    board.pose_plausible: ("d",) * 6,
+    board.screen_measurement: ("d", "d", "meas", "u", "p", "bp", "meas", "meas"),
+    board.safe_command: ("meas", "d", "d", "d", "d", "bp"),
+}
+
+
+def _pack(sc) -> str:
+    """sheetsteer_init's copy of the fields into the packed vectors, and the constants."""
+    lines = []
+    for f in PARAMETERS:
+        if f.index is not None:
+            lines.append(f"    ctl->p.fixed[{int(f.index)}] = par->{f.name};")
+        if f.rp is not None:
+            lines.append(f"    ctl->rp[{f.rp}] = par->{f.name};")
+        if f.bp is not None:
+            lines.append(f"    ctl->bp[{f.bp}] = par->{f.name};")
+    for i, name in BOARD_CONSTANTS.items():
+        lines.append(f"    ctl->bp[{i}] = {_num(getattr(sc, name))}; /* {name} */")
+    return "\n".join(lines)
 
 
 def _init_checks(sc) -> dict[str, str]:
     """sheetsteer_init's checks: every field in its range, then the rules between fields
     (all from :mod:`sheetsteer.model.ranges`, through :mod:`sheetsteer.export.checks`)."""
     lines, available = [], {}
-    fields = [(n, u) for n, _, u, _ in PARAMETERS] + [("max_jumps", "1")]
+    fields = [(f.name, f.unit) for f in PARAMETERS] + [("max_jumps", "1")]
     for n, u in fields:
         lines.append(f"    if (!({checks.condition(f'par->{n}', checks.param_range(n))})) "
                      f"return ss_refuse(ctl, \"{n}\", "
@@ -259,5 +396,6 @@ def write_c(pb, directory: str | Path) -> list[Path]:
     return paths
 
 
-__all__ = ["CONTROLLER_C", "CONTROLLER_H", "MEASURED_NAMES", "PARAMETERS", "REPLAY_C", "STATUS",
-           "check_parameters", "sources", "translate_controller", "write_c"]
+__all__ = ["CONTROLLER_C", "CONTROLLER_H", "MEASURED_NAMES", "PARAMETERS", "REPLAY_C",
+           "SHEET_FIELDS", "STATUS", "Param", "check_parameters", "defaults", "sheet_indices",
+           "sources", "translate_controller", "write_c"]

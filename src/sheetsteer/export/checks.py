@@ -3,8 +3,8 @@
 Every parameter of ``sheetsteer_params`` and of the FMUs is either the value of
 a scenario parameter in another unit (:data:`SOURCES`: ``steer_limit_rad`` is
 ``steer_limit_deg`` times pi/180), whose range is the scenario's table entry
-scaled to it, or a value the export derives (the reference's coefficients, the
-quanta, the FMUs' initial speeds), with the range of :data:`DERIVED`.  The
+scaled to it, or a value the export derives (the board's bounds, the quanta, the
+FMUs' initial speeds), with the range of :data:`DERIVED`.  The
 rules between parameters are the kernels of :data:`sheetsteer.model.ranges.RELATIONS`,
 translated to C; an argument that is no parameter of the C (the sheet's size,
 the run's length) is the exported scenario's value.  Nothing here types a
@@ -17,12 +17,14 @@ import math
 from dataclasses import replace
 
 from sheetsteer.export.ctranslate import D, Translator
-from sheetsteer.model.ranges import FINITE, INF, NONNEGATIVE, RANGES, RELATIONS, Range
+from sheetsteer.model.ranges import FINITE, INF, NONNEGATIVE, POSITIVE, RANGES, RELATIONS, Range
 
 D2R = math.pi / 180.0
 #: a C parameter -> (the scenario parameter it holds, its factor to the C parameter's unit)
 SOURCES = {
     "phi_target_rad": ("phi_target_deg", D2R),
+    "max_start_phase_rad": ("max_start_phase_deg", D2R),
+    "max_ref_steer_rad": ("max_ref_steer_deg", D2R),
     "steer_limit_rad": ("steer_limit_deg", D2R),
     "steer_rate_limit_rad_s": ("steer_rate_limit_deg_s", D2R),
     "sigma_pos_mm": ("sigma_pos_um", 1e-3),
@@ -34,10 +36,10 @@ SOURCES = {
 }
 #: the C parameters no scenario parameter holds, and their ranges
 DERIVED = {
-    # the reference's coefficients (Reference.build); t_lateral_done_s may be inf (never)
-    **dict.fromkeys(("ref_dy_mm", "ref_dphi_rad", "ref_amplitude_mm", "ref_omega_rad_s",
-                     "ref_phase_rad", "ref_travel_mm", "ref_dx_mm"), FINITE),
-    "t_lateral_done_s": Range(-INF, INF, True, True),
+    # the board (sheetsteer.export.board): the measurements' bounds, the safe command's
+    "meas_wheel_speed_max_rad_s": POSITIVE, "meas_steer_max_rad": POSITIVE,
+    "meas_timeout_s": NONNEGATIVE, "safe_wheel_accel_rad_s2": POSITIVE,
+    "safe_steer_rate_rad_s": POSITIVE,
     "ref_kind": Range(0, 1, True, True, integer=True),
     "plan_steer_gain": NONNEGATIVE,
     # the encoder's quanta (from encoder_counts_per_rev and speed_window_s)

@@ -193,6 +193,14 @@ INITIAL_STATE = (("x0_mm", S.X, 1.0, "mm", "initial x"), ("y0_mm", S.Y, 1.0, "mm
                  ("phi2_0_deg", S.PHI2, DEG, "deg", "initial steering 2"))
 
 
+#: the ``status`` output's description: the codes of sheetsteer_step
+STATUS_TEXT = "the controller's last step (sheetsteer_step): " + ", ".join(
+    f"{k} {text}" for k, text in enumerate((
+        "ok", "singular law (last command held)", "too many switches", "Zeno",
+        "bad measurement (treated as missing)", "safe command (cannot go on)",
+        "time not advancing (refused)")))
+
+
 def _num(v) -> str:
     return export_c._num(float(v))
 
@@ -208,14 +216,14 @@ def _xml_double(v: float) -> str:
 def variables(kind: str, pb) -> list[Var]:
     """The variables of one FMU kind, in value-reference order (from 1; 0 is time)."""
     sc = pb.scenario
-    packed = pb.params
     has_ctl = kind in ("controller", "closed-loop")
     has_plant = kind in ("plant", "closed-loop")
     out: list[Var] = []
-    for name, i, unit, text in export_c.PARAMETERS:
-        if has_ctl or name in ("r_mm", "b_mm"):
-            out.append(Var(name, "Float64", "parameter", f"I->par.{name}",
-                           f"I->par.{name} = v;", _unit(unit), text, float(packed[int(i)])))
+    defaults = export_c.defaults(pb)
+    for f in export_c.PARAMETERS:
+        if has_ctl or f.name in ("r_mm", "b_mm"):
+            out.append(Var(f.name, "Float64", "parameter", f"I->par.{f.name}",
+                           f"I->par.{f.name} = v;", _unit(f.unit), f.text, defaults[f.name]))
     if has_ctl:
         out.append(Var("max_jumps", "Int32", "parameter", "(fmi3Int32)I->par.max_jumps",
                        "I->par.max_jumps = v;", None, "most switches of a run",
@@ -284,8 +292,7 @@ def variables(kind: str, pb) -> list[Var]:
                        description="the automaton's mode: 1..4 = q1..q4",
                        variability="discrete"))
         out.append(Var("status", "Int32", "output", "ctl_status(I)",
-                       description="the controller's last step: 0 ok, 1 singular law (last "
-                       "command held), 2 too many switches, 3 Zeno", variability="discrete"))
+                       description=STATUS_TEXT, variability="discrete"))
     return out
 
 

@@ -91,8 +91,11 @@ RANGES: dict[str, Range] = {
     # solver
     "rtol": POSITIVE, "atol": POSITIVE, "max_step_s": POSITIVE, "sample_dt_s": POSITIVE,
     "max_jumps": Range(1, MAX_OUTPUT_ROWS // 2, True, True, integer=True),
-    # reference
-    "process_speed_mm_s": NONNEGATIVE,
+    # reference (the shape of the paper's reference, ReferenceParams)
+    "process_speed_mm_s": NONNEGATIVE, "amplitude_mm": POSITIVE, "period_s": POSITIVE,
+    "max_start_phase_deg": Range(0.0, 90.0), "max_ref_steer_deg": Range(0.0, 60.0),
+    "max_skew_speed_ratio": Range(0.0, 1.0), "min_travel_mm": POSITIVE,
+    "max_timing_speed_ratio": Range(0.0, 1.0),
     # sampled
     "control_rate_hz": Range(MIN_RATE_HZ, INF, lo_closed=True, off=0.0),
     "plant_substeps": Range(1, 1000, True, True, integer=True),

@@ -204,6 +204,13 @@ REF_TABLE = N_PACKED + 3
 REFERENCE_KINDS = {"paper": 0.0, "optimal": 1.0}
 
 
+@jitable(refcount=False)
+def plan_lateral_done(t_end, wheel_servo):
+    """On a plan at rest: when the hand-over to q4 may come [s], the plan's end ``t_end``
+    plus five time constants of q3's wheel servo (see :attr:`SheetSystem.t_lateral_done`)."""
+    return t_end + 5.0 / wheel_servo
+
+
 @dataclass(frozen=True)
 class SheetSystem:
     """The parameter objects of one maneuver, and their packed vector."""
@@ -236,7 +243,7 @@ class SheetSystem:
         """
         if self.table is None or self.reference.speed > 0.0:
             return self.reference.t_lateral_done
-        return float(self.table[2]) + 5.0 / self.gains.wheel_servo
+        return plan_lateral_done(float(self.table[2]), self.gains.wheel_servo)
 
     @cached_property
     def packed(self) -> np.ndarray:

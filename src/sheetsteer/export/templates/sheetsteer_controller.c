@@ -9,6 +9,15 @@
 #define SS_MODE0 /* @@MODE0@@ */
 /* index of min_dwell_s in the packed parameters */
 #define SS_DWELL /* @@DWELL_INDEX@@ */
+/* indices of the packed parameters and board parameters the API reads */
+#define SS_P_R /* @@P_R@@ */
+#define SS_P_B /* @@P_B@@ */
+#define SS_P_SPEED /* @@P_SPEED@@ */
+#define SS_P_WHEEL_SERVO /* @@P_WHEEL_SERVO@@ */
+#define SS_P_STEER_SERVO /* @@P_STEER_SERVO@@ */
+#define SS_BP_TIMEOUT /* @@BP_TIMEOUT@@ */
+#define SS_BP_SHEET_LENGTH /* @@BP_SHEET_LENGTH@@ */
+#define SS_BP_SHEET_WIDTH /* @@BP_SHEET_WIDTH@@ */
 
 static double ss_min(double a, double b) { return b < a ? b : a; }
 static double ss_max(double a, double b) { return b > a ? b : a; }
@@ -94,16 +103,81 @@ int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
     return SHEETSTEER_OK;
 }
 
-void sheetsteer_reset(sheetsteer_controller *ctl)
+/* the mode machine back to its start (the sheet's time base is set by ss_begin) */
+static void ss_restart(sheetsteer_controller *ctl)
 {
     int i;
     ctl->mode = SS_MODE0;
     ctl->t_entry = 0.0;
     ctl->jumps = 0;
     ctl->singular_samples = 0;
-    for (i = 0; i < SHEETSTEER_N_CMD; ++i) {
-        ctl->u[i] = 0.0;
+    ctl->safe = 0;
+    ctl->bad_slots = 0;
+    for (i = 0; i < SHEETSTEER_N_CMD; ++i) ctl->u[i] = 0.0;
+}
+
+void sheetsteer_reset(sheetsteer_controller *ctl)
+{
+    int i;
+    ss_restart(ctl);
+    ctl->begun = 0;
+    ctl->fresh = 1;
+    ctl->has_time = 0;
+    ctl->t_start = 0.0;
+    ctl->t_last = 0.0;
+    /* before a first good value: the pose unknown, the wheels at the safe speed (the
+     * process speed, or rest), the steering straight */
+    for (i = 0; i < SHEETSTEER_N_MEAS; ++i) {
+        ctl->held[i] = 0.0;
+        ctl->t_good[i] = 0.0;
     }
+    ctl->held[SS_N_POSE] = ctl->held[SS_N_POSE + 1] =
+        /* @@SAFE_WHEEL_SPEED@@ */(ctl->p.fixed[SS_P_SPEED], ctl->p.fixed[SS_P_R]);
+}
+
+/* the sheet that starts at t from start (checked): its reference, the mode machine */
+static void ss_begin(sheetsteer_controller *ctl, double t, const double start[3])
+{
+    ss_v9 f = /* @@SHEET_REFERENCE@@ */(start[0], start[1], start[2], &ctl->p, ctl->rp);
+    int i;
+/* @@SHEET_FIELDS@@ */
+    ss_restart(ctl);
+    ctl->begun = 1;
+    ctl->fresh = 1;
+    ctl->has_time = 1;
+    ctl->t_start = t;
+    ctl->t_last = t;
+    for (i = 0; i < SS_N_POSE; ++i) ctl->held[i] = start[i];
+    for (i = 0; i < SHEETSTEER_N_MEAS; ++i) ctl->t_good[i] = t;
+}
+
+static int ss_pose_ok(const sheetsteer_controller *ctl, const double *pose)
+{
+    return /* @@POSE_PLAUSIBLE@@ */(pose[0], pose[1], pose[2], ctl->p.fixed[SS_P_B],
+        ctl->bp[SS_BP_SHEET_LENGTH], ctl->bp[SS_BP_SHEET_WIDTH]) > 0.5;
+}
+
+/* a time a step (fresh: the first of a sheet, which may come at its begin time) or a
+ * begin may take */
+static int ss_time_ok(const sheetsteer_controller *ctl, double t_s, int fresh)
+{
+    if (!isfinite(t_s)) return 0;
+    if (!ctl->has_time) return 1;
+    return fresh ? t_s >= ctl->t_last : t_s > ctl->t_last;
+}
+
+int sheetsteer_begin_sheet(sheetsteer_controller *ctl, double t_s, const double start[3])
+{
+    if (!ctl || !start) return SHEETSTEER_BAD_PARAMS;
+    if (!ss_time_ok(ctl, t_s, 1)) return SHEETSTEER_BAD_TIME;
+    if (!ss_pose_ok(ctl, start)) return SHEETSTEER_BAD_MEASUREMENT;
+    ss_begin(ctl, t_s, start);
+    return SHEETSTEER_OK;
+}
+
+int sheetsteer_bad_slots(const sheetsteer_controller *ctl)
+{
+    return ctl ? ctl->bad_slots : 0;
 }
 
 const char *sheetsteer_mode_name(int mode)
@@ -112,22 +186,73 @@ const char *sheetsteer_mode_name(int mode)
     return (mode >= 1 && mode <= 4) ? names[mode - 1] : "?";
 }
 
-/* One sample, as sheetsteer.hybrid.Controller.step: take the enabled edge of highest
- * priority (lowest number) while one is enabled, then the new mode's law. */
+/* the safe command on what the laws read, held as the last command */
+static void ss_safe(sheetsteer_controller *ctl, double cmd[SHEETSTEER_N_CMD])
+{
+    ss_v4 u = /* @@SAFE_COMMAND@@ */(ctl->held, ctl->p.fixed[SS_P_SPEED], ctl->p.fixed[SS_P_R],
+        ctl->p.fixed[SS_P_WHEEL_SERVO], ctl->p.fixed[SS_P_STEER_SERVO], ctl->bp);
+    int i;
+    for (i = 0; i < SHEETSTEER_N_CMD; ++i) {
+        ctl->u[i] = u.v[i];
+        cmd[i] = u.v[i];
+    }
+}
+
+/* One sample, as sheetsteer.hybrid.Controller.step on the screened measurement: take the
+ * enabled edge of highest priority (lowest number) while one is enabled, then the new
+ * mode's law, on the sheet's time. */
 int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SHEETSTEER_N_MEAS],
                     double cmd[SHEETSTEER_N_CMD], int *mode)
 {
-    double xs[SS_N_STATE];
-    const double dwell = ctl->p.fixed[SS_DWELL];
-    int m = ctl->mode, n_chain = 0, it, e, i, status = SHEETSTEER_OK, finite = 1;
+    double xs[SS_N_STATE], m_in[SHEETSTEER_N_MEAS], t, dwell;
+    int m, n_chain = 0, it, e, i, status = SHEETSTEER_OK, finite = 1;
+    ss_v2 screen;
     ss_v4 u;
+    if (!ctl || !meas || !cmd || !mode) return SHEETSTEER_BAD_PARAMS;
+    if (!ss_time_ok(ctl, t_s, ctl->fresh)) {
+        for (i = 0; i < SHEETSTEER_N_CMD; ++i) cmd[i] = ctl->u[i];
+        *mode = ctl->mode + 1;
+        return SHEETSTEER_BAD_TIME;
+    }
+    for (i = 0; i < SHEETSTEER_N_MEAS; ++i) m_in[i] = meas[i];
+    if (!ctl->begun) {
+        if (ss_pose_ok(ctl, m_in)) {
+            ss_begin(ctl, t_s, m_in);
+        } else { /* no sheet to control yet: the safe command, on the good slots */
+            if (!ctl->has_time) {
+                for (i = 0; i < SHEETSTEER_N_MEAS; ++i) ctl->t_good[i] = t_s;
+            }
+            screen = /* @@SCREEN@@ */(t_s, ctl->has_time ? t_s - ctl->t_last : 0.0, m_in,
+                                      ctl->u, &ctl->p, ctl->bp, ctl->held, ctl->t_good);
+            ctl->has_time = 1;
+            ctl->t_last = t_s;
+            ctl->bad_slots = (int)screen.v[0];
+            ss_safe(ctl, cmd);
+            *mode = ctl->mode + 1;
+            return SHEETSTEER_BAD_MEASUREMENT;
+        }
+    }
+    screen = /* @@SCREEN@@ */(t_s, t_s - ctl->t_last, m_in, ctl->u, &ctl->p, ctl->bp,
+                              ctl->held, ctl->t_good);
+    ctl->t_last = t_s;
+    ctl->fresh = 0;
+    ctl->bad_slots = (int)screen.v[0];
+    if (ctl->safe || screen.v[1] > ctl->bp[SS_BP_TIMEOUT]) { /* cannot go on */
+        ctl->safe = 1;
+        ss_safe(ctl, cmd);
+        *mode = ctl->mode + 1;
+        return SHEETSTEER_SAFE_STOP;
+    }
+    t = t_s - ctl->t_start; /* the sheet's time */
+    dwell = ctl->p.fixed[SS_DWELL];
+    m = ctl->mode;
 /* @@STATE_OF_MEAS@@ */
     for (it = 0; it <= SHEETSTEER_MAX_CHAIN; ++it) {
         int best = -1;
         for (e = 0; e < SS_N_EDGES; ++e) {
             if (ss_edge_source[e] != m) continue;
-            if (t_s - ctl->t_entry < (ss_edge_dwell[e] ? dwell : 0.0)) continue;
-            if (ss_guard(ss_edge_guard[e], t_s, xs, &ctl->p) >= 0.0 &&
+            if (t - ctl->t_entry < (ss_edge_dwell[e] ? dwell : 0.0)) continue;
+            if (ss_guard(ss_edge_guard[e], t, xs, &ctl->p) >= 0.0 &&
                 (best < 0 || ss_edge_priority[e] < ss_edge_priority[best])) {
                 best = e;
             }
@@ -135,7 +260,7 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
         if (best < 0) break;
         ++n_chain;
         m = ss_edge_target[best];
-        ctl->t_entry = t_s;
+        ctl->t_entry = t;
     }
     if (n_chain == SHEETSTEER_MAX_CHAIN + 1) { /* Zeno: the mode stays, the last command is held */
         ctl->jumps += n_chain;
@@ -145,7 +270,7 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
     }
     ctl->mode = m;
     ctl->jumps += n_chain;
-    u = ss_law(m, t_s, xs, &ctl->p);
+    u = ss_law(m, t, xs, &ctl->p);
     for (i = 0; i < SHEETSTEER_N_CMD; ++i) {
         if (!isfinite(u.v[i])) finite = 0;
     }
@@ -156,6 +281,7 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
         status = SHEETSTEER_SINGULAR;
     }
     if (ctl->jumps > ctl->max_jumps) status = SHEETSTEER_MAX_JUMPS;
+    else if (ctl->bad_slots) status = SHEETSTEER_BAD_MEASUREMENT;
     for (i = 0; i < SHEETSTEER_N_CMD; ++i) cmd[i] = ctl->u[i];
     *mode = m + 1;
     return status;

@@ -12,13 +12,53 @@
  *       sheetsteer_bad_param(&ctl) names the field ("r_mm") and sheetsteer_bad_rule(&ctl)
  *       says what it must be ("must be > 0 [mm]"), static strings; ctl is not usable
  *       until an init succeeds.  A NULL ctl or par is refused too.
- *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);
+ *
+ * Each sheet (a paper path registers one sheet after another):
+ *   status = sheetsteer_begin_sheet(&ctl, t_s, start);
+ *       start = the sheet's measured or estimated pose x, y [mm], phi [rad] at t_s.
+ *       Builds the sheet's reference from start (the translated
+ *       sheetsteer.control.references.reference_fields, Reference.build's computation,
+ *       rest to rest and on the fly; on the fly start[0] carries the timing error
+ *       x0 - x_target) and restarts the mode machine in the initial mode; the laws then
+ *       run on the sheet's own time t - t_s.  SHEETSTEER_OK; SHEETSTEER_BAD_MEASUREMENT
+ *       for a start the scenario would refuse (not finite, |phi| >= 45 deg, a nip
+ *       off the sheet: sheetsteer.export.board.pose_plausible) and SHEETSTEER_BAD_TIME
+ *       for a t_s that is not finite or before the last step: ctl is then unchanged.
+ *       Without it, the first step after sheetsteer_init or sheetsteer_reset begins
+ *       the sheet from its own measurement (x, y, phi of meas) at its own time.
+ *       With ref_kind 1 the tracked plan is the exported (or given) table, planned for
+ *       the exported start: the other sheets get only its time base.
+ *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);   every sample
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];
- *       mode 1..4 = q1..q4; status SHEETSTEER_OK, _SINGULAR (a singular law: the last
- *       command is held), _MAX_JUMPS (more than max_jumps switches), _ZENO (more than
- *       SHEETSTEER_MAX_CHAIN switches in one sample: the mode is left as it was).
- *   sheetsteer_reset(&ctl);                  back to the initial mode, same parameters
+ *       mode 1..4 = q1..q4.  Status:
+ *         SHEETSTEER_OK;
+ *         _SINGULAR        a singular law: the last command is held;
+ *         _MAX_JUMPS       more than max_jumps switches in this sheet;
+ *         _ZENO            more than SHEETSTEER_MAX_CHAIN switches in one sample: the mode
+ *                          is left as it was, the last command held;
+ *         _BAD_MEASUREMENT a slot of meas was bad (NaN, inf, or out of range: the pose
+ *                          as one by the scenario's start rule, |wheel speed| >
+ *                          meas_wheel_speed_max_rad_s, |steering| > meas_steer_max_rad);
+ *                          it was treated as missing: the pose held at its last good
+ *                          value, a wheel speed or steering angle coasted on the held
+ *                          command (speed += acceleration dt, angle += rate dt).
+ *                          sheetsteer_bad_slots(&ctl): bit k set for a bad slot k.
+ *                          Before a sheet has begun, a bad pose cannot begin it: the
+ *                          step issues the safe command and tries again next sample;
+ *         _SAFE_STOP       a slot has been bad for longer than meas_timeout_s: the
+ *                          controller cannot go on and issues the safe command, for the
+ *                          rest of the sheet (until sheetsteer_begin_sheet or _reset):
+ *                          each wheel servoed (wheel_servo) to the process speed / r_mm
+ *                          (rest to rest: 0, the wheels stop), its acceleration within
+ *                          safe_wheel_accel_rad_s2; each steering angle servoed
+ *                          (steer_servo) to zero within safe_steer_rate_rad_s;
+ *         _BAD_TIME        t_s not finite, or not after the last step's (the first step
+ *                          of a sheet may be at its begin time): refused, ctl unchanged,
+ *                          u the last command.
+ *       The command is finite whatever meas holds.
+ *   sheetsteer_reset(&ctl);                  back to the initial mode, same parameters;
+ *       the next step begins a sheet from its own measurement (and time: any t_s)
  */
 /* @@SCENARIO@@ */
 #ifndef SHEETSTEER_CONTROLLER_H
@@ -34,12 +74,17 @@
 #define SHEETSTEER_MAX_CHAIN /* @@MAX_CHAIN@@ */
 /* entries of the packed parameter vector before the plan's table */
 #define SS_N_FIXED /* @@N_FIXED@@ */
+/* the reference's shape (ReferenceParams.packed) and the board parameters */
+#define SS_N_RP /* @@N_RP@@ */
+#define SS_N_BOARD /* @@N_BOARD@@ */
+/* meas slots 0 .. SS_N_POSE - 1 are the pose */
+#define SS_N_POSE /* @@N_POSE@@ */
 /* length of the exported plan's table (0: the paper's reference) */
 #define SHEETSTEER_PLAN_TABLE_LEN /* @@PLAN_TABLE_LEN@@ */
 
 typedef struct {
 /* @@FIELDS@@ */
-    long max_jumps; /* [1] most switches of a run (SHEETSTEER_MAX_JUMPS beyond) */
+    long max_jumps; /* [1] most switches of a sheet (SHEETSTEER_MAX_JUMPS beyond) */
     const double *plan_table; /* the plan's table (ref_kind 1); default: the exported one */
     long plan_table_len; /* its length */
 } sheetsteer_params;
@@ -52,13 +97,24 @@ typedef struct {
 } ss_packed;
 
 typedef struct {
-    ss_packed p;
+    ss_packed p;         /* the fixed block holds this sheet's reference */
+    double rp[SS_N_RP];  /* the reference's shape */
+    double bp[SS_N_BOARD]; /* measurement bounds, time-out, safe command's bounds, sheet */
     int mode;            /* index 0..3 of q1..q4 */
-    double t_entry;      /* when the mode was entered [s] */
-    long jumps;          /* switches so far */
+    double t_entry;      /* when the mode was entered [s, sheet time] */
+    long jumps;          /* switches in this sheet */
     long singular_samples; /* samples where a law was singular */
     long max_jumps;
     double u[SHEETSTEER_N_CMD]; /* the last command */
+    int begun;           /* a sheet has begun (sheetsteer_begin_sheet or a first step) */
+    int fresh;           /* no step yet in this sheet */
+    int has_time;        /* t_last is a step's or begin's time */
+    int safe;            /* the safe command, until the next sheet */
+    int bad_slots;       /* the last step's bad slots (bit k: slot k) */
+    double t_start;      /* the sheet's begin time [s] */
+    double t_last;       /* the last step's (or begin's) time [s] */
+    double held[SHEETSTEER_N_MEAS];   /* what the laws read: the screened measurement */
+    double t_good[SHEETSTEER_N_MEAS]; /* when each slot was last good [s] */
     const char *bad_param; /* the field the last sheetsteer_init refused (0: none) */
     const char *bad_rule;  /* what it must be */
 } sheetsteer_controller;
@@ -69,8 +125,11 @@ int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par);
 const char *sheetsteer_bad_param(const sheetsteer_controller *ctl);
 const char *sheetsteer_bad_rule(const sheetsteer_controller *ctl);
 void sheetsteer_reset(sheetsteer_controller *ctl);
+int sheetsteer_begin_sheet(sheetsteer_controller *ctl, double t_s, const double start[3]);
 int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SHEETSTEER_N_MEAS],
                     double cmd[SHEETSTEER_N_CMD], int *mode);
+/* the last step's bad meas slots: bit k for slot k (0: none) */
+int sheetsteer_bad_slots(const sheetsteer_controller *ctl);
 /* "q1".."q4" for a mode number 1..4 */
 const char *sheetsteer_mode_name(int mode);
 
