@@ -244,16 +244,37 @@ def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     s.fmu.freeInstance()
 
 
-def test_a_non_finite_input_is_refused_and_the_old_value_kept(unzipped):
+def test_a_non_finite_command_input_is_refused_and_the_old_value_kept(unzipped):
+    s = Slave(unzipped, "plant")
+    s.fmu.enterInitializationMode(startTime=0.0)
+    s.fmu.exitInitializationMode()
+    s.set("cmd_theta1_ddot_rad_s2", 5.0)
+    with pytest.raises(FMICallException):
+        s.set("cmd_theta1_ddot_rad_s2", math.inf)
+    assert any("cmd_theta1_ddot_rad_s2" in m and "finite" in m for m in s.log), s.log
+    assert s.fmu.getFloat64([s.vr["cmd_theta1_ddot_rad_s2"]]) == [5.0]
+    s.fmu.doStep(0.0, 1e-3)  # still usable
+    s.fmu.terminate()
+    s.fmu.freeInstance()
+
+
+def test_a_non_finite_measurement_is_taken_and_screened_by_the_controller(unzipped):
+    """A measurement is data, not a call argument: the controller FMU takes a NaN or an
+    infinite reading and treats it as missing (status 4, bad measurement), its commands
+    finite (tests/test_export_bad_measurements.py checks what it then commands)."""
     s = Slave(unzipped, "controller")
     s.fmu.enterInitializationMode(startTime=0.0)
     s.fmu.exitInitializationMode()
-    s.set("meas_x_mm", -10.0)
-    with pytest.raises(FMICallException):
-        s.set("meas_x_mm", math.inf)
-    assert any("meas_x_mm" in m and "finite" in m for m in s.log), s.log
-    assert s.fmu.getFloat64([s.vr["meas_x_mm"]]) == [-10.0]
-    s.fmu.doStep(0.0, 1e-3)  # still usable
+    (status,) = s.fmu.getInt32([s.vr["status"]])
+    assert status == 0
+    s.fmu.doStep(0.0, 5e-4)
+    for bad in (math.nan, math.inf, -math.inf):
+        s.set("meas_phi1_deg", bad)
+        (status,) = s.fmu.getInt32([s.vr["status"]])
+        assert status == export_c.STATUS.index("BAD_MEASUREMENT")
+        cmd = s.fmu.getFloat64([s.vr[n] for n in s.vr if n.startswith("cmd_")])
+        assert len(cmd) == 4 and np.all(np.isfinite(cmd))
+    assert not [m for m in s.log if "meas_phi1_deg" in m]
     s.fmu.terminate()
     s.fmu.freeInstance()
 
@@ -463,8 +484,9 @@ int main(void)
     CHECK("enter", fmi3EnterInitializationMode(I, fmi3False, 0.0, 0.0, fmi3True, 1.0), fmi3OK);
     if (VR_INPUT) {
         CHECK("input-inf", fmi3SetFloat64(I, &vin, 1, &huge, 1), fmi3OK);
-        v = INFINITY;
-        CHECK("input-nonfinite", fmi3SetFloat64(I, &vin, 1, &v, 1), fmi3Error);
+        v = INFINITY; /* a command must be finite; a measurement is screened */
+        CHECK("input-nonfinite", fmi3SetFloat64(I, &vin, 1, &v, 1),
+              HAS_CLOCK ? fmi3Error : fmi3OK);
     }
     CHECK("exit", fmi3ExitInitializationMode(I), fmi3OK);
     v = 12.0;

@@ -5,9 +5,11 @@ parameters' defaults, their checks and the stubs of the FMI functions the FMU
 does not offer.  The checks come from :mod:`sheetsteer.export.checks` (the
 scenario's ranges and relations, :mod:`sheetsteer.model.ranges`):
 
-* an input (a measurement, a command) must be finite: ``fmi3Set*`` refuses
-  another value with ``fmi3Error`` and a message naming the input, and keeps
-  the value it had;
+* a command input (the plant's) must be finite: ``fmi3Set*`` refuses another
+  value with ``fmi3Error`` and a message naming the input, and keeps the value
+  it had; a measurement input (the controller's) takes any value, which the
+  controller screens (:mod:`sheetsteer.export.board`: a NaN, infinite or
+  out-of-range reading is treated as missing and ``status`` reports it);
 * the parameters may be set in any order, so they are checked together when
   the model is built (``fmi3ExitInitializationMode``, or reading an output
   before it): each in its range, then the rules between them that
@@ -38,9 +40,13 @@ CONSTANTS = (*LIBRARY_CONSTANTS, "t_end_s")
 
 
 def var_range(v):
-    """The range a variable's values must lie in (None for an output)."""
+    """The range a variable's values must lie in (None for an output or a measurement).
+
+    A measurement (the controller's ``meas_*`` inputs) may take any value: the
+    controller screens it (a bad one is treated as missing, ``status`` says so).
+    """
     if v.causality == "input":
-        return FINITE
+        return None if v.name.startswith("meas_") else FINITE
     if v.causality != "parameter":
         return None
     r = replace(checks.param_range(v.name), off=None)  # the FMUs are sampled: rate > 0
@@ -78,7 +84,7 @@ def _accessors(vars_, typ: str, ctype: str) -> tuple[str, str]:
         if v.set:
             when = "input" if v.causality == "input" else "parameter"
             guard = ""
-            if v.causality == "input":  # parameters: checked together when built
+            if v.causality == "input" and var_range(v):  # parameters: checked when built
                 guard = (f" if (!({checks.condition('v', var_range(v))})) return "
                          f'out_of_range(I, "{v.name}", "must be finite", (double)v);')
             sets.append(f"    case {vr}: if (!can_set_{when}(I)) return -1;{guard} "
