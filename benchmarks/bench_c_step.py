@@ -6,10 +6,19 @@ For the paper scenario (2 kHz, sensor noise, compliant nips) with the paper's
 reference and with the optimal one, it records a sampled run's measurements,
 exports the controller (``sheetsteer export c``), builds a timing harness with
 ``cc -std=c99 -O2`` and replays the measurements through ``sheetsteer_step``
-``--passes`` times (a reset between passes).  It reports the mean time per
-step over whole runs, the mean per mode (each step timed on its own, so those
-include the clock's own ~20-40 ns), the slowest step, and the Python
-``Controller.step`` on the same samples as a ratio.  Target: <= 1 us per step.
+(the first step after each reset begins the sheet from its measurement).  It
+reports:
+
+* the mean time per step over ``--passes`` whole runs;
+* the worst step: each sample is stepped ``--repeats`` (K) times from the same
+  controller state and its least time kept, so that preemption on a shared
+  machine does not count; the worst is the largest of those over the samples
+  (these single timings include the clock's own ~20-40 ns); the mean of them
+  per mode;
+* ``sheetsteer_begin_sheet``: each of ``--starts`` seeded starts of the core box
+  and its 8 corners timed K times, the mean and the largest of the least times;
+* the Python ``Controller.step`` on the same samples, as a ratio.
+
 Nothing here is a test assertion.
 """
 
@@ -37,20 +46,31 @@ HARNESS = r"""
 static double now(void)
 { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
 
+static double *load(const char *path, long width, long *n)
+{
+    FILE *f = fopen(path, "rb");
+    double *rows;
+    fseek(f, 0, SEEK_END); *n = ftell(f) / (width * (long)sizeof(double)); fseek(f, 0, SEEK_SET);
+    rows = malloc(*n * width * sizeof(double));
+    if (fread(rows, width * sizeof(double), *n, f) != (size_t)*n) exit(1);
+    fclose(f);
+    return rows;
+}
+
+/* argv: meas.bin (t + 7 measurements a row), starts.bin (3 a row), passes, K */
 int main(int argc, char **argv)
 {
-    FILE *f = fopen(argv[1], "rb");
-    long n, k, passes = atol(argv[2]), p;
-    double *rows, u[4], t0, total, worst = 0.0, per_mode[5] = {0}, sink = 0.0;
+    long n, n_starts, k, passes = atol(argv[3]), K = atol(argv[4]), p, r;
+    double *rows = load(argv[1], 8, &n), *starts = load(argv[2], 3, &n_starts);
+    double u[4], t0, total, worst = 0.0, per_mode[5] = {0}, sink = 0.0, begin_sum = 0.0;
+    double begin_worst = 0.0;
     long count[5] = {0};
     int mode;
-    sheetsteer_params par; sheetsteer_controller ctl;
+    sheetsteer_params par; sheetsteer_controller ctl, c;
     (void)argc;
-    fseek(f, 0, SEEK_END); n = ftell(f) / (8 * sizeof(double)); fseek(f, 0, SEEK_SET);
-    rows = malloc(n * 8 * sizeof(double));
-    if (fread(rows, 8 * sizeof(double), n, f) != (size_t)n) return 1;
     sheetsteer_params_default(&par);
     sheetsteer_init(&ctl, &par);
+    /* the mean: whole runs, a reset (the first step begins the sheet) between passes */
     t0 = now();
     for (p = 0; p < passes; ++p) {
         sheetsteer_reset(&ctl);
@@ -60,19 +80,44 @@ int main(int argc, char **argv)
         }
     }
     total = (now() - t0) / (passes * n);
+    /* the worst: each sample's least over K repeats from the same state, the largest */
     sheetsteer_reset(&ctl);
     for (k = 0; k < n; ++k) {
-        double a = now(), b;
-        sheetsteer_step(&ctl, rows[8 * k], rows + 8 * k + 1, u, &mode);
-        b = now() - a;
+        double best = 1e30;
+        for (r = 0; r < K; ++r) {
+            double a, b;
+            c = ctl;
+            a = now();
+            sheetsteer_step(&c, rows[8 * k], rows + 8 * k + 1, u, &mode);
+            b = now() - a;
+            if (b < best) best = b;
+        }
+        ctl = c;
         sink += u[1];
-        per_mode[mode] += b; count[mode] += 1;
-        if (b > worst) worst = b;
+        per_mode[mode] += best; count[mode] += 1;
+        if (best > worst) worst = best;
+    }
+    /* begin_sheet: each start's least over K, their mean and the largest */
+    for (k = 0; k < n_starts; ++k) {
+        double best = 1e30;
+        for (r = 0; r < K; ++r) {
+            double a, b;
+            c = ctl;
+            a = now();
+            sheetsteer_begin_sheet(&c, 100.0, starts + 3 * k);
+            b = now() - a;
+            if (b < best) best = b;
+        }
+        sink += c.p.fixed[SS_N_FIXED - 1];
+        begin_sum += best;
+        if (best > begin_worst) begin_worst = best;
     }
     printf("%ld %.6g %.6g", n, total * 1e9, worst * 1e9);
     for (k = 1; k <= 4; ++k) printf(" %.6g", count[k] ? 1e9 * per_mode[k] / count[k] : 0.0);
-    printf(" %g\n", sink == 12345.678 ? 1.0 : 0.0);
+    printf(" %.6g %.6g %ld %g\n", 1e9 * begin_sum / n_starts, 1e9 * begin_worst, n_starts,
+           sink == 12345.678 ? 1.0 : 0.0);
     free(rows);
+    free(starts);
     return 0;
 }
 """
@@ -96,7 +141,19 @@ def python_step_us(pb, samples: np.ndarray) -> float:
     return (time.perf_counter() - t0) / len(samples) * 1e6
 
 
-def one(reference: str, passes: int, folder: Path) -> dict:
+def box_starts(n: int, seed: int = 18) -> np.ndarray:
+    """n seeded starts of the core box and its 8 corners: x, y [mm], phi [rad]."""
+    rng = np.random.default_rng(seed)
+    lo, hi = np.array([-20.0, -10.0, -5.0]), np.array([20.0, 10.0, 5.0])
+    pts = rng.uniform(lo, hi, size=(n, 3))
+    corners = np.array([[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1])
+                        for c in (lo[2], hi[2])])
+    out = np.vstack([pts, corners])
+    out[:, 2] = np.radians(out[:, 2])
+    return np.ascontiguousarray(out)
+
+
+def one(reference: str, passes: int, repeats: int, n_starts: int, folder: Path) -> dict:
     from sheetsteer import paper_scenario
     from sheetsteer.export.c import write_c
     from sheetsteer.problem import Problem
@@ -114,19 +171,26 @@ def one(reference: str, passes: int, folder: Path) -> dict:
     (d / "bench_main.c").write_text(HARNESS)
     rows = np.ascontiguousarray(res.samples[:, [0, 2, 3, 4, 5, 6, 7, 8]])
     rows.tofile(d / "meas.bin")
+    box_starts(n_starts).tofile(d / "starts.bin")
     srcs = [str(p) for p in d.glob("*.c") if p.name != "replay.c"]
     subprocess.run(["cc", "-std=c99", "-O2", *srcs, "-lm", "-o", str(d / "bench")], check=True)
-    out = subprocess.run([str(d / "bench"), str(d / "meas.bin"), str(passes)],
+    out = subprocess.run([str(d / "bench"), str(d / "meas.bin"), str(d / "starts.bin"),
+                          str(passes), str(repeats)],
                          capture_output=True, text=True, check=True).stdout.split()
-    n, mean, worst, q1, q2, q3, q4 = (float(v) for v in out[:7])
+    n, mean, worst, q1, q2, q3, q4, b_mean, b_worst, nb = (float(v) for v in out[:10])
     py = python_step_us(pb, res.samples)
     return dict(reference=reference, n=int(n), mean_ns=mean, worst_ns=worst,
-                modes_ns=(q1, q2, q3, q4), python_us=py)
+                modes_ns=(q1, q2, q3, q4), python_us=py, begin_mean_ns=b_mean,
+                begin_worst_ns=b_worst, n_starts=int(nb))
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--passes", type=int, default=20)
+    ap.add_argument("--passes", type=int, default=20, help="whole runs timed for the mean")
+    ap.add_argument("--repeats", type=int, default=20,
+                    help="K: repeats of each sample (and start) for its least time")
+    ap.add_argument("--starts", type=int, default=200,
+                    help="seeded box starts timed for begin_sheet (plus the 8 corners)")
     args = ap.parse_args()
     if shutil.which("cc") is None:
         print("no C compiler (cc): nothing to measure")
@@ -134,13 +198,17 @@ def main() -> int:
     print(machine())
     with tempfile.TemporaryDirectory() as tmp:
         for ref in ("paper", "optimal"):
-            r = one(ref, args.passes, Path(tmp))
+            r = one(ref, args.passes, args.repeats, args.starts, Path(tmp))
             q = ", ".join(f"q{k + 1} {v:.0f}" for k, v in enumerate(r["modes_ns"]) if v > 0)
-            print(f"reference {ref:8s}: {r['n']} samples x {args.passes} passes: "
-                  f"C step {r['mean_ns'] / 1000:.3f} us mean (target <= 1 us), "
-                  f"slowest {r['worst_ns'] / 1000:.2f} us; per mode [ns, timed singly] {q}; "
-                  f"Python Controller.step {r['python_us']:.1f} us "
+            print(f"reference {ref:8s}: {r['n']} samples: C step {r['mean_ns'] / 1000:.3f} us "
+                  f"mean over {args.passes} passes (target <= 1 us), worst "
+                  f"{r['worst_ns'] / 1000:.3f} us (the largest over the samples of each "
+                  f"sample's least of {args.repeats}); per mode [ns, least of "
+                  f"{args.repeats}] {q}; Python Controller.step {r['python_us']:.1f} us "
                   f"({r['python_us'] * 1000 / r['mean_ns']:.0f}x the C)")
+            print(f"{'':20s}begin_sheet {r['begin_mean_ns'] / 1000:.3f} us mean, "
+                  f"{r['begin_worst_ns'] / 1000:.3f} us worst over {r['n_starts']} box "
+                  f"starts (each start's least of {args.repeats})")
     return 0
 
 

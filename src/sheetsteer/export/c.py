@@ -1,15 +1,17 @@
 """``sheetsteer export c DIR``: the sampled controller as a self-contained C99 library.
 
-What is written (:func:`write_c`), for one maneuver (a :class:`~sheetsteer.problem.Problem`):
+What is written (:func:`write_c`), for the scenario of a :class:`~sheetsteer.problem.Problem`:
 
 * ``sheetsteer_model.h/.c``: the generated model functions, printed from the
   SymPy model by SymPy's C printer, and the plant kernels
   (:mod:`sheetsteer.export.csource`);
 * ``sheetsteer_controller.h/.c``: the parameters as a struct whose defaults
-  are this maneuver's configured values, the control laws, references and
+  are the scenario's configured values, the control laws, references and
   guards translated from their ``@jitable`` kernels
   (:mod:`sheetsteer.export.ctranslate`: law_q1..law_q4 and the guards of
-  :mod:`sheetsteer.nips.automaton` with everything they call), the edge table
+  :mod:`sheetsteer.nips.automaton` with everything they call), the board's
+  kernels (:mod:`sheetsteer.export.board`: each sheet's reference from its start,
+  the screening of the measurements, the safe command), the edge table
   read from the automaton object (:func:`sheetsteer.nips.compiled.edge_table`),
   the plan's table for ``reference = "optimal"``, and the mode machine of
   :class:`sheetsteer.hybrid.Controller` (guards on each sample, dwell,
@@ -19,18 +21,26 @@ What is written (:func:`write_c`), for one maneuver (a :class:`~sheetsteer.probl
 * ``replay.c``: a program that reads a ``samples.csv`` and writes the same
   table with the mode and the commands recomputed by the C controller.
 
-The C API (``sheetsteer_controller.h``)::
+The C API (``sheetsteer_controller.h``, which documents every status)::
 
     sheetsteer_params par;  sheetsteer_controller ctl;  double u[4];  int mode;
     sheetsteer_params_default(&par);            /* the exported scenario's values */
     par.k_x = 20.0;                             /* any field may be changed */
     if (sheetsteer_init(&ctl, &par) != SHEETSTEER_OK) ...   /* bad parameters */
+    /* each sheet: its measured start pose x, y [mm], phi [rad] at t [s] */
+    sheetsteer_begin_sheet(&ctl, t, start);     /* its reference, from its own start */
     /* every period T: t [s]; x, y [mm], phi [rad], th1', th2' [rad/s], phi1, phi2 [rad] */
     const double meas[7] = {x, y, phi, th1d, th2d, phi1, phi2};
     int st = sheetsteer_step(&ctl, t, meas, u, &mode);  /* u: th1'', th2'' [rad/s^2],
                            phi1', phi2' [rad/s]; mode 1..4 = q1..q4; st: SHEETSTEER_OK,
-                           _SINGULAR (held last command), _MAX_JUMPS, _ZENO */
-    sheetsteer_reset(&ctl);                     /* back to q3, ready for the next sheet */
+                           _SINGULAR, _MAX_JUMPS, _ZENO, _BAD_MEASUREMENT, _SAFE_STOP,
+                           _BAD_TIME */
+    sheetsteer_reset(&ctl);       /* or: the next step begins a sheet from its measurement */
+
+No field of ``sheetsteer_params`` belongs to one sheet: the reference's shape
+(:class:`~sheetsteer.control.references.ReferenceParams`) is a run-time parameter, and
+each sheet's coefficients (:data:`SHEET_FIELDS`) are built by ``begin_sheet`` (or the first
+step) with the translated :func:`~sheetsteer.export.board.sheet_reference`.
 
 Resets: the automaton's resets (the steering set to zero on q1 -> q4 and
 q1 -> q3) act on the plant state; a sampled controller cannot move the

@@ -20,8 +20,9 @@ Three kinds, each a zip with ``modelDescription.xml``, the C sources
 * ``closed-loop``: both, running the loop of ``sheetsteer simulate --rate``
   (rigid plant) with its own sample clock (k / control_rate_hz, whatever the
   communication step).  Parameters ``x0_mm``, ``y0_mm``, ``phi0_deg`` (and the
-  initial wheel speeds and steering) place the sheet; outputs the true state,
-  the measurements, the commands and ``mode``.
+  initial wheel speeds and steering) place the sheet, whose reference the
+  controller builds from its first measurement (as a board does); outputs the
+  true state, the measurements, the commands and ``mode``.
 
 Time inside every kind is counted from the start time the importer gives
 (``fmi3EnterInitializationMode``): the maneuver starts there.
@@ -31,9 +32,9 @@ parameter of the FMUs that hold the controller, with its unit and
 description; the plant's are the packed actuator and sensor values (limits
 in rad, rad/s, rad/s^2; quanta in mm, rad, rad/s; the angles display in deg).
 The defaults are the exported scenario's; the default experiment is its
-run (0 .. t_end at the control period).  Changing ``x0_mm`` and friends moves
-the start only: the reference (``ref_*``) stays the exported one, so export
-with ``--x0 --y0 --phi0`` to track a matched reference.
+run (0 .. t_end at the control period).  The controller builds each sheet's
+reference at its first sample from that sample's measurement, so ``x0_mm`` and
+friends start a sheet that the controller registers from where it is.
 
 Bad calls are refused with ``fmi3Error`` and a logged line naming the
 variable (:mod:`sheetsteer.export.fmu_c`; docs/guide/deploy-bad-calls.md): the
