@@ -607,8 +607,11 @@ def _fork_worker_init() -> None:
     gc.freeze()
 
 
-def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress):
+def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress, task_fn=run_chunk):
     """Run the tasks on ``n_workers`` processes forked from this one.
+
+    ``task_fn(task)`` runs one task and returns its :class:`ChunkReport` (default
+    :func:`run_chunk`; a train's chunks have their own).
 
     Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
     chunks not started are cancelled, those running finish writing (atomically)
@@ -624,9 +627,9 @@ def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress):
         try:
             pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"),
                                        initializer=_fork_worker_init)
-            pending = {pool.submit(run_chunk, tasks[0])}  # forks the workers
+            pending = {pool.submit(task_fn, tasks[0])}  # forks the workers
             t0 = time.perf_counter()
-            pending |= {pool.submit(run_chunk, t) for t in tasks[1:]}
+            pending |= {pool.submit(task_fn, t) for t in tasks[1:]}
             while pending:
                 ctrl_c.check()
                 done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
@@ -659,8 +662,9 @@ def _quiet_logs() -> None:
 
 
 def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled=False,
-                 plans=False):
-    """Run the tasks on a LocalCluster or an existing scheduler.
+                 plans=False, task_fn=run_chunk):
+    """Run the tasks on a LocalCluster or an existing scheduler (``task_fn`` as for
+    :func:`_run_on_fork_pool`).
 
     Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
     chunks still running are cancelled (those written stay, for ``resume``) and
@@ -690,7 +694,7 @@ def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled
             ctrl_c.check()
             n_w = len(client.scheduler_info()["workers"])
             t0 = time.perf_counter()
-            futures = client.map(run_chunk, tasks, pure=False,
+            futures = client.map(task_fn, tasks, pure=False,
                                  key=[f"sheetsteer-chunk-{t.chunk_id}-{id(t)}" for t in tasks])
             pending = as_completed(futures)
             while not pending.is_empty():
