@@ -316,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter "
                    "(the dwell shown is min_dwell_s)")
     sub.add_parser("warmup", help="compile the fast engine and fill numba's cache")
+    from sheetsteer.studies import train_command
+
+    train_command.register(sub)
     return p
 
 
@@ -870,7 +873,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 COMMANDS = {"simulate": cmd_simulate, "describe": cmd_describe, "warmup": cmd_warmup,
             "sweep": cmd_sweep, "robustness": cmd_robustness, "plan": cmd_plan,
-            "export": cmd_export}
+            "export": cmd_export, "train": lambda args: args.run(args)}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -531,6 +531,11 @@ def load_config(path: str | Path) -> dict[str, Any]:
     ``[solver]``, ``[spec]``, ``[sampled]``, ``[actuators]``, ``[sensors]``,
     ``[contact]``, ``[sensing]``, ``[observer]``, ``[scenario]``).
     """
+    return config_params(read_config(path), path)
+
+
+def read_config(path: str | Path) -> dict[str, Any]:
+    """A TOML file's tables and keys as they stand (ConfigError for a file that is none)."""
     p = Path(path)
     if p.is_dir():
         raise ConfigError(f"config file {p} is a folder, not a TOML file")
@@ -539,9 +544,14 @@ def load_config(path: str | Path) -> dict[str, Any]:
     if not p.is_file():
         raise ConfigError(f"config file not found: {p}")
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        return tomllib.loads(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {p} is not valid TOML: {exc}") from None
+
+
+def config_params(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
+    """The flat parameters of a read config (:func:`load_config`'s rules; ``path`` names it)."""
+    p = Path(path)
     keys = flat_keys()
     flat: dict[str, Any] = {}
     for k, v in data.items():

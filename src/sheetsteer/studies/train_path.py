@@ -37,7 +37,13 @@ from typing import Any
 
 import numpy as np
 
-from sheetsteer.scenario import NIP_MARGIN_MM, ConfigError, did_you_mean
+from sheetsteer.scenario import (
+    NIP_MARGIN_MM,
+    ConfigError,
+    config_params,
+    did_you_mean,
+    read_config,
+)
 
 #: the feeder's error laws: ``normal`` (the value is the standard deviation) or
 #: ``uniform`` (the value is the half-width), each about its mean
@@ -161,6 +167,33 @@ def train_params(**kw: Any) -> TrainParams:
         if k not in keys:
             raise ConfigError(f"unknown train parameter {k!r}{did_you_mean(k, keys)}")
     return TrainParams(**kw)
+
+
+def load_train_config(path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(train parameters, scenario parameters) of a TOML file.
+
+    The train's parameters sit in a ``[train]`` table or at the top level; everything
+    else is read as :func:`sheetsteer.scenario.load_config` reads it.
+
+    Raises
+    ------
+    ConfigError
+        A file that is no TOML, an unknown key or table (with a did-you-mean).
+    """
+    data = dict(read_config(path))
+    keys = train_keys()
+    train: dict[str, Any] = {}
+    table = data.pop("train", {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"train in {path} must be a table ([train])")
+    for k, v in table.items():
+        if k not in keys:
+            raise ConfigError(f"unknown config key {k!r} in table [train] of {path}"
+                              f"{did_you_mean(k, keys)}")
+        train[k] = v
+    for k in [k for k in data if k in keys]:
+        train[k] = data.pop(k)
+    return train, config_params(data, path)
 
 
 @dataclass(frozen=True)
@@ -371,5 +404,5 @@ def feeder_draw(params: TrainParams, seed: int, k: int) -> dict[str, float]:
 
 
 __all__ = ["DISTRIBUTIONS", "FEEDER_ERRORS", "TRAIN_SPEC", "SheetPath", "TrainParams",
-           "TrainSchedule", "feeder_draw", "most_ppm", "rigid_phase", "sheet_seeds",
-           "train_keys", "train_params"]
+           "TrainSchedule", "feeder_draw", "load_train_config", "most_ppm", "rigid_phase",
+           "sheet_seeds", "train_keys", "train_params"]
