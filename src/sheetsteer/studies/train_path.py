@@ -122,8 +122,8 @@ class TrainParams:
             if getattr(self, name) < 0:
                 raise ConfigError(f"{name} must be >= 0 (a spread), got {getattr(self, name)!r}")
         if (self.ppm is None) == (self.gap_mm is None):
-            raise ConfigError("give the pitch by ppm (pages per minute) or by gap_mm, not "
-                              + ("both" if self.ppm is not None else "neither"))
+            raise ConfigError("give the pitch by ppm (pages per minute) or by gap_mm"
+                              + (", not both" if self.ppm is not None else ""))
         if self.ppm is not None and self.ppm <= 0:
             raise ConfigError(f"ppm must be > 0 (pages per minute), got {self.ppm!r}")
         if self.gap_mm is not None and self.gap_mm <= 0:
