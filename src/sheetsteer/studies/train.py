@@ -66,20 +66,17 @@ class TrainResult:
     out_dir: Path
 
 
-def scheduled_table(table, cols: dict, manifest: dict | None):
-    """The sheet table with the schedule's columns appended (and its manifest kept)."""
+def scheduled_table(table, cols: dict):
+    """The sheet table with the schedule's columns (:data:`SCHEDULE_COLUMNS`) appended."""
     import pyarrow as pa
 
-    from sheetsteer.studies.train_sheets import MANIFEST_KEY, SCHEDULE_COLUMNS
+    from sheetsteer.studies.train_sheets import SCHEDULE_COLUMNS
 
-    keep = [n for n in table.column_names if n not in SCHEDULE_COLUMNS]
-    out = table.select(keep)
+    out = table.select([n for n in table.column_names if n not in SCHEDULE_COLUMNS])
     for name in SCHEDULE_COLUMNS:
         v = cols[name]
-        arr = pa.array(list(v), pa.string()) if name == "failure" else pa.array(v)
-        out = out.append_column(name, arr)
-    if manifest is not None:
-        out = out.replace_schema_metadata({MANIFEST_KEY: json.dumps(manifest)})
+        out = out.append_column(name, pa.array(list(v), pa.string()) if name == "failure"
+                                else pa.array(v))
     return out
 
 
@@ -135,14 +132,13 @@ def run_train(n: int, *, train: TrainParams, base: dict[str, Any] | None = None,
              "compile_s": run.compile_s, "startup_s": run.startup_s,
              "workers": run.workers, "chunks_run": run.chunks_run,
              "chunks_skipped": run.chunks_skipped})
-    from sheetsteer.files import atomic_path, write_text_atomic
+    from sheetsteer.files import write_text_atomic
+    from sheetsteer.studies.sweep import _write_table
     from sheetsteer.studies.train_sheets import _manifest
 
-    manifest = _manifest(n, base, train, seed, chunk_size)
-    import pyarrow.parquet as pq
-
-    with atomic_path(out_dir / SHEETS_FILE) as tmp:
-        pq.write_table(scheduled_table(run.table, cols, manifest), tmp)
+    # the same manifest: --resume finds the sheets whole, whatever the pitch
+    _write_table(scheduled_table(run.table, cols), out_dir / SHEETS_FILE, "parquet",
+                 _manifest(n, base, train, seed, chunk_size))
     if figures:
         train_figures(cols, spec.final_pos_tol_mm, spec.final_phi_tol_deg, out_dir)
     write_text_atomic(out_dir / SUMMARY_FILE,

@@ -334,12 +334,8 @@ def _manifest(n: int, base: dict, train: TrainParams, seed: int, chunk_size: int
     from importlib.metadata import version
 
     tp = {k: v for k, v in train.flat().items() if k not in ("ppm", "gap_mm")}
-    return {"n_sheets": n, "base": base, "train": tp, "seed": seed, "chunk_size": chunk_size,
+    return {"n_runs": n, "base": base, "train": tp, "seed": seed, "chunk_size": chunk_size,
             "version": version("sheetsteer")}
-
-
-#: the Parquet metadata key of a finished table's manifest (for ``resume``)
-MANIFEST_KEY = b"sheetsteer.train.manifest"
 
 
 def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 0,
@@ -387,7 +383,7 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
     out = Path(out)
     parts = out.with_name(out.name + ".parts")
     manifest = _manifest(n, base, train, seed, chunk_size)
-    done = _finished_table(out, manifest) if resume else None
+    done = sw._finished_table(out, manifest) if resume else None
     if done is not None:
         return TrainRun(done, out, n, 0.0, 0.0, 0, 0, math.ceil(n / chunk_size))
     man_path = parts / "manifest.json"
@@ -452,35 +448,10 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
                                                          progress, sampled=True,
                                                          task_fn=run_train_chunk)
     table = sw._assemble(parts, n_chunks, n)
-    _write_table(table, out, manifest)
+    sw._write_table(table, out, "parquet", manifest)
     sw._remove_parts(parts)
     return TrainRun(table, out, n, wall, compile_s, n_workers, len(tasks), skipped,
                     startup_s)
-
-
-def _write_table(table, out: Path, manifest: dict) -> None:
-    import pyarrow.parquet as pq
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    meta = {**(table.schema.metadata or {}), MANIFEST_KEY: json.dumps(manifest)}
-    with atomic_path(out) as tmp:
-        pq.write_table(table.replace_schema_metadata(meta), tmp)
-
-
-def _finished_table(out: Path, manifest: dict):
-    """The table at ``out`` if these very sheets (same manifest) wrote it, else None."""
-    if not out.is_file():
-        return None
-    try:
-        import pyarrow.parquet as pq
-
-        meta = pq.read_schema(out).metadata or {}
-        if json.loads(meta.get(MANIFEST_KEY, b"null")) != manifest:
-            return None
-        table = pq.read_table(out)
-    except Exception:
-        return None  # not ours, or torn: run again
-    return table if table.num_rows == manifest["n_sheets"] else None
 
 
 def table_columns(table) -> dict[str, np.ndarray]:
