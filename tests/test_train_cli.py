@@ -31,6 +31,9 @@ from sheetsteer.cli import main
     (["--ppm", "60", "--feeder-skew", "-1"], "feeder_skew_deg must be >= 0"),
     (["--ppm", "60", "--transfer-nip", "400"], "transfer_nip_mm = 400"),
     (["--max-ppm", "20:80", "--process-speed", "500,0"], "--process-speed must be > 0"),
+    (["--max-ppm", "200:300"], "overlap from 101 ppm on"),
+    (["--max-ppm", "60:80", "--process-speed", "500,500"], "must differ"),
+    (["--ppm", "60", "--process-speed", "5000"], "process_speed_mm_s = 5000"),
 ])
 def test_bad_input_is_one_line_exit_2_and_nothing_written(argv, text, tmp_path, capsys):
     out = tmp_path / "never"
@@ -57,11 +60,11 @@ def test_a_config_with_a_per_sheet_key_is_refused(tmp_path, capsys):
 def test_a_train_writes_its_folder(tmp_path, capsys):
     out = tmp_path / "t"
     cfg = tmp_path / "c.toml"
-    cfg.write_text("[train]\nppm = 70\nfeeder_timing_mm = 0.05\n")
+    cfg.write_text("process_speed_mm_s = 420.0\n[train]\nppm = 70\nfeeder_timing_mm = 0.05\n")
     assert main(["train", "--sheets", "6", "--config", str(cfg), "--noise", "--out", str(out),
                  "--workers", "0", "--quiet", "--no-figures"]) == 0
     text = capsys.readouterr().out
-    assert "6 sheets at 500 mm/s, 70 ppm" in text and "steering window 133 mm" in text
+    assert "6 sheets at 420 mm/s, 70 ppm" in text and "steering window 133 mm" in text
     s = json.loads((out / "summary.json").read_text())
     assert s["sheets"] == 6 and s["train"]["ppm"] == 70 and s["train"]["feeder_timing_mm"] == 0.05
     assert s["base"]["control_rate_hz"] == 2000.0 and s["base"]["sensor_noise"] is True

@@ -185,8 +185,14 @@ def throughput_study(speeds: list[float], ppm_range: tuple[int, int], *, train: 
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
             raise ConfigError(f"process speeds must be > 0 mm/s, got {v!r}")
         paths[v] = check_train({**base, "process_speed_mm_s": float(v)}, train, pitch=False)
-    if len(set(paths)) != len(paths):
+    if len(set(speeds)) != len(speeds):
         raise ConfigError("the process speeds must differ")
+    for v, path in paths.items():
+        if lo >= most_ppm(path.sheet_length_mm, v):
+            raise ConfigError(
+                f"--max-ppm {lo}:{hi}: at {v:g} mm/s the {path.sheet_length_mm:g} mm sheets "
+                f"overlap from {most_ppm(path.sheet_length_mm, v):.4g} ppm on: give a LO "
+                "below that")
     out_dir = Path(out_dir)
     result = {"target_yield": target_yield, "ppm_range": [lo, hi], "seed": seed,
               "sheets_per_speed": n,

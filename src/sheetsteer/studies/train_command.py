@@ -63,9 +63,9 @@ def register(sub) -> argparse.ArgumentParser:
     t.add_argument("--max-ppm", metavar="LO:HI",
                    help="the throughput study: the highest whole ppm in LO..HI with yield "
                    ">= 99.9 %% within spec")
-    t.add_argument("--process-speed", default="500", metavar="MM_S[,MM_S...]",
-                   help="process speed [mm/s] (default 500); with --max-ppm several, "
-                   "e.g. 420,500,600, one curve each")
+    t.add_argument("--process-speed", default=None, metavar="MM_S[,MM_S...]",
+                   help="process speed [mm/s] (default: the config's process_speed_mm_s, "
+                   "else 500); with --max-ppm several, e.g. 420,500,600, one curve each")
     t.add_argument("--seed", type=int, default=0, metavar="S",
                    help="the train's seed: sheet k's draws and noise come from [S, k]")
     t.add_argument("--upstream-nip", type=_number("--upstream-nip"), metavar="MM",
@@ -196,8 +196,9 @@ def cmd_train(args: argparse.Namespace) -> int:
     _check_int("--sheets", args.sheets, 1, MAX_SHEETS)
     _check_int("--workers", args.workers, 0)
     _check_int("--chunk-size", args.chunk_size, 1)
-    speeds = _speeds(args.process_speed)
     train_kw, base = train_inputs(args)
+    config_speed = base.pop("process_speed_mm_s", 500.0)
+    speeds = _speeds(args.process_speed) if args.process_speed is not None else [config_speed]
     chunk = DEFAULT_CHUNK_SIZE if args.chunk_size is None else args.chunk_size
     if args.max_ppm is not None:
         if "ppm" in train_kw or "gap_mm" in train_kw:
