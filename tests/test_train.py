@@ -167,3 +167,19 @@ def test_an_interrupted_train_resumes_to_the_same_table(tmp_path, monkeypatch):
     done = run_sheets(7, train=train, base=base, seed=2, out=out, workers=0, chunk_size=3,
                       resume=True)
     assert done.chunks_run == 0
+
+
+def test_a_draw_that_makes_no_run_is_an_invalid_sheet_and_jams_the_next():
+    """A 50 deg feeder skew makes no valid window (|phi0| < 45 deg): the sheet fails as
+    ``invalid`` with the scenario's message, is never ready, and its successor is late."""
+    train = train_params(ppm=80.0, feeder_skew_mean_deg=50.0, feeder_skew_deg=0.0)
+    row = sheet_row(train_base(BASE), train, 297.0, 0, 0)
+    assert row["own_failure"] == "invalid" and "phi0_deg" in row["message"]
+    assert row["ready_time_s"] == math.inf and row["lateral_error_mm"] is None
+    cols = {"sheet": np.arange(2), "ready_time_s": np.array([row["ready_time_s"], 0.0]),
+            "next_feeder_timing_mm": np.zeros(2),
+            "own_failure": np.array([row["own_failure"], ""], dtype=object)}
+    from sheetsteer.studies.train_path import TrainSchedule
+
+    out = train_sheets.apply_schedule(cols, TrainSchedule(train, 297.0, 500.0))
+    assert out["failure"].tolist() == ["invalid", "late"]

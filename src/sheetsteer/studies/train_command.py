@@ -202,7 +202,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     chunk = DEFAULT_CHUNK_SIZE if args.chunk_size is None else args.chunk_size
     if args.max_ppm is not None:
         if "ppm" in train_kw or "gap_mm" in train_kw:
-            raise ConfigError("--max-ppm finds the pitch: give no --ppm or --gap-mm with it")
+            raise ConfigError("--max-ppm finds the pitch: give no --ppm or --gap-mm with it (nor "
+                              "ppm or gap_mm in --config)")
         return _study(args, speeds, train_kw, base, chunk)
     if len(speeds) > 1:
         raise ConfigError("a train runs at one --process-speed; several are for --max-ppm")
