@@ -202,8 +202,9 @@ def plot_histograms(cols: dict[str, np.ndarray], pos_tol_mm: float, phi_tol_deg:
         v = np.asarray(cols[col], float) * scale
         v = v[np.isfinite(v)]
         tol = (pos_tol_mm * 1e3) if unit == "um" else phi_tol_deg
-        if len(v):
-            ax.hist(v, bins=50, color="C0")
+        if len(v):  # bins across the spec and the data alike, so both show to scale
+            lo, hi = min(v.min(), -tol), max(v.max(), tol)
+            ax.hist(v, bins=np.linspace(lo, hi, 61), color="C0")
         for s in (-tol, tol):
             ax.axvline(s, color="C3", ls="--", lw=1, label="spec" if s > 0 else None)
         ax.set_xlabel(f"{name.replace('_', ' ')} [{unit}]")
