@@ -14,7 +14,7 @@ import pytest
 
 from sheetsteer import paper_scenario, simulate
 from sheetsteer.estimation import edge_faults as ef
-from sheetsteer.estimation.observer import ObserverParams
+from sheetsteer.estimation.params import ObserverParams, chi2_1_quantile
 from sheetsteer.sensing.edge_sensors import SensingParams, pack_sensing
 
 EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
@@ -27,9 +27,9 @@ def stuck(sensor, at=1.0, for_s=14.0, **kw):
 
 def test_chi_square_threshold_is_the_normal_quantile_squared():
     """P(chi2_1 > c) = alpha: 6.109^2 at 1e-9 (two-sided normal tail 1e-9), 3.29^2 at 1e-3."""
-    assert ef.chi2_1_quantile(1e-9) == pytest.approx(6.10941 ** 2, rel=1e-4)
-    assert ef.chi2_1_quantile(1e-3) == pytest.approx(3.29053 ** 2, rel=1e-4)
-    assert math.erfc(math.sqrt(ef.chi2_1_quantile(1e-6) / 2.0)) == pytest.approx(1e-6, rel=1e-6)
+    assert chi2_1_quantile(1e-9) == pytest.approx(6.10941 ** 2, rel=1e-4)
+    assert chi2_1_quantile(1e-3) == pytest.approx(3.29053 ** 2, rel=1e-4)
+    assert math.erfc(math.sqrt(chi2_1_quantile(1e-6) / 2.0)) == pytest.approx(1e-6, rel=1e-6)
 
 
 def test_differential_of_a_stuck_side_sensor_by_hand():
@@ -50,7 +50,7 @@ def test_differential_of_a_stuck_side_sensor_by_hand():
     assert d == pytest.approx(-0.2, abs=1e-12)
     assert var == pytest.approx(3e-5 + q_pos * 0.03 + q_phi * 100.0 ** 2 * 0.03, rel=1e-9)
     # 0.2 mm against sigma 9.8 um: 20 sigma, beyond the 6.1 sigma of the default alarm
-    assert d * d / var > ef.chi2_1_quantile(ObserverParams().obs_fault_alarm)
+    assert d * d / var > chi2_1_quantile(ObserverParams().obs_fault_alarm)
 
 
 @pytest.fixture(scope="module")

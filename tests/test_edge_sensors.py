@@ -13,6 +13,7 @@ from sheetsteer import ConfigError, on_the_fly_scenario, paper_scenario
 from sheetsteer.model import symbolic
 from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
+    EdgeReadings,
     LayoutError,
     SensingParams,
     check_layout,
@@ -101,10 +102,9 @@ def test_visibility_field_of_view_and_sheet():
 def readings(ep, x_prev, x_now, k=1, t_prev=0.0, t=0.0005, noise=None, held=None):
     nk = np.zeros((N_EDGE, 4)) if noise is None else noise
     held = np.full(N_EDGE, np.nan) if held is None else held
-    val, valid, tau, nscan = (np.zeros(N_EDGE) for _ in range(4))
-    edge_readings(k, t_prev, t, np.asarray(x_prev, float), np.asarray(x_now, float), nk, ep,
-                  held, val, valid, tau, nscan)
-    return val, valid, tau, nscan
+    rd = EdgeReadings(*(np.zeros(N_EDGE) for _ in range(4)), held)
+    edge_readings(k, t_prev, t, np.asarray(x_prev, float), np.asarray(x_now, float), nk, ep, rd)
+    return rd.value, rd.valid, rd.tau, rd.nscan
 
 
 def test_no_reading_is_nan_with_flag_zero_and_zero_is_a_reading():

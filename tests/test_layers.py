@@ -174,6 +174,8 @@ def _compiled_sources(mod_path: str) -> set[str]:
 @pytest.mark.parametrize("module, kernel", [
     ("sheetsteer.engines._fast_kernel", "engines/_fast_kernel.py"),
     ("sheetsteer.engines._sampled_kernel", "engines/_sampled_kernel.py"),
+    ("sheetsteer.engines.sensing", "estimation/observer.py"),
+    ("sheetsteer.engines.sensing", "engines/sensing.py"),
     ("sheetsteer.model.compliance", "model/compliance.py")])
 def test_a_compiled_kernels_cache_watches_every_source_it_is_built_from(module, kernel):
     """``SOURCES`` decides when numba's cache is dropped: a module of ``@jitable`` code that
@@ -201,3 +203,20 @@ def test_the_observers_stale_cache_is_dropped_where_numba_keeps_it(tmp_path, mon
     assert sensing.compiled_tick() is sensing.observer_tick
     assert not stale.exists()
     assert (tmp_path / "sheetsteer-observer.stamp").exists()
+
+
+def test_the_observer_samples_stale_cache_is_dropped(tmp_path, monkeypatch):
+    """Both sampled loops run the observer through ``sense_and_estimate`` (engines/sensing.py):
+    its cache, ``sensing.sense_and_estimate-*.nbi``, goes when any observer source changes."""
+    import sheetsteer.jit as jit
+    from sheetsteer.engines import sensing
+
+    stale = tmp_path / "sensing.sense_and_estimate-97.py311.nbi"
+    stale.write_text("stale")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(jit, "Jit", lambda: (lambda fn: fn))  # no compile: only the drop
+    monkeypatch.setattr(sensing, "_SAMPLE", None)
+    assert sensing.compiled_sample() is sensing.sense_and_estimate
+    assert not stale.exists()
+    assert (tmp_path / "sheetsteer-sensing.stamp").read_text() == jit.source_hash(
+        sensing.SOURCES)

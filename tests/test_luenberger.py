@@ -15,33 +15,30 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
+from sheetsteer.estimation.ekf import ekf_predict
 from sheetsteer.estimation.luenberger import (
     double_pole_gains,
     edge_correct,
     first_order_gain,
     pole_pair_gains,
 )
-from sheetsteer.estimation.observer import (
-    N_STATS,
+from sheetsteer.estimation.observer import observer_tick
+from sheetsteer.estimation.params import (
     ObserverParams,
-    ekf_predict,
-    filter_size,
     initial_estimate,
-    observer_tick,
+    observer_arrays,
     pack_observer,
-    work_rows,
 )
 from sheetsteer.model.actuators import ActuatorParams, pack_actuators
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
+    EdgeReadings,
     SensingParams,
     edge_crossing,
     edge_jacobian,
     pack_sensing,
 )
-from sheetsteer.sensing.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.sensing.measurement import SensorParams
 
 RATE = 5000.0  # the default line rate [Hz]
@@ -83,22 +80,20 @@ class Observer:
         self.ep = pack_sensing(SensingParams(), 297.0, 210.0, 0.0, False)
         self.ap = pack_actuators(ActuatorParams())
         self.xh, self.p = initial_estimate(np.zeros(N_STATE), self.opar, compliant, 50.0)
-        nf = filter_size(compliant)
-        self.w = np.zeros((work_rows(nf), nf))
-        self.stats = np.zeros(N_STATS)
-        self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
-        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-        self.acq, self.abuf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
+        self.ob = observer_arrays(self.xh, self.p, 1)
+        self.w, self.stats, self.acq = self.ob.w, self.ob.stats, self.ob.acq
         self.p[:3, :3] = np.diag([1e-4, 1e-4, 1e-8])  # a fixed pose: nothing gated
         self.r_scan = 1e-6  # [mm^2]
+        # the edge correction's own test: that scan variance, no gate
+        self.op_edges = self.op._replace(r_edge_scan=self.r_scan, gate=0.0)
 
     def step(self, truth, valid, nscan, dt):
         ekf_predict(self.xh, self.p, np.zeros(4), dt, self.ap, self.op, self.w)
         ev = np.array([edge_crossing(self.ep, i, *truth)[0] for i in range(N_EDGE)])
-        edge_correct(self.xh, self.p, ev, np.asarray(valid, float), np.zeros(N_EDGE),
-                     np.asarray(nscan, float), self.ep, (0.0, 0.0, 0.0), self.r_scan, 0.0,
-                     self.opar.luen_pose_rad_s, self.opar.luen_creep_rad_s,
-                     self.opar.luen_skew_length_mm, self.stats, self.w)
+        rd = EdgeReadings(ev, np.asarray(valid, float), np.zeros(N_EDGE),
+                          np.asarray(nscan, float), np.full(N_EDGE, np.nan))
+        edge_correct(self.xh, self.p, rd, self.ep, (0.0, 0.0, 0.0), self.op_edges, self.stats,
+                     self.w)
 
 
 def _jacobian(ep, sensors, pose):
@@ -269,12 +264,9 @@ def test_readings_that_fix_no_independent_coordinates_leave_the_estimate():
     """The singular point: two side sensors on one line give equal H rows, so H W H^T is
     singular; the correction is skipped (the estimate stays, finite) rather than divided
     by zero."""
-    from sheetsteer.sensing.edge_sensors import E_LINE, E_PER
-
     ob = Observer()
-    ep = list(ob.ep)
-    ep[E_PER + E_LINE] = ep[E_LINE]  # sensor 2 on sensor 1's line
-    ob.ep = tuple(ep)
+    line = ob.ep.line
+    ob.ep = ob.ep._replace(line=(line[0], line[0], line[2]))  # sensor 2 on sensor 1's line
     ob.xh[:3] = (0.01, 0.02, 1e-4)
     before = ob.xh.copy()
     ob.step(np.zeros(3), [1.0, 1.0, 0.0], [2.0, 2.0, 0.0], 5e-4)
@@ -296,8 +288,6 @@ def test_tick_compiled_equals_tick_in_python(compliant):
     for ob in obs:
         ob.xh[S.THETA1_DOT] = ob.xh[S.THETA2_DOT] = 2.0
         ob.p[:3, :3] = np.diag([400.0, 400.0, math.radians(5.0) ** 2])
-    arrs = [[np.zeros(N_ENC), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
-            for _ in range(2)]
     tick = compiled_tick()
     x_prev = x.copy()
     t_s = 5e-4
@@ -308,10 +298,8 @@ def test_tick_compiled_equals_tick_in_python(compliant):
         x_new[S.THETA1] = x_new[S.THETA2] = 2.0 * t
         u = 0.1 * rng.standard_normal(4)
         en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
-        for fn, ob, a in ((observer_tick, obs[0], arrs[0]), (tick, obs[1], arrs[1])):
-            fn(k, (k - 1) * t_s, t, x_prev, x_new, u, en, sn, ob.ep, ob.op, ob.ap, ob.xh, ob.p,
-               ob.w, ob.wv, ob.wm, ob.ph, ob.hrow, *a, ob.stats, ob.acq, ob.abuf,
-               np.zeros((1, N_HIST_COLS)))
+        for fn, ob in ((observer_tick, obs[0]), (tick, obs[1])):
+            fn(k, (k - 1) * t_s, t, x_prev, x_new, u, en, sn, ob.ep, ob.op, ob.ap, ob.ob)
         x_prev = x_new
     fa, fb = obs
     assert fa.acq[0] == 0.0 and fa.stats[0] > 40  # handed over: the observer corrected
@@ -330,14 +318,11 @@ def test_noise_left_in_the_pose_is_the_designed_first_order_filters():
     numba = pytest.importorskip("numba")
 
     @numba.njit
-    def run(xh, p, ep, noise, r_scan, omega, omega_c, ell, stats, w, out):
-        ev, valid = np.zeros(3), np.ones(3)
-        tau, nscan = np.zeros(3), np.full(3, 2.0)
+    def run(xh, p, ep, noise, rd, op, stats, w, out):
         for k in range(noise.shape[0]):
             for i in range(3):
-                ev[i] = edge_crossing(ep, i, 0.0, 0.0, 0.0)[0] + noise[k, i]
-            edge_correct(xh, p, ev, valid, tau, nscan, ep, (0.0, 0.0, 0.0), r_scan, 0.0,
-                         omega, omega_c, ell, stats, w)
+                rd.value[i] = edge_crossing(ep, i, 0.0, 0.0, 0.0)[0] + noise[k, i]
+            edge_correct(xh, p, rd, ep, (0.0, 0.0, 0.0), op, stats, w)
             for j in range(3):
                 out[k, j] = xh[j]
 
@@ -346,8 +331,9 @@ def test_noise_left_in_the_pose_is_the_designed_first_order_filters():
     noise = np.random.default_rng(7).standard_normal((200_000, 3)) * math.sqrt(r_scan / n)
     out = np.empty_like(noise)
     ob.p[:] = 0.0
-    run(ob.xh, ob.p, ob.ep, noise, r_scan, ob.opar.luen_pose_rad_s, ob.opar.luen_creep_rad_s,
-        ob.opar.luen_skew_length_mm, ob.stats, ob.w, out)
+    rd = EdgeReadings(np.zeros(3), np.ones(3), np.zeros(3), np.full(3, 2.0), np.zeros(3))
+    run(ob.xh, ob.p, ob.ep, noise, rd, ob.op._replace(r_edge_scan=r_scan, gate=0.0), ob.stats,
+        ob.w, out)
     a = 1.0 - math.exp(-ob.opar.luen_pose_rad_s * n / RATE)
     h_inv = np.linalg.inv(_jacobian(ob.ep, range(3), np.zeros(3)))
     want = h_inv @ np.diag(np.full(3, a / (2.0 - a) * r_scan / n)) @ h_inv.T

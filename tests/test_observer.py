@@ -13,18 +13,12 @@ from scipy.linalg import solve_discrete_are
 
 from sheetsteer import paper_scenario, simulate
 from sheetsteer.estimation import acquisition
-from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
-from sheetsteer.estimation.observer import (
-    N_STATS,
-    O_R_EDGE_SCAN,
-    O_R_THETA,
+from sheetsteer.estimation.ekf import ekf_correct, ekf_predict, held_creep
+from sheetsteer.estimation.observer import acquire_tick, observer_tick
+from sheetsteer.estimation.params import (
     ObserverParams,
-    acquire_tick,
-    ekf_correct,
-    ekf_predict,
-    held_creep,
     initial_estimate,
-    observer_tick,
+    observer_arrays,
     pack_observer,
     work_rows,
 )
@@ -32,12 +26,12 @@ from sheetsteer.model.actuators import ActuatorParams, pack_actuators
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
+    EdgeReadings,
     SensingParams,
     edge_crossing,
     edge_jacobian,
     pack_sensing,
 )
-from sheetsteer.sensing.encoders import N_ENC, N_HIST_COLS
 from sheetsteer.sensing.measurement import SensorParams
 
 T = 5e-4
@@ -52,31 +46,29 @@ class Filter:
                                 50.0, noise=False)
         self.ep = pack_sensing(SensingParams(), 297.0, 210.0, 0.0, False)
         self.ap = pack_actuators(ActuatorParams())
-        self.xh, self.p = initial_estimate(np.asarray(x0, float), ObserverParams(**obs))
-        self.w = np.zeros((work_rows(N_STATE), N_STATE))
-        self.ph, self.hrow = np.zeros(N_STATE), np.zeros(N_STATE)
-        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-        self.acq, self.abuf = np.zeros(N_ACQ), np.zeros((ACQ_CAPACITY, N_BUF_COLS))
-        self.stats = np.zeros(N_STATS)
-        self.e = held_creep(self.w)  # the modelled creep (zero: rigid)
+        xh, p = initial_estimate(np.asarray(x0, float), ObserverParams(**obs))
+        self.ob = observer_arrays(xh, p, 1)
+        self.xh, self.p, self.acq, self.stats = xh, p, self.ob.acq, self.ob.stats
+        self.e = held_creep(self.ob.w)  # the modelled creep (zero: rigid)
 
     def predict(self):
-        ekf_predict(self.xh, self.p, np.zeros(4), T, self.ap, self.op, self.w)
+        ekf_predict(self.xh, self.p, np.zeros(4), T, self.ap, self.op, self.ob.w)
 
     def correct(self, truth, edges=True, first=False):
         enc = np.array([truth[S.THETA1], truth[S.THETA2], truth[S.PHI1], truth[S.PHI2]])
         ev = np.array([edge_crossing(self.ep, i, *truth[:3])[0] for i in range(N_EDGE)])
-        valid = np.full(N_EDGE, 1.0 if edges else 0.0)
-        tau, nscan = np.zeros(N_EDGE), np.full(N_EDGE, 2.0)
+        rd = EdgeReadings(ev, np.full(N_EDGE, 1.0 if edges else 0.0), np.zeros(N_EDGE),
+                          np.full(N_EDGE, 2.0), np.full(N_EDGE, np.nan))
+        op = self.op._replace(gate=0.0)
+        ob = self.ob
         if first:
             acquisition.start(self.acq, self.p[0, 0], self.p[1, 1], self.p[2, 2])
-            ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
-                        self.ph, self.hrow, self.stats, self.e, False)
-            acquire_tick(0.0, self.xh, self.p, ev, valid, tau, nscan, self.ep, self.op, self.acq,
-                         self.abuf, self.wv, self.wm, self.stats, self.e)
+            ekf_correct(self.xh, self.p, enc, rd, self.ep, op, ob.ph, ob.hrow, self.stats,
+                        self.e, False)
+            acquire_tick(0.0, ob, rd, self.ep, op, self.e)
         else:
-            ekf_correct(self.xh, self.p, enc, ev, valid, tau, nscan, self.ep, self.op, 0.0,
-                        self.ph, self.hrow, self.stats, self.e)
+            ekf_correct(self.xh, self.p, enc, rd, self.ep, op, ob.ph, ob.hrow, self.stats,
+                        self.e)
 
 
 def test_encoder_channel_reaches_the_riccati_solution():
@@ -90,7 +82,7 @@ def test_encoder_channel_reaches_the_riccati_solution():
     F = np.array([[1.0, T], [0.0, 1.0]])
     Q = np.diag([0.0, 50.0 ** 2 * T])
     H = np.array([[1.0, 0.0]])
-    R = np.array([[f.op[O_R_THETA]]])
+    R = np.array([[f.op.r_theta]])
     prior = solve_discrete_are(F.T, H.T, Q, R)
     post = prior - prior @ H.T @ np.linalg.inv(H @ prior @ H.T + R) @ H @ prior
     idx = [S.THETA1, S.THETA1_DOT]
@@ -109,7 +101,7 @@ def test_static_pose_covariance_is_the_information_sum():
         f.predict()
         f.correct(truth)
     info = np.linalg.inv(np.diag([20.0 ** 2, 20.0 ** 2, math.radians(5.0) ** 2]))
-    r = f.op[O_R_EDGE_SCAN] / 2.0
+    r = f.op.r_edge_scan / 2.0
     for i in range(N_EDGE):
         h = np.array(edge_jacobian(f.ep, i, 0.0, 0.0, 0.0))
         info += n * np.outer(h, h) / r
@@ -137,8 +129,6 @@ def test_tick_compiled_equals_tick_in_python():
     x[:3] = (20.0, 10.0, math.radians(-5.0))
     x[S.THETA1_DOT] = x[S.THETA2_DOT] = 2.0
     fa, fb = Filter(np.zeros(N_STATE)), Filter(np.zeros(N_STATE))
-    arrs = [[np.zeros(N_ENC), *(np.zeros(N_EDGE) for _ in range(4)), np.full(N_EDGE, np.nan)]
-            for _ in range(2)]
     tick = compiled_tick()
     x_prev = x.copy()
     for k in range(40):
@@ -148,10 +138,8 @@ def test_tick_compiled_equals_tick_in_python():
         x_new[S.THETA1] = x_new[S.THETA2] = 2.0 * t
         u = rng.standard_normal(4)
         en, sn = rng.standard_normal((N_EDGE, 3)), rng.standard_normal(7)
-        for fn, f, a in ((observer_tick, fa, arrs[0]), (tick, fb, arrs[1])):
-            fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.xh, f.p, f.w,
-               f.wv, f.wm, f.ph, f.hrow, *a, f.stats, f.acq, f.abuf,
-               np.zeros((1, N_HIST_COLS)))
+        for fn, f in ((observer_tick, fa), (tick, fb)):
+            fn(k, (k - 1) * T, t, x_prev, x_new, u, en, sn, f.ep, f.op, f.ap, f.ob)
         x_prev = x_new
     assert fa.acq[0] == 1.0 and fa.acq[1] > 0  # still acquiring, with readings
     np.testing.assert_allclose(fa.acq, fb.acq, rtol=1e-12, atol=1e-12)
@@ -240,7 +228,7 @@ def test_model_creep_in_straight_rolling_is_the_hand_balance(drag_n, ratio):
     times the ratio (0.3 N x 2/3: the default's)."""
     import dataclasses
 
-    from sheetsteer.estimation.observer import model_creep
+    from sheetsteer.estimation.ekf import model_creep
     from sheetsteer.model.compliance import ContactParams
 
     contact = ContactParams(plant="compliant", drag_n=drag_n)

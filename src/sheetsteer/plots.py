@@ -213,11 +213,6 @@ def plot_sensor_layout(sc, ax=None):
     the start (a dot where the edge is in view, a cross where it is not).
     """
     from sheetsteer.sensing.edge_sensors import (
-        E_CENTRE,
-        E_HALF_FOV,
-        E_KIND,
-        E_LINE,
-        E_PER,
         N_EDGE,
         SENSOR_NAMES,
         SIDE,
@@ -243,9 +238,8 @@ def plot_sensor_layout(sc, ax=None):
     ax.plot([0, 0], [b, -b], "o", color="k", ms=7, zorder=4, label="nips (0, ±b)")
     ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm, sc.x_target_mm, False)
     for i in range(N_EDGE):
-        o = i * E_PER
-        line, centre, half = ep[o + E_LINE], ep[o + E_CENTRE], ep[o + E_HALF_FOV]
-        side = ep[o + E_KIND] == SIDE
+        line, centre, half = ep.line[i], ep.centre[i], ep.half_fov[i]
+        side = ep.kind[i] == SIDE
         xs, ys = ([line, line], [centre - half, centre + half]) if side else (
             [centre - half, centre + half], [line, line])
         ax.plot(xs, ys, color="#c0392b", lw=5, solid_capstyle="butt", zorder=3,

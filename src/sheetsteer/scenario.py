@@ -19,7 +19,7 @@ from typing import Any
 
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
-from sheetsteer.estimation.observer import ObserverParams
+from sheetsteer.estimation.params import ObserverParams
 from sheetsteer.model.actuators import ActuatorParams, SampledParams
 from sheetsteer.model.compliance import ContactParams
 from sheetsteer.model.params import (

@@ -26,7 +26,8 @@ from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
-from sheetsteer.estimation.observer import controller_view, observer_tick
+from sheetsteer.engines.sensing import SOURCES as OBSERVER_SOURCES
+from sheetsteer.engines.sensing import sense_and_estimate
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.actuators import (
@@ -50,9 +51,7 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py", "estimation/observer.py", "estimation/luenberger.py",
-           "sensing/edge_sensors.py",
-           "estimation/acquisition.py", "sensing/encoders.py", "estimation/edge_faults.py")
+           "control/plan_reference.py", *OBSERVER_SOURCES)
 
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)
 ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
@@ -189,8 +188,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         max_chain, max_jumps, ap, sp, rng, cp, compliant, spec, record,
         o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, edges, ob):
     """The loop.  ``edges``: the controller reads the observer's estimate
-    (:func:`~sheetsteer.estimation.observer.observer_tick` on the arrays of the tuple ``ob``,
-    an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records)."""
+    (:func:`~sheetsteer.engines.sensing.sense_and_estimate` on ``ob``, an
+    :class:`~sheetsteer.engines.sensing.ObserverRun`, which it also records)."""
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
@@ -240,21 +239,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
         if noisy:  # drawn here, in noise_draws' order: no (n_ticks, 7) block per run
             draw_noise(rng, nz)
         if edges:
-            observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
-                          ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
-                          ob[14], ob[15], ob[16], ob[17], ob[18], ob[24], ob[25], ob[26])
-            controller_view(ob[5], ob[12], ob[4], y)
-            for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
-                ob[19][k, i] = ob[5][i]
-            for i in range(n):
-                ob[1][i] = x[i]
-                ob[22][k, i] = x[i]
-            for i in range(3):
-                ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
-                for i2 in range(3):
-                    ob[20][k, i, i2] = ob[6][i, i2]
-            ob[21][k] = t
-            ob[0][0] = t
+            sense_and_estimate(k, t, x, u, nz, ap, ob, y)
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins

@@ -12,43 +12,113 @@ it runs is a ``@jitable`` kernel of :mod:`sheetsteer.sensing.edge_sensors` and
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
-from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.estimation.edge_faults import FM_BASE, isolation_summary
-from sheetsteer.estimation.observer import (
-    N_OP,
-    N_STATS,
-    controller_view,
-    filter_size,
+from sheetsteer.estimation.ekf import slip_estimate
+from sheetsteer.estimation.observer import controller_view, observer_tick
+from sheetsteer.estimation.params import (
+    ObserverArrays,
+    PackedObserver,
     initial_estimate,
-    observer_tick,
+    observer_arrays,
     pack_observer,
-    slip_estimate,
-    work_rows,
 )
-from sheetsteer.jit import HAVE_NUMBA
+from sheetsteer.jit import HAVE_NUMBA, jitable
 from sheetsteer.model.actuators import pack_actuators
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.edge_sensors import (
     N_EDGE,
-    N_EP,
     SENSOR_NAMES,
+    EdgeTable,
+    SensingParams,
     edge_noise_draws,
     pack_sensing,
 )
-from sheetsteer.sensing.encoders import N_ENC, N_HIST_COLS, history_rows
+from sheetsteer.sensing.encoders import history_rows
 
-#: the sources the compiled observer is built from (relative to the package)
-SOURCES = ("engines/sensing.py", "estimation/observer.py", "estimation/luenberger.py",
+#: the sources the compiled observer is built from (relative to the package); the
+#: compiled sampled loop, which calls :func:`sense_and_estimate`, lists them too
+SOURCES = ("engines/sensing.py", "estimation/observer.py", "estimation/ekf.py",
+           "estimation/params.py", "estimation/luenberger.py",
            "estimation/acquisition.py", "estimation/edge_faults.py",
            "sensing/edge_sensors.py", "sensing/encoders.py",
            "model/_generated.py", "model/actuators.py", "sensing/measurement.py", "model/state.py",
            "model/numeric.py",
            "model/compliance.py")
 _TICK = None
+_SAMPLE = None
 _SLIPS = None
+
+
+class ObserverRun(NamedTuple):
+    """One run's observer as the sampled loops hand it to :func:`sense_and_estimate`: its
+    constants, its arrays, and the records it fills (n: the run's samples, nf:
+    :func:`~sheetsteer.estimation.params.filter_size`).  Built by :func:`observer_run`."""
+
+    ep: EdgeTable  # the edge sensors
+    op: PackedObserver  # the observer's parameters
+    arrays: ObserverArrays  # its estimate, memory and work space
+    edge_noise: np.ndarray  # (n, N_EDGE, scans) the scans' standard normals
+    t_prev: np.ndarray  # (1,) the last sample's time [s]
+    x_prev: np.ndarray  # (N_STATE,) the last sample's true plant state
+    est: np.ndarray  # (n, nf) the estimate at each sample
+    cov: np.ndarray  # (n, 3, 3) the covariance of (x, y [mm], phi [rad]) at each sample
+    t: np.ndarray  # (n,) the sample times [s] (NaN: not reached)
+    truth: np.ndarray  # (n, N_STATE) the true plant state at each sample
+    seen: np.ndarray  # (n, N_EDGE) 1.0 where the sensor gave a reading
+
+
+def observer_run(ep: EdgeTable, op: PackedObserver, xh: np.ndarray, p: np.ndarray,
+                 edge_noise: np.ndarray, history: int) -> ObserverRun:
+    """Fresh arrays and empty records for a run of ``edge_noise.shape[0]`` samples of an
+    observer starting at (``xh``, ``p``) (kept, not copied; ``history``: the encoders' ring
+    rows)."""
+    n, nf = edge_noise.shape[0], xh.shape[0]
+    return ObserverRun(ep=ep, op=op, arrays=observer_arrays(xh, p, history),
+                       edge_noise=edge_noise, t_prev=np.zeros(1), x_prev=np.zeros(N_STATE),
+                       est=np.full((n, nf), np.nan), cov=np.full((n, 3, 3), np.nan),
+                       t=np.full(n, np.nan), truth=np.full((n, N_STATE), np.nan),
+                       seen=np.zeros((n, N_EDGE)))
+
+
+def idle_kernel_arrays() -> ObserverRun:
+    """An :class:`ObserverRun` of the compiled loop's types for ``sensing = "ideal"`` (never
+    read): :func:`observer_run` of one sample, a rigid filter and the default parameters."""
+    xh, p = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
+    return observer_run(pack_sensing(SensingParams(), 1.0, 1.0, 0.0, False), PackedObserver(),
+                        xh, p, np.zeros((1, N_EDGE, 1)), 1)
+
+
+@jitable
+def sense_and_estimate(k, t, x, u_held, state_noise_k, ap, run, y):
+    """Control sample k at time t [s] of ``sensing = "edges"``: the readings of the true
+    plant state ``x`` and the observer's update
+    (:func:`~sheetsteer.estimation.observer.observer_tick`, under the command ``u_held``
+    held over the last period, with the sample's standard normals ``state_noise_k``), what
+    the controller reads into ``y`` (:func:`~sheetsteer.estimation.observer.controller_view`),
+    and the sample's records in ``run`` (an :class:`ObserverRun`; ``ap``: the packed
+    actuators).  Both sampled loops call this."""
+    ob = run.arrays
+    observer_tick(k, run.t_prev[0], t, run.x_prev, x, u_held, run.edge_noise[k],
+                  state_noise_k, run.ep, run.op, ap, ob)
+    controller_view(ob.xh, ob.enc, run.op, y)
+    if k < run.t.shape[0]:
+        for i in range(ob.xh.shape[0]):  # the filter's state (with the creep twist)
+            run.est[k, i] = ob.xh[i]
+        for i in range(N_STATE):
+            run.truth[k, i] = x[i]
+        for i in range(N_EDGE):
+            run.seen[k, i] = 1.0 if ob.readings.valid[i] > 0.0 else 0.0
+        for i in range(3):
+            for i2 in range(3):
+                run.cov[k, i, i2] = ob.p[i, i2]
+        run.t[k] = t
+    for i in range(N_STATE):
+        run.x_prev[i] = x[i]
+    run.t_prev[0] = t
 
 
 def slip_series(est, op, out):
@@ -102,16 +172,15 @@ def compiled_tick():
     return _TICK
 
 
-def idle_kernel_arrays() -> tuple:
-    """An ``ob`` tuple of the compiled loop's types for ``sensing = "ideal"`` (never read)."""
-    v, m = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-    e = np.zeros(N_EDGE)  # the shapes do not matter, only the types
-    return (np.zeros(1), v, np.zeros((1, N_EDGE, 1)), (0.0,) * N_EP, (0.0,) * N_OP, v.copy(),
-            m, np.zeros((work_rows(N_STATE), N_STATE)), v.copy(), m.copy(), v.copy(), v.copy(),
-            np.zeros(N_ENC), e, e.copy(), e.copy(), e.copy(), e.copy(), np.zeros(N_STATS),
-            np.zeros((1, N_STATE)), np.zeros((1, 3, 3)), np.zeros(1), np.zeros((1, N_STATE)),
-            np.zeros((1, N_EDGE)), np.zeros(N_ACQ), np.zeros((1, N_BUF_COLS)),
-            np.zeros((1, N_HIST_COLS)))
+def compiled_sample():
+    """:func:`sense_and_estimate` compiled (numba's cache, dropped when a source changes)."""
+    global _SAMPLE
+    if _SAMPLE is None:
+        from sheetsteer.jit import Jit, drop_stale_cache
+
+        drop_stale_cache("sensing", SOURCES)
+        _SAMPLE = Jit()(sense_and_estimate)
+    return _SAMPLE
 
 
 def nominal_state(sc, x0: np.ndarray) -> np.ndarray:
@@ -139,70 +208,44 @@ class EdgeObserver:
         The run's standard normals (:func:`~sheetsteer.sensing.measurement.noise_draws`);
         the steering encoders read columns 5 and 6, as the ideal measurement does.
     compiled : bool
-        Run :func:`~sheetsteer.estimation.observer.observer_tick` compiled by numba
-        (default; the same source), or as plain Python (about 100x slower).
+        Run :func:`sense_and_estimate` compiled by numba (default; the same source), or as
+        plain Python (about 100x slower).
     """
 
     def __init__(self, pb, period_s: float, n_samples: int, state_noise: np.ndarray,
                  compiled: bool = True) -> None:
         sc = pb.scenario
-        self._tick = compiled_tick() if compiled and HAVE_NUMBA else observer_tick
+        self._sample = compiled_sample() if compiled and HAVE_NUMBA else sense_and_estimate
         noise = sc.sensors.sensor_noise
-        self.ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm,
-                               sc.x_target_mm, noise)
         self.compliant = sc.contact.plant == "compliant"
+        ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm, sc.x_target_mm,
+                          noise)
         self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
                                 sc.mechanism.b_mm, noise, period_s,
                                 sc.contact if self.compliant else None)
         self.ap = pack_actuators(sc.actuators)
-        self.edge_noise = edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples,
-                                           period_s, noise)
         self.state_noise = state_noise
         self.observer_kind = sc.observer.observer
         self.contact, self.r, self.b = sc.contact, sc.mechanism.r_mm, sc.mechanism.b_mm
-        nf = filter_size(self.compliant)  # with the creep twist on the compliant plant
-        self.xh, self.p = initial_estimate(nominal_state(sc, pb.x0), sc.observer,
-                                           self.compliant, sc.mechanism.b_mm)
-        self.w = np.zeros((work_rows(nf), nf))
-        self.wv, self.wm = np.zeros(N_STATE), np.zeros((N_STATE, N_STATE))
-        self.ph, self.hrow = np.zeros(nf), np.zeros(nf)
-        self.enc = np.zeros(N_ENC)  # the encoders' readings and memory
-        self.ehist = np.zeros((history_rows(sc.sensors.speed_window_s, period_s), N_HIST_COLS))
+        xh, p = initial_estimate(nominal_state(sc, pb.x0), sc.observer, self.compliant,
+                                 sc.mechanism.b_mm)
+        self.run = observer_run(
+            ep, self.op, xh, p,
+            edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples, period_s, noise),
+            history_rows(sc.sensors.speed_window_s, period_s))
         self.y = np.zeros(N_STATE)  # what the controller reads
-        self.ev, self.evalid = np.zeros(N_EDGE), np.zeros(N_EDGE)
-        self.etau, self.enscan = np.zeros(N_EDGE), np.zeros(N_EDGE)
-        self.held = np.full(N_EDGE, np.nan)
-        self.stats = np.zeros(N_STATS)
-        self.acq = np.zeros(N_ACQ)  # the acquisition (model.acquisition)
-        self.abuf = np.zeros((ACQ_CAPACITY, N_BUF_COLS))
-        self.x_prev = np.zeros(N_STATE)
-        self.t_prev = 0.0
-        self.t_prev_arr = np.zeros(1)
         self.k = 0
-        self.est = np.full((n_samples, nf), np.nan)  # the filter's state at each sample
-        self.cov = np.full((n_samples, 3, 3), np.nan)  # covariance of (x, y [mm], phi [rad])
-        self.truth = np.full((n_samples, N_STATE), np.nan)  # the plant state
-        self.seen = np.zeros((n_samples, N_EDGE))  # 1.0 where the sensor gave a reading
-        self.t = np.full(n_samples, np.nan)
+
+    @property
+    def stats(self) -> np.ndarray:
+        """The observer's counters and the fault monitor's block
+        (:data:`~sheetsteer.estimation.params.N_STATS`)."""
+        return self.run.arrays.stats
 
     def step(self, t: float, x: np.ndarray, u_held: np.ndarray) -> np.ndarray:
         """The estimate at sample time t of the true state x (``u_held``: the last command)."""
-        k = self.k
-        x_prev = x if k == 0 else self.x_prev
-        self._tick(k, self.t_prev, t, x_prev, x, np.asarray(u_held, dtype=float),
-                   self.edge_noise[k], self.state_noise[k], self.ep, self.op, self.ap, self.xh,
-                   self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
-                   self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats,
-                   self.acq, self.abuf, self.ehist)
-        controller_view(self.xh, self.enc, self.op, self.y)
-        if k < self.est.shape[0]:
-            self.est[k] = self.xh
-            self.cov[k] = self.p[:3, :3]
-            self.truth[k] = x[:N_STATE]
-            self.seen[k] = self.evalid > 0
-            self.t[k] = t
-        self.x_prev[:] = x
-        self.t_prev = t
+        self._sample(self.k, t, x, np.asarray(u_held, dtype=float), self.state_noise[self.k],
+                     self.ap, self.run, self.y)
         self.k += 1
         return self.y.copy()
 
@@ -211,30 +254,26 @@ class EdgeObserver:
         1-sigma (n, 3), the true (x, y, phi), the true plant state (n, 9), and which sensors
         read (n, 3); on the compliant plant also the creep twist the filter holds (n, 3)
         and the slip velocities (s_A, s_B) [mm/s], estimated and true (n, 4)."""
-        n = self.k
-        sig = np.sqrt(np.maximum(np.diagonal(self.cov[:n], axis1=1, axis2=2), 0.0))
-        out = {"t": self.t[:n], "estimate": self.est[:n, :N_STATE], "cov": self.cov[:n],
-               "sigma": sig, "truth": self.truth[:n, :3], "truth_state": self.truth[:n],
-               "seen": self.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
+        n, run = self.k, self.run
+        sig = np.sqrt(np.maximum(np.diagonal(run.cov[:n], axis1=1, axis2=2), 0.0))
+        out = {"t": run.t[:n], "estimate": run.est[:n, :N_STATE], "cov": run.cov[:n],
+               "sigma": sig, "truth": run.truth[:n, :3], "truth_state": run.truth[:n],
+               "seen": run.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
         if self.compliant:
             est_slip = np.empty((n, 4))
-            compiled_slips()(self.est[:n], self.op, est_slip)
-            out.update(creep=self.est[:n, N_STATE:], slip_estimate=est_slip,
-                       slip_truth=true_slips(self.truth[:n], self.t[:n], self.contact,
+            compiled_slips()(run.est[:n], self.op, est_slip)
+            out.update(creep=run.est[:n, N_STATE:], slip_estimate=est_slip,
+                       slip_truth=true_slips(run.truth[:n], run.t[:n], self.contact,
                                              self.r, self.b))
         return out
 
-    def kernel_arrays(self) -> tuple:
-        """Everything the compiled loop's tick needs, in the order
-        :func:`sheetsteer.engines._sampled_kernel.run` reads its ``ob`` tuple."""
-        return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
-                self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
-                self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,
-                self.cov, self.t, self.truth, self.seen, self.acq, self.abuf, self.ehist)
+    def kernel_arrays(self) -> ObserverRun:
+        """What the compiled loop's :func:`sense_and_estimate` reads and records."""
+        return self.run
 
     def ran(self) -> None:
         """The compiled loop ran on these arrays: count the samples it recorded."""
-        self.k = int(np.count_nonzero(~np.isnan(self.t)))
+        self.k = int(np.count_nonzero(~np.isnan(self.run.t)))
 
     def report(self, period_s: float) -> dict:
         """The summary's estimation figures (the issue's contract keys) and, under

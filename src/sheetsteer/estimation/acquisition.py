@@ -24,7 +24,7 @@ numbers of D:
 the derived edge crossings and Jacobians (:mod:`sheetsteer.sensing.edge_sensors`).
 Its covariance is the inverse of the normal matrix N = P_D^-1 + sum_j w_j J_j J_j^T.
 On the compliant plant the odometry is the filter's prediction with its creep model
-(:func:`sheetsteer.estimation.observer.model_creep`), so only that model's error breaks the
+(:func:`sheetsteer.estimation.ekf.model_creep`), so only that model's error breaks the
 constancy of D (at a drag 50 % off, 0.05 mm/s: 0.1 um per mm of travel at 500 mm/s);
 acquisition lasts millimetres.
 
@@ -45,11 +45,6 @@ import math
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.sensing.edge_sensors import (
-    E_ALONG,
-    E_CENTRE,
-    E_HALF_FOV,
-    E_KIND,
-    E_PER,
     N_EDGE,
     SIDE,
     edge_crossing,
@@ -183,12 +178,11 @@ def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
         view = acq[A_VIEW + i]
         if evalid[i] > 0.0 or view == 0.0:
             continue
-        o = i * E_PER
         h, along = edge_crossing(ep, i, px, py, pphi)
-        if abs(along) > ep[o + E_ALONG] - BOUND_MARGIN_MM:
+        if abs(along) > ep.along[i] - BOUND_MARGIN_MM:
             continue
-        below = (view > 0.0) == (ep[o + E_KIND] == SIDE)
-        acq[A_BOUND + i] = ep[o + E_CENTRE] + (-1.0 if below else 1.0) * ep[o + E_HALF_FOV]
+        below = (view > 0.0) == (ep.kind[i] == SIDE)
+        acq[A_BOUND + i] = ep.centre[i] + (-1.0 if below else 1.0) * ep.half_fov[i]
         acq[A_BOUND_W + i] = w
 
 
@@ -294,9 +288,8 @@ def solve(acq, buf, ep, iterations, nmat, g, step):
         zb = acq[A_BOUND + i]
         if math.isnan(zb):
             continue
-        o = i * E_PER
         h, _ = edge_crossing(ep, i, px, py, pphi)
-        if abs(h - ep[o + E_CENTRE]) < ep[o + E_HALF_FOV]:
+        if abs(h - ep.centre[i]) < ep.half_fov[i]:
             active = True
         else:
             acq[A_BOUND + i] = math.nan

@@ -62,8 +62,6 @@ observer's ``stats`` from :data:`FM_BASE` on: :data:`N_FM` floats).
 
 from __future__ import annotations
 
-from statistics import NormalDist
-
 from sheetsteer.estimation.acquisition import compose, inverse
 from sheetsteer.jit import jitable
 from sheetsteer.sensing.edge_sensors import (
@@ -95,12 +93,6 @@ N_FM = M_SNAP_I + 1
 #: where the monitor's block starts in the observer's stats (its 4 counters and the
 #: per-sensor rejection runs come first)
 FM_BASE = 4 + N_EDGE
-
-
-def chi2_1_quantile(alpha: float) -> float:
-    """The threshold that a chi-square variable of one degree of freedom exceeds with
-    probability ``alpha``: the square of the normal's two-sided quantile."""
-    return NormalDist().inv_cdf(1.0 - 0.5 * alpha) ** 2
 
 
 @jitable
@@ -171,17 +163,26 @@ def anchor(fm, ep, i, z, rv, t):
     fm[o + F_OK] = 1.0
 
 
-@jitable
-def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_pos, q_phi,
-            q_c, q_cphi, alarm, window, rejoin, enabled):
-    # q_c, q_cphi: the creep's variance as a velocity (c0^2, (c0/b)^2; 0 on the rigid plant)
-    """One sample: test every reading that came against its anchor, isolate a sensor that
-    fails, let an isolated one back after ``rejoin`` [s] of consistent readings, and set
-    the use flags ``fm[M_USE:]`` (a valid reading of a sensor not isolated).  ``tw`` is the
-    twist the estimate moves with (a reading's age), ``xh``, ``p`` the estimate before
-    this sample's edge corrections.  Disabled (``enabled`` False) or before the odometry
-    is synchronized, the flags are the valid flags.  Returns the sensors isolated at this
-    sample (bit i: sensor i)."""
+@jitable(refcount=False)
+def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
+    """One sample at time t [s], ``dt`` [s] after the last: test every reading of ``rd``
+    (:class:`~sheetsteer.sensing.edge_sensors.EdgeReadings`) that came against its anchor,
+    isolate a sensor that fails, let an isolated one back after ``op.f_rejoin`` [s] of
+    consistent readings, and set the use flags ``fm[M_USE:]`` (a valid reading of a sensor
+    not isolated).  ``tw`` is the twist the estimate moves with (a reading's age), ``xh``,
+    ``p`` the estimate before this sample's edge corrections.  ``op``
+    (:class:`~sheetsteer.estimation.params.PackedObserver`) gives the test: its threshold
+    ``f_alarm``, the anchor's age ``f_window`` [s], the pose's random walk ``q_pos``,
+    ``q_phi``, the creep the odometry leaves out ``f_creep`` (``compliant`` only), the
+    reading variance ``r_edge_scan`` and the gate.  Disabled (``op.f_on`` 0) or before the
+    odometry is synchronized, the flags are the valid flags.  Returns the sensors isolated
+    at this sample (bit i: sensor i)."""
+    ev, evalid, enscan = rd.value, rd.valid, rd.nscan
+    r_scan, gate, q_pos, q_phi = op.r_edge_scan, op.gate, op.q_pos, op.q_phi
+    # the creep's variance as a velocity (c0^2, (c0/b)^2; 0 on the rigid plant)
+    q_c = op.f_creep if compliant else 0.0
+    q_cphi = op.f_creep / op.b ** 2 if compliant else 0.0
+    alarm, window, rejoin, enabled = op.f_alarm, op.f_window, op.f_rejoin, op.f_on > 0.0
     new = 0
     others = 0  # sensors isolated before this sample: never all three
     for i in range(N_EDGE):
@@ -219,7 +220,7 @@ def monitor(fm, ep, ev, evalid, etau, enscan, t, dt, xh, p, tw, r_scan, gate, q_
             # one repeats itself), and within the gate of the estimate
             ok = dh * dh >= 4.0 * alarm * var or z != fm[o + F_AZ]
             if ok and gate > 0.0:
-                pred, jac = predicted_reading(ep, i, xh[0], xh[1], xh[2], tw, etau[i])
+                pred, jac = predicted_reading(ep, i, xh[0], xh[1], xh[2], tw, rd.tau[i])
                 ok = (z - pred) ** 2 <= gate * gate * reading_variance(jac, p, rv)
             if ok:
                 fm[o + F_ISO] = 0.0

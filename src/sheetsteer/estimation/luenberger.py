@@ -1,6 +1,6 @@
 """An extended Luenberger observer: the second observer kind of ``sensing = "edges"``.
 
-``observer = "luenberger"`` (:class:`~sheetsteer.estimation.observer.ObserverParams`) runs
+``observer = "luenberger"`` (:class:`~sheetsteer.estimation.params.ObserverParams`) runs
 this in place of the extended Kalman filter's updates; everything else of the tick
 (:func:`~sheetsteer.estimation.observer.observer_tick`) is shared: the readings, the
 acquisition, the gate and the re-acquisition.  The group that wrote the paper observed
@@ -9,7 +9,7 @@ design here is derived for the sensors of :mod:`sheetsteer.sensing.edge_sensors`
 
 **Prediction** is the filter's: odometry through the nonholonomic kinematics (the
 generated twist, eqs. (17)-(19)) under the held, clamped command, by RK4 over the
-period (:func:`~sheetsteer.estimation.observer.ekf_predict`, not a copy).
+period (:func:`~sheetsteer.estimation.ekf.ekf_predict`, not a copy).
 
 **Corrections** are x+ = x- + L (z - h(x-)), with the same h and the same derived
 Jacobians H as the filter's (an edge reading predicted at its age tau as
@@ -61,14 +61,12 @@ from __future__ import annotations
 
 import math
 
+from sheetsteer.estimation.params import OBSERVER_KINDS  # noqa: F401 (where the CLI reads it)
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.model.state import N_STATE, S
-from sheetsteer.sensing.edge_sensors import G_RATE, N_EDGE, predicted_reading, reading_variance
-
-#: the observer kinds of ``sensing = "edges"`` (``observer``), in their packed codes' order
-OBSERVER_KINDS = ("ekf", "luenberger")
-EKF, LUENBERGER = range(2)
+from sheetsteer.sensing.edge_sensors import N_EDGE, predicted_reading, reading_variance
+from sheetsteer.sensing.encoders import COUNTS
 
 
 @jitable
@@ -114,11 +112,14 @@ def gain_update(xh, p, hrow, lvec, innov, rvar, ph):
             p[i, j] += c * lvec[i] * lvec[j] - lvec[i] * ph[j] - ph[i] * lvec[j]
 
 
-@jitable
-def encoder_correct(xh, p, enc, counts, dt, w_wheel, w_steer, r_theta, r_steer, hrow,
-                    lvec, ph):
-    """The encoders' readings ``enc[0:4]`` (wheel angles, when ``counts``; steering angles)
-    with the gains of :func:`double_pole_gains` and :func:`first_order_gain`."""
+@jitable(refcount=False)
+def encoder_correct(xh, p, enc, op, dt, hrow, lvec, ph):
+    """The encoders' readings ``enc[0:4]`` (wheel angles, when the interface hands the
+    counts; steering angles) read over ``dt`` [s], with the gains of
+    :func:`double_pole_gains` (``op.l_wheel``) and :func:`first_order_gain`
+    (``op.l_steer``); ``hrow``, ``lvec`` and ``ph`` are work space."""
+    counts = op.enc_mode == COUNTS
+    w_wheel, w_steer, r_theta, r_steer = op.l_wheel, op.l_steer, op.r_theta, op.r_steer
     n = xh.shape[0]
     for i in range(n):
         hrow[i] = 0.0
@@ -144,18 +145,22 @@ def encoder_correct(xh, p, enc, counts, dt, w_wheel, w_steer, r_theta, r_steer, 
             lvec[S.THETA1_DOT + m] = 0.0
 
 
-@jitable
-def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, omega_c, ell,
-                 stats, w):
-    """The sample's edge readings, jointly, with the designed gains of the module doc.
+@jitable(refcount=False)
+def edge_correct(xh, p, rd, ep, tw, op, stats, w):
+    """The sample's edge readings ``rd`` (:class:`~sheetsteer.sensing.edge_sensors.EdgeReadings`),
+    jointly, with the designed gains of the module doc.
 
-    Each valid reading is gated first on its innovation's variance h P h^T + r (``gate`` > 0;
-    :data:`~sheetsteer.estimation.observer.N_STATS` counters as the filter's); the ones that pass
-    correct the pose (and the creep twist, where held) together.  ``tw`` is the twist the
-    estimate moves with (the age correction), ``r_scan`` one scan's variance [mm^2], ``w``
-    a (6 + 2 n, n) work block; ``omega`` and ``omega_c`` [1/s] the pose's and the creep's
-    rates, ``ell`` [mm] the skew's length in W.
+    Each valid reading is gated first on its innovation's variance h P h^T + r
+    (``op.gate`` > 0; :data:`~sheetsteer.estimation.params.N_STATS` counters as the
+    filter's); the ones that pass correct the pose (and the creep twist, where held)
+    together.  ``tw`` is the twist the estimate moves with (the age correction), ``w``
+    a (6 + 2 n, n) work block.  From ``op``
+    (:class:`~sheetsteer.estimation.params.PackedObserver`): one scan's variance
+    ``r_edge_scan`` [mm^2], the pose's and the creep's rates ``l_pose`` and ``l_creep``
+    [1/s], the skew's length in W ``l_skew`` [mm].
     """
+    r_scan, gate, omega, omega_c, ell = op.r_edge_scan, op.gate, op.l_pose, op.l_creep, op.l_skew
+    ev, evalid, etau, enscan = rd.value, rd.valid, rd.tau, rd.nscan
     nf = xh.shape[0]
     hm = w[1:4, 0:3]  # H, one row per sensor (zero where unused)
     nu, aa, bb = w[4, 0:3], w[4, 3:6], w[4, 6:9]
@@ -181,7 +186,7 @@ def edge_correct(xh, p, ev, evalid, etau, enscan, ep, tw, r_scan, gate, omega, o
         stats[2] += nis
         stats[4 + i] = 0.0
         hm[i, 0], hm[i, 1], hm[i, 2] = jac[0], jac[1], jac[2]
-        dt = enscan[i] / ep[G_RATE]  # the time the reading's scans cover
+        dt = enscan[i] / ep.rate  # the time the reading's scans cover
         pz = math.exp(-omega * dt)
         nu[i], rr[i] = innov, rv
         if nf > N_STATE:  # with the creep twist: eigenvalues at pz and qz

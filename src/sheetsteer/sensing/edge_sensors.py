@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -177,14 +178,50 @@ class SensingParams:
                              "of view")
 
 
-# --- the packed layout the kernels read ------------------------------------------------
-#: per sensor: kind, line coordinate, centre of view, half its view, the edge's
-#: half-dimension (h_half of the crossing), the half-dimension along the edge
-E_KIND, E_LINE, E_CENTRE, E_HALF_FOV, E_HALF, E_ALONG = range(6)
-E_PER = 6
-(G_PITCH, G_SIGMA, G_RATE, G_FAULT_SENSOR, G_FAULT_KIND, G_FAULT_AT, G_FAULT_FOR, G_BIAS,
- G_BLACK_AT, G_BLACK_FOR) = range(N_EDGE * E_PER, N_EDGE * E_PER + 10)
-N_EP = N_EDGE * E_PER + 10
+# --- the table the kernels read --------------------------------------------------------
+class EdgeTable(NamedTuple):
+    """The edge sensors as the kernels read them (mm, s; :func:`pack_sensing`).
+
+    The first six fields hold one entry per sensor, in :data:`SENSOR_NAMES` order
+    (``table.line[i]``: sensor i's); the rest hold one value for all three.
+    """
+
+    kind: tuple[float, float, float]  # SIDE or LEAD
+    line: tuple[float, float, float]  # the line's world coordinate (x of a side line) [mm]
+    centre: tuple[float, float, float]  # the centre of its view along the line [mm]
+    half_fov: tuple[float, float, float]  # half its view [mm]
+    half: tuple[float, float, float]  # the edge's half-dimension (h_half of the crossing) [mm]
+    along: tuple[float, float, float]  # the half-dimension along the edge [mm]
+    pitch: float  # pixel pitch [mm]
+    sigma: float  # one scan's noise [mm] (0 without noise)
+    rate: float  # line rate [Hz]
+    fault_sensor: float  # the faulty sensor's index (-1: none)
+    fault_kind: float  # the index of its fault in FAULTS
+    fault_at: float  # the fault window's start [s]
+    fault_for: float  # and length [s]
+    bias: float  # a biased sensor's bias [mm]
+    black_at: float  # the blackout's start [s]
+    black_for: float  # and length [s]
+
+
+class EdgeReadings(NamedTuple):
+    """One control sample's edge readings (:func:`edge_readings`), one entry per sensor.
+
+    ``value`` is NaN and ``valid`` 0 where a sensor gave no reading; ``held`` is the
+    simulated sensors' memory (the last reading before a ``stuck`` fault), not a reading.
+    """
+
+    value: np.ndarray  # the mean of the scans [mm]
+    valid: np.ndarray  # 1.0 where a reading came, else 0.0
+    tau: np.ndarray  # its age: the sample time less the scans' mean time [s]
+    nscan: np.ndarray  # the scans it averages
+    held: np.ndarray  # the last valid reading [mm] (NaN: none yet)
+
+
+def new_readings() -> EdgeReadings:
+    """Readings of no sensor yet (zeros; ``held`` NaN)."""
+    return EdgeReadings(np.zeros(N_EDGE), np.zeros(N_EDGE), np.zeros(N_EDGE),
+                        np.zeros(N_EDGE), np.full(N_EDGE, np.nan))
 
 
 def lead_sensor_x_mm(p: SensingParams, sheet_length_mm: float, x_target_mm: float) -> float:
@@ -193,28 +230,23 @@ def lead_sensor_x_mm(p: SensingParams, sheet_length_mm: float, x_target_mm: floa
 
 
 def pack_sensing(p: SensingParams, sheet_length_mm: float, sheet_width_mm: float,
-                 x_target_mm: float, noise: bool) -> tuple[float, ...]:
-    """The tuple the edge kernels read (mm, s; ``noise`` False: no scan noise)."""
-    out = [0.0] * N_EP
+                 x_target_mm: float, noise: bool) -> EdgeTable:
+    """The table the edge kernels read (mm, s; ``noise`` False: no scan noise)."""
     half_l, half_w = sheet_length_mm / 2, sheet_width_mm / 2
-    rows = ((SIDE, p.side_sensor_x1_mm, p.side_sensor_y_mm, p.side_fov_mm, half_w, half_l),
-            (SIDE, p.side_sensor_x2_mm, p.side_sensor_y_mm, p.side_fov_mm, half_w, half_l),
+    rows = ((SIDE, p.side_sensor_x1_mm, p.side_sensor_y_mm, p.side_fov_mm / 2, half_w, half_l),
+            (SIDE, p.side_sensor_x2_mm, p.side_sensor_y_mm, p.side_fov_mm / 2, half_w, half_l),
             (LEAD, p.lead_sensor_y_mm, lead_sensor_x_mm(p, sheet_length_mm, x_target_mm),
-             p.lead_fov_mm, half_l, half_w))
-    for i, (kind, line, centre, fov, half, along) in enumerate(rows):
-        o = i * E_PER
-        out[o + E_KIND], out[o + E_LINE], out[o + E_CENTRE] = kind, line, centre
-        out[o + E_HALF_FOV], out[o + E_HALF], out[o + E_ALONG] = fov / 2, half, along
-    out[G_PITCH] = 1e-3 * p.edge_pixel_um
-    out[G_SIGMA] = 1e-3 * p.edge_noise_um if noise else 0.0
-    out[G_RATE] = p.edge_line_rate_hz
-    out[G_FAULT_SENSOR] = p.edge_fault_sensor - 1  # -1: none
-    out[G_FAULT_KIND] = FAULTS.index(p.edge_fault)
-    out[G_FAULT_AT], out[G_FAULT_FOR] = p.edge_fault_at_s, p.edge_fault_for_s
-    out[G_BIAS] = 1e-3 * p.edge_fault_bias_um
-    out[G_BLACK_AT] = p.sheet_sensor_blackout_at_s
-    out[G_BLACK_FOR] = p.sheet_sensor_blackout_for_s
-    return tuple(float(v) for v in out)
+             p.lead_fov_mm / 2, half_l, half_w))
+    per = tuple(tuple(float(r[c]) for r in rows) for c in range(6))
+    return EdgeTable(*per, pitch=1e-3 * p.edge_pixel_um,
+                     sigma=1e-3 * p.edge_noise_um if noise else 0.0,
+                     rate=float(p.edge_line_rate_hz),
+                     fault_sensor=float(p.edge_fault_sensor - 1),  # -1: none
+                     fault_kind=float(FAULTS.index(p.edge_fault)),
+                     fault_at=float(p.edge_fault_at_s), fault_for=float(p.edge_fault_for_s),
+                     bias=1e-3 * p.edge_fault_bias_um,
+                     black_at=float(p.sheet_sensor_blackout_at_s),
+                     black_for=float(p.sheet_sensor_blackout_for_s))
 
 
 def max_scans(p: SensingParams, period_s: float) -> int:
@@ -237,21 +269,19 @@ def edge_noise_draws(p: SensingParams, seed: int, n_samples: int, period_s: floa
 @jitable
 def edge_crossing(ep, i, x, y, phi):
     """(value, along) of sensor i's edge crossing at pose (x, y, phi) (the derived geometry)."""
-    o = i * E_PER
-    if ep[o + E_KIND] == SIDE:
-        c = gen.side_edge_crossing(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+    if ep.kind[i] == SIDE:
+        c = gen.side_edge_crossing(x, y, phi, ep.line[i], ep.half[i])
     else:
-        c = gen.lead_edge_crossing(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+        c = gen.lead_edge_crossing(x, y, phi, ep.line[i], ep.half[i])
     return c[0], c[1]
 
 
 @jitable
 def edge_jacobian(ep, i, x, y, phi):
     """d(value)/d(x, y, phi) of sensor i at the pose (the derived Jacobian)."""
-    o = i * E_PER
-    if ep[o + E_KIND] == SIDE:
-        return gen.side_edge_jacobian(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
-    return gen.lead_edge_jacobian(x, y, phi, ep[o + E_LINE], ep[o + E_HALF])
+    if ep.kind[i] == SIDE:
+        return gen.side_edge_jacobian(x, y, phi, ep.line[i], ep.half[i])
+    return gen.lead_edge_jacobian(x, y, phi, ep.line[i], ep.half[i])
 
 
 @jitable
@@ -279,31 +309,29 @@ def reading_variance(jac, p, rv):
 @jitable
 def edge_visible(ep, i, x, y, phi):
     """Sensor i sees the edge at this pose: the crossing is on the sheet and in its view."""
-    o = i * E_PER
     value, along = edge_crossing(ep, i, x, y, phi)
-    return (abs(along) <= ep[o + E_ALONG]
-            and abs(value - ep[o + E_CENTRE]) <= ep[o + E_HALF_FOV])
+    return (abs(along) <= ep.along[i]
+            and abs(value - ep.centre[i]) <= ep.half_fov[i])
 
 
 @jitable
 def pixel_reading(ep, i, v):
     """The centre of the pixel an edge at v falls on (pixels from the start of the view)."""
-    o = i * E_PER
-    q = ep[G_PITCH]
-    lo = ep[o + E_CENTRE] - ep[o + E_HALF_FOV]
+    q = ep.pitch
+    lo = ep.centre[i] - ep.half_fov[i]
     return lo + q * (math.floor((v - lo) / q) + 0.5)
 
 
 @jitable
 def blackout_on(ep, t):
     """Every sheet sensor is blacked out at time t."""
-    return ep[G_BLACK_FOR] > 0.0 and ep[G_BLACK_AT] <= t < ep[G_BLACK_AT] + ep[G_BLACK_FOR]
+    return ep.black_for > 0.0 and ep.black_at <= t < ep.black_at + ep.black_for
 
 
 @jitable
 def fault_on(ep, t):
     """The faulty sensor's fault window contains t."""
-    return ep[G_FAULT_FOR] > 0.0 and ep[G_FAULT_AT] <= t < ep[G_FAULT_AT] + ep[G_FAULT_FOR]
+    return ep.fault_for > 0.0 and ep.fault_at <= t < ep.fault_at + ep.fault_for
 
 
 @jitable
@@ -315,30 +343,30 @@ def edge_view(ep, i, t, x, y, phi):
     all bright).  The sheet lies above its lower side edge (y > Y) and behind its lead
     edge (x < X); a line the sheet does not reach is clear.
     """
-    if blackout_on(ep, t) or (fault_on(ep, t) and int(ep[G_FAULT_SENSOR]) == i):
+    if blackout_on(ep, t) or (fault_on(ep, t) and int(ep.fault_sensor) == i):
         return 0.0
-    o = i * E_PER
     value, along = edge_crossing(ep, i, x, y, phi)
-    if abs(along) > ep[o + E_ALONG]:
+    if abs(along) > ep.along[i]:
         return -1.0
-    below = value < ep[o + E_CENTRE]  # the edge lies below the view's centre
-    if ep[o + E_KIND] == SIDE:
+    below = value < ep.centre[i]  # the edge lies below the view's centre
+    if ep.kind[i] == SIDE:
         return 1.0 if below else -1.0
     return -1.0 if below else 1.0
 
 
-@jitable
-def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, tau, nscan):
-    """The edge readings of control sample k at time t, into val/valid/tau/nscan.
+@jitable(refcount=False)
+def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, rd):
+    """The edge readings of control sample k at time t, into ``rd`` (:class:`EdgeReadings`).
 
     The scans of each sensor since the previous sample (``t_prev``; none before
     t = 0) see the pose interpolated linearly between ``x_prev`` and ``x_now``
     (plant states at t_prev and t); each scan adds its noise (``noise_k[i, m]``)
     and is quantized to the pixel pitch; the reading is their mean.  No scan in
-    view: ``val[i]`` = NaN, ``valid[i]`` = 0.  ``held[i]`` keeps the last
+    view: ``rd.value[i]`` = NaN, ``rd.valid[i]`` = 0.  ``rd.held[i]`` keeps the last
     reading for the stuck fault.
     """
-    rate = ep[G_RATE]
+    val, valid, tau, nscan, held = rd.value, rd.valid, rd.tau, rd.nscan, rd.held
+    rate = ep.rate
     m_hi = math.floor(t * rate + 1e-9)
     m_lo = m_hi if k == 0 else math.floor(t_prev * rate + 1e-9) + 1
     span = t - t_prev
@@ -357,7 +385,7 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
             if not edge_visible(ep, i, xi, yi, pi):
                 continue
             v, _ = edge_crossing(ep, i, xi, yi, pi)
-            total += pixel_reading(ep, i, v + ep[G_SIGMA] * noise_k[i, n])
+            total += pixel_reading(ep, i, v + ep.sigma * noise_k[i, n])
             t_sum += ts
             n += 1
         if n > 0:
@@ -370,8 +398,8 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
             tau[i] = 0.0
             valid[i] = 0.0
             nscan[i] = 0
-        if faulty and int(ep[G_FAULT_SENSOR]) == i:
-            kind = int(ep[G_FAULT_KIND])
+        if faulty and int(ep.fault_sensor) == i:
+            kind = int(ep.fault_kind)
             if kind == 1:  # blocked
                 val[i], valid[i], nscan[i] = math.nan, 0.0, 0
             elif kind == 2:  # stuck: its last reading before the fault, again and again
@@ -380,7 +408,7 @@ def edge_readings(k, t_prev, t, x_prev, x_now, noise_k, ep, held, val, valid, ta
                 else:
                     val[i], valid[i], tau[i], nscan[i] = held[i], 1.0, 0.0, 1
             elif kind == 3 and valid[i] > 0.0:  # biased
-                val[i] += ep[G_BIAS]
+                val[i] += ep.bias
         elif valid[i] > 0.0:
             held[i] = val[i]
         if black:
@@ -421,10 +449,9 @@ def check_layout(ep, x0_mm: float, y0_mm: float, phi0_rad: float,
         if SENSOR_NAMES[i] in seen:
             continue
         v, along = edge_crossing(ep, i, x0_mm, y0_mm, phi0_rad)
-        o = i * E_PER
-        where = ("off the sheet" if abs(along) > ep[o + E_ALONG] else
-                 f"crossing at {v:.2f} mm, view {ep[o + E_CENTRE] - ep[o + E_HALF_FOV]:.2f}.."
-                 f"{ep[o + E_CENTRE] + ep[o + E_HALF_FOV]:.2f} mm")
+        where = ("off the sheet" if abs(along) > ep.along[i] else
+                 f"crossing at {v:.2f} mm, view {ep.centre[i] - ep.half_fov[i]:.2f}.."
+                 f"{ep.centre[i] + ep.half_fov[i]:.2f} mm")
         out.append(f"{SENSOR_NAMES[i]} ({where})")
     need = ("the lead edge (x) and at least one side edge (y, phi) must be in view"
             if "lead" not in seen or not any(n.startswith("side") for n in seen)
