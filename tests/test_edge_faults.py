@@ -172,3 +172,39 @@ def test_python_and_compiled_loops_agree_on_a_stuck_sensor(obs):
 def test_bad_fault_values_are_refused_by_name(key, value):
     with pytest.raises(ValueError, match=key):
         ObserverParams(**{key: value})
+
+
+def test_isolation_is_recorded_per_sample_in_samples_csv():
+    """samples.csv carries the monitor's isolation per sample (``isolated_*``, 0 or 1) from
+    both sampled loops, column for column.  The lead sensor stuck from 1 s for 1 s (rigid,
+    EKF): no sensor is flagged before the fault starts (a stuck sensor repeats a true
+    reading until then), side1 and side2 never; the lead's flag rises within 0.15 s of the
+    fault, at the summary's first isolation, and falls no earlier than the fault's end plus
+    ``obs_fault_rejoin_s`` (the rejoin rule), for one isolation in all; the flagged samples
+    times the period are the summary's isolated time, within one period."""
+    sc = stuck(3, for_s=1.0, t_end_s=3.0)
+    fast, ref = simulate(sc), simulate(sc, engine="reference")
+    period = 1.0 / sc.sampled.control_rate_hz
+    cols = {}
+    for res in (fast, ref):
+        lines = res.samples_csv().splitlines()
+        head = lines[0].split(",")
+        rows = [ln.split(",") for ln in lines[1:]]
+        cols[res is fast] = {c: np.array([float(r[head.index(c)]) for r in rows])
+                             for c in ("t_s", "isolated_side1", "isolated_side2",
+                                       "isolated_lead")}
+    np.testing.assert_array_equal(cols[True]["isolated_lead"], cols[False]["isolated_lead"])
+    c = cols[True]
+    t, lead = c["t_s"], c["isolated_lead"]
+    assert set(np.unique(lead)) == {0.0, 1.0}
+    assert not c["isolated_side1"].any() and not c["isolated_side2"].any()
+    assert not lead[t < 1.0].any()
+    rise = np.flatnonzero(np.diff(lead) > 0) + 1
+    fall = np.flatnonzero(np.diff(lead) < 0) + 1
+    assert len(rise) == 1 and len(fall) == 1
+    s = fast.summary()
+    assert 1.0 <= t[rise[0]] <= 1.15
+    assert t[rise[0]] == pytest.approx(s["edge_first_isolated_at_s"]["lead"], abs=1e-12)
+    rejoin = ObserverParams().obs_fault_rejoin_s
+    assert t[fall[0]] >= 2.0 + rejoin
+    assert lead.sum() * period == pytest.approx(s["edge_isolated_s"]["lead"], abs=period)

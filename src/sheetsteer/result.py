@@ -53,14 +53,16 @@ SAMPLE_SCALES = (1.0, 1.0, math.degrees(1.0), 1.0, 1.0, math.degrees(1.0), math.
 ESTIMATE_COLUMNS = (
     "est_x_mm", "est_y_mm", "est_phi_deg", "sigma_x_mm", "sigma_y_mm", "sigma_phi_deg",
     "rho_xy", "rho_xphi", "rho_yphi", *(f"read_{name}" for name in SENSOR_NAMES),
+    *(f"isolated_{name}" for name in SENSOR_NAMES),
 )
 
 
 def estimate_columns(estimates: dict, n: int) -> np.ndarray:
-    """The :data:`ESTIMATE_COLUMNS` of the first ``n`` samples (n, 12), in the file's units.
+    """The :data:`ESTIMATE_COLUMNS` of the first ``n`` samples (n, 15), in the file's units.
 
     ``estimates`` is a sampled run's ``SheetResult.estimates`` (the observer's records: t,
-    estimate, the pose covariance in mm and rad, which sensors read).
+    estimate, the pose covariance in mm and rad, which sensors read, which the fault monitor
+    held isolated).
     """
     pose = np.asarray(estimates["estimate"])[:n, :3]
     cov = np.asarray(estimates["cov"])[:n]
@@ -72,7 +74,8 @@ def estimate_columns(estimates: dict, n: int) -> np.ndarray:
     deg = math.degrees(1.0)
     return np.column_stack([pose[:, 0], pose[:, 1], pose[:, 2] * deg, sig[:, 0], sig[:, 1],
                             sig[:, 2] * deg, *rho,
-                            np.asarray(estimates["seen"])[:n].astype(float)])
+                            np.asarray(estimates["seen"])[:n].astype(float),
+                            np.asarray(estimates["isolated"])[:n].astype(float)])
 
 
 @dataclass(frozen=True)
@@ -559,7 +562,8 @@ class SheetResult:
         ``sensing = "edges"`` the :data:`ESTIMATE_COLUMNS`).
 
         Every number is written with 17 significant digits, so that a replay
-        reads back exactly what the controller saw.  The ``read_*`` flags are 0 or 1.
+        reads back exactly what the controller saw.  The ``read_*`` and ``isolated_*`` flags
+        are 0 or 1.
         """
         if self.samples is None:
             raise ValueError("samples.csv needs a sampled run (control_rate_hz > 0)")
@@ -573,7 +577,7 @@ class SheetResult:
             if not np.array_equal(t_est, self.samples[:, 0]):
                 raise ValueError("the observer's sample times differ from the loop's")
             head += ESTIMATE_COLUMNS
-        n_flags = len(SENSOR_NAMES)
+        n_flags = 2 * len(SENSOR_NAMES)  # read_* and isolated_*
         buf = io.StringIO()
         buf.write(",".join(head) + "\n")
         scales = np.array(SAMPLE_SCALES)

@@ -16,10 +16,15 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sheetsteer.estimation import edge_faults
 from sheetsteer.estimation.edge_faults import FM_BASE, isolation_summary
 from sheetsteer.estimation.ekf import slip_estimate
 from sheetsteer.estimation.observer import controller_view, observer_tick
 from sheetsteer.estimation.params import (
+    N_REACQUIRED,
+    N_REJECTED,
+    N_USED,
+    NIS_SUM,
     ObserverArrays,
     PackedObserver,
     initial_estimate,
@@ -69,6 +74,7 @@ class ObserverRun(NamedTuple):
     t: np.ndarray  # (n,) the sample times [s] (NaN: not reached)
     truth: np.ndarray  # (n, N_STATE) the true plant state at each sample
     seen: np.ndarray  # (n, N_EDGE) 1.0 where the sensor gave a reading
+    isolated: np.ndarray  # (n, N_EDGE) 1.0 where the fault monitor held the sensor isolated
 
 
 def observer_run(ep: EdgeTable, op: PackedObserver, xh: np.ndarray, p: np.ndarray,
@@ -81,7 +87,7 @@ def observer_run(ep: EdgeTable, op: PackedObserver, xh: np.ndarray, p: np.ndarra
                        edge_noise=edge_noise, t_prev=np.zeros(1), x_prev=np.zeros(N_STATE),
                        est=np.full((n, nf), np.nan), cov=np.full((n, 3, 3), np.nan),
                        t=np.full(n, np.nan), truth=np.full((n, N_STATE), np.nan),
-                       seen=np.zeros((n, N_EDGE)))
+                       seen=np.zeros((n, N_EDGE)), isolated=np.zeros((n, N_EDGE)))
 
 
 def idle_kernel_arrays() -> ObserverRun:
@@ -110,8 +116,10 @@ def sense_and_estimate(k, t, x, u_held, state_noise_k, ap, run, y):
             run.est[k, i] = ob.xh[i]
         for i in range(N_STATE):
             run.truth[k, i] = x[i]
+        fm = ob.stats[FM_BASE:]
         for i in range(N_EDGE):
             run.seen[k, i] = 1.0 if ob.readings.valid[i] > 0.0 else 0.0
+            run.isolated[k, i] = 1.0 if edge_faults.isolated(fm, i) else 0.0
         for i in range(3):
             for i2 in range(3):
                 run.cov[k, i, i2] = ob.p[i, i2]
@@ -251,14 +259,16 @@ class EdgeObserver:
 
     def records(self) -> dict:
         """The run's records: t, estimate (n, 9), covariance of (x, y, phi) (n, 3, 3), its
-        1-sigma (n, 3), the true (x, y, phi), the true plant state (n, 9), and which sensors
-        read (n, 3); on the compliant plant also the creep twist the filter holds (n, 3)
+        1-sigma (n, 3), the true (x, y, phi), the true plant state (n, 9), which sensors
+        read (n, 3) and which the fault monitor held isolated after the sample (n, 3); on the
+        compliant plant also the creep twist the filter holds (n, 3)
         and the slip velocities (s_A, s_B) [mm/s], estimated and true (n, 4)."""
         n, run = self.k, self.run
         sig = np.sqrt(np.maximum(np.diagonal(run.cov[:n], axis1=1, axis2=2), 0.0))
         out = {"t": run.t[:n], "estimate": run.est[:n, :N_STATE], "cov": run.cov[:n],
                "sigma": sig, "truth": run.truth[:n, :3], "truth_state": run.truth[:n],
-               "seen": run.seen[:n] > 0.5, "sensors": SENSOR_NAMES}
+               "seen": run.seen[:n] > 0.5, "isolated": run.isolated[:n] > 0.5,
+               "sensors": SENSOR_NAMES}
         if self.compliant:
             est_slip = np.empty((n, 4))
             compiled_slips()(run.est[:n], self.op, est_slip)
@@ -291,7 +301,7 @@ def estimation_summary(rec: dict, period_s: float, stats) -> dict:
     err = rec["estimate"][:, :3] - rec["truth"]
     ex, ey, ep = err[:, 0], err[:, 1], np.degrees(err[:, 2])
     blind = ~rec["seen"].any(axis=1)
-    used, rejected, nis = float(stats[0]), float(stats[1]), float(stats[2])
+    used, rejected, nis = float(stats[N_USED]), float(stats[N_REJECTED]), float(stats[NIS_SUM])
     return {
         "sensing": "edges",
         "estimation_rms_x_mm": float(np.sqrt(np.mean(ex ** 2))),
@@ -304,7 +314,7 @@ def estimation_summary(rec: dict, period_s: float, stats) -> dict:
         "edge_readings_used": int(used),
         "edge_readings_rejected": int(rejected),
         "edge_mean_nis": nis / used if used > 1 else None,
-        "observer_reacquisitions": int(stats[3]),
+        "observer_reacquisitions": int(stats[N_REACQUIRED]),
         **isolation_summary(np.asarray(stats)[FM_BASE:], SENSOR_NAMES),
         **slip_summary(rec),
     }

@@ -40,7 +40,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from sheetsteer.estimation.params import C_PHI, C_X, C_Y
+from sheetsteer.estimation.params import (
+    C_PHI,
+    C_X,
+    C_Y,
+    N_REJECTED,
+    N_USED,
+    NIS_SUM,
+    REJECT_RUN,
+)
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model import compliance
@@ -270,10 +278,10 @@ def ekf_correct(xh, p, enc, rd, ep, op, ph, hrow, stats, e, edges=True):
         nis = scalar_update(xh, p, hrow, rd.value[i] - pred, op.r_edge_scan / rd.nscan[i],
                             op.gate, ph)
         if nis < 0.0:
-            stats[1] += 1.0
-            stats[4 + i] += 1.0
+            stats[N_REJECTED] += 1.0
+            stats[REJECT_RUN + i] += 1.0
         else:
-            stats[0] += 1.0
-            stats[2] += nis
-            stats[4 + i] = 0.0
+            stats[N_USED] += 1.0
+            stats[NIS_SUM] += nis
+            stats[REJECT_RUN + i] = 0.0
     hrow[S.X], hrow[S.Y], hrow[S.PHI] = 0.0, 0.0, 0.0

@@ -61,7 +61,13 @@ from __future__ import annotations
 
 import math
 
-from sheetsteer.estimation.params import OBSERVER_KINDS  # noqa: F401 (where the CLI reads it)
+from sheetsteer.estimation.params import (
+    N_REJECTED,
+    N_USED,
+    NIS_SUM,
+    OBSERVER_KINDS,  # noqa: F401 (where the CLI reads it)
+    REJECT_RUN,
+)
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import spd_solve3
 from sheetsteer.model.state import N_STATE, S
@@ -179,12 +185,12 @@ def edge_correct(xh, p, rd, ep, tw, op, stats, w):
         s_var = reading_variance(jac, p, rv)
         nis = innov * innov / s_var
         if gate > 0.0 and nis > gate * gate:
-            stats[1] += 1.0
-            stats[4 + i] += 1.0
+            stats[N_REJECTED] += 1.0
+            stats[REJECT_RUN + i] += 1.0
             continue
-        stats[0] += 1.0
-        stats[2] += nis
-        stats[4 + i] = 0.0
+        stats[N_USED] += 1.0
+        stats[NIS_SUM] += nis
+        stats[REJECT_RUN + i] = 0.0
         hm[i, 0], hm[i, 1], hm[i, 2] = jac[0], jac[1], jac[2]
         dt = enscan[i] / ep.rate  # the time the reading's scans cover
         pz = math.exp(-omega * dt)

@@ -60,7 +60,15 @@ from sheetsteer.estimation.ekf import (
     held_creep,
     scalar_update,
 )
-from sheetsteer.estimation.params import C_PHI, C_X, C_Y, LUENBERGER
+from sheetsteer.estimation.params import (
+    C_PHI,
+    C_X,
+    C_Y,
+    LUENBERGER,
+    N_REACQUIRED,
+    N_USED,
+    REJECT_RUN,
+)
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import N_STATE, S
@@ -148,7 +156,7 @@ def acquire_tick(t, ob, rd, ep, op, e):
         acquisition.push(acq, ob.abuf, i, rd.value[i], rd.nscan[i] / op.r_edge_scan,
                          ox - tau * tw[0], oy - tau * tw[1], ophi - tau * tw[2], t - tau,
                          op.bin, along)
-        stats[0] += 1.0
+        stats[N_USED] += 1.0
     acquisition.set_bounds(acq, ep, rd.valid, ox, oy, ophi, 2.0 / op.r_edge_scan)
     wv, wm = ob.wv, ob.wm
     nmat, cov = wm[0:3, 0:3], wm[3:6, 3:6]
@@ -167,7 +175,7 @@ def acquire_tick(t, ob, rd, ep, op, e):
     if cov[0, 0] <= hand and cov[1, 1] <= hand and cov[2, 2] <= op.handover_phi ** 2:
         acq[A_ON] = 0.0
         for i in range(N_EDGE):
-            stats[4 + i] = 0.0
+            stats[REJECT_RUN + i] = 0.0
 
 
 @jitable
@@ -245,11 +253,11 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     worst = 0.0
     iw = 0
     for i in range(N_EDGE):
-        if stats[4 + i] > worst:
-            worst, iw = stats[4 + i], i
+        if stats[REJECT_RUN + i] > worst:
+            worst, iw = stats[REJECT_RUN + i], i
     if worst >= op.reacquire:
         if edge_faults.suspected(fm, iw, t, op.f_suspect, faults):
-            stats[4 + iw] = 0.0  # the sensor is at fault, not the filter: it is isolated
+            stats[REJECT_RUN + iw] = 0.0  # the sensor is at fault, not the filter: it is isolated
             if compliant:
                 edge_faults.restore_creep(fm, xh, N_STATE)
             return
@@ -260,8 +268,8 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
         acquisition.start(acq, px, op.p0_pos, op.p0_phi)
         acquire_tick(t, ob, taken, ep, op, e)
         for i in range(N_EDGE):
-            stats[4 + i] = 0.0
-        stats[3] += 1.0
+            stats[REJECT_RUN + i] = 0.0
+        stats[N_REACQUIRED] += 1.0
 
 
 @jitable(refcount=False)

@@ -303,9 +303,11 @@ class PackedObserver(NamedTuple):
 #: model leaves out
 C_X, C_Y, C_PHI = N_STATE, N_STATE + 1, N_STATE + 2
 N_CREEP = 3
-#: the filter's counters (``stats``): edge readings used, rejected, the sum of their NIS,
-#: re-acquisitions, and per sensor the readings in a row the gate rejected; then the
-#: sensor fault monitor's block (:mod:`sheetsteer.estimation.edge_faults`, from ``FM_BASE``)
+#: the observer's counters (``stats``): edge readings used, rejected, the sum of their NIS,
+#: re-acquisitions, and from REJECT_RUN per sensor the readings in a row the gate rejected;
+#: then the sensor fault monitor's block (:mod:`sheetsteer.estimation.edge_faults`, from
+#: ``FM_BASE`` = REJECT_RUN + N_EDGE)
+N_USED, N_REJECTED, NIS_SUM, N_REACQUIRED, REJECT_RUN = 0, 1, 2, 3, 4
 N_STATS = FM_BASE + N_FM
 #: the acquisition's work space: a vector and a matrix of this size
 N_WORK = 9
