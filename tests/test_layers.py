@@ -187,36 +187,28 @@ def test_a_compiled_kernels_cache_watches_every_source_it_is_built_from(module, 
     assert _compiled_sources(kernel) <= sources, sorted(_compiled_sources(kernel) - sources)
 
 
-def test_the_observers_stale_cache_is_dropped_where_numba_keeps_it(tmp_path, monkeypatch):
+@pytest.mark.parametrize("cached, compile_fn, kernel, stale_name, stem", [
+    ("_TICK", "compiled_tick", "observer_tick",
+     "estimation/observer.observer_tick-381.py311.nbi", "observer"),
+    ("_SAMPLE", "compiled_sample", "sense_and_estimate",
+     "engines/sensing.sense_and_estimate-97.py311.nbi", "sensing")])
+def test_the_observers_stale_cache_is_dropped_where_numba_keeps_it(
+        tmp_path, monkeypatch, cached, compile_fn, kernel, stale_name, stem):
     """numba names a cache after the file that defines the jitted function: observer_tick's
     lives as ``observer.observer_tick-*.nbi`` (estimation/), so dropping ``sensing.*`` left it
-    stale when luenberger.py, edge_faults.py or acquisition.py changed."""
+    stale when luenberger.py, edge_faults.py or acquisition.py changed; both sampled loops
+    run the observer through ``sense_and_estimate``, cached as ``sensing.*`` (engines/).
+    Either goes when any source of the observer changes (the stamp is their hash)."""
     import sheetsteer.jit as jit
     from sheetsteer.engines import sensing
 
-    stale = tmp_path / "estimation" / "observer.observer_tick-381.py311.nbi"
+    stale = tmp_path / stale_name
     stale.parent.mkdir()
     stale.write_text("stale")
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(jit, "Jit", lambda: (lambda fn: fn))  # no compile: only the drop
-    monkeypatch.setattr(sensing, "_TICK", None)
-    assert sensing.compiled_tick() is sensing.observer_tick
+    monkeypatch.setattr(sensing, cached, None)
+    assert getattr(sensing, compile_fn)() is getattr(sensing, kernel)
     assert not stale.exists()
-    assert (tmp_path / "sheetsteer-observer.stamp").exists()
-
-
-def test_the_observer_samples_stale_cache_is_dropped(tmp_path, monkeypatch):
-    """Both sampled loops run the observer through ``sense_and_estimate`` (engines/sensing.py):
-    its cache, ``sensing.sense_and_estimate-*.nbi``, goes when any observer source changes."""
-    import sheetsteer.jit as jit
-    from sheetsteer.engines import sensing
-
-    stale = tmp_path / "sensing.sense_and_estimate-97.py311.nbi"
-    stale.write_text("stale")
-    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
-    monkeypatch.setattr(jit, "Jit", lambda: (lambda fn: fn))  # no compile: only the drop
-    monkeypatch.setattr(sensing, "_SAMPLE", None)
-    assert sensing.compiled_sample() is sensing.sense_and_estimate
-    assert not stale.exists()
-    assert (tmp_path / "sheetsteer-sensing.stamp").read_text() == jit.source_hash(
+    assert (tmp_path / f"sheetsteer-{stem}.stamp").read_text() == jit.source_hash(
         sensing.SOURCES)
