@@ -21,16 +21,15 @@ with J the derived Jacobian of the crossing and q the observer's own random-walk
 densities of the pose (the slip the odometry leaves out) over the dt since the anchor.
 On the compliant plant o moves by the rigid kinematics and the filter's modelled creep
 (its contact model at the encoders' wheel speeds and steering), not by its creep states
-(set by the edge readings: a stuck sensor drags them, on the paper scenario to 1 mm/s in
-half a second, and o would follow); what the model leaves out is the odometry's error:
-a 1-sigma c0 (``obs_fault_creep_mm_s``, 0.1 mm/s, the default contact's whole steady
-creep) as a velocity held over dt, var d += (J_x^2 + J_y^2) c0^2 dt^2 + J_phi^2 (c0/b)^2 dt^2.
-Under a healthy sensor and an odometry as good as the observer's model
-says, d^2 / var d is chi-square with one degree of freedom.  It does not involve the
-estimate (only through J, at o) nor the other sensors, so the sensor that fails it
-is the faulty one.  The anchor moves to the newest reading once it is ``window`` old
-(the odometry's drift grows with dt, a stuck sensor's d with the travel), and
-after a failed test.
+(set by the edge readings: a stuck sensor drags them, and o would follow); what the model
+leaves out is the odometry's error: a 1-sigma c0 (``obs_fault_creep_mm_s``, 0.1 mm/s, the
+default contact's whole steady creep) as a velocity held over dt, var d += (J_x^2 + J_y^2)
+c0^2 dt^2 + J_phi^2 (c0/b)^2 dt^2. Under a healthy sensor and an odometry as good as the
+observer's model says, d^2 / var d is chi-square with one degree of freedom. It does not
+involve the estimate (only through J, at o) nor the other sensors, so the sensor that
+fails it is the faulty one. The anchor moves to the newest reading once it is ``window``
+old (the odometry's drift grows with dt, a stuck sensor's d with the travel), and after a
+failed test.
 
 **Isolation.**  d^2 / var d above the chi-square quantile of the false-alarm
 probability ``alarm`` per test isolates the sensor: the observer takes no more

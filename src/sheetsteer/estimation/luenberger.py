@@ -37,8 +37,7 @@ h(x) - tau H x_dot), and gains L *designed* by pole placement, never propagated:
   observed coordinate (s, H c) is the double integrator above, so c gets
   G diag(b) nu with a_i = 1 - p_i q_i, b_i = (1 - p_i)(1 - q_i) / D_i: eigenvalues p_i
   and q_i = exp(-w_c D_i), w_c = ``luen_creep_rad_s``, slower (10/s against 200/s), as
-  the creep's estimate differentiates the readings' noise (at w_c = w it was 0.15 mm/s
-  RMS off on the paper scenario, at 10/s 0.028 mm/s).
+  the creep's estimate differentiates the readings' noise.
 
 The gains depend on the estimate only through H, the derived Jacobian at x-: that is
 the *extended* observer (its linearization moves along the estimate, its poles stay
