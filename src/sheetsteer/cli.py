@@ -173,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on the fly: initial timing error [mm] (default 0)")
     s.add_argument("--engine", choices=("fast", "reference"), default="fast",
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
-    s.add_argument("--reference", choices=("paper", "optimal"), default=None,
+    s.add_argument("--reference", choices=("paper", "optimal", "onboard"), default=None,
                    help="what the automaton tracks: the paper's sinusoid (default) or the "
                    "time-optimal plan under the actuator limits")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -235,7 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
                    help="with --sensing edges: the observer's kind (ekf, default, or "
                    "luenberger)")
-    w.add_argument("--reference", choices=("paper", "optimal"), default=None,
+    w.add_argument("--reference", choices=("paper", "optimal", "onboard"), default=None,
                    help="what the automaton tracks (default: the config's, else paper); "
                    "optimal plans each run's maneuver and gives each row its optimality")
     w.add_argument("--optimality", action="store_true",
@@ -331,7 +331,7 @@ def _export_scenario_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG",
                         help="target pose (default 0,0,0)")
     parser.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
-    parser.add_argument("--reference", choices=("paper", "optimal"), default=None,
+    parser.add_argument("--reference", choices=("paper", "optimal", "onboard"), default=None,
                         help="what the controller tracks (default paper)")
 
 

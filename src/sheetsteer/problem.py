@@ -111,21 +111,24 @@ def tracking_gains(g: GainParams) -> GainParams:
                    q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
 
 
-def system_of(sc: Scenario, plan=None) -> SheetSystem:
+def system_of(sc: Scenario, plan=None, table: np.ndarray | None = None) -> SheetSystem:
     """The automaton's parameter object for a scenario (mechanism, gains, reference...).
 
-    With a ``plan`` (the ``"optimal"`` reference) the plan's table is the
-    reference and the modes use :func:`tracking_gains`.
+    With a ``plan`` (the ``"optimal"`` reference), or a ready reference
+    ``table`` (the on-board planner's), that table is the reference and the
+    modes use :func:`tracking_gains`.
     """
     target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
-    if plan is None:
+    if plan is None and table is None:
         return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                             sc.mechanism, sc.gains, sc.switching, sc.reference)
-    from sheetsteer.planning.tracking import reference_table
+    if table is None:
+        from sheetsteer.planning.tracking import reference_table
 
+        table = reference_table(plan)
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                         sc.mechanism, tracking_gains(sc.gains), sc.switching, sc.reference,
-                        table=reference_table(plan), plan_steer_gain=sc.gains.plan_steer_servo)
+                        table=table, plan_steer_gain=sc.gains.plan_steer_servo)
 
 
 def spec_of(sc: Scenario) -> np.ndarray:
@@ -168,9 +171,11 @@ class Problem:
     plan: Any = None
     optimum: Any = None
     plan_wall_time_s: float = 0.0
+    onboard: Any = None  # reference "onboard": the OnboardResult (its status), else None
 
     @classmethod
-    def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS) -> Problem:
+    def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS,
+                      onboard_library: Any = None) -> Problem:
         """Build the problem of a scenario (the only place a scenario becomes an automaton).
 
         With ``reference = "optimal"`` the maneuver is planned here, once per
@@ -178,10 +183,23 @@ class Problem:
         ``plan_limit_fraction``), ``optimum`` the plan under the full limits
         (the yardstick of ``optimality``; the same plan when the fraction is
         1), and ``plan_wall_time_s`` the time both took with the tabulation.
+        With ``reference = "onboard"`` the on-board planner runs from the
+        start pose (its library loaded, or built once and cached):
+        ``onboard`` is its result, tracked when planned, else the paper's
+        reference is (``onboard.status`` says why).  ``onboard_library``: a
+        :class:`~sheetsteer.planning.library.Library` to use instead (it must
+        have been built for the scenario's parameters).
         """
-        plan = optimum = None
+        plan = optimum = onboard = None
         wall = 0.0
-        if sc.reference.reference == "optimal":
+        if sc.reference.reference == "onboard":
+            from sheetsteer.planning.onboard import plan_onboard
+
+            t0 = time.perf_counter()
+            onboard = plan_onboard(sc, onboard_library)
+            system = system_of(sc, table=onboard.table) if onboard.planned else system_of(sc)
+            wall = time.perf_counter() - t0
+        elif sc.reference.reference == "optimal":
             t0 = time.perf_counter()
             plan = plan_of(sc, sc.reference.plan_limit_fraction)
             optimum = plan_of(sc)
@@ -190,7 +208,7 @@ class Problem:
         else:
             system = system_of(sc)
         return cls(sc, system, build_automaton(sc.switching), initial_state(sc),
-                   MODE0, spec_of(sc), events, plan, optimum, wall)
+                   MODE0, spec_of(sc), events, plan, optimum, wall, onboard)
 
     @property
     def params(self) -> np.ndarray:

@@ -364,8 +364,9 @@ class Scenario:
                     f"{x_end:g} mm by t_end_s = {self.t_end_s:g} s and leaves the nips "
                     f"(|x| must stay <= {half_l:g} mm): shorten t_end_s")
             return
-        if self.reference.reference != "paper":
+        if self.reference.reference == "optimal":
             return  # a plan keeps the nips under the sheet by construction (its constraint)
+        # "onboard" falls back to the paper's reference outside its library: checked as it
         reach = abs(self.x_target_mm) + ref.amplitude
         if reach > half_l:
             raise ConfigError(

@@ -71,14 +71,15 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             if m["includes_compile"]:
                 extras["wall_time_includes_compile"] = True
             return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                               engine=sampled.FAST_NAME, extras=extras, samples=m["samples"],
-                               estimates=estimates, **_plans(pb))
+                               engine=sampled.FAST_NAME, samples=m["samples"],
+                               estimates=estimates, **_plans(pb, extras))
         rows: list = []
         sol, extras, wall = sampled.simulate_sampled(pb, progress=progress, samples=rows)
         estimates = extras.pop("estimates", None)
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                           engine=sampled.REFERENCE_NAME, extras=extras, estimates=estimates,
-                           samples=np.array(rows).reshape(-1, sampled.N_SAMPLE), **_plans(pb))
+                           engine=sampled.REFERENCE_NAME, estimates=estimates,
+                           samples=np.array(rows).reshape(-1, sampled.N_SAMPLE),
+                           **_plans(pb, extras))
     if engine == "fast":
         from sheetsteer.engines.fast import run_fast
 
@@ -87,7 +88,7 @@ def simulate(sc: Scenario, *, engine: str = "fast",
             progress(float(sol.t[-1]))
         extras = {"wall_time_includes_compile": True} if metrics["includes_compile"] else {}
         return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast",
-                           extras=extras, **_plans(pb))
+                           **_plans(pb, extras))
     from sheetsteer.engines.reference import run_reference
 
     sol, wall = run_reference(pb, progress=progress)
@@ -95,11 +96,16 @@ def simulate(sc: Scenario, *, engine: str = "fast",
                        **_plans(pb))
 
 
-def _plans(pb: Problem) -> dict:
-    """The problem's plans for the result (reference "optimal"; empty otherwise)."""
+def _plans(pb: Problem, extras: dict | None = None) -> dict:
+    """The problem's plans for the result (reference "optimal"; empty otherwise), and the
+    ``extras`` with the on-board planner's status (reference "onboard")."""
+    out = {} if extras is None else {"extras": extras}
+    if pb.onboard is not None:
+        out["extras"] = {**(extras or {}), **pb.onboard.summary()}
     if pb.plan is None:
-        return {}
-    return {"plan": pb.plan, "optimum": pb.optimum, "plan_wall_time_s": pb.plan_wall_time_s}
+        return out
+    return {**out, "plan": pb.plan, "optimum": pb.optimum,
+            "plan_wall_time_s": pb.plan_wall_time_s}
 
 
 def run_metrics(sc: Scenario, *, engine: str = "fast",

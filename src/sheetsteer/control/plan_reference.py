@@ -36,6 +36,8 @@ Before 0 the first knot is held; after t_end the last one is held at rest
 
 from __future__ import annotations
 
+import math
+
 from sheetsteer.jit import jitable
 from sheetsteer.model.state import S
 
@@ -183,3 +185,25 @@ def _linear_pair(t, p, base, col):
         return p[c], 0.0, p[c + 2], 0.0
     tau = s * dt
     return p[c] + tau * p[c + 1], p[c + 1], p[c + 2] + tau * p[c + 3], p[c + 3]
+
+
+@jitable(refcount=False)
+def table_stop_time(p, base):
+    """``t_stop`` of the table at ``p[base:]`` from its wheel columns (its rows written).
+
+    Halfway between the last wheel reversal (the first knot after a strict sign
+    change of a wheel speed, over the knots before the last) and t_end; inf on
+    the fly (``speed`` > 0) or for a single knot.
+    """
+    n = int(p[base])
+    if p[base + 3] > 0.0 or n < 2:
+        return math.inf
+    dt = p[base + 1]
+    t_rev = 0.0
+    for col in (COL_WHEEL, COL_WHEEL + 2):
+        for k in range(n - 2):
+            a = p[base + HEADER + k * N_COLS + col]
+            c = p[base + HEADER + (k + 1) * N_COLS + col]
+            if (a > 0.0 and c < 0.0) or (a < 0.0 and c > 0.0):
+                t_rev = max(t_rev, (k + 1) * dt)
+    return 0.5 * (t_rev + p[base + 2])

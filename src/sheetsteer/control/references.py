@@ -36,7 +36,7 @@ from sheetsteer.model.params import check_finite, check_positive
 
 _SIGMA_SLOPE = 15.0 / 8.0  # max |d sigma / ds| of the quintic smooth step
 #: the reference kinds (``ReferenceParams.reference``)
-REFERENCES = ("paper", "optimal")
+REFERENCES = ("paper", "optimal", "onboard")
 
 
 @dataclass(frozen=True)
@@ -75,13 +75,17 @@ class ReferenceParams:
     max_timing_speed_ratio : float
         On the fly: largest change of the sheet's speed, as a fraction of the
         process speed, that the timing correction may ask for; 0.2.
-    reference : {"paper", "optimal"}
+    reference : {"paper", "optimal", "onboard"}
         What the automaton tracks.  "paper" (default): the sinusoid and the
         scheduled lateral correction above.  "optimal": the time-optimal (on
         the fly, minimum-travel) plan of :func:`sheetsteer.plan` under the
         scenario's actuator limits, planned once per run and tracked by every
         mode (see :mod:`sheetsteer.planning.tracking`); the parameters above
-        then do not act, except ``process_speed_mm_s``.
+        then do not act, except ``process_speed_mm_s``.  "onboard": the plan the
+        controller board makes itself from the start pose, interpolated from a
+        plan library solved offline (:mod:`sheetsteer.planning.onboard`); the
+        paper's reference where it has none (outside the library's box), which
+        the summary's ``onboard_status`` says.
     plan_skew_limit_deg : float
         "optimal": bound on the sheet's skew |phi| along the plan [deg]; 4 deg
         (the issue's), raised to |phi0| or |phi_T| when the start or target

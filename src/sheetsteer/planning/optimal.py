@@ -61,7 +61,7 @@ import numpy as np
 
 from sheetsteer.planning import guess as guess_mod
 from sheetsteer.planning.result import Plan
-from sheetsteer.planning.transcription import N_PARAMS, P, Transcription, transcription
+from sheetsteer.planning.transcription import N_PARAMS, NlpParam, Transcription, transcription
 from sheetsteer.scenario import NIP_MARGIN_MM, ConfigError, Scenario
 
 #: the shortest horizon [s] a plan may have (the NLP's lower bound on T)
@@ -145,15 +145,16 @@ def _task(sc: Scenario) -> guess_mod.Task:
 def _scales(task: guess_mod.Task, t_guess: float) -> np.ndarray:
     (x0, y0, p0), (xt, yt, pt) = task.start, task.end
     p = np.zeros(N_PARAMS)
-    p[P.R], p[P.B], p[P.SPEED], p[P.X_TARGET] = task.r, task.b, task.speed, xt
-    p[P.POS_SCALE] = max(1.0, abs(xt - x0), abs(yt - y0))
-    p[P.PHI_SCALE] = max(0.01, abs(pt - p0), abs(p0), abs(pt))
-    p[P.WHEEL_SCALE] = task.wheel_speed_limit
-    p[P.STEER_SCALE] = task.steer_limit
-    p[P.ACCEL_SCALE] = task.wheel_accel_limit
-    p[P.STEER_RATE_SCALE] = task.steer_rate_limit
-    p[P.T_SCALE] = t_guess
-    p[P.SMOOTHING] = 0.0
+    p[NlpParam.R], p[NlpParam.B] = task.r, task.b
+    p[NlpParam.SPEED], p[NlpParam.X_TARGET] = task.speed, xt
+    p[NlpParam.POS_SCALE] = max(1.0, abs(xt - x0), abs(yt - y0))
+    p[NlpParam.PHI_SCALE] = max(0.01, abs(pt - p0), abs(p0), abs(pt))
+    p[NlpParam.WHEEL_SCALE] = task.wheel_speed_limit
+    p[NlpParam.STEER_SCALE] = task.steer_limit
+    p[NlpParam.ACCEL_SCALE] = task.wheel_accel_limit
+    p[NlpParam.STEER_RATE_SCALE] = task.steer_rate_limit
+    p[NlpParam.T_SCALE] = t_guess
+    p[NlpParam.SMOOTHING] = 0.0
     return p
 
 
@@ -241,15 +242,16 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
         t_guess, pose, inner, wheels, inputs = guess_mod.initial_guess(task, n_intervals, lay.tau)
     t_guess = min(t_guess, t_max)
     p = _scales(task, t_guess)
-    p[P.HALF_LENGTH] = sc.sheet_length_mm / 2 - NIP_MARGIN_MM
-    p[P.HALF_WIDTH] = sc.sheet_width_mm / 2 - NIP_MARGIN_MM
-    pose_scale = np.array([p[P.POS_SCALE], p[P.POS_SCALE], p[P.PHI_SCALE]])[:, None]
+    p[NlpParam.HALF_LENGTH] = sc.sheet_length_mm / 2 - NIP_MARGIN_MM
+    p[NlpParam.HALF_WIDTH] = sc.sheet_width_mm / 2 - NIP_MARGIN_MM
+    pose_scale = np.array([p[NlpParam.POS_SCALE], p[NlpParam.POS_SCALE],
+                           p[NlpParam.PHI_SCALE]])[:, None]
     wheel_scale = np.array([task.wheel_speed_limit] * 2 + [task.steer_limit] * 2)[:, None]
     input_scale = np.array([task.wheel_accel_limit] * 2 + [task.steer_rate_limit] * 2)[:, None]
 
     lbx, ubx = np.full(lay.n_x, -np.inf), np.full(lay.n_x, np.inf)
     lbx[lay.t], ubx[lay.t] = T_FLOOR_S / t_guess, t_max / t_guess
-    skew = math.radians(skew_limit_deg) / p[P.PHI_SCALE] if skew_limit_deg else np.inf
+    skew = math.radians(skew_limit_deg) / p[NlpParam.PHI_SCALE] if skew_limit_deg else np.inf
     for block in (lay.pose[2], lay.pose_inner[2]):
         lbx[block], ubx[block] = -skew, skew
     lbx[lay.wheels], ubx[lay.wheels] = -1.0, 1.0

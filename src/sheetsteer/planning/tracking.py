@@ -87,8 +87,6 @@ changes (each in :mod:`sheetsteer.nips.automaton`, under ``REF_KIND``):
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -160,22 +158,10 @@ def reference_table(plan: Plan, per_interval: int | None = None) -> np.ndarray:
         rows[i, tab.COL_WHEEL:tab.COL_WHEEL + 4] = (xs[S.THETA1_DOT], u_right[0],
                                                     xs[S.THETA2_DOT], u_right[1])
     dt = plan.h_s / m if n_int else 0.0
-    head = np.array([n_knots, dt, ts[-1], plan.process_speed_mm_s,
-                     stop_time(ts, states, plan.process_speed_mm_s)], dtype=float)
-    return np.concatenate([head, rows.ravel()])
-
-
-def stop_time(ts: np.ndarray, states: np.ndarray, speed: float) -> float:
-    """Halfway between the last wheel reversal and the end (inf on the fly; see the layout)."""
-    if speed > 0.0 or len(ts) < 2:
-        return math.inf
-    t_rev = 0.0
-    for ix in (S.THETA1_DOT, S.THETA2_DOT):
-        w = states[:-1, ix]
-        flips = np.flatnonzero(np.sign(w[1:]) * np.sign(w[:-1]) < 0)
-        if flips.size:
-            t_rev = max(t_rev, float(ts[flips[-1] + 1]))
-    return 0.5 * (t_rev + float(ts[-1]))
+    head = np.array([n_knots, dt, ts[-1], plan.process_speed_mm_s, 0.0], dtype=float)
+    packed = np.concatenate([head, rows.ravel()])
+    packed[tab.T_STOP] = tab.table_stop_time(packed, 0)
+    return packed
 
 
 def plan_start_error(plan: Plan, x0: tuple[float, float, float]) -> float:

@@ -38,8 +38,8 @@ WHEELS = (S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2)
 WHEEL_ANGLES = ((S.THETA1, S.THETA1_DOT), (S.THETA2, S.THETA2_DOT))
 
 
-class P(IntEnum):
-    """Named entries of the NLP's parameter vector."""
+class NlpParam(IntEnum):
+    """Named entries of the planner NLP's parameter vector ``p`` (geometry, scales)."""
 
     R = 0  #: wheel radius [mm]
     B = 1  #: half nip spacing [mm]
@@ -57,7 +57,7 @@ class P(IntEnum):
     SMOOTHING = 13  #: weight of the input-smoothing term [-]
 
 
-N_PARAMS = len(P)
+N_PARAMS = len(NlpParam)
 
 
 def radau_matrices(degree: int) -> tuple[np.ndarray, np.ndarray]:
@@ -151,13 +151,14 @@ def transcription(n_intervals: int, degree: int = 3) -> Transcription:
     p = ca.SX.sym("p", N_PARAMS)
     rhs = casadi_model.plant_rhs()
     delta_fn = casadi_model.constraint_error()
-    r, b = p[P.R], p[P.B]
-    pose_scale = ca.vertcat(p[P.POS_SCALE], p[P.POS_SCALE], p[P.PHI_SCALE])
-    wheel_scale = ca.vertcat(p[P.WHEEL_SCALE], p[P.WHEEL_SCALE], p[P.STEER_SCALE],
-                             p[P.STEER_SCALE])
-    input_scale = ca.vertcat(p[P.ACCEL_SCALE], p[P.ACCEL_SCALE], p[P.STEER_RATE_SCALE],
-                             p[P.STEER_RATE_SCALE])
-    T = w[lay.t] * p[P.T_SCALE]
+    r, b = p[NlpParam.R], p[NlpParam.B]
+    pose_scale = ca.vertcat(p[NlpParam.POS_SCALE], p[NlpParam.POS_SCALE],
+                            p[NlpParam.PHI_SCALE])
+    wheel_scale = ca.vertcat(p[NlpParam.WHEEL_SCALE], p[NlpParam.WHEEL_SCALE],
+                             p[NlpParam.STEER_SCALE], p[NlpParam.STEER_SCALE])
+    input_scale = ca.vertcat(p[NlpParam.ACCEL_SCALE], p[NlpParam.ACCEL_SCALE],
+                             p[NlpParam.STEER_RATE_SCALE], p[NlpParam.STEER_RATE_SCALE])
+    T = w[lay.t] * p[NlpParam.T_SCALE]
     h = T / n_intervals
 
     def pose_at(k, c):  # physical pose at Radau point c (0 = node k) of interval k
@@ -189,13 +190,13 @@ def transcription(n_intervals: int, degree: int = 3) -> Transcription:
             slope = sum(D[c - 1, j] * poses[j] for j in range(degree + 1))
             groups["collocation"].append((slope - h * dx[list(POSE)]) / pose_scale)
             if c == degree and k < n_intervals - 1:  # at the nodes; node N is fixed
-                groups["no_slip"].append(delta_fn(xc, r, b) / (r * p[P.WHEEL_SCALE]))
+                groups["no_slip"].append(delta_fn(xc, r, b) / (r * p[NlpParam.WHEEL_SCALE]))
         w_next = w[lay.wheels[:, k + 1]] * wheel_scale
         groups["wheel_update"].append((w_next - wk - h * uk) / wheel_scale)
         if k + 1 < n_intervals:
             du = w[lay.inputs[:, k + 1]] - w[lay.inputs[:, k]]
             smooth += ca.sumsqr(du)
-    half_l, half_w = p[P.HALF_LENGTH], p[P.HALF_WIDTH]
+    half_l, half_w = p[NlpParam.HALF_LENGTH], p[NlpParam.HALF_WIDTH]
     for k in range(1, n_intervals + 1):  # node 0 is fixed (and checked by the Scenario)
         x, y, phi = ca.vertsplit(pose_at(k, 0))
         c, s = ca.cos(phi), ca.sin(phi)
@@ -203,8 +204,9 @@ def transcription(n_intervals: int, degree: int = 3) -> Transcription:
             u_sheet = c * (-x) + s * (py - y)
             v_sheet = -s * (-x) + c * (py - y)
             groups["nips_under_sheet"].append(ca.vertcat(u_sheet / half_l, v_sheet / half_w))
-    x_end = w[lay.pose[0, n_intervals]] * p[P.POS_SCALE]
-    groups["schedule"].append((x_end - p[P.SPEED] * T - p[P.X_TARGET]) / p[P.POS_SCALE])
+    x_end = w[lay.pose[0, n_intervals]] * p[NlpParam.POS_SCALE]
+    groups["schedule"].append((x_end - p[NlpParam.SPEED] * T - p[NlpParam.X_TARGET])
+                              / p[NlpParam.POS_SCALE])
 
     g_parts, bounds = [], {}
     start = 0
@@ -214,7 +216,7 @@ def transcription(n_intervals: int, degree: int = 3) -> Transcription:
         bounds[name] = (start, start + g.numel())
         start += g.numel()
     g = ca.vertcat(*g_parts)
-    objective = w[lay.t] + p[P.SMOOTHING] * smooth / n_intervals
+    objective = w[lay.t] + p[NlpParam.SMOOTHING] * smooth / n_intervals
     lay = Layout(lay.n_intervals, lay.degree, lay.tau, lay.n_x, lay.t, lay.pose, lay.pose_inner,
                  lay.wheels, lay.inputs, bounds)
     nlp = {"x": w, "p": p, "f": objective, "g": g}

@@ -1,0 +1,129 @@
+"""The on-board near-optimal planner in Python: ``reference = "onboard"``.
+
+The run-time part is :func:`sheetsteer.planning.onboard_kernel.onboard_plan`,
+compiled here with numba (the C library will translate the same kernel); the
+tables come from :mod:`sheetsteer.planning.library`.  :func:`plan_onboard` runs
+it from a scenario's start pose and says what it did: a table to track, or a
+fallback to the paper's reference (outside the library's box, no plan there, or
+a plan that would break a limit), named by :class:`OnboardStatus`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from sheetsteer.planning import library as libmod
+from sheetsteer.planning.onboard_kernel import OnboardStatus, onboard_plan, table_size
+from sheetsteer.scenario import Scenario
+
+_JIT = None
+
+
+def _entry(lib, x0, y0, phi0, U, jac, table):
+    return onboard_plan(lib, x0, y0, phi0, U, jac, table)
+
+
+def kernel():
+    """The compiled planner ``(lib, x0, y0, phi0, U, jac, table) -> (status, T, worst, shots)``."""
+    global _JIT
+    if _JIT is None:
+        from sheetsteer.jit import Jit
+
+        _JIT = Jit()(_entry)
+    return _JIT
+
+
+@dataclass(frozen=True)
+class OnboardResult:
+    """What the on-board planner made of one start pose.
+
+    Attributes
+    ----------
+    status : OnboardStatus
+        PLANNED, or why the paper's reference is used instead.
+    table : ndarray or None
+        The reference table (:mod:`sheetsteer.control.plan_reference`) when
+        PLANNED, else None.
+    T_s : float
+        The plan's duration [s] (nan unless PLANNED).
+    worst_limit_ratio : float
+        Largest input, wheel speed or steering angle over its actuator limit.
+    shots : int
+        Integrations the shooting took.
+    compute_s : float
+        Wall time of the kernel call [s].
+    library_hash : str
+        The library's fingerprint hash.
+    """
+
+    status: OnboardStatus
+    table: np.ndarray | None
+    T_s: float
+    worst_limit_ratio: float
+    shots: int
+    compute_s: float
+    library_hash: str
+
+    @property
+    def planned(self) -> bool:
+        return self.status is OnboardStatus.PLANNED
+
+    @property
+    def travel_mm(self) -> float:
+        return float(self.table[3]) * self.T_s if self.planned else math.nan
+
+    def summary(self) -> dict:
+        """The summary's ``onboard_*`` entries (``onboard_fallback``: the paper's reference)."""
+        return {"onboard_status": self.status.name.lower(), "onboard_fallback": not self.planned,
+                "onboard_T_s": self.T_s if self.planned else None,
+                "onboard_worst_limit_ratio": self.worst_limit_ratio,
+                "onboard_shots": self.shots, "onboard_compute_s": self.compute_s,
+                "onboard_library": self.library_hash}
+
+
+def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
+                 start: tuple[float, float, float] | None = None) -> OnboardResult:
+    """Run the on-board planner from ``start`` (default the scenario's start pose).
+
+    Parameters
+    ----------
+    sc : Scenario
+    lib : Library, optional
+        Default :func:`sheetsteer.planning.library.load` (built if missing).
+    start : (x0 [mm], y0 [mm], phi0 [rad]), optional
+        The pose the controller sees at the start.
+
+    Raises
+    ------
+    ConfigError
+        When ``lib`` was built for other parameters (:meth:`Library.check`).
+    """
+    if lib is None:
+        lib = libmod.load(sc)
+    else:
+        lib.check(sc)
+    if start is None:
+        start = (sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg))
+    n = libmod.N_INTERVALS
+    U, jac = np.zeros(4 * n), np.zeros(9)
+    table = np.zeros(table_size(n, libmod.PER_INTERVAL))
+    fn = kernel()
+    t0 = time.perf_counter()
+    status, T, worst, shots = fn(lib.packed, float(start[0]), float(start[1]), float(start[2]),
+                                 U, jac, table)
+    wall = time.perf_counter() - t0
+    st = OnboardStatus(int(status))
+    planned = st is OnboardStatus.PLANNED
+    n_knots = int(table[0]) if planned else 0
+    from sheetsteer.control import plan_reference as tab
+
+    return OnboardResult(st, table[:tab.HEADER + n_knots * tab.N_COLS].copy() if planned else None,
+                         float(T) if planned else math.nan, float(worst), int(shots), wall,
+                         lib.hash)
+
+
+__all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard"]

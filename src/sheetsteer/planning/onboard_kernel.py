@@ -1,0 +1,534 @@
+"""The on-board planner's run-time part: a plan library interpolated, then shot onto the target.
+
+Everything here is a plain-float ``@jitable`` kernel over flat arrays, so that
+numba runs it in Python and :mod:`sheetsteer.export.ctranslate` can print it
+as C.  The library (built offline by :mod:`sheetsteer.planning.library`) holds
+the tracked plan (:func:`sheetsteer.problem.plan_of`) of every node of a
+rectilinear grid of start poses, each as its held inputs in *normalized time*
+s = t / T.  From a start pose the kernel
+
+1. finds the grid cell and the trilinear weights of its 8 nodes
+   (outside the box, or a cell with a node that has no plan: a fallback
+   status);
+2. blends the 8 normalized input sequences with those weights;
+3. **shoots**: the blend of neighbouring optimal plans does not end exactly
+   at the target (a lateral miss of up to ~1 mm on a coarse grid), so the
+   point at which the library is interpolated, q, is moved by a Newton
+   iteration (finite-difference Jacobian once, then Broyden updates) until
+   the blended inputs, integrated from the *true* start pose, end on the
+   target (1e-7 mm, 1e-9 rad).  At a node the blend is the node's own plan
+   and the iteration only takes up the collocation's own end error;
+4. times the path: rest to rest the kinematics are driftless, so the
+   integrated path does not depend on T, and T is the least time that keeps
+   the wheel speeds, accelerations and steering rates within the tracked
+   limits (the planner's ``plan_limit_fraction`` of each); on the fly
+   (fixed end speeds) T is blended like the inputs;
+5. checks the result against the full actuator limits and the sheet staying
+   under the nips, and writes the reference table of
+   :mod:`sheetsteer.control.plan_reference` (the layout the automaton reads),
+   knots from the same fixed-step RK4 integration.
+
+Normalized inputs.  Rest to rest a plan run c times slower is the same path
+(wheel speeds / c, accelerations / c^2, steering rates / c), so the library
+stores U = (theta1_ddot T^2, theta2_ddot T^2, phi1_dot T, phi2_dot T), which
+is the same for every time scaling of one path, and near the trivial node
+(start = target: U = 0) the blend shrinks the path and T with it, as the
+optimum does.  On the fly U is the input itself and T is blended.
+
+Library layout (``lib``, float64): :class:`LibField` header entries, then per
+node (index ((i0 * n1) + i1) * n2 + i2) ``NODE_HEAD + 4 N`` numbers: ok (1: the
+node has a plan), T [s], then U interval-major (U[k, c] at ``4 k + c``).
+Units: mm, rad, s; the start pose axes are offsets from the target.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+
+from sheetsteer.control import plan_reference as tab
+from sheetsteer.jit import jitable
+from sheetsteer.model import _generated as gen
+
+#: version of the library layout (a header entry; a loaded library must match)
+LIBRARY_VERSION = 1
+
+
+class LibField(IntEnum):
+    """Header entries of the packed plan library."""
+
+    VERSION = 0  #: :data:`LIBRARY_VERSION`
+    N = 1  #: plan intervals per node
+    M = 2  #: integration steps (and table knots) per interval
+    N0 = 3  #: nodes along the x offset
+    N1 = 4  #: nodes along the y offset
+    N2 = 5  #: nodes along the skew offset
+    LO0 = 6  #: first node's x offset [mm]
+    LO1 = 7  #: first node's y offset [mm]
+    LO2 = 8  #: first node's skew offset [rad]
+    STEP0 = 9  #: node spacing in x [mm]
+    STEP1 = 10  #: node spacing in y [mm]
+    STEP2 = 11  #: node spacing in skew [rad]
+    X_TARGET = 12  #: target x at t = 0 of the schedule [mm]
+    Y_TARGET = 13  #: target y [mm]
+    PHI_TARGET = 14  #: target skew [rad]
+    SPEED = 15  #: process speed [mm/s] (0: rest to rest)
+    R = 16  #: wheel radius [mm]
+    B = 17  #: half nip spacing [mm]
+    WHEEL_SPEED = 18  #: tracked wheel speed limit [rad/s] (the planner's fraction)
+    WHEEL_ACCEL = 19  #: tracked wheel acceleration limit [rad/s^2]
+    STEER = 20  #: tracked steering limit [rad]
+    STEER_RATE = 21  #: tracked steering rate limit [rad/s]
+    WHEEL_SPEED_MAX = 22  #: the actuator's wheel speed limit [rad/s]
+    WHEEL_ACCEL_MAX = 23  #: the actuator's wheel acceleration limit [rad/s^2]
+    STEER_MAX = 24  #: the actuator's steering limit [rad]
+    STEER_RATE_MAX = 25  #: the actuator's steering rate limit [rad/s]
+    HALF_LENGTH = 26  #: half sheet length less the nip margin [mm]
+    HALF_WIDTH = 27  #: half sheet width less the nip margin [mm]
+
+
+#: header length of the library (room for growth)
+LIB_HEADER = 32
+#: numbers before a node's inputs: ok, T
+NODE_HEAD = 2
+
+
+class OnboardStatus(IntEnum):
+    """What the on-board planner did; anything but PLANNED means the paper's reference."""
+
+    PLANNED = 0  #: a plan, feasible, ending on the target
+    OUTSIDE_BOX = 1  #: the start lies outside the library's box
+    NO_NODE_PLAN = 2  #: a node of the start's cell has no plan (the planner found none)
+    NO_CONVERGENCE = 3  #: the shooting did not reach the target
+    LIMITS = 4  #: the plan would exceed an actuator limit
+    OFF_SHEET = 5  #: the plan would carry a nip off the sheet
+
+#: the statuses as the kernel returns them (floats)
+_PLANNED = float(OnboardStatus.PLANNED)
+_OUTSIDE_BOX = float(OnboardStatus.OUTSIDE_BOX)
+_NO_NODE_PLAN = float(OnboardStatus.NO_NODE_PLAN)
+_NO_CONVERGENCE = float(OnboardStatus.NO_CONVERGENCE)
+_LIMITS = float(OnboardStatus.LIMITS)
+_OFF_SHEET = float(OnboardStatus.OFF_SHEET)
+
+#: Newton/Broyden iterations of the shooting, at most
+MAX_SHOTS = 12
+#: the shooting's tolerance on the end pose [mm] and skew [rad]
+END_TOL_MM = 1e-7
+END_TOL_RAD = 1e-9
+#: finite-difference step of the shooting's Jacobian, in node spacings
+FD_STEP = 1e-4
+#: slack on the actuator limits' test (rounding of the time fit)
+LIMIT_SLACK = 1e-9
+
+
+def table_size(n_intervals: int, per_interval: int) -> int:
+    """Length of the reference table the kernel writes for this grid."""
+    return tab.HEADER + (n_intervals * per_interval + 1) * tab.N_COLS
+
+
+@jitable(refcount=False)
+def node_offset(lib, i0, i1, i2):
+    """Start of node (i0, i1, i2)'s record in ``lib``."""
+    n = int(lib[LibField.N])
+    n1 = int(lib[LibField.N1])
+    n2 = int(lib[LibField.N2])
+    return LIB_HEADER + ((i0 * n1 + i1) * n2 + i2) * (NODE_HEAD + 4 * n)
+
+
+@jitable(refcount=False)
+def _axis(lib, v, ax):
+    """(cell index, fraction in [0, 1]) of v on axis ax, clamped to the box; and the
+    distance outside it in node spacings (0 inside)."""
+    n = int(lib[LibField.N0 + ax])
+    lo = lib[LibField.LO0 + ax]
+    step = lib[LibField.STEP0 + ax]
+    u = (v - lo) / step
+    out = 0.0
+    if u < 0.0:
+        out = -u
+        u = 0.0
+    if u > n - 1.0:
+        out = u - (n - 1.0)
+        u = n - 1.0
+    i = int(u)
+    if i > n - 2:
+        i = n - 2
+    return i, u - i, out
+
+
+@jitable(refcount=False)
+def blend(lib, q0, q1, q2, out):
+    """Trilinear blend of the library at offsets (q0 [mm], q1 [mm], q2 [rad]) into ``out``.
+
+    ``out`` (4 N) receives the blended normalized inputs.  Returns (T blended
+    [s], distance outside the box in node spacings (0 inside), 1.0 if every
+    node of the cell has a plan else 0.0).
+    """
+    n = int(lib[LibField.N])
+    i0, f0, o0 = _axis(lib, q0, 0)
+    i1, f1, o1 = _axis(lib, q1, 1)
+    i2, f2, o2 = _axis(lib, q2, 2)
+    for j in range(4 * n):
+        out[j] = 0.0
+    t_blend = 0.0
+    ok = 1.0
+    for c in range(8):
+        a = c // 4
+        bb = (c // 2) % 2
+        d = c % 2
+        w = (f0 if a == 1 else 1.0 - f0) * (f1 if bb == 1 else 1.0 - f1) \
+            * (f2 if d == 1 else 1.0 - f2)
+        base = node_offset(lib, i0 + a, i1 + bb, i2 + d)
+        if lib[base] < 0.5:
+            ok = 0.0
+        if w != 0.0:
+            t_blend += w * lib[base + 1]
+            for j in range(4 * n):
+                out[j] += w * lib[base + NODE_HEAD + j]
+    return t_blend, max(o0, max(o1, o2)), ok
+
+
+@jitable(refcount=False)
+def _inputs(lib, U, k, T):
+    """Interval k's held inputs [rad/s^2, rad/s^2, rad/s, rad/s] from the normalized U."""
+    if lib[LibField.SPEED] > 0.0:
+        return U[4 * k], U[4 * k + 1], U[4 * k + 2], U[4 * k + 3]
+    tt = T * T
+    return U[4 * k] / tt, U[4 * k + 1] / tt, U[4 * k + 2] / T, U[4 * k + 3] / T
+
+
+@jitable(refcount=False)
+def shoot(lib, U, T, x0, y0, phi0, table, store):
+    """Integrate the held inputs U over [0, T] from the pose (x0, y0, phi0), at rest or at speed.
+
+    Fixed-step RK4, ``M`` steps per interval; the wheel speeds and steering
+    angles are linear in time under a held input (exact).  With ``store`` the
+    state at every step (the table's knots) is written into ``table``'s rows:
+    x, y, phi in their value columns, the steering angles and wheel speeds in
+    theirs.  Returns the end pose (x, y, phi).
+    """
+    n = int(lib[LibField.N])
+    m = int(lib[LibField.M])
+    r = lib[LibField.R]
+    b = lib[LibField.B]
+    h = T / n
+    dt = h / m
+    x = x0
+    y = y0
+    f = phi0
+    w1 = lib[LibField.SPEED] / r
+    w2 = w1
+    s1 = 0.0
+    s2 = 0.0
+    if store:
+        _store_knot(table, 0, x, y, f, w1, w2, s1, s2)
+    for k in range(n):
+        a1, a2, r1, r2 = _inputs(lib, U, k, T)
+        for j in range(m):
+            hw1 = w1 + 0.5 * dt * a1
+            hw2 = w2 + 0.5 * dt * a2
+            hs1 = s1 + 0.5 * dt * r1
+            hs2 = s2 + 0.5 * dt * r2
+            ew1 = w1 + dt * a1
+            ew2 = w2 + dt * a2
+            es1 = s1 + dt * r1
+            es2 = s2 + dt * r2
+            k1x, k1y, k1f = gen.sheet_twist(x, y, f, w1, w2, s1, s2, r, b)
+            k2x, k2y, k2f = gen.sheet_twist(x + 0.5 * dt * k1x, y + 0.5 * dt * k1y,
+                                            f + 0.5 * dt * k1f, hw1, hw2, hs1, hs2, r, b)
+            k3x, k3y, k3f = gen.sheet_twist(x + 0.5 * dt * k2x, y + 0.5 * dt * k2y,
+                                            f + 0.5 * dt * k2f, hw1, hw2, hs1, hs2, r, b)
+            k4x, k4y, k4f = gen.sheet_twist(x + dt * k3x, y + dt * k3y, f + dt * k3f,
+                                            ew1, ew2, es1, es2, r, b)
+            x += dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
+            y += dt / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
+            f += dt / 6.0 * (k1f + 2.0 * k2f + 2.0 * k3f + k4f)
+            w1 = ew1
+            w2 = ew2
+            s1 = es1
+            s2 = es2
+            if store:
+                _store_knot(table, k * m + j + 1, x, y, f, w1, w2, s1, s2)
+    return x, y, f
+
+
+@jitable(refcount=False)
+def _store_knot(table, i, x, y, f, w1, w2, s1, s2):
+    row = tab.HEADER + i * tab.N_COLS
+    table[row + tab.COL_X] = x
+    table[row + tab.COL_Y] = y
+    table[row + tab.COL_PHI] = f
+    table[row + tab.COL_STEER] = s1
+    table[row + tab.COL_STEER + 2] = s2
+    table[row + tab.COL_WHEEL] = w1
+    table[row + tab.COL_WHEEL + 2] = w2
+
+
+@jitable(refcount=False)
+def _residual(lib, U, q0, q1, q2, x0, y0, phi0, table):
+    """End-pose miss of the library blended at (q0, q1, q2), integrated from the start.
+
+    Returns (miss in x [mm], y [mm], skew [rad] times b [mm], T [s], distance outside
+    the box, cell ok).  Rest to rest the path is integrated at T = 1 (its end pose
+    does not depend on T); on the fly at the blended T, and x is compared with the
+    schedule's x_T + v T.
+    """
+    t_blend, out, ok = blend(lib, q0, q1, q2, U)
+    speed = lib[LibField.SPEED]
+    T = t_blend if speed > 0.0 else 1.0
+    x, y, f = shoot(lib, U, T, x0, y0, phi0, table, False)
+    b = lib[LibField.B]
+    return (x - (lib[LibField.X_TARGET] + speed * T), y - lib[LibField.Y_TARGET],
+            (f - lib[LibField.PHI_TARGET]) * b, T, out, ok)
+
+
+@jitable(refcount=False)
+def _solve3(j, r0, r1, r2):
+    """x with J x = r for the row-major 3 x 3 ``j`` (Cramer's rule); (0, 0, 0, 0) if singular."""
+    c00 = j[4] * j[8] - j[5] * j[7]
+    c01 = j[5] * j[6] - j[3] * j[8]
+    c02 = j[3] * j[7] - j[4] * j[6]
+    det = j[0] * c00 + j[1] * c01 + j[2] * c02
+    if det == 0.0 or not math.isfinite(det):
+        return 0.0, 0.0, 0.0, 0.0
+    a0 = (r0 * c00 + r1 * (j[2] * j[7] - j[1] * j[8]) + r2 * (j[1] * j[5] - j[2] * j[4])) / det
+    a1 = (r0 * c01 + r1 * (j[0] * j[8] - j[2] * j[6]) + r2 * (j[2] * j[3] - j[0] * j[5])) / det
+    a2 = (r0 * c02 + r1 * (j[1] * j[6] - j[0] * j[7]) + r2 * (j[0] * j[4] - j[1] * j[3])) / det
+    return a0, a1, a2, 1.0
+
+
+@jitable(refcount=False)
+def _small(lib, e0, e1, e2):
+    b = lib[LibField.B]
+    return abs(e0) <= END_TOL_MM and abs(e1) <= END_TOL_MM and abs(e2) <= END_TOL_RAD * b
+
+
+@jitable(refcount=False)
+def time_fit(lib, U):
+    """Rest to rest: the least T [s] at which the normalized path U meets the tracked limits.
+
+    Wheel speed theta_dot = W / T (W the running sum of U / N, at the nodes where
+    it peaks), acceleration U / T^2, steering rate U / T.  Returns (T, largest
+    |steering| [rad]: the path's, whatever T).
+    """
+    n = int(lib[LibField.N])
+    wmax = lib[LibField.WHEEL_SPEED]
+    amax = lib[LibField.WHEEL_ACCEL]
+    rmax = lib[LibField.STEER_RATE]
+    W1 = 0.0
+    W2 = 0.0
+    S1 = 0.0
+    S2 = 0.0
+    T = 0.0
+    steer = 0.0
+    for k in range(n):
+        T = max(T, math.sqrt(max(abs(U[4 * k]), abs(U[4 * k + 1])) / amax))
+        T = max(T, max(abs(U[4 * k + 2]), abs(U[4 * k + 3])) / rmax)
+        W1 += U[4 * k] / n
+        W2 += U[4 * k + 1] / n
+        S1 += U[4 * k + 2] / n
+        S2 += U[4 * k + 3] / n
+        T = max(T, max(abs(W1), abs(W2)) / wmax)
+        steer = max(steer, max(abs(S1), abs(S2)))
+    return T, steer
+
+
+@jitable(refcount=False)
+def _q1_accel(x, y, f, w1, w2, s1, s2, u0, u1, u2, u3, r, b):
+    """(x'', y'', phi'') = (C1 + E1 u)[:3] of eq. (35) under the held input u."""
+    c = gen.drift_q1(x, y, f, w1, w2, s1, s2, r, b)
+    e = gen.decoupling_q1(x, y, f, w1, w2, s1, s2, r, b)
+    return (c[0] + e[0] * u0 + e[1] * u1 + e[2] * u2 + e[3] * u3,
+            c[1] + e[4] * u0 + e[5] * u1 + e[6] * u2 + e[7] * u3,
+            c[2] + e[8] * u0 + e[9] * u1 + e[10] * u2 + e[11] * u3)
+
+
+@jitable(refcount=False)
+def _fill_derivatives(lib, U, T, table):
+    """The table's header and its slope, curvature and rate columns, from the stored knots.
+
+    As :func:`sheetsteer.planning.tracking.reference_table`: velocities the
+    model's twist at the knot, accelerations C1 + E1 u under the inputs held on
+    either side, the steering and wheel rates right-continuous.  Returns the
+    largest ratio of an input or wheel speed to its actuator limit, and 1.0 if
+    both nips stay under the sheet at every knot (else 0.0).
+    """
+    n = int(lib[LibField.N])
+    m = int(lib[LibField.M])
+    r = lib[LibField.R]
+    b = lib[LibField.B]
+    half_l = lib[LibField.HALF_LENGTH]
+    half_w = lib[LibField.HALF_WIDTH]
+    n_knots = n * m + 1
+    worst = 0.0
+    on_sheet = 1.0
+    for i in range(n_knots):
+        row = tab.HEADER + i * tab.N_COLS
+        x = table[row + tab.COL_X]
+        y = table[row + tab.COL_Y]
+        f = table[row + tab.COL_PHI]
+        s1 = table[row + tab.COL_STEER]
+        s2 = table[row + tab.COL_STEER + 2]
+        w1 = table[row + tab.COL_WHEEL]
+        w2 = table[row + tab.COL_WHEEL + 2]
+        k_right = min(i // m, n - 1)
+        k_left = (i - 1) // m if i > 0 else 0
+        ur0, ur1, ur2, ur3 = _inputs(lib, U, k_right, T)
+        ul0, ul1, ul2, ul3 = _inputs(lib, U, k_left, T)
+        if i == n_knots - 1:
+            ur0, ur1, ur2, ur3 = 0.0, 0.0, 0.0, 0.0
+        if i == 0:
+            ul0, ul1, ul2, ul3 = 0.0, 0.0, 0.0, 0.0
+        vx, vy, vf = gen.sheet_twist(x, y, f, w1, w2, s1, s2, r, b)
+        lx, ly, lf = _q1_accel(x, y, f, w1, w2, s1, s2, ul0, ul1, ul2, ul3, r, b)
+        rx, ry, rf = _q1_accel(x, y, f, w1, w2, s1, s2, ur0, ur1, ur2, ur3, r, b)
+        table[row + tab.COL_X + 1] = vx
+        table[row + tab.COL_X + 2] = lx
+        table[row + tab.COL_X + 3] = rx
+        table[row + tab.COL_Y + 1] = vy
+        table[row + tab.COL_Y + 2] = ly
+        table[row + tab.COL_Y + 3] = ry
+        table[row + tab.COL_PHI + 1] = vf
+        table[row + tab.COL_PHI + 2] = lf
+        table[row + tab.COL_PHI + 3] = rf
+        table[row + tab.COL_STEER + 1] = ur2
+        table[row + tab.COL_STEER + 3] = ur3
+        table[row + tab.COL_WHEEL + 1] = ur0
+        table[row + tab.COL_WHEEL + 3] = ur1
+        worst = max(worst, max(abs(w1), abs(w2)) / lib[LibField.WHEEL_SPEED_MAX])
+        worst = max(worst, max(abs(s1), abs(s2)) / lib[LibField.STEER_MAX])
+        worst = max(worst, max(abs(ur0), abs(ur1)) / lib[LibField.WHEEL_ACCEL_MAX])
+        worst = max(worst, max(abs(ur2), abs(ur3)) / lib[LibField.STEER_RATE_MAX])
+        c = math.cos(f)
+        s = math.sin(f)
+        for side in range(2):
+            py = b if side == 0 else -b
+            us = -c * x + s * (py - y)
+            vs = s * x + c * (py - y)
+            if abs(us) > half_l or abs(vs) > half_w:
+                on_sheet = 0.0
+    table[0] = n_knots
+    table[1] = T / n / m
+    table[2] = T
+    table[3] = lib[LibField.SPEED]
+    table[tab.T_STOP] = tab.table_stop_time(table, 0)
+    return worst, on_sheet
+
+
+@jitable(refcount=False)
+def onboard_plan(lib, x0, y0, phi0, U, jac, table):
+    """Plan the maneuver from the start pose (x0 [mm], y0 [mm], phi0 [rad]) on board.
+
+    Parameters
+    ----------
+    lib : float array
+        The packed library (module docstring).
+    x0, y0, phi0 : float
+        The start pose (measured or estimated) [mm, mm, rad].
+    U : float array (4 N)
+        Work: receives the plan's normalized inputs.
+    jac : float array (9)
+        Work: the shooting's Jacobian.
+    table : float array (:func:`table_size`)
+        Receives the reference table of :mod:`sheetsteer.control.plan_reference`
+        (valid only when the status is PLANNED).
+
+    Returns
+    -------
+    status : float
+        An :class:`OnboardStatus` value.
+    T : float
+        The plan's duration [s] (0 unless PLANNED).
+    worst : float
+        Largest ratio of an input, wheel speed or steering angle to its actuator
+        limit (<= 1 when PLANNED; 0 where nothing was planned).
+    shots : float
+        Residual evaluations of the shooting (each an integration).
+    """
+    xt = lib[LibField.X_TARGET]
+    yt = lib[LibField.Y_TARGET]
+    pt = lib[LibField.PHI_TARGET]
+    s0 = lib[LibField.STEP0]
+    s1 = lib[LibField.STEP1]
+    s2 = lib[LibField.STEP2]
+    q0 = x0 - xt
+    q1 = y0 - yt
+    q2 = phi0 - pt
+    _, _, out0 = _axis(lib, q0, 0)
+    _, _, out1 = _axis(lib, q1, 1)
+    _, _, out2 = _axis(lib, q2, 2)
+    if max(out0, max(out1, out2)) > 1e-9:
+        return _OUTSIDE_BOX, 0.0, 0.0, 0.0
+    e0, e1, e2, T, out, ok = _residual(lib, U, q0, q1, q2, x0, y0, phi0, table)
+    shots = 1.0
+    if ok < 0.5:
+        return _NO_NODE_PLAN, 0.0, 0.0, shots
+    done = _small(lib, e0, e1, e2)
+    status = _PLANNED
+    if not done:  # the Jacobian in node spacings, by forward differences
+        for a in range(3):
+            d0 = FD_STEP * s0 if a == 0 else 0.0
+            d1 = FD_STEP * s1 if a == 1 else 0.0
+            d2 = FD_STEP * s2 if a == 2 else 0.0
+            g0, g1, g2, _, _, _ = _residual(lib, U, q0 + d0, q1 + d1, q2 + d2, x0, y0, phi0,
+                                            table)
+            shots += 1.0
+            jac[a] = (g0 - e0) / FD_STEP
+            jac[3 + a] = (g1 - e1) / FD_STEP
+            jac[6 + a] = (g2 - e2) / FD_STEP
+    for _ in range(MAX_SHOTS):
+        if not done and status == _PLANNED:
+            a0, a1, a2, regular = _solve3(jac, -e0, -e1, -e2)
+            if regular < 0.5:
+                status = _NO_CONVERGENCE
+            else:
+                q0 += a0 * s0
+                q1 += a1 * s1
+                q2 += a2 * s2
+                g0, g1, g2, T, out, ok = _residual(lib, U, q0, q1, q2, x0, y0, phi0, table)
+                shots += 1.0
+                if ok < 0.5:
+                    status = _NO_NODE_PLAN
+                elif out > 0.5:
+                    status = _NO_CONVERGENCE
+                else:  # Broyden's update of the Jacobian along the step taken
+                    nrm = a0 * a0 + a1 * a1 + a2 * a2
+                    d0 = g0 - e0 - (jac[0] * a0 + jac[1] * a1 + jac[2] * a2)
+                    d1 = g1 - e1 - (jac[3] * a0 + jac[4] * a1 + jac[5] * a2)
+                    d2 = g2 - e2 - (jac[6] * a0 + jac[7] * a1 + jac[8] * a2)
+                    if nrm > 0.0:
+                        jac[0] += d0 * a0 / nrm
+                        jac[1] += d0 * a1 / nrm
+                        jac[2] += d0 * a2 / nrm
+                        jac[3] += d1 * a0 / nrm
+                        jac[4] += d1 * a1 / nrm
+                        jac[5] += d1 * a2 / nrm
+                        jac[6] += d2 * a0 / nrm
+                        jac[7] += d2 * a1 / nrm
+                        jac[8] += d2 * a2 / nrm
+                    e0, e1, e2 = g0, g1, g2
+                    done = _small(lib, e0, e1, e2)
+    if status != _PLANNED:
+        return status, 0.0, 0.0, shots
+    if not done:
+        return _NO_CONVERGENCE, 0.0, 0.0, shots
+    if lib[LibField.SPEED] <= 0.0:
+        T, steer = time_fit(lib, U)
+        if steer > lib[LibField.STEER_MAX] * (1.0 + LIMIT_SLACK):
+            return _LIMITS, 0.0, steer / lib[LibField.STEER_MAX], shots
+    if not T > 0.0:  # the start is the target: one knot (plan_reference's trivial table)
+        shoot(lib, U, 1.0, x0, y0, phi0, table, True)
+        table[0] = 1.0
+        table[1] = 0.0
+        table[2] = 0.0
+        table[3] = lib[LibField.SPEED]
+        table[tab.T_STOP] = math.inf if lib[LibField.SPEED] > 0.0 else 0.0
+        return status, 0.0, 0.0, shots
+    shoot(lib, U, T, x0, y0, phi0, table, True)
+    worst, on_sheet = _fill_derivatives(lib, U, T, table)
+    if worst > 1.0 + LIMIT_SLACK:
+        return _LIMITS, 0.0, worst, shots
+    if on_sheet < 0.5:
+        return _OFF_SHEET, 0.0, worst, shots
+    return status, T, worst, shots

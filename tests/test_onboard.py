@@ -1,0 +1,216 @@
+"""The on-board planner (reference = "onboard"): library, kernel, fallback, hash, sampled loop.
+
+A small library (2 x 2 x 3 nodes, away from the trivial start) is built once into a
+temporary cache; the core box's full library is the benchmark's (bench_onboard.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from sheetsteer import paper_scenario
+from sheetsteer.control import plan_reference as tab
+from sheetsteer.model import _generated as gen
+from sheetsteer.planning import library
+from sheetsteer.planning.onboard import plan_onboard
+from sheetsteer.planning.onboard_kernel import OnboardStatus, onboard_plan, table_size
+from sheetsteer.problem import Problem, plan_of
+from sheetsteer.scenario import ConfigError
+
+pytest.importorskip("casadi")
+
+#: x0 in [4, 8] mm, y0 in [2, 4] mm, phi0 in [1, 3] deg
+BOX = library.Box((4.0, 8.0), (2.0, 4.0), (1.0, 3.0), (2, 2, 3))
+FRACTION = 0.85
+LIMITS = np.array([100.0, 4000.0, math.radians(30.0), math.radians(600.0)])  # paper_scenario's
+
+
+def _sc(x0, y0, phi0, **kw):
+    return paper_scenario(x0_mm=x0, y0_mm=y0, phi0_deg=phi0, **{"t_end_s": 0.5, **kw})
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    return library.build(_sc(0.0, 0.0, 0.0), BOX, folder=tmp_path_factory.mktemp("plans"),
+                         progress=None)
+
+
+def _rows(table):
+    n = int(table[0])
+    return table[tab.HEADER:tab.HEADER + n * tab.N_COLS].reshape(n, tab.N_COLS)
+
+
+def test_node_reproduces_the_solved_plan(lib):
+    """At a node the interpolated plan is the node's solved plan (to the solver's tolerance)."""
+    sc = _sc(8.0, 2.0, 2.0)  # a node
+    res = plan_onboard(sc, lib)
+    assert res.status is OnboardStatus.PLANNED
+    plan = plan_of(library.node_scenario(sc, BOX, 8.0, 2.0, 2.0), FRACTION)
+    # T: the least time meeting the tracked limits; IPOPT stops within its barrier of them
+    assert res.T_s == pytest.approx(plan.T_s, rel=2e-5)
+    from sheetsteer.planning.tracking import reference_table
+
+    ours, theirs = _rows(res.table), _rows(reference_table(plan))
+    assert ours.shape == theirs.shape
+    # the same normalized time on both grids: pose (mm, rad) and steering (rad) agree
+    for col in (tab.COL_X, tab.COL_Y, tab.COL_PHI, tab.COL_STEER, tab.COL_STEER + 2):
+        np.testing.assert_allclose(ours[:, col], theirs[:, col], atol=2e-6, rtol=0)
+    # wheel speeds scale as 1 / T: relative to their peak, within the T tolerance
+    for col in (tab.COL_WHEEL, tab.COL_WHEEL + 2):
+        np.testing.assert_allclose(ours[:, col], theirs[:, col],
+                                   atol=4e-5 * np.abs(theirs[:, col]).max(), rtol=0)
+
+
+def test_plan_starts_at_the_start_and_ends_on_the_target(lib):
+    """Independent facts: the table's first knot is the start pose, the last the target,
+    with the wheels and steering at rest at both ends, and one tracked limit active."""
+    for x0, y0, phi0 in ((8.0, 2.0, 2.0), (5.3, 3.1, 1.7), (7.9, 2.2, 2.9)):
+        res = plan_onboard(_sc(x0, y0, phi0), lib)
+        assert res.status is OnboardStatus.PLANNED
+        rows = _rows(res.table)
+        np.testing.assert_allclose(rows[0, [tab.COL_X, tab.COL_Y, tab.COL_PHI]],
+                                   [x0, y0, math.radians(phi0)], atol=1e-12)
+        np.testing.assert_allclose(rows[-1, [tab.COL_X, tab.COL_Y]], [0.0, 0.0], atol=1e-6)
+        assert abs(rows[-1, tab.COL_PHI]) < 1e-8
+        for end in (0, -1):
+            np.testing.assert_allclose(rows[end, [tab.COL_WHEEL, tab.COL_WHEEL + 2,
+                                                  tab.COL_STEER, tab.COL_STEER + 2]], 0.0,
+                                       atol=1e-9)
+        # rest to rest T is the least time meeting the tracked (0.85) limits: one is active
+        assert res.worst_limit_ratio == pytest.approx(FRACTION, rel=1e-9)
+
+
+def test_interpolated_plans_are_feasible(lib):
+    """Between the nodes: within every actuator limit, and an exact trajectory of the model
+    (its inputs integrated by DOP853 reproduce the table's poses)."""
+    rng = np.random.default_rng(7)
+    for x0, y0, phi0 in rng.uniform((4, 2, 1), (8, 4, 3), (4, 3)):
+        res = plan_onboard(_sc(x0, y0, phi0), lib)
+        assert res.status is OnboardStatus.PLANNED, (x0, y0, phi0)
+        rows = _rows(res.table)
+        wheels = rows[:, [tab.COL_WHEEL, tab.COL_WHEEL + 2]]
+        accel = rows[:, [tab.COL_WHEEL + 1, tab.COL_WHEEL + 3]]
+        steer = rows[:, [tab.COL_STEER, tab.COL_STEER + 2]]
+        rate = rows[:, [tab.COL_STEER + 1, tab.COL_STEER + 3]]
+        for v, lim in zip((wheels, accel, steer, rate), LIMITS, strict=True):
+            assert np.abs(v).max() <= FRACTION * lim * (1 + 1e-9)
+        # re-integrate the held inputs (one per interval of 10 knots) with scipy
+        dt = res.table[1]
+        pose = rows[0, [tab.COL_X, tab.COL_Y, tab.COL_PHI]].copy()
+        w = np.zeros(4)  # theta1_dot, theta2_dot, phi1, phi2
+        for k in range(0, len(rows) - 1, library.PER_INTERVAL):
+            u = np.array([rows[k, tab.COL_WHEEL + 1], rows[k, tab.COL_WHEEL + 3],
+                          rows[k, tab.COL_STEER + 1], rows[k, tab.COL_STEER + 3]])
+
+            def f(t, z, u=u):
+                ww = z[3:] + 0.0 * t
+                return [*gen.sheet_twist(z[0], z[1], z[2], ww[0], ww[1], ww[2], ww[3], 10.0,
+                                         50.0), *u]
+
+            sol = solve_ivp(f, (0.0, library.PER_INTERVAL * dt), [*pose, *w], rtol=1e-12,
+                            atol=1e-12, method="DOP853")
+            pose, w = sol.y[:3, -1], sol.y[3:, -1]
+            k1 = k + library.PER_INTERVAL
+            np.testing.assert_allclose(pose, rows[k1, [tab.COL_X, tab.COL_Y, tab.COL_PHI]],
+                                       atol=1e-9)
+
+
+def test_outside_the_box_falls_back_to_the_paper_reference(lib):
+    res = plan_onboard(_sc(9.0, 3.0, 2.0), lib)  # x0 beyond the box's 8 mm
+    assert res.status is OnboardStatus.OUTSIDE_BOX and res.table is None
+    assert res.summary()["onboard_fallback"] is True
+    assert res.summary()["onboard_status"] == "outside_box"
+    sc = _sc(9.0, 3.0, 2.0, reference="onboard")
+    pb = Problem.from_scenario(sc, onboard_library=lib)
+    assert pb.system.kind == "paper" and pb.onboard.status is OnboardStatus.OUTSIDE_BOX
+    inside = Problem.from_scenario(_sc(6.0, 3.0, 2.0, reference="onboard"), onboard_library=lib)
+    assert inside.system.kind == "optimal" and inside.onboard.planned
+
+
+def test_a_node_without_plan_is_a_fallback(lib):
+    packed = lib.packed.copy()
+    base = onboard_kernel_node(lib, 1, 0, 1)
+    packed[base] = 0.0  # that node "has no plan"
+    n = library.N_INTERVALS
+    out = onboard_plan(packed, 7.5, 2.5, math.radians(2.5), np.zeros(4 * n), np.zeros(9),
+                       np.zeros(table_size(n, library.PER_INTERVAL)))
+    assert OnboardStatus(int(out[0])) is OnboardStatus.NO_NODE_PLAN
+
+
+def onboard_kernel_node(lib, i0, i1, i2):
+    from sheetsteer.planning.onboard_kernel import node_offset
+
+    return node_offset(lib.packed, i0, i1, i2)
+
+
+@pytest.mark.parametrize("change", [{"r_mm": 10.5}, {"wheel_accel_limit_rad_s2": 3900.0},
+                                    {"plan_limit_fraction": 0.8}, {"y_target_mm": 0.5}])
+def test_the_hash_refuses_a_changed_parameter(lib, change):
+    sc = _sc(6.0, 3.0, 2.0).with_params(**change)
+    key = next(iter(change))
+    with pytest.raises(ConfigError, match=key):
+        lib.check(sc)
+    with pytest.raises(ConfigError, match="was built for"):
+        plan_onboard(sc, lib)
+    assert library.fingerprint_hash(library.fingerprint(sc, BOX)) != lib.hash
+
+
+def test_the_hash_ignores_what_the_tables_do_not_depend_on(lib):
+    sc = _sc(-3.0, 1.0, 0.5, k_x=30.0, control_rate_hz=2000.0, t_end_s=2.0)
+    lib.check(sc)  # start pose, gains, loop rate, t_end_s: not in the tables
+
+
+def test_the_jitted_kernel_is_the_python_kernel(lib):
+    n = library.N_INTERVALS
+    size = table_size(n, library.PER_INTERVAL)
+    args = (lib.packed, 5.7, 3.3, math.radians(1.4))
+    a, b = np.zeros(size), np.zeros(size)
+    got_py = onboard_plan(*args, np.zeros(4 * n), np.zeros(9), a)
+    from sheetsteer.planning.onboard import kernel
+
+    got_jit = kernel()(*args, np.zeros(4 * n), np.zeros(9), b)
+    np.testing.assert_allclose(got_jit, got_py, rtol=1e-12)
+    np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-12)
+
+
+def test_build_resumes_after_an_interruption(tmp_path, lib):
+    calls = []
+
+    def stop_after_three(msg):
+        calls.append(msg)
+        if len(calls) == 4:  # the header, then three nodes
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        library.build(_sc(0.0, 0.0, 0.0), BOX, folder=tmp_path, progress=stop_after_three,
+                      save_every_s=0.0)
+    assert list(tmp_path.glob("*.partial.npz")) and not list(tmp_path.glob("*[0-9a-f].npz"))
+    lines = []
+    again = library.build(_sc(0.0, 0.0, 0.0), BOX, folder=tmp_path, progress=lines.append)
+    assert "(3 resumed)" in lines[0] and len(lines) == 1 + BOX.n_nodes - 3
+    np.testing.assert_array_equal(again.packed, lib.packed)
+    assert not list(tmp_path.glob("*.partial.npz"))
+
+
+def test_reference_onboard_is_validated():
+    assert _sc(1.0, 1.0, 1.0, reference="onboard").reference.reference == "onboard"
+    with pytest.raises(ConfigError, match="'onboard'"):
+        _sc(1.0, 1.0, 1.0, reference="onbord")
+
+
+def test_sampled_loop_on_the_onboard_plan_converges(lib):
+    """2 kHz loop with limits: converges, within 1.3x of tracking the Python plan."""
+    from sheetsteer.engines import sampled
+
+    got = {}
+    for ref in ("optimal", "onboard"):
+        sc = _sc(6.5, 2.7, 1.6, reference=ref, control_rate_hz=2000.0)
+        pb = Problem.from_scenario(sc, onboard_library=lib if ref == "onboard" else None)
+        _, raw, _ = sampled.run_sampled_fast(pb, record=False)
+        assert raw["t_converged"] > 0.0, ref
+        got[ref] = raw["t_converged"]
+    assert got["onboard"] <= 1.3 * got["optimal"]
