@@ -1,6 +1,7 @@
 """The on-board planner (reference = "onboard") against the Python per-pose plan ("optimal").
 
 Run: python benchmarks/bench_onboard.py [--n 200] [--fly-n 200] [--seed 2026] [--json FILE]
+     [--only core|fly]
 
 Over a seeded sample of the core box (|x0| <= 20 mm, |y0| <= 10 mm, |phi0| <= 5 deg; n
 uniform poses plus the 8 corners) and of the on-the-fly box at 500 mm/s (timing +-0.5 mm,
@@ -15,7 +16,9 @@ sampled loop (limits applied, no noise) twice: tracking the Python plan (CasADi/
 * compute from start pose to plan-ready of the jitted kernel: least CPU time of K calls
   per pose, the median and the worst over the poses (target 2 ms; the C figure later);
 * the static tables' size (target 2 MB);
-* the plan durations' ratio T_onboard / T_python, for reference.
+* the plan durations' ratio T_onboard / T_python, for reference;
+* the control: ``--nodes`` library nodes of the core box, where the two plans agree to the
+  solver's tolerance, so that their spread of ratios is the sampled loop's own sensitivity.
 
 The libraries are built on first use (minutes; cached, see sheetsteer.planning.library).
 """
@@ -94,7 +97,14 @@ def run_box(name: str, make, poses, k: int) -> dict:
     misses = [r["pose"] for r in rows if r["onboard"].get("status") != "planned"
               and r["optimal"]["t_converged_s"] is not None]
     worst = rows[int(np.argmax([r["ratio"] if r["ratio"] is not None else -1 for r in rows]))]
+    conv = {ref: [r[ref]["t_converged_s"] for r in rows if r[ref]["t_converged_s"] is not None]
+            for ref in ("optimal", "onboard")}
     return {
+        "converged_optimal": len(conv["optimal"]), "converged_onboard": len(conv["onboard"]),
+        "t_converged_median_optimal_s": float(np.median(conv["optimal"])),
+        "t_converged_median_onboard_s": float(np.median(conv["onboard"])),
+        "ratio_of_medians": float(np.median(conv["onboard"]) / np.median(conv["optimal"])),
+        "ratio_p90": float(np.percentile(ratios, 90)),
         "box": name, "poses": len(rows), "library_hash": lib.hash, "library_bytes": lib.nbytes,
         "library_nodes": int(lib.node_ok.size), "library_nodes_without_plan":
             int((~lib.node_ok).sum()),
@@ -116,6 +126,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2026)
     ap.add_argument("--repeats", type=int, default=5, help="kernel calls per pose (best of)")
     ap.add_argument("--json", default=None, help="write the figures here")
+    ap.add_argument("--only", choices=("core", "fly"), default=None, help="one box only")
+    ap.add_argument("--nodes", type=int, default=40,
+                    help="core-box library nodes run as the control (default 40)")
     args = ap.parse_args()
     print(machine())
     t0 = time.perf_counter()
@@ -130,22 +143,37 @@ def main() -> None:
     out = {"machine": machine(), "seed": args.seed, "results": []}
     for name, make, lo, hi, n in (("core", core, (-20, -10, -5), (20, 10, 5), args.n),
                                   ("fly", fly, (-0.5, -5, -2), (0.5, 5, 2), args.fly_n)):
+        if args.only not in (None, name):
+            continue
         out["results"].append(run_box(name, make, box_poses(n, args.seed, lo, hi),
                                       args.repeats))
+    if args.nodes and args.only in (None, "core"):
+        # the control: at a library node the on-board plan is the Python plan (to ~1e-5 in T,
+        # 1e-6 mm in pose), so the spread of the ratio there is the sampled loop's own
+        # sensitivity to a plan's last digits, not the planner's
+        axes = library.CORE_BOX.axes()
+        rng = np.random.default_rng(args.seed + 1)
+        nodes = [tuple(float(rng.choice(a)) for a in axes) for _ in range(args.nodes)]
+        out["results"].append(run_box("nodes", core, nodes, args.repeats))
     out["load"] = load()
     out["total_s"] = time.perf_counter() - t0
     if args.json:
         write_text_atomic(args.json, json.dumps(out, indent=1))
-    print(f"\n{'box':5s} {'poses':>5s} {'t_conv ratio med/max':>21s} {'+compute med/max':>17s} "
-          f"{'T ratio med/max':>16s} {'CPU med/max ms':>15s} {'tables':>9s} {'misses':>6s}")
+    print(f"\n{'box':5s} {'poses':>5s} {'conv opt/onb':>12s} {'t_conv ratio med/p90/max':>25s}"
+          f" {'+compute med/max':>17s} {'med(onb)/med(opt)':>17s} {'T ratio med/max':>16s}"
+          f" {'CPU med/max ms':>15s} {'tables':>10s} {'misses':>6s}")
     for r in out["results"]:
-        print(f"{r['box']:5s} {r['poses']:5d} {r['ratio_median']:10.3f}/{r['ratio_max']:<10.3f}"
+        print(f"{r['box']:5s} {r['poses']:5d}"
+              f" {r['converged_optimal']:5d}/{r['converged_onboard']:<6d}"
+              f" {r['ratio_median']:8.3f}/{r['ratio_p90']:.3f}/{r['ratio_max']:<8.3f}"
               f" {r['ratio_with_compute_median']:8.3f}/{r['ratio_with_compute_max']:<8.3f}"
+              f" {r['ratio_of_medians']:17.3f}"
               f" {r['T_ratio_median']:7.3f}/{r['T_ratio_max']:<8.3f}"
               f" {r['compute_cpu_median_s'] * 1e3:7.3f}/{r['compute_cpu_max_s'] * 1e3:<7.3f}"
-              f" {r['library_bytes'] / 2**20:6.2f} MB {len(r['fallback_misses']):6d}")
-        print(f"      worst pose {tuple(round(v, 3) for v in r['worst_pose'])}; targets: "
-              "median <= 1.15, worst <= 1.3, CPU <= 2 ms, tables <= 2 MB, no misses")
+              f" {r['library_bytes'] / 1e6:6.3f} MB {len(r['fallback_misses']):6d}")
+        print(f"      worst pose {tuple(round(v, 3) for v in r['worst_pose'])}")
+    print("targets: t_conv ratio median <= 1.15 and max <= 1.3, CPU <= 2 ms, tables <= 2 MB, "
+          "no misses; 'nodes' is the control (see --nodes)")
     print(f"total {out['total_s']:.0f} s; {out['load']}")
 
 

@@ -129,6 +129,9 @@ class RunMetrics:
     estimation_rms_phi_deg: float | None = None
     estimation_max_phi_deg: float | None = None
     blind_s: float | None = None
+    # reference "onboard": the on-board planner's OnboardStatus code (0: planned, else the
+    # reason it fell back to the paper's reference); None (a null) on the other references
+    onboard_status: int | None = None
 
     @classmethod
     def failed(cls, engine: str, status: str, message: str) -> RunMetrics:

@@ -7,6 +7,7 @@ Nothing here knows how an engine works: the scenario becomes a
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -128,10 +129,12 @@ def run_metrics(sc: Scenario, *, engine: str = "fast",
     _check_engine(engine)
     if optimality is None:
         optimality = sc.reference.reference == "optimal"
+    onboard = None
     if engine == "reference":
         res = simulate(sc, engine=engine)
         m = res.metrics()
         optimum = res.optimum_plan() if optimality else None
+        onboard = res.extras.get("onboard_status")
     else:
         pb = Problem.from_scenario(sc)
         if sc.sampled.control_rate_hz > 0:
@@ -145,6 +148,12 @@ def run_metrics(sc: Scenario, *, engine: str = "fast",
             _, raw, _ = run_fast(pb, record=False)
             m = RunMetrics.from_fast(raw)
         optimum = _optimum(pb) if optimality else None
+        if pb.onboard is not None:
+            onboard = pb.onboard.status.name.lower()
+    if onboard is not None:
+        from sheetsteer.planning.onboard_kernel import OnboardStatus
+
+        m = replace(m, onboard_status=int(OnboardStatus[onboard.upper()]))
     return m.with_optimality(optimum, sc.reference.process_speed_mm_s)
 
 

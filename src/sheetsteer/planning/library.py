@@ -26,7 +26,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -51,15 +51,24 @@ class Box:
     Attributes
     ----------
     dx_mm, dy_mm, dphi_deg : tuple of float
-        (low, high) of x0 - x_target [mm], y0 - y_target [mm], phi0 - phi_target [deg].
+        (low, high) of x0 - x_target [mm], of the sheared lateral offset
+        y0 - y_target + shear_mm_per_rad (phi0 - phi_target) [mm], and of
+        phi0 - phi_target [deg].
     nodes : tuple of int
         Nodes per axis (>= 2 each; the box's edges are nodes).
+    shear_mm_per_rad : float
+        0: the second axis is the lateral offset itself.  On the fly,
+        -x_target: the lateral offset of the sheet at the nips' line, about
+        which the plans' durations fold (a start with the sheet already
+        aligned at the nips only needs turning), so that the fold lies on a
+        plane of nodes instead of across cells.
     """
 
     dx_mm: tuple[float, float]
     dy_mm: tuple[float, float]
     dphi_deg: tuple[float, float]
     nodes: tuple[int, int, int]
+    shear_mm_per_rad: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("dx_mm", "dy_mm", "dphi_deg"):
@@ -76,7 +85,9 @@ class Box:
                      zip((self.dx_mm, self.dy_mm, self.dphi_deg), self.nodes, strict=True))
 
     def contains(self, dx_mm: float, dy_mm: float, dphi_deg: float) -> bool:
-        return (self.dx_mm[0] <= dx_mm <= self.dx_mm[1] and self.dy_mm[0] <= dy_mm <= self.dy_mm[1]
+        """Whether the start offsets (unsheared) lie in the box."""
+        dys = dy_mm + self.shear_mm_per_rad * math.radians(dphi_deg)
+        return (self.dx_mm[0] <= dx_mm <= self.dx_mm[1] and self.dy_mm[0] <= dys <= self.dy_mm[1]
                 and self.dphi_deg[0] <= dphi_deg <= self.dphi_deg[1])
 
     @property
@@ -86,13 +97,17 @@ class Box:
 
 #: the core box of the issue (|x0| <= 20 mm, |y0| <= 10 mm, |phi0| <= 5 deg), rest to rest
 CORE_BOX = Box((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0), (9, 9, 9))
-#: on the fly: timing +-0.5 mm, |y0| <= 5 mm, |phi0| <= 2 deg
-FLY_BOX = Box((-0.5, 0.5), (-5.0, 5.0), (-2.0, 2.0), (3, 9, 9))
+#: on the fly: timing +-0.5 mm, |phi0| <= 2 deg, and the lateral offset at the nips within
+#: +-9.6 mm, which holds every |y0| <= 5 mm at x_target = -130 mm (sheared: see Box)
+FLY_BOX = Box((-0.5, 0.5), (-9.6, 9.6), (-2.0, 2.0), (3, 9, 9))
 
 
 def box_for(sc: Scenario) -> Box:
-    """The library box of a scenario: :data:`FLY_BOX` on the fly, else :data:`CORE_BOX`."""
-    return FLY_BOX if sc.reference.process_speed_mm_s > 0 else CORE_BOX
+    """The library box of a scenario: :data:`FLY_BOX` on the fly (sheared about the nips'
+    line, ``shear_mm_per_rad = -x_target_mm``), else :data:`CORE_BOX`."""
+    if sc.reference.process_speed_mm_s > 0:
+        return replace(FLY_BOX, shear_mm_per_rad=-sc.x_target_mm)
+    return CORE_BOX
 
 
 def _planner_hash() -> str:
@@ -128,7 +143,7 @@ def fingerprint(sc: Scenario, box: Box) -> dict:
         "sheet_length_mm": sc.sheet_length_mm, "sheet_width_mm": sc.sheet_width_mm,
         "process_speed_mm_s": ref.process_speed_mm_s,
         "t_max_s": sc.t_end_s if fly else REST_T_MAX_S,
-        "box": {k: list(v) for k, v in asdict(box).items()},
+        "box": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(box).items()},
     }
 
 
@@ -138,7 +153,9 @@ def fingerprint_hash(fp: dict) -> str:
 
 
 def node_scenario(sc: Scenario, box: Box, dx_mm: float, dy_mm: float, dphi_deg: float) -> Scenario:
-    """The scenario of one node: ``sc`` started at the target plus the offsets."""
+    """The scenario of one node: ``sc`` started at the target plus the offsets (``dy_mm``
+    the box's sheared lateral offset)."""
+    dy_mm = dy_mm - box.shear_mm_per_rad * math.radians(dphi_deg)
     over = {"x0_mm": sc.x_target_mm + dx_mm, "y0_mm": sc.y_target_mm + dy_mm,
             "phi0_deg": sc.phi_target_deg + dphi_deg, "reference": "optimal"}
     if sc.reference.process_speed_mm_s <= 0:
@@ -167,9 +184,8 @@ def solve_node(sc: Scenario, box: Box, dx_mm: float, dy_mm: float, dphi_deg: flo
         raise RuntimeError(f"plan_of planned {plan.n_intervals} intervals, "
                            f"the library expects {N_INTERVALS}")
     u = plan.inputs.T.copy()
-    if sc.reference.process_speed_mm_s <= 0:
-        u[:, :2] *= plan.T_s ** 2
-        u[:, 2:] *= plan.T_s
+    u[:, :2] *= plan.T_s ** 2
+    u[:, 2:] *= plan.T_s
     return True, float(plan.T_s), u, plan.status
 
 
@@ -244,6 +260,7 @@ def pack(sc: Scenario, box: Box, ok_mask: np.ndarray, T: np.ndarray, U: np.ndarr
         out[F.WHEEL_SPEED_MAX + i] = v
     out[F.HALF_LENGTH] = sc.sheet_length_mm / 2 - NIP_MARGIN_MM
     out[F.HALF_WIDTH] = sc.sheet_width_mm / 2 - NIP_MARGIN_MM
+    out[F.SHEAR] = box.shear_mm_per_rad
     nodes = out[ok.LIB_HEADER:].reshape(box.n_nodes, stride)
     nodes[:, 0] = ok_mask.ravel()
     nodes[:, 1] = T.ravel()

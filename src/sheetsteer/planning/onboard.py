@@ -21,6 +21,9 @@ from sheetsteer.planning.onboard_kernel import OnboardStatus, onboard_plan, tabl
 from sheetsteer.scenario import Scenario
 
 _JIT = None
+#: the sources the compiled planner is built from (its numba cache is dropped when one changes)
+KERNEL_SOURCES = ("planning/onboard.py", "planning/onboard_kernel.py",
+                  "control/plan_reference.py", "model/_generated.py")
 
 
 def _entry(lib, x0, y0, phi0, U, jac, table):
@@ -31,8 +34,10 @@ def kernel():
     """The compiled planner ``(lib, x0, y0, phi0, U, jac, table) -> (status, T, worst, shots)``."""
     global _JIT
     if _JIT is None:
-        from sheetsteer.jit import Jit
+        from sheetsteer.jit import Jit, drop_stale_cache
 
+        # numba watches only this file; the kernel is built from these
+        drop_stale_cache("onboard", KERNEL_SOURCES, folder="planning")
         _JIT = Jit()(_entry)
     return _JIT
 

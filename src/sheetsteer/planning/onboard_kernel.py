@@ -18,11 +18,11 @@ s = t / T.  From a start pose the kernel
    the blended inputs, integrated from the *true* start pose, end on the
    target (1e-7 mm, 1e-9 rad).  At a node the blend is the node's own plan
    and the iteration only takes up the collocation's own end error;
-4. times the path: rest to rest the kinematics are driftless, so the
-   integrated path does not depend on T, and T is the least time that keeps
-   the wheel speeds, accelerations and steering rates within the tracked
-   limits (the planner's ``plan_limit_fraction`` of each); on the fly
-   (fixed end speeds) T is blended like the inputs;
+4. times the path: T is the least time that keeps the wheel speeds,
+   accelerations and steering rates within the tracked limits (the planner's
+   ``plan_limit_fraction`` of each).  Rest to rest the kinematics are
+   driftless, so the integrated path does not depend on T and the shooting
+   integrates at T = 1; on the fly the fitted T enters the shooting;
 5. checks the result against the full actuator limits and the sheet staying
    under the nips, and writes the reference table of
    :mod:`sheetsteer.control.plan_reference` (the layout the automaton reads),
@@ -33,7 +33,11 @@ Normalized inputs.  Rest to rest a plan run c times slower is the same path
 stores U = (theta1_ddot T^2, theta2_ddot T^2, phi1_dot T, phi2_dot T), which
 is the same for every time scaling of one path, and near the trivial node
 (start = target: U = 0) the blend shrinks the path and T with it, as the
-optimum does.  On the fly U is the input itself and T is blended.
+optimum does.  On the fly the same U: the time-optimal plans there are
+bang-bang at the limits with T ~ sqrt(error) near the fold of the box (a
+start aligned at the nips), the blend of U is linear in the weights, the
+displacement it gives about quadratic, so the shooting's weights, and with
+them T, follow the square root.
 
 Library layout (``lib``, float64): :class:`LibField` header entries, then per
 node (index ((i0 * n1) + i1) * n2 + i2) ``NODE_HEAD + 4 N`` numbers: ok (1: the
@@ -51,7 +55,7 @@ from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 
 #: version of the library layout (a header entry; a loaded library must match)
-LIBRARY_VERSION = 1
+LIBRARY_VERSION = 3
 
 
 class LibField(IntEnum):
@@ -85,6 +89,7 @@ class LibField(IntEnum):
     STEER_RATE_MAX = 25  #: the actuator's steering rate limit [rad/s]
     HALF_LENGTH = 26  #: half sheet length less the nip margin [mm]
     HALF_WIDTH = 27  #: half sheet width less the nip margin [mm]
+    SHEAR = 28  #: the second axis is the y offset plus SHEAR times the skew offset [mm/rad]
 
 
 #: header length of the library (room for growth)
@@ -116,6 +121,9 @@ MAX_SHOTS = 12
 #: the shooting's tolerance on the end pose [mm] and skew [rad]
 END_TOL_MM = 1e-7
 END_TOL_RAD = 1e-9
+#: how far beyond the box (in node spacings) the shooting may move the interpolation point:
+#: a start on the box's edge may need the blend of a point just outside it to reach the target
+EXTRAPOLATE_MAX = 0.5
 #: finite-difference step of the shooting's Jacobian, in node spacings
 FD_STEP = 1e-4
 #: slack on the actuator limits' test (rounding of the time fit)
@@ -138,8 +146,9 @@ def node_offset(lib, i0, i1, i2):
 
 @jitable(refcount=False)
 def _axis(lib, v, ax):
-    """(cell index, fraction in [0, 1]) of v on axis ax, clamped to the box; and the
-    distance outside it in node spacings (0 inside)."""
+    """(cell index, fraction) of v on axis ax, and its distance outside the box in node
+    spacings (0 inside).  Outside, the cell is the edge one and the fraction leaves [0, 1]
+    (a linear extrapolation, which only the shooting's iterates use)."""
     n = int(lib[LibField.N0 + ax])
     lo = lib[LibField.LO0 + ax]
     step = lib[LibField.STEP0 + ax]
@@ -147,13 +156,13 @@ def _axis(lib, v, ax):
     out = 0.0
     if u < 0.0:
         out = -u
-        u = 0.0
     if u > n - 1.0:
         out = u - (n - 1.0)
-        u = n - 1.0
-    i = int(u)
+    i = int(math.floor(u))
     if i > n - 2:
         i = n - 2
+    if i < 0:
+        i = 0
     return i, u - i, out
 
 
@@ -161,13 +170,16 @@ def _axis(lib, v, ax):
 def blend(lib, q0, q1, q2, out):
     """Trilinear blend of the library at offsets (q0 [mm], q1 [mm], q2 [rad]) into ``out``.
 
+    The grid's second axis is q1 + SHEAR q2 (:class:`LibField`).  Outside the box the
+    edge cell is extrapolated linearly (see :func:`_axis`).
+
     ``out`` (4 N) receives the blended normalized inputs.  Returns (T blended
     [s], distance outside the box in node spacings (0 inside), 1.0 if every
     node of the cell has a plan else 0.0).
     """
     n = int(lib[LibField.N])
     i0, f0, o0 = _axis(lib, q0, 0)
-    i1, f1, o1 = _axis(lib, q1, 1)
+    i1, f1, o1 = _axis(lib, q1 + lib[LibField.SHEAR] * q2, 1)
     i2, f2, o2 = _axis(lib, q2, 2)
     for j in range(4 * n):
         out[j] = 0.0
@@ -192,8 +204,6 @@ def blend(lib, q0, q1, q2, out):
 @jitable(refcount=False)
 def _inputs(lib, U, k, T):
     """Interval k's held inputs [rad/s^2, rad/s^2, rad/s, rad/s] from the normalized U."""
-    if lib[LibField.SPEED] > 0.0:
-        return U[4 * k], U[4 * k + 1], U[4 * k + 2], U[4 * k + 3]
     tt = T * T
     return U[4 * k] / tt, U[4 * k + 1] / tt, U[4 * k + 2] / T, U[4 * k + 3] / T
 
@@ -271,12 +281,14 @@ def _residual(lib, U, q0, q1, q2, x0, y0, phi0, table):
 
     Returns (miss in x [mm], y [mm], skew [rad] times b [mm], T [s], distance outside
     the box, cell ok).  Rest to rest the path is integrated at T = 1 (its end pose
-    does not depend on T); on the fly at the blended T, and x is compared with the
+    does not depend on T); on the fly at the fitted T (:func:`time_fit`), and x is compared with the
     schedule's x_T + v T.
     """
-    t_blend, out, ok = blend(lib, q0, q1, q2, U)
+    _, out, ok = blend(lib, q0, q1, q2, U)
     speed = lib[LibField.SPEED]
-    T = t_blend if speed > 0.0 else 1.0
+    T = 1.0
+    if speed > 0.0:
+        T, _ = time_fit(lib, U)
     x, y, f = shoot(lib, U, T, x0, y0, phi0, table, False)
     b = lib[LibField.B]
     return (x - (lib[LibField.X_TARGET] + speed * T), y - lib[LibField.Y_TARGET],
@@ -306,13 +318,14 @@ def _small(lib, e0, e1, e2):
 
 @jitable(refcount=False)
 def time_fit(lib, U):
-    """Rest to rest: the least T [s] at which the normalized path U meets the tracked limits.
+    """The least T [s] at which the normalized inputs U meet the tracked limits.
 
-    Wheel speed theta_dot = W / T (W the running sum of U / N, at the nodes where
-    it peaks), acceleration U / T^2, steering rate U / T.  Returns (T, largest
-    |steering| [rad]: the path's, whatever T).
+    Wheel speed theta_dot = v / r + W / T (W the running sum of U / N, at the nodes
+    where it peaks), acceleration U / T^2, steering rate U / T.  Returns (T,
+    largest |steering| [rad]: the path's, whatever T).
     """
     n = int(lib[LibField.N])
+    w0 = lib[LibField.SPEED] / lib[LibField.R]
     wmax = lib[LibField.WHEEL_SPEED]
     amax = lib[LibField.WHEEL_ACCEL]
     rmax = lib[LibField.STEER_RATE]
@@ -329,7 +342,11 @@ def time_fit(lib, U):
         W2 += U[4 * k + 1] / n
         S1 += U[4 * k + 2] / n
         S2 += U[4 * k + 3] / n
-        T = max(T, max(abs(W1), abs(W2)) / wmax)
+        for W in (W1, W2):
+            if W > 0.0:
+                T = max(T, W / (wmax - w0))
+            else:
+                T = max(T, -W / (wmax + w0))
         steer = max(steer, max(abs(S1), abs(S2)))
     return T, steer
 
@@ -456,7 +473,7 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table):
     q1 = y0 - yt
     q2 = phi0 - pt
     _, _, out0 = _axis(lib, q0, 0)
-    _, _, out1 = _axis(lib, q1, 1)
+    _, _, out1 = _axis(lib, q1 + lib[LibField.SHEAR] * q2, 1)
     _, _, out2 = _axis(lib, q2, 2)
     if max(out0, max(out1, out2)) > 1e-9:
         return _OUTSIDE_BOX, 0.0, 0.0, 0.0
@@ -490,7 +507,7 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table):
                 shots += 1.0
                 if ok < 0.5:
                     status = _NO_NODE_PLAN
-                elif out > 0.5:
+                elif out > EXTRAPOLATE_MAX:
                     status = _NO_CONVERGENCE
                 else:  # Broyden's update of the Jacobian along the step taken
                     nrm = a0 * a0 + a1 * a1 + a2 * a2
@@ -513,10 +530,9 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table):
         return status, 0.0, 0.0, shots
     if not done:
         return _NO_CONVERGENCE, 0.0, 0.0, shots
-    if lib[LibField.SPEED] <= 0.0:
-        T, steer = time_fit(lib, U)
-        if steer > lib[LibField.STEER_MAX] * (1.0 + LIMIT_SLACK):
-            return _LIMITS, 0.0, steer / lib[LibField.STEER_MAX], shots
+    T, steer = time_fit(lib, U)
+    if steer > lib[LibField.STEER_MAX] * (1.0 + LIMIT_SLACK):
+        return _LIMITS, 0.0, steer / lib[LibField.STEER_MAX], shots
     if not T > 0.0:  # the start is the target: one knot (plan_reference's trivial table)
         shoot(lib, U, 1.0, x0, y0, phi0, table, True)
         table[0] = 1.0
