@@ -248,7 +248,8 @@ def test_paper_reference_summary_reports_the_distance_to_optimal(paper_result):
 
 
 def test_bad_reference_names_the_parameter():
-    with pytest.raises(ConfigError, match="reference must be one of 'paper' or 'optimal' or 'onboard'"):
+    with pytest.raises(ConfigError,
+                       match="reference must be one of 'paper' or 'optimal' or 'onboard'"):
         paper_scenario(reference="fastest")
     with pytest.raises(ConfigError, match="plan_limit_fraction"):
         paper_scenario(plan_limit_fraction=1.5)
