@@ -214,3 +214,37 @@ def test_sampled_loop_on_the_onboard_plan_converges(lib):
         assert raw["t_converged"] > 0.0, ref
         got[ref] = raw["t_converged"]
     assert got["onboard"] <= 1.3 * got["optimal"]
+
+
+def test_the_kernel_stays_in_the_c_translators_subset():
+    from sheetsteer.export import ctranslate as ct
+    from sheetsteer.planning import onboard_kernel as k
+
+    tr = ct.Translator()
+    f = tr.function(k.onboard_plan, [ct.ARR, ct.D, ct.D, ct.D, ct.ARR, ct.ARR, ct.ARR])
+    assert f.ret == ct.vec(4) and "ss_gen_sheet_twist" in "".join(
+        line for g in tr.functions for line in g.lines)
+
+
+def test_on_the_fly_plan_ends_on_the_schedule(tmp_path):
+    """On the fly (sheared box): the plan starts at the start, ends on x_T + v T with the
+    lateral and skew errors removed and both wheels back at v / r, steering at zero."""
+    from sheetsteer import on_the_fly_scenario
+
+    sc = on_the_fly_scenario(500.0)
+    box = library.Box((-0.5, 0.5), (0.0, 2.4), (0.5, 1.0), (2, 2, 2),
+                      shear_mm_per_rad=-sc.x_target_mm)
+    lib = library.build(sc, box, folder=tmp_path, progress=None)
+    y0 = 1.0 - 130.0 * math.radians(0.7)  # sheared offset 1.0 mm at 0.7 deg
+    sc = on_the_fly_scenario(500.0, timing_error_mm=0.2, y0_mm=y0, phi0_deg=0.7)
+    res = plan_onboard(sc, lib)
+    assert res.status is OnboardStatus.PLANNED
+    rows = _rows(res.table)
+    np.testing.assert_allclose(rows[0, [tab.COL_X, tab.COL_Y]], [sc.x0_mm, y0], atol=1e-12)
+    np.testing.assert_allclose(rows[-1, [tab.COL_X, tab.COL_Y]],
+                               [sc.x_target_mm + 500.0 * res.T_s, 0.0], atol=1e-6)
+    assert abs(rows[-1, tab.COL_PHI]) < 1e-8
+    np.testing.assert_allclose(rows[-1, [tab.COL_WHEEL, tab.COL_WHEEL + 2]], 50.0, atol=1e-9)
+    np.testing.assert_allclose(rows[-1, [tab.COL_STEER, tab.COL_STEER + 2]], 0.0, atol=1e-9)
+    assert res.travel_mm == pytest.approx(500.0 * res.T_s)
+    assert not box.contains(0.2, 5.0, 0.7) and box.contains(0.2, y0, 0.7)

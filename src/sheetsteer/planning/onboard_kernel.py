@@ -185,19 +185,18 @@ def blend(lib, q0, q1, q2, out):
         out[j] = 0.0
     t_blend = 0.0
     ok = 1.0
-    for c in range(8):
-        a = c // 4
-        bb = (c // 2) % 2
-        d = c % 2
-        w = (f0 if a == 1 else 1.0 - f0) * (f1 if bb == 1 else 1.0 - f1) \
-            * (f2 if d == 1 else 1.0 - f2)
-        base = node_offset(lib, i0 + a, i1 + bb, i2 + d)
-        if lib[base] < 0.5:
-            ok = 0.0
-        if w != 0.0:
-            t_blend += w * lib[base + 1]
-            for j in range(4 * n):
-                out[j] += w * lib[base + NODE_HEAD + j]
+    for a in range(2):
+        for bb in range(2):
+            for d in range(2):
+                w = (f0 if a == 1 else 1.0 - f0) * (f1 if bb == 1 else 1.0 - f1) \
+                    * (f2 if d == 1 else 1.0 - f2)
+                base = node_offset(lib, i0 + a, i1 + bb, i2 + d)
+                if lib[base] < 0.5:
+                    ok = 0.0
+                if w != 0.0:
+                    t_blend += w * lib[base + 1]
+                    for j in range(4 * n):
+                        out[j] += w * lib[base + NODE_HEAD + j]
     return t_blend, max(o0, max(o1, o2)), ok
 
 
@@ -317,6 +316,14 @@ def _small(lib, e0, e1, e2):
 
 
 @jitable(refcount=False)
+def _speed_time(W, w0, wmax):
+    """Least T with |w0 + W / T| <= wmax (w0 = v / r < wmax, the wheels' speed at the ends)."""
+    if W > 0.0:
+        return W / (wmax - w0)
+    return -W / (wmax + w0)
+
+
+@jitable(refcount=False)
 def time_fit(lib, U):
     """The least T [s] at which the normalized inputs U meet the tracked limits.
 
@@ -342,11 +349,7 @@ def time_fit(lib, U):
         W2 += U[4 * k + 1] / n
         S1 += U[4 * k + 2] / n
         S2 += U[4 * k + 3] / n
-        for W in (W1, W2):
-            if W > 0.0:
-                T = max(T, W / (wmax - w0))
-            else:
-                T = max(T, -W / (wmax + w0))
+        T = max(T, max(_speed_time(W1, w0, wmax), _speed_time(W2, w0, wmax)))
         steer = max(steer, max(abs(S1), abs(S2)))
     return T, steer
 
@@ -389,8 +392,8 @@ def _fill_derivatives(lib, U, T, table):
         s2 = table[row + tab.COL_STEER + 2]
         w1 = table[row + tab.COL_WHEEL]
         w2 = table[row + tab.COL_WHEEL + 2]
-        k_right = min(i // m, n - 1)
-        k_left = (i - 1) // m if i > 0 else 0
+        k_right = min(int(i / m), n - 1)  # i, m >= 0: truncation is the floor
+        k_left = int((i - 1) / m) if i > 0 else 0
         ur0, ur1, ur2, ur3 = _inputs(lib, U, k_right, T)
         ul0, ul1, ul2, ul3 = _inputs(lib, U, k_left, T)
         if i == n_knots - 1:
