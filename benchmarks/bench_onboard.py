@@ -104,7 +104,7 @@ def run_box(name: str, make, poses, k: int) -> dict:
         "t_converged_median_optimal_s": float(np.median(conv["optimal"])),
         "t_converged_median_onboard_s": float(np.median(conv["onboard"])),
         "ratio_of_medians": float(np.median(conv["onboard"]) / np.median(conv["optimal"])),
-        "ratio_p90": float(np.percentile(ratios, 90)),
+        "ratio_p90": float(np.percentile(ratios, 90, method="higher")),  # a miss is inf
         "box": name, "poses": len(rows), "library_hash": lib.hash, "library_bytes": lib.nbytes,
         "library_nodes": int(lib.node_ok.size), "library_nodes_without_plan":
             int((~lib.node_ok).sum()),

@@ -365,6 +365,14 @@ def _q1_accel(x, y, f, w1, w2, s1, s2, u0, u1, u2, u3, r, b):
 
 
 @jitable(refcount=False)
+def _put3(table, at, a, b, c):
+    """An output's slope and both one-sided curvatures, at ``at`` .. ``at + 2``."""
+    table[at] = a
+    table[at + 1] = b
+    table[at + 2] = c
+
+
+@jitable(refcount=False)
 def _fill_derivatives(lib, U, T, table):
     """The table's header and its slope, curvature and rate columns, from the stored knots.
 
@@ -403,15 +411,9 @@ def _fill_derivatives(lib, U, T, table):
         vx, vy, vf = gen.sheet_twist(x, y, f, w1, w2, s1, s2, r, b)
         lx, ly, lf = _q1_accel(x, y, f, w1, w2, s1, s2, ul0, ul1, ul2, ul3, r, b)
         rx, ry, rf = _q1_accel(x, y, f, w1, w2, s1, s2, ur0, ur1, ur2, ur3, r, b)
-        table[row + tab.COL_X + 1] = vx
-        table[row + tab.COL_X + 2] = lx
-        table[row + tab.COL_X + 3] = rx
-        table[row + tab.COL_Y + 1] = vy
-        table[row + tab.COL_Y + 2] = ly
-        table[row + tab.COL_Y + 3] = ry
-        table[row + tab.COL_PHI + 1] = vf
-        table[row + tab.COL_PHI + 2] = lf
-        table[row + tab.COL_PHI + 3] = rf
+        _put3(table, row + tab.COL_X + 1, vx, lx, rx)
+        _put3(table, row + tab.COL_Y + 1, vy, ly, ry)
+        _put3(table, row + tab.COL_PHI + 1, vf, lf, rf)
         table[row + tab.COL_STEER + 1] = ur2
         table[row + tab.COL_STEER + 3] = ur3
         table[row + tab.COL_WHEEL + 1] = ur0
