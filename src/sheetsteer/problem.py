@@ -45,18 +45,6 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-def _planning_scenario(sc: Scenario, limit_fraction: float) -> Scenario:
-    """The scenario the planner sees: the actuator limits scaled by ``limit_fraction``."""
-    if limit_fraction == 1.0:
-        return sc
-    a = sc.actuators
-    return sc.with_params(
-        wheel_speed_limit_rad_s=a.wheel_speed_limit_rad_s * limit_fraction,
-        wheel_accel_limit_rad_s2=a.wheel_accel_limit_rad_s2 * limit_fraction,
-        steer_limit_deg=a.steer_limit_deg * limit_fraction,
-        steer_rate_limit_deg_s=a.steer_rate_limit_deg_s * limit_fraction)
-
-
 def _plan_key(sc: Scenario, limit_fraction: float) -> tuple:
     """Everything a plan depends on (the cache key of :func:`plan_of`)."""
     return (sc.x0_mm, sc.y0_mm, sc.phi0_deg, sc.x_target_mm, sc.y_target_mm,
@@ -91,13 +79,12 @@ def plan_of(sc: Scenario, limit_fraction: float = 1.0):
     hit = _PLANS.get(key)
     if hit is not None:
         return hit
-    from sheetsteer.planning import plan
+    from sheetsteer.planning.optimal import tracked_plan
 
-    skew = max(sc.reference.plan_skew_limit_deg, abs(sc.phi0_deg), abs(sc.phi_target_deg))
     # under scaled limits: started from the optimum, slowed down to fit (one cold solve per
     # maneuver; the warm one takes about half the iterations)
     warm = None if limit_fraction == 1.0 else plan_of(sc)
-    out = plan(_planning_scenario(sc, limit_fraction), skew_limit_deg=skew, warm=warm)
+    out = tracked_plan(sc, limit_fraction, warm)
     if len(_PLANS) >= _PLANS_MAX:
         _PLANS.pop(next(iter(_PLANS)))
     _PLANS[key] = out

@@ -1,7 +1,7 @@
 """The on-board planner's plan library: solved offline over a box of start poses, cached.
 
-A library holds the tracked plan (:func:`sheetsteer.problem.plan_of`, the one
-``reference = "optimal"`` tracks) of every node of a rectilinear grid of start
+A library holds the tracked plan (:func:`sheetsteer.planning.optimal.tracked_plan`,
+the one ``reference = "optimal"`` tracks) of every node of a rectilinear grid of start
 poses (:class:`Box`, offsets from the target), packed into the flat array that
 :mod:`sheetsteer.planning.onboard_kernel` reads.  It depends on the parameters
 in :func:`fingerprint` and nothing else; their hash names the cache file, and
@@ -166,16 +166,19 @@ def node_scenario(sc: Scenario, box: Box, dx_mm: float, dy_mm: float, dphi_deg: 
 def solve_node(sc: Scenario, box: Box, dx_mm: float, dy_mm: float, dphi_deg: float):
     """One node's record: (ok, T [s], normalized inputs (N, 4), message).
 
-    The tracked plan of :func:`sheetsteer.problem.plan_of`, its inputs normalized as
+    The tracked plan of :func:`sheetsteer.problem.plan_of` (the same computation,
+    :func:`~sheetsteer.planning.optimal.tracked_plan`), its inputs normalized as
     :mod:`~sheetsteer.planning.onboard_kernel` describes; ok = False (and zeros)
     where the planner finds no maneuver.
     """
-    from sheetsteer.planning import PlanInfeasible
-    from sheetsteer.problem import plan_of
+    from sheetsteer.planning.optimal import PlanInfeasible, tracked_plan
 
     nsc = node_scenario(sc, box, dx_mm, dy_mm, dphi_deg)
-    try:
-        plan = plan_of(nsc, nsc.reference.plan_limit_fraction)
+    fraction = nsc.reference.plan_limit_fraction
+    try:  # as plan_of: the optimum, then the tracked plan started from it
+        plan = tracked_plan(nsc)
+        if fraction != 1.0:
+            plan = tracked_plan(nsc, fraction, warm=plan)
     except PlanInfeasible as exc:
         return False, 0.0, np.zeros((N_INTERVALS, 4)), str(exc)
     if plan.n_intervals == 0:  # the start is the target

@@ -296,6 +296,33 @@ def plan(sc: Scenario, *, objective: Objective | str | None = None,
                       "warm_start": warm is not None})
 
 
+def limited_scenario(sc: Scenario, limit_fraction: float) -> Scenario:
+    """The scenario the planner sees: the actuator limits scaled by ``limit_fraction``."""
+    if limit_fraction == 1.0:
+        return sc
+    a = sc.actuators
+    return sc.with_params(
+        wheel_speed_limit_rad_s=a.wheel_speed_limit_rad_s * limit_fraction,
+        wheel_accel_limit_rad_s2=a.wheel_accel_limit_rad_s2 * limit_fraction,
+        steer_limit_deg=a.steer_limit_deg * limit_fraction,
+        steer_rate_limit_deg_s=a.steer_rate_limit_deg_s * limit_fraction)
+
+
+def tracked_plan(sc: Scenario, limit_fraction: float = 1.0, warm: Plan | None = None) -> Plan:
+    """The plan ``reference = "optimal"`` tracks (uncached; :func:`sheetsteer.problem.plan_of`
+    caches it): :func:`plan` under ``limit_fraction`` of every actuator limit, with the
+    skew bound ``plan_skew_limit_deg`` raised to the start's or the target's skew when
+    either lies beyond it, started from ``warm`` (the optimum) if given.
+
+    Raises
+    ------
+    PlanInfeasible
+        When no maneuver meets the request.
+    """
+    skew = max(sc.reference.plan_skew_limit_deg, abs(sc.phi0_deg), abs(sc.phi_target_deg))
+    return plan(limited_scenario(sc, limit_fraction), skew_limit_deg=skew, warm=warm)
+
+
 def _rescaled(warm: Plan, task: guess_mod.Task):
     """A solved plan as the starting point of another solve of the same maneuver.
 
