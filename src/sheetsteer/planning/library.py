@@ -1,7 +1,7 @@
 """The on-board planner's plan library: solved offline over a box of start poses, cached.
 
-A library holds the tracked plan (:func:`sheetsteer.planning.optimal.tracked_plan`,
-the one ``reference = "optimal"`` tracks) of every node of a rectilinear grid of start
+A library holds the tracked plan (:func:`sheetsteer.planning.cache.plan_of`, the one
+``reference = "optimal"`` tracks) of every node of a rectilinear grid of start
 poses (:class:`Box`, offsets from the target), packed into the flat array that
 :mod:`sheetsteer.planning.onboard_kernel` reads.  It depends on the parameters
 in :func:`fingerprint` and nothing else; their hash names the cache file, and
@@ -41,7 +41,7 @@ PER_INTERVAL = 10
 #: rest to rest, the time budget the nodes are planned with [s] (the plans take 0.02-0.2 s)
 REST_T_MAX_S = 1.0
 #: the planner's sources: a change to any of them changes the plans (part of the hash)
-PLANNER_SOURCES = ("optimal.py", "transcription.py", "guess.py", "casadi_model.py")
+PLANNER_SOURCES = ("cache.py", "optimal.py", "transcription.py", "guess.py", "casadi_model.py")
 
 
 @dataclass(frozen=True)
@@ -166,19 +166,16 @@ def node_scenario(sc: Scenario, box: Box, dx_mm: float, dy_mm: float, dphi_deg: 
 def solve_node(sc: Scenario, box: Box, dx_mm: float, dy_mm: float, dphi_deg: float):
     """One node's record: (ok, T [s], normalized inputs (N, 4), message).
 
-    The tracked plan of :func:`sheetsteer.problem.plan_of` (the same computation,
-    :func:`~sheetsteer.planning.optimal.tracked_plan`), its inputs normalized as
+    The tracked plan of :func:`sheetsteer.planning.cache.plan_of`, its inputs normalized as
     :mod:`~sheetsteer.planning.onboard_kernel` describes; ok = False (and zeros)
     where the planner finds no maneuver.
     """
-    from sheetsteer.planning.optimal import PlanInfeasible, tracked_plan
+    from sheetsteer.planning.cache import plan_of
+    from sheetsteer.planning.optimal import PlanInfeasible
 
     nsc = node_scenario(sc, box, dx_mm, dy_mm, dphi_deg)
-    fraction = nsc.reference.plan_limit_fraction
-    try:  # as plan_of: the optimum, then the tracked plan started from it
-        plan = tracked_plan(nsc)
-        if fraction != 1.0:
-            plan = tracked_plan(nsc, fraction, warm=plan)
+    try:
+        plan = plan_of(nsc, nsc.reference.plan_limit_fraction)
     except PlanInfeasible as exc:
         return False, 0.0, np.zeros((N_INTERVALS, 4)), str(exc)
     if plan.n_intervals == 0:  # the start is the target

@@ -3,7 +3,7 @@
 Everything here is a plain-float ``@jitable`` kernel over flat arrays, so that
 numba runs it in Python and :mod:`sheetsteer.export.ctranslate` can print it
 as C.  The library (built offline by :mod:`sheetsteer.planning.library`) holds
-the tracked plan (:func:`sheetsteer.problem.plan_of`) of every node of a
+the tracked plan (:func:`sheetsteer.planning.cache.plan_of`) of every node of a
 rectilinear grid of start poses, each as its held inputs in *normalized time*
 s = t / T.  From a start pose the kernel
 
