@@ -60,7 +60,7 @@ class OnboardResult:
     shots : int
         Integrations the shooting took.
     compute_s : float
-        Wall time of the kernel call [s].
+        Wall time of the kernel call [s] (its compilation excluded).
     library_hash : str
         The library's fingerprint hash.
     """
@@ -117,9 +117,11 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     U, jac = np.zeros(4 * n), np.zeros(9)
     table = np.zeros(table_size(n, libmod.PER_INTERVAL))
     fn = kernel()
+    args = (lib.packed, float(start[0]), float(start[1]), float(start[2]), U, jac, table)
+    if not getattr(fn, "signatures", True):  # compile (or load) first: not the planner's time
+        fn(*args)
     t0 = time.perf_counter()
-    status, T, worst, shots = fn(lib.packed, float(start[0]), float(start[1]), float(start[2]),
-                                 U, jac, table)
+    status, T, worst, shots = fn(*args)
     wall = time.perf_counter() - t0
     st = OnboardStatus(int(status))
     planned = st is OnboardStatus.PLANNED
