@@ -275,7 +275,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --sensing edges: the observer's kind (ekf, default, or "
                     "luenberger)")
     rb.add_argument("--out", default="robustness", metavar="DIR",
-                    help="folder for yield.json, yield.csv and the yield figures (default robustness)")
+                    help="folder for yield.json, yield.csv and the yield figures "
+                    "(default robustness)")
     rb.add_argument("--workers", type=int, metavar="K",
                     help="local worker processes (default: all cores; 0 or 1: in this process)")
     rb.add_argument("--resume", action="store_true",
