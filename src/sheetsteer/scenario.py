@@ -19,7 +19,7 @@ from typing import Any
 
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
-from sheetsteer.estimation.observer import ObserverParams
+from sheetsteer.estimation.params import ObserverParams
 from sheetsteer.model.actuators import ActuatorParams, SampledParams
 from sheetsteer.model.compliance import ContactParams
 from sheetsteer.model.params import (
@@ -373,8 +373,9 @@ class Scenario:
                     f"{x_end:g} mm by t_end_s = {self.t_end_s:g} s and leaves the nips "
                     f"(|x| must stay <= {half_l:g} mm): shorten t_end_s")
             return
-        if self.reference.reference != "paper":
+        if self.reference.reference == "optimal":
             return  # a plan keeps the nips under the sheet by construction (its constraint)
+        # "onboard" falls back to the paper's reference outside its library: checked as it
         reach = abs(self.x_target_mm) + ref.amplitude
         if reach > half_l:
             raise ConfigError(
