@@ -62,9 +62,14 @@ def test_dot_has_every_mode_edge_guard_reset_and_priority():
     got = [(t, h, lab.split("\\l")[:-1]) for t, h, lab in edges if t != "_start"]
     want = [(e.source.value, e.target.value, expected_label_lines(e)) for e in aut.edges]
     assert got == want
-    # the final mode, q4, has a double border and no outgoing edge; the others have one
+    # with the hold (the sampled controller's) every mode has an edge out: none is final;
+    # the core engine's four modes end in q4, drawn with a double border
     finals = re.findall(r'^\s*"(q\d)" \[.*peripheries=2', dot, re.M)
-    assert finals == [SheetMode.Q4.value]
+    assert finals == []
+    assert SheetMode.Q5.value in [m.name for m in aut.modes]
+    core = build_automaton(Scenario().switching, hold=False).to_dot(init=MODE0)
+    assert re.findall(r'^\s*"(q\d)" \[.*peripheries=2', core, re.M) == [SheetMode.Q4.value]
+    assert SheetMode.Q5.value not in core
 
 
 def test_dot_escapes_quotes_and_backslashes():
@@ -137,7 +142,8 @@ def test_describe_dot_shows_the_configured_dwell(tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text("[switching]\nmin_dwell_s = 0.0025\n")
     assert main(["describe", "--format", "dot", "--config", str(cfg)]) == 0
-    assert capsys.readouterr().out.count("dwell 0.0025 s") == 3  # the three wheel-speed edges
+    # the three wheel-speed edges and the hold's two
+    assert capsys.readouterr().out.count("dwell 0.0025 s") == 5
 
 
 def exit_code(argv: list[str]) -> int:

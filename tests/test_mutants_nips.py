@@ -10,7 +10,7 @@ def test_every_edge_label_names_its_source_and_target_modes():
     """A jump is reported by its edge's label ("q1->q4 aligned"): the label must start
     with the modes it connects, as the default label "<source>-><target>" does."""
     aut = build_automaton(SwitchingParams())
-    assert len(aut.edges) == 7
+    assert len(aut.edges) == 9  # the paper's seven and the hold's two
     for e in aut.edges:
         head = f"{mode_name(e.source)}->{mode_name(e.target)}"
         assert e.label == head or e.label.startswith(head + " "), e.label

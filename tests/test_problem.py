@@ -27,7 +27,8 @@ def test_problem_builds_the_automaton_once(monkeypatch):
 
     calls = []
     real = problem.build_automaton
-    monkeypatch.setattr(problem, "build_automaton", lambda sw: calls.append(1) or real(sw))
+    monkeypatch.setattr(problem, "build_automaton",
+                        lambda sw, **kw: calls.append(1) or real(sw, **kw))
     for engine in ("fast", "reference"):
         calls.clear()
         simulate(paper_scenario(t_end_s=0.05), engine=engine)

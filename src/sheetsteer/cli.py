@@ -269,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
                     help="with --sensing edges: the observer's kind (ekf, default, or "
                     "luenberger)")
+    rb.add_argument("--extend", type=float, metavar="S", help="run every level again to S s "
+                    "and count the verdicts that held (stable) or moved")
     rb.add_argument("--out", default="robustness", metavar="DIR")
     rb.add_argument("--workers", type=int, metavar="K",
                     help="local worker processes (default: all cores; 0 or 1: in this process)")
@@ -829,7 +831,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=args.out,
                                workers=args.workers, progress=progress, sensing=args.sensing,
-                               resume=args.resume, on_level=on_level)
+                               resume=args.resume, on_level=on_level, extend_s=args.extend)
     except KeyboardInterrupt:
         progress.close()
         raise Interrupted(f"the levels finished so far have their tables in {args.out} and "

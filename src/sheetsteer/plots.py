@@ -15,7 +15,8 @@ from sheetsteer.files import atomic_path  # noqa: E402
 from sheetsteer.model.state import S  # noqa: E402
 from sheetsteer.result import SheetResult  # noqa: E402
 
-MODE_COLOURS = {"q1": "#dbe9f6", "q2": "#fde0c5", "q3": "#d9f0d3", "q4": "#e8e0f0"}
+MODE_COLOURS = {"q1": "#dbe9f6", "q2": "#fde0c5", "q3": "#d9f0d3", "q4": "#e8e0f0",
+                "q5": "#f0f0d8"}
 
 FIGURE_FILES = ("fig5_path.png", "fig6_position.png", "fig7_steering.png",
                 "fig8_wheel_speeds.png")
@@ -78,7 +79,7 @@ def plot_path(res: SheetResult, ax=None):
     ax_sheet.set_title(f"Sheet ({size[0]:g} × {size[1]:g} mm) at five instants\n"
                        "(errors of mm on a sheet of dm: outlines nearly coincide)", fontsize=9)
     ax_sheet.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.14), ncol=3)
-    for m in ("q1", "q2", "q3", "q4"):
+    for m in MODE_COLOURS:
         sel = res.mode == m
         if sel.any():
             ax_path.plot(np.where(sel, x, np.nan), np.where(sel, y, np.nan), lw=1.5,

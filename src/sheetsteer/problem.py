@@ -118,14 +118,17 @@ def system_of(sc: Scenario, plan=None) -> SheetSystem:
     reference and the modes use :func:`tracking_gains`.
     """
     target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
+    sp = sc.spec  # the hold's zones are fractions of the final limits
+    tol = (sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_steer_tol_deg)
     if plan is None:
         return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
-                            sc.mechanism, sc.gains, sc.switching, sc.reference)
+                            sc.mechanism, sc.gains, sc.switching, sc.reference, spec_tol=tol)
     from sheetsteer.planning.tracking import reference_table
 
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                         sc.mechanism, tracking_gains(sc.gains), sc.switching, sc.reference,
-                        table=reference_table(plan), plan_steer_gain=sc.gains.plan_steer_servo)
+                        table=reference_table(plan), plan_steer_gain=sc.gains.plan_steer_servo,
+                        spec_tol=tol)
 
 
 def spec_of(sc: Scenario) -> np.ndarray:
@@ -189,7 +192,11 @@ class Problem:
             wall = time.perf_counter() - t0
         else:
             system = system_of(sc)
-        return cls(sc, system, build_automaton(sc.switching), initial_state(sc),
+        # the hold (q5) is the sampled controller's: the continuous core engine has q1..q4
+        hold = sc.sampled.control_rate_hz > 0 and (
+            sc.switching.hold == "always"
+            or (sc.switching.hold == "edges" and sc.sensing.sensing == "edges"))
+        return cls(sc, system, build_automaton(sc.switching, hold=hold), initial_state(sc),
                    MODE0, spec_of(sc), events, plan, optimum, wall)
 
     @property

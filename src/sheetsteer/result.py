@@ -75,6 +75,11 @@ def estimate_columns(estimates: dict, n: int) -> np.ndarray:
                             np.asarray(estimates["seen"])[:n].astype(float)])
 
 
+def _time_in(m: dict) -> dict[str, float]:
+    """Time in each mode q1..q5 from an engine's metrics (0 for q5 where it has none)."""
+    return {f"q{k}": float(m.get(f"time_q{k}", 0.0)) for k in range(1, 6)}
+
+
 @dataclass(frozen=True)
 class RunMetrics:
     """The figures of one run that a sweep keeps: the one record a sweep row comes from.
@@ -104,6 +109,7 @@ class RunMetrics:
     time_q2_s: float = math.nan
     time_q3_s: float = math.nan
     time_q4_s: float = math.nan
+    time_q5_s: float = math.nan  # the hold (sampled loops only; 0 where the run had none)
     # the realistic loop's own figures: time each actuator's applied limits held it back,
     # slip distance of the worse nip, samples that held the last command.  0 where the
     # run has none: continuous runs apply no limits, the rigid plant does not slip.
@@ -150,7 +156,8 @@ class RunMetrics:
             final_phi1_deg=math.degrees(x_end[S.PHI1]), final_phi2_deg=math.degrees(x_end[S.PHI2]),
             max_abs_steering_deg=float(max_steer_deg), max_abs_delta_mm_s=float(max_delta),
             switch_count=int(switches), time_q1_s=time_in["q1"], time_q2_s=time_in["q2"],
-            time_q3_s=time_in["q3"], time_q4_s=time_in["q4"], **sampled)
+            time_q3_s=time_in["q3"], time_q4_s=time_in["q4"], time_q5_s=time_in["q5"],
+            **sampled)
 
     @staticmethod
     def _sampled_figures(extras: dict) -> dict[str, Any]:
@@ -171,8 +178,7 @@ class RunMetrics:
         return cls._of(m["engine"], ok, m["termination"].value, m["message"],
                        tc if tc >= 0.0 else None, m["x_end"],
                        math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
-                       m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)},
-                       **cls._sampled_figures(m["extras"]))
+                       m["n_jumps"], _time_in(m), **cls._sampled_figures(m["extras"]))
 
     @classmethod
     def from_fast(cls, m: dict) -> RunMetrics:
@@ -182,7 +188,7 @@ class RunMetrics:
         return cls._of("fast", ok, m["termination"].value, m["message"],
                        tc if tc >= 0.0 else None, m["x_end"],
                        math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
-                       m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)})
+                       m["n_jumps"], _time_in(m))
 
     def with_optimality(self, optimum, process_speed_mm_s: float) -> RunMetrics:
         """This record with the distance to ``optimum`` (a Plan under the full limits).
@@ -243,7 +249,7 @@ class SheetResult:
     ----------
     t, j, mode, x
         Hybrid time domain and plant state (see :class:`sheetsteer.model.state.S`);
-        ``mode`` holds the names "q1".."q4".
+        ``mode`` holds the names "q1".."q5".
     scenario : Scenario
         Every parameter used.
     hybrid : HybridSolution
@@ -473,7 +479,7 @@ class SheetResult:
         tc = self.t_converged()
         modes = [{"mode": m, "t_start": a, "t_end": b} for m, a, b in self.mode_intervals()]
         jumps_q1q4 = [sj.max_abs_deg for sj in self.steering_jumps if sj.edge.startswith("q1->q4")]
-        time_in = {f"q{k}": 0.0 for k in range(1, 5)}
+        time_in = {f"q{k}": 0.0 for k in range(1, 6)}
         for m, a, b in self.mode_intervals():
             time_in[m] += b - a
         return {
@@ -514,7 +520,7 @@ class SheetResult:
 
     def metrics(self) -> RunMetrics:
         """The figures a sweep row keeps (the same record the compiled engine's runs give)."""
-        time_in = {f"q{k}": 0.0 for k in range(1, 5)}
+        time_in = {f"q{k}": 0.0 for k in range(1, 6)}
         for m, a, b in self.mode_intervals():
             time_in[m] += b - a
         sampled = {}

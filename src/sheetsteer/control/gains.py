@@ -1,10 +1,10 @@
-"""Controller gains of the four modes."""
+"""Controller gains of the five modes."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
-from sheetsteer.model.params import check_fields_positive
+from sheetsteer.model.params import check_nonnegative, check_positive
 
 
 @dataclass(frozen=True)
@@ -78,6 +78,25 @@ class GainParams:
         then to zero, within a few ms; at 2 kHz that is k T = 0.5, which
         passes 0.58 of the 5 mdeg steering noise (q4's slower ``steer_servo``
         holds it afterwards).
+    hold_servo : float
+        Bandwidth a [1/s] of the hold's speed servo (q5,
+        :mod:`sheetsteer.control.hold`) on the nip pair's common and
+        differential modes.  4/s: a twenty-fifth of q4's turn servo, so the
+        wheels take up about a fifth of the wheel-speed estimate's error
+        (sqrt(a T / 2) at 2 kHz: 0.032 against q4's 0.16); must be >= 4
+        ``hold_pose_gain`` (real poles).
+    hold_pose_gain : float
+        Pose gain K [1/s] of the hold: the speed it asks for per unit of pose
+        error (x_e, and the heading on the spot).  1/s with a = 4/s: a double
+        pole at -2/s, e(t) = (e0 + (e0' + 2 e0) t) exp(-2 t).  0 leaves the
+        plain stop, w[n+1] = (1 - a T) w[n], with nothing to hold the pose.
+        Each term (a and K) may be changed alone; only a >= 4 K is asked.
+    hold_accel_rad_s2 : float
+        Largest wheel acceleration [rad/s^2] the hold commands.  1 rad/s^2:
+        at a = 4/s the hold asks for that only above 0.25 rad/s (2.5 mm/s of
+        surface speed), far above what q4 leaves; it bounds what a wild
+        estimate can make the wheels do (a 0.1 rad/s error moves a wheel by at
+        most 0.5 mrad/s in one 0.5 ms period).
     """
 
     k_x: float = 20.0
@@ -96,9 +115,18 @@ class GainParams:
     approach_turn_rate: float = 10.0
     plan_gain_scale: float = 20.0
     plan_steer_servo: float = 1000.0
+    hold_servo: float = 4.0
+    hold_pose_gain: float = 1.0
+    hold_accel_rad_s2: float = 1.0
 
     def __post_init__(self) -> None:
-        check_fields_positive(self)
+        for f in fields(self):  # every gain > 0; the hold's pose gain may be 0 (the plain stop)
+            (check_nonnegative if f.name == "hold_pose_gain" else check_positive)(
+                f.name, getattr(self, f.name))
+        if self.hold_servo < 4.0 * self.hold_pose_gain:
+            raise ValueError(
+                "hold_servo must be >= 4 hold_pose_gain (real q5 poles), got "
+                f"{self.hold_servo!r} < 4 * {self.hold_pose_gain!r}")
         if self.approach_servo < 4.0 * self.kanayama_kx:
             raise ValueError(
                 "approach_servo must be >= 4 kanayama_kx (real q4 poles), got "

@@ -35,7 +35,8 @@ N_METRICS = 20  # the names are fast.METRIC_NAMES
 SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/compiled.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py",
            "control/feedback_linearization.py", "control/singular_speed.py",
-           "control/kanayama.py", "control/references.py", "control/plan_reference.py")
+           "control/kanayama.py", "control/hold.py", "control/references.py",
+           "control/plan_reference.py")
 
 
 drop_stale_cache("_fast_kernel", SOURCES)

@@ -49,7 +49,8 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
-           "control/singular_speed.py", "control/kanayama.py", "control/references.py",
+           "control/singular_speed.py", "control/kanayama.py", "control/hold.py",
+           "control/references.py",
            "control/plan_reference.py", "estimation/observer.py", "estimation/luenberger.py",
            "sensing/edge_sensors.py",
            "estimation/acquisition.py", "sensing/encoders.py", "estimation/edge_faults.py")
@@ -57,7 +58,7 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
 #: kernel status codes (sampled.STATUS maps them to TerminationCause)
 ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
 #: the metrics vector (sampled.METRIC_NAMES)
-N_METRICS = 23
+N_METRICS = 24
 
 drop_stale_cache("_sampled_kernel", SOURCES)
 njit = Jit()
@@ -122,7 +123,7 @@ def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x, trig):
     (``trig``: the stages' :func:`~sheetsteer.model.actuators.steering_trig` memory).
 
     obs = [n_rows, t_conv, pending_bad, max_steer, max_delta, t_reg, pending_unreg,
-           interval_start_t, interval_j, interval_mode, last_t, time_q1..q4]
+           interval_start_t, interval_j, interval_mode, last_t, time_q1..q5]
     """
     n = int(obs[0])
     if record and n < o_t.shape[0]:
@@ -211,8 +212,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     fail = wk[o + 27:o + 29]  # [unused, worst balance ratio]
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]
-    obs = wk[o + 32:o + 47]
-    nz = wk[o + 47:o + 47 + N_NOISE]  # this sample's noise draws
+    obs = wk[o + 32:o + 48]
+    nz = wk[o + 48:o + 48 + N_NOISE]  # this sample's noise draws
     warm = wk[o + 64:o + 64 + N_WARM]  # the force balance's warm-start memory
     trig = warm[W_STEER:]  # its steering sin/cos memory (the rigid plant's too)
     hist = wk[o + 64 + N_WARM:].reshape((int(sp[P_DELAY]) + 1, n))
@@ -368,5 +369,6 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     met[20] = t_fail
     met[21] = obs[10]  # time of the last row
     met[22] = zeno_edge
+    met[23] = obs[15]  # time in q5, the hold
     return x.copy(), mode, met
 

@@ -203,7 +203,7 @@ METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", 
                 "time_q3", "time_q4", "n_rows", "n_jumps", "status", "singular_samples",
                 "sat_steer1", "sat_steer2", "sat_wheel1", "sat_wheel2", "slip_nip1",
                 "slip_nip2", "max_slip_speed", "t_registered", "balance_ratio", "t_fail",
-                "t_last", "zeno_edge")
+                "t_last", "zeno_edge", "time_q5")
 
 _KERNEL = None
 

@@ -27,7 +27,7 @@ The C API (``sheetsteer_controller.h``)::
     /* every period T: t [s]; x, y [mm], phi [rad], th1', th2' [rad/s], phi1, phi2 [rad] */
     const double meas[7] = {x, y, phi, th1d, th2d, phi1, phi2};
     int st = sheetsteer_step(&ctl, t, meas, u, &mode);  /* u: th1'', th2'' [rad/s^2],
-                           phi1', phi2' [rad/s]; mode 1..4 = q1..q4; st: SHEETSTEER_OK,
+                           phi1', phi2' [rad/s]; mode 1..5 = q1..q5; st: SHEETSTEER_OK,
                            _SINGULAR (held last command), _MAX_JUMPS, _ZENO */
     sheetsteer_reset(&ctl);                     /* back to q3, ready for the next sheet */
 
@@ -81,6 +81,14 @@ PARAMETERS = (
     ("approach_turn_rate", P.APPROACH_TURN, "1/s", "q4 skew rate k_turn"),
     ("turn_servo", P.TURN_SERVO, "1/s", "q4 differential-mode (turn) servo"),
     ("handover_speed_tol_mm_s", P.HANDOVER_SPEED_TOL, "mm/s", "slack of the hand-over sector"),
+    ("hold_enter_pos_mm", P.HOLD_POS_IN, "mm", "q4 -> q5 with x and y errors within this"),
+    ("hold_enter_phi_deg", P.HOLD_PHI_IN_DEG, "deg", "q4 -> q5 with the skew within this"),
+    ("hold_enter_steer_deg", P.HOLD_STEER_IN_DEG, "deg", "q4 -> q5 with the steering within this"),
+    ("hold_exit_pos_mm", P.HOLD_POS_OUT, "mm", "q5 -> q4 with an x or y error beyond this"),
+    ("hold_exit_phi_deg", P.HOLD_PHI_OUT_DEG, "deg", "q5 -> q4 with a skew beyond this"),
+    ("hold_servo", P.HOLD_SERVO, "1/s", "q5 wheel-speed servo bandwidth"),
+    ("hold_pose_gain", P.HOLD_POSE_GAIN, "1/s", "q5 gain of the pose anchor"),
+    ("hold_accel_rad_s2", P.HOLD_ACCEL, "rad/s^2", "q5 largest wheel acceleration"),
     ("x_target_mm", P.REF + 0, "mm", "target x"),
     ("y_target_mm", P.REF + 1, "mm", "target y"),
     ("phi_target_rad", P.REF + 2, "rad", "target skew"),
@@ -151,8 +159,8 @@ def _header(pb, n_table: int) -> str:
  *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];
- *       mode 1..4 = q1..q4; status SHEETSTEER_OK, _SINGULAR (a singular law: the last
- *       command is held), _MAX_JUMPS (more than max_jumps switches), _ZENO (more than
+ *       mode 1..{len(MODES)} = q1..q{len(MODES)}; status SHEETSTEER_OK, _SINGULAR (a singular
+ *       law: the last command is held), _MAX_JUMPS (more than max_jumps switches), _ZENO (more than
  *       {MAX_CHAIN} switches in one sample: the mode is left as it was).
  *   sheetsteer_reset(&ctl);                  back to the initial mode, same parameters
  */
@@ -186,7 +194,7 @@ typedef struct {{
 
 typedef struct {{
     ss_packed p;
-    int mode;            /* index 0..3 of q1..q4 */
+    int mode;            /* index 0..{len(MODES) - 1} of q1..q{len(MODES)} */
     double t_entry;      /* when the mode was entered [s] */
     long jumps;          /* switches so far */
     long singular_samples; /* samples where a law was singular */
@@ -199,7 +207,7 @@ int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par);
 void sheetsteer_reset(sheetsteer_controller *ctl);
 int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SHEETSTEER_N_MEAS],
                     double cmd[SHEETSTEER_N_CMD], int *mode);
-/* "q1".."q4" for a mode number 1..4 */
+/* "q1".."q{len(MODES)}" for a mode number 1..{len(MODES)} */
 const char *sheetsteer_mode_name(int mode);
 
 #endif
@@ -333,8 +341,8 @@ void sheetsteer_reset(sheetsteer_controller *ctl)
 
 const char *sheetsteer_mode_name(int mode)
 {{
-    static const char *const names[4] = {{{names}}};
-    return (mode >= 1 && mode <= 4) ? names[mode - 1] : "?";
+    static const char *const names[{len(MODES)}] = {{{names}}};
+    return (mode >= 1 && mode <= {len(MODES)}) ? names[mode - 1] : "?";
 }}
 
 /* One sample, as sheetsteer.hybrid.Controller.step: take the enabled edge of highest

@@ -6,7 +6,7 @@ Three kinds, each a zip with ``modelDescription.xml``, the C sources
 
 * ``controller``: the sampled controller of :mod:`sheetsteer.export.c`.
   Inputs: the seven measurements (``meas_*``, the units of ``samples.csv``);
-  outputs: the four commands (``cmd_*``), ``mode`` (1..4 = q1..q4) and
+  outputs: the four commands (``cmd_*``), ``mode`` (1..5 = q1..q5) and
   ``status``.  It samples at every communication point: the outputs at a
   point are the controller's step on the inputs set at that point (direct
   feedthrough; setting the inputs again at the same point redoes that step
@@ -275,7 +275,8 @@ def variables(kind: str, pb) -> list[Var]:
                            variability="discrete"))
     if has_ctl:
         out.append(Var("mode", "Int32", "output", "ctl_mode(I)",
-                       description="the automaton's mode: 1..4 = q1..q4",
+                       description=f"the automaton's mode: 1..{len(export_c.MODES)} = "
+                       f"q1..q{len(export_c.MODES)}",
                        variability="discrete"))
         out.append(Var("status", "Int32", "output", "ctl_status(I)",
                        description="the controller's last step: 0 ok, 1 singular law (last "

@@ -5,7 +5,8 @@ This is the only module where the paper's §4 lives: it assembles the model
 generic machinery (:mod:`sheetsteer.hybrid`) into H = (Q, X, Init, f, D, E, G, R).
 
 Q : q1 (feedback linearization), q2 (singular wheel speed, steering held),
-    q3 (start / zero-steering low speed, Kanayama), q4 (final approach, Kanayama).
+    q3 (start / zero-steering low speed, Kanayama), q4 (final approach, Kanayama),
+    and for the sampled controller q5 (the registered sheet held at rest).
 X : the 9-state plant vector of :mod:`sheetsteer.model.state`.
 Init : q3 with the sheet at rest, steering zero.
 E, G, R (priority: lower number wins when two fire at once):
@@ -25,10 +26,16 @@ q1 -> q3   min_i |theta_i_dot| <= theta_dot_low and E2 ill             steer = 0
 q2 -> q1   min_i |theta_i_dot| >= theta_dot_high                       identity   0
 q2 -> q3   on a plan only (q2 moves the steering there): E2 ill        identity   1
            conditioned, |cond| <= q2_min_conditioning / 2
+q4 -> q5   the controller's view registered: |x-x_T|, |y-y_T|,         identity   0
+           |phi-phi_T| and |phi_i| within hold_enter_fraction of the
+           final limits (rest to rest only; sampled controller only)
+q5 -> q4   the view's |x-x_T|, |y-y_T| or |phi-phi_T| beyond              identity   0
+           hold_exit_fraction of the final limits
 =========  ==========================================================  =========  =====
 
 Wheel-speed guards use magnitudes and hysteresis (low < high) plus a minimum
-dwell, so the mode cannot chatter.  q4 is final.  On a plan (rest to rest),
+dwell, so the mode cannot chatter.  Without the hold (the continuous core
+engine, or ``hold = false``) q4 is final.  On a plan (rest to rest),
 from ``PLAN_FALLBACK_S`` after its end "aligned" no longer asks for the
 lateral and skew tolerances: the fallback for a missed end (alignment_error).
 
@@ -49,6 +56,34 @@ q1, the steering already near zero), and q1 keeps reducing the lateral errors
 while it waits.  q4 also keeps Kanayama's lateral and skew terms, so it
 removes what is left of y and phi on the way in.  The steering-jump bound is
 unchanged: the q1 -> q4 reset still needs |phi_i| <= aligned_steer_deg.
+
+The hold (issue 19)
+-------------------
+A sampled controller on edge sensing reads the wheel speeds through the filter, and with
+ordinary encoders (1,024-4,096 counts: one count is 15-61 um of travel at r = 10 mm) that
+estimate is off by 0.02-0.03 rad/s RMS at rest, against an at-rest limit of 0.01 rad/s.
+q4's 100/s turn servo passes that error on to the true wheels, which dithered to
+0.013-0.04 rad/s on 0.4-1.2 % of the samples for as long as q4 ran: a run converged in
+its last samples, so its verdict depended on where it ended (11.96 s with t_end = 12 s,
+19.8 s with 20 s).  No reading can tell the controller that the wheels are at rest (the
+5 ms window's speed quantum is 0.31 rad/s at 4,096 counts), so the rule that ends the
+maneuver rests on what is measured well: the edge sensors' pose.  Once the controller's
+view is registered (x, y, phi and the steering within ``hold_enter_fraction`` of the
+final limits: the spec packed as ``spec_tol``) q4 hands over to q5, whose law
+(:mod:`sheetsteer.control.hold`) stops the wheels with a slow servo (4/s) anchored to the
+target pose, the steering at zero; a sheet moved beyond ``hold_exit_fraction`` of the
+limits goes back to q4.  Both edges wait the automaton's ``min_dwell_s`` (the C export's
+one dwell).  The entry zone is a fraction of the spec, so the travel of the stop from
+q4's approach speed there (about 8/s times the zone, stopped at 4/s) scales with the
+spec too; the exit limit, three times the zone, leaves the pose estimate's noise (about
+1 um) no way to make the edges chatter.
+
+The continuous core engine does not get the hold: with the exact state, q4's loop is
+linear and critically damped about the target, so the wheel speeds decay monotonically
+and a run within spec stays within spec (its t_converged does not depend on t_end), and
+its figures stay what they were.  :class:`~sheetsteer.problem.Problem` builds the hold
+into the automaton of sampled scenarios only (:func:`build_automaton`'s ``hold``), by
+default of those whose controller reads the observer's estimates (``SwitchingParams.hold``).
 """
 
 from __future__ import annotations
@@ -62,6 +97,7 @@ import numpy as np
 
 from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.gains import GainParams
+from sheetsteer.control.hold import hold_kernel
 from sheetsteer.control.kanayama import approach_kernel, handover_excess, zero_steer_kernel
 from sheetsteer.control.plan_reference import (
     T_STOP,
@@ -84,12 +120,17 @@ from sheetsteer.model.state import STATE_LABELS, S
 
 
 class SheetMode(Enum):
-    """The four discrete control modes (paper §3)."""
+    """The discrete control modes: the paper's four (§3) and the hold."""
 
     Q1 = "q1"  #: normal: feedback linearization on (x, y, phi, delta)
     Q2 = "q2"  #: singular wheel speed: (x, delta) with the steering held
     Q3 = "q3"  #: start from rest / low speed with zero steering (Kanayama)
-    Q4 = "q4"  #: final approach with zero steering (Kanayama, hold)
+    Q4 = "q4"  #: final approach with zero steering (Kanayama)
+    Q5 = "q5"  #: the registered sheet held at rest (sampled loops; control.hold)
+
+
+#: when a sampled controller has the hold (SwitchingParams.hold)
+HOLD_CHOICES = ("edges", "always", "never")
 
 
 @dataclass(frozen=True)
@@ -128,6 +169,32 @@ class SwitchingParams:
         reading's quantization (0.19 mm/s at 2 kHz), so a sheet at rest on
         the target is handed over; an overshoot it allows is at most
         tol / (e lambda) = 0.023 mm, and only for a hand-over near the target.
+    hold : {"edges", "always", "never"}
+        When a sampled controller has the hold, q5 (module doc, "The hold"):
+        ``"edges"`` (default) when it reads the observer's estimates
+        (``sensing = "edges"``), ``"always"`` also on the noisy state
+        (``"ideal"``), ``"never"`` for the four modes of before.  The
+        continuous core engine never has it.  Under ``"ideal"`` the wheel-speed
+        reading is off by the 0.005 rad/s sensor noise only (below the at-rest
+        limit) and q4 keeps the wheels within 0.003 rad/s; there the hold's slow
+        servo, which sees nothing of the reading's 0.019 rad/s quantum, lets the
+        pose wander 4-5 times further (measured: 4.2 against 0.8 um on the
+        paper scenario), so it is off by default.
+    hold_enter_fraction : float
+        q4 -> q5 once the controller's view has x, y, phi within this fraction
+        of the final position and skew limits and the steering within it of
+        the steering limit (the spec: ``final_pos_tol_mm`` and the others).
+        0.25: far above the pose estimate's noise (about 1 um, 1 mdeg RMS) at
+        the realistic limits (0.05 mm, 0.05 deg: a 12.5 um zone), above it at
+        the core limits (0.01: 2.5 um; q4 hands over at y <= 2 um), and small
+        enough that q4's approach speed there, about 8/s times the zone, is
+        already inside the at-rest limit (12.5 um -> 0.01 rad/s at r = 10 mm).
+    hold_exit_fraction : float
+        q5 -> q4 when the view's x, y or phi error exceeds this fraction of its
+        limit (a sheet pushed off its place): q4 approaches again.  0.75:
+        three times the entry zone, so the pose estimate's noise cannot make
+        the two edges chatter, and below the limit itself, so the hold gives
+        the sheet back before it is out of spec.
     """
 
     wheel_speed_low_rad_s: float = 0.5
@@ -138,6 +205,9 @@ class SwitchingParams:
     aligned_steer_deg: float = 0.02
     q2_min_conditioning: float = 0.005
     handover_speed_tol_mm_s: float = 0.5
+    hold: str = "edges"
+    hold_enter_fraction: float = 0.25
+    hold_exit_fraction: float = 0.75
 
     def __post_init__(self) -> None:
         check_positive("wheel_speed_low_rad_s", self.wheel_speed_low_rad_s)
@@ -153,6 +223,15 @@ class SwitchingParams:
         check_positive("aligned_steer_deg", self.aligned_steer_deg)
         check_positive("q2_min_conditioning", self.q2_min_conditioning)
         check_positive("handover_speed_tol_mm_s", self.handover_speed_tol_mm_s)
+        if self.hold not in HOLD_CHOICES:
+            raise ValueError(f"hold must be one of {', '.join(HOLD_CHOICES)}, got {self.hold!r}")
+        check_positive("hold_enter_fraction", self.hold_enter_fraction)
+        check_positive("hold_exit_fraction", self.hold_exit_fraction)
+        if not self.hold_enter_fraction < self.hold_exit_fraction <= 1.0:
+            raise ValueError(
+                "hold_enter_fraction < hold_exit_fraction <= 1 is needed (hysteresis, and "
+                f"the hold ends before the spec is left), got {self.hold_enter_fraction!r} "
+                f"and {self.hold_exit_fraction!r}")
 
 
 class P(IntEnum):
@@ -186,7 +265,15 @@ class P(IntEnum):
     APPROACH_TURN = 21
     TURN_SERVO = 22
     HANDOVER_SPEED_TOL = 23
-    REF = 24  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
+    HOLD_POS_IN = 24  #: the hold's entry zone in x and y [mm] (0: no hold)
+    HOLD_PHI_IN_DEG = 25  #: ... in skew [deg]
+    HOLD_STEER_IN_DEG = 26  #: ... in steering [deg]
+    HOLD_POS_OUT = 27  #: the hold's exit limit in x and y [mm]
+    HOLD_PHI_OUT_DEG = 28  #: ... in skew [deg]
+    HOLD_SERVO = 29
+    HOLD_POSE_GAIN = 30
+    HOLD_ACCEL = 31
+    REF = 32  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
 
 
 N_PACKED = int(P.REF) + 11
@@ -214,6 +301,9 @@ class SheetSystem:
     table: np.ndarray | None = None
     #: q2's steering servo onto the plan's steering [1/s] (``"optimal"`` only)
     plan_steer_gain: float = 0.0
+    #: the final limits the hold's zones are fractions of: (position [mm], skew [deg],
+    #: steering [deg]), the scenario's spec; None packs no zone (the hold never starts)
+    spec_tol: tuple[float, float, float] | None = None
 
     @property
     def kind(self) -> str:
@@ -240,13 +330,17 @@ class SheetSystem:
         """The ``params`` of the automaton: every number, in :class:`P` order."""
         m, g, sw, ref = self.mech, self.gains, self.switching, self.reference
         out = np.empty(N_PACKED)
+        pos, phi, steer = (0.0, 0.0, 0.0) if self.spec_tol is None else self.spec_tol
+        f_in, f_out = sw.hold_enter_fraction, sw.hold_exit_fraction
         out[:P.REF] = (m.r_mm, m.b_mm, g.k_x, g.q_x, g.k_y, g.q_y, g.k_phi, g.q_phi, g.q_delta,
                        g.kanayama_kx, g.wheel_servo, g.steer_servo, sw.wheel_speed_low_rad_s,
                        sw.wheel_speed_high_rad_s, sw.aligned_y_mm, sw.aligned_phi_deg,
                        sw.aligned_steer_deg, sw.q2_min_conditioning, self.t_lateral_done,
                        g.approach_servo, g.approach_min_horizon_mm, g.approach_turn_rate,
                        g.turn_servo,
-                       sw.handover_speed_tol_mm_s)
+                       sw.handover_speed_tol_mm_s, f_in * pos, f_in * phi, f_in * steer,
+                       f_out * pos, f_out * phi, g.hold_servo, g.hold_pose_gain,
+                       g.hold_accel_rad_s2)
         out[P.REF:] = ref.packed()
         kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain,
                          self.switching.min_dwell_s])
@@ -256,16 +350,24 @@ class SheetSystem:
 def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[float, float, float],
                  mech: MechanismParams, gains: GainParams, switching: SwitchingParams,
                  reference: ReferenceParams, table: np.ndarray | None = None,
-                 plan_steer_gain: float = 0.0) -> SheetSystem:
+                 plan_steer_gain: float = 0.0,
+                 spec_tol: tuple[float, float, float] | None = None) -> SheetSystem:
     """Assemble the parameters and the maneuver's reference.
 
     ``table`` (a plan's, :mod:`sheetsteer.control.plan_reference`) makes the
     plan the reference of every mode; without it the paper's sinusoid is.
+    ``spec_tol`` (position [mm], skew [deg], steering [deg]: the final limits)
+    sizes the hold's zones; without it q5 is never entered.
     """
     for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
         check_finite(name, v)
+    if spec_tol is not None:
+        for name, v in zip(("final_pos_tol_mm", "final_phi_tol_deg", "final_steer_tol_deg"),
+                           spec_tol, strict=True):
+            check_positive(name, v)
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
-    return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain)
+    return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain,
+                       None if spec_tol is None else tuple(float(v) for v in spec_tol))
 
 
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
@@ -338,6 +440,13 @@ def law_q4(t, xs, p):
                            p[P.STEER_SERVO], p[P.R], p[P.B])
 
 
+@jitable(refcount=False)
+def law_q5(t, xs, p):
+    """Control law of q5: the hold, a slow stop anchored to the target (control.hold)."""
+    return hold_kernel(t, xs, target_of(p), p[P.HOLD_SERVO], p[P.HOLD_POSE_GAIN],
+                       p[P.HOLD_ACCEL], p[P.STEER_SERVO], p[P.R], p[P.B])
+
+
 @jitable
 def flow_q1(t, xs, p):
     """Closed loop of q1 on the rigid plant."""
@@ -360,6 +469,12 @@ def flow_q3(t, xs, p):
 def flow_q4(t, xs, p):
     """Closed loop of q4 on the rigid plant."""
     return plant_flow_kernel(xs, law_q4(t, xs, p), p[P.R], p[P.B])
+
+
+@jitable
+def flow_q5(t, xs, p):
+    """Closed loop of q5 on the rigid plant."""
+    return plant_flow_kernel(xs, law_q5(t, xs, p), p[P.R], p[P.B])
 
 
 # --- guards (continuous, enabled where >= 0) and resets -----------------------------
@@ -499,6 +614,43 @@ def guard_aligned(t, xs, p):
     return 1.0 - alignment_error(t, xs, p)
 
 
+@jitable(refcount=False)
+def hold_error(xs, p):
+    """Largest of the view's x and y errors over the entry zone and its skew over the
+    skew's [-]: <= 1 inside the hold's entry zone (the steering is guard_hold's)."""
+    k = P.REF
+    return max(abs(xs[S.X] - p[k]) / p[P.HOLD_POS_IN], abs(xs[S.Y] - p[k + 1]) / p[P.HOLD_POS_IN],
+               math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.HOLD_PHI_IN_DEG])
+
+
+@jitable(refcount=False)
+def guard_hold(t, xs, p):
+    """q4 -> q5: the controller's view is registered, 1 - (largest normalized error).
+
+    x, y, phi within the entry zone (``hold_enter_fraction`` of the final
+    position and skew limits) and both steering angles within that fraction of
+    the steering limit.  Disabled (-1) on the fly, where the sheet does not come
+    to rest, and where no zone was packed.
+    """
+    if p[P.REF + 9] > 0.0 or not p[P.HOLD_POS_IN] > 0.0:
+        return -1.0
+    steer = math.degrees(max(abs(xs[S.PHI1]), abs(xs[S.PHI2]))) / p[P.HOLD_STEER_IN_DEG]
+    return 1.0 - max(hold_error(xs, p), steer)
+
+
+@jitable(refcount=False)
+def guard_unhold(t, xs, p):
+    """q5 -> q4: the view's x, y or phi error beyond the exit limit (the sheet was moved).
+
+    max(|x - x_T|, |y - y_T|) / pos_out and |phi - phi_T| / phi_out, less 1
+    (``hold_exit_fraction`` of the limits).  The steering is not asked: the hold
+    drives it to zero, and its reading's noise must not end the hold.
+    """
+    k = P.REF
+    return max(abs(xs[S.X] - p[k]) / p[P.HOLD_POS_OUT], abs(xs[S.Y] - p[k + 1]) / p[P.HOLD_POS_OUT],
+               math.degrees(abs(xs[S.PHI] - p[k + 2])) / p[P.HOLD_PHI_OUT_DEG]) - 1.0
+
+
 @jitable
 def reset_zero_steering(t, xs, p):
     """R: steering angles set to zero (the paper's R((q1, q4), x)); the rest kept."""
@@ -514,27 +666,40 @@ def domain_q1(t, xs, p):
     return slowest_wheel(xs) - 0.5 * p[P.SPEED_LOW]
 
 
-#: registries shared with the fast engine, which dispatches on these indices
+#: the core engine's flows (q1..q4: it has no hold), which it dispatches on these indices
 FLOWS = (flow_q1, flow_q2, flow_q3, flow_q4)
+#: the hold's flow, for the automaton object of a sampled controller
+HOLD_FLOW = flow_q5
 #: the control law of each mode, for the sampled-data controller
-LAWS = {SheetMode.Q1: law_q1, SheetMode.Q2: law_q2, SheetMode.Q3: law_q3, SheetMode.Q4: law_q4}
+LAWS = {SheetMode.Q1: law_q1, SheetMode.Q2: law_q2, SheetMode.Q3: law_q3, SheetMode.Q4: law_q4,
+        SheetMode.Q5: law_q5}
 GUARDS = (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
-          guard_q2_ill_conditioned)
+          guard_q2_ill_conditioned, guard_hold, guard_unhold)
 RESETS = (None, reset_zero_steering)
 
 
-def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
-    """The steerable-nips hybrid automaton H (paper §4, corrected; see module doc)."""
+def build_automaton(switching: SwitchingParams, hold: bool = True) -> HybridAutomaton:
+    """The steerable-nips hybrid automaton H (paper §4, corrected; see module doc).
+
+    ``hold`` adds q5 and its two edges, the sampled controller's hold (module
+    doc, "The hold"; :meth:`sheetsteer.problem.Problem.from_scenario` decides it
+    from ``switching.hold``); without it q4 is final, as the continuous core
+    engine runs it.
+    """
     dwell = switching.min_dwell_s
-    q1, q2, q3, q4 = SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4
+    q1, q2, q3, q4, q5 = SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4, SheetMode.Q5
     modes = (
         Mode(q1, flow_q1, domain=domain_q1,
              description="feedback linearization on (x, y, phi, delta), eq. (36)"),
         Mode(q2, flow_q2, description="(x, delta) with the steering held, eq. (41)"),
         Mode(q3, flow_q3, description="Kanayama with zero steering, speed tracking, eq. (46)"),
-        Mode(q4, flow_q4, max_step=math.inf,  # final: no edge, no domain, nothing to watch
-             description="Kanayama with zero steering holding the target, eq. (46)"),
+        # final without the hold: no edge, no domain, nothing to watch
+        Mode(q4, flow_q4, max_step=None if hold else math.inf,
+             description="Kanayama with zero steering approaching the target, eq. (46)"),
     )
+    if hold:
+        modes += (Mode(q5, flow_q5, description="sampled controller: the registered sheet "
+                       "held, a slow stop anchored to the target, zero steering"),)
     edges = (
         Edge(q3, q4, guard_aligned, priority=0, name="q3->q4 aligned"),
         Edge(q3, q1, guard_wheels_fast, priority=1, name="q3->q1 wheels up to speed"),
@@ -549,5 +714,12 @@ def build_automaton(switching: SwitchingParams) -> HybridAutomaton:
         Edge(q2, q3, guard_q2_ill_conditioned, priority=1,
              name="q2->q3 E2 ill conditioned (steering moved on a plan)"),
     )
+    if hold:
+        edges += (
+            Edge(q4, q5, guard_hold, priority=0, min_dwell_s=dwell,
+                 name="q4->q5 registered: the view within the hold zone"),
+            Edge(q5, q4, guard_unhold, priority=0, min_dwell_s=dwell,
+                 name="q5->q4 the view left the hold's exit limits"),
+        )
     return HybridAutomaton(modes=modes, edges=edges, state_labels=STATE_LABELS,
                            name="steerable nips (paper §4, corrected)")

@@ -18,22 +18,26 @@ from sheetsteer.jit import jitable
 from sheetsteer.nips.automaton import (
     FLOWS,
     GUARDS,
+    HOLD_FLOW,
     LAWS,
     RESETS,
     SheetMode,
     guard_aligned,
+    guard_hold,
     guard_q2_ill_conditioned,
     guard_slow_q2_ok,
     guard_slow_q2_singular,
+    guard_unhold,
     guard_wheels_fast,
     law_q1,
     law_q2,
     law_q3,
     law_q4,
+    law_q5,
 )
 
-#: mode of each FLOWS index
-MODES = (SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4)
+#: mode of each index: FLOWS' (the core engine's q1..q4), then the sampled loops' hold
+MODES = (SheetMode.Q1, SheetMode.Q2, SheetMode.Q3, SheetMode.Q4, SheetMode.Q5)
 
 
 @jitable(refcount=False)
@@ -49,10 +53,12 @@ def law_of_index(k, t, xs, p):
         return law_q2(t, xs, p)
     elif k == 2:
         return law_q3(t, xs, p)
-    return law_q4(t, xs, p)
+    elif k == 3:
+        return law_q4(t, xs, p)
+    return law_q5(t, xs, p)
 
 
-if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4):
+if tuple(LAWS[m] for m in MODES) != (law_q1, law_q2, law_q3, law_q4, law_q5):
     raise ImportError("nips.automaton.LAWS changed: update nips.compiled.law_of_index")
 
 
@@ -67,11 +73,15 @@ def guard_of_index(g, t, xs, p):
         return guard_slow_q2_ok(t, xs, p)
     elif g == 3:
         return guard_slow_q2_singular(t, xs, p)
-    return guard_q2_ill_conditioned(t, xs, p)
+    elif g == 4:
+        return guard_q2_ill_conditioned(t, xs, p)
+    elif g == 5:
+        return guard_hold(t, xs, p)
+    return guard_unhold(t, xs, p)
 
 
 if GUARDS != (guard_aligned, guard_wheels_fast, guard_slow_q2_ok, guard_slow_q2_singular,
-              guard_q2_ill_conditioned):
+              guard_q2_ill_conditioned, guard_hold, guard_unhold):
     raise ImportError("nips.automaton.GUARDS changed: update nips.compiled.guard_of_index")
 
 
@@ -99,15 +109,17 @@ def edge_table(aut: HybridAutomaton) -> EdgeTable:
              RESETS.index(e.reset), e.priority, e.min_dwell_s) for e in aut.edges]
     cols = list(zip(*rows, strict=True))
     ints = [np.array(c, np.int64) for c in cols[:5]]
-    if FLOWS != tuple(aut.mode(q).flow for q in MODES):
+    if (FLOWS + (HOLD_FLOW,))[:len(aut.modes)] != tuple(aut.mode(q).flow
+                                                         for q in MODES[:len(aut.modes)]):
         raise ValueError("the automaton's flows are not the compiled engine's FLOWS")
     return EdgeTable(*ints, np.array(cols[5], float), tuple(e.name for e in aut.edges))
 
 
 def max_steps(aut: HybridAutomaton, default_s: float) -> np.ndarray:
-    """Largest integrator step per MODES index: the mode's own, else ``default_s``."""
-    return np.array([default_s if aut.mode(q).max_step is None else aut.mode(q).max_step
-                     for q in MODES], float)
+    """Largest integrator step per MODES index: the mode's own, else ``default_s`` (also
+    for a mode the automaton lacks: the core engine's has no hold)."""
+    own = {m.key: m.max_step for m in aut.modes}
+    return np.array([default_s if own.get(q) is None else own[q] for q in MODES], float)
 
 
 def mode_index(mode: SheetMode) -> int:

@@ -14,11 +14,23 @@ Every run of a level draws its noise from its own seed (the sweep's
 per-run sensor seeds), the same seed at every level of every factor, so the
 rows do not depend on the worker count and the levels are compared on the
 same noise.
+
+A factor may also be a choice rather than a number: an observer kind
+(``observer=ekf,luenberger``), a fault kind (``edge_fault=none,stuck,biased``), or any
+parameter whose values are names (:data:`CHOICE_FACTORS`).
+
+``extend_s`` checks that each verdict is stable: every level's box runs again, on the
+same cases and noise, to ``extend_s``, and the row counts the runs converged at
+``t_end_s`` that are converged at ``extend_s`` with the same ``t_converged_s``
+(``stable``) and those whose verdict or time moved (``moved``).  A run converged
+only in its last samples (the wheels dithering about the at-rest limit, issue 19)
+moves; with the hold (q5, :mod:`sheetsteer.control.hold`) none should.
 """
 
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -56,13 +68,24 @@ SENSING_FACTORS = {
     # quadrature, the cheap motor-mounted kind); the filter reads the counts
     "encoder_counts_per_rev": [65536, 16384, 4096, 1024],
 }
+#: the parameters a factor may take by name, and their levels (anything else is a number)
+CHOICE_FACTORS = {
+    "observer": ("ekf", "luenberger"),
+    "edge_fault": ("none", "blocked", "stuck", "biased"),
+    "encoder_speed": ("counts", "window", "edge_timing"),
+    "plant": ("rigid", "compliant"),
+}
 #: the summary's estimation figures a sensing-edges row adds (p95 and max over its runs)
 ESTIMATION_COLUMNS = ("estimation_rms_y_mm_p95", "estimation_max_y_mm_max",
                       "estimation_rms_phi_deg_p95", "blind_s_max")
 
 
-def parse_factor(text: str) -> tuple[str, list[float]]:
-    """'NAME=V1,V2,...' -> (name, [v1, v2, ...]), with errors naming the factor."""
+def parse_factor(text: str) -> tuple[str, list[float] | list[str]]:
+    """'NAME=V1,V2,...' -> (name, [v1, v2, ...]), with errors naming the factor.
+
+    The levels are numbers, or for a parameter of :data:`CHOICE_FACTORS` its names
+    (``observer=ekf,luenberger``), each checked against the parameter's choices.
+    """
     if "=" not in text:
         raise ConfigError(f"--factor must be NAME=V1,V2,..., got {text!r}")
     name, vals = text.split("=", 1)
@@ -70,18 +93,48 @@ def parse_factor(text: str) -> tuple[str, list[float]]:
     if name not in flat_keys():
         raise ConfigError(f"unknown parameter {name!r} in --factor"
                           f"{did_you_mean(name, flat_keys())}")
-    try:
-        levels = [float(v) for v in vals.split(",") if v.strip()]
-    except ValueError:
-        raise ConfigError(f"--factor {name}: levels must be numbers, got {vals!r}") from None
+    words = [v.strip() for v in vals.split(",") if v.strip()]
+    if name in CHOICE_FACTORS:
+        bad = [w for w in words if w not in CHOICE_FACTORS[name]]
+        if bad:
+            raise ConfigError(f"--factor {name}: {bad[0]!r} is not one of "
+                              f"{', '.join(CHOICE_FACTORS[name])}")
+        levels: list = words
+    else:
+        try:
+            levels = [float(v) for v in words]
+        except ValueError:
+            raise ConfigError(f"--factor {name}: levels must be numbers, got {vals!r}") from None
     if not levels:
         raise ConfigError(f"--factor {name}: give at least one level")
+    if len(set(levels)) != len(levels):
+        raise ConfigError(f"--factor {name}: a level is given twice in {vals!r}")
     return name, levels
 
 
-def level_text(v: float | int) -> str:
-    """A level as written in file names and tables: an int in full, a float as ``%g``."""
-    return str(v) if isinstance(v, int) else f"{v:g}"
+def level_text(v: float | int | str) -> str:
+    """A level as written in file names and tables: a name or an int in full, a float as
+    ``%g``."""
+    return v if isinstance(v, str) else str(v) if isinstance(v, int) else f"{v:g}"
+
+
+def verdict_stability(short: dict, long: dict) -> dict:
+    """How the verdicts of one box at two end times compare (two sweep tables as dicts of
+    columns, the same cases and noise): ``stable``, the runs converged in ``short`` that
+    are converged in ``long`` with the same ``t_converged_s`` (to 1e-9 s), ``moved``
+    those that are not, and ``moved_run_ids`` (the first 20)."""
+    if list(short["run_id"]) != list(long["run_id"]):
+        raise ValueError("verdict_stability needs the same runs at both end times")
+    moved, stable = [], 0
+    for rid, ca, cb, ta, tb in zip(short["run_id"], short["converged"], long["converged"],
+                                   short["t_converged_s"], long["t_converged_s"], strict=True):
+        if not ca:
+            continue
+        if cb and abs(float(ta) - float(tb)) <= 1e-9:
+            stable += 1
+        else:
+            moved.append(int(rid))
+    return {"stable": stable, "moved": len(moved), "moved_run_ids": moved[:20]}
 
 
 def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 10,
@@ -89,7 +142,7 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                      out_dir: str | Path = "robustness", workers: int | None = None,
                      progress=None, sensing: str | None = None,
                      chunk_size: int | None = None, resume: bool = False,
-                     on_level=None) -> dict:
+                     on_level=None, extend_s: float | None = None) -> dict:
     """Run the study; writes ``yield.json``, ``yield.csv``, ``yield.png`` and per-level tables.
 
     ``sensing`` (``"ideal"`` or ``"edges"``, default: the base's) sets what the controller
@@ -99,6 +152,8 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     levels that finished, and the chunks of the one cut short; see ``sweep``'s).
     ``on_level(text)``, if given, is told each level before it runs, e.g.
     ``"level 2/10: sigma_pos_um=5"`` (a progress display's label).
+    ``extend_s`` (> the base's ``t_end_s``): run every level again to that end time and
+    add ``stable``, ``moved`` and ``moved_run_ids`` to its row (:func:`verdict_stability`).
     """
     from sheetsteer.studies.sweep import (
         DEFAULT_CHUNK_SIZE,
@@ -125,6 +180,15 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     for name, levels in factors.items():  # validate every level before any run
         for v in levels:
             paper_scenario(**{**base, name: v})
+    if extend_s is not None:
+        t_end = paper_scenario(**base).t_end_s
+        if not (isinstance(extend_s, (int, float)) and not isinstance(extend_s, bool)
+                and math.isfinite(extend_s) and extend_s > t_end):
+            raise ConfigError(f"extend_s (--extend) must be a time beyond t_end_s = {t_end:g} "
+                              f"s, got {extend_s!r}")
+        for name, levels in factors.items():
+            for v in levels:
+                paper_scenario(**{**base, name: v, "t_end_s": float(extend_s)})
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
@@ -148,11 +212,21 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                 for col in ESTIMATION_COLUMNS:
                     key, q = col.rsplit("_", 1)
                     row[col] = None if e is None else e[key][q]
+            if extend_s is not None:
+                longer = sweep(n, seed=seed, base={**base, name: v, "t_end_s": float(extend_s)},
+                               out=out / f"{name}={level_text(v)}-extended.parquet",
+                               workers=workers, progress=progress, resume=resume,
+                               chunk_size=DEFAULT_CHUNK_SIZE if chunk_size is None
+                               else chunk_size)
+                row.update(verdict_stability(res.table.to_pydict(), longer.table.to_pydict()))
             rows.append(row)
     result = {"base": base, "n_per_level": n, "seed": seed, "rows": rows}
+    if extend_s is not None:
+        result["extend_s"] = float(extend_s)
     write_text_atomic(out / "yield.json", json.dumps(result, indent=1))
     cols = ["factor", "level", "n_runs", "runs_failed", "converged", "yield", "t_converged_p95_s",
-            "max_abs_steering_deg", *(ESTIMATION_COLUMNS if edges else ())]
+            "max_abs_steering_deg", *(ESTIMATION_COLUMNS if edges else ()),
+            *(("stable", "moved") if extend_s is not None else ())]
     lines = [",".join(cols)]
     lines += [",".join(_csv_cell(c, r[c]) for c in cols) for r in rows]
     write_text_atomic(out / "yield.csv", "\n".join(lines) + "\n")
@@ -163,7 +237,7 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
 def _csv_cell(col: str, v) -> str:
     if v is None:
         return ""
-    if col in ("factor", "n_runs", "runs_failed", "converged"):
+    if col in ("factor", "n_runs", "runs_failed", "converged", "stable", "moved"):
         return str(v)
     if col == "level":
         return level_text(v)
@@ -185,6 +259,9 @@ def yield_table(rows: list[dict]):
     if edges:
         head += [("est y RMS p95 [um]", "right"), ("est y max [um]", "right"),
                  ("est phi RMS p95 [mdeg]", "right")]
+    extended = bool(rows) and "stable" in rows[0]
+    if extended:  # the verdicts checked on longer runs (robustness_study's extend_s)
+        head += [("stable", "right"), ("moved", "right")]
     body = []
     for r in rows:
         line = [r["factor"], level_text(r["level"]), f"{100 * r['yield']:.1f}%",
@@ -193,6 +270,8 @@ def yield_table(rows: list[dict]):
         if edges:
             line += [um(r["estimation_rms_y_mm_p95"]), um(r["estimation_max_y_mm_max"]),
                      um(r["estimation_rms_phi_deg_p95"], d=3)]
+        if extended:
+            line += [f"{r['stable']}/{r['converged']}", str(r["moved"])]
         body.append(line)
     return columns_table(head, body)
 
@@ -218,7 +297,10 @@ def plot_yield(rows: list[dict], path: Path) -> None:
     fig, axes = plt.subplots(n_rows, len(names), figsize=(3.6 * len(names), 3.4 * n_rows),
                              squeeze=False)
     for k, name in enumerate(names):
-        sel = sorted((r for r in rows if r["factor"] == name), key=lambda r: r["level"])
+        sel = [r for r in rows if r["factor"] == name]
+        named = any(isinstance(r["level"], str) for r in sel)  # choices: in the given order
+        if not named:
+            sel.sort(key=lambda r: r["level"])
         lv = [r["level"] for r in sel]
         ax = axes[0, k]
         ax.plot(lv, [100 * r["yield"] for r in sel], "o-", label="within spec")
@@ -238,7 +320,7 @@ def plot_yield(rows: list[dict], path: Path) -> None:
             ax.set_ylabel("estimation error [um]")
             ax.legend(fontsize=8)
         for ax in axes[:, k]:
-            if min(lv) > 0 and max(lv) >= 8 * min(lv):  # levels over decades: a log axis
+            if not named and min(lv) > 0 and max(lv) >= 8 * min(lv):  # over decades: log
                 ax.set_xscale("log")
                 ax.set_xticks(lv, [level_text(v) for v in lv])
                 ax.xaxis.set_minor_formatter(NullFormatter())
