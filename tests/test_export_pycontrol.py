@@ -32,7 +32,7 @@ from sheetsteer.export.pycontrol import (
     to_plant_state,
 )
 from sheetsteer.model.state import S
-from sheetsteer.nips.automaton import SheetMode
+from sheetsteer.nips.automaton import SheetMode, build_automaton
 from sheetsteer.problem import Problem
 
 control = pytest.importorskip("control")  # in the test extras: CI runs these
@@ -69,7 +69,7 @@ def test_rhs_is_the_automatons_flow_of_that_mode(mode):
     """Plumbing: the system composes LAWS with the plant exactly as flow_qN does."""
     sc = paper_scenario()
     pb = Problem.from_scenario(sc)
-    flow = pb.automaton.mode(mode).flow
+    flow = build_automaton(sc.switching).mode(mode).flow  # with q5, the sampled hold
     rhs = closed_loop_rhs(sc, mode.value)
     rng = np.random.default_rng(3)
     for _ in range(5):
@@ -178,7 +178,7 @@ def test_q4_poles_at_a_target_off_the_origin():
 
 
 @pytest.mark.parametrize("kwargs,needle", [
-    ({"mode": "q5"}, "mode must be one of q1, q2, q3, q4, got 'q5'"),
+    ({"mode": "q6"}, "mode must be one of q1, q2, q3, q4, q5, got 'q6'"),
     ({"control_rate_hz": 2000.0}, "control_rate_hz must be 0, got 2000"),
     # the compliant plant runs only in the sampled loop, so this is the same refusal
     ({"plant": "compliant", "control_rate_hz": 2000.0}, "control_rate_hz must be 0"),

@@ -48,7 +48,7 @@ def test_paper_scenario_on_estimates_meets_the_targets(paper_edges):
     assert s["blind_s"] == 0.0
     assert ends_within(paper_edges)
     modes = [m["mode"] for m in s["modes"]]
-    assert modes[0] == "q3" and modes[-1] == "q4"
+    assert modes[0] == "q3" and modes[-1] == "q5"  # q5: the hold on the estimates
     # the controller ran on the estimates: they differ from the truth, within the target
     assert 0 < np.abs(ey).max() <= 0.020
 

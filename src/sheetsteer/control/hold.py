@@ -40,13 +40,14 @@ it, below the at-rest limit for good.  Sampled at T (zero-order hold), the speed
 loop alone (K = 0) is w[n+1] = (1 - a T) w[n] exactly: a geometric stop, the
 controller's reading brought to zero at rate a, with no travel target.
 
-What the slow servo buys: the estimate's error e enters as w' = -a (w + e), so the
-true wheel moves by about a times the filter's angle-consistent error; at a = 4/s
-the wheels stay within a few mrad/s of rest at 1,024 counts (measured in
-``benchmarks/bench_hold.py``).  The pose term keeps what the estimate's error would
-integrate into travel (tens of um and mdeg over seconds at 1,024 counts, measured on
-recorded q4 runs) anchored to the target the edge sensors see.  It cannot move y at
-rest (nor can q4): the lateral error is what q4 left.
+What the slow servo buys: the estimate's error e enters as w' = -a (w + e), so for
+an error that decorrelates within a period the true wheel keeps about sqrt(a T / 2) of
+it (3 % at a = 4/s and 2 kHz, against 16 % under q4's 100/s turn servo); the yield
+and the wheels' peaks are measured by ``benchmarks/bench_hold.py``.  The pose term keeps
+what the estimate's error would integrate into travel (tens of um and mdeg over seconds
+at 1,024 counts, on recorded q4 runs) anchored to the target the edge sensors see; a
+weaker anchor (a = 2/s, K = 0.5/s) let the pose wander far enough to leave the hold.
+It cannot move y at rest (nor can q4): the lateral error is what q4 left.
 """
 
 from __future__ import annotations
