@@ -17,6 +17,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.deps import MissingDependency
 from sheetsteer.estimation.luenberger import OBSERVER_KINDS
 from sheetsteer.model.actuators import MIN_RATE_HZ
 from sheetsteer.scenario import MAX_OUTPUT_ROWS, ConfigError, load_config, paper_scenario
@@ -173,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on the fly: initial timing error [mm] (default 0)")
     s.add_argument("--engine", choices=("fast", "reference"), default="fast",
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
-    s.add_argument("--reference", choices=("paper", "optimal"), default=None,
+    s.add_argument("--reference", choices=("paper", "optimal", "onboard"), default=None,
                    help="what the automaton tracks: the paper's sinusoid (default) or the "
                    "time-optimal plan under the actuator limits")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -218,7 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="on the fly: range of the timing error [mm] (default -0.5:0.5)")
     w.add_argument("--vary", action="append", default=[], metavar="NAME=LO:HI",
                    help="also vary any parameter, e.g. --vary r_mm=9.8:10.2 (repeatable)")
-    w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform")
+    w.add_argument("--sampling", choices=("uniform", "lhs"), default="uniform",
+                   help="how the ranges are sampled: independent uniform draws, or a Latin "
+                   "hypercube (lhs; each range cut in N strata, one draw per stratum)")
     w.add_argument("--cases", metavar="FILE.csv", help="take the cases from a CSV instead")
     w.add_argument("--config", metavar="FILE.toml", help="parameters shared by every run")
     w.add_argument("--rate", type=_finite("--rate"), nargs="?", const=2000.0, metavar="HZ",
@@ -235,7 +238,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
                    help="with --sensing edges: the observer's kind (ekf, default, or "
                    "luenberger)")
-    w.add_argument("--reference", choices=("paper", "optimal"), default=None,
+    w.add_argument("--reference", choices=("paper", "optimal", "onboard"), default=None,
                    help="what the automaton tracks (default: the config's, else paper); "
                    "optimal plans each run's maneuver and gives each row its optimality")
     w.add_argument("--optimality", action="store_true",
@@ -256,7 +259,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="For each factor level, sweep the same seeded box of initial errors on "
         "the realistic loop (2 kHz, noise, compliant nips) and report the yield.")
     rb.add_argument("--n", type=int, default=10, metavar="N", help="runs per level (10)")
-    rb.add_argument("--seed", type=int, default=0, metavar="S")
+    rb.add_argument("--seed", type=int, default=0, metavar="S",
+                    help="root seed of the box sample and the sensor noise, the same at "
+                    "every level (default 0)")
     rb.add_argument("--factor", action="append", default=[], metavar="NAME=V1,V2,...",
                     help="a factor and its levels (repeatable; default: noise, lateral "
                     "creep, steering rate limit, control rate; under --sensing edges: pixel "
@@ -271,7 +276,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "luenberger)")
     rb.add_argument("--extend", type=float, metavar="S", help="run every level again to S s "
                     "and count the verdicts that held (stable) or moved")
-    rb.add_argument("--out", default="robustness", metavar="DIR")
+    rb.add_argument("--out", default="robustness", metavar="DIR",
+                    help="folder for yield.json, yield.csv and the yield figures "
+                    "(default robustness)")
     rb.add_argument("--workers", type=int, metavar="K",
                     help="local worker processes (default: all cores; 0 or 1: in this process)")
     rb.add_argument("--resume", action="store_true",
@@ -333,7 +340,7 @@ def _export_scenario_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", metavar="X_MM,Y_MM,PHI_DEG",
                         help="target pose (default 0,0,0)")
     parser.add_argument("--config", metavar="FILE.toml", help="TOML file setting any parameter")
-    parser.add_argument("--reference", choices=("paper", "optimal"), default=None,
+    parser.add_argument("--reference", choices=("paper", "optimal", "onboard"), default=None,
                         help="what the controller tracks (default paper)")
 
 
@@ -881,6 +888,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         sys.stderr.write(f"sheetsteer: error: {exc}\n")
         return EXIT_BAD_INPUT
+    except MissingDependency as exc:
+        sys.stderr.write(f"sheetsteer: error: {exc}\n")
+        return EXIT_RUN_FAILED
     except Interrupted as exc:
         sys.stderr.write(f"sheetsteer: interrupted: {exc}\n")
         return EXIT_INTERRUPTED

@@ -23,6 +23,7 @@ from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips import compiled
 from sheetsteer.nips.automaton import LAWS, SheetMode, SheetSystem, build_automaton, build_system
 from sheetsteer.nips.spec import pack_spec
+from sheetsteer.planning.cache import plan_of
 from sheetsteer.scenario import Scenario
 
 #: the initial mode of H: q3, the start from rest (or the spin-up on the fly)
@@ -45,65 +46,6 @@ def initial_state(sc: Scenario) -> np.ndarray:
     return x0
 
 
-def _planning_scenario(sc: Scenario, limit_fraction: float) -> Scenario:
-    """The scenario the planner sees: the actuator limits scaled by ``limit_fraction``."""
-    if limit_fraction == 1.0:
-        return sc
-    a = sc.actuators
-    return sc.with_params(
-        wheel_speed_limit_rad_s=a.wheel_speed_limit_rad_s * limit_fraction,
-        wheel_accel_limit_rad_s2=a.wheel_accel_limit_rad_s2 * limit_fraction,
-        steer_limit_deg=a.steer_limit_deg * limit_fraction,
-        steer_rate_limit_deg_s=a.steer_rate_limit_deg_s * limit_fraction)
-
-
-def _plan_key(sc: Scenario, limit_fraction: float) -> tuple:
-    """Everything a plan depends on (the cache key of :func:`plan_of`)."""
-    return (sc.x0_mm, sc.y0_mm, sc.phi0_deg, sc.x_target_mm, sc.y_target_mm,
-            sc.phi_target_deg, sc.t_end_s, sc.sheet_length_mm, sc.sheet_width_mm,
-            sc.mechanism, sc.actuators, sc.reference.process_speed_mm_s,
-            sc.reference.plan_skew_limit_deg, limit_fraction)
-
-
-_PLANS: dict[tuple, Any] = {}
-_PLANS_MAX = 256
-
-
-def plan_of(sc: Scenario, limit_fraction: float = 1.0):
-    """The time-optimal (on the fly, minimum-travel) plan of a scenario's maneuver.
-
-    ``limit_fraction`` scales every actuator limit the planner sees (1: the
-    scenario's own, the true optimum).  The skew bound is
-    ``plan_skew_limit_deg``, raised to the start's or the target's skew when
-    either lies beyond it.  A plan under scaled limits starts from the
-    optimum's solution, rescaled in time to fit them
-    (:func:`sheetsteer.planning.optimal.plan`'s ``warm``), so the optimum is
-    planned first and the pair costs one cold and one warm solve.  Plans are
-    cached (the last 256 requests), so the same maneuver is planned once per
-    process.
-
-    Raises
-    ------
-    PlanInfeasible
-        When no maneuver meets the request (the message names the constraint).
-    """
-    key = _plan_key(sc, limit_fraction)
-    hit = _PLANS.get(key)
-    if hit is not None:
-        return hit
-    from sheetsteer.planning import plan
-
-    skew = max(sc.reference.plan_skew_limit_deg, abs(sc.phi0_deg), abs(sc.phi_target_deg))
-    # under scaled limits: started from the optimum, slowed down to fit (one cold solve per
-    # maneuver; the warm one takes about half the iterations)
-    warm = None if limit_fraction == 1.0 else plan_of(sc)
-    out = plan(_planning_scenario(sc, limit_fraction), skew_limit_deg=skew, warm=warm)
-    if len(_PLANS) >= _PLANS_MAX:
-        _PLANS.pop(next(iter(_PLANS)))
-    _PLANS[key] = out
-    return out
-
-
 def tracking_gains(g: GainParams) -> GainParams:
     """The gains on a plan: q1/q2's scaled to the plan's bandwidth (see GainParams)."""
     s = g.plan_gain_scale
@@ -111,23 +53,26 @@ def tracking_gains(g: GainParams) -> GainParams:
                    q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
 
 
-def system_of(sc: Scenario, plan=None) -> SheetSystem:
+def system_of(sc: Scenario, plan=None, table: np.ndarray | None = None) -> SheetSystem:
     """The automaton's parameter object for a scenario (mechanism, gains, reference...).
 
-    With a ``plan`` (the ``"optimal"`` reference) the plan's table is the
-    reference and the modes use :func:`tracking_gains`.
+    With a ``plan`` (the ``"optimal"`` reference), or a ready reference
+    ``table`` (the on-board planner's), that table is the reference and the
+    modes use :func:`tracking_gains`.
     """
     target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
     sp = sc.spec  # the hold's zones are fractions of the final limits
     tol = (sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_steer_tol_deg)
-    if plan is None:
+    if plan is None and table is None:
         return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                             sc.mechanism, sc.gains, sc.switching, sc.reference, spec_tol=tol)
-    from sheetsteer.planning.tracking import reference_table
+    if table is None:
+        from sheetsteer.planning.tracking import reference_table
 
+        table = reference_table(plan)
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                         sc.mechanism, tracking_gains(sc.gains), sc.switching, sc.reference,
-                        table=reference_table(plan), plan_steer_gain=sc.gains.plan_steer_servo,
+                        table=table, plan_steer_gain=sc.gains.plan_steer_servo,
                         spec_tol=tol)
 
 
@@ -171,9 +116,11 @@ class Problem:
     plan: Any = None
     optimum: Any = None
     plan_wall_time_s: float = 0.0
+    onboard: Any = None  # reference "onboard": the OnboardResult (its status), else None
 
     @classmethod
-    def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS) -> Problem:
+    def from_scenario(cls, sc: Scenario, events: EventOptions = DEFAULT_EVENTS,
+                      onboard_library: Any = None) -> Problem:
         """Build the problem of a scenario (the only place a scenario becomes an automaton).
 
         With ``reference = "optimal"`` the maneuver is planned here, once per
@@ -181,10 +128,23 @@ class Problem:
         ``plan_limit_fraction``), ``optimum`` the plan under the full limits
         (the yardstick of ``optimality``; the same plan when the fraction is
         1), and ``plan_wall_time_s`` the time both took with the tabulation.
+        With ``reference = "onboard"`` the on-board planner runs from the
+        start pose (its library loaded, or built once and cached):
+        ``onboard`` is its result, tracked when planned, else the paper's
+        reference is (``onboard.status`` says why).  ``onboard_library``: a
+        :class:`~sheetsteer.planning.library.Library` to use instead (it must
+        have been built for the scenario's parameters).
         """
-        plan = optimum = None
+        plan = optimum = onboard = None
         wall = 0.0
-        if sc.reference.reference == "optimal":
+        if sc.reference.reference == "onboard":
+            from sheetsteer.planning.onboard import plan_onboard
+
+            t0 = time.perf_counter()
+            onboard = plan_onboard(sc, onboard_library)
+            system = system_of(sc, table=onboard.table) if onboard.planned else system_of(sc)
+            wall = time.perf_counter() - t0
+        elif sc.reference.reference == "optimal":
             t0 = time.perf_counter()
             plan = plan_of(sc, sc.reference.plan_limit_fraction)
             optimum = plan_of(sc)
@@ -197,7 +157,7 @@ class Problem:
             sc.switching.hold == "always"
             or (sc.switching.hold == "edges" and sc.sensing.sensing == "edges"))
         return cls(sc, system, build_automaton(sc.switching, hold=hold), initial_state(sc),
-                   MODE0, spec_of(sc), events, plan, optimum, wall)
+                   MODE0, spec_of(sc), events, plan, optimum, wall, onboard)
 
     @property
     def params(self) -> np.ndarray:
