@@ -93,7 +93,8 @@ def test_the_table_refuses_and_accepts_as_the_scenario(name):
         with pytest.raises(ConfigError, match=name.split("_")[0]):
             paper_scenario(**{name: _value(name, v)})
     group = flat_keys()[name]
-    if not group or name in ("wheel_speed_high_rad_s", "approach_servo"):
+    if not group or name in ("wheel_speed_high_rad_s", "approach_servo", "hold_servo",
+                             "hold_enter_fraction", "hold_exit_fraction"):
         return  # checked with the other fields of its rule (the Scenario, the relations)
     for v in _inside(r):
         assert r.holds(v), (name, v)
