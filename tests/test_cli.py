@@ -187,7 +187,7 @@ def test_plain_progress_is_a_line_per_tenth():
 
 
 def test_tables_keep_their_text_and_style_only_a_terminal():
-    from sheetsteer.cli import format_summary, summary_table
+    from sheetsteer.cli.report import format_summary, summary_table
     from sheetsteer.simulate import simulate
     from sheetsteer.studies.robustness import format_table
     from sheetsteer.ui.console import print_table
@@ -227,7 +227,7 @@ def test_ctrl_c_during_simulate_is_one_line_and_writes_nothing(tmp_path):
 
 def test_outputs_are_written_all_or_nothing(tmp_path):
     """An interruption while the files are written leaves --out as it was."""
-    from sheetsteer.cli import write_outputs
+    from sheetsteer.cli.outputs import write_outputs
 
     out = tmp_path / "a" / "b"
 

@@ -11,20 +11,21 @@ import sys
 import pytest
 
 from sheetsteer import ConfigError, on_the_fly_scenario, paper_scenario
-from sheetsteer.cli import _subcommands, _value_options, attach_negative_values, build_parser, main
+from sheetsteer.cli import build_parser, main
+from sheetsteer.cli.parser import _subcommands, _value_options, attach_negative_values
 from sheetsteer.scenario import MAX_OUTPUT_ROWS
 
 
 # --- minus signs ---------------------------------------------------------------------------
 @pytest.mark.parametrize("argv,attr,want", [
     (["sweep", "--n", "100", "--x0", "-20:20", "--y0", "-10:10", "--phi0", "-5:5"],
-     "x0", "-20:20"),
+     "x0_range", "-20:20"),
     (["sweep", "--n", "100", "--x0", "-20:20", "--y0", "-10:10", "--phi0", "-5:5"],
-     "phi0", "-5:5"),
-    (["sweep", "--x0=-20:20"], "x0", "-20:20"),
+     "phi0_range", "-5:5"),
+    (["sweep", "--x0=-20:20"], "x0_range", "-20:20"),
     (["sweep", "--n", "3", "--vary", "y0_mm=-3:3", "--vary", "r_mm=-1:1"], "vary",
      ["y0_mm=-3:3", "r_mm=-1:1"]),
-    (["sweep", "--process-speed", "500", "--timing-error", "-0.5:0.5"], "timing_error",
+    (["sweep", "--process-speed", "500", "--timing-error", "-0.5:0.5"], "timing_error_range",
      "-0.5:0.5"),
     (["simulate", "--target", "-8,3,-2.5"], "target", "-8,3,-2.5"),
     (["simulate", "--x0", "-10"], "x0", -10.0),
@@ -142,7 +143,9 @@ SWEEP_BAD = [
     (["--n", "5", "--process-speed", "-500"], "--process-speed"),
     (["--n", "5", "--process-speed", "1500"], "process_speed_mm_s"),
     (["--n", "5", "--timing-error", "-1:1"], "--timing-error"),
-    (["--n", "5", "--process-speed", "500", "--x0", "-1:1"], "--x0"),
+    (["--n", "5", "--process-speed", "500", "--x0", "-1:1"], "x0_mm does not apply on the fly"),
+    (["--n", "5", "--vary", "timing_error_mm=-1:1"], "--timing-error"),
+    (["--n", "5", "--vary", "process_speed_mm_s=0:500"], "process_speed_mm_s"),
     (["--n", "5", "--x0", "-1:nan"], "--x0"),
     (["--n", "5", "--config", "MISSING.toml"], "not found"),
     (["--n", "5", "--vary", "t_end_s=1e9:2e9"], None),  # a range is checked per run
@@ -348,7 +351,7 @@ def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, caps
     """--encoder-speed window with obs_accel_sigma_rad_s2 = 20 (the default until it was
     measured worse than 1) ends the paper run at t = 9.998 s instead of 4.27 s, and at 15 s
     not at all: 'a longer --t-end' was the wrong advice; the README's is the default, 1."""
-    from sheetsteer.cli import not_converged_hint
+    from sheetsteer.cli.report import not_converged_hint
 
     edges = dict(control_rate_hz=2000.0, sensing="edges")
     assert "--t-end" in not_converged_hint(paper_scenario())
@@ -379,7 +382,7 @@ def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, caps
     (["describe", "--out", "AFILE/x.dot"], "--out AFILE/x.dot: AFILE is a file, not a folder"),
     (["sweep", "--n", "2", "--out", "AFILE/x.parquet"], "AFILE is a file, not a folder"),
     # an empty --out: not "--out . is a folder", and not silently standard output
-    (["plan", "--out", ""], "--out must name a file, got an empty string"),
+    (["plan", "--out", ""], "--out must name a folder, got an empty string"),
     (["describe", "--out", ""], "--out must name a file, got an empty string"),
     # a config that is no regular file is not "not found"
     (["simulate", "--config", "/dev/null"], "config file /dev/null is not a regular file"),
@@ -405,8 +408,6 @@ def test_an_unknown_key_in_a_table_gets_a_suggestion_from_that_table(text, needl
 
 
 def _leaf_parsers(parser, name="sheetsteer"):
-    from sheetsteer.cli import _subcommands
-
     subs = _subcommands(parser)
     if not subs:
         yield name, parser
@@ -414,29 +415,82 @@ def _leaf_parsers(parser, name="sheetsteer"):
         yield from _leaf_parsers(sub, f"{name} {k}")
 
 
-def test_the_readme_command_line_shows_every_command_and_option():
-    """The README's "Command line" block had drifted: simulate showed 9 of its 19 options
-    (no --rate, --plant, --noise, --target, --process-speed, --encoder-speed, ...), and
-    robustness and warmup were missing.  Every command is in the block; every option of a
-    command is in it too, except where the block sends the reader on ("..." or "see"),
-    and then it is in the README."""
-    import re
+def test_every_command_and_option_has_a_help_text():
+    """The CLI reference page is generated from the parser (sphinx-argparse): what it shows
+    of an option is its help text, so none may be missing."""
+    import argparse
+
+    def walk(p, name="sheetsteer"):
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for choice in a._choices_actions:  # the one-line help of each subcommand
+                    assert choice.help, f"{name} {choice.dest} has no help"
+                for k, sub in a.choices.items():
+                    assert sub.description or k == "warmup", f"{name} {k}: no description"
+                    yield from walk(sub, f"{name} {k}")
+        yield name, p
+
+    n = 0
+    for name, parser in walk(build_parser()):
+        for a in parser._actions:
+            if a.option_strings or a.dest not in ("command", "export_kind"):
+                assert a.help and a.help.strip() and a.help is not argparse.SUPPRESS, (
+                    name, a.option_strings or a.dest)
+                n += 1
+    assert n > 100  # every option of every command was seen (simulate alone has 25)
+
+
+#: a command line in the README: a fenced block's line (or an inline code span) that starts
+#: with "sheetsteer ", with its indented continuation lines
+_SYNOPSIS = re.compile(r"^(?:\$ )?(sheetsteer [^\n]*(?:\n[ \t]+[^\n]*)*)", re.MULTILINE)
+
+
+def readme_command_lines(text: str) -> list[str]:
+    """Every ``sheetsteer ...`` command line of a Markdown text: in fenced code blocks
+    (each with its indented continuation lines) and in inline code spans."""
+    lines = []
+    for block in re.findall(r"```[^\n]*\n(.*?)```", text, re.DOTALL):
+        lines += _SYNOPSIS.findall(block)
+    prose = re.sub(r"```.*?```", "", text, flags=re.DOTALL)
+    lines += re.findall(r"`(sheetsteer [^`]*)`", prose)
+    return lines
+
+
+def unknown_options(text: str, parser) -> list[tuple[str, str]]:
+    """(command, option) for every option a command line of ``text`` names that its command
+    does not have (options after a ``#`` comment are prose, and are not read)."""
+    bad = []
+    for line in readme_command_lines(text):
+        words = " ".join(part.split("#", 1)[0] for part in line.splitlines()).split()
+        p, name = parser, "sheetsteer"
+        for w in words[1:]:
+            subs = _subcommands(p)
+            if w not in subs:
+                break
+            p, name = subs[w], f"{name} {w}"
+        known = {o for a in p._actions for o in a.option_strings}
+        for opt in re.findall(r"(?<![\w-])--[a-z][\w-]*", " ".join(words)):
+            if opt not in known:
+                bad.append((name, opt))
+    return bad
+
+
+def test_the_readme_names_only_options_that_exist():
+    """The README's command tour (and every `sheetsteer ...` it quotes) names only options
+    its command has: a renamed or removed option cannot linger in the front page."""
     from pathlib import Path
 
-    from sheetsteer.cli import build_parser
-
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = readme.split("## Command line", 1)[1].split("```text", 1)[1].split("```", 1)[0]
-    # the block's synopses: each starts at a line "sheetsteer ..." and runs to the next one
-    synopses = re.split(r"\n(?=sheetsteer )", block.strip())
-    for name, parser in _leaf_parsers(build_parser()):
-        own = "\n".join(t for t in synopses if re.match(re.escape(name) + r"(?![\w-])", t))
-        assert own, f"{name} is not in the README's Command line block"
-        text = readme if ("..." in own or 'see "' in own) else own
-        for a in parser._actions:
-            for opt in a.option_strings:
-                if opt.startswith("--") and opt != "--help":
-                    assert re.search(re.escape(opt) + r"(?![\w-])", text), (name, opt)
+    assert len(readme_command_lines(readme)) >= 5  # there is a tour to check
+    assert unknown_options(readme, build_parser()) == []
+
+
+def test_the_readme_check_has_teeth():
+    text = ("Run\n\n```text\nsheetsteer sweep --n N --x0 LO:HI\n    --bogus 3  # --not-read\n"
+            "sheetsteer export c --out DIR --kind plant\n```\n\nand `sheetsteer plan --nope`.")
+    assert unknown_options(text, build_parser()) == [
+        ("sheetsteer sweep", "--bogus"), ("sheetsteer export c", "--kind"),
+        ("sheetsteer plan", "--nope")]
 
 
 # --- Ctrl-C while the package loads -----------------------------------------------------------

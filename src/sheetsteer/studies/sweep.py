@@ -146,6 +146,49 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
     return {"run_id": rid.astype(np.int64), **cols}
 
 
+def sweep_ranges(base: dict[str, Any], box: dict[str, tuple[float, float]] | None = None,
+                 vary: dict[str, tuple[float, float]] | None = None
+                 ) -> dict[str, tuple[float, float]]:
+    """The ranges of a sweep: its box of initial errors, changed, and further parameters.
+
+    Parameters
+    ----------
+    base : dict
+        The flat parameters every run shares; a ``process_speed_mm_s`` > 0 (or one in
+        ``vary``) makes the sweep on the fly, whose default box is
+        :data:`ON_THE_FLY_RANGES`, else :data:`DEFAULT_RANGES`.
+    box : dict name -> (lo, hi), optional
+        Ranges that replace the default box's (``x0_mm``, ``y0_mm``, ``phi0_deg``,
+        ``timing_error_mm``).
+    vary : dict name -> (lo, hi), optional
+        Any further parameters to vary.
+
+    Returns
+    -------
+    dict name -> (lo, hi)
+        In the order the runs draw them: the box, then ``vary``.
+
+    Raises
+    ------
+    ConfigError
+        ``x0_mm`` on the fly (the start follows the schedule: vary ``timing_error_mm``),
+        ``timing_error_mm`` not on the fly, or a swept process speed that reaches 0.
+    """
+    box, vary = dict(box or {}), dict(vary or {})
+    if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
+        raise ConfigError("process_speed_mm_s: an on-the-fly sweep needs LO > 0, got "
+                          f"{vary['process_speed_mm_s'][0]:g}")
+    on_the_fly = is_on_the_fly(base) or "process_speed_mm_s" in vary
+    given = {**box, **vary}
+    if on_the_fly and "x0_mm" in given:
+        raise ConfigError(f"x0_mm does not apply on the fly (x follows the schedule): vary "
+                          f"the sheet's lead on it, {TIMING_ERROR_KEY}")
+    if not on_the_fly and TIMING_ERROR_KEY in given:
+        raise ConfigError(f"{TIMING_ERROR_KEY} needs process_speed_mm_s > 0 (on-the-fly "
+                          "registration)")
+    return {**(ON_THE_FLY_RANGES if on_the_fly else DEFAULT_RANGES), **given}
+
+
 def case_keys() -> set[str]:
     """The names a case may set: every flat parameter, and the on-the-fly timing error."""
     return {*flat_keys(), TIMING_ERROR_KEY}
