@@ -100,6 +100,31 @@ def test_cases_csv_errors(tmp_path):
     assert "did you mean" not in str(info.value)
 
 
+@pytest.mark.parametrize("text,needle", [
+    # found by tests/test_fuzz_config.py: pyarrow's KeyError ('Field "run_id" exists 2
+    # times in schema') came through as a traceback
+    ("run_id,run_id\n", "column 'run_id' appears twice"),
+    ("y0_mm,phi0_deg,y0_mm\n1,2,3\n", "column 'y0_mm' appears twice"),
+    # found by the same: pyarrow quotes the row it cannot read, a quoted line break and
+    # all, so the message ran over two lines
+    ('aligned_phi_deg,x0_mm\n",0\n0,0\n', "is not a valid CSV"),
+    # found by the same (a RuntimeWarning of the int64 cast): run_id inf, 1e300 or -1 was
+    # taken, and a sampled sweep's sensor seed then died in a traceback
+    ("run_id,y0_mm\ninf,1\n", "run_id in"),
+    ("run_id,y0_mm\n1e300,1\n", "integers >= 0, got 1e+300"),
+    ("run_id,y0_mm\n-1,1\n", "integers >= 0, got -1"),
+    ("run_id,y0_mm\n,1\n", "got nan"),
+])
+def test_a_cases_csv_the_fuzzer_broke_is_one_line(tmp_path, text, needle):
+    from sheetsteer import ConfigError
+
+    bad = tmp_path / "b.csv"
+    bad.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        read_cases_csv(bad)
+    assert needle in str(info.value) and "\n" not in str(info.value), info.value
+
+
 def test_an_unknown_sweep_range_gets_a_suggestion():
     from sheetsteer import ConfigError
 
@@ -300,21 +325,26 @@ def _interrupt_after_chunks(cmd, parts, n_chunks, new_session=False):
 
 
 def test_ctrl_c_keeps_the_chunks_and_says_resume(reference_table, tmp_path):
-    out = tmp_path / "c.parquet"
-    parts = tmp_path / "c.parquet.parts"
+    """Ctrl-C halfway through `sweep --out DIR`: exit 130, one line naming the chunks kept
+    in DIR; --resume finishes the same table, with the plots, into DIR."""
+    folder = tmp_path / "c"
+    parts = folder / "sweep.parquet.parts"
     cmd = [sys.executable, "-m", "sheetsteer.cli", "sweep", "--n", "60", "--seed", "11",
-           "--out", str(out), "--workers", "0", "--chunk-size", "3", "--quiet", "--no-plots",
+           "--out", str(folder), "--workers", "0", "--chunk-size", "3", "--quiet",
            "--config", str(_base_toml(tmp_path))]
     rc, _, err = _interrupt_after_chunks(cmd, parts, 2)
     assert rc == 130, err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "interrupted" in lines[0] and "--resume" in lines[0], err
-    assert not out.exists()
+    assert str(parts) in lines[0]
+    assert [p.name for p in folder.iterdir()] == ["sweep.parquet.parts"]  # no table, no plot
     assert sorted(p.name for p in parts.iterdir() if not p.name.startswith("chunk-")) == [
         "manifest.json"]  # no half-written chunk
     done = subprocess.run(cmd + ["--resume"], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    assert pq.read_table(out).equals(reference_table)
+    assert done.returncode == 0 and done.stderr == "", done.stderr
+    assert sorted(p.name for p in folder.iterdir()) == ["capture.png", "final_errors.png",
+                                                        "sweep.parquet"]
+    assert pq.read_table(folder / "sweep.parquet").equals(reference_table)
 
 
 @pytest.mark.slow

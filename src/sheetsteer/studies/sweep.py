@@ -123,8 +123,16 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
     try:
         table = pacsv.read_csv(p)
     except Exception as exc:  # pyarrow raises ArrowInvalid and friends
-        raise ConfigError(f"cases file {p} is not a valid CSV: {exc}") from None
+        # one line: pyarrow quotes the row it could not read, line breaks and all
+        why = str(exc).replace("\r", "\\r").replace("\n", "\\n")
+        raise ConfigError(f"cases file {p} is not a valid CSV: "
+                          f"{why if len(why) <= 200 else why[:197] + '...'}") from None
     keys = case_keys()
+    seen: set[str] = set()
+    for name in table.column_names:
+        if name in seen:
+            raise ConfigError(f"column {name!r} appears twice in cases file {p}")
+        seen.add(name)
     cols = {}
     for name in table.column_names:
         if name != "run_id" and name not in keys:
@@ -141,7 +149,12 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
         raise ConfigError(f"cases file {p} has {n} rows, more than the {MAX_RUNS:.0e} runs one "
                           "sweep may hold: split it")
     rid = cols.pop("run_id", np.arange(n, dtype=float))
-    if len(np.unique(rid)) != n or not np.all(rid == np.floor(rid)):
+    # a run's id keys its sensor seed (a SeedSequence spawn key): an integer >= 0 that
+    # int64 holds; NaN, inf and 1e300 would be cast to garbage, a negative id refused late
+    ok = np.isfinite(rid) & (rid >= 0) & (rid < 2.0**63) & (rid == np.floor(rid))
+    if not ok.all():
+        raise ConfigError(f"run_id in {p} must be integers >= 0, got {rid[~ok][0]:g}")
+    if len(np.unique(rid)) != n:
         raise ConfigError(f"run_id in {p} must be unique integers")
     return {"run_id": rid.astype(np.int64), **cols}
 
