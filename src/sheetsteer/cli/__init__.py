@@ -8,7 +8,7 @@
   ``export`` (c, fmu), ``describe`` (and ``warmup``).
 
 Exit codes: 0 done, 2 bad input (one line on stderr, nothing written), 3 a run stopped
-early (its files written), 130 Ctrl-C, 141 a closed pipe.
+early (its files written) or a package it needs is missing, 130 Ctrl-C, 141 a closed pipe.
 """
 
 from __future__ import annotations
@@ -27,6 +27,7 @@ from sheetsteer.cli.exits import (
     Interrupted,
 )
 from sheetsteer.cli.parser import Parser
+from sheetsteer.deps import MissingDependency
 from sheetsteer.scenario import ConfigError
 
 __all__ = ["EXIT_BAD_INPUT", "EXIT_BROKEN_PIPE", "EXIT_INTERRUPTED", "EXIT_OK",
@@ -70,6 +71,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         sys.stderr.write(f"sheetsteer: error: {exc}\n")
         return EXIT_BAD_INPUT
+    except MissingDependency as exc:  # an optional package the command needs
+        sys.stderr.write(f"sheetsteer: error: {exc}\n")
+        return EXIT_RUN_FAILED
     except Interrupted as exc:
         sys.stderr.write(f"sheetsteer: interrupted: {exc}\n")
         return EXIT_INTERRUPTED
