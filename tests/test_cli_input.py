@@ -481,7 +481,9 @@ def test_the_readme_names_only_options_that_exist():
     from pathlib import Path
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert len(readme_command_lines(readme)) >= 5  # there is a tour to check
+    lines = readme_command_lines(readme)
+    named = {line.split()[1] for line in lines if len(line.split()) > 1}
+    assert named >= set(_subcommands(build_parser())), "a command missing from the README"
     assert unknown_options(readme, build_parser()) == []
 
 
