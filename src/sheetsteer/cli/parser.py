@@ -21,7 +21,7 @@ SENSING_CHOICES = ("ideal", "edges")
 OBSERVER_CHOICES = ("ekf", "luenberger")
 ENCODER_SPEED_CHOICES = ("counts", "window", "edge_timing")
 PLANT_CHOICES = ("rigid", "compliant")
-REFERENCE_CHOICES = ("paper", "optimal")
+REFERENCE_CHOICES = ("paper", "optimal", "onboard")
 #: simulate --rate (and sweep --rate) without a value [Hz]
 DEFAULT_RATE_HZ = 2000.0
 
@@ -158,7 +158,8 @@ def pose_options(t_end: str = "simulated time [s]"):
 
 
 def reference_options(text: str = "what the automaton tracks: the paper's sinusoid "
-                      "(default) or the time-optimal plan under the actuator limits"):
+                      "(default), the time-optimal plan under the actuator limits (optimal), "
+                      "or the on-board planner's plan from its library (onboard)"):
     """``--reference paper|optimal``."""
     p = _parent()
     p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None, help=text)
@@ -220,7 +221,8 @@ def runs_options(n_default: int | None, n_help: str, resume: str):
     g = p.add_argument_group("runs")
     g.add_argument("--n", type=integer, default=n_default, metavar="N", help=n_help)
     g.add_argument("--seed", type=integer, default=0, metavar="S",
-                   help="root seed of the runs' SeedSequence (default 0)")
+                   help="root seed of the runs' SeedSequence: their draws and sensor noise "
+                   "(default 0)")
     g.add_argument("--workers", type=integer, metavar="K",
                    help="local worker processes, forked from this one on Linux (default: all "
                    "cores; 0 or 1: in this process)")
