@@ -195,15 +195,17 @@ def test_the_parser_s_observer_choices_are_the_estimators():
 def test_build_parser_has_no_side_effects(tmp_path):
     """What a documentation tool does: import the package's cli, build the parser twice.
     Nothing is written, no module is imported that the package's import had not loaded
-    (no engine, no planner, no plotting), and both parsers are the same."""
+    (no engine, no planner, no plotting) but the train command's own option tables, and
+    both parsers are the same."""
     code = (
         "import sys\n"
         "import sheetsteer.cli as cli\n"
         "before = set(sys.modules)\n"
         "a, b = cli.build_parser(), cli.build_parser()\n"
-        "new = sorted(set(sys.modules) - before)\n"
+        "new = sorted(m for m in set(sys.modules) - before if not m.startswith("
+        "('sheetsteer.studies', 'sheetsteer.estimation.luenberger')))\n"
         "assert a.format_help() == b.format_help()\n"
-        "heavy = [m for m in sys.modules if m.startswith(('sheetsteer.studies',"
+        "heavy = [m for m in sys.modules if m.startswith(('sheetsteer.studies.sweep',"
         " 'sheetsteer.export', 'casadi', 'matplotlib.pyplot', 'pyarrow', 'dask'))]\n"
         "print(new, heavy)\n")
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,

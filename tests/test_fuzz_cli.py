@@ -48,7 +48,8 @@ def leaf_commands(parser, path=()):
 COMMANDS = dict(leaf_commands(build_parser()))
 #: how often each command is drawn: the slow ones (a compiler, a whole study) seldom
 WEIGHT = {("simulate",): 6, ("sweep",): 5, ("plan",): 3, ("robustness",): 2,
-          ("export", "c"): 3, ("export", "fmu"): 1, ("describe",): 2, ("warmup",): 1}
+          ("export", "c"): 3, ("export", "fmu"): 1, ("describe",): 2, ("warmup",): 1,
+          ("train",): 1}
 assert set(WEIGHT) == set(COMMANDS), "a new command: give it a weight"
 
 WILD_NUMBERS = ["0", "-1", "-0", "nan", "-inf", "inf", "1e400", "1e308", "-1e308", "1e-320",
@@ -77,7 +78,10 @@ BOUNDED = {
     "seed": st.integers(0, 5).map(str), "rate": floats(200.0, 5000.0),
     "x0": floats(-20, 20), "y0": floats(-10, 10), "phi0": floats(-5, 5),
     "process_speed": floats(100, 900), "timing_error": floats(-0.5, 0.5),
+    "sheets": st.integers(1, 2).map(str), "ppm": floats(20, 120),
 }
+#: drawn on every line of a command that has them: their defaults make a long run
+ALWAYS = ("t_end", "n", "sheets")
 #: parameters --vary and --factor may draw (a junk name among them): each bounded by the
 #: range drawn below, none that multiplies a run's cost (plant_substeps, max_jumps, ...)
 VARY_NAMES = ["r_mm", "b_mm", "k_x", "sigma_pos_um", "period_s", "y0_mm", "x0_mm",
@@ -135,9 +139,9 @@ def value_of(draw, action, legal_only=False):
     if dest in ("out", "dir"):
         return draw(_pick(legal_only, st.sampled_from(LEGAL_OUT),
                           st.sampled_from(["afile", "afile/x", ""])))
-    if action.type is finite:
-        return draw(wild(legal_only, floats(-10, 10)))
-    if action.type is integer:
+    if action.type is finite or getattr(action.type, "__name__", "").startswith("--"):
+        return draw(wild(legal_only, floats(-10, 10)))  # (train's own number types too)
+    if action.type in (integer, int):
         return draw(wild(legal_only, st.integers(0, 3).map(str)))
     raise AssertionError(f"no values for {action.option_strings or dest}: teach the fuzzer")
 
@@ -159,7 +163,7 @@ def command_lines(draw):
             if draw(st.booleans()):
                 argv.append(draw(value_of(a, legal)))
             continue
-        if not draw(st.integers(0, 2)) == 0 and a.dest not in ("t_end", "n"):
+        if not draw(st.integers(0, 2)) == 0 and a.dest not in ALWAYS:
             continue
         opt = draw(st.sampled_from(a.option_strings))
         if a.nargs == 0:

@@ -54,6 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
                            metavar="COMMAND")
     for module in (simulate, plan, sweep, robustness, export, describe):
         module.register(sub)
+    from sheetsteer.studies import train_command  # its options and handler live with it
+
+    train_command.register(sub)
     return p
 
 
