@@ -17,7 +17,7 @@ import argparse
 import os
 import sys
 
-from sheetsteer.cli import describe, export, plan, robustness, simulate, sweep
+from sheetsteer.cli import describe, export, plan, robustness, simulate, sweep, train
 from sheetsteer.cli.exits import (
     EXIT_BAD_INPUT,
     EXIT_BROKEN_PIPE,
@@ -52,11 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
                "with a four-mode hybrid automaton.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser,
                            metavar="COMMAND")
-    for module in (simulate, plan, sweep, robustness, export, describe):
+    for module in (simulate, plan, sweep, robustness, export, describe, train):
         module.register(sub)
-    from sheetsteer.studies import train_command  # its options and handler live with it
-
-    train_command.register(sub)
     return p
 
 

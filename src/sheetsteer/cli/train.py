@@ -13,14 +13,23 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.cli.exits import EXIT_INTERRUPTED, EXIT_OK
+from sheetsteer.cli.outputs import check_out_dir
+from sheetsteer.cli.params import scenario_params
+from sheetsteer.cli.parser import (
+    config_options,
+    finite,
+    loop_options,
+    quiet_options,
+    reference_options,
+    sensing_options,
+)
 from sheetsteer.scenario import ConfigError
 
-EXIT_OK, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 2, 130
 #: the scenario parameters a sheet's window sets itself (refused in a train's base)
 PER_SHEET = ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm", "phi_target_deg",
              "t_end_s", "sensor_seed")
@@ -28,26 +37,18 @@ PER_SHEET = ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm", "phi_ta
 DEFAULT_TRAIN_SHEETS, DEFAULT_STUDY_SHEETS = 1000, 3000
 
 
-def _number(flag: str):
-    def parse(text: str) -> float:
-        try:
-            v = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
-        if not math.isfinite(v):
-            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-        return v
-    parse.__name__ = flag
-    return parse
-
-
 def register(sub) -> argparse.ArgumentParser:
     """Add ``train`` to the subparsers ``sub``; its ``run`` default is :func:`cmd_train`."""
-    from sheetsteer.estimation.luenberger import OBSERVER_KINDS
     from sheetsteer.studies.train_path import DISTRIBUTIONS
 
     t = sub.add_parser(
-        "train", help="a train of sheets through the nips, or the highest ppm within spec",
+        "train", parents=[
+            config_options("TOML file: any scenario parameter, and the train's in a [train] "
+                           "table (the flags win over it)"),
+            reference_options(), loop_options(" (each sheet; a train runs on the compiled "
+                                              "sampled loop, 2000 Hz when not given)"),
+            sensing_options(), quiet_options()],
+        help="a train of sheets through the nips, or the highest ppm within spec",
         description="Run a train of sheets at a pitch (--ppm or --gap-mm), each registered "
         "on the fly between the feeder and the transfer nip, and write sheets.parquet, "
         "summary.json and figures to --out; or, with --max-ppm LO:HI, find the highest "
@@ -56,9 +57,9 @@ def register(sub) -> argparse.ArgumentParser:
     t.add_argument("--sheets", type=int, metavar="N",
                    help=f"sheets in the train (default {DEFAULT_TRAIN_SHEETS}; with --max-ppm "
                    f"per speed, default {DEFAULT_STUDY_SHEETS})")
-    t.add_argument("--ppm", type=_number("--ppm"), metavar="P",
+    t.add_argument("--ppm", type=finite, metavar="P",
                    help="pages per minute: the pitch is 60 v / P")
-    t.add_argument("--gap-mm", type=_number("--gap-mm"), metavar="MM",
+    t.add_argument("--gap-mm", type=finite, metavar="MM",
                    help="the gap between sheets [mm] (instead of --ppm)")
     t.add_argument("--max-ppm", metavar="LO:HI",
                    help="the throughput study: the highest whole ppm in LO..HI with yield "
@@ -68,36 +69,20 @@ def register(sub) -> argparse.ArgumentParser:
                    "else 500); with --max-ppm several, e.g. 420,500,600, one curve each")
     t.add_argument("--seed", type=int, default=0, metavar="S",
                    help="the train's seed: sheet k's draws and noise come from [S, k]")
-    t.add_argument("--upstream-nip", type=_number("--upstream-nip"), metavar="MM",
+    t.add_argument("--upstream-nip", type=finite, metavar="MM",
                    help="feeder nip's distance upstream of the steerable nips (default 150)")
-    t.add_argument("--transfer-nip", type=_number("--transfer-nip"), metavar="MM",
+    t.add_argument("--transfer-nip", type=finite, metavar="MM",
                    help="transfer nip's distance downstream (default 280)")
     for flag, unit, default in (("--feeder-lateral", "MM", 0.3), ("--feeder-skew", "DEG", 0.15),
                                 ("--feeder-timing", "MM", 0.15)):
-        t.add_argument(flag, type=_number(flag), metavar=unit,
+        t.add_argument(flag, type=finite, metavar=unit,
                        help=f"spread of the feeder's {flag[9:]} error: its standard deviation "
                        f"(normal) or half-width (uniform) (default {default})")
     t.add_argument("--feeder-law", choices=DISTRIBUTIONS, default=None,
                    help="law of all three feeder errors (default normal; each can be set in "
                    "--config's [train] table)")
-    t.add_argument("--config", metavar="FILE.toml",
-                   help="TOML file: any scenario parameter, and the train's in a [train] table")
     t.add_argument("--out", default=None, metavar="DIR",
                    help="output folder (default ./train-out, with --max-ppm ./throughput-out)")
-    t.add_argument("--rate", type=_number("--rate"), default=None, metavar="HZ",
-                   help="control rate (default 2000: a train runs on the compiled sampled "
-                   "loop)")
-    t.add_argument("--plant", choices=("rigid", "compliant"), default=None,
-                   help="contact model (compliant: creep law)")
-    t.add_argument("--noise", action="store_true", help="the documented default sensor noise, "
-                   "each sheet its own seed")
-    t.add_argument("--sensing", choices=("ideal", "edges"), default=None,
-                   help="what the controller reads (edges: the observer on edge sensors and "
-                   "encoders; each sheet then reports its estimation error at the transfer)")
-    t.add_argument("--observer", choices=OBSERVER_KINDS, default=None,
-                   help="with --sensing edges: the observer's kind")
-    t.add_argument("--reference", choices=("paper", "optimal"), default=None,
-                   help="what the automaton tracks (optimal: a plan per sheet, slow)")
     t.add_argument("--workers", type=int, metavar="K",
                    help="local worker processes (default: all cores; 0 or 1: in this process)")
     t.add_argument("--chunk-size", type=int, default=None, metavar="C",
@@ -106,7 +91,6 @@ def register(sub) -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true",
                    help="keep the chunks of sheets an interrupted run already wrote")
     t.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
-    t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(run=cmd_train)
     return t
 
@@ -129,21 +113,6 @@ def _check_int(flag: str, v: int | None, lo: int, hi: int | None = None) -> None
     if v < lo or (hi is not None and v > hi):
         bound = f">= {lo}" if hi is None else f"{lo}..{hi}"
         raise ConfigError(f"{flag} must be an integer {bound}, got {v}")
-
-
-def check_out_dir(text: str) -> Path:
-    """--out must be (or be creatable as) a writable folder; checked before any work."""
-    if not text.strip():
-        raise ConfigError("--out must name a folder, got an empty string")
-    out = Path(text)
-    if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out} exists and is not a folder")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: {parent} is not a writable folder")
-    return out
 
 
 def train_inputs(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -176,14 +145,11 @@ def train_inputs(args: argparse.Namespace) -> tuple[dict[str, Any], dict[str, An
         train["ppm"] = args.ppm
     if args.gap_mm is not None:
         train["gap_mm"] = args.gap_mm
-    if args.rate is not None:
-        base["control_rate_hz"] = args.rate
+    # the scenario's own flags through the CLI's one map (the config was read above with
+    # its [train] table; the speeds are the train's own list)
+    flags = argparse.Namespace(**{**vars(args), "config": None, "process_speed": None})
+    base = scenario_params(flags, base=base)
     base.setdefault("control_rate_hz", 2000.0)
-    for key, value in (("plant", args.plant), ("sensing", args.sensing),
-                       ("observer", args.observer), ("reference", args.reference),
-                       ("sensor_noise", True if args.noise else None)):
-        if value is not None:
-            base[key] = value
     return train, base
 
 
