@@ -184,7 +184,7 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
         t_end = paper_scenario(**base).t_end_s
         if not (isinstance(extend_s, (int, float)) and not isinstance(extend_s, bool)
                 and math.isfinite(extend_s) and extend_s > t_end):
-            raise ConfigError(f"extend_s (--extend) must be a time beyond t_end_s = {t_end:g} "
+            raise ConfigError(f"extend_s must be a time beyond t_end_s = {t_end:g} "
                               f"s, got {extend_s!r}")
         for name, levels in factors.items():
             for v in levels:
