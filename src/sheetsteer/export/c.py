@@ -32,9 +32,9 @@ The C API (``sheetsteer_controller.h``, which documents every status)::
     /* every period T: t [s]; x, y [mm], phi [rad], th1', th2' [rad/s], phi1, phi2 [rad] */
     const double meas[7] = {x, y, phi, th1d, th2d, phi1, phi2};
     int st = sheetsteer_step(&ctl, t, meas, u, &mode);  /* u: th1'', th2'' [rad/s^2],
-                           phi1', phi2' [rad/s]; mode 1..4 = q1..q4; st: SHEETSTEER_OK,
-                           _SINGULAR, _MAX_JUMPS, _ZENO, _BAD_MEASUREMENT, _SAFE_STOP,
-                           _BAD_TIME */
+                           phi1', phi2' [rad/s]; mode 1, 2, ... = q1, q2, ...;
+                           st: SHEETSTEER_OK, _SINGULAR, _MAX_JUMPS, _ZENO,
+                           _BAD_MEASUREMENT, _SAFE_STOP, _BAD_TIME */
     sheetsteer_reset(&ctl);       /* or: the next step begins a sheet from its measurement */
 
 No field of ``sheetsteer_params`` belongs to one sheet: the reference's shape
@@ -125,6 +125,15 @@ PARAMETERS = (
     Param("turn_servo", P.TURN_SERVO, "1/s", "q4 differential-mode (turn) servo"),
     Param("handover_speed_tol_mm_s", P.HANDOVER_SPEED_TOL, "mm/s",
           "slack of the hand-over sector"),
+    Param("hold_enter_pos_mm", P.HOLD_POS_IN, "mm", "q4 -> q5 with x and y errors within this"),
+    Param("hold_enter_phi_deg", P.HOLD_PHI_IN_DEG, "deg", "q4 -> q5 with the skew within this"),
+    Param("hold_enter_steer_deg", P.HOLD_STEER_IN_DEG, "deg",
+          "q4 -> q5 with the steering within this"),
+    Param("hold_exit_pos_mm", P.HOLD_POS_OUT, "mm", "q5 -> q4 with an x or y error beyond this"),
+    Param("hold_exit_phi_deg", P.HOLD_PHI_OUT_DEG, "deg", "q5 -> q4 with a skew beyond this"),
+    Param("hold_servo", P.HOLD_SERVO, "1/s", "q5 wheel-speed servo bandwidth"),
+    Param("hold_pose_gain", P.HOLD_POSE_GAIN, "1/s", "q5 gain of the pose anchor"),
+    Param("hold_accel_rad_s2", P.HOLD_ACCEL, "rad/s^2", "q5 largest wheel acceleration"),
     Param("x_target_mm", P.REF + 0, "mm", "target x"),
     Param("y_target_mm", P.REF + 1, "mm", "target y"),
     Param("phi_target_rad", P.REF + 2, "rad", "target skew"),
@@ -316,7 +325,7 @@ def _source(pb, tr: Translator) -> str:
         BP_SHEET_WIDTH=board.BP_SHEET_WIDTH, P_B=int(P.B), P_R=int(P.R),
         P_SPEED=int(P.REF) + 9, P_WHEEL_SERVO=int(P.WHEEL_SERVO),
         P_STEER_SERVO=int(P.STEER_SERVO),
-        MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES),
+        MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES), N_MODES=len(MODES),
         STATE_OF_MEAS=state_of_meas)
 
 

@@ -42,6 +42,9 @@ DERIVED = {
     "safe_steer_rate_rad_s": POSITIVE,
     "ref_kind": Range(0, 1, True, True, integer=True),
     "plan_steer_gain": NONNEGATIVE,
+    # the hold's zones: fractions of the spec's limits (SheetSystem.packed)
+    **dict.fromkeys(("hold_enter_pos_mm", "hold_enter_phi_deg", "hold_enter_steer_deg",
+                     "hold_exit_pos_mm", "hold_exit_phi_deg"), POSITIVE),
     # the encoder's quanta (from encoder_counts_per_rev and speed_window_s)
     "encoder_quantum_rad": NONNEGATIVE, "wheel_speed_quantum_rad_s": NONNEGATIVE,
     # the FMUs' start (the scenario starts at rest, steering straight) and the switch

@@ -123,8 +123,16 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
     try:
         table = pacsv.read_csv(p)
     except Exception as exc:  # pyarrow raises ArrowInvalid and friends
-        raise ConfigError(f"cases file {p} is not a valid CSV: {exc}") from None
+        # one line: pyarrow quotes the row it could not read, line breaks and all
+        why = str(exc).replace("\r", "\\r").replace("\n", "\\n")
+        raise ConfigError(f"cases file {p} is not a valid CSV: "
+                          f"{why if len(why) <= 200 else why[:197] + '...'}") from None
     keys = case_keys()
+    seen: set[str] = set()
+    for name in table.column_names:
+        if name in seen:
+            raise ConfigError(f"column {name!r} appears twice in cases file {p}")
+        seen.add(name)
     cols = {}
     for name in table.column_names:
         if name != "run_id" and name not in keys:
@@ -141,9 +149,57 @@ def read_cases_csv(path: str | Path) -> dict[str, np.ndarray]:
         raise ConfigError(f"cases file {p} has {n} rows, more than the {MAX_RUNS:.0e} runs one "
                           "sweep may hold: split it")
     rid = cols.pop("run_id", np.arange(n, dtype=float))
-    if len(np.unique(rid)) != n or not np.all(rid == np.floor(rid)):
+    # a run's id keys its sensor seed (a SeedSequence spawn key): an integer >= 0 that
+    # int64 holds; NaN, inf and 1e300 would be cast to garbage, a negative id refused late
+    ok = np.isfinite(rid) & (rid >= 0) & (rid < 2.0**63) & (rid == np.floor(rid))
+    if not ok.all():
+        raise ConfigError(f"run_id in {p} must be integers >= 0, got {rid[~ok][0]:g}")
+    if len(np.unique(rid)) != n:
         raise ConfigError(f"run_id in {p} must be unique integers")
     return {"run_id": rid.astype(np.int64), **cols}
+
+
+def sweep_ranges(base: dict[str, Any], box: dict[str, tuple[float, float]] | None = None,
+                 vary: dict[str, tuple[float, float]] | None = None
+                 ) -> dict[str, tuple[float, float]]:
+    """The ranges of a sweep: its box of initial errors, changed, and further parameters.
+
+    Parameters
+    ----------
+    base : dict
+        The flat parameters every run shares; a ``process_speed_mm_s`` > 0 (or one in
+        ``vary``) makes the sweep on the fly, whose default box is
+        :data:`ON_THE_FLY_RANGES`, else :data:`DEFAULT_RANGES`.
+    box : dict name -> (lo, hi), optional
+        Ranges that replace the default box's (``x0_mm``, ``y0_mm``, ``phi0_deg``,
+        ``timing_error_mm``).
+    vary : dict name -> (lo, hi), optional
+        Any further parameters to vary.
+
+    Returns
+    -------
+    dict name -> (lo, hi)
+        In the order the runs draw them: the box, then ``vary``.
+
+    Raises
+    ------
+    ConfigError
+        ``x0_mm`` on the fly (the start follows the schedule: vary ``timing_error_mm``),
+        ``timing_error_mm`` not on the fly, or a swept process speed that reaches 0.
+    """
+    box, vary = dict(box or {}), dict(vary or {})
+    if "process_speed_mm_s" in vary and vary["process_speed_mm_s"][0] <= 0:
+        raise ConfigError("process_speed_mm_s: an on-the-fly sweep needs LO > 0, got "
+                          f"{vary['process_speed_mm_s'][0]:g}")
+    on_the_fly = is_on_the_fly(base) or "process_speed_mm_s" in vary
+    given = {**box, **vary}
+    if on_the_fly and "x0_mm" in given:
+        raise ConfigError(f"x0_mm does not apply on the fly (x follows the schedule): vary "
+                          f"the sheet's lead on it, {TIMING_ERROR_KEY}")
+    if not on_the_fly and TIMING_ERROR_KEY in given:
+        raise ConfigError(f"{TIMING_ERROR_KEY} needs process_speed_mm_s > 0 (on-the-fly "
+                          "registration)")
+    return {**(ON_THE_FLY_RANGES if on_the_fly else DEFAULT_RANGES), **given}
 
 
 def case_keys() -> set[str]:

@@ -182,8 +182,8 @@ int sheetsteer_bad_slots(const sheetsteer_controller *ctl)
 
 const char *sheetsteer_mode_name(int mode)
 {
-    static const char *const names[4] = {/* @@MODE_NAMES@@ */};
-    return (mode >= 1 && mode <= 4) ? names[mode - 1] : "?";
+    static const char *const names[/* @@N_MODES@@ */] = {/* @@MODE_NAMES@@ */};
+    return (mode >= 1 && mode <= (int)(sizeof names / sizeof names[0])) ? names[mode - 1] : "?";
 }
 
 /* the safe command on what the laws read, held as the last command */

@@ -31,7 +31,7 @@
  *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);   every sample
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];
- *       mode 1..4 = q1..q4.  Status:
+ *       mode 1, 2, ... = q1, q2, ... (sheetsteer_mode_name).  Status:
  *         SHEETSTEER_OK;
  *         _SINGULAR        a singular law: the last command is held;
  *         _MAX_JUMPS       more than max_jumps switches in this sheet;
@@ -100,7 +100,7 @@ typedef struct {
     ss_packed p;         /* the fixed block holds this sheet's reference */
     double rp[SS_N_RP];  /* the reference's shape */
     double bp[SS_N_BOARD]; /* measurement bounds, time-out, safe command's bounds, sheet */
-    int mode;            /* index 0..3 of q1..q4 */
+    int mode;            /* index of the mode: 0 for q1 */
     double t_entry;      /* when the mode was entered [s, sheet time] */
     long jumps;          /* switches in this sheet */
     long singular_samples; /* samples where a law was singular */
@@ -130,7 +130,7 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
                     double cmd[SHEETSTEER_N_CMD], int *mode);
 /* the last step's bad meas slots: bit k for slot k (0: none) */
 int sheetsteer_bad_slots(const sheetsteer_controller *ctl);
-/* "q1".."q4" for a mode number 1..4 */
+/* "q1", "q2", ... for a mode number 1, 2, ...; "?" for none */
 const char *sheetsteer_mode_name(int mode);
 
 #endif
