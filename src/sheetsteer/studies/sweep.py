@@ -39,6 +39,7 @@ from sheetsteer.scenario import (
     flat_keys,
     scenario_from_params,
 )
+from sheetsteer.studies.executors import fork_available, gc_frozen, run_on_dask, run_on_fork_pool
 from sheetsteer.ui.interrupt import CtrlC
 
 #: default box of initial errors (the core issue's): name -> (lo, hi)
@@ -580,19 +581,20 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
     if tasks:
         if scheduler is None and n_local <= 1:  # one task or one worker: no pool to start
             t0 = time.perf_counter()
-            with CtrlC() as ctrl_c, _gc_frozen():  # a Ctrl-C stops between runs
+            with CtrlC() as ctrl_c, gc_frozen():  # a Ctrl-C stops between runs
                 for task in tasks:
                     rep = run_chunk(task, check=ctrl_c.check)
                     done_runs += rep.n_runs
                     if progress:
                         progress(done_runs, n_runs, time.perf_counter() - t0)
             wall = time.perf_counter() - t0
-        elif scheduler is None and _fork_available():
-            n_workers, wall, startup_s = _run_on_fork_pool(tasks, n_local, n_runs, done_runs,
-                                                           progress)
+        elif scheduler is None and fork_available():
+            n_workers, wall, startup_s = run_on_fork_pool(tasks, n_local, n_runs, done_runs,
+                                                          progress, run_chunk)
         else:
-            n_workers, wall, startup_s = _run_on_dask(tasks, workers, scheduler, n_runs,
-                                                      done_runs, progress, sampled, plans)
+            n_workers, wall, startup_s = run_on_dask(tasks, workers, scheduler, n_runs,
+                                                     done_runs, progress, run_chunk,
+                                                     _worker_warmup, (sampled, plans))
     table = _assemble(parts, n_chunks, n_runs)
     _write_table(table, out, fmt, manifest)
     _remove_parts(parts)
@@ -618,165 +620,6 @@ def _chunk_ok(path: Path, n_rows: int) -> bool:
         return pq.read_metadata(path).num_rows == n_rows
     except Exception:
         return False  # a torn or foreign file is recomputed
-
-
-class _gc_frozen:
-    """Python's cyclic GC off the objects alive on entry (numba's, the package's).
-
-    A full collection walks every tracked object; with numba loaded that is
-    ~1e5 of them, and the allocations of a run's Python side trigger one every
-    few runs (about 4 % of a sampled sweep's time).  Frozen objects are left
-    out of every collection until the block ends.
-    """
-
-    def __enter__(self):
-        import gc
-
-        gc.freeze()
-        return self
-
-    def __exit__(self, *exc):
-        import gc
-
-        gc.unfreeze()
-
-
-def _fork_available() -> bool:
-    """Whether local workers can be forked from this process (Linux).
-
-    Forked workers inherit the compiled loop this process has loaded: they
-    start in milliseconds, where a Dask LocalCluster's spawned workers each
-    import the package and load numba's cache again (seconds).
-    """
-    import multiprocessing as mp
-    import sys
-
-    return sys.platform.startswith("linux") and "fork" in mp.get_all_start_methods()
-
-
-def _fork_worker_init() -> None:
-    """A forked worker: Ctrl-C is the driver's; the inherited objects out of the GC."""
-    import gc
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    gc.freeze()
-
-
-def _run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress, task_fn=run_chunk):
-    """Run the tasks on ``n_workers`` processes forked from this one.
-
-    ``task_fn(task)`` runs one task and returns its :class:`ChunkReport` (default
-    :func:`run_chunk`; a train's chunks have their own).
-
-    Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
-    chunks not started are cancelled, those running finish writing (atomically)
-    and the workers exit; the chunks written stay, for ``resume``.
-    """
-    import multiprocessing as mp
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-    from concurrent.futures.process import BrokenProcessPool
-
-    t_start = time.perf_counter()
-    pool = None
-    with CtrlC() as ctrl_c:
-        try:
-            pool = ProcessPoolExecutor(n_workers, mp_context=mp.get_context("fork"),
-                                       initializer=_fork_worker_init)
-            pending = {pool.submit(task_fn, tasks[0])}  # forks the workers
-            t0 = time.perf_counter()
-            pending |= {pool.submit(task_fn, t) for t in tasks[1:]}
-            while pending:
-                ctrl_c.check()
-                done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
-                done_runs = _tally((f.result() for f in done), done_runs, n_runs, progress, t0)
-            return n_workers, time.perf_counter() - t0, t0 - t_start
-        except BrokenProcessPool:
-            raise RuntimeError("a sweep worker process died (killed, or out of memory); the "
-                               "chunks written so far are kept: run again with --resume"
-                               ) from None
-        finally:
-            if pool is not None:
-                pool.shutdown(wait=True, cancel_futures=True)
-
-
-def _tally(reports, done_runs: int, n_runs: int, progress, t0: float) -> int:
-    """Count finished chunks' runs, report progress; returns the runs done."""
-    for rep in reports:
-        done_runs += rep.n_runs
-        if progress:
-            progress(done_runs, n_runs, time.perf_counter() - t0)
-    return done_runs
-
-
-def _quiet_logs() -> None:
-    """Silence distributed's logging (its shutdown chatter after a Ctrl-C)."""
-    import logging
-
-    for name in ("distributed", "tornado", "asyncio"):
-        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-
-
-def _run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, sampled=False,
-                 plans=False, task_fn=run_chunk):
-    """Run the tasks on a LocalCluster or an existing scheduler (``task_fn`` as for
-    :func:`_run_on_fork_pool`).
-
-    Returns (n_workers, seconds of work, seconds of start-up).  On a Ctrl-C the
-    chunks still running are cancelled (those written stay, for ``resume``) and
-    the cluster is shut down quietly.  The workers of our own cluster ignore
-    Ctrl-C (:mod:`sheetsteer.studies.dask_worker`): the driver stops them.
-    """
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    t_start = time.perf_counter()
-    cluster = client = futures = None
-    with CtrlC() as ctrl_c:
-        try:
-            if scheduler is None:
-                n_w = workers or os.cpu_count() or 1
-                cluster = LocalCluster(n_workers=n_w, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, host="127.0.0.1",
-                                       preload=["sheetsteer.studies.dask_worker"])
-                client = Client(cluster)
-            else:
-                try:
-                    client = Client(scheduler, timeout="10s")
-                except OSError as exc:
-                    raise ConfigError(
-                        f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
-            ctrl_c.check()
-            client.run(_worker_warmup, sampled, plans)  # each worker warms up before any chunk
-            ctrl_c.check()
-            n_w = len(client.scheduler_info()["workers"])
-            t0 = time.perf_counter()
-            futures = client.map(task_fn, tasks, pure=False,
-                                 key=[f"sheetsteer-chunk-{t.chunk_id}-{id(t)}" for t in tasks])
-            pending = as_completed(futures)
-            while not pending.is_empty():
-                ctrl_c.check()
-                batch = pending.next_batch(block=False)
-                if not batch:
-                    time.sleep(0.05)
-                    continue
-                done_runs = _tally((f.result() for f in batch), done_runs, n_runs, progress, t0)
-            return n_w, time.perf_counter() - t0, t0 - t_start
-        except KeyboardInterrupt:
-            _quiet_logs()
-            if client is not None and cluster is not None:  # our own workers: quiet them
-                for kw in ({}, {"nanny": True}):
-                    try:
-                        client.run(_quiet_logs, **kw)
-                    except Exception:  # best effort on the way out
-                        pass
-            if client is not None and futures is not None:
-                client.cancel(futures)
-            raise
-        finally:
-            if client is not None:
-                client.close()
-            if cluster is not None:
-                cluster.close()
 
 
 def _assemble(parts: Path, n_chunks: int, n_runs: int):

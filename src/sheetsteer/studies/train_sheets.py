@@ -413,6 +413,7 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
 
 def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler, resume,
          progress, manifest) -> TrainRun:
+    from sheetsteer.studies import executors
     from sheetsteer.studies import sweep as sw
     from sheetsteer.ui.interrupt import CtrlC
 
@@ -440,13 +441,13 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
                     if progress:
                         progress(done, n, time.perf_counter() - t0)
             wall = time.perf_counter() - t0
-        elif scheduler is None and sw._fork_available():
-            n_workers, wall, startup_s = sw._run_on_fork_pool(tasks, n_local, n, done, progress,
-                                                              task_fn=run_train_chunk)
+        elif scheduler is None and executors.fork_available():
+            n_workers, wall, startup_s = executors.run_on_fork_pool(tasks, n_local, n, done,
+                                                                    progress, run_train_chunk)
         else:
-            n_workers, wall, startup_s = sw._run_on_dask(tasks, workers, scheduler, n, done,
-                                                         progress, sampled=True,
-                                                         task_fn=run_train_chunk)
+            n_workers, wall, startup_s = executors.run_on_dask(
+                tasks, workers, scheduler, n, done, progress, run_train_chunk,
+                sw._worker_warmup, (True, False))
     table = sw._assemble(parts, n_chunks, n)
     sw._write_table(table, out, "parquet", manifest)
     sw._remove_parts(parts)
