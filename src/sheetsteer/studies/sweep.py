@@ -39,6 +39,14 @@ from sheetsteer.scenario import (
     flat_keys,
     scenario_from_params,
 )
+from sheetsteer.studies.chunks import (
+    assemble,
+    chunk_ok,
+    chunk_path,
+    finished_table,
+    remove_parts,
+    write_table,
+)
 from sheetsteer.studies.executors import fork_available, gc_frozen, run_on_dask, run_on_fork_pool
 from sheetsteer.ui.interrupt import CtrlC
 
@@ -316,10 +324,6 @@ class ChunkReport:
     path: str
 
 
-def chunk_path(parts_dir: str | Path, chunk_id: int) -> Path:
-    return Path(parts_dir) / f"chunk-{chunk_id:06d}.parquet"
-
-
 def run_chunk(task: ChunkTask, check: Callable[[], None] | None = None) -> ChunkReport:
     """Run a chunk and write its rows atomically; the Dask task function.
 
@@ -526,7 +530,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
     manifest["optimality"] = optimality
     man_path = parts / "manifest.json"
     if resume and not parts.exists() and fmt == "parquet":
-        done = _finished_table(out, manifest)
+        done = finished_table(out, manifest)
         if done is not None:  # this very sweep ran to the end before: nothing to run
             from sheetsteer.studies.sweep_summary import summarize
 
@@ -552,7 +556,7 @@ def sweep(n: int | None = None, *, seed: int = 0, ranges: dict | None = None,
                           resume, progress, optimality, manifest)
     except BaseException:
         if not any(parts.glob("chunk-*.parquet")):  # nothing to resume: leave nothing
-            _remove_parts(parts)
+            remove_parts(parts)
         raise
 
 
@@ -565,7 +569,7 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
     sampled = _is_sampled(base, cases)
     for c in range(n_chunks):
         sl = slice(c * chunk_size, min((c + 1) * chunk_size, n_runs))
-        if resume and _chunk_ok(chunk_path(parts, c), sl.stop - sl.start):
+        if resume and chunk_ok(chunk_path(parts, c), sl.stop - sl.start):
             skipped += 1
             continue
         tasks.append(ChunkTask(c, {k: v[sl] for k, v in cases.items()}, base, str(parts), seed,
@@ -595,85 +599,13 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
             n_workers, wall, startup_s = run_on_dask(tasks, workers, scheduler, n_runs,
                                                      done_runs, progress, run_chunk,
                                                      _worker_warmup, (sampled, plans))
-    table = _assemble(parts, n_chunks, n_runs)
-    _write_table(table, out, fmt, manifest)
-    _remove_parts(parts)
+    table = assemble(parts, n_chunks, n_runs)
+    write_table(table, out, fmt, manifest)
+    remove_parts(parts)
     from sheetsteer.studies.sweep_summary import summarize
 
     return SweepResult(table, out, n_runs, wall, compile_s, n_workers, len(tasks), skipped,
                        summarize(table), startup_s)
-
-
-def _remove_parts(parts: Path) -> None:
-    """Remove the chunks, then the manifest: a removal cut short still resumes."""
-    for p in parts.glob("chunk-*.parquet"):
-        p.unlink(missing_ok=True)
-    shutil.rmtree(parts, ignore_errors=True)
-
-
-def _chunk_ok(path: Path, n_rows: int) -> bool:
-    if not path.exists():
-        return False
-    try:
-        import pyarrow.parquet as pq
-
-        return pq.read_metadata(path).num_rows == n_rows
-    except Exception:
-        return False  # a torn or foreign file is recomputed
-
-
-def _assemble(parts: Path, n_chunks: int, n_runs: int):
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    tables = [pq.read_table(chunk_path(parts, c)) for c in range(n_chunks)]
-    table = pa.concat_tables(tables)
-    if table.num_rows != n_runs:  # pragma: no cover - guarded by _chunk_ok
-        raise RuntimeError(f"assembled {table.num_rows} rows, expected {n_runs}")
-    return table
-
-
-#: the key of a Parquet table's metadata that holds its sweep's manifest (for ``resume``)
-MANIFEST_KEY = b"sheetsteer.sweep.manifest"
-
-
-def _write_table(table, out: Path, fmt: str, manifest: dict | None = None) -> None:
-    """Write the table atomically; a Parquet one carries ``manifest`` in its metadata."""
-    import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(out) as tmp:
-        if fmt == "parquet":
-            if manifest is not None:
-                meta = {**(table.schema.metadata or {}), MANIFEST_KEY: json.dumps(manifest)}
-                table = table.replace_schema_metadata(meta)
-            pq.write_table(table, tmp)
-        else:
-            pacsv.write_csv(table, tmp)
-
-
-def _finished_table(out: Path, manifest: dict):
-    """The Parquet table at ``out`` if this very sweep (same manifest) wrote it, else None.
-
-    So ``resume`` after a sweep that finished (its chunks removed) but whose plots were
-    cut short, or a robustness study's level that finished, runs nothing again.
-    """
-    if not out.is_file():
-        return None
-    try:
-        import pyarrow.parquet as pq
-
-        meta = pq.read_schema(out).metadata or {}
-        if json.loads(meta.get(MANIFEST_KEY, b"null")) != manifest:
-            return None
-        table = pq.read_table(out)
-    except Exception:
-        return None  # not a table of ours, or torn: run it again
-    if table.num_rows != manifest["n_runs"]:
-        return None
-    return table.replace_schema_metadata(
-        {k: v for k, v in (table.schema.metadata or {}).items() if k != MANIFEST_KEY} or None)
 
 
 def text_progress(stream=None) -> Callable[[int, int, float], None]:

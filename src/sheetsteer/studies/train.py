@@ -133,11 +133,11 @@ def run_train(n: int, *, train: TrainParams, base: dict[str, Any] | None = None,
              "workers": run.workers, "chunks_run": run.chunks_run,
              "chunks_skipped": run.chunks_skipped})
     from sheetsteer.files import write_text_atomic
-    from sheetsteer.studies.sweep import _write_table
+    from sheetsteer.studies.chunks import write_table
     from sheetsteer.studies.train_sheets import _manifest
 
     # the same manifest: --resume finds the sheets whole, whatever the pitch
-    _write_table(scheduled_table(run.table, cols), out_dir / SHEETS_FILE, "parquet",
+    write_table(scheduled_table(run.table, cols), out_dir / SHEETS_FILE, "parquet",
                  _manifest(n, base, train, seed, chunk_size))
     if figures:
         train_figures(cols, spec.final_pos_tol_mm, spec.final_phi_tol_deg, out_dir)

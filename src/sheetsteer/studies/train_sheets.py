@@ -211,7 +211,8 @@ def run_train_chunk(task: TrainChunk, check: Callable[[], None] | None = None):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from sheetsteer.studies.sweep import ChunkReport, chunk_path
+    from sheetsteer.studies.chunks import chunk_path
+    from sheetsteer.studies.sweep import ChunkReport
 
     t0 = time.perf_counter()
     rows = []
@@ -365,7 +366,7 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
     ConfigError
         Bad input, before anything is written; ``resume`` over chunks of other sheets.
     """
-    from sheetsteer.studies import sweep as sw
+    from sheetsteer.studies import chunks
 
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_SHEETS:
         raise ConfigError(f"the number of sheets must be an integer 1..{MAX_SHEETS}, got {n!r}")
@@ -383,7 +384,7 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
     out = Path(out)
     parts = out.with_name(out.name + ".parts")
     manifest = _manifest(n, base, train, seed, chunk_size)
-    done = sw._finished_table(out, manifest) if resume else None
+    done = chunks.finished_table(out, manifest) if resume else None
     if done is not None:
         return TrainRun(done, out, n, 0.0, 0.0, 0, 0, math.ceil(n / chunk_size))
     man_path = parts / "manifest.json"
@@ -407,13 +408,13 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
                     resume, progress, manifest)
     except BaseException:
         if not any(parts.glob("chunk-*.parquet")):
-            sw._remove_parts(parts)
+            chunks.remove_parts(parts)
         raise
 
 
 def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler, resume,
          progress, manifest) -> TrainRun:
-    from sheetsteer.studies import executors
+    from sheetsteer.studies import chunks, executors
     from sheetsteer.studies import sweep as sw
     from sheetsteer.ui.interrupt import CtrlC
 
@@ -421,7 +422,7 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
     tasks, skipped = [], 0
     for c in range(n_chunks):
         a, b = c * chunk_size, min((c + 1) * chunk_size, n)
-        if resume and sw._chunk_ok(sw.chunk_path(parts, c), b - a):
+        if resume and chunks.chunk_ok(chunks.chunk_path(parts, c), b - a):
             skipped += 1
             continue
         tasks.append(TrainChunk(c, a, b, base, train, path.sheet_length_mm, seed,
@@ -448,9 +449,9 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
             n_workers, wall, startup_s = executors.run_on_dask(
                 tasks, workers, scheduler, n, done, progress, run_train_chunk,
                 sw._worker_warmup, (True, False))
-    table = sw._assemble(parts, n_chunks, n)
-    sw._write_table(table, out, "parquet", manifest)
-    sw._remove_parts(parts)
+    table = chunks.assemble(parts, n_chunks, n)
+    chunks.write_table(table, out, "parquet", manifest)
+    chunks.remove_parts(parts)
     return TrainRun(table, out, n, wall, compile_s, n_workers, len(tasks), skipped,
                     startup_s)
 
