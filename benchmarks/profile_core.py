@@ -27,8 +27,10 @@ import numba
 import numpy as np
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.engines import _fast_kernel as fk
+from sheetsteer.engines import _fast_flow as fk
 from sheetsteer.engines import fast
+from sheetsteer.engines._fast_rows import record_row
+from sheetsteer.engines.kernel_io import N_RUNNING, row_buffers
 from sheetsteer.model.numeric import plant_flow_kernel
 from sheetsteer.nips import automaton as au
 from sheetsteer.problem import Problem
@@ -88,13 +90,10 @@ def _loop_guard(gid, t, x, p, n):
 
 
 @numba.njit(cache=False)
-def _loop_observe(t, x, p, spec, n):
-    state = np.zeros(5)
-    o = np.empty(1)
-    oi = np.empty(1, np.int64)
-    ox = np.empty((1, x.shape[0]))
+def _loop_observe(t, x, p, spec, rows, n):
+    state = np.zeros(N_RUNNING)
     for k in range(n):
-        fk.observe(t + 1e-9 * k, 0, 3, x, p, spec, state, False, o, oi, oi, ox)
+        record_row(t + 1e-9 * k, 0, 3, x, p, spec, state, rows)
     return state[3]
 
 
@@ -202,10 +201,10 @@ def main() -> None:
               f"{c_pl * 1e9:.0f} + dispatch; guards: {gs or 'none'} ns")
     c_ref = per_call(_loop_ref, (0.3, p), args.repeat) - base
     x = res.x[len(res.t) // 2].copy()
-    c_obs = per_call(_loop_observe, (5.0, x, p, spec), args.repeat) - base
+    c_obs = per_call(_loop_observe, (5.0, x, p, spec, row_buffers(1, False)), args.repeat) - base
     Q = np.full((x.shape[0], 4), 1e-3)
     c_den = per_call(_loop_dense, (x, Q, 1e-3), args.repeat) - base
-    print(f"  reference_of {c_ref * 1e9:.0f} ns; one sample row (observe) {c_obs * 1e9:.0f} ns;"
+    print(f"  reference_of {c_ref * 1e9:.0f} ns; one sample row (record_row) {c_obs * 1e9:.0f} ns;"
           f" one dense output (into a buffer) {c_den * 1e9:.0f} ns")
 
     # -- estimate

@@ -1,5 +1,11 @@
 """The compiled hybrid loop of the fast engine (see :mod:`sheetsteer.engines.fast`).
 
+The loop is :func:`run`; its building blocks are compiled into it from
+:mod:`~sheetsteer.engines._fast_flow` (flows, guards, resets, dense output),
+:mod:`~sheetsteer.engines._fast_rows` (rows and their running metrics) and
+:mod:`~sheetsteer.engines._fast_tail` (the exact tail).  It takes and returns the
+named structures of :mod:`sheetsteer.engines.kernel_io`.
+
 Importing this module creates numba dispatchers but compiles nothing; the
 first call compiles, or loads numba's on-disk cache.  The cache is dropped
 when any source it was built from changes (numba itself only watches this
@@ -12,29 +18,34 @@ import math
 
 import numpy as np
 
-from sheetsteer.jit import Jit, drop_stale_cache
-from sheetsteer.model import _generated as gen
-from sheetsteer.model.numeric import plant_rates_into
-from sheetsteer.model.state import S
-from sheetsteer.nips.automaton import (
-    FLOWS,
-    domain_q1,
-    flow_q1,
-    flow_q2,
-    flow_q3,
-    flow_q4,
-    guard_wheels_slow,
-    lateral_wait,
-    reset_zero_steering,
+from sheetsteer.engines._fast_flow import (
+    all_finite,
+    best_edge,
+    dense,
+    dense_into,
+    domain,
+    guard_eff,
+    reset,
+    rhs_into,
+    rms,
 )
-from sheetsteer.nips.compiled import guard_of_index, law_of_index
-from sheetsteer.nips.spec import SPEED, spec_margin, within_spec, within_spec_box
+from sheetsteer.engines._fast_rows import box_scratch, record_box_rows, record_row, tail_settled
+from sheetsteer.engines._fast_tail import TINY, expm, tail_is_linear
+from sheetsteer.engines.kernel_io import (
+    N_RUNNING,
+    FastCounts,
+    KernelOut,
+    Running,
+    Status,
+    row_metrics,
+)
+from sheetsteer.jit import Jit, drop_stale_cache
 
-N_METRICS = 20  # the names are fast.METRIC_NAMES
 #: the sources the compiled code is built from (relative to the package)
-SOURCES = ("engines/_fast_kernel.py", "nips/automaton.py", "nips/compiled.py", "nips/spec.py",
-           "model/_generated.py", "model/numeric.py", "model/state.py",
-           "control/feedback_linearization.py", "control/singular_speed.py",
+SOURCES = ("engines/_fast_kernel.py", "engines/_fast_flow.py", "engines/_fast_rows.py",
+           "engines/_fast_tail.py", "engines/kernel_io.py", "nips/automaton.py",
+           "nips/compiled.py", "nips/spec.py", "model/_generated.py", "model/numeric.py",
+           "model/state.py", "control/feedback_linearization.py", "control/singular_speed.py",
            "control/kanayama.py", "control/references.py", "control/plan_reference.py")
 
 
@@ -42,343 +53,26 @@ drop_stale_cache("_fast_kernel", SOURCES)
 njit = Jit()
 
 
-if FLOWS != (flow_q1, flow_q2, flow_q3, flow_q4):
-    raise ImportError("nips.automaton.FLOWS changed: update _fast_kernel.rhs_into")
+@njit
+def run(job, edges, step, events, rows, jumps):
+    """One run of the automaton from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.fast`).
 
-
-@njit(_nrt=False)
-def rhs_into(mode, t, x, p, out):
-    """out = FLOWS[mode](t, x, p) (law, then the rigid plant), allocating nothing.
-
-    A law that raises (a singular decoupling matrix) gives NaN: the step that
-    evaluated it ends the run with FLOW_ERROR (status 6).
+    Parameters: a :class:`~.kernel_io.RunSpec`, the :class:`~.kernel_io.Edges`, the
+    :class:`~.kernel_io.StepControl`, the :class:`~.kernel_io.EventConstants`, and where
+    the rows and jumps go (:class:`~.kernel_io.RowBuffers`, :class:`~.kernel_io.JumpBuffers`).
+    Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.FastCounts`.
     """
-    # flow_qk is plant_flow_kernel(x, law_qk(t, x, p), r, b); this is the same, into out
-    try:
-        u = law_of_index(mode, t, x, p)
-    except Exception:
-        for i in range(out.shape[0]):
-            out[i] = np.nan
-        return
-    tw = gen.sheet_twist(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT], x[S.THETA2_DOT],
-                         x[S.PHI1], x[S.PHI2], p[0], p[1])
-    plant_rates_into(x, u, tw, out)
-
-
-@njit
-def rhs(mode, t, x, p):
-    """FLOWS[mode](t, x, p) as a new array (see rhs_into)."""
-    out = np.empty(x.shape[0])
-    rhs_into(mode, t, x, p, out)
-    return out
-
-
-@njit(_nrt=False)
-def all_finite(v):
-    """Whether every entry of v is finite (np.all(np.isfinite(v)) without a temporary)."""
-    for i in range(v.shape[0]):
-        if not math.isfinite(v[i]):
-            return False
-    return True
-
-
-@njit(_nrt=False)
-def guard(gid, t, x, p, gtol):
-    """GUARDS[gid](t, x, p) where it may be > -gtol; elsewhere a value in [guard, -gtol).
-
-    Where a cheap upper bound of the guard is below -gtol the guard is too, and
-    the engine only compares guards with 0 and +-gtol: so the bound stands in
-    (guard_aligned <= 1 - lateral_wait, the slow-wheel guards <= guard_wheels_slow).
-    """
-    if gid == 0:
-        ub = 1.0 - lateral_wait(t, p)
-        if ub < -gtol:
-            return ub
-    elif gid == 2 or gid == 3:
-        ub = guard_wheels_slow(t, x, p)
-        if ub < -gtol:
-            return ub
-    return guard_of_index(gid, t, x, p)
-
-@njit(_nrt=False)
-def guard_eff(k, t, x, p, e_gid, e_dwell, t_entry, gtol):
-    g = guard(e_gid[k], t, x, p, gtol)
-    if e_dwell[k] > 0.0:
-        g = min(g, t - (t_entry + e_dwell[k]))
-    return g
-
-@njit
-def reset(rid, t, x, p):
-    if rid == 0:
-        return x.copy()
-    return reset_zero_steering(t, x, p)
-
-@njit(_nrt=False)
-def domain(mode, t, x, p):
-    if mode == 0:
-        return domain_q1(t, x, p)
-    return np.inf
-
-@njit(_nrt=False)
-def dense_into(out, y_old, Q, h, theta):
-    """out = y(t_old + theta h) = y_old + h Q [theta, theta^2, theta^3, theta^4]."""
-    for i in range(y_old.shape[0]):
-        acc = 0.0
-        pw = theta
-        for k in range(4):
-            acc += Q[i, k] * pw
-            pw *= theta
-        out[i] = y_old[i] + h * acc
-
-@njit
-def dense(y_old, Q, h, theta):
-    out = np.empty(y_old.shape[0])
-    dense_into(out, y_old, Q, h, theta)
-    return out
-
-@njit(_nrt=False)
-def rms(v):
-    s = 0.0
-    for i in range(v.shape[0]):
-        s += v[i] * v[i]
-    return math.sqrt(s / v.shape[0])
-
-@njit(_nrt=False)
-def observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x):
-    # state = [n_rows, t_conv, pending_bad, max_steer, max_delta]
-    n = int(state[0])
-    if record:
-        if n < o_t.shape[0]:
-            o_t[n] = t
-            o_j[n] = j
-            o_m[n] = mode
-            for i in range(x.shape[0]):
-                o_x[n, i] = x[i]
-    state[0] = n + 1
-    if within_spec(t, x, spec):
-        if state[2] > 0.5:
-            state[1] = t
-            state[2] = 0.0
-    else:
-        state[2] = 1.0
-    st = max(abs(x[S.PHI1]), abs(x[S.PHI2]))
-    if st > state[3]:
-        state[3] = st
-    d = abs(gen.constraint_error(x[S.X], x[S.Y], x[S.PHI], x[S.THETA1_DOT],
-                                 x[S.THETA2_DOT], x[S.PHI1], x[S.PHI2], p[0], p[1])[0])
-    if d > state[4]:
-        state[4] = d
-
-@njit(_nrt=False)
-def dense_box(lo, hi, y_old, Q, h):
-    """[lo, hi] holding every dense output of the step, y(t_old + theta h), theta in [0, 1].
-
-    theta, theta^2 .. theta^4 each lie in [0, 1], so each component lies within
-    y_old + h [sum of its negative Q terms, sum of its positive ones]; widened by
-    1e-12 of its magnitude for the rounding of the evaluated outputs.
-    """
-    for i in range(y_old.shape[0]):
-        neg = 0.0
-        pos = 0.0
-        for k in range(4):
-            v = h * Q[i, k]
-            if v < 0.0:
-                neg += v
-            else:
-                pos += v
-        pad = 1e-12 * (abs(y_old[i]) + pos - neg) + 1e-300
-        lo[i] = y_old[i] + neg - pad
-        hi[i] = y_old[i] + pos + pad
-
-
-@njit(_nrt=False)
-def observe_box(ts0, n_s, x, Q, h, ta, sample_dt, k0, p, spec, state, lo, hi, best, worst):
-    """The n_s rows at ts0 = k0 dt, (k0 + 1) dt... of a step, without rows to record.
-
-    Where the step's box (:func:`dense_box`) decides the spec for all of them
-    and keeps the steering below its largest so far, only the constraint error
-    is evaluated per row (from the dense output of the four components it
-    reads, the same numbers :func:`dense_into` gives); returns False when the
-    rows need :func:`observe` one by one.  The metrics are those of observe.
-    """
-    dense_box(lo, hi, x, Q, h)
-    st = max(max(abs(lo[S.PHI1]), abs(hi[S.PHI1])), max(abs(lo[S.PHI2]), abs(hi[S.PHI2])))
-    if st > state[3]:
-        return False
-    inside = within_spec_box(ts0, lo, hi, spec, best, worst)
-    if inside == 0:
-        return False
-    state[0] += n_s
-    if inside > 0:
-        if state[2] > 0.5:
-            state[1] = ts0
-            state[2] = 0.0
-    else:
-        state[2] = 1.0
-    for q in range(n_s):
-        theta = ((k0 + q) * sample_dt - ta) / h
-        w1 = 0.0
-        w2 = 0.0
-        s1 = 0.0
-        s2 = 0.0
-        for m in range(4):
-            if m == 0:
-                i = S.THETA1_DOT
-            elif m == 1:
-                i = S.THETA2_DOT
-            elif m == 2:
-                i = S.PHI1
-            else:
-                i = S.PHI2
-            acc = 0.0
-            pw = theta
-            for k in range(4):
-                acc += Q[i, k] * pw
-                pw *= theta
-            v = x[i] + h * acc
-            if m == 0:
-                w1 = v
-            elif m == 1:
-                w2 = v
-            elif m == 2:
-                s1 = v
-            else:
-                s2 = v
-        d = abs(gen.constraint_error(0.0, 0.0, 0.0, w1, w2, s1, s2, p[0], p[1])[0])
-        if d > state[4]:
-            state[4] = d
-    return True
-
-
-@njit(_nrt=False)
-def best_edge(cands, n_c, e_prio):
-    best = -1
-    for c in range(n_c):
-        k = cands[c]
-        if best < 0 or e_prio[k] < e_prio[best]:
-            best = k
-    return best
-
-@njit
-def expm(A):
-    """exp(A) by scaling and squaring with a Taylor series (to rounding; small n only)."""
-    n = A.shape[0]
-    norm = 0.0
-    for j in range(n):
-        c = 0.0
-        for i in range(n):
-            c += abs(A[i, j])
-        norm = max(norm, c)
-    sq = 0
-    while norm > 0.25:
-        norm *= 0.5
-        sq += 1
-    As = A * (0.5 ** sq)
-    out = np.eye(n)
-    term = np.eye(n)
-    for k in range(1, 30):
-        term = (term @ As) / k
-        out += term
-        if np.max(np.abs(term)) <= 1e-20 * np.max(np.abs(out)):
-            break
-    for _ in range(sq):
-        out = out @ out
-    return out
-
-
-@njit
-def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
-    """Whether the rest of the run is the exact solution of the linearization at (t, x).
-
-    Fills M = [[J, f0], [0, 0]] (J by central differences), so that
-    z(tau) = exp(M tau) e_n gives x(t + tau) - x of the affine model
-    x' = f0 + J (x - x(t)).  The model is accepted when, at the model's
-    states at tau = T/2^k (k = 12 .. 0, T = t_end - t), the true right-hand side
-    differs from the model's by r with T |r_i| G <= atol + rtol |x_i| in every
-    component (G: the largest |exp(J tau)| met): the whole rest of the run then
-    commits less error than one step's tolerance.  Returns (ok, exp(M T), G,
-    the largest of those ratios met).
-    """
-    n = x.shape[0]
-    xp = x.copy()
-    fp = np.empty(n)
-    fm = np.empty(n)
-    for j in range(n):
-        hj = 1e-6 * max(1.0, abs(x[j]))
-        xp[j] = x[j] + hj
-        rhs_into(mode, t, xp, p, fp)
-        xp[j] = x[j] - hj
-        rhs_into(mode, t, xp, p, fm)
-        xp[j] = x[j]
-        for i in range(n):
-            M[i, j] = (fp[i] - fm[i]) / (2.0 * hj)
-    for i in range(n):
-        M[i, n] = f0[i]
-        M[n, i] = 0.0
-    M[n, n] = 0.0
-    if not np.all(np.isfinite(M)):
-        return False, M, 0.0, np.inf
-    T = t_end - t
-    n_pts = 12
-    E = expm(M * (T * 0.5 ** n_pts))
-    growth = 1.0
-    ok = True
-    worst = 0.0  # the largest T |r_i| G / (atol + rtol |x_i|) met
-    for k in range(n_pts + 1):
-        tau = T * 0.5 ** (n_pts - k)
-        for i in range(n):
-            g = 0.0
-            for jj in range(n):
-                g += abs(E[i, jj])
-            growth = max(growth, g)
-        for i in range(n):
-            xp[i] = x[i] + E[i, n]
-        rhs_into(mode, t + tau, xp, p, fp)
-        for i in range(n):
-            model = f0[i]
-            for jj in range(n):
-                model += M[i, jj] * E[jj, n]
-            ratio = abs(fp[i] - model) * T * growth / (atol + rtol * abs(x[i]))
-            if not ratio <= 1.0:
-                ok = False
-            worst = max(worst, ratio)
-        if not ok:
-            break
-        if k < n_pts:
-            E = E @ E
-    return ok, E, growth, worst
-
-
-#: values below this [state units] in the exact tail are set to zero (no subnormal arithmetic)
-TINY = 1e-250
-
-
-@njit
-def tail_settled(ts, xs, bound, p, spec, state):
-    """Whether no later sample can change the run's metrics, every state component
-    moving by at most ``bound`` from ``xs`` until the end (see :func:`run`)."""
-    if spec[SPEED] > 0.0:
-        return False  # on the fly the timing error moves with t
-    good = within_spec(ts, xs, spec)
-    m = spec_margin(ts, xs, spec)
-    if (good and not m > bound) or (not good and not m < -bound):
-        return False
-    a1 = min(abs(xs[S.PHI1]) + bound, 0.5 * math.pi)
-    a2 = min(abs(xs[S.PHI2]) + bound, 0.5 * math.pi)
-    if max(a1, a2) > state[3]:
-        return False
-    # delta = r (theta1_dot sin phi1 - theta2_dot sin phi2): the largest |delta| in the box
-    # is at the corner with the two terms of equal sign and both magnitudes largest
-    d = gen.constraint_error(0.0, 0.0, 0.0, abs(xs[S.THETA1_DOT]) + bound,
-                             -(abs(xs[S.THETA2_DOT]) + bound), a1, a2, p[0], p[1])[0]
-    return abs(d) <= state[4]
-
-
-@njit
-def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
-        rtol, atol, max_steps, sample_dt, max_jumps, zeno_max, zeno_window, n_sub, xtol,
-        gtol, A, B, C, E, Pd, spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp,
-        exact_tail):
+    x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
+    e_src, e_dst, e_gid, e_rid = edges.source, edges.target, edges.guard, edges.reset
+    e_prio, e_dwell = edges.priority, edges.min_dwell
+    rtol, atol, max_steps, sample_dt = step.rtol, step.atol, step.max_steps, step.sample_dt
+    A, B, C, E, Pd = step.A, step.B, step.C, step.E, step.P
+    exact_tail = step.exact_tail
+    max_jumps, zeno_max, zeno_window = events.max_jumps, events.zeno_max, events.zeno_window
+    n_sub, xtol, gtol = events.n_sub, events.xtol, events.gtol
+    record = rows.record
+    jt, je, jxm, jxp = jumps.t, jumps.edge, jumps.x_minus, jumps.x_plus
+    t0 = 0.0
     n = x0.shape[0]
     n_edges = e_src.shape[0]
     x = x0.copy()
@@ -386,7 +80,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     mode = mode0
     j = 0
     t_entry = t0
-    status = 0
+    status = Status.END_OF_TIME
     n_steps = 0
     n_rhs = 0
     time_in = np.zeros(4)
@@ -395,8 +89,8 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     n_exact = 0
     n_tail_rows = 0
     t_exact = -1.0
-    state = np.zeros(5)
-    state[1] = t0
+    state = np.zeros(N_RUNNING)
+    state[Running.T_CONVERGED] = t0
     cands = np.empty(n_edges, np.int64)
     K = np.empty((7, n))
     Q = np.empty((n, 4))
@@ -405,10 +99,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     offs = np.zeros(n_edges + 1)
     ytmp = np.empty(n)
     kst = np.empty(n)
-    box_lo = np.empty(n)
-    box_hi = np.empty(n)
-    box_b = np.empty(n)
-    box_w = np.empty(n)
+    box = box_scratch(n)
     xs_buf = np.empty(n)
     xq_buf = np.empty(n)
     y_new = np.empty(n)
@@ -417,7 +108,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
     M = np.zeros((n + 1, n + 1))
     zc = np.empty(n + 1)
     zn = np.empty(n + 1)
-    observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+    record_row(t, j, mode, x, p, spec, state, rows)
     while True:
         # ---- start of a segment: edges enabled right now fire (jump-first)
         n_c = 0
@@ -444,7 +135,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
             rhs_into(mode, t, x, p, f)
             n_rhs += 1
             if not all_finite(f):
-                status = 6
+                status = Status.FLOW_ERROR
                 break
             # initial step (Hairer/scipy's rule)
             scale = atol + np.abs(x) * rtol
@@ -497,8 +188,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                 while ts < t_end:
                                     for i in range(n):
                                         xs_buf[i] = x[i] + zc[i]
-                                    observe(ts, j, mode, xs_buf, p, spec, state, record,
-                                            o_t, o_j, o_m, o_x)
+                                    record_row(ts, j, mode, xs_buf, p, spec, state, rows)
                                     n_obs += 1
                                     n_tail_rows += 1
                                     for i in range(n + 1):
@@ -522,7 +212,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                                         * wmax,
                                                         p, spec, state):
                                             while ts < t_end:  # the rows still count
-                                                state[0] += 1.0
+                                                state[Running.N_ROWS] += 1.0
                                                 kk += 1
                                                 ts = kk * sample_dt
                                     zc[:] = zn
@@ -531,15 +221,14 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                             x = y_new.copy()
                             time_in[mode] += t_end - t_entry
                             t = t_end
-                            observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m,
-                                    o_x)
+                            record_row(t, j, mode, x, p, spec, state, rows)
                             break
                 # -- one accepted DOPRI5 step
                 rejected = False
                 while True:
                     min_step = 10.0 * abs(np.nextafter(t, np.inf) - t)
                     if h_abs < min_step:
-                        status = 5
+                        status = Status.SOLVER_FAILURE
                         break
                     t_new = min(t + h_abs, t_end)
                     h = t_new - t
@@ -572,7 +261,7 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                         en += (h * acc / sc_i) ** 2
                     en = math.sqrt(en / n)
                     if en != en:  # NaN: a law failed inside this step
-                        status = 6
+                        status = Status.FLOW_ERROR
                         break
                     if en < 1.0:
                         if en == 0.0:
@@ -586,12 +275,12 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     h_abs = h * max(0.2, 0.9 * en ** (-0.2))
                     rejected = True
                     n_rej += 1
-                if status != 0:
+                if status != Status.END_OF_TIME:
                     break
                 n_steps += 1
                 steps_in[mode] += 1.0
                 if not all_finite(y_new):
-                    status = 3
+                    status = Status.NAN_STATE
                     break
                 for i in range(n):
                     for k in range(4):
@@ -664,15 +353,14 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     n_s = 0
                     while (kk + n_s) * sample_dt < t_stop:
                         n_s += 1
-                    if n_s > 0 and observe_box(kk * sample_dt, n_s, x, Q, h, ta, sample_dt,
-                                               kk, p, spec, state, box_lo, box_hi, box_b,
-                                               box_w):
+                    if n_s > 0 and record_box_rows(kk * sample_dt, n_s, kk, x, Q, h, ta,
+                                                   sample_dt, p, spec, state, box):
                         kk += n_s
                 while kk * sample_dt < t_stop:
                     ts = kk * sample_dt
                     if ts > ta:
                         dense_into(xs_buf, x, Q, h, (ts - ta) / h)
-                        observe(ts, j, mode, xs_buf, p, spec, state, record, o_t, o_j, o_m, o_x)
+                        record_row(ts, j, mode, xs_buf, p, spec, state, rows)
                     kk += 1
                 if hit_t < np.inf:
                     x_ev = dense(x, Q, h, (hit_t - ta) / h)
@@ -685,10 +373,10 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                                 n_c += 1
                         fire = best_edge(cands, n_c, e_prio)
                         if fire < 0:
-                            status = 4
+                            status = Status.LEFT_DOMAIN
                     time_in[mode] += hit_t - t_entry
                     t, x = hit_t, x_ev
-                    observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+                    record_row(t, j, mode, x, p, spec, state, rows)
                     t_ev = t
                     event_found = True
                     seg_done = True
@@ -700,13 +388,13 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
                     h_abs = h_next
                     if t >= t_end:
                         time_in[mode] += t - t_entry
-                        observe(t, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+                        record_row(t, j, mode, x, p, spec, state, rows)
                         seg_done = True
-            if status != 0 or not event_found:
+            if status != Status.END_OF_TIME or not event_found:
                 break
         # ---- jump on edge `fire` at t_ev
         if j >= max_jumps:
-            status = 1
+            status = Status.MAX_JUMPS
             break
         jt[j] = t_ev
         je[j] = fire
@@ -714,32 +402,19 @@ def run(x0, mode0, t0, t_end, p, e_src, e_dst, e_gid, e_rid, e_prio, e_dwell,
         x = reset(e_rid[fire], t_ev, x, p)
         jxp[j, :] = x
         if not np.all(np.isfinite(x)):
-            status = 3
+            status = Status.NAN_STATE
             break
         j += 1
         mode = e_dst[fire]
         t_entry = t_ev
-        observe(t_ev, j, mode, x, p, spec, state, record, o_t, o_j, o_m, o_x)
+        record_row(t_ev, j, mode, x, p, spec, state, rows)
         # Zeno: more than zeno_max jumps within zeno_window
         if j > zeno_max and t_ev - jt[j - 1 - zeno_max] <= zeno_window:
-            status = 2
+            status = Status.ZENO
             break
-    metrics = np.empty(N_METRICS)
-    metrics[0] = state[1] if state[2] < 0.5 else -1.0
-    metrics[1] = state[3]
-    metrics[2] = state[4]
-    metrics[3:7] = time_in
-    metrics[7] = state[0]
-    metrics[8] = j
-    metrics[9] = status
-    metrics[10] = n_steps
-    metrics[11] = n_rhs
-    metrics[12:16] = steps_in
-    metrics[16] = n_rej
-    metrics[17] = n_exact
-    metrics[18] = t_exact
-    metrics[19] = n_tail_rows
-    return x, mode, t, metrics
+    counts = FastCounts(n_steps, n_rhs, int(steps_in[0]), int(steps_in[1]), int(steps_in[2]),
+                        int(steps_in[3]), n_rej, n_exact, t_exact, n_tail_rows)
+    return KernelOut(x, mode, t, row_metrics(state, time_in, j, status), counts)
 
 
 #: whether the kernels above use numba's on-disk cache (False: compiled in memory)

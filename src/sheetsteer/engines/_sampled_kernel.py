@@ -26,6 +26,14 @@ from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
+from sheetsteer.engines.kernel_io import (
+    N_RUNNING,
+    KernelOut,
+    LoopFigures,
+    Running,
+    Status,
+    row_metrics,
+)
 from sheetsteer.estimation.observer import controller_view, observer_tick
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
@@ -44,8 +52,8 @@ from sheetsteer.nips.spec import registered, within_spec
 from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
 
 #: the sources the compiled loop is built from (relative to the package)
-SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py",
-           "nips/spec.py",
+SOURCES = ("engines/_sampled_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
+           "nips/compiled.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
@@ -53,11 +61,6 @@ SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py"
            "control/plan_reference.py", "estimation/observer.py", "estimation/luenberger.py",
            "sensing/edge_sensors.py",
            "estimation/acquisition.py", "sensing/encoders.py", "estimation/edge_faults.py")
-
-#: kernel status codes (sampled.STATUS maps them to TerminationCause)
-ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
-#: the metrics vector (sampled.METRIC_NAMES)
-N_METRICS = 23
 
 drop_stale_cache("_sampled_kernel", SOURCES)
 njit = Jit()
@@ -117,47 +120,45 @@ def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fa
 
 
 @njit(inline="always")
-def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x, trig):
-    """One row: record it, and fold it into the running metrics ``obs``
-    (``trig``: the stages' :func:`~sheetsteer.model.actuators.steering_trig` memory).
-
-    obs = [n_rows, t_conv, pending_bad, max_steer, max_delta, t_reg, pending_unreg,
-           interval_start_t, interval_j, interval_mode, last_t, time_q1..q4]
-    """
-    n = int(obs[0])
-    if record and n < o_t.shape[0]:
-        o_t[n] = t
-        o_j[n] = j
-        o_m[n] = mode
+def record_row(t, j, mode, x, p, spec, obs, rows, trig):
+    """One row: written to ``rows`` (a :class:`~.kernel_io.RowBuffers`) if it records,
+    and folded into the running metrics ``obs`` (the slots of :class:`~.kernel_io.Running`;
+    ``trig``: the stages' :func:`~sheetsteer.model.actuators.steering_trig` memory)."""
+    n = int(obs[Running.N_ROWS])
+    if rows.record and n < rows.t.shape[0]:
+        rows.t[n] = t
+        rows.j[n] = j
+        rows.mode[n] = mode
         for i in range(N_STATE):
-            o_x[n, i] = x[i]
+            rows.x[n, i] = x[i]
     if n == 0:
-        obs[7], obs[8], obs[9] = t, j, mode
-    elif j != obs[8]:
-        obs[11 + int(obs[9])] += obs[10] - obs[7]
-        obs[7], obs[8], obs[9] = t, j, mode
-    obs[10] = t
-    obs[0] = n + 1
+        obs[Running.SPAN_T], obs[Running.SPAN_J], obs[Running.SPAN_MODE] = t, j, mode
+    elif j != obs[Running.SPAN_J]:
+        obs[Running.TIME_Q1 + int(obs[Running.SPAN_MODE])] += (obs[Running.LAST_T]
+                                                               - obs[Running.SPAN_T])
+        obs[Running.SPAN_T], obs[Running.SPAN_J], obs[Running.SPAN_MODE] = t, j, mode
+    obs[Running.LAST_T] = t
+    obs[Running.N_ROWS] = n + 1
     if within_spec(t, x, spec):
-        if obs[2] > 0.5 or n == 0:
-            obs[1] = t
-            obs[2] = 0.0
+        if obs[Running.PENDING_BAD] > 0.5 or n == 0:
+            obs[Running.T_CONVERGED] = t
+            obs[Running.PENDING_BAD] = 0.0
     else:
-        obs[2] = 1.0
+        obs[Running.PENDING_BAD] = 1.0
     if registered(x, spec):
-        if obs[6] > 0.5 or n == 0:
-            obs[5] = t
-            obs[6] = 0.0
+        if obs[Running.PENDING_UNREGISTERED] > 0.5 or n == 0:
+            obs[Running.T_REGISTERED] = t
+            obs[Running.PENDING_UNREGISTERED] = 0.0
     else:
-        obs[6] = 1.0
+        obs[Running.PENDING_UNREGISTERED] = 1.0
     st = max(abs(x[S.PHI1]), abs(x[S.PHI2]))
-    if st > obs[3]:
-        obs[3] = st
+    if st > obs[Running.MAX_STEER]:
+        obs[Running.MAX_STEER] = st
     c1, s1, c2, s2 = steering_trig(x, trig)  # the period's first stage meets these angles
     d = abs(gen.constraint_error_trig(x[S.X], x[S.Y], x[S.THETA1_DOT], x[S.THETA2_DOT], c1, s1,
                                       c2, s2, p[0], p[1])[0])
-    if d > obs[4]:
-        obs[4] = d
+    if d > obs[Running.MAX_DELTA]:
+        obs[Running.MAX_DELTA] = d
 
 
 @njit(inline="always")
@@ -184,13 +185,51 @@ def work_size(delay_samples):
     return 10 * (N_STATE + 4) + 64 + N_WARM + (delay_samples + 1) * N_STATE
 
 
-@njit
-def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
-        max_chain, max_jumps, ap, sp, rng, cp, compliant, spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, edges, ob):
-    """The loop.  ``edges``: the controller reads the observer's estimate
+@njit(inline="always")
+def observer_sample(k, t, x, u, nz, ap, ob, y):
+    """``sensing = "edges"``: the observer's tick on sample k of the true state ``x`` under
+    the held command ``u``, the estimate the controller reads into ``y``, and the records
     (:func:`~sheetsteer.estimation.observer.observer_tick` on the arrays of the tuple ``ob``,
-    an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records)."""
+    in the order of :meth:`~sheetsteer.engines.sensing.EdgeObserver.kernel_arrays`)."""
+    n = N_STATE
+    observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
+                  ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
+                  ob[14], ob[15], ob[16], ob[17], ob[18], ob[24], ob[25], ob[26])
+    controller_view(ob[5], ob[12], ob[4], y)
+    for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
+        ob[19][k, i] = ob[5][i]
+    for i in range(n):
+        ob[1][i] = x[i]
+        ob[22][k, i] = x[i]
+    for i in range(3):
+        ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
+        for i2 in range(3):
+            ob[20][k, i, i2] = ob[6][i, i2]
+    ob[21][k] = t
+    ob[0][0] = t
+
+
+@njit
+def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
+    """The loop, from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.sampled`).
+
+    Parameters: a :class:`~.kernel_io.RunSpec`, the :class:`~.kernel_io.Edges`, the
+    :class:`~.kernel_io.LoopControl` and :class:`~.kernel_io.LoopHardware`, the sensors'
+    noise generator ``rng``, where the rows and jumps go (:class:`~.kernel_io.RowBuffers`,
+    :class:`~.kernel_io.JumpBuffers`), the work block (:func:`work_size`), the samples
+    (one row per control period, :func:`record_sample`) and ``ob``: with
+    ``hw.edge_sensing`` the controller reads the observer's estimate (:func:`observer_sample`
+    on the arrays of ``ob``, an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s).
+    Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.LoopFigures`.
+    """
+    x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
+    e_src, e_dst, e_gid = edges.source, edges.target, edges.guard
+    e_prio, e_dwell = edges.priority, edges.min_dwell
+    period, n_ticks, n_sub = loop.period, loop.n_ticks, loop.n_sub
+    max_chain, max_jumps = loop.max_chain, loop.max_jumps
+    ap, sp, cp, compliant = hw.actuators, hw.sensors, hw.contact, hw.compliant
+    record = rows.record
+    jt, je, jx = jumps.t, jumps.edge, jumps.x_minus
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
@@ -211,7 +250,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     fail = wk[o + 27:o + 29]  # [unused, worst balance ratio]
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]
-    obs = wk[o + 32:o + 47]
+    obs = wk[o + 32:o + 32 + N_RUNNING]
     nz = wk[o + 47:o + 47 + N_NOISE]  # this sample's noise draws
     warm = wk[o + 64:o + 64 + N_WARM]  # the force balance's warm-start memory
     trig = warm[W_STEER:]  # its steering sin/cos memory (the rigid plant's too)
@@ -220,11 +259,11 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     z[:n] = x0
     p_b, spec_b = borrow(p), borrow(spec)
     noisy = sp[P_NOISE] > 0.0
-    o_t, o_j, o_m, o_x, o_s = borrow(o_t), borrow(o_j), borrow(o_m), borrow(o_x), borrow(o_s)
+    o_s = borrow(samples)
     max_slip_speed = 0.0
     singular = 0
     chain = np.empty(max_chain + 1, np.int64)
-    status = ST_OK
+    status = Status.END_OF_TIME
     mode = mode0
     t_entry = 0.0
     j = 0
@@ -239,22 +278,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             x[i] = z[i]
         if noisy:  # drawn here, in noise_draws' order: no (n_ticks, 7) block per run
             draw_noise(rng, nz)
-        if edges:
-            observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
-                          ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
-                          ob[14], ob[15], ob[16], ob[17], ob[18], ob[24], ob[25], ob[26])
-            controller_view(ob[5], ob[12], ob[4], y)
-            for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
-                ob[19][k, i] = ob[5][i]
-            for i in range(n):
-                ob[1][i] = x[i]
-                ob[22][k, i] = x[i]
-            for i in range(3):
-                ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
-                for i2 in range(3):
-                    ob[20][k, i, i2] = ob[6][i, i2]
-            ob[21][k] = t
-            ob[0][0] = t
+        if hw.edge_sensing:
+            observer_sample(k, t, x, u, nz, ap, ob, y)
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins
@@ -275,14 +300,13 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             m = e_dst[best]
             t_entry = t
         if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
-            observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x, trig)
-            status = ST_ZENO
+            record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
+            status = Status.ZENO
             zeno_edge = chain[n_c - 1]
             break
         for c in range(n_c):
             e = chain[c]
-            observe(t, j, e_src[e], x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x,
-                    trig)
+            record_row(t, j, e_src[e], x, p_b, spec_b, obs, rows, trig)
             j += 1
             jt[n_j] = t
             je[n_j] = e
@@ -304,9 +328,9 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             singular += 1  # a singular matrix: hold the last command for this sample
         if record:
             record_sample(o_s, k, t, mode, y, u)
-        observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x, trig)
+        record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
         if n_j > max_jumps:
-            status = ST_MAX_JUMPS
+            status = Status.MAX_JUMPS
             break
         if k == n_ticks:
             break
@@ -338,7 +362,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             slip[1] += sb * h
             max_slip_speed = max(max_slip_speed, max(sa, sb))
         if compliant and not fail[1] <= BALANCE_FAIL_RATIO:
-            status = ST_BALANCE
+            status = Status.SOLVER_FAILURE
             t_fail = t
             break
         finite = True
@@ -346,27 +370,14 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             if not math.isfinite(z[i]):
                 finite = False
         if not finite:
-            status = ST_NAN
+            status = Status.NAN_STATE
             t_fail = t + h
             break
     # close the last hybrid-time interval
-    obs[11 + int(obs[9])] += obs[10] - obs[7]
-    met = np.empty(N_METRICS)
-    met[0] = obs[1] if obs[2] < 0.5 else -1.0  # t_converged (rows only; success checked later)
-    met[1] = obs[3]
-    met[2] = obs[4]
-    met[3:7] = obs[11:15]
-    met[7] = obs[0]
-    met[8] = n_j
-    met[9] = status
-    met[10] = singular
-    met[11:15] = sat
-    met[15:17] = slip
-    met[17] = max_slip_speed
-    met[18] = obs[5] if obs[6] < 0.5 else -1.0  # registered from then to the end
-    met[19] = fail[1]
-    met[20] = t_fail
-    met[21] = obs[10]  # time of the last row
-    met[22] = zeno_edge
-    return x.copy(), mode, met
-
+    obs[Running.TIME_Q1 + int(obs[Running.SPAN_MODE])] += (obs[Running.LAST_T]
+                                                           - obs[Running.SPAN_T])
+    t_reg = obs[Running.T_REGISTERED] if obs[Running.PENDING_UNREGISTERED] < 0.5 else -1.0
+    figures = LoopFigures(singular, sat[0], sat[1], sat[2], sat[3], slip[0], slip[1],
+                          max_slip_speed, t_reg, fail[1], t_fail, zeno_edge)
+    return KernelOut(x.copy(), mode, obs[Running.LAST_T],
+                     row_metrics(obs, obs[Running.TIME_Q1:], n_j, status), figures)

@@ -48,19 +48,23 @@ from functools import cache
 
 import numpy as np
 
+from sheetsteer.engines.kernel_io import (
+    EventConstants,
+    FastCounts,
+    RowMetrics,
+    StepControl,
+    edges_of,
+    jump_buffers,
+    row_buffers,
+    run_spec,
+)
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause
-from sheetsteer.model.state import N_STATE, STATE_LABELS
-from sheetsteer.nips.compiled import MODES, mode_index
+from sheetsteer.model.state import STATE_LABELS
+from sheetsteer.nips.compiled import MODES
 from sheetsteer.problem import Problem
 
-#: the kernel's status codes, in order
-STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationCause.ZENO,
-          TerminationCause.NAN_STATE, TerminationCause.LEFT_DOMAIN,
-          TerminationCause.SOLVER_FAILURE, TerminationCause.FLOW_ERROR)
-METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
-                "time_q3", "time_q4", "n_rows", "n_jumps", "status", "n_steps", "n_rhs",
-                "n_steps_q1", "n_steps_q2", "n_steps_q3", "n_steps_q4", "n_rejected",
-                "n_tail_tries", "t_exact_tail", "n_tail_rows")
+#: the names of the figures a run's metrics hold (the kernel's, by name)
+METRIC_NAMES = RowMetrics._fields + FastCounts._fields
 
 
 class FastEngineUnavailable(RuntimeError):
@@ -113,37 +117,32 @@ def run_fast(pb: Problem, record: bool = True, exact_tail: bool = True):
     first_call = not run.overloads  # this call compiles the kernel or loads numba's cache
     sc, so, ev = pb.scenario, pb.scenario.solver, pb.events
     e = pb.edges
-    n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16 if record else 1
-    o_t = np.empty(n_rows)
-    o_j = np.empty(n_rows, np.int64)
-    o_m = np.empty(n_rows, np.int64)
-    o_x = np.empty((n_rows, N_STATE))
-    nj = so.max_jumps + 1
-    jt, je = np.empty(nj), np.empty(nj, np.int64)
-    jxm, jxp = np.empty((nj, N_STATE)), np.empty((nj, N_STATE))
-    A, B, C, E, Pd = _tableau()
+    n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16
+    rows = row_buffers(n_rows, record)
+    jb = jump_buffers(so.max_jumps + 1, resets=True)
+    step = StepControl(so.rtol, so.atol, pb.max_steps, so.sample_dt_s, exact_tail, *_tableau())
+    events = EventConstants(so.max_jumps, ev.zeno_max_jumps, ev.zeno_window_s,
+                            ev.guard_subsamples, ev.event_xtol_s, ev.guard_tol)
     t0 = time.perf_counter()
-    x_end, mode_end, t_end, m = run(
-        pb.x0, mode_index(pb.mode0), 0.0, sc.t_end_s, pb.params, *e.arrays(),
-        so.rtol, so.atol, pb.max_steps, so.sample_dt_s, so.max_jumps, ev.zeno_max_jumps,
-        ev.zeno_window_s, ev.guard_subsamples, ev.event_xtol_s, ev.guard_tol,
-        A, B, C, E, Pd, pb.spec, record, o_t, o_j, o_m, o_x, jt, je, jxm, jxp,
-        exact_tail)
+    out = run(run_spec(pb), edges_of(e), step, events, rows, jb)
     wall = time.perf_counter() - t0
-    status = STATUS[int(m[9])]
-    n_j = int(m[8])
+    m, x_end, mode_end, t_end = out.rows, out.x_end, out.mode_end, out.t_end
+    status = m.status.cause
+    n_j = m.n_jumps
+    jt, je, jxm, jxp = jb
     jumps = [Jump(float(jt[k]), k + 1, e.names[je[k]], MODES[e.source[je[k]]],
                   MODES[e.target[je[k]]], jxm[k].copy(), jxp[k].copy()) for k in range(n_j)]
     sol = None
     if record:
-        n = min(int(m[7]), n_rows)
+        o_t, o_j, o_m, o_x = rows.t, rows.j, rows.mode, rows.x
+        n = min(m.n_rows, n_rows)
         modes = np.empty(n, dtype=object)
         for k in range(n):
             modes[k] = MODES[o_m[k]]
         sol = HybridSolution(t=o_t[:n].copy(), j=o_j[:n].copy(), mode=modes, x=o_x[:n].copy(),
                              state_labels=STATE_LABELS, jumps=jumps, termination=status,
                              message=_message(status, t_end, MODES[mode_end], jumps))
-    metrics = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
+    metrics = {**m._asdict(), **out.own._asdict()}
     metrics.update(x_end=x_end, mode_end=MODES[mode_end], t_end=t_end, jumps=jumps,
                    termination=status, includes_compile=first_call,
                    message=_message(status, t_end, MODES[mode_end], jumps))

@@ -46,6 +46,16 @@ import time
 
 import numpy as np
 
+from sheetsteer.engines.kernel_io import (
+    LoopControl,
+    LoopFigures,
+    LoopHardware,
+    RowMetrics,
+    edges_of,
+    jump_buffers,
+    row_buffers,
+    run_spec,
+)
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.hybrid.sampled import MAX_CHAIN
 from sheetsteer.model.actuators import ACTUATORS, Actuators, pack_actuators
@@ -196,14 +206,8 @@ def loop_extras(pb: Problem, sat, singular_samples: int, slip_mm, max_slip_speed
 
 
 # --- the compiled loop -----------------------------------------------------------------
-#: the kernel's status codes, in order (see _sampled_kernel.ST_*)
-STATUS = (TerminationCause.END_OF_TIME, TerminationCause.MAX_JUMPS, TerminationCause.ZENO,
-          TerminationCause.NAN_STATE, TerminationCause.SOLVER_FAILURE)
-METRIC_NAMES = ("t_converged", "max_abs_steer_rad", "max_abs_delta", "time_q1", "time_q2",
-                "time_q3", "time_q4", "n_rows", "n_jumps", "status", "singular_samples",
-                "sat_steer1", "sat_steer2", "sat_wheel1", "sat_wheel2", "slip_nip1",
-                "slip_nip2", "max_slip_speed", "t_registered", "balance_ratio", "t_fail",
-                "t_last", "zeno_edge")
+#: the names of the figures a compiled run's metrics hold (the kernel's, by name)
+METRIC_NAMES = RowMetrics._fields + LoopFigures._fields + ("t_last",)
 
 _KERNEL = None
 
@@ -240,15 +244,10 @@ def run_sampled_fast(pb: Problem, record: bool = True):
     so = sc.solver
     e = pb.edges
     n_rows = n_ticks + so.max_jumps + MAX_CHAIN + 4 if record else 1
-    o_t = np.empty(n_rows)
-    o_j = np.empty(n_rows, np.int64)
-    o_m = np.empty(n_rows, np.int64)
-    o_x = np.empty((n_rows, N_STATE))
-    nj = so.max_jumps + MAX_CHAIN + 2
-    jt, je, jx = np.empty(nj), np.empty(nj, np.int64), np.empty((nj, N_STATE))
+    rows = row_buffers(n_rows, record)
+    jb = jump_buffers(so.max_jumps + MAX_CHAIN + 2, resets=False)
     o_s = np.full((n_ticks + 1 if record else 1, N_SAMPLE), np.nan)
     rng = noise_generator(sc.sensors)  # the kernel draws noise_draws' numbers itself
-    compliant = sc.contact.plant == "compliant"
     from sheetsteer.engines._sampled_kernel import work_size
 
     work = np.zeros(work_size(sc.sensors.delay_samples))  # held here: the kernel borrows it
@@ -261,21 +260,22 @@ def run_sampled_fast(pb: Problem, record: bool = True):
         observer = EdgeObserver(pb, 1.0 / rate, n_ticks + 1,
                                 noise_draws(sc.sensors, n_ticks + 1))
     ob = observer.kernel_arrays() if observer is not None else idle_kernel_arrays()
+    loop = LoopControl(1.0 / rate, n_ticks, sc.sampled.plant_substeps, MAX_CHAIN, so.max_jumps)
+    hw = LoopHardware(pack_actuators(sc.actuators), pack_sensors(sc.sensors),
+                      pack_contact(sc.contact), sc.contact.plant == "compliant",
+                      observer is not None)
     t0 = time.perf_counter()
-    x_end, mode_end, m = run(
-        pb.x0, mode_index(pb.mode0), 1.0 / rate, sc.t_end_s, n_ticks,
-        sc.sampled.plant_substeps, pb.params, e.source, e.target, e.guard, e.priority,
-        e.min_dwell_s, MAX_CHAIN, so.max_jumps, pack_actuators(sc.actuators),
-        pack_sensors(sc.sensors), rng, pack_contact(sc.contact), compliant, pb.spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, observer is not None, ob)
+    out = run(run_spec(pb), edges_of(e), loop, hw, rng, rows, jb, work, o_s, ob)
     wall = time.perf_counter() - t0
-    met = dict(zip(METRIC_NAMES, m.tolist(), strict=True))
+    x_end, mode_end = out.x_end, out.mode_end
+    met = {**out.rows._asdict(), **out.own._asdict(), "t_last": out.t_end}
     if record:
         written = ~np.isnan(o_s[:, 0])
         n_s = int(np.count_nonzero(written))  # the rows are written in order: a view
         met["samples"] = o_s[:n_s] if written[:n_s].all() else o_s[written]
-    status = STATUS[int(met["status"])]
-    n_j = int(met["n_jumps"])
+    status = out.rows.status.cause
+    n_j = out.rows.n_jumps
+    jt, je, jx = jb.t, jb.edge, jb.x_minus
     jumps = []
     for k in range(n_j):
         ed = int(je[k])
@@ -288,9 +288,9 @@ def run_sampled_fast(pb: Problem, record: bool = True):
         table = np.empty(len(MODES), dtype=object)
         for i, mode in enumerate(MODES):  # one by one: a str enum must stay an enum
             table[i] = mode
-        modes = table[o_m[:n]]  # one gather, not a Python loop over 20,000 rows
+        modes = table[rows.mode[:n]]  # one gather, not a Python loop over 20,000 rows
         # views of this run's own buffers (no copy: 1.5 MB a 10 s run at 2 kHz)
-        sol = HybridSolution(t=o_t[:n], j=o_j[:n], mode=modes, x=o_x[:n],
+        sol = HybridSolution(t=rows.t[:n], j=rows.j[:n], mode=modes, x=rows.x[:n],
                              state_labels=STATE_LABELS, jumps=jumps, termination=status,
                              message=message)
     sat = [met["sat_steer1"], met["sat_steer2"], met["sat_wheel1"], met["sat_wheel2"]]
