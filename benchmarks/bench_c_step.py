@@ -85,7 +85,7 @@ def machine() -> str:
 
 def python_step_us(pb, samples: np.ndarray) -> float:
     """Mean Controller.step time [us] of the Python controller on the recorded samples."""
-    from sheetsteer.engines.sampled import MEASURED
+    from sheetsteer.model.state import MEASURED
 
     ctl = pb.controller()
     y = np.zeros(9)

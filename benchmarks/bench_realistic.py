@@ -79,10 +79,10 @@ START_UP = {
     "  of which scipy.integrate/optimize, no longer imported (before)":
         "import sheetsteer.cli, time; t=time.perf_counter(); import scipy.integrate, "
         "scipy.optimize; print(time.perf_counter()-t)",
-    "load the compiled loop (numba cache)": "from sheetsteer.engines import sampled; "
-                                            "print(sampled.warmup())",
+    "load the compiled loop (numba cache)": "from sheetsteer.engines import compiled_loop; "
+                                            "print(compiled_loop.warmup())",
     "fork 2 workers (a local sweep now)":
-        "import time; from sheetsteer.engines import sampled; sampled.warmup(); "
+        "import time; from sheetsteer.engines import compiled_loop; compiled_loop.warmup(); "
         "import multiprocessing as mp; from concurrent.futures import ProcessPoolExecutor; "
         "t=time.perf_counter(); ex=ProcessPoolExecutor(2, mp_context=mp.get_context('fork')); "
         "list(ex.map(abs, [1, 2])); print(time.perf_counter()-t); ex.shutdown()",
@@ -104,19 +104,19 @@ def main() -> None:
     args = ap.parse_args()
 
     from sheetsteer import paper_scenario, simulate
-    from sheetsteer.engines import sampled
-    from sheetsteer.engines.sampled import run_sampled_fast
+    from sheetsteer.engines import compiled_loop
     from sheetsteer.problem import Problem
 
     print(f"machine: {machine()}")
     print(f"at the start: {load()}")
     t0 = time.perf_counter()
-    sampled.warmup()
+    compiled_loop.warmup()
     print(f"compiled loop ready in {time.perf_counter() - t0:.2f} s in this process "
           "(cache load, or compile on a cold cache)")
     if not args.quick:
-        cold = subprocess.run([sys.executable, "-c", "from sheetsteer.engines import sampled; "
-                               "print(sampled.warmup())"], capture_output=True, text=True,
+        cold = subprocess.run([sys.executable, "-c",
+                               "from sheetsteer.engines import compiled_loop; "
+                               "print(compiled_loop.warmup())"], capture_output=True, text=True,
                               env={**os.environ, "NUMBA_CACHE_DIR": tempfile.mkdtemp()})
         print(f"cold compile of the compiled loop (empty cache): {float(cold.stdout):.1f} s")
 
@@ -153,11 +153,11 @@ def main() -> None:
     for plant in ("rigid", "compliant"):
         pb = Problem.from_scenario(paper_scenario(control_rate_hz=2000.0, sensor_noise=True,
                                                   plant=plant, t_end_s=15.0))
-        run_sampled_fast(pb, record=False)
+        compiled_loop.run(pb, record=False)
         k = 5
         c0 = time.process_time()
         for _ in range(k):
-            run_sampled_fast(pb, record=False)
+            compiled_loop.run(pb, record=False)
         per_run = (time.process_time() - c0) / k
         print(f"  {plant:9s}  {per_run * 1e3:6.1f} ms per run, {per_run / 30000 * 1e9:6.0f} ns "
               f"per period  (one core: {1 / per_run:5.0f} runs/s)")

@@ -14,7 +14,7 @@ worktree, each in its own process, alternately (so both see the same load):
 
 (d) one 15 s box run on the continuous fast engine, warm: the median over
     ``--repeat`` runs of each of ``--cases`` seeded box cases (and the paper
-    scenario), wall clock and CPU time, the kernel alone (``run_fast``) and the
+    scenario), wall clock and CPU time, the kernel alone (``fast.run``) and the
     whole run (``run_metrics``: scenario -> Problem -> kernel -> metrics row);
 (e) ``sheetsteer sweep --n N`` (continuous core box) end to end: the whole
     command's wall clock, start-up included, in runs/s.
@@ -45,6 +45,16 @@ from sheetsteer.problem import Problem
 from sheetsteer.simulate import run_metrics
 n_cases, repeat = int(sys.argv[1]), int(sys.argv[2])
 fast.warmup()
+
+
+def kernel_run(pb):  # (steps, t_converged, x_end) of a run without rows, in this tree's API
+    if hasattr(fast, "run_fast"):  # a baseline before the engine contract
+        steps, t_conv, x_end = kernel_run(pb)
+        return m["n_steps"], m["t_converged"], m["x_end"]
+    run = fast.run(pb, record=False)
+    return run.figures["n_steps"], run.rows.t_converged, run.x_end
+
+
 rng = np.random.default_rng(2026)
 box = np.column_stack([rng.uniform(-20, 20, n_cases), rng.uniform(-10, 10, n_cases),
                        rng.uniform(-5, 5, n_cases)])
@@ -53,18 +63,18 @@ for k, case in enumerate([None] + [tuple(v) for v in box]):
     over = {} if case is None else dict(zip(("x0_mm", "y0_mm", "phi0_deg"), case))
     sc = paper_scenario(t_end_s=15.0, **over)
     pb = Problem.from_scenario(sc)
-    fast.run_fast(pb, record=False)
+    kernel_run(pb)
     rows = []
     for _ in range(repeat):
         c0, w0 = time.thread_time(), time.perf_counter()
-        _, m, _ = fast.run_fast(pb, record=False)
+        steps, t_conv, x_end = kernel_run(pb)
         c1, w1 = time.thread_time(), time.perf_counter()
         run_metrics(sc)
         rows.append((w1 - w0, c1 - c0, time.perf_counter() - w1))
     a = np.median(np.array(rows), axis=0)
     out["paper" if case is None else f"box{k}"] = dict(
-        kernel_wall=a[0], kernel_cpu=a[1], run_wall=a[2], steps=m["n_steps"],
-        t_converged=m["t_converged"], x_end=list(map(float, m["x_end"][:3])))
+        kernel_wall=a[0], kernel_cpu=a[1], run_wall=a[2], steps=steps,
+        t_converged=t_conv, x_end=list(map(float, x_end[:3])))
 print("JSON" + json.dumps(out))
 """
 

@@ -150,17 +150,18 @@ def main() -> None:
           f"{os.getloadavg()[0]:.2f}, numba {numba.__version__}")
     fast.warmup()
     pb = Problem.from_scenario(sc)
-    _, m, _ = fast.run_fast(pb, record=False)
-    kern = median_time(lambda: fast.run_fast(pb, record=False), args.repeat)
+    run = fast.run(pb, record=False)
+    m = {**run.rows._asdict(), **run.figures, "termination": run.termination}
+    kern = median_time(lambda: fast.run(pb, record=False), args.repeat)
     whole = median_time(lambda: run_metrics(sc), args.repeat)
     build = median_time(lambda: Problem.from_scenario(sc), args.repeat)
     print(f"case: {over or 'paper scenario'}, t_end {args.t_end} s; status "
           f"{m['termination'].value}, t_converged {m['t_converged']:.3f} s")
-    print(f"CPU time, medians: kernel (run_fast, record=False) {kern * 1e3:.3f} ms; run_metrics "
+    print(f"CPU time, medians: kernel (fast.run, record=False) {kern * 1e3:.3f} ms; run_metrics "
           f"(scenario -> row) {whole * 1e3:.3f} ms; Problem.from_scenario {build * 1e3:.3f} ms")
 
     # -- counts
-    names = fast.METRIC_NAMES
+    names = tuple(m)
     have_modes = "n_steps_q1" in names
     steps = [m[f"n_steps_q{k}"] for k in range(1, 5)] if have_modes else None
     times = [m[f"time_q{k}"] for k in range(1, 5)]

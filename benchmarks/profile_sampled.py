@@ -9,7 +9,7 @@ process with ``perf record -p`` over N runs of the paper scenario (2 kHz,
 sensor noise, 15 s simulated) and prints ``perf report``'s flat profile.  The
 Python garbage collector is frozen first, as in a sweep's workers.  Kernel
 functions appear as ``module.function``; those LLVM inlined into their caller
-count as the caller (``_sampled_kernel.run`` holds the loop itself, the inlined
+count as the caller (``_compiled_loop_kernel.run`` holds the loop itself, the inlined
 RK4 stages and row bookkeeping).  Needs ``perf`` (linux-tools) and
 ``perf_event_paranoid`` <= 2.
 """
@@ -72,16 +72,16 @@ def main() -> None:
     os.environ["NUMBA_CACHE_DIR"] = cache  # before numba loads: compile, do not load a cache
 
     from sheetsteer import paper_scenario
-    from sheetsteer.engines import _sampled_kernel, sampled
+    from sheetsteer.engines import _compiled_loop_kernel, compiled_loop
     from sheetsteer.problem import Problem
 
     t0 = time.perf_counter()
-    sampled.warmup()
+    compiled_loop.warmup()
     print(f"compiled in {time.perf_counter() - t0:.1f} s; "
-          f"{write_perf_map(_sampled_kernel.run)} functions mapped")
+          f"{write_perf_map(_compiled_loop_kernel.run)} functions mapped")
     pb = Problem.from_scenario(paper_scenario(control_rate_hz=2000.0, sensor_noise=True,
                                               plant=args.plant, t_end_s=15.0))
-    sampled.run_sampled_fast(pb, record=False)
+    compiled_loop.run(pb, record=False)
     gc.collect()
     gc.freeze()
     data = os.path.join(cache, "perf.data")
@@ -90,7 +90,7 @@ def main() -> None:
     time.sleep(1.0)  # perf attaches
     c0 = time.process_time()
     for _ in range(args.runs):
-        sampled.run_sampled_fast(pb, record=False)
+        compiled_loop.run(pb, record=False)
     cpu = (time.process_time() - c0) / args.runs
     perf.send_signal(signal.SIGINT)
     perf.wait()

@@ -22,17 +22,17 @@ def pytest_configure(config):
 
     if not numba.config.DISABLE_JIT:  # numba was imported before this plugin
         raise pytest.UsageError("mutation runs need NUMBA_DISABLE_JIT=1 in the environment")
-    from sheetsteer.engines import _fast_kernel, _sampled_kernel
+    from sheetsteer.engines import _compiled_loop_kernel, _fast_kernel
 
-    # fast.run_fast and sampled.run_sampled_fast ask the numba dispatcher whether this
+    # fast.run and compiled_loop.run ask the numba dispatcher whether this
     # call compiles; a plain function has no signatures: treat every call as the first
-    for loop in (_fast_kernel.run, _sampled_kernel.run):
+    for loop in (_fast_kernel.run, _compiled_loop_kernel.run):
         if not hasattr(loop, "signatures"):
             loop.signatures = []
     # the compiled sampled loop's ``borrow`` is a numba intrinsic (an array view without
     # reference counting), which has no pure-Python body: as Python it is the array itself
-    if not callable(getattr(_sampled_kernel.borrow, "py_func", None)):
-        _sampled_kernel.borrow = lambda arr: arr
+    if not callable(getattr(_compiled_loop_kernel.borrow, "py_func", None)):
+        _compiled_loop_kernel.borrow = lambda arr: arr
 
 
 # Tests left out of mutation runs here rather than by ``--ignore`` in pyproject.toml

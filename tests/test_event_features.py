@@ -21,9 +21,7 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario
-from sheetsteer.engines.fast import run_fast
-from sheetsteer.engines.reference import run_reference
-from sheetsteer.engines.sampled import simulate_sampled
+from sheetsteer.engines import fast, python_loop, reference
 from sheetsteer.hybrid import TerminationCause
 from sheetsteer.model.params import MechanismParams
 from sheetsteer.model.state import S
@@ -66,14 +64,14 @@ def problem(engine: str, *, mode0: SheetMode | None = None, wheels: float | None
 def run(pb: Problem, engine: str):
     """(jumps, termination) of one run on ``engine``."""
     if engine == "reference":
-        sol, _ = run_reference(pb)
-        return sol.jumps, sol.termination
+        run = reference.run(pb)
+        return run.jumps, run.termination
     if engine == "fast":
-        _, m, _ = run_fast(pb, record=False)
-        return m["jumps"], m["termination"]
+        run = fast.run(pb, record=False)
+        return run.jumps, run.termination
     assert pb.scenario.sampled.control_rate_hz == RATE_HZ
-    sol, _, _ = simulate_sampled(pb)
-    return sol.jumps, sol.termination
+    run = python_loop.run(pb)
+    return run.jumps, run.termination
 
 
 def edges(jumps) -> list[str]:
@@ -102,7 +100,7 @@ DWELL_CASE = dict(mode0=Q1, wheels=0.3, steer_deg=5.0, t_end_s=0.05)
 def guard_off_time() -> float:
     """When the q1 flow of DWELL_CASE lifts the slower wheel above LOW (no jump taken)."""
     pb = problem("reference", **DWELL_CASE, min_dwell_s=0.04)
-    sol, _ = run_reference(pb)
+    sol = reference.run(pb).solution
     assert not sol.jumps
     speed = np.minimum(np.abs(sol.state("theta1_dot")), np.abs(sol.state("theta2_dot")))
     above = np.flatnonzero(speed > LOW)

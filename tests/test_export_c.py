@@ -20,7 +20,7 @@ import pytest
 
 from sheetsteer import on_the_fly_scenario, paper_scenario
 from sheetsteer.cli import main
-from sheetsteer.engines.sampled import n_samples
+from sheetsteer.engines.python_loop import n_samples
 from sheetsteer.export import c as export_c
 from sheetsteer.export.ctranslate import D, TranslationError, Translator
 from sheetsteer.nips.automaton import N_PACKED

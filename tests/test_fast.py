@@ -120,13 +120,16 @@ def test_exact_tail_of_q4_matches_the_integrated_run():
     DOPRI5 to the end (plumbing), and with the reference engine's own integration
     (scipy's RK45 simulator) at the same sample times; the metrics are unchanged.
     """
-    from sheetsteer.engines.fast import run_fast
+    from sheetsteer.engines import fast
     from sheetsteer.problem import Problem
 
     sc = paper_scenario(t_end_s=15.0)  # a box run's length
     pb = Problem.from_scenario(sc)
-    sol1, m1, _ = run_fast(pb, record=True, exact_tail=True)
-    sol0, m0, _ = run_fast(pb, record=True, exact_tail=False)
+    run1 = fast.run(pb, record=True, exact_tail=True)
+    run0 = fast.run(pb, record=True, exact_tail=False)
+    sol1, sol0 = run1.solution, run0.solution
+    m1 = {**run1.rows._asdict(), **run1.figures}
+    m0 = {**run0.rows._asdict(), **run0.figures}
     t_tail = m1["t_exact_tail"]
     assert 3.0 < t_tail < 10.0 and m1["n_steps"] < m0["n_steps"] - 100
     assert m0["t_exact_tail"] == -1.0
@@ -147,8 +150,10 @@ def test_exact_tail_of_q4_matches_the_integrated_run():
     for key in ("t_converged", "max_abs_steer_rad", "max_abs_delta", "n_rows", "n_jumps"):
         assert m1[key] == pytest.approx(m0[key], rel=1e-9, abs=1e-12), key
     # the sweep's path (no rows) stops looking at samples once none can change a metric
-    _, m2, _ = run_fast(pb, record=False)
+    run2 = fast.run(pb, record=False)
+    assert run2.solution is None
+    m2 = {**run2.rows._asdict(), **run2.figures}
     assert 0 < m2["n_tail_rows"] < 2000
     for key in ("t_converged", "max_abs_steer_rad", "max_abs_delta", "n_rows"):
         assert m2[key] == pytest.approx(m0[key], rel=1e-9, abs=1e-12), key
-    np.testing.assert_allclose(m2["x_end"], m0["x_end"], rtol=0, atol=1e-7)
+    np.testing.assert_allclose(run2.x_end, run0.x_end, rtol=0, atol=1e-7)

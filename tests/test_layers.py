@@ -173,7 +173,7 @@ def _compiled_sources(mod_path: str) -> set[str]:
 
 @pytest.mark.parametrize("module, kernel", [
     ("sheetsteer.engines._fast_kernel", "engines/_fast_kernel.py"),
-    ("sheetsteer.engines._sampled_kernel", "engines/_sampled_kernel.py"),
+    ("sheetsteer.engines._compiled_loop_kernel", "engines/_compiled_loop_kernel.py"),
     ("sheetsteer.model.compliance", "model/compliance.py")])
 def test_a_compiled_kernels_cache_watches_every_source_it_is_built_from(module, kernel):
     """``SOURCES`` decides when numba's cache is dropped: a module of ``@jitable`` code that

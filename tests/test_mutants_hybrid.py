@@ -201,7 +201,7 @@ def test_controller_takes_a_chain_of_edges_within_one_sample():
 
 def test_controller_reports_zeno_beyond_max_chain():
     from sheetsteer.hybrid import Controller, ZenoError
-    from sheetsteer.hybrid.sampled import MAX_CHAIN
+    from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 
     n = MAX_CHAIN + 1  # MAX_CHAIN edges are fine, one more is not
     aut = chain_automaton(n + 1)

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
-from sheetsteer.engines.fast import run_fast
-from sheetsteer.engines.reference import run_reference
+from sheetsteer.engines import fast, reference
 from sheetsteer.hybrid import TerminationCause
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips import spec as spec_rule
@@ -57,13 +56,13 @@ def _q2_with_zero_steering(t_end=0.05):
 def test_a_failing_law_ends_a_compiled_run_with_a_named_cause():
     """No exception, no silent rerun elsewhere: FLOW_ERROR, as the reference engine says."""
     pb = _q2_with_zero_steering()
-    sol, m, _ = run_fast(pb)
-    ref, _ = run_reference(pb)
+    run = fast.run(pb)
+    sol, ref = run.solution, reference.run(pb).solution
     assert sol.termination is TerminationCause.FLOW_ERROR
     assert ref.termination is TerminationCause.FLOW_ERROR
     assert "control law failed" in sol.message and "'q2'" in sol.message
     assert sol.t[-1] == ref.t[-1] == 0.0
-    row = RunMetrics.from_fast(m).row()
+    row = RunMetrics.of(run.engine, run.rows, run.x_end, run.message, run.extras).row()
     assert row["engine"] == "fast" and row["status"] == "flow-error" and not row["converged"]
 
 

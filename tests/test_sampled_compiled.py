@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
-from sheetsteer.engines import sampled
+from sheetsteer.engines import compiled_loop, python_loop
 from sheetsteer.hybrid import TerminationCause
 from sheetsteer.model.state import S
 from sheetsteer.nips.automaton import P
@@ -135,7 +135,7 @@ def test_sweep_row_is_the_recorded_runs_metrics():
     """record=False (a sweep's run) keeps the same figures as the recorded run's rows."""
     for sc in (paper_scenario(plant="compliant", t_end_s=4.0, **REALISTIC),
                on_the_fly_scenario(500.0, timing_error_mm=0.5, **REALISTIC)):
-        _, m, _ = sampled.run_sampled_fast(Problem.from_scenario(sc), record=False)
+        m = compiled_loop.run(Problem.from_scenario(sc), record=False).figures
         s = simulate(sc).summary()
         if sc.reference.process_speed_mm_s > 0:
             assert m["timing_error_mm"] == pytest.approx(s["timing_error_mm"], abs=1e-12)
@@ -165,7 +165,7 @@ def test_noise_is_drawn_as_seven_per_sample_from_the_seed():
     assert np.array_equal(noise_draws(p, 50), by_sample)
     # the compiled loop draws its own, sample by sample, with numba's Generator: NumPy's
     # ziggurat, so the very same numbers (over a whole 15 s run's worth of samples)
-    from sheetsteer.engines._sampled_kernel import draw_noise
+    from sheetsteer.engines._compiled_loop_kernel import draw_noise
     from sheetsteer.sensing.measurement import N_NOISE, noise_generator
 
     n = 30_001
@@ -204,13 +204,13 @@ def test_saturated_wheel_ramp_is_the_accel_limit_times_time(engine):
 
 # --- failures end the run with a named cause, in both loops, never an exception ------------
 def _both(pb):
-    fast, m, _ = sampled.run_sampled_fast(pb, record=True)
-    ref, _, _ = sampled.simulate_sampled(pb)
+    run = compiled_loop.run(pb, record=True)
+    fast, ref = run.solution, python_loop.run(pb).solution
     assert fast.termination is ref.termination and fast.message == ref.message
     assert len(fast.t) == len(ref.t) and np.array_equal(fast.mode, ref.mode)
-    _, m_norec, _ = sampled.run_sampled_fast(pb, record=False)
-    assert m_norec["termination"] is fast.termination
-    return fast, m
+    norec = compiled_loop.run(pb, record=False)
+    assert norec.termination is fast.termination and norec.solution is None
+    return fast, run
 
 
 def test_a_zeno_chain_is_named():
@@ -247,7 +247,7 @@ def test_a_non_converging_force_balance_is_named():
                              creep_lat_n_per_mm_s=1e-6, friction_limit_n=1e-9, **REALISTIC)
     fast, m = _both(Problem.from_scenario(sc))
     assert fast.termination is TerminationCause.SOLVER_FAILURE
-    assert "force balance" in fast.message and m["balance_ratio"] > 1e-6
+    assert "force balance" in fast.message and m.figures["balance_ratio"] > 1e-6
     row = run_metrics(sc)  # a sweep row: no exception, the cause in status and message
     assert row.status == "solver-failure" and "force balance" in row.message
     assert row.engine == "sampled-fast"
@@ -263,8 +263,8 @@ def test_a_singular_law_holds_the_command_in_both_loops():
 
     pb = dataclasses.replace(pb, x0=x0, mode0=SheetMode.Q2)
     fast, m = _both(pb)
-    ref_ex = sampled.simulate_sampled(pb)[1]
-    assert fast.success and m["extras"]["singular_samples"] == ref_ex["singular_samples"] > 0
+    ref_ex = python_loop.run(pb).extras
+    assert fast.success and m.extras["singular_samples"] == ref_ex["singular_samples"] > 0
 
 
 def test_compiled_loop_runs_as_python_with_numba_disabled():

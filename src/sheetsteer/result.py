@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from sheetsteer.engines.kernel_io import RowMetrics, Status
 from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
@@ -79,9 +80,9 @@ def estimate_columns(estimates: dict, n: int) -> np.ndarray:
 class RunMetrics:
     """The figures of one run that a sweep keeps: the one record a sweep row comes from.
 
-    Built from a full result (:meth:`SheetResult.metrics`) or from the compiled
-    engine's metrics without a trajectory (:meth:`from_fast`), or for a run
-    that could not start (:meth:`failed`).  ``status`` is ``"ok"`` for a run
+    Built by :meth:`of` from a run's row figures: a compiled loop's own (a run without a
+    trajectory) or a full result's (:meth:`SheetResult.metrics`); or for a run that could
+    not start (:meth:`failed`).  ``status`` is ``"ok"`` for a run
     that reached its end time, else the termination cause (or ``"invalid"``).
     """
 
@@ -136,21 +137,41 @@ class RunMetrics:
         return cls(engine=engine, status=status, message=message, converged=False)
 
     @classmethod
-    def _of(cls, engine: str, ok: bool, termination: str, message: str, t_conv: float | None,
-            x_end: np.ndarray, max_steer_deg: float, max_delta: float, switches: int,
-            time_in: dict[str, float], **sampled: Any) -> RunMetrics:
+    def of(cls, engine: str, rows: RowMetrics, x_end: np.ndarray, message: str,
+           extras: dict) -> RunMetrics:
+        """The record of one run: every engine's, from its row figures.
+
+        Parameters
+        ----------
+        engine : str
+            The engine's name.
+        rows : RowMetrics
+            The run's row figures (a compiled loop's own, or :meth:`SheetResult.row_metrics`).
+        x_end : ndarray
+            The final state.
+        message : str
+            Why the run ended (kept only for a run that did not reach its end).
+        extras : dict
+            The loop's summary figures; a sampled-data loop's (``"loop": "sampled"``) give
+            the saturation, slip and held-command columns, under ``sensing = "edges"`` the
+            estimation columns.
+        """
+        ok = rows.status is Status.END_OF_TIME
+        converged = ok and rows.t_converged >= 0.0
+        sampled = cls._sampled_figures(extras) if extras.get("loop") == "sampled" else {}
         return cls(
-            engine=engine, status="ok" if ok else termination, message="" if ok else message,
-            converged=bool(ok and t_conv is not None),
-            t_converged_s=math.nan if not ok or t_conv is None else float(t_conv),
+            engine=engine, status="ok" if ok else rows.status.cause.value,
+            message="" if ok else message, converged=bool(converged),
+            t_converged_s=float(rows.t_converged) if converged else math.nan,
             final_x_mm=float(x_end[S.X]), final_y_mm=float(x_end[S.Y]),
             final_phi_deg=math.degrees(x_end[S.PHI]),
             final_theta1_dot_rad_s=float(x_end[S.THETA1_DOT]),
             final_theta2_dot_rad_s=float(x_end[S.THETA2_DOT]),
             final_phi1_deg=math.degrees(x_end[S.PHI1]), final_phi2_deg=math.degrees(x_end[S.PHI2]),
-            max_abs_steering_deg=float(max_steer_deg), max_abs_delta_mm_s=float(max_delta),
-            switch_count=int(switches), time_q1_s=time_in["q1"], time_q2_s=time_in["q2"],
-            time_q3_s=time_in["q3"], time_q4_s=time_in["q4"], **sampled)
+            max_abs_steering_deg=math.degrees(rows.max_abs_steer_rad),
+            max_abs_delta_mm_s=float(rows.max_abs_delta), switch_count=int(rows.n_jumps),
+            time_q1_s=float(rows.time_q1), time_q2_s=float(rows.time_q2),
+            time_q3_s=float(rows.time_q3), time_q4_s=float(rows.time_q4), **sampled)
 
     @staticmethod
     def _sampled_figures(extras: dict) -> dict[str, Any]:
@@ -162,27 +183,6 @@ class RunMetrics:
         if extras.get("sensing") == "edges":
             out.update({k: float(extras[k]) for k in ESTIMATION_KEYS})
         return out
-
-    @classmethod
-    def from_sampled(cls, m: dict) -> RunMetrics:
-        """From the metrics of :func:`sheetsteer.engines.sampled.run_sampled_fast` (no rows)."""
-        ok = m["termination"] is TerminationCause.END_OF_TIME
-        tc = m["t_converged"]
-        return cls._of(m["engine"], ok, m["termination"].value, m["message"],
-                       tc if tc >= 0.0 else None, m["x_end"],
-                       math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
-                       m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)},
-                       **cls._sampled_figures(m["extras"]))
-
-    @classmethod
-    def from_fast(cls, m: dict) -> RunMetrics:
-        """From the metrics dict of :func:`sheetsteer.engines.fast.run_fast` (no trajectory)."""
-        ok = m["termination"] is TerminationCause.END_OF_TIME
-        tc = m["t_converged"]
-        return cls._of("fast", ok, m["termination"].value, m["message"],
-                       tc if tc >= 0.0 else None, m["x_end"],
-                       math.degrees(m["max_abs_steer_rad"]), m["max_abs_delta"],
-                       m["n_jumps"], {f"q{k}": float(m[f"time_q{k}"]) for k in range(1, 5)})
 
     def with_optimality(self, optimum, process_speed_mm_s: float) -> RunMetrics:
         """This record with the distance to ``optimum`` (a Plan under the full limits).
@@ -262,7 +262,7 @@ class SheetResult:
     plan: Any = None  # the tracked plan (reference "optimal"), else None
     optimum: Any = None  # the plan under the full limits (the yardstick of optimality)
     plan_wall_time_s: float = 0.0  # planning and tabulating before the run [s]
-    #: a sampled run's control periods (sheetsteer.engines.sampled: t, mode index, the
+    #: a sampled run's control periods (sheetsteer.engines.python_loop: t, mode index, the
     #: seven measured values, the four commands; internal units), else None
     samples: np.ndarray | None = None
     estimates: dict | None = None  # sensing "edges": the observer's records (t, estimate, sigma)
@@ -512,20 +512,22 @@ class SheetResult:
             "params": self.scenario.flat(),
         }
 
-    def metrics(self) -> RunMetrics:
-        """The figures a sweep row keeps (the same record the compiled engine's runs give)."""
+    def row_metrics(self) -> RowMetrics:
+        """The row figures of this run, from its trajectory (as a compiled loop keeps them)."""
         time_in = {f"q{k}": 0.0 for k in range(1, 5)}
         for m, a, b in self.mode_intervals():
             time_in[m] += b - a
-        sampled = {}
-        if self.extras.get("loop") == "sampled":
-            sampled = RunMetrics._sampled_figures(self.extras)
-        return RunMetrics._of(
-            self.engine, self.success, self.termination.value, self.message,
-            self.t_converged(), self.x[-1],
-            float(np.degrees(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max())),
-            float(np.abs(self.derived["delta"]).max()), len(self.hybrid.jumps), time_in,
-            **sampled)
+        tc = self.t_converged()
+        return RowMetrics(
+            -1.0 if tc is None else tc, float(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max()),
+            float(np.abs(self.derived["delta"]).max()), time_in["q1"], time_in["q2"],
+            time_in["q3"], time_in["q4"], len(self.t), len(self.hybrid.jumps),
+            Status[self.termination.name])
+
+    def metrics(self) -> RunMetrics:
+        """The figures a sweep row keeps (the same record the compiled engine's runs give)."""
+        return RunMetrics.of(self.engine, self.row_metrics(), self.x[-1], self.message,
+                             self.extras)
 
     # --- tables -----------------------------------------------------------------------
     def table(self) -> dict[str, np.ndarray]:

@@ -6,22 +6,41 @@ Nothing here knows how an engine works: the scenario becomes a
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
-
-import numpy as np
+from types import ModuleType
 
 from sheetsteer.problem import Problem
 from sheetsteer.result import RunMetrics, SheetResult
 from sheetsteer.scenario import ConfigError, Scenario
 
+#: which engine runs a scenario: (the engine asked for, a sampled-data scenario?) -> the
+#: module of :mod:`sheetsteer.engines` that runs it (its ``NAME`` is the engine that ran,
+#: its ``run(pb, *, record, progress)`` returns an :class:`~sheetsteer.engines.contract.
+#: EngineRun`).  A new engine is a new module and a row here.
+ENGINE_TABLE: dict[tuple[str, bool], str] = {
+    ("fast", False): "fast",
+    ("reference", False): "reference",
+    ("fast", True): "compiled_loop",
+    ("reference", True): "python_loop",
+}
 #: the engines a caller may ask for: "fast" compiled, "reference" the Python oracle, for
 #: continuous and sampled-data scenarios alike
-ENGINES = ("fast", "reference")
+ENGINES = tuple(dict.fromkeys(asked for asked, _ in ENGINE_TABLE))
 
 
-def _check_engine(engine: str) -> None:
+def engine_for(sc: Scenario, engine: str) -> ModuleType:
+    """The engine module that runs ``sc`` when ``engine`` is asked for (:data:`ENGINE_TABLE`).
+
+    Raises
+    ------
+    ConfigError
+        For an engine name not in :data:`ENGINES`.
+    """
     if engine not in ENGINES:
         raise ConfigError(f"engine must be one of {ENGINES}, got {engine!r}")
+    module = ENGINE_TABLE[engine, sc.sampled.control_rate_hz > 0]
+    return importlib.import_module(f"sheetsteer.engines.{module}")
 
 
 def simulate(sc: Scenario, *, engine: str = "fast",
@@ -36,10 +55,11 @@ def simulate(sc: Scenario, *, engine: str = "fast",
         "fast" (default) runs the numba-compiled loop (:mod:`sheetsteer.engines.fast`);
         "reference" runs the generic Python hybrid simulator.  Both run the
         same flow, guard and reset kernels with the same event semantics.
-        With ``control_rate_hz`` > 0 the sampled-data loop
-        (:mod:`sheetsteer.engines.sampled`) runs: compiled with "fast"
-        (engine name "sampled-fast"), the Python oracle with "reference"
-        ("sampled-reference").  Nothing falls back to another engine: the
+        With ``control_rate_hz`` > 0 the sampled-data loop runs: compiled with
+        "fast" (:mod:`sheetsteer.engines.compiled_loop`, engine name
+        "sampled-fast"), the Python oracle with "reference"
+        (:mod:`sheetsteer.engines.python_loop`, "sampled-reference").
+        :data:`ENGINE_TABLE` holds the choice.  Nothing falls back to another engine: the
         engine that ran is ``result.engine`` and the summary's ``engine``.
     progress : callable, optional
         Called with the simulated time [s] as the run goes on (the fast engine
@@ -57,42 +77,15 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     >>> res.mode[0], res.engine
     ('q3', 'fast')
     """
-    _check_engine(engine)
+    runner = engine_for(sc, engine)
     pb = Problem.from_scenario(sc)
-    if sc.sampled.control_rate_hz > 0:
-        from sheetsteer.engines import sampled
-
-        if engine == "fast":
-            sol, m, wall = sampled.run_sampled_fast(pb, record=True)
-            if progress is not None:
-                progress(float(sol.t[-1]))
-            extras = dict(m["extras"])
-            estimates = extras.pop("estimates", None)
-            if m["includes_compile"]:
-                extras["wall_time_includes_compile"] = True
-            return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                               engine=sampled.FAST_NAME, extras=extras, samples=m["samples"],
-                               estimates=estimates, **_plans(pb))
-        rows: list = []
-        sol, extras, wall = sampled.simulate_sampled(pb, progress=progress, samples=rows)
-        estimates = extras.pop("estimates", None)
-        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall,
-                           engine=sampled.REFERENCE_NAME, extras=extras, estimates=estimates,
-                           samples=np.array(rows).reshape(-1, sampled.N_SAMPLE), **_plans(pb))
-    if engine == "fast":
-        from sheetsteer.engines.fast import run_fast
-
-        sol, metrics, wall = run_fast(pb, record=True)
-        if progress is not None:
-            progress(float(sol.t[-1]))
-        extras = {"wall_time_includes_compile": True} if metrics["includes_compile"] else {}
-        return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="fast",
-                           extras=extras, **_plans(pb))
-    from sheetsteer.engines.reference import run_reference
-
-    sol, wall = run_reference(pb, progress=progress)
-    return SheetResult(scenario=sc, hybrid=sol, wall_time_s=wall, engine="reference",
-                       **_plans(pb))
+    run = runner.run(pb, record=True, progress=progress)
+    extras = dict(run.extras)
+    if run.includes_compile:
+        extras["wall_time_includes_compile"] = True
+    return SheetResult(scenario=sc, hybrid=run.solution, wall_time_s=run.wall_time_s,
+                       engine=run.engine, extras=extras, samples=run.samples,
+                       estimates=run.estimates, **_plans(pb))
 
 
 def _plans(pb: Problem) -> dict:
@@ -106,7 +99,7 @@ def run_metrics(sc: Scenario, *, engine: str = "fast",
                 optimality: bool | None = None) -> RunMetrics:
     """Simulate one maneuver and keep only its metrics (a sweep's run).
 
-    On the fast engine no trajectory is recorded.  Never raises for a run
+    On the compiled engines no trajectory is recorded.  Never raises for a run
     that fails numerically: the record's ``status`` says what happened.
 
     ``optimality`` (default: on for ``reference = "optimal"``, which plans
@@ -119,26 +112,17 @@ def run_metrics(sc: Scenario, *, engine: str = "fast",
     PlanInfeasible
         With ``reference = "optimal"`` when no maneuver meets the request.
     """
-    _check_engine(engine)
+    runner = engine_for(sc, engine)
     if optimality is None:
         optimality = sc.reference.reference == "optimal"
-    if engine == "reference":
-        res = simulate(sc, engine=engine)
-        m = res.metrics()
-        optimum = res.optimum_plan() if optimality else None
-    else:
-        pb = Problem.from_scenario(sc)
-        if sc.sampled.control_rate_hz > 0:
-            from sheetsteer.engines import sampled
-
-            _, raw, _ = sampled.run_sampled_fast(pb, record=False)
-            m = RunMetrics.from_sampled(raw)
-        else:
-            from sheetsteer.engines.fast import run_fast
-
-            _, raw, _ = run_fast(pb, record=False)
-            m = RunMetrics.from_fast(raw)
-        optimum = _optimum(pb) if optimality else None
+    pb = Problem.from_scenario(sc)
+    run = runner.run(pb, record=False)
+    if run.rows is not None:  # a compiled loop: its own row figures, no trajectory
+        m = RunMetrics.of(run.engine, run.rows, run.x_end, run.message, run.extras)
+    else:  # a Python engine: the figures of its trajectory
+        m = SheetResult(scenario=sc, hybrid=run.solution, engine=run.engine,
+                        extras=dict(run.extras)).metrics()
+    optimum = _optimum(pb) if optimality else None
     return m.with_optimality(optimum, sc.reference.process_speed_mm_s)
 
 
@@ -154,4 +138,4 @@ def _optimum(pb: Problem):
         return None
 
 
-__all__ = ["ENGINES", "run_metrics", "simulate"]
+__all__ = ["ENGINES", "ENGINE_TABLE", "engine_for", "run_metrics", "simulate"]

@@ -2,12 +2,13 @@
 
 * :mod:`~sheetsteer.engines.reference`: the generic Python hybrid simulator;
 * :mod:`~sheetsteer.engines.fast`: the same automaton compiled with numba;
-* :mod:`~sheetsteer.engines.sampled`: sampled-data control with sensors,
-  actuators and an optional compliant plant, compiled ("sampled-fast") or in
-  Python ("sampled-reference", the oracle).
+* :mod:`~sheetsteer.engines.python_loop`: sampled-data control with sensors,
+  actuators and an optional compliant plant, in Python ("sampled-reference", the
+  oracle);
+* :mod:`~sheetsteer.engines.compiled_loop`: the same loop compiled ("sampled-fast").
 
-They return raw solutions; :mod:`sheetsteer.simulate` wraps them in results.
+Every engine keeps one contract (:mod:`~sheetsteer.engines.contract`): a module with
+``NAME`` and ``run(pb, *, record, progress)`` returning an
+:class:`~sheetsteer.engines.contract.EngineRun`; :data:`sheetsteer.simulate.ENGINE_TABLE`
+says which one runs a scenario.  :mod:`sheetsteer.simulate` wraps their runs in results.
 """
-
-#: the names an engine goes by in summaries and sweep rows
-ENGINE_NAMES = ("fast", "reference", "sampled-fast", "sampled-reference")

@@ -48,23 +48,21 @@ from functools import cache
 
 import numpy as np
 
+from sheetsteer.engines.contract import EngineRun
 from sheetsteer.engines.kernel_io import (
     EventConstants,
-    FastCounts,
-    RowMetrics,
     StepControl,
     edges_of,
     jump_buffers,
     row_buffers,
     run_spec,
 )
-from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause
-from sheetsteer.model.state import STATE_LABELS
+from sheetsteer.hybrid import TerminationCause
 from sheetsteer.nips.compiled import MODES
 from sheetsteer.problem import Problem
 
-#: the names of the figures a run's metrics hold (the kernel's, by name)
-METRIC_NAMES = RowMetrics._fields + FastCounts._fields
+#: the engine's name, as the summary and every sweep row give it
+NAME = "fast"
 
 
 class FastEngineUnavailable(RuntimeError):
@@ -105,51 +103,36 @@ def kernel():
     return _KERNEL
 
 
-def run_fast(pb: Problem, record: bool = True, exact_tail: bool = True):
-    """Run one maneuver on the compiled kernel.
+def run(pb: Problem, *, record: bool = True, progress=None, exact_tail: bool = True
+        ) -> EngineRun:
+    """Run one maneuver on the compiled kernel (the engine contract,
+    :mod:`sheetsteer.engines.contract`).
 
-    Returns ``(hybrid_solution_or_None, metrics dict, wall_time_s)``; with
-    ``record=False`` only the metrics are kept (a sweep's run).
-    ``exact_tail=False`` integrates a final mode step by step to the end
-    (module doc).
+    With ``record=False`` (a sweep's run) no rows are kept, only the figures;
+    ``figures`` holds the kernel's :class:`~sheetsteer.engines.kernel_io.FastCounts`.
+    ``exact_tail=False`` integrates a final mode step by step to the end (module doc).
     """
-    run = kernel()
-    first_call = not run.overloads  # this call compiles the kernel or loads numba's cache
+    kern = kernel()
+    first_call = not kern.overloads  # this call compiles the kernel or loads numba's cache
     sc, so, ev = pb.scenario, pb.scenario.solver, pb.events
-    e = pb.edges
-    n_rows = int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16
-    rows = row_buffers(n_rows, record)
-    jb = jump_buffers(so.max_jumps + 1, resets=True)
+    rows = row_buffers(int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16, record)
+    jumps = jump_buffers(so.max_jumps + 1, resets=True)
     step = StepControl(so.rtol, so.atol, pb.max_steps, so.sample_dt_s, exact_tail, *_tableau())
     events = EventConstants(so.max_jumps, ev.zeno_max_jumps, ev.zeno_window_s,
                             ev.guard_subsamples, ev.event_xtol_s, ev.guard_tol)
     t0 = time.perf_counter()
-    out = run(run_spec(pb), edges_of(e), step, events, rows, jb)
+    out = kern(run_spec(pb), edges_of(pb.edges), step, events, rows, jumps)
     wall = time.perf_counter() - t0
-    m, x_end, mode_end, t_end = out.rows, out.x_end, out.mode_end, out.t_end
-    status = m.status.cause
-    n_j = m.n_jumps
-    jt, je, jxm, jxp = jb
-    jumps = [Jump(float(jt[k]), k + 1, e.names[je[k]], MODES[e.source[je[k]]],
-                  MODES[e.target[je[k]]], jxm[k].copy(), jxp[k].copy()) for k in range(n_j)]
-    sol = None
-    if record:
-        o_t, o_j, o_m, o_x = rows.t, rows.j, rows.mode, rows.x
-        n = min(m.n_rows, n_rows)
-        modes = np.empty(n, dtype=object)
-        for k in range(n):
-            modes[k] = MODES[o_m[k]]
-        sol = HybridSolution(t=o_t[:n].copy(), j=o_j[:n].copy(), mode=modes, x=o_x[:n].copy(),
-                             state_labels=STATE_LABELS, jumps=jumps, termination=status,
-                             message=_message(status, t_end, MODES[mode_end], jumps))
-    metrics = {**m._asdict(), **out.own._asdict()}
-    metrics.update(x_end=x_end, mode_end=MODES[mode_end], t_end=t_end, jumps=jumps,
-                   termination=status, includes_compile=first_call,
-                   message=_message(status, t_end, MODES[mode_end], jumps))
-    return sol, metrics, wall
+    res = EngineRun.of_kernel(NAME, out, rows, jumps, pb.edges, _message, wall,
+                              includes_compile=first_call, figures=out.own._asdict())
+    if progress is not None:
+        progress(res.t_end)
+    return res
 
 
-def _message(status, t, mode, jumps) -> str:
+def _message(status, out, jumps) -> str:
+    """Why a run ended, as the reference engine words it."""
+    t, mode = out.t_end, MODES[out.mode_end]
     if status is TerminationCause.END_OF_TIME:
         return "reached the end of t_span"
     if status is TerminationCause.FLOW_ERROR:
@@ -164,8 +147,8 @@ def warmup() -> float:
     from sheetsteer.scenario import paper_scenario
 
     t0 = time.perf_counter()
-    run_fast(Problem.from_scenario(paper_scenario(t_end_s=0.01)), record=True)
+    run(Problem.from_scenario(paper_scenario(t_end_s=0.01)), record=True)
     return time.perf_counter() - t0
 
 
-__all__ = ["FastEngineUnavailable", "kernel", "run_fast", "warmup"]
+__all__ = ["NAME", "FastEngineUnavailable", "kernel", "run", "warmup"]

@@ -1,7 +1,7 @@
 """``sensing = "edges"`` in the sampled loop: the edge sensors, the encoders and the filter.
 
 :class:`EdgeObserver` is what the Python sampled loop
-(:func:`sheetsteer.engines.sampled.simulate_sampled`) calls in place of the
+(:func:`sheetsteer.engines.python_loop.run`) calls in place of the
 ideal measurement: once per control sample it takes the true plant state (to
 make the readings from), the command held over the last period, and returns the
 filter's estimate of the whole state, which the controller reads.  Everything
@@ -226,7 +226,7 @@ class EdgeObserver:
 
     def kernel_arrays(self) -> tuple:
         """Everything the compiled loop's tick needs, in the order
-        :func:`sheetsteer.engines._sampled_kernel.run` reads its ``ob`` tuple."""
+        :func:`sheetsteer.engines._compiled_loop_kernel.run` reads its ``ob`` tuple."""
         return (self.t_prev_arr, self.x_prev, self.edge_noise, self.ep, self.op, self.xh,
                 self.p, self.w, self.wv, self.wm, self.ph, self.hrow, self.enc,
                 self.ev, self.evalid, self.etau, self.enscan, self.held, self.stats, self.est,

@@ -44,7 +44,7 @@ from pathlib import Path
 
 from sheetsteer.export import csource
 from sheetsteer.export.ctranslate import ARR, PK, D, Translator, helper_source
-from sheetsteer.hybrid.sampled import MAX_CHAIN
+from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips.automaton import GUARDS, LAWS, N_PACKED, PLAN_DWELL, REF_TABLE, P
 from sheetsteer.nips.compiled import MODES, edge_table, mode_index

@@ -11,10 +11,10 @@
   NumPy's ``SeedSequence`` stream: the noise has the same law as in
   ``simulate --noise``, not the same numbers;
 * ``ss_plant_advance``: RK4 under a held command through the actuators, the
-  stage of :func:`sheetsteer.engines._sampled_kernel.stage` on the rigid
+  stage of :func:`sheetsteer.engines._compiled_loop_kernel.stage` on the rigid
   plant (``ss_actuator_rates``, ``ss_rigid_twist``, ``ss_plant_rates_into``)
   and the hard stops after each step (``ss_apply_stops``);
-* ``ss_loop_*``: the loop of :func:`sheetsteer.engines._sampled_kernel.run`
+* ``ss_loop_*``: the loop of :func:`sheetsteer.engines._compiled_loop_kernel.run`
   on the rigid plant: sample k at t = k T (measure, controller step), the
   command held over the period, ``plant_substeps`` RK4 steps.  The loop may
   be advanced to any time: a time between two samples is reached with the

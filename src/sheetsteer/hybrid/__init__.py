@@ -13,7 +13,7 @@ from .automaton import (
     mode_name,
 )
 from .options import DEFAULT_EVENTS, EventOptions
-from .sampled import Controller, ControllerJump, ZenoError
+from .sampled_controller import Controller, ControllerJump, ZenoError
 from .simulator import simulate_hybrid
 from .solution import HybridSolution, Jump, verify_hybrid_domain
 

@@ -1,7 +1,7 @@
 """The realistic loop's actuators and sampling: their parameters and plain-float kernels.
 
 The parameter groups are part of every :class:`~sheetsteer.scenario.Scenario`;
-:class:`Actuators` is the model the sampled engine (:mod:`sheetsteer.engines.sampled`)
+:class:`Actuators` is the model the sampled engine (:mod:`sheetsteer.engines.python_loop`)
 runs.  The measurement model (sensors, noise, quantization) is
 :mod:`sheetsteer.sensing.measurement`.
 """
@@ -104,8 +104,8 @@ class ActuatorParams:
 ACTUATORS = ("steer1", "steer2", "wheel1", "wheel2")
 
 # --- the hardware as plain-float kernels ------------------------------------------------
-# Both sampled loops call these: the Python one (engines/sampled.py, the oracle) runs them
-# as Python, the compiled one (engines/_sampled_kernel.py) compiles the same source.  The
+# Both sampled loops call these: the Python one (engines/python_loop.py, the oracle) runs them
+# as Python, the compiled one (engines/_compiled_loop_kernel.py) compiles the same source.  The
 # parameters travel as packed vectors (pack_actuators, pack_sensors); per-run state (the
 # delay line, the frozen sample) lives in arrays the caller owns.
 

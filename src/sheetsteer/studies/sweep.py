@@ -320,9 +320,9 @@ def _worker_warmup(sampled: bool = False, plans: bool = False) -> float:
 
         transcription(60)
     if sampled:
-        from sheetsteer.engines import sampled as sampled_loop
+        from sheetsteer.engines import compiled_loop
 
-        return sampled_loop.warmup()
+        return compiled_loop.warmup()
     from sheetsteer.engines import fast
 
     return fast.warmup()

@@ -8,7 +8,7 @@ it was entered, the jumps so far), evaluates the guards of a
 edge of highest priority, and returns the command of the new mode's law.  The
 steerable-nips problem (:mod:`sheetsteer.problem`) builds one from the same
 automaton and kernels that the continuous engines integrate, and the sampled
-engine (:mod:`sheetsteer.engines.sampled`) runs this very object.
+engine (:mod:`sheetsteer.engines.python_loop`) runs this very object.
 
 Guards are evaluated on samples: an edge fires at the first sample where its
 guard is >= 0 and its minimum dwell has passed, which is why the wheel-speed

@@ -1,6 +1,6 @@
-"""The compiled sampled-data loop (see :mod:`sheetsteer.engines.sampled`).
+"""The compiled sampled-data loop's kernel (see :mod:`sheetsteer.engines.compiled_loop`).
 
-It is the Python loop of :func:`sheetsteer.engines.sampled.simulate_sampled`
+It is the Python loop of :func:`sheetsteer.engines.python_loop.run`
 tick for tick, on the same kernels compiled from the same source: the
 sensors, actuators and their stops (:mod:`sheetsteer.sensing.measurement`,
 :mod:`sheetsteer.model.actuators`), the
@@ -52,7 +52,7 @@ from sheetsteer.nips.spec import registered, within_spec
 from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
 
 #: the sources the compiled loop is built from (relative to the package)
-SOURCES = ("engines/_sampled_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
+SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
            "nips/compiled.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
@@ -62,7 +62,7 @@ SOURCES = ("engines/_sampled_kernel.py", "engines/kernel_io.py", "nips/automaton
            "sensing/edge_sensors.py",
            "estimation/acquisition.py", "sensing/encoders.py", "estimation/edge_faults.py")
 
-drop_stale_cache("_sampled_kernel", SOURCES)
+drop_stale_cache("_compiled_loop_kernel", SOURCES)
 njit = Jit()
 CACHE_ENABLED = njit.cache_enabled
 
@@ -211,7 +211,7 @@ def observer_sample(k, t, x, u, nz, ap, ob, y):
 
 @njit
 def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
-    """The loop, from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.sampled`).
+    """The loop, from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.compiled_loop`).
 
     Parameters: a :class:`~.kernel_io.RunSpec`, the :class:`~.kernel_io.Edges`, the
     :class:`~.kernel_io.LoopControl` and :class:`~.kernel_io.LoopHardware`, the sensors'
