@@ -16,8 +16,9 @@ from sheetsteer.scenario import ConfigError, Scenario
 
 #: which engine runs a scenario: (the engine asked for, a sampled-data scenario?) -> the
 #: module of :mod:`sheetsteer.engines` that runs it (its ``NAME`` is the engine that ran,
-#: its ``run(pb, *, record, progress)`` returns an :class:`~sheetsteer.engines.contract.
-#: EngineRun`).  A new engine is a new module and a row here.
+#: its ``run(pb, *, record, progress)`` returns an
+#: :class:`~sheetsteer.engines.contract.EngineRun`).  A new engine is a new module and a
+#: row here.
 ENGINE_TABLE: dict[tuple[str, bool], str] = {
     ("fast", False): "fast",
     ("reference", False): "reference",

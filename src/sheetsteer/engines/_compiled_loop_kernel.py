@@ -185,30 +185,6 @@ def work_size(delay_samples):
     return 10 * (N_STATE + 4) + 64 + N_WARM + (delay_samples + 1) * N_STATE
 
 
-@njit(inline="always")
-def observer_sample(k, t, x, u, nz, ap, ob, y):
-    """``sensing = "edges"``: the observer's tick on sample k of the true state ``x`` under
-    the held command ``u``, the estimate the controller reads into ``y``, and the records
-    (:func:`~sheetsteer.estimation.observer.observer_tick` on the arrays of the tuple ``ob``,
-    in the order of :meth:`~sheetsteer.engines.sensing.EdgeObserver.kernel_arrays`)."""
-    n = N_STATE
-    observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
-                  ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
-                  ob[14], ob[15], ob[16], ob[17], ob[18], ob[24], ob[25], ob[26])
-    controller_view(ob[5], ob[12], ob[4], y)
-    for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
-        ob[19][k, i] = ob[5][i]
-    for i in range(n):
-        ob[1][i] = x[i]
-        ob[22][k, i] = x[i]
-    for i in range(3):
-        ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
-        for i2 in range(3):
-            ob[20][k, i, i2] = ob[6][i, i2]
-    ob[21][k] = t
-    ob[0][0] = t
-
-
 @njit
 def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     """The loop, from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.compiled_loop`).
@@ -218,8 +194,9 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     noise generator ``rng``, where the rows and jumps go (:class:`~.kernel_io.RowBuffers`,
     :class:`~.kernel_io.JumpBuffers`), the work block (:func:`work_size`), the samples
     (one row per control period, :func:`record_sample`) and ``ob``: with
-    ``hw.edge_sensing`` the controller reads the observer's estimate (:func:`observer_sample`
-    on the arrays of ``ob``, an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s).
+    ``hw.edge_sensing`` the controller reads the observer's estimate
+    (:func:`~sheetsteer.estimation.observer.observer_tick` on the arrays of the tuple ``ob``,
+    an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records).
     Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.LoopFigures`.
     """
     x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
@@ -228,6 +205,7 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     period, n_ticks, n_sub = loop.period, loop.n_ticks, loop.n_sub
     max_chain, max_jumps = loop.max_chain, loop.max_jumps
     ap, sp, cp, compliant = hw.actuators, hw.sensors, hw.contact, hw.compliant
+    edge_sensing = hw.edge_sensing
     record = rows.record
     jt, je, jx = jumps.t, jumps.edge, jumps.x_minus
     n = N_STATE
@@ -278,8 +256,22 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
             x[i] = z[i]
         if noisy:  # drawn here, in noise_draws' order: no (n_ticks, 7) block per run
             draw_noise(rng, nz)
-        if hw.edge_sensing:
-            observer_sample(k, t, x, u, nz, ap, ob, y)
+        if edge_sensing:  # the controller reads the observer's estimate
+            observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
+                          ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
+                          ob[14], ob[15], ob[16], ob[17], ob[18], ob[24], ob[25], ob[26])
+            controller_view(ob[5], ob[12], ob[4], y)
+            for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
+                ob[19][k, i] = ob[5][i]
+            for i in range(n):
+                ob[1][i] = x[i]
+                ob[22][k, i] = x[i]
+            for i in range(3):
+                ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
+                for i2 in range(3):
+                    ob[20][k, i, i2] = ob[6][i, i2]
+            ob[21][k] = t
+            ob[0][0] = t
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins

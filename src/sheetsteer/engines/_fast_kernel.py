@@ -164,8 +164,8 @@ def run(job, edges, step, events, rows, jumps):
                     for i in range(n):
                         fs = max(fs, abs(f[i]) / (atol + rtol * abs(x[i])))
                     if fs <= tail_next:
-                        ok, ET, growth, worst = tail_is_linear(mode, t, x, f, t_end, p, rtol,
-                                                               atol, M)
+                        test = tail_is_linear(mode, t, x, f, t_end, p, rtol, atol, M)
+                        ok, ET, growth, worst = test.ok, test.E, test.growth, test.worst
                         # the model's error is quadratic in the motion left, which scales
                         # with the rate: try again when the rate has fallen by 2 sqrt(worst)
                         tail_next = fs / max(2.0, 2.0 * math.sqrt(worst))

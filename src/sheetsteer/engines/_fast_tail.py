@@ -8,10 +8,21 @@ may (see :mod:`sheetsteer.engines.fast`).  Compiled into the loop (``@jitable``)
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from sheetsteer.engines._fast_flow import rhs_into
 from sheetsteer.jit import jitable
+
+
+class TailTest(NamedTuple):
+    """What :func:`tail_is_linear` found."""
+
+    ok: bool  #: the linear model holds to the end
+    E: np.ndarray  #: exp(M T), T the time left
+    growth: float  #: G, the largest |exp(J tau)| met
+    worst: float  #: the largest T |r_i| G / (atol + rtol |x_i|) met
 
 
 @jitable
@@ -51,8 +62,7 @@ def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
     states at tau = T/2^k (k = 12 .. 0, T = t_end - t), the true right-hand side
     differs from the model's by r with T |r_i| G <= atol + rtol |x_i| in every
     component (G: the largest |exp(J tau)| met): the whole rest of the run then
-    commits less error than one step's tolerance.  Returns (ok, exp(M T), G,
-    the largest of those ratios met).
+    commits less error than one step's tolerance.  Returns a :class:`TailTest`.
     """
     n = x.shape[0]
     xp = x.copy()
@@ -72,7 +82,7 @@ def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
         M[n, i] = 0.0
     M[n, n] = 0.0
     if not np.all(np.isfinite(M)):
-        return False, M, 0.0, np.inf
+        return TailTest(False, M, 0.0, np.inf)
     T = t_end - t
     n_pts = 12
     E = expm(M * (T * 0.5 ** n_pts))
@@ -101,7 +111,7 @@ def tail_is_linear(mode, t, x, f0, t_end, p, rtol, atol, M):
             break
         if k < n_pts:
             E = E @ E
-    return ok, E, growth, worst
+    return TailTest(ok, E, growth, worst)
 
 
 #: values below this [state units] in the exact tail are set to zero (no subnormal arithmetic)
