@@ -49,7 +49,7 @@ fast.warmup()
 
 def kernel_run(pb):  # (steps, t_converged, x_end) of a run without rows, in this tree's API
     if hasattr(fast, "run_fast"):  # a baseline before the engine contract
-        steps, t_conv, x_end = kernel_run(pb)
+        _, m, _ = fast.run_fast(pb, record=False)
         return m["n_steps"], m["t_converged"], m["x_end"]
     run = fast.run(pb, record=False)
     return run.figures["n_steps"], run.rows.t_converged, run.x_end

@@ -140,6 +140,7 @@ class JumpBuffers(NamedTuple):
     x_plus: np.ndarray
 
 
+# --- the loops' running metrics --------------------------------------------------------
 class Running(IntEnum):
     """The slots of a loop's running row metrics (a float array): what it folds its rows
     into as it goes (the continuous loop uses the first five)."""
