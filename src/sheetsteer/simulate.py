@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
+from dataclasses import replace
 from types import ModuleType
 
 from sheetsteer.problem import Problem
@@ -85,15 +86,20 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     if run.includes_compile:
         extras["wall_time_includes_compile"] = True
     return SheetResult(scenario=sc, hybrid=run.solution, wall_time_s=run.wall_time_s,
-                       engine=run.engine, extras=extras, samples=run.samples,
-                       estimates=run.estimates, **_plans(pb))
+                       engine=run.engine, samples=run.samples, estimates=run.estimates,
+                       **_plans(pb, extras))
 
 
-def _plans(pb: Problem) -> dict:
-    """The problem's plans for the result (reference "optimal"; empty otherwise)."""
+def _plans(pb: Problem, extras: dict | None = None) -> dict:
+    """The problem's plans for the result (reference "optimal"; empty otherwise), and the
+    ``extras`` with the on-board planner's status (reference "onboard")."""
+    out = {} if extras is None else {"extras": extras}
+    if pb.onboard is not None:
+        out["extras"] = {**(extras or {}), **pb.onboard.summary()}
     if pb.plan is None:
-        return {}
-    return {"plan": pb.plan, "optimum": pb.optimum, "plan_wall_time_s": pb.plan_wall_time_s}
+        return out
+    return {**out, "plan": pb.plan, "optimum": pb.optimum,
+            "plan_wall_time_s": pb.plan_wall_time_s}
 
 
 def run_metrics(sc: Scenario, *, engine: str = "fast",
@@ -124,6 +130,10 @@ def run_metrics(sc: Scenario, *, engine: str = "fast",
         m = SheetResult(scenario=sc, hybrid=run.solution, engine=run.engine,
                         extras=dict(run.extras)).metrics()
     optimum = _optimum(pb) if optimality else None
+    if pb.onboard is not None:
+        from sheetsteer.planning.onboard_kernel import OnboardStatus
+
+        m = replace(m, onboard_status=int(OnboardStatus[pb.onboard.status.name]))
     return m.with_optimality(optimum, sc.reference.process_speed_mm_s)
 
 
