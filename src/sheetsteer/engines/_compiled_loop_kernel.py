@@ -34,7 +34,8 @@ from sheetsteer.engines.kernel_io import (
     Status,
     row_metrics,
 )
-from sheetsteer.estimation.observer import controller_view, observer_tick
+from sheetsteer.engines.sensing import SOURCES as OBSERVER_SOURCES
+from sheetsteer.engines.sensing import sense_and_estimate
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.actuators import (
@@ -58,9 +59,7 @@ SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/aut
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py", "estimation/observer.py", "estimation/luenberger.py",
-           "sensing/edge_sensors.py",
-           "estimation/acquisition.py", "sensing/encoders.py", "estimation/edge_faults.py")
+           "control/plan_reference.py", *OBSERVER_SOURCES)
 
 drop_stale_cache("_compiled_loop_kernel", SOURCES)
 njit = Jit()
@@ -195,8 +194,8 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     :class:`~.kernel_io.JumpBuffers`), the work block (:func:`work_size`), the samples
     (one row per control period, :func:`record_sample`) and ``ob``: with
     ``hw.edge_sensing`` the controller reads the observer's estimate
-    (:func:`~sheetsteer.estimation.observer.observer_tick` on the arrays of the tuple ``ob``,
-    an :class:`~sheetsteer.engines.sensing.EdgeObserver`'s, which it also records).
+    (:func:`~sheetsteer.engines.sensing.sense_and_estimate` on ``ob``, an
+    :class:`~sheetsteer.engines.sensing.ObserverRun`, which it also records).
     Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.LoopFigures`.
     """
     x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
@@ -257,21 +256,7 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
         if noisy:  # drawn here, in noise_draws' order: no (n_ticks, 7) block per run
             draw_noise(rng, nz)
         if edge_sensing:  # the controller reads the observer's estimate
-            observer_tick(k, ob[0][0], t, ob[1], x, u, ob[2][k], nz, ob[3], ob[4], ap,
-                          ob[5], ob[6], ob[7], ob[8], ob[9], ob[10], ob[11], ob[12], ob[13],
-                          ob[14], ob[15], ob[16], ob[17], ob[18], ob[24], ob[25], ob[26])
-            controller_view(ob[5], ob[12], ob[4], y)
-            for i in range(ob[5].shape[0]):  # the filter's state (with the creep twist)
-                ob[19][k, i] = ob[5][i]
-            for i in range(n):
-                ob[1][i] = x[i]
-                ob[22][k, i] = x[i]
-            for i in range(3):
-                ob[23][k, i] = 1.0 if ob[14][i] > 0.0 else 0.0
-                for i2 in range(3):
-                    ob[20][k, i, i2] = ob[6][i, i2]
-            ob[21][k] = t
-            ob[0][0] = t
+            sense_and_estimate(k, t, x, u, nz, ap, ob, y)
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
         # -- the controller on the sample: edges in order, lowest priority number wins
