@@ -82,8 +82,10 @@ def test_every_engine_returns_one_run_type_and_holds_an_equilibrium(asked, sampl
     if sampled:
         assert run.samples.shape == (n, 13) and run.extras["loop"] == "sampled"
     if run.rows is not None:  # a compiled loop's own row figures say the same
-        assert run.rows == RowMetrics(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, run.rows.time_q4, n, 0,
-                                      Status.END_OF_TIME)
+        assert run.rows == RowMetrics(
+            t_converged=0.0, max_abs_steer_rad=0.0, max_abs_delta=0.0, time_q1=0.0,
+            time_q2=0.0, time_q3=0.0, time_q4=run.rows.time_q4, time_q5=0.0, n_rows=n,
+            n_jumps=0, status=Status.END_OF_TIME)
         assert run.rows.time_q4 == pytest.approx(t_end, abs=1e-15)
         norows = module.run(pb, record=False)
         assert norows.solution is None and norows.rows.n_rows == n

@@ -109,6 +109,7 @@ class RunMetrics:
     time_q2_s: float = math.nan
     time_q3_s: float = math.nan
     time_q4_s: float = math.nan
+    time_q5_s: float = math.nan  # the hold (sampled loops only; 0 where the run had none)
     # the realistic loop's own figures: time each actuator's applied limits held it back,
     # slip distance of the worse nip, samples that held the last command.  0 where the
     # run has none: continuous runs apply no limits, the rigid plant does not slip.
@@ -178,7 +179,8 @@ class RunMetrics:
             max_abs_steering_deg=math.degrees(rows.max_abs_steer_rad),
             max_abs_delta_mm_s=float(rows.max_abs_delta), switch_count=int(rows.n_jumps),
             time_q1_s=float(rows.time_q1), time_q2_s=float(rows.time_q2),
-            time_q3_s=float(rows.time_q3), time_q4_s=float(rows.time_q4), **sampled)
+            time_q3_s=float(rows.time_q3), time_q4_s=float(rows.time_q4),
+            time_q5_s=float(rows.time_q5), **sampled)
 
     @staticmethod
     def _sampled_figures(extras: dict) -> dict[str, Any]:
@@ -250,7 +252,7 @@ class SheetResult:
     ----------
     t, j, mode, x
         Hybrid time domain and plant state (see :class:`sheetsteer.model.state.S`);
-        ``mode`` holds the names "q1".."q4".
+        ``mode`` holds the names "q1".."q5".
     scenario : Scenario
         Every parameter used.
     hybrid : HybridSolution
@@ -485,7 +487,7 @@ class SheetResult:
         tc = self.t_converged()
         modes = [{"mode": m, "t_start": a, "t_end": b} for m, a, b in self.mode_intervals()]
         jumps_q1q4 = [sj.max_abs_deg for sj in self.steering_jumps if sj.edge.startswith("q1->q4")]
-        time_in = {f"q{k}": 0.0 for k in range(1, 5)}
+        time_in = {f"q{k}": 0.0 for k in range(1, 6)}
         for m, a, b in self.mode_intervals():
             time_in[m] += b - a
         return {
@@ -526,14 +528,14 @@ class SheetResult:
 
     def row_metrics(self) -> RowMetrics:
         """The row figures of this run, from its trajectory (as a compiled loop keeps them)."""
-        time_in = {f"q{k}": 0.0 for k in range(1, 5)}
+        time_in = {f"q{k}": 0.0 for k in range(1, 6)}
         for m, a, b in self.mode_intervals():
             time_in[m] += b - a
         tc = self.t_converged()
         return RowMetrics(
             -1.0 if tc is None else tc, float(np.abs(self.x[:, [S.PHI1, S.PHI2]]).max()),
             float(np.abs(self.derived["delta"]).max()), time_in["q1"], time_in["q2"],
-            time_in["q3"], time_in["q4"], len(self.t), len(self.hybrid.jumps),
+            time_in["q3"], time_in["q4"], time_in["q5"], len(self.t), len(self.hybrid.jumps),
             Status[self.termination.name])
 
     def metrics(self) -> RunMetrics:

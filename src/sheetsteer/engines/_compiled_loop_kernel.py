@@ -58,8 +58,8 @@ SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/aut
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
-           "control/singular_speed.py", "control/kanayama.py", "control/references.py",
-           "control/plan_reference.py", *OBSERVER_SOURCES)
+           "control/singular_speed.py", "control/kanayama.py", "control/hold.py",
+           "control/references.py", "control/plan_reference.py", *OBSERVER_SOURCES)
 
 drop_stale_cache("_compiled_loop_kernel", SOURCES)
 njit = Jit()
@@ -228,7 +228,7 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]
     obs = wk[o + 32:o + 32 + N_RUNNING]
-    nz = wk[o + 47:o + 47 + N_NOISE]  # this sample's noise draws
+    nz = wk[o + 32 + N_RUNNING:o + 32 + N_RUNNING + N_NOISE]  # this sample's noise draws
     warm = wk[o + 64:o + 64 + N_WARM]  # the force balance's warm-start memory
     trig = warm[W_STEER:]  # its steering sin/cos memory (the rigid plant's too)
     hist = wk[o + 64 + N_WARM:].reshape((int(sp[P_DELAY]) + 1, n))

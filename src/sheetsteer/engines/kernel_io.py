@@ -160,6 +160,7 @@ class Running(IntEnum):
     TIME_Q2 = 12
     TIME_Q3 = 13
     TIME_Q4 = 14
+    TIME_Q5 = 15  #: (q5, the hold, is a sampled-data mode only)
 
 
 #: the length of a running-metrics array
@@ -177,6 +178,7 @@ class RowMetrics(NamedTuple):
     time_q2: float
     time_q3: float
     time_q4: float
+    time_q5: float  #: the hold (the sampled-data loops only; 0 in the continuous one)
     n_rows: int
     n_jumps: int
     status: Status
@@ -217,11 +219,12 @@ class LoopFigures(NamedTuple):
 @jitable
 def row_metrics(state, time_in, n_jumps, status):
     """The run's :class:`RowMetrics` from the running ``state`` (``time_in``: hybrid
-    time per mode index) and its jumps and :class:`Status`."""
+    time per mode index, four or five of them) and its jumps and :class:`Status`."""
     t_conv = state[Running.T_CONVERGED] if state[Running.PENDING_BAD] < 0.5 else -1.0
+    t_q5 = time_in[4] if time_in.shape[0] > 4 else 0.0
     return RowMetrics(t_conv, state[Running.MAX_STEER], state[Running.MAX_DELTA], time_in[0],
-                      time_in[1], time_in[2], time_in[3], int(state[Running.N_ROWS]), n_jumps,
-                      status)
+                      time_in[1], time_in[2], time_in[3], t_q5, int(state[Running.N_ROWS]),
+                      n_jumps, status)
 
 
 class KernelOut(NamedTuple):

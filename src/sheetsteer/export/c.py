@@ -28,7 +28,7 @@ The C API (``sheetsteer_controller.h``)::
     /* every period T: t [s]; x, y [mm], phi [rad], th1', th2' [rad/s], phi1, phi2 [rad] */
     const double meas[7] = {x, y, phi, th1d, th2d, phi1, phi2};
     int st = sheetsteer_step(&ctl, t, meas, u, &mode);  /* u: th1'', th2'' [rad/s^2],
-                           phi1', phi2' [rad/s]; mode 1..4 = q1..q4; st: SHEETSTEER_OK,
+                           phi1', phi2' [rad/s]; mode 1..5 = q1..q5; st: SHEETSTEER_OK,
                            _SINGULAR (held last command), _MAX_JUMPS, _ZENO */
     sheetsteer_reset(&ctl);                     /* back to q3, ready for the next sheet */
 
@@ -83,6 +83,14 @@ PARAMETERS = (
     ("approach_turn_rate", P.APPROACH_TURN, "1/s", "q4 skew rate k_turn"),
     ("turn_servo", P.TURN_SERVO, "1/s", "q4 differential-mode (turn) servo"),
     ("handover_speed_tol_mm_s", P.HANDOVER_SPEED_TOL, "mm/s", "slack of the hand-over sector"),
+    ("hold_enter_pos_mm", P.HOLD_POS_IN, "mm", "q4 -> q5 with x and y errors within this"),
+    ("hold_enter_phi_deg", P.HOLD_PHI_IN_DEG, "deg", "q4 -> q5 with the skew within this"),
+    ("hold_enter_steer_deg", P.HOLD_STEER_IN_DEG, "deg", "q4 -> q5 with the steering within this"),
+    ("hold_exit_pos_mm", P.HOLD_POS_OUT, "mm", "q5 -> q4 with an x or y error beyond this"),
+    ("hold_exit_phi_deg", P.HOLD_PHI_OUT_DEG, "deg", "q5 -> q4 with a skew beyond this"),
+    ("hold_servo", P.HOLD_SERVO, "1/s", "q5 wheel-speed servo bandwidth"),
+    ("hold_pose_gain", P.HOLD_POSE_GAIN, "1/s", "q5 gain of the pose anchor"),
+    ("hold_accel_rad_s2", P.HOLD_ACCEL, "rad/s^2", "q5 largest wheel acceleration"),
     ("x_target_mm", P.REF + 0, "mm", "target x"),
     ("y_target_mm", P.REF + 1, "mm", "target y"),
     ("phi_target_rad", P.REF + 2, "rad", "target skew"),
@@ -191,7 +199,7 @@ def _source(pb, tr: Translator) -> str:
         MAX_JUMPS=pb.scenario.solver.max_jumps, PLAN_TABLE_DEFAULT=table_default,
         **_init_checks(pb.scenario),
         PACK="\n".join(f"    ctl->p.fixed[{int(i)}] = par->{n};" for n, i, _, _ in PARAMETERS),
-        MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES),
+        MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES), N_MODES=len(MODES),
         STATE_OF_MEAS=state_of_meas)
 
 

@@ -17,7 +17,7 @@ import math
 from dataclasses import replace
 
 from sheetsteer.export.ctranslate import D, Translator
-from sheetsteer.model.ranges import FINITE, INF, NONNEGATIVE, RANGES, RELATIONS, Range
+from sheetsteer.model.ranges import FINITE, INF, NONNEGATIVE, POSITIVE, RANGES, RELATIONS, Range
 
 D2R = math.pi / 180.0
 #: a C parameter -> (the scenario parameter it holds, its factor to the C parameter's unit)
@@ -40,6 +40,9 @@ DERIVED = {
     "t_lateral_done_s": Range(-INF, INF, True, True),
     "ref_kind": Range(0, 1, True, True, integer=True),
     "plan_steer_gain": NONNEGATIVE,
+    # the hold's zones: fractions of the spec's limits (SheetSystem.packed)
+    **dict.fromkeys(("hold_enter_pos_mm", "hold_enter_phi_deg", "hold_enter_steer_deg",
+                     "hold_exit_pos_mm", "hold_exit_phi_deg"), POSITIVE),
     # the encoder's quanta (from encoder_counts_per_rev and speed_window_s)
     "encoder_quantum_rad": NONNEGATIVE, "wheel_speed_quantum_rad_s": NONNEGATIVE,
     # the FMUs' start (the scenario starts at rest, steering straight) and the switch

@@ -71,7 +71,8 @@ FINITE = Range(-INF, INF)
 
 _GAINS = ("k_x", "q_x", "k_y", "q_y", "k_phi", "q_phi", "q_delta", "kanayama_kx", "wheel_servo",
           "steer_servo", "approach_servo", "turn_servo", "approach_min_horizon_mm",
-          "approach_turn_rate", "plan_gain_scale", "plan_steer_servo")
+          "approach_turn_rate", "plan_gain_scale", "plan_steer_servo", "hold_servo",
+          "hold_accel_rad_s2")
 
 #: flat parameter name -> its range
 RANGES: dict[str, Range] = {
@@ -83,11 +84,14 @@ RANGES: dict[str, Range] = {
     "r_mm": POSITIVE, "b_mm": POSITIVE,
     # gains
     **dict.fromkeys(_GAINS, POSITIVE),
+    "hold_pose_gain": NONNEGATIVE,
     # switching
     "wheel_speed_low_rad_s": POSITIVE, "wheel_speed_high_rad_s": POSITIVE,
     "min_dwell_s": NONNEGATIVE, "aligned_y_mm": POSITIVE, "aligned_phi_deg": POSITIVE,
     "aligned_steer_deg": POSITIVE, "q2_min_conditioning": POSITIVE,
     "handover_speed_tol_mm_s": POSITIVE,
+    "hold_enter_fraction": Range(0.0, 1.0, hi_closed=True),
+    "hold_exit_fraction": Range(0.0, 1.0, hi_closed=True),
     # solver
     "rtol": POSITIVE, "atol": POSITIVE, "max_step_s": POSITIVE, "sample_dt_s": POSITIVE,
     "max_jumps": Range(1, MAX_OUTPUT_ROWS // 2, True, True, integer=True),
@@ -112,6 +116,18 @@ RANGES: dict[str, Range] = {
 
 
 # --- the relations --------------------------------------------------------------------------
+@jitable
+def q5_poles_margin(hold_servo, hold_pose_gain):
+    """>= 0: the hold's servo has real poles (hold_servo >= 4 hold_pose_gain)."""
+    return hold_servo - 4.0 * hold_pose_gain
+
+
+@jitable
+def hold_hysteresis_margin(hold_exit_fraction, hold_enter_fraction):
+    """> 0: the hold is left further out than it is entered."""
+    return hold_exit_fraction - hold_enter_fraction
+
+
 @jitable
 def hysteresis_margin(wheel_speed_high_rad_s, wheel_speed_low_rad_s):
     """> 0: q1 is re-entered above the speed at which it is left."""
@@ -205,6 +221,9 @@ RELATIONS = (
     Relation(hysteresis_margin, True,
              "wheel_speed_high_rad_s must be > wheel_speed_low_rad_s (hysteresis)"),
     Relation(q4_poles_margin, False, "approach_servo must be >= 4 kanayama_kx (real q4 poles)"),
+    Relation(q5_poles_margin, False, "hold_servo must be >= 4 hold_pose_gain (real q5 poles)"),
+    Relation(hold_hysteresis_margin, True,
+             "hold_exit_fraction must be > hold_enter_fraction (hysteresis)"),
     Relation(servo_rate_margin, True,
              "control_rate_hz is too slow for wheel_servo (the sampled servo needs "
              "wheel_servo/rate < 2)"),

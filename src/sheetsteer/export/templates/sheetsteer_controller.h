@@ -15,8 +15,8 @@
  *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];
- *       mode 1..4 = q1..q4; status SHEETSTEER_OK, _SINGULAR (a singular law: the last
- *       command is held), _MAX_JUMPS (more than max_jumps switches), _ZENO (more than
+ *       mode 1, 2, ... = q1, q2, ... (sheetsteer_mode_name); status SHEETSTEER_OK,
+ *       _SINGULAR (a singular law: the last command is held), _MAX_JUMPS (more than max_jumps switches), _ZENO (more than
  *       SHEETSTEER_MAX_CHAIN switches in one sample: the mode is left as it was).
  *   sheetsteer_reset(&ctl);                  back to the initial mode, same parameters
  */
@@ -53,7 +53,7 @@ typedef struct {
 
 typedef struct {
     ss_packed p;
-    int mode;            /* index 0..3 of q1..q4 */
+    int mode;            /* index of the mode: 0 for q1 */
     double t_entry;      /* when the mode was entered [s] */
     long jumps;          /* switches so far */
     long singular_samples; /* samples where a law was singular */
@@ -71,7 +71,7 @@ const char *sheetsteer_bad_rule(const sheetsteer_controller *ctl);
 void sheetsteer_reset(sheetsteer_controller *ctl);
 int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SHEETSTEER_N_MEAS],
                     double cmd[SHEETSTEER_N_CMD], int *mode);
-/* "q1".."q4" for a mode number 1..4 */
+/* "q1", "q2", ... for a mode number 1, 2, ...; "?" for none */
 const char *sheetsteer_mode_name(int mode);
 
 #endif

@@ -41,7 +41,7 @@ typedef struct {
     double t_in;          /* time integrated since that sample [s] */
     double y[SS_N_STATE]; /* the last measurement */
     double u[SHEETSTEER_N_CMD]; /* the held command */
-    int mode;             /* 1..4 */
+    int mode;             /* the controller's mode number: 1 for q1 */
     int status;           /* of the last controller step (SHEETSTEER_OK ...) */
     long singular_samples;
 } ss_loop;
