@@ -20,7 +20,7 @@ from scipy.integrate import solve_ivp
 from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
 from sheetsteer.cli import main
 from sheetsteer.control.hold import hold_kernel
-from sheetsteer.engines.sampled import run_sampled_fast
+from sheetsteer.engines import compiled_loop
 from sheetsteer.export import c as export_c
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips.automaton import (
@@ -206,8 +206,8 @@ def test_describe_and_dot_show_the_hold(capsys):
 # --- what it is for: a verdict that does not depend on where the run ends -------------------
 def _issue_run(t_end, **kw):
     pb = Problem.from_scenario(paper_scenario(**{**ISSUE_CASE, "t_end_s": t_end, **kw}))
-    sol, m, _ = run_sampled_fast(pb)
-    return sol, m
+    run = compiled_loop.run(pb)
+    return run.solution, run.rows._asdict()
 
 
 def test_the_issue_case_converges_once_and_for_all():

@@ -173,7 +173,7 @@ def _compiled_sources(mod_path: str) -> set[str]:
 
 @pytest.mark.parametrize("module, kernel", [
     ("sheetsteer.engines._fast_kernel", "engines/_fast_kernel.py"),
-    ("sheetsteer.engines._sampled_kernel", "engines/_sampled_kernel.py"),
+    ("sheetsteer.engines._compiled_loop_kernel", "engines/_compiled_loop_kernel.py"),
     ("sheetsteer.engines.sensing", "estimation/observer.py"),
     ("sheetsteer.engines.sensing", "engines/sensing.py"),
     ("sheetsteer.model.compliance", "model/compliance.py")])

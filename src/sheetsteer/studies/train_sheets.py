@@ -114,19 +114,21 @@ def nominal_scenario(base: dict[str, Any], path: SheetPath) -> Scenario:
     return window_scenario(base, path, {"y0_mm": 0.0, "phi0_deg": 0.0, "timing_error_mm": 0.0})
 
 
-def run_window(sc: Scenario) -> tuple[np.ndarray, np.ndarray, dict]:
+def run_window(sc: Scenario):
     """The one engine call of a sheet: its window on the compiled sampled loop.
 
-    Returns ``(ready_state, x_end, metrics)``: the state it started from (the ready
-    state), the plant state at the transfer, and the loop's metrics (``termination``,
-    ``message``, ``timing_error_mm``, ``correction_distance_mm``, ``extras``).
+    Returns ``(ready_state, x_end, run)``: the state it started from (the ready
+    state), the plant state at the transfer, and the loop's
+    :class:`~sheetsteer.engines.contract.EngineRun` (``termination``, ``message``,
+    ``figures``: ``timing_error_mm``, ``correction_distance_mm``; ``rows``, ``extras``,
+    ``estimates``).
     """
-    from sheetsteer.engines import sampled
+    from sheetsteer.engines import compiled_loop
     from sheetsteer.problem import Problem
 
     pb = Problem.from_scenario(sc)
-    _, m, _ = sampled.run_sampled_fast(pb, record=False)
-    return pb.x0, np.asarray(m["x_end"], dtype=float), m
+    run = compiled_loop.run(pb, record=False)
+    return pb.x0, np.asarray(run.x_end, dtype=float), run
 
 
 def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, seed: int,
@@ -150,23 +152,23 @@ def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, 
     except ConfigError as exc:
         row.update(own_failure="invalid", message=str(exc))
         return row
-    ready_state, x_end, m = run_window(sc)
-    status = m["termination"]
+    ready_state, x_end, run = run_window(sc)
+    status = run.termination
     row["status"] = "ok" if status is TerminationCause.END_OF_TIME else status.value
     row.update(lateral_error_mm=float(x_end[S.Y]), skew_error_deg=math.degrees(x_end[S.PHI]),
-               timing_error_mm=float(m["timing_error_mm"]),
-               correction_distance_mm=m["correction_distance_mm"],
+               timing_error_mm=float(run.figures["timing_error_mm"]),
+               correction_distance_mm=run.figures["correction_distance_mm"],
                steer1_at_transfer_deg=math.degrees(x_end[S.PHI1]),
                steer2_at_transfer_deg=math.degrees(x_end[S.PHI2]),
-               max_abs_steering_deg=math.degrees(m["max_abs_steer_rad"]),
-               max_slip_mm=float(m["extras"].get("max_slip_mm", 0.0)))
-    est = m["extras"].get("estimates")
+               max_abs_steering_deg=math.degrees(run.rows.max_abs_steer_rad),
+               max_slip_mm=float(run.extras.get("max_slip_mm", 0.0)))
+    est = run.estimates
     if est is not None and len(est["t"]):
         err = np.asarray(est["estimate"])[-1, :3] - np.asarray(est["truth"])[-1]
         row.update(estimation_error_x_mm=float(err[0]), estimation_error_y_mm=float(err[1]),
                    estimation_error_phi_deg=math.degrees(err[2]))
     if row["status"] != "ok":
-        row.update(own_failure="engine", message=m["message"])
+        row.update(own_failure="engine", message=run.message)
         return row
     row["ready_time_s"] = ready_time_s(sc, x_end, ready_state)
     from sheetsteer.problem import spec_of

@@ -1,6 +1,6 @@
-"""The compiled sampled-data loop (see :mod:`sheetsteer.engines.sampled`).
+"""The compiled sampled-data loop's kernel (see :mod:`sheetsteer.engines.compiled_loop`).
 
-It is the Python loop of :func:`sheetsteer.engines.sampled.simulate_sampled`
+It is the Python loop of :func:`sheetsteer.engines.python_loop.run`
 tick for tick, on the same kernels compiled from the same source: the
 sensors, actuators and their stops (:mod:`sheetsteer.sensing.measurement`,
 :mod:`sheetsteer.model.actuators`), the
@@ -26,6 +26,14 @@ from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
+from sheetsteer.engines.kernel_io import (
+    N_RUNNING,
+    KernelOut,
+    LoopFigures,
+    Running,
+    Status,
+    row_metrics,
+)
 from sheetsteer.engines.sensing import SOURCES as OBSERVER_SOURCES
 from sheetsteer.engines.sensing import sense_and_estimate
 from sheetsteer.jit import Jit, drop_stale_cache
@@ -45,20 +53,15 @@ from sheetsteer.nips.spec import registered, within_spec
 from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
 
 #: the sources the compiled loop is built from (relative to the package)
-SOURCES = ("engines/_sampled_kernel.py", "nips/automaton.py", "nips/compiled.py",
-           "nips/spec.py",
+SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
+           "nips/compiled.py", "nips/spec.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/hold.py",
            "control/references.py", "control/plan_reference.py", *OBSERVER_SOURCES)
 
-#: kernel status codes (sampled.STATUS maps them to TerminationCause)
-ST_OK, ST_MAX_JUMPS, ST_ZENO, ST_NAN, ST_BALANCE = 0, 1, 2, 3, 4
-#: the metrics vector (sampled.METRIC_NAMES)
-N_METRICS = 24
-
-drop_stale_cache("_sampled_kernel", SOURCES)
+drop_stale_cache("_compiled_loop_kernel", SOURCES)
 njit = Jit()
 CACHE_ENABLED = njit.cache_enabled
 
@@ -116,47 +119,45 @@ def stage(t, z, u_cmd, ap, cp, compliant, r, b, warm, s_buf, u_buf, dua, out, fa
 
 
 @njit(inline="always")
-def observe(t, j, mode, x, p, spec, obs, record, o_t, o_j, o_m, o_x, trig):
-    """One row: record it, and fold it into the running metrics ``obs``
-    (``trig``: the stages' :func:`~sheetsteer.model.actuators.steering_trig` memory).
-
-    obs = [n_rows, t_conv, pending_bad, max_steer, max_delta, t_reg, pending_unreg,
-           interval_start_t, interval_j, interval_mode, last_t, time_q1..q5]
-    """
-    n = int(obs[0])
-    if record and n < o_t.shape[0]:
-        o_t[n] = t
-        o_j[n] = j
-        o_m[n] = mode
+def record_row(t, j, mode, x, p, spec, obs, rows, trig):
+    """One row: written to ``rows`` (a :class:`~.kernel_io.RowBuffers`) if it records,
+    and folded into the running metrics ``obs`` (the slots of :class:`~.kernel_io.Running`;
+    ``trig``: the stages' :func:`~sheetsteer.model.actuators.steering_trig` memory)."""
+    n = int(obs[Running.N_ROWS])
+    if rows.record and n < rows.t.shape[0]:
+        rows.t[n] = t
+        rows.j[n] = j
+        rows.mode[n] = mode
         for i in range(N_STATE):
-            o_x[n, i] = x[i]
+            rows.x[n, i] = x[i]
     if n == 0:
-        obs[7], obs[8], obs[9] = t, j, mode
-    elif j != obs[8]:
-        obs[11 + int(obs[9])] += obs[10] - obs[7]
-        obs[7], obs[8], obs[9] = t, j, mode
-    obs[10] = t
-    obs[0] = n + 1
+        obs[Running.SPAN_T], obs[Running.SPAN_J], obs[Running.SPAN_MODE] = t, j, mode
+    elif j != obs[Running.SPAN_J]:
+        obs[Running.TIME_Q1 + int(obs[Running.SPAN_MODE])] += (obs[Running.LAST_T]
+                                                               - obs[Running.SPAN_T])
+        obs[Running.SPAN_T], obs[Running.SPAN_J], obs[Running.SPAN_MODE] = t, j, mode
+    obs[Running.LAST_T] = t
+    obs[Running.N_ROWS] = n + 1
     if within_spec(t, x, spec):
-        if obs[2] > 0.5 or n == 0:
-            obs[1] = t
-            obs[2] = 0.0
+        if obs[Running.PENDING_BAD] > 0.5 or n == 0:
+            obs[Running.T_CONVERGED] = t
+            obs[Running.PENDING_BAD] = 0.0
     else:
-        obs[2] = 1.0
+        obs[Running.PENDING_BAD] = 1.0
     if registered(x, spec):
-        if obs[6] > 0.5 or n == 0:
-            obs[5] = t
-            obs[6] = 0.0
+        if obs[Running.PENDING_UNREGISTERED] > 0.5 or n == 0:
+            obs[Running.T_REGISTERED] = t
+            obs[Running.PENDING_UNREGISTERED] = 0.0
     else:
-        obs[6] = 1.0
+        obs[Running.PENDING_UNREGISTERED] = 1.0
     st = max(abs(x[S.PHI1]), abs(x[S.PHI2]))
-    if st > obs[3]:
-        obs[3] = st
+    if st > obs[Running.MAX_STEER]:
+        obs[Running.MAX_STEER] = st
     c1, s1, c2, s2 = steering_trig(x, trig)  # the period's first stage meets these angles
     d = abs(gen.constraint_error_trig(x[S.X], x[S.Y], x[S.THETA1_DOT], x[S.THETA2_DOT], c1, s1,
                                       c2, s2, p[0], p[1])[0])
-    if d > obs[4]:
-        obs[4] = d
+    if d > obs[Running.MAX_DELTA]:
+        obs[Running.MAX_DELTA] = d
 
 
 @njit(inline="always")
@@ -184,12 +185,28 @@ def work_size(delay_samples):
 
 
 @njit
-def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio, e_dwell,
-        max_chain, max_jumps, ap, sp, rng, cp, compliant, spec, record,
-        o_t, o_j, o_m, o_x, jt, je, jx, work, o_s, edges, ob):
-    """The loop.  ``edges``: the controller reads the observer's estimate
+def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
+    """The loop, from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.compiled_loop`).
+
+    Parameters: a :class:`~.kernel_io.RunSpec`, the :class:`~.kernel_io.Edges`, the
+    :class:`~.kernel_io.LoopControl` and :class:`~.kernel_io.LoopHardware`, the sensors'
+    noise generator ``rng``, where the rows and jumps go (:class:`~.kernel_io.RowBuffers`,
+    :class:`~.kernel_io.JumpBuffers`), the work block (:func:`work_size`), the samples
+    (one row per control period, :func:`record_sample`) and ``ob``: with
+    ``hw.edge_sensing`` the controller reads the observer's estimate
     (:func:`~sheetsteer.engines.sensing.sense_and_estimate` on ``ob``, an
-    :class:`~sheetsteer.engines.sensing.ObserverRun`, which it also records)."""
+    :class:`~sheetsteer.engines.sensing.ObserverRun`, which it also records).
+    Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.LoopFigures`.
+    """
+    x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
+    e_src, e_dst, e_gid = edges.source, edges.target, edges.guard
+    e_prio, e_dwell = edges.priority, edges.min_dwell
+    period, n_ticks, n_sub = loop.period, loop.n_ticks, loop.n_sub
+    max_chain, max_jumps = loop.max_chain, loop.max_jumps
+    ap, sp, cp, compliant = hw.actuators, hw.sensors, hw.contact, hw.compliant
+    edge_sensing = hw.edge_sensing
+    record = rows.record
+    jt, je, jx = jumps.t, jumps.edge, jumps.x_minus
     n = N_STATE
     n_edges = e_src.shape[0]
     r, b = p[0], p[1]
@@ -210,8 +227,8 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     fail = wk[o + 27:o + 29]  # [unused, worst balance ratio]
     fstate = wk[o + 29:o + 30]
     slip = wk[o + 30:o + 32]
-    obs = wk[o + 32:o + 48]
-    nz = wk[o + 48:o + 48 + N_NOISE]  # this sample's noise draws
+    obs = wk[o + 32:o + 32 + N_RUNNING]
+    nz = wk[o + 32 + N_RUNNING:o + 32 + N_RUNNING + N_NOISE]  # this sample's noise draws
     warm = wk[o + 64:o + 64 + N_WARM]  # the force balance's warm-start memory
     trig = warm[W_STEER:]  # its steering sin/cos memory (the rigid plant's too)
     hist = wk[o + 64 + N_WARM:].reshape((int(sp[P_DELAY]) + 1, n))
@@ -219,11 +236,11 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
     z[:n] = x0
     p_b, spec_b = borrow(p), borrow(spec)
     noisy = sp[P_NOISE] > 0.0
-    o_t, o_j, o_m, o_x, o_s = borrow(o_t), borrow(o_j), borrow(o_m), borrow(o_x), borrow(o_s)
+    o_s = borrow(samples)
     max_slip_speed = 0.0
     singular = 0
     chain = np.empty(max_chain + 1, np.int64)
-    status = ST_OK
+    status = Status.END_OF_TIME
     mode = mode0
     t_entry = 0.0
     j = 0
@@ -238,7 +255,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             x[i] = z[i]
         if noisy:  # drawn here, in noise_draws' order: no (n_ticks, 7) block per run
             draw_noise(rng, nz)
-        if edges:
+        if edge_sensing:  # the controller reads the observer's estimate
             sense_and_estimate(k, t, x, u, nz, ap, ob, y)
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
@@ -260,14 +277,13 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             m = e_dst[best]
             t_entry = t
         if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
-            observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x, trig)
-            status = ST_ZENO
+            record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
+            status = Status.ZENO
             zeno_edge = chain[n_c - 1]
             break
         for c in range(n_c):
             e = chain[c]
-            observe(t, j, e_src[e], x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x,
-                    trig)
+            record_row(t, j, e_src[e], x, p_b, spec_b, obs, rows, trig)
             j += 1
             jt[n_j] = t
             je[n_j] = e
@@ -289,9 +305,9 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             singular += 1  # a singular matrix: hold the last command for this sample
         if record:
             record_sample(o_s, k, t, mode, y, u)
-        observe(t, j, mode, x, p_b, spec_b, obs, record, o_t, o_j, o_m, o_x, trig)
+        record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
         if n_j > max_jumps:
-            status = ST_MAX_JUMPS
+            status = Status.MAX_JUMPS
             break
         if k == n_ticks:
             break
@@ -323,7 +339,7 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             slip[1] += sb * h
             max_slip_speed = max(max_slip_speed, max(sa, sb))
         if compliant and not fail[1] <= BALANCE_FAIL_RATIO:
-            status = ST_BALANCE
+            status = Status.SOLVER_FAILURE
             t_fail = t
             break
         finite = True
@@ -331,28 +347,14 @@ def run(x0, mode0, period, t_end, n_ticks, n_sub, p, e_src, e_dst, e_gid, e_prio
             if not math.isfinite(z[i]):
                 finite = False
         if not finite:
-            status = ST_NAN
+            status = Status.NAN_STATE
             t_fail = t + h
             break
     # close the last hybrid-time interval
-    obs[11 + int(obs[9])] += obs[10] - obs[7]
-    met = np.empty(N_METRICS)
-    met[0] = obs[1] if obs[2] < 0.5 else -1.0  # t_converged (rows only; success checked later)
-    met[1] = obs[3]
-    met[2] = obs[4]
-    met[3:7] = obs[11:15]
-    met[7] = obs[0]
-    met[8] = n_j
-    met[9] = status
-    met[10] = singular
-    met[11:15] = sat
-    met[15:17] = slip
-    met[17] = max_slip_speed
-    met[18] = obs[5] if obs[6] < 0.5 else -1.0  # registered from then to the end
-    met[19] = fail[1]
-    met[20] = t_fail
-    met[21] = obs[10]  # time of the last row
-    met[22] = zeno_edge
-    met[23] = obs[15]  # time in q5, the hold
-    return x.copy(), mode, met
-
+    obs[Running.TIME_Q1 + int(obs[Running.SPAN_MODE])] += (obs[Running.LAST_T]
+                                                           - obs[Running.SPAN_T])
+    t_reg = obs[Running.T_REGISTERED] if obs[Running.PENDING_UNREGISTERED] < 0.5 else -1.0
+    figures = LoopFigures(singular, sat[0], sat[1], sat[2], sat[3], slip[0], slip[1],
+                          max_slip_speed, t_reg, fail[1], t_fail, zeno_edge)
+    return KernelOut(x.copy(), mode, obs[Running.LAST_T],
+                     row_metrics(obs, obs[Running.TIME_Q1:], n_j, status), figures)
