@@ -204,15 +204,15 @@ def test_reference_onboard_is_validated():
 
 def test_sampled_loop_on_the_onboard_plan_converges(lib):
     """2 kHz loop with limits: converges, within 1.3x of tracking the Python plan."""
-    from sheetsteer.engines import sampled
+    from sheetsteer.engines import compiled_loop
 
     got = {}
     for ref in ("optimal", "onboard"):
         sc = _sc(6.5, 2.7, 1.6, reference=ref, control_rate_hz=2000.0)
         pb = Problem.from_scenario(sc, onboard_library=lib if ref == "onboard" else None)
-        _, raw, _ = sampled.run_sampled_fast(pb, record=False)
-        assert raw["t_converged"] > 0.0, ref
-        got[ref] = raw["t_converged"]
+        run = compiled_loop.run(pb, record=False)
+        assert run.rows.t_converged > 0.0, ref
+        got[ref] = run.rows.t_converged
     assert got["onboard"] <= 1.3 * got["optimal"]
 
 

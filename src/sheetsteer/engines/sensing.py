@@ -1,7 +1,7 @@
 """``sensing = "edges"`` in the sampled loop: the edge sensors, the encoders and the filter.
 
 :class:`EdgeObserver` is what the Python sampled loop
-(:func:`sheetsteer.engines.sampled.simulate_sampled`) calls in place of the
+(:func:`sheetsteer.engines.python_loop.run`) calls in place of the
 ideal measurement: once per control sample it takes the true plant state (to
 make the readings from), the command held over the last period, and returns the
 filter's estimate of the whole state, which the controller reads.  Everything

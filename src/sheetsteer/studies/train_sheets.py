@@ -114,19 +114,21 @@ def nominal_scenario(base: dict[str, Any], path: SheetPath) -> Scenario:
     return window_scenario(base, path, {"y0_mm": 0.0, "phi0_deg": 0.0, "timing_error_mm": 0.0})
 
 
-def run_window(sc: Scenario) -> tuple[np.ndarray, np.ndarray, dict]:
+def run_window(sc: Scenario):
     """The one engine call of a sheet: its window on the compiled sampled loop.
 
-    Returns ``(ready_state, x_end, metrics)``: the state it started from (the ready
-    state), the plant state at the transfer, and the loop's metrics (``termination``,
-    ``message``, ``timing_error_mm``, ``correction_distance_mm``, ``extras``).
+    Returns ``(ready_state, x_end, run)``: the state it started from (the ready
+    state), the plant state at the transfer, and the loop's
+    :class:`~sheetsteer.engines.contract.EngineRun` (``termination``, ``message``,
+    ``figures``: ``timing_error_mm``, ``correction_distance_mm``; ``rows``, ``extras``,
+    ``estimates``).
     """
-    from sheetsteer.engines import sampled
+    from sheetsteer.engines import compiled_loop
     from sheetsteer.problem import Problem
 
     pb = Problem.from_scenario(sc)
-    _, m, _ = sampled.run_sampled_fast(pb, record=False)
-    return pb.x0, np.asarray(m["x_end"], dtype=float), m
+    run = compiled_loop.run(pb, record=False)
+    return pb.x0, np.asarray(run.x_end, dtype=float), run
 
 
 def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, seed: int,
@@ -150,23 +152,23 @@ def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, 
     except ConfigError as exc:
         row.update(own_failure="invalid", message=str(exc))
         return row
-    ready_state, x_end, m = run_window(sc)
-    status = m["termination"]
+    ready_state, x_end, run = run_window(sc)
+    status = run.termination
     row["status"] = "ok" if status is TerminationCause.END_OF_TIME else status.value
     row.update(lateral_error_mm=float(x_end[S.Y]), skew_error_deg=math.degrees(x_end[S.PHI]),
-               timing_error_mm=float(m["timing_error_mm"]),
-               correction_distance_mm=m["correction_distance_mm"],
+               timing_error_mm=float(run.figures["timing_error_mm"]),
+               correction_distance_mm=run.figures["correction_distance_mm"],
                steer1_at_transfer_deg=math.degrees(x_end[S.PHI1]),
                steer2_at_transfer_deg=math.degrees(x_end[S.PHI2]),
-               max_abs_steering_deg=math.degrees(m["max_abs_steer_rad"]),
-               max_slip_mm=float(m["extras"].get("max_slip_mm", 0.0)))
-    est = m["extras"].get("estimates")
+               max_abs_steering_deg=math.degrees(run.rows.max_abs_steer_rad),
+               max_slip_mm=float(run.extras.get("max_slip_mm", 0.0)))
+    est = run.estimates
     if est is not None and len(est["t"]):
         err = np.asarray(est["estimate"])[-1, :3] - np.asarray(est["truth"])[-1]
         row.update(estimation_error_x_mm=float(err[0]), estimation_error_y_mm=float(err[1]),
                    estimation_error_phi_deg=math.degrees(err[2]))
     if row["status"] != "ok":
-        row.update(own_failure="engine", message=m["message"])
+        row.update(own_failure="engine", message=run.message)
         return row
     row["ready_time_s"] = ready_time_s(sc, x_end, ready_state)
     from sheetsteer.problem import spec_of
@@ -211,7 +213,8 @@ def run_train_chunk(task: TrainChunk, check: Callable[[], None] | None = None):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from sheetsteer.studies.sweep import ChunkReport, chunk_path
+    from sheetsteer.studies.chunks import chunk_path
+    from sheetsteer.studies.sweep import ChunkReport
 
     t0 = time.perf_counter()
     rows = []
@@ -365,7 +368,7 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
     ConfigError
         Bad input, before anything is written; ``resume`` over chunks of other sheets.
     """
-    from sheetsteer.studies import sweep as sw
+    from sheetsteer.studies import chunks
 
     if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= MAX_SHEETS:
         raise ConfigError(f"the number of sheets must be an integer 1..{MAX_SHEETS}, got {n!r}")
@@ -383,7 +386,7 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
     out = Path(out)
     parts = out.with_name(out.name + ".parts")
     manifest = _manifest(n, base, train, seed, chunk_size)
-    done = sw._finished_table(out, manifest) if resume else None
+    done = chunks.finished_table(out, manifest) if resume else None
     if done is not None:
         return TrainRun(done, out, n, 0.0, 0.0, 0, 0, math.ceil(n / chunk_size))
     man_path = parts / "manifest.json"
@@ -407,12 +410,13 @@ def run_sheets(n: int, *, train: TrainParams, base: dict[str, Any], seed: int = 
                     resume, progress, manifest)
     except BaseException:
         if not any(parts.glob("chunk-*.parquet")):
-            sw._remove_parts(parts)
+            chunks.remove_parts(parts)
         raise
 
 
 def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler, resume,
          progress, manifest) -> TrainRun:
+    from sheetsteer.studies import chunks, executors
     from sheetsteer.studies import sweep as sw
     from sheetsteer.ui.interrupt import CtrlC
 
@@ -420,7 +424,7 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
     tasks, skipped = [], 0
     for c in range(n_chunks):
         a, b = c * chunk_size, min((c + 1) * chunk_size, n)
-        if resume and sw._chunk_ok(sw.chunk_path(parts, c), b - a):
+        if resume and chunks.chunk_ok(chunks.chunk_path(parts, c), b - a):
             skipped += 1
             continue
         tasks.append(TrainChunk(c, a, b, base, train, path.sheet_length_mm, seed,
@@ -440,16 +444,16 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
                     if progress:
                         progress(done, n, time.perf_counter() - t0)
             wall = time.perf_counter() - t0
-        elif scheduler is None and sw._fork_available():
-            n_workers, wall, startup_s = sw._run_on_fork_pool(tasks, n_local, n, done, progress,
-                                                              task_fn=run_train_chunk)
+        elif scheduler is None and executors.fork_available():
+            n_workers, wall, startup_s = executors.run_on_fork_pool(tasks, n_local, n, done,
+                                                                    progress, run_train_chunk)
         else:
-            n_workers, wall, startup_s = sw._run_on_dask(tasks, workers, scheduler, n, done,
-                                                         progress, sampled=True,
-                                                         task_fn=run_train_chunk)
-    table = sw._assemble(parts, n_chunks, n)
-    sw._write_table(table, out, "parquet", manifest)
-    sw._remove_parts(parts)
+            n_workers, wall, startup_s = executors.run_on_dask(
+                tasks, workers, scheduler, n, done, progress, run_train_chunk,
+                sw._worker_warmup, (True, False))
+    table = chunks.assemble(parts, n_chunks, n)
+    chunks.write_table(table, out, "parquet", manifest)
+    chunks.remove_parts(parts)
     return TrainRun(table, out, n, wall, compile_s, n_workers, len(tasks), skipped,
                     startup_s)
 
