@@ -4,4 +4,5 @@ import sys
 
 from sheetsteer.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # imported (by the docs' autosummary, say), it runs nothing
+    sys.exit(main())

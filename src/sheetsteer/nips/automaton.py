@@ -32,7 +32,7 @@ q2 -> q3   on a plan only (q2 moves the steering there): E2 ill        identity 
 q4 -> q5   the controller's view registered: |x-x_T|, |y-y_T|,         identity   0
            |phi-phi_T| and |phi_i| within hold_enter_fraction of the
            final limits (rest to rest only; sampled controller only)
-q5 -> q4   the view's |x-x_T|, |y-y_T| or |phi-phi_T| beyond              identity   0
+q5 -> q4   the view's |x-x_T|, |y-y_T| or |phi-phi_T| beyond           identity   0
            hold_exit_fraction of the final limits
 =========  ==========================================================  =========  =====
 

@@ -98,7 +98,7 @@ class Box:
 #: the core box of the issue (|x0| <= 20 mm, |y0| <= 10 mm, |phi0| <= 5 deg), rest to rest
 CORE_BOX = Box((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0), (9, 9, 9))
 #: on the fly: timing +-0.5 mm, |phi0| <= 2 deg, and the lateral offset at the nips within
-#: +-9.6 mm, which holds every |y0| <= 5 mm at x_target = -130 mm (sheared: see Box)
+#: +-9.6 mm, which holds every y0 within +-5 mm at x_target = -130 mm (sheared: see Box)
 FLY_BOX = Box((-0.5, 0.5), (-9.6, 9.6), (-2.0, 2.0), (3, 9, 9))
 
 
