@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from sheetsteer.export import c as export_c
-from sheetsteer.export import cloop, csource, ctranslate, template
+from sheetsteer.export import cloop, cobserver, csource, ctranslate, template
 
 CC = shutil.which("cc") or shutil.which("gcc")
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -56,7 +56,8 @@ def test_every_template_is_used_and_shipped():
     names = sorted(p.name for p in TEMPLATES.iterdir() if p.is_file())
     assert names == sorted([export_c.CONTROLLER_H, export_c.CONTROLLER_C, export_c.SOLVE_C,
                             export_c.REPLAY_C, cloop.LOOP_H, cloop.LOOP_C, csource.MODEL_H,
-                            csource.MODEL_C, "fmu.c", *ctranslate.HELPERS.values()])
+                            csource.MODEL_C, "fmu.c", cobserver.OBSERVER_C,
+                            *ctranslate.HELPERS.values()])
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())
     globs = data["tool"]["setuptools"]["package-data"]["sheetsteer.export"]
     for n in names:

@@ -75,6 +75,7 @@ from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.edge_sensors import N_EDGE, EdgeReadings, edge_readings, edge_view
 from sheetsteer.sensing.encoders import (
     COUNTS,
+    H_T,
     W_BASE,
     W_HELD,
     W_PER,
@@ -182,7 +183,8 @@ def acquire_tick(t, ob, rd, ep, op, e):
 def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, ep, op, ap,
                   ob):
     """One control sample of ``sensing = "edges"`` (module doc) on the arrays ``ob``
-    (:class:`~sheetsteer.estimation.params.ObserverArrays`).
+    (:class:`~sheetsteer.estimation.params.ObserverArrays`): the sample's readings
+    (:func:`sample_readings`), then the observer's update on them (:func:`observe`).
 
     Predict over (t_prev, t] [s] under the held command ``u_held`` (not at k = 0), make
     the sample's readings from the true plant states ``x_prev`` and ``x`` at t_prev and t
@@ -194,7 +196,38 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     :class:`~sheetsteer.sensing.edge_sensors.EdgeTable`, ``op`` the
     :class:`~sheetsteer.estimation.params.PackedObserver`, ``ap`` the packed actuators
     (:func:`~sheetsteer.model.actuators.pack_actuators`)."""
-    xh, p, w, stats, acq, enc = ob.xh, ob.p, ob.w, ob.stats, ob.acq, ob.enc
+    sample_readings(k, t_prev, t, x_prev, x, edge_noise_k, state_noise_k, ep, op, ob)
+    observe(k, t_prev, t, u_held, ep, op, ap, ob)
+
+
+@jitable
+def sample_readings(k, t_prev, t, x_prev, x, edge_noise_k, state_noise_k, ep, op, ob):
+    """The raw readings of sample k at time t [s] from the true plant states ``x_prev``
+    and ``x`` at t_prev and t: what a rig's sensors hand the observer.  The edge readings
+    into ``ob.readings`` (:func:`~sheetsteer.sensing.edge_sensors.edge_readings`), what
+    each edge sensor's view shows (covered or clear,
+    :func:`~sheetsteer.sensing.edge_sensors.edge_view`) into ``ob.acq[A_VIEW:]``, the
+    encoders into ``ob.enc`` (:func:`encoder_readings`; the speed readings of
+    :func:`~sheetsteer.sensing.encoders.speed_readings` under a speed mode, which also
+    latch the counts into ``ob.ehist``).  Nothing here reads the estimate."""
+    enc = ob.enc
+    mode = int(op.enc_mode)
+    if mode != COUNTS:
+        speed_readings(k, t_prev, t, x_prev, x, mode, int(op.window_n), op.period,
+                       op.timer_hz, op.q_theta, enc, ob.ehist)
+    edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, ob.readings)
+    for i in range(N_EDGE):
+        ob.acq[A_VIEW + i] = edge_view(ep, i, t, x[S.X], x[S.Y], x[S.PHI])
+    encoder_readings(x, state_noise_k, op, enc)
+
+
+@jitable
+def observe(k, t_prev, t, u_held, ep, op, ap, ob):
+    """The observer's update of sample k at time t [s] on the readings already in ``ob``
+    (:func:`sample_readings`, or a rig's: ``ob.readings``, ``ob.enc``, the views in
+    ``ob.acq[A_VIEW:]``): the prediction over (t_prev, t] under ``u_held``, the fault
+    monitor, the acquisition or the observer's corrections (:func:`observer_tick`)."""
+    xh, p, w, stats, acq = ob.xh, ob.p, ob.w, ob.stats, ob.acq
     rd = ob.readings
     a1 = a2 = 0.0
     fm = stats[FM_BASE:]  # the sensor fault monitor (estimation.edge_faults)
@@ -217,18 +250,15 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     mode = int(op.enc_mode)
     if mode != COUNTS:
         record_acceleration(ob.ehist, k, a1, a2)
-        speed_readings(k, t_prev, t, x_prev, x, mode, int(op.window_n), op.period,
-                       op.timer_hz, op.q_theta, enc, ob.ehist)
-    edge_readings(k, t_prev, t, x_prev, x, edge_noise_k, ep, rd)
+        ob.ehist[k % ob.ehist.shape[0], H_T] = t  # the sample's time (as speed_readings)
     compliant = xh.shape[0] > N_STATE
     e = held_creep(w)  # the modelled creep of this period (zero when rigid)
     new = edge_faults.monitor(fm, ep, rd, t, dt, xh, p, filter_twist(xh, op.r, op.b, e), op,
                               compliant)
     for i in range(N_EDGE):  # covered or clear, where no edge is read (an isolated sensor:
         # unknown)
-        acq[A_VIEW + i] = (0.0 if rd.valid[i] > 0.0 or edge_faults.isolated(fm, i)
-                           else edge_view(ep, i, t, x[S.X], x[S.Y], x[S.PHI]))
-    encoder_readings(x, state_noise_k, op, enc)
+        if rd.valid[i] > 0.0 or edge_faults.isolated(fm, i):
+            acq[A_VIEW + i] = 0.0
     if mode != COUNTS:  # linear in the state: their place among the updates is immaterial
         speed_updates(ob, k, t, op, dt)
     if k == 0:

@@ -51,6 +51,101 @@ def _row_len(t) -> int | None:
     return None
 
 
+def grid(r: int, c: int, stride: int | None = None) -> str:
+    """The type of an r x c block of doubles, row-major with ``stride`` doubles from one
+    row to the next (c by default; ``double *``): ``a[i, j]`` is ``a[i * stride + j]``,
+    ``a.shape`` is (r, c), and constant slices of it are blocks or rows of it."""
+    return f"grid{r}x{c}s{c if stride is None else stride}"
+
+
+def _grid(t) -> tuple[int, int, int] | None:
+    """(r, c, stride) of a :func:`grid` type (None for anything else)."""
+    if not (isinstance(t, str) and t.startswith("grid")):
+        return None
+    r, rest = t[4:].split("x")
+    c, st = rest.split("s")
+    return int(r), int(c), int(st)
+
+
+@dataclass(frozen=True)
+class StructType:
+    """A NamedTuple parameter as a C struct ``ss_<name>`` passed by pointer (its fields read
+    by name: ``op.q_pos`` is ``(*op).q_pos``).  ``fields``: (name, type, C declaration)."""
+
+    name: str
+    fields: tuple
+
+    def field(self, attr: str):
+        for n, t, _ in self.fields:
+            if n == attr:
+                return t
+        return None
+
+    @property
+    def cname(self) -> str:
+        return f"ss_{self.name}"
+
+    def typedef(self) -> str:
+        body = "".join(f"    {decl}\n" for _, _, decl in self.fields)
+        return f"typedef struct {{\n{body}}} {self.cname};\n"
+
+    def nested(self) -> list:
+        """The struct types of its fields (first), then itself."""
+        out = []
+        for _, t, _ in self.fields:
+            if isinstance(t, StructType):
+                out += [u for u in t.nested() if u not in out]
+        return out + [self]
+
+
+def struct_type(value, name: str | None = None) -> StructType:
+    """The :class:`StructType` of a NamedTuple instance (its class name, or ``name``): a
+    number is a ``double``, a tuple of numbers a ``double[n]``, a 1-D array a ``double *``
+    of its length (:func:`arr`), a 2-D array a ``double *`` block (:func:`grid`), a
+    NamedTuple a nested struct.  Raises TranslationError for any other field."""
+    import numpy as np
+
+    fields = []
+    for f in value._fields:
+        v = getattr(value, f)
+        if isinstance(v, bool) or not isinstance(v, (int, float, tuple, np.ndarray)):
+            raise TranslationError(f"{type(value).__name__}.{f}: a field of type "
+                                   f"{type(v).__name__} has no C form")
+        if isinstance(v, (int, float)):
+            fields.append((f, D, f"double {f};"))
+        elif isinstance(v, tuple) and hasattr(v, "_fields"):
+            st = struct_type(v)
+            fields.append((f, st, f"{st.cname} {f};"))
+        elif isinstance(v, tuple):
+            if not all(isinstance(e, (int, float)) and not isinstance(e, bool) for e in v):
+                raise TranslationError(f"{type(value).__name__}.{f}: a tuple of non-numbers")
+            fields.append((f, arr(len(v)), f"double {f}[{len(v)}];"))
+        elif v.ndim == 1:
+            fields.append((f, arr(v.shape[0]), f"double *{f}; /* [{v.shape[0]}] */"))
+        elif v.ndim == 2:
+            fields.append((f, grid(v.shape[0], v.shape[1]),
+                           f"double *{f}; /* [{v.shape[0]}][{v.shape[1]}] */"))
+        else:
+            raise TranslationError(f"{type(value).__name__}.{f}: a {v.ndim}-D array")
+    return StructType(name or type(value).__name__, tuple(fields))
+
+
+@dataclass(frozen=True)
+class TupleType:
+    """A tuple of mixed values (numbers and n-vectors), a C struct ``ss_t_...`` returned by
+    value (fields f0, f1, ...)."""
+
+    items: tuple
+
+    @property
+    def cname(self) -> str:
+        return "ss_t_" + "_".join("d" if t == D else f"v{size(t)}" for t in self.items)
+
+    def typedef(self) -> str:
+        body = "".join(f"    {ctype(t)} f{k};\n" for k, t in enumerate(self.items))
+        return f"typedef struct {{\n{body}}} {self.cname};\n"
+
+
 def helper_source(names) -> str:
     """The C text of the named helpers (:data:`HELPERS`)."""
     from sheetsteer.export import template
@@ -74,8 +169,13 @@ def ctype(t) -> str:
         return "double"
     if t in (L, B):
         return "long" if t == L else "int"
-    if t == ARR or _known_len(t) is not None or _row_len(t) is not None:
+    if t == ARR or _known_len(t) is not None or _row_len(t) is not None \
+            or _grid(t) is not None:
         return "double *"
+    if isinstance(t, StructType):
+        return f"{t.cname} *"
+    if isinstance(t, TupleType):
+        return t.cname
     if t == PK:
         return "const ss_packed *"
     return f"ss_v{size(t)}"
@@ -114,5 +214,6 @@ class CFunction:
         return where + self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
 
 
-__all__ = ["ARR", "B", "CFunction", "D", "HELPERS", "L", "PK", "TranslationError", "VOID",
-           "arr", "ctype", "helper_source", "mat", "rows", "size", "vec"]
+__all__ = ["ARR", "B", "CFunction", "D", "HELPERS", "L", "PK", "StructType", "TranslationError",
+           "TupleType", "VOID", "arr", "ctype", "grid", "helper_source", "mat", "rows", "size",
+           "struct_type", "vec"]

@@ -49,15 +49,20 @@ from sheetsteer.export.cfunction import (  # the translator's types (re-exported
     CFunction,
     D,
     L,
+    StructType,
     TranslationError,
+    TupleType,
+    _grid,
     _known_len,
     _row_len,
     arr,
     ctype,
+    grid,
     helper_source,
     mat,
     rows,
     size,
+    struct_type,
     vec,
 )
 from sheetsteer.model import _generated as gen
@@ -78,14 +83,29 @@ _MATH = {"sin": "sin", "cos": "cos", "tan": "tan", "sqrt": "sqrt", "floor": "flo
          "acos": "acos", "atan": "atan", "copysign": "copysign", "isfinite": "isfinite",
          "fabs": "fabs", "hypot": "hypot"}
 _PI = repr(math.pi)
+_MATH["isnan"] = "isnan"
+#: the bit operators (on the small non-negative integers the kernels keep as bit sets)
+_BITOPS = {ast.BitOr: "|", ast.BitAnd: "&", ast.BitXor: "^", ast.LShift: "<<",
+           ast.RShift: ">>"}
+
+
+def _bitop(op: ast.operator, a: str, b: str) -> str:
+    """a OP b on the integers the doubles a, b hold (exact below 2^53), as a double."""
+    return f"((double)((long)({a}) {_BITOPS[type(op)]} (long)({b})))"
 
 
 
-def _fold(node: ast.AST, glb: dict, local=frozenset()):
+def _fold(node: ast.AST, glb: dict, local=frozenset(), env=None):
     """The value of a constant expression over module constants (None if not constant).
 
-    ``local`` names the function's variables, which shadow module constants.
+    ``local`` names the function's variables, which shadow module constants; ``env``
+    (node -> value or None), where given, folds what the function itself knows first
+    (an array's shape, a local bound once to a constant).
     """
+    if env is not None:
+        v = env(node)
+        if v is not None:
+            return v
     if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
             and not isinstance(node.value, bool):
         return node.value
@@ -103,12 +123,12 @@ def _fold(node: ast.AST, glb: dict, local=frozenset()):
             return int(v)
         return v if isinstance(v, (int, float)) and not isinstance(v, bool) else None
     if isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Add, ast.Sub, ast.Mult)):
-        a, b = _fold(node.left, glb, local), _fold(node.right, glb, local)
+        a, b = _fold(node.left, glb, local, env), _fold(node.right, glb, local, env)
         if a is None or b is None:
             return None
         return {ast.Add: a + b, ast.Sub: a - b, ast.Mult: a * b}[type(node.op)]
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-        a = _fold(node.operand, glb, local)
+        a = _fold(node.operand, glb, local, env)
         return None if a is None else -a
     return None
 
@@ -144,6 +164,26 @@ class Translator:
         self.vector_sizes: set[int] = set()
         #: names of :data:`HELPERS` the translations call
         self.helpers: set[str] = set()
+        #: the struct types of the translations' NamedTuple values and their mixed tuples,
+        #: in the order their typedefs must come (:meth:`typedefs`)
+        self.structs: list[StructType] = []
+        self.tuple_types: list[TupleType] = []
+
+    def typedefs(self) -> str:
+        """The C typedefs of the structs and mixed tuples the translations use (after the
+        ``ss_vN`` vector types, which they may hold)."""
+        return "".join(t.typedef() for t in self.tuple_types + self.structs)
+
+    def register_struct(self, st: StructType) -> None:
+        """Emit ``st``'s typedef (and its nested structs'); two layouts of one name are
+        refused."""
+        for u in st.nested():
+            for old in self.structs:
+                if old.name == u.name and old.typedef() != u.typedef():
+                    raise TranslationError(f"struct {u.name} with two layouts: "
+                                           f"{old.fields} and {u.fields}")
+            if all(old.name != u.name for old in self.structs):
+                self.structs.append(u)
 
     # -- functions -------------------------------------------------------------------
     def function(self, fn: FunctionType, arg_types: list) -> CFunction:
@@ -165,16 +205,27 @@ class Translator:
         params = [(self._cname(n), t) for n, t in zip(names, arg_types, strict=True)]
         cf = CFunction(fn, self.prefix + fn.__name__.lstrip("_"), params)
         self._done[key] = cf  # no recursion in the kernels; set early for the check above
+        for t in arg_types:
+            if isinstance(t, StructType):
+                self.register_struct(t)
         body = _Body(self, fn, cf, dict(zip(names, arg_types, strict=True)))
+        body.once = _bound_once(fdef, names)
         body.block(fdef.body, 1)
         if cf.ret is None:
             cf.ret = VOID
-        nan = {D: "NAN", VOID: ""}.get(cf.ret) or f"ss_nan_v{size(cf.ret)}()"
-        if cf.ret not in (D, VOID) and not isinstance(cf.ret, tuple):
+        raises = any("@RAISE@" in ln for ln in body.out)
+        if _known_len(cf.ret) is not None or isinstance(cf.ret, TupleType):
+            if raises:  # no NaN of a pointer or a mixed tuple
+                raise TranslationError(f"{fn.__name__}: raise in a function returning {cf.ret}")
+            nan = ""
+        else:
+            nan = {D: "NAN", VOID: ""}.get(cf.ret) or f"ss_nan_v{size(cf.ret)}()"
+        if cf.ret not in (D, VOID) and not isinstance(cf.ret, (tuple, TupleType)) \
+                and _known_len(cf.ret) is None:
             raise TranslationError(f"{fn.__name__}: unsupported return type {cf.ret}")
         if isinstance(cf.ret, tuple):
             self.vector_sizes.add(size(cf.ret))
-        decls = [f"    {ctype(t)} {self._cname(n)} = {_zero(t)};" for n, t in body.locals.items()]
+        decls = [_declaration(self._cname(n), t) for n, t in body.locals.items()]
         uses = ([f"    (void){n};" for n, _ in params]
                 + [f"    (void){self._cname(n)};" for n in body.locals])
         ret = f"return {nan};".replace("return ;", "return;")
@@ -187,10 +238,50 @@ class Translator:
         return name + "_" if name in _RESERVED else name
 
 
+def _shape(t):
+    """The shape of an array type of known extent (None otherwise)."""
+    if _known_len(t) is not None:
+        return (_known_len(t),)
+    if _grid(t) is not None:
+        return _grid(t)[:2]
+    return None
+
+
+def _bound_once(fdef: ast.FunctionDef, params) -> set:
+    """The local names the function binds exactly once, by a plain ``name = ...``: the ones
+    a constant value (an array's shape) may fold into (:meth:`_Body.fold`)."""
+    count: dict[str, int] = {}
+    plain: set = set()
+
+    def bump(t, is_plain):
+        if isinstance(t, ast.Name):
+            count[t.id] = count.get(t.id, 0) + 1
+            if is_plain:
+                plain.add(t.id)
+        elif isinstance(t, (ast.Tuple, ast.List)):
+            for e in t.elts:
+                bump(e, False)
+
+    for node in ast.walk(fdef):
+        if isinstance(node, ast.Assign):
+            for t in node.targets:
+                bump(t, len(node.targets) == 1)
+        elif isinstance(node, (ast.AugAssign, ast.For)):
+            bump(node.target, False)
+    return {n for n, c in count.items() if c == 1 and n in plain and n not in params}
+
+
+def _declaration(name: str, t) -> str:
+    """A local's C declaration (a struct or mixed tuple is assigned before it is read)."""
+    if isinstance(t, (StructType, TupleType)):
+        return f"    {t.cname} {name};"
+    return f"    {ctype(t)} {name} = {_zero(t)};"
+
+
 def _zero(t) -> str:
     if t in (D,):
         return "0.0"
-    if _known_len(t) is not None:
+    if _known_len(t) is not None or _grid(t) is not None:
         return "0"
     if t in (L, B):
         return "0"
@@ -210,6 +301,29 @@ class _Body:
         self.locals: dict[str, object] = {}
         self.out: list[str] = []
         self.tmp = 0
+        #: locals bound once (:func:`_bound_once`) and those of them bound to an integer
+        #: constant (folded where they are read)
+        self.once: set = set()
+        self.consts: dict[str, int] = {}
+
+    def fold(self, node: ast.AST):
+        """:func:`_fold` with what this function knows: array shapes and its constants."""
+        return _fold(node, self.glb, self.bound, self._env)
+
+    def _env(self, node: ast.AST):
+        if isinstance(node, ast.Name):
+            return self.consts.get(node.id)
+        if isinstance(node, ast.Subscript) and isinstance(node.value, ast.Attribute) \
+                and node.value.attr == "shape":
+            try:
+                t = self.expr(node.value.value)[1]
+            except TranslationError:
+                return None
+            axis = _fold(node.slice, self.glb, self.bound)
+            shape = _shape(t)
+            if shape is not None and isinstance(axis, int) and 0 <= axis < len(shape):
+                return shape[axis]
+        return None
 
     def fail(self, node: ast.AST, what: str) -> TranslationError:
         line = self.fn.__code__.co_firstlineno + getattr(node, "lineno", 1) - 1
@@ -253,8 +367,12 @@ class _Body:
             self.emit(depth, f"{code};")
             return
         if isinstance(s, ast.Return):
-            if s.value is None:
-                raise self.fail(s, "bare return")
+            if s.value is None:  # the end of a function that returns nothing
+                if self.cf.ret not in (None, VOID):
+                    raise self.fail(s, f"bare return, earlier {self.cf.ret}")
+                self.cf.ret = VOID
+                self.emit(depth, "return;")
+                return
             code, t = self.expr(s.value)
             if t == B:
                 t, code = D, f"(double)({code})"
@@ -269,6 +387,9 @@ class _Body:
         if isinstance(s, ast.Raise):
             self.emit(depth, "@RAISE@")
             return
+        if isinstance(s, (ast.Break, ast.Continue)):  # C's, in C's loops of the same nesting
+            self.emit(depth, "break;" if isinstance(s, ast.Break) else "continue;")
+            return
         if isinstance(s, ast.If):
             cond, _ = self.expr(s.test)
             self.emit(depth, f"if ({cond}) {{")
@@ -281,6 +402,11 @@ class _Body:
         if isinstance(s, ast.For):
             self.loop(s, depth)
             return
+        if isinstance(s, ast.AugAssign) and type(s.op) in _BITOPS:
+            target, _ = self.lvalue(s.target)
+            code, _ = self.expr(s.value)
+            self.emit(depth, f"{target} = {_bitop(s.op, target, code)};")
+            return
         if isinstance(s, ast.AugAssign):
             op = self.binop(s.op, s)
             target, tt = self.lvalue(s.target)
@@ -289,7 +415,8 @@ class _Body:
             return
         if isinstance(s, ast.Assign):
             if len(s.targets) != 1:
-                raise self.fail(s, "chained assignment")
+                self.chained(s, depth)
+                return
             self.assign(s.targets[0], s.value, depth, s)
             return
         raise self.fail(s, f"unsupported statement {type(s).__name__}")
@@ -309,7 +436,7 @@ class _Body:
             self.emit(depth, "}")
             return
         if isinstance(it, ast.Tuple):
-            values = [_fold(e, self.glb, self.bound) for e in it.elts]
+            values = [self.fold(e) for e in it.elts]
             if any(v is None or not isinstance(v, int) for v in values):
                 raise self.fail(s, "for over a tuple of integer constants only")
             var = self.bind(s, s.target.id, L)
@@ -325,6 +452,20 @@ class _Body:
             return
         raise self.fail(s, "for over range(...) or a constant tuple only")
 
+    def chained(self, s: ast.Assign, depth: int) -> None:
+        """a = b[i] = value: the value once, then each target from left to right."""
+        if not all(isinstance(t, (ast.Name, ast.Subscript)) for t in s.targets):
+            raise self.fail(s, "chained assignment to a tuple")
+        code, t = self.expr(s.value)
+        if t not in (D, L, B):
+            raise self.fail(s, "chained assignment of an array or a struct")
+        if self.fold(s.value) is None:
+            tmp = self.new_tmp(t)
+            self.emit(depth, f"{tmp} = {code};")
+            code = tmp
+        for tgt in s.targets:
+            self._store(tgt, code, t, depth, s)
+
     def assign(self, target: ast.expr, value: ast.expr, depth: int, node: ast.stmt) -> None:
         if isinstance(target, ast.Name):
             code, t = self.expr(value)
@@ -332,6 +473,9 @@ class _Body:
                 raise self.fail(node, "aliasing an array of unknown length")
             var = self.bind(node, target.id, t)
             self.emit(depth, f"{var} = {code};")
+            v = self.fold(value)
+            if target.id in self.once and isinstance(v, int) and not isinstance(v, bool):
+                self.consts[target.id] = v
             return
         if isinstance(target, ast.Subscript):
             lv, _ = self.lvalue(target)
@@ -353,6 +497,12 @@ class _Body:
                     self._store(tgt, tmp, t, depth, node)
                 return
             code, t = self.expr(value)
+            if isinstance(t, TupleType) and len(t.items) == n:
+                tmp = self.new_tmp(t)
+                self.emit(depth, f"{tmp} = {code};")
+                for k, tgt in enumerate(target.elts):
+                    self._store(tgt, f"{tmp}.f{k}", t.items[k], depth, node)
+                return
             if not (isinstance(t, tuple) and size(t) == n):
                 raise self.fail(node, f"unpacking {n} names from {t}")
             tmp = self.new_tmp(t)
@@ -377,6 +527,8 @@ class _Body:
         t = self.type_of(node.id)
         if t is None:
             raise self.fail(node, f"{node.id} used before assignment")
+        if isinstance(t, StructType) and node.id in self.args:  # passed by pointer
+            return f"(*{Translator._cname(node.id)})", t
         return Translator._cname(node.id), t
 
     def lvalue(self, target: ast.expr) -> tuple[str, object]:
@@ -388,7 +540,7 @@ class _Body:
 
     # -- expressions -----------------------------------------------------------------
     def index(self, node: ast.expr) -> str:
-        v = _fold(node, self.glb, self.bound)
+        v = self.fold(node)
         if isinstance(v, int):
             return str(v)
         if v is not None:
@@ -400,13 +552,22 @@ class _Body:
         sl = node.slice
         if isinstance(node.value, ast.Attribute) and node.value.attr == "shape" and not store:
             t_arr = self.expr(node.value.value)[1]
-            if _row_len(t_arr) is not None and _fold(sl, self.glb) == 1:
+            if _row_len(t_arr) is not None and self.fold(sl) == 1:
                 return str(_row_len(t_arr)), L  # a block's row length
             n = _known_len(t_arr)
-            if n is None or _fold(sl, self.glb) != 0:
+            if n is None or self.fold(sl) != 0:
                 raise self.fail(node, "shape[0] of an array of unknown length")
             return str(n), L
+        if isinstance(node.value, ast.Subscript) and not isinstance(node.value.slice,
+                                                                    (ast.Slice, ast.Tuple)):
+            inner, ti = self.expr(node.value.value)  # m[i][j] of a constant matrix
+            if isinstance(ti, tuple) and ti[0] == "m" and not store:
+                i, j = self.index(node.value.slice), self.index(sl)
+                return f"{inner}.v[({i}) * {ti[2]} + ({j})]", D
         base, t = self.expr(node.value)
+        if _grid(t) is not None or (isinstance(sl, ast.Slice)
+                                    and (t == ARR or _known_len(t) is not None)):
+            return self.block_subscript(node, base, t, store)
         if isinstance(sl, ast.Slice):
             raise self.fail(node, "slices")
         if _row_len(t) is not None and isinstance(sl, ast.Tuple) and len(sl.elts) == 2:
@@ -429,6 +590,45 @@ class _Body:
             return f"{base}.v[{self.index(sl)}]", D
         raise self.fail(node, f"indexing a {t}")
 
+    def bounds(self, node: ast.AST, sl: ast.Slice, n: int | None) -> tuple[int, int]:
+        """The constant (lo, hi) of a slice of an axis of extent n (None: unknown)."""
+        if sl.step is not None:
+            raise self.fail(node, "a slice with a step")
+        lo = 0 if sl.lower is None else self.fold(sl.lower)
+        hi = n if sl.upper is None else self.fold(sl.upper)
+        if not (isinstance(lo, int) and isinstance(hi, int)):
+            raise self.fail(node, "a slice of non-constant bounds")
+        if n is not None and not 0 <= lo <= hi <= n:
+            raise self.fail(node, f"a slice {lo}:{hi} of an axis of {n}")
+        return lo, hi
+
+    def block_subscript(self, node: ast.Subscript, base: str, t, store: bool):
+        """An element, row, slice or sub-block of a 1-D array or a :func:`grid`: rows and
+        blocks are pointers into it (numpy's views), with their shape in the type."""
+        sl = node.slice
+        g = _grid(t)
+        if g is None:  # a slice of a 1-D array
+            lo, hi = self.bounds(node, sl, _known_len(t))
+            return f"({base} + {lo})", arr(hi - lo)
+        r, c, st = g
+        parts = sl.elts if isinstance(sl, ast.Tuple) else [sl]
+        if len(parts) > 2:
+            raise self.fail(node, "indexing a 2-D array with more than two indices")
+        if len(parts) == 1:
+            parts = [parts[0], ast.Slice(None, None, None)]
+        ri, ci = parts
+        if not isinstance(ri, ast.Slice) and not isinstance(ci, ast.Slice):
+            return f"{base}[({self.index(ri)}) * {st} + ({self.index(ci)})]", D
+        if store:
+            raise self.fail(node, "assigning a row or a block")
+        clo, chi = (0, c) if not isinstance(ci, ast.Slice) else self.bounds(node, ci, c)
+        if not isinstance(ci, ast.Slice):
+            raise self.fail(node, "a column of a 2-D array")
+        if not isinstance(ri, ast.Slice):  # a row (or part of one)
+            return f"({base} + ({self.index(ri)}) * {st} + {clo})", arr(chi - clo)
+        rlo, rhi = self.bounds(node, ri, r)
+        return f"({base} + {rlo * st + clo})", grid(rhi - rlo, chi - clo, st)
+
     def binop(self, op: ast.operator, node) -> str:
         ops = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Mod: "%"}
         if type(op) not in ops:
@@ -436,7 +636,7 @@ class _Body:
         return ops[type(op)]
 
     def expr(self, node: ast.expr) -> tuple[str, object]:
-        v = _fold(node, self.glb, self.bound)
+        v = self.fold(node)
         if v is not None:
             return _literal(v), D
         if isinstance(node, ast.Constant):
@@ -445,6 +645,14 @@ class _Body:
             raise self.fail(node, f"constant {node.value!r}")
         if isinstance(node, ast.Name):
             return self.name(node)
+        if isinstance(node, ast.Attribute) and self.is_value(node.value):
+            code, t = self.expr(node.value)  # a struct's field
+            if not isinstance(t, StructType):
+                raise self.fail(node, f"attribute {ast.unparse(node)} of a {t}")
+            ft = t.field(node.attr)
+            if ft is None:
+                raise self.fail(node, f"{t.name} has no field {node.attr}")
+            return f"{code}.{node.attr}", ft
         if isinstance(node, ast.Attribute):
             obj = _fold_obj(node, self.glb)
             if obj is math.pi:
@@ -463,6 +671,8 @@ class _Body:
             b, tb = self.expr(node.right)
             if ta not in (D, L) or tb not in (D, L):
                 raise self.fail(node, "arithmetic on arrays")
+            if type(node.op) in _BITOPS:
+                return _bitop(node.op, a, b), D
             op = self.binop(node.op, node)
             if op == "%":  # Python's floored modulo, on doubles
                 self.tr.helpers.add("ss_pymod")
@@ -494,8 +704,14 @@ class _Body:
             if ta != tb and not {ta, tb} <= {D, L}:
                 raise self.fail(node, "conditional of two types")
             return f"({c} ? {a} : {b})", ta
+        if isinstance(node, ast.Tuple) and node.elts \
+                and all(isinstance(e, ast.Tuple) for e in node.elts):
+            return self.matrix_literal(node)
         if isinstance(node, ast.Tuple):
             parts = [self.expr(e) for e in node.elts]
+            if all(t in (D, L, B) or isinstance(t, tuple) for _, t in parts) \
+                    and any(isinstance(t, tuple) for _, t in parts):
+                return self.mixed_tuple(parts)
             if any(t not in (D, L, B) for _, t in parts):
                 raise self.fail(node, "tuples of arrays")
             n = len(parts)
@@ -504,6 +720,55 @@ class _Body:
         if isinstance(node, ast.Call):
             return self.call(node)
         raise self.fail(node, f"unsupported expression {type(node).__name__}")
+
+    def is_value(self, node: ast.expr) -> bool:
+        """The expression is rooted in a variable of the function (not a module)."""
+        while isinstance(node, (ast.Attribute, ast.Subscript)):
+            node = node.value
+        return isinstance(node, ast.Name) and self.type_of(node.id) is not None
+
+    def matrix_literal(self, node: ast.Tuple) -> tuple[str, object]:
+        """((a, b), (c, d)): a constant-shape matrix (row-major ``ss_v{r*c}``)."""
+        rows_ = [[self.expr(e) for e in row.elts] for row in node.elts]
+        n_c = len(rows_[0])
+        if any(len(r) != n_c for r in rows_) or any(t not in (D, L, B) for r in rows_
+                                                     for _, t in r):
+            raise self.fail(node, "a nested tuple that is not a matrix of numbers")
+        n = len(rows_) * n_c
+        self.tr.vector_sizes.add(n)
+        return f"ss_v{n}_make({', '.join(c for r in rows_ for c, _ in r)})", mat(len(rows_), n_c)
+
+    def mixed_tuple(self, parts) -> tuple[str, object]:
+        """A tuple of numbers and vectors: a :class:`TupleType` struct, by value."""
+        tt = TupleType(tuple(D if t in (L, B) else t for _, t in parts))
+        for t in tt.items:
+            if isinstance(t, tuple):
+                self.tr.vector_sizes.add(size(t))
+        if tt not in self.tr.tuple_types:
+            self.tr.tuple_types.append(tt)
+        return f"(({tt.cname}){{{', '.join(c for c, _ in parts)}}})", tt
+
+    def construct(self, node: ast.Call, cls) -> tuple[str, object]:
+        """NamedTuple(a, b, ...) of arrays and numbers: a struct value (its fields'
+        pointers alias the arrays, as the NamedTuple's fields do)."""
+        if len(node.args) != len(cls._fields):
+            raise self.fail(node, f"{cls.__name__} of {len(node.args)} fields")
+        fields, codes = [], []
+        for f, a in zip(cls._fields, node.args, strict=True):
+            code, t = self.expr(a)
+            if t == D or t in (L, B):
+                fields.append((f, D, f"double {f};"))
+            elif _known_len(t) is not None:
+                fields.append((f, t, f"double *{f}; /* [{_known_len(t)}] */"))
+            elif _grid(t) is not None and _grid(t)[1] == _grid(t)[2]:
+                r, c, _ = _grid(t)
+                fields.append((f, t, f"double *{f}; /* [{r}][{c}] */"))
+            else:
+                raise self.fail(node, f"{cls.__name__}.{f} of a {t}")
+            codes.append(code)
+        st = StructType(cls.__name__, tuple(fields))
+        self.tr.register_struct(st)
+        return f"(({st.cname}){{{', '.join(codes)}}})", st
 
     def call(self, node: ast.Call) -> tuple[str, object]:
         if node.keywords:
@@ -515,7 +780,7 @@ class _Body:
             if not (isinstance(inner, ast.Call) and _fold_obj(inner.func, self.glb) is np.array):
                 raise self.fail(node, "reshape of np.array(...) only")
             code, t = self.expr(inner.args[0])
-            shape = [_fold(e, self.glb, self.bound) for e in node.args[0].elts]
+            shape = [self.fold(e) for e in node.args[0].elts]
             if not isinstance(t, tuple) or size(t) != shape[0] * shape[1]:
                 raise self.fail(node, "reshape to another size")
             return code, mat(shape[0], shape[1])
@@ -550,10 +815,10 @@ class _Body:
         if obj in (np.empty, np.zeros):
             shape = args[0]
             if isinstance(shape, ast.Tuple):
-                r, c = (_fold(e, self.glb, self.bound) for e in shape.elts)
+                r, c = (self.fold(e) for e in shape.elts)
                 self.tr.vector_sizes.add(r * c)
                 return f"ss_v{r * c}_zero()", mat(r, c)
-            n = _fold(shape, self.glb, self.bound)
+            n = self.fold(shape)
             if not isinstance(n, int):
                 raise self.fail(node, "array of a non-constant size")
             self.tr.vector_sizes.add(n)
@@ -567,6 +832,8 @@ class _Body:
             n = ta[1]
             self.tr.vector_sizes.update((n, n * n))
             return f"ss_solve{n}({a}, {b})", vec(n)
+        if isinstance(obj, type) and issubclass(obj, tuple) and hasattr(obj, "_fields"):
+            return self.construct(node, obj)
         if isinstance(obj, (FunctionType,)) or callable(obj):
             name = getattr(obj, "__name__", "")
             mod = getattr(obj, "__module__", "")
@@ -584,11 +851,13 @@ class _Body:
                 parts = [self.expr(a) for a in args]
                 types = [D if t in (L, B) else t for _, t in parts]
                 cf = self.tr.function(obj, types)
-                return f"{cf.name}({', '.join(c for c, _ in parts)})", cf.ret
+                codes = [f"&({c})" if isinstance(t, StructType) else c for c, t in parts]
+                return f"{cf.name}({', '.join(codes)})", cf.ret
         if isinstance(f, ast.Attribute) and f.attr == "copy":
             raise self.fail(node, "array copies")
         raise self.fail(node, f"call of {ast.unparse(f)}")
 
 
-__all__ = ["ARR", "CFunction", "D", "HELPERS", "PK", "TranslationError", "Translator", "arr",
+__all__ = ["ARR", "CFunction", "D", "HELPERS", "PK", "StructType", "TranslationError", "Translator",
+           "TupleType", "arr", "grid", "struct_type",
            "ctype", "helper_source", "mat", "rows", "size", "vec"]
