@@ -113,7 +113,9 @@ def run(pb: Problem, *, record: bool = True, progress=None, exact_tail: bool = T
     ``exact_tail=False`` integrates a final mode step by step to the end (module doc).
     """
     kern = kernel()
-    first_call = not kern.overloads  # this call compiles the kernel or loads numba's cache
+    # this call compiles the kernel or loads numba's cache (a plain function under
+    # NUMBA_DISABLE_JIT has no signatures: never)
+    first_call = not getattr(kern, "signatures", True)
     sc, so, ev = pb.scenario, pb.scenario.solver, pb.events
     rows = row_buffers(int(sc.t_end_s / so.sample_dt_s) + 4 * so.max_jumps + 16, record)
     jumps = jump_buffers(so.max_jumps + 1, resets=True)
