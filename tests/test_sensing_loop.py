@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from sheetsteer import paper_scenario, simulate
+from sheetsteer.estimation.raw import RAW_COLUMNS
 from sheetsteer.model.state import S
 from sheetsteer.result import ESTIMATE_COLUMNS, SAMPLE_COLUMNS
 from sheetsteer.sensing.edge_sensors import SENSOR_NAMES
@@ -99,7 +100,7 @@ def test_cli_sensing_edges(tmp_path):
         assert isinstance(s[k], float)
     assert "estimation rms x, y" in run.stdout
     head = (out / "samples.csv").read_text().splitlines()[0].split(",")
-    assert head == [*SAMPLE_COLUMNS, *ESTIMATE_COLUMNS]
+    assert head == [*SAMPLE_COLUMNS, *ESTIMATE_COLUMNS, *RAW_COLUMNS]
     bad = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "simulate", "--sensing", "edges",
                           "--out", str(tmp_path / "b")], capture_output=True, text=True,
                          timeout=600)
@@ -133,7 +134,7 @@ def test_samples_csv_carries_the_estimates_and_covariances(blackout_runs):
     fast, ref = blackout_runs
     head, v = _read_samples(fast.samples_csv())
     head_r, v_r = _read_samples(ref.samples_csv())
-    assert head == head_r == [*SAMPLE_COLUMNS, *ESTIMATE_COLUMNS]
+    assert head == head_r == [*SAMPLE_COLUMNS, *ESTIMATE_COLUMNS, *RAW_COLUMNS]
     assert v.shape == v_r.shape == (len(fast.samples), len(head) - 1)
     np.testing.assert_allclose(v, v_r, rtol=1e-9, atol=1e-12)  # the loops agree (plumbing)
     col = {c: v[:, i - 1 if i > 1 else i] for i, c in enumerate(head) if c != "mode"}

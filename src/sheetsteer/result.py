@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from sheetsteer.engines.kernel_io import RowMetrics, Status
+from sheetsteer.estimation.raw import RAW_COLUMNS
 from sheetsteer.hybrid import HybridSolution, TerminationCause, mode_name
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import S
@@ -572,7 +573,8 @@ class SheetResult:
 
     def samples_csv(self) -> str:
         """samples.csv as text (a sampled run; :data:`SAMPLE_COLUMNS`, then under
-        ``sensing = "edges"`` the :data:`ESTIMATE_COLUMNS`).
+        ``sensing = "edges"`` the :data:`ESTIMATE_COLUMNS` and the sensors' raw readings,
+        :data:`~sheetsteer.estimation.raw.RAW_COLUMNS`, in mm, rad and s).
 
         Every number is written with 17 significant digits, so that a replay
         reads back exactly what the controller saw.  The ``read_*`` and ``isolated_*`` flags
@@ -590,6 +592,9 @@ class SheetResult:
             if not np.array_equal(t_est, self.samples[:, 0]):
                 raise ValueError("the observer's sample times differ from the loop's")
             head += ESTIMATE_COLUMNS
+        raw = None if self.estimates is None else self.estimates.get("raw")
+        if raw is not None:  # the sensors' raw readings (a replay feeds them to the C observer)
+            head += RAW_COLUMNS
         n_flags = 2 * len(SENSOR_NAMES)  # read_* and isolated_*
         buf = io.StringIO()
         buf.write(",".join(head) + "\n")
@@ -601,6 +606,8 @@ class SheetResult:
             if est is not None:
                 line += ("," + ",".join(repr(float(v)) for v in est[k, :-n_flags]) + ","
                          + ",".join(str(int(v)) for v in est[k, -n_flags:]))
+            if raw is not None:
+                line += "," + ",".join(repr(float(v)) for v in raw[k])
             buf.write(line + "\n")
         return buf.getvalue()
 

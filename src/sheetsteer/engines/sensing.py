@@ -31,6 +31,7 @@ from sheetsteer.estimation.params import (
     observer_arrays,
     pack_observer,
 )
+from sheetsteer.estimation.raw import N_RAW, pack_raw
 from sheetsteer.jit import HAVE_NUMBA, jitable
 from sheetsteer.model.actuators import pack_actuators
 from sheetsteer.model.state import N_STATE, S
@@ -48,7 +49,7 @@ from sheetsteer.sensing.encoders import history_rows
 #: compiled sampled loop, which calls :func:`sense_and_estimate`, lists them too
 SOURCES = ("engines/sensing.py", "estimation/observer.py", "estimation/ekf.py",
            "estimation/params.py", "estimation/luenberger.py",
-           "estimation/acquisition.py", "estimation/edge_faults.py",
+           "estimation/acquisition.py", "estimation/edge_faults.py", "estimation/raw.py",
            "sensing/edge_sensors.py", "sensing/encoders.py",
            "model/_generated.py", "model/actuators.py", "sensing/measurement.py", "model/state.py",
            "model/numeric.py",
@@ -75,6 +76,7 @@ class ObserverRun(NamedTuple):
     truth: np.ndarray  # (n, N_STATE) the true plant state at each sample
     seen: np.ndarray  # (n, N_EDGE) 1.0 where the sensor gave a reading
     isolated: np.ndarray  # (n, N_EDGE) 1.0 where the fault monitor held the sensor isolated
+    raw: np.ndarray  # (n, N_RAW) the sample's raw readings (estimation.raw.pack_raw)
 
 
 def observer_run(ep: EdgeTable, op: PackedObserver, xh: np.ndarray, p: np.ndarray,
@@ -87,7 +89,8 @@ def observer_run(ep: EdgeTable, op: PackedObserver, xh: np.ndarray, p: np.ndarra
                        edge_noise=edge_noise, t_prev=np.zeros(1), x_prev=np.zeros(N_STATE),
                        est=np.full((n, nf), np.nan), cov=np.full((n, 3, 3), np.nan),
                        t=np.full(n, np.nan), truth=np.full((n, N_STATE), np.nan),
-                       seen=np.zeros((n, N_EDGE)), isolated=np.zeros((n, N_EDGE)))
+                       seen=np.zeros((n, N_EDGE)), isolated=np.zeros((n, N_EDGE)),
+                       raw=np.full((n, N_RAW), np.nan))
 
 
 def idle_kernel_arrays() -> ObserverRun:
@@ -123,6 +126,7 @@ def sense_and_estimate(k, t, x, u_held, state_noise_k, ap, run, y):
         for i in range(3):
             for i2 in range(3):
                 run.cov[k, i, i2] = ob.p[i, i2]
+        pack_raw(ob, run.op, run.raw[k])
         run.t[k] = t
     for i in range(N_STATE):
         run.x_prev[i] = x[i]
@@ -268,7 +272,7 @@ class EdgeObserver:
         out = {"t": run.t[:n], "estimate": run.est[:n, :N_STATE], "cov": run.cov[:n],
                "sigma": sig, "truth": run.truth[:n, :3], "truth_state": run.truth[:n],
                "seen": run.seen[:n] > 0.5, "isolated": run.isolated[:n] > 0.5,
-               "sensors": SENSOR_NAMES}
+               "sensors": SENSOR_NAMES, "raw": run.raw[:n]}
         if self.compliant:
             est_slip = np.empty((n, 4))
             compiled_slips()(run.est[:n], self.op, est_slip)

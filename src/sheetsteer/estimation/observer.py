@@ -69,6 +69,7 @@ from sheetsteer.estimation.params import (
     N_USED,
     REJECT_RUN,
 )
+from sheetsteer.estimation.raw import count_angle
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.state import N_STATE, S
@@ -98,8 +99,8 @@ def encoder_readings(x, noise_k, op, out):
     """What the encoders give at the true state x: the wheel angles at the centre of
     their count, and the steering angles (noise ``noise_k[5:7]``, then quantized)."""
     q = op.q_theta
-    out[0] = q * (math.floor(x[S.THETA1] / q) + 0.5)
-    out[1] = q * (math.floor(x[S.THETA2] / q) + 0.5)
+    out[0] = count_angle(math.floor(x[S.THETA1] / q), q)
+    out[1] = count_angle(math.floor(x[S.THETA2] / q), q)
     out[2] = quantize(x[S.PHI1] + op.s_steer * noise_k[5], op.q_steer_enc)
     out[3] = quantize(x[S.PHI2] + op.s_steer * noise_k[6], op.q_steer_enc)
 

@@ -66,7 +66,7 @@ from sheetsteer.control.references import (
     RP_SPEED,
     Reference,
 )
-from sheetsteer.export import board, checks, csource, template
+from sheetsteer.export import board, checks, cobserver, csource, template
 from sheetsteer.export.ctranslate import ARR, PK, D, Translator, arr, helper_source
 from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
@@ -253,7 +253,7 @@ def translate_controller() -> Translator:
 _num = checks.cnum
 
 
-def _header(pb, n_table: int) -> str:
+def _header(pb, n_table: int, observer_parts: dict) -> str:
     """sheetsteer_controller.h: templates/sheetsteer_controller.h with the parameter fields."""
     sc = pb.scenario
     scenario = (f"/* Scenario: x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, phi0 = "
@@ -266,10 +266,11 @@ def _header(pb, n_table: int) -> str:
         PLAN_TABLE_LEN=n_table,
         STATUS="\n".join(f"#define SHEETSTEER_{s} {k}" for k, s in enumerate(STATUS)),
         N_RP=N_REFERENCE_PARAMS, N_BOARD=board.N_BOARD, N_POSE=board.N_POSE,
-        FIELDS="\n".join(f"    double {f.name}; /* [{f.unit}] {f.text} */" for f in PARAMETERS))
+        FIELDS="\n".join(f"    double {f.name}; /* [{f.unit}] {f.text} */" for f in PARAMETERS),
+        **observer_parts)
 
 
-def _source(pb, tr: Translator) -> str:
+def _source(pb, tr: Translator, observer_parts: dict, observer_helpers: set) -> str:
     """sheetsteer_controller.c: templates/sheetsteer_controller.c with the generated parts."""
     packed = pb.params
     table = packed[N_FIXED:]
@@ -303,7 +304,8 @@ def _source(pb, tr: Translator) -> str:
         for i in range(N_STATE))
     return template.fill(
         CONTROLLER_C, N_EDGES=len(et.names), MODE0=mode_index(pb.mode0),
-        DWELL_INDEX=int(PLAN_DWELL), SOLVERS=_solvers(tr), HELPERS=helper_source(tr.helpers),
+        DWELL_INDEX=int(PLAN_DWELL), SOLVERS=_solvers(tr),
+        HELPERS=helper_source(tr.helpers | observer_helpers),
         PLAN_TABLE=table_c, EDGES=edge_c,
         PROTOTYPES="\n".join(f.prototype() + ";" for f in tr.functions),
         KERNELS="\n".join(f.source() for f in tr.functions),
@@ -326,7 +328,7 @@ def _source(pb, tr: Translator) -> str:
         P_SPEED=int(P.REF) + 9, P_WHEEL_SERVO=int(P.WHEEL_SERVO),
         P_STEER_SERVO=int(P.STEER_SERVO),
         MODE_NAMES=", ".join(f'"{m.value}"' for m in MODES), N_MODES=len(MODES),
-        STATE_OF_MEAS=state_of_meas)
+        STATE_OF_MEAS=state_of_meas, **observer_parts)
 
 
 #: the scenario values the library's rules read as constants (no field of sheetsteer_params)
@@ -391,12 +393,13 @@ def sources(pb) -> dict[str, str]:
 
     check_parameters()
     tr = translate_controller()
+    obs_h, obs_c, obs_tr = cobserver.library_parts(pb)  # the step on raw readings
     n_table = len(pb.params) - N_FIXED
     return {
-        csource.MODEL_H: csource.model_header(tr.vector_sizes | {4}),
+        csource.MODEL_H: csource.model_header(tr.vector_sizes | obs_tr.vector_sizes | {4}),
         csource.MODEL_C: csource.model_source(),
-        CONTROLLER_H: _header(pb, n_table),
-        CONTROLLER_C: _source(pb, tr),
+        CONTROLLER_H: _header(pb, n_table, obs_h),
+        CONTROLLER_C: _source(pb, tr, obs_c, obs_tr.helpers),
         REPLAY_C: replay_source(),
     }
 

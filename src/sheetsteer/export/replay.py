@@ -12,8 +12,11 @@ uses ``<stdio.h>``.
 
 from __future__ import annotations
 
+import math
+
+from sheetsteer.estimation.raw import RAW_COLUMNS
 from sheetsteer.export import template
-from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES
+from sheetsteer.result import ESTIMATE_COLUMNS, SAMPLE_COLUMNS, SAMPLE_SCALES
 
 
 def replay_source() -> str:
@@ -25,7 +28,10 @@ def replay_source() -> str:
     return template.fill("replay.c", MEAS_COLS=q(f'"{c}"' for c in meas),
                          MEAS_SCALE=q(repr(scales[c]) for c in meas),
                          CMD_COLS=q(f'"{c}"' for c in cmd),
-                         CMD_SCALE=q(repr(scales[c]) for c in cmd))
+                         CMD_SCALE=q(repr(scales[c]) for c in cmd),
+                         RAW_COLS=q(f'"{c}"' for c in RAW_COLUMNS),
+                         EST_COLS=q(f'"{c}"' for c in ESTIMATE_COLUMNS[:3]),
+                         EST_SCALE=q(repr(v) for v in (1.0, 1.0, math.degrees(1.0))))
 
 
 __all__ = ["replay_source"]

@@ -8,6 +8,9 @@
  * mode and the command columns are recomputed by the C controller.  The sheet begins
  * at the first row (sheetsteer_begin_sheet at its time), from the given start pose, or
  * without one from that row's measurement.
+ * A file with the raw_* columns (sensing = "edges") is replayed on the raw readings:
+ * sheetsteer_step_sensors runs the C observer and the controller on its estimate, and the
+ * est_x_mm, est_y_mm, est_phi_deg columns are the C observer's.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -23,6 +26,36 @@ static const char *const meas_cols[SHEETSTEER_N_MEAS] = {/* @@MEAS_COLS@@ */};
 static const double meas_scale[SHEETSTEER_N_MEAS] = {/* @@MEAS_SCALE@@ */};
 static const char *const cmd_cols[SHEETSTEER_N_CMD] = {/* @@CMD_COLS@@ */};
 static const double cmd_scale[SHEETSTEER_N_CMD] = {/* @@CMD_SCALE@@ */};
+/* the raw readings (sheetsteer.estimation.raw.RAW_COLUMNS, mm, rad, s) and the estimate */
+static const char *const raw_cols[SS_N_RAW] = {/* @@RAW_COLS@@ */};
+static const char *const est_cols[3] = {/* @@EST_COLS@@ */};
+static const double est_scale[3] = {/* @@EST_SCALE@@ */};
+
+/* a row's raw vector as the C library's readings */
+static void to_readings(const double *r, sheetsteer_readings *rd)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const double *e = r + SS_R_EDGE_PER * i;
+        rd->edge_mm[i] = e[SS_R_VALUE];
+        rd->edge_valid[i] = e[SS_R_VALID] > 0.5;
+        rd->edge_age_s[i] = e[SS_R_AGE];
+        rd->edge_scans[i] = e[SS_R_SCANS];
+        rd->edge_view[i] = (int)e[SS_R_VIEW];
+    }
+    for (i = 0; i < 2; ++i) {
+        const double *w = r + SS_R_SPEED + SS_R_SPEED_PER * i;
+        rd->wheel_count[i] = r[SS_R_COUNT + i];
+        rd->steer_rad[i] = r[SS_R_STEER + i];
+        rd->speed_rad_s[i] = w[SS_R_Z];
+        rd->speed_valid[i] = w[SS_R_SVALID] > 0.5;
+        rd->speed_t1_s[i] = w[SS_R_T1];
+        rd->speed_t2_s[i] = w[SS_R_T2];
+        rd->speed_var[i] = w[SS_R_VAR];
+        rd->speed_stop[i] = w[SS_R_STOP] > 0.5;
+        rd->speed_held_rad_s[i] = w[SS_R_HELD];
+    }
+}
 
 static int split(char *line, char **fields)
 {
@@ -73,6 +106,7 @@ int main(int argc, char **argv)
     static char line[MAX_LINE], head[MAX_LINE];
     char *f[MAX_FIELDS], *h[MAX_FIELDS];
     int col_t, col_mode, col_meas[SHEETSTEER_N_MEAS], col_cmd[SHEETSTEER_N_CMD];
+    int col_raw[SS_N_RAW], col_est[3], use_raw = 1;
     int n_head, i, j;
     long row = 1, singular = 0, zeno = 0;
     FILE *in;
@@ -127,6 +161,11 @@ int main(int argc, char **argv)
             return 2;
         }
     }
+    for (i = 0; i < SS_N_RAW; ++i) {
+        col_raw[i] = find(h, n_head, raw_cols[i]);
+        if (col_raw[i] < 0) use_raw = 0;
+    }
+    for (i = 0; i < 3; ++i) col_est[i] = find(h, n_head, est_cols[i]);
     for (i = 0; i < n_head; ++i) printf("%s%s", i ? "," : "", h[i]);
     printf("\n");
     sheetsteer_params_default(&par);
@@ -162,7 +201,21 @@ int main(int argc, char **argv)
             }
         }
         first = 0;
-        status = sheetsteer_step(&ctl, t, meas, cmd, &mode);
+        if (use_raw) {
+            double r[SS_N_RAW];
+            sheetsteer_readings rd;
+            for (i = 0; i < SS_N_RAW; ++i) {
+                if (!number(f[col_raw[i]], &r[i])) {
+                    fprintf(stderr, "replay: line %ld: %s is not a number: %s\n", row,
+                            raw_cols[i], f[col_raw[i]]);
+                    return 2;
+                }
+            }
+            to_readings(r, &rd);
+            status = sheetsteer_step_sensors(&ctl, t, &rd, cmd, &mode);
+        } else {
+            status = sheetsteer_step(&ctl, t, meas, cmd, &mode);
+        }
         singular += status == SHEETSTEER_SINGULAR;
         zeno += status == SHEETSTEER_ZENO;
         for (i = 0; i < n_head; ++i) {
@@ -175,7 +228,13 @@ int main(int argc, char **argv)
             for (j = 0; j < SHEETSTEER_N_CMD; ++j) {
                 if (i == col_cmd[j]) out_cmd = j;
             }
-            if (out_cmd >= 0) {
+            for (j = 0; use_raw && j < 3; ++j) {
+                if (i == col_est[j]) out_cmd = SHEETSTEER_N_CMD + j;
+            }
+            if (out_cmd >= SHEETSTEER_N_CMD) {
+                printf("%.17g", sheetsteer_estimate(&ctl)[out_cmd - SHEETSTEER_N_CMD]
+                       * est_scale[out_cmd - SHEETSTEER_N_CMD]);
+            } else if (out_cmd >= 0) {
                 printf("%.17g", cmd[out_cmd] * cmd_scale[out_cmd]);
             } else {
                 fputs(f[i], stdout);

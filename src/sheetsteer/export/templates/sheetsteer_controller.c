@@ -37,6 +37,10 @@ static double ss_p(const ss_packed *p, long i)
 /* @@PROTOTYPES@@ */
 
 /* @@KERNELS@@ */
+
+/* --- the observer, translated from sheetsteer.estimation (observe, controller_view) and
+ * sheetsteer.estimation.raw (unpack_raw) --- */
+/* @@OBSERVER_KERNELS@@ */
 static ss_v4 ss_law(int mode, double t, double *xs, const ss_packed *p)
 {
     switch (mode) {
@@ -116,9 +120,26 @@ static void ss_restart(sheetsteer_controller *ctl)
     for (i = 0; i < SHEETSTEER_N_CMD; ++i) ctl->u[i] = 0.0;
 }
 
+/* the observer as a sheet starts: the nominal estimate and its prior, empty memory */
+static void ss_observer_fresh(sheetsteer_controller *ctl)
+{
+    ss_observer_state *s = &ctl->obs;
+    int i;
+/* @@OBSERVER_CONSTANTS@@ */
+/* @@OBSERVER_FRESH@@ */
+    s->ep = ep;
+    s->op = op;
+    for (i = 0; i < SS_OBS_N_ACT; ++i) s->ap[i] = ap[i];
+    s->k = 0.0;
+    s->t_prev = 0.0;
+    for (i = 0; i < 4; ++i) s->t_good[i] = 0.0;
+    s->bad_readings = 0;
+}
+
 void sheetsteer_reset(sheetsteer_controller *ctl)
 {
     int i;
+    ss_observer_fresh(ctl);
     ss_restart(ctl);
     ctl->begun = 0;
     ctl->fresh = 1;
@@ -285,4 +306,140 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
     for (i = 0; i < SHEETSTEER_N_CMD; ++i) cmd[i] = ctl->u[i];
     *mode = m + 1;
     return status;
+}
+
+/* --- the step on raw readings -------------------------------------------------------- */
+static int ss_finite_in(double v, double lo, double hi)
+{
+    return isfinite(v) && v >= lo && v <= hi;
+}
+
+/* the readings into the raw vector (sheetsteer.estimation.raw's layout), the bad ones
+ * taken as missing; returns the bad bits (sheetsteer_bad_readings) */
+static int ss_screen_readings(const ss_observer_state *s, double t, const sheetsteer_readings *rd,
+                              double raw[SS_N_RAW])
+{
+    int i, bad = 0;
+    for (i = 0; i < 3; ++i) {
+        double *r = raw + SS_R_EDGE_PER * i;
+        int valid = rd->edge_valid[i] != 0;
+        if (valid && !(ss_finite_in(rd->edge_mm[i], s->ep.centre[i] - s->ep.half_fov[i]
+                                    - s->ep.pitch, s->ep.centre[i] + s->ep.half_fov[i]
+                                    + s->ep.pitch)
+                       && ss_finite_in(rd->edge_age_s[i], 0.0, INFINITY)
+                       && ss_finite_in(rd->edge_scans[i], 1.0, INFINITY))) {
+            valid = 0;
+            bad |= 1 << i;
+        }
+        r[SS_R_VALUE] = valid ? rd->edge_mm[i] : NAN;
+        r[SS_R_VALID] = valid ? 1.0 : 0.0;
+        r[SS_R_AGE] = valid ? rd->edge_age_s[i] : 0.0;
+        r[SS_R_SCANS] = valid ? rd->edge_scans[i] : 0.0;
+        if (rd->edge_view[i] < -1 || rd->edge_view[i] > 1) {
+            bad |= 1 << i;
+            r[SS_R_VIEW] = 0.0;
+        } else {
+            r[SS_R_VIEW] = (double)rd->edge_view[i];
+        }
+    }
+    for (i = 0; i < 2; ++i) {
+        double *r = raw + SS_R_SPEED + SS_R_SPEED_PER * i;
+        int valid = rd->speed_valid[i] != 0;
+        raw[SS_R_COUNT + i] = rd->wheel_count[i];
+        if (SS_ENC_COUNTS && !ss_finite_in(rd->wheel_count[i], -4503599627370496.0,
+                                           4503599627370496.0)) {
+            bad |= 1 << (3 + i);
+            raw[SS_R_COUNT + i] = 0.0; /* replaced after unpacking */
+        }
+        raw[SS_R_STEER + i] = rd->steer_rad[i];
+        if (!ss_finite_in(fabs(rd->steer_rad[i]), 0.0, s->ap[SS_A_STEER_MAX]
+                          + s->op.q_steer_enc)) {
+            bad |= 1 << (5 + i);
+            raw[SS_R_STEER + i] = 0.0; /* replaced after unpacking */
+        }
+        if (!SS_ENC_COUNTS && valid && !(isfinite(rd->speed_rad_s[i])
+                                         && ss_finite_in(rd->speed_t2_s[i], -INFINITY, t)
+                                         && ss_finite_in(rd->speed_t1_s[i], -INFINITY,
+                                                         rd->speed_t2_s[i])
+                                         && ss_finite_in(rd->speed_var[i], 0.0, INFINITY))) {
+            valid = 0;
+            bad |= 1 << (7 + i);
+        }
+        r[SS_R_Z] = valid ? rd->speed_rad_s[i] : NAN;
+        r[SS_R_SVALID] = valid ? 1.0 : 0.0;
+        r[SS_R_T1] = valid ? rd->speed_t1_s[i] : 0.0;
+        r[SS_R_T2] = valid ? rd->speed_t2_s[i] : 0.0;
+        r[SS_R_VAR] = valid ? rd->speed_var[i] : 0.0;
+        r[SS_R_STOP] = rd->speed_stop[i] ? 1.0 : 0.0;
+        r[SS_R_HELD] = rd->speed_held_rad_s[i];
+        if (!SS_ENC_COUNTS && !isfinite(rd->speed_held_rad_s[i])) bad |= 1 << (7 + i);
+    }
+    return bad;
+}
+
+int sheetsteer_step_sensors(sheetsteer_controller *ctl, double t_s,
+                            const sheetsteer_readings *readings, double cmd[SHEETSTEER_N_CMD],
+                            int *mode)
+{
+    ss_observer_state *s;
+    double raw[SS_N_RAW], y[SS_N_STATE], meas[SHEETSTEER_N_MEAS], dt;
+    int bad, i, status, timeout = 0;
+    if (!ctl || !readings || !cmd || !mode) return SHEETSTEER_BAD_PARAMS;
+    s = &ctl->obs;
+    if (!ss_time_ok(ctl, t_s, ctl->fresh) || (s->k > 0.0 && !(t_s > s->t_prev))) {
+        for (i = 0; i < SHEETSTEER_N_CMD; ++i) cmd[i] = ctl->u[i];
+        *mode = ctl->mode + 1;
+        return SHEETSTEER_BAD_TIME;
+    }
+    {
+        ss_ObserverArrays ob = {/* @@OBSERVER_ARRAYS@@ */};
+        dt = s->k > 0.0 ? t_s - s->t_prev : 0.0;
+        bad = ss_screen_readings(s, t_s, readings, raw);
+        /* @@UNPACK_RAW@@ */(raw, &s->op, &ob);
+        if (s->k == 0.0) { /* the sheet's first sample: every channel good until now */
+            for (i = 0; i < 4; ++i) s->t_good[i] = t_s;
+        }
+        for (i = 0; i < 2; ++i) { /* a bad encoder channel: the estimate dead-reckoned */
+            if (bad & (1 << (3 + i))) {
+                s->enc[i] = s->xh[SS_I_THETA1 + i] + dt * s->xh[SS_I_THETA1_DOT + i];
+            } else {
+                s->t_good[i] = t_s;
+            }
+            if (bad & (1 << (5 + i))) {
+                s->enc[2 + i] = s->xh[SS_I_PHI1 + i] + dt * ctl->u[2 + i];
+            } else {
+                s->t_good[2 + i] = t_s;
+            }
+        }
+        /* @@OBSERVE@@ */(s->k, s->t_prev, t_s, ctl->u, &s->ep, &s->op, s->ap, &ob);
+        /* @@OBSERVER_VIEW@@ */(s->xh, s->enc, &s->op, y);
+    }
+    s->k += 1.0;
+    s->t_prev = t_s;
+    s->bad_readings = bad;
+    for (i = 0; i < 4; ++i) {
+        if (SS_ENC_COUNTS || i >= 2) timeout |= t_s - s->t_good[i] > ctl->bp[SS_BP_TIMEOUT];
+    }
+/* @@VIEW_TO_MEAS@@ */
+    status = sheetsteer_step(ctl, t_s, meas, cmd, mode);
+    if (timeout && ctl->begun) { /* an encoder bad for too long: the controller cannot go on */
+        ctl->safe = 1;
+        ss_safe(ctl, cmd);
+        *mode = ctl->mode + 1;
+        return SHEETSTEER_SAFE_STOP;
+    }
+    if (bad && (status == SHEETSTEER_OK || status == SHEETSTEER_SINGULAR)) {
+        status = SHEETSTEER_BAD_MEASUREMENT;
+    }
+    return status;
+}
+
+int sheetsteer_bad_readings(const sheetsteer_controller *ctl)
+{
+    return ctl ? ctl->obs.bad_readings : 0;
+}
+
+const double *sheetsteer_estimate(const sheetsteer_controller *ctl)
+{
+    return ctl ? ctl->obs.xh : 0;
 }

@@ -58,13 +58,83 @@
  *                          u the last command.
  *       The command is finite whatever meas holds.
  *   sheetsteer_reset(&ctl);                  back to the initial mode, same parameters;
- *       the next step begins a sheet from its own measurement (and time: any t_s)
+ *       the next step begins a sheet from its own measurement (and time: any t_s); the
+ *       observer starts afresh too (the next sheet's acquisition)
+ *
+ * On raw sensor readings (sensing = "edges": three edge sensors, the wheel and steering
+ * encoders), in place of sheetsteer_step:
+ *   status = sheetsteer_step_sensors(&ctl, t_s, &readings, u, &mode);   every sample
+ *       readings: a sheetsteer_readings (below).  The observer exported with the scenario
+ *       (its observer kind, EKF or Luenberger, its acquisition and edge-fault monitor,
+ *       translated from sheetsteer.estimation; its parameters are the scenario's, fixed
+ *       at export) predicts over the period under the last command, corrects with the
+ *       readings, and the controller steps on its estimate exactly as sheetsteer_step
+ *       on meas (the first step of a sheet begins it from the estimate).  Status as
+ *       sheetsteer_step, and:
+ *         _BAD_MEASUREMENT also when a reading flagged valid was bad: an edge value
+ *                          NaN, inf or outside its sensor's view, an age not finite
+ *                          or < 0, fewer than one scan, a view not -1, 0 or 1; a wheel
+ *                          count not finite (or beyond 2^52), a steering angle not
+ *                          finite or beyond the steering stop; a speed reading flagged
+ *                          valid that is not finite, with an interval not finite or
+ *                          not ending at or before t_s, or a variance < 0.  A bad edge
+ *                          or speed reading is taken as missing (the observer coasts,
+ *                          as it does on an invalid one); a bad encoder count or
+ *                          steering angle is replaced by the estimate dead-reckoned
+ *                          over the period (angle + speed dt; steering + rate dt under
+ *                          the held command).  sheetsteer_bad_readings(&ctl): bit i for
+ *                          edge sensor i (0 side1, 1 side2, 2 lead), 3 + w for wheel
+ *                          count w, 5 + w steering w, 7 + w speed reading w;
+ *         _SAFE_STOP       also when an encoder channel (a wheel count, a steering
+ *                          angle) has been bad for longer than meas_timeout_s.
+ *       A time refused (_BAD_TIME) leaves the observer unchanged too.  The command is
+ *       finite whatever the readings hold.  The estimate: sheetsteer_estimate(&ctl).
  */
 /* @@SCENARIO@@ */
 #ifndef SHEETSTEER_CONTROLLER_H
 #define SHEETSTEER_CONTROLLER_H
 
 #include "sheetsteer_model.h"
+
+/* --- the observer (sensing = "edges"), translated from sheetsteer.estimation --------- */
+/* the layout of the raw readings (sheetsteer.estimation.raw) and the filter's size */
+/* @@RAW_LAYOUT@@ */
+/* @@OBSERVER_TYPES@@ */
+/* the observer's arrays (sheetsteer.estimation.params.ObserverArrays) and memory */
+typedef struct {
+/* @@OBSERVER_STATE@@ */
+    ss_EdgeTable ep;        /* the edge sensors */
+    ss_PackedObserver op;   /* the observer's parameters */
+    double ap[SS_OBS_N_ACT]; /* the actuator limits it predicts with */
+    double k;               /* samples observed in this sheet */
+    double t_prev;          /* the last one's time [s] */
+    double t_good[4];       /* when each encoder channel (wheel 1, 2, steering 1, 2) was
+                               last good [s] */
+    int bad_readings;       /* the last step's bad readings (sheetsteer_bad_readings) */
+} ss_observer_state;
+
+/* One sample's raw readings (the order of samples.csv's raw_* columns). */
+typedef struct {
+    /* the edge sensors side1, side2, lead: */
+    double edge_mm[3];      /* where the edge crosses the sensor's line [mm] (a side sensor:
+                               world y; the lead sensor: world x); read only if valid */
+    int edge_valid[3];      /* 1: the sensor read an edge this sample */
+    double edge_age_s[3];   /* the reading's age: t_s less its scans' mean time [s] */
+    double edge_scans[3];   /* the scans it averages (>= 1) */
+    int edge_view[3];       /* no edge read: the view is all sheet (1), all background (-1),
+                               or unknown (0) */
+    double wheel_count[2];  /* the wheel encoders' counts c (integers): the angle lies in
+                               [c q, (c + 1) q), q = 2 pi / counts per rev */
+    double steer_rad[2];    /* the steering encoders' angles [rad] */
+    /* encoder_speed "window" or "edge_timing" (not read with "counts"): per wheel */
+    double speed_rad_s[2];  /* the speed reading [rad/s]: the mean over [t1, t2] */
+    int speed_valid[2];     /* 1: a speed reading came */
+    double speed_t1_s[2];   /* the interval it averages [s] */
+    double speed_t2_s[2];
+    double speed_var[2];    /* its quantization variance [rad^2/s^2] */
+    int speed_stop[2];      /* 1: no count edge for a whole timeout (standstill) */
+    double speed_held_rad_s[2]; /* the last speed reading the interface holds [rad/s] */
+} sheetsteer_readings;
 
 /* @@STATUS@@ */
 #define SHEETSTEER_BAD_PARAMS (-1)
@@ -117,6 +187,7 @@ typedef struct {
     double t_good[SHEETSTEER_N_MEAS]; /* when each slot was last good [s] */
     const char *bad_param; /* the field the last sheetsteer_init refused (0: none) */
     const char *bad_rule;  /* what it must be */
+    ss_observer_state obs; /* the observer of sheetsteer_step_sensors */
 } sheetsteer_controller;
 
 void sheetsteer_params_default(sheetsteer_params *par);
@@ -130,6 +201,15 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
                     double cmd[SHEETSTEER_N_CMD], int *mode);
 /* the last step's bad meas slots: bit k for slot k (0: none) */
 int sheetsteer_bad_slots(const sheetsteer_controller *ctl);
+/* one sample on raw readings: the observer, then the controller on its estimate */
+int sheetsteer_step_sensors(sheetsteer_controller *ctl, double t_s,
+                            const sheetsteer_readings *readings, double cmd[SHEETSTEER_N_CMD],
+                            int *mode);
+/* the last sheetsteer_step_sensors' bad readings (bits as documented above; 0: none) */
+int sheetsteer_bad_readings(const sheetsteer_controller *ctl);
+/* the observer's estimate after the last sheetsteer_step_sensors: x, y [mm], phi [rad],
+ * theta1, theta2 [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad] */
+const double *sheetsteer_estimate(const sheetsteer_controller *ctl);
 /* "q1", "q2", ... for a mode number 1, 2, ...; "?" for none */
 const char *sheetsteer_mode_name(int mode);
 
