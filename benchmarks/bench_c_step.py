@@ -17,7 +17,11 @@ reports:
   per mode;
 * ``sheetsteer_begin_sheet``: each of ``--starts`` seeded starts of the core box
   and its 8 corners timed K times, the mean and the largest of the least times;
-* the Python ``Controller.step`` on the same samples, as a ratio.
+* the Python ``Controller.step`` on the same samples, as a ratio;
+* with the observer (issue 18, item 5): ``sheetsteer_step_sensors`` on the raw readings
+  of a ``--sensing edges`` run (the paper case; EKF rigid and compliant, Luenberger): the
+  mean CPU time over ``--passes`` whole runs (target <= 5 us) and the worst over the sheet, the
+  largest over the samples of each sample's least of K repeats (target <= 20 us).
 
 Nothing here is a test assertion.
 """
@@ -123,6 +127,97 @@ int main(int argc, char **argv)
 """
 
 
+HARNESS_SENSORS = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "sheetsteer_controller.h"
+
+static double now(void)
+{ struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
+
+/* the process's CPU time: the mean leaves out the time the shared machine runs others */
+static double cpu(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+static void readings(const double *r, sheetsteer_readings *rd)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const double *e = r + SS_R_EDGE_PER * i;
+        rd->edge_mm[i] = e[SS_R_VALUE]; rd->edge_valid[i] = e[SS_R_VALID] > 0.5;
+        rd->edge_age_s[i] = e[SS_R_AGE]; rd->edge_scans[i] = e[SS_R_SCANS];
+        rd->edge_view[i] = (int)e[SS_R_VIEW];
+    }
+    for (i = 0; i < 2; ++i) {
+        const double *w = r + SS_R_SPEED + SS_R_SPEED_PER * i;
+        rd->wheel_count[i] = r[SS_R_COUNT + i]; rd->steer_rad[i] = r[SS_R_STEER + i];
+        rd->speed_rad_s[i] = w[SS_R_Z]; rd->speed_valid[i] = w[SS_R_SVALID] > 0.5;
+        rd->speed_t1_s[i] = w[SS_R_T1]; rd->speed_t2_s[i] = w[SS_R_T2];
+        rd->speed_var[i] = w[SS_R_VAR]; rd->speed_stop[i] = w[SS_R_STOP] > 0.5;
+        rd->speed_held_rad_s[i] = w[SS_R_HELD];
+    }
+}
+
+/* argv: raw.bin (t + SS_N_RAW a row), passes, K */
+int main(int argc, char **argv)
+{
+    long n, k, passes = atol(argv[2]), K = atol(argv[3]), p, r;
+    double *rows, t0, total, worst = 0.0, sink = 0.0, u[4], least_sum = 0.0;
+    sheetsteer_readings *rd;
+    int mode;
+    long width = 1 + SS_N_RAW;
+    static sheetsteer_params par;
+    static sheetsteer_controller ctl, c;
+    FILE *f = fopen(argv[1], "rb");
+    (void)argc;
+    fseek(f, 0, SEEK_END); n = ftell(f) / (width * (long)sizeof(double)); fseek(f, 0, SEEK_SET);
+    rows = malloc(n * width * sizeof(double));
+    rd = malloc(n * sizeof *rd);
+    if (fread(rows, width * sizeof(double), n, f) != (size_t)n) return 1;
+    fclose(f);
+    for (k = 0; k < n; ++k) readings(rows + width * k + 1, rd + k);
+    sheetsteer_params_default(&par);
+    sheetsteer_init(&ctl, &par);
+    t0 = cpu();
+    for (p = 0; p < passes; ++p) {
+        sheetsteer_reset(&ctl);
+        for (k = 0; k < n; ++k) {
+            sheetsteer_step_sensors(&ctl, rows[width * k], rd + k, u, &mode);
+            sink += u[0];
+        }
+    }
+    total = (cpu() - t0) / (passes * n);
+    sheetsteer_reset(&ctl);
+    for (k = 0; k < n; ++k) {
+        double best = 1e30;
+        for (r = 0; r < K; ++r) {
+            double a, b;
+            c = ctl;
+            a = now();
+            sheetsteer_step_sensors(&c, rows[width * k], rd + k, u, &mode);
+            b = now() - a;
+            if (b < best) best = b;
+        }
+        ctl = c;
+        sink += u[1];
+        least_sum += best;
+        if (best > worst) worst = best;
+    }
+    printf("%ld %.6g %.6g %.6g %g\n", n, total * 1e9, worst * 1e9, 1e9 * least_sum / n,
+           sink == 12345.678 ? 1.0 : 0.0);
+    free(rows);
+    free(rd);
+    return 0;
+}
+"""
+
+
 def machine() -> str:
     cc = subprocess.run(["cc", "--version"], capture_output=True, text=True).stdout.split("\n")[0]
     return f"{host()}, {cc}, load average {os.getloadavg()[0]:.2f}"
@@ -184,6 +279,45 @@ def one(reference: str, passes: int, repeats: int, n_starts: int, folder: Path) 
                 begin_worst_ns=b_worst, n_starts=int(nb))
 
 
+def observer_step(label: str, kw: dict, passes: int, repeats: int, folder: Path) -> dict:
+    """``sheetsteer_step_sensors`` (the observer and the controller) on a ``--sensing edges``
+    run's raw readings: mean and worst step [ns]."""
+    from sheetsteer import paper_scenario
+    from sheetsteer.export.c import write_c
+    from sheetsteer.problem import Problem
+    from sheetsteer.simulate import simulate
+
+    sc = paper_scenario(control_rate_hz=2000.0, sensor_noise=True, sensing="edges", **kw)
+    res = simulate(sc)
+    d = folder / f"sensors-{label}"
+    write_c(Problem.from_scenario(sc), d)
+    (d / "bench_main.c").write_text(HARNESS_SENSORS)
+    rows = np.ascontiguousarray(np.column_stack([res.samples[:, 0], res.estimates["raw"]]))
+    rows.tofile(d / "raw.bin")
+    srcs = [str(p) for p in d.glob("*.c") if p.name != "replay.c"]
+    subprocess.run(["cc", "-std=c99", "-O2", *srcs, "-lm", "-o", str(d / "bench")], check=True)
+    out = subprocess.run([str(d / "bench"), str(d / "raw.bin"), str(passes), str(repeats)],
+                         capture_output=True, text=True, check=True).stdout.split()
+    return dict(label=label, n=int(float(out[0])), mean_ns=float(out[1]),
+                worst_ns=float(out[2]), least_mean_ns=float(out[3]))
+
+
+#: the observer variants timed: label -> scenario keywords
+OBSERVER_CASES = {"ekf": dict(), "ekf-compliant": dict(plant="compliant"),
+                  "luenberger": dict(observer="luenberger")}
+
+
+def observer_section(passes: int, repeats: int, folder: Path) -> None:
+    """Print the full step with the observer, per variant."""
+    for label, kw in OBSERVER_CASES.items():
+        r = observer_step(label, kw, passes, repeats, folder)
+        print(f"step_sensors {label:13s}: {r['n']} samples: {r['mean_ns'] / 1000:.3f} us mean "
+              f"CPU time over {passes} passes (target <= 5 us), worst "
+              f"{r['worst_ns'] / 1000:.3f} us (target <= 20 us; the largest over the samples "
+              f"of each sample's least of {repeats}; their mean "
+              f"{r['least_mean_ns'] / 1000:.3f} us)")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--passes", type=int, default=20, help="whole runs timed for the mean")
@@ -191,12 +325,17 @@ def main() -> int:
                     help="K: repeats of each sample (and start) for its least time")
     ap.add_argument("--starts", type=int, default=200,
                     help="seeded box starts timed for begin_sheet (plus the 8 corners)")
+    ap.add_argument("--only-observer", action="store_true",
+                    help="time only sheetsteer_step_sensors (the observer section)")
     args = ap.parse_args()
     if shutil.which("cc") is None:
         print("no C compiler (cc): nothing to measure")
         return 1
     print(machine())
     with tempfile.TemporaryDirectory() as tmp:
+        observer_section(args.passes, args.repeats, Path(tmp))
+        if args.only_observer:
+            return 0
         for ref in ("paper", "optimal"):
             r = one(ref, args.passes, args.repeats, args.starts, Path(tmp))
             q = ", ".join(f"q{k + 1} {v:.0f}" for k, v in enumerate(r["modes_ns"]) if v > 0)
