@@ -78,8 +78,13 @@ def _assert_agree(rec, rep) -> None:
     pairs = enumerate(zip(rec_modes, rep_modes, strict=True))
     first_bad = next((k for k, (a, b) in pairs if a != b), None)
     assert first_bad is None, f"mode differs at sample {first_bad}: {rec[first_bad + 1][:2]}"
+    head = rec[0]
+    # the C observer's estimate where the raw readings were replayed (sensing "edges")
+    est = [head.index(c) for c in ("est_x_mm", "est_y_mm", "est_phi_deg") if c in head]
     for a, b in zip(rec[1:], rep[1:], strict=True):
-        assert a[:9] == b[:9] and a[n:] == b[n:]  # t, measurements, estimates copied
+        assert a[:9] == b[:9]  # t, measurements copied
+        assert all(a[i] == b[i] for i in range(n, len(a)) if i not in est)
+        assert all(abs(float(a[i]) - float(b[i])) <= 1e-9 for i in est)
     ca = np.array([[float(v) for v in r[9:n]] for r in rec[1:]])
     cb = np.array([[float(v) for v in r[9:n]] for r in rep[1:]])
     err = np.abs(ca - cb)

@@ -88,7 +88,8 @@ def test_replay_on_raw_readings_is_the_compiled_loop_on_the_paper_case(tmp_path)
     dict(plant="compliant", t_end_s=0.6),
     dict(edge_fault_sensor=2, edge_fault="stuck", edge_fault_at_s=0.2, edge_fault_for_s=0.3,
          t_end_s=0.8),
-], ids=["compliant", "stuck"])
+    dict(encoder_speed="edge_timing", obs_raw_speed=True, t_end_s=0.8),
+], ids=["compliant", "stuck", "edge-timing"])
 def test_replay_on_raw_readings_is_the_compiled_loop(tmp_path, kw):
     replay_agrees(tmp_path, paper_scenario(**EDGES, **kw))
 

@@ -344,7 +344,7 @@ static int ss_screen_readings(const ss_observer_state *s, double t, const sheets
     }
     for (i = 0; i < 2; ++i) {
         double *r = raw + SS_R_SPEED + SS_R_SPEED_PER * i;
-        int valid = rd->speed_valid[i] != 0;
+        int valid = rd->speed_valid[i] != 0, stop;
         raw[SS_R_COUNT + i] = rd->wheel_count[i];
         if (SS_ENC_COUNTS && !ss_finite_in(rd->wheel_count[i], -4503599627370496.0,
                                            4503599627370496.0)) {
@@ -357,20 +357,22 @@ static int ss_screen_readings(const ss_observer_state *s, double t, const sheets
             bad |= 1 << (5 + i);
             raw[SS_R_STEER + i] = 0.0; /* replaced after unpacking */
         }
-        if (!SS_ENC_COUNTS && valid && !(isfinite(rd->speed_rad_s[i])
-                                         && ss_finite_in(rd->speed_t2_s[i], -INFINITY, t)
-                                         && ss_finite_in(rd->speed_t1_s[i], -INFINITY,
-                                                         rd->speed_t2_s[i])
-                                         && ss_finite_in(rd->speed_var[i], 0.0, INFINITY))) {
-            valid = 0;
+        stop = rd->speed_stop[i] != 0;
+        /* a reading, or the standstill bound, reads its interval and variance */
+        if (!SS_ENC_COUNTS && (valid || stop)
+            && !((!valid || isfinite(rd->speed_rad_s[i]))
+                 && ss_finite_in(rd->speed_t2_s[i], -INFINITY, t)
+                 && ss_finite_in(rd->speed_t1_s[i], -INFINITY, rd->speed_t2_s[i])
+                 && ss_finite_in(rd->speed_var[i], 0.0, INFINITY))) {
+            valid = stop = 0;
             bad |= 1 << (7 + i);
         }
         r[SS_R_Z] = valid ? rd->speed_rad_s[i] : NAN;
         r[SS_R_SVALID] = valid ? 1.0 : 0.0;
-        r[SS_R_T1] = valid ? rd->speed_t1_s[i] : 0.0;
-        r[SS_R_T2] = valid ? rd->speed_t2_s[i] : 0.0;
-        r[SS_R_VAR] = valid ? rd->speed_var[i] : 0.0;
-        r[SS_R_STOP] = rd->speed_stop[i] ? 1.0 : 0.0;
+        r[SS_R_T1] = rd->speed_t1_s[i];
+        r[SS_R_T2] = rd->speed_t2_s[i];
+        r[SS_R_VAR] = rd->speed_var[i];
+        r[SS_R_STOP] = stop ? 1.0 : 0.0;
         r[SS_R_HELD] = rd->speed_held_rad_s[i];
         if (!SS_ENC_COUNTS && !isfinite(rd->speed_held_rad_s[i])) bad |= 1 << (7 + i);
     }

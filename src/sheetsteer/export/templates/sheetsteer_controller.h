@@ -76,8 +76,9 @@
  *                          or < 0, fewer than one scan, a view not -1, 0 or 1; a wheel
  *                          count not finite (or beyond 2^52), a steering angle not
  *                          finite or beyond the steering stop; a speed reading flagged
- *                          valid that is not finite, with an interval not finite or
- *                          not ending at or before t_s, or a variance < 0.  A bad edge
+ *                          valid (or a standstill flagged) that is not finite, with an
+ *                          interval not finite or not ending at or before t_s, or a
+ *                          variance < 0.  A bad edge
  *                          or speed reading is taken as missing (the observer coasts,
  *                          as it does on an invalid one); a bad encoder count or
  *                          steering angle is replaced by the estimate dead-reckoned
@@ -129,9 +130,10 @@ typedef struct {
     /* encoder_speed "window" or "edge_timing" (not read with "counts"): per wheel */
     double speed_rad_s[2];  /* the speed reading [rad/s]: the mean over [t1, t2] */
     int speed_valid[2];     /* 1: a speed reading came */
-    double speed_t1_s[2];   /* the interval it averages [s] */
+    double speed_t1_s[2];   /* the interval it averages [s] (standstill: the timeout's) */
     double speed_t2_s[2];
-    double speed_var[2];    /* its quantization variance [rad^2/s^2] */
+    double speed_var[2];    /* its quantization variance [rad^2/s^2] (standstill: the
+                               bound's, (q / timeout)^2 / 3) */
     int speed_stop[2];      /* 1: no count edge for a whole timeout (standstill) */
     double speed_held_rad_s[2]; /* the last speed reading the interface holds [rad/s] */
 } sheetsteer_readings;
