@@ -51,7 +51,8 @@ def register(sub) -> None:
         "measurements out) or the closed loop of `simulate --rate`. Needs FMPy's FMI headers "
         "(pip install 'sheetsteer[fmu]').",
         parents=[*_scenario_parents(), P.quiet_options("print nothing but errors")])
-    ef.add_argument("--kind", required=True, choices=("controller", "plant", "closed-loop"),
+    ef.add_argument("--kind", required=True, choices=("controller", "plant", "closed-loop",
+                                                      "controller-sensors"),
                     help="what the FMU holds")
     ef.add_argument("--out", required=True, metavar="FILE.fmu",
                     help="the FMU to write: one archive, in a folder that exists")

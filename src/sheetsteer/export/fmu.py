@@ -17,6 +17,14 @@ Three kinds, each a zip with ``modelDescription.xml``, the C sources
   communication step (RK4, steps of at most 1 / (control_rate_hz *
   plant_substeps)); outputs: the measurements taken at each communication
   point (``meas_*``) and the true state (``x_mm`` ...).
+* ``controller-sensors``: the controller on raw sensor readings (``sensing = "edges"``):
+  inputs the raw readings (``raw_*``, :data:`sheetsteer.estimation.raw.RAW_COLUMNS`:
+  the three edge sensors' values, flags, ages, scans and views, the wheel counts, the
+  steering angles, the speed interface's readings); the library's
+  ``sheetsteer_step_sensors`` runs the C observer (translated from
+  :mod:`sheetsteer.estimation`) and the controller on its estimate; outputs the commands,
+  ``mode``, ``status`` and the estimate ``est_x_mm``, ``est_y_mm``, ``est_phi_deg``.
+  It samples as ``controller`` does.
 * ``closed-loop``: both, running the loop of ``sheetsteer simulate --rate``
   (rigid plant) with its own sample clock (k / control_rate_hz, whatever the
   communication step).  Parameters ``x0_mm``, ``y0_mm``, ``phi0_deg`` (and the
@@ -74,7 +82,9 @@ from sheetsteer.model.state import MEASURED, S
 from sheetsteer.result import SAMPLE_COLUMNS, SAMPLE_SCALES, STATE_COLUMNS
 from sheetsteer.sensing import measurement
 
-KINDS = ("controller", "plant", "closed-loop")
+KINDS = ("controller", "plant", "closed-loop", "controller-sensors")
+#: the kinds that hold the controller alone (no plant)
+CONTROLLER_KINDS = ("controller", "controller-sensors")
 #: how the binary is built (the sources also compile with -Wextra -Werror -pedantic)
 BUILD_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-Wall")
 FMU_C = "fmu.c"
@@ -217,7 +227,7 @@ def _xml_double(v: float) -> str:
 def variables(kind: str, pb) -> list[Var]:
     """The variables of one FMU kind, in value-reference order (from 1; 0 is time)."""
     sc = pb.scenario
-    has_ctl = kind in ("controller", "closed-loop")
+    has_ctl = kind in ("controller", "closed-loop", "controller-sensors")
     has_plant = kind in ("plant", "closed-loop")
     out: list[Var] = []
     defaults = export_c.defaults(pb)
@@ -269,6 +279,8 @@ def variables(kind: str, pb) -> list[Var]:
             out.append(Var(col, "Float64", "output", f"ctl_u(I)[{k}] * {_num(_SCALE[col])}",
                            unit=_column_unit(col), description="command " + col[4:],
                            variability="discrete"))
+    if kind == "controller-sensors":
+        out += _sensor_variables()
     if kind == "plant":
         for k, col in enumerate(CMD_COLS):
             out.append(Var(col, "Float64", "input", f"I->in[{k}]", f"I->in[{k}] = v;",
@@ -335,7 +347,10 @@ def model_description(kind: str, pb, vars_: list[Var], token: str) -> str:
             "plant": "the rigid steerable-nips plant with its actuators and sensors "
                      "(commands in, measurements out)",
             "closed-loop": "the steerable-nips sampled loop: controller, rigid plant, "
-                           "actuators, sensors"}[kind]
+                           "actuators, sensors",
+            "controller-sensors": "the sampled steerable-nips controller on raw sensor "
+                                  "readings (its observer inside; commands, mode and "
+                                  "estimate out)"}[kind]
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -388,6 +403,34 @@ def build_description(kind: str, files: list[str]) -> str:
 
 
 # --- fmu.c ---------------------------------------------------------------------------------
+def _sensor_variables() -> list[Var]:
+    """The controller-sensors kind's raw inputs (mm, rad, s, the flags 0/1), its commands
+    and its estimate."""
+    from sheetsteer.estimation.raw import RAW_COLUMNS
+
+    out = [Var(col, "Float64", "input", f"I->in[{k}]", f"I->in[{k}] = v; I->evaluated = 0;",
+               _raw_unit(col), "raw reading " + col[4:], 0.0, "continuous")
+           for k, col in enumerate(RAW_COLUMNS)]
+    for k, col in enumerate(CMD_COLS):
+        out.append(Var(col, "Float64", "output", f"ctl_u(I)[{k}] * {_num(_SCALE[col])}",
+                       unit=_column_unit(col), description="command " + col[4:],
+                       variability="discrete"))
+    for k, (col, f) in enumerate((("est_x_mm", 1.0), ("est_y_mm", 1.0),
+                                  ("est_phi_deg", math.degrees(1.0)))):
+        out.append(Var(col, "Float64", "output", f"ctl_estimate(I)[{k}] * {_num(f)}",
+                       unit=_column_unit(col), description="the observer's estimate of "
+                       + col[4:], variability="discrete"))
+    return out
+
+
+def _raw_unit(col: str) -> str | None:
+    """A raw column's unit: mm, rad, rad/s, s, or none (flags, counts, views)."""
+    for suffix, unit in (("_mm", "mm"), ("_rad_s", "rad/s"), ("_rad", "rad"), ("_s", "s")):
+        if col.endswith(suffix):
+            return _unit(unit)
+    return None
+
+
 def _tables(kind: str) -> str:
     """The unit and index tables fmu.c reads (C declarations)."""
     tables = ""
@@ -397,7 +440,7 @@ def _tables(kind: str) -> str:
     if kind == "plant":
         tables += ("static const double CMD_SCALE[SHEETSTEER_N_CMD] = {"
                    + ", ".join(_num(_SCALE[c]) for c in CMD_COLS) + "};\n")
-    if kind != "controller":
+    if kind not in CONTROLLER_KINDS:
         tables += ("static const int INIT_ANGLE[3] = {"
                    + ", ".join(str(int(i)) for _, i, f, _, _ in INITIAL_STATE if f != 1.0)
                    + "}; /* initial-state entries given in deg */\n")
@@ -423,7 +466,7 @@ def sources(pb, kind: str, token: str | None = None) -> dict[str, str]:
     check_scenario(pb.scenario, kind)
     token = token or "{" + str(uuid.uuid4()) + "}"
     files = {k: v for k, v in export_c.sources(pb).items() if k != export_c.REPLAY_C}
-    if kind != "controller":
+    if kind not in CONTROLLER_KINDS:
         files.update(cloop.sources())
     header = (headers_dir() / "fmi3FunctionTypes.h").read_text()
     files[FMU_C] = fmu_source(kind, variables(kind, pb), token, header, pb.scenario)
@@ -432,7 +475,7 @@ def sources(pb, kind: str, token: str | None = None) -> dict[str, str]:
 
 def check_scenario(sc, kind: str) -> None:
     """One-line refusals of what the FMUs do not model."""
-    if kind != "controller":
+    if kind not in CONTROLLER_KINDS:
         if sc.contact.plant != "rigid":
             raise FmuError("the plant and closed-loop FMUs hold the rigid plant: "
                            "plant = 'compliant' is not offered")

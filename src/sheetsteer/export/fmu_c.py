@@ -116,7 +116,8 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
     lines += [f"    if (!({cond})) return bad(I, {checks.c_string('invalid parameters: ' + why)});"
               for cond, _, why in rels]
     step = ""
-    if kind != "controller":  # a step of more control periods than one run may hold
+    if kind not in ("controller", "controller-sensors"):  # a step of more control periods
+        # than one run may hold
         step = ("    if (!(ss_f_output_rows_margin(I->rate_hz, h) >= 0.0)) {\n"
                 "        log_msg(I, fmi3Error, \"fmi3DoStep: communicationStepSize covers more "
                 "control periods than one run may hold\");\n        return fmi3Error;\n    }")

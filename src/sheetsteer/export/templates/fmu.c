@@ -15,8 +15,10 @@
 #define SS_FMU_CONTROLLER 1
 #define SS_FMU_PLANT 2
 #define SS_FMU_CLOSED_LOOP 3
+#define SS_FMU_CONTROLLER_SENSORS 4 /* the controller on raw readings (its observer inside) */
 #define SS_FMU_KIND /* @@KIND@@ */
-#define SS_HAS_PLANT (SS_FMU_KIND != SS_FMU_CONTROLLER)
+#define SS_IS_CONTROLLER (SS_FMU_KIND == SS_FMU_CONTROLLER || SS_FMU_KIND == SS_FMU_CONTROLLER_SENSORS)
+#define SS_HAS_PLANT (!SS_IS_CONTROLLER)
 /* inputs (the measurements of the controller, the commands of the plant) */
 #define SS_N_IN /* @@N_IN@@ */
 
@@ -37,7 +39,7 @@ typedef struct {
     int logging, phase;
     double time, t0;
     sheetsteer_params par;
-#if SS_FMU_KIND == SS_FMU_CONTROLLER
+#if SS_IS_CONTROLLER
     sheetsteer_controller ctl0, ctl; /* before, after this point's sample */
     int evaluated, mode, status;
     double u[SHEETSTEER_N_CMD];
@@ -112,7 +114,7 @@ static int can_set_input(Inst *I) { return I->phase == PH_INIT || I->phase == PH
 static int build(Inst *I)
 {
 /* @@CHECKS@@ */
-#if SS_FMU_KIND == SS_FMU_CONTROLLER
+#if SS_IS_CONTROLLER
     if (sheetsteer_init(&I->ctl0, &I->par) != SHEETSTEER_OK) return refused(I, &I->ctl0);
     I->ctl = I->ctl0;
     I->evaluated = 0;
@@ -138,19 +140,29 @@ static int build(Inst *I)
     return 0;
 }
 
-#if SS_FMU_KIND == SS_FMU_CONTROLLER
+#if SS_IS_CONTROLLER
 /* the controller's step on the inputs set at this point (taken once, on first reading) */
 static const double *ctl_u(Inst *I)
 {
     if (!I->evaluated) {
+#if SS_FMU_KIND == SS_FMU_CONTROLLER_SENSORS
+        sheetsteer_readings rd;
+        sheetsteer_readings_from_raw(I->in, &rd);
+        I->ctl = I->ctl0;
+        I->status = sheetsteer_step_sensors(&I->ctl, I->time - I->t0, &rd, I->u, &I->mode);
+#else
         double meas[SHEETSTEER_N_MEAS]; int k;
         for (k = 0; k < SHEETSTEER_N_MEAS; ++k) meas[k] = I->in[k] / MEAS_SCALE[k];
         I->ctl = I->ctl0;
         I->status = sheetsteer_step(&I->ctl, I->time - I->t0, meas, I->u, &I->mode);
+#endif
         I->evaluated = 1;
     }
     return I->u;
 }
+#if SS_FMU_KIND == SS_FMU_CONTROLLER_SENSORS
+static const double *ctl_estimate(Inst *I) { ctl_u(I); return sheetsteer_estimate(&I->ctl); }
+#endif
 static fmi3Int32 ctl_mode(Inst *I) { ctl_u(I); return I->mode; }
 static fmi3Int32 ctl_status(Inst *I) { ctl_u(I); return I->status; }
 #elif SS_FMU_KIND == SS_FMU_CLOSED_LOOP
@@ -469,7 +481,7 @@ FMI3_Export fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentComm
         return fmi3Error;
     }
 /* @@STEP_CHECK@@ */
-#if SS_FMU_KIND == SS_FMU_CONTROLLER
+#if SS_IS_CONTROLLER
     ctl_u(I);  /* the sample at this point, if not yet taken */
     I->ctl0 = I->ctl;
     I->evaluated = 0;

@@ -31,32 +31,6 @@ static const char *const raw_cols[SS_N_RAW] = {/* @@RAW_COLS@@ */};
 static const char *const est_cols[3] = {/* @@EST_COLS@@ */};
 static const double est_scale[3] = {/* @@EST_SCALE@@ */};
 
-/* a row's raw vector as the C library's readings */
-static void to_readings(const double *r, sheetsteer_readings *rd)
-{
-    int i;
-    for (i = 0; i < 3; ++i) {
-        const double *e = r + SS_R_EDGE_PER * i;
-        rd->edge_mm[i] = e[SS_R_VALUE];
-        rd->edge_valid[i] = e[SS_R_VALID] > 0.5;
-        rd->edge_age_s[i] = e[SS_R_AGE];
-        rd->edge_scans[i] = e[SS_R_SCANS];
-        rd->edge_view[i] = (int)e[SS_R_VIEW];
-    }
-    for (i = 0; i < 2; ++i) {
-        const double *w = r + SS_R_SPEED + SS_R_SPEED_PER * i;
-        rd->wheel_count[i] = r[SS_R_COUNT + i];
-        rd->steer_rad[i] = r[SS_R_STEER + i];
-        rd->speed_rad_s[i] = w[SS_R_Z];
-        rd->speed_valid[i] = w[SS_R_SVALID] > 0.5;
-        rd->speed_t1_s[i] = w[SS_R_T1];
-        rd->speed_t2_s[i] = w[SS_R_T2];
-        rd->speed_var[i] = w[SS_R_VAR];
-        rd->speed_stop[i] = w[SS_R_STOP] > 0.5;
-        rd->speed_held_rad_s[i] = w[SS_R_HELD];
-    }
-}
-
 static int split(char *line, char **fields)
 {
     int n = 0;
@@ -211,7 +185,7 @@ int main(int argc, char **argv)
                     return 2;
                 }
             }
-            to_readings(r, &rd);
+            sheetsteer_readings_from_raw(r, &rd);
             status = sheetsteer_step_sensors(&ctl, t, &rd, cmd, &mode);
         } else {
             status = sheetsteer_step(&ctl, t, meas, cmd, &mode);

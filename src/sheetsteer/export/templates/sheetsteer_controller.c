@@ -436,6 +436,31 @@ int sheetsteer_step_sensors(sheetsteer_controller *ctl, double t_s,
     return status;
 }
 
+void sheetsteer_readings_from_raw(const double raw[SS_N_RAW], sheetsteer_readings *rd)
+{
+    int i;
+    for (i = 0; i < 3; ++i) {
+        const double *e = raw + SS_R_EDGE_PER * i;
+        rd->edge_mm[i] = e[SS_R_VALUE];
+        rd->edge_valid[i] = e[SS_R_VALID] > 0.5;
+        rd->edge_age_s[i] = e[SS_R_AGE];
+        rd->edge_scans[i] = e[SS_R_SCANS];
+        rd->edge_view[i] = e[SS_R_VIEW] > 0.5 ? 1 : (e[SS_R_VIEW] < -0.5 ? -1 : 0);
+    }
+    for (i = 0; i < 2; ++i) {
+        const double *w = raw + SS_R_SPEED + SS_R_SPEED_PER * i;
+        rd->wheel_count[i] = raw[SS_R_COUNT + i];
+        rd->steer_rad[i] = raw[SS_R_STEER + i];
+        rd->speed_rad_s[i] = w[SS_R_Z];
+        rd->speed_valid[i] = w[SS_R_SVALID] > 0.5;
+        rd->speed_t1_s[i] = w[SS_R_T1];
+        rd->speed_t2_s[i] = w[SS_R_T2];
+        rd->speed_var[i] = w[SS_R_VAR];
+        rd->speed_stop[i] = w[SS_R_STOP] > 0.5;
+        rd->speed_held_rad_s[i] = w[SS_R_HELD];
+    }
+}
+
 int sheetsteer_bad_readings(const sheetsteer_controller *ctl)
 {
     return ctl ? ctl->obs.bad_readings : 0;

@@ -207,6 +207,9 @@ int sheetsteer_bad_slots(const sheetsteer_controller *ctl);
 int sheetsteer_step_sensors(sheetsteer_controller *ctl, double t_s,
                             const sheetsteer_readings *readings, double cmd[SHEETSTEER_N_CMD],
                             int *mode);
+/* the readings of a raw vector in samples.csv's raw_* order (SS_N_RAW numbers, mm, rad, s;
+ * flags > 0.5 set; a view rounded to -1, 0, 1) */
+void sheetsteer_readings_from_raw(const double raw[SS_N_RAW], sheetsteer_readings *rd);
 /* the last sheetsteer_step_sensors' bad readings (bits as documented above; 0: none) */
 int sheetsteer_bad_readings(const sheetsteer_controller *ctl);
 /* the observer's estimate after the last sheetsteer_step_sensors: x, y [mm], phi [rad],
