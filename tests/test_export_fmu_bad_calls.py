@@ -535,7 +535,7 @@ def test_bad_calls_under_the_sanitizers(kind, tmp_path):
     exe = tmp_path / "harness"
     defs = [f"-DVR_PARAM={vr['r_mm']}", f"-DVR_INPUT={inputs[0] if inputs else 0}",
             f'-DTOKEN="{token}"',
-            f"-DHAS_CLOCK={int(kind != 'controller')}"]
+            f"-DHAS_CLOCK={int(kind not in fmu.CONTROLLER_KINDS)}"]
     proc = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", *SANITIZE, *defs,
                            f"-I{fmu.headers_dir()}", f"-I{tmp_path}",
                            *sorted(str(p) for p in tmp_path.glob("*.c")), "-lm", "-o",

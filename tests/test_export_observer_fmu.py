@@ -114,9 +114,9 @@ def test_a_bad_raw_input_gives_a_finite_command_and_the_status(built):
     i_side = RAW_COLUMNS.index("raw_side1_mm")
 
     def corrupt(k, r):
-        if 200 <= k < 205:
-            r[i_side] = 1e6  # flagged valid (the recorded flag) but far outside the view
-            # (a non-finite input the FMU refuses at fmi3SetFloat64 already)
+        if 200 <= k < 205:  # flagged valid (the recorded flag) but infinite, NaN, or far
+            # outside the view: the FMU takes any value, the controller screens it
+            r[i_side] = (math.inf, math.nan, 1e6, -math.inf, 1e6)[k - 200]
     s = _Slave(path)
     bad = export_c.STATUS.index("BAD_MEASUREMENT")
     for k, cmd, _, status, est in s.run(res.estimates["raw"], corrupt):

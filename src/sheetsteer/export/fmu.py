@@ -529,5 +529,5 @@ def write_fmu(pb, kind: str, path: str | Path) -> Path:
     return path
 
 
-__all__ = ["KINDS", "FmuError", "Var", "check_scenario", "model_description", "sources",
-           "variables", "write_fmu"]
+__all__ = ["CONTROLLER_KINDS", "KINDS", "FmuError", "Var", "check_scenario",
+           "model_description", "sources", "variables", "write_fmu"]

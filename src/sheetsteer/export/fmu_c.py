@@ -42,11 +42,12 @@ CONSTANTS = (*LIBRARY_CONSTANTS, "t_end_s")
 def var_range(v):
     """The range a variable's values must lie in (None for an output or a measurement).
 
-    A measurement (the controller's ``meas_*`` inputs) may take any value: the
-    controller screens it (a bad one is treated as missing, ``status`` says so).
+    A measurement (the controller's ``meas_*`` inputs, the sensors controller's ``raw_*``)
+    may take any value: the controller screens it (a bad one is treated as missing,
+    ``status`` says so).
     """
     if v.causality == "input":
-        return None if v.name.startswith("meas_") else FINITE
+        return None if v.name.startswith(("meas_", "raw_")) else FINITE
     if v.causality != "parameter":
         return None
     r = replace(checks.param_range(v.name), off=None)  # the FMUs are sampled: rate > 0
