@@ -55,8 +55,9 @@ def test_every_template_is_used_and_shipped():
     """Each file in templates/ is loaded by a generator and matched by the package data."""
     names = sorted(p.name for p in TEMPLATES.iterdir() if p.is_file())
     assert names == sorted([export_c.CONTROLLER_H, export_c.CONTROLLER_C, export_c.SOLVE_C,
-                            export_c.REPLAY_C, cloop.LOOP_H, cloop.LOOP_C, csource.MODEL_H,
-                            csource.MODEL_C, "fmu.c", *ctranslate.HELPERS.values()])
+                            export_c.REPLAY_C, export_c.PLANS_C, cloop.LOOP_H, cloop.LOOP_C,
+                            csource.MODEL_H, csource.MODEL_C, "fmu.c",
+                            *ctranslate.HELPERS.values()])
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())
     globs = data["tool"]["setuptools"]["package-data"]["sheetsteer.export"]
     for n in names:

@@ -19,7 +19,17 @@ What is written (:func:`write_c`), for the scenario of a :class:`~sheetsteer.pro
   last command) as C in ``templates/sheetsteer_controller.c`` (the
   templates are filled by :mod:`sheetsteer.export.template`);
 * ``replay.c``: a program that reads a ``samples.csv`` and writes the same
-  table with the mode and the commands recomputed by the C controller.
+  table with the mode and the commands recomputed by the C controller;
+* with ``reference = "onboard"``, ``sheetsteer_plans.c``: the on-board planner
+  (:func:`sheetsteer.planning.onboard_kernel.onboard_plan`, translated) and its
+  plan library's tables as ``static const double`` (:mod:`sheetsteer.planning.library`,
+  built at export time or read from its cache): ``ref_kind`` 2, each sheet planned by
+  ``begin_sheet`` (or the first step) from its own start, the paper's reference where
+  the planner has no feasible plan (``sheetsteer_plan_status``).  The header carries the
+  hash of the parameters the tables were built for, and ``sheetsteer_init`` refuses a
+  change to any of them that is a field (:data:`PLAN_FIELDS`).  An export of
+  ``reference = "optimal"`` carries instead the Python planner's plan of the exported
+  start (``ref_kind`` 1): the other sheets track it on their own time base only.
 
 The C API (``sheetsteer_controller.h``, which documents every status)::
 
@@ -51,9 +61,11 @@ plant, so, as in :class:`sheetsteer.hybrid.Controller`, they are not applied
 from __future__ import annotations
 
 import dataclasses
+import json
 from pathlib import Path
 from typing import NamedTuple
 
+from sheetsteer.control import plan_reference as tab
 from sheetsteer.control.references import (
     N_REFERENCE_PARAMS,
     RP_AMPLITUDE,
@@ -67,14 +79,27 @@ from sheetsteer.control.references import (
     Reference,
 )
 from sheetsteer.export import board, checks, csource, template
-from sheetsteer.export.ctranslate import ARR, PK, D, Translator, arr, helper_source
+from sheetsteer.export.ctranslate import ARR, CARR, PK, D, Translator, arr, helper_source
 from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
-from sheetsteer.nips.automaton import GUARDS, LAWS, N_PACKED, PLAN_DWELL, REF_TABLE, P
+from sheetsteer.nips.automaton import (
+    GUARDS,
+    LAWS,
+    N_PACKED,
+    PLAN_DWELL,
+    PLAN_STEER_GAIN,
+    REF_KIND,
+    REF_TABLE,
+    P,
+)
 from sheetsteer.nips.compiled import MODES, edge_table, mode_index
 
 CONTROLLER_H = "sheetsteer_controller.h"
 CONTROLLER_C = "sheetsteer_controller.c"
+#: the on-board planner and its tables (reference "onboard" only)
+PLANS_C = "sheetsteer_plans.c"
+#: SHEETSTEER_API_VERSION: 2 added ref_kind 2 (on-board planning) and sheetsteer_plan_*
+API_VERSION = 2
 REPLAY_C = "replay.c"
 #: the Gaussian elimination the kernels' ss_solveN call (a template)
 SOLVE_C = "ss_solve.c"
@@ -193,8 +218,19 @@ def sheet_indices() -> tuple[int, ...]:
 
 
 def defaults(pb) -> dict[str, float]:
-    """The default of every field of ``sheetsteer_params``: the exported scenario's values."""
+    """The default of every field of ``sheetsteer_params``: the exported scenario's values.
+
+    With ``reference = "onboard"`` the gains are the scenario's own (each planned sheet
+    scales them as :func:`sheetsteer.problem.tracking_gains`), ``ref_kind`` is 2 and
+    ``plan_steer_gain`` the scenario's ``plan_steer_servo``, whatever the exported start.
+    """
     packed = pb.params
+    if is_onboard(pb):
+        from sheetsteer.problem import system_of
+
+        packed = system_of(pb.scenario).packed.copy()
+        packed[int(REF_KIND)] = 2.0
+        packed[int(PLAN_STEER_GAIN)] = pb.scenario.gains.plan_steer_servo
     rp = pb.scenario.reference.packed()
     bp = board.board_defaults(pb.scenario)
     out = {}
@@ -253,7 +289,7 @@ def translate_controller() -> Translator:
 _num = checks.cnum
 
 
-def _header(pb, n_table: int) -> str:
+def _header(pb, n_table: int, lib=None) -> str:
     """sheetsteer_controller.h: templates/sheetsteer_controller.h with the parameter fields."""
     sc = pb.scenario
     scenario = (f"/* Scenario: x0 = {sc.x0_mm:g} mm, y0 = {sc.y0_mm:g} mm, phi0 = "
@@ -266,13 +302,15 @@ def _header(pb, n_table: int) -> str:
         PLAN_TABLE_LEN=n_table,
         STATUS="\n".join(f"#define SHEETSTEER_{s} {k}" for k, s in enumerate(STATUS)),
         N_RP=N_REFERENCE_PARAMS, N_BOARD=board.N_BOARD, N_POSE=board.N_POSE,
-        FIELDS="\n".join(f"    double {f.name}; /* [{f.unit}] {f.text} */" for f in PARAMETERS))
+        API_VERSION=API_VERSION, **_onboard_defines(pb, lib),
+        FIELDS="\n".join(f"    double {f.name}; /* [{f.unit}] {_field_text(f, lib)} */"
+                         for f in PARAMETERS))
 
 
-def _source(pb, tr: Translator) -> str:
+def _source(pb, tr: Translator, lib=None) -> str:
     """sheetsteer_controller.c: templates/sheetsteer_controller.c with the generated parts."""
     packed = pb.params
-    table = packed[N_FIXED:]
+    table = packed[N_FIXED:] if lib is None else packed[:0]  # on board: no exported plan
     n_table = len(table)
     et = edge_table(pb.automaton)
     dwell = pb.scenario.switching.min_dwell_s
@@ -313,7 +351,8 @@ def _source(pb, tr: Translator) -> str:
                                for k, g in enumerate(GUARDS)),
         DEFAULTS="\n".join(f"    par->{n} = {_num(v)};" for n, v in defaults(pb).items()),
         MAX_JUMPS=pb.scenario.solver.max_jumps, PLAN_TABLE_DEFAULT=table_default,
-        **_init_checks(pb.scenario),
+        **_init_checks(pb.scenario, onboard=lib is not None),
+        ONBOARD_GAIN_TABLE=_gain_table(pb.scenario), ONBOARD_CHECKS=_onboard_checks(pb, lib),
         PACK=_pack(pb.scenario), SHEET_FIELDS="\n".join(
             f"    ctl->p.fixed[{i}] = f.v[{k}]; /* {n} */"
             for k, (i, n) in enumerate(zip(sheet_indices(), SHEET_FIELDS, strict=True))),
@@ -355,15 +394,19 @@ def _pack(sc) -> str:
     return "\n".join(lines)
 
 
-def _init_checks(sc) -> dict[str, str]:
+def _init_checks(sc, onboard: bool = False) -> dict[str, str]:
     """sheetsteer_init's checks: every field in its range, then the rules between fields
-    (all from :mod:`sheetsteer.model.ranges`, through :mod:`sheetsteer.export.checks`)."""
+    (all from :mod:`sheetsteer.model.ranges`, through :mod:`sheetsteer.export.checks`);
+    with on-board planning ``ref_kind`` may be 2 too."""
     lines, available = [], {}
     fields = [(f.name, f.unit) for f in PARAMETERS] + [("max_jumps", "1")]
     for n, u in fields:
-        lines.append(f"    if (!({checks.condition(f'par->{n}', checks.param_range(n))})) "
+        r = checks.param_range(n)
+        if onboard and n == "ref_kind":
+            r = dataclasses.replace(r, hi=2)
+        lines.append(f"    if (!({checks.condition(f'par->{n}', r)})) "
                      f"return ss_refuse(ctl, \"{n}\", "
-                     f"{checks.c_string(checks.rule(checks.param_range(n), u))});")
+                     f"{checks.c_string(checks.rule(r, u))});")
         src = checks.scenario_expr(n, f"par->{n}")
         if src:
             available[src[0]] = src[1]
@@ -385,18 +428,181 @@ def _solvers(tr: Translator) -> str:
         f"{{\n    ss_solve(a.v, b.v, {n});\n    return b;\n}}\n" for n in sizes)
 
 
+# --- on-board planning (reference "onboard": ref_kind 2) --------------------------------------
+#: the fields of sheetsteer_params the plan library's tables depend on, and their entry of the
+#: library's header: with ref_kind 2, sheetsteer_init refuses any other value
+PLAN_FIELDS = {"r_mm": "R", "b_mm": "B", "x_target_mm": "X_TARGET", "y_target_mm": "Y_TARGET",
+               "phi_target_rad": "PHI_TARGET", "process_speed_mm_s": "SPEED"}
+
+
+def is_onboard(pb) -> bool:
+    """Whether the export of ``pb`` plans each sheet on board (reference "onboard")."""
+    return pb.scenario.reference.reference == "onboard"
+
+
+def onboard_library(pb):
+    """The plan library an export of ``pb`` carries: the one ``pb`` planned with, else
+    :func:`sheetsteer.planning.library.load`'s (built if missing); None unless
+    :func:`is_onboard`.
+
+    Raises
+    ------
+    ConfigError
+        When the library was built for other parameters (:meth:`Library.check`).
+    """
+    if not is_onboard(pb):
+        return None
+    from sheetsteer.planning import library as libmod
+
+    lib = getattr(pb.onboard, "library", None)
+    if lib is None:
+        lib = libmod.load(pb.scenario)
+    lib.check(pb.scenario)
+    return lib
+
+
+def translate_planner() -> Translator:
+    """The on-board planner (:func:`~sheetsteer.planning.onboard_kernel.onboard_plan`) as C,
+    its library a read-only array."""
+    from sheetsteer.planning import onboard_kernel
+
+    tr = Translator()
+    tr.function(onboard_kernel.onboard_plan, [CARR, D, D, D, ARR, ARR, ARR])
+    return tr
+
+
+def _field_text(f: Param, lib) -> str:
+    if lib is not None and f.name == "ref_kind":
+        return f.text + ", 2 planned on board for each sheet"
+    return f.text
+
+
+def _plan_gains(sc) -> list[tuple[int, float, str]]:
+    """(packed index, factor, name) of each gain a plan scales: those
+    :func:`sheetsteer.problem.tracking_gains` changes (probed at another scale), each
+    factor its scaled value over the scenario's."""
+    from sheetsteer.problem import tracking_gains
+
+    g = sc.gains
+    names = [f.name for f in PARAMETERS if f.index is not None and hasattr(g, f.name)]
+    probe = tracking_gains(dataclasses.replace(g, plan_gain_scale=2.0 * g.plan_gain_scale))
+    scaled = tracking_gains(g)
+    index = {f.name: int(f.index) for f in PARAMETERS if f.index is not None}
+    return [(index[n], float(getattr(scaled, n)) / float(getattr(g, n)), n) for n in names
+            if getattr(probe, n) != getattr(g, n)]
+
+
+def _gain_table(sc) -> str:
+    gains = _plan_gains(sc)
+    return (f"#define SS_REF_KIND {int(REF_KIND)}\n"
+            f"#define SS_PLAN_HEADER {tab.HEADER}\n#define SS_PLAN_N_COLS {tab.N_COLS}\n"
+            "/* the gains a plan scales (sheetsteer.problem.tracking_gains): "
+            f"{', '.join(n for *_, n in gains)} */\n"
+            "static const int ss_plan_gain_index[SS_PLAN_N_GAINS] = {"
+            f"{', '.join(str(i) for i, *_ in gains)}}};\n"
+            "static const double ss_plan_gain_factor[SS_PLAN_N_GAINS] = {"
+            f"{', '.join(_num(v) for _, v, _ in gains)}}};")
+
+
+#: SHEETSTEER_PLAN_* besides the planner's statuses (OnboardStatus)
+PLAN_NONE = -1
+
+
+def plan_status_names() -> dict[str, int]:
+    """The SHEETSTEER_PLAN_* status codes (:class:`OnboardStatus`, and NONE)."""
+    from sheetsteer.planning.onboard_kernel import OnboardStatus
+
+    return {"NONE": PLAN_NONE, **{m.name: int(m) for m in OnboardStatus}}
+
+
+def _onboard_defines(pb, lib) -> dict[str, object]:
+    """The header's on-board planning markers (the parameters built for, the hash, the
+    memory, the statuses)."""
+    from sheetsteer.planning import library as libmod
+    from sheetsteer.planning.onboard_kernel import table_size
+
+    status = "\n".join(f"#define SHEETSTEER_PLAN_{k} {v if v >= 0 else f'({v})'}"
+                       for k, v in plan_status_names().items())
+    if lib is None:
+        return {"PLAN_BUILT": "/* no plan library */", "PLAN_ON_BOARD": 0,
+                "PLAN_LIBRARY_HASH": '""', "PLAN_LIBRARY_BYTES": "0L", "PLAN_N_GAINS": 1,
+                "PLAN_N_U": 1, "PLAN_TABLE_MAX": 1, "PLAN_STATUS": status}
+    built = [f" *   {k} = {json.dumps(v, sort_keys=True)}"
+             for k, v in sorted(lib.fingerprint.items())]
+    fields = f" * the fields sheetsteer_init holds to these values: {', '.join(PLAN_FIELDS)}"
+    return {"PLAN_BUILT": "\n".join(["/* the plan library was built for:", *built, fields
+                                     + " */"]),
+            "PLAN_ON_BOARD": 1, "PLAN_LIBRARY_HASH": f'"{lib.hash}"',
+            "PLAN_LIBRARY_BYTES": f"{lib.nbytes}L",
+            "PLAN_N_GAINS": len(_plan_gains(pb.scenario)), "PLAN_N_U": 4 * libmod.N_INTERVALS,
+            "PLAN_TABLE_MAX": table_size(libmod.N_INTERVALS, libmod.PER_INTERVAL),
+            "PLAN_STATUS": status}
+
+
+def _onboard_checks(pb, lib) -> str:
+    """sheetsteer_init's refusal of a changed table parameter (:data:`PLAN_FIELDS`)."""
+    if lib is None:
+        return ""
+    from sheetsteer.planning.onboard_kernel import LibField
+
+    units = {f.name: f.unit for f in PARAMETERS}
+    dflt = defaults(pb)
+    lines = []
+    for name, entry in PLAN_FIELDS.items():
+        built = float(lib.packed[int(LibField[entry])])
+        if dflt[name] != built:  # pragma: no cover - the library is checked against sc
+            raise AssertionError(f"{name}: default {dflt[name]!r}, library {built!r}")
+        why = (f"must be {built!r} [{units[name]}] with ref_kind 2: the plan library "
+               f"{lib.hash} was built for it (export again for another value)")
+        lines.append(f"    if (par->ref_kind > 1.5 && !(par->{name} == {_num(built)})) "
+                     f"return ss_refuse(ctl, \"{name}\", {checks.c_string(why)});")
+    return "\n".join(lines)
+
+
+def _plans_source(lib, tr: Translator) -> str:
+    """sheetsteer_plans.c: the library's tables and the translated planner."""
+    from sheetsteer.planning import onboard_kernel
+
+    v = lib.packed
+    rows = ",\n    ".join(", ".join(_num(x) for x in v[k:k + 6]) for k in range(0, len(v), 6))
+    table = (f"/* the plan library {lib.hash} (sheetsteer.planning.onboard_kernel's layout), "
+             f"{lib.nbytes} bytes */\n"
+             f"static const double ss_onboard_library[{len(v)}] = {{\n    {rows}\n}};")
+    name = {f.py: f.name for f in tr.functions}[onboard_kernel.onboard_plan]
+    return template.fill(PLANS_C, HELPERS=helper_source(tr.helpers), LIBRARY=table,
+                         PROTOTYPES="\n".join(f.prototype() + ";" for f in tr.functions),
+                         KERNELS="\n".join(f.source() for f in tr.functions), PLAN_KERNEL=name)
+
+
 def sources(pb) -> dict[str, str]:
-    """Every file of the export, by name (text)."""
+    """Every file of the export, by name (text).
+
+    With ``reference = "onboard"`` also :data:`PLANS_C`, with the library of
+    :func:`onboard_library`.
+
+    Raises
+    ------
+    ConfigError
+        When that library was built for other parameters than the scenario's.
+    """
     from sheetsteer.export.replay import replay_source
 
     check_parameters()
     tr = translate_controller()
-    n_table = len(pb.params) - N_FIXED
+    lib = onboard_library(pb)
+    n_table = len(pb.params) - N_FIXED if lib is None else 0
+    sizes = tr.vector_sizes | {4}
+    plans = {}
+    if lib is not None:
+        ptr = translate_planner()
+        sizes |= ptr.vector_sizes
+        plans[PLANS_C] = _plans_source(lib, ptr)
     return {
-        csource.MODEL_H: csource.model_header(tr.vector_sizes | {4}),
+        csource.MODEL_H: csource.model_header(sizes),
         csource.MODEL_C: csource.model_source(),
-        CONTROLLER_H: _header(pb, n_table),
-        CONTROLLER_C: _source(pb, tr),
+        CONTROLLER_H: _header(pb, n_table, lib),
+        CONTROLLER_C: _source(pb, tr, lib),
+        **plans,
         REPLAY_C: replay_source(),
     }
 
@@ -415,6 +621,7 @@ def write_c(pb, directory: str | Path) -> list[Path]:
     return paths
 
 
-__all__ = ["CONTROLLER_C", "CONTROLLER_H", "MEASURED_NAMES", "PARAMETERS", "REPLAY_C",
-           "SHEET_FIELDS", "STATUS", "Param", "check_parameters", "defaults", "sheet_indices",
-           "sources", "translate_controller", "write_c"]
+__all__ = ["API_VERSION", "CONTROLLER_C", "CONTROLLER_H", "MEASURED_NAMES", "PARAMETERS",
+           "PLANS_C", "PLAN_FIELDS", "REPLAY_C", "SHEET_FIELDS", "STATUS", "Param",
+           "check_parameters", "defaults", "is_onboard", "onboard_library", "plan_status_names",
+           "sheet_indices", "sources", "translate_controller", "translate_planner", "write_c"]

@@ -17,6 +17,7 @@ D = "d"  # double
 L = "l"  # long (loop counters, folded integer constants)
 B = "b"  # truth value (int in C)
 ARR = "arr"  # double * (a state or work array)
+CARR = "carr"  # const double * (a read-only table: written to, the C compiler refuses it)
 #: C helpers a translation may call: name -> its template (emit them with :func:`helper_source`)
 HELPERS = {"ss_pymod": "ss_pymod.c"}
 PK = "p"  # the packed parameters
@@ -76,6 +77,8 @@ def ctype(t) -> str:
         return "long" if t == L else "int"
     if t == ARR or _known_len(t) is not None or _row_len(t) is not None:
         return "double *"
+    if t == CARR:
+        return "const double *"
     if t == PK:
         return "const ss_packed *"
     return f"ss_v{size(t)}"
@@ -114,5 +117,6 @@ class CFunction:
         return where + self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
 
 
-__all__ = ["ARR", "B", "CFunction", "D", "HELPERS", "L", "PK", "TranslationError", "VOID",
+__all__ = ["ARR", "B", "CARR", "CFunction", "D", "HELPERS", "L", "PK", "TranslationError",
+           "VOID",
            "arr", "ctype", "helper_source", "mat", "rows", "size", "vec"]

@@ -25,7 +25,8 @@ the line, so an unsupported construct cannot be translated wrongly.
 
 Types: every number is a C ``double`` (loop counters ``long``); a parameter
 named ``p`` is the packed parameter vector (``const ss_packed *``, read with
-``ss_p``); other array parameters are ``double *``.
+``ss_p``); other array parameters are ``double *`` (``const double *`` for one typed
+``CARR``: a read-only table, which a kernel may read but not write).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ import numpy as np
 
 from sheetsteer.export.cfunction import (  # the translator's types (re-exported)
     ARR,
+    CARR,
     HELPERS,
     PK,
     VOID,
@@ -328,7 +330,7 @@ class _Body:
     def assign(self, target: ast.expr, value: ast.expr, depth: int, node: ast.stmt) -> None:
         if isinstance(target, ast.Name):
             code, t = self.expr(value)
-            if t == ARR or _row_len(t) is not None:
+            if t in (ARR, CARR) or _row_len(t) is not None:
                 raise self.fail(node, "aliasing an array of unknown length")
             var = self.bind(node, target.id, t)
             self.emit(depth, f"{var} = {code};")
@@ -420,6 +422,10 @@ class _Body:
             if store:
                 raise self.fail(node, "writing the packed parameters")
             return f"ss_p({base}, {self.index(sl)})", D
+        if t == CARR:
+            if store:
+                raise self.fail(node, "writing a read-only array")
+            return f"{base}[{self.index(sl)}]", D
         if t == ARR or _known_len(t) is not None:
             return f"{base}[{self.index(sl)}]", D
         if isinstance(t, tuple) and t[0] == "m" and isinstance(sl, ast.Tuple):
@@ -590,5 +596,5 @@ class _Body:
         raise self.fail(node, f"call of {ast.unparse(f)}")
 
 
-__all__ = ["ARR", "CFunction", "D", "HELPERS", "PK", "TranslationError", "Translator", "arr",
-           "ctype", "helper_source", "mat", "rows", "size", "vec"]
+__all__ = ["ARR", "CARR", "CFunction", "D", "HELPERS", "PK", "TranslationError", "Translator",
+           "arr", "ctype", "helper_source", "mat", "rows", "size", "vec"]

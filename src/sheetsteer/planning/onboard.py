@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -63,6 +63,8 @@ class OnboardResult:
         Wall time of the kernel call [s] (its compilation excluded).
     library_hash : str
         The library's fingerprint hash.
+    library : Library or None
+        The library planned with (what ``export c`` prints as the C library's tables).
     """
 
     status: OnboardStatus
@@ -72,6 +74,7 @@ class OnboardResult:
     shots: int
     compute_s: float
     library_hash: str
+    library: libmod.Library | None = field(default=None, repr=False, compare=False)
 
     @property
     def planned(self) -> bool:
@@ -130,7 +133,7 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
 
     return OnboardResult(st, table[:tab.HEADER + n_knots * tab.N_COLS].copy() if planned else None,
                          float(T) if planned else math.nan, float(worst), int(shots), wall,
-                         lib.hash)
+                         lib.hash, lib)
 
 
 __all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard"]

@@ -81,6 +81,69 @@ const char *sheetsteer_bad_rule(const sheetsteer_controller *ctl)
     return ctl && ctl->bad_rule ? ctl->bad_rule : "";
 }
 
+/* --- on-board planning (ref_kind 2; see sheetsteer_controller.h) ------------------ */
+#if SHEETSTEER_PLAN_ON_BOARD
+/* @@ONBOARD_GAIN_TABLE@@ */
+
+/* after the packing: the gains of sheetsteer_params kept, no plan until a sheet begins */
+static void ss_plan_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
+{
+    int i;
+    ctl->plan_on_board = par->ref_kind > 1.5;
+    for (i = 0; i < SS_PLAN_N_GAINS; ++i) ctl->plan_gains[i] = ctl->p.fixed[ss_plan_gain_index[i]];
+    if (ctl->plan_on_board) {
+        ctl->p.fixed[SS_REF_KIND] = 0.0;
+        ctl->p.table = ctl->plan_table;
+        ctl->p.table_len = 0;
+    }
+}
+
+/* the sheet that starts at start: its plan, tracked with the plan's gains, or (outside
+ * the box, no feasible plan) the paper's reference with the gains as given */
+static void ss_plan_sheet(sheetsteer_controller *ctl, const double start[3])
+{
+    double t_plan = 0.0, worst = 0.0;
+    int i, planned;
+    ctl->plan_status = SHEETSTEER_PLAN_NONE;
+    ctl->plan_t = NAN;
+    if (!ctl->plan_on_board) return;
+    ctl->plan_status = ss_onboard_plan(start, ctl->plan_u, ctl->plan_jac, ctl->plan_table,
+                                       &t_plan, &worst);
+    planned = ctl->plan_status == SHEETSTEER_PLAN_PLANNED;
+    for (i = 0; i < SS_PLAN_N_GAINS; ++i) {
+        ctl->p.fixed[ss_plan_gain_index[i]] =
+            planned ? ctl->plan_gains[i] * ss_plan_gain_factor[i] : ctl->plan_gains[i];
+    }
+    ctl->p.fixed[SS_REF_KIND] = planned ? 1.0 : 0.0;
+    ctl->p.table = ctl->plan_table;
+    ctl->p.table_len = planned ? SS_PLAN_HEADER + SS_PLAN_N_COLS * (long)ctl->plan_table[0] : 0;
+    if (planned) ctl->plan_t = t_plan;
+}
+#else
+static void ss_plan_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
+{
+    (void)par;
+    ctl->plan_on_board = 0;
+}
+
+static void ss_plan_sheet(sheetsteer_controller *ctl, const double start[3])
+{
+    (void)start;
+    ctl->plan_status = SHEETSTEER_PLAN_NONE;
+    ctl->plan_t = NAN;
+}
+#endif
+
+int sheetsteer_plan_status(const sheetsteer_controller *ctl)
+{
+    return ctl ? ctl->plan_status : SHEETSTEER_PLAN_NONE;
+}
+
+double sheetsteer_plan_duration(const sheetsteer_controller *ctl)
+{
+    return ctl ? ctl->plan_t : NAN;
+}
+
 int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
 {
     if (!ctl) return SHEETSTEER_BAD_PARAMS;
@@ -91,7 +154,10 @@ int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
 /* @@PARAM_CHECKS@@ */
     /* the rules between them */
 /* @@RELATION_CHECKS@@ */
-    if (par->ref_kind > 0.5 && (par->plan_table == 0 || par->plan_table_len < 5 + 20 ||
+    /* on-board planning: the parameters the plan library's tables were built for */
+/* @@ONBOARD_CHECKS@@ */
+    if (par->ref_kind > 0.5 && par->ref_kind < 1.5 &&
+        (par->plan_table == 0 || par->plan_table_len < 5 + 20 ||
         par->plan_table_len != 5 + 20 * (long)par->plan_table[0])) {
         return ss_refuse(ctl, "plan_table", "must hold a plan for ref_kind 1 (length 5 + 20 n)");
     }
@@ -99,6 +165,7 @@ int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
     ctl->p.table = par->plan_table;
     ctl->p.table_len = par->plan_table_len;
     ctl->max_jumps = par->max_jumps;
+    ss_plan_init(ctl, par);
     sheetsteer_reset(ctl);
     return SHEETSTEER_OK;
 }
@@ -125,6 +192,8 @@ void sheetsteer_reset(sheetsteer_controller *ctl)
     ctl->has_time = 0;
     ctl->t_start = 0.0;
     ctl->t_last = 0.0;
+    ctl->plan_status = SHEETSTEER_PLAN_NONE;
+    ctl->plan_t = NAN;
     /* before a first good value: the pose unknown, the wheels at the safe speed (the
      * process speed, or rest), the steering straight */
     for (i = 0; i < SHEETSTEER_N_MEAS; ++i) {
@@ -138,8 +207,10 @@ void sheetsteer_reset(sheetsteer_controller *ctl)
 /* the sheet that starts at t from start (checked): its reference, the mode machine */
 static void ss_begin(sheetsteer_controller *ctl, double t, const double start[3])
 {
-    ss_v9 f = /* @@SHEET_REFERENCE@@ */(start[0], start[1], start[2], &ctl->p, ctl->rp);
+    ss_v9 f;
     int i;
+    ss_plan_sheet(ctl, start); /* ref_kind 2: this sheet's plan, or the paper's reference */
+    f = /* @@SHEET_REFERENCE@@ */(start[0], start[1], start[2], &ctl->p, ctl->rp);
 /* @@SHEET_FIELDS@@ */
     ss_restart(ctl);
     ctl->begun = 1;

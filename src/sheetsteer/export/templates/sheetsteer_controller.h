@@ -27,7 +27,18 @@
  *       Without it, the first step after sheetsteer_init or sheetsteer_reset begins
  *       the sheet from its own measurement (x, y, phi of meas) at its own time.
  *       With ref_kind 1 the tracked plan is the exported (or given) table, planned for
- *       the exported start: the other sheets get only its time base.
+ *       the exported start: the other sheets get only its time base (an export of
+ *       reference "optimal" is that: the Python planner's plan of the exported start).
+ *       With ref_kind 2 (an export of reference "onboard": SHEETSTEER_PLAN_ON_BOARD 1)
+ *       each sheet is planned here, from start, by the on-board planner (the plan
+ *       library's tables in sheetsteer_plans.c, interpolated and shot onto the target,
+ *       no allocation); the first step after init/reset plans from its measurement, and
+ *       then takes the planning time too (call begin_sheet ahead to keep it out of the
+ *       sample).  Outside the library's box, or where no feasible plan is found, the
+ *       sheet tracks the paper's reference instead (the q1/q2 gains unscaled):
+ *       sheetsteer_plan_status(&ctl) says which (SHEETSTEER_PLAN_PLANNED, or why not),
+ *       sheetsteer_plan_duration(&ctl) the plan's T [s] (NAN on a fallback).  A plan
+ *       that breaks a limit or carries a nip off the sheet is never tracked.
  *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);   every sample
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];
@@ -81,6 +92,40 @@
 #define SS_N_POSE /* @@N_POSE@@ */
 /* length of the exported plan's table (0: the paper's reference) */
 #define SHEETSTEER_PLAN_TABLE_LEN /* @@PLAN_TABLE_LEN@@ */
+/* the version of this API (sheetsteer_params, the functions, their statuses) */
+#define SHEETSTEER_API_VERSION /* @@API_VERSION@@ */
+
+/* --- on-board planning (ref_kind 2) ----------------------------------------------- */
+/* SHEETSTEER_PLAN_ON_BOARD 1: this export plans each sheet on board (ref_kind 2, its
+ * default) with the plan library of sheetsteer_plans.c (sheetsteer.planning.library), built
+ * for the parameters listed below (units in the names; "planner" hashes the planner's
+ * sources; "box" is the grid of start offsets from the target, its second axis the
+ * lateral offset y0 - y_target + shear_mm_per_rad (phi0 - phi_target)).  With ref_kind 2,
+ * sheetsteer_init refuses any other value of the fields named below; the other parameters
+ * are no field: a change to any of them needs a new export.  0: no plan library (the
+ * references "paper" and "optimal"), ref_kind 2 is refused. */
+/* @@PLAN_BUILT@@ */
+#define SHEETSTEER_PLAN_ON_BOARD /* @@PLAN_ON_BOARD@@ */
+/* 16 hex digits of SHA-256 over those parameters' canonical JSON
+ * (sheetsteer.planning.library.fingerprint_hash; "" without a library) */
+#define SHEETSTEER_PLAN_LIBRARY_HASH /* @@PLAN_LIBRARY_HASH@@ */
+/* static memory of the library's tables (static const double in sheetsteer_plans.c) [bytes] */
+#define SHEETSTEER_PLAN_LIBRARY_BYTES /* @@PLAN_LIBRARY_BYTES@@ */
+/* each controller holds its sheet's plan and the planner's work, in sheetsteer_controller
+ * (no static or global state): SS_PLAN_TABLE_MAX + SS_PLAN_N_U + SS_PLAN_N_GAINS + 9
+ * doubles, SHEETSTEER_PLAN_WORK_BYTES bytes */
+#define SS_PLAN_N_GAINS /* @@PLAN_N_GAINS@@ */
+#define SS_PLAN_N_U /* @@PLAN_N_U@@ */
+#define SS_PLAN_TABLE_MAX /* @@PLAN_TABLE_MAX@@ */
+#define SHEETSTEER_PLAN_WORK_BYTES \
+    ((long)sizeof(double) * (SS_PLAN_TABLE_MAX + SS_PLAN_N_U + SS_PLAN_N_GAINS + 9))
+/* sheetsteer_plan_status: NONE no on-board planning (ref_kind 0 or 1, or no sheet yet);
+ * PLANNED the sheet tracks its plan; else it tracks the paper's reference: OUTSIDE_BOX
+ * the start lies outside the library's box, NO_NODE_PLAN a node of its grid cell has no
+ * plan, NO_CONVERGENCE the shooting did not reach the target, LIMITS the plan would break
+ * an actuator limit, OFF_SHEET it would carry a nip off the sheet
+ * (sheetsteer.planning.onboard_kernel.OnboardStatus) */
+/* @@PLAN_STATUS@@ */
 
 typedef struct {
 /* @@FIELDS@@ */
@@ -117,6 +162,14 @@ typedef struct {
     double t_good[SHEETSTEER_N_MEAS]; /* when each slot was last good [s] */
     const char *bad_param; /* the field the last sheetsteer_init refused (0: none) */
     const char *bad_rule;  /* what it must be */
+    /* on-board planning (ref_kind 2): the sheet's plan and the planner's work */
+    int plan_on_board;   /* ref_kind 2: each sheet planned from its start */
+    int plan_status;     /* SHEETSTEER_PLAN_* of this sheet */
+    double plan_t;       /* the plan's duration T [s] (NAN: none) */
+    double plan_gains[SS_PLAN_N_GAINS]; /* the q1/q2 gains of sheetsteer_params */
+    double plan_u[SS_PLAN_N_U];         /* work: the plan's normalized inputs */
+    double plan_jac[9];                 /* work: the shooting's Jacobian */
+    double plan_table[SS_PLAN_TABLE_MAX]; /* the sheet's plan (plan_reference layout) */
 } sheetsteer_controller;
 
 void sheetsteer_params_default(sheetsteer_params *par);
@@ -132,5 +185,15 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
 int sheetsteer_bad_slots(const sheetsteer_controller *ctl);
 /* "q1", "q2", ... for a mode number 1, 2, ...; "?" for none */
 const char *sheetsteer_mode_name(int mode);
+/* on-board planning: this sheet's SHEETSTEER_PLAN_* status (SHEETSTEER_PLAN_NONE without
+ * ref_kind 2 or before a sheet), and its plan's duration T [s] (NAN unless planned) */
+int sheetsteer_plan_status(const sheetsteer_controller *ctl);
+double sheetsteer_plan_duration(const sheetsteer_controller *ctl);
+#if SHEETSTEER_PLAN_ON_BOARD
+/* the planner (sheetsteer_plans.c): a SHEETSTEER_PLAN_* status; table, T and the largest
+ * limit ratio valid when SHEETSTEER_PLAN_PLANNED */
+int ss_onboard_plan(const double start[3], double *u_work, double *jac, double *table,
+                    double *t_plan, double *worst);
+#endif
 
 #endif
