@@ -17,7 +17,16 @@ reports:
   per mode;
 * ``sheetsteer_begin_sheet``: each of ``--starts`` seeded starts of the core box
   and its 8 corners timed K times, the mean and the largest of the least times;
-* the Python ``Controller.step`` on the same samples, as a ratio.
+* the Python ``Controller.step`` on the same samples, as a ratio;
+* on-board planning (``--reference onboard`` exports, ``ref_kind`` 2; skip with
+  ``--no-plan``): the CPU time (``CLOCK_PROCESS_CPUTIME_ID``) of
+  ``sheetsteer_begin_sheet`` from a start pose to the plan ready to track, over
+  ``--plan-starts`` seeded poses plus the 8 corners of the core box (|x0| <= 20 mm,
+  |y0| <= 10 mm, |phi0| <= 5 deg) and of the on-the-fly box at 500 mm/s (timing +-0.5 mm,
+  |y0| <= 5 mm, |phi0| <= 2 deg): each pose's least of K, their median and worst (target
+  2 ms), the statuses, and the largest relative difference of the C plan's T from the
+  Python on-board planner's (numba) at the same pose.  The libraries are those of
+  ``sheetsteer.planning.library`` (built on first use: minutes; cached).
 
 Nothing here is a test assertion.
 """
@@ -123,6 +132,111 @@ int main(int argc, char **argv)
 """
 
 
+PLAN_HARNESS = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "sheetsteer_controller.h"
+
+static double cpu(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
+
+/* argv: starts file ("x y phi" a line: mm, mm, rad), K; prints, per start, the plan status,
+ * T [s] and the least CPU time of K begin_sheet calls [s] */
+int main(int argc, char **argv)
+{
+    static sheetsteer_controller ctl;
+    sheetsteer_params par;
+    double s[3];
+    long K = argc > 2 ? atol(argv[2]) : 1, r;
+    FILE *f = argc > 1 ? fopen(argv[1], "r") : 0;
+    if (!f) return 2;
+    sheetsteer_params_default(&par);
+    if (sheetsteer_init(&ctl, &par) != SHEETSTEER_OK) return 3;
+    while (fscanf(f, "%lf %lf %lf", s, s + 1, s + 2) == 3) {
+        double best = 1e30;
+        for (r = 0; r < K; ++r) {
+            double a = cpu(), b;
+            sheetsteer_begin_sheet(&ctl, 0.0, s);
+            b = cpu() - a;
+            if (b < best) best = b;
+        }
+        printf("%d %.17g %.9g\n", sheetsteer_plan_status(&ctl), sheetsteer_plan_duration(&ctl),
+               best);
+    }
+    fclose(f);
+    return 0;
+}
+"""
+
+
+def plan_poses(name: str, n: int, seed: int):
+    """The box's 8 corners and n seeded poses, as the scenarios they start."""
+    from bench_onboard import box_poses
+
+    from sheetsteer import on_the_fly_scenario, paper_scenario
+
+    if name == "core":
+        lo, hi = (-20.0, -10.0, -5.0), (20.0, 10.0, 5.0)
+
+        def make(x, y, p):
+            return paper_scenario(x0_mm=x, y0_mm=y, phi0_deg=p, t_end_s=0.5,
+                                  control_rate_hz=2000.0, reference="onboard")
+    else:
+        lo, hi = (-0.5, -5.0, -2.0), (0.5, 5.0, 2.0)
+
+        def make(dx, y, p):
+            return on_the_fly_scenario(500.0, timing_error_mm=dx, y0_mm=y, phi0_deg=p,
+                                       control_rate_hz=2000.0, reference="onboard")
+    return [make(*pose) for pose in box_poses(n, seed, lo, hi)]
+
+
+def plan_time(name: str, n: int, seed: int, repeats: int, folder: Path) -> dict:
+    """C on-board planning time over a box (the module docstring)."""
+    import math
+
+    from sheetsteer.export.c import write_c
+    from sheetsteer.planning import library
+    from sheetsteer.planning.onboard import plan_onboard
+    from sheetsteer.problem import Problem
+
+    scs = plan_poses(name, n, seed)
+    lib = library.load(scs[0])
+    pb = Problem.from_scenario(scs[0], onboard_library=lib)
+    d = folder / f"plan_{name}"
+    write_c(pb, d)
+    (d / "plan_main.c").write_text(PLAN_HARNESS)
+    starts = [(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg)) for sc in scs]
+    (d / "starts.txt").write_text("".join(f"{x!r} {y!r} {p!r}\n" for x, y, p in starts))
+    srcs = [str(p) for p in d.glob("*.c") if p.name != "replay.c"]
+    subprocess.run(["cc", "-std=c99", "-O2", *srcs, "-lm", "-o", str(d / "plan")], check=True)
+    out = subprocess.run([str(d / "plan"), str(d / "starts.txt"), str(repeats)],
+                         capture_output=True, text=True, check=True).stdout.split("\n")
+    rows = [line.split() for line in out if line]
+    status = np.array([int(r[0]) for r in rows])
+    t_c = np.array([float(r[1]) for r in rows])
+    cpu = np.array([float(r[2]) for r in rows])
+    rel = 0.0
+    for sc, st, t in zip(scs, status, t_c, strict=True):
+        py = plan_onboard(sc, lib, start=None)
+        if int(py.status) != st:
+            rel = math.inf
+        elif py.planned:
+            rel = max(rel, abs(t - py.T_s) / py.T_s)
+    return dict(box=name, poses=len(rows), planned=int((status == 0).sum()),
+                statuses={int(k): int((status == k).sum()) for k in np.unique(status)},
+                cpu_median_s=float(np.median(cpu)), cpu_max_s=float(cpu.max()),
+                fallbacks=[(sc.x0_mm, sc.y0_mm, sc.phi0_deg, int(st))
+                           for sc, st in zip(scs, status, strict=True) if st != 0],
+                T_rel_diff_max=rel,
+                library_bytes=lib.nbytes, library_hash=lib.hash)
+
+
 def machine() -> str:
     cc = subprocess.run(["cc", "--version"], capture_output=True, text=True).stdout.split("\n")[0]
     return f"{host()}, {cc}, load average {os.getloadavg()[0]:.2f}"
@@ -191,13 +305,18 @@ def main() -> int:
                     help="K: repeats of each sample (and start) for its least time")
     ap.add_argument("--starts", type=int, default=200,
                     help="seeded box starts timed for begin_sheet (plus the 8 corners)")
+    ap.add_argument("--plan-starts", type=int, default=200,
+                    help="seeded poses of each box timed for on-board planning (plus 8 corners)")
+    ap.add_argument("--seed", type=int, default=2026, help="the planning poses' seed")
+    ap.add_argument("--no-plan", action="store_true", help="skip the on-board planning section")
+    ap.add_argument("--only-plan", action="store_true", help="the on-board planning section only")
     args = ap.parse_args()
     if shutil.which("cc") is None:
         print("no C compiler (cc): nothing to measure")
         return 1
     print(machine())
     with tempfile.TemporaryDirectory() as tmp:
-        for ref in ("paper", "optimal"):
+        for ref in () if args.only_plan else ("paper", "optimal"):
             r = one(ref, args.passes, args.repeats, args.starts, Path(tmp))
             q = ", ".join(f"q{k + 1} {v:.0f}" for k, v in enumerate(r["modes_ns"]) if v > 0)
             print(f"reference {ref:8s}: {r['n']} samples: C step {r['mean_ns'] / 1000:.3f} us "
@@ -209,6 +328,18 @@ def main() -> int:
             print(f"{'':20s}begin_sheet {r['begin_mean_ns'] / 1000:.3f} us mean, "
                   f"{r['begin_worst_ns'] / 1000:.3f} us worst over {r['n_starts']} box "
                   f"starts (each start's least of {args.repeats})")
+        for name in () if args.no_plan else ("core", "fly"):
+            r = plan_time(name, args.plan_starts, args.seed, args.repeats, Path(tmp))
+            print(f"on-board planning, {name} box: C begin_sheet from the start pose to the "
+                  f"plan ready, CPU {r['cpu_median_s'] * 1e3:.3f} ms median, "
+                  f"{r['cpu_max_s'] * 1e3:.3f} ms worst over {r['poses']} poses (each "
+                  f"pose's least of {args.repeats}; target <= 2 ms); planned "
+                  f"{r['planned']}/{r['poses']} (statuses {r['statuses']}); C T vs the "
+                  f"Python planner's: {r['T_rel_diff_max']:.1e} rel at most; tables "
+                  f"{r['library_bytes'] / 1e6:.3f} MB ({r['library_hash']})")
+            for x, y, p, st in r["fallbacks"]:
+                print(f"{'':20s}fallback at x0 {x:.3f} mm, y0 {y:.3f} mm, phi0 {p:.3f} deg: "
+                      f"status {st}")
     return 0
 
 

@@ -123,7 +123,9 @@ END_TOL_MM = 1e-7
 END_TOL_RAD = 1e-9
 #: how far beyond the box (in node spacings) the shooting may move the interpolation point:
 #: a start on the box's edge may need the blend of a point just outside it to reach the target
-EXTRAPOLATE_MAX = 0.5
+#: (at 0.5, a core-box start near the corner (-20, 10, -5) needed 0.57 and fell back; the
+#: plan found is checked like any other: on the target, within the limits, on the sheet)
+EXTRAPOLATE_MAX = 1.0
 #: finite-difference step of the shooting's Jacobian, in node spacings
 FD_STEP = 1e-4
 #: slack on the actuator limits' test (rounding of the time fit)
