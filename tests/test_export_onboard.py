@@ -321,6 +321,36 @@ def test_c_closed_loop_converges_on_its_own_plan_from_another_start(export, lib)
     assert max(abs(math.degrees(z[7])), abs(math.degrees(z[8]))) < sp.final_steer_tol_deg
 
 
+def test_c_replays_a_noisy_run_planned_at_another_start(export, lib, monkeypatch):
+    """A 2 kHz run with sensor noise from a start the export was not made at (the compiled
+    loop tracking the Python on-board plan), replayed by the C begun at that start: the same
+    modes and commands (1e-9 relative, as every replay test)."""
+    from test_export_c import _assert_agree
+
+    from sheetsteer.simulate import simulate
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
+    folder, _ = export
+    sc = _sc(7.3, 2.2, 1.4, sensor_noise=True, sensor_seed=5)
+    res = simulate(sc)
+    assert res.summary()["onboard_status"] == "planned"
+    work = folder / "replay_run"
+    work.mkdir()
+    for p in folder.glob("*.[ch]"):
+        shutil.copy(p, work / p.name)
+    (work / "samples.csv").write_text(res.samples_csv())
+    exe = work / "replay"
+    proc = subprocess.run([CC, *STRICT, *sorted(str(p) for p in work.glob("*.c")), "-lm",
+                           "-o", str(exe)], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    out = subprocess.run([str(exe), str(work / "samples.csv"),
+                          *(repr(float(v)) for v in (sc.x0_mm, sc.y0_mm, sc.phi0_deg))],
+                         capture_output=True, text=True, check=True).stdout
+    rec = [line.split(",") for line in (work / "samples.csv").read_text().splitlines()]
+    rep = [line.split(",") for line in out.splitlines()]
+    _assert_agree(rec, rep)
+
+
 def test_export_refuses_a_library_built_for_other_parameters(lib):
     sc = _sc(*EXPORT_START, r_mm=10.5)
     pb = Problem.from_scenario(_sc(*EXPORT_START), onboard_library=lib)
