@@ -325,9 +325,8 @@ def test_c_replays_a_noisy_run_planned_at_another_start(export, lib, monkeypatch
     """A 2 kHz run with sensor noise from a start the export was not made at (the compiled
     loop tracking the Python on-board plan), replayed by the C begun at that start: the same
     modes and commands (1e-9 relative, as every replay test)."""
-    from test_export_c import _assert_agree
-
     from sheetsteer.simulate import simulate
+    from test_export_c import _assert_agree
 
     monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
     folder, _ = export
