@@ -32,6 +32,7 @@ LAYERS = {
     "sheetsteer.result": 9,
     "sheetsteer.simulate": 10,
     "sheetsteer.plots": 11, "sheetsteer.studies": 11, "sheetsteer.export": 11,
+    "sheetsteer.viz": 11,
     "sheetsteer.cli": 12,
     "sheetsteer": 13,
 }

@@ -5,7 +5,7 @@
 * :mod:`~sheetsteer.cli.outputs`: ``--out DIR``, checked first, written whole;
 * :mod:`~sheetsteer.cli.report`: the tables and lines the commands print;
 * one module per command (family): ``simulate``, ``plan``, ``sweep``, ``robustness``,
-  ``export`` (c, fmu), ``describe`` (and ``warmup``).
+  ``export`` (c, fmu), ``describe`` (and ``warmup``), ``train``, ``animate``.
 
 Exit codes: 0 done, 2 bad input (one line on stderr, nothing written), 3 a run stopped
 early (its files written) or a package it needs is missing, 130 Ctrl-C, 141 a closed pipe.
@@ -17,7 +17,7 @@ import argparse
 import os
 import sys
 
-from sheetsteer.cli import describe, export, plan, robustness, simulate, sweep, train
+from sheetsteer.cli import animate, describe, export, plan, robustness, simulate, sweep, train
 from sheetsteer.cli.exits import (
     EXIT_BAD_INPUT,
     EXIT_BROKEN_PIPE,
@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
                "with a four-mode hybrid automaton.")
     sub = p.add_subparsers(dest="command", required=True, parser_class=Parser,
                            metavar="COMMAND")
-    for module in (simulate, plan, sweep, robustness, export, describe, train):
+    for module in (simulate, plan, sweep, robustness, export, describe, train, animate):
         module.register(sub)
     return p
 

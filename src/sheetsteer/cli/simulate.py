@@ -7,6 +7,7 @@ import json
 import sys
 
 from sheetsteer.cli import parser as P
+from sheetsteer.cli.animate import animate_after, animate_option, check_animate
 from sheetsteer.cli.exits import EXIT_OK, EXIT_RUN_FAILED, Interrupted
 from sheetsteer.cli.outputs import check_out_dir, write_outputs
 from sheetsteer.cli.params import scenario_from_args
@@ -24,7 +25,7 @@ def register(sub) -> None:
                  P.loop_options(), P.sensing_options(),
                  P.out_options("sheetsteer-out", "summary.json, trajectory.csv, samples.csv "
                                "(sampled-data runs) and the figures"),
-                 P.quiet_options()])
+                 P.quiet_options(), animate_option("the run")])
     s.add_argument("--engine", choices=("fast", "reference"), default="fast",
                    help="fast: numba-compiled loop (default); reference: the Python simulator")
     s.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
@@ -46,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
 
     sc = scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(args.out)
+    check_animate(args)
     try:
         # Ctrl-C stops the run between solver steps (or after a fast-engine run, which
         # MAX_OUTPUT_ROWS keeps to about a second), never inside the compiled kernel
@@ -77,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
     print(simulate_head(sc))
     print_table(summary_table(summary))
     print("\n".join(simulate_tail(res, summary, out, not args.no_figures)))
+    if args.animate is not None:
+        from sheetsteer.viz.track import track_of_result
+
+        animate_after(args, lambda check: track_of_result(res), f"the run's files are in {out}")
     if not res.success:
         sys.stderr.write(f"sheetsteer: run stopped early: {res.message}\n")
         return EXIT_RUN_FAILED

@@ -17,6 +17,13 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from sheetsteer.cli.animate import (
+    animate_after,
+    animate_option,
+    check_animate,
+    parse_sheets,
+    train_track,
+)
 from sheetsteer.cli.exits import EXIT_INTERRUPTED, EXIT_OK
 from sheetsteer.cli.outputs import check_out_dir
 from sheetsteer.cli.params import scenario_params
@@ -47,7 +54,8 @@ def register(sub) -> argparse.ArgumentParser:
                            "table (the flags win over it)"),
             reference_options(), loop_options(" (each sheet; a train runs on the compiled "
                                               "sampled loop, 2000 Hz when not given)"),
-            sensing_options(), quiet_options()],
+            sensing_options(), quiet_options(),
+            animate_option("sheets 0..2 of the train (simulated again)")],
         help="a train of sheets through the nips, or the highest ppm within spec",
         description="Run a train of sheets at a pitch (--ppm or --gap-mm), each registered "
         "on the fly between the feeder and the transfer nip, and write sheets.parquet, "
@@ -167,6 +175,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     speeds = _speeds(args.process_speed) if args.process_speed is not None else [config_speed]
     chunk = DEFAULT_CHUNK_SIZE if args.chunk_size is None else args.chunk_size
     if args.max_ppm is not None:
+        if args.animate is not None:
+            raise ConfigError("--animate draws one train: not with --max-ppm")
         if "ppm" in train_kw or "gap_mm" in train_kw:
             raise ConfigError("--max-ppm finds the pitch: give no --ppm or --gap-mm with it (nor "
                               "ppm or gap_mm in --config)")
@@ -185,6 +195,7 @@ def cmd_train(args: argparse.Namespace) -> int:
     train = train_params(**train_kw)
     check_train(train_base(base), train)  # every input is checked before anything is written
     out = check_out_dir(args.out or "train-out")
+    check_animate(args)
     n = DEFAULT_TRAIN_SHEETS if args.sheets is None else args.sheets
     progress = RunsProgress("train", enabled=not args.quiet)
     parts = out / "sheets.parquet.parts"
@@ -204,6 +215,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     figs = "" if args.no_figures else ", errors.png, histograms.png, ready_margins.png"
     print(f"  wrote {out}/sheets.parquet, summary.json{figs}")
     _run_line(res.run)
+    if args.animate is not None:
+        animate_after(args, lambda check: train_track(train, base, args.seed,
+                                                      parse_sheets(None, n), args, check),
+                      f"the train's files are in {out}")
     return EXIT_OK
 
 
