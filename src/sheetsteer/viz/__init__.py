@@ -16,7 +16,7 @@ a train's sheets again with the library's own functions.
 from __future__ import annotations
 
 from sheetsteer.viz.frames import Frame, frame_at, frame_times, sheet_corners, wheel_segment
-from sheetsteer.viz.movie import MOVIE_SUFFIXES, check_movie_path, write_movie
+from sheetsteer.viz.movie import MOVIE_SUFFIXES, check_movie_path, frame_figure, write_movie
 from sheetsteer.viz.track import (
     SheetSpan,
     Track,
@@ -26,5 +26,5 @@ from sheetsteer.viz.track import (
 )
 
 __all__ = ["MOVIE_SUFFIXES", "Frame", "SheetSpan", "Track", "check_movie_path", "frame_at",
-           "frame_times", "sheet_corners", "track_of_folder", "track_of_result",
+           "frame_figure", "frame_times", "sheet_corners", "track_of_folder", "track_of_result",
            "track_of_train", "wheel_segment", "write_movie"]

@@ -220,6 +220,16 @@ class _Picture:
         self.cursor.set_xdata([t, t])
 
 
+def frame_figure(track: Track, t: float, dpi: float = 80.0):
+    """One frame of the movie as a Matplotlib figure: ``track`` at time ``t`` [s] of its clock.
+
+    The figure is the one :func:`write_movie` draws each frame on; the caller closes it.
+    """
+    pic = _Picture(track, dpi)
+    pic.draw(float(t))
+    return pic.fig
+
+
 def _partial_path(path: Path) -> Path:
     """A temporary name beside ``path`` with its suffix (the writers read the format there)."""
     return path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
@@ -271,6 +281,9 @@ def write_movie(track: Track, path: str | Path, *, fps: float = 20.0, speed: flo
         pic.draw(float(t))
         return ()
 
+    # FuncAnimation redraws the canvas after each frame for a screen (draw_idle), and the
+    # writer draws it again to grab it: on this off-screen figure the first is wasted work
+    pic.fig.canvas.draw_idle = lambda *a, **k: None
     try:
         anim = animation.FuncAnimation(pic.fig, update, frames=times, init_func=lambda: (),
                                        blit=False, repeat=False, cache_frame_data=False)
@@ -284,4 +297,5 @@ def write_movie(track: Track, path: str | Path, *, fps: float = 20.0, speed: flo
     return len(times)
 
 
-__all__ = ["MODE_WORDS", "MOVIE_SUFFIXES", "check_movie_path", "check_playback", "write_movie"]
+__all__ = ["MODE_WORDS", "MOVIE_SUFFIXES", "check_movie_path", "check_playback",
+           "frame_figure", "write_movie"]
