@@ -136,6 +136,18 @@ def test_frame_times_play_the_clock_at_the_speed_and_stop_at_frames():
     assert len(F.frame_times(tr, fps=20, speed=0.1, frames=7)) == 7
 
 
+def test_without_speed_the_whole_run_plays_in_ten_seconds():
+    import argparse
+
+    from sheetsteer.cli.animate import DEFAULT_MOVIE_S, playback_speed
+
+    tr = Track((span(t=(0.0, 0.3)),))
+    speed = playback_speed(tr, argparse.Namespace(speed=None))
+    assert DEFAULT_MOVIE_S == 10.0 and speed == pytest.approx(0.03)
+    assert len(F.frame_times(tr, fps=20, speed=speed)) == 201  # 10 s at 20 fps, both ends
+    assert playback_speed(tr, argparse.Namespace(speed=2.0)) == 2.0
+
+
 @pytest.mark.parametrize("kw, name", [({"fps": 0}, "--fps"), ({"fps": -3}, "--fps"),
                                       ({"speed": math.nan}, "--speed"),
                                       ({"frames": 0}, "--frames")])
@@ -278,10 +290,10 @@ def test_simulate_animate_and_animate_run_dir_end_to_end(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     argv = ["simulate", "--process-speed", "500", "--y0", "5", "--phi0", "2", "--rate", "2000",
             "--sensing", "edges", "--t-end", "0.05", "--out", "run", "--no-figures", "--quiet",
-            "--animate", "sim.gif"]
+            "--animate", "sim.gif", "--speed", "0.1", "--fps", "10", "--dpi", "20"]
     assert main(argv) == 0
     with Image.open(tmp_path / "sim.gif") as im:
-        assert im.n_frames == 11  # 0.05 s at the default 0.1x and 20 fps
+        assert im.n_frames == 6  # 0.05 s at 0.1x and 10 fps
     tr = track_of_folder(tmp_path / "run")
     assert tr.edges and tr.spans[0].seen is not None and tr.transfer_nip_mm == 280.0
     assert_allclose(F.frame_at(tr, 0.0).sheets[0], hand_corners(-130.0, 5.0, math.radians(2)),
@@ -317,3 +329,22 @@ def test_a_trains_sheets_keep_the_trains_clock_and_path():
     assert between.nips == "ready" and between.mode is None
     with pytest.raises(ConfigError, match="--sheets"):
         track_of_train(train, {"process_speed_mm_s": 500.0}, 0, range(3, 3))
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--animate", "x.txt", "--out", "run"], "--out must name a .gif or .mp4"),
+    (["simulate", "--animate", "x.gif", "--fps", "0", "--out", "run"], "--fps must be"),
+    (["train", "--max-ppm", "60:70", "--animate", "t.gif", "--out", "tp"],
+     "--animate draws one train"),
+    (["train", "--ppm", "80", "--sheets", "2", "--animate", "t.mp4", "--out", "tp"], "ffmpeg"),
+])
+def test_animate_on_simulate_and_train_is_checked_before_any_work(tmp_path, monkeypatch, capsys,
+                                                                  argv, words):
+    from matplotlib import animation
+
+    monkeypatch.setattr(animation.FFMpegWriter, "isAvailable", classmethod(lambda cls: False))
+    monkeypatch.chdir(tmp_path)
+    assert exit_code(argv) in (2, 3)
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []

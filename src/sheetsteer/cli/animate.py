@@ -21,9 +21,9 @@ from sheetsteer.cli.exits import EXIT_OK, Interrupted
 from sheetsteer.cli.params import FLAG_PARAMS
 from sheetsteer.scenario import ConfigError
 
-#: playback defaults: frames per second, simulated seconds per second of movie (a run's, a
-#: train's: its sheets take longer), dpi
-DEFAULT_FPS, DEFAULT_SPEED, DEFAULT_TRAIN_SPEED, DEFAULT_DPI = 20.0, 0.1, 0.25, 80.0
+#: playback defaults: frames per second, the movie's length when --speed is not given [s]
+#: (the whole run in that time: at most 201 frames at 20 fps), dpi
+DEFAULT_FPS, DEFAULT_MOVIE_S, DEFAULT_DPI = 20.0, 10.0, 80.0
 #: the sheets of a train shown unless --sheets says
 DEFAULT_TRAIN_SHEETS = (0, 3)
 
@@ -35,9 +35,9 @@ def playback_options():
     g.add_argument("--fps", type=P.finite, default=DEFAULT_FPS, metavar="F",
                    help=f"frames per second of the movie (default {DEFAULT_FPS:g})")
     g.add_argument("--speed", type=P.finite, default=None, metavar="K",
-                   help="playback speed: simulated seconds per second of movie (default "
-                   f"{DEFAULT_SPEED:g}, ten times slower than real time; a train "
-                   f"{DEFAULT_TRAIN_SPEED:g})")
+                   help="playback speed: simulated seconds per second of movie, e.g. 0.1 for "
+                   f"ten times slower than real time (default: the whole run in "
+                   f"{DEFAULT_MOVIE_S:g} s of movie)")
     g.add_argument("--frames", type=P.integer, default=None, metavar="N",
                    help="keep only the first N frames (default: the whole run)")
     g.add_argument("--dpi", type=P.finite, default=DEFAULT_DPI, metavar="D",
@@ -46,11 +46,11 @@ def playback_options():
 
 
 def animate_option(what: str):
-    """``--animate FILE`` for ``simulate`` and ``train`` (a parent parser)."""
-    p = argparse.ArgumentParser(add_help=False)
+    """``--animate FILE`` and the playback options, for ``simulate`` and ``train``."""
+    p = argparse.ArgumentParser(add_help=False, parents=[playback_options()])
     p.add_argument("--animate", metavar="FILE.gif|FILE.mp4", default=None,
-                   help=f"also write {what} as an animation (default playback; "
-                   "`sheetsteer animate --help` for its options)")
+                   help=f"also write {what} as an animation (.mp4 needs ffmpeg; see "
+                   "`sheetsteer animate --help`)")
     return p
 
 
@@ -112,11 +112,12 @@ def movie_target(text: str) -> Path:
 
 
 def playback_speed(track, args: argparse.Namespace) -> float:
-    """``--speed``, or its default for ``track`` (a run's, a train's)."""
+    """``--speed``, or its default: ``track``'s whole clock in :data:`DEFAULT_MOVIE_S`."""
     speed = getattr(args, "speed", None)
     if speed is not None:
         return speed
-    return DEFAULT_TRAIN_SPEED if track.spans[0].sheet is not None else DEFAULT_SPEED
+    duration = track.end_s - track.start_s
+    return duration / DEFAULT_MOVIE_S if duration > 0 else 1.0
 
 
 def write(track, out: Path, args: argparse.Namespace, check) -> tuple[int, float]:
@@ -156,8 +157,7 @@ def run(args: argparse.Namespace) -> int:
     from sheetsteer.ui.interrupt import CtrlC
     from sheetsteer.viz.frames import check_playback
 
-    check_playback(args.fps, DEFAULT_SPEED if args.speed is None else args.speed, args.frames,
-                   args.dpi)
+    check_playback(args.fps, 1.0 if args.speed is None else args.speed, args.frames, args.dpi)
     out = movie_target(args.out)
     if args.run_dir is not None:
         given = _scenario_given(args)
@@ -171,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         raise Interrupted(f"no animation was written ({out} is left as it was)") from None
     print(f"sheetsteer animate: wrote {out} ({n} frames at {args.fps:g} fps, "
-          f"{speed:g}x real time)")
+          f"{speed:.3g}x real time)")
     return EXIT_OK
 
 
@@ -239,12 +239,16 @@ def animate_after(args: argparse.Namespace, track_of, kept: str) -> None:
             n, speed = write(track_of(ctrl_c.check), out, args, ctrl_c.check)
     except KeyboardInterrupt:
         raise Interrupted(f"{kept}; no animation was written") from None
-    print(f"  wrote {out} ({n} frames at {DEFAULT_FPS:g} fps, {speed:g}x real time)")
+    print(f"  wrote {out} ({n} frames at {args.fps:g} fps, {speed:.3g}x real time)")
 
 
 def check_animate(args: argparse.Namespace) -> None:
-    """Validate ``--animate FILE`` before any work (a no-op without it)."""
+    """Validate ``--animate FILE`` and the playback options before any work."""
+    from sheetsteer.viz.frames import check_playback
+
     if getattr(args, "animate", None) is not None:
+        check_playback(args.fps, 1.0 if args.speed is None else args.speed, args.frames,
+                       args.dpi)
         movie_target(args.animate)
 
 
