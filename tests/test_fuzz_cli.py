@@ -49,7 +49,7 @@ COMMANDS = dict(leaf_commands(build_parser()))
 #: how often each command is drawn: the slow ones (a compiler, a whole study) seldom
 WEIGHT = {("simulate",): 6, ("sweep",): 5, ("plan",): 3, ("robustness",): 2,
           ("export", "c"): 3, ("export", "fmu"): 1, ("describe",): 2, ("warmup",): 1,
-          ("train",): 1}
+          ("train",): 1, ("animate",): 1}
 assert set(WEIGHT) == set(COMMANDS), "a new command: give it a weight"
 
 WILD_NUMBERS = ["0", "-1", "-0", "nan", "-inf", "inf", "1e400", "1e308", "-1e308", "1e-320",
@@ -79,9 +79,10 @@ BOUNDED = {
     "x0": floats(-20, 20), "y0": floats(-10, 10), "phi0": floats(-5, 5),
     "process_speed": floats(100, 900), "timing_error": floats(-0.5, 0.5),
     "sheets": st.integers(1, 2).map(str), "ppm": floats(20, 120),
+    "frames": st.integers(1, 3).map(str), "dpi": floats(10, 30),
 }
 #: drawn on every line of a command that has them: their defaults make a long run
-ALWAYS = ("t_end", "n", "sheets")
+ALWAYS = ("t_end", "n", "sheets", "frames")
 #: parameters --vary and --factor may draw (a junk name among them): each bounded by the
 #: range drawn below, none that multiplies a run's cost (plant_substeps, max_jumps, ...)
 VARY_NAMES = ["r_mm", "b_mm", "k_x", "sigma_pos_um", "period_s", "y0_mm", "x0_mm",
@@ -136,6 +137,11 @@ def value_of(draw, action, legal_only=False):
     if dest == "cases":
         return draw(_pick(legal_only, st.just("legal.csv"),
                           st.sampled_from(["cases", "cases", "missing.csv", "afolder"])))
+    if dest == "run_dir":  # animate's RUN_DIR: none of them a run's folder
+        return draw(st.sampled_from(["afolder", "missing", "afile"]))
+    if dest == "animate" or dest == "out" and meta.startswith("FILE.gif"):
+        return draw(_pick(legal_only, st.sampled_from(["m.gif", "a/m.gif"]),
+                          st.sampled_from(["m.txt", "", "afolder", "afile/m.gif", "m"])))
     if dest in ("out", "dir"):
         return draw(_pick(legal_only, st.sampled_from(LEGAL_OUT),
                           st.sampled_from(["afile", "afile/x", ""])))
@@ -184,7 +190,7 @@ def command_lines(draw):
 #: a progress line on stderr (not a terminal: a line per tenth)
 PROGRESS = re.compile(r"^(sweep|simulate|level [^:]*): [0-9.]+/[0-9.]+ ")
 #: what a command must not leave behind: temporary files, staging folders, chunks
-LEFTOVERS = (".tmp", ".sheetsteer-partial-", ".parts")
+LEFTOVERS = (".tmp", ".sheetsteer-partial-", ".parts", ".partial")
 
 
 def prepare(root: Path, files: dict) -> set[str]:
