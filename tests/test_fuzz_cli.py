@@ -118,6 +118,9 @@ def value_of(draw, action, legal_only=False):
     if action.choices:
         return draw(_pick(legal_only, st.sampled_from(list(action.choices)),
                           st.sampled_from(["", "DOT", "bogus"])))
+    if meta == "A:B":  # animate's --sheets of a train's RUN_DIR
+        return draw(_pick(legal_only, st.sampled_from(["0:1", "1:3"]),
+                          st.sampled_from(["3:1", "x", "", "-1:2", "1"])))
     if dest in BOUNDED:
         return draw(wild(legal_only, BOUNDED[dest]))
     if meta == "LO:HI":
@@ -169,7 +172,8 @@ def command_lines(draw):
             if draw(st.booleans()):
                 argv.append(draw(value_of(a, legal)))
             continue
-        if not draw(st.integers(0, 2)) == 0 and a.dest not in ALWAYS:
+        if not draw(st.integers(0, 2)) == 0 and (a.dest not in ALWAYS
+                                                  or a.metavar == "A:B"):  # animate's
             continue
         opt = draw(st.sampled_from(a.option_strings))
         if a.nargs == 0:
