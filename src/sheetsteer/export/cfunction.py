@@ -17,6 +17,7 @@ D = "d"  # double
 L = "l"  # long (loop counters, folded integer constants)
 B = "b"  # truth value (int in C)
 ARR = "arr"  # double * (a state or work array)
+CARR = "carr"  # const double * (a read-only table: written to, the C compiler refuses it)
 #: C helpers a translation may call: name -> its template (emit them with :func:`helper_source`)
 HELPERS = {"ss_pymod": "ss_pymod.c"}
 PK = "p"  # the packed parameters
@@ -176,6 +177,8 @@ def ctype(t) -> str:
         return f"{t.cname} *"
     if isinstance(t, TupleType):
         return t.cname
+    if t == CARR:
+        return "const double *"
     if t == PK:
         return "const ss_packed *"
     return f"ss_v{size(t)}"
@@ -214,6 +217,6 @@ class CFunction:
         return where + self.prototype() + "\n{\n" + "\n".join(self.lines) + "\n}\n"
 
 
-__all__ = ["ARR", "B", "CFunction", "D", "HELPERS", "L", "PK", "StructType", "TranslationError",
-           "TupleType", "VOID", "arr", "ctype", "grid", "helper_source", "mat", "rows", "size",
-           "struct_type", "vec"]
+__all__ = ["ARR", "B", "CARR", "CFunction", "D", "HELPERS", "L", "PK", "StructType",
+           "TranslationError", "TupleType", "VOID", "arr", "ctype", "grid", "helper_source",
+           "mat", "rows", "size", "struct_type", "vec"]
