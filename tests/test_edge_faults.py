@@ -208,3 +208,63 @@ def test_isolation_is_recorded_per_sample_in_samples_csv():
     rejoin = ObserverParams().obs_fault_rejoin_s
     assert t[fall[0]] >= 2.0 + rejoin
     assert lead.sum() * period == pytest.approx(s["edge_isolated_s"]["lead"], abs=period)
+
+
+def slipping(wheel, **kw):
+    """Nip ``wheel`` loses its grip (friction limit x 1e-3) for 50 ms in mid-q1 (0.4 s)."""
+    return paper_scenario(plant="compliant", slip_fault_wheel=wheel, slip_fault_at_s=0.4,
+                          slip_fault_for_s=0.05, **EDGES, **kw)
+
+
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_a_nip_slip_is_not_isolated_as_a_sensor_fault(obs):
+    """Nip 2 slipping for 50 ms moves the sheet off the odometry in both side sensors at
+    once (the slip turns the sheet: y and phi): the monitor reads it as a slip (samples
+    counted, the first within 20 ms of its start), isolates no sensor, and the run
+    converges with the estimate within 5 um / 0.005 deg of the truth at the end (before
+    the slip rule both side sensors were isolated at 0.411 and 0.4125 s)."""
+    res = simulate(slipping(2, observer=obs))
+    s = res.summary()
+    assert s["edge_sensors_isolated"] == []
+    assert s["nip_slip_samples"] >= 1 and 0.4 <= s["nip_slip_first_at_s"] <= 0.42
+    assert s["converged"]
+    err = res.estimates["estimate"][-1, :3] - res.estimates["truth"][-1]
+    assert abs(err[0]) <= 0.005 and abs(err[1]) <= 0.005
+    assert abs(math.degrees(err[2])) <= 0.005
+
+
+def test_a_bias_within_the_gate_is_kept_out_by_the_track_test():
+    """Side sensor 1 biased by 50 um from 1 s (rigid, EKF): isolated at its step within
+    5 ms, and never let back (before: it rejoined after 0.2 s, the bias within the 6 sigma
+    gate of the dead-reckoned estimate, and the estimate ended 25 um / 0.014 deg off).
+    Independent fact: after 0.2 s out, the estimate's sigma along the sensor's coordinate
+    is at least sqrt(q_pos 0.2) = 13.4 um, so the gate's 6 sigma (80 um) passes the 50 um
+    bias; the track test asks |d'| < D / 2 = 25 um against the step D it failed by.  The
+    estimate ends within 5 um and 0.005 deg of the truth, and the sheet registered."""
+    q_pos = ObserverParams().obs_pose_sigma_mm_s ** 2
+    assert 6.0 * math.sqrt(q_pos * 0.2) > 0.050  # the gate alone cannot keep it out
+    sc = paper_scenario(edge_fault="biased", edge_fault_sensor=1, edge_fault_at_s=1.0,
+                        edge_fault_for_s=14.0, **EDGES)
+    res = simulate(sc)
+    s = res.summary()
+    assert s["edge_sensors_isolated"] == ["side1"]
+    assert 1.0 <= s["edge_first_isolated_at_s"]["side1"] <= 1.005
+    assert s["edge_isolations"]["side1"] == 1 and s["edge_isolated_s"]["side1"] >= 8.9
+    err = res.estimates["estimate"][-1, :3] - res.estimates["truth"][-1]
+    assert abs(err[1]) <= 0.005 and abs(math.degrees(err[2])) <= 0.005
+    assert s["converged"]
+
+
+def test_back_on_track_by_hand():
+    """d' = (z - z_pre) - (h(o) - h_pre) against the step D: a 50 um bias (d' = 50 um,
+    D = 50 um) stays out, a recovered reading (d' = 3 um) is back; no step: no objection."""
+    ep = pack_sensing(SensingParams(sensing="edges"), 297.0, 210.0, 0.0, True)
+    fm = np.zeros(ef.N_FM)
+    ef.synchronize(fm, np.array([0.0, 0.0, 0.0]))
+    ef.anchor(fm, ep, 0, -105.0, 1e-5, 1.0)
+    fm[ef.F_STEP] = 0.050
+    ef.isolate(fm, 0, 1.001)
+    assert not ef.back_on_track(fm, ep, 0, -105.0 + 0.050)
+    assert ef.back_on_track(fm, ep, 0, -105.0 + 0.003)
+    fm[ef.F_STEP] = 0.0
+    assert ef.back_on_track(fm, ep, 0, -105.0 + 0.050)

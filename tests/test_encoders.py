@@ -349,3 +349,37 @@ def test_encoder_speed_without_the_observer_is_refused(kw, name):
     ignored --encoder-speed would look like one that used it."""
     with pytest.raises(ConfigError, match=name):
         paper_scenario(**kw)
+
+
+def test_edge_timing_timeout_from_the_quantum_by_hand():
+    """The default timeout: the fewest 0.5 ms periods with q/W <= 0.2 x 0.01 rad/s.
+    65,536 counts: q = 9.587e-5 rad, q / (0.002 x 0.0005) = 95.87 -> 96 periods (48 ms,
+    q/W = 0.0019974 rad/s, against 0.0192 rad/s at the 5 ms window); 4,096 counts: 1534
+    periods; a coarse limit never goes below the window; a given timeout is rounded up."""
+    from sheetsteer.sensing.encoders import timing_timeout_samples
+
+    n = timing_timeout_samples(65536, 0.005, 0.0, 0.0005, 0.01)
+    assert n == 96
+    assert 2 * math.pi / 65536 / (n * 0.0005) == pytest.approx(0.0019974, rel=1e-4)
+    assert timing_timeout_samples(4096, 0.005, 0.0, 0.0005, 0.01) == 1534
+    assert timing_timeout_samples(65536, 0.005, 0.0, 0.0005, 1.0) == 10
+    assert timing_timeout_samples(65536, 0.005, 0.0101, 0.0005, 0.01) == 21
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant, obs", [("rigid", "ekf"), ("rigid", "luenberger"),
+                                        ("compliant", "luenberger")])
+def test_edge_timing_paper_scenario_converges_and_stays(plant, obs):
+    """edge_timing at the default timeout (48 ms from the quantum) converges on the paper
+    scenario, and t_converged_s is the same at t_end 12 and 20 s (at the 5 ms timeout it
+    converged only in the run's last samples: 11.949 s, rigid EKF).  The compliant EKF is
+    the documented limit (docs/guide/sensing.md, "Faults and their limits")."""
+    from sheetsteer import paper_scenario, simulate
+
+    kw = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True, plant=plant,
+              observer=obs, encoder_speed="edge_timing")
+    a = simulate(paper_scenario(t_end_s=12.0, **kw)).summary()
+    b = simulate(paper_scenario(t_end_s=20.0, **kw)).summary()
+    assert a["converged"] and b["converged"]
+    assert a["t_converged_s"] <= 6.0
+    assert b["t_converged_s"] == pytest.approx(a["t_converged_s"], abs=1e-9)

@@ -230,7 +230,8 @@ class EdgeObserver:
                           noise)
         self.op = pack_observer(sc.observer, sc.sensors, sc.sensing, sc.mechanism.r_mm,
                                 sc.mechanism.b_mm, noise, period_s,
-                                sc.contact if self.compliant else None)
+                                sc.contact if self.compliant else None,
+                                sc.spec.final_speed_tol_rad_s)
         self.ap = pack_actuators(sc.actuators)
         self.state_noise = state_noise
         self.observer_kind = sc.observer.observer
@@ -240,7 +241,7 @@ class EdgeObserver:
         self.run = observer_run(
             ep, self.op, xh, p,
             edge_noise_draws(sc.sensing, sc.sensors.sensor_seed, n_samples, period_s, noise),
-            history_rows(sc.sensors.speed_window_s, period_s))
+            history_rows(self.op.window_n * period_s, period_s))
         self.y = np.zeros(N_STATE)  # what the controller reads
         self.k = 0
 

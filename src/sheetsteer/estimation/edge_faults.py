@@ -73,9 +73,11 @@ from sheetsteer.sensing.edge_sensors import (
 
 #: per sensor: isolated (1/0), time isolated [s], isolations, time of the first [s],
 #: anchor reading [mm], its variance [mm^2], its time [s], its predicted crossing at o [mm],
-#: anchor held (1/0), the last test's d^2 / var d
-(F_ISO, F_ISO_T, F_ISO_N, F_FIRST, F_AZ, F_AR, F_AT, F_AH, F_OK, F_NIS) = range(10)
-F_PER = 10
+#: anchor held (1/0), the last test's d^2 / var d; the anchor before the isolating test
+#: (reading, variance, time, crossing: the track before the fault) and the failing d [mm]
+(F_ISO, F_ISO_T, F_ISO_N, F_FIRST, F_AZ, F_AR, F_AT, F_AH, F_OK, F_NIS,
+ F_PZ, F_PR, F_PT, F_PH, F_STEP) = range(15)
+F_PER = 15
 #: the use flags of the sample's readings (valid and not isolated), the odometry pose o,
 #: the estimate's pose before the prediction, o synchronized (1/0)
 M_USE = N_EDGE * F_PER
@@ -88,7 +90,10 @@ N_SNAP = 4
 M_SNAP = M_SYNC + 1
 M_SNAP_T = M_SNAP + 3 * N_SNAP
 M_SNAP_I = M_SNAP_T + 1
-N_FM = M_SNAP_I + 1
+#: the samples read as a nip slip (the odometry off, not a sensor), the time of the first
+M_SLIPS = M_SNAP_I + 1
+M_SLIP_T = M_SLIPS + 1
+N_FM = M_SLIP_T + 1
 #: where the monitor's block starts in the observer's stats (its 4 counters and the
 #: per-sensor rejection runs come first)
 FM_BASE = 4 + N_EDGE
@@ -124,7 +129,8 @@ def synchronize(fm, xh):
 
 @jitable
 def isolate(fm, i, t):
-    """Sensor i is isolated from t on."""
+    """Sensor i is isolated from t on: the anchor of its last test is kept as the track
+    before the fault, and that test's d (``F_STEP``) as the step it failed by."""
     o = i * F_PER
     if fm[o + F_ISO] > 0.0:
         return
@@ -132,6 +138,28 @@ def isolate(fm, i, t):
         fm[o + F_FIRST] = t
     fm[o + F_ISO] = 1.0
     fm[o + F_ISO_N] += 1.0
+    fm[o + F_PZ], fm[o + F_PR] = fm[o + F_AZ], fm[o + F_AR]
+    fm[o + F_PT], fm[o + F_PH] = fm[o + F_AT], fm[o + F_AH]
+
+
+@jitable
+def back_on_track(fm, ep, i, z):
+    """An isolated sensor's reading z against its track before the fault
+    (:func:`isolate`): d' = (z - z_pre) - (h_i(o) - h_pre), the same statistic as
+    :func:`differential` over the longer span.  Back on track when d' is nearer 0 than the
+    step D the sensor failed by, |d'| < |D| / 2: the likelihood-ratio test between "the
+    fault is over" (d' ~ 0) and "it persists" (d' ~ D, a bias; a stuck sensor's d' grows
+    further with the travel), whatever their common variance.  A bias that passes the
+    gate of the dead-reckoned estimate (its sigma grows with the time out) keeps failing
+    here: this is the test over time that finds it.  Without a step (0: isolated on
+    the gate's suspicion against a fresh anchor) it does not object."""
+    o = i * F_PER
+    if fm[o + F_STEP] == 0.0:
+        return True
+    ox, oy, ophi = fm[M_O], fm[M_O + 1], fm[M_O + 2]
+    h, _ = edge_crossing(ep, i, ox, oy, ophi)
+    dp = (z - fm[o + F_PZ]) - (h - fm[o + F_PH])
+    return abs(dp) < 0.5 * abs(fm[o + F_STEP])
 
 
 @jitable
@@ -166,16 +194,17 @@ def anchor(fm, ep, i, z, rv, t):
 def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
     """One sample at time t [s], ``dt`` [s] after the last: test every reading of ``rd``
     (:class:`~sheetsteer.sensing.edge_sensors.EdgeReadings`) that came against its anchor,
-    isolate a sensor that fails, let an isolated one back after ``op.f_rejoin`` [s] of
+    isolate a sensor that fails alone, read two failing together as a nip slip (the
+    odometry off: module doc), let an isolated one back after ``op.f_rejoin`` [s] of
     consistent readings, and set the use flags ``fm[M_USE:]`` (a valid reading of a sensor
     not isolated).  ``tw`` is the twist the estimate moves with (a reading's age), ``xh``,
     ``p`` the estimate before this sample's edge corrections.  ``op``
     (:class:`~sheetsteer.estimation.params.PackedObserver`) gives the test: its threshold
-    ``f_alarm``, the anchor's age ``f_window`` [s], the pose's random walk ``q_pos``,
-    ``q_phi``, the creep the odometry leaves out ``f_creep`` (``compliant`` only), the
-    reading variance ``r_edge_scan`` and the gate.  Disabled (``op.f_on`` 0) or before the
-    odometry is synchronized, the flags are the valid flags.  Returns the sensors isolated
-    at this sample (bit i: sensor i)."""
+    ``f_alarm``, the slip's ``f_suspect``, the anchor's age ``f_window`` [s], the pose's
+    random walk ``q_pos``, ``q_phi``, the creep the odometry leaves out ``f_creep``
+    (``compliant`` only), the reading variance ``r_edge_scan`` and the gate.  Disabled
+    (``op.f_on`` 0) or before the odometry is synchronized, the flags are the valid flags.
+    Returns the sensors isolated at this sample (bit i: sensor i)."""
     ev, evalid, enscan = rd.value, rd.valid, rd.nscan
     r_scan, gate, q_pos, q_phi = op.r_edge_scan, op.gate, op.q_pos, op.q_phi
     # the creep's variance as a velocity (c0^2, (c0/b)^2; 0 on the rigid plant)
@@ -187,10 +216,47 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
     for i in range(N_EDGE):
         if fm[i * F_PER + F_ISO] > 0.0:
             others += 1
+    # first the tests of the sensors in use: one failing alone is that sensor's fault;
+    # failing with another beyond the suspect threshold, the odometry's (a slip)
+    failing = 0
+    doubtful = 0
     for i in range(N_EDGE):
         o = i * F_PER
         if fm[o + F_ISO] > 0.0:
             fm[o + F_ISO_T] += dt
+        if not enabled or fm[M_SYNC] <= 0.0 or evalid[i] <= 0.0 or fm[o + F_ISO] > 0.0:
+            continue
+        d, var, _ = differential(fm, ep, i, ev[i], r_scan / enscan[i], t, q_pos, q_phi,
+                                 q_c, q_cphi)
+        if var > 0.0:
+            fm[o + F_NIS] = d * d / var
+            fm[o + F_STEP] = d
+            if fm[o + F_NIS] > alarm:
+                failing += 1
+            if fm[o + F_NIS] > op.f_suspect:
+                doubtful += 1
+    # a sensor isolated less than a window ago with another failing now: the same slip
+    # seen a sample apart (each edge crosses its threshold in its own time)
+    recent = 0
+    for i in range(N_EDGE):
+        if fm[i * F_PER + F_ISO] > 0.0 and fm[i * F_PER + F_ISO_T] <= window:
+            recent += 1
+    slip = failing >= 1 and (doubtful >= 2 or recent >= 1)
+    if slip:
+        for i in range(N_EDGE):  # the isolation was the slip's: revoked
+            o = i * F_PER
+            if fm[o + F_ISO] > 0.0 and fm[o + F_ISO_T] <= window:
+                fm[o + F_ISO] = 0.0
+                fm[o + F_ISO_N] -= 1.0
+                if fm[o + F_ISO_N] <= 0.0:
+                    fm[o + F_ISO_T] = 0.0
+                fm[o + F_OK] = 0.0
+                others -= 1
+        if fm[M_SLIPS] == 0.0:
+            fm[M_SLIP_T] = t
+        fm[M_SLIPS] += 1.0
+    for i in range(N_EDGE):
+        o = i * F_PER
         use = 1.0 if evalid[i] > 0.0 else 0.0
         if not enabled or fm[M_SYNC] <= 0.0:
             fm[M_USE + i] = use
@@ -201,23 +267,28 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
             fm[M_USE + i] = 0.0
             continue
         z, rv = ev[i], r_scan / enscan[i]
+        if fm[o + F_ISO] <= 0.0:
+            failed = fm[o + F_NIS] > alarm
+            if failed and not slip and others + (1 if new else 0) < 2:
+                isolate(fm, i, t)
+                new |= 1 << i
+            if fm[o + F_OK] <= 0.0 or failed or slip or t - fm[o + F_AT] >= window:
+                anchor(fm, ep, i, z, rv, t)
+            fm[M_USE + i] = 0.0 if fm[o + F_ISO] > 0.0 else 1.0
+            continue
         d, var, dh = differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi)
         nis = d * d / var if var > 0.0 else -1.0
         fm[o + F_NIS] = nis
-        failed = nis > alarm
-        if fm[o + F_ISO] <= 0.0:
-            if failed and others + (1 if new else 0) < 2:
-                isolate(fm, i, t)
-                new |= 1 << i
-            if fm[o + F_OK] <= 0.0 or failed or t - fm[o + F_AT] >= window:
-                anchor(fm, ep, i, z, rv, t)
-        elif fm[o + F_OK] <= 0.0 or failed:
+        if fm[o + F_OK] <= 0.0 or nis > alarm:
             anchor(fm, ep, i, z, rv, t)  # isolated: the evidence runs from the anchor on
         elif t - fm[o + F_AT] >= rejoin and nis >= 0.0:
             # consistent since the anchor, over an edge travel that a stuck sensor would
             # have failed by twice the threshold or with a reading that changed (a stuck
-            # one repeats itself), and within the gate of the estimate
+            # one repeats itself), back on its track before the fault (a bias is not),
+            # and within the gate of the estimate
             ok = dh * dh >= 4.0 * alarm * var or z != fm[o + F_AZ]
+            if ok:
+                ok = back_on_track(fm, ep, i, z)
             if ok and gate > 0.0:
                 pred, jac = predicted_reading(ep, i, xh[0], xh[1], xh[2], tw, rd.tau[i])
                 ok = (z - pred) ** 2 <= gate * gate * reading_variance(jac, p, rv)
@@ -257,6 +328,9 @@ def suspected(fm, i, t, threshold, enabled):
     if others >= 2:
         return False
     o = i * F_PER
+    for j in range(N_EDGE):  # another sensor off the odometry too: a slip, not sensor i
+        if j != i and fm[j * F_PER + F_ISO] <= 0.0 and fm[j * F_PER + F_NIS] > threshold:
+            return False
     if fm[o + F_NIS] > threshold:
         isolate(fm, i, t)
         fm[M_USE + i] = 0.0
@@ -291,7 +365,8 @@ def restore_creep(fm, xh, c0):
 
 def isolation_summary(fm, names) -> dict:
     """The summary's isolation figures: the sensors isolated at some time, and per sensor
-    the time isolated [s], the isolations and the time of the first [s]."""
+    the time isolated [s], the isolations and the time of the first [s]; the samples the
+    monitor read as a nip slip and the time of the first [s] (None: none)."""
     out_names, t_iso, n_iso, first = [], {}, {}, {}
     for i, name in enumerate(names):
         o = i * F_PER
@@ -302,4 +377,6 @@ def isolation_summary(fm, names) -> dict:
             n_iso[name] = n
             first[name] = float(fm[o + F_FIRST])
     return {"edge_sensors_isolated": out_names, "edge_isolated_s": t_iso,
-            "edge_isolations": n_iso, "edge_first_isolated_at_s": first}
+            "edge_isolations": n_iso, "edge_first_isolated_at_s": first,
+            "nip_slip_samples": int(fm[M_SLIPS]),
+            "nip_slip_first_at_s": float(fm[M_SLIP_T]) if fm[M_SLIPS] > 0 else None}

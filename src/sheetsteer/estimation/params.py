@@ -29,9 +29,11 @@ from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.edge_sensors import EdgeReadings, new_readings
 from sheetsteer.sensing.encoders import (
     COUNTS,
+    EDGE_TIMING,
     ENCODER_SPEEDS,
     N_ENC,
     N_HIST_COLS,
+    timing_timeout_samples,
     window_samples,
 )
 
@@ -268,7 +270,7 @@ class PackedObserver(NamedTuple):
     bin: float = 0.0  # the batch's bin [mm]
     # the wheel encoders' interface
     enc_mode: float = 0.0  # the index of ``encoder_speed`` in ENCODER_SPEEDS
-    window_n: float = 0.0  # the speed window in control periods
+    window_n: float = 0.0  # the speed window (edge timing: the timeout) in control periods
     period: float = 0.0  # the control period [s] (0: not given)
     timer_hz: float = 0.0  # the capture timer's clock [Hz]
     raw_speed: float = 0.0  # 1: the controller reads the raw speed readings
@@ -334,7 +336,7 @@ def filter_size(compliant: bool) -> int:
 
 def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float,
                   noise: bool, period_s: float | None = None,
-                  contact=None) -> PackedObserver:
+                  contact=None, rest_speed_tol_rad_s: float = 0.01) -> PackedObserver:
     """The struct the observer kernels read (mm, rad, s).
 
     ``sensors`` (:class:`~sheetsteer.sensing.measurement.SensorParams`) gives the
@@ -345,7 +347,10 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
     (:class:`~sheetsteer.model.compliance.ContactParams`, compliant plant) gives the
     filter's creep model (:func:`~sheetsteer.estimation.ekf.model_creep`): the nominal
     stiffnesses, friction limit and drag, without the slip fault (a fault the filter
-    does not know of).
+    does not know of).  ``rest_speed_tol_rad_s``, the at-rest limit
+    (``final_speed_tol_rad_s``), sets the ``edge_timing`` timeout's default
+    (:func:`~sheetsteer.sensing.encoders.timing_timeout_samples`), which ``window_n``
+    then holds in place of the window.
 
     Raises
     ------
@@ -364,7 +369,12 @@ def pack_observer(op: ObserverParams, sensors, sensing, r_mm: float, b_mm: float
                          "or 'edge_timing'")
     out = {}
     if period_s is not None:
-        out["window_n"] = window_samples(sensors.speed_window_s, period_s)
+        if mode == EDGE_TIMING:
+            out["window_n"] = timing_timeout_samples(
+                sensors.encoder_counts_per_rev, sensors.speed_window_s,
+                sensing.encoder_timeout_s, period_s, rest_speed_tol_rad_s)
+        else:
+            out["window_n"] = window_samples(sensors.speed_window_s, period_s)
         out["period"] = period_s
     q_theta = 2.0 * math.pi / sensors.encoder_counts_per_rev
     q_steer = math.radians(1e-3 * sensors.steer_resolution_mdeg)

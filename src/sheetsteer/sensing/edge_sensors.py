@@ -126,6 +126,18 @@ class SensingParams:
         Clock of the capture timer that latches the count edges for
         ``edge_timing`` [MHz]; 100, a microcontroller's timer (at 20 rad/s and
         65536 counts/rev an edge period is 4.8 us: 480 ticks).
+    encoder_timeout_s : float
+        The capture timer's timeout for ``edge_timing`` [s]: a pair of edges
+        further apart gives no reading, and no edge for this long is the
+        standstill bound |mean speed| <= q/W (q = 2 pi / counts per rev).  0
+        (default): chosen from that quantum, the shortest whole number of control
+        periods, and at least ``speed_window_s``, with q/W at most a fifth of the
+        at-rest limit ``final_speed_tol_rad_s``
+        (:func:`~sheetsteer.sensing.encoders.timing_timeout_samples`: 96 periods,
+        48 ms, at 65,536 counts, 2 kHz and 0.01 rad/s).  A timeout whose quantum
+        exceeds the limit cannot tell a wheel creeping below one edge per timeout
+        from one at rest (the 5 ms ``speed_window_s``: 0.019 rad/s).  A positive
+        value is rounded up to whole control periods.
     """
 
     sensing: str = "ideal"
@@ -148,6 +160,7 @@ class SensingParams:
     sheet_sensor_blackout_for_s: float = 0.0
     encoder_speed: str = "counts"
     encoder_timer_mhz: float = 100.0
+    encoder_timeout_s: float = 0.0
 
     def __post_init__(self) -> None:
         if self.sensing not in SENSINGS:
@@ -163,7 +176,7 @@ class SensingParams:
         for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz",
                      "encoder_timer_mhz"):
             check_positive(name, getattr(self, name))
-        for name in ("edge_noise_um", "edge_fault_at_s", "edge_fault_for_s",
+        for name in ("edge_noise_um", "edge_fault_at_s", "edge_fault_for_s", "encoder_timeout_s",
                      "sheet_sensor_blackout_at_s", "sheet_sensor_blackout_for_s"):
             check_nonnegative(name, getattr(self, name))
         v = self.edge_fault_sensor

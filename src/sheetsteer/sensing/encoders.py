@@ -82,6 +82,30 @@ def history_rows(speed_window_s: float, period_s: float) -> int:
     return window_samples(speed_window_s, period_s) + 3
 
 
+#: the edge timing's standstill bound q/W chosen by default, as a fraction of the at-rest
+#: limit (:func:`timing_timeout_samples`)
+STANDSTILL_FRACTION = 0.2
+
+
+def timing_timeout_samples(counts_per_rev: int, speed_window_s: float, timeout_s: float,
+                           period_s: float, rest_tol_rad_s: float) -> int:
+    """The ``edge_timing`` capture timer's timeout in control periods of ``period_s`` [s].
+
+    ``timeout_s`` > 0: that timeout, rounded up to whole periods.  0: chosen from the
+    standstill quantum q/W (q = 2 pi / ``counts_per_rev`` [rad]): the fewest periods n,
+    and at least ``speed_window_s``'s (:func:`window_samples`), with
+    q / (n T) <= :data:`STANDSTILL_FRACTION` x ``rest_tol_rad_s`` [rad/s], so that a wheel
+    the standstill bound calls still is well within the at-rest limit (65,536 counts,
+    2 kHz, 0.01 rad/s: n = 96, q/W = 0.0020 rad/s, against 0.019 rad/s at the 5 ms
+    window).  Always >= 1.
+    """
+    if timeout_s > 0.0:
+        return max(1, int(math.ceil(timeout_s / period_s - 1e-9)))
+    q = 2.0 * math.pi / counts_per_rev
+    need = int(math.ceil(q / (STANDSTILL_FRACTION * rest_tol_rad_s * period_s) - 1e-9))
+    return max(window_samples(speed_window_s, period_s), need, 1)
+
+
 @jitable
 def _hermite(t0, t1, y0, y1, d0, d1, s):
     """The cubic Hermite interpolant of (y0, d0) at t0 and (y1, d1) at t1, at s
