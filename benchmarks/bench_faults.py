@@ -1,6 +1,6 @@
 """A stuck edge sensor on the paper scenario, with and without the fault isolation.
 
-Run:  python benchmarks/bench_faults.py [--fault stuck|biased|blocked] [--json FILE]
+Run:  python benchmarks/bench_faults.py [--fault stuck|biased|blocked|slip] [--json FILE]
 
 Each sensor in turn (side1, side2, lead) does ``--fault`` from t = 1 s to the end of the
 10 s run (``edge_fault_for_s`` 14), on the rigid and the compliant plant, with the
@@ -8,7 +8,10 @@ extended Kalman filter and the extended Luenberger observer (2 kHz, default nois
 compiled loop), once with ``obs_fault_isolation`` (the default,
 sheetsteer.estimation.edge_faults) and once without.  Per run: the sensors isolated and when
 first, the re-acquisitions, the final estimation error of x, y [mm] and phi [deg], and
-the final pose's offset from the target.  Figures, not assertions.
+the final pose's offset from the target.  ``--fault slip``: in place of a sensor, nip 1
+and nip 2 in turn lose their grip (friction limit x 1e-3) for 50 ms from 0.4 s (mid-q1) on
+the compliant plant (the "sensor" column is the nip): what the monitor isolates, the
+samples it read as a slip.  Figures, not assertions.
 """
 
 from __future__ import annotations
@@ -23,9 +26,13 @@ EDGES = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True)
 
 
 def run(sensor: int, plant: str, obs: str, fault: str, isolation: bool) -> dict:
-    sc = paper_scenario(edge_fault=fault, edge_fault_sensor=sensor, edge_fault_at_s=1.0,
-                        edge_fault_for_s=14.0, plant=plant, observer=obs,
-                        obs_fault_isolation=isolation, **EDGES)
+    if fault == "slip":
+        sc = paper_scenario(slip_fault_wheel=sensor, slip_fault_at_s=0.4, slip_fault_for_s=0.05,
+                            plant=plant, observer=obs, obs_fault_isolation=isolation, **EDGES)
+    else:
+        sc = paper_scenario(edge_fault=fault, edge_fault_sensor=sensor, edge_fault_at_s=1.0,
+                            edge_fault_for_s=14.0, plant=plant, observer=obs,
+                            obs_fault_isolation=isolation, **EDGES)
     res = simulate(sc)
     s = res.summary()
     r = res.estimates
@@ -35,6 +42,7 @@ def run(sensor: int, plant: str, obs: str, fault: str, isolation: bool) -> dict:
             "isolation": isolation, "isolated": s["edge_sensors_isolated"],
             "first_isolated_s": s["edge_first_isolated_at_s"],
             "reacquisitions": s["observer_reacquisitions"],
+            "slip_samples": s["nip_slip_samples"],
             "est_err_x_mm": float(err[0]), "est_err_y_mm": float(err[1]),
             "est_err_phi_deg": math.degrees(float(err[2])),
             "final_dx_mm": f["x_mm"] - sc.x_target_mm, "final_dy_mm": f["y_mm"] - sc.y_target_mm,
@@ -44,7 +52,7 @@ def run(sensor: int, plant: str, obs: str, fault: str, isolation: bool) -> dict:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--fault", default="stuck", choices=("stuck", "biased", "blocked"))
+    ap.add_argument("--fault", default="stuck", choices=("stuck", "biased", "blocked", "slip"))
     ap.add_argument("--json", default=None)
     ap.add_argument("--isolation", default="both", choices=("both", "on", "off"))
     args = ap.parse_args()
@@ -52,8 +60,9 @@ def main() -> int:
     print("sensor plant     observer   isol  isolated (first at s)          reacq "
           "est err x/y [mm], phi [deg]      final offset x/y [mm], phi [deg]  conv")
     for isolation in {"both": (False, True), "on": (True,), "off": (False,)}[args.isolation]:
-        for sensor in (1, 2, 3):
-            for plant in ("rigid", "compliant"):
+        slip = args.fault == "slip"
+        for sensor in (1, 2) if slip else (1, 2, 3):
+            for plant in ("compliant",) if slip else ("rigid", "compliant"):
                 for obs in ("ekf", "luenberger"):
                     r = run(sensor, plant, obs, args.fault, isolation)
                     rows.append(r)

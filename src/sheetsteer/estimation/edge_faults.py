@@ -163,6 +163,15 @@ def back_on_track(fm, ep, i, z):
 
 
 @jitable
+def at_sample(fm, ep, i, z, tau, tw):
+    """Reading z of sensor i, ``tau`` [s] old, brought to the sample time along the twist
+    ``tw``: z + tau J_i(o) tw (the reading's age, which a long span between an anchor and
+    a reading no longer cancels; a stuck reading, of age 0, stays what it is)."""
+    jac = edge_jacobian(ep, i, fm[M_O], fm[M_O + 1], fm[M_O + 2])
+    return z + tau * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+
+
+@jitable
 def differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi):
     """(d, var d, dh) of reading z (variance rv) of sensor i at time t against its anchor
     (module doc; dh = h_i(o) - h_a, the edge's travel by the odometry); var d = -1 without
@@ -226,8 +235,8 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
             fm[o + F_ISO_T] += dt
         if not enabled or fm[M_SYNC] <= 0.0 or evalid[i] <= 0.0 or fm[o + F_ISO] > 0.0:
             continue
-        d, var, _ = differential(fm, ep, i, ev[i], r_scan / enscan[i], t, q_pos, q_phi,
-                                 q_c, q_cphi)
+        d, var, _ = differential(fm, ep, i, at_sample(fm, ep, i, ev[i], rd.tau[i], tw),
+                                 r_scan / enscan[i], t, q_pos, q_phi, q_c, q_cphi)
         if var > 0.0:
             fm[o + F_NIS] = d * d / var
             fm[o + F_STEP] = d
@@ -266,13 +275,17 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
                 fm[o + F_OK] = 0.0  # too long without a reading: start afresh
             fm[M_USE + i] = 0.0
             continue
-        z, rv = ev[i], r_scan / enscan[i]
+        z, rv = at_sample(fm, ep, i, ev[i], rd.tau[i], tw), r_scan / enscan[i]
         if fm[o + F_ISO] <= 0.0:
             failed = fm[o + F_NIS] > alarm
             if failed and not slip and others + (1 if new else 0) < 2:
                 isolate(fm, i, t)
                 new |= 1 << i
-            if fm[o + F_OK] <= 0.0 or failed or slip or t - fm[o + F_AT] >= window:
+            # the anchor moves on at its window's age, but not to a doubtful reading (a
+            # step just under the threshold would become the track), for up to a window
+            age = t - fm[o + F_AT]
+            due = age >= window and (fm[o + F_NIS] <= op.f_suspect or age >= 2.0 * window)
+            if fm[o + F_OK] <= 0.0 or failed or slip or due:
                 anchor(fm, ep, i, z, rv, t)
             fm[M_USE + i] = 0.0 if fm[o + F_ISO] > 0.0 else 1.0
             continue
@@ -291,12 +304,39 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
                 ok = back_on_track(fm, ep, i, z)
             if ok and gate > 0.0:
                 pred, jac = predicted_reading(ep, i, xh[0], xh[1], xh[2], tw, rd.tau[i])
-                ok = (z - pred) ** 2 <= gate * gate * reading_variance(jac, p, rv)
+                ok = (ev[i] - pred) ** 2 <= gate * gate * reading_variance(jac, p, rv)
             if ok:
                 fm[o + F_ISO] = 0.0
                 anchor(fm, ep, i, z, rv, t)
         fm[M_USE + i] = 0.0 if fm[o + F_ISO] > 0.0 else 1.0
     return new
+
+
+@jitable
+def realign(fm, ep, i, xh, ell):
+    """Sensor i was isolated just now: what its faulty readings dragged into the estimate
+    before the test found them goes back out.  Its track before the fault predicts its
+    crossing now, z_pre + (h_i(o) - h_pre) (:func:`isolate`); the estimate's crossing
+    h_i(xh) is off it by Delta, and the pose ``xh[0:3]`` moves by -Delta along
+    W J^T / (J W J^T) (J the crossing's Jacobian at xh, W = diag(1, 1, 1/ell^2), ``ell``
+    [mm] the length that weighs a skew as a position: the Luenberger observer's), the least
+    move that puts its crossing back on the track.  The other sensors, still in use,
+    correct what it moves along their own coordinates."""
+    o = i * F_PER
+    if fm[o + F_PT] <= 0.0:
+        return
+    h_o, _ = edge_crossing(ep, i, fm[M_O], fm[M_O + 1], fm[M_O + 2])
+    track = fm[o + F_PZ] + (h_o - fm[o + F_PH])
+    h_x, _ = edge_crossing(ep, i, xh[0], xh[1], xh[2])
+    jac = edge_jacobian(ep, i, xh[0], xh[1], xh[2])
+    w = 1.0 / (ell * ell)
+    s = jac[0] * jac[0] + jac[1] * jac[1] + w * jac[2] * jac[2]
+    if s <= 0.0:
+        return
+    delta = (h_x - track) / s
+    xh[0] -= delta * jac[0]
+    xh[1] -= delta * jac[1]
+    xh[2] -= delta * w * jac[2]
 
 
 @jitable

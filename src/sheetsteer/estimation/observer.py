@@ -224,6 +224,9 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     e = held_creep(w)  # the modelled creep of this period (zero when rigid)
     new = edge_faults.monitor(fm, ep, rd, t, dt, xh, p, filter_twist(xh, op.r, op.b, e), op,
                               compliant)
+    for i in range(N_EDGE):  # a sensor isolated now: its drag on the pose goes back out
+        if new & (1 << i) and acq[A_ON] <= 0.0:
+            edge_faults.realign(fm, ep, i, xh, op.l_skew)
     for i in range(N_EDGE):  # covered or clear, where no edge is read (an isolated sensor:
         # unknown)
         acq[A_VIEW + i] = (0.0 if rd.valid[i] > 0.0 or edge_faults.isolated(fm, i)
@@ -258,6 +261,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     if worst >= op.reacquire:
         if edge_faults.suspected(fm, iw, t, op.f_suspect, faults):
             stats[REJECT_RUN + iw] = 0.0  # the sensor is at fault, not the filter: it is isolated
+            edge_faults.realign(fm, ep, iw, xh, op.l_skew)
             if compliant:
                 edge_faults.restore_creep(fm, xh, N_STATE)
             return
