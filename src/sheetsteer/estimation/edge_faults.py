@@ -48,12 +48,35 @@ reading again), the sensor's last d is tested at ``suspect`` (1e-3); failing, it
 isolated in place of the re-acquisition; passing (the sensor agrees with the
 odometry: the filter is what is wrong), the re-acquisition starts as before.
 
+**A slip is not a sensor.**  A nip losing its grip moves the sheet off the odometry, so
+every sensor whose coordinate the slip moves fails together, where a faulty sensor fails
+alone.  A sample where one test fails while another sensor's is beyond ``suspect``, or
+where one fails within ``window`` of another's isolation (each edge crosses its
+threshold in its own time), is read as a slip: no sensor is isolated (the isolation of
+that window is revoked), every anchor moves on, and the sample is counted
+(:data:`M_SLIPS`).  A slip seen by one sensor alone (a pure x slip, the lead's) cannot be
+told from its fault.
+
+**Readings at the sample time.**  Every reading is brought to the sample time along the
+estimate's twist before a test (z + tau J tw, :func:`at_sample`): over the anchor's
+window the readings' ages cancel, over the long spans below they do not.  An anchor due
+to move on does not move to a reading beyond ``suspect`` (a step just under the alarm
+would become the reference) for up to another window.
+
+**Realignment.**  On an isolation the estimate goes back onto the sensor's track before
+the fault (the anchor its failing test used, carried by the odometry): the least move of
+the pose, in the weights of the Luenberger observer's W, that puts the sensor's crossing
+back on it (:func:`realign`), so that what the faulty readings dragged in before the test
+found them does not stay in the dead-reckoned direction.
+
 **Rejoining.**  An isolated sensor is still tested; once its readings have passed the
 differential test since an anchor at least ``rejoin`` seconds old, *and* either the
 odometry moved its edge so far that a stuck reading would have failed that test by
-twice its threshold or its reading changed (a stuck sensor repeats one value), *and*
-the observer's gate (its innovation against the dead-reckoned estimate, whose
-covariance has grown honestly), it takes part again.
+twice its threshold or its reading changed (a stuck sensor repeats one value), *and* it
+is back on its track before the fault (:func:`back_on_track`: nearer the track than the
+step it failed by, which a bias within the gate is not), *and* the observer's gate (its
+innovation against the dead-reckoned estimate, whose covariance has grown honestly), it
+takes part again.
 
 The kernels are plain-float ``@jitable`` functions on the array the caller owns (the
 observer's ``stats`` from :data:`FM_BASE` on: :data:`N_FM` floats).

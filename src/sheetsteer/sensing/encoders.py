@@ -14,7 +14,8 @@ What the encoder interface hands the controller (``encoder_speed``, under
   speed between those edges (the speed at their midpoint under a constant
   acceleration), with its age.  A sample with no new edge since the previous
   one gives **no reading** (at standstill, none at all), as does a pair of edges
-  further apart than ``speed_window_s`` (the capture timer's timeout) or of
+  further apart than the capture timer's timeout (``encoder_timeout_s``; by default
+  from the quantum, :func:`timing_timeout_samples`) or of
   opposite directions (a reversal).  The edge times are the capture timer's,
   quantized to its clock (``encoder_timer_mhz``).  No edge for a whole timeout
   is still a fact, though not a reading: the angle stayed inside one count, so

@@ -17,7 +17,10 @@ same noise.
 
 A factor may also be a choice rather than a number: an observer kind
 (``observer=ekf,luenberger``), a fault kind (``edge_fault=none,stuck,biased``), or any
-parameter whose values are names (:data:`CHOICE_FACTORS`).
+parameter whose values are names (:data:`CHOICE_FACTORS`).  A nip slip is the numeric
+factor ``slip_fault_wheel=0,1,2`` (0: none; the nip and when it loses its grip from the
+base's ``slip_fault_at_s`` and ``slip_fault_for_s``, e.g. a ``--config`` file): the fault
+monitor reads it as a slip, not a sensor fault (:mod:`sheetsteer.estimation.edge_faults`).
 
 ``extend_s`` checks that each verdict is stable: every level's box runs again, on the
 same cases and noise, to ``extend_s``, and the row counts the runs converged at
