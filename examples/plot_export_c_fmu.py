@@ -38,11 +38,9 @@ tmp = Path(tempfile.mkdtemp())
 write_c(Problem.from_scenario(sc), tmp / "ctl")
 subprocess.run(["cc", "-std=c99", "-O2", *map(str, sorted((tmp / "ctl").glob("*.c"))), "-lm",
                 "-o", str(tmp / "replay")], check=True)
-# the sheet begins at the scenario's start, as the simulation's reference does (without
-# it, the C begins the sheet from the first, noisy, measurement)
-start = [str(v) for v in (sc.x0_mm, sc.y0_mm, sc.phi0_deg)]
-replayed = subprocess.run([str(tmp / "replay"), str(tmp / "samples.csv"), *start],
-                          check=True, capture_output=True, text=True).stdout
+# the C begins the sheet from the first recorded (noisy) measurement, as the simulation did
+replayed = subprocess.run([str(tmp / "replay"), str(tmp / "samples.csv")], check=True,
+                          capture_output=True, text=True).stdout
 py, c = columns(res.samples_csv()), columns(replayed)
 same_modes = np.array_equal(py["mode"], c["mode"])
 cmd = [k for k in py if k.startswith("cmd_")]

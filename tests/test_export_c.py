@@ -52,17 +52,12 @@ def _build(folder: Path, main_c: str | None = None, name: str = "replay") -> Pat
     return exe
 
 
-def _start(sc) -> list[str]:
-    """replay's start pose arguments: the scenario's start (mm, mm, deg), from which the
-    simulation's reference is built (the C otherwise begins from the first measurement)."""
-    return [repr(float(v)) for v in (sc.x0_mm, sc.y0_mm, sc.phi0_deg)]
-
-
-def _replay(res, folder: Path, start: list[str] | None = None
-            ) -> tuple[list[list[str]], list[list[str]]]:
+def _replay(res, folder: Path) -> tuple[list[list[str]], list[list[str]]]:
+    """The C replay of a run's samples.csv: the sheet begins from its first recorded
+    measurement, as the simulation's did."""
     (folder / "samples.csv").write_text(res.samples_csv())
     exe = _build(folder)
-    out = subprocess.run([str(exe), str(folder / "samples.csv"), *(start or [])],
+    out = subprocess.run([str(exe), str(folder / "samples.csv")],
                          capture_output=True, text=True, check=True).stdout
     rec = list(csv.reader((folder / "samples.csv").read_text().splitlines()))
     rep = list(csv.reader(out.splitlines()))
@@ -124,7 +119,7 @@ def test_c_controller_agrees_with_the_compiled_loop(case, tmp_path):
     assert res.samples is not None and len(res.samples) == n_samples(sc) + 1
     if "fly" not in CASES[case]:
         assert {"q1", "q3"} <= set(res.mode)  # the recording visits the automaton's modes
-    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path), _start(sc))
+    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path))
     _assert_agree(rec, rep)
 
 
@@ -133,7 +128,7 @@ def test_c_controller_agrees_with_the_python_loop(tmp_path):
     sc = paper_scenario(control_rate_hz=2000.0, t_end_s=4.5, sensor_noise=True)
     res = simulate(sc, engine="reference")
     assert {"q1", "q2", "q3", "q4"} <= set(res.mode)
-    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path), _start(sc))
+    rec, rep = _replay(res, _export(Problem.from_scenario(sc), tmp_path))
     _assert_agree(rec, rep)
 
 

@@ -2,7 +2,7 @@
 
 The exported library builds each sheet's reference from that sheet's start with the
 translated :func:`~sheetsteer.control.references.reference_fields`
-(:func:`sheetsteer.export.board.sheet_reference`):
+(:func:`sheetsteer.nips.begin.sheet_reference`, which the sampled loops run too):
 
 * in Python, the kernel gives the packed fields of the Problem of that start (and an
   on-the-fly travel checked by hand);
@@ -12,9 +12,12 @@ translated :func:`~sheetsteer.control.references.reference_fields`
   strict flags and registers each sheet, running the modes of ``simulate --rate``;
 * one closed-loop FMU started at each pose of a seeded box sample (the issue's two among
   them) and on the fly runs as ``sheetsteer simulate --rate`` at that pose: the same mode
-  at every sample, the final pose within 1e-6 mm.  Ideal sensing here means no noise and
-  ``pos_resolution_um = 0``: the simulation builds its reference from the true start, the
-  C from its first measurement, and the 0.5 um position quantum would tell them apart.
+  at every sample, the final pose within 1e-6 mm.  Ideal sensing here means no noise, at
+  the default ``pos_resolution_um`` = 0.5: both the simulation and the C build the
+  reference from the first measurement, the start quantized to 0.5 um (the seeded poses
+  are not multiples of it; before the sampled loops read their start they built the true
+  start's reference, and the FMU's final x differed from theirs by 0.07-0.62 um at the
+  six drawn poses).
 """
 
 from __future__ import annotations
@@ -28,8 +31,8 @@ import numpy as np
 import pytest
 
 from sheetsteer import on_the_fly_scenario, paper_scenario
-from sheetsteer.export import board
 from sheetsteer.export import c as export_c
+from sheetsteer.nips.begin import sheet_reference
 from sheetsteer.problem import Problem
 from sheetsteer.simulate import simulate
 
@@ -51,12 +54,12 @@ FLY_STARTS = [(float(_RNG_FLY.uniform(-0.5, 0.5)), float(_RNG_FLY.uniform(-5, 5)
 
 
 def _ideal(**kw):
-    return paper_scenario(control_rate_hz=RATE, pos_resolution_um=0.0, **kw)
+    return paper_scenario(control_rate_hz=RATE, **kw)
 
 
 def _fly(te=0.0, y0=5.0, phi0=2.0):
     return on_the_fly_scenario(500.0, timing_error_mm=te, y0_mm=y0, phi0_deg=phi0,
-                               control_rate_hz=RATE, pos_resolution_um=0.0)
+                               control_rate_hz=RATE)
 
 
 # --- the kernel, in Python -----------------------------------------------------------------
@@ -71,7 +74,7 @@ def test_the_kernel_gives_each_starts_own_packing(pose):
     exported = Problem.from_scenario(_ideal())
     sc = _ideal(x0_mm=pose[0], y0_mm=pose[1], phi0_deg=pose[2])
     own = Problem.from_scenario(sc)
-    got = board.sheet_reference(own.x0[0], own.x0[1], own.x0[2], exported.params,
+    got = sheet_reference(own.x0[0], own.x0[1], own.x0[2], exported.params,
                                 sc.reference.packed())
     assert list(got) == _sheet_fields(own.params)
 
@@ -81,7 +84,7 @@ def test_on_the_fly_travel_by_hand():
     (above the timing term (15/8) 0.3 / 0.2 = 2.8 mm and min_travel 10 mm); never done."""
     sc = _fly(te=0.3, y0=3.0, phi0=0.0)
     pb = Problem.from_scenario(sc)
-    got = dict(zip(export_c.SHEET_FIELDS, board.sheet_reference(
+    got = dict(zip(export_c.SHEET_FIELDS, sheet_reference(
         sc.x0_mm, 3.0, 0.0, pb.params, sc.reference.packed()), strict=True))
     assert got["travel"] == pytest.approx(15.0 / 8.0 * 3.0 / math.tan(math.radians(15.0)),
                                           rel=1e-14)

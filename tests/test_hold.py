@@ -303,9 +303,8 @@ def test_the_c_controller_replays_the_hold(tmp_path):
     exe = tmp_path / "replay"
     srcs = sorted(str(p) for p in tmp_path.glob("*.c"))
     subprocess.run([CC, "-std=c99", "-O2", *srcs, "-lm", "-o", str(exe)], check=True)
-    # the sheet begins at the scenario's start, from which the simulation built its reference
-    start = [repr(float(v)) for v in (sc.x0_mm, sc.y0_mm, sc.phi0_deg)]
-    out = subprocess.run([str(exe), str(tmp_path / "samples.csv"), *start],
+    # the sheet begins from the first recorded (noisy) measurement, as the simulation's did
+    out = subprocess.run([str(exe), str(tmp_path / "samples.csv")],
                          capture_output=True, text=True, check=True).stdout.splitlines()
     rec = (tmp_path / "samples.csv").read_text().splitlines()
     assert len(out) == len(rec)

@@ -55,8 +55,13 @@ class RunSpec(NamedTuple):
     x0: np.ndarray  #: initial plant state (N_STATE,)
     mode0: int  #: initial mode, its index in :data:`sheetsteer.nips.compiled.MODES`
     t_end: float  #: end time [s] (a run starts at t = 0)
-    p: np.ndarray  #: the packed parameter vector every flow, guard and law reads
+    p: np.ndarray  #: the packed parameter vector every flow, guard and law reads (the run's
+    #: own copy: the sampled loop writes the sheet's reference into it, :attr:`rp`)
     spec: np.ndarray  #: the packed spec (:func:`sheetsteer.nips.spec.pack_spec`)
+    #: the reference's shape (:meth:`~sheetsteer.control.references.ReferenceParams.packed`),
+    #: from which the sampled loop begins the sheet at its first sample's view
+    #: (:func:`sheetsteer.nips.begin.begin_sheet`); the continuous loop does not read it
+    rp: np.ndarray
 
 
 class Edges(NamedTuple):
@@ -239,10 +244,12 @@ class KernelOut(NamedTuple):
 
 # --- building the inputs: the one place each is made -------------------------------------
 def run_spec(pb) -> RunSpec:
-    """A :class:`~sheetsteer.problem.Problem`'s run."""
+    """A :class:`~sheetsteer.problem.Problem`'s run (with a copy of its packed parameters,
+    which the run may write: the problem's own are left as they are)."""
     from sheetsteer.nips.compiled import mode_index
 
-    return RunSpec(pb.x0, mode_index(pb.mode0), pb.scenario.t_end_s, pb.params, pb.spec)
+    return RunSpec(pb.x0, mode_index(pb.mode0), pb.scenario.t_end_s, pb.params.copy(),
+                   pb.spec, np.array(pb.scenario.reference.packed()))
 
 
 def edges_of(table) -> Edges:

@@ -4,12 +4,9 @@ Three ``@jitable`` kernels that :mod:`sheetsteer.export.c` translates into
 ``sheetsteer_controller.c`` (issue 18, items 1 and 4), so that the C runs this
 very code:
 
-* :func:`sheet_reference`: the per-sheet entries of the packed parameters for
-  a sheet that starts at a pose, by
-  :func:`sheetsteer.control.references.reference_fields` (the computation of
-  :meth:`Reference.build <sheetsteer.control.references.Reference.build>`),
-  and on a plan at rest its hand-over time
-  (:func:`sheetsteer.nips.automaton.plan_lateral_done`);
+* :func:`~sheetsteer.nips.begin.sheet_reference` (imported here; it lives in
+  :mod:`sheetsteer.nips.begin`, which the sampled loops run too): the per-sheet entries
+  of the packed parameters for a sheet that starts at a pose;
 * :func:`screen_measurement`: each slot of ``meas[]`` checked (finite, in its
   range; the pose as one by :func:`pose_plausible`, the start rule of the
   scenario), a bad slot held (the pose) or coasted on the held command (the
@@ -27,10 +24,10 @@ import math
 
 import numpy as np
 
-from sheetsteer.control.references import reference_fields
 from sheetsteer.jit import jitable
 from sheetsteer.model.ranges import RANGES, nip_margin_mm
-from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
+from sheetsteer.nips.automaton import P
+from sheetsteer.nips.begin import sheet_reference
 
 #: slots of ``meas[]``: x, y, phi, then the actuator states theta1', theta2', phi1, phi2,
 #: of which slot N_POSE + j is driven by command j (theta1'', theta2'', phi1', phi2')
@@ -39,8 +36,6 @@ N_POSE = 3
 #: the pose's skew bounds of a plausible pose [deg]: the start skew's (open) range
 PHI_LO_DEG = RANGES["phi0_deg"].lo
 PHI_HI_DEG = RANGES["phi0_deg"].hi
-#: header index of the plan's end t_end (:mod:`sheetsteer.control.plan_reference`)
-PLAN_T_END = 2
 
 #: the board parameters, packed in this order (``sheetsteer_controller.bp``)
 (BP_WHEEL_MAX, BP_STEER_MAX, BP_TIMEOUT, BP_SAFE_ACCEL, BP_SAFE_STEER_RATE, BP_SHEET_LENGTH,
@@ -70,24 +65,6 @@ def board_defaults(sc) -> np.ndarray:
     out[BP_SHEET_LENGTH] = sc.sheet_length_mm
     out[BP_SHEET_WIDTH] = sc.sheet_width_mm
     return out
-
-
-@jitable
-def sheet_reference(x0, y0, phi0, p, rp):
-    """The per-sheet fields of a sheet starting at (x0, y0, phi0) [mm, mm, rad].
-
-    ``p`` is the packed parameter vector (its target, b, reference kind, wheel servo
-    and plan table are read), ``rp`` :meth:`ReferenceParams.packed`.  Returns
-    :func:`reference_fields`' (dy, dphi, amplitude, omega, phase, travel,
-    t_lateral_done, speed, dx), with t_lateral_done the plan's hand-over time on a plan
-    at rest, as :attr:`sheetsteer.nips.automaton.SheetSystem.t_lateral_done`.
-    """
-    k = P.REF
-    dy, dphi, amp, omega, phase, travel, t_done, v, dx = reference_fields(
-        x0, y0, phi0, p[k], p[k + 1], p[k + 2], rp, p[P.B])
-    if p[REF_KIND] > 0.5 and v <= 0.0:
-        t_done = plan_lateral_done(p[REF_TABLE + PLAN_T_END], p[P.WHEEL_SERVO])
-    return dy, dphi, amp, omega, phase, travel, t_done, v, dx
 
 
 @jitable

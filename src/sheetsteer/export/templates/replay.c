@@ -3,11 +3,10 @@
  *
  * Build: cc -std=c99 -O2 *.c -lm -o replay
  * Use:   ./replay samples.csv > replayed.csv      (or - for standard input)
- *        ./replay samples.csv X0_MM Y0_MM PHI0_DEG  the sheet begins at that pose
  * The output has the input's header; t_s and the measurement columns are copied,
  * mode and the command columns are recomputed by the C controller.  The sheet begins
- * at the first row (sheetsteer_begin_sheet at its time), from the given start pose, or
- * without one from that row's measurement.
+ * at the first row, from that row's measurement (the first sheetsteer_step after
+ * sheetsteer_init), as on a rig and as the simulation's sampled loops begin it.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -78,21 +77,10 @@ int main(int argc, char **argv)
     FILE *in;
     sheetsteer_params par;
     sheetsteer_controller ctl;
-    double start[3] = {0.0, 0.0, 0.0};
-    int first = 1;
-    if (argc != 2 && argc != 5) {
-        fprintf(stderr, "usage: replay samples.csv [X0_MM Y0_MM PHI0_DEG] (or - for standard "
-                "input)\n");
+    if (argc != 2) {
+        fprintf(stderr, "usage: replay samples.csv (or - for standard input)\n");
         return 2;
     }
-    for (i = 0; argc == 5 && i < 3; ++i) {
-        if (!number(argv[2 + i], &start[i])) {
-            fprintf(stderr, "replay: the start pose must be three numbers, got %s\n",
-                    argv[2 + i]);
-            return 2;
-        }
-    }
-    start[2] /= meas_scale[2]; /* deg -> rad, as the phi column */
     in = strcmp(argv[1], "-") == 0 ? stdin : fopen(argv[1], "r");
     if (!in) {
         fprintf(stderr, "replay: cannot open %s\n", argv[1]);
@@ -154,14 +142,6 @@ int main(int argc, char **argv)
             }
             meas[i] /= meas_scale[i];
         }
-        if (argc == 5 && first) {
-            status = sheetsteer_begin_sheet(&ctl, t, start);
-            if (status != SHEETSTEER_OK) {
-                fprintf(stderr, "replay: the start pose is refused (status %d)\n", status);
-                return 2;
-            }
-        }
-        first = 0;
         status = sheetsteer_step(&ctl, t, meas, cmd, &mode);
         singular += status == SHEETSTEER_SINGULAR;
         zeno += status == SHEETSTEER_ZENO;

@@ -1,0 +1,109 @@
+"""A sheet's start: its reference built from the controller's own view of its start pose.
+
+The one rule the C library (``sheetsteer_begin_sheet``, or the first step after
+``sheetsteer_init`` / ``sheetsteer_reset``: :mod:`sheetsteer.export.c` translates
+:func:`sheet_reference`) and the sampled loops (:mod:`sheetsteer.engines.python_loop`,
+:mod:`sheetsteer.engines.compiled_loop`: :func:`begin_sheet`) run, so that a simulated
+sheet begins as a board begins it: from what the controller sees at its first sample, not
+from the scenario's true start.
+
+* :func:`sheet_reference`: the per-sheet entries of the packed parameters for a sheet
+  that starts at a pose, by :func:`sheetsteer.control.references.reference_fields` (the
+  computation of :meth:`Reference.build <sheetsteer.control.references.Reference.build>`),
+  and on a plan at rest its hand-over time (:func:`sheetsteer.nips.automaton.plan_lateral_done`);
+* :func:`begin_sheet`: those entries written into a packed vector, in place: the slots
+  ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
+* :func:`acquired_start`: under ``sensing = "edges"``, the observer's estimate of the
+  pose the sheet had at its first sample, once the acquisition has fixed it.
+
+**The controller's view of the start.**  At the first sample the sheet begins from what
+the controller reads there: the measurement (with its noise and quantization), or under
+``sensing = "edges"`` the observer's estimate, which is the acquisition's solve of the
+first readings (:mod:`sheetsteer.estimation.acquisition`).  Wherever the three edge
+sensors see the sheet at rest the acquisition hands over at that first sample, and that
+estimate is the acquired pose.  Where it cannot yet (a side edge outside its sensor's
+view at a corner of the box, or on the fly before the lead edge is read) the sheet begins
+from that first estimate, the controller runs its automaton on it as before, and at the
+first sample at which the acquisition hands over the sheet's fields are built again, from
+the acquisition's estimate of the *start* pose (:func:`acquired_start`), keeping the
+sheet's time and mode.  Waiting for the hand-over with a safe command instead would hold
+a sheet at rest for good at those corners: it becomes observable only as it moves.
+
+Units: mm, rad, s.
+"""
+
+from __future__ import annotations
+
+from sheetsteer.control.references import reference_fields
+from sheetsteer.estimation.acquisition import A_DPHI, A_DX, A_DY, A_ON, compose
+from sheetsteer.jit import jitable
+from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
+
+#: header index of the plan's end t_end (:mod:`sheetsteer.control.plan_reference`)
+PLAN_T_END = 2
+#: the packed slots :func:`begin_sheet` writes, in :func:`sheet_reference`'s order (dy,
+#: dphi, amplitude, omega, phase, travel, t_lateral_done, speed, dx): the reference's
+#: coefficients after the target (:meth:`Reference.packed
+#: <sheetsteer.control.references.Reference.packed>`) and t_lateral_done
+SHEET_SLOTS = (int(P.REF) + 3, int(P.REF) + 4, int(P.REF) + 5, int(P.REF) + 6, int(P.REF) + 7,
+               int(P.REF) + 8, int(P.T_LATERAL_DONE), int(P.REF) + 9, int(P.REF) + 10)
+
+
+@jitable
+def sheet_reference(x0, y0, phi0, p, rp):
+    """The per-sheet fields of a sheet starting at (x0, y0, phi0) [mm, mm, rad].
+
+    ``p`` is the packed parameter vector (its target, b, reference kind, wheel servo
+    and plan table are read), ``rp`` :meth:`ReferenceParams.packed
+    <sheetsteer.control.references.ReferenceParams.packed>`.  Returns
+    :func:`~sheetsteer.control.references.reference_fields`' (dy, dphi, amplitude, omega,
+    phase, travel, t_lateral_done, speed, dx), with t_lateral_done the plan's hand-over
+    time on a plan at rest, as :attr:`sheetsteer.nips.automaton.SheetSystem.t_lateral_done`.
+    """
+    k = P.REF
+    dy, dphi, amp, omega, phase, travel, t_done, v, dx = reference_fields(
+        x0, y0, phi0, p[k], p[k + 1], p[k + 2], rp, p[P.B])
+    if p[REF_KIND] > 0.5 and v <= 0.0:
+        t_done = plan_lateral_done(p[REF_TABLE + PLAN_T_END], p[P.WHEEL_SERVO])
+    return dy, dphi, amp, omega, phase, travel, t_done, v, dx
+
+
+@jitable
+def begin_sheet(p, rp, x0, y0, phi0):
+    """Begin a sheet at (x0, y0, phi0) [mm, mm, rad]: :func:`sheet_reference`'s fields
+    written into the packed vector ``p`` (float64 array, in place) at :data:`SHEET_SLOTS`;
+    everything else in ``p`` is left as it is.  ``rp``: as :func:`sheet_reference`'s."""
+    dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
+    k = P.REF
+    p[k + 3] = dy
+    p[k + 4] = dphi
+    p[k + 5] = amp
+    p[k + 6] = omega
+    p[k + 7] = phase
+    p[k + 8] = travel
+    p[k + 9] = v
+    p[k + 10] = dx
+    p[P.T_LATERAL_DONE] = t_done
+
+
+@jitable
+def acquiring(acq):
+    """True while the acquisition ``acq`` (its state vector,
+    :mod:`sheetsteer.estimation.acquisition`) has not yet handed over to the filter."""
+    return acq[A_ON] > 0.0
+
+
+@jitable
+def acquired_start(acq, x_nom, y_nom, phi_nom):
+    """The acquisition's estimate of the sheet's pose at its first sample [mm, mm, rad].
+
+    The acquisition holds the pose as o * D (SE(2)), o the odometry pose, which starts at
+    the nominal pose (``x_nom``, ``y_nom``, ``phi_nom``: the observer's estimate before
+    its first reading) and moves with the wheels, and D constant: the start is
+    (nominal) * D, with the D of ``acq`` (:func:`~sheetsteer.estimation.acquisition.compose`).
+    """
+    return compose(x_nom, y_nom, phi_nom, acq[A_DX], acq[A_DY], acq[A_DPHI])
+
+
+__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquired_start", "acquiring", "begin_sheet",
+           "sheet_reference"]

@@ -1,0 +1,138 @@
+"""Each sheet starts from the controller's own view of its pose (issue 18, item 1).
+
+The sampled loops build a sheet's reference from what the controller reads at its first
+sample (:mod:`sheetsteer.nips.begin`), as the C library's first step does.  The plumbing
+against the C (one closed-loop FMU started at other poses runs what ``simulate --rate``
+runs there; the C replay of recorded runs at the default position quantum) is in
+``tests/test_export_sheets.py`` and ``tests/test_export_c.py``.  Here the facts: the
+reference built from a hand-quantized measured start is :func:`reference_fields` at that
+start (and not the true start's); from the true start :func:`begin_sheet` writes what the
+problem packs; on the fly dx is the timing error by hand; both loops run alike; under
+edge sensing the start the acquisition fixes is the true start within its error.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sheetsteer import paper_scenario
+from sheetsteer.control.references import Reference, reference_fields
+from sheetsteer.engines import compiled_loop, python_loop
+from sheetsteer.nips.automaton import P
+from sheetsteer.nips.begin import SHEET_SLOTS, begin_sheet, sheet_reference
+from sheetsteer.problem import Problem
+from sheetsteer.scenario import on_the_fly_scenario
+
+RATE = 2000.0
+
+
+# --- facts: the reference of a measured start -------------------------------------------------
+def test_reference_of_a_hand_quantized_start_is_reference_fields_there():
+    """The compiled loop's sheet begins from its first measurement: x and y quantized to
+    the sensor's 0.5 um (by hand: 12.3456789 -> 12.3455, -7.1234561 -> -7.1235), phi
+    exact (no noise).  Its packed reference is reference_fields at that start, and not
+    the one of the true start."""
+    sc = paper_scenario(control_rate_hz=RATE, x0_mm=12.3456789, y0_mm=-7.1234561,
+                        phi0_deg=-3.5, t_end_s=0.001)
+    pb = Problem.from_scenario(sc)
+    res = compiled_loop.run(pb)
+    meas = res.samples[0, 2:5]  # x, y [mm], phi [rad] as the controller read them
+    assert meas[0] == pytest.approx(12.3455, abs=1e-12)
+    assert meas[1] == pytest.approx(-7.1235, abs=1e-12)
+    assert meas[2] == math.radians(-3.5)
+    rp = sc.reference.packed()
+    target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
+    want = reference_fields(12.3455, -7.1235, math.radians(-3.5), *target, rp,
+                            sc.mechanism.b_mm)
+    p = pb.params.copy()
+    begin_sheet(p, np.array(rp), 12.3455, -7.1235, math.radians(-3.5))
+    assert [p[i] for i in SHEET_SLOTS] == list(want)
+    # the true start's reference differs: the quantization moved the start by 0.39 um in x
+    true = reference_fields(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), *target, rp,
+                            sc.mechanism.b_mm)
+    assert true[2] != want[2] or true[4] != want[4]
+    # the problem's own packed vector is left as it was (each run writes its own copy)
+    assert [pb.params[i] for i in SHEET_SLOTS] == list(true)
+
+
+def test_begin_sheet_writes_the_fields_the_problem_packs():
+    """From the true start, begin_sheet writes exactly what build_system packs (rest to
+    rest, on the fly, and on a plan its hand-over time), and nothing else."""
+    scs = [paper_scenario(x0_mm=-7.0, y0_mm=3.0, phi0_deg=2.5),
+           on_the_fly_scenario(500.0, timing_error_mm=0.4, y0_mm=-2.0, phi0_deg=1.0)]
+    for sc in scs:
+        pb = Problem.from_scenario(sc)
+        p = pb.params.copy()
+        p[list(SHEET_SLOTS)] = np.nan
+        begin_sheet(p, np.array(sc.reference.packed()), sc.x0_mm, sc.y0_mm,
+                    math.radians(sc.phi0_deg))
+        np.testing.assert_array_equal(p, pb.params)
+    # the slots are Reference.packed's coefficients after the target, and t_lateral_done
+    ref = Reference(*(float(k) for k in range(12)))
+    packed = list(ref.packed())
+    assert [SHEET_SLOTS[k] for k in (0, 1, 2, 3, 4, 5, 7, 8)] == [
+        int(P.REF) + packed.index(float(k)) for k in (3, 4, 5, 6, 7, 8, 10, 11)]
+    assert SHEET_SLOTS[6] == int(P.T_LATERAL_DONE)
+
+
+def test_on_the_fly_the_start_x_carries_the_timing_error():
+    """On the fly the reference's timing correction dx is the measured start's lead on
+    the schedule: x0 - x_T = the timing error (0.35 mm by hand), removed over the travel."""
+    sc = on_the_fly_scenario(500.0, timing_error_mm=0.35, y0_mm=1.0, phi0_deg=0.5)
+    p = Problem.from_scenario(sc).params
+    f = sheet_reference(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), p,
+                        np.array(sc.reference.packed()))
+    assert f[8] == pytest.approx(0.35, abs=1e-12) and f[7] == 500.0
+    assert f[6] == math.inf  # the lateral reference never ends on the fly
+
+
+def test_exact_sensing_runs_the_true_starts_reference():
+    """With noise-free sensing at a start the 0.5 um quantum leaves as it is, the sheet
+    begins from the true start (the first measurement is it, and begin_sheet then writes
+    what the problem packs, above), and the two loops run alike, sample for sample."""
+    sc = paper_scenario(control_rate_hz=RATE, x0_mm=12.0, y0_mm=-7.0, phi0_deg=-3.5,
+                        t_end_s=2.0)
+    pb = Problem.from_scenario(sc)
+    fast = compiled_loop.run(pb)
+    slow = python_loop.run(pb)
+    np.testing.assert_array_equal(fast.samples, slow.samples)
+    # the samples' first measurement is the true start: nothing to rebuild
+    np.testing.assert_array_equal(fast.samples[0, 2:5], pb.x0[:3])
+
+
+@pytest.mark.parametrize("case", ["fly", "corner"])
+def test_under_edge_sensing_the_sheet_begins_again_where_the_acquisition_fixes_it(
+        case, monkeypatch):
+    """Where the acquisition cannot fix the pose at the first sample (on the fly before
+    the lead edge is read; at rest at a corner whose side edge lies outside its sensor's
+    view) the sheet begins from the first estimate, and again from the acquisition's
+    estimate of the start at the sample it hands over.  That start is the true one within
+    10 um and 0.01 deg (the acquisition's hand-over bound is 1 sigma = 10 um, 0.01 deg;
+    measured: about 3 um), where the first estimate is off by tens to hundreds of um; the
+    compiled loop runs it alike (the same samples: same view, modes, commands)."""
+    if case == "fly":
+        sc = on_the_fly_scenario(500.0, timing_error_mm=0.5, y0_mm=2.0, phi0_deg=1.0,
+                                 control_rate_hz=RATE, sensing="edges", sensor_noise=True,
+                                 t_end_s=0.05)
+    else:
+        sc = paper_scenario(control_rate_hz=RATE, sensing="edges", sensor_noise=True,
+                            x0_mm=20.0, y0_mm=10.0, phi0_deg=-5.0, t_end_s=0.3)
+    pb = Problem.from_scenario(sc)
+    starts = []
+
+    def spy(p, rp, x, y, phi):
+        starts.append((x, y, phi))
+        begin_sheet(p, rp, x, y, phi)
+
+    monkeypatch.setattr(python_loop, "begin_sheet", spy)
+    slow = python_loop.run(pb)
+    assert len(starts) == 2  # the first estimate, then the acquired start
+    first, fixed = (np.array(s) - pb.x0[:3] for s in starts)
+    assert max(abs(first[0]), abs(first[1])) > 0.03  # mm: the first estimate is not it
+    assert abs(fixed[0]) <= 0.01 and abs(fixed[1]) <= 0.01
+    assert abs(math.degrees(fixed[2])) <= 0.01
+    fast = compiled_loop.run(pb)
+    np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-9, atol=1e-12)
