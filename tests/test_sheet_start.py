@@ -103,36 +103,35 @@ def test_exact_sensing_runs_the_true_starts_reference():
     np.testing.assert_array_equal(fast.samples[0, 2:5], pb.x0[:3])
 
 
-@pytest.mark.parametrize("case", ["fly", "corner"])
-def test_under_edge_sensing_the_sheet_begins_again_where_the_acquisition_fixes_it(
-        case, monkeypatch):
-    """Where the acquisition cannot fix the pose at the first sample (on the fly before
-    the lead edge is read; at rest at a corner whose side edge lies outside its sensor's
-    view) the sheet begins from the first estimate, and again from the acquisition's
-    estimate of the start at the sample it hands over.  That start is the true one within
-    10 um and 0.01 deg (the acquisition's hand-over bound is 1 sigma = 10 um, 0.01 deg;
-    measured: about 3 um), where the first estimate is off by tens to hundreds of um; the
-    compiled loop runs it alike (the same samples: same view, modes, commands)."""
-    if case == "fly":
-        sc = on_the_fly_scenario(500.0, timing_error_mm=0.5, y0_mm=2.0, phi0_deg=1.0,
-                                 control_rate_hz=RATE, sensing="edges", sensor_noise=True,
-                                 t_end_s=0.05)
-    else:
-        sc = paper_scenario(control_rate_hz=RATE, sensing="edges", sensor_noise=True,
-                            x0_mm=20.0, y0_mm=10.0, phi0_deg=-5.0, t_end_s=0.3)
-    pb = Problem.from_scenario(sc)
-    starts = []
+def test_under_edge_sensing_the_sheet_begins_from_the_acquired_estimate(monkeypatch):
+    """Under edge sensing at rest inside the box the acquisition fixes the pose at the
+    first sample, and the sheet begins from that estimate: within 10 um and 0.01 deg of
+    the true start (the hand-over bound is 1 sigma = 10 um, 0.01 deg), and not the true
+    start itself.  On the fly the lead edge is not read at the first sample, and the true
+    start's reference stays (no begin).  The compiled loop runs both alike."""
+    cases = {
+        "rest": paper_scenario(control_rate_hz=RATE, sensing="edges", sensor_noise=True,
+                               x0_mm=-8.0, y0_mm=6.0, phi0_deg=3.0, t_end_s=0.05),
+        "fly": on_the_fly_scenario(500.0, timing_error_mm=0.5, y0_mm=2.0, phi0_deg=1.0,
+                                   control_rate_hz=RATE, sensing="edges",
+                                   sensor_noise=True, t_end_s=0.05)}
+    for name, sc in cases.items():
+        pb = Problem.from_scenario(sc)
+        starts = []
 
-    def spy(p, rp, x, y, phi):
-        starts.append((x, y, phi))
-        begin_sheet(p, rp, x, y, phi)
+        def spy(p, rp, x, y, phi, starts=starts):
+            starts.append((x, y, phi))
+            begin_sheet(p, rp, x, y, phi)
 
-    monkeypatch.setattr(python_loop, "begin_sheet", spy)
-    slow = python_loop.run(pb)
-    assert len(starts) == 2  # the first estimate, then the acquired start
-    first, fixed = (np.array(s) - pb.x0[:3] for s in starts)
-    assert max(abs(first[0]), abs(first[1])) > 0.03  # mm: the first estimate is not it
-    assert abs(fixed[0]) <= 0.01 and abs(fixed[1]) <= 0.01
-    assert abs(math.degrees(fixed[2])) <= 0.01
-    fast = compiled_loop.run(pb)
-    np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-9, atol=1e-12)
+        monkeypatch.setattr(python_loop, "begin_sheet", spy)
+        slow = python_loop.run(pb)
+        if name == "fly":
+            assert starts == []
+        else:
+            assert len(starts) == 1
+            err = np.array(starts[0]) - pb.x0[:3]
+            assert abs(err[0]) <= 0.01 and abs(err[1]) <= 0.01, err
+            assert abs(math.degrees(err[2])) <= 0.01 and np.any(err != 0.0)
+            np.testing.assert_array_equal(starts[0], slow.samples[0, 2:5])  # the view
+        fast = compiled_loop.run(pb)
+        np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-9, atol=1e-12)

@@ -48,7 +48,7 @@ from sheetsteer.model.actuators import (
 )
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.state import MEASURED, N_STATE, S
-from sheetsteer.nips.begin import acquired_start, acquiring, begin_sheet
+from sheetsteer.nips.begin import acquiring, begin_sheet
 from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import registered, within_spec
 from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
@@ -200,8 +200,8 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     At the first sample the sheet begins from what the controller reads (the measurement,
     or the observer's estimate): :func:`~sheetsteer.nips.begin.begin_sheet` writes its
     reference into ``job.p`` (the run's own copy), as the C library's first step does;
-    under edge sensing again where the acquisition first fixes the pose, from its estimate
-    of the start (:func:`~sheetsteer.nips.begin.acquired_start`).
+    under edge sensing only if the acquisition has fixed the pose at that sample (else
+    the packed reference of the true start stays: :mod:`sheetsteer.nips.begin`).
     Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.LoopFigures`.
     """
     x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
@@ -256,8 +256,6 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     zeno_edge = -1
     sa = sb = 0.0
     acq = ob.arrays.acq
-    x_nom, y_nom, phi_nom = ob.arrays.xh[S.X], ob.arrays.xh[S.Y], ob.arrays.xh[S.PHI]
-    fixed = True  # the sheet's start is the acquisition's (or the measurement's)
     for k in range(n_ticks + 1):
         t = min(k * period, t_end)
         for i in range(n):
@@ -268,13 +266,10 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
             sense_and_estimate(k, t, x, u, nz, ap, ob, y)
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
-        if k == 0:  # the sheet begins from the controller's view of its start, as a board's
+        # the sheet begins from the controller's view of its start, as a board's does
+        # (under edge sensing once the acquisition has fixed the pose: nips.begin)
+        if k == 0 and not (edge_sensing and acquiring(acq)):
             begin_sheet(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI])
-            fixed = not edge_sensing or not acquiring(acq)
-        elif not fixed and not acquiring(acq):
-            fixed = True  # the acquisition has fixed the pose: the start it implies
-            sx, sy, sphi = acquired_start(acq, x_nom, y_nom, phi_nom)
-            begin_sheet(p_b, job.rp, sx, sy, sphi)
         # -- the controller on the sample: edges in order, lowest priority number wins
         n_c = 0
         m = mode

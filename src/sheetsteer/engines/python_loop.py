@@ -8,9 +8,9 @@ Each control period T = 1/control_rate_hz:
    what it reads there (the measurement, with its noise and quantization, or under
    ``sensing = "edges"`` the observer's estimate) builds the sheet's reference
    (:func:`sheetsteer.nips.begin.begin_sheet`, the kernel the C library's first step
-   runs), not the scenario's true start; under ``"edges"``, if the acquisition has not
-   fixed the pose at that sample, again at the sample it does, from its estimate of the
-   start (:func:`~sheetsteer.nips.begin.acquired_start`; :mod:`sheetsteer.nips.begin`);
+   runs), not the scenario's true start; under ``"edges"`` if the acquisition has fixed
+   the pose at that sample (else the true start's reference stays, for now:
+   :mod:`sheetsteer.nips.begin`);
 1. the sensors sample the plant (noise, quantization, delay, optional freeze);
 2. the problem's :class:`sheetsteer.hybrid.Controller` updates its mode from the
    guards on that sample and returns a command (wheel accelerations, steering
@@ -55,7 +55,7 @@ from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.model.actuators import ACTUATORS, Actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS, S
-from sheetsteer.nips.begin import acquired_start, acquiring, begin_sheet
+from sheetsteer.nips.begin import acquiring, begin_sheet
 from sheetsteer.nips.compiled import mode_index
 from sheetsteer.problem import Problem
 from sheetsteer.sensing.measurement import Sensors
@@ -110,8 +110,6 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
         from sheetsteer.engines.sensing import EdgeObserver
 
         observer = EdgeObserver(pb, T, n_ticks + 1, sensors.noise)
-        nominal = observer.run.arrays.xh[:3].copy()  # the estimate before any reading
-    fixed = True  # the sheet's start is the acquisition's (or the measurement's)
     u = np.zeros(4)
     slip_mm = np.zeros(2)
     max_slip_speed = 0.0
@@ -128,12 +126,10 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
         mode_before = ctl.mode
         try:
             y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
-            if k == 0:  # the sheet begins from the controller's view of its start
+            # the sheet begins from the controller's view of its start (under edge sensing
+            # once the acquisition has fixed the pose: nips.begin)
+            if k == 0 and (observer is None or not acquiring(observer.run.arrays.acq)):
                 begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI])
-                fixed = observer is None or not acquiring(observer.run.arrays.acq)
-            elif not fixed and not acquiring(observer.run.arrays.acq):
-                fixed = True  # the acquisition has fixed the pose: the start it implies
-                begin_sheet(ctl.p, rp, *acquired_start(observer.run.arrays.acq, *nominal))
             u = ctl.step(t, y)
         except ZenoError as exc:
             cause, message = TerminationCause.ZENO, str(exc)

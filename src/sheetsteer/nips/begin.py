@@ -13,21 +13,22 @@ from the scenario's true start.
   and on a plan at rest its hand-over time (:func:`sheetsteer.nips.automaton.plan_lateral_done`);
 * :func:`begin_sheet`: those entries written into a packed vector, in place: the slots
   ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
-* :func:`acquired_start`: under ``sensing = "edges"``, the observer's estimate of the
-  pose the sheet had at its first sample, once the acquisition has fixed it.
+* :func:`acquiring`: whether the acquisition of ``sensing = "edges"`` still lacks the pose.
 
 **The controller's view of the start.**  At the first sample the sheet begins from what
 the controller reads there: the measurement (with its noise and quantization), or under
 ``sensing = "edges"`` the observer's estimate, which is the acquisition's solve of the
 first readings (:mod:`sheetsteer.estimation.acquisition`).  Wherever the three edge
-sensors see the sheet at rest the acquisition hands over at that first sample, and that
-estimate is the acquired pose.  Where it cannot yet (a side edge outside its sensor's
-view at a corner of the box, or on the fly before the lead edge is read) the sheet begins
-from that first estimate, the controller runs its automaton on it as before, and at the
-first sample at which the acquisition hands over the sheet's fields are built again, from
-the acquisition's estimate of the *start* pose (:func:`acquired_start`), keeping the
-sheet's time and mode.  Waiting for the hand-over with a safe command instead would hold
-a sheet at rest for good at those corners: it becomes observable only as it moves.
+sensors see the sheet at rest the acquisition hands over at that first sample and the
+estimate is the acquired pose.  Where it cannot yet (on the fly before the lead edge is
+read; at rest at the four core-box corners whose side edge lies outside its sensor's
+view) the sampled loops still build the true start's reference, as before: neither
+causal rule tried for those starts registers a sheet on the fly (beginning from the first
+estimate, as the C's first step does; or from it and again from the acquisition's estimate
+of the start at its hand-over, when the rebuilt reference is part-way through a correction
+the sheet has not made).  A board must wait for the hand-over at process speed and begin
+there, on the sheet's own time with the schedule kept (its target moved on by v t): not
+built yet.
 
 Units: mm, rad, s.
 """
@@ -35,7 +36,7 @@ Units: mm, rad, s.
 from __future__ import annotations
 
 from sheetsteer.control.references import reference_fields
-from sheetsteer.estimation.acquisition import A_DPHI, A_DX, A_DY, A_ON, compose
+from sheetsteer.estimation.acquisition import A_ON
 from sheetsteer.jit import jitable
 from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
 
@@ -93,17 +94,4 @@ def acquiring(acq):
     return acq[A_ON] > 0.0
 
 
-@jitable
-def acquired_start(acq, x_nom, y_nom, phi_nom):
-    """The acquisition's estimate of the sheet's pose at its first sample [mm, mm, rad].
-
-    The acquisition holds the pose as o * D (SE(2)), o the odometry pose, which starts at
-    the nominal pose (``x_nom``, ``y_nom``, ``phi_nom``: the observer's estimate before
-    its first reading) and moves with the wheels, and D constant: the start is
-    (nominal) * D, with the D of ``acq`` (:func:`~sheetsteer.estimation.acquisition.compose`).
-    """
-    return compose(x_nom, y_nom, phi_nom, acq[A_DX], acq[A_DY], acq[A_DPHI])
-
-
-__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquired_start", "acquiring", "begin_sheet",
-           "sheet_reference"]
+__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "begin_sheet", "sheet_reference"]
