@@ -135,3 +135,15 @@ def test_under_edge_sensing_the_sheet_begins_from_the_acquired_estimate(monkeypa
             np.testing.assert_array_equal(starts[0], slow.samples[0, 2:5])  # the view
         fast = compiled_loop.run(pb)
         np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-9, atol=1e-12)
+
+
+def test_a_non_finite_view_begins_nothing():
+    """begin_sheet refuses a pose with a NaN (False, p untouched), so a run whose first
+    view has none keeps its packed reference (and ends on the non-finite state)."""
+    sc = paper_scenario(x0_mm=-7.0, y0_mm=3.0, phi0_deg=2.5)
+    pb = Problem.from_scenario(sc)
+    p = pb.params.copy()
+    rp = np.array(sc.reference.packed())
+    assert not begin_sheet(p, rp, -7.0, math.nan, 0.01)
+    np.testing.assert_array_equal(p, pb.params)
+    assert begin_sheet(p, rp, -7.0, 3.0, 0.01) and p[int(P.REF) + 4] == 0.01 - 0.0

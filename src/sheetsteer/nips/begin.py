@@ -35,6 +35,8 @@ Units: mm, rad, s.
 
 from __future__ import annotations
 
+import math
+
 from sheetsteer.control.references import reference_fields
 from sheetsteer.estimation.acquisition import A_ON
 from sheetsteer.jit import jitable
@@ -73,7 +75,14 @@ def sheet_reference(x0, y0, phi0, p, rp):
 def begin_sheet(p, rp, x0, y0, phi0):
     """Begin a sheet at (x0, y0, phi0) [mm, mm, rad]: :func:`sheet_reference`'s fields
     written into the packed vector ``p`` (float64 array, in place) at :data:`SHEET_SLOTS`;
-    everything else in ``p`` is left as it is.  ``rp``: as :func:`sheet_reference`'s."""
+    everything else in ``p`` is left as it is.  ``rp``: as :func:`sheet_reference`'s.
+
+    Returns True; False, writing nothing, when the pose is not finite (no pose to begin
+    from: the C library then waits with its safe command, the sampled loops keep the
+    packed reference and end on the non-finite state).
+    """
+    if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(phi0)):
+        return False
     dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
     k = P.REF
     p[k + 3] = dy
@@ -85,6 +94,7 @@ def begin_sheet(p, rp, x0, y0, phi0):
     p[k + 9] = v
     p[k + 10] = dx
     p[P.T_LATERAL_DONE] = t_done
+    return True
 
 
 @jitable
