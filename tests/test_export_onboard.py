@@ -321,16 +321,20 @@ def test_c_closed_loop_converges_on_its_own_plan_from_another_start(export, lib)
     assert max(abs(math.degrees(z[7])), abs(math.degrees(z[8]))) < sp.final_steer_tol_deg
 
 
-def test_c_replays_a_noisy_run_planned_at_another_start(export, lib, monkeypatch):
-    """A 2 kHz run with sensor noise from a start the export was not made at (the compiled
-    loop tracking the Python on-board plan), replayed by the C begun at that start: the same
-    modes and commands (1e-9 relative, as every replay test)."""
+def test_c_replays_a_run_planned_at_another_start(export, lib, monkeypatch):
+    """A 2 kHz run from a start the export was not made at (the compiled loop tracking the
+    Python on-board plan), replayed by the C, which begins the sheet and plans from the first
+    recorded measurement: the same modes and commands (1e-9 relative, as every replay
+    test).  Noise-free, at a start the 0.5 um quantum leaves as it is: the sampled loops
+    still take the on-board plan Problem.from_scenario makes from the true start, while the
+    C plans from the first measurement, so with noise the two plans differ (the loops do
+    not plan from their view yet; replay no longer takes a start pose to hide it)."""
     from sheetsteer.simulate import simulate
     from test_export_c import _assert_agree
 
     monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
     folder, _ = export
-    sc = _sc(7.3, 2.2, 1.4, sensor_noise=True, sensor_seed=5)
+    sc = _sc(7.3, 2.2, 1.4)
     res = simulate(sc)
     assert res.summary()["onboard_status"] == "planned"
     work = folder / "replay_run"
@@ -342,9 +346,8 @@ def test_c_replays_a_noisy_run_planned_at_another_start(export, lib, monkeypatch
     proc = subprocess.run([CC, *STRICT, *sorted(str(p) for p in work.glob("*.c")), "-lm",
                            "-o", str(exe)], capture_output=True, text=True)
     assert proc.returncode == 0 and proc.stderr == "", proc.stderr
-    out = subprocess.run([str(exe), str(work / "samples.csv"),
-                          *(repr(float(v)) for v in (sc.x0_mm, sc.y0_mm, sc.phi0_deg))],
-                         capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([str(exe), str(work / "samples.csv")], capture_output=True,
+                         text=True, check=True).stdout
     rec = [line.split(",") for line in (work / "samples.csv").read_text().splitlines()]
     rep = [line.split(",") for line in out.splitlines()]
     _assert_agree(rec, rep)
