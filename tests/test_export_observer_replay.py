@@ -52,12 +52,12 @@ def _table(text: str) -> tuple[list[str], list[str], np.ndarray]:
 
 
 def replay_agrees(tmp_path, sc) -> tuple:
-    """Export, replay the run's samples.csv from the scenario's start, and compare."""
+    """Export, replay the run's samples.csv (the sheet begins from the first estimate, as
+    the simulation's loops begin it), and compare."""
     res = simulate(sc)
     _export(tmp_path, sc)
     (tmp_path / "samples.csv").write_text(res.samples_csv())
-    out = subprocess.run([str(tmp_path / "replay"), str(tmp_path / "samples.csv"),
-                          repr(sc.x0_mm), repr(sc.y0_mm), repr(sc.phi0_deg)],
+    out = subprocess.run([str(tmp_path / "replay"), str(tmp_path / "samples.csv")],
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     head, modes, a = _table(res.samples_csv())

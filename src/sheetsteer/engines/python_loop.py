@@ -4,6 +4,13 @@ Sampled-data simulation: the controller at a fixed rate, the plant continuous.
 
 Each control period T = 1/control_rate_hz:
 
+0. at the first sample, the sheet begins from the controller's own view of its start:
+   what it reads there (the measurement, with its noise and quantization, or under
+   ``sensing = "edges"`` the observer's estimate) builds the sheet's reference
+   (:func:`sheetsteer.nips.begin.begin_sheet`, the kernel the C library's first step
+   runs), not the scenario's true start; under ``"edges"`` if the acquisition has fixed
+   the pose at that sample (else the true start's reference stays, for now:
+   :mod:`sheetsteer.nips.begin`);
 1. the sensors sample the plant (noise, quantization, delay, optional freeze);
 2. the problem's :class:`sheetsteer.hybrid.Controller` updates its mode from the
    guards on that sample and returns a command (wheel accelerations, steering
@@ -47,7 +54,8 @@ from sheetsteer.engines.contract import EngineRun
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.model.actuators import ACTUATORS, Actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
-from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
+from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS, S
+from sheetsteer.nips.begin import acquiring, begin_sheet
 from sheetsteer.nips.compiled import mode_index
 from sheetsteer.problem import Problem
 from sheetsteer.sensing.measurement import Sensors
@@ -89,6 +97,8 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
     rate = sc.sampled.control_rate_hz
     T = 1.0 / rate
     ctl = pb.controller()
+    ctl.p = pb.params.copy()  # the run's own: the sheet's reference is written at its begin
+    rp = np.array(sc.reference.packed())
     n_ticks = n_samples(sc)
     sensors = Sensors(sc.sensors, T, n_ticks + 1)
     contact = None
@@ -116,6 +126,10 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
         mode_before = ctl.mode
         try:
             y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
+            # the sheet begins from the controller's view of its start (under edge sensing
+            # once the acquisition has fixed the pose: nips.begin)
+            if k == 0 and (observer is None or not acquiring(observer.run.arrays.acq)):
+                begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI])
             u = ctl.step(t, y)
         except ZenoError as exc:
             cause, message = TerminationCause.ZENO, str(exc)
