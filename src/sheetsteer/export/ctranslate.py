@@ -347,6 +347,8 @@ class _Body:
         old = self.type_of(name)
         if old is None:
             self.locals[name] = t
+        elif old != t and {old, t} <= {D, B} and name in self.locals:
+            self.locals[name] = D  # a truth value and a kernel's (0.0/1.0) one: a double
         elif old != t and not ({old, t} <= {D, L}):
             raise self.fail(node, f"{name} changes type ({old} -> {t})")
         return c
