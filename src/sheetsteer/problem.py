@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from sheetsteer.control.gains import GainParams
+from sheetsteer.control.precision import fly_terms
 from sheetsteer.hybrid import DEFAULT_EVENTS, Controller, EventOptions, HybridAutomaton
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.nips import compiled
@@ -64,16 +65,19 @@ def system_of(sc: Scenario, plan=None, table: np.ndarray | None = None) -> Sheet
     sp = sc.spec  # the hold's zones are fractions of the final limits
     tol = (sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_steer_tol_deg)
     if plan is None and table is None:
+        gains, creep = fly_terms(sc, sc.gains)  # the on-the-fly law (control.precision)
         return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
-                            sc.mechanism, sc.gains, sc.switching, sc.reference, spec_tol=tol)
+                            sc.mechanism, gains, sc.switching, sc.reference, spec_tol=tol,
+                            fly_creep_mm_s=creep)
     if table is None:
         from sheetsteer.planning.tracking import reference_table
 
         table = reference_table(plan)
+    gains, creep = fly_terms(sc, tracking_gains(sc.gains), on_plan=True)
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
-                        sc.mechanism, tracking_gains(sc.gains), sc.switching, sc.reference,
+                        sc.mechanism, gains, sc.switching, sc.reference,
                         table=table, plan_steer_gain=sc.gains.plan_steer_servo,
-                        spec_tol=tol)
+                        spec_tol=tol, fly_creep_mm_s=creep)
 
 
 def spec_of(sc: Scenario) -> np.ndarray:

@@ -24,6 +24,7 @@ FLAG_PARAMS: dict[str, tuple[str, str]] = {
     "process_speed": ("--process-speed", "process_speed_mm_s"),
     "timing_error": ("--timing-error", TIMING_ERROR_KEY),
     "reference": ("--reference", "reference"),
+    "fly_law": ("--fly-law", "fly_law"),
     "rate": ("--rate", "control_rate_hz"),
     "plant": ("--plant", "plant"),
     "noise": ("--noise", "sensor_noise"),

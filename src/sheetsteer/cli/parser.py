@@ -22,6 +22,8 @@ OBSERVER_CHOICES = ("ekf", "luenberger")
 ENCODER_SPEED_CHOICES = ("counts", "window", "edge_timing")
 PLANT_CHOICES = ("rigid", "compliant")
 REFERENCE_CHOICES = ("paper", "optimal", "onboard")
+#: the on-the-fly laws (sheetsteer.control.gains.FLY_LAWS, which a test keeps equal)
+FLY_LAW_CHOICES = ("paper", "precision")
 #: simulate --rate (and sweep --rate) without a value [Hz]
 DEFAULT_RATE_HZ = 2000.0
 
@@ -160,9 +162,12 @@ def pose_options(t_end: str = "simulated time [s]"):
 def reference_options(text: str = "what the automaton tracks: the paper's sinusoid "
                       "(default), the time-optimal plan under the actuator limits (optimal), "
                       "or the on-board planner's plan from its library (onboard)"):
-    """``--reference paper|optimal``."""
+    """``--reference paper|optimal|onboard`` and ``--fly-law paper|precision``."""
     p = _parent()
     p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None, help=text)
+    p.add_argument("--fly-law", choices=FLY_LAW_CHOICES, default=None,
+                   help="on the fly: today's law (paper, default) or the precision law, with "
+                   "faster gains and the creep feedforward (precision; fly_law)")
     return p
 
 

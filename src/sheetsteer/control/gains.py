@@ -1,10 +1,13 @@
-"""Controller gains of the five modes."""
+"""Controller gains of the five modes, and the choice of the on-the-fly law."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
 from sheetsteer.model.params import check_nonnegative, check_positive
+
+#: the on-the-fly laws (``GainParams.fly_law``; :mod:`sheetsteer.control.precision`)
+FLY_LAWS = ("paper", "precision")
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,21 @@ class GainParams:
         surface speed), far above what q4 leaves; it bounds what a wild
         estimate can make the wheels do (a 0.1 rad/s error moves a wheel by at
         most 0.5 mrad/s in one 0.5 ms period).
+    fly_law : {"paper", "precision"}
+        The law of q1 and q2 on the fly (``process_speed_mm_s`` > 0;
+        :mod:`sheetsteer.control.precision`).  ``"paper"`` (default): the gains
+        above and the rigid kinematics' view of the sheet's speed, today's law.
+        ``"precision"``: the gains scaled by ``fly_gain_scale`` and, on the
+        compliant plant, the creep feedforward: the wheels are asked for the
+        reference speed plus the steady creep of the controller's contact model
+        (the filter's: the plant's drag times ``obs_drag_ratio``).  Rest to rest
+        both are the same law.
+    fly_gain_scale : float
+        ``fly_law = "precision"``: q1's and q2's gains on the fly are scaled as
+        on a plan, k x s, q x s^2, q_delta x s.  3: the pair at w_n = 30 rad/s,
+        so that a lateral error left by the steering-rate limit decays within
+        the 0.27 s steering window of a train at 500 mm/s (exp(-30 t): e^-8),
+        where today's 10 rad/s leaves (1 + w t) e^{-w t} = 27 % of it.
     """
 
     k_x: float = 20.0
@@ -118,9 +136,16 @@ class GainParams:
     hold_servo: float = 4.0
     hold_pose_gain: float = 1.0
     hold_accel_rad_s2: float = 1.0
+    fly_law: str = "paper"
+    fly_gain_scale: float = 3.0
 
     def __post_init__(self) -> None:
+        if self.fly_law not in FLY_LAWS:
+            raise ValueError(f"fly_law must be one of {', '.join(FLY_LAWS)}, got "
+                             f"{self.fly_law!r}")
         for f in fields(self):  # every gain > 0; the hold's pose gain may be 0 (the plain stop)
+            if f.name == "fly_law":
+                continue
             (check_nonnegative if f.name == "hold_pose_gain" else check_positive)(
                 f.name, getattr(self, f.name))
         if self.hold_servo < 4.0 * self.hold_pose_gain:

@@ -59,7 +59,8 @@ SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/aut
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
            "control/singular_speed.py", "control/kanayama.py", "control/hold.py",
-           "control/references.py", "control/plan_reference.py", *OBSERVER_SOURCES)
+           "control/precision.py", "control/references.py", "control/plan_reference.py",
+           *OBSERVER_SOURCES)
 
 drop_stale_cache("_compiled_loop_kernel", SOURCES)
 njit = Jit()

@@ -46,8 +46,8 @@ SOURCES = ("engines/_fast_kernel.py", "engines/_fast_flow.py", "engines/_fast_ro
            "engines/_fast_tail.py", "engines/kernel_io.py", "nips/automaton.py",
            "nips/compiled.py", "nips/spec.py", "model/_generated.py", "model/numeric.py",
            "model/state.py", "control/feedback_linearization.py", "control/singular_speed.py",
-           "control/kanayama.py", "control/hold.py", "control/references.py",
-           "control/plan_reference.py")
+           "control/kanayama.py", "control/hold.py", "control/precision.py",
+           "control/references.py", "control/plan_reference.py")
 
 
 drop_stale_cache("_fast_kernel", SOURCES)

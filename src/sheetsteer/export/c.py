@@ -134,6 +134,8 @@ PARAMETERS = (
     Param("hold_servo", P.HOLD_SERVO, "1/s", "q5 wheel-speed servo bandwidth"),
     Param("hold_pose_gain", P.HOLD_POSE_GAIN, "1/s", "q5 gain of the pose anchor"),
     Param("hold_accel_rad_s2", P.HOLD_ACCEL, "rad/s^2", "q5 largest wheel acceleration"),
+    Param("fly_creep_mm_s", P.FLY_CREEP, "mm/s",
+          "q1/q2 creep feedforward on the fly (fly_law precision; 0: none)"),
     Param("x_target_mm", P.REF + 0, "mm", "target x"),
     Param("y_target_mm", P.REF + 1, "mm", "target y"),
     Param("phi_target_rad", P.REF + 2, "rad", "target skew"),

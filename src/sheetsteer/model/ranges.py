@@ -72,7 +72,7 @@ FINITE = Range(-INF, INF)
 _GAINS = ("k_x", "q_x", "k_y", "q_y", "k_phi", "q_phi", "q_delta", "kanayama_kx", "wheel_servo",
           "steer_servo", "approach_servo", "turn_servo", "approach_min_horizon_mm",
           "approach_turn_rate", "plan_gain_scale", "plan_steer_servo", "hold_servo",
-          "hold_accel_rad_s2")
+          "hold_accel_rad_s2", "fly_gain_scale")
 
 #: flat parameter name -> its range
 RANGES: dict[str, Range] = {

@@ -109,6 +109,7 @@ from sheetsteer.control.plan_reference import (
     tabulated_steering_at,
     tabulated_wheels_at,
 )
+from sheetsteer.control.precision import creep_reference
 from sheetsteer.control.references import Reference, ReferenceParams, reference_at
 from sheetsteer.control.singular_speed import (
     q2_conditioning_kernel,
@@ -276,7 +277,8 @@ class P(IntEnum):
     HOLD_SERVO = 29
     HOLD_POSE_GAIN = 30
     HOLD_ACCEL = 31
-    REF = 32  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
+    FLY_CREEP = 32  #: the creep feedforward of q1/q2 [mm/s] (control.precision; 0: none)
+    REF = 33  #: the 11 arguments of reference_at after t, P.REF .. P.REF + 10
 
 
 N_PACKED = int(P.REF) + 11
@@ -314,6 +316,9 @@ class SheetSystem:
     #: the final limits the hold's zones are fractions of: (position [mm], skew [deg],
     #: steering [deg]), the scenario's spec; None packs no zone (the hold never starts)
     spec_tol: tuple[float, float, float] | None = None
+    #: the creep feedforward [mm/s] of q1 and q2 (``fly_law = "precision"`` on the fly,
+    #: :mod:`sheetsteer.control.precision`): the wheels' surface leads the sheet by it
+    fly_creep_mm_s: float = 0.0
 
     @property
     def kind(self) -> str:
@@ -350,7 +355,7 @@ class SheetSystem:
                        g.turn_servo,
                        sw.handover_speed_tol_mm_s, f_in * pos, f_in * phi, f_in * steer,
                        f_out * pos, f_out * phi, g.hold_servo, g.hold_pose_gain,
-                       g.hold_accel_rad_s2)
+                       g.hold_accel_rad_s2, self.fly_creep_mm_s)
         out[P.REF:] = ref.packed()
         kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain,
                          self.switching.min_dwell_s])
@@ -361,14 +366,17 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
                  mech: MechanismParams, gains: GainParams, switching: SwitchingParams,
                  reference: ReferenceParams, table: np.ndarray | None = None,
                  plan_steer_gain: float = 0.0,
-                 spec_tol: tuple[float, float, float] | None = None) -> SheetSystem:
+                 spec_tol: tuple[float, float, float] | None = None,
+                 fly_creep_mm_s: float = 0.0) -> SheetSystem:
     """Assemble the parameters and the maneuver's reference.
 
     ``table`` (a plan's, :mod:`sheetsteer.control.plan_reference`) makes the
     plan the reference of every mode; without it the paper's sinusoid is.
     ``spec_tol`` (position [mm], skew [deg], steering [deg]: the final limits)
-    sizes the hold's zones; without it q5 is never entered.
+    sizes the hold's zones; without it q5 is never entered.  ``fly_creep_mm_s``:
+    q1's and q2's creep feedforward (:mod:`sheetsteer.control.precision`; 0: none).
     """
+    check_finite("fly_creep_mm_s", fly_creep_mm_s)
     for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
         check_finite(name, v)
     if spec_tol is not None:
@@ -377,7 +385,8 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
             check_positive(name, v)
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
     return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain,
-                       None if spec_tol is None else tuple(float(v) for v in spec_tol))
+                       None if spec_tol is None else tuple(float(v) for v in spec_tol),
+                       float(fly_creep_mm_s))
 
 
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
@@ -402,9 +411,12 @@ def target_of(p):
 
 @jitable(refcount=False)
 def law_q1(t, xs, p):
-    """Control law of q1: u = E1^-1 (v1 - C1), eq. (36)."""
-    return normal_mode_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.K_Y],
-                              p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
+    """Control law of q1: u = E1^-1 (v1 - C1), eq. (36), on the reference as the wheels
+    must give it (the creep feedforward, :func:`~sheetsteer.control.precision.creep_reference`;
+    none unless ``fly_law = "precision"`` on the fly)."""
+    return normal_mode_kernel(t, xs, creep_reference(reference_of(t, p), p[P.FLY_CREEP]),
+                              p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI],
+                              p[P.Q_DELTA], p[P.R], p[P.B])
 
 
 @jitable(refcount=False)
@@ -416,16 +428,17 @@ def law_q2(t, xs, p):
     to sin(phi2) theta2_dot).  Held steering would then pin the reversing
     wheel's speed to a fixed fraction of the other's, and q2 could not end;
     so on a plan q2 drives the steering along the plan's (its rate plus a
-    servo on the angle) and solves (x, delta) for the wheel accelerations.
+    servo on the angle) and solves (x, delta) for the wheel accelerations.  The
+    reference carries q1's creep feedforward (:func:`law_q1`).
     """
+    ref = creep_reference(reference_of(t, p), p[P.FLY_CREEP])
     if p[REF_KIND] > 0.5:
         s1, s1d, s2, s2d = tabulated_steering_at(t, p, REF_TABLE)
         g = p[PLAN_STEER_GAIN]
         return singular_speed_steered_kernel(
-            t, xs, reference_of(t, p), s1d + g * (s1 - xs[S.PHI1]),
+            t, xs, ref, s1d + g * (s1 - xs[S.PHI1]),
             s2d + g * (s2 - xs[S.PHI2]), p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
-    return singular_speed_kernel(t, xs, reference_of(t, p), p[P.K_X], p[P.Q_X], p[P.Q_DELTA],
-                                 p[P.R], p[P.B])
+    return singular_speed_kernel(t, xs, ref, p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
 
 
 @jitable(refcount=False)
