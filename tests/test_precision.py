@@ -151,3 +151,24 @@ def test_cli_choices_are_the_laws():
 
     assert FLY_LAW_CHOICES == FLY_LAWS
     assert FLAG_PARAMS["fly_law"] == ("--fly-law", "fly_law")
+
+
+# --- the C controller ---------------------------------------------------------------------
+def test_c_controller_runs_the_precision_law(tmp_path):
+    """``sheetsteer export c`` carries the law by construction (the packed creep, the
+    scaled gains): its replay of a noisy compliant run's samples gives the same commands."""
+    from test_export_c import CC, _assert_agree, _export, _replay, _start
+
+    if CC is None:
+        pytest.skip("no C compiler (cc or gcc) on this machine")
+    from sheetsteer.export import c as export_c
+    from sheetsteer.simulate import simulate
+
+    sc = on_the_fly_scenario(V, timing_error_mm=0.3, y0_mm=0.8, phi0_deg=0.1,
+                             plant="compliant", control_rate_hz=2000.0, sensor_noise=True,
+                             t_end_s=0.25, fly_law="precision")
+    pb = Problem.from_scenario(sc)
+    assert export_c.defaults(pb)["fly_creep_mm_s"] == pytest.approx(0.1, rel=2e-3)
+    assert export_c.defaults(pb)["k_x"] == 60.0
+    rec, rep = _replay(simulate(sc), _export(pb, tmp_path), _start(sc))
+    _assert_agree(rec, rep)
