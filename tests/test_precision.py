@@ -172,3 +172,47 @@ def test_c_controller_runs_the_precision_law(tmp_path):
     assert export_c.defaults(pb)["k_x"] == 60.0
     rec, rep = _replay(simulate(sc), _export(pb, tmp_path), _start(sc))
     _assert_agree(rec, rep)
+
+
+# --- the benchmark's item-4 figures ---------------------------------------------------------
+def _bench():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import bench_train
+
+    return bench_train
+
+
+def test_bench_item4_reports_both_laws_and_what_holds(tmp_path):
+    bench = _bench()
+    rows = bench.precision(3, tmp_path, workers=1)
+    assert [(r["law"], r["case"]) for r in rows] == [
+        (law, name) for law in bench.LAWS for name, _ in bench.CASES]
+    for r in rows:
+        for k in ("timing_error_p9973_um", "timing_error_mean_um", "lateral_error_p9973_um",
+                  "skew_error_p9973_deg", "yield"):
+            assert math.isfinite(r[k]), (r["law"], r["case"], k)
+        assert r["meets"] == bench.meets(r)
+    by = {(r["law"], r["case"]): r for r in rows}
+    # today's law runs behind by about 2 s / w_n = 20 um (the creep bias); the precision
+    # law's feedforward takes it away
+    assert by["paper", "no lag"]["timing_error_mean_um"] < -10.0
+    assert abs(by["precision", "no lag"]["timing_error_mean_um"]) < 3.0
+
+
+def test_bench_meets_reads_the_targets():
+    bench = _bench()
+    row = {"timing_error_p9973_um": 20.0, "lateral_error_p9973_um": 49.0,
+           "skew_error_p9973_deg": 0.06}
+    assert bench.meets(row) == {"timing": False, "lateral": True, "skew": False}
+    assert bench.meets({**row, "wheel_lag_s": 0.005})["timing"]  # <= 25 um with the lag
+
+
+def test_bench_refuses_an_unknown_law(monkeypatch, capsys):
+    bench = _bench()
+    monkeypatch.setattr("sys.argv", ["bench_train.py", "--item4", "--laws", "paper,fast"])
+    assert bench.main() == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--laws" in err
