@@ -216,3 +216,24 @@ def test_bench_refuses_an_unknown_law(monkeypatch, capsys):
     assert bench.main() == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--laws" in err
+
+
+def test_a_train_runs_the_precision_law_unless_told(tmp_path):
+    from sheetsteer.studies.train_sheets import train_base
+
+    assert train_base({"process_speed_mm_s": V})["fly_law"] == "precision"
+    assert train_base({"process_speed_mm_s": V, "fly_law": "paper"})["fly_law"] == "paper"
+
+
+def test_train_cli_flag_chooses_the_law(tmp_path):
+    import json
+
+    from sheetsteer.cli import main
+
+    for law in ("paper", None):
+        out = tmp_path / str(law)
+        argv = ["train", "--sheets", "2", "--ppm", "90", "--rate", "--plant", "compliant",
+                "--workers", "1", "--no-figures", "--quiet", "--out", str(out)]
+        assert main(argv + (["--fly-law", law] if law else [])) == 0
+        base = json.loads((out / "summary.json").read_text())["base"]
+        assert base["fly_law"] == (law or "precision")

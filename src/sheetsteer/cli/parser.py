@@ -166,8 +166,9 @@ def reference_options(text: str = "what the automaton tracks: the paper's sinuso
     p = _parent()
     p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None, help=text)
     p.add_argument("--fly-law", choices=FLY_LAW_CHOICES, default=None,
-                   help="on the fly: today's law (paper, default) or the precision law, with "
-                   "faster gains and the creep feedforward (precision; fly_law)")
+                   help="on the fly: today's law (paper) or the precision law, with faster "
+                   "gains and the creep feedforward (precision); default paper, for a train "
+                   "precision (fly_law)")
     return p
 
 

@@ -95,7 +95,8 @@ def run_train(n: int, *, train: TrainParams, base: dict[str, Any] | None = None,
         The path, the pitch (``ppm`` or ``gap_mm``) and the feeder's errors.
     base : dict, optional
         Flat scenario parameters every sheet shares, with ``process_speed_mm_s``; the
-        train's spec limits (0.05 mm, 0.05 deg) unless given.
+        train's spec limits (0.05 mm, 0.05 deg) and the precision law
+        (``fly_law = "precision"``) unless given.
     seed : int
         The train's seed: sheet k's draws and noise come from ``SeedSequence([seed, k])``.
     out_dir : path

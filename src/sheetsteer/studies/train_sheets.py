@@ -298,9 +298,16 @@ class TrainRun:
         return done / self.wall_s if self.wall_s > 0 else math.inf
 
 
+#: the on-the-fly law of a train unless given (``fly_law``, :mod:`sheetsteer.control.precision`):
+#: the precision law, which meets issue 20's item-4 targets where today's ("paper") misses
+#: them, at 420, 500 and 600 mm/s, with and without a 5 ms lag (docs/benchmarks.md)
+TRAIN_FLY_LAW = "precision"
+
+
 def train_base(base: dict[str, Any] | None) -> dict[str, Any]:
-    """The flat parameters every sheet shares: the train's spec limits unless given."""
-    return {**TRAIN_SPEC, **(base or {})}
+    """The flat parameters every sheet shares: the train's spec limits and its on-the-fly
+    law (:data:`TRAIN_FLY_LAW`) unless given."""
+    return {**TRAIN_SPEC, "fly_law": TRAIN_FLY_LAW, **(base or {})}
 
 
 def check_train(base: dict[str, Any], train: TrainParams, *, pitch: bool = True
