@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
 
@@ -49,9 +49,7 @@ def initial_state(sc: Scenario) -> np.ndarray:
 
 def tracking_gains(g: GainParams) -> GainParams:
     """The gains on a plan: q1/q2's scaled to the plan's bandwidth (see GainParams)."""
-    s = g.plan_gain_scale
-    return replace(g, k_x=g.k_x * s, k_y=g.k_y * s, k_phi=g.k_phi * s, q_x=g.q_x * s * s,
-                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
+    return g.scaled(g.plan_gain_scale)
 
 
 def system_of(sc: Scenario, plan=None, table: np.ndarray | None = None) -> SheetSystem:

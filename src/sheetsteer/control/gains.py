@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 from sheetsteer.model.params import check_nonnegative, check_positive
 
@@ -138,6 +138,13 @@ class GainParams:
     hold_accel_rad_s2: float = 1.0
     fly_law: str = "paper"
     fly_gain_scale: float = 3.0
+
+    def scaled(self, s: float) -> GainParams:
+        """q1's and q2's pairs at s times their bandwidth: k x s, q x s^2, q_delta x s
+        (a plan's ``plan_gain_scale``, the precision law's ``fly_gain_scale``)."""
+        return replace(self, k_x=self.k_x * s, k_y=self.k_y * s, k_phi=self.k_phi * s,
+                       q_x=self.q_x * s * s, q_y=self.q_y * s * s, q_phi=self.q_phi * s * s,
+                       q_delta=self.q_delta * s)
 
     def __post_init__(self) -> None:
         if self.fly_law not in FLY_LAWS:

@@ -40,8 +40,6 @@ sample, the mode and the packed parameters; see the study in docs/benchmarks.md,
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
 from sheetsteer.control.gains import GainParams
@@ -69,9 +67,7 @@ def precision_on_the_fly(gains: GainParams, process_speed_mm_s: float) -> bool:
 
 def fly_gains(g: GainParams) -> GainParams:
     """q1's and q2's gains scaled by ``fly_gain_scale`` (k x s, q x s^2, q_delta x s)."""
-    s = g.fly_gain_scale
-    return replace(g, k_x=g.k_x * s, k_y=g.k_y * s, k_phi=g.k_phi * s, q_x=g.q_x * s * s,
-                   q_y=g.q_y * s * s, q_phi=g.q_phi * s * s, q_delta=g.q_delta * s)
+    return g.scaled(g.fly_gain_scale)
 
 
 def steady_creep_mm_s(r_mm: float, b_mm: float, speed_mm_s: float, contact,
