@@ -82,11 +82,12 @@ def test_the_table_does_not_depend_on_chunks_or_workers(tmp_path):
 def failing_train(tmp_path_factory):
     """Uniform lateral errors of +-2 mm (today's law leaves ~0.1 mm of 1 mm uncorrected in
     the 133 mm window) and a slow steering servo (10/s) at a 1 mm gap: sheets that end
-    steered take longer to get ready than the ~36 ms to the next lead edge."""
+    steered take longer to get ready than the ~36 ms to the next lead edge (today's law
+    pinned: the precision law, a train's default, leaves no sheet steered)."""
     out = tmp_path_factory.mktemp("train")
     train = train_params(gap_mm=1.0, feeder_lateral_dist="uniform", feeder_lateral_mm=2.0)
-    res = run_train(40, train=train, base={**BASE, "steer_servo": 10.0}, seed=1,
-                    out_dir=out, workers=0, chunk_size=20)
+    res = run_train(40, train=train, base={**BASE, "steer_servo": 10.0, "fly_law": "paper"},
+                    seed=1, out_dir=out, workers=0, chunk_size=20)
     return res, out
 
 

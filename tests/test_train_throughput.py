@@ -76,7 +76,9 @@ def test_max_ppm_on_hand_made_sheets():
 
 def test_each_level_is_the_train_at_that_ppm(tmp_path):
     """The study's yield and failures at 95 ppm equal a 95 ppm train's on the same seed."""
-    base = {"control_rate_hz": 2000.0, "sensor_noise": True, "steer_servo": 10.0}
+    # today's law: its sheets may end steered, so the slow servo makes some late at 95 ppm
+    base = {"control_rate_hz": 2000.0, "sensor_noise": True, "steer_servo": 10.0,
+            "fly_law": "paper"}
     train = train_params(ppm=60.0, feeder_lateral_dist="uniform", feeder_lateral_mm=2.0)
     r = throughput_study([500.0], (90, 101), train=train, base=base, n=30, seed=4,
                          out_dir=tmp_path / "tp", workers=0, figures=False)

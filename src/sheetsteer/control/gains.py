@@ -113,8 +113,8 @@ class GainParams:
         ``fly_law = "precision"``: q1's and q2's gains on the fly are scaled as
         on a plan, k x s, q x s^2, q_delta x s.  3: the pair at w_n = 30 rad/s,
         so that a lateral error left by the steering-rate limit decays within
-        the 0.27 s steering window of a train at 500 mm/s (exp(-30 t): e^-8),
-        where today's 10 rad/s leaves (1 + w t) e^{-w t} = 27 % of it.
+        the 0.27 s steering window of a train at 500 mm/s: (1 + w t) exp(-w t)
+        leaves 0.3 % of it, where today's 10 rad/s leaves 25 %.
     """
 
     k_x: float = 20.0

@@ -14,17 +14,17 @@ obeys
 and settles at e = k s / q = 2 s / w_n behind schedule (k = 2 w_n, q = w_n^2): 20 um at
 today's 10 rad/s, the bias the train measures at the transfer nip.  The lateral loop
 meanwhile decays as (1 + w_n t) exp(-w_n t) from what the steering-rate limit leaves
-behind the lateral reference (up to 0.4 mm for a 0.9 mm feeder error), and at 10 rad/s
-the 0.27 s steering window of a train at 500 mm/s is too short for it.
+behind the lateral reference, and at 10 rad/s the 0.27 s steering window of a train at
+500 mm/s is too short for it: (1 + w_n t) exp(-w_n t) = 25 % of it is left.
 
 ``fly_law = "precision"`` (:class:`~sheetsteer.control.gains.GainParams`) changes two
 things on the fly, both packed numbers, so the one law kernel runs in Python, in
 numba and in C unchanged and without a controller state:
 
 * the creep feedforward: the wheels are asked for the reference speed plus the creep,
-  k (x_ref' + s_model - x_rigid'), which makes the error equation homogeneous,
-  e'' + k e' + q e = k (s_model - s): with the model right the bias is gone, with it
-  off by a fraction f what is left is f times the bias of the same gains;
+  k (x_ref' + s_model - x_rigid'), so that e'' + k e' + q e = k (s - s_model): with the
+  model right the bias is gone, with it off by a fraction f what is left is f times the
+  bias of the same gains;
   ``s_model`` is :func:`steady_creep_mm_s`, the plant's own force balance
   (:func:`~sheetsteer.model.compliance.compliant_solve`) at the process speed under
   the drag the filter assumes (``drag_n`` x ``obs_drag_ratio``);
@@ -34,8 +34,11 @@ numba and in C unchanged and without a controller state:
 
 Integral action would remove a constant creep without the model, but needs a state
 the sampled controller does not carry (the automaton's laws are functions of the
-sample, the mode and the packed parameters; see the study in docs/benchmarks.md,
-"On-the-fly precision"); the feedforward and the gains meet the targets with it.
+sample, the mode and the packed parameters).  Under edge sensing it would not reach
+what a wrong drag model leaves either: the filter dead-reckons x with the same model
+once the lead edge has left the sensors' view, the controller holds that estimate on
+schedule, and an integrator on the estimated error cannot see the estimate's own error
+(docs/benchmarks.md, "On-the-fly precision").
 """
 
 from __future__ import annotations
