@@ -1,0 +1,107 @@
+"""A sheet's start: its reference built from the controller's own view of its start pose.
+
+The one rule the C library (``sheetsteer_begin_sheet``, or the first step after
+``sheetsteer_init`` / ``sheetsteer_reset``: :mod:`sheetsteer.export.c` translates
+:func:`sheet_reference`) and the sampled loops (:mod:`sheetsteer.engines.python_loop`,
+:mod:`sheetsteer.engines.compiled_loop`: :func:`begin_sheet`) run, so that a simulated
+sheet begins as a board begins it: from what the controller sees at its first sample, not
+from the scenario's true start.
+
+* :func:`sheet_reference`: the per-sheet entries of the packed parameters for a sheet
+  that starts at a pose, by :func:`sheetsteer.control.references.reference_fields` (the
+  computation of :meth:`Reference.build <sheetsteer.control.references.Reference.build>`),
+  and on a plan at rest its hand-over time (:func:`sheetsteer.nips.automaton.plan_lateral_done`);
+* :func:`begin_sheet`: those entries written into a packed vector, in place: the slots
+  ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
+* :func:`acquiring`: whether the acquisition of ``sensing = "edges"`` still lacks the pose.
+
+**The controller's view of the start.**  At the first sample the sheet begins from what
+the controller reads there: the measurement (with its noise and quantization), or under
+``sensing = "edges"`` the observer's estimate, which is the acquisition's solve of the
+first readings (:mod:`sheetsteer.estimation.acquisition`).  Wherever the three edge
+sensors see the sheet at rest the acquisition hands over at that first sample and the
+estimate is the acquired pose.  Where it cannot yet (on the fly before the lead edge is
+read; at rest at the four core-box corners whose side edge lies outside its sensor's
+view) the sampled loops still build the true start's reference, as before: neither
+causal rule tried for those starts registers a sheet on the fly (beginning from the first
+estimate, as the C's first step does; or from it and again from the acquisition's estimate
+of the start at its hand-over, when the rebuilt reference is part-way through a correction
+the sheet has not made).  A board must wait for the hand-over at process speed and begin
+there, on the sheet's own time with the schedule kept (its target moved on by v t): not
+built yet.
+
+Units: mm, rad, s.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sheetsteer.control.references import reference_fields
+from sheetsteer.estimation.acquisition import A_ON
+from sheetsteer.jit import jitable
+from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
+
+#: header index of the plan's end t_end (:mod:`sheetsteer.control.plan_reference`)
+PLAN_T_END = 2
+#: the packed slots :func:`begin_sheet` writes, in :func:`sheet_reference`'s order (dy,
+#: dphi, amplitude, omega, phase, travel, t_lateral_done, speed, dx): the reference's
+#: coefficients after the target (:meth:`Reference.packed
+#: <sheetsteer.control.references.Reference.packed>`) and t_lateral_done
+SHEET_SLOTS = (int(P.REF) + 3, int(P.REF) + 4, int(P.REF) + 5, int(P.REF) + 6, int(P.REF) + 7,
+               int(P.REF) + 8, int(P.T_LATERAL_DONE), int(P.REF) + 9, int(P.REF) + 10)
+
+
+@jitable
+def sheet_reference(x0, y0, phi0, p, rp):
+    """The per-sheet fields of a sheet starting at (x0, y0, phi0) [mm, mm, rad].
+
+    ``p`` is the packed parameter vector (its target, b, reference kind, wheel servo
+    and plan table are read), ``rp`` :meth:`ReferenceParams.packed
+    <sheetsteer.control.references.ReferenceParams.packed>`.  Returns
+    :func:`~sheetsteer.control.references.reference_fields`' (dy, dphi, amplitude, omega,
+    phase, travel, t_lateral_done, speed, dx), with t_lateral_done the plan's hand-over
+    time on a plan at rest, as :attr:`sheetsteer.nips.automaton.SheetSystem.t_lateral_done`.
+    """
+    k = P.REF
+    dy, dphi, amp, omega, phase, travel, t_done, v, dx = reference_fields(
+        x0, y0, phi0, p[k], p[k + 1], p[k + 2], rp, p[P.B])
+    if p[REF_KIND] > 0.5 and v <= 0.0:
+        t_done = plan_lateral_done(p[REF_TABLE + PLAN_T_END], p[P.WHEEL_SERVO])
+    return dy, dphi, amp, omega, phase, travel, t_done, v, dx
+
+
+@jitable
+def begin_sheet(p, rp, x0, y0, phi0):
+    """Begin a sheet at (x0, y0, phi0) [mm, mm, rad]: :func:`sheet_reference`'s fields
+    written into the packed vector ``p`` (float64 array, in place) at :data:`SHEET_SLOTS`;
+    everything else in ``p`` is left as it is.  ``rp``: as :func:`sheet_reference`'s.
+
+    Returns True; False, writing nothing, when the pose is not finite (no pose to begin
+    from: the C library then waits with its safe command, the sampled loops keep the
+    packed reference and end on the non-finite state).
+    """
+    if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(phi0)):
+        return False
+    dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
+    k = P.REF
+    p[k + 3] = dy
+    p[k + 4] = dphi
+    p[k + 5] = amp
+    p[k + 6] = omega
+    p[k + 7] = phase
+    p[k + 8] = travel
+    p[k + 9] = v
+    p[k + 10] = dx
+    p[P.T_LATERAL_DONE] = t_done
+    return True
+
+
+@jitable
+def acquiring(acq):
+    """True while the acquisition ``acq`` (its state vector,
+    :mod:`sheetsteer.estimation.acquisition`) has not yet handed over to the filter."""
+    return acq[A_ON] > 0.0
+
+
+__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "begin_sheet", "sheet_reference"]
