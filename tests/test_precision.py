@@ -157,7 +157,7 @@ def test_cli_choices_are_the_laws():
 def test_c_controller_runs_the_precision_law(tmp_path):
     """``sheetsteer export c`` carries the law by construction (the packed creep, the
     scaled gains): its replay of a noisy compliant run's samples gives the same commands."""
-    from test_export_c import CC, _assert_agree, _export, _replay, _start
+    from test_export_c import CC, _assert_agree, _export, _replay
 
     if CC is None:
         pytest.skip("no C compiler (cc or gcc) on this machine")
@@ -170,7 +170,7 @@ def test_c_controller_runs_the_precision_law(tmp_path):
     pb = Problem.from_scenario(sc)
     assert export_c.defaults(pb)["fly_creep_mm_s"] == pytest.approx(0.1, rel=2e-3)
     assert export_c.defaults(pb)["k_x"] == 60.0
-    rec, rep = _replay(simulate(sc), _export(pb, tmp_path), _start(sc))
+    rec, rep = _replay(simulate(sc), _export(pb, tmp_path))
     _assert_agree(rec, rep)
 
 
