@@ -529,9 +529,12 @@ def test_ctrl_c_while_the_cli_loads_is_one_line_and_exit_130(monkeypatch, capsys
 
 
 #: a child's preamble: a real SIGINT, sent by the process to itself when the import of
-#: ``sheetsteer.scenario`` begins (timing-independent)
+#: ``sheetsteer.scenario`` begins (timing-independent).  Python's own Ctrl-C handler is
+#: put back first: a child started from a background job (``cmd &`` in a script) inherits
+#: SIGINT ignored, and the signal would then never arrive
 SIGINT_DURING_IMPORT = (
     "import os, signal, sys\n"
+    "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
     "class F:\n"
     "    def find_spec(self, name, path=None, target=None):\n"
     "        if name == 'sheetsteer.scenario':\n"
