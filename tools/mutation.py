@@ -7,6 +7,9 @@
     python tools/mutation.py score [--sample]        # kill rate per package (of the sample)
     python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
 
+MUTATION_TESTS="tests/test_a.py tests/test_b.py" runs against those test files only
+(a package's own tests: a far shorter stats run, and a conservative score).
+
 A full run is ~4400 mutants at a few seconds each (hours on two shared
 cores); ``sample`` runs a uniform random sample per package instead, and
 ``score --sample`` reports its kill rate with a 95 % (Wilson) interval.
@@ -46,7 +49,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / ".mutation"
-SCOPE = ("hybrid", "model", "control", "nips")
+SCOPE = ("hybrid", "model", "control", "nips", "estimation", "sensing", "engines", "export",
+         "planning", "studies", "cli", "ui")
 SKIP = {"_generated.py"}
 REWRITE = {"jitable", "property", "cached_property", "cache"}
 
@@ -115,6 +119,16 @@ def prepare() -> Path:
     shutil.copytree(ROOT / "docs", WORK / "docs")
     for name in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / name, WORK / name)
+    tests = os.environ.get("MUTATION_TESTS", "").split()
+    if tests:  # a run against these test files only (e.g. one package's own tests)
+        toml = WORK / "pyproject.toml"
+        text = toml.read_text(encoding="utf-8")
+        text, n_sub = re.subn(r"pytest_add_cli_args_test_selection = \[.*?\n\]",
+                              "pytest_add_cli_args_test_selection = "
+                              + json.dumps(tests), text, flags=re.S)
+        if n_sub != 1:
+            raise SystemExit("MUTATION_TESTS: no test selection in pyproject.toml to replace")
+        toml.write_text(text, encoding="utf-8")
     n = 0
     for pkg in SCOPE:
         for path in sorted((WORK / "src" / "sheetsteer" / pkg).rglob("*.py")):
