@@ -75,6 +75,8 @@ def _mutation_cache(fn):
             test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
         return keyed(mutant, test, *args)
 
+    cached.cache_info = keyed.cache_info  # what functools.cache offers, for its callers
+    cached.cache_clear = keyed.cache_clear
     return cached
 '''
 
