@@ -49,7 +49,10 @@ from pathlib import Path
 import numpy as np
 from timing import machine as host
 
-HARNESS = r"""
+#: what every harness begins with: the headers, the two clocks (wall and the process's
+#: CPU time, which leaves out the time the shared machine runs others) and a loader
+#: of a file of rows of doubles
+PRELUDE = r"""
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <stdlib.h>
@@ -58,6 +61,13 @@ HARNESS = r"""
 
 static double now(void)
 { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
+
+static double cpu(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return ts.tv_sec + 1e-9 * ts.tv_nsec;
+}
 
 static double *load(const char *path, long width, long *n)
 {
@@ -69,7 +79,9 @@ static double *load(const char *path, long width, long *n)
     fclose(f);
     return rows;
 }
+"""
 
+HARNESS = PRELUDE + r"""
 /* argv: meas.bin (t + 7 measurements a row), starts.bin (3 a row), passes, K */
 int main(int argc, char **argv)
 {
@@ -136,20 +148,7 @@ int main(int argc, char **argv)
 """
 
 
-PLAN_HARNESS = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "sheetsteer_controller.h"
-
-static double cpu(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
+PLAN_HARNESS = PRELUDE + r"""
 /* argv: starts file ("x y phi" a line: mm, mm, rad), K; prints, per start, the plan status,
  * T [s] and the least CPU time of K begin_sheet calls [s] */
 int main(int argc, char **argv)
@@ -241,24 +240,7 @@ def plan_time(name: str, n: int, seed: int, repeats: int, folder: Path) -> dict:
                 library_bytes=lib.nbytes, library_hash=lib.hash)
 
 
-HARNESS_SENSORS = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "sheetsteer_controller.h"
-
-static double now(void)
-{ struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
-
-/* the process's CPU time: the mean leaves out the time the shared machine runs others */
-static double cpu(void)
-{
-    struct timespec ts;
-    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-    return ts.tv_sec + 1e-9 * ts.tv_nsec;
-}
-
+HARNESS_SENSORS = PRELUDE + r"""
 /* argv: raw.bin (t + SS_N_RAW a row), passes, K */
 int main(int argc, char **argv)
 {
@@ -269,13 +251,9 @@ int main(int argc, char **argv)
     long width = 1 + SS_N_RAW;
     static sheetsteer_params par;
     static sheetsteer_controller ctl, c;
-    FILE *f = fopen(argv[1], "rb");
     (void)argc;
-    fseek(f, 0, SEEK_END); n = ftell(f) / (width * (long)sizeof(double)); fseek(f, 0, SEEK_SET);
-    rows = malloc(n * width * sizeof(double));
+    rows = load(argv[1], width, &n);
     rd = malloc(n * sizeof *rd);
-    if (fread(rows, width * sizeof(double), n, f) != (size_t)n) return 1;
-    fclose(f);
     for (k = 0; k < n; ++k) sheetsteer_readings_from_raw(rows + width * k + 1, rd + k);
     sheetsteer_params_default(&par);
     sheetsteer_init(&ctl, &par);
