@@ -111,11 +111,6 @@ def test_replay_on_raw_readings_over_a_sheet(tmp_path, kw):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 18 item 1, open: on the fly under edge sensing the acquisition cannot fix the "
-    "pose at the first sample, so the sampled loops still build the reference from the "
-    "true start while the C begins the sheet from its first estimate (every command "
-    "differs, up to 143 rad/s^2; the modes agree)"))
 def test_replay_on_raw_readings_on_the_fly(tmp_path):
     replay_agrees(tmp_path, on_the_fly_scenario(**EDGES))
 

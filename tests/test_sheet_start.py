@@ -105,10 +105,12 @@ def test_exact_sensing_runs_the_true_starts_reference():
 
 def test_under_edge_sensing_the_sheet_begins_from_the_acquired_estimate(monkeypatch):
     """Under edge sensing at rest inside the box the acquisition fixes the pose at the
-    first sample, and the sheet begins from that estimate: within 10 um and 0.01 deg of
-    the true start (the hand-over bound is 1 sigma = 10 um, 0.01 deg), and not the true
-    start itself.  On the fly the lead edge is not read at the first sample, and the true
-    start's reference stays (no begin).  The compiled loop runs both alike."""
+    first sample, and the sheet begins there from that estimate: within 3 sigma of the
+    true start (the hand-over bound is 1 sigma = 10 um, 0.01 deg: within 30 um and
+    0.03 deg), and not the true start itself.  On the fly the acquisition does not fix
+    the pose at the first sample: the sheet begins later, at its hand-over t_h, from its
+    estimate there (within the same bound of the true pose at t_h), with t_h as the time
+    already spent.  The compiled loop runs both alike."""
     cases = {
         "rest": paper_scenario(control_rate_hz=RATE, sensing="edges", sensor_noise=True,
                                x0_mm=-8.0, y0_mm=6.0, phi0_deg=3.0, t_end_s=0.05),
@@ -119,22 +121,70 @@ def test_under_edge_sensing_the_sheet_begins_from_the_acquired_estimate(monkeypa
         pb = Problem.from_scenario(sc)
         starts = []
 
-        def spy(p, rp, x, y, phi, starts=starts):
-            starts.append((x, y, phi))
-            begin_sheet(p, rp, x, y, phi)
+        def spy(p, rp, x, y, phi, elapsed=0.0, starts=starts):
+            starts.append((x, y, phi, elapsed))
+            return begin_sheet(p, rp, x, y, phi, elapsed)
 
         monkeypatch.setattr(python_loop, "begin_sheet", spy)
         slow = python_loop.run(pb)
-        if name == "fly":
-            assert starts == []
-        else:
-            assert len(starts) == 1
-            err = np.array(starts[0]) - pb.x0[:3]
-            assert abs(err[0]) <= 0.01 and abs(err[1]) <= 0.01, err
-            assert abs(math.degrees(err[2])) <= 0.01 and np.any(err != 0.0)
-            np.testing.assert_array_equal(starts[0], slow.samples[0, 2:5])  # the view
+        assert len(starts) == 1
+        t_h = starts[0][3]
+        k = int(round(t_h * RATE))  # the hand-over's sample
+        assert slow.samples[k, 0] == t_h
+        truth = slow.estimates["truth_state"][k, :3]
+        err = np.array(starts[0][:3]) - truth
+        assert abs(err[0]) <= 0.03 and abs(err[1]) <= 0.03, err
+        assert abs(math.degrees(err[2])) <= 0.03 and np.any(err != 0.0)
+        np.testing.assert_array_equal(starts[0][:3], slow.samples[k, 2:5])  # the view
+        if name == "rest":
+            assert t_h == 0.0
+        else:  # moving, the batch's sigmas take 28 ms to come within the bound here
+            assert 0.0 < t_h <= 0.04, t_h
         fast = compiled_loop.run(pb)
         np.testing.assert_allclose(fast.samples, slow.samples, rtol=1e-9, atol=1e-12)
+
+
+def test_before_the_hand_over_the_controller_waits_with_the_safe_command(monkeypatch):
+    """On the fly under edge sensing, until the acquisition hands over: the initial mode
+    and the safe command of the situation, by hand from the recorded view: each wheel
+    servoed at wheel_servo onto the process speed v / r (its acceleration within the
+    wheel limit), each steering angle at steer_servo onto zero (within the rate limit).
+    From the hand-over on the sheet runs on its own time: its target is x_T + v t_h
+    (schedule_target), its timing correction the lead on the original schedule."""
+    sc = on_the_fly_scenario(500.0, timing_error_mm=-0.3, y0_mm=-3.0, phi0_deg=1.5,
+                             control_rate_hz=RATE, sensing="edges", sensor_noise=True,
+                             t_end_s=0.06)
+    pb = Problem.from_scenario(sc)
+    seen = []
+
+    def spy(p, rp, x, y, phi, elapsed=0.0):
+        ok = begin_sheet(p, rp, x, y, phi, elapsed)
+        seen.append((elapsed, p.copy()))
+        return ok
+
+    monkeypatch.setattr(python_loop, "begin_sheet", spy)
+    res = python_loop.run(pb)
+    (t_h, p_begun), = seen
+    k_h = int(round(t_h * RATE))
+    assert k_h >= 2
+    s = res.samples
+    act, g = sc.actuators, sc.gains
+    w_safe = 500.0 / sc.mechanism.r_mm
+    a_max, s_max = act.wheel_accel_limit_rad_s2, math.radians(act.steer_rate_limit_deg_s)
+    for k in range(k_h):
+        mode, view, u = s[k, 1], s[k, 2:9], s[k, 9:13]
+        assert mode == 2.0  # q3, the initial mode
+        want = [np.clip(-g.wheel_servo * (view[3] - w_safe), -a_max, a_max),
+                np.clip(-g.wheel_servo * (view[4] - w_safe), -a_max, a_max),
+                np.clip(-g.steer_servo * view[5], -s_max, s_max),
+                np.clip(-g.steer_servo * view[6], -s_max, s_max)]
+        np.testing.assert_allclose(u, want, rtol=1e-12, atol=1e-12, err_msg=f"sample {k}")
+    # the schedule kept: the target moved on by v t_h, dx the lead on x_T + v t_h
+    x_h = s[k_h, 2]
+    assert p_begun[int(P.REF)] == pytest.approx(sc.x_target_mm + 500.0 * t_h, abs=1e-12)
+    assert p_begun[int(P.REF) + 10] == pytest.approx(x_h - sc.x_target_mm - 500.0 * t_h,
+                                                     abs=1e-12)
+    assert abs(p_begun[int(P.REF) + 10] - (-0.3)) < 0.05  # the timing error, as started
 
 
 def test_a_non_finite_view_begins_nothing():

@@ -26,6 +26,7 @@ from numba.core import cgutils
 from numba.core import config as numba_config
 from numba.extending import intrinsic
 
+from sheetsteer.control.references import RP_SPEED
 from sheetsteer.engines.kernel_io import (
     N_RUNNING,
     KernelOut,
@@ -36,6 +37,7 @@ from sheetsteer.engines.kernel_io import (
 )
 from sheetsteer.engines.sensing import SOURCES as OBSERVER_SOURCES
 from sheetsteer.engines.sensing import sense_and_estimate
+from sheetsteer.export.board import N_POSE, safe_wheel_speed, wait_command
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.actuators import (
@@ -56,6 +58,7 @@ from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_ke
 #: the sources the compiled loop is built from (relative to the package)
 SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
            "nips/begin.py", "nips/compiled.py", "nips/spec.py",
+           "export/board.py", "model/ranges.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
@@ -257,6 +260,15 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     zeno_edge = -1
     sa = sb = 0.0
     acq = ob.arrays.acq
+    # before the sheet begins: the board's wait (its screened view and the safe command)
+    bp = job.bp
+    held = np.zeros(len(MEASURED))
+    t_good = np.zeros(len(MEASURED))
+    view = np.zeros(len(MEASURED))
+    held[N_POSE] = held[N_POSE + 1] = safe_wheel_speed(job.rp[RP_SPEED], r)
+    begun = False
+    t_begin = 0.0
+    t_last = 0.0
     for k in range(n_ticks + 1):
         t = min(k * period, t_end)
         for i in range(n):
@@ -267,57 +279,71 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
             sense_and_estimate(k, t, x, u, nz, ap, ob, y)
         else:
             measure_kernel(k, t, x, nz, sp, hist, frozen, fstate, y)
-        # the sheet begins from the controller's view of its start, as a board's does
-        # (under edge sensing once the acquisition has fixed the pose: nips.begin)
-        if k == 0 and not (edge_sensing and acquiring(acq)):
-            begin_sheet(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI])
-        # -- the controller on the sample: edges in order, lowest priority number wins
-        n_c = 0
-        m = mode
-        for _it in range(max_chain + 1):
-            best = -1
-            for e in range(n_edges):
-                if e_src[e] != m or t - t_entry < e_dwell[e]:
-                    continue
-                if (guard_of_index(e_gid[e], t, y, p_b) >= 0.0
-                        and (best < 0 or e_prio[e] < e_prio[best])):
-                    best = e
-            if best < 0:
-                break
-            chain[n_c] = best
-            n_c += 1
-            m = e_dst[best]
-            t_entry = t
-        if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
+        # the sheet begins from the controller's view of its start, as a board's does,
+        # on its own time (under edge sensing once the acquisition has fixed the pose;
+        # until then the board's wait: nips.begin)
+        if not begun and not (edge_sensing and acquiring(acq)):
+            begin_sheet(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI], t)
+            begun = True
+            t_begin = t
+        if not begun:
+            for i in range(len(MEASURED)):
+                view[i] = y[MEASURED[i]]
+            w = wait_command(t, t - t_last, view, u, p_b, bp, held, t_good)
+            u[0], u[1], u[2], u[3] = w[0], w[1], w[2], w[3]
+            t_last = t
+            if record:
+                record_sample(o_s, k, t, mode, y, u)
             record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
-            status = Status.ZENO
-            zeno_edge = chain[n_c - 1]
-            break
-        for c in range(n_c):
-            e = chain[c]
-            record_row(t, j, e_src[e], x, p_b, spec_b, obs, rows, trig)
-            j += 1
-            jt[n_j] = t
-            je[n_j] = e
-            for i in range(n):
-                jx[n_j, i] = x[i]
-            n_j += 1
-        mode = m
-        if law(mode, t, y, p_b, u_try):
-            ok = True
-            for i in range(4):
-                if not math.isfinite(u_try[i]):
-                    ok = False
-            if ok:
-                for i in range(4):
-                    u[i] = u_try[i]
-            else:
-                singular += 1
         else:
-            singular += 1  # a singular matrix: hold the last command for this sample
-        if record:
-            record_sample(o_s, k, t, mode, y, u)
-        record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
+            ts = t - t_begin  # the sheet's own time
+            # -- the controller on the sample: edges in order, lowest priority number wins
+            n_c = 0
+            m = mode
+            for _it in range(max_chain + 1):
+                best = -1
+                for e in range(n_edges):
+                    if e_src[e] != m or ts - t_entry < e_dwell[e]:
+                        continue
+                    if (guard_of_index(e_gid[e], ts, y, p_b) >= 0.0
+                            and (best < 0 or e_prio[e] < e_prio[best])):
+                        best = e
+                if best < 0:
+                    break
+                chain[n_c] = best
+                n_c += 1
+                m = e_dst[best]
+                t_entry = ts
+            if n_c == max_chain + 1:  # Zeno: the row before the chain ends the run
+                record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
+                status = Status.ZENO
+                zeno_edge = chain[n_c - 1]
+                break
+            for c in range(n_c):
+                e = chain[c]
+                record_row(t, j, e_src[e], x, p_b, spec_b, obs, rows, trig)
+                j += 1
+                jt[n_j] = t
+                je[n_j] = e
+                for i in range(n):
+                    jx[n_j, i] = x[i]
+                n_j += 1
+            mode = m
+            if law(mode, ts, y, p_b, u_try):
+                ok = True
+                for i in range(4):
+                    if not math.isfinite(u_try[i]):
+                        ok = False
+                if ok:
+                    for i in range(4):
+                        u[i] = u_try[i]
+                else:
+                    singular += 1
+            else:
+                singular += 1  # a singular matrix: hold the last command for this sample
+            if record:
+                record_sample(o_s, k, t, mode, y, u)
+            record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
         if n_j > max_jumps:
             status = Status.MAX_JUMPS
             break

@@ -62,6 +62,9 @@ class RunSpec(NamedTuple):
     #: from which the sampled loop begins the sheet at its first sample's view
     #: (:func:`sheetsteer.nips.begin.begin_sheet`); the continuous loop does not read it
     rp: np.ndarray
+    #: the board parameters (:func:`sheetsteer.export.board.board_defaults`): what the
+    #: controller's wait before the sheet begins screens its view with
+    bp: np.ndarray
 
 
 class Edges(NamedTuple):
@@ -246,10 +249,12 @@ class KernelOut(NamedTuple):
 def run_spec(pb) -> RunSpec:
     """A :class:`~sheetsteer.problem.Problem`'s run (with a copy of its packed parameters,
     which the run may write: the problem's own are left as they are)."""
+    from sheetsteer.export.board import board_defaults
     from sheetsteer.nips.compiled import mode_index
 
     return RunSpec(pb.x0, mode_index(pb.mode0), pb.scenario.t_end_s, pb.params.copy(),
-                   pb.spec, np.array(pb.scenario.reference.packed()))
+                   pb.spec, np.array(pb.scenario.reference.packed()),
+                   board_defaults(pb.scenario))
 
 
 def edges_of(table) -> Edges:

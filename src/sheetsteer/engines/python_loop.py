@@ -50,7 +50,9 @@ import time
 
 import numpy as np
 
+from sheetsteer.control.references import RP_SPEED
 from sheetsteer.engines.contract import EngineRun
+from sheetsteer.export.board import N_POSE, board_defaults, safe_wheel_speed, wait_command
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.model.actuators import ACTUATORS, Actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
@@ -111,6 +113,12 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
 
         observer = EdgeObserver(pb, T, n_ticks + 1, sensors.noise)
     u = np.zeros(4)
+    # before the sheet begins (under edge sensing: until the acquisition hands over) the
+    # controller waits as the C library's step does: the safe command on the screened view
+    bp = board_defaults(sc)
+    held, t_good = np.zeros(len(MEASURED)), np.zeros(len(MEASURED))
+    held[N_POSE] = held[N_POSE + 1] = safe_wheel_speed(rp[RP_SPEED], sc.mechanism.r_mm)
+    begun, t_begin, t_last = False, 0.0, 0.0
     slip_mm = np.zeros(2)
     max_slip_speed = 0.0
     z = np.concatenate([pb.x0, np.zeros(4)])
@@ -126,11 +134,17 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
         mode_before = ctl.mode
         try:
             y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
-            # the sheet begins from the controller's view of its start (under edge sensing
-            # once the acquisition has fixed the pose: nips.begin)
-            if k == 0 and (observer is None or not acquiring(observer.run.arrays.acq)):
-                begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI])
-            u = ctl.step(t, y)
+            # the sheet begins from the controller's view of its start, on its own time
+            # (under edge sensing once the acquisition has fixed the pose: nips.begin)
+            if not begun and (observer is None or not acquiring(observer.run.arrays.acq)):
+                begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI], t)
+                begun, t_begin = True, t
+            if begun:
+                u = ctl.step(t - t_begin, y)
+            else:
+                u = np.array(wait_command(t, t - t_last, y[list(MEASURED)], u, ctl.p, bp, held,
+                                          t_good)[:4])
+            t_last = t
         except ZenoError as exc:
             cause, message = TerminationCause.ZENO, str(exc)
             ts.append(t), js.append(j), modes.append(mode_before), xs.append(x.copy())

@@ -1,6 +1,6 @@
 """What the exported controller does on a board beyond the simulation's sampled loops.
 
-Three ``@jitable`` kernels that :mod:`sheetsteer.export.c` translates into
+Four ``@jitable`` kernels that :mod:`sheetsteer.export.c` translates into
 ``sheetsteer_controller.c`` (issue 18, items 1 and 4), so that the C runs this
 very code:
 
@@ -13,7 +13,9 @@ very code:
   wheel speeds and steering angles), and the age of the oldest good value;
 * :func:`safe_command`: what a controller that cannot go on commands: the
   wheels servoed to the process speed (to rest for a rest-to-rest maneuver),
-  the steering to zero, within stated acceleration and rate bounds.
+  the steering to zero, within stated acceleration and rate bounds;
+* :func:`wait_command`: the two above at a sample before the sheet has begun (the
+  sampled loops run it too, while the acquisition has not handed over).
 
 The board parameters are packed in ``BP_*`` order (:func:`board_defaults`).
 """
@@ -158,7 +160,24 @@ def safe_command(held, speed, r, wheel_servo, steer_servo, bp):
     return a1, a2, r1, r2
 
 
+@jitable
+def wait_command(t, dt, meas, u, p, bp, held, t_good):
+    """What the controller commands at a sample before its sheet has begun (no pose to
+    begin from yet: under edge sensing the acquisition has not handed over, or the pose
+    is bad): ``meas`` screened into ``held`` (:func:`screen_measurement`, with ``t``, ``dt``,
+    ``u``, ``t_good`` as there), then the :func:`safe_command` of the situation on it: on
+    the fly the wheels servoed to the process speed ``p[P.REF + 9]`` / r, at rest to
+    zero, the steering to zero.  The C library's step and both sampled loops run this.
+
+    Returns (theta1'', theta2'' [rad/s^2], phi1', phi2' [rad/s], the bad slots' mask).
+    """
+    mask, _age = screen_measurement(t, dt, meas, u, p, bp, held, t_good)
+    a1, a2, r1, r2 = safe_command(held, p[P.REF + 9], p[P.R], p[P.WHEEL_SERVO],
+                                  p[P.STEER_SERVO], bp)
+    return a1, a2, r1, r2, mask
+
+
 __all__ = ["BP_SAFE_ACCEL", "BP_SAFE_STEER_RATE", "BP_SHEET_LENGTH", "BP_SHEET_WIDTH",
            "BP_STEER_MAX", "BP_TIMEOUT", "BP_WHEEL_MAX", "MEAS_MARGIN", "MEAS_TIMEOUT_S",
            "N_BOARD", "N_MEAS", "N_POSE", "board_defaults", "pose_plausible", "safe_command",
-           "safe_wheel_speed", "screen_measurement", "sheet_reference"]
+           "safe_wheel_speed", "screen_measurement", "sheet_reference", "wait_command"]

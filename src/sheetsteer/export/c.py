@@ -78,10 +78,12 @@ from sheetsteer.control.references import (
     RP_SPEED,
     Reference,
 )
+from sheetsteer.estimation.acquisition import N_ACQ
 from sheetsteer.export import board, checks, cobserver, csource, template
 from sheetsteer.export.ctranslate import ARR, CARR, PK, D, Translator, arr, helper_source
 from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
+from sheetsteer.nips import begin
 from sheetsteer.nips.automaton import (
     GUARDS,
     LAWS,
@@ -247,7 +249,8 @@ def defaults(pb) -> dict[str, float]:
 
 
 #: status codes of sheetsteer_step, in order
-STATUS = ("OK", "SINGULAR", "MAX_JUMPS", "ZENO", "BAD_MEASUREMENT", "SAFE_STOP", "BAD_TIME")
+STATUS = ("OK", "SINGULAR", "MAX_JUMPS", "ZENO", "BAD_MEASUREMENT", "SAFE_STOP", "BAD_TIME",
+          "ACQUIRING")
 #: the measured values the step function takes, in order
 MEASURED_NAMES = tuple(STATE_LABELS[i] for i in MEASURED)
 
@@ -279,7 +282,7 @@ def translate_controller() -> Translator:
     n, nb, nr = board.N_MEAS, board.N_BOARD, N_REFERENCE_PARAMS
     for fn, types in BOARD_KERNELS.items():
         tr.function(fn, [{"d": D, "p": PK, "meas": arr(n), "u": arr(4), "bp": arr(nb),
-                          "rp": arr(nr)}[t] for t in types])
+                          "rp": arr(nr), "acq": arr(N_ACQ)}[t] for t in types])
     unmeasured = [f"xs[{i}]" for i in range(N_STATE) if i not in MEASURED]
     for f in tr.functions:
         for ln in f.lines:
@@ -364,6 +367,9 @@ def _source(pb, tr: Translator, observer_parts: dict, observer_helpers: set, lib
         POSE_PLAUSIBLE=law_fns[board.pose_plausible],
         SCREEN=law_fns[board.screen_measurement], SAFE_COMMAND=law_fns[board.safe_command],
         SAFE_WHEEL_SPEED=law_fns[board.safe_wheel_speed],
+        WAIT_COMMAND=law_fns[board.wait_command],
+        SCHEDULE_TARGET=law_fns[begin.schedule_target], ACQUIRING=law_fns[begin.acquiring],
+        P_X_TARGET=int(P.REF), RP_SPEED=RP_SPEED,
         BP_TIMEOUT=board.BP_TIMEOUT, BP_SHEET_LENGTH=board.BP_SHEET_LENGTH,
         BP_SHEET_WIDTH=board.BP_SHEET_WIDTH, P_B=int(P.B), P_R=int(P.R),
         P_SPEED=int(P.REF) + 9, P_WHEEL_SERVO=int(P.WHEEL_SERVO),
@@ -380,6 +386,9 @@ BOARD_KERNELS = {
     board.pose_plausible: ("d",) * 6,
     board.screen_measurement: ("d", "d", "meas", "u", "p", "bp", "meas", "meas"),
     board.safe_command: ("meas", "d", "d", "d", "d", "bp"),
+    board.wait_command: ("d", "d", "meas", "u", "p", "bp", "meas", "meas"),
+    begin.schedule_target: ("d", "d", "d"),
+    begin.acquiring: ("acq",),
 }
 
 

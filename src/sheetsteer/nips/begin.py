@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 
-from sheetsteer.control.references import reference_fields
+from sheetsteer.control.references import RP_SPEED, reference_fields
 from sheetsteer.estimation.acquisition import A_ON
 from sheetsteer.jit import jitable
 from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
@@ -72,10 +72,24 @@ def sheet_reference(x0, y0, phi0, p, rp):
 
 
 @jitable
-def begin_sheet(p, rp, x0, y0, phi0):
-    """Begin a sheet at (x0, y0, phi0) [mm, mm, rad]: :func:`sheet_reference`'s fields
-    written into the packed vector ``p`` (float64 array, in place) at :data:`SHEET_SLOTS`;
-    everything else in ``p`` is left as it is.  ``rp``: as :func:`sheet_reference`'s.
+def schedule_target(x_target, speed, elapsed):
+    """The target x [mm] of a sheet that begins ``elapsed`` [s] after its first sample:
+    the schedule's x_T + v t at that time (``speed`` v [mm/s], 0 at rest: x_T itself).
+    A sheet begun late thus keeps its schedule: its reference (on the sheet's own time,
+    from the begin) is x_T + v elapsed + v t, and its timing correction dx is the lead on
+    the original schedule."""
+    return x_target + speed * elapsed
+
+
+@jitable
+def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
+    """Begin a sheet at (x0, y0, phi0) [mm, mm, rad], ``elapsed`` [s] after its first
+    sample: the target x moved on to :func:`schedule_target` (``p[P.REF]`` read as the
+    schedule's x_T, so call this once per sheet; the C library keeps x_T apart), then
+    :func:`sheet_reference`'s fields written into the packed vector ``p`` (float64 array,
+    in place) at :data:`SHEET_SLOTS`; everything else in ``p`` is left as it is.  ``rp``:
+    as :func:`sheet_reference`'s.  With ``elapsed`` 0 (a sheet begun at its first
+    sample) or at rest the target stays exactly as it was.
 
     Returns True; False, writing nothing, when the pose is not finite (no pose to begin
     from: the C library then waits with its safe command, the sampled loops keep the
@@ -83,8 +97,9 @@ def begin_sheet(p, rp, x0, y0, phi0):
     """
     if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(phi0)):
         return False
-    dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
     k = P.REF
+    p[k] = schedule_target(p[k], rp[RP_SPEED], elapsed)
+    dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
     p[k + 3] = dy
     p[k + 4] = dphi
     p[k + 5] = amp
@@ -104,4 +119,5 @@ def acquiring(acq):
     return acq[A_ON] > 0.0
 
 
-__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "begin_sheet", "sheet_reference"]
+__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "begin_sheet", "schedule_target",
+           "sheet_reference"]

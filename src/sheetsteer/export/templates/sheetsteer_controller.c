@@ -13,6 +13,8 @@
 #define SS_P_R /* @@P_R@@ */
 #define SS_P_B /* @@P_B@@ */
 #define SS_P_SPEED /* @@P_SPEED@@ */
+#define SS_P_X_TARGET /* @@P_X_TARGET@@ */
+#define SS_RP_SPEED /* @@RP_SPEED@@ */
 #define SS_P_WHEEL_SERVO /* @@P_WHEEL_SERVO@@ */
 #define SS_P_STEER_SERVO /* @@P_STEER_SERVO@@ */
 #define SS_BP_TIMEOUT /* @@BP_TIMEOUT@@ */
@@ -169,6 +171,7 @@ int sheetsteer_init(sheetsteer_controller *ctl, const sheetsteer_params *par)
     ctl->p.table = par->plan_table;
     ctl->p.table_len = par->plan_table_len;
     ctl->max_jumps = par->max_jumps;
+    ctl->x_target = par->x_target_mm; /* the schedule's: a sheet begun late moves it on */
     ss_plan_init(ctl, par);
     sheetsteer_reset(ctl);
     return SHEETSTEER_OK;
@@ -212,6 +215,7 @@ void sheetsteer_reset(sheetsteer_controller *ctl)
     ctl->fresh = 1;
     ctl->has_time = 0;
     ctl->t_start = 0.0;
+    ctl->t_first = 0.0;
     ctl->t_last = 0.0;
     ctl->plan_status = SHEETSTEER_PLAN_NONE;
     ctl->plan_t = NAN;
@@ -225,11 +229,16 @@ void sheetsteer_reset(sheetsteer_controller *ctl)
         /* @@SAFE_WHEEL_SPEED@@ */(ctl->p.fixed[SS_P_SPEED], ctl->p.fixed[SS_P_R]);
 }
 
-/* the sheet that starts at t from start (checked): its reference, the mode machine */
-static void ss_begin(sheetsteer_controller *ctl, double t, const double start[3])
+/* the sheet that starts at t from start (checked), elapsed [s] after its first step: its
+ * reference (on the fly its target moved on by v elapsed, the schedule kept:
+ * sheetsteer.nips.begin.begin_sheet), the mode machine */
+static void ss_begin(sheetsteer_controller *ctl, double t, const double start[3],
+                     double elapsed)
 {
     ss_v9 f;
     int i;
+    ctl->p.fixed[SS_P_X_TARGET] = /* @@SCHEDULE_TARGET@@ */(ctl->x_target,
+        ctl->rp[SS_RP_SPEED], elapsed);
     ss_plan_sheet(ctl, start); /* ref_kind 2: this sheet's plan, or the paper's reference */
     f = /* @@SHEET_REFERENCE@@ */(start[0], start[1], start[2], &ctl->p, ctl->rp);
 /* @@SHEET_FIELDS@@ */
@@ -263,7 +272,7 @@ int sheetsteer_begin_sheet(sheetsteer_controller *ctl, double t_s, const double 
     if (!ctl || !start) return SHEETSTEER_BAD_PARAMS;
     if (!ss_time_ok(ctl, t_s, 1)) return SHEETSTEER_BAD_TIME;
     if (!ss_pose_ok(ctl, start)) return SHEETSTEER_BAD_MEASUREMENT;
-    ss_begin(ctl, t_s, start);
+    ss_begin(ctl, t_s, start, 0.0);
     return SHEETSTEER_OK;
 }
 
@@ -276,6 +285,29 @@ const char *sheetsteer_mode_name(int mode)
 {
     static const char *const names[/* @@N_MODES@@ */] = {/* @@MODE_NAMES@@ */};
     return (mode >= 1 && mode <= (int)(sizeof names / sizeof names[0])) ? names[mode - 1] : "?";
+}
+
+/* before the sheet has begun: the screened view and the safe command of the situation
+ * (sheetsteer.export.board.wait_command), held as the last command */
+static void ss_wait(sheetsteer_controller *ctl, double t_s, double m_in[SHEETSTEER_N_MEAS],
+                    double cmd[SHEETSTEER_N_CMD], int *mode)
+{
+    ss_v5 w;
+    int i;
+    if (!ctl->has_time) { /* the sheet's first step: its schedule's time 0 */
+        for (i = 0; i < SHEETSTEER_N_MEAS; ++i) ctl->t_good[i] = t_s;
+        ctl->t_first = t_s;
+    }
+    w = /* @@WAIT_COMMAND@@ */(t_s, ctl->has_time ? t_s - ctl->t_last : 0.0, m_in, ctl->u,
+                               &ctl->p, ctl->bp, ctl->held, ctl->t_good);
+    ctl->has_time = 1;
+    ctl->t_last = t_s;
+    ctl->bad_slots = (int)w.v[4];
+    for (i = 0; i < SHEETSTEER_N_CMD; ++i) {
+        ctl->u[i] = w.v[i];
+        cmd[i] = w.v[i];
+    }
+    *mode = ctl->mode + 1;
 }
 
 /* the safe command on what the laws read, held as the last command */
@@ -308,19 +340,10 @@ int sheetsteer_step(sheetsteer_controller *ctl, double t_s, const double meas[SH
     }
     for (i = 0; i < SHEETSTEER_N_MEAS; ++i) m_in[i] = meas[i];
     if (!ctl->begun) {
-        if (ss_pose_ok(ctl, m_in)) {
-            ss_begin(ctl, t_s, m_in);
+        if (ss_pose_ok(ctl, m_in)) { /* on the sheet's own time, its schedule kept */
+            ss_begin(ctl, t_s, m_in, ctl->has_time ? t_s - ctl->t_first : 0.0);
         } else { /* no sheet to control yet: the safe command, on the good slots */
-            if (!ctl->has_time) {
-                for (i = 0; i < SHEETSTEER_N_MEAS; ++i) ctl->t_good[i] = t_s;
-            }
-            screen = /* @@SCREEN@@ */(t_s, ctl->has_time ? t_s - ctl->t_last : 0.0, m_in,
-                                      ctl->u, &ctl->p, ctl->bp, ctl->held, ctl->t_good);
-            ctl->has_time = 1;
-            ctl->t_last = t_s;
-            ctl->bad_slots = (int)screen.v[0];
-            ss_safe(ctl, cmd);
-            *mode = ctl->mode + 1;
+            ss_wait(ctl, t_s, m_in, cmd, mode);
             return SHEETSTEER_BAD_MEASUREMENT;
         }
     }
@@ -494,6 +517,13 @@ int sheetsteer_step_sensors(sheetsteer_controller *ctl, double t_s,
         if (SS_ENC_COUNTS || i >= 2) timeout |= t_s - s->t_good[i] > ctl->bp[SS_BP_TIMEOUT];
     }
 /* @@VIEW_TO_MEAS@@ */
+    if (!ctl->begun && /* @@ACQUIRING@@ */(s->acq)) {
+        /* the acquisition has not fixed the pose yet: no sheet to begin, the safe command
+         * of the situation (on the fly the process speed, at rest the wheels at zero;
+         * the steering straight) until it hands over */
+        ss_wait(ctl, t_s, meas, cmd, mode);
+        return SHEETSTEER_ACQUIRING;
+    }
     status = sheetsteer_step(ctl, t_s, meas, cmd, mode);
     if (timeout && ctl->begun) { /* an encoder bad for too long: the controller cannot go on */
         ctl->safe = 1;

@@ -229,6 +229,8 @@ typedef struct {
     int safe;            /* the safe command, until the next sheet */
     int bad_slots;       /* the last step's bad slots (bit k: slot k) */
     double t_start;      /* the sheet's begin time [s] */
+    double t_first;      /* its first step's time [s]: the schedule's time 0 */
+    double x_target;     /* x_target_mm: the schedule's target x at its time 0 [mm] */
     double t_last;       /* the last step's (or begin's) time [s] */
     double held[SHEETSTEER_N_MEAS];   /* what the laws read: the screened measurement */
     double t_good[SHEETSTEER_N_MEAS]; /* when each slot was last good [s] */
