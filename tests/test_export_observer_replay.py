@@ -116,6 +116,15 @@ def test_replay_on_raw_readings_on_the_fly(tmp_path):
 
 
 @pytest.mark.slow
+def test_replay_on_raw_readings_at_a_box_corner(tmp_path):
+    """At rest at a core-box corner whose side edge is outside its sensor's view: the sheet
+    begins at the first sample from the estimate so far (the acquisition has not handed
+    over), in the C as in the compiled loop."""
+    replay_agrees(tmp_path, paper_scenario(t_end_s=3.0, x0_mm=-20.0, y0_mm=-10.0,
+                                           phi0_deg=-5.0, **EDGES))
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 def test_replay_on_raw_readings_over_a_seeded_box_sample(tmp_path, seed):
     """Starts drawn from the core box (|x0| <= 20 mm, |y0| <= 10 mm, |phi0| <= 5 deg)."""

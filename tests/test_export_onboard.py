@@ -321,23 +321,11 @@ def test_c_closed_loop_converges_on_its_own_plan_from_another_start(export, lib)
     assert max(abs(math.degrees(z[7])), abs(math.degrees(z[8]))) < sp.final_steer_tol_deg
 
 
-def test_c_replays_a_run_planned_at_another_start(export, lib, monkeypatch):
-    """A 2 kHz run from a start the export was not made at (the compiled loop tracking the
-    Python on-board plan), replayed by the C, which begins the sheet and plans from the first
-    recorded measurement: the same modes and commands (1e-9 relative, as every replay
-    test).  Noise-free, at a start the 0.5 um quantum leaves as it is: the sampled loops
-    still take the on-board plan Problem.from_scenario makes from the true start, while the
-    C plans from the first measurement, so with noise the two plans differ (the loops do
-    not plan from their view yet; replay no longer takes a start pose to hide it)."""
-    from sheetsteer.simulate import simulate
+def _replay_agrees(folder: Path, res, name: str) -> None:
+    """The C's replay of the run's samples.csv: the same modes and commands (1e-9)."""
     from test_export_c import _assert_agree
 
-    monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
-    folder, _ = export
-    sc = _sc(7.3, 2.2, 1.4)
-    res = simulate(sc)
-    assert res.summary()["onboard_status"] == "planned"
-    work = folder / "replay_run"
+    work = folder / name
     work.mkdir()
     for p in folder.glob("*.[ch]"):
         shutil.copy(p, work / p.name)
@@ -351,6 +339,44 @@ def test_c_replays_a_run_planned_at_another_start(export, lib, monkeypatch):
     rec = [line.split(",") for line in (work / "samples.csv").read_text().splitlines()]
     rep = [line.split(",") for line in out.splitlines()]
     _assert_agree(rec, rep)
+
+
+def test_c_replays_a_run_planned_at_another_start(export, lib, monkeypatch):
+    """A 2 kHz run from a start the export was not made at (the compiled loop tracking the
+    Python on-board plan), replayed by the C, which begins the sheet and plans from the first
+    recorded measurement: the same modes and commands (1e-9 relative, as every replay
+    test).  Noise-free, at a start the 0.5 um quantum leaves as it is: the first
+    measurement is the true start (the noisy case is the next test)."""
+    from sheetsteer.simulate import simulate
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
+    folder, _ = export
+    res = simulate(_sc(7.3, 2.2, 1.4))
+    assert res.summary()["onboard_status"] == "planned"
+    _replay_agrees(folder, res, "replay_run")
+
+
+def test_a_noisy_run_plans_from_its_first_measurement_as_the_c(export, lib, monkeypatch,
+                                                               tmp_path):
+    """With sensor noise the first measurement is not the true start: the sampled loop
+    plans the sheet from it, as the C plans it at its first step (the C's plan from that
+    measurement: the same T within 1e-9, the replay the same modes and commands within
+    1e-9), and not from the true start (whose plan's T differs)."""
+    from sheetsteer.simulate import simulate
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
+    folder, _ = export
+    sc = _sc(7.3, 2.2, 1.4, sensor_noise=True)
+    res = simulate(sc)
+    s = res.summary()
+    assert s["onboard_status"] == "planned" and s["onboard_view"] == "first sample"
+    view = res.samples[0, 2:5]  # x, y [mm], phi [rad] as the controller read them
+    _, _, ((st, plan_st, t_plan, _table, _fixed),) = _c_plans(
+        export, [(float(view[0]), float(view[1]), math.degrees(float(view[2])))], tmp_path)
+    assert st == 0 and plan_st == 0
+    assert t_plan == pytest.approx(s["onboard_T_s"], rel=1e-9)
+    assert plan_onboard(sc, lib).T_s != s["onboard_T_s"]  # the true start's plan
+    _replay_agrees(folder, res, "replay_noisy")
 
 
 def test_export_refuses_a_library_built_for_other_parameters(lib):

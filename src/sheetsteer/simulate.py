@@ -95,7 +95,8 @@ def _plans(pb: Problem, extras: dict | None = None) -> dict:
     ``extras`` with the on-board planner's status (reference "onboard")."""
     out = {} if extras is None else {"extras": extras}
     if pb.onboard is not None:
-        out["extras"] = {**(extras or {}), **pb.onboard.summary()}
+        # a sampled run's own plan (made from its view of the start) over the problem's
+        out["extras"] = {**pb.onboard.summary(), **(extras or {})}
     if pb.plan is None:
         return out
     return {**out, "plan": pb.plan, "optimum": pb.optimum,
@@ -133,7 +134,8 @@ def run_metrics(sc: Scenario, *, engine: str = "fast",
     if pb.onboard is not None:
         from sheetsteer.planning.onboard_kernel import OnboardStatus
 
-        m = replace(m, onboard_status=int(OnboardStatus[pb.onboard.status.name]))
+        status = run.extras.get("onboard_status", pb.onboard.status.name.lower())
+        m = replace(m, onboard_status=int(OnboardStatus[status.upper()]))
     return m.with_optimality(optimum, sc.reference.process_speed_mm_s)
 
 

@@ -50,7 +50,7 @@ from sheetsteer.model.actuators import (
 )
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.state import MEASURED, N_STATE, S
-from sheetsteer.nips.begin import acquiring, begin_sheet
+from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
 from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import registered, within_spec
 from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
@@ -282,7 +282,7 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
         # the sheet begins from the controller's view of its start, as a board's does,
         # on its own time (under edge sensing once the acquisition has fixed the pose;
         # until then the board's wait: nips.begin)
-        if not begun and not (edge_sensing and acquiring(acq)):
+        if not begun and not (edge_sensing and awaits_hand_over(acq, job.rp[RP_SPEED])):
             begin_sheet(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI], t)
             begun = True
             t_begin = t

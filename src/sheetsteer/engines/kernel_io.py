@@ -246,15 +246,71 @@ class KernelOut(NamedTuple):
 
 
 # --- building the inputs: the one place each is made -------------------------------------
-def run_spec(pb) -> RunSpec:
-    """A :class:`~sheetsteer.problem.Problem`'s run (with a copy of its packed parameters,
-    which the run may write: the problem's own are left as they are)."""
+def run_spec(pb, p: np.ndarray | None = None) -> RunSpec:
+    """A :class:`~sheetsteer.problem.Problem`'s run, with ``p`` as its packed parameters
+    (default a copy of the problem's: the run writes them, the problem's own are left as
+    they are; :func:`sheet_params` gives a run's)."""
     from sheetsteer.export.board import board_defaults
     from sheetsteer.nips.compiled import mode_index
 
-    return RunSpec(pb.x0, mode_index(pb.mode0), pb.scenario.t_end_s, pb.params.copy(),
+    return RunSpec(pb.x0, mode_index(pb.mode0), pb.scenario.t_end_s,
+                   pb.params.copy() if p is None else p,
                    pb.spec, np.array(pb.scenario.reference.packed()),
                    board_defaults(pb.scenario))
+
+
+def first_view(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, bool]:
+    """What the controller reads at a run's first sample (t = 0), made before the run from
+    the same seeded draws the loops make it from, and whether the sheet begins there.
+
+    Ideal sensing: the measurement (:class:`~sheetsteer.sensing.measurement.Sensors`, its
+    noise and quantum).  Under edge sensing: the observer's estimate after its first
+    sample (:class:`~sheetsteer.engines.sensing.EdgeObserver`); the sheet begins there
+    unless it awaits the acquisition's hand-over
+    (:func:`~sheetsteer.nips.begin.awaits_hand_over`: on the fly, not yet fixed).
+    Returns (the view, N_STATE values; True if the sheet begins at the first sample).
+    """
+    from sheetsteer.nips.begin import awaits_hand_over
+
+    sc = pb.scenario
+    if sc.sensing.sensing != "edges":
+        from sheetsteer.sensing.measurement import Sensors
+
+        return Sensors(sc.sensors, period_s, n_samples).measure(0.0, pb.x0), True
+    from sheetsteer.engines.sensing import EdgeObserver
+    from sheetsteer.sensing.measurement import noise_draws
+
+    ob = EdgeObserver(pb, period_s, n_samples, noise_draws(sc.sensors, n_samples))
+    view = ob.step(0.0, pb.x0, np.zeros(4))
+    return view, not awaits_hand_over(ob.run.arrays.acq, sc.reference.process_speed_mm_s)
+
+
+def sheet_params(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, dict]:
+    """A sampled run's own packed parameters, and the summary entries that change with them.
+
+    A copy of the problem's, except with ``reference = "onboard"``: there the sheet is
+    planned, as the C library plans it at the sheet's begin, from the controller's view of
+    its start (:func:`first_view`; the problem planned from the true start), by the same
+    compiled kernel (:func:`sheetsteer.planning.onboard.plan_onboard`), and the summary's
+    ``onboard_*`` entries are that plan's.  Where the sheet begins later than its first
+    sample (on the fly under edge sensing, at the acquisition's hand-over) the view there
+    is not known before the run, and the true start's plan stays (``onboard_view`` says
+    which).
+    """
+    if pb.onboard is None:
+        return pb.params.copy(), {}
+    view, begins = first_view(pb, period_s, n_samples)
+    if not begins:
+        return pb.params.copy(), {"onboard_view": "true start"}
+    from sheetsteer.model.state import S
+    from sheetsteer.planning.onboard import plan_onboard
+    from sheetsteer.problem import system_of
+
+    sc = pb.scenario
+    plan = plan_onboard(sc, pb.onboard.library,
+                        start=(float(view[S.X]), float(view[S.Y]), float(view[S.PHI])))
+    system = system_of(sc, table=plan.table) if plan.planned else system_of(sc)
+    return system.packed.copy(), {**plan.summary(), "onboard_view": "first sample"}
 
 
 def edges_of(table) -> Edges:
@@ -279,5 +335,6 @@ def jump_buffers(n_jumps: int, resets: bool) -> JumpBuffers:
 
 __all__ = ["Edges", "EventConstants", "FastCounts", "JumpBuffers", "KernelOut", "LoopControl",
            "LoopFigures", "LoopHardware", "N_RUNNING", "RowBuffers", "RowMetrics", "RunSpec",
+           "first_view", "sheet_params",
            "Running", "Status", "StepControl", "edges_of", "jump_buffers", "row_buffers",
            "row_metrics", "run_spec"]

@@ -52,12 +52,13 @@ import numpy as np
 
 from sheetsteer.control.references import RP_SPEED
 from sheetsteer.engines.contract import EngineRun
+from sheetsteer.engines.kernel_io import sheet_params
 from sheetsteer.export.board import N_POSE, board_defaults, safe_wheel_speed, wait_command
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.model.actuators import ACTUATORS, Actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS, S
-from sheetsteer.nips.begin import acquiring, begin_sheet
+from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
 from sheetsteer.nips.compiled import mode_index
 from sheetsteer.problem import Problem
 from sheetsteer.sensing.measurement import Sensors
@@ -99,9 +100,11 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
     rate = sc.sampled.control_rate_hz
     T = 1.0 / rate
     ctl = pb.controller()
-    ctl.p = pb.params.copy()  # the run's own: the sheet's reference is written at its begin
-    rp = np.array(sc.reference.packed())
     n_ticks = n_samples(sc)
+    # the run's own: the sheet's reference is written at its begin (its on-board plan made
+    # from the controller's view of its start)
+    ctl.p, sheet_extras = sheet_params(pb, T, n_ticks + 1)
+    rp = np.array(sc.reference.packed())
     sensors = Sensors(sc.sensors, T, n_ticks + 1)
     contact = None
     if sc.contact.plant == "compliant":
@@ -136,7 +139,8 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
             y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
             # the sheet begins from the controller's view of its start, on its own time
             # (under edge sensing once the acquisition has fixed the pose: nips.begin)
-            if not begun and (observer is None or not acquiring(observer.run.arrays.acq)):
+            if not begun and (observer is None
+                              or not awaits_hand_over(observer.run.arrays.acq, rp[RP_SPEED])):
                 begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI], t)
                 begun, t_begin = True, t
             if begun:
@@ -186,6 +190,7 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
                          termination=cause, message=message)
     wall = time.perf_counter() - t0
     extras = loop_extras(pb, sat, ctl.singular_samples, slip_mm, max_slip_speed)
+    extras.update(sheet_extras)
     estimates = None
     if observer is not None:
         extras.update(observer.report(T))

@@ -368,7 +368,8 @@ def _source(pb, tr: Translator, observer_parts: dict, observer_helpers: set, lib
         SCREEN=law_fns[board.screen_measurement], SAFE_COMMAND=law_fns[board.safe_command],
         SAFE_WHEEL_SPEED=law_fns[board.safe_wheel_speed],
         WAIT_COMMAND=law_fns[board.wait_command],
-        SCHEDULE_TARGET=law_fns[begin.schedule_target], ACQUIRING=law_fns[begin.acquiring],
+        SCHEDULE_TARGET=law_fns[begin.schedule_target],
+        AWAITS_HAND_OVER=law_fns[begin.awaits_hand_over],
         P_X_TARGET=int(P.REF), RP_SPEED=RP_SPEED,
         BP_TIMEOUT=board.BP_TIMEOUT, BP_SHEET_LENGTH=board.BP_SHEET_LENGTH,
         BP_SHEET_WIDTH=board.BP_SHEET_WIDTH, P_B=int(P.B), P_R=int(P.R),
@@ -388,7 +389,7 @@ BOARD_KERNELS = {
     board.safe_command: ("meas", "d", "d", "d", "d", "bp"),
     board.wait_command: ("d", "d", "meas", "u", "p", "bp", "meas", "meas"),
     begin.schedule_target: ("d", "d", "d"),
-    begin.acquiring: ("acq",),
+    begin.awaits_hand_over: ("acq", "d"),
 }
 
 

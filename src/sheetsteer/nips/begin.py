@@ -113,11 +113,24 @@ def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
 
 
 @jitable
+def awaits_hand_over(acq, speed):
+    """True while a sheet under edge sensing may not begin yet: on the fly (process speed
+    ``speed`` [mm/s] > 0) while the acquisition ``acq`` (its state vector) has not handed
+    over; the controller then issues the safe command (process speed, zero steering).  At
+    rest never: with the wheels at zero the sheet stays where it is and a pose the first
+    readings do not fix (a side edge outside its sensor's view) would never be fixed, so
+    the sheet begins at its first sample from the acquisition's estimate so far, which the
+    acquisition goes on refining as the sheet moves."""
+    return speed > 0.0 and acquiring(acq)
+
+
+@jitable
 def acquiring(acq):
     """True while the acquisition ``acq`` (its state vector,
     :mod:`sheetsteer.estimation.acquisition`) has not yet handed over to the filter."""
     return acq[A_ON] > 0.0
 
 
-__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "begin_sheet", "schedule_target",
+__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "awaits_hand_over", "begin_sheet",
+           "schedule_target",
            "sheet_reference"]

@@ -517,10 +517,11 @@ int sheetsteer_step_sensors(sheetsteer_controller *ctl, double t_s,
         if (SS_ENC_COUNTS || i >= 2) timeout |= t_s - s->t_good[i] > ctl->bp[SS_BP_TIMEOUT];
     }
 /* @@VIEW_TO_MEAS@@ */
-    if (!ctl->begun && /* @@ACQUIRING@@ */(s->acq)) {
-        /* the acquisition has not fixed the pose yet: no sheet to begin, the safe command
-         * of the situation (on the fly the process speed, at rest the wheels at zero;
-         * the steering straight) until it hands over */
+    if (!ctl->begun && /* @@AWAITS_HAND_OVER@@ */(s->acq, ctl->rp[SS_RP_SPEED])) {
+        /* on the fly the acquisition has not fixed the pose yet: no sheet to begin, the
+         * safe command (the wheels at the process speed, the steering straight) until it
+         * hands over (at rest the sheet begins at once from the estimate so far: standing
+         * still, it would never become observable) */
         ss_wait(ctl, t_s, meas, cmd, mode);
         return SHEETSTEER_ACQUIRING;
     }
