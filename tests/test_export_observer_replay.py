@@ -264,3 +264,34 @@ def test_an_encoder_bad_for_longer_than_the_timeout_stops_safely(tmp_path, paper
 def test_a_time_that_does_not_advance_is_refused_and_changes_nothing(tmp_path, paper_raw):
     out = _run_harness(tmp_path, paper_raw, "")
     assert out[-1] == ["time", str(TIME), "1"]
+
+
+def test_on_the_fly_the_c_reports_acquiring_until_the_hand_over(tmp_path, monkeypatch):
+    """On the fly the C's step on raw readings returns SHEETSTEER_ACQUIRING, with the safe
+    command, at every sample before the acquisition hands over, and begins the sheet at
+    the sample where the Python loop begins it (its begin_sheet, spied); its commands there
+    are the loop's."""
+    from sheetsteer.engines import python_loop
+    from sheetsteer.nips.begin import begin_sheet
+
+    sc = on_the_fly_scenario(t_end_s=0.06, **EDGES)
+    begun = []
+
+    def spy(p, rp, x, y, phi, elapsed=0.0):
+        begun.append(elapsed)
+        return begin_sheet(p, rp, x, y, phi, elapsed)
+
+    monkeypatch.setattr(python_loop, "begin_sheet", spy)
+    res = python_loop.run(Problem.from_scenario(sc))
+    (t_h,) = begun
+    k_h = int(round(t_h * 2000.0))
+    assert k_h > 0
+    lib = tmp_path / "lib"
+    export_c.write_c(Problem.from_scenario(sc), lib)
+    out = _run_harness(tmp_path, (res, lib), "")
+    steps = [r for r in out if r[0] != "time"]
+    acquiring = export_c.STATUS.index("ACQUIRING")
+    sts = [int(r[1]) for r in steps]
+    assert sts[:k_h] == [acquiring] * k_h and acquiring not in sts[k_h:], sts[:k_h + 3]
+    cmds = np.array([[float(v) for v in r[3:7]] for r in steps])
+    np.testing.assert_allclose(cmds, res.samples[:, 9:13], rtol=1e-9, atol=1e-12)

@@ -1,34 +1,60 @@
 """A sheet's start: its reference built from the controller's own view of its start pose.
 
-The one rule the C library (``sheetsteer_begin_sheet``, or the first step after
-``sheetsteer_init`` / ``sheetsteer_reset``: :mod:`sheetsteer.export.c` translates
-:func:`sheet_reference`) and the sampled loops (:mod:`sheetsteer.engines.python_loop`,
-:mod:`sheetsteer.engines.compiled_loop`: :func:`begin_sheet`) run, so that a simulated
-sheet begins as a board begins it: from what the controller sees at its first sample, not
-from the scenario's true start.
+The one rule the C library (``sheetsteer_begin_sheet``, or the step after
+``sheetsteer_init`` / ``sheetsteer_reset`` that begins the sheet: :mod:`sheetsteer.export.c`
+translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over` and
+:func:`sheetsteer.export.board.wait_command`) and the sampled loops
+(:mod:`sheetsteer.engines.python_loop`, :mod:`sheetsteer.engines.compiled_loop`:
+:func:`begin_sheet`) run, so that a simulated sheet begins as a board begins it: from
+what the controller sees, not from the scenario's true start.
 
 * :func:`sheet_reference`: the per-sheet entries of the packed parameters for a sheet
   that starts at a pose, by :func:`sheetsteer.control.references.reference_fields` (the
   computation of :meth:`Reference.build <sheetsteer.control.references.Reference.build>`),
   and on a plan at rest its hand-over time (:func:`sheetsteer.nips.automaton.plan_lateral_done`);
-* :func:`begin_sheet`: those entries written into a packed vector, in place: the slots
-  ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
-* :func:`acquiring`: whether the acquisition of ``sensing = "edges"`` still lacks the pose.
+* :func:`schedule_target`: the target x of a sheet begun after its first sample;
+* :func:`begin_sheet`: both written into a packed vector, in place: ``P.REF`` (the target
+  x), the slots ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
+* :func:`awaits_hand_over`: whether a sheet under ``sensing = "edges"`` may not begin yet;
+* :func:`acquiring`: whether the acquisition still lacks the pose.
 
-**The controller's view of the start.**  At the first sample the sheet begins from what
-the controller reads there: the measurement (with its noise and quantization), or under
-``sensing = "edges"`` the observer's estimate, which is the acquisition's solve of the
-first readings (:mod:`sheetsteer.estimation.acquisition`).  Wherever the three edge
-sensors see the sheet at rest the acquisition hands over at that first sample and the
-estimate is the acquired pose.  Where it cannot yet (on the fly before the lead edge is
-read; at rest at the four core-box corners whose side edge lies outside its sensor's
-view) the sampled loops still build the true start's reference, as before: neither
-causal rule tried for those starts registers a sheet on the fly (beginning from the first
-estimate, as the C's first step does; or from it and again from the acquisition's estimate
-of the start at its hand-over, when the rebuilt reference is part-way through a correction
-the sheet has not made).  A board must wait for the hand-over at process speed and begin
-there, on the sheet's own time with the schedule kept (its target moved on by v t): not
-built yet.
+**The rule.**  At each sample before its sheet has begun the controller reads its view:
+the measurement (with its noise and quantization), or under ``sensing = "edges"`` the
+observer's estimate (:mod:`sheetsteer.estimation.acquisition` solves it from the readings
+so far).  The sheet begins at the first sample where
+
+* ideal sensing: always, at the first sample (the C library also waits while the
+  measured pose is not one the scenario accepts: not finite, |phi| >= 45 deg, a nip off
+  the sheet);
+* edge sensing on the fly: the acquisition has handed over (its sigmas within
+  ``obs_acquire_handover_mm`` and ``_deg``).  Moving, that takes some milliseconds (28 ms
+  at the on-the-fly default start);
+* edge sensing at rest: always, at the first sample, from the estimate so far.  Where the
+  first readings fix the pose (the three sensors see their edges) that is the acquired
+  pose; at the four core-box corners whose side edge lies outside its sensor's view it is
+  not yet, and with the wheels at zero it never would be (the sheet does not move), so
+  the sheet begins from the estimate so far and the acquisition fixes the pose as the
+  sheet moves (the laws track the refined estimate from then on).
+
+Until it begins the controller issues the safe command of its situation
+(:func:`sheetsteer.export.board.wait_command` on its screened view: the wheels servoed to
+the process speed on the fly, to zero at rest, the steering to zero), the mode stays the
+initial one, and the C library's ``sheetsteer_step_sensors`` reports
+``SHEETSTEER_ACQUIRING``.  At the begin, ``elapsed`` = t - t_first after the sheet's first
+sample, the sheet runs on its own time t - t_begin with the schedule kept: on the fly its
+target x moves on to x_T + v elapsed (:func:`schedule_target`), so that its reference is
+the original schedule x_T + v t and its timing correction dx the lead on it; at rest, and
+for a sheet begun at its first sample, the target stays exactly as it was.
+
+With ``reference = "onboard"`` the sheet is planned from the same view (the C at its
+begin; the loops before the run, from the same seeded first view:
+:func:`sheetsteer.engines.kernel_io.sheet_params`), except where it begins after its first
+sample: on the fly under edge sensing the loops still track the true start's plan, and
+the C plans at the hand-over for the schedule's time 0 (both left to do).
+
+With ideal sensing and no noise at a start the 0.5 um quantum leaves as it is, and under
+edge sensing wherever the acquisition hands over at the first sample, nothing changes: the
+sheet begins at t = 0 from its first view with ``elapsed`` 0.
 
 Units: mm, rad, s.
 """

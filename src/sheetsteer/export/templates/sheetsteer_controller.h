@@ -25,7 +25,12 @@
  *       off the sheet: sheetsteer.export.board.pose_plausible) and SHEETSTEER_BAD_TIME
  *       for a t_s that is not finite or before the last step: ctl is then unchanged.
  *       Without it, the first step after sheetsteer_init or sheetsteer_reset begins
- *       the sheet from its own measurement (x, y, phi of meas) at its own time.
+ *       the sheet from its own measurement (x, y, phi of meas) at its own time; a step
+ *       that cannot begin it yet (a bad pose; on raw readings on the fly, the acquisition
+ *       not handed over) issues the safe command instead, and a sheet begun elapsed
+ *       seconds after its first step keeps its schedule: on the fly its target x moves
+ *       on to x_target_mm + process_speed_mm_s elapsed (the translated
+ *       sheetsteer.nips.begin.schedule_target).
  *       With ref_kind 1 the tracked plan is the exported (or given) table, planned for
  *       the exported start: the other sheets get only its time base (an export of
  *       reference "optimal" is that: the Python planner's plan of the exported start).
@@ -80,8 +85,16 @@
  *       translated from sheetsteer.estimation; its parameters are the scenario's, fixed
  *       at export) predicts over the period under the last command, corrects with the
  *       readings, and the controller steps on its estimate exactly as sheetsteer_step
- *       on meas (the first step of a sheet begins it from the estimate).  Status as
- *       sheetsteer_step, and:
+ *       on meas.  The sheet begins from the estimate (sheetsteer.nips.begin's rule,
+ *       translated): at rest at the first step (where a side edge is out of its
+ *       sensor's view, from the estimate so far: standing still the sheet would never
+ *       come into view; the acquisition fixes the pose as it moves); on the fly at the
+ *       first step after the acquisition has handed over (its sigmas within the
+ *       hand-over bounds), on its schedule (above).  Status as sheetsteer_step, and:
+ *         _ACQUIRING       on the fly, before the acquisition has handed over: the sheet
+ *                          has not begun; the safe command (each wheel servoed to
+ *                          process_speed_mm_s / r_mm, the steering to zero, within the
+ *                          safe bounds), the mode the initial one (q3);
  *         _BAD_MEASUREMENT also when a reading flagged valid was bad: an edge value
  *                          NaN, inf or outside its sensor's view, an age not finite
  *                          or < 0, fewer than one scan, a view not -1, 0 or 1; a wheel
