@@ -21,6 +21,7 @@ import pytest
 from sheetsteer import paper_scenario
 from sheetsteer.control.references import Reference, reference_fields
 from sheetsteer.engines import compiled_loop, python_loop
+from sheetsteer.model.state import S
 from sheetsteer.nips.automaton import P
 from sheetsteer.nips.begin import SHEET_SLOTS, begin_sheet, sheet_reference
 from sheetsteer.problem import Problem
@@ -239,3 +240,39 @@ def test_on_the_fly_under_edges_a_seeded_sample_registers():
         s = simulate(sc).summary()
         assert s["converged"], (y0, phi0, e, s["final"], s["timing_error_mm"])
         assert abs(s["timing_error_mm"]) <= 0.005 and abs(s["final"]["y_mm"]) <= 0.005
+
+
+def test_a_bad_first_measurement_waits_as_the_c_does(monkeypatch):
+    """A measured pose the scenario would refuse (here NaN for the first three samples)
+    cannot begin the sheet: the loop waits with the safe command (at rest: the wheels
+    servoed to zero, the steering to zero; all zero here, from rest), as the C's step does
+    (BAD_MEASUREMENT, tests/test_export_bad_measurements.py), and begins at the first good
+    view, three periods on (at rest the target stays where it is)."""
+    from sheetsteer.sensing.measurement import Sensors
+
+    sc = paper_scenario(control_rate_hz=RATE, x0_mm=-7.0, y0_mm=3.0, phi0_deg=2.5,
+                        t_end_s=0.01)
+    measure = Sensors.measure
+    calls = []
+
+    def bad_first(self, t, x):
+        y = measure(self, t, x)
+        calls.append(t)
+        if len(calls) <= 3:
+            y[S.Y] = math.nan
+        return y
+
+    seen = []
+
+    def spy(p, rp, x, y, phi, elapsed=0.0):
+        seen.append((x, y, phi, elapsed))
+        return begin_sheet(p, rp, x, y, phi, elapsed)
+
+    monkeypatch.setattr(Sensors, "measure", bad_first)
+    monkeypatch.setattr(python_loop, "begin_sheet", spy)
+    pb = Problem.from_scenario(sc)
+    res = python_loop.run(pb)
+    assert seen == [(-7.0, 3.0, math.radians(2.5), 3 / RATE)]
+    np.testing.assert_array_equal(res.samples[:3, 9:13], 0.0)
+    assert np.all(res.samples[:4, 1] == 2.0)  # q3
+    assert res.samples[3, 9] != 0.0  # the sheet's own law from the begin on

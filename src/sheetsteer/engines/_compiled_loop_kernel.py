@@ -37,7 +37,14 @@ from sheetsteer.engines.kernel_io import (
 )
 from sheetsteer.engines.sensing import SOURCES as OBSERVER_SOURCES
 from sheetsteer.engines.sensing import sense_and_estimate
-from sheetsteer.export.board import N_POSE, safe_wheel_speed, wait_command
+from sheetsteer.export.board import (
+    BP_SHEET_LENGTH,
+    BP_SHEET_WIDTH,
+    N_POSE,
+    pose_plausible,
+    safe_wheel_speed,
+    wait_command,
+)
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.actuators import (
@@ -50,6 +57,7 @@ from sheetsteer.model.actuators import (
 )
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.state import MEASURED, N_STATE, S
+from sheetsteer.nips.automaton import P
 from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
 from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import registered, within_spec
@@ -282,7 +290,9 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
         # the sheet begins from the controller's view of its start, as a board's does,
         # on its own time (under edge sensing once the acquisition has fixed the pose;
         # until then the board's wait: nips.begin)
-        if not begun and not (edge_sensing and awaits_hand_over(acq, job.rp[RP_SPEED])):
+        if (not begun and not (edge_sensing and awaits_hand_over(acq, job.rp[RP_SPEED]))
+                and pose_plausible(y[S.X], y[S.Y], y[S.PHI], p_b[P.B], bp[BP_SHEET_LENGTH],
+                                   bp[BP_SHEET_WIDTH]) > 0.5):
             begin_sheet(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI], t)
             begun = True
             t_begin = t

@@ -267,22 +267,30 @@ def first_view(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, bool]:
     noise and quantum).  Under edge sensing: the observer's estimate after its first
     sample (:class:`~sheetsteer.engines.sensing.EdgeObserver`); the sheet begins there
     unless it awaits the acquisition's hand-over
-    (:func:`~sheetsteer.nips.begin.awaits_hand_over`: on the fly, not yet fixed).
+    (:func:`~sheetsteer.nips.begin.awaits_hand_over`: on the fly, not yet fixed); with
+    either, not at a pose the scenario would refuse
+    (:func:`~sheetsteer.export.board.pose_plausible`).
     Returns (the view, N_STATE values; True if the sheet begins at the first sample).
     """
+    from sheetsteer.export.board import pose_plausible
+    from sheetsteer.model.state import S
     from sheetsteer.nips.begin import awaits_hand_over
 
     sc = pb.scenario
     if sc.sensing.sensing != "edges":
         from sheetsteer.sensing.measurement import Sensors
 
-        return Sensors(sc.sensors, period_s, n_samples).measure(0.0, pb.x0), True
-    from sheetsteer.engines.sensing import EdgeObserver
-    from sheetsteer.sensing.measurement import noise_draws
+        view, begins = Sensors(sc.sensors, period_s, n_samples).measure(0.0, pb.x0), True
+    else:
+        from sheetsteer.engines.sensing import EdgeObserver
+        from sheetsteer.sensing.measurement import noise_draws
 
-    ob = EdgeObserver(pb, period_s, n_samples, noise_draws(sc.sensors, n_samples))
-    view = ob.step(0.0, pb.x0, np.zeros(4))
-    return view, not awaits_hand_over(ob.run.arrays.acq, sc.reference.process_speed_mm_s)
+        ob = EdgeObserver(pb, period_s, n_samples, noise_draws(sc.sensors, n_samples))
+        view = ob.step(0.0, pb.x0, np.zeros(4))
+        begins = not awaits_hand_over(ob.run.arrays.acq, sc.reference.process_speed_mm_s)
+    plausible = pose_plausible(view[S.X], view[S.Y], view[S.PHI], sc.mechanism.b_mm,
+                               sc.sheet_length_mm, sc.sheet_width_mm) > 0.5
+    return view, begins and plausible
 
 
 def sheet_params(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, dict]:

@@ -53,11 +53,20 @@ import numpy as np
 from sheetsteer.control.references import RP_SPEED
 from sheetsteer.engines.contract import EngineRun
 from sheetsteer.engines.kernel_io import sheet_params
-from sheetsteer.export.board import N_POSE, board_defaults, safe_wheel_speed, wait_command
+from sheetsteer.export.board import (
+    BP_SHEET_LENGTH,
+    BP_SHEET_WIDTH,
+    N_POSE,
+    board_defaults,
+    pose_plausible,
+    safe_wheel_speed,
+    wait_command,
+)
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.model.actuators import ACTUATORS, Actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS, S
+from sheetsteer.nips.automaton import P
 from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
 from sheetsteer.nips.compiled import mode_index
 from sheetsteer.problem import Problem
@@ -139,8 +148,10 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
             y = sensors.measure(t, x) if observer is None else observer.step(t, x, u)
             # the sheet begins from the controller's view of its start, on its own time
             # (under edge sensing once the acquisition has fixed the pose: nips.begin)
-            if not begun and (observer is None
-                              or not awaits_hand_over(observer.run.arrays.acq, rp[RP_SPEED])):
+            if (not begun and (observer is None
+                               or not awaits_hand_over(observer.run.arrays.acq, rp[RP_SPEED]))
+                    and pose_plausible(y[S.X], y[S.Y], y[S.PHI], ctl.p[P.B],
+                                       bp[BP_SHEET_LENGTH], bp[BP_SHEET_WIDTH]) > 0.5):
                 begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI], t)
                 begun, t_begin = True, t
             if begun:

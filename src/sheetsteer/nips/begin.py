@@ -21,15 +21,15 @@ what the controller sees, not from the scenario's true start.
 **The rule.**  At each sample before its sheet has begun the controller reads its view:
 the measurement (with its noise and quantization), or under ``sensing = "edges"`` the
 observer's estimate (:mod:`sheetsteer.estimation.acquisition` solves it from the readings
-so far).  The sheet begins at the first sample where
+so far).  The sheet begins at the first sample where its view is a pose the scenario
+accepts as a start (:func:`sheetsteer.export.board.pose_plausible`: finite, |phi| < 45
+deg, both nips under the sheet) and
 
-* ideal sensing: always, at the first sample (the C library also waits while the
-  measured pose is not one the scenario accepts: not finite, |phi| >= 45 deg, a nip off
-  the sheet);
-* edge sensing on the fly: the acquisition has handed over (its sigmas within
+* ideal sensing: always (so at the first sample, but for a bad measurement);
+* edge sensing on the fly: once the acquisition has handed over (its sigmas within
   ``obs_acquire_handover_mm`` and ``_deg``).  Moving, that takes some milliseconds (28 ms
   at the on-the-fly default start);
-* edge sensing at rest: always, at the first sample, from the estimate so far.  Where the
+* edge sensing at rest: always, so at the first sample, from the estimate so far.  Where the
   first readings fix the pose (the three sensors see their edges) that is the acquired
   pose; at the four core-box corners whose side edge lies outside its sensor's view it is
   not yet, and with the wheels at zero it never would be (the sheet does not move), so
@@ -39,9 +39,10 @@ so far).  The sheet begins at the first sample where
 Until it begins the controller issues the safe command of its situation
 (:func:`sheetsteer.export.board.wait_command` on its screened view: the wheels servoed to
 the process speed on the fly, to zero at rest, the steering to zero), the mode stays the
-initial one, and the C library's ``sheetsteer_step_sensors`` reports
-``SHEETSTEER_ACQUIRING``.  At the begin, ``elapsed`` = t - t_first after the sheet's first
-sample, the sheet runs on its own time t - t_begin with the schedule kept: on the fly its
+initial one, and the C library's step reports ``SHEETSTEER_ACQUIRING`` while the
+acquisition has not handed over (``SHEETSTEER_BAD_MEASUREMENT`` for a bad pose).  At
+the begin, ``elapsed`` = t - t_first after the sheet's first sample, the sheet runs on
+its own time t - t_begin with the schedule kept: on the fly its
 target x moves on to x_T + v elapsed (:func:`schedule_target`), so that its reference is
 the original schedule x_T + v t and its timing correction dx the lead on it; at rest, and
 for a sheet begun at its first sample, the target stays exactly as it was.
@@ -118,8 +119,8 @@ def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
     sample) or at rest the target stays exactly as it was.
 
     Returns True; False, writing nothing, when the pose is not finite (no pose to begin
-    from: the C library then waits with its safe command, the sampled loops keep the
-    packed reference and end on the non-finite state).
+    from; the loops and the C begin only from a pose
+    :func:`sheetsteer.export.board.pose_plausible` accepts, and wait before).
     """
     if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(phi0)):
         return False
