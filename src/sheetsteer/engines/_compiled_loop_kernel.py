@@ -185,6 +185,17 @@ def record_sample(o_s, k, t, mode, y, u):
 
 
 @njit
+def wait_sample(t, dt, y, u, p, bp, held, t_good, view):
+    """A sample before the sheet has begun: the board's wait
+    (:func:`~sheetsteer.export.board.wait_command`) on the controller's view ``y`` into
+    the command ``u`` (out of line: it runs only until the begin)."""
+    for i in range(len(MEASURED)):
+        view[i] = y[MEASURED[i]]
+    w = wait_command(t, dt, view, u, p, bp, held, t_good)
+    u[0], u[1], u[2], u[3] = w[0], w[1], w[2], w[3]
+
+
+@njit
 def draw_noise(rng, out):
     """One sample's N_NOISE standard normals from ``rng`` into ``out`` (noise_draws' row)."""
     for i in range(N_NOISE):
@@ -297,14 +308,8 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
             begun = True
             t_begin = t
         if not begun:
-            for i in range(len(MEASURED)):
-                view[i] = y[MEASURED[i]]
-            w = wait_command(t, t - t_last, view, u, p_b, bp, held, t_good)
-            u[0], u[1], u[2], u[3] = w[0], w[1], w[2], w[3]
+            wait_sample(t, t - t_last, y, u, p_b, bp, held, t_good, view)
             t_last = t
-            if record:
-                record_sample(o_s, k, t, mode, y, u)
-            record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
         else:
             ts = t - t_begin  # the sheet's own time
             # -- the controller on the sample: edges in order, lowest priority number wins
@@ -351,9 +356,9 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
                     singular += 1
             else:
                 singular += 1  # a singular matrix: hold the last command for this sample
-            if record:
-                record_sample(o_s, k, t, mode, y, u)
-            record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
+        if record:
+            record_sample(o_s, k, t, mode, y, u)
+        record_row(t, j, mode, x, p_b, spec_b, obs, rows, trig)
         if n_j > max_jumps:
             status = Status.MAX_JUMPS
             break
