@@ -9,6 +9,24 @@ reference built from a hand-quantized measured start is :func:`reference_fields`
 start (and not the true start's); from the true start :func:`begin_sheet` writes what the
 problem packs; on the fly dx is the timing error by hand; both loops run alike; under
 edge sensing the start the acquisition fixes is the true start within its error.
+
+The causal begin (:mod:`sheetsteer.nips.begin`): before it the safe command, then the
+sheet on its own time with its schedule kept.  What it changes, and why:
+
+* ideal sensing, with or without noise, and edge sensing at rest wherever the acquisition
+  hands over at the first sample: nothing (the sheet begins at t = 0 from its first view
+  with ``elapsed`` 0; ``benchmarks/engine_fingerprint.py --compare`` against main: 38 of
+  38 runs bit-identical);
+* on the fly under edge sensing: the sheet now waits for the hand-over (28 ms at the
+  default start) at process speed instead of tracking the true start's reference from
+  t = 0, so every figure of those runs moves (the precision law still registers every
+  sheet of a seeded sample, below; the paper law misses a few more on the lateral limit,
+  whose correction now starts 10-20 mm of travel later);
+* at rest under edge sensing at the four box corners whose side edge is out of view: the
+  sheet begins from the estimate so far instead of the true start (t_converged moves by
+  a few tens of ms; all four still register, below);
+* ``reference = "onboard"`` with noise: the plan is made from the first measurement, as
+  the C makes it (``tests/test_export_onboard.py``).
 """
 
 from __future__ import annotations

@@ -37,14 +37,6 @@ from sheetsteer.engines.kernel_io import (
 )
 from sheetsteer.engines.sensing import SOURCES as OBSERVER_SOURCES
 from sheetsteer.engines.sensing import sense_and_estimate
-from sheetsteer.export.board import (
-    BP_SHEET_LENGTH,
-    BP_SHEET_WIDTH,
-    N_POSE,
-    pose_plausible,
-    safe_wheel_speed,
-    wait_command,
-)
 from sheetsteer.jit import Jit, drop_stale_cache
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.actuators import (
@@ -59,6 +51,14 @@ from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, con
 from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.automaton import P
 from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
+from sheetsteer.nips.board import (
+    BP_SHEET_LENGTH,
+    BP_SHEET_WIDTH,
+    N_POSE,
+    pose_plausible,
+    safe_wheel_speed,
+    wait_command,
+)
 from sheetsteer.nips.compiled import guard_of_index, law_of_index
 from sheetsteer.nips.spec import registered, within_spec
 from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_kernel
@@ -66,7 +66,7 @@ from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_ke
 #: the sources the compiled loop is built from (relative to the package)
 SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
            "nips/begin.py", "nips/compiled.py", "nips/spec.py",
-           "export/board.py", "model/ranges.py",
+           "nips/board.py", "model/ranges.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
            "model/compliance.py", "control/feedback_linearization.py",
@@ -187,7 +187,7 @@ def record_sample(o_s, k, t, mode, y, u):
 @njit
 def wait_sample(t, dt, y, u, p, bp, held, t_good, view):
     """A sample before the sheet has begun: the board's wait
-    (:func:`~sheetsteer.export.board.wait_command`) on the controller's view ``y`` into
+    (:func:`~sheetsteer.nips.board.wait_command`) on the controller's view ``y`` into
     the command ``u`` (out of line: it runs only until the begin)."""
     for i in range(len(MEASURED)):
         view[i] = y[MEASURED[i]]

@@ -62,7 +62,7 @@ class RunSpec(NamedTuple):
     #: from which the sampled loop begins the sheet at its first sample's view
     #: (:func:`sheetsteer.nips.begin.begin_sheet`); the continuous loop does not read it
     rp: np.ndarray
-    #: the board parameters (:func:`sheetsteer.export.board.board_defaults`): what the
+    #: the board parameters (:func:`sheetsteer.nips.board.board_defaults`): what the
     #: controller's wait before the sheet begins screens its view with
     bp: np.ndarray
 
@@ -250,7 +250,7 @@ def run_spec(pb, p: np.ndarray | None = None) -> RunSpec:
     """A :class:`~sheetsteer.problem.Problem`'s run, with ``p`` as its packed parameters
     (default a copy of the problem's: the run writes them, the problem's own are left as
     they are; :func:`sheet_params` gives a run's)."""
-    from sheetsteer.export.board import board_defaults
+    from sheetsteer.nips.board import board_defaults
     from sheetsteer.nips.compiled import mode_index
 
     return RunSpec(pb.x0, mode_index(pb.mode0), pb.scenario.t_end_s,
@@ -269,12 +269,12 @@ def first_view(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, bool]:
     unless it awaits the acquisition's hand-over
     (:func:`~sheetsteer.nips.begin.awaits_hand_over`: on the fly, not yet fixed); with
     either, not at a pose the scenario would refuse
-    (:func:`~sheetsteer.export.board.pose_plausible`).
+    (:func:`~sheetsteer.nips.board.pose_plausible`).
     Returns (the view, N_STATE values; True if the sheet begins at the first sample).
     """
-    from sheetsteer.export.board import pose_plausible
     from sheetsteer.model.state import S
     from sheetsteer.nips.begin import awaits_hand_over
+    from sheetsteer.nips.board import pose_plausible
 
     sc = pb.scenario
     if sc.sensing.sensing != "edges":

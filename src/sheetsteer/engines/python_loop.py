@@ -53,7 +53,13 @@ import numpy as np
 from sheetsteer.control.references import RP_SPEED
 from sheetsteer.engines.contract import EngineRun
 from sheetsteer.engines.kernel_io import sheet_params
-from sheetsteer.export.board import (
+from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
+from sheetsteer.model.actuators import ACTUATORS, Actuators
+from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
+from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS, S
+from sheetsteer.nips.automaton import P
+from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
+from sheetsteer.nips.board import (
     BP_SHEET_LENGTH,
     BP_SHEET_WIDTH,
     N_POSE,
@@ -62,12 +68,6 @@ from sheetsteer.export.board import (
     safe_wheel_speed,
     wait_command,
 )
-from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
-from sheetsteer.model.actuators import ACTUATORS, Actuators
-from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
-from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS, S
-from sheetsteer.nips.automaton import P
-from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
 from sheetsteer.nips.compiled import mode_index
 from sheetsteer.problem import Problem
 from sheetsteer.sensing.measurement import Sensors

@@ -3,7 +3,7 @@
 The one rule the C library (``sheetsteer_begin_sheet``, or the step after
 ``sheetsteer_init`` / ``sheetsteer_reset`` that begins the sheet: :mod:`sheetsteer.export.c`
 translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over` and
-:func:`sheetsteer.export.board.wait_command`) and the sampled loops
+:func:`sheetsteer.nips.board.wait_command`) and the sampled loops
 (:mod:`sheetsteer.engines.python_loop`, :mod:`sheetsteer.engines.compiled_loop`:
 :func:`begin_sheet`) run, so that a simulated sheet begins as a board begins it: from
 what the controller sees, not from the scenario's true start.
@@ -22,7 +22,7 @@ what the controller sees, not from the scenario's true start.
 the measurement (with its noise and quantization), or under ``sensing = "edges"`` the
 observer's estimate (:mod:`sheetsteer.estimation.acquisition` solves it from the readings
 so far).  The sheet begins at the first sample where its view is a pose the scenario
-accepts as a start (:func:`sheetsteer.export.board.pose_plausible`: finite, |phi| < 45
+accepts as a start (:func:`sheetsteer.nips.board.pose_plausible`: finite, |phi| < 45
 deg, both nips under the sheet) and
 
 * ideal sensing: always (so at the first sample, but for a bad measurement);
@@ -37,7 +37,7 @@ deg, both nips under the sheet) and
   sheet moves (the laws track the refined estimate from then on).
 
 Until it begins the controller issues the safe command of its situation
-(:func:`sheetsteer.export.board.wait_command` on its screened view: the wheels servoed to
+(:func:`sheetsteer.nips.board.wait_command` on its screened view: the wheels servoed to
 the process speed on the fly, to zero at rest, the steering to zero), the mode stays the
 initial one, and the C library's step reports ``SHEETSTEER_ACQUIRING`` while the
 acquisition has not handed over (``SHEETSTEER_BAD_MEASUREMENT`` for a bad pose).  At
@@ -120,7 +120,7 @@ def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
 
     Returns True; False, writing nothing, when the pose is not finite (no pose to begin
     from; the loops and the C begin only from a pose
-    :func:`sheetsteer.export.board.pose_plausible` accepts, and wait before).
+    :func:`sheetsteer.nips.board.pose_plausible` accepts, and wait before).
     """
     if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(phi0)):
         return False

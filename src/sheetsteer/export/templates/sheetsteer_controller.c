@@ -288,7 +288,7 @@ const char *sheetsteer_mode_name(int mode)
 }
 
 /* before the sheet has begun: the screened view and the safe command of the situation
- * (sheetsteer.export.board.wait_command), held as the last command */
+ * (sheetsteer.nips.board.wait_command), held as the last command */
 static void ss_wait(sheetsteer_controller *ctl, double t_s, double m_in[SHEETSTEER_N_MEAS],
                     double cmd[SHEETSTEER_N_CMD], int *mode)
 {

@@ -22,7 +22,7 @@
  *       x0 - x_target) and restarts the mode machine in the initial mode; the laws then
  *       run on the sheet's own time t - t_s.  SHEETSTEER_OK; SHEETSTEER_BAD_MEASUREMENT
  *       for a start the scenario would refuse (not finite, |phi| >= 45 deg, a nip
- *       off the sheet: sheetsteer.export.board.pose_plausible) and SHEETSTEER_BAD_TIME
+ *       off the sheet: sheetsteer.nips.board.pose_plausible) and SHEETSTEER_BAD_TIME
  *       for a t_s that is not finite or before the last step: ctl is then unchanged.
  *       Without it, the first step after sheetsteer_init or sheetsteer_reset begins
  *       the sheet from its own measurement (x, y, phi of meas) at its own time; a step
