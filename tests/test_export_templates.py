@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from sheetsteer.export import c as export_c
-from sheetsteer.export import cloop, cobserver, csource, ctranslate, template
+from sheetsteer.export import cloop, cobserver, csensors, csource, ctranslate, template
 
 CC = shutil.which("cc") or shutil.which("gcc")
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2"]
@@ -58,6 +58,7 @@ def test_every_template_is_used_and_shipped():
     assert names == sorted([export_c.CONTROLLER_H, export_c.CONTROLLER_C, export_c.SOLVE_C,
                             export_c.REPLAY_C, export_c.PLANS_C, cloop.LOOP_H, cloop.LOOP_C,
                             csource.MODEL_H, csource.MODEL_C, "fmu.c", cobserver.OBSERVER_C,
+                            csensors.SENSORS_H, csensors.SENSORS_C,
                             *ctranslate.HELPERS.values()])
     data = tomllib.loads((ROOT / "pyproject.toml").read_text())
     globs = data["tool"]["setuptools"]["package-data"]["sheetsteer.export"]

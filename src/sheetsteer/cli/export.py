@@ -50,7 +50,8 @@ def register(sub) -> None:
         "commands and mode out), the rigid plant with its actuators and sensors (commands in, "
         "measurements out) or the closed loop of `simulate --rate`. Needs FMPy's FMI headers "
         "(pip install 'sheetsteer[fmu]').",
-        parents=[*_scenario_parents(), P.quiet_options("print nothing but errors")])
+        parents=[*_scenario_parents(), P.sensing_options(),
+                 P.quiet_options("print nothing but errors")])
     ef.add_argument("--kind", required=True, choices=("controller", "plant", "closed-loop",
                                                       "controller-sensors"),
                     help="what the FMU holds")

@@ -47,10 +47,14 @@ def _sensor_translator() -> Translator:
     return tr
 
 
-def loop_header() -> str:
-    """sheetsteer_loop.h: templates/sheetsteer_loop.h with the packed sensors' sizes."""
+def loop_header(edges: bool = False) -> str:
+    """sheetsteer_loop.h: templates/sheetsteer_loop.h with the packed sensors' sizes;
+    ``edges``: the plant gives the raw readings too (:mod:`sheetsteer.export.csensors`)
+    and the loop's controller steps on them."""
     return template.fill(LOOP_H, N_SENS=N_SENS, N_NOISE=N_NOISE, MAX_DELAY=MAX_DELAY,
-                         P_DELAY=measurement.P_DELAY, P_NOISE=measurement.P_NOISE)
+                         P_DELAY=measurement.P_DELAY, P_NOISE=measurement.P_NOISE,
+                         P_Q_ANGLE=measurement.P_Q_ANGLE, P_Q_STEER=measurement.P_Q_STEER,
+                         P_S_STEER=measurement.P_S_STEER, EDGES=int(edges))
 
 
 def loop_source() -> str:
@@ -60,8 +64,9 @@ def loop_source() -> str:
                          KERNELS="\n".join(f.source() for f in tr.functions))
 
 
-def sources() -> dict[str, str]:
-    return {LOOP_H: loop_header(), LOOP_C: loop_source()}
+def sources(edges: bool = False) -> dict[str, str]:
+    """sheetsteer_loop.h and .c (``edges``: :func:`loop_header`)."""
+    return {LOOP_H: loop_header(edges), LOOP_C: loop_source()}
 
 
 __all__ = ["LOOP_C", "LOOP_H", "MAX_DELAY", "loop_header", "loop_source", "sources"]

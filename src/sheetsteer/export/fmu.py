@@ -295,11 +295,15 @@ def variables(kind: str, pb) -> list[Var]:
                            f"plant_y(I)[{int(MEASURED[k])}] * {_num(_SCALE[col])}",
                            unit=_column_unit(col), description="measured " + col[5:],
                            variability="discrete"))
+    if has_plant and is_edges(sc):
+        out += _raw_outputs()
     if kind == "closed-loop":
         for k, col in enumerate(CMD_COLS):
             out.append(Var(col, "Float64", "output", f"I->loop.u[{k}] * {_num(_SCALE[col])}",
                            unit=_column_unit(col), description="command " + col[4:],
                            variability="discrete"))
+        if is_edges(sc):
+            out += _estimate_outputs()
     if has_ctl:
         out.append(Var("mode", "Int32", "output", "ctl_mode(I)",
                        description=f"the automaton's mode: 1..{len(export_c.MODES)} = "
@@ -415,12 +419,32 @@ def _sensor_variables() -> list[Var]:
         out.append(Var(col, "Float64", "output", f"ctl_u(I)[{k}] * {_num(_SCALE[col])}",
                        unit=_column_unit(col), description="command " + col[4:],
                        variability="discrete"))
-    for k, (col, f) in enumerate((("est_x_mm", 1.0), ("est_y_mm", 1.0),
-                                  ("est_phi_deg", math.degrees(1.0)))):
-        out.append(Var(col, "Float64", "output", f"ctl_estimate(I)[{k}] * {_num(f)}",
-                       unit=_column_unit(col), description="the observer's estimate of "
-                       + col[4:], variability="discrete"))
-    return out
+    return out + _estimate_outputs()
+
+
+def _estimate_outputs() -> list[Var]:
+    """The observer's estimate of the pose (``est_x_mm``, ``est_y_mm``, ``est_phi_deg``)."""
+    return [Var(col, "Float64", "output", f"ctl_estimate(I)[{k}] * {_num(f)}",
+                unit=_column_unit(col), description="the observer's estimate of " + col[4:],
+                variability="discrete")
+            for k, (col, f) in enumerate((("est_x_mm", 1.0), ("est_y_mm", 1.0),
+                                          ("est_phi_deg", math.degrees(1.0))))]
+
+
+def _raw_outputs() -> list[Var]:
+    """The plant's raw readings under ``sensing = "edges"`` (the controller-sensors kind's
+    inputs, in their order: :data:`sheetsteer.estimation.raw.RAW_COLUMNS`)."""
+    from sheetsteer.estimation.raw import RAW_COLUMNS
+
+    return [Var(col, "Float64", "output", f"plant_raw(I)[{k}]", unit=_raw_unit(col),
+                description="raw reading " + col[4:], variability="discrete")
+            for k, col in enumerate(RAW_COLUMNS)]
+
+
+def is_edges(sc) -> bool:
+    """The scenario's controller sees edge sensors (``sensing = "edges"``): the plant FMU
+    gives the raw readings, the closed loop's controller steps on them."""
+    return sc.sensing.sensing == "edges"
 
 
 def _raw_unit(col: str) -> str | None:
@@ -467,7 +491,17 @@ def sources(pb, kind: str, token: str | None = None) -> dict[str, str]:
     token = token or "{" + str(uuid.uuid4()) + "}"
     files = {k: v for k, v in export_c.sources(pb).items() if k != export_c.REPLAY_C}
     if kind not in CONTROLLER_KINDS:
-        files.update(cloop.sources())
+        edges = is_edges(pb.scenario)
+        files.update(cloop.sources(edges))
+        if edges:
+            from sheetsteer.export import csensors
+
+            sens, sizes = csensors.sources(pb, files[export_c.CONTROLLER_H])
+            model_h = files["sheetsteer_model.h"]
+            missing = [n for n in sorted(sizes) if f"}} ss_v{n};" not in model_h]
+            if missing:  # pragma: no cover - the observer's translation declares them
+                raise FmuError(f"the sensors' C needs vector types {missing}")
+            files.update(sens)
     header = (headers_dir() / "fmi3FunctionTypes.h").read_text()
     files[FMU_C] = fmu_source(kind, variables(kind, pb), token, header, pb.scenario)
     return files

@@ -116,6 +116,12 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
                                      skip=lambda args: all(a in library for a in args))
     lines += [f"    if (!({cond})) return bad(I, {checks.c_string('invalid parameters: ' + why)});"
               for cond, _, why in rels]
+    if kind not in ("controller", "controller-sensors") and sc.sensing.sensing == "edges":
+        rate = sc.sampled.control_rate_hz  # the sensors' scans and the observer's period
+        rule = checks.c_string(f"must be {rate:g} Hz under sensing = edges (the edge "
+                               "sensors' and the observer's period are fixed at export)")
+        lines.append(f"    if (!(I->rate_hz == {checks.cnum(rate)})) return out_of_range(I, "
+                     f'"control_rate_hz", {rule}, I->rate_hz);')
     step = ""
     if kind not in ("controller", "controller-sensors"):  # a step of more control periods
         # than one run may hold

@@ -170,9 +170,16 @@ static const double *plant_z(Inst *I) { return I->loop.plant.z; }
 static const double *plant_y(Inst *I) { return I->loop.y; }
 static fmi3Int32 ctl_mode(Inst *I) { return I->loop.mode; }
 static fmi3Int32 ctl_status(Inst *I) { return I->loop.status; }
+#if SS_EDGES
+static const double *plant_raw(Inst *I) { return I->loop.plant.raw; }
+static const double *ctl_estimate(Inst *I) { return sheetsteer_estimate(&I->loop.ctl); }
+#endif
 #else
 static const double *plant_z(Inst *I) { return I->plant.z; }
 static const double *plant_y(Inst *I) { return I->y; }
+#if SS_EDGES
+static const double *plant_raw(Inst *I) { return I->plant.raw; }
+#endif
 #endif
 
 /* 1 for an output: before the step mode, reading one builds the model from the parameters */

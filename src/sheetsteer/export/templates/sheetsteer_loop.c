@@ -85,6 +85,10 @@ int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_
     pl->fstate[0] = 0.0;
     pl->k = 0;
     ss_seed(pl, seed);
+#if SS_EDGES
+    ss_sensors_init(&pl->sens, sp[SS_P_Q_ANGLE], sp[SS_P_Q_STEER], sp[SS_P_S_STEER]);
+    for (i = 0; i < SS_N_RAW; ++i) pl->raw[i] = 0.0;
+#endif
     return 0;
 }
 
@@ -96,6 +100,15 @@ void ss_plant_measure(ss_plant *pl, double t, double y[SS_N_STATE])
     }
     ss_measure_kernel((double)pl->k, t, pl->z, pl->noise0, pl->sp, pl->hist, pl->frozen,
                       pl->fstate, y);
+#if SS_EDGES
+    {
+        double en[3 * SS_SENS_SCANS];
+        for (i = 0; i < 3 * SS_SENS_SCANS; ++i) {
+            en[i] = pl->sp[SS_P_NOISE] > 0.0 ? ss_gauss(pl) : 0.0;
+        }
+        ss_sensors_sample(&pl->sens, t, pl->z, en, pl->noise0, pl->raw);
+    }
+#endif
     ++pl->k;
 }
 
@@ -137,12 +150,20 @@ static int ss_loop_sample(ss_loop *lp)
     const double t = (double)lp->tick * lp->period;
     int st, mode;
     ss_plant_measure(&lp->plant, t, lp->y);
+#if SS_EDGES
+    {
+        sheetsteer_readings rd;
+        sheetsteer_readings_from_raw(lp->plant.raw, &rd);
+        st = sheetsteer_step_sensors(&lp->ctl, t, &rd, lp->u, &mode);
+    }
+#else
     {
         double meas[SHEETSTEER_N_MEAS];
         meas[0] = lp->y[0]; meas[1] = lp->y[1]; meas[2] = lp->y[2];
         meas[3] = lp->y[5]; meas[4] = lp->y[6]; meas[5] = lp->y[7]; meas[6] = lp->y[8];
         st = sheetsteer_step(&lp->ctl, t, meas, lp->u, &mode);
     }
+#endif
     lp->mode = mode;
     lp->status = st;
     if (st == SHEETSTEER_SINGULAR) ++lp->singular_samples;

@@ -6,6 +6,12 @@
 
 #include "sheetsteer_model.h"
 #include "sheetsteer_controller.h"
+/* 1: sensing = "edges": the plant also gives the raw readings (sheetsteer_sensors.h), and
+ * the loop's controller steps on them (sheetsteer_step_sensors, its observer inside) */
+#define SS_EDGES /* @@EDGES@@ */
+#if SS_EDGES
+#include "sheetsteer_sensors.h"
+#endif
 
 #define SS_N_SENS /* @@N_SENS@@ */
 #define SS_N_NOISE /* @@N_NOISE@@ */
@@ -13,6 +19,10 @@
 /* the delay and the noise switch in the packed sensors */
 #define SS_P_DELAY /* @@P_DELAY@@ */
 #define SS_P_NOISE /* @@P_NOISE@@ */
+/* the encoders' count and steering quanta and the steering noise in the packed sensors */
+#define SS_P_Q_ANGLE /* @@P_Q_ANGLE@@ */
+#define SS_P_Q_STEER /* @@P_Q_STEER@@ */
+#define SS_P_S_STEER /* @@P_S_STEER@@ */
 #define SS_N_Z (SS_N_STATE + 4)
 
 /* the plant with its actuators and sensors */
@@ -29,6 +39,10 @@ typedef struct {
     double spare;         /* the polar method's second draw */
     int has_spare;
     long k;               /* samples taken */
+#if SS_EDGES
+    ss_sensors sens;      /* the edge sensors and encoders */
+    double raw[SS_N_RAW]; /* the last sample's raw readings (samples.csv's raw_* order) */
+#endif
 } ss_plant;
 
 /* the closed loop: plant, controller, the held command */
@@ -50,7 +64,8 @@ typedef struct {
  * sp[P_NOISE] > 0) is seeded by seed */
 int ss_plant_init(ss_plant *pl, const double x0[SS_N_STATE], const double ap[SS_N_ACT],
                   const double sp[SS_N_SENS], double r, double b, unsigned long seed);
-/* the measurement at time t of the present state (the next sample) */
+/* the measurement at time t of the present state (the next sample); under SS_EDGES also
+ * the sample's raw readings into pl->raw */
 void ss_plant_measure(ss_plant *pl, double t, double y[SS_N_STATE]);
 /* n RK4 steps of h / n under the held command u */
 void ss_plant_advance(ss_plant *pl, const double u[SHEETSTEER_N_CMD], double h, long n);
