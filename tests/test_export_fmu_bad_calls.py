@@ -172,11 +172,22 @@ def test_sheetsteer_init_refuses_each_field_and_names_it(tmp_path):
 
 
 # --- the FMUs through FMPy ---------------------------------------------------------------------
+#: the kinds whose C follows the scenario's sensing (under "edges": the plant's raw readings,
+#: the closed loop's observer); their edge-sensing FMUs are keyed KIND-edges
+EDGE_KINDS = ("plant", "closed-loop")
+
+
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
+    """Every kind of the paper scenario at 2 kHz, and (in a folder of their own, under the
+    same file names, for tests/fmu_bad_calls.py) the edge-sensing plant and closed loop."""
     d = tmp_path_factory.mktemp("fmus")
     pb = Problem.from_scenario(paper_scenario(control_rate_hz=RATE))
-    return {k: fmu.write_fmu(pb, k, d / f"{k}.fmu") for k in fmu.KINDS}
+    out = {k: fmu.write_fmu(pb, k, d / f"{k}.fmu") for k in fmu.KINDS}
+    e = tmp_path_factory.mktemp("fmus-edges")
+    pb = Problem.from_scenario(paper_scenario(control_rate_hz=RATE, sensing="edges"))
+    out |= {f"{k}-edges": fmu.write_fmu(pb, k, e / f"{k}.fmu") for k in EDGE_KINDS}
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -213,9 +224,10 @@ class Slave:
         return self.fmu.getFloat64([self.vr[n] for n in self.vr if self.type[n] == "Float64"])
 
 
+@pytest.mark.parametrize("sensing", ["", "-edges"])
 @pytest.mark.parametrize("case", list(fmu_bad_calls.CASES))
-def test_each_bad_call_is_refused(case, fmus):
-    assert fmu_bad_calls.run(case, fmus["closed-loop"].parent) == "refused"
+def test_each_bad_call_is_refused(case, sensing, fmus):
+    assert fmu_bad_calls.run(case, fmus["closed-loop" + sensing].parent) == "refused"
 
 
 @pytest.mark.parametrize("name, value, kind", [
@@ -224,6 +236,12 @@ def test_each_bad_call_is_refused(case, fmus):
     ("r_mm", math.nan, "plant"), ("control_rate_hz", 100.0, "plant"),
     ("phi0_deg", 45.0, "plant"), ("delay_samples", 65, "plant"),
     ("steer_limit_rad", 2.0, "closed-loop"), ("phi_target_rad", 0.6, "closed-loop"),
+    # under sensing = edges: the same checks, the sensors' quanta, and the export's rate
+    ("r_mm", math.nan, "plant-edges"), ("encoder_quantum_rad", math.nan, "plant-edges"),
+    ("steer_quantum_rad", -1e-3, "plant-edges"), ("control_rate_hz", 4000.0, "plant-edges"),
+    ("x0_mm", 500.0, "closed-loop-edges"), ("steer_servo", 0.0, "closed-loop-edges"),
+    ("control_rate_hz", 1e300, "closed-loop-edges"),
+    ("control_rate_hz", 1500.0, "closed-loop-edges"),
 ])
 def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     """fmi3ExitInitializationMode refuses (fmi3Error) and the log names the variable; the
@@ -245,8 +263,9 @@ def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     s.fmu.freeInstance()
 
 
-def test_a_non_finite_command_input_is_refused_and_the_old_value_kept(unzipped):
-    s = Slave(unzipped, "plant")
+@pytest.mark.parametrize("kind", ["plant", "plant-edges"])
+def test_a_non_finite_command_input_is_refused_and_the_old_value_kept(kind, unzipped):
+    s = Slave(unzipped, kind)
     s.fmu.enterInitializationMode(startTime=0.0)
     s.fmu.exitInitializationMode()
     s.set("cmd_theta1_ddot_rad_s2", 5.0)
@@ -280,8 +299,9 @@ def test_a_non_finite_measurement_is_taken_and_screened_by_the_controller(unzipp
     s.fmu.freeInstance()
 
 
-def test_wrong_state_calls_are_refused_with_a_message(unzipped):
-    s = Slave(unzipped, "plant")
+@pytest.mark.parametrize("kind", ["plant", "plant-edges"])
+def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
+    s = Slave(unzipped, kind)
     for call in (lambda: s.fmu.doStep(0.0, 1e-3), s.fmu.exitInitializationMode,
                  s.fmu.terminate):
         with pytest.raises(FMICallException):
@@ -334,10 +354,12 @@ class FmiMachine(RuleBasedStateMachine):
     succeeds exactly when the model says it may, and leaves the state the model predicts."""
 
     folder: dict = {}
+    kind = "closed-loop"
+    good, bad_values = GOOD, BAD
 
     @initialize()
     def start(self):
-        self.s = Slave(self.folder, "closed-loop")
+        self.s = Slave(self.folder, self.kind)
         self.state, self.bad, self.t = IN, set(), 0.0
 
     def teardown(self):
@@ -355,7 +377,7 @@ class FmiMachine(RuleBasedStateMachine):
 
     @rule(name=st.sampled_from(sorted(GOOD)), good=st.booleans(), k=st.integers(0, 2))
     def set_parameter(self, name, good, k):
-        vals = GOOD[name] if good else BAD[name]
+        vals = self.good[name] if good else self.bad_values[name]
         if self._call(self.state in (IN, INIT), self.s.set, name, vals[k % len(vals)]):
             (self.bad.discard if good else self.bad.add)(name)
 
@@ -405,8 +427,16 @@ class FmiMachine(RuleBasedStateMachine):
             assert t == pytest.approx(self.t, abs=1e-12)
 
 
-def _run_machine(unzipped, n: int) -> None:
+#: under sensing = "edges" the rate is the export's: another is a bad value
+EDGE_GOOD = {**GOOD, "control_rate_hz": [RATE]}
+EDGE_BAD = {**BAD, "control_rate_hz": [*BAD["control_rate_hz"], *GOOD["control_rate_hz"]]}
+
+
+def _run_machine(unzipped, n: int, kind: str = "closed-loop") -> None:
     FmiMachine.folder = unzipped
+    FmiMachine.kind = kind
+    edges = kind.endswith("-edges")
+    FmiMachine.good, FmiMachine.bad_values = (EDGE_GOOD, EDGE_BAD) if edges else (GOOD, BAD)
     case = FmiMachine.TestCase
     case.settings = settings(max_examples=n, stateful_step_count=25, deadline=None,
                              derandomize=True, database=None,
@@ -414,16 +444,18 @@ def _run_machine(unzipped, n: int) -> None:
     case().runTest()
 
 
-def test_random_call_sequences_follow_the_fmi_state_machine(unzipped):
+@pytest.mark.parametrize("kind", ["closed-loop", "closed-loop-edges"])
+def test_random_call_sequences_follow_the_fmi_state_machine(kind, unzipped):
     """Seeded (derandomized) sequences of 25 calls, 40 of them: a few seconds."""
-    _run_machine(unzipped, 40)
+    _run_machine(unzipped, 40, kind)
 
 
 @pytest.mark.slow
 @pytest.mark.fuzz
-def test_random_call_sequences_long_run(unzipped):
+@pytest.mark.parametrize("kind", ["closed-loop", "closed-loop-edges"])
+def test_random_call_sequences_long_run(kind, unzipped):
     """The same machine over 2000 sequences (``pytest -m fuzz``)."""
-    _run_machine(unzipped, 2000)
+    _run_machine(unzipped, 2000, kind)
 
 
 # --- under AddressSanitizer and UndefinedBehaviorSanitizer ------------------------------------
@@ -519,12 +551,13 @@ int main(void)
 
 
 @needs_cc
-@pytest.mark.parametrize("kind", fmu.KINDS)
-def test_bad_calls_under_the_sanitizers(kind, tmp_path):
+@pytest.mark.parametrize("kind, sensing", [*((k, "ideal") for k in fmu.KINDS),
+                                           *((k, "edges") for k in EDGE_KINDS)])
+def test_bad_calls_under_the_sanitizers(kind, sensing, tmp_path):
     """The C library and the FMU entry points, called with bad and good arguments from C,
     built with -fsanitize=address,undefined (leak detection on): every call gives its
     status, nothing is reported, the run ends normally."""
-    pb = Problem.from_scenario(paper_scenario(control_rate_hz=RATE))
+    pb = Problem.from_scenario(paper_scenario(control_rate_hz=RATE, sensing=sensing))
     token = "{11111111-2222-3333-4444-555555555555}"
     for name, text in fmu.sources(pb, kind, token).items():
         (tmp_path / name).write_text(text)
