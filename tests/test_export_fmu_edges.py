@@ -328,3 +328,85 @@ def test_export_fmu_takes_sensing_edges_on_the_command_line(tmp_path, capsys):
     assert main(["export", "fmu", "--kind", "closed-loop", "--observer", "luenberger",
                  "--out", str(tmp_path / "c.fmu")]) == 2
     assert "--sensing edges" in capsys.readouterr().err and not (tmp_path / "c.fmu").exists()
+
+
+def _pixel_moments(v: float, lo: float, pitch: float, sigma: float) -> tuple[float, float]:
+    """Mean and variance of one scan, the pixel centre of v + sigma Z (Z standard normal)
+    on pixels of ``pitch`` from ``lo``: summed over the pixels by the normal law."""
+    def cdf(z):
+        return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+    j0 = math.floor((v - lo) / pitch)
+    m1 = m2 = 0.0
+    for j in range(j0 - 12, j0 + 13):
+        prob = cdf((lo + pitch * (j + 1) - v) / sigma) - cdf((lo + pitch * j - v) / sigma)
+        c = lo + pitch * (j + 0.5)
+        m1 += prob * c
+        m2 += prob * c * c
+    return m1, m2 - m1 * m1
+
+
+def test_noisy_edge_readings_have_the_scan_noise_law(tmp_path):
+    """With ``sensor_noise``, at rest, 4000 readings of each edge sensor: their mean and
+    standard deviation are the law of the mean of n pixel-quantized scans of the crossing
+    plus N(0, edge_noise^2), computed here pixel by pixel (n = 2 or 3 in turn, so the
+    variance is the scan's times E[1/n] = 5/12); consecutive readings are uncorrelated.
+    Bounds: 4 standard errors of 4000 samples (the mean: 4 s / sqrt(n); the standard
+    deviation: 4 s / sqrt(2 n), 4.5 %)."""
+    sc = paper_scenario(**EDGES, sensor_noise=True)
+    path = fmu.write_fmu(Problem.from_scenario(sc), "plant", tmp_path / "noisy.fmu")
+    x0, y0, phi = 5.0, 3.0, math.radians(2.0)
+    se = sc.sensing
+    pitch, sigma = 1e-3 * se.edge_pixel_um, 1e-3 * se.edge_noise_um
+    lo_side = se.side_sensor_y_mm - se.side_fov_mm / 2
+    p = Slave(path)
+    p.start(x0_mm=x0, y0_mm=y0, phi0_deg=2.0)
+    n = 4000
+    names = ("raw_side1_mm", "raw_side2_mm", "raw_side1_scans")
+    rows = []
+    for k in range(n + 1):
+        rows.append(p.f(names))
+        p.fmu.doStep(k * T, T)
+    p.close()
+    rows = np.array(rows[1:])  # k = 0 reads one scan
+    assert np.mean(1.0 / rows[:, 2]) == pytest.approx(5.0 / 12.0, abs=1e-12)
+    for col, xs in ((0, se.side_sensor_x1_mm), (1, se.side_sensor_x2_mm)):
+        v = y0 + math.tan(phi) * (xs - x0) - (sc.sheet_width_mm / 2) / math.cos(phi)
+        mean, var = _pixel_moments(v, lo_side, pitch, sigma)
+        sd = math.sqrt(var * 5.0 / 12.0)
+        got = rows[:, col]
+        assert abs(got.mean() - mean) <= 4 * sd / math.sqrt(n), (col, got.mean(), mean)
+        assert abs(got.std() / sd - 1.0) <= 4 / math.sqrt(2 * n), (col, got.std(), sd)
+        lag = np.corrcoef(got[1:], got[:-1])[0, 1]
+        assert abs(lag) <= 4 / math.sqrt(n), lag
+
+
+#: sensing variants: the observer, the speed interface, the coarse encoders, the faults
+VARIANTS = {
+    "luenberger": dict(observer="luenberger"),
+    "window": dict(encoder_speed="window"),
+    "edge_timing": dict(encoder_speed="edge_timing"),
+    "counts_4096": dict(encoder_counts_per_rev=4096),
+    "stuck side1": dict(edge_fault_sensor=1, edge_fault="stuck", edge_fault_at_s=0.5,
+                        edge_fault_for_s=0.5),
+    "blackout": dict(sheet_sensor_blackout_at_s=0.5, sheet_sensor_blackout_for_s=0.05),
+}
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_closed_loop_on_edges_variants_are_simulate(variant, tmp_path):
+    """Each variant's translated sensors and observer in the closed-loop FMU: the mode at
+    every sample, the estimate to 1e-9 mm and the final pose to 1e-6 mm of ``simulate``
+    (3 s runs)."""
+    sc = paper_scenario(**EDGES, t_end_s=3.0, **VARIANTS[variant])
+    path = fmu.write_fmu(Problem.from_scenario(sc), "closed-loop", tmp_path / "v.fmu")
+    r = simulate_fmu(str(path), output_interval=T, output=["x_mm", "y_mm", "phi_deg", "mode",
+                                                           "est_x_mm"])
+    res = simulate(sc)
+    x = res.hybrid.x[-1]
+    assert abs(r["x_mm"][-1] - x[S.X]) <= POSE_TOL_MM
+    assert abs(r["y_mm"][-1] - x[S.Y]) <= POSE_TOL_MM
+    assert abs(math.radians(r["phi_deg"][-1]) - x[S.PHI]) * 100.0 <= POSE_TOL_MM
+    assert np.array_equal(r["mode"], res.samples[:, 1] + 1)
+    np.testing.assert_allclose(r["est_x_mm"], res.estimates["estimate"][:, 0], rtol=0.0,
+                               atol=1e-9)
