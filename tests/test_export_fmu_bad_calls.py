@@ -257,7 +257,7 @@ def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     s.fmu.reset()
     s.fmu.enterInitializationMode(startTime=0.0)
     s.fmu.exitInitializationMode()
-    s.fmu.doStep(0.0, 1e-3)
+    s.fmu.doStep(0.0, 1.0 / RATE)  # one control period (the edge-sensing plant's step)
     assert np.all(np.isfinite(s.outputs()))
     s.fmu.terminate()
     s.fmu.freeInstance()
@@ -273,7 +273,7 @@ def test_a_non_finite_command_input_is_refused_and_the_old_value_kept(kind, unzi
         s.set("cmd_theta1_ddot_rad_s2", math.inf)
     assert any("cmd_theta1_ddot_rad_s2" in m and "finite" in m for m in s.log), s.log
     assert s.fmu.getFloat64([s.vr["cmd_theta1_ddot_rad_s2"]]) == [5.0]
-    s.fmu.doStep(0.0, 1e-3)  # still usable
+    s.fmu.doStep(0.0, 1.0 / RATE)  # still usable
     s.fmu.terminate()
     s.fmu.freeInstance()
 
@@ -319,10 +319,14 @@ def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
         s.fmu.doStep(0.0, 1e9)  # more control periods than one run may hold
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.5, 1e-3)  # not the current time
-    s.fmu.doStep(0.0, 1e-3)
+    if kind.endswith("-edges"):  # its sensors sample once per control period
+        with pytest.raises(FMICallException):
+            s.fmu.doStep(0.0, 2.0 / RATE)
+        assert "communicationStepSize must be 1 / control_rate_hz" in s.log[-1], s.log
+    s.fmu.doStep(0.0, 1.0 / RATE)
     s.fmu.terminate()
     with pytest.raises(FMICallException):
-        s.fmu.doStep(1e-3, 1e-3)
+        s.fmu.doStep(1.0 / RATE, 1e-3)
     s.outputs()  # reading after terminate is allowed
     s.fmu.freeInstance()
 

@@ -32,6 +32,14 @@ Three kinds, each a zip with ``modelDescription.xml``, the C sources
   controller builds from its first measurement (as a board does); outputs the
   true state, the measurements, the commands and ``mode``.
 
+Under ``sensing = "edges"`` (:func:`is_edges`) the plant and the closed loop hold the
+edge sensors and encoders too (:mod:`sheetsteer.export.csensors`, translated from the
+sensing kernels): the plant outputs each communication point's raw readings (``raw_*``,
+the controller-sensors kind's inputs in their order), and the closed loop's controller
+steps on them (``sheetsteer_step_sensors``, its observer inside; outputs also the raw
+readings and ``est_*``), as ``simulate --sensing edges`` does.  Their sensors' scans and
+the observer's period are the export's: ``control_rate_hz`` must stay the exported rate.
+
 Time inside every kind is counted from the start time the importer gives
 (``fmi3EnterInitializationMode``): the maneuver starts there.
 

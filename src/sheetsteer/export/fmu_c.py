@@ -129,6 +129,11 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
                 "        log_msg(I, fmi3Error, \"fmi3DoStep: communicationStepSize covers more "
                 "control periods than one run may hold\");\n        return fmi3Error;\n    }")
         assert "ss_f_output_rows_margin" in kernels
+        if kind == "plant" and sc.sensing.sensing == "edges":  # one sensor sample a period
+            step += ("\n    if (!(fabs(h * I->rate_hz - 1.0) <= 1e-9)) {\n        log_msg(I, "
+                     "fmi3Error, \"fmi3DoStep: under sensing = edges the plant samples its "
+                     "sensors once per control period: communicationStepSize must be "
+                     "1 / control_rate_hz\");\n        return fmi3Error;\n    }")
     return "\n".join(lines), kernels, step
 
 
