@@ -123,17 +123,22 @@ def test_validate_fmu_reports_nothing(fmus):
         assert not any(n.endswith("fmi3Functions.h") for n in names)
 
 
+def build_strict(path: Path, d: Path) -> None:
+    """The FMU's sources/ built in ``d`` with the strict flags of the C export, against
+    FMPy's FMI headers: no error, no warning."""
+    with zipfile.ZipFile(path) as z:
+        z.extractall(d)
+    srcs = sorted(str(p) for p in (d / "sources").glob("*.c"))
+    proc = subprocess.run([CC, *fmu.BUILD_FLAGS, "-Wextra", "-Werror", "-pedantic",
+                           f"-I{fmu.headers_dir()}", *srcs, "-lm", "-o", str(d / "x.so")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+
+
 def test_fmu_sources_compile_warning_free(fmus, tmp_path):
     """sources/ builds with the strict flags of the C export, against FMPy's FMI headers."""
     for kind, path in fmus.items():
-        d = tmp_path / kind
-        with zipfile.ZipFile(path) as z:
-            z.extractall(d)
-        srcs = sorted(str(p) for p in (d / "sources").glob("*.c"))
-        proc = subprocess.run([CC, *fmu.BUILD_FLAGS, "-Wextra", "-Werror", "-pedantic",
-                               f"-I{fmu.headers_dir()}", *srcs, "-lm", "-o", str(d / "x.so")],
-                              capture_output=True, text=True)
-        assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+        build_strict(path, tmp_path / kind)
 
 
 def test_every_controller_parameter_is_an_fmu_parameter(fmus):

@@ -18,16 +18,16 @@ from __future__ import annotations
 
 import math
 import shutil
-import subprocess
+import sys
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 pytest.importorskip("fmpy")
-from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi3 import FMU3Slave  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 from sheetsteer import paper_scenario, simulate  # noqa: E402
@@ -36,6 +36,9 @@ from sheetsteer.estimation.raw import RAW_COLUMNS  # noqa: E402
 from sheetsteer.export import fmu  # noqa: E402
 from sheetsteer.model.state import S  # noqa: E402
 from sheetsteer.problem import Problem  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+import test_export_fmu as fmu_slave  # noqa: E402
 
 CC = shutil.which("cc") or shutil.which("gcc")
 pytestmark = pytest.mark.skipif(CC is None, reason="no C compiler (cc or gcc) on this machine")
@@ -72,37 +75,18 @@ def reference(sc):
     return simulate(sc)
 
 
-class Slave:
-    """One instance through FMPy's FMI 3.0 API, variables by name."""
+class Slave(fmu_slave.Slave):
+    """One instance through FMPy's FMI 3.0 API (tests/test_export_fmu.py's), its variables
+    read and written in lists of names."""
 
     def __init__(self, path, log: list | None = None) -> None:
-        self.md = read_model_description(str(path))
-        self.dir = extract(str(path))
-        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.fmu = FMU3Slave(guid=self.md.guid, unzipDirectory=self.dir, instanceName="s",
-                             modelIdentifier=self.md.coSimulation.modelIdentifier)
-        cb = None
-        if log is not None:
-            def cb(env, status, category, message):
-                log.append(message.decode())
-        self.fmu.instantiate(logMessage=cb)
+        super().__init__(path, "s", log)
 
-    def start(self, **params):
-        self.fmu.enterInitializationMode(startTime=0.0)
-        for k, v in params.items():
-            self.fmu.setFloat64([self.vr[k]], [float(v)])
-        self.fmu.exitInitializationMode()
-
-    def f(self, names):
+    def get(self, names):
         return np.array(self.fmu.getFloat64([self.vr[n] for n in names]))
 
     def put(self, names, values):
         self.fmu.setFloat64([self.vr[n] for n in names], [float(v) for v in values])
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.dir, ignore_errors=True)
 
 
 def cosimulate(fmus, n: int):
@@ -113,18 +97,18 @@ def cosimulate(fmus, n: int):
     ctl.start()
     raws, modes, ests = [], [], []
     for k in range(n + 1):
-        raw = plant.f(RAW_COLUMNS)
+        raw = plant.get(RAW_COLUMNS)
         ctl.put(RAW_COLUMNS, raw)
-        u = ctl.f(fmu.CMD_COLS)
+        u = ctl.get(fmu.CMD_COLS)
         raws.append(raw)
         modes.append(ctl.fmu.getInt32([ctl.vr["mode"]])[0])
-        ests.append(ctl.f(EST))
+        ests.append(ctl.get(EST))
         if k == n:
             break
         plant.put(fmu.CMD_COLS, u)
         plant.fmu.doStep(k * T, T)
         ctl.fmu.doStep(k * T, T)
-    pose = plant.f(("x_mm", "y_mm", "phi_deg"))
+    pose = plant.get(("x_mm", "y_mm", "phi_deg"))
     plant.close()
     ctl.close()
     return np.array(raws), np.array(modes), np.array(ests), pose
@@ -155,14 +139,7 @@ def test_the_edge_fmus_validate_and_connect(fmus):
 
 def test_the_edge_fmu_sources_compile_warning_free(fmus, tmp_path):
     for kind in ("plant", "closed-loop"):
-        d = tmp_path / kind
-        with zipfile.ZipFile(fmus[kind]) as z:
-            z.extractall(d)
-        srcs = sorted(str(p) for p in (d / "sources").glob("*.c"))
-        proc = subprocess.run([CC, *fmu.BUILD_FLAGS, "-Wextra", "-Werror", "-pedantic",
-                               f"-I{fmu.headers_dir()}", *srcs, "-lm", "-o", str(d / "x.so")],
-                              capture_output=True, text=True)
-        assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+        fmu_slave.build_strict(fmus[kind], tmp_path / kind)
 
 
 def test_cosimulation_is_the_compiled_loop_on_edges(cosim, reference):
@@ -230,7 +207,7 @@ def test_edge_readings_are_the_hand_computed_crossings(fmus, sc):
         t = k * T
         scans = _scans(t_prev, t, se.edge_line_rate_hz, k == 0)
         for name, v in want.items():
-            got = p.f([f"raw_{name}_{c}" for c in ("mm", "valid", "age_s", "scans")])
+            got = p.get([f"raw_{name}_{c}" for c in ("mm", "valid", "age_s", "scans")])
             pixel = starts[name] + pitch * (math.floor((v - starts[name]) / pitch) + 0.5)
             assert got[0] == pytest.approx(pixel, abs=1e-9), (k, name)
             assert abs(got[0] - v) <= pitch / 2 + 1e-12
@@ -255,7 +232,7 @@ def test_encoder_readings_are_the_hand_computed_counts_and_angles(fmus, sc):
     for k in range(1, 201):
         p.fmu.doStep((k - 1) * T, T)
         t = k * T
-        c1, c2, s1, s2 = p.f(("raw_wheel1_count", "raw_wheel2_count", "raw_steer1_rad",
+        c1, c2, s1, s2 = p.get(("raw_wheel1_count", "raw_wheel2_count", "raw_steer1_rad",
                               "raw_steer2_rad"))
         theta = 0.5 * a * t * t
         # a count boundary within rounding of the angle may fall either way
@@ -312,7 +289,7 @@ def test_the_rate_is_fixed_at_export_under_edges(fmus):
         s.fmu.reset()
         s.start()
         s.fmu.doStep(0.0, T)
-        assert np.all(np.isfinite(s.f(("x_mm", "raw_lead_mm"))))
+        assert np.all(np.isfinite(s.get(("x_mm", "raw_lead_mm"))))
         s.close()
 
 
@@ -365,7 +342,7 @@ def test_noisy_edge_readings_have_the_scan_noise_law(tmp_path):
     names = ("raw_side1_mm", "raw_side2_mm", "raw_side1_scans")
     rows = []
     for k in range(n + 1):
-        rows.append(p.f(names))
+        rows.append(p.get(names))
         p.fmu.doStep(k * T, T)
     p.close()
     rows = np.array(rows[1:])  # k = 0 reads one scan
