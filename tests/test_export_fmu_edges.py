@@ -387,3 +387,39 @@ def test_closed_loop_on_edges_variants_are_simulate(variant, tmp_path):
     assert np.array_equal(r["mode"], res.samples[:, 1] + 1)
     np.testing.assert_allclose(r["est_x_mm"], res.estimates["estimate"][:, 0], rtol=0.0,
                                atol=1e-9)
+
+
+def test_closed_loop_on_noisy_edges_registers_within_spec(tmp_path):
+    """With the scan noise, the steering noise and the state noise drawn by the FMU's own
+    generator (seeds 0, 1, 2): the sheet ends within the spec, in the at-rest modes."""
+    sc = paper_scenario(**EDGES, sensor_noise=True)
+    path = fmu.write_fmu(Problem.from_scenario(sc), "closed-loop", tmp_path / "noisy.fmu")
+    finals = []
+    for seed in range(3):
+        r = simulate_fmu(str(path), output_interval=T, start_values={"sensor_seed": seed},
+                         output=["x_mm", "y_mm", "phi_deg", "mode", "raw_side1_mm"])
+        assert abs(r["x_mm"][-1] - sc.x_target_mm) <= sc.spec.final_pos_tol_mm, seed
+        assert abs(r["y_mm"][-1] - sc.y_target_mm) <= sc.spec.final_pos_tol_mm, seed
+        assert abs(r["phi_deg"][-1] - sc.phi_target_deg) <= sc.spec.final_phi_tol_deg, seed
+        assert r["mode"][-1] in (4, 5), seed
+        finals.append(tuple(r["raw_side1_mm"][-100:]))
+    assert len(set(finals)) > 1  # the seeds draw other noise
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "issue 18 item 1, open (as tests/test_export_observer_replay.py's on-the-fly replay): "
+    "on the fly under edge sensing the sampled loops build the reference from the true "
+    "start while the C library begins the sheet from its first estimate; the FMU holds the "
+    "library, so its final pose differs from simulate's (1.1e-3 mm in x, 3.1e-3 mm in y, "
+    "5.1e-4 rad; the modes agree)"))
+def test_closed_loop_on_edges_on_the_fly_is_simulate(tmp_path):
+    from sheetsteer.scenario import on_the_fly_scenario
+
+    sc = on_the_fly_scenario(500.0, y0_mm=3.0, phi0_deg=1.0, **EDGES)
+    path = fmu.write_fmu(Problem.from_scenario(sc), "closed-loop", tmp_path / "otf.fmu")
+    r = simulate_fmu(str(path), output_interval=T, output=["x_mm", "y_mm", "phi_deg", "mode"])
+    res = simulate(sc)
+    x = res.hybrid.x[-1]
+    assert np.array_equal(r["mode"], res.samples[:, 1] + 1)
+    assert abs(r["x_mm"][-1] - x[S.X]) <= POSE_TOL_MM
+    assert abs(r["y_mm"][-1] - x[S.Y]) <= POSE_TOL_MM
