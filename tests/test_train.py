@@ -145,10 +145,10 @@ def test_an_interrupted_train_resumes_to_the_same_table(tmp_path, monkeypatch):
                        workers=0, chunk_size=3)
     real = train_sheets.sheet_row
 
-    def stop_at_five(b, t, length, seed, k):
+    def stop_at_five(b, t, length, seed, k, onboard_library=None):
         if k == 5:
             raise KeyboardInterrupt
-        return real(b, t, length, seed, k)
+        return real(b, t, length, seed, k, onboard_library)
 
     monkeypatch.setattr(train_sheets, "sheet_row", stop_at_five)
     out = tmp_path / "r.parquet"

@@ -125,7 +125,11 @@ def fingerprint(sc: Scenario, box: Box) -> dict:
     them), the planner's limit fraction and skew bound, the target, the sheet,
     the process speed (and on the fly the time budget t_end_s), the grid, the
     box, the layout version and a hash of the planner's sources.  Nothing else
-    (gains, switching, sensing) enters the tables.
+    (gains, switching, sensing) enters the tables.  The hash of all of them
+    names the cache file; on the fly :meth:`Library.check` accepts a scenario
+    that differs in the target's x (the frame) and the time budget, which the
+    plans are invariant to (see there): a train builds one library, from its
+    nominal sheet, and plans every sheet from it.
     """
     a, m, ref = sc.actuators, sc.mechanism, sc.reference
     fly = ref.process_speed_mm_s > 0
@@ -219,8 +223,49 @@ class Library:
         """Size of the static table [bytes] (float64)."""
         return int(self.packed.nbytes)
 
+    @property
+    def on_the_fly(self) -> bool:
+        """Whether the library plans on the fly (process speed > 0)."""
+        return self.fingerprint["process_speed_mm_s"] > 0
+
+    @property
+    def x_reach_mm(self) -> float:
+        """How far the box's first axis reaches from the target [mm], max(|low|, |high|):
+        on the fly, the largest frame shift :func:`frame_shift_mm` may span."""
+        return max(abs(self.box.dx_mm[0]), abs(self.box.dx_mm[1]))
+
     def check(self, sc: Scenario) -> None:
         """Refuse a scenario the tables were not built for.
+
+        Every entry of :func:`fingerprint` must match, except on the fly two that
+        the tables do not depend on:
+
+        * ``x_target_mm``, the frame.  On the fly the library's axes are offsets
+          from the target on the schedule, and a scenario whose target lies s mm
+          from the library's is planned in the library's frame: from its start
+          shifted by -s, the table shifted back by +s (:meth:`frame_shift_mm`,
+          :func:`shift_table`, done by
+          :func:`sheetsteer.planning.onboard.plan_onboard`).  This is what the
+          exported C controller does for every sheet (its start carries the
+          timing error x0 - x_target of the one exported target).  The shifted
+          plan ends exactly on the scenario's own target; its path is the
+          kinematics' with the nips' line s mm off (the sheet's lateral rate
+          has a term omega x: on the true kinematics the plan's inputs miss the
+          lateral target by s times the skew change, -s phi0, which the
+          tracking law takes up).  A shift beyond the box's reach (:attr:`x_reach_mm`) is
+          a fallback (``OUTSIDE_BOX``), not an error.
+        * ``t_max_s``, the time budget ``t_end_s``.  On the fly the plans
+          minimize the travel v T, i.e. their duration, under T <= budget, so a
+          node's optimum does not depend on the budget it was solved under
+          (the NLP's first guess does, its solution to the solver's tolerance);
+          the budget only decides which nodes have a plan (none where the least
+          T exceeds it).  A
+          scenario with a shorter budget may therefore be given a plan that
+          does not fit it: :func:`~sheetsteer.planning.onboard.plan_onboard`
+          refuses a plan longer than the scenario's own ``t_end_s`` (status
+          ``WINDOW``, the paper's reference instead).  With a longer budget the
+          library's planless nodes stay planless (a ``NO_NODE_PLAN`` fallback
+          where a plan might exist): conservative, never infeasible.
 
         Raises
         ------
@@ -228,11 +273,31 @@ class Library:
             Naming the first parameter that differs and both values.
         """
         fp = fingerprint(sc, self.box)
+        free = ("x_target_mm", "t_max_s") if self.on_the_fly else ()
         for key, built in self.fingerprint.items():
-            if fp.get(key) != built:
+            if key not in free and fp.get(key) != built:
                 raise ConfigError(
                     f"the on-board plan library {self.hash} was built for {key} = {built!r}, "
                     f"the scenario has {fp.get(key)!r}: rebuild it for the new value")
+
+    def frame_shift_mm(self, sc: Scenario) -> float:
+        """s = the scenario's x_target_mm less the library's [mm] (0 rest to rest, where
+        :meth:`check` requires the same target); see :meth:`check`."""
+        return float(sc.x_target_mm - self.fingerprint["x_target_mm"]) if self.on_the_fly \
+            else 0.0
+
+
+def shift_table(table: np.ndarray, shift_mm: float) -> np.ndarray:
+    """A reference table (:mod:`sheetsteer.control.plan_reference`) moved ``shift_mm``
+    along x: every knot's x value plus the shift (a copy; slopes, curvatures, steering
+    and wheel columns unchanged)."""
+    from sheetsteer.control import plan_reference as tab
+
+    out = np.array(table, dtype=float)
+    if shift_mm != 0.0:
+        n = int(out[0])
+        out[tab.HEADER + tab.COL_X:tab.HEADER + n * tab.N_COLS:tab.N_COLS] += shift_mm
+    return out
 
 
 def pack(sc: Scenario, box: Box, ok_mask: np.ndarray, T: np.ndarray, U: np.ndarray) -> np.ndarray:

@@ -105,6 +105,15 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     start : (x0 [mm], y0 [mm], phi0 [rad]), optional
         The pose the controller sees at the start.
 
+    On the fly ``lib`` may have been built for another target x (a train's
+    nominal sheet, :meth:`Library.check`): the start is planned in the
+    library's frame, shifted by -s (s = :meth:`Library.frame_shift_mm`), and
+    the table shifted back by +s (:func:`~sheetsteer.planning.library.shift_table`),
+    so that it ends on the scenario's own target; a shift beyond the box's
+    reach is ``OUTSIDE_BOX``.  A plan longer than the scenario's ``t_end_s``
+    (its time budget: on a train, the sheet's own window) is not tracked:
+    ``WINDOW``.
+
     Raises
     ------
     ConfigError
@@ -116,6 +125,11 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
         lib.check(sc)
     if start is None:
         start = (sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg))
+    shift = lib.frame_shift_mm(sc)
+    if abs(shift) > lib.x_reach_mm:
+        return OnboardResult(OnboardStatus.OUTSIDE_BOX, None, math.nan, 0.0, 0, 0.0,
+                             lib.hash, lib)
+    start = (start[0] - shift, start[1], start[2])
     n = libmod.N_INTERVALS
     U, jac = np.zeros(4 * n), np.zeros(9)
     table = np.zeros(table_size(n, libmod.PER_INTERVAL))
@@ -127,13 +141,16 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     status, T, worst, shots = fn(*args)
     wall = time.perf_counter() - t0
     st = OnboardStatus(int(status))
+    if st is OnboardStatus.PLANNED and not T <= sc.t_end_s:
+        st = OnboardStatus.WINDOW
     planned = st is OnboardStatus.PLANNED
     n_knots = int(table[0]) if planned else 0
     from sheetsteer.control import plan_reference as tab
 
-    return OnboardResult(st, table[:tab.HEADER + n_knots * tab.N_COLS].copy() if planned else None,
-                         float(T) if planned else math.nan, float(worst), int(shots), wall,
-                         lib.hash, lib)
+    out = libmod.shift_table(table[:tab.HEADER + n_knots * tab.N_COLS], shift) if planned \
+        else None
+    return OnboardResult(st, out, float(T) if planned else math.nan, float(worst), int(shots),
+                         wall, lib.hash, lib)
 
 
 __all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard"]

@@ -107,6 +107,9 @@ class OnboardStatus(IntEnum):
     NO_CONVERGENCE = 3  #: the shooting did not reach the target
     LIMITS = 4  #: the plan would exceed an actuator limit
     OFF_SHEET = 5  #: the plan would carry a nip off the sheet
+    #: the plan would end after the scenario's time budget t_end_s (set by
+    #: :func:`sheetsteer.planning.onboard.plan_onboard`; the C controller has no budget)
+    WINDOW = 6
 
 #: the statuses as the kernel returns them (floats)
 _PLANNED = float(OnboardStatus.PLANNED)

@@ -131,6 +131,7 @@ def run_train(n: int, *, train: TrainParams, base: dict[str, Any] | None = None,
         ready_phase=READY_PHASE,
         run={"wall_s": run.wall_s, "sheets_per_s": run.sheets_per_s,
              "compile_s": run.compile_s, "startup_s": run.startup_s,
+             "library_s": run.library_s, "library": run.library,
              "workers": run.workers, "chunks_run": run.chunks_run,
              "chunks_skipped": run.chunks_skipped})
     from sheetsteer.files import write_text_atomic

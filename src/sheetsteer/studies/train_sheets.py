@@ -27,6 +27,20 @@ Failure reasons (the ``failure`` column; "" for a sheet within spec):
   view); ``engine``: its run stopped early (the termination cause in ``message``);
 * ``not_registered``: lateral or skew error beyond the spec at the transfer nip;
 * ``timing``: registered, but the timing error is beyond the spec.
+
+The on-board reference (``reference = "onboard"``, the planner the rig runs,
+:mod:`sheetsteer.planning.onboard`).  Each sheet's window differs from the nominal
+sheet's only in its target x (x0 - e, e its feeder timing error) and its time budget
+(W + e) / v, which its plan does not depend on
+(:meth:`sheetsteer.planning.library.Library.check`).  So a train loads (or builds, once)
+ONE plan library, from its :func:`nominal_scenario` (:func:`train_library`, in the main
+process before any chunk), ships it with every chunk (:class:`TrainChunk`: one pickle per
+chunk, not per sheet) and plans each sheet from it; the plan ends on the sheet's own
+target, or the sheet falls back to the paper's reference with the planner's status
+(the ``onboard_status`` column: ``planned``, ``outside_box``, ``no_node_plan``,
+``no_convergence``, ``limits``, ``off_sheet``, or ``window``, a plan longer than the
+sheet's own window; "" under another reference).  A fallback is no failure by itself:
+the sheet is read at the transfer nip as any other.
 """
 
 from __future__ import annotations
@@ -77,6 +91,7 @@ SHEET_COLUMNS = {
     "estimation_error_x_mm": "float64", "estimation_error_y_mm": "float64",
     "estimation_error_phi_deg": "float64",
     "status": "string", "own_failure": "string", "message": "string",
+    "onboard_status": "string", "onboard_T_s": "float64",
 }
 #: the columns :func:`apply_schedule` adds for one pitch
 SCHEDULE_COLUMNS = ("lead_due_s", "ready_available_s", "ready_margin_s", "late", "failure",
@@ -114,26 +129,49 @@ def nominal_scenario(base: dict[str, Any], path: SheetPath) -> Scenario:
     return window_scenario(base, path, {"y0_mm": 0.0, "phi0_deg": 0.0, "timing_error_mm": 0.0})
 
 
-def run_window(sc: Scenario):
+def run_window(sc: Scenario, onboard_library: Any = None):
     """The one engine call of a sheet: its window on the compiled sampled loop.
+
+    ``onboard_library``: under ``reference = "onboard"``, the train's plan library
+    (:func:`train_library`); default :func:`sheetsteer.planning.library.load`'s for the
+    sheet's own scenario (a library per sheet: what a train must not do).
 
     Returns ``(ready_state, x_end, run)``: the state it started from (the ready
     state), the plant state at the transfer, and the loop's
     :class:`~sheetsteer.engines.contract.EngineRun` (``termination``, ``message``,
     ``figures``: ``timing_error_mm``, ``correction_distance_mm``; ``rows``, ``extras``,
-    ``estimates``).
+    ``estimates``), and the :class:`~sheetsteer.planning.onboard.OnboardResult` (None
+    unless ``reference = "onboard"``).
     """
     from sheetsteer.engines import compiled_loop
     from sheetsteer.problem import Problem
 
-    pb = Problem.from_scenario(sc)
+    pb = Problem.from_scenario(sc, onboard_library=onboard_library)
     run = compiled_loop.run(pb, record=False)
-    return pb.x0, np.asarray(run.x_end, dtype=float), run
+    return pb.x0, np.asarray(run.x_end, dtype=float), run, pb.onboard
+
+
+def train_library(base: dict[str, Any], path: SheetPath):
+    """The plan library of a train at one process speed, or None unless
+    ``reference = "onboard"``.
+
+    Loaded (memory, then ``SHEETSTEER_PLAN_CACHE``), or built once, for the train's
+    :func:`nominal_scenario`; every sheet is planned from it (module docstring).
+    """
+    if base.get("reference") != "onboard":
+        return None
+    from sheetsteer.planning import library
+
+    return library.load(nominal_scenario(base, path))
 
 
 def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, seed: int,
-              k: int) -> dict[str, Any]:
-    """Sheet k's row of the table (:data:`SHEET_COLUMNS`); never raises for a bad sheet."""
+              k: int, onboard_library: Any = None) -> dict[str, Any]:
+    """Sheet k's row of the table (:data:`SHEET_COLUMNS`); never raises for a bad sheet.
+
+    ``onboard_library``: the train's plan library under ``reference = "onboard"``
+    (:func:`train_library`).
+    """
     from sheetsteer.hybrid import TerminationCause
     from sheetsteer.nips.spec import registered
     from sheetsteer.studies.train_ready import ready_time_s
@@ -146,13 +184,16 @@ def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, 
                feeder_skew_deg=draw["phi0_deg"], feeder_timing_mm=draw["timing_error_mm"],
                next_feeder_timing_mm=feeder_draw(train, seed, k + 1)["timing_error_mm"],
                steering_s=path.steering_s(draw["timing_error_mm"]),
-               ready_time_s=math.inf, status="invalid", message="")
+               ready_time_s=math.inf, status="invalid", message="", onboard_status="")
     try:
         sc = window_scenario(base, path, draw, sensor_seed)
     except ConfigError as exc:
         row.update(own_failure="invalid", message=str(exc))
         return row
-    ready_state, x_end, run = run_window(sc)
+    ready_state, x_end, run, onboard = run_window(sc, onboard_library)
+    if onboard is not None:
+        row.update(onboard_status=onboard.status.name.lower(),
+                   onboard_T_s=onboard.T_s if onboard.planned else None)
     status = run.termination
     row["status"] = "ok" if status is TerminationCause.END_OF_TIME else status.value
     row.update(lateral_error_mm=float(x_end[S.Y]), skew_error_deg=math.degrees(x_end[S.PHI]),
@@ -195,6 +236,9 @@ class TrainChunk:
     sheet_length_mm: float
     seed: int
     parts_dir: str
+    #: the train's plan library (reference "onboard", :func:`train_library`), else None:
+    #: pickled with the chunk, once for all its sheets
+    onboard_library: Any = None
 
 
 def sheet_schema():
@@ -221,7 +265,8 @@ def run_train_chunk(task: TrainChunk, check: Callable[[], None] | None = None):
     for k in range(task.start, task.stop):
         if check is not None:
             check()
-        rows.append(sheet_row(task.base, task.train, task.sheet_length_mm, task.seed, k))
+        rows.append(sheet_row(task.base, task.train, task.sheet_length_mm, task.seed, k,
+                              task.onboard_library))
     path = chunk_path(task.parts_dir, task.chunk_id)
     with atomic_path(path) as tmp:
         pq.write_table(pa.Table.from_pylist(rows, schema=sheet_schema()), tmp)
@@ -278,7 +323,9 @@ class TrainRun:
     """The sheets of a train, run: their table and how it ran.
 
     ``table`` holds :data:`SHEET_COLUMNS` (no pitch in it).  ``wall_s`` counts the sheets
-    only; ``compile_s`` the compiled loop's load, ``startup_s`` the workers' start.
+    only; ``compile_s`` the compiled loop's load, ``startup_s`` the workers' start;
+    ``library_s`` the plan library's load or build (reference "onboard", else 0) and
+    ``library`` its hash (else None).
     """
 
     table: Any  # pyarrow.Table
@@ -291,6 +338,8 @@ class TrainRun:
     chunks_skipped: int
     startup_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    library_s: float = 0.0
+    library: str | None = None
 
     @property
     def sheets_per_s(self) -> float:
@@ -428,14 +477,18 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
     from sheetsteer.ui.interrupt import CtrlC
 
     n_chunks = math.ceil(n / chunk_size)
-    tasks, skipped = [], 0
+    todo, skipped = [], 0
     for c in range(n_chunks):
         a, b = c * chunk_size, min((c + 1) * chunk_size, n)
         if resume and chunks.chunk_ok(chunks.chunk_path(parts, c), b - a):
             skipped += 1
             continue
-        tasks.append(TrainChunk(c, a, b, base, train, path.sheet_length_mm, seed,
-                                str(parts)))
+        todo.append((c, a, b))
+    t_l = time.perf_counter()
+    lib = train_library(base, path) if todo else None  # once per train, before any chunk
+    library_s = time.perf_counter() - t_l
+    tasks = [TrainChunk(c, a, b, base, train, path.sheet_length_mm, seed, str(parts), lib)
+             for c, a, b in todo]
     t_c = time.perf_counter()
     warmup()  # fills numba's caches before any worker starts (forked workers inherit it)
     compile_s = time.perf_counter() - t_c
@@ -462,7 +515,7 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
     chunks.write_table(table, out, "parquet", manifest)
     chunks.remove_parts(parts)
     return TrainRun(table, out, n, wall, compile_s, n_workers, len(tasks), skipped,
-                    startup_s)
+                    startup_s, library_s=library_s, library=None if lib is None else lib.hash)
 
 
 def table_columns(table) -> dict[str, np.ndarray]:
@@ -483,4 +536,4 @@ def table_columns(table) -> dict[str, np.ndarray]:
 __all__ = ["DEFAULT_CHUNK_SIZE", "FAILURES", "MAX_SHEETS", "SCHEDULE_COLUMNS", "SHEETS_FILE",
            "SHEET_COLUMNS", "TrainChunk", "TrainRun", "apply_schedule", "check_train",
            "failure_counts", "nominal_scenario", "run_sheets", "run_train_chunk", "run_window",
-           "sheet_row", "table_columns", "train_base", "window_scenario"]
+           "sheet_row", "table_columns", "train_base", "train_library", "window_scenario"]

@@ -73,7 +73,9 @@ def summarize_train(cols: dict[str, np.ndarray], pos_tol_mm: float, phi_tol_deg:
     99.73 % quantile of its magnitude (numpy's linear interpolation), ``_mean`` and
     ``_std`` its mean and standard deviation, over the sheets whose run gave one (late
     sheets included: they ran); ``worst_sheet`` the sheet with the largest
-    :func:`spec_ratio`.
+    :func:`spec_ratio`.  Under the on-board reference, ``onboard``: the sheets
+    ``planned``, the ``fallbacks`` to the paper's reference and their
+    ``fallback_reasons`` (the planner's statuses, :mod:`sheetsteer.studies.train_sheets`).
     """
     n = len(cols["sheet"])
     ok = np.asarray(cols["within_spec"], bool)
@@ -114,6 +116,12 @@ def summarize_train(cols: dict[str, np.ndarray], pos_tol_mm: float, phi_tol_deg:
             "feeder_lateral_mm": float(cols["feeder_lateral_mm"][w]),
             "feeder_skew_deg": float(cols["feeder_skew_deg"][w]),
             "feeder_timing_mm": float(cols["feeder_timing_mm"][w])}
+    ran = [str(v) for v in cols.get("onboard_status", ()) if v]  # "" or null: not on board
+    if ran:
+        by = {r: ran.count(r) for r in sorted(set(ran))}
+        planned = by.pop("planned", 0)
+        out["onboard"] = {"planned": planned, "fallbacks": sum(by.values()),
+                          "fallback_reasons": by}
     bad = [i for i in range(n) if cols["failure"][i] in ("invalid", "engine")]
     if bad:
         out["first_run_failure"] = {"sheet": int(cols["sheet"][bad[0]]),
@@ -148,6 +156,11 @@ def summary_rows(s: dict[str, Any]) -> list[tuple[str, str]]:
         e = s["estimation_error_p9973"]
         rows.append(("estimation at transfer", f"p99.73 |e| x {num(e['x_um'], '.3g')} um, y "
                      f"{num(e['y_um'], '.3g')} um, phi {num(e['phi_deg'], '.3g')} deg"))
+    if "onboard" in s:
+        ob = s["onboard"]
+        why = ", ".join(f"{r} {c}" for r, c in ob["fallback_reasons"].items())
+        rows.append(("on-board plans", f"{ob['planned']} planned, {ob['fallbacks']} on the "
+                     f"paper's reference{f' ({why})' if why else ''}"))
     w = s["worst_sheet"]
     if w is not None:
         rows.append(("worst sheet", f"#{w['sheet']} ({w['failure'] or 'within spec'}): "

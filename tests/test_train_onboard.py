@@ -1,0 +1,234 @@
+"""A train on the on-board reference: one plan library for the train, each sheet planned from it.
+
+The library's box is a small one (2 x 3 x 3 nodes about the nominal sheet, built once into
+a temporary cache by the train itself); the train's full box is the benchmark's
+(benchmarks/bench_train.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from sheetsteer.control import plan_reference as tab
+from sheetsteer.model import _generated as gen
+from sheetsteer.planning import library
+from sheetsteer.planning.onboard import plan_onboard
+from sheetsteer.planning.onboard_kernel import OnboardStatus
+from sheetsteer.problem import Problem, system_of
+from sheetsteer.scenario import ConfigError
+from sheetsteer.studies.train import run_train
+from sheetsteer.studies.train_path import SheetPath, feeder_draw, sheet_seeds, train_params
+from sheetsteer.studies.train_sheets import (
+    nominal_scenario,
+    train_base,
+    window_scenario,
+)
+
+pytest.importorskip("casadi")
+
+V = 500.0
+BASE = {"process_speed_mm_s": V, "control_rate_hz": 2000.0, "reference": "onboard"}
+#: timing +-0.5 mm, lateral at the nips +-0.45 mm, skew +-0.5 deg: a feeder of 0.3 mm
+#: lateral spread puts a few sheets of 20 outside it
+DX, DY, DPHI, NODES = (-0.5, 0.5), (-0.45, 0.45), (-0.5, 0.5), (2, 3, 3)
+TRAIN = train_params(ppm=90.0)
+N, SEED = 20, 0
+
+
+def _box(sc):
+    return library.Box(DX, DY, DPHI, NODES, shear_mm_per_rad=-sc.x_target_mm)
+
+
+def _path():
+    return SheetPath.of(TRAIN, 297.0, V)
+
+
+def _rows(table):
+    n = int(table[0])
+    return table[tab.HEADER:tab.HEADER + n * tab.N_COLS].reshape(n, tab.N_COLS)
+
+
+@pytest.fixture(scope="module")
+def train(tmp_path_factory):
+    """A 20-sheet train on the on-board reference into an empty cache, library builds
+    counted: (TrainResult, builds, base)."""
+    builds = []
+    real_build = library.build
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SHEETSTEER_PLAN_CACHE", str(tmp_path_factory.mktemp("plans")))
+        mp.setattr(library, "box_for", _box)
+
+        def counting_build(sc, box=None, **kw):
+            builds.append((sc.x_target_mm, sc.t_end_s))
+            return real_build(sc, box, **{**kw, "progress": None})
+
+        mp.setattr(library, "build", counting_build)
+        saved = dict(library._MEMORY)
+        library._MEMORY.clear()
+        try:
+            res = run_train(N, train=TRAIN, base=BASE, seed=SEED, workers=2, chunk_size=5,
+                            out_dir=tmp_path_factory.mktemp("train"), figures=False)
+        finally:
+            library._MEMORY.clear()
+            library._MEMORY.update(saved)
+    return res, builds, train_base(BASE)
+
+
+@pytest.fixture(scope="module")
+def lib(train, tmp_path_factory):
+    """The train's library (loaded again from the same box: the same tables)."""
+    res, _, base = train
+    sc = nominal_scenario(base, _path())
+    out = library.build(sc, _box(sc), folder=tmp_path_factory.mktemp("again"), progress=None)
+    assert out.hash == res.summary["run"]["library"]
+    return out
+
+
+def _sheet(base, k):
+    return window_scenario(base, _path(), feeder_draw(TRAIN, SEED, k), sheet_seeds(SEED, k)[1])
+
+
+def test_the_train_builds_one_library_from_its_nominal_sheet(train):
+    res, builds, base = train
+    nominal = nominal_scenario(base, _path())
+    assert builds == [(nominal.x_target_mm, nominal.t_end_s)]
+    # every sheet has its own target and window: a library per sheet would be 20 builds
+    timing = res.columns["feeder_timing_mm"]
+    assert len(set(np.round(timing, 12))) == N
+    assert res.summary["run"]["library"] is not None and res.summary["run"]["library_s"] > 0
+
+
+def test_fallbacks_are_the_sheets_outside_the_box_counted_with_their_reason(train):
+    """Independent of the kernel: the sheets whose window start lies outside the box
+    (Box.contains on the feeder's draws) are the outside_box fallbacks, and no others."""
+    res, _, base = train
+    box = _box(nominal_scenario(base, _path()))
+    cols = res.columns
+    outside = [k for k in range(N) if not box.contains(
+        cols["feeder_timing_mm"][k], cols["feeder_lateral_mm"][k], cols["feeder_skew_deg"][k])]
+    assert 0 < len(outside) < N // 2  # the box is chosen to leave a few out
+    status = list(cols["onboard_status"])
+    assert [k for k in range(N) if status[k] == "outside_box"] == outside
+    assert all(status[k] == "planned" for k in range(N) if k not in outside)
+    ob = res.summary["onboard"]
+    n_out = len(outside)
+    assert ob == {"planned": N - n_out, "fallbacks": n_out,
+                  "fallback_reasons": {"outside_box": n_out}}
+    assert all(math.isnan(cols["onboard_T_s"][k]) for k in outside)
+
+
+def test_the_train_is_within_spec(train):
+    """20 sheets, the fallbacks on the paper's reference with the precision law: all in the
+    0.05 mm / 0.05 deg spec, the 99.73 % quantiles well inside it."""
+    s = train[0].summary
+    assert s["yield"] == 1.0 and s["failures"] == dict.fromkeys(s["failures"], 0)
+    assert s["lateral_error_p9973_um"] < 25.0 and s["timing_error_p9973_um"] < 25.0
+    assert s["skew_error_p9973_deg"] < 0.025
+
+
+def test_each_sheet_is_planned_as_alone_from_the_nominal_library(train, lib):
+    """Sheet k's plan in the train (another process) is the plan of its own scenario from
+    the nominal library; it starts at the sheet's start and ends on the sheet's own target
+    on the schedule (x_target + v T, y = phi = 0), within the shooting's 1e-7 mm."""
+    res, _, base = train
+    T = res.columns["onboard_T_s"]
+    for k in (0, 1, 7, 19):
+        sc = _sheet(base, k)
+        assert sc.x_target_mm != lib.fingerprint["x_target_mm"]
+        out = plan_onboard(sc, lib)
+        assert out.status is OnboardStatus.PLANNED
+        assert out.T_s == T[k]
+        rows = _rows(out.table)
+        np.testing.assert_allclose(rows[0, [tab.COL_X, tab.COL_Y]], [sc.x0_mm, sc.y0_mm],
+                                   atol=1e-12)
+        assert rows[0, tab.COL_PHI] == pytest.approx(math.radians(sc.phi0_deg), abs=1e-15)
+        np.testing.assert_allclose(rows[-1, [tab.COL_X, tab.COL_Y]],
+                                   [sc.x_target_mm + V * out.T_s, 0.0], atol=2e-7)
+        assert abs(rows[-1, tab.COL_PHI]) < 1e-8
+
+
+def _integrate(rows, T, x0, y0, phi0, r, b):
+    """The sheet's pose under the table's wheel speeds and steering (linear in a cell,
+    as the held inputs make them), by SciPy's RK45: independent of the kernel's RK4."""
+    t = np.linspace(0.0, T, len(rows))
+    cols = [tab.COL_WHEEL, tab.COL_WHEEL + 2, tab.COL_STEER, tab.COL_STEER + 2]
+
+    def f(tt, z):
+        w1, w2, s1, s2 = (np.interp(tt, t, rows[:, c]) for c in cols)
+        return gen.sheet_twist(z[0], z[1], z[2], w1, w2, s1, s2, r, b)
+
+    sol = solve_ivp(f, (0.0, T), [x0, y0, phi0], rtol=1e-11, atol=1e-11, max_step=T / 600)
+    return sol.y[:, -1]
+
+
+def test_the_shifted_plan_is_the_library_frames_and_within_its_stated_drift(train, lib):
+    """The kinematics integrated independently: from the start moved into the library's
+    frame (x0 - s) the table's inputs end on the library's target (the plan is exact
+    there); from the sheet's true start they miss the lateral target by -s phi0 (the
+    omega x term of the lateral rate: the drift the Library.check docstring states)."""
+    _, _, base = train
+    sc = _sheet(base, 6)  # timing error 0.33 mm: the largest shift of the 20
+    s = lib.frame_shift_mm(sc)
+    assert s == pytest.approx(-feeder_draw(TRAIN, SEED, 6)["timing_error_mm"], abs=1e-12)
+    out = plan_onboard(sc, lib)
+    rows = _rows(out.table)
+    m = sc.mechanism
+    phi0 = math.radians(sc.phi0_deg)
+    x, y, f = _integrate(rows, out.T_s, sc.x0_mm - s, sc.y0_mm, phi0, m.r_mm, m.b_mm)
+    assert x == pytest.approx(lib.fingerprint["x_target_mm"] + V * out.T_s, abs=1e-5)
+    assert abs(y) < 1e-5 and abs(f) < 1e-8
+    x, y, f = _integrate(rows, out.T_s, sc.x0_mm, sc.y0_mm, phi0, m.r_mm, m.b_mm)
+    # the skew turns from phi0 to 0 with the nips' line s off: y misses by s (0 - phi0)
+    assert abs(s * phi0) > 1e-4
+    assert y == pytest.approx(-s * phi0, rel=1e-3)
+    assert abs(f) < 1e-8  # the skew rate does not depend on x
+
+
+def test_check_frees_the_frame_and_the_budget_only(lib):
+    nominal = nominal_scenario(train_base(BASE), _path())
+    sheet = nominal.with_params(x_target_mm=nominal.x_target_mm - 0.3, t_end_s=0.2)
+    lib.check(sheet)
+    for change in ({"sheet_width_mm": 200.0}, {"steer_limit_deg": 20.0},
+                   {"y_target_mm": 0.1}):
+        with pytest.raises(ConfigError, match=next(iter(change))):
+            lib.check(nominal.with_params(**change))
+
+
+def test_at_rest_the_target_is_not_free(tmp_path):
+    from sheetsteer import paper_scenario
+
+    sc = paper_scenario(x0_mm=6.0, y0_mm=3.0, phi0_deg=2.0, t_end_s=0.5)
+    rest = library.build(sc, library.Box((4.0, 8.0), (2.0, 4.0), (1.0, 3.0), (2, 2, 2)),
+                         folder=tmp_path, progress=None)
+    rest.check(sc.with_params(t_end_s=0.7))  # rest to rest the budget is not in it at all
+    with pytest.raises(ConfigError, match="x_target_mm"):
+        rest.check(sc.with_params(x_target_mm=0.5))
+    assert rest.frame_shift_mm(sc) == 0.0
+
+
+def test_a_window_shorter_than_the_plan_is_a_fallback(train, lib):
+    """The plan must end within the sheet's own window: one that would not is never tracked
+    (status WINDOW, the paper's reference instead)."""
+    _, _, base = train
+    sc = _sheet(base, 0)
+    T = plan_onboard(sc, lib).T_s
+    short = sc.with_params(t_end_s=0.999 * T)
+    out = plan_onboard(short, lib)
+    assert out.status is OnboardStatus.WINDOW and out.table is None and math.isnan(out.T_s)
+    assert plan_onboard(sc.with_params(t_end_s=T), lib).planned  # ending on time is in time
+    pb = Problem.from_scenario(short, onboard_library=lib)
+    assert pb.onboard.status is OnboardStatus.WINDOW
+    np.testing.assert_array_equal(pb.params, system_of(short).packed)  # no table in it
+
+
+def test_a_frame_shift_beyond_the_box_is_outside_it(train, lib):
+    _, _, base = train
+    sc = _sheet(base, 0)
+    far = sc.with_params(x_target_mm=lib.fingerprint["x_target_mm"] - 0.51,
+                         x0_mm=lib.fingerprint["x_target_mm"] - 0.51)
+    out = plan_onboard(far, lib)
+    assert out.status is OnboardStatus.OUTSIDE_BOX and not out.planned
