@@ -1,14 +1,19 @@
 """A 1,000-sheet train end to end, and the on-the-fly precision a train measures today.
 
-Run:  python benchmarks/bench_train.py [--sheets 1000] [--repeat 2] [--item4] [--no-speed]
-      [--laws paper,precision] [--json FILE]
+Run:  python benchmarks/bench_train.py [--sheets 1000] [--repeat 2] [--reference onboard,paper]
+      [--item4] [--no-speed] [--laws paper,precision] [--json FILE]
 
 Speed (issue 20, item 5): ``sheetsteer train --sheets N --ppm 90 --rate 2000 --noise
---plant compliant --sensing edges`` as a whole process (imports, numba's cache load, the
-workers' start, the sheets, the table, summary.json and the figures), after one warm-up
-run that fills numba's cache; the least wall time of ``--repeat`` runs, with the CPU time
-of the process and its workers, against the 20 s target.  The train's own figure for its
-sheets alone (``run.wall_s`` of summary.json) is given beside it.
+--plant compliant --sensing edges --reference R`` as a whole process (imports, numba's
+cache load, the plan library's load, the workers' start, the sheets, the table,
+summary.json and the figures), after one warm-up run that fills numba's cache; the least
+wall time of ``--repeat`` runs, with the CPU time of the process and its workers, against
+the 20 s target.  R is ``onboard`` by default, the on-board planner the rig runs (item 5:
+never a per-sheet CasADi solve), ``paper`` (today's on-the-fly reference) for comparison.
+The train's own figures are given beside it (summary.json's ``run``): its sheets alone,
+sheets/s, and the plan library's load, or its build when the cache
+(``SHEETSTEER_PLAN_CACHE``) does not hold it yet (the warm-up run builds it then: its
+``library_s`` is the build).
 
 Precision (``--item4``): the same 1,000-sheet train, in-process, on each on-the-fly law
 (``fly_law``: today's ``paper`` and the ``precision`` law of
@@ -56,19 +61,22 @@ def _children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def end_to_end(sheets: int, out: Path) -> dict:
+def end_to_end(sheets: int, out: Path, reference: str = "onboard") -> dict:
     """One ``sheetsteer train`` process: wall and CPU [s] and the train's own figures."""
     cmd = [sys.executable, "-m", "sheetsteer.cli", "train", "--sheets", str(sheets), *TRAIN,
-           "--out", str(out), "--quiet"]
+           "--reference", reference, "--out", str(out), "--quiet"]
     c0, t0 = _children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True)
     wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
     if proc.returncode != 0:
         raise SystemExit(f"sheetsteer train failed: {proc.stderr.strip()}")
     s = json.loads((out / "summary.json").read_text())
-    return {"wall_s": wall, "cpu_s": cpu, "sheets_wall_s": s["run"]["wall_s"],
-            "sheets_per_s": s["run"]["sheets_per_s"], "compile_s": s["run"]["compile_s"],
-            "workers": s["run"]["workers"]}
+    r = s["run"]
+    return {"reference": reference, "wall_s": wall, "cpu_s": cpu, "sheets_wall_s": r["wall_s"],
+            "sheets_per_s": r["sheets_per_s"], "compile_s": r["compile_s"],
+            "startup_s": r["startup_s"], "library_s": r.get("library_s", 0.0),
+            "library": r.get("library"), "workers": r["workers"], "yield": s["yield"],
+            "onboard": s.get("onboard"), "load_after": load()}
 
 
 def meets(row: dict) -> dict[str, bool]:
@@ -114,6 +122,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sheets", type=int, default=1000)
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--reference", default="onboard",
+                    help="the references timed, of onboard, paper (default onboard)")
     ap.add_argument("--item4", action="store_true", help="also the precision figures")
     ap.add_argument("--no-speed", action="store_true", help="skip the end-to-end timing")
     ap.add_argument("--laws", default=",".join(LAWS),
@@ -121,6 +131,11 @@ def main() -> int:
     ap.add_argument("--json", default=None, metavar="FILE")
     args = ap.parse_args()
     laws = tuple(v.strip() for v in args.laws.split(",") if v.strip())
+    refs = tuple(v.strip() for v in args.reference.split(",") if v.strip())
+    if not refs or set(refs) - {"onboard", "paper"}:
+        print(f"bench_train: --reference must name some of onboard, paper, got "
+              f"{args.reference!r}", file=sys.stderr)
+        return 2
     if not laws or set(laws) - set(LAWS):
         print(f"bench_train: --laws must name some of {', '.join(LAWS)}, got {args.laws!r}",
               file=sys.stderr)
@@ -131,16 +146,31 @@ def main() -> int:
         tmp = Path(tmp)
         if not args.no_speed:
             out["load_before"] = load()
-            warm = end_to_end(20, tmp / "warm")  # fills numba's caches
-            runs = [end_to_end(args.sheets, tmp / f"run{i}") for i in range(args.repeat)]
-            best = min(runs, key=lambda r: r["wall_s"])
-            out.update(warmup=warm, runs=runs, best_wall_s=best["wall_s"],
-                       target_s=20.0, best_over_target=best["wall_s"] / 20.0,
-                       load_after=load())
-            print(f"{out['command']}\n  best of {args.repeat}: {best['wall_s']:.2f} s wall "
-                  f"({best['cpu_s']:.2f} s CPU; the sheets alone {best['sheets_wall_s']:.2f} s,"
-                  f" {best['sheets_per_s']:.1f} sheets/s on {best['workers']} workers), "
-                  f"target 20 s: {best['wall_s'] / 20:.2f} of it; {out['load_after']}")
+            out["speed"] = {}
+            for ref in refs:
+                warm = end_to_end(20, tmp / f"warm-{ref}", ref)  # numba's caches, the library
+                runs = [end_to_end(args.sheets, tmp / f"run{i}-{ref}", ref)
+                        for i in range(args.repeat)]
+                best = min(runs, key=lambda r: r["wall_s"])
+                out["speed"][ref] = {"warmup": warm, "runs": runs, "best_wall_s": best["wall_s"],
+                                     "target_s": 20.0,
+                                     "best_over_target": best["wall_s"] / 20.0}
+                lib = (f"; library {best['library']} loaded in {best['library_s']:.2f} s "
+                       f"(warm-up: {warm['library_s']:.2f} s)" if best["library"] else "")
+                ob = best["onboard"]
+                plans = (f"; {ob['planned']} planned on board, {ob['fallbacks']} fallbacks "
+                         f"{ob['fallback_reasons']}" if ob else "")
+                print(f"{out['command']} --reference {ref}\n  best of {args.repeat}: "
+                      f"{best['wall_s']:.2f} s wall ({best['cpu_s']:.2f} s CPU; the sheets "
+                      f"alone {best['sheets_wall_s']:.2f} s, {best['sheets_per_s']:.1f} "
+                      f"sheets/s on {best['workers']} workers; start-up "
+                      f"{best['startup_s']:.2f} s, numba cache {best['compile_s']:.2f} s{lib})"
+                      f", target 20 s: {best['wall_s'] / 20:.2f} of it; yield "
+                      f"{best['yield']:.2%}{plans}; {best['load_after']}", flush=True)
+                for i, r in enumerate(runs):
+                    print(f"    run {i}: {r['wall_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, "
+                          f"{r['sheets_per_s']:.1f} sheets/s; {r['load_after']}")
+            out["load_after"] = load()
         if args.item4:
             print(f"precision at the transfer nip, {args.sheets} sheets "
                   f"({', '.join(laws)}):")

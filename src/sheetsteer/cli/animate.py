@@ -244,9 +244,9 @@ def animate_after(args: argparse.Namespace, track_of, kept: str) -> None:
 
 def check_animate(args: argparse.Namespace) -> None:
     """Validate ``--animate FILE`` and the playback options before any work."""
-    from sheetsteer.viz.frames import check_playback
-
     if getattr(args, "animate", None) is not None:
+        from sheetsteer.viz.frames import check_playback
+
         check_playback(args.fps, 1.0 if args.speed is None else args.speed, args.frames,
                        args.dpi)
         movie_target(args.animate)

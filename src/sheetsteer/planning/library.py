@@ -18,6 +18,7 @@ atomically (``<hash>.npz``).  The cache folder is ``SHEETSTEER_PLAN_CACHE``, els
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
@@ -110,6 +111,7 @@ def box_for(sc: Scenario) -> Box:
     return CORE_BOX
 
 
+@functools.cache  # the sources of a running process do not change
 def _planner_hash() -> str:
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent

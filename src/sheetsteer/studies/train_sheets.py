@@ -273,14 +273,23 @@ def run_train_chunk(task: TrainChunk, check: Callable[[], None] | None = None):
     return ChunkReport(task.chunk_id, len(rows), time.perf_counter() - t0, str(path))
 
 
-def warmup() -> float:
-    """Load (or compile) the compiled sampled loop and the ready phase; seconds taken."""
+def warmup(onboard_library: Any = None) -> float:
+    """Load (or compile) the compiled sampled loop, the ready phase and, given a plan
+    library, the on-board planner; seconds taken."""
     from sheetsteer.studies.sweep import _worker_warmup
     from sheetsteer.studies.train_ready import compiled_return
 
     t0 = time.perf_counter()
     _worker_warmup(sampled=True)
     compiled_return()(np.zeros(13), 0.0, 0.0, 1.0, 1.0, (1.0,) * 6, 1e-3, 1, 1, 1.0, 1.0)
+    if onboard_library is not None:
+        from sheetsteer.planning.onboard import kernel
+        from sheetsteer.planning.onboard_kernel import LibField, table_size
+
+        lib = onboard_library.packed
+        n, m = int(lib[LibField.N]), int(lib[LibField.M])
+        # a start far outside the box: the planner's load, not a plan
+        kernel()(lib, 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9), np.zeros(table_size(n, m)))
     return time.perf_counter() - t0
 
 
@@ -490,7 +499,7 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
     tasks = [TrainChunk(c, a, b, base, train, path.sheet_length_mm, seed, str(parts), lib)
              for c, a, b in todo]
     t_c = time.perf_counter()
-    warmup()  # fills numba's caches before any worker starts (forked workers inherit it)
+    warmup(lib)  # fills numba's caches before any worker starts (forked workers inherit it)
     compile_s = time.perf_counter() - t_c
     done = n - sum(t.stop - t.start for t in tasks)
     n_workers, wall, startup_s = 0, 0.0, 0.0

@@ -36,9 +36,9 @@ def yield_lower_bound(k: int, n: int, confidence: float = CONFIDENCE) -> float:
         raise ValueError(f"need 0 <= k <= n and n >= 1, got k = {k}, n = {n}")
     if k == 0:
         return 0.0
-    from scipy.stats import beta
+    from scipy.special import betaincinv  # Beta's quantile (scipy.stats' beta.ppf is it)
 
-    return float(beta.ppf(1.0 - confidence, k, n - k + 1))
+    return float(betaincinv(k, n - k + 1, 1.0 - confidence))
 
 
 def _stats(v: np.ndarray, scale: float) -> dict[str, float | None]:
