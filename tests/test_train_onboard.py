@@ -58,8 +58,9 @@ def train(tmp_path_factory):
     counted: (TrainResult, builds, base)."""
     builds = []
     real_build = library.build
+    cache = tmp_path_factory.mktemp("plans")
     with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("SHEETSTEER_PLAN_CACHE", str(tmp_path_factory.mktemp("plans")))
+        mp.setenv("SHEETSTEER_PLAN_CACHE", str(cache))
         mp.setattr(library, "box_for", _box)
 
         def counting_build(sc, box=None, **kw):
@@ -75,6 +76,7 @@ def train(tmp_path_factory):
         finally:
             library._MEMORY.clear()
             library._MEMORY.update(saved)
+    res.cache = cache
     return res, builds, train_base(BASE)
 
 
@@ -232,3 +234,22 @@ def test_a_frame_shift_beyond_the_box_is_outside_it(train, lib):
                          x0_mm=lib.fingerprint["x_target_mm"] - 0.51)
     out = plan_onboard(far, lib)
     assert out.status is OnboardStatus.OUTSIDE_BOX and not out.planned
+
+
+def test_the_trains_animation_plans_from_the_trains_library(train, monkeypatch):
+    """``train --animate`` simulates sheets again: from the train's one library (now in the
+    cache), never one per sheet."""
+    from sheetsteer.viz.track import track_of_train
+
+    res, _, _ = train
+    monkeypatch.setenv("SHEETSTEER_PLAN_CACHE", str(res.cache))
+    monkeypatch.setattr(library, "box_for", _box)
+
+    def no_build(*a, **kw):
+        raise AssertionError("a library was built")
+
+    monkeypatch.setattr(library, "build", no_build)
+    monkeypatch.setattr(library, "_MEMORY", {})
+    tr = track_of_train(TRAIN, BASE, SEED, range(0, 2))
+    assert len(tr.spans) == 2
+    assert tr.spans[1].scenario.x_target_mm != tr.spans[0].scenario.x_target_mm

@@ -46,7 +46,8 @@ def engine_for(sc: Scenario, engine: str) -> ModuleType:
 
 
 def simulate(sc: Scenario, *, engine: str = "fast",
-             progress: Callable[[float], None] | None = None) -> SheetResult:
+             progress: Callable[[float], None] | None = None,
+             onboard_library=None) -> SheetResult:
     """Simulate one maneuver from rest at (x0, y0, phi0) to rest at the target.
 
     Parameters
@@ -66,6 +67,9 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     progress : callable, optional
         Called with the simulated time [s] as the run goes on (the fast engine
         reports once, at the end).
+    onboard_library : Library, optional
+        Reference "onboard": the plan library to plan with (a train's, built for its
+        nominal sheet), as :meth:`sheetsteer.problem.Problem.from_scenario` takes it.
 
     Returns
     -------
@@ -80,7 +84,7 @@ def simulate(sc: Scenario, *, engine: str = "fast",
     ('q3', 'fast')
     """
     runner = engine_for(sc, engine)
-    pb = Problem.from_scenario(sc)
+    pb = Problem.from_scenario(sc, onboard_library=onboard_library)
     run = runner.run(pb, record=True, progress=progress)
     extras = dict(run.extras)
     if run.includes_compile:

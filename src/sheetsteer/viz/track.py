@@ -337,7 +337,12 @@ def track_of_train(train, base: dict[str, Any], seed: int, sheets: range,
     from sheetsteer.simulate import simulate
     from sheetsteer.studies.train_path import feeder_draw, sheet_seeds
     from sheetsteer.studies.train_ready import ready_time_s
-    from sheetsteer.studies.train_sheets import check_train, train_base, window_scenario
+    from sheetsteer.studies.train_sheets import (
+        check_train,
+        train_base,
+        train_library,
+        window_scenario,
+    )
 
     if len(sheets) == 0 or sheets.step != 1 or sheets.start < 0:
         raise ConfigError(f"--sheets must be a range of sheets A:B with 0 <= A < B, got "
@@ -346,6 +351,7 @@ def track_of_train(train, base: dict[str, Any], seed: int, sheets: range,
     schedule = check_train(base, train)
     path = schedule.path
     v = path.process_speed_mm_s
+    lib = train_library(base, path)  # reference "onboard": the train's one library
     spans = []
     for n, k in enumerate(sheets, start=1):
         draw = feeder_draw(train, seed, k)
@@ -354,7 +360,7 @@ def track_of_train(train, base: dict[str, Any], seed: int, sheets: range,
             sc = window_scenario(base, path, draw, sheet_seeds(seed, k)[1])
         except ConfigError as exc:
             raise ConfigError(f"sheet {k}: {exc}") from None
-        res = simulate(sc, engine="fast")
+        res = simulate(sc, engine="fast", onboard_library=lib)
         offset = float(schedule.lead_due_s(k) + path.release_s(e))
         ready = ready_time_s(sc, res.x[-1], res.x[0])
         spans.append(_span(sc, res.t, res.x, res.mode, res.estimates, offset=offset, sheet=k,
