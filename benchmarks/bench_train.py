@@ -76,6 +76,8 @@ def end_to_end(sheets: int, out: Path, reference: str = "onboard") -> dict:
             "sheets_per_s": r["sheets_per_s"], "compile_s": r["compile_s"],
             "startup_s": r["startup_s"], "library_s": r.get("library_s", 0.0),
             "library": r.get("library"), "workers": r["workers"], "yield": s["yield"],
+            **{k: s[k] for k in ("timing_error_p9973_um", "lateral_error_p9973_um",
+                                 "skew_error_p9973_deg")},
             "onboard": s.get("onboard"), "load_after": load()}
 
 
@@ -166,7 +168,11 @@ def main() -> int:
                       f"sheets/s on {best['workers']} workers; start-up "
                       f"{best['startup_s']:.2f} s, numba cache {best['compile_s']:.2f} s{lib})"
                       f", target 20 s: {best['wall_s'] / 20:.2f} of it; yield "
-                      f"{best['yield']:.2%}{plans}; {best['load_after']}", flush=True)
+                      f"{best['yield']:.2%}, p99.73 |timing| "
+                      f"{best['timing_error_p9973_um']:.1f} um, lateral "
+                      f"{best['lateral_error_p9973_um']:.1f} um, skew "
+                      f"{best['skew_error_p9973_deg']:.4f} deg{plans}; {best['load_after']}",
+                      flush=True)
                 for i, r in enumerate(runs):
                     print(f"    run {i}: {r['wall_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, "
                           f"{r['sheets_per_s']:.1f} sheets/s; {r['load_after']}")

@@ -151,18 +151,20 @@ def run_window(sc: Scenario, onboard_library: Any = None):
     return pb.x0, np.asarray(run.x_end, dtype=float), run, pb.onboard
 
 
-def train_library(base: dict[str, Any], path: SheetPath):
+def train_library(base: dict[str, Any], path: SheetPath, workers: int | None = None):
     """The plan library of a train at one process speed, or None unless
     ``reference = "onboard"``.
 
     Loaded (memory, then ``SHEETSTEER_PLAN_CACHE``), or built once, for the train's
-    :func:`nominal_scenario`; every sheet is planned from it (module docstring).
+    :func:`nominal_scenario`, on ``workers`` processes (default: all cores); every sheet
+    is planned from it (module docstring).
     """
     if base.get("reference") != "onboard":
         return None
     from sheetsteer.planning import library
 
-    return library.load(nominal_scenario(base, path))
+    n = max(1, workers if workers is not None else os.cpu_count() or 1)
+    return library.load(nominal_scenario(base, path), workers=n)
 
 
 def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, seed: int,
@@ -494,7 +496,8 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
             continue
         todo.append((c, a, b))
     t_l = time.perf_counter()
-    lib = train_library(base, path) if todo else None  # once per train, before any chunk
+    # once per train, before any chunk (a build on the train's local workers)
+    lib = train_library(base, path, None if scheduler else workers) if todo else None
     library_s = time.perf_counter() - t_l
     tasks = [TrainChunk(c, a, b, base, train, path.sheet_length_mm, seed, str(parts), lib)
              for c, a, b in todo]
