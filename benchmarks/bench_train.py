@@ -13,7 +13,8 @@ never a per-sheet CasADi solve), ``paper`` (today's on-the-fly reference) for co
 The train's own figures are given beside it (summary.json's ``run``): its sheets alone,
 sheets/s, and the plan library's load, or its build when the cache
 (``SHEETSTEER_PLAN_CACHE``) does not hold it yet (the warm-up run builds it then: its
-``library_s`` is the build).
+``library_s`` is the build).  ``--build`` also times a cold build of that library on the
+2 cores, into an empty folder (wall and CPU of the process and its workers).
 
 Precision (``--item4``): the same 1,000-sheet train, in-process, on each on-the-fly law
 (``fly_law``: today's ``paper`` and the ``precision`` law of
@@ -81,6 +82,26 @@ def end_to_end(sheets: int, out: Path, reference: str = "onboard") -> dict:
             "onboard": s.get("onboard"), "load_after": load()}
 
 
+def cold_build(out: Path, workers: int = 2) -> dict:
+    """Build the 1,000-sheet train's plan library into the empty folder ``out``, in a
+    process of its own: wall and CPU [s] (with its workers')."""
+    code = ("import sys; from pathlib import Path; from sheetsteer.planning import library; "
+            "from sheetsteer.studies.train_path import SheetPath, train_params; "
+            "from sheetsteer.studies.train_sheets import nominal_scenario, train_base; "
+            f"b = train_base({{**{BASE!r}, 'reference': 'onboard'}}); "
+            "sc = nominal_scenario(b, SheetPath.of(train_params(ppm=90.0), 297.0, 500.0)); "
+            f"lib = library.build(sc, folder=Path({str(out)!r}), workers={workers}, "
+            "progress=None); print(lib.hash, lib.box.n_nodes, int(lib.node_ok.sum()))")
+    c0, t0 = _children_cpu(), time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    wall, cpu = time.perf_counter() - t0, _children_cpu() - c0
+    if proc.returncode != 0:
+        raise SystemExit(f"the library build failed: {proc.stderr.strip()}")
+    key, nodes, ok = proc.stdout.split()
+    return {"wall_s": wall, "cpu_s": cpu, "library": key, "nodes": int(nodes),
+            "nodes_planned": int(ok), "workers": workers, "load_after": load()}
+
+
 def meets(row: dict) -> dict[str, bool]:
     """Which of item 4's targets a row of :func:`precision` meets."""
     lag = row.get("wheel_lag_s", 0.0) > 0.0
@@ -127,6 +148,8 @@ def main() -> int:
     ap.add_argument("--reference", default="onboard",
                     help="the references timed, of onboard, paper (default onboard)")
     ap.add_argument("--item4", action="store_true", help="also the precision figures")
+    ap.add_argument("--build", action="store_true",
+                    help="also time a cold build of the on-board train's plan library")
     ap.add_argument("--no-speed", action="store_true", help="skip the end-to-end timing")
     ap.add_argument("--laws", default=",".join(LAWS),
                     help=f"the on-the-fly laws of --item4, of {', '.join(LAWS)} (default both)")
@@ -177,6 +200,11 @@ def main() -> int:
                     print(f"    run {i}: {r['wall_s']:.2f} s wall, {r['cpu_s']:.2f} s CPU, "
                           f"{r['sheets_per_s']:.1f} sheets/s; {r['load_after']}")
             out["load_after"] = load()
+        if args.build:
+            b = out["build"] = cold_build(tmp / "plans")
+            print(f"plan library {b['library']} built cold: {b['wall_s']:.1f} s wall, "
+                  f"{b['cpu_s']:.1f} s CPU on {b['workers']} workers, {b['nodes_planned']} of "
+                  f"{b['nodes']} nodes planned; {b['load_after']}", flush=True)
         if args.item4:
             print(f"precision at the transfer nip, {args.sheets} sheets "
                   f"({', '.join(laws)}):")

@@ -134,8 +134,10 @@ class Problem:
         start pose (its library loaded, or built once and cached):
         ``onboard`` is its result, tracked when planned, else the paper's
         reference is (``onboard.status`` says why).  ``onboard_library``: a
-        :class:`~sheetsteer.planning.library.Library` to use instead (it must
-        have been built for the scenario's parameters).
+        :class:`~sheetsteer.planning.library.Library` to use instead, built
+        for the scenario's parameters (:meth:`~sheetsteer.planning.library.
+        Library.check`: on the fly also one built for another target x or
+        time budget, e.g. a train's, built once for its nominal sheet).
         """
         plan = optimum = onboard = None
         wall = 0.0

@@ -233,7 +233,7 @@ class Library:
     @property
     def x_reach_mm(self) -> float:
         """How far the box's first axis reaches from the target [mm], max(|low|, |high|):
-        on the fly, the largest frame shift :func:`frame_shift_mm` may span."""
+        on the fly, the largest frame shift (:meth:`frame_shift_mm`) planned."""
         return max(abs(self.box.dx_mm[0]), abs(self.box.dx_mm[1]))
 
     def check(self, sc: Scenario) -> None:
@@ -254,16 +254,15 @@ class Library:
           kinematics' with the nips' line s mm off (the sheet's lateral rate
           has a term omega x: on the true kinematics the plan's inputs miss the
           lateral target by s times the skew change, -s phi0, which the
-          tracking law takes up).  A shift beyond the box's reach (:attr:`x_reach_mm`) is
-          a fallback (``OUTSIDE_BOX``), not an error.
+          tracking law takes up).  A shift beyond the box's reach
+          (:attr:`x_reach_mm`) is a fallback (``OUTSIDE_BOX``), not an error.
         * ``t_max_s``, the time budget ``t_end_s``.  On the fly the plans
           minimize the travel v T, i.e. their duration, under T <= budget, so a
           node's optimum does not depend on the budget it was solved under
           (the NLP's first guess does, its solution to the solver's tolerance);
           the budget only decides which nodes have a plan (none where the least
-          T exceeds it).  A
-          scenario with a shorter budget may therefore be given a plan that
-          does not fit it: :func:`~sheetsteer.planning.onboard.plan_onboard`
+          T exceeds it).  A scenario with a shorter budget may therefore be
+          given a plan that does not fit it: :func:`~sheetsteer.planning.onboard.plan_onboard`
           refuses a plan longer than the scenario's own ``t_end_s`` (status
           ``WINDOW``, the paper's reference instead).  With a longer budget the
           library's planless nodes stay planless (a ``NO_NODE_PLAN`` fallback
