@@ -253,3 +253,33 @@ def test_the_trains_animation_plans_from_the_trains_library(train, monkeypatch):
     tr = track_of_train(TRAIN, BASE, SEED, range(0, 2))
     assert len(tr.spans) == 2
     assert tr.spans[1].scenario.x_target_mm != tr.spans[0].scenario.x_target_mm
+
+
+def test_the_command_counts_the_plans(train, monkeypatch, tmp_path, capsys):
+    """``sheetsteer train --reference onboard`` plans from the train's library (in the cache:
+    nothing built) and prints the plans and fallbacks; summary.json holds them."""
+    import json
+
+    from sheetsteer.cli import main
+
+    res, _, _ = train
+    monkeypatch.setenv("SHEETSTEER_PLAN_CACHE", str(res.cache))
+    monkeypatch.setattr(library, "box_for", _box)
+
+    def no_build(*a, **kw):
+        raise AssertionError("a library was built")
+
+    monkeypatch.setattr(library, "build", no_build)
+    monkeypatch.setattr(library, "_MEMORY", {})
+    out = tmp_path / "run"
+    assert main(["train", "--sheets", "13", "--ppm", "90", "--reference", "onboard",
+                 "--workers", "0", "--no-figures", "--quiet", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    line = next(v for v in text.splitlines() if "on-board plans" in v)
+    # sheet 12 is the first outside the box (its draws, as above)
+    assert line.split("on-board plans")[1].strip() == (
+        "12 planned, 1 on the paper's reference (outside_box 1)")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["onboard"] == {"planned": 12, "fallbacks": 1,
+                            "fallback_reasons": {"outside_box": 1}}
+    assert s["base"]["reference"] == "onboard" and s["run"]["library"] == res.run.library
