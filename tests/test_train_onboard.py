@@ -283,3 +283,15 @@ def test_the_command_counts_the_plans(train, monkeypatch, tmp_path, capsys):
     assert s["onboard"] == {"planned": 12, "fallbacks": 1,
                             "fallback_reasons": {"outside_box": 1}}
     assert s["base"]["reference"] == "onboard" and s["run"]["library"] == res.run.library
+
+
+def test_a_chunk_carries_the_library_once(lib):
+    """A chunk of sheets pickles to the library and a few hundred bytes: the library goes to
+    a worker once per chunk (its sheets plan from it there), not once per sheet."""
+    import pickle
+
+    from sheetsteer.studies.train_sheets import TrainChunk
+
+    one = TrainChunk(0, 0, 50, train_base(BASE), TRAIN, 297.0, SEED, "parts", lib)
+    size, lib_size = len(pickle.dumps(one)), len(pickle.dumps(lib))
+    assert lib_size > lib.packed.nbytes and lib_size < size < lib_size + 4096
