@@ -236,26 +236,30 @@ def test_a_frame_shift_beyond_the_box_is_outside_it(train, lib):
     assert out.status is OnboardStatus.OUTSIDE_BOX and not out.planned
 
 
-def test_the_trains_animation_plans_from_the_trains_library(train, monkeypatch):
+@pytest.fixture
+def no_build(train, monkeypatch):
+    """The train's cache and box in place, and any library build an error."""
+    monkeypatch.setenv("SHEETSTEER_PLAN_CACHE", str(train[0].cache))
+    monkeypatch.setattr(library, "box_for", _box)
+
+    def refuse(*a, **kw):
+        raise AssertionError("a library was built")
+
+    monkeypatch.setattr(library, "build", refuse)
+    monkeypatch.setattr(library, "_MEMORY", {})
+
+
+def test_the_trains_animation_plans_from_the_trains_library(no_build):
     """``train --animate`` simulates sheets again: from the train's one library (now in the
     cache), never one per sheet."""
     from sheetsteer.viz.track import track_of_train
 
-    res, _, _ = train
-    monkeypatch.setenv("SHEETSTEER_PLAN_CACHE", str(res.cache))
-    monkeypatch.setattr(library, "box_for", _box)
-
-    def no_build(*a, **kw):
-        raise AssertionError("a library was built")
-
-    monkeypatch.setattr(library, "build", no_build)
-    monkeypatch.setattr(library, "_MEMORY", {})
     tr = track_of_train(TRAIN, BASE, SEED, range(0, 2))
     assert len(tr.spans) == 2
     assert tr.spans[1].scenario.x_target_mm != tr.spans[0].scenario.x_target_mm
 
 
-def test_the_command_counts_the_plans(train, monkeypatch, tmp_path, capsys):
+def test_the_command_counts_the_plans(train, no_build, tmp_path, capsys):
     """``sheetsteer train --reference onboard`` plans from the train's library (in the cache:
     nothing built) and prints the plans and fallbacks; summary.json holds them."""
     import json
@@ -263,14 +267,6 @@ def test_the_command_counts_the_plans(train, monkeypatch, tmp_path, capsys):
     from sheetsteer.cli import main
 
     res, _, _ = train
-    monkeypatch.setenv("SHEETSTEER_PLAN_CACHE", str(res.cache))
-    monkeypatch.setattr(library, "box_for", _box)
-
-    def no_build(*a, **kw):
-        raise AssertionError("a library was built")
-
-    monkeypatch.setattr(library, "build", no_build)
-    monkeypatch.setattr(library, "_MEMORY", {})
     out = tmp_path / "run"
     assert main(["train", "--sheets", "13", "--ppm", "90", "--reference", "onboard",
                  "--workers", "0", "--no-figures", "--quiet", "--out", str(out)]) == 0
