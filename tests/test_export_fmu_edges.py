@@ -406,12 +406,6 @@ def test_closed_loop_on_noisy_edges_registers_within_spec(tmp_path):
     assert len(set(finals)) > 1  # the seeds draw other noise
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "issue 18 item 1, open (as tests/test_export_observer_replay.py's on-the-fly replay): "
-    "on the fly under edge sensing the sampled loops build the reference from the true "
-    "start while the C library begins the sheet from its first estimate; the FMU holds the "
-    "library, so its final pose differs from simulate's (1.1e-3 mm in x, 3.1e-3 mm in y, "
-    "5.1e-4 rad; the modes agree)"))
 def test_closed_loop_on_edges_on_the_fly_is_simulate(tmp_path):
     from sheetsteer.scenario import on_the_fly_scenario
 
