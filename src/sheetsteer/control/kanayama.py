@@ -28,6 +28,20 @@ condition uses lambda_s).  The hand-over guard asks for that sector
 (:func:`handover_excess`), so q4 starts with a continuous wheel speed, an
 acceleration of at most lambda^2 |e0|, and no overshoot.
 
+*The tail.*  Within ``APPROACH_TAIL_MM`` (20 um) of the target both rates rise
+together, servo and K_x times m = :func:`approach_tail_scale` (1 out there, 3 at the
+target, linear between): for frozen m still a double pole, at m lambda.  The reason is the
+wheel-speed reading of a sampled controller.  It is quantized (q = 2 pi / (counts *
+window): 0.0192 rad/s at 65,536 counts and 5 ms), so below q/2 it reads 0 and the speed
+servo's damping a v is gone: there the loop is x'' = -a K_x x, an undamped oscillator of
+omega = sqrt(a K_x) = lambda, whose amplitude settles where its peak speed is q/2,
+A = q r / (2 omega).  At lambda = 8/s that is 12 um, above the 0.01 mm spec: after a plan
+(which ends some 40 um off) q4 drifted in and out of spec for as long as it ran, and a
+run's t_converged depended on its t_end.  With the tail omega is about 2.5 lambda at that
+amplitude, A about 5 um, and the oscillation's peak speed stays q/2 < 0.01 rad/s.  No
+memoryless law can do better: with the reading at 0 the sheet's speed is unobservable,
+and a law of the pose alone conserves the oscillation's energy.
+
 *Lateral and skew.*  Kanayama's lateral terms are omega = v_r (K_y y_e +
 K_phi sin psi_e); with v_r = 0 they vanish and a plain hold leaves y and phi
 where q1 left them (the old 0.002 mm leftover).  q4 keeps them, with v_r
@@ -159,19 +173,38 @@ def approach_gains(x_e, min_horizon):
     return 6.0 / (d * d), 4.0 / d
 
 
+#: the tail of q4's approach (module doc, "The tail"): within this distance [mm] of the
+#: target the longitudinal loop's gains rise, to TAIL_GAIN times at the target
+APPROACH_TAIL_MM = 0.02
+#: the factor of q4's longitudinal rate (servo and K_x alike) at the target itself
+APPROACH_TAIL_GAIN = 3.0
+
+
+@jitable
+def approach_tail_scale(x_e):
+    """m = 1 + (G - 1) max(0, 1 - |x_e| / h) [-]: q4's longitudinal rate factor (module doc).
+
+    1 from h = ``APPROACH_TAIL_MM`` out, G = ``APPROACH_TAIL_GAIN`` at the target,
+    linear (continuous) in between.
+    """
+    return 1.0 + (APPROACH_TAIL_GAIN - 1.0) * max(0.0, 1.0 - abs(x_e) / APPROACH_TAIL_MM)
+
+
 @jitable(refcount=False)
 def approach_kernel(t, xs, target, k_x, min_horizon, k_turn, servo, turn_servo, steer_servo, r,
                     b):
     """Wheel accelerations and steering rates of q4 (module doc); target = (x, y, phi).
 
-    v' = servo (K_x x_e - v),  omega' = turn_servo (omega_cmd - omega), mapped to the
+    v' = m servo (m K_x x_e - v) (m: :func:`approach_tail_scale`),
+    omega' = turn_servo (omega_cmd - omega), mapped to the
     wheels by the (linear) unicycle-to-wheels map; the steering is driven to zero.
     """
     x_e, y_t, th_t = approach_errors(xs, target, r, b)
     v, omega = unicycle_speeds(xs, r, b)
     k_y, k_phi = approach_gains(x_e, min_horizon)
     omega_cmd = -k_y * v * y_t - (k_phi * abs(v) + k_turn) * math.sin(th_t)
-    v_dot = servo * (k_x * x_e - v)
+    m = approach_tail_scale(x_e)
+    v_dot = m * servo * (m * k_x * x_e - v)
     omega_dot = turn_servo * (omega_cmd - omega)
     th1_dd, th2_dd = gen.wheels_from_unicycle(v_dot, omega_dot, r, b)
     return (th1_dd, th2_dd, -steer_servo * xs[S.PHI1], -steer_servo * xs[S.PHI2])
