@@ -17,6 +17,7 @@ from numpy.testing import assert_allclose
 from scipy.integrate import solve_ivp
 
 from sheetsteer import paper_scenario
+from sheetsteer.control import kanayama
 from sheetsteer.control.feedback_linearization import normal_mode_kernel
 from sheetsteer.control.kanayama import kanayama_law
 from sheetsteer.control.singular_speed import singular_speed_kernel
@@ -339,7 +340,8 @@ def jacobian(f, x, h=1e-6):
 
 def test_q4_linearized_at_the_target_has_the_designed_poles():
     """At the target at rest the q4 loop splits into
-    * the approach, e'' + a e' + a K_x e = 0: a = 25, K_x = 4 -> s = -5, -20;
+    * the approach, e'' + a e' + a K_x e = 0: a = 25, K_x = 4 -> s = -5, -20, each times
+      the tail factor G at the target (kanayama.APPROACH_TAIL_GAIN; servo and K_x alike);
     * the turn, th'' + a_t th' + a_t k_turn th = 0: a_t = 50, k_turn = 8 -> -10, -40;
     * the steering servo, -30 twice;
     and three zero eigenvalues (y, which only travel can change, and the two wheel
@@ -355,7 +357,8 @@ def test_q4_linearized_at_the_target_has_the_designed_poles():
     ev = np.linalg.eigvals(jacobian(lambda x: flow_q4(0.0, x, p), xs))
     assert np.abs(ev.imag).max() <= 1e-6
     ev = np.sort(ev.real)
-    assert_allclose(ev, [-40, -30, -30, -20, -10, -5, 0, 0, 0], atol=1e-4)
+    g = kanayama.APPROACH_TAIL_GAIN
+    assert_allclose(ev, np.sort([-40, -30, -30, -20 * g, -10, -5 * g, 0, 0, 0]), atol=1e-4)
 
 
 def test_q4_approach_from_rest_follows_the_critically_damped_solution():
@@ -372,7 +375,9 @@ def test_q4_approach_from_rest_follows_the_critically_damped_solution():
     sol = run_flow(flow_q4, p, xs0, 0.0, 1.5)
     ts = np.linspace(0, 1.5, 31)
     e = sol.sol(ts)[S.X]
-    assert np.abs(e - (-10.0) * (1 + lam * ts) * np.exp(-lam * ts)).max() <= 1e-6
+    far = np.abs(e) > kanayama.APPROACH_TAIL_MM  # the tail's faster rates start within it
+    assert far.sum() >= 20
+    assert np.abs(e - (-10.0) * (1 + lam * ts) * np.exp(-lam * ts))[far].max() <= 1e-6
 
 
 # --- E16: the error equations are in the errors ---------------------------------------

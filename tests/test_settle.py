@@ -61,7 +61,7 @@ def test_tail_scale_is_continuous_and_bounded():
     assert kanayama.approach_tail_scale(0.0) == g
     assert kanayama.approach_tail_scale(h) == 1.0
     assert kanayama.approach_tail_scale(-10 * h) == 1.0
-    assert kanayama.approach_tail_scale(0.5 * h) == pytest.approx(1.0 + 0.5 * (g - 1.0),
+    assert kanayama.approach_tail_scale(0.5 * h) == pytest.approx(1.0 + 0.75 * (g - 1.0),
                                                                   rel=1e-15)
 
 

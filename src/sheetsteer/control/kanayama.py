@@ -30,15 +30,15 @@ acceleration of at most lambda^2 |e0|, and no overshoot.
 
 *The tail.*  Within ``APPROACH_TAIL_MM`` (20 um) of the target both rates rise
 together, servo and K_x times m = :func:`approach_tail_scale` (1 out there, 3 at the
-target, linear between): for frozen m still a double pole, at m lambda.  The reason is the
+target, quadratic between): for frozen m still a double pole, at m lambda.  The reason is the
 wheel-speed reading of a sampled controller.  It is quantized (q = 2 pi / (counts *
 window): 0.0192 rad/s at 65,536 counts and 5 ms), so below q/2 it reads 0 and the speed
 servo's damping a v is gone: there the loop is x'' = -a K_x x, an undamped oscillator of
 omega = sqrt(a K_x) = lambda, whose amplitude settles where its peak speed is q/2,
 A = q r / (2 omega).  At lambda = 8/s that is 12 um, above the 0.01 mm spec: after a plan
 (which ends some 40 um off) q4 drifted in and out of spec for as long as it ran, and a
-run's t_converged depended on its t_end.  With the tail omega is about 2.5 lambda at that
-amplitude, A about 5 um, and the oscillation's peak speed stays q/2 < 0.01 rad/s.  No
+run's t_converged depended on its t_end.  With the tail omega is about 2.9 lambda at that
+amplitude, A about 4 um, and the oscillation's peak speed stays q/2 < 0.01 rad/s.  No
 memoryless law can do better: with the reading at 0 the sheet's speed is unobservable,
 and a law of the pose alone conserves the oscillation's energy.
 
@@ -182,12 +182,14 @@ APPROACH_TAIL_GAIN = 3.0
 
 @jitable
 def approach_tail_scale(x_e):
-    """m = 1 + (G - 1) max(0, 1 - |x_e| / h) [-]: q4's longitudinal rate factor (module doc).
+    """m = 1 + (G - 1) max(0, 1 - (x_e / h)^2) [-]: q4's longitudinal rate factor (module doc).
 
     1 from h = ``APPROACH_TAIL_MM`` out, G = ``APPROACH_TAIL_GAIN`` at the target,
-    linear (continuous) in between.
+    continuous, and flat at the target (so q4 linearized there has its poles at G times
+    the design's).
     """
-    return 1.0 + (APPROACH_TAIL_GAIN - 1.0) * max(0.0, 1.0 - abs(x_e) / APPROACH_TAIL_MM)
+    s = x_e / APPROACH_TAIL_MM
+    return 1.0 + (APPROACH_TAIL_GAIN - 1.0) * max(0.0, 1.0 - s * s)
 
 
 @jitable(refcount=False)
