@@ -22,6 +22,7 @@ from numpy.testing import assert_allclose
 
 import sheetsteer.export
 from sheetsteer import ConfigError, paper_scenario
+from sheetsteer.control.kanayama import APPROACH_TAIL_GAIN
 from sheetsteer.export.pycontrol import (
     INPUTS,
     STATES,
@@ -146,17 +147,26 @@ def test_q4_poles_at_the_target_are_the_designed_ones(approach_servo):
     sc = paper_scenario() if approach_servo is None else paper_scenario(
         approach_servo=approach_servo)
     g = sc.gains
-    want = (quadratic_roots(g.approach_servo, g.approach_servo * g.kanayama_kx)
+    m = APPROACH_TAIL_GAIN  # q4's tail factor at the target (servo and K_x alike)
+    want = (quadratic_roots(m * g.approach_servo, m * g.approach_servo * m * g.kanayama_kx)
             + quadratic_roots(g.turn_servo, g.turn_servo * g.approach_turn_rate)
             + [-g.steer_servo, -g.steer_servo, 0.0])
     lin = control.linearize(control_system(sc, "q4"), target_state(sc))
     got = np.sort_complex(lin.poles())
     assert_allclose(got.imag, 0.0, atol=1e-3)
-    assert_allclose(got.real, np.sort(want), rtol=0, atol=1e-3)
+    # a double pole (the default's approach, -8 m) splits by the square root of A's
+    # error, so it is held by its pair's mean (the trace: linear in A's error)
+    # here and by the characteristic polynomial below; every simple pole to 1e-3/s
+    want_s = np.sort(want)
+    double = np.isclose(want_s, np.roll(want_s, 1)) | np.isclose(want_s, np.roll(want_s, -1))
+    double &= np.isclose(want_s, quadratic_roots(m * g.approach_servo, m * g.approach_servo
+                                                 * m * g.kanayama_kx)[0])
+    assert_allclose(got.real[~double], want_s[~double], rtol=0, atol=1e-3)
+    assert_allclose(got.real[double].mean(), want_s[double].mean(), rtol=0, atol=1e-3)
     # the characteristic polynomial, free of the double root's sensitivity
     assert_allclose(np.poly(lin.A), np.poly(want), rtol=1e-7, atol=1e-6)
-    fast, slow = want[0], want[1]
-    if approach_servo is None:
+    fast, slow = quadratic_roots(g.approach_servo, g.approach_servo * g.kanayama_kx)
+    if approach_servo is None:  # the design, away from the target (times m at it)
         assert fast == slow == -8.0
     else:  # the README's figures for the former servo, to its digits
         assert (round(fast), round(slow, 1)) == (-96, -4.2)

@@ -28,7 +28,7 @@ condition uses lambda_s).  The hand-over guard asks for that sector
 (:func:`handover_excess`), so q4 starts with a continuous wheel speed, an
 acceleration of at most lambda^2 |e0|, and no overshoot.
 
-*The tail.*  Within ``APPROACH_TAIL_MM`` (20 um) of the target both rates rise
+*The tail.*  Within ``APPROACH_TAIL_MM`` (10 um) of the target both rates rise
 together, servo and K_x times m = :func:`approach_tail_scale` (1 out there, 3 at the
 target, quadratic between): for frozen m still a double pole, at m lambda.  The reason is the
 wheel-speed reading of a sampled controller.  It is quantized (q = 2 pi / (counts *
@@ -175,7 +175,7 @@ def approach_gains(x_e, min_horizon):
 
 #: the tail of q4's approach (module doc, "The tail"): within this distance [mm] of the
 #: target the longitudinal loop's gains rise, to TAIL_GAIN times at the target
-APPROACH_TAIL_MM = 0.02
+APPROACH_TAIL_MM = 0.01
 #: the factor of q4's longitudinal rate (servo and K_x alike) at the target itself
 APPROACH_TAIL_GAIN = 3.0
 
