@@ -162,7 +162,8 @@ def test_q4_poles_at_the_target_are_the_designed_ones(approach_servo):
     double &= np.isclose(want_s, quadratic_roots(m * g.approach_servo, m * g.approach_servo
                                                  * m * g.kanayama_kx)[0])
     assert_allclose(got.real[~double], want_s[~double], rtol=0, atol=1e-3)
-    assert_allclose(got.real[double].mean(), want_s[double].mean(), rtol=0, atol=1e-3)
+    if double.any():  # the default's; the former servo's poles are distinct
+        assert_allclose(got.real[double].mean(), want_s[double].mean(), rtol=0, atol=1e-3)
     # the characteristic polynomial, free of the double root's sensitivity
     assert_allclose(np.poly(lin.A), np.poly(want), rtol=1e-7, atol=1e-6)
     fast, slow = quadratic_roots(g.approach_servo, g.approach_servo * g.kanayama_kx)
@@ -184,7 +185,14 @@ def test_q4_poles_at_a_target_off_the_origin():
     base = paper_scenario()
     a0 = control.linearize(control_system(base, "q4"), target_state(base)).A
     a1 = control.linearize(control_system(sc, "q4"), z).A
-    assert_allclose(np.poly(a1), np.poly(a0), rtol=1e-7, atol=1e-6)
+    c0, c1 = np.poly(a0), np.poly(a1)
+    # q4 has a zero pole (y at rest), so the constant coefficient is 0 and an absolute
+    # tolerance there pins the computed zero pole, c[-1] / c[-2], to atol / c[-2]: with
+    # c[-2] = 1.44e9 (the tail's poles) atol 1e-6 asked for 7e-16 /s, below the rounding
+    # of A's eigenvalues (measured 1.8e-5 / 1.44e9 = 1.3e-14 /s).  So the floor is
+    # relative to the polynomial's scale, 1e-12 of its largest coefficient (here c[-2]:
+    # the zero pole within 1e-12 /s), and every other coefficient is held to 1e-7 of itself.
+    assert_allclose(c1, c0, rtol=1e-7, atol=1e-12 * np.max(np.abs(c0)))
 
 
 @pytest.mark.parametrize("kwargs,needle", [
