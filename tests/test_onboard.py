@@ -248,3 +248,97 @@ def test_on_the_fly_plan_ends_on_the_schedule(tmp_path):
     np.testing.assert_allclose(rows[-1, [tab.COL_STEER, tab.COL_STEER + 2]], 0.0, atol=1e-9)
     assert res.travel_mm == pytest.approx(500.0 * res.T_s)
     assert not box.contains(0.2, 5.0, 0.7) and box.contains(0.2, y0, 0.7)
+
+
+def _boundaries(U):
+    """(W1, W2, S1, S2) at the N interval boundaries after the start, by numpy's cumsum."""
+    n = U.size // 4
+    u = U.reshape(n, 4)
+    return np.cumsum(u, axis=0).T / n
+
+
+def _blend_at(lib, q):
+    from sheetsteer.planning.onboard_kernel import blend
+
+    U = np.zeros(4 * library.N_INTERVALS)
+    T, _, ok = blend(lib.packed, *q, U)
+    assert ok == 1.0
+    return U, T
+
+
+def test_make_compatible_meets_the_nips_compatibility(lib, monkeypatch):
+    """Between nodes the blend breaks delta = r (theta1' sin phi1 - theta2' sin phi2) = 0;
+    the moved steering meets it to the band at every boundary (checked with numpy's sums,
+    in mm/s at the blend's T), and the wheels' inputs and the rest at the end are kept.
+    The small library's nodes lie close, so its blends miss by under 1 mm/s: the band is
+    0.1 mm/s here (the Python kernel reads the module's constant)."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    band = 0.1
+    monkeypatch.setattr(ok, "COMPATIBLE_BAND_MM_S", band)
+    q = (6.0, 3.0, math.radians(2.0))  # the cell's centre (offsets from the target)
+    U, T = _blend_at(lib, q)
+    W1, W2, S1, S2 = _boundaries(U)
+    r = 10.0
+    delta = r * (W1 * np.sin(S1) - W2 * np.sin(S2)) / T  # [mm/s] at duration T
+    assert np.abs(delta).max() > 2.0 * band  # the blend is incompatible
+    assert ok.compat_excess(lib.packed, U, T) == pytest.approx(
+        (np.abs(delta).max() - band) * T / r, rel=1e-9)
+    V = U.copy()
+    ok.make_compatible(lib.packed, V, T)
+    W1c, W2c, S1c, S2c = _boundaries(V)
+    np.testing.assert_array_equal(V.reshape(-1, 4)[:, :2], U.reshape(-1, 4)[:, :2])
+    moved = r * (W1c * np.sin(S1c) - W2c * np.sin(S2c)) / T
+    assert np.abs(moved[:-1]).max() <= band * (1.0 + 1e-6)
+    assert abs(S1c[-1]) < 1e-12 and abs(S2c[-1]) < 1e-12  # back at zero at the end
+    assert ok.compat_excess(lib.packed, V, T) <= 1e-6 * band * T / r
+
+
+def test_make_compatible_leaves_a_node_plan_alone(lib):
+    """A node's plan is IPOPT's, compatible to its tolerance: nothing to move (within the
+    band the projection takes no step; the rates come back to rounding)."""
+    from sheetsteer.planning.onboard_kernel import compat_excess, make_compatible
+
+    U, T = _blend_at(lib, (8.0, 2.0, math.radians(2.0)))  # a node
+    assert compat_excess(lib.packed, U, T) < 0.0
+    V = U.copy()
+    make_compatible(lib.packed, V, T)
+    np.testing.assert_allclose(V, U, rtol=0, atol=1e-12 * np.abs(U).max())
+
+
+def test_planned_tables_are_compatible_or_the_blend_itself(lib, monkeypatch):
+    """What the planner returns rest to rest (the Python kernel, band 0.1 mm/s as above):
+    each table keeps |delta| within the band at the interval boundaries, or is exactly the
+    table of the blend as it was (COMPATIBLE_T_RATIO = 0: never the compatible one), where
+    the compatible plan would cost more than COMPATIBLE_T_RATIO in T; both kinds occur."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    band = 0.1
+    monkeypatch.setattr(ok, "COMPATIBLE_BAND_MM_S", band)
+    n = library.N_INTERVALS
+    size = table_size(n, library.PER_INTERVAL)
+
+    def plan(x0, y0, phi0):
+        table = np.zeros(size)
+        out = ok.onboard_plan(lib.packed, x0, y0, math.radians(phi0), np.zeros(4 * n),
+                              np.zeros(9), table)
+        assert out[0] == float(OnboardStatus.PLANNED)
+        return out[1], table
+
+    rng = np.random.default_rng(11)
+    kinds = []
+    for x0, y0, phi0 in rng.uniform((4, 2, 1), (8, 4, 3), (6, 3)):
+        T, table = plan(x0, y0, phi0)
+        b = _rows(table)[::library.PER_INTERVAL]  # the boundaries: every PER_INTERVAL-th knot
+        d = np.abs(10.0 * (b[:, tab.COL_WHEEL] * np.sin(b[:, tab.COL_STEER])
+                           - b[:, tab.COL_WHEEL + 2] * np.sin(b[:, tab.COL_STEER + 2])))
+        with monkeypatch.context() as m:
+            m.setattr(ok, "COMPATIBLE_T_RATIO", 0.0)
+            T0, table0 = plan(x0, y0, phi0)
+        if d.max() <= band * (1.0 + 1e-6):
+            kinds.append("compatible")
+            assert T <= ok.COMPATIBLE_T_RATIO * T0 * (1.0 + 1e-12)
+        else:
+            kinds.append("blend")
+            np.testing.assert_array_equal(table, table0)
+    assert "compatible" in kinds

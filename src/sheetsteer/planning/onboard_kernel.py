@@ -17,7 +17,13 @@ s = t / T.  From a start pose the kernel
    iteration (finite-difference Jacobian once, then Broyden updates) until
    the blended inputs, integrated from the *true* start pose, end on the
    target (1e-7 mm, 1e-9 rad).  At a node the blend is the node's own plan
-   and the iteration only takes up the collocation's own end error;
+   and the iteration only takes up the collocation's own end error.  Rest to
+   rest, where the blend breaks the nips' compatibility (delta = 0: the two
+   nips' lateral surface speeds agree; every node's plan meets it, a blend of
+   plans whose wheel reversals fall at other times does not), the shooting is
+   run a second time on the blend made compatible (:func:`make_compatible`),
+   and that plan is taken unless it is more than ``COMPATIBLE_T_RATIO`` times
+   slower;
 4. times the path: T is the least time that keeps the wheel speeds,
    accelerations and steering rates within the tracked limits (the planner's
    ``plan_limit_fraction`` of each).  Rest to rest the kinematics are
@@ -276,16 +282,111 @@ def _store_knot(table, i, x, y, f, w1, w2, s1, s2):
     table[row + tab.COL_WHEEL + 2] = w2
 
 
+#: Newton steps of :func:`make_compatible`'s projection at each interval boundary
+COMPATIBLE_STEPS = 3
+#: the compatibility error |delta| [mm/s] a plan may keep (:func:`make_compatible`)
+COMPATIBLE_BAND_MM_S = 1.0
+#: the compatible plan is taken when its duration is at most this times the blend's
+COMPATIBLE_T_RATIO = 1.2
+
+
 @jitable(refcount=False)
-def _residual(lib, U, q0, q1, q2, x0, y0, phi0, table):
+def _compat_error(W1, W2, S1, S2):
+    return W1 * math.sin(S1) - W2 * math.sin(S2)
+
+
+@jitable(refcount=False)
+def compat_excess(lib, U, T):
+    """Largest |W1 sin S1 - W2 sin S2| over the interval boundaries less the band [-].
+
+    W, S: the normalized wheel speeds and the steering angles of U; the band is
+    ``COMPATIBLE_BAND_MM_S`` at duration T [s] (:func:`make_compatible`).  <= 0: the plan is
+    compatible to the band.
+    """
+    n = int(lib[LibField.N])
+    band = COMPATIBLE_BAND_MM_S * T / lib[LibField.R]
+    W1 = 0.0
+    W2 = 0.0
+    S1 = 0.0
+    S2 = 0.0
+    worst = 0.0
+    for k in range(n):
+        W1 += U[4 * k] / n
+        W2 += U[4 * k + 1] / n
+        S1 += U[4 * k + 2] / n
+        S2 += U[4 * k + 3] / n
+        worst = max(worst, abs(_compat_error(W1, W2, S1, S2)))
+    return worst - band
+
+
+@jitable(refcount=False)
+def make_compatible(lib, U, T):
+    """Rest to rest: the blended steering moved onto the nips' compatibility, in place.
+
+    The sheet is rigid, so the two nips' lateral surface speeds must agree:
+    delta = r (theta1_dot sin phi1 - theta2_dot sin phi2) = 0 (the model's
+    ``constraint_error``).  Every node's plan meets it; a blend of them does not (up to
+    10 mm/s over the core box): at a wheel's reversal the other nip's steering must pass
+    through zero, and in a blend the reversals and the zero crossings fall apart, so the
+    pose path asks for a lateral speed from a wheel at rest, which q1 follows only with
+    its steering saturated (the plan-end misses of tens of um).
+
+    At each interval boundary the steering angles (S1, S2) are moved by Gauss-Newton
+    steps of least norm onto |W1 sin S1 - W2 sin S2| <= the band (``COMPATIBLE_BAND_MM_S``
+    at the duration ``T`` [s]; W the normalized wheel speeds, which rest to rest scale
+    with 1/T alike, so the condition does not depend on T otherwise), and the held
+    steering rates are rebuilt from the moved angles; the wheels' inputs and the ends
+    (at rest) are kept.  The moved steering may be faster than the blend's, so the time
+    fit may grow (:func:`onboard_plan` weighs that).  On the fly (the wheels' speed
+    v/r + W/T depends on T) nothing is done.
+    """
+    if lib[LibField.SPEED] > 0.0:
+        return
+    n = int(lib[LibField.N])
+    band = COMPATIBLE_BAND_MM_S * T / lib[LibField.R]
+    W1 = 0.0
+    W2 = 0.0
+    S1 = 0.0
+    S2 = 0.0
+    P1 = 0.0
+    P2 = 0.0
+    for k in range(n):
+        W1 += U[4 * k] / n
+        W2 += U[4 * k + 1] / n
+        S1 += U[4 * k + 2] / n
+        S2 += U[4 * k + 3] / n
+        c1 = S1
+        c2 = S2
+        if k < n - 1:
+            for _ in range(COMPATIBLE_STEPS):
+                g = _compat_error(W1, W2, c1, c2)
+                g = g - min(max(g, -band), band)
+                g1 = W1 * math.cos(c1)
+                g2 = -W2 * math.cos(c2)
+                nn = g1 * g1 + g2 * g2
+                if nn > 0.0:
+                    c1 -= g * g1 / nn
+                    c2 -= g * g2 / nn
+        U[4 * k + 2] = (c1 - P1) * n
+        U[4 * k + 3] = (c2 - P2) * n
+        P1 = c1
+        P2 = c2
+
+
+@jitable(refcount=False)
+def _residual(lib, U, q0, q1, q2, x0, y0, phi0, table, compat):
     """End-pose miss of the library blended at (q0, q1, q2), integrated from the start.
+
+    With ``compat`` > 0.5 the blend is made compatible first (:func:`make_compatible`).
 
     Returns (miss in x [mm], y [mm], skew [rad] times b [mm], T [s], distance outside
     the box, cell ok).  Rest to rest the path is integrated at T = 1 (its end pose
     does not depend on T); on the fly at the fitted T (:func:`time_fit`), and x is compared with the
     schedule's x_T + v T.
     """
-    _, out, ok = blend(lib, q0, q1, q2, U)
+    t_blend, out, ok = blend(lib, q0, q1, q2, U)
+    if compat > 0.5:
+        make_compatible(lib, U, t_blend)
     speed = lib[LibField.SPEED]
     T = 1.0
     if speed > 0.0:
@@ -441,6 +542,71 @@ def _fill_derivatives(lib, U, T, table):
 
 
 @jitable(refcount=False)
+def _shooting(lib, q0, q1, q2, x0, y0, phi0, U, jac, table, compat):
+    """The shooting from the interpolation point (q0, q1, q2) (module doc, step 3).
+
+    Returns (status, q0, q1, q2, shots): PLANNED when the blend at the returned point,
+    made compatible when ``compat`` > 0.5 (:func:`make_compatible`), ends on the target;
+    U then holds its inputs.
+    """
+    s0 = lib[LibField.STEP0]
+    s1 = lib[LibField.STEP1]
+    s2 = lib[LibField.STEP2]
+    e0, e1, e2, T, out, ok = _residual(lib, U, q0, q1, q2, x0, y0, phi0, table, compat)
+    shots = 1.0
+    if ok < 0.5:
+        return _NO_NODE_PLAN, q0, q1, q2, shots
+    done = _small(lib, e0, e1, e2)
+    status = _PLANNED
+    if not done:  # the Jacobian in node spacings, by forward differences
+        for a in range(3):
+            d0 = FD_STEP * s0 if a == 0 else 0.0
+            d1 = FD_STEP * s1 if a == 1 else 0.0
+            d2 = FD_STEP * s2 if a == 2 else 0.0
+            g0, g1, g2, _, _, _ = _residual(lib, U, q0 + d0, q1 + d1, q2 + d2, x0, y0, phi0,
+                                            table, compat)
+            shots += 1.0
+            jac[a] = (g0 - e0) / FD_STEP
+            jac[3 + a] = (g1 - e1) / FD_STEP
+            jac[6 + a] = (g2 - e2) / FD_STEP
+    for _ in range(MAX_SHOTS):
+        if not done and status == _PLANNED:
+            a0, a1, a2, regular = _solve3(jac, -e0, -e1, -e2)
+            if regular < 0.5:
+                status = _NO_CONVERGENCE
+            else:
+                q0 += a0 * s0
+                q1 += a1 * s1
+                q2 += a2 * s2
+                g0, g1, g2, T, out, ok = _residual(lib, U, q0, q1, q2, x0, y0, phi0, table, compat)
+                shots += 1.0
+                if ok < 0.5:
+                    status = _NO_NODE_PLAN
+                elif out > EXTRAPOLATE_MAX:
+                    status = _NO_CONVERGENCE
+                else:  # Broyden's update of the Jacobian along the step taken
+                    nrm = a0 * a0 + a1 * a1 + a2 * a2
+                    d0 = g0 - e0 - (jac[0] * a0 + jac[1] * a1 + jac[2] * a2)
+                    d1 = g1 - e1 - (jac[3] * a0 + jac[4] * a1 + jac[5] * a2)
+                    d2 = g2 - e2 - (jac[6] * a0 + jac[7] * a1 + jac[8] * a2)
+                    if nrm > 0.0:
+                        jac[0] += d0 * a0 / nrm
+                        jac[1] += d0 * a1 / nrm
+                        jac[2] += d0 * a2 / nrm
+                        jac[3] += d1 * a0 / nrm
+                        jac[4] += d1 * a1 / nrm
+                        jac[5] += d1 * a2 / nrm
+                        jac[6] += d2 * a0 / nrm
+                        jac[7] += d2 * a1 / nrm
+                        jac[8] += d2 * a2 / nrm
+                    e0, e1, e2 = g0, g1, g2
+                    done = _small(lib, e0, e1, e2)
+    if status == _PLANNED and not done:
+        status = _NO_CONVERGENCE
+    return status, q0, q1, q2, shots
+
+
+@jitable(refcount=False)
 def onboard_plan(lib, x0, y0, phi0, U, jac, table):
     """Plan the maneuver from the start pose (x0 [mm], y0 [mm], phi0 [rad]) on board.
 
@@ -473,9 +639,6 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table):
     xt = lib[LibField.X_TARGET]
     yt = lib[LibField.Y_TARGET]
     pt = lib[LibField.PHI_TARGET]
-    s0 = lib[LibField.STEP0]
-    s1 = lib[LibField.STEP1]
-    s2 = lib[LibField.STEP2]
     q0 = x0 - xt
     q1 = y0 - yt
     q2 = phi0 - pt
@@ -484,59 +647,23 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table):
     _, _, out2 = _axis(lib, q2, 2)
     if max(out0, max(out1, out2)) > 1e-9:
         return _OUTSIDE_BOX, 0.0, 0.0, 0.0
-    e0, e1, e2, T, out, ok = _residual(lib, U, q0, q1, q2, x0, y0, phi0, table)
-    shots = 1.0
-    if ok < 0.5:
-        return _NO_NODE_PLAN, 0.0, 0.0, shots
-    done = _small(lib, e0, e1, e2)
-    status = _PLANNED
-    if not done:  # the Jacobian in node spacings, by forward differences
-        for a in range(3):
-            d0 = FD_STEP * s0 if a == 0 else 0.0
-            d1 = FD_STEP * s1 if a == 1 else 0.0
-            d2 = FD_STEP * s2 if a == 2 else 0.0
-            g0, g1, g2, _, _, _ = _residual(lib, U, q0 + d0, q1 + d1, q2 + d2, x0, y0, phi0,
-                                            table)
-            shots += 1.0
-            jac[a] = (g0 - e0) / FD_STEP
-            jac[3 + a] = (g1 - e1) / FD_STEP
-            jac[6 + a] = (g2 - e2) / FD_STEP
-    for _ in range(MAX_SHOTS):
-        if not done and status == _PLANNED:
-            a0, a1, a2, regular = _solve3(jac, -e0, -e1, -e2)
-            if regular < 0.5:
-                status = _NO_CONVERGENCE
-            else:
-                q0 += a0 * s0
-                q1 += a1 * s1
-                q2 += a2 * s2
-                g0, g1, g2, T, out, ok = _residual(lib, U, q0, q1, q2, x0, y0, phi0, table)
-                shots += 1.0
-                if ok < 0.5:
-                    status = _NO_NODE_PLAN
-                elif out > EXTRAPOLATE_MAX:
-                    status = _NO_CONVERGENCE
-                else:  # Broyden's update of the Jacobian along the step taken
-                    nrm = a0 * a0 + a1 * a1 + a2 * a2
-                    d0 = g0 - e0 - (jac[0] * a0 + jac[1] * a1 + jac[2] * a2)
-                    d1 = g1 - e1 - (jac[3] * a0 + jac[4] * a1 + jac[5] * a2)
-                    d2 = g2 - e2 - (jac[6] * a0 + jac[7] * a1 + jac[8] * a2)
-                    if nrm > 0.0:
-                        jac[0] += d0 * a0 / nrm
-                        jac[1] += d0 * a1 / nrm
-                        jac[2] += d0 * a2 / nrm
-                        jac[3] += d1 * a0 / nrm
-                        jac[4] += d1 * a1 / nrm
-                        jac[5] += d1 * a2 / nrm
-                        jac[6] += d2 * a0 / nrm
-                        jac[7] += d2 * a1 / nrm
-                        jac[8] += d2 * a2 / nrm
-                    e0, e1, e2 = g0, g1, g2
-                    done = _small(lib, e0, e1, e2)
+    status, a0, a1, a2, shots = _shooting(lib, q0, q1, q2, x0, y0, phi0, U, jac, table, 0.0)
     if status != _PLANNED:
         return status, 0.0, 0.0, shots
-    if not done:
-        return _NO_CONVERGENCE, 0.0, 0.0, shots
+    T, _ = time_fit(lib, U)
+    if lib[LibField.SPEED] <= 0.0 and T > 0.0 and compat_excess(lib, U, T) > 0.0:
+        # the blend breaks the nips' compatibility: its compatible variant, if not much slower
+        st_c, _, _, _, shots_c = _shooting(lib, q0, q1, q2, x0, y0, phi0, U, jac, table,
+                                              1.0)
+        shots += shots_c
+        use = 0.0
+        if st_c == _PLANNED:
+            T_c, _ = time_fit(lib, U)
+            if T_c <= COMPATIBLE_T_RATIO * T:
+                use = 1.0
+        if use < 0.5:  # back to the blend as it was (U from its final point)
+            _residual(lib, U, a0, a1, a2, x0, y0, phi0, table, 0.0)
+            shots += 1.0
     T, steer = time_fit(lib, U)
     if steer > lib[LibField.STEER_MAX] * (1.0 + LIMIT_SLACK):
         return _LIMITS, 0.0, steer / lib[LibField.STEER_MAX], shots
