@@ -114,7 +114,9 @@ def run_box(name: str, make, poses, k: int) -> dict:
         "worst_pose": worst["pose"], "T_ratio_median": float(np.median(t_ratio)),
         "T_ratio_max": float(t_ratio.max()), "compute_cpu_median_s": float(np.median(cpu)),
         "compute_cpu_max_s": float(cpu.max()), "fallback_misses": misses,
-        "python_no_plan": sum(r["optimal"]["t_converged_s"] is None for r in rows),
+        "python_no_plan": sum("error" in r["optimal"] for r in rows),
+        "python_not_converged": sum(r["optimal"]["t_converged_s"] is None for r in rows),
+        "onboard_not_converged": sum(r["onboard"]["t_converged_s"] is None for r in rows),
         "rows": rows,
     }
 

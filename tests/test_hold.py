@@ -225,11 +225,13 @@ def test_the_issue_case_converges_once_and_for_all():
 
 
 def test_without_the_hold_the_issue_case_converges_where_it_ends():
-    """The fault the hold removes (hold = "never", q4 to the end): the verdict moves
-    with the end time, the last dither above the at-rest limit just before it."""
+    """The fault the hold removes (hold = "never", q4 to the end): no verdict holds, the
+    last dither above the at-rest limit comes within the last 2 s of either run, or the run
+    never converges (-1: since q4's tail, 20 s ends in a dither)."""
     _, m12 = _issue_run(12.0, hold="never")
     _, m20 = _issue_run(20.0, hold="never")
-    assert m12["t_converged"] > 10.0 and m20["t_converged"] > 18.0
+    for t_end, m in ((12.0, m12), (20.0, m20)):
+        assert m["t_converged"] == -1.0 or m["t_converged"] > t_end - 2.0, (t_end, m)
 
 
 def test_verdict_stability_counts_what_held_and_what_moved():
