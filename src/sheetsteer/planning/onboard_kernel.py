@@ -23,7 +23,7 @@ s = t / T.  From a start pose the kernel
    plans whose wheel reversals fall at other times does not), the shooting is
    run a second time on the blend made compatible (:func:`make_compatible`),
    and that plan is taken unless it is more than ``COMPATIBLE_T_RATIO`` times
-   slower;
+   slower (in effect always: see there);
 4. times the path: T is the least time that keeps the wheel speeds,
    accelerations and steering rates within the tracked limits (the planner's
    ``plan_limit_fraction`` of each).  Rest to rest the kinematics are
@@ -286,8 +286,11 @@ def _store_knot(table, i, x, y, f, w1, w2, s1, s2):
 COMPATIBLE_STEPS = 3
 #: the compatibility error |delta| [mm/s] a plan may keep (:func:`make_compatible`)
 COMPATIBLE_BAND_MM_S = 1.0
-#: the compatible plan is taken when its duration is at most this times the blend's
-COMPATIBLE_T_RATIO = 1.2
+#: the compatible plan is taken when its duration is at most this times the blend's.  In
+#: effect always: over the core box (bench_onboard.py, 208 poses) a limit of 1.2 left 17 runs
+#: that never converge, 1.5 left 14 and none left 6 (the incompatible blends' plan-end misses
+#: cost more than the compatible plans' longer T); the constant is the knob to weigh them
+COMPATIBLE_T_RATIO = 1e3
 
 
 @jitable(refcount=False)
