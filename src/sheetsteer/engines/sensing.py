@@ -101,7 +101,7 @@ def idle_kernel_arrays() -> ObserverRun:
                         xh, p, np.zeros((1, N_EDGE, 1)), 1)
 
 
-@jitable
+@jitable(refcount=False)
 def sense_and_estimate(k, t, x, u_held, state_noise_k, ap, run, y):
     """Control sample k at time t [s] of ``sensing = "edges"``: the readings of the true
     plant state ``x`` and the observer's update

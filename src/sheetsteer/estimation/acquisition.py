@@ -76,21 +76,21 @@ N_ACQ = A_COV + 9
 BOUND_MARGIN_MM = 2.0
 
 
-@jitable
+@jitable(refcount=False)
 def compose(ax, ay, aphi, bx, by, bphi):
     """The SE(2) product a * b of poses (x, y, phi): b expressed in a's frame, in the world."""
     c, s = math.cos(aphi), math.sin(aphi)
     return ax + c * bx - s * by, ay + s * bx + c * by, aphi + bphi
 
 
-@jitable
+@jitable(refcount=False)
 def inverse(ax, ay, aphi):
     """The SE(2) inverse a^-1 (a * a^-1 = identity)."""
     c, s = math.cos(aphi), math.sin(aphi)
     return -(c * ax + s * ay), -(-s * ax + c * ay), -aphi
 
 
-@jitable
+@jitable(refcount=False)
 def start(acq, px, py, pphi):
     """Start (or restart) an acquisition: empty buffer, D = 0, prior variances of D (the
     sample's view states are kept)."""
@@ -105,7 +105,7 @@ def start(acq, px, py, pphi):
     acq[A_COV], acq[A_COV + 4], acq[A_COV + 8] = px, py, pphi
 
 
-@jitable
+@jitable(refcount=False)
 def push(acq, buf, i, z, w, ox, oy, ophi, t, bin_mm, along_mm):
     """Add a reading of sensor i (value z, weight w = 1/R) taken at odometry pose o, time t.
 
@@ -140,7 +140,7 @@ def push(acq, buf, i, z, w, ox, oy, ophi, t, bin_mm, along_mm):
     acq[A_N] = n + 1
 
 
-@jitable
+@jitable(refcount=False)
 def drop_sensor(acq, buf, i):
     """Remove every entry of sensor i from the buffer (a sensor found faulty), keeping the
     others in order."""
@@ -161,7 +161,7 @@ def drop_sensor(acq, buf, i):
     acq[A_BOUND + i] = math.nan
 
 
-@jitable
+@jitable(refcount=False)
 def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
     """Negative information of this sample, at its odometry pose o: a sensor that gives
     no reading but sees its view all sheet or all background (``acq[A_VIEW + i]``,
@@ -186,7 +186,7 @@ def set_bounds(acq, ep, evalid, ox, oy, ophi, w):
         acq[A_BOUND_W + i] = w
 
 
-@jitable
+@jitable(refcount=False)
 def solve3(a, g, out):
     """out = a^-1 g for a symmetric positive definite 3 x 3 ``a``
     (:func:`~sheetsteer.model.numeric.spd_solve3`); False if not positive definite."""
@@ -198,7 +198,7 @@ def solve3(a, g, out):
     return True
 
 
-@jitable
+@jitable(refcount=False)
 def _add_row(acq, ep, i, ox, oy, ophi, z, w, age, nmat, g):
     """One reading z (weight w) of sensor i at odometry pose o, ``age`` [s] old, into N
     and g.  Its variance 1/w grows by the filter's random walk of the pose over its age,
@@ -227,7 +227,7 @@ def _add_row(acq, ep, i, ox, oy, ophi, z, w, age, nmat, g):
     nmat[2, 2] += w * j2 * j2
 
 
-@jitable
+@jitable(refcount=False)
 def normal_equations(acq, buf, ep, nmat, g, with_bounds=True):
     """The normal matrix N and the gradient g of the batch at the current D (with the
     sample's bounds, or without: the information of the readings alone)."""
@@ -253,7 +253,7 @@ def normal_equations(acq, buf, ep, nmat, g, with_bounds=True):
     nmat[1, 0], nmat[2, 0], nmat[2, 1] = nmat[0, 1], nmat[0, 2], nmat[1, 2]
 
 
-@jitable
+@jitable(refcount=False)
 def _gauss_newton(acq, buf, ep, iterations, nmat, g, step, with_bounds):
     """Gauss-Newton on D from its current value, ``iterations`` times at most (stops when
     a step is below 1e-9 mm and 1e-12 rad).  False if N is not positive definite."""
@@ -269,7 +269,7 @@ def _gauss_newton(acq, buf, ep, iterations, nmat, g, step, with_bounds):
     return True
 
 
-@jitable
+@jitable(refcount=False)
 def solve(acq, buf, ep, iterations, nmat, g, step):
     """The batch solution D, then N^-1 of the readings at it into acq[A_COV:] (without
     the bounds, which are no measurement).
@@ -306,7 +306,7 @@ def solve(acq, buf, ep, iterations, nmat, g, step):
     return True
 
 
-@jitable
+@jitable(refcount=False)
 def pose_and_covariance(acq, ox, oy, ophi, pose, cov):
     """The pose o * D and its covariance G N^-1 G^T (G = d(o * D)/dD) into ``pose`` (3) and
     ``cov`` (3 x 3)."""

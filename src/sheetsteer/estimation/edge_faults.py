@@ -122,13 +122,13 @@ N_FM = M_SLIP_T + 1
 FM_BASE = 4 + N_EDGE
 
 
-@jitable
+@jitable(refcount=False)
 def before_prediction(fm, xh):
     """Keep the estimate's pose before the period's prediction."""
     fm[M_PREV], fm[M_PREV + 1], fm[M_PREV + 2] = xh[0], xh[1], xh[2]
 
 
-@jitable
+@jitable(refcount=False)
 def after_prediction(fm, xh, cx, cy, cphi):
     """Move o by the prediction's world motion T = x- x+^-1 (once synchronized), without
     the creep's share (cx, cy, cphi): the displacement the filter's creep twist added over
@@ -141,7 +141,7 @@ def after_prediction(fm, xh, cx, cy, cphi):
                                                 fm[M_O + 2])
 
 
-@jitable
+@jitable(refcount=False)
 def synchronize(fm, xh):
     """Start the odometry at the estimate (the observer holds the pose): anchors dropped."""
     fm[M_O], fm[M_O + 1], fm[M_O + 2] = xh[0], xh[1], xh[2]
@@ -150,7 +150,7 @@ def synchronize(fm, xh):
         fm[i * F_PER + F_OK] = 0.0
 
 
-@jitable
+@jitable(refcount=False)
 def isolate(fm, i, t):
     """Sensor i is isolated from t on: the anchor of its last test is kept as the track
     before the fault, and that test's d (``F_STEP``) as the step it failed by."""
@@ -165,7 +165,7 @@ def isolate(fm, i, t):
     fm[o + F_PT], fm[o + F_PH] = fm[o + F_AT], fm[o + F_AH]
 
 
-@jitable
+@jitable(refcount=False)
 def back_on_track(fm, ep, i, z):
     """An isolated sensor's reading z against its track before the fault
     (:func:`isolate`): d' = (z - z_pre) - (h_i(o) - h_pre), the same statistic as
@@ -185,7 +185,7 @@ def back_on_track(fm, ep, i, z):
     return abs(dp) < 0.5 * abs(fm[o + F_STEP])
 
 
-@jitable
+@jitable(refcount=False)
 def at_sample(fm, ep, i, z, tau, tw):
     """Reading z of sensor i, ``tau`` [s] old, brought to the sample time along the twist
     ``tw``: z + tau J_i(o) tw (the reading's age, which a long span between an anchor and
@@ -194,7 +194,7 @@ def at_sample(fm, ep, i, z, tau, tw):
     return z + tau * (jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
 
 
-@jitable
+@jitable(refcount=False)
 def differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi):
     """(d, var d, dh) of reading z (variance rv) of sensor i at time t against its anchor
     (module doc; dh = h_i(o) - h_a, the edge's travel by the odometry); var d = -1 without
@@ -213,7 +213,7 @@ def differential(fm, ep, i, z, rv, t, q_pos, q_phi, q_c, q_cphi):
     return (z - fm[o + F_AZ]) - dh, var, dh
 
 
-@jitable
+@jitable(refcount=False)
 def anchor(fm, ep, i, z, rv, t):
     """Sensor i's anchor becomes reading z (variance rv) at time t, at the current o."""
     o = i * F_PER
@@ -335,7 +335,7 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
     return new
 
 
-@jitable
+@jitable(refcount=False)
 def realign(fm, ep, i, xh, ell):
     """Sensor i was isolated just now: what its faulty readings dragged into the estimate
     before the test found them goes back out.  Its track before the fault predicts its
@@ -362,7 +362,7 @@ def realign(fm, ep, i, xh, ell):
     xh[2] -= delta * w * jac[2]
 
 
-@jitable
+@jitable(refcount=False)
 def any_isolated(fm):
     """Some sensor is isolated."""
     for i in range(N_EDGE):
@@ -371,13 +371,13 @@ def any_isolated(fm):
     return False
 
 
-@jitable
+@jitable(refcount=False)
 def isolated(fm, i):
     """Sensor i is isolated."""
     return fm[i * F_PER + F_ISO] > 0.0
 
 
-@jitable
+@jitable(refcount=False)
 def suspected(fm, i, t, threshold, enabled):
     """The observer's gate rejected sensor i's readings many times in a row: is its last
     differential test beyond ``threshold`` (then isolate it, True; not while another
@@ -401,7 +401,7 @@ def suspected(fm, i, t, threshold, enabled):
     return False
 
 
-@jitable
+@jitable(refcount=False)
 def keep_creep(fm, xh, c0, t, window):
     """Every ``window`` [s], keep the creep twist (``xh[c0:c0 + 3]``) in the ring."""
     if t - fm[M_SNAP_T] < window and fm[M_SNAP_T] > 0.0:
@@ -417,7 +417,7 @@ def keep_creep(fm, xh, c0, t, window):
     fm[M_SNAP_I] = (j + 1) % N_SNAP
 
 
-@jitable
+@jitable(refcount=False)
 def restore_creep(fm, xh, c0):
     """A sensor was found faulty: the creep twist goes back to the oldest kept, 3 to 4
     windows old (the readings of the faulty sensor dragged it while the fault went unseen)."""

@@ -59,15 +59,24 @@ from sheetsteer.sensing.edge_sensors import N_EDGE, predicted_reading
 from sheetsteer.sensing.encoders import COUNTS
 
 
+@jitable(refcount=False)
+def creep_row(w):
+    """The row of the work block ``w`` (:func:`~sheetsteer.estimation.params.work_rows`)
+    whose first three entries hold the modelled creep twist e (:func:`held_creep`)."""
+    return w.shape[0] - 1
+
+
 @jitable
 def held_creep(w):
     """The modelled creep twist e (3) of the period, in the last row of the work block
-    (:func:`work_rows`): set by :func:`ekf_predict`, read by the corrections, and the next
-    period's warm start."""
-    return w[w.shape[0] - 1, 0:3]
+    (:func:`~sheetsteer.estimation.params.work_rows`): set by :func:`ekf_predict`, read by
+    the corrections, and the next period's warm start.  The kernels, which borrow their
+    arrays (``refcount=False``: :mod:`sheetsteer.jit`) and so return none, take the same
+    view in place, ``w[creep_row(w), 0:3]``."""
+    return w[creep_row(w), 0:3]
 
 
-@jitable
+@jitable(refcount=False)
 def model_creep(xs, op, e, tw, s):
     """The creep twist the filter's contact model gives at xs, into ``e`` (3): the
     compliant plant's force balance (:func:`~sheetsteer.model.compliance.compliant_solve`,
@@ -92,7 +101,7 @@ def model_creep(xs, op, e, tw, s):
             e[i] = tw[i] - rig[i]
 
 
-@jitable
+@jitable(refcount=False)
 def filter_twist(xs, r, b, e):
     """The sheet twist the filter believes: the generated rigid twist (eqs. 17-19), plus,
     where the filter holds the creep (the compliant plant), the modelled creep ``e``
@@ -104,7 +113,7 @@ def filter_twist(xs, r, b, e):
     return (tw[0], tw[1], tw[2])
 
 
-@jitable
+@jitable(refcount=False)
 def flow_into(xs, u, r, b, e, dx):
     """The filter's flow f(x) + B u (plain floats) into dx: the rigid plant's (the generated
     twist), the pose moved on by the modelled creep ``e`` and the creep states, which
@@ -136,7 +145,7 @@ def slip_estimate(xs, op):
     return out
 
 
-@jitable
+@jitable(refcount=False)
 def flow_jacobian_into(xs, r, b, a):
     """A = d(f + B u)/dx into ``a``: the generated twist Jacobian, the wheel chain, and the
     creep twist's identity into the pose rows (compliant plant)."""
@@ -156,7 +165,7 @@ def flow_jacobian_into(xs, r, b, a):
     a[S.THETA2, S.THETA2_DOT] = 1.0
 
 
-@jitable
+@jitable(refcount=False)
 def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
 
@@ -172,7 +181,7 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     u = w[0, :4]
     clamp_command(u_cmd, ap, u)
     k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
-    e = held_creep(w)
+    e = w[creep_row(w), 0:3]  # held_creep(w)
     if nf > N_STATE:  # the creep over the period (k1 is work space until RK4 fills it)
         model_creep(xh, op, e, k1[0:3], k1[3:7])
     a = w[6:6 + nf]
@@ -217,7 +226,7 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
         p[C_PHI, C_PHI] += op.q_creep_phi * h
 
 
-@jitable
+@jitable(refcount=False)
 def scalar_update(xh, p, hrow, innov, rvar, gate, ph):
     """One scalar reading: innovation ``innov``, H row ``hrow`` (9), variance ``rvar``.
 

@@ -74,14 +74,14 @@ from sheetsteer.sensing.edge_sensors import N_EDGE, predicted_reading, reading_v
 from sheetsteer.sensing.encoders import COUNTS
 
 
-@jitable
+@jitable(refcount=False)
 def first_order_gain(omega, dt):
     """The gain l of x+ = x- + l (z - x-) putting the error's eigenvalue 1 - l at
     exp(-omega dt) (a scalar random walk read every dt [s]; omega [1/s])."""
     return 1.0 - math.exp(-omega * dt)
 
 
-@jitable
+@jitable(refcount=False)
 def pole_pair_gains(omega1, omega2, dt):
     """(l1, l2) placing the eigenvalues of (I - l c) A, A = [[1, dt], [0, 1]], c = [1, 0],
     at p1 = exp(-omega1 dt) and p2 = exp(-omega2 dt): the characteristic polynomial
@@ -91,13 +91,13 @@ def pole_pair_gains(omega1, omega2, dt):
     return 1.0 - p1 * p2, (1.0 - p1) * (1.0 - p2) / dt
 
 
-@jitable
+@jitable(refcount=False)
 def double_pole_gains(omega, dt):
     """:func:`pole_pair_gains` with both eigenvalues at exp(-omega dt)."""
     return pole_pair_gains(omega, omega, dt)
 
 
-@jitable
+@jitable(refcount=False)
 def gain_update(xh, p, hrow, lvec, innov, rvar, ph):
     """One scalar reading with a designed gain ``lvec``: xh += l innov, and the Joseph form
     P <- (I - l h) P (I - l h)^T + rvar l l^T (``hrow`` h, ``ph`` work space)."""

@@ -54,10 +54,10 @@ from sheetsteer.estimation.acquisition import (
 )
 from sheetsteer.estimation.edge_faults import FM_BASE, M_USE
 from sheetsteer.estimation.ekf import (
+    creep_row,
     ekf_correct,
     ekf_predict,
     filter_twist,
-    held_creep,
     scalar_update,
 )
 from sheetsteer.estimation.params import (
@@ -94,7 +94,7 @@ from sheetsteer.sensing.encoders import (
 from sheetsteer.sensing.measurement import quantize
 
 
-@jitable
+@jitable(refcount=False)
 def encoder_readings(x, noise_k, op, out):
     """What the encoders give at the true state x: the wheel angles at the centre of
     their count, and the steering angles (noise ``noise_k[5:7]``, then quantized)."""
@@ -180,7 +180,7 @@ def acquire_tick(t, ob, rd, ep, op, e):
             stats[REJECT_RUN + i] = 0.0
 
 
-@jitable
+@jitable(refcount=False)
 def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, ep, op, ap,
                   ob):
     """One control sample of ``sensing = "edges"`` (module doc) on the arrays ``ob``
@@ -201,7 +201,7 @@ def observer_tick(k, t_prev, t, x_prev, x, u_held, edge_noise_k, state_noise_k, 
     observe(k, t_prev, t, u_held, ep, op, ap, ob)
 
 
-@jitable
+@jitable(refcount=False)
 def sample_readings(k, t_prev, t, x_prev, x, edge_noise_k, state_noise_k, ep, op, ob):
     """The raw readings of sample k at time t [s] from the true plant states ``x_prev``
     and ``x`` at t_prev and t: what a rig's sensors hand the observer.  The edge readings
@@ -222,7 +222,7 @@ def sample_readings(k, t_prev, t, x_prev, x, edge_noise_k, state_noise_k, ep, op
     encoder_readings(x, state_noise_k, op, enc)
 
 
-@jitable
+@jitable(refcount=False)
 def observe(k, t_prev, t, u_held, ep, op, ap, ob):
     """The observer's update of sample k at time t [s] on the readings already in ``ob``
     (:func:`sample_readings`, or a rig's: ``ob.readings``, ``ob.enc``, the views in
@@ -253,7 +253,8 @@ def observe(k, t_prev, t, u_held, ep, op, ap, ob):
         record_acceleration(ob.ehist, k, a1, a2)
         ob.ehist[k % ob.ehist.shape[0], H_T] = t  # the sample's time (as speed_readings)
     compliant = xh.shape[0] > N_STATE
-    e = held_creep(w)  # the modelled creep of this period (zero when rigid)
+    e = w[creep_row(w), 0:3]  # held_creep(w): the modelled creep of this period (zero when
+    # rigid)
     new = edge_faults.monitor(fm, ep, rd, t, dt, xh, p, filter_twist(xh, op.r, op.b, e), op,
                               compliant)
     for i in range(N_EDGE):  # a sensor isolated now: its drag on the pose goes back out
@@ -342,7 +343,7 @@ def speed_updates(ob, k, t, op, dt):
             enc[o + W_HELD] = xh[ix]
 
 
-@jitable
+@jitable(refcount=False)
 def controller_view(xh, enc, op, y):
     """What the controller reads: the estimate, with the encoders' last speed readings in
     place of the filter's wheel speeds under ``obs_raw_speed``."""

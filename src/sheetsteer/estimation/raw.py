@@ -64,14 +64,14 @@ RAW_COLUMNS = (
 )
 
 
-@jitable
+@jitable(refcount=False)
 def count_angle(count, q):
     """The wheel angle an encoder count c stands for: the centre of the count, q (c + 1/2)
     [rad] (q: one count's angle)."""
     return q * (count + 0.5)
 
 
-@jitable
+@jitable(refcount=False)
 def pack_raw(ob, op, out):
     """The sample's raw readings in ``ob`` (an
     :class:`~sheetsteer.estimation.params.ObserverArrays`) into ``out`` (:data:`N_RAW`);
@@ -92,7 +92,7 @@ def pack_raw(ob, op, out):
             out[R_SPEED + w * R_SPEED_PER + c] = enc[W_BASE + w * W_PER + slots[c]]
 
 
-@jitable
+@jitable(refcount=False)
 def unpack_raw(raw, op, ob):
     """Raw readings ``raw`` (:data:`N_RAW`, :func:`pack_raw`'s layout) into ``ob``, where the
     observer's update reads them."""

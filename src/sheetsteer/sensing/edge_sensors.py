@@ -279,7 +279,7 @@ def edge_noise_draws(p: SensingParams, seed: int, n_samples: int, period_s: floa
 
 
 # --- the kernels --------------------------------------------------------------------------
-@jitable
+@jitable(refcount=False)
 def edge_crossing(ep, i, x, y, phi):
     """(value, along) of sensor i's edge crossing at pose (x, y, phi) (the derived geometry)."""
     if ep.kind[i] == SIDE:
@@ -289,7 +289,7 @@ def edge_crossing(ep, i, x, y, phi):
     return c[0], c[1]
 
 
-@jitable
+@jitable(refcount=False)
 def edge_jacobian(ep, i, x, y, phi):
     """d(value)/d(x, y, phi) of sensor i at the pose (the derived Jacobian)."""
     if ep.kind[i] == SIDE:
@@ -297,7 +297,7 @@ def edge_jacobian(ep, i, x, y, phi):
     return gen.lead_edge_jacobian(x, y, phi, ep.line[i], ep.half[i])
 
 
-@jitable
+@jitable(refcount=False)
 def predicted_reading(ep, i, x, y, phi, tw, tau):
     """(reading, Jacobian) sensor i is predicted to give of the pose (x, y, phi) that moves
     with the twist ``tw``, for a reading ``tau`` [s] old: the crossing at the pose less its
@@ -308,7 +308,7 @@ def predicted_reading(ep, i, x, y, phi, tw, tau):
     return pred, jac
 
 
-@jitable
+@jitable(refcount=False)
 def reading_variance(jac, p, rv):
     """J P J^T + rv: the variance of a reading of variance ``rv`` predicted from a pose of
     covariance ``p`` (its 3 x 3 pose block) through the Jacobian ``jac``."""
@@ -319,7 +319,7 @@ def reading_variance(jac, p, rv):
     return s_var
 
 
-@jitable
+@jitable(refcount=False)
 def edge_visible(ep, i, x, y, phi):
     """Sensor i sees the edge at this pose: the crossing is on the sheet and in its view."""
     value, along = edge_crossing(ep, i, x, y, phi)
@@ -327,7 +327,7 @@ def edge_visible(ep, i, x, y, phi):
             and abs(value - ep.centre[i]) <= ep.half_fov[i])
 
 
-@jitable
+@jitable(refcount=False)
 def pixel_reading(ep, i, v):
     """The centre of the pixel an edge at v falls on (pixels from the start of the view)."""
     q = ep.pitch
@@ -335,19 +335,19 @@ def pixel_reading(ep, i, v):
     return lo + q * (math.floor((v - lo) / q) + 0.5)
 
 
-@jitable
+@jitable(refcount=False)
 def blackout_on(ep, t):
     """Every sheet sensor is blacked out at time t."""
     return ep.black_for > 0.0 and ep.black_at <= t < ep.black_at + ep.black_for
 
 
-@jitable
+@jitable(refcount=False)
 def fault_on(ep, t):
     """The faulty sensor's fault window contains t."""
     return ep.fault_for > 0.0 and ep.fault_at <= t < ep.fault_at + ep.fault_for
 
 
-@jitable
+@jitable(refcount=False)
 def edge_view(ep, i, t, x, y, phi):
     """What sensor i sees at time t when no edge lies in its view: 1 the view is all
     sheet, -1 all background, 0 unknown (blacked out, or its fault window).

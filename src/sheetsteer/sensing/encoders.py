@@ -107,7 +107,7 @@ def timing_timeout_samples(counts_per_rev: int, speed_window_s: float, timeout_s
     return max(window_samples(speed_window_s, period_s), need, 1)
 
 
-@jitable
+@jitable(refcount=False)
 def _hermite(t0, t1, y0, y1, d0, d1, s):
     """The cubic Hermite interpolant of (y0, d0) at t0 and (y1, d1) at t1, at s
     (exact for the wheel angle under a constant acceleration over the period)."""
@@ -119,7 +119,7 @@ def _hermite(t0, t1, y0, y1, d0, d1, s):
             + (-2 * u3 + 3 * u2) * y1 + (u3 - u2) * h * d1)
 
 
-@jitable
+@jitable(refcount=False)
 def _crossing(t0, t1, y0, y1, d0, d1, level, up, lo, hi):
     """The first time in (lo, hi] where the interpolant crosses the count boundary
     ``level`` (bisection): where the angle reaches it going up (``up``), or falls below it
@@ -136,13 +136,13 @@ def _crossing(t0, t1, y0, y1, d0, d1, level, up, lo, hi):
     return hi
 
 
-@jitable
+@jitable(refcount=False)
 def _timer(te, f_hz):
     """An edge time as the capture timer latches it (its clock's tick)."""
     return math.floor(te * f_hz) / f_hz
 
 
-@jitable
+@jitable(refcount=False)
 def speed_readings(k, t_prev, t, x_prev, x, op_mode, n_win, period, f_timer, q, enc, ehist):
     """The wheel-speed readings of sample k (time t) from the true states at t_prev and t.
 
@@ -219,7 +219,7 @@ def speed_readings(k, t_prev, t, x_prev, x, op_mode, n_win, period, f_timer, q, 
             enc[o + W_HELD] = enc[o + W_Z]
 
 
-@jitable
+@jitable(refcount=False)
 def record_acceleration(ehist, k, a1, a2):
     """The filter's wheel accelerations over (t_{k-1}, t_k] into row k of ``ehist``."""
     row = k % ehist.shape[0]
@@ -227,7 +227,7 @@ def record_acceleration(ehist, k, a1, a2):
     ehist[row, H_A2] = a2
 
 
-@jitable
+@jitable(refcount=False)
 def speed_offset(ehist, k, w, t, t1, t2):
     """theta_dot(t) minus the mean speed over [t1, t2] under the accelerations of
     ``ehist`` (wheel w), exactly for accelerations constant over each period:
@@ -255,13 +255,13 @@ def speed_offset(ehist, k, w, t, t1, t2):
     return math.nan
 
 
-@jitable
+@jitable(refcount=False)
 def speed_prediction(xh, ehist, k, w, t, t1, t2):
     """The filter's prediction of a mean-speed reading over [t1, t2] of wheel w."""
     return xh[S.THETA1_DOT + w] - speed_offset(ehist, k, w, t, t1, t2)
 
 
-@jitable
+@jitable(refcount=False)
 def speed_variance(rq, q_acc, t, t1, t2):
     """A speed reading's variance: its quantization, and the filter's acceleration noise
     between the reading and theta_dot(t), q_a ((t2 - t1)/3 + (t - t2))."""
