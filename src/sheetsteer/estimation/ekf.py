@@ -200,19 +200,25 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     for i in range(nf):
         xh[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     apply_stops(xh, ap)
-    # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T
+    # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T, each sum
+    # over m in order, skipping the zeros of A (most of it: only the pose and wheel-angle
+    # rows have any), which add nothing
     for i in range(nf):
         for j in range(nf):
-            s = p[i, j]
-            for m in range(nf):
-                s += h * a[i, m] * p[m, j]
-            fp[i, j] = s
+            fp[i, j] = p[i, j]
+        for m in range(nf):
+            if a[i, m] != 0.0:
+                c = h * a[i, m]
+                for j in range(nf):
+                    fp[i, j] += c * p[m, j]
     for i in range(nf):
         for j in range(nf):
-            s = fp[i, j]
-            for m in range(nf):
-                s += h * fp[i, m] * a[j, m]
-            p[i, j] = s
+            p[i, j] = fp[i, j]
+    for j in range(nf):
+        for m in range(nf):
+            if a[j, m] != 0.0:
+                for i in range(nf):
+                    p[i, j] += h * fp[i, m] * a[j, m]
     p[S.X, S.X] += op.q_pos * h
     p[S.Y, S.Y] += op.q_pos * h
     p[S.PHI, S.PHI] += op.q_phi * h
@@ -227,31 +233,51 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
 
 
 @jitable(refcount=False)
+def innovation_variance(p, hrow, rvar, ph):
+    """A scalar reading's innovation variance h P h^T + ``rvar`` (``hrow`` h), with P h^T
+    into ``ph``.  The sums skip the columns outside h's nonzero span (one column for an
+    encoder, three for an edge), whose terms are zeros."""
+    n = ph.shape[0]
+    lo = n
+    hi = 0
+    for j in range(n):
+        if hrow[j] != 0.0:
+            if j < lo:
+                lo = j
+            hi = j + 1
+    for i in range(n):
+        s = 0.0
+        for j in range(lo, hi):
+            s += p[i, j] * hrow[j]
+        ph[i] = s
+    s_var = rvar
+    for i in range(lo, hi):
+        s_var += hrow[i] * ph[i]
+    return s_var
+
+
+@jitable(refcount=False)
 def scalar_update(xh, p, hrow, innov, rvar, gate, ph):
     """One scalar reading: innovation ``innov``, H row ``hrow`` (9), variance ``rvar``.
 
     Returns the innovation's normalized square (NIS), or -1 when the gate rejects
-    it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.
+    it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.  P leaves
+    exactly symmetric: each pair (i, j), (j, i) takes the mean of its two updated
+    entries (against the rounding of the prediction's, which is not symmetric term by
+    term), one division per pair.
     """
-    for i in range(xh.shape[0]):
-        s = 0.0
-        for j in range(xh.shape[0]):
-            s += p[i, j] * hrow[j]
-        ph[i] = s  # P H^T
-    s_var = rvar
-    for i in range(xh.shape[0]):
-        s_var += hrow[i] * ph[i]
+    s_var = innovation_variance(p, hrow, rvar, ph)  # ph = P H^T
     nis = innov * innov / s_var
     if gate > 0.0 and nis > gate * gate:
         return -1.0
-    for i in range(xh.shape[0]):
+    n = xh.shape[0]
+    for i in range(n):
         xh[i] += ph[i] / s_var * innov
-    for i in range(xh.shape[0]):
-        for j in range(xh.shape[0]):
-            p[i, j] -= ph[i] * ph[j] / s_var
-    for i in range(xh.shape[0]):  # keep P symmetric against rounding
-        for j in range(i + 1, xh.shape[0]):
-            m = 0.5 * (p[i, j] + p[j, i])
+    for i in range(n):
+        p[i, i] -= ph[i] * ph[i] / s_var
+        for j in range(i + 1, n):
+            d = ph[i] * ph[j] / s_var
+            m = 0.5 * ((p[i, j] - d) + (p[j, i] - d))
             p[i, j] = m
             p[j, i] = m
     return nis

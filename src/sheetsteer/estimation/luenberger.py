@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 
+from sheetsteer.estimation.ekf import innovation_variance
 from sheetsteer.estimation.params import (
     N_REJECTED,
     N_USED,
@@ -102,19 +103,15 @@ def gain_update(xh, p, hrow, lvec, innov, rvar, ph):
     """One scalar reading with a designed gain ``lvec``: xh += l innov, and the Joseph form
     P <- (I - l h) P (I - l h)^T + rvar l l^T (``hrow`` h, ``ph`` work space)."""
     n = xh.shape[0]
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += p[i, j] * hrow[j]
-        ph[i] = s  # P h^T
-    c = rvar
-    for i in range(n):
-        c += hrow[i] * ph[i]
+    c = innovation_variance(p, hrow, rvar, ph)  # ph = P h^T
     for i in range(n):
         xh[i] += lvec[i] * innov
-    for i in range(n):  # symmetric term by term: P stays exactly symmetric
+    # symmetric term by term: P stays exactly symmetric; an entry whose row and column
+    # both have l = 0 takes a zero (its row only where l has its nonzeros)
+    for i in range(n):
         for j in range(n):
-            p[i, j] += c * lvec[i] * lvec[j] - lvec[i] * ph[j] - ph[i] * lvec[j]
+            if lvec[i] != 0.0 or lvec[j] != 0.0:
+                p[i, j] += c * lvec[i] * lvec[j] - lvec[i] * ph[j] - ph[i] * lvec[j]
 
 
 @jitable(refcount=False)
