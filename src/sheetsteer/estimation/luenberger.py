@@ -60,6 +60,7 @@ from __future__ import annotations
 
 import math
 
+from sheetsteer.estimation.ekf import innovation_variance
 from sheetsteer.estimation.params import (
     N_REJECTED,
     N_USED,
@@ -74,14 +75,14 @@ from sheetsteer.sensing.edge_sensors import N_EDGE, predicted_reading, reading_v
 from sheetsteer.sensing.encoders import COUNTS
 
 
-@jitable
+@jitable(refcount=False)
 def first_order_gain(omega, dt):
     """The gain l of x+ = x- + l (z - x-) putting the error's eigenvalue 1 - l at
     exp(-omega dt) (a scalar random walk read every dt [s]; omega [1/s])."""
     return 1.0 - math.exp(-omega * dt)
 
 
-@jitable
+@jitable(refcount=False)
 def pole_pair_gains(omega1, omega2, dt):
     """(l1, l2) placing the eigenvalues of (I - l c) A, A = [[1, dt], [0, 1]], c = [1, 0],
     at p1 = exp(-omega1 dt) and p2 = exp(-omega2 dt): the characteristic polynomial
@@ -91,30 +92,26 @@ def pole_pair_gains(omega1, omega2, dt):
     return 1.0 - p1 * p2, (1.0 - p1) * (1.0 - p2) / dt
 
 
-@jitable
+@jitable(refcount=False)
 def double_pole_gains(omega, dt):
     """:func:`pole_pair_gains` with both eigenvalues at exp(-omega dt)."""
     return pole_pair_gains(omega, omega, dt)
 
 
-@jitable
+@jitable(refcount=False)
 def gain_update(xh, p, hrow, lvec, innov, rvar, ph):
     """One scalar reading with a designed gain ``lvec``: xh += l innov, and the Joseph form
     P <- (I - l h) P (I - l h)^T + rvar l l^T (``hrow`` h, ``ph`` work space)."""
     n = xh.shape[0]
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += p[i, j] * hrow[j]
-        ph[i] = s  # P h^T
-    c = rvar
-    for i in range(n):
-        c += hrow[i] * ph[i]
+    c = innovation_variance(p, hrow, rvar, ph)  # ph = P h^T
     for i in range(n):
         xh[i] += lvec[i] * innov
-    for i in range(n):  # symmetric term by term: P stays exactly symmetric
+    # symmetric term by term: P stays exactly symmetric; an entry whose row and column
+    # both have l = 0 takes a zero (its row only where l has its nonzeros)
+    for i in range(n):
         for j in range(n):
-            p[i, j] += c * lvec[i] * lvec[j] - lvec[i] * ph[j] - ph[i] * lvec[j]
+            if lvec[i] != 0.0 or lvec[j] != 0.0:
+                p[i, j] += c * lvec[i] * lvec[j] - lvec[i] * ph[j] - ph[i] * lvec[j]
 
 
 @jitable(refcount=False)
