@@ -1,23 +1,36 @@
 """Run mutation testing (mutmut) on a prepared copy of the tree; see docs/mutation.md.
 
-    python tools/mutation.py run [MUTANT_GLOB ...]   # copy + prepare, then mutmut run
-    python tools/mutation.py sample N PKG [PKG ...]  # run a seeded random sample of N per package
-    python tools/mutation.py resume                  # the sample's unchecked and surviving ones
+    python tools/mutation.py sample N PKG [PKG ...]  # a seeded random sample of N per package
+    python tools/mutation.py resume [PKG ...]        # the sample's unchecked and surviving ones
                                                      # (but the documented equivalents)
-    python tools/mutation.py score [--sample]        # kill rate per package (of the sample)
+    python tools/mutation.py score [--sample] [--json]  # kill rate per package (of the sample)
     python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
+    python tools/mutation.py run [MUTANT_GLOB ...]   # one copy for every package, mutmut run
+    python tools/mutation.py log                     # the timings of the runs so far
+    python tools/mutation.py check MUTANT [PYTEST_ARGS]  # pytest on src/ with that mutant
 
-MUTATION_TESTS="tests/test_a.py tests/test_b.py" runs against those test files only
-(a package's own tests: a far shorter stats run, and a conservative score).
+PKG is a package's short name (``sensing``) or its full one (``sheetsteer.sensing``).
 
-A full run is ~4400 mutants at a few seconds each (hours on two shared
+**One work directory per package** (``.mutation/<pkg>/``): the copy mutates only that
+package (``only_mutate``), and mutmut's stats run (which test calls which function, with
+numba off the long part of a run) runs only that package's own tests, ``OWN_TESTS`` below
+(or ``MUTATION_TESTS="tests/test_a.py tests/test_b.py"``).  The score is then
+conservative: a mutant killed only by another package's tests counts as a survivor.
+A work directory of its own also keeps each package's cached verdicts: mutmut voids them
+all when its test selection changes, which a shared directory would do at every package.
+
+Each step (generating the mutants, the stats run, the mutants) is timed into
+``.mutation/log.jsonl`` (wall and CPU seconds, the number of mutants), so that an
+interrupted session can see what a package costs and ``resume`` where it stopped.
+
+A full run is ~12,000 mutants at a few seconds each (days on two shared
 cores); ``sample`` runs a uniform random sample per package instead, and
 ``score --sample`` reports its kill rate with a 95 % (Wilson) interval.
 
 Why a copy: mutmut does not mutate decorated functions, and the model, the
 control laws and the automaton's guards and flows are almost all ``@jitable``
 kernels (plus the ``@cache``-d symbolic derivation).  ``prepare`` copies
-``src/``, ``tests/`` and ``pyproject.toml`` into ``.mutation/`` and rewrites
+``src/``, ``tests/`` and ``pyproject.toml`` into ``.mutation/<pkg>/`` and rewrites
 
     @jitable                       def f(...):
     def f(...):            ->          ...
@@ -31,7 +44,7 @@ test), so that a value cached under one mutant is never served to another and
 every test that uses a derivation is recorded as covering it.  numba cannot
 compile mutmut's trampolines, so the run sets ``NUMBA_DISABLE_JIT=1``
 (``tests/mutmut_support.py`` checks it) and uses one worker
-(``--max-children 1``).  mutmut's state lives in ``.mutation/mutants``
+(``--max-children 1``).  mutmut's state lives in ``.mutation/<pkg>/mutants``
 and is reused by the next run: only changed functions are tested again.
 """
 
@@ -44,14 +57,103 @@ import re
 import shutil
 import subprocess
 import sys
+import time
 from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-WORK = ROOT / ".mutation"
+BASE = ROOT / ".mutation"
+WORK = BASE / "all"  # the work directory of the package at hand (see workdir())
+LOG = BASE / "log.jsonl"
 SCOPE = ("hybrid", "model", "control", "nips", "estimation", "sensing", "engines", "export",
          "planning", "studies", "cli", "ui")
 SKIP = {"_generated.py"}
+
+# each package's own tests: the files that test its modules by name (direct calls of its
+# functions), not the end-to-end files that merely run through it.  MUTATION_TESTS
+# overrides these.
+OWN_TESTS = {
+    "ui": ["tests/test_cli.py"],
+    "sensing": ["tests/test_edge_sensors.py", "tests/test_encoders.py",
+                "tests/test_acquisition.py"],
+    "estimation": ["tests/test_edge_faults.py", "tests/test_luenberger.py",
+                   "tests/test_observer.py", "tests/test_acquisition.py"],
+    "hybrid": ["tests/test_hybrid_simulator.py", "tests/test_hybrid_properties.py",
+               "tests/test_mutants_hybrid.py", "tests/test_event_features.py"],
+    "nips": ["tests/test_mutants_nips.py", "tests/test_automaton_dot.py",
+             "tests/test_errata.py", "tests/test_event_features.py"],
+    "control": ["tests/test_laws.py", "tests/test_mutants_control.py",
+                "tests/test_reference_build.py", "tests/test_hold.py"],
+    "model": ["tests/test_model.py", "tests/test_mutants_model.py",
+              "tests/test_mutants_params.py"],
+    "engines": ["tests/test_engine_contract.py", "tests/test_fast.py",
+                "tests/test_sampled.py"],
+    "export": ["tests/test_export_csource.py", "tests/test_export_templates.py",
+               "tests/test_export_c.py"],
+    "planning": ["tests/test_plan.py", "tests/test_onboard.py"],
+    "studies": ["tests/test_sweep.py", "tests/test_robustness.py", "tests/test_train.py"],
+    "cli": ["tests/test_cli.py", "tests/test_cli_input.py", "tests/test_cli_out.py"],
+}
+
+
+# tests that take minutes with numba off (measured by a stats run, `log` shows the
+# slowest): deselected from every package's run; each mutant they alone would kill is
+# then a survivor (conservative), to be killed by a faster test
+LONG_TESTS = [
+    # 33-141 s each (350 s of sensing's 361 s stats run)
+    "tests/test_encoders.py::test_box_corner_ends_within_spec_on_speed_encoders",
+]
+
+
+def short(pkg: str) -> str:
+    """``sheetsteer.sensing`` or ``sensing`` -> ``sensing`` (checked against SCOPE)."""
+    name = pkg.removeprefix("sheetsteer.")
+    if name not in SCOPE:
+        raise SystemExit(f"package: {pkg!r} is not one of {', '.join(SCOPE)}")
+    return name
+
+
+def workdir(pkg: str | None) -> Path:
+    """Point WORK at the package's work directory (``all`` for every package at once)."""
+    global WORK
+    WORK = BASE / (short(pkg) if pkg else "all")
+    return WORK
+
+
+def tests_of(pkg: str | None) -> list[str]:
+    """The test files a package's run uses: MUTATION_TESTS, else OWN_TESTS[pkg]."""
+    env = os.environ.get("MUTATION_TESTS", "").split()
+    files = env or (OWN_TESTS[short(pkg)] if pkg else [])
+    kills = f"tests/test_mutation_kills_{short(pkg)}.py" if pkg else ""
+    if not env and kills and (ROOT / kills).is_file():  # the tests written against survivors
+        files = [*files, kills]
+    return files + [a for t in LONG_TESTS if t.split("::")[0] in files
+                    for a in ("--deselect", t)]
+
+
+def packages_done() -> list[str]:
+    """The packages with a work directory (prepared before)."""
+    return sorted(p.name for p in BASE.glob("*/") if p.name in SCOPE)
+
+
+def log(pkg: str | None, step: str, wall: float, cpu: float, **extra) -> None:
+    """Append one timed step to LOG (and print it)."""
+    BASE.mkdir(exist_ok=True)
+    row = dict(utc=time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), pkg=pkg or "all",
+               step=step, wall_s=round(wall, 1), cpu_s=round(cpu, 1), **extra)
+    with LOG.open("a", encoding="utf-8") as f:
+        f.write(json.dumps(row) + "\n")
+    print(f"[mutation log] {json.dumps(row)}", flush=True)
+
+
+def timed(fn, *args, **kwargs):
+    """fn's result, wall seconds, and the CPU seconds of this process and its children."""
+    t0, c0 = time.perf_counter(), os.times()
+    out = fn(*args, **kwargs)
+    c1 = os.times()
+    cpu = (c1.user - c0.user) + (c1.system - c0.system) + (c1.children_user - c0.children_user) \
+        + (c1.children_system - c0.children_system)
+    return out, time.perf_counter() - t0, cpu
 REWRITE = {"jitable", "property", "cached_property", "cache"}
 
 CACHE_HELPER = '''
@@ -110,9 +212,12 @@ def rewrite(source: str) -> str:
     return out
 
 
-def prepare() -> Path:
-    """Copy src/, tests/, docs/, pyproject.toml and README.md into WORK; rewrite decorators."""
-    WORK.mkdir(exist_ok=True)
+def prepare(pkg: str | None = None) -> Path:
+    """Copy src/, tests/, docs/, pyproject.toml and README.md into the package's work
+    directory (every package's: ``.mutation/all``); only that package is mutated, against
+    ``tests_of(pkg)`` (all tests when empty); rewrite decorators."""
+    workdir(pkg)
+    WORK.mkdir(parents=True, exist_ok=True)
     for name in ("src", "tests"):
         shutil.rmtree(WORK / name, ignore_errors=True)
         shutil.copytree(ROOT / name, WORK / name,
@@ -121,19 +226,29 @@ def prepare() -> Path:
     shutil.copytree(ROOT / "docs", WORK / "docs")
     for name in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / name, WORK / name)
-    tests = os.environ.get("MUTATION_TESTS", "").split()
+    tests = tests_of(pkg)
+    toml = WORK / "pyproject.toml"
+    text = toml.read_text(encoding="utf-8")
     if tests:  # a run against these test files only (e.g. one package's own tests)
-        toml = WORK / "pyproject.toml"
-        text = toml.read_text(encoding="utf-8")
+        missing = [t for t in tests if not t.startswith("-") and "::" not in t
+                   and not (ROOT / t).is_file()]
+        if missing:
+            raise SystemExit(f"MUTATION_TESTS: no such test file: {' '.join(missing)}")
         text, n_sub = re.subn(r"pytest_add_cli_args_test_selection = \[.*?\n\]",
                               "pytest_add_cli_args_test_selection = "
                               + json.dumps(tests), text, flags=re.S)
         if n_sub != 1:
             raise SystemExit("MUTATION_TESTS: no test selection in pyproject.toml to replace")
-        toml.write_text(text, encoding="utf-8")
+    if pkg:  # mutate this package only: a far shorter generation step
+        text, n_sub = re.subn(r"only_mutate = \[.*?\n\]",
+                              f'only_mutate = ["src/sheetsteer/{short(pkg)}/*"]', text,
+                              flags=re.S)
+        if n_sub != 1:
+            raise SystemExit("mutation: no only_mutate in pyproject.toml to replace")
+    toml.write_text(text, encoding="utf-8")
     n = 0
-    for pkg in SCOPE:
-        for path in sorted((WORK / "src" / "sheetsteer" / pkg).rglob("*.py")):
+    for name in SCOPE:
+        for path in sorted((WORK / "src" / "sheetsteer" / name).rglob("*.py")):
             if path.name in SKIP:
                 continue
             text = path.read_text(encoding="utf-8")
@@ -141,7 +256,8 @@ def prepare() -> Path:
             if new != text:
                 path.write_text(new, encoding="utf-8")
                 n += 1
-    print(f"prepared {WORK} ({n} files with decorators rewritten)")
+    print(f"prepared {WORK} ({n} files with decorators rewritten; tests: "
+          f"{' '.join(tests) or 'all'})")
     return WORK
 
 
@@ -150,6 +266,37 @@ def mutmut(*args: str, capture: bool = False) -> subprocess.CompletedProcess:
     env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
     return subprocess.run([exe, *args], cwd=WORK, env=env, text=True,
                           capture_output=capture, check=False)
+
+
+GENERATE = """
+import os
+os.environ["MUTANT_UNDER_TEST"] = "mutant_generation"
+from mutmut import __main__ as m
+from mutmut.configuration import config, get_mutants_dir
+config()
+os.makedirs(get_mutants_dir(), exist_ok=True)
+m.copy_src_dir(); m.copy_also_copy_files(); m.setup_source_paths()
+m.store_lines_covered_by_tests()
+m.create_mutants(1)
+"""
+
+
+def generate() -> None:
+    """Make the mutants (mutmut's first step) without running anything: the sample is
+    drawn from them before the stats run.  Uses mutmut's own functions (3.10)."""
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    proc = subprocess.run([sys.executable, "-c", GENERATE], cwd=WORK, env=env, check=False)
+    if proc.returncode:
+        raise SystemExit(f"mutation: generating the mutants failed in {WORK}")
+
+
+def stats_seconds() -> float | None:
+    """The stats run's duration as mutmut recorded it (None before one)."""
+    try:
+        data = json.loads((WORK / "mutants" / "mutmut-stats.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return data.get("stats_time")
 
 
 def results() -> dict[str, str]:
@@ -168,10 +315,22 @@ def package_of(mutant: str) -> str:
     return ".".join(parts[:2]) if parts[0] == "sheetsteer" else parts[0]
 
 
+def all_results() -> dict[str, str]:
+    """results() over every package's work directory."""
+    out = {}
+    for pkg in packages_done() or [None]:
+        workdir(pkg)
+        if (WORK / "mutants").is_dir():
+            out.update(results())
+    return out
+
+
 def score() -> dict:
     """Kill rate per package: killed (incl. timeouts) / all tested mutants."""
     by_pkg: dict[str, Counter] = {}
-    for name, status in results().items():
+    for name, status in all_results().items():
+        if status == "not checked":
+            continue
         by_pkg.setdefault(package_of(name), Counter())[status] += 1
     table = {}
     for pkg, c in sorted(by_pkg.items()):
@@ -188,25 +347,40 @@ def score() -> dict:
 
 
 SAMPLE_SEED = 20261213
-FIRST = "sheetsteer.hybrid.options.xǁEventOptionsǁ__post_init____mutmut_1"
-
-
 def sample_file(pkg: str) -> Path:
-    return WORK / f"sample-{pkg}.txt"
+    return WORK / f"sample-sheetsteer.{short(pkg)}.txt"
 
 
-def sample(n: int, packages: list[str]) -> list[str]:
-    """A seeded uniform sample of n mutants of each package, saved next to mutmut's state."""
+def sample(n: int, pkg: str) -> list[str]:
+    """A seeded uniform sample of n mutants of the package, saved next to mutmut's state."""
     import random
 
-    names = sorted(results())
-    chosen = []
-    for pkg in packages:
-        pool = [m for m in names if package_of(m) == pkg]
-        pick = sorted(random.Random(f"{SAMPLE_SEED}-{pkg}").sample(pool, min(n, len(pool))))
-        sample_file(pkg).write_text("\n".join(pick) + "\n")
-        chosen += pick
-    return chosen
+    full = f"sheetsteer.{short(pkg)}"
+    pool = sorted(m for m in results() if package_of(m) == full)
+    pick = sorted(random.Random(f"{SAMPLE_SEED}-{full}").sample(pool, min(n, len(pool))))
+    sample_file(pkg).write_text("\n".join(pick) + "\n")
+    return pick
+
+
+def run_sample(pkg: str, names: list[str], step: str) -> int:
+    """mutmut run on these mutants in the package's work directory, timed into LOG."""
+    before = stats_seconds()
+    proc, wall, cpu = timed(mutmut, "run", "--max-children", "1", *names)
+    after = stats_seconds()
+    res = results()
+    c = Counter(res.get(m, "not checked") for m in names)
+    slowest = {}
+    try:
+        durations = json.loads((WORK / "mutants" / "mutmut-stats.json").read_text())
+        slowest = dict(sorted(((t, round(d, 1)) for t, d in
+                               durations["duration_by_test"].items()),
+                              key=lambda x: -x[1])[:3])
+    except (OSError, ValueError, KeyError):
+        pass
+    log(pkg, step, wall, cpu, mutants=len(names), slowest_tests=slowest,
+        stats_s=round(after, 1) if after is not None and after != before else 0.0,
+        tests=" ".join(tests_of(pkg)), **dict(c))
+    return proc.returncode
 
 
 def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -232,6 +406,27 @@ def equivalent() -> set[str]:
 
 
 def sample_score() -> dict:
+    """sample_score_here() over every package's work directory."""
+    table = {}
+    for pkg in packages_done():
+        workdir(pkg)
+        table.update(sample_score_here(quiet_total=True))
+    tot = Counter()
+    for row in table.values():
+        tot.update({k: row[k] for k in ("tested", "killed", "equivalent", "sampled")})
+    if tot["tested"]:
+        k, n, e = tot["killed"], tot["tested"], tot["equivalent"]
+        lo, hi = wilson(k, n)
+        table["all"] = dict(tot, raw=round(100.0 * k / n, 1),
+                            ci95=(round(100 * lo, 1), round(100 * hi, 1)),
+                            excl_equiv=round(100.0 * k / (n - e), 1) if n > e else None)
+        print(f"{'all':20s} {k:3d} / {n:3d} killed (sample {tot['sampled']}): raw "
+              f"{100.0 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}], {e} equivalent, "
+              f"excl. them {table['all']['excl_equiv']}%")
+    return table
+
+
+def sample_score_here(quiet_total: bool = False) -> dict:
     """Kill rate of the sample per package and overall.
 
     ``raw``: killed / tested, where an equivalent mutant never counts as killed (one that
@@ -253,7 +448,7 @@ def sample_score() -> dict:
                      if res[m] in ("killed", "timeout") and m not in equiv)
         tested = len(tested_names)
         row = dict(c, sampled=len(names), of=sum(1 for m in res if package_of(m) == pkg),
-                   tested=tested, killed=killed, equivalent=len(eq),
+                   tests=" ".join(tests_of(pkg)), tested=tested, killed=killed, equivalent=len(eq),
                    equivalent_timed_out=sum(1 for m in eq if res[m] == "timeout"))
         lo, hi = wilson(killed, tested)
         row["raw"] = round(100.0 * killed / tested, 1) if tested else None
@@ -265,54 +460,116 @@ def sample_score() -> dict:
         print(f"{pkg:20s} {killed:3d} / {tested:3d} killed (sample {len(names)} of "
               f"{row['of']}): raw {row['raw']}% [{100 * lo:.1f}, {100 * hi:.1f}], "
               f"{len(eq)} equivalent, excl. them {row['excl_equiv']}%  {dict(c)}")
-    if tot["tested"]:
+    if tot["tested"] and not quiet_total:
         k, n, e = tot["killed"], tot["tested"], tot["equivalent"]
         lo, hi = wilson(k, n)
         table["all"] = dict(tot, raw=round(100.0 * k / n, 1),
                             ci95=(round(100 * lo, 1), round(100 * hi, 1)),
                             excl_equiv=round(100.0 * k / (n - e), 1) if n > e else None)
-        print(f"{'all':20s} {k:3d} / {n:3d} killed (sample {tot['sampled']}): raw "
-              f"{100.0 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}], {e} equivalent, "
-              f"excl. them {table['all']['excl_equiv']}%")
     return table
 
 
 def survivors(prefix: str = "") -> None:
-    for name, status in sorted(results().items()):
-        if status in ("survived", "no tests") and name.startswith(prefix):
-            print(f"## {name} ({status})")
-            print(mutmut("show", name, capture=True).stdout)
+    for pkg in packages_done() or [None]:
+        workdir(pkg)
+        if not (WORK / "mutants").is_dir():
+            continue
+        for name, status in sorted(results().items()):
+            if status in ("survived", "no tests") and name.startswith(prefix):
+                print(f"## {name} ({status})")
+                print(mutmut("show", name, capture=True).stdout)
+
+
+def check(mutant: str, pytest_args: list[str]) -> int:
+    """Apply one mutant's diff (``mutmut show``) to a scratch copy of src/ and run pytest
+    on it (numba on: the ordinary suite's conditions): a test written to kill the mutant
+    must fail here, and pass on the real tree."""
+    import tempfile
+
+    pkg = package_of(mutant)
+    workdir(short(pkg))
+    diff = mutmut("show", mutant, capture=True).stdout
+    diff = diff[diff.index("--- "):] if "--- " in diff else ""
+    if not diff:
+        raise SystemExit(f"check: no diff for {mutant} in {WORK}")
+    indent = "    " if "ǁ" in mutant else ""  # mutmut shows a method dedented
+    target = re.search(r"^\+\+\+ (\S+)", diff, re.M)[1]
+    hunks = re.split(r"^@@[^\n]*\n", diff.split("\n", 2)[2], flags=re.M)[1:]
+    with tempfile.TemporaryDirectory(prefix="mutant-") as tmp:
+        shutil.copytree(ROOT / "src", Path(tmp) / "src",
+                        ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]"))
+        path = Path(tmp) / target
+        text = path.read_text(encoding="utf-8")
+        for hunk in hunks:  # each hunk's old lines, found once in the source, replaced
+            lines = [ln or " " for ln in hunk.splitlines() if ln[:1] in ("", " ", "+", "-")]
+            old, mutated = ("".join((indent + ln[1:] if ln[1:].strip() else ln[1:]) + "\n"
+                                    for ln in lines if ln[0] in keep) for keep in (" -", " +"))
+            if text.count(old) != 1:
+                raise SystemExit(f"check: the diff of {mutant} does not apply to src/")
+            text = text.replace(old, mutated)
+        path.write_text(text, encoding="utf-8")
+        env = {**os.environ, "PYTHONPATH": str(Path(tmp) / "src"),
+               "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cache")}
+        return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                               *pytest_args], cwd=ROOT, env=env, check=False).returncode
+
+
+def show_log() -> None:
+    """The timed steps so far, one line each."""
+    if not LOG.is_file():
+        print("no runs logged yet")
+        return
+    for line in LOG.read_text(encoding="utf-8").splitlines():
+        r = json.loads(line)
+        rest = {k: v for k, v in r.items() if k not in ("utc", "pkg", "step", "wall_s",
+                                                         "cpu_s", "tests")}
+        print(f"{r['utc']} {r['pkg']:11s} {r['step']:9s} wall {r['wall_s']:7.1f} s  "
+              f"cpu {r['cpu_s']:7.1f} s  {rest}")
 
 
 def main(argv: list[str]) -> int:
-    cmd, rest = (argv[0], argv[1:]) if argv else ("run", [])
+    cmd, rest = (argv[0], argv[1:]) if argv else ("help", [])
     if cmd == "prepare":
-        prepare()
-    elif cmd == "run":
+        prepare(rest[0] if rest else None)
+    elif cmd == "run":  # every package in one copy, against the whole selection
         prepare()
         return mutmut("run", "--max-children", "1", *rest).returncode
     elif cmd == "sample":
-        prepare()
-        # mutmut makes the mutants (and collects which tests cover what) in a run; one
-        # cheap mutant first, so that the sample is drawn from the current mutants
-        mutmut("run", "--max-children", "1", FIRST)
-        names = sample(int(rest[0]), rest[1:])
-        return mutmut("run", "--max-children", "1", *names).returncode
+        n, rc = int(rest[0]), 0
+        for pkg in rest[1:]:
+            prepare(pkg)
+            _, wall, cpu = timed(generate)
+            names = sample(n, pkg)
+            log(pkg, "generate", wall, cpu, mutants=len(results()), sampled=len(names))
+            rc = run_sample(pkg, names, "sample") or rc
+        return rc
     elif cmd == "resume":  # after new tests, or an interrupted sample
-        res, equiv = results(), equivalent()
-        # documented equivalents are not run again (a survivor's run takes all its tests)
-        names = [m for f in sorted(WORK.glob("sample-*.txt")) for m in f.read_text().split()
-                 if res.get(m) not in ("killed", "timeout") and m not in equiv
-                 and m in res]  # m not in res: no longer a mutant of today's code
-        prepare()
-        print(f"{len(names)} mutants of the sample to (re)run")
-        return mutmut("run", "--max-children", "1", *names).returncode
+        rc = 0
+        for pkg in [short(p) for p in rest] or packages_done():
+            workdir(pkg)
+            if not sample_file(pkg).is_file():
+                print(f"{pkg}: no sample drawn yet")
+                continue
+            res, equiv = results(), equivalent()
+            # documented equivalents are not run again (a survivor's run takes all its tests)
+            names = [m for m in sample_file(pkg).read_text().split()
+                     if res.get(m) not in ("killed", "timeout") and m not in equiv
+                     and m in res]  # m not in res: no longer a mutant of today's code
+            print(f"{pkg}: {len(names)} mutants of the sample to (re)run")
+            if names:
+                prepare(pkg)
+                rc = run_sample(pkg, names, "resume") or rc
+        return rc
     elif cmd == "score":
         table = sample_score() if "--sample" in rest else score()
         if "--json" in rest:
             json.dump(table, sys.stdout, indent=1)
     elif cmd == "survivors":
         survivors(rest[0] if rest else "")
+    elif cmd == "log":
+        show_log()
+    elif cmd == "check":
+        return check(rest[0], rest[1:])
     else:
         print(__doc__)
         return 2

@@ -1,0 +1,124 @@
+"""Tests written against the survivors of the sensing package's mutation sample
+(docs/mutation.md), each against an independent fact: the analytic angle of a wheel
+under a constant acceleration, a constant-speed wheel on a dyadic time grid (every
+figure exact in binary), and the noise draws of the documented seed by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.sensing.encoders import (
+    EDGE_TIMING,
+    N_ENC,
+    N_HIST_COLS,
+    W_BASE,
+    W_T1,
+    W_T2,
+    W_VALID,
+    W_Z,
+    history_rows,
+    speed_readings,
+    window_samples,
+)
+from sheetsteer.sensing.measurement import (
+    N_NOISE,
+    SensorParams,
+    Sensors,
+    measure_kernel,
+    pack_sensors,
+    quantize,
+)
+
+
+def _edge_readings(th0, v0, a, q, n_ticks, period, window, f_timer):
+    """speed_readings in edge-timing mode over n_ticks samples of a wheel pair at angle
+    th0 + v0 t + a t^2 / 2; rows (t, z, valid, t1, t2) of wheel 1."""
+    n_win = window_samples(window, period)
+    enc, ehist = np.zeros(N_ENC), np.zeros((history_rows(window, period), N_HIST_COLS))
+
+    def state(t):
+        x = np.zeros(N_STATE)
+        x[S.THETA1] = x[S.THETA2] = th0 + v0 * t + 0.5 * a * t * t
+        x[S.THETA1_DOT] = x[S.THETA2_DOT] = v0 + a * t
+        return x
+
+    out, x_prev = [], state(0.0)
+    for k in range(n_ticks):
+        t = k * period
+        x = state(t)
+        speed_readings(k, (k - 1) * period, t, x_prev, x, EDGE_TIMING, n_win, period,
+                       f_timer, q, enc, ehist)
+        o = W_BASE
+        out.append((t, enc[o + W_Z], enc[o + W_VALID], enc[o + W_T1], enc[o + W_T2]))
+        x_prev = x
+    return np.array(out)
+
+
+def test_two_count_edges_in_one_period_give_the_speed_between_them():
+    """A sample period in which the angle crosses two count boundaries (the count steps
+    by 2, from the analytic angle) has both edges inside it: a reading, the mean speed
+    between them, v0 + a * (t1 + t2) / 2 under a constant acceleration, from two edges on
+    count boundaries one count apart (1 GHz timer: ~1e-5 relative)."""
+    q, period = 2 * math.pi / 8192, 5e-4
+    v0, a = 1.0, 50.0
+    th = lambda s: v0 * s + 0.5 * a * s * s  # noqa: E731 - the analytic angle
+    r = _edge_readings(0.0, v0, a, q, 40, period, 5e-3, 1e9)
+    counts = np.array([math.floor(th(k * period) / q) for k in range(40)])
+    double = np.flatnonzero(np.diff(counts) == 2) + 1  # samples whose period saw 2 edges
+    assert len(double) >= 2  # the case exists in this run (hand count: k = 31 and 36)
+    t1, t2 = r[double, 3], r[double, 4]
+    assert np.all(r[double, 2] == 1.0)
+    assert np.all(t1 > r[double, 0] - period) and np.all(t2 <= r[double, 0])  # both inside
+    np.testing.assert_allclose(r[double, 1], v0 + a * 0.5 * (t1 + t2), rtol=1e-5)
+    np.testing.assert_allclose(th(t2) - th(t1), q, rtol=1e-4)
+
+
+def test_an_edge_period_of_exactly_the_timeout_is_read():
+    """The capture timer times out only *after* the window W: a wheel at one count per W
+    exactly is read, at its speed q / W.  Everything is dyadic (T = 2^-11 s, W = 8 T,
+    a 2^14 Hz timer) and the edges fall half a tick after a tick, so the latched edge
+    times are exact and W apart to the bit."""
+    period, window, f_timer = 2.0 ** -11, 2.0 ** -8, 2.0 ** 14
+    q = 2 * math.pi / 4096
+    v = q / window
+    # edges (angle on a count boundary) at t = W/2 + n W + half a tick
+    th0 = -v * (window / 2 + 0.5 / f_timer)
+    r = _edge_readings(th0, v, 0.0, q, 40, period, window, f_timer)
+    valid = r[:, 2] > 0
+    assert valid.sum() >= 3  # a reading at every edge after the first (edges at 4.5, 12.5, ...)
+    np.testing.assert_array_equal(r[valid, 4] - r[valid, 3], window)
+    np.testing.assert_allclose(r[valid, 1], v, rtol=1e-12)
+
+
+def test_noise_off_reads_the_truth_whatever_the_draws():
+    """Without sensor noise the kernel reads the true state (quantized), even when handed
+    nonzero draws (the compiled loop hands it its own buffer): the noise flag gates them."""
+    p = SensorParams(sensor_noise=False, sigma_pos_um=50.0, sigma_wheel_rad_s=0.5)
+    sp = pack_sensors(p)
+    x = np.zeros(N_STATE)
+    x[S.X], x[S.Y], x[S.THETA1_DOT] = 12.0, -3.0, 2.0
+    out = np.empty(N_STATE)
+    measure_kernel(0, 0.0, x, np.ones(N_NOISE), sp, np.zeros((1, N_STATE)),
+                   np.zeros(N_STATE), np.zeros(1), out)
+    assert out[S.X] == quantize(12.0, 1e-3 * p.pos_resolution_um)
+    assert out[S.Y] == quantize(-3.0, 1e-3 * p.pos_resolution_um)
+    speed_q = 2 * math.pi / (p.encoder_counts_per_rev * p.speed_window_s)
+    assert abs(out[S.THETA1_DOT] - 2.0) <= speed_q / 2
+
+
+def test_successive_measurements_read_successive_noise_draws():
+    """Sample k of a noisy run reads row k of the seed's standard normals (drawn here by
+    hand from default_rng(SeedSequence(seed))): x + sigma_pos * draw[k, 0], within half
+    the 0.5 um position quantum; sigma 50 um makes a wrong row obvious."""
+    p = SensorParams(sensor_noise=True, sigma_pos_um=50.0, sensor_seed=7)
+    draws = np.random.default_rng(np.random.SeedSequence(7)).standard_normal((5, 7))
+    sensors = Sensors(p, 5e-4, 5)
+    x = np.zeros(N_STATE)
+    x[S.X], x[S.Y] = 10.0, 1.0
+    for k in range(4):
+        y = sensors.measure(k * 5e-4, x)
+        assert abs(y[S.X] - (10.0 + 0.05 * draws[k, 0])) <= 0.5 * 5e-4 + 1e-12
+        assert abs(y[S.Y] - (1.0 + 0.05 * draws[k, 1])) <= 0.5 * 5e-4 + 1e-12
