@@ -122,3 +122,18 @@ def test_successive_measurements_read_successive_noise_draws():
         y = sensors.measure(k * 5e-4, x)
         assert abs(y[S.X] - (10.0 + 0.05 * draws[k, 0])) <= 0.5 * 5e-4 + 1e-12
         assert abs(y[S.Y] - (1.0 + 0.05 * draws[k, 1])) <= 0.5 * 5e-4 + 1e-12
+
+
+def test_a_sheet_whose_corner_is_on_the_line_reaches_it():
+    """The sheet is a closed rectangle: at phi = 0 a side sensor's line at x_line is
+    reached when the sheet's front edge x + L/2 is at x_line exactly (along = x_line - x
+    = L/2: exact in binary for the A4 sheet's 148.5 mm), as it is 0.5 mm further in; a
+    sheet 0.5 mm short of the line leaves it clear (all background)."""
+    from sheetsteer.sensing.edge_sensors import SensingParams, edge_view, pack_sensing
+
+    p = SensingParams()
+    ep = pack_sensing(p, 297.0, 210.0, 0.0, False)
+    x_line, y = p.side_sensor_x1_mm, p.side_sensor_y_mm + 105.0 - 1.0  # edge 1 mm below
+    assert edge_view(ep, 0, 0.0, x_line - 148.0, y, 0.0) == 1.0  # covered, inside
+    assert edge_view(ep, 0, 0.0, x_line - 148.5, y, 0.0) == 1.0  # the corner on the line
+    assert edge_view(ep, 0, 0.0, x_line - 149.0, y, 0.0) == -1.0  # short of the line

@@ -551,9 +551,14 @@ def main(argv: list[str]) -> int:
                 print(f"{pkg}: no sample drawn yet")
                 continue
             res, equiv = results(), equivalent()
+            # a new test file in the selection (tests/test_mutation_kills_PKG.py): mutmut
+            # then voids every verdict, so the whole sample runs again
+            toml = (WORK / "pyproject.toml").read_text(encoding="utf-8")
+            reset = f"pytest_add_cli_args_test_selection = {json.dumps(tests_of(pkg))}" \
+                not in toml
             # documented equivalents are not run again (a survivor's run takes all its tests)
             names = [m for m in sample_file(pkg).read_text().split()
-                     if res.get(m) not in ("killed", "timeout") and m not in equiv
+                     if (reset or res.get(m) not in ("killed", "timeout")) and m not in equiv
                      and m in res]  # m not in res: no longer a mutant of today's code
             print(f"{pkg}: {len(names)} mutants of the sample to (re)run")
             if names:
