@@ -100,3 +100,12 @@ def test_a_cell_is_literal_text():
     buf = io.StringIO()
     print_table(columns_table([("name", "left")], [["[bold]x"], [Text("y")]]), buf)
     assert "[bold]x" in buf.getvalue()
+
+
+def test_a_plain_console_has_no_colour_system_even_in_a_notebook(monkeypatch):
+    """Plain means no colour wherever it runs: rich picks TRUECOLOR by itself inside
+    Jupyter, so console_for must say None outright (rich's ``color_system`` is None)."""
+    import rich.console
+
+    monkeypatch.setattr(rich.console, "_is_jupyter", lambda: True)
+    assert console_for(io.StringIO()).color_system is None

@@ -4,6 +4,7 @@
     python tools/mutation.py resume [PKG ...]        # the sample's unchecked and surviving ones
                                                      # (but the documented equivalents)
     python tools/mutation.py score [--sample] [--json]  # kill rate per package (of the sample)
+    python tools/mutation.py table                   # the per-package table (Markdown)
     python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
     python tools/mutation.py run [MUTANT_GLOB ...]   # one copy for every package, mutmut run
     python tools/mutation.py log                     # the timings of the runs so far
@@ -469,6 +470,33 @@ def sample_score_here(quiet_total: bool = False) -> dict:
     return table
 
 
+def markdown_table(table: dict) -> None:
+    """The sample's per-package table, in Markdown: the score and its 95 % (Wilson)
+    interval are over the sample without the documented equivalents."""
+    print("| package | mutants | sampled | killed | survived | equivalent | score | 95 % interval "
+          "| tests used |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for pkg, r in table.items():
+        if pkg == "all":
+            continue
+        n = r["tested"] - r["equivalent"]
+        lo, hi = wilson(r["killed"], n)
+        tests = " ".join(f"`{t.removeprefix('tests/')}`" for t in r["tests"].split()
+                         if t.startswith("tests/") and "::" not in t)
+        print(f"| `{pkg}` | {r['of']} | {r['sampled']} | {r['killed']} | "
+              f"{n - r['killed']} | {r['equivalent']} | "
+              f"**{100.0 * r['killed'] / n:.1f} %** | [{100 * lo:.1f}, {100 * hi:.1f}] | "
+              f"{tests} |" if n else f"| `{pkg}` | {r['of']} | {r['sampled']} | - | - | - | - "
+              f"| - | {tests} |")
+    r = table.get("all")
+    if r:
+        n = r["tested"] - r["equivalent"]
+        lo, hi = wilson(r["killed"], n)
+        print(f"| all | | {r['sampled']} | {r['killed']} | {n - r['killed']} | "
+              f"{r['equivalent']} | **{100.0 * r['killed'] / n:.1f} %** | "
+              f"[{100 * lo:.1f}, {100 * hi:.1f}] | |")
+
+
 def survivors(prefix: str = "") -> None:
     for pkg in packages_done() or [None]:
         workdir(pkg)
@@ -482,8 +510,8 @@ def survivors(prefix: str = "") -> None:
 
 def check(mutant: str, pytest_args: list[str]) -> int:
     """Apply one mutant's diff (``mutmut show``) to a scratch copy of src/ and run pytest
-    on it (numba on: the ordinary suite's conditions): a test written to kill the mutant
-    must fail here, and pass on the real tree."""
+    on it (numba off, with the mutation plugin, as mutmut runs it): a test written to
+    kill the mutant must fail here, and pass on the real tree."""
     import tempfile
 
     pkg = package_of(mutant)
@@ -508,10 +536,20 @@ def check(mutant: str, pytest_args: list[str]) -> int:
                 raise SystemExit(f"check: the diff of {mutant} does not apply to src/")
             text = text.replace(old, mutated)
         path.write_text(text, encoding="utf-8")
-        env = {**os.environ, "PYTHONPATH": str(Path(tmp) / "src"),
-               "NUMBA_CACHE_DIR": str(Path(tmp) / "numba-cache")}
+        # numba off, as in the mutation run (a scratch copy would recompile every kernel)
+        env = {**os.environ, "PYTHONPATH": f"{Path(tmp) / 'src'}{os.pathsep}{ROOT}",
+               "NUMBA_DISABLE_JIT": "1"}
         return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                               *pytest_args], cwd=ROOT, env=env, check=False).returncode
+                               "-p", "tests.mutmut_support", *pytest_args], cwd=ROOT, env=env,
+                              check=False).returncode
+
+
+def sampled(pkg: str) -> bool:
+    """Whether the log has a finished sample run of the package."""
+    if not LOG.is_file():
+        return False
+    return any(r.get("pkg") == short(pkg) and r.get("step") == "sample"
+               for r in map(json.loads, LOG.read_text(encoding="utf-8").splitlines()))
 
 
 def show_log() -> None:
@@ -537,6 +575,10 @@ def main(argv: list[str]) -> int:
     elif cmd == "sample":
         n, rc = int(rest[0]), 0
         for pkg in rest[1:]:
+            if sampled(pkg) and not os.environ.get("MUTATION_AGAIN"):
+                print(f"{short(pkg)}: sampled before (see `log`); `resume` it, or set "
+                      "MUTATION_AGAIN=1 to draw and run it again")
+                continue
             prepare(pkg)
             _, wall, cpu = timed(generate)
             names = sample(n, pkg)
@@ -569,6 +611,8 @@ def main(argv: list[str]) -> int:
         table = sample_score() if "--sample" in rest else score()
         if "--json" in rest:
             json.dump(table, sys.stdout, indent=1)
+    elif cmd == "table":  # the per-package table of docs/mutation.md
+        markdown_table(sample_score())
     elif cmd == "survivors":
         survivors(rest[0] if rest else "")
     elif cmd == "log":

@@ -1,0 +1,43 @@
+"""Tests written against the survivors of the cli package's mutation sample
+(docs/mutation.md), run in-process (mutmut sees no mutant in a subprocess): the lines a
+command prints after its table, by hand from the result it reports."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+from sheetsteer.cli import main
+from sheetsteer.cli.report import sweep_tail
+
+
+def test_a_resumed_sweep_tail_keeps_every_line():
+    """A sweep that kept 2 chunks and ran 3: its plots, what was resumed, and the
+    throughput, in that order, each from the result's own figures."""
+    res = SimpleNamespace(chunks_skipped=2, chunks_run=3, compile_s=1.5, startup_s=0.25,
+                          runs_per_s=12.34)
+    assert sweep_tail(res, ("a.png", "b.png")) == [
+        "  plots: a.png, b.png",
+        "  resumed: 2 chunk(s) kept, 3 run now",
+        "  compile/cache load 1.50 s, worker start-up 0.25 s (both excluded below)",
+        "12.3 runs/s",
+    ]
+
+
+def test_a_sweep_with_every_run_on_disk_says_so():
+    res = SimpleNamespace(chunks_skipped=4, chunks_run=0, compile_s=0.0, startup_s=0.0,
+                          runs_per_s=0.0)
+    assert sweep_tail(res, None) == ["  resumed: 4 chunk(s) kept, 0 run now",
+                                     "  every run was on disk already: none run now"]
+
+
+def test_simulate_prints_its_engine_line_then_the_files_it_wrote(tmp_path, capsys):
+    """After the table `simulate` prints the engine and its run time on one line, then
+    the files that are on disk afterwards on the next (no figures asked: summary.json and
+    trajectory.csv)."""
+    out = tmp_path / "run"
+    assert main(["simulate", "--t-end", "0.2", "--no-figures", "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    engine = [i for i, ln in enumerate(lines) if ln.startswith("  engine ")]
+    assert len(engine) == 1 and " run time " in lines[engine[0]]
+    assert lines[engine[0] + 1] == f"  wrote {out}/summary.json, trajectory.csv"
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
