@@ -41,3 +41,47 @@ def test_simulate_prints_its_engine_line_then_the_files_it_wrote(tmp_path, capsy
     assert len(engine) == 1 and " run time " in lines[engine[0]]
     assert lines[engine[0] + 1] == f"  wrote {out}/summary.json, trajectory.csv"
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
+
+
+class _Terminal:
+    """A stream that says it is a terminal (what a user's terminal gets)."""
+
+    def __init__(self):
+        import io
+
+        self.buf = io.StringIO()
+
+    def write(self, s):
+        return self.buf.write(s)
+
+    def flush(self):
+        pass
+
+    def isatty(self):
+        return True
+
+
+def test_a_converged_run_reads_yes_in_green_on_a_terminal():
+    """The summary's verdict is coloured: "yes" in green (ANSI SGR 32), "NO" in bold red."""
+    from sheetsteer.cli.report import summary_table
+    from sheetsteer.scenario import paper_scenario
+    from sheetsteer.simulate import simulate
+    from sheetsteer.ui.console import print_table
+
+    s = simulate(paper_scenario(t_end_s=0.2)).summary()
+    for verdict, code in ((True, "\x1b[32myes"), (False, "\x1b[1;31mNO")):
+        s["converged"], s["t_converged_s"] = verdict, (0.1 if verdict else None)
+        term = _Terminal()
+        print_table(summary_table(s), term)
+        assert code in term.buf.getvalue()
+
+
+def test_export_fmu_needs_its_kind(tmp_path, capsys):
+    """`export fmu` without --kind is refused by the parser (exit 2), naming --kind."""
+    import pytest
+
+    with pytest.raises(SystemExit) as exc:
+        main(["export", "fmu", "--out", str(tmp_path / "a.fmu")])
+    assert exc.value.code == 2
+    assert "--kind" in capsys.readouterr().err
+    assert not (tmp_path / "a.fmu").exists()

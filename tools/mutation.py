@@ -291,6 +291,13 @@ def generate() -> None:
         raise SystemExit(f"mutation: generating the mutants failed in {WORK}")
 
 
+def selection() -> str:
+    """The test selection of WORK's copy (what its verdicts were measured with)."""
+    m = re.search(r"pytest_add_cli_args_test_selection = (\[.*?\])\n",
+                  (WORK / "pyproject.toml").read_text(encoding="utf-8"))
+    return " ".join(json.loads(m[1])) if m else "?"
+
+
 def stats_seconds() -> float | None:
     """The stats run's duration as mutmut recorded it (None before one)."""
     try:
@@ -380,7 +387,7 @@ def run_sample(pkg: str, names: list[str], step: str) -> int:
         pass
     log(pkg, step, wall, cpu, mutants=len(names), slowest_tests=slowest,
         stats_s=round(after, 1) if after is not None and after != before else 0.0,
-        tests=" ".join(tests_of(pkg)), **dict(c))
+        tests=selection(), **dict(c))
     return proc.returncode
 
 
@@ -449,7 +456,7 @@ def sample_score_here(quiet_total: bool = False) -> dict:
                      if res[m] in ("killed", "timeout") and m not in equiv)
         tested = len(tested_names)
         row = dict(c, sampled=len(names), of=sum(1 for m in res if package_of(m) == pkg),
-                   tests=" ".join(tests_of(pkg)), tested=tested, killed=killed, equivalent=len(eq),
+                   tests=selection(), tested=tested, killed=killed, equivalent=len(eq),
                    equivalent_timed_out=sum(1 for m in eq if res[m] == "timeout"))
         lo, hi = wilson(killed, tested)
         row["raw"] = round(100.0 * killed / tested, 1) if tested else None
