@@ -4,6 +4,7 @@ command prints after its table, by hand from the result it reports."""
 
 from __future__ import annotations
 
+import io
 from types import SimpleNamespace
 
 from sheetsteer.cli import main
@@ -43,19 +44,8 @@ def test_simulate_prints_its_engine_line_then_the_files_it_wrote(tmp_path, capsy
     assert sorted(p.name for p in out.iterdir()) == ["summary.json", "trajectory.csv"]
 
 
-class _Terminal:
+class _Terminal(io.StringIO):
     """A stream that says it is a terminal (what a user's terminal gets)."""
-
-    def __init__(self):
-        import io
-
-        self.buf = io.StringIO()
-
-    def write(self, s):
-        return self.buf.write(s)
-
-    def flush(self):
-        pass
 
     def isatty(self):
         return True
@@ -73,7 +63,7 @@ def test_a_converged_run_reads_yes_in_green_on_a_terminal():
         s["converged"], s["t_converged_s"] = verdict, (0.1 if verdict else None)
         term = _Terminal()
         print_table(summary_table(s), term)
-        assert code in term.buf.getvalue()
+        assert code in term.getvalue()
 
 
 def test_export_fmu_needs_its_kind(tmp_path, capsys):
