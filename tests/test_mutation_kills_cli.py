@@ -75,3 +75,32 @@ def test_export_fmu_needs_its_kind(tmp_path, capsys):
     assert exc.value.code == 2
     assert "--kind" in capsys.readouterr().err
     assert not (tmp_path / "a.fmu").exists()
+
+
+def test_animate_reports_its_run_and_checks_for_ctrl_c_while_it_runs(tmp_path, capsys):
+    """`animate` without RUN_DIR simulates first and reports it: plain progress lines on
+    stderr, the last at 100 % of the 0.2 s, and a Ctrl-C check at each report as well as
+    the one once the run is over."""
+    from sheetsteer.cli import build_parser
+    from sheetsteer.cli.animate import build_track
+
+    args = build_parser().parse_args(["animate", "--t-end", "0.2", "--out",
+                                      str(tmp_path / "a.gif")])
+    calls = []
+    build_track(args, lambda: calls.append(1))
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("simulate:")]
+    assert lines and lines[-1].startswith("simulate: 0.20/0.20 s (100%)")
+    assert len(calls) >= 2
+
+
+def test_train_resume_keeps_the_sheets_on_disk(tmp_path, capsys):
+    """A finished train run again with --resume finds every chunk on disk and runs none
+    (2 sheets, one chunk each: "resumed: 2 chunk(s) kept, 0 run now")."""
+    out = tmp_path / "t"
+    cmd = ["train", "--sheets", "2", "--ppm", "80", "--out", str(out), "--workers", "0",
+           "--chunk-size", "1", "--quiet", "--no-figures"]
+    assert main(cmd) == 0
+    capsys.readouterr()
+    assert main([*cmd[:-2], "--no-figures", "--resume"]) == 0
+    text = capsys.readouterr().out
+    assert "resumed: 2 chunk(s) kept, 0 run now" in text
