@@ -59,15 +59,24 @@ from sheetsteer.sensing.edge_sensors import N_EDGE, predicted_reading
 from sheetsteer.sensing.encoders import COUNTS
 
 
+@jitable(refcount=False)
+def creep_row(w):
+    """The row of the work block ``w`` (:func:`~sheetsteer.estimation.params.work_rows`)
+    whose first three entries hold the modelled creep twist e (:func:`held_creep`)."""
+    return w.shape[0] - 1
+
+
 @jitable
 def held_creep(w):
     """The modelled creep twist e (3) of the period, in the last row of the work block
-    (:func:`work_rows`): set by :func:`ekf_predict`, read by the corrections, and the next
-    period's warm start."""
-    return w[w.shape[0] - 1, 0:3]
+    (:func:`~sheetsteer.estimation.params.work_rows`): set by :func:`ekf_predict`, read by
+    the corrections, and the next period's warm start.  The kernels, which borrow their
+    arrays (``refcount=False``: :mod:`sheetsteer.jit`) and so return none, take the same
+    view in place, ``w[creep_row(w), 0:3]``."""
+    return w[creep_row(w), 0:3]
 
 
-@jitable
+@jitable(refcount=False)
 def model_creep(xs, op, e, tw, s):
     """The creep twist the filter's contact model gives at xs, into ``e`` (3): the
     compliant plant's force balance (:func:`~sheetsteer.model.compliance.compliant_solve`,
@@ -92,7 +101,7 @@ def model_creep(xs, op, e, tw, s):
             e[i] = tw[i] - rig[i]
 
 
-@jitable
+@jitable(refcount=False)
 def filter_twist(xs, r, b, e):
     """The sheet twist the filter believes: the generated rigid twist (eqs. 17-19), plus,
     where the filter holds the creep (the compliant plant), the modelled creep ``e``
@@ -104,7 +113,7 @@ def filter_twist(xs, r, b, e):
     return (tw[0], tw[1], tw[2])
 
 
-@jitable
+@jitable(refcount=False)
 def flow_into(xs, u, r, b, e, dx):
     """The filter's flow f(x) + B u (plain floats) into dx: the rigid plant's (the generated
     twist), the pose moved on by the modelled creep ``e`` and the creep states, which
@@ -136,7 +145,7 @@ def slip_estimate(xs, op):
     return out
 
 
-@jitable
+@jitable(refcount=False)
 def flow_jacobian_into(xs, r, b, a):
     """A = d(f + B u)/dx into ``a``: the generated twist Jacobian, the wheel chain, and the
     creep twist's identity into the pose rows (compliant plant)."""
@@ -156,7 +165,7 @@ def flow_jacobian_into(xs, r, b, a):
     a[S.THETA2, S.THETA2_DOT] = 1.0
 
 
-@jitable
+@jitable(refcount=False)
 def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     """Prediction over h [s] under the held command ``u_cmd`` (in place on xh, p).
 
@@ -172,7 +181,7 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     u = w[0, :4]
     clamp_command(u_cmd, ap, u)
     k1, k2, k3, k4, xs = w[1], w[2], w[3], w[4], w[5]
-    e = held_creep(w)
+    e = w[creep_row(w), 0:3]  # held_creep(w)
     if nf > N_STATE:  # the creep over the period (k1 is work space until RK4 fills it)
         model_creep(xh, op, e, k1[0:3], k1[3:7])
     a = w[6:6 + nf]
@@ -191,19 +200,25 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
     for i in range(nf):
         xh[i] += (h / 6.0) * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     apply_stops(xh, ap)
-    # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T
+    # F P F^T with F = I + h A:  FP = P + h A P, then (FP) F^T = FP + h FP A^T, each sum
+    # over m in order, skipping the zeros of A (most of it: only the pose and wheel-angle
+    # rows have any), which add nothing
     for i in range(nf):
         for j in range(nf):
-            s = p[i, j]
-            for m in range(nf):
-                s += h * a[i, m] * p[m, j]
-            fp[i, j] = s
+            fp[i, j] = p[i, j]
+        for m in range(nf):
+            if a[i, m] != 0.0:
+                c = h * a[i, m]
+                for j in range(nf):
+                    fp[i, j] += c * p[m, j]
     for i in range(nf):
         for j in range(nf):
-            s = fp[i, j]
-            for m in range(nf):
-                s += h * fp[i, m] * a[j, m]
-            p[i, j] = s
+            p[i, j] = fp[i, j]
+    for j in range(nf):
+        for m in range(nf):
+            if a[j, m] != 0.0:
+                for i in range(nf):
+                    p[i, j] += h * fp[i, m] * a[j, m]
     p[S.X, S.X] += op.q_pos * h
     p[S.Y, S.Y] += op.q_pos * h
     p[S.PHI, S.PHI] += op.q_phi * h
@@ -217,32 +232,52 @@ def ekf_predict(xh, p, u_cmd, h, ap, op, w):
         p[C_PHI, C_PHI] += op.q_creep_phi * h
 
 
-@jitable
+@jitable(refcount=False)
+def innovation_variance(p, hrow, rvar, ph):
+    """A scalar reading's innovation variance h P h^T + ``rvar`` (``hrow`` h), with P h^T
+    into ``ph``.  The sums skip the columns outside h's nonzero span (one column for an
+    encoder, three for an edge), whose terms are zeros."""
+    n = ph.shape[0]
+    lo = n
+    hi = 0
+    for j in range(n):
+        if hrow[j] != 0.0:
+            if j < lo:
+                lo = j
+            hi = j + 1
+    for i in range(n):
+        s = 0.0
+        for j in range(lo, hi):
+            s += p[i, j] * hrow[j]
+        ph[i] = s
+    s_var = rvar
+    for i in range(lo, hi):
+        s_var += hrow[i] * ph[i]
+    return s_var
+
+
+@jitable(refcount=False)
 def scalar_update(xh, p, hrow, innov, rvar, gate, ph):
     """One scalar reading: innovation ``innov``, H row ``hrow`` (9), variance ``rvar``.
 
     Returns the innovation's normalized square (NIS), or -1 when the gate rejects
-    it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.
+    it (``gate`` > 0 and NIS > gate^2).  ``ph`` is a 9-vector of work space.  P leaves
+    exactly symmetric: each pair (i, j), (j, i) takes the mean of its two updated
+    entries (against the rounding of the prediction's, which is not symmetric term by
+    term), one division per pair.
     """
-    for i in range(xh.shape[0]):
-        s = 0.0
-        for j in range(xh.shape[0]):
-            s += p[i, j] * hrow[j]
-        ph[i] = s  # P H^T
-    s_var = rvar
-    for i in range(xh.shape[0]):
-        s_var += hrow[i] * ph[i]
+    s_var = innovation_variance(p, hrow, rvar, ph)  # ph = P H^T
     nis = innov * innov / s_var
     if gate > 0.0 and nis > gate * gate:
         return -1.0
-    for i in range(xh.shape[0]):
+    n = xh.shape[0]
+    for i in range(n):
         xh[i] += ph[i] / s_var * innov
-    for i in range(xh.shape[0]):
-        for j in range(xh.shape[0]):
-            p[i, j] -= ph[i] * ph[j] / s_var
-    for i in range(xh.shape[0]):  # keep P symmetric against rounding
-        for j in range(i + 1, xh.shape[0]):
-            m = 0.5 * (p[i, j] + p[j, i])
+    for i in range(n):
+        p[i, i] -= ph[i] * ph[i] / s_var
+        for j in range(i + 1, n):
+            d = ph[i] * ph[j] / s_var
+            m = 0.5 * ((p[i, j] - d) + (p[j, i] - d))
             p[i, j] = m
             p[j, i] = m
     return nis

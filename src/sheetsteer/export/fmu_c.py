@@ -116,6 +116,12 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
                                      skip=lambda args: all(a in library for a in args))
     lines += [f"    if (!({cond})) return bad(I, {checks.c_string('invalid parameters: ' + why)});"
               for cond, _, why in rels]
+    if kind not in ("controller", "controller-sensors") and sc.sensing.sensing == "edges":
+        rate = sc.sampled.control_rate_hz  # the sensors' scans and the observer's period
+        rule = checks.c_string(f"must be {rate:g} Hz under sensing = edges (the edge "
+                               "sensors' and the observer's period are fixed at export)")
+        lines.append(f"    if (!(I->rate_hz == {checks.cnum(rate)})) return out_of_range(I, "
+                     f'"control_rate_hz", {rule}, I->rate_hz);')
     step = ""
     if kind not in ("controller", "controller-sensors"):  # a step of more control periods
         # than one run may hold
@@ -123,6 +129,11 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
                 "        log_msg(I, fmi3Error, \"fmi3DoStep: communicationStepSize covers more "
                 "control periods than one run may hold\");\n        return fmi3Error;\n    }")
         assert "ss_f_output_rows_margin" in kernels
+        if kind == "plant" and sc.sensing.sensing == "edges":  # one sensor sample a period
+            step += ("\n    if (!(fabs(h * I->rate_hz - 1.0) <= 1e-9)) {\n        log_msg(I, "
+                     "fmi3Error, \"fmi3DoStep: under sensing = edges the plant samples its "
+                     "sensors once per control period: communicationStepSize must be "
+                     "1 / control_rate_hz\");\n        return fmi3Error;\n    }")
     return "\n".join(lines), kernels, step
 
 
