@@ -178,6 +178,18 @@ def _rows(table):
     return table[tab.HEADER:tab.HEADER + n * tab.N_COLS].reshape(n, tab.N_COLS)
 
 
+def test_rest_to_rest_the_run_length_does_not_refuse_a_plan(export, lib):
+    """At rest t_end_s is the run's length, not a window: a plan longer than the run is
+    tracked all the same (a run's verdict must not depend on where it ends, and the C has
+    no run length), unlike on the fly (tests/test_train_onboard.py)."""
+    sc = _sc(*EXPORT_START)
+    full = plan_onboard(sc, lib)
+    assert full.planned and full.T_s > 0.05
+    short = plan_onboard(sc.with_params(t_end_s=0.5 * full.T_s), lib)
+    assert short.planned and short.T_s == full.T_s
+    np.testing.assert_array_equal(short.table, full.table)
+
+
 def test_c_plans_end_on_the_target_and_are_no_faster_than_the_optimum(export, lib, tmp_path):
     """Independent facts: the C plan's held inputs, integrated by DOP853 from the start, end on
     the target (within 1e-6 mm, 1e-8 rad: the shooting's tolerance plus the fixed-step RK4's

@@ -227,6 +227,32 @@ def test_a_window_shorter_than_the_plan_is_a_fallback(train, lib):
     np.testing.assert_array_equal(pb.params, system_of(short).packed)  # no table in it
 
 
+def test_the_c_refuses_a_plan_longer_than_its_window_as_python_does(train, lib, tmp_path):
+    """The exported C holds the export's t_end_s as its plan budget: the same start gives
+    WINDOW in C and in Python when the window is a hair shorter than the plan, and the
+    plan itself when it is as long (SHEETSTEER_PLAN_* codes are OnboardStatus's)."""
+    import test_export_onboard as harness
+    from sheetsteer.export import c as export_c
+
+    _, _, base = train
+    sc = nominal_scenario(base, _path())  # the library's own frame: the C plans in it
+    T = plan_onboard(sc, lib).T_s
+    start = [(sc.x0_mm, sc.y0_mm)]
+    for t_end, want in ((0.999 * T, OnboardStatus.WINDOW), (T, OnboardStatus.PLANNED)):
+        case = sc.with_params(t_end_s=t_end)
+        assert plan_onboard(case, lib).status is want
+        folder = tmp_path / f"export{int(want)}"
+        export_c.write_c(Problem.from_scenario(case, onboard_library=lib), folder)
+        _, _, rows = harness._c_plans((folder, None), [start[0][:2] + (sc.phi0_deg,)],
+                                      tmp_path)
+        (st, plan_st, t_plan, table, _), = rows
+        assert st == 0 and plan_st == int(want)
+        if want is OnboardStatus.PLANNED:
+            assert t_plan == pytest.approx(T, rel=1e-9)
+        else:
+            assert table is None and math.isnan(t_plan)
+
+
 def test_a_frame_shift_beyond_the_box_is_outside_it(train, lib):
     _, _, base = train
     sc = _sheet(base, 0)

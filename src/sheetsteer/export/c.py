@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import NamedTuple
 
@@ -95,6 +96,7 @@ from sheetsteer.nips.automaton import (
     P,
 )
 from sheetsteer.nips.compiled import MODES, edge_table, mode_index
+from sheetsteer.scenario import ConfigError
 
 CONTROLLER_H = "sheetsteer_controller.h"
 CONTROLLER_C = "sheetsteer_controller.c"
@@ -564,8 +566,10 @@ def _onboard_checks(pb, lib) -> str:
     lines = []
     for name, entry in PLAN_FIELDS.items():
         built = float(lib.packed[int(LibField[entry])])
-        if dflt[name] != built:  # pragma: no cover - the library is checked against sc
-            raise AssertionError(f"{name}: default {dflt[name]!r}, library {built!r}")
+        if dflt[name] != built:  # on the fly Library.check lets the frame (x target) move
+            raise ConfigError(f"{name} = {dflt[name]!r}: the C plans in the plan library "
+                              f"{lib.hash}'s own frame, built for {built!r}; export the "
+                              f"scenario the library was built for (a train's nominal sheet)")
         why = (f"must be {built!r} [{units[name]}] with ref_kind 2: the plan library "
                f"{lib.hash} was built for it (export again for another value)")
         lines.append(f"    if (par->ref_kind > 1.5 && !(par->{name} == {_num(built)})) "
@@ -573,15 +577,20 @@ def _onboard_checks(pb, lib) -> str:
     return "\n".join(lines)
 
 
-def _plans_source(lib, tr: Translator) -> str:
-    """sheetsteer_plans.c: the library's tables and the translated planner."""
+def _plans_source(lib, tr: Translator, budget_s: float) -> str:
+    """sheetsteer_plans.c: the library's tables, the translated planner and the time
+    budget ``budget_s`` [s] a plan must fit (on the fly the export's ``t_end_s``, as
+    :func:`sheetsteer.planning.onboard.plan_onboard` refuses; rest to rest none: inf)."""
     from sheetsteer.planning import onboard_kernel
 
     v = lib.packed
     rows = ",\n    ".join(", ".join(_num(x) for x in v[k:k + 6]) for k in range(0, len(v), 6))
+    budget = _num(budget_s) if math.isfinite(budget_s) else "HUGE_VAL"
     table = (f"/* the plan library {lib.hash} (sheetsteer.planning.onboard_kernel's layout), "
              f"{lib.nbytes} bytes */\n"
-             f"static const double ss_onboard_library[{len(v)}] = {{\n    {rows}\n}};")
+             f"static const double ss_onboard_library[{len(v)}] = {{\n    {rows}\n}};\n"
+             f"/* the longest plan tracked [s]: a longer one is SHEETSTEER_PLAN_WINDOW */\n"
+             f"static const double ss_plan_budget_s = {budget};")
     name = {f.py: f.name for f in tr.functions}[onboard_kernel.onboard_plan]
     return template.fill(PLANS_C, HELPERS=helper_source(tr.helpers), LIBRARY=table,
                          PROTOTYPES="\n".join(f.prototype() + ";" for f in tr.functions),
@@ -611,7 +620,8 @@ def sources(pb) -> dict[str, str]:
     if lib is not None:
         ptr = translate_planner()
         sizes |= ptr.vector_sizes
-        plans[PLANS_C] = _plans_source(lib, ptr)
+        budget = pb.scenario.t_end_s if lib.on_the_fly else math.inf
+        plans[PLANS_C] = _plans_source(lib, ptr, budget)
     return {
         csource.MODEL_H: csource.model_header(sizes),
         csource.MODEL_C: csource.model_source(),

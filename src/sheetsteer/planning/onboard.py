@@ -110,9 +110,12 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     library's frame, shifted by -s (s = :meth:`Library.frame_shift_mm`), and
     the table shifted back by +s (:func:`~sheetsteer.planning.library.shift_table`),
     so that it ends on the scenario's own target; a shift beyond the box's
-    reach is ``OUTSIDE_BOX``.  A plan longer than the scenario's ``t_end_s``
-    (its time budget: on a train, the sheet's own window) is not tracked:
-    ``WINDOW``.
+    reach is ``OUTSIDE_BOX``.  On the fly a plan longer than the scenario's
+    ``t_end_s`` (its time budget: on a train, the sheet's own window) is not
+    tracked: ``WINDOW`` (the exported C refuses a plan longer than the export's
+    ``t_end_s`` the same way).  Rest to rest ``t_end_s`` is only the run's
+    length, which a board does not know: the plan is tracked whatever its
+    length, so that a run's verdict does not depend on where it ends.
 
     Raises
     ------
@@ -141,7 +144,7 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     status, T, worst, shots = fn(*args)
     wall = time.perf_counter() - t0
     st = OnboardStatus(int(status))
-    if st is OnboardStatus.PLANNED and not T <= sc.t_end_s:
+    if st is OnboardStatus.PLANNED and lib.on_the_fly and not T <= sc.t_end_s:
         st = OnboardStatus.WINDOW
     planned = st is OnboardStatus.PLANNED
     n_knots = int(table[0]) if planned else 0

@@ -25,7 +25,10 @@ int ss_onboard_plan(const double start[3], double *u_work, double *jac, double *
 {
     ss_v4 r = /* @@PLAN_KERNEL@@ */(ss_onboard_library, start[0], start[1], start[2], u_work,
                                     jac, table);
+    int status = (int)r.v[0];
     *t_plan = r.v[1];
     *worst = r.v[2];
-    return (int)r.v[0];
+    if (status == SHEETSTEER_PLAN_PLANNED && !(*t_plan <= ss_plan_budget_s))
+        status = SHEETSTEER_PLAN_WINDOW;
+    return status;
 }
