@@ -56,9 +56,17 @@ VIEWS = [k for k, c in enumerate(RAW_COLUMNS) if c.endswith("_view")]
 POSE_TOL_MM = 1e-6
 
 
+#: the target's y off the sensors' pixel grid [mm]: at y = 0 the side edges at rest lie
+#: exactly on a pixel boundary (105 mm = 10,500 pixels of 0.01 mm), where a rounding of
+#: 1e-15 mm between gcc and numba decides the pixel, so that noise-free readings at rest
+#: flip between the two neighbours (46 of 600,030 readings, one pixel, seen at 8.08 s).
+#: 0.21 pixel off the grid, a reading at rest is decided by the pose, not by rounding.
+OFF_GRID_MM = 0.0021
+
+
 @pytest.fixture(scope="module")
 def sc():
-    return paper_scenario(**EDGES)
+    return paper_scenario(**EDGES, y_target_mm=OFF_GRID_MM)
 
 
 @pytest.fixture(scope="module")
