@@ -1,6 +1,7 @@
 """A stuck edge sensor on the paper scenario, with and without the fault isolation.
 
-Run:  python benchmarks/bench_faults.py [--fault stuck|biased|blocked|slip] [--json FILE]
+Run:  python benchmarks/bench_faults.py [--fault stuck|biased|blocked|slip]
+      [--isolation both|on|off] [--plant both|rigid|compliant] [--json FILE]
 
 Each sensor in turn (side1, side2, lead) does ``--fault`` from t = 1 s to the end of the
 10 s run (``edge_fault_for_s`` 14), on the rigid and the compliant plant, with the
@@ -55,6 +56,7 @@ def main() -> int:
     ap.add_argument("--fault", default="stuck", choices=("stuck", "biased", "blocked", "slip"))
     ap.add_argument("--json", default=None)
     ap.add_argument("--isolation", default="both", choices=("both", "on", "off"))
+    ap.add_argument("--plant", default="both", choices=("both", "rigid", "compliant"))
     args = ap.parse_args()
     rows = []
     print("sensor plant     observer   isol  isolated (first at s)          reacq "
@@ -62,7 +64,8 @@ def main() -> int:
     for isolation in {"both": (False, True), "on": (True,), "off": (False,)}[args.isolation]:
         slip = args.fault == "slip"
         for sensor in (1, 2) if slip else (1, 2, 3):
-            for plant in ("compliant",) if slip else ("rigid", "compliant"):
+            plants = ("rigid", "compliant") if args.plant == "both" else (args.plant,)
+            for plant in ("compliant",) if slip else plants:
                 for obs in ("ekf", "luenberger"):
                     r = run(sensor, plant, obs, args.fault, isolation)
                     rows.append(r)

@@ -72,11 +72,10 @@ def test_a_stuck_sensor_is_isolated_and_the_run_ends_within_its_bound(stuck_runs
     """The stuck sensor is the first isolated, within 0.15 s of the fault (its edge must
     move ~6 sigma of the differential first; on the compliant plant the creep's allowance
     widens it), and stays isolated to the end; no re-acquisition.  The estimate ends within
-    0.2 mm and 0.1 deg of the truth (metres without the isolation: bench_faults.py), the
-    extended Kalman filter on the compliant plant within 1.5 mm and 0.5 deg: what the stuck
-    readings dragged in before the isolation stays along the dead-reckoned direction, and
-    on the compliant plant the creep is dead-reckoned too.  On the rigid plant the sheet
-    ends within 0.05 mm and 0.05 deg of the target."""
+    0.2 mm and 0.1 deg of the truth (metres without the isolation: bench_faults.py).  On
+    the compliant plant, where the creep states are held at zero while a sensor is out, the
+    run converges, the estimate ends within 0.05 mm and 0.05 deg, and it holds at rest.
+    On the rigid plant the sheet ends within 0.05 mm and 0.05 deg of the target."""
     res = stuck_runs[sensor, plant, obs]
     s = res.summary()
     name = ("side1", "side2", "lead")[sensor - 1]
@@ -87,10 +86,18 @@ def test_a_stuck_sensor_is_isolated_and_the_run_ends_within_its_bound(stuck_runs
     assert s["observer_reacquisitions"] == 0
     r = res.estimates
     err = r["estimate"][-1, :3] - r["truth"][-1]
-    # the filter on the compliant plant dead-reckons worse than the fixed gains (measured
-    # worst 0.98 mm of x with the lead out, 0.51 mm / 0.29 deg with side 1 out; README)
-    pos, phi = (1.5, 0.5) if (plant, obs) == ("compliant", "ekf") else (0.2, 0.1)
-    assert abs(err[0]) <= pos and abs(err[1]) <= pos and abs(math.degrees(err[2])) <= phi
+    assert abs(err[0]) <= 0.2 and abs(err[1]) <= 0.2 and abs(math.degrees(err[2])) <= 0.1
+    if plant == "compliant":
+        # the sheet at rest does not creep (independent fact: the creep follows the motion):
+        # from 5 s, at rest, the dead-reckoned error holds (a creep held from before the
+        # fault drifted it by 8 um/s; the filter's correlations swung it by 0.25 mm)
+        t = r["t"]
+        i5 = np.searchsorted(t, 5.0)
+        e5 = r["estimate"][i5, :3] - r["truth"][i5]
+        assert np.all(np.abs(err[:2] - e5[:2]) <= 0.005)
+        assert abs(math.degrees(err[2] - e5[2])) <= 0.003
+        assert abs(err[0]) <= 0.05 and abs(err[1]) <= 0.05 and abs(math.degrees(err[2])) <= 0.05
+        assert s["converged"]
     if plant == "rigid":
         assert s["edge_sensors_isolated"] == [name]
         assert abs(err[1]) <= 0.05 and abs(math.degrees(err[2])) <= 0.05

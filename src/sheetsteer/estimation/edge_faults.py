@@ -426,6 +426,27 @@ def restore_creep(fm, xh, c0):
         xh[c0 + c] = fm[M_SNAP + 3 * j + c]
 
 
+@jitable(refcount=False)
+def hold_no_creep(xh, c0):
+    """While a sensor is out the creep twist ``xh[c0:c0 + 3]`` on top of the contact
+    model's is zero: the model's creep (``ekf.model_creep``) follows the motion, and stops
+    with it; a residual held from before the fault would be dead-reckoned at rest too."""
+    for c in range(3):
+        xh[c0 + c] = 0.0
+
+
+@jitable(refcount=False)
+def freeze_creep(p, c0):
+    """The creep twist is held (:func:`hold_no_creep`) while a sensor is out: the filter's
+    covariance takes it as known, its rows and columns ``p[c0:c0 + 3]`` zero, so that no
+    reading's innovation is put into it, nor, through its correlations, into the pose."""
+    n = p.shape[0]
+    for c in range(c0, c0 + 3):
+        for m in range(n):
+            p[c, m] = 0.0
+            p[m, c] = 0.0
+
+
 def isolation_summary(fm, names) -> dict:
     """The summary's isolation figures: the sensors isolated at some time, and per sensor
     the time isolated [s], the isolations and the time of the first [s]; the samples the

@@ -268,11 +268,14 @@ def observe(k, t_prev, t, u_held, ep, op, ap, ob):
         speed_updates(ob, k, t, op, dt)
     if k == 0:
         acquisition.start(acq, p[S.X, S.X], p[S.Y, S.Y], p[S.PHI, S.PHI])
-    if compliant:  # the creep states a faulty sensor dragged go back to where they were,
-        # and stay there while it is out (the others cannot tell the creep along its
-        # direction from the pose: a random walk there drifts)
+    if compliant:  # while a sensor is out the others cannot tell the creep along its
+        # direction from the pose: the creep states are held at zero (the contact model's
+        # creep stays, and stops with the sheet) and, in the filter, taken as known, so no
+        # innovation goes into them nor, by their correlations, along the unseen direction
         if edge_faults.any_isolated(fm):
-            edge_faults.restore_creep(fm, xh, N_STATE)
+            edge_faults.hold_no_creep(xh, N_STATE)
+            if op.kind != LUENBERGER:  # the filter's gains read it (the designed ones not)
+                edge_faults.freeze_creep(p, N_STATE)
         else:
             edge_faults.keep_creep(fm, xh, N_STATE, t, op.f_window)
     if acq[A_ON] > 0.0:
