@@ -1,34 +1,61 @@
 """A sheet's start: its reference built from the controller's own view of its start pose.
 
-The one rule the C library (``sheetsteer_begin_sheet``, or the first step after
-``sheetsteer_init`` / ``sheetsteer_reset``: :mod:`sheetsteer.export.c` translates
-:func:`sheet_reference`) and the sampled loops (:mod:`sheetsteer.engines.python_loop`,
-:mod:`sheetsteer.engines.compiled_loop`: :func:`begin_sheet`) run, so that a simulated
-sheet begins as a board begins it: from what the controller sees at its first sample, not
-from the scenario's true start.
+The one rule the C library (``sheetsteer_begin_sheet``, or the step after
+``sheetsteer_init`` / ``sheetsteer_reset`` that begins the sheet: :mod:`sheetsteer.export.c`
+translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over` and
+:func:`sheetsteer.nips.board.wait_command`) and the sampled loops
+(:mod:`sheetsteer.engines.python_loop`, :mod:`sheetsteer.engines.compiled_loop`:
+:func:`begin_sheet`) run, so that a simulated sheet begins as a board begins it: from
+what the controller sees, not from the scenario's true start.
 
 * :func:`sheet_reference`: the per-sheet entries of the packed parameters for a sheet
   that starts at a pose, by :func:`sheetsteer.control.references.reference_fields` (the
   computation of :meth:`Reference.build <sheetsteer.control.references.Reference.build>`),
   and on a plan at rest its hand-over time (:func:`sheetsteer.nips.automaton.plan_lateral_done`);
-* :func:`begin_sheet`: those entries written into a packed vector, in place: the slots
-  ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
-* :func:`acquiring`: whether the acquisition of ``sensing = "edges"`` still lacks the pose.
+* :func:`schedule_target`: the target x of a sheet begun after its first sample;
+* :func:`begin_sheet`: both written into a packed vector, in place: ``P.REF`` (the target
+  x), the slots ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
+* :func:`awaits_hand_over`: whether a sheet under ``sensing = "edges"`` may not begin yet;
+* :func:`acquiring`: whether the acquisition still lacks the pose.
 
-**The controller's view of the start.**  At the first sample the sheet begins from what
-the controller reads there: the measurement (with its noise and quantization), or under
-``sensing = "edges"`` the observer's estimate, which is the acquisition's solve of the
-first readings (:mod:`sheetsteer.estimation.acquisition`).  Wherever the three edge
-sensors see the sheet at rest the acquisition hands over at that first sample and the
-estimate is the acquired pose.  Where it cannot yet (on the fly before the lead edge is
-read; at rest at the four core-box corners whose side edge lies outside its sensor's
-view) the sampled loops still build the true start's reference, as before: neither
-causal rule tried for those starts registers a sheet on the fly (beginning from the first
-estimate, as the C's first step does; or from it and again from the acquisition's estimate
-of the start at its hand-over, when the rebuilt reference is part-way through a correction
-the sheet has not made).  A board must wait for the hand-over at process speed and begin
-there, on the sheet's own time with the schedule kept (its target moved on by v t): not
-built yet.
+**The rule.**  At each sample before its sheet has begun the controller reads its view:
+the measurement (with its noise and quantization), or under ``sensing = "edges"`` the
+observer's estimate (:mod:`sheetsteer.estimation.acquisition` solves it from the readings
+so far).  The sheet begins at the first sample where its view is a pose the scenario
+accepts as a start (:func:`sheetsteer.nips.board.pose_plausible`: finite, |phi| < 45
+deg, both nips under the sheet) and
+
+* ideal sensing: always (so at the first sample, but for a bad measurement);
+* edge sensing on the fly: once the acquisition has handed over (its sigmas within
+  ``obs_acquire_handover_mm`` and ``_deg``).  Moving, that takes some milliseconds (28 ms
+  at the on-the-fly default start);
+* edge sensing at rest: always, so at the first sample, from the estimate so far.  Where the
+  first readings fix the pose (the three sensors see their edges) that is the acquired
+  pose; at the four core-box corners whose side edge lies outside its sensor's view it is
+  not yet, and with the wheels at zero it never would be (the sheet does not move), so
+  the sheet begins from the estimate so far and the acquisition fixes the pose as the
+  sheet moves (the laws track the refined estimate from then on).
+
+Until it begins the controller issues the safe command of its situation
+(:func:`sheetsteer.nips.board.wait_command` on its screened view: the wheels servoed to
+the process speed on the fly, to zero at rest, the steering to zero), the mode stays the
+initial one, and the C library's step reports ``SHEETSTEER_ACQUIRING`` while the
+acquisition has not handed over (``SHEETSTEER_BAD_MEASUREMENT`` for a bad pose).  At
+the begin, ``elapsed`` = t - t_first after the sheet's first sample, the sheet runs on
+its own time t - t_begin with the schedule kept: on the fly its
+target x moves on to x_T + v elapsed (:func:`schedule_target`), so that its reference is
+the original schedule x_T + v t and its timing correction dx the lead on it; at rest, and
+for a sheet begun at its first sample, the target stays exactly as it was.
+
+With ``reference = "onboard"`` the sheet is planned from the same view (the C at its
+begin; the loops before the run, from the same seeded first view:
+:func:`sheetsteer.engines.kernel_io.sheet_params`), except where it begins after its first
+sample: on the fly under edge sensing the loops still track the true start's plan, and
+the C plans at the hand-over for the schedule's time 0 (both left to do).
+
+With ideal sensing and no noise at a start the 0.5 um quantum leaves as it is, and under
+edge sensing wherever the acquisition hands over at the first sample, nothing changes: the
+sheet begins at t = 0 from its first view with ``elapsed`` 0.
 
 Units: mm, rad, s.
 """
@@ -37,7 +64,7 @@ from __future__ import annotations
 
 import math
 
-from sheetsteer.control.references import reference_fields
+from sheetsteer.control.references import RP_SPEED, reference_fields
 from sheetsteer.estimation.acquisition import A_ON
 from sheetsteer.jit import jitable
 from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
@@ -72,19 +99,34 @@ def sheet_reference(x0, y0, phi0, p, rp):
 
 
 @jitable
-def begin_sheet(p, rp, x0, y0, phi0):
-    """Begin a sheet at (x0, y0, phi0) [mm, mm, rad]: :func:`sheet_reference`'s fields
-    written into the packed vector ``p`` (float64 array, in place) at :data:`SHEET_SLOTS`;
-    everything else in ``p`` is left as it is.  ``rp``: as :func:`sheet_reference`'s.
+def schedule_target(x_target, speed, elapsed):
+    """The target x [mm] of a sheet that begins ``elapsed`` [s] after its first sample:
+    the schedule's x_T + v t at that time (``speed`` v [mm/s], 0 at rest: x_T itself).
+    A sheet begun late thus keeps its schedule: its reference (on the sheet's own time,
+    from the begin) is x_T + v elapsed + v t, and its timing correction dx is the lead on
+    the original schedule."""
+    return x_target + speed * elapsed
+
+
+@jitable
+def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
+    """Begin a sheet at (x0, y0, phi0) [mm, mm, rad], ``elapsed`` [s] after its first
+    sample: the target x moved on to :func:`schedule_target` (``p[P.REF]`` read as the
+    schedule's x_T, so call this once per sheet; the C library keeps x_T apart), then
+    :func:`sheet_reference`'s fields written into the packed vector ``p`` (float64 array,
+    in place) at :data:`SHEET_SLOTS`; everything else in ``p`` is left as it is.  ``rp``:
+    as :func:`sheet_reference`'s.  With ``elapsed`` 0 (a sheet begun at its first
+    sample) or at rest the target stays exactly as it was.
 
     Returns True; False, writing nothing, when the pose is not finite (no pose to begin
-    from: the C library then waits with its safe command, the sampled loops keep the
-    packed reference and end on the non-finite state).
+    from; the loops and the C begin only from a pose
+    :func:`sheetsteer.nips.board.pose_plausible` accepts, and wait before).
     """
     if not (math.isfinite(x0) and math.isfinite(y0) and math.isfinite(phi0)):
         return False
-    dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
     k = P.REF
+    p[k] = schedule_target(p[k], rp[RP_SPEED], elapsed)
+    dy, dphi, amp, omega, phase, travel, t_done, v, dx = sheet_reference(x0, y0, phi0, p, rp)
     p[k + 3] = dy
     p[k + 4] = dphi
     p[k + 5] = amp
@@ -98,10 +140,24 @@ def begin_sheet(p, rp, x0, y0, phi0):
 
 
 @jitable
+def awaits_hand_over(acq, speed):
+    """True while a sheet under edge sensing may not begin yet: on the fly (process speed
+    ``speed`` [mm/s] > 0) while the acquisition ``acq`` (its state vector) has not handed
+    over; the controller then issues the safe command (process speed, zero steering).  At
+    rest never: with the wheels at zero the sheet stays where it is and a pose the first
+    readings do not fix (a side edge outside its sensor's view) would never be fixed, so
+    the sheet begins at its first sample from the acquisition's estimate so far, which the
+    acquisition goes on refining as the sheet moves."""
+    return speed > 0.0 and acquiring(acq)
+
+
+@jitable
 def acquiring(acq):
     """True while the acquisition ``acq`` (its state vector,
     :mod:`sheetsteer.estimation.acquisition`) has not yet handed over to the filter."""
     return acq[A_ON] > 0.0
 
 
-__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "begin_sheet", "sheet_reference"]
+__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "awaits_hand_over", "begin_sheet",
+           "schedule_target",
+           "sheet_reference"]
