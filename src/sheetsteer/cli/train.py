@@ -111,7 +111,8 @@ def _speeds(text: str) -> list[float]:
                           ) from None
     for v in speeds:
         if not (math.isfinite(v) and v > 0):
-            raise ConfigError(f"--process-speed must be > 0 mm/s, got {text!r}")
+            raise ConfigError(f"--process-speed must be a finite speed > 0 mm/s (each of a "
+                              f"list), got {text!r}")
     return speeds
 
 
