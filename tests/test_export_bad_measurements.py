@@ -31,8 +31,8 @@ import numpy as np
 import pytest
 
 from sheetsteer import on_the_fly_scenario, paper_scenario
-from sheetsteer.export import board
 from sheetsteer.export import c as export_c
+from sheetsteer.nips import board
 from sheetsteer.problem import Problem
 
 CC = shutil.which("cc") or shutil.which("gcc")

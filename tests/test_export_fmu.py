@@ -31,8 +31,8 @@ from sheetsteer import paper_scenario  # noqa: E402
 from sheetsteer.cli import main  # noqa: E402
 from sheetsteer.export import c as export_c  # noqa: E402
 from sheetsteer.export import fmu  # noqa: E402
-from sheetsteer.export.board import board_defaults  # noqa: E402
 from sheetsteer.model.state import S  # noqa: E402
+from sheetsteer.nips.board import board_defaults  # noqa: E402
 from sheetsteer.nips.compiled import MODES  # noqa: E402
 from sheetsteer.problem import Problem  # noqa: E402
 from sheetsteer.simulate import simulate  # noqa: E402

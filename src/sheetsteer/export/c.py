@@ -10,7 +10,7 @@ What is written (:func:`write_c`), for the scenario of a :class:`~sheetsteer.pro
   guards translated from their ``@jitable`` kernels
   (:mod:`sheetsteer.export.ctranslate`: law_q1..law_q4 and the guards of
   :mod:`sheetsteer.nips.automaton` with everything they call), the board's
-  kernels (:mod:`sheetsteer.export.board`: each sheet's reference from its start,
+  kernels (:mod:`sheetsteer.nips.board`: each sheet's reference from its start,
   the screening of the measurements, the safe command), the edge table
   read from the automaton object (:func:`sheetsteer.nips.compiled.edge_table`),
   the plan's table for ``reference = "optimal"``, and the mode machine of
@@ -50,7 +50,7 @@ The C API (``sheetsteer_controller.h``, which documents every status)::
 No field of ``sheetsteer_params`` belongs to one sheet: the reference's shape
 (:class:`~sheetsteer.control.references.ReferenceParams`) is a run-time parameter, and
 each sheet's coefficients (:data:`SHEET_FIELDS`) are built by ``begin_sheet`` (or the first
-step) with the translated :func:`~sheetsteer.export.board.sheet_reference`.
+step) with the translated :func:`~sheetsteer.nips.board.sheet_reference`.
 
 Resets: the automaton's resets (the steering set to zero on q1 -> q4 and
 q1 -> q3) act on the plant state; a sampled controller cannot move the
@@ -80,11 +80,11 @@ from sheetsteer.control.references import (
     Reference,
 )
 from sheetsteer.estimation.acquisition import N_ACQ
-from sheetsteer.export import board, checks, cobserver, csource, template
+from sheetsteer.export import checks, cobserver, csource, template
 from sheetsteer.export.ctranslate import ARR, CARR, PK, D, Translator, arr, helper_source
 from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
-from sheetsteer.nips import begin
+from sheetsteer.nips import begin, board
 from sheetsteer.nips.automaton import (
     GUARDS,
     LAWS,
@@ -115,8 +115,8 @@ class Param(NamedTuple):
 
     ``index``: its entry of the packed parameter vector (None: none); ``rp``: of
     :meth:`ReferenceParams.packed <sheetsteer.control.references.ReferenceParams.packed>`
-    (the reference's shape, read by each sheet's :func:`~sheetsteer.export.board.sheet_reference`);
-    ``bp``: of the board parameters (:mod:`sheetsteer.export.board`).
+    (the reference's shape, read by each sheet's :func:`~sheetsteer.nips.board.sheet_reference`);
+    ``bp``: of the board parameters (:mod:`sheetsteer.nips.board`).
     """
 
     name: str
@@ -189,7 +189,7 @@ PARAMETERS = (
     Param("ref_kind", N_PACKED, "1", "reference kind: 0 the paper's sinusoid, 1 the plan's table"),
     Param("plan_steer_gain", N_PACKED + 1, "1/s", "q2/q3 servo onto the plan's steering"),
     Param("min_dwell_s", PLAN_DWELL, "s", "least time in a mode before a dwell edge fires"),
-    # the board: bad measurements and the safe command (sheetsteer.export.board)
+    # the board: bad measurements and the safe command (sheetsteer.nips.board)
     Param("meas_wheel_speed_max_rad_s", None, "rad/s",
           "a measured |wheel speed| above this is bad", bp=board.BP_WHEEL_MAX),
     Param("meas_steer_max_rad", None, "rad", "a measured |steering angle| above this is bad",

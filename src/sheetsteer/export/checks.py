@@ -36,7 +36,7 @@ SOURCES = {
 }
 #: the C parameters no scenario parameter holds, and their ranges
 DERIVED = {
-    # the board (sheetsteer.export.board): the measurements' bounds, the safe command's
+    # the board (sheetsteer.nips.board): the measurements' bounds, the safe command's
     "meas_wheel_speed_max_rad_s": POSITIVE, "meas_steer_max_rad": POSITIVE,
     "meas_timeout_s": NONNEGATIVE, "safe_wheel_accel_rad_s2": POSITIVE,
     "safe_steer_rate_rad_s": POSITIVE,

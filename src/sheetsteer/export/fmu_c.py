@@ -8,7 +8,7 @@ scenario's ranges and relations, :mod:`sheetsteer.model.ranges`):
 * a command input (the plant's) must be finite: ``fmi3Set*`` refuses another
   value with ``fmi3Error`` and a message naming the input, and keeps the value
   it had; a measurement input (the controller's) takes any value, which the
-  controller screens (:mod:`sheetsteer.export.board`: a NaN, infinite or
+  controller screens (:mod:`sheetsteer.nips.board`: a NaN, infinite or
   out-of-range reading is treated as missing and ``status`` reports it);
 * the parameters may be set in any order, so they are checked together when
   the model is built (``fmi3ExitInitializationMode``, or reading an output

@@ -2,7 +2,7 @@
 
 ``@jitable`` kernels that :mod:`sheetsteer.export.c` translates into
 ``sheetsteer_controller.c`` (issue 18, items 1 and 4), so that the C runs this
-very code (:mod:`sheetsteer.export.board` names them for the export); the sampled loops
+very code; the sampled loops
 run :func:`pose_plausible` and :func:`wait_command` too, before a sheet begins:
 
 * :func:`~sheetsteer.nips.begin.sheet_reference` (imported here; it lives in
