@@ -3,6 +3,7 @@
     python tools/mutation.py sample N PKG [PKG ...]  # a seeded random sample of N per package
     python tools/mutation.py resume [PKG ...]        # the sample's unchecked and surviving ones
                                                      # (but the documented equivalents)
+    python tools/mutation.py resume --timeouts PKG   # ... and its timed-out ones again
     python tools/mutation.py score [--sample] [--json]  # kill rate per package (of the sample)
     python tools/mutation.py table                   # the per-package table (Markdown)
     python tools/mutation.py survivors [PREFIX]      # surviving mutants, with their diffs
@@ -80,9 +81,12 @@ OWN_TESTS = {
     "estimation": ["tests/test_edge_faults.py", "tests/test_luenberger.py",
                    "tests/test_observer.py", "tests/test_acquisition.py"],
     "hybrid": ["tests/test_hybrid_simulator.py", "tests/test_hybrid_properties.py",
-               "tests/test_mutants_hybrid.py", "tests/test_event_features.py"],
+               "tests/test_mutants_hybrid.py", "tests/test_event_features.py",
+               "tests/test_automaton_dot.py"],  # HybridAutomaton.to_dot, read by Graphviz
     "nips": ["tests/test_mutants_nips.py", "tests/test_automaton_dot.py",
-             "tests/test_errata.py", "tests/test_event_features.py"],
+             "tests/test_errata.py", "tests/test_event_features.py",
+             # nips/board.py's kernels against the rules they state
+             "tests/test_export_bad_measurements.py::test_the_board_kernels_by_hand"],
     "control": ["tests/test_laws.py", "tests/test_mutants_control.py",
                 "tests/test_reference_build.py", "tests/test_hold.py"],
     "model": ["tests/test_model.py", "tests/test_mutants_model.py",
@@ -103,6 +107,22 @@ OWN_TESTS = {
 LONG_TESTS = [
     # 33-141 s each (350 s of sensing's 361 s stats run)
     "tests/test_encoders.py::test_box_corner_ends_within_spec_on_speed_encoders",
+]
+
+# tests that cannot see a mutant, deselected like LONG_TESTS: they run the code in a
+# subprocess (`python -m sheetsteer.cli`, `python -c`), which imports the tree's unmutated
+# source, or they need numba on (with NUMBA_DISABLE_JIT=1 they fail on the clean tree,
+# which stops mutmut's run)
+UNSEEN_TESTS = [
+    "tests/test_fast.py::test_cache_honours_numba_cache_dir",  # numba's cache files
+    "tests/test_fast.py::test_unwritable_cache_falls_back_to_memory",
+    "tests/test_fast.py::test_import_does_not_compile",
+    "tests/test_fast.py::test_cli_engine_flag_and_warmup",  # subprocesses, 16 s
+    "tests/test_sampled.py::test_cli_rate_noise_and_target",  # 16 s
+    # a Hypothesis property that fails as Python (numba off) by one ulp: the closed form's
+    # time gives travel 1.9999999999999998 < 2.0 (amplitude 2, period 2, phase 1e-4)
+    "tests/test_reference_build.py::"
+    "test_the_closed_form_is_the_first_time_the_travel_reaches_its_target",
 ]
 
 
@@ -128,7 +148,7 @@ def tests_of(pkg: str | None) -> list[str]:
     kills = f"tests/test_mutation_kills_{short(pkg)}.py" if pkg else ""
     if not env and kills and (ROOT / kills).is_file():  # the tests written against survivors
         files = [*files, kills]
-    return files + [a for t in LONG_TESTS if t.split("::")[0] in files
+    return files + [a for t in LONG_TESTS + UNSEEN_TESTS if t.split("::")[0] in files
                     for a in ("--deselect", t)]
 
 
@@ -240,6 +260,13 @@ def prepare(pkg: str | None = None) -> Path:
                               + json.dumps(tests), text, flags=re.S)
         if n_sub != 1:
             raise SystemExit("MUTATION_TESTS: no test selection in pyproject.toml to replace")
+    # mutmut's CPU limit for a mutant is 4 x (its tests' time in the stats run +
+    # timeout_constant); a mutant's child pays imports and first calls that the stats run
+    # paid once for all tests (seen: an error message's case, 4.5 s of tests, stopped at
+    # 22 CPU s), so the constant is 30 s, not 1 s: a timeout then means a slower program
+    if "timeout_constant" not in text:
+        text = text.replace("timeout_multiplier =", "timeout_constant = 30.0\n"
+                            "timeout_multiplier =", 1)
     if pkg:  # mutate this package only: a far shorter generation step
         text, n_sub = re.subn(r"only_mutate = \[.*?\n\]",
                               f'only_mutate = ["src/sheetsteer/{short(pkg)}/*"]', text,
@@ -262,9 +289,15 @@ def prepare(pkg: str | None = None) -> Path:
     return WORK
 
 
+# numba off; one thread per BLAS (a second thread would double a mutant's CPU time, which
+# mutmut's limit counts, on a machine whose cores are shared)
+RUN_ENV = {"NUMBA_DISABLE_JIT": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+           "MKL_NUM_THREADS": "1"}
+
+
 def mutmut(*args: str, capture: bool = False) -> subprocess.CompletedProcess:
     exe = shutil.which("mutmut") or str(Path(sys.executable).with_name("mutmut"))
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    env = {**os.environ, **RUN_ENV}
     return subprocess.run([exe, *args], cwd=WORK, env=env, text=True,
                           capture_output=capture, check=False)
 
@@ -285,7 +318,7 @@ m.create_mutants(1)
 def generate() -> None:
     """Make the mutants (mutmut's first step) without running anything: the sample is
     drawn from them before the stats run.  Uses mutmut's own functions (3.10)."""
-    env = {**os.environ, "NUMBA_DISABLE_JIT": "1"}
+    env = {**os.environ, **RUN_ENV}
     proc = subprocess.run([sys.executable, "-c", GENERATE], cwd=WORK, env=env, check=False)
     if proc.returncode:
         raise SystemExit(f"mutation: generating the mutants failed in {WORK}")
@@ -402,6 +435,40 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return (c - h, c + h)
 
 
+# argparse's display-only arguments: what `--help` prints, never what a command line parses
+HELP_KEYWORDS = {"help", "metavar", "description", "epilog", "title", "usage"}
+HELP_CALLS = {"add_argument_group"}  # (title, description) may be positional
+
+
+def _strip_help(fn: ast.AST) -> str:
+    """fn's AST without the name and the display-only arguments of its calls."""
+    fn = ast.parse(ast.unparse(fn)).body[0]  # a copy
+    fn.name = "f"
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Call):
+            node.keywords = [k for k in node.keywords if k.arg not in HELP_KEYWORDS]
+            if isinstance(node.func, ast.Attribute) and node.func.attr in HELP_CALLS:
+                node.args = []
+    return ast.dump(fn)
+
+
+def help_only(mutant: str) -> bool:
+    """Whether the mutant changes only help text: its function, with the display-only
+    arguments (``HELP_KEYWORDS``; a group's title and description) of every call removed,
+    is the original function with the same removed.  Such a mutant changes what ``--help``
+    prints and nothing that argparse parses (read from mutmut's mutated module in WORK)."""
+    module, _, func = mutant.rpartition(".")
+    path = WORK / "mutants" / "src" / Path(*module.split(".")).with_suffix(".py")
+    try:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+    except (OSError, SyntaxError):
+        return False
+    orig = func.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
+    fns = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)
+           and n.name in (func, orig)}
+    return len(fns) == 2 and _strip_help(fns[func]) == _strip_help(fns[orig])
+
+
 EQUIVALENT_DOC = ROOT / "docs" / "mutation.md"
 
 
@@ -421,17 +488,22 @@ def sample_score() -> dict:
         table.update(sample_score_here(quiet_total=True))
     tot = Counter()
     for row in table.values():
-        tot.update({k: row[k] for k in ("tested", "killed", "equivalent", "sampled")})
+        tot.update({k: row[k] for k in ("tested", "killed", "equivalent", "sampled",
+                                        "help_text")})
     if tot["tested"]:
-        k, n, e = tot["killed"], tot["tested"], tot["equivalent"]
-        lo, hi = wilson(k, n)
-        table["all"] = dict(tot, raw=round(100.0 * k / n, 1),
-                            ci95=(round(100 * lo, 1), round(100 * hi, 1)),
-                            excl_equiv=round(100.0 * k / (n - e), 1) if n > e else None)
-        print(f"{'all':20s} {k:3d} / {n:3d} killed (sample {tot['sampled']}): raw "
-              f"{100.0 * k / n:.1f}% [{100 * lo:.1f}, {100 * hi:.1f}], {e} equivalent, "
-              f"excl. them {table['all']['excl_equiv']}%")
+        table["all"] = r = total_row(tot)
+        print(f"{'all':20s} {r['killed']:3d} killed of {r['tested']:3d} (sample "
+              f"{r['sampled']}), {r['equivalent']} equivalent, {r['help_text']} help text: "
+              f"excl. them {r['excl_equiv']}%")
     return table
+
+
+def total_row(tot: Counter) -> dict:
+    """The overall row: killed / (tested - equivalent - help text), with its interval."""
+    k, n = tot["killed"], tot["tested"] - tot["equivalent"] - tot["help_text"]
+    lo, hi = wilson(k, n)
+    return dict(tot, ci95=(round(100 * lo, 1), round(100 * hi, 1)),
+                excl_equiv=round(100.0 * k / n, 1) if n > 0 else None)
 
 
 def sample_score_here(quiet_total: bool = False) -> dict:
@@ -452,55 +524,57 @@ def sample_score_here(quiet_total: bool = False) -> dict:
         tested_names = [m for m in names if res.get(m, "not checked") != "not checked"
                         or (m in equiv and m in res)]
         eq = [m for m in tested_names if m in equiv]
-        killed = sum(1 for m in tested_names
-                     if res[m] in ("killed", "timeout") and m not in equiv)
+        # help-text mutants (help_only) are a class apart, killed or not: out of the score
+        helps = [m for m in tested_names if m not in equiv and help_only(m)]
+        is_killed = [m for m in tested_names
+                     if res[m] in ("killed", "timeout") and m not in equiv]
+        killed = sum(1 for m in is_killed if m not in helps)
         tested = len(tested_names)
         row = dict(c, sampled=len(names), of=sum(1 for m in res if package_of(m) == pkg),
                    tests=selection(), tested=tested, killed=killed, equivalent=len(eq),
-                   equivalent_timed_out=sum(1 for m in eq if res[m] == "timeout"))
-        lo, hi = wilson(killed, tested)
-        row["raw"] = round(100.0 * killed / tested, 1) if tested else None
+                   equivalent_timed_out=sum(1 for m in eq if res[m] == "timeout"),
+                   help_text=len(helps), help_killed=sum(1 for m in helps if m in is_killed))
+        lo, hi = wilson(len(is_killed), tested)
+        row["raw"] = round(100.0 * len(is_killed) / tested, 1) if tested else None
         row["ci95"] = (round(100 * lo, 1), round(100 * hi, 1))
-        row["excl_equiv"] = (round(100.0 * killed / (tested - len(eq)), 1)
-                             if tested > len(eq) else None)
+        n = tested - len(eq) - len(helps)
+        row["excl_equiv"] = round(100.0 * killed / n, 1) if n > 0 else None
         table[pkg] = row
-        tot.update(tested=tested, killed=killed, equivalent=len(eq), sampled=len(names))
-        print(f"{pkg:20s} {killed:3d} / {tested:3d} killed (sample {len(names)} of "
+        tot.update(tested=tested, killed=killed, equivalent=len(eq), sampled=len(names),
+                   help_text=len(helps))
+        print(f"{pkg:20s} {len(is_killed):3d} / {tested:3d} killed (sample {len(names)} of "
               f"{row['of']}): raw {row['raw']}% [{100 * lo:.1f}, {100 * hi:.1f}], "
-              f"{len(eq)} equivalent, excl. them {row['excl_equiv']}%  {dict(c)}")
+              f"{len(eq)} equivalent, {len(helps)} help text, excl. them "
+              f"{row['excl_equiv']}%  {dict(c)}")
     if tot["tested"] and not quiet_total:
-        k, n, e = tot["killed"], tot["tested"], tot["equivalent"]
-        lo, hi = wilson(k, n)
-        table["all"] = dict(tot, raw=round(100.0 * k / n, 1),
-                            ci95=(round(100 * lo, 1), round(100 * hi, 1)),
-                            excl_equiv=round(100.0 * k / (n - e), 1) if n > e else None)
+        table["all"] = total_row(tot)
     return table
 
 
 def markdown_table(table: dict) -> None:
     """The sample's per-package table, in Markdown: the score and its 95 % (Wilson)
     interval are over the sample without the documented equivalents."""
-    print("| package | mutants | sampled | killed | survived | equivalent | score | 95 % interval "
-          "| tests used |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| package | mutants | sampled | killed | survived | equivalent | help text "
+          "| score | 95 % interval | tests used |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for pkg, r in table.items():
         if pkg == "all":
             continue
-        n = r["tested"] - r["equivalent"]
+        n = r["tested"] - r["equivalent"] - r["help_text"]
         lo, hi = wilson(r["killed"], n)
         tests = " ".join(f"`{t.removeprefix('tests/')}`" for t in r["tests"].split()
                          if t.startswith("tests/") and "::" not in t)
         print(f"| `{pkg}` | {r['of']} | {r['sampled']} | {r['killed']} | "
-              f"{n - r['killed']} | {r['equivalent']} | "
+              f"{n - r['killed']} | {r['equivalent']} | {r['help_text']} | "
               f"**{100.0 * r['killed'] / n:.1f} %** | [{100 * lo:.1f}, {100 * hi:.1f}] | "
               f"{tests} |" if n else f"| `{pkg}` | {r['of']} | {r['sampled']} | - | - | - | - "
-              f"| - | {tests} |")
+              f"| - | - | {tests} |")
     r = table.get("all")
     if r:
-        n = r["tested"] - r["equivalent"]
+        n = r["tested"] - r["equivalent"] - r["help_text"]
         lo, hi = wilson(r["killed"], n)
         print(f"| all | | {r['sampled']} | {r['killed']} | {n - r['killed']} | "
-              f"{r['equivalent']} | **{100.0 * r['killed'] / n:.1f} %** | "
+              f"{r['equivalent']} | {r['help_text']} | **{100.0 * r['killed'] / n:.1f} %** | "
               f"[{100 * lo:.1f}, {100 * hi:.1f}] | |")
 
 
@@ -594,6 +668,8 @@ def main(argv: list[str]) -> int:
         return rc
     elif cmd == "resume":  # after new tests, or an interrupted sample
         rc = 0
+        again = ("killed",) if "--timeouts" in rest else ("killed", "timeout")
+        rest = [p for p in rest if p != "--timeouts"]
         for pkg in [short(p) for p in rest] or packages_done():
             workdir(pkg)
             if not sample_file(pkg).is_file():
@@ -607,7 +683,7 @@ def main(argv: list[str]) -> int:
                 not in toml
             # documented equivalents are not run again (a survivor's run takes all its tests)
             names = [m for m in sample_file(pkg).read_text().split()
-                     if (reset or res.get(m) not in ("killed", "timeout")) and m not in equiv
+                     if (reset or res.get(m) not in again) and m not in equiv
                      and m in res]  # m not in res: no longer a mutant of today's code
             print(f"{pkg}: {len(names)} mutants of the sample to (re)run")
             if names:

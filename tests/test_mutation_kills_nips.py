@@ -1,0 +1,52 @@
+"""Tests written against the survivors of the nips package's mutation sample
+(docs/mutation.md, "Survivors"), each against an independent fact: the board's rules as
+its docstrings state them, worked by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sheetsteer.nips import board
+from sheetsteer.nips.automaton import P
+from sheetsteer.scenario import paper_scenario
+
+
+def test_board_defaults_are_the_plants_limits_and_the_sheet():
+    sc = paper_scenario()
+    act = sc.actuators
+    bp = board.board_defaults(sc)
+    # by the stated rule: 1.25 x the plant's limits, ten samples at 2 kHz, the sheet's size
+    assert bp[board.BP_WHEEL_MAX] == pytest.approx(1.25 * act.wheel_speed_limit_rad_s)
+    assert bp[board.BP_STEER_MAX] == pytest.approx(1.25 * act.steer_limit_deg * math.pi / 180)
+    assert bp[board.BP_TIMEOUT] == pytest.approx(10 / 2000)
+    assert bp[board.BP_SAFE_ACCEL] == pytest.approx(act.wheel_accel_limit_rad_s2)
+    assert bp[board.BP_SAFE_STEER_RATE] == pytest.approx(act.steer_rate_limit_deg_s * math.pi / 180)
+    assert bp[board.BP_SHEET_LENGTH] == sc.sheet_length_mm
+    assert bp[board.BP_SHEET_WIDTH] == sc.sheet_width_mm
+
+
+def test_screen_measurement_holds_a_bad_pose_and_coasts_a_bad_actuator_by_hand():
+    sc = paper_scenario()
+    bp = board.board_defaults(sc)
+    p = np.zeros(P.B + 1)
+    p[P.B] = sc.mechanism.b_mm
+    held = np.array([1.0, 2.0, 0.01, 5.0, 6.0, 0.02, 0.03])
+    t_good = np.full(7, 0.1)
+    u = np.array([100.0, -200.0, 0.5, -0.5])  # the held command: accelerations, rates
+    dt, t = 1e-3, 0.2
+    # a good pose, wheel 2 not finite, steering 1 beyond its limit
+    meas = np.array([3.0, -1.0, 0.02, 7.0, math.nan, 2 * bp[board.BP_STEER_MAX], 0.04])
+    mask, age = board.screen_measurement(t, dt, meas, u, p, bp, held, t_good)
+    assert mask == 16.0 + 32.0  # bit 4 (slot 4) and bit 5 (slot 5)
+    assert held[:4].tolist() == [3.0, -1.0, 0.02, 7.0] and held[6] == 0.04
+    assert held[4] == pytest.approx(6.0 + dt * -200.0)  # coasted on its command
+    assert held[5] == pytest.approx(0.02 + dt * 0.5)
+    assert age == pytest.approx(t - 0.1)  # slots 4 and 5 last good at 0.1 s
+    # then a pose off its nips (x beyond the sheet's half length): the pose held, mask 7
+    meas2 = np.array([sc.sheet_length_mm, 0.0, 0.0, 7.0, 6.0, 0.0, 0.0])
+    mask2, age2 = board.screen_measurement(t + dt, dt, meas2, u, p, bp, held, t_good)
+    assert mask2 == 7.0 and held[:3].tolist() == [3.0, -1.0, 0.02]
+    assert age2 == pytest.approx(dt)  # every slot good at t, the pose's last at t
