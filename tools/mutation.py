@@ -97,7 +97,8 @@ OWN_TESTS = {
                "tests/test_export_c.py"],
     "planning": ["tests/test_plan.py", "tests/test_onboard.py"],
     "studies": ["tests/test_sweep.py", "tests/test_robustness.py", "tests/test_train.py"],
-    "cli": ["tests/test_cli.py", "tests/test_cli_input.py", "tests/test_cli_out.py"],
+    "cli": ["tests/test_cli.py", "tests/test_cli_input.py", "tests/test_cli_out.py",
+            "tests/test_animate.py", "tests/test_train_cli.py"],  # cli.animate, cli.train
 }
 
 
@@ -107,6 +108,11 @@ OWN_TESTS = {
 LONG_TESTS = [
     # 33-141 s each (350 s of sensing's 361 s stats run)
     "tests/test_encoders.py::test_box_corner_ends_within_spec_on_speed_encoders",
+    # the C controller against the compiled loop on the compliant plant (14-19 s each,
+    # 50 s of export's 232 s): the controller's C is the rigid cases' (the plant differs);
+    # the rigid, faults, optimal, on-the-fly and edge-sensing cases stay
+    *(f"tests/test_export_c.py::test_c_controller_agrees_with_the_compiled_loop[{case}]"
+      for case in ("paper-compliant-noise", "box-compliant-noise", "optimal-compliant-faults")),
 ]
 
 # tests that cannot see a mutant, deselected like LONG_TESTS: they run the code in a
@@ -124,6 +130,47 @@ UNSEEN_TESTS = [
     "tests/test_reference_build.py::"
     "test_the_closed_form_is_the_first_time_the_travel_reaches_its_target",
 ]
+
+
+# per package: the closed-loop runs of its own test files that take minutes as Python
+# (numba off): deselected from that package's run only (its unit tests stay)
+PKG_LONG_TESTS = {
+    # test_hold.py's runs through the hold: the issue case to 12 and 20 s, the robustness
+    # study, the Python loop and the C replay (minutes each with numba off; measured: the
+    # first alone ran > 300 s at load 15)
+    "control": [f"tests/test_hold.py::{t}" for t in (
+        "test_the_issue_case_converges_once_and_for_all",
+        "test_without_the_hold_the_issue_case_converges_where_it_ends",
+        "test_the_robustness_study_checks_its_verdicts_on_longer_runs",
+        "test_the_study_runs_an_observer_factor",
+        "test_the_python_loop_agrees_through_the_hold",
+        "test_the_c_controller_replays_the_hold")],
+    # the estimators' closed-loop runs (the stuck_runs and blackout_runs fixtures, the box
+    # and on-the-fly registrations, the CLI): the last session's stats run with them had
+    # not finished after 68 min; the unit tests of the four files stay, and one run, the
+    # stuck sensor let back (the rule issue 19 names as missed by the fast suite)
+    "estimation": [
+        *(f"tests/test_edge_faults.py::{t}" for t in (
+            "test_a_stuck_sensor_is_isolated_and_the_run_ends_within_its_bound",
+            "test_the_isolated_direction_is_dead_reckoned_within_its_grown_sigma",
+            "test_healthy_paper_scenario_isolates_nothing_and_is_unchanged",
+            "test_no_false_alarm_over_the_box",
+            "test_python_and_compiled_loops_agree_on_a_stuck_sensor",
+            "test_isolation_is_recorded_per_sample_in_samples_csv",
+            "test_a_nip_slip_is_not_isolated_as_a_sensor_fault",
+            "test_a_bias_within_the_gate_is_kept_out_by_the_track_test")),
+        *(f"tests/test_luenberger.py::{t}" for t in (
+            "test_python_and_compiled_loops_agree_on_the_luenberger_observer",
+            "test_luenberger_sigma_grows_while_blind_and_bounds_its_error",
+            "test_cli_observer_flag")),
+        *(f"tests/test_observer.py::{t}" for t in (
+            "test_nees_is_consistent_on_seeded_runs",
+            "test_covariance_grows_honestly_while_blind",
+            "test_blackout_mid_q1_is_survived")),
+        *(f"tests/test_acquisition.py::{t}" for t in (
+            "test_box_corner_with_a_side_edge_out_of_view",
+            "test_on_the_fly_registers_within_300_mm"))],
+}
 
 
 def short(pkg: str) -> str:
@@ -148,8 +195,8 @@ def tests_of(pkg: str | None) -> list[str]:
     kills = f"tests/test_mutation_kills_{short(pkg)}.py" if pkg else ""
     if not env and kills and (ROOT / kills).is_file():  # the tests written against survivors
         files = [*files, kills]
-    return files + [a for t in LONG_TESTS + UNSEEN_TESTS if t.split("::")[0] in files
-                    for a in ("--deselect", t)]
+    long = LONG_TESTS + UNSEEN_TESTS + (PKG_LONG_TESTS.get(short(pkg), []) if pkg else [])
+    return files + [a for t in long if t.split("::")[0] in files for a in ("--deselect", t)]
 
 
 def packages_done() -> list[str]:
