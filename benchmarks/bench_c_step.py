@@ -9,10 +9,12 @@ exports the controller (``sheetsteer export c``), builds a timing harness with
 (the first step after each reset begins the sheet from its measurement).  It
 reports:
 
-* the mean time per step over ``--passes`` whole runs;
+* the mean CPU time per step over ``--passes`` whole runs (the process clock, which
+  leaves out the time the shared machine runs others);
 * the worst step: each sample is stepped ``--repeats`` (K) times from the same
-  controller state and its least time kept, so that preemption on a shared
-  machine does not count; the worst is the largest of those over the samples
+  controller state and its least wall time kept (the monotonic clock: a call of
+  ~20-40 ns, where the process clock's is a system call), so that preemption on a
+  shared machine does not count; the worst is the largest of those over the samples
   (these single timings include the clock's own ~20-40 ns); the mean of them
   per mode;
 * ``sheetsteer_begin_sheet``: each of ``--starts`` seeded starts of the core box
@@ -79,60 +81,63 @@ static double *load(const char *path, long width, long *n)
     fclose(f);
     return rows;
 }
+
+/* The two timings every harness takes, one clock rule for both:
+ * MEAN_CPU: CPU time (cpu()) of PASSES whole runs of BODY after RESET, per call (N calls a
+ *   pass), into MEAN: the process clock leaves out the time the shared machine runs others,
+ *   and one reading per run costs nothing;
+ * LEAST_OF_K: the least wall time (now(), a vDSO call of ~20-40 ns, where the process clock
+ *   is a system call of several hundred) of K calls of STMT, each from WORK = SAVED, into
+ *   BEST: the least of K leaves out preemption instead. */
+#define MEAN_CPU(MEAN, PASSES, N, RESET, BODY) do {                                \
+        long p_, k;                                                                 \
+        double t0_ = cpu();                                                         \
+        for (p_ = 0; p_ < (PASSES); ++p_) { RESET; for (k = 0; k < (N); ++k) { BODY; } } \
+        (MEAN) = (cpu() - t0_) / ((double)(PASSES) * (N));                         \
+    } while (0)
+#define LEAST_OF_K(BEST, K, WORK, SAVED, STMT) do {                                \
+        long r_;                                                                    \
+        (BEST) = 1e30;                                                              \
+        for (r_ = 0; r_ < (K); ++r_) {                                              \
+            double a_, b_;                                                          \
+            (WORK) = (SAVED);                                                       \
+            a_ = now();                                                             \
+            STMT;                                                                   \
+            b_ = now() - a_;                                                        \
+            if (b_ < (BEST)) (BEST) = b_;                                           \
+        }                                                                           \
+    } while (0)
 """
 
 HARNESS = PRELUDE + r"""
 /* argv: meas.bin (t + 7 measurements a row), starts.bin (3 a row), passes, K */
 int main(int argc, char **argv)
 {
-    long n, n_starts, k, passes = atol(argv[3]), K = atol(argv[4]), p, r;
+    long n, n_starts, k, passes = atol(argv[3]), K = atol(argv[4]);
     double *rows = load(argv[1], 8, &n), *starts = load(argv[2], 3, &n_starts);
-    double u[4], t0, total, worst = 0.0, per_mode[5] = {0}, sink = 0.0, begin_sum = 0.0;
-    double begin_worst = 0.0;
-    long count[5] = {0};
+    double u[4], total, worst = 0.0, per_mode[8] = {0}, sink = 0.0, begin_sum = 0.0;
+    double begin_worst = 0.0, best;
+    long count[8] = {0};
     int mode;
     sheetsteer_params par; sheetsteer_controller ctl, c;
     (void)argc;
     sheetsteer_params_default(&par);
     sheetsteer_init(&ctl, &par);
     /* the mean: whole runs, a reset (the first step begins the sheet) between passes */
-    t0 = now();
-    for (p = 0; p < passes; ++p) {
-        sheetsteer_reset(&ctl);
-        for (k = 0; k < n; ++k) {
-            sheetsteer_step(&ctl, rows[8 * k], rows + 8 * k + 1, u, &mode);
-            sink += u[0];
-        }
-    }
-    total = (now() - t0) / (passes * n);
+    MEAN_CPU(total, passes, n, sheetsteer_reset(&ctl),
+             sheetsteer_step(&ctl, rows[8 * k], rows + 8 * k + 1, u, &mode); sink += u[0]);
     /* the worst: each sample's least over K repeats from the same state, the largest */
     sheetsteer_reset(&ctl);
     for (k = 0; k < n; ++k) {
-        double best = 1e30;
-        for (r = 0; r < K; ++r) {
-            double a, b;
-            c = ctl;
-            a = now();
-            sheetsteer_step(&c, rows[8 * k], rows + 8 * k + 1, u, &mode);
-            b = now() - a;
-            if (b < best) best = b;
-        }
+        LEAST_OF_K(best, K, c, ctl, sheetsteer_step(&c, rows[8 * k], rows + 8 * k + 1, u, &mode));
         ctl = c;
         sink += u[1];
-        per_mode[mode] += best; count[mode] += 1;
+        if (mode > 0 && mode < 8) { per_mode[mode] += best; count[mode] += 1; }
         if (best > worst) worst = best;
     }
     /* begin_sheet: each start's least over K, their mean and the largest */
     for (k = 0; k < n_starts; ++k) {
-        double best = 1e30;
-        for (r = 0; r < K; ++r) {
-            double a, b;
-            c = ctl;
-            a = now();
-            sheetsteer_begin_sheet(&c, 100.0, starts + 3 * k);
-            b = now() - a;
-            if (b < best) best = b;
-        }
+        LEAST_OF_K(best, K, c, ctl, sheetsteer_begin_sheet(&c, 100.0, starts + 3 * k));
         sink += c.p.fixed[SS_N_FIXED - 1];
         begin_sum += best;
         if (best > begin_worst) begin_worst = best;
@@ -244,8 +249,8 @@ HARNESS_SENSORS = PRELUDE + r"""
 /* argv: raw.bin (t + SS_N_RAW a row), passes, K */
 int main(int argc, char **argv)
 {
-    long n, k, passes = atol(argv[2]), K = atol(argv[3]), p, r;
-    double *rows, t0, total, worst = 0.0, sink = 0.0, u[4], least_sum = 0.0;
+    long n, k, passes = atol(argv[2]), K = atol(argv[3]);
+    double *rows, total, worst = 0.0, sink = 0.0, u[4], least_sum = 0.0, best;
     sheetsteer_readings *rd;
     int mode;
     long width = 1 + SS_N_RAW;
@@ -257,26 +262,11 @@ int main(int argc, char **argv)
     for (k = 0; k < n; ++k) sheetsteer_readings_from_raw(rows + width * k + 1, rd + k);
     sheetsteer_params_default(&par);
     sheetsteer_init(&ctl, &par);
-    t0 = cpu();
-    for (p = 0; p < passes; ++p) {
-        sheetsteer_reset(&ctl);
-        for (k = 0; k < n; ++k) {
-            sheetsteer_step_sensors(&ctl, rows[width * k], rd + k, u, &mode);
-            sink += u[0];
-        }
-    }
-    total = (cpu() - t0) / (passes * n);
+    MEAN_CPU(total, passes, n, sheetsteer_reset(&ctl),
+             sheetsteer_step_sensors(&ctl, rows[width * k], rd + k, u, &mode); sink += u[0]);
     sheetsteer_reset(&ctl);
     for (k = 0; k < n; ++k) {
-        double best = 1e30;
-        for (r = 0; r < K; ++r) {
-            double a, b;
-            c = ctl;
-            a = now();
-            sheetsteer_step_sensors(&c, rows[width * k], rd + k, u, &mode);
-            b = now() - a;
-            if (b < best) best = b;
-        }
+        LEAST_OF_K(best, K, c, ctl, sheetsteer_step_sensors(&c, rows[width * k], rd + k, u, &mode));
         ctl = c;
         sink += u[1];
         least_sum += best;
@@ -420,7 +410,7 @@ def main() -> int:
             r = one(ref, args.passes, args.repeats, args.starts, Path(tmp))
             q = ", ".join(f"q{k + 1} {v:.0f}" for k, v in enumerate(r["modes_ns"]) if v > 0)
             print(f"reference {ref:8s}: {r['n']} samples: C step {r['mean_ns'] / 1000:.3f} us "
-                  f"mean over {args.passes} passes (target <= 1 us), worst "
+                  f"mean CPU time over {args.passes} passes (target <= 1 us), worst "
                   f"{r['worst_ns'] / 1000:.3f} us (the largest over the samples of each "
                   f"sample's least of {args.repeats}); per mode [ns, least of "
                   f"{args.repeats}] {q}; Python Controller.step {r['python_us']:.1f} us "
