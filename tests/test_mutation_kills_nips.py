@@ -50,3 +50,68 @@ def test_screen_measurement_holds_a_bad_pose_and_coasts_a_bad_actuator_by_hand()
     mask2, age2 = board.screen_measurement(t + dt, dt, meas2, u, p, bp, held, t_good)
     assert mask2 == 7.0 and held[:3].tolist() == [3.0, -1.0, 0.02]
     assert age2 == pytest.approx(dt)  # every slot good at t, the pose's last at t
+
+
+def _system(**kw):
+    from sheetsteer.control.gains import GainParams
+    from sheetsteer.control.references import ReferenceParams
+    from sheetsteer.model.params import MechanismParams
+    from sheetsteer.nips.automaton import SwitchingParams, build_system
+
+    return build_system(5.0, 2.0, 0.01, (-10.0, 0.0, 0.0), MechanismParams(), GainParams(),
+                        SwitchingParams(), ReferenceParams(), **kw)
+
+
+def test_a_system_built_without_a_creep_feedforward_has_none():
+    # the documented default: fly_creep_mm_s 0, no creep feedforward in q1 and q2
+    assert _system().fly_creep_mm_s == 0.0
+    assert _system(fly_creep_mm_s=0.3).fly_creep_mm_s == 0.3
+
+
+def test_the_compiled_tables_refuse_foreign_flows_naming_FLOWS():
+    from sheetsteer.hybrid import HybridAutomaton, Mode
+    from sheetsteer.nips.compiled import FLOWS, MODES, edge_table
+
+    assert len(FLOWS) == 4  # the constant the message names: q1..q4's flows
+    aut = HybridAutomaton(tuple(Mode(q, lambda t, x, p: x) for q in MODES[:4]), (),
+                          ("x",))
+    with pytest.raises(ValueError, match="compiled engine's FLOWS"):
+        edge_table(aut)
+
+
+def _packed_with_plan(t_end_s: float, servo: float) -> np.ndarray:
+    """A packed vector with the plan kind set and a plan table whose end is t_end_s."""
+    from sheetsteer.nips.automaton import REF_KIND, REF_TABLE
+    from sheetsteer.nips.begin import PLAN_T_END
+
+    p = np.zeros(REF_TABLE + PLAN_T_END + 8)
+    p[:REF_TABLE] = _system().packed  # the paper's: no table after it
+    p[P.WHEEL_SERVO] = servo
+    p[REF_KIND] = 1.0
+    p[REF_TABLE + PLAN_T_END] = t_end_s
+    return p
+
+
+def test_a_plan_at_rest_hands_over_five_servo_time_constants_after_its_end():
+    from sheetsteer.control.references import ReferenceParams
+    from sheetsteer.nips.begin import sheet_reference
+
+    p = _packed_with_plan(1.5, 40.0)
+    rp = np.array(ReferenceParams().packed())  # at rest: process speed 0
+    fields = sheet_reference(5.0, 2.0, 0.01, p, rp)
+    assert fields[7] == 0.0  # the speed: at rest
+    assert fields[6] == pytest.approx(1.5 + 5.0 / 40.0)  # by hand: t_end + 5 / servo
+
+
+def test_begin_sheet_writes_every_sheet_slot_and_nothing_else():
+    from sheetsteer.control.references import ReferenceParams
+    from sheetsteer.nips.begin import SHEET_SLOTS, begin_sheet
+
+    p = np.array(_system().packed, dtype=float)
+    slots = list(SHEET_SLOTS)
+    p[slots] = np.nan  # what a sheet must overwrite
+    before = p.copy()
+    assert begin_sheet(p, np.array(ReferenceParams().packed()), 5.0, 2.0, 0.01)
+    assert np.all(np.isfinite(p[slots])), p[slots]
+    others = np.setdiff1d(np.arange(len(p)), slots)
+    np.testing.assert_array_equal(p[others], before[others])

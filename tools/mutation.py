@@ -144,7 +144,11 @@ PKG_LONG_TESTS = {
         "test_the_robustness_study_checks_its_verdicts_on_longer_runs",
         "test_the_study_runs_an_observer_factor",
         "test_the_python_loop_agrees_through_the_hold",
-        "test_the_c_controller_replays_the_hold")],
+        "test_the_c_controller_replays_the_hold")]
+    # the C translator reads a kernel's source, which mutmut's copy of the package has
+    # rewritten into trampolines: it fails on the clean copy, which stops mutmut's run
+    + ["tests/test_reference_build.py::test_the_kernel_translates_to_c"],
+    "planning": ["tests/test_onboard.py::test_the_kernel_stays_in_the_c_translators_subset"],
     # the estimators' closed-loop runs (the stuck_runs and blackout_runs fixtures, the box
     # and on-the-fly registrations, the CLI): the last session's stats run with them had
     # not finished after 68 min; the unit tests of the four files stay, and one run, the
