@@ -53,6 +53,7 @@ and is reused by the next run: only changed functions are tested again.
 from __future__ import annotations
 
 import ast
+import functools
 import json
 import os
 import re
@@ -489,6 +490,12 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
 # argparse's display-only arguments: what `--help` prints, never what a command line parses
 HELP_KEYWORDS = {"help", "metavar", "description", "epilog", "title", "usage"}
 HELP_CALLS = {"add_argument_group"}  # (title, description) may be positional
+# the cli's option builders (cli/parser.py, cli/animate.py): the arguments, by position and
+# by name, that they pass only into help= (read from their source)
+HELP_HELPERS = {"config_options": {0: "text"}, "pose_options": {0: "t_end"},
+                "reference_options": {0: "text"}, "loop_options": {0: "each_run"},
+                "quiet_options": {0: "text"}, "out_options": {1: "writes", 2: "old"},
+                "runs_options": {1: "n_help", 2: "resume"}, "animate_option": {0: "what"}}
 
 
 def _strip_help(fn: ast.AST) -> str:
@@ -498,8 +505,13 @@ def _strip_help(fn: ast.AST) -> str:
     for node in ast.walk(fn):
         if isinstance(node, ast.Call):
             node.keywords = [k for k in node.keywords if k.arg not in HELP_KEYWORDS]
-            if isinstance(node.func, ast.Attribute) and node.func.attr in HELP_CALLS:
+            name = getattr(node.func, "attr", getattr(node.func, "id", None))
+            if name in HELP_CALLS:
                 node.args = []
+            for i, kw in HELP_HELPERS.get(name, {}).items():
+                node.keywords = [k for k in node.keywords if k.arg != kw]
+                if i < len(node.args):
+                    node.args[i] = ast.Constant("help")
     return ast.dump(fn)
 
 
@@ -509,15 +521,20 @@ def help_only(mutant: str) -> bool:
     is the original function with the same removed.  Such a mutant changes what ``--help``
     prints and nothing that argparse parses (read from mutmut's mutated module in WORK)."""
     module, _, func = mutant.rpartition(".")
-    path = WORK / "mutants" / "src" / Path(*module.split(".")).with_suffix(".py")
+    fns = _functions(WORK / "mutants" / "src" / Path(*module.split(".")).with_suffix(".py"))
+    orig = func.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
+    return (func in fns and orig in fns
+            and _strip_help(fns[func]) == _strip_help(fns[orig]))
+
+
+@functools.cache
+def _functions(path: Path) -> dict[str, ast.FunctionDef]:
+    """The functions of a mutated module by name (empty if it cannot be read)."""
     try:
         tree = ast.parse(path.read_text(encoding="utf-8"))
     except (OSError, SyntaxError):
-        return False
-    orig = func.rsplit("__mutmut_", 1)[0] + "__mutmut_orig"
-    fns = {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)
-           and n.name in (func, orig)}
-    return len(fns) == 2 and _strip_help(fns[func]) == _strip_help(fns[orig])
+        return {}
+    return {n.name: n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
 
 
 EQUIVALENT_DOC = ROOT / "docs" / "mutation.md"
