@@ -104,3 +104,34 @@ def test_train_resume_keeps_the_sheets_on_disk(tmp_path, capsys):
     assert main([*cmd[:-2], "--no-figures", "--resume"]) == 0
     text = capsys.readouterr().out
     assert "resumed: 2 chunk(s) kept, 0 run now" in text
+
+
+def test_an_interrupted_sweep_with_chunks_on_disk_says_rerun_with_resume(
+        tmp_path, capsys, monkeypatch):
+    """Ctrl-C during a sweep that has written one chunk: one line naming the chunk kept
+    and the flag that goes on from it, `--resume` (a real option of `sweep`), in-process."""
+    import sheetsteer.studies.sweep as study
+
+    out = tmp_path / "sw"
+
+    def interrupted_sweep(n, **kw):
+        parts = kw["out"].with_name(kw["out"].name + ".parts")
+        parts.mkdir(parents=True)
+        (parts / "chunk-00000.parquet").write_bytes(b"")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(study, "sweep", interrupted_sweep)
+    code = main(["sweep", "--n", "2", "--quiet", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 130, err
+    assert "1 chunk(s) of runs are kept" in err
+    assert "rerun with --resume to go on from there" in err
+    assert "--resume" in main_help("sweep")
+
+
+def main_help(command: str) -> str:
+    from sheetsteer.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
+    return sub.choices[command].format_help()
