@@ -115,3 +115,16 @@ def test_begin_sheet_writes_every_sheet_slot_and_nothing_else():
     assert np.all(np.isfinite(p[slots])), p[slots]
     others = np.setdiff1d(np.arange(len(p)), slots)
     np.testing.assert_array_equal(p[others], before[others])
+
+
+def test_max_steps_are_float_seconds_whatever_the_default_is_given_as():
+    """The compiled engine's per-mode step limits are seconds as float64 (the array the
+    compiled loop reads), also when the default comes as an int: 1 s for every mode
+    without its own limit."""
+    from sheetsteer.hybrid import HybridAutomaton, Mode
+    from sheetsteer.nips.compiled import MODES, max_steps
+
+    aut = HybridAutomaton(tuple(Mode(q, lambda t, x, p: x) for q in MODES[:4]), (), ("x",))
+    out = max_steps(aut, 1)
+    assert out.dtype == np.float64
+    assert out.tolist() == [1.0] * len(MODES)
