@@ -657,6 +657,30 @@ def survivors(prefix: str = "") -> None:
                 print(mutmut("show", name, capture=True).stdout)
 
 
+def apply_hunk(src: list[str], lines: list[str], indent: str, mutant: str) -> list[str]:
+    """src (a module's lines) with one hunk of ``mutmut show`` applied.  mutmut shows a
+    method dedented by ``indent``, but not the continuation lines of its docstring (a
+    string's content), so an old line matches the source with or without ``indent``;
+    the hunk's old lines must match at exactly one place."""
+    old = [ln[1:] for ln in lines if ln[0] in " -"]
+
+    def fits(i: int) -> bool:
+        return all(src[i + j].rstrip() in ((indent + o).rstrip(), o.rstrip()) if o.strip()
+                   else not src[i + j].strip() for j, o in enumerate(old))
+    at = [i for i in range(len(src) - len(old) + 1) if fits(i)]
+    if len(at) != 1:
+        raise SystemExit(f"check: the diff of {mutant} does not apply to src/")
+    out, i = src[:at[0]], at[0]
+    for ln in lines:
+        if ln[0] == " ":
+            out.append(src[i])
+        if ln[0] in " -":
+            i += 1
+        elif ln[0] == "+":
+            out.append(indent + ln[1:] if ln[1:].strip() else "")
+    return out + src[i:]
+
+
 def check(mutant: str, pytest_args: list[str]) -> int:
     """Apply one mutant's diff (``mutmut show``) to a scratch copy of src/ and run pytest
     on it (numba off, with the mutation plugin, as mutmut runs it): a test written to
@@ -676,14 +700,11 @@ def check(mutant: str, pytest_args: list[str]) -> int:
         shutil.copytree(ROOT / "src", Path(tmp) / "src",
                         ignore=shutil.ignore_patterns("__pycache__", "*.nb[ic]"))
         path = Path(tmp) / target
-        text = path.read_text(encoding="utf-8")
+        src = path.read_text(encoding="utf-8").splitlines()
         for hunk in hunks:  # each hunk's old lines, found once in the source, replaced
             lines = [ln or " " for ln in hunk.splitlines() if ln[:1] in ("", " ", "+", "-")]
-            old, mutated = ("".join((indent + ln[1:] if ln[1:].strip() else ln[1:]) + "\n"
-                                    for ln in lines if ln[0] in keep) for keep in (" -", " +"))
-            if text.count(old) != 1:
-                raise SystemExit(f"check: the diff of {mutant} does not apply to src/")
-            text = text.replace(old, mutated)
+            src = apply_hunk(src, lines, indent, mutant)
+        text = "\n".join(src) + "\n"
         path.write_text(text, encoding="utf-8")
         # numba off, as in the mutation run (a scratch copy would recompile every kernel)
         env = {**os.environ, "PYTHONPATH": f"{Path(tmp) / 'src'}{os.pathsep}{ROOT}",
