@@ -126,6 +126,14 @@ UNSEEN_TESTS = [
     "tests/test_fast.py::test_import_does_not_compile",
     "tests/test_fast.py::test_cli_engine_flag_and_warmup",  # subprocesses, 16 s
     "tests/test_sampled.py::test_cli_rate_noise_and_target",  # 16 s
+    # studies: `python -m sheetsteer.cli sweep/robustness` in a subprocess
+    *(f"tests/test_sweep.py::{t}" for t in (
+        "test_resume_after_a_kill_skips_written_chunks", "test_cli_sweep_bad_input_is_one_line",
+        "test_library_on_the_fly_sweep_uses_the_on_the_fly_box",
+        "test_ctrl_c_keeps_the_chunks_and_says_resume",
+        "test_ctrl_c_on_local_workers_is_one_line")),
+    "tests/test_robustness.py::test_bad_factor_is_named_before_any_run",
+    "tests/test_robustness.py::test_sensing_defaults_and_command_line",
     # a Hypothesis property that fails as Python (numba off) by one ulp: the closed form's
     # time gives travel 1.9999999999999998 < 2.0 (amplitude 2, period 2, phase 1e-4)
     "tests/test_reference_build.py::"
@@ -150,6 +158,33 @@ PKG_LONG_TESTS = {
     # rewritten into trampolines: it fails on the clean copy, which stops mutmut's run
     + ["tests/test_reference_build.py::test_the_kernel_translates_to_c"],
     "planning": ["tests/test_onboard.py::test_the_kernel_stays_in_the_c_translators_subset"],
+    # the studies' sweeps of many runs (the 60-run reference table, again chunked and on
+    # two workers, a Dask cluster, sampled runs with noise, edge sensing), their robustness
+    # studies and trains (the compiled loop at 2 kHz with noise): the first session's stats
+    # run with them had not finished after 31 min.  What stays: the cases (uniform, Latin
+    # hypercube, CSV and its errors), the bad inputs, a chunk task through cloudpickle, a bad
+    # case in a sweep, the t_end ranges, an on-the-fly sweep of 6 runs, the resume checks,
+    # a factor the study cannot take, a draw that makes no run
+    "studies": [
+        *(f"tests/test_sweep.py::{t}" for t in (
+            "test_table_is_bit_identical_across_chunk_sizes",
+            "test_table_is_bit_identical_with_two_local_workers",
+            "test_dask_local_cluster_survives_a_killed_worker",
+            "test_each_sampled_run_meets_its_own_noise_whatever_the_chunking_and_workers",
+            "test_a_continuous_sweep_has_no_sensor_seed_column",
+            "test_sweep_on_estimates_rows_carry_the_estimation_keys")),
+        *(f"tests/test_robustness.py::{t}" for t in (
+            "test_small_study_writes_yield_table_and_plot",
+            "test_an_interrupted_study_resumes_without_running_finished_levels",
+            "test_cli_robustness_labels_its_levels_and_resumes",
+            "test_coarser_pixel_pitch_never_improves_the_estimation_of_y",
+            "test_sensing_study_rows_do_not_depend_on_the_workers")),
+        *(f"tests/test_train.py::{t}" for t in (
+            "test_a_train_sheet_is_the_single_on_the_fly_run_of_its_window",
+            "test_the_table_does_not_depend_on_chunks_or_workers",
+            "test_late_and_not_registered_sheets_are_counted_with_their_reasons",
+            "test_the_summary_and_files_agree_with_the_table",
+            "test_an_interrupted_train_resumes_to_the_same_table"))],
     # the estimators' closed-loop runs (the stuck_runs and blackout_runs fixtures, the box
     # and on-the-fly registrations, the CLI): the last session's stats run with them had
     # not finished after 68 min; the unit tests of the four files stay, and one run, the
