@@ -1,0 +1,93 @@
+"""Tests written against the survivors of the engines package's mutation sample
+(docs/mutation.md, "Survivors"), each against an independent fact: RK4 on a quadrature
+it integrates exactly, slip errors by hand, a sheet that never begins staying put, a
+non-finite state ending a run, the first view of a sheet at rest."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from sheetsteer.engines import python_loop
+from sheetsteer.engines.kernel_io import first_view
+from sheetsteer.engines.sensing import slip_summary
+from sheetsteer.hybrid import TerminationCause
+from sheetsteer.model.state import N_STATE, S
+from sheetsteer.problem import Problem
+from sheetsteer.scenario import paper_scenario
+
+RATE = 2000.0
+
+
+class _Quadrature:
+    """An 'actuator' whose flow is z' = (t^2, t^3): RK4 is Simpson's rule on it, exact."""
+
+    contact = None
+
+    def flow(self, t, z, u):
+        return np.array([t * t, t ** 3])
+
+    def stops(self, z):
+        pass
+
+
+def test_rk4_integrates_a_cubic_in_time_exactly():
+    # by hand: from t = 0.3 over 4 steps of h = 0.05, int t^2 = (0.5^3 - 0.3^3) / 3 and
+    # int t^3 = (0.5^4 - 0.3^4) / 4; Simpson's rule (RK4 on z' = f(t)) is exact on cubics
+    z, slip = python_loop._rk4(_Quadrature(), 0.3, np.zeros(2), np.zeros(4), 0.05, 4)
+    assert slip is None
+    assert z[0] == pytest.approx((0.5 ** 3 - 0.3 ** 3) / 3, rel=1e-13)
+    assert z[1] == pytest.approx((0.5 ** 4 - 0.3 ** 4) / 4, rel=1e-13)
+
+
+def test_slip_summary_by_hand():
+    # nip 1's slip is (s0, s1), nip 2's (s2, s3): errors of 5 and 10 mm/s, once each
+    est = np.array([[3.0, 4.0, 0.0, 0.0], [0.0, 0.0, 6.0, 8.0]])
+    out = slip_summary({"slip_truth": np.zeros((2, 4)), "slip_estimate": est})
+    assert out["max_slip_estimate_error_mm_s"] == pytest.approx(10.0, rel=1e-15)
+    assert out["rms_slip_estimate_error_mm_s"] == pytest.approx(math.sqrt(125.0 / 4),
+                                                                rel=1e-15)
+    assert out["max_slip_speed_estimate_mm_s"] == pytest.approx(10.0, rel=1e-15)
+    assert slip_summary({"slip_estimate": est}) == {}  # rigid plant: no truth, no summary
+
+
+def test_a_sheet_that_never_shows_a_plausible_pose_is_waited_for_at_rest(monkeypatch):
+    # the loop's plausibility test made to fail at every sample: the sheet never begins,
+    # and at rest the wait's safe command servos the wheels and the steering to zero,
+    # where the paper scenario's sheet starts: it stays at its start, and nothing jumps
+    monkeypatch.setattr(python_loop, "pose_plausible", lambda *a: 0.0)
+    sc = paper_scenario(control_rate_hz=RATE, t_end_s=0.01)
+    run = python_loop.run(Problem.from_scenario(sc))
+    sol = run.solution
+    assert sol.termination is TerminationCause.END_OF_TIME, sol.message
+    assert len(sol.jumps) == 0 and sol.t[-1] == pytest.approx(0.01)
+    np.testing.assert_allclose(sol.x[-1], sol.x[0], atol=1e-12)
+    assert (sol.x[0][[S.X, S.Y]] == [sc.x0_mm, sc.y0_mm]).all()
+
+
+def test_a_non_finite_state_ends_the_run_naming_its_time(monkeypatch):
+    real = python_loop._rk4
+
+    def poisoned(act, t, z, u, h, n):  # the plant's state turns NaN in the third period
+        z, slip = real(act, t, z, u, h, n)
+        return (z * np.nan if t >= 2.0 / RATE - 1e-12 else z), slip
+
+    monkeypatch.setattr(python_loop, "_rk4", poisoned)
+    run = python_loop.run(Problem.from_scenario(paper_scenario(control_rate_hz=RATE,
+                                                               t_end_s=0.01)))
+    sol = run.solution
+    assert sol.termination is TerminationCause.NAN_STATE
+    assert sol.message == f"non-finite state at t = {3.0 / RATE:.6g} s"  # the end of period 3
+
+
+def test_the_first_view_of_a_sheet_at_rest_under_edge_sensing_is_its_start():
+    # noise off: the edge sensors see the sheet's true edges, to their pixel pitch
+    sc = paper_scenario(control_rate_hz=RATE, sensing="edges", t_end_s=0.1)
+    pb = Problem.from_scenario(sc)
+    view, begins = first_view(pb, 1.0 / RATE, 200)
+    assert view.shape == (N_STATE,) and begins  # at rest nothing awaits a hand-over
+    assert view[S.X] == pytest.approx(sc.x0_mm, abs=0.1)
+    assert view[S.Y] == pytest.approx(sc.y0_mm, abs=0.1)
+    assert view[S.PHI] == pytest.approx(math.radians(sc.phi0_deg), abs=1e-3)
