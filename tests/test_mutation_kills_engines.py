@@ -91,3 +91,15 @@ def test_the_first_view_of_a_sheet_at_rest_under_edge_sensing_is_its_start():
     assert view[S.X] == pytest.approx(sc.x0_mm, abs=0.1)
     assert view[S.Y] == pytest.approx(sc.y0_mm, abs=0.1)
     assert view[S.PHI] == pytest.approx(math.radians(sc.phi0_deg), abs=1e-3)
+
+
+def test_the_loops_slip_figures_by_hand_on_the_compliant_plant():
+    sc = paper_scenario(control_rate_hz=RATE, plant="compliant", t_end_s=0.1)
+    extras = python_loop.loop_extras(Problem.from_scenario(sc), np.zeros(4), 0,
+                                     np.array([2.0, 3.5]), 7.0)
+    assert extras["max_slip_mm"] == 3.5  # the worse nip
+    assert extras["slip_mm"] == {"nip1": 2.0, "nip2": 3.5}
+    assert extras["max_slip_speed_mm_s"] == 7.0
+    rigid = python_loop.loop_extras(Problem.from_scenario(paper_scenario(control_rate_hz=RATE)),
+                                    np.zeros(4), 0, np.zeros(2), 0.0)
+    assert "max_slip_mm" not in rigid and rigid["plant"] == "rigid"
