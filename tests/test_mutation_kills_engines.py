@@ -103,3 +103,31 @@ def test_the_loops_slip_figures_by_hand_on_the_compliant_plant():
     rigid = python_loop.loop_extras(Problem.from_scenario(paper_scenario(control_rate_hz=RATE)),
                                     np.zeros(4), 0, np.zeros(2), 0.0)
     assert "max_slip_mm" not in rigid and rigid["plant"] == "rigid"
+
+
+def test_the_exact_tails_growth_of_a_contraction_is_one(monkeypatch):
+    from scipy.linalg import expm
+
+    from sheetsteer.engines import _fast_tail
+
+    # a linear flow x' = A x in place of the plant's (the Python function, whose globals
+    # the patch reaches; under NUMBA_DISABLE_JIT it is the function itself)
+    A = np.array([[-1.0, 0.0], [0.0, -2.0]])
+
+    def linear(mode, t, x, p, out):
+        out[:] = A @ x
+
+    monkeypatch.setattr(_fast_tail, "rhs_into", linear)
+    fn = getattr(_fast_tail.tail_is_linear, "py_func", _fast_tail.tail_is_linear)
+    x = np.array([1.0, 1.0])
+    M = np.zeros((3, 3))
+    test = fn(0, 0.0, x, A @ x, 1.0, np.zeros(1), 1e-6, 1e-9, M)
+    # the affine model of a linear flow is the flow: accepted, to the end (T = 1)
+    assert test.ok
+    aug = np.zeros((3, 3))
+    aug[:2, :2], aug[:2, 2] = A, A @ x
+    # J by central differences of step 1e-6: rounding of ~1e-16 / 1e-6 = 1e-10
+    np.testing.assert_allclose(test.E, expm(aug), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(x + test.E[:2, 2], np.exp([-1.0, -2.0]), rtol=1e-9)
+    # G = max over tau of |exp(A tau)|_inf: a contraction's is 1 (e^-tau <= 1)
+    assert test.growth == 1.0
