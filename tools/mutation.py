@@ -302,14 +302,18 @@ def rewrite(source: str) -> str:
         if len(node.decorator_list) != 1:
             continue
         dec = node.decorator_list[0]
-        if not (isinstance(dec, ast.Name) and dec.id in REWRITE):
+        # @jitable, and @jitable(refcount=False): the decorator a call's value
+        called = isinstance(dec, ast.Call) and isinstance(dec.func, ast.Name)
+        name = dec.func.id if called else getattr(dec, "id", None)
+        if name not in REWRITE or (called and name == "cache"):
             continue
-        wrapper = "_mutation_cache" if dec.id == "cache" else dec.id
+        wrapper = "_mutation_cache" if name == "cache" else ast.unparse(dec)
         indent = re.match(r"\s*", lines[dec.lineno - 1]).group(0)
-        edits.append((dec.lineno - 1, node.end_lineno, indent, node.name, wrapper))
-    for dec_i, end_i, indent, name, wrapper in sorted(edits, reverse=True):
+        edits.append((dec.lineno - 1, node.end_lineno, indent, node.name, wrapper,
+                      dec.end_lineno - dec.lineno + 1))
+    for dec_i, end_i, indent, name, wrapper, n_dec in sorted(edits, reverse=True):
         lines.insert(end_i, f"{indent}{name} = {wrapper}({name})\n")
-        del lines[dec_i]
+        del lines[dec_i:dec_i + n_dec]
     out = "".join(lines)
     if any(e[4] == "_mutation_cache" for e in edits):
         # the helper goes after the imports, before the first function that uses it
