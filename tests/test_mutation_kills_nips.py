@@ -128,3 +128,67 @@ def test_max_steps_are_float_seconds_whatever_the_default_is_given_as():
     out = max_steps(aut, 1)
     assert out.dtype == np.float64
     assert out.tolist() == [1.0] * len(MODES)
+
+
+# --- the kernels decorated @jitable(refcount=False), mutated since the third session ---------
+def _packed_at_rest():
+    from sheetsteer.problem import Problem
+
+    return Problem.from_scenario(paper_scenario()).params.copy()
+
+
+def test_the_hold_guard_is_one_less_the_largest_normalized_error_by_hand():
+    from sheetsteer.model.state import N_STATE, S
+    from sheetsteer.nips.automaton import guard_hold
+
+    p = _packed_at_rest()
+    k = int(P.REF)
+    p[k + 9] = 0.0  # at rest
+    p[P.HOLD_POS_IN], p[P.HOLD_PHI_IN_DEG], p[P.HOLD_STEER_IN_DEG] = 0.1, 0.05, 0.5
+    xs = np.zeros(N_STATE)
+    xs[S.X], xs[S.Y], xs[S.PHI] = p[k] + 0.02, p[k + 1], p[k + 2]  # x: 0.2 of its zone
+    xs[S.PHI1], xs[S.PHI2] = math.radians(0.1), math.radians(-0.25)  # steering: 0.2, 0.5
+    assert guard_hold(0.0, xs, p) == pytest.approx(1.0 - 0.5, rel=1e-12)
+    xs[S.PHI1], xs[S.PHI2] = math.radians(0.35), math.radians(0.05)  # steering: 0.7 (phi1)
+    assert guard_hold(0.0, xs, p) == pytest.approx(1.0 - 0.7, rel=1e-12)
+    p[P.HOLD_POS_IN] = 0.0  # no zone packed: disabled
+    assert guard_hold(0.0, xs, p) == -1.0
+
+
+def test_q2s_ill_conditioning_guard_is_live_on_a_plan():
+    from sheetsteer.model.state import N_STATE
+    from sheetsteer.nips.automaton import REF_KIND, guard_q2_ill_conditioned
+
+    p = _packed_at_rest()
+    xs = np.zeros(N_STATE)  # both steering angles zero: sin(0) - (y/b) sin(0) = 0, singular
+    for kind in (1.0, 0.0):  # a plan, then the closed-form reference
+        p[REF_KIND] = kind
+        want = 0.5 * p[P.Q2_MIN_COND] * 100.0 if kind else -1.0
+        assert guard_q2_ill_conditioned(0.0, xs, p) == pytest.approx(want, rel=1e-12)
+
+
+@pytest.mark.parametrize("bad", [0, 1, 2])
+def test_begin_sheet_refuses_a_nan_in_any_coordinate_and_writes_nothing(bad):
+    from sheetsteer.nips.begin import begin_sheet
+
+    sc = paper_scenario()
+    p = _packed_at_rest()
+    before = p.copy()
+    pose = [-7.0, 3.0, 0.01]
+    pose[bad] = math.nan
+    assert not begin_sheet(p, np.array(sc.reference.packed()), *pose, 0.01)
+    np.testing.assert_array_equal(p, before)
+
+
+def test_spec_margin_is_the_smallest_margin_by_hand():
+    from sheetsteer.model.state import N_STATE, S
+    from sheetsteer.nips import spec as sp
+
+    spec = np.zeros(sp.N_SPEC)
+    spec[sp.POS_TOL], spec[sp.PHI_TOL_DEG], spec[sp.SPEED_TOL] = 0.1, 0.05, 0.01
+    spec[sp.STEER_TOL_DEG] = 1.0
+    x = np.zeros(N_STATE)
+    x[S.PHI2] = math.radians(0.99)  # steering: 0.01 deg of margin, the smallest
+    assert sp.spec_margin(0.0, x, spec) == pytest.approx(math.radians(0.01), rel=1e-9)
+    x[S.PHI2], x[S.THETA1_DOT] = 0.0, 0.0099  # now the wheel speed: 1e-4 rad/s
+    assert sp.spec_margin(0.0, x, spec) == pytest.approx(1e-4, rel=1e-9)
