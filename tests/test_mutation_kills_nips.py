@@ -192,3 +192,18 @@ def test_spec_margin_is_the_smallest_margin_by_hand():
     assert sp.spec_margin(0.0, x, spec) == pytest.approx(math.radians(0.01), rel=1e-9)
     x[S.PHI2], x[S.THETA1_DOT] = 0.0, 0.0099  # now the wheel speed: 1e-4 rad/s
     assert sp.spec_margin(0.0, x, spec) == pytest.approx(1e-4, rel=1e-9)
+
+
+def test_the_closed_form_reference_runs_from_the_start_to_a_target_off_the_axis():
+    from sheetsteer.nips.automaton import reference_of
+    from sheetsteer.problem import Problem
+
+    # (x, x', x'', y, y', y'', phi, phi', phi''): y and phi from the start (10 mm, 4 deg) to
+    # the target (1.5 mm, 0.5 deg), where they stay once corrected
+    sc = paper_scenario(y_target_mm=1.5, phi_target_deg=0.5)
+    p = Problem.from_scenario(sc).params
+    start, late = reference_of(0.0, p), reference_of(100.0, p)
+    assert start[3] == pytest.approx(10.0, abs=1e-12)
+    assert start[6] == pytest.approx(math.radians(4.0), abs=1e-12)
+    assert late[3] == pytest.approx(1.5, abs=1e-12) and late[4] == 0.0
+    assert late[6] == pytest.approx(math.radians(0.5), abs=1e-12) and late[7] == 0.0
