@@ -37,3 +37,49 @@ def test_a_reference_from_a_non_finite_start_names_the_coordinate(which):
     with pytest.raises(ValueError, match=rf"^{which} must be a finite number"):
         Reference.build(start["x0"], start["y0"], start["phi0"], (-10.0, 2.0, 0.01),
                         ReferenceParams(), 50.0)
+
+
+def _table(speed=0.0):
+    """A 3-knot table (dt = 0.1 s, t_end = 0.2 s) of x = t^2, y = 1 - t, phi = t^3 with
+    theta1_dot reversing after the first knot (+1, -1, -1 rad/s)."""
+    from sheetsteer.control import plan_reference as tab
+
+    n, dt = 3, 0.1
+    p = np.zeros(tab.HEADER + n * tab.N_COLS)
+    p[:tab.HEADER] = n, dt, (n - 1) * dt, speed, math.inf
+    for k in range(n):
+        t, row = k * dt, tab.HEADER + k * tab.N_COLS
+        for col, f in ((tab.COL_X, (t * t, 2 * t, 2.0)), (tab.COL_Y, (1 - t, -1.0, 0.0)),
+                       (tab.COL_PHI, (t ** 3, 3 * t * t, 6 * t))):
+            p[row + col:row + col + 4] = f[0], f[1], f[2], f[2]  # f, f', f''-, f''+
+        p[row + tab.COL_WHEEL] = 1.0 if k == 0 else -1.0
+    return p
+
+
+def test_the_tabulated_reference_is_exact_on_polynomials_and_held_at_its_end():
+    from sheetsteer.control.plan_reference import tabulated_reference_at
+
+    p = _table()
+    # inside: the quintic Hermite cells reproduce t^2, 1 - t and t^3 with their derivatives
+    for t in (0.05, 0.15):
+        want = (t * t, 2 * t, 2.0, 1 - t, -1.0, 0.0, t ** 3, 3 * t * t, 6 * t)
+        np.testing.assert_allclose(tabulated_reference_at(t, p, 0), want, rtol=1e-12,
+                                   atol=1e-15)
+    # from t_end on: the last knot, at rest (module doc), t = t_end included
+    for t in (0.2, 0.3):
+        np.testing.assert_allclose(tabulated_reference_at(t, p, 0),
+                                   (0.04, 0, 0, 0.8, 0, 0, 0.008, 0, 0), atol=1e-15)
+
+
+def test_the_tables_stop_time_is_halfway_from_the_last_reversal_to_the_end():
+    from sheetsteer.control.plan_reference import table_stop_time
+
+    # theta1_dot changes sign between t = 0 and 0.1 s: t_stop = (0.1 + 0.2) / 2
+    assert table_stop_time(_table(), 0) == pytest.approx(0.15, rel=1e-15)
+    assert table_stop_time(_table(speed=500.0), 0) == math.inf  # on the fly: never
+
+
+def test_a_rest_to_rest_references_travel_starts_at_zero_and_covers_the_x_error():
+    ref = Reference.build(-5.0, 2.0, 0.01, (-10.0, 2.0, 0.01), ReferenceParams(), 50.0)
+    assert ref.travel_at(0.0) == 0.0
+    assert ref.travel_at(100.0) >= 5.0 - 1e-9  # int |x'| >= |x_T - x0| = 5 mm
