@@ -83,3 +83,20 @@ def test_a_rest_to_rest_references_travel_starts_at_zero_and_covers_the_x_error(
     ref = Reference.build(-5.0, 2.0, 0.01, (-10.0, 2.0, 0.01), ReferenceParams(), 50.0)
     assert ref.travel_at(0.0) == 0.0
     assert ref.travel_at(100.0) >= 5.0 - 1e-9  # int |x'| >= |x_T - x0| = 5 mm
+
+
+def test_the_fly_law_packs_the_scaled_gains_and_the_linear_range_creep():
+    from sheetsteer.control.gains import GainParams
+    from sheetsteer.control.precision import fly_gains, fly_terms
+    from sheetsteer.scenario import on_the_fly_scenario, paper_scenario
+
+    sc = on_the_fly_scenario(500.0, plant="compliant", control_rate_hz=2000.0,
+                             fly_law="precision")
+    gains, creep = fly_terms(sc, GainParams())
+    assert gains == fly_gains(GainParams())
+    # in the linear creep range the steady creep is D / (2 c_long): 0.1 mm/s by default
+    c = sc.contact
+    assert creep == pytest.approx(c.drag_n / (2 * c.creep_long_n_per_mm_s), rel=2e-3)
+    assert creep == pytest.approx(0.1, rel=2e-3)
+    rest = paper_scenario(fly_law="precision")  # rest to rest: the law does not act
+    assert fly_terms(rest, GainParams()) == (GainParams(), 0.0)
