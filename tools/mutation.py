@@ -374,6 +374,11 @@ def prepare(pkg: str | None = None) -> Path:
             new = rewrite(text)
             if new != text:
                 path.write_text(new, encoding="utf-8")
+                # the source's own time: mutmut makes a file's mutants again (and forgets
+                # their verdicts) when the file is newer than them, which a fresh rewrite
+                # would be at every prepare (every resume)
+                st = (ROOT / path.relative_to(WORK)).stat()
+                os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
                 n += 1
     print(f"prepared {WORK} ({n} files with decorators rewritten; tests: "
           f"{' '.join(tests) or 'all'})")
