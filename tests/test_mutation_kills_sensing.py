@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.encoders import (
@@ -137,3 +138,28 @@ def test_a_sheet_whose_corner_is_on_the_line_reaches_it():
     assert edge_view(ep, 0, 0.0, x_line - 148.0, y, 0.0) == 1.0  # covered, inside
     assert edge_view(ep, 0, 0.0, x_line - 148.5, y, 0.0) == 1.0  # the corner on the line
     assert edge_view(ep, 0, 0.0, x_line - 149.0, y, 0.0) == -1.0  # short of the line
+
+
+# --- the kernels decorated @jitable(refcount=False), mutated since the third session ---------
+def test_a_fault_window_blinds_the_faulty_sensor_only():
+    from sheetsteer.scenario import paper_scenario as _paper
+    from sheetsteer.sensing.edge_sensors import N_EDGE, edge_view, pack_sensing
+
+    # sensor 1 (index 0) faulty from 0.1 s for 0.2 s
+    sc = _paper(sensing="edges", control_rate_hz=2000.0, edge_fault_sensor=1,
+                edge_fault_at_s=0.1, edge_fault_for_s=0.2)
+    ep = pack_sensing(sc.sensing, sc.sheet_length_mm, sc.sheet_width_mm, sc.x_target_mm,
+                      False)
+    pose = (sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg))
+    assert edge_view(ep, 0, 0.15, *pose) == 0.0  # in its window: unknown
+    assert edge_view(ep, 0, 0.35, *pose) in (-1.0, 1.0)  # after it: sees again
+    for j in range(1, N_EDGE):  # the others see as before the window
+        assert edge_view(ep, j, 0.15, *pose) == edge_view(ep, j, 0.05, *pose) != 0.0
+
+
+def test_the_steering_encoders_quantum_is_their_resolution():
+    from sheetsteer.sensing.measurement import P_Q_STEER, SensorParams, pack_sensors
+
+    for mdeg in (1.0, 10.0, 0.5):  # a count of steer_resolution_mdeg millidegrees
+        q = pack_sensors(SensorParams(steer_resolution_mdeg=mdeg))[P_Q_STEER]
+        assert q == pytest.approx(math.radians(mdeg / 1000.0), rel=1e-15)
