@@ -131,3 +131,33 @@ def test_the_exact_tails_growth_of_a_contraction_is_one(monkeypatch):
     np.testing.assert_allclose(x + test.E[:2, 2], np.exp([-1.0, -2.0]), rtol=1e-9)
     # G = max over tau of |exp(A tau)|_inf: a contraction's is 1 (e^-tau <= 1)
     assert test.growth == 1.0
+
+
+def test_the_first_view_under_ideal_sensing_is_the_start_to_the_sensors_quantum():
+    sc = paper_scenario(control_rate_hz=RATE, t_end_s=0.1)  # exact readings (no noise)
+    pb = Problem.from_scenario(sc)
+    view, begins = first_view(pb, 1.0 / RATE, 200)
+    assert begins and view.shape == (N_STATE,)
+    q = 1e-3 * sc.sensors.pos_resolution_um  # [mm]
+    assert abs(view[S.X] - sc.x0_mm) <= q and abs(view[S.Y] - sc.y0_mm) <= q
+    assert view[S.PHI] == pytest.approx(math.radians(sc.phi0_deg), abs=1e-4)
+
+
+def test_the_observers_records_hold_its_sigmas_and_a_finite_track_at_rest():
+    from sheetsteer.engines.sensing import EdgeObserver
+    from sheetsteer.sensing.measurement import noise_draws
+
+    sc = paper_scenario(control_rate_hz=RATE, sensing="edges", t_end_s=0.1)
+    pb = Problem.from_scenario(sc)
+    n = 6
+    ob = EdgeObserver(pb, 1.0 / RATE, n, noise_draws(sc.sensors, n), compiled=False)
+    for k in range(n - 1):  # the sheet held at its start, the last command zero
+        y = ob.step(k / RATE, pb.x0, np.zeros(4))
+        assert np.all(np.isfinite(y))
+    assert abs(y[S.X] - sc.x0_mm) < 0.1 and abs(y[S.Y] - sc.y0_mm) < 0.1
+    rec = ob.records()
+    assert len(rec["t"]) == n - 1
+    # sigma is the square root of the covariance's diagonal, sample by sample
+    for k in range(n - 1):
+        np.testing.assert_allclose(rec["sigma"][k] ** 2, np.diag(rec["cov"][k]),
+                                   rtol=1e-12, atol=1e-300)
