@@ -109,3 +109,38 @@ def test_a_plain_console_has_no_colour_system_even_in_a_notebook(monkeypatch):
 
     monkeypatch.setattr(rich.console, "_is_jupyter", lambda: True)
     assert console_for(io.StringIO()).color_system is None
+
+
+def test_a_columns_table_pads_two_spaces_before_each_column_and_none_after():
+    from rich.console import Console
+
+    from sheetsteer.ui.console import columns_table
+
+    c = Console(width=40, record=True, color_system=None)
+    c.print(columns_table([("a", "left"), ("bb", "right")], [["1", "22"], ["333", "4"]]))
+    lines = c.export_text().splitlines()
+    # the right-justified last column ends each line: no padding after it
+    assert [ln.rstrip() == ln for ln in lines] == [True] * 4
+    assert lines[0].endswith("bb") and lines[2].endswith("22") and lines[3].endswith(" 4")
+    assert lines[2].startswith("  1") and lines[3].startswith("  333")  # two before
+
+
+def test_a_rate_column_without_a_speed_shows_nothing():
+    from types import SimpleNamespace
+
+    from sheetsteer.ui.console import _RateColumn
+
+    col = _RateColumn("runs")
+    assert col.render(SimpleNamespace(finished_speed=None, speed=None)).plain == ""
+    assert col.render(SimpleNamespace(finished_speed=None, speed=2.5)).plain.endswith(" runs/s")
+
+
+def test_a_ctrl_c_block_begins_with_no_ctrl_c_seen():
+    from sheetsteer.ui.interrupt import CtrlC
+
+    try:
+        with CtrlC() as c:
+            assert not c.pressed
+            c.check()  # nothing pressed: no KeyboardInterrupt
+    except KeyboardInterrupt:  # caught, or pytest would stop as if the user had pressed it
+        pytest.fail("CtrlC raised KeyboardInterrupt without a Ctrl-C")
