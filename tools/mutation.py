@@ -822,6 +822,14 @@ def main(argv: list[str]) -> int:
             if names:
                 prepare(pkg)
                 rc = run_sample(pkg, names, "resume") or rc
+                # mutmut forgets the verdicts of the mutants a changed test file covers
+                # (its test_file_hashes) when the run starts: run those again too
+                res = results()
+                lost = [m for m in sample_file(pkg).read_text().split()
+                        if res.get(m) == "not checked" and m not in equiv and m not in names]
+                if lost:
+                    print(f"{pkg}: {len(lost)} verdicts forgotten by mutmut, run again")
+                    rc = run_sample(pkg, lost, "resume") or rc
         return rc
     elif cmd == "score":
         table = sample_score() if "--sample" in rest else score()
