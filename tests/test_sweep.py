@@ -369,6 +369,21 @@ def test_a_failure_before_any_chunk_leaves_nothing(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.parametrize("address", ["nonsense", "", "foo://x:1", "tcp://:abc"])
+def test_a_scheduler_that_is_no_address_is_one_line_and_nothing_written(tmp_path, address):
+    # Dask raises ValueError (not OSError) for an address without a port or with an unknown
+    # scheme; that was a traceback with exit 1 instead of exit 2 naming --scheduler
+    out = tmp_path / "sw"
+    r = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "sweep", "--n", "2",
+                        "--scheduler", address, "--no-plots", "--out", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--scheduler" in lines[0] and repr(address) in lines[0], lines
+    assert not out.exists()
+
+
 # --- sensor seeds of sampled-data sweeps ------------------------------------------------------
 NOISY = {"control_rate_hz": 2000.0, "sensor_noise": True, "t_end_s": 0.3}
 

@@ -137,6 +137,10 @@ def run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, task_fn,
             else:
                 try:
                     client = Client(scheduler, timeout="10s")
+                except ValueError as exc:  # not an address: no port, an unknown scheme
+                    raise ConfigError(
+                        f"--scheduler must be a Dask scheduler address such as "
+                        f"tcp://HOST:PORT, got {scheduler!r}: {exc}") from None
                 except OSError as exc:
                     raise ConfigError(
                         f"cannot reach the Dask scheduler {scheduler}: {exc}") from None
