@@ -74,6 +74,20 @@ def test_load_config_errors(tmp_path):
     with pytest.raises(ConfigError, match="nonsense"):
         load_config(bad)
 
+
+@pytest.mark.parametrize("text, places", [
+    ("k_x = 10\n[gains]\nk_x = 20\n", "at the top level and in \\[gains\\]"),
+    ("x0_mm = 1\n[scenario]\nx0_mm = 2\n", "at the top level and in \\[scenario\\]"),
+])
+def test_a_key_set_at_the_top_level_and_in_its_table_is_refused(tmp_path, text, places):
+    # TOML itself allows it (two different tables); before, the table's value silently won
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=rf"^config key '\w+' is set twice in .*: {places}"):
+        load_config(path)
+    path.write_text(text.split("[")[0])  # the top-level key alone is fine
+    assert load_config(path) == {text.split(" ")[0]: int(text.split("= ")[1].split()[0])}
+
 # The parameter table left the README for the generated parameter reference of the docs:
 # tests/test_docs.py checks that every parameter has its meaning in its group's docstring
 # and appears on the built page.

@@ -564,6 +564,7 @@ def config_params(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
     p = Path(path)
     keys = flat_keys()
     flat: dict[str, Any] = {}
+    where: dict[str, str] = {}  # each key's place in the file, for a key given twice
     for k, v in data.items():
         if isinstance(v, dict):
             if k not in _GROUPS and k != "scenario":
@@ -578,9 +579,19 @@ def config_params(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
                     right = keys[kk] or "scenario"
                     raise ConfigError(f"config key {kk!r} belongs in table [{right}] (or at the "
                                       f"top level), not in [{k}] of {p}")
+                _once(kk, where, f"in [{k}]", p)
                 flat[kk] = vv
         else:
             if k not in keys:
                 raise _unknown(k)
+            _once(k, where, "at the top level", p)
             flat[k] = v
     return flat
+
+
+def _once(key: str, where: dict[str, str], here: str, path: Path) -> None:
+    """Refuse a key set both at the top level and in its table (one would silently win)."""
+    if key in where:
+        raise ConfigError(f"config key {key!r} is set twice in {path}: {where[key]} and {here}; "
+                          "keep one")
+    where[key] = here
