@@ -349,6 +349,42 @@ def test_cli_export_c_bad_input_writes_nothing(argv, message, tmp_path, capsys):
     assert not (tmp_path / "new").exists()
 
 
+@needs_cc
+def test_cli_export_c_sensing_edges_is_the_library_of_an_edges_run(tmp_path, capsys):
+    """`export c --sensing edges` exports the observer and the automaton of `simulate
+    --sensing edges` (q5, the hold, among its modes; the observer at 2000 Hz, simulate
+    --rate's default), so that the replay of such a run gives its mode at every sample.
+    Before, export c took no --sensing and a config with sensing = "edges" was refused for
+    want of a --rate it did not take; the export without them never enters q5."""
+    sc = paper_scenario(control_rate_hz=2000.0, sensing="edges", t_end_s=5.0)
+    res = simulate(sc)
+    assert "q5" in res.mode  # the hold, from 3.66 s in the paper run
+    out = tmp_path / "ctl"
+    assert main(["export", "c", "--sensing", "edges", "--t-end", "5", "--out", str(out),
+                 "--quiet"]) == 0
+    rec, rep = _replay(res, out)
+    _assert_agree(rec, rep)
+    cfg = tmp_path / "edges.toml"  # the config's way, no rate in it: the same sources
+    cfg.write_text('sensing = "edges"\nt_end_s = 5.0\n')
+    assert main(["export", "c", "--config", str(cfg), "--out", str(tmp_path / "ctl2"),
+                 "--quiet"]) == 0
+    for f in out.glob("sheetsteer_*"):
+        assert (tmp_path / "ctl2" / f.name).read_text() == f.read_text(), f.name
+    plain = tmp_path / "plain"  # without --sensing edges: no hold, the replay leaves q5 out
+    assert main(["export", "c", "--t-end", "5", "--out", str(plain), "--quiet"]) == 0
+    _, rep_plain = _replay(res, plain)
+    assert "q5" not in {r[1] for r in rep_plain[1:]}
+    assert capsys.readouterr().err == ""
+
+
+def test_cli_export_c_observer_needs_sensing_edges(tmp_path, capsys):
+    out = tmp_path / "ctl"
+    assert main(["export", "c", "--observer", "luenberger", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--observer" in err and "--sensing edges" in err and err.count("\n") == 1
+    assert not out.exists()
+
+
 class _no_raise:
     def __enter__(self):
         return self

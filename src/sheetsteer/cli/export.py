@@ -37,11 +37,15 @@ def register(sub) -> None:
         "the references, the parameters with this scenario's values as defaults) as C99 "
         "sources into --out DIR, with replay.c, a program that replays a samples.csv. Build: "
         "cc -std=c99 -O2 DIR/*.c -lm -o replay",
-        parents=[*_scenario_parents(),
+        parents=[*_scenario_parents(), P.sensing_options(),
                  P.out_options(None, "the folder to write the sources to"),
                  P.quiet_options("print nothing but errors")])
     ec.add_argument("dir", nargs="?", metavar="DIR",
                     help="the folder, as the old spelling `export c DIR` gave it (use --out)")
+    ec.add_argument("--rate", type=P.finite, metavar="HZ",
+                    help="control rate [Hz] of the observer under --sensing edges (default: "
+                    f"the config's control_rate_hz, else {P.DEFAULT_RATE_HZ:g}); the controller "
+                    "itself takes the sample time at each step")
     ec.set_defaults(run=run_c)
     ef = kinds.add_parser(
         "fmu", help="write an FMI 3.0 co-simulation FMU of the controller, the plant or the loop",
@@ -82,6 +86,10 @@ def run_c(args: argparse.Namespace) -> int:
     from sheetsteer.problem import Problem
 
     folder = _c_folder(args)
+    config = load_config(args.config) if args.config else {}
+    edges = (args.sensing or config.get("sensing")) == "edges"
+    if edges and args.rate is None and "control_rate_hz" not in config:
+        args.rate = P.DEFAULT_RATE_HZ  # the observer samples: simulate --rate's default
     sc = scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(folder, "--out" if args.dir is None else "DIR")
     texts = export_c.sources(Problem.from_scenario(sc))
