@@ -308,6 +308,10 @@ def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
             call()
     assert sum("not allowed in the instantiated state" in m for m in s.log) == 3, s.log
     with pytest.raises(FMICallException):
+        s.set("cmd_phi1_dot_deg_s", 1.0)  # an input before initialization
+    assert s.log[-1].endswith("fmi3SetFloat64 of cmd_phi1_dot_deg_s is not allowed in the "
+                              "instantiated state"), s.log  # the variable named
+    with pytest.raises(FMICallException):
         s.fmu.enterInitializationMode(startTime=math.nan)
     s.fmu.enterInitializationMode(startTime=0.0)
     with pytest.raises(FMICallException):
@@ -315,6 +319,8 @@ def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
     s.fmu.exitInitializationMode()
     with pytest.raises(FMICallException):
         s.set("r_mm", 12.0)  # a fixed parameter after initialization
+    assert s.log[-1].endswith("fmi3SetFloat64 of r_mm is not allowed in the step mode "
+                              "state"), s.log
     with pytest.raises(FMICallException):
         s.fmu.doStep(0.0, 1e9)  # more control periods than one run may hold
     with pytest.raises(FMICallException):

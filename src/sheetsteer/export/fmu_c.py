@@ -148,9 +148,13 @@ def fmu_source(kind: str, vars_, token: str, header: str, tables: str, sc) -> st
             value = checks.cnum(v.start) if v.type == "Float64" else int(v.start)
             defaults.append("    { " + ("fmi3Float64" if v.type == "Float64" else "fmi3Int32")
                             + f" v = {value}; {v.set} }}")
+    names = ("/* each variable's name by value reference (1, 2, ...), for the log */\n"
+             f"#define SS_N_VARS {len(vars_)}\n"
+             "static const char *const VAR_NAMES[SS_N_VARS + 1] = {\"?\", "
+             + ", ".join(f'"{v.name}"' for v in vars_) + "};\n")
     return template.fill(
         FMU_C, KIND=f"SS_FMU_{kind.replace('-', '_').upper()}",
-        N_IN=sum(v.causality == "input" for v in vars_), TOKEN=token, TABLES=tables,
+        N_IN=sum(v.causality == "input" for v in vars_), TOKEN=token, TABLES=tables + names,
         DEFAULTS="\n".join(defaults), CHECKS=check_c, RELATION_KERNELS=kernels, STEP_CHECK=step,
         OUTPUT_CASES="\n".join(f"    case {vr}:" for vr, v in enumerate(vars_, start=1)
                                 if v.causality == "output"),

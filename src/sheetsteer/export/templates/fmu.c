@@ -318,10 +318,19 @@ static fmi3Status wrong_state(Inst *I, const char *what)
 {
     static const char *const names[] = {"instantiated", "initialization mode", "step mode",
                                         "terminated", "error"};
-    char msg[160];
+    char msg[256];
     snprintf(msg, sizeof msg, "%s is not allowed in the %s state", what, names[I->phase]);
     log_msg(I, fmi3Error, msg);
     return fmi3Error;
+}
+
+/* a set of variable vr refused in this state, named */
+static fmi3Status wrong_state_set(Inst *I, const char *function, fmi3ValueReference vr)
+{
+    char what[128];
+    snprintf(what, sizeof what, "%s of %s", function,
+             vr >= 1 && vr <= SS_N_VARS ? VAR_NAMES[vr] : "?");
+    return wrong_state(I, what);
 }
 
 FMI3_Export fmi3Status fmi3EnterInitializationMode(fmi3Instance instance,
@@ -428,7 +437,7 @@ FMI3_Export fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueRefe
     for (i = 0; i < nvr; ++i) {
         int r = set_f64(I, vr[i], values[i]);
         if (r == 0) return unknown_vr(I, vr[i], "fmi3SetFloat64");
-        if (r == -1) return wrong_state(I, "fmi3SetFloat64 of this variable");
+        if (r == -1) return wrong_state_set(I, "fmi3SetFloat64", vr[i]);
         if (r < 0) return fmi3Error;
     }
     return fmi3OK;
@@ -459,7 +468,7 @@ FMI3_Export fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueRefere
     for (i = 0; i < nvr; ++i) {
         int r = set_i32(I, vr[i], values[i]);
         if (r == 0) return unknown_vr(I, vr[i], "fmi3SetInt32");
-        if (r == -1) return wrong_state(I, "fmi3SetInt32 of this variable");
+        if (r == -1) return wrong_state_set(I, "fmi3SetInt32", vr[i]);
         if (r < 0) return fmi3Error;
     }
     return fmi3OK;
