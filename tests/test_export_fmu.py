@@ -425,6 +425,16 @@ def test_cli_export_fmu_and_its_errors(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml", "loop.fmu"]
 
 
+def test_cli_controller_sensors_needs_sensing_edges(tmp_path, capsys):
+    """Without --sensing edges the kind on raw readings was built silently with the ideal
+    scenario's automaton (no q5 hold) and observer, not those of the edges run it reads."""
+    out = tmp_path / "ctl-raw.fmu"
+    assert main(["export", "fmu", "--kind", "controller-sensors", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "controller-sensors" in err and "--sensing edges" in err, err
+    assert len(err.strip().splitlines()) == 1 and not list(tmp_path.iterdir())
+
+
 def test_a_sensor_seed_beyond_int32_is_refused_not_wrapped(tmp_path, capsys):
     """sensor_seed is an FMI Int32: 2**31 - 1 is carried whole, 2**31 is refused in one line
     (it used to wrap to 0, the default seed's noise)."""

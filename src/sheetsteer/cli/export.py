@@ -140,6 +140,10 @@ def run_fmu(args: argparse.Namespace) -> int:
         if args.rate is None or args.rate > 0:  # not the flag's own range
             _refuse_fmu_rate(args)
         raise
+    if args.kind == "controller-sensors" and not fmu.is_edges(sc):
+        raise ConfigError("--kind controller-sensors steps on raw edge-sensor and encoder "
+                          "readings: it needs --sensing edges (or sensing = \"edges\" in "
+                          "--config), the observer and automaton the readings come from")
     out = Path(args.out)
     if out.suffix.lower() != ".fmu":
         raise ConfigError(f"--out must name a .fmu file, got {args.out!r}")
