@@ -2,6 +2,7 @@
 a windowed count difference of a constant-acceleration wheel is its speed at t - W/2, an
 edge-timing reading is the speed at the midpoint of its two edges, which lie on count
 boundaries, a still wheel gives no reading (and, after a timeout, the standstill flag),
+a wheel inside the count it entered at its last edge gives that bound (by hand),
 and the filter's offset of a mean-speed reading is the double integral of the
 acceleration (checked by quadrature)."""
 
@@ -120,6 +121,53 @@ def test_edge_timing_gives_no_reading_at_standstill_and_flags_it_after_the_timeo
     np.testing.assert_allclose(r[n_win:, 4] - r[n_win:, 3], W, rtol=1e-12)
 
 
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_edge_timing_bound_since_the_last_edge_by_hand(sign):
+    """A slow wheel crosses a count boundary and stays in the new count: from the edge at
+    te = (q - th0) / v0 on, the angle lies in [q, 2 q), so the mean speed over [te, t]
+    lies in [0, q / (t - te)).  From a fifth of the timeout after the edge (10 periods
+    here: 1 ms) until the timeout (5 ms, then the standstill flag) the interface hands
+    that bound as a reading: its midpoint q / (2 (t - te)), with the uniform's variance
+    (q / (t - te))^2 / 12.  Turning the other way gives the mirror.  By hand: 4,096
+    counts, q = 1.534e-3 rad, v0 = 0.05 rad/s (an edge every 30.7 ms), th0 = 0.9 q
+    (te = 3.068 ms; edge at the 1 GHz timer's tick)."""
+    from sheetsteer.sensing.encoders import W_RQ
+
+    q = 2 * math.pi / 4096
+    v0 = 0.05
+    th0 = 0.9 * q
+    n_win = window_samples(W, T)
+    enc, ehist = np.zeros(N_ENC), np.zeros((history_rows(W, T), N_HIST_COLS))
+    # going down, floor(th / q) changes where -th0 - v0 t falls below -q: the same te
+    te = (q - th0) / v0
+    x_prev = wheel_state(0.0, sign * th0, sign * v0, 0.0)
+    seen = []
+    for k in range(1, 24):
+        t = k * T
+        x = wheel_state(t, sign * th0, sign * v0, 0.0)
+        speed_readings(k, (k - 1) * T, t, x_prev, x, EDGE_TIMING, n_win, T, 1e9, q, enc,
+                       ehist)
+        x_prev = x
+        o = W_BASE
+        span = t - math.floor(te * 1e9) / 1e9
+        if t <= te:
+            continue
+        if span >= n_win * T:
+            assert enc[o + W_VALID] == 0.0 and enc[o + W_STOP] == 1.0  # the timeout
+        elif span >= 0.2 * n_win * T:
+            seen.append(k)
+            assert enc[o + W_VALID] == 1.0 and enc[o + W_STOP] == 1.0  # a bound: both flags
+            assert enc[o + W_T1] == pytest.approx(te, abs=2e-9)
+            assert enc[o + W_T2] == t
+            assert enc[o + W_Z] == pytest.approx(sign * q / (2 * span), rel=1e-6)
+            assert enc[o + W_RQ] == pytest.approx((q / span) ** 2 / 12, rel=1e-6)
+            lo, hi = sorted((0.0, 2 * enc[o + W_Z]))
+            assert lo <= sign * v0 < hi  # the true mean speed lies in the bound
+        else:
+            assert enc[o + W_VALID] == 0.0  # too soon after the edge: no reading
+    assert seen == list(range(9, 17))  # 4.5 .. 8.0 ms: 1 ms to 5 ms after te
+
+
 def test_edge_timing_reversal_gives_no_reading():
     """Two edges of opposite direction (the wheel turned back) are no period: the sample
     of the first edge after the turn has a new count but no reading; every reading on
@@ -127,7 +175,9 @@ def test_edge_timing_reversal_gives_no_reading():
     q = 2 * math.pi / 4096  # 1.5e-3 rad
     v0, a = 2.0, -400.0  # turns at 5 ms, 3.3 counts out, and back
     r = readings(EDGE_TIMING, 0.0, v0, a, q, 30)
-    t, z, valid = r[:, 0], r[:, 1], r[:, 2] > 0
+    t, z = r[:, 0], r[:, 1]
+    valid = (r[:, 2] > 0) & (r[:, 5] == 0)  # the edge pairs (a bound since the last edge has
+    # both flags: test_edge_timing_bound_since_the_last_edge_by_hand)
     mid = 0.5 * (r[valid, 3] + r[valid, 4])
     np.testing.assert_allclose(z[valid], v0 + a * mid, rtol=1e-4, atol=1e-6)
     assert (z[valid] > 0).any() and (z[valid] < 0).any()
@@ -368,12 +418,13 @@ def test_edge_timing_timeout_from_the_quantum_by_hand():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("plant, obs", [("rigid", "ekf"), ("rigid", "luenberger"),
-                                        ("compliant", "luenberger")])
+                                        ("compliant", "luenberger"), ("compliant", "ekf")])
 def test_edge_timing_paper_scenario_converges_and_stays(plant, obs):
     """edge_timing at the default timeout (48 ms from the quantum) converges on the paper
     scenario, and t_converged_s is the same at t_end 12 and 20 s (at the 5 ms timeout it
-    converged only in the run's last samples: 11.949 s, rigid EKF).  The compliant EKF is
-    the documented limit (docs/guide/sensing.md, "Faults and their limits")."""
+    converged only in the run's last samples: 11.949 s, rigid EKF).  The compliant EKF
+    held only with the bound since the last edge (without it: 6.62 s at 12, 19.94 s at
+    20; docs/guide/sensing.md, "Faults and their limits")."""
     from sheetsteer import paper_scenario, simulate
 
     kw = dict(control_rate_hz=2000.0, sensing="edges", sensor_noise=True, plant=plant,

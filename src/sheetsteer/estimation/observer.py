@@ -327,6 +327,9 @@ def speed_updates(ob, k, t, op, dt):
     for wh in range(2):
         o = W_BASE + wh * W_PER
         ix = S.THETA1_DOT + wh
+        bound = enc[o + W_VALID] > 0.0 and enc[o + W_STOP] > 0.0  # since the last edge
+        if bound and op.kind == LUENBERGER:
+            continue  # fixed gains cannot weigh a bound by its variance
         if enc[o + W_VALID] > 0.0 or enc[o + W_STOP] > 0.0:
             t1, t2 = enc[o + W_T1], enc[o + W_T2]
             pred = speed_prediction(xh, ob.ehist, k, wh, t, t1, t2)

@@ -12,7 +12,8 @@ What a rig's sensors hand the observer each sample, in the order of :data:`RAW_C
 * under a speed interface (``encoder_speed`` ``window`` or ``edge_timing``), per wheel:
   the speed reading [rad/s], its flag, the interval [t1, t2] [s] it averages, its
   quantization variance [rad^2/s^2], the standstill flag (no count edge for a whole
-  timeout) and the last reading the interface holds [rad/s]
+  timeout; with the reading's flag: the bound since the last edge) and the last reading
+  the interface holds [rad/s]
   (:mod:`sheetsteer.sensing.encoders`).
 
 :func:`pack_raw` reads them from an observer's arrays after a sample

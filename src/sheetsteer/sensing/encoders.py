@@ -22,7 +22,17 @@ What the encoder interface hands the controller (``encoder_speed``, under
   the mean speed over the timeout lies within +-q/W.  The interface flags it
   (standstill; the controller's raw view reads 0), and the filter takes it as
   the mean speed 0 over [t - W, t] with the variance of that uniform bound,
-  (q/W)^2 / 3.
+  (q/W)^2 / 3.  Before the timeout, from a fifth of it after the last edge
+  (:data:`STANDSTILL_FRACTION`: by default once q / (t - te) is within the at-rest
+  limit), a sample without a new edge hands the **bound since the last edge**: the
+  angle entered its count at te on the boundary the edge crossed, so the mean speed
+  over [te, t] lies in [0, q / (t - te)) (going up; its mirror going down), handed as
+  its midpoint with the uniform's variance (q / (t - te))^2 / 12 and both flags (a
+  reading, and no edge).  The extended Kalman filter weighs it by that variance; the
+  Luenberger observer's fixed gains cannot, and skip it.  Without it the compliant
+  filter's wheel speeds went unobserved between an edge and the timeout (48 ms at
+  65,536 counts), where the edge readings see only the sum of the wheels' speed and
+  the creep states.
 
 In both speed modes the interface hands the speed only, not the counts: the
 filter does not read the wheel angle.
@@ -189,6 +199,19 @@ def speed_readings(k, t_prev, t, x_prev, x, op_mode, n_win, period, f_timer, q, 
                     enc[o + W_HELD] = 0.0
                     enc[o + W_T1], enc[o + W_T2] = t - n_win * period, t
                     enc[o + W_RQ] = (q / (n_win * period)) ** 2 / 3.0
+                elif enc[o + W_HAS] > 0.0:  # since the last edge the angle stayed in its
+                    # count: from its boundary, on the side the edge went, so the mean
+                    # speed over [te, t] lies in [0, q / (t - te)) (or its mirror)
+                    a0 = _timer(enc[o + W_TE], f_timer)
+                    span = t - a0
+                    if span >= STANDSTILL_FRACTION * n_win * period:
+                        half = 0.5 * q / span
+                        enc[o + W_Z] = half if enc[o + W_LEVEL] == c_now else -half
+                        enc[o + W_RQ] = (q / span) ** 2 / 12.0
+                        enc[o + W_VALID] = 1.0
+                        enc[o + W_STOP] = 1.0  # a bound: both flags
+                        enc[o + W_T1], enc[o + W_T2] = a0, t
+                        enc[o + W_HELD] = enc[o + W_Z]
                 continue
             up = c_now > c_prev
             lvl1 = c_now if up else c_now + 1.0  # the boundary of the last edge
