@@ -50,7 +50,7 @@ from sheetsteer.model.actuators import (
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, N_WARM, W_STEER, contact_step
 from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.nips.automaton import P
-from sheetsteer.nips.begin import awaits_hand_over, begin_sheet
+from sheetsteer.nips.begin import awaits_hand_over, begin_sheet, plan_at_begin
 from sheetsteer.nips.board import (
     BP_SHEET_LENGTH,
     BP_SHEET_WIDTH,
@@ -65,7 +65,7 @@ from sheetsteer.sensing.measurement import N_NOISE, P_DELAY, P_NOISE, measure_ke
 
 #: the sources the compiled loop is built from (relative to the package)
 SOURCES = ("engines/_compiled_loop_kernel.py", "engines/kernel_io.py", "nips/automaton.py",
-           "nips/begin.py", "nips/compiled.py", "nips/spec.py",
+           "nips/begin.py", "nips/compiled.py", "nips/spec.py", "planning/onboard_kernel.py",
            "nips/board.py", "model/ranges.py",
            "model/_generated.py", "model/numeric.py", "model/state.py", "model/actuators.py",
            "sensing/measurement.py",
@@ -196,6 +196,15 @@ def wait_sample(t, dt, y, u, p, bp, held, t_good, view):
 
 
 @njit
+def begin_plan(p, rp, x0, y0, phi0, elapsed, plan):
+    """Plan the sheet at its begin into ``p`` (:func:`~sheetsteer.nips.begin.plan_at_begin`
+    with a :class:`~.kernel_io.SheetPlan`; out of line: it runs once).  The Python loop
+    calls it too, so that both loops plan with the same compiled kernel."""
+    return plan_at_begin(p, rp, x0, y0, phi0, elapsed, plan.on, plan.lib, plan.fixed,
+                         plan.budget, plan.U, plan.jac, plan.table, plan.out)
+
+
+@njit
 def draw_noise(rng, out):
     """One sample's N_NOISE standard normals from ``rng`` into ``out`` (noise_draws' row)."""
     for i in range(N_NOISE):
@@ -209,7 +218,7 @@ def work_size(delay_samples):
 
 
 @njit
-def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
+def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob, plan):
     """The loop, from ``job.x0`` to ``job.t_end`` (:mod:`sheetsteer.engines.compiled_loop`).
 
     Parameters: a :class:`~.kernel_io.RunSpec`, the :class:`~.kernel_io.Edges`, the
@@ -219,12 +228,14 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
     (one row per control period, :func:`record_sample`) and ``ob``: with
     ``hw.edge_sensing`` the controller reads the observer's estimate
     (:func:`~sheetsteer.engines.sensing.sense_and_estimate` on ``ob``, an
-    :class:`~sheetsteer.engines.sensing.ObserverRun`, which it also records).
-    At the first sample the sheet begins from what the controller reads (the measurement,
-    or the observer's estimate): :func:`~sheetsteer.nips.begin.begin_sheet` writes its
-    reference into ``job.p`` (the run's own copy), as the C library's first step does;
-    under edge sensing only if the acquisition has fixed the pose at that sample (else
-    the packed reference of the true start stays: :mod:`sheetsteer.nips.begin`).
+    :class:`~sheetsteer.engines.sensing.ObserverRun`, which it also records) and
+    ``plan``, a :class:`~.kernel_io.SheetPlan`.
+    The sheet begins at the first sample whose view (the measurement, or the observer's
+    estimate) is a plausible pose, under edge sensing on the fly once the acquisition has
+    handed over (:mod:`sheetsteer.nips.begin`; the board's wait before):
+    :func:`~sheetsteer.nips.begin.begin_sheet` writes its reference into ``job.p`` (the
+    run's own copy), as the C library's begin does, after the sheet's on-board plan from
+    that view (:func:`begin_plan`, with ``plan.on``; else it only records the begin).
     Returns a :class:`~.kernel_io.KernelOut` with the :class:`~.kernel_io.LoopFigures`.
     """
     x0, mode0, t_end, p, spec = job.x0, job.mode0, job.t_end, job.p, job.spec
@@ -304,6 +315,7 @@ def run(job, edges, loop, hw, rng, rows, jumps, work, samples, ob):
         if (not begun and not (edge_sensing and awaits_hand_over(acq, job.rp[RP_SPEED]))
                 and pose_plausible(y[S.X], y[S.Y], y[S.PHI], p_b[P.B], bp[BP_SHEET_LENGTH],
                                    bp[BP_SHEET_WIDTH]) > 0.5):
+            begin_plan(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI], t, plan)
             begin_sheet(p_b, job.rp, y[S.X], y[S.Y], y[S.PHI], t)
             begun = True
             t_begin = t

@@ -23,6 +23,7 @@ from sheetsteer.engines.kernel_io import (
     LoopHardware,
     edges_of,
     jump_buffers,
+    plan_summary,
     row_buffers,
     run_spec,
     sheet_params,
@@ -92,9 +93,10 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
     hw = LoopHardware(pack_actuators(sc.actuators), pack_sensors(sc.sensors),
                       pack_contact(sc.contact), sc.contact.plant == "compliant",
                       observer is not None)
-    p, sheet_extras = sheet_params(pb, 1.0 / rate, n_ticks + 1)
+    p, plan = sheet_params(pb)
     t0 = time.perf_counter()
-    out = kern(run_spec(pb, p), edges_of(pb.edges), loop, hw, rng, rows, jumps, work, o_s, ob)
+    out = kern(run_spec(pb, p), edges_of(pb.edges), loop, hw, rng, rows, jumps, work, o_s, ob,
+               plan)
     wall = time.perf_counter() - t0
     own = out.own
     samples = None
@@ -111,7 +113,7 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
     extras = loop_extras(pb, (own.sat_steer1, own.sat_steer2, own.sat_wheel1, own.sat_wheel2),
                          own.singular_samples, (own.slip_nip1, own.slip_nip2),
                          own.max_slip_speed)
-    extras.update(sheet_extras)
+    extras.update(plan_summary(pb, plan, observer is not None))
     estimates = None
     if observer is not None:
         observer.ran()

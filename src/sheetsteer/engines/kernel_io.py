@@ -13,6 +13,7 @@ Units are the library's internal ones (mm, rad, s).
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -259,66 +260,97 @@ def run_spec(pb, p: np.ndarray | None = None) -> RunSpec:
                    board_defaults(pb.scenario))
 
 
-def first_view(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, bool]:
-    """What the controller reads at a run's first sample (t = 0), made before the run from
-    the same seeded draws the loops make it from, and whether the sheet begins there.
+class SheetPlan(NamedTuple):
+    """What a sampled loop plans a sheet with at its begin (``reference = "onboard"``:
+    :func:`sheetsteer.nips.begin.plan_at_begin`, as the C library plans it); built by
+    :func:`sheet_params`."""
 
-    Ideal sensing: the measurement (:class:`~sheetsteer.sensing.measurement.Sensors`, its
-    noise and quantum).  Under edge sensing: the observer's estimate after its first
-    sample (:class:`~sheetsteer.engines.sensing.EdgeObserver`); the sheet begins there
-    unless it awaits the acquisition's hand-over
-    (:func:`~sheetsteer.nips.begin.awaits_hand_over`: on the fly, not yet fixed); with
-    either, not at a pose the scenario would refuse
-    (:func:`~sheetsteer.nips.board.pose_plausible`).
-    Returns (the view, N_STATE values; True if the sheet begins at the first sample).
-    """
-    from sheetsteer.model.state import S
-    from sheetsteer.nips.begin import awaits_hand_over
-    from sheetsteer.nips.board import pose_plausible
-
-    sc = pb.scenario
-    if sc.sensing.sensing != "edges":
-        from sheetsteer.sensing.measurement import Sensors
-
-        view, begins = Sensors(sc.sensors, period_s, n_samples).measure(0.0, pb.x0), True
-    else:
-        from sheetsteer.engines.sensing import EdgeObserver
-        from sheetsteer.sensing.measurement import noise_draws
-
-        ob = EdgeObserver(pb, period_s, n_samples, noise_draws(sc.sensors, n_samples))
-        view = ob.step(0.0, pb.x0, np.zeros(4))
-        begins = not awaits_hand_over(ob.run.arrays.acq, sc.reference.process_speed_mm_s)
-    plausible = pose_plausible(view[S.X], view[S.Y], view[S.PHI], sc.mechanism.b_mm,
-                               sc.sheet_length_mm, sc.sheet_width_mm) > 0.5
-    return view, begins and plausible
+    on: bool  #: plan at the begin (False: not on board, or no plan possible for the scenario)
+    lib: np.ndarray  #: the packed plan library (:mod:`sheetsteer.planning.onboard_kernel`)
+    fixed: np.ndarray  #: a planned packing's block before the table (REF_TABLE entries)
+    budget: float  #: the longest plan from the sheet's first sample [s] (inf rest to rest)
+    U: np.ndarray  #: the planner's work arrays
+    jac: np.ndarray
+    table: np.ndarray  #: receives the plan's table
+    #: the plan's record (:data:`sheetsteer.nips.begin.N_PLAN_OUT`: status, T, worst,
+    #: shots, the begin's elapsed time); status NaN until the sheet has begun
+    out: np.ndarray
 
 
-def sheet_params(pb, period_s: float, n_samples: int) -> tuple[np.ndarray, dict]:
-    """A sampled run's own packed parameters, and the summary entries that change with them.
+def sheet_params(pb) -> tuple[np.ndarray, SheetPlan]:
+    """A sampled run's own packed parameters and what it plans its sheet with.
 
     A copy of the problem's, except with ``reference = "onboard"``: there the sheet is
-    planned, as the C library plans it at the sheet's begin, from the controller's view of
-    its start (:func:`first_view`; the problem planned from the true start), by the same
-    compiled kernel (:func:`sheetsteer.planning.onboard.plan_onboard`), and the summary's
-    ``onboard_*`` entries are that plan's.  Where the sheet begins later than its first
-    sample (on the fly under edge sensing, at the acquisition's hand-over) the view there
-    is not known before the run, and the true start's plan stays (``onboard_view`` says
-    which).
+    planned inside the loop at its begin, as the C library plans it, from the controller's
+    view then (its first sample's, or on the fly under edge sensing the estimate at the
+    acquisition's hand-over), by the same kernel
+    (:func:`sheetsteer.nips.begin.plan_at_begin`, with
+    :func:`~sheetsteer.planning.onboard.plan_onboard`'s frame shift); the run starts from
+    the paper's packing (the problem planned from the true start), with room for the
+    largest table, and :func:`plan_summary` gives the plan's summary entries after the run.
+    Without it the plan is off (and its arrays are placeholders).
     """
+    from sheetsteer.nips.automaton import REF_TABLE
+    from sheetsteer.nips.begin import N_PLAN_OUT
+
+    out = np.full(N_PLAN_OUT, np.nan)
     if pb.onboard is None:
-        return pb.params.copy(), {}
-    view, begins = first_view(pb, period_s, n_samples)
-    if not begins:
-        return pb.params.copy(), {"onboard_view": "true start"}
-    from sheetsteer.model.state import S
-    from sheetsteer.planning.onboard import plan_onboard
+        z = np.zeros(1)
+        return pb.params.copy(), SheetPlan(False, np.zeros(64), np.zeros(REF_TABLE), math.inf,
+                                           z, np.zeros(9), np.zeros(64), out)
+    from sheetsteer.control import plan_reference as tab
+    from sheetsteer.planning import library as libmod
+    from sheetsteer.planning.onboard_kernel import OnboardStatus, table_size
     from sheetsteer.problem import system_of
 
     sc = pb.scenario
-    plan = plan_onboard(sc, pb.onboard.library,
-                        start=(float(view[S.X]), float(view[S.Y]), float(view[S.PHI])))
-    system = system_of(sc, table=plan.table) if plan.planned else system_of(sc)
-    return system.packed.copy(), {**plan.summary(), "onboard_view": "first sample"}
+    lib = pb.onboard.library if pb.onboard.library is not None else libmod.load(sc)
+    n_table = table_size(libmod.N_INTERVALS, libmod.PER_INTERVAL)
+    paper = system_of(sc).packed
+    p = np.zeros(REF_TABLE + n_table)
+    p[:paper.size] = paper
+    trivial = np.zeros(tab.HEADER + tab.N_COLS)  # any table: the block before it is wanted
+    trivial[0] = 1.0
+    fixed = system_of(sc, table=trivial).packed[:REF_TABLE].copy()
+    on = abs(lib.frame_shift_mm(sc)) <= lib.x_reach_mm  # plan_onboard's reach
+    if not on:  # a train's sheet too far from the library's frame: OUTSIDE_BOX
+        out[:4] = (float(OnboardStatus.OUTSIDE_BOX), 0.0, 0.0, 0.0)
+    budget = sc.t_end_s if lib.on_the_fly else math.inf
+    return p, SheetPlan(on, np.ascontiguousarray(lib.packed, dtype=float), fixed, budget,
+                        np.zeros(4 * libmod.N_INTERVALS), np.zeros(9), np.zeros(n_table), out)
+
+
+def plan_summary(pb, plan: SheetPlan, edge_sensing: bool) -> dict:
+    """The summary's ``onboard_*`` entries of a run's plan (:func:`sheet_params`; none
+    without ``reference = "onboard"``), as
+    :meth:`~sheetsteer.planning.onboard.OnboardResult.summary` gives them, but
+    ``onboard_compute_s`` None (planned inside the loop, not timed:
+    ``benchmarks/bench_onboard.py`` times the planner) and ``onboard_view``: whose view
+    the plan was made from ("first sample", "hand-over" (of the acquisition, on the fly
+    under edge sensing) or "first plausible sample"; "none": the sheet never began),
+    ``onboard_t_begin_s`` its time [s]."""
+    if pb.onboard is None:
+        return {}
+    from sheetsteer.nips.begin import PLAN_BEGIN, PLAN_SHOTS, PLAN_STATUS, PLAN_T, PLAN_WORST
+    from sheetsteer.planning.onboard_kernel import OnboardStatus
+
+    o = plan.out
+    lib_hash = pb.onboard.library_hash
+    if math.isnan(o[PLAN_BEGIN]):
+        return {"onboard_view": "none"}
+    status = OnboardStatus(int(o[PLAN_STATUS]))
+    planned = status is OnboardStatus.PLANNED
+    begin = float(o[PLAN_BEGIN])
+    if begin == 0.0:
+        view = "first sample"
+    else:
+        view = "hand-over" if edge_sensing else "first plausible sample"
+    return {"onboard_status": status.name.lower(), "onboard_fallback": not planned,
+            "onboard_T_s": float(o[PLAN_T]) if planned else None,
+            "onboard_worst_limit_ratio": float(o[PLAN_WORST]),
+            "onboard_shots": int(o[PLAN_SHOTS]),
+            "onboard_compute_s": None, "onboard_library": lib_hash,
+            "onboard_view": view, "onboard_t_begin_s": begin}
 
 
 def edges_of(table) -> Edges:
@@ -343,6 +375,6 @@ def jump_buffers(n_jumps: int, resets: bool) -> JumpBuffers:
 
 __all__ = ["Edges", "EventConstants", "FastCounts", "JumpBuffers", "KernelOut", "LoopControl",
            "LoopFigures", "LoopHardware", "N_RUNNING", "RowBuffers", "RowMetrics", "RunSpec",
-           "first_view", "sheet_params",
+           "SheetPlan", "plan_summary", "sheet_params",
            "Running", "Status", "StepControl", "edges_of", "jump_buffers", "row_buffers",
            "row_metrics", "run_spec"]

@@ -4,12 +4,13 @@ Sampled-data simulation: the controller at a fixed rate, the plant continuous.
 
 Each control period T = 1/control_rate_hz:
 
-0. at the first sample, the sheet begins from the controller's own view of its start:
-   what it reads there (the measurement, with its noise and quantization, or under
-   ``sensing = "edges"`` the observer's estimate) builds the sheet's reference
-   (:func:`sheetsteer.nips.begin.begin_sheet`, the kernel the C library's first step
-   runs), not the scenario's true start; under ``"edges"`` if the acquisition has fixed
-   the pose at that sample (else the true start's reference stays, for now:
+0. the sheet begins from the controller's own view of its start: what it reads (the
+   measurement, with its noise and quantization, or under ``sensing = "edges"`` the
+   observer's estimate) builds the sheet's reference
+   (:func:`sheetsteer.nips.begin.begin_sheet`, the kernel the C library's begin runs),
+   not the scenario's true start, and with ``reference = "onboard"`` its plan
+   (:func:`sheetsteer.nips.begin.plan_at_begin`); at the first sample, or under
+   ``"edges"`` on the fly once the acquisition has handed over (the board's wait before:
    :mod:`sheetsteer.nips.begin`);
 1. the sensors sample the plant (noise, quantization, delay, optional freeze);
 2. the problem's :class:`sheetsteer.hybrid.Controller` updates its mode from the
@@ -52,7 +53,7 @@ import numpy as np
 
 from sheetsteer.control.references import RP_SPEED
 from sheetsteer.engines.contract import EngineRun
-from sheetsteer.engines.kernel_io import sheet_params
+from sheetsteer.engines.kernel_io import plan_summary, sheet_params
 from sheetsteer.hybrid import HybridSolution, Jump, TerminationCause, ZenoError
 from sheetsteer.model.actuators import ACTUATORS, Actuators
 from sheetsteer.model.compliance import BALANCE_FAIL_RATIO, CompliantContact
@@ -111,8 +112,11 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
     ctl = pb.controller()
     n_ticks = n_samples(sc)
     # the run's own: the sheet's reference is written at its begin (its on-board plan made
-    # from the controller's view of its start)
-    ctl.p, sheet_extras = sheet_params(pb, T, n_ticks + 1)
+    # there from the controller's view, by the compiled loop's own planning call)
+    ctl.p, plan = sheet_params(pb)
+    begin_plan = None
+    if pb.onboard is not None:
+        from sheetsteer.engines._compiled_loop_kernel import begin_plan
     rp = np.array(sc.reference.packed())
     sensors = Sensors(sc.sensors, T, n_ticks + 1)
     contact = None
@@ -152,6 +156,8 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
                                or not awaits_hand_over(observer.run.arrays.acq, rp[RP_SPEED]))
                     and pose_plausible(y[S.X], y[S.Y], y[S.PHI], ctl.p[P.B],
                                        bp[BP_SHEET_LENGTH], bp[BP_SHEET_WIDTH]) > 0.5):
+                if begin_plan is not None:  # reference "onboard": the sheet's plan
+                    begin_plan(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI], t, plan)
                 begin_sheet(ctl.p, rp, y[S.X], y[S.Y], y[S.PHI], t)
                 begun, t_begin = True, t
             if begun:
@@ -201,7 +207,7 @@ def run(pb: Problem, *, record: bool = True, progress=None) -> EngineRun:
                          termination=cause, message=message)
     wall = time.perf_counter() - t0
     extras = loop_extras(pb, sat, ctl.singular_samples, slip_mm, max_slip_speed)
-    extras.update(sheet_extras)
+    extras.update(plan_summary(pb, plan, observer is not None))
     estimates = None
     if observer is not None:
         extras.update(observer.report(T))

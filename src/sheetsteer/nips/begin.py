@@ -64,13 +64,21 @@ from __future__ import annotations
 
 import math
 
+from sheetsteer.control import plan_reference as tab
 from sheetsteer.control.references import RP_SPEED, reference_fields
 from sheetsteer.estimation.acquisition import A_ON
 from sheetsteer.jit import jitable
 from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
+from sheetsteer.planning.onboard_kernel import LibField, OnboardStatus, onboard_plan
 
 #: header index of the plan's end t_end (:mod:`sheetsteer.control.plan_reference`)
 PLAN_T_END = 2
+_PLANNED = float(OnboardStatus.PLANNED)
+_WINDOW = float(OnboardStatus.WINDOW)
+#: the slots of a sheet's plan record (:func:`plan_at_begin`): status, T, worst, shots, begin
+PLAN_STATUS, PLAN_T, PLAN_WORST, PLAN_SHOTS, PLAN_BEGIN = range(5)
+#: its length
+N_PLAN_OUT = 5
 #: the packed slots :func:`begin_sheet` writes, in :func:`sheet_reference`'s order (dy,
 #: dphi, amplitude, omega, phase, travel, t_lateral_done, speed, dx): the reference's
 #: coefficients after the target (:meth:`Reference.packed
@@ -139,6 +147,78 @@ def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
     return True
 
 
+@jitable(refcount=False)
+def plan_sheet(lib, x_target, x0, y0, phi0, budget, U, jac, table):
+    """The on-board plan of a sheet that starts at (x0, y0, phi0) [mm, mm, rad] and ends on
+    its own target: on the fly the schedule's target x at the sheet's time 0 is ``x_target``
+    [mm] (:func:`schedule_target`: a sheet begun after its first sample, or a train's sheet,
+    has another than the library's ``lib[LibField.X_TARGET]``).
+
+    The frame shift of :func:`sheetsteer.planning.onboard.plan_onboard`: on the fly the
+    start is planned in the library's frame, shifted by -s with s = ``x_target`` less the
+    library's target x (0 rest to rest, where the target is the library's), by
+    :func:`~sheetsteer.planning.onboard_kernel.onboard_plan`, and the table's x column
+    shifted back by +s, so that the plan ends on x_target + v T.  The shifted path is the
+    library frame's kinematics (see :meth:`Library.check
+    <sheetsteer.planning.library.Library.check>`: the lateral rate's omega x term misses by
+    about s times the skew change, which the tracking law takes up).  A plan longer than
+    ``budget`` [s] (the sheet's time left: inf rest to rest) is ``WINDOW``.
+
+    ``U``, ``jac``, ``table``: onboard_plan's work arrays, ``table`` receiving the shifted
+    reference table (valid when PLANNED).  Returns onboard_plan's (status, T [s], worst,
+    shots), the status WINDOW for a plan that does not fit.
+    """
+    shift = 0.0
+    if lib[LibField.SPEED] > 0.0:
+        shift = x_target - lib[LibField.X_TARGET]
+    status, T, worst, shots = onboard_plan(lib, x0 - shift, y0, phi0, U, jac, table)
+    if status == _PLANNED and not T <= budget:
+        return _WINDOW, 0.0, worst, shots
+    if status == _PLANNED and shift != 0.0:
+        for i in range(int(table[0])):
+            table[tab.HEADER + i * tab.N_COLS + tab.COL_X] += shift
+    return status, T, worst, shots
+
+
+@jitable(refcount=False)
+def plan_at_begin(p, rp, x0, y0, phi0, elapsed, on, lib, fixed, budget, U, jac, table, out):
+    """Plan a sheet at its begin, ``elapsed`` [s] after its first sample, from the
+    controller's view (x0, y0, phi0) [mm, mm, rad], as the C library's begin plans it
+    (``reference = "onboard"``): :func:`plan_sheet` for the sheet's own target
+    (:func:`schedule_target` of ``p[P.REF]``, the schedule's x_T) within the time left,
+    ``budget`` - ``elapsed`` [s]; planned, the plan is written into ``p`` (float64 array,
+    in place): the planned packing's block before the table, ``fixed`` (the plan's gains,
+    reference kind and q2 steering gain: :func:`sheetsteer.problem.system_of` with a
+    table), then the table at ``REF_TABLE`` (``p`` has room for the largest); else ``p``
+    is left as it is (the paper's reference, its gains as packed).  Call it before
+    :func:`begin_sheet`, which then writes the sheet's fields (on a plan at rest its
+    t_lateral_done from the plan's end).
+
+    ``out`` (float64, :data:`N_PLAN_OUT`) receives the status, T [s], worst limit ratio,
+    shots and ``elapsed`` (:data:`PLAN_STATUS` ...).  With ``on`` False (no plan possible
+    for the scenario: its status already in ``out``) only ``elapsed`` is written.  Returns
+    True when planned.
+    """
+    out[PLAN_BEGIN] = elapsed
+    if not on:
+        return False
+    target = schedule_target(p[P.REF], rp[RP_SPEED], elapsed)
+    status, T, worst, shots = plan_sheet(lib, target, x0, y0, phi0, budget - elapsed, U,
+                                         jac, table)
+    out[PLAN_STATUS] = status
+    out[PLAN_T] = T
+    out[PLAN_WORST] = worst
+    out[PLAN_SHOTS] = shots
+    if status != _PLANNED:
+        return False
+    for i in range(REF_TABLE):
+        p[i] = fixed[i]
+    n = tab.HEADER + tab.N_COLS * int(table[0])
+    for i in range(n):
+        p[REF_TABLE + i] = table[i]
+    return True
+
+
 @jitable
 def awaits_hand_over(acq, speed):
     """True while a sheet under edge sensing may not begin yet: on the fly (process speed
@@ -158,6 +238,6 @@ def acquiring(acq):
     return acq[A_ON] > 0.0
 
 
-__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "awaits_hand_over", "begin_sheet",
-           "schedule_target",
-           "sheet_reference"]
+__all__ = ["N_PLAN_OUT", "PLAN_BEGIN", "PLAN_SHOTS", "PLAN_STATUS", "PLAN_T", "PLAN_T_END",
+           "PLAN_WORST", "SHEET_SLOTS", "acquiring", "awaits_hand_over", "begin_sheet",
+           "plan_at_begin", "plan_sheet", "schedule_target", "sheet_reference"]
