@@ -20,6 +20,7 @@ import subprocess
 import numpy as np
 import pytest
 
+from fly_plan_support import build_fly_library, fly_onboard
 from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
 from sheetsteer.estimation.raw import N_RAW, RAW_COLUMNS
 from sheetsteer.export import c as export_c
@@ -113,6 +114,28 @@ def test_replay_on_raw_readings_over_a_sheet(tmp_path, kw):
 @pytest.mark.slow
 def test_replay_on_raw_readings_on_the_fly(tmp_path):
     replay_agrees(tmp_path, on_the_fly_scenario(**EDGES))
+
+
+@pytest.fixture(scope="module")
+def fly_lib(tmp_path_factory):
+    pytest.importorskip("casadi")
+    return build_fly_library(tmp_path_factory.mktemp("fly_plans"))
+
+
+def test_replay_on_raw_readings_on_the_fly_planned_at_the_hand_over(tmp_path, fly_lib,
+                                                                    monkeypatch):
+    """On the fly under edge sensing with reference "onboard": the compiled loop and the C
+    both plan the sheet when it begins, at the acquisition's hand-over, from the estimate
+    then, for the schedule's target moved on (nips.begin.plan_sheet): the C on the
+    recorded raw readings gives the loop's mode at every sample, its commands within 1e-9
+    relative (1e-12 absolute) and its estimates within 1e-9."""
+    from sheetsteer.planning import library
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: fly_lib)
+    res, _, _ = replay_agrees(tmp_path, fly_onboard())
+    s = res.summary()
+    assert s["onboard_status"] == "planned" and s["onboard_view"] == "hand-over"
+    assert s["onboard_t_begin_s"] > 0.02  # the acquisition hands over after ~28 ms
 
 
 @pytest.mark.slow

@@ -26,7 +26,10 @@ sheet on its own time with its schedule kept.  What it changes, and why:
   sheet begins from the estimate so far instead of the true start (t_converged moves by
   a few tens of ms; all four still register, below);
 * ``reference = "onboard"`` with noise: the plan is made from the first measurement, as
-  the C makes it (``tests/test_export_onboard.py``).
+  the C makes it (``tests/test_export_onboard.py``); on the fly under edge sensing it is
+  made at the hand-over from the estimate there, for the schedule's target then (below;
+  the C replay in ``tests/test_export_observer_replay.py``): it ended 14 mm behind the
+  schedule when the loops tracked the true start's plan from the hand-over.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import math
 import numpy as np
 import pytest
 
+from fly_plan_support import build_fly_library, fly_onboard
 from sheetsteer import paper_scenario
 from sheetsteer.control.references import Reference, reference_fields
 from sheetsteer.engines import compiled_loop, python_loop
@@ -294,3 +298,101 @@ def test_a_bad_first_measurement_waits_as_the_c_does(monkeypatch):
     np.testing.assert_array_equal(res.samples[:3, 9:13], 0.0)
     assert np.all(res.samples[:4, 1] == 2.0)  # q3
     assert res.samples[3, 9] != 0.0  # the sheet's own law from the begin on
+
+
+# --- on-board planning at the begin (reference "onboard") -----------------------------------
+@pytest.fixture(scope="module")
+def fly_lib(tmp_path_factory):
+    pytest.importorskip("casadi")
+    return build_fly_library(tmp_path_factory.mktemp("fly_plans"))
+
+
+def _begin_plan_by_hand(pb, view, t_begin):
+    """The plan the loops make at a begin at t_begin [s] from view (x, y, phi), made here
+    again from the same inputs: (its packed vector, its record, the table)."""
+    from sheetsteer.control import plan_reference as tab
+    from sheetsteer.engines._compiled_loop_kernel import begin_plan
+    from sheetsteer.engines.kernel_io import sheet_params
+    from sheetsteer.nips.automaton import REF_TABLE
+
+    p, plan = sheet_params(pb)
+    begin_plan(p, np.array(pb.scenario.reference.packed()), float(view[0]), float(view[1]),
+               float(view[2]), t_begin, plan)
+    n = int(p[REF_TABLE])
+    rows = p[REF_TABLE + tab.HEADER:REF_TABLE + tab.HEADER + n * tab.N_COLS]
+    return p, plan.out, rows.reshape(n, tab.N_COLS)
+
+
+def test_on_the_fly_under_edges_the_plan_is_made_at_the_hand_over(fly_lib, monkeypatch):
+    """On the fly under edge sensing with reference "onboard" the sheet is planned when it
+    begins, at the acquisition's hand-over t_h, from the estimate then: the plan starts at
+    that estimate (1e-9 mm), and ends on the sheet's own schedule, computed by hand from
+    the begin time: x = x_T + v (t_h + T), y = y_T, phi = phi_T (the shooting's 1e-7 mm,
+    1e-9 rad), with T the run's own.  The true start's plan (made before the run, at
+    t = 0) starts v t_h = 14 mm behind it.  The sheet then ends on its schedule (it ended
+    14 mm behind it when it tracked the true start's plan from t_h)."""
+    from sheetsteer.planning import library
+    from sheetsteer.planning.onboard import plan_onboard
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: fly_lib)
+    sc = fly_onboard(t_end_s=0.52)
+    pb = Problem.from_scenario(sc)
+    res = compiled_loop.run(pb)
+    s = res.extras
+    assert s["onboard_status"] == "planned" and s["onboard_view"] == "hand-over"
+    t_h, T = s["onboard_t_begin_s"], s["onboard_T_s"]
+    k_h = int(round(t_h * RATE))
+    assert k_h > 0 and t_h == k_h / RATE
+    view = res.samples[k_h, 2:5]  # the estimate the sheet began from
+    _, out, rows = _begin_plan_by_hand(pb, view, t_h)
+    assert out[1] == T
+    v = 500.0
+    from sheetsteer.control import plan_reference as tab
+
+    np.testing.assert_allclose(rows[0, [tab.COL_X, tab.COL_Y, tab.COL_PHI]], view, atol=1e-9)
+    assert rows[-1, tab.COL_X] == pytest.approx(sc.x_target_mm + v * (t_h + T), abs=1e-6)
+    assert rows[-1, tab.COL_Y] == pytest.approx(sc.y_target_mm, abs=1e-6)
+    assert rows[-1, tab.COL_PHI] == pytest.approx(0.0, abs=1e-8)
+    true = plan_onboard(sc, fly_lib)
+    assert true.table[tab.HEADER + tab.COL_X] == sc.x0_mm
+    assert view[0] - sc.x0_mm == pytest.approx(v * t_h, abs=0.05)
+    # registered on the schedule: the final timing error within the spec's 10 um
+    from sheetsteer.nips.spec import schedule_error
+
+    assert abs(schedule_error(res.t_end, res.x_end, pb.spec)) < sc.spec.final_pos_tol_mm
+
+
+def test_both_loops_plan_at_the_hand_over_alike(fly_lib, monkeypatch):
+    """The Python loop (the oracle) and the compiled loop plan the sheet at the same
+    begin, from the same estimate, with the same compiled planning call: the same plan,
+    the same mode at every sample, the same commands (1e-9 relative, 1e-12 absolute) and
+    estimates (1e-9)."""
+    from sheetsteer.planning import library
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: fly_lib)
+    pb = Problem.from_scenario(fly_onboard())
+    fast, slow = compiled_loop.run(pb), python_loop.run(pb)
+    keys = ("onboard_status", "onboard_T_s", "onboard_view", "onboard_t_begin_s")
+    assert [fast.extras[k] for k in keys] == [slow.extras[k] for k in keys]
+    assert fast.extras["onboard_view"] == "hand-over"
+    np.testing.assert_array_equal(fast.samples[:, 1], slow.samples[:, 1])
+    np.testing.assert_allclose(fast.samples[:, 9:13], slow.samples[:, 9:13], rtol=1e-9,
+                               atol=1e-12)
+    np.testing.assert_allclose(fast.samples[:, 2:9], slow.samples[:, 2:9], rtol=0.0,
+                               atol=1e-9)
+
+
+def test_a_plan_longer_than_the_time_left_is_not_tracked(fly_lib, monkeypatch):
+    """The time budget counts from the sheet's first sample: a sheet begun at t_h whose
+    plan takes T is refused (WINDOW, the paper's reference) when t_h + T exceeds the
+    window, though T alone fits it (t_end_s = t_h + T/2 here, by hand from a first run)."""
+    from sheetsteer.planning import library
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: fly_lib)
+    s = compiled_loop.run(Problem.from_scenario(fly_onboard())).extras
+    t_h, T = s["onboard_t_begin_s"], s["onboard_T_s"]
+    assert T < 2.0 * t_h  # so that T alone fits t_h + T / 2
+    short = compiled_loop.run(Problem.from_scenario(fly_onboard(t_end_s=t_h + 0.5 * T)))
+    e = short.extras
+    assert e["onboard_t_begin_s"] == t_h
+    assert e["onboard_status"] == "window" and e["onboard_fallback"]

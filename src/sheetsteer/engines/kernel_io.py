@@ -60,7 +60,7 @@ class RunSpec(NamedTuple):
     #: own copy: the sampled loop writes the sheet's reference into it, :attr:`rp`)
     spec: np.ndarray  #: the packed spec (:func:`sheetsteer.nips.spec.pack_spec`)
     #: the reference's shape (:meth:`~sheetsteer.control.references.ReferenceParams.packed`),
-    #: from which the sampled loop begins the sheet at its first sample's view
+    #: from which the sampled loop begins the sheet at its view then
     #: (:func:`sheetsteer.nips.begin.begin_sheet`); the continuous loop does not read it
     rp: np.ndarray
     #: the board parameters (:func:`sheetsteer.nips.board.board_defaults`): what the

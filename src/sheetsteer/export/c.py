@@ -478,12 +478,11 @@ def onboard_library(pb):
 
 
 def translate_planner() -> Translator:
-    """The on-board planner (:func:`~sheetsteer.planning.onboard_kernel.onboard_plan`) as C,
-    its library a read-only array."""
-    from sheetsteer.planning import onboard_kernel
-
+    """The on-board planner of a sheet (:func:`sheetsteer.nips.begin.plan_sheet`: on the
+    fly in the library's frame, :func:`~sheetsteer.planning.onboard_kernel.onboard_plan`,
+    the time budget) as C, its library a read-only array."""
     tr = Translator()
-    tr.function(onboard_kernel.onboard_plan, [CARR, D, D, D, ARR, ARR, ARR])
+    tr.function(begin.plan_sheet, [CARR, D, D, D, D, D, ARR, ARR, ARR])
     return tr
 
 
@@ -579,10 +578,9 @@ def _onboard_checks(pb, lib) -> str:
 
 def _plans_source(lib, tr: Translator, budget_s: float) -> str:
     """sheetsteer_plans.c: the library's tables, the translated planner and the time
-    budget ``budget_s`` [s] a plan must fit (on the fly the export's ``t_end_s``, as
-    :func:`sheetsteer.planning.onboard.plan_onboard` refuses; rest to rest none: inf)."""
-    from sheetsteer.planning import onboard_kernel
-
+    budget ``budget_s`` [s] a plan must fit (on the fly the export's ``t_end_s``, less the
+    time a sheet begun late has spent, as the loops refuse it: sheetsteer.nips.begin.
+    plan_sheet; rest to rest none: inf)."""
     v = lib.packed
     rows = ",\n    ".join(", ".join(_num(x) for x in v[k:k + 6]) for k in range(0, len(v), 6))
     budget = _num(budget_s) if math.isfinite(budget_s) else "HUGE_VAL"
@@ -591,7 +589,7 @@ def _plans_source(lib, tr: Translator, budget_s: float) -> str:
              f"static const double ss_onboard_library[{len(v)}] = {{\n    {rows}\n}};\n"
              f"/* the longest plan tracked [s]: a longer one is SHEETSTEER_PLAN_WINDOW */\n"
              f"static const double ss_plan_budget_s = {budget};")
-    name = {f.py: f.name for f in tr.functions}[onboard_kernel.onboard_plan]
+    name = {f.py: f.name for f in tr.functions}[begin.plan_sheet]
     return template.fill(PLANS_C, HELPERS=helper_source(tr.helpers), LIBRARY=table,
                          PROTOTYPES="\n".join(f.prototype() + ";" for f in tr.functions),
                          KERNELS="\n".join(f.source() for f in tr.functions), PLAN_KERNEL=name)

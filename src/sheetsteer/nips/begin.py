@@ -2,8 +2,8 @@
 
 The one rule the C library (``sheetsteer_begin_sheet``, or the step after
 ``sheetsteer_init`` / ``sheetsteer_reset`` that begins the sheet: :mod:`sheetsteer.export.c`
-translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over` and
-:func:`sheetsteer.nips.board.wait_command`) and the sampled loops
+translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over`,
+:func:`plan_sheet` and :func:`sheetsteer.nips.board.wait_command`) and the sampled loops
 (:mod:`sheetsteer.engines.python_loop`, :mod:`sheetsteer.engines.compiled_loop`:
 :func:`begin_sheet`) run, so that a simulated sheet begins as a board begins it: from
 what the controller sees, not from the scenario's true start.
@@ -15,6 +15,9 @@ what the controller sees, not from the scenario's true start.
 * :func:`schedule_target`: the target x of a sheet begun after its first sample;
 * :func:`begin_sheet`: both written into a packed vector, in place: ``P.REF`` (the target
   x), the slots ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
+* :func:`plan_sheet`, :func:`plan_at_begin`: with ``reference = "onboard"`` the sheet's
+  plan from its view at the begin, written into the packed vector before
+  :func:`begin_sheet`;
 * :func:`awaits_hand_over`: whether a sheet under ``sensing = "edges"`` may not begin yet;
 * :func:`acquiring`: whether the acquisition still lacks the pose.
 
@@ -47,11 +50,13 @@ target x moves on to x_T + v elapsed (:func:`schedule_target`), so that its refe
 the original schedule x_T + v t and its timing correction dx the lead on it; at rest, and
 for a sheet begun at its first sample, the target stays exactly as it was.
 
-With ``reference = "onboard"`` the sheet is planned from the same view (the C at its
-begin; the loops before the run, from the same seeded first view:
-:func:`sheetsteer.engines.kernel_io.sheet_params`), except where it begins after its first
-sample: on the fly under edge sensing the loops still track the true start's plan, and
-the C plans at the hand-over for the schedule's time 0 (both left to do).
+With ``reference = "onboard"`` the sheet is planned at its begin from the same view,
+by the C and by the loops alike (:func:`plan_at_begin` inside the loop, with the C's
+:func:`plan_sheet`): for its own target, so that on the fly a sheet begun ``elapsed``
+after its first sample is planned in the library's frame shifted by v elapsed
+(:func:`sheetsteer.planning.onboard.plan_onboard`'s frame shift) and its plan ends on
+x_T + v (elapsed + T), its schedule; a plan that would end after the window (the time
+budget less ``elapsed``) is not tracked (``WINDOW``).
 
 With ideal sensing and no noise at a start the 0.5 um quantum leaves as it is, and under
 edge sensing wherever the acquisition hands over at the first sample, nothing changes: the

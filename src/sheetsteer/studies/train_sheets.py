@@ -193,9 +193,11 @@ def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, 
         row.update(own_failure="invalid", message=str(exc))
         return row
     ready_state, x_end, run, onboard = run_window(sc, onboard_library)
-    if onboard is not None:
-        row.update(onboard_status=onboard.status.name.lower(),
-                   onboard_T_s=onboard.T_s if onboard.planned else None)
+    if onboard is not None:  # the plan the run made at the sheet's begin (sampled loops)
+        row.update(onboard_status=run.extras.get("onboard_status",
+                                                 onboard.status.name.lower()),
+                   onboard_T_s=run.extras.get("onboard_T_s",
+                                              onboard.T_s if onboard.planned else None))
     status = run.termination
     row["status"] = "ok" if status is TerminationCause.END_OF_TIME else status.value
     row.update(lateral_error_mm=float(x_end[S.Y]), skew_error_deg=math.degrees(x_end[S.PHI]),

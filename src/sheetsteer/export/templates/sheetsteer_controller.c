@@ -104,17 +104,20 @@ static void ss_plan_init(sheetsteer_controller *ctl, const sheetsteer_params *pa
     }
 }
 
-/* the sheet that starts at start: its plan, tracked with the plan's gains, or (outside
- * the box, no feasible plan) the paper's reference with the gains as given */
-static void ss_plan_sheet(sheetsteer_controller *ctl, const double start[3])
+/* the sheet that starts at start, elapsed [s] after its first step (its target x already
+ * moved on: p.fixed[SS_P_X_TARGET]): its plan, ending on that schedule, tracked with the
+ * plan's gains, or (outside the box, no feasible plan) the paper's reference with the
+ * gains as given */
+static void ss_plan_sheet(sheetsteer_controller *ctl, const double start[3], double elapsed)
 {
     double t_plan = 0.0, worst = 0.0;
     int i, planned;
     ctl->plan_status = SHEETSTEER_PLAN_NONE;
     ctl->plan_t = NAN;
     if (!ctl->plan_on_board) return;
-    ctl->plan_status = ss_onboard_plan(start, ctl->plan_u, ctl->plan_jac, ctl->plan_table,
-                                       &t_plan, &worst);
+    ctl->plan_status = ss_onboard_plan(start, ctl->p.fixed[SS_P_X_TARGET], elapsed,
+                                       ctl->plan_u, ctl->plan_jac, ctl->plan_table, &t_plan,
+                                       &worst);
     planned = ctl->plan_status == SHEETSTEER_PLAN_PLANNED;
     for (i = 0; i < SS_PLAN_N_GAINS; ++i) {
         ctl->p.fixed[ss_plan_gain_index[i]] =
@@ -132,9 +135,10 @@ static void ss_plan_init(sheetsteer_controller *ctl, const sheetsteer_params *pa
     ctl->plan_on_board = 0;
 }
 
-static void ss_plan_sheet(sheetsteer_controller *ctl, const double start[3])
+static void ss_plan_sheet(sheetsteer_controller *ctl, const double start[3], double elapsed)
 {
     (void)start;
+    (void)elapsed;
     ctl->plan_status = SHEETSTEER_PLAN_NONE;
     ctl->plan_t = NAN;
 }
@@ -239,7 +243,7 @@ static void ss_begin(sheetsteer_controller *ctl, double t, const double start[3]
     int i;
     ctl->p.fixed[SS_P_X_TARGET] = /* @@SCHEDULE_TARGET@@ */(ctl->x_target,
         ctl->rp[SS_RP_SPEED], elapsed);
-    ss_plan_sheet(ctl, start); /* ref_kind 2: this sheet's plan, or the paper's reference */
+    ss_plan_sheet(ctl, start, elapsed); /* ref_kind 2: this sheet's plan, or the paper's */
     f = /* @@SHEET_REFERENCE@@ */(start[0], start[1], start[2], &ctl->p, ctl->rp);
 /* @@SHEET_FIELDS@@ */
     ss_restart(ctl);

@@ -37,9 +37,16 @@
  *       With ref_kind 2 (an export of reference "onboard": SHEETSTEER_PLAN_ON_BOARD 1)
  *       each sheet is planned here, from start, by the on-board planner (the plan
  *       library's tables in sheetsteer_plans.c, interpolated and shot onto the target,
- *       no allocation); the first step after init/reset plans from its measurement, and
- *       then takes the planning time too (call begin_sheet ahead to keep it out of the
- *       sample).  Outside the library's box, or where no feasible plan is found, the
+ *       no allocation); the first step after init/reset plans from its measurement (on
+ *       raw readings, from the estimate at the step that begins the sheet), and then
+ *       takes the planning time too (call begin_sheet ahead to keep it out of the
+ *       sample).  On the fly the plan ends on the sheet's own schedule: a sheet begun
+ *       elapsed seconds after its first step is planned for the target x moved on
+ *       (above), in the library's frame (its start shifted back by
+ *       process_speed_mm_s elapsed, the plan's x shifted forward by as much:
+ *       sheetsteer.nips.begin.plan_sheet), so that it ends at x_target_mm +
+ *       process_speed_mm_s (elapsed + T); a plan longer than the time left of the
+ *       export's window, t_end_s - elapsed, is SHEETSTEER_PLAN_WINDOW.  Outside the library's box, or where no feasible plan is found, the
  *       sheet tracks the paper's reference instead (the q1/q2 gains unscaled):
  *       sheetsteer_plan_status(&ctl) says which (SHEETSTEER_PLAN_PLANNED, or why not),
  *       sheetsteer_plan_duration(&ctl) the plan's T [s] (NAN on a fallback).  A plan
@@ -208,8 +215,8 @@ typedef struct {
  * PLANNED the sheet tracks its plan; else it tracks the paper's reference: OUTSIDE_BOX
  * the start lies outside the library's box, NO_NODE_PLAN a node of its grid cell has no
  * plan, NO_CONVERGENCE the shooting did not reach the target, LIMITS the plan would break
- * an actuator limit, OFF_SHEET it would carry a nip off the sheet
- * (sheetsteer.planning.onboard_kernel.OnboardStatus) */
+ * an actuator limit, OFF_SHEET it would carry a nip off the sheet, WINDOW (on the fly) it
+ * would end after the export's window (sheetsteer.planning.onboard_kernel.OnboardStatus) */
 /* @@PLAN_STATUS@@ */
 
 typedef struct {
@@ -290,10 +297,12 @@ const char *sheetsteer_mode_name(int mode);
 int sheetsteer_plan_status(const sheetsteer_controller *ctl);
 double sheetsteer_plan_duration(const sheetsteer_controller *ctl);
 #if SHEETSTEER_PLAN_ON_BOARD
-/* the planner (sheetsteer_plans.c): a SHEETSTEER_PLAN_* status; table, T and the largest
- * limit ratio valid when SHEETSTEER_PLAN_PLANNED */
-int ss_onboard_plan(const double start[3], double *u_work, double *jac, double *table,
-                    double *t_plan, double *worst);
+/* the planner (sheetsteer_plans.c), for a sheet from start whose schedule's target x at
+ * its own time 0 is x_target [mm], begun elapsed [s] after its first step: a
+ * SHEETSTEER_PLAN_* status; table, T and the largest limit ratio valid when
+ * SHEETSTEER_PLAN_PLANNED (sheetsteer.nips.begin.plan_sheet, translated) */
+int ss_onboard_plan(const double start[3], double x_target, double elapsed, double *u_work,
+                    double *jac, double *table, double *t_plan, double *worst);
 #endif
 
 #endif

@@ -4,9 +4,12 @@
  *
  * ss_onboard_library: the packed library of sheetsteer.planning.library, solved at export
  * time for the parameters hashed in SHEETSTEER_PLAN_LIBRARY_HASH (read-only, static).
- * The kernel is translated from sheetsteer.planning.onboard_kernel.onboard_plan: the
- * library blended at the start's grid cell, shot onto the target, timed at the tracked
- * limits, checked against the full limits and the sheet, tabulated.
+ * The kernel is translated from sheetsteer.nips.begin.plan_sheet: on the fly in the
+ * library's frame (the start shifted by the sheet's target x less the library's, the
+ * table shifted back), sheetsteer.planning.onboard_kernel.onboard_plan: the library
+ * blended at the start's grid cell, shot onto the target, timed at the tracked limits,
+ * checked against the full limits and the sheet, tabulated; a plan longer than the
+ * time left of the window is SHEETSTEER_PLAN_WINDOW.
  */
 #include "sheetsteer_controller.h"
 
@@ -20,15 +23,12 @@ static double ss_max(double a, double b) { return b > a ? b : a; }
 /* @@PROTOTYPES@@ */
 
 /* @@KERNELS@@ */
-int ss_onboard_plan(const double start[3], double *u_work, double *jac, double *table,
-                    double *t_plan, double *worst)
+int ss_onboard_plan(const double start[3], double x_target, double elapsed, double *u_work,
+                    double *jac, double *table, double *t_plan, double *worst)
 {
-    ss_v4 r = /* @@PLAN_KERNEL@@ */(ss_onboard_library, start[0], start[1], start[2], u_work,
-                                    jac, table);
-    int status = (int)r.v[0];
+    ss_v4 r = /* @@PLAN_KERNEL@@ */(ss_onboard_library, x_target, start[0], start[1], start[2],
+                                    ss_plan_budget_s - elapsed, u_work, jac, table);
     *t_plan = r.v[1];
     *worst = r.v[2];
-    if (status == SHEETSTEER_PLAN_PLANNED && !(*t_plan <= ss_plan_budget_s))
-        status = SHEETSTEER_PLAN_WINDOW;
-    return status;
+    return (int)r.v[0];
 }
