@@ -39,7 +39,7 @@ import math
 import numpy as np
 import pytest
 
-from fly_plan_support import build_fly_library, fly_onboard
+from fly_plan_support import build_fly_library, fly_onboard, integrate_table
 from sheetsteer import paper_scenario
 from sheetsteer.control.references import Reference, reference_fields
 from sheetsteer.engines import compiled_loop, python_loop
@@ -328,7 +328,8 @@ def test_on_the_fly_under_edges_the_plan_is_made_at_the_hand_over(fly_lib, monke
     begins, at the acquisition's hand-over t_h, from the estimate then: the plan starts at
     that estimate (1e-9 mm), and ends on the sheet's own schedule, computed by hand from
     the begin time: x = x_T + v (t_h + T), y = y_T, phi = phi_T (the shooting's 1e-7 mm,
-    1e-9 rad), with T the run's own.  The true start's plan (made before the run, at
+    1e-9 rad), with T the run's own; its inputs integrated by SciPy from the estimate end
+    there too (1e-5 mm, 1e-8 rad).  The true start's plan (made before the run, at
     t = 0) starts v t_h = 14 mm behind it.  The sheet then ends on its schedule (it ended
     14 mm behind it when it tracked the true start's plan from t_h)."""
     from sheetsteer.planning import library
@@ -353,6 +354,12 @@ def test_on_the_fly_under_edges_the_plan_is_made_at_the_hand_over(fly_lib, monke
     assert rows[-1, tab.COL_X] == pytest.approx(sc.x_target_mm + v * (t_h + T), abs=1e-6)
     assert rows[-1, tab.COL_Y] == pytest.approx(sc.y_target_mm, abs=1e-6)
     assert rows[-1, tab.COL_PHI] == pytest.approx(0.0, abs=1e-8)
+    # its inputs, integrated by SciPy from the estimate, end the sheet there too (the
+    # library's frame carried 14 mm exactly; a shift of x alone missed y by s phi0 = 0.17 mm here)
+    m = sc.mechanism
+    x, y, f = integrate_table(rows, T, *view, m.r_mm, m.b_mm)
+    assert x == pytest.approx(sc.x_target_mm + v * (t_h + T), abs=1e-5)
+    assert abs(y - sc.y_target_mm) < 1e-5 and abs(f) < 1e-8
     true = plan_onboard(sc, fly_lib)
     assert true.table[tab.HEADER + tab.COL_X] == sc.x0_mm
     assert view[0] - sc.x0_mm == pytest.approx(v * t_h, abs=0.05)

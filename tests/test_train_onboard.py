@@ -11,10 +11,9 @@ import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
+from fly_plan_support import integrate_table
 from sheetsteer.control import plan_reference as tab
-from sheetsteer.model import _generated as gen
 from sheetsteer.planning import library
 from sheetsteer.planning.onboard import plan_onboard
 from sheetsteer.planning.onboard_kernel import OnboardStatus
@@ -153,25 +152,12 @@ def test_each_sheet_is_planned_as_alone_from_the_nominal_library(train, lib):
         assert abs(rows[-1, tab.COL_PHI]) < 1e-8
 
 
-def _integrate(rows, T, x0, y0, phi0, r, b):
-    """The sheet's pose under the table's wheel speeds and steering (linear in a cell,
-    as the held inputs make them), by SciPy's RK45: independent of the kernel's RK4."""
-    t = np.linspace(0.0, T, len(rows))
-    cols = [tab.COL_WHEEL, tab.COL_WHEEL + 2, tab.COL_STEER, tab.COL_STEER + 2]
-
-    def f(tt, z):
-        w1, w2, s1, s2 = (np.interp(tt, t, rows[:, c]) for c in cols)
-        return gen.sheet_twist(z[0], z[1], z[2], w1, w2, s1, s2, r, b)
-
-    sol = solve_ivp(f, (0.0, T), [x0, y0, phi0], rtol=1e-11, atol=1e-11, max_step=T / 600)
-    return sol.y[:, -1]
-
-
-def test_the_shifted_plan_is_the_library_frames_and_within_its_stated_drift(train, lib):
-    """The kinematics integrated independently: from the start moved into the library's
-    frame (x0 - s) the table's inputs end on the library's target (the plan is exact
-    there); from the sheet's true start they miss the lateral target by -s phi0 (the
-    omega x term of the lateral rate: the drift the Library.check docstring states)."""
+def test_the_shifted_plan_ends_on_the_sheets_own_target_from_its_true_start(train, lib):
+    """The kinematics integrated independently: from the sheet's true start the table's
+    inputs end on the sheet's own target (x_target + v T, y = phi = 0: the plan is carried
+    from the library's frame exactly, nips.begin.plan_sheet); from the start shifted
+    along x alone (x0 - s, the former frame shift) they miss the lateral target by
+    +s phi0 (the omega x term of the lateral rate), which the exact frame removes."""
     _, _, base = train
     sc = _sheet(base, 6)  # timing error 0.33 mm: the largest shift of the 20
     s = lib.frame_shift_mm(sc)
@@ -180,13 +166,12 @@ def test_the_shifted_plan_is_the_library_frames_and_within_its_stated_drift(trai
     rows = _rows(out.table)
     m = sc.mechanism
     phi0 = math.radians(sc.phi0_deg)
-    x, y, f = _integrate(rows, out.T_s, sc.x0_mm - s, sc.y0_mm, phi0, m.r_mm, m.b_mm)
-    assert x == pytest.approx(lib.fingerprint["x_target_mm"] + V * out.T_s, abs=1e-5)
+    x, y, f = integrate_table(rows, out.T_s, sc.x0_mm, sc.y0_mm, phi0, m.r_mm, m.b_mm)
+    assert x == pytest.approx(sc.x_target_mm + V * out.T_s, abs=1e-5)
     assert abs(y) < 1e-5 and abs(f) < 1e-8
-    x, y, f = _integrate(rows, out.T_s, sc.x0_mm, sc.y0_mm, phi0, m.r_mm, m.b_mm)
-    # the skew turns from phi0 to 0 with the nips' line s off: y misses by s (0 - phi0)
+    x, y, f = integrate_table(rows, out.T_s, sc.x0_mm - s, sc.y0_mm, phi0, m.r_mm, m.b_mm)
     assert abs(s * phi0) > 1e-4
-    assert y == pytest.approx(-s * phi0, rel=1e-3)
+    assert y == pytest.approx(s * phi0, rel=1e-3)
     assert abs(f) < 1e-8  # the skew rate does not depend on x
 
 

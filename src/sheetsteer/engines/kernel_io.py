@@ -284,8 +284,8 @@ def sheet_params(pb) -> tuple[np.ndarray, SheetPlan]:
     planned inside the loop at its begin, as the C library plans it, from the controller's
     view then (its first sample's, or on the fly under edge sensing the estimate at the
     acquisition's hand-over), by the same kernel
-    (:func:`sheetsteer.nips.begin.plan_at_begin`, with
-    :func:`~sheetsteer.planning.onboard.plan_onboard`'s frame shift); the run starts from
+    (:func:`sheetsteer.nips.begin.plan_at_begin`: on the fly in the library's frame, as
+    :func:`~sheetsteer.planning.onboard.plan_onboard` plans); the run starts from
     the paper's packing (the problem planned from the true start), with room for the
     largest table, and :func:`plan_summary` gives the plan's summary entries after the run.
     Without it the plan is off (and its arrays are placeholders).

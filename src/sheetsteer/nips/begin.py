@@ -53,9 +53,10 @@ for a sheet begun at its first sample, the target stays exactly as it was.
 With ``reference = "onboard"`` the sheet is planned at its begin from the same view,
 by the C and by the loops alike (:func:`plan_at_begin` inside the loop, with the C's
 :func:`plan_sheet`): for its own target, so that on the fly a sheet begun ``elapsed``
-after its first sample is planned in the library's frame shifted by v elapsed
-(:func:`sheetsteer.planning.onboard.plan_onboard`'s frame shift) and its plan ends on
-x_T + v (elapsed + T), its schedule; a plan that would end after the window (the time
+after its first sample is planned in the library's frame v elapsed away (exactly: the
+plan of a material point of the sheet, carried back, as
+:func:`sheetsteer.planning.onboard.plan_onboard` plans a train's sheet) and its plan ends
+on x_T + v (elapsed + T), its schedule; a plan that would end after the window (the time
 budget less ``elapsed``) is not tracked (``WINDOW``).
 
 With ideal sensing and no noise at a start the 0.5 um quantum leaves as it is, and under
@@ -159,29 +160,55 @@ def plan_sheet(lib, x_target, x0, y0, phi0, budget, U, jac, table):
     [mm] (:func:`schedule_target`: a sheet begun after its first sample, or a train's sheet,
     has another than the library's ``lib[LibField.X_TARGET]``).
 
-    The frame shift of :func:`sheetsteer.planning.onboard.plan_onboard`: on the fly the
-    start is planned in the library's frame, shifted by -s with s = ``x_target`` less the
-    library's target x (0 rest to rest, where the target is the library's), by
-    :func:`~sheetsteer.planning.onboard_kernel.onboard_plan`, and the table's x column
-    shifted back by +s, so that the plan ends on x_target + v T.  The shifted path is the
-    library frame's kinematics (see :meth:`Library.check
-    <sheetsteer.planning.library.Library.check>`: the lateral rate's omega x term misses by
-    about s times the skew change, which the tracking law takes up).  A plan longer than
+    On the fly the sheet is planned in the library's frame, s = ``x_target`` less the
+    library's target x away (0 rest to rest, where the target is the library's), exactly:
+    the sheet's kinematics are a rigid body's velocity field (the lateral rate carries
+    omega x, the longitudinal -omega y), so the same inputs move every material point of
+    the sheet, and the library's problem is the sheet's for the material point Q that
+    sits where the library's target does when the sheet is on its own, Q = P - s (cos,
+    sin)(phi - phi_T) for the sheet's reference point P.  The planner
+    (:func:`~sheetsteer.planning.onboard_kernel.onboard_plan`) plans Q from its start,
+    and the table is carried back to P: x += s cos(phi - phi_T), y += s sin(phi - phi_T),
+    their slopes and curvatures by the chain rule (the steering and wheel columns are
+    the inputs, unchanged).  The plan starts at (x0, y0) and its inputs end the sheet on
+    x_target + v T, y_T, phi_T, as they end Q on the library's target (a shift of the x
+    start alone, as before, missed the lateral target by about s (phi_T - phi0): 0.49 mm
+    for a sheet begun at the hand-over, 14 mm on, at 2 deg).  The planner's checks are
+    made on Q's plan: the limits on the inputs (the same), the sheet under the nips on a
+    sheet s mm off along x (a margin of s on the sheet's length, 14 mm of some 300 on the
+    fly).  A plan longer than
     ``budget`` [s] (the sheet's time left: inf rest to rest) is ``WINDOW``.
 
-    ``U``, ``jac``, ``table``: onboard_plan's work arrays, ``table`` receiving the shifted
+    ``U``, ``jac``, ``table``: onboard_plan's work arrays, ``table`` receiving the sheet's
     reference table (valid when PLANNED).  Returns onboard_plan's (status, T [s], worst,
     shots), the status WINDOW for a plan that does not fit.
     """
     shift = 0.0
     if lib[LibField.SPEED] > 0.0:
         shift = x_target - lib[LibField.X_TARGET]
-    status, T, worst, shots = onboard_plan(lib, x0 - shift, y0, phi0, U, jac, table)
+    pt = lib[LibField.PHI_TARGET]
+    qx = x0 - shift * math.cos(phi0 - pt)
+    qy = y0 - shift * math.sin(phi0 - pt)
+    status, T, worst, shots = onboard_plan(lib, qx, qy, phi0, U, jac, table)
     if status == _PLANNED and not T <= budget:
         return _WINDOW, 0.0, worst, shots
     if status == _PLANNED and shift != 0.0:
         for i in range(int(table[0])):
-            table[tab.HEADER + i * tab.N_COLS + tab.COL_X] += shift
+            r = tab.HEADER + i * tab.N_COLS
+            f = table[r + tab.COL_PHI] - pt
+            w = table[r + tab.COL_PHI + 1]
+            am = table[r + tab.COL_PHI + 2]
+            ap = table[r + tab.COL_PHI + 3]
+            c = shift * math.cos(f)
+            sn = shift * math.sin(f)
+            table[r + tab.COL_X] += c
+            table[r + tab.COL_X + 1] -= sn * w
+            table[r + tab.COL_X + 2] -= c * w * w + sn * am
+            table[r + tab.COL_X + 3] -= c * w * w + sn * ap
+            table[r + tab.COL_Y] += sn
+            table[r + tab.COL_Y + 1] += c * w
+            table[r + tab.COL_Y + 2] += c * am - sn * w * w
+            table[r + tab.COL_Y + 3] += c * ap - sn * w * w
     return status, T, worst, shots
 
 

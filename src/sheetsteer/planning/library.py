@@ -244,17 +244,17 @@ class Library:
 
         * ``x_target_mm``, the frame.  On the fly the library's axes are offsets
           from the target on the schedule, and a scenario whose target lies s mm
-          from the library's is planned in the library's frame: from its start
-          shifted by -s, the table shifted back by +s (:meth:`frame_shift_mm`,
-          :func:`shift_table`, done by
-          :func:`sheetsteer.planning.onboard.plan_onboard`).  This is what the
-          exported C controller does for every sheet (its start carries the
-          timing error x0 - x_target of the one exported target).  The shifted
-          plan ends exactly on the scenario's own target; its path is the
-          kinematics' with the nips' line s mm off (the sheet's lateral rate
-          has a term omega x: on the true kinematics the plan's inputs miss the
-          lateral target by s times the skew change, -s phi0, which the
-          tracking law takes up).  A shift beyond the box's reach
+          from the library's is planned in the library's frame: the kinematics are
+          a rigid body's velocity field, so the library's problem is the sheet's for
+          the material point s (cos, sin)(phi - phi_T) behind the reference point,
+          whose plan is carried back to the reference point exactly
+          (:func:`sheetsteer.nips.begin.plan_sheet`, done by
+          :func:`sheetsteer.planning.onboard.plan_onboard`, by the sampled loops and
+          the exported C at each sheet's begin).  The plan starts at the scenario's
+          start and its inputs end the sheet on its own target.  This is what the
+          exported C controller does for every sheet (its start carries the timing
+          error x0 - x_target of the one exported target, and a sheet begun late
+          a target moved on).  A shift of a train's target beyond the box's reach
           (:attr:`x_reach_mm`) is a fallback (``OUTSIDE_BOX``), not an error.
         * ``t_max_s``, the time budget ``t_end_s``.  On the fly the plans
           minimize the travel v T, i.e. their duration, under T <= budget, so a
@@ -286,19 +286,6 @@ class Library:
         :meth:`check` requires the same target); see :meth:`check`."""
         return float(sc.x_target_mm - self.fingerprint["x_target_mm"]) if self.on_the_fly \
             else 0.0
-
-
-def shift_table(table: np.ndarray, shift_mm: float) -> np.ndarray:
-    """A reference table (:mod:`sheetsteer.control.plan_reference`) moved ``shift_mm``
-    along x: every knot's x value plus the shift (a copy; slopes, curvatures, steering
-    and wheel columns unchanged)."""
-    from sheetsteer.control import plan_reference as tab
-
-    out = np.array(table, dtype=float)
-    if shift_mm != 0.0:
-        n = int(out[0])
-        out[tab.HEADER + tab.COL_X:tab.HEADER + n * tab.N_COLS:tab.N_COLS] += shift_mm
-    return out
 
 
 def pack(sc: Scenario, box: Box, ok_mask: np.ndarray, T: np.ndarray, U: np.ndarray) -> np.ndarray:

@@ -16,13 +16,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sheetsteer.nips.begin import plan_sheet
 from sheetsteer.planning import library as libmod
 from sheetsteer.planning.onboard_kernel import OnboardStatus, onboard_plan, table_size
 from sheetsteer.scenario import Scenario
 
 _JIT = None
+_SHEET_JIT = None
 #: the sources the compiled planner is built from (its numba cache is dropped when one changes)
-KERNEL_SOURCES = ("planning/onboard.py", "planning/onboard_kernel.py",
+KERNEL_SOURCES = ("planning/onboard.py", "planning/onboard_kernel.py", "nips/begin.py",
                   "control/plan_reference.py", "model/_generated.py")
 
 
@@ -30,16 +32,34 @@ def _entry(lib, x0, y0, phi0, U, jac, table):
     return onboard_plan(lib, x0, y0, phi0, U, jac, table)
 
 
+def _sheet_entry(lib, x_target, x0, y0, phi0, U, jac, table):
+    return plan_sheet(lib, x_target, x0, y0, phi0, math.inf, U, jac, table)
+
+
+def _compiled(fn):
+    from sheetsteer.jit import Jit, drop_stale_cache
+
+    # numba watches only this file; the kernels are built from these
+    drop_stale_cache("onboard", KERNEL_SOURCES, folder="planning")
+    return Jit()(fn)
+
+
 def kernel():
     """The compiled planner ``(lib, x0, y0, phi0, U, jac, table) -> (status, T, worst, shots)``."""
     global _JIT
     if _JIT is None:
-        from sheetsteer.jit import Jit, drop_stale_cache
-
-        # numba watches only this file; the kernel is built from these
-        drop_stale_cache("onboard", KERNEL_SOURCES, folder="planning")
-        _JIT = Jit()(_entry)
+        _JIT = _compiled(_entry)
     return _JIT
+
+
+def sheet_kernel():
+    """The compiled planner of a sheet in the library's frame, ``(lib, x_target, x0, y0, phi0,
+    U, jac, table) -> (status, T, worst, shots)``: :func:`sheetsteer.nips.begin.plan_sheet`
+    with no time budget (what :func:`plan_onboard` runs)."""
+    global _SHEET_JIT
+    if _SHEET_JIT is None:
+        _SHEET_JIT = _compiled(_sheet_entry)
+    return _SHEET_JIT
 
 
 @dataclass(frozen=True)
@@ -106,10 +126,11 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
         The pose the controller sees at the start.
 
     On the fly ``lib`` may have been built for another target x (a train's
-    nominal sheet, :meth:`Library.check`): the start is planned in the
-    library's frame, shifted by -s (s = :meth:`Library.frame_shift_mm`), and
-    the table shifted back by +s (:func:`~sheetsteer.planning.library.shift_table`),
-    so that it ends on the scenario's own target; a shift beyond the box's
+    nominal sheet, :meth:`Library.check`): the sheet is planned in the
+    library's frame, s = :meth:`Library.frame_shift_mm` away, and the table
+    carried back (:func:`sheetsteer.nips.begin.plan_sheet`, the kernel the
+    sampled loops and the C run at a sheet's begin), so that it starts at the
+    start and ends on the scenario's own target; a shift beyond the box's
     reach is ``OUTSIDE_BOX``.  On the fly a plan longer than the scenario's
     ``t_end_s`` (its time budget: on a train, the sheet's own window) is not
     tracked: ``WINDOW`` (the exported C refuses a plan longer than the export's
@@ -132,12 +153,12 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     if abs(shift) > lib.x_reach_mm:
         return OnboardResult(OnboardStatus.OUTSIDE_BOX, None, math.nan, 0.0, 0, 0.0,
                              lib.hash, lib)
-    start = (start[0] - shift, start[1], start[2])
     n = libmod.N_INTERVALS
     U, jac = np.zeros(4 * n), np.zeros(9)
     table = np.zeros(table_size(n, libmod.PER_INTERVAL))
-    fn = kernel()
-    args = (lib.packed, float(start[0]), float(start[1]), float(start[2]), U, jac, table)
+    fn = sheet_kernel()
+    args = (lib.packed, float(sc.x_target_mm), float(start[0]), float(start[1]),
+            float(start[2]), U, jac, table)
     if not getattr(fn, "signatures", True):  # compile (or load) first: not the planner's time
         fn(*args)
     t0 = time.perf_counter()
@@ -150,10 +171,9 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     n_knots = int(table[0]) if planned else 0
     from sheetsteer.control import plan_reference as tab
 
-    out = libmod.shift_table(table[:tab.HEADER + n_knots * tab.N_COLS], shift) if planned \
-        else None
+    out = table[:tab.HEADER + n_knots * tab.N_COLS].copy() if planned else None
     return OnboardResult(st, out, float(T) if planned else math.nan, float(worst), int(shots),
                          wall, lib.hash, lib)
 
 
-__all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard"]
+__all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard", "sheet_kernel"]

@@ -193,11 +193,9 @@ def sheet_row(base: dict[str, Any], train: TrainParams, sheet_length_mm: float, 
         row.update(own_failure="invalid", message=str(exc))
         return row
     ready_state, x_end, run, onboard = run_window(sc, onboard_library)
-    if onboard is not None:  # the plan the run made at the sheet's begin (sampled loops)
-        row.update(onboard_status=run.extras.get("onboard_status",
-                                                 onboard.status.name.lower()),
-                   onboard_T_s=run.extras.get("onboard_T_s",
-                                              onboard.T_s if onboard.planned else None))
+    if onboard is not None:
+        row.update(onboard_status=onboard.status.name.lower(),
+                   onboard_T_s=onboard.T_s if onboard.planned else None)
     status = run.termination
     row["status"] = "ok" if status is TerminationCause.END_OF_TIME else status.value
     row.update(lateral_error_mm=float(x_end[S.Y]), skew_error_deg=math.degrees(x_end[S.PHI]),
@@ -287,13 +285,14 @@ def warmup(onboard_library: Any = None) -> float:
     _worker_warmup(sampled=True)
     compiled_return()(np.zeros(13), 0.0, 0.0, 1.0, 1.0, (1.0,) * 6, 1e-3, 1, 1, 1.0, 1.0)
     if onboard_library is not None:
-        from sheetsteer.planning.onboard import kernel
+        from sheetsteer.planning.onboard import sheet_kernel
         from sheetsteer.planning.onboard_kernel import LibField, table_size
 
         lib = onboard_library.packed
         n, m = int(lib[LibField.N]), int(lib[LibField.M])
         # a start far outside the box: the planner's load, not a plan
-        kernel()(lib, 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9), np.zeros(table_size(n, m)))
+        sheet_kernel()(lib, lib[LibField.X_TARGET], 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9),
+                       np.zeros(table_size(n, m)))
     return time.perf_counter() - t0
 
 

@@ -42,11 +42,11 @@
  *       takes the planning time too (call begin_sheet ahead to keep it out of the
  *       sample).  On the fly the plan ends on the sheet's own schedule: a sheet begun
  *       elapsed seconds after its first step is planned for the target x moved on
- *       (above), in the library's frame (its start shifted back by
- *       process_speed_mm_s elapsed, the plan's x shifted forward by as much:
- *       sheetsteer.nips.begin.plan_sheet), so that it ends at x_target_mm +
- *       process_speed_mm_s (elapsed + T); a plan longer than the time left of the
- *       export's window, t_end_s - elapsed, is SHEETSTEER_PLAN_WINDOW.  Outside the library's box, or where no feasible plan is found, the
+ *       (above), in the library's frame, exactly (the plan of the sheet's material point
+ *       s = process_speed_mm_s elapsed behind its reference point, carried back to it:
+ *       sheetsteer.nips.begin.plan_sheet), so that it starts at start and ends at
+ *       x_target_mm + process_speed_mm_s (elapsed + T); a plan longer than the time
+ *       left of the export's window, t_end_s - elapsed, is SHEETSTEER_PLAN_WINDOW.  Outside the library's box, or where no feasible plan is found, the
  *       sheet tracks the paper's reference instead (the q1/q2 gains unscaled):
  *       sheetsteer_plan_status(&ctl) says which (SHEETSTEER_PLAN_PLANNED, or why not),
  *       sheetsteer_plan_duration(&ctl) the plan's T [s] (NAN on a fallback).  A plan

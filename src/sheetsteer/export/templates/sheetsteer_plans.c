@@ -5,8 +5,9 @@
  * ss_onboard_library: the packed library of sheetsteer.planning.library, solved at export
  * time for the parameters hashed in SHEETSTEER_PLAN_LIBRARY_HASH (read-only, static).
  * The kernel is translated from sheetsteer.nips.begin.plan_sheet: on the fly in the
- * library's frame (the start shifted by the sheet's target x less the library's, the
- * table shifted back), sheetsteer.planning.onboard_kernel.onboard_plan: the library
+ * library's frame (the sheet's material point s = its target x less the library's behind
+ * its reference point planned, the table carried back to the reference point),
+ * sheetsteer.planning.onboard_kernel.onboard_plan: the library
  * blended at the start's grid cell, shot onto the target, timed at the tracked limits,
  * checked against the full limits and the sheet, tabulated; a plan longer than the
  * time left of the window is SHEETSTEER_PLAN_WINDOW.
