@@ -2,8 +2,8 @@
 
 The one rule the C library (``sheetsteer_begin_sheet``, or the step after
 ``sheetsteer_init`` / ``sheetsteer_reset`` that begins the sheet: :mod:`sheetsteer.export.c`
-translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over` and
-:func:`sheetsteer.nips.board.wait_command`) and the sampled loops
+translates :func:`sheet_reference`, :func:`schedule_target`, :func:`awaits_hand_over`,
+:func:`plan_sheet` and :func:`sheetsteer.nips.board.wait_command`) and the sampled loops
 (:mod:`sheetsteer.engines.python_loop`, :mod:`sheetsteer.engines.compiled_loop`:
 :func:`begin_sheet`) run, so that a simulated sheet begins as a board begins it: from
 what the controller sees, not from the scenario's true start.
@@ -15,6 +15,9 @@ what the controller sees, not from the scenario's true start.
 * :func:`schedule_target`: the target x of a sheet begun after its first sample;
 * :func:`begin_sheet`: both written into a packed vector, in place: ``P.REF`` (the target
   x), the slots ``P.REF + 3 .. P.REF + 10`` (:data:`SHEET_SLOTS`) and ``P.T_LATERAL_DONE``;
+* :func:`plan_sheet`, :func:`plan_at_begin`: with ``reference = "onboard"`` the sheet's
+  plan from its view at the begin, written into the packed vector before
+  :func:`begin_sheet`;
 * :func:`awaits_hand_over`: whether a sheet under ``sensing = "edges"`` may not begin yet;
 * :func:`acquiring`: whether the acquisition still lacks the pose.
 
@@ -47,11 +50,14 @@ target x moves on to x_T + v elapsed (:func:`schedule_target`), so that its refe
 the original schedule x_T + v t and its timing correction dx the lead on it; at rest, and
 for a sheet begun at its first sample, the target stays exactly as it was.
 
-With ``reference = "onboard"`` the sheet is planned from the same view (the C at its
-begin; the loops before the run, from the same seeded first view:
-:func:`sheetsteer.engines.kernel_io.sheet_params`), except where it begins after its first
-sample: on the fly under edge sensing the loops still track the true start's plan, and
-the C plans at the hand-over for the schedule's time 0 (both left to do).
+With ``reference = "onboard"`` the sheet is planned at its begin from the same view,
+by the C and by the loops alike (:func:`plan_at_begin` inside the loop, with the C's
+:func:`plan_sheet`): for its own target, so that on the fly a sheet begun ``elapsed``
+after its first sample is planned in the library's frame v elapsed away (exactly: the
+plan of a material point of the sheet, carried back, as
+:func:`sheetsteer.planning.onboard.plan_onboard` plans a train's sheet) and its plan ends
+on x_T + v (elapsed + T), its schedule; a plan that would end after the window (the time
+budget less ``elapsed``) is not tracked (``WINDOW``).
 
 With ideal sensing and no noise at a start the 0.5 um quantum leaves as it is, and under
 edge sensing wherever the acquisition hands over at the first sample, nothing changes: the
@@ -64,13 +70,21 @@ from __future__ import annotations
 
 import math
 
+from sheetsteer.control import plan_reference as tab
 from sheetsteer.control.references import RP_SPEED, reference_fields
 from sheetsteer.estimation.acquisition import A_ON
 from sheetsteer.jit import jitable
 from sheetsteer.nips.automaton import REF_KIND, REF_TABLE, P, plan_lateral_done
+from sheetsteer.planning.onboard_kernel import LibField, OnboardStatus, onboard_plan
 
 #: header index of the plan's end t_end (:mod:`sheetsteer.control.plan_reference`)
 PLAN_T_END = 2
+_PLANNED = float(OnboardStatus.PLANNED)
+_WINDOW = float(OnboardStatus.WINDOW)
+#: the slots of a sheet's plan record (:func:`plan_at_begin`): status, T, worst, shots, begin
+PLAN_STATUS, PLAN_T, PLAN_WORST, PLAN_SHOTS, PLAN_BEGIN = range(5)
+#: its length
+N_PLAN_OUT = 5
 #: the packed slots :func:`begin_sheet` writes, in :func:`sheet_reference`'s order (dy,
 #: dphi, amplitude, omega, phase, travel, t_lateral_done, speed, dx): the reference's
 #: coefficients after the target (:meth:`Reference.packed
@@ -139,6 +153,104 @@ def begin_sheet(p, rp, x0, y0, phi0, elapsed=0.0):
     return True
 
 
+@jitable(refcount=False)
+def plan_sheet(lib, x_target, x0, y0, phi0, budget, U, jac, table):
+    """The on-board plan of a sheet that starts at (x0, y0, phi0) [mm, mm, rad] and ends on
+    its own target: on the fly the schedule's target x at the sheet's time 0 is ``x_target``
+    [mm] (:func:`schedule_target`: a sheet begun after its first sample, or a train's sheet,
+    has another than the library's ``lib[LibField.X_TARGET]``).
+
+    On the fly the sheet is planned in the library's frame, s = ``x_target`` less the
+    library's target x away (0 rest to rest, where the target is the library's), exactly:
+    the sheet's kinematics are a rigid body's velocity field (the lateral rate carries
+    omega x, the longitudinal -omega y), so the same inputs move every material point of
+    the sheet, and the library's problem is the sheet's for the material point Q that
+    sits where the library's target does when the sheet is on its own, Q = P - s (cos,
+    sin)(phi - phi_T) for the sheet's reference point P.  The planner
+    (:func:`~sheetsteer.planning.onboard_kernel.onboard_plan`) plans Q from its start,
+    and the table is carried back to P: x += s cos(phi - phi_T), y += s sin(phi - phi_T),
+    their slopes and curvatures by the chain rule (the steering and wheel columns are
+    the inputs, unchanged).  The plan starts at (x0, y0) and its inputs end the sheet on
+    x_target + v T, y_T, phi_T, as they end Q on the library's target (a shift of the x
+    start alone, as before, missed the lateral target by about s (phi_T - phi0): 0.49 mm
+    for a sheet begun at the hand-over, 14 mm on, at 2 deg).  The planner's checks are
+    made on Q's plan: the limits on the inputs (the same), the sheet under the nips on a
+    sheet s mm off along x (a margin of s on the sheet's length, 14 mm of some 300 on the
+    fly).  A plan longer than
+    ``budget`` [s] (the sheet's time left: inf rest to rest) is ``WINDOW``.
+
+    ``U``, ``jac``, ``table``: onboard_plan's work arrays, ``table`` receiving the sheet's
+    reference table (valid when PLANNED).  Returns onboard_plan's (status, T [s], worst,
+    shots), the status WINDOW for a plan that does not fit.
+    """
+    shift = 0.0
+    if lib[LibField.SPEED] > 0.0:
+        shift = x_target - lib[LibField.X_TARGET]
+    pt = lib[LibField.PHI_TARGET]
+    qx = x0 - shift * math.cos(phi0 - pt)
+    qy = y0 - shift * math.sin(phi0 - pt)
+    status, T, worst, shots = onboard_plan(lib, qx, qy, phi0, U, jac, table)
+    if status == _PLANNED and not T <= budget:
+        return _WINDOW, 0.0, worst, shots
+    if status == _PLANNED and shift != 0.0:
+        for i in range(int(table[0])):
+            r = tab.HEADER + i * tab.N_COLS
+            f = table[r + tab.COL_PHI] - pt
+            w = table[r + tab.COL_PHI + 1]
+            am = table[r + tab.COL_PHI + 2]
+            ap = table[r + tab.COL_PHI + 3]
+            c = shift * math.cos(f)
+            sn = shift * math.sin(f)
+            table[r + tab.COL_X] += c
+            table[r + tab.COL_X + 1] -= sn * w
+            table[r + tab.COL_X + 2] -= c * w * w + sn * am
+            table[r + tab.COL_X + 3] -= c * w * w + sn * ap
+            table[r + tab.COL_Y] += sn
+            table[r + tab.COL_Y + 1] += c * w
+            table[r + tab.COL_Y + 2] += c * am - sn * w * w
+            table[r + tab.COL_Y + 3] += c * ap - sn * w * w
+    return status, T, worst, shots
+
+
+@jitable(refcount=False)
+def plan_at_begin(p, rp, x0, y0, phi0, elapsed, on, lib, fixed, budget, U, jac, table, out):
+    """Plan a sheet at its begin, ``elapsed`` [s] after its first sample, from the
+    controller's view (x0, y0, phi0) [mm, mm, rad], as the C library's begin plans it
+    (``reference = "onboard"``): :func:`plan_sheet` for the sheet's own target
+    (:func:`schedule_target` of ``p[P.REF]``, the schedule's x_T) within the time left,
+    ``budget`` - ``elapsed`` [s]; planned, the plan is written into ``p`` (float64 array,
+    in place): the planned packing's block before the table, ``fixed`` (the plan's gains,
+    reference kind and q2 steering gain: :func:`sheetsteer.problem.system_of` with a
+    table), then the table at ``REF_TABLE`` (``p`` has room for the largest); else ``p``
+    is left as it is (the paper's reference, its gains as packed).  Call it before
+    :func:`begin_sheet`, which then writes the sheet's fields (on a plan at rest its
+    t_lateral_done from the plan's end).
+
+    ``out`` (float64, :data:`N_PLAN_OUT`) receives the status, T [s], worst limit ratio,
+    shots and ``elapsed`` (:data:`PLAN_STATUS` ...).  With ``on`` False (no plan possible
+    for the scenario: its status already in ``out``) only ``elapsed`` is written.  Returns
+    True when planned.
+    """
+    out[PLAN_BEGIN] = elapsed
+    if not on:
+        return False
+    target = schedule_target(p[P.REF], rp[RP_SPEED], elapsed)
+    status, T, worst, shots = plan_sheet(lib, target, x0, y0, phi0, budget - elapsed, U,
+                                         jac, table)
+    out[PLAN_STATUS] = status
+    out[PLAN_T] = T
+    out[PLAN_WORST] = worst
+    out[PLAN_SHOTS] = shots
+    if status != _PLANNED:
+        return False
+    for i in range(REF_TABLE):
+        p[i] = fixed[i]
+    n = tab.HEADER + tab.N_COLS * int(table[0])
+    for i in range(n):
+        p[REF_TABLE + i] = table[i]
+    return True
+
+
 @jitable
 def awaits_hand_over(acq, speed):
     """True while a sheet under edge sensing may not begin yet: on the fly (process speed
@@ -158,6 +270,6 @@ def acquiring(acq):
     return acq[A_ON] > 0.0
 
 
-__all__ = ["PLAN_T_END", "SHEET_SLOTS", "acquiring", "awaits_hand_over", "begin_sheet",
-           "schedule_target",
-           "sheet_reference"]
+__all__ = ["N_PLAN_OUT", "PLAN_BEGIN", "PLAN_SHOTS", "PLAN_STATUS", "PLAN_T", "PLAN_T_END",
+           "PLAN_WORST", "SHEET_SLOTS", "acquiring", "awaits_hand_over", "begin_sheet",
+           "plan_at_begin", "plan_sheet", "schedule_target", "sheet_reference"]

@@ -285,13 +285,14 @@ def warmup(onboard_library: Any = None) -> float:
     _worker_warmup(sampled=True)
     compiled_return()(np.zeros(13), 0.0, 0.0, 1.0, 1.0, (1.0,) * 6, 1e-3, 1, 1, 1.0, 1.0)
     if onboard_library is not None:
-        from sheetsteer.planning.onboard import kernel
+        from sheetsteer.planning.onboard import sheet_kernel
         from sheetsteer.planning.onboard_kernel import LibField, table_size
 
         lib = onboard_library.packed
         n, m = int(lib[LibField.N]), int(lib[LibField.M])
         # a start far outside the box: the planner's load, not a plan
-        kernel()(lib, 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9), np.zeros(table_size(n, m)))
+        sheet_kernel()(lib, lib[LibField.X_TARGET], 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9),
+                       np.zeros(table_size(n, m)))
     return time.perf_counter() - t0
 
 
