@@ -268,8 +268,8 @@ def _blend_at(lib, q):
 
 def test_make_compatible_meets_the_nips_compatibility(lib, monkeypatch):
     """Between nodes the blend breaks delta = r (theta1' sin phi1 - theta2' sin phi2) = 0;
-    the moved steering meets it to the band at every boundary (checked with numpy's sums,
-    in mm/s at the blend's T), and the wheels' inputs and the rest at the end are kept.
+    the moved blend meets it to the band at every boundary (checked with numpy's sums,
+    in mm/s at the blend's T), and ends at rest with the steering straight.
     The small library's nodes lie close, so its blends miss by under 1 mm/s: the band is
     0.1 mm/s here (the Python kernel reads the module's constant)."""
     from sheetsteer.planning import onboard_kernel as ok
@@ -287,11 +287,62 @@ def test_make_compatible_meets_the_nips_compatibility(lib, monkeypatch):
     V = U.copy()
     ok.make_compatible(lib.packed, V, T)
     W1c, W2c, S1c, S2c = _boundaries(V)
-    np.testing.assert_array_equal(V.reshape(-1, 4)[:, :2], U.reshape(-1, 4)[:, :2])
     moved = r * (W1c * np.sin(S1c) - W2c * np.sin(S2c)) / T
     assert np.abs(moved[:-1]).max() <= band * (1.0 + 1e-6)
     assert abs(S1c[-1]) < 1e-12 and abs(S2c[-1]) < 1e-12  # back at zero at the end
+    scale = np.abs(W1).max()
+    assert abs(W1c[-1]) < 1e-12 * scale and abs(W2c[-1]) < 1e-12 * scale  # and at rest
     assert ok.compat_excess(lib.packed, V, T) <= 1e-6 * band * T / r
+
+
+def _synthetic_lib(n, accel, rate, r=10.0):
+    """A library header with what make_compatible reads (rest to rest, N intervals)."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    lib = np.zeros(ok.LIB_HEADER)
+    lib[ok.LibField.N], lib[ok.LibField.R] = n, r
+    lib[ok.LibField.WHEEL_ACCEL], lib[ok.LibField.STEER_RATE] = accel, rate
+    return lib
+
+
+def test_make_compatible_aligns_wheel_reversals():
+    """A hand-made incompatible profile: both nips steered alike (S1 = S2 = S, a ramp to
+    6 deg and back), the wheels equal but wheel 2 two intervals ahead, so that at each wheel's
+    reversal the other wheel still turns while sin S is far from 0.  Compatibility then
+    asks (delta = r (W1 sin S1 - W2 sin S2) = 0 with S1 = S2 != 0) for W1 = W2 there: the
+    two reversals at the same instant.  The moved profile meets the band at every boundary
+    and reverses both wheels within a quarter interval of each other, and its steering rates stay within
+    twice the profile's: moving the steering alone would have had to put the other nip's
+    steering through zero at the reversal, a rate of about S N (here over 10 times the
+    profile's)."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    n, T, r = 40, 0.1, 10.0
+    s = (np.arange(n) + 1.0) / n  # the boundaries in normalized time
+    S = np.radians(6.0) * np.sin(np.pi * s)  # 0 at the end
+    W = 6.0 * np.sin(2.0 * np.pi * s)  # one reversal mid-plan, at rest at the end
+    W2 = np.concatenate([W[2:], [0.0, 0.0]])  # two intervals ahead
+    U = np.zeros(4 * n)
+    for c, prof in enumerate((W, W2, S, S)):
+        U[c::4] = np.diff(np.concatenate([[0.0], prof])) * n
+    lib = _synthetic_lib(n, accel=4000.0, rate=math.radians(600.0), r=r)
+    delta = r * (W * np.sin(S) - W2 * np.sin(S)) / T
+    assert np.abs(delta).max() > 10.0 * ok.COMPATIBLE_BAND_MM_S
+    V = U.copy()
+    ok.make_compatible(lib, V, T)
+    W1c, W2c, S1c, S2c = _boundaries(V)
+    moved = r * (W1c * np.sin(S1c) - W2c * np.sin(S2c)) / T
+    assert np.abs(moved[:-1]).max() <= ok.COMPATIBLE_BAND_MM_S * (1.0 + 1e-6)
+    def reversal(w):  # the mid-plan zero crossing, linearly interpolated [intervals]
+        k = n // 4 + np.flatnonzero(np.diff(np.sign(w[n // 4:3 * n // 4])) != 0)
+        assert len(k) == 1
+        return k[0] + w[k[0]] / (w[k[0]] - w[k[0] + 1])
+
+    assert reversal(W) - reversal(W2) == pytest.approx(2.0, abs=1e-9)
+    assert abs(reversal(W1c) - reversal(W2c)) < 0.25
+    rate = np.abs(U.reshape(n, 4)[:, 2:]).max()
+    assert np.abs(V.reshape(n, 4)[:, 2:]).max() <= 2.0 * rate
+    assert np.radians(6.0) * n > 10.0 * rate
 
 
 def test_make_compatible_leaves_a_node_plan_alone(lib):

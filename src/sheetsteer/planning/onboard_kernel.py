@@ -287,6 +287,10 @@ def _store_knot(table, i, x, y, f, w1, w2, s1, s2):
 
 #: Newton steps of :func:`make_compatible`'s projection at each interval boundary
 COMPATIBLE_STEPS = 3
+#: how much cheaper a wheel move is than a steering move of the same relative size
+#: (:func:`make_compatible`): the time fit grows as the square root of an acceleration's
+#: excess over its limit, and linearly with a steering rate's
+COMPATIBLE_WHEEL_WEIGHT = 2.0
 #: the compatibility error |delta| [mm/s] a plan may keep (:func:`make_compatible`)
 COMPATIBLE_BAND_MM_S = 1.0
 #: the compatible plan is taken when its duration is at most this times the blend's.  In
@@ -327,35 +331,49 @@ def compat_excess(lib, U, T):
 
 @jitable(refcount=False)
 def make_compatible(lib, U, T):
-    """Rest to rest: the blended steering moved onto the nips' compatibility, in place.
+    """Rest to rest: the blend moved onto the nips' compatibility, in place.
 
     The sheet is rigid, so the two nips' lateral surface speeds must agree:
     delta = r (theta1_dot sin phi1 - theta2_dot sin phi2) = 0 (the model's
     ``constraint_error``).  Every node's plan meets it; a blend of them does not (up to
     10 mm/s over the core box): at a wheel's reversal the other nip's steering must pass
-    through zero, and in a blend the reversals and the zero crossings fall apart, so the
-    pose path asks for a lateral speed from a wheel at rest, which q1 follows only with
-    its steering saturated (the plan-end misses of tens of um).
+    through zero, or the other wheel reverse at the same instant, and in a blend the
+    reversals and the zero crossings fall apart, so the pose path asks for a lateral
+    speed from a wheel at rest, which q1 follows only with its steering saturated (the
+    plan-end misses of tens of um).
 
-    At each interval boundary the steering angles (S1, S2) are moved by Gauss-Newton
-    steps of least norm onto |W1 sin S1 - W2 sin S2| <= the band (``COMPATIBLE_BAND_MM_S``
-    at the duration ``T`` [s]; W the normalized wheel speeds, which rest to rest scale
-    with 1/T alike, so the condition does not depend on T otherwise), and the held
-    steering rates are rebuilt from the moved angles; the wheels' inputs and the ends
-    (at rest) are kept.  The moved steering may be faster than the blend's, so the time
-    fit may grow (:func:`onboard_plan` weighs that).  On the fly (the wheels' speed
-    v/r + W/T depends on T) nothing is done.
+    At each interval boundary the normalized wheel speeds and steering angles
+    (W1, W2, S1, S2) are moved by Gauss-Newton steps of least weighted norm onto
+    |W1 sin S1 - W2 sin S2| <= the band (``COMPATIBLE_BAND_MM_S`` at the duration ``T``
+    [s]; rest to rest W scales with 1/T for both wheels alike, so the condition does not
+    depend on T otherwise), and the held inputs (wheel accelerations, steering rates) are
+    rebuilt from the moved values; the ends (at rest, straight) are kept.  The weights
+    make a move cost what it adds to the inputs relative to their tracked limits: a
+    steering move dS changes the adjacent steering rates by dS N against the limit
+    rmax T, a wheel move dW the accelerations by dW N against amax T^2.  So near a
+    wheel's reversal (W small: moving the steering would need a spike in its rate) the
+    wheels move, aligning the two reversals, and where the steering is near zero it
+    moves.  (Moving the steering alone, as before, stretched some plans 5-10 times by
+    their rate spikes at the reversals.)  The moved inputs may still be faster than the
+    blend's, so the time fit may grow (:func:`onboard_plan` weighs that).  On the fly
+    (the wheels' speed v/r + W/T depends on T) nothing is done.
     """
     if lib[LibField.SPEED] > 0.0:
         return
     n = int(lib[LibField.N])
     band = COMPATIBLE_BAND_MM_S * T / lib[LibField.R]
+    ws = lib[LibField.STEER_RATE] * T / n  # a steering move's scale (its rate at the limit)
+    ww = COMPATIBLE_WHEEL_WEIGHT * lib[LibField.WHEEL_ACCEL] * T * T / n  # a wheel move's
+    ws2 = ws * ws
+    ww2 = ww * ww
     W1 = 0.0
     W2 = 0.0
     S1 = 0.0
     S2 = 0.0
     P1 = 0.0
     P2 = 0.0
+    Q1 = 0.0
+    Q2 = 0.0
     for k in range(n):
         W1 += U[4 * k] / n
         W2 += U[4 * k + 1] / n
@@ -363,20 +381,30 @@ def make_compatible(lib, U, T):
         S2 += U[4 * k + 3] / n
         c1 = S1
         c2 = S2
+        v1 = W1
+        v2 = W2
         if k < n - 1:
             for _ in range(COMPATIBLE_STEPS):
-                g = _compat_error(W1, W2, c1, c2)
+                g = _compat_error(v1, v2, c1, c2)
                 g = g - min(max(g, -band), band)
-                g1 = W1 * math.cos(c1)
-                g2 = -W2 * math.cos(c2)
-                nn = g1 * g1 + g2 * g2
+                g1 = v1 * math.cos(c1)
+                g2 = -v2 * math.cos(c2)
+                h1 = math.sin(c1)
+                h2 = -math.sin(c2)
+                nn = ws2 * (g1 * g1 + g2 * g2) + ww2 * (h1 * h1 + h2 * h2)
                 if nn > 0.0:
-                    c1 -= g * g1 / nn
-                    c2 -= g * g2 / nn
+                    c1 -= g * ws2 * g1 / nn
+                    c2 -= g * ws2 * g2 / nn
+                    v1 -= g * ww2 * h1 / nn
+                    v2 -= g * ww2 * h2 / nn
+        U[4 * k] = (v1 - Q1) * n
+        U[4 * k + 1] = (v2 - Q2) * n
         U[4 * k + 2] = (c1 - P1) * n
         U[4 * k + 3] = (c2 - P2) * n
         P1 = c1
         P2 = c2
+        Q1 = v1
+        Q2 = v2
 
 
 @jitable(refcount=False)
