@@ -312,9 +312,9 @@ def test_make_compatible_aligns_wheel_reversals():
     asks (delta = r (W1 sin S1 - W2 sin S2) = 0 with S1 = S2 != 0) for W1 = W2 there: the
     two reversals at the same instant.  The moved profile meets the band at every boundary
     and reverses both wheels within a quarter interval of each other, and its steering
-    rates stay within twice the profile's: moving the steering alone would have had to put the other nip's
-    steering through zero at the reversal, a rate of about S N (here over 10 times the
-    profile's)."""
+    rates stay within twice the profile's: moving the steering alone would have had to put
+    the other nip's steering through zero at the reversal, a rate of about S N (here over
+    10 times the profile's)."""
     from sheetsteer.planning import onboard_kernel as ok
 
     n, T, r = 40, 0.1, 10.0
