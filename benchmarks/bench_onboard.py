@@ -1,7 +1,7 @@
 """The on-board planner (reference = "onboard") against the Python per-pose plan ("optimal").
 
 Run: python benchmarks/bench_onboard.py [--n 200] [--fly-n 200] [--seed 2026] [--json FILE]
-     [--only core|fly]
+     [--only core|fly] [--worst K]
 
 Over a seeded sample of the core box (|x0| <= 20 mm, |y0| <= 10 mm, |phi0| <= 5 deg; n
 uniform poses plus the 8 corners) and of the on-the-fly box at 500 mm/s (timing +-0.5 mm,
@@ -17,6 +17,7 @@ sampled loop (limits applied, no noise) twice: tracking the Python plan (CasADi/
   per pose, the median and the worst over the poses (target 2 ms; the C figure later);
 * the static tables' size (target 2 MB);
 * the plan durations' ratio T_onboard / T_python, for reference;
+* the ``--worst`` poses of each box, one line each (the JSON has every pose's row);
 * the control: ``--nodes`` library nodes of the core box, where the two plans agree to the
   solver's tolerance, so that their spread of ratios is the sampled loop's own sensitivity.
 
@@ -121,6 +122,24 @@ def run_box(name: str, make, poses, k: int) -> dict:
     }
 
 
+def worst_rows(rows: list[dict], k: int) -> list[dict]:
+    """The k rows of the largest ratio (a run that never converges first; rows where the
+    Python plan has no convergence time, which have no ratio, left out)."""
+    rated = [r for r in rows if r["ratio"] is not None]
+    return sorted(rated, key=lambda r: -r["ratio"])[:k]
+
+
+def describe(row: dict) -> str:
+    """One line for a pose's row: pose, ratio, both runs' t_conv and plan T, status."""
+    def ms(v):
+        return "never" if v is None else f"{v * 1e3:.1f}"
+
+    p, a, b = row["pose"], row["optimal"], row["onboard"]
+    return (f"({p[0]:+8.3f}, {p[1]:+7.3f}, {p[2]:+6.3f}): ratio {row['ratio']:.3f}, "
+            f"t_conv {ms(a['t_converged_s'])} / {ms(b['t_converged_s'])} ms, "
+            f"T {ms(a.get('T_s'))} / {ms(b.get('T_s'))} ms, {b.get('status')}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=200, help="random core-box poses (default 200)")
@@ -129,6 +148,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="kernel calls per pose (best of)")
     ap.add_argument("--json", default=None, help="write the figures here")
     ap.add_argument("--only", choices=("core", "fly"), default=None, help="one box only")
+    ap.add_argument("--worst", type=int, default=5,
+                    help="list this many worst poses of each box (default 5)")
     ap.add_argument("--nodes", type=int, default=40,
                     help="core-box library nodes run as the control (default 40)")
     args = ap.parse_args()
@@ -174,6 +195,12 @@ def main() -> None:
               f" {r['compute_cpu_median_s'] * 1e3:7.3f}/{r['compute_cpu_max_s'] * 1e3:<7.3f}"
               f" {r['library_bytes'] / 1e6:6.3f} MB {len(r['fallback_misses']):6d}")
         print(f"      worst pose {tuple(round(v, 3) for v in r['worst_pose'])}")
+    if args.worst > 0:
+        for r in out["results"]:
+            print(f"\n{r['box']}: the {args.worst} worst poses (t_conv ratio; t_conv and plan T,"
+                  " Python / on-board)")
+            for row in worst_rows(r["rows"], args.worst):
+                print("  " + describe(row))
     print("targets: t_conv ratio median <= 1.15 and max <= 1.3, CPU <= 2 ms, tables <= 2 MB, "
           "no misses; 'nodes' is the control (see --nodes)")
     print(f"total {out['total_s']:.0f} s; {out['load']}")

@@ -99,8 +99,11 @@ class Box:
 #: the core box of the issue (|x0| <= 20 mm, |y0| <= 10 mm, |phi0| <= 5 deg), rest to rest
 CORE_BOX = Box((-20.0, 20.0), (-10.0, 10.0), (-5.0, 5.0), (9, 9, 9))
 #: on the fly: timing +-0.5 mm, |phi0| <= 2 deg, and the lateral offset at the nips within
-#: +-9.6 mm, which holds every y0 within +-5 mm at x_target = -130 mm (sheared: see Box)
-FLY_BOX = Box((-0.5, 0.5), (-9.6, 9.6), (-2.0, 2.0), (3, 9, 9))
+#: +-9.6 mm, which holds every y0 within +-5 mm at x_target = -130 mm (sheared: see Box).
+#: 17 lateral nodes (1.2 mm apart): the plans' T follows about the square root of the
+#: lateral offset from the fold, which a linear blend over 2.4 mm (9 nodes) overestimated
+#: by up to 1.9 times near it (bench_onboard.py); 0.89 MB of tables
+FLY_BOX = Box((-0.5, 0.5), (-9.6, 9.6), (-2.0, 2.0), (3, 17, 9))
 
 
 def box_for(sc: Scenario) -> Box:
