@@ -393,3 +393,23 @@ def test_planned_tables_are_compatible_or_the_blend_itself(lib, monkeypatch):
             kinds.append("blend")
             np.testing.assert_array_equal(table, table0)
     assert "compatible" in kinds
+
+
+def test_the_fly_box_holds_the_issue_box_with_its_fold_on_a_node_plane():
+    """The on-the-fly library (FLY_BOX, sheared about the nips' line): every start of the
+    issue's fly box (timing +-0.5 mm, |y0| <= 5 mm, |phi0| <= 2 deg) lies inside it, by the
+    hand bound |y0 - x_target phi0| <= 5 mm + 130 mm x 0.0349 rad = 9.54 mm < 9.6 mm, and
+    the fold (a start aligned at the nips: sheared offset 0, where the plans' T has its
+    square-root kink) lies on a plane of nodes, with nodes 1.2 mm apart across it."""
+    from sheetsteer import on_the_fly_scenario
+
+    sc = on_the_fly_scenario(500.0)
+    box = library.box_for(sc)
+    assert box.shear_mm_per_rad == pytest.approx(-sc.x_target_mm)
+    reach = 5.0 + abs(sc.x_target_mm) * math.radians(2.0)
+    assert reach < box.dy_mm[1] and -reach > box.dy_mm[0]
+    for dx, y0, phi0 in ((0.5, 5.0, -2.0), (-0.5, -5.0, 2.0), (0.5, -5.0, -2.0)):
+        assert box.contains(dx, y0, phi0)
+    lateral = box.axes()[1]
+    assert np.min(np.abs(lateral)) == 0.0
+    assert np.diff(lateral) == pytest.approx(np.full(lateral.size - 1, 1.2))
