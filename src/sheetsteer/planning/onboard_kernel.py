@@ -296,7 +296,9 @@ COMPATIBLE_BAND_MM_S = 1.0
 #: the compatible plan is taken when its duration is at most this times the blend's.  In
 #: effect always: over the core box (bench_onboard.py, 208 poses) a limit of 1.2 left 17 runs
 #: that never converge, 1.5 left 14 and none left 6 (the incompatible blends' plan-end misses
-#: cost more than the compatible plans' longer T); the constant is the knob to weigh them
+#: cost more than the compatible plans' longer T; measured when only the steering moved, whose
+#: plans were up to 9.9 times IPOPT's T, 2.0 since the wheels move too); the constant is the
+#: knob to weigh them
 COMPATIBLE_T_RATIO = 1e3
 
 
