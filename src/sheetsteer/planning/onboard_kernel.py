@@ -355,8 +355,8 @@ def make_compatible(lib, U, T):
     rmax T, a wheel move dW the accelerations by dW N against amax T^2.  So near a
     wheel's reversal (W small: moving the steering would need a spike in its rate) the
     wheels move, aligning the two reversals, and where the steering is near zero it
-    moves.  (Moving the steering alone, as before, stretched some plans 5-10 times by
-    their rate spikes at the reversals.)  The moved inputs may still be faster than the
+    moves.  (Moving the steering alone, as before, stretched some core plans 2.4-9.9 times
+    by their rate spikes at the reversals.)  The moved inputs may still be faster than the
     blend's, so the time fit may grow (:func:`onboard_plan` weighs that).  On the fly
     (the wheels' speed v/r + W/T depends on T) nothing is done.
     """
