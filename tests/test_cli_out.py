@@ -177,6 +177,24 @@ def test_an_observer_flag_without_edge_sensing_is_refused(argv, tmp_path, capsys
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("argv", [
+    ["robustness", "--n", "1", "--factor", "edge_fault=none,stuck"],
+    ["simulate", "--rate", "--config", "CFG"],
+])
+def test_an_edge_sensor_fault_without_edge_sensing_is_refused(argv, tmp_path, capsys):
+    """Under sensing = "ideal" there is no edge sensor to fail: a stuck one was silently
+    without effect (the robustness factor edge_fault=stuck gave 2 of 2 runs, 100 %, the
+    yield of no fault). Refused before any run, naming edge_fault."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('edge_fault = "biased"\n')
+    argv = [str(cfg) if a == "CFG" else a for a in argv]
+    out = tmp_path / "never"
+    assert main([*argv, "--out", str(out), "--quiet"]) == 2
+    (line,) = err_lines(capsys)
+    assert "edge_fault = " in line and "sensing = 'edges'" in line, line
+    assert not out.exists()
+
+
 def test_an_observer_flag_with_edges_from_the_config_is_taken(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text('sensing = "edges"\ncontrol_rate_hz = 2000.0\n')

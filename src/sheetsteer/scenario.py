@@ -243,6 +243,11 @@ class Scenario:
                         if self.sensing.encoder_speed != "counts" else "obs_raw_speed")
                 raise ConfigError(f"{name} is what the wheel encoders hand the observer: it "
                                   "needs sensing = 'edges' (--sensing edges, with --rate)")
+            if self.sensing.edge_fault != "none":  # no edge sensor to fail: it would be
+                # silently without effect (a robustness factor edge_fault=stuck at 100 %)
+                raise ConfigError(f"edge_fault = {self.sensing.edge_fault!r} is a fault of an "
+                                  "edge sensor: it needs sensing = 'edges' (--sensing edges, "
+                                  "with --rate)")
             return
         if self.sampled.control_rate_hz <= 0:
             raise ConfigError("sensing = 'edges' runs in the sampled-data loop: set "
