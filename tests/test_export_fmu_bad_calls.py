@@ -175,6 +175,9 @@ def test_sheetsteer_init_refuses_each_field_and_names_it(tmp_path):
 #: the kinds whose C follows the scenario's sensing (under "edges": the plant's raw readings,
 #: the closed loop's observer); their edge-sensing FMUs are keyed KIND-edges
 EDGE_KINDS = ("plant", "closed-loop")
+#: every kind built under sensing = "edges": the controller on raw readings exists only there
+#: (``export fmu --kind controller-sensors`` refuses ideal sensing)
+EDGES_BUILT = (*EDGE_KINDS, "controller-sensors")
 
 
 @pytest.fixture(scope="module")
@@ -186,7 +189,7 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     out = {k: fmu.write_fmu(pb, k, d / f"{k}.fmu") for k in fmu.KINDS}
     e = tmp_path_factory.mktemp("fmus-edges")
     pb = Problem.from_scenario(paper_scenario(control_rate_hz=RATE, sensing="edges"))
-    out |= {f"{k}-edges": fmu.write_fmu(pb, k, e / f"{k}.fmu") for k in EDGE_KINDS}
+    out |= {f"{k}-edges": fmu.write_fmu(pb, k, e / f"{k}.fmu") for k in EDGES_BUILT}
     return out
 
 
@@ -242,6 +245,12 @@ def test_each_bad_call_is_refused(case, sensing, fmus):
     ("x0_mm", 500.0, "closed-loop-edges"), ("steer_servo", 0.0, "closed-loop-edges"),
     ("control_rate_hz", 1e300, "closed-loop-edges"),
     ("control_rate_hz", 1500.0, "closed-loop-edges"),
+    # the controller on raw readings: the controller's checks (its library's init)
+    ("steer_servo", 0.0, "controller-sensors-edges"), ("r_mm", math.nan, "controller-sensors-edges"),
+    ("x_target_mm", 500.0, "controller-sensors-edges"),
+    # a switch is 0 or 1: another value was taken as 1 (noise on)
+    ("sensor_noise", 2, "plant"), ("sensor_noise", -1, "closed-loop"),
+    ("sensor_noise", 2, "plant-edges"),
 ])
 def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     """fmi3ExitInitializationMode refuses (fmi3Error) and the log names the variable; the
@@ -334,6 +343,38 @@ def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
     with pytest.raises(FMICallException):
         s.fmu.doStep(1.0 / RATE, 1e-3)
     s.outputs()  # reading after terminate is allowed
+    s.fmu.freeInstance()
+
+
+def test_the_controller_on_raw_readings_refuses_wrong_state_calls(unzipped):
+    """The controller-sensors FMU (issue 18's raw-readings controller) under the same
+    state rules: nothing before initialization, no fixed parameter after it, no step
+    that is not from the current time or not finite; usable after the refusals."""
+    s = Slave(unzipped, "controller-sensors-edges")
+    for call in (lambda: s.fmu.doStep(0.0, 1.0 / RATE), s.fmu.exitInitializationMode,
+                 s.fmu.terminate):
+        with pytest.raises(FMICallException):
+            call()
+    assert sum("not allowed in the instantiated state" in m for m in s.log) == 3, s.log
+    with pytest.raises(FMICallException):
+        s.set("raw_side1_mm", 1.0)  # an input before initialization
+    assert s.log[-1].endswith("fmi3SetFloat64 of raw_side1_mm is not allowed in the "
+                              "instantiated state"), s.log
+    s.fmu.enterInitializationMode(startTime=0.0)
+    s.fmu.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        s.set("r_mm", 12.0)
+    assert s.log[-1].endswith("fmi3SetFloat64 of r_mm is not allowed in the step mode "
+                              "state"), s.log
+    for t, h in ((0.5, 1.0 / RATE), (0.0, math.nan), (0.0, -1.0 / RATE), (0.0, math.inf)):
+        with pytest.raises(FMICallException):
+            s.fmu.doStep(t, h)
+    s.fmu.doStep(0.0, 1.0 / RATE)
+    assert np.all(np.isfinite(s.fmu.getFloat64([s.vr[n] for n in s.vr
+                                                if n.startswith("cmd_")])))
+    s.fmu.terminate()
+    with pytest.raises(FMICallException):
+        s.fmu.doStep(1.0 / RATE, 1.0 / RATE)
     s.fmu.freeInstance()
 
 
@@ -562,7 +603,7 @@ int main(void)
 
 @needs_cc
 @pytest.mark.parametrize("kind, sensing", [*((k, "ideal") for k in fmu.KINDS),
-                                           *((k, "edges") for k in EDGE_KINDS)])
+                                           *((k, "edges") for k in EDGES_BUILT)])
 def test_bad_calls_under_the_sanitizers(kind, sensing, tmp_path):
     """The C library and the FMU entry points, called with bad and good arguments from C,
     built with -fsanitize=address,undefined (leak detection on): every call gives its

@@ -256,8 +256,10 @@ def variables(kind: str, pb) -> list[Var]:
             out.append(Var(name, "Float64", "parameter", f"I->sp[{i}]", f"I->sp[{i}] = v;",
                            unit, text, sp[i]))
         out.append(Var("sensor_noise", "Int32", "parameter",
-                       f"(fmi3Int32)(I->sp[{measurement.P_NOISE}] > 0.0)",
-                       f"I->sp[{measurement.P_NOISE}] = v ? 1.0 : 0.0;", None,
+                       f"(fmi3Int32)I->sp[{measurement.P_NOISE}]",
+                       # stored as set, so that its range check (0 or 1) sees it: a
+                       # nonzero value used to be taken as 1
+                       f"I->sp[{measurement.P_NOISE}] = (double)v;", None,
                        "1: add the Gaussian sensor noise (seeded by sensor_seed), 0: none",
                        int(sc.sensors.sensor_noise)))
         out.append(Var("sensor_seed", "Int32", "parameter", "(fmi3Int32)I->seed",
