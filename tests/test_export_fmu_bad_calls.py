@@ -246,11 +246,15 @@ def test_each_bad_call_is_refused(case, sensing, fmus):
     ("control_rate_hz", 1e300, "closed-loop-edges"),
     ("control_rate_hz", 1500.0, "closed-loop-edges"),
     # the controller on raw readings: the controller's checks (its library's init)
-    ("steer_servo", 0.0, "controller-sensors-edges"), ("r_mm", math.nan, "controller-sensors-edges"),
+    ("steer_servo", 0.0, "controller-sensors-edges"),
+    ("r_mm", math.nan, "controller-sensors-edges"),
     ("x_target_mm", 500.0, "controller-sensors-edges"),
     # a switch is 0 or 1: another value was taken as 1 (noise on)
     ("sensor_noise", 2, "plant"), ("sensor_noise", -1, "closed-loop"),
     ("sensor_noise", 2, "plant-edges"),
+    # the start beyond the actuators' own limits (100 rad/s, 30 deg by default)
+    ("phi1_0_deg", -1e300, "plant"), ("phi2_0_deg", 30.5, "closed-loop"),
+    ("theta1_dot0_rad_s", 100.5, "plant-edges"), ("theta2_dot0_rad_s", -1e3, "closed-loop"),
 ])
 def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     """fmi3ExitInitializationMode refuses (fmi3Error) and the log names the variable; the
@@ -268,6 +272,24 @@ def test_a_bad_parameter_is_refused_naming_it(name, value, kind, unzipped):
     s.fmu.exitInitializationMode()
     s.fmu.doStep(0.0, 1.0 / RATE)  # one control period (the edge-sensing plant's step)
     assert np.all(np.isfinite(s.outputs()))
+    s.fmu.terminate()
+    s.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("name, value", [("phi1_0_deg", -29.5), ("phi2_0_deg", 29.9),
+                                         ("theta1_dot0_rad_s", 99.5),
+                                         ("theta2_dot0_rad_s", -60.0)])
+def test_a_start_within_the_actuator_limits_is_taken(name, value, unzipped):
+    """Within +-30 deg of steering and +-100 rad/s of wheel speed the plant starts where
+    it is told: the state output reads the value back after initialization."""
+    s = Slave(unzipped, "plant")
+    s.fmu.enterInitializationMode(startTime=0.0)
+    s.set(name, value)
+    s.fmu.exitInitializationMode()
+    state = {"phi1_0_deg": "phi1_deg", "phi2_0_deg": "phi2_deg",
+             "theta1_dot0_rad_s": "theta1_dot_rad_s", "theta2_dot0_rad_s": "theta2_dot_rad_s"}
+    (got,) = s.fmu.getFloat64([s.vr[state[name]]])
+    assert got == pytest.approx(value, rel=1e-12)
     s.fmu.terminate()
     s.fmu.freeInstance()
 

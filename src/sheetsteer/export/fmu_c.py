@@ -18,6 +18,7 @@ scenario's ranges and relations, :mod:`sheetsteer.model.ranges`):
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import replace
 
@@ -93,6 +94,33 @@ def _accessors(vars_, typ: str, ctype: str) -> tuple[str, str]:
     return "\n".join(gets), "\n".join(sets)
 
 
+#: the plant FMUs' initial wheel speeds and steering angles: the actuator limit each must lie
+#: within (+-), and the factor from the limit's unit to the parameter's
+INITIAL_LIMITS = {
+    **dict.fromkeys(("theta1_dot0_rad_s", "theta2_dot0_rad_s"), ("wheel_speed_limit_rad_s", 1.0)),
+    **dict.fromkeys(("phi1_0_deg", "phi2_0_deg"), ("steer_limit_rad", 180.0 / math.pi)),
+}
+
+
+def _initial_state_checks(vars_) -> list[str]:
+    """The plant's start within its own actuator limits (:data:`INITIAL_LIMITS`).
+
+    No scenario parameter holds these (a scenario starts at rest, steering straight), so
+    the table gives them only FINITE; the rule is the actuator model's, which never takes
+    a state beyond those limits (an initial steering of -1e300 deg used to be taken, and
+    stepped)."""
+    get = {v.name: (v.get, v.unit) for v in vars_ if v.causality == "parameter"}
+    out = []
+    for name, (lim, f) in INITIAL_LIMITS.items():
+        if name not in get:
+            continue
+        (expr, unit), (lim_expr, _) = get[name], get[lim]
+        rule = checks.c_string(f"must be within +-{lim} [{unit}]")
+        out.append(f"    if (!(fabs({expr}) <= ({lim_expr}) * {checks.cnum(f)})) return "
+                   f'out_of_range(I, "{name}", {rule}, {expr});')
+    return out
+
+
 def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
     """(the build's checks, the relation kernels, the step's check) of one kind."""
     lines, available = [], {}
@@ -116,6 +144,7 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
                                      skip=lambda args: all(a in library for a in args))
     lines += [f"    if (!({cond})) return bad(I, {checks.c_string('invalid parameters: ' + why)});"
               for cond, _, why in rels]
+    lines += _initial_state_checks(vars_)
     if kind not in ("controller", "controller-sensors") and sc.sensing.sensing == "edges":
         rate = sc.sampled.control_rate_hz  # the sensors' scans and the observer's period
         rule = checks.c_string(f"must be {rate:g} Hz under sensing = edges (the edge "
