@@ -240,25 +240,34 @@ def test_a_nip_slip_is_not_isolated_as_a_sensor_fault(obs):
     assert abs(math.degrees(err[2])) <= 0.005
 
 
-def test_a_bias_within_the_gate_is_kept_out_by_the_track_test():
-    """Side sensor 1 biased by 50 um from 1 s (rigid, EKF): isolated at its step within
+@pytest.mark.parametrize("sensor, name", [(1, "side1"), (3, "lead")])
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_a_bias_within_the_gate_is_kept_out_by_the_track_test(obs, sensor, name):
+    """Side sensor 1 or the lead biased by 50 um from 1 s (rigid), on both observers (the
+    issue's fault: the Luenberger gate never rejected it): isolated at its step within
     5 ms, and never let back (before: it rejoined after 0.2 s, the bias within the 6 sigma
-    gate of the dead-reckoned estimate, and the estimate ended 25 um / 0.014 deg off).
+    gate of the dead-reckoned estimate, and the estimate ended 25 um / 0.014 deg off with
+    side 1 out, 49 um in x with the lead out).
     Independent fact: after 0.2 s out, the estimate's sigma along the sensor's coordinate
     is at least sqrt(q_pos 0.2) = 13.4 um, so the gate's 6 sigma (80 um) passes the 50 um
     bias; the track test asks |d'| < D / 2 = 25 um against the step D it failed by.  The
-    estimate ends within 5 um and 0.005 deg of the truth, and the sheet registered."""
+    estimate ends within 5 um (and 0.005 deg) of the truth along what the sensor read (y
+    and phi for side 1, x for the lead; one bias left in, b/2 = 25 um or b = 50 um), and
+    the sheet registered."""
     q_pos = ObserverParams().obs_pose_sigma_mm_s ** 2
     assert 6.0 * math.sqrt(q_pos * 0.2) > 0.050  # the gate alone cannot keep it out
-    sc = paper_scenario(edge_fault="biased", edge_fault_sensor=1, edge_fault_at_s=1.0,
-                        edge_fault_for_s=14.0, **EDGES)
+    sc = paper_scenario(edge_fault="biased", edge_fault_sensor=sensor, edge_fault_at_s=1.0,
+                        edge_fault_for_s=14.0, observer=obs, **EDGES)
     res = simulate(sc)
     s = res.summary()
-    assert s["edge_sensors_isolated"] == ["side1"]
-    assert 1.0 <= s["edge_first_isolated_at_s"]["side1"] <= 1.005
-    assert s["edge_isolations"]["side1"] == 1 and s["edge_isolated_s"]["side1"] >= 8.9
+    assert s["edge_sensors_isolated"] == [name]
+    assert 1.0 <= s["edge_first_isolated_at_s"][name] <= 1.005
+    assert s["edge_isolations"][name] == 1 and s["edge_isolated_s"][name] >= 8.9
     err = res.estimates["estimate"][-1, :3] - res.estimates["truth"][-1]
-    assert abs(err[1]) <= 0.005 and abs(math.degrees(err[2])) <= 0.005
+    if name == "lead":
+        assert abs(err[0]) <= 0.005
+    else:
+        assert abs(err[1]) <= 0.005 and abs(math.degrees(err[2])) <= 0.005
     assert s["converged"]
 
 
