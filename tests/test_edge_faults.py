@@ -6,13 +6,14 @@ a recovered sensor let back, no false alarm on healthy runs, and both loops agre
 from __future__ import annotations
 
 import math
+import re
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sheetsteer import paper_scenario, simulate
+from sheetsteer import ConfigError, paper_scenario, simulate
 from sheetsteer.estimation import edge_faults as ef
 from sheetsteer.estimation.params import ObserverParams, chi2_1_quantile
 from sheetsteer.sensing.edge_sensors import SensingParams, pack_sensing
@@ -179,6 +180,25 @@ def test_python_and_compiled_loops_agree_on_a_stuck_sensor(obs):
 def test_bad_fault_values_are_refused_by_name(key, value):
     with pytest.raises(ValueError, match=key):
         ObserverParams(**{key: value})
+
+
+@pytest.mark.parametrize("kw, needle", [
+    (dict(edge_fault="stuck", edge_fault_at_s=1.0, edge_fault_for_s=1.0),
+     "edge_fault = 'stuck' needs the sensor it strikes"),
+    (dict(edge_fault="biased", edge_fault_sensor=1, edge_fault_at_s=1.0),
+     "edge_fault = 'biased' needs edge_fault_for_s > 0"),
+    (dict(plant="compliant", slip_fault_wheel=2, slip_fault_at_s=0.4),
+     "slip_fault_wheel = 2 needs slip_fault_for_s > 0"),
+    (dict(slip_fault_wheel=1, slip_fault_at_s=0.4, slip_fault_for_s=0.05),
+     "needs plant = 'compliant'"),
+])
+def test_a_fault_that_cannot_strike_is_refused_by_name(kw, needle):
+    """A fault kind with no sensor, no duration, or (a slip) no compliant contact to slip
+    in did nothing, silently: robustness --factor edge_fault=stuck ran at the yield of no
+    fault.  Its first level (none / 0) with the rest set stays valid."""
+    with pytest.raises(ConfigError, match=re.escape(needle)):
+        paper_scenario(**EDGES, **kw)
+    paper_scenario(**EDGES, **{**kw, "edge_fault": "none", "slip_fault_wheel": 0})
 
 
 def test_isolation_is_recorded_per_sample_in_samples_csv():

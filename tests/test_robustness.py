@@ -173,3 +173,27 @@ def test_sensing_defaults_and_command_line(tmp_path):
     assert saved["base"]["sensing"] == "edges"
     assert [r["level"] for r in saved["rows"]] == [5.0, 50.0]
     assert all(r["estimation_rms_y_mm_p95"] > 0 for r in saved["rows"])
+
+
+# --- faults as factors (issue 19): a slip told from a sensor fault, in the study's rows ------
+def test_the_study_counts_the_runs_isolated_and_the_runs_a_slip_was_seen(tmp_path):
+    """Each row under edges says how many runs had an edge sensor isolated and how many had
+    samples the monitor read as a nip slip.  Independent facts: without a fault nothing is
+    isolated or seen; nip 2 losing its grip for 50 ms at 0.4 s (every box run is in q1
+    then, the sheet moving) is seen as a slip in every run and isolates no sensor; the lead
+    stuck from 1 s (the sheet still moving) is isolated in every run and is no slip."""
+    base = {"sensing": "edges", "t_end_s": 6.0, "slip_fault_at_s": 0.4,
+            "slip_fault_for_s": 0.05, "edge_fault_sensor": 3, "edge_fault_at_s": 1.0,
+            "edge_fault_for_s": 5.0}
+    res = robustness_study({"slip_fault_wheel": [0, 2], "edge_fault": ["stuck"]}, n=3,
+                           seed=0, base=base, out_dir=tmp_path, workers=1)
+    got = {(r["factor"], r["level"]): (r["runs_isolated"], r["runs_slip_seen"], r["yield"])
+           for r in res["rows"]}
+    assert got[("slip_fault_wheel", 0)][:2] == (0, 0)
+    assert got[("slip_fault_wheel", 2)][:2] == (0, 3)
+    assert got[("edge_fault", "stuck")][:2] == (3, 0)
+    assert all(0.0 <= y <= 1.0 for *_, y in got.values())
+    lines = (tmp_path / "yield.csv").read_text().splitlines()
+    head = lines[0].split(",")
+    assert head[-2:] == ["runs_isolated", "runs_slip_seen"]
+    assert [ln.split(",")[-2:] for ln in lines[1:]] == [["0", "0"], ["0", "3"], ["3", "0"]]

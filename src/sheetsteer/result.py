@@ -136,6 +136,11 @@ class RunMetrics:
     estimation_rms_phi_deg: float | None = None
     estimation_max_phi_deg: float | None = None
     blind_s: float | None = None
+    # sensing "edges": the fault monitor's isolations of an edge sensor (over the three
+    # sensors) and the samples it read as a nip slip (issue 19: a slip is not a sensor
+    # fault); None (a null) under "ideal"
+    edge_isolations: int | None = None
+    nip_slip_samples: int | None = None
     # reference "onboard": the on-board planner's OnboardStatus code (0: planned, else the
     # reason it fell back to the paper's reference); None (a null) on the other references
     onboard_status: int | None = None
@@ -192,6 +197,8 @@ class RunMetrics:
         out["singular_samples"] = int(extras["singular_samples"])
         if extras.get("sensing") == "edges":
             out.update({k: float(extras[k]) for k in ESTIMATION_KEYS})
+            out["edge_isolations"] = int(sum(extras["edge_isolations"].values()))
+            out["nip_slip_samples"] = int(extras["nip_slip_samples"])
         return out
 
     def with_optimality(self, optimum, process_speed_mm_s: float) -> RunMetrics:

@@ -225,12 +225,36 @@ class Scenario:
         self._check_output_rows()
         self._check_actuator_limits(ref)
         self._check_sensing()
+        self._check_faults()
         # the table the C exports check too (sheetsteer.model.ranges); the groups' own
         # checks above come first and say more, so this refuses nothing they accept
         try:
             check_ranges(self.flat())
         except ValueError as exc:  # pragma: no cover - a group's check missed its bound
             raise ConfigError(str(exc)) from None
+
+    def _check_faults(self) -> None:
+        """A fault set to strike must be able to: else it is silently without effect (a
+        robustness factor edge_fault=stuck or slip_fault_wheel=1,2 at the yield of no
+        fault). Level "none" / 0 stays valid with the rest set (a factor's first level)."""
+        c, e = self.contact, self.sensing
+        if c.slip_fault_wheel != 0:
+            if c.plant != "compliant":
+                raise ConfigError(f"slip_fault_wheel = {c.slip_fault_wheel} makes a nip lose "
+                                  "its grip in the compliant contact: it needs plant = "
+                                  "'compliant' (--plant compliant)")
+            if not c.slip_fault_for_s > 0:
+                raise ConfigError(f"slip_fault_wheel = {c.slip_fault_wheel} needs "
+                                  "slip_fault_for_s > 0 (how long the nip slips, from "
+                                  "slip_fault_at_s), got 0")
+        if e.sensing == "edges" and e.edge_fault != "none":
+            if e.edge_fault_sensor == 0:
+                raise ConfigError(f"edge_fault = {e.edge_fault!r} needs the sensor it strikes: "
+                                  "set edge_fault_sensor to 1 or 2 (the side sensors) or 3 "
+                                  "(the lead), got 0")
+            if not e.edge_fault_for_s > 0:
+                raise ConfigError(f"edge_fault = {e.edge_fault!r} needs edge_fault_for_s > 0 "
+                                  "(how long, from edge_fault_at_s), got 0")
 
     def _check_sensing(self) -> None:
         """``sensing = "edges"``: sampled loop only, and the layout must see the start."""

@@ -81,6 +81,9 @@ CHOICE_FACTORS = {
 #: the summary's estimation figures a sensing-edges row adds (p95 and max over its runs)
 ESTIMATION_COLUMNS = ("estimation_rms_y_mm_p95", "estimation_max_y_mm_max",
                       "estimation_rms_phi_deg_p95", "blind_s_max")
+#: under sensing "edges", each row's fault-monitor counts: the runs with an edge sensor
+#: isolated, and the runs with samples read as a nip slip (sweep_summary.fault_figures)
+FAULT_COLUMNS = ("runs_isolated", "runs_slip_seen")
 
 
 def parse_factor(text: str) -> tuple[str, list[float] | list[str]]:
@@ -215,6 +218,9 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                 for col in ESTIMATION_COLUMNS:
                     key, q = col.rsplit("_", 1)
                     row[col] = None if e is None else e[key][q]
+                f = s.get("faults") or {}
+                for col in FAULT_COLUMNS:  # a slip level: isolated as a sensor fault?
+                    row[col] = f.get(col)
             if extend_s is not None:
                 longer = sweep(n, seed=seed, base={**base, name: v, "t_end_s": float(extend_s)},
                                out=out / f"{name}={level_text(v)}-extended.parquet",
@@ -228,7 +234,7 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
         result["extend_s"] = float(extend_s)
     write_text_atomic(out / "yield.json", json.dumps(result, indent=1))
     cols = ["factor", "level", "n_runs", "runs_failed", "converged", "yield", "t_converged_p95_s",
-            "max_abs_steering_deg", *(ESTIMATION_COLUMNS if edges else ()),
+            "max_abs_steering_deg", *((*ESTIMATION_COLUMNS, *FAULT_COLUMNS) if edges else ()),
             *(("stable", "moved") if extend_s is not None else ())]
     lines = [",".join(cols)]
     lines += [",".join(_csv_cell(c, r[c]) for c in cols) for r in rows]
@@ -240,7 +246,8 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
 def _csv_cell(col: str, v) -> str:
     if v is None:
         return ""
-    if col in ("factor", "n_runs", "runs_failed", "converged", "stable", "moved"):
+    if col in ("factor", "n_runs", "runs_failed", "converged", "stable", "moved",
+               *FAULT_COLUMNS):
         return str(v)
     if col == "level":
         return level_text(v)
@@ -261,7 +268,8 @@ def yield_table(rows: list[dict]):
             ("t95 [s]", "right"), ("steer [deg]", "right")]
     if edges:
         head += [("est y RMS p95 [um]", "right"), ("est y max [um]", "right"),
-                 ("est phi RMS p95 [mdeg]", "right")]
+                 ("est phi RMS p95 [mdeg]", "right"), ("isolated", "right"),
+                 ("slip seen", "right")]
     extended = bool(rows) and "stable" in rows[0]
     if extended:  # the verdicts checked on longer runs (robustness_study's extend_s)
         head += [("stable", "right"), ("moved", "right")]
@@ -272,7 +280,8 @@ def yield_table(rows: list[dict]):
                 f"{r['max_abs_steering_deg']:.2f}"]
         if edges:
             line += [um(r["estimation_rms_y_mm_p95"]), um(r["estimation_max_y_mm_max"]),
-                     um(r["estimation_rms_phi_deg_p95"], d=3)]
+                     um(r["estimation_rms_phi_deg_p95"], d=3),
+                     *("-" if r.get(c) is None else str(r[c]) for c in FAULT_COLUMNS)]
         if extended:
             line += [f"{r['stable']}/{r['converged']}", str(r["moved"])]
         body.append(line)

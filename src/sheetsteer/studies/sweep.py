@@ -365,7 +365,8 @@ def _schema(param_names: list[str], int_names: list[str] = ()):
     fields += [pa.field(k, pa.float64()) for k in param_names]
     fields += [pa.field(k, pa.int64()) for k in int_names]
     types = {"engine": pa.string(), "status": pa.string(), "message": pa.string(),
-             "converged": pa.bool_(), "switch_count": pa.int64(), "singular_samples": pa.int64()}
+             "converged": pa.bool_(), "switch_count": pa.int64(), "singular_samples": pa.int64(),
+             "edge_isolations": pa.int64(), "nip_slip_samples": pa.int64()}
     fields += [pa.field(k, types.get(k, pa.float64())) for k in METRIC_COLUMNS]
     return pa.schema(fields)
 

@@ -41,7 +41,24 @@ def summarize(table) -> dict:
     est = estimation_figures(table)
     if est is not None:
         out["estimation"] = est
+    faults = fault_figures(table)
+    if faults is not None:
+        out["faults"] = faults
     return out
+
+
+def fault_figures(table) -> dict | None:
+    """Sensing "edges": how many runs had an edge sensor isolated by the fault monitor
+    (``runs_isolated``) and how many had samples it read as a nip slip
+    (``runs_slip_seen``); None when no run reports them (sensing "ideal")."""
+    if "edge_isolations" not in table.column_names:
+        return None
+    iso = table.column("edge_isolations").to_pylist()
+    slip = table.column("nip_slip_samples").to_pylist()
+    if all(v is None for v in iso):
+        return None
+    return {"runs_isolated": sum(1 for v in iso if v), "runs_slip_seen": sum(1 for v in slip
+                                                                              if v)}
 
 
 def estimation_figures(table) -> dict | None:
