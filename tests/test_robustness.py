@@ -12,6 +12,7 @@ import pytest
 from sheetsteer import ConfigError
 from sheetsteer.studies.robustness import (
     ESTIMATION_COLUMNS,
+    FAULT_COLUMNS,
     SENSING_FACTORS,
     parse_factor,
     robustness_study,
@@ -138,7 +139,7 @@ def test_coarser_pixel_pitch_never_improves_the_estimation_of_y(tmp_path):
                                                              rel=1e-12)
         assert r["runs_failed"] == 0 and r["n_runs"] == 4
     csv = (tmp_path / "yield.csv").read_text().splitlines()
-    assert csv[0].endswith(",".join(ESTIMATION_COLUMNS)) and len(csv) == 4
+    assert csv[0].endswith(",".join((*ESTIMATION_COLUMNS, *FAULT_COLUMNS))) and len(csv) == 4
 
 
 def test_sensing_study_rows_do_not_depend_on_the_workers(tmp_path):
