@@ -177,6 +177,25 @@ def test_a_huge_t_end_range_gives_invalid_rows_not_a_crash(tmp_path, capsys):
     assert len(err) == 1 and "every run was invalid" in err[0] and "t_end_s" in err[0]
 
 
+@pytest.mark.parametrize("cell, code", [("3", 0), ("1e400", 2), ("nan", 2)])
+def test_a_cases_file_of_one_column_gets_its_capture_map(cell, code, tmp_path, capsys):
+    """One parameter column: the capture map drew the table's third column (the engine's
+    name) and died with a traceback (exit 1), also on a good file. Now the map is that
+    parameter against t_converged, and the exit code is the contract's: 0, or 2 with the
+    one line that every run was invalid (the table whole, its row saying why)."""
+    (tmp_path / "c.csv").write_text(f"x0_mm\n{cell}\n")
+    out = tmp_path / "s" / "sweep.parquet"
+    assert main(["sweep", "--cases", str(tmp_path / "c.csv"), "--workers", "0", "--out",
+                 str(out), "--quiet"]) == code
+    err = capsys.readouterr().err.strip().splitlines()
+    assert not [ln for ln in err if "Traceback" in ln]
+    assert code == 0 or (len(err) == 1 and "every run was invalid" in err[0]
+                         and "x0_mm must be a finite number" in err[0]), err
+    names = sorted(p.name for p in out.parent.iterdir())
+    assert len(names) == 3 and "sweep.parquet" in names, names
+    assert [n for n in names if "capture" in n and n.endswith(".png")], names
+
+
 def test_plan_with_a_time_budget_below_the_shortest_horizon_is_one_line(capsys):
     assert main(["plan", "--t-end", "1e-7", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -142,19 +142,28 @@ def plot_capture_map(table, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = table.column_names
-    xname = "y0_mm" if "y0_mm" in names else names[1]
-    yname = "phi0_deg" if "phi0_deg" in names else names[2 if len(names) > 2 else 1]
-    x, y = _col(table, xname).astype(float), _col(table, yname).astype(float)
+    from sheetsteer.result import METRIC_COLUMNS
+
+    # the case parameters: the columns before the metrics (a cases file may hold one only,
+    # then the map is that parameter against the convergence time; with none, the run id)
+    params = [n for n in table.column_names
+              if n not in METRIC_COLUMNS and n not in ("run_id", "sensor_seed")] or ["run_id"]
+    xname = "y0_mm" if "y0_mm" in params else params[0]
+    rest = [n for n in params if n != xname]
+    yname = "phi0_deg" if "phi0_deg" in rest else rest[0] if rest else "t_converged_s"
     conv = _col(table, "converged").astype(bool)
     tc = _col(table, "t_converged_s").astype(float)
+    x, y = _col(table, xname).astype(float), _col(table, yname).astype(float)
+    if yname == "t_converged_s":
+        y = np.where(conv, y, 0.0)  # an unconverged run has no time: drawn on the axis
     fig, ax = plt.subplots(figsize=(7, 5))
     sc = ax.scatter(x[conv], y[conv], c=tc[conv], s=10, cmap="viridis", label="converged")
     if (~conv).any():
         ax.scatter(x[~conv], y[~conv], marker="x", c="red", s=25, label="not converged")
     fig.colorbar(sc, ax=ax, label="t_converged [s]")
     ax.set_xlabel(f"{xname} [{'mm' if xname.endswith('_mm') else xname.rsplit('_', 1)[-1]}]")
-    ax.set_ylabel(f"{yname} [{'deg' if yname.endswith('_deg') else yname.rsplit('_', 1)[-1]}]")
+    ax.set_ylabel(f"{yname} [{'deg' if yname.endswith('_deg') else yname.rsplit('_', 1)[-1]}]"
+                  if yname != "t_converged_s" else "t_converged [s] (0: not converged)")
     ax.set_title(f"Capture map: {int(conv.sum())}/{len(conv)} converged")
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
