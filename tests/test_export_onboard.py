@@ -409,3 +409,39 @@ def test_optimal_and_paper_exports_do_not_plan_on_board(tmp_path):
     assert "#define SHEETSTEER_PLAN_ON_BOARD 0" in h
     assert f"#define SHEETSTEER_API_VERSION {export_c.API_VERSION}" in h
     assert "must be an integer in [0, 1]" in files[export_c.CONTROLLER_C]
+
+
+def test_the_closed_loop_fmu_plans_each_start_on_board_as_simulate(export, lib, monkeypatch,
+                                                                   tmp_path):
+    """`export fmu --reference onboard`: one closed-loop FMU, exported at EXPORT_START and
+    started (x0_mm, y0_mm, phi0_deg) at other poses of the box and outside it, runs what
+    `simulate --rate` runs there (the same mode at every sample, the final pose within
+    1e-6 mm), and the planned sheets end on the target within the spec.  The FMU used to
+    refuse its own default ref_kind 2 at fmi3ExitInitializationMode (its range check was
+    the paper's [0, 1]), so no onboard FMU ever ran."""
+    pytest.importorskip("fmpy")
+    from fmpy import simulate_fmu
+
+    from sheetsteer.export import fmu
+    from sheetsteer.simulate import simulate
+
+    monkeypatch.setattr(library, "load", lambda sc, *a, **k: lib)  # the small library
+    _, pb = export
+    path = fmu.write_fmu(pb, "closed-loop", tmp_path / "onboard.fmu")
+    for pose, status in [((5.1, 2.4, 2.6), "planned"), ((7.3, 2.2, 1.4), "planned"),
+                         ((4.0, 4.0, 3.0), "planned"), ((9.0, 3.0, 2.0), "outside_box")]:
+        sc = _sc(*pose)
+        res = simulate(sc)
+        assert res.summary()["onboard_status"] == status, pose
+        r = simulate_fmu(str(path), output_interval=1.0 / 2000.0, output=[
+            "x_mm", "y_mm", "phi_deg", "mode"], start_values=dict(zip(
+                ("x0_mm", "y0_mm", "phi0_deg"), pose, strict=True)))
+        x = res.hybrid.x[-1]
+        assert np.array_equal(r["mode"], res.samples[:, 1] + 1), pose
+        assert abs(r["x_mm"][-1] - x[0]) <= 1e-6 and abs(r["y_mm"][-1] - x[1]) <= 1e-6, pose
+        assert abs(math.radians(r["phi_deg"][-1]) - x[2]) * 100.0 <= 1e-6, pose  # at 100 mm
+        if status == "planned":
+            sp = sc.spec
+            assert abs(r["x_mm"][-1] - sc.x_target_mm) < sp.final_pos_tol_mm, pose
+            assert abs(r["y_mm"][-1] - sc.y_target_mm) < sp.final_pos_tol_mm, pose
+            assert abs(r["phi_deg"][-1] - sc.phi_target_deg) < sp.final_phi_tol_deg, pose

@@ -39,12 +39,13 @@ IMPLEMENTED = {
 CONSTANTS = (*LIBRARY_CONSTANTS, "t_end_s")
 
 
-def var_range(v):
+def var_range(v, onboard: bool = False):
     """The range a variable's values must lie in (None for an output or a measurement).
 
     A measurement (the controller's ``meas_*`` inputs, the sensors controller's ``raw_*``)
     may take any value: the controller screens it (a bad one is treated as missing,
-    ``status`` says so).
+    ``status`` says so).  With on-board planning (``onboard``: reference "onboard", the
+    plan library in the sources) ``ref_kind`` may be 2 too, as ``sheetsteer_init`` takes it.
     """
     if v.causality == "input":
         return None if v.name.startswith(("meas_", "raw_")) else FINITE
@@ -53,6 +54,8 @@ def var_range(v):
     r = replace(checks.param_range(v.name), off=None)  # the FMUs are sampled: rate > 0
     if v.name == "delay_samples":  # the FMU's fixed delay line
         r = replace(r, hi=min(r.hi, cloop.MAX_DELAY))
+    if onboard and v.name == "ref_kind":
+        r = replace(r, hi=2)
     return r
 
 
@@ -96,8 +99,9 @@ def _accessors(vars_, typ: str, ctype: str) -> tuple[str, str]:
 def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
     """(the build's checks, the relation kernels, the step's check) of one kind."""
     lines, available = [], {}
+    onboard = sc.reference.reference == "onboard"
     for v in vars_:
-        r = var_range(v)
+        r = var_range(v, onboard)
         if v.causality != "parameter" or r is None:
             continue
         rule = checks.c_string(checks.rule(r, v.unit))
