@@ -377,6 +377,42 @@ def test_cli_export_c_sensing_edges_is_the_library_of_an_edges_run(tmp_path, cap
     assert capsys.readouterr().err == ""
 
 
+@needs_cc
+def test_cli_export_c_takes_the_runs_plant_and_noise(tmp_path, capsys):
+    """`export c --plant compliant --noise` is the library of a run with them.  Under edge
+    sensing they set the observer's noise model and creep states, so a noisy compliant edges
+    run replays through the CLI's export (the same mode at every sample, commands within
+    1e-9, estimates within 1e-9 mm), and not through an export without them (before, export
+    c took neither flag: its observer was the noise-free rigid one, off from the first
+    sample).  On the fly with the precision law on the compliant plant the export's
+    fly_creep_mm_s is the steady creep of the force balance solved by hand (0.100 mm/s),
+    and 0 without --plant compliant (the rigid plant has no creep)."""
+    from test_precision import _closed_form_creep
+
+    sc = paper_scenario(control_rate_hz=2000.0, sensing="edges", plant="compliant",
+                        sensor_noise=True, t_end_s=0.6)
+    res = simulate(sc)
+    flags = ["--sensing", "edges", "--t-end", "0.6", "--quiet"]
+    out = tmp_path / "ctl"
+    assert main(["export", "c", *flags, "--plant", "compliant", "--noise", "--out",
+                 str(out)]) == 0
+    _assert_agree(*_replay(res, out))
+    plain = tmp_path / "plain"
+    assert main(["export", "c", *flags, "--out", str(plain)]) == 0
+    rec, rep = _replay(res, plain)
+    est = rec[0].index("est_x_mm")
+    assert abs(float(rec[1][est]) - float(rep[1][est])) > 1e-9  # off from the first sample
+    fly = ["--process-speed", "500", "--fly-law", "precision", "--quiet"]
+    for plant, want in (("compliant", _closed_form_creep(sc.contact, 500.0)), ("rigid", 0.0)):
+        d = tmp_path / f"fly-{plant}"
+        assert main(["export", "c", *fly, "--plant", plant, "--out", str(d)]) == 0
+        text = (d / export_c.CONTROLLER_C).read_text()
+        got = float(text.split("par->fly_creep_mm_s = ")[1].split(";")[0])
+        assert got == pytest.approx(want, rel=2e-6, abs=1e-12), plant
+    assert _closed_form_creep(sc.contact, 500.0) == pytest.approx(0.1, rel=2e-3)
+    assert capsys.readouterr().err == ""
+
+
 def test_cli_export_c_observer_needs_sensing_edges(tmp_path, capsys):
     out = tmp_path / "ctl"
     assert main(["export", "c", "--observer", "luenberger", "--out", str(out)]) == 2

@@ -37,15 +37,16 @@ def register(sub) -> None:
         "the references, the parameters with this scenario's values as defaults) as C99 "
         "sources into --out DIR, with replay.c, a program that replays a samples.csv. Build: "
         "cc -std=c99 -O2 DIR/*.c -lm -o replay",
-        parents=[*_scenario_parents(), P.sensing_options(),
+        parents=[*_scenario_parents(), P.export_loop_options(), P.sensing_options(),
                  P.out_options(None, "the folder to write the sources to"),
                  P.quiet_options("print nothing but errors")])
     ec.add_argument("dir", nargs="?", metavar="DIR",
                     help="the folder, as the old spelling `export c DIR` gave it (use --out)")
     ec.add_argument("--rate", type=P.finite, metavar="HZ",
                     help="control rate [Hz] of the observer under --sensing edges (default: "
-                    f"the config's control_rate_hz, else {P.DEFAULT_RATE_HZ:g}); the controller "
-                    "itself takes the sample time at each step")
+                    f"the config's control_rate_hz, else {P.DEFAULT_RATE_HZ:g} under --sensing "
+                    "edges, --noise or --plant compliant); the controller itself takes the "
+                    "sample time at each step")
     ec.set_defaults(run=run_c)
     ef = kinds.add_parser(
         "fmu", help="write an FMI 3.0 co-simulation FMU of the controller, the plant or the loop",
@@ -54,7 +55,7 @@ def register(sub) -> None:
         "commands and mode out), the rigid plant with its actuators and sensors (commands in, "
         "measurements out) or the closed loop of `simulate --rate`. Needs FMPy's FMI headers "
         "(pip install 'sheetsteer[fmu]').",
-        parents=[*_scenario_parents(), P.sensing_options(),
+        parents=[*_scenario_parents(), P.export_loop_options(), P.sensing_options(),
                  P.quiet_options("print nothing but errors")])
     ef.add_argument("--kind", required=True, choices=("controller", "plant", "closed-loop",
                                                       "controller-sensors"),
@@ -87,9 +88,11 @@ def run_c(args: argparse.Namespace) -> int:
 
     folder = _c_folder(args)
     config = load_config(args.config) if args.config else {}
-    edges = (args.sensing or config.get("sensing")) == "edges"
-    if edges and args.rate is None and "control_rate_hz" not in config:
-        args.rate = P.DEFAULT_RATE_HZ  # the observer samples: simulate --rate's default
+    sampled = ((args.sensing or config.get("sensing")) == "edges"
+               or bool(args.noise or config.get("sensor_noise"))
+               or (args.plant or config.get("plant")) == "compliant")
+    if sampled and args.rate is None and "control_rate_hz" not in config:
+        args.rate = P.DEFAULT_RATE_HZ  # sampled-data only: simulate --rate's default
     sc = scenario_from_args(args)  # every input is validated before anything is written
     out = check_out_dir(folder, "--out" if args.dir is None else "DIR")
     texts = export_c.sources(Problem.from_scenario(sc))

@@ -187,6 +187,24 @@ def loop_options(each_run: str = ""):
     return p
 
 
+def export_loop_options():
+    """An export's ``--plant`` and ``--noise``: the run the exported controller is for.
+
+    They change what is exported: under ``--sensing edges`` the observer's noise model and
+    (compliant) its creep states; on the fly with the precision law the creep feedforward
+    (``fly_creep_mm_s``); in an FMU the plant's ``sensor_noise`` default.
+    """
+    p = _parent()
+    g = p.add_argument_group("the run the controller is for (as simulate's)")
+    g.add_argument("--plant", choices=PLANT_CHOICES, default=None,
+                   help="contact model (compliant: the observer's creep states under "
+                   "--sensing edges, the precision law's creep feedforward fly_creep_mm_s)")
+    g.add_argument("--noise", action="store_true", default=None,
+                   help="the documented default sensor noise (the observer's noise model "
+                   "under --sensing edges; an FMU plant's sensor_noise)")
+    return p
+
+
 def sensing_options():
     """What the controller reads: ``--sensing``, ``--observer``, ``--encoder-speed``."""
     p = _parent()
