@@ -255,6 +255,45 @@ def test_replay_rejects_broken_input_in_one_line(tmp_path):
     assert proc.returncode == 2 and "cannot open" in proc.stderr
 
 
+@needs_cc
+def test_replay_reports_bad_times_and_bad_measurements(tmp_path):
+    """A recorded log with a repeated time, a time going back, a NaN position and a wheel
+    speed of -1e308: replay goes on (exit 0; they are the data's faults), repeats the last
+    command on a refused time (the controller unchanged), and says on stderr how many
+    samples had each status and the line of the first (counted here by hand: the header is
+    line 1).  A clean log says nothing.  Before, replay reported only singular laws and
+    Zeno switching, so a log with a broken clock replayed in silence."""
+    from sheetsteer.export.replay import STATUS_REPORT
+
+    sc = paper_scenario(control_rate_hz=2000.0, t_end_s=0.05)
+    exe = _build(_export(Problem.from_scenario(sc), tmp_path))
+    rows = simulate(sc).samples_csv().splitlines()
+    head, body = rows[0], rows[1:]
+    assert len(body) == 101
+    bad = body[:30] + [body[29], body[10]] + body[30:]  # lines 32 and 33: t repeated, back
+    for k, col in ((40, 2), (41, 5)):  # lines 42 and 43: meas_x_mm NaN, a wheel -1e308
+        f = bad[k].split(",")
+        f[col] = "nan" if col == 2 else "-1e308"
+        bad[k] = ",".join(f)
+    (tmp_path / "bad.csv").write_text("\n".join([head, *bad]) + "\n")
+    proc = subprocess.run([str(exe), str(tmp_path / "bad.csv")], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0
+    out = proc.stdout.splitlines()
+    assert len(out) == 1 + len(bad)
+    cmd = slice(9, 13)
+    last = out[30].split(",")[cmd]  # line 31, out[k] being line k + 1
+    assert out[31].split(",")[cmd] == last and out[32].split(",")[cmd] == last  # repeated
+    assert out[33].split(",")[cmd] != last
+    assert proc.stderr.splitlines() == [
+        f"replay: 2 samples {STATUS_REPORT['BAD_MEASUREMENT']}, the first at line 42",
+        f"replay: 2 samples {STATUS_REPORT['BAD_TIME']}, the first at line 32"]
+    (tmp_path / "good.csv").write_text("\n".join(rows) + "\n")
+    proc = subprocess.run([str(exe), str(tmp_path / "good.csv")], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0 and proc.stderr == ""
+
+
 def test_parameters_name_every_packed_entry():
     meas = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
     assert [c[5:].startswith(n + "_") for c, n in zip(meas, export_c.MEASURED_NAMES,

@@ -36,19 +36,20 @@ def test_fill_refuses_unfilled_and_unknown_markers():
     text = template.load("replay.c")
     want = template.markers(text)
     assert want == {"MEAS_COLS", "MEAS_SCALE", "CMD_COLS", "CMD_SCALE", "RAW_COLS", "EST_COLS",
-                    "EST_SCALE"}
+                    "EST_SCALE", "N_STATUS", "STATUS_TEXT"}
     values = dict.fromkeys(want, "0")
     with pytest.raises(template.TemplateError, match=r"unfilled markers \['CMD_SCALE'\]"):
         template.fill("replay.c", **{k: v for k, v in values.items() if k != "CMD_SCALE"})
     with pytest.raises(template.TemplateError, match=r"no marker for \['NOPE'\]"):
         template.fill("replay.c", **values, NOPE="1")
     out = template.fill("replay.c", **values)
-    assert "@@" not in out and out.count("{0}") == 7
+    assert "@@" not in out and out.count("{0}") == 10  # 8 markers in braces, 2 zero inits
 
 
 def test_a_value_holding_marker_text_is_not_filled_again():
     out = template.fill("replay.c", MEAS_COLS="/* @@CMD_COLS@@ */", MEAS_SCALE="1",
-                        CMD_COLS="2", CMD_SCALE="3", RAW_COLS="4", EST_COLS="5", EST_SCALE="6")
+                        CMD_COLS="2", CMD_SCALE="3", RAW_COLS="4", EST_COLS="5", EST_SCALE="6",
+                        N_STATUS="7", STATUS_TEXT="8")
     assert "/* @@CMD_COLS@@ */" in out  # one pass: a value is text, never a template
 
 

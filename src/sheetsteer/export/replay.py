@@ -7,7 +7,9 @@ recomputed by the C controller from the ``meas_...`` columns.  The column
 names and units are :data:`sheetsteer.result.SAMPLE_COLUMNS` and
 :data:`~sheetsteer.result.SAMPLE_SCALES` (the file's units: mm, deg, rad/s).
 It is the only file of the export with a ``main``, and the only one that
-uses ``<stdio.h>``.
+uses ``<stdio.h>``.  It reports on standard error how many samples had each status of
+:data:`STATUS_REPORT` (a bad time, a bad measurement, the safe stop, ...), with the line
+of the first.
 """
 
 from __future__ import annotations
@@ -16,7 +18,21 @@ import math
 
 from sheetsteer.estimation.raw import RAW_COLUMNS
 from sheetsteer.export import template
+from sheetsteer.export.c import STATUS
 from sheetsteer.result import ESTIMATE_COLUMNS, SAMPLE_COLUMNS, SAMPLE_SCALES
+
+#: what replay.c says on stderr of the samples of each status (``sheetsteer_step``'s); OK
+#: and ACQUIRING (on the fly, the wait for the acquisition's hand-over) say nothing
+STATUS_REPORT = {
+    "SINGULAR": "with a singular law (SHEETSTEER_SINGULAR: the last command held)",
+    "MAX_JUMPS": "beyond max_jumps switches (SHEETSTEER_MAX_JUMPS)",
+    "ZENO": "with Zeno switching (SHEETSTEER_ZENO)",
+    "BAD_MEASUREMENT": "with a bad measurement (SHEETSTEER_BAD_MEASUREMENT: treated as "
+                       "missing)",
+    "SAFE_STOP": "on the safe command (SHEETSTEER_SAFE_STOP)",
+    "BAD_TIME": "refused for a time that does not advance (SHEETSTEER_BAD_TIME: the "
+                "controller unchanged, the last command repeated)",
+}
 
 
 def replay_source() -> str:
@@ -31,7 +47,9 @@ def replay_source() -> str:
                          CMD_SCALE=q(repr(scales[c]) for c in cmd),
                          RAW_COLS=q(f'"{c}"' for c in RAW_COLUMNS),
                          EST_COLS=q(f'"{c}"' for c in ESTIMATE_COLUMNS[:3]),
-                         EST_SCALE=q(repr(v) for v in (1.0, 1.0, math.degrees(1.0))))
+                         EST_SCALE=q(repr(v) for v in (1.0, 1.0, math.degrees(1.0))),
+                         N_STATUS=len(STATUS),
+                         STATUS_TEXT=q(f'"{STATUS_REPORT.get(n, "")}"' for n in STATUS))
 
 
-__all__ = ["replay_source"]
+__all__ = ["STATUS_REPORT", "replay_source"]

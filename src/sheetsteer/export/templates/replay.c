@@ -11,6 +11,12 @@
  * sheetsteer_step_sensors runs the C observer and the controller on its estimate (the
  * sheet begins from the first estimate), and the est_x_mm, est_y_mm, est_phi_deg
  * columns are the C observer's.
+ * Each status other than SHEETSTEER_OK (and _ACQUIRING, the wait for the acquisition's
+ * hand-over on the fly) is counted and reported on stderr, one line per status with the
+ * line of its first sample: a bad measurement, the safe stop, a time that does not
+ * advance (its sample is refused: the controller unchanged, the last command repeated),
+ * too many switches, a singular law, Zeno switching.  The exit code stays 0: they are
+ * the recorded data's, not the replay's, failures.
  */
 #include <stdio.h>
 #include <stdlib.h>
@@ -20,6 +26,9 @@
 
 #define MAX_LINE 16384
 #define MAX_FIELDS 128
+/* what replay says of each status's samples, by SHEETSTEER_* value ("": nothing) */
+#define SS_N_STATUS /* @@N_STATUS@@ */
+static const char *const status_text[SS_N_STATUS] = {/* @@STATUS_TEXT@@ */};
 
 static const char *const meas_cols[SHEETSTEER_N_MEAS] = {/* @@MEAS_COLS@@ */};
 /* file unit per internal unit (mm, rad, s) */
@@ -82,7 +91,7 @@ int main(int argc, char **argv)
     int col_t, col_mode, col_meas[SHEETSTEER_N_MEAS], col_cmd[SHEETSTEER_N_CMD];
     int col_raw[SS_N_RAW], col_est[3], use_raw = 1;
     int n_head, i, j;
-    long row = 1, singular = 0, zeno = 0;
+    long row = 1, count[SS_N_STATUS] = {0}, first[SS_N_STATUS] = {0};
     FILE *in;
     sheetsteer_params par;
     sheetsteer_controller ctl;
@@ -171,8 +180,7 @@ int main(int argc, char **argv)
         } else {
             status = sheetsteer_step(&ctl, t, meas, cmd, &mode);
         }
-        singular += status == SHEETSTEER_SINGULAR;
-        zeno += status == SHEETSTEER_ZENO;
+        if (status >= 0 && status < SS_N_STATUS && count[status]++ == 0) first[status] = row;
         for (i = 0; i < n_head; ++i) {
             if (i) putchar(',');
             if (i == col_mode) {
@@ -197,9 +205,11 @@ int main(int argc, char **argv)
         }
         putchar('\n');
     }
-    if (singular || zeno) {
-        fprintf(stderr, "replay: %ld samples with a singular law (last command held), "
-                "%ld with Zeno switching\n", singular, zeno);
+    for (i = 0; i < SS_N_STATUS; ++i) {
+        if (count[i] && status_text[i][0]) {
+            fprintf(stderr, "replay: %ld samples %s, the first at line %ld\n", count[i],
+                    status_text[i], first[i]);
+        }
     }
     return 0;
 }
