@@ -161,6 +161,7 @@ def test_replay_on_raw_readings_over_a_seeded_box_sample(tmp_path, seed):
 HARNESS = r"""
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 #include "sheetsteer_controller.h"
 static const double RAW[][SS_N_RAW] = {
 @ROWS@
@@ -205,6 +206,20 @@ int main(void)
     st = sheetsteer_step_sensors(&ctl, T[k - 1], &rd, cmd, &mode);
     for (i = 0; i < SS_OBS_NF; ++i) same &= sheetsteer_estimate(&ctl)[i] == before[i];
     printf("time %d %d\n", st, same);
+    /* the same, earlier, NaN, inf: refused, the whole controller's bytes unchanged and
+     * the last command returned */
+    {
+        static sheetsteer_controller keep;
+        const double bad_t[4] = {T[k - 1], T[k - 1] - 1e-3, NAN, INFINITY};
+        double last[4], again[4];
+        sheetsteer_step_sensors(&ctl, T[k - 1] + 5e-4, &rd, last, &mode);
+        for (i = 0; i < 4; ++i) {
+            keep = ctl;
+            st = sheetsteer_step_sensors(&ctl, bad_t[i], &rd, again, &mode);
+            printf("badtime %d %d %d %d\n", i, st, memcmp(&keep, &ctl, sizeof ctl) == 0,
+                   memcmp(last, again, sizeof last) == 0);
+        }
+    }
     return 0;
 }
 """
@@ -258,7 +273,7 @@ def test_a_bad_reading_is_missing_and_reported(tmp_path, paper_raw, corrupt, bit
     """Ten samples with one reading bad: each is SHEETSTEER_BAD_MEASUREMENT with its bit,
     every command finite, the rest OK; the estimate stays finite and the run goes on."""
     out = _run_harness(tmp_path, paper_raw, corrupt)
-    steps = [r for r in out if r[0] != "time"]
+    steps = [r for r in out if r[0] not in ("time", "badtime")]
     for r in steps:
         k, st, bad = int(r[0]), int(r[1]), int(r[2])
         assert all(math.isfinite(float(v)) for v in r[3:]), r
@@ -266,9 +281,10 @@ def test_a_bad_reading_is_missing_and_reported(tmp_path, paper_raw, corrupt, bit
             assert st == BAD and bad == 1 << bit, r
         else:
             assert st == OK and bad == 0, r
-    clean = _run_harness(tmp_path, paper_raw, "")
+    clean = [r for r in _run_harness(tmp_path, paper_raw, "") if r[0] not in ("time",
+                                                                              "badtime")]
     # the observer coasted: back on the clean run's estimate within 0.05 mm at the end
-    assert abs(float(steps[-1][7]) - float(clean[-2][7])) < 0.05
+    assert abs(float(steps[-1][7]) - float(clean[-1][7])) < 0.05
 
 
 def test_an_encoder_bad_for_longer_than_the_timeout_stops_safely(tmp_path, paper_raw):
@@ -276,7 +292,7 @@ def test_an_encoder_bad_for_longer_than_the_timeout_stops_safely(tmp_path, paper
     passed, then SAFE_STOP (rest to rest: the wheels servoed to rest) for the rest of the
     sheet, with finite commands throughout."""
     out = [r for r in _run_harness(tmp_path, paper_raw, "if (k >= 100) rd.wheel_count[1] = NAN;")
-           if r[0] != "time"]
+           if r[0] not in ("time", "badtime")]
     sts = [int(r[1]) for r in out]
     assert all(math.isfinite(float(v)) for r in out for v in r[3:])
     assert SAFE in sts and sts.index(SAFE) > 100
@@ -285,8 +301,14 @@ def test_an_encoder_bad_for_longer_than_the_timeout_stops_safely(tmp_path, paper
 
 
 def test_a_time_that_does_not_advance_is_refused_and_changes_nothing(tmp_path, paper_raw):
+    """The last sample's time again: the observer's estimate unchanged; then the same time,
+    an earlier one, NaN and inf after a good step: SHEETSTEER_BAD_TIME, the controller's
+    bytes (observer, mode machine, held command) unchanged and the last command returned,
+    as on the measured-pose step (tests/test_export_bad_measurements.py)."""
     out = _run_harness(tmp_path, paper_raw, "")
-    assert out[-1] == ["time", str(TIME), "1"]
+    assert ["time", str(TIME), "1"] in out
+    assert [r for r in out if r[0] == "badtime"] == [
+        ["badtime", str(i), str(TIME), "1", "1"] for i in range(4)]
 
 
 def test_on_the_fly_the_c_reports_acquiring_until_the_hand_over(tmp_path, monkeypatch):
@@ -312,7 +334,7 @@ def test_on_the_fly_the_c_reports_acquiring_until_the_hand_over(tmp_path, monkey
     lib = tmp_path / "lib"
     export_c.write_c(Problem.from_scenario(sc), lib)
     out = _run_harness(tmp_path, (res, lib), "")
-    steps = [r for r in out if r[0] != "time"]
+    steps = [r for r in out if r[0] not in ("time", "badtime")]
     acquiring = export_c.STATUS.index("ACQUIRING")
     sts = [int(r[1]) for r in steps]
     assert sts[:k_h] == [acquiring] * k_h and acquiring not in sts[k_h:], sts[:k_h + 3]
