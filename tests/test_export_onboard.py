@@ -173,6 +173,25 @@ def test_c_plans_each_sheet_as_the_python_planner(export, lib, tmp_path):
     assert planned >= len(poses) - 2  # the box's own poses plan (a corner may not)
 
 
+def test_the_full_boxes_tables_fit_the_2_mb_the_header_states(export, lib):
+    """Item 2's memory bound for the libraries a rig exports, without building them: the
+    layout (sheetsteer.planning.onboard_kernel) is a 32-double header and per node its ok
+    flag, T and 4 inputs over 60 intervals, 8 bytes each; by hand 8 (32 + 729 x 242) =
+    1,411,600 bytes for the core box's 9 x 9 x 9 nodes and 8 (32 + 459 x 242) = 888,880
+    for the fly box's 3 x 17 x 9, both within 2 MB.  The small library's built size and
+    its header's SHEETSTEER_PLAN_LIBRARY_BYTES follow the same count (12 nodes)."""
+    def by_hand(n_nodes):
+        return 8 * (32 + n_nodes * (2 + 4 * 60))
+
+    assert library.N_INTERVALS == 60 and BOX.n_nodes == 12
+    assert lib.nbytes == by_hand(12)
+    head = (export[0] / export_c.CONTROLLER_H).read_text()
+    assert f"#define SHEETSTEER_PLAN_LIBRARY_BYTES {by_hand(12)}L" in head
+    assert (library.CORE_BOX.n_nodes, library.FLY_BOX.n_nodes) == (729, 459)
+    assert by_hand(729) == 1_411_600 <= 2_000_000
+    assert by_hand(459) == 888_880 <= 2_000_000
+
+
 def _rows(table):
     n = int(table[0])
     return table[tab.HEADER:tab.HEADER + n * tab.N_COLS].reshape(n, tab.N_COLS)
