@@ -373,8 +373,8 @@ def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, caps
 # --- a stranger's pass: where the messages pointed the wrong way -----------------------------
 @pytest.mark.parametrize("argv,needle", [
     # unrecognized arguments name the subcommand's --help, not the top level's
-    (["export", "c", "DIR", "--rate", "2000"],
-     "unrecognized arguments: --rate 2000 (see: sheetsteer export c --help)"),
+    (["export", "c", "DIR", "--noise"],
+     "unrecognized arguments: --noise (see: sheetsteer export c --help)"),
     (["simulate", "--bogus"], "unrecognized arguments: --bogus (see: sheetsteer simulate --help)"),
     (["sweep", "--n", "2", "extra"], "(see: sheetsteer sweep --help)"),
     # a file where a folder is needed: said so, not "File exists"

@@ -27,6 +27,11 @@ LAYERS = {
     "sheetsteer.nips": 4,
     "sheetsteer.scenario": 5,
     "sheetsteer.planning": 6,
+    # the on-board planner's kernel is a run-time kernel of the board (the sheet's begin,
+    # nips.begin, runs it in the loops and in the C); it imports only jit, model and
+    # control, so it stands on the nips floor while the rest of planning (IPOPT, the
+    # library's build) stays above the scenario
+    "sheetsteer.planning.onboard_kernel": 4,
     "sheetsteer.problem": 7,
     "sheetsteer.engines": 8,
     "sheetsteer.result": 9,

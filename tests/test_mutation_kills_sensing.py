@@ -15,6 +15,7 @@ from sheetsteer.sensing.encoders import (
     N_ENC,
     N_HIST_COLS,
     W_BASE,
+    W_STOP,
     W_T1,
     W_T2,
     W_VALID,
@@ -35,7 +36,7 @@ from sheetsteer.sensing.measurement import (
 
 def _edge_readings(th0, v0, a, q, n_ticks, period, window, f_timer):
     """speed_readings in edge-timing mode over n_ticks samples of a wheel pair at angle
-    th0 + v0 t + a t^2 / 2; rows (t, z, valid, t1, t2) of wheel 1."""
+    th0 + v0 t + a t^2 / 2; rows (t, z, valid, t1, t2, stop) of wheel 1."""
     n_win = window_samples(window, period)
     enc, ehist = np.zeros(N_ENC), np.zeros((history_rows(window, period), N_HIST_COLS))
 
@@ -52,7 +53,8 @@ def _edge_readings(th0, v0, a, q, n_ticks, period, window, f_timer):
         speed_readings(k, (k - 1) * period, t, x_prev, x, EDGE_TIMING, n_win, period,
                        f_timer, q, enc, ehist)
         o = W_BASE
-        out.append((t, enc[o + W_Z], enc[o + W_VALID], enc[o + W_T1], enc[o + W_T2]))
+        out.append((t, enc[o + W_Z], enc[o + W_VALID], enc[o + W_T1], enc[o + W_T2],
+                    enc[o + W_STOP]))
         x_prev = x
     return np.array(out)
 
@@ -87,10 +89,18 @@ def test_an_edge_period_of_exactly_the_timeout_is_read():
     # edges (angle on a count boundary) at t = W/2 + n W + half a tick
     th0 = -v * (window / 2 + 0.5 / f_timer)
     r = _edge_readings(th0, v, 0.0, q, 40, period, window, f_timer)
-    valid = r[:, 2] > 0
+    valid = (r[:, 2] > 0) & (r[:, 5] == 0)  # edge readings, not the bounds between edges
     assert valid.sum() >= 3  # a reading at every edge after the first (edges at 4.5, 12.5, ...)
     np.testing.assert_array_equal(r[valid, 4] - r[valid, 3], window)
     np.testing.assert_allclose(r[valid, 1], v, rtol=1e-12)
+    # between edges, from W/5 after an edge, the bound since it: the midpoint q / (2 span)
+    # of [0, q / span), span = t - te from the latched edge time te (going up)
+    bound = (r[:, 2] > 0) & (r[:, 5] == 1)
+    assert bound.sum() >= 3
+    span = r[bound, 4] - r[bound, 3]
+    np.testing.assert_array_equal(r[bound, 4], r[bound, 0])
+    assert np.all(span >= window / 5) and np.all(span <= window)  # timeout only after W
+    np.testing.assert_allclose(r[bound, 1], 0.5 * q / span, rtol=1e-12)
 
 
 def test_noise_off_reads_the_truth_whatever_the_draws():
