@@ -373,7 +373,7 @@ def test_a_speed_reading_on_the_counts_tuning_is_hinted_not_t_end(tmp_path, caps
 # --- a stranger's pass: where the messages pointed the wrong way -----------------------------
 @pytest.mark.parametrize("argv,needle", [
     # unrecognized arguments name the subcommand's --help, not the top level's
-    (["export", "c", "DIR", "--seed", "3"],  # export c takes --rate (the observer's) now
+    (["export", "c", "DIR", "--seed", "3"],  # export c takes --rate, --noise, --plant now
      "unrecognized arguments: --seed 3 (see: sheetsteer export c --help)"),
     (["simulate", "--bogus"], "unrecognized arguments: --bogus (see: sheetsteer simulate --help)"),
     (["sweep", "--n", "2", "extra"], "(see: sheetsteer sweep --help)"),
