@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from sheetsteer import ConfigError, load_config, paper_scenario
-from sheetsteer.scenario import flat_keys
+from sheetsteer.scenario import flat_keys, scenario_from_params
 
 
 def test_paper_scenario_defaults_and_overrides():
@@ -91,3 +91,22 @@ def test_a_key_set_at_the_top_level_and_in_its_table_is_refused(tmp_path, text, 
 # The parameter table left the README for the generated parameter reference of the docs:
 # tests/test_docs.py checks that every parameter has its meaning in its group's docstring
 # and appears on the built page.
+
+
+def test_a_timing_error_off_the_sheet_is_named_as_the_timing_error():
+    """On the fly the start is x_T + timing_error_mm: a huge timing error is refused naming
+    timing_error_mm (what was given), not only x0_mm (which was not)."""
+    with pytest.raises(ConfigError, match=r"^timing_error_mm = 1e\+300 \(the start x0_mm = "
+                       r"x_target_mm \+ timing_error_mm\): x0_mm/y0_mm/phi0_deg"):
+        scenario_from_params({"process_speed_mm_s": 500.0, "timing_error_mm": 1e300})
+
+
+def test_too_many_rows_advises_a_slower_rate_only_where_one_is_allowed():
+    """MAX_OUTPUT_ROWS / t_end below the slowest allowed rate (200 Hz) is no advice."""
+    slow = {"process_speed_mm_s": 1e-300, "control_rate_hz": 2000.0}
+    with pytest.raises(ConfigError) as exc:
+        scenario_from_params(slow)
+    assert "control_rate_hz <=" not in str(exc.value) and "t_end_s <= 500 s" in str(exc.value)
+    # 0.4 mm/s: t_end = 650 s by hand (260 mm of travel), so 1e6 / 650 = 1538.46 Hz is allowed
+    with pytest.raises(ConfigError, match=r"use control_rate_hz <= 1538\.46 or t_end_s <= 500 s"):
+        scenario_from_params({"process_speed_mm_s": 0.4, "control_rate_hz": 2000.0})

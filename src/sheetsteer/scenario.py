@@ -20,7 +20,7 @@ from typing import Any
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
 from sheetsteer.estimation.params import ObserverParams
-from sheetsteer.model.actuators import ActuatorParams, SampledParams
+from sheetsteer.model.actuators import MIN_RATE_HZ, ActuatorParams, SampledParams
 from sheetsteer.model.compliance import ContactParams
 from sheetsteer.model.params import (
     MechanismParams,
@@ -291,11 +291,14 @@ class Scenario:
         slow = (f"on the fly at process_speed_mm_s = {v:g} (use process_speed_mm_s >= "
                 f"{v * rows / MAX_OUTPUT_ROWS:.3g} for the default travel), " if v > 0 else "")
         if rate > 0:
+            # a slower rate is advice only where one that slow is still allowed
+            slower = (f"control_rate_hz <= {MAX_OUTPUT_ROWS / t_end:g} or "
+                      if MAX_OUTPUT_ROWS / t_end >= MIN_RATE_HZ else "")
             raise ConfigError(
                 f"{slow}t_end_s = {t_end:g} s at control_rate_hz = {rate:g} would record "
                 f"{rows:.3g} trajectory rows (one per control period), more than the "
-                f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use control_rate_hz <= "
-                f"{MAX_OUTPUT_ROWS / t_end:g} or t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
+                f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use {slower}"
+                f"t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
         raise ConfigError(
             f"{slow}t_end_s = {t_end:g} s would record {rows:.3g} trajectory rows at "
             f"sample_dt_s = {dt:g} s, more than the {MAX_OUTPUT_ROWS:.0e} a run may hold "
@@ -525,8 +528,15 @@ def scenario_from_params(params: dict[str, Any]) -> Scenario:
             raise ConfigError(f"on the fly, give {TIMING_ERROR_KEY} or x0_mm, not both "
                               f"(x0_mm = x_target_mm + {TIMING_ERROR_KEY})")
         params.pop("process_speed_mm_s")
-        return on_the_fly_scenario(speed, timing_error_mm=0.0 if timing is None else timing,
-                                   **params)
+        try:
+            return on_the_fly_scenario(speed, timing_error_mm=0.0 if timing is None
+                                       else timing, **params)
+        except ConfigError as exc:
+            if timing is None or "x0_mm" not in str(exc):
+                raise
+            # the start is the target's x plus the timing error: name what was given
+            raise ConfigError(f"{TIMING_ERROR_KEY} = {timing:g} (the start x0_mm = "
+                              f"x_target_mm + {TIMING_ERROR_KEY}): {exc}") from None
     if timing is not None:
         raise ConfigError(f"{TIMING_ERROR_KEY} needs process_speed_mm_s > 0 "
                           "(on-the-fly registration)")
