@@ -38,7 +38,7 @@ from timing import cpu_best_of, load, machine
 from sheetsteer import on_the_fly_scenario, paper_scenario, simulate
 from sheetsteer.files import write_text_atomic
 from sheetsteer.planning import library
-from sheetsteer.planning.onboard import kernel, plan_onboard, plan_period_s
+from sheetsteer.planning.onboard import kernel, plan_onboard
 from sheetsteer.planning.onboard_kernel import table_size
 
 LOOP = {"control_rate_hz": 2000.0}
@@ -56,8 +56,7 @@ def compute_cpu_s(sc, lib, k: int) -> float:
     n = library.N_INTERVALS
     U, jac = np.zeros(4 * n), np.zeros(9)
     table = np.zeros(table_size(n, library.PER_INTERVAL))
-    args = (lib.packed, sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), U, jac, table,
-            plan_period_s(sc))
+    args = (lib.packed, sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), U, jac, table)
     return cpu_best_of(lambda: fn(*args), k)
 
 

@@ -387,13 +387,7 @@ def test_a_noisy_run_plans_from_its_first_measurement_as_the_c(export, lib, monk
         export, [(float(view[0]), float(view[1]), math.degrees(float(view[2])))], tmp_path)
     assert st == 0 and plan_st == 0
     assert t_plan == pytest.approx(s["onboard_T_s"], rel=1e-9)
-    # the true start's plan is another: its first knot is the true start, not the view (at
-    # 2 kHz both plans' T round up to the same 0.5 ms: on_sample_grid)
-    true = plan_onboard(sc, lib).table
-    row = tab.HEADER + np.array([tab.COL_X, tab.COL_Y, tab.COL_PHI])
-    np.testing.assert_allclose(true[row], [7.3, 2.2, math.radians(1.4)], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(_table[row], view[:3], rtol=0, atol=1e-12)
-    assert np.abs(true[row] - _table[row]).max() > 1e-9
+    assert plan_onboard(sc, lib).T_s != s["onboard_T_s"]  # the true start's plan
     _replay_agrees(folder, res, "replay_noisy")
 
 

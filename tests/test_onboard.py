@@ -119,30 +119,6 @@ def test_interpolated_plans_are_feasible(lib):
                                        atol=1e-9)
 
 
-def test_a_sampled_plan_lasts_a_whole_number_of_periods(lib):
-    """At 2 kHz the plan at rest is the continuous-time plan's path run slower: T rounded up
-    to the next multiple of 0.5 ms, the same poses at the same knots, wheel speeds and
-    steering rates scaled by T0 / T, accelerations by (T0 / T)^2 (a time scaling of a
-    driftless path), so within the tracked limits."""
-    for x0, y0, phi0 in ((8.0, 2.0, 2.0), (5.3, 3.1, 1.7), (7.9, 2.2, 2.9)):
-        cont = plan_onboard(_sc(x0, y0, phi0), lib)
-        samp = plan_onboard(_sc(x0, y0, phi0, control_rate_hz=2000.0), lib)
-        T0, T = cont.T_s, samp.T_s
-        k = round(T / 5e-4)
-        assert T == pytest.approx(k * 5e-4, rel=1e-12) and T0 <= T < T0 + 5e-4
-        assert samp.table[2] == T and samp.table[1] == pytest.approx(T / 600, rel=1e-12)
-        a, b = _rows(cont.table), _rows(samp.table)
-        for col in (tab.COL_X, tab.COL_Y, tab.COL_PHI, tab.COL_STEER, tab.COL_STEER + 2):
-            np.testing.assert_allclose(b[:, col], a[:, col], atol=1e-12, rtol=0)
-        c = T0 / T
-        for col, f in ((tab.COL_WHEEL, c), (tab.COL_WHEEL + 2, c), (tab.COL_WHEEL + 1, c * c),
-                       (tab.COL_WHEEL + 3, c * c), (tab.COL_STEER + 1, c),
-                       (tab.COL_STEER + 3, c)):
-            np.testing.assert_allclose(b[:, col], f * a[:, col],
-                                       atol=1e-9 * np.abs(a[:, col]).max(), rtol=0)
-        assert samp.worst_limit_ratio <= FRACTION * (1 + 1e-12)
-
-
 def test_outside_the_box_falls_back_to_the_paper_reference(lib):
     res = plan_onboard(_sc(9.0, 3.0, 2.0), lib)  # x0 beyond the box's 8 mm
     assert res.status is OnboardStatus.OUTSIDE_BOX and res.table is None
@@ -161,7 +137,7 @@ def test_a_node_without_plan_is_a_fallback(lib):
     packed[base] = 0.0  # that node "has no plan"
     n = library.N_INTERVALS
     out = onboard_plan(packed, 7.5, 2.5, math.radians(2.5), np.zeros(4 * n), np.zeros(9),
-                       np.zeros(table_size(n, library.PER_INTERVAL)), 0.0)
+                       np.zeros(table_size(n, library.PER_INTERVAL)))
     assert OnboardStatus(int(out[0])) is OnboardStatus.NO_NODE_PLAN
 
 
@@ -193,10 +169,10 @@ def test_the_jitted_kernel_is_the_python_kernel(lib):
     size = table_size(n, library.PER_INTERVAL)
     args = (lib.packed, 5.7, 3.3, math.radians(1.4))
     a, b = np.zeros(size), np.zeros(size)
-    got_py = onboard_plan(*args, np.zeros(4 * n), np.zeros(9), a, 5e-4)
+    got_py = onboard_plan(*args, np.zeros(4 * n), np.zeros(9), a)
     from sheetsteer.planning.onboard import kernel
 
-    got_jit = kernel()(*args, np.zeros(4 * n), np.zeros(9), b, 5e-4)
+    got_jit = kernel()(*args, np.zeros(4 * n), np.zeros(9), b)
     np.testing.assert_allclose(got_jit, got_py, rtol=1e-12)
     np.testing.assert_allclose(b, a, rtol=1e-10, atol=1e-12)
 
@@ -245,7 +221,7 @@ def test_the_kernel_stays_in_the_c_translators_subset():
     from sheetsteer.planning import onboard_kernel as k
 
     tr = ct.Translator()
-    f = tr.function(k.onboard_plan, [ct.ARR, ct.D, ct.D, ct.D, ct.ARR, ct.ARR, ct.ARR, ct.D])
+    f = tr.function(k.onboard_plan, [ct.ARR, ct.D, ct.D, ct.D, ct.ARR, ct.ARR, ct.ARR])
     assert f.ret == ct.vec(4) and "ss_gen_sheet_twist" in "".join(
         line for g in tr.functions for line in g.lines)
 
@@ -271,8 +247,6 @@ def test_on_the_fly_plan_ends_on_the_schedule(tmp_path):
     np.testing.assert_allclose(rows[-1, [tab.COL_WHEEL, tab.COL_WHEEL + 2]], 50.0, atol=1e-9)
     np.testing.assert_allclose(rows[-1, [tab.COL_STEER, tab.COL_STEER + 2]], 0.0, atol=1e-9)
     assert res.travel_mm == pytest.approx(500.0 * res.T_s)
-    # on the fly the end moves with T (x_T + v T): the sampled loop's plan is not rounded
-    assert plan_onboard(sc.with_params(control_rate_hz=2000.0), lib).T_s == res.T_s
     assert not box.contains(0.2, 5.0, 0.7) and box.contains(0.2, y0, 0.7)
 
 
@@ -398,7 +372,7 @@ def test_planned_tables_are_compatible_or_the_blend_itself(lib, monkeypatch):
     def plan(x0, y0, phi0):
         table = np.zeros(size)
         out = ok.onboard_plan(lib.packed, x0, y0, math.radians(phi0), np.zeros(4 * n),
-                              np.zeros(9), table, 0.0)
+                              np.zeros(9), table)
         assert out[0] == float(OnboardStatus.PLANNED)
         return out[1], table
 

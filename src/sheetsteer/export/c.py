@@ -483,7 +483,7 @@ def translate_planner() -> Translator:
     from sheetsteer.planning import onboard_kernel
 
     tr = Translator()
-    tr.function(onboard_kernel.onboard_plan, [CARR, D, D, D, ARR, ARR, ARR, D])
+    tr.function(onboard_kernel.onboard_plan, [CARR, D, D, D, ARR, ARR, ARR])
     return tr
 
 
@@ -577,12 +577,10 @@ def _onboard_checks(pb, lib) -> str:
     return "\n".join(lines)
 
 
-def _plans_source(lib, tr: Translator, budget_s: float, period_s: float) -> str:
-    """sheetsteer_plans.c: the library's tables, the translated planner, the time
+def _plans_source(lib, tr: Translator, budget_s: float) -> str:
+    """sheetsteer_plans.c: the library's tables, the translated planner and the time
     budget ``budget_s`` [s] a plan must fit (on the fly the export's ``t_end_s``, as
-    :func:`sheetsteer.planning.onboard.plan_onboard` refuses; rest to rest none: inf) and
-    the sample period ``period_s`` [s] a plan at rest lasts a whole number of
-    (:func:`sheetsteer.planning.onboard.plan_period_s`, 0: none)."""
+    :func:`sheetsteer.planning.onboard.plan_onboard` refuses; rest to rest none: inf)."""
     from sheetsteer.planning import onboard_kernel
 
     v = lib.packed
@@ -592,11 +590,7 @@ def _plans_source(lib, tr: Translator, budget_s: float, period_s: float) -> str:
              f"{lib.nbytes} bytes */\n"
              f"static const double ss_onboard_library[{len(v)}] = {{\n    {rows}\n}};\n"
              f"/* the longest plan tracked [s]: a longer one is SHEETSTEER_PLAN_WINDOW */\n"
-             f"static const double ss_plan_budget_s = {budget};\n"
-             "/* rest to rest a plan lasts a whole number of these [s], the export's control "
-             "period (0: no rounding), so that a board stepping at that rate from the sheet's "
-             "begin ends the plan on a sample */\n"
-             f"static const double ss_plan_period_s = {_num(period_s)};")
+             f"static const double ss_plan_budget_s = {budget};")
     name = {f.py: f.name for f in tr.functions}[onboard_kernel.onboard_plan]
     return template.fill(PLANS_C, HELPERS=helper_source(tr.helpers), LIBRARY=table,
                          PROTOTYPES="\n".join(f.prototype() + ";" for f in tr.functions),
@@ -627,9 +621,7 @@ def sources(pb) -> dict[str, str]:
         ptr = translate_planner()
         sizes |= ptr.vector_sizes
         budget = pb.scenario.t_end_s if lib.on_the_fly else math.inf
-        from sheetsteer.planning.onboard import plan_period_s
-
-        plans[PLANS_C] = _plans_source(lib, ptr, budget, plan_period_s(pb.scenario))
+        plans[PLANS_C] = _plans_source(lib, ptr, budget)
     return {
         csource.MODEL_H: csource.model_header(sizes),
         csource.MODEL_C: csource.model_source(),

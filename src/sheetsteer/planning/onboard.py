@@ -26,22 +26,12 @@ KERNEL_SOURCES = ("planning/onboard.py", "planning/onboard_kernel.py",
                   "control/plan_reference.py", "model/_generated.py")
 
 
-def _entry(lib, x0, y0, phi0, U, jac, table, period):
-    return onboard_plan(lib, x0, y0, phi0, U, jac, table, period)
-
-
-def plan_period_s(sc: Scenario) -> float:
-    """The sample period a plan's duration is a whole number of [s]: the scenario's control
-    period 1 / ``control_rate_hz``, 0 in continuous time (no rounding;
-    :func:`~sheetsteer.planning.onboard_kernel.on_sample_grid`).  The C export plans with
-    the same period."""
-    rate = sc.sampled.control_rate_hz
-    return 1.0 / rate if rate > 0.0 else 0.0
+def _entry(lib, x0, y0, phi0, U, jac, table):
+    return onboard_plan(lib, x0, y0, phi0, U, jac, table)
 
 
 def kernel():
-    """The compiled planner ``(lib, x0, y0, phi0, U, jac, table, period) -> (status, T, worst,
-    shots)``."""
+    """The compiled planner ``(lib, x0, y0, phi0, U, jac, table) -> (status, T, worst, shots)``."""
     global _JIT
     if _JIT is None:
         from sheetsteer.jit import Jit, drop_stale_cache
@@ -125,8 +115,7 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     tracked: ``WINDOW`` (the exported C refuses a plan longer than the export's
     ``t_end_s`` the same way).  Rest to rest ``t_end_s`` is only the run's
     length, which a board does not know: the plan is tracked whatever its
-    length, so that a run's verdict does not depend on where it ends.  A sampled
-    scenario's plan lasts a whole number of its control periods (:func:`plan_period_s`).
+    length, so that a run's verdict does not depend on where it ends.
 
     Raises
     ------
@@ -148,8 +137,7 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
     U, jac = np.zeros(4 * n), np.zeros(9)
     table = np.zeros(table_size(n, libmod.PER_INTERVAL))
     fn = kernel()
-    args = (lib.packed, float(start[0]), float(start[1]), float(start[2]), U, jac, table,
-            plan_period_s(sc))
+    args = (lib.packed, float(start[0]), float(start[1]), float(start[2]), U, jac, table)
     if not getattr(fn, "signatures", True):  # compile (or load) first: not the planner's time
         fn(*args)
     t0 = time.perf_counter()
@@ -168,4 +156,4 @@ def plan_onboard(sc: Scenario, lib: libmod.Library | None = None,
                          wall, lib.hash, lib)
 
 
-__all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard", "plan_period_s"]
+__all__ = ["OnboardResult", "OnboardStatus", "kernel", "plan_onboard"]

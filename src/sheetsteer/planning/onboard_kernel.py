@@ -28,9 +28,7 @@ s = t / T.  From a start pose the kernel
    accelerations and steering rates within the tracked limits (the planner's
    ``plan_limit_fraction`` of each).  Rest to rest the kinematics are
    driftless, so the integrated path does not depend on T and the shooting
-   integrates at T = 1 (and T is rounded up to a whole number of the
-   controller's sample periods, :func:`on_sample_grid`); on the fly the fitted
-   T enters the shooting;
+   integrates at T = 1; on the fly the fitted T enters the shooting;
 5. checks the result against the full actuator limits and the sheet staying
    under the nips, and writes the reference table of
    :mod:`sheetsteer.control.plan_reference` (the layout the automaton reads),
@@ -645,32 +643,7 @@ def _shooting(lib, q0, q1, q2, x0, y0, phi0, U, jac, table, compat):
 
 
 @jitable(refcount=False)
-def on_sample_grid(lib, T, period):
-    """Rest to rest: T [s] rounded up to a whole number of control periods ``period`` [s]
-    (``period`` <= 0, a trivial plan or on the fly: T itself).
-
-    The plan ends with both wheels braked to rest at their tracked acceleration limit,
-    which takes them through q1's slow threshold (0.5 rad/s) within 0.15 ms (3,400
-    rad/s^2 at the defaults), less than a 2 kHz period.  Where T falls between two samples,
-    whether a sample lands in that window was a lottery: where none did, q1 kept the
-    wheels braking past zero for up to a period and then pushed them back above the
-    threshold, and the sheet overshot the target by up to ~15 um, which q4's 8/s approach
-    takes 0.1-0.3 s to remove.  With T on the sample grid (the plan starting on a sample)
-    the last sample before T holds the final braking and the one at T finds the wheels at
-    rest.  Rest to rest the path does not depend on T, so the stretched plan is the same
-    path at most one period slower, within every limit.  On the fly the end pose moves
-    with T (the target's schedule x_T + v T), so nothing is done there.
-    """
-    if period <= 0.0 or not T > 0.0 or lib[LibField.SPEED] > 0.0:
-        return T
-    k = math.floor(T / period)
-    if k * period < T:
-        k += 1.0
-    return k * period
-
-
-@jitable(refcount=False)
-def onboard_plan(lib, x0, y0, phi0, U, jac, table, period):
+def onboard_plan(lib, x0, y0, phi0, U, jac, table):
     """Plan the maneuver from the start pose (x0 [mm], y0 [mm], phi0 [rad]) on board.
 
     Parameters
@@ -686,9 +659,6 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table, period):
     table : float array (:func:`table_size`)
         Receives the reference table of :mod:`sheetsteer.control.plan_reference`
         (valid only when the status is PLANNED).
-    period : float
-        The controller's sample period [s] (0: continuous time): rest to rest the
-        plan's duration is a whole number of periods (:func:`on_sample_grid`).
 
     Returns
     -------
@@ -731,7 +701,6 @@ def onboard_plan(lib, x0, y0, phi0, U, jac, table, period):
             _residual(lib, U, a0, a1, a2, x0, y0, phi0, table, 0.0)
             shots += 1.0
     T, steer = time_fit(lib, U)
-    T = on_sample_grid(lib, T, period)
     if steer > lib[LibField.STEER_MAX] * (1.0 + LIMIT_SLACK):
         return _LIMITS, 0.0, steer / lib[LibField.STEER_MAX], shots
     if not T > 0.0:  # the start is the target: one knot (plan_reference's trivial table)

@@ -291,8 +291,7 @@ def warmup(onboard_library: Any = None) -> float:
         lib = onboard_library.packed
         n, m = int(lib[LibField.N]), int(lib[LibField.M])
         # a start far outside the box: the planner's load, not a plan
-        kernel()(lib, 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9), np.zeros(table_size(n, m)),
-                 0.0)
+        kernel()(lib, 1e9, 0.0, 0.0, np.zeros(4 * n), np.zeros(9), np.zeros(table_size(n, m)))
     return time.perf_counter() - t0
 
 

@@ -43,10 +43,7 @@
  *       sheet tracks the paper's reference instead (the q1/q2 gains unscaled):
  *       sheetsteer_plan_status(&ctl) says which (SHEETSTEER_PLAN_PLANNED, or why not),
  *       sheetsteer_plan_duration(&ctl) the plan's T [s] (NAN on a fallback).  A plan
- *       that breaks a limit or carries a nip off the sheet is never tracked.  Rest to
- *       rest a plan lasts a whole number of the export's control periods
- *       (ss_plan_period_s in sheetsteer_plans.c), so that stepping at that rate from
- *       the sheet's begin, the plan's final stop falls on a sample.
+ *       that breaks a limit or carries a nip off the sheet is never tracked.
  *   status = sheetsteer_step(&ctl, t_s, meas, u, &mode);   every sample
  *       meas = x, y [mm], phi [rad], theta1_dot, theta2_dot [rad/s], phi1, phi2 [rad];
  *       u = theta1_ddot, theta2_ddot [rad/s^2], phi1_dot, phi2_dot [rad/s];

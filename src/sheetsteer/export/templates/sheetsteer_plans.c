@@ -24,7 +24,7 @@ int ss_onboard_plan(const double start[3], double *u_work, double *jac, double *
                     double *t_plan, double *worst)
 {
     ss_v4 r = /* @@PLAN_KERNEL@@ */(ss_onboard_library, start[0], start[1], start[2], u_work,
-                                    jac, table, ss_plan_period_s);
+                                    jac, table);
     int status = (int)r.v[0];
     *t_plan = r.v[1];
     *worst = r.v[2];
