@@ -330,18 +330,24 @@ def test_a_non_finite_measurement_is_taken_and_screened_by_the_controller(unzipp
     s.fmu.freeInstance()
 
 
-@pytest.mark.parametrize("kind", ["plant", "plant-edges"])
-def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
-    s = Slave(unzipped, kind)
-    for call in (lambda: s.fmu.doStep(0.0, 1e-3), s.fmu.exitInitializationMode,
+def _refused_before_initialization(s, an_input, step):
+    """A step, exitInitializationMode, terminate and setting ``an_input`` in the
+    instantiated state are each refused, with a message; the set's names the variable."""
+    for call in (lambda: s.fmu.doStep(0.0, step), s.fmu.exitInitializationMode,
                  s.fmu.terminate):
         with pytest.raises(FMICallException):
             call()
     assert sum("not allowed in the instantiated state" in m for m in s.log) == 3, s.log
     with pytest.raises(FMICallException):
-        s.set("cmd_phi1_dot_deg_s", 1.0)  # an input before initialization
-    assert s.log[-1].endswith("fmi3SetFloat64 of cmd_phi1_dot_deg_s is not allowed in the "
+        s.set(an_input, 1.0)  # an input before initialization
+    assert s.log[-1].endswith(f"fmi3SetFloat64 of {an_input} is not allowed in the "
                               "instantiated state"), s.log  # the variable named
+
+
+@pytest.mark.parametrize("kind", ["plant", "plant-edges"])
+def test_wrong_state_calls_are_refused_with_a_message(kind, unzipped):
+    s = Slave(unzipped, kind)
+    _refused_before_initialization(s, "cmd_phi1_dot_deg_s", 1e-3)
     with pytest.raises(FMICallException):
         s.fmu.enterInitializationMode(startTime=math.nan)
     s.fmu.enterInitializationMode(startTime=0.0)
@@ -373,15 +379,7 @@ def test_the_controller_on_raw_readings_refuses_wrong_state_calls(unzipped):
     state rules: nothing before initialization, no fixed parameter after it, no step
     that is not from the current time or not finite; usable after the refusals."""
     s = Slave(unzipped, "controller-sensors-edges")
-    for call in (lambda: s.fmu.doStep(0.0, 1.0 / RATE), s.fmu.exitInitializationMode,
-                 s.fmu.terminate):
-        with pytest.raises(FMICallException):
-            call()
-    assert sum("not allowed in the instantiated state" in m for m in s.log) == 3, s.log
-    with pytest.raises(FMICallException):
-        s.set("raw_side1_mm", 1.0)  # an input before initialization
-    assert s.log[-1].endswith("fmi3SetFloat64 of raw_side1_mm is not allowed in the "
-                              "instantiated state"), s.log
+    _refused_before_initialization(s, "raw_side1_mm", 1.0 / RATE)
     s.fmu.enterInitializationMode(startTime=0.0)
     s.fmu.exitInitializationMode()
     with pytest.raises(FMICallException):
