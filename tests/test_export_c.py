@@ -255,6 +255,45 @@ def test_replay_rejects_broken_input_in_one_line(tmp_path):
     assert proc.returncode == 2 and "cannot open" in proc.stderr
 
 
+@needs_cc
+def test_replay_reports_bad_times_and_bad_measurements(tmp_path):
+    """A recorded log with a repeated time, a time going back, a NaN position and a wheel
+    speed of -1e308: replay goes on (exit 0; they are the data's faults), repeats the last
+    command on a refused time (the controller unchanged), and says on stderr how many
+    samples had each status and the line of the first (counted here by hand: the header is
+    line 1).  A clean log says nothing.  Before, replay reported only singular laws and
+    Zeno switching, so a log with a broken clock replayed in silence."""
+    from sheetsteer.export.replay import STATUS_REPORT
+
+    sc = paper_scenario(control_rate_hz=2000.0, t_end_s=0.05)
+    exe = _build(_export(Problem.from_scenario(sc), tmp_path))
+    rows = simulate(sc).samples_csv().splitlines()
+    head, body = rows[0], rows[1:]
+    assert len(body) == 101
+    bad = body[:30] + [body[29], body[10]] + body[30:]  # lines 32 and 33: t repeated, back
+    for k, col in ((40, 2), (41, 5)):  # lines 42 and 43: meas_x_mm NaN, a wheel -1e308
+        f = bad[k].split(",")
+        f[col] = "nan" if col == 2 else "-1e308"
+        bad[k] = ",".join(f)
+    (tmp_path / "bad.csv").write_text("\n".join([head, *bad]) + "\n")
+    proc = subprocess.run([str(exe), str(tmp_path / "bad.csv")], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0
+    out = proc.stdout.splitlines()
+    assert len(out) == 1 + len(bad)
+    cmd = slice(9, 13)
+    last = out[30].split(",")[cmd]  # line 31, out[k] being line k + 1
+    assert out[31].split(",")[cmd] == last and out[32].split(",")[cmd] == last  # repeated
+    assert out[33].split(",")[cmd] != last
+    assert proc.stderr.splitlines() == [
+        f"replay: 2 samples {STATUS_REPORT['BAD_MEASUREMENT']}, the first at line 42",
+        f"replay: 2 samples {STATUS_REPORT['BAD_TIME']}, the first at line 32"]
+    (tmp_path / "good.csv").write_text("\n".join(rows) + "\n")
+    proc = subprocess.run([str(exe), str(tmp_path / "good.csv")], capture_output=True,
+                          text=True)
+    assert proc.returncode == 0 and proc.stderr == ""
+
+
 def test_parameters_name_every_packed_entry():
     meas = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
     assert [c[5:].startswith(n + "_") for c, n in zip(meas, export_c.MEASURED_NAMES,
@@ -347,6 +386,78 @@ def test_cli_export_c_bad_input_writes_nothing(argv, message, tmp_path, capsys):
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
     assert not (tmp_path / "new").exists()
+
+
+@needs_cc
+def test_cli_export_c_sensing_edges_is_the_library_of_an_edges_run(tmp_path, capsys):
+    """`export c --sensing edges` exports the observer and the automaton of `simulate
+    --sensing edges` (q5, the hold, among its modes; the observer at 2000 Hz, simulate
+    --rate's default), so that the replay of such a run gives its mode at every sample.
+    Before, export c took no --sensing and a config with sensing = "edges" was refused for
+    want of a --rate it did not take; the export without them never enters q5."""
+    sc = paper_scenario(control_rate_hz=2000.0, sensing="edges", t_end_s=5.0)
+    res = simulate(sc)
+    assert "q5" in res.mode  # the hold, from 3.66 s in the paper run
+    out = tmp_path / "ctl"
+    assert main(["export", "c", "--sensing", "edges", "--t-end", "5", "--out", str(out),
+                 "--quiet"]) == 0
+    rec, rep = _replay(res, out)
+    _assert_agree(rec, rep)
+    cfg = tmp_path / "edges.toml"  # the config's way, no rate in it: the same sources
+    cfg.write_text('sensing = "edges"\nt_end_s = 5.0\n')
+    assert main(["export", "c", "--config", str(cfg), "--out", str(tmp_path / "ctl2"),
+                 "--quiet"]) == 0
+    for f in out.glob("sheetsteer_*"):
+        assert (tmp_path / "ctl2" / f.name).read_text() == f.read_text(), f.name
+    plain = tmp_path / "plain"  # without --sensing edges: no hold, the replay leaves q5 out
+    assert main(["export", "c", "--t-end", "5", "--out", str(plain), "--quiet"]) == 0
+    _, rep_plain = _replay(res, plain)
+    assert "q5" not in {r[1] for r in rep_plain[1:]}
+    assert capsys.readouterr().err == ""
+
+
+@needs_cc
+def test_cli_export_c_takes_the_runs_plant_and_noise(tmp_path, capsys):
+    """`export c --plant compliant --noise` is the library of a run with them.  Under edge
+    sensing they set the observer's noise model and creep states, so a noisy compliant edges
+    run replays through the CLI's export (the same mode at every sample, commands within
+    1e-9, estimates within 1e-9 mm), and not through an export without them (before, export
+    c took neither flag: its observer was the noise-free rigid one, off from the first
+    sample).  On the fly with the precision law on the compliant plant the export's
+    fly_creep_mm_s is the steady creep of the force balance solved by hand (0.100 mm/s),
+    and 0 without --plant compliant (the rigid plant has no creep)."""
+    from test_precision import _closed_form_creep
+
+    sc = paper_scenario(control_rate_hz=2000.0, sensing="edges", plant="compliant",
+                        sensor_noise=True, t_end_s=0.6)
+    res = simulate(sc)
+    flags = ["--sensing", "edges", "--t-end", "0.6", "--quiet"]
+    out = tmp_path / "ctl"
+    assert main(["export", "c", *flags, "--plant", "compliant", "--noise", "--out",
+                 str(out)]) == 0
+    _assert_agree(*_replay(res, out))
+    plain = tmp_path / "plain"
+    assert main(["export", "c", *flags, "--out", str(plain)]) == 0
+    rec, rep = _replay(res, plain)
+    est = rec[0].index("est_x_mm")
+    assert abs(float(rec[1][est]) - float(rep[1][est])) > 1e-9  # off from the first sample
+    fly = ["--process-speed", "500", "--fly-law", "precision", "--quiet"]
+    for plant, want in (("compliant", _closed_form_creep(sc.contact, 500.0)), ("rigid", 0.0)):
+        d = tmp_path / f"fly-{plant}"
+        assert main(["export", "c", *fly, "--plant", plant, "--out", str(d)]) == 0
+        text = (d / export_c.CONTROLLER_C).read_text()
+        got = float(text.split("par->fly_creep_mm_s = ")[1].split(";")[0])
+        assert got == pytest.approx(want, rel=2e-6, abs=1e-12), plant
+    assert _closed_form_creep(sc.contact, 500.0) == pytest.approx(0.1, rel=2e-3)
+    assert capsys.readouterr().err == ""
+
+
+def test_cli_export_c_observer_needs_sensing_edges(tmp_path, capsys):
+    out = tmp_path / "ctl"
+    assert main(["export", "c", "--observer", "luenberger", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "--observer" in err and "--sensing edges" in err and err.count("\n") == 1
+    assert not out.exists()
 
 
 class _no_raise:

@@ -20,7 +20,7 @@ from typing import Any
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
 from sheetsteer.estimation.params import ObserverParams
-from sheetsteer.model.actuators import ActuatorParams, SampledParams
+from sheetsteer.model.actuators import MIN_RATE_HZ, ActuatorParams, SampledParams
 from sheetsteer.model.compliance import ContactParams
 from sheetsteer.model.params import (
     MechanismParams,
@@ -225,12 +225,36 @@ class Scenario:
         self._check_output_rows()
         self._check_actuator_limits(ref)
         self._check_sensing()
+        self._check_faults()
         # the table the C exports check too (sheetsteer.model.ranges); the groups' own
         # checks above come first and say more, so this refuses nothing they accept
         try:
             check_ranges(self.flat())
         except ValueError as exc:  # pragma: no cover - a group's check missed its bound
             raise ConfigError(str(exc)) from None
+
+    def _check_faults(self) -> None:
+        """A fault set to strike must be able to: else it is silently without effect (a
+        robustness factor edge_fault=stuck or slip_fault_wheel=1,2 at the yield of no
+        fault). Level "none" / 0 stays valid with the rest set (a factor's first level)."""
+        c, e = self.contact, self.sensing
+        if c.slip_fault_wheel != 0:
+            if c.plant != "compliant":
+                raise ConfigError(f"slip_fault_wheel = {c.slip_fault_wheel} makes a nip lose "
+                                  "its grip in the compliant contact: it needs plant = "
+                                  "'compliant' (--plant compliant)")
+            if not c.slip_fault_for_s > 0:
+                raise ConfigError(f"slip_fault_wheel = {c.slip_fault_wheel} needs "
+                                  "slip_fault_for_s > 0 (how long the nip slips, from "
+                                  "slip_fault_at_s), got 0")
+        if e.sensing == "edges" and e.edge_fault != "none":
+            if e.edge_fault_sensor == 0:
+                raise ConfigError(f"edge_fault = {e.edge_fault!r} needs the sensor it strikes: "
+                                  "set edge_fault_sensor to 1 or 2 (the side sensors) or 3 "
+                                  "(the lead), got 0")
+            if not e.edge_fault_for_s > 0:
+                raise ConfigError(f"edge_fault = {e.edge_fault!r} needs edge_fault_for_s > 0 "
+                                  "(how long, from edge_fault_at_s), got 0")
 
     def _check_sensing(self) -> None:
         """``sensing = "edges"``: sampled loop only, and the layout must see the start."""
@@ -243,6 +267,11 @@ class Scenario:
                         if self.sensing.encoder_speed != "counts" else "obs_raw_speed")
                 raise ConfigError(f"{name} is what the wheel encoders hand the observer: it "
                                   "needs sensing = 'edges' (--sensing edges, with --rate)")
+            if self.sensing.edge_fault != "none":  # no edge sensor to fail: it would be
+                # silently without effect (a robustness factor edge_fault=stuck at 100 %)
+                raise ConfigError(f"edge_fault = {self.sensing.edge_fault!r} is a fault of an "
+                                  "edge sensor: it needs sensing = 'edges' (--sensing edges, "
+                                  "with --rate)")
             return
         if self.sampled.control_rate_hz <= 0:
             raise ConfigError("sensing = 'edges' runs in the sampled-data loop: set "
@@ -291,11 +320,14 @@ class Scenario:
         slow = (f"on the fly at process_speed_mm_s = {v:g} (use process_speed_mm_s >= "
                 f"{v * rows / MAX_OUTPUT_ROWS:.3g} for the default travel), " if v > 0 else "")
         if rate > 0:
+            # a slower rate is advice only where one that slow is still allowed
+            slower = (f"control_rate_hz <= {MAX_OUTPUT_ROWS / t_end:g} or "
+                      if MAX_OUTPUT_ROWS / t_end >= MIN_RATE_HZ else "")
             raise ConfigError(
                 f"{slow}t_end_s = {t_end:g} s at control_rate_hz = {rate:g} would record "
                 f"{rows:.3g} trajectory rows (one per control period), more than the "
-                f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use control_rate_hz <= "
-                f"{MAX_OUTPUT_ROWS / t_end:g} or t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
+                f"{MAX_OUTPUT_ROWS:.0e} a run may hold (about 1 GB): use {slower}"
+                f"t_end_s <= {MAX_OUTPUT_ROWS / rate:g} s")
         raise ConfigError(
             f"{slow}t_end_s = {t_end:g} s would record {rows:.3g} trajectory rows at "
             f"sample_dt_s = {dt:g} s, more than the {MAX_OUTPUT_ROWS:.0e} a run may hold "
@@ -525,8 +557,15 @@ def scenario_from_params(params: dict[str, Any]) -> Scenario:
             raise ConfigError(f"on the fly, give {TIMING_ERROR_KEY} or x0_mm, not both "
                               f"(x0_mm = x_target_mm + {TIMING_ERROR_KEY})")
         params.pop("process_speed_mm_s")
-        return on_the_fly_scenario(speed, timing_error_mm=0.0 if timing is None else timing,
-                                   **params)
+        try:
+            return on_the_fly_scenario(speed, timing_error_mm=0.0 if timing is None
+                                       else timing, **params)
+        except ConfigError as exc:
+            if timing is None or "x0_mm" not in str(exc):
+                raise
+            # the start is the target's x plus the timing error: name what was given
+            raise ConfigError(f"{TIMING_ERROR_KEY} = {timing:g} (the start x0_mm = "
+                              f"x_target_mm + {TIMING_ERROR_KEY}): {exc}") from None
     if timing is not None:
         raise ConfigError(f"{TIMING_ERROR_KEY} needs process_speed_mm_s > 0 "
                           "(on-the-fly registration)")
@@ -564,6 +603,7 @@ def config_params(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
     p = Path(path)
     keys = flat_keys()
     flat: dict[str, Any] = {}
+    where: dict[str, str] = {}  # each key's place in the file, for a key given twice
     for k, v in data.items():
         if isinstance(v, dict):
             if k not in _GROUPS and k != "scenario":
@@ -578,9 +618,19 @@ def config_params(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
                     right = keys[kk] or "scenario"
                     raise ConfigError(f"config key {kk!r} belongs in table [{right}] (or at the "
                                       f"top level), not in [{k}] of {p}")
+                _once(kk, where, f"in [{k}]", p)
                 flat[kk] = vv
         else:
             if k not in keys:
                 raise _unknown(k)
+            _once(k, where, "at the top level", p)
             flat[k] = v
     return flat
+
+
+def _once(key: str, where: dict[str, str], here: str, path: Path) -> None:
+    """Refuse a key set both at the top level and in its table (one would silently win)."""
+    if key in where:
+        raise ConfigError(f"config key {key!r} is set twice in {path}: {where[key]} and {here}; "
+                          "keep one")
+    where[key] = here

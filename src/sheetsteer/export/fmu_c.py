@@ -18,6 +18,7 @@ scenario's ranges and relations, :mod:`sheetsteer.model.ranges`):
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import replace
 
@@ -39,12 +40,13 @@ IMPLEMENTED = {
 CONSTANTS = (*LIBRARY_CONSTANTS, "t_end_s")
 
 
-def var_range(v):
+def var_range(v, onboard: bool = False):
     """The range a variable's values must lie in (None for an output or a measurement).
 
     A measurement (the controller's ``meas_*`` inputs, the sensors controller's ``raw_*``)
     may take any value: the controller screens it (a bad one is treated as missing,
-    ``status`` says so).
+    ``status`` says so).  With on-board planning (``onboard``: reference "onboard", the
+    plan library in the sources) ``ref_kind`` may be 2 too, as ``sheetsteer_init`` takes it.
     """
     if v.causality == "input":
         return None if v.name.startswith(("meas_", "raw_")) else FINITE
@@ -53,6 +55,8 @@ def var_range(v):
     r = replace(checks.param_range(v.name), off=None)  # the FMUs are sampled: rate > 0
     if v.name == "delay_samples":  # the FMU's fixed delay line
         r = replace(r, hi=min(r.hi, cloop.MAX_DELAY))
+    if onboard and v.name == "ref_kind":
+        r = replace(r, hi=2)
     return r
 
 
@@ -93,11 +97,39 @@ def _accessors(vars_, typ: str, ctype: str) -> tuple[str, str]:
     return "\n".join(gets), "\n".join(sets)
 
 
+#: the plant FMUs' initial wheel speeds and steering angles: the actuator limit each must lie
+#: within (+-), and the factor from the limit's unit to the parameter's
+INITIAL_LIMITS = {
+    **dict.fromkeys(("theta1_dot0_rad_s", "theta2_dot0_rad_s"), ("wheel_speed_limit_rad_s", 1.0)),
+    **dict.fromkeys(("phi1_0_deg", "phi2_0_deg"), ("steer_limit_rad", 180.0 / math.pi)),
+}
+
+
+def _initial_state_checks(vars_) -> list[str]:
+    """The plant's start within its own actuator limits (:data:`INITIAL_LIMITS`).
+
+    No scenario parameter holds these (a scenario starts at rest, steering straight), so
+    the table gives them only FINITE; the rule is the actuator model's, which never takes
+    a state beyond those limits (an initial steering of -1e300 deg used to be taken, and
+    stepped)."""
+    get = {v.name: (v.get, v.unit) for v in vars_ if v.causality == "parameter"}
+    out = []
+    for name, (lim, f) in INITIAL_LIMITS.items():
+        if name not in get:
+            continue
+        (expr, unit), (lim_expr, _) = get[name], get[lim]
+        rule = checks.c_string(f"must be within +-{lim} [{unit}]")
+        out.append(f"    if (!(fabs({expr}) <= ({lim_expr}) * {checks.cnum(f)})) return "
+                   f'out_of_range(I, "{name}", {rule}, {expr});')
+    return out
+
+
 def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
     """(the build's checks, the relation kernels, the step's check) of one kind."""
     lines, available = [], {}
+    onboard = sc.reference.reference == "onboard"
     for v in vars_:
-        r = var_range(v)
+        r = var_range(v, onboard)
         if v.causality != "parameter" or r is None:
             continue
         rule = checks.c_string(checks.rule(r, v.unit))
@@ -116,6 +148,7 @@ def _checks(kind: str, vars_, sc) -> tuple[str, str, str]:
                                      skip=lambda args: all(a in library for a in args))
     lines += [f"    if (!({cond})) return bad(I, {checks.c_string('invalid parameters: ' + why)});"
               for cond, _, why in rels]
+    lines += _initial_state_checks(vars_)
     if kind not in ("controller", "controller-sensors") and sc.sensing.sensing == "edges":
         rate = sc.sampled.control_rate_hz  # the sensors' scans and the observer's period
         rule = checks.c_string(f"must be {rate:g} Hz under sensing = edges (the edge "
@@ -148,9 +181,13 @@ def fmu_source(kind: str, vars_, token: str, header: str, tables: str, sc) -> st
             value = checks.cnum(v.start) if v.type == "Float64" else int(v.start)
             defaults.append("    { " + ("fmi3Float64" if v.type == "Float64" else "fmi3Int32")
                             + f" v = {value}; {v.set} }}")
+    names = ("/* each variable's name by value reference (1, 2, ...), for the log */\n"
+             f"#define SS_N_VARS {len(vars_)}\n"
+             "static const char *const VAR_NAMES[SS_N_VARS + 1] = {\"?\", "
+             + ", ".join(f'"{v.name}"' for v in vars_) + "};\n")
     return template.fill(
         FMU_C, KIND=f"SS_FMU_{kind.replace('-', '_').upper()}",
-        N_IN=sum(v.causality == "input" for v in vars_), TOKEN=token, TABLES=tables,
+        N_IN=sum(v.causality == "input" for v in vars_), TOKEN=token, TABLES=tables + names,
         DEFAULTS="\n".join(defaults), CHECKS=check_c, RELATION_KERNELS=kernels, STEP_CHECK=step,
         OUTPUT_CASES="\n".join(f"    case {vr}:" for vr, v in enumerate(vars_, start=1)
                                 if v.causality == "output"),
