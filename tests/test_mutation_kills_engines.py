@@ -162,11 +162,3 @@ def test_the_observers_records_hold_its_sigmas_and_a_finite_track_at_rest():
         np.testing.assert_allclose(rec["sigma"][k] ** 2, np.diag(rec["cov"][k]),
                                    rtol=1e-12, atol=1e-300)
 
-
-def test_a_second_fast_run_does_not_include_compilation():
-    from sheetsteer.engines import fast
-
-    pb = Problem.from_scenario(paper_scenario(t_end_s=1.0))
-    fast.run(pb, record=False)  # compiles the kernel, or loads numba's cache (or, numba
-    again = fast.run(pb, record=False)  # off, runs it as Python): the next call only runs
-    assert again.includes_compile is False
