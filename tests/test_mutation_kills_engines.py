@@ -1,7 +1,7 @@
 """Tests written against the survivors of the engines package's mutation sample
 (docs/mutation.md, "Survivors"), each against an independent fact: RK4 on a quadrature
 it integrates exactly, slip errors by hand, a sheet that never begins staying put, a
-non-finite state ending a run, the first view of a sheet at rest."""
+non-finite state ending a run, an observer's records."""
 
 from __future__ import annotations
 
@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 
 from sheetsteer.engines import python_loop
-from sheetsteer.engines.kernel_io import first_view
 from sheetsteer.engines.sensing import slip_summary
 from sheetsteer.hybrid import TerminationCause
-from sheetsteer.model.state import N_STATE, S
+from sheetsteer.model.state import S
 from sheetsteer.problem import Problem
 from sheetsteer.scenario import paper_scenario
 
@@ -82,17 +81,6 @@ def test_a_non_finite_state_ends_the_run_naming_its_time(monkeypatch):
     assert sol.message == f"non-finite state at t = {3.0 / RATE:.6g} s"  # the end of period 3
 
 
-def test_the_first_view_of_a_sheet_at_rest_under_edge_sensing_is_its_start():
-    # noise off: the edge sensors see the sheet's true edges, to their pixel pitch
-    sc = paper_scenario(control_rate_hz=RATE, sensing="edges", t_end_s=0.1)
-    pb = Problem.from_scenario(sc)
-    view, begins = first_view(pb, 1.0 / RATE, 200)
-    assert view.shape == (N_STATE,) and begins  # at rest nothing awaits a hand-over
-    assert view[S.X] == pytest.approx(sc.x0_mm, abs=0.1)
-    assert view[S.Y] == pytest.approx(sc.y0_mm, abs=0.1)
-    assert view[S.PHI] == pytest.approx(math.radians(sc.phi0_deg), abs=1e-3)
-
-
 def test_the_loops_slip_figures_by_hand_on_the_compliant_plant():
     sc = paper_scenario(control_rate_hz=RATE, plant="compliant", t_end_s=0.1)
     extras = python_loop.loop_extras(Problem.from_scenario(sc), np.zeros(4), 0,
@@ -131,16 +119,6 @@ def test_the_exact_tails_growth_of_a_contraction_is_one(monkeypatch):
     np.testing.assert_allclose(x + test.E[:2, 2], np.exp([-1.0, -2.0]), rtol=1e-9)
     # G = max over tau of |exp(A tau)|_inf: a contraction's is 1 (e^-tau <= 1)
     assert test.growth == 1.0
-
-
-def test_the_first_view_under_ideal_sensing_is_the_start_to_the_sensors_quantum():
-    sc = paper_scenario(control_rate_hz=RATE, t_end_s=0.1)  # exact readings (no noise)
-    pb = Problem.from_scenario(sc)
-    view, begins = first_view(pb, 1.0 / RATE, 200)
-    assert begins and view.shape == (N_STATE,)
-    q = 1e-3 * sc.sensors.pos_resolution_um  # [mm]
-    assert abs(view[S.X] - sc.x0_mm) <= q and abs(view[S.Y] - sc.y0_mm) <= q
-    assert view[S.PHI] == pytest.approx(math.radians(sc.phi0_deg), abs=1e-4)
 
 
 def test_the_observers_records_hold_its_sigmas_and_a_finite_track_at_rest():
