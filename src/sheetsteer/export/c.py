@@ -82,6 +82,7 @@ from sheetsteer.control.references import (
 from sheetsteer.estimation.acquisition import N_ACQ
 from sheetsteer.export import checks, cobserver, csource, template
 from sheetsteer.export.ctranslate import ARR, CARR, PK, D, Translator, arr, helper_source
+from sheetsteer.export.replay import replay_source
 from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips import begin, board
@@ -606,8 +607,6 @@ def sources(pb) -> dict[str, str]:
     ConfigError
         When that library was built for other parameters than the scenario's.
     """
-    from sheetsteer.export.replay import replay_source
-
     check_parameters()
     tr = translate_controller()
     obs_h, obs_c, obs_tr = cobserver.library_parts(pb)  # the step on raw readings
@@ -626,7 +625,7 @@ def sources(pb) -> dict[str, str]:
         CONTROLLER_H: _header(pb, n_table, obs_h, lib),
         CONTROLLER_C: _source(pb, tr, obs_c, obs_tr.helpers, lib),
         **plans,
-        REPLAY_C: replay_source(),
+        REPLAY_C: replay_source(STATUS),
     }
 
 

@@ -15,10 +15,10 @@ of the first.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from sheetsteer.estimation.raw import RAW_COLUMNS
 from sheetsteer.export import template
-from sheetsteer.export.c import STATUS
 from sheetsteer.result import ESTIMATE_COLUMNS, SAMPLE_COLUMNS, SAMPLE_SCALES
 
 #: what replay.c says on stderr of the samples of each status (``sheetsteer_step``'s); OK
@@ -35,8 +35,13 @@ STATUS_REPORT = {
 }
 
 
-def replay_source() -> str:
-    """The text of replay.c: templates/replay.c with the sample columns and their units."""
+def replay_source(status: Sequence[str]) -> str:
+    """The text of replay.c: templates/replay.c with the sample columns and their units.
+
+    ``status`` is the controller's status names in code order
+    (:data:`sheetsteer.export.c.STATUS`, which the caller hands, so that this module
+    does not import the one that includes its source).
+    """
     meas = [c for c in SAMPLE_COLUMNS if c.startswith("meas_")]
     cmd = [c for c in SAMPLE_COLUMNS if c.startswith("cmd_")]
     scales = dict(zip(SAMPLE_COLUMNS[2:], SAMPLE_SCALES, strict=True))
@@ -48,8 +53,8 @@ def replay_source() -> str:
                          RAW_COLS=q(f'"{c}"' for c in RAW_COLUMNS),
                          EST_COLS=q(f'"{c}"' for c in ESTIMATE_COLUMNS[:3]),
                          EST_SCALE=q(repr(v) for v in (1.0, 1.0, math.degrees(1.0))),
-                         N_STATUS=len(STATUS),
-                         STATUS_TEXT=q(f'"{STATUS_REPORT.get(n, "")}"' for n in STATUS))
+                         N_STATUS=len(status),
+                         STATUS_TEXT=q(f'"{STATUS_REPORT.get(n, "")}"' for n in status))
 
 
 __all__ = ["STATUS_REPORT", "replay_source"]
