@@ -84,6 +84,7 @@ from sheetsteer.export import checks, cobserver, csource, template
 from sheetsteer.export.ctranslate import ARR, CARR, PK, D, Translator, arr, helper_source
 from sheetsteer.export.replay import replay_source
 from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
+from sheetsteer.model import symbolic
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips import begin, board
 from sheetsteer.nips.automaton import (
@@ -478,11 +479,18 @@ def onboard_library(pb):
     return lib
 
 
+#: the planner's own copies of the model functions it calls (static in sheetsteer_plans.c):
+#: its shooting integrates 2,400 twists a shot, and a call into sheetsteer_model.c, which
+#: the compiler cannot inline without link-time optimization, took 40 % of the planning
+#: time (gcc 12 -O2)
+PLAN_MODEL_PREFIX = "ss_pgen_"
+
+
 def translate_planner() -> Translator:
     """The on-board planner of a sheet (:func:`sheetsteer.nips.begin.plan_sheet`: on the
     fly in the library's frame, :func:`~sheetsteer.planning.onboard_kernel.onboard_plan`,
     the time budget) as C, its library a read-only array."""
-    tr = Translator()
+    tr = Translator(model_prefix=PLAN_MODEL_PREFIX)
     tr.function(begin.plan_sheet, [CARR, D, D, D, D, D, ARR, ARR, ARR])
     return tr
 
@@ -591,7 +599,11 @@ def _plans_source(lib, tr: Translator, budget_s: float) -> str:
              f"/* the longest plan tracked [s]: a longer one is SHEETSTEER_PLAN_WINDOW */\n"
              f"static const double ss_plan_budget_s = {budget};")
     name = {f.py: f.name for f in tr.functions}[begin.plan_sheet]
+    exprs = symbolic.generated_expressions()
+    model = "\n".join(csource.model_function(k, exprs[k], PLAN_MODEL_PREFIX, static=True)
+                      for k in sorted(tr.model_calls))
     return template.fill(PLANS_C, HELPERS=helper_source(tr.helpers), LIBRARY=table,
+                         MODEL_FUNCTIONS=model,
                          PROTOTYPES="\n".join(f.prototype() + ";" for f in tr.functions),
                          KERNELS="\n".join(f.source() for f in tr.functions), PLAN_KERNEL=name)
 

@@ -53,14 +53,21 @@ def _c_number(e: sp.Expr) -> str:
     return text if ("." in text or "e" in text or "inf" in text) else text + ".0"
 
 
-def model_function(name: str, expr: sp.Matrix) -> str:
-    """C source of one generated model function (SymPy's C printer, after CSE)."""
+def model_function(name: str, expr: sp.Matrix, prefix: str = "ss_gen_",
+                   static: bool = False) -> str:
+    """C source of one generated model function (SymPy's C printer, after CSE).
+
+    Named ``prefix + name``; with ``static`` a file-local copy (the planner's, which
+    the compiler may then inline into its integration: :class:`~sheetsteer.export.
+    ctranslate.Translator`'s ``model_prefix``), the same text otherwise.
+    """
     printer = _Printer()
     flat = list(expr)
     subs, reduced = sp.cse(flat, symbols=sp.numbered_symbols("t"), optimizations="basic")
     args = s.SPECIAL_ARGS.get(name, s.ARGS)
     n = len(flat)
-    lines = [f"ss_v{n} ss_gen_{name}({', '.join(f'double {a}' for a in args)})", "{"]
+    storage = "static " if static else ""
+    lines = [f"{storage}ss_v{n} {prefix}{name}({', '.join(f'double {a}' for a in args)})", "{"]
     lines += [f"    (void){a};" for a in args]
     for sym, e in subs:
         lines.append(f"    const double {sym} = {printer.doprint(e)};")

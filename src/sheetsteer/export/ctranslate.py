@@ -158,8 +158,13 @@ def _literal(v) -> str:
 class Translator:
     """Translates kernels on demand, callees first; ``functions`` in emission order."""
 
-    def __init__(self, prefix: str = "ss_k_") -> None:
+    def __init__(self, prefix: str = "ss_k_", model_prefix: str = "ss_gen_") -> None:
         self.prefix = prefix
+        #: the C name of a generated model function ``gen.f`` is ``model_prefix + "f"``:
+        #: ``ss_gen_`` those of sheetsteer_model.c; another prefix names copies the caller
+        #: prints into its own file (:func:`sheetsteer.export.csource.model_function`'s
+        #: ``static``), which the compiler may inline into the translated loops
+        self.model_prefix = model_prefix
         self.functions: list[CFunction] = []
         self._done: dict[int, CFunction] = {}
         self.model_calls: set[str] = set()
@@ -854,7 +859,7 @@ class _Body:
                 self.tr.model_calls.add(name)
                 self.tr.vector_sizes.add(rows * cols)
                 codes = [self.expr(a)[0] for a in args]
-                return f"ss_gen_{name}({', '.join(codes)})", vec(rows * cols)
+                return f"{self.tr.model_prefix}{name}({', '.join(codes)})", vec(rows * cols)
             if isinstance(obj, FunctionType) and mod.startswith("sheetsteer."):
                 parts = [self.expr(a) for a in args]
                 types = [D if t in (L, B) else t for _, t in parts]

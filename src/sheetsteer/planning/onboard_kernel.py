@@ -227,6 +227,15 @@ def shoot(lib, U, T, x0, y0, phi0, table, store):
     state at every step (the table's knots) is written into ``table``'s rows:
     x, y, phi in their value columns, the steering angles and wheel speeds in
     theirs.  Returns the end pose (x, y, phi).
+
+    The twist takes the steering angles' cosines and sines
+    (``sheet_twist_trig``).  Over an interval each angle grows by the same half
+    step at every RK4 half step, so they are those of the interval's start,
+    turned by the half step's rotation (cosine and sine once per interval and
+    nip): four cosine-sine pairs per interval where the twist's own trig took
+    eight per RK4 step (74 % of a shot's time).  The rotations' rounding stays
+    at a few 1e-16 over the ``2 M`` half steps; the angles themselves, stored
+    in the table, are accumulated as before.
     """
     n = int(lib[LibField.N])
     m = int(lib[LibField.M])
@@ -245,6 +254,14 @@ def shoot(lib, U, T, x0, y0, phi0, table, store):
         _store_knot(table, 0, x, y, f, w1, w2, s1, s2)
     for k in range(n):
         a1, a2, r1, r2 = _inputs(lib, U, k, T)
+        c1 = math.cos(s1)  # the angles' cosines and sines at the step's start
+        n1 = math.sin(s1)
+        c2 = math.cos(s2)
+        n2 = math.sin(s2)
+        hc1 = math.cos(0.5 * dt * r1)  # the half step's rotation
+        hn1 = math.sin(0.5 * dt * r1)
+        hc2 = math.cos(0.5 * dt * r2)
+        hn2 = math.sin(0.5 * dt * r2)
         for j in range(m):
             hw1 = w1 + 0.5 * dt * a1
             hw2 = w2 + 0.5 * dt * a2
@@ -254,13 +271,21 @@ def shoot(lib, U, T, x0, y0, phi0, table, store):
             ew2 = w2 + dt * a2
             es1 = s1 + dt * r1
             es2 = s2 + dt * r2
-            k1x, k1y, k1f = gen.sheet_twist(x, y, f, w1, w2, s1, s2, r, b)
-            k2x, k2y, k2f = gen.sheet_twist(x + 0.5 * dt * k1x, y + 0.5 * dt * k1y,
-                                            f + 0.5 * dt * k1f, hw1, hw2, hs1, hs2, r, b)
-            k3x, k3y, k3f = gen.sheet_twist(x + 0.5 * dt * k2x, y + 0.5 * dt * k2y,
-                                            f + 0.5 * dt * k2f, hw1, hw2, hs1, hs2, r, b)
-            k4x, k4y, k4f = gen.sheet_twist(x + dt * k3x, y + dt * k3y, f + dt * k3f,
-                                            ew1, ew2, es1, es2, r, b)
+            mc1 = c1 * hc1 - n1 * hn1  # at the midpoint
+            mn1 = n1 * hc1 + c1 * hn1
+            mc2 = c2 * hc2 - n2 * hn2
+            mn2 = n2 * hc2 + c2 * hn2
+            ec1 = mc1 * hc1 - mn1 * hn1  # at the step's end
+            en1 = mn1 * hc1 + mc1 * hn1
+            ec2 = mc2 * hc2 - mn2 * hn2
+            en2 = mn2 * hc2 + mc2 * hn2
+            k1x, k1y, k1f = gen.sheet_twist_trig(x, y, w1, w2, c1, n1, c2, n2, r, b)
+            k2x, k2y, k2f = gen.sheet_twist_trig(x + 0.5 * dt * k1x, y + 0.5 * dt * k1y,
+                                                 hw1, hw2, mc1, mn1, mc2, mn2, r, b)
+            k3x, k3y, k3f = gen.sheet_twist_trig(x + 0.5 * dt * k2x, y + 0.5 * dt * k2y,
+                                                 hw1, hw2, mc1, mn1, mc2, mn2, r, b)
+            k4x, k4y, k4f = gen.sheet_twist_trig(x + dt * k3x, y + dt * k3y,
+                                                 ew1, ew2, ec1, en1, ec2, en2, r, b)
             x += dt / 6.0 * (k1x + 2.0 * k2x + 2.0 * k3x + k4x)
             y += dt / 6.0 * (k1y + 2.0 * k2y + 2.0 * k3y + k4y)
             f += dt / 6.0 * (k1f + 2.0 * k2f + 2.0 * k3f + k4f)
@@ -268,6 +293,10 @@ def shoot(lib, U, T, x0, y0, phi0, table, store):
             w2 = ew2
             s1 = es1
             s2 = es2
+            c1 = ec1
+            n1 = en1
+            c2 = ec2
+            n2 = en2
             if store:
                 _store_knot(table, k * m + j + 1, x, y, f, w1, w2, s1, s2)
     return x, y, f
@@ -389,6 +418,8 @@ def make_compatible(lib, U, T):
             for _ in range(COMPATIBLE_STEPS):
                 g = _compat_error(v1, v2, c1, c2)
                 g = g - min(max(g, -band), band)
+                if g == 0.0:  # within the band: this and every further step moves nothing
+                    break
                 g1 = v1 * math.cos(c1)
                 g2 = -v2 * math.cos(c2)
                 h1 = math.sin(c1)

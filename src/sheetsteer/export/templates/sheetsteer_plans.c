@@ -20,6 +20,10 @@ static double ss_max(double a, double b) { return b > a ? b : a; }
 /* @@HELPERS@@ */
 /* @@LIBRARY@@ */
 
+/* --- the model functions the kernel calls: sheetsteer_model.c's, printed again here
+ * (ss_pgen_*, static) so that the compiler can inline them into the shooting's loops --- */
+/* @@MODEL_FUNCTIONS@@ */
+
 /* --- the kernel, translated from sheetsteer.planning.onboard_kernel --- */
 /* @@PROTOTYPES@@ */
 
