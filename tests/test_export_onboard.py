@@ -192,6 +192,27 @@ def test_the_full_boxes_tables_fit_the_2_mb_the_header_states(export, lib):
     assert by_hand(459) == 888_880 <= 2_000_000
 
 
+def test_the_planner_calls_its_own_copies_of_the_model_functions(export):
+    """sheetsteer_plans.c calls no function of sheetsteer_model.c's (which gcc -O2 cannot
+    inline across files: 40 % of the planning time); each generated function it calls is
+    there as a static ss_pgen_ copy whose body is sheetsteer_model.c's, character for
+    character, so the two cannot compute different numbers."""
+    import re
+
+    folder, _ = export
+    plans = (folder / export_c.PLANS_C).read_text()
+    model = (folder / "sheetsteer_model.c").read_text()
+    assert "ss_gen_" not in plans
+    called = set(re.findall(r"ss_pgen_(\w+)\(", plans))
+    assert "sheet_twist_trig" in called  # the shooting's twist
+    for name in called:
+        copy = re.search(rf"^static (ss_v\d+) ss_pgen_{name}(\(.*?\n}}\n)", plans,
+                         re.S | re.M)
+        own = re.search(rf"^(ss_v\d+) ss_gen_{name}(\(.*?\n}}\n)", model, re.S | re.M)
+        assert copy is not None and own is not None, name
+        assert copy.groups() == own.groups(), name
+
+
 def _rows(table):
     n = int(table[0])
     return table[tab.HEADER:tab.HEADER + n * tab.N_COLS].reshape(n, tab.N_COLS)

@@ -345,6 +345,81 @@ def test_make_compatible_aligns_wheel_reversals():
     assert np.radians(6.0) * n > 10.0 * rate
 
 
+def _shoot_lib(n, m, r, b):
+    """A library header with what shoot reads (rest to rest, N intervals of M steps)."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    lib = np.zeros(ok.LIB_HEADER)
+    lib[ok.LibField.N], lib[ok.LibField.M] = n, m
+    lib[ok.LibField.R], lib[ok.LibField.B] = r, b
+    return lib
+
+
+def test_shoot_follows_the_analytic_arc():
+    """Both nips alike (equal wheel accelerations a, equal steering rates rho, from rest and
+    straight): the sheet translates along x' = r a t cos(rho t), y' = r a t sin(rho t), phi
+    constant, so x(T) = r a (cos(rho T) - 1 + rho T sin(rho T)) / rho^2 and y(T) = r a
+    (sin(rho T) - rho T cos(rho T)) / rho^2.  The steering turns 6 rad (60 intervals of 20
+    half steps, each angle's cosine and sine carried by rotation from the interval's
+    start).  The integrand depends on t alone, so RK4 is Simpson's rule per step: its error
+    is at most T dt^4 max|f| / 2880 = 5.8e-10 mm here (f <= r a (rho^4 T + 4
+    rho^3)); the tolerance is that bound (the gap measured: 5e-11 mm)."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    n, m, r, b, T = 60, 10, 10.0, 50.0, 0.1
+    a, rho = 1000.0, 60.0
+    U = np.zeros(4 * n)
+    U[0::4], U[1::4] = a * T * T, a * T * T  # normalized: a T^2, rho T
+    U[2::4], U[3::4] = rho * T, rho * T
+    x, y, f = ok.shoot(_shoot_lib(n, m, r, b), U, T, 1.0, -2.0, 0.03, np.zeros(1), False)
+    c, s = math.cos(rho * T), math.sin(rho * T)
+    dt = T / (n * m)
+    bound = T * dt ** 4 * r * a * (rho ** 4 * T + 4.0 * rho ** 3) / 2880.0
+    assert bound < 1e-9
+    assert x - 1.0 == pytest.approx(r * a * (c - 1.0 + rho * T * s) / rho ** 2, abs=bound)
+    assert y + 2.0 == pytest.approx(r * a * (s - rho * T * c) / rho ** 2, abs=bound)
+    assert f == pytest.approx(0.03, abs=1e-15)
+
+
+def test_shoot_matches_a_tight_integration_of_the_model():
+    """Two nips apart (the wheels' accelerations and the steering rates differ and change
+    sign between intervals, so x, y and phi couple): the end pose of shoot's RK4 against
+    scipy's DOP853 (rtol 1e-12) on the model's own twist with math.cos and math.sin at the
+    exact angles.  RK4's global error at this step (dt = 0.17 ms) is the gap: 1.9e-12 mm
+    measured, and 3.0e-11 mm (16 times, fourth order) with M halved; the tolerance, 1e-10
+    mm, is far below the shooting's own 1e-7 mm and would catch a rotation that drifts."""
+    from sheetsteer.planning import onboard_kernel as ok
+
+    n, m, r, b, T = 60, 10, 10.0, 50.0, 0.1
+    rng = np.random.default_rng(7)
+    U = np.zeros(4 * n)
+    U[0::4], U[1::4] = rng.uniform(-1.0, 1.0, (2, n)) * 4000.0 * T * T
+    U[2::4], U[3::4] = rng.uniform(-1.0, 1.0, (2, n)) * 10.0 * T
+    start = (3.0, -1.5, 0.02)
+
+    # the wheel speeds and steering angles at the intervals' starts (exact sums of the held
+    # inputs); within interval k they grow linearly from there
+    h = T / n
+    acc = np.column_stack([U[0::4], U[1::4]]) / (T * T)
+    rate = np.column_stack([U[2::4], U[3::4]]) / T
+    w0 = np.vstack([[0.0, 0.0], np.cumsum(acc * h, axis=0)])
+    s0 = np.vstack([[0.0, 0.0], np.cumsum(rate * h, axis=0)])
+
+    def rhs(t, q, k):
+        w = w0[k] + acc[k] * (t - k * h)
+        s = s0[k] + rate[k] * (t - k * h)
+        return gen.sheet_twist(q[0], q[1], q[2], w[0], w[1], s[0], s[1], r, b)
+
+    ref = np.array(start)
+    for k in range(n):  # interval by interval: the inputs jump at the boundaries
+        sol = solve_ivp(rhs, (k * h, (k + 1) * h), ref, method="DOP853", args=(k,),
+                        rtol=1e-12, atol=1e-12)
+        ref = sol.y[:, -1]
+    got = ok.shoot(_shoot_lib(n, m, r, b), U, T, *start, np.zeros(1), False)
+    assert abs(got[0] - ref[0]) < 1e-10 and abs(got[1] - ref[1]) < 1e-10
+    assert abs(got[2] - ref[2]) * b < 1e-10
+
+
 def test_make_compatible_leaves_a_node_plan_alone(lib):
     """A node's plan is IPOPT's, compatible to its tolerance: nothing to move (within the
     band the projection takes no step; the rates come back to rounding)."""

@@ -265,8 +265,6 @@ def shoot(lib, U, T, x0, y0, phi0, table, store):
         for j in range(m):
             hw1 = w1 + 0.5 * dt * a1
             hw2 = w2 + 0.5 * dt * a2
-            hs1 = s1 + 0.5 * dt * r1
-            hs2 = s2 + 0.5 * dt * r2
             ew1 = w1 + dt * a1
             ew2 = w2 + dt * a2
             es1 = s1 + dt * r1
