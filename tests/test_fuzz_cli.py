@@ -80,6 +80,7 @@ BOUNDED = {
     "process_speed": floats(100, 900), "timing_error": floats(-0.5, 0.5),
     "sheets": st.integers(1, 2).map(str), "ppm": floats(20, 120),
     "frames": st.integers(1, 3).map(str), "dpi": floats(10, 30),
+    "extend": floats(0.3, 0.5),  # robustness's longer runs: just past its t_end_s = 0.2
 }
 #: drawn on every line of a command that has them: their defaults make a long run
 ALWAYS = ("t_end", "n", "sheets", "frames")

@@ -78,6 +78,43 @@ def test_cli_robustness_labels_its_levels_and_resumes(tmp_path, capsys):
     assert (tmp_path / "r" / "yield.csv").read_text() == yield_csv
 
 
+def test_cli_robustness_extend_checks_each_verdict_on_longer_runs(tmp_path, capsys):
+    """``--extend S`` runs every level again to S s on the same cases and noise: a run
+    converged at 6 s on the rigid loop stays converged with the same t_converged (stable
+    counts every converged run, moved none), and the table and yield.csv carry both."""
+    from sheetsteer.cli import main
+
+    cfg = tmp_path / "base.toml"
+    cfg.write_text('plant = "rigid"\nt_end_s = 6.0\n')
+    argv = ["robustness", "--n", "2", "--factor", "control_rate_hz=2000", "--config",
+            str(cfg), "--out", str(tmp_path / "r"), "--workers", "0", "--extend=8"]
+    assert main(argv) == 0
+    cap = capsys.readouterr()
+    assert "level 1/1: control_rate_hz=2000, to 8 s" in cap.err
+    res = json.loads((tmp_path / "r" / "yield.json").read_text())
+    row = res["rows"][0]
+    assert res["extend_s"] == 8.0 and row["converged"] >= 1
+    assert row["stable"] == row["converged"] and row["moved"] == 0
+    head, first = (tmp_path / "r" / "yield.csv").read_text().splitlines()[:2]
+    assert head.endswith(",stable,moved") and first.endswith(f",{row['stable']},0")
+    assert (tmp_path / "r" / "control_rate_hz=2000-extended.parquet").exists()
+
+
+@pytest.mark.parametrize("value", ["1", "0.5", "-3", "nan", "1e400"])
+def test_cli_robustness_extend_must_lie_beyond_the_end(value, tmp_path):
+    """A time not beyond t_end_s (1 s here), or not a number, is one line naming --extend,
+    exit 2, before any run and with nothing written."""
+    cfg = tmp_path / "base.toml"
+    cfg.write_text('plant = "rigid"\nt_end_s = 1.0\n')
+    proc = subprocess.run([sys.executable, "-m", "sheetsteer.cli", "robustness", "--n", "1",
+                           "--config", str(cfg), "--out", str(tmp_path / "r"),
+                           f"--extend={value}"], capture_output=True, text=True)
+    assert proc.returncode == 2, proc.stderr
+    assert "--extend" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "r").exists()
+
+
 @pytest.mark.parametrize("factor,base,needle", [
     # a factor the box already sweeps: not "both swept and fixed in base" (no base was given)
     ({"x0_mm": [1.0, 2.0]}, {}, "factor 'x0_mm': every level sweeps x0_mm, y0_mm, phi0_deg"),

@@ -28,6 +28,11 @@ def register(sub) -> None:
                     help="a factor and its levels (repeatable; default: noise, lateral "
                     "creep, steering rate limit, control rate; under --sensing edges: pixel "
                     "pitch, edge noise, line rate, encoder counts)")
+    rb.add_argument("--extend", type=P.finite, metavar="S",
+                    help="check each verdict on longer runs: run every level again to S "
+                    "seconds (beyond the base's t_end_s) on the same cases and noise, and "
+                    "report the converged runs whose verdict and time held (stable) and "
+                    "those that moved")
     rb.set_defaults(run=run)
 
 
@@ -35,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the study into --out and print its yield table."""
     from sheetsteer.cli.report import robustness_lines
     from sheetsteer.cli.sweep import _check_int
+    from sheetsteer.scenario import ConfigError
     from sheetsteer.studies.robustness import parse_factor, robustness_study, yield_table
     from sheetsteer.studies.sweep import MAX_RUNS
     from sheetsteer.ui.console import RunsProgress, print_table
@@ -52,7 +58,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         res = robustness_study(factors, n=args.n, seed=args.seed, base=base, out_dir=out,
                                workers=args.workers, progress=progress, resume=args.resume,
-                               on_level=on_level)
+                               on_level=on_level, extend_s=args.extend)
+    except ConfigError as exc:  # the API names its argument; here it is the flag
+        text = str(exc)
+        if text.startswith("extend_s "):
+            raise ConfigError("--extend" + text[len("extend_s"):]) from None
+        raise
     except KeyboardInterrupt:
         progress.close()
         raise Interrupted(f"the levels finished so far have their tables in {out} and "

@@ -201,8 +201,9 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
     n_levels = sum(len(levels) for levels in factors.values())
     for name, levels in factors.items():
         for v in levels:
+            label = f"level {len(rows) + 1}/{n_levels}: {name}={level_text(v)}"
             if on_level is not None:
-                on_level(f"level {len(rows) + 1}/{n_levels}: {name}={level_text(v)}")
+                on_level(label)
             res = sweep(n, seed=seed, base={**base, name: v},
                         out=out / f"{name}={level_text(v)}.parquet", workers=workers,
                         progress=progress, resume=resume,
@@ -222,6 +223,8 @@ def robustness_study(factors: dict[str, list[float]] | None = None, *, n: int = 
                 for col in FAULT_COLUMNS:  # a slip level: isolated as a sensor fault?
                     row[col] = f.get(col)
             if extend_s is not None:
+                if on_level is not None:
+                    on_level(f"{label}, to {float(extend_s):g} s")
                 longer = sweep(n, seed=seed, base={**base, name: v, "t_end_s": float(extend_s)},
                                out=out / f"{name}={level_text(v)}-extended.parquet",
                                workers=workers, progress=progress, resume=resume,
