@@ -453,10 +453,14 @@ def test_the_closed_loop_fmu_plans_each_start_on_board_as_simulate(export, lib, 
         res = simulate(sc)
         assert res.summary()["onboard_status"] == status, pose
         r = simulate_fmu(str(path), output_interval=1.0 / 2000.0, output=[
-            "x_mm", "y_mm", "phi_deg", "mode"], start_values=dict(zip(
+            "x_mm", "y_mm", "phi_deg", "mode", "plan_status"], start_values=dict(zip(
                 ("x0_mm", "y0_mm", "phi0_deg"), pose, strict=True)))
         x = res.hybrid.x[-1]
         assert np.array_equal(r["mode"], res.samples[:, 1] + 1), pose
+        # the plan's status is an output: the planner's code once the sheet has begun
+        # (SHEETSTEER_PLAN_NONE, -1, before its first step), the one Python reports
+        code = int(OnboardStatus[status.upper()])
+        assert set(r["plan_status"][1:]) == {code} and r["plan_status"][0] in (-1, code), pose
         assert abs(r["x_mm"][-1] - x[0]) <= 1e-6 and abs(r["y_mm"][-1] - x[1]) <= 1e-6, pose
         assert abs(math.radians(r["phi_deg"][-1]) - x[2]) * 100.0 <= 1e-6, pose  # at 100 mm
         if status == "planned":

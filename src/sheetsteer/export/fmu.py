@@ -219,6 +219,11 @@ STATUS_TEXT = "the controller's last step (sheetsteer_step): " + ", ".join(
         "bad measurement (treated as missing)", "safe command (cannot go on)",
         "time not advancing (refused)")))
 
+#: the plan_status output's description: sheetsteer_plan_status's codes (the header's)
+PLAN_STATUS_TEXT = "the sheet's on-board plan (sheetsteer_plan_status): " + ", ".join(
+    f"{v} {k.lower()}" for k, v in sorted(export_c.plan_status_names().items(),
+                                          key=lambda kv: kv[1]))
+
 
 def _num(v) -> str:
     return export_c._num(float(v))
@@ -321,6 +326,8 @@ def variables(kind: str, pb) -> list[Var]:
                        variability="discrete"))
         out.append(Var("status", "Int32", "output", "ctl_status(I)",
                        description=STATUS_TEXT, variability="discrete"))
+        out.append(Var("plan_status", "Int32", "output", "ctl_plan_status(I)",
+                       description=PLAN_STATUS_TEXT, variability="discrete"))
     return out
 
 

@@ -165,11 +165,13 @@ static const double *ctl_estimate(Inst *I) { ctl_u(I); return sheetsteer_estimat
 #endif
 static fmi3Int32 ctl_mode(Inst *I) { ctl_u(I); return I->mode; }
 static fmi3Int32 ctl_status(Inst *I) { ctl_u(I); return I->status; }
+static fmi3Int32 ctl_plan_status(Inst *I) { ctl_u(I); return sheetsteer_plan_status(&I->ctl); }
 #elif SS_FMU_KIND == SS_FMU_CLOSED_LOOP
 static const double *plant_z(Inst *I) { return I->loop.plant.z; }
 static const double *plant_y(Inst *I) { return I->loop.y; }
 static fmi3Int32 ctl_mode(Inst *I) { return I->loop.mode; }
 static fmi3Int32 ctl_status(Inst *I) { return I->loop.status; }
+static fmi3Int32 ctl_plan_status(Inst *I) { return sheetsteer_plan_status(&I->loop.ctl); }
 #if SS_EDGES
 static const double *plant_raw(Inst *I) { return I->loop.plant.raw; }
 static const double *ctl_estimate(Inst *I) { return sheetsteer_estimate(&I->loop.ctl); }
