@@ -46,7 +46,8 @@ the observer's own suspicion: when its gate has rejected ``obs_reacquire_samples
 readings of one sensor in a row (until now a re-acquisition, which trusted the stuck
 reading again), the sensor's last d is tested at ``suspect`` (1e-3); failing, it is
 isolated in place of the re-acquisition; passing (the sensor agrees with the
-odometry: the filter is what is wrong), the re-acquisition starts as before.
+odometry: the filter is what is wrong), or while a slip settles (below), the
+re-acquisition starts as before.
 
 **A slip is not a sensor.**  A nip losing its grip moves the sheet off the odometry, so
 every sensor whose coordinate the slip moves fails together, where a faulty sensor fails
@@ -54,8 +55,16 @@ alone.  A sample where one test fails while another sensor's is beyond ``suspect
 where one fails within ``window`` of another's isolation (each edge crosses its
 threshold in its own time), is read as a slip: no sensor is isolated (the isolation of
 that window is revoked), every anchor moves on, and the sample is counted
-(:data:`M_SLIPS`).  A slip seen by one sensor alone (a pure x slip, the lead's) cannot be
-told from its fault.
+(:data:`M_SLIPS`).  The slip then **settles** for a window (:func:`settling`): a test
+failing alone less than ``window`` after the last sample two sensors saw is the same
+slip's (its end: the grip comes back and the sheet's motion changes again, which one
+sensor may see well before the other), read as a slip too, and the gate's suspicion
+isolates nothing meanwhile, nor within a window of another sensor's isolation.  (Without
+the settling, 9 of 200 runs of the robustness study's slip levels isolated a side sensor
+at the slip's end, or both side sensors, through the suspicion, in one: the track before
+the fault, which the slip moved, then kept them out to the end.)  A slip seen by one
+sensor alone (a pure x slip, the lead's) cannot be told from its fault, and a fault that
+starts while a slip settles is isolated up to a window later.
 
 **Readings at the sample time.**  Every reading is brought to the sample time along the
 estimate's twist before a test (z + tau J tw, :func:`at_sample`): over the anchor's
@@ -113,10 +122,12 @@ N_SNAP = 4
 M_SNAP = M_SYNC + 1
 M_SNAP_T = M_SNAP + 3 * N_SNAP
 M_SNAP_I = M_SNAP_T + 1
-#: the samples read as a nip slip (the odometry off, not a sensor), the time of the first
+#: the samples read as a nip slip (the odometry off, not a sensor), the time of the first,
+#: the time of the last seen by two sensors (the slip's settling runs a window from it)
 M_SLIPS = M_SNAP_I + 1
 M_SLIP_T = M_SLIPS + 1
-N_FM = M_SLIP_T + 1
+M_SLIP_LAST = M_SLIP_T + 1
+N_FM = M_SLIP_LAST + 1
 #: where the monitor's block starts in the observer's stats (its 4 counters and the
 #: per-sensor rejection runs come first)
 FM_BASE = 4 + N_EDGE
@@ -227,7 +238,8 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
     """One sample at time t [s], ``dt`` [s] after the last: test every reading of ``rd``
     (:class:`~sheetsteer.sensing.edge_sensors.EdgeReadings`) that came against its anchor,
     isolate a sensor that fails alone, read two failing together as a nip slip (the
-    odometry off: module doc), let an isolated one back after ``op.f_rejoin`` [s] of
+    odometry off: module doc), and one failing alone while a slip settles as the same slip,
+    let an isolated one back after ``op.f_rejoin`` [s] of
     consistent readings, and set the use flags ``fm[M_USE:]`` (a valid reading of a sensor
     not isolated).  ``tw`` is the twist the estimate moves with (a reading's age), ``xh``,
     ``p`` the estimate before this sample's edge corrections.  ``op``
@@ -273,7 +285,12 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
     for i in range(N_EDGE):
         if fm[i * F_PER + F_ISO] > 0.0 and fm[i * F_PER + F_ISO_T] <= window:
             recent += 1
-    slip = failing >= 1 and (doubtful >= 2 or recent >= 1)
+    # seen by two sensors: the slip (it starts the settling); failing alone within a window
+    # of that: the same slip still (its end, when the grip comes back), isolating nothing
+    both = failing >= 1 and (doubtful >= 2 or recent >= 1)
+    slip = both or (failing >= 1 and settling(fm, t, window))
+    if both:
+        fm[M_SLIP_LAST] = t
     if slip:
         for i in range(N_EDGE):  # the isolation was the slip's: revoked
             o = i * F_PER
@@ -378,16 +395,29 @@ def isolated(fm, i):
 
 
 @jitable(refcount=False)
-def suspected(fm, i, t, threshold, enabled):
+def settling(fm, t, window):
+    """A slip was seen by two sensors less than ``window`` [s] before t: its end (the grip
+    back, the sheet's motion changing again) may still fail one sensor's test alone."""
+    return fm[M_SLIPS] > 0.0 and t - fm[M_SLIP_LAST] <= window
+
+
+@jitable(refcount=False)
+def suspected(fm, i, t, threshold, enabled, window):
     """The observer's gate rejected sensor i's readings many times in a row: is its last
-    differential test beyond ``threshold`` (then isolate it, True; not while another
-    sensor is isolated)?"""
+    differential test beyond ``threshold`` (then isolate it, True; not while two sensors
+    are isolated)?  Not while a slip settles (:func:`settling`) nor within ``window`` [s]
+    of another sensor's isolation (the monitor reads two failing a window apart as a
+    slip): the odometry is what is off, and the filter re-acquires."""
     if not enabled or fm[M_SYNC] <= 0.0:
+        return False
+    if settling(fm, t, window):
         return False
     others = 0
     for j in range(N_EDGE):
         if fm[j * F_PER + F_ISO] > 0.0:
             others += 1
+            if fm[j * F_PER + F_ISO_T] <= window:
+                return False
     if others >= 2:
         return False
     o = i * F_PER

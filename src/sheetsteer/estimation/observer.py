@@ -294,7 +294,7 @@ def observe(k, t_prev, t, u_held, ep, op, ap, ob):
         if stats[REJECT_RUN + i] > worst:
             worst, iw = stats[REJECT_RUN + i], i
     if worst >= op.reacquire:
-        if edge_faults.suspected(fm, iw, t, op.f_suspect, faults):
+        if edge_faults.suspected(fm, iw, t, op.f_suspect, faults, op.f_window):
             stats[REJECT_RUN + iw] = 0.0  # the sensor is at fault, not the filter: it is isolated
             edge_faults.realign(fm, ep, iw, xh, op.l_skew)
             if compliant:
