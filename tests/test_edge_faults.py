@@ -304,3 +304,111 @@ def test_back_on_track_by_hand():
     assert ef.back_on_track(fm, ep, 0, -105.0 + 0.003)
     fm[ef.F_STEP] = 0.0
     assert ef.back_on_track(fm, ep, 0, -105.0 + 0.050)
+
+
+def study_run(wheel, run_id, **kw):
+    """Run ``run_id`` of the robustness study's level ``slip_fault_wheel = wheel`` (seed 0,
+    the box and sensor seed the study draws: ``make_cases``, ``run_sensor_seed``; the
+    realistic base, edge sensing, nip ``wheel`` at 1e-3 of its grip for 50 ms from 0.4 s)."""
+    from sheetsteer.studies.robustness import REALISTIC_BASE
+    from sheetsteer.studies.sweep import DEFAULT_RANGES, make_cases, run_sensor_seed
+
+    cases = make_cases(run_id + 1, 0, DEFAULT_RANGES)
+    start = {k: float(cases[k][run_id]) for k in DEFAULT_RANGES}
+    return paper_scenario(**{**REALISTIC_BASE, "sensing": "edges", "slip_fault_wheel": wheel,
+                             "slip_fault_at_s": 0.4, "slip_fault_for_s": 0.05, **start,
+                             "sensor_seed": run_sensor_seed(0, run_id), **kw})
+
+
+def test_the_study_runs_are_those_it_drew():
+    """Plumbing: run 94 of the study starts from (1.70, 6.42, 3.28 deg) (the user guide's
+    figure, from the study's table)."""
+    sc = study_run(1, 94)
+    assert (sc.x0_mm, sc.y0_mm) == pytest.approx((1.6978, 6.4168), abs=1e-4)
+    assert sc.phi0_deg == pytest.approx(3.2780, abs=1e-4)
+
+
+def test_both_side_sensors_are_not_isolated_by_a_slip():
+    """Run 94 of nip 1's slip level: a side-2 test failed alone 4.5 ms after a sample both
+    side sensors saw as the slip (isolated at 0.4255 s), and the gate's suspicion isolated
+    side 1 at 0.429 s, 3.5 ms later; their tracks before the "fault", which the slip had
+    moved, kept both out to the end and the sheet ended 0.056 deg off.  Two side sensors
+    failing within a window is the slip (independent fact: a nip slip turns the sheet,
+    which both side edges see with opposite signs, d = +30 / -36 um here).  Now nothing
+    is isolated, the slip is seen, and the run converges within spec, the estimate within
+    5 um / 0.005 deg of the truth at the end."""
+    res = simulate(study_run(1, 94))
+    s = res.summary()
+    assert s["edge_sensors_isolated"] == []
+    assert s["nip_slip_samples"] >= 1 and 0.4 <= s["nip_slip_first_at_s"] <= 0.45
+    assert s["converged"]
+    f = s["final"]
+    assert abs(f["x_mm"]) <= 0.05 and abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05
+    err = res.estimates["estimate"][-1, :3] - res.estimates["truth"][-1]
+    assert abs(err[0]) <= 0.005 and abs(err[1]) <= 0.005
+    assert abs(math.degrees(err[2])) <= 0.005
+
+
+def test_the_slips_end_is_not_isolated_as_a_sensor_fault():
+    """Run 60 of nip 2's slip level: the slip seen by both side sensors up to 0.447 s; at
+    its end (0.45 s, the grip back) the gate rejected side 1 ten times in a row and its
+    test was beyond the suspect threshold (13.5 against 10.8) while side 2's was not (5.4):
+    side 1 isolated through the suspicion at 0.449 s, out for 0.26 s, the estimate of y
+    1.47 mm off meanwhile.  Now the slip settles for a window from its last sample seen by
+    two sensors: nothing is isolated, the estimate of y stays within 0.1 mm of the truth
+    over the run, and the run converges."""
+    res = simulate(study_run(2, 60))
+    s = res.summary()
+    assert s["edge_sensors_isolated"] == []
+    assert s["nip_slip_samples"] >= 1
+    assert s["converged"]
+    r = res.estimates
+    assert np.abs(r["estimate"][:, 1] - r["truth"][:, 1]).max() <= 0.1
+
+
+def test_settling_and_suspicion_by_hand():
+    """The slip settles for a window from its last sample seen by two sensors; the gate's
+    suspicion isolates nothing meanwhile, nor within a window of another isolation, and
+    otherwise isolates a sensor beyond the threshold."""
+    fm = np.zeros(ef.N_FM)
+    ef.synchronize(fm, np.zeros(3))
+    window, thr = 0.05, chi2_1_quantile(1e-3)
+    assert not ef.settling(fm, 0.01, window)  # no slip seen: nothing settles
+    fm[ef.M_SLIPS], fm[ef.M_SLIP_LAST] = 3.0, 0.447
+    assert ef.settling(fm, 0.449, window) and ef.settling(fm, 0.497, window)
+    assert not ef.settling(fm, 0.498, window)
+    fm[ef.F_NIS] = 13.5  # side 1 beyond the suspect threshold, side 2 not
+    fm[ef.F_PER + ef.F_NIS] = 5.4
+    assert not ef.suspected(fm, 0, 0.449, thr, True, window)
+    assert not ef.isolated(fm, 0)
+    assert ef.suspected(fm, 0, 0.51, thr, True, window)  # settled: a fault, isolated
+    assert ef.isolated(fm, 0)
+    fm[ef.F_ISO_T] = 0.0035  # side 1 isolated 3.5 ms ago: side 2 suspected is the slip
+    fm[ef.F_PER + ef.F_NIS] = 26.9
+    assert not ef.suspected(fm, 1, 0.52, thr, True, window)
+    fm[ef.F_ISO_T] = 0.06  # a window later: a second fault
+    assert ef.suspected(fm, 1, 0.58, thr, True, window)
+
+
+def test_a_fault_while_a_slip_settles_is_isolated_a_window_later():
+    """The cost of the settling: side sensor 1 stuck from 0.45 s, the end of nip 2's slip
+    (the paper scenario, compliant, EKF).  It is isolated, later than without the slip
+    (0.511 s against 0.475 s) but within a window (0.05 s) of the last sample the slip was
+    seen in plus the 0.15 s a stuck sensor takes, and stays out to the end.  What its stuck
+    readings dragged into the estimate meanwhile stays (the slip moved its anchor onto the
+    stuck reading, so the realignment has no track to go back to): measured, y 79 um and
+    phi 0.046 deg off at the end, which misses the 0.05 mm spec (the limit the user guide
+    states); without the slip the same fault ends within 7 um."""
+    slip = dict(slip_fault_wheel=2, slip_fault_at_s=0.4, slip_fault_for_s=0.05)
+    kw = dict(plant="compliant", edge_fault="stuck", edge_fault_sensor=1, edge_fault_at_s=0.45,
+              edge_fault_for_s=14.0, **EDGES)
+    a, b = simulate(paper_scenario(**slip, **kw)), simulate(paper_scenario(**kw))
+    sa, sb = a.summary(), b.summary()
+    assert sa["nip_slip_samples"] >= 1 and sb["nip_slip_samples"] == 0
+    assert sa["edge_sensors_isolated"] == sb["edge_sensors_isolated"] == ["side1"]
+    ta, tb = sa["edge_first_isolated_at_s"]["side1"], sb["edge_first_isolated_at_s"]["side1"]
+    assert 0.45 <= tb < ta <= 0.45 + 0.05 + 0.15
+    assert sa["edge_isolated_s"]["side1"] >= 9.0
+    err = a.estimates["estimate"][-1, :3] - a.estimates["truth"][-1]
+    assert abs(err[1]) <= 0.1 and abs(math.degrees(err[2])) <= 0.06
+    assert sb["converged"]
