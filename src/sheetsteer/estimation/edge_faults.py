@@ -61,8 +61,9 @@ slip's (its end: the grip comes back and the sheet's motion changes again, which
 sensor may see well before the other), read as a slip too, and the gate's suspicion
 isolates nothing meanwhile, nor within a window of another sensor's isolation.  (Without
 the settling, 9 of 200 runs of the robustness study's slip levels isolated a side sensor
-at the slip's end, or both side sensors, through the suspicion, in one: the track before
-the fault, which the slip moved, then kept them out to the end.)  A slip seen by one
+0-8 ms after a sample read as the slip, each through the suspicion, 5 also through a test
+failing alone; in one both side sensors, whose tracks before the "fault", which the slip
+moved, kept them out to the end.)  A slip seen by one
 sensor alone (a pure x slip, the lead's) cannot be told from its fault, and a fault that
 starts while a slip settles is isolated up to a window later.
 
