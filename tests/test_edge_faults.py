@@ -328,16 +328,18 @@ def test_the_study_runs_are_those_it_drew():
     assert sc.phi0_deg == pytest.approx(3.2780, abs=1e-4)
 
 
-def test_both_side_sensors_are_not_isolated_by_a_slip():
-    """Run 94 of nip 1's slip level: a side-2 test failed alone 4.5 ms after a sample both
-    side sensors saw as the slip (isolated at 0.4255 s), and the gate's suspicion isolated
-    side 1 at 0.429 s, 3.5 ms later; their tracks before the "fault", which the slip had
-    moved, kept both out to the end and the sheet ended 0.056 deg off.  Two side sensors
-    failing within a window is the slip (independent fact: a nip slip turns the sheet,
-    which both side edges see with opposite signs, d = +30 / -36 um here).  Now nothing
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_both_side_sensors_are_not_isolated_by_a_slip(obs):
+    """Run 94 of nip 1's slip level (the study's EKF; the Luenberger observer as well): a
+    side-2 test failed alone 4.5 ms after a sample both side sensors saw as the slip
+    (isolated at 0.4255 s), and the gate's suspicion isolated side 1 at 0.429 s, 3.5 ms
+    later; their tracks before the "fault", which the slip had moved, kept both out to the
+    end and the sheet ended 0.056 deg off.  Two side sensors failing within a window is
+    the slip (independent fact: a nip slip turns the sheet, which the two side edges see
+    with opposite signs: their failing steps d were +30 and -36 um).  Now nothing
     is isolated, the slip is seen, and the run converges within spec, the estimate within
     5 um / 0.005 deg of the truth at the end."""
-    res = simulate(study_run(1, 94))
+    res = simulate(study_run(1, 94, observer=obs))
     s = res.summary()
     assert s["edge_sensors_isolated"] == []
     assert s["nip_slip_samples"] >= 1 and 0.4 <= s["nip_slip_first_at_s"] <= 0.45
@@ -349,15 +351,17 @@ def test_both_side_sensors_are_not_isolated_by_a_slip():
     assert abs(math.degrees(err[2])) <= 0.005
 
 
-def test_the_slips_end_is_not_isolated_as_a_sensor_fault():
-    """Run 60 of nip 2's slip level: the slip seen by both side sensors up to 0.447 s; at
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_the_slips_end_is_not_isolated_as_a_sensor_fault(obs):
+    """Run 60 of nip 2's slip level (the study's EKF; the Luenberger observer as well): the
+    slip seen by both side sensors up to 0.447 s; at
     its end (0.45 s, the grip back) the gate rejected side 1 ten times in a row and its
     test was beyond the suspect threshold (13.5 against 10.8) while side 2's was not (5.4):
     side 1 isolated through the suspicion at 0.449 s, out for 0.26 s, the estimate of y
     1.47 mm off meanwhile.  Now the slip settles for a window from its last sample seen by
     two sensors: nothing is isolated, the estimate of y stays within 0.1 mm of the truth
     over the run, and the run converges."""
-    res = simulate(study_run(2, 60))
+    res = simulate(study_run(2, 60, observer=obs))
     s = res.summary()
     assert s["edge_sensors_isolated"] == []
     assert s["nip_slip_samples"] >= 1
