@@ -85,6 +85,7 @@ def run_on_fork_pool(tasks, n_workers, n_runs, done_runs, progress, task_fn):
                 ctrl_c.check()
                 done, pending = wait(pending, timeout=0.05, return_when=FIRST_COMPLETED)
                 done_runs = _tally((f.result() for f in done), done_runs, n_runs, progress, t0)
+            ctrl_c.check()  # a Ctrl-C during the last wait is not lost
             return n_workers, time.perf_counter() - t0, t0 - t_start
         except BrokenProcessPool:
             raise RuntimeError("a sweep worker process died (killed, or out of memory); the "
@@ -160,6 +161,7 @@ def run_on_dask(tasks, workers, scheduler, n_runs, done_runs, progress, task_fn,
                     time.sleep(0.05)
                     continue
                 done_runs = _tally((f.result() for f in batch), done_runs, n_runs, progress, t0)
+            ctrl_c.check()  # a Ctrl-C during the last batch is not lost
             return n_w, time.perf_counter() - t0, t0 - t_start
         except KeyboardInterrupt:
             _quiet_logs()

@@ -592,6 +592,7 @@ def _run_sweep(cases, base, seed, chunk_size, parts, out, fmt, workers, schedule
                     done_runs += rep.n_runs
                     if progress:
                         progress(done_runs, n_runs, time.perf_counter() - t0)
+                ctrl_c.check()  # a Ctrl-C during the last run is not lost
             wall = time.perf_counter() - t0
         elif scheduler is None and fork_available():
             n_workers, wall, startup_s = run_on_fork_pool(tasks, n_local, n_runs, done_runs,

@@ -516,6 +516,7 @@ def _run(n, path, base, train, seed, chunk_size, parts, out, workers, scheduler,
                     done += run_train_chunk(task, check=ctrl_c.check).n_runs
                     if progress:
                         progress(done, n, time.perf_counter() - t0)
+                ctrl_c.check()  # a Ctrl-C during the last run is not lost
             wall = time.perf_counter() - t0
         elif scheduler is None and executors.fork_available():
             n_workers, wall, startup_s = executors.run_on_fork_pool(tasks, n_local, n, done,
