@@ -1,6 +1,6 @@
 /* Several sheets through one exported controller, each from its own measured start.
  *
- * Build it beside an export (`sheetsteer export c ctl`):
+ * Build it beside an export (`sheetsteer export c --out ctl`):
  *   cc -std=c99 -O2 -Ictl sheets_loop.c ctl/sheetsteer_controller.c ctl/sheetsteer_model.c \
  *      -lm -o sheets_loop
  *
