@@ -140,3 +140,52 @@ def test_the_observers_records_hold_its_sigmas_and_a_finite_track_at_rest():
         np.testing.assert_allclose(rec["sigma"][k] ** 2, np.diag(rec["cov"][k]),
                                    rtol=1e-12, atol=1e-300)
 
+
+
+def test_the_dense_box_is_the_hand_bounds_of_the_dense_output_widened_by_1e_12():
+    """y(theta) = y_old + h sum_k Q_k theta^k (k = 1..4, theta in [0, 1]): each term lies
+    between 0 and h Q_k, so the box is y_old + [sum of the negative h Q_k, sum of the
+    positive], widened by 1e-12 of (|y_old| + its width) for rounding (its docstring).
+    By hand, h = 0.5: row (1, -2, 3, -4) from 1 gives terms (0.5, -1, 1.5, -2): [-2, 3];
+    a zero row from -2 gives [-2, -2]; (-1, -1, -1, -1) from 0 gives [-2, 0].  A looser box
+    holds the outputs too, but sends the engine's rows to one-by-one evaluation
+    (``_fast_rows.record_box_rows``) when it could decide them at once."""
+    from sheetsteer.engines._fast_flow import dense_box
+
+    y_old = np.array([1.0, -2.0, 0.0])
+    q = np.array([[1.0, -2.0, 3.0, -4.0], [0.0, 0.0, 0.0, 0.0], [-1.0, -1.0, -1.0, -1.0]])
+    h = 0.5
+    lo, hi = np.empty(3), np.empty(3)
+    dense_box(lo, hi, y_old, q, h)
+    for i, (a, b) in enumerate([(-2.0, 3.0), (-2.0, -2.0), (-2.0, 0.0)]):
+        pad = 1e-12 * (abs(y_old[i]) + b - a) + 1e-300
+        assert lo[i] == pytest.approx(a - pad, abs=1e-15), i
+        assert hi[i] == pytest.approx(b + pad, abs=1e-15), i
+        assert 0.0 < hi[i] - lo[i] - (b - a) <= 2e-11
+    # every dense output lies in it
+    for theta in np.linspace(0.0, 1.0, 101):
+        y = y_old + h * q @ np.array([theta, theta ** 2, theta ** 3, theta ** 4])
+        assert np.all(lo <= y) and np.all(y <= hi), theta
+
+
+class _Dispatcher:
+    """The fast engine's kernel with the ``signatures`` a numba dispatcher reports: empty
+    until its first call has compiled it (or loaded it from numba's cache)."""
+
+    def __init__(self, kern, signatures):
+        self.kern, self.signatures = kern, signatures
+
+    def __call__(self, *args):
+        return self.kern(*args)
+
+
+@pytest.mark.parametrize("signatures, first", [([], True), (["(spec, edges, ...)"], False)])
+def test_a_fast_run_includes_compilation_only_when_its_kernel_had_no_signature(
+        monkeypatch, signatures, first):
+    from sheetsteer.engines import fast
+
+    kern = fast.kernel()
+    monkeypatch.setattr(fast, "_KERNEL", _Dispatcher(kern, signatures))
+    res = fast.run(Problem.from_scenario(paper_scenario(t_end_s=0.02)))
+    assert res.includes_compile is first
+    assert res.t_end == pytest.approx(0.02)
