@@ -173,3 +173,18 @@ def test_the_steering_encoders_quantum_is_their_resolution():
     for mdeg in (1.0, 10.0, 0.5):  # a count of steer_resolution_mdeg millidegrees
         q = pack_sensors(SensorParams(steer_resolution_mdeg=mdeg))[P_Q_STEER]
         assert q == pytest.approx(math.radians(mdeg / 1000.0), rel=1e-15)
+
+
+def test_a_fault_window_of_a_quarter_second_holds_a_quarter_second_of_samples():
+    """The fault acts from ``edge_fault_at_s`` for ``edge_fault_for_s``: the window
+    [at, at + for) holds for x rate samples, its end the first instant after it.  At 2048
+    samples/s (times k / 2048, exact in binary) a window from 0.5 s for 0.25 s holds 512,
+    k = 1024 .. 1535."""
+    from sheetsteer.sensing.edge_sensors import SensingParams, fault_on, pack_sensing
+
+    ep = pack_sensing(SensingParams(sensing="edges", edge_fault="stuck", edge_fault_sensor=1,
+                                    edge_fault_at_s=0.5, edge_fault_for_s=0.25),
+                      297.0, 210.0, 0.0, False)
+    on = [k for k in range(4096) if fault_on(ep, k / 2048.0)]
+    assert on == list(range(1024, 1536))
+    assert not fault_on(ep, 0.75) and fault_on(ep, 0.5)
