@@ -63,3 +63,73 @@ def test_a_relation_is_checked_once_its_arguments_are_parameters_or_constants():
     _, out = relations(hi, {"wheel_speed_low_rad_s": 2.0})
     assert [c for c, _, _ in out] == ["ss_r_hysteresis_margin(p->hi, 2.0) > 0.0"]
     assert relations(hi, {}) == ("", [])  # an argument neither: nothing to check
+
+
+# --- the fourth session: the FMU's variables, tables and checks, from the generated
+# sources (no compiler needed)
+
+from xml.etree import ElementTree  # noqa: E402
+
+from sheetsteer.export import fmu, fmu_c  # noqa: E402
+from sheetsteer.problem import Problem  # noqa: E402
+from sheetsteer.scenario import paper_scenario  # noqa: E402
+
+RATE = 2000.0
+
+
+def _pb(**kw):
+    return Problem.from_scenario(paper_scenario(control_rate_hz=RATE, **kw))
+
+
+@pytest.mark.parametrize("kind", fmu.KINDS)
+def test_every_fmu_variable_is_an_fmi3_float64_or_int32(kind):
+    """FMI 3.0 names a variable's element by its type, <Float64> and <Int32> among them
+    (case-sensitive XML); the controller's integer parameters (max_jumps) are Int32, the
+    initial state, the commands and the outputs Float64.  The model description holds the
+    same elements (and the independent variable, time)."""
+    pb = _pb()
+    vars_ = fmu.variables(kind, pb)
+    assert {v.type for v in vars_} <= {"Float64", "Int32"}
+    by_name = {v.name: v for v in vars_}
+    if kind != "plant":  # the kinds with the controller (the automaton's jump limit)
+        assert by_name["max_jumps"].type == "Int32"
+    if kind not in fmu.CONTROLLER_KINDS:
+        assert by_name["x0_mm"].type == "Float64" and by_name["x0_mm"].causality == "parameter"
+    outputs = [v for v in vars_ if v.causality == "output"]
+    assert outputs and all(v.type in ("Float64", "Int32") for v in outputs)
+    xml = ElementTree.fromstring(fmu.model_description(kind, pb, vars_, "{token}"))
+    tags = {e.get("name"): e.tag for e in xml.find("ModelVariables")}
+    assert all(tags[v.name] == v.type for v in vars_)
+    assert set(tags.values()) <= {"Float64", "Int32"}
+
+
+def test_the_tables_name_the_initial_state_entries_given_in_degrees():
+    """phi0, phi1_0 and phi2_0 are given in degrees: the state's entries 2 (phi), 7 and 8
+    (the steering angles, model/state.py's S); a controller FMU has no initial state."""
+    assert "static const int INIT_ANGLE[3] = {2, 7, 8};" in fmu._tables("closed-loop")
+    assert "INIT_ANGLE" in fmu._tables("plant") and "CMD_SCALE" in fmu._tables("plant")
+    assert "INIT_ANGLE" not in fmu._tables("controller")
+    assert fmu._tables("controller-sensors") == ""
+
+
+def test_a_measurement_input_takes_any_value_and_a_command_input_a_finite_one():
+    """var_range's rule: the controller screens its measurements (``meas_*``, ``raw_*``),
+    so they have no range; any other input (a command) must be finite; an output none."""
+    meas = fmu.Var("meas_x_mm", "Float64", "input", "0")
+    raw = fmu.Var("raw_lead_mm", "Float64", "input", "0")
+    cmd = fmu.Var("theta1_ddot_cmd", "Float64", "input", "0")
+    out = fmu.Var("x_mm", "Float64", "output", "0")
+    assert fmu_c.var_range(meas) is None and fmu_c.var_range(raw) is None
+    assert fmu_c.var_range(cmd) is not None
+    assert fmu_c.var_range(out) is None
+
+
+def test_an_edge_fmu_refuses_another_rate_saying_why():
+    """Under sensing = edges the sensors' scans and the observer's period are the export's:
+    the plant FMU's check of control_rate_hz names the rate and says that it is fixed at
+    export (the relations between parameters are checked there too)."""
+    src = fmu.sources(_pb(sensing="edges"), "plant")[fmu.FMU_C]
+    line = next(ln for ln in src.splitlines() if "under sensing = edges" in ln)
+    assert "must be 2000 Hz under sensing = edges" in line
+    assert "(the edge sensors' and the observer's period are fixed at export)" in line
+    assert "invalid parameters: " in src
