@@ -95,7 +95,9 @@ OWN_TESTS = {
     "engines": ["tests/test_engine_contract.py", "tests/test_fast.py",
                 "tests/test_sampled.py"],
     "export": ["tests/test_export_csource.py", "tests/test_export_templates.py",
-               "tests/test_export_c.py"],
+               "tests/test_export_c.py", "tests/test_export_fmu.py",
+               "tests/test_export_fmu_bad_calls.py", "tests/test_export_fmu_edges.py",
+               "tests/test_export_pycontrol.py"],
     "planning": ["tests/test_plan.py", "tests/test_onboard.py"],
     "studies": ["tests/test_sweep.py", "tests/test_robustness.py", "tests/test_train.py"],
     "cli": ["tests/test_cli.py", "tests/test_cli_input.py", "tests/test_cli_out.py",
@@ -158,6 +160,43 @@ PKG_LONG_TESTS = {
     # rewritten into trampolines: it fails on the clean copy, which stops mutmut's run
     + ["tests/test_reference_build.py::test_the_kernel_translates_to_c"],
     "planning": ["tests/test_onboard.py::test_the_kernel_stays_in_the_c_translators_subset"],
+    # export: what compares the C or an FMU with a closed-loop run simulated as Python (the
+    # compiled sampled loop and the fast engine with numba off: 150-210 s each in the third
+    # session's stats run, 2,710 s for its 20 mutants), the sanitizer builds and the long
+    # random call sequences.  What stays: the translator and its templates, the C export's
+    # builds with strict flags, its designed facts, the translated C against the Python on
+    # single calls, the replay's and the CLI's refusals; the FMUs built once per file
+    # (validation, parameters, the plant by hand, bad calls, the edge readings by hand,
+    # the fixed rate), the python-control export's flows, poles and refusals
+    "export": [
+        *(f"tests/test_export_c.py::test_c_controller_agrees_with_the_compiled_loop[{case}]"
+          for case in ("paper-rigid-noise", "paper-faults", "optimal-noise",
+                       "on-the-fly-noise", "paper-edges-blackout")),
+        *(f"tests/test_export_c.py::{t}" for t in (
+            "test_c_controller_agrees_with_the_python_loop",
+            "test_samples_record_what_the_controller_saw",
+            "test_simulate_writes_samples_csv_beside_the_trajectory")),
+        *(f"tests/test_export_fmu.py::{t}" for t in (
+            "test_closed_loop_matches_simulate_rate",
+            "test_closed_loop_on_the_fly_matches_simulate_rate",
+            "test_controller_fmu_issues_the_recorded_commands",
+            "test_controller_and_plant_connected_match_the_closed_loop")),
+        *(f"tests/test_export_fmu_bad_calls.py::{t}" for t in (
+            "test_random_call_sequences_follow_the_fmi_state_machine",
+            "test_bad_calls_under_the_sanitizers")),
+        *(f"tests/test_export_fmu_edges.py::{t}" for t in (
+            "test_cosimulation_is_the_compiled_loop_on_edges",
+            "test_cosimulation_registers_the_sheet_within_spec",
+            "test_closed_loop_fmu_on_edges_is_simulate_sensing_edges",
+            "test_closed_loop_on_edges_from_another_start",
+            "test_export_fmu_takes_sensing_edges_on_the_command_line",
+            "test_noisy_edge_readings_have_the_scan_noise_law",
+            "test_closed_loop_on_edges_variants_are_simulate",
+            "test_closed_loop_on_noisy_edges_registers_within_spec",
+            "test_closed_loop_on_edges_on_the_fly_is_simulate")),
+        *(f"tests/test_export_pycontrol.py::{t}" for t in (
+            "test_states_are_named_and_scaled_as_in_trajectory_csv",
+            "test_response_matches_the_fast_engine_over_the_modes_segment"))],
     # the studies' sweeps of many runs (the 60-run reference table, again chunked and on
     # two workers, a Dask cluster, sampled runs with noise, edge sensing), their robustness
     # studies and trains (the compiled loop at 2 kHz with noise): the first session's stats
