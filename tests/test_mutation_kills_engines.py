@@ -189,3 +189,39 @@ def test_a_fast_run_includes_compilation_only_when_its_kernel_had_no_signature(
     res = fast.run(Problem.from_scenario(paper_scenario(t_end_s=0.02)))
     assert res.includes_compile is first
     assert res.t_end == pytest.approx(0.02)
+
+
+def test_an_on_the_fly_run_that_never_registers_has_no_correction_distance():
+    """On the fly the correction distance is the process speed times the time the sheet
+    came within spec in y and phi (-1 in the kernel's figures: never); 10 ms from the
+    box-free start (2 mm, 1 deg off) at 500 mm/s never registers: no distance, not
+    -500 x 1 = -500 mm."""
+    from sheetsteer.engines import compiled_loop
+    from sheetsteer.scenario import on_the_fly_scenario
+
+    sc = on_the_fly_scenario(500.0, control_rate_hz=RATE, t_end_s=0.01, y0_mm=2.0,
+                             phi0_deg=1.0)
+    res = compiled_loop.run(Problem.from_scenario(sc), record=False)
+    assert res.figures["t_registered"] < 0.0
+    assert res.figures["correction_distance_mm"] is None
+
+
+def test_the_onboard_summary_of_a_loop_plan_leaves_its_compute_time_to_the_benchmark():
+    """kernel_io.plan_summary: the plan was made inside the loop and not timed, so
+    ``onboard_compute_s`` is None (benchmarks/bench_onboard.py times the planner); a plan
+    made from the first sample (begin 0) names that view; the planner's figures as given
+    (a stand-in plan: status PLANNED, T = 0.5 s, worst ratio 0.8, 3 shots)."""
+    from types import SimpleNamespace
+
+    from sheetsteer.engines.kernel_io import plan_summary
+    from sheetsteer.nips.begin import PLAN_BEGIN, PLAN_SHOTS, PLAN_STATUS, PLAN_T, PLAN_WORST
+
+    out = np.zeros(5)
+    out[PLAN_STATUS], out[PLAN_T], out[PLAN_WORST], out[PLAN_SHOTS] = 0.0, 0.5, 0.8, 3.0
+    out[PLAN_BEGIN] = 0.0
+    pb = SimpleNamespace(onboard=SimpleNamespace(library_hash="53113ebb40871f67"))
+    s = plan_summary(pb, SimpleNamespace(out=out), edge_sensing=False)
+    assert s == {"onboard_status": "planned", "onboard_fallback": False, "onboard_T_s": 0.5,
+                 "onboard_worst_limit_ratio": 0.8, "onboard_shots": 3,
+                 "onboard_compute_s": None, "onboard_library": "53113ebb40871f67",
+                 "onboard_view": "first sample", "onboard_t_begin_s": 0.0}
