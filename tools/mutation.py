@@ -306,7 +306,8 @@ REWRITE = {"jitable", "property", "cached_property", "cache"}
 CACHE_HELPER = '''
 
 def _mutation_cache(fn):
-    """functools.cache, keyed also by the mutant (and, in mutmut's stats run, the test)."""
+    """functools.cache, keyed also by the mutant (in mutmut's stats run: once, its trampoline
+    hits replayed at every call)."""
     import functools as _ft
     import os as _os
 
@@ -314,15 +315,40 @@ def _mutation_cache(fn):
     def keyed(_mutant, _test, *args):
         return fn(*args)
 
+    hits_of = {}  # args -> the trampolines the derivation hit when it ran (stats run)
+
+    def stats_run(args):
+        # mutmut's stats run: derived once for the whole run (not once per test: the model's
+        # took 66-98 s a test), and every later call replays the functions the derivation
+        # called into mutmut's record of the running test, so that each test using it is
+        # still recorded as covering them
+        try:
+            from mutmut.state import state as _state
+            hits = _state()._stats
+        except (ImportError, AttributeError):  # another mutmut: a derivation per test
+            test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
+            return keyed("", test, *args)
+        if args in hits_of:
+            hits.update(hits_of[args])
+            return keyed("", "", *args)
+        before = set(hits)
+        hits.clear()
+        try:
+            out = keyed("", "", *args)
+        finally:
+            new = set(hits)
+            hits.update(before)
+        hits_of[args] = new
+        return out
+
     @_ft.wraps(fn)
     def cached(*args):
         mutant = _os.environ.get("MUTANT_UNDER_TEST", "")
+        if mutant == "stats":
+            return stats_run(args)
         if not mutant.startswith(__name__ + "."):
             mutant = ""  # a derivation only depends on mutants of its own module
-        test = ""
-        if _os.environ.get("MUTANT_UNDER_TEST") == "stats":
-            test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
-        return keyed(mutant, test, *args)
+        return keyed(mutant, "", *args)
 
     cached.cache_info = keyed.cache_info  # what functools.cache offers, for its callers
     cached.cache_clear = keyed.cache_clear
