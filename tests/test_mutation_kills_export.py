@@ -133,3 +133,40 @@ def test_an_edge_fmu_refuses_another_rate_saying_why():
     assert "must be 2000 Hz under sensing = edges" in line
     assert "(the edge sensors' and the observer's period are fixed at export)" in line
     assert "invalid parameters: " in src
+
+
+def _a_set(x):
+    return {x}
+
+
+def _an_f_string(x):
+    return f"{x}"
+
+
+def test_an_unsupported_expression_is_named_by_its_python_construct():
+    """C has no set and no string formatting: the refusal names the construct as Python's
+    grammar does (ast.Set, ast.JoinedStr), so that the author finds it."""
+    with pytest.raises(TranslationError, match="unsupported expression Set$"):
+        Translator().function(_a_set, [D])
+    with pytest.raises(TranslationError, match="unsupported expression JoinedStr$"):
+        Translator().function(_an_f_string, [D])
+
+
+def _double_then_pair(x):
+    a = x
+    a = (x, x)
+    return a[0]
+
+
+def _truth_then_double(x):
+    a = x > 0.0
+    a = 1.0
+    return a
+
+
+def test_a_local_may_only_change_between_a_truth_value_and_a_double():
+    """A C local has one type: a double rebound to a pair of doubles is refused by name;
+    a truth value rebound to a double (a kernel's 0.0/1.0 flags) becomes a double."""
+    with pytest.raises(TranslationError, match=r"a changes type \(d -> "):
+        Translator().function(_double_then_pair, [D])
+    assert Translator().function(_truth_then_double, [D]).name.endswith("_truth_then_double")
