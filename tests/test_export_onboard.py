@@ -192,6 +192,27 @@ def test_the_full_boxes_tables_fit_the_2_mb_the_header_states(export, lib):
     assert by_hand(459) == 888_880 <= 2_000_000
 
 
+def test_the_planner_calls_its_own_copies_of_the_model_functions(export):
+    """sheetsteer_plans.c calls no function of sheetsteer_model.c's (which gcc -O2 cannot
+    inline across files: 40 % of the planning time); each generated function it calls is
+    there as a static ss_pgen_ copy whose body is sheetsteer_model.c's, character for
+    character, so the two cannot compute different numbers."""
+    import re
+
+    folder, _ = export
+    plans = (folder / export_c.PLANS_C).read_text()
+    model = (folder / "sheetsteer_model.c").read_text()
+    assert "ss_gen_" not in plans
+    called = set(re.findall(r"ss_pgen_(\w+)\(", plans))
+    assert "sheet_twist_trig" in called  # the shooting's twist
+    for name in called:
+        copy = re.search(rf"^static (ss_v\d+) ss_pgen_{name}(\(.*?\n}}\n)", plans,
+                         re.S | re.M)
+        own = re.search(rf"^(ss_v\d+) ss_gen_{name}(\(.*?\n}}\n)", model, re.S | re.M)
+        assert copy is not None and own is not None, name
+        assert copy.groups() == own.groups(), name
+
+
 def _rows(table):
     n = int(table[0])
     return table[tab.HEADER:tab.HEADER + n * tab.N_COLS].reshape(n, tab.N_COLS)
@@ -453,10 +474,14 @@ def test_the_closed_loop_fmu_plans_each_start_on_board_as_simulate(export, lib, 
         res = simulate(sc)
         assert res.summary()["onboard_status"] == status, pose
         r = simulate_fmu(str(path), output_interval=1.0 / 2000.0, output=[
-            "x_mm", "y_mm", "phi_deg", "mode"], start_values=dict(zip(
+            "x_mm", "y_mm", "phi_deg", "mode", "plan_status"], start_values=dict(zip(
                 ("x0_mm", "y0_mm", "phi0_deg"), pose, strict=True)))
         x = res.hybrid.x[-1]
         assert np.array_equal(r["mode"], res.samples[:, 1] + 1), pose
+        # the plan's status is an output: the planner's code once the sheet has begun
+        # (SHEETSTEER_PLAN_NONE, -1, before its first step), the one Python reports
+        code = int(OnboardStatus[status.upper()])
+        assert set(r["plan_status"][1:]) == {code} and r["plan_status"][0] in (-1, code), pose
         assert abs(r["x_mm"][-1] - x[0]) <= 1e-6 and abs(r["y_mm"][-1] - x[1]) <= 1e-6, pose
         assert abs(math.radians(r["phi_deg"][-1]) - x[2]) * 100.0 <= 1e-6, pose  # at 100 mm
         if status == "planned":
