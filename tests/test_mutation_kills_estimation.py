@@ -145,8 +145,9 @@ def test_one_failing_test_with_another_sensor_beyond_the_suspect_threshold_is_a_
 def test_a_failure_within_a_window_of_an_isolation_revokes_it_and_counts_nothing_else():
     """Side 1 isolated at t = 1/64 s; side 2 fails alone one sample later, within the
     window (4/64 s): the same slip seen a sample apart (module doc), so side 1's isolation
-    is revoked and no isolation is left on record.  The lead then fails alone (after the
-    anchors moved on): a fault, its first isolation, counted once at its own time."""
+    is revoked and no isolation is left on record.  The slip settles for a window (to
+    6/64 s); the lead then fails alone at 7/64 s (the anchors moved on at the slip): a
+    fault, its first isolation, counted once at its own time."""
     m = _Monitor()
     m.step()
     assert m.step((0.25, 0.0, 0.0)) == 1
@@ -155,11 +156,13 @@ def test_a_failure_within_a_window_of_an_isolation_revokes_it_and_counts_nothing
     s = m.summary()
     assert s["edge_sensors_isolated"] == [] and s["edge_isolations"] == {}
     assert s["nip_slip_samples"] == 1 and s["nip_slip_first_at_s"] == 2 * DT
-    assert m.step((0.25, 0.25, 0.25)) == 4  # bit 2: the lead, at t = 3/64 s
+    for _k in range(3, 7):  # consistent with the anchors the slip moved on
+        assert m.step((0.25, 0.25, 0.0)) == 0
+    assert m.step((0.25, 0.25, 0.25)) == 4  # bit 2: the lead, at t = 7/64 s
     s = m.summary()
     assert s["edge_sensors_isolated"] == ["lead"]
     assert s["edge_isolations"] == {"lead": 1}
-    assert s["edge_first_isolated_at_s"] == {"lead": 3 * DT}
+    assert s["edge_first_isolated_at_s"] == {"lead": 7 * DT}
     assert s["nip_slip_samples"] == 1
 
 
