@@ -225,3 +225,39 @@ def test_the_onboard_summary_of_a_loop_plan_leaves_its_compute_time_to_the_bench
                  "onboard_worst_limit_ratio": 0.8, "onboard_shots": 3,
                  "onboard_compute_s": None, "onboard_library": "53113ebb40871f67",
                  "onboard_view": "first sample", "onboard_t_begin_s": 0.0}
+
+
+def test_the_python_loops_rows_count_the_jumps_and_its_slip_is_at_most_its_speed_by_time():
+    """The Python sampled loop on the compliant plant over 0.5 s of the paper scenario: the
+    rows' jump counter j starts at 0 and steps by one exactly where the mode changes (a
+    hybrid time domain), its last value the number of jumps; the slip distance of each nip
+    is at most the largest slip speed times the time (it is the speed's integral)."""
+    sc = paper_scenario(control_rate_hz=RATE, plant="compliant", t_end_s=0.5)
+    res = python_loop.run(Problem.from_scenario(sc))
+    sol = res.solution
+    j = np.asarray(sol.j)
+    assert j.dtype.kind == "i" and j[0] == 0
+    steps = np.diff(j)
+    assert set(steps.tolist()) <= {0, 1}
+    changed = np.array([a != b for a, b in zip(sol.mode[:-1], sol.mode[1:], strict=True)])
+    assert np.all((steps == 1) <= changed)  # a jump only where the mode changes
+    assert j[-1] == len(res.jumps) >= 1
+    ex = res.extras
+    assert 0.0 <= ex["max_slip_mm"] <= ex["max_slip_speed_mm_s"] * sc.t_end_s
+    assert ex["max_slip_mm"] == max(ex["slip_mm"].values()) > 0.0
+
+
+def test_the_observers_records_hold_its_estimate_of_a_sheet_at_rest():
+    from sheetsteer.engines.sensing import EdgeObserver
+    from sheetsteer.sensing.measurement import noise_draws
+
+    sc = paper_scenario(control_rate_hz=RATE, sensing="edges", t_end_s=0.1)
+    pb = Problem.from_scenario(sc)
+    n = 6
+    ob = EdgeObserver(pb, 1.0 / RATE, n, noise_draws(sc.sensors, n), compiled=False)
+    for k in range(n - 1):  # the sheet held at its start
+        ob.step(k / RATE, pb.x0, np.zeros(4))
+    est = ob.records()["estimate"]
+    assert est.shape == (n - 1, 9)
+    assert np.all(np.abs(est[:, S.X] - sc.x0_mm) < 0.1)
+    assert np.all(np.abs(est[:, S.Y] - sc.y0_mm) < 0.1)
