@@ -1,6 +1,7 @@
 """Run mutation testing (mutmut) on a prepared copy of the tree; see docs/mutation.md.
 
     python tools/mutation.py sample N PKG [PKG ...]  # a seeded random sample of N per package
+    python tools/mutation.py draw N PKG [PKG ...]    # ... drawn, not run (then `resume`)
     python tools/mutation.py resume [PKG ...]        # the sample's unchecked and surviving ones
                                                      # (but the documented equivalents)
     python tools/mutation.py resume --timeouts PKG   # ... and its timed-out ones again
@@ -41,8 +42,9 @@ kernels (plus the ``@cache``-d symbolic derivation).  ``prepare`` copies
 (the same for ``@property`` and ``@cached_property``), which is the same
 program: a decorator is that assignment.  ``@cache`` becomes a cache keyed also
 by the mutant under test when that mutant is in the derivation's own module
-(and, while mutmut collects which tests cover which function, by the running
-test), so that a value cached under one mutant is never served to another and
+(in mutmut's stats run, which collects which tests cover which function: derived
+once, and the functions the derivation called replayed into every later test's
+record), so that a value cached under one mutant is never served to another and
 every test that uses a derivation is recorded as covering it.  numba cannot
 compile mutmut's trampolines, so the run sets ``NUMBA_DISABLE_JIT=1``
 (``tests/mutmut_support.py`` checks it) and uses one worker
@@ -851,6 +853,13 @@ def main(argv: list[str]) -> int:
     elif cmd == "run":  # every package in one copy, against the whole selection
         prepare()
         return mutmut("run", "--max-children", "1", *rest).returncode
+    elif cmd == "draw":  # the sample without its run: write its kill tests first
+        for pkg in rest[1:]:
+            prepare(pkg)
+            _, wall, cpu = timed(generate)
+            names = sample(int(rest[0]), pkg)
+            log(pkg, "generate", wall, cpu, mutants=len(results()), sampled=len(names))
+            print("\n".join(names))
     elif cmd == "sample":
         n, rc = int(rest[0]), 0
         for pkg in rest[1:]:
