@@ -153,7 +153,8 @@ def test_which_scenarios_have_the_hold(kw, has_hold):
 def test_bad_hold_settings_are_refused_by_name():
     with pytest.raises(ValueError, match="hold must be one of edges, always, never"):
         SwitchingParams(hold="sometimes")
-    with pytest.raises(ValueError, match="hold_enter_fraction < hold_exit_fraction"):
+    with pytest.raises(ValueError, match=r"hold_exit_fraction must be > hold_enter_fraction "
+                       r"\(hysteresis\), got hold_exit_fraction = 0.5, hold_enter_fraction"):
         SwitchingParams(hold_enter_fraction=0.5, hold_exit_fraction=0.5)
     with pytest.raises(ValueError, match="hold_exit_fraction"):
         SwitchingParams(hold_exit_fraction=1.5)

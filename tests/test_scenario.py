@@ -110,3 +110,58 @@ def test_too_many_rows_advises_a_slower_rate_only_where_one_is_allowed():
     # 0.4 mm/s: t_end = 650 s by hand (260 mm of travel), so 1e6 / 650 = 1538.46 Hz is allowed
     with pytest.raises(ConfigError, match=r"use control_rate_hz <= 1538\.46 or t_end_s <= 500 s"):
         scenario_from_params({"process_speed_mm_s": 0.4, "control_rate_hz": 2000.0})
+
+
+def test_every_numeric_field_of_every_group_has_its_range_in_the_table():
+    """No group types a bound of its own: each int or float field (a bool is a switch, a
+    str a choice) has its entry in the table that the group's validation reads."""
+    from dataclasses import fields
+
+    from sheetsteer.model.ranges import RANGES
+    from sheetsteer.scenario import _GROUPS, Scenario
+
+    missing = [f"{cls.__name__}.{f.name}" for cls in (*_GROUPS.values(), Scenario)
+               for f in fields(cls)
+               if isinstance(f.default, (int, float)) and not isinstance(f.default, bool)
+               and f.name not in RANGES]
+    assert missing == []
+
+
+def test_the_edge_fault_sensor_range_counts_the_edge_sensors():
+    from sheetsteer.model.ranges import RANGES
+    from sheetsteer.sensing.edge_sensors import N_EDGE, SENSOR_NAMES
+
+    assert RANGES["edge_fault_sensor"].hi == N_EDGE == len(SENSOR_NAMES) == 3
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda g: g.MechanismParams(r_mm=-1.0), "r_mm must be > 0, got -1.0"),
+    (lambda g: g.MechanismParams(b_mm=float("nan")), "b_mm must be a finite number, got nan"),
+    (lambda g: g.SampledParams(control_rate_hz=150.0),
+     "control_rate_hz must be >= 200 (or 0: continuous control; a slower rate cannot "
+     "resolve the closed-loop dynamics), got 150.0"),
+    (lambda g: g.SensorParams(encoder_counts_per_rev=2**32 + 1),
+     "encoder_counts_per_rev must be an integer in [1, 4294967296] (counts per wheel "
+     "revolution: a 32-bit encoder), got 4294967297"),
+    (lambda g: g.SensorParams(delay_samples=1.0),
+     "delay_samples must be an integer in [0, 1000000] (control periods of measurement "
+     "delay: more than a run can last), got 1.0"),
+    (lambda g: g.ObserverParams(obs_fault_alarm=1.0),
+     "obs_fault_alarm must be in (0, 1) (a probability), got 1.0"),
+    (lambda g: g.ActuatorParams(steer_limit_deg=90.0),
+     "steer_limit_deg must be in (0, 90), got 90.0"),
+    (lambda g: g.GainParams(hold_servo=3.0, hold_pose_gain=1.0),
+     "hold_servo must be >= 4 hold_pose_gain (real q5 poles), got hold_servo = 3.0, "
+     "hold_pose_gain = 1.0"),
+    (lambda g: g.SwitchingParams(wheel_speed_low_rad_s=1.0, wheel_speed_high_rad_s=1.0),
+     "wheel_speed_high_rad_s must be > wheel_speed_low_rad_s (hysteresis), got "
+     "wheel_speed_high_rad_s = 1.0, wheel_speed_low_rad_s = 1.0"),
+])
+def test_a_group_refuses_in_one_line_with_the_tables_bound(make, message):
+    """The bound the message gives is the table's, written out: the 2**32 counts in full,
+    the rate's floor of 200 Hz with its off value 0, a rule between two fields with both."""
+    from sheetsteer import scenario as g
+
+    with pytest.raises(ValueError) as exc:
+        make(g)
+    assert str(exc.value) == message

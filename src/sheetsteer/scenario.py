@@ -20,18 +20,14 @@ from typing import Any
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.references import Reference, ReferenceParams
 from sheetsteer.estimation.params import ObserverParams
-from sheetsteer.model.actuators import MIN_RATE_HZ, ActuatorParams, SampledParams
+from sheetsteer.model.actuators import ActuatorParams, SampledParams
 from sheetsteer.model.compliance import ContactParams
-from sheetsteer.model.params import (
-    MechanismParams,
-    check_fields_positive,
-    check_finite,
-    check_positive,
-)
+from sheetsteer.model.params import MechanismParams, check_finite
 from sheetsteer.model.ranges import (
     MAX_OUTPUT_ROWS,
+    MIN_RATE_HZ,
     NIP_MARGIN_MM,
-    check_ranges,
+    check_fields,
     nip_margin_mm,
     output_rows_margin,
     servo_rate_margin,
@@ -50,24 +46,11 @@ class ConfigError(ValueError):
 #: them too).  A trajectory row costs about 0.7 kB by the time the summary, trajectory.csv
 #: and the figures are made (measured: 0.9 GB peak and 45 s for 1e6 rows), so the row budget
 #: keeps one run's output within about 1 GB: 1000 s of simulated time at the 1 ms output
-#: step ``sample_dt_s``, or 500 s of sampled-data control at 2 kHz (one row per period)
-#: most mode switches a run may allow (``max_jumps``): each records the rows on both of its
-#: sides, so more could never fit in the row budget; the engines size their arrays by it
-MAX_JUMPS = MAX_OUTPUT_ROWS // 2
-#: the integer parameters of the groups that set a loop count or an array size, and their
-#: largest accepted value with the reason: beyond it a run would hang, allocate more than
-#: the machine has, or (past 2**63, when packed for the compiled loops) wrap silently
-INTEGER_LIMITS = {
-    "plant_substeps": (1000, "RK4 steps per control period: the default 1 resolves the "
-                       "plant at 2 kHz already, 1000 cost a thousand times as much"),
-    "delay_samples": (MAX_OUTPUT_ROWS, "control periods of measurement delay: more than a "
-                      "run can last"),
-    "encoder_counts_per_rev": (2**32, "counts per wheel revolution: a 32-bit encoder"),
-    "obs_acquire_iterations": (100, "Gauss-Newton iterations per sample: it converges in a "
-                               "few (default 4), more is only cost"),
-    "obs_reacquire_samples": (MAX_OUTPUT_ROWS, "rejected readings in a row: more than a run "
-                              "can take"),
-}
+#: step ``sample_dt_s``, or 500 s of sampled-data control at 2 kHz (one row per period).
+#: Every count that sets a loop or an array size (``max_jumps``: each switch records the
+#: rows on both of its sides; ``plant_substeps``, ``delay_samples``, ...) has its largest
+#: value and the reason in that table: beyond it a run would hang, allocate more than the
+#: machine has, or (past 2**63, when packed for the compiled loops) wrap silently
 
 
 @dataclass(frozen=True)
@@ -95,14 +78,7 @@ class SolverParams:
     max_jumps: int = 200
 
     def __post_init__(self) -> None:
-        check_positive("rtol", self.rtol)
-        check_positive("atol", self.atol)
-        check_positive("max_step_s", self.max_step_s)
-        check_positive("sample_dt_s", self.sample_dt_s)
-        if (not isinstance(self.max_jumps, int) or isinstance(self.max_jumps, bool)
-                or not 1 <= self.max_jumps <= MAX_JUMPS):
-            raise ConfigError(f"max_jumps must be an integer 1..{MAX_JUMPS} (each switch "
-                              f"records two trajectory rows), got {self.max_jumps!r}")
+        check_fields(self)
 
 
 @dataclass(frozen=True)
@@ -127,7 +103,7 @@ class SpecParams:
     final_steer_tol_deg: float = 0.01
 
     def __post_init__(self) -> None:
-        check_fields_positive(self)
+        check_fields(self)
 
 
 _GROUPS = {
@@ -192,16 +168,10 @@ class Scenario:
     observer: ObserverParams = field(default_factory=ObserverParams)
 
     def __post_init__(self) -> None:
-        for name in ("x0_mm", "y0_mm", "phi0_deg", "x_target_mm", "y_target_mm",
-                     "phi_target_deg"):
-            check_finite(name, getattr(self, name))
-        for name in ("phi0_deg", "phi_target_deg"):
-            if abs(getattr(self, name)) >= 45.0:
-                raise ConfigError(
-                    f"{name} must be within (-45, 45) deg, got {getattr(self, name)!r}")
-        check_positive("t_end_s", self.t_end_s)
-        check_positive("sheet_length_mm", self.sheet_length_mm)
-        check_positive("sheet_width_mm", self.sheet_width_mm)
+        try:  # the poses, the time, the sheet (the groups have checked themselves)
+            check_fields(self)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         ref = self.reference_trajectory()
         self._check_nips_under_sheet(ref)
         if target_steer_margin_deg(self.actuators.steer_limit_deg, self.phi_target_deg) < 0:
@@ -221,17 +191,10 @@ class Scenario:
             raise ConfigError(
                 f"control_rate_hz = {rate:g} is too slow for wheel_servo = "
                 f"{self.gains.wheel_servo:g}/s (the sampled servo needs wheel_servo/rate < 2)")
-        self._check_integer_limits()
         self._check_output_rows()
         self._check_actuator_limits(ref)
         self._check_sensing()
         self._check_faults()
-        # the table the C exports check too (sheetsteer.model.ranges); the groups' own
-        # checks above come first and say more, so this refuses nothing they accept
-        try:
-            check_ranges(self.flat())
-        except ValueError as exc:  # pragma: no cover - a group's check missed its bound
-            raise ConfigError(str(exc)) from None
 
     def _check_faults(self) -> None:
         """A fault set to strike must be able to: else it is silently without effect (a
@@ -299,14 +262,6 @@ class Scenario:
         target = (self.x_target_mm, self.y_target_mm, math.radians(self.phi_target_deg))
         return Reference.build(self.x0_mm, self.y0_mm, math.radians(self.phi0_deg), target,
                                self.reference, self.mechanism.b_mm)
-
-    def _check_integer_limits(self) -> None:
-        """Refuse a count or size beyond :data:`INTEGER_LIMITS` (the groups check >= 0/1)."""
-        groups = dict(_flat_keys())
-        for name, (hi, why) in INTEGER_LIMITS.items():
-            v = getattr(getattr(self, groups[name]), name)
-            if v > hi:
-                raise ConfigError(f"{name} must be <= {hi} ({why}), got {v!r}")
 
     def _check_output_rows(self) -> None:
         """Refuse a run whose trajectory would not fit in memory (see MAX_OUTPUT_ROWS)."""

@@ -13,8 +13,8 @@ from pathlib import Path
 from sheetsteer.cli import parser as P
 from sheetsteer.cli.exits import EXIT_OK, Interrupted
 from sheetsteer.cli.outputs import check_out_dir, check_out_file, note, write_outputs
-from sheetsteer.cli.params import scenario_from_args
-from sheetsteer.scenario import MAX_OUTPUT_ROWS, ConfigError, load_config
+from sheetsteer.cli.params import scenario_params
+from sheetsteer.scenario import MAX_OUTPUT_ROWS, ConfigError, scenario_from_params
 
 
 def _scenario_parents() -> list:
@@ -81,19 +81,28 @@ def _c_folder(args: argparse.Namespace) -> str:
     return args.dir
 
 
+def export_params(args: argparse.Namespace, sampled: bool = False) -> dict:
+    """The flat parameters of an export's command line (--config read once, then the
+    flags), with simulate --rate's default (DEFAULT_RATE_HZ) where neither --rate nor the
+    config sets ``control_rate_hz`` and the export is sampled: an FMU always
+    (``sampled``), the C under --sensing edges, --noise or --plant compliant (the
+    controller alone takes the sample time at each step)."""
+    params = scenario_params(args)
+    sampled = (sampled or params.get("sensing") == "edges" or bool(params.get("sensor_noise"))
+               or params.get("plant") == "compliant")
+    if sampled and "control_rate_hz" not in params:
+        params["control_rate_hz"] = P.DEFAULT_RATE_HZ
+    return params
+
+
 def run_c(args: argparse.Namespace) -> int:
     """Write the C sources of the scenario's controller into the folder, all or nothing."""
     from sheetsteer.export import c as export_c
     from sheetsteer.problem import Problem
 
     folder = _c_folder(args)
-    config = load_config(args.config) if args.config else {}
-    sampled = ((args.sensing or config.get("sensing")) == "edges"
-               or bool(args.noise or config.get("sensor_noise"))
-               or (args.plant or config.get("plant")) == "compliant")
-    if sampled and args.rate is None and "control_rate_hz" not in config:
-        args.rate = P.DEFAULT_RATE_HZ  # sampled-data only: simulate --rate's default
-    sc = scenario_from_args(args)  # every input is validated before anything is written
+    # every input is validated before anything is written
+    sc = scenario_from_params(export_params(args))
     out = check_out_dir(folder, "--out" if args.dir is None else "DIR")
     texts = export_c.sources(Problem.from_scenario(sc))
     try:
@@ -109,14 +118,14 @@ def run_c(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _refuse_fmu_rate(args: argparse.Namespace) -> None:
+def _refuse_fmu_rate(params: dict) -> None:
     """When the rate alone broke the scenario (more control periods than a run holds), say
     so as the FMU's --rate and its range, not as the trajectory rows an FMU never records."""
-    from sheetsteer.model.actuators import MIN_RATE_HZ
+    from sheetsteer.model.ranges import MIN_RATE_HZ
 
-    rate = args.rate if args.rate is not None else load_config(args.config)["control_rate_hz"]
+    rate = params["control_rate_hz"]
     try:  # the same inputs at simulate --rate's default
-        sc = scenario_from_args(argparse.Namespace(**{**vars(args), "rate": P.DEFAULT_RATE_HZ}))
+        sc = scenario_from_params({**params, "control_rate_hz": P.DEFAULT_RATE_HZ})
     except ConfigError:
         return  # something else is wrong: its own message
     if not isinstance(rate, (int, float)) or not rate * sc.t_end_s > MAX_OUTPUT_ROWS:
@@ -134,14 +143,11 @@ def run_fmu(args: argparse.Namespace) -> int:
     from sheetsteer.export import fmu
     from sheetsteer.problem import Problem
 
-    if args.rate is None and "control_rate_hz" not in (load_config(args.config)
-                                                        if args.config else {}):
-        args.rate = P.DEFAULT_RATE_HZ  # the FMUs are sampled: simulate --rate's default
+    params = export_params(args, sampled=True)  # a flag's own range is refused here
     try:
-        sc = scenario_from_args(args)  # every input is validated before anything is written
+        sc = scenario_from_params(params)  # every input is validated before anything is written
     except ConfigError:
-        if args.rate is None or args.rate > 0:  # not the flag's own range
-            _refuse_fmu_rate(args)
+        _refuse_fmu_rate(params)
         raise
     if args.kind == "controller-sensors" and not fmu.is_edges(sc):
         raise ConfigError("--kind controller-sensors steps on raw edge-sensor and encoder "

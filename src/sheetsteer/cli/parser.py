@@ -14,6 +14,7 @@ import sys
 from typing import Any
 
 from sheetsteer.cli.exits import EXIT_BAD_INPUT
+from sheetsteer.model.actuators import DEFAULT_RATE_HZ
 
 #: what the controller may read and the observer kinds (sheetsteer.estimation.luenberger's
 #: OBSERVER_KINDS, which a test keeps equal: the parser imports nothing heavy)
@@ -24,8 +25,6 @@ PLANT_CHOICES = ("rigid", "compliant")
 REFERENCE_CHOICES = ("paper", "optimal", "onboard")
 #: the on-the-fly laws (sheetsteer.control.gains.FLY_LAWS, which a test keeps equal)
 FLY_LAW_CHOICES = ("paper", "precision")
-#: simulate --rate (and sweep --rate) without a value [Hz]
-DEFAULT_RATE_HZ = 2000.0
 
 
 def finite(text: str) -> float:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 
-from sheetsteer.model.params import check_nonnegative, check_positive
+from sheetsteer.model.ranges import check_fields
 
 #: the on-the-fly laws (``GainParams.fly_law``; :mod:`sheetsteer.control.precision`)
 FLY_LAWS = ("paper", "precision")
@@ -150,16 +150,4 @@ class GainParams:
         if self.fly_law not in FLY_LAWS:
             raise ValueError(f"fly_law must be one of {', '.join(FLY_LAWS)}, got "
                              f"{self.fly_law!r}")
-        for f in fields(self):  # every gain > 0; the hold's pose gain may be 0 (the plain stop)
-            if f.name == "fly_law":
-                continue
-            (check_nonnegative if f.name == "hold_pose_gain" else check_positive)(
-                f.name, getattr(self, f.name))
-        if self.hold_servo < 4.0 * self.hold_pose_gain:
-            raise ValueError(
-                "hold_servo must be >= 4 hold_pose_gain (real q5 poles), got "
-                f"{self.hold_servo!r} < 4 * {self.hold_pose_gain!r}")
-        if self.approach_servo < 4.0 * self.kanayama_kx:
-            raise ValueError(
-                "approach_servo must be >= 4 kanayama_kx (real q4 poles), got "
-                f"{self.approach_servo!r} < 4 * {self.kanayama_kx!r}")
+        check_fields(self)  # every gain > 0, the hold's pose gain >= 0 (the plain stop)

@@ -31,7 +31,8 @@ import math
 from dataclasses import dataclass
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.params import check_finite, check_positive
+from sheetsteer.model.params import check_finite
+from sheetsteer.model.ranges import check_fields
 
 _SIGMA_SLOPE = 15.0 / 8.0  # max |d sigma / ds| of the quintic smooth step
 #: the reference kinds (``ReferenceParams.reference``)
@@ -117,31 +118,7 @@ class ReferenceParams:
         if self.reference not in REFERENCES:
             raise ValueError(f"reference must be one of {' or '.join(map(repr, REFERENCES))}, "
                              f"got {self.reference!r}")
-        check_positive("plan_skew_limit_deg", self.plan_skew_limit_deg)
-        check_positive("plan_limit_fraction", self.plan_limit_fraction)
-        if self.plan_limit_fraction > 1.0:
-            raise ValueError(
-                f"plan_limit_fraction must be in (0, 1], got {self.plan_limit_fraction!r}")
-        check_positive("amplitude_mm", self.amplitude_mm)
-        check_positive("period_s", self.period_s)
-        check_positive("max_start_phase_deg", self.max_start_phase_deg)
-        if self.max_start_phase_deg >= 90.0:
-            raise ValueError(f"max_start_phase_deg must be < 90, got {self.max_start_phase_deg!r}")
-        check_positive("max_ref_steer_deg", self.max_ref_steer_deg)
-        if self.max_ref_steer_deg >= 60.0:
-            raise ValueError(f"max_ref_steer_deg must be < 60, got {self.max_ref_steer_deg!r}")
-        check_positive("max_skew_speed_ratio", self.max_skew_speed_ratio)
-        if self.max_skew_speed_ratio >= 1.0:
-            raise ValueError(
-                f"max_skew_speed_ratio must be < 1, got {self.max_skew_speed_ratio!r}")
-        check_positive("min_travel_mm", self.min_travel_mm)
-        check_finite("process_speed_mm_s", self.process_speed_mm_s)
-        if self.process_speed_mm_s < 0:
-            raise ValueError(f"process_speed_mm_s must be >= 0, got {self.process_speed_mm_s!r}")
-        check_positive("max_timing_speed_ratio", self.max_timing_speed_ratio)
-        if self.max_timing_speed_ratio >= 1.0:
-            raise ValueError("max_timing_speed_ratio must be < 1, got "
-                             f"{self.max_timing_speed_ratio!r}")
+        check_fields(self)
 
     def packed(self) -> tuple[float, ...]:
         """What :func:`reference_fields` reads, in ``RP_*`` order (angles in rad)."""

@@ -47,7 +47,7 @@ SOURCES = ("engines/_fast_kernel.py", "engines/_fast_flow.py", "engines/_fast_ro
            "nips/compiled.py", "nips/spec.py", "model/_generated.py", "model/numeric.py",
            "model/state.py", "control/feedback_linearization.py", "control/singular_speed.py",
            "control/kanayama.py", "control/hold.py", "control/precision.py",
-           "control/references.py", "control/plan_reference.py")
+           "control/references.py", "control/plan_reference.py", "model/ranges.py")
 
 
 drop_stale_cache("_fast_kernel", SOURCES)

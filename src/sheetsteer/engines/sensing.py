@@ -52,7 +52,7 @@ SOURCES = ("engines/sensing.py", "estimation/observer.py", "estimation/ekf.py",
            "estimation/acquisition.py", "estimation/edge_faults.py", "estimation/raw.py",
            "sensing/edge_sensors.py", "sensing/encoders.py",
            "model/_generated.py", "model/actuators.py", "sensing/measurement.py", "model/state.py",
-           "model/numeric.py",
+           "model/numeric.py", "model/ranges.py",
            "model/compliance.py")
 _TICK = None
 _SAMPLE = None

@@ -24,7 +24,7 @@ import numpy as np
 from sheetsteer.estimation.acquisition import ACQ_CAPACITY, N_ACQ, N_BUF_COLS
 from sheetsteer.estimation.edge_faults import FM_BASE, N_FM
 from sheetsteer.model import compliance
-from sheetsteer.model.params import check_nonnegative, check_positive
+from sheetsteer.model.ranges import check_fields
 from sheetsteer.model.state import N_STATE, S
 from sheetsteer.sensing.edge_sensors import EdgeReadings, new_readings
 from sheetsteer.sensing.encoders import (
@@ -216,26 +216,7 @@ class ObserverParams:
         for name in ("obs_raw_speed", "obs_fault_isolation"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-        for name in ("obs_fault_alarm", "obs_fault_suspect"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and 0.0 < v < 1.0):
-                raise ValueError(f"{name} must be a probability in (0, 1), got {v!r}")
-        for name in ("obs_accel_sigma_rad_s2", "obs_steer_rate_sigma_deg_s",
-                     "obs_pose_sigma_mm_s", "obs_phi_sigma_deg_s", "obs_gate_sigma",
-                     "obs_creep_sigma_mm_s2", "obs_drag_ratio"):
-            check_nonnegative(name, getattr(self, name))
-        for name in ("obs_p0_pos_mm", "obs_p0_phi_deg", "obs_p0_speed_rad_s",
-                     "obs_p0_creep_mm_s",
-                     "obs_acquire_handover_mm", "obs_acquire_handover_deg",
-                     "obs_acquire_bin_mm", "luen_pose_rad_s", "luen_skew_length_mm",
-                     "luen_wheel_rad_s", "luen_steer_rad_s", "luen_creep_rad_s",
-                     "obs_fault_window_s", "obs_fault_rejoin_s"):
-            check_positive(name, getattr(self, name))
-        check_nonnegative("obs_fault_creep_mm_s", self.obs_fault_creep_mm_s)
-        for name in ("obs_acquire_iterations", "obs_reacquire_samples"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
+        check_fields(self)
 
 
 class PackedObserver(NamedTuple):

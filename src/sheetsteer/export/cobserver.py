@@ -35,7 +35,7 @@ from sheetsteer.estimation import observer, raw
 from sheetsteer.export import template
 from sheetsteer.export.checks import cnum
 from sheetsteer.export.ctranslate import D, Translator, arr, helper_source, struct_type
-from sheetsteer.model.actuators import A_STEER_MAX
+from sheetsteer.model.actuators import A_STEER_MAX, DEFAULT_RATE_HZ
 from sheetsteer.model.state import MEASURED, N_STATE, S
 from sheetsteer.sensing.encoders import COUNTS
 from sheetsteer.sensing.measurement import N_NOISE
@@ -44,8 +44,6 @@ from sheetsteer.sensing.measurement import N_NOISE
 OBSERVER_C = "sheetsteer_observer.c"
 #: the C names of the entry points
 OBSERVE, VIEW = "ss_observe", "ss_observer_view"
-#: the control rate the library's observer assumes where the scenario has none [1/s]
-DEFAULT_RATE_HZ = 2000.0
 
 
 def translate_observer(ep, op, ob, n_act: int) -> Translator:
@@ -219,6 +217,6 @@ def ctypes_value(value, st):
     return cls(*args)
 
 
-__all__ = ["DEFAULT_RATE_HZ", "OBSERVE", "OBSERVER_C", "VIEW", "ctypes_value",
+__all__ = ["OBSERVE", "OBSERVER_C", "VIEW", "ctypes_value",
            "library_observer", "library_parts", "observer_source", "translate_library",
            "translate_observer"]

@@ -16,14 +16,13 @@ import numpy as np
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.numeric import plant_rates_into
-from sheetsteer.model.params import check_nonnegative as _check_nonneg
-from sheetsteer.model.params import check_positive
+from sheetsteer.model.ranges import check_fields
 from sheetsteer.model.state import N_STATE, S
 
-#: slowest control rate accepted [Hz]: below it a sample period exceeds a tenth of the
-#: fastest closed-loop time constant the default gains ask for (q1's 10 rad/s pair is fine,
-#: but the 50/s constraint loop and the wheel servo are not)
-MIN_RATE_HZ = 200.0
+#: the control rate of a sampled run where none is given [Hz]: ``simulate --rate`` without
+#: a value, an export that is sampled, the C observer of a scenario without one (the reasons
+#: are SampledParams's: 1/20 of the constraint loop's time constant, a deadbeat q3 servo)
+DEFAULT_RATE_HZ = 2000.0
 
 
 @dataclass(frozen=True)
@@ -37,7 +36,8 @@ class SampledParams:
         The CLI's ``--rate`` defaults to 2000 Hz: a 0.5 ms period is 1/20 of
         the 10 ms constraint-loop time constant and keeps the q3 wheel servo
         (2000/s, so k T = 1) a stable, deadbeat discrete loop; 2 kHz is also
-        a common servo-board rate.  Must be >= 200 Hz and > wheel_servo/2.
+        a common servo-board rate.  Must be >= 200 Hz (``MIN_RATE_HZ`` of
+        :mod:`sheetsteer.model.ranges`) and > wheel_servo/2.
     plant_substeps : int
         RK4 steps of the continuous plant per control period; 1 (at 2 kHz the
         fastest plant rate under a held command is ~100/s, h w ~ 0.05).
@@ -47,14 +47,7 @@ class SampledParams:
     plant_substeps: int = 1
 
     def __post_init__(self) -> None:
-        _check_nonneg("control_rate_hz", self.control_rate_hz)
-        if 0 < self.control_rate_hz < MIN_RATE_HZ:
-            raise ValueError(f"control_rate_hz = {self.control_rate_hz:g} cannot resolve the "
-                             f"closed-loop dynamics: use >= {MIN_RATE_HZ:g} Hz (or 0 for "
-                             "continuous control)")
-        if not isinstance(self.plant_substeps, int) or self.plant_substeps < 1:
-            raise ValueError(f"plant_substeps must be an integer >= 1, got "
-                             f"{self.plant_substeps!r}")
+        check_fields(self)
 
 
 @dataclass(frozen=True)
@@ -87,14 +80,7 @@ class ActuatorParams:
     steer_lag_s: float = 0.0
 
     def __post_init__(self) -> None:
-        check_positive("steer_limit_deg", self.steer_limit_deg)
-        if self.steer_limit_deg >= 90.0:
-            raise ValueError(f"steer_limit_deg must be < 90, got {self.steer_limit_deg!r}")
-        check_positive("steer_rate_limit_deg_s", self.steer_rate_limit_deg_s)
-        check_positive("wheel_speed_limit_rad_s", self.wheel_speed_limit_rad_s)
-        check_positive("wheel_accel_limit_rad_s2", self.wheel_accel_limit_rad_s2)
-        _check_nonneg("wheel_lag_s", self.wheel_lag_s)
-        _check_nonneg("steer_lag_s", self.steer_lag_s)
+        check_fields(self)
 
     @property
     def steer_limit_rad(self) -> float:

@@ -34,7 +34,7 @@ from sheetsteer.jit import HAVE_NUMBA, Jit, drop_stale_cache, jitable
 from sheetsteer.model import _generated as gen
 from sheetsteer.model.actuators import N_TRIG, steering_trig
 from sheetsteer.model.numeric import plant_rates_into, spd_solve3, spd_solve3_adjugate
-from sheetsteer.model.params import check_nonnegative, check_positive
+from sheetsteer.model.ranges import check_fields
 from sheetsteer.model.state import N_STATE, S
 
 PLANTS = ("rigid", "compliant")
@@ -86,15 +86,7 @@ class ContactParams:
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
             raise ValueError(f"plant must be one of {PLANTS}, got {self.plant!r}")
-        check_positive("creep_long_n_per_mm_s", self.creep_long_n_per_mm_s)
-        check_positive("creep_lat_n_per_mm_s", self.creep_lat_n_per_mm_s)
-        check_positive("friction_limit_n", self.friction_limit_n)
-        for name in ("drag_n", "drag_rot_nmm_s"):
-            check_nonnegative(name, getattr(self, name))
-        if self.slip_fault_wheel not in (0, 1, 2):
-            raise ValueError(f"slip_fault_wheel must be 0, 1 or 2, got {self.slip_fault_wheel!r}")
-        for name in ("slip_fault_at_s", "slip_fault_for_s"):
-            check_nonnegative(name, getattr(self, name))
+        check_fields(self)
 
 
 #: indices into the packed contact vector (pack_contact)
@@ -405,7 +397,7 @@ def _balance(tw, J, w, C1, C2, a1, a2, drag, k_rot):
 
 #: the sources the compiled :func:`contact_step` is built from (relative to the package)
 SOURCES = ("model/compliance.py", "model/actuators.py", "model/numeric.py",
-           "model/_generated.py", "model/state.py")
+           "model/_generated.py", "model/state.py", "model/ranges.py")
 _COMPILED = None
 
 

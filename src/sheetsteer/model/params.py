@@ -2,35 +2,25 @@
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+
+from sheetsteer.model.ranges import FINITE, NONNEGATIVE, POSITIVE, check_fields, check_value
 
 
 def check_positive(name: str, value: float) -> None:
-    """Raise ``ValueError`` naming ``name`` unless ``value`` is finite and > 0."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    if value <= 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+    """Raise ``ValueError`` naming ``name`` unless ``value`` is finite and > 0 (a value
+    outside the scenario's table: a function's argument)."""
+    check_value(name, value, POSITIVE)
 
 
 def check_finite(name: str, value: float) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is a finite number."""
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    check_value(name, value, FINITE)
 
 
 def check_nonnegative(name: str, value: float) -> None:
     """Raise ``ValueError`` naming ``name`` unless ``value`` is finite and >= 0."""
-    check_finite(name, value)
-    if value < 0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-
-
-def check_fields_positive(obj) -> None:
-    """check_positive on every field of a dataclass instance."""
-    for f in fields(obj):
-        check_positive(f.name, getattr(obj, f.name))
+    check_value(name, value, NONNEGATIVE)
 
 
 @dataclass(frozen=True)
@@ -52,5 +42,4 @@ class MechanismParams:
     b_mm: float = 50.0
 
     def __post_init__(self) -> None:
-        check_positive("r_mm", self.r_mm)
-        check_positive("b_mm", self.b_mm)
+        check_fields(self)

@@ -119,7 +119,8 @@ from sheetsteer.control.singular_speed import (
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import plant_flow_kernel
-from sheetsteer.model.params import MechanismParams, check_finite, check_positive
+from sheetsteer.model.params import MechanismParams, check_finite
+from sheetsteer.model.ranges import check_fields, check_value
 from sheetsteer.model.state import STATE_LABELS, S
 
 
@@ -214,28 +215,9 @@ class SwitchingParams:
     hold_exit_fraction: float = 0.75
 
     def __post_init__(self) -> None:
-        check_positive("wheel_speed_low_rad_s", self.wheel_speed_low_rad_s)
-        check_positive("wheel_speed_high_rad_s", self.wheel_speed_high_rad_s)
-        if self.wheel_speed_high_rad_s <= self.wheel_speed_low_rad_s:
-            raise ValueError(
-                "wheel_speed_high_rad_s must be > wheel_speed_low_rad_s (hysteresis), got "
-                f"{self.wheel_speed_high_rad_s!r} <= {self.wheel_speed_low_rad_s!r}")
-        if not (math.isfinite(self.min_dwell_s) and self.min_dwell_s >= 0):
-            raise ValueError(f"min_dwell_s must be finite and >= 0, got {self.min_dwell_s!r}")
-        check_positive("aligned_y_mm", self.aligned_y_mm)
-        check_positive("aligned_phi_deg", self.aligned_phi_deg)
-        check_positive("aligned_steer_deg", self.aligned_steer_deg)
-        check_positive("q2_min_conditioning", self.q2_min_conditioning)
-        check_positive("handover_speed_tol_mm_s", self.handover_speed_tol_mm_s)
         if self.hold not in HOLD_CHOICES:
             raise ValueError(f"hold must be one of {', '.join(HOLD_CHOICES)}, got {self.hold!r}")
-        check_positive("hold_enter_fraction", self.hold_enter_fraction)
-        check_positive("hold_exit_fraction", self.hold_exit_fraction)
-        if not self.hold_enter_fraction < self.hold_exit_fraction <= 1.0:
-            raise ValueError(
-                "hold_enter_fraction < hold_exit_fraction <= 1 is needed (hysteresis, and "
-                f"the hold ends before the spec is left), got {self.hold_enter_fraction!r} "
-                f"and {self.hold_exit_fraction!r}")
+        check_fields(self)  # the ranges, the two hystereses (sheetsteer.model.ranges)
 
 
 class P(IntEnum):
@@ -382,7 +364,7 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
     if spec_tol is not None:
         for name, v in zip(("final_pos_tol_mm", "final_phi_tol_deg", "final_steer_tol_deg"),
                            spec_tol, strict=True):
-            check_positive(name, v)
+            check_value(name, v)
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
     return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain,
                        None if spec_tol is None else tuple(float(v) for v in spec_tol),

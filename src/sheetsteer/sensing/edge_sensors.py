@@ -50,7 +50,7 @@ import numpy as np
 
 from sheetsteer.jit import jitable
 from sheetsteer.model import _generated as gen
-from sheetsteer.model.params import check_finite, check_nonnegative, check_positive
+from sheetsteer.model.ranges import check_fields
 from sheetsteer.sensing.encoders import ENCODER_SPEEDS
 
 SENSINGS = ("ideal", "edges")
@@ -170,19 +170,7 @@ class SensingParams:
                              f"{self.encoder_speed!r}")
         if self.edge_fault not in FAULTS:
             raise ValueError(f"edge_fault must be one of {FAULTS}, got {self.edge_fault!r}")
-        for name in ("side_sensor_x1_mm", "side_sensor_x2_mm", "side_sensor_y_mm",
-                     "lead_sensor_offset_mm", "lead_sensor_y_mm", "edge_fault_bias_um"):
-            check_finite(name, getattr(self, name))
-        for name in ("side_fov_mm", "lead_fov_mm", "edge_pixel_um", "edge_line_rate_hz",
-                     "encoder_timer_mhz"):
-            check_positive(name, getattr(self, name))
-        for name in ("edge_noise_um", "edge_fault_at_s", "edge_fault_for_s", "encoder_timeout_s",
-                     "sheet_sensor_blackout_at_s", "sheet_sensor_blackout_for_s"):
-            check_nonnegative(name, getattr(self, name))
-        v = self.edge_fault_sensor
-        if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= N_EDGE:
-            raise ValueError(f"edge_fault_sensor must be an integer 0..{N_EDGE} (0 none, "
-                             f"1 side1, 2 side2, 3 lead), got {v!r}")
+        check_fields(self)
         if self.side_sensor_x1_mm == self.side_sensor_x2_mm:
             raise ValueError("side_sensor_x2_mm must differ from side_sensor_x1_mm (two lines "
                              f"at x = {self.side_sensor_x1_mm:g} mm see no skew)")

@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sheetsteer.jit import jitable
-from sheetsteer.model.params import check_nonnegative as _check_nonneg
-from sheetsteer.model.params import check_positive
+from sheetsteer.model.ranges import check_fields
 from sheetsteer.model.state import N_STATE, S
 
 
@@ -69,17 +68,7 @@ class SensorParams:
     def __post_init__(self) -> None:
         if not isinstance(self.sensor_noise, bool):
             raise ValueError(f"sensor_noise must be true or false, got {self.sensor_noise!r}")
-        for name in ("sigma_pos_um", "sigma_phi_udeg", "sigma_wheel_rad_s", "sigma_steer_mdeg",
-                     "pos_resolution_um", "steer_resolution_mdeg", "freeze_at_s",
-                     "freeze_for_s"):
-            _check_nonneg(name, getattr(self, name))
-        check_positive("speed_window_s", self.speed_window_s)
-        for name in ("encoder_counts_per_rev", "delay_samples", "sensor_seed"):
-            v = getattr(self, name)
-            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
-                raise ValueError(f"{name} must be an integer >= 0, got {v!r}")
-        if self.encoder_counts_per_rev < 1:
-            raise ValueError("encoder_counts_per_rev must be >= 1")
+        check_fields(self)
 
 
 #: indices into the packed sensor vector

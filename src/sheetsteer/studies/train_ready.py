@@ -42,7 +42,7 @@ from sheetsteer.model.state import N_STATE, S
 READY_HORIZON_S = 2.0
 #: the sources the compiled return is built from (relative to the package)
 SOURCES = ("studies/train_ready.py", "model/actuators.py", "model/numeric.py",
-           "model/state.py", "model/_generated.py")
+           "model/state.py", "model/_generated.py", "model/ranges.py")
 
 
 @jitable(refcount=False)
