@@ -1,12 +1,14 @@
 """Bad calls refused by the FMUs and by the C library (issue 19, item 1).
 
-* The table of ranges (:mod:`sheetsteer.model.ranges`) against the parameter
-  groups' own validation, at each bound: the C checks are printed from that
-  table, so this is what makes the C refuse what ``Scenario`` refuses.
+* The table of ranges (:mod:`sheetsteer.model.ranges`), which the parameter groups
+  validate against and the C checks are printed from, probed at each bound through
+  ``paper_scenario``: what the table says is what ``Scenario`` refuses and accepts.
 * ``sheetsteer_init`` refuses every field out of its range and names it.
 * Twelve bad calls through FMPy's FMI 3 API (tests/fmu_bad_calls.py), each
-  refused with a message naming the variable, and a seeded random sequence of
-  calls (Hypothesis stateful testing) against a model of the FMI state machine.
+  refused with fmi3Error (or a NULL instance) and a message naming the variable, and
+  seeded random sequences of calls (Hypothesis stateful testing) against a model of
+  the FMI state machine, on the closed loop (ideal and edge sensing), the plant and
+  the controller.
 * A C harness calling the library and the FMUs' entry points with bad and good
   calls, under AddressSanitizer and UndefinedBehaviorSanitizer.
 """
@@ -94,8 +96,11 @@ def test_the_table_refuses_and_accepts_as_the_scenario(name):
             paper_scenario(**{name: _value(name, v)})
     group = flat_keys()[name]
     if not group or name in ("wheel_speed_high_rad_s", "approach_servo", "hold_servo",
-                             "hold_enter_fraction", "hold_exit_fraction"):
-        return  # checked with the other fields of its rule (the Scenario, the relations)
+                             "hold_enter_fraction", "hold_exit_fraction",
+                             "side_fov_mm", "lead_fov_mm"):
+        # checked with the other fields of its rule (the Scenario, the relations; a field
+        # of view must hold a pixel, SensingParams)
+        return
     for v in _inside(r):
         assert r.holds(v), (name, v)
         _GROUPS[group](**{name: _value(name, v)})  # no error
@@ -230,7 +235,24 @@ class Slave:
 @pytest.mark.parametrize("sensing", ["", "-edges"])
 @pytest.mark.parametrize("case", list(fmu_bad_calls.CASES))
 def test_each_bad_call_is_refused(case, sensing, fmus):
-    assert fmu_bad_calls.run(case, fmus["closed-loop" + sensing].parent) == "refused"
+    """Refused as FMI says (fmi3Error or fmi3Discard, or a NULL instance), with a message
+    from that call naming the case's variable."""
+    got = fmu_bad_calls.run(case, fmus["closed-loop" + sensing].parent)
+    assert got.startswith("refused ("), got
+    assert fmu_bad_calls.CASES[case][2] in got, got
+
+
+@pytest.mark.parametrize("case, verdict", [
+    (("closed-loop", ("init", {"r_mm": 12.0}), "r_mm"), "ACCEPTED"),  # a good value
+    (("closed-loop", ("init", {"r_mm": -1.0}), "steer_servo"), "UNNAMED"),  # another name
+    (("closed-loop", ("init", {"no_such_variable": 1.0}), "no_such_variable"), "ERROR")])
+def test_the_bad_call_count_takes_only_a_named_fmi_refusal(case, verdict, fmus, monkeypatch):
+    """What tests/fmu_bad_calls.py does not count: a call that goes through, a refusal
+    whose message does not name the variable, an exception that is no FMI status (here a
+    KeyError: the FMU has no such variable; the count used to take any exception)."""
+    monkeypatch.setitem(fmu_bad_calls.CASES, "probe", case)
+    got = fmu_bad_calls.run("probe", fmus["closed-loop"].parent)
+    assert got.split()[0] == verdict, got
 
 
 @pytest.mark.parametrize("name, value, kind", [
@@ -410,19 +432,36 @@ def test_a_mismatched_or_missing_token_gives_no_instance(unzipped):
 
 
 # --- the FMI state machine, by Hypothesis ------------------------------------------------------
-#: good and bad values of a few closed-loop parameters (good: any mix keeps a valid scenario)
+#: good and bad values of a few parameters of each kind (good: any mix keeps a valid
+#: scenario; bad: each is refused alone).  The plant has no gains, the controller no start
+#: and no rate (it takes the sample time at each step).
 GOOD = {"x0_mm": [-15.0, -10.0, 5.0], "y0_mm": [-8.0, 10.0], "steer_servo": [10.0, 50.0],
         "control_rate_hz": [1500.0, 4000.0], "r_mm": [8.0, 12.0]}
 BAD = {"x0_mm": [500.0, math.nan], "y0_mm": [math.inf], "steer_servo": [0.0, -1.0],
        "control_rate_hz": [1e300, 900.0, 0.0], "r_mm": [-1.0, math.nan]}
+PLANT_GOOD = {"x0_mm": [-15.0, -10.0, 5.0], "y0_mm": [-8.0, 10.0],
+              "control_rate_hz": [900.0, 1500.0, 4000.0], "r_mm": [8.0, 12.0],
+              "steer_limit_rad": [0.3, 1.0]}
+PLANT_BAD = {"x0_mm": [500.0, math.nan], "y0_mm": [math.inf],
+             "control_rate_hz": [1e300, 100.0, 0.0], "r_mm": [-1.0, math.nan],
+             "steer_limit_rad": [math.pi / 2, math.inf, 0.0]}
+CONTROLLER_GOOD = {"x_target_mm": [0.0, 2.0, -3.0], "steer_servo": [10.0, 50.0],
+                   "r_mm": [8.0, 12.0], "k_x": [1.0, 5.0]}
+CONTROLLER_BAD = {"x_target_mm": [500.0, math.nan], "steer_servo": [0.0, -1.0],
+                  "r_mm": [-1.0, math.nan], "k_x": [0.0, math.inf]}
+#: an input of each kind that has one, and its values: a plant's command must be finite
+#: (refused otherwise, the old value kept); a controller's measurement is data, taken
+#: whatever it is (a non-finite one is screened as missing)
+INPUTS = {"plant": ("cmd_theta1_ddot_rad_s2", [1.0, -50.0, math.nan, math.inf]),
+          "controller": ("meas_x_mm", [-10.0, 0.5, math.nan, -math.inf])}
 STEPS = [1e-3, 5e-4, 2.5e-3]
 BAD_STEPS = [0.0, -1e-3, math.nan, math.inf, 1e9]
 IN, INIT, STEP, TERM, ERR = "instantiated", "init", "step", "terminated", "error"
 
 
 class FmiMachine(RuleBasedStateMachine):
-    """The closed-loop FMU against a model of its FMI 3.0 co-simulation states: each call
-    succeeds exactly when the model says it may, and leaves the state the model predicts."""
+    """An FMU against a model of its FMI 3.0 co-simulation states: each call succeeds
+    exactly when the model says it may, and leaves the state the model predicts."""
 
     folder: dict = {}
     kind = "closed-loop"
@@ -432,6 +471,8 @@ class FmiMachine(RuleBasedStateMachine):
     def start(self):
         self.s = Slave(self.folder, self.kind)
         self.state, self.bad, self.t = IN, set(), 0.0
+        self.input = INPUTS.get(self.kind)
+        self.held = None  # the input's value the model expects (None: never set)
 
     def teardown(self):
         if hasattr(self, "s"):
@@ -440,17 +481,30 @@ class FmiMachine(RuleBasedStateMachine):
     def _call(self, ok: bool, fn, *args):
         try:
             fn(*args)
-        except FMICallException:
+        except FMICallException as exc:
             assert not ok, f"refused in {self.state}: {self.s.log[-1:]}"
+            assert exc.status == 3, exc  # fmi3Error, never fmi3Fatal
             return False
         assert ok, f"accepted in {self.state}"
         return True
 
-    @rule(name=st.sampled_from(sorted(GOOD)), good=st.booleans(), k=st.integers(0, 2))
-    def set_parameter(self, name, good, k):
+    @rule(i=st.integers(0, 4), good=st.booleans(), k=st.integers(0, 2))
+    def set_parameter(self, i, good, k):
+        name = sorted(self.good)[i % len(self.good)]
         vals = self.good[name] if good else self.bad_values[name]
         if self._call(self.state in (IN, INIT), self.s.set, name, vals[k % len(vals)]):
             (self.bad.discard if good else self.bad.add)(name)
+
+    @precondition(lambda self: self.input is not None)
+    @rule(k=st.integers(0, 3))
+    def set_input(self, k):
+        name, vals = self.input
+        v = vals[k]
+        ok = self.state in (INIT, STEP) and (self.kind == "controller" or math.isfinite(v))
+        if self._call(ok, self.s.set, name, v):
+            self.held = v
+        elif self.state in (INIT, STEP):  # refused: the old value is kept, and said why
+            assert name in self.s.log[-1] and "finite" in self.s.log[-1], self.s.log[-1:]
 
     @rule()
     def enter_init(self):
@@ -489,7 +543,7 @@ class FmiMachine(RuleBasedStateMachine):
     @rule()
     def reset(self):
         self._call(True, self.s.fmu.reset)
-        self.state, self.bad, self.t = IN, set(), 0.0
+        self.state, self.bad, self.t, self.held = IN, set(), 0.0, None
 
     @invariant()
     def time_is_the_models(self):
@@ -497,17 +551,35 @@ class FmiMachine(RuleBasedStateMachine):
             (t,) = self.s.fmu.getFloat64([0])
             assert t == pytest.approx(self.t, abs=1e-12)
 
+    @invariant()
+    def the_input_holds_the_last_value_taken(self):
+        if hasattr(self, "s") and self.held is not None and self.state in (INIT, STEP, TERM):
+            name = self.input[0]
+            (v,) = self.s.fmu.getFloat64([self.s.vr[name]])
+            assert v == self.held or (math.isnan(v) and math.isnan(self.held)), (v, self.held)
+
+    @invariant()
+    def the_outputs_stay_finite(self):
+        """Stepped from a valid model, every output is finite, whatever the inputs were."""
+        if hasattr(self, "s") and self.state == STEP:
+            outs = [n for n in self.s.vr if self.s.type[n] == "Float64" and
+                    (self.input is None or n != self.input[0])]
+            assert np.all(np.isfinite(self.s.fmu.getFloat64([self.s.vr[n] for n in outs])))
+
 
 #: under sensing = "edges" the rate is the export's: another is a bad value
 EDGE_GOOD = {**GOOD, "control_rate_hz": [RATE]}
 EDGE_BAD = {**BAD, "control_rate_hz": [*BAD["control_rate_hz"], *GOOD["control_rate_hz"]]}
+#: each kind's good and bad values
+VALUES = {"closed-loop": (GOOD, BAD), "closed-loop-edges": (EDGE_GOOD, EDGE_BAD),
+          "plant": (PLANT_GOOD, PLANT_BAD), "controller": (CONTROLLER_GOOD, CONTROLLER_BAD)}
+MACHINE_KINDS = list(VALUES)
 
 
 def _run_machine(unzipped, n: int, kind: str = "closed-loop") -> None:
     FmiMachine.folder = unzipped
     FmiMachine.kind = kind
-    edges = kind.endswith("-edges")
-    FmiMachine.good, FmiMachine.bad_values = (EDGE_GOOD, EDGE_BAD) if edges else (GOOD, BAD)
+    FmiMachine.good, FmiMachine.bad_values = VALUES[kind]
     case = FmiMachine.TestCase
     case.settings = settings(max_examples=n, stateful_step_count=25, deadline=None,
                              derandomize=True, database=None,
@@ -515,15 +587,15 @@ def _run_machine(unzipped, n: int, kind: str = "closed-loop") -> None:
     case().runTest()
 
 
-@pytest.mark.parametrize("kind", ["closed-loop", "closed-loop-edges"])
+@pytest.mark.parametrize("kind", MACHINE_KINDS)
 def test_random_call_sequences_follow_the_fmi_state_machine(kind, unzipped):
-    """Seeded (derandomized) sequences of 25 calls, 40 of them: a few seconds."""
+    """Seeded (derandomized) sequences of 25 calls, 40 of them per kind: a few seconds."""
     _run_machine(unzipped, 40, kind)
 
 
 @pytest.mark.slow
 @pytest.mark.fuzz
-@pytest.mark.parametrize("kind", ["closed-loop", "closed-loop-edges"])
+@pytest.mark.parametrize("kind", MACHINE_KINDS)
 def test_random_call_sequences_long_run(kind, unzipped):
     """The same machine over 2000 sequences (``pytest -m fuzz``)."""
     _run_machine(unzipped, 2000, kind)
