@@ -192,11 +192,13 @@ def test_fallback_hands_a_missed_end_to_q4_after_the_plan(paper_problem):
 
 
 def test_fallback_recovers_a_missed_end_on_the_noisy_loop():
-    """(20, -10, 5 deg) on the 2 kHz noisy loop ended in q3 at rest with a skew of 0.015 deg
-    (above the 0.01 deg spec) before the fallback; q4 now turns it on the spot."""
+    """(10, -10, 2 deg) on the 2 kHz noisy loop ends its plan in q3 at rest with a skew of
+    0.0104 deg (above the 0.01 deg spec, 5 x the hand-over tolerance); the fallback hands
+    it to q4, which turns it on the spot.  (Before the plan's feedforward was averaged over
+    the period, (20, -10, 5 deg) was such a pose, 0.015 deg off; it now ends aligned.)"""
     from sheetsteer.nips.automaton import PLAN_FALLBACK_S
 
-    sc = paper_scenario(x0_mm=20.0, y0_mm=-10.0, phi0_deg=5.0, t_end_s=0.4,
+    sc = paper_scenario(x0_mm=10.0, y0_mm=-10.0, phi0_deg=2.0, t_end_s=0.4,
                         control_rate_hz=2000, sensor_noise=True, **OPTIMAL)
     res = simulate(sc)
     s = res.summary()
@@ -204,6 +206,8 @@ def test_fallback_recovers_a_missed_end_on_the_noisy_loop():
     q4 = [a for m, a, _ in res.mode_intervals() if m == "q4"]
     t_fb = s["plan"]["T_s"] + 5.0 / sc.gains.wheel_servo + PLAN_FALLBACK_S
     assert len(q4) == 1 and q4[0] >= t_fb - 1e-9  # the fallback, not the aligned hand-over
+    before = res.x[np.searchsorted(res.t, q4[0]) - 1]  # the sample before q4: not aligned
+    assert math.degrees(abs(before[S.PHI])) > 2 * sc.switching.aligned_phi_deg
     assert abs(s["final"]["phi_deg"]) < 0.01 and s["optimality"] < 2.0
 
 

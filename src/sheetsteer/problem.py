@@ -57,16 +57,19 @@ def system_of(sc: Scenario, plan=None, table: np.ndarray | None = None) -> Sheet
 
     With a ``plan`` (the ``"optimal"`` reference), or a ready reference
     ``table`` (the on-board planner's), that table is the reference and the
-    modes use :func:`tracking_gains`.
+    modes use :func:`tracking_gains`; a sampled loop's laws then average the plan's
+    feedforward over its control period (packed at ``CONTROL_PERIOD``).
     """
     target = (sc.x_target_mm, sc.y_target_mm, math.radians(sc.phi_target_deg))
+    rate = sc.sampled.control_rate_hz  # the laws average a plan over the period (0: none)
+    period = 1.0 / rate if rate > 0 else 0.0
     sp = sc.spec  # the hold's zones are fractions of the final limits
     tol = (sp.final_pos_tol_mm, sp.final_phi_tol_deg, sp.final_steer_tol_deg)
     if plan is None and table is None:
         gains, creep = fly_terms(sc, sc.gains)  # the on-the-fly law (control.precision)
         return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                             sc.mechanism, gains, sc.switching, sc.reference, spec_tol=tol,
-                            fly_creep_mm_s=creep)
+                            fly_creep_mm_s=creep, control_period_s=period)
     if table is None:
         from sheetsteer.planning.tracking import reference_table
 
@@ -75,7 +78,7 @@ def system_of(sc: Scenario, plan=None, table: np.ndarray | None = None) -> Sheet
     return build_system(sc.x0_mm, sc.y0_mm, math.radians(sc.phi0_deg), target,
                         sc.mechanism, gains, sc.switching, sc.reference,
                         table=table, plan_steer_gain=sc.gains.plan_steer_servo,
-                        spec_tol=tol, fly_creep_mm_s=creep)
+                        spec_tol=tol, fly_creep_mm_s=creep, control_period_s=period)
 
 
 def spec_of(sc: Scenario) -> np.ndarray:

@@ -143,6 +143,27 @@ def tabulated_reference_at(t, p, base):
 
 
 @jitable(refcount=False)
+def tabulated_reference_held(t, h, p, base):
+    """:func:`tabulated_reference_at` with each second derivative averaged over [t, t + h].
+
+    (x, x', xbar'', y, y', ybar'', phi, phi', phibar'') with
+    fbar'' = (f'(t + h) - f'(t)) / h, the integral of f'' over the coming sample
+    period ``h`` [s] (exact: f' is continuous, also across a knot where f'' jumps
+    and across the plan's end).  A command held over [t, t + h] that gives the
+    output this acceleration brings its rate onto the plan's at t + h, where f''(t)
+    held (the point sample) misses it by the integral of f'' - f''(t): the zero-order
+    hold's exact feedforward for the integrator chain.  ``h`` <= 0 (a continuous
+    loop): the values at t.
+    """
+    r = tabulated_reference_at(t, p, base)
+    if not h > 0.0:
+        return r
+    e = tabulated_reference_at(t + h, p, base)
+    return (r[0], r[1], (e[1] - r[1]) / h, r[3], r[4], (e[4] - r[4]) / h,
+            r[6], r[7], (e[7] - r[7]) / h)
+
+
+@jitable(refcount=False)
 def tabulated_steering_at(t, p, base):
     """(phi1, phi1_dot, phi2, phi2_dot) of the tabulated plan at t (zero rates outside it)."""
     return _linear_pair(t, p, base, COL_STEER)
@@ -155,7 +176,31 @@ def tabulated_wheels_at(t, p, base):
 
 
 @jitable(refcount=False)
-def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
+def tabulated_steering_held(t, h, p, base):
+    """(phi1, phi1bar_dot, phi2, phi2bar_dot): the steering at t, its rates averaged over
+    [t, t + h] (h [s] <= 0: at t; see :func:`tabulated_reference_held`)."""
+    return _held_pair(t, h, p, base, COL_STEER)
+
+
+@jitable(refcount=False)
+def tabulated_wheels_held(t, h, p, base):
+    """(theta1_dot, theta1bar_ddot, theta2_dot, theta2bar_ddot): likewise for the wheels."""
+    return _held_pair(t, h, p, base, COL_WHEEL)
+
+
+@jitable(refcount=False)
+def _held_pair(t, h, p, base, col):
+    """:func:`_linear_pair` with the rates averaged over [t, t + h]: the change of each
+    value over the period / h (the values are continuous, their rates held in a cell)."""
+    v1, r1, v2, r2 = _linear_pair(t, p, base, col)
+    if not h > 0.0:
+        return v1, r1, v2, r2
+    e1, q1, e2, q2 = _linear_pair(t + h, p, base, col)
+    return v1, (e1 - v1) / h, v2, (e2 - v2) / h
+
+
+@jitable(refcount=False)
+def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo, h):
     """The plan's own inputs, with servos onto its wheel speeds and steering angles.
 
     u = (theta_i_ddot_plan + k_w (theta_i_dot_plan - theta_i_dot),
@@ -165,9 +210,11 @@ def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo):
     It is q3's law on a plan: at the start and the final stop, where q1's E1
     is singular (wheels at rest) and where the plan may be turning and
     steering already, which q3's zero-steering Kanayama law cannot follow.
+    ``h`` [s]: the control period, over which the plan's rates are averaged
+    (:func:`tabulated_wheels_held`; 0: the rates at t).
     """
-    w1, a1, w2, a2 = tabulated_wheels_at(t, p, base)
-    s1, r1, s2, r2 = tabulated_steering_at(t, p, base)
+    w1, a1, w2, a2 = tabulated_wheels_held(t, h, p, base)
+    s1, r1, s2, r2 = tabulated_steering_held(t, h, p, base)
     return (a1 + wheel_servo * (w1 - xs[S.THETA1_DOT]), a2 + wheel_servo * (w2 - xs[S.THETA2_DOT]),
             r1 + steer_servo * (s1 - xs[S.PHI1]), r2 + steer_servo * (s2 - xs[S.PHI2]))
 

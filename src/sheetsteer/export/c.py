@@ -87,6 +87,7 @@ from sheetsteer.hybrid.sampled_controller import MAX_CHAIN
 from sheetsteer.model.state import MEASURED, N_STATE, STATE_LABELS
 from sheetsteer.nips import begin, board
 from sheetsteer.nips.automaton import (
+    CONTROL_PERIOD,
     GUARDS,
     LAWS,
     N_PACKED,
@@ -190,6 +191,8 @@ PARAMETERS = (
     Param("ref_kind", N_PACKED, "1", "reference kind: 0 the paper's sinusoid, 1 the plan's table"),
     Param("plan_steer_gain", N_PACKED + 1, "1/s", "q2/q3 servo onto the plan's steering"),
     Param("min_dwell_s", PLAN_DWELL, "s", "least time in a mode before a dwell edge fires"),
+    Param("control_period_s", CONTROL_PERIOD, "s",
+          "the step's period, over which a plan's feedforward is averaged (0: at t)"),
     # the board: bad measurements and the safe command (sheetsteer.nips.board)
     Param("meas_wheel_speed_max_rad_s", None, "rad/s",
           "a measured |wheel speed| above this is bad", bp=board.BP_WHEEL_MAX),

@@ -42,6 +42,8 @@ DERIVED = {
     "safe_steer_rate_rad_s": POSITIVE,
     "ref_kind": Range(0, 1, True, True, integer=True),
     "plan_steer_gain": NONNEGATIVE,
+    # the period a plan's feedforward is averaged over (SheetSystem.control_period_s)
+    "control_period_s": NONNEGATIVE,
     # the on-the-fly creep feedforward (sheetsteer.control.precision: the steady creep, >= 0)
     "fly_creep_mm_s": NONNEGATIVE,
     # the hold's zones: fractions of the spec's limits (SheetSystem.packed)

@@ -106,7 +106,8 @@ from sheetsteer.control.plan_reference import (
     T_STOP,
     plan_servo_law,
     tabulated_reference_at,
-    tabulated_steering_at,
+    tabulated_reference_held,
+    tabulated_steering_held,
     tabulated_wheels_at,
 )
 from sheetsteer.control.precision import creep_reference
@@ -288,7 +289,10 @@ N_PACKED = int(P.REF) + 11
 REF_KIND = N_PACKED
 PLAN_STEER_GAIN = N_PACKED + 1
 PLAN_DWELL = N_PACKED + 2  #: min_dwell_s, for the plan's look-ahead in guard_wheels_fast
-REF_TABLE = N_PACKED + 3
+#: the control period [s] (0: a continuous loop), over which a plan's feedforward is
+#: averaged (:func:`plan_reference_of`)
+CONTROL_PERIOD = N_PACKED + 3
+REF_TABLE = N_PACKED + 4
 #: the reference kinds, by name, as packed at REF_KIND
 REFERENCE_KINDS = {"paper": 0.0, "optimal": 1.0}
 
@@ -319,6 +323,9 @@ class SheetSystem:
     #: the creep feedforward [mm/s] of q1 and q2 (``fly_law = "precision"`` on the fly,
     #: :mod:`sheetsteer.control.precision`): the wheels' surface leads the sheet by it
     fly_creep_mm_s: float = 0.0
+    #: the sampled controller's period [s] (0: a continuous loop): a plan's feedforward is
+    #: its input averaged over the coming period (:func:`plan_reference_of`)
+    control_period_s: float = 0.0
 
     @property
     def kind(self) -> str:
@@ -358,7 +365,7 @@ class SheetSystem:
                        g.hold_accel_rad_s2, self.fly_creep_mm_s)
         out[P.REF:] = ref.packed()
         kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain,
-                         self.switching.min_dwell_s])
+                         self.switching.min_dwell_s, self.control_period_s])
         return np.concatenate([out, kind, np.zeros(0) if self.table is None else self.table])
 
 
@@ -367,7 +374,7 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
                  reference: ReferenceParams, table: np.ndarray | None = None,
                  plan_steer_gain: float = 0.0,
                  spec_tol: tuple[float, float, float] | None = None,
-                 fly_creep_mm_s: float = 0.0) -> SheetSystem:
+                 fly_creep_mm_s: float = 0.0, control_period_s: float = 0.0) -> SheetSystem:
     """Assemble the parameters and the maneuver's reference.
 
     ``table`` (a plan's, :mod:`sheetsteer.control.plan_reference`) makes the
@@ -375,8 +382,12 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
     ``spec_tol`` (position [mm], skew [deg], steering [deg]: the final limits)
     sizes the hold's zones; without it q5 is never entered.  ``fly_creep_mm_s``:
     q1's and q2's creep feedforward (:mod:`sheetsteer.control.precision`; 0: none).
+    ``control_period_s``: the sampled controller's period [s], over which the laws
+    average a plan's feedforward (0: a continuous loop, the plan's values at t).
     """
     check_finite("fly_creep_mm_s", fly_creep_mm_s)
+    if not (math.isfinite(control_period_s) and control_period_s >= 0.0):
+        raise ValueError(f"control_period_s must be finite and >= 0, got {control_period_s!r}")
     for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
         check_finite(name, v)
     if spec_tol is not None:
@@ -386,7 +397,7 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
     return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain,
                        None if spec_tol is None else tuple(float(v) for v in spec_tol),
-                       float(fly_creep_mm_s))
+                       float(fly_creep_mm_s), float(control_period_s))
 
 
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
@@ -403,6 +414,24 @@ def reference_of(t, p):
 
 
 @jitable(refcount=False)
+def plan_reference_of(t, p):
+    """The reference q1 and q2 track: on a plan, its feedforward averaged over the period.
+
+    A sampled controller holds its command over the period [t, t + h] (h =
+    ``p[CONTROL_PERIOD]``).  On a plan the second derivatives it feeds forward are the
+    plan's averaged over that period
+    (:func:`~sheetsteer.control.plan_reference.tabulated_reference_held`), so that
+    where the plan's held input switches between two samples (a wheel's acceleration
+    reversing, its final brake) the loop's rates land on the plan's at the next
+    sample instead of lagging it by one period's difference.  The paper's sinusoid, and
+    a continuous loop (h = 0), are tracked at t (:func:`reference_of`).
+    """
+    if p[REF_KIND] > 0.5:
+        return tabulated_reference_held(t, p[CONTROL_PERIOD], p, REF_TABLE)
+    return reference_of(t, p)
+
+
+@jitable(refcount=False)
 def target_of(p):
     """The target pose (x_T, y_T, phi_T) [mm, mm, rad]."""
     k = P.REF
@@ -414,7 +443,7 @@ def law_q1(t, xs, p):
     """Control law of q1: u = E1^-1 (v1 - C1), eq. (36), on the reference as the wheels
     must give it (the creep feedforward, :func:`~sheetsteer.control.precision.creep_reference`;
     none unless ``fly_law = "precision"`` on the fly)."""
-    return normal_mode_kernel(t, xs, creep_reference(reference_of(t, p), p[P.FLY_CREEP]),
+    return normal_mode_kernel(t, xs, creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP]),
                               p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI],
                               p[P.Q_DELTA], p[P.R], p[P.B])
 
@@ -431,9 +460,9 @@ def law_q2(t, xs, p):
     servo on the angle) and solves (x, delta) for the wheel accelerations.  The
     reference carries q1's creep feedforward (:func:`law_q1`).
     """
-    ref = creep_reference(reference_of(t, p), p[P.FLY_CREEP])
+    ref = creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP])
     if p[REF_KIND] > 0.5:
-        s1, s1d, s2, s2d = tabulated_steering_at(t, p, REF_TABLE)
+        s1, s1d, s2, s2d = tabulated_steering_held(t, p[CONTROL_PERIOD], p, REF_TABLE)
         g = p[PLAN_STEER_GAIN]
         return singular_speed_steered_kernel(
             t, xs, ref, s1d + g * (s1 - xs[S.PHI1]),
@@ -450,7 +479,8 @@ def law_q3(t, xs, p):
     plan starts steering at once and may start by turning the sheet.
     """
     if p[REF_KIND] > 0.5:
-        return plan_servo_law(t, xs, p, REF_TABLE, p[P.WHEEL_SERVO], p[PLAN_STEER_GAIN])
+        return plan_servo_law(t, xs, p, REF_TABLE, p[P.WHEEL_SERVO], p[PLAN_STEER_GAIN],
+                              p[CONTROL_PERIOD])
     return zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
                              p[P.STEER_SERVO], p[P.R], p[P.B])
 
