@@ -167,3 +167,47 @@ def test_the_sampled_loop_packs_its_period_and_q1_reads_it():
     assert_allclose(plan_reference_of(t, continuous)[2], 3.4e4, rtol=1e-9)
     paper = system_of(paper_scenario(control_rate_hz=2000.0)).packed
     assert plan_reference_of(0.3, paper) == reference_of(0.3, paper)
+
+
+def test_q1_and_q2_on_an_incompatible_plan_give_the_plans_own_input():
+    """A plan that keeps a compatibility error (delta = r (w1 sin s1 - w2 sin s2) = 0.8
+    mm/s here, within the on-board planner's 1 mm/s band) and a sheet on it: q1's law
+    returns the plan's input exactly (its x, y, phi curvatures are C1 + E1 u and delta's
+    rate is that of the plan's actuators), as it does for a compatible plan; with delta
+    forced to 0 (eq. 36 as the paper's reference runs it) it does not.  q2 likewise
+    returns the plan's wheel accelerations for the plan's steering rates."""
+    from sheetsteer.control.feedback_linearization import normal_mode_kernel
+    from sheetsteer.model import _generated as gen
+    from sheetsteer.model.state import S
+    from sheetsteer.nips.automaton import P, law_q1, law_q2
+    from sheetsteer.planning.onboard_kernel import _q1_accel
+
+    sc = paper_scenario()
+    r, b = sc.mechanism.r_mm, sc.mechanism.b_mm
+    xs = np.zeros(9)
+    xs[S.X], xs[S.Y], xs[S.PHI] = 3.0, -1.5, math.radians(1.2)
+    xs[S.THETA1_DOT], xs[S.THETA2_DOT] = 12.0, 9.0
+    xs[S.PHI1] = math.radians(2.0)
+    # phi2 chosen so that delta = 0.8 mm/s
+    xs[S.PHI2] = math.asin((12.0 * math.sin(xs[S.PHI1]) - 0.08) / 9.0)
+    u = (900.0, -1500.0, 0.4, -0.7)  # the plan's held input over its first cell
+    row = np.zeros(tab.N_COLS)
+    twist = gen.sheet_twist(*xs[[S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1,
+                                 S.PHI2]], r, b)
+    acc = _q1_accel(*xs[[S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1, S.PHI2]],
+                    *u, r, b)
+    for j, col in enumerate((tab.COL_X, tab.COL_Y, tab.COL_PHI)):
+        row[col:col + 4] = (xs[[S.X, S.Y, S.PHI][j]], twist[j], acc[j], acc[j])
+    row[tab.COL_STEER:tab.COL_STEER + 4] = (xs[S.PHI1], u[2], xs[S.PHI2], u[3])
+    row[tab.COL_WHEEL:tab.COL_WHEEL + 4] = (xs[S.THETA1_DOT], u[0], xs[S.THETA2_DOT], u[1])
+    table = np.concatenate([[2.0, 0.01, 0.01, 0.0, math.inf], row, row])
+    p = system_of(sc, table=table).packed  # continuous: the plan's values at t
+    assert gen.constraint_error(*xs[[S.X, S.Y, S.PHI, S.THETA1_DOT, S.THETA2_DOT, S.PHI1,
+                                     S.PHI2]], r, b)[0] == pytest.approx(0.8, rel=1e-12)
+    assert_allclose(law_q1(0.0, xs, p), u, rtol=1e-9, atol=1e-9)
+    forced = normal_mode_kernel(0.0, xs, plan_reference_of(0.0, p), p[P.K_X], p[P.Q_X],
+                                p[P.K_Y], p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA], r, b)
+    # forcing delta to 0 asks the steering for 7-10 rad/s more than the plan's 0.4-0.7
+    assert np.min(np.abs(np.subtract(forced, u)[2:])) > 5.0
+    # q2 on the plan: its steering servo is zero on the plan, the wheels the plan's
+    assert_allclose(law_q2(0.0, xs, p), u, rtol=1e-9, atol=1e-9)

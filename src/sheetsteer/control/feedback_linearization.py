@@ -50,6 +50,22 @@ def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r,
     ControlSingularityError
         If a wheel speed is zero: det E1 = r^4 theta1_dot theta2_dot / (2 b).
     """
+    return normal_mode_delta_kernel(t, xs, ref, 0.0, 0.0, k_x, q_x, k_y, q_y, k_phi, q_phi,
+                                    q_delta, r, b)
+
+
+@jitable(refcount=False)
+def normal_mode_delta_kernel(t, xs, ref, d_ref, d_ref_dot, k_x, q_x, k_y, q_y, k_phi, q_phi,
+                             q_delta, r, b):
+    """:func:`normal_mode_kernel` with the constraint output tracking a reference delta.
+
+    v_4 = d_ref_dot + q_delta (d_ref - delta) [mm/s^2] instead of -q_delta delta: a plan
+    that keeps a compatibility error delta_plan(t) (the on-board planner's blends keep up
+    to ``COMPATIBLE_BAND_MM_S``) is then followed with its own delta, so that on the plan
+    u is exactly the plan's input; forcing delta to 0 there instead moves the steering off
+    the plan's, without bound where a wheel reverses (delta = 0 with theta2_dot -> 0 asks
+    theta1_dot sin phi1 / theta2_dot of sin phi2).  d_ref = d_ref_dot = 0 is eq. (36).
+    """
     x, y, phi = xs[S.X], xs[S.Y], xs[S.PHI]
     th1d, th2d, p1, p2 = xs[S.THETA1_DOT], xs[S.THETA2_DOT], xs[S.PHI1], xs[S.PHI2]
     if abs(th1d * th2d) < SINGULAR_SPEED_PRODUCT:
@@ -60,7 +76,7 @@ def normal_mode_kernel(t, xs, ref, k_x, q_x, k_y, q_y, k_phi, q_phi, q_delta, r,
     w0 = ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
     w1 = ref[5] + k_y * (ref[4] - yd) + q_y * (ref[3] - y) - c1[1]
     w2 = ref[8] + k_phi * (ref[7] - pd) + q_phi * (ref[6] - phi) - c1[2]
-    w3 = -q_delta * delta - c1[3]
+    w3 = d_ref_dot + q_delta * (d_ref - delta) - c1[3]
     # E1^-1 in closed form (generated from the derivation): no linear solve, no allocation
     e = gen.inverse_decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)
     return (e[0] * w0 + e[1] * w1 + e[2] * w2 + e[3] * w3,

@@ -200,6 +200,26 @@ def _held_pair(t, h, p, base, col):
 
 
 @jitable(refcount=False)
+def tabulated_delta_held(t, h, p, base, r):
+    """(delta, deltabar_dot): the plan's compatibility error at t [mm/s] and its rate
+    averaged over [t, t + h] [mm/s^2] (h [s] <= 0: its rate at t).
+
+    delta = r (theta1_dot sin phi1 - theta2_dot sin phi2) on the plan's wheel speeds and
+    steering (the model's ``constraint_error``; ``r`` the wheel radius [mm]): 0 on a plan
+    that keeps the nips compatible, up to the on-board planner's band on its blends.
+    """
+    w1, a1, w2, a2 = tabulated_wheels_at(t, p, base)
+    s1, r1, s2, r2 = tabulated_steering_at(t, p, base)
+    d = r * (w1 * math.sin(s1) - w2 * math.sin(s2))
+    if not h > 0.0:
+        return d, r * (a1 * math.sin(s1) + w1 * math.cos(s1) * r1
+                       - a2 * math.sin(s2) - w2 * math.cos(s2) * r2)
+    e1, b1, e2, b2 = tabulated_wheels_at(t + h, p, base)
+    c1, q1, c2, q2 = tabulated_steering_at(t + h, p, base)
+    return d, (r * (e1 * math.sin(c1) - e2 * math.sin(c2)) - d) / h
+
+
+@jitable(refcount=False)
 def plan_servo_law(t, xs, p, base, wheel_servo, steer_servo, h):
     """The plan's own inputs, with servos onto its wheel speeds and steering angles.
 

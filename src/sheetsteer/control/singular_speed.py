@@ -47,14 +47,18 @@ def singular_speed_kernel(t, xs, ref, k_x, q_x, q_delta, r, b):
 
 
 @jitable(refcount=False)
-def singular_speed_steered_kernel(t, xs, ref, w1, w2, k_x, q_x, q_delta, r, b):
+def singular_speed_steered_kernel(t, xs, ref, w1, w2, d_ref, d_ref_dot, k_x, q_x, q_delta, r,
+                                  b):
     """q2 with the steering moving at given rates (w1, w2) [rad/s] instead of held.
 
     The outputs (x, delta) of eq. (38) under u = (a1, a2, w1, w2): their
     derivatives are C1 + E1 u (eq. 35) in rows x and delta, and the block of
     E1 on the wheel accelerations is E2, so
     (a1, a2) = E2^-1 (v2 - C2 - E1[(x, delta), steering] (w1, w2)).
-    With w1 = w2 = 0 this is :func:`singular_speed_kernel`.
+    delta tracks ``d_ref`` [mm/s] (its rate ``d_ref_dot``): v2's second entry is
+    d_ref_dot + q_delta (d_ref - delta), a plan's own compatibility error as
+    :func:`~sheetsteer.control.feedback_linearization.normal_mode_delta_kernel` tracks it.
+    With w1 = w2 = d_ref = d_ref_dot = 0 this is :func:`singular_speed_kernel`.
 
     Raises
     ------
@@ -71,7 +75,7 @@ def singular_speed_steered_kernel(t, xs, ref, w1, w2, k_x, q_x, q_delta, r, b):
     e1 = gen.decoupling_q1(x, y, phi, th1d, th2d, p1, p2, r, b)  # row-major 4 x 4
     v0 = (ref[2] + k_x * (ref[1] - xd) + q_x * (ref[0] - x) - c1[0]
           - e1[2] * w1 - e1[3] * w2)
-    v1 = -q_delta * delta - c1[3] - e1[14] * w1 - e1[15] * w2
+    v1 = d_ref_dot + q_delta * (d_ref - delta) - c1[3] - e1[14] * w1 - e1[15] * w2
     # E2 is E1's block on the wheel accelerations; its inverse is generated
     e = gen.inverse_decoupling_q2(x, y, phi, th1d, th2d, p1, p2, r, b)
     acc = (e[0] * v0 + e[1] * v1, e[2] * v0 + e[3] * v1)

@@ -98,13 +98,14 @@ from functools import cached_property
 
 import numpy as np
 
-from sheetsteer.control.feedback_linearization import normal_mode_kernel
+from sheetsteer.control.feedback_linearization import normal_mode_delta_kernel, normal_mode_kernel
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.hold import hold_kernel
 from sheetsteer.control.kanayama import approach_kernel, handover_excess, zero_steer_kernel
 from sheetsteer.control.plan_reference import (
     T_STOP,
     plan_servo_law,
+    tabulated_delta_held,
     tabulated_reference_at,
     tabulated_reference_held,
     tabulated_steering_held,
@@ -442,10 +443,17 @@ def target_of(p):
 def law_q1(t, xs, p):
     """Control law of q1: u = E1^-1 (v1 - C1), eq. (36), on the reference as the wheels
     must give it (the creep feedforward, :func:`~sheetsteer.control.precision.creep_reference`;
-    none unless ``fly_law = "precision"`` on the fly)."""
-    return normal_mode_kernel(t, xs, creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP]),
-                              p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI],
-                              p[P.Q_DELTA], p[P.R], p[P.B])
+    none unless ``fly_law = "precision"`` on the fly).  On a plan delta tracks the plan's
+    own (:func:`~sheetsteer.control.plan_reference.tabulated_delta_held`, averaged over the
+    period as the rest of the feedforward), so that on the plan u is the plan's input."""
+    ref = creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP])
+    if p[REF_KIND] > 0.5:
+        d, dd = tabulated_delta_held(t, p[CONTROL_PERIOD], p, REF_TABLE, p[P.R])
+        return normal_mode_delta_kernel(t, xs, ref, d, dd, p[P.K_X], p[P.Q_X], p[P.K_Y],
+                                        p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA],
+                                        p[P.R], p[P.B])
+    return normal_mode_kernel(t, xs, ref, p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y], p[P.K_PHI],
+                              p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
 
 
 @jitable(refcount=False)
@@ -457,16 +465,17 @@ def law_q2(t, xs, p):
     to sin(phi2) theta2_dot).  Held steering would then pin the reversing
     wheel's speed to a fixed fraction of the other's, and q2 could not end;
     so on a plan q2 drives the steering along the plan's (its rate plus a
-    servo on the angle) and solves (x, delta) for the wheel accelerations.  The
-    reference carries q1's creep feedforward (:func:`law_q1`).
+    servo on the angle) and solves (x, delta) for the wheel accelerations, delta onto the
+    plan's own as in :func:`law_q1`.  The reference carries q1's creep feedforward.
     """
     ref = creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP])
     if p[REF_KIND] > 0.5:
         s1, s1d, s2, s2d = tabulated_steering_held(t, p[CONTROL_PERIOD], p, REF_TABLE)
         g = p[PLAN_STEER_GAIN]
+        d, dd = tabulated_delta_held(t, p[CONTROL_PERIOD], p, REF_TABLE, p[P.R])
         return singular_speed_steered_kernel(
-            t, xs, ref, s1d + g * (s1 - xs[S.PHI1]),
-            s2d + g * (s2 - xs[S.PHI2]), p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
+            t, xs, ref, s1d + g * (s1 - xs[S.PHI1]), s2d + g * (s2 - xs[S.PHI2]), d, dd,
+            p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
     return singular_speed_kernel(t, xs, ref, p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
 
 
