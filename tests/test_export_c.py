@@ -299,7 +299,7 @@ def test_parameters_name_every_packed_entry():
     assert [c[5:].startswith(n + "_") for c, n in zip(meas, export_c.MEASURED_NAMES,
                                                        strict=True)] == [True] * 7
     export_c.check_parameters()
-    assert export_c.N_FIXED == N_PACKED + 3
+    assert export_c.N_FIXED == N_PACKED + 4  # ref kind, q2 steer gain, dwell, period
     names = [n for n, *_ in export_c.PARAMETERS]
     assert len(set(names)) == len(names)
 
