@@ -98,15 +98,17 @@ from functools import cached_property
 
 import numpy as np
 
-from sheetsteer.control.feedback_linearization import normal_mode_kernel
+from sheetsteer.control.feedback_linearization import normal_mode_delta_kernel, normal_mode_kernel
 from sheetsteer.control.gains import GainParams
 from sheetsteer.control.hold import hold_kernel
 from sheetsteer.control.kanayama import approach_kernel, handover_excess, zero_steer_kernel
 from sheetsteer.control.plan_reference import (
     T_STOP,
     plan_servo_law,
+    tabulated_delta_held,
     tabulated_reference_at,
-    tabulated_steering_at,
+    tabulated_reference_held,
+    tabulated_steering_held,
     tabulated_wheels_at,
 )
 from sheetsteer.control.precision import creep_reference
@@ -119,7 +121,8 @@ from sheetsteer.control.singular_speed import (
 from sheetsteer.hybrid import Edge, HybridAutomaton, Mode
 from sheetsteer.jit import jitable
 from sheetsteer.model.numeric import plant_flow_kernel
-from sheetsteer.model.params import MechanismParams, check_finite, check_positive
+from sheetsteer.model.params import MechanismParams, check_finite
+from sheetsteer.model.ranges import check_fields, check_value
 from sheetsteer.model.state import STATE_LABELS, S
 
 
@@ -214,28 +217,9 @@ class SwitchingParams:
     hold_exit_fraction: float = 0.75
 
     def __post_init__(self) -> None:
-        check_positive("wheel_speed_low_rad_s", self.wheel_speed_low_rad_s)
-        check_positive("wheel_speed_high_rad_s", self.wheel_speed_high_rad_s)
-        if self.wheel_speed_high_rad_s <= self.wheel_speed_low_rad_s:
-            raise ValueError(
-                "wheel_speed_high_rad_s must be > wheel_speed_low_rad_s (hysteresis), got "
-                f"{self.wheel_speed_high_rad_s!r} <= {self.wheel_speed_low_rad_s!r}")
-        if not (math.isfinite(self.min_dwell_s) and self.min_dwell_s >= 0):
-            raise ValueError(f"min_dwell_s must be finite and >= 0, got {self.min_dwell_s!r}")
-        check_positive("aligned_y_mm", self.aligned_y_mm)
-        check_positive("aligned_phi_deg", self.aligned_phi_deg)
-        check_positive("aligned_steer_deg", self.aligned_steer_deg)
-        check_positive("q2_min_conditioning", self.q2_min_conditioning)
-        check_positive("handover_speed_tol_mm_s", self.handover_speed_tol_mm_s)
         if self.hold not in HOLD_CHOICES:
             raise ValueError(f"hold must be one of {', '.join(HOLD_CHOICES)}, got {self.hold!r}")
-        check_positive("hold_enter_fraction", self.hold_enter_fraction)
-        check_positive("hold_exit_fraction", self.hold_exit_fraction)
-        if not self.hold_enter_fraction < self.hold_exit_fraction <= 1.0:
-            raise ValueError(
-                "hold_enter_fraction < hold_exit_fraction <= 1 is needed (hysteresis, and "
-                f"the hold ends before the spec is left), got {self.hold_enter_fraction!r} "
-                f"and {self.hold_exit_fraction!r}")
+        check_fields(self)  # the ranges, the two hystereses (sheetsteer.model.ranges)
 
 
 class P(IntEnum):
@@ -288,7 +272,10 @@ N_PACKED = int(P.REF) + 11
 REF_KIND = N_PACKED
 PLAN_STEER_GAIN = N_PACKED + 1
 PLAN_DWELL = N_PACKED + 2  #: min_dwell_s, for the plan's look-ahead in guard_wheels_fast
-REF_TABLE = N_PACKED + 3
+#: the control period [s] (0: a continuous loop), over which a plan's feedforward is
+#: averaged (:func:`plan_reference_of`)
+CONTROL_PERIOD = N_PACKED + 3
+REF_TABLE = N_PACKED + 4
 #: the reference kinds, by name, as packed at REF_KIND
 REFERENCE_KINDS = {"paper": 0.0, "optimal": 1.0}
 
@@ -319,6 +306,9 @@ class SheetSystem:
     #: the creep feedforward [mm/s] of q1 and q2 (``fly_law = "precision"`` on the fly,
     #: :mod:`sheetsteer.control.precision`): the wheels' surface leads the sheet by it
     fly_creep_mm_s: float = 0.0
+    #: the sampled controller's period [s] (0: a continuous loop): a plan's feedforward is
+    #: its input averaged over the coming period (:func:`plan_reference_of`)
+    control_period_s: float = 0.0
 
     @property
     def kind(self) -> str:
@@ -358,7 +348,7 @@ class SheetSystem:
                        g.hold_accel_rad_s2, self.fly_creep_mm_s)
         out[P.REF:] = ref.packed()
         kind = np.array([REFERENCE_KINDS[self.kind], self.plan_steer_gain,
-                         self.switching.min_dwell_s])
+                         self.switching.min_dwell_s, self.control_period_s])
         return np.concatenate([out, kind, np.zeros(0) if self.table is None else self.table])
 
 
@@ -367,7 +357,7 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
                  reference: ReferenceParams, table: np.ndarray | None = None,
                  plan_steer_gain: float = 0.0,
                  spec_tol: tuple[float, float, float] | None = None,
-                 fly_creep_mm_s: float = 0.0) -> SheetSystem:
+                 fly_creep_mm_s: float = 0.0, control_period_s: float = 0.0) -> SheetSystem:
     """Assemble the parameters and the maneuver's reference.
 
     ``table`` (a plan's, :mod:`sheetsteer.control.plan_reference`) makes the
@@ -375,18 +365,22 @@ def build_system(x0_mm: float, y0_mm: float, phi0_rad: float, target: tuple[floa
     ``spec_tol`` (position [mm], skew [deg], steering [deg]: the final limits)
     sizes the hold's zones; without it q5 is never entered.  ``fly_creep_mm_s``:
     q1's and q2's creep feedforward (:mod:`sheetsteer.control.precision`; 0: none).
+    ``control_period_s``: the sampled controller's period [s], over which the laws
+    average a plan's feedforward (0: a continuous loop, the plan's values at t).
     """
     check_finite("fly_creep_mm_s", fly_creep_mm_s)
+    if not (math.isfinite(control_period_s) and control_period_s >= 0.0):
+        raise ValueError(f"control_period_s must be finite and >= 0, got {control_period_s!r}")
     for name, v in (("x0_mm", x0_mm), ("y0_mm", y0_mm), ("phi0", phi0_rad)):
         check_finite(name, v)
     if spec_tol is not None:
         for name, v in zip(("final_pos_tol_mm", "final_phi_tol_deg", "final_steer_tol_deg"),
                            spec_tol, strict=True):
-            check_positive(name, v)
+            check_value(name, v)
     ref = Reference.build(x0_mm, y0_mm, phi0_rad, target, reference, mech.b_mm)
     return SheetSystem(mech, gains, switching, ref, table, plan_steer_gain,
                        None if spec_tol is None else tuple(float(v) for v in spec_tol),
-                       float(fly_creep_mm_s))
+                       float(fly_creep_mm_s), float(control_period_s))
 
 
 # --- flows: one closed loop per mode, no branching on the mode ----------------------
@@ -403,6 +397,24 @@ def reference_of(t, p):
 
 
 @jitable(refcount=False)
+def plan_reference_of(t, p):
+    """The reference q1 and q2 track: on a plan, its feedforward averaged over the period.
+
+    A sampled controller holds its command over the period [t, t + h] (h =
+    ``p[CONTROL_PERIOD]``).  On a plan the second derivatives it feeds forward are the
+    plan's averaged over that period
+    (:func:`~sheetsteer.control.plan_reference.tabulated_reference_held`), so that
+    where the plan's held input switches between two samples (a wheel's acceleration
+    reversing, its final brake) the loop's rates land on the plan's at the next
+    sample instead of lagging it by one period's difference.  The paper's sinusoid, and
+    a continuous loop (h = 0), are tracked at t (:func:`reference_of`).
+    """
+    if p[REF_KIND] > 0.5:
+        return tabulated_reference_held(t, p[CONTROL_PERIOD], p, REF_TABLE)
+    return reference_of(t, p)
+
+
+@jitable(refcount=False)
 def target_of(p):
     """The target pose (x_T, y_T, phi_T) [mm, mm, rad]."""
     k = P.REF
@@ -413,10 +425,17 @@ def target_of(p):
 def law_q1(t, xs, p):
     """Control law of q1: u = E1^-1 (v1 - C1), eq. (36), on the reference as the wheels
     must give it (the creep feedforward, :func:`~sheetsteer.control.precision.creep_reference`;
-    none unless ``fly_law = "precision"`` on the fly)."""
-    return normal_mode_kernel(t, xs, creep_reference(reference_of(t, p), p[P.FLY_CREEP]),
-                              p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI],
-                              p[P.Q_DELTA], p[P.R], p[P.B])
+    none unless ``fly_law = "precision"`` on the fly).  On a plan delta tracks the plan's
+    own (:func:`~sheetsteer.control.plan_reference.tabulated_delta_held`, averaged over the
+    period as the rest of the feedforward), so that on the plan u is the plan's input."""
+    ref = creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP])
+    if p[REF_KIND] > 0.5:
+        d, dd = tabulated_delta_held(t, p[CONTROL_PERIOD], p, REF_TABLE, p[P.R])
+        return normal_mode_delta_kernel(t, xs, ref, d, dd, p[P.K_X], p[P.Q_X], p[P.K_Y],
+                                        p[P.Q_Y], p[P.K_PHI], p[P.Q_PHI], p[P.Q_DELTA],
+                                        p[P.R], p[P.B])
+    return normal_mode_kernel(t, xs, ref, p[P.K_X], p[P.Q_X], p[P.K_Y], p[P.Q_Y], p[P.K_PHI],
+                              p[P.Q_PHI], p[P.Q_DELTA], p[P.R], p[P.B])
 
 
 @jitable(refcount=False)
@@ -428,16 +447,17 @@ def law_q2(t, xs, p):
     to sin(phi2) theta2_dot).  Held steering would then pin the reversing
     wheel's speed to a fixed fraction of the other's, and q2 could not end;
     so on a plan q2 drives the steering along the plan's (its rate plus a
-    servo on the angle) and solves (x, delta) for the wheel accelerations.  The
-    reference carries q1's creep feedforward (:func:`law_q1`).
+    servo on the angle) and solves (x, delta) for the wheel accelerations, delta onto the
+    plan's own as in :func:`law_q1`.  The reference carries q1's creep feedforward.
     """
-    ref = creep_reference(reference_of(t, p), p[P.FLY_CREEP])
+    ref = creep_reference(plan_reference_of(t, p), p[P.FLY_CREEP])
     if p[REF_KIND] > 0.5:
-        s1, s1d, s2, s2d = tabulated_steering_at(t, p, REF_TABLE)
+        s1, s1d, s2, s2d = tabulated_steering_held(t, p[CONTROL_PERIOD], p, REF_TABLE)
         g = p[PLAN_STEER_GAIN]
+        d, dd = tabulated_delta_held(t, p[CONTROL_PERIOD], p, REF_TABLE, p[P.R])
         return singular_speed_steered_kernel(
-            t, xs, ref, s1d + g * (s1 - xs[S.PHI1]),
-            s2d + g * (s2 - xs[S.PHI2]), p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
+            t, xs, ref, s1d + g * (s1 - xs[S.PHI1]), s2d + g * (s2 - xs[S.PHI2]), d, dd,
+            p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
     return singular_speed_kernel(t, xs, ref, p[P.K_X], p[P.Q_X], p[P.Q_DELTA], p[P.R], p[P.B])
 
 
@@ -450,7 +470,8 @@ def law_q3(t, xs, p):
     plan starts steering at once and may start by turning the sheet.
     """
     if p[REF_KIND] > 0.5:
-        return plan_servo_law(t, xs, p, REF_TABLE, p[P.WHEEL_SERVO], p[PLAN_STEER_GAIN])
+        return plan_servo_law(t, xs, p, REF_TABLE, p[P.WHEEL_SERVO], p[PLAN_STEER_GAIN],
+                              p[CONTROL_PERIOD])
     return zero_steer_kernel(t, xs, reference_of(t, p), p[P.KANAYAMA_KX], p[P.WHEEL_SERVO],
                              p[P.STEER_SERVO], p[P.R], p[P.B])
 
