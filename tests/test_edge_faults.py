@@ -54,6 +54,29 @@ def test_differential_of_a_stuck_side_sensor_by_hand():
     assert d * d / var > chi2_1_quantile(ObserverParams().obs_fault_alarm)
 
 
+def test_repeat_of_a_stuck_side_sensor_by_hand():
+    """Side sensor 1 (crossing y - W/2 at phi = 0) reads -105 mm at 1 s and the same value
+    bit for bit at 1.03 s while the odometry moved the sheet 0.2 mm in y: two equal readings
+    put their edges within a pixel (10 um), so d = 0.2 - 0.01 mm, against the noise's
+    difference (2 sigma^2, 5 um a scan) and the odometry's error over the 30 ms run
+    (q_pos dt + q_phi (x_s - x)^2 dt); a reading that changes restarts the run."""
+    ep = pack_sensing(SensingParams(sensing="edges"), 297.0, 210.0, 0.0, True)
+    fm = np.zeros(ef.N_FM)
+    ef.synchronize(fm, np.zeros(3))
+    q_pos, q_phi, tw = 9e-4, math.radians(0.005) ** 2, np.zeros(3)
+    first = ef.repeated(fm, ep, 0, -105.0, -105.0, 1.0, 5e-4, tw, q_pos, q_phi, 0.0, 0.0)
+    assert first == (0.0, 0.0)
+    ef.before_prediction(fm, np.zeros(3))
+    ef.after_prediction(fm, np.array([0.0, 0.2, 0.0]), 0.0, 0.0, 0.0)
+    nr, d = ef.repeated(fm, ep, 0, -105.0, -105.0, 1.03, 5e-4, tw, q_pos, q_phi, 0.0, 0.0)
+    var = 2.0 * 0.005 ** 2 + q_pos * 0.03 + q_phi * 100.0 ** 2 * 0.03
+    assert d == pytest.approx(-0.2, abs=1e-12)
+    assert nr == pytest.approx((0.2 - 0.010) ** 2 / var, rel=1e-9)
+    assert ef.repeated(fm, ep, 0, -104.8, -104.8, 1.0305, 5e-4, tw, q_pos, q_phi, 0.0,
+                       0.0) == (0.0, 0.0)
+    assert fm[ef.F_RT] == 1.0305 and fm[ef.F_RZ] == -104.8
+
+
 @pytest.fixture(scope="module")
 def stuck_runs():
     """A sensor stuck from t = 1 s to the end (10 s) on the paper scenario (2 kHz, noise)."""
@@ -104,6 +127,29 @@ def test_a_stuck_sensor_is_isolated_and_the_run_ends_within_its_bound(stuck_runs
         assert abs(err[1]) <= 0.05 and abs(math.degrees(err[2])) <= 0.05
         f = s["final"]
         assert abs(f["x_mm"]) <= 0.05 and abs(f["y_mm"]) <= 0.05 and abs(f["phi_deg"]) <= 0.05
+
+
+@pytest.mark.parametrize("sensor, at", [(1, 0.52), (1, 0.3), (2, 0.5)])
+@pytest.mark.parametrize("obs", ["ekf", "luenberger"])
+def test_a_sensor_stuck_while_the_sheet_moves_is_isolated_by_its_repeat(obs, sensor, at):
+    """Stuck in mid-maneuver on the compliant plant (side 1 from 0.52 s: the gap found, its
+    edge at about 2 mm/s; side 1 from 0.3 s, side 2 from 0.5 s).  Before the repeat test
+    side 1 from 0.52 s was isolated only at 1.0855 s and the run ended 0.139 mm / 0.078 deg
+    off, not converged (the differential's statistic leveled off at 28.5 against 37.3);
+    side 2 from 0.5 s was isolated in 9.5 ms but ended 19 um off, not converged.  Now the
+    stuck sensor is the one isolated, within 25 ms (its edge must move a pixel plus 3.3
+    sigma of the noise's difference and the odometry's error: 10 + 3.3 x 7.1 um at least,
+    about 15 ms at 2 mm/s), stays out, and the run converges (the 0.01 mm / 0.01 deg spec:
+    independent of the estimate) with the estimate within 10 um / 0.005 deg at the end."""
+    res = simulate(stuck(sensor, at=at, plant="compliant", observer=obs))
+    s = res.summary()
+    name = ("side1", "side2", "lead")[sensor - 1]
+    assert s["edge_sensors_isolated"] == [name]
+    assert at <= s["edge_first_isolated_at_s"][name] <= at + 0.025
+    assert s["edge_isolations"][name] == 1
+    assert s["converged"]
+    err = res.estimates["estimate"][-1, :3] - res.estimates["truth"][-1]
+    assert abs(err[0]) <= 0.01 and abs(err[1]) <= 0.01 and abs(math.degrees(err[2])) <= 0.005
 
 
 @pytest.mark.parametrize("obs", ["ekf", "luenberger"])

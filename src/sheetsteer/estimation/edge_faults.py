@@ -49,6 +49,18 @@ isolated in place of the re-acquisition; passing (the sensor agrees with the
 odometry: the filter is what is wrong), or while a slip settles (below), the
 re-acquisition starts as before.
 
+**A stuck reading.**  The differential test restarts every window or two, and its variance
+grows with the creep's allowance (c0 dt)^2, so at an edge speed v its statistic levels off
+near (v / c)^2: a sensor stuck while its edge moves at 1-2 mm/s passes it (side 1 stuck from
+0.52 s on the compliant plant: 0.57 s to isolate).  A stuck sensor repeats its reading bit
+for bit, which a healthy one cannot do while its edge moves by more than a pixel (each scan
+is quantized to the pitch).  So each sensor also keeps its repeat run: the raw reading, the
+time it first came and the odometry's crossing then.  The odometry's travel since then,
+less a pixel and the readings' ages, is tested against the noise's difference and the
+odometry's error over the whole run (:func:`repeated`) at the suspect quantile; failing, it
+counts as a failing test (the slip rules below apply), and where the differential passed,
+the track before the fault is the run's first reading, the last the sensor took.
+
 **A slip is not a sensor.**  A nip losing its grip moves the sheet off the odometry, so
 every sensor whose coordinate the slip moves fails together, where a faulty sensor fails
 alone.  A sample where one test fails while another sensor's is beyond ``suspect``, or
@@ -107,10 +119,12 @@ from sheetsteer.sensing.edge_sensors import (
 #: per sensor: isolated (1/0), time isolated [s], isolations, time of the first [s],
 #: anchor reading [mm], its variance [mm^2], its time [s], its predicted crossing at o [mm],
 #: anchor held (1/0), the last test's d^2 / var d; the anchor before the isolating test
-#: (reading, variance, time, crossing: the track before the fault) and the failing d [mm]
+#: (reading, variance, time, crossing: the track before the fault) and the failing d [mm];
+#: the repeat run (the raw reading repeated bit for bit, the time it first came (0: none),
+#: the crossing at o then [mm], that reading brought to its sample time [mm])
 (F_ISO, F_ISO_T, F_ISO_N, F_FIRST, F_AZ, F_AR, F_AT, F_AH, F_OK, F_NIS,
- F_PZ, F_PR, F_PT, F_PH, F_STEP) = range(15)
-F_PER = 15
+ F_PZ, F_PR, F_PT, F_PH, F_STEP, F_RZ, F_RT, F_RH, F_RS) = range(19)
+F_PER = 19
 #: the use flags of the sample's readings (valid and not isolated), the odometry pose o,
 #: the estimate's pose before the prediction, o synchronized (1/0)
 M_USE = N_EDGE * F_PER
@@ -235,6 +249,47 @@ def anchor(fm, ep, i, z, rv, t):
 
 
 @jitable(refcount=False)
+def repeated(fm, ep, i, z, zs, t, dt, tw, q_pos, q_phi, q_c, q_cphi):
+    """The repeat test of sensor i's raw reading z (``zs`` brought to the sample time:
+    :func:`at_sample`, kept as the track if the run turns out stuck) at time t (``dt`` [s]
+    after the last sample, ``tw`` the estimate's twist): returns (d^2 / var, d) of a
+    reading repeated bit for bit since the run began while the odometry moved its edge by
+    dh, with d = |dh| - (pitch + dt |J tw|) (0, 0 with no run or no excess). A reading is
+    the mean of scans quantized to the pitch p, each within p/2 of its edge plus noise: two
+    equal readings put their edges within p of each other, plus the noise's difference
+    (variance 2 sigma^2, one scan's, the most), plus the readings' ages (at most dt apart,
+    the edge moving at J tw), and the odometry's error over the run (the variance of
+    :func:`differential` over its span). A repeat with d^2 / var beyond the *suspect*
+    quantile is a stuck sensor (:func:`monitor`): a healthy reading does not repeat bit for
+    bit while its edge moves by more than a pixel, so only the odometry's error is left to
+    test, at the strictness the gate's suspicion uses. Unlike the differential test the run
+    does not restart every window: the evidence keeps growing while the reading stays and
+    the edge moves. (The differential alone missed side 1 stuck from 0.52 s on the
+    compliant plant for 0.57 s: its anchor moves on every one or two windows, and its
+    variance grows with the creep's allowance c0^2 dt^2, so at an edge speed v its d^2 /
+    var saturates near (v / c)^2: 28.5 at 0.6 s against the alarm's 37.3; this test over
+    the whole run reached 33.9, beyond the suspect's 10.8 by 0.5395 s.)"""
+    o = i * F_PER
+    ox, oy, ophi = fm[M_O], fm[M_O + 1], fm[M_O + 2]
+    if fm[o + F_RT] <= 0.0 or z != fm[o + F_RZ]:
+        h, _ = edge_crossing(ep, i, ox, oy, ophi)
+        fm[o + F_RZ], fm[o + F_RT], fm[o + F_RH], fm[o + F_RS] = z, t, h, zs
+        return 0.0, 0.0
+    h, _ = edge_crossing(ep, i, ox, oy, ophi)
+    jac = edge_jacobian(ep, i, ox, oy, ophi)
+    span = t - fm[o + F_RT]
+    jp = jac[0] * jac[0] + jac[1] * jac[1]
+    jf = jac[2] * jac[2]
+    var = (2.0 * ep.sigma * ep.sigma + (jp * q_pos + jf * q_phi) * span
+           + (jp * q_c + jf * q_cphi) * span * span)
+    dh = h - fm[o + F_RH]
+    d = abs(dh) - ep.pitch - dt * abs(jac[0] * tw[0] + jac[1] * tw[1] + jac[2] * tw[2])
+    if d <= 0.0 or var <= 0.0:
+        return 0.0, 0.0
+    return d * d / var, -dh
+
+
+@jitable(refcount=False)
 def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
     """One sample at time t [s], ``dt`` [s] after the last: test every reading of ``rd``
     (:class:`~sheetsteer.sensing.edge_sensors.EdgeReadings`) that came against its anchor,
@@ -270,12 +325,26 @@ def monitor(fm, ep, rd, t, dt, xh, p, tw, op, compliant):
         if fm[o + F_ISO] > 0.0:
             fm[o + F_ISO_T] += dt
         if not enabled or fm[M_SYNC] <= 0.0 or evalid[i] <= 0.0 or fm[o + F_ISO] > 0.0:
+            fm[o + F_RT] = 0.0  # no repeat run across a gap, an isolation, a hand-over
             continue
         d, var, _ = differential(fm, ep, i, at_sample(fm, ep, i, ev[i], rd.tau[i], tw),
                                  r_scan / enscan[i], t, q_pos, q_phi, q_c, q_cphi)
         if var > 0.0:
             fm[o + F_NIS] = d * d / var
             fm[o + F_STEP] = d
+        nr, dr = repeated(fm, ep, i, ev[i], at_sample(fm, ep, i, ev[i], rd.tau[i], tw), t, dt,
+                          tw, q_pos, q_phi, q_c, q_cphi)
+        # a repeat bit for bit is itself the stuck sensor's mark: its odometry's share is
+        # tested at the suspect level (on the alarm's scale, as a failing test)
+        nr *= alarm / op.f_suspect
+        if nr > alarm and not (var > 0.0 and fm[o + F_NIS] > alarm):
+            # stuck, where the differential passes: the track before the fault is the run's
+            # first reading (the last the sensor took, at its sample time), at the
+            # odometry's crossing then (failing both, the differential's anchor stays)
+            fm[o + F_NIS], fm[o + F_STEP] = nr, dr
+            fm[o + F_AZ], fm[o + F_AR] = fm[o + F_RS], r_scan
+            fm[o + F_AT], fm[o + F_AH], fm[o + F_OK] = fm[o + F_RT], fm[o + F_RH], 1.0
+        if var > 0.0 or nr > alarm:
             if fm[o + F_NIS] > alarm:
                 failing += 1
             if fm[o + F_NIS] > op.f_suspect:
