@@ -140,3 +140,124 @@ def test_the_observers_records_hold_its_sigmas_and_a_finite_track_at_rest():
         np.testing.assert_allclose(rec["sigma"][k] ** 2, np.diag(rec["cov"][k]),
                                    rtol=1e-12, atol=1e-300)
 
+
+
+def test_the_dense_box_is_the_hand_bounds_of_the_dense_output_widened_by_1e_12():
+    """y(theta) = y_old + h sum_k Q_k theta^k (k = 1..4, theta in [0, 1]): each term lies
+    between 0 and h Q_k, so the box is y_old + [sum of the negative h Q_k, sum of the
+    positive], widened by 1e-12 of (|y_old| + its width) for rounding (its docstring).
+    By hand, h = 0.5: row (1, -2, 3, -4) from 1 gives terms (0.5, -1, 1.5, -2): [-2, 3];
+    a zero row from -2 gives [-2, -2]; (-1, -1, -1, -1) from 0 gives [-2, 0].  A looser box
+    holds the outputs too, but sends the engine's rows to one-by-one evaluation
+    (``_fast_rows.record_box_rows``) when it could decide them at once."""
+    from sheetsteer.engines._fast_flow import dense_box
+
+    y_old = np.array([1.0, -2.0, 0.0])
+    q = np.array([[1.0, -2.0, 3.0, -4.0], [0.0, 0.0, 0.0, 0.0], [-1.0, -1.0, -1.0, -1.0]])
+    h = 0.5
+    lo, hi = np.empty(3), np.empty(3)
+    dense_box(lo, hi, y_old, q, h)
+    for i, (a, b) in enumerate([(-2.0, 3.0), (-2.0, -2.0), (-2.0, 0.0)]):
+        pad = 1e-12 * (abs(y_old[i]) + b - a) + 1e-300
+        assert lo[i] == pytest.approx(a - pad, abs=1e-15), i
+        assert hi[i] == pytest.approx(b + pad, abs=1e-15), i
+        assert 0.0 < hi[i] - lo[i] - (b - a) <= 2e-11
+    # every dense output lies in it
+    for theta in np.linspace(0.0, 1.0, 101):
+        y = y_old + h * q @ np.array([theta, theta ** 2, theta ** 3, theta ** 4])
+        assert np.all(lo <= y) and np.all(y <= hi), theta
+
+
+class _Dispatcher:
+    """The fast engine's kernel with the ``signatures`` a numba dispatcher reports: empty
+    until its first call has compiled it (or loaded it from numba's cache)."""
+
+    def __init__(self, kern, signatures):
+        self.kern, self.signatures = kern, signatures
+
+    def __call__(self, *args):
+        return self.kern(*args)
+
+
+@pytest.mark.parametrize("signatures, first", [([], True), (["(spec, edges, ...)"], False)])
+def test_a_fast_run_includes_compilation_only_when_its_kernel_had_no_signature(
+        monkeypatch, signatures, first):
+    from sheetsteer.engines import fast
+
+    kern = fast.kernel()
+    monkeypatch.setattr(fast, "_KERNEL", _Dispatcher(kern, signatures))
+    res = fast.run(Problem.from_scenario(paper_scenario(t_end_s=0.02)))
+    assert res.includes_compile is first
+    assert res.t_end == pytest.approx(0.02)
+
+
+def test_an_on_the_fly_run_that_never_registers_has_no_correction_distance():
+    """On the fly the correction distance is the process speed times the time the sheet
+    came within spec in y and phi (-1 in the kernel's figures: never); 10 ms from the
+    box-free start (2 mm, 1 deg off) at 500 mm/s never registers: no distance, not
+    -500 x 1 = -500 mm."""
+    from sheetsteer.engines import compiled_loop
+    from sheetsteer.scenario import on_the_fly_scenario
+
+    sc = on_the_fly_scenario(500.0, control_rate_hz=RATE, t_end_s=0.01, y0_mm=2.0,
+                             phi0_deg=1.0)
+    res = compiled_loop.run(Problem.from_scenario(sc), record=False)
+    assert res.figures["t_registered"] < 0.0
+    assert res.figures["correction_distance_mm"] is None
+
+
+def test_the_onboard_summary_of_a_loop_plan_leaves_its_compute_time_to_the_benchmark():
+    """kernel_io.plan_summary: the plan was made inside the loop and not timed, so
+    ``onboard_compute_s`` is None (benchmarks/bench_onboard.py times the planner); a plan
+    made from the first sample (begin 0) names that view; the planner's figures as given
+    (a stand-in plan: status PLANNED, T = 0.5 s, worst ratio 0.8, 3 shots)."""
+    from types import SimpleNamespace
+
+    from sheetsteer.engines.kernel_io import plan_summary
+    from sheetsteer.nips.begin import PLAN_BEGIN, PLAN_SHOTS, PLAN_STATUS, PLAN_T, PLAN_WORST
+
+    out = np.zeros(5)
+    out[PLAN_STATUS], out[PLAN_T], out[PLAN_WORST], out[PLAN_SHOTS] = 0.0, 0.5, 0.8, 3.0
+    out[PLAN_BEGIN] = 0.0
+    pb = SimpleNamespace(onboard=SimpleNamespace(library_hash="53113ebb40871f67"))
+    s = plan_summary(pb, SimpleNamespace(out=out), edge_sensing=False)
+    assert s == {"onboard_status": "planned", "onboard_fallback": False, "onboard_T_s": 0.5,
+                 "onboard_worst_limit_ratio": 0.8, "onboard_shots": 3,
+                 "onboard_compute_s": None, "onboard_library": "53113ebb40871f67",
+                 "onboard_view": "first sample", "onboard_t_begin_s": 0.0}
+
+
+def test_the_python_loops_rows_count_the_jumps_and_its_slip_is_at_most_its_speed_by_time():
+    """The Python sampled loop on the compliant plant over 0.5 s of the paper scenario: the
+    rows' jump counter j starts at 0 and steps by one exactly where the mode changes (a
+    hybrid time domain), its last value the number of jumps; the slip distance of each nip
+    is at most the largest slip speed times the time (it is the speed's integral)."""
+    sc = paper_scenario(control_rate_hz=RATE, plant="compliant", t_end_s=0.5)
+    res = python_loop.run(Problem.from_scenario(sc))
+    sol = res.solution
+    j = np.asarray(sol.j)
+    assert j.dtype.kind == "i" and j[0] == 0
+    steps = np.diff(j)
+    assert set(steps.tolist()) <= {0, 1}
+    changed = np.array([a != b for a, b in zip(sol.mode[:-1], sol.mode[1:], strict=True)])
+    assert np.all((steps == 1) <= changed)  # a jump only where the mode changes
+    assert j[-1] == len(res.jumps) >= 1
+    ex = res.extras
+    assert 0.0 <= ex["max_slip_mm"] <= ex["max_slip_speed_mm_s"] * sc.t_end_s
+    assert ex["max_slip_mm"] == max(ex["slip_mm"].values()) > 0.0
+
+
+def test_the_observers_records_hold_its_estimate_of_a_sheet_at_rest():
+    from sheetsteer.engines.sensing import EdgeObserver
+    from sheetsteer.sensing.measurement import noise_draws
+
+    sc = paper_scenario(control_rate_hz=RATE, sensing="edges", t_end_s=0.1)
+    pb = Problem.from_scenario(sc)
+    n = 6
+    ob = EdgeObserver(pb, 1.0 / RATE, n, noise_draws(sc.sensors, n), compiled=False)
+    for k in range(n - 1):  # the sheet held at its start
+        ob.step(k / RATE, pb.x0, np.zeros(4))
+    est = ob.records()["estimate"]
+    assert est.shape == (n - 1, 9)
+    assert np.all(np.abs(est[:, S.X] - sc.x0_mm) < 0.1)
+    assert np.all(np.abs(est[:, S.Y] - sc.y0_mm) < 0.1)

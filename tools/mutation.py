@@ -1,6 +1,7 @@
 """Run mutation testing (mutmut) on a prepared copy of the tree; see docs/mutation.md.
 
     python tools/mutation.py sample N PKG [PKG ...]  # a seeded random sample of N per package
+    python tools/mutation.py draw N PKG [PKG ...]    # ... drawn, not run (then `resume`)
     python tools/mutation.py resume [PKG ...]        # the sample's unchecked and surviving ones
                                                      # (but the documented equivalents)
     python tools/mutation.py resume --timeouts PKG   # ... and its timed-out ones again
@@ -41,8 +42,9 @@ kernels (plus the ``@cache``-d symbolic derivation).  ``prepare`` copies
 (the same for ``@property`` and ``@cached_property``), which is the same
 program: a decorator is that assignment.  ``@cache`` becomes a cache keyed also
 by the mutant under test when that mutant is in the derivation's own module
-(and, while mutmut collects which tests cover which function, by the running
-test), so that a value cached under one mutant is never served to another and
+(in mutmut's stats run, which collects which tests cover which function: derived
+once, and the functions the derivation called replayed into every later test's
+record), so that a value cached under one mutant is never served to another and
 every test that uses a derivation is recorded as covering it.  numba cannot
 compile mutmut's trampolines, so the run sets ``NUMBA_DISABLE_JIT=1``
 (``tests/mutmut_support.py`` checks it) and uses one worker
@@ -95,7 +97,9 @@ OWN_TESTS = {
     "engines": ["tests/test_engine_contract.py", "tests/test_fast.py",
                 "tests/test_sampled.py"],
     "export": ["tests/test_export_csource.py", "tests/test_export_templates.py",
-               "tests/test_export_c.py"],
+               "tests/test_export_c.py", "tests/test_export_fmu.py",
+               "tests/test_export_fmu_bad_calls.py", "tests/test_export_fmu_edges.py",
+               "tests/test_export_pycontrol.py"],
     "planning": ["tests/test_plan.py", "tests/test_onboard.py"],
     "studies": ["tests/test_sweep.py", "tests/test_robustness.py", "tests/test_train.py"],
     "cli": ["tests/test_cli.py", "tests/test_cli_input.py", "tests/test_cli_out.py",
@@ -158,6 +162,43 @@ PKG_LONG_TESTS = {
     # rewritten into trampolines: it fails on the clean copy, which stops mutmut's run
     + ["tests/test_reference_build.py::test_the_kernel_translates_to_c"],
     "planning": ["tests/test_onboard.py::test_the_kernel_stays_in_the_c_translators_subset"],
+    # export: what compares the C or an FMU with a closed-loop run simulated as Python (the
+    # compiled sampled loop and the fast engine with numba off: 150-210 s each in the third
+    # session's stats run, 2,710 s for its 20 mutants), the sanitizer builds and the long
+    # random call sequences.  What stays: the translator and its templates, the C export's
+    # builds with strict flags, its designed facts, the translated C against the Python on
+    # single calls, the replay's and the CLI's refusals; the FMUs built once per file
+    # (validation, parameters, the plant by hand, bad calls, the edge readings by hand,
+    # the fixed rate), the python-control export's flows, poles and refusals
+    "export": [
+        *(f"tests/test_export_c.py::test_c_controller_agrees_with_the_compiled_loop[{case}]"
+          for case in ("paper-rigid-noise", "paper-faults", "optimal-noise",
+                       "on-the-fly-noise", "paper-edges-blackout")),
+        *(f"tests/test_export_c.py::{t}" for t in (
+            "test_c_controller_agrees_with_the_python_loop",
+            "test_samples_record_what_the_controller_saw",
+            "test_simulate_writes_samples_csv_beside_the_trajectory")),
+        *(f"tests/test_export_fmu.py::{t}" for t in (
+            "test_closed_loop_matches_simulate_rate",
+            "test_closed_loop_on_the_fly_matches_simulate_rate",
+            "test_controller_fmu_issues_the_recorded_commands",
+            "test_controller_and_plant_connected_match_the_closed_loop")),
+        *(f"tests/test_export_fmu_bad_calls.py::{t}" for t in (
+            "test_random_call_sequences_follow_the_fmi_state_machine",
+            "test_bad_calls_under_the_sanitizers")),
+        *(f"tests/test_export_fmu_edges.py::{t}" for t in (
+            "test_cosimulation_is_the_compiled_loop_on_edges",
+            "test_cosimulation_registers_the_sheet_within_spec",
+            "test_closed_loop_fmu_on_edges_is_simulate_sensing_edges",
+            "test_closed_loop_on_edges_from_another_start",
+            "test_export_fmu_takes_sensing_edges_on_the_command_line",
+            "test_noisy_edge_readings_have_the_scan_noise_law",
+            "test_closed_loop_on_edges_variants_are_simulate",
+            "test_closed_loop_on_noisy_edges_registers_within_spec",
+            "test_closed_loop_on_edges_on_the_fly_is_simulate")),
+        *(f"tests/test_export_pycontrol.py::{t}" for t in (
+            "test_states_are_named_and_scaled_as_in_trajectory_csv",
+            "test_response_matches_the_fast_engine_over_the_modes_segment"))],
     # the studies' sweeps of many runs (the 60-run reference table, again chunked and on
     # two workers, a Dask cluster, sampled runs with noise, edge sensing), their robustness
     # studies and trains (the compiled loop at 2 kHz with noise): the first session's stats
@@ -267,7 +308,8 @@ REWRITE = {"jitable", "property", "cached_property", "cache"}
 CACHE_HELPER = '''
 
 def _mutation_cache(fn):
-    """functools.cache, keyed also by the mutant (and, in mutmut's stats run, the test)."""
+    """functools.cache, keyed also by the mutant (in mutmut's stats run: once, its trampoline
+    hits replayed at every call)."""
     import functools as _ft
     import os as _os
 
@@ -275,15 +317,40 @@ def _mutation_cache(fn):
     def keyed(_mutant, _test, *args):
         return fn(*args)
 
+    hits_of = {}  # args -> the trampolines the derivation hit when it ran (stats run)
+
+    def stats_run(args):
+        # mutmut's stats run: derived once for the whole run (not once per test: the model's
+        # took 66-98 s a test), and every later call replays the functions the derivation
+        # called into mutmut's record of the running test, so that each test using it is
+        # still recorded as covering them
+        try:
+            from mutmut.state import state as _state
+            hits = _state()._stats
+        except (ImportError, AttributeError):  # another mutmut: a derivation per test
+            test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
+            return keyed("", test, *args)
+        if args in hits_of:
+            hits.update(hits_of[args])
+            return keyed("", "", *args)
+        before = set(hits)
+        hits.clear()
+        try:
+            out = keyed("", "", *args)
+        finally:
+            new = set(hits)
+            hits.update(before)
+        hits_of[args] = new
+        return out
+
     @_ft.wraps(fn)
     def cached(*args):
         mutant = _os.environ.get("MUTANT_UNDER_TEST", "")
+        if mutant == "stats":
+            return stats_run(args)
         if not mutant.startswith(__name__ + "."):
             mutant = ""  # a derivation only depends on mutants of its own module
-        test = ""
-        if _os.environ.get("MUTANT_UNDER_TEST") == "stats":
-            test = _os.environ.get("PYTEST_CURRENT_TEST", "").rsplit(" ", 1)[0]
-        return keyed(mutant, test, *args)
+        return keyed(mutant, "", *args)
 
     cached.cache_info = keyed.cache_info  # what functools.cache offers, for its callers
     cached.cache_clear = keyed.cache_clear
@@ -786,6 +853,13 @@ def main(argv: list[str]) -> int:
     elif cmd == "run":  # every package in one copy, against the whole selection
         prepare()
         return mutmut("run", "--max-children", "1", *rest).returncode
+    elif cmd == "draw":  # the sample without its run: write its kill tests first
+        for pkg in rest[1:]:
+            prepare(pkg)
+            _, wall, cpu = timed(generate)
+            names = sample(int(rest[0]), pkg)
+            log(pkg, "generate", wall, cpu, mutants=len(results()), sampled=len(names))
+            print("\n".join(names))
     elif cmd == "sample":
         n, rc = int(rest[0]), 0
         for pkg in rest[1:]:
