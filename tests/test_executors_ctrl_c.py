@@ -29,10 +29,13 @@ def _chunk(task):
 
 @pytest.mark.skipif(not fork_available(), reason="forked workers need Linux")
 def test_a_ctrl_c_during_the_last_chunk_of_a_fork_pool_raises():
-    """Before, the flag set during the last wait was dropped and the study ended with 0."""
+    """Before, the flag set during the last wait was dropped and the study ended with 0.
+    The handler the pool found is put back, whatever it was (Python's default in a
+    terminal, SIG_IGN in a job a non-interactive shell started in the background)."""
+    before = signal.getsignal(signal.SIGINT)
     with pytest.raises(KeyboardInterrupt):
         run_on_fork_pool(["first", "last"], 1, 2, 0, None, _chunk_that_presses_ctrl_c)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) is before  # handler restored
 
 
 @pytest.mark.skipif(not fork_available(), reason="forked workers need Linux")
